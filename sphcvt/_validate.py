@@ -1,0 +1,77 @@
+"""Small argument validators shared by the package; every message names the argument."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["as_points", "positive_float", "positive_int", "as_generator"]
+
+
+def as_points(points, *, name: str = "points", dim: int = 3, min_count: int = 1) -> np.ndarray:
+    """Return ``points`` as a C-contiguous ``(n, dim)`` float64 array, or raise.
+
+    Raises
+    ------
+    TypeError
+        If ``points`` is not numeric.
+    ValueError
+        If the shape is wrong, there are fewer than ``min_count`` rows, or values are not finite.
+    """
+    try:
+        arr = np.asarray(points)
+    except Exception as exc:  # pragma: no cover - exotic objects
+        raise TypeError(f"{name} must be array-like, got {type(points).__name__}") from exc
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    if np.iscomplexobj(arr):
+        raise TypeError(f"{name} must be real, got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != dim:
+        raise InputError(f"{name} must have shape (n, {dim}), got {arr.shape}")
+    if arr.shape[0] < min_count:
+        raise InputError(f"{name} needs at least {min_count} points, got {arr.shape[0]}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        idx = np.flatnonzero(bad)[:5].tolist()
+        raise InputError(f"{name} contains NaN or inf (rows {idx})")
+    return arr
+
+
+def positive_float(value, *, name: str) -> float:
+    """Return ``value`` as a finite float > 0, or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise InputError(f"{name} must be a finite number > 0, got {value}")
+    return value
+
+
+def positive_int(value, *, name: str, minimum: int = 1) -> int:
+    """Return ``value`` as an int >= ``minimum``, or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
+    value = int(value)
+    if value < minimum:
+        raise InputError(f"{name} must be >= {minimum}, got {value}")
+    return value
+
+
+def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
+    """Return a ``numpy.random.Generator`` from a Generator or an integer seed.
+
+    ``None`` is refused: every random choice in sphcvt must be reproducible.
+    """
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, numbers.Integral) and not isinstance(rng, bool):
+        if rng < 0:
+            raise InputError(f"{name} seed must be >= 0, got {rng}")
+        return np.random.default_rng(int(rng))
+    raise TypeError(
+        f"{name} must be a numpy.random.Generator or an integer seed, got {type(rng).__name__}"
+    )

@@ -1,0 +1,97 @@
+"""Helpers shared by the subcommands: loading points, atomic writes, progress bars."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["load_points", "atomic_write_bytes", "atomic_save_npy", "atomic_write_json",
+           "progress_bar", "print_json"]
+
+
+def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4)) -> tuple[np.ndarray, np.ndarray | None]:
+    """Load points from ``.npy`` (n, 3) or text with 3 or 4 columns (x y z [w]).
+
+    Returns
+    -------
+    points : (n, 3) ndarray of float
+    weights : (n,) ndarray of float or None
+        The fourth text column, if present.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"POINTS file {str(path)!r} does not exist")
+    if path.suffix == ".npy":
+        arr = np.load(path, allow_pickle=False)
+    else:
+        try:
+            arr = np.loadtxt(path, ndmin=2)
+        except ValueError as exc:
+            raise InputError(f"POINTS file {str(path)!r} is not a numeric text table: {exc}") from None
+    if arr.ndim != 2 or arr.shape[1] not in columns:
+        raise InputError(f"POINTS file {str(path)!r} must hold an (n, 3) or (n, 4) array, "
+                         f"got shape {arr.shape}")
+    weights = arr[:, 3].astype(float) if arr.shape[1] == 4 else None
+    return np.ascontiguousarray(arr[:, :3], dtype=float), weights
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_save_npy(path: str | os.PathLike, array: np.ndarray) -> None:
+    """``numpy.save`` done atomically."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def atomic_write_json(path: str | os.PathLike, obj) -> None:
+    """Write ``obj`` as indented JSON, atomically."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_json_default) + "\n").encode())
+
+
+def print_json(obj) -> None:
+    """Print ``obj`` as JSON on stdout."""
+    print(json.dumps(obj, indent=2, default=_json_default))
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def progress_bar(total: int | None, *, desc: str, enabled: bool | None = None):
+    """A tqdm bar on stderr, shown only when stderr is a terminal (or ``enabled=True``)."""
+    from tqdm.auto import tqdm
+
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    return tqdm(total=total, desc=desc, disable=not enabled, file=sys.stderr, leave=False)

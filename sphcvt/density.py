@@ -1,0 +1,324 @@
+"""Density functions on a surface embedded in R^3.
+
+A density is any object with ``__call__(x) -> (m,)`` for ``x`` an ``(m, 3)`` float array of points
+on the surface.  :func:`as_density` turns numbers, names, callables and grids into
+:class:`Density` objects, which validate what the function returns (finite, non-negative, right
+shape) so that a bad density fails loudly instead of giving a wrong CVT.
+
+Built-ins (the densities of Du, Gunzburger & Ju 2003, Table 4.1): ``"const"`` (ρ = 1),
+``"exp6z2"`` (ρ = exp(-6 z^2)), ``"exp3pole"`` (ρ = exp(-3 (1 - z)^2)).  On a sphere of radius R
+the built-ins are evaluated at ``x / |x|`` so that they mean the same on every radius.
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Callable
+
+import numpy as np
+
+from ._validate import as_points
+from .errors import DensityError, InputError
+
+__all__ = [
+    "Density",
+    "ConstantDensity",
+    "FunctionDensity",
+    "LonLatGridDensity",
+    "CellWidthDensity",
+    "as_density",
+    "BUILTIN_DENSITIES",
+    "xyz_to_lonlat",
+    "lonlat_to_xyz",
+]
+
+
+def xyz_to_lonlat(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Longitude and latitude (degrees) of points ``x`` of shape ``(m, 3)`` (any radius).
+
+    Longitude is in [-180, 180], latitude in [-90, 90].
+    """
+    x = np.asarray(x, dtype=float)
+    lon = np.degrees(np.arctan2(x[:, 1], x[:, 0]))
+    lat = np.degrees(np.arctan2(x[:, 2], np.hypot(x[:, 0], x[:, 1])))
+    return lon, lat
+
+
+def lonlat_to_xyz(lon, lat, *, radius: float = 1.0) -> np.ndarray:
+    """Cartesian ``(m, 3)`` points of longitudes/latitudes in degrees on a sphere of ``radius``."""
+    lon = np.radians(np.asarray(lon, dtype=float))
+    lat = np.radians(np.asarray(lat, dtype=float))
+    c = np.cos(lat)
+    return radius * np.stack([c * np.cos(lon), c * np.sin(lon), np.sin(lat)], axis=-1)
+
+
+class Density:
+    """Base class: a non-negative function on the surface.
+
+    Subclasses implement :meth:`evaluate`; ``__call__`` validates the input points and the output.
+
+    Attributes
+    ----------
+    is_constant : bool
+        True when the density is the same everywhere; moments then use closed forms.
+    name : str
+        Short name used in reports.
+    """
+
+    is_constant: bool = False
+    name: str = "density"
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, x) -> np.ndarray:
+        x = as_points(x, name="x")
+        values = np.asarray(self.evaluate(x))
+        return _check_values(values, len(x), self.name)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+
+def _check_values(values: np.ndarray, m: int, name: str) -> np.ndarray:
+    if values.shape == () and m >= 0:
+        values = np.full(m, float(values))
+    if values.shape != (m,):
+        raise DensityError(
+            f"density {name!r} must return shape ({m},) for {m} points, got {values.shape}"
+        )
+    if not np.issubdtype(values.dtype, np.number) or np.iscomplexobj(values):
+        raise DensityError(f"density {name!r} must return real numbers, got {values.dtype}")
+    values = values.astype(np.float64, copy=False)
+    if not np.isfinite(values).all():
+        raise DensityError(f"density {name!r} returned NaN or inf")
+    if (values < 0).any():
+        raise DensityError(
+            f"density {name!r} returned negative values (min {values.min():.3g}); a density "
+            "must be >= 0"
+        )
+    return values
+
+
+class ConstantDensity(Density):
+    """ρ = value everywhere (value > 0)."""
+
+    is_constant = True
+
+    def __init__(self, value: float = 1.0) -> None:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"density value must be a real number, got {type(value).__name__}")
+        if not np.isfinite(value) or value <= 0:
+            raise DensityError(f"constant density must be finite and > 0, got {value}")
+        self.value = float(value)
+        self.name = "const" if self.value == 1.0 else f"const({self.value:g})"
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        return np.full(len(x), self.value)
+
+
+class FunctionDensity(Density):
+    """A density from a vectorised callable ``f((m, 3)) -> (m,)``.
+
+    Parameters
+    ----------
+    func : callable
+        Vectorised over rows.  Scalars are broadcast.
+    name : str, optional
+        Name in reports.
+    maximum : float, optional
+        An upper bound of ``func`` on the surface, if known (used by rejection sampling).
+    """
+
+    def __init__(self, func: Callable[[np.ndarray], np.ndarray], *, name: str | None = None,
+                 maximum: float | None = None) -> None:
+        if not callable(func):
+            raise TypeError(f"density must be callable, got {type(func).__name__}")
+        self.func = func
+        self.name = name or getattr(func, "__name__", "function")
+        self.maximum = maximum
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        return self.func(x)
+
+
+def _unit_z(x: np.ndarray) -> np.ndarray:
+    return x[:, 2] / np.sqrt(np.einsum("ij,ij->i", x, x))
+
+
+def _exp6z2(x: np.ndarray) -> np.ndarray:
+    return np.exp(-6.0 * _unit_z(x) ** 2)
+
+
+def _exp3pole(x: np.ndarray) -> np.ndarray:
+    return np.exp(-3.0 * (1.0 - _unit_z(x)) ** 2)
+
+
+BUILTIN_DENSITIES: dict[str, Callable[[], Density]] = {
+    "const": ConstantDensity,
+    "exp6z2": lambda: FunctionDensity(_exp6z2, name="exp6z2", maximum=1.0),
+    "exp3pole": lambda: FunctionDensity(_exp3pole, name="exp3pole", maximum=1.0),
+}
+
+
+class LonLatGridDensity(Density):
+    """A density given on a lon/lat tensor grid, interpolated bilinearly.
+
+    Parameters
+    ----------
+    lon : (nlon,) array_like of float
+        Strictly increasing longitudes in degrees spanning less than 360; the grid is treated
+        as periodic in longitude.
+    lat : (nlat,) array_like of float
+        Strictly increasing latitudes in degrees within [-90, 90]; values beyond the first and
+        last latitude are held constant.
+    values : (nlat, nlon) array_like of float
+        Non-negative density values.
+    name : str, optional
+        Name in reports.
+    """
+
+    def __init__(self, lon, lat, values, *, name: str = "lonlat-grid") -> None:
+        self.lon, self.lat, self.values = _check_grid(lon, lat, values, what="values")
+        if (self.values < 0).any():
+            raise DensityError("values of a lon/lat density must be >= 0")
+        if not (self.values > 0).any():
+            raise DensityError("values of a lon/lat density are all zero")
+        self.name = name
+        self.maximum = float(self.values.max())
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        lon, lat = xyz_to_lonlat(x)
+        return interp_lonlat(self.lon, self.lat, self.values, lon, lat)
+
+
+def _check_grid(lon, lat, values, *, what: str):
+    lon = np.asarray(lon, dtype=float)
+    lat = np.asarray(lat, dtype=float)
+    vals = np.asarray(values, dtype=float)
+    if lon.ndim != 1 or len(lon) < 2 or not (np.diff(lon) > 0).all():
+        raise InputError("lon must be a strictly increasing 1-d array of at least 2 values")
+    if lon[-1] - lon[0] >= 360.0 + 1e-9:
+        raise InputError("lon must span less than 360 degrees (the grid is periodic)")
+    if lat.ndim != 1 or len(lat) < 2 or not (np.diff(lat) > 0).all():
+        raise InputError("lat must be a strictly increasing 1-d array of at least 2 values")
+    if lat[0] < -90 - 1e-9 or lat[-1] > 90 + 1e-9:
+        raise InputError("lat must lie within [-90, 90] degrees")
+    if vals.shape != (len(lat), len(lon)):
+        raise InputError(f"{what} must have shape (nlat, nlon) = {(len(lat), len(lon))}, "
+                         f"got {vals.shape}")
+    if not np.isfinite(vals).all():
+        raise InputError(f"{what} contain NaN or inf")
+    return lon, lat, vals
+
+
+def interp_lonlat(glon, glat, gvals, lon, lat) -> np.ndarray:
+    """Bilinear interpolation on a lon-periodic, lat-clamped tensor grid (degrees)."""
+    # periodic in longitude: append the first column shifted by 360
+    lon_ext = np.concatenate([glon, [glon[0] + 360.0]])
+    val_ext = np.concatenate([gvals, gvals[:, :1]], axis=1)
+    lq = (np.asarray(lon) - glon[0]) % 360.0 + glon[0]
+    i = np.clip(np.searchsorted(lon_ext, lq, side="right") - 1, 0, len(lon_ext) - 2)
+    fx = (lq - lon_ext[i]) / (lon_ext[i + 1] - lon_ext[i])
+    fx = np.clip(fx, 0.0, 1.0)  # points in a gap > last lon: linear across the seam
+    latq = np.clip(np.asarray(lat), glat[0], glat[-1])
+    j = np.clip(np.searchsorted(glat, latq, side="right") - 1, 0, len(glat) - 2)
+    fy = (latq - glat[j]) / (glat[j + 1] - glat[j])
+    v00 = val_ext[j, i]
+    v01 = val_ext[j, i + 1]
+    v10 = val_ext[j + 1, i]
+    v11 = val_ext[j + 1, i + 1]
+    return (1 - fy) * ((1 - fx) * v00 + fx * v01) + fy * ((1 - fx) * v10 + fx * v11)
+
+
+class CellWidthDensity(Density):
+    """Density from a target cell width: ρ = (h_min / h)^4, as MPAS mesh generation does.
+
+    Parameters
+    ----------
+    width : callable or float
+        Cell width in km, either a callable ``width(lon_deg, lat_deg) -> km`` (vectorised) or a
+        constant.  Use :meth:`from_grid` for a lon/lat tensor grid.
+    h_min : float, optional
+        The reference (smallest) width in km; by default the minimum of the width field seen so
+        far is used, estimated on a 0.5-degree grid at construction.
+    name : str, optional
+        Name in reports.
+    """
+
+    def __init__(self, width, *, h_min: float | None = None, name: str = "cell-width") -> None:
+        if isinstance(width, numbers.Real) and not isinstance(width, bool):
+            w = float(width)
+            if not np.isfinite(w) or w <= 0:
+                raise InputError(f"width must be > 0 km, got {width}")
+            self.width = lambda lon, lat, w=w: np.full(np.shape(lon), w)
+            self.is_constant = True
+        elif callable(width):
+            self.width = width
+        else:
+            raise TypeError(f"width must be a callable or a number (km), got {type(width).__name__}")
+        self.name = name
+        if h_min is None:
+            glon, glat = np.meshgrid(np.arange(-180, 180, 0.5), np.arange(-90, 90.01, 0.5))
+            h_min = float(np.min(self.width_km(glon.ravel(), glat.ravel())))
+        if not np.isfinite(h_min) or h_min <= 0:
+            raise InputError(f"h_min must be > 0 km, got {h_min}")
+        self.h_min = float(h_min)
+        self.maximum = 1.0
+
+    @classmethod
+    def from_grid(cls, lon, lat, width_km, **kwargs) -> "CellWidthDensity":
+        """Cell width in km on a lon/lat tensor grid (``width_km`` of shape (nlat, nlon))."""
+        glon, glat, gw = _check_grid(lon, lat, width_km, what="width_km")
+        if (gw <= 0).any():
+            raise InputError("width_km must be > 0 everywhere")
+        kwargs.setdefault("h_min", float(gw.min()))
+        out = cls(lambda lo, la: interp_lonlat(glon, glat, gw, lo, la), **kwargs)
+        out.grid = (glon, glat, gw)
+        return out
+
+    def width_km(self, lon, lat) -> np.ndarray:
+        """Target cell width (km) at longitudes/latitudes in degrees; validated > 0."""
+        h = np.asarray(self.width(np.asarray(lon, float), np.asarray(lat, float)), dtype=float)
+        if h.shape != np.shape(lon):
+            raise InputError(f"width function must return shape {np.shape(lon)}, got {h.shape}")
+        if not np.isfinite(h).all() or (h <= 0).any():
+            raise InputError("width function must return finite widths > 0 km")
+        return h
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        lon, lat = xyz_to_lonlat(x)
+        return (self.h_min / self.width_km(lon, lat)) ** 4
+
+
+def as_density(density) -> Density:
+    """Coerce ``density`` to a :class:`Density`.
+
+    Accepts ``None`` (ρ = 1), a positive number, a built-in name (``"const"``, ``"exp6z2"``,
+    ``"exp3pole"``), a :class:`Density`, or a vectorised callable on ``(m, 3)`` arrays.
+    """
+    if density is None:
+        return ConstantDensity(1.0)
+    if isinstance(density, Density):
+        return density
+    if isinstance(density, str):
+        try:
+            return BUILTIN_DENSITIES[density]()
+        except KeyError:
+            raise InputError(
+                f"unknown density {density!r}; built-ins are {sorted(BUILTIN_DENSITIES)}"
+            ) from None
+    if isinstance(density, numbers.Real) and not isinstance(density, bool):
+        return ConstantDensity(float(density))
+    if callable(density):
+        return FunctionDensity(density)
+    raise TypeError(
+        "density must be None, a number, a name, a Density or a callable, "
+        f"got {type(density).__name__}"
+    )
+
+
+def check_not_all_zero(values: np.ndarray, name: str) -> None:
+    """Raise if a density is zero on every sample (a CVT is then undefined)."""
+    if not (values > 0).any():
+        raise DensityError(f"density {name!r} is zero at every sample point")

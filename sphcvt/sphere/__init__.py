@@ -1,0 +1,1 @@
+"""The sphere: Voronoi diagram, cell moments, energy."""

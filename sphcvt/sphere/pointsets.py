@@ -1,0 +1,97 @@
+"""Deterministic and random point sets on the sphere (starting sets and comparison families)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_generator, positive_float, positive_int
+
+__all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron"]
+
+
+def uniform_random(n: int, rng, *, radius: float = 1.0) -> np.ndarray:
+    """``n`` independent uniform points on the sphere (normalised Gaussians), ``(n, 3)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of points.
+    rng : numpy.random.Generator or int
+        Random generator or seed.
+    radius : float
+        Sphere radius.
+    """
+    n = positive_int(n, name="n")
+    rng = as_generator(rng)
+    radius = positive_float(radius, name="radius")
+    x = rng.standard_normal((n, 3))
+    x /= np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
+    return radius * x
+
+
+def fibonacci(n: int, *, radius: float = 1.0) -> np.ndarray:
+    """The Fibonacci (golden-angle) spiral of ``n`` points, ``(n, 3)``, equal-area in z."""
+    n = positive_int(n, name="n")
+    radius = positive_float(radius, name="radius")
+    i = np.arange(n, dtype=float)
+    z = 1.0 - (2.0 * i + 1.0) / n
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    return radius * np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
+def icosahedron() -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(12, 3)`` (unit) and counter-clockwise faces ``(20, 3)`` of the icosahedron."""
+    g = (1.0 + np.sqrt(5.0)) / 2.0
+    v = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0],
+                  [0, -1, g], [0, 1, g], [0, -1, -g], [0, 1, -g],
+                  [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]], dtype=float)
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
+                  [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
+                  [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
+                  [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
+    return v, f
+
+
+def icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
+    """Vertices of the ``level``-times bisected icosahedron: ``10 * 4**level + 2`` points.
+
+    Level 0 is the icosahedron (12), then 42, 162, 642, 2562, 10242, 40962, 163842, ...
+    (the usual MPAS sizes).  Each level inserts the projected midpoint of every edge.
+    """
+    level = positive_int(level, name="level", minimum=0)
+    radius = positive_float(radius, name="radius")
+    v, f = icosahedron()
+    for _ in range(level):
+        v, f = _bisect(v, f)
+    return radius * v
+
+
+def icosahedral_level(n: int) -> int | None:
+    """The level ``L`` with ``10 * 4**L + 2 == n``, or ``None`` if ``n`` is not icosahedral."""
+    m = n - 2
+    if m < 10 or m % 10:
+        return None
+    q, level = m // 10, 0
+    while q > 1 and q % 4 == 0:
+        q //= 4
+        level += 1
+    return level if q == 1 else None
+
+
+def _bisect(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e.sort(axis=1)
+    uniq, inv = np.unique(e, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    mid = v[uniq[:, 0]] + v[uniq[:, 1]]
+    mid /= np.linalg.norm(mid, axis=1)[:, None]
+    nv = len(v)
+    nf = len(f)
+    m01, m12, m20 = (inv[:nf] + nv, inv[nf:2 * nf] + nv, inv[2 * nf:] + nv)
+    a, b, c = f[:, 0], f[:, 1], f[:, 2]
+    nfaces = np.concatenate([
+        np.stack([a, m01, m20], 1), np.stack([b, m12, m01], 1),
+        np.stack([c, m20, m12], 1), np.stack([m01, m12, m20], 1)])
+    return np.concatenate([v, mid]), nfaces

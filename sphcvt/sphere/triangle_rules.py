@@ -1,0 +1,83 @@
+"""Quadrature rules on the reference triangle, and their use on spherical triangles.
+
+A rule of degree ``d`` integrates every polynomial of total degree <= d on the reference
+triangle {s, t >= 0, s + t <= 1} exactly.  Degrees 1 and 2 use the classical 1- and 3-point
+symmetric rules; higher degrees use the conical (collapsed) Gauss-Jacobi x Gauss-Legendre
+product rule with ceil((d + 1) / 2)^2 points (Stroud).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.special import roots_jacobi, roots_legendre
+
+from .._validate import positive_int
+
+__all__ = ["triangle_rule", "spherical_triangle_rule"]
+
+
+@lru_cache(maxsize=64)
+def _rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    if degree <= 1:
+        return np.array([[1 / 3, 1 / 3, 1 / 3]]), np.array([0.5])
+    if degree == 2:
+        bary = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+        return bary, np.full(3, 1 / 6)
+    q = (degree + 2) // 2
+    xj, wj = roots_jacobi(q, 1.0, 0.0)  # weight (1 - x) on [-1, 1]
+    xl, wl = roots_legendre(q)
+    xi = (xj + 1) / 2  # in [0, 1], weight (1 - xi) after scaling
+    wxi = wj / 4  # (1 - x) dx = 2 (1 - xi) * 2 dxi  -> factor 1/4
+    eta = (xl + 1) / 2
+    weta = wl / 2
+    s = np.repeat(xi, q)
+    t = (1 - s) * np.tile(eta, q)
+    w = np.repeat(wxi, q) * np.tile(weta, q)
+    bary = np.stack([1 - s - t, s, t], axis=1)
+    return bary, w
+
+
+def triangle_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric nodes ``(q, 3)`` and weights ``(q,)`` (summing to 1/2) of a degree-``degree`` rule.
+
+    Parameters
+    ----------
+    degree : int
+        Polynomial degree integrated exactly on the reference triangle, >= 1.
+    """
+    degree = positive_int(degree, name="degree")
+    bary, w = _rule(degree)
+    return bary.copy(), w.copy()
+
+
+def spherical_triangle_rule(z: np.ndarray, a: np.ndarray, b: np.ndarray, degree: int):
+    """Quadrature nodes and weights on spherical triangles ``(z, a, b)`` of the unit sphere.
+
+    The flat triangle is mapped radially onto the sphere; the Jacobian of that map is
+    ``det(z, a, b) / |y|^3`` for the flat point ``y``, so the weights include it and the rule
+    converges to the exact spherical integral as ``degree`` grows.
+
+    Parameters
+    ----------
+    z, a, b : (m, 3) ndarray of float
+        Unit vectors, corners of counter-clockwise spherical triangles.
+    degree : int
+        Degree of the underlying planar rule.
+
+    Returns
+    -------
+    nodes : (m, q, 3) ndarray of float
+        Unit vectors.
+    weights : (m, q) ndarray of float
+        Area weights (steradians), signed like the triangle's orientation.
+    """
+    bary, w = triangle_rule(degree)
+    det = np.einsum("ij,ij->i", z, np.cross(a - z, b - z))
+    y = (bary[None, :, 0, None] * z[:, None, :] + bary[None, :, 1, None] * a[:, None, :]
+         + bary[None, :, 2, None] * b[:, None, :])
+    ny = np.sqrt(np.einsum("mqi,mqi->mq", y, y))
+    nodes = y / ny[..., None]
+    weights = w[None, :] * det[:, None] / ny**3
+    return nodes, weights

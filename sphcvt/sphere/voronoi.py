@@ -1,0 +1,390 @@
+"""Voronoi diagram of points on a sphere, built from the convex hull (STRIPACK-style).
+
+The Delaunay triangulation of points on a sphere is the convex hull of the points (scipy's
+qhull).  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's plane on the
+*outward* side of the hull, i.e. the circumcentre of the triangle projected to the sphere.  Using
+the outward facet normal (and not the normalised circumcentre) keeps the construction correct
+when all points lie in one hemisphere: the hull then does not contain the centre, and the
+"base" facets of the hull have their (large, but empty) circumcircles on the far side.
+
+Topology is stored in flat CSR arrays and built without any Python loop over cells: the cyclic
+order of the triangles around each generator is recovered from qhull's facet adjacency by list
+ranking (pointer jumping), so no angular sort is needed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from .._validate import as_points, positive_float
+from ..errors import DegenerateInputError, InputError
+from ..tolerances import tol
+
+__all__ = ["SphereVoronoi", "validate_sphere_points", "spherical_triangle_area"]
+
+
+def validate_sphere_points(
+    points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
+    min_count: int = 4, check_duplicates: bool = True,
+) -> np.ndarray:
+    """Validate generators on the sphere of radius ``radius`` and return them as float64.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+        Cartesian coordinates.
+    radius : float
+        Sphere radius (any length unit; results carry the same unit).
+    normalize : bool
+        If true, project the points radially onto the sphere instead of requiring them on it.
+    name : str
+        Argument name used in error messages.
+    min_count : int
+        Least number of points accepted.
+    check_duplicates : bool
+        Look for points closer than ``tol.duplicate * radius`` (a KD-tree query).
+
+    Returns
+    -------
+    (n, 3) ndarray of float64
+        The points, on the sphere.
+
+    Raises
+    ------
+    TypeError
+        Non-numeric input.
+    ValueError
+        Wrong shape, too few points, NaN/inf, points off the sphere, duplicates, or all points
+        on one circle.
+    """
+    radius = positive_float(radius, name="radius")
+    pts = as_points(points, name=name, min_count=min_count)
+    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    if normalize:
+        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
+        if zero.any():
+            raise InputError(
+                f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
+                "cannot be projected to the sphere"
+            )
+        pts = pts * (radius / norms)[:, None]
+    else:
+        off = np.abs(norms - radius) > tol.on_sphere * radius
+        if off.any():
+            i = int(np.flatnonzero(off)[0])
+            raise InputError(
+                f"{name} must lie on the sphere of radius {radius}: {int(off.sum())} rows are off "
+                f"it (row {i} has norm {norms[i]!r}; relative tolerance {tol.on_sphere}); "
+                "pass normalize=True to project them"
+            )
+        pts = pts.copy()
+    if check_duplicates:
+        pairs = cKDTree(pts).query_pairs(tol.duplicate * radius, output_type="ndarray")
+        if len(pairs):
+            shown = ", ".join(f"({a}, {b})" for a, b in np.sort(pairs, axis=1)[:5].tolist())
+            raise DegenerateInputError(
+                f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
+                f"(closer than {tol.duplicate} * radius): indices {shown}"
+            )
+    # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
+    # triangulation.  Test the smallest principal axis of the cloud relative to the radius.
+    centred = pts - pts.mean(axis=0)
+    cov = centred.T @ centred / len(pts)
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
+        normal = evecs[:, 0]
+        offset = abs(float(pts.mean(axis=0) @ normal))
+        kind = "one great circle" if offset <= 1e-8 * radius else "one circle (a plane)"
+        raise DegenerateInputError(
+            f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
+        )
+    return pts
+
+
+def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Signed area of spherical triangles on the unit sphere (positive when counter-clockwise).
+
+    Uses ``tan(E/2) = det(a, b, c) / (1 + a.b + b.c + c.a)`` (Van Oosterom & Strackee), with
+    the determinant evaluated on differences for accuracy on small triangles.
+
+    Parameters
+    ----------
+    a, b, c : (m, 3) ndarray of float
+        Unit vectors, the triangles' corners.
+
+    Returns
+    -------
+    (m,) ndarray of float
+        Signed areas (steradians), in (-2 pi, 2 pi).
+    """
+    ba = b - a
+    ca = c - a
+    det = np.einsum("ij,ij->i", a, np.cross(ba, ca))
+    den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum(
+        "ij,ij->i", c, a
+    )
+    return 2.0 * np.arctan2(det, den)
+
+
+def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
+    try:
+        return ConvexHull(pts, qhull_options=options)
+    except QhullError as exc:
+        raise DegenerateInputError(f"qhull could not triangulate the points: {exc}") from exc
+
+
+class SphereVoronoi:
+    """Voronoi diagram of generators on a sphere, with its Delaunay dual.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+        Generators on the sphere, n >= 4, not all on one circle, no duplicates.
+    radius : float, optional
+        Sphere radius; every length and area has this unit (areas in unit^2).
+    normalize : bool, optional
+        Project ``points`` radially to the sphere instead of requiring them on it.
+    check_duplicates : bool, optional
+        Look for (near-)duplicate generators first (a KD-tree query).  Optimizers that know their
+        points are distinct may skip it.
+
+    Attributes
+    ----------
+    points : (n, 3) ndarray of float
+        The generators (projected if ``normalize``).
+    radius : float
+        Sphere radius.
+    triangles : (nt, 3) ndarray of int64
+        Delaunay triangles, counter-clockwise seen from outside the sphere.
+    vertices : (nt, 3) ndarray of float
+        Voronoi vertices on the sphere; vertex ``j`` is the circumcentre of ``triangles[j]``.
+    cell_ptr : (n + 1,) ndarray of int64
+        CSR offsets: cell ``i`` owns positions ``cell_ptr[i]:cell_ptr[i+1]`` of the arrays below.
+    cell_vertices : (nc,) ndarray of int64
+        Voronoi vertices of each cell, counter-clockwise seen from outside.
+    cell_neighbors : (nc,) ndarray of int64
+        ``cell_neighbors[k]`` is the cell across the Voronoi edge from ``cell_vertices[k]`` to
+        the next vertex of the same cell (cyclically).
+    cell_edges : (nc,) ndarray of int64
+        The Voronoi edge index of that same edge.
+    edge_cells : (ne, 2) ndarray of int64
+        The two cells of each Voronoi edge (= the Delaunay edge), ``edge_cells[:, 0] <
+        edge_cells[:, 1]``.
+    edge_vertices : (ne, 2) ndarray of int64
+        The two Voronoi vertices of each edge, in counter-clockwise order around
+        ``edge_cells[:, 0]``.
+    areas : (n,) ndarray of float
+        Exact spherical areas of the cells (unit^2).
+
+    Notes
+    -----
+    Co-circular generators (cube, octahedron, lat-lon grids) give several Delaunay triangles
+    with the same circumcentre, hence coincident Voronoi vertices and zero-length Voronoi edges;
+    the topology stays that of a triangulation (every Voronoi vertex has degree 3).  Areas and
+    moments are unaffected.
+    """
+
+    def __init__(self, points, *, radius: float = 1.0, normalize: bool = False,
+                 check_duplicates: bool = True) -> None:
+        self.radius = positive_float(radius, name="radius")
+        self.points = validate_sphere_points(
+            points, radius=self.radius, normalize=normalize, check_duplicates=check_duplicates
+        )
+        self._build()
+
+    # ------------------------------------------------------------------ construction
+    def _build(self) -> None:
+        pts = self.points
+        n = len(pts)
+        unit = pts / self.radius
+        hull = _hull(unit, None)
+        tri, nbr, centres, counts = self._orient(hull, unit)
+        if (counts < 3).any():
+            # Some generators are "coplanar" in qhull's sense (a near co-circular configuration)
+            # and were dropped from the hull: joggle, which keeps every input point a vertex.
+            hull = _hull(unit, "QJ")
+            tri, nbr, centres, counts = self._orient(hull, unit)
+            if (counts < 3).any():
+                missing = np.flatnonzero(counts < 3)[:5].tolist()
+                raise DegenerateInputError(
+                    f"points {missing} are not vertices of the Delaunay triangulation"
+                )
+        self.triangles = tri
+        self._unit_vertices = centres
+        self.vertices = centres * self.radius
+        self._topology(tri, nbr, counts, n)
+
+    @staticmethod
+    def _orient(hull: ConvexHull, unit: np.ndarray):
+        tri = np.ascontiguousarray(hull.simplices, dtype=np.int64)
+        nbr = np.ascontiguousarray(hull.neighbors, dtype=np.int64)
+        a, b, c = unit[tri[:, 0]], unit[tri[:, 1]], unit[tri[:, 2]]
+        cr = np.cross(b - a, c - a)
+        outward = hull.equations[:, :3]
+        flip = np.einsum("ij,ij->i", cr, outward) < 0
+        if flip.any():
+            tri[flip, 1], tri[flip, 2] = tri[flip, 2].copy(), tri[flip, 1].copy()
+            nbr[flip, 1], nbr[flip, 2] = nbr[flip, 2].copy(), nbr[flip, 1].copy()
+            cr[flip] *= -1.0
+        norm = np.sqrt(np.einsum("ij,ij->i", cr, cr))
+        scale = np.einsum("ij,ij->i", b - a, b - a) + np.einsum("ij,ij->i", c - a, c - a)
+        flat = norm <= 1e-14 * scale
+        if flat.any():  # zero-area facet of a triangulated merged facet: use qhull's plane
+            cr[flat] = outward[flat]
+            norm[flat] = np.sqrt(np.einsum("ij,ij->i", outward[flat], outward[flat]))
+        centres = cr / norm[:, None]
+        counts = np.bincount(tri.ravel(), minlength=len(unit))
+        return tri, nbr, centres, counts
+
+    def _topology(self, tri: np.ndarray, nbr: np.ndarray, counts: np.ndarray, n: int) -> None:
+        nt = len(tri)
+        nc = 3 * nt
+        corner = np.arange(nc, dtype=np.int64)
+        p = tri.ravel()  # generator of each corner (t, k) = 3 t + k
+        k = corner % 3
+        t = corner // 3
+        r = tri[t, (k + 2) % 3]  # neighbour across the Voronoi edge that follows vertex t
+        # The next triangle counter-clockwise around p lies across the Delaunay edge (p, r),
+        # i.e. opposite the corner at position k + 1.
+        tn = nbr[t, (k + 1) % 3]
+        kn = np.argmax(tri[tn] == p[:, None], axis=1)
+        nxt = 3 * tn + kn
+        if not (tri[tn, kn] == p).all():
+            raise DegenerateInputError("inconsistent hull adjacency (degenerate input)")
+
+        # List ranking: order the corners of each generator along the cycle given by ``nxt``.
+        head = np.empty(n, dtype=np.int64)
+        head[p] = corner
+        last = nxt == head[p]
+        succ = np.where(last, corner, nxt)
+        dist = (~last).astype(np.int64)
+        steps = int(np.ceil(np.log2(max(int(counts.max()), 2)))) + 1
+        for _ in range(steps):
+            dist += dist[succ]
+            succ = succ[succ]
+        cell_ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=cell_ptr[1:])
+        rank = counts[p] - 1 - dist
+        if (rank < 0).any() or not (succ == succ[succ]).all():
+            raise DegenerateInputError("the hull is not a closed triangulated surface")
+        pos = cell_ptr[p] + rank
+        check = np.zeros(nc, dtype=np.int8)
+        check[pos] = 1
+        if not check.all():
+            raise DegenerateInputError("the hull is not a closed triangulated surface")
+
+        cell_vertices = np.empty(nc, dtype=np.int64)
+        cell_vertices[pos] = t
+        cell_neighbors = np.empty(nc, dtype=np.int64)
+        cell_neighbors[pos] = r
+
+        # Edges: one per Delaunay edge (p, r), taken from the corner with p < r.
+        twin = 3 * (nxt // 3) + (nxt % 3 + 1) % 3
+        primary = p < r
+        ne = int(primary.sum())
+        eid = np.empty(nc, dtype=np.int64)
+        eid[primary] = np.arange(ne, dtype=np.int64)
+        eid[~primary] = eid[twin[~primary]]
+        cell_edges = np.empty(nc, dtype=np.int64)
+        cell_edges[pos] = eid
+
+        self.cell_ptr = cell_ptr
+        self.cell_vertices = cell_vertices
+        self.cell_neighbors = cell_neighbors
+        self.cell_edges = cell_edges
+        self.edge_cells = np.stack([p[primary], r[primary]], axis=1)
+        self.edge_vertices = np.stack([t[primary], nxt[primary] // 3], axis=1)
+        self._cell_of_pos = np.repeat(np.arange(n, dtype=np.int64), counts)
+        nextpos = np.arange(1, nc + 1, dtype=np.int64)
+        nextpos[cell_ptr[1:] - 1] = cell_ptr[:-1]
+        self._next_pos = nextpos
+        self.areas = self._cell_areas()
+
+    def _cell_areas(self) -> np.ndarray:
+        z = self.points[self._cell_of_pos] / self.radius
+        a = self._unit_vertices[self.cell_vertices]
+        b = a[self._next_pos]
+        tri_area = spherical_triangle_area(z, a, b)
+        return np.bincount(self._cell_of_pos, weights=tri_area, minlength=self.n_cells) * (
+            self.radius**2
+        )
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n_cells(self) -> int:
+        """Number of cells (= generators)."""
+        return len(self.points)
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of Voronoi vertices (= Delaunay triangles)."""
+        return len(self.triangles)
+
+    @property
+    def n_edges(self) -> int:
+        """Number of Voronoi edges (= Delaunay edges)."""
+        return len(self.edge_cells)
+
+    @property
+    def cell_sizes(self) -> np.ndarray:
+        """(n,) int64: number of vertices (= edges = neighbours) of each cell."""
+        return np.diff(self.cell_ptr)
+
+    @property
+    def cell_index(self) -> np.ndarray:
+        """(nc,) int64: the cell owning each CSR position (``np.repeat`` of the cell ids)."""
+        return self._cell_of_pos
+
+    @property
+    def next_position(self) -> np.ndarray:
+        """(nc,) int64: CSR position of the next vertex of the same cell, cyclically."""
+        return self._next_pos
+
+    @property
+    def unit_vertices(self) -> np.ndarray:
+        """(nt, 3) float: Voronoi vertices on the unit sphere."""
+        return self._unit_vertices
+
+    def cell(self, i: int) -> np.ndarray:
+        """Return the vertex coordinates of cell ``i``, ``(m, 3)``, counter-clockwise."""
+        if not 0 <= i < self.n_cells:
+            raise IndexError(f"cell index {i} out of range [0, {self.n_cells})")
+        return self.vertices[self.cell_vertices[self.cell_ptr[i]:self.cell_ptr[i + 1]]]
+
+    def regions(self) -> list[np.ndarray]:
+        """Cells as a list of vertex-index arrays (for interoperability; slow for large n)."""
+        return np.split(self.cell_vertices, self.cell_ptr[1:-1])
+
+    def edge_lengths(self) -> np.ndarray:
+        """(ne,) float: great-circle lengths of the Voronoi edges (unit of ``radius``)."""
+        a = self._unit_vertices[self.edge_vertices[:, 0]]
+        b = self._unit_vertices[self.edge_vertices[:, 1]]
+        return self.radius * _arc(a, b)
+
+    def dual_edge_lengths(self) -> np.ndarray:
+        """(ne,) float: great-circle distances between the two generators of each edge."""
+        u = self.points / self.radius
+        return self.radius * _arc(u[self.edge_cells[:, 0]], u[self.edge_cells[:, 1]])
+
+    def summary(self) -> dict:
+        """Counts and area statistics as a JSON-friendly dict."""
+        return {
+            "n_cells": self.n_cells,
+            "n_vertices": self.n_vertices,
+            "n_edges": self.n_edges,
+            "radius": self.radius,
+            "area_total": float(self.areas.sum()),
+            "area_min": float(self.areas.min()),
+            "area_max": float(self.areas.max()),
+        }
+
+    def __repr__(self) -> str:
+        return (f"SphereVoronoi(n_cells={self.n_cells}, n_vertices={self.n_vertices}, "
+                f"n_edges={self.n_edges}, radius={self.radius})")
+
+
+def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Great-circle angle between rows of unit vectors (accurate for tiny and large angles)."""
+    cr = np.cross(a, b)
+    return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
