@@ -1,0 +1,110 @@
+"""The one result type of every CVT optimizer, and the shared stopping rule."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["CCVTResult", "StopRule", "CRITERIA"]
+
+CRITERIA = ("r_rms", "r_max", "grad_scaled")
+
+
+@dataclass
+class CCVTResult:
+    """Outcome of a CVT optimisation.
+
+    Attributes
+    ----------
+    points : (n, 3) ndarray of float
+        Final generators on the sphere.
+    method : str
+        Optimizer name (``"lloyd"``, ``"lbfgs"``, ...).
+    energy : float
+        Final CVT energy Σ_i ∫_{V_i} ρ |x - z_i|^2 dA.
+    energy_history : (k,) ndarray of float
+        Energy after every iteration (index 0 = the starting set, where evaluated).
+    iterations : int
+        Iterations performed.
+    evaluations : int
+        Number of Voronoi diagrams (energy/gradient evaluations) computed.
+    r_max, r_rms : float
+        Dimensionless centroidal residuals, ``r_i = |z_i - c_i^*| / sqrt(A_i)``.
+    grad_scaled : float
+        Hateley, Wei & Chen's ``||D^{-1} ∇F||`` with D = diag(cell masses).
+    seconds : float
+        Wall-clock seconds.
+    converged : bool
+        Whether the stopping tolerance was met.
+    message : str
+        Why the optimizer stopped.
+    residual_history : (k,) ndarray of float
+        The stopping criterion's value after every iteration (NaN where not evaluated).
+    time_history : (k,) ndarray of float
+        Seconds since start after every iteration.
+    info : dict
+        Method-specific extras (e.g. line-search statistics, levels of a multilevel run).
+    """
+
+    points: np.ndarray
+    method: str
+    energy: float
+    energy_history: np.ndarray
+    iterations: int
+    evaluations: int
+    r_max: float
+    r_rms: float
+    grad_scaled: float
+    seconds: float
+    converged: bool = False
+    message: str = ""
+    residual_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    time_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    info: dict = field(default_factory=dict)
+
+    def report(self) -> dict:
+        """JSON-friendly summary (no arrays but the histories' lengths)."""
+        d = {k: v for k, v in asdict(self).items()
+             if k not in ("points", "energy_history", "residual_history", "time_history")}
+        d["n"] = int(len(self.points))
+        d["history_length"] = int(len(self.energy_history))
+        return d
+
+
+@dataclass
+class StopRule:
+    """When an optimizer stops.
+
+    Parameters
+    ----------
+    tol : float
+        Tolerance on ``criterion``.
+    criterion : {"r_rms", "r_max", "grad_scaled"}
+        Which residual is compared with ``tol``.
+    max_evals : int
+        Cap on Voronoi evaluations.
+    max_iter : int or None
+        Cap on iterations (None: only ``max_evals``).
+    """
+
+    tol: float = 1e-6
+    criterion: str = "r_rms"
+    max_evals: int = 1000
+    max_iter: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.criterion not in CRITERIA:
+            raise InputError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
+        if not np.isfinite(self.tol) or self.tol < 0:
+            raise InputError(f"tol must be a finite number >= 0, got {self.tol}")
+        if int(self.max_evals) < 1:
+            raise InputError(f"max_evals must be >= 1, got {self.max_evals}")
+        if self.max_iter is not None and int(self.max_iter) < 0:
+            raise InputError(f"max_iter must be >= 0, got {self.max_iter}")
+
+    def value(self, evaluation) -> float:
+        """The criterion's value for an :class:`sphcvt.sphere.energy.Evaluation`."""
+        return float(getattr(evaluation, self.criterion))
