@@ -1,0 +1,24 @@
+"""Shared fixtures and helpers for the test suite."""
+
+import numpy as np
+import pytest
+
+
+def random_sphere(n, seed=0, radius=1.0):
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((n, 3))
+    return radius * x / np.linalg.norm(x, axis=1)[:, None]
+
+
+def random_rotation(seed=0):
+    rng = np.random.default_rng(seed)
+    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
+    q *= np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return q
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

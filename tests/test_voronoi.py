@@ -1,0 +1,291 @@
+"""Invariants of SphereVoronoi (in the style of scipy.spatial's tests)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import SphericalVoronoi
+
+from sphcvt import SphereVoronoi
+from sphcvt.errors import DegenerateInputError, InputError
+from sphcvt.sphere.pointsets import icosahedral
+
+from conftest import random_rotation, random_sphere
+
+
+def platonic(name):
+    g = (1 + 5**0.5) / 2
+    if name == "tetrahedron":
+        v = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
+    elif name == "octahedron":
+        v = np.vstack([np.eye(3), -np.eye(3)])
+    elif name == "cube":
+        v = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+    elif name == "icosahedron":
+        v = icosahedral(0)
+    elif name == "dodecahedron":
+        v = [[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]
+        for a in (-1, 1):
+            for b in (-1, 1):
+                v += [[0, a / g, b * g], [a / g, b * g, 0], [a * g, 0, b / g]]
+        v = np.array(v, float)
+    return v / np.linalg.norm(v, axis=1)[:, None]
+
+
+FACES = {"tetrahedron": 3, "octahedron": 4, "cube": 3, "icosahedron": 5, "dodecahedron": 3}
+
+
+def check_topology(vor):
+    n = vor.n_cells
+    # Euler characteristic of the sphere
+    assert vor.n_cells - vor.n_edges + vor.n_vertices == 2
+    assert vor.cell_ptr[0] == 0 and vor.cell_ptr[-1] == 3 * vor.n_vertices
+    # neighbour relation is symmetric and matches edge_cells
+    idx = vor.cell_index
+    pairs = np.sort(np.stack([idx, vor.cell_neighbors], 1), axis=1)
+    ec = vor.edge_cells
+    assert (ec[:, 0] < ec[:, 1]).all()
+    assert np.array_equal(pairs, ec[vor.cell_edges])
+    # every edge appears in exactly two cells
+    assert np.array_equal(np.bincount(vor.cell_edges, minlength=vor.n_edges),
+                          np.full(vor.n_edges, 2))
+    # Voronoi vertices are equidistant from their three generators
+    p = vor.points[vor.triangles]
+    d = np.linalg.norm(p - vor.vertices[:, None, :], axis=2)
+    assert np.allclose(d, d[:, :1], rtol=0, atol=1e-9 * vor.radius)
+    # cell polygon edges: consecutive vertices, the edge's vertex pair matches
+    a = vor.cell_vertices
+    b = vor.cell_vertices[vor.next_position]
+    ev = vor.edge_vertices[vor.cell_edges]
+    assert (np.sort(ev, 1) == np.sort(np.stack([a, b], 1), 1)).all()
+    assert n == len(vor.areas)
+
+
+@pytest.mark.parametrize("n", [4, 10, 100, 2000])
+@pytest.mark.parametrize("radius", [1.0, 6.371e6])
+def test_areas_sum_to_sphere(n, radius):
+    pts = random_sphere(n, seed=n, radius=radius)
+    vor = SphereVoronoi(pts, radius=radius)
+    assert abs(vor.areas.sum() / (4 * np.pi * radius**2) - 1) <= 1e-12
+    assert (vor.areas > 0).all()
+    check_topology(vor)
+
+
+@pytest.mark.parametrize("name", list(FACES))
+def test_platonic_solids_give_equal_cells(name):
+    pts = platonic(name)
+    vor = SphereVoronoi(pts)
+    n = len(pts)
+    np.testing.assert_allclose(vor.areas, 4 * np.pi / n, rtol=1e-12)
+    check_topology(vor)
+    # distinct Voronoi vertices per cell = number of faces meeting at a vertex of the solid
+    for i in range(n):
+        c = vor.cell(i)
+        distinct = np.unique(np.round(c, 9), axis=0)
+        assert len(distinct) == FACES[name]
+
+
+def test_cells_counter_clockwise_from_outside():
+    pts = random_sphere(500, seed=3)
+    vor = SphereVoronoi(pts)
+    z = vor.points[vor.cell_index]
+    a = vor.vertices[vor.cell_vertices]
+    b = a[vor.next_position]
+    assert (np.einsum("ij,ij->i", z, np.cross(a - z, b - z)) > 0).all()
+    # Delaunay triangles are counter-clockwise seen from outside
+    t = vor.points[vor.triangles]
+    assert (np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])) > 0).all()
+
+
+def test_cells_are_nearest_generator_regions():
+    pts = random_sphere(300, seed=4)
+    vor = SphereVoronoi(pts)
+    # the cell's vertices are at least as close to its generator as to any other generator
+    v = vor.vertices[vor.cell_vertices]
+    own = np.linalg.norm(v - pts[vor.cell_index], axis=1)
+    best = np.min(np.linalg.norm(v[:, None, :] - pts[None, :, :], axis=2), axis=1)
+    assert np.allclose(own, best, atol=1e-12)
+
+
+def test_rotation_and_permutation_invariance():
+    pts = random_sphere(400, seed=5)
+    vor = SphereVoronoi(pts)
+    rot = random_rotation(7)
+    perm = np.random.default_rng(8).permutation(len(pts))
+    vor2 = SphereVoronoi((pts @ rot.T)[perm])
+    np.testing.assert_allclose(vor2.areas, vor.areas[perm], rtol=1e-10)
+    nb1 = {(perm_inv, tuple(sorted(vor2.cell_neighbors[vor2.cell_ptr[i]:vor2.cell_ptr[i + 1]])))
+           for perm_inv, i in [(int(perm[i]), i) for i in range(len(pts))]}
+    inv = np.argsort(perm)
+    nb0 = {(int(i), tuple(sorted(inv[vor.cell_neighbors[vor.cell_ptr[i]:vor.cell_ptr[i + 1]]])))
+           for i in range(len(pts))}
+    assert nb0 == nb1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_agrees_with_scipy_spherical_voronoi(seed):
+    pts = random_sphere(1000, seed=seed)
+    vor = SphereVoronoi(pts)
+    sv = SphericalVoronoi(pts)
+    sv.sort_vertices_of_regions()
+    np.testing.assert_allclose(vor.areas, sv.calculate_areas(), rtol=1e-10, atol=1e-14)
+    for i in range(0, 1000, 37):
+        ours = vor.cell(i)
+        theirs = sv.vertices[sv.regions[i]]
+        assert len(ours) == len(theirs)
+        # same cyclic order up to direction (scipy does not fix the orientation)
+        k = np.argmin(np.linalg.norm(theirs - ours[0], axis=1))
+        cyc = np.roll(theirs, -k, axis=0)
+        rev = np.roll(cyc[::-1], 1, axis=0)
+        assert np.allclose(cyc, ours, atol=1e-10) or np.allclose(rev, ours, atol=1e-10)
+
+
+def test_lat_lon_grid_with_poles():
+    lat = np.radians(np.arange(-80, 81, 10.0))
+    lon = np.radians(np.arange(0, 360, 15.0))
+    la, lo = np.meshgrid(lat, lon)
+    pts = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], -1).reshape(-1, 3)
+    pts = np.vstack([pts, [[0, 0, 1], [0, 0, -1]]])
+    vor = SphereVoronoi(pts)
+    assert abs(vor.areas.sum() / (4 * np.pi) - 1) <= 1e-12
+    check_topology(vor)
+    # the two polar cells are equal regular 24-gons (up to zero-length edges)
+    assert np.isclose(vor.areas[-1], vor.areas[-2], rtol=1e-12)
+    # by symmetry, all cells on one latitude ring have the same area
+    ring = vor.areas[:-2].reshape(len(lon), len(lat))
+    np.testing.assert_allclose(ring, ring[:1].repeat(len(lon), 0), rtol=1e-10)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_one_hemisphere(seed):
+    pts = random_sphere(60, seed=seed)
+    pts[:, 2] = np.abs(pts[:, 2]) + 1e-3
+    pts /= np.linalg.norm(pts, axis=1)[:, None]
+    vor = SphereVoronoi(pts)
+    assert abs(vor.areas.sum() / (4 * np.pi) - 1) <= 1e-12
+    check_topology(vor)
+    sv = SphericalVoronoi(pts)
+    sv.sort_vertices_of_regions()
+    np.testing.assert_allclose(vor.areas, sv.calculate_areas(), rtol=1e-9)
+
+
+def test_near_duplicates_above_tolerance():
+    pts = random_sphere(50, seed=9)
+    extra = pts[0] + 1e-7 * np.cross(pts[0], [0, 0, 1])
+    pts = np.vstack([pts, extra / np.linalg.norm(extra)])
+    vor = SphereVoronoi(pts)
+    assert abs(vor.areas.sum() / (4 * np.pi) - 1) <= 1e-12
+    check_topology(vor)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(4, 300), seed=st.integers(0, 10**6),
+       radius=st.floats(1e-3, 1e7), squash=st.floats(0.0, 0.99))
+def test_property_random_sets(n, seed, radius, squash):
+    x = np.random.default_rng(seed).standard_normal((n, 3))
+    x[:, 2] *= 1 - squash  # flattened sets crowd near the equator
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    try:
+        vor = SphereVoronoi(radius * x, radius=radius)
+    except DegenerateInputError:
+        return  # duplicates are refused with a clear error, tested elsewhere
+    assert abs(vor.areas.sum() / (4 * np.pi * radius**2) - 1) <= 1e-11
+    check_topology(vor)
+
+
+@settings(max_examples=15, deadline=None)
+@given(level=st.integers(0, 3), rot=st.integers(0, 1000))
+def test_property_degenerate_symmetric_sets(level, rot):
+    pts = icosahedral(level) @ random_rotation(rot).T
+    vor = SphereVoronoi(pts)
+    assert abs(vor.areas.sum() / (4 * np.pi) - 1) <= 1e-12
+    check_topology(vor)
+
+
+def test_normalize_projects():
+    pts = random_sphere(20, seed=1) * np.linspace(0.5, 3, 20)[:, None]
+    vor = SphereVoronoi(pts, radius=2.0, normalize=True)
+    np.testing.assert_allclose(np.linalg.norm(vor.points, axis=1), 2.0)
+
+
+# ----------------------------------------------------------------------------- errors
+def test_error_wrong_shape():
+    with pytest.raises(ValueError, match=r"points must have shape \(n, 3\)"):
+        SphereVoronoi(np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"points must have shape"):
+        SphereVoronoi(np.zeros(12))
+
+
+def test_error_dtype():
+    with pytest.raises(TypeError, match="points must be a numeric array"):
+        SphereVoronoi(np.array([["a", "b", "c"]] * 5))
+    with pytest.raises(TypeError, match="points must be real"):
+        SphereVoronoi(random_sphere(5) + 0j)
+
+
+def test_error_too_few_points():
+    with pytest.raises(ValueError, match="at least 4 points, got 3"):
+        SphereVoronoi(random_sphere(3))
+
+
+def test_error_nan_inf():
+    pts = random_sphere(10)
+    pts[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf \(rows \[3\]\)"):
+        SphereVoronoi(pts)
+    pts[3, 1] = np.inf
+    with pytest.raises(ValueError, match="NaN or inf"):
+        SphereVoronoi(pts)
+
+
+def test_error_off_sphere():
+    pts = random_sphere(10)
+    pts[2] *= 1.001
+    with pytest.raises(ValueError, match="must lie on the sphere of radius 1.0.*row 2.*normalize=True"):
+        SphereVoronoi(pts)
+    with pytest.raises(ValueError, match="must lie on the sphere of radius 2.0"):
+        SphereVoronoi(random_sphere(10), radius=2.0)
+
+
+def test_error_duplicates_named():
+    pts = random_sphere(10)
+    pts = np.vstack([pts, pts[4]])
+    with pytest.raises(ValueError, match=r"duplicate.*\(4, 10\)"):
+        SphereVoronoi(pts)
+    near = pts[:10].copy()
+    near[7] = near[2] + 1e-13
+    near[7] /= np.linalg.norm(near[7])
+    with pytest.raises(ValueError, match=r"\(2, 7\)"):
+        SphereVoronoi(near)
+
+
+def test_error_great_circle():
+    t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    pts = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], 1)
+    with pytest.raises(ValueError, match="one great circle"):
+        SphereVoronoi(pts)
+    small = np.stack([0.6 * np.cos(t), 0.6 * np.sin(t), np.full_like(t, 0.8)], 1)
+    with pytest.raises(ValueError, match="one circle"):
+        SphereVoronoi(small)
+
+
+def test_error_radius():
+    with pytest.raises(ValueError, match="radius must be a finite number > 0"):
+        SphereVoronoi(random_sphere(5), radius=-1.0)
+    with pytest.raises(TypeError, match="radius must be a real number"):
+        SphereVoronoi(random_sphere(5), radius="1")
+
+
+def test_error_normalize_origin():
+    pts = random_sphere(6)
+    pts[1] = 0
+    with pytest.raises(ValueError, match=r"rows \[1\] are \(near\) the origin"):
+        SphereVoronoi(pts, normalize=True)
+
+
+def test_input_not_modified():
+    pts = random_sphere(30) * 2
+    before = pts.copy()
+    SphereVoronoi(pts, radius=1.0, normalize=True)
+    assert np.array_equal(pts, before)
+    assert isinstance(InputError("x"), ValueError)
