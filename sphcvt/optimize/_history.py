@@ -40,6 +40,7 @@ class Recorder:
         self.energy: list[float] = []
         self.residual: list[float] = []
         self.times: list[float] = []
+        self.iterations: list[int] = []
         self.stopped_by_callback = False
 
     def record(self, evaluation, *, iteration: int) -> bool:
@@ -48,6 +49,7 @@ class Recorder:
         self.energy.append(float(evaluation.energy))
         self.residual.append(value)
         self.times.append(time.perf_counter() - self.t0)
+        self.iterations.append(int(iteration))
         if self.progress is not None:
             self.progress.update(1)
             self.progress.set_postfix_str(f"{self.stop.criterion}={value:.2e}")
@@ -86,5 +88,6 @@ class Recorder:
             message=message,
             residual_history=np.asarray(self.residual, dtype=float),
             time_history=np.asarray(self.times, dtype=float),
+            iteration_history=np.asarray(self.iterations, dtype=np.int64),
             info=dict(info or {}),
         )

@@ -45,6 +45,9 @@ class CCVTResult:
         The stopping criterion's value after every iteration (NaN where not evaluated).
     time_history : (k,) ndarray of float
         Seconds since start after every iteration.
+    iteration_history : (k,) ndarray of int
+        The iteration number of every history entry (``0, 1, 2, ...`` for methods that evaluate
+        every iteration; sampling methods may evaluate only every few iterations).
     info : dict
         Method-specific extras (e.g. line-search statistics, levels of a multilevel run).
     """
@@ -63,12 +66,14 @@ class CCVTResult:
     message: str = ""
     residual_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     time_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    iteration_history: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: dict = field(default_factory=dict)
 
     def report(self) -> dict:
         """JSON-friendly summary (no arrays but the histories' lengths)."""
         d = {k: v for k, v in asdict(self).items()
-             if k not in ("points", "energy_history", "residual_history", "time_history")}
+             if k not in ("points", "energy_history", "residual_history", "time_history",
+                          "iteration_history")}
         d["n"] = int(len(self.points))
         d["history_length"] = int(len(self.energy_history))
         return d

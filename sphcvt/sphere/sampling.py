@@ -1,0 +1,264 @@
+"""Random sampling on the sphere according to a density ρ (Monte Carlo point sets).
+
+Two exact samplers of the probability density ``ρ(x) / ∫ρ dA`` on the sphere of radius R:
+
+``"procedure1"``
+    Du, Gunzburger & Ju (2003), Procedure 1: draw (X, Y, Z) uniformly in the cube [-1, 1]^3,
+    keep it if 0 < |(X, Y, Z)| <= 1 and project it radially to the sphere (this gives a uniform
+    point on the sphere), then accept it with probability ``ρ(x) / ρ̂`` (the rejection method),
+    ρ̂ an upper bound of ρ.
+``"uniform"``
+    The same rejection step on an exactly uniform proposal made by normalising Gaussian vectors
+    (:func:`sphcvt.sphere.pointsets.uniform_random`).  No cube rejection is needed, and for a
+    constant density no density rejection either.  This is the default (``"auto"``).
+
+Both run vectorised, in batches sized from the running acceptance rate.
+
+The upper bound ρ̂
+-----------------
+Rejection sampling is exact only when ρ̂ >= sup ρ.  The bound is taken, in this order, from the
+``bound`` argument, from the density's ``maximum`` attribute (the built-ins, lon/lat grids and
+cell-width densities declare one), or else *estimated*: the maximum of ρ over a deterministic
+Fibonacci set of ``probe`` points times a safety factor (1.25 by default).  An estimate can be
+too low for a density with a narrow peak between the probe points; every proposal is checked,
+and a value above an estimated bound raises the bound to ``safety`` times the value seen and
+restarts the whole draw (discarding the points accepted so far), so that the returned set is
+always drawn with one bound that dominated every density value seen.  A declared or given bound
+that is exceeded raises :class:`sphcvt.errors.DensityError` instead (it is a wrong declaration).
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+from .._validate import as_generator, positive_float, positive_int
+from ..density import Density, as_density
+from ..errors import DensityError, InputError
+from .pointsets import fibonacci, uniform_random
+
+__all__ = ["DensitySampler", "sample", "monte_carlo_points", "SAMPLING_METHODS"]
+
+#: accepted values of ``method``
+SAMPLING_METHODS = ("auto", "uniform", "procedure1")
+
+_MAX_BATCH = 1 << 18  # proposals per batch (bounds memory: ~6 MB of float64 coordinates)
+_MIN_BATCH = 256
+_DEFAULT_PROBE = 4096
+_DEFAULT_SAFETY = 1.25
+
+
+class DensitySampler:
+    """Draws points on the sphere distributed with probability density proportional to ρ.
+
+    The upper bound ρ̂ is determined once, at construction (see the module notes), so repeated
+    draws (probabilistic Lloyd, MacQueen) do not pay for it again.
+
+    Parameters
+    ----------
+    density : None, float, str, callable or Density, optional
+        ρ >= 0 (see :func:`sphcvt.density.as_density`); ``None`` means ρ = 1.
+    radius : float, optional
+        Sphere radius R; the density is evaluated at points of norm R.
+    method : {"auto", "uniform", "procedure1"}, optional
+        Proposal: exact uniform (``"uniform"``; ``"auto"`` is the same) or the cube rejection
+        of the paper's Procedure 1.
+    bound : float, optional
+        An upper bound ρ̂ of ρ on the sphere.  Default: the density's ``maximum`` attribute if
+        it has one, else an estimate (see the module notes).
+    safety : float, optional
+        Factor (> 1) applied to an estimated bound.
+    probe : int, optional
+        Number of Fibonacci points used to estimate the bound (and the acceptance rate).
+
+    Attributes
+    ----------
+    density : Density
+        The density.
+    bound : float
+        The bound ρ̂ in use (may grow during a draw when it was estimated).
+    bound_source : {"constant", "given", "maximum", "estimated"}
+        Where ρ̂ came from.
+    proposals, accepted : int
+        Running counts over all draws (for the acceptance rate).
+    restarts : int
+        Draws restarted because an estimated bound was exceeded.
+    """
+
+    def __init__(self, density=None, *, radius: float = 1.0, method: str = "auto",
+                 bound: float | None = None, safety: float = _DEFAULT_SAFETY,
+                 probe: int = _DEFAULT_PROBE) -> None:
+        self.density: Density = as_density(density)
+        self.radius = positive_float(radius, name="radius")
+        if not isinstance(method, str) or method not in SAMPLING_METHODS:
+            raise InputError(f"method must be one of {SAMPLING_METHODS}, got {method!r}")
+        self.method = "uniform" if method == "auto" else method
+        self.safety = positive_float(safety, name="safety")
+        if self.safety <= 1.0:
+            raise InputError(f"safety must be > 1, got {self.safety}")
+        probe = positive_int(probe, name="probe", minimum=16)
+        self.proposals = 0
+        self.accepted = 0
+        self.restarts = 0
+
+        if self.density.is_constant:
+            self.bound = float(self.density(fibonacci(1, radius=self.radius))[0])
+            self.bound_source = "constant"
+            self._rate = 1.0
+            return
+        probe_values = self.density(fibonacci(probe, radius=self.radius))
+        if bound is not None:
+            self.bound = positive_float(bound, name="bound")
+            self.bound_source = "given"
+        elif getattr(self.density, "maximum", None) is not None:
+            self.bound = positive_float(self.density.maximum, name="density.maximum")
+            self.bound_source = "maximum"
+        else:
+            top = float(probe_values.max())
+            if top <= 0:
+                raise DensityError(
+                    f"density {self.density.name!r} is zero at all {probe} probe points; pass "
+                    "bound= (an upper bound of the density) to sample it"
+                )
+            self.bound = self.safety * top
+            self.bound_source = "estimated"
+        self._check_bound(probe_values)
+        self._rate = max(float(probe_values.mean()) / self.bound, 1e-6)
+
+    # ------------------------------------------------------------------ helpers
+    def _check_bound(self, values: np.ndarray) -> bool:
+        """True when ``values`` exceed the bound and the bound was raised (estimated bounds)."""
+        top = float(values.max()) if len(values) else 0.0
+        if top <= self.bound:
+            return False
+        if self.bound_source == "estimated":
+            self.bound = self.safety * top
+            return True
+        what = ("the bound= argument" if self.bound_source == "given"
+                else "its declared maximum (density.maximum)")
+        raise DensityError(
+            f"density {self.density.name!r} takes the value {top!r} above {what} "
+            f"{self.bound!r}; rejection sampling needs a true upper bound"
+        )
+
+    def _proposal(self, m: int, rng: np.random.Generator) -> np.ndarray:
+        """About ``m`` uniform points on the unit sphere (fewer for Procedure 1's cube step)."""
+        if self.method == "uniform":
+            return uniform_random(m, rng)
+        # Procedure 1, steps 1-2: uniform in the cube, keep 0 < R <= 1, project.
+        xyz = 2.0 * rng.random((m, 3)) - 1.0
+        r = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
+        keep = (r > 0) & (r <= 1.0)
+        return xyz[keep] / r[keep, None]
+
+    # ------------------------------------------------------------------ drawing
+    def sample(self, n: int, rng) -> np.ndarray:
+        """``n`` independent points distributed by ρ, shape ``(n, 3)``, on the sphere of radius R.
+
+        Parameters
+        ----------
+        n : int
+            Number of points (>= 0).
+        rng : numpy.random.Generator or int
+            Random generator or seed.
+
+        Returns
+        -------
+        (n, 3) ndarray of float64
+        """
+        n = positive_int(n, name="n", minimum=0)
+        rng = as_generator(rng)
+        out = np.empty((n, 3))
+        if n == 0:
+            return out
+        filled = 0
+        tried = 0
+        max_tries = max(10_000_000, 1000 * n)
+        cube = (6.0 / np.pi) if self.method == "procedure1" else 1.0
+        while filled < n:
+            need = n - filled
+            m = int(np.clip(np.ceil(1.2 * need * cube / self._rate) + 64, _MIN_BATCH, _MAX_BATCH))
+            unit = self._proposal(m, rng)
+            tried += m
+            self.proposals += len(unit)
+            if self.density.is_constant:
+                acc = unit
+            else:
+                x = unit * self.radius
+                values = self.density(x)
+                if self._check_bound(values):
+                    # an estimated bound was too low: restart with the raised bound
+                    self.restarts += 1
+                    filled = 0
+                    continue
+                u = rng.random(len(unit))
+                acc = unit[u * self.bound < values]
+                self._rate = max(0.5 * self._rate + 0.5 * len(acc) / max(len(unit), 1), 1e-6)
+            take = min(len(acc), need)
+            out[filled:filled + take] = acc[:take]
+            filled += take
+            self.accepted += len(acc)
+            if tried > max_tries and filled < n:
+                raise DensityError(
+                    f"rejection sampling of density {self.density.name!r} accepted only "
+                    f"{filled} of {tried} proposals (bound {self.bound:.3g}); the density is "
+                    "(nearly) zero almost everywhere or the bound is far too large"
+                )
+        return out * self.radius
+
+    @property
+    def acceptance_rate(self) -> float:
+        """Accepted / proposed points over all draws so far (NaN before the first draw)."""
+        return self.accepted / self.proposals if self.proposals else float("nan")
+
+    def __repr__(self) -> str:
+        return (f"DensitySampler({self.density.name!r}, method={self.method!r}, "
+                f"bound={self.bound:.4g} [{self.bound_source}], radius={self.radius})")
+
+
+def sample(n: int, density, rng, *, radius: float = 1.0, method: str = "auto",
+           bound: float | None = None) -> np.ndarray:
+    """``n`` random points on the sphere distributed with density proportional to ρ.
+
+    Parameters
+    ----------
+    n : int
+        Number of points (>= 0).
+    density : None, float, str, callable or Density
+        ρ >= 0; ``None`` means uniform.
+    rng : numpy.random.Generator or int
+        Random generator or seed.
+    radius : float, optional
+        Sphere radius.
+    method : {"auto", "uniform", "procedure1"}, optional
+        See :class:`DensitySampler`.
+    bound : float, optional
+        Upper bound of ρ (default: ``density.maximum`` or an estimate with a safety factor).
+
+    Returns
+    -------
+    (n, 3) ndarray of float64
+        Points of norm ``radius``.
+    """
+    return DensitySampler(density, radius=radius, method=method, bound=bound).sample(n, rng)
+
+
+def monte_carlo_points(n: int, density, rng, *, radius: float = 1.0) -> np.ndarray:
+    """A Monte Carlo generator set: ``n >= 4`` points drawn by ρ (the paper's initial sets).
+
+    Parameters
+    ----------
+    n : int
+        Number of generators (>= 4, the least a spherical Voronoi diagram accepts).
+    density, rng, radius
+        As for :func:`sample`.
+
+    Returns
+    -------
+    (n, 3) ndarray of float64
+    """
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral):
+        raise TypeError(f"n must be an integer, got {type(n).__name__}")
+    n = positive_int(n, name="n", minimum=4)
+    return sample(n, density, rng, radius=radius)
