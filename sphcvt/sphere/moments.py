@@ -24,6 +24,7 @@ import numpy as np
 
 from .._validate import positive_int
 from ..density import Density, as_density, check_not_all_zero
+from ._kernels import edge_first_moments
 from .triangle_rules import spherical_triangle_rule
 from .voronoi import SphereVoronoi
 
@@ -103,18 +104,7 @@ def cell_moments(diagram: SphereVoronoi, density=None, *, degree: int | None = N
 def _constant_moments(vor: SphereVoronoi, rho: Density) -> CellMoments:
     R = vor.radius
     value = float(rho(vor.points[:1])[0])
-    v = vor.unit_vertices
-    a = v[vor.cell_vertices]
-    b = a[vor.next_position]
-    cr = np.cross(a, b)
-    s = np.sqrt(np.einsum("ij,ij->i", cr, cr))
-    theta = np.arctan2(s, np.einsum("ij,ij->i", a, b))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = np.where(s > 0, theta / s, 1.0)
-    contrib = 0.5 * f[:, None] * cr
-    idx = vor.cell_index
-    n = vor.n_cells
-    M = np.stack([np.bincount(idx, weights=contrib[:, j], minlength=n) for j in range(3)], 1)
+    M = edge_first_moments(vor.unit_vertices, vor.cell_ptr, vor.cell_vertices)
     M *= value * R**3
     mass = value * vor.areas
     E = 2.0 * R**2 * mass - 2.0 * np.einsum("ij,ij->i", vor.points, M)

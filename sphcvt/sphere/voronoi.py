@@ -8,8 +8,8 @@ when all points lie in one hemisphere: the hull then does not contain the centre
 "base" facets of the hull have their (large, but empty) circumcircles on the far side.
 
 Topology is stored in flat CSR arrays and built without any Python loop over cells: the cyclic
-order of the triangles around each generator is recovered from qhull's facet adjacency by list
-ranking (pointer jumping), so no angular sort is needed.
+order of the triangles around each generator is recovered from qhull's facet adjacency by
+walking each generator's fan once (a compiled loop), so no angular sort is needed.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from .._validate import as_points, positive_float
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
+from ._kernels import build_topology, cell_areas, orient_triangles
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "spherical_triangle_area"]
 
@@ -217,98 +218,26 @@ class SphereVoronoi:
 
     @staticmethod
     def _orient(hull: ConvexHull, unit: np.ndarray):
-        tri = np.ascontiguousarray(hull.simplices, dtype=np.int64)
-        nbr = np.ascontiguousarray(hull.neighbors, dtype=np.int64)
-        a, b, c = unit[tri[:, 0]], unit[tri[:, 1]], unit[tri[:, 2]]
-        cr = np.cross(b - a, c - a)
-        outward = hull.equations[:, :3]
-        flip = np.einsum("ij,ij->i", cr, outward) < 0
-        if flip.any():
-            tri[flip, 1], tri[flip, 2] = tri[flip, 2].copy(), tri[flip, 1].copy()
-            nbr[flip, 1], nbr[flip, 2] = nbr[flip, 2].copy(), nbr[flip, 1].copy()
-            cr[flip] *= -1.0
-        norm = np.sqrt(np.einsum("ij,ij->i", cr, cr))
-        scale = np.einsum("ij,ij->i", b - a, b - a) + np.einsum("ij,ij->i", c - a, c - a)
-        flat = norm <= 1e-14 * scale
-        if flat.any():  # zero-area facet of a triangulated merged facet: use qhull's plane
-            cr[flat] = outward[flat]
-            norm[flat] = np.sqrt(np.einsum("ij,ij->i", outward[flat], outward[flat]))
-        centres = cr / norm[:, None]
-        counts = np.bincount(tri.ravel(), minlength=len(unit))
+        tri = np.array(hull.simplices, dtype=np.int64, order="C")
+        nbr = np.array(hull.neighbors, dtype=np.int64, order="C")
+        outward = np.ascontiguousarray(hull.equations[:, :3])
+        centres, counts = orient_triangles(tri, nbr, unit, outward)
         return tri, nbr, centres, counts
 
     def _topology(self, tri: np.ndarray, nbr: np.ndarray, counts: np.ndarray, n: int) -> None:
-        nt = len(tri)
-        nc = 3 * nt
-        corner = np.arange(nc, dtype=np.int64)
-        p = tri.ravel()  # generator of each corner (t, k) = 3 t + k
-        k = corner % 3
-        t = corner // 3
-        r = tri[t, (k + 2) % 3]  # neighbour across the Voronoi edge that follows vertex t
-        # The next triangle counter-clockwise around p lies across the Delaunay edge (p, r),
-        # i.e. opposite the corner at position k + 1.
-        tn = nbr[t, (k + 1) % 3]
-        kn = np.argmax(tri[tn] == p[:, None], axis=1)
-        nxt = 3 * tn + kn
-        if not (tri[tn, kn] == p).all():
-            raise DegenerateInputError("inconsistent hull adjacency (degenerate input)")
-
-        # List ranking: order the corners of each generator along the cycle given by ``nxt``.
-        head = np.empty(n, dtype=np.int64)
-        head[p] = corner
-        last = nxt == head[p]
-        succ = np.where(last, corner, nxt)
-        dist = (~last).astype(np.int64)
-        steps = int(np.ceil(np.log2(max(int(counts.max()), 2)))) + 1
-        for _ in range(steps):
-            dist += dist[succ]
-            succ = succ[succ]
-        cell_ptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(counts, out=cell_ptr[1:])
-        rank = counts[p] - 1 - dist
-        if (rank < 0).any() or not (succ == succ[succ]).all():
+        ok, cell_ptr, cv, cn, ce, ec, ev = build_topology(tri, nbr, counts)
+        if not ok:
             raise DegenerateInputError("the hull is not a closed triangulated surface")
-        pos = cell_ptr[p] + rank
-        check = np.zeros(nc, dtype=np.int8)
-        check[pos] = 1
-        if not check.all():
-            raise DegenerateInputError("the hull is not a closed triangulated surface")
-
-        cell_vertices = np.empty(nc, dtype=np.int64)
-        cell_vertices[pos] = t
-        cell_neighbors = np.empty(nc, dtype=np.int64)
-        cell_neighbors[pos] = r
-
-        # Edges: one per Delaunay edge (p, r), taken from the corner with p < r.
-        twin = 3 * (nxt // 3) + (nxt % 3 + 1) % 3
-        primary = p < r
-        ne = int(primary.sum())
-        eid = np.empty(nc, dtype=np.int64)
-        eid[primary] = np.arange(ne, dtype=np.int64)
-        eid[~primary] = eid[twin[~primary]]
-        cell_edges = np.empty(nc, dtype=np.int64)
-        cell_edges[pos] = eid
-
         self.cell_ptr = cell_ptr
-        self.cell_vertices = cell_vertices
-        self.cell_neighbors = cell_neighbors
-        self.cell_edges = cell_edges
-        self.edge_cells = np.stack([p[primary], r[primary]], axis=1)
-        self.edge_vertices = np.stack([t[primary], nxt[primary] // 3], axis=1)
-        self._cell_of_pos = np.repeat(np.arange(n, dtype=np.int64), counts)
-        nextpos = np.arange(1, nc + 1, dtype=np.int64)
-        nextpos[cell_ptr[1:] - 1] = cell_ptr[:-1]
-        self._next_pos = nextpos
-        self.areas = self._cell_areas()
-
-    def _cell_areas(self) -> np.ndarray:
-        z = self.points[self._cell_of_pos] / self.radius
-        a = self._unit_vertices[self.cell_vertices]
-        b = a[self._next_pos]
-        tri_area = spherical_triangle_area(z, a, b)
-        return np.bincount(self._cell_of_pos, weights=tri_area, minlength=self.n_cells) * (
-            self.radius**2
-        )
+        self.cell_vertices = cv
+        self.cell_neighbors = cn
+        self.cell_edges = ce
+        self.edge_cells = ec
+        self.edge_vertices = ev
+        self._cell_of_pos = None
+        self._next_pos = None
+        self.areas = cell_areas(self.points / self.radius, self._unit_vertices, cell_ptr, cv)
+        self.areas *= self.radius**2
 
     # ------------------------------------------------------------------ properties
     @property
@@ -334,11 +263,18 @@ class SphereVoronoi:
     @property
     def cell_index(self) -> np.ndarray:
         """(nc,) int64: the cell owning each CSR position (``np.repeat`` of the cell ids)."""
+        if self._cell_of_pos is None:
+            self._cell_of_pos = np.repeat(np.arange(self.n_cells, dtype=np.int64),
+                                          self.cell_sizes)
         return self._cell_of_pos
 
     @property
     def next_position(self) -> np.ndarray:
         """(nc,) int64: CSR position of the next vertex of the same cell, cyclically."""
+        if self._next_pos is None:
+            nextpos = np.arange(1, len(self.cell_vertices) + 1, dtype=np.int64)
+            nextpos[self.cell_ptr[1:] - 1] = self.cell_ptr[:-1]
+            self._next_pos = nextpos
         return self._next_pos
 
     @property
