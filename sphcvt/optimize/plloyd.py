@@ -1,0 +1,158 @@
+"""Probabilistic Lloyd's method for CCVTs on the sphere (Du, Gunzburger & Ju 2003, Algorithm 3).
+
+Every iteration draws ``q`` points ``y_r`` by ρ (rejection sampling, the paper's Procedure 1 or
+an exact uniform proposal), gives each to its nearest generator (a KD-tree query: on the
+sphere the Euclidean nearest generator is the one whose Voronoi cell holds the point), and moves
+every generator ``z_i`` that received a non-empty set ``W_i`` with average ``y_i^*`` to ::
+
+    z_i <- proj( ((α1 j_i + β1) z_i + (α2 j_i + β2) y_i^*) / (j_i + 1) ),   j_i <- j_i + 1,
+
+``proj(x) = R x / |x|``, with α1 + α2 = 1, β1 + β2 = 1, α2 > 0, β2 > 0.  The paper's choice
+α1 = β1 = 0 (the default) gives ``z_i <- proj(y_i^*)``: Lloyd's method with the centroids
+estimated by sampling.  The positions then converge only to within the sampling error, which
+shrinks like ``1 / sqrt(q / n)`` (samples per cell); ``move_tol`` stops the iteration once the
+generators move by about that much per iteration.  No Voronoi diagram is needed to move the
+points; the current generators are evaluated exactly (one diagram) every ``eval_every``
+iterations and at the end, so energy and residuals in the result are exact.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .._validate import positive_int
+from ..errors import InputError
+from ..sphere.sampling import DensitySampler
+from ._sampled import check_loop_options, sampled_loop
+from ._setup import check_common, prepare, project
+from .result import CCVTResult, StopRule
+
+__all__ = ["probabilistic_lloyd", "relaxation_weights"]
+
+#: default number of samples per generator and iteration (q = SAMPLES_PER_CELL * n)
+SAMPLES_PER_CELL = 100
+
+
+def relaxation_weights(alpha1: float | None, alpha2: float | None, beta1: float | None,
+                       beta2: float | None) -> tuple[float, float, float, float]:
+    """Complete and check Algorithm 3's constants: α1 + α2 = 1, β1 + β2 = 1, α2 > 0, β2 > 0.
+
+    Either member of a pair may be ``None`` (then it is ``1 -`` the other); both ``None`` means
+    the paper's choice (α1, α2) = (0, 1), and likewise for β.
+    """
+    def pair(a, b, na, nb):
+        for v, nm in ((a, na), (b, nb)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.floating,
+                                                                            np.integer))):
+                raise TypeError(f"{nm} must be a real number, got {type(v).__name__}")
+            if v is not None and not np.isfinite(v):
+                raise InputError(f"{nm} must be finite, got {v}")
+        if a is None and b is None:
+            a, b = 0.0, 1.0
+        elif a is None:
+            a = 1.0 - float(b)
+        elif b is None:
+            b = 1.0 - float(a)
+        a, b = float(a), float(b)
+        if abs(a + b - 1.0) > 1e-12:
+            raise InputError(f"{na} + {nb} must be 1, got {na} = {a}, {nb} = {b}")
+        if b <= 0:
+            raise InputError(f"{nb} must be > 0 (i.e. {na} < 1), got {nb} = {b}")
+        return a, b
+
+    a1, a2 = pair(alpha1, alpha2, "alpha1", "alpha2")
+    b1, b2 = pair(beta1, beta2, "beta1", "beta2")
+    return a1, a2, b1, b2
+
+
+def probabilistic_lloyd(points, density=None, *, radius: float = 1.0,
+                        stop: StopRule | None = None, rng=0, degree: int | None = None,
+                        progress=None, callback: Callable | None = None, q: int | None = None,
+                        alpha1: float | None = 0.0, alpha2: float | None = None,
+                        beta1: float | None = 0.0, beta2: float | None = None,
+                        sampling: str = "auto", eval_every: int = 1,
+                        move_tol: float | None = None) -> CCVTResult:
+    """Algorithm 3 of Du, Gunzburger & Ju (2003): probabilistic Lloyd on the sphere.
+
+    Parameters
+    ----------
+    points : int or (n, 3) array_like of float
+        Starting generators on the sphere of ``radius``, or a count ``n >= 4``: then a Monte
+        Carlo set drawn by ``density`` with ``rng`` is the start.
+    density : None, float, str, callable or Density, optional
+        ρ; ``None`` means ρ = 1.
+    radius : float, optional
+        Sphere radius R.
+    stop : StopRule, optional
+        Tolerance on the exact residual criterion, and caps.  ``max_evals`` counts exact
+        evaluations (one per ``eval_every`` iterations, plus the start).  Sampling noise keeps
+        the residuals at roughly ``0.4 / sqrt(q / n)``, so a small ``tol`` is only reached with
+        a large ``q``; use ``move_tol`` or the caps to end a run.
+    rng : numpy.random.Generator or int, optional
+        Random generator or seed for the Monte Carlo start and every sample.
+    degree : int, optional
+        Quadrature degree of the exact evaluations for a non-constant density.
+    progress, callback
+        As for :func:`sphcvt.optimize.lloyd.lloyd` (per exact evaluation).
+    q : int, optional
+        Samples per iteration (default ``100 * n``).
+    alpha1, alpha2, beta1, beta2 : float, optional
+        Algorithm 3's constants (α1 + α2 = 1, β1 + β2 = 1, α2 > 0, β2 > 0); the default is the
+        paper's α1 = β1 = 0.  Negative α1, β1 under-relax.
+    sampling : {"auto", "uniform", "procedure1"}, optional
+        Proposal of the rejection sampler (see :mod:`sphcvt.sphere.sampling`).
+    eval_every : int, optional
+        Exact evaluation every this many iterations.
+    move_tol : float, optional
+        Stop when the RMS generator move of an iteration, relative to the mean spacing
+        ``sqrt(4 pi R^2 / n)``, is below this.  With α1 = β1 = 0 the moves settle within a few
+        iterations at a noise floor of about ``0.5 / sqrt(q / n)`` (measured for n = 64 and
+        256), while Lloyd's slow modes still lower the energy for a hundred iterations or more:
+        a ``move_tol`` above the floor ends the run early, one below it never triggers.
+
+    Returns
+    -------
+    CCVTResult
+        ``info`` has ``q``, ``alpha1``, ``alpha2``, ``beta1``, ``beta2``, ``samples`` (total
+        drawn), ``acceptance_rate`` and ``bound`` of the sampler, ``empty_cells`` (cells that
+        received no sample, summed over iterations) and ``move_history``.
+    """
+    stop, degree = check_common(stop, degree, progress, callback)
+    z, rho, rng, radius = prepare(points, density, radius=radius, rng=rng)
+    n = len(z)
+    q = SAMPLES_PER_CELL * n if q is None else positive_int(q, name="q")
+    a1, a2, b1, b2 = relaxation_weights(alpha1, alpha2, beta1, beta2)
+    eval_every, move_tol = check_loop_options(eval_every, move_tol)
+    sampler = DensitySampler(rho, radius=radius, method=sampling)
+    j = np.ones(n)
+    stats = {"samples": 0, "empty_cells": 0}
+
+    def step(z: np.ndarray) -> np.ndarray:
+        y = sampler.sample(q, rng)
+        stats["samples"] += q
+        _, owner = cKDTree(z).query(y)
+        count = np.bincount(owner, minlength=n).astype(float)
+        sums = np.stack([np.bincount(owner, weights=y[:, c], minlength=n) for c in range(3)], 1)
+        hit = count > 0
+        stats["empty_cells"] += int(n - hit.sum())
+        ybar = sums[hit] / count[hit, None]
+        jh = j[hit]
+        new = ((a1 * jh + b1)[:, None] * z[hit] + (a2 * jh + b2)[:, None] * ybar) / (jh + 1)[:, None]
+        out = z.copy()
+        out[hit] = project(new, z[hit], radius)
+        j[hit] += 1.0
+        return out
+
+    def info() -> dict:
+        return {"q": q, "alpha1": a1, "alpha2": a2, "beta1": b1, "beta2": b2,
+                "samples": stats["samples"], "empty_cells": stats["empty_cells"],
+                "acceptance_rate": sampler.acceptance_rate, "bound": sampler.bound,
+                "sampling": sampler.method, "eval_every": eval_every, "move_tol": move_tol,
+                "degree": degree}
+
+    return sampled_loop("plloyd", step, z, rho, radius=radius, stop=stop, degree=degree,
+                        progress=progress, callback=callback, eval_every=eval_every,
+                        move_tol=move_tol, info=info)
