@@ -1,0 +1,224 @@
+"""``sphcvt ccvt``: compute a constrained CVT on the sphere with any registered optimizer.
+
+Example::
+
+    sphcvt ccvt --n 256 --density exp6z2 --method lloyd --seed 0 \\
+        --out points.npy --report report.json
+
+Extending this command (e.g. checkpoint/resume options of a new method): add the argument in
+:func:`add_arguments` and put its value into the dict returned by :func:`method_options`; that
+dict is passed to the optimizer as keyword arguments, and :func:`check_options` verifies that the
+method accepts every key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import inspect
+import numbers
+import sys
+import time
+
+import numpy as np
+
+from ..density import BUILTIN_DENSITIES
+from ..errors import InputError
+from ._common import atomic_save_npy, atomic_write_json, load_points, print_json, progress_bar
+
+__all__ = ["register", "add_arguments", "method_options", "check_options", "available_methods",
+           "run"]
+
+#: keyword arguments every optimizer takes from the common options, not from --option
+COMMON_KEYWORDS = ("points", "density", "radius", "stop", "rng", "degree", "progress",
+                   "callback")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from ..optimize import METHODS
+
+    p = sub.add_parser(
+        "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, probabilistic Lloyd, ...)",
+        description="Compute a constrained centroidal Voronoi tessellation of the sphere for a "
+        "density, starting from a Monte Carlo set drawn by the density (--n) or from given "
+        "points (--init).  Writes the generators as an (n, 3) float64 .npy (--out) and a JSON "
+        f"report (--report).  Methods: {', '.join(METHODS)}.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``ccvt`` arguments to ``p``."""
+    from ..optimize import CRITERIA, METHODS, StopRule
+
+    default = StopRule()
+    start = p.add_mutually_exclusive_group(required=True)
+    start.add_argument("--n", type=int, help="number of generators (Monte Carlo start by the "
+                       "density, seeded by --seed)")
+    start.add_argument("--init", metavar="POINTS",
+                       help="starting generators: .npy (n, 3) or text with 3 columns")
+    p.add_argument("--density", default="const", choices=sorted(BUILTIN_DENSITIES),
+                   help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
+                   "(exp(-3 (1 - z)^2))")
+    p.add_argument("--method", default="lloyd", choices=list(METHODS), help="optimizer")
+    p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
+    p.add_argument("--radius", type=float, default=1.0, help="sphere radius")
+    p.add_argument("--normalize", action="store_true",
+                   help="project the --init points radially onto the sphere")
+    p.add_argument("--tol", type=float, default=default.tol, help="tolerance on --criterion")
+    p.add_argument("--criterion", default=default.criterion, choices=CRITERIA,
+                   help="stopping criterion")
+    p.add_argument("--max-evals", type=int, default=default.max_evals,
+                   help="cap on Voronoi evaluations")
+    p.add_argument("--max-iter", type=int, default=None, help="cap on iterations")
+    p.add_argument("--degree", type=int, default=None,
+                   help="quadrature degree of the moments for a non-constant density "
+                   "(default 4)")
+    p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
+                   help="method option, repeatable, e.g. -O q=25600 -O alpha1=0.5 for plloyd; "
+                   "VALUE is a Python literal (number, True/False/None) or a string")
+    p.add_argument("--out", metavar="POINTS.npy", help="write the final generators here")
+    p.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show a progress bar (default: only on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false",
+                     help="never show a progress bar")
+    p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
+
+
+def parse_option(text: str) -> tuple[str, object]:
+    """``"KEY=VALUE"`` -> ``(key, value)``; VALUE a Python literal, else the string itself."""
+    key, sep, raw = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not sep or not key.isidentifier():
+        raise InputError(f"--option must look like KEY=VALUE with KEY a name, got {text!r}")
+    if key in COMMON_KEYWORDS:
+        raise InputError(f"--option {key}=... is not allowed: {key} has its own option "
+                         "or is set by the command")
+    raw = raw.strip()
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        value = raw
+    return key, value
+
+
+def method_options(args: argparse.Namespace) -> dict:
+    """The keyword arguments for the optimizer beyond the common ones (from ``--option``)."""
+    options: dict = {}
+    for text in args.option:
+        key, value = parse_option(text)
+        if key in options:
+            raise InputError(f"--option {key} given twice")
+        options[key] = value
+    return options
+
+
+def check_options(method: str, func, options: dict) -> None:
+    """Raise ``ValueError`` naming the accepted options if ``func`` does not take them all."""
+    params = inspect.signature(func).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    accepted = [name for name, p in params.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in COMMON_KEYWORDS]
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise InputError(f"method {method!r} does not take option(s) {', '.join(unknown)}; "
+                         f"its options are: {', '.join(accepted) or '(none)'}")
+
+
+def available_methods() -> list[str]:
+    """The registered methods whose module exists (importable without error)."""
+    import importlib.util
+
+    from ..optimize import METHODS
+
+    names = []
+    for name, target in METHODS.items():
+        if importlib.util.find_spec(f"sphcvt.optimize.{target.split(':')[0]}") is not None:
+            names.append(name)
+    return names
+
+
+def _scalars(d: dict) -> dict:
+    """The JSON-friendly scalar entries of ``d`` (arrays and nested objects left out)."""
+    out = {}
+    for k, v in d.items():
+        if v is None or isinstance(v, (str, bool)):
+            out[k] = v
+        elif isinstance(v, numbers.Number) or isinstance(v, np.generic):
+            out[k] = v.item() if isinstance(v, np.generic) else v
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..density import as_density
+    from ..optimize import StopRule, get_method
+    from ..sphere.voronoi import validate_sphere_points
+
+    try:
+        func = get_method(args.method)
+    except NotImplementedError as exc:
+        print(f"sphcvt ccvt: error: {exc}; available now: {', '.join(available_methods())}",
+              file=sys.stderr)
+        return 2
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
+    stop = StopRule(tol=args.tol, criterion=args.criterion, max_evals=args.max_evals,
+                    max_iter=args.max_iter)
+    options = method_options(args)
+    check_options(args.method, func, options)
+    density = as_density(args.density)
+    if args.init is not None:
+        pts, _ = load_points(args.init)
+        points = validate_sphere_points(pts, radius=args.radius, normalize=args.normalize,
+                                        name="--init points")
+    else:
+        if args.n < 4:
+            raise InputError(f"--n must be >= 4, got {args.n}")
+        points = args.n
+    t0 = time.perf_counter()
+    bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
+    try:
+        result = func(points, density, radius=args.radius, stop=stop,
+                      rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
+                      callback=None, **options)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    report = {
+        "n": int(len(result.points)),
+        "method": args.method,
+        "density": args.density,
+        "seed": args.seed,
+        "radius": args.radius,
+        "start": "monte_carlo" if args.init is None else str(args.init),
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "energy": result.energy,
+        "energy_start": float(result.energy_history[0]) if len(result.energy_history) else None,
+        "r_max": result.r_max,
+        "r_rms": result.r_rms,
+        "grad_scaled": result.grad_scaled,
+        "seconds": result.seconds,
+        "seconds_total": wall,
+        "converged": result.converged,
+        "message": result.message,
+        "criterion": stop.criterion,
+        "tol": stop.tol,
+        "max_evals": stop.max_evals,
+        "max_iter": stop.max_iter,
+        "degree": args.degree,
+        "options": options,
+        "info": _scalars(result.info),
+        "out": args.out,
+    }
+    if args.out:
+        atomic_save_npy(args.out, np.ascontiguousarray(result.points, dtype=np.float64))
+    if args.report:
+        atomic_write_json(args.report, report)
+    if not args.quiet:
+        print_json(report)
+    return 0
