@@ -1,0 +1,310 @@
+"""Resolution-driven SCVT generation on the sphere of the Earth's radius.
+
+:func:`generate_grid` turns a target cell width (:mod:`sphcvt.grids.resolution`) into a
+spherical centroidal Voronoi tessellation:
+
+1. the number of cells is estimated from the width (or given);
+2. a starting set is built: the bisected icosahedron rotated so that a vertex sits on each pole
+   (the MPAS ``x1`` layout) when the count is within 15 % of an icosahedral one and the width is
+   constant; otherwise a density-adapted set, Fibonacci points thinned with acceptance
+   ``(h_min / h)^2`` (an SCVT has ``∝ h^-2`` generators per unit area);
+3. the generators are optimised with the best CVT method registered in
+   :data:`sphcvt.optimize.METHODS` (preconditioned L-BFGS, then L-BFGS, then Lloyd), with
+   optional checkpoints that a later run can resume from.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .._validate import as_generator, positive_float, positive_int
+from ..errors import InputError
+from ..optimize import METHODS, StopRule, get_method
+from ..sphere.pointsets import fibonacci, icosahedral, icosahedral_level
+from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
+from ._atomic import atomic_savez
+from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
+
+__all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "METHOD_PREFERENCE",
+           "load_checkpoint", "polar_icosahedral"]
+
+#: CVT methods tried in this order when ``method="auto"``
+METHOD_PREFERENCE = ("plbfgs", "lbfgs", "lloyd")
+
+
+@dataclass
+class Grid:
+    """A generated grid.
+
+    Attributes
+    ----------
+    points : (n, 3) ndarray of float
+        Generators on the sphere of ``radius`` (m).
+    radius : float
+        Sphere radius (m).
+    width : CellWidth
+        The target width.
+    diagram : SphereVoronoi
+        The Voronoi diagram of ``points``.
+    report : dict
+        How it was made: counts, start, method, iterations, residuals, seconds.
+    """
+
+    points: np.ndarray
+    radius: float
+    width: CellWidth
+    diagram: SphereVoronoi
+    report: dict = field(default_factory=dict)
+
+    @property
+    def density(self):
+        """The SCVT density ``(h_min / h)^4`` of the target width."""
+        return self.width.density()
+
+
+def _rotation_to_north(v: np.ndarray) -> np.ndarray:
+    """Rotation matrix taking unit vector ``v`` to (0, 0, 1) (Rodrigues)."""
+    k = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(v, k)
+    s = np.linalg.norm(axis)
+    c = float(v @ k)
+    if s < 1e-15:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    axis /= s
+    kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + s * kx + (1 - c) * (kx @ kx)
+
+
+def polar_icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
+    """Bisected icosahedron (``10·4^level + 2`` points) with a vertex on each pole, ``(n, 3)``.
+
+    The first icosahedron vertex is rotated to the north pole (its antipode, also a vertex,
+    lands on the south pole), as in the MPAS quasi-uniform ``x1`` meshes.
+    """
+    level = positive_int(level, name="level", minimum=0)
+    radius = positive_float(radius, name="radius")
+    pts = icosahedral(level)
+    rot = _rotation_to_north(pts[0] / np.linalg.norm(pts[0]))
+    out = pts @ rot.T
+    out /= np.linalg.norm(out, axis=1)[:, None]
+    return radius * out
+
+
+def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADIUS,
+                    kind: str = "auto", rng=0) -> tuple[np.ndarray, str]:
+    """A starting generator set for ``n`` cells of the target ``width``.
+
+    Parameters
+    ----------
+    width : CellWidth
+        Target width (km).
+    n : int
+        Number of generators wanted (the icosahedral start uses the nearest icosahedral count).
+    radius : float, optional
+        Sphere radius (m).
+    kind : {"auto", "icosahedral", "fibonacci", "density"}, optional
+        ``"auto"``: icosahedral for a constant width within 15 % of an icosahedral count,
+        Fibonacci for other constant widths, density-adapted otherwise.
+    rng : numpy.random.Generator or int, optional
+        Used by the density-adapted start's thinning only.
+
+    Returns
+    -------
+    points : (m, 3) ndarray of float
+        On the sphere of ``radius``.
+    kind : str
+        The start actually used (``"icosahedral-L6"``, ``"fibonacci"``, ``"density"``).
+    """
+    if not isinstance(width, CellWidth):
+        raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
+    n = positive_int(n, name="n", minimum=4)
+    radius = positive_float(radius, name="radius")
+    if kind not in ("auto", "icosahedral", "fibonacci", "density"):
+        raise InputError(f"kind must be 'auto', 'icosahedral', 'fibonacci' or 'density', "
+                         f"got {kind!r}")
+    level = max(0, int(round(np.log((max(n, 12) - 2) / 10.0) / np.log(4.0))))
+    n_ico = 10 * 4**level + 2
+    if kind == "auto":
+        if width.constant:
+            kind = "icosahedral" if abs(n_ico / n - 1.0) <= 0.15 else "fibonacci"
+        else:
+            kind = "density"
+    if kind == "icosahedral":
+        return polar_icosahedral(level, radius=radius), f"icosahedral-L{level}"
+    if kind == "fibonacci" or width.constant:
+        return fibonacci(n, radius=radius), "fibonacci"
+    rng = as_generator(rng)
+    # Thin a Fibonacci set with acceptance p = (h_min/h)^2; the candidate count is chosen so that
+    # the expected number accepted is n.
+    probe = fibonacci(200_000)
+    mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
+    m = int(np.ceil(n / mean_accept))
+    cand = fibonacci(m, radius=radius)
+    keep = rng.random(m) < (width.h_min / width.at_points(cand)) ** 2
+    pts = cand[keep]
+    if len(pts) < 4:
+        raise InputError(f"the density-adapted start kept only {len(pts)} points; ask for more cells")
+    return pts, "density"
+
+
+def pick_method(method: str = "auto") -> tuple[str, Callable]:
+    """The CVT optimizer to use: ``method`` itself, or for ``"auto"`` the first available of
+    :data:`METHOD_PREFERENCE`.
+
+    Returns
+    -------
+    name : str
+    function : callable
+        ``function(points, density, *, radius, stop, rng, progress, callback) -> CCVTResult``.
+    """
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string, got {type(method).__name__}")
+    if method != "auto":
+        if method not in METHODS:
+            raise InputError(f"method must be 'auto' or one of {sorted(METHODS)}, got {method!r}")
+        return method, get_method(method)
+    for name in METHOD_PREFERENCE:
+        try:
+            return name, get_method(name)
+        except NotImplementedError:
+            continue
+    raise NotImplementedError(f"none of the CVT methods {METHOD_PREFERENCE} is available")
+
+
+def _signature(width: CellWidth, radius: float) -> str:
+    return json.dumps({"width": width.describe(), "radius": radius}, sort_keys=True)
+
+
+def load_checkpoint(path: str | os.PathLike, width: CellWidth, *, radius: float) -> tuple[np.ndarray, int]:
+    """Generators and iteration count stored by :func:`generate_grid` in ``path``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        The checkpoint was written for another width field or radius.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"checkpoint {path!r} does not exist")
+    with np.load(path, allow_pickle=False) as data:
+        try:
+            sig = str(data["signature"])
+            pts = np.array(data["points"], dtype=float)
+            it = int(data["iteration"])
+        except KeyError as exc:
+            raise InputError(f"checkpoint {path!r} is not a sphcvt grid checkpoint ({exc})") from None
+    if sig != _signature(width, radius):
+        raise InputError(f"checkpoint {path!r} was written for another grid "
+                         f"(stored {sig}); remove it or change --checkpoint")
+    return pts, it
+
+
+def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
+                  n_cells: int | None = None, start="auto", method: str = "auto",
+                  stop: StopRule | None = None, rng=0, progress=None,
+                  checkpoint: str | os.PathLike | None = None, resume: bool = False,
+                  checkpoint_every: int = 10) -> Grid:
+    """Generate an SCVT grid for a target cell width.
+
+    Parameters
+    ----------
+    width : CellWidth
+        Target cell width (km).
+    radius : float, optional
+        Sphere radius (m); MPAS's 6,371,229 m by default.
+    n_cells : int, optional
+        Number of cells; default :func:`estimate_cell_count`.
+    start : str or (n, 3) array_like, optional
+        ``"auto"``, ``"icosahedral"``, ``"fibonacci"``, ``"density"`` (see
+        :func:`starting_points`) or explicit generators on the sphere of ``radius``.
+    method : str, optional
+        A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"`` (:func:`pick_method`).
+    stop : StopRule, optional
+        Default ``StopRule(tol=1e-4, criterion="r_rms", max_evals=200)``.
+    rng : numpy.random.Generator or int, optional
+        Seed for the density-adapted start and the optimizer.
+    progress : tqdm-like, optional
+        Advanced once per optimizer iteration.
+    checkpoint : path, optional
+        ``.npz`` file written (atomically) every ``checkpoint_every`` iterations and at the end.
+    resume : bool, optional
+        Start from ``checkpoint`` if it exists (it must have been made for the same width and
+        radius).
+    checkpoint_every : int, optional
+        Iterations between checkpoints.
+
+    Returns
+    -------
+    Grid
+    """
+    if not isinstance(width, CellWidth):
+        raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
+    radius = positive_float(radius, name="radius")
+    rng = as_generator(rng)
+    if stop is None:
+        stop = StopRule(tol=1e-4, criterion="r_rms", max_evals=200)
+    if not isinstance(stop, StopRule):
+        raise TypeError(f"stop must be a StopRule, got {type(stop).__name__}")
+    checkpoint_every = positive_int(checkpoint_every, name="checkpoint_every")
+    if resume and checkpoint is None:
+        raise InputError("resume=True needs a checkpoint path")
+    t0 = time.perf_counter()
+    estimate = estimate_cell_count(width, radius=radius)
+    n = estimate if n_cells is None else positive_int(n_cells, name="n_cells", minimum=4)
+
+    done_before = 0
+    if resume and os.path.exists(os.fspath(checkpoint)):
+        pts, done_before = load_checkpoint(checkpoint, width, radius=radius)
+        pts = validate_sphere_points(pts, radius=radius, name="checkpoint points")
+        start_kind = f"checkpoint ({done_before} iterations)"
+    elif isinstance(start, str):
+        pts, start_kind = starting_points(width, n, radius=radius, kind=start, rng=rng)
+    else:
+        pts = validate_sphere_points(start, radius=radius, name="start")
+        start_kind = "given"
+
+    name, func = pick_method(method)
+    density = width.density()
+    sig = _signature(width, radius)
+
+    def save(points, iteration):
+        atomic_savez(checkpoint, points=np.asarray(points), iteration=np.int64(iteration),
+                     signature=np.array(sig))
+
+    def callback(iteration, evaluation):
+        if checkpoint is not None and iteration > 0 and iteration % checkpoint_every == 0:
+            save(evaluation.points, done_before + iteration)
+        return False
+
+    result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
+                  callback=callback)
+    if checkpoint is not None:
+        save(result.points, done_before + result.iterations)
+    diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
+    report = {
+        "width": width.describe(),
+        "radius_m": radius,
+        "n_cells": int(diagram.n_cells),
+        "n_cells_estimated": int(estimate),
+        "start": start_kind,
+        "method": name,
+        "iterations": int(result.iterations) + done_before,
+        "evaluations": int(result.evaluations),
+        "converged": bool(result.converged),
+        "message": result.message,
+        "r_max": float(result.r_max),
+        "r_rms": float(result.r_rms),
+        "energy": float(result.energy),
+        "optimizer_seconds": float(result.seconds),
+        "seconds": time.perf_counter() - t0,
+    }
+    return Grid(points=diagram.points, radius=radius, width=width, diagram=diagram,
+                report=report)

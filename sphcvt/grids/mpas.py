@@ -1,0 +1,493 @@
+"""MPAS mesh (mesh_spec 1.0) from a spherical Voronoi diagram, and its NetCDF file.
+
+All fields are built vectorised from the diagram's CSR arrays (no loop over cells).  In memory
+indices are 0-based with ``-1`` padding; the file holds MPAS's 1-based indices with ``0``
+padding.
+
+Conventions (those of the MPAS mesh specification and MPAS-Tools' mesh converter)
+------------------------------------------------------------------------------------
+* ``cellsOnEdge(1) -> cellsOnEdge(2)`` is the positive normal direction ``n`` of an edge and
+  ``verticesOnEdge(1) -> verticesOnEdge(2)`` its positive tangent ``t = k × n`` (k the outward
+  unit normal of the sphere): ``(x_c2 - x_c1) × (x_v2 - x_v1) · k > 0``.
+* ``edgesOnCell``, ``verticesOnCell``, ``cellsOnCell`` run counter-clockwise seen from outside;
+  ``cellsOnCell(j)`` lies across ``edgesOnCell(j)`` and ``verticesOnCell(j)`` is the
+  counter-clockwise end of ``edgesOnCell(j)`` (shared with ``edgesOnCell(j+1)``).
+* ``edgesOnVertex`` and ``cellsOnVertex`` run counter-clockwise; ``cellsOnVertex(j)`` lies
+  between ``edgesOnVertex(j)`` and ``edgesOnVertex(j+1)``, and ``kiteAreasOnVertex(j)`` is the
+  area of the kite (vertex, edge j, cell j, edge j+1).
+* The edge point ``x_e`` is where the arc between the two cell centres meets the Voronoi edge's
+  great circle, i.e. the midpoint of the two centres.
+* ``angleEdge`` is the angle of the positive normal ``n`` from local east, counter-clockwise
+  (equivalently of ``t`` from local north), computed from exact tangent vectors at ``x_e``:
+  ``atan2(n · north, n · east)``.  This is accurate everywhere, the poles included (MPAS-Tools
+  uses the latitude difference of the edge's vertices, which loses accuracy there).
+* Areas are exact signed spherical areas: ``areaTriangle`` is the Delaunay triangle of the
+  three cell centres, and the kites of a vertex sum to it exactly, while the kites of a cell sum
+  to ``areaCell``, also when a Delaunay triangle is obtuse (MPAS-Tools' unsigned l'Huilier
+  areas do not).
+* ``weightsOnEdge`` are the TRiSK weights of Thuburn et al. (2009, J. Comput. Phys.
+  228:8321) with ``R_{i,v}`` = kite area / cell area, in MPAS's layout: for edge ``e`` the edges
+  of ``cellsOnEdge(1)`` after ``e`` counter-clockwise, then those of ``cellsOnEdge(2)``;
+  ``weightsOnEdge = ±(1/2 - Σ R) dvEdge(e') / dcEdge(e)``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import __version__
+from ..density import as_density
+from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
+from ._atomic import atomic_path
+
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "FIELDS", "MESH_SPEC"]
+
+MESH_SPEC = "1.0"
+
+# name -> (dimensions, kind, units, long_name); kind "index" is written 1-based (0 padding)
+FIELDS: dict[str, tuple[tuple[str, ...], str, str, str]] = {
+    "latCell": (("nCells",), "f8", "radians", "latitude of cell centres"),
+    "lonCell": (("nCells",), "f8", "radians", "longitude of cell centres, in [0, 2 pi)"),
+    "xCell": (("nCells",), "f8", "m", "Cartesian x of cell centres"),
+    "yCell": (("nCells",), "f8", "m", "Cartesian y of cell centres"),
+    "zCell": (("nCells",), "f8", "m", "Cartesian z of cell centres"),
+    "indexToCellID": (("nCells",), "index", "1", "global cell index (1-based)"),
+    "latEdge": (("nEdges",), "f8", "radians", "latitude of edge points"),
+    "lonEdge": (("nEdges",), "f8", "radians", "longitude of edge points, in [0, 2 pi)"),
+    "xEdge": (("nEdges",), "f8", "m", "Cartesian x of edge points"),
+    "yEdge": (("nEdges",), "f8", "m", "Cartesian y of edge points"),
+    "zEdge": (("nEdges",), "f8", "m", "Cartesian z of edge points"),
+    "indexToEdgeID": (("nEdges",), "index", "1", "global edge index (1-based)"),
+    "latVertex": (("nVertices",), "f8", "radians", "latitude of Voronoi vertices"),
+    "lonVertex": (("nVertices",), "f8", "radians", "longitude of Voronoi vertices, in [0, 2 pi)"),
+    "xVertex": (("nVertices",), "f8", "m", "Cartesian x of Voronoi vertices"),
+    "yVertex": (("nVertices",), "f8", "m", "Cartesian y of Voronoi vertices"),
+    "zVertex": (("nVertices",), "f8", "m", "Cartesian z of Voronoi vertices"),
+    "indexToVertexID": (("nVertices",), "index", "1", "global vertex index (1-based)"),
+    "nEdgesOnCell": (("nCells",), "i4", "1", "number of edges of each cell"),
+    "cellsOnCell": (("nCells", "maxEdges"), "index", "1",
+                    "cells across edgesOnCell, counter-clockwise (1-based, 0 = none)"),
+    "edgesOnCell": (("nCells", "maxEdges"), "index", "1",
+                    "edges of each cell, counter-clockwise (1-based, 0 = none)"),
+    "verticesOnCell": (("nCells", "maxEdges"), "index", "1",
+                       "vertices of each cell, counter-clockwise; vertex j ends edge j "
+                       "(1-based, 0 = none)"),
+    "cellsOnEdge": (("nEdges", "TWO"), "index", "1",
+                    "the two cells of each edge; the normal points from the first to the second"),
+    "verticesOnEdge": (("nEdges", "TWO"), "index", "1",
+                       "the two vertices of each edge; the tangent k x n points from the first "
+                       "to the second"),
+    "nEdgesOnEdge": (("nEdges",), "i4", "1", "number of edges used in the TRiSK reconstruction"),
+    "edgesOnEdge": (("nEdges", "maxEdges2"), "index", "1",
+                    "edges of cellsOnEdge(1) then cellsOnEdge(2), counter-clockwise after the "
+                    "edge (1-based, 0 = none)"),
+    "weightsOnEdge": (("nEdges", "maxEdges2"), "f8", "1",
+                      "TRiSK tangential reconstruction weights (Thuburn et al. 2009)"),
+    "cellsOnVertex": (("nVertices", "vertexDegree"), "index", "1",
+                      "cells around each vertex, counter-clockwise; cell j lies between edges "
+                      "j and j+1 (1-based)"),
+    "edgesOnVertex": (("nVertices", "vertexDegree"), "index", "1",
+                      "edges around each vertex, counter-clockwise (1-based)"),
+    "areaCell": (("nCells",), "f8", "m^2", "spherical area of each Voronoi cell"),
+    "areaTriangle": (("nVertices",), "f8", "m^2",
+                     "spherical area of the Delaunay triangle of each vertex"),
+    "kiteAreasOnVertex": (("nVertices", "vertexDegree"), "f8", "m^2",
+                          "signed area of the kite (vertex, edge j, cell j, edge j+1)"),
+    "dcEdge": (("nEdges",), "f8", "m", "great-circle distance between the two cell centres"),
+    "dvEdge": (("nEdges",), "f8", "m", "great-circle length of the Voronoi edge"),
+    "angleEdge": (("nEdges",), "f8", "radians",
+                  "angle of the edge normal from local east, counter-clockwise"),
+    "meshDensity": (("nCells",), "f8", "1", "SCVT density at cell centres, maximum 1"),
+    # quality fields written by MPAS-Tools' converter (filled by sphcvt.grids.quality)
+    "cellQuality": (("nCells",), "f8", "1", "min dvEdge / max dvEdge of each cell"),
+    "gridSpacing": (("nCells",), "f8", "m", "mean dcEdge of each cell"),
+    "triangleQuality": (("nVertices",), "f8", "1", "min dcEdge / max dcEdge of each triangle"),
+    "triangleAngleQuality": (("nVertices",), "f8", "1",
+                             "min / max spherical angle of each Delaunay triangle"),
+    "obtuseTriangle": (("nVertices",), "i4", "1",
+                       "1 where the Delaunay triangle has an angle above 90 degrees"),
+    # optional WGS84 metrics (sphcvt.grids.ellipsoid)
+    "areaCellEllipsoid": (("nCells",), "f8", "m^2",
+                          "geodesic polygon area of each cell on the WGS84 ellipsoid"),
+    "dcEdgeEllipsoid": (("nEdges",), "f8", "m", "geodesic distance between cell centres on WGS84"),
+    "dvEdgeEllipsoid": (("nEdges",), "f8", "m", "geodesic length of each edge on WGS84"),
+}
+
+
+@dataclass
+class MPASMesh:
+    """An MPAS mesh in memory (0-based indices, ``-1`` padding).
+
+    Attributes
+    ----------
+    radius : float
+        Sphere radius (m).
+    fields : dict of str -> ndarray
+        The variables of :data:`FIELDS` (those computed), named as in MPAS.
+    attrs : dict
+        Global attributes.
+    """
+
+    radius: float
+    fields: dict = field(default_factory=dict)
+    attrs: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.fields[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.fields
+
+    @property
+    def n_cells(self) -> int:
+        return int(len(self.fields["areaCell"]))
+
+    @property
+    def n_edges(self) -> int:
+        return int(len(self.fields["dcEdge"]))
+
+    @property
+    def n_vertices(self) -> int:
+        return int(len(self.fields["areaTriangle"]))
+
+    @property
+    def max_edges(self) -> int:
+        return int(self.fields["edgesOnCell"].shape[1])
+
+    @property
+    def cell_xyz(self) -> np.ndarray:
+        """(nCells, 3) cell centres (m)."""
+        f = self.fields
+        return np.stack([f["xCell"], f["yCell"], f["zCell"]], axis=1)
+
+    @property
+    def vertex_xyz(self) -> np.ndarray:
+        """(nVertices, 3) Voronoi vertices (m)."""
+        f = self.fields
+        return np.stack([f["xVertex"], f["yVertex"], f["zVertex"]], axis=1)
+
+    @property
+    def edge_xyz(self) -> np.ndarray:
+        """(nEdges, 3) edge points (m)."""
+        f = self.fields
+        return np.stack([f["xEdge"], f["yEdge"], f["zEdge"]], axis=1)
+
+    def summary(self) -> dict:
+        """Counts and totals."""
+        f = self.fields
+        return {"nCells": self.n_cells, "nEdges": self.n_edges, "nVertices": self.n_vertices,
+                "maxEdges": self.max_edges, "sphere_radius": self.radius,
+                "area_total": float(f["areaCell"].sum())}
+
+
+def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cr = np.cross(a, b)
+    return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
+
+
+def _latlon(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lat = np.arctan2(u[:, 2], np.hypot(u[:, 0], u[:, 1]))
+    lon = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2.0 * np.pi)
+    lon = np.where(lon >= 2.0 * np.pi, 0.0, lon)
+    return lat, lon
+
+
+def east_north(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Local unit east and north vectors ``(m, 3)`` at unit points ``u``.
+
+    At a pole (where they are undefined) the limit along the meridian ``lon = atan2(y, x)``
+    is used, i.e. the convention of ``lonEdge``.
+    """
+    lat, lon = _latlon(u)
+    sl, cl = np.sin(lon), np.cos(lon)
+    sp, cp = np.sin(lat), np.cos(lat)
+    east = np.stack([-sl, cl, np.zeros_like(sl)], axis=1)
+    north = np.stack([-sp * cl, -sp * sl, cp], axis=1)
+    return east, north
+
+
+def _pad(ptr: np.ndarray, values: np.ndarray, width: int) -> np.ndarray:
+    """CSR rows -> dense (rows, width) array padded with -1 (integers) or 0 (floats)."""
+    rows = len(ptr) - 1
+    if values.dtype.kind == "f":
+        out = np.zeros((rows, width), dtype=float)
+    else:
+        out = np.full((rows, width), -1, dtype=np.int64)
+    sizes = np.diff(ptr)
+    r = np.repeat(np.arange(rows), sizes)
+    c = np.arange(len(values)) - ptr[r]
+    out[r, c] = values
+    return out
+
+
+def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
+               ellipsoid: bool = False, history: str | None = None) -> MPASMesh:
+    """All MPAS mesh fields of a spherical Voronoi diagram.
+
+    Parameters
+    ----------
+    diagram : SphereVoronoi
+        The grid; its radius is the sphere radius (m for Earth grids).
+    density : optional
+        The SCVT density (anything :func:`sphcvt.density.as_density` takes) for ``meshDensity``.
+    width : CellWidth, optional
+        Target width; its density ``(h_min / h)^4`` is used when ``density`` is None.
+    quality : bool, optional
+        Add MPAS-Tools' quality fields (cellQuality, gridSpacing, triangleQuality,
+        triangleAngleQuality, obtuseTriangle).
+    ellipsoid : bool, optional
+        Add WGS84 geodesic cell areas and edge lengths (``*Ellipsoid``, geographiclib; slow
+        for large grids: pure Python per cell and edge).
+    history : str, optional
+        The ``history`` attribute (default: who made it and when).
+
+    Returns
+    -------
+    MPASMesh
+    """
+    if not isinstance(diagram, SphereVoronoi):
+        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    R = diagram.radius
+    X = diagram.points / R
+    V = diagram.unit_vertices
+    tri = diagram.triangles
+    n, ne, nt = diagram.n_cells, diagram.n_edges, diagram.n_vertices
+    ptr = diagram.cell_ptr
+    sizes = diagram.cell_sizes
+    nxt = diagram.next_position
+    cidx = diagram.cell_index
+    max_edges = int(sizes.max())
+    f: dict[str, np.ndarray] = {}
+
+    # ---------------------------------------------------------------- coordinates
+    lat, lon = _latlon(X)
+    f["latCell"], f["lonCell"] = lat, lon
+    f["xCell"], f["yCell"], f["zCell"] = (diagram.points[:, i].copy() for i in range(3))
+    f["indexToCellID"] = np.arange(n, dtype=np.int64)
+    c1, c2 = diagram.edge_cells[:, 0], diagram.edge_cells[:, 1]
+    v1, v2 = diagram.edge_vertices[:, 0], diagram.edge_vertices[:, 1]
+    XE = _unit(X[c1] + X[c2])
+    lat, lon = _latlon(XE)
+    f["latEdge"], f["lonEdge"] = lat, lon
+    f["xEdge"], f["yEdge"], f["zEdge"] = (R * XE[:, i] for i in range(3))
+    f["indexToEdgeID"] = np.arange(ne, dtype=np.int64)
+    lat, lon = _latlon(V)
+    f["latVertex"], f["lonVertex"] = lat, lon
+    f["xVertex"], f["yVertex"], f["zVertex"] = (R * V[:, i] for i in range(3))
+    f["indexToVertexID"] = np.arange(nt, dtype=np.int64)
+
+    # ---------------------------------------------------------------- cells
+    f["nEdgesOnCell"] = sizes.astype(np.int64)
+    f["edgesOnCell"] = _pad(ptr, diagram.cell_edges, max_edges)
+    ccw_end = diagram.cell_vertices[nxt]  # counter-clockwise end of each CSR edge
+    f["verticesOnCell"] = _pad(ptr, ccw_end, max_edges)
+    f["cellsOnCell"] = _pad(ptr, diagram.cell_neighbors, max_edges)
+
+    # ---------------------------------------------------------------- edges
+    f["cellsOnEdge"] = np.stack([c1, c2], axis=1).astype(np.int64)
+    f["verticesOnEdge"] = np.stack([v1, v2], axis=1).astype(np.int64)
+    dc = R * _arc(X[c1], X[c2])
+    dv = R * _arc(V[v1], V[v2])
+    f["dcEdge"], f["dvEdge"] = dc, dv
+    normal = _unit(X[c2] - X[c1])  # tangent to the sphere at XE (XE lies on the bisector plane)
+    east, north = east_north(XE)
+    f["angleEdge"] = np.arctan2(np.einsum("ij,ij->i", normal, north),
+                                np.einsum("ij,ij->i", normal, east))
+
+    # ---------------------------------------------------------------- vertices
+    # corner_edge[t, k]: the edge between corner k of triangle t and corner k - 1 (mod 3).
+    corner = np.argmax(tri[diagram.cell_vertices] == cidx[:, None], axis=1)
+    corner_edge = np.empty((nt, 3), dtype=np.int64)
+    corner_edge[diagram.cell_vertices, corner] = diagram.cell_edges
+    eov = corner_edge[:, [1, 2, 0]]  # (p0p1, p1p2, p2p0): counter-clockwise around the vertex
+    cov = tri[:, [1, 2, 0]]  # the cell after each edge, counter-clockwise
+    f["edgesOnVertex"], f["cellsOnVertex"] = eov, cov.astype(np.int64)
+    vt = np.repeat(V, 3, axis=0)
+    xc = X[cov.ravel()]
+    xe_j = XE[eov.ravel()]
+    xe_next = XE[eov[:, [1, 2, 0]].ravel()]
+    kites = spherical_triangle_area(vt, xe_j, xc) + spherical_triangle_area(vt, xc, xe_next)
+    f["kiteAreasOnVertex"] = (R * R) * kites.reshape(nt, 3)
+    f["areaTriangle"] = (R * R) * spherical_triangle_area(X[tri[:, 0]], X[tri[:, 1]], X[tri[:, 2]])
+    f["areaCell"] = diagram.areas.copy()
+
+    # ---------------------------------------------------------------- TRiSK
+    eoe, woe, neoe = _trisk(diagram, f, corner, max_edges)
+    f["edgesOnEdge"], f["weightsOnEdge"], f["nEdgesOnEdge"] = eoe, woe, neoe
+
+    # ---------------------------------------------------------------- density
+    if density is None and width is not None:
+        density = width.density()
+    if density is None:
+        f["meshDensity"] = np.ones(n)
+    else:
+        rho = as_density(density)(diagram.points)
+        top = float(rho.max())
+        f["meshDensity"] = rho / top if top > 0 else np.ones(n)
+
+    mesh = MPASMesh(radius=float(R), fields=f)
+    if quality:
+        from .quality import quality_fields
+
+        f.update(quality_fields(mesh))
+    if ellipsoid:
+        from .ellipsoid import ellipsoid_metrics
+
+        f.update(ellipsoid_metrics(mesh))
+    digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    mesh.attrs = {
+        "on_a_sphere": "YES",
+        "sphere_radius": float(R),
+        "is_periodic": "NO",
+        "mesh_spec": MESH_SPEC,
+        "Conventions": "MPAS",
+        "source": f"sphcvt {__version__}",
+        "file_id": digest,
+        "history": history or f"{stamp}: created by sphcvt {__version__} (SCVT, "
+                              f"{n} cells)",
+    }
+    return mesh
+
+
+def _trisk(diagram: SphereVoronoi, f: dict, corner: np.ndarray, max_edges: int):
+    """edgesOnEdge, weightsOnEdge, nEdgesOnEdge (0-based, -1 / 0 padding), vectorised."""
+    ptr = diagram.cell_ptr
+    sizes = diagram.cell_sizes
+    cidx = diagram.cell_index
+    nxt = diagram.next_position
+    ec = diagram.edge_cells
+    ne = diagram.n_edges
+    dc, dv = f["dcEdge"], f["dvEdge"]
+    area = f["areaCell"]
+    kav = f["kiteAreasOnVertex"]
+    # kite of cell c at the counter-clockwise end V of its CSR edge k: slot of c around V
+    vert = diagram.cell_vertices[nxt]
+    corner_at_end = corner[nxt]  # corner index of c in triangle V
+    kite_csr = kav[vert, (corner_at_end - 1) % 3]
+    G = np.concatenate([[0.0], np.cumsum(kite_csr)])
+
+    m = sizes[cidx]  # size of the cell of each CSR position
+    local = np.arange(len(cidx)) - ptr[cidx]
+    reps = m - 1
+    k_of = np.repeat(np.arange(len(cidx)), reps)
+    s = np.arange(len(k_of)) - np.repeat(np.cumsum(reps) - reps, reps) + 1  # 1..m-1
+    c = cidx[k_of]
+    base = ptr[c]
+    mm = m[k_of]
+    a = local[k_of]
+    b = a + s
+    kk = base + b % mm
+    cur = diagram.cell_edges[kk]
+    e = diagram.cell_edges[k_of]
+    wrap = b > mm
+    rsum = (G[base + np.minimum(b, mm)] - G[base + a]
+            + np.where(wrap, G[base + np.where(wrap, b - mm, 0)] - G[base], 0.0)) / area[c]
+    side = (ec[e, 0] != c).astype(np.int64)  # 0: c is cellsOnEdge(1)
+    sign = np.where(ec[cur, 0] == c, 1.0, -1.0) * np.where(side == 0, 1.0, -1.0)
+    w = sign * (0.5 - rsum) * dv[cur] / dc[e]
+    col = np.where(side == 0, s - 1, sizes[ec[e, 0]] - 1 + s - 1)
+    eoe = np.full((ne, 2 * max_edges), -1, dtype=np.int64)
+    woe = np.zeros((ne, 2 * max_edges))
+    eoe[e, col] = cur
+    woe[e, col] = w
+    neoe = (sizes[ec[:, 0]] + sizes[ec[:, 1]] - 2).astype(np.int64)
+    return eoe, woe, neoe
+
+
+# ==================================================================================== file I/O
+def _dims(mesh: MPASMesh) -> dict[str, int]:
+    return {"nCells": mesh.n_cells, "nEdges": mesh.n_edges, "nVertices": mesh.n_vertices,
+            "maxEdges": mesh.max_edges, "maxEdges2": 2 * mesh.max_edges, "TWO": 2,
+            "vertexDegree": 3}
+
+
+def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
+               format: str = "NETCDF3_64BIT_OFFSET") -> dict:
+    """Write an MPAS mesh NetCDF file (netCDF4), atomically, after checking its invariants.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The mesh (:func:`build_mesh`).
+    path : str or path
+        Output file.
+    check : bool, optional
+        Run :func:`sphcvt.grids.invariants.check_invariants` first (raises on failure).
+    format : str, optional
+        netCDF4 file format; the default CDF-2 (64-bit offset) is what MPAS reads through
+        PnetCDF; use ``"NETCDF3_64BIT_DATA"`` for meshes with variables above 4 GiB.
+
+    Returns
+    -------
+    dict
+        The invariant report (empty when ``check`` is false).
+    """
+    import netCDF4
+
+    if not isinstance(mesh, MPASMesh):
+        raise TypeError(f"mesh must be an MPASMesh, got {type(mesh).__name__}")
+    report = {}
+    if check:
+        from .invariants import check_invariants
+
+        report = check_invariants(mesh, raise_on_failure=True)
+    dims = _dims(mesh)
+    nc_int = "i4"
+    with atomic_path(path, suffix=".nc") as tmp:
+        with netCDF4.Dataset(tmp, "w", format=format) as ds:
+            for name, size in dims.items():
+                ds.createDimension(name, size)
+            for key, value in mesh.attrs.items():
+                ds.setncattr(key, value)
+            for name, (vdims, kind, units, long_name) in FIELDS.items():
+                if name not in mesh.fields:
+                    continue
+                data = mesh.fields[name]
+                if kind == "index":
+                    var = ds.createVariable(name, nc_int, vdims)
+                    var[:] = (np.asarray(data) + 1).astype(np.int32)  # -1 padding -> 0
+                elif kind == "i4":
+                    var = ds.createVariable(name, nc_int, vdims)
+                    var[:] = np.asarray(data).astype(np.int32)
+                else:
+                    var = ds.createVariable(name, "f8", vdims)
+                    var[:] = np.asarray(data, dtype=float)
+                var.units = units
+                var.long_name = long_name
+    return report
+
+
+def read_mpas(path: str | os.PathLike) -> MPASMesh:
+    """Read an MPAS mesh file (netCDF4) into an :class:`MPASMesh` (0-based, -1 padding)."""
+    import netCDF4
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
+    fields = {}
+    with netCDF4.Dataset(path, "r") as ds:
+        ds.set_auto_mask(False)
+        attrs = {k: ds.getncattr(k) for k in ds.ncattrs()}
+        for name, (_, kind, _, _) in FIELDS.items():
+            if name not in ds.variables:
+                continue
+            data = np.asarray(ds.variables[name][:])
+            if kind == "index":
+                data = data.astype(np.int64) - 1
+            elif kind == "i4":
+                data = data.astype(np.int64)
+            else:
+                data = data.astype(float)
+            fields[name] = data
+    radius = float(attrs.get("sphere_radius", 1.0))
+    return MPASMesh(radius=radius, fields=fields, attrs=attrs)

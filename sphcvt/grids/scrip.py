@@ -1,0 +1,83 @@
+"""SCRIP grid file of a Voronoi mesh (for ESMF / TempestRemap / CDO remapping).
+
+An unstructured SCRIP file (``grid_rank = 1``): ``grid_center_lat/lon`` (cell centres),
+``grid_corner_lat/lon`` (the Voronoi vertices, counter-clockwise; cells with fewer corners than
+``grid_corners`` repeat their last corner, the SCRIP convention), ``grid_area`` in radian² (the
+exact spherical cell area on the unit sphere), ``grid_imask`` (all 1) and ``grid_dims``.
+Angles are written in degrees with ``units = "degrees"``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ._atomic import atomic_path
+
+__all__ = ["scrip_arrays", "write_scrip"]
+
+
+def scrip_arrays(mesh) -> dict[str, np.ndarray]:
+    """The SCRIP variables of an :class:`~sphcvt.grids.mpas.MPASMesh` (degrees, radian²)."""
+    f = mesh.fields
+    voc = f["verticesOnCell"]
+    n_sides = f["nEdgesOnCell"]
+    k = np.arange(voc.shape[1])[None, :]
+    last = voc[np.arange(len(voc)), n_sides - 1]
+    corners = np.where(k < n_sides[:, None], voc, last[:, None])
+    lat_v = np.degrees(f["latVertex"])
+    lon_v = np.degrees(f["lonVertex"])
+    return {
+        "grid_dims": np.array([mesh.n_cells], dtype=np.int32),
+        "grid_center_lat": np.degrees(f["latCell"]),
+        "grid_center_lon": np.degrees(f["lonCell"]),
+        "grid_corner_lat": lat_v[corners],
+        "grid_corner_lon": lon_v[corners],
+        "grid_area": f["areaCell"] / mesh.radius**2,
+        "grid_imask": np.ones(mesh.n_cells, dtype=np.int32),
+    }
+
+
+def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
+                format: str = "NETCDF3_64BIT_OFFSET") -> dict:
+    """Write a SCRIP file (netCDF4), atomically, after checking the mesh invariants.
+
+    Returns
+    -------
+    dict
+        The invariant report (empty when ``check`` is false).
+    """
+    import netCDF4
+
+    report = {}
+    if check:
+        from .invariants import check_invariants
+
+        report = check_invariants(mesh, raise_on_failure=True)
+    a = scrip_arrays(mesh)
+    meta = {
+        "grid_dims": (("grid_rank",), "i4", "1", "grid dimensions"),
+        "grid_center_lat": (("grid_size",), "f8", "degrees", "latitude of cell centres"),
+        "grid_center_lon": (("grid_size",), "f8", "degrees", "longitude of cell centres"),
+        "grid_corner_lat": (("grid_size", "grid_corners"), "f8", "degrees",
+                            "latitude of cell corners, counter-clockwise"),
+        "grid_corner_lon": (("grid_size", "grid_corners"), "f8", "degrees",
+                            "longitude of cell corners, counter-clockwise"),
+        "grid_area": (("grid_size",), "f8", "radians^2", "cell area on the unit sphere"),
+        "grid_imask": (("grid_size",), "i4", "unitless", "cell mask (1 = active)"),
+    }
+    with atomic_path(path, suffix=".nc") as tmp:
+        with netCDF4.Dataset(tmp, "w", format=format) as ds:
+            ds.createDimension("grid_size", mesh.n_cells)
+            ds.createDimension("grid_corners", mesh.max_edges)
+            ds.createDimension("grid_rank", 1)
+            ds.title = "sphcvt spherical centroidal Voronoi grid"
+            ds.source = mesh.attrs.get("source", "sphcvt")
+            ds.sphere_radius = float(mesh.radius)
+            for name, (dims, kind, units, long_name) in meta.items():
+                var = ds.createVariable(name, kind, dims)
+                var[:] = a[name]
+                var.units = units
+                var.long_name = long_name
+    return report
