@@ -1,4 +1,11 @@
-"""``sphcvt demo``: the README's main job on built-in defaults, writing into ``data_out/``."""
+"""``sphcvt demo``: the README's main job -- a 120 km quasi-uniform MPAS mesh with its quality
+report and pictures, written into ``data_out/``.
+
+Steps: the 40 962-cell icosahedral start (a vertex on each pole, as the MPAS ``x1.40962`` mesh),
+a few iterations of the best available CVT optimizer, the MPAS mesh fields, the invariant
+checks, the MPAS file, the quality report (JSON), a lon/lat map, an orthographic globe and
+quality histograms.  Prints a JSON summary with the time of each step.
+"""
 
 from __future__ import annotations
 
@@ -6,25 +13,100 @@ import argparse
 import time
 from pathlib import Path
 
-from ..sphere.pointsets import icosahedral
-from ..sphere.voronoi import SphereVoronoi
-from ._common import atomic_save_npy, atomic_write_json, print_json
+from ..grids._atomic import atomic_write_json
+from ._common import print_json, progress_bar
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the main job on built-in defaults into data_out/")
-    p.add_argument("--out", default="data_out", help="output folder (default data_out/)")
+    p = sub.add_parser("demo", help="the main job on defaults: a 120 km MPAS mesh, its quality "
+                       "report and pictures in data_out/",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--out", default="data_out", help="output folder")
+    p.add_argument("--resolution", default="120km", help="quasi-uniform cell width")
+    p.add_argument("--max-evals", type=int, default=40,
+                   help="cap on Voronoi evaluations of the optimizer")
+    p.add_argument("--tol", type=float, default=1e-6, help="tolerance on r_rms")
+    p.add_argument("--no-pictures", action="store_true", help="skip the pictures")
+    p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show a progress bar (default: only on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false",
+                     help="never show a progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..grids import (build_mesh, generate_grid, parse_length_km, quality_report,
+                         quasi_uniform, write_mpas)
+    from ..optimize import StopRule
+
+    t_start = time.perf_counter()
     out = Path(args.out)
-    t0 = time.perf_counter()
-    pts = icosahedral(5)
-    vor = SphereVoronoi(pts)
-    summary = vor.summary()
-    summary["seconds"] = time.perf_counter() - t0
-    atomic_save_npy(out / "demo_points.npy", pts)
-    atomic_write_json(out / "demo_voronoi.json", summary)
-    print_json(summary)
+    out.mkdir(parents=True, exist_ok=True)
+    width = quasi_uniform(parse_length_km(args.resolution))
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    bar = progress_bar(args.max_evals, desc=f"SCVT {width.name}", enabled=args.progress)
+    try:
+        grid = generate_grid(width, stop=StopRule(tol=args.tol, criterion="r_rms",
+                                                  max_evals=args.max_evals), progress=bar)
+    finally:
+        bar.close()
+    seconds["generate"] = time.perf_counter() - t
+    stem = f"demo_{width.name}_{grid.diagram.n_cells}"
+    t = time.perf_counter()
+    mesh = build_mesh(grid.diagram, width=width,
+                      history=f"sphcvt demo ({width.name}, {grid.report['method']})")
+    seconds["mesh_fields"] = time.perf_counter() - t
+    t = time.perf_counter()
+    mesh_path = out / f"{stem}.mpas.nc"
+    invariants = write_mpas(mesh, mesh_path)
+    seconds["invariants_and_write"] = time.perf_counter() - t
+    t = time.perf_counter()
+    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    quality_path = out / f"{stem}.quality.json"
+    atomic_write_json(quality_path, {"generation": grid.report, "invariants": invariants,
+                                     "quality": quality})
+    seconds["quality"] = time.perf_counter() - t
+    pictures: dict[str, str] = {}
+    if not args.no_pictures:
+        from ..plot.grid_pictures import globe_picture, lonlat_map, quality_histograms
+
+        t = time.perf_counter()
+        pictures["map"] = str(out / f"{stem}.map.png")
+        lonlat_map(mesh, pictures["map"],
+                   title=f"{width.name} SCVT, {mesh.n_cells} cells: achieved cell width")
+        pictures["quality"] = str(out / f"{stem}.quality.png")
+        quality_histograms(mesh, pictures["quality"], width=width)
+        seconds["pictures_matplotlib"] = time.perf_counter() - t
+        t = time.perf_counter()
+        try:
+            pictures["globe"] = str(out / f"{stem}.globe.png")
+            globe_picture(mesh, pictures["globe"], diagram=grid.diagram)
+        except (ImportError, RuntimeError, OSError) as exc:  # no renderer / no EGL here
+            pictures.pop("globe")
+            pictures["globe_error"] = f"{type(exc).__name__}: {exc}"
+        seconds["picture_globe"] = time.perf_counter() - t
+    seconds["total"] = time.perf_counter() - t_start
+    summary = {
+        "mesh": str(mesh_path),
+        "quality_report": str(quality_path),
+        "pictures": pictures,
+        "nCells": mesh.n_cells,
+        "nEdges": mesh.n_edges,
+        "nVertices": mesh.n_vertices,
+        "method": grid.report["method"],
+        "iterations": grid.report["iterations"],
+        "r_rms": quality.get("r_rms"),
+        "r_max": quality.get("r_max"),
+        "invariants_ok": bool(invariants.get("all_ok", False)),
+        "obtuse_triangles": quality["obtuse_triangles"],
+        "hexagon_share": quality["hexagon_share"],
+        "cellQuality_min": quality["cellQuality"]["min"],
+        "seconds": seconds,
+    }
+    atomic_write_json(out / "demo_summary.json", summary)
+    if not args.quiet:
+        print_json(summary)
     return 0

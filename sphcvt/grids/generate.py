@@ -15,6 +15,7 @@ spherical centroidal Voronoi tessellation:
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import time
@@ -260,33 +261,64 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     estimate = estimate_cell_count(width, radius=radius)
     n = estimate if n_cells is None else positive_int(n_cells, name="n_cells", minimum=4)
 
-    done_before = 0
-    if resume and os.path.exists(os.fspath(checkpoint)):
-        pts, done_before = load_checkpoint(checkpoint, width, radius=radius)
-        pts = validate_sphere_points(pts, radius=radius, name="checkpoint points")
-        start_kind = f"checkpoint ({done_before} iterations)"
-    elif isinstance(start, str):
-        pts, start_kind = starting_points(width, n, radius=radius, kind=start, rng=rng)
-    else:
-        pts = validate_sphere_points(start, radius=radius, name="start")
-        start_kind = "given"
-
     name, func = pick_method(method)
     density = width.density()
     sig = _signature(width, radius)
+    params = inspect.signature(func).parameters
+    native = checkpoint is not None and "checkpoint" in params and "resume" in params
+    sidecar = None if checkpoint is None else os.fspath(checkpoint) + ".grid.json"
+    done_before = 0
+    extra = {}
+    if native:
+        # the optimizer checkpoints its full state (exact resume); the grid's own description
+        # lives in a sidecar file, checked before resuming
+        resuming = bool(resume) and os.path.exists(os.fspath(checkpoint))
+        if resuming:
+            if not os.path.exists(sidecar):
+                raise InputError(f"checkpoint {os.fspath(checkpoint)!r} has no {sidecar!r}; it "
+                                 "was not written by generate_grid")
+            with open(sidecar) as fh:
+                stored = json.load(fh)
+            if stored.get("signature") != sig or stored.get("method") != name:
+                raise InputError(f"checkpoint {os.fspath(checkpoint)!r} was written for another "
+                                 f"grid or method ({stored}); remove it or change --checkpoint")
+            start = stored.get("start", start)
+            n = int(stored.get("n", n))
+        extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
+                 "resume": resuming}
+    if native or not (resume and checkpoint is not None and os.path.exists(os.fspath(checkpoint))):
+        if isinstance(start, str):
+            pts, start_kind = starting_points(width, n, radius=radius, kind=start,
+                                              rng=np.random.default_rng(rng.integers(2**63)))
+        else:
+            pts = validate_sphere_points(start, radius=radius, name="start")
+            start_kind = "given"
+        if native and extra["resume"]:
+            start_kind += " (resumed)"
+    else:
+        pts, done_before = load_checkpoint(checkpoint, width, radius=radius)
+        pts = validate_sphere_points(pts, radius=radius, name="checkpoint points")
+        start_kind = f"checkpoint ({done_before} iterations)"
+    if native and not extra["resume"]:
+        from ._atomic import atomic_write_json
+
+        atomic_write_json(sidecar, {"signature": sig, "method": name,
+                                    "start": start if isinstance(start, str) else "given",
+                                    "n": int(n)})
 
     def save(points, iteration):
         atomic_savez(checkpoint, points=np.asarray(points), iteration=np.int64(iteration),
                      signature=np.array(sig))
 
     def callback(iteration, evaluation):
-        if checkpoint is not None and iteration > 0 and iteration % checkpoint_every == 0:
+        if (checkpoint is not None and not native and iteration > 0
+                and iteration % checkpoint_every == 0):
             save(evaluation.points, done_before + iteration)
         return False
 
     result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
-                  callback=callback)
-    if checkpoint is not None:
+                  callback=callback, **extra)
+    if checkpoint is not None and not native:
         save(result.points, done_before + result.iterations)
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
     report = {

@@ -176,10 +176,19 @@ def _check_lon(value, name: str) -> float:
 
 def _transition(fine: float, coarse: float, transition_km: float | None) -> float:
     if transition_km is None:
-        # tanh slope at the centre is (coarse - fine) / (2 w); w = 5 (coarse - fine) keeps the
-        # width gradient |dh/dx| <= 0.1, a usual bound for smooth MPAS meshes.
-        return max(5.0 * (coarse - fine), coarse)
+        # the profile's steepest slope is 2 (coarse - fine) / w; w = 10 (coarse - fine) keeps
+        # the width gradient |dh/dx| <= 0.2
+        return max(10.0 * (coarse - fine), coarse)
     return positive_float(transition_km, name="transition_km")
+
+
+def _profile(s: np.ndarray, fine: float, coarse: float, w: float) -> np.ndarray:
+    """Width at signed distance ``s`` (km, negative inside) from a refined region's boundary.
+
+    ``fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2``: within 1.8 % of the jump of
+    ``fine`` on the boundary and of ``coarse`` at ``w`` beyond it.
+    """
+    return fine + (coarse - fine) * 0.5 * (1.0 + np.tanh(4.0 * s / w - 2.0))
 
 
 def _great_circle_km(lon1, lat1, lon2, lat2, radius_km: float) -> np.ndarray:
@@ -195,22 +204,24 @@ def _great_circle_km(lon1, lat1, lon2, lat2, radius_km: float) -> np.ndarray:
 def refined_circle(lat: float, lon: float, radius_km: float, fine_km: float, coarse_km: float,
                    *, transition_km: float | None = None,
                    earth_radius_m: float = MPAS_EARTH_RADIUS) -> CellWidth:
-    """Fine width inside a circle, ``tanh`` transition to a coarse background.
+    """Fine width inside a circle, ``tanh`` transition to a coarse background outside it.
 
-    ``h(d) = fine + (coarse - fine) (1 + tanh((d - radius_km) / transition_km)) / 2`` with ``d``
-    the great-circle distance (km) to the centre on the sphere of ``earth_radius_m``.
+    ``h = fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2`` with ``s = d - radius_km``, ``d``
+    the great-circle distance (km) to the centre on the sphere of ``earth_radius_m`` and
+    ``w = transition_km``: the width is ``fine`` inside the circle (within 1.8 % of the jump on
+    its edge) and rises to ``coarse`` (within 1.8 %) over ``transition_km`` beyond it.
 
     Parameters
     ----------
     lat, lon : float
         Centre of the refined region (degrees).
     radius_km : float
-        Radius of the refined region (km), where the width is half-way between fine and coarse.
+        Radius of the refined region (km).
     fine_km, coarse_km : float
         Widths (km) inside and far outside; ``fine_km <= coarse_km``.
     transition_km : float, optional
-        Width of the tanh transition (km); default ``max(5 (coarse - fine), coarse)``, which
-        keeps the width gradient below 0.1.
+        Width of the transition zone (km); default ``max(10 (coarse - fine), coarse)``, which
+        keeps the width gradient ``|dh/dx|`` below 0.2.
     earth_radius_m : float, optional
         Sphere radius (m) used for the distance.
     """
@@ -226,7 +237,7 @@ def refined_circle(lat: float, lon: float, radius_km: float, fine_km: float, coa
 
     def width(lo, la):
         d = _great_circle_km(lo, la, np.full(np.shape(lo), lon), np.full(np.shape(lo), lat), rkm)
-        return fine + (coarse - fine) * 0.5 * (1.0 + np.tanh((d - r) / w))
+        return _profile(d - r, fine, coarse, w)
 
     spec = {"kind": "refined-circle", "lat": lat, "lon": lon, "radius_km": r,
             "fine_km": fine, "coarse_km": coarse, "transition_km": w}
@@ -242,8 +253,9 @@ def refined_box(lat_min: float, lat_max: float, lon_min: float, lon_max: float,
                 earth_radius_m: float = MPAS_EARTH_RADIUS) -> CellWidth:
     """Fine width inside a lon/lat box, ``tanh`` transition to a coarse background.
 
-    ``h = fine + (coarse - fine) (1 + tanh(s / transition_km)) / 2`` with ``s`` the signed
-    distance (km) to the box boundary, negative inside.  Outside, ``s`` is the great-circle
+    ``h = fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2`` with ``s`` the signed distance
+    (km) to the box boundary, negative inside, and ``w = transition_km`` (as
+    :func:`refined_circle`: fine inside, coarse ``transition_km`` beyond the box).  Outside, ``s`` is the great-circle
     distance to the nearest lon/lat-clamped point of the box (exact across the latitude sides,
     a close upper bound across the meridian sides); inside, the distance to the nearest side
     measured along the parallel or the meridian.
@@ -292,7 +304,7 @@ def refined_box(lat_min: float, lat_max: float, lon_min: float, lon_max: float,
         return np.where(inside, -inner, outside)
 
     def width(lo, la):
-        return fine + (coarse - fine) * 0.5 * (1.0 + np.tanh(signed_distance(lo, la) / w))
+        return _profile(signed_distance(lo, la), fine, coarse, w)
 
     spec = {"kind": "refined-box", "lat_min": la0, "lat_max": la1, "lon_min": lo0,
             "lon_max": lo1, "fine_km": fine, "coarse_km": coarse, "transition_km": w}

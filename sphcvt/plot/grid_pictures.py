@@ -1,0 +1,239 @@
+"""Pictures of climate-model grids: a lon/lat map and an orthographic globe coloured by cell
+width, and histograms of the quality measures.
+
+Colours come from :func:`sphcvt.plot.colours.perceptual_colormap` (lightness rising linearly in
+Oklab, colour-science), so equal steps of cell width look like equal steps of colour.  Figures
+are drawn on matplotlib ``Figure`` objects with the Agg canvas (no global backend state) and
+written atomically; the globe uses the pyvista renderer of :mod:`sphcvt.plot.globe`.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+
+import numpy as np
+
+__all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "quality_histograms",
+           "cell_width_km"]
+
+
+def _save_figure(fig, path: str | os.PathLike, dpi: int) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from ..grids._atomic import atomic_write_bytes
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def cell_width_km(mesh) -> np.ndarray:
+    """Achieved cell width (km) of each cell: ``gridSpacing`` (mean dcEdge) / 1000."""
+    f = mesh.fields
+    if "gridSpacing" in f:
+        return np.asarray(f["gridSpacing"]) / 1000.0
+    from ..grids.quality import quality_fields
+
+    return quality_fields(mesh)["gridSpacing"] / 1000.0
+
+
+def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Cells as lon/lat polygons (degrees) ready for a ``PolyCollection``.
+
+    Longitudes are unwrapped around each cell centre, so a cell across the antimeridian extends
+    beyond ±180; such cells are returned a second time shifted by ∓360.  The two cells holding
+    the poles are closed along the pole line.
+
+    Returns
+    -------
+    polys : (m, k, 2) ndarray of float
+        Vertex (lon, lat) of ``m >= nCells`` polygons, padded by repeating the last vertex.
+    cell : (m,) ndarray of int64
+        The cell of each polygon.
+    """
+    f = mesh.fields
+    n = mesh.n_cells
+    voc = f["verticesOnCell"]
+    sides = f["nEdgesOnCell"]
+    k = voc.shape[1]
+    col = np.arange(k)[None, :]
+    idx = np.where(col < sides[:, None], voc, voc[np.arange(n), sides - 1][:, None])
+    lon_v = (np.degrees(f["lonVertex"]) + 180.0) % 360.0 - 180.0
+    lat_v = np.degrees(f["latVertex"])
+    lon_c = (np.degrees(f["lonCell"]) + 180.0) % 360.0 - 180.0
+    lon = lon_c[:, None] + ((lon_v[idx] - lon_c[:, None] + 180.0) % 360.0 - 180.0)
+    lat = lat_v[idx]
+    polys = np.stack([lon, lat], axis=2)
+    cells = np.arange(n)
+    # pole cells: the generators nearest to the poles (a Voronoi cell holds its nearest points)
+    z = f["zCell"]
+    extra_polys, extra_cells = [], []
+    for c, pole in ((int(np.argmax(z)), 90.0), (int(np.argmin(z)), -90.0)):
+        m = int(sides[c])
+        lo, la = lon_v[voc[c, :m]], lat_v[voc[c, :m]]
+        order = np.argsort(lo)
+        lo, la = lo[order], la[order]
+        edge_lat = 0.5 * (la[0] + la[-1])
+        ring = np.concatenate([[[-180.0, edge_lat]], np.stack([lo, la], 1),
+                               [[180.0, edge_lat], [180.0, pole], [-180.0, pole]]])
+        pad = max(k, len(ring))
+        if pad > polys.shape[1]:
+            polys = np.concatenate([polys, np.repeat(polys[:, -1:], pad - polys.shape[1], 1)], 1)
+        ring = np.concatenate([ring, np.repeat(ring[-1:], polys.shape[1] - len(ring), 0)])
+        polys[c] = ring
+    # copies of the cells that cross the antimeridian
+    over = polys[:, :, 0].max(axis=1) > 180.0
+    under = polys[:, :, 0].min(axis=1) < -180.0
+    if over.any():
+        p = polys[over].copy()
+        p[:, :, 0] -= 360.0
+        extra_polys.append(p)
+        extra_cells.append(cells[over])
+    if under.any():
+        p = polys[under].copy()
+        p[:, :, 0] += 360.0
+        extra_polys.append(p)
+        extra_cells.append(cells[under])
+    if extra_polys:
+        polys = np.concatenate([polys] + extra_polys)
+        cells = np.concatenate([cells] + extra_cells)
+    return polys, cells
+
+
+def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = None,
+               label: str = "cell width (km)", title: str | None = None, dpi: int = 150,
+               edges: bool | None = None) -> None:
+    """A lon/lat map of the cells coloured by ``values`` (default: cell width in km), PNG.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The mesh.
+    path : str or path
+        Output PNG (written atomically).
+    values : (nCells,) array_like of float, optional
+        Cell values; default :func:`cell_width_km`.
+    label, title : str, optional
+        Colour-bar label and title.
+    dpi : int, optional
+        Resolution.
+    edges : bool, optional
+        Draw cell edges (default: when there are at most 20 000 cells).
+    """
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    from .colours import perceptual_colormap
+
+    vals = cell_width_km(mesh) if values is None else np.asarray(values, dtype=float)
+    if vals.shape != (mesh.n_cells,):
+        raise ValueError(f"values must have shape ({mesh.n_cells},), got {vals.shape}")
+    polys, cells = cell_polygons_lonlat(mesh)
+    if edges is None:
+        edges = mesh.n_cells <= 20000
+    fig = Figure(figsize=(10, 5.4))
+    ax = fig.add_subplot(1, 1, 1)
+    lo, hi = float(vals.min()), float(vals.max())
+    if hi - lo < 1e-9 * max(abs(hi), 1.0):
+        lo, hi = lo - 0.5, hi + 0.5
+    coll = PolyCollection(polys, array=vals[cells], cmap=perceptual_colormap(),
+                          edgecolors=(0.15, 0.15, 0.15, 0.5) if edges else "face",
+                          linewidths=0.2 if edges else 0.05, antialiased=True)
+    coll.set_clim(lo, hi)
+    ax.add_collection(coll)
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-90, 90)
+    ax.set_aspect("equal")
+    ax.set_xticks(np.arange(-180, 181, 60))
+    ax.set_yticks(np.arange(-90, 91, 30))
+    ax.set_xlabel("longitude (degrees)")
+    ax.set_ylabel("latitude (degrees)")
+    ax.set_title(title or f"{mesh.n_cells} cells")
+    fig.colorbar(coll, ax=ax, label=label, shrink=0.8)
+    fig.tight_layout()
+    _save_figure(fig, path, dpi)
+
+
+def globe_picture(mesh, path: str | os.PathLike, *, values: np.ndarray | None = None,
+                  label: str = "cell width (km)", view: tuple[float, float] = (-60.0, 20.0),
+                  size: tuple[int, int] = (1000, 1000), diagram=None, **style) -> None:
+    """An orthographic globe of the cells coloured by ``values`` (default cell width, km), PNG.
+
+    Rendered off-screen with :func:`sphcvt.plot.globe.render_globe` (pyvista), with the
+    perceptually uniform colormap of :func:`sphcvt.plot.colours.perceptual_colormap`.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The mesh.
+    path : str or path
+        Output PNG (written atomically by the renderer).
+    values : (nCells,) array_like, optional
+        Cell values; default :func:`cell_width_km`.
+    label : str, optional
+        Colour-bar title.
+    view : (lon, lat), optional
+        Point of the globe facing the camera (degrees).
+    size : (int, int), optional
+        Image size in pixels.
+    diagram : SphereVoronoi, optional
+        The diagram of the mesh's cell centres (rebuilt when not given).
+    **style
+        Passed on to the renderer (e.g. ``show_edges``, ``edge_width``).
+    """
+    from ..sphere.voronoi import SphereVoronoi
+    from .colours import perceptual_colormap
+    from .globe import render_globe
+
+    vals = cell_width_km(mesh) if values is None else np.asarray(values, dtype=float)
+    if vals.shape != (mesh.n_cells,):
+        raise ValueError(f"values must have shape ({mesh.n_cells},), got {vals.shape}")
+    if diagram is None:
+        diagram = SphereVoronoi(mesh.cell_xyz, radius=mesh.radius, check_duplicates=False)
+    style.setdefault("cmap", perceptual_colormap())
+    style.setdefault("show_edges", mesh.n_cells <= 10000)
+    style.setdefault("edge_width", 0.5)
+    style.setdefault("lighting", False)  # exact colours: shading would break the uniform scale
+    lo, hi = float(vals.min()), float(vals.max())
+    if hi - lo < 1e-9 * max(abs(hi), 1.0):
+        lo, hi = lo - 0.5, hi + 0.5
+    style.setdefault("clim", (lo, hi))
+    render_globe(diagram, cell_values=vals, path=path, window_size=size, view=view,
+                 scalar_bar_title=label, **style)
+
+
+def quality_histograms(mesh, path: str | os.PathLike, *, width=None, dpi: int = 130) -> None:
+    """Histograms of cellQuality, triangleAngleQuality, the largest triangle angles and the
+    achieved / target cell width (when ``width`` is given), PNG."""
+    from matplotlib.figure import Figure
+
+    from ..grids.quality import quality_fields, triangle_angles
+    from .colours import qualitative_palette
+
+    f = mesh.fields
+    q = quality_fields(mesh) if "cellQuality" not in f else f
+    X = mesh.cell_xyz / mesh.radius
+    cov = f["cellsOnVertex"]
+    ang = np.degrees(triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]]).max(axis=1))
+    panels = [("cellQuality (min/max dvEdge)", q["cellQuality"]),
+              ("triangleAngleQuality (min/max angle)", q["triangleAngleQuality"]),
+              ("largest Delaunay angle (degrees)", ang)]
+    if width is not None:
+        target = width.at_points(mesh.cell_xyz)
+        panels.append(("achieved / target cell width", cell_width_km(mesh) / target))
+    else:
+        panels.append(("cell width (km)", cell_width_km(mesh)))
+    colours = qualitative_palette(len(panels), lightness=0.62, chroma=0.12)
+    fig = Figure(figsize=(10, 7))
+    for i, ((name, data), colour) in enumerate(zip(panels, colours)):
+        ax = fig.add_subplot(2, 2, i + 1)
+        ax.hist(np.asarray(data, dtype=float), bins=60, color=colour, edgecolor="none")
+        ax.set_xlabel(name)
+        ax.set_ylabel("count")
+        if "angle (degrees)" in name:
+            ax.axvline(90.0, color="0.2", lw=0.8, ls="--")
+    fig.suptitle(f"mesh quality, {mesh.n_cells} cells")
+    fig.tight_layout()
+    _save_figure(fig, path, dpi)
