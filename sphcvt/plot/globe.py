@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -182,7 +182,6 @@ class GlobeLayer:
     cell_colors: np.ndarray | None = None
     title: str | None = None
     scalar_bar_title: str | None = None
-    extra: dict = field(default_factory=dict)
 
 
 def _cell_arrays(layer: GlobeLayer) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -212,14 +211,13 @@ def _cell_arrays(layer: GlobeLayer) -> tuple[np.ndarray | None, np.ndarray | Non
     return values, colors
 
 
-def _add_globe(plotter, layer: GlobeLayer, *, cmap, clim, show_edges: bool, edge_color,
+def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bool, edge_color,
                edge_width: float, show_generators: bool, generator_color, point_size: float,
                surface_color, nan_color, lighting: bool, subdivisions, view, zoom: float,
                text_color, title_size: int) -> None:
     import pyvista as pv
 
-    _check_diagram(layer.diagram)
-    values, colors = _cell_arrays(layer)
+    values, colors = arrays
     mesh = globe_mesh(layer.diagram, subdivisions=subdivisions)
     owner = mesh.cell_data["cell_id"]
     kw = dict(lighting=lighting, show_scalar_bar=False, smooth_shading=lighting)
@@ -399,6 +397,13 @@ def render_globes(layers, *, shape: tuple[int, int] | None = None, path=None,
     if len(views) != len(layers):
         raise ValueError(f"views must have one (lon, lat) per layer ({len(layers)})")
     checked = [_check_view(v, zoom) for v in views]
+    arrays = []
+    for layer in layers:  # validate everything before a render window is opened
+        _check_diagram(layer.diagram)
+        arrays.append(_cell_arrays(layer))
+    if opts["subdivisions"] is not None and (isinstance(opts["subdivisions"], bool) or int(
+            opts["subdivisions"]) != opts["subdivisions"] or opts["subdivisions"] < 1):
+        raise ValueError(f"subdivisions must be an int >= 1, got {opts['subdivisions']!r}")
     pv.OFF_SCREEN = True
     plotter = pv.Plotter(off_screen=True, shape=(rows, cols), window_size=(cols * w, rows * h),
                          border=False)
@@ -407,7 +412,7 @@ def render_globes(layers, *, shape: tuple[int, int] | None = None, path=None,
         for k, layer in enumerate(layers):
             plotter.subplot(k // cols, k % cols)
             (v, z) = checked[k]
-            _add_globe(plotter, layer, view=v, zoom=z, **opts)
+            _add_globe(plotter, layer, arrays[k], view=v, zoom=z, **opts)
         return _screenshot(plotter, path)
     finally:
         plotter.close()
