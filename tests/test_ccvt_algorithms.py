@@ -165,7 +165,7 @@ def test_move_tol_and_eval_every():
     np.testing.assert_array_equal(res.iteration_history, [0, 4, 8, 10])
     assert res.evaluations == 4 and res.iterations == 10
     assert res.energy == pytest.approx(evaluate(res.points).energy, rel=1e-12)
-    json.dumps(res.report(), default=lambda o: o.tolist())
+    json.dumps(res.report())
 
 
 def test_sampling_methods_reproducible_and_on_sphere():

@@ -70,10 +70,15 @@ class CCVTResult:
     info: dict = field(default_factory=dict)
 
     def report(self) -> dict:
-        """JSON-friendly summary (no arrays but the histories' lengths)."""
+        """JSON-friendly summary (no arrays but the histories' lengths).
+
+        NumPy scalars in ``info`` become Python numbers; arrays in ``info`` are left out.
+        """
         d = {k: v for k, v in asdict(self).items()
              if k not in ("points", "energy_history", "residual_history", "time_history",
-                          "iteration_history")}
+                          "iteration_history", "info")}
+        d["info"] = {k: (v.item() if isinstance(v, np.generic) else v)
+                     for k, v in self.info.items() if not isinstance(v, np.ndarray)}
         d["n"] = int(len(self.points))
         d["history_length"] = int(len(self.energy_history))
         return d
