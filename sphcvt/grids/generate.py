@@ -27,7 +27,7 @@ import numpy as np
 from .._validate import as_generator, positive_float, positive_int
 from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
-from ..sphere.pointsets import fibonacci, icosahedral, icosahedral_level
+from ..sphere.pointsets import fibonacci, icosahedral
 from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
 from ._atomic import atomic_savez
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
@@ -299,6 +299,11 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         pts, done_before = load_checkpoint(checkpoint, width, radius=radius)
         pts = validate_sphere_points(pts, radius=radius, name="checkpoint points")
         start_kind = f"checkpoint ({done_before} iterations)"
+        # the iterations already done count against the budget (one evaluation each)
+        stop = StopRule(tol=stop.tol, criterion=stop.criterion,
+                        max_evals=max(1, stop.max_evals - done_before),
+                        max_iter=None if stop.max_iter is None
+                        else max(0, stop.max_iter - done_before))
     if native and not extra["resume"]:
         from ._atomic import atomic_write_json
 

@@ -86,6 +86,11 @@ def check_invariants(mesh, *, rtol: float = 1e-9, raise_on_failure: bool = False
     dict
         ``name -> {"value", "tol", "ok"}`` plus ``"all_ok"``.
     """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _check_invariants(mesh, rtol=rtol, raise_on_failure=raise_on_failure)
+
+
+def _check_invariants(mesh, *, rtol: float, raise_on_failure: bool) -> dict:
     f = mesh.fields
     R = float(mesh.radius)
     n, ne, nv = mesh.n_cells, mesh.n_edges, mesh.n_vertices
@@ -131,7 +136,7 @@ def check_invariants(mesh, *, rtol: float = 1e-9, raise_on_failure: bool = False
     if bad:
         rep["all_ok"] = False
         if raise_on_failure:
-            raise MeshInvariantError(f"mesh indices are out of range: {rep['index_ranges']}")
+            raise MeshInvariantError(f"mesh invariants failed: index_ranges {rep['index_ranges']}")
         return rep
 
     eoc = f["edgesOnCell"]

@@ -63,7 +63,13 @@ def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
     lon_v = (np.degrees(f["lonVertex"]) + 180.0) % 360.0 - 180.0
     lat_v = np.degrees(f["latVertex"])
     lon_c = (np.degrees(f["lonCell"]) + 180.0) % 360.0 - 180.0
-    lon = lon_c[:, None] + ((lon_v[idx] - lon_c[:, None] + 180.0) % 360.0 - 180.0)
+    # unwrap along each ring (a cell near a pole may span more than 180 degrees of longitude
+    # without containing it), then move the ring next to its centre
+    raw = lon_v[idx]
+    step = (np.diff(raw, axis=1) + 180.0) % 360.0 - 180.0
+    lon = raw[:, :1] + np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)
+    mean = lon[:, :].sum(axis=1) / k
+    lon += 360.0 * np.round((lon_c - mean) / 360.0)[:, None]
     lat = lat_v[idx]
     polys = np.stack([lon, lat], axis=2)
     cells = np.arange(n)
@@ -75,9 +81,15 @@ def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
         lo, la = lon_v[voc[c, :m]], lat_v[voc[c, :m]]
         order = np.argsort(lo)
         lo, la = lo[order], la[order]
-        edge_lat = 0.5 * (la[0] + la[-1])
+        # where the straight side from the last vertex to the first (+360) meets lon = 180,
+        # exactly as the neighbour across that side draws it
+        span = lo[0] + 360.0 - lo[-1]
+        t_cross = (180.0 - lo[-1]) / span if span > 0 else 0.5
+        edge_lat = la[-1] + t_cross * (la[0] - la[-1])
         ring = np.concatenate([[[-180.0, edge_lat]], np.stack([lo, la], 1),
                                [[180.0, edge_lat], [180.0, pole], [-180.0, pole]]])
+        if pole < 0:
+            ring = ring[::-1]  # counter-clockwise in the lon/lat plane, as the other cells
         pad = max(k, len(ring))
         if pad > polys.shape[1]:
             polys = np.concatenate([polys, np.repeat(polys[:, -1:], pad - polys.shape[1], 1)], 1)

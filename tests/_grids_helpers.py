@@ -1,0 +1,36 @@
+"""Small grids shared by the tests/test_grids_*.py files (built once per process)."""
+
+from functools import lru_cache
+
+import numpy as np
+
+from sphcvt.grids import build_mesh, generate_grid, quasi_uniform
+from sphcvt.grids.resolution import MPAS_EARTH_RADIUS
+from sphcvt.optimize import StopRule
+from sphcvt.sphere.voronoi import SphereVoronoi
+
+R = MPAS_EARTH_RADIUS
+
+
+@lru_cache(maxsize=None)
+def small_grid(level: int = 2, evals: int = 4):
+    """Icosahedral level-``level`` start after a few Lloyd iterations, on the Earth's sphere."""
+    n = 10 * 4**level + 2
+    width = quasi_uniform(2000.0)
+    return generate_grid(width, n_cells=n, start="icosahedral", method="lloyd",
+                         stop=StopRule(tol=0.0, max_evals=evals))
+
+
+@lru_cache(maxsize=None)
+def small_mesh(level: int = 2):
+    g = small_grid(level)
+    return build_mesh(g.diagram, width=g.width)
+
+
+@lru_cache(maxsize=None)
+def random_mesh(n: int = 400, seed: int = 3):
+    """A mesh of random generators: many obtuse Delaunay triangles and negative kites."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((n, 3))
+    x = R * x / np.linalg.norm(x, axis=1)[:, None]
+    return build_mesh(SphereVoronoi(x, radius=R))

@@ -1,0 +1,97 @@
+"""``sphcvt grid`` and ``sphcvt demo`` end to end (small grids), and bad input -> exit code 2."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sphcvt.cli import main
+
+pytest.importorskip("netCDF4")
+
+
+def _run(argv, capsys):
+    code = main(argv)
+    out = capsys.readouterr()
+    return code, out
+
+
+@pytest.mark.parametrize("fmt", ["mpas", "scrip", "ugrid"])
+def test_grid_quasi_uniform(tmp_path, capsys, fmt):
+    out = tmp_path / f"g.{fmt}.nc"
+    code, o = _run(["grid", "--resolution", "1500km", "--format", fmt, "--out", str(out),
+                    "--max-evals", "3", "--no-progress", "--quality",
+                    str(tmp_path / "q.json")], capsys)
+    assert code == 0, o.err
+    s = json.loads(o.out)
+    assert out.exists() and s["invariants_ok"] and s["format"] == fmt
+    assert s["generation"]["n_cells"] == s["quality"]["nCells"]
+    assert json.loads((tmp_path / "q.json").read_text())["nCells"] == s["quality"]["nCells"]
+
+
+def test_grid_refine_and_resume(tmp_path, capsys):
+    out, ck = tmp_path / "rrm.nc", tmp_path / "ck.npz"
+    args = ["grid", "--refine", "40,-100,1500,600,1800", "--out", str(out), "--max-evals", "3",
+            "--checkpoint", str(ck), "--checkpoint-every", "1", "--no-progress", "--method",
+            "lloyd"]
+    code, o = _run(args, capsys)
+    assert code == 0, o.err
+    first = json.loads(o.out)["generation"]
+    assert ck.exists() and first["start"] == "density"
+    code, o = _run(args[:-2] + ["--max-evals", "6", "--resume", "--method", "lloyd"], capsys)
+    assert code == 0, o.err
+    second = json.loads(o.out)["generation"]
+    assert second["start"].startswith("checkpoint") and second["iterations"] == 5
+
+
+def test_grid_cell_width_file(tmp_path, capsys):
+    import netCDF4
+
+    path = tmp_path / "cw.nc"
+    lon = np.linspace(-180.0, 180.0, 37)
+    lat = np.linspace(-90.0, 90.0, 19)
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lat", len(lat))
+        ds.createDimension("lon", len(lon))
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon
+        v = ds.createVariable("cellWidth", "f8", ("lat", "lon"))
+        v[:] = 1200.0 + 600.0 * (np.abs(lat)[:, None] / 90.0) * np.ones((1, len(lon)))
+        v.units = "km"
+    code, o = _run(["grid", "--cell-width", str(path), "--out", str(tmp_path / "g.nc"),
+                    "--max-evals", "3", "--no-progress"], capsys)
+    assert code == 0, o.err
+    s = json.loads(o.out)
+    assert s["generation"]["width"]["kind"] == "lonlat-grid"
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--resolution", "abc"], "resolution"),
+    (["--refine", "40,-100,1500,30"], "--refine"),
+    (["--refine", "40,-100,1500,130,30"], "fine_km"),
+    (["--resolution", "1500km", "--resume"], "--checkpoint"),
+    (["--resolution", "1500km", "--format", "scrip", "--ellipsoid"], "ellipsoid"),
+    (["--cell-width", "/nonexistent/cw.nc"], "does not exist"),
+])
+def test_grid_bad_input(tmp_path, capsys, argv, msg):
+    code, o = _run(["grid", *argv, "--out", str(tmp_path / "x.nc"), "--no-progress"], capsys)
+    assert code == 2
+    assert msg in o.err
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_demo_small(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("pyvista")
+    code, o = _run(["demo", "--out", str(tmp_path), "--resolution", "1000km", "--max-evals",
+                    "3", "--no-progress"], capsys)
+    assert code == 0, o.err
+    s = json.loads(o.out)
+    assert s["invariants_ok"] and s["nCells"] == 642  # the icosahedral level-3 start
+    for key in ("mesh", "quality_report"):
+        assert (tmp_path / s[key].split("/")[-1]).exists()
+    assert {"map", "quality", "globe"} <= set(s["pictures"]), s["pictures"]
+    for key in ("map", "quality", "globe"):
+        if key in s["pictures"]:
+            assert (tmp_path / s["pictures"][key].split("/")[-1]).stat().st_size > 10000
+    assert json.loads((tmp_path / "demo_summary.json").read_text())["nCells"] == 642

@@ -1,0 +1,113 @@
+"""SCVT generation: starting sets, method choice, convergence, checkpoint and resume."""
+
+
+import numpy as np
+import pytest
+
+from sphcvt.grids import generate_grid, polar_icosahedral, quasi_uniform, refined_circle
+from sphcvt.grids.generate import METHOD_PREFERENCE, pick_method, starting_points
+from sphcvt.optimize import METHODS, StopRule, get_method
+
+from _grids_helpers import R, small_grid
+
+
+def test_polar_icosahedral_has_pole_vertices():
+    p = polar_icosahedral(3, radius=R)
+    assert len(p) == 642
+    np.testing.assert_allclose(np.linalg.norm(p, axis=1), R, rtol=1e-14)
+    z = p[:, 2] / R
+    assert z.max() == pytest.approx(1.0, abs=1e-14) and z.min() == pytest.approx(-1.0, abs=1e-14)
+
+
+def test_starting_points_kinds():
+    w = quasi_uniform(120.0)
+    p, kind = starting_points(w, 40904)
+    assert kind == "icosahedral-L6" and len(p) == 40962
+    p, kind = starting_points(w, 20000)  # no icosahedral count within 15 %
+    assert kind == "fibonacci" and len(p) == 20000
+    r = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)
+    p, kind = starting_points(r, 3000, rng=0)
+    assert kind == "density" and abs(len(p) / 3000 - 1) < 0.1
+    # denser where the width is small: count within 1500 km of the centre vs the antipode
+    cosd = p[:, 0] / R
+    near = (cosd > np.cos(1500 / 6371.229)).sum()
+    far = (cosd < -np.cos(1500 / 6371.229)).sum()
+    assert near > 8 * far
+    with pytest.raises(ValueError, match="kind"):
+        starting_points(w, 100, kind="hex")
+
+
+def test_pick_method():
+    name, func = pick_method("auto")
+    assert name in METHOD_PREFERENCE
+    # the first of the preference list that the registry can load
+    for cand in METHOD_PREFERENCE:
+        try:
+            get_method(cand)
+        except NotImplementedError:
+            continue
+        assert name == cand
+        break
+    assert pick_method("lloyd")[0] == "lloyd"
+    with pytest.raises(ValueError, match="method"):
+        pick_method("simulated-annealing")
+    assert set(METHOD_PREFERENCE) <= set(METHODS)
+
+
+def test_generation_lowers_the_residual():
+    g = small_grid(2)
+    rep = g.report
+    assert rep["n_cells"] == 162 and rep["start"] == "icosahedral-L2"
+    assert rep["method"] == "lloyd" and rep["evaluations"] == 4
+    from sphcvt.sphere.energy import evaluate
+
+    r0 = evaluate(polar_icosahedral(2, radius=R), None, radius=R).r_rms
+    assert rep["r_rms"] < 0.5 * r0
+    assert g.diagram.n_cells == 162
+
+
+def test_refined_grid_follows_the_width():
+    w = refined_circle(30.0, 60.0, 1200.0, 400.0, 1200.0)
+    g = generate_grid(w, stop=StopRule(tol=1e-3, max_evals=25), rng=1)
+    from sphcvt.grids import resolution_report
+
+    rep = resolution_report(g.diagram, w)
+    assert abs(g.report["n_cells"] / g.report["n_cells_estimated"] - 1) < 0.1
+    assert abs(rep["ratio_achieved_to_target"]["median"] - 1) < 0.06
+    assert rep["rms_relative_error"] < 0.12
+
+
+@pytest.mark.parametrize("method", ["auto", "lloyd"])
+def test_checkpoint_and_resume(tmp_path, method):
+    w = quasi_uniform(1500.0)
+    ck = tmp_path / "ck.npz"
+    kw = dict(n_cells=300, start="fibonacci", method=method, rng=0, checkpoint=ck,
+              checkpoint_every=2)
+    full = generate_grid(w, stop=StopRule(tol=0.0, max_evals=8), **kw)
+    part = generate_grid(w, stop=StopRule(tol=0.0, max_evals=4), **{**kw, "checkpoint":
+                                                                     tmp_path / "ck2.npz"})
+    assert (tmp_path / "ck2.npz").exists()
+    resumed = generate_grid(w, stop=StopRule(tol=0.0, max_evals=8), resume=True,
+                            **{**kw, "checkpoint": tmp_path / "ck2.npz"})
+    assert resumed.report["iterations"] > part.report["iterations"]
+    assert resumed.report["iterations"] == full.report["iterations"]
+    # resuming continues the same run: it ends where the uninterrupted run ends (Lloyd from
+    # the stored points exactly; the quasi-Newton methods restore their own state, to ~1e-5)
+    atol = 1e-9 * R if full.report["method"] == "lloyd" else 1e-4 * R
+    np.testing.assert_allclose(resumed.points, full.points, rtol=0, atol=atol)
+
+
+def test_resume_refuses_another_grid(tmp_path):
+    ck = tmp_path / "ck.npz"
+    generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
+                  stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck)
+    with pytest.raises(ValueError, match="another grid"):
+        generate_grid(quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
+                      stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, resume=True)
+
+
+def test_generate_rejects_bad_input():
+    with pytest.raises(TypeError, match="CellWidth"):
+        generate_grid(120.0)
+    with pytest.raises(ValueError, match="checkpoint"):
+        generate_grid(quasi_uniform(1500.0), resume=True)

@@ -1,0 +1,162 @@
+"""Cell-width fields, densities, cell-count estimates and achieved-vs-target reports."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from sphcvt.density import CellWidthDensity
+from sphcvt.grids import resolution as res
+from sphcvt.sphere.pointsets import fibonacci
+
+from _grids_helpers import small_grid
+
+RKM = res.MPAS_EARTH_RADIUS / 1000.0
+
+
+@pytest.mark.parametrize("text, km", [("120km", 120.0), ("120 km", 120.0), ("60000m", 60.0),
+                                      (" 30km ", 30.0), (240, 240.0), ("1.5e2km", 150.0)])
+def test_parse_length(text, km):
+    assert res.parse_length_km(text) == pytest.approx(km)
+
+
+@pytest.mark.parametrize("bad", ["abc", "-5km", "0km", "12 miles", ""])
+def test_parse_length_rejects(bad):
+    with pytest.raises(ValueError):
+        res.parse_length_km(bad)
+
+
+def test_parse_length_type():
+    with pytest.raises(TypeError):
+        res.parse_length_km([120])
+
+
+@pytest.mark.parametrize("km, n_mpas", [(240.0, 10242), (120.0, 40962), (60.0, 163842)])
+def test_quasi_uniform_count_matches_mpas_sizes(km, n_mpas):
+    # MPAS's quasi-uniform x1 meshes: 240 km ~ 10242, 120 km ~ 40962, 60 km ~ 163842 cells
+    n = res.estimate_cell_count(res.quasi_uniform(km))
+    assert abs(n / n_mpas - 1) < 0.01
+
+
+def test_density_is_cell_width_density():
+    w = res.refined_circle(20.0, 30.0, 800.0, 30.0, 120.0)
+    rho = w.density()
+    assert isinstance(rho, CellWidthDensity)
+    x = fibonacci(500, radius=res.MPAS_EARTH_RADIUS)
+    h = w.at_points(x)
+    np.testing.assert_allclose(rho(x), (w.h_min / h) ** 4, rtol=1e-12)
+    assert rho(x).max() <= 1.0 + 1e-12
+
+
+def test_refined_circle_profile():
+    w = res.refined_circle(45.0, -100.0, 1000.0, 30.0, 120.0, transition_km=900.0)
+    # fine at the centre and within 1.8 % of the jump on the circle, coarse at 900 km beyond
+    assert w(np.array([-100.0]), np.array([45.0]))[0] == pytest.approx(30.0, abs=1e-3)
+    d = np.linspace(0.0, 5000.0, 400)
+    lat = 45.0 - np.degrees(d / RKM)  # walk south along the meridian
+    h = w(np.full_like(d, -100.0), lat)
+    assert np.all(np.diff(h) >= -1e-12)
+    jump = 90.0
+    edge = w(np.array([-100.0]), np.array([45.0 - np.degrees(1000.0 / RKM)]))[0]
+    assert 30.0 < edge <= 30.0 + 0.018 * jump + 1e-9
+    out = w(np.array([-100.0]), np.array([45.0 - np.degrees(1900.0 / RKM)]))[0]
+    assert 120.0 - 0.018 * jump - 1e-9 <= out < 120.0
+    assert w.h_min == pytest.approx(30.0, abs=1e-3) and w.h_max == pytest.approx(120.0, abs=1e-6)
+    assert w.spec["kind"] == "refined-circle"
+
+
+def test_refined_box_inside_and_far():
+    w = res.refined_box(-10.0, 10.0, 170.0, 200.0, 25.0, 100.0, transition_km=600.0)
+    # inside the box, across the antimeridian
+    inside = w(np.array([179.0, -170.0, 175.0]), np.array([0.0, 5.0, -8.0]))
+    assert np.all(inside < 25.0 + 0.02 * 75.0)
+    far = w(np.array([0.0, 60.0]), np.array([0.0, 60.0]))
+    np.testing.assert_allclose(far, 100.0, atol=0.02 * 75.0)
+    # continuous across the box boundary
+    lat = np.linspace(9.0, 11.0, 201)
+    h = w(np.full_like(lat, 185.0), lat)
+    assert np.max(np.abs(np.diff(h))) < 1.0
+
+
+@pytest.mark.parametrize("kwargs", [dict(fine_km=150.0, coarse_km=120.0),
+                                    dict(fine_km=-1.0, coarse_km=120.0),
+                                    dict(fine_km=30.0, coarse_km=120.0, transition_km=0.0)])
+def test_refined_circle_rejects(kwargs):
+    with pytest.raises(ValueError):
+        res.refined_circle(0.0, 0.0, 500.0, **kwargs)
+
+
+def test_refined_circle_rejects_latitude():
+    with pytest.raises(ValueError, match="lat"):
+        res.refined_circle(95.0, 0.0, 500.0, 30.0, 60.0)
+
+
+def test_width_function_must_be_positive():
+    w = res.CellWidth(lambda lon, lat: 100.0 + lat, name="bad", h_min=1.0, h_max=190.0)
+    with pytest.raises(ValueError, match="> 0"):
+        w(np.array([0.0]), np.array([-100.0 + -1.0]))
+
+
+def test_count_for_refined_circle_matches_radial_integral():
+    # radially symmetric width: N = ∫_0^π 2π R² sin θ / ((√3/2) h(Rθ)²) dθ
+    w = res.refined_circle(0.0, 0.0, 1500.0, 60.0, 240.0)
+    fine, coarse, tw = 60.0, 240.0, w.spec["transition_km"]
+
+    def h(theta):
+        s = RKM * theta - 1500.0
+        return fine + (coarse - fine) * 0.5 * (1 + np.tanh(4 * s / tw - 2))
+
+    exact, _ = quad(lambda t: 2 * np.pi * RKM**2 * np.sin(t) / (np.sqrt(3) / 2 * h(t) ** 2),
+                    0.0, np.pi, limit=200, points=[1500.0 / RKM])
+    est = res.estimate_cell_count(w)
+    assert abs(est / exact - 1) < 2e-3
+
+
+def test_lonlat_grid_mpas_tools_layout():
+    lon = np.linspace(-180.0, 180.0, 37)  # both ends, as MPAS-Tools writes it
+    lat = np.linspace(90.0, -90.0, 19)  # decreasing
+    w2d = 100.0 + 50.0 * np.cos(np.radians(lat))[:, None] * np.ones(37)[None, :]
+    w = res.from_lonlat_grid(lon, lat, w2d)
+    assert w.h_min == pytest.approx(100.0) and w.h_max == pytest.approx(150.0)
+    q = w(np.array([0.0, 179.9, -179.9, 33.0]), np.array([0.0, 0.0, 0.0, 90.0]))
+    np.testing.assert_allclose(q, [150.0, 150.0, 150.0, 100.0], rtol=1e-9)
+
+
+def test_lonlat_grid_rejects_inconsistent_seam():
+    lon = np.linspace(-180.0, 180.0, 5)
+    w2d = np.full((3, 5), 100.0)
+    w2d[:, -1] = 50.0
+    with pytest.raises(ValueError, match="repeats"):
+        res.from_lonlat_grid(lon, [-90.0, 0.0, 90.0], w2d)
+
+
+def test_from_netcdf_roundtrip(tmp_path):
+    netCDF4 = pytest.importorskip("netCDF4")
+    path = tmp_path / "cw.nc"
+    lon = np.linspace(-180.0, 180.0, 73)
+    lat = np.linspace(-90.0, 90.0, 37)
+    cw = 60.0 + 60.0 * (np.abs(lat)[:, None] / 90.0) * np.ones((1, 73))
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lat", 37)
+        ds.createDimension("lon", 73)
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon
+        v = ds.createVariable("cellWidth", "f8", ("lat", "lon"))
+        v[:] = cw
+        v.units = "km"
+    w = res.from_netcdf(path)
+    np.testing.assert_allclose(w(np.array([10.0, -50.0]), np.array([0.0, 45.0])), [60.0, 90.0])
+    assert w.h_min == pytest.approx(60.0) and w.h_max == pytest.approx(120.0)
+    with pytest.raises(ValueError, match="no variable"):
+        res.from_netcdf(path, variable="missing")
+    with pytest.raises(FileNotFoundError):
+        res.from_netcdf(tmp_path / "nope.nc")
+
+
+def test_resolution_report_on_quasi_uniform_grid():
+    g = small_grid(2)
+    rep = res.resolution_report(g.diagram, res.quasi_uniform(2000.0))
+    assert rep["n_cells"] == 162
+    # the mean centre spacing of the 162-cell SCVT: 4πR² ≈ N (√3/2) h²  ->  h ≈ 1908 km
+    h = np.sqrt(4 * np.pi * RKM**2 / 162 / (np.sqrt(3) / 2))
+    assert rep["achieved_km"]["mean"] == pytest.approx(h, rel=0.03)
+    assert rep["ratio_achieved_to_target"]["mean"] == pytest.approx(h / 2000.0, rel=0.03)
