@@ -31,7 +31,28 @@ from .sphere.energy import Evaluation, evaluate  # noqa: E402
 from .sphere.moments import CellMoments, cell_moments  # noqa: E402
 from .sphere.pointsets import fibonacci, icosahedral, uniform_random  # noqa: E402
 from .sphere.voronoi import SphereVoronoi  # noqa: E402
+from .optimize import CCVTResult, StopRule  # noqa: E402
+from .sphere.sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
+from .surface import Sphere, Surface  # noqa: E402
 from .tolerances import tol  # noqa: E402
+
+#: public names imported on first use (optimizers pull in numba kernels; products pull in
+#: heavy optional dependencies)
+_LAZY = {
+    "lloyd": "sphcvt.optimize.lloyd",
+    "macqueen": "sphcvt.optimize.macqueen",
+    "probabilistic_lloyd": "sphcvt.optimize.plloyd",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'sphcvt' has no attribute {name!r}")
 
 __all__ = [
     "__version__",
@@ -52,6 +73,16 @@ __all__ = [
     "uniform_random",
     "fibonacci",
     "icosahedral",
+    "sample",
+    "monte_carlo_points",
+    "DensitySampler",
+    "Surface",
+    "Sphere",
+    "CCVTResult",
+    "StopRule",
+    "lloyd",
+    "macqueen",
+    "probabilistic_lloyd",
     "SphcvtError",
     "InputError",
     "DegenerateInputError",

@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (ValueError, TypeError, FileNotFoundError, IsADirectoryError) as exc:
+    except (ValueError, TypeError, FileNotFoundError, IsADirectoryError,
+            NotImplementedError) as exc:
         print(f"sphcvt {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # pragma: no cover
