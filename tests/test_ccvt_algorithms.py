@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from sphcvt.optimize import StopRule, run
 from sphcvt.optimize.lloyd import lloyd
-from sphcvt.optimize.macqueen import _sweep_numpy, macqueen, macqueen_sweep
+from sphcvt.optimize.macqueen import macqueen, macqueen_sweep
 from sphcvt.optimize.plloyd import probabilistic_lloyd, relaxation_weights
 from sphcvt.sphere.energy import evaluate
 from sphcvt.sphere.pointsets import uniform_random
@@ -98,13 +98,24 @@ def test_macqueen_sweep_one_sample_by_hand():
     np.testing.assert_array_equal(j2[mask], j[mask])
 
 
+def _sweep_reference(z, j, y, radius, jmax):
+    """Plain NumPy MacQueen sweep: the oracle for the compiled kernel."""
+    for s in range(len(y)):
+        bi = int(np.argmax(z @ y[s]))
+        w = (j[bi] * z[bi] + y[s]) / (j[bi] + 1.0)
+        norm = float(np.sqrt(w @ w))
+        if norm > 0.0:
+            z[bi] = w * (radius / norm)
+        j[bi] = min(j[bi] + 1.0, jmax)
+
+
 def test_macqueen_compiled_kernel_matches_reference():
     z = uniform_random(64, 3)
     y = uniform_random(5000, 4)
     za, ja = z.copy(), np.ones(64)
     zb, jb = z.copy(), np.ones(64)
     macqueen_sweep(za, ja, y, max_count=30)
-    _sweep_numpy(zb, jb, y, 1.0, 30.0)
+    _sweep_reference(zb, jb, y, 1.0, 30.0)
     np.testing.assert_allclose(za, zb, atol=1e-13)
     np.testing.assert_array_equal(ja, jb)
     assert ja.max() == 30 and ja.sum() > 64

@@ -4,7 +4,7 @@ One sample ``y`` drawn by ρ at a time: its nearest generator ``z_i*`` moves to
 ``proj((j z_i* + y) / (j + 1))`` and its counter ``j`` grows by one, so every generator is the
 (projected) running mean of the samples it has won.  The method is sequential by nature; the
 samples are drawn in vectorised batches and the sequential sweep runs in a compiled kernel
-(numba, when installed; otherwise a slower NumPy loop).  The nearest generator is found by a
+(numba).  The nearest generator is found by a
 brute-force scan (on the sphere ``|y - z|^2 = 2 R^2 - 2 y·z``, so the largest dot product
 wins), O(n) per sample: fine for the few hundred generators the method is used with.
 
@@ -16,10 +16,10 @@ iterations.  MacQueen's method converges very slowly, and its final energy depen
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .._validate import positive_float, positive_int
 from ..sphere.sampling import DensitySampler
@@ -30,7 +30,8 @@ from .result import CCVTResult, StopRule
 __all__ = ["macqueen", "macqueen_sweep"]
 
 
-def _sweep_python(z: np.ndarray, j: np.ndarray, y: np.ndarray, radius: float,
+@njit(cache=True, nogil=True)
+def _sweep(z: np.ndarray, j: np.ndarray, y: np.ndarray, radius: float,
                   jmax: float) -> None:
     """Sequential MacQueen updates of ``z`` (in place) for the samples ``y``, in order."""
     k = z.shape[0]
@@ -53,27 +54,6 @@ def _sweep_python(z: np.ndarray, j: np.ndarray, y: np.ndarray, radius: float,
             z[bi, 1] = w1 * radius / norm
             z[bi, 2] = w2 * radius / norm
         j[bi] = min(jj + 1.0, jmax)
-
-
-def _sweep_numpy(z: np.ndarray, j: np.ndarray, y: np.ndarray, radius: float,
-                 jmax: float) -> None:
-    """The same sweep without numba: one NumPy arg-max per sample."""
-    for s in range(len(y)):
-        bi = int(np.argmax(z @ y[s]))
-        w = (j[bi] * z[bi] + y[s]) / (j[bi] + 1.0)
-        norm = float(np.sqrt(w @ w))
-        if norm > 0.0:
-            z[bi] = w * (radius / norm)
-        j[bi] = min(j[bi] + 1.0, jmax)
-
-
-@lru_cache(maxsize=1)
-def _kernel() -> Callable:
-    try:
-        import numba
-    except ImportError:  # pragma: no cover - numba is the 'fast' extra
-        return _sweep_numpy
-    return numba.njit(cache=True, nogil=True)(_sweep_python)
 
 
 def macqueen_sweep(z: np.ndarray, counts: np.ndarray, samples: np.ndarray, *,
@@ -103,7 +83,7 @@ def macqueen_sweep(z: np.ndarray, counts: np.ndarray, samples: np.ndarray, *,
     if samples.ndim != 2 or samples.shape[1] != 3:
         raise ValueError(f"samples must have shape (m, 3), got {samples.shape}")
     jmax = np.inf if max_count is None else positive_float(max_count, name="max_count")
-    _kernel()(z, counts, samples, positive_float(radius, name="radius"), float(jmax))
+    _sweep(z, counts, samples, positive_float(radius, name="radius"), float(jmax))
 
 
 def macqueen(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None,
@@ -165,20 +145,19 @@ def macqueen(points, density=None, *, radius: float = 1.0, stop: StopRule | None
         raise ValueError(f"max_count must be >= 1, got {max_count}")
     sampler = DensitySampler(rho, radius=radius, method=sampling)
     j = np.ones(n)
-    kernel = _kernel()
     total = {"samples": 0}
 
     def step(z: np.ndarray) -> np.ndarray:
         y = sampler.sample(m, rng)
         total["samples"] += m
         out = np.array(z, dtype=np.float64, order="C", copy=True)
-        kernel(out, j, y, radius, jmax)
+        _sweep(out, j, y, radius, jmax)
         return out
 
     def info() -> dict:
         return {"samples": total["samples"], "samples_per_iteration": m,
                 "acceptance_rate": sampler.acceptance_rate, "bound": sampler.bound,
-                "sampling": sampler.method, "compiled": kernel is not _sweep_numpy,
+                "sampling": sampler.method,
                 "eval_every": eval_every, "move_tol": move_tol, "degree": degree,
                 "max_count": max_count}
 
