@@ -17,8 +17,9 @@ polynomials are the dominant solution there), differentiated term by term for ``
     (m+1)(2m-1) P_m = [(2m+1)(2m-1) t + 1] P_{m-1} - (m-1)(2m+1) P_{m-2},   P_{-1}=0, P_0=1.
 
 The hot loop is compiled with numba when it is installed (extra ``fast``), blocked so that the
-recurrence runs over short, cache-resident, SIMD-friendly vectors and in parallel over blocks;
-without numba the same blocked recurrence runs in numpy.
+recurrence runs over short, cache-resident, SIMD-friendly vectors (threaded over blocks only
+above :data:`PARALLEL_WORK`); without numba the same blocked recurrence runs in numpy, about
+3x slower.
 """
 
 from __future__ import annotations
@@ -125,21 +126,28 @@ except ImportError:  # pragma: no cover
 _NB_FUNCS: dict = {}
 
 
-def _numba_funcs():  # pragma: no cover - compiled code is not traced by coverage
-    """Compile (once, cached on disk) the blocked recurrences."""
-    if _NB_FUNCS:
-        return _NB_FUNCS
+#: Work (values x degree) from which the compiled recurrence runs on all threads.  The default
+#: never does: the OpenMP pool's spin-waiting after a parallel region slows the BLAS calls that
+#: always follow a kernel evaluation here (measured: 6x on a Section 5 sweep on 2 shared cores,
+#: Cholesky of a 676 x 676 matrix taking 1 s instead of 5 ms).  Lower it on a dedicated machine.
+PARALLEL_WORK = 10**18
+
+
+def _numba_funcs(parallel: bool):  # pragma: no cover - compiled code is not traced by coverage
+    """Compile (once, cached on disk) the blocked recurrences, threaded or not."""
+    if parallel in _NB_FUNCS:
+        return _NB_FUNCS[parallel]
     nb = _nb
     blk = 256
 
-    @nb.njit(parallel=True, cache=True, fastmath=True)
+    @nb.njit(parallel=parallel, cache=True, fastmath=True)
     def values(t, a, b, c, scale, out):
         # Two recurrence steps per sweep, alternating the two buffers (no copies), so the
         # inner loops are plain fused multiply-adds over a 256-vector that LLVM vectorises.
         size = t.size
         nblk = (size + blk - 1) // blk
         n = a.size - 1
-        for ib in nb.prange(nblk):
+        for ib in nb.prange(nblk):  # a plain range when not parallel
             s = ib * blk
             e = min(s + blk, size)
             w = e - s
@@ -172,12 +180,12 @@ def _numba_funcs():  # pragma: no cover - compiled code is not traced by coverag
                 for j in range(w):
                     out[s + j] = scale * p1[j]
 
-    @nb.njit(parallel=True, cache=True, fastmath=True)
+    @nb.njit(parallel=parallel, cache=True, fastmath=True)
     def derivs(t, a, b, c, scale, out0, out1, out2, nderiv):
         size = t.size
         nblk = (size + blk - 1) // blk
         n = a.size - 1
-        for ib in nb.prange(nblk):
+        for ib in nb.prange(nblk):  # a plain range when not parallel
             s = ib * blk
             e = min(s + blk, size)
             w = e - s
@@ -210,9 +218,8 @@ def _numba_funcs():  # pragma: no cover - compiled code is not traced by coverag
                 if nderiv >= 2:
                     out2[s + j] = scale * e1[j]
 
-    _NB_FUNCS["values"] = values
-    _NB_FUNCS["derivs"] = derivs
-    return _NB_FUNCS
+    _NB_FUNCS[parallel] = {"values": values, "derivs": derivs}
+    return _NB_FUNCS[parallel]
 
 
 def _use_numba(size: int, backend: str) -> bool:
@@ -264,7 +271,7 @@ def jacobi_kernel(t, degree: int, *, out: np.ndarray | None = None,
     scale = (n + 1) / _FOUR_PI
     if _use_numba(flat.size, backend):
         a, b, c = _coefficients(n)
-        _numba_funcs()["values"](flat, a, b, c, scale, res)
+        _numba_funcs(flat.size * n >= PARALLEL_WORK)["values"](flat, a, b, c, scale, res)
     else:
         res[...] = _recurrence_numpy(flat, n, 0)[0] * scale
     return res.reshape(shape)
@@ -300,7 +307,8 @@ def jacobi_kernel_derivatives(t, degree: int, *, order: int = 1,
     if _use_numba(flat.size, backend):
         a, b, c = _coefficients(n)
         outs = [np.empty(flat.size) for _ in range(3)]
-        _numba_funcs()["derivs"](flat, a, b, c, scale, outs[0], outs[1], outs[2], order)
+        _numba_funcs(flat.size * n >= PARALLEL_WORK)["derivs"](
+            flat, a, b, c, scale, outs[0], outs[1], outs[2], order)
         outs = outs[:order + 1]
     else:
         outs = [o * scale for o in _recurrence_numpy(flat, n, order)]

@@ -1,0 +1,262 @@
+"""Section 5 measures of a point set, and the degree sweep behind Figs. 5.1-5.3.
+
+:func:`analyze_points` gives, for nodes and a degree n: the mesh norm (exact and sampled),
+the Lebesgue constant (refined and sampled), cond(G), and the interpolatory weights' extremes
+scaled by ``k / (4π)``.  :func:`section5_sweep` runs it for n = nmin..nmax over the point-set
+families of :mod:`sphcvt.interp.pointsets`.
+
+How our numbers relate to the paper's figures (Du, Gunzburger & Ju 2003, Section 5)
+-------------------------------------------------------------------------------
+* Fig. 5.1: the paper reads ``h (n+1)`` "nearly equal to 2.2".  2.199 is the limit of
+  ``h sqrt(k)`` for a perfect hexagonal tiling; a CCVT on the sphere has 12 or more pentagons and
+  irregular hexagons, and the mesh norm is a *maximum* over all Voronoi vertices, so measured
+  values lie above it: 2.3-2.6 here for k <= 961, decreasing slowly with k.  The sampled
+  estimate (40,000 points) is slightly lower than the exact value, more so as k grows.
+* Fig. 5.2: our CCVT Lebesgue constants grow fast and erratically (tens at n = 10, hundreds to
+  thousands at n = 15-30): CCVTs are local energy minima, unrelated to unisolvence, and some are
+  nearly singular for interpolation (large cond(G)).  The paper reports only that log Λ grows
+  roughly linearly -- consistent with this.  Which local minimum one gets depends on the start
+  and the optimizer, so individual values are not reproducible across implementations; the
+  non-monotonicity the paper notes is the same effect.  The sampled value is a lower bound; the
+  refined one (local maximisation) is larger and closer to the true Λ.
+* Fig. 5.3: the weights of our CCVTs are positive and within [0.6, 1.4] (scaled) for most n but
+  not all: a nearly singular G can spread them (seen for some starts around n = 15-30).
+* The CCVT-based families "ccvt_maxdet" and "ccvt_lebesgue" (polished for interpolation) reach
+  and beat the maximum-determinant sets' Λ (≈ 1.2 n) -- see validation/section5.py.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from ..errors import IllConditionedWarning, InputError
+from ..meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
+from .gram import Interpolator, unit_points
+from .kernel import _degree, dimension
+from .lebesgue import DEFAULT_SAMPLES, lebesgue_constant
+
+__all__ = ["analyze_points", "section5_sweep", "SWEEP_FAMILIES", "HEXAGONAL_CONSTANT"]
+
+#: Families of the sweep, in plotting order.
+SWEEP_FAMILIES = ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file",
+                  "maxdet", "coulomb", "fibonacci", "random", "icosahedral")
+
+
+def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool = True,
+                   n_starts: int = 24, mesh_samples=None, quiet: bool = False) -> dict:
+    """The Section 5 measures of one node set.
+
+    Parameters
+    ----------
+    points : (k, 3) array_like of float
+        Nodes on the unit sphere (k = (n+1)^2 for exact quadrature and a square Gram matrix;
+        fewer is allowed).
+    degree : int
+        Polynomial degree n.
+    samples : int or (M, 3) array_like, optional
+        Sample points of the sampled Lebesgue constant (default 40,000 Fibonacci points).
+    refine : bool, optional
+        Also compute the refined Lebesgue constant.
+    n_starts : int, optional
+        Local maximisations of the refinement.
+    mesh_samples : int or (M, 3) array_like, optional
+        Sample points of the sampled mesh norm (default: same as ``samples``).
+    quiet : bool, optional
+        Suppress :class:`IllConditionedWarning` (the condition number is reported anyway).
+
+    Returns
+    -------
+    dict
+        ``k, degree, mesh_norm, mesh_norm_sampled, h_np1, h_np1_sampled, h_sqrtk, lebesgue,
+        lebesgue_sampled, cond, log_det, w_min, w_max`` (scaled by k/(4π)), ``w_sum,
+        weights_positive, factorization, seconds``.  Angles in radians.
+    """
+    t0 = time.perf_counter()
+    n = _degree(degree)
+    x = unit_points(points)
+    k = len(x)
+    with warnings.catch_warnings():
+        if quiet:
+            warnings.simplefilter("ignore", IllConditionedWarning)
+        ip = Interpolator(x, n)
+        leb = lebesgue_constant(x, n, samples=samples, refine=refine, n_starts=n_starts,
+                                interpolator=ip)
+        w = ip.solve(np.ones(k))
+    ms = samples if mesh_samples is None else mesh_samples
+    h = mesh_norm(x) if k >= 4 else math.nan
+    hs = mesh_norm_sampled(x, samples=ms)
+    scaled = w * (k / (4.0 * math.pi))
+    return {
+        "k": int(k),
+        "degree": int(n),
+        "mesh_norm": float(h),
+        "mesh_norm_sampled": float(hs),
+        "h_np1": float(h * (n + 1)),
+        "h_np1_sampled": float(hs * (n + 1)),
+        "h_sqrtk": float(h * math.sqrt(k)),
+        "lebesgue": float(leb.refined),
+        "lebesgue_sampled": float(leb.sampled),
+        "cond": float(ip.cond),
+        "log_det": float(ip.log_det),
+        "w_min": float(scaled.min()),
+        "w_max": float(scaled.max()),
+        "w_sum": float(w.sum()),
+        "weights_positive": bool((w > 0).all()),
+        "factorization": ip.factorization,
+        "samples": int(leb.samples),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _rng(seed: int, family: str, degree: int) -> np.random.Generator:
+    """Independent, reproducible generator per (seed, family, degree)."""
+    code = sum((i + 1) * ord(c) for i, c in enumerate(family))
+    return np.random.default_rng([seed, code, degree])
+
+
+def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples=DEFAULT_SAMPLES,
+                   refine: bool = True, seed: int = 0, ccvt_method: str = "auto",
+                   ccvt_tol: float = 1e-5, selected_starts: int = 4, polish_options=None,
+                   keep_points: bool = False, progress=None, log=None) -> list[dict]:
+    """Rows of Section 5 measures for every family and degree n = nmin..nmax.
+
+    Parameters
+    ----------
+    nmax, nmin : int
+        Degree range (nmin >= 1, so k >= 4).
+    families : sequence of str
+        From :data:`SWEEP_FAMILIES`.  "ccvt_maxdet" and "ccvt_lebesgue" start from the "ccvt"
+        set of the same degree (and "ccvt_lebesgue" from "ccvt_maxdet").  "icosahedral" adds the
+        bisected icosahedra with ``k <= (nmax+1)^2`` (mesh norm only: k is never (n+1)^2), at
+        the equivalent degree ``sqrt(k) - 1``.
+    samples : int or (M, 3) array_like
+        Sample points for the sampled estimates (default 40,000).
+    refine : bool
+        Compute the refined Lebesgue constants.
+    seed : int
+        Base seed; each (family, degree) gets its own generator from it.
+    ccvt_method : str
+        CVT optimizer for the CCVT families (default "auto": L-BFGS if available, else Lloyd).
+    ccvt_tol : float
+        r_rms tolerance of the CCVTs.
+    selected_starts : int
+        Starts of "ccvt_selected".
+    polish_options : dict, optional
+        Extra options of :func:`sphcvt.interp.pointsets.minimize_lebesgue`.
+    keep_points : bool
+        Store the points in each row (key ``points``).
+    progress : tqdm-like, optional
+        Advanced once per (family, degree).
+    log : callable, optional
+        ``log(str)`` for one line per row.
+
+    Returns
+    -------
+    list of dict
+        :func:`analyze_points` rows plus ``family``, ``gen_seconds`` (generation time) and
+        ``converged`` (CCVT families).
+    """
+    from . import pointsets as ps
+
+    if not isinstance(nmax, int) or not isinstance(nmin, int) or nmin < 1 or nmax < nmin:
+        raise InputError(f"need integers 1 <= nmin <= nmax, got nmin={nmin!r}, nmax={nmax!r}")
+    families = tuple(families)
+    bad = [f for f in families if f not in SWEEP_FAMILIES]
+    if bad:
+        raise InputError(f"families must be among {SWEEP_FAMILIES}, got {bad}")
+    polish_options = dict(polish_options or {})
+    rows: list[dict] = []
+
+    def add(family, n, pts, gen_seconds, extra=None):
+        row = {"family": family}
+        row.update(analyze_points(pts, n, samples=samples, refine=refine, quiet=True))
+        row["gen_seconds"] = float(gen_seconds)
+        row.update(extra or {})
+        if keep_points:
+            row["points"] = np.asarray(pts)
+        rows.append(row)
+        if log is not None:
+            log(f"{family:>14} n={n:2d} k={row['k']:4d}  h(n+1)={row['h_np1']:.3f}  "
+                f"Λ={row['lebesgue']:10.3f} (sampled {row['lebesgue_sampled']:10.3f})  "
+                f"w∈[{row['w_min']:.3f}, {row['w_max']:.3f}]  cond={row['cond']:.3g}  "
+                f"gen {gen_seconds:.2f}s  analysis {row['seconds']:.2f}s")
+        if progress is not None:
+            progress.update(1)
+
+    for n in range(nmin, nmax + 1):
+        k = dimension(n)
+        ccvt = maxdet_polished = None
+        t_ccvt = t_polish = 0.0
+        need_ccvt = any(f in families for f in ("ccvt", "ccvt_maxdet", "ccvt_lebesgue"))
+        if need_ccvt:
+            t0 = time.perf_counter()
+            res = ps.ccvt_points(k, _rng(seed, "ccvt", n), method=ccvt_method, tol=ccvt_tol)
+            ccvt, t_ccvt = res.points, time.perf_counter() - t0
+            if "ccvt" in families:
+                add("ccvt", n, ccvt, t_ccvt, {"converged": bool(res.converged),
+                                              "method": res.method})
+        if any(f in families for f in ("ccvt_maxdet", "ccvt_lebesgue")):
+            t0 = time.perf_counter()
+            maxdet_polished = ps.maximize_logdet(ccvt, n).points
+            t_polish = time.perf_counter() - t0
+        for fam in families:
+            if fam in ("ccvt", "icosahedral"):
+                continue
+            t0 = time.perf_counter()
+            extra = {}
+            if fam == "ccvt_selected":
+                pts, info = ps.select_ccvt(n, _rng(seed, fam, n), starts=selected_starts,
+                                           method=ccvt_method, tol=ccvt_tol)
+                extra = {"selection_values": info["values"]}
+            elif fam == "ccvt_maxdet":
+                pts = maxdet_polished
+            elif fam == "ccvt_lebesgue":
+                res = ps.minimize_lebesgue(maxdet_polished, n, rng=_rng(seed, fam, n),
+                                           **polish_options)
+                pts = res.points
+                extra = {"polish_start": res.start_value, "polish_outer": res.iterations}
+            elif fam == "maxdet":
+                from ..sphere.pointsets import uniform_random
+
+                pts = ps.maximize_logdet(uniform_random(k, _rng(seed, fam, n)), n).points
+            elif fam == "maxdet_file":
+                try:
+                    pts = ps.load_maxdet(n)[0]
+                except FileNotFoundError:
+                    continue
+            elif fam == "coulomb":
+                pts = ps.coulomb_points(k, _rng(seed, fam, n))
+            elif fam == "fibonacci":
+                pts = ps.fibonacci(k)
+            elif fam == "random":
+                pts = ps.uniform_random(k, _rng(seed, fam, n))
+            else:  # pragma: no cover
+                raise AssertionError(fam)
+            gen = time.perf_counter() - t0
+            if fam in ("ccvt_maxdet", "ccvt_lebesgue"):
+                gen += t_ccvt + t_polish  # generation includes the sets it starts from
+            add(fam, n, pts, gen, extra)
+    if "icosahedral" in families:
+        level = 0
+        while 10 * 4 ** level + 2 <= dimension(nmax):
+            kk = 10 * 4 ** level + 2
+            pts = ps.icosahedral(level)
+            h = mesh_norm(pts)
+            hs = mesh_norm_sampled(pts, samples=samples)
+            ne = math.sqrt(kk) - 1.0
+            row = {"family": "icosahedral", "degree": ne, "k": kk, "mesh_norm": h,
+                   "mesh_norm_sampled": hs, "h_np1": h * math.sqrt(kk),
+                   "h_np1_sampled": hs * math.sqrt(kk), "h_sqrtk": h * math.sqrt(kk),
+                   "lebesgue": math.nan, "lebesgue_sampled": math.nan, "cond": math.nan,
+                   "log_det": math.nan, "w_min": math.nan, "w_max": math.nan,
+                   "w_sum": math.nan, "weights_positive": None, "gen_seconds": 0.0,
+                   "seconds": 0.0, "note": "k is not (n+1)^2: mesh norm only, at n = sqrt(k)-1"}
+            rows.append(row)
+            if log is not None:
+                log(f"{'icosahedral':>14} k={kk:4d}  h sqrt(k)={row['h_sqrtk']:.3f}")
+            level += 1
+    return rows
