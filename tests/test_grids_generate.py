@@ -111,3 +111,23 @@ def test_generate_rejects_bad_input():
         generate_grid(120.0)
     with pytest.raises(ValueError, match="checkpoint"):
         generate_grid(quasi_uniform(1500.0), resume=True)
+
+
+def test_multilevel_cascade():
+    from sphcvt.grids.generate import multilevel_levels
+
+    assert [multilevel_levels(n) for n in (5000, 40000, 70000, 300000)] == [1, 1, 2, 3]
+    w = refined_circle(0.0, 0.0, 2000.0, 500.0, 1500.0)
+    g = generate_grid(w, n_cells=2000, method="multilevel", stop=StopRule(tol=1e-3,
+                                                                         max_evals=30))
+    rep = g.report
+    assert rep["method"].startswith("multilevel(1 levels")
+    assert abs(rep["n_cells"] / 2000 - 1) < 0.1 and rep["r_rms"] < 5e-3
+
+
+def test_multilevel_budget_spent_on_coarse_level_still_gives_fine_grid():
+    w = refined_circle(0.0, 0.0, 2000.0, 500.0, 1500.0)
+    g = generate_grid(w, n_cells=2000, method="multilevel", stop=StopRule(tol=1e-9,
+                                                                         max_evals=3))
+    assert abs(g.report["n_cells"] / 2000 - 1) < 0.1
+    assert "stopped early" in g.report["message"]

@@ -237,3 +237,31 @@ def test_mesh_density_normalised():
 def test_build_mesh_type_error():
     with pytest.raises(TypeError, match="SphereVoronoi"):
         build_mesh(np.zeros((10, 3)))
+
+
+def test_trisk_reconstructs_the_tangential_wind():
+    # solid-body rotation V = Ω x x: from its normal components u_e = V·n_e the weights must
+    # give the tangential components V·t_e (t = k x n, from verticesOnEdge(1) to (2)); this
+    # fixes the overall sign, which the identities above do not
+    m = small_mesh(3)
+    f = m.fields
+    X, E = m.cell_xyz, m.edge_xyz
+    c = f["cellsOnEdge"]
+    k = E / np.linalg.norm(E, axis=1)[:, None]
+    n = X[c[:, 1]] - X[c[:, 0]]
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    t = np.cross(k, n)
+    omega = np.array([0.3, -0.2, 1.0])
+    V = np.cross(omega, E) / R
+    u = np.einsum("ij,ij->i", V, n)
+    v_true = np.einsum("ij,ij->i", V, t)
+    v = reconstruct_tangential(m, u)
+    err = np.sqrt(np.mean((v - v_true) ** 2)) / np.sqrt(np.mean(v_true**2))
+    assert err < 0.05
+    # angleEdge: the normal n = cos(angleEdge) east + sin(angleEdge) north
+    from sphcvt.grids.mpas import east_north
+
+    east, north = east_north(k)
+    a = f["angleEdge"]
+    np.testing.assert_allclose(np.cos(a)[:, None] * east + np.sin(a)[:, None] * north, n,
+                               atol=1e-9)

@@ -33,10 +33,24 @@ from ._atomic import atomic_savez
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
 
 __all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "METHOD_PREFERENCE",
-           "load_checkpoint", "polar_icosahedral"]
+           "MULTILEVEL_MIN_CELLS", "multilevel_levels", "load_checkpoint", "polar_icosahedral"]
 
 #: CVT methods tried in this order when ``method="auto"``
 METHOD_PREFERENCE = ("plbfgs", "lbfgs", "lloyd")
+
+#: with ``method="auto"``, density-adapted starts of at least this many cells are optimised by
+#: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
+MULTILEVEL_MIN_CELLS = 8000
+
+#: tolerance (on the stopping criterion) of the coarse levels of the cascade
+MULTILEVEL_COARSE_TOL = 3e-3
+
+
+def multilevel_levels(n: int) -> int:
+    """Refinements of the cascade for ``n`` final cells: 1 below 64 000 cells, 2 below 256 000,
+    and so on (the coarsest level keeps at least 4 000 cells, or ``n / 4`` for small ``n``)."""
+    n = positive_int(n, name="n", minimum=4)
+    return max(1, int(np.floor(np.log(n / 4000.0) / np.log(4.0))))
 
 
 @dataclass
@@ -173,7 +187,7 @@ def pick_method(method: str = "auto") -> tuple[str, Callable]:
     for name in METHOD_PREFERENCE:
         try:
             return name, get_method(name)
-        except NotImplementedError:
+        except (NotImplementedError, ImportError):  # not written yet, or broken: the next one
             continue
     raise NotImplementedError(f"none of the CVT methods {METHOD_PREFERENCE} is available")
 
@@ -227,7 +241,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         ``"auto"``, ``"icosahedral"``, ``"fibonacci"``, ``"density"`` (see
         :func:`starting_points`) or explicit generators on the sphere of ``radius``.
     method : str, optional
-        A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"`` (:func:`pick_method`).
+        A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"``: the first available of
+        :data:`METHOD_PREFERENCE`, inside the multilevel cascade (``levels`` from
+        :func:`multilevel_levels`) for density-adapted starts of at least
+        :data:`MULTILEVEL_MIN_CELLS` cells.  ``"multilevel"`` forces the cascade.
     stop : StopRule, optional
         Default ``StopRule(tol=1e-4, criterion="r_rms", max_evals=200)``.
     rng : numpy.random.Generator or int, optional
@@ -235,7 +252,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     progress : tqdm-like, optional
         Advanced once per optimizer iteration.
     checkpoint : path, optional
-        ``.npz`` file written (atomically) every ``checkpoint_every`` iterations and at the end.
+        ``.npz`` file written (atomically) every ``checkpoint_every`` iterations.  Optimizers
+        that checkpoint their own state (L-BFGS, multilevel) write it, with a sidecar
+        ``<checkpoint>.grid.json`` describing the grid; for the others (Lloyd) the generators
+        are stored, also at the end.
     resume : bool, optional
         Start from ``checkpoint`` if it exists (it must have been made for the same width and
         radius).
@@ -261,7 +281,27 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     estimate = estimate_cell_count(width, radius=radius)
     n = estimate if n_cells is None else positive_int(n_cells, name="n_cells", minimum=4)
 
-    name, func = pick_method(method)
+    name, func = pick_method("auto" if method == "multilevel" else method)
+    kind = start if isinstance(start, str) else "given"
+    if kind == "auto":
+        kind = "density" if not width.constant else "auto"
+    levels = 0
+    options: dict = {}
+    want_ml = method == "multilevel" or (
+        method == "auto" and kind == "density" and n >= MULTILEVEL_MIN_CELLS)
+    if want_ml:
+        try:
+            ml = get_method("multilevel")
+        except (NotImplementedError, ImportError):
+            if method == "multilevel":
+                raise
+        else:
+            from ..optimize.multilevel import coarse_count
+
+            levels = multilevel_levels(n)
+            options = {"levels": levels, "method": name, "coarse_tol": MULTILEVEL_COARSE_TOL}
+            name, func = "multilevel", ml
+            n = coarse_count(n, levels)  # the cascade starts from the coarse set
     density = width.density()
     sig = _signature(width, radius)
     params = inspect.signature(func).parameters
@@ -279,7 +319,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                                  "was not written by generate_grid")
             with open(sidecar) as fh:
                 stored = json.load(fh)
-            if stored.get("signature") != sig or stored.get("method") != name:
+            if (stored.get("signature") != sig or stored.get("method") != name
+                    or stored.get("options", {}) != json.loads(json.dumps(options))):
                 raise InputError(f"checkpoint {os.fspath(checkpoint)!r} was written for another "
                                  f"grid or method ({stored}); remove it or change --checkpoint")
             start = stored.get("start", start)
@@ -307,7 +348,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if native and not extra["resume"]:
         from ._atomic import atomic_write_json
 
-        atomic_write_json(sidecar, {"signature": sig, "method": name,
+        atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
                                     "n": int(n)})
 
@@ -322,7 +363,21 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         return False
 
     result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
-                  callback=callback, **extra)
+                  callback=callback, **extra, **options)
+    finished = ""
+    if levels and len(result.points) < 4**levels * (len(pts) - 2) + 2:
+        # the cascade spent its budget on a coarse level: refine to the final count and give
+        # the finest level a short run of its own
+        from ..optimize.multilevel import refine
+
+        z = result.points
+        while len(z) < 4**levels * (len(pts) - 2) + 2:
+            z = refine(z, radius=radius)
+        extra_evals = max(5, stop.max_evals // 4)
+        result = get_method(options["method"])(
+            z, density, radius=radius, rng=rng, progress=progress, callback=callback,
+            stop=StopRule(tol=stop.tol, criterion=stop.criterion, max_evals=extra_evals))
+        finished = f"; the cascade stopped early, finished with {extra_evals} evaluations"
     if checkpoint is not None and not native:
         save(result.points, done_before + result.iterations)
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
@@ -332,11 +387,11 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "n_cells": int(diagram.n_cells),
         "n_cells_estimated": int(estimate),
         "start": start_kind,
-        "method": name,
+        "method": name if not levels else f"multilevel({levels} levels, {options['method']})",
         "iterations": int(result.iterations) + done_before,
         "evaluations": int(result.evaluations),
         "converged": bool(result.converged),
-        "message": result.message,
+        "message": result.message + finished,
         "r_max": float(result.r_max),
         "r_rms": float(result.r_rms),
         "energy": float(result.energy),
