@@ -1,0 +1,125 @@
+"""Plumbing shared by the Riemannian optimizers (lbfgs, plbfgs, pnlcg, anderson, multilevel).
+
+The fast evaluator, the preconditioner's life cycle (rebuilt every T iterations, saved in
+checkpoints), the problem signature for checkpoints and the triangulation round trip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive_float, positive_int
+from ..errors import InputError
+from ..sphere.repair import Evaluator, Triangulation
+from .preconditioners import SOLVERS, LaplacianPreconditioner, default_solver, kite_data
+
+__all__ = ["PreconditionerCache", "signature", "triangulation_arrays", "evaluate_from_arrays",
+           "check_checkpoint_args"]
+
+
+def check_checkpoint_args(checkpoint, checkpoint_every, resume) -> int:
+    """Validate the checkpoint options; returns ``checkpoint_every`` as an int."""
+    every = positive_int(checkpoint_every, name="checkpoint_every")
+    if not isinstance(resume, bool):
+        raise TypeError(f"resume must be a bool, got {type(resume).__name__}")
+    if resume and checkpoint is None:
+        raise InputError("resume=True needs checkpoint=<file>")
+    return every
+
+
+def signature(n: int, rho, radius: float, degree, options: dict) -> dict:
+    """The problem description stored in (and checked against) a checkpoint."""
+    return {"n": int(n), "radius": float(radius), "density": rho.name,
+            "degree": None if degree is None else int(degree),
+            "options": {k: options[k] for k in sorted(options)}}
+
+
+def triangulation_arrays(evaluation, prefix: str = "") -> dict[str, np.ndarray]:
+    """The triangulation of an evaluation as arrays for a checkpoint (empty if it has none)."""
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is None:
+        return {}
+    return {prefix + "tri": tr.triangles, prefix + "nbr": tr.neighbors}
+
+
+def evaluate_from_arrays(evaluator: Evaluator, points: np.ndarray, arrays: dict,
+                         prefix: str = ""):
+    """Re-evaluate ``points`` starting from a saved triangulation (exactly as before)."""
+    if prefix + "tri" in arrays:
+        base = Triangulation(np.array(arrays[prefix + "tri"], dtype=np.int64),
+                             np.array(arrays[prefix + "nbr"], dtype=np.int64))
+        return evaluator.evaluate(points, base=base)
+    return evaluator.evaluate(points)
+
+
+class PreconditionerCache:
+    """The graph-Laplacian preconditioner, rebuilt every ``every`` iterations.
+
+    Parameters
+    ----------
+    every : int
+        Rebuild period T (iterations).
+    shift, solver, cycles :
+        See :class:`~sphcvt.optimize.preconditioners.LaplacianPreconditioner`.
+    """
+
+    def __init__(self, *, every: int = 10, shift: float = 1.0, solver: str | None = None,
+                 cycles: int = 1) -> None:
+        self.every = positive_int(every, name="update_every")
+        self.shift = positive_float(shift, name="shift")
+        self.solver = default_solver() if solver is None else solver
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        self.cycles = positive_int(cycles, name="cycles")
+        self.built_at = None
+        self.builds = 0
+        self.setup_seconds = 0.0
+        self.apply_seconds = 0.0
+        self._pre = None
+        self._data = None  # (edges, kite, areas_mean, radius) of the current build
+
+    def _build(self, edges, kite, n, areas_mean, radius) -> None:
+        self._pre = LaplacianPreconditioner(edges, kite, n, areas_mean=areas_mean,
+                                            radius=radius, shift=self.shift,
+                                            solver=self.solver, cycles=self.cycles)
+        self._data = (np.asarray(edges), np.asarray(kite), float(areas_mean), float(radius))
+        self.builds += 1
+        self.setup_seconds += self._pre.setup_seconds
+
+    def refresh(self, evaluation, iteration: int, *, force: bool = False) -> None:
+        """Rebuild from ``evaluation`` when ``every`` iterations have passed (or ``force``)."""
+        if force or self._pre is None or iteration - self.built_at >= self.every:
+            edges, kite = kite_data(evaluation)
+            self._build(edges, kite, len(evaluation.points), float(np.mean(evaluation.areas)),
+                        evaluation.moments.radius)
+            self.built_at = int(iteration)
+
+    def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``P A_σ^{-1} P g``."""
+        import time
+
+        t0 = time.perf_counter()
+        out = self._pre.apply(points, g)
+        self.apply_seconds += time.perf_counter() - t0
+        return out
+
+    def state(self) -> tuple[dict, dict]:
+        """Checkpoint data: the build iteration and the Laplacian's edge data."""
+        if self._pre is None:
+            return {"built_at": None}, {}
+        edges, kite, am, radius = self._data
+        return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
+                {"pre_edges": edges, "pre_kite": kite})
+
+    def restore(self, state: dict, arrays: dict, n: int) -> None:
+        """Rebuild exactly the preconditioner that was in use when the checkpoint was written."""
+        if state.get("built_at") is None:
+            return
+        self._build(arrays["pre_edges"], arrays["pre_kite"], n, state["areas_mean"],
+                    state["radius"])
+        self.built_at = int(state["built_at"])
+
+    def info(self) -> dict:
+        return {"solver": self.solver, "shift": self.shift, "update_every": self.every,
+                "cycles": self.cycles, "builds": self.builds,
+                "setup_seconds": self.setup_seconds, "apply_seconds": self.apply_seconds}

@@ -1,0 +1,180 @@
+"""Checkpoint and resume for the optimizers: a killed run loses at most k iterations.
+
+A checkpoint is one ``.npz`` file (written atomically: a temporary file in the same folder,
+flushed to disk, then renamed over the old one) holding the optimizer's full state -- points,
+quasi-Newton memory, the Delaunay triangulation in use, the preconditioner's data, counters and
+the histories -- so that resuming reproduces the uninterrupted run exactly (same arithmetic in
+the same order).  A JSON header records the method and a *signature* of the problem (n,
+radius, density, degree, method options); resuming with a different problem is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .._validate import positive_int
+from ..errors import InputError
+
+__all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoint",
+           "CHECKPOINT_VERSION"]
+
+CHECKPOINT_VERSION = 1
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``meta`` (JSON-able) and ``arrays`` to ``path`` atomically (``.npz``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = json.dumps({"version": CHECKPOINT_VERSION, **meta}, default=_json_default)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __meta__=np.frombuffer(header.encode(), dtype=np.uint8),
+                     **{k: np.asarray(v) for k, v in arrays.items()})
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a checkpoint written by :func:`save_checkpoint`: ``(meta, arrays)``."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(bytes(data["__meta__"]).decode())
+            arrays = {k: data[k] for k in data.files if k != "__meta__"}
+    except (ValueError, KeyError, OSError) as exc:
+        raise InputError(f"checkpoint file {str(path)!r} is not a sphcvt checkpoint: {exc}") from None
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise InputError(f"checkpoint file {str(path)!r} has version {meta.get('version')}, "
+                         f"expected {CHECKPOINT_VERSION}")
+    return meta, arrays
+
+
+class CheckpointTarget:
+    """A checkpoint file plus state that an outer driver (e.g. multilevel) stores with it.
+
+    Pass it as ``checkpoint=`` to an optimizer: every save of the optimizer then also writes
+    ``extra_state`` (JSON-able, under the header key ``"outer"``) and ``extra_arrays`` (with
+    the prefix ``outer_``).
+    """
+
+    def __init__(self, path, *, extra_state: dict | None = None,
+                 extra_arrays: dict | None = None) -> None:
+        self.path = Path(path)
+        self.extra_state = dict(extra_state or {})
+        self.extra_arrays = dict(extra_arrays or {})
+
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+
+class Checkpointer:
+    """Periodic checkpoints of one optimizer run.
+
+    Parameters
+    ----------
+    path : str or PathLike or None
+        Checkpoint file; None disables checkpointing (every method is then a no-op).
+    every : int
+        Save after every ``every``-th iteration.
+    method : str
+        Optimizer name.
+    signature : dict
+        JSON-able description of the problem; must match on resume.
+    """
+
+    def __init__(self, path, every: int, *, method: str, signature: dict) -> None:
+        self.extra_state: dict = {}
+        self.extra_arrays: dict = {}
+        if isinstance(path, CheckpointTarget):
+            self.extra_state = path.extra_state
+            self.extra_arrays = path.extra_arrays
+            path = path.path
+        self.path = None if path is None else Path(path)
+        self.every = positive_int(every, name="checkpoint_every")
+        self.method = method
+        self.signature = json.loads(json.dumps(signature, default=_json_default))
+        self.saves = 0
+        self.seconds = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.path is not None
+
+    def due(self, iteration: int) -> bool:
+        """Whether iteration ``iteration`` should be saved."""
+        return self.path is not None and iteration > 0 and iteration % self.every == 0
+
+    def save(self, state: dict, arrays: dict[str, np.ndarray]) -> None:
+        """Write the state (atomically)."""
+        if self.path is None:
+            return
+        t0 = time.perf_counter()
+        meta = {"method": self.method, "signature": self.signature, "state": state}
+        if self.extra_state or self.extra_arrays:
+            meta["outer"] = self.extra_state
+            arrays = {**arrays, **{"outer_" + k: v for k, v in self.extra_arrays.items()}}
+        save_checkpoint(self.path, meta, arrays)
+        self.saves += 1
+        self.seconds += time.perf_counter() - t0
+
+    def load(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """Read the saved state, checking method and signature; ``(state, arrays)``."""
+        if self.path is None:
+            raise InputError("resume=True needs a checkpoint file")
+        meta, arrays = load_checkpoint(self.path)
+        if meta.get("method") != self.method:
+            raise InputError(f"checkpoint {str(self.path)!r} was written by method "
+                             f"{meta.get('method')!r}, not {self.method!r}")
+        saved = meta.get("signature", {})
+        for key in sorted(set(saved) | set(self.signature)):
+            if saved.get(key) != self.signature.get(key):
+                raise InputError(
+                    f"checkpoint {str(self.path)!r} is for a different problem: {key} = "
+                    f"{saved.get(key)!r} in the file, {self.signature.get(key)!r} now")
+        return meta["state"], arrays
+
+
+def recorder_state(rec) -> tuple[dict, dict[str, np.ndarray]]:
+    """The histories of a :class:`~sphcvt.optimize._history.Recorder` (for a checkpoint)."""
+    import time as _time
+
+    arrays = {"hist_energy": np.asarray(rec.energy, dtype=float),
+              "hist_residual": np.asarray(rec.residual, dtype=float),
+              "hist_time": np.asarray(rec.times, dtype=float)}
+    if hasattr(rec, "iterations"):
+        arrays["hist_iter"] = np.asarray(rec.iterations, dtype=np.int64)
+    return {"elapsed": _time.perf_counter() - rec.t0}, arrays
+
+
+def restore_recorder(rec, state: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Put saved histories back into a fresh Recorder (times continue from the saved clock)."""
+    import time as _time
+
+    rec.energy = [float(x) for x in arrays["hist_energy"]]
+    rec.residual = [float(x) for x in arrays["hist_residual"]]
+    rec.times = [float(x) for x in arrays["hist_time"]]
+    if hasattr(rec, "iterations") and "hist_iter" in arrays:
+        rec.iterations = [int(x) for x in arrays["hist_iter"]]
+    rec.t0 = _time.perf_counter() - float(state.get("elapsed", 0.0))

@@ -1,0 +1,182 @@
+"""Line search on the product of spheres (S^2_R)^n: strong Wolfe, robust to energy rounding.
+
+Points move along the retraction ``z(α) = R (z + α d) / |z + α d|`` (row-wise), the
+tangent direction ``d`` is transported by projection.  The directional derivative is exact::
+
+    φ'(α) = Σ_i (R / |z_i + α d_i|) g_i(α) · d_i,
+
+because ``dz_i/dα = (R / |w_i|) P_i d_i`` and the gradient ``g_i(α)`` is tangent at ``z_i(α)``.
+
+Near convergence the energy decreases by less than its own rounding error (the constant-density
+closed form ``E_i = 2 R^2 m_i - 2 z_i·M_i`` cancels; at a million cells the per-step decrease is
+far below ``eps R^2 Σ m_i``), so a test on energy values alone stalls.  Like Hager & Zhang's
+*approximate Wolfe* conditions, a trial step is accepted when its energy is within the rounding
+noise of the start and the derivative conditions hold; the bracket is updated from the sign of
+φ' (a secant on the derivative), and energy values are used only when they differ by more than
+the noise.  The accepted step satisfies
+
+* sufficient decrease ``φ(α) ≤ φ(0) + c1 α φ'(0)``, or ``|φ(α) - φ(0)| ≤ noise``, and
+* the strong curvature condition ``|φ'(α)| ≤ c2 |φ'(0)|``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..errors import DegenerateInputError
+
+__all__ = ["retract", "transport", "LineSearchResult", "strong_wolfe", "inner"]
+
+
+def inner(a: np.ndarray, b: np.ndarray) -> float:
+    """Euclidean inner product of two (n, 3) fields (the metric of the product of spheres)."""
+    return float(np.dot(np.ravel(a), np.ravel(b)))
+
+
+def retract(points: np.ndarray, direction: np.ndarray, alpha: float, radius: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``R (z + α d) / |z + α d|`` row-wise; also returns ``R / |z + α d|`` (n,)."""
+    w = points + alpha * direction
+    scale = radius / np.sqrt(np.einsum("ij,ij->i", w, w))
+    return w * scale[:, None], scale
+
+
+def transport(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Vector transport by projection onto the tangent planes at ``points`` (new array)."""
+    u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
+    return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
+
+
+@dataclass
+class LineSearchResult:
+    """Outcome of :func:`strong_wolfe`.
+
+    Attributes
+    ----------
+    ok : bool
+        A step with decrease (within noise) was found.
+    alpha : float
+        The step (0 when not ok).
+    evaluation : object or None
+        The evaluation at the accepted step.
+    dphi : float
+        φ'(α) at the accepted step.
+    evaluations : int
+        Evaluations spent.
+    status : str
+        ``"wolfe"``, ``"approximate"`` (accepted within the energy noise), ``"budget"`` (the
+        best point with decrease when the evaluation budget ran out), ``"interval"`` (bracket
+        collapsed; best point with decrease) or ``"failed"``.
+    """
+
+    ok: bool
+    alpha: float
+    evaluation: object
+    dphi: float
+    evaluations: int
+    status: str
+
+
+def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, f0: float,
+                 dphi0: float, *, radius: float, alpha0: float = 1.0, c1: float = 1e-4,
+                 c2: float = 0.9, noise: float = 0.0, max_evals: int = 20,
+                 alpha_max: float = 1e10) -> LineSearchResult:
+    """Find a step along the retraction that satisfies the strong Wolfe conditions.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(points) -> evaluation`` with ``.energy`` and ``.gradient`` (tangent).
+        A :class:`~sphcvt.errors.DegenerateInputError` counts as a step that is too long.
+    points : (n, 3) ndarray
+        Current generators z on the sphere of ``radius``.
+    direction : (n, 3) ndarray
+        Tangent search direction d (``φ'(0) = <g, d> < 0``).
+    f0, dphi0 : float
+        φ(0) and φ'(0).
+    radius : float
+        Sphere radius.
+    alpha0 : float
+        First trial step.
+    c1, c2 : float
+        Wolfe constants, ``0 < c1 < c2 < 1``.
+    noise : float
+        Absolute rounding error of the energy: differences below it are not trusted.
+    max_evals : int
+        Most evaluations to spend.
+    alpha_max : float
+        Largest step tried.
+
+    Returns
+    -------
+    LineSearchResult
+    """
+    if not dphi0 < 0:
+        return LineSearchResult(False, 0.0, None, dphi0, 0, "failed")
+    lo_a, lo_f, lo_d, lo_ev = 0.0, f0, dphi0, None
+    hi_a, hi_f, hi_d = None, np.inf, np.inf
+    prev_a, prev_d = 0.0, dphi0
+    alpha = float(min(alpha0, alpha_max))
+    used = 0
+    status = "failed"
+    while used < max_evals:
+        pts, scale = retract(points, direction, alpha, radius)
+        used += 1
+        try:
+            ev = evaluate(pts)
+        except DegenerateInputError:
+            ev = None
+        if ev is None or not np.isfinite(ev.energy):
+            hi_a, hi_f, hi_d = alpha, np.inf, np.inf
+            alpha = lo_a + 0.25 * (alpha - lo_a)
+            continue
+        f = float(ev.energy)
+        d = float(np.einsum("ij,ij,i->", ev.gradient, direction, scale))
+        df = f - f0
+        armijo = df <= c1 * alpha * dphi0
+        within = abs(df) <= noise
+        curvature = abs(d) <= c2 * abs(dphi0)
+        if curvature and (armijo or within):
+            return LineSearchResult(True, alpha, ev, d, used, "wolfe" if armijo else "approximate")
+        if not (armijo or within) or f - lo_f > noise or d >= 0:
+            hi_a, hi_f, hi_d = alpha, f, d
+        else:
+            prev_a, prev_d = lo_a, lo_d
+            lo_a, lo_f, lo_d, lo_ev = alpha, f, d, ev
+        # next trial
+        if hi_a is None:
+            # extrapolate with a secant on φ' (exact for a quadratic)
+            new = 4.0 * alpha
+            if lo_d > prev_d:
+                sec = lo_a - lo_d * (lo_a - prev_a) / (lo_d - prev_d)
+                new = min(max(sec, 1.25 * lo_a), 10.0 * lo_a)
+            alpha = min(new, alpha_max)
+            if lo_a >= alpha_max:
+                status = "interval"
+                break
+        else:
+            width = hi_a - lo_a
+            if width <= 1e-14 * max(hi_a, 1e-300):
+                status = "interval"
+                break
+            new = None
+            if np.isfinite(hi_d) and hi_d >= 0 and hi_d > lo_d:
+                new = lo_a - lo_d * width / (hi_d - lo_d)  # secant on the derivative
+            elif np.isfinite(hi_f) and hi_f - lo_f > noise:
+                # energy went up with φ' < 0 at hi: minimiser of the cubic through both ends
+                d1 = lo_d + hi_d - 3.0 * (hi_f - lo_f) / width
+                disc = d1 * d1 - lo_d * hi_d
+                if disc >= 0:
+                    d2 = np.sqrt(disc)
+                    new = hi_a - width * (hi_d + d2 - d1) / (hi_d - lo_d + 2.0 * d2)
+            if new is None or not np.isfinite(new) or not (
+                    lo_a + 0.1 * width <= new <= hi_a - 0.1 * width):
+                new = lo_a + 0.5 * width
+            alpha = new
+    if lo_ev is not None and (lo_f - f0 <= c1 * lo_a * dphi0 or abs(lo_f - f0) <= noise):
+        return LineSearchResult(True, lo_a, lo_ev, lo_d, used,
+                                "budget" if status == "failed" else status)
+    return LineSearchResult(False, 0.0, None, dphi0, used, "failed")

@@ -1,0 +1,195 @@
+"""The graph-Laplacian preconditioner of Hateley, Wei & Chen (2015, eq. 8) on the sphere.
+
+For a Voronoi edge ``e_ij`` with end points ``v, v'`` let ``τ_ij`` be the fan triangle
+``(z_i, v, v')`` of cell i and ``τ_ji = (z_j, v', v)`` that of cell j (their union is the kite
+``z_i v z_j v'``).  The graph Laplacian is ::
+
+    a_ij = -∫_{τ_ij ∪ τ_ji} ρ dA  (i ~ j),     a_ii = Σ_j |a_ij|,     0 otherwise,
+
+symmetric and diagonally dominant (for a hexagonal cell ``a_ii ≈ 2 m_i``, the diagonal of the
+Hessian).  The sphere has no boundary, so ``A 1 = 0``: constant fields are in its kernel.  The
+preconditioner acts on each Cartesian component of a tangent field and is made definite by a
+small relative shift, ``A_σ = A + σ diag(A)`` with ``σ = shift * mean cell area / R^2`` (the
+smallest non-zero eigenvalue of A relative to its diagonal scales like the cell area), then the
+result is projected to the tangent planes: ``x = P A_σ^{-1} P g``.  This is symmetric positive
+definite on the tangent space, whatever the accuracy of the inner solve, as long as the solve is
+a fixed symmetric positive definite operator (an exact factorisation or a fixed number of
+symmetric AMG V-cycles).
+
+Solvers: ``"amg"`` -- pyamg smoothed aggregation, ``cycles`` symmetric V-cycles (default when
+pyamg is installed; linear cost); ``"splu"`` -- scipy's sparse LU (SuperLU, exact; fine up to a
+few 10^5 cells); ``"jacobi"`` -- ``diag(A_σ)^{-1}``, a baseline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._validate import positive_float, positive_int
+from ..errors import InputError
+
+__all__ = ["graph_laplacian", "LaplacianPreconditioner", "SOLVERS", "default_solver"]
+
+SOLVERS = ("amg", "splu", "jacobi")
+
+
+def default_solver() -> str:
+    """``"amg"`` when pyamg is importable, else ``"splu"``."""
+    try:
+        import pyamg  # noqa: F401
+    except ImportError:  # pragma: no cover - pyamg is an optional dependency
+        return "splu"
+    return "amg"
+
+
+def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int) -> sp.csr_matrix:
+    """The graph Laplacian ``A`` of eq. (8) as an (n, n) CSR matrix.
+
+    Parameters
+    ----------
+    edges : (ne, 2) array_like of int
+        Pairs of adjacent cells (each Voronoi edge once).
+    kite_mass : (ne,) array_like of float
+        ``∫_{τ_ij ∪ τ_ji} ρ dA`` for each edge (mass units: R^2 times density).
+    n : int
+        Number of cells.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Symmetric, zero row sums, non-positive off-diagonal entries.
+    """
+    n = positive_int(n, name="n")
+    edges = np.asarray(edges)
+    w = np.asarray(kite_mass, dtype=float)
+    if edges.ndim != 2 or edges.shape[1] != 2:
+        raise InputError(f"edges must have shape (ne, 2), got {edges.shape}")
+    if w.shape != (len(edges),):
+        raise InputError(f"kite_mass must have shape ({len(edges)},), got {w.shape}")
+    if not np.isfinite(w).all():
+        raise InputError("kite_mass contains NaN or inf")
+    if len(edges) and (edges.min() < 0 or edges.max() >= n):
+        raise InputError(f"edges must index cells 0..{n - 1}")
+    i = edges[:, 0].astype(np.int64)
+    j = edges[:, 1].astype(np.int64)
+    w = np.abs(w)
+    diag = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+    rows = np.concatenate([i, j, np.arange(n)])
+    cols = np.concatenate([j, i, np.arange(n)])
+    vals = np.concatenate([-w, -w, diag])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+class LaplacianPreconditioner:
+    """``g -> P A_σ^{-1} P g`` for tangent fields g on the sphere (see the module notes).
+
+    Parameters
+    ----------
+    edges, kite_mass :
+        As for :func:`graph_laplacian`; an evaluation's ``edges`` and ``kite_mass``.
+    n : int
+        Number of cells.
+    areas_mean : float
+        Mean cell area (unit^2); sets the shift with ``radius``.
+    radius : float
+        Sphere radius.
+    shift : float
+        Relative shift factor (σ = shift * areas_mean / R^2).
+    solver : {"amg", "splu", "jacobi"}, optional
+        Inner solver (default :func:`default_solver`).
+    cycles : int
+        AMG V-cycles per application.
+
+    Attributes
+    ----------
+    matrix : scipy.sparse.csr_matrix
+        The shifted Laplacian ``A_σ``.
+    setup_seconds : float
+        Time spent building the solver.
+    """
+
+    def __init__(self, edges, kite_mass, n: int, *, areas_mean: float, radius: float = 1.0,
+                 shift: float = 1.0, solver: str | None = None, cycles: int = 1) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        radius = positive_float(radius, name="radius")
+        shift = positive_float(shift, name="shift")
+        areas_mean = positive_float(areas_mean, name="areas_mean")
+        self.cycles = positive_int(cycles, name="cycles")
+        solver = default_solver() if solver is None else solver
+        if solver not in SOLVERS:
+            raise InputError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        self.solver = solver
+        A = graph_laplacian(edges, kite_mass, n)
+        self.sigma = shift * areas_mean / radius**2
+        d = A.diagonal()
+        if not (d > 0).all():
+            raise InputError("the graph Laplacian has a zero row (a cell of zero mass)")
+        self.matrix = (A + sp.diags(self.sigma * d)).tocsr()
+        self._diag = self.matrix.diagonal()
+        if solver == "amg":
+            import pyamg
+
+            ml = pyamg.smoothed_aggregation_solver(self.matrix, symmetry="symmetric",
+                                                   max_coarse=100, coarse_solver="splu")
+            self._op = ml.aspreconditioner(cycle="V")
+            self._ml = ml
+        elif solver == "splu":
+            from scipy.sparse.linalg import splu
+
+            self._lu = splu(self.matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self.setup_seconds = time.perf_counter() - t0
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """``A_σ^{-1} b`` column-wise for ``b`` of shape (n, 3) (approximate for AMG)."""
+        if self.solver == "jacobi":
+            return b / self._diag[:, None]
+        if self.solver == "splu":
+            return self._lu.solve(np.asarray(b, dtype=float))
+        out = np.empty_like(b)
+        for j in range(b.shape[1]):
+            x = self._op.matvec(np.ascontiguousarray(b[:, j]))
+            for _ in range(self.cycles - 1):  # further V-cycles on the residual
+                x = x + self._op.matvec(b[:, j] - self.matrix @ x)
+            out[:, j] = x
+        return out
+
+    def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``P A_σ^{-1} P g``: the preconditioned tangent field at ``points``."""
+        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
+        pg = g - np.einsum("ij,ij->i", g, u)[:, None] * u
+        x = self.solve(pg)
+        return x - np.einsum("ij,ij->i", x, u)[:, None] * u
+
+    @classmethod
+    def from_evaluation(cls, evaluation, **kwargs) -> "LaplacianPreconditioner":
+        """Build from a :class:`~sphcvt.sphere.repair.FastEvaluation` (edges and kite masses)."""
+        edges, kite = kite_data(evaluation)
+        n = len(evaluation.points)
+        return cls(edges, kite, n, areas_mean=float(np.mean(evaluation.areas)),
+                   radius=evaluation.moments.radius, **kwargs)
+
+
+def kite_data(evaluation) -> tuple[np.ndarray, np.ndarray]:
+    """Edges and kite masses of an evaluation (computed from the diagram if it lacks them)."""
+    kite = getattr(evaluation, "kite_mass", None)
+    edges = getattr(evaluation, "edges", None)
+    if kite is not None and edges is not None:
+        return edges, kite
+    # a core Evaluation: fan-triangle masses from the diagram, constant-density approximation
+    from ..sphere.voronoi import spherical_triangle_area
+
+    vor = evaluation.diagram
+    R = vor.radius
+    u = vor.points / R
+    v = vor.unit_vertices
+    e = vor.edge_cells
+    a = v[vor.edge_vertices[:, 0]]
+    b = v[vor.edge_vertices[:, 1]]
+    fan = np.abs(spherical_triangle_area(u[e[:, 0]], a, b)) + np.abs(
+        spherical_triangle_area(u[e[:, 1]], b, a))
+    m = evaluation.moments.mass
+    dens = np.where(vor.areas > 0, m / np.where(vor.areas > 0, vor.areas, 1.0), 0.0)
+    return e, fan * R * R * 0.5 * (dens[e[:, 0]] + dens[e[:, 1]])
