@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..grids._atomic import atomic_write_json
 from ._common import print_json, progress_bar
 
 __all__ = ["register", "width_from_args", "run"]
@@ -95,6 +94,7 @@ def width_from_args(args: argparse.Namespace, radius: float):
 def run(args: argparse.Namespace) -> int:
     from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
                          write_ugrid)
+    from ..grids._atomic import atomic_write_json
     from ..grids.resolution import MPAS_EARTH_RADIUS
     from ..optimize import StopRule
 
