@@ -23,7 +23,6 @@ from pathlib import Path
 
 
 def worker(level: int) -> None:
-    import numpy as np  # noqa: F401
 
     from sphcvt.grids import (build_mesh, check_invariants, quality_report, write_mpas,
                               write_scrip, write_ugrid)

@@ -45,7 +45,7 @@ from ..density import as_density
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from ._atomic import atomic_path
 
-__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "FIELDS", "MESH_SPEC"]
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC"]
 
 MESH_SPEC = "1.0"
 
