@@ -39,7 +39,8 @@ from .gram import Interpolator, unit_points
 from .kernel import _degree, dimension
 from .lebesgue import DEFAULT_SAMPLES, lebesgue_constant
 
-__all__ = ["analyze_points", "section5_sweep", "SWEEP_FAMILIES", "HEXAGONAL_CONSTANT"]
+__all__ = ["analyze_points", "section5_sweep", "paper_claims", "rows_to_csv", "write_section5",
+           "SWEEP_FAMILIES", "CSV_COLUMNS", "HEXAGONAL_CONSTANT", "DIFFERENCES_FROM_PAPER"]
 
 #: Families of the sweep, in plotting order.
 SWEEP_FAMILIES = ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file",
@@ -260,3 +261,140 @@ def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples
                 log(f"{'icosahedral':>14} k={kk:4d}  h sqrt(k)={row['h_sqrtk']:.3f}")
             level += 1
     return rows
+
+
+# --------------------------------------------------------------------------- claims and output
+def paper_claims(rows: list[dict]) -> dict:
+    """Check the paper's Section 5 claims (published.json) and the issue's goal on sweep rows.
+
+    Returns
+    -------
+    dict
+        For CCVT points: ``h_np1_range``, ``h_np1_relative_spread`` (std/mean),
+        ``h_np1_in_2.2_2.5`` (all n >= 2), ``weights_positive_all_n`` (and the failing n),
+        ``weights_in_0.6_1.4_for_n_le_18`` (and the failing n), ``log_lebesgue_slope`` (a
+        least-squares fit of log Λ against n).  For every CCVT-based family: whether Λ is no
+        worse than the max-det file's at every common n, and whether all weights are positive.
+    """
+    out: dict = {}
+    by = {}
+    for r in rows:
+        by.setdefault(r["family"], {})[r["degree"]] = r
+    cc = by.get("ccvt", {})
+    if cc:
+        ns = sorted(cc)
+        hv = np.array([cc[n]["h_np1"] for n in ns])
+        ok_h = [n for n in ns if n >= 2 and not 2.2 <= cc[n]["h_np1"] <= 2.5]
+        out["ccvt"] = {
+            "h_np1_range": [float(hv.min()), float(hv.max())],
+            "h_np1_relative_spread": float(hv.std() / hv.mean()),
+            "h_np1_in_2.2_2.5": not ok_h, "h_np1_outside_n": ok_h,
+            "weights_positive_all_n": all(cc[n]["weights_positive"] for n in ns),
+            "weights_negative_n": [n for n in ns if not cc[n]["weights_positive"]],
+            "weights_in_0.6_1.4_for_n_le_18": all(
+                0.6 <= cc[n]["w_min"] and cc[n]["w_max"] <= 1.4 for n in ns if n <= 18),
+            "weights_outside_band_n": [n for n in ns if n <= 18 and not (
+                0.6 <= cc[n]["w_min"] and cc[n]["w_max"] <= 1.4)],
+            "log_lebesgue_slope": float(np.polyfit(ns, np.log([cc[n]["lebesgue"] for n in ns]),
+                                                   1)[0]) if len(ns) > 1 else math.nan,
+        }
+    ref = by.get("maxdet_file", {})
+    for fam in ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue"):
+        rs = by.get(fam, {})
+        if not rs:
+            continue
+        common = sorted(set(rs) & set(ref))
+        worse = [n for n in common if rs[n]["lebesgue"] > ref[n]["lebesgue"] * (1 + 1e-4)]
+        entry = out.setdefault(fam, {})
+        entry.update({
+            "lebesgue_no_worse_than_maxdet_all_n": bool(common) and not worse,
+            "lebesgue_worse_than_maxdet_n": worse,
+            "lebesgue_ratio_to_maxdet": {int(n): rs[n]["lebesgue"] / ref[n]["lebesgue"]
+                                         for n in common},
+            "all_weights_positive": all(r["weights_positive"] for r in rs.values()),
+        })
+    return out
+
+
+CSV_COLUMNS = ("family", "degree", "k", "mesh_norm", "mesh_norm_sampled", "h_np1",
+               "h_np1_sampled", "lebesgue", "lebesgue_sampled", "cond", "log_det", "w_min",
+               "w_max", "w_sum", "weights_positive", "gen_seconds", "seconds")
+
+
+def rows_to_csv(rows: list[dict]) -> str:
+    """The rows as CSV text (columns :data:`CSV_COLUMNS`)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in rows:
+        w.writerow([_fmt(r.get(c)) for c in CSV_COLUMNS])
+    return buf.getvalue()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return repr(v)
+    return "" if v is None else v
+
+
+def _atomic_write(path, data: bytes) -> None:
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+DIFFERENCES_FROM_PAPER = (
+    "h(n+1) of our CCVTs is 2.3-2.5, above the paper's 'nearly 2.2': 2.199 is the hexagonal "
+    "limit of h*sqrt(k); a spherical CVT has >= 12 pentagons and irregular hexagons, and h is a "
+    "maximum over all Voronoi vertices (the exact value from the Voronoi vertices is >= the "
+    "sampled one, which the paper used).",
+    "The CCVT Lebesgue constant depends on which local minimum the optimizer finds: some CCVTs "
+    "are nearly singular for interpolation (cond(G) up to 1e10), giving Λ of 1e3-1e5 and "
+    "sometimes negative weights, which the paper's figures do not show. The paper notes the "
+    "non-monotonicity and attributes it to local minima.",
+    "Selecting among several CCVT starts, or polishing the CCVT by maximising log det G and then "
+    "minimising Λ directly (a few % of the spacing), removes the near-singularity; the polished "
+    "sets reach Λ below the maximum-determinant sets'.",
+)
+
+
+def write_section5(rows: list[dict], outdir, *, meta: dict | None = None) -> list:
+    """Write ``section5.csv`` and ``section5.json`` (rows, claims, notes) into ``outdir``
+    atomically; returns the paths.  The figures are :func:`sphcvt.plot.section5.plot_section5`."""
+    import json
+    from pathlib import Path
+
+    out = Path(outdir)
+    clean = [{k: v for k, v in r.items() if k != "points"} for r in rows]
+    doc = {"paper": "du-gunzburger-ju-2003-ccvt-surfaces.txt, Section 5",
+           "hexagonal_constant": HEXAGONAL_CONSTANT, "claims": paper_claims(rows),
+           "differences_from_paper": list(DIFFERENCES_FROM_PAPER), "meta": meta or {},
+           "rows": clean}
+    paths = [out / "section5.csv", out / "section5.json"]
+    _atomic_write(paths[0], rows_to_csv(rows).encode())
+    _atomic_write(paths[1], (json.dumps(doc, indent=1, default=_json_default,
+                                        allow_nan=True) + "\n").encode())
+    return paths
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

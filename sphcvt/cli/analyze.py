@@ -1,0 +1,83 @@
+"""``sphcvt analyze POINTS --degree N [--samples M] --json``: Section 5 measures of a point set.
+
+Prints the mesh norm (exact from the Voronoi vertices, and sampled), the Lebesgue constant
+(refined, and sampled over M points), cond(G), and the interpolatory quadrature weights' min/max
+scaled by k/(4π) and their sum.  POINTS is a ``.npy`` (k, 3) array or a text table with 3 or 4
+columns (x y z [w]); with a fourth column the largest difference between the given weights and
+the computed ones is reported too (``w_file_max_diff``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+
+from ._common import load_points, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "analyze", help="mesh norm, Lebesgue constant, cond(G) and quadrature weights of points",
+        description="Section 5 measures of a point set on the unit sphere for polynomial "
+        "degree N: k, degree, mesh_norm, mesh_norm_sampled, h_np1, lebesgue, lebesgue_sampled, "
+        "cond, w_min, w_max (scaled by k/(4 pi)), w_sum, weights_positive, seconds.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("points", metavar="POINTS", help=".npy (k, 3) or text with 3 or 4 columns "
+                   "(x y z [w])")
+    p.add_argument("--degree", "-n", type=int, default=None,
+                   help="polynomial degree N (default: sqrt(k) - 1 when k is a square)")
+    p.add_argument("--samples", type=int, default=40_000,
+                   help="sample points for the sampled mesh norm and Lebesgue constant")
+    p.add_argument("--no-refine", action="store_true",
+                   help="skip the local maximisation of the Lebesgue function")
+    p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..errors import IllConditionedWarning, InputError
+    from ..interp.analysis import analyze_points
+    from ..interp.gram import unit_points
+
+    if args.samples is None or args.samples < 1:
+        raise InputError(f"--samples must be >= 1, got {args.samples}")
+    pts, wfile = load_points(args.points)
+    pts = unit_points(pts, name="POINTS", normalize=args.normalize)
+    k = len(pts)
+    degree = args.degree
+    if degree is None:
+        r = math.isqrt(k)
+        if r * r != k:
+            raise InputError(f"POINTS has k = {k} rows, not a square: pass --degree")
+        degree = r - 1
+    if degree < 0:
+        raise InputError(f"--degree must be >= 0, got {degree}")
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        out = analyze_points(pts, degree, samples=args.samples, refine=not args.no_refine)
+    out["seconds"] = time.perf_counter() - t0
+    msgs = [str(w.message) for w in caught if issubclass(w.category, IllConditionedWarning)]
+    for m in msgs:
+        print(f"sphcvt analyze: warning: {m}", file=sys.stderr)
+    out["warnings"] = msgs
+    if wfile is not None:
+        from ..interp.gram import Interpolator
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IllConditionedWarning)
+            w = Interpolator(pts, degree).solve(np.ones(k))
+        out["w_file_max_diff"] = float(np.abs(w - wfile).max())
+    if args.json:
+        print_json(out)
+    else:
+        for key, v in out.items():
+            if key != "warnings":
+                print(f"{key:>20}: {v}")
+    return 0

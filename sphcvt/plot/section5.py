@@ -1,0 +1,191 @@
+"""Figures 5.1-5.3 of Du, Gunzburger & Ju (2003) with the comparison families overlaid.
+
+* Fig. 5.1 -- mesh norm h and h (n+1) vs n (exact and sampled for CCVT points), with the
+  hexagonal asymptote 2.199; other families' h (n+1) overlaid (icosahedral sets at the
+  equivalent degree ``sqrt(k) - 1``).
+* Fig. 5.2 -- Lebesgue constant vs n, log scale (refined; the CCVT's sampled value dashed),
+  with the reference lines 1.2 n and 0.7 n + 1.8 (Sloan & Womersley).
+* Fig. 5.3 -- max and min quadrature weights scaled by k / (4π), with the band [0.6, 1.4].
+
+Input is the list of row dicts of :func:`sphcvt.interp.analysis.section5_sweep`.  matplotlib
+is imported inside the functions; figures use the Agg canvas (no global backend state) and are
+written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["figure_5_1", "figure_5_2", "figure_5_3", "plot_section5", "STYLE"]
+
+#: family -> (label, colour, marker)
+STYLE = {
+    "ccvt": ("CCVT", "C0", "o"),
+    "ccvt_selected": ("CCVT, best of several starts", "C9", "v"),
+    "ccvt_maxdet": ("CCVT polished: max log det G", "C2", "s"),
+    "ccvt_lebesgue": ("CCVT polished: min Λ", "C3", "D"),
+    "maxdet_file": ("max-det (Womersley)", "k", "x"),
+    "maxdet": ("max-det (ours, random start)", "C7", "+"),
+    "coulomb": ("min Coulomb energy", "C1", "^"),
+    "fibonacci": ("Fibonacci spiral", "C4", "<"),
+    "random": ("uniform random", "C8", "."),
+    "icosahedral": ("icosahedral (n = √k − 1)", "C5", "*"),
+}
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _new_figure(ncols: int = 1, width: float = 6.4):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width * ncols, 4.6))
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(1, ncols, i + 1) for i in range(ncols)]
+    return fig, axes
+
+
+def _save(fig, path, dpi: int) -> Path:
+    path = Path(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    _atomic_write(path, buf.getvalue())
+    return path
+
+
+def _series(rows, family: str, key: str):
+    sel = [r for r in rows if r["family"] == family]
+    sel.sort(key=lambda r: r["degree"])
+    n = np.array([r["degree"] for r in sel], dtype=float)
+    v = np.array([np.nan if r.get(key) is None else r[key] for r in sel], dtype=float)
+    return n, v
+
+
+def _families(rows):
+    seen = []
+    for r in rows:
+        if r["family"] not in seen:
+            seen.append(r["family"])
+    return [f for f in STYLE if f in seen] + [f for f in seen if f not in STYLE]
+
+
+def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
+    """Fig. 5.1: h and h (n+1) vs n; returns the PNG path."""
+    fig, (ax1, ax2) = _new_figure(2)
+    n, h = _series(rows, "ccvt", "mesh_norm")
+    _, hs = _series(rows, "ccvt", "mesh_norm_sampled")
+    if len(n):
+        ax1.plot(n, h, "o-", color="C0", label="CCVT, exact (Voronoi vertices)")
+        ax1.plot(n, hs, "o--", color="C0", alpha=0.5, mfc="none", label="CCVT, 40,000 samples")
+    for fam in _families(rows):
+        if fam == "ccvt":
+            continue
+        label, colour, marker = STYLE.get(fam, (fam, None, "."))
+        fn, fh = _series(rows, fam, "mesh_norm")
+        if len(fn) and fam in ("icosahedral", "maxdet_file", "random"):
+            ax1.plot(fn, fh, marker, color=colour, label=label, ms=5)
+    ax1.set_yscale("log")
+    ax1.set_xlabel("degree n  (k = (n+1)²)")
+    ax1.set_ylabel("mesh norm h (radians)")
+    ax1.set_title("Fig. 5.1 (left): h vs n")
+    ax1.legend(fontsize=7)
+    for fam in _families(rows):
+        label, colour, marker = STYLE.get(fam, (fam, None, "."))
+        fn, fv = _series(rows, fam, "h_np1")
+        if not len(fn) or fam == "random":
+            continue
+        style = "-" if fam == "ccvt" else ":"
+        ax2.plot(fn, fv, marker + style, color=colour, label=label, ms=4,
+                 lw=1.6 if fam == "ccvt" else 0.8)
+    n0, hs0 = _series(rows, "ccvt", "h_np1_sampled")
+    if len(n0):
+        ax2.plot(n0, hs0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
+                 label="CCVT, 40,000 samples")
+    ax2.axhline(math.sqrt(8 * math.sqrt(3) * math.pi / 9), color="grey", lw=1,
+                label="hexagonal limit 2.199")
+    ax2.set_ylim(1.8, 3.4)
+    ax2.set_xlabel("degree n")
+    ax2.set_ylabel("h (n+1)")
+    ax2.set_title("Fig. 5.1 (right): h (n+1) vs n  (random points off scale)")
+    ax2.legend(fontsize=6, ncol=2)
+    return _save(fig, path, dpi)
+
+
+def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
+    """Fig. 5.2: Lebesgue constant vs n (log scale); returns the PNG path."""
+    fig, (ax,) = _new_figure(1, width=7.5)
+    nmax = 1
+    for fam in _families(rows):
+        if fam == "icosahedral":
+            continue
+        label, colour, marker = STYLE.get(fam, (fam, None, "."))
+        fn, fv = _series(rows, fam, "lebesgue")
+        if not len(fn):
+            continue
+        nmax = max(nmax, int(fn.max()))
+        ax.plot(fn, fv, marker + "-", color=colour, label=label, ms=4,
+                lw=1.8 if fam in ("ccvt", "ccvt_lebesgue") else 0.8)
+    n0, s0 = _series(rows, "ccvt", "lebesgue_sampled")
+    if len(n0):
+        ax.plot(n0, s0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
+                label="CCVT, sampled (40,000 points)")
+    nn = np.arange(1, nmax + 1)
+    ax.plot(nn, 1.2 * nn, color="grey", lw=1, ls="--", label="1.2 n")
+    ax.plot(nn, 0.7 * nn + 1.8, color="grey", lw=1, ls=":", label="0.7 n + 1.8")
+    ax.set_yscale("log")
+    ax.set_xlabel("degree n  (k = (n+1)²)")
+    ax.set_ylabel("Lebesgue constant Λ_n")
+    ax.set_title("Fig. 5.2: norm of the interpolation operator")
+    ax.legend(fontsize=7, ncol=2)
+    return _save(fig, path, dpi)
+
+
+def figure_5_3(rows, path, *, dpi: int = 130) -> Path:
+    """Fig. 5.3: max/min quadrature weights scaled by k/(4π); returns the PNG path."""
+    fig, (ax1, ax2) = _new_figure(2)
+    for ax, fams, title in (
+            (ax1, ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file"),
+             "CCVT-based and max-det"),
+            (ax2, ("ccvt", "maxdet", "coulomb", "fibonacci"), "other families")):
+        for fam in fams:
+            label, colour, marker = STYLE.get(fam, (fam, None, "."))
+            fn, wmax = _series(rows, fam, "w_max")
+            _, wmin = _series(rows, fam, "w_min")
+            if not len(fn):
+                continue
+            ax.plot(fn, wmax, marker + "-", color=colour, label=label, ms=4, lw=0.9)
+            ax.plot(fn, wmin, marker + "-", color=colour, ms=4, lw=0.9, mfc="none")
+        ax.axhspan(0.6, 1.4, color="grey", alpha=0.12, label="[0.6, 1.4]")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.axvline(18.5, color="grey", lw=0.6, ls=":")
+        ax.set_ylim(-0.5, 2.5)
+        ax.set_xlabel("degree n")
+        ax.set_ylabel("max / min of w k / (4π)")
+        ax.set_title(f"Fig. 5.3: scaled weights, {title}")
+        ax.legend(fontsize=7)
+    return _save(fig, path, dpi)
+
+
+def plot_section5(rows, outdir, *, dpi: int = 130) -> list[Path]:
+    """Write ``fig5_1.png``, ``fig5_2.png`` and ``fig5_3.png`` into ``outdir``."""
+    out = Path(outdir)
+    return [figure_5_1(rows, out / "fig5_1.png", dpi=dpi),
+            figure_5_2(rows, out / "fig5_2.png", dpi=dpi),
+            figure_5_3(rows, out / "fig5_3.png", dpi=dpi)]

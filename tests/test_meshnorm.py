@@ -1,0 +1,104 @@
+"""Mesh norm (covering radius): exact from Voronoi vertices, and the paper's sampled estimate."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sphcvt.errors import InputError
+from sphcvt.meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
+from sphcvt.sphere.pointsets import fibonacci, icosahedral, uniform_random
+from sphcvt.sphere.voronoi import SphereVoronoi
+
+from _interp_helpers import TETRAHEDRON
+
+
+def test_regular_tetrahedron_is_arccos_one_third():
+    # the farthest points are the face centres -x_opp, at arccos(1/3) from their face's vertices
+    h, where = mesh_norm(TETRAHEDRON, return_point=True)
+    assert h == pytest.approx(math.acos(1 / 3), abs=1e-14)
+    assert np.abs(TETRAHEDRON @ where).max() == pytest.approx(1.0)  # antipode of a vertex
+    assert mesh_norm_sampled(TETRAHEDRON) <= h
+
+
+def test_octahedron_cube_and_icosahedron():
+    octa = np.vstack([np.eye(3), -np.eye(3)])
+    assert mesh_norm(octa) == pytest.approx(math.acos(1 / math.sqrt(3)), abs=1e-14)
+    cube = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) / math.sqrt(3)
+    assert mesh_norm(cube) == pytest.approx(math.acos(1 / math.sqrt(3)), abs=1e-14)
+    # icosahedron: farthest points are the face centres; circumradius of a face
+    ico = icosahedral(0)
+    g = (1 + math.sqrt(5)) / 2
+    expected = math.acos(g ** 2 / math.sqrt(3) / math.sqrt(1 + g ** 2))
+    assert mesh_norm(ico) == pytest.approx(expected, abs=1e-13)
+
+
+def test_sampled_is_below_exact_and_converges():
+    x = uniform_random(300, 7)
+    h = mesh_norm(x)
+    errors = []
+    for m in (500, 5_000, 50_000):
+        hs = mesh_norm_sampled(x, samples=m)
+        assert hs <= h + 1e-15
+        # triangle inequality: h - h_M <= covering radius of the sample set
+        assert h - hs <= mesh_norm(fibonacci(m)) + 1e-12
+        errors.append(h - hs)
+    assert errors[-1] < errors[0] / 5
+
+
+def test_rotation_invariance_and_radius():
+    x = uniform_random(100, 1)
+    q, _ = np.linalg.qr(np.random.default_rng(2).standard_normal((3, 3)))
+    assert mesh_norm(x @ q.T) == pytest.approx(mesh_norm(x), abs=1e-13)
+    assert mesh_norm(6371.0 * x, radius=6371.0) == pytest.approx(mesh_norm(x), abs=1e-12)
+    d = SphereVoronoi(x)
+    assert mesh_norm(x, diagram=d) == mesh_norm(x)
+
+
+def test_points_in_a_hemisphere_antipode_and_long_arc_candidates():
+    # exactness also when h >= π/2: compare with dense sampling (error bounded by its spacing)
+    x = uniform_random(400, 3)
+    bound = mesh_norm(fibonacci(60_000))
+    for cap in (x[x[:, 2] > 0.0], x[x[:, 2] > 0.8]):
+        h = mesh_norm(cap)
+        hs = mesh_norm_sampled(cap, samples=60_000)
+        assert hs <= h + 1e-15
+        assert h - hs <= bound
+        assert h > math.pi / 2
+    # a cap around the north pole: the farthest point is the south pole region
+    assert mesh_norm(x[x[:, 2] > 0.8], return_point=True)[1][2] < -0.9
+
+
+def test_ccvt_like_sets_are_near_the_hexagonal_constant():
+    # the icosahedral grid is the most uniform family: h sqrt(k) close to 2.2
+    x = icosahedral(3)
+    assert 2.2 < mesh_norm(x) * math.sqrt(len(x)) < 2.6
+    assert HEXAGONAL_CONSTANT == pytest.approx(2.199, abs=1e-3)
+
+
+def test_bad_input():
+    with pytest.raises(InputError):
+        mesh_norm(np.ones((3, 3)))
+    with pytest.raises(InputError, match="sphere"):
+        mesh_norm_sampled(2 * TETRAHEDRON)
+    with pytest.raises(InputError, match="samples"):
+        mesh_norm_sampled(TETRAHEDRON, samples=0)
+    with pytest.raises(TypeError, match="diagram"):
+        mesh_norm(TETRAHEDRON, diagram="x")
+    with pytest.raises(InputError, match="origin"):
+        mesh_norm_sampled(TETRAHEDRON, samples=np.zeros((2, 3)))
+
+
+def test_two_point_maximum_off_the_voronoi_vertices():
+    # A, B span the smallest cap containing the set; the farthest point is the long-arc midpoint
+    # of A and B (the south pole), at pi - a, which is not a Voronoi vertex.
+    a = 0.6
+    s, c = math.sin(a), math.cos(a)
+    pts = np.array([[s, 0, c], [-s, 0, c], [0, 0.3 * s, 1], [0, -0.3 * s, 1], [0.1, 0.05, 1]])
+    pts /= np.linalg.norm(pts, axis=1)[:, None]
+    d = SphereVoronoi(pts)
+    h_vertices = max(np.arccos(np.clip(d.unit_vertices @ pts.T, -1, 1)).min(axis=1))
+    h, where = mesh_norm(pts, diagram=d, return_point=True)
+    assert h == pytest.approx(math.pi - a, abs=1e-12)
+    assert h > h_vertices + 1e-3
+    np.testing.assert_allclose(where, [0, 0, -1], atol=1e-12)
