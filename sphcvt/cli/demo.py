@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..grids import (build_mesh, generate_grid, parse_length_km, quality_report,
                          quasi_uniform, write_mpas)
-    from ..grids._atomic import atomic_write_json
+    from .._io import atomic_write_json
     from ..optimize import StopRule
 
     t_start = time.perf_counter()

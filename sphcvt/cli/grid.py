@@ -94,7 +94,7 @@ def width_from_args(args: argparse.Namespace, radius: float):
 def run(args: argparse.Namespace) -> int:
     from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
                          write_ugrid)
-    from ..grids._atomic import atomic_write_json
+    from .._io import atomic_write_json
     from ..grids.resolution import MPAS_EARTH_RADIUS
     from ..optimize import StopRule
 

@@ -29,7 +29,7 @@ from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
 from ..sphere.pointsets import fibonacci, icosahedral
 from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
-from ._atomic import atomic_savez
+from .._io import atomic_savez
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
 
 __all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "METHOD_PREFERENCE",
@@ -346,7 +346,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                         max_iter=None if stop.max_iter is None
                         else max(0, stop.max_iter - done_before))
     if native and not extra["resume"]:
-        from ._atomic import atomic_write_json
+        from .._io import atomic_write_json
 
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",

@@ -43,7 +43,7 @@ import numpy as np
 from .. import __version__
 from ..density import as_density
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
-from ._atomic import atomic_path
+from .._io import atomic_path
 
 __all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC"]
 

@@ -23,7 +23,7 @@ import os
 import numpy as np
 
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
-from ._atomic import atomic_write_json
+from .._io import atomic_write_json
 
 __all__ = ["quality_fields", "triangle_angles", "quality_report", "write_quality_json"]
 

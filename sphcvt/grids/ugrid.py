@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from ._atomic import atomic_path
+from .._io import atomic_path
 
 __all__ = ["write_ugrid", "FILL"]
 

@@ -18,10 +18,7 @@ needs EGL or OSMesa; on Debian: ``apt-get install libegl1 libgl1-mesa-dri``.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -286,19 +283,12 @@ def _screenshot(plotter, path) -> np.ndarray:
     """Render, save a PNG atomically if ``path``, and return the RGB image."""
     img = plotter.screenshot(return_img=True)
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-        os.close(fd)
-        try:
-            from PIL import Image
+        from PIL import Image
 
+        from .._io import atomic_path
+
+        with atomic_path(path, suffix=".png") as tmp:
             Image.fromarray(np.ascontiguousarray(img[..., :3])).save(tmp, format="PNG")
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
     return np.ascontiguousarray(img[..., :3])
 
 

@@ -21,7 +21,7 @@ __all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "quality_histo
 def _save_figure(fig, path: str | os.PathLike, dpi: int) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from ..grids._atomic import atomic_write_bytes
+    from .._io import atomic_write_bytes
 
     FigureCanvasAgg(fig)
     buf = io.BytesIO()

@@ -1,6 +1,8 @@
-"""Atomic file writes for the grid exports: write a temporary file beside the target, then rename.
+"""Atomic file writes: write a temporary file beside the target, then rename it onto the target.
 
-Kept inside :mod:`sphcvt.grids` (the CLI helpers live downstream and must not be imported here).
+The one implementation used by every module that writes files (optimizer checkpoints, grid
+exports, figures, the command line), so a killed run never leaves a half-written file and never
+destroys the previous version.  Files get the usual ``0o666 & ~umask`` permissions.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_json", "atomic_savez"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_json", "atomic_savez",
+           "atomic_save_npy", "json_default"]
 
 
 @contextlib.contextmanager
@@ -55,7 +58,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             fh.write(data)
 
 
-def _default(o):
+def json_default(o):
+    """``json.dumps`` fallback for NumPy scalars and arrays and paths."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -67,11 +71,18 @@ def _default(o):
 
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=_default) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=json_default) + "\n").encode())
 
 
 def atomic_savez(path: str | os.PathLike, **arrays) -> None:
     """``numpy.savez`` done atomically (no pickles)."""
     buf = io.BytesIO()
     np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def atomic_save_npy(path: str | os.PathLike, array) -> None:
+    """``numpy.save`` done atomically (no pickles)."""
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
     atomic_write_bytes(path, buf.getvalue())
