@@ -54,7 +54,7 @@ from ..sphere.pointsets import fibonacci, icosahedral, icosahedral_level, unifor
 from ._threads import blas_threads
 from .gram import Interpolator, unit_points
 from .kernel import _degree, dimension, jacobi_kernel, jacobi_kernel_derivatives
-from .lebesgue import _candidates, _refine, lebesgue_constant, sample_points
+from .lebesgue import _candidates, _refine, lebesgue_constant
 
 __all__ = [
     "FAMILIES",
@@ -247,8 +247,8 @@ def _logdet_fg(yflat: np.ndarray, k: int, n: int):
     return -ld, -_pullback(x, r, grad).ravel()
 
 
-def maximize_logdet(points, degree: int, *, max_iter: int = 500, gtol: float = 1e-8,
-                    max_move: float | None = None) -> PolishResult:
+def maximize_logdet(points, degree: int, *, max_iter: int = 500, gtol: float = 1e-8
+                    ) -> PolishResult:
     """Locally maximise ``log det G`` over points on the sphere (L-BFGS), from ``points``.
 
     The global maximisers are Sloan & Womersley's extremal (maximum-determinant) points; from a
@@ -265,8 +265,6 @@ def maximize_logdet(points, degree: int, *, max_iter: int = 500, gtol: float = 1
         L-BFGS iteration cap.
     gtol : float
         Projected-gradient tolerance.
-    max_move : float, optional
-        Unused placeholder for API symmetry (L-BFGS moves freely).
 
     Returns
     -------
