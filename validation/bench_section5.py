@@ -123,7 +123,7 @@ def main() -> int:
            "note": "shared 2-core machine: timings are noisy; ratios are within one process",
            "results": results}
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    from sphcvt.cli._common import atomic_write_json
+    from sphcvt._io import atomic_write_json
 
     atomic_write_json(OUT, doc)
     ok = results[0]["seconds"] <= 60 and results[1]["seconds_median"] <= 60

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 
-from sphcvt.cli._common import atomic_save_npy, atomic_write_bytes
+from sphcvt._io import atomic_save_npy, atomic_write_bytes
 from sphcvt.interp.analysis import (DIFFERENCES_FROM_PAPER, SWEEP_FAMILIES, paper_claims,
                                     section5_sweep, write_section5)
 

@@ -33,6 +33,7 @@ import warnings
 
 import numpy as np
 
+from .._io import atomic_write_bytes, json_default
 from ..errors import DegenerateInputError, IllConditionedWarning, InputError
 from ..meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
 from .gram import Interpolator, unit_points
@@ -348,24 +349,6 @@ def _fmt(v):
     return "" if v is None else v
 
 
-def _atomic_write(path, data: bytes) -> None:
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 DIFFERENCES_FROM_PAPER = (
     "h(n+1) of our CCVTs is 2.3-2.5, above the paper's 'nearly 2.2': 2.199 is the hexagonal "
     "limit of h*sqrt(k); a spherical CVT has >= 12 pentagons and irregular hexagons, and h is a "
@@ -394,15 +377,7 @@ def write_section5(rows: list[dict], outdir, *, meta: dict | None = None) -> lis
            "differences_from_paper": list(DIFFERENCES_FROM_PAPER), "meta": meta or {},
            "rows": clean}
     paths = [out / "section5.csv", out / "section5.json"]
-    _atomic_write(paths[0], rows_to_csv(rows).encode())
-    _atomic_write(paths[1], (json.dumps(doc, indent=1, default=_json_default,
-                                        allow_nan=True) + "\n").encode())
+    atomic_write_bytes(paths[0], rows_to_csv(rows).encode())
+    atomic_write_bytes(paths[1], (json.dumps(doc, indent=1, default=json_default,
+                                             allow_nan=True) + "\n").encode())
     return paths
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
