@@ -51,10 +51,17 @@ def _check_wolfe(c1, c2) -> tuple[float, float]:
     return c1, c2
 
 
+def _check_energy_tol(energy_tol) -> float:
+    energy_tol = float(energy_tol)
+    if not np.isfinite(energy_tol) or not 0 <= energy_tol < 1:
+        raise InputError(f"energy_tol must be in [0, 1), got {energy_tol}")
+    return energy_tol
+
+
 def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, progress, callback,
                   checkpoint, checkpoint_every, resume, memory: int, h0: str,
                   update_every: int, shift: float, solver, cycles: int, c1: float, c2: float,
-                  max_linesearch: int, repair: bool) -> CCVTResult:
+                  max_linesearch: int, repair: bool, energy_tol: float) -> CCVTResult:
     stop, degree = check_common(stop, degree, progress, callback)
     every = check_checkpoint_args(checkpoint, checkpoint_every, resume)
     memory = positive_int(memory, name="memory", minimum=0)
@@ -62,13 +69,14 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
         raise InputError(f"h0 must be one of {H0_CHOICES}, got {h0!r}")
     c1, c2 = _check_wolfe(c1, c2)
     max_linesearch = positive_int(max_linesearch, name="max_linesearch")
+    energy_tol = _check_energy_tol(energy_tol)
     z, rho, _, radius = prepare(points, density, radius=radius, rng=rng)
     n = len(z)
     pre = None
     if h0 == "laplacian":
         pre = PreconditionerCache(every=update_every, shift=shift, solver=solver, cycles=cycles)
     options = {"memory": memory, "h0": h0, "c1": c1, "c2": c2,
-               "max_linesearch": max_linesearch}
+               "max_linesearch": max_linesearch, "energy_tol": energy_tol}
     if pre is not None:
         options.update(update_every=pre.every, shift=pre.shift, solver=pre.solver,
                        cycles=pre.cycles)
@@ -145,7 +153,8 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
         budget = stop.max_evals - evaluations
         res = strong_wolfe(lambda p: evaluator.evaluate(p, base=ev), ev.points, d, ev.energy,
                            dphi0, radius=radius, alpha0=1.0, c1=c1, c2=c2,
-                           noise=ev.energy_noise, max_evals=min(max_linesearch, budget))
+                           noise=max(ev.energy_noise, energy_tol * abs(ev.energy)),
+                           max_evals=min(max_linesearch, budget))
         evaluations += res.evaluations
         ls["line_searches"] += 1
         ls["trial_evaluations"] += res.evaluations
@@ -158,6 +167,9 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
                 continue
             message = ("stopped: no sufficient decrease along the search direction "
                        f"({stop.criterion} = {stop.value(ev):.3e}, tol {stop.tol:.1e})")
+            if not rho.is_constant:
+                message += ("; the quadrature energy and gradient disagree at this accuracy: "
+                            "raise degree (or energy_tol)")
             break
         if res.status == "approximate":
             ls["approximate"] += 1
@@ -201,7 +213,8 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
           degree: int | None = None, progress=None, callback: Callable | None = None,
           checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
           memory: int = 7, h0: str = "mass", c1: float = 1e-4, c2: float = 0.9,
-          max_linesearch: int = 20, repair: bool = True) -> CCVTResult:
+          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
+          ) -> CCVTResult:
     """Riemannian L-BFGS(M) for a constrained CVT on the sphere (Liu et al. 2009, §4.2).
 
     Parameters
@@ -240,6 +253,13 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
         Wolfe constants.
     max_linesearch : int
         Most evaluations per line search.
+    energy_tol : float
+        Hager & Zhang's ε: energies within ``max(rounding noise, energy_tol |F|)`` of the
+        start count as equal, and the step is then judged by the derivative conditions
+        (approximate Wolfe).  The rounding noise alone (``energy_tol = 0``, default) keeps
+        the search working when energy differences drop below rounding; a positive value
+        (Hager & Zhang use 1e-6) also tolerates quadrature moments whose energy and gradient
+        ``2 m_i (z_i - c_i)`` disagree slightly (large cells, low ``degree``).
     repair : bool
         Reuse the previous triangulation by edge flips (default) instead of a fresh hull.
 
@@ -258,7 +278,7 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
                          resume=resume, memory=memory, h0=h0, update_every=1, shift=1.0,
                          solver=None, cycles=1, c1=c1, c2=c2, max_linesearch=max_linesearch,
-                         repair=repair)
+                         repair=repair, energy_tol=energy_tol)
 
 
 def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
@@ -266,7 +286,8 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
            checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
            memory: int = 7, update_every: int = 10, shift: float = 1.0,
            solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.9,
-           max_linesearch: int = 20, repair: bool = True) -> CCVTResult:
+           max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
+           ) -> CCVTResult:
     """P-L-BFGS(M, T) with the graph-Laplacian preconditioner (Hateley, Wei & Chen 2015).
 
     As :func:`lbfgs`, with ``H_0 = P A_σ^{-1} P`` where ``A`` is the graph Laplacian of eq. (8)
@@ -277,7 +298,7 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
     Parameters
     ----------
     points, density, radius, stop, rng, degree, progress, callback, checkpoint,
-    checkpoint_every, resume, memory, c1, c2, max_linesearch, repair :
+    checkpoint_every, resume, memory, c1, c2, max_linesearch, energy_tol, repair :
         As for :func:`lbfgs`.
     update_every : int
         T: iterations between rebuilds of the Laplacian and its solver.
@@ -299,4 +320,5 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
                          resume=resume, memory=memory, h0="laplacian",
                          update_every=update_every, shift=shift, solver=solver, cycles=cycles,
-                         c1=c1, c2=c2, max_linesearch=max_linesearch, repair=repair)
+                         c1=c1, c2=c2, max_linesearch=max_linesearch, repair=repair,
+                         energy_tol=energy_tol)

@@ -14,6 +14,7 @@ quarter of the coarse one (the optimal energy scales as ``N^{-1}`` in two dimens
 from __future__ import annotations
 
 import numbers
+import time
 from typing import Callable
 
 import numpy as np
@@ -92,9 +93,10 @@ def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=
 def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None,
                rng=0, degree: int | None = None, progress=None, callback: Callable | None = None,
                checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
-               levels: int = 2, method: str = "plbfgs", coarse_method: str | None = None,
+               levels: int = 2, optimizer: str = "plbfgs", coarse_optimizer: str | None = None,
                coarse_tol: float = 1e-4, refine_method: str = "delaunay",
-               method_options: dict | None = None) -> CCVTResult:
+               optimizer_options: dict | None = None, coarse_budget: float = 0.5,
+               method: str | None = None) -> CCVTResult:
     """Grid-cascading CCVT: optimise, refine about 4x, optimise again, ``levels`` times.
 
     Parameters
@@ -112,18 +114,25 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         Checkpointing of the level in progress (the file also records the level); resuming
         skips finished levels and continues the level in progress exactly.
     levels : int
-        Number of refinements (0: a single-level run of ``method``).
-    method : str
+        Number of refinements (0: a single-level run of ``optimizer``).
+    optimizer : str
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
         ``"multilevel"``).
-    coarse_method : str, optional
-        Optimizer of the coarse levels (default ``method``).
+    coarse_optimizer : str, optional
+        Optimizer of the coarse levels (default ``optimizer``).
     coarse_tol : float
         Tolerance of the coarse levels.
     refine_method : {"delaunay", "voronoi"}
         See :func:`refine`.
-    method_options : dict, optional
-        Extra keyword options of ``method`` (e.g. ``{"memory": 7}``).
+    optimizer_options : dict, optional
+        Extra keyword options of ``optimizer`` (e.g. ``{"memory": 7}``), passed to every
+        level.
+    coarse_budget : float
+        Each coarse level may spend at most this fraction of the evaluations left, so the
+        cascade always reaches the finest level.
+    method : str, optional
+        Alias of ``optimizer`` (``run("multilevel", ...)`` cannot pass a ``method=``
+        keyword, so ``optimizer`` is the documented name).
 
     Returns
     -------
@@ -141,15 +150,21 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     coarse_tol = float(coarse_tol)
     if not np.isfinite(coarse_tol) or coarse_tol < 0:
         raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
-    for label, name in (("method", method), ("coarse_method", coarse_method or method)):
+    if method is not None:
+        optimizer = method
+    coarse_budget = positive_float(coarse_budget, name="coarse_budget")
+    if coarse_budget > 1:
+        raise InputError(f"coarse_budget must be in (0, 1], got {coarse_budget}")
+    method, coarse_method = optimizer, coarse_optimizer
+    for label, name in (("optimizer", method), ("coarse_optimizer", coarse_method or method)):
         if name == "multilevel" or name not in METHODS:
             raise InputError(f"{label} must be one of "
                              f"{sorted(k for k in METHODS if k != 'multilevel')}, got {name!r}")
     if refine_method not in REFINEMENTS:
         raise InputError(f"refine_method must be one of {REFINEMENTS}, got {refine_method!r}")
-    options = dict(method_options or {})
+    options = dict(optimizer_options or {})
     if not all(isinstance(k, str) for k in options):
-        raise TypeError("method_options must be a dict with str keys")
+        raise TypeError("optimizer_options must be a dict with str keys")
     radius = positive_float(radius, name="radius")
     if isinstance(points, numbers.Integral) and not isinstance(points, bool):
         start = coarse_count(int(points), levels)
@@ -176,8 +191,9 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     for level in range(first_level, levels + 1):
         fine = level == levels
         name = method if fine else coarse_method
+        left = max(1, stop.max_evals - used)
         rule = StopRule(tol=stop.tol if fine else coarse_tol, criterion=stop.criterion,
-                        max_evals=max(1, stop.max_evals - used),
+                        max_evals=left if fine else max(1, int(coarse_budget * left)),
                         max_iter=stop.max_iter if fine else None)
         e_before = None
         if level > 0 and summaries and summaries[-1].get("refined_energy") is not None:
@@ -199,26 +215,27 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
                           "r_max": res.r_max, "converged": res.converged,
                           "start_energy": float(res.energy_history[0])
                           if len(res.energy_history) else None})
-        if fine or used >= stop.max_evals:
+        if fine:
             break
+        t0 = time.perf_counter()
         ev = Evaluator(rho, radius=radius, degree=degree).evaluate(res.points)
         z = refine(res.points, radius=radius, method=refine_method, evaluation=ev)
+        summaries[-1]["refine_seconds"] = time.perf_counter() - t0
     n_fine = len(res.points)
     fine_equiv = sum(s["evaluations"] * s["n"] / n_fine for s in summaries)
-    reached_fine = len(summaries) and summaries[-1]["level"] == levels
     info = dict(res.info)
     info.update(levels=summaries, fine_method=method, coarse_method=coarse_method,
                 refine=refine_method, fine_equivalent_evaluations=fine_equiv,
                 coarse_tol=coarse_tol)
-    message = res.message if reached_fine else (
-        f"stopped on level {summaries[-1]['level']} of {levels}: evaluation budget spent")
+    message = res.message
     return CCVTResult(points=res.points, method="multilevel", energy=res.energy,
                       energy_history=res.energy_history, iterations=sum(
                           s["iterations"] for s in summaries),
                       evaluations=used, r_max=res.r_max, r_rms=res.r_rms,
                       grad_scaled=res.grad_scaled,
-                      seconds=float(sum(s["seconds"] for s in summaries)),
-                      converged=bool(res.converged and reached_fine), message=message,
+                      seconds=float(sum(s["seconds"] + s.get("refine_seconds", 0.0)
+                                        for s in summaries)),
+                      converged=bool(res.converged), message=message,
                       residual_history=res.residual_history, time_history=res.time_history,
                       **_iteration_history(res), info=info)
 

@@ -27,7 +27,7 @@ from ._riemann import (PreconditionerCache, check_checkpoint_args, evaluate_from
                        signature, triangulation_arrays)
 from ._setup import check_common, prepare
 from .checkpoint import Checkpointer, recorder_state, restore_recorder
-from .lbfgs import _check_wolfe
+from .lbfgs import _check_energy_tol, _check_wolfe
 from .linesearch import inner, strong_wolfe, transport
 from .result import CCVTResult, StopRule
 
@@ -41,13 +41,14 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
           checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
           preconditioner: str = "laplacian", update_every: int = 10, shift: float = 1.0,
           solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.1,
-          max_linesearch: int = 20, repair: bool = True) -> CCVTResult:
+          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
+          ) -> CCVTResult:
     """Preconditioned nonlinear CG (PR+) for a constrained CVT on the sphere.
 
     Parameters
     ----------
     points, density, radius, stop, rng, degree, progress, callback, checkpoint,
-    checkpoint_every, resume, max_linesearch, repair :
+    checkpoint_every, resume, max_linesearch, energy_tol, repair :
         As for :func:`sphcvt.optimize.lbfgs.lbfgs`.
     preconditioner : {"laplacian", "mass", "none"}
         See the module notes.
@@ -69,11 +70,12 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
                          f"got {preconditioner!r}")
     c1, c2 = _check_wolfe(c1, c2)
     max_linesearch = positive_int(max_linesearch, name="max_linesearch")
+    energy_tol = _check_energy_tol(energy_tol)
     z, rho, _, radius = prepare(points, density, radius=radius, rng=rng)
     n = len(z)
     pre = None
     options = {"preconditioner": preconditioner, "c1": c1, "c2": c2,
-               "max_linesearch": max_linesearch}
+               "max_linesearch": max_linesearch, "energy_tol": energy_tol}
     if preconditioner == "laplacian":
         pre = PreconditionerCache(every=update_every, shift=shift, solver=solver, cycles=cycles)
         options.update(update_every=pre.every, shift=pre.shift, solver=pre.solver,
@@ -146,7 +148,8 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
         budget = stop.max_evals - evaluations
         res = strong_wolfe(lambda q: evaluator.evaluate(q, base=ev), ev.points, p, ev.energy,
                            dphi0, radius=radius, alpha0=alpha0, c1=c1, c2=c2,
-                           noise=ev.energy_noise, max_evals=min(max_linesearch, budget))
+                           noise=max(ev.energy_noise, energy_tol * abs(ev.energy)),
+                           max_evals=min(max_linesearch, budget))
         evaluations += res.evaluations
         ls["line_searches"] += 1
         ls["trial_evaluations"] += res.evaluations
@@ -158,6 +161,9 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
                 continue
             message = ("stopped: no sufficient decrease along the search direction "
                        f"({stop.criterion} = {stop.value(ev):.3e}, tol {stop.tol:.1e})")
+            if not rho.is_constant:
+                message += ("; the quadrature energy and gradient disagree at this accuracy: "
+                            "raise degree (or energy_tol)")
             break
         if res.status == "approximate":
             ls["approximate"] += 1

@@ -132,8 +132,11 @@ class LaplacianPreconditioner:
         if solver == "amg":
             import pyamg
 
-            ml = pyamg.smoothed_aggregation_solver(self.matrix, symmetry="symmetric",
-                                                   max_coarse=100, coarse_solver="splu")
+            # 'local' Jacobi weighting: pyamg's default estimates a spectral radius from a
+            # random vector (global RNG), which would make runs (and resumes) irreproducible
+            ml = pyamg.smoothed_aggregation_solver(
+                self.matrix, symmetry="symmetric", max_coarse=100, coarse_solver="splu",
+                smooth=("jacobi", {"weighting": "local"}))
             self._op = ml.aspreconditioner(cycle="V")
             self._ml = ml
         elif solver == "splu":

@@ -1,0 +1,102 @@
+"""Checkpoint every k iterations, resume = an uninterrupted run; atomic writes."""
+
+import os
+
+import numpy as np
+import pytest
+
+from sphcvt.errors import InputError
+from sphcvt.optimize import StopRule, run
+from sphcvt.optimize.checkpoint import load_checkpoint, save_checkpoint
+
+
+class Killed(Exception):
+    pass
+
+
+def _kill_at(iteration):
+    def callback(it, ev):
+        if it == iteration:
+            raise Killed
+    return callback
+
+
+CASES = [
+    ("lbfgs", {}, 27),
+    ("plbfgs", {}, 27),
+    ("plbfgs", {"solver": "splu", "update_every": 4}, 27),
+    ("pnlcg", {}, 21),
+    ("anderson", {"memory": 4}, 27),
+    ("multilevel", {"levels": 1, "coarse_tol": 1e-3}, 10),  # killed on the fine level
+    ("multilevel", {"levels": 1, "coarse_tol": 1e-3, "optimizer": "pnlcg"}, 10),
+]
+
+
+@pytest.mark.parametrize("method,kw,kill", CASES)
+def test_resume_equals_uninterrupted_run(tmp_path, method, kw, kill):
+    stop = StopRule(tol=1e-9, max_evals=70)
+    full = run(method, 642, None, stop=stop, rng=5, **kw)
+    path = tmp_path / "run.npz"
+    with pytest.raises(Killed):
+        run(method, 642, None, stop=stop, rng=5, checkpoint=path, checkpoint_every=4,
+            callback=_kill_at(kill), **kw)
+    assert path.exists()
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    resumed = run(method, 642, None, stop=stop, rng=5, checkpoint=path, checkpoint_every=4,
+                  resume=True, **kw)
+    np.testing.assert_array_equal(resumed.points, full.points)
+    assert resumed.energy == full.energy
+    assert resumed.iterations == full.iterations
+    assert resumed.evaluations == full.evaluations
+    np.testing.assert_array_equal(resumed.energy_history, full.energy_history)
+    np.testing.assert_array_equal(resumed.residual_history, full.residual_history)
+
+
+def test_checkpoint_interval(tmp_path):
+    path = tmp_path / "c.npz"
+    res = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=40, max_iter=10), rng=1,
+              checkpoint=path, checkpoint_every=3)
+    assert res.info["checkpoints"] == 3  # iterations 3, 6, 9
+    meta, arrays = load_checkpoint(path)
+    assert meta["state"]["iterations"] == 9
+    assert arrays["points"].shape == (162, 3)
+    assert meta["signature"]["n"] == 162
+
+
+def test_resume_refuses_another_problem(tmp_path):
+    path = tmp_path / "c.npz"
+    run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=20), checkpoint=path,
+        checkpoint_every=2)
+    with pytest.raises(InputError, match="memory"):
+        run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=20), checkpoint=path,
+            resume=True, memory=3)
+    with pytest.raises(InputError, match="method"):
+        run("pnlcg", 162, None, checkpoint=path, resume=True)
+    with pytest.raises(InputError, match="density"):
+        run("lbfgs", 162, "exp6z2", checkpoint=path, resume=True)
+    with pytest.raises(FileNotFoundError):
+        run("lbfgs", 162, None, checkpoint=tmp_path / "none.npz", resume=True)
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
+    path = tmp_path / "c.npz"
+    save_checkpoint(path, {"a": 1}, {"x": np.arange(3)})
+
+    def broken(fh, **arrays):
+        fh.write(b"partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", broken)
+    with pytest.raises(OSError):
+        save_checkpoint(path, {"a": 2}, {"x": np.arange(5)})
+    monkeypatch.undo()
+    meta, arrays = load_checkpoint(path)
+    assert meta["a"] == 1 and len(arrays["x"]) == 3
+    assert os.listdir(tmp_path) == ["c.npz"]
+
+
+def test_not_a_checkpoint(tmp_path):
+    p = tmp_path / "junk.npz"
+    p.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="not a sphcvt checkpoint"):
+        load_checkpoint(p)

@@ -1,0 +1,221 @@
+"""Fast evaluator (triangulation repair), gradients, line search, L-BFGS / P-L-BFGS / PNLCG."""
+
+import numpy as np
+import pytest
+
+from sphcvt.errors import InputError
+from sphcvt.optimize import StopRule, run
+from sphcvt.optimize.linesearch import retract, strong_wolfe, transport
+from sphcvt.sphere.energy import evaluate
+from sphcvt.sphere.pointsets import icosahedral, uniform_random
+from sphcvt.sphere.repair import Evaluator, lawson_flip, FLIP_TOL
+
+from conftest import random_rotation
+
+
+def _tangent(z, rng):
+    d = rng.standard_normal(z.shape)
+    return transport(z, d)
+
+
+@pytest.mark.parametrize("density", [None, "exp6z2"])
+def test_fast_evaluation_matches_core(density):
+    z = uniform_random(400, 2, radius=2.0)
+    ev = Evaluator(density, radius=2.0)
+    a = ev(z)
+    b = evaluate(z, density, radius=2.0)
+    assert a.flips == -1  # first call: hull
+    assert a.energy == pytest.approx(b.energy, rel=1e-13)
+    np.testing.assert_allclose(a.moments.mass, b.moments.mass, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(a.moments.first_moment, b.moments.first_moment, rtol=0,
+                               atol=1e-13 * np.abs(b.moments.first_moment).max())
+    np.testing.assert_allclose(a.gradient, b.gradient, rtol=0,
+                               atol=1e-12 * np.abs(b.gradient).max())
+    assert a.r_rms == pytest.approx(b.r_rms, rel=1e-11)
+    assert a.r_max == pytest.approx(b.r_max, rel=1e-11)
+    assert a.grad_scaled == pytest.approx(b.grad_scaled, rel=1e-11)
+    # the lazily built diagram is the core's
+    assert a.diagram.n_cells == 400
+
+
+def test_repair_gives_the_delaunay_triangulation():
+    rng = np.random.default_rng(5)
+    z = icosahedral(3)  # 642 points, well-shaped triangles
+    ev = Evaluator(None)
+    first = ev(z)
+    h = np.sqrt(4 * np.pi / len(z))
+    moved = z + 0.2 * h * rng.standard_normal(z.shape)
+    moved /= np.linalg.norm(moved, axis=1)[:, None]
+    rep = ev(moved, base=first)
+    assert rep.flips > 0  # the topology changed and was repaired, not recomputed
+    ref = evaluate(moved)
+    key = lambda t: {tuple(np.roll(r, -int(np.argmin(r)))) for r in t}  # noqa: E731
+    assert key(rep.triangulation.triangles) == key(ref.diagram.triangles)
+    assert rep.energy == pytest.approx(ref.energy, rel=1e-13)
+    np.testing.assert_allclose(rep.gradient, ref.gradient, atol=1e-12 * np.abs(ref.gradient).max())
+    assert ev.stats["repairs"] == 1 and ev.stats["hulls"] == 1
+
+
+def test_repair_falls_back_to_the_hull_when_triangles_invert():
+    z = uniform_random(300, 1)
+    ev = Evaluator(None)
+    first = ev(z)
+    jumped = z.copy()
+    jumped[0] = -jumped[0]  # a point crosses the sphere: its fan inverts
+    out = ev(jumped, base=first)
+    assert out.flips == -1 and ev.stats["failed_repairs"] == 1
+    assert out.energy == pytest.approx(evaluate(jumped).energy, rel=1e-13)
+
+
+def test_lawson_flip_reports_inconsistent_input():
+    z = icosahedral(1)
+    tri = Evaluator(None)(z).triangulation.copy()
+    tri.neighbors[0, 0] = tri.neighbors[0, 1]  # break the adjacency
+    assert lawson_flip(z, tri.triangles, tri.neighbors, 100, FLIP_TOL) == -1
+
+
+@pytest.mark.parametrize("density,degree,rtol", [(None, None, 1e-6), ("exp3pole", 10, 1e-5)])
+def test_gradient_matches_finite_differences(density, degree, rtol):
+    rng = np.random.default_rng(11)
+    z = uniform_random(200, 4, radius=1.5)
+    ev = Evaluator(density, radius=1.5, degree=degree)
+    base = ev(z)
+    for _ in range(3):
+        d = _tangent(z, rng)
+        d *= 1e-3 / np.abs(d).max()
+        slope = float(np.einsum("ij,ij->", base.gradient, d))
+        h = 1e-3
+        fp = ev(retract(z, d, h, 1.5)[0]).energy
+        fm = ev(retract(z, d, -h, 1.5)[0]).energy
+        fd = (fp - fm) / (2 * h)
+        assert fd == pytest.approx(slope, rel=rtol)
+
+
+def test_energy_is_rotation_invariant_and_gradient_equivariant():
+    z = uniform_random(300, 8)
+    Q = random_rotation(3)
+    ev = Evaluator("exp6z2")
+    a = ev(z)
+    b = Evaluator(lambda x: np.exp(-6 * ((x @ Q)[:, 2]) ** 2))(z @ Q.T)
+    assert b.energy == pytest.approx(a.energy, rel=1e-12)
+    np.testing.assert_allclose(b.gradient, a.gradient @ Q.T, atol=1e-12)
+
+
+class _Linear:
+    """One point on the unit sphere, F(z) = -a.z plus energy noise much larger than the
+    energy differences of the steps near the minimum."""
+
+    def __init__(self, noise, rng):
+        self.a = np.array([[0.0, 0.0, 1.0]])
+        self.noise = noise
+        self.rng = rng
+        self.calls = 0
+
+    def __call__(self, pts):
+        self.calls += 1
+        out = type("E", (), {})()
+        out.points = pts
+        out.energy = float(-(pts @ self.a.T).sum()) + self.noise * self.rng.standard_normal()
+        out.gradient = transport(pts, -np.repeat(self.a, len(pts), axis=0))
+        return out
+
+
+def test_line_search_uses_derivatives_below_the_energy_noise():
+    rng = np.random.default_rng(0)
+    f = _Linear(1e-6, rng)
+    theta = 1e-3  # near the minimum: energy changes ~ theta^2 / 2 = 5e-7 < noise
+    z = np.array([[np.sin(theta), 0.0, np.cos(theta)]])
+    g = f(z).gradient
+    d = -g
+    res = strong_wolfe(f, z, d, f(z).energy, float((g * d).sum()), radius=1.0, alpha0=0.3,
+                       c2=0.5, noise=5e-6)
+    assert res.ok
+    # |φ'(α)| <= c2 |φ'(0)|: the new point is closer to the pole by the derivative test
+    new = res.evaluation.points[0]
+    assert np.arccos(min(1.0, new[2])) < 0.6 * theta
+    assert res.status in ("approximate", "wolfe")
+
+
+def test_line_search_without_noise_tolerance_refuses_noisy_increase():
+    rng = np.random.default_rng(1)
+    f = _Linear(0.0, rng)
+    z = np.array([[np.sin(0.5), 0.0, np.cos(0.5)]])
+    g = f(z).gradient
+    res = strong_wolfe(f, z, g, f(z).energy, float((g * g).sum()), radius=1.0)
+    assert not res.ok  # an ascent direction is refused
+
+
+def _budget_run(method, n, evals, **kw):
+    return run(method, n, None, stop=StopRule(tol=0.0, max_evals=evals), rng=7, **kw)
+
+
+def test_lbfgs_and_plbfgs_beat_lloyd_at_the_same_budget():
+    budget = 60
+    lloyd = _budget_run("lloyd", 642, budget)
+    for method in ("lbfgs", "plbfgs", "pnlcg"):
+        res = _budget_run(method, 642, budget)
+        assert res.evaluations <= budget
+        assert res.energy <= lloyd.energy, method
+        assert res.r_rms < lloyd.r_rms, method
+        assert res.method == method
+
+
+def test_lbfgs_converges_to_tolerance_with_superlinear_finish():
+    res = run("plbfgs", 162, None, stop=StopRule(tol=1e-9, max_evals=400), rng=2)
+    assert res.converged and res.r_rms <= 1e-9
+    ev = evaluate(res.points)
+    assert ev.r_rms == pytest.approx(res.r_rms, rel=1e-6)
+    assert res.energy == pytest.approx(ev.energy, rel=1e-12)
+    # the energy history never rises by more than rounding (line search with decrease)
+    inc = np.diff(res.energy_history)
+    assert inc.max() <= 1e-12 * res.energy
+    assert res.info["line_search"]["first_step_accepted"] > res.iterations // 2
+
+
+def test_anderson_memory_zero_is_lloyd():
+    a = run("anderson", 162, "exp6z2", stop=StopRule(tol=0, max_evals=15), rng=1, memory=0)
+    b = run("lloyd", 162, "exp6z2", stop=StopRule(tol=0, max_evals=15), rng=1)
+    np.testing.assert_allclose(a.points, b.points, atol=1e-12)
+    np.testing.assert_allclose(a.energy_history, b.energy_history, rtol=1e-12)
+
+
+def test_anderson_energy_is_monotone():
+    res = run("anderson", 642, None, stop=StopRule(tol=0, max_evals=40), rng=1, memory=5)
+    assert np.diff(res.energy_history).max() <= 1e-12 * res.energy
+    assert res.info["accepted"] + res.info["rejected"] > 0
+
+
+def test_nonconstant_density_plbfgs_reaches_tolerance():
+    # large cells: degree 8 keeps the quadrature energy consistent with the gradient
+    res = run("plbfgs", 642, "exp3pole", stop=StopRule(tol=1e-6, max_evals=400), rng=4,
+              degree=8)
+    assert res.converged, res.message
+    assert evaluate(res.points, "exp3pole", degree=8).r_rms <= 1.01e-6
+
+
+def test_stop_on_other_criteria_and_iteration_cap():
+    res = run("lbfgs", 162, None, stop=StopRule(tol=1e-5, criterion="r_max", max_evals=400))
+    assert res.converged and res.r_max <= 1e-5
+    res = run("pnlcg", 162, None, stop=StopRule(tol=0, max_evals=400, max_iter=5))
+    assert res.iterations == 5 and not res.converged
+
+
+@pytest.mark.parametrize("method,kw,exc", [
+    ("lbfgs", {"memory": -1}, ValueError),
+    ("lbfgs", {"h0": "laplacian"}, ValueError),
+    ("lbfgs", {"c1": 0.5, "c2": 0.4}, ValueError),
+    ("plbfgs", {"solver": "magic"}, ValueError),
+    ("plbfgs", {"shift": 0.0}, ValueError),
+    ("pnlcg", {"preconditioner": "x"}, ValueError),
+    ("anderson", {"mixing": 2.0}, ValueError),
+    ("lbfgs", {"memory": 2.5}, TypeError),
+    ("lbfgs", {"resume": True}, ValueError),
+])
+def test_bad_options(method, kw, exc):
+    with pytest.raises(exc):
+        run(method, 50, None, stop=StopRule(max_evals=3), **kw)
+
+
+def test_bad_points():
+    with pytest.raises(InputError, match="points"):
+        run("lbfgs", np.zeros((10, 2)))

@@ -1,0 +1,92 @@
+"""Multilevel CCVT: refinement by edge midpoints and grid cascading."""
+
+import numpy as np
+import pytest
+
+from sphcvt.errors import InputError
+from sphcvt.optimize import StopRule, run
+from sphcvt.optimize.multilevel import coarse_count, refine
+from sphcvt.sphere.energy import evaluate
+from sphcvt.sphere.pointsets import icosahedral
+
+
+def test_refining_the_icosahedral_grid_gives_the_next_level():
+    a = refine(icosahedral(2, radius=3.0), radius=3.0)
+    b = icosahedral(3, radius=3.0)
+    assert len(a) == len(b) == 642
+    # same point set (order aside)
+    ia = np.lexsort(np.round(a, 12).T)
+    ib = np.lexsort(np.round(b, 12).T)
+    np.testing.assert_allclose(a[ia], b[ib], atol=1e-12)
+
+
+@pytest.mark.parametrize("density", [None, "exp6z2"])
+@pytest.mark.parametrize("how", ["delaunay", "voronoi"])
+def test_refinement_quadruples_and_quarters_the_energy(density, how):
+    coarse = run("plbfgs", 162, density, stop=StopRule(tol=1e-7, max_evals=400), rng=1,
+                 degree=8)
+    assert coarse.converged, coarse.message
+    fine = refine(coarse.points, method=how)
+    assert len(fine) == 4 * 162 - 6
+    ratio = evaluate(fine, density, degree=8).energy / coarse.energy
+    # Hateley et al. §6: the refined energy is slightly more than a quarter of the coarse one
+    assert 0.25 <= ratio <= 0.27, ratio
+
+
+def test_multilevel_cascade_counts_and_converges():
+    res = run("multilevel", 642, None, stop=StopRule(tol=1e-6, max_evals=1500), rng=3,
+              levels=2, coarse_tol=1e-4)
+    assert len(res.points) == 642 and res.converged
+    levels = res.info["levels"]
+    assert [s["n"] for s in levels] == [42, 162, 642]
+    assert res.evaluations == sum(s["evaluations"] for s in levels)
+    assert res.info["fine_equivalent_evaluations"] < res.evaluations
+    assert evaluate(res.points).r_rms <= 1.0001e-6
+    # each level starts at about a quarter of the previous level's final energy
+    for prev, cur in zip(levels, levels[1:]):
+        assert 0.24 <= cur["start_energy"] / prev["energy"] <= 0.3
+
+
+@pytest.mark.parametrize("method", ["lbfgs", "pnlcg", "anderson", "lloyd"])
+def test_multilevel_works_with_other_methods(method):
+    res = run("multilevel", np.asarray(icosahedral(1)), "exp6z2",
+              stop=StopRule(tol=1e-3, max_evals=300), levels=1, optimizer=method)
+    assert len(res.points) == 162
+    assert res.info["levels"][-1]["method"] == method
+
+
+def test_coarse_count():
+    assert coarse_count(2621442, 4) == 10242
+    assert coarse_count(163842, 3) == 2562
+    assert coarse_count(100000, 2) == 6252
+    assert coarse_count(20, 3) == 12
+
+
+def test_bad_arguments():
+    with pytest.raises(InputError, match="optimizer"):
+        run("multilevel", 100, optimizer="multilevel")
+    with pytest.raises(InputError, match="refine"):
+        run("multilevel", 100, refine_method="centre")
+    with pytest.raises(InputError, match="coarse_tol"):
+        run("multilevel", 100, coarse_tol=-1.0)
+    with pytest.raises(ValueError, match="levels"):
+        run("multilevel", 100, levels=-1)
+    with pytest.raises(InputError, match="refine"):
+        refine(icosahedral(1), method="x")
+
+
+def test_a_small_budget_still_reaches_the_finest_level():
+    res = run("multilevel", 642, None, stop=StopRule(tol=1e-9, max_evals=40), rng=2,
+              levels=2, coarse_tol=1e-9)
+    assert len(res.points) == 642
+    assert res.evaluations <= 40
+    assert [s["n"] for s in res.info["levels"]] == [42, 162, 642]
+    assert res.info["levels"][-1]["evaluations"] >= 10
+
+
+def test_method_is_an_alias_of_optimizer():
+    from sphcvt.optimize.multilevel import multilevel
+
+    res = multilevel(162, None, stop=StopRule(tol=1e-3, max_evals=100), levels=1,
+                     method="lbfgs")
+    assert res.info["fine_method"] == "lbfgs"

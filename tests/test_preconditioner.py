@@ -1,0 +1,96 @@
+"""The graph-Laplacian preconditioner of Hateley, Wei & Chen (2015, eq. 8) on the sphere."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from sphcvt.errors import InputError
+from sphcvt.optimize.linesearch import transport
+from sphcvt.optimize.preconditioners import (LaplacianPreconditioner, graph_laplacian,
+                                             kite_data)
+from sphcvt.sphere.energy import evaluate
+from sphcvt.sphere.pointsets import icosahedral, uniform_random
+from sphcvt.sphere.repair import Evaluator
+
+
+@pytest.fixture(scope="module")
+def ico_eval():
+    return Evaluator(None, radius=2.0)(icosahedral(3, radius=2.0))
+
+
+def test_laplacian_structure(ico_eval):
+    ev = ico_eval
+    A = graph_laplacian(ev.edges, ev.kite_mass, len(ev.points))
+    assert abs(A - A.T).max() == 0
+    np.testing.assert_allclose(np.asarray(A.sum(axis=1)).ravel(), 0, atol=1e-14 * A.max())
+    off = A - sp.diags(A.diagonal())
+    assert off.max() <= 0
+    # every fan triangle belongs to exactly one kite: the kites tile the sphere
+    assert ev.kite_mass.sum() == pytest.approx(4 * np.pi * 2.0**2, rel=1e-12)
+    # for near-regular hexagonal cells a_ii = m_i + Σ_j mass(τ_ji) ≈ 2 m_i (Hessian diagonal)
+    ratio = A.diagonal() / ev.moments.mass
+    assert 1.9 < ratio.min() and ratio.max() < 2.1
+    # the nonzero pattern is the Voronoi adjacency
+    assert A.nnz == len(ev.points) + 2 * len(ev.edges)
+
+
+def test_kites_with_density_are_masses():
+    z = uniform_random(300, 3)
+    ev = Evaluator("exp6z2", degree=6)(z)
+    assert ev.kite_mass.sum() == pytest.approx(ev.moments.mass.sum(), rel=1e-12)
+    # the fallback estimate from a core evaluation agrees to first order
+    e2, k2 = kite_data(evaluate(z, "exp6z2", degree=6))
+    assert k2.sum() == pytest.approx(ev.kite_mass.sum(), rel=0.05)
+    assert len(e2) == len(ev.edges)
+
+
+@pytest.mark.parametrize("solver", ["splu", "amg", "jacobi"])
+def test_preconditioner_is_spd_on_the_tangent_space(ico_eval, solver):
+    ev = ico_eval
+    rng = np.random.default_rng(0)
+    pre = LaplacianPreconditioner.from_evaluation(ev, solver=solver)
+    z = ev.points
+    a = transport(z, rng.standard_normal(z.shape))
+    b = transport(z, rng.standard_normal(z.shape))
+    pa, pb = pre.apply(z, a), pre.apply(z, b)
+    # tangent output
+    assert np.abs(np.einsum("ij,ij->i", pa, z)).max() <= 1e-12 * np.abs(pa).max() * 2.0
+    # symmetric and positive definite
+    lhs, rhs = np.sum(a * pb), np.sum(pa * b)
+    assert lhs == pytest.approx(rhs, rel=1e-9)
+    assert np.sum(a * pa) > 0 and np.sum(b * pb) > 0
+
+
+def test_splu_solves_the_shifted_laplacian(ico_eval):
+    ev = ico_eval
+    pre = LaplacianPreconditioner.from_evaluation(ev, solver="splu", shift=2.0)
+    rng = np.random.default_rng(1)
+    b = rng.standard_normal((len(ev.points), 3))
+    x = pre.solve(b)
+    np.testing.assert_allclose(pre.matrix @ x, b, atol=1e-9 * np.abs(b).max())
+    assert pre.sigma == pytest.approx(2.0 * np.mean(ev.areas) / 4.0)
+
+
+def test_amg_approximates_the_exact_solve_on_smooth_fields(ico_eval):
+    ev = ico_eval
+    exact = LaplacianPreconditioner.from_evaluation(ev, solver="splu")
+    amg = LaplacianPreconditioner.from_evaluation(ev, solver="amg", cycles=4)
+    z = ev.points / 2.0
+    g = transport(z, np.stack([z[:, 1] * z[:, 2], np.sin(2 * z[:, 0]), z[:, 0]], 1))
+    x0, x1 = exact.apply(z, g), amg.apply(z, g)
+    assert np.linalg.norm(x1 - x0) <= 0.05 * np.linalg.norm(x0)
+
+
+def test_bad_input():
+    with pytest.raises(InputError, match="edges"):
+        graph_laplacian(np.zeros((3, 3), int), np.ones(3), 5)
+    with pytest.raises(InputError, match="kite_mass"):
+        graph_laplacian(np.zeros((3, 2), int), np.ones(2), 5)
+    with pytest.raises(InputError, match="edges"):
+        graph_laplacian(np.array([[0, 7]]), np.ones(1), 5)
+    with pytest.raises(InputError, match="solver"):
+        LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 2, areas_mean=1.0,
+                                solver="nope")
+    with pytest.raises(InputError, match="zero row"):
+        LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 3, areas_mean=1.0,
+                                solver="jacobi")
