@@ -78,6 +78,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
                    help="method option, repeatable, e.g. -O q=25600 -O alpha1=0.5 for plloyd; "
                    "VALUE is a Python literal (number, True/False/None) or a string")
+    p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
+                   help="write the optimizer's state to FILE atomically every "
+                   "--checkpoint-every iterations (lbfgs, plbfgs, pnlcg, anderson, multilevel)")
+    p.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
+                   help="iterations between checkpoints (default: the method's, 10)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from --checkpoint (same problem and options); the result "
+                   "equals that of an uninterrupted run")
     p.add_argument("--out", metavar="POINTS.npy", help="write the final generators here")
     p.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
     bar = p.add_mutually_exclusive_group()
@@ -113,6 +121,16 @@ def method_options(args: argparse.Namespace) -> dict:
         if key in options:
             raise InputError(f"--option {key} given twice")
         options[key] = value
+    for key in ("checkpoint", "checkpoint_every", "resume"):
+        if key in options:
+            raise InputError(f"use --{key.replace('_', '-')} instead of --option {key}=...")
+    if getattr(args, "checkpoint", None) is not None:
+        options["checkpoint"] = args.checkpoint
+        if args.checkpoint_every is not None:
+            options["checkpoint_every"] = args.checkpoint_every
+        options["resume"] = bool(args.resume)
+    elif getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None:
+        raise InputError("--resume and --checkpoint-every need --checkpoint FILE")
     return options
 
 

@@ -10,11 +10,85 @@ import numpy as np
 
 from .._validate import positive_float, positive_int
 from ..errors import InputError
-from ..sphere.repair import Evaluator, Triangulation
+from ..sphere.repair import Evaluator, Triangulation, spatial_order
 from .preconditioners import SOLVERS, LaplacianPreconditioner, default_solver, kite_data
 
 __all__ = ["PreconditionerCache", "signature", "triangulation_arrays", "evaluate_from_arrays",
-           "check_checkpoint_args"]
+           "check_checkpoint_args", "Ordering", "UserView"]
+
+
+class Ordering:
+    """The optimizers' internal, spatially coherent order of the generators, and back.
+
+    Internal index i is the user's index ``perm[i]``; results, callbacks and the final points
+    are given back in the user's order.
+    """
+
+    def __init__(self, perm: np.ndarray) -> None:
+        self.perm = np.asarray(perm, dtype=np.int64)
+        self.inv = np.empty_like(self.perm)
+        self.inv[self.perm] = np.arange(len(self.perm))
+
+    @classmethod
+    def of(cls, points: np.ndarray) -> "Ordering":
+        return cls(spatial_order(points))
+
+    def inside(self, x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x[self.perm])
+
+    def outside(self, x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x[self.inv])
+
+    def callback(self, callback):
+        """Wrap a user callback so that it sees evaluations in the user's order."""
+        if callback is None:
+            return None
+
+        def wrapped(iteration, evaluation):
+            return callback(iteration, UserView(evaluation, self))
+
+        return wrapped
+
+    def finish(self, result):
+        """Put a result's points back into the user's order."""
+        result.points = self.outside(result.points)
+        return result
+
+
+class UserView:
+    """An evaluation seen in the user's order of the generators (for callbacks)."""
+
+    def __init__(self, evaluation, order: Ordering) -> None:
+        self._ev = evaluation
+        self._order = order
+        self._diagram = None
+
+    energy = property(lambda self: self._ev.energy)
+    r_rms = property(lambda self: self._ev.r_rms)
+    r_max = property(lambda self: self._ev.r_max)
+    grad_scaled = property(lambda self: self._ev.grad_scaled)
+    points = property(lambda self: self._order.outside(self._ev.points))
+    gradient = property(lambda self: self._order.outside(self._ev.gradient))
+    residuals = property(lambda self: self._order.outside(self._ev.residuals))
+    areas = property(lambda self: self._order.outside(self._ev.areas))
+
+    @property
+    def moments(self):
+        from ..sphere.moments import CellMoments
+
+        m = self._ev.moments
+        o = self._order.outside
+        return CellMoments(mass=o(m.mass), first_moment=o(m.first_moment),
+                           energy=o(m.energy), points=o(m.points), radius=m.radius)
+
+    @property
+    def diagram(self):
+        if self._diagram is None:
+            from ..sphere.voronoi import SphereVoronoi
+
+            self._diagram = SphereVoronoi(self.points, radius=self._ev.moments.radius,
+                                          check_duplicates=False)
+        return self._diagram
 
 
 def check_checkpoint_args(checkpoint, checkpoint_every, resume) -> int:

@@ -24,7 +24,8 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..sphere.repair import Evaluator
 from ._history import Recorder
-from ._riemann import check_checkpoint_args, evaluate_from_arrays, signature, triangulation_arrays
+from ._riemann import (Ordering, check_checkpoint_args, evaluate_from_arrays, signature,
+                       triangulation_arrays)
 from ._setup import check_common, prepare, project
 from .checkpoint import Checkpointer, recorder_state, restore_recorder
 from .result import CCVTResult, StopRule
@@ -87,12 +88,16 @@ def anderson_lloyd(points, density=None, *, radius: float = 1.0, stop: StopRule 
     evaluator = Evaluator(rho, radius=radius, degree=degree, repair=repair)
     ck = Checkpointer(checkpoint, every, method="anderson",
                       signature=signature(n, rho, radius, degree, options))
-    rec = Recorder("anderson", stop, progress=progress, callback=callback)
+    order = Ordering.of(z)
+    z = order.inside(z)
+    rec = Recorder("anderson", stop, progress=progress, callback=order.callback(callback))
     dZ: list[np.ndarray] = []
     dF: list[np.ndarray] = []
     stats = {"accepted": 0, "rejected": 0, "lloyd_steps": 0}
     if resume:
         state, arrays = ck.load()
+        order = Ordering(arrays["perm"])
+        rec.callback = order.callback(callback)
         z = np.array(arrays["points"], dtype=float)
         ev = evaluate_from_arrays(evaluator, z, arrays)
         dZ = [np.array(a) for a in arrays["dZ"]]
@@ -151,7 +156,8 @@ def anderson_lloyd(points, density=None, *, radius: float = 1.0, stop: StopRule 
         converged = rec.record(ev, iteration=iterations)
         if ck.due(iterations):
             rstate, rarrays = recorder_state(rec)
-            arrays = {"points": ev.points, **rarrays, **triangulation_arrays(ev),
+            arrays = {"points": ev.points, "perm": order.perm, **rarrays,
+                      **triangulation_arrays(ev),
                       "dZ": np.array(dZ).reshape(len(dZ), n, 3),
                       "dF": np.array(dF).reshape(len(dF), n, 3)}
             if prev is not None:
@@ -161,5 +167,5 @@ def anderson_lloyd(points, density=None, *, radius: float = 1.0, stop: StopRule 
     converged = converged and not rec.stopped_by_callback
     info = {"density": rho.name, "degree": degree, "memory": memory, "mixing": mixing,
             **stats, "evaluator": dict(evaluator.stats), "checkpoints": ck.saves}
-    return rec.result(ev, iterations=iterations, evaluations=evaluations, converged=converged,
-                      info=info)
+    return order.finish(rec.result(ev, iterations=iterations, evaluations=evaluations,
+                                   converged=converged, info=info))

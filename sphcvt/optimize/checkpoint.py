@@ -1,7 +1,7 @@
 """Checkpoint and resume for the optimizers: a killed run loses at most k iterations.
 
-A checkpoint is one ``.npz`` file (written atomically: a temporary file in the same folder,
-flushed to disk, then renamed over the old one) holding the optimizer's full state -- points,
+A checkpoint is one ``.npz`` file (written atomically with :func:`sphcvt._io.atomic_path`: a
+temporary file in the same folder, flushed to disk, then renamed over the old one) holding the optimizer's full state -- points,
 quasi-Newton memory, the Delaunay triangulation in use, the preconditioner's data, counters and
 the histories -- so that resuming reproduces the uninterrupted run exactly (same arithmetic in
 the same order).  A JSON header records the method and a *signature* of the problem (n,
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
 from .._validate import positive_int
 from ..errors import InputError
 
@@ -37,21 +37,12 @@ def _json_default(o):
 
 def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """Write ``meta`` (JSON-able) and ``arrays`` to ``path`` atomically (``.npz``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = json.dumps({"version": CHECKPOINT_VERSION, **meta}, default=_json_default)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    # streamed to the temporary file (no in-memory copy: checkpoints of 10^6 cells are large)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
             np.savez(fh, __meta__=np.frombuffer(header.encode(), dtype=np.uint8),
                      **{k: np.asarray(v) for k, v in arrays.items()})
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:

@@ -31,8 +31,8 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..sphere.repair import Evaluator
 from ._history import Recorder
-from ._riemann import (PreconditionerCache, check_checkpoint_args, evaluate_from_arrays,
-                       signature, triangulation_arrays)
+from ._riemann import (Ordering, PreconditionerCache, check_checkpoint_args,
+                       evaluate_from_arrays, signature, triangulation_arrays)
 from ._setup import check_common, prepare
 from .checkpoint import Checkpointer, recorder_state, restore_recorder
 from .linesearch import inner, strong_wolfe, transport
@@ -83,13 +83,17 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
     evaluator = Evaluator(rho, radius=radius, degree=degree, repair=repair)
     ck = Checkpointer(checkpoint, every, method=name,
                       signature=signature(n, rho, radius, degree, options))
-    rec = Recorder(name, stop, progress=progress, callback=callback)
+    order = Ordering.of(z)
+    z = order.inside(z)
+    rec = Recorder(name, stop, progress=progress, callback=order.callback(callback))
     S: list[np.ndarray] = []
     Y: list[np.ndarray] = []
     ls = {"line_searches": 0, "trial_evaluations": 0, "approximate": 0, "resets": 0,
           "failures": 0, "first_step_accepted": 0}
     if resume:
         state, arrays = ck.load()
+        order = Ordering(arrays["perm"])
+        rec.callback = order.callback(callback)
         z = np.array(arrays["points"], dtype=float)
         ev = evaluate_from_arrays(evaluator, z, arrays)
         S = [np.array(a) for a in arrays["S"]]
@@ -191,8 +195,8 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
             rstate, rarrays = recorder_state(rec)
             state = {"iterations": iterations, "evaluations": evaluations, "ls": ls,
                      "recorder": rstate}
-            arrays = {"points": ev.points, **rarrays, **triangulation_arrays(ev),
-                      "S": np.array(S).reshape(len(S), n, 3),
+            arrays = {"points": ev.points, "perm": order.perm, **rarrays,
+                      **triangulation_arrays(ev), "S": np.array(S).reshape(len(S), n, 3),
                       "Y": np.array(Y).reshape(len(Y), n, 3)}
             if pre is not None:
                 pstate, parrays = pre.state()
@@ -205,8 +209,8 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
             "checkpoints": ck.saves, "checkpoint_seconds": ck.seconds}
     if pre is not None:
         info["preconditioner"] = pre.info()
-    return rec.result(ev, iterations=iterations, evaluations=evaluations, converged=converged,
-                      message=message, info=info)
+    return order.finish(rec.result(ev, iterations=iterations, evaluations=evaluations,
+                                   converged=converged, message=message, info=info))
 
 
 def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,

@@ -23,8 +23,8 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..sphere.repair import Evaluator
 from ._history import Recorder
-from ._riemann import (PreconditionerCache, check_checkpoint_args, evaluate_from_arrays,
-                       signature, triangulation_arrays)
+from ._riemann import (Ordering, PreconditionerCache, check_checkpoint_args,
+                       evaluate_from_arrays, signature, triangulation_arrays)
 from ._setup import check_common, prepare
 from .checkpoint import Checkpointer, recorder_state, restore_recorder
 from .lbfgs import _check_energy_tol, _check_wolfe
@@ -83,7 +83,9 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
     evaluator = Evaluator(rho, radius=radius, degree=degree, repair=repair)
     ck = Checkpointer(checkpoint, every, method="pnlcg",
                       signature=signature(n, rho, radius, degree, options))
-    rec = Recorder("pnlcg", stop, progress=progress, callback=callback)
+    order = Ordering.of(z)
+    z = order.inside(z)
+    rec = Recorder("pnlcg", stop, progress=progress, callback=order.callback(callback))
     ls = {"line_searches": 0, "trial_evaluations": 0, "approximate": 0, "restarts": 0,
           "failures": 0}
     p_prev = g_prev = x_prev = None
@@ -91,6 +93,8 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
     dphi_prev = None
     if resume:
         state, arrays = ck.load()
+        order = Ordering(arrays["perm"])
+        rec.callback = order.callback(callback)
         z = np.array(arrays["points"], dtype=float)
         ev = evaluate_from_arrays(evaluator, z, arrays)
         iterations, evaluations = int(state["iterations"]), int(state["evaluations"])
@@ -180,7 +184,8 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
             rstate, rarrays = recorder_state(rec)
             state = {"iterations": iterations, "evaluations": evaluations, "ls": ls,
                      "recorder": rstate, "alpha_prev": alpha_prev, "dphi_prev": dphi_prev}
-            arrays = {"points": ev.points, **rarrays, **triangulation_arrays(ev),
+            arrays = {"points": ev.points, "perm": order.perm, **rarrays,
+                      **triangulation_arrays(ev),
                       "p_prev": p_prev, "g_prev": g_prev, "x_prev": x_prev}
             if pre is not None:
                 pstate, parrays = pre.state()
@@ -193,5 +198,5 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
             "checkpoints": ck.saves}
     if pre is not None:
         info["laplacian"] = pre.info()
-    return rec.result(ev, iterations=iterations, evaluations=evaluations, converged=converged,
-                      message=message, info=info)
+    return order.finish(rec.result(ev, iterations=iterations, evaluations=evaluations,
+                                   converged=converged, message=message, info=info))

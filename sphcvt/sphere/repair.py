@@ -39,7 +39,7 @@ from .energy import evaluate as core_evaluate
 from .moments import DEFAULT_DEGREE, CellMoments
 from .triangle_rules import triangle_rule
 
-__all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip"]
+__all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip", "spatial_order"]
 
 _EPS = np.finfo(float).eps
 #: relative threshold of the flip test: ``orient3d > FLIP_TOL * |b-a| |c-a| |d-a|``
@@ -411,6 +411,42 @@ def _triangle_neighbors(tri, n):  # pragma: no cover - compiled
     return nbr, ok
 
 
+@njit(cache=True)
+def _morton_keys(u):  # pragma: no cover - compiled
+    """63-bit Morton (Z-order) keys of unit vectors, 21 bits per coordinate."""
+    n = u.shape[0]
+    keys = np.empty(n, np.int64)
+    scale = float((1 << 21) - 1)
+    for i in range(n):
+        key = 0
+        q0 = int((u[i, 0] + 1.0) * 0.5 * scale)
+        q1 = int((u[i, 1] + 1.0) * 0.5 * scale)
+        q2 = int((u[i, 2] + 1.0) * 0.5 * scale)
+        for b in range(20, -1, -1):
+            key = (key << 3) | (((q0 >> b) & 1) << 2) | (((q1 >> b) & 1) << 1) | ((q2 >> b) & 1)
+        keys[i] = key
+    return keys
+
+
+def spatial_order(points: np.ndarray) -> np.ndarray:
+    """A permutation putting nearby points next to each other (Morton order), ``(n,)``.
+
+    Compiled loops over triangles and edges gather point and vertex data; in a spatially
+    coherent order these gathers hit the cache (about 3x faster moments at a million cells).
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    u = pts / np.sqrt(np.einsum("ij,ij->i", pts, pts))[:, None]
+    return np.argsort(_morton_keys(u), kind="stable")
+
+
+def _sort_triangles(tri: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber triangles by their smallest vertex (locality of the per-edge loops)."""
+    order = np.argsort(tri.min(axis=1), kind="stable")
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    return np.ascontiguousarray(tri[order]), np.ascontiguousarray(inv[nbr[order]])
+
+
 # --------------------------------------------------------------------------- Python layer
 class Triangulation:
     """A spherical Delaunay triangulation: oriented triangles and their adjacency.
@@ -578,7 +614,7 @@ class Evaluator:
             return None
         if not _orientation_ok(u, tri):
             return None  # e.g. points within one hemisphere: the core handles those
-        return Triangulation(tri, nbr)
+        return Triangulation(*_sort_triangles(tri, nbr))
 
     def _triangulate(self, u: np.ndarray, base: Triangulation | None):
         if self.repair and base is not None and len(base.triangles) == 2 * len(u) - 4:
