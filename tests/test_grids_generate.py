@@ -130,4 +130,4 @@ def test_multilevel_budget_spent_on_coarse_level_still_gives_fine_grid():
     g = generate_grid(w, n_cells=2000, method="multilevel", stop=StopRule(tol=1e-9,
                                                                          max_evals=3))
     assert abs(g.report["n_cells"] / 2000 - 1) < 0.1
-    assert "stopped early" in g.report["message"]
+    assert not g.report["converged"] and g.report["evaluations"] <= 3

@@ -364,20 +364,9 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
 
     result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
                   callback=callback, **extra, **options)
-    finished = ""
-    if levels and len(result.points) < 4**levels * (len(pts) - 2) + 2:
-        # the cascade spent its budget on a coarse level: refine to the final count and give
-        # the finest level a short run of its own
-        from ..optimize.multilevel import refine
-
-        z = result.points
-        while len(z) < 4**levels * (len(pts) - 2) + 2:
-            z = refine(z, radius=radius)
-        extra_evals = max(5, stop.max_evals // 4)
-        result = get_method(options["method"])(
-            z, density, radius=radius, rng=rng, progress=progress, callback=callback,
-            stop=StopRule(tol=stop.tol, criterion=stop.criterion, max_evals=extra_evals))
-        finished = f"; the cascade stopped early, finished with {extra_evals} evaluations"
+    target = 4**levels * (len(pts) - 2) + 2 if levels else len(pts)
+    if len(result.points) != target:  # the multilevel cascade always ends on the finest level
+        raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
     if checkpoint is not None and not native:
         save(result.points, done_before + result.iterations)
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
@@ -391,7 +380,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "iterations": int(result.iterations) + done_before,
         "evaluations": int(result.evaluations),
         "converged": bool(result.converged),
-        "message": result.message + finished,
+        "message": result.message,
         "r_max": float(result.r_max),
         "r_rms": float(result.r_rms),
         "energy": float(result.energy),
