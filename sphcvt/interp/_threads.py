@@ -1,8 +1,13 @@
-"""Thread control for small dense linear algebra (private).
+"""Thread control for the dense linear algebra of Section 5 (private).
 
-Small Gram solves (k of a few hundred) repeated thousands of times run several times faster on
-one BLAS thread than on a contended pool; :func:`blas_threads` limits the pool when
-``threadpoolctl`` is installed and does nothing otherwise.
+On the project's shared 2-core machine a multi-threaded BLAS is *slower* and very erratic for
+these sizes whenever another process holds a core: a thread that is descheduled stalls its
+partner at every barrier.  Measured for k = 2601: eigvalsh 1.2 s on one thread every time,
+0.7 s to 18 s on two; Cholesky 0.13 s vs 0.1-1.9 s; the k x 3000 products 0.40 s vs 0.46-0.50 s.
+Small Gram solves (k of a few hundred) repeated thousands of times, as in the polishing loops,
+ran up to 10x faster on one thread.  :func:`blas_threads` therefore limits BLAS to one thread
+for Gram sizes below :data:`SMALL_K` when ``threadpoolctl`` is installed (it does nothing
+otherwise).  Set ``SMALL_K = 0`` on a dedicated many-core machine.
 """
 
 from __future__ import annotations
@@ -11,8 +16,7 @@ import contextlib
 
 __all__ = ["blas_threads", "SMALL_K"]
 
-#: Gram sizes below which polishing loops run BLAS on one thread (measured on 2 shared cores:
-#: one thread was faster at every k <= 961).
+#: Gram sizes below which BLAS runs on one thread (see the module notes).
 SMALL_K = 4000
 
 

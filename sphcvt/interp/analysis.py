@@ -36,6 +36,7 @@ import numpy as np
 from .._io import atomic_write_bytes, json_default
 from ..errors import DegenerateInputError, IllConditionedWarning, InputError
 from ..meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
+from ._threads import blas_threads
 from .gram import Interpolator, unit_points
 from .kernel import _degree, dimension
 from .lebesgue import DEFAULT_SAMPLES, lebesgue_constant
@@ -83,7 +84,7 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
     n = _degree(degree)
     x = unit_points(points)
     k = len(x)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), blas_threads(k):
         if quiet:
             warnings.simplefilter("ignore", IllConditionedWarning)
         ip = Interpolator(x, n)

@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 from .._validate import as_points
 from ..errors import DegenerateInputError, IllConditionedWarning, InputError
 from ..tolerances import tol
+from ._threads import blas_threads
 from .kernel import _degree, dimension, jacobi_kernel, jacobi_kernel_derivatives
 
 __all__ = ["gram_matrix", "kernel_matrix", "Interpolator", "Interpolant", "unit_points",
@@ -188,7 +189,8 @@ class Interpolator:
         self.gram = gram_matrix(self.points, self.degree, backend=backend)
         self._cond: float | None = None
         self._eigvals: np.ndarray | None = None
-        self._factorize()
+        with blas_threads(self.k):
+            self._factorize()
 
     # ------------------------------------------------------------------ factorisation
     def _factorize(self) -> None:
@@ -226,7 +228,8 @@ class Interpolator:
     def eigenvalues(self) -> np.ndarray:
         """(k,) float: eigenvalues of G, ascending (computed once, O(k^3))."""
         if self._eigvals is None:
-            self._eigvals = np.linalg.eigvalsh(self.gram)
+            with blas_threads(self.k):
+                self._eigvals = np.linalg.eigvalsh(self.gram)
         return self._eigvals
 
     @property

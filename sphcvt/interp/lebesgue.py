@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from .._validate import positive_int
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci
+from ._threads import blas_threads
 from .gram import COND_WARN, Interpolator, _chunk_size, unit_points
 from .kernel import _degree
 
@@ -212,24 +213,26 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
         ip = interpolator
     else:
         ip = Interpolator(points, n, cond_warn=cond_warn)
-    y = sample_points(samples)
-    lam = ip.lebesgue_function(y, chunk=_chunk_size(ip.k))
-    i_best = int(np.argmax(lam))
-    sampled = float(lam[i_best])
-    best_x = y[i_best].copy()
-    refined = sampled
-    starts = 0
-    if refine:
-        cand = _candidates(y, lam, n_starts)
-        starts = len(cand)
-        spacing = float(np.sqrt(4.0 * np.pi / len(y)))
-        xr, lr, _ = _refine(ip, y[cand], lam[cand], step0=max(spacing, 0.05 / (n + 1)),
-                            max_iter=max_iter, xtol=1e-9)
-        j = int(np.argmax(lr))
-        if lr[j] > refined:
-            refined = float(lr[j])
-            best_x = xr[j]
+    with blas_threads(ip.k):
+        y = sample_points(samples)
+        lam = ip.lebesgue_function(y, chunk=_chunk_size(ip.k))
+        i_best = int(np.argmax(lam))
+        sampled = float(lam[i_best])
+        best_x = y[i_best].copy()
+        refined = sampled
+        starts = 0
+        if refine:
+            cand = _candidates(y, lam, n_starts)
+            starts = len(cand)
+            spacing = float(np.sqrt(4.0 * np.pi / len(y)))
+            xr, lr, _ = _refine(ip, y[cand], lam[cand], step0=max(spacing, 0.05 / (n + 1)),
+                                max_iter=max_iter, xtol=1e-9)
+            j = int(np.argmax(lr))
+            if lr[j] > refined:
+                refined = float(lr[j])
+                best_x = xr[j]
+        cond = ip.cond
     return LebesgueResult(degree=n, k=ip.k, sampled=sampled, refined=refined,
                           argmax_sampled=y[i_best].copy(), argmax=np.asarray(best_x),
-                          samples=len(y), starts=starts, cond=ip.cond,
+                          samples=len(y), starts=starts, cond=cond,
                           seconds=time.perf_counter() - t0)

@@ -65,6 +65,11 @@ def _series(rows, family: str, key: str):
     return n, v
 
 
+def _samples_label(rows) -> str:
+    m = {r.get("samples") for r in rows if r.get("samples")}
+    return f"{m.pop():,} samples" if len(m) == 1 else "samples"
+
+
 def _families(rows):
     seen = []
     for r in rows:
@@ -80,7 +85,8 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     _, hs = _series(rows, "ccvt", "mesh_norm_sampled")
     if len(n):
         ax1.plot(n, h, "o-", color="C0", label="CCVT, exact (Voronoi vertices)")
-        ax1.plot(n, hs, "o--", color="C0", alpha=0.5, mfc="none", label="CCVT, 40,000 samples")
+        ax1.plot(n, hs, "o--", color="C0", alpha=0.5, mfc="none",
+                 label=f"CCVT, {_samples_label(rows)}")
     for fam in _families(rows):
         if fam == "ccvt":
             continue
@@ -104,7 +110,7 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     n0, hs0 = _series(rows, "ccvt", "h_np1_sampled")
     if len(n0):
         ax2.plot(n0, hs0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
-                 label="CCVT, 40,000 samples")
+                 label=f"CCVT, {_samples_label(rows)}")
     ax2.axhline(math.sqrt(8 * math.sqrt(3) * math.pi / 9), color="grey", lw=1,
                 label="hexagonal limit 2.199")
     ax2.set_ylim(1.8, 3.4)
@@ -132,7 +138,7 @@ def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
     n0, s0 = _series(rows, "ccvt", "lebesgue_sampled")
     if len(n0):
         ax.plot(n0, s0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
-                label="CCVT, sampled (40,000 points)")
+                label=f"CCVT, sampled ({_samples_label(rows)})")
     nn = np.arange(1, nmax + 1)
     ax.plot(nn, 1.2 * nn, color="grey", lw=1, ls="--", label="1.2 n")
     ax.plot(nn, 0.7 * nn + 1.8, color="grey", lw=1, ls=":", label="0.7 n + 1.8")
@@ -161,7 +167,8 @@ def figure_5_3(rows, path, *, dpi: int = 130) -> Path:
             ax.plot(fn, wmin, marker + "-", color=colour, ms=4, lw=0.9, mfc="none")
         ax.axhspan(0.6, 1.4, color="grey", alpha=0.12, label="[0.6, 1.4]")
         ax.axhline(0.0, color="k", lw=0.6)
-        ax.axvline(18.5, color="grey", lw=0.6, ls=":")
+        if max((r["degree"] for r in rows), default=0) > 18:
+            ax.axvline(18.5, color="grey", lw=0.6, ls=":")  # the paper's n <= 18 claim
         ax.set_ylim(-0.5, 2.5)
         ax.set_xlabel("degree n")
         ax.set_ylabel("max / min of w k / (4π)")
