@@ -79,6 +79,19 @@ def test_analyze_bad_input(tmp_path, capsys):
     assert main(["analyze", str(p), "--degree", "3", "--samples", "0"]) == 2
 
 
+def test_analyze_a_generated_family(tmp_path, capsys):
+    save = tmp_path / "ccvt.npy"
+    assert main(["analyze", "--family", "ccvt", "--degree", "4", "--samples", "2000", "--json",
+                 "--save", str(save)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["family"] == "ccvt" and out["k"] == 25 and out["weights_positive"]
+    assert np.load(save).shape == (25, 3)
+    assert main(["analyze", "--family", "icosahedral", "--degree", "4"]) == 2  # 25 != 10*4^L+2
+    assert main(["analyze", "--family", "ccvt"]) == 2  # no --degree
+    assert main(["analyze", str(save), "--family", "ccvt", "--degree", "4"]) == 2
+    assert main(["analyze"]) == 2
+
+
 def test_section5_command_writes_csv_json(tmp_path, capsys):
     fams = "ccvt,fibonacci,icosahedral" + (",maxdet_file" if maxdet_directory() else "")
     assert main(["section5", "--nmax", "3", "--families", fams, "--samples", "3000",

@@ -49,7 +49,8 @@ def test_unit_integral_over_sphere():
     # ∫_{S^2} G_n(x . y) dy = 2π ∫_{-1}^{1} G_n(t) dt = 1 (only the l = 0 term survives)
     t, w = roots_legendre(60)
     for n in (0, 3, 10, 40):
-        assert 2 * math.pi * (w @ jacobi_kernel(t, n)) == pytest.approx(1.0, abs=1e-12)  # scipy nodes ~1e-14
+        # (scipy's Gauss-Legendre nodes and weights are accurate to ~1e-14)
+        assert 2 * math.pi * (w @ jacobi_kernel(t, n)) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_addition_theorem_with_spherical_harmonics():

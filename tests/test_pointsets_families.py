@@ -100,6 +100,28 @@ def test_paper_claims_for_ccvt_points_small_n():
         assert r["w_sum"] == pytest.approx(4 * math.pi, rel=1e-12)
 
 
+@pytest.mark.parametrize("n", [10, 16])
+def test_paper_weight_claim_holds_for_most_ccvts(n):
+    # Fig 5.3's claim (all weights positive, scaled weights in [0.6, 1.4] for n <= 18) holds for
+    # most CCVTs but not all: nearly singular ones (large cond(G)) spread their weights
+    # (validation/section5.py measures ~80% in the band at n = 10, 16, 18 over 16 starts).
+    from sphcvt.interp.gram import Interpolator
+
+    k = (n + 1) ** 2
+    stats = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IllConditionedWarning)
+        for child in np.random.default_rng(n).spawn(8):
+            ip = Interpolator(ccvt_points(k, child, tol=1e-5).points, n)
+            w = ip.solve(np.ones(k)) * k / (4 * math.pi)
+            stats.append((ip.cond, w.min(), w.max()))
+    stats = np.array(stats)
+    in_band = (stats[:, 1] >= 0.6) & (stats[:, 2] <= 1.4)
+    assert in_band.mean() >= 0.6, stats
+    assert (stats[:, 1] > 0).mean() >= 0.75, stats
+    assert in_band[np.argmin(stats[:, 0])], stats  # the best-conditioned one is in the band
+
+
 def test_polished_ccvts_are_no_worse_than_maxdet():
     # the issue's goal, checked at small n (the full n <= 30 sweep is validation/section5.py)
     maxdet(2)

@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 
 from sphcvt._io import atomic_save_npy, atomic_write_bytes
 from sphcvt.interp.analysis import (DIFFERENCES_FROM_PAPER, SWEEP_FAMILIES, paper_claims,
@@ -47,6 +49,46 @@ def _table(rows, key, fams, fmt="{:9.3f}"):
     return "\n".join(lines)
 
 
+def start_statistics(ns=(10, 16, 18), starts: int = 16, seed: int = 0) -> list[dict]:
+    """How often a single CCVT (random start) satisfies the paper's weight claim, per n."""
+    import warnings
+
+    import numpy as np
+
+    from sphcvt.errors import IllConditionedWarning
+    from sphcvt.interp.gram import Interpolator
+    from sphcvt.interp.lebesgue import lebesgue_constant
+    from sphcvt.interp.pointsets import ccvt_points
+
+    out = []
+    for n in ns:
+        k = (n + 1) ** 2
+        conds, wmin, wmax, lam = [], [], [], []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IllConditionedWarning)
+            for child in np.random.default_rng([seed, n]).spawn(starts):
+                pts = ccvt_points(k, child, tol=1e-5).points
+                ip = Interpolator(pts, n)
+                w = ip.solve(np.ones(k)) * k / (4 * np.pi)
+                conds.append(ip.cond)
+                wmin.append(w.min())
+                wmax.append(w.max())
+                lam.append(lebesgue_constant(pts, n, samples=10_000, refine=False,
+                                             interpolator=ip).sampled)
+        conds, wmin, wmax, lam = map(np.array, (conds, wmin, wmax, lam))
+        band = (wmin >= 0.6) & (wmax <= 1.4)
+        out.append({"degree": n, "starts": starts, "in_band": int(band.sum()),
+                    "positive": int((wmin > 0).sum()),
+                    "cond_median": float(np.median(conds)),
+                    "cond_max_in_band": float(conds[band].max()) if band.any() else None,
+                    "cond_min_out_of_band": float(conds[~band].min()) if (~band).any() else None,
+                    "lebesgue_min": float(lam.min()), "lebesgue_median": float(np.median(lam)),
+                    "lebesgue_max": float(lam.max()),
+                    "corr_log_cond_log_lebesgue": float(np.corrcoef(np.log(conds),
+                                                                    np.log(lam))[0, 1])})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nmax", type=int, default=30)
@@ -56,17 +98,28 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "data_out"
                                          / "section5"))
+    ap.add_argument("--report-only", action="store_true",
+                    help="rebuild figures and report from an existing section5.json")
+    ap.add_argument("--no-start-stats", action="store_true",
+                    help="skip the statistics over 16 CCVT starts at n = 10, 16, 18")
     args = ap.parse_args(argv)
     fams = tuple(f for f in args.families.split(",") if f)
     out = Path(args.out)
-    t0 = time.perf_counter()
-    rows = section5_sweep(args.nmax, nmin=args.nmin, families=fams, samples=args.samples,
-                          seed=args.seed, keep_points=True,
-                          log=lambda s: print(s, file=sys.stderr, flush=True))
-    seconds = time.perf_counter() - t0
-    write_section5(rows, out, meta={"nmax": args.nmax, "families": list(fams),
-                                    "samples": args.samples, "seed": args.seed,
-                                    "seconds": seconds})
+    if args.report_only:
+        doc = json.loads((out / "section5.json").read_text())
+        rows, seconds = doc["rows"], doc["meta"].get("seconds", float("nan"))
+        fams = tuple(doc["meta"].get("families", fams))
+        args.nmax = doc["meta"].get("nmax", args.nmax)
+        args.samples = doc["meta"].get("samples", args.samples)
+    else:
+        t0 = time.perf_counter()
+        rows = section5_sweep(args.nmax, nmin=args.nmin, families=fams, samples=args.samples,
+                              seed=args.seed, keep_points=True,
+                              log=lambda s: print(s, file=sys.stderr, flush=True))
+        seconds = time.perf_counter() - t0
+        write_section5(rows, out, meta={"nmax": args.nmax, "families": list(fams),
+                                        "samples": args.samples, "seed": args.seed,
+                                        "seconds": seconds})
     try:
         from sphcvt.plot.section5 import plot_section5
 
@@ -74,11 +127,13 @@ def main(argv=None) -> int:
     except ImportError as exc:  # pragma: no cover
         print(f"no plots ({exc})", file=sys.stderr)
     for r in rows:
-        if r["family"] in ("ccvt", "ccvt_maxdet", "ccvt_lebesgue") and "points" in r:
+        if "points" in r and r["family"] in ("ccvt", "ccvt_selected", "ccvt_maxdet",
+                                             "ccvt_lebesgue"):
             atomic_save_npy(out / "points" / f"{r['family']}_n{int(r['degree']):02d}.npy",
                             r["points"])
 
     claims = paper_claims(rows)
+    by = {(r["family"], r["degree"]): r for r in rows}
     shown = [f for f in ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file",
                          "maxdet", "coulomb", "fibonacci", "random") if f in fams]
     rep = []
@@ -110,11 +165,30 @@ def main(argv=None) -> int:
     if ico:
         rep.append("\nIcosahedral sets (k = 10*4^L + 2 is never (n+1)^2; mesh norm only):")
         rep += [f"  k = {r['k']:5d}: h sqrt(k) = {r['h_sqrtk']:.4f}" for r in ico]
+    if "maxdet" in fams and "maxdet_file" in fams:
+        rep.append("\nlog det G: ours (L-BFGS from a random start, a local maximum) "
+                   "vs Womersley's:")
+        for n in sorted({r["degree"] for r in rows if r["family"] == "maxdet"}):
+            a, b = by.get(("maxdet", n)), by.get(("maxdet_file", n))
+            if a and b:
+                rep.append(f"  n = {n:2d}: {a['log_det']:12.4f} vs {b['log_det']:12.4f} "
+                           f"(diff {a['log_det'] - b['log_det']:+.2e})")
+    if not args.no_start_stats:
+        stats = start_statistics()
+        rep.append("\nSingle CCVTs (16 random starts each): the paper's weight claim is typical, "
+                   "not universal:")
+        for st in stats:
+            rep.append(f"  n = {st['degree']}: {st['in_band']}/{st['starts']} in [0.6, 1.4], "
+                       f"{st['positive']}/{st['starts']} all positive; median cond "
+                       f"{st['cond_median']:.2g}; sampled Λ {st['lebesgue_min']:.3g} .. "
+                       f"{st['lebesgue_max']:.3g} (median {st['lebesgue_median']:.3g}); "
+                       f"corr(log cond, log Λ) = {st['corr_log_cond_log_lebesgue']:.2f}")
+        atomic_write_bytes(out / "ccvt_start_statistics.json",
+                           (json.dumps(stats, indent=1) + "\n").encode())
     rep.append("\nClaims checked:")
     rep.append(json.dumps(claims, indent=1))
     rep.append("\nWhere our numbers differ from the paper's figures, and why:")
     rep += [f"  - {d}" for d in DIFFERENCES_FROM_PAPER]
-    by = {(r["family"], r["degree"]): r for r in rows}
     cc = [r for r in rows if r["family"] == "ccvt"]
     if cc:
         bad = [r["degree"] for r in cc if r["cond"] > 1e4]
@@ -126,8 +200,34 @@ def main(argv=None) -> int:
         neg = [r["degree"] for r in cr if not r["weights_positive"]]
         rep.append(f"  - Minimum Coulomb energy points: worst Λ = {worst['lebesgue']:.3g} at "
                    f"n = {worst['degree']} (cond {worst['cond']:.2g}); negative weights at "
-                   f"n = {neg}.  They are nearly singular for interpolation at some degrees, "
-                   "which is why the paper (after Sloan & Womersley) dismisses them.")
+                   f"n = {neg}.")
+        if worst["cond"] > 1e6:
+            rep.append("    They are nearly singular for interpolation at some degrees (Λ "
+                       "explodes there), which is why the paper, after Sloan & Womersley, "
+                       "dismisses them; their weights, where G is not singular, are "
+                       "well clustered.")
+        else:
+            rep.append("    No near-singularity was seen in this range.")
+    def points_of(family, n):
+        r = by.get((family, n))
+        if r is not None and "points" in r:
+            return np.asarray(r["points"])
+        f = out / "points" / f"{family}_n{n:02d}.npy"
+        return np.load(f) if f.exists() else None
+
+    if "ccvt" in fams and "ccvt_lebesgue" in fams:
+        moves = []
+        for n in sorted({r["degree"] for r in rows if r["family"] == "ccvt_lebesgue"}):
+            a, b = points_of("ccvt", n), points_of("ccvt_lebesgue", n)
+            if a is None or b is None:
+                continue
+            d = np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1, 1))
+            moves.append(d / np.sqrt(4 * np.pi / len(d)))
+        if moves:
+            mx = max(float(m.max()) for m in moves)
+            mean = float(np.mean([m.mean() for m in moves]))
+            rep.append(f"  - Polishing moves the CCVT points by {100 * mean:.0f}% of the mean "
+                       f"spacing sqrt(4π/k) on average (at most {100 * mx:.0f}%).")
     if ("ccvt_lebesgue", args.nmax) in by and ("maxdet_file", args.nmax) in by:
         a, b = by[("ccvt_lebesgue", args.nmax)], by[("maxdet_file", args.nmax)]
         rep.append(f"  - Goal: at n = {args.nmax} the Λ-polished CCVT has Λ = {a['lebesgue']:.2f} "

@@ -4,7 +4,8 @@ Prints the mesh norm (exact from the Voronoi vertices, and sampled), the Lebesgu
 (refined, and sampled over M points), cond(G), and the interpolatory quadrature weights' min/max
 scaled by k/(4π) and their sum.  POINTS is a ``.npy`` (k, 3) array or a text table with 3 or 4
 columns (x y z [w]); with a fourth column the largest difference between the given weights and
-the computed ones is reported too (``w_file_max_diff``).
+the computed ones is reported too (``w_file_max_diff``).  ``--family F --degree N`` generates
+the points of a family of :mod:`sphcvt.interp.pointsets` instead (``--save`` keeps them).
 """
 
 from __future__ import annotations
@@ -19,14 +20,22 @@ from ._common import load_points, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..interp.pointsets import FAMILIES
+
     p = sub.add_parser(
         "analyze", help="mesh norm, Lebesgue constant, cond(G) and quadrature weights of points",
         description="Section 5 measures of a point set on the unit sphere for polynomial "
         "degree N: k, degree, mesh_norm, mesh_norm_sampled, h_np1, lebesgue, lebesgue_sampled, "
         "cond, w_min, w_max (scaled by k/(4 pi)), w_sum, weights_positive, seconds.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("points", metavar="POINTS", help=".npy (k, 3) or text with 3 or 4 columns "
-                   "(x y z [w])")
+    p.add_argument("points", metavar="POINTS", nargs="?", default=None,
+                   help=".npy (k, 3) or text with 3 or 4 columns (x y z [w])")
+    p.add_argument("--family", default=None,
+                   help="instead of POINTS, generate the (N+1)^2 points of a family: "
+                   + ", ".join(FAMILIES))
+    p.add_argument("--seed", type=int, default=0, help="seed of a random --family")
+    p.add_argument("--save", metavar="PATH", default=None,
+                   help="save the --family points as .npy")
     p.add_argument("--degree", "-n", type=int, default=None,
                    help="polynomial degree N (default: sqrt(k) - 1 when k is a square)")
     p.add_argument("--samples", type=int, default=40_000,
@@ -47,7 +56,28 @@ def run(args: argparse.Namespace) -> int:
 
     if args.samples is None or args.samples < 1:
         raise InputError(f"--samples must be >= 1, got {args.samples}")
-    pts, wfile = load_points(args.points)
+    if (args.points is None) == (args.family is None):
+        raise InputError("give either POINTS or --family (not both)")
+    if args.family is not None:
+        from ..interp.pointsets import family_points
+
+        if args.degree is None:
+            raise InputError("--family needs --degree")
+        if args.seed < 0:
+            raise InputError(f"--seed must be >= 0, got {args.seed}")
+        t_gen = time.perf_counter()
+        pts = family_points(args.family, args.degree, rng=args.seed)
+        t_gen = time.perf_counter() - t_gen
+        if pts is None:
+            raise InputError(f"family {args.family!r} has no set of {(args.degree + 1) ** 2} "
+                             "points")
+        wfile = None
+        if args.save:
+            from ._common import atomic_save_npy
+
+            atomic_save_npy(args.save, pts)
+    else:
+        pts, wfile = load_points(args.points)
     pts = unit_points(pts, name="POINTS", normalize=args.normalize)
     k = len(pts)
     degree = args.degree
@@ -67,6 +97,9 @@ def run(args: argparse.Namespace) -> int:
     for m in msgs:
         print(f"sphcvt analyze: warning: {m}", file=sys.stderr)
     out["warnings"] = msgs
+    if args.family is not None:
+        out["family"] = args.family
+        out["gen_seconds"] = t_gen
     if wfile is not None:
         from ..interp.gram import Interpolator
 

@@ -356,12 +356,12 @@ DIFFERENCES_FROM_PAPER = (
     "maximum over all Voronoi vertices (the exact value from the Voronoi vertices is >= the "
     "sampled one, which the paper used).",
     "The CCVT Lebesgue constant depends on which local minimum the optimizer finds: some CCVTs "
-    "are nearly singular for interpolation (cond(G) up to 1e10), giving Λ of 1e3-1e5 and "
+    "are nearly singular for interpolation (cond(G) up to 1e11), giving Λ of 1e3-1e5 and "
     "sometimes negative weights, which the paper's figures do not show. The paper notes the "
     "non-monotonicity and attributes it to local minima.",
     "Selecting among several CCVT starts, or polishing the CCVT by maximising log det G and then "
-    "minimising Λ directly (a few % of the spacing), removes the near-singularity; the polished "
-    "sets reach Λ below the maximum-determinant sets'.",
+    "minimising Λ directly (the points move by a fraction of their spacing), removes the "
+    "near-singularity; the polished sets reach Λ below the maximum-determinant sets'.",
 )
 
 

@@ -1,4 +1,4 @@
-"""The reproducing kernel of spherical polynomials of degree <= n, ``G_n(t) = (n+1)/(4π) P_n^{(1,0)}(t)``.
+"""The reproducing kernel ``G_n(t) = (n+1)/(4π) P_n^{(1,0)}(t)`` of polynomials of degree <= n.
 
 For the space ``P_n`` of spherical polynomials of degree <= n on the unit sphere (dimension
 ``(n+1)^2``) with the L2 inner product, the reproducing kernel is zonal,

@@ -168,7 +168,8 @@ def _refine(ip: Interpolator, x0: np.ndarray, lam0: np.ndarray, *, step0: float,
 
 
 def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool = True,
-                      n_starts: int = 24, max_iter: int = 40, interpolator: Interpolator | None = None,
+                      n_starts: int = 24, max_iter: int = 40,
+                      interpolator: Interpolator | None = None,
                       cond_warn: float = COND_WARN) -> LebesgueResult:
     """Lebesgue constant ``Λ_n = max_x ||G^{-1} g(x)||_1`` of nodes ``points``, sampled and refined.
 
