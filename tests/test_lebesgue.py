@@ -127,3 +127,13 @@ def test_bad_input():
     with pytest.raises(InputError, match="cond_warn"):
         Interpolator(pts, 2, cond_warn=0.5)
     assert math.isfinite(ip.log_det) and ip.eigenvalues.shape == (9,)
+
+
+def test_fewer_nodes_than_the_dimension_give_a_minimum_norm_interpolant():
+    from sphcvt.sphere.pointsets import icosahedral
+
+    x = icosahedral(1)  # 42 nodes, degree 6 has dimension 49
+    ip = Interpolator(x, 6)
+    f = np.cos(3 * x[:, 0]) + x[:, 2]
+    np.testing.assert_allclose(ip.fit(f)(x), f, atol=1e-12)
+    assert lebesgue_constant(x, 6, samples=2_000, refine=False).sampled >= 1.0
