@@ -145,3 +145,14 @@ def test_analyze_points_keys_and_sweep_errors():
         section5_sweep(3, families=("hexagons",))
     with pytest.raises(InputError, match="family"):
         family_points("hexagons", 3)
+
+
+def test_maximize_logdet_recovers_from_a_singular_start():
+    # four points within 1e-9 of one great circle: G is numerically singular (no Cholesky), so
+    # the ascent starts on the shifted G + δI and still reaches the regular tetrahedron
+    n = 1
+    flat = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0.0]]) + 1e-9 * uniform_random(4, 0)
+    flat /= np.linalg.norm(flat, axis=1)[:, None]
+    assert logdet(flat, n) == -math.inf
+    res = maximize_logdet(flat, n)
+    assert res.value == pytest.approx(logdet(maxdet(1)[0], 1), abs=1e-8)

@@ -21,8 +21,12 @@ How our numbers relate to the paper's figures (Du, Gunzburger & Ju 2003, Section
   refined one (local maximisation) is larger and closer to the true Λ.
 * Fig. 5.3: the weights of our CCVTs are positive and within [0.6, 1.4] (scaled) for most n but
   not all: a nearly singular G can spread them (seen for some starts around n = 15-30).
-* The CCVT-based families "ccvt_maxdet" and "ccvt_lebesgue" (polished for interpolation) reach
-  and beat the maximum-determinant sets' Λ (≈ 1.2 n) -- see validation/section5.py.
+* "ccvt_selected" (best of 4 starts by sampled Λ) keeps every weight in [0.66, 1.24] for
+  n <= 30 with Λ growing roughly exponentially (2 -> ~500), probably the closest to the
+  paper's own CCVTs.  "ccvt_maxdet" (log det G polished) has Λ within ~1.35x of the max-det
+  sets'; "ccvt_lebesgue" (then Λ polished) is below the max-det sets' Λ at every n <= 30
+  (Λ ≈ 0.7 n + 2.5, close to Sloan & Womersley's 0.7 n + 1.8) with all weights positive --
+  see validation/section5.py and data_out/section5/report.txt.
 """
 
 from __future__ import annotations
@@ -360,8 +364,9 @@ DIFFERENCES_FROM_PAPER = (
     "sometimes negative weights, which the paper's figures do not show. The paper notes the "
     "non-monotonicity and attributes it to local minima.",
     "Selecting among several CCVT starts, or polishing the CCVT by maximising log det G and then "
-    "minimising Λ directly (the points move by a fraction of their spacing), removes the "
-    "near-singularity; the polished sets reach Λ below the maximum-determinant sets'.",
+    "minimising Λ directly, removes the near-singularity (the points move by about a quarter of "
+    "their spacing on average, a few by more than one spacing where the CCVT was nearly "
+    "singular); the polished sets reach Λ below the maximum-determinant sets' at every n <= 30.",
 )
 
 

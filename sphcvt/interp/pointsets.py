@@ -27,7 +27,9 @@ For degree n every family gives ``k = (n+1)^2`` points on the unit sphere:
     and some of them are nearly singular for interpolation; selection avoids the worst.
 ``"ccvt_maxdet"``
     A CCVT polished by local maximisation of ``log det G`` started from it
-    (:func:`maximize_logdet`); the points move by a fraction of their spacing.
+    (:func:`maximize_logdet`).  Together with the Λ polishing below the points move by about a
+    quarter of their spacing on average (measured for n <= 30), more where the CCVT was nearly
+    singular.  Alone it gives Λ within about 1.35x of the max-det sets', not always below.
 ``"ccvt_lebesgue"``
     ``"ccvt_maxdet"`` polished further by direct local minimisation of the Lebesgue constant
     (:func:`minimize_lebesgue`): the peaks of λ are located and pushed down with a smoothed
@@ -229,16 +231,34 @@ def logdet(points, degree: int) -> float:
     return float(2.0 * np.log(np.diag(c)).sum())
 
 
+def _shifted_cholesky(g: np.ndarray, scale: float) -> np.ndarray:
+    """Upper Cholesky factor of G, or of ``G + δ I`` with the smallest δ in
+    ``scale * (1e-12, 1e-10, ..., 1e-2)`` that makes it positive definite.
+
+    Near-singular starts (e.g. random points at n >= 20, cond(G) ~ 1e13) then still give a
+    finite objective whose gradient pushes the small eigenvalues up; for positive definite G
+    nothing changes.
+    """
+    try:
+        return sla.cholesky(g, lower=False, check_finite=False)
+    except np.linalg.LinAlgError:
+        pass
+    for e in range(-12, 0, 2):
+        try:
+            return sla.cholesky(g + (scale * 10.0 ** e) * np.eye(len(g)), lower=False,
+                                check_finite=False)
+        except np.linalg.LinAlgError:
+            continue
+    return sla.cholesky(g + scale * np.eye(len(g)), lower=False, check_finite=False)
+
+
 def _logdet_fg(yflat: np.ndarray, k: int, n: int):
-    """(-log det G, -gradient) for L-BFGS; x = y / |y|."""
+    """(-log det G, -gradient) for L-BFGS; x = y / |y| (G shifted if not positive definite)."""
     x, r = _normalize_rows(yflat.reshape(k, 3))
     t = np.clip(x @ x.T, -1.0, 1.0)
     np.fill_diagonal(t, 1.0)
     g, dg = jacobi_kernel_derivatives(t, n, order=1)
-    try:
-        c = sla.cholesky(g, lower=False, check_finite=False)
-    except np.linalg.LinAlgError:
-        return 1e300, np.zeros_like(yflat)
+    c = _shifted_cholesky(g, (n + 1) ** 2 / (4 * math.pi))
     ld = 2.0 * np.log(np.diag(c)).sum()
     ginv = sla.cho_solve((c, False), np.eye(k), check_finite=False)
     w = ginv * dg
