@@ -4,7 +4,8 @@
   hexagonal asymptote 2.199; other families' h (n+1) overlaid (icosahedral sets at the
   equivalent degree ``sqrt(k) - 1``).
 * Fig. 5.2 -- Lebesgue constant vs n, log scale (refined; the CCVT's sampled value dashed),
-  with the reference lines 1.2 n and 0.7 n + 1.8 (Sloan & Womersley).
+  with the reference lines 1.2 n and 0.7 n + 1.8 (Sloan & Womersley); a second panel zooms
+  (linear scale) on the polished CCVTs and the maximum-determinant sets.
 * Fig. 5.3 -- max and min quadrature weights scaled by k / (4π), with the band [0.6, 1.4].
 
 Input is the list of row dicts of :func:`sphcvt.interp.analysis.section5_sweep`.  matplotlib
@@ -122,8 +123,8 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
 
 
 def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
-    """Fig. 5.2: Lebesgue constant vs n (log scale); returns the PNG path."""
-    fig, (ax,) = _new_figure(1, width=7.5)
+    """Fig. 5.2: Lebesgue constant vs n (log scale, all families; linear zoom on the good ones)."""
+    fig, (ax, az) = _new_figure(2, width=6.8)
     nmax = 1
     for fam in _families(rows):
         if fam == "icosahedral":
@@ -135,18 +136,25 @@ def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
         nmax = max(nmax, int(fn.max()))
         ax.plot(fn, fv, marker + "-", color=colour, label=label, ms=4,
                 lw=1.8 if fam in ("ccvt", "ccvt_lebesgue") else 0.8)
+        if fam in ("ccvt_maxdet", "ccvt_lebesgue", "maxdet_file", "maxdet"):
+            az.plot(fn, fv, marker + "-", color=colour, label=label, ms=4,
+                    lw=1.8 if fam == "ccvt_lebesgue" else 0.8)
     n0, s0 = _series(rows, "ccvt", "lebesgue_sampled")
     if len(n0):
         ax.plot(n0, s0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
                 label=f"CCVT, sampled ({_samples_label(rows)})")
     nn = np.arange(1, nmax + 1)
-    ax.plot(nn, 1.2 * nn, color="grey", lw=1, ls="--", label="1.2 n")
-    ax.plot(nn, 0.7 * nn + 1.8, color="grey", lw=1, ls=":", label="0.7 n + 1.8")
+    for a in (ax, az):
+        a.plot(nn, 1.2 * nn, color="grey", lw=1, ls="--", label="1.2 n")
+        a.plot(nn, 0.7 * nn + 1.8, color="grey", lw=1, ls=":", label="0.7 n + 1.8")
+        a.set_xlabel("degree n  (k = (n+1)²)")
+        a.set_ylabel("Lebesgue constant Λ_n")
     ax.set_yscale("log")
-    ax.set_xlabel("degree n  (k = (n+1)²)")
-    ax.set_ylabel("Lebesgue constant Λ_n")
     ax.set_title("Fig. 5.2: norm of the interpolation operator")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=6, ncol=2)
+    az.set_ylim(0, 1.5 * nmax + 3)
+    az.set_title("polished CCVTs vs max-det sets (linear scale)")
+    az.legend(fontsize=7)
     return _save(fig, path, dpi)
 
 
