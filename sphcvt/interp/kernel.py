@@ -115,13 +115,10 @@ def _recurrence_numpy(t: np.ndarray, n: int, nderiv: int) -> list[np.ndarray]:
 
 
 # --------------------------------------------------------------------------- numba version
-try:  # pragma: no cover - exercised when numba is installed
-    import numba as _nb
+import importlib.util as _ilu
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    _nb = None
-    HAVE_NUMBA = False
+#: Whether numba is installed (it is imported on the first compiled evaluation, not here).
+HAVE_NUMBA = _ilu.find_spec("numba") is not None
 
 _NB_FUNCS: dict = {}
 
@@ -137,7 +134,8 @@ def _numba_funcs(parallel: bool):  # pragma: no cover - compiled code is not tra
     """Compile (once, cached on disk) the blocked recurrences, threaded or not."""
     if parallel in _NB_FUNCS:
         return _NB_FUNCS[parallel]
-    nb = _nb
+    import numba as nb
+
     blk = 256
 
     @nb.njit(parallel=parallel, cache=True, fastmath=True)
