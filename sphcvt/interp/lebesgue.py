@@ -10,8 +10,11 @@ interpolation operator; Sloan & Womersley 2000).  Two estimates are returned:
 * **refined** -- local maximisation of λ on the sphere from the best sampled candidates (local
   maxima of λ over the sample cloud): Riemannian Newton steps on the smooth branch
   ``s^T G^{-1} g(x)`` (s = the signs of the Lagrange functions), safeguarded by gradient steps
-  and accepted only when λ increases.  Still a lower bound, but a much tighter one: λ has sharp
-  peaks of width ~ 1/n, so at large n 40,000 samples miss part of the peak height.
+  and accepted only when λ increases.  Still a lower bound, but a tighter one: λ has peaks of
+  width ~ 1/n, so as n grows 40,000 samples miss part of the peak height (measured: the refined
+  value is up to 2% (0.3% on average) above the sampled one for n <= 30 and 3% above it for a
+  CCVT at n = 50;
+  for the maximum-determinant set at n = 4, 2,000 samples miss 0.1% of it).
 
 The work is dominated by ``G^{-1} [g(y_1) ... g(y_M)]``, a ``k x k`` by ``k x M`` product done
 in chunks (memory O(k * chunk), see :data:`sphcvt.interp.gram.CHUNK_BYTES`).
