@@ -12,9 +12,8 @@ interpolation operator; Sloan & Womersley 2000).  Two estimates are returned:
   ``s^T G^{-1} g(x)`` (s = the signs of the Lagrange functions), safeguarded by gradient steps
   and accepted only when λ increases.  Still a lower bound, but a tighter one: λ has peaks of
   width ~ 1/n, so as n grows 40,000 samples miss part of the peak height (measured: the refined
-  value is up to 2% (0.3% on average) above the sampled one for n <= 30 and 3% above it for a
-  CCVT at n = 50;
-  for the maximum-determinant set at n = 4, 2,000 samples miss 0.1% of it).
+  value is up to 2% (0.3% on average) above the sampled one for n <= 30, and 3% above it for
+  a CCVT at n = 50).
 
 The work is dominated by ``G^{-1} [g(y_1) ... g(y_M)]``, a ``k x k`` by ``k x M`` product done
 in chunks (memory O(k * chunk), see :data:`sphcvt.interp.gram.CHUNK_BYTES`).
