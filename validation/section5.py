@@ -176,7 +176,7 @@ def main(argv=None) -> int:
     if not args.no_start_stats:
         stats = start_statistics()
         rep.append("\nSingle CCVTs (16 random starts each): the paper's weight claim is typical, "
-                   "not universal:")
+                   "not universal; Λ follows cond(G):")
         for st in stats:
             rep.append(f"  n = {st['degree']}: {st['in_band']}/{st['starts']} in [0.6, 1.4], "
                        f"{st['positive']}/{st['starts']} all positive; median cond "
@@ -204,8 +204,7 @@ def main(argv=None) -> int:
         if worst["cond"] > 1e6:
             rep.append("    They are nearly singular for interpolation at some degrees (Λ "
                        "explodes there), which is why the paper, after Sloan & Womersley, "
-                       "dismisses them; their weights, where G is not singular, are "
-                       "well clustered.")
+                       "dismisses them.")
         else:
             rep.append("    No near-singularity was seen in this range.")
     def points_of(family, n):
