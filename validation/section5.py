@@ -14,7 +14,9 @@ the issue's goal (a CCVT-based family with Λ no worse than the max-det sets' at
 and all weights positive), and explains where our numbers differ from the paper's figures.
 
 Usage: ``python validation/section5.py [--nmax 30] [--families ccvt,maxdet_file,...] [--out DIR]``
-(all families to n = 30: several minutes on 2 cores, dominated by the Λ polishing).
+(all families to n = 30: about 10 minutes on 2 shared cores (574 s measured), dominated by
+the Λ polishing (~40% of it) and the other optimised families; ``--families ccvt,maxdet_file``
+takes ~15 s).
 """
 
 from __future__ import annotations

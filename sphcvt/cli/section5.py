@@ -5,8 +5,8 @@ sampled), cond(G) and the scaled quadrature weights' extremes; writes ``section5
 ``section5.json`` (rows, the paper's claims checked, the differences from the paper explained)
 and ``fig5_1.png``, ``fig5_2.png``, ``fig5_3.png`` into ``--out``.
 
-The CCVT-only sweep to n = 30 takes some 20 s on 2 cores; all families (the Λ-polished CCVTs
-dominate) several minutes.
+The CCVT-only sweep to n = 30 takes about 12 s on 2 cores; all families about 10 minutes (the
+Λ-polished CCVTs and the other optimised families dominate).
 """
 
 from __future__ import annotations
