@@ -9,12 +9,17 @@ fresh subprocess (so that peak memory is per run), until ``r_rms <= tol``, the e
 budget, or the wall-clock limit.  Recorded: iterations, evaluations (Voronoi diagrams),
 seconds, final energy, r_rms, r_max, peak RSS, and the residual history.
 
-Lloyd (``sphcvt.optimize.lloyd``, the baseline) rarely reaches 1e-6 at these sizes; its
-asymptotic rate is measured on the last half of its run (geometric fit of r_rms per
-evaluation) and the evaluations it would need are extrapolated (column ``lloyd_evals_to_tol``,
-``ratio_vs_lloyd`` = that number / the method's evaluations).  ``lloyd-fast`` is the same
-iteration (Anderson with memory 0) on the fast evaluator, to separate per-evaluation cost
-from iteration count.
+Lloyd (``sphcvt.optimize.lloyd``, the baseline) rarely reaches 1e-6 at these sizes.
+``lloyd-fast`` is the same iteration (``anderson`` with memory 0: identical iterates, checked
+in the tests) on the fast evaluator; it runs long (``--lloyd-fast-evals``), its asymptotic rate
+is measured on the last third of its run (geometric fit of r_rms per evaluation) and the
+evaluations Lloyd would need are extrapolated (column ``lloyd_evals_to_tol``;
+``ratio_vs_lloyd`` = that number / the method's evaluations).  ``lloyd`` itself (core
+evaluator) runs ``--lloyd-evals`` evaluations for its cost per evaluation.  Since Lloyd's
+rate keeps slowing down, the run extrapolation is optimistic for Lloyd; the asymptotic rate
+``1 - λ_min((2D)^{-1} H)`` is also computed (LOBPCG with Hessian-vector products at the
+P-L-BFGS result; columns ``*_hessian``): Lloyd from where its run stopped down to ``tol`` at
+that rate.
 
 Writes ``data_out/bench_ccvt.csv``, ``data_out/bench_ccvt.json`` (with histories) and
 ``data_out/bench_ccvt_convergence.png`` (r_rms vs seconds).  Each run of a method reports a
@@ -51,18 +56,44 @@ OUT = ROOT / "data_out"
 METHODS = ("lloyd", "lloyd-fast", "anderson", "lbfgs", "plbfgs", "pnlcg", "multilevel")
 
 
+def refined_width_km(d_deg):
+    """Cell width (km) at angular distance ``d_deg`` (degrees) from the refinement centre."""
+    return 30.0 + 90.0 * 0.5 * (1.0 + np.tanh((d_deg - 25.0) / 6.0))
+
+
 def refined_density():
-    """30 km in a cap of 25° around (-100°, 40°), 120 km elsewhere, tanh transition (6°)."""
+    """30 km in a cap of 25° around (-100°, 40°), 120 km elsewhere, tanh transition (6°).
+
+    ρ = (h_min / h)^4 with h_min = 30 km, as :class:`sphcvt.density.CellWidthDensity` defines
+    it, but evaluated directly in Cartesian coordinates (the lon/lat round trip of
+    ``CellWidthDensity`` costs 5x more, and the quadrature calls the density at 54 points per
+    cell per evaluation); ``tests``-style agreement with ``CellWidthDensity`` is checked once
+    below at import (to 1e-12).
+    """
+    from sphcvt.density import FunctionDensity, lonlat_to_xyz
+
+    c = lonlat_to_xyz(-100.0, 40.0)
+
+    def rho(x):
+        u = x / np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
+        d = np.degrees(np.arccos(np.clip(u @ c, -1.0, 1.0)))
+        return (30.0 / refined_width_km(d)) ** 4
+
+    return FunctionDensity(rho, name="refined-30-120km", maximum=1.0)
+
+
+def _check_refined_density() -> float:
     from sphcvt.density import CellWidthDensity, lonlat_to_xyz
 
     c = lonlat_to_xyz(-100.0, 40.0)
 
     def width(lon, lat):
         x = lonlat_to_xyz(lon, lat)
-        d = np.degrees(np.arccos(np.clip(x @ c, -1.0, 1.0)))
-        return 30.0 + 90.0 * 0.5 * (1.0 + np.tanh((d - 25.0) / 6.0))
+        return refined_width_km(np.degrees(np.arccos(np.clip(x @ c, -1.0, 1.0))))
 
-    return CellWidthDensity(width, h_min=30.0, name="refined-30-120km")
+    ref = CellWidthDensity(width, h_min=30.0)
+    x = np.random.default_rng(1).standard_normal((2000, 3))
+    return float(np.abs(ref(x) - refined_density()(x)).max())
 
 
 def density_of(name: str):
@@ -77,8 +108,95 @@ def levels_for(n: int) -> int:
     return levels
 
 
+def lloyd_asymptotic_rate(points, density=None, *, k: int = 4, maxiter: int = 40,
+                          seed: int = 0) -> tuple[float, int]:
+    """Lloyd's asymptotic linear rate at a CVT: ``1 - λ_min((2D)^{-1} H)``.
+
+    Near a fixed point Lloyd's map is ``z -> z - (2D)^{-1} g(z)`` (D = diag(m_i)), so its
+    rate is set by the smallest eigenvalue of ``(2D)^{-1} H`` on the tangent space without
+    the three rotations (H: the Hessian).  LOBPCG with the graph-Laplacian preconditioner,
+    Hessian-vector products by central differences of the tangent gradient.
+
+    Returns
+    -------
+    (lambda_min, gradient evaluations used)
+    """
+    from scipy.sparse.linalg import LinearOperator, lobpcg
+
+    from sphcvt.optimize.linesearch import transport
+    from sphcvt.optimize.preconditioners import LaplacianPreconditioner
+    from sphcvt.sphere.repair import Evaluator, spatial_order
+
+    z = np.ascontiguousarray(points)
+    z = z[spatial_order(z)]
+    radius = float(np.linalg.norm(z[0]))
+    ev = Evaluator(density, radius=radius)
+    e0 = ev(z)
+    n = len(z)
+    m = e0.moments.mass
+    pre = LaplacianPreconditioner.from_evaluation(e0, solver="amg", cycles=2)
+    h = 1e-6 * radius * math.sqrt(4 * math.pi / n)
+    calls = [0]
+
+    def hv(V):
+        out = np.empty_like(V)
+        for c in range(V.shape[1]):
+            v = transport(z, V[:, c].reshape(n, 3))
+            nv = np.linalg.norm(v)
+            if nv == 0:
+                out[:, c] = 0
+                continue
+            v /= nv
+            zp = z + h * v
+            zp *= (radius / np.linalg.norm(zp, axis=1))[:, None]
+            zm = z - h * v
+            zm *= (radius / np.linalg.norm(zm, axis=1))[:, None]
+            gp, gm = ev(zp, base=e0).gradient, ev(zm, base=e0).gradient
+            calls[0] += 2
+            out[:, c] = transport(z, (gp - gm) / (2 * h)).ravel() * nv
+        return out
+
+    def bm(V):
+        V = V if V.ndim > 1 else V[:, None]
+        return np.stack([transport(z, 2 * m[:, None] * V[:, c].reshape(n, 3)).ravel()
+                         for c in range(V.shape[1])], 1)
+
+    def tm(V):
+        V = V if V.ndim > 1 else V[:, None]
+        return np.stack([pre.apply(z, V[:, c].reshape(n, 3)).ravel()
+                         for c in range(V.shape[1])], 1)
+
+    shape = (3 * n, 3 * n)
+    def col(f):
+        return lambda v: f(np.reshape(v, (-1, 1)))[:, 0]
+
+    H = LinearOperator(shape, matvec=col(hv), matmat=hv, dtype=float)
+    B = LinearOperator(shape, matvec=col(bm), matmat=bm, dtype=float)
+    T = LinearOperator(shape, matvec=col(tm), matmat=tm, dtype=float)
+    rot = []
+    for a in range(3):
+        om = np.zeros(3)
+        om[a] = 1.0
+        rot.append(np.cross(om, z).ravel())
+    rng = np.random.default_rng(seed)
+    X = np.stack([transport(z, rng.standard_normal((n, 3))).ravel() for _ in range(k)], 1)
+    w, _ = lobpcg(H, X, B=B, M=T, Y=np.stack(rot, 1), tol=1e-4, maxiter=maxiter,
+                  largest=False)
+    return float(np.min(w)), calls[0]
+
+
 def _run(method: str, n: int, dname: str, tol: float, max_evals: int, time_limit: float,
-         queue) -> None:
+         queue, hessian: bool = False) -> None:
+    try:
+        _run_inner(method, n, dname, tol, max_evals, time_limit, queue, hessian)
+    except BaseException as exc:  # report instead of leaving the parent waiting
+        import traceback
+
+        queue.put({"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
+        raise
+
+
+def _run_inner(method, n, dname, tol, max_evals, time_limit, queue, hessian) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from sphcvt.optimize import StopRule, run
     from sphcvt.sphere.sampling import monte_carlo_points
@@ -120,29 +238,37 @@ def _run(method: str, n: int, dname: str, tol: float, max_evals: int, time_limit
     for key in ("line_search", "evaluator", "preconditioner", "laplacian"):
         if key in info:
             out[key] = info[key]
+    if hessian and res.r_rms <= 10 * tol:
+        t = time.perf_counter()
+        lam, calls = lloyd_asymptotic_rate(res.points, rho)
+        out.update(lloyd_lambda_min=lam, lloyd_lambda_gradient_calls=calls,
+                   lloyd_lambda_seconds=time.perf_counter() - t)
     queue.put(out)
 
 
-def run_one(method, n, dname, tol, max_evals, time_limit) -> dict:
+def run_one(method, n, dname, tol, max_evals, time_limit, hessian=False) -> dict:
     ctx = mp.get_context("spawn")  # a fresh interpreter: per-run peak memory
     q = ctx.Queue()
-    p = ctx.Process(target=_run, args=(method, n, dname, tol, max_evals, time_limit, q))
+    p = ctx.Process(target=_run, args=(method, n, dname, tol, max_evals, time_limit, q,
+                                       hessian))
     p.start()
     try:
         out = q.get(timeout=time_limit * 3 + 600)
     finally:
         p.join(timeout=60)
+    if "error" in out:
+        raise RuntimeError(f"{method} n={n} {dname} failed: {out['error']}\n{out['traceback']}")
     return out
 
 
 def lloyd_extrapolation(hist: list[float], tol: float) -> tuple[float, float]:
-    """Rate per evaluation on the last half of a Lloyd run, evaluations to reach ``tol``."""
+    """Rate per evaluation on the last third of a Lloyd run, evaluations to reach ``tol``."""
     r = np.asarray(hist, dtype=float)
     if len(r) < 20 or r[-1] <= tol:
         return float("nan"), float(len(r))
     k = np.arange(len(r))
-    half = len(r) // 2
-    slope = np.polyfit(k[half:], np.log(r[half:]), 1)[0]
+    start = (2 * len(r)) // 3  # the last third: past the fast initial phase
+    slope = np.polyfit(k[start:], np.log(r[start:]), 1)[0]
     rate = math.exp(slope)
     if rate >= 1:
         return rate, float("inf")
@@ -214,9 +340,18 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     ap.add_argument("--tol", type=float, default=1e-6)
     ap.add_argument("--max-evals", type=int, default=5000)
-    ap.add_argument("--lloyd-evals", type=int, default=400,
-                    help="evaluation cap of the Lloyd runs (their rate is extrapolated)")
+    ap.add_argument("--lloyd-evals", type=int, default=100,
+                    help="evaluation cap of the (slow, core-evaluator) Lloyd runs: their cost "
+                    "per evaluation")
+    ap.add_argument("--lloyd-fast-evals", type=int, default=3000,
+                    help="evaluation cap of the lloyd-fast runs (same iterates as Lloyd, fast "
+                    "evaluator), whose rate is extrapolated to the tolerance")
     ap.add_argument("--time-limit", type=float, default=900.0, help="seconds per run")
+    ap.add_argument("--lloyd-time-limit", type=float, default=None,
+                    help="seconds per Lloyd / Lloyd-fast / Anderson run (default --time-limit)")
+    ap.add_argument("--no-hessian", action="store_true",
+                    help="skip Lloyd's asymptotic rate from the Hessian (LOBPCG at the "
+                    "plbfgs result)")
     ap.add_argument("--out", default=str(OUT / "bench_ccvt"))
     ap.add_argument("--eval-only", type=int, nargs="*", default=None,
                     help="only time single evaluations at these sizes")
@@ -232,22 +367,44 @@ def main(argv=None) -> int:
             print(json.dumps(r))
         atomic_write_json(str(out) + "_eval.json", rows)
         return 0
+    if "refined" in args.densities:
+        err = _check_refined_density()
+        assert err < 1e-12, err
     rows = []
     for n in args.sizes:
         for d in args.densities:
             lloyd = None
-            for m in args.methods:
-                cap = args.lloyd_evals if m in ("lloyd", "lloyd-fast") else args.max_evals
-                r = run_one(m, n, d, args.tol, cap, args.time_limit)
-                if m == "lloyd":
+            # the Lloyd reference first: its extrapolated evaluation count is the baseline
+            order = sorted(args.methods, key=lambda m: (m != "lloyd-fast", m != "lloyd"))
+            for m in order:
+                cap = {"lloyd": args.lloyd_evals,
+                       "lloyd-fast": args.lloyd_fast_evals}.get(m, args.max_evals)
+                limit = args.time_limit
+                if m in ("lloyd", "lloyd-fast", "anderson") and args.lloyd_time_limit:
+                    limit = args.lloyd_time_limit
+                r = run_one(m, n, d, args.tol, cap, limit,
+                            hessian=(m == "plbfgs" and not args.no_hessian))
+                r["seconds_per_evaluation"] = r["seconds"] / max(1, r["evaluations"])
+                if m == "lloyd-fast" or (m == "lloyd" and lloyd is None):
                     rate, need = lloyd_extrapolation(r["residual_history"], args.tol)
                     r["lloyd_rate"] = rate
                     r["lloyd_evals_to_tol"] = need
                     lloyd = r
-                if lloyd is not None and m != "lloyd":
+                if lloyd is not None and r is not lloyd:
                     r["ratio_vs_lloyd"] = lloyd["lloyd_evals_to_tol"] / r["evaluations"]
-                    r["lloyd_seconds_per_eval"] = lloyd["seconds"] / lloyd["evaluations"]
                 rows.append(r)
+                if "lloyd_lambda_min" in r and lloyd is not None:
+                    # Lloyd from where its run stopped to tol at its asymptotic rate
+                    lam = r["lloyd_lambda_min"]
+                    r0 = lloyd["residual_history"][-1]
+                    extra = max(0.0, math.log(r0 / args.tol)) / -math.log1p(-lam)
+                    lloyd["lloyd_rate_hessian"] = 1 - lam
+                    lloyd["lloyd_evals_to_tol_hessian"] = lloyd["evaluations"] + extra
+                    for other in rows:
+                        if (other["n"], other["density"]) == (lloyd["n"], d) and \
+                                other is not lloyd:
+                            other["ratio_vs_lloyd_hessian"] = (
+                                lloyd["lloyd_evals_to_tol_hessian"] / other["evaluations"])
                 print(f"{m:11s} n={r['n']:8d} {d:8s} it={r['iterations']:6d} "
                       f"ev={r['evaluations']:6d} t={r['seconds']:8.1f}s "
                       f"r_rms={r['r_rms']:.2e} r_max={r['r_max']:.2e} E={r['energy']:.10e} "
@@ -257,9 +414,11 @@ def main(argv=None) -> int:
                       + (f" Lloyd needs ~{r['lloyd_evals_to_tol']:.3g} evals"
                          if "lloyd_evals_to_tol" in r else ""), flush=True)
                 atomic_write_json(str(out) + ".json", rows)
-    cols = ["method", "n", "density", "iterations", "evaluations", "seconds", "energy",
-            "r_rms", "r_max", "converged", "peak_rss_MB", "ratio_vs_lloyd",
-            "lloyd_evals_to_tol", "lloyd_rate", "fine_equivalent_evaluations"]
+    cols = ["method", "n", "density", "iterations", "evaluations", "seconds",
+            "seconds_per_evaluation", "energy", "r_rms", "r_max", "converged", "peak_rss_MB",
+            "ratio_vs_lloyd", "ratio_vs_lloyd_hessian", "lloyd_evals_to_tol",
+            "lloyd_evals_to_tol_hessian", "lloyd_rate", "lloyd_rate_hessian",
+            "lloyd_lambda_min", "fine_equivalent_evaluations"]
     import io
 
     buf = io.StringIO()
