@@ -22,7 +22,8 @@ from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
 from ._kernels import build_topology, cell_areas, orient_triangles
 
-__all__ = ["SphereVoronoi", "validate_sphere_points", "spherical_triangle_area"]
+__all__ = ["SphereVoronoi", "validate_sphere_points", "find_duplicates",
+           "spherical_triangle_area"]
 
 
 def validate_sphere_points(
@@ -81,13 +82,7 @@ def validate_sphere_points(
             )
         pts = pts.copy()
     if check_duplicates:
-        pairs = cKDTree(pts).query_pairs(tol.duplicate * radius, output_type="ndarray")
-        if len(pairs):
-            shown = ", ".join(f"({a}, {b})" for a, b in np.sort(pairs, axis=1)[:5].tolist())
-            raise DegenerateInputError(
-                f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
-                f"(closer than {tol.duplicate} * radius): indices {shown}"
-            )
+        _raise_duplicates(find_duplicates(pts, radius=radius), name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
     # triangulation.  Test the smallest principal axis of the cloud relative to the radius.
     centred = pts - pts.mean(axis=0)
@@ -101,6 +96,28 @@ def validate_sphere_points(
             f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
         )
     return pts
+
+
+def find_duplicates(points: np.ndarray, *, radius: float = 1.0) -> np.ndarray:
+    """Pairs ``(i, j)``, ``i < j``, of points closer than ``tol.duplicate * radius`` (KD-tree).
+
+    Returns
+    -------
+    (m, 2) ndarray of int64
+        Sorted rows, sorted lexicographically.
+    """
+    pairs = cKDTree(points).query_pairs(tol.duplicate * radius, output_type="ndarray")
+    pairs = np.sort(pairs.reshape(-1, 2).astype(np.int64), axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _raise_duplicates(pairs: np.ndarray, name: str = "points") -> None:
+    if len(pairs):
+        shown = ", ".join(f"({a}, {b})" for a, b in pairs[:5].tolist())
+        raise DegenerateInputError(
+            f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
+            f"(closer than {tol.duplicate} * radius): indices {shown}"
+        )
 
 
 def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -190,9 +207,21 @@ class SphereVoronoi:
                  check_duplicates: bool = True) -> None:
         self.radius = positive_float(radius, name="radius")
         self.points = validate_sphere_points(
-            points, radius=self.radius, normalize=normalize, check_duplicates=check_duplicates
+            points, radius=self.radius, normalize=normalize, check_duplicates=False
         )
-        self._build()
+        try:
+            self._build()
+        except DegenerateInputError:
+            if check_duplicates:  # a clearer diagnosis than a broken triangulation
+                _raise_duplicates(find_duplicates(self.points, radius=self.radius))
+            raise
+        if check_duplicates:
+            # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
+            # show up as short Delaunay edges: no KD-tree is needed on the common path.
+            d = self.points[self.edge_cells[:, 0]] - self.points[self.edge_cells[:, 1]]
+            short = np.einsum("ij,ij->i", d, d) < (tol.duplicate * self.radius) ** 2
+            if short.any():
+                _raise_duplicates(find_duplicates(self.points, radius=self.radius))
 
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
@@ -202,8 +231,11 @@ class SphereVoronoi:
         hull = _hull(unit, None)
         tri, nbr, centres, counts = self._orient(hull, unit)
         if (counts < 3).any():
-            # Some generators are "coplanar" in qhull's sense (a near co-circular configuration)
-            # and were dropped from the hull: joggle, which keeps every input point a vertex.
+            # Some generators were dropped from the hull: duplicates, or points that are
+            # "coplanar" in qhull's sense (near co-circular).  Duplicates are reported by the
+            # caller; otherwise joggle, which keeps every input point a vertex.
+            if len(find_duplicates(pts, radius=self.radius)):
+                raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
             tri, nbr, centres, counts = self._orient(hull, unit)
             if (counts < 3).any():
