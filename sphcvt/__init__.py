@@ -42,6 +42,15 @@ _LAZY = {
     "lloyd": "sphcvt.optimize.lloyd",
     "macqueen": "sphcvt.optimize.macqueen",
     "probabilistic_lloyd": "sphcvt.optimize.plloyd",
+    "jacobi_kernel": "sphcvt.interp",
+    "gram_matrix": "sphcvt.interp",
+    "Interpolator": "sphcvt.interp",
+    "lebesgue_constant": "sphcvt.interp",
+    "LebesgueResult": "sphcvt.interp",
+    "Quadrature": "sphcvt.quadrature",
+    "interpolatory_weights": "sphcvt.quadrature",
+    "mesh_norm": "sphcvt.meshnorm",
+    "mesh_norm_sampled": "sphcvt.meshnorm",
 }
 
 
