@@ -219,3 +219,29 @@ def test_bad_options(method, kw, exc):
 def test_bad_points():
     with pytest.raises(InputError, match="points"):
         run("lbfgs", np.zeros((10, 2)))
+
+
+@pytest.mark.parametrize("method", ["lbfgs", "pnlcg", "anderson"])
+def test_callback_sees_the_callers_order(method):
+    z = uniform_random(300, 9)
+    seen = {}
+
+    def cb(it, ev):
+        if it == 0:
+            seen["points"] = ev.points
+            seen["mass"] = ev.moments.mass
+            seen["grad"] = ev.gradient
+            seen["n_cells"] = ev.diagram.n_cells
+        seen["last"] = ev.points
+        return it >= 3
+
+    res = run(method, z, None, stop=StopRule(tol=0, max_evals=50), callback=cb)
+    np.testing.assert_array_equal(seen["points"], z)  # internal Morton order is hidden
+    ref = evaluate(z)
+    np.testing.assert_allclose(seen["mass"], ref.moments.mass, rtol=1e-12)
+    np.testing.assert_allclose(seen["grad"], ref.gradient, atol=1e-12 * np.abs(ref.gradient).max())
+    assert seen["n_cells"] == 300
+    assert res.message == "stopped by callback" and not res.converged
+    # the result is in the caller's order too
+    np.testing.assert_array_equal(res.points, seen["last"])
+    assert np.median(np.linalg.norm(res.points - z, axis=1)) < 0.2
