@@ -111,23 +111,21 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
     message = ""
 
     def apply_h0(q: np.ndarray) -> np.ndarray:
+        """H_0 q: the preconditioner, or γ M q with M = (2 diag(m))^{-1} or (2 mean(m))^{-1} I
+        and γ = s^T y / y^T M y of the newest pair (γ = 1 before the first pair)."""
         if h0 == "laplacian":
-            r = pre.apply(ev.points, q)
-            return r
+            return pre.apply(ev.points, q)
+        m = ev.moments.mass
         if h0 == "mass":
-            m = ev.moments.mass
-            r = q / (2.0 * np.where(m > 0, m, np.inf))[:, None]
+            scale = (1.0 / (2.0 * np.where(m > 0, m, np.inf)))[:, None]
         else:
-            r = q / (2.0 * float(np.mean(ev.moments.mass)))
-        if S:  # γ = s^T y / y^T H y of the newest pair
-            y = Y[-1]
-            hy = y / (2.0 * np.where(ev.moments.mass > 0, ev.moments.mass, np.inf))[:, None] \
-                if h0 == "mass" else y
-            yhy = inner(y, hy)
-            if yhy > 0:
-                gamma = inner(S[-1], y) / yhy
-                r = r * (gamma if h0 == "mass" else gamma * 2.0 * float(np.mean(ev.moments.mass)))
-        return r
+            scale = 1.0 / (2.0 * float(np.mean(m)))
+        if S:
+            my = scale * Y[-1]
+            ymy = inner(Y[-1], my)
+            if ymy > 0:
+                scale = scale * (inner(S[-1], Y[-1]) / ymy)
+        return scale * q
 
     while not converged and not rec.out_of_budget(iterations=iterations,
                                                   evaluations=evaluations):

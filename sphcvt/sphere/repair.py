@@ -731,6 +731,7 @@ class Evaluator:
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, radius=R)
         energy = float(E.sum())
         return FastEvaluation(pts, energy, grad, mom, areas, triang,
-                              edges[:, 2:4], kite, flips, self._noise(mass, energy))
+                              np.ascontiguousarray(edges[:, 2:4]), kite, flips,
+                              self._noise(mass, energy))
 
     __call__ = evaluate
