@@ -288,6 +288,45 @@ def _constant_moments(u, v, edges, kite):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
+    """As :func:`_constant_moments`, looping over the triangles' edges directly (no edge
+    list, no kites): the hot path of the constant-density evaluation."""
+    n = u.shape[0]
+    area = np.zeros(n)
+    fm = np.zeros((n, 3))
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            t2 = nbr[t, k]
+            if t2 <= t:
+                continue
+            p1 = tri[t, (k + 1) % 3]
+            p2 = tri[t, (k + 2) % 3]
+            A0 = v[t2, 0]
+            A1 = v[t2, 1]
+            A2 = v[t2, 2]
+            B0 = v[t, 0]
+            B1 = v[t, 1]
+            B2 = v[t, 2]
+            c0 = A1 * B2 - A2 * B1
+            c1 = A2 * B0 - A0 * B2
+            c2 = A0 * B1 - A1 * B0
+            s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            if s > 0.0:
+                f = 0.5 * np.arctan2(s, A0 * B0 + A1 * B1 + A2 * B2) / s
+            else:
+                f = 0.0
+            area[p1] += _tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
+            area[p2] += _tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
+            fm[p1, 0] += f * c0
+            fm[p1, 1] += f * c1
+            fm[p1, 2] += f * c2
+            fm[p2, 0] -= f * c0
+            fm[p2, 1] -= f * c1
+            fm[p2, 2] -= f * c2
+    return area, fm
+
+
+@njit(cache=True)
 def _fan_nodes(u, v, edges, lo, hi, bary, w):  # pragma: no cover - compiled
     """Quadrature nodes (2m, q, 3) and area weights (2m, q) of the two fans of edges lo:hi.
 
@@ -501,19 +540,38 @@ class FastEvaluation:
     """
 
     def __init__(self, points, energy, gradient, moments, areas, triangulation, edges,
-                 kite_mass, flips, noise, diagram=None) -> None:
+                 kite_mass, flips, noise, diagram=None, kites=None) -> None:
         self.points = points
         self.energy = float(energy)
         self.gradient = gradient
         self.moments = moments
         self.areas = areas
         self.triangulation = triangulation
-        self.edges = edges
-        self.kite_mass = kite_mass
+        self._edges = edges
+        self._kite_mass = kite_mass
+        self._kites = kites  # computes (edges, kite_mass) on demand
         self.flips = int(flips)
         self.energy_noise = float(noise)
         self._diagram = diagram
         self._residuals = None
+
+    def _load_kites(self) -> None:
+        if self._edges is None and self._kites is not None:
+            self._edges, self._kite_mass = self._kites()
+            self._kites = None
+
+    @property
+    def edges(self):
+        """(ne, 2) int64: the Delaunay edges (cell pairs), each once (None on the core path
+        until the diagram is built)."""
+        self._load_kites()
+        return self._edges
+
+    @property
+    def kite_mass(self):
+        """(ne,) float: ``∫_{τ_ij ∪ τ_ji} ρ dA`` of each edge (Hateley et al., eq. 8)."""
+        self._load_kites()
+        return self._kite_mass
 
     @property
     def diagram(self):
@@ -693,10 +751,9 @@ class Evaluator:
         v, ok = _circumcentres(u, triang.triangles)
         if not ok:
             return None
-        edges = _edges(triang.triangles, triang.neighbors)
-        kite = np.empty(len(edges))
+        kites = None
         if self.density.is_constant:
-            area, fm = _constant_moments(u, v, edges, kite)
+            area, fm = _constant_moments_tri(u, v, triang.triangles, triang.neighbors)
             if abs(area.sum() - 4.0 * np.pi) > 1e-8 * 4.0 * np.pi:
                 return None
             value = self._value
@@ -704,9 +761,18 @@ class Evaluator:
             M = fm * (value * R**3)
             E = 2.0 * R * R * mass - 2.0 * np.einsum("ij,ij->i", pts, M)
             np.maximum(E, 0.0, out=E)
-            kite *= value * R * R
             areas = area * (R * R)
+            edges = kite = None
+
+            def kites():
+                uu = pts / R
+                e4 = _edges(triang.triangles, triang.neighbors)
+                k = np.empty(len(e4))
+                _constant_moments(uu, _circumcentres(uu, triang.triangles)[0], e4, k)
+                return np.ascontiguousarray(e4[:, 2:4]), k * (value * R * R)
         else:
+            edges = _edges(triang.triangles, triang.neighbors)
+            kite = np.empty(len(edges))
             mass = np.zeros(n)
             fm = np.zeros((n, 3))
             en = np.zeros(n)
@@ -726,12 +792,12 @@ class Evaluator:
             E = en * R**4
             kite *= R * R
             areas = area * (R * R)
+            edges = np.ascontiguousarray(edges[:, 2:4])
         grad = 2.0 * (mass[:, None] * pts - M)
         grad -= np.einsum("ij,ij->i", grad, u)[:, None] * u
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, radius=R)
         energy = float(E.sum())
-        return FastEvaluation(pts, energy, grad, mom, areas, triang,
-                              np.ascontiguousarray(edges[:, 2:4]), kite, flips,
-                              self._noise(mass, energy))
+        return FastEvaluation(pts, energy, grad, mom, areas, triang, edges, kite, flips,
+                              self._noise(mass, energy), kites=kites)
 
     __call__ = evaluate
