@@ -245,3 +245,13 @@ def test_callback_sees_the_callers_order(method):
     # the result is in the caller's order too
     np.testing.assert_array_equal(res.points, seen["last"])
     assert np.median(np.linalg.norm(res.points - z, axis=1)) < 0.2
+
+
+def test_fast_path_still_rejects_bad_density_values():
+    from sphcvt.errors import DensityError
+
+    z = uniform_random(100, 1)
+    with pytest.raises(DensityError, match="negative"):
+        Evaluator(lambda x: x[:, 2])(z)
+    with pytest.raises(DensityError, match="NaN"):
+        Evaluator(lambda x: np.where(x[:, 2] > 0.9, np.nan, 1.0))(z)

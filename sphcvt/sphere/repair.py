@@ -738,6 +738,18 @@ class Evaluator:
                               vor.edge_cells, None, -2, self._noise(ev.moments.mass, ev.energy),
                               diagram=vor)
 
+    def _rho(self, x: np.ndarray) -> np.ndarray:
+        """ρ at quadrature nodes.  The nodes are finite points on the sphere by construction,
+        so only the values are checked (``Density.__call__`` would re-validate the points)."""
+        values = np.asarray(self.density.evaluate(x))
+        if values.shape != (len(x),):
+            return self.density(x)  # let the core produce its error message (or broadcast)
+        values = values.astype(np.float64, copy=False)
+        lo = values.min() if len(values) else 0.0
+        if not np.isfinite(lo) or lo < 0 or not np.isfinite(values.max()):
+            return self.density(x)  # raises DensityError with the core's message
+        return values
+
     def _noise(self, mass: np.ndarray, energy: float) -> float:
         """An estimate of the rounding error of the energy (absolute)."""
         R = self.radius
@@ -781,7 +793,7 @@ class Evaluator:
                 hi = min(lo + _QCHUNK, len(edges))
                 nodes, wts = _fan_nodes(u, v, edges, lo, hi, self._bary, self._w)
                 m_, q = wts.shape
-                rho = self.density(nodes.reshape(-1, 3) * R).reshape(m_, q)
+                rho = self._rho(nodes.reshape(-1, 3) * R).reshape(m_, q)
                 _fan_accumulate(u, edges, lo, nodes, rho * wts, mass, fm, en, kite)
             area, _ = _constant_moments(u, v, edges, np.empty(len(edges)))
             if abs(area.sum() - 4.0 * np.pi) > 1e-8 * 4.0 * np.pi:
