@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from .._validate import positive_float, positive_int
 from ..errors import InputError
 
-__all__ = ["graph_laplacian", "LaplacianPreconditioner", "SOLVERS", "default_solver"]
+__all__ = ["graph_laplacian", "LaplacianPreconditioner", "SOLVERS", "default_solver",
+           "VCycle3"]
 
 SOLVERS = ("amg", "splu", "jacobi")
 
@@ -41,6 +43,98 @@ def default_solver() -> str:
     except ImportError:  # pragma: no cover - pyamg is an optional dependency
         return "splu"
     return "amg"
+
+
+@njit(cache=True)
+def _gs(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
+    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A)."""
+    n = x.shape[0]
+    k = x.shape[1]
+    acc = np.empty(k)
+    for step in range(n):
+        i = step if forward else n - 1 - step
+        diag = 0.0
+        for c in range(k):
+            acc[c] = b[i, c]
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                diag += data[p]
+            else:
+                a = data[p]
+                for c in range(k):
+                    acc[c] -= a * x[j, c]
+        if diag != 0.0:
+            for c in range(k):
+                x[i, c] = acc[c] / diag
+
+
+@njit(cache=True)
+def _residual(indptr, indices, data, x, b):  # pragma: no cover - compiled
+    n, k = x.shape
+    r = np.empty((n, k))
+    for i in range(n):
+        for c in range(k):
+            r[i, c] = b[i, c]
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            a = data[p]
+            for c in range(k):
+                r[i, c] -= a * x[j, c]
+    return r
+
+
+@njit(cache=True)
+def _matmul(indptr, indices, data, x, m):  # pragma: no cover - compiled
+    k = x.shape[1]
+    out = np.zeros((m, k))
+    for i in range(m):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            a = data[p]
+            for c in range(k):
+                out[i, c] += a * x[j, c]
+    return out
+
+
+class VCycle3:
+    """One symmetric V-cycle of a pyamg hierarchy applied to several right-hand sides at once.
+
+    pyamg cycles one vector at a time; the preconditioner needs three (the Cartesian
+    components of a tangent field).  This compiled cycle visits each matrix once per sweep for
+    all columns (symmetric Gauss-Seidel pre- and post-smoothing, ``R = P^T``, exact coarse
+    solve), so it is a fixed symmetric positive definite operator, like pyamg's.
+    """
+
+    def __init__(self, ml) -> None:
+        from scipy.sparse.linalg import splu
+
+        self.levels = []
+        for lev in ml.levels[:-1]:
+            A = sp.csr_matrix(lev.A)
+            P = sp.csr_matrix(lev.P)
+            R = sp.csr_matrix(P.T)
+            self.levels.append(tuple((M.indptr.astype(np.int64), M.indices.astype(np.int64),
+                                      M.data.astype(np.float64), M.shape[0])
+                                     for M in (A, P, R)))
+        self._coarse = splu(sp.csc_matrix(ml.levels[-1].A))
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        return self._cycle(0, np.ascontiguousarray(b, dtype=np.float64))
+
+    def _cycle(self, lvl: int, b: np.ndarray) -> np.ndarray:
+        if lvl == len(self.levels):
+            return self._coarse.solve(b)
+        (ai, aj, ad, n), (pi, pj, pd, _), (ri, rj, rd, nc) = self.levels[lvl]
+        x = np.zeros_like(b)
+        _gs(ai, aj, ad, x, b, True)
+        _gs(ai, aj, ad, x, b, False)
+        r = _residual(ai, aj, ad, x, b)
+        xc = self._cycle(lvl + 1, _matmul(ri, rj, rd, r, nc))
+        x += _matmul(pi, pj, pd, xc, n)
+        _gs(ai, aj, ad, x, b, True)
+        _gs(ai, aj, ad, x, b, False)
+        return x
 
 
 def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int) -> sp.csr_matrix:
@@ -137,8 +231,8 @@ class LaplacianPreconditioner:
             ml = pyamg.smoothed_aggregation_solver(
                 self.matrix, symmetry="symmetric", max_coarse=100, coarse_solver="splu",
                 smooth=("jacobi", {"weighting": "local"}))
-            self._op = ml.aspreconditioner(cycle="V")
             self._ml = ml
+            self._vcycle = VCycle3(ml)
         elif solver == "splu":
             from scipy.sparse.linalg import splu
 
@@ -151,13 +245,10 @@ class LaplacianPreconditioner:
             return b / self._diag[:, None]
         if self.solver == "splu":
             return self._lu.solve(np.asarray(b, dtype=float))
-        out = np.empty_like(b)
-        for j in range(b.shape[1]):
-            x = self._op.matvec(np.ascontiguousarray(b[:, j]))
-            for _ in range(self.cycles - 1):  # further V-cycles on the residual
-                x = x + self._op.matvec(b[:, j] - self.matrix @ x)
-            out[:, j] = x
-        return out
+        x = self._vcycle(b)
+        for _ in range(self.cycles - 1):  # further V-cycles on the residual
+            x = x + self._vcycle(b - self.matrix @ x)
+        return x
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``P A_σ^{-1} P g``: the preconditioned tangent field at ``points``."""
