@@ -137,7 +137,7 @@ class PreconditionerCache:
         See :class:`~sphcvt.optimize.preconditioners.LaplacianPreconditioner`.
     """
 
-    def __init__(self, *, every: int = 10, shift: float = 1.0, solver: str | None = None,
+    def __init__(self, *, every: int = 20, shift: float = 1.0, solver: str | None = None,
                  cycles: int = 1) -> None:
         self.every = positive_int(every, name="update_every")
         self.shift = positive_float(shift, name="shift")

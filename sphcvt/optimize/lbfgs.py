@@ -286,7 +286,7 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
 def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
            degree: int | None = None, progress=None, callback: Callable | None = None,
            checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
-           memory: int = 7, update_every: int = 10, shift: float = 1.0,
+           memory: int = 7, update_every: int = 20, shift: float = 1.0,
            solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.9,
            max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
            ) -> CCVTResult:
