@@ -256,3 +256,16 @@ def test_fast_path_still_rejects_bad_density_values():
         Evaluator(lambda x: x[:, 2])(z)
     with pytest.raises(DensityError, match="NaN"):
         Evaluator(lambda x: np.where(x[:, 2] > 0.9, np.nan, 1.0))(z)
+
+
+def test_points_in_one_hemisphere_use_the_core_path_then_the_fast_one():
+    z = uniform_random(300, 1)
+    z[:, 2] = np.abs(z[:, 2]) + 0.05
+    z /= np.linalg.norm(z, axis=1)[:, None]
+    ev = Evaluator(None)
+    first = ev(z)
+    assert first.flips == -2 and ev.stats["core"] == 1  # hull facets not all outward-facing
+    assert first.energy == pytest.approx(evaluate(z).energy, rel=1e-13)
+    res = run("plbfgs", z, None, stop=StopRule(tol=1e-6, max_evals=600))
+    assert res.converged
+    assert res.info["evaluator"]["repairs"] > res.evaluations // 2
