@@ -13,7 +13,7 @@ from .._io import atomic_save_npy, atomic_write_bytes, atomic_write_json, json_d
 from ..errors import InputError
 
 __all__ = ["load_points", "atomic_write_bytes", "atomic_save_npy", "atomic_write_json",
-           "progress_bar", "print_json"]
+           "progress_bar", "print_json", "add_progress_arguments"]
 
 
 def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4)) -> tuple[np.ndarray, np.ndarray | None]:
@@ -45,6 +45,15 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4)) -
 def print_json(obj) -> None:
     """Print ``obj`` as JSON on stdout."""
     print(json.dumps(obj, indent=2, default=json_default))
+
+
+def add_progress_arguments(parser) -> None:
+    """Add ``--progress`` / ``--no-progress`` (default: a bar only when stderr is a terminal)."""
+    bar = parser.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
+                     help="always show a progress bar (default: only on a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_false",
+                     help="never show a progress bar")
 
 
 def progress_bar(total: int | None, *, desc: str, enabled: bool | None = None):

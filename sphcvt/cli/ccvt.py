@@ -24,7 +24,8 @@ import numpy as np
 
 from ..density import BUILTIN_DENSITIES
 from ..errors import InputError
-from ._common import atomic_save_npy, atomic_write_json, load_points, print_json, progress_bar
+from ._common import (add_progress_arguments, atomic_save_npy, atomic_write_json, load_points,
+                      print_json, progress_bar)
 
 __all__ = ["register", "add_arguments", "method_options", "check_options", "available_methods",
            "run"]
@@ -88,11 +89,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "equals that of an uninterrupted run")
     p.add_argument("--out", metavar="POINTS.npy", help="write the final generators here")
     p.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
-    bar = p.add_mutually_exclusive_group()
-    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
-                     help="always show a progress bar (default: only on a terminal)")
-    bar.add_argument("--no-progress", dest="progress", action="store_false",
-                     help="never show a progress bar")
+    add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
 
 

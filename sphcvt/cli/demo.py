@@ -13,7 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
-from ._common import print_json, progress_bar
+from ._common import add_progress_arguments, print_json, progress_bar
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,11 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tol", type=float, default=1e-6, help="tolerance on r_rms")
     p.add_argument("--no-pictures", action="store_true", help="skip the pictures")
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
-    bar = p.add_mutually_exclusive_group()
-    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
-                     help="always show a progress bar (default: only on a terminal)")
-    bar.add_argument("--no-progress", dest="progress", action="store_false",
-                     help="never show a progress bar")
+    add_progress_arguments(p)
     p.set_defaults(func=run)
 
 

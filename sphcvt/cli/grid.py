@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ._common import print_json, progress_bar
+from ._common import add_progress_arguments, print_json, progress_bar
 
 __all__ = ["register", "width_from_args", "run"]
 
@@ -59,11 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="resume from --checkpoint if present")
     p.add_argument("--ellipsoid", action="store_true",
                    help="add WGS84 cell areas and edge lengths (MPAS format; slow, geographiclib)")
-    bar = p.add_mutually_exclusive_group()
-    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
-                     help="always show a progress bar (default: only on a terminal)")
-    bar.add_argument("--no-progress", dest="progress", action="store_false",
-                     help="never show a progress bar")
+    add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
     p.set_defaults(func=run)
 

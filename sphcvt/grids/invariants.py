@@ -33,7 +33,8 @@ import numpy as np
 
 from ..errors import SphcvtError
 
-__all__ = ["MeshInvariantError", "check_invariants", "circulation", "reconstruct_tangential"]
+__all__ = ["MeshInvariantError", "check_invariants", "check_before_write", "circulation",
+           "reconstruct_tangential"]
 
 
 class MeshInvariantError(SphcvtError, ValueError):
@@ -218,3 +219,8 @@ def _check_invariants(mesh, *, rtol: float, raise_on_failure: bool) -> dict:
         failed = {k: v for k, v in rep.items() if isinstance(v, dict) and not v["ok"]}
         raise MeshInvariantError(f"mesh invariants failed: {failed}")
     return rep
+
+
+def check_before_write(mesh, check: bool) -> dict:
+    """Run :func:`check_invariants` (raising on failure) when ``check``; the report, else ``{}``."""
+    return check_invariants(mesh, raise_on_failure=True) if check else {}

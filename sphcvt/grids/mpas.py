@@ -436,11 +436,9 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
 
     if not isinstance(mesh, MPASMesh):
         raise TypeError(f"mesh must be an MPASMesh, got {type(mesh).__name__}")
-    report = {}
-    if check:
-        from .invariants import check_invariants
+    from .invariants import check_before_write
 
-        report = check_invariants(mesh, raise_on_failure=True)
+    report = check_before_write(mesh, check)
     dims = _dims(mesh)
     nc_int = "i4"
     with atomic_path(path, suffix=".nc") as tmp:

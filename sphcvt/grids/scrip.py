@@ -50,11 +50,9 @@ def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
     """
     import netCDF4
 
-    report = {}
-    if check:
-        from .invariants import check_invariants
+    from .invariants import check_before_write
 
-        report = check_invariants(mesh, raise_on_failure=True)
+    report = check_before_write(mesh, check)
     a = scrip_arrays(mesh)
     meta = {
         "grid_dims": (("grid_rank",), "i4", "1", "grid dimensions"),

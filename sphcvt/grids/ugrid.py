@@ -32,11 +32,9 @@ def write_ugrid(mesh, path: str | os.PathLike, *, check: bool = True,
     """
     import netCDF4
 
-    report = {}
-    if check:
-        from .invariants import check_invariants
+    from .invariants import check_before_write
 
-        report = check_invariants(mesh, raise_on_failure=True)
+    report = check_before_write(mesh, check)
     f = mesh.fields
     with atomic_path(path, suffix=".nc") as tmp:
         with netCDF4.Dataset(tmp, "w", format=format) as ds:
