@@ -15,7 +15,8 @@ from ..density import as_density
 from .moments import CellMoments, cell_moments
 from .voronoi import SphereVoronoi
 
-__all__ = ["Evaluation", "evaluate", "tangent_project", "centroidal_residuals"]
+__all__ = ["Evaluation", "ResidualMeasures", "evaluate", "tangent_project",
+           "centroidal_residuals"]
 
 
 def tangent_project(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -35,8 +36,42 @@ def centroidal_residuals(moments: CellMoments, areas: np.ndarray) -> np.ndarray:
     return np.where(moments.mass > 0, r, 0.0)
 
 
+class ResidualMeasures:
+    """Centroidal residuals and scaled gradient norm of an evaluation.
+
+    Shared by every evaluation type; needs ``moments``, ``gradient`` and ``cell_areas``.
+    """
+
+    @property
+    def residuals(self) -> np.ndarray:
+        """(n,) float: ``r_i = |z_i - c_i^*| / sqrt(A_i)`` (0 for cells of zero mass)."""
+        cached = getattr(self, "_residuals", None)
+        if cached is None:
+            cached = centroidal_residuals(self.moments, self.cell_areas)
+            self._residuals = cached
+        return cached
+
+    @property
+    def r_max(self) -> float:
+        """max_i r_i."""
+        return float(self.residuals.max())
+
+    @property
+    def r_rms(self) -> float:
+        """sqrt(mean_i r_i^2)."""
+        r = self.residuals
+        return float(np.sqrt(np.mean(r * r)))
+
+    @property
+    def grad_scaled(self) -> float:
+        """Hateley, Wei & Chen's ``||D^{-1} ∇F||`` with D = diag(m_i) (Euclidean norm)."""
+        m = self.moments.mass
+        g = np.where(m[:, None] > 0, self.gradient / np.where(m > 0, m, 1.0)[:, None], 0.0)
+        return float(np.sqrt(np.einsum("ij,ij->", g, g)))
+
+
 @dataclass
-class Evaluation:
+class Evaluation(ResidualMeasures):
     """Everything one energy evaluation knows.
 
     Attributes
@@ -60,27 +95,9 @@ class Evaluation:
     gradient: np.ndarray
 
     @property
-    def residuals(self) -> np.ndarray:
-        """(n,) float: ``r_i = |z_i - c_i^*| / sqrt(A_i)``."""
-        return centroidal_residuals(self.moments, self.diagram.areas)
-
-    @property
-    def r_max(self) -> float:
-        """max_i r_i."""
-        return float(self.residuals.max())
-
-    @property
-    def r_rms(self) -> float:
-        """sqrt(mean_i r_i^2)."""
-        r = self.residuals
-        return float(np.sqrt(np.mean(r * r)))
-
-    @property
-    def grad_scaled(self) -> float:
-        """Hateley, Wei & Chen's ``||D^{-1} ∇F||`` with D = diag(m_i) (Euclidean norm)."""
-        m = self.moments.mass
-        g = np.where(m[:, None] > 0, self.gradient / np.where(m > 0, m, 1.0)[:, None], 0.0)
-        return float(np.sqrt(np.einsum("ij,ij->", g, g)))
+    def cell_areas(self) -> np.ndarray:
+        """(n,) float: the cell areas."""
+        return self.diagram.areas
 
 
 def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = None,

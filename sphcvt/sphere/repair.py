@@ -35,6 +35,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from ..density import Density, as_density, check_not_all_zero
 from .._validate import positive_float, positive_int
+from .energy import ResidualMeasures
 from .energy import evaluate as core_evaluate
 from .moments import DEFAULT_DEGREE, CellMoments
 from .triangle_rules import triangle_rule
@@ -508,7 +509,7 @@ class Triangulation:
         return Triangulation(self.triangles.copy(), self.neighbors.copy())
 
 
-class FastEvaluation:
+class FastEvaluation(ResidualMeasures):
     """Energy, tangent gradient and cell moments of a generator set (fast path).
 
     Offers the interface of :class:`sphcvt.sphere.energy.Evaluation` that optimizers use:
@@ -584,35 +585,9 @@ class FastEvaluation:
         return self._diagram
 
     @property
-    def residuals(self) -> np.ndarray:
-        """(n,) float: ``r_i = |z_i - c_i^*| / sqrt(A_i)`` (0 for cells of zero mass)."""
-        if self._residuals is None:
-            mom = self.moments
-            fm = mom.first_moment
-            nm = np.sqrt(np.einsum("ij,ij->i", fm, fm))
-            with np.errstate(invalid="ignore", divide="ignore"):
-                d = self.points - mom.radius * fm / nm[:, None]
-                r = np.sqrt(np.einsum("ij,ij->i", d, d) / self.areas)
-            self._residuals = np.where(mom.mass > 0, r, 0.0)
-        return self._residuals
-
-    @property
-    def r_max(self) -> float:
-        """max_i r_i."""
-        return float(self.residuals.max())
-
-    @property
-    def r_rms(self) -> float:
-        """sqrt(mean_i r_i^2)."""
-        r = self.residuals
-        return float(np.sqrt(np.mean(r * r)))
-
-    @property
-    def grad_scaled(self) -> float:
-        """``||D^{-1} ∇F||`` with D = diag(m_i) (Hateley, Wei & Chen)."""
-        m = self.moments.mass
-        g = np.where(m[:, None] > 0, self.gradient / np.where(m > 0, m, 1.0)[:, None], 0.0)
-        return float(np.sqrt(np.einsum("ij,ij->", g, g)))
+    def cell_areas(self) -> np.ndarray:
+        """(n,) float: the cell areas."""
+        return self.areas
 
 
 class Evaluator:
