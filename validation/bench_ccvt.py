@@ -355,11 +355,18 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT / "bench_ccvt"))
     ap.add_argument("--eval-only", type=int, nargs="*", default=None,
                     help="only time single evaluations at these sizes")
+    ap.add_argument("--from-json", metavar="FILE",
+                    help="only rebuild the CSV, ratios and plot from a previous JSON")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(ROOT))
-    from sphcvt._io import atomic_write_bytes, atomic_write_json
+    from sphcvt._io import atomic_write_json
+
+    if args.from_json:
+        with open(args.from_json) as fh:
+            write_outputs(json.load(fh), out, args.tol)
+        return 0
 
     if args.eval_only is not None:
         rows = [eval_only(n) for n in (args.eval_only or [1000000])]
@@ -393,18 +400,6 @@ def main(argv=None) -> int:
                 if lloyd is not None and r is not lloyd:
                     r["ratio_vs_lloyd"] = lloyd["lloyd_evals_to_tol"] / r["evaluations"]
                 rows.append(r)
-                if "lloyd_lambda_min" in r and lloyd is not None:
-                    # Lloyd from where its run stopped to tol at its asymptotic rate
-                    lam = r["lloyd_lambda_min"]
-                    r0 = lloyd["residual_history"][-1]
-                    extra = max(0.0, math.log(r0 / args.tol)) / -math.log1p(-lam)
-                    lloyd["lloyd_rate_hessian"] = 1 - lam
-                    lloyd["lloyd_evals_to_tol_hessian"] = lloyd["evaluations"] + extra
-                    for other in rows:
-                        if (other["n"], other["density"]) == (lloyd["n"], d) and \
-                                other is not lloyd:
-                            other["ratio_vs_lloyd_hessian"] = (
-                                lloyd["lloyd_evals_to_tol_hessian"] / other["evaluations"])
                 print(f"{m:11s} n={r['n']:8d} {d:8s} it={r['iterations']:6d} "
                       f"ev={r['evaluations']:6d} t={r['seconds']:8.1f}s "
                       f"r_rms={r['r_rms']:.2e} r_max={r['r_max']:.2e} E={r['energy']:.10e} "
@@ -414,6 +409,38 @@ def main(argv=None) -> int:
                       + (f" Lloyd needs ~{r['lloyd_evals_to_tol']:.3g} evals"
                          if "lloyd_evals_to_tol" in r else ""), flush=True)
                 atomic_write_json(str(out) + ".json", rows)
+    write_outputs(rows, out, args.tol)
+    return 0
+
+
+def hessian_ratios(rows: list[dict], tol: float) -> None:
+    """Lloyd's evaluations to ``tol`` at its asymptotic rate (λ_min from the plbfgs row of the
+    same size and density), from where the lloyd-fast run stopped; ratios for every row."""
+    for ref in rows:
+        if "lloyd_lambda_min" not in ref:
+            continue
+        key = (ref["n"], ref["density"])
+        lloyd = next((r for r in rows if (r["n"], r["density"]) == key
+                      and r["method"] == "lloyd-fast"), None)
+        if lloyd is None:
+            continue
+        lam = ref["lloyd_lambda_min"]
+        r0 = lloyd["residual_history"][-1]
+        extra = max(0.0, math.log(r0 / tol)) / -math.log1p(-lam)
+        lloyd["lloyd_rate_hessian"] = 1 - lam
+        lloyd["lloyd_evals_to_tol_hessian"] = lloyd["evaluations"] + extra
+        for other in rows:
+            if (other["n"], other["density"]) == key and other is not lloyd:
+                other["ratio_vs_lloyd_hessian"] = (lloyd["lloyd_evals_to_tol_hessian"]
+                                                   / other["evaluations"])
+
+
+def write_outputs(rows: list[dict], out: Path, tol: float) -> None:
+    """CSV, JSON and the convergence plot."""
+    from sphcvt._io import atomic_write_bytes, atomic_write_json
+
+    hessian_ratios(rows, tol)
+    atomic_write_json(str(out) + ".json", rows)
     cols = ["method", "n", "density", "iterations", "evaluations", "seconds",
             "seconds_per_evaluation", "energy", "r_rms", "r_max", "converged", "peak_rss_MB",
             "ratio_vs_lloyd", "ratio_vs_lloyd_hessian", "lloyd_evals_to_tol",
@@ -428,10 +455,9 @@ def main(argv=None) -> int:
         w.writerow(r)
     atomic_write_bytes(str(out) + ".csv", buf.getvalue().encode())
     try:
-        plot(rows, Path(str(out) + "_convergence.png"), args.tol)
+        plot(rows, Path(str(out) + "_convergence.png"), tol)
     except ImportError:  # pragma: no cover - matplotlib is optional
         print("matplotlib missing: no plot", file=sys.stderr)
-    return 0
 
 
 if __name__ == "__main__":
