@@ -90,3 +90,36 @@ def test_method_is_an_alias_of_optimizer():
     res = multilevel(162, None, stop=StopRule(tol=1e-3, max_evals=100), levels=1,
                      method="lbfgs")
     assert res.info["fine_method"] == "lbfgs"
+
+
+def test_auto_levels_keeps_a_coarse_grid_that_resolves_the_density():
+    from sphcvt.optimize.multilevel import AUTO_COARSE_MIN, auto_levels
+
+    # icosahedral counts 10 * 4^k + 2: the cascade starts from 42 generators
+    assert auto_levels(2621442) == 8 and coarse_count(2621442, 8) == 42
+    assert auto_levels(163842) == 6
+    for n in (50, 1000, 100000, 777777):
+        for constant in (True, False):
+            L = auto_levels(n, constant=constant)
+            floor = AUTO_COARSE_MIN["constant" if constant else "variable"]
+            if L > 0:  # the coarse level is big enough, one level deeper would not be
+                assert (n - 2) / 4**L + 2 >= floor
+            assert (n - 2) / 4 ** (L + 1) + 2 < floor
+    assert auto_levels(100000, constant=False) < auto_levels(100000, constant=True)
+    with pytest.raises(ValueError, match="n"):
+        auto_levels(3)
+
+
+def test_default_depth_is_automatic_and_reported():
+    res = run("multilevel", 642, None, stop=StopRule(tol=1e-5, max_evals=1500), rng=0)
+    assert [s["n"] for s in res.info["levels"]] == [42, 162, 642]
+    assert res.converged
+
+
+def test_coarse_levels_respect_their_own_cap():
+    res = run("multilevel", 642, None, stop=StopRule(tol=1e-6, max_evals=5000), rng=0,
+              levels=1, coarse_tol=1e-14, coarse_max_evals=7)
+    coarse = res.info["levels"][0]
+    assert coarse["evaluations"] <= 7 and not coarse["converged"]
+    with pytest.raises(ValueError, match="coarse_max_evals"):
+        run("multilevel", 642, None, levels=1, coarse_max_evals=0)

@@ -100,12 +100,12 @@ def density_of(name: str):
     return None if name == "const" else refined_density()
 
 
-def levels_for(n: int) -> int:
-    """Multilevel depth: coarse grid of about 2,500 generators."""
-    levels = 0
-    while (n - 2) / 4 ** (levels + 1) >= 2000:
-        levels += 1
-    return levels
+def levels_for(n: int, dname: str = "const") -> int:
+    """Multilevel depth: the library's default (:func:`sphcvt.optimize.multilevel.auto_levels`:
+    a coarsest level of about 40 generators for ρ = 1, at least 400 for the refined density)."""
+    from sphcvt.optimize.multilevel import auto_levels
+
+    return auto_levels(n, constant=dname == "const")
 
 
 def lloyd_asymptotic_rate(points, density=None, *, k: int = 4, maxiter: int = 40,
@@ -211,7 +211,7 @@ def _run_inner(method, n, dname, tol, max_evals, time_limit, queue, hessian) -> 
     kw: dict = {}
     if method == "multilevel":
         start = n
-        kw.update(levels=levels_for(n), coarse_tol=1e-4)
+        kw.update(levels=levels_for(n, dname), coarse_tol=1e-4)
     else:
         from sphcvt.density import as_density
 
@@ -377,6 +377,9 @@ def main(argv=None) -> int:
     if "refined" in args.densities:
         err = _check_refined_density()
         assert err < 1e-12, err
+    # Lloyd's asymptotic rate is measured at the P-L-BFGS result (or at the multilevel one
+    # when plbfgs is not run)
+    hess_method = "plbfgs" if "plbfgs" in args.methods else "multilevel"
     rows = []
     for n in args.sizes:
         for d in args.densities:
@@ -390,7 +393,7 @@ def main(argv=None) -> int:
                 if m in ("lloyd", "lloyd-fast", "anderson") and args.lloyd_time_limit:
                     limit = args.lloyd_time_limit
                 r = run_one(m, n, d, args.tol, cap, limit,
-                            hessian=(m == "plbfgs" and not args.no_hessian))
+                            hessian=(m == hess_method and not args.no_hessian))
                 r["seconds_per_evaluation"] = r["seconds"] / max(1, r["evaluations"])
                 if m == "lloyd-fast" or (m == "lloyd" and lloyd is None):
                     rate, need = lloyd_extrapolation(r["residual_history"], args.tol)
@@ -415,10 +418,11 @@ def main(argv=None) -> int:
 
 def hessian_ratios(rows: list[dict], tol: float) -> None:
     """Lloyd's evaluations to ``tol`` at its asymptotic rate (λ_min from the plbfgs row of the
-    same size and density), from where the lloyd-fast run stopped; ratios for every row."""
-    for ref in rows:
-        if "lloyd_lambda_min" not in ref:
-            continue
+    same size and density, else the multilevel row), from where the lloyd-fast run stopped;
+    ratios for every row."""
+    refs = sorted((r for r in rows if "lloyd_lambda_min" in r),
+                  key=lambda r: r["method"] == "plbfgs")  # plbfgs last: it wins
+    for ref in refs:
         key = (ref["n"], ref["density"])
         lloyd = next((r for r in rows if (r["n"], r["density"]) == key
                       and r["method"] == "lloyd-fast"), None)

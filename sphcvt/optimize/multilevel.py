@@ -27,9 +27,12 @@ from ._riemann import check_checkpoint_args
 from .checkpoint import CheckpointTarget, load_checkpoint
 from .result import CCVTResult, StopRule
 
-__all__ = ["multilevel", "refine", "coarse_count"]
+__all__ = ["multilevel", "refine", "coarse_count", "auto_levels"]
 
 REFINEMENTS = ("delaunay", "voronoi")
+
+#: smallest coarsest level chosen by :func:`auto_levels`, for constant and variable densities
+AUTO_COARSE_MIN = {"constant": 40, "variable": 400}
 
 
 def coarse_count(n: int, levels: int) -> int:
@@ -38,6 +41,36 @@ def coarse_count(n: int, levels: int) -> int:
     n = positive_int(n, name="n", minimum=4)
     levels = positive_int(levels, name="levels", minimum=0)
     return max(12, int(round((n - 2) / 4**levels)) + 2)
+
+
+def auto_levels(n: int, *, constant: bool = True) -> int:
+    """The deepest cascade whose coarsest level has at least :data:`AUTO_COARSE_MIN` generators.
+
+    For constant density that is about 40 generators (42 for the icosahedral counts
+    ``10 * 4^k + 2``: the coarse CVT of 42 Monte Carlo generators is then the icosahedral one,
+    and Delaunay-midpoint refinement maps it onto the next icosahedral CVT almost exactly, so
+    every finer level starts nearly converged).  A variable density needs a coarse grid that
+    resolves it, so the coarsest level keeps at least 400 generators (a heuristic, measured in
+    ``validation/bench_ccvt.py``).
+
+    Parameters
+    ----------
+    n : int
+        Final generator count.
+    constant : bool
+        Whether the density is constant.
+
+    Returns
+    -------
+    int
+        Number of refinements, >= 0.
+    """
+    n = positive_int(n, name="n", minimum=4)
+    floor = AUTO_COARSE_MIN["constant" if constant else "variable"]
+    levels = 0
+    while (n - 2) / 4 ** (levels + 1) + 2 >= floor:
+        levels += 1
+    return levels
 
 
 def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=None
@@ -93,9 +126,10 @@ def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=
 def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None,
                rng=0, degree: int | None = None, progress=None, callback: Callable | None = None,
                checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
-               levels: int = 2, optimizer: str = "plbfgs", coarse_optimizer: str | None = None,
-               coarse_tol: float = 1e-4, refine_method: str = "delaunay",
-               optimizer_options: dict | None = None, coarse_budget: float = 0.5,
+               levels: int | None = None, optimizer: str = "plbfgs",
+               coarse_optimizer: str | None = None, coarse_tol: float = 1e-4,
+               refine_method: str = "delaunay", optimizer_options: dict | None = None,
+               coarse_budget: float = 0.5, coarse_max_evals: int = 2000,
                method: str | None = None) -> CCVTResult:
     """Grid-cascading CCVT: optimise, refine about 4x, optimise again, ``levels`` times.
 
@@ -113,8 +147,10 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     checkpoint, checkpoint_every, resume :
         Checkpointing of the level in progress (the file also records the level); resuming
         skips finished levels and continues the level in progress exactly.
-    levels : int
-        Number of refinements (0: a single-level run of ``optimizer``).
+    levels : int, optional
+        Number of refinements (0: a single-level run of ``optimizer``).  Default: with an int
+        ``points``, :func:`auto_levels` (the deepest cascade with a coarse level of at least
+        40 generators for constant density, 400 otherwise); with an array, 2.
     optimizer : str
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
         ``"multilevel"``).
@@ -130,6 +166,10 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     coarse_budget : float
         Each coarse level may spend at most this fraction of the evaluations left, so the
         cascade always reaches the finest level.
+    coarse_max_evals : int
+        A further cap on the evaluations of each coarse level (a tiny coarse level that
+        cannot reach ``coarse_tol`` -- e.g. a few dozen cells under a steep density -- should
+        not use the budget of the fine one).
     method : str, optional
         Alias of ``optimizer`` (``run("multilevel", ...)`` cannot pass a ``method=``
         keyword, so ``optimizer`` is the documented name).
@@ -146,7 +186,7 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
 
     stop, degree = check_common(stop, degree, progress, callback)
     every = check_checkpoint_args(checkpoint, checkpoint_every, resume)
-    levels = positive_int(levels, name="levels", minimum=0)
+    coarse_max_evals = positive_int(coarse_max_evals, name="coarse_max_evals")
     coarse_tol = float(coarse_tol)
     if not np.isfinite(coarse_tol) or coarse_tol < 0:
         raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
@@ -166,10 +206,16 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     if not all(isinstance(k, str) for k in options):
         raise TypeError("optimizer_options must be a dict with str keys")
     radius = positive_float(radius, name="radius")
-    if isinstance(points, numbers.Integral) and not isinstance(points, bool):
-        start = coarse_count(int(points), levels)
-    else:
-        start = points
+    count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
+    if levels is None:
+        if count:
+            from ..density import as_density
+
+            levels = auto_levels(int(points), constant=as_density(density).is_constant)
+        else:
+            levels = 2
+    levels = positive_int(levels, name="levels", minimum=0)
+    start = coarse_count(int(points), levels) if count else points
     z, rho, rng, radius = prepare(start, density, radius=radius, rng=rng)
     coarse_method = coarse_method or method
     summaries: list[dict] = []
@@ -193,7 +239,8 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         name = method if fine else coarse_method
         left = max(1, stop.max_evals - used)
         rule = StopRule(tol=stop.tol if fine else coarse_tol, criterion=stop.criterion,
-                        max_evals=left if fine else max(1, int(coarse_budget * left)),
+                        max_evals=left if fine else max(1, min(coarse_max_evals,
+                                                               int(coarse_budget * left))),
                         max_iter=stop.max_iter if fine else None)
         e_before = None
         if level > 0 and summaries and summaries[-1].get("refined_energy") is not None:
