@@ -91,10 +91,9 @@ def test_checkpoint_and_resume(tmp_path, method):
                             **{**kw, "checkpoint": tmp_path / "ck2.npz"})
     assert resumed.report["iterations"] > part.report["iterations"]
     assert resumed.report["iterations"] == full.report["iterations"]
-    # resuming continues the same run: it ends where the uninterrupted run ends (Lloyd from
-    # the stored points exactly; the quasi-Newton methods restore their own state, to ~1e-5)
-    atol = 1e-9 * R if full.report["method"] == "lloyd" else 1e-4 * R
-    np.testing.assert_allclose(resumed.points, full.points, rtol=0, atol=atol)
+    # resuming continues the same run: it ends exactly where the uninterrupted run ends (Lloyd
+    # from the stored points; the quasi-Newton methods restore their whole state)
+    np.testing.assert_array_equal(resumed.points, full.points)
 
 
 def test_resume_refuses_another_grid(tmp_path):

@@ -242,9 +242,6 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
                         max_evals=left if fine else max(1, min(coarse_max_evals,
                                                                int(coarse_budget * left))),
                         max_iter=stop.max_iter if fine else None)
-        e_before = None
-        if level > 0 and summaries and summaries[-1].get("refined_energy") is not None:
-            e_before = summaries[-1]["refined_energy"]
         outer_state = {"driver": "multilevel", "levels": levels, "level": level,
                        "summaries": summaries}
         kwargs = dict(options)

@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import positive_int
 from ..errors import InputError
 from ..sphere.repair import Evaluator
 from ._history import Recorder

@@ -738,7 +738,6 @@ class Evaluator:
         v, ok = _circumcentres(u, triang.triangles)
         if not ok:
             return None
-        kites = None
         if self.density.is_constant:
             area, fm = _constant_moments_tri(u, v, triang.triangles, triang.neighbors)
             if abs(area.sum() - 4.0 * np.pi) > 1e-8 * 4.0 * np.pi:
@@ -780,6 +779,7 @@ class Evaluator:
             kite *= R * R
             areas = area * (R * R)
             edges = np.ascontiguousarray(edges[:, 2:4])
+            kites = None
         grad = 2.0 * (mass[:, None] * pts - M)
         grad -= np.einsum("ij,ij->i", grad, u)[:, None] * u
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, radius=R)
