@@ -69,6 +69,15 @@ def json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def json_default_or_str(o):
+    """Like :func:`json_default`, but anything else becomes ``str(o)`` (for descriptive
+    metadata such as checkpoint signatures, where a readable label is enough)."""
+    try:
+        return json_default(o)
+    except TypeError:
+        return str(o)
+
+
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
     atomic_write_bytes(path, (json.dumps(obj, indent=2, default=json_default) + "\n").encode())

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_path
+from .._io import atomic_path, json_default_or_str
 from .._validate import positive_int
 from ..errors import InputError
 
@@ -27,17 +27,9 @@ __all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoi
 CHECKPOINT_VERSION = 1
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
 def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """Write ``meta`` (JSON-able) and ``arrays`` to ``path`` atomically (``.npz``)."""
-    header = json.dumps({"version": CHECKPOINT_VERSION, **meta}, default=_json_default)
+    header = json.dumps({"version": CHECKPOINT_VERSION, **meta}, default=json_default_or_str)
     # streamed to the temporary file (no in-memory copy: checkpoints of 10^6 cells are large)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
@@ -105,7 +97,7 @@ class Checkpointer:
         self.path = None if path is None else Path(path)
         self.every = positive_int(every, name="checkpoint_every")
         self.method = method
-        self.signature = json.loads(json.dumps(signature, default=_json_default))
+        self.signature = json.loads(json.dumps(signature, default=json_default_or_str))
         self.saves = 0
         self.seconds = 0.0
 
