@@ -27,15 +27,10 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import positive_int
 from ..errors import InputError
-from ..sphere.repair import Evaluator
-from ._history import Recorder
-from ._riemann import (Ordering, PreconditionerCache, check_checkpoint_args,
-                       evaluate_from_arrays, signature, triangulation_arrays)
-from ._setup import check_common, prepare
-from .checkpoint import Checkpointer, recorder_state, restore_recorder
-from .linesearch import inner, strong_wolfe, transport
+from ._descent import LineSearchRun
+from .linesearch import inner, transport
 from .result import CCVTResult, StopRule
 
 __all__ = ["lbfgs", "plbfgs"]
@@ -43,79 +38,32 @@ __all__ = ["lbfgs", "plbfgs"]
 H0_CHOICES = ("scalar", "mass", "laplacian")
 
 
-def _check_wolfe(c1, c2) -> tuple[float, float]:
-    c1 = positive_float(c1, name="c1")
-    c2 = positive_float(c2, name="c2")
-    if not c1 < c2 < 1:
-        raise InputError(f"the Wolfe constants need 0 < c1 < c2 < 1, got c1={c1}, c2={c2}")
-    return c1, c2
-
-
-def _check_energy_tol(energy_tol) -> float:
-    energy_tol = float(energy_tol)
-    if not np.isfinite(energy_tol) or not 0 <= energy_tol < 1:
-        raise InputError(f"energy_tol must be in [0, 1), got {energy_tol}")
-    return energy_tol
-
-
-def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, progress, callback,
-                  checkpoint, checkpoint_every, resume, memory: int, h0: str,
-                  update_every: int, shift: float, solver, cycles: int, c1: float, c2: float,
-                  max_linesearch: int, repair: bool, energy_tol: float) -> CCVTResult:
-    stop, degree = check_common(stop, degree, progress, callback)
-    every = check_checkpoint_args(checkpoint, checkpoint_every, resume)
+def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
+                  shift: float, solver, cycles: int, **common) -> CCVTResult:
     memory = positive_int(memory, name="memory", minimum=0)
     if h0 not in H0_CHOICES:
         raise InputError(f"h0 must be one of {H0_CHOICES}, got {h0!r}")
-    c1, c2 = _check_wolfe(c1, c2)
-    max_linesearch = positive_int(max_linesearch, name="max_linesearch")
-    energy_tol = _check_energy_tol(energy_tol)
-    z, rho, _, radius = prepare(points, density, radius=radius, rng=rng)
-    n = len(z)
-    pre = None
+    laplacian = None
     if h0 == "laplacian":
-        pre = PreconditionerCache(every=update_every, shift=shift, solver=solver, cycles=cycles)
-    options = {"memory": memory, "h0": h0, "c1": c1, "c2": c2,
-               "max_linesearch": max_linesearch, "energy_tol": energy_tol}
-    if pre is not None:
-        options.update(update_every=pre.every, shift=pre.shift, solver=pre.solver,
-                       cycles=pre.cycles)
-    evaluator = Evaluator(rho, radius=radius, degree=degree, repair=repair)
-    ck = Checkpointer(checkpoint, every, method=name,
-                      signature=signature(n, rho, radius, degree, options))
-    order = Ordering.of(z)
-    z = order.inside(z)
-    rec = Recorder(name, stop, progress=progress, callback=order.callback(callback))
+        laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles}
+    run = LineSearchRun(name, points, density, options={"memory": memory, "h0": h0},
+                        laplacian=laplacian, counters=("resets", "first_step_accepted"),
+                        **common)
+    n, ls = run.n, run.ls
     S: list[np.ndarray] = []
     Y: list[np.ndarray] = []
-    ls = {"line_searches": 0, "trial_evaluations": 0, "approximate": 0, "resets": 0,
-          "failures": 0, "first_step_accepted": 0}
-    if resume:
-        state, arrays = ck.load()
-        order = Ordering(arrays["perm"])
-        rec.callback = order.callback(callback)
-        z = np.array(arrays["points"], dtype=float)
-        ev = evaluate_from_arrays(evaluator, z, arrays)
+    if run.resumed is not None:
+        arrays = run.resumed[1]
         S = [np.array(a) for a in arrays["S"]]
         Y = [np.array(a) for a in arrays["Y"]]
-        iterations, evaluations = int(state["iterations"]), int(state["evaluations"])
-        ls.update(state["ls"])
-        restore_recorder(rec, state["recorder"], arrays)
-        if pre is not None:
-            pre.restore(state["pre"], arrays, n)
-        converged = bool(rec.residual) and rec.residual[-1] <= stop.tol
-    else:
-        ev = evaluator.evaluate(z)
-        iterations, evaluations = 0, 1
-        converged = rec.record(ev, iteration=0)
     message = ""
 
     def apply_h0(q: np.ndarray) -> np.ndarray:
         """H_0 q: the preconditioner, or γ M q with M = (2 diag(m))^{-1} or (2 mean(m))^{-1} I
         and γ = s^T y / y^T M y of the newest pair (γ = 1 before the first pair)."""
         if h0 == "laplacian":
-            return pre.apply(ev.points, q)
-        m = ev.moments.mass
+            return run.precondition(q)
+        m = run.ev.moments.mass
         if h0 == "mass":
             scale = (1.0 / (2.0 * np.where(m > 0, m, np.inf)))[:, None]
         else:
@@ -127,11 +75,9 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
                 scale = scale * (inner(S[-1], Y[-1]) / ymy)
         return scale * q
 
-    while not converged and not rec.out_of_budget(iterations=iterations,
-                                                  evaluations=evaluations):
+    while run.running():
+        ev = run.ev
         g = ev.gradient
-        if pre is not None:
-            pre.refresh(ev, iterations)
         # two-loop recursion
         q = -g
         alphas = []
@@ -152,29 +98,15 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
             ls["resets"] += 1
             d = transport(ev.points, apply_h0(-g))
             dphi0 = inner(g, d)
-        budget = stop.max_evals - evaluations
-        res = strong_wolfe(lambda p: evaluator.evaluate(p, base=ev), ev.points, d, ev.energy,
-                           dphi0, radius=radius, alpha0=1.0, c1=c1, c2=c2,
-                           noise=max(ev.energy_noise, energy_tol * abs(ev.energy)),
-                           max_evals=min(max_linesearch, budget))
-        evaluations += res.evaluations
-        ls["line_searches"] += 1
-        ls["trial_evaluations"] += res.evaluations
+        res = run.search(d, dphi0)
         if not res.ok:
-            ls["failures"] += 1
-            if S and evaluations < stop.max_evals:
+            if S and run.budget_left():
                 S.clear()
                 Y.clear()
                 ls["resets"] += 1
                 continue
-            message = ("stopped: no sufficient decrease along the search direction "
-                       f"({stop.criterion} = {stop.value(ev):.3e}, tol {stop.tol:.1e})")
-            if not rho.is_constant:
-                message += ("; the quadrature energy and gradient disagree at this accuracy: "
-                            "raise degree (or energy_tol)")
+            message = run.failure_message()
             break
-        if res.status == "approximate":
-            ls["approximate"] += 1
         if res.evaluations == 1 and res.alpha == 1.0:
             ls["first_step_accepted"] += 1
         new = res.evaluation
@@ -186,29 +118,11 @@ def _quasi_newton(name: str, points, density, *, radius, stop, rng, degree, prog
             Y.append(y)
             if len(S) > memory:
                 del S[0], Y[0]
-        ev = new
-        iterations += 1
-        converged = rec.record(ev, iteration=iterations)
-        if ck.due(iterations):
-            rstate, rarrays = recorder_state(rec)
-            state = {"iterations": iterations, "evaluations": evaluations, "ls": ls,
-                     "recorder": rstate}
-            arrays = {"points": ev.points, "perm": order.perm, **rarrays,
-                      **triangulation_arrays(ev), "S": np.array(S).reshape(len(S), n, 3),
-                      "Y": np.array(Y).reshape(len(Y), n, 3)}
-            if pre is not None:
-                pstate, parrays = pre.state()
-                state["pre"] = pstate
-                arrays.update(parrays)
-            ck.save(state, arrays)
-    converged = converged and not rec.stopped_by_callback
-    info = {"density": rho.name, "degree": degree, "memory": memory, "h0": h0,
-            "line_search": dict(ls), "evaluator": dict(evaluator.stats),
-            "checkpoints": ck.saves, "checkpoint_seconds": ck.seconds}
-    if pre is not None:
-        info["preconditioner"] = pre.info()
-    return order.finish(rec.result(ev, iterations=iterations, evaluations=evaluations,
-                                   converged=converged, message=message, info=info))
+        run.accept(new)
+        run.save_if_due({}, {"S": np.array(S).reshape(len(S), n, 3),
+                             "Y": np.array(Y).reshape(len(Y), n, 3)})
+    return run.result(message, {"memory": memory, "h0": h0},
+                      preconditioner_key="preconditioner")
 
 
 def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
