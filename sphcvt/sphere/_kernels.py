@@ -12,6 +12,37 @@ from numba import njit
 __all__ = ["build_topology", "cell_areas", "edge_first_moments"]
 
 
+@njit(cache=True, inline="always")
+def arc_moment(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """``½ θ n`` of the directed great-circle arc ``a -> b`` (unit vectors; θ the arc length,
+    n the unit normal ``a x b / |a x b|``): the arc's share of a cell's ``∫ x dA``."""
+    c0 = a1 * b2 - a2 * b1
+    c1 = a2 * b0 - a0 * b2
+    c2 = a0 * b1 - a1 * b0
+    s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    if s > 0.0:
+        f = 0.5 * np.arctan2(s, a0 * b0 + a1 * b1 + a2 * b2) / s
+    else:
+        f = 0.0
+    return f * c0, f * c1, f * c2
+
+
+@njit(cache=True, inline="always")
+def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
+    """``(b - a) x (c - a)`` of the facet of points ``(i0, i1, i2)`` and the scale
+    ``|b - a|^2 + |c - a|^2`` against which a (near) zero normal is judged."""
+    u0 = unit[i1, 0] - unit[i0, 0]
+    u1 = unit[i1, 1] - unit[i0, 1]
+    u2 = unit[i1, 2] - unit[i0, 2]
+    w0 = unit[i2, 0] - unit[i0, 0]
+    w1 = unit[i2, 1] - unit[i0, 1]
+    w2 = unit[i2, 2] - unit[i0, 2]
+    c0 = u1 * w2 - u2 * w1
+    c1 = u2 * w0 - u0 * w2
+    c2 = u0 * w1 - u1 * w0
+    return c0, c1, c2, u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2
+
+
 @njit(cache=True)
 def build_topology(tri, nbr, counts):  # pragma: no cover - compiled
     """Cells of the Voronoi diagram from an oriented triangulation.
@@ -160,15 +191,10 @@ def edge_first_moments(v, cell_ptr, cell_vertices):  # pragma: no cover - compil
         for pos in range(start, end):
             a = cell_vertices[pos]
             b = cell_vertices[pos + 1] if pos + 1 < end else cell_vertices[start]
-            c0 = v[a, 1] * v[b, 2] - v[a, 2] * v[b, 1]
-            c1 = v[a, 2] * v[b, 0] - v[a, 0] * v[b, 2]
-            c2 = v[a, 0] * v[b, 1] - v[a, 1] * v[b, 0]
-            s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            if s > 0.0:
-                f = 0.5 * np.arctan2(s, v[a, 0] * v[b, 0] + v[a, 1] * v[b, 1] + v[a, 2] * v[b, 2]) / s
-                m0 += f * c0
-                m1 += f * c1
-                m2 += f * c2
+            d0, d1, d2 = arc_moment(v[a, 0], v[a, 1], v[a, 2], v[b, 0], v[b, 1], v[b, 2])
+            m0 += d0
+            m1 += d1
+            m2 += d2
         out[i, 0] = m0
         out[i, 1] = m1
         out[i, 2] = m2
@@ -191,15 +217,7 @@ def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
         i0 = tri[t, 0]
         i1 = tri[t, 1]
         i2 = tri[t, 2]
-        u0 = unit[i1, 0] - unit[i0, 0]
-        u1 = unit[i1, 1] - unit[i0, 1]
-        u2 = unit[i1, 2] - unit[i0, 2]
-        w0 = unit[i2, 0] - unit[i0, 0]
-        w1 = unit[i2, 1] - unit[i0, 1]
-        w2 = unit[i2, 2] - unit[i0, 2]
-        c0 = u1 * w2 - u2 * w1
-        c1 = u2 * w0 - u0 * w2
-        c2 = u0 * w1 - u1 * w0
+        c0, c1, c2, scale = facet_normal(unit, i0, i1, i2)
         if c0 * outward[t, 0] + c1 * outward[t, 1] + c2 * outward[t, 2] < 0:
             tri[t, 1] = i2
             tri[t, 2] = i1
@@ -210,7 +228,6 @@ def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
             c1 = -c1
             c2 = -c2
         norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        scale = u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2
         if norm <= 1e-14 * scale:
             c0 = outward[t, 0]
             c1 = outward[t, 1]

@@ -38,6 +38,7 @@ from .._validate import positive_float, positive_int
 from .energy import ResidualMeasures
 from .energy import evaluate as core_evaluate
 from .moments import DEFAULT_DEGREE, CellMoments
+from ._kernels import arc_moment, facet_normal
 from .triangle_rules import triangle_rule
 
 __all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip", "spatial_order"]
@@ -191,20 +192,9 @@ def _circumcentres(u, tri):  # pragma: no cover - compiled
     v = np.empty((nt, 3))
     ok = True
     for t in range(nt):
-        a = tri[t, 0]
-        b = tri[t, 1]
-        c = tri[t, 2]
-        u0 = u[b, 0] - u[a, 0]
-        u1 = u[b, 1] - u[a, 1]
-        u2 = u[b, 2] - u[a, 2]
-        w0 = u[c, 0] - u[a, 0]
-        w1 = u[c, 1] - u[a, 1]
-        w2 = u[c, 2] - u[a, 2]
-        c0 = u1 * w2 - u2 * w1
-        c1 = u2 * w0 - u0 * w2
-        c2 = u0 * w1 - u1 * w0
+        c0, c1, c2, scale = facet_normal(u, tri[t, 0], tri[t, 1], tri[t, 2])
         norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        if norm <= 1e-14 * (u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2):
+        if norm <= 1e-14 * scale:
             ok = False
             norm = 1.0
         v[t, 0] = c0 / norm
@@ -245,6 +235,30 @@ def _edges(tri, nbr):  # pragma: no cover - compiled
     return out
 
 
+@njit(cache=True, inline="always")
+def _edge_moments(u, v, t, t2, p1, p2, area, fm):  # pragma: no cover - compiled
+    """Add the Voronoi edge ``v[t2] -> v[t]`` between cells ``p1`` (left) and ``p2``: the two
+    fan-triangle areas and the arc's first moment; returns the kite area."""
+    A0 = v[t2, 0]
+    A1 = v[t2, 1]
+    A2 = v[t2, 2]
+    B0 = v[t, 0]
+    B1 = v[t, 1]
+    B2 = v[t, 2]
+    m0, m1, m2 = arc_moment(A0, A1, A2, B0, B1, B2)
+    a1 = _tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
+    a2 = _tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
+    area[p1] += a1
+    area[p2] += a2
+    fm[p1, 0] += m0
+    fm[p1, 1] += m1
+    fm[p1, 2] += m2
+    fm[p2, 0] -= m0
+    fm[p2, 1] -= m1
+    fm[p2, 2] -= m2
+    return a1 + a2
+
+
 @njit(cache=True)
 def _constant_moments(u, v, edges, kite):  # pragma: no cover - compiled
     """Unit-sphere cell areas and first moments (closed forms), and the kite areas per edge.
@@ -256,35 +270,8 @@ def _constant_moments(u, v, edges, kite):  # pragma: no cover - compiled
     area = np.zeros(n)
     fm = np.zeros((n, 3))
     for e in range(edges.shape[0]):
-        t = edges[e, 0]
-        t2 = edges[e, 1]
-        p1 = edges[e, 2]
-        p2 = edges[e, 3]
-        A0 = v[t2, 0]
-        A1 = v[t2, 1]
-        A2 = v[t2, 2]
-        B0 = v[t, 0]
-        B1 = v[t, 1]
-        B2 = v[t, 2]
-        c0 = A1 * B2 - A2 * B1
-        c1 = A2 * B0 - A0 * B2
-        c2 = A0 * B1 - A1 * B0
-        s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        if s > 0.0:
-            f = 0.5 * np.arctan2(s, A0 * B0 + A1 * B1 + A2 * B2) / s
-        else:
-            f = 0.0
-        a1 = _tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
-        a2 = _tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
-        area[p1] += a1
-        area[p2] += a2
-        fm[p1, 0] += f * c0
-        fm[p1, 1] += f * c1
-        fm[p1, 2] += f * c2
-        fm[p2, 0] -= f * c0
-        fm[p2, 1] -= f * c1
-        fm[p2, 2] -= f * c2
-        kite[e] = a1 + a2
+        kite[e] = _edge_moments(u, v, edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3],
+                                area, fm)
     return area, fm
 
 
@@ -300,30 +287,7 @@ def _constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
             t2 = nbr[t, k]
             if t2 <= t:
                 continue
-            p1 = tri[t, (k + 1) % 3]
-            p2 = tri[t, (k + 2) % 3]
-            A0 = v[t2, 0]
-            A1 = v[t2, 1]
-            A2 = v[t2, 2]
-            B0 = v[t, 0]
-            B1 = v[t, 1]
-            B2 = v[t, 2]
-            c0 = A1 * B2 - A2 * B1
-            c1 = A2 * B0 - A0 * B2
-            c2 = A0 * B1 - A1 * B0
-            s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            if s > 0.0:
-                f = 0.5 * np.arctan2(s, A0 * B0 + A1 * B1 + A2 * B2) / s
-            else:
-                f = 0.0
-            area[p1] += _tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
-            area[p2] += _tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
-            fm[p1, 0] += f * c0
-            fm[p1, 1] += f * c1
-            fm[p1, 2] += f * c2
-            fm[p2, 0] -= f * c0
-            fm[p2, 1] -= f * c1
-            fm[p2, 2] -= f * c2
+            _edge_moments(u, v, t, t2, tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], area, fm)
     return area, fm
 
 
