@@ -92,27 +92,32 @@ def test_method_is_an_alias_of_optimizer():
     assert res.info["fine_method"] == "lbfgs"
 
 
-def test_auto_levels_keeps_a_coarse_grid_that_resolves_the_density():
-    from sphcvt.optimize.multilevel import AUTO_COARSE_MIN, auto_levels
+def test_auto_levels_deepest_cascade_near_the_requested_count():
+    from sphcvt.optimize.multilevel import AUTO_COARSE_MIN, AUTO_COUNT_RTOL, auto_levels
 
-    # icosahedral counts 10 * 4^k + 2: the cascade starts from 42 generators
-    assert auto_levels(2621442) == 8 and coarse_count(2621442, 8) == 42
-    assert auto_levels(163842) == 6
-    for n in (50, 1000, 100000, 777777):
+    # icosahedral counts 10 * 4^k + 2: the cascade starts from the 12 of the icosahedron
+    assert auto_levels(2621442) == 9 and coarse_count(2621442, 9) == 12
+    assert auto_levels(163842) == 7
+    for n in (50, 1000, 100000, 777777, 2621442):
         for constant in (True, False):
             L = auto_levels(n, constant=constant)
             floor = AUTO_COARSE_MIN["constant" if constant else "variable"]
-            if L > 0:  # the coarse level is big enough, one level deeper would not be
-                assert (n - 2) / 4**L + 2 >= floor
-            assert (n - 2) / 4 ** (L + 1) + 2 < floor
+
+            def ok(k):
+                n0 = coarse_count(n, k)
+                return n0 >= floor and abs(4**k * (n0 - 2) + 2 - n) <= AUTO_COUNT_RTOL * n
+
+            assert L == 0 or ok(L)
+            assert not any(ok(k) for k in range(L + 1, 15))
     assert auto_levels(100000, constant=False) < auto_levels(100000, constant=True)
+    assert auto_levels(13) == 0  # nothing coarser than 12 generators
     with pytest.raises(ValueError, match="n"):
         auto_levels(3)
 
 
 def test_default_depth_is_automatic_and_reported():
     res = run("multilevel", 642, None, stop=StopRule(tol=1e-5, max_evals=1500), rng=0)
-    assert [s["n"] for s in res.info["levels"]] == [42, 162, 642]
+    assert [s["n"] for s in res.info["levels"]] == [12, 42, 162, 642]
     assert res.converged
 
 

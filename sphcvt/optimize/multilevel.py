@@ -32,7 +32,11 @@ __all__ = ["multilevel", "refine", "coarse_count", "auto_levels"]
 REFINEMENTS = ("delaunay", "voronoi")
 
 #: smallest coarsest level chosen by :func:`auto_levels`, for constant and variable densities
-AUTO_COARSE_MIN = {"constant": 40, "variable": 400}
+AUTO_COARSE_MIN = {"constant": 12, "variable": 400}
+
+#: relative deviation of the cascade's final count from the requested one that
+#: :func:`auto_levels` accepts
+AUTO_COUNT_RTOL = 0.01
 
 
 def coarse_count(n: int, levels: int) -> int:
@@ -44,19 +48,22 @@ def coarse_count(n: int, levels: int) -> int:
 
 
 def auto_levels(n: int, *, constant: bool = True) -> int:
-    """The deepest cascade whose coarsest level has at least :data:`AUTO_COARSE_MIN` generators.
+    """The deepest cascade that starts from a small coarse grid and ends near ``n`` generators.
 
-    For constant density that is about 40 generators (42 for the icosahedral counts
-    ``10 * 4^k + 2``: the coarse CVT of 42 Monte Carlo generators is then the icosahedral one,
-    and Delaunay-midpoint refinement maps it onto the next icosahedral CVT almost exactly, so
-    every finer level starts nearly converged).  A variable density needs a coarse grid that
-    resolves it, so the coarsest level keeps at least 400 generators (a heuristic, measured in
-    ``validation/bench_ccvt.py``).
+    The coarsest level has ``n0 = coarse_count(n, L)`` generators and the cascade ends with
+    ``4^L (n0 - 2) + 2``.  Chosen: the largest L with ``n0 >=`` :data:`AUTO_COARSE_MIN` and a
+    final count within :data:`AUTO_COUNT_RTOL` (1 %) of ``n`` (L = 0, a single level, when
+    none qualifies).  For constant density the floor is 12: a coarse CVT of a dozen or a few
+    dozen Monte Carlo generators has few defects, midpoint refinement keeps them as isolated
+    cells, and every finer level then starts nearly converged (for the icosahedral counts
+    ``10 * 4^k + 2`` the coarse set converges to the icosahedron and the cascade is exact).
+    A variable density needs a coarse grid that resolves it, so its floor is 400 generators
+    (a heuristic, measured in ``validation/bench_ccvt.py``).
 
     Parameters
     ----------
     n : int
-        Final generator count.
+        Requested final generator count.
     constant : bool
         Whether the density is constant.
 
@@ -67,10 +74,15 @@ def auto_levels(n: int, *, constant: bool = True) -> int:
     """
     n = positive_int(n, name="n", minimum=4)
     floor = AUTO_COARSE_MIN["constant" if constant else "variable"]
-    levels = 0
-    while (n - 2) / 4 ** (levels + 1) + 2 >= floor:
+    best = 0
+    levels = 1
+    while (n - 2) / 4**levels + 2 >= floor - 0.5:
+        n0 = coarse_count(n, levels)
+        final = 4**levels * (n0 - 2) + 2
+        if n0 >= floor and abs(final - n) <= AUTO_COUNT_RTOL * n:
+            best = levels
         levels += 1
-    return levels
+    return best
 
 
 def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=None
@@ -149,8 +161,9 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         skips finished levels and continues the level in progress exactly.
     levels : int, optional
         Number of refinements (0: a single-level run of ``optimizer``).  Default: with an int
-        ``points``, :func:`auto_levels` (the deepest cascade with a coarse level of at least
-        40 generators for constant density, 400 otherwise); with an array, 2.
+        ``points``, :func:`auto_levels` (the deepest cascade from a coarse level of at least
+        12 generators for constant density, 400 otherwise, that ends within 1 % of n); with
+        an array, 2.
     optimizer : str
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
         ``"multilevel"``).
