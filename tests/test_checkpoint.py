@@ -25,6 +25,7 @@ CASES = [
     ("lbfgs", {}, 27),
     ("plbfgs", {}, 27),
     ("plbfgs", {"solver": "splu", "update_every": 4}, 27),
+    ("plbfgs", {"preconditioner": "hessian", "update_every": 5}, 27),
     ("pnlcg", {}, 21),
     ("anderson", {"memory": 4}, 27),
     ("multilevel", {"levels": 1, "coarse_tol": 1e-3}, 10),  # killed on the fine level

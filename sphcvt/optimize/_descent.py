@@ -54,8 +54,8 @@ class LineSearchRun:
     options : dict
         The method's own options, part of the checkpoint signature.
     laplacian : dict, optional
-        Options of the graph-Laplacian preconditioner (``every``, ``shift``, ``solver``,
-        ``cycles``); None: no preconditioner.
+        Options of the graph-Laplacian (or exact-Hessian) preconditioner (``every``,
+        ``shift``, ``solver``, ``cycles``, ``kind``); None: no preconditioner.
     counters : tuple of str
         Method-specific line-search statistics, started at 0.
 
@@ -81,12 +81,15 @@ class LineSearchRun:
         self.energy_tol = check_energy_tol(energy_tol)
         z, self.rho, _, self.radius = prepare(points, density, radius=radius, rng=rng)
         self.n = n = len(z)
-        self.pre = None if laplacian is None else PreconditionerCache(**laplacian)
+        self.pre = None if laplacian is None else PreconditionerCache(**laplacian,
+                                                                       density=self.rho)
         options = dict(options, c1=self.c1, c2=self.c2, max_linesearch=self.max_linesearch,
                        energy_tol=self.energy_tol)
         if self.pre is not None:
             options.update(update_every=self.pre.every, shift=self.pre.shift,
                            solver=self.pre.solver, cycles=self.pre.cycles)
+            if self.pre.kind != "laplacian":
+                options.update(preconditioner_kind=self.pre.kind)
         self.evaluator = Evaluator(self.rho, radius=self.radius, degree=self.degree,
                                    repair=repair)
         self.ck = Checkpointer(checkpoint, every, method=name,

@@ -7,11 +7,13 @@ checkpoints), the problem signature for checkpoints and the triangulation round 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..sphere.repair import Evaluator, Triangulation, spatial_order
-from .preconditioners import SOLVERS, LaplacianPreconditioner, default_solver, kite_data
+from .preconditioners import (SOLVERS, HessianPreconditioner, LaplacianPreconditioner,
+                              default_solver, kite_data)
 
 __all__ = ["PreconditionerCache", "signature", "triangulation_arrays", "evaluate_from_arrays",
            "check_checkpoint_args", "Ordering", "UserView"]
@@ -126,8 +128,12 @@ def evaluate_from_arrays(evaluator: Evaluator, points: np.ndarray, arrays: dict,
     return evaluator.evaluate(points)
 
 
+#: preconditioners the cache can build
+KINDS = ("laplacian", "hessian")
+
+
 class PreconditionerCache:
-    """The graph-Laplacian preconditioner, rebuilt every ``every`` iterations.
+    """The graph-Laplacian (or exact-Hessian) preconditioner, rebuilt every ``every`` iterations.
 
     Parameters
     ----------
@@ -135,10 +141,20 @@ class PreconditionerCache:
         Rebuild period T (iterations).
     shift, solver, cycles :
         See :class:`~sphcvt.optimize.preconditioners.LaplacianPreconditioner`.
+    kind : {"laplacian", "hessian"}
+        The graph Laplacian of Hateley et al. or the exact Hessian with a modified Cholesky
+        factorisation (:class:`~sphcvt.optimize.preconditioners.HessianPreconditioner`;
+        ``solver`` and ``cycles`` do not apply: it is factored exactly).
+    density : Density, optional
+        ρ, needed by ``kind="hessian"``.
     """
 
     def __init__(self, *, every: int = 20, shift: float = 1.0, solver: str | None = None,
-                 cycles: int = 1) -> None:
+                 cycles: int = 1, kind: str = "laplacian", density=None) -> None:
+        if kind not in KINDS:
+            raise InputError(f"preconditioner must be one of {KINDS}, got {kind!r}")
+        self.kind = kind
+        self.density = density
         self.every = positive_int(every, name="update_every")
         self.shift = positive_float(shift, name="shift")
         self.solver = default_solver() if solver is None else solver
@@ -160,8 +176,27 @@ class PreconditionerCache:
         self.builds += 1
         self.setup_seconds += self._pre.setup_seconds
 
+    def _build_hessian(self, H, points, mass, areas_mean, radius) -> None:
+        self._pre = HessianPreconditioner(H, points, mass, areas_mean=areas_mean,
+                                          radius=radius, shift=self.shift)
+        self._data = (sp.csr_matrix(H), np.array(points), np.array(mass), float(areas_mean),
+                      float(radius))
+        self.builds += 1
+        self.setup_seconds += self._pre.setup_seconds
+        self.tau = self._pre.tau
+
     def refresh(self, evaluation, iteration: int, *, force: bool = False) -> None:
         """Rebuild from ``evaluation`` when ``every`` iterations have passed (or ``force``)."""
+        if self.kind == "hessian":
+            if force or self._pre is None or iteration - self.built_at >= self.every:
+                from ..sphere.hessian import energy_hessian
+
+                self._build_hessian(energy_hessian(evaluation, self.density),
+                                    evaluation.points, evaluation.moments.mass,
+                                    float(np.mean(evaluation.areas)),
+                                    evaluation.moments.radius)
+                self.built_at = int(iteration)
+            return
         if force or self._pre is None or iteration - self.built_at >= self.every:
             edges, kite = kite_data(evaluation)
             self._build(edges, kite, len(evaluation.points), float(np.mean(evaluation.areas)),
@@ -181,6 +216,11 @@ class PreconditionerCache:
         """Checkpoint data: the build iteration and the Laplacian's edge data."""
         if self._pre is None:
             return {"built_at": None}, {}
+        if self.kind == "hessian":
+            H, z, m, am, radius = self._data
+            return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
+                    {"pre_h_data": H.data, "pre_h_indices": H.indices,
+                     "pre_h_indptr": H.indptr, "pre_points": z, "pre_mass": m})
         edges, kite, am, radius = self._data
         return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
                 {"pre_edges": edges, "pre_kite": kite})
@@ -189,11 +229,22 @@ class PreconditionerCache:
         """Rebuild exactly the preconditioner that was in use when the checkpoint was written."""
         if state.get("built_at") is None:
             return
+        if self.kind == "hessian":
+            H = sp.csr_matrix((arrays["pre_h_data"], arrays["pre_h_indices"],
+                               arrays["pre_h_indptr"]), shape=(3 * n, 3 * n))
+            self._build_hessian(H, arrays["pre_points"], arrays["pre_mass"],
+                                state["areas_mean"], state["radius"])
+            self.built_at = int(state["built_at"])
+            return
         self._build(arrays["pre_edges"], arrays["pre_kite"], n, state["areas_mean"],
                     state["radius"])
         self.built_at = int(state["built_at"])
 
     def info(self) -> dict:
+        if self.kind == "hessian":
+            return {"kind": "hessian", "shift": self.shift, "update_every": self.every,
+                    "builds": self.builds, "tau": getattr(self, "tau", None),
+                    "setup_seconds": self.setup_seconds, "apply_seconds": self.apply_seconds}
         return {"solver": self.solver, "shift": self.shift, "update_every": self.every,
                 "cycles": self.cycles, "builds": self.builds,
                 "setup_seconds": self.setup_seconds, "apply_seconds": self.apply_seconds}

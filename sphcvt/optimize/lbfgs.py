@@ -35,7 +35,7 @@ from .result import CCVTResult, StopRule
 
 __all__ = ["lbfgs", "plbfgs"]
 
-H0_CHOICES = ("scalar", "mass", "laplacian")
+H0_CHOICES = ("scalar", "mass", "laplacian", "hessian")
 
 
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
@@ -44,8 +44,9 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
     if h0 not in H0_CHOICES:
         raise InputError(f"h0 must be one of {H0_CHOICES}, got {h0!r}")
     laplacian = None
-    if h0 == "laplacian":
-        laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles}
+    if h0 in ("laplacian", "hessian"):
+        laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
+                     "kind": h0}
     run = LineSearchRun(name, points, density, options={"memory": memory, "h0": h0},
                         laplacian=laplacian, counters=("resets", "first_step_accepted"),
                         **common)
@@ -61,7 +62,7 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
     def apply_h0(q: np.ndarray) -> np.ndarray:
         """H_0 q: the preconditioner, or γ M q with M = (2 diag(m))^{-1} or (2 mean(m))^{-1} I
         and γ = s^T y / y^T M y of the newest pair (γ = 1 before the first pair)."""
-        if h0 == "laplacian":
+        if laplacian is not None:
             return run.precondition(q)
         m = run.ev.moments.mass
         if h0 == "mass":
@@ -202,8 +203,8 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
            checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
            memory: int = 7, update_every: int = 20, shift: float = 1.0,
            solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.9,
-           max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
-           ) -> CCVTResult:
+           max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
+           preconditioner: str = "laplacian") -> CCVTResult:
     """P-L-BFGS(M, T) with the graph-Laplacian preconditioner (Hateley, Wei & Chen 2015).
 
     As :func:`lbfgs`, with ``H_0 = P A_σ^{-1} P`` where ``A`` is the graph Laplacian of eq. (8)
@@ -225,16 +226,25 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
         scipy's sparse LU, or the diagonal.
     cycles : int
         AMG V-cycles per application.
+    preconditioner : {"laplacian", "hessian"}
+        ``"hessian"``: ``H_0`` is the exact Hessian of the energy
+        (:func:`sphcvt.sphere.hessian.energy_hessian`) made definite by a modified Cholesky
+        factorisation (:class:`~sphcvt.optimize.preconditioners.HessianPreconditioner`),
+        rebuilt every ``update_every`` iterations -- for comparison (an exact sparse
+        factorisation of a 3n x 3n matrix: up to about 10^5 generators).
 
     Returns
     -------
     CCVTResult
         ``info["preconditioner"]`` has the solver, builds and seconds spent.
     """
+    if preconditioner not in ("laplacian", "hessian"):
+        raise InputError(f"preconditioner must be 'laplacian' or 'hessian', "
+                         f"got {preconditioner!r}")
     return _quasi_newton("plbfgs", points, density, radius=radius, stop=stop, rng=rng,
                          degree=degree, progress=progress, callback=callback,
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
-                         resume=resume, memory=memory, h0="laplacian",
+                         resume=resume, memory=memory, h0=preconditioner,
                          update_every=update_every, shift=shift, solver=solver, cycles=cycles,
                          c1=c1, c2=c2, max_linesearch=max_linesearch, repair=repair,
                          energy_tol=energy_tol)

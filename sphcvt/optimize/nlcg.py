@@ -10,6 +10,7 @@ search is ``α_{k-1} φ'_{k-1}(0) / φ'_k(0)`` (Nocedal & Wright §3.5), capped 
 
 Preconditioners: ``"laplacian"`` -- the graph Laplacian of eq. (8) (see
 :mod:`sphcvt.optimize.preconditioners`), rebuilt every ``update_every`` iterations;
+``"hessian"`` -- the exact Hessian with a modified Cholesky factorisation (for comparison);
 ``"mass"`` -- ``(2 diag(m))^{-1}`` (Lloyd-scaled gradient); ``"none"`` -- plain NLCG.
 """
 
@@ -26,7 +27,7 @@ from .result import CCVTResult, StopRule
 
 __all__ = ["pnlcg"]
 
-PRECONDITIONERS = ("laplacian", "mass", "none")
+PRECONDITIONERS = ("laplacian", "hessian", "mass", "none")
 
 
 def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
@@ -60,8 +61,9 @@ def pnlcg(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
         raise InputError(f"preconditioner must be one of {PRECONDITIONERS}, "
                          f"got {preconditioner!r}")
     laplacian = None
-    if preconditioner == "laplacian":
-        laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles}
+    if preconditioner in ("laplacian", "hessian"):
+        laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
+                     "kind": preconditioner}
     run = LineSearchRun("pnlcg", points, density, radius=radius, stop=stop, rng=rng,
                         degree=degree, progress=progress, callback=callback,
                         checkpoint=checkpoint, checkpoint_every=checkpoint_every,

@@ -30,8 +30,8 @@ from numba import njit
 from .._validate import positive_float, positive_int
 from ..errors import InputError
 
-__all__ = ["graph_laplacian", "LaplacianPreconditioner", "SOLVERS", "default_solver",
-           "VCycle3"]
+__all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
+           "default_solver", "VCycle3", "modified_cholesky"]
 
 SOLVERS = ("amg", "splu", "jacobi")
 
@@ -287,3 +287,118 @@ def kite_data(evaluation) -> tuple[np.ndarray, np.ndarray]:
     m = evaluation.moments.mass
     dens = np.where(vor.areas > 0, m / np.where(vor.areas > 0, vor.areas, 1.0), 0.0)
     return e, fan * R * R * 0.5 * (dens[e[:, 0]] + dens[e[:, 1]])
+
+
+def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12):
+    """Factor ``K + τ diag(D)`` for the smallest ``τ`` of ``tau, 10 tau, 100 tau, ...`` that
+    makes it positive definite (Nocedal & Wright, Algorithm 3.3, "Cholesky with added
+    multiple of the identity", with the diagonal scaling ``D``).
+
+    The sparse factorisation is SuperLU's in symmetric mode (a symmetric fill-reducing
+    ordering, diagonal pivots): ``Π A Π^T = L U`` with unit lower ``L``, so ``U = Δ L^T`` and,
+    by Sylvester's law of inertia, A is positive definite exactly when ``diag(U) > 0``.
+
+    Parameters
+    ----------
+    K : (m, m) sparse matrix
+        Symmetric.
+    D : (m,) array_like of float
+        Positive scaling of the shift.
+    tau : float
+        First shift (> 0).
+    max_tries : int
+        Number of shifts tried.
+
+    Returns
+    -------
+    (factor, tau)
+        ``scipy.sparse.linalg.SuperLU`` of the shifted matrix and the shift used.
+    """
+    from scipy.sparse.linalg import splu
+
+    tau = positive_float(tau, name="tau")
+    D = np.asarray(D, dtype=float)
+    if D.shape != (K.shape[0],) or not (D > 0).all():
+        raise InputError(f"D must be {K.shape[0]} positive numbers")
+    K = sp.csc_matrix(K)
+    for _ in range(positive_int(max_tries, name="max_tries")):
+        A = (K + sp.diags(tau * D)).tocsc()
+        try:
+            lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular
+            tau *= 10.0
+            continue
+        if np.array_equal(lu.perm_r, lu.perm_c) and (lu.U.diagonal() > 0).all():
+            return lu, tau
+        tau *= 10.0
+    raise InputError(f"no positive definite shift found up to tau = {tau:.3e}")
+
+
+class HessianPreconditioner:
+    """``g -> P (H + N + τ D)^{-1} P g`` with the exact Hessian H of the energy.
+
+    H (:func:`sphcvt.sphere.hessian.energy_hessian`) is symmetric on the tangent space, zero
+    on the normals and indefinite away from a minimum; ``N = Σ_i 2 m_i z_i z_i^T`` fills the
+    normal directions and the smallest ``τ = shift × mean cell area / R^2 × 10^k`` that makes
+    the sum definite is found by :func:`modified_cholesky` (``D = 2 m_i`` per component; at a
+    CVT only the three rotations are singular, and the gradient never has a component along
+    them).
+
+    Parameters
+    ----------
+    hessian : (3n, 3n) sparse matrix
+        The Hessian at ``points``.
+    points : (n, 3) array_like of float
+        Generators.
+    mass : (n,) array_like of float
+        Cell masses.
+    areas_mean : float
+        Mean cell area (unit^2).
+    radius : float
+        Sphere radius.
+    shift : float
+        Relative first shift.
+
+    Attributes
+    ----------
+    tau : float
+        The shift used.
+    setup_seconds : float
+    """
+
+    def __init__(self, hessian, points, mass, *, areas_mean: float, radius: float = 1.0,
+                 shift: float = 1.0) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        radius = positive_float(radius, name="radius")
+        shift = positive_float(shift, name="shift")
+        areas_mean = positive_float(areas_mean, name="areas_mean")
+        z = np.asarray(points, dtype=float)
+        u = z / np.linalg.norm(z, axis=1)[:, None]
+        m = np.asarray(mass, dtype=float)
+        n = len(z)
+        if hessian.shape != (3 * n, 3 * n):
+            raise InputError(f"hessian must have shape ({3 * n}, {3 * n}), got {hessian.shape}")
+        if not (m > 0).all():
+            raise InputError("every cell needs a positive mass")
+        blocks = (2.0 * m)[:, None, None] * (u[:, :, None] * u[:, None, :])
+        N = _block_diag(blocks)
+        D = np.repeat(2.0 * m, 3)
+        self.factor, self.tau = modified_cholesky(sp.csr_matrix(hessian) + N, D,
+                                                  tau=shift * areas_mean / radius**2)
+        self.setup_seconds = time.perf_counter() - t0
+
+    def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """The preconditioned tangent field at ``points``."""
+        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
+        pg = g - np.einsum("ij,ij->i", g, u)[:, None] * u
+        x = self.factor.solve(np.ascontiguousarray(pg).reshape(-1)).reshape(-1, 3)
+        return x - np.einsum("ij,ij->i", x, u)[:, None] * u
+
+
+def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
+    """Block-diagonal CSR matrix of (n, 3, 3) blocks."""
+    n = len(blocks)
+    return sp.bsr_matrix((blocks, np.arange(n), np.arange(n + 1)), shape=(3 * n, 3 * n)).tocsr()

@@ -1,0 +1,134 @@
+"""The exact Hessian of the CVT energy on the product of spheres (Iri / Asami carried to S^2).
+
+For generators ``z_i`` on the unit sphere the cells are ``V_i = {x : x.(z_i - z_j) >= 0}``
+(the Voronoi edges lie on the great circles ``x.(z_i - z_j) = 0``), the energy is
+``F = Σ_i ∫_{V_i} ρ |x - z_i|^2 dA`` and its Euclidean gradient ``g_i = 2 (m_i z_i - M_i)``.
+Moving ``z_j`` by a tangent ``δ`` moves the edge ``e_ij`` of cell i by ``-(x.δ) / d_ij`` along
+its outward normal (``d_ij = |z_i - z_j|``), so with ``S_ij = ∫_{e_ij} ρ x x^T ds`` (a line
+integral along the arc) and ``P_i = I - z_i z_i^T``, the Riemannian Hessian has the blocks ::
+
+    H_ij = (2 / d_ij) P_i S_ij P_j                              (i ~ j)
+    H_ii = P_i [(2 m_i - z_i.g_i) I - Σ_j (2 / d_ij) S_ij] P_i
+
+(the ``- z_i.g_i`` term is the curvature of the sphere: the Riemannian Hessian of a function
+restricted to the sphere).  In the plane this is the Hessian of Iri, Murota & Ohya and of
+Asami; for a regular hexagonal lattice ``H_ij = -(d L / 2) e e^T + (L^3 / 6 d) τ τ^T`` with L
+the edge length, e the edge direction and τ the edge tangent.  The line integrals use
+Gauss-Legendre points on each great-circle arc (exact for ρ = 1 up to rounding in the limit of
+many points; 4 points give ~1e-12 relative for arcs of a degree).  For radius R the Hessian
+with respect to ``z = R ẑ`` is ``R^2`` times that of the unit sphere (ρ evaluated at R x).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .._validate import positive_int
+from ..density import as_density
+
+__all__ = ["energy_hessian", "voronoi_edge_arcs"]
+
+
+def voronoi_edge_arcs(evaluation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Voronoi edges of an evaluation: cell pairs and the two end points of each arc.
+
+    Parameters
+    ----------
+    evaluation : Evaluation or FastEvaluation
+        Of generators on a sphere.
+
+    Returns
+    -------
+    cells : (ne, 2) ndarray of int64
+        The two cells of each edge.
+    a, b : (ne, 3) ndarray of float
+        Unit vectors of the arc's end points (the Voronoi vertices).
+    """
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is not None:
+        from .repair import _circumcentres, _edges
+
+        R = evaluation.moments.radius
+        u = np.ascontiguousarray(evaluation.points / R)
+        v, _ = _circumcentres(u, tr.triangles)
+        e4 = _edges(tr.triangles, tr.neighbors)
+        return np.ascontiguousarray(e4[:, 2:4]), v[e4[:, 1]], v[e4[:, 0]]
+    vor = evaluation.diagram
+    v = vor.unit_vertices
+    return (np.asarray(vor.edge_cells, dtype=np.int64), v[vor.edge_vertices[:, 0]],
+            v[vor.edge_vertices[:, 1]])
+
+
+def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix:
+    """The Riemannian Hessian of the CVT energy at an evaluated generator set.
+
+    Parameters
+    ----------
+    evaluation : Evaluation or FastEvaluation
+        An evaluation of the generators (``sphcvt.evaluate`` or the optimizers' evaluator),
+        with the same ``density``.
+    density : None, float, str, callable or Density, optional
+        ρ (``None``: ρ = 1).
+    nodes : int
+        Gauss-Legendre points per Voronoi edge for the line integrals.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (3n, 3n)
+        Symmetric; acts on tangent fields flattened row-wise (``v.reshape(-1)`` for ``v`` of
+        shape (n, 3)) and annihilates normal components.  Units: density × length^2.
+    """
+    nodes = positive_int(nodes, name="nodes")
+    rho = as_density(density)
+    mom = evaluation.moments
+    R = float(mom.radius)
+    z = np.asarray(evaluation.points, dtype=float) / R
+    n = len(z)
+    m = np.asarray(mom.mass, dtype=float) / R**2
+    M = np.asarray(mom.first_moment, dtype=float) / R**3
+    cells, a, b = voronoi_edge_arcs(evaluation)
+    i, j = cells[:, 0], cells[:, 1]
+
+    # Gauss-Legendre on each arc a -> b (slerp parametrisation by arc length)
+    t, w = np.polynomial.legendre.leggauss(nodes)
+    cross = np.cross(a, b)
+    sin_t = np.linalg.norm(cross, axis=1)
+    theta = np.arctan2(sin_t, np.einsum("ij,ij->i", a, b))
+    live = sin_t > 1e-15
+    theta = np.where(live, theta, 0.0)
+    sin_safe = np.where(live, sin_t, 1.0)
+    phi = 0.5 * theta[:, None] * (1.0 + t[None, :])                     # (ne, q)
+    x = (np.sin(theta[:, None] - phi)[..., None] * a[:, None, :]
+         + np.sin(phi)[..., None] * b[:, None, :]) / sin_safe[:, None, None]
+    wts = 0.5 * theta[:, None] * w[None, :]                             # (ne, q)
+    if rho.is_constant:
+        wts = wts * rho.evaluate(R * x[:1, :1].reshape(-1, 3))[0]
+    else:
+        wts = wts * np.asarray(rho.evaluate(R * x.reshape(-1, 3)), dtype=float).reshape(
+            wts.shape)
+    S = np.einsum("eq,eqa,eqb->eab", wts, x, x)                         # (ne, 3, 3)
+    d = np.linalg.norm(z[i] - z[j], axis=1)
+    c = np.where(d > 0, 2.0 / np.where(d > 0, d, 1.0), 0.0)
+    Sc = S * c[:, None, None]
+
+    eye = np.eye(3)
+    P = eye[None] - z[:, :, None] * z[:, None, :]                       # (n, 3, 3)
+    g = 2.0 * (m[:, None] * z - M)
+    diag = ((2.0 * m - np.einsum("ij,ij->i", z, g))[:, None, None] * eye[None])
+    np.add.at(diag, i, -Sc)
+    np.add.at(diag, j, -Sc)
+    diag = P @ diag @ P
+    off = P[i] @ Sc @ P[j]                                              # block (i, j)
+
+    def coo(rows_blk, cols_blk, blocks):
+        r = (3 * rows_blk[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
+        cc = (3 * cols_blk[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1)
+        return r.ravel(), cc.ravel(), blocks.ravel()
+
+    idx = np.arange(n)
+    parts = [coo(idx, idx, diag), coo(i, j, off), coo(j, i, np.transpose(off, (0, 2, 1)))]
+    rows = np.concatenate([p[0] for p in parts])
+    cols = np.concatenate([p[1] for p in parts])
+    vals = np.concatenate([p[2] for p in parts]) * R**2
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
