@@ -102,7 +102,7 @@ def density_of(name: str):
 
 def levels_for(n: int, dname: str = "const") -> int:
     """Multilevel depth: the library's default (:func:`sphcvt.optimize.multilevel.auto_levels`:
-    a coarsest level of about 40 generators for ρ = 1, at least 400 for the refined density)."""
+    a coarsest level of at least 12 generators for ρ = 1, at least 2000 for the refined density)."""
     from sphcvt.optimize.multilevel import auto_levels
 
     return auto_levels(n, constant=dname == "const")
@@ -355,8 +355,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT / "bench_ccvt"))
     ap.add_argument("--eval-only", type=int, nargs="*", default=None,
                     help="only time single evaluations at these sizes")
-    ap.add_argument("--from-json", metavar="FILE",
-                    help="only rebuild the CSV, ratios and plot from a previous JSON")
+    ap.add_argument("--from-json", metavar="FILE", nargs="+",
+                    help="only rebuild the CSV, ratios and plot from previous JSON files "
+                    "(merged in order: a later row replaces an earlier one of the same "
+                    "method, size and density)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -364,8 +366,14 @@ def main(argv=None) -> int:
     from sphcvt._io import atomic_write_json
 
     if args.from_json:
-        with open(args.from_json) as fh:
-            write_outputs(json.load(fh), out, args.tol)
+        merged: dict = {}
+        for name in args.from_json:
+            with open(name) as fh:
+                for r in json.load(fh):
+                    merged[(r["method"], r["n"], r["density"])] = r
+        rows = sorted(merged.values(), key=lambda r: (r["n"], r["density"] != "const",
+                                                      METHODS.index(r["method"])))
+        write_outputs(rows, out, args.tol)
         return 0
 
     if args.eval_only is not None:
@@ -439,10 +447,26 @@ def hessian_ratios(rows: list[dict], tol: float) -> None:
                                                    / other["evaluations"])
 
 
+def run_ratios(rows: list[dict]) -> None:
+    """``ratio_vs_lloyd`` of every row: the lloyd-fast run's extrapolated evaluations to the
+    tolerance over the row's evaluations (same size and density)."""
+    for lloyd in rows:
+        if lloyd["method"] != "lloyd-fast" or "lloyd_evals_to_tol" not in lloyd:
+            continue
+        key = (lloyd["n"], lloyd["density"])
+        for r in rows:
+            if (r["n"], r["density"]) == key and r is not lloyd:
+                r["ratio_vs_lloyd"] = lloyd["lloyd_evals_to_tol"] / max(1, r["evaluations"])
+                if r["method"] == "lloyd":  # its own short-run extrapolation is superseded
+                    r.pop("lloyd_rate", None)
+                    r.pop("lloyd_evals_to_tol", None)
+
+
 def write_outputs(rows: list[dict], out: Path, tol: float) -> None:
     """CSV, JSON and the convergence plot."""
     from sphcvt._io import atomic_write_bytes, atomic_write_json
 
+    run_ratios(rows)
     hessian_ratios(rows, tol)
     atomic_write_json(str(out) + ".json", rows)
     cols = ["method", "n", "density", "iterations", "evaluations", "seconds",

@@ -32,7 +32,7 @@ __all__ = ["multilevel", "refine", "coarse_count", "auto_levels"]
 REFINEMENTS = ("delaunay", "voronoi")
 
 #: smallest coarsest level chosen by :func:`auto_levels`, for constant and variable densities
-AUTO_COARSE_MIN = {"constant": 12, "variable": 400}
+AUTO_COARSE_MIN = {"constant": 12, "variable": 2000}
 
 #: relative deviation of the cascade's final count from the requested one that
 #: :func:`auto_levels` accepts
@@ -57,8 +57,9 @@ def auto_levels(n: int, *, constant: bool = True) -> int:
     dozen Monte Carlo generators has few defects, midpoint refinement keeps them as isolated
     cells, and every finer level then starts nearly converged (for the icosahedral counts
     ``10 * 4^k + 2`` the coarse set converges to the icosahedron and the cascade is exact).
-    A variable density needs a coarse grid that resolves it, so its floor is 400 generators
-    (a heuristic, measured in ``validation/bench_ccvt.py``).
+    A variable density needs a coarse grid that resolves it, so its floor is 2000 generators
+    (a heuristic: with the 30/120 km density of ``validation/bench_ccvt.py`` coarser starts
+    were slower as often as not, e.g. 62 s instead of 11 s at 10,242 generators).
 
     Parameters
     ----------
@@ -162,7 +163,7 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     levels : int, optional
         Number of refinements (0: a single-level run of ``optimizer``).  Default: with an int
         ``points``, :func:`auto_levels` (the deepest cascade from a coarse level of at least
-        12 generators for constant density, 400 otherwise, that ends within 1 % of n); with
+        12 generators for constant density, 2000 otherwise, that ends within 1 % of n); with
         an array, 2.
     optimizer : str
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
