@@ -102,7 +102,7 @@ def density_of(name: str):
 
 def levels_for(n: int, dname: str = "const") -> int:
     """Multilevel depth: the library's default (:func:`sphcvt.optimize.multilevel.auto_levels`:
-    a coarsest level of at least 12 generators for ρ = 1, at least 2000 for the refined density)."""
+    a coarsest level of at least 12 generators for ρ = 1, 2000 for the refined density)."""
     from sphcvt.optimize.multilevel import auto_levels
 
     return auto_levels(n, constant=dname == "const")
