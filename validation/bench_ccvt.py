@@ -443,20 +443,25 @@ def hessian_ratios(rows: list[dict], tol: float) -> None:
         lloyd["lloyd_evals_to_tol_hessian"] = lloyd["evaluations"] + extra
         for other in rows:
             if (other["n"], other["density"]) == key and other is not lloyd:
-                other["ratio_vs_lloyd_hessian"] = (lloyd["lloyd_evals_to_tol_hessian"]
-                                                   / other["evaluations"])
+                other.pop("ratio_vs_lloyd_hessian", None)
+                if other["converged"]:
+                    other["ratio_vs_lloyd_hessian"] = (lloyd["lloyd_evals_to_tol_hessian"]
+                                                       / other["evaluations"])
 
 
 def run_ratios(rows: list[dict]) -> None:
-    """``ratio_vs_lloyd`` of every row: the lloyd-fast run's extrapolated evaluations to the
-    tolerance over the row's evaluations (same size and density)."""
+    """``ratio_vs_lloyd`` of every converged row: the lloyd-fast run's extrapolated
+    evaluations to the tolerance over the row's evaluations (same size and density); rows that
+    did not reach the tolerance get none."""
     for lloyd in rows:
         if lloyd["method"] != "lloyd-fast" or "lloyd_evals_to_tol" not in lloyd:
             continue
         key = (lloyd["n"], lloyd["density"])
         for r in rows:
             if (r["n"], r["density"]) == key and r is not lloyd:
-                r["ratio_vs_lloyd"] = lloyd["lloyd_evals_to_tol"] / max(1, r["evaluations"])
+                r.pop("ratio_vs_lloyd", None)
+                if r["converged"]:
+                    r["ratio_vs_lloyd"] = lloyd["lloyd_evals_to_tol"] / max(1, r["evaluations"])
                 if r["method"] == "lloyd":  # its own short-run extrapolation is superseded
                     r.pop("lloyd_rate", None)
                     r.pop("lloyd_evals_to_tol", None)
