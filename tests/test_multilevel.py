@@ -128,3 +128,12 @@ def test_coarse_levels_respect_their_own_cap():
     assert coarse["evaluations"] <= 7 and not coarse["converged"]
     with pytest.raises(ValueError, match="coarse_max_evals"):
         run("multilevel", 642, None, levels=1, coarse_max_evals=0)
+
+
+def test_time_history_counts_from_the_start_of_the_cascade():
+    res = run("multilevel", 642, None, stop=StopRule(tol=1e-6, max_evals=1500), rng=3,
+              levels=2)
+    coarse = sum(s["seconds"] + s["refine_seconds"] for s in res.info["levels"][:-1])
+    assert res.time_history[0] >= coarse > 0
+    assert np.all(np.diff(res.time_history) >= 0)
+    assert res.time_history[-1] <= res.seconds + 1e-6

@@ -235,6 +235,7 @@ def _run_inner(method, n, dname, tol, max_evals, time_limit, queue, hessian) -> 
     if "fine_equivalent_evaluations" in info:
         out["fine_equivalent_evaluations"] = float(info["fine_equivalent_evaluations"])
         out["levels"] = [{k: v for k, v in s.items()} for s in info["levels"]]
+        out["time_history_from"] = info.get("time_history_from", "fine level start")
     for key in ("line_search", "evaluator", "preconditioner", "laplacian"):
         if key in info:
             out[key] = info[key]
@@ -310,23 +311,31 @@ def eval_only(n: int) -> dict:
 
 
 def plot(rows: list[dict], path: Path, tol: float) -> None:
+    """r_rms against seconds (log-log), one panel per size (columns) and density (rows)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = sorted({(r["n"] if r["method"] != "multilevel" else r["n"], r["density"])
-                   for r in rows})
-    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 4), squeeze=False)
-    for ax, (n, d) in zip(axes[0], keys):
-        for r in rows:
-            if r["n"] == n and r["density"] == d and r["time_history"]:
-                ax.semilogy(r["time_history"], r["residual_history"], label=r["method"])
-        ax.axhline(tol, color="k", lw=0.5, ls=":")
-        ax.set_title(f"N = {n}, {d}")
-        ax.set_xlabel("seconds")
-        ax.set_ylabel("r_rms")
-        ax.legend(fontsize=7)
+    sizes = sorted({r["n"] for r in rows})
+    dens = [d for d in ("const", "refined") if any(r["density"] == d for r in rows)]
+    colours = {m: f"C{k}" for k, m in enumerate(METHODS)}
+    fig, axes = plt.subplots(len(dens), len(sizes), figsize=(4.2 * len(sizes), 3.6 * len(dens)),
+                             squeeze=False)
+    for a, d in enumerate(dens):
+        for b, n in enumerate(sizes):
+            ax = axes[a, b]
+            for r in rows:
+                if r["n"] == n and r["density"] == d and r["time_history"]:
+                    t = np.maximum(np.asarray(r["time_history"], dtype=float), 1e-2)
+                    ax.loglog(t, r["residual_history"], color=colours[r["method"]], lw=1,
+                              label=r["method"])
+            ax.axhline(tol, color="k", lw=0.5, ls=":")
+            ax.set_title(f"N = {n:,}, {'ρ = 1' if d == 'const' else '30/120 km'}", fontsize=9)
+            ax.set_xlabel("seconds")
+            ax.set_ylabel("r_rms")
+            if ax.has_data():
+                ax.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

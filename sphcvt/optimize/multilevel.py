@@ -191,7 +191,8 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     Returns
     -------
     CCVTResult
-        The finest level's result; ``evaluations`` counts all levels, ``info["levels"]`` has
+        The finest level's result (its energy, residual and time histories; times count from
+        the start of the cascade); ``evaluations`` counts all levels, ``info["levels"]`` has
         one summary per level (n, evaluations, seconds, energies after refinement and after
         optimisation) and ``info["fine_equivalent_evaluations"]`` weighs each level's
         evaluations by its size relative to the finest.
@@ -280,10 +281,13 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         z = refine(res.points, radius=radius, method=refine_method, evaluation=ev)
         summaries[-1]["refine_seconds"] = time.perf_counter() - t0
     n_fine = len(res.points)
+    # the fine level's histories, timed from the start of the cascade
+    before_fine = float(sum(s["seconds"] + s.get("refine_seconds", 0.0) for s in summaries[:-1]))
     fine_equiv = sum(s["evaluations"] * s["n"] / n_fine for s in summaries)
     info = dict(res.info)
     info.update(levels=summaries, fine_method=method, coarse_method=coarse_method,
                 refine=refine_method, fine_equivalent_evaluations=fine_equiv,
+                time_history_from="cascade start",
                 coarse_tol=coarse_tol)
     message = res.message
     return CCVTResult(points=res.points, method="multilevel", energy=res.energy,
@@ -294,7 +298,8 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
                       seconds=float(sum(s["seconds"] + s.get("refine_seconds", 0.0)
                                         for s in summaries)),
                       converged=bool(res.converged), message=message,
-                      residual_history=res.residual_history, time_history=res.time_history,
+                      residual_history=res.residual_history,
+                      time_history=np.asarray(res.time_history) + before_fine,
                       **_iteration_history(res), info=info)
 
 
