@@ -2,8 +2,11 @@
 
 A rule of degree ``d`` integrates every polynomial of total degree <= d on the reference
 triangle {s, t >= 0, s + t <= 1} exactly.  Degrees 1 and 2 use the classical 1- and 3-point
-symmetric rules; higher degrees use the conical (collapsed) Gauss-Jacobi x Gauss-Legendre
-product rule with ceil((d + 1) / 2)^2 points (Stroud).
+symmetric rules, degree 3 and 4 Dunavant's 6-point rule (1985, positive weights, interior
+nodes), degree 5 Radon's 7-point rule (closed form); higher degrees use the conical
+(collapsed) Gauss-Jacobi x Gauss-Legendre product rule with ceil((d + 1) / 2)^2 points
+(Stroud).  The symmetric rules need about half the points of the product rule of the same
+degree, which is what a variable density's moments cost.
 """
 
 from __future__ import annotations
@@ -25,6 +28,13 @@ def _rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
     if degree == 2:
         bary = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
         return bary, np.full(3, 1 / 6)
+    if degree <= 4:  # Dunavant (1985), degree 4, 6 points
+        return _symmetric([(0.44594849091596488632, 0.22338158967801146570),
+                           (0.09157621350977074346, 0.10995174365532186764)])
+    if degree == 5:  # Radon (1948), degree 5, 7 points
+        r = np.sqrt(15.0)
+        bary, w = _symmetric([((6 - r) / 21, (155 - r) / 1200), ((6 + r) / 21, (155 + r) / 1200)])
+        return (np.vstack([[1 / 3, 1 / 3, 1 / 3], bary]), np.concatenate([[0.225 / 2], w]))
     q = (degree + 2) // 2
     xj, wj = roots_jacobi(q, 1.0, 0.0)  # weight (1 - x) on [-1, 1]
     xl, wl = roots_legendre(q)
@@ -37,6 +47,17 @@ def _rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
     w = np.repeat(wxi, q) * np.tile(weta, q)
     bary = np.stack([1 - s - t, s, t], axis=1)
     return bary, w
+
+
+def _symmetric(orbits) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes ``(1 - 2a, a, a)`` and its permutations with weight ``w`` (of a rule whose weights
+    sum to 1) for each ``(a, w)``; weights returned summing to 1/2 (the triangle's area)."""
+    bary, wts = [], []
+    for a, w in orbits:
+        c = 1.0 - 2.0 * a
+        bary += [[c, a, a], [a, c, a], [a, a, c]]
+        wts += [w / 2] * 3
+    return np.array(bary), np.array(wts)
 
 
 def triangle_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
