@@ -58,8 +58,9 @@ def auto_levels(n: int, *, constant: bool = True) -> int:
     cells, and every finer level then starts nearly converged (for the icosahedral counts
     ``10 * 4^k + 2`` the coarse set converges to the icosahedron and the cascade is exact).
     A variable density needs a coarse grid that resolves it, so its floor is 2000 generators
-    (a heuristic: with the 30/120 km density of ``validation/bench_ccvt.py`` coarser starts
-    were slower as often as not, e.g. 62 s instead of 11 s at 10,242 generators).
+    (a heuristic: under the 30/120 km density of ``validation/bench_ccvt.py`` coarse levels
+    of a few dozen cells could not reach their tolerance, and 400-650-cell starts were no
+    cheaper than 2000+-cell ones: 564 vs 534 evaluations at 10,242, 888 vs 919 at 100,000).
 
     Parameters
     ----------
