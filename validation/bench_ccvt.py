@@ -336,6 +336,8 @@ def plot(rows: list[dict], path: Path, tol: float) -> None:
             ax.set_ylabel("r_rms")
             if ax.has_data():
                 ax.legend(fontsize=6)
+            else:  # a size run for one density only
+                ax.set_visible(False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
