@@ -187,21 +187,19 @@ class PreconditionerCache:
 
     def refresh(self, evaluation, iteration: int, *, force: bool = False) -> None:
         """Rebuild from ``evaluation`` when ``every`` iterations have passed (or ``force``)."""
-        if self.kind == "hessian":
-            if force or self._pre is None or iteration - self.built_at >= self.every:
-                from ..sphere.hessian import energy_hessian
-
-                self._build_hessian(energy_hessian(evaluation, self.density),
-                                    evaluation.points, evaluation.moments.mass,
-                                    float(np.mean(evaluation.areas)),
-                                    evaluation.moments.radius)
-                self.built_at = int(iteration)
+        if not (force or self._pre is None or iteration - self.built_at >= self.every):
             return
-        if force or self._pre is None or iteration - self.built_at >= self.every:
+        areas_mean = float(np.mean(evaluation.areas))
+        radius = evaluation.moments.radius
+        if self.kind == "hessian":
+            from ..sphere.hessian import energy_hessian
+
+            self._build_hessian(energy_hessian(evaluation, self.density), evaluation.points,
+                                evaluation.moments.mass, areas_mean, radius)
+        else:
             edges, kite = kite_data(evaluation)
-            self._build(edges, kite, len(evaluation.points), float(np.mean(evaluation.areas)),
-                        evaluation.moments.radius)
-            self.built_at = int(iteration)
+            self._build(edges, kite, len(evaluation.points), areas_mean, radius)
+        self.built_at = int(iteration)
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``P A_σ^{-1} P g``."""

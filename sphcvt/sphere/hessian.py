@@ -102,8 +102,8 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     x = (np.sin(theta[:, None] - phi)[..., None] * a[:, None, :]
          + np.sin(phi)[..., None] * b[:, None, :]) / sin_safe[:, None, None]
     wts = 0.5 * theta[:, None] * w[None, :]                             # (ne, q)
-    if rho.is_constant:
-        wts = wts * rho.evaluate(R * x[:1, :1].reshape(-1, 3))[0]
+    if rho.is_constant:  # one value (at any point)
+        wts = wts * float(np.asarray(rho.evaluate(R * a[:1]))[0])
     else:
         wts = wts * np.asarray(rho.evaluate(R * x.reshape(-1, 3)), dtype=float).reshape(
             wts.shape)
