@@ -11,8 +11,12 @@ from .errors import InputError
 __all__ = ["as_points", "positive_float", "positive_int", "as_generator"]
 
 
-def as_points(points, *, name: str = "points", dim: int = 3, min_count: int = 1) -> np.ndarray:
+def as_points(points, *, name: str = "points", dim: int | tuple[int, ...] = 3,
+              min_count: int = 1) -> np.ndarray:
     """Return ``points`` as a C-contiguous ``(n, dim)`` float64 array, or raise.
+
+    ``dim`` may be a tuple of accepted column counts (e.g. ``(2, 3)`` for densities, which are
+    evaluated on planar ``(m, 2)`` and embedded ``(m, 3)`` points alike).
 
     Raises
     ------
@@ -29,8 +33,10 @@ def as_points(points, *, name: str = "points", dim: int = 3, min_count: int = 1)
         raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
     if np.iscomplexobj(arr):
         raise TypeError(f"{name} must be real, got dtype {arr.dtype}")
-    if arr.ndim != 2 or arr.shape[1] != dim:
-        raise InputError(f"{name} must have shape (n, {dim}), got {arr.shape}")
+    dims = (dim,) if isinstance(dim, numbers.Integral) else tuple(dim)
+    if arr.ndim != 2 or arr.shape[1] not in dims:
+        want = " or ".join(f"(n, {d})" for d in dims)
+        raise InputError(f"{name} must have shape {want}, got {arr.shape}")
     if arr.shape[0] < min_count:
         raise InputError(f"{name} needs at least {min_count} points, got {arr.shape[0]}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)

@@ -1,6 +1,7 @@
 """Density functions on a surface embedded in R^3.
 
-A density is any object with ``__call__(x) -> (m,)`` for ``x`` an ``(m, 3)`` float array of points
+A density is any object with ``__call__(x) -> (m,)`` for ``x`` an ``(m, 3)`` (or, on planar surfaces,
+``(m, 2)``) float array of points
 on the surface.  :func:`as_density` turns numbers, names, callables and grids into
 :class:`Density` objects, which validate what the function returns (finite, non-negative, right
 shape) so that a bad density fails loudly instead of giving a wrong CVT.
@@ -72,7 +73,7 @@ class Density:
         raise NotImplementedError
 
     def __call__(self, x) -> np.ndarray:
-        x = as_points(x, name="x")
+        x = as_points(x, name="x", dim=(2, 3))
         values = np.asarray(self.evaluate(x))
         return _check_values(values, len(x), self.name)
 
