@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_topology", "cell_areas", "edge_first_moments"]
+__all__ = ["build_topology", "cell_areas", "edge_first_moments", "voronoi_cells"]
 
 
 @njit(cache=True, inline="always")
@@ -240,3 +240,242 @@ def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
         counts[i1] += 1
         counts[i2] += 1
     return centres, counts
+
+
+@njit(cache=True, inline="always")
+def _two_product(a, b):  # pragma: no cover - compiled
+    # Dekker's error-free product: a * b = x + y exactly
+    x = a * b
+    c = 134217729.0 * a
+    ahi = c - (c - a)
+    alo = a - ahi
+    c = 134217729.0 * b
+    bhi = c - (c - b)
+    blo = b - bhi
+    err = x - ahi * bhi
+    err -= alo * bhi
+    err -= ahi * blo
+    return x, alo * blo - err
+
+
+@njit(cache=True, inline="always")
+def _facet_centre(P, i0, i1, i2, outward, t, out, j):  # pragma: no cover - compiled
+    """out[j] = unit normal of the oriented facet (i0, i1, i2): its circumcentre on the sphere.
+
+    A (near) zero float normal (tiny or sliver facets) is recomputed from the same differences
+    with error-free products, or taken from ``outward[t]`` when such normals are given.
+    """
+    c0, c1, c2, scale = facet_normal(P, i0, i1, i2)
+    norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    if norm <= 1e-14 * scale:
+        if outward.shape[0] > 0:
+            c0 = outward[t, 0]
+            c1 = outward[t, 1]
+            c2 = outward[t, 2]
+        else:
+            u0 = P[i1, 0] - P[i0, 0]
+            u1 = P[i1, 1] - P[i0, 1]
+            u2 = P[i1, 2] - P[i0, 2]
+            w0 = P[i2, 0] - P[i0, 0]
+            w1 = P[i2, 1] - P[i0, 1]
+            w2 = P[i2, 2] - P[i0, 2]
+            x1, x0 = _two_product(u1, w2)
+            y1, y0 = _two_product(u2, w1)
+            c0 = (x1 - y1) + (x0 - y0)
+            x1, x0 = _two_product(u2, w0)
+            y1, y0 = _two_product(u0, w2)
+            c1 = (x1 - y1) + (x0 - y0)
+            x1, x0 = _two_product(u0, w1)
+            y1, y0 = _two_product(u1, w0)
+            c2 = (x1 - y1) + (x0 - y0)
+        norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not norm > 0.0:  # exactly degenerate (duplicates): any direction
+            c0 = P[i0, 0]
+            c1 = P[i0, 1]
+            c2 = P[i0, 2]
+            norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    out[j, 0] = c0 / norm
+    out[j, 1] = c1 / norm
+    out[j, 2] = c2 / norm
+
+
+@njit(cache=True)
+def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_ptr,
+                   cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices, areas,
+                   head, count, newid, edge_of):  # pragma: no cover - compiled
+    nt = T.shape[0]
+    n = P.shape[0]
+    nc = 3 * nt
+    ne = nc // 2
+    ok = True
+    count[:] = 0
+    head[:] = -1
+    for t in range(nt):
+        for k in range(3):
+            v = T[t, k]
+            head[v] = 3 * t + k
+            count[v] += 1
+    cell_ptr[0] = 0
+    for i in range(n):
+        if head[i] < 0:
+            ok = False
+        cell_ptr[order[i] + 1] = count[i]
+    for p in range(n):
+        cell_ptr[p + 1] += cell_ptr[p]
+    if not ok or cell_ptr[n] != nc or nc % 2 != 0:
+        return False, 0.0
+    newid[:] = -1
+    edge_of[:] = -1  # edge opposite each corner
+    nid = 0
+    e = 0
+    min_edge2 = np.inf
+    for i in range(n):
+        p = order[i]
+        c = head[i]
+        t = c // 3
+        k = c % 3
+        start = cell_ptr[p]
+        deg = cell_ptr[p + 1] - start
+        z0 = P[i, 0]
+        z1 = P[i, 1]
+        z2 = P[i, 2]
+        area = 0.0
+        prev = -1
+        pk = 0
+        # j = deg closes the fan on its first triangle
+        for j in range(deg + 1):
+            if newid[t] < 0:
+                newid[t] = nid
+                _facet_centre(P, T[t, 0], T[t, 1], T[t, 2], outward, t, centres, nid)
+                triangles[nid, 0] = order[T[t, 0]]
+                triangles[nid, 1] = order[T[t, 1]]
+                triangles[nid, 2] = order[T[t, 2]]
+                nid += 1
+            b = newid[t]
+            if j > 0:
+                # Voronoi edge prev -> t, dual to the Delaunay edge (i, r) opposite corner
+                # pk + 1 of prev; its slot in t is opposite corner k + 2
+                a = newid[prev]
+                k1 = pk + 1 if pk < 2 else 0
+                ed = edge_of[prev, k1]
+                if ed < 0:
+                    r = T[prev, (pk + 2) % 3]
+                    rr = order[r]
+                    if e >= ne or rr == p:
+                        ok = False
+                        break
+                    ed = e
+                    e += 1
+                    edge_of[prev, k1] = ed
+                    edge_of[t, (k + 2) % 3] = ed
+                    if p < rr:
+                        edge_cells[ed, 0] = p
+                        edge_cells[ed, 1] = rr
+                        edge_vertices[ed, 0] = a
+                        edge_vertices[ed, 1] = b
+                    else:
+                        edge_cells[ed, 0] = rr
+                        edge_cells[ed, 1] = p
+                        edge_vertices[ed, 0] = b
+                        edge_vertices[ed, 1] = a
+                    d0 = P[r, 0] - z0
+                    d1 = P[r, 1] - z1
+                    d2 = P[r, 2] - z2
+                    d = d0 * d0 + d1 * d1 + d2 * d2
+                    if d < min_edge2:
+                        min_edge2 = d
+                cell_edges[start + j - 1] = ed
+                area += _tri_area(z0, z1, z2, centres[a, 0], centres[a, 1], centres[a, 2],
+                                  centres[b, 0], centres[b, 1], centres[b, 2])
+            if j == deg:
+                break
+            pos = start + j
+            cell_vertices[pos] = b
+            cell_neighbors[pos] = order[T[t, (k + 2) % 3]]
+            # next triangle counter-clockwise around i: across the edge (r, i)
+            tn = N[t, (k + 1) % 3]
+            if T[tn, 0] == i:
+                kn = 0
+            elif T[tn, 1] == i:
+                kn = 1
+            elif T[tn, 2] == i:
+                kn = 2
+            else:
+                ok = False
+                break
+            prev = t
+            pk = k
+            t = tn
+            k = kn
+        if not ok or 3 * t + k != head[i]:
+            ok = False
+            break
+        areas[p] = area
+    if not ok or nid != nt or e != ne:
+        return False, 0.0
+    for t in range(nt):
+        a = newid[t]
+        neighbors[a, 0] = newid[N[t, 0]]
+        neighbors[a, 1] = newid[N[t, 1]]
+        neighbors[a, 2] = newid[N[t, 2]]
+    return ok, min_edge2
+
+
+def voronoi_cells(T, N, order, P, outward):
+    """Voronoi diagram (CSR cells, edges, areas) from an oriented spherical Delaunay triangulation.
+
+    One walk around every generator, in the triangulation's own point order (spatially coherent
+    after a Hilbert-ordered construction), numbers the triangles and the edges in first-visit
+    order, computes the circumcentres and writes each cell's counter-clockwise vertices,
+    neighbours, edges and area.  Memory is touched locally except for the cells' own CSR runs.
+
+    Parameters
+    ----------
+    T : (nt, 3) int32 or int64
+        Counter-clockwise triangles, indices into ``P``.
+    N : (nt, 3) same dtype
+        ``N[t, k]`` is the triangle across the edge opposite ``T[t, k]``.
+    order : (n,) int64
+        Output (user) index of each point of ``P``: the cells and every index returned are in
+        this numbering.
+    P : (n, 3) float64
+        Unit vectors.
+    outward : (nt, 3) or (0, 3) float64
+        Outward facet normals used where a facet's own normal is (near) zero, or none.
+
+    Returns
+    -------
+    ok : bool
+        False when ``T`` is not a closed triangulated surface with every point a vertex.
+    triangles, neighbors : (nt, 3) int64
+        The triangulation renumbered (user point indices, first-visit triangle order).
+    centres : (nt, 3) float64
+        Voronoi vertices (unit vectors) of the renumbered triangles.
+    cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
+        See :class:`sphcvt.SphereVoronoi`.
+    areas : (n,) float64
+        Cell areas on the unit sphere.
+    min_edge2 : float
+        Smallest squared chord length of a Delaunay edge.
+    """
+    # Arrays are allocated by numpy, which asks for transparent huge pages: the walks below
+    # touch them out of order, and 4 kB pages cost a TLB miss on most of those touches.
+    nt = T.shape[0]
+    n = P.shape[0]
+    nc = 3 * nt
+    triangles = np.empty((nt, 3), np.int64)
+    neighbors = np.empty((nt, 3), np.int64)
+    centres = np.empty((nt, 3))
+    cell_ptr = np.empty(n + 1, np.int64)
+    cell_vertices = np.empty(nc, np.int64)
+    cell_neighbors = np.empty(nc, np.int64)
+    cell_edges = np.empty(nc, np.int64)
+    edge_cells = np.empty((nc // 2, 2), np.int64)
+    edge_vertices = np.empty((nc // 2, 2), np.int64)
+    areas = np.empty(n)
+    ok, min_edge2 = _voronoi_cells(
+        T, N, order, P, outward, triangles, neighbors, centres, cell_ptr, cell_vertices,
+        cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, np.int64),
+        np.empty(n, np.int64), np.empty(nt, np.int64), np.empty((nt, 3), np.int64))
+    return (ok, triangles, neighbors, centres, cell_ptr, cell_vertices, cell_neighbors,
+            cell_edges, edge_cells, edge_vertices, areas, min_edge2)

@@ -1,15 +1,20 @@
 """Voronoi diagram of points on a sphere, built from the convex hull (STRIPACK-style).
 
-The Delaunay triangulation of points on a sphere is the convex hull of the points (scipy's
-qhull).  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's plane on the
-*outward* side of the hull, i.e. the circumcentre of the triangle projected to the sphere.  Using
-the outward facet normal (and not the normalised circumcentre) keeps the construction correct
-when all points lie in one hemisphere: the hull then does not contain the centre, and the
-"base" facets of the hull have their (large, but empty) circumcircles on the far side.
+The Delaunay triangulation of points on a sphere is the convex hull of the points.  It is built
+by :func:`sphcvt.sphere.delaunay.spherical_delaunay`'s compiled incremental construction (exact
+predicates); scipy's qhull (joggled if need be) is the fallback for the rare inputs that
+construction refuses.  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's
+plane on the *outward* side of the hull, i.e. the circumcentre of the triangle projected to the
+sphere.  Using the outward facet normal (and not the normalised circumcentre) keeps the
+construction correct when all points lie in one hemisphere: the hull then does not contain the
+centre, and the "base" facets of the hull have their (large, but empty) circumcircles on the far
+side.
 
-Topology is stored in flat CSR arrays and built without any Python loop over cells: the cyclic
-order of the triangles around each generator is recovered from qhull's facet adjacency by
-walking each generator's fan once (a compiled loop), so no angular sort is needed.
+Topology is stored in flat CSR arrays and built without any Python loop over cells: one compiled
+walk around every generator's fan of triangles (in the construction's spatially coherent point
+order) gives each cell's cyclic vertex order, its neighbours and its area, so no angular sort is
+needed; the triangles are renumbered in that walk's first-visit order, which keeps the vertices
+of a cell close in memory.
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from .._validate import as_points, positive_float
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
-from ._kernels import build_topology, cell_areas, orient_triangles
+from ._kernels import orient_triangles, voronoi_cells
+from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "find_duplicates",
            "spherical_triangle_area"]
@@ -145,6 +151,9 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     return 2.0 * np.arctan2(det, den)
 
 
+_NO_NORMALS = np.empty((0, 3))
+
+
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
     try:
         return ConvexHull(pts, qhull_options=options)
@@ -175,6 +184,9 @@ class SphereVoronoi:
         Sphere radius.
     triangles : (nt, 3) ndarray of int64
         Delaunay triangles, counter-clockwise seen from outside the sphere.
+    triangle_neighbors : (nt, 3) ndarray of int64
+        ``triangle_neighbors[t, k]`` is the triangle across the edge opposite
+        ``triangles[t, k]``.
     vertices : (nt, 3) ndarray of float
         Voronoi vertices on the sphere; vertex ``j`` is the circumcentre of ``triangles[j]``.
     cell_ptr : (n + 1,) ndarray of int64
@@ -218,48 +230,59 @@ class SphereVoronoi:
         if check_duplicates:
             # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
             # show up as short Delaunay edges: no KD-tree is needed on the common path.
-            d = self.points[self.edge_cells[:, 0]] - self.points[self.edge_cells[:, 1]]
-            short = np.einsum("ij,ij->i", d, d) < (tol.duplicate * self.radius) ** 2
-            if short.any():
+            if self._min_edge2 < tol.duplicate**2:  # smallest Delaunay edge (unit sphere)
                 _raise_duplicates(find_duplicates(self.points, radius=self.radius))
 
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
         pts = self.points
-        n = len(pts)
-        unit = pts / self.radius
+        unit = pts if self.radius == 1.0 else pts / self.radius
+        try:
+            tri, nbr, order, upts = triangulate_unit(unit)
+            outward = _NO_NORMALS
+        except DelaunayRefused:
+            # a point inside the hull of the others within rounding: qhull, which joggles
+            tri, nbr, outward = self._qhull(unit)
+            order = np.arange(len(unit), dtype=np.int64)
+            upts = unit
+        self._topology(tri, nbr, order, upts, outward)
+
+    def _qhull(self, unit: np.ndarray):
         hull = _hull(unit, None)
-        tri, nbr, centres, counts = self._orient(hull, unit)
+        tri, nbr, outward, counts = self._orient(hull, unit)
         if (counts < 3).any():
             # Some generators were dropped from the hull: duplicates, or points that are
             # "coplanar" in qhull's sense (near co-circular).  Duplicates are reported by the
             # caller; otherwise joggle, which keeps every input point a vertex.
-            if len(find_duplicates(pts, radius=self.radius)):
+            if len(find_duplicates(self.points, radius=self.radius)):
                 raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
-            tri, nbr, centres, counts = self._orient(hull, unit)
+            tri, nbr, outward, counts = self._orient(hull, unit)
             if (counts < 3).any():
                 missing = np.flatnonzero(counts < 3)[:5].tolist()
                 raise DegenerateInputError(
                     f"points {missing} are not vertices of the Delaunay triangulation"
                 )
-        self.triangles = tri
-        self._unit_vertices = centres
-        self.vertices = centres * self.radius
-        self._topology(tri, nbr, counts, n)
+        return tri, nbr, outward
 
     @staticmethod
     def _orient(hull: ConvexHull, unit: np.ndarray):
         tri = np.array(hull.simplices, dtype=np.int64, order="C")
         nbr = np.array(hull.neighbors, dtype=np.int64, order="C")
         outward = np.ascontiguousarray(hull.equations[:, :3])
-        centres, counts = orient_triangles(tri, nbr, unit, outward)
-        return tri, nbr, centres, counts
+        _, counts = orient_triangles(tri, nbr, unit, outward)
+        return tri, nbr, outward, counts
 
-    def _topology(self, tri: np.ndarray, nbr: np.ndarray, counts: np.ndarray, n: int) -> None:
-        ok, cell_ptr, cv, cn, ce, ec, ev = build_topology(tri, nbr, counts)
+    def _topology(self, tri: np.ndarray, nbr: np.ndarray, order: np.ndarray,
+                  upts: np.ndarray, outward: np.ndarray) -> None:
+        (ok, triangles, neighbors, centres, cell_ptr, cv, cn, ce, ec, ev, areas,
+         min_edge2) = voronoi_cells(tri, nbr, order, upts, outward)
         if not ok:
             raise DegenerateInputError("the hull is not a closed triangulated surface")
+        self.triangles = triangles
+        self.triangle_neighbors = neighbors
+        self._unit_vertices = centres
+        self.vertices = centres if self.radius == 1.0 else centres * self.radius
         self.cell_ptr = cell_ptr
         self.cell_vertices = cv
         self.cell_neighbors = cn
@@ -268,8 +291,10 @@ class SphereVoronoi:
         self.edge_vertices = ev
         self._cell_of_pos = None
         self._next_pos = None
-        self.areas = cell_areas(self.points / self.radius, self._unit_vertices, cell_ptr, cv)
-        self.areas *= self.radius**2
+        self._min_edge2 = float(min_edge2)
+        if self.radius != 1.0:
+            areas *= self.radius**2
+        self.areas = areas
 
     # ------------------------------------------------------------------ properties
     @property
