@@ -650,7 +650,8 @@ def _duplicate_error(pts: np.ndarray, name: str) -> DegenerateInputError | None:
 def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     """The construction on validated unit vectors, without the duplicate check.
 
-    Returns ``(T, N, order, P)``: ``P = unit[order]`` in insertion order, ``T`` (2 n - 4, 3)
+    Returns ``(T, N, order, P)``: ``P`` the points ``unit[order]`` in insertion order,
+    normalised, ``T`` (2 n - 4, 3)
     int32 counter-clockwise triangles indexing ``P`` and ``N`` their neighbours (``N[t, k]``
     across the edge opposite ``T[t, k]``); ``order[i]`` is the input row of ``P[i]``.
 
@@ -665,7 +666,10 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     if n >= 2**28:
         raise DelaunayRefused(f"{name}: {n} points exceed the 32-bit indices of the kernel")
     order = insertion_order(unit)
-    P = np.ascontiguousarray(unit[order])
+    P = unit[order]
+    # triangulate the directions: normalising leaves each point within an ulp or two of the
+    # sphere, so only (near-)duplicates can fall inside the hull of the others
+    P /= np.sqrt(np.einsum("ij,ij->i", P, P))[:, None]
     # numpy allocates (and asks for huge pages): the construction touches them out of order
     cap = 2 * n - 4
     T = np.empty((cap, 3), np.int32)
@@ -748,9 +752,10 @@ def spherical_delaunay(unit_points, *, check_duplicates: bool = True,
 
     Notes
     -----
-    The triangulation is the exact convex hull of the given floating-point points; where four
-    or more points are co-circular (exactly coplanar) any triangulation of their polygon may be
-    returned, the same for the same input.  Points in one hemisphere give the hull with its
+    The triangulation is the exact convex hull of the rows normalised in floating point (every
+    decision is an exact predicate on those coordinates); where four or more points are
+    co-circular (exactly coplanar) any triangulation of their polygon may be returned, the same
+    for the same input.  Points in one hemisphere give the hull with its
     "base" facets, whose circumcaps (on the outward side) are larger than a hemisphere.
     """
     unit = _validate_unit(unit_points, name)
