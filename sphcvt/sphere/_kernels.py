@@ -1,4 +1,4 @@
-"""Compiled (numba) loops behind the sphere core: topology, cell areas, closed-form moments.
+"""Compiled (numba) loops behind the sphere core: Voronoi cells and areas, closed-form moments.
 
 Each kernel is a single pass over cells or CSR positions; they are cached on disk after the
 first compilation.
@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_topology", "cell_areas", "edge_first_moments", "voronoi_cells"]
+from .delaunay import _two_product
+
+__all__ = ["edge_first_moments", "orient_triangles", "voronoi_cells"]
 
 
 @njit(cache=True, inline="always")
@@ -43,107 +45,6 @@ def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
     return c0, c1, c2, u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2
 
 
-@njit(cache=True)
-def build_topology(tri, nbr, counts):  # pragma: no cover - compiled
-    """Cells of the Voronoi diagram from an oriented triangulation.
-
-    Parameters
-    ----------
-    tri : (nt, 3) int64
-        Counter-clockwise triangles.
-    nbr : (nt, 3) int64
-        ``nbr[t, j]`` is the triangle opposite vertex ``tri[t, j]``.
-    counts : (n,) int64
-        Number of triangles at each generator (all >= 3).
-
-    Returns
-    -------
-    ok : bool
-        False when the triangulation is not a closed surface.
-    cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
-        See :class:`sphcvt.SphereVoronoi`.
-    """
-    nt = tri.shape[0]
-    n = counts.shape[0]
-    nc = 3 * nt
-    cell_ptr = np.zeros(n + 1, np.int64)
-    for i in range(n):
-        cell_ptr[i + 1] = cell_ptr[i] + counts[i]
-    head = np.full(n, -1, np.int64)
-    for c in range(nc):
-        p = tri[c // 3, c % 3]
-        if head[p] < 0:
-            head[p] = c
-    cell_vertices = np.empty(nc, np.int64)
-    cell_neighbors = np.empty(nc, np.int64)
-    pos_corner = np.empty(nc, np.int64)  # corner at each position
-    ok = True
-    for p in range(n):
-        c = head[p]
-        for j in range(counts[p]):
-            pos = cell_ptr[p] + j
-            t = c // 3
-            k = c % 3
-            cell_vertices[pos] = t
-            cell_neighbors[pos] = tri[t, (k + 2) % 3]
-            pos_corner[pos] = c
-            # next triangle counter-clockwise around p: across the edge (p, r), i.e. opposite
-            # the corner at position k + 1
-            tn = nbr[t, (k + 1) % 3]
-            if tri[tn, 0] == p:
-                kn = 0
-            elif tri[tn, 1] == p:
-                kn = 1
-            elif tri[tn, 2] == p:
-                kn = 2
-            else:
-                ok = False
-                kn = 0
-            c = 3 * tn + kn
-        if c != head[p]:
-            ok = False
-    # corner -> position
-    corner_pos = np.empty(nc, np.int64)
-    for pos in range(nc):
-        corner_pos[pos_corner[pos]] = pos
-    ne = nc // 2
-    cell_edges = np.full(nc, -1, np.int64)
-    edge_cells = np.empty((ne, 2), np.int64)
-    edge_vertices = np.empty((ne, 2), np.int64)
-    e = 0
-    for p in range(n):
-        start = cell_ptr[p]
-        end = cell_ptr[p + 1]
-        for pos in range(start, end):
-            r = cell_neighbors[pos]
-            if p < r:
-                if e >= ne:
-                    ok = False
-                    break
-                nxt = pos + 1 if pos + 1 < end else start
-                cell_edges[pos] = e
-                edge_cells[e, 0] = p
-                edge_cells[e, 1] = r
-                edge_vertices[e, 0] = cell_vertices[pos]
-                edge_vertices[e, 1] = cell_vertices[nxt]
-                e += 1
-    if e != ne:
-        ok = False
-    if ok:
-        for p in range(n):
-            start = cell_ptr[p]
-            end = cell_ptr[p + 1]
-            for pos in range(start, end):
-                if cell_edges[pos] < 0:
-                    # twin: the corner of r in the next triangle around p
-                    nxt = pos + 1 if pos + 1 < end else start
-                    tn = cell_vertices[nxt]
-                    kn = pos_corner[nxt] % 3
-                    twin = 3 * tn + (kn + 1) % 3
-                    cell_edges[pos] = cell_edges[corner_pos[twin]]
-    return ok, cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
-
-
 @njit(cache=True, inline="always")
 def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
     # signed spherical excess of (z, a, b), unit vectors (Van Oosterom & Strackee)
@@ -157,24 +58,6 @@ def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compile
     den = 1.0 + (z0 * a0 + z1 * a1 + z2 * a2) + (a0 * b0 + a1 * b1 + a2 * b2) + (
         b0 * z0 + b1 * z1 + b2 * z2)
     return 2.0 * np.arctan2(det, den)
-
-
-@njit(cache=True)
-def cell_areas(z, v, cell_ptr, cell_vertices):  # pragma: no cover - compiled
-    """Areas of the cells on the unit sphere: sum of signed fan triangles (z_i, v_j, v_j+1)."""
-    n = z.shape[0]
-    out = np.zeros(n)
-    for i in range(n):
-        start = cell_ptr[i]
-        end = cell_ptr[i + 1]
-        s = 0.0
-        for pos in range(start, end):
-            a = cell_vertices[pos]
-            b = cell_vertices[pos + 1] if pos + 1 < end else cell_vertices[start]
-            s += _tri_area(z[i, 0], z[i, 1], z[i, 2], v[a, 0], v[a, 1], v[a, 2],
-                           v[b, 0], v[b, 1], v[b, 2])
-        out[i] = s
-    return out
 
 
 @njit(cache=True)
@@ -203,15 +86,13 @@ def edge_first_moments(v, cell_ptr, cell_vertices):  # pragma: no cover - compil
 
 @njit(cache=True)
 def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
-    """Orient hull facets counter-clockwise from outside; return their circumcentre directions.
+    """Orient hull facets counter-clockwise from outside, in place; count facets per point.
 
-    ``tri`` and ``nbr`` are modified in place (columns 1 and 2 swapped where a facet is
-    clockwise).  The circumcentre of a facet on the sphere is the pole of its plane on the
-    outward side: the normalised ``(b - a) x (c - a)``; a facet of (near) zero area uses qhull's
-    plane normal ``outward`` instead.  Also returns the number of facets at each point.
+    ``tri`` and ``nbr`` get columns 1 and 2 swapped where a facet's ``(b - a) x (c - a)`` points
+    against its outward plane normal ``outward[t]`` (qhull's).  Returns the number of facets
+    at each point, ``(n,)`` int64 (points missing from the hull have 0).
     """
     nt = tri.shape[0]
-    centres = np.empty((nt, 3))
     counts = np.zeros(unit.shape[0], np.int64)
     for t in range(nt):
         i0 = tri[t, 0]
@@ -224,38 +105,10 @@ def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
             k = nbr[t, 1]
             nbr[t, 1] = nbr[t, 2]
             nbr[t, 2] = k
-            c0 = -c0
-            c1 = -c1
-            c2 = -c2
-        norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        if norm <= 1e-14 * scale:
-            c0 = outward[t, 0]
-            c1 = outward[t, 1]
-            c2 = outward[t, 2]
-            norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        centres[t, 0] = c0 / norm
-        centres[t, 1] = c1 / norm
-        centres[t, 2] = c2 / norm
         counts[i0] += 1
         counts[i1] += 1
         counts[i2] += 1
-    return centres, counts
-
-
-@njit(cache=True, inline="always")
-def _two_product(a, b):  # pragma: no cover - compiled
-    # Dekker's error-free product: a * b = x + y exactly
-    x = a * b
-    c = 134217729.0 * a
-    ahi = c - (c - a)
-    alo = a - ahi
-    c = 134217729.0 * b
-    bhi = c - (c - b)
-    blo = b - bhi
-    err = x - ahi * bhi
-    err -= alo * bhi
-    err -= ahi * blo
-    return x, alo * blo - err
+    return counts
 
 
 @njit(cache=True, inline="always")
@@ -302,7 +155,7 @@ def _facet_centre(P, i0, i1, i2, outward, t, out, j):  # pragma: no cover - comp
 @njit(cache=True)
 def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_ptr,
                    cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices, areas,
-                   head, count, newid, edge_of):  # pragma: no cover - compiled
+                   head, count, edge_of):  # pragma: no cover - compiled
     nt = T.shape[0]
     n = P.shape[0]
     nc = 3 * nt
@@ -315,6 +168,9 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
             v = T[t, k]
             head[v] = 3 * t + k
             count[v] += 1
+            triangles[t, k] = order[v]
+            neighbors[t, k] = N[t, k]
+        _facet_centre(P, T[t, 0], T[t, 1], T[t, 2], outward, t, centres, t)
     cell_ptr[0] = 0
     for i in range(n):
         if head[i] < 0:
@@ -324,9 +180,7 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
         cell_ptr[p + 1] += cell_ptr[p]
     if not ok or cell_ptr[n] != nc or nc % 2 != 0:
         return False, 0.0
-    newid[:] = -1
     edge_of[:] = -1  # edge opposite each corner
-    nid = 0
     e = 0
     min_edge2 = np.inf
     for i in range(n):
@@ -344,18 +198,11 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
         pk = 0
         # j = deg closes the fan on its first triangle
         for j in range(deg + 1):
-            if newid[t] < 0:
-                newid[t] = nid
-                _facet_centre(P, T[t, 0], T[t, 1], T[t, 2], outward, t, centres, nid)
-                triangles[nid, 0] = order[T[t, 0]]
-                triangles[nid, 1] = order[T[t, 1]]
-                triangles[nid, 2] = order[T[t, 2]]
-                nid += 1
-            b = newid[t]
+            b = t
             if j > 0:
                 # Voronoi edge prev -> t, dual to the Delaunay edge (i, r) opposite corner
                 # pk + 1 of prev; its slot in t is opposite corner k + 2
-                a = newid[prev]
+                a = prev
                 k1 = pk + 1 if pk < 2 else 0
                 ed = edge_of[prev, k1]
                 if ed < 0:
@@ -411,23 +258,21 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
             ok = False
             break
         areas[p] = area
-    if not ok or nid != nt or e != ne:
+    if not ok or e != ne:
         return False, 0.0
-    for t in range(nt):
-        a = newid[t]
-        neighbors[a, 0] = newid[N[t, 0]]
-        neighbors[a, 1] = newid[N[t, 1]]
-        neighbors[a, 2] = newid[N[t, 2]]
     return ok, min_edge2
 
 
 def voronoi_cells(T, N, order, P, outward):
     """Voronoi diagram (CSR cells, edges, areas) from an oriented spherical Delaunay triangulation.
 
-    One walk around every generator, in the triangulation's own point order (spatially coherent
-    after a Hilbert-ordered construction), numbers the triangles and the edges in first-visit
-    order, computes the circumcentres and writes each cell's counter-clockwise vertices,
-    neighbours, edges and area.  Memory is touched locally except for the cells' own CSR runs.
+    A pass over the triangles computes the circumcentres; then one walk around every generator,
+    in the triangulation's own point order (spatially coherent when the points follow a
+    space-filling curve and the triangles their smallest vertex, as
+    :func:`~sphcvt.sphere.delaunay.triangulate_unit` gives them), numbers the edges in
+    first-visit order and writes each cell's counter-clockwise vertices, neighbours, edges and
+    area.  Memory is touched almost in order, except for the cells' own CSR runs (in the output
+    numbering).
 
     Parameters
     ----------
@@ -448,9 +293,9 @@ def voronoi_cells(T, N, order, P, outward):
     ok : bool
         False when ``T`` is not a closed triangulated surface with every point a vertex.
     triangles, neighbors : (nt, 3) int64
-        The triangulation renumbered (user point indices, first-visit triangle order).
+        The triangulation in output point numbering (triangles in the order of ``T``).
     centres : (nt, 3) float64
-        Voronoi vertices (unit vectors) of the renumbered triangles.
+        Voronoi vertices (unit vectors) of the triangles.
     cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
         See :class:`sphcvt.SphereVoronoi`.
     areas : (n,) float64
@@ -476,6 +321,6 @@ def voronoi_cells(T, N, order, P, outward):
     ok, min_edge2 = _voronoi_cells(
         T, N, order, P, outward, triangles, neighbors, centres, cell_ptr, cell_vertices,
         cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, np.int64),
-        np.empty(n, np.int64), np.empty(nt, np.int64), np.empty((nt, 3), np.int64))
+        np.empty(n, np.int64), np.empty((nt, 3), np.int64))
     return (ok, triangles, neighbors, centres, cell_ptr, cell_vertices, cell_neighbors,
             cell_edges, edge_cells, edge_vertices, areas, min_edge2)

@@ -19,11 +19,15 @@ points that all lie on the sphere:
 * **Predicates**: every decision is an exact sign of ``orient3d`` (a 4x4 determinant) of input
   coordinates: Shewchuk's floating-point filter, and for the few undecided cases an exact
   evaluation in floating-point expansion arithmetic (Shewchuk 1997).  Decisions are therefore
-  consistent and the result is the exact convex hull of the given floating-point points.
+  consistent and the result is the exact convex hull of the floating-point points.
+* **Output order**: the points are renumbered along the Hilbert curve and the triangles sorted by
+  their smallest vertex, so that loops over the result (the Voronoi cells) touch memory almost
+  in order.
 
-Points are taken as given (unit vectors to within rounding); a point strictly inside the hull of
-the others (possible only for near-duplicates, within rounding of the sphere) cannot be a vertex
-and is refused, as are exact duplicates and sets on one circle.
+The rows are normalised first (each then lies within an ulp or two of the sphere).  A point
+strictly inside the hull of the others (possible only within rounding, i.e. for points closer
+than about 1e-8 to a neighbour) cannot be a vertex and is refused (:class:`DelaunayRefused`), as
+are duplicates and sets on one circle (:class:`~sphcvt.errors.DegenerateInputError`).
 
 References
 ----------
@@ -311,35 +315,44 @@ def _hilbert_keys(u, bits):  # pragma: no cover - compiled
         qy = int((t + 1.0) * half + 0.5)
         qx = min(max(qx, 0), side - 1)
         qy = min(max(qy, 0), side - 1)
-        # Hilbert index of (qx, qy) on a side x side grid
+        # Hilbert index of (qx, qy): the curve's state is a swap and a complement of the
+        # remaining lower bits, both updated per level without branches
         d = 0
-        sq = side >> 1
-        while sq > 0:
-            rx = 1 if (qx & sq) > 0 else 0
-            ry = 1 if (qy & sq) > 0 else 0
-            d += sq * sq * ((3 * rx) ^ ry)
-            if ry == 0:
-                if rx == 1:
-                    qx = side - 1 - qx
-                    qy = side - 1 - qy
-                qx, qy = qy, qx
-            sq >>= 1
+        cmp = 0
+        swp = 0
+        for lev in range(bits - 1, -1, -1):
+            bx = (qx >> lev) & 1
+            by = (qy >> lev) & 1
+            sw = (bx ^ by) & swp
+            rx = bx ^ sw ^ cmp
+            ry = by ^ sw ^ cmp
+            d = (d << 2) | ((3 * rx) ^ ry)
+            f = 1 - ry
+            cmp ^= f & rx
+            swp ^= f
         keys[i] = (face << (2 * bits)) | d
     return keys
 
 
-def insertion_order(unit: np.ndarray, *, seed: int = 0) -> np.ndarray:
+def hilbert_keys(unit: np.ndarray) -> tuple[np.ndarray, int]:
+    """Keys ``(n,)`` int64 of points on the sphere along a Hilbert curve drawn on the six faces
+    of the cube around it, with about 16 grid cells per point, and the bits per coordinate."""
+    n = len(unit)
+    bits = int(min(20, max(4, np.ceil(np.log2(max(n, 2)) / 2) + 1)))
+    return _hilbert_keys(np.ascontiguousarray(unit, dtype=np.float64), bits), bits
+
+
+def insertion_order(unit: np.ndarray, *, seed: int = 0, keys=None) -> np.ndarray:
     """Biased randomized insertion order of points on the sphere, ``(n,)`` int64.
 
     Rounds of sizes about ``n / 2, n / 4, ...`` (each point joins the last round with
     probability 1/2, the one before with 1/4, ...), inserted smallest round first; inside a round
     points follow a Hilbert curve on the cube's faces, alternately forwards and backwards so that
     each round starts near where the previous one ended.  Deterministic for a given ``seed``.
+    ``keys`` is the result of :func:`hilbert_keys` when already computed.
     """
     n = len(unit)
-    # about 16 grid cells per point: finer grids do not change the order of the points
-    bits = int(min(20, max(4, np.ceil(np.log2(max(n, 2)) / 2) + 1)))
-    keys = _hilbert_keys(np.ascontiguousarray(unit, dtype=np.float64), bits)
+    keys, bits = hilbert_keys(unit) if keys is None else keys
     if n < 64:
         return np.argsort(keys, kind="stable").astype(np.int64)
     rng = np.random.default_rng(seed)
@@ -650,10 +663,11 @@ def _duplicate_error(pts: np.ndarray, name: str) -> DegenerateInputError | None:
 def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     """The construction on validated unit vectors, without the duplicate check.
 
-    Returns ``(T, N, order, P)``: ``P`` the points ``unit[order]`` in insertion order,
-    normalised, ``T`` (2 n - 4, 3)
-    int32 counter-clockwise triangles indexing ``P`` and ``N`` their neighbours (``N[t, k]``
-    across the edge opposite ``T[t, k]``); ``order[i]`` is the input row of ``P[i]``.
+    Returns ``(T, N, order, P)``: ``P`` the points ``unit[order]`` normalised, ``order`` the
+    Hilbert-curve order of the input rows; ``T`` (2 n - 4, 3) int32 counter-clockwise triangles
+    indexing ``P``, sorted by their smallest vertex, and ``N`` their neighbours (``N[t, k]``
+    across the edge opposite ``T[t, k]``).  Compiled loops over this numbering touch memory
+    almost in order.
 
     Raises
     ------
@@ -665,16 +679,19 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     n = len(unit)
     if n >= 2**28:
         raise DelaunayRefused(f"{name}: {n} points exceed the 32-bit indices of the kernel")
-    order = insertion_order(unit)
-    P = unit[order]
+    keys = hilbert_keys(unit)
+    brio = insertion_order(unit, keys=keys)
     # triangulate the directions: normalising leaves each point within an ulp or two of the
     # sphere, so only (near-)duplicates can fall inside the hull of the others
-    P /= np.sqrt(np.einsum("ij,ij->i", P, P))[:, None]
+    norms = np.sqrt(np.einsum("ij,ij->i", unit, unit))
+    P = unit[brio]
+    P /= norms[brio, None]
     # numpy allocates (and asks for huge pages): the construction touches them out of order
     cap = 2 * n - 4
     T = np.empty((cap, 3), np.int32)
     N = np.empty((cap, 3), np.int32)
-    status, info, nt = _triangulate(P, T, N, np.empty(cap, np.int32), np.empty(n, np.int32),
+    work = np.empty(cap, np.int32)
+    status, info, nt = _triangulate(P, T, N, work, np.empty(n, np.int32),
                                     np.empty(cap, np.int32), np.empty((5, cap), np.int32))
     if status == _COPLANAR:
         raise DegenerateInputError(
@@ -686,13 +703,22 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
         if err is not None:
             raise err
         raise DelaunayRefused(
-            f"{name} row {int(order[info])} lies inside the convex hull of the others (it is "
+            f"{name} row {int(brio[info])} lies inside the convex hull of the others (it is "
             "not on the sphere to within rounding) and cannot be a Delaunay vertex"
         )
-    if status != _OK or nt != 2 * n - 4:
+    if status != _OK or nt != cap:
         raise DelaunayRefused(f"incremental Delaunay failed (status {status}) at {name} row "
-                              f"{int(order[info])}")
-    return T, N, order, P
+                              f"{int(brio[info])}")
+    # renumber the points along the Hilbert curve (BRIO rounds interleave them)
+    order = np.argsort(keys[0])
+    rank = np.empty(n, np.int32)
+    rank[order] = np.arange(n, dtype=np.int32)
+    rank = rank[brio]
+    P[rank] = P.copy()
+    T2 = np.empty_like(T)
+    N2 = np.empty_like(N)
+    _renumber(T, N, rank, T2, N2, np.empty(n + 1, np.int64), work, np.empty(cap, np.int32))
+    return T2, N2, order, P
 
 
 @njit(cache=True)
@@ -769,15 +795,16 @@ def spherical_delaunay(unit_points, *, check_duplicates: bool = True,
 
 
 @njit(cache=True)
-def _sort_by_first_vertex(T, N, T2, N2, start, key, new):  # pragma: no cover - compiled
-    """Renumber triangles by their smallest vertex (a counting sort) into T2, N2: with points in
-    a space-filling-curve order, the triangles around a point end up close in memory.  Work
-    space: ``start`` (n + 1,) int64, ``key`` and ``new`` (nt,) int32."""
+def _renumber(T, N, rank, T2, N2, start, key, new):  # pragma: no cover - compiled
+    """``T2 = rank[T]`` with the triangles sorted by their smallest new vertex (a counting
+    sort), ``N2`` the neighbours renumbered alike.  With points numbered along a space-filling
+    curve, the triangles around a point end up close in memory.  Work space: ``start``
+    (n + 1,) int64, ``key`` and ``new`` (nt,) int32."""
     nt = T.shape[0]
-    n = nt // 2 + 2
+    n = rank.shape[0]
     start[:] = 0
     for t in range(nt):
-        m = min(T[t, 0], T[t, 1], T[t, 2])
+        m = min(rank[T[t, 0]], rank[T[t, 1]], rank[T[t, 2]])
         key[t] = m
         start[m + 1] += 1
     for i in range(n):
@@ -788,9 +815,9 @@ def _sort_by_first_vertex(T, N, T2, N2, start, key, new):  # pragma: no cover - 
         start[m] += 1
     for t in range(nt):
         s = new[t]
-        T2[s, 0] = T[t, 0]
-        T2[s, 1] = T[t, 1]
-        T2[s, 2] = T[t, 2]
+        T2[s, 0] = rank[T[t, 0]]
+        T2[s, 1] = rank[T[t, 1]]
+        T2[s, 2] = rank[T[t, 2]]
         N2[s, 0] = new[N[t, 0]]
         N2[s, 1] = new[N[t, 1]]
         N2[s, 2] = new[N[t, 2]]

@@ -11,10 +11,10 @@ centre, and the "base" facets of the hull have their (large, but empty) circumci
 side.
 
 Topology is stored in flat CSR arrays and built without any Python loop over cells: one compiled
-walk around every generator's fan of triangles (in the construction's spatially coherent point
-order) gives each cell's cyclic vertex order, its neighbours and its area, so no angular sort is
-needed; the triangles are renumbered in that walk's first-visit order, which keeps the vertices
-of a cell close in memory.
+walk around every generator's fan of triangles (in the construction's Hilbert-curve point
+order, with the triangles sorted by their first vertex along it) gives each cell's cyclic
+vertex order, its neighbours, edges and area, so no angular sort is needed and memory is
+touched almost in order.
 """
 
 from __future__ import annotations
@@ -270,7 +270,7 @@ class SphereVoronoi:
         tri = np.array(hull.simplices, dtype=np.int64, order="C")
         nbr = np.array(hull.neighbors, dtype=np.int64, order="C")
         outward = np.ascontiguousarray(hull.equations[:, :3])
-        _, counts = orient_triangles(tri, nbr, unit, outward)
+        counts = orient_triangles(tri, nbr, unit, outward)
         return tri, nbr, outward, counts
 
     def _topology(self, tri: np.ndarray, nbr: np.ndarray, order: np.ndarray,
