@@ -418,3 +418,23 @@ def test_sphere_voronoi_of_degenerate_sets(radius):
         assert vor.areas.sum() == pytest.approx(4 * np.pi * radius**2, rel=1e-12)
         assert vor.n_cells - vor.n_edges + vor.n_vertices == 2
         check_triangulation(x, vor.triangles, vor.triangle_neighbors)
+
+
+def test_cell_areas_beyond_a_hemisphere_and_per_triangle_sums():
+    # one generator at the north pole, four in a small square round the south pole: its cell
+    # is nearly a hemisphere, the largest a spherical Voronoi cell can be (cell areas are
+    # products of complex numbers with turns of pi counted; check them against plain sums of
+    # the fan triangles' areas)
+    s = 1e-4
+    x = np.array([[0, 0, 1.0], [s, s, -1], [-s, s, -1], [-s, -s, -1], [s, -s, -1]])
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    for pts in (x, np.vstack([x, random_sphere(30, seed=18)])):
+        vor = SphereVoronoi(pts)
+        z = vor.points[vor.cell_index]
+        a = vor.vertices[vor.cell_vertices]
+        ref = np.bincount(vor.cell_index, minlength=len(pts),
+                          weights=spherical_triangle_area(z, a, a[vor.next_position]))
+        np.testing.assert_allclose(vor.areas, ref, rtol=1e-13)
+        assert vor.areas.sum() == pytest.approx(4 * np.pi, rel=1e-13)
+    big = SphereVoronoi(x).areas[0]
+    assert 2 * np.pi * (1 - 1e-3) < big < 2 * np.pi

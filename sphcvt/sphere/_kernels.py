@@ -46,8 +46,9 @@ def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    # signed spherical excess of (z, a, b), unit vectors (Van Oosterom & Strackee)
+def _excess_terms(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """``(det, den)`` with ``tan(E / 2) = det / den`` for the spherical triangle (z, a, b) of unit
+    vectors (Van Oosterom & Strackee; the determinant on differences, for small triangles)."""
     u0 = a0 - z0
     u1 = a1 - z1
     u2 = a2 - z2
@@ -57,6 +58,13 @@ def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compile
     det = z0 * (u1 * w2 - u2 * w1) + z1 * (u2 * w0 - u0 * w2) + z2 * (u0 * w1 - u1 * w0)
     den = 1.0 + (z0 * a0 + z1 * a1 + z2 * a2) + (a0 * b0 + a1 * b1 + a2 * b2) + (
         b0 * z0 + b1 * z1 + b2 * z2)
+    return det, den
+
+
+@njit(cache=True, inline="always")
+def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    # signed spherical excess of (z, a, b), unit vectors
+    det, den = _excess_terms(z0, z1, z2, a0, a1, a2, b0, b1, b2)
     return 2.0 * np.arctan2(det, den)
 
 
@@ -193,7 +201,13 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
         z0 = P[i, 0]
         z1 = P[i, 1]
         z2 = P[i, 2]
+        # The cell's area is the sum of its fan triangles' excesses E_j = 2 arg(den_j + i det_j):
+        # while every half-excess is in [0, pi/2) the complex numbers are multiplied instead
+        # (one arctan2 a cell), counting the turns of pi the product makes.
         area = 0.0
+        wr = 1.0
+        wi = 0.0
+        turns = 0
         prev = -1
         pk = 0
         # j = deg closes the fan on its first triangle
@@ -232,8 +246,27 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
                     if d < min_edge2:
                         min_edge2 = d
                 cell_edges[start + j - 1] = ed
-                area += _tri_area(z0, z1, z2, centres[a, 0], centres[a, 1], centres[a, 2],
-                                  centres[b, 0], centres[b, 1], centres[b, 2])
+                det, den = _excess_terms(z0, z1, z2, centres[a, 0], centres[a, 1],
+                                         centres[a, 2], centres[b, 0], centres[b, 1],
+                                         centres[b, 2])
+                if det >= 0.0 and den > 0.0:
+                    xr = wr * den - wi * det
+                    wi = wr * det + wi * den
+                    wr = xr
+                    if wi < 0.0:
+                        wr = -wr
+                        wi = -wi
+                        turns += 1
+                    m = abs(wr) + wi
+                    if m > 1e100 or m < 1e-100:
+                        wr /= m
+                        wi /= m
+                else:
+                    area += 2.0 * (np.arctan2(wi, wr) + turns * np.pi) + 2.0 * np.arctan2(det,
+                                                                                         den)
+                    wr = 1.0
+                    wi = 0.0
+                    turns = 0
             if j == deg:
                 break
             pos = start + j
@@ -257,7 +290,7 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
         if not ok or 3 * t + k != head[i]:
             ok = False
             break
-        areas[p] = area
+        areas[p] = area + 2.0 * (np.arctan2(wi, wr) + turns * np.pi)
     if not ok or e != ne:
         return False, 0.0
     return ok, min_edge2

@@ -628,6 +628,21 @@ def _triangulate(P, T, N, stamp, vstart, cav, hor):  # pragma: no cover - compil
             N[s2, 2] = s
             stamp[s] = -1
         t = hor_t[nh - 1]
+        if i + 1 < n:
+            # start the next walk from the new triangle nearest to the next point (its
+            # horizon edge's midpoint direction): 2.1 walk steps a point instead of 3.3
+            qx = P[i + 1, 0]
+            qy = P[i + 1, 1]
+            qz = P[i + 1, 2]
+            best = -np.inf
+            for h in range(nh):
+                e = hor_a[h]
+                f = hor_b[h]
+                dd = (P[e, 0] + P[f, 0]) * qx + (P[e, 1] + P[f, 1]) * qy + (
+                    P[e, 2] + P[f, 2]) * qz
+                if dd > best:
+                    best = dd
+                    t = hor_t[h]
     return _OK, 0, nt
 
 
