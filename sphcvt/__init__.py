@@ -2,9 +2,10 @@
 
 Data flow (nothing downstream is imported upstream)::
 
-    density / surface -> Voronoi diagram -> cell moments -> optimizer -> products
+    surface + density -> tessellation -> cell moments -> optimizer -> products
 
-Public API (heavy optional parts -- plotting, NetCDF -- are imported lazily by their modules).
+Public API.  ``import sphcvt`` loads numpy only: the compiled kernels (numba), scipy's
+geometry, plotting and NetCDF are imported on first use of the names that need them.
 """
 
 __version__ = "0.1.0"
@@ -25,20 +26,23 @@ from .errors import (  # noqa: E402
     DensityError,
     IllConditionedWarning,
     InputError,
+    Interrupted,
+    ProjectionWarning,
     SphcvtError,
 )
-from .sphere.energy import Evaluation, evaluate  # noqa: E402
-from .sphere.moments import CellMoments, cell_moments  # noqa: E402
 from .sphere.pointsets import fibonacci, icosahedral, uniform_random  # noqa: E402
-from .sphere.voronoi import SphereVoronoi  # noqa: E402
+from .tessellation.evaluation import CellMoments, Evaluation  # noqa: E402
 from .optimize import CCVTResult, StopRule  # noqa: E402
-from .sphere.sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
-from .surface import Sphere, Surface  # noqa: E402
+from .sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
+from .surfaces import Polygon, Sphere, Surface  # noqa: E402
 from .tolerances import tol  # noqa: E402
 
 #: public names imported on first use (optimizers pull in numba kernels; products pull in
 #: heavy optional dependencies)
 _LAZY = {
+    "SphereVoronoi": "sphcvt.sphere.voronoi",
+    "evaluate": "sphcvt.sphere.energy",
+    "cell_moments": "sphcvt.sphere.moments",
     "lloyd": "sphcvt.optimize.lloyd",
     "macqueen": "sphcvt.optimize.macqueen",
     "probabilistic_lloyd": "sphcvt.optimize.plloyd",
@@ -93,6 +97,7 @@ __all__ = [
     "DensitySampler",
     "Surface",
     "Sphere",
+    "Polygon",
     "CCVTResult",
     "StopRule",
     "lloyd",
@@ -110,4 +115,6 @@ __all__ = [
     "DensityError",
     "ConvergenceWarning",
     "IllConditionedWarning",
+    "ProjectionWarning",
+    "Interrupted",
 ]

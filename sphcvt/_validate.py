@@ -68,10 +68,13 @@ def positive_int(value, *, name: str, minimum: int = 1) -> int:
 
 
 def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
-    """Return a ``numpy.random.Generator`` from a Generator or an integer seed.
+    """Return a ``numpy.random.Generator`` from a Generator, an integer seed or None.
 
-    ``None`` is refused: every random choice in sphcvt must be reproducible.
+    ``None`` means fresh entropy from the operating system, as ``numpy.random.default_rng()``;
+    pass a seed or a Generator for a reproducible run.
     """
+    if rng is None:
+        return np.random.default_rng()
     if isinstance(rng, np.random.Generator):
         return rng
     if isinstance(rng, numbers.Integral) and not isinstance(rng, bool):
@@ -79,5 +82,6 @@ def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
             raise InputError(f"{name} seed must be >= 0, got {rng}")
         return np.random.default_rng(int(rng))
     raise TypeError(
-        f"{name} must be a numpy.random.Generator or an integer seed, got {type(rng).__name__}"
+        f"{name} must be a numpy.random.Generator, an integer seed or None, "
+        f"got {type(rng).__name__}"
     )

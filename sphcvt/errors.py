@@ -13,6 +13,8 @@ __all__ = [
     "DensityError",
     "ConvergenceWarning",
     "IllConditionedWarning",
+    "ProjectionWarning",
+    "Interrupted",
 ]
 
 
@@ -38,3 +40,31 @@ class ConvergenceWarning(UserWarning):
 
 class IllConditionedWarning(UserWarning):
     """A linear system is close to singular; results may be inaccurate."""
+
+
+class ProjectionWarning(UserWarning):
+    """Input points slightly off the surface were projected onto it."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """An optimizer was interrupted (Ctrl-C) after saving what it could.
+
+    Attributes
+    ----------
+    method : str
+        The optimizer.
+    checkpoint : str or None
+        The checkpoint file written just before stopping (None when none was asked for).
+    iterations, evaluations : int
+        Work done before the interruption (in the interrupted level, for a cascade).
+    """
+
+    def __init__(self, method: str, *, checkpoint=None, iterations: int = 0,
+                 evaluations: int = 0) -> None:
+        self.method = method
+        self.checkpoint = None if checkpoint is None else str(checkpoint)
+        self.iterations = int(iterations)
+        self.evaluations = int(evaluations)
+        where = (f"; state saved to {self.checkpoint} (resume with the same arguments and "
+                 "resume=True)" if self.checkpoint else "; no checkpoint was asked for")
+        super().__init__(f"{method} interrupted after {self.iterations} iterations{where}")

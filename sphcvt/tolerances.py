@@ -1,7 +1,9 @@
 """One place for the tolerances sphcvt uses (``sphcvt.tol``).
 
-All tolerances are *relative*: they are multiplied by the relevant scale (usually the sphere
-radius) before use.  Change them on the shared object, e.g. ``sphcvt.tol.on_sphere = 1e-8``.
+All tolerances are *relative*: they are multiplied by the relevant scale -- a surface's
+:attr:`~sphcvt.surfaces.Surface.length_scale` (the sphere's radius), its area, or the size of
+the quantity compared -- before use.  Change them on the shared object, e.g.
+``sphcvt.tol.on_surface = 1e-8``.
 """
 
 from __future__ import annotations
@@ -17,21 +19,40 @@ class Tolerances:
 
     Attributes
     ----------
-    on_sphere : float
-        Largest accepted ``| |x| - r | / r`` for an input point to count as lying on the sphere.
+    on_surface : float
+        Largest accepted distance of an input point from the surface, relative to the
+        surface's length scale (the sphere: ``| |x| - r | / r``).  The same test everywhere
+        (diagrams, optimizers, mesh norms, interpolation).
     duplicate : float
-        Two generators closer than ``duplicate * r`` (chord length) are reported as duplicates.
+        Two generators closer than ``duplicate * length_scale`` are reported as duplicates.
     coplanar : float
         Relative size of the smallest singular value of the centred point cloud below which all
         points are declared to lie on one circle (the hull is flat).
     zero : float
-        Generic relative zero, e.g. for zero-length Voronoi edges.
+        Generic relative zero, e.g. for zero-length Voronoi edges or degenerate triangles
+        (a cross product below ``zero`` times its scale).
+    flip : float
+        Lawson flips on the sphere happen when ``orient3d > flip * |b-a| |c-a| |d-a|``.
+    cover : float
+        A tessellation whose cell areas sum to the surface's area within ``cover`` (relative)
+        covers it once; a repaired triangulation failing this is rebuilt from scratch.
     """
 
-    on_sphere: float = 1e-10
+    on_surface: float = 1e-10
     duplicate: float = 1e-10
     coplanar: float = 1e-12
     zero: float = 1e-14
+    flip: float = 1e-12
+    cover: float = 1e-8
+
+    @property
+    def on_sphere(self) -> float:
+        """Alias of :attr:`on_surface` (the sphere's name for it)."""
+        return self.on_surface
+
+    @on_sphere.setter
+    def on_sphere(self, value: float) -> None:
+        self.on_surface = value
 
 
 tol = Tolerances()

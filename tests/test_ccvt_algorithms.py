@@ -44,7 +44,8 @@ def test_table_4_1_probabilistic_lloyd(plloyd_256, density):
     # ... and the paper's observation: the CCVT energy is roughly half the Monte Carlo energy
     assert 0.4 < res.energy / res.energy_history[0] < 0.6
     # the reported energy is the exact energy of the final points, not a sampled estimate
-    assert res.energy == pytest.approx(evaluate(res.points, density).energy, rel=1e-12)
+    assert res.energy == pytest.approx(
+        evaluate(res.points, density, degree=res.info["degree"]).energy, rel=1e-12)
 
 
 @pytest.mark.parametrize("density", DENSITIES)

@@ -117,5 +117,7 @@ def test_cli_checkpoint_and_resume(tmp_path):
     out = tmp_path / "resumed.npy"
     assert main(common + ["--max-evals", "40", "--resume", "--out", str(out)]) == 0
     np.testing.assert_array_equal(np.load(out), np.load(full))
-    assert main(["ccvt", "--n", "50", "--method", "lloyd", "--checkpoint", str(ck)]) == 2
+    # another problem in the same file is refused; --resume needs --checkpoint
+    assert main(["ccvt", "--n", "50", "--method", "lbfgs", "--checkpoint", str(ck),
+                 "--resume", "--quiet"]) == 2
     assert main(["ccvt", "--n", "50", "--method", "lbfgs", "--resume"]) == 2

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sphcvt.cli import main
-from sphcvt.cli.ccvt import available_methods, parse_option
+from sphcvt.cli.ccvt import parse_option
 from sphcvt.optimize import METHODS, StopRule
 from sphcvt.optimize.lloyd import lloyd
 from sphcvt.sphere.energy import evaluate
@@ -33,7 +33,7 @@ def test_outputs_and_report(tmp_path, method, capsys):
     assert REPORT_KEYS <= set(report)
     assert report["n"] == 64 and report["method"] == method and report["seed"] == 3
     assert report["density"] == "exp3pole" and report["iterations"] == 5
-    ev = evaluate(pts, "exp3pole")
+    ev = evaluate(pts, "exp3pole", degree=report["degree"])
     assert report["energy"] == pytest.approx(ev.energy, rel=1e-12)
     assert report["r_rms"] == pytest.approx(ev.r_rms, rel=1e-10)
     assert json.loads(capsys.readouterr().out) == report  # the same report on stdout
@@ -85,15 +85,6 @@ def test_parse_option_values():
 def test_bad_arguments_exit_2(argv, message, capsys):
     assert main(["ccvt", *argv]) == 2
     assert message in capsys.readouterr().err
-
-
-def test_unimplemented_method_exit_2(monkeypatch, capsys):
-    # a registered name whose module does not exist yet (as for methods of later issues)
-    monkeypatch.setitem(METHODS, "notyet", "notyet_module:optimizer")
-    assert "notyet" not in available_methods()
-    assert main(["ccvt", "--n", "20", "--method", "notyet"]) == 2
-    err = capsys.readouterr().err
-    assert "not available yet" in err and "lloyd" in err
 
 
 def test_argparse_errors_exit_2(capsys):

@@ -41,7 +41,7 @@ def test_grid_refine_and_resume(tmp_path, capsys):
     code, o = _run(args[:-2] + ["--max-evals", "6", "--resume", "--method", "lloyd"], capsys)
     assert code == 0, o.err
     second = json.loads(o.out)["generation"]
-    assert second["start"].startswith("checkpoint") and second["iterations"] == 5
+    assert second["start"] == "density (resumed)" and second["iterations"] == 5
 
 
 def test_grid_cell_width_file(tmp_path, capsys):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from sphcvt.grids import generate_grid, polar_icosahedral, quasi_uniform, refined_circle
-from sphcvt.grids.generate import METHOD_PREFERENCE, pick_method, starting_points
-from sphcvt.optimize import METHODS, StopRule, get_method
+from sphcvt.grids.generate import GRID_METHOD, pick_method, starting_points
+from sphcvt.optimize import StopRule, get_method
 
 from _grids_helpers import R, small_grid
 
@@ -38,20 +38,14 @@ def test_starting_points_kinds():
 
 
 def test_pick_method():
+    assert GRID_METHOD == "plbfgs"
     name, func = pick_method("auto")
-    assert name in METHOD_PREFERENCE
-    # the first of the preference list that the registry can load
-    for cand in METHOD_PREFERENCE:
-        try:
-            get_method(cand)
-        except NotImplementedError:
-            continue
-        assert name == cand
-        break
-    assert pick_method("lloyd")[0] == "lloyd"
-    with pytest.raises(ValueError, match="method"):
+    assert name == GRID_METHOD and func is get_method(GRID_METHOD)
+    assert pick_method("lloyd") == ("lloyd", get_method("lloyd"))
+    with pytest.raises(ValueError, match="method must be 'auto' or one of"):
         pick_method("simulated-annealing")
-    assert set(METHOD_PREFERENCE) <= set(METHODS)
+    with pytest.raises(TypeError, match="method must be a string"):
+        pick_method(3)
 
 
 def test_generation_lowers_the_residual():
@@ -99,7 +93,7 @@ def test_checkpoint_and_resume(tmp_path, method):
 def test_resume_refuses_another_grid(tmp_path):
     ck = tmp_path / "ck.npz"
     generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
-                  stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck)
+                  stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, checkpoint_every=1)
     with pytest.raises(ValueError, match="another grid"):
         generate_grid(quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
                       stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, resume=True)
@@ -112,10 +106,11 @@ def test_generate_rejects_bad_input():
         generate_grid(quasi_uniform(1500.0), resume=True)
 
 
-def test_multilevel_cascade():
-    from sphcvt.grids.generate import multilevel_levels
+def test_multilevel_cascade_uses_the_optimizers_policy():
+    from sphcvt.optimize.multilevel import auto_levels
 
-    assert [multilevel_levels(n) for n in (5000, 40000, 70000, 300000)] == [1, 1, 2, 3]
+    # one cascade policy: the grid generator's depths are the optimizers' own
+    assert [auto_levels(n, constant=False) for n in (5000, 40000, 70000, 300000)] == [0, 2, 2, 3]
     w = refined_circle(0.0, 0.0, 2000.0, 500.0, 1500.0)
     g = generate_grid(w, n_cells=2000, method="multilevel", stop=StopRule(tol=1e-3,
                                                                          max_evals=30))

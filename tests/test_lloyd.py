@@ -165,10 +165,17 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="degree"):
         lloyd(z, "exp6z2", degree=0)
     with pytest.raises(TypeError, match="rng"):
-        lloyd(20, rng=None)
+        lloyd(20, rng="seed")
     with pytest.raises(TypeError, match="callback"):
         lloyd(z, callback=3)
     with pytest.raises(TypeError, match="unexpected keyword"):
         lloyd(z, q=10)
     with pytest.raises(ValueError, match="duplicate"):
         lloyd(np.vstack([z, z[:1]]))
+
+
+def test_rng_none_is_fresh_entropy():
+    # None means numpy's default_rng(): two runs draw different Monte Carlo starts
+    stop = StopRule(tol=0.0, max_evals=1)
+    a, b = lloyd(20, rng=None, stop=stop), lloyd(20, rng=None, stop=stop)
+    assert not np.allclose(a.points, b.points)

@@ -6,8 +6,7 @@ import scipy.sparse as sp
 
 from sphcvt.errors import InputError
 from sphcvt.optimize.linesearch import transport
-from sphcvt.optimize.preconditioners import (LaplacianPreconditioner, graph_laplacian,
-                                             kite_data)
+from sphcvt.optimize.preconditioners import LaplacianPreconditioner, graph_laplacian
 from sphcvt.sphere.energy import evaluate
 from sphcvt.sphere.pointsets import icosahedral, uniform_random
 from sphcvt.sphere.repair import Evaluator
@@ -38,10 +37,12 @@ def test_kites_with_density_are_masses():
     z = uniform_random(300, 3)
     ev = Evaluator("exp6z2", degree=6)(z)
     assert ev.kite_mass.sum() == pytest.approx(ev.moments.mass.sum(), rel=1e-12)
-    # the fallback estimate from a core evaluation agrees to first order
-    e2, k2 = kite_data(evaluate(z, "exp6z2", degree=6))
-    assert k2.sum() == pytest.approx(ev.kite_mass.sum(), rel=0.05)
-    assert len(e2) == len(ev.edges)
+    # the diagram path computes the same kites with the same engine (one implementation)
+    core = evaluate(z, "exp6z2", degree=6)
+    order = np.lexsort(core.edges.T[::-1])
+    mine = np.lexsort(np.sort(ev.edges, axis=1).T[::-1])
+    np.testing.assert_array_equal(core.edges[order], np.sort(ev.edges, axis=1)[mine])
+    np.testing.assert_allclose(core.kite_mass[order], ev.kite_mass[mine], rtol=1e-12)
 
 
 @pytest.mark.parametrize("solver", ["splu", "amg", "jacobi"])

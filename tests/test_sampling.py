@@ -113,7 +113,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="method must be"):
         sample(10, None, 0, method="grid")
     with pytest.raises(TypeError, match="rng"):
-        sample(10, None, None)
+        sample(10, None, "seed")
     with pytest.raises(ValueError, match="radius"):
         sample(10, None, 0, radius=-1.0)
     with pytest.raises(ValueError, match="safety"):

@@ -27,8 +27,7 @@ from ..errors import InputError
 from ._common import (add_progress_arguments, atomic_save_npy, atomic_write_json, load_points,
                       print_json, progress_bar)
 
-__all__ = ["register", "add_arguments", "method_options", "check_options", "available_methods",
-           "run"]
+__all__ = ["register", "add_arguments", "method_options", "check_options", "run"]
 
 #: keyword arguments every optimizer takes from the common options, not from --option
 COMMON_KEYWORDS = ("points", "density", "radius", "stop", "rng", "degree", "progress",
@@ -144,19 +143,6 @@ def check_options(method: str, func, options: dict) -> None:
                          f"its options are: {', '.join(accepted) or '(none)'}")
 
 
-def available_methods() -> list[str]:
-    """The registered methods whose module exists (importable without error)."""
-    import importlib.util
-
-    from ..optimize import METHODS
-
-    names = []
-    for name, target in METHODS.items():
-        if importlib.util.find_spec(f"sphcvt.optimize.{target.split(':')[0]}") is not None:
-            names.append(name)
-    return names
-
-
 def _scalars(d: dict) -> dict:
     """The JSON-friendly scalar entries of ``d`` (arrays and nested objects left out)."""
     out = {}
@@ -173,12 +159,7 @@ def run(args: argparse.Namespace) -> int:
     from ..optimize import StopRule, get_method
     from ..sphere.voronoi import validate_sphere_points
 
-    try:
-        func = get_method(args.method)
-    except NotImplementedError as exc:
-        print(f"sphcvt ccvt: error: {exc}; available now: {', '.join(available_methods())}",
-              file=sys.stderr)
-        return 2
+    func = get_method(args.method)
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     stop = StopRule(tol=args.tol, criterion=args.criterion, max_evals=args.max_evals,
@@ -225,7 +206,8 @@ def run(args: argparse.Namespace) -> int:
         "tol": stop.tol,
         "max_evals": stop.max_evals,
         "max_iter": stop.max_iter,
-        "degree": args.degree,
+        "degree": result.info.get("degree"),
+        "degree_auto": bool(result.info.get("degree_auto", False)),
         "options": options,
         "info": _scalars(result.info),
         "out": args.out,

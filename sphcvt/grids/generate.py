@@ -8,14 +8,14 @@ spherical centroidal Voronoi tessellation:
    (the MPAS ``x1`` layout) when the count is within 15 % of an icosahedral one and the width is
    constant; otherwise a density-adapted set, Fibonacci points thinned with acceptance
    ``(h_min / h)^2`` (an SCVT has ``∝ h^-2`` generators per unit area);
-3. the generators are optimised with the best CVT method registered in
-   :data:`sphcvt.optimize.METHODS` (preconditioned L-BFGS, then L-BFGS, then Lloyd), with
-   optional checkpoints that a later run can resume from.
+3. the generators are optimised by preconditioned L-BFGS, inside the multilevel cascade for
+   large density-adapted starts (the optimizers' one cascade policy:
+   :func:`sphcvt.optimize.multilevel.auto_levels`), with the optimizers' checkpoints, which a
+   later run resumes from exactly.
 """
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import time
@@ -29,28 +29,17 @@ from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
 from ..sphere.pointsets import fibonacci, icosahedral
 from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
-from .._io import atomic_savez
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
 
-__all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "METHOD_PREFERENCE",
-           "MULTILEVEL_MIN_CELLS", "multilevel_levels", "load_checkpoint", "polar_icosahedral"]
+__all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "MULTILEVEL_MIN_CELLS",
+           "polar_icosahedral", "GRID_METHOD"]
 
-#: CVT methods tried in this order when ``method="auto"``
-METHOD_PREFERENCE = ("plbfgs", "lbfgs", "lloyd")
+#: the optimizer of every grid (inside the cascade for large density-adapted starts)
+GRID_METHOD = "plbfgs"
 
 #: with ``method="auto"``, density-adapted starts of at least this many cells are optimised by
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
 MULTILEVEL_MIN_CELLS = 8000
-
-#: tolerance (on the stopping criterion) of the coarse levels of the cascade
-MULTILEVEL_COARSE_TOL = 3e-3
-
-
-def multilevel_levels(n: int) -> int:
-    """Refinements of the cascade for ``n`` final cells: 1 below 64 000 cells, 2 below 256 000,
-    and so on (the coarsest level keeps at least 4 000 cells, or ``n / 4`` for small ``n``)."""
-    n = positive_int(n, name="n", minimum=4)
-    return max(1, int(np.floor(np.log(n / 4000.0) / np.log(4.0))))
 
 
 @dataclass
@@ -169,8 +158,7 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
 
 
 def pick_method(method: str = "auto") -> tuple[str, Callable]:
-    """The CVT optimizer to use: ``method`` itself, or for ``"auto"`` the first available of
-    :data:`METHOD_PREFERENCE`.
+    """The CVT optimizer to use: ``method`` itself, or :data:`GRID_METHOD` for ``"auto"``.
 
     Returns
     -------
@@ -180,46 +168,15 @@ def pick_method(method: str = "auto") -> tuple[str, Callable]:
     """
     if not isinstance(method, str):
         raise TypeError(f"method must be a string, got {type(method).__name__}")
-    if method != "auto":
-        if method not in METHODS:
-            raise InputError(f"method must be 'auto' or one of {sorted(METHODS)}, got {method!r}")
-        return method, get_method(method)
-    for name in METHOD_PREFERENCE:
-        try:
-            return name, get_method(name)
-        except (NotImplementedError, ImportError):  # not written yet, or broken: the next one
-            continue
-    raise NotImplementedError(f"none of the CVT methods {METHOD_PREFERENCE} is available")
+    if method == "auto":
+        method = GRID_METHOD
+    if method not in METHODS:
+        raise InputError(f"method must be 'auto' or one of {sorted(METHODS)}, got {method!r}")
+    return method, get_method(method)
 
 
 def _signature(width: CellWidth, radius: float) -> str:
     return json.dumps({"width": width.describe(), "radius": radius}, sort_keys=True)
-
-
-def load_checkpoint(path: str | os.PathLike, width: CellWidth, *, radius: float) -> tuple[np.ndarray, int]:
-    """Generators and iteration count stored by :func:`generate_grid` in ``path``.
-
-    Raises
-    ------
-    FileNotFoundError
-        No such file.
-    ValueError
-        The checkpoint was written for another width field or radius.
-    """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"checkpoint {path!r} does not exist")
-    with np.load(path, allow_pickle=False) as data:
-        try:
-            sig = str(data["signature"])
-            pts = np.array(data["points"], dtype=float)
-            it = int(data["iteration"])
-        except KeyError as exc:
-            raise InputError(f"checkpoint {path!r} is not a sphcvt grid checkpoint ({exc})") from None
-    if sig != _signature(width, radius):
-        raise InputError(f"checkpoint {path!r} was written for another grid "
-                         f"(stored {sig}); remove it or change --checkpoint")
-    return pts, it
 
 
 def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
@@ -241,10 +198,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         ``"auto"``, ``"icosahedral"``, ``"fibonacci"``, ``"density"`` (see
         :func:`starting_points`) or explicit generators on the sphere of ``radius``.
     method : str, optional
-        A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"``: the first available of
-        :data:`METHOD_PREFERENCE`, inside the multilevel cascade (``levels`` from
-        :func:`multilevel_levels`) for density-adapted starts of at least
-        :data:`MULTILEVEL_MIN_CELLS` cells.  ``"multilevel"`` forces the cascade.
+        A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"``: :data:`GRID_METHOD`, inside
+        the multilevel cascade (depth from :func:`sphcvt.optimize.multilevel.auto_levels`)
+        for density-adapted starts of at least :data:`MULTILEVEL_MIN_CELLS` cells.
+        ``"multilevel"`` forces the cascade (at least one refinement).
     stop : StopRule, optional
         Default ``StopRule(tol=1e-4, criterion="r_rms", max_evals=200)``.
     rng : numpy.random.Generator or int, optional
@@ -252,10 +209,9 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     progress : tqdm-like, optional
         Advanced once per optimizer iteration.
     checkpoint : path, optional
-        ``.npz`` file written (atomically) every ``checkpoint_every`` iterations.  Optimizers
-        that checkpoint their own state (L-BFGS, multilevel) write it, with a sidecar
-        ``<checkpoint>.grid.json`` describing the grid; for the others (Lloyd) the generators
-        are stored, also at the end.
+        The optimizer's checkpoint (``.npz``, written atomically every ``checkpoint_every``
+        iterations, every minute and on Ctrl-C), with a sidecar ``<checkpoint>.grid.json``
+        describing the grid.
     resume : bool, optional
         Start from ``checkpoint`` if it exists (it must have been made for the same width and
         radius).
@@ -281,35 +237,28 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     estimate = estimate_cell_count(width, radius=radius)
     n = estimate if n_cells is None else positive_int(n_cells, name="n_cells", minimum=4)
 
-    name, func = pick_method("auto" if method == "multilevel" else method)
+    name, func = pick_method("auto" if method in ("multilevel", "auto") else method)
     kind = start if isinstance(start, str) else "given"
     if kind == "auto":
         kind = "density" if not width.constant else "auto"
     levels = 0
     options: dict = {}
-    want_ml = method == "multilevel" or (
-        method == "auto" and kind == "density" and n >= MULTILEVEL_MIN_CELLS)
-    if want_ml:
-        try:
-            ml = get_method("multilevel")
-        except (NotImplementedError, ImportError):
-            if method == "multilevel":
-                raise
-        else:
-            from ..optimize.multilevel import coarse_count
+    if method == "multilevel" or (method == "auto" and kind == "density"
+                                  and n >= MULTILEVEL_MIN_CELLS):
+        from ..optimize.multilevel import auto_levels, coarse_count
 
-            levels = multilevel_levels(n)
-            options = {"levels": levels, "method": name, "coarse_tol": MULTILEVEL_COARSE_TOL}
-            name, func = "multilevel", ml
+        levels = auto_levels(n, constant=width.constant)
+        if method == "multilevel":
+            levels = max(1, levels)
+        if levels:
+            options = {"levels": levels, "optimizer": name}
+            name, func = "multilevel", get_method("multilevel")
             n = coarse_count(n, levels)  # the cascade starts from the coarse set
     density = width.density()
     sig = _signature(width, radius)
-    params = inspect.signature(func).parameters
-    native = checkpoint is not None and "checkpoint" in params and "resume" in params
     sidecar = None if checkpoint is None else os.fspath(checkpoint) + ".grid.json"
-    done_before = 0
     extra = {}
-    if native:
+    if checkpoint is not None:
         # the optimizer checkpoints its full state (exact resume); the grid's own description
         # lives in a sidecar file, checked before resuming
         resuming = bool(resume) and os.path.exists(os.fspath(checkpoint))
@@ -327,48 +276,25 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
             n = int(stored.get("n", n))
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
                  "resume": resuming}
-    if native or not (resume and checkpoint is not None and os.path.exists(os.fspath(checkpoint))):
-        if isinstance(start, str):
-            pts, start_kind = starting_points(width, n, radius=radius, kind=start,
-                                              rng=np.random.default_rng(rng.integers(2**63)))
-        else:
-            pts = validate_sphere_points(start, radius=radius, name="start")
-            start_kind = "given"
-        if native and extra["resume"]:
-            start_kind += " (resumed)"
+    if isinstance(start, str):
+        pts, start_kind = starting_points(width, n, radius=radius, kind=start,
+                                          rng=np.random.default_rng(rng.integers(2**63)))
     else:
-        pts, done_before = load_checkpoint(checkpoint, width, radius=radius)
-        pts = validate_sphere_points(pts, radius=radius, name="checkpoint points")
-        start_kind = f"checkpoint ({done_before} iterations)"
-        # the iterations already done count against the budget (one evaluation each)
-        stop = StopRule(tol=stop.tol, criterion=stop.criterion,
-                        max_evals=max(1, stop.max_evals - done_before),
-                        max_iter=None if stop.max_iter is None
-                        else max(0, stop.max_iter - done_before))
-    if native and not extra["resume"]:
+        pts = validate_sphere_points(start, radius=radius, name="start")
+        start_kind = "given"
+    if extra.get("resume"):
+        start_kind += " (resumed)"
+    elif checkpoint is not None:
         from .._io import atomic_write_json
 
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
                                     "n": int(n)})
-
-    def save(points, iteration):
-        atomic_savez(checkpoint, points=np.asarray(points), iteration=np.int64(iteration),
-                     signature=np.array(sig))
-
-    def callback(iteration, evaluation):
-        if (checkpoint is not None and not native and iteration > 0
-                and iteration % checkpoint_every == 0):
-            save(evaluation.points, done_before + iteration)
-        return False
-
     result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
-                  callback=callback, **extra, **options)
+                  **extra, **options)
     target = 4**levels * (len(pts) - 2) + 2 if levels else len(pts)
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
-    if checkpoint is not None and not native:
-        save(result.points, done_before + result.iterations)
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
     report = {
         "width": width.describe(),
@@ -376,8 +302,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "n_cells": int(diagram.n_cells),
         "n_cells_estimated": int(estimate),
         "start": start_kind,
-        "method": name if not levels else f"multilevel({levels} levels, {options['method']})",
-        "iterations": int(result.iterations) + done_before,
+        "method": name if not levels else f"multilevel({levels} levels, {options['optimizer']})",
+        "iterations": int(result.iterations),
         "evaluations": int(result.evaluations),
         "converged": bool(result.converged),
         "message": result.message,

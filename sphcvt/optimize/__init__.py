@@ -1,20 +1,27 @@
-"""CVT optimizers on the sphere.
+"""CVT optimizers on any surface.
 
-Every optimizer is a function ``method(points, density=None, *, radius=1.0, stop=StopRule(),
-rng=..., degree=None, progress=None, callback=None, **method_options) -> CCVTResult``, registered
-by name in :data:`METHODS` (``name -> "module:function"``) and reachable through :func:`run`.
+Every optimizer is a function ``method(points, density=None, *, surface=None, radius=1.0,
+stop=StopRule(), rng=..., degree=None, progress=None, callback=None, checkpoint=None,
+checkpoint_every=10, checkpoint_seconds=60, resume=False, **method_options) -> CCVTResult``,
+registered by name in :data:`METHODS` (``name -> "module:function"``) and reachable through
+:func:`run`.  ``surface`` is the argument that matters (``radius=R`` is shorthand for
+``surface=Sphere(R)``); the surface's evaluator is the only thing an optimizer evaluates with.
 """
 
 from __future__ import annotations
 
 import importlib
+import numbers
 
+from ..errors import InputError
 from .result import CRITERIA, CCVTResult, StopRule
 
-__all__ = ["CCVTResult", "StopRule", "CRITERIA", "METHODS", "get_method", "run"]
+__all__ = ["CCVTResult", "StopRule", "CRITERIA", "METHODS", "get_method", "run", "auto",
+           "DEFAULT_METHOD"]
 
 #: name -> "module:function" inside sphcvt.optimize (imported on first use)
 METHODS: dict[str, str] = {
+    "auto": "__init__:auto",
     "lloyd": "lloyd:lloyd",
     "macqueen": "macqueen:macqueen",
     "plloyd": "plloyd:probabilistic_lloyd",
@@ -25,21 +32,39 @@ METHODS: dict[str, str] = {
     "multilevel": "multilevel:multilevel",
 }
 
+#: what the command line and the grid generator use unless told otherwise
+DEFAULT_METHOD = "auto"
+
 
 def get_method(name: str):
     """The optimizer function registered as ``name``."""
-    if name not in METHODS:
-        raise ValueError(f"method must be one of {sorted(METHODS)}, got {name!r}")
+    if not isinstance(name, str) or name not in METHODS:
+        raise InputError(f"method must be one of {sorted(METHODS)}, got {name!r}")
     mod, func = METHODS[name].split(":")
-    try:
-        module = importlib.import_module(f"{__name__}.{mod}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"{__name__}.{mod}":
-            raise NotImplementedError(f"method {name!r} is not available yet") from None
-        raise
-    return getattr(module, func)
+    if mod == "__init__":
+        return globals()[func]
+    return getattr(importlib.import_module(f"{__name__}.{mod}"), func)
 
 
 def run(method: str, points, density=None, **kwargs) -> CCVTResult:
-    """Run the optimizer ``method`` (a key of :data:`METHODS`)."""
+    """Run the optimizer ``method`` (a key of :data:`METHODS`) on ``points`` (a count or a
+    starting set); keyword arguments go to the optimizer (``surface=``, ``stop=``, ...)."""
     return get_method(method)(points, density, **kwargs)
+
+
+def auto(points, density=None, **kwargs) -> CCVTResult:
+    """The fastest robust optimizer for the problem.
+
+    For a generator count: the multilevel cascade with P-L-BFGS on every level (a single
+    P-L-BFGS level when the count is too small to cascade, see
+    :func:`sphcvt.optimize.multilevel.auto_levels`), which ends with exactly the requested
+    count.  For a given starting set: P-L-BFGS from it.  Every option of the chosen method is
+    accepted; the result's ``info["chosen"]`` names it.
+    """
+    count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
+    name = "multilevel" if count else "plbfgs"
+    if count:
+        kwargs.setdefault("optimizer", "plbfgs")
+    res = get_method(name)(points, density, **kwargs)
+    res.info["chosen"] = name
+    return res

@@ -52,11 +52,36 @@ class Recorder:
         self.iterations.append(int(iteration))
         if self.progress is not None:
             self.progress.update(1)
-            self.progress.set_postfix_str(f"{self.stop.criterion}={value:.2e}")
+            self.progress.set_postfix_str(self.status())
         if self.callback is not None and self.callback(iteration, evaluation):
             self.stopped_by_callback = True
             return True
         return value <= self.stop.tol
+
+    def rate(self, window: int = 10) -> float | None:
+        """The observed convergence rate: the geometric mean factor by which the criterion
+        shrank per iteration over the last ``window`` records (None before two records)."""
+        if len(self.residual) < 2:
+            return None
+        k = min(window, len(self.residual) - 1)
+        a, b = self.residual[-1 - k], self.residual[-1]
+        steps = self.iterations[-1] - self.iterations[-1 - k]
+        if not (a > 0 and b > 0 and steps > 0):
+            return None
+        return float((b / a) ** (1.0 / steps))
+
+    def status(self) -> str:
+        """One line for a progress bar: the criterion, its rate per iteration and, from that
+        rate, the iterations still needed (no estimate while it is not shrinking)."""
+        value = self.residual[-1]
+        text = f"{self.stop.criterion}={value:.2e} (tol {self.stop.tol:.0e})"
+        rate = self.rate()
+        if rate is not None:
+            text += f" x{rate:.3f}/it"
+            if value > self.stop.tol > 0 and 0 < rate < 1 - 1e-9:
+                left = np.log(self.stop.tol / value) / np.log(rate)
+                text += f" ~{int(np.ceil(left))} it left"
+        return text
 
     def out_of_budget(self, *, iterations: int, evaluations: int) -> bool:
         """True when the evaluation or iteration cap is reached."""

@@ -1,5 +1,11 @@
 """Checkpoint and resume for the optimizers: a killed run loses at most k iterations.
 
+Checkpoints are written every ``checkpoint_every`` iterations *and* whenever
+``checkpoint_seconds`` of wall-clock time have passed since the last one (default 60 s), and
+once more when the run is interrupted (Ctrl-C), so a slow run never loses more than a minute.
+Every optimizer (the multilevel cascade with any inner optimizer included) uses this one
+system, and so does the grid generator.
+
 A checkpoint is one ``.npz`` file (written atomically with :func:`sphcvt._io.atomic_path`: a
 temporary file in the same folder, flushed to disk, then renamed over the old one) holding the optimizer's full state -- points,
 quasi-Newton memory, the Delaunay triangulation in use, the preconditioner's data, counters and
@@ -18,13 +24,29 @@ from pathlib import Path
 import numpy as np
 
 from .._io import atomic_path, json_default_or_str
-from .._validate import positive_int
+from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoint",
-           "CHECKPOINT_VERSION"]
+           "check_checkpoint_args", "CHECKPOINT_VERSION", "DEFAULT_CHECKPOINT_SECONDS"]
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+
+#: wall-clock seconds between checkpoints when none is asked for
+DEFAULT_CHECKPOINT_SECONDS = 60.0
+
+
+def check_checkpoint_args(checkpoint, checkpoint_every, resume, checkpoint_seconds=None
+                          ) -> tuple[int, float | None]:
+    """Validate the checkpoint options; returns ``(checkpoint_every, checkpoint_seconds)``."""
+    every = positive_int(checkpoint_every, name="checkpoint_every")
+    if checkpoint_seconds is not None:
+        checkpoint_seconds = positive_float(checkpoint_seconds, name="checkpoint_seconds")
+    if not isinstance(resume, bool):
+        raise TypeError(f"resume must be a bool, got {type(resume).__name__}")
+    if resume and checkpoint is None:
+        raise InputError("resume=True needs checkpoint=<file>")
+    return every, checkpoint_seconds
 
 
 def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.ndarray]) -> None:
@@ -85,9 +107,13 @@ class Checkpointer:
         Optimizer name.
     signature : dict
         JSON-able description of the problem; must match on resume.
+    seconds : float, optional
+        Also save when this many wall-clock seconds have passed since the last save (or the
+        start); None: only by iteration count.
     """
 
-    def __init__(self, path, every: int, *, method: str, signature: dict) -> None:
+    def __init__(self, path, every: int, *, method: str, signature: dict,
+                 seconds: float | None = DEFAULT_CHECKPOINT_SECONDS) -> None:
         self.extra_state: dict = {}
         self.extra_arrays: dict = {}
         if isinstance(path, CheckpointTarget):
@@ -98,16 +124,24 @@ class Checkpointer:
         self.every = positive_int(every, name="checkpoint_every")
         self.method = method
         self.signature = json.loads(json.dumps(signature, default=json_default_or_str))
+        self.interval = None if seconds is None else positive_float(seconds,
+                                                                     name="checkpoint_seconds")
         self.saves = 0
         self.seconds = 0.0
+        self._last_save = time.perf_counter()
 
     @property
     def enabled(self) -> bool:
         return self.path is not None
 
     def due(self, iteration: int) -> bool:
-        """Whether iteration ``iteration`` should be saved."""
-        return self.path is not None and iteration > 0 and iteration % self.every == 0
+        """Whether iteration ``iteration`` should be saved (by count or by the clock)."""
+        if self.path is None or iteration <= 0:
+            return False
+        if iteration % self.every == 0:
+            return True
+        return (self.interval is not None
+                and time.perf_counter() - self._last_save >= self.interval)
 
     def save(self, state: dict, arrays: dict[str, np.ndarray]) -> None:
         """Write the state (atomically)."""
@@ -120,7 +154,8 @@ class Checkpointer:
             arrays = {**arrays, **{"outer_" + k: v for k, v in self.extra_arrays.items()}}
         save_checkpoint(self.path, meta, arrays)
         self.saves += 1
-        self.seconds += time.perf_counter() - t0
+        self._last_save = time.perf_counter()
+        self.seconds += self._last_save - t0
 
     def load(self) -> tuple[dict, dict[str, np.ndarray]]:
         """Read the saved state, checking method and signature; ``(state, arrays)``."""

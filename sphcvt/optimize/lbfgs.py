@@ -1,14 +1,14 @@
-"""L-BFGS and preconditioned L-BFGS on the product of spheres (Liu et al. 2009; Hateley et al. 2015).
+"""L-BFGS and preconditioned L-BFGS on a surface (Liu et al. 2009; Hateley et al. 2015).
 
-The CVT energy ``F(z) = Σ_i ∫_{V_i} ρ |x - z_i|^2 dA`` of generators on the sphere of radius R
-is minimised over ``(S^2_R)^n`` with the Riemannian L-BFGS method:
+The CVT energy ``F(z) = Σ_i ∫_{V_i} ρ |x - z_i|^2 dA`` of generators on a surface S is
+minimised over ``S^n`` with the Riemannian L-BFGS method:
 
-* gradient: the tangent gradient ``g_i = 2 P_i (m_i z_i - M_i)`` (Liu et al., eq. 2 projected,
-  their constrained-CVT gradient of §6);
-* retraction ``z_i(α) = R (z_i + α d_i) / |z_i + α d_i|``; vector transport by projection onto
-  the tangent planes (each secant pair ``s_k = P(z_{k+1} - z_k)``, ``y_k = g_{k+1} - P g_k`` is
-  formed in the tangent space at ``z_{k+1}``; the search direction is projected to the current
-  tangent space);
+* gradient: the tangent gradient ``g_i = 2 P_i (m_i z_i - M_i)`` (Liu et al., eq. 7);
+* the surface's retraction (on the sphere of radius R ``z_i(α) = R (z_i + α d_i) / |z_i + α
+  d_i|``, in a polygon the step itself, stopped at the boundary); vector transport by
+  projection onto the tangent planes (each secant pair ``s_k = P(z_{k+1} - z_k)``, ``y_k =
+  g_{k+1} - P g_k`` is formed in the tangent space at ``z_{k+1}``; the search direction is
+  projected to the current tangent space);
 * the two-loop recursion with M pairs and an initial inverse Hessian ``H_0``: ``γ I`` with the
   usual ``γ = s^T y / y^T y`` (``h0="scalar"``), ``γ (2D)^{-1}`` with D = diag(m_i), i.e. Lloyd's
   step as the first guess (``h0="mass"``), or, for :func:`plbfgs`, the graph-Laplacian
@@ -17,8 +17,9 @@ is minimised over ``(S^2_R)^n`` with the Riemannian L-BFGS method:
 * a strong Wolfe line search that stays reliable when energy differences fall below rounding
   noise (:mod:`sphcvt.optimize.linesearch`).
 
-The energy and gradient come from :class:`sphcvt.sphere.repair.Evaluator`, which repairs the
-previous Delaunay triangulation by edge flips instead of recomputing the convex hull.
+The energy and gradient come from the surface's evaluator (on the sphere
+:class:`sphcvt.sphere.repair.Evaluator`, which repairs the previous Delaunay triangulation by
+edge flips instead of recomputing the convex hull).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import numpy as np
 from .._validate import positive_int
 from ..errors import InputError
 from ._descent import LineSearchRun
-from .linesearch import inner, transport
+from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
+from .linesearch import inner
 from .result import CCVTResult, StopRule
 
 __all__ = ["lbfgs", "plbfgs"]
@@ -39,7 +41,7 @@ H0_CHOICES = ("scalar", "mass", "laplacian", "hessian")
 
 
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
-                  shift: float, solver, cycles: int, **common) -> CCVTResult:
+                  shift: float, solver, cycles: int, repair: bool, **common) -> CCVTResult:
     memory = positive_int(memory, name="memory", minimum=0)
     if h0 not in H0_CHOICES:
         raise InputError(f"h0 must be one of {H0_CHOICES}, got {h0!r}")
@@ -47,16 +49,17 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
     if h0 in ("laplacian", "hessian"):
         laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
                      "kind": h0}
+    common["evaluator_options"] = _repair_option(common, repair)
     run = LineSearchRun(name, points, density, options={"memory": memory, "h0": h0},
                         laplacian=laplacian, counters=("resets", "first_step_accepted"),
                         **common)
-    n, ls = run.n, run.ls
+    n, ls, tangent = run.n, run.ls, run.surface.tangent
     S: list[np.ndarray] = []
     Y: list[np.ndarray] = []
     if run.resumed is not None:
         arrays = run.resumed[1]
-        S = [np.array(a) for a in arrays["S"]]
-        Y = [np.array(a) for a in arrays["Y"]]
+        S = [np.array(a) for a in arrays.get("S", ())]
+        Y = [np.array(a) for a in arrays.get("Y", ())]
     message = ""
 
     def apply_h0(q: np.ndarray) -> np.ndarray:
@@ -76,88 +79,100 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
                 scale = scale * (inner(S[-1], Y[-1]) / ymy)
         return scale * q
 
-    while run.running():
-        ev = run.ev
-        g = ev.gradient
-        # two-loop recursion
-        q = -g
-        alphas = []
-        for s, y in zip(reversed(S), reversed(Y)):
-            rho_i = 1.0 / inner(y, s)
-            a = rho_i * inner(s, q)
-            q = q - a * y
-            alphas.append((a, rho_i))
-        r = apply_h0(q)
-        for (s, y), (a, rho_i) in zip(zip(S, Y), reversed(alphas)):
-            b = rho_i * inner(y, r)
-            r = r + (a - b) * s
-        d = transport(ev.points, r)
-        dphi0 = inner(g, d)
-        if not dphi0 < 0 and S:
-            S.clear()
-            Y.clear()
-            ls["resets"] += 1
-            d = transport(ev.points, apply_h0(-g))
+    with run.guard():
+        while run.running():
+            ev = run.ev
+            g = ev.gradient
+            # two-loop recursion
+            q = -g
+            alphas = []
+            for s, y in zip(reversed(S), reversed(Y)):
+                rho_i = 1.0 / inner(y, s)
+                a = rho_i * inner(s, q)
+                q = q - a * y
+                alphas.append((a, rho_i))
+            r = apply_h0(q)
+            for (s, y), (a, rho_i) in zip(zip(S, Y), reversed(alphas)):
+                b = rho_i * inner(y, r)
+                r = r + (a - b) * s
+            d = tangent(ev.points, r)
             dphi0 = inner(g, d)
-        res = run.search(d, dphi0)
-        if not res.ok:
-            if S and run.budget_left():
+            if not dphi0 < 0 and S:
                 S.clear()
                 Y.clear()
                 ls["resets"] += 1
-                continue
-            message = run.failure_message()
-            break
-        if res.evaluations == 1 and res.alpha == 1.0:
-            ls["first_step_accepted"] += 1
-        new = res.evaluation
-        s = transport(new.points, new.points - ev.points)
-        y = new.gradient - transport(new.points, g)
-        sy = inner(s, y)
-        if memory > 0 and sy > 1e-12 * np.sqrt(inner(s, s) * inner(y, y)):
-            S.append(s)
-            Y.append(y)
-            if len(S) > memory:
-                del S[0], Y[0]
-        run.accept(new)
-        run.save_if_due({}, {"S": np.array(S).reshape(len(S), n, 3),
-                             "Y": np.array(Y).reshape(len(Y), n, 3)})
+                d = tangent(ev.points, apply_h0(-g))
+                dphi0 = inner(g, d)
+            res = run.search(d, dphi0)
+            if not res.ok:
+                if S and run.budget_left():
+                    S.clear()
+                    Y.clear()
+                    ls["resets"] += 1
+                    continue
+                if run.recover():
+                    S.clear()
+                    Y.clear()
+                    continue
+                message = run.failure_message()
+                break
+            if res.evaluations == 1 and res.alpha == 1.0:
+                ls["first_step_accepted"] += 1
+            new = res.evaluation
+            s = tangent(new.points, new.points - ev.points)
+            y = new.gradient - tangent(new.points, g)
+            sy = inner(s, y)
+            if memory > 0 and sy > 1e-12 * np.sqrt(inner(s, s) * inner(y, y)):
+                S.append(s)
+                Y.append(y)
+                if len(S) > memory:
+                    del S[0], Y[0]
+            run.accept(new)
+            run.commit({}, {"S": S, "Y": Y})
     return run.result(message, {"memory": memory, "h0": h0},
                       preconditioner_key="preconditioner")
 
 
-def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
-          degree: int | None = None, progress=None, callback: Callable | None = None,
-          checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
+def lbfgs(points, density=None, *, surface=None, radius: float = 1.0,
+          stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
+          callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
+          checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS, resume: bool = False,
           memory: int = 7, h0: str = "mass", c1: float = 1e-4, c2: float = 0.9,
           max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
           ) -> CCVTResult:
-    """Riemannian L-BFGS(M) for a constrained CVT on the sphere (Liu et al. 2009, §4.2).
+    """Riemannian L-BFGS(M) for a constrained CVT on a surface (Liu et al. 2009, §4.2).
 
     Parameters
     ----------
-    points : int or (n, 3) array_like of float
-        Starting generators on the sphere of ``radius``, or a count n (a Monte Carlo start
-        drawn by ``density`` with ``rng``).
+    points : int or (n, dim) array_like of float
+        Starting generators on the surface, or a count n (a Monte Carlo start drawn by
+        ``density`` with ``rng``).
     density : None, float, str, callable or Density, optional
         ρ (``None``: ρ = 1, closed-form moments).
+    surface : Surface, optional
+        The surface (default ``Sphere(radius)``).
     radius : float
-        Sphere radius R.
+        Sphere radius R (shorthand for ``surface=Sphere(radius)``).
     stop : StopRule, optional
         Tolerance on ``r_rms`` (or ``r_max``, ``grad_scaled``) and caps; every Voronoi
         evaluation, line-search trials included, counts against ``max_evals``.
-    rng : numpy.random.Generator or int
-        Used only to draw a Monte Carlo start.
+    rng : numpy.random.Generator, int or None
+        Used only to draw a Monte Carlo start (None: fresh entropy).
     degree : int, optional
-        Quadrature degree of the moments for a non-constant density (default 4).
+        Quadrature degree of the moments for a non-constant density (default: chosen from
+        the density and ``stop.tol``, raised automatically if a line search shows the
+        quadrature energy and gradient disagree).
     progress : tqdm-like, optional
         Advanced once per iteration.
     callback : callable, optional
         ``callback(iteration, evaluation)``; returning True stops.
     checkpoint : str or PathLike, optional
-        Checkpoint file (``.npz``), written atomically every ``checkpoint_every`` iterations.
+        Checkpoint file (``.npz``), written atomically every ``checkpoint_every`` iterations,
+        every ``checkpoint_seconds`` of wall-clock time, and when interrupted.
     checkpoint_every : int
         Iterations between checkpoints.
+    checkpoint_seconds : float or None
+        Wall-clock seconds between checkpoints (None: by iteration count only).
     resume : bool
         Continue from ``checkpoint`` (the same problem and options); the result equals that
         of an uninterrupted run.
@@ -178,7 +193,8 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
         (Hager & Zhang use 1e-6) also tolerates quadrature moments whose energy and gradient
         ``2 m_i (z_i - c_i)`` disagree slightly (large cells, low ``degree``).
     repair : bool
-        Reuse the previous triangulation by edge flips (default) instead of a fresh hull.
+        On the sphere: reuse the previous triangulation by edge flips (default) instead of a
+        fresh hull.
 
     Returns
     -------
@@ -190,18 +206,19 @@ def lbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
     if h0 not in ("mass", "scalar"):
         raise InputError(f"h0 must be 'mass' or 'scalar' for lbfgs, got {h0!r} "
                          "(use plbfgs for the graph-Laplacian preconditioner)")
-    return _quasi_newton("lbfgs", points, density, radius=radius, stop=stop, rng=rng,
-                         degree=degree, progress=progress, callback=callback,
+    return _quasi_newton("lbfgs", points, density, surface=surface, radius=radius, stop=stop,
+                         rng=rng, degree=degree, progress=progress, callback=callback,
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
-                         resume=resume, memory=memory, h0=h0, update_every=1, shift=1.0,
-                         solver=None, cycles=1, c1=c1, c2=c2, max_linesearch=max_linesearch,
-                         repair=repair, energy_tol=energy_tol)
+                         checkpoint_seconds=checkpoint_seconds, resume=resume, memory=memory,
+                         h0=h0, update_every=1, shift=1.0, solver=None, cycles=1, c1=c1, c2=c2,
+                         max_linesearch=max_linesearch, repair=repair, energy_tol=energy_tol)
 
 
-def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
-           degree: int | None = None, progress=None, callback: Callable | None = None,
-           checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
-           memory: int = 7, update_every: int = 20, shift: float = 1.0,
+def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
+           stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
+           callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
+           checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
+           resume: bool = False, memory: int = 7, update_every: int = 20, shift: float = 1.0,
            solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.9,
            max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
            preconditioner: str = "laplacian") -> CCVTResult:
@@ -214,8 +231,9 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
 
     Parameters
     ----------
-    points, density, radius, stop, rng, degree, progress, callback, checkpoint,
-    checkpoint_every, resume, memory, c1, c2, max_linesearch, energy_tol, repair :
+    points, density, surface, radius, stop, rng, degree, progress, callback, checkpoint,
+    checkpoint_every, checkpoint_seconds, resume, memory, c1, c2, max_linesearch, energy_tol,
+    repair :
         As for :func:`lbfgs`.
     update_every : int
         T: iterations between rebuilds of the Laplacian and its solver.
@@ -241,10 +259,21 @@ def plbfgs(points, density=None, *, radius: float = 1.0, stop: StopRule | None =
     if preconditioner not in ("laplacian", "hessian"):
         raise InputError(f"preconditioner must be 'laplacian' or 'hessian', "
                          f"got {preconditioner!r}")
-    return _quasi_newton("plbfgs", points, density, radius=radius, stop=stop, rng=rng,
-                         degree=degree, progress=progress, callback=callback,
+    return _quasi_newton("plbfgs", points, density, surface=surface, radius=radius, stop=stop,
+                         rng=rng, degree=degree, progress=progress, callback=callback,
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
-                         resume=resume, memory=memory, h0=preconditioner,
+                         checkpoint_seconds=checkpoint_seconds, resume=resume, memory=memory,
+                         h0=preconditioner,
                          update_every=update_every, shift=shift, solver=solver, cycles=cycles,
                          c1=c1, c2=c2, max_linesearch=max_linesearch, repair=repair,
                          energy_tol=energy_tol)
+
+
+def _repair_option(common: dict, repair: bool) -> dict:
+    """``{"repair": repair}`` for the sphere's evaluator (other evaluators keep no state)."""
+    from ..surfaces import Sphere, resolve_surface
+
+    if not isinstance(repair, bool):
+        raise TypeError(f"repair must be a bool, got {type(repair).__name__}")
+    surface = resolve_surface(common.get("surface"), common.get("radius", 1.0))
+    return {"repair": repair} if isinstance(surface, Sphere) else {}

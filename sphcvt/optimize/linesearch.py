@@ -1,11 +1,11 @@
-"""Line search on the product of spheres (S^2_R)^n: strong Wolfe, robust to energy rounding.
+"""Line search on a product of surfaces: strong Wolfe, robust to energy rounding.
 
-Points move along the retraction ``z(α) = R (z + α d) / |z + α d|`` (row-wise), the
-tangent direction ``d`` is transported by projection.  The directional derivative is exact::
-
-    φ'(α) = Σ_i (R / |z_i + α d_i|) g_i(α) · d_i,
-
-because ``dz_i/dα = (R / |w_i|) P_i d_i`` and the gradient ``g_i(α)`` is tangent at ``z_i(α)``.
+Points move along the surface's retraction ``z(α) = retract(z, d, α)`` (on the sphere
+``R (z + α d) / |z + α d|`` row-wise), the tangent direction ``d`` is transported by the
+surface's tangent projection.  The directional derivative is ``φ'(α) = Σ_i g_i(α) · ż_i(α)``
+with the velocity ``ż`` the retraction returns; on the sphere it is exact,
+``φ'(α) = Σ_i (R / |z_i + α d_i|) g_i(α) · d_i``, because ``dz_i/dα = (R / |w_i|) P_i d_i``
+and the gradient ``g_i(α)`` is tangent at ``z_i(α)``.
 
 Near convergence the energy decreases by less than its own rounding error (the constant-density
 closed form ``E_i = 2 R^2 m_i - 2 z_i·M_i`` cancels; at a million cells the per-step decrease is
@@ -38,16 +38,19 @@ def inner(a: np.ndarray, b: np.ndarray) -> float:
 
 def retract(points: np.ndarray, direction: np.ndarray, alpha: float, radius: float
             ) -> tuple[np.ndarray, np.ndarray]:
-    """``R (z + α d) / |z + α d|`` row-wise; also returns ``R / |z + α d|`` (n,)."""
-    w = points + alpha * direction
-    scale = radius / np.sqrt(np.einsum("ij,ij->i", w, w))
-    return w * scale[:, None], scale
+    """The sphere's retraction ``R (z + α d) / |z + α d|`` row-wise and the velocity
+    ``(R / |z + α d|) d`` (:meth:`sphcvt.Sphere.retract`)."""
+    from ..surfaces import Sphere
+
+    return Sphere(radius).retract(points, direction, alpha)
 
 
 def transport(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Vector transport by projection onto the tangent planes at ``points`` (new array)."""
-    u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
-    return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
+    """Vector transport on the sphere by projection onto the tangent planes at ``points``
+    (:meth:`sphcvt.Sphere.tangent`)."""
+    from ..surfaces import Sphere
+
+    return Sphere().tangent(points, vectors)
 
 
 @dataclass
@@ -81,9 +84,9 @@ class LineSearchResult:
 
 
 def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, f0: float,
-                 dphi0: float, *, radius: float, alpha0: float = 1.0, c1: float = 1e-4,
-                 c2: float = 0.9, noise: float = 0.0, max_evals: int = 20,
-                 alpha_max: float = 1e10) -> LineSearchResult:
+                 dphi0: float, *, retract: Callable | None = None, radius: float = 1.0,
+                 alpha0: float = 1.0, c1: float = 1e-4, c2: float = 0.9, noise: float = 0.0,
+                 max_evals: int = 20, alpha_max: float = 1e10) -> LineSearchResult:
     """Find a step along the retraction that satisfies the strong Wolfe conditions.
 
     Parameters
@@ -91,14 +94,17 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
     evaluate : callable
         ``evaluate(points) -> evaluation`` with ``.energy`` and ``.gradient`` (tangent).
         A :class:`~sphcvt.errors.DegenerateInputError` counts as a step that is too long.
-    points : (n, 3) ndarray
-        Current generators z on the sphere of ``radius``.
-    direction : (n, 3) ndarray
+    points : (n, dim) ndarray
+        Current generators z.
+    direction : (n, dim) ndarray
         Tangent search direction d (``φ'(0) = <g, d> < 0``).
     f0, dphi0 : float
         φ(0) and φ'(0).
+    retract : callable, optional
+        ``retract(points, direction, alpha) -> (points, velocity)``, a surface's
+        :meth:`~sphcvt.surfaces.Surface.retract`; default the sphere of ``radius``'s.
     radius : float
-        Sphere radius.
+        Sphere radius (when ``retract`` is not given).
     alpha0 : float
         First trial step.
     c1, c2 : float
@@ -116,6 +122,10 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
     """
     if not dphi0 < 0:
         return LineSearchResult(False, 0.0, None, dphi0, 0, "failed")
+    if retract is None:
+        from ..surfaces import Sphere
+
+        retract = Sphere(radius).retract
     lo_a, lo_f, lo_d, lo_ev = 0.0, f0, dphi0, None
     hi_a, hi_f, hi_d = None, np.inf, np.inf
     prev_a, prev_d = 0.0, dphi0
@@ -123,7 +133,7 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
     used = 0
     status = "failed"
     while used < max_evals:
-        pts, scale = retract(points, direction, alpha, radius)
+        pts, velocity = retract(points, direction, alpha)
         used += 1
         try:
             ev = evaluate(pts)
@@ -134,7 +144,7 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
             alpha = lo_a + 0.25 * (alpha - lo_a)
             continue
         f = float(ev.energy)
-        d = float(np.einsum("ij,ij,i->", ev.gradient, direction, scale))
+        d = float(np.einsum("ij,ij->", ev.gradient, velocity))
         df = f - f0
         armijo = df <= c1 * alpha * dphi0
         within = abs(df) <= noise

@@ -1,10 +1,11 @@
-"""Lloyd's method for constrained CVTs on the sphere (Du, Gunzburger & Ju 2003, Algorithm 2).
+"""Lloyd's method for constrained CVTs (Du, Gunzburger & Ju 2003, Algorithm 2), on any surface.
 
-Each iteration builds the exact spherical Voronoi diagram of the generators (convex hull), the
-cell moments (closed forms for a constant density, triangle quadrature of selectable degree
-otherwise) and moves every generator to the constrained centroid of its cell,
-``z_i <- R M_i / |M_i|`` with ``M_i = ∫_{V_i} ρ x dA``.  With exact moments the energy
-decreases monotonically (the paper's (3.1)).
+Each iteration evaluates the Voronoi diagram of the generators on the surface with the
+surface's evaluator (on the sphere: the flip-repaired Delaunay triangulation; closed-form
+moments for a constant density, triangle quadrature of selectable degree otherwise) and moves
+every generator to the constrained centroid of its cell, ``z_i <- proj(M_i / m_i)`` (on the
+sphere ``R M_i / |M_i|``).  With exact moments the energy decreases monotonically (the paper's
+(3.1)).
 """
 
 from __future__ import annotations
@@ -13,55 +14,60 @@ from typing import Callable
 
 import numpy as np
 
-from ..sphere.energy import evaluate
-from ._history import Recorder
-from ._setup import check_common, prepare, project
+from ._run import Run
+from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .result import CCVTResult, StopRule
 
 __all__ = ["lloyd", "lloyd_step"]
 
 
 def lloyd_step(evaluation) -> np.ndarray:
-    """The Lloyd map of an evaluated generator set: constrained centroids, ``(n, 3)``.
+    """The Lloyd map of an evaluated generator set: the constrained centroids, ``(n, dim)``.
 
     Cells of zero mass (ρ = 0 on the whole cell) or zero first moment keep their generator.
 
     Parameters
     ----------
-    evaluation : sphcvt.sphere.energy.Evaluation
+    evaluation : Evaluation
         Diagram and moments of the current generators.
     """
-    mom = evaluation.moments
-    z = evaluation.points
-    fm = np.where(mom.mass[:, None] > 0, mom.first_moment, 0.0)
-    return project(fm, z, mom.radius)
+    return evaluation.constrained_centroids
 
 
-def lloyd(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None, rng=0,
-          degree: int | None = None, progress=None, callback: Callable | None = None
-          ) -> CCVTResult:
-    """Lloyd's iteration (Algorithm 2) to a constrained CVT on the sphere.
+def lloyd(points, density=None, *, surface=None, radius: float = 1.0,
+          stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
+          callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
+          checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
+          resume: bool = False) -> CCVTResult:
+    """Lloyd's iteration (Algorithm 2) to a constrained CVT.
 
     Parameters
     ----------
-    points : int or (n, 3) array_like of float
-        Starting generators on the sphere of ``radius``, or a count ``n >= 4``: then a Monte
-        Carlo set drawn by ``density`` with ``rng`` is the start.
+    points : int or (n, dim) array_like of float
+        Starting generators on the surface, or a count n: then a Monte Carlo set drawn by
+        ``density`` with ``rng`` is the start.
     density : None, float, str, callable or Density, optional
         ρ; ``None`` means ρ = 1 (exact closed-form moments).
+    surface : Surface, optional
+        The surface (default ``Sphere(radius)``).
     radius : float, optional
-        Sphere radius R (lengths in its unit; energies in unit^4 times density units).
+        Sphere radius R (shorthand for ``surface=Sphere(radius)``; lengths in its unit,
+        energies in unit^4 times density units).
     stop : StopRule, optional
         Tolerance, criterion and caps (default ``StopRule()``).  Every iteration costs one
         Voronoi evaluation; the starting set is evaluation 1.
-    rng : numpy.random.Generator or int, optional
+    rng : numpy.random.Generator, int or None
         Random generator or seed, used only to draw a Monte Carlo start.
     degree : int, optional
-        Quadrature degree of the moments for a non-constant density (default 4).
+        Quadrature degree of the moments for a non-constant density (default: chosen from the
+        density and ``stop.tol``).
     progress : tqdm-like, optional
         Advanced once per evaluation.
     callback : callable, optional
         ``callback(iteration, evaluation)``; returning True stops the iteration.
+    checkpoint, checkpoint_every, checkpoint_seconds, resume :
+        Checkpoints (every ``checkpoint_every`` iterations, every ``checkpoint_seconds`` and on
+        Ctrl-C) and exact resume, as for every optimizer.
 
     Returns
     -------
@@ -69,24 +75,17 @@ def lloyd(points, density=None, *, radius: float = 1.0, stop: StopRule | None = 
         ``info`` holds ``max_energy_increase``: the largest relative energy increase between two
         iterations (0 for exact moments, up to rounding; quadrature moments may show tiny ones).
     """
-    stop, degree = check_common(stop, degree, progress, callback)
-    z, rho, rng, radius = prepare(points, density, radius=radius, rng=rng)
-    rec = Recorder("lloyd", stop, progress=progress, callback=callback)
-    ev = evaluate(z, rho, radius=radius, degree=degree)
-    evaluations, iterations = 1, 0
-    converged = rec.record(ev, iteration=0)
-    worst_increase = 0.0
-    while not converged and not rec.out_of_budget(iterations=iterations,
-                                                  evaluations=evaluations):
-        z = lloyd_step(ev)
-        previous = ev.energy
-        ev = evaluate(z, rho, radius=radius, degree=degree)
-        evaluations += 1
-        iterations += 1
-        if previous > 0:
-            worst_increase = max(worst_increase, (ev.energy - previous) / previous)
-        converged = rec.record(ev, iteration=iterations)
-    converged = converged and not rec.stopped_by_callback
-    return rec.result(ev, iterations=iterations, evaluations=evaluations, converged=converged,
-                      info={"max_energy_increase": float(worst_increase),
-                            "density": rho.name, "degree": degree})
+    run = Run("lloyd", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
+              degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
+              checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
+              resume=resume)
+    worst = 0.0 if run.resumed is None else float(run.resumed[0].get("max_energy_increase", 0))
+    with run.guard():
+        while run.running():
+            previous = run.ev.energy
+            new = run.evaluate(lloyd_step(run.ev))
+            if previous > 0:
+                worst = max(worst, (new.energy - previous) / previous)
+            run.accept(new)
+            run.commit({"max_energy_increase": worst})
+    return run.result("", {"max_energy_increase": float(worst)})

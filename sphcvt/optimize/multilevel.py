@@ -2,13 +2,21 @@
 
 Hateley, Wei & Chen (2015, §6) optimise on a coarse grid with a relaxed tolerance, refine so that
 every cell keeps roughly the same share of the energy, and use the refined set as the initial
-guess on the fine grid; they suggest cascading over more grids.  On the sphere the refinement
-adds one generator per Delaunay edge: the (projected) midpoint of the edge (``refine="delaunay"``,
-which maps the icosahedral grid of level L exactly onto level L + 1 and turns n generators into
-4n - 6), or the midpoint of the dual Voronoi edge (``refine="voronoi"``, Hateley's choice).  In
-a converged CVT the Voronoi edge bisects the Delaunay edge, so both are close; each old cell is
+guess on the fine grid; they suggest cascading over more grids.  The refinement adds one
+generator per pair of adjacent cells (:meth:`sphcvt.surfaces.Surface.refine`): the projected
+midpoint of the Delaunay edge (``refine="delaunay"``, which on the sphere maps the icosahedral
+grid of level L exactly onto level L + 1 and turns n generators into 4n - 6), or, on the
+sphere, the midpoint of the dual Voronoi edge (``refine="voronoi"``, Hateley's choice).  In a
+converged CVT the Voronoi edge bisects the Delaunay edge, so both are close; each old cell is
 split into four of about a quarter of its mass, and the energy of the refined set is about a
 quarter of the coarse one (the optimal energy scales as ``N^{-1}`` in two dimensions).
+
+Asked for ``n`` generators, the cascade ends with exactly ``n``: the finest level's start is
+the refined set with the few surplus midpoints removed, or the few missing generators added at
+random by the density away from the others (at most about 1 %: see :func:`auto_levels`).
+
+The one cascade policy of the package (the grid generator uses it too): the depth from
+:func:`auto_levels`, coarse levels stopped at :func:`default_coarse_tol`.
 """
 
 from __future__ import annotations
@@ -19,15 +27,17 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import as_generator, positive_float, positive_int
+from ..density import as_density
 from ..errors import InputError
-from ..sphere.repair import Evaluator
-from ._setup import check_common, prepare
-from ._riemann import check_checkpoint_args
-from .checkpoint import CheckpointTarget, load_checkpoint
+from ..surfaces import Sphere, resolve_surface
+from ._run import check_common, start_points
+from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
+                         load_checkpoint)
 from .result import CCVTResult, StopRule
 
-__all__ = ["multilevel", "refine", "coarse_count", "auto_levels"]
+__all__ = ["multilevel", "refine", "coarse_count", "auto_levels", "default_coarse_tol",
+           "adjust_count"]
 
 REFINEMENTS = ("delaunay", "voronoi")
 
@@ -39,28 +49,54 @@ AUTO_COARSE_MIN = {"constant": 12, "variable": 2000}
 AUTO_COUNT_RTOL = 0.01
 
 
-def coarse_count(n: int, levels: int) -> int:
-    """The coarse generator count whose ``levels`` refinements give about ``n`` (exact for
-    ``n = 4^levels (n0 - 2) + 2``, e.g. the icosahedral counts)."""
-    n = positive_int(n, name="n", minimum=4)
+def _refined(n: int, levels: int, surface) -> int:
+    for _ in range(levels):
+        n = surface.refined_count(n)
+    return n
+
+
+def coarse_count(n: int, levels: int, *, surface=None) -> int:
+    """The coarse generator count whose ``levels`` refinements give about ``n``.
+
+    On the sphere (the default) ``max(12, round((n - 2) / 4^levels) + 2)``: exact for
+    ``n = 4^levels (n0 - 2) + 2``, e.g. the icosahedral counts.  On other surfaces the count
+    whose :meth:`~sphcvt.surfaces.Surface.refined_count` cascade ends nearest to n.
+    """
+    n = positive_int(n, name="n", minimum=1)
     levels = positive_int(levels, name="levels", minimum=0)
-    return max(12, int(round((n - 2) / 4**levels)) + 2)
+    if surface is None or isinstance(surface, Sphere):
+        n = max(n, 4)
+        return max(12, int(round((n - 2) / 4**levels)) + 2)
+    lo, hi = surface.min_points, max(surface.min_points, n)
+    while lo < hi:  # the smallest n0 whose cascade reaches n
+        mid = (lo + hi) // 2
+        if _refined(mid, levels, surface) >= n:
+            hi = mid
+        else:
+            lo = mid + 1
+    below = max(surface.min_points, lo - 1)
+    if abs(_refined(below, levels, surface) - n) < abs(_refined(lo, levels, surface) - n):
+        return below
+    return lo
 
 
-def auto_levels(n: int, *, constant: bool = True) -> int:
+def auto_levels(n: int, *, constant: bool = True, surface=None) -> int:
     """The deepest cascade that starts from a small coarse grid and ends near ``n`` generators.
 
     The coarsest level has ``n0 = coarse_count(n, L)`` generators and the cascade ends with
-    ``4^L (n0 - 2) + 2``.  Chosen: the largest L with ``n0 >=`` :data:`AUTO_COARSE_MIN` and a
-    final count within :data:`AUTO_COUNT_RTOL` (1 %) of ``n`` (L = 0, a single level, when
-    none qualifies).  For constant density the floor is 12: a coarse CVT of a dozen or a few
-    dozen Monte Carlo generators has few defects, midpoint refinement keeps them as isolated
-    cells, and every finer level then starts nearly converged (for the icosahedral counts
-    ``10 * 4^k + 2`` the coarse set converges to the icosahedron and the cascade is exact).
-    A variable density needs a coarse grid that resolves it, so its floor is 2000 generators
-    (a heuristic: under the 30/120 km density of ``validation/bench_ccvt.py`` coarse levels
-    of a few dozen cells could not reach their tolerance, and 400-650-cell starts were no
-    cheaper than 2000+-cell ones: 564 vs 534 evaluations at 10,242, 888 vs 919 at 100,000).
+    ``4^L (n0 - 2) + 2`` on the sphere (the surface's refined count elsewhere).  Chosen: the
+    largest L with ``n0 >=`` :data:`AUTO_COARSE_MIN` and a final count within
+    :data:`AUTO_COUNT_RTOL` (1 %) of ``n`` (L = 0, a single level, when none qualifies); the
+    few generators too many or too few are then removed or added before the finest level
+    (:func:`adjust_count`).  For constant density the floor is 12: a coarse CVT of a dozen or a
+    few dozen Monte Carlo generators has few defects, midpoint refinement keeps them as
+    isolated cells, and every finer level then starts nearly converged (for the icosahedral
+    counts ``10 * 4^k + 2`` the coarse set converges to the icosahedron and the cascade is
+    exact).  A variable density needs a coarse grid that resolves it, so its floor is 2000
+    generators (a heuristic: under the 30/120 km density of ``validation/bench_ccvt.py``
+    coarse levels of a few dozen cells could not reach their tolerance, and 400-650-cell starts
+    were no cheaper than 2000+-cell ones: 564 vs 534 evaluations at 10,242, 888 vs 919 at
+    100,000).
 
     Parameters
     ----------
@@ -68,80 +104,124 @@ def auto_levels(n: int, *, constant: bool = True) -> int:
         Requested final generator count.
     constant : bool
         Whether the density is constant.
+    surface : Surface, optional
+        The surface (default the sphere).
 
     Returns
     -------
     int
         Number of refinements, >= 0.
     """
-    n = positive_int(n, name="n", minimum=4)
+    sphere = surface is None or isinstance(surface, Sphere)
+    n = positive_int(n, name="n", minimum=4 if sphere else 1)
     floor = AUTO_COARSE_MIN["constant" if constant else "variable"]
     best = 0
     levels = 1
     while (n - 2) / 4**levels + 2 >= floor - 0.5:
-        n0 = coarse_count(n, levels)
-        final = 4**levels * (n0 - 2) + 2
+        n0 = coarse_count(n, levels, surface=surface)
+        final = 4**levels * (n0 - 2) + 2 if sphere else _refined(n0, levels, surface)
         if n0 >= floor and abs(final - n) <= AUTO_COUNT_RTOL * n:
             best = levels
         levels += 1
     return best
 
 
-def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=None
-           ) -> np.ndarray:
-    """Refine a generator set about 4x: add one generator per Delaunay (= Voronoi) edge.
+def default_coarse_tol(tol: float) -> float:
+    """The tolerance of a cascade's coarse levels for a final tolerance ``tol``:
+    ``100 tol``, within ``[tol, 3e-3]`` (``1e-4`` for the optimizers' default ``1e-6``, ``3e-3``
+    for the grid generator's ``1e-4``): a coarse level needs to be a good start, not a CVT."""
+    return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
+
+
+def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=None,
+           surface=None) -> np.ndarray:
+    """Refine a generator set about 4x: add one generator per pair of adjacent cells.
 
     Parameters
     ----------
-    points : (n, 3) array_like of float
-        Generators on the sphere of ``radius`` (typically a CVT).
+    points : (n, dim) array_like of float
+        Generators on the surface (typically a CVT).
     radius : float
-        Sphere radius.
+        Sphere radius (shorthand for ``surface=Sphere(radius)``).
     method : {"delaunay", "voronoi"}
-        New generators at the projected midpoints of the Delaunay edges (``z_i + z_j``
-        normalised) or of the Voronoi edges (the two Voronoi vertices' sum normalised).
-    evaluation : FastEvaluation, optional
-        An evaluation of exactly these points (reused for its triangulation).
+        New generators at the projected midpoints of the Delaunay edges or, on the sphere,
+        of the Voronoi edges (the two Voronoi vertices' sum normalised).
+    evaluation : Evaluation, optional
+        An evaluation of exactly these points (reused for its adjacency).
+    surface : Surface, optional
+        The surface (default ``Sphere(radius)``).
 
     Returns
     -------
-    (n + ne, 3) ndarray of float
-        The old generators followed by the new ones; ``ne = 3n - 6``.
+    (n + ne, dim) ndarray of float
+        The old generators followed by the new ones (``ne = 3n - 6`` on the sphere).
     """
     if method not in REFINEMENTS:
         raise InputError(f"refine must be one of {REFINEMENTS}, got {method!r}")
-    radius = positive_float(radius, name="radius")
-    from ..sphere.voronoi import validate_sphere_points
-
-    z = validate_sphere_points(points, radius=radius, check_duplicates=False)
-    if evaluation is None or getattr(evaluation, "triangulation", None) is None:
-        evaluation = Evaluator(None, radius=radius).evaluate(z)
-    edges = evaluation.edges
-    if method == "delaunay":
-        mid = z[edges[:, 0]] + z[edges[:, 1]]
-    else:
-        tr = evaluation.triangulation
-        u = z / radius
-        tri = tr.triangles
-        a, b, c = u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]
-        v = np.cross(b - a, c - a)
-        v /= np.linalg.norm(v, axis=1)[:, None]
-        # the two triangles of each edge: recover them from the adjacency
-        from ..sphere.repair import _edges
-
-        e4 = _edges(tr.triangles, tr.neighbors)
-        mid = v[e4[:, 0]] + v[e4[:, 1]]
-        bad = np.einsum("ij,ij->i", mid, mid) < 1e-24
-        mid[bad] = (z[edges[bad, 0]] + z[edges[bad, 1]]) / radius
-    mid *= (radius / np.linalg.norm(mid, axis=1))[:, None]
-    return np.concatenate([z, mid])
+    surface = resolve_surface(surface, radius)
+    z = surface.validate_points(points, check_duplicates=False)
+    if method == "voronoi" and not isinstance(surface, Sphere):
+        raise InputError("refine='voronoi' is written for the sphere; use 'delaunay'")
+    if evaluation is None:
+        evaluation = surface.evaluator(None).evaluate(z)
+    if isinstance(surface, Sphere):
+        return surface.refine(z, evaluation, method=method)
+    return surface.refine(z, evaluation)
 
 
-def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | None = None,
-               rng=0, degree: int | None = None, progress=None, callback: Callable | None = None,
-               checkpoint=None, checkpoint_every: int = 10, resume: bool = False,
-               levels: int | None = None, optimizer: str = "plbfgs",
-               coarse_optimizer: str | None = None, coarse_tol: float = 1e-4,
+def adjust_count(points: np.ndarray, n: int, *, keep: int, surface, density,
+                 rng: np.random.Generator) -> np.ndarray:
+    """Exactly ``n`` generators from a refined set: drop surplus points among the new ones
+    (index >= ``keep``) at random, or add missing ones drawn by the density, each at least a
+    quarter of the mean spacing away from every other generator.
+
+    Parameters
+    ----------
+    points : (m, dim) float
+        The refined set (the first ``keep`` rows are the previous level's generators).
+    n : int
+        The count wanted.
+    keep : int
+        Rows never dropped.
+    surface, density, rng :
+        Where and how to add points.
+    """
+    m = len(points)
+    if m == n:
+        return points
+    if m > n:
+        drop = rng.choice(np.arange(keep, m), size=m - n, replace=False)
+        mask = np.ones(m, dtype=bool)
+        mask[drop] = False
+        return points[mask]
+    from scipy.spatial import cKDTree
+
+    need = n - m
+    gap = 0.25 * surface.spacing(n)
+    added = np.empty((0, points.shape[1]))
+    for _ in range(100):
+        cand = surface.sample(4 * need + 16, density, rng)
+        d, _ = cKDTree(np.vstack([points, added])).query(cand)
+        cand = cand[d >= gap]
+        # drop the later candidate of every pair closer than the gap: the rest are apart
+        pairs = cKDTree(cand).query_pairs(gap, output_type="ndarray")
+        late = np.zeros(len(cand), dtype=bool)
+        if len(pairs):
+            late[pairs.max(axis=1)] = True
+        added = np.vstack([added, cand[~late][:need - len(added)]])
+        if len(added) >= need:
+            break
+    if len(added) < need:  # pragma: no cover - only for densities vanishing almost everywhere
+        added = np.vstack([added, surface.sample(need - len(added), density, rng)])
+    return np.concatenate([points, added[:need]])
+
+
+def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
+               stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
+               callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
+               checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
+               resume: bool = False, levels: int | None = None, optimizer: str = "plbfgs",
+               coarse_optimizer: str | None = None, coarse_tol: float | None = None,
                refine_method: str = "delaunay", optimizer_options: dict | None = None,
                coarse_budget: float = 0.5, coarse_max_evals: int = 2000,
                method: str | None = None) -> CCVTResult:
@@ -149,18 +229,21 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
 
     Parameters
     ----------
-    points : int or (n, 3) array_like of float
-        An int is the *final* generator count n: the coarse grid has
-        :func:`coarse_count` ``(n, levels)`` Monte Carlo generators drawn by ``density``
-        (the final count is ``4^levels (n0 - 2) + 2``, exactly n for icosahedral counts).
-        An array is the coarse starting set.
-    density, radius, stop, rng, degree, progress, callback :
+    points : int or (n, dim) array_like of float
+        An int is the *final* generator count n, reached exactly: the coarse grid has
+        :func:`coarse_count` ``(n, levels)`` Monte Carlo generators drawn by ``density``, and
+        the finest level starts from the refined set with the count adjusted to n
+        (:func:`adjust_count`; nothing to adjust for the icosahedral counts
+        ``10 * 4^k + 2``).  An array is the coarse starting set (the final count is then what
+        ``levels`` refinements give).
+    density, surface, radius, stop, rng, degree, progress, callback :
         As for the other optimizers.  ``stop`` applies to the finest level (its
         ``max_evals`` caps the evaluations of all levels together); coarse levels stop at
         ``coarse_tol`` on the same criterion.
-    checkpoint, checkpoint_every, resume :
-        Checkpointing of the level in progress (the file also records the level); resuming
-        skips finished levels and continues the level in progress exactly.
+    checkpoint, checkpoint_every, checkpoint_seconds, resume :
+        Checkpointing of the level in progress, whatever its optimizer (the file also records
+        the level); resuming skips finished levels and continues the level in progress
+        exactly.
     levels : int, optional
         Number of refinements (0: a single-level run of ``optimizer``).  Default: with an int
         ``points``, :func:`auto_levels` (the deepest cascade from a coarse level of at least
@@ -168,11 +251,11 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         an array, 2.
     optimizer : str
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
-        ``"multilevel"``).
+        ``"multilevel"`` or ``"auto"``).
     coarse_optimizer : str, optional
         Optimizer of the coarse levels (default ``optimizer``).
-    coarse_tol : float
-        Tolerance of the coarse levels.
+    coarse_tol : float, optional
+        Tolerance of the coarse levels (default :func:`default_coarse_tol` of ``stop.tol``).
     refine_method : {"delaunay", "voronoi"}
         See :func:`refine`.
     optimizer_options : dict, optional
@@ -186,8 +269,7 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         cannot reach ``coarse_tol`` -- e.g. a few dozen cells under a steep density -- should
         not use the budget of the fine one).
     method : str, optional
-        Alias of ``optimizer`` (``run("multilevel", ...)`` cannot pass a ``method=``
-        keyword, so ``optimizer`` is the documented name).
+        Alias of ``optimizer``.
 
     Returns
     -------
@@ -201,9 +283,10 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     from . import METHODS, get_method
 
     stop, degree = check_common(stop, degree, progress, callback)
-    every = check_checkpoint_args(checkpoint, checkpoint_every, resume)
+    every, seconds = check_checkpoint_args(checkpoint, checkpoint_every, resume,
+                                           checkpoint_seconds)
     coarse_max_evals = positive_int(coarse_max_evals, name="coarse_max_evals")
-    coarse_tol = float(coarse_tol)
+    coarse_tol = default_coarse_tol(stop.tol) if coarse_tol is None else float(coarse_tol)
     if not np.isfinite(coarse_tol) or coarse_tol < 0:
         raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
     if method is not None:
@@ -213,26 +296,29 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         raise InputError(f"coarse_budget must be in (0, 1], got {coarse_budget}")
     method, coarse_method = optimizer, coarse_optimizer
     for label, name in (("optimizer", method), ("coarse_optimizer", coarse_method or method)):
-        if name == "multilevel" or name not in METHODS:
+        if name in ("multilevel", "auto") or name not in METHODS:
             raise InputError(f"{label} must be one of "
-                             f"{sorted(k for k in METHODS if k != 'multilevel')}, got {name!r}")
+                             f"{sorted(k for k in METHODS if k not in ('multilevel', 'auto'))},"
+                             f" got {name!r}")
     if refine_method not in REFINEMENTS:
         raise InputError(f"refine_method must be one of {REFINEMENTS}, got {refine_method!r}")
     options = dict(optimizer_options or {})
     if not all(isinstance(k, str) for k in options):
         raise TypeError("optimizer_options must be a dict with str keys")
-    radius = positive_float(radius, name="radius")
+    surface = resolve_surface(surface, radius)
+    if refine_method == "voronoi" and not isinstance(surface, Sphere):
+        raise InputError("refine_method='voronoi' is written for the sphere; use 'delaunay'")
+    rng = as_generator(rng)
+    rho = as_density(density)
     count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
+    target = positive_int(points, name="n", minimum=surface.min_points) if count else None
     if levels is None:
-        if count:
-            from ..density import as_density
-
-            levels = auto_levels(int(points), constant=as_density(density).is_constant)
-        else:
-            levels = 2
+        levels = auto_levels(target, constant=rho.is_constant, surface=surface) if count else 2
     levels = positive_int(levels, name="levels", minimum=0)
-    start = coarse_count(int(points), levels) if count else points
-    z, rho, rng, radius = prepare(start, density, radius=radius, rng=rng)
+    start = coarse_count(target, levels, surface=surface) if count else points
+    if count and levels == 0:
+        start = target
+    z = start_points(start, rho, surface, rng)
     coarse_method = coarse_method or method
     summaries: list[dict] = []
     first_level = 0
@@ -261,25 +347,30 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
         outer_state = {"driver": "multilevel", "levels": levels, "level": level,
                        "summaries": summaries}
         kwargs = dict(options)
-        kwargs.update(radius=radius, stop=rule, rng=rng, degree=degree,
+        kwargs.update(surface=surface, stop=rule, rng=rng, degree=degree,
                       callback=callback if fine else None, progress=progress if fine else None)
-        if ck_path is not None and name != "lloyd":
+        if ck_path is not None:
             kwargs.update(checkpoint=CheckpointTarget(ck_path, extra_state=outer_state,
                                                       extra_arrays={"level_start": z}),
-                          checkpoint_every=every, resume=resume and level == first_level)
+                          checkpoint_every=every, checkpoint_seconds=seconds,
+                          resume=resume and level == first_level)
         res = get_method(name)(z, rho, **kwargs)
         used += res.evaluations
         summaries.append({"level": level, "n": len(z), "method": name,
                           "evaluations": res.evaluations, "iterations": res.iterations,
                           "seconds": res.seconds, "energy": res.energy, "r_rms": res.r_rms,
                           "r_max": res.r_max, "converged": res.converged,
+                          "degree": res.info.get("degree"),
                           "start_energy": float(res.energy_history[0])
                           if len(res.energy_history) else None})
         if fine:
             break
         t0 = time.perf_counter()
-        ev = Evaluator(rho, radius=radius, degree=degree).evaluate(res.points)
-        z = refine(res.points, radius=radius, method=refine_method, evaluation=ev)
+        ev = surface.evaluator(None).evaluate(res.points)
+        z = refine(res.points, surface=surface, method=refine_method, evaluation=ev)
+        if count and level + 1 == levels:
+            z = adjust_count(z, target, keep=len(res.points), surface=surface, density=rho,
+                             rng=rng)
         summaries[-1]["refine_seconds"] = time.perf_counter() - t0
     n_fine = len(res.points)
     # the fine level's histories, timed from the start of the cascade
@@ -288,22 +379,15 @@ def multilevel(points, density=None, *, radius: float = 1.0, stop: StopRule | No
     info = dict(res.info)
     info.update(levels=summaries, fine_method=method, coarse_method=coarse_method,
                 refine=refine_method, fine_equivalent_evaluations=fine_equiv,
-                time_history_from="cascade start",
-                coarse_tol=coarse_tol)
-    message = res.message
+                time_history_from="cascade start", coarse_tol=coarse_tol)
     return CCVTResult(points=res.points, method="multilevel", energy=res.energy,
-                      energy_history=res.energy_history, iterations=sum(
-                          s["iterations"] for s in summaries),
+                      energy_history=res.energy_history,
+                      iterations=sum(s["iterations"] for s in summaries),
                       evaluations=used, r_max=res.r_max, r_rms=res.r_rms,
                       grad_scaled=res.grad_scaled,
                       seconds=float(sum(s["seconds"] + s.get("refine_seconds", 0.0)
                                         for s in summaries)),
-                      converged=bool(res.converged), message=message,
+                      converged=bool(res.converged), message=res.message,
                       residual_history=res.residual_history,
                       time_history=np.asarray(res.time_history) + before_fine,
-                      **_iteration_history(res), info=info)
-
-
-def _iteration_history(res) -> dict:
-    ih = getattr(res, "iteration_history", None)
-    return {} if ih is None else {"iteration_history": ih}
+                      iteration_history=res.iteration_history, info=info)

@@ -1,13 +1,14 @@
-"""Probabilistic Lloyd's method for CCVTs on the sphere (Du, Gunzburger & Ju 2003, Algorithm 3).
+"""Probabilistic Lloyd's method for CCVTs (Du, Gunzburger & Ju 2003, Algorithm 3), on any surface.
 
 Every iteration draws ``q`` points ``y_r`` by ρ (rejection sampling, the paper's Procedure 1 or
-an exact uniform proposal), gives each to its nearest generator (a KD-tree query: on the
-sphere the Euclidean nearest generator is the one whose Voronoi cell holds the point), and moves
-every generator ``z_i`` that received a non-empty set ``W_i`` with average ``y_i^*`` to ::
+an exact uniform proposal), gives each to its nearest generator (a KD-tree query: the
+Euclidean nearest generator is the one whose restricted Voronoi cell holds the point), and
+moves every generator ``z_i`` that received a non-empty set ``W_i`` with average ``y_i^*`` to ::
 
     z_i <- proj( ((α1 j_i + β1) z_i + (α2 j_i + β2) y_i^*) / (j_i + 1) ),   j_i <- j_i + 1,
 
-``proj(x) = R x / |x|``, with α1 + α2 = 1, β1 + β2 = 1, α2 > 0, β2 > 0.  The paper's choice
+``proj`` the surface's projection (``R x / |x|`` on the sphere), with α1 + α2 = 1,
+β1 + β2 = 1, α2 > 0, β2 > 0.  The paper's choice
 α1 = β1 = 0 (the default) gives ``z_i <- proj(y_i^*)``: Lloyd's method with the centroids
 estimated by sampling.  The positions then converge only to within the sampling error, which
 shrinks like ``1 / sqrt(q / n)`` (samples per cell); ``move_tol`` stops the iteration once the
@@ -18,6 +19,7 @@ iterations and at the end, so energy and residuals in the result are exact.
 
 from __future__ import annotations
 
+import numbers
 from typing import Callable
 
 import numpy as np
@@ -25,9 +27,9 @@ from scipy.spatial import cKDTree
 
 from .._validate import positive_int
 from ..errors import InputError
-from ..sphere.sampling import DensitySampler
+from ._run import Run
 from ._sampled import check_loop_options, sampled_loop
-from ._setup import check_common, prepare, project
+from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .result import CCVTResult, StopRule
 
 __all__ = ["probabilistic_lloyd", "relaxation_weights"]
@@ -68,24 +70,29 @@ def relaxation_weights(alpha1: float | None, alpha2: float | None, beta1: float 
     return a1, a2, b1, b2
 
 
-def probabilistic_lloyd(points, density=None, *, radius: float = 1.0,
+def probabilistic_lloyd(points, density=None, *, surface=None, radius: float = 1.0,
                         stop: StopRule | None = None, rng=0, degree: int | None = None,
-                        progress=None, callback: Callable | None = None, q: int | None = None,
+                        progress=None, callback: Callable | None = None, checkpoint=None,
+                        checkpoint_every: int = 10,
+                        checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
+                        resume: bool = False, q: int | None = None,
                         alpha1: float | None = 0.0, alpha2: float | None = None,
                         beta1: float | None = 0.0, beta2: float | None = None,
                         sampling: str = "auto", eval_every: int = 1,
                         move_tol: float | None = None) -> CCVTResult:
-    """Algorithm 3 of Du, Gunzburger & Ju (2003): probabilistic Lloyd on the sphere.
+    """Algorithm 3 of Du, Gunzburger & Ju (2003): probabilistic Lloyd.
 
     Parameters
     ----------
     points : int or (n, 3) array_like of float
-        Starting generators on the sphere of ``radius``, or a count ``n >= 4``: then a Monte
-        Carlo set drawn by ``density`` with ``rng`` is the start.
+        Starting generators on the surface, or a count n: then a Monte Carlo set drawn by
+        ``density`` with ``rng`` is the start.
     density : None, float, str, callable or Density, optional
         ρ; ``None`` means ρ = 1.
+    surface : Surface, optional
+        The surface (default ``Sphere(radius)``).
     radius : float, optional
-        Sphere radius R.
+        Sphere radius R (shorthand for ``surface=Sphere(radius)``).
     stop : StopRule, optional
         Tolerance on the exact residual criterion, and caps.  ``max_evals`` counts exact
         evaluations (one per ``eval_every`` iterations, plus the start).  Sampling noise keeps
@@ -103,12 +110,16 @@ def probabilistic_lloyd(points, density=None, *, radius: float = 1.0,
         Algorithm 3's constants (α1 + α2 = 1, β1 + β2 = 1, α2 > 0, β2 > 0); the default is the
         paper's α1 = β1 = 0.  Negative α1, β1 under-relax.
     sampling : {"auto", "uniform", "procedure1"}, optional
-        Proposal of the rejection sampler (see :mod:`sphcvt.sphere.sampling`).
+        Proposal of the rejection sampler (see :mod:`sphcvt.sampling`; ``"procedure1"`` on
+        the sphere only).
     eval_every : int, optional
         Exact evaluation every this many iterations.
+    checkpoint, checkpoint_every, checkpoint_seconds, resume :
+        Checkpoints at evaluated iterations (counters, sampler and random-generator state);
+        a resumed run draws the same samples as an uninterrupted one.
     move_tol : float, optional
         Stop when the RMS generator move of an iteration, relative to the mean spacing
-        ``sqrt(4 pi R^2 / n)``, is below this.  With α1 = β1 = 0 the moves settle within a few
+        ``sqrt(area / n)``, is below this.  With α1 = β1 = 0 the moves settle within a few
         iterations at a noise floor of about ``0.5 / sqrt(q / n)`` (measured for n = 64 and
         256), while Lloyd's slow modes still lower the energy for a hundred iterations or more:
         a ``move_tol`` above the floor ends the run early, one below it never triggers.
@@ -120,29 +131,50 @@ def probabilistic_lloyd(points, density=None, *, radius: float = 1.0,
         drawn), ``acceptance_rate`` and ``bound`` of the sampler, ``empty_cells`` (cells that
         received no sample, summed over iterations) and ``move_history``.
     """
-    stop, degree = check_common(stop, degree, progress, callback)
-    z, rho, rng, radius = prepare(points, density, radius=radius, rng=rng)
-    n = len(z)
-    q = SAMPLES_PER_CELL * n if q is None else positive_int(q, name="q")
     a1, a2, b1, b2 = relaxation_weights(alpha1, alpha2, beta1, beta2)
     eval_every, move_tol = check_loop_options(eval_every, move_tol)
-    sampler = DensitySampler(rho, radius=radius, method=sampling)
+    if q is not None:
+        q = positive_int(q, name="q")
+    n_start = int(points) if isinstance(points, numbers.Integral) else len(points)
+    noise = 0.4 / np.sqrt((SAMPLES_PER_CELL * n_start if q is None else q) / max(n_start, 1))
+    run = Run("plloyd", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
+              degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
+              checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,
+              resume=resume, options={"q": q, "alpha1": a1, "alpha2": a2, "beta1": b1,
+                                      "beta2": b2, "sampling": sampling,
+                                      "eval_every": eval_every, "move_tol": move_tol},
+              accuracy=noise)
+    surf, n, rng = run.surface, run.n, run.rng
+    q = SAMPLES_PER_CELL * n if q is None else q
+    sampler = surf.sampler(run.rho, method=sampling)
     j = np.ones(n)
     stats = {"samples": 0, "empty_cells": 0}
+    if run.resumed is not None:
+        state, arrays = run.resumed
+        j = np.array(arrays.get("counts", j), dtype=float)
+        stats.update(state.get("stats", {}))
+        if "sampler" in state:
+            sampler.restore(state["sampler"])
+    dim = surf.dim
 
     def step(z: np.ndarray) -> np.ndarray:
         y = sampler.sample(q, rng)
         stats["samples"] += q
         _, owner = cKDTree(z).query(y)
         count = np.bincount(owner, minlength=n).astype(float)
-        sums = np.stack([np.bincount(owner, weights=y[:, c], minlength=n) for c in range(3)], 1)
+        sums = np.stack([np.bincount(owner, weights=y[:, c], minlength=n) for c in range(dim)],
+                        1)
         hit = count > 0
         stats["empty_cells"] += int(n - hit.sum())
         ybar = sums[hit] / count[hit, None]
         jh = j[hit]
         new = ((a1 * jh + b1)[:, None] * z[hit] + (a2 * jh + b2)[:, None] * ybar) / (jh + 1)[:, None]
         out = z.copy()
-        out[hit] = project(new, z[hit], radius)
+        moved = surf.project(new)
+        ok = np.isfinite(moved).all(axis=1)
+        zh = z[hit]
+        zh[ok] = moved[ok]
+        out[hit] = zh
         j[hit] += 1.0
         return out
 
@@ -150,9 +182,10 @@ def probabilistic_lloyd(points, density=None, *, radius: float = 1.0,
         return {"q": q, "alpha1": a1, "alpha2": a2, "beta1": b1, "beta2": b2,
                 "samples": stats["samples"], "empty_cells": stats["empty_cells"],
                 "acceptance_rate": sampler.acceptance_rate, "bound": sampler.bound,
-                "sampling": sampler.method, "eval_every": eval_every, "move_tol": move_tol,
-                "degree": degree}
+                "sampling": sampler.method, "eval_every": eval_every, "move_tol": move_tol}
 
-    return sampled_loop("plloyd", step, z, rho, radius=radius, stop=stop, degree=degree,
-                        progress=progress, callback=callback, eval_every=eval_every,
-                        move_tol=move_tol, info=info)
+    def state():
+        return {"stats": dict(stats), "sampler": sampler.state()}, {"counts": j.copy()}
+
+    return sampled_loop(run, step, eval_every=eval_every, move_tol=move_tol, info=info,
+                        state=state)

@@ -1,4 +1,4 @@
-"""The graph-Laplacian preconditioner of Hateley, Wei & Chen (2015, eq. 8) on the sphere.
+"""The graph-Laplacian preconditioner of Hateley, Wei & Chen (2015, eq. 8) on any surface.
 
 For a Voronoi edge ``e_ij`` with end points ``v, v'`` let ``τ_ij`` be the fan triangle
 ``(z_i, v, v')`` of cell i and ``τ_ji = (z_j, v', v)`` that of cell j (their union is the kite
@@ -7,11 +7,14 @@ For a Voronoi edge ``e_ij`` with end points ``v, v'`` let ``τ_ij`` be the fan t
     a_ij = -∫_{τ_ij ∪ τ_ji} ρ dA  (i ~ j),     a_ii = Σ_j |a_ij|,     0 otherwise,
 
 symmetric and diagonally dominant (for a hexagonal cell ``a_ii ≈ 2 m_i``, the diagonal of the
-Hessian).  The sphere has no boundary, so ``A 1 = 0``: constant fields are in its kernel.  The
+Hessian).  Its rows sum to zero, so ``A 1 = 0``: constant fields are in its kernel.  The
 preconditioner acts on each Cartesian component of a tangent field and is made definite by a
-small relative shift, ``A_σ = A + σ diag(A)`` with ``σ = shift * mean cell area / R^2`` (the
-smallest non-zero eigenvalue of A relative to its diagonal scales like the cell area), then the
-result is projected to the tangent planes: ``x = P A_σ^{-1} P g``.  This is symmetric positive
+small relative shift, ``A_σ = A + σ diag(A)`` with ``σ = shift * mean cell area / L^2`` (L the
+surface's length scale, the radius on the sphere: the smallest non-zero eigenvalue of A
+relative to its diagonal scales like the cell area), then the result is projected to the
+tangent planes: ``x = P A_σ^{-1} P g`` (P the surface's tangent projection; the identity in
+the plane).  A cell without neighbours (a single generator in a polygon) gets ``2 m_i``, the
+Hessian's diagonal.  This is symmetric positive
 definite on the tangent space, whatever the accuracy of the inner solve, as long as the solve is
 a fixed symmetric positive definite operator (an exact factorisation or a fixed number of
 symmetric AMG V-cycles).
@@ -31,7 +34,7 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
-           "default_solver", "VCycle3", "modified_cholesky"]
+           "default_solver", "VCycle3", "modified_cholesky", "PreconditionerCache", "KINDS"]
 
 SOLVERS = ("amg", "splu", "jacobi")
 
@@ -187,13 +190,17 @@ class LaplacianPreconditioner:
     areas_mean : float
         Mean cell area (unit^2); sets the shift with ``radius``.
     radius : float
-        Sphere radius.
+        The surface's length scale L (the sphere's radius).
     shift : float
-        Relative shift factor (σ = shift * areas_mean / R^2).
+        Relative shift factor (σ = shift * areas_mean / L^2).
     solver : {"amg", "splu", "jacobi"}, optional
         Inner solver (default :func:`default_solver`).
     cycles : int
         AMG V-cycles per application.
+    surface : Surface, optional
+        Gives the tangent projection (default: the sphere's).
+    mass : (n,) array_like, optional
+        Cell masses: a cell with no neighbours (zero row) gets ``2 m_i`` on the diagonal.
 
     Attributes
     ----------
@@ -204,7 +211,8 @@ class LaplacianPreconditioner:
     """
 
     def __init__(self, edges, kite_mass, n: int, *, areas_mean: float, radius: float = 1.0,
-                 shift: float = 1.0, solver: str | None = None, cycles: int = 1) -> None:
+                 shift: float = 1.0, solver: str | None = None, cycles: int = 1,
+                 surface=None, mass=None) -> None:
         import time
 
         t0 = time.perf_counter()
@@ -216,9 +224,16 @@ class LaplacianPreconditioner:
         if solver not in SOLVERS:
             raise InputError(f"solver must be one of {SOLVERS}, got {solver!r}")
         self.solver = solver
+        from ..surfaces import Sphere
+
+        self._tangent = (surface if surface is not None else Sphere()).tangent
         A = graph_laplacian(edges, kite_mass, n)
         self.sigma = shift * areas_mean / radius**2
         d = A.diagonal()
+        if mass is not None and not (d > 0).all():
+            zero = d <= 0
+            A = A + sp.diags(np.where(zero, 2.0 * np.asarray(mass, dtype=float), 0.0))
+            d = A.diagonal()
         if not (d > 0).all():
             raise InputError("the graph Laplacian has a zero row (a cell of zero mass)")
         self.matrix = (A + sp.diags(self.sigma * d)).tocsr()
@@ -252,41 +267,16 @@ class LaplacianPreconditioner:
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
         """``P A_σ^{-1} P g``: the preconditioned tangent field at ``points``."""
-        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
-        pg = g - np.einsum("ij,ij->i", g, u)[:, None] * u
-        x = self.solve(pg)
-        return x - np.einsum("ij,ij->i", x, u)[:, None] * u
+        return self._tangent(points, self.solve(self._tangent(points, g)))
 
     @classmethod
     def from_evaluation(cls, evaluation, **kwargs) -> "LaplacianPreconditioner":
-        """Build from a :class:`~sphcvt.sphere.repair.FastEvaluation` (edges and kite masses)."""
-        edges, kite = kite_data(evaluation)
-        n = len(evaluation.points)
-        return cls(edges, kite, n, areas_mean=float(np.mean(evaluation.areas)),
-                   radius=evaluation.moments.radius, **kwargs)
-
-
-def kite_data(evaluation) -> tuple[np.ndarray, np.ndarray]:
-    """Edges and kite masses of an evaluation (computed from the diagram if it lacks them)."""
-    kite = getattr(evaluation, "kite_mass", None)
-    edges = getattr(evaluation, "edges", None)
-    if kite is not None and edges is not None:
-        return edges, kite
-    # a core Evaluation: fan-triangle masses from the diagram, constant-density approximation
-    from ..sphere.voronoi import spherical_triangle_area
-
-    vor = evaluation.diagram
-    R = vor.radius
-    u = vor.points / R
-    v = vor.unit_vertices
-    e = vor.edge_cells
-    a = v[vor.edge_vertices[:, 0]]
-    b = v[vor.edge_vertices[:, 1]]
-    fan = np.abs(spherical_triangle_area(u[e[:, 0]], a, b)) + np.abs(
-        spherical_triangle_area(u[e[:, 1]], b, a))
-    m = evaluation.moments.mass
-    dens = np.where(vor.areas > 0, m / np.where(vor.areas > 0, vor.areas, 1.0), 0.0)
-    return e, fan * R * R * 0.5 * (dens[e[:, 0]] + dens[e[:, 1]])
+        """Build from an :class:`~sphcvt.tessellation.evaluation.Evaluation` (its adjacency
+        and kite masses)."""
+        surface = evaluation.surface
+        return cls(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
+                   areas_mean=float(np.mean(evaluation.areas)), radius=surface.length_scale,
+                   surface=surface, mass=evaluation.moments.mass, **kwargs)
 
 
 def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12):
@@ -392,13 +382,144 @@ class HessianPreconditioner:
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
         """The preconditioned tangent field at ``points``."""
-        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
-        pg = g - np.einsum("ij,ij->i", g, u)[:, None] * u
+        from ..surfaces import Sphere
+
+        tangent = Sphere().tangent
+        pg = tangent(points, g)
         x = self.factor.solve(np.ascontiguousarray(pg).reshape(-1)).reshape(-1, 3)
-        return x - np.einsum("ij,ij->i", x, u)[:, None] * u
+        return tangent(points, x)
 
 
 def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
     """Block-diagonal CSR matrix of (n, 3, 3) blocks."""
     n = len(blocks)
     return sp.bsr_matrix((blocks, np.arange(n), np.arange(n + 1)), shape=(3 * n, 3 * n)).tocsr()
+
+
+#: preconditioners :class:`PreconditionerCache` can build
+KINDS = ("laplacian", "hessian")
+
+
+class PreconditionerCache:
+    """The graph-Laplacian (or exact-Hessian) preconditioner, rebuilt every ``every`` iterations.
+
+    Parameters
+    ----------
+    every : int
+        Rebuild period T (iterations).
+    shift, solver, cycles :
+        See :class:`LaplacianPreconditioner`.
+    kind : {"laplacian", "hessian"}
+        The graph Laplacian of Hateley et al. or the exact Hessian with a modified Cholesky
+        factorisation (:class:`HessianPreconditioner`, on the sphere only; ``solver`` and
+        ``cycles`` do not apply: it is factored exactly).
+    density : Density, optional
+        ρ, needed by ``kind="hessian"``.
+    surface : Surface, optional
+        The surface (default: a sphere; the Hessian exists for spheres only).
+    """
+
+    def __init__(self, *, every: int = 20, shift: float = 1.0, solver: str | None = None,
+                 cycles: int = 1, kind: str = "laplacian", density=None, surface=None) -> None:
+        from ..surfaces import Sphere
+
+        if kind not in KINDS:
+            raise InputError(f"preconditioner must be one of {KINDS}, got {kind!r}")
+        self.surface = Sphere() if surface is None else surface
+        if kind == "hessian" and not isinstance(self.surface, Sphere):
+            raise InputError(f"preconditioner='hessian' needs the sphere (the exact Hessian is "
+                             f"written for it), got {self.surface!r}; use 'laplacian'")
+        self.kind = kind
+        self.density = density
+        self.every = positive_int(every, name="update_every")
+        self.shift = positive_float(shift, name="shift")
+        self.solver = default_solver() if solver is None else solver
+        if self.solver not in SOLVERS:
+            raise InputError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        self.cycles = positive_int(cycles, name="cycles")
+        self.built_at = None
+        self.builds = 0
+        self.setup_seconds = 0.0
+        self.apply_seconds = 0.0
+        self._pre = None
+        self._data = None  # what the current build was made from (saved in checkpoints)
+
+    def _build(self, edges, kite, n, areas_mean, scale, mass) -> None:
+        self._pre = LaplacianPreconditioner(edges, kite, n, areas_mean=areas_mean,
+                                            radius=scale, shift=self.shift,
+                                            solver=self.solver, cycles=self.cycles,
+                                            surface=self.surface, mass=mass)
+        self._data = (np.asarray(edges), np.asarray(kite), float(areas_mean), float(scale),
+                      np.asarray(mass))
+        self.builds += 1
+        self.setup_seconds += self._pre.setup_seconds
+
+    def _build_hessian(self, H, points, mass, areas_mean, radius) -> None:
+        self._pre = HessianPreconditioner(H, points, mass, areas_mean=areas_mean,
+                                          radius=radius, shift=self.shift)
+        self._data = (sp.csr_matrix(H), np.array(points), np.array(mass), float(areas_mean),
+                      float(radius))
+        self.builds += 1
+        self.setup_seconds += self._pre.setup_seconds
+        self.tau = self._pre.tau
+
+    def refresh(self, evaluation, iteration: int, *, force: bool = False) -> None:
+        """Rebuild from ``evaluation`` when ``every`` iterations have passed (or ``force``)."""
+        if not (force or self._pre is None or iteration - self.built_at >= self.every):
+            return
+        areas_mean = float(np.mean(evaluation.areas))
+        scale = self.surface.length_scale
+        if self.kind == "hessian":
+            from ..sphere.hessian import energy_hessian
+
+            self._build_hessian(energy_hessian(evaluation, self.density), evaluation.points,
+                                evaluation.moments.mass, areas_mean, scale)
+        else:
+            self._build(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
+                        areas_mean, scale, evaluation.moments.mass)
+        self.built_at = int(iteration)
+
+    def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``P A_σ^{-1} P g``."""
+        import time
+
+        t0 = time.perf_counter()
+        out = self._pre.apply(points, g)
+        self.apply_seconds += time.perf_counter() - t0
+        return out
+
+    def state(self) -> tuple[dict, dict]:
+        """Checkpoint data: the build iteration and what the build was made from."""
+        if self._pre is None:
+            return {"built_at": None}, {}
+        if self.kind == "hessian":
+            H, z, m, am, radius = self._data
+            return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
+                    {"pre_h_data": H.data, "pre_h_indices": H.indices,
+                     "pre_h_indptr": H.indptr, "pre_points": z, "pre_mass": m})
+        edges, kite, am, scale, mass = self._data
+        return ({"built_at": self.built_at, "areas_mean": am, "radius": scale},
+                {"pre_edges": edges, "pre_kite": kite, "pre_mass": mass})
+
+    def restore(self, state: dict, arrays: dict, n: int) -> None:
+        """Rebuild exactly the preconditioner that was in use when the checkpoint was written."""
+        if state.get("built_at") is None:
+            return
+        if self.kind == "hessian":
+            H = sp.csr_matrix((arrays["pre_h_data"], arrays["pre_h_indices"],
+                               arrays["pre_h_indptr"]), shape=(3 * n, 3 * n))
+            self._build_hessian(H, arrays["pre_points"], arrays["pre_mass"],
+                                state["areas_mean"], state["radius"])
+        else:
+            self._build(arrays["pre_edges"], arrays["pre_kite"], n, state["areas_mean"],
+                        state["radius"], arrays["pre_mass"])
+        self.built_at = int(state["built_at"])
+
+    def info(self) -> dict:
+        if self.kind == "hessian":
+            return {"kind": "hessian", "shift": self.shift, "update_every": self.every,
+                    "builds": self.builds, "tau": getattr(self, "tau", None),
+                    "setup_seconds": self.setup_seconds, "apply_seconds": self.apply_seconds}
+        return {"solver": self.solver, "shift": self.shift, "update_every": self.every,
+                "cycles": self.cycles, "builds": self.builds,
+                "setup_seconds": self.setup_seconds, "apply_seconds": self.apply_seconds}

@@ -9,38 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_topology", "cell_areas", "edge_first_moments"]
+from ..tessellation.kernels import facet_normal, sph_tri_area
 
-
-@njit(cache=True, inline="always")
-def arc_moment(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """``½ θ n`` of the directed great-circle arc ``a -> b`` (unit vectors; θ the arc length,
-    n the unit normal ``a x b / |a x b|``): the arc's share of a cell's ``∫ x dA``."""
-    c0 = a1 * b2 - a2 * b1
-    c1 = a2 * b0 - a0 * b2
-    c2 = a0 * b1 - a1 * b0
-    s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-    if s > 0.0:
-        f = 0.5 * np.arctan2(s, a0 * b0 + a1 * b1 + a2 * b2) / s
-    else:
-        f = 0.0
-    return f * c0, f * c1, f * c2
-
-
-@njit(cache=True, inline="always")
-def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
-    """``(b - a) x (c - a)`` of the facet of points ``(i0, i1, i2)`` and the scale
-    ``|b - a|^2 + |c - a|^2`` against which a (near) zero normal is judged."""
-    u0 = unit[i1, 0] - unit[i0, 0]
-    u1 = unit[i1, 1] - unit[i0, 1]
-    u2 = unit[i1, 2] - unit[i0, 2]
-    w0 = unit[i2, 0] - unit[i0, 0]
-    w1 = unit[i2, 1] - unit[i0, 1]
-    w2 = unit[i2, 2] - unit[i0, 2]
-    c0 = u1 * w2 - u2 * w1
-    c1 = u2 * w0 - u0 * w2
-    c2 = u0 * w1 - u1 * w0
-    return c0, c1, c2, u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2
+__all__ = ["build_topology", "cell_areas", "orient_triangles"]
 
 
 @njit(cache=True)
@@ -144,21 +115,6 @@ def build_topology(tri, nbr, counts):  # pragma: no cover - compiled
     return ok, cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
 
 
-@njit(cache=True, inline="always")
-def _tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    # signed spherical excess of (z, a, b), unit vectors (Van Oosterom & Strackee)
-    u0 = a0 - z0
-    u1 = a1 - z1
-    u2 = a2 - z2
-    w0 = b0 - z0
-    w1 = b1 - z1
-    w2 = b2 - z2
-    det = z0 * (u1 * w2 - u2 * w1) + z1 * (u2 * w0 - u0 * w2) + z2 * (u0 * w1 - u1 * w0)
-    den = 1.0 + (z0 * a0 + z1 * a1 + z2 * a2) + (a0 * b0 + a1 * b1 + a2 * b2) + (
-        b0 * z0 + b1 * z1 + b2 * z2)
-    return 2.0 * np.arctan2(det, den)
-
-
 @njit(cache=True)
 def cell_areas(z, v, cell_ptr, cell_vertices):  # pragma: no cover - compiled
     """Areas of the cells on the unit sphere: sum of signed fan triangles (z_i, v_j, v_j+1)."""
@@ -171,33 +127,9 @@ def cell_areas(z, v, cell_ptr, cell_vertices):  # pragma: no cover - compiled
         for pos in range(start, end):
             a = cell_vertices[pos]
             b = cell_vertices[pos + 1] if pos + 1 < end else cell_vertices[start]
-            s += _tri_area(z[i, 0], z[i, 1], z[i, 2], v[a, 0], v[a, 1], v[a, 2],
+            s += sph_tri_area(z[i, 0], z[i, 1], z[i, 2], v[a, 0], v[a, 1], v[a, 2],
                            v[b, 0], v[b, 1], v[b, 2])
         out[i] = s
-    return out
-
-
-@njit(cache=True)
-def edge_first_moments(v, cell_ptr, cell_vertices):  # pragma: no cover - compiled
-    """∫_{V_i} x dA on the unit sphere: ½ Σ_e θ_e n_e over each cell's edges."""
-    n = cell_ptr.shape[0] - 1
-    out = np.zeros((n, 3))
-    for i in range(n):
-        start = cell_ptr[i]
-        end = cell_ptr[i + 1]
-        m0 = 0.0
-        m1 = 0.0
-        m2 = 0.0
-        for pos in range(start, end):
-            a = cell_vertices[pos]
-            b = cell_vertices[pos + 1] if pos + 1 < end else cell_vertices[start]
-            d0, d1, d2 = arc_moment(v[a, 0], v[a, 1], v[a, 2], v[b, 0], v[b, 1], v[b, 2])
-            m0 += d0
-            m1 += d1
-            m2 += d2
-        out[i, 0] = m0
-        out[i, 1] = m1
-        out[i, 2] = m2
     return out
 
 

@@ -1,103 +1,81 @@
 """The CVT energy on the sphere, its tangent gradient and the centroidal residuals.
 
-This is the small interface the optimizers see: :func:`evaluate` builds the Voronoi diagram of
-a point set, its cell moments, the energy ``F = Σ_i ∫_{V_i} ρ |x - z_i|^2 dA`` and the
-gradient ``∂F/∂z_i = 2 m_i (z_i - c_i)`` projected to the tangent plane of the sphere at z_i.
+:func:`evaluate` builds the Voronoi diagram of a point set, its cell moments, the energy
+``F = Σ_i ∫_{V_i} ρ |x - z_i|^2 dA`` and the gradient ``∂F/∂z_i = 2 m_i (z_i - c_i)``
+projected to the tangent plane of the sphere at z_i -- one
+:class:`~sphcvt.tessellation.evaluation.Evaluation`, the type every surface's evaluator
+returns.  Optimizers use the flip-repair evaluator (:meth:`sphcvt.Sphere.evaluator`) instead,
+which computes the same moments with the same engine without rebuilding the hull.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from .._validate import positive_int
 from ..density import as_density
-from .moments import CellMoments, cell_moments
+from ..tessellation.evaluation import (CellMoments, Evaluation, ResidualMeasures,
+                                       centroidal_residuals)
+from .moments import diagram_moments
+from .triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
 
-__all__ = ["Evaluation", "ResidualMeasures", "evaluate", "tangent_project",
+__all__ = ["Evaluation", "ResidualMeasures", "evaluate", "evaluate_diagram", "tangent_project",
            "centroidal_residuals"]
 
 
 def tangent_project(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """Project ``vectors`` (n, 3) to the tangent planes of the sphere at ``points`` (n, 3)."""
-    u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
-    return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
+    """Project ``vectors`` (n, 3) to the tangent planes of the sphere at ``points`` (n, 3)
+    (:meth:`sphcvt.Sphere.tangent`)."""
+    from ..surfaces import Sphere
+
+    return Sphere().tangent(points, vectors)
 
 
-def centroidal_residuals(moments: CellMoments, areas: np.ndarray) -> np.ndarray:
-    """Dimensionless residuals ``r_i = |z_i - c_i^*| / sqrt(A_i)`` (c_i^* constrained centroid).
+def _default_noise(density, radius):
+    eps = np.finfo(float).eps
 
-    Cells of zero mass (a density that vanishes on the whole cell) get residual 0.
-    """
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d = moments.points - moments.constrained_centroid
-        r = np.sqrt(np.einsum("ij,ij->i", d, d)) / np.sqrt(areas)
-    return np.where(moments.mass > 0, r, 0.0)
+    def noise(mass, energy):
+        if density.is_constant:
+            return float(64.0 * eps * 2.0 * radius * radius * np.sum(np.abs(mass)))
+        return float(64.0 * eps * abs(energy))
 
-
-class ResidualMeasures:
-    """Centroidal residuals and scaled gradient norm of an evaluation.
-
-    Shared by every evaluation type; needs ``moments``, ``gradient`` and ``cell_areas``.
-    """
-
-    @property
-    def residuals(self) -> np.ndarray:
-        """(n,) float: ``r_i = |z_i - c_i^*| / sqrt(A_i)`` (0 for cells of zero mass)."""
-        cached = getattr(self, "_residuals", None)
-        if cached is None:
-            cached = centroidal_residuals(self.moments, self.cell_areas)
-            self._residuals = cached
-        return cached
-
-    @property
-    def r_max(self) -> float:
-        """max_i r_i."""
-        return float(self.residuals.max())
-
-    @property
-    def r_rms(self) -> float:
-        """sqrt(mean_i r_i^2)."""
-        r = self.residuals
-        return float(np.sqrt(np.mean(r * r)))
-
-    @property
-    def grad_scaled(self) -> float:
-        """Hateley, Wei & Chen's ``||D^{-1} ∇F||`` with D = diag(m_i) (Euclidean norm)."""
-        m = self.moments.mass
-        g = np.where(m[:, None] > 0, self.gradient / np.where(m > 0, m, 1.0)[:, None], 0.0)
-        return float(np.sqrt(np.einsum("ij,ij->", g, g)))
+    return noise
 
 
-@dataclass
-class Evaluation(ResidualMeasures):
-    """Everything one energy evaluation knows.
+def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, values=None,
+                     noise=None) -> Evaluation:
+    """The :class:`Evaluation` of a diagram's generators (moments by the engine).
 
-    Attributes
+    Parameters
     ----------
-    points : (n, 3) ndarray of float
-        Generators.
-    diagram : SphereVoronoi
-        Their Voronoi diagram.
-    moments : CellMoments
-        Cell moments under the density.
-    energy : float
-        F = Σ_i E_i.
-    gradient : (n, 3) ndarray of float
-        Tangent gradient of F with respect to the generators.
+    vor : SphereVoronoi
+        The diagram.
+    density : Density
+        ρ.
+    surface : Sphere, optional
+        The sphere (default ``Sphere(vor.radius)``).
+    rule : (bary, weights), optional
+        Triangle rule for a non-constant density (default degree 4).
+    values : callable, optional
+        Density values at quadrature nodes.
+    noise : callable, optional
+        ``noise(mass, energy)``: the energy's rounding-error estimate.
     """
+    from ..surfaces import Sphere
 
-    points: np.ndarray
-    diagram: SphereVoronoi
-    moments: CellMoments
-    energy: float
-    gradient: np.ndarray
-
-    @property
-    def cell_areas(self) -> np.ndarray:
-        """(n,) float: the cell areas."""
-        return self.diagram.areas
+    surface = Sphere(vor.radius) if surface is None else surface
+    if rule is None and not density.is_constant:
+        rule = triangle_rule(DEFAULT_DEGREE)
+    areas, mass, M, E, kite = diagram_moments(vor, density, rule=rule, values=values)
+    z = vor.points
+    grad = surface.tangent(z, 2.0 * (mass[:, None] * z - M))
+    mom = CellMoments(mass=mass, first_moment=M, energy=E, points=z, surface=surface)
+    energy = float(E.sum())
+    noise = noise or _default_noise(density, vor.radius)
+    return Evaluation(z, energy, grad, mom, areas, surface=surface,
+                      edges=np.asarray(vor.edge_cells), kite_mass=kite,
+                      noise=noise(mass, energy), diagram=vor)
 
 
 def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = None,
@@ -113,7 +91,7 @@ def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = 
     radius : float
         Sphere radius.
     degree : int, optional
-        Quadrature degree for non-constant densities.
+        Quadrature degree for non-constant densities (default 4).
     check_duplicates : bool
         Check for near-duplicate generators (off by default inside optimizers).
     diagram : SphereVoronoi, optional
@@ -126,7 +104,8 @@ def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = 
     rho = as_density(density)
     vor = diagram if diagram is not None else SphereVoronoi(
         points, radius=radius, check_duplicates=check_duplicates)
-    mom = cell_moments(vor, rho, degree=degree)
-    z = vor.points
-    grad = tangent_project(z, 2.0 * (mom.mass[:, None] * z - mom.first_moment))
-    return Evaluation(points=z, diagram=vor, moments=mom, energy=mom.total_energy, gradient=grad)
+    rule = None
+    if not rho.is_constant:
+        rule = triangle_rule(DEFAULT_DEGREE if degree is None
+                             else positive_int(degree, name="degree"))
+    return evaluate_diagram(vor, rho, rule=rule)

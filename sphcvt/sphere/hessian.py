@@ -47,12 +47,14 @@ def voronoi_edge_arcs(evaluation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     tr = getattr(evaluation, "triangulation", None)
     if tr is not None:
-        from .repair import _circumcentres, _edges
+        from ..tessellation.engine import triangle_edges
+        from ..tessellation.kernels import circumcentres
+        from ..tolerances import tol
 
         R = evaluation.moments.radius
         u = np.ascontiguousarray(evaluation.points / R)
-        v, _ = _circumcentres(u, tr.triangles)
-        e4 = _edges(tr.triangles, tr.neighbors)
+        v, _ = circumcentres(u, tr.triangles, tol.zero)
+        e4 = triangle_edges(tr.triangles, tr.neighbors)
         return np.ascontiguousarray(e4[:, 2:4]), v[e4[:, 1]], v[e4[:, 0]]
     vor = evaluation.diagram
     v = vor.unit_vertices

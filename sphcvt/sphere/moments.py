@@ -8,71 +8,45 @@ For cell V_i with generator z_i and density ρ:
 * centroid        c_i = M_i / m_i (inside the ball), and the constrained centroid
                   c_i^* = R c_i / |c_i|, its projection to the sphere (Du, Gunzburger & Ju 2003).
 
-Constant density uses closed forms, exact to rounding: the area is a sum of spherical
-triangle areas, ``∫ x dA = R^3 / 2 Σ_e θ_e n_e`` over the cell's edges (θ_e the arc angle,
-n_e the unit normal of the edge's great circle, counter-clockwise), and on a sphere of radius R
-``E_i = 2 R^2 m_i - 2 z_i · M_i``.  Any other density uses a quadrature rule of selectable
-degree on the fan triangles (z_i, v_j, v_{j+1}); it converges to the exact moments as the
-degree rises.
+The diagram is handed to the moment engine (:mod:`sphcvt.tessellation.engine`) in its edge
+layout, the same fan triangles and formulas as the flip-repair evaluator: constant density uses
+closed forms, exact to rounding (the area is a sum of spherical triangle areas,
+``∫ x dA = R^3 / 2 Σ_e θ_e n_e`` over the cell's edges, and ``E_i = 2 R^2 m_i - 2 z_i · M_i``);
+any other density a quadrature rule of selectable degree on the fan triangles
+``(z_i, v_j, v_{j+1})``, converging to the exact moments as the degree rises.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .._validate import positive_int
-from ..density import Density, as_density, check_not_all_zero
-from ._kernels import edge_first_moments
-from .triangle_rules import spherical_triangle_rule
+from ..density import as_density
+from ..tessellation.engine import sphere_moments
+from ..tessellation.evaluation import CellMoments
+from .triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
 
-__all__ = ["CellMoments", "cell_moments", "DEFAULT_DEGREE"]
-
-DEFAULT_DEGREE = 4
-_CHUNK = 1 << 17  # fan triangles per quadrature block (bounds memory)
+__all__ = ["CellMoments", "cell_moments", "DEFAULT_DEGREE", "edge_layout", "diagram_moments"]
 
 
-@dataclass
-class CellMoments:
-    """Moments of the cells of a diagram.
+def edge_layout(vor: SphereVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The diagram in the engine's edge layout: unit generators, unit vertices and
+    ``(t, t2, p1, p2)`` rows (the Voronoi edge ``v[t2] -> v[t]`` counter-clockwise around p1)."""
+    u = np.ascontiguousarray(vor.points / vor.radius)
+    e4 = np.empty((vor.n_edges, 4), dtype=np.int64)
+    e4[:, 0] = vor.edge_vertices[:, 1]
+    e4[:, 1] = vor.edge_vertices[:, 0]
+    e4[:, 2:4] = vor.edge_cells
+    return u, vor.unit_vertices, e4
 
-    Attributes
-    ----------
-    mass : (n,) ndarray of float
-        ∫ρ dA per cell (unit^2 times density units).
-    first_moment : (n, 3) ndarray of float
-        ∫ρ x dA per cell.
-    energy : (n,) ndarray of float
-        ∫ρ |x - z_i|^2 dA per cell.
-    points : (n, 3) ndarray of float
-        The generators z_i.
-    radius : float
-        Sphere radius.
-    """
 
-    mass: np.ndarray
-    first_moment: np.ndarray
-    energy: np.ndarray
-    points: np.ndarray
-    radius: float
-
-    @property
-    def centroid(self) -> np.ndarray:
-        """(n, 3) float: mass centroids ``M_i / m_i`` (inside the ball)."""
-        return self.first_moment / self.mass[:, None]
-
-    @property
-    def constrained_centroid(self) -> np.ndarray:
-        """(n, 3) float: centroids projected to the sphere, ``R M_i / |M_i|``."""
-        fm = self.first_moment
-        return self.radius * fm / np.sqrt(np.einsum("ij,ij->i", fm, fm))[:, None]
-
-    @property
-    def total_energy(self) -> float:
-        """Σ_i E_i."""
-        return float(self.energy.sum())
+def diagram_moments(vor: SphereVoronoi, density, *, rule=None, values=None):
+    """Areas, masses, first moments, energies and kite masses of a diagram's cells (see
+    :func:`sphcvt.tessellation.engine.sphere_moments`)."""
+    u, v, e4 = edge_layout(vor)
+    return sphere_moments(vor.points, u, v, e4, radius=vor.radius, density=density, rule=rule,
+                          values=values)
 
 
 def cell_moments(diagram: SphereVoronoi, density=None, *, degree: int | None = None) -> CellMoments:
@@ -92,52 +66,15 @@ def cell_moments(diagram: SphereVoronoi, density=None, *, degree: int | None = N
     -------
     CellMoments
     """
+    from ..surfaces import Sphere
+
     if not isinstance(diagram, SphereVoronoi):
         raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
     rho = as_density(density)
-    if rho.is_constant:
-        return _constant_moments(diagram, rho)
-    degree = DEFAULT_DEGREE if degree is None else positive_int(degree, name="degree")
-    return _quadrature_moments(diagram, rho, degree)
-
-
-def _constant_moments(vor: SphereVoronoi, rho: Density) -> CellMoments:
-    R = vor.radius
-    value = float(rho(vor.points[:1])[0])
-    M = edge_first_moments(vor.unit_vertices, vor.cell_ptr, vor.cell_vertices)
-    M *= value * R**3
-    mass = value * vor.areas
-    E = 2.0 * R**2 * mass - 2.0 * np.einsum("ij,ij->i", vor.points, M)
-    np.maximum(E, 0.0, out=E)
-    return CellMoments(mass=mass, first_moment=M, energy=E, points=vor.points, radius=R)
-
-
-def _quadrature_moments(vor: SphereVoronoi, rho: Density, degree: int) -> CellMoments:
-    R = vor.radius
-    n = vor.n_cells
-    idx = vor.cell_index
-    unit_pts = vor.points / R
-    v = vor.unit_vertices
-    nc = len(idx)
-    mass = np.zeros(n)
-    M = np.zeros((n, 3))
-    E = np.zeros(n)
-    for lo in range(0, nc, _CHUNK):
-        hi = min(lo + _CHUNK, nc)
-        cells = idx[lo:hi]
-        z = unit_pts[cells]
-        a = v[vor.cell_vertices[lo:hi]]
-        b = v[vor.cell_vertices[vor.next_position[lo:hi]]]
-        nodes, w = spherical_triangle_rule(z, a, b, degree)
-        m_, q = w.shape
-        x = (nodes * R).reshape(-1, 3)
-        vals = rho(x).reshape(m_, q) * w * R**2
-        d = nodes - z[:, None, :]
-        d2 = np.einsum("mqi,mqi->mq", d, d) * R**2
-        mass += np.bincount(cells, weights=vals.sum(1), minlength=n)
-        fm = np.einsum("mq,mqi->mi", vals, nodes) * R
-        for j in range(3):
-            M[:, j] += np.bincount(cells, weights=fm[:, j], minlength=n)
-        E += np.bincount(cells, weights=(vals * d2).sum(1), minlength=n)
-    check_not_all_zero(mass, rho.name)
-    return CellMoments(mass=mass, first_moment=M, energy=E, points=vor.points, radius=R)
+    rule = None
+    if not rho.is_constant:
+        degree = DEFAULT_DEGREE if degree is None else positive_int(degree, name="degree")
+        rule = triangle_rule(degree)
+    _, mass, M, E, _ = diagram_moments(diagram, rho, rule=rule)
+    return CellMoments(mass=mass, first_moment=M, energy=E, points=diagram.points,
+                       surface=Sphere(diagram.radius))

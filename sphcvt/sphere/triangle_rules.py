@@ -18,7 +18,13 @@ from scipy.special import roots_jacobi, roots_legendre
 
 from .._validate import positive_int
 
-__all__ = ["triangle_rule", "spherical_triangle_rule"]
+__all__ = ["triangle_rule", "spherical_triangle_rule", "DEFAULT_DEGREE", "MAX_DEGREE"]
+
+#: quadrature degree of the moments for a non-constant density when none is asked for
+DEFAULT_DEGREE = 4
+
+#: the highest degree accepted (the conical product rule then has 121 points per triangle)
+MAX_DEGREE = 20
 
 
 @lru_cache(maxsize=64)
@@ -69,6 +75,10 @@ def triangle_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
         Polynomial degree integrated exactly on the reference triangle, >= 1.
     """
     degree = positive_int(degree, name="degree")
+    if degree > MAX_DEGREE:
+        from ..errors import InputError
+
+        raise InputError(f"degree must be <= {MAX_DEGREE}, got {degree}")
     bary, w = _rule(degree)
     return bary.copy(), w.copy()
 
@@ -94,11 +104,8 @@ def spherical_triangle_rule(z: np.ndarray, a: np.ndarray, b: np.ndarray, degree:
     weights : (m, q) ndarray of float
         Area weights (steradians), signed like the triangle's orientation.
     """
+    from ..tessellation.engine import sph_fan_rule
+
     bary, w = triangle_rule(degree)
-    det = np.einsum("ij,ij->i", z, np.cross(a - z, b - z))
-    y = (bary[None, :, 0, None] * z[:, None, :] + bary[None, :, 1, None] * a[:, None, :]
-         + bary[None, :, 2, None] * b[:, None, :])
-    ny = np.sqrt(np.einsum("mqi,mqi->mq", y, y))
-    nodes = y / ny[..., None]
-    weights = w[None, :] * det[:, None] / ny**3
-    return nodes, weights
+    f = np.ascontiguousarray
+    return sph_fan_rule(f(z, dtype=float), f(a, dtype=float), f(b, dtype=float), f(bary), w)

@@ -136,13 +136,10 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     (m,) ndarray of float
         Signed areas (steradians), in (-2 pi, 2 pi).
     """
-    ba = b - a
-    ca = c - a
-    det = np.einsum("ij,ij->i", a, np.cross(ba, ca))
-    den = 1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c) + np.einsum(
-        "ij,ij->i", c, a
-    )
-    return 2.0 * np.arctan2(det, den)
+    from ..tessellation.engine import sph_tri_areas
+
+    f = np.ascontiguousarray
+    return sph_tri_areas(f(a, dtype=float), f(b, dtype=float), f(c, dtype=float))
 
 
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:

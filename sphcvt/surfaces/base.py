@@ -1,0 +1,213 @@
+"""The seam between surfaces and optimizers: :class:`Surface`.
+
+Every optimizer takes ``surface=`` and talks to nothing else.  A surface supplies
+
+* geometry: :meth:`~Surface.project` (the closest point), :meth:`~Surface.constrained_centroid`
+  (Du, Gunzburger & Ju's Theorem 2.1: the projection of ``M_i / m_i``),
+  :meth:`~Surface.retract` and :meth:`~Surface.tangent` (moving along a tangent direction and
+  transporting vectors), :attr:`~Surface.area`, :attr:`~Surface.boundary`,
+  :attr:`~Surface.euler_characteristic`, :attr:`~Surface.length_scale`;
+* :meth:`~Surface.validate_points` (the one on-surface test, with tolerances from
+  :data:`sphcvt.tol` relative to :attr:`~Surface.length_scale`);
+* :meth:`~Surface.sample` (points by a density, by the exact area measure) and
+  :meth:`~Surface.sampler` (repeated draws);
+* :meth:`~Surface.evaluator` -- an object whose ``evaluate(points)`` returns one
+  :class:`~sphcvt.tessellation.evaluation.Evaluation` (and may keep state between calls: the
+  sphere keeps its Delaunay triangulation and repairs it by edge flips);
+* :meth:`~Surface.tessellate` -- the full diagram (CSR cells) of a generator set;
+* :meth:`~Surface.refine` -- about four times the generators (the multilevel cascade).
+
+Adding a surface
+----------------
+Subclass :class:`Surface`, implement the abstract members, and return an evaluator built on
+the moment engine (:mod:`sphcvt.tessellation.engine`): a tessellation cut into fan
+triangles, whose closed forms and quadrature rules the engine already has.  Every optimizer in
+:data:`sphcvt.optimize.METHODS` then runs on it unchanged.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from .._validate import positive_int
+
+__all__ = ["Surface"]
+
+
+class Surface(abc.ABC):
+    """A surface on which CVTs are computed (see the module notes).
+
+    Attributes
+    ----------
+    dim : int
+        Coordinates per point: 3 for surfaces embedded in R^3, 2 for planar domains.
+    name : str
+        Short description used in reports and checkpoints.
+    min_points : int
+        Fewest generators the tessellation accepts.
+    """
+
+    dim: int = 3
+    name: str = "surface"
+    min_points: int = 1
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    @abc.abstractmethod
+    def area(self) -> float:
+        """Total area (length^2)."""
+
+    @property
+    @abc.abstractmethod
+    def length_scale(self) -> float:
+        """A natural length (sphere: its radius); tolerances are relative to it."""
+
+    @property
+    @abc.abstractmethod
+    def euler_characteristic(self) -> int:
+        """χ (2 for the sphere, 1 for a disk-like domain, 0 for the torus)."""
+
+    @property
+    def boundary(self):
+        """The boundary (e.g. a polygon's ``(k, 2)`` vertices), or None for closed surfaces."""
+        return None
+
+    @property
+    def has_boundary(self) -> bool:
+        """Whether the surface has a boundary."""
+        return self.boundary is not None
+
+    @abc.abstractmethod
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Closest points of the surface to ``x`` ``(m, dim)``; rows that have no unique
+        closest point (the sphere's centre) are returned as NaN."""
+
+    def constrained_centroid(self, first_moment: np.ndarray, mass: np.ndarray, *,
+                             fallback: np.ndarray) -> np.ndarray:
+        """``proj(M_i / m_i)`` row-wise (Theorem 2.1); rows of zero mass, or whose centroid has
+        no projection, take ``fallback``."""
+        ok = mass > 0
+        c = np.where(ok[:, None], first_moment / np.where(ok, mass, 1.0)[:, None], 0.0)
+        out = self.project(c)
+        bad = ~ok | ~np.isfinite(out).all(axis=1)
+        if bad.any():
+            out[bad] = fallback[bad]
+        return out
+
+    @abc.abstractmethod
+    def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        """``vectors`` ``(m, dim)`` projected to the tangent planes at ``points`` (also the
+        vector transport of the optimizers)."""
+
+    def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Move ``points`` along the tangent ``direction`` by the step ``alpha``.
+
+        Returns
+        -------
+        points : (m, dim) float
+            ``proj(z + α d)``.
+        velocity : (m, dim) float
+            ``d/dα`` of the new points (the line search's ``φ'(α) = Σ g_i · velocity_i`` is
+            exact where this is).  The default is the tangent projection of ``d`` at the new
+            points.
+        """
+        new = self.project(points + alpha * direction)
+        return new, self.tangent(new, direction)
+
+    def spacing(self, n: int) -> float:
+        """The mean generator spacing ``sqrt(area / n)`` (length)."""
+        return float(np.sqrt(self.area / positive_int(n, name="n")))
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners ``(dim,)`` of a box holding the surface."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ points
+    @abc.abstractmethod
+    def validate_points(self, points, *, name: str = "points", normalize: bool = False,
+                        check_duplicates: bool = True, min_count: int | None = None
+                        ) -> np.ndarray:
+        """Validate generators on the surface; returns a ``(n, dim)`` float64 copy.
+
+        Points within :attr:`sphcvt.tol.on_surface` (relative to :attr:`length_scale`) are
+        projected onto the surface; points farther off are refused unless ``normalize``.
+        """
+
+    def sample(self, n: int, density=None, rng=None) -> np.ndarray:
+        """``n`` independent points distributed by ``density`` (by the exact area measure).
+
+        Parameters
+        ----------
+        n : int
+            Number of points.
+        density : None, float, str, callable or Density
+            ρ >= 0 (``None``: uniform).
+        rng : numpy.random.Generator, int or None
+            Random generator or seed (``None``: fresh entropy).
+
+        Returns
+        -------
+        (n, dim) float
+        """
+        return self.sampler(density).sample(n, rng)
+
+    def sampler(self, density=None, *, method: str = "auto", bound: float | None = None):
+        """A :class:`sphcvt.sampling.DensitySampler` for repeated draws on this surface."""
+        from ..sampling import DensitySampler
+
+        return DensitySampler(density, surface=self, method=method, bound=bound)
+
+    @abc.abstractmethod
+    def uniform(self, m: int, rng: np.random.Generator) -> np.ndarray:
+        """``m`` points uniformly distributed by area (the sampler's proposal)."""
+
+    @abc.abstractmethod
+    def probe_points(self, k: int) -> np.ndarray:
+        """About ``k`` deterministic, evenly spread points (density bounds, size checks)."""
+
+    # ------------------------------------------------------------------ evaluation
+    @abc.abstractmethod
+    def evaluator(self, density=None, *, degree: int | None = None, **options):
+        """An evaluator of the CVT energy of generator sets on this surface.
+
+        Its ``evaluate(points, *, base=None)`` returns an
+        :class:`~sphcvt.tessellation.evaluation.Evaluation`; ``checkpoint_arrays(evaluation)``
+        and ``restore(points, arrays)`` save and re-create the state it keeps between calls;
+        ``stats`` counts what it did.
+        """
+
+    @abc.abstractmethod
+    def tessellate(self, points):
+        """The Voronoi diagram of ``points`` on this surface (CSR cells, areas)."""
+
+    def refine(self, points: np.ndarray, evaluation) -> np.ndarray:
+        """About four times the generators: the old ones and the surface projection of the
+        midpoint of every pair of adjacent cells (``evaluation`` is an evaluation of
+        ``points``)."""
+        e = evaluation.edges
+        mid = self.project(0.5 * (points[e[:, 0]] + points[e[:, 1]]))
+        bad = ~np.isfinite(mid).all(axis=1)
+        if bad.any():
+            mid = mid[~bad]
+        return np.concatenate([points, mid])
+
+    def refined_count(self, n: int) -> int:
+        """The generator count after one :meth:`refine` of ``n`` generators (exact for
+        closed triangulated surfaces: ``4 n - 3 χ``; an estimate with a boundary)."""
+        return 4 * int(n) - 3 * self.euler_characteristic
+
+    # ------------------------------------------------------------------ bookkeeping
+    @abc.abstractmethod
+    def signature(self) -> dict:
+        """A JSON-able description (checkpoints refuse to resume on another surface)."""
+
+    def __eq__(self, other) -> bool:
+        return type(self) is type(other) and self.signature() == other.signature()
+
+    def __hash__(self) -> int:
+        import json
+
+        return hash(json.dumps(self.signature(), sort_keys=True))

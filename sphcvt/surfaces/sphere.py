@@ -1,0 +1,164 @@
+"""The sphere of radius R centred at the origin: the surface with closed forms and flip repair."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive_float
+from .base import Surface
+
+__all__ = ["Sphere"]
+
+
+class Sphere(Surface):
+    """The sphere of radius ``radius`` centred at the origin.
+
+    Parameters
+    ----------
+    radius : float
+        Radius R (any length unit; areas in unit^2).
+
+    Notes
+    -----
+    The tessellation is the spherical Voronoi diagram built from the convex hull
+    (:class:`sphcvt.SphereVoronoi`); the evaluator (:class:`sphcvt.sphere.repair.Evaluator`)
+    keeps the Delaunay triangulation between calls and repairs it by edge flips, with the
+    closed-form moments of the moment engine for a constant density.  ``proj`` is the radial
+    projection ``R x / |x|`` of Du, Gunzburger & Ju (2003).
+    """
+
+    dim = 3
+    min_points = 4
+
+    def __init__(self, radius: float = 1.0) -> None:
+        self.radius = positive_float(radius, name="radius")
+        self.name = "sphere" if self.radius == 1.0 else f"sphere({self.radius:g})"
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def area(self) -> float:
+        """``4 π R^2``."""
+        return 4.0 * np.pi * self.radius**2
+
+    @property
+    def length_scale(self) -> float:
+        """The radius R."""
+        return self.radius
+
+    @property
+    def euler_characteristic(self) -> int:
+        return 2
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """``R x / |x|`` row-wise, ``(m, 3)``; rows with ``x = 0`` give NaN."""
+        x = np.asarray(x, dtype=float)
+        norm = np.sqrt(np.einsum("ij,ij->i", x, x))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = x * (self.radius / norm)[:, None]
+        out[norm == 0] = np.nan
+        return out
+
+    def constrained_centroid(self, first_moment: np.ndarray, mass: np.ndarray, *,
+                             fallback: np.ndarray) -> np.ndarray:
+        """``R M_i / |M_i|`` (the radial projection of the centroid); zero-mass cells and
+        ``M_i = 0`` keep ``fallback``."""
+        fm = np.where(mass[:, None] > 0, first_moment, 0.0)
+        norm = np.sqrt(np.einsum("ij,ij->i", fm, fm))
+        ok = norm > 0
+        out = np.array(fallback, dtype=float, copy=True)
+        out[ok] = fm[ok] * (self.radius / norm[ok])[:, None]
+        return out
+
+    def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        """``v - (v·u) u`` with ``u = z / |z|`` row-wise (a new array)."""
+        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
+        return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
+
+    def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """``R (z + α d) / |z + α d|``; the velocity is returned as ``(R / |z + α d|) d``,
+        whose inner product with any tangent field at the new points equals that of the
+        exact velocity ``(R / |w|) P d``."""
+        w = points + alpha * direction
+        scale = self.radius / np.sqrt(np.einsum("ij,ij->i", w, w))
+        return w * scale[:, None], direction * scale[:, None]
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        r = self.radius
+        return np.full(3, -r), np.full(3, r)
+
+    # ------------------------------------------------------------------ points
+    def validate_points(self, points, *, name: str = "points", normalize: bool = False,
+                        check_duplicates: bool = True, min_count: int | None = None
+                        ) -> np.ndarray:
+        """See :func:`sphcvt.sphere.voronoi.validate_sphere_points`."""
+        from ..sphere.voronoi import validate_sphere_points
+
+        return validate_sphere_points(points, radius=self.radius, normalize=normalize, name=name,
+                                      min_count=self.min_points if min_count is None
+                                      else min_count, check_duplicates=check_duplicates)
+
+    #: proposals of the rejection sampler: exact uniform, or the cube of Procedure 1
+    sampling_methods = ("auto", "uniform", "procedure1")
+
+    def uniform(self, m: int, rng: np.random.Generator, *, method: str = "uniform"
+                ) -> np.ndarray:
+        """About ``m`` uniform points: normalised Gaussians (``"uniform"``), or Procedure 1's
+        cube rejection (``"procedure1"``: fewer than ``m``, by the factor ``π / 6``)."""
+        if method == "procedure1":
+            xyz = 2.0 * rng.random((m, 3)) - 1.0
+            r = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
+            keep = (r > 0) & (r <= 1.0)
+            return xyz[keep] / r[keep, None] * self.radius
+        from ..sphere.pointsets import uniform_random
+
+        return uniform_random(m, rng, radius=self.radius)
+
+    def probe_points(self, k: int) -> np.ndarray:
+        """The Fibonacci spiral of ``k`` points."""
+        from ..sphere.pointsets import fibonacci
+
+        return fibonacci(k, radius=self.radius)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluator(self, density=None, *, degree: int | None = None, repair: bool = True,
+                  max_flip_fraction: float = 0.25):
+        """A :class:`sphcvt.sphere.repair.Evaluator` (flip repair of the last triangulation;
+        ``repair=False`` builds a fresh hull every time)."""
+        from ..sphere.repair import Evaluator
+
+        return Evaluator(density, surface=self, degree=degree, repair=repair,
+                         max_flip_fraction=max_flip_fraction)
+
+    def evaluate(self, points, density=None, *, degree: int | None = None):
+        """One evaluation of ``points`` (validated) -- a convenience for a single call."""
+        pts = self.validate_points(points, check_duplicates=False)
+        return self.evaluator(density, degree=degree).evaluate(pts)
+
+    def tessellate(self, points):
+        """:class:`sphcvt.SphereVoronoi` of ``points``."""
+        from ..sphere.voronoi import SphereVoronoi
+
+        return SphereVoronoi(points, radius=self.radius, check_duplicates=False)
+
+    def refine(self, points: np.ndarray, evaluation, *, method: str = "delaunay"
+               ) -> np.ndarray:
+        """One new generator per Delaunay edge: the projected midpoint of the edge
+        (``"delaunay"``; the icosahedral grid of level L becomes level L + 1, n -> 4n - 6) or
+        of its Voronoi edge (``"voronoi"``, Hateley et al.'s choice)."""
+        if method == "delaunay":
+            return super().refine(points, evaluation)
+        from ..sphere.repair import voronoi_edge_midpoints
+
+        mid = voronoi_edge_midpoints(evaluation, self)
+        return np.concatenate([points, mid])
+
+    def refined_count(self, n: int) -> int:
+        """``4 n - 6``."""
+        return 4 * int(n) - 6
+
+    def signature(self) -> dict:
+        return {"surface": "sphere", "radius": float(self.radius)}
+
+    def __repr__(self) -> str:
+        return f"Sphere(radius={self.radius})"

@@ -1,0 +1,487 @@
+"""The moment engine: masses, first moments, energies and kite masses from fan triangles.
+
+Every surface hands its cells to this module as fan triangles ``(z_i, a, b)`` and gets back
+
+* ``area_i``   -- ``∫_{V_i} dA``;
+* ``m_i``      -- ``∫_{V_i} ρ dA``;
+* ``M_i``      -- ``∫_{V_i} ρ x dA``;
+* ``E_i``      -- ``∫_{V_i} ρ |x - z_i|^2 dA``;
+* ``kite_e``   -- ``∫_{τ_ij ∪ τ_ji} ρ dA``: the two fan triangles of the Voronoi edge between
+  adjacent cells i and j (Hateley, Wei & Chen 2015, eq. 8).
+
+Two layouts, each with closed forms for a constant density and quadrature rules otherwise:
+
+Sphere (edge layout)
+    One row ``(t, t2, p1, p2)`` per Delaunay edge: the Voronoi edge runs from vertex ``t2`` to
+    vertex ``t`` counter-clockwise around cell ``p1``; cell ``p1`` owns the fan triangle
+    ``(z_p1, v_t2, v_t)`` and ``p2`` the reverse.  Closed forms: spherical excess, ``∫ x dA =
+    ½ Σ_e θ_e n_e`` and ``E_i = 2 R^2 m_i - 2 z_i · M_i``; quadrature: a planar rule on the flat
+    triangle mapped radially (Jacobian ``det / |y|^3``).  Both the diagram path
+    (:func:`sphcvt.sphere.moments.cell_moments`) and the flip-repair evaluator use it.
+
+Flat triangles (pieces layout)
+    Rows ``(cell, neighbour)`` with three corners each in R^2 or R^3 and the point ``z_cell``
+    the energy is measured from: planar domains (cells clipped to the polygon, fanned from the
+    generator), restricted Voronoi pieces on meshes.  Closed forms
+    (:func:`~sphcvt.tessellation.kernels.flat_tri_moments`) or the same planar rules.
+    ``neighbour >= 0`` marks a fan triangle that lies against the Voronoi edge shared with that
+    cell (kite masses); ``-1`` a triangle against the domain's boundary or an interior piece.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..density import check_not_all_zero
+from .kernels import arc_moment, det3, flat_tri_moments, sph_rule_node, sph_tri_area
+
+__all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
+           "sphere_moments", "constant_energy", "flat_moments", "DensityValues",
+           "sph_tri_areas", "sph_fan_rule", "adjacency_kites"]
+
+_QCHUNK = 1 << 16  # Delaunay edges (two fan triangles each) or pieces per quadrature block
+
+
+# --------------------------------------------------------------------------- the sphere
+@njit(cache=True)
+def triangle_edges(tri, nbr):  # pragma: no cover - compiled
+    """Delaunay edges once each: ``(t, t2, p1, p2)`` with ``t < t2`` and ``p1 -> p2`` the edge
+    in triangle ``t`` (so the Voronoi edge ``v[t2] -> v[t]`` is counter-clockwise around p1)."""
+    nt = tri.shape[0]
+    ne = 0
+    for t in range(nt):
+        for k in range(3):
+            if t < nbr[t, k]:
+                ne += 1
+    out = np.empty((ne, 4), np.int64)
+    e = 0
+    for t in range(nt):
+        for k in range(3):
+            t2 = nbr[t, k]
+            if t < t2:
+                out[e, 0] = t
+                out[e, 1] = t2
+                out[e, 2] = tri[t, (k + 1) % 3]
+                out[e, 3] = tri[t, (k + 2) % 3]
+                e += 1
+    return out
+
+
+@njit(cache=True, inline="always")
+def _edge_constant(u, v, t, t2, p1, p2, area, fm):  # pragma: no cover - compiled
+    """Add the Voronoi edge ``v[t2] -> v[t]`` between cells ``p1`` (left) and ``p2``: the two
+    fan-triangle areas and the arc's first moment; returns the kite area."""
+    A0 = v[t2, 0]
+    A1 = v[t2, 1]
+    A2 = v[t2, 2]
+    B0 = v[t, 0]
+    B1 = v[t, 1]
+    B2 = v[t, 2]
+    m0, m1, m2 = arc_moment(A0, A1, A2, B0, B1, B2)
+    a1 = sph_tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
+    a2 = sph_tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
+    area[p1] += a1
+    area[p2] += a2
+    fm[p1, 0] += m0
+    fm[p1, 1] += m1
+    fm[p1, 2] += m2
+    fm[p2, 0] -= m0
+    fm[p2, 1] -= m1
+    fm[p2, 2] -= m2
+    return a1 + a2
+
+
+@njit(cache=True)
+def sphere_constant_moments(u, v, e4, kite):  # pragma: no cover - compiled
+    """Unit-sphere cell areas and ``∫ x dA`` (closed forms) from the edge layout; the kite
+    areas are written into ``kite`` (one per edge)."""
+    n = u.shape[0]
+    area = np.zeros(n)
+    fm = np.zeros((n, 3))
+    for e in range(e4.shape[0]):
+        kite[e] = _edge_constant(u, v, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3], area, fm)
+    return area, fm
+
+
+@njit(cache=True)
+def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
+    """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
+    list, no kites): the hot path of the sphere's constant-density evaluation."""
+    n = u.shape[0]
+    area = np.zeros(n)
+    fm = np.zeros((n, 3))
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            t2 = nbr[t, k]
+            if t2 <= t:
+                continue
+            _edge_constant(u, v, t, t2, tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], area, fm)
+    return area, fm
+
+
+@njit(cache=True)
+def _sphere_fan_nodes(u, v, e4, lo, hi, bary, w):  # pragma: no cover - compiled
+    """Quadrature nodes (2m, q, 3) and area weights (2m, q) of the two fans of edges lo:hi;
+    row ``2j`` is the fan of ``p1`` on edge ``lo + j``, row ``2j + 1`` that of ``p2``."""
+    m = hi - lo
+    q = w.shape[0]
+    nodes = np.empty((2 * m, q, 3))
+    wts = np.empty((2 * m, q))
+    for j in range(m):
+        e = lo + j
+        t = e4[e, 0]
+        t2 = e4[e, 1]
+        for side in range(2):
+            if side == 0:
+                p = e4[e, 2]
+                ia = t2
+                ib = t
+            else:
+                p = e4[e, 3]
+                ia = t
+                ib = t2
+            z0 = u[p, 0]
+            z1 = u[p, 1]
+            z2 = u[p, 2]
+            a0 = v[ia, 0]
+            a1 = v[ia, 1]
+            a2 = v[ia, 2]
+            b0 = v[ib, 0]
+            b1 = v[ib, 1]
+            b2 = v[ib, 2]
+            det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+            r = 2 * j + side
+            for i in range(q):
+                x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
+                                               z0, z1, z2, a0, a1, a2, b0, b1, b2)
+                nodes[r, i, 0] = x0
+                nodes[r, i, 1] = x1
+                nodes[r, i, 2] = x2
+                wts[r, i] = wt
+    return nodes, wts
+
+
+@njit(cache=True)
+def _sphere_fan_accumulate(u, e4, lo, nodes, vals, mass, fm, energy, kite):  # pragma: no cover
+    """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell."""
+    m = nodes.shape[0] // 2
+    q = nodes.shape[1]
+    for j in range(m):
+        e = lo + j
+        ksum = 0.0
+        for side in range(2):
+            p = e4[e, 2 + side]
+            r = 2 * j + side
+            s = 0.0
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            se = 0.0
+            for i in range(q):
+                val = vals[r, i]
+                x0 = nodes[r, i, 0]
+                x1 = nodes[r, i, 1]
+                x2 = nodes[r, i, 2]
+                d0 = x0 - u[p, 0]
+                d1 = x1 - u[p, 1]
+                d2 = x2 - u[p, 2]
+                s += val
+                s0 += val * x0
+                s1 += val * x1
+                s2 += val * x2
+                se += val * (d0 * d0 + d1 * d1 + d2 * d2)
+            mass[p] += s
+            fm[p, 0] += s0
+            fm[p, 1] += s1
+            fm[p, 2] += s2
+            energy[p] += se
+            ksum += s
+        kite[e] = ksum
+
+
+@njit(cache=True)
+def sph_tri_areas(a, b, c):  # pragma: no cover - compiled
+    """Signed areas ``(m,)`` of the spherical triangles ``(a, b, c)`` of unit vectors."""
+    m = a.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        out[i] = sph_tri_area(a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1], b[i, 2],
+                              c[i, 0], c[i, 1], c[i, 2])
+    return out
+
+
+@njit(cache=True)
+def sph_fan_rule(z, a, b, bary, w):  # pragma: no cover - compiled
+    """Nodes ``(m, q, 3)`` and weights ``(m, q)`` of a planar rule on the spherical triangles
+    ``(z, a, b)`` (unit vectors), mapped radially."""
+    m = z.shape[0]
+    q = w.shape[0]
+    nodes = np.empty((m, q, 3))
+    wts = np.empty((m, q))
+    for r in range(m):
+        z0 = z[r, 0]
+        z1 = z[r, 1]
+        z2 = z[r, 2]
+        a0 = a[r, 0]
+        a1 = a[r, 1]
+        a2 = a[r, 2]
+        b0 = b[r, 0]
+        b1 = b[r, 1]
+        b2 = b[r, 2]
+        det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+        for i in range(q):
+            x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
+                                           z0, z1, z2, a0, a1, a2, b0, b1, b2)
+            nodes[r, i, 0] = x0
+            nodes[r, i, 1] = x1
+            nodes[r, i, 2] = x2
+            wts[r, i] = wt
+    return nodes, wts
+
+
+def constant_energy(radius: float, mass: np.ndarray, points: np.ndarray,
+                    first_moment: np.ndarray) -> np.ndarray:
+    """``E_i = 2 R^2 m_i - 2 z_i · M_i`` on the sphere of radius R (|x| = |z| = R), clipped
+    at 0 against rounding."""
+    E = 2.0 * radius * radius * mass - 2.0 * np.einsum("ij,ij->i", points, first_moment)
+    np.maximum(E, 0.0, out=E)
+    return E
+
+
+class DensityValues:
+    """ρ at quadrature nodes, checked once: the nodes are finite points on the surface by
+    construction, so only the returned values are validated (``Density.__call__`` would
+    re-validate the points)."""
+
+    def __init__(self, density) -> None:
+        self.density = density
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        values = np.asarray(self.density.evaluate(x))
+        if values.shape != (len(x),):
+            return self.density(x)  # the density's own error message (or broadcast)
+        values = values.astype(np.float64, copy=False)
+        lo = values.min() if len(values) else 0.0
+        if not np.isfinite(lo) or lo < 0 or not np.isfinite(values.max()):
+            return self.density(x)  # raises DensityError with the density's message
+        return values
+
+
+def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndarray, *,
+                   radius: float, density, rule=None, values: DensityValues | None = None):
+    """All moments of a spherical Voronoi diagram in the edge layout.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Generators on the sphere of ``radius``.
+    u : (n, 3) float
+        The same on the unit sphere.
+    v : (nt, 3) float
+        Voronoi vertices on the unit sphere.
+    e4 : (ne, 4) int64
+        The edge layout (see the module notes).
+    radius : float
+        Sphere radius R (lengths scale by R, areas by R^2).
+    density : Density
+        ρ, evaluated at points of norm R.
+    rule : (bary (q, 3), weights (q,)), optional
+        Planar triangle rule for a non-constant density.
+    values : DensityValues, optional
+        The density evaluator to use at the nodes.
+
+    Returns
+    -------
+    area, mass : (n,) float
+        Cell areas and masses (R^2 units).
+    first_moment : (n, 3) float
+        ``∫ ρ x dA`` (R^3 units).
+    energy : (n,) float
+        ``∫ ρ |x - z_i|^2 dA`` (R^4 units).
+    kite : (ne,) float
+        Kite masses (R^2 units).
+    """
+    R = radius
+    ne = len(e4)
+    if density.is_constant:
+        value = float(density.evaluate(np.array([[0.0, 0.0, R]]))[0])
+        kite = np.empty(ne)
+        area, fm = sphere_constant_moments(u, v, e4, kite)
+        mass = value * R * R * area
+        M = fm * (value * R**3)
+        E = constant_energy(R, mass, points, M)
+        return area * (R * R), mass, M, E, kite * (value * R * R)
+    bary, w = rule
+    vals = values if values is not None else DensityValues(density)
+    n = len(u)
+    mass = np.zeros(n)
+    fm = np.zeros((n, 3))
+    en = np.zeros(n)
+    kite = np.empty(ne)
+    for lo in range(0, ne, _QCHUNK):
+        hi = min(lo + _QCHUNK, ne)
+        nodes, wts = _sphere_fan_nodes(u, v, e4, lo, hi, bary, w)
+        m_, q = wts.shape
+        rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
+        _sphere_fan_accumulate(u, e4, lo, nodes, rho * wts, mass, fm, en, kite)
+    area, _ = sphere_constant_moments(u, v, e4, np.empty(ne))
+    check_not_all_zero(mass, density.name)
+    return area * (R * R), mass * (R * R), fm * R**3, en * R**4, kite * (R * R)
+
+
+# --------------------------------------------------------------------------- flat triangles
+@njit(cache=True)
+def _flat_constant(cell, nb, tri, z, n, value):  # pragma: no cover - compiled
+    """Closed-form moments of flat fan triangles; tri is (m, 3, dim)."""
+    dim = tri.shape[2]
+    area = np.zeros(n)
+    fm = np.zeros((n, dim))
+    en = np.zeros(n)
+    tri_mass = np.empty(tri.shape[0])
+    for r in range(tri.shape[0]):
+        i = cell[r]
+        a, m0, m1, m2, e = flat_tri_moments(z[i], tri[r, 0], tri[r, 1], tri[r, 2], dim)
+        area[i] += a
+        fm[i, 0] += value * m0
+        fm[i, 1] += value * m1
+        if dim == 3:
+            fm[i, 2] += value * m2
+        en[i] += value * e
+        tri_mass[r] = value * a
+    return area, fm, en, tri_mass
+
+
+@njit(cache=True)
+def _flat_nodes(tri, lo, hi, bary, w):  # pragma: no cover - compiled
+    """Nodes (m, q, dim) and area weights (m, q) of a planar rule on flat triangles lo:hi."""
+    dim = tri.shape[2]
+    m = hi - lo
+    q = w.shape[0]
+    nodes = np.empty((m, q, dim))
+    wts = np.empty((m, q))
+    for j in range(m):
+        r = lo + j
+        a = tri[r, 0]
+        b = tri[r, 1]
+        c = tri[r, 2]
+        ab0 = b[0] - a[0]
+        ab1 = b[1] - a[1]
+        ac0 = c[0] - a[0]
+        ac1 = c[1] - a[1]
+        if dim == 2:
+            jac = ab0 * ac1 - ab1 * ac0  # twice the signed area
+        else:
+            ab2 = b[2] - a[2]
+            ac2 = c[2] - a[2]
+            x0 = ab1 * ac2 - ab2 * ac1
+            x1 = ab2 * ac0 - ab0 * ac2
+            x2 = ab0 * ac1 - ab1 * ac0
+            jac = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        for i in range(q):
+            for k in range(dim):
+                nodes[j, i, k] = bary[i, 0] * a[k] + bary[i, 1] * b[k] + bary[i, 2] * c[k]
+            wts[j, i] = w[i] * jac
+    return nodes, wts
+
+
+@njit(cache=True)
+def _flat_accumulate(cell, lo, z, nodes, vals, mass, fm, en, tri_mass):  # pragma: no cover
+    m = nodes.shape[0]
+    q = nodes.shape[1]
+    dim = nodes.shape[2]
+    for j in range(m):
+        r = lo + j
+        i = cell[r]
+        s = 0.0
+        se = 0.0
+        for k in range(q):
+            val = vals[j, k]
+            s += val
+            d2 = 0.0
+            for c in range(dim):
+                x = nodes[j, k, c]
+                fm[i, c] += val * x
+                d = x - z[i, c]
+                d2 += d * d
+            se += val * d2
+        mass[i] += s
+        en[i] += se
+        tri_mass[r] = s
+
+
+def flat_moments(cell: np.ndarray, tri: np.ndarray, z: np.ndarray, *, density, rule=None,
+                 values: DensityValues | None = None):
+    """Moments of cells given as flat fan triangles (pieces layout).
+
+    Parameters
+    ----------
+    cell : (m,) int64
+        The cell of each triangle.
+    tri : (m, 3, dim) float
+        Triangle corners (in R^2: counter-clockwise for a positive area).
+    z : (n, dim) float
+        The generators (energies are measured from them).
+    density : Density
+        ρ.
+    rule : (bary, weights), optional
+        Planar rule for a non-constant density.
+    values : DensityValues, optional
+        The density evaluator at the nodes.
+
+    Returns
+    -------
+    area, mass : (n,) float
+    first_moment : (n, dim) float
+    energy : (n,) float
+    tri_mass : (m,) float
+        ``∫ ρ dA`` of each triangle (for kite masses).
+    """
+    n = len(z)
+    cell = np.ascontiguousarray(cell, dtype=np.int64)
+    tri = np.ascontiguousarray(tri, dtype=np.float64)
+    if density.is_constant:
+        value = float(density.evaluate(z[:1])[0])
+        area, fm, en, tri_mass = _flat_constant(cell, cell, tri, z, n, value)
+        return area, value * area, fm, en, tri_mass
+    bary, w = rule
+    vals = values if values is not None else DensityValues(density)
+    dim = z.shape[1]
+    mass = np.zeros(n)
+    fm = np.zeros((n, dim))
+    en = np.zeros(n)
+    tri_mass = np.empty(len(cell))
+    for lo in range(0, len(cell), _QCHUNK):
+        hi = min(lo + _QCHUNK, len(cell))
+        nodes, wts = _flat_nodes(tri, lo, hi, bary, w)
+        m_, q = wts.shape
+        rho = vals(nodes.reshape(-1, dim)).reshape(m_, q)
+        _flat_accumulate(cell, lo, z, nodes, rho * wts, mass, fm, en, tri_mass)
+    area, _, _, _ = _flat_constant(cell, cell, tri, z, n, 1.0)
+    check_not_all_zero(mass, density.name)
+    return area, mass, fm, en, tri_mass
+
+
+def adjacency_kites(cell: np.ndarray, neighbour: np.ndarray, tri_mass: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Adjacent cell pairs and kite masses from fan triangles tagged with the neighbour
+    across their outer edge (pieces layout).
+
+    Returns
+    -------
+    edges : (ne, 2) int64
+        ``i < j`` pairs, each once, sorted.
+    kite_mass : (ne,) float
+        The summed masses of the triangles of i against j and of j against i.
+    """
+    keep = neighbour >= 0
+    i = cell[keep]
+    j = neighbour[keep]
+    lo = np.minimum(i, j)
+    hi = np.maximum(i, j)
+    n = int(max(cell.max(initial=-1), neighbour.max(initial=-1))) + 1
+    key = lo.astype(np.int64) * n + hi
+    uniq, inv = np.unique(key, return_inverse=True)
+    kite = np.bincount(inv, weights=tri_mass[keep], minlength=len(uniq))
+    edges = np.stack([uniq // n, uniq % n], axis=1).astype(np.int64)
+    return edges, kite
