@@ -13,8 +13,10 @@ small relative shift, ``A_σ = A + σ diag(A)`` with ``σ = shift * mean cell ar
 surface's length scale, the radius on the sphere: the smallest non-zero eigenvalue of A
 relative to its diagonal scales like the cell area), then the result is projected to the
 tangent planes: ``x = P A_σ^{-1} P g`` (P the surface's tangent projection; the identity in
-the plane).  A cell without neighbours (a single generator in a polygon) gets ``2 m_i``, the
-Hessian's diagonal.  This is symmetric positive
+the plane).  On a surface with a boundary eq. (8) adds twice the mass of each cell's fan
+triangles against the boundary to its diagonal (the reflection of Hateley et al.'s Fig. 2),
+which keeps ``a_ii`` near the Hessian's ``2 m_i`` for boundary cells too and makes A
+definite.  This is symmetric positive
 definite on the tangent space, whatever the accuracy of the inner solve, as long as the solve is
 a fixed symmetric positive definite operator (an exact factorisation or a fixed number of
 symmetric AMG V-cycles).
@@ -140,7 +142,8 @@ class VCycle3:
         return x
 
 
-def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int) -> sp.csr_matrix:
+def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
+                    boundary_mass: np.ndarray | None = None) -> sp.csr_matrix:
     """The graph Laplacian ``A`` of eq. (8) as an (n, n) CSR matrix.
 
     Parameters
@@ -151,11 +154,14 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int) -> sp.csr_
         ``∫_{τ_ij ∪ τ_ji} ρ dA`` for each edge (mass units: R^2 times density).
     n : int
         Number of cells.
+    boundary_mass : (n,) array_like of float, optional
+        Per cell, the mass of its fan triangles against the domain's boundary; twice it is
+        added to the diagonal (eq. 8).
 
     Returns
     -------
     scipy.sparse.csr_matrix
-        Symmetric, zero row sums, non-positive off-diagonal entries.
+        Symmetric, non-positive off-diagonal entries, zero row sums on a closed surface.
     """
     n = positive_int(n, name="n")
     edges = np.asarray(edges)
@@ -172,6 +178,11 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int) -> sp.csr_
     j = edges[:, 1].astype(np.int64)
     w = np.abs(w)
     diag = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+    if boundary_mass is not None:
+        b = np.asarray(boundary_mass, dtype=float)
+        if b.shape != (n,) or not np.isfinite(b).all():
+            raise InputError(f"boundary_mass must be {n} finite numbers")
+        diag = diag + 2.0 * np.abs(b)
     rows = np.concatenate([i, j, np.arange(n)])
     cols = np.concatenate([j, i, np.arange(n)])
     vals = np.concatenate([-w, -w, diag])
@@ -201,6 +212,8 @@ class LaplacianPreconditioner:
         Gives the tangent projection (default: the sphere's).
     mass : (n,) array_like, optional
         Cell masses: a cell with no neighbours (zero row) gets ``2 m_i`` on the diagonal.
+    boundary_mass : (n,) array_like, optional
+        See :func:`graph_laplacian`.
 
     Attributes
     ----------
@@ -212,7 +225,7 @@ class LaplacianPreconditioner:
 
     def __init__(self, edges, kite_mass, n: int, *, areas_mean: float, radius: float = 1.0,
                  shift: float = 1.0, solver: str | None = None, cycles: int = 1,
-                 surface=None, mass=None) -> None:
+                 surface=None, mass=None, boundary_mass=None) -> None:
         import time
 
         t0 = time.perf_counter()
@@ -227,7 +240,7 @@ class LaplacianPreconditioner:
         from ..surfaces import Sphere
 
         self._tangent = (surface if surface is not None else Sphere()).tangent
-        A = graph_laplacian(edges, kite_mass, n)
+        A = graph_laplacian(edges, kite_mass, n, boundary_mass)
         self.sigma = shift * areas_mean / radius**2
         d = A.diagonal()
         if mass is not None and not (d > 0).all():
@@ -276,7 +289,8 @@ class LaplacianPreconditioner:
         surface = evaluation.surface
         return cls(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
                    areas_mean=float(np.mean(evaluation.areas)), radius=surface.length_scale,
-                   surface=surface, mass=evaluation.moments.mass, **kwargs)
+                   surface=surface, mass=evaluation.moments.mass,
+                   boundary_mass=evaluation.boundary_mass, **kwargs)
 
 
 def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12):
@@ -444,13 +458,14 @@ class PreconditionerCache:
         self._pre = None
         self._data = None  # what the current build was made from (saved in checkpoints)
 
-    def _build(self, edges, kite, n, areas_mean, scale, mass) -> None:
+    def _build(self, edges, kite, n, areas_mean, scale, mass, boundary) -> None:
         self._pre = LaplacianPreconditioner(edges, kite, n, areas_mean=areas_mean,
                                             radius=scale, shift=self.shift,
                                             solver=self.solver, cycles=self.cycles,
-                                            surface=self.surface, mass=mass)
+                                            surface=self.surface, mass=mass,
+                                            boundary_mass=boundary)
         self._data = (np.asarray(edges), np.asarray(kite), float(areas_mean), float(scale),
-                      np.asarray(mass))
+                      np.asarray(mass), None if boundary is None else np.asarray(boundary))
         self.builds += 1
         self.setup_seconds += self._pre.setup_seconds
 
@@ -476,7 +491,7 @@ class PreconditionerCache:
                                 evaluation.moments.mass, areas_mean, scale)
         else:
             self._build(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
-                        areas_mean, scale, evaluation.moments.mass)
+                        areas_mean, scale, evaluation.moments.mass, evaluation.boundary_mass)
         self.built_at = int(iteration)
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
@@ -497,9 +512,11 @@ class PreconditionerCache:
             return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
                     {"pre_h_data": H.data, "pre_h_indices": H.indices,
                      "pre_h_indptr": H.indptr, "pre_points": z, "pre_mass": m})
-        edges, kite, am, scale, mass = self._data
-        return ({"built_at": self.built_at, "areas_mean": am, "radius": scale},
-                {"pre_edges": edges, "pre_kite": kite, "pre_mass": mass})
+        edges, kite, am, scale, mass, boundary = self._data
+        arrays = {"pre_edges": edges, "pre_kite": kite, "pre_mass": mass}
+        if boundary is not None:
+            arrays["pre_boundary"] = boundary
+        return {"built_at": self.built_at, "areas_mean": am, "radius": scale}, arrays
 
     def restore(self, state: dict, arrays: dict, n: int) -> None:
         """Rebuild exactly the preconditioner that was in use when the checkpoint was written."""
@@ -512,7 +529,7 @@ class PreconditionerCache:
                                 state["areas_mean"], state["radius"])
         else:
             self._build(arrays["pre_edges"], arrays["pre_kite"], n, state["areas_mean"],
-                        state["radius"], arrays["pre_mass"])
+                        state["radius"], arrays["pre_mass"], arrays.get("pre_boundary"))
         self.built_at = int(state["built_at"])
 
     def info(self) -> dict:

@@ -270,9 +270,32 @@ class Polygon(Surface):
         pts = self.validate_points(points, check_duplicates=False)
         return self.evaluator(density, degree=degree).evaluate(pts)
 
+    def refine(self, points: np.ndarray, evaluation) -> np.ndarray:
+        """About four times the generators: the old ones, the midpoint of every pair of
+        adjacent cells, and for every cell edge on the polygon's boundary the point halfway
+        between the generator and that edge's midpoint (without these the layer between the
+        boundary cells' generators and the boundary would get no new generators -- the
+        defect Hateley, Wei & Chen's §6 repair by extending the domain)."""
+        e = evaluation.edges
+        mid = 0.5 * (points[e[:, 0]] + points[e[:, 1]])
+        d = evaluation.diagram
+        on = np.flatnonzero(d.cell_neighbors < 0)
+        if len(on):
+            from ..tessellation.planar import _next_position
+
+            nxt = _next_position(d.cell_ptr)
+            owner = np.repeat(np.arange(d.n_cells), d.cell_sizes)
+            edge_mid = 0.5 * (d.vertices[on] + d.vertices[nxt[on]])
+            length = np.linalg.norm(d.vertices[nxt[on]] - d.vertices[on], axis=1)
+            keep = length > 1e-3 * self.spacing(len(points))
+            near = 0.5 * (points[owner[on[keep]]] + edge_mid[keep])
+            mid = np.vstack([mid, near])
+        return np.concatenate([points, self.project(mid)])
+
     def refined_count(self, n: int) -> int:
-        """About ``4 n - 3 - 2 sqrt(n)`` (Delaunay edges: ``3 n - 3 - h`` for h hull points)."""
-        return int(round(4 * n - 3 - 2.0 * np.sqrt(n)))
+        """About ``4 n - 3``: Delaunay edges (``3 n - 3 - h`` for h hull points) plus one
+        point per boundary edge (about h)."""
+        return 4 * int(n) - 3
 
     def signature(self) -> dict:
         return {"surface": "polygon", "vertices": self.vertices.tolist()}

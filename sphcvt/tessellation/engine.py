@@ -463,9 +463,9 @@ def flat_moments(cell: np.ndarray, tri: np.ndarray, z: np.ndarray, *, density, r
 
 
 def adjacency_kites(cell: np.ndarray, neighbour: np.ndarray, tri_mass: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adjacent cell pairs and kite masses from fan triangles tagged with the neighbour
-    across their outer edge (pieces layout).
+    across their outer edge (pieces layout; a negative tag: the domain's boundary).
 
     Returns
     -------
@@ -473,6 +473,8 @@ def adjacency_kites(cell: np.ndarray, neighbour: np.ndarray, tri_mass: np.ndarra
         ``i < j`` pairs, each once, sorted.
     kite_mass : (ne,) float
         The summed masses of the triangles of i against j and of j against i.
+    boundary_mass : (n,) float
+        Per cell, the mass of its triangles against the boundary (eq. 8's ``τ_k``).
     """
     keep = neighbour >= 0
     i = cell[keep]
@@ -484,4 +486,5 @@ def adjacency_kites(cell: np.ndarray, neighbour: np.ndarray, tri_mass: np.ndarra
     uniq, inv = np.unique(key, return_inverse=True)
     kite = np.bincount(inv, weights=tri_mass[keep], minlength=len(uniq))
     edges = np.stack([uniq // n, uniq % n], axis=1).astype(np.int64)
-    return edges, kite
+    boundary = np.bincount(cell[~keep], weights=tri_mass[~keep], minlength=n)
+    return edges, kite, boundary

@@ -11,9 +11,10 @@ arrays from its own tessellation:
   and the constrained centroids of Du, Gunzburger & Ju's Theorem 2.1 (the surface's
   projection of ``M_i / m_i``);
 * ``areas`` -- cell areas;
-* ``edges``, ``kite_mass`` -- the adjacency (each pair of cells sharing a Voronoi edge once)
-  and the mass of the two fan triangles of each edge (Hateley, Wei & Chen 2015, eq. 8), for
-  the graph-Laplacian preconditioner (may be computed on first access);
+* ``edges``, ``kite_mass``, ``boundary_mass`` -- the adjacency (each pair of cells sharing a
+  Voronoi edge once), the mass of the two fan triangles of each edge and, per cell, of its fan
+  triangles against the domain's boundary (Hateley, Wei & Chen 2015, eq. 8), for the
+  graph-Laplacian preconditioner (may be computed on first access);
 * ``energy_noise`` -- an estimate of the rounding error of ``energy`` (line searches);
 * ``diagram`` -- the surface's full tessellation object (built on first access when the
   evaluator did not need it).
@@ -149,7 +150,10 @@ class Evaluation(ResidualMeasures):
     kite_mass : (ne,) float, optional
         Mass of the two fan triangles of each edge.
     kites : callable, optional
-        ``kites() -> (edges, kite_mass)``, computed on first access of either.
+        ``kites() -> (edges, kite_mass)`` or ``(edges, kite_mass, boundary_mass)``, computed
+        on first access of any.
+    boundary_mass : (n,) float, optional
+        Mass of each cell's fan triangles against the boundary (None: a closed surface).
     noise : float
         Absolute rounding-error estimate of ``energy``.
     diagram : object, optional
@@ -164,7 +168,8 @@ class Evaluation(ResidualMeasures):
     """
 
     def __init__(self, points, energy, gradient, moments, areas, *, surface, edges=None,
-                 kite_mass=None, kites: Callable | None = None, noise: float = 0.0,
+                 kite_mass=None, kites: Callable | None = None, boundary_mass=None,
+                 noise: float = 0.0,
                  diagram=None, tessellate: Callable | None = None, state=None,
                  flips: int = -2) -> None:
         self.points = points
@@ -176,6 +181,7 @@ class Evaluation(ResidualMeasures):
         self._edges = edges
         self._kite_mass = kite_mass
         self._kites = kites
+        self._boundary_mass = boundary_mass
         self.energy_noise = float(noise)
         self._diagram = diagram
         self._tessellate = tessellate
@@ -185,7 +191,10 @@ class Evaluation(ResidualMeasures):
 
     def _load_kites(self) -> None:
         if self._kites is not None and (self._edges is None or self._kite_mass is None):
-            self._edges, self._kite_mass = self._kites()
+            out = self._kites()
+            self._edges, self._kite_mass = out[0], out[1]
+            if len(out) > 2:
+                self._boundary_mass = out[2]
             self._kites = None
 
     @property
@@ -199,6 +208,12 @@ class Evaluation(ResidualMeasures):
         """(ne,) float: ``∫_{τ_ij ∪ τ_ji} ρ dA`` of each edge (Hateley et al., eq. 8)."""
         self._load_kites()
         return self._kite_mass
+
+    @property
+    def boundary_mass(self):
+        """(n,) float or None: mass of each cell's fan triangles against the boundary."""
+        self._load_kites()
+        return self._boundary_mass
 
     @property
     def diagram(self):
@@ -233,15 +248,17 @@ class Evaluation(ResidualMeasures):
         the points on access."""
         inv = np.empty_like(index)
         inv[index] = np.arange(len(index))
-        edges = kite = None
+        edges = kite = boundary = None
         if self._edges is not None or self._kites is not None:
             e = self.edges
             edges = None if e is None else inv[e]
             kite = self.kite_mass
+            b = self.boundary_mass
+            boundary = None if b is None else b[index]
         return Evaluation(self.points[index], self.energy, self.gradient[index],
                           self.moments.reordered(index), self.areas[index],
                           surface=self.surface, edges=edges, kite_mass=kite,
-                          noise=self.energy_noise, flips=self.flips)
+                          boundary_mass=boundary, noise=self.energy_noise, flips=self.flips)
 
     def __repr__(self) -> str:
         return (f"Evaluation(n={len(self.points)}, energy={self.energy:.6g}, "
