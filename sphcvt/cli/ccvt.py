@@ -30,7 +30,7 @@ from ._common import (add_progress_arguments, atomic_save_npy, atomic_write_json
 __all__ = ["register", "add_arguments", "method_options", "check_options", "run"]
 
 #: keyword arguments every optimizer takes from the common options, not from --option
-COMMON_KEYWORDS = ("points", "density", "radius", "stop", "rng", "degree", "progress",
+COMMON_KEYWORDS = ("points", "density", "surface", "radius", "stop", "rng", "degree", "progress",
                    "callback")
 
 
@@ -63,7 +63,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(exp(-3 (1 - z)^2))")
     p.add_argument("--method", default="lloyd", choices=list(METHODS), help="optimizer")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
-    p.add_argument("--radius", type=float, default=1.0, help="sphere radius")
+    p.add_argument("--surface", default="sphere", metavar="SURFACE",
+                   help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
+                   "polygon:x1,y1;x2,y2;... (convex) or ngon:K,R; planar surfaces take and "
+                   "write (n, 2) points")
+    p.add_argument("--radius", type=float, default=None, help="sphere radius (default 1)")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
     p.add_argument("--tol", type=float, default=default.tol, help="tolerance on --criterion")
@@ -157,9 +161,10 @@ def _scalars(d: dict) -> dict:
 def run(args: argparse.Namespace) -> int:
     from ..density import as_density
     from ..optimize import StopRule, get_method
-    from ..sphere.voronoi import validate_sphere_points
+    from ..surfaces import parse_surface
 
     func = get_method(args.method)
+    surface = parse_surface(args.surface, radius=args.radius, name="--surface")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     stop = StopRule(tol=args.tol, criterion=args.criterion, max_evals=args.max_evals,
@@ -168,17 +173,19 @@ def run(args: argparse.Namespace) -> int:
     check_options(args.method, func, options)
     density = as_density(args.density)
     if args.init is not None:
-        pts, _ = load_points(args.init)
-        points = validate_sphere_points(pts, radius=args.radius, normalize=args.normalize,
-                                        name="--init points")
+        pts, _ = load_points(args.init, columns=(surface.dim, 3, 4))
+        if surface.dim == 2 and pts.shape[1] != 2:
+            raise InputError(f"--init points for --surface {args.surface} must have 2 "
+                             f"columns (x, y), got {pts.shape[1]}")
+        points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
     else:
-        if args.n < 4:
-            raise InputError(f"--n must be >= 4, got {args.n}")
+        if args.n < surface.min_points:
+            raise InputError(f"--n must be >= {surface.min_points}, got {args.n}")
         points = args.n
     t0 = time.perf_counter()
     bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
     try:
-        result = func(points, density, radius=args.radius, stop=stop,
+        result = func(points, density, surface=surface, stop=stop,
                       rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
                       callback=None, **options)
     finally:
@@ -189,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
         "method": args.method,
         "density": args.density,
         "seed": args.seed,
-        "radius": args.radius,
+        "surface": args.surface,
+        "radius": getattr(surface, "radius", None),
         "start": "monte_carlo" if args.init is None else str(args.init),
         "iterations": result.iterations,
         "evaluations": result.evaluations,

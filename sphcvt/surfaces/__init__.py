@@ -11,7 +11,10 @@ from .base import Surface
 from .polygon import Polygon
 from .sphere import Sphere
 
-__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface"]
+__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "SURFACE_SPECS"]
+
+#: the forms :func:`parse_surface` reads
+SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")
 
 
 def resolve_surface(surface=None, radius: float | None = 1.0) -> Surface:
@@ -39,3 +42,60 @@ def resolve_surface(surface=None, radius: float | None = 1.0) -> Surface:
 
         raise InputError(f"radius={radius} conflicts with surface={surface!r}; give one of them")
     return surface
+
+
+def _numbers(text: str, sep: str, name: str, spec: str) -> list[float]:
+    from ..errors import InputError
+
+    try:
+        values = [float(t) for t in text.split(sep)]
+    except ValueError:
+        raise InputError(f"{name} {spec!r}: expected numbers separated by {sep!r}") from None
+    return values
+
+
+def parse_surface(spec: str, *, radius: float | None = None, name: str = "surface") -> Surface:
+    """A surface from a short text (the command line's ``--surface``).
+
+    Parameters
+    ----------
+    spec : str
+        ``sphere``, ``square`` ([0, 1]^2), ``rect:W,H``, ``polygon:x1,y1;x2,y2;...`` (a convex
+        polygon) or ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin).
+    radius : float, optional
+        The sphere's radius (``sphere`` only).
+    name : str
+        How to name the argument in error messages.
+    """
+    from ..errors import InputError
+
+    if not isinstance(spec, str):
+        raise TypeError(f"{name} must be a string, got {type(spec).__name__}")
+    kind, _, rest = spec.strip().partition(":")
+    kind = kind.lower()
+    if kind != "sphere" and radius is not None and radius != 1.0:
+        raise InputError(f"a radius applies to the sphere only, not to {name} {spec!r}")
+    if kind == "sphere" and not rest:
+        return Sphere(1.0 if radius is None else radius)
+    if kind == "square" and not rest:
+        return Polygon.square()
+    if kind == "rect":
+        vals = _numbers(rest, ",", name, spec)
+        if len(vals) != 2:
+            raise InputError(f"{name} {spec!r}: rect needs W,H")
+        return Polygon.rectangle(*vals)
+    if kind == "ngon":
+        vals = _numbers(rest, ",", name, spec)
+        if len(vals) != 2 or vals[0] != int(vals[0]):
+            raise InputError(f"{name} {spec!r}: ngon needs K,R with an integer K")
+        return Polygon.regular(int(vals[0]), vals[1])
+    if kind == "polygon":
+        corners = [c for c in rest.split(";") if c.strip()]
+        pts = [_numbers(c, ",", name, spec) for c in corners]
+        if any(len(p) != 2 for p in pts):
+            raise InputError(f"{name} {spec!r}: every polygon corner needs x,y")
+        try:
+            return Polygon(pts)
+        except InputError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
+    raise InputError(f"{name} must be one of {', '.join(SURFACE_SPECS)}, got {spec!r}")
