@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.special import sph_harm_y
 
-from sphcvt.interp.pointsets import load_maxdet, maxdet_directory
+from sphcvt.interp.pointsets import load_maxdet
 
 
 def real_harmonics(points, degree):
@@ -30,9 +30,7 @@ def harmonic_degrees(degree):
 
 
 def maxdet(n):
-    """Womersley's max-det points and weights, or skip when the reference folder is absent."""
-    if maxdet_directory() is None:
-        pytest.skip("reference maxdet files (/work/shared/reference/maxdet) not available")
+    """Womersley's max-det points and weights (shipped in sphcvt/data/maxdet)."""
     return load_maxdet(n)
 
 

@@ -30,6 +30,11 @@ CASES = [
     ("anderson", {"memory": 4}, 27),
     ("multilevel", {"levels": 1, "coarse_tol": 1e-3}, 10),  # killed on the fine level
     ("multilevel", {"levels": 1, "coarse_tol": 1e-3, "optimizer": "pnlcg"}, 10),
+    ("lloyd", {}, 27),
+    ("macqueen", {}, 27),
+    ("plloyd", {"q": 20000}, 27),
+    ("multilevel", {"levels": 1, "coarse_tol": 1e-3, "optimizer": "macqueen"}, 10),
+    ("multilevel", {"levels": 1, "coarse_tol": 1e-3, "optimizer": "lloyd"}, 10),
 ]
 
 
@@ -121,3 +126,52 @@ def test_cli_checkpoint_and_resume(tmp_path):
     assert main(["ccvt", "--n", "50", "--method", "lbfgs", "--checkpoint", str(ck),
                  "--resume", "--quiet"]) == 2
     assert main(["ccvt", "--n", "50", "--method", "lbfgs", "--resume"]) == 2
+
+
+def _interrupt_at(iteration):
+    def callback(it, ev):
+        if it == iteration:
+            raise KeyboardInterrupt
+    return callback
+
+
+@pytest.mark.parametrize("method,kw", [("lbfgs", {}), ("lloyd", {}), ("macqueen", {}),
+                                       ("multilevel", {"levels": 1, "coarse_tol": 1e-3})])
+def test_ctrl_c_writes_a_checkpoint_and_resumes_exactly(tmp_path, method, kw):
+    from sphcvt.errors import Interrupted
+
+    stop = StopRule(tol=1e-9, max_evals=40)
+    full = run(method, 162, None, stop=stop, rng=4, **kw)
+    path = tmp_path / "ck.npz"
+    # checkpoint_every is large: the only checkpoint is the one written on the interrupt
+    with pytest.raises(Interrupted) as info:
+        run(method, 162, None, stop=stop, rng=4, checkpoint=path, checkpoint_every=1000,
+            callback=_interrupt_at(7), **kw)
+    assert isinstance(info.value, KeyboardInterrupt)
+    assert info.value.checkpoint == str(path) and path.exists()
+    assert "resume" in str(info.value)
+    resumed = run(method, 162, None, stop=stop, rng=4, checkpoint=path,
+                  checkpoint_every=1000, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.points, full.points)
+    assert resumed.evaluations == full.evaluations
+    np.testing.assert_array_equal(resumed.residual_history, full.residual_history)
+
+
+def test_interrupt_without_checkpoint_says_so():
+    from sphcvt.errors import Interrupted
+
+    with pytest.raises(Interrupted, match="no checkpoint was asked for") as info:
+        run("lloyd", 50, None, callback=_interrupt_at(2))
+    assert info.value.checkpoint is None and info.value.iterations >= 1
+
+
+def test_checkpoints_by_wall_clock(tmp_path):
+    path = tmp_path / "c.npz"
+    res = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=40, max_iter=6), rng=1,
+              checkpoint=path, checkpoint_every=1000, checkpoint_seconds=1e-9)
+    assert res.info["checkpoints"] == 6  # every iteration: the clock is always due
+    res = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=40, max_iter=6), rng=1,
+              checkpoint=tmp_path / "d.npz", checkpoint_every=1000, checkpoint_seconds=3600)
+    assert res.info["checkpoints"] == 0
+    with pytest.raises(ValueError, match="checkpoint_seconds"):
+        run("lbfgs", 162, None, checkpoint=path, checkpoint_seconds=0)

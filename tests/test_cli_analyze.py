@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from sphcvt.cli import main
-from sphcvt.interp.pointsets import maxdet_directory
 from sphcvt.sphere.pointsets import fibonacci
 
 from _interp_helpers import TETRAHEDRON, maxdet
@@ -93,7 +92,7 @@ def test_analyze_a_generated_family(tmp_path, capsys):
 
 
 def test_section5_command_writes_csv_json(tmp_path, capsys):
-    fams = "ccvt,fibonacci,icosahedral" + (",maxdet_file" if maxdet_directory() else "")
+    fams = "ccvt,fibonacci,icosahedral,maxdet_file"
     assert main(["section5", "--nmax", "3", "--families", fams, "--samples", "3000",
                  "--out", str(tmp_path), "--no-plots", "--quiet", "--save-points"]) == 0
     summary = json.loads(capsys.readouterr().out)

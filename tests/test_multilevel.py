@@ -47,12 +47,31 @@ def test_multilevel_cascade_counts_and_converges():
         assert 0.24 <= cur["start_energy"] / prev["energy"] <= 0.3
 
 
-@pytest.mark.parametrize("method", ["lbfgs", "pnlcg", "anderson", "lloyd"])
+@pytest.mark.parametrize("method", ["lbfgs", "pnlcg", "anderson", "lloyd", "macqueen",
+                                    "plloyd"])
 def test_multilevel_works_with_other_methods(method):
     res = run("multilevel", np.asarray(icosahedral(1)), "exp6z2",
-              stop=StopRule(tol=1e-3, max_evals=300), levels=1, optimizer=method)
+              stop=StopRule(tol=1e-3, max_evals=300), levels=1, optimizer=method, rng=0)
     assert len(res.points) == 162
-    assert res.info["levels"][-1]["method"] == method
+    fine = res.info["levels"][-1]
+    assert fine["method"] == method and fine["n"] == 162
+    # the fine level improves on its refined start, and the result is the final points'
+    assert res.energy < fine["start_energy"]
+    ev = evaluate(res.points, "exp6z2", degree=fine["degree"])
+    assert res.energy == pytest.approx(ev.energy, rel=1e-10)
+    assert res.r_rms == pytest.approx(ev.r_rms, rel=1e-6)
+
+
+@pytest.mark.parametrize("n,density", [(1000, None), (2345, None), (3000, "exp6z2")])
+def test_multilevel_ends_with_exactly_the_requested_count(n, density):
+    res = run("multilevel", n, density, stop=StopRule(tol=1e-4, max_evals=600), rng=1)
+    assert len(res.points) == n and res.converged
+    assert res.info["levels"][-1]["n"] == n
+    # no near-duplicates were made by the count adjustment
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(res.points).query(res.points, k=2)
+    assert d[:, 1].min() > 0.2 * np.sqrt(4 * np.pi / n)
 
 
 def test_coarse_count():

@@ -24,8 +24,6 @@ def test_every_family_gives_unit_points_of_the_right_count(family):
     if family == "icosahedral":
         assert pts is None  # (n+1)^2 is never 10 * 4^L + 2
         return
-    if family == "maxdet_file" and pts is None:
-        pytest.skip("reference maxdet files not available")
     assert pts.shape == (16, 3)
     np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 1.0, atol=1e-12)
 

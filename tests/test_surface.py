@@ -1,28 +1,97 @@
-"""The Surface protocol and its sphere implementation."""
+"""The Surface interface: what every optimizer relies on, checked on the sphere and a polygon."""
 
 import numpy as np
 import pytest
 
-from sphcvt.surface import Sphere, Surface
+import sphcvt
+from sphcvt import Polygon, Sphere, Surface
+from sphcvt.optimize import StopRule, run
 
-from conftest import random_sphere
+from conftest import random_rotation, random_sphere
+
+SURFACES = [Sphere(2.0), Polygon.regular(6, 1.5)]
 
 
-def test_sphere_implements_surface():
+@pytest.mark.parametrize("surface", SURFACES, ids=["sphere", "hexagon"])
+def test_geometry_contract(surface):
+    rng = np.random.default_rng(0)
+    z = surface.sample(200, None, rng)
+    assert z.shape == (200, surface.dim)
+    # points on the surface are fixed by the projection, tangents by the tangent projection
+    np.testing.assert_allclose(surface.project(z), z, atol=1e-14 * surface.length_scale)
+    v = rng.standard_normal(z.shape)
+    t = surface.tangent(z, v)
+    np.testing.assert_allclose(surface.tangent(z, t), t, atol=1e-13)
+    # a tiny retraction step moves by the velocity it reports
+    new, vel = surface.retract(z, t, 1e-7)
+    np.testing.assert_allclose((new - z) / 1e-7, vel, rtol=1e-5, atol=1e-5)
+    # areas of the tessellation add up to the surface's area
+    ev = surface.evaluator(None).evaluate(z)
+    assert ev.areas.sum() == pytest.approx(surface.area, rel=1e-12)
+    assert ev.moments.mass.sum() == pytest.approx(surface.area, rel=1e-12)
+    # the constrained centroids lie on the surface
+    c = ev.constrained_centroids
+    np.testing.assert_allclose(surface.project(c), c, atol=1e-12 * surface.length_scale)
+    assert surface.spacing(200) == pytest.approx(np.sqrt(surface.area / 200))
+
+
+def test_sphere_projection_and_centroid():
     s = Sphere(2.0)
-    assert isinstance(s, Surface)
+    assert isinstance(s, Surface) and s.euler_characteristic == 2 and s.boundary is None
     x = random_sphere(100, seed=1) * np.linspace(0.5, 4, 100)[:, None]
-    z = s.project(x)
-    np.testing.assert_allclose(np.linalg.norm(z, axis=1), 2.0)
-    v = np.random.default_rng(0).standard_normal(z.shape)
-    t = s.tangent(z, v)
-    np.testing.assert_allclose((t * z).sum(1), 0, atol=1e-12)
-    ev = s.evaluate(z)
-    assert np.isclose(ev.diagram.areas.sum(), 16 * np.pi)
-    p = s.sample(50, "exp6z2", np.random.default_rng(3))
-    np.testing.assert_allclose(np.linalg.norm(p, axis=1), 2.0)
+    np.testing.assert_allclose(np.linalg.norm(s.project(x), axis=1), 2.0)
+    assert np.isnan(s.project(np.zeros((1, 3)))).all()  # no closest point to the centre
+    # zero first moments keep the fallback
+    c = s.constrained_centroid(np.zeros((2, 3)), np.ones(2), fallback=np.eye(3)[:2] * 2)
+    np.testing.assert_array_equal(c, np.eye(3)[:2] * 2)
+
+
+def test_sphere_evaluation_is_rotation_invariant():
+    s = Sphere(1.5)
+    z = random_sphere(300, seed=2, radius=1.5)
+    Q = random_rotation(4)
+    a = s.evaluate(z)
+    b = s.evaluate(z @ Q.T)
+    assert b.energy == pytest.approx(a.energy, rel=1e-12)
+    np.testing.assert_allclose(b.gradient, a.gradient @ Q.T, atol=1e-12)
+
+
+def test_sampler_follows_the_density_on_the_sphere():
+    x = Sphere(3.0).sample(20000, "exp6z2", 5)
+    np.testing.assert_allclose(np.linalg.norm(x, axis=1), 3.0)
+    z = x[:, 2] / 3.0
+    # rho = exp(-6 z^2) concentrates near the equator: |z| < 0.3 holds far more than 30 %
+    assert (np.abs(z) < 0.3).mean() > 0.6
+
+
+def test_surfaces_compare_by_value_and_sign_checkpoints():
+    assert Sphere(2.0) == Sphere(2.0) and Sphere(2.0) != Sphere(3.0)
+    assert Polygon.square() == Polygon([[0, 0], [1, 0], [1, 1], [0, 1]])
+    assert Polygon.square() != Sphere(1.0)
+    assert Polygon.square().signature() != Polygon.rectangle(1.0, 2.0).signature()
+
+
+def test_resume_refuses_another_surface(tmp_path):
+    path = tmp_path / "ck.npz"
+    run("lloyd", 40, None, surface=Polygon.square(), stop=StopRule(tol=0, max_evals=4),
+        checkpoint=path, checkpoint_every=1)
+    with pytest.raises(ValueError, match="different problem: surface"):
+        run("lloyd", 40, None, surface=Polygon.rectangle(1.0, 2.0),
+            stop=StopRule(tol=0, max_evals=8), checkpoint=path, resume=True)
 
 
 def test_sphere_radius_validated():
     with pytest.raises(ValueError, match="radius must be a finite number > 0"):
         Sphere(0.0)
+
+
+def test_incomplete_surface_cannot_be_instantiated():
+    class Half(Surface):
+        def area(self):
+            return 1.0
+
+    with pytest.raises(TypeError, match="abstract"):
+        Half()
+    import sphcvt.surface
+
+    assert sphcvt.surface.Sphere is Sphere  # the old module name still works

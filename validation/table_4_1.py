@@ -12,7 +12,7 @@ proposal), then from that same start
 
 All energies are exact evaluations of the final points.  Writes
 ``data_out/table_4_1.csv`` (one row per density and seed) and prints the table beside the
-published numbers (``/work/shared/reference/published.json`` if present, else the values
+published numbers (``../shared/reference/published.json`` beside the checkout if present, else the values
 copied below).
 
 Usage: ``python validation/table_4_1.py [--seeds 0 1 2] [--q-per-cell 400] [--iterations 300]
@@ -49,8 +49,7 @@ PUBLISHED = {"energy_monte_carlo": [0.19382, 0.05670, 0.03081],
 
 
 def published() -> dict:
-    for path in (ROOT.parent / "shared" / "reference" / "published.json",
-                 Path("/work/shared/reference/published.json")):
+    for path in (ROOT.parent / "shared" / "reference" / "published.json",):
         if path.exists():
             table = json.loads(path.read_text())["du_gunzburger_ju_2003"]["table_4_1_sphere_256"]
             return {"energy_monte_carlo": table["energy_monte_carlo"],

@@ -19,8 +19,8 @@ For degree n every family gives ``k = (n+1)^2`` points on the unit sphere:
     maximised by L-BFGS on the sphere (:func:`maximize_logdet`) from a random start -- a local
     maximum; compare with ``"maxdet_file"``.
 ``"maxdet_file"``
-    R. S. Womersley's published maximum-determinant sets (``/work/shared/reference/maxdet``,
-    n = 1..40), see :func:`load_maxdet`.
+    R. S. Womersley's published maximum-determinant sets (n = 1..40, shipped in
+    ``sphcvt/data/maxdet`` with their source and licence), see :func:`load_maxdet`.
 ``"ccvt_selected"``
     Multi-start CCVT: several CCVTs from independent random starts, the one with the smallest
     sampled Lebesgue constant (or cond(G)) kept (:func:`select_ccvt`).  CVTs are local minima
@@ -150,13 +150,7 @@ def ccvt_points(k: int, rng, *, method: str = "auto", tol: float = 1e-4,
     k = positive_int(k, name="k", minimum=4)
     rng = as_generator(rng)
     z0 = uniform_random(k, rng) if start is None else unit_points(start, name="start")
-    if method == "auto":
-        try:
-            func = get_method("lbfgs")
-        except NotImplementedError:
-            func = get_method("lloyd")
-    else:
-        func = get_method(method)
+    func = get_method("lbfgs" if method == "auto" else method)
     return func(z0, None, stop=StopRule(tol=tol, max_evals=max_evals), rng=rng)
 
 
@@ -520,31 +514,29 @@ def select_ccvt(degree: int, rng, *, starts: int = 4, criterion: str = "lebesgue
 
 
 # --------------------------------------------------------------------------- maxdet files
-def maxdet_directory() -> Path | None:
-    """Where Womersley's maximum-determinant files are: ``$SPHCVT_MAXDET_DIR``, else
-    ``<repo>/../shared/reference/maxdet``, else ``/work/shared/reference/maxdet``; None if absent."""
-    cands = []
-    env = os.environ.get("SPHCVT_MAXDET_DIR")
-    if env:
-        cands.append(Path(env))
-    here = Path(__file__).resolve()
-    cands += [here.parents[2].parent / "shared" / "reference" / "maxdet",
-              Path("/work/shared/reference/maxdet")]
-    for c in cands:
-        if c.is_dir() and any(c.glob("md_n*_k*.txt")):
-            return c
+def maxdet_directory() -> Path:
+    """The folder of Womersley's maximum-determinant files shipped with the package
+    (``sphcvt/data/maxdet``, see its README for source and licence)."""
+    return Path(__file__).resolve().parents[1] / "data" / "maxdet"
+
+
+def _maxdet_file(directory: Path, n: int) -> Path | None:
+    k = dimension(n)
+    for name in (f"md_n{n:02d}_k{k:05d}.txt.gz", f"md_n{n:02d}_k{k:05d}.txt"):
+        if (directory / name).exists():
+            return directory / name
     return None
 
 
 def available_maxdet_degrees(directory=None) -> list[int]:
     """Degrees n for which a maximum-determinant file exists."""
     d = Path(directory) if directory is not None else maxdet_directory()
-    if d is None or not d.is_dir():
+    if not d.is_dir():
         return []
-    out = []
-    for f in d.glob("md_n*_k*.txt"):
+    out = set()
+    for f in d.glob("md_n*_k*.txt*"):
         try:
-            out.append(int(f.name[4:6]))
+            out.add(int(f.name[4:6]))
         except ValueError:
             continue
     return sorted(out)
@@ -558,7 +550,8 @@ def load_maxdet(degree: int, *, directory=None) -> tuple[np.ndarray, np.ndarray]
     degree : int
         n in 1..40.
     directory : path, optional
-        Folder of the ``md_nNN_kKKKKK.txt`` files (default :func:`maxdet_directory`).
+        Folder of the ``md_nNN_kKKKKK.txt[.gz]`` files (default: the shipped ones,
+        :func:`maxdet_directory`).
 
     Returns
     -------
@@ -574,12 +567,11 @@ def load_maxdet(degree: int, *, directory=None) -> tuple[np.ndarray, np.ndarray]
     """
     n = positive_int(degree, name="degree")
     d = Path(directory) if directory is not None else maxdet_directory()
-    if d is None:
-        raise FileNotFoundError("maximum-determinant files not found; set SPHCVT_MAXDET_DIR")
     k = dimension(n)
-    path = d / f"md_n{n:02d}_k{k:05d}.txt"
-    if not path.exists():
-        raise FileNotFoundError(f"no maximum-determinant file {str(path)!r}")
+    path = _maxdet_file(d, n)
+    if path is None:
+        raise FileNotFoundError(f"no maximum-determinant file for degree {n} in {str(d)!r} "
+                                f"(degrees available: 1..40)")
     arr = np.loadtxt(path, ndmin=2)
     if arr.shape != (k, 4):
         raise InputError(f"{path} must hold a ({k}, 4) table, got {arr.shape}")

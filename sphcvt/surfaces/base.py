@@ -121,9 +121,9 @@ class Surface(abc.ABC):
         """The mean generator spacing ``sqrt(area / n)`` (length)."""
         return float(np.sqrt(self.area / positive_int(n, name="n")))
 
+    @abc.abstractmethod
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper corners ``(dim,)`` of a box holding the surface."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ points
     @abc.abstractmethod
