@@ -34,7 +34,8 @@ import numpy as np
 from numba import njit
 
 from ..density import check_not_all_zero
-from .kernels import arc_moment, det3, flat_tri_moments, sph_rule_node, sph_tri_area
+from .kernels import (arc_moment, flat_tri_jacobian, flat_tri_moments, sph_fan_nodes_into,
+                      sph_tri_area)
 
 __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
            "sphere_moments", "constant_energy", "flat_moments", "DensityValues",
@@ -141,24 +142,8 @@ def _sphere_fan_nodes(u, v, e4, lo, hi, bary, w):  # pragma: no cover - compiled
                 p = e4[e, 3]
                 ia = t
                 ib = t2
-            z0 = u[p, 0]
-            z1 = u[p, 1]
-            z2 = u[p, 2]
-            a0 = v[ia, 0]
-            a1 = v[ia, 1]
-            a2 = v[ia, 2]
-            b0 = v[ib, 0]
-            b1 = v[ib, 1]
-            b2 = v[ib, 2]
-            det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
-            r = 2 * j + side
-            for i in range(q):
-                x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
-                                               z0, z1, z2, a0, a1, a2, b0, b1, b2)
-                nodes[r, i, 0] = x0
-                nodes[r, i, 1] = x1
-                nodes[r, i, 2] = x2
-                wts[r, i] = wt
+            sph_fan_nodes_into(nodes, wts, 2 * j + side, bary, w, u[p, 0], u[p, 1], u[p, 2],
+                               v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
     return nodes, wts
 
 
@@ -220,23 +205,8 @@ def sph_fan_rule(z, a, b, bary, w):  # pragma: no cover - compiled
     nodes = np.empty((m, q, 3))
     wts = np.empty((m, q))
     for r in range(m):
-        z0 = z[r, 0]
-        z1 = z[r, 1]
-        z2 = z[r, 2]
-        a0 = a[r, 0]
-        a1 = a[r, 1]
-        a2 = a[r, 2]
-        b0 = b[r, 0]
-        b1 = b[r, 1]
-        b2 = b[r, 2]
-        det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
-        for i in range(q):
-            x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
-                                           z0, z1, z2, a0, a1, a2, b0, b1, b2)
-            nodes[r, i, 0] = x0
-            nodes[r, i, 1] = x1
-            nodes[r, i, 2] = x2
-            wts[r, i] = wt
+        sph_fan_nodes_into(nodes, wts, r, bary, w, z[r, 0], z[r, 1], z[r, 2],
+                           a[r, 0], a[r, 1], a[r, 2], b[r, 0], b[r, 1], b[r, 2])
     return nodes, wts
 
 
@@ -365,19 +335,7 @@ def _flat_nodes(tri, lo, hi, bary, w):  # pragma: no cover - compiled
         a = tri[r, 0]
         b = tri[r, 1]
         c = tri[r, 2]
-        ab0 = b[0] - a[0]
-        ab1 = b[1] - a[1]
-        ac0 = c[0] - a[0]
-        ac1 = c[1] - a[1]
-        if dim == 2:
-            jac = ab0 * ac1 - ab1 * ac0  # twice the signed area
-        else:
-            ab2 = b[2] - a[2]
-            ac2 = c[2] - a[2]
-            x0 = ab1 * ac2 - ab2 * ac1
-            x1 = ab2 * ac0 - ab0 * ac2
-            x2 = ab0 * ac1 - ab1 * ac0
-            jac = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        jac = flat_tri_jacobian(a, b, c, dim)
         for i in range(q):
             for k in range(dim):
                 nodes[j, i, k] = bary[i, 0] * a[k] + bary[i, 1] * b[k] + bary[i, 2] * c[k]

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["det3", "sph_tri_area", "arc_moment", "facet_normal", "sph_rule_node",
-           "flat_tri_moments", "circumcentres"]
+           "sph_fan_nodes_into", "flat_tri_jacobian", "flat_tri_moments", "circumcentres"]
 
 
 @njit(cache=True, inline="always")
@@ -111,6 +111,40 @@ def sph_rule_node(s0, s1, s2, w, det, z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pr
 
 
 @njit(cache=True, inline="always")
+def sph_fan_nodes_into(nodes, wts, r, bary, w, z0, z1, z2, a0, a1, a2, b0, b1, b2
+                       ):  # pragma: no cover - compiled
+    """Write the nodes and weights of a planar rule on the spherical triangle ``(z, a, b)``
+    (mapped radially, :func:`sph_rule_node`) into row ``r`` of ``nodes (m, q, 3)`` and
+    ``wts (m, q)``."""
+    det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+    for i in range(w.shape[0]):
+        x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
+                                       z0, z1, z2, a0, a1, a2, b0, b1, b2)
+        nodes[r, i, 0] = x0
+        nodes[r, i, 1] = x1
+        nodes[r, i, 2] = x2
+        wts[r, i] = wt
+
+
+@njit(cache=True, inline="always")
+def flat_tri_jacobian(a, b, c, dim):  # pragma: no cover - compiled
+    """Twice the area of the flat triangle ``(a, b, c)``: signed (counter-clockwise
+    positive) in R^2, ``|(b - a) x (c - a)|`` in R^3."""
+    ab0 = b[0] - a[0]
+    ab1 = b[1] - a[1]
+    ac0 = c[0] - a[0]
+    ac1 = c[1] - a[1]
+    if dim == 2:
+        return ab0 * ac1 - ab1 * ac0
+    ab2 = b[2] - a[2]
+    ac2 = c[2] - a[2]
+    x0 = ab1 * ac2 - ab2 * ac1
+    x1 = ab2 * ac0 - ab0 * ac2
+    x2 = ab0 * ac1 - ab1 * ac0
+    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+
+
+@njit(cache=True, inline="always")
 def flat_tri_moments(p, a, b, c, dim):  # pragma: no cover - compiled
     """Closed-form moments of the flat triangle ``(a, b, c)`` (points of R^dim, dim 2 or 3).
 
@@ -119,24 +153,12 @@ def flat_tri_moments(p, a, b, c, dim):  # pragma: no cover - compiled
     relative to ``p`` the second moment is ``A/6 (|e_a|^2 + |e_b|^2 + |e_c|^2 + e_a·e_b +
     e_b·e_c + e_c·e_a)``.
     """
-    ab0 = b[0] - a[0]
-    ab1 = b[1] - a[1]
-    ac0 = c[0] - a[0]
-    ac1 = c[1] - a[1]
+    area = 0.5 * flat_tri_jacobian(a, b, c, dim)
     if dim == 2:
-        area = 0.5 * (ab0 * ac1 - ab1 * ac0)
-        ab2 = 0.0
-        ac2 = 0.0
         ea2 = 0.0
         eb2 = 0.0
         ec2 = 0.0
     else:
-        ab2 = b[2] - a[2]
-        ac2 = c[2] - a[2]
-        x0 = ab1 * ac2 - ab2 * ac1
-        x1 = ab2 * ac0 - ab0 * ac2
-        x2 = ab0 * ac1 - ab1 * ac0
-        area = 0.5 * np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
         ea2 = a[2] - p[2]
         eb2 = b[2] - p[2]
         ec2 = c[2] - p[2]
