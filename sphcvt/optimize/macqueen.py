@@ -191,11 +191,16 @@ def macqueen(points, density=None, *, surface=None, radius: float = 1.0,
         if "sampler" in state:
             sampler.restore(state["sampler"])
 
+    # the sweep costs n operations per sample: cut it into chunks of about 2e7 operations so
+    # that Ctrl-C (handled between compiled calls) is never more than a few tens of ms away
+    chunk = max(1, int(2e7 // max(n, 1)))
+
     def step(z: np.ndarray) -> np.ndarray:
         y = sampler.sample(m, rng)
         total["samples"] += m
         out = np.array(z, dtype=np.float64, order="C", copy=True)
-        _sweep(out, j, y, kernel_radius, jmax)
+        for lo in range(0, m, chunk):
+            _sweep(out, j, y[lo:lo + chunk], kernel_radius, jmax)
         return surf.project(out) if project_after else out
 
     def info() -> dict:

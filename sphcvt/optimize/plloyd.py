@@ -37,6 +37,8 @@ __all__ = ["probabilistic_lloyd", "relaxation_weights"]
 #: default number of samples per generator and iteration (q = SAMPLES_PER_CELL * n)
 SAMPLES_PER_CELL = 100
 
+_QUERY_CHUNK = 1 << 18  # samples per KD-tree query
+
 
 def relaxation_weights(alpha1: float | None, alpha2: float | None, beta1: float | None,
                        beta2: float | None) -> tuple[float, float, float, float]:
@@ -160,7 +162,10 @@ def probabilistic_lloyd(points, density=None, *, surface=None, radius: float = 1
     def step(z: np.ndarray) -> np.ndarray:
         y = sampler.sample(q, rng)
         stats["samples"] += q
-        _, owner = cKDTree(z).query(y)
+        tree = cKDTree(z)
+        # queried in chunks: Ctrl-C is handled between them, not after all q samples
+        owner = np.concatenate([tree.query(y[lo:lo + _QUERY_CHUNK])[1]
+                                for lo in range(0, len(y), _QUERY_CHUNK)])
         count = np.bincount(owner, minlength=n).astype(float)
         sums = np.stack([np.bincount(owner, weights=y[:, c], minlength=n) for c in range(dim)],
                         1)
