@@ -17,18 +17,15 @@ __all__ = ["orient_triangles", "voronoi_cells"]
 
 @njit(cache=True, inline="always")
 def _excess_terms(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """``(det, den)`` with ``tan(E / 2) = det / den`` for the spherical triangle (z, a, b) of unit
-    vectors (Van Oosterom & Strackee; the determinant on differences, for small triangles)."""
-    u0 = a0 - z0
-    u1 = a1 - z1
-    u2 = a2 - z2
-    w0 = b0 - z0
-    w1 = b1 - z1
-    w2 = b2 - z2
-    det = z0 * (u1 * w2 - u2 * w1) + z1 * (u2 * w0 - u0 * w2) + z2 * (u0 * w1 - u1 * w0)
-    den = 1.0 + (z0 * a0 + z1 * a1 + z2 * a2) + (a0 * b0 + a1 * b1 + a2 * b2) + (
-        b0 * z0 + b1 * z1 + b2 * z2)
-    return det, den
+    """``(det, den)`` with ``E = 2 arg(den + i det)`` the signed excess of the spherical
+    triangle ``(z, a, b)`` of unit vectors: the two terms of
+    :func:`sphcvt.tessellation.kernels.sph_tri_area` (Van Oosterom & Strackee), kept apart so
+    that the cell kernel can multiply a whole fan as complex numbers (one arctan2 a cell)."""
+    det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+    za = z0 * a0 + z1 * a1 + z2 * a2
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    bz = b0 * z0 + b1 * z1 + b2 * z2
+    return det, 1.0 + za + ab + bz
 
 
 @njit(cache=True)

@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import DegenerateInputError, InputError
+from ..tessellation.kernels import facet_normal
 from ..tolerances import tol
 
 __all__ = ["spherical_delaunay", "triangulate_unit", "insertion_order", "orient3d",
@@ -123,15 +124,10 @@ def _expansion_sum(e, elen, f, flen, h):  # pragma: no cover - compiled
         if hh != 0.0:
             h[hl] = hh
             hl += 1
-    while ei < elen:
-        q, hh = _two_sum(q, e[ei])
-        ei += 1
-        if hh != 0.0:
-            h[hl] = hh
-            hl += 1
-    while fi < flen:
-        q, hh = _two_sum(q, f[fi])
-        fi += 1
+    # the rest of whichever expansion is left (one of the two ranges is empty)
+    for j in range(ei + fi, elen + flen):
+        g = e[j - fi] if ei < elen else f[j - ei]
+        q, hh = _two_sum(q, g)
         if hh != 0.0:
             h[hl] = hh
             hl += 1
@@ -399,15 +395,7 @@ def _start_tetrahedron(P):  # pragma: no cover - compiled
     i2 = -1
     m = min(n, 256)
     for j in range(1, m):
-        u0 = P[i1, 0] - P[i0, 0]
-        u1 = P[i1, 1] - P[i0, 1]
-        u2 = P[i1, 2] - P[i0, 2]
-        w0 = P[j, 0] - P[i0, 0]
-        w1 = P[j, 1] - P[i0, 1]
-        w2 = P[j, 2] - P[i0, 2]
-        c0 = u1 * w2 - u2 * w1
-        c1 = u2 * w0 - u0 * w2
-        c2 = u0 * w1 - u1 * w0
+        c0, c1, c2, _ = facet_normal(P, i0, i1, j)
         s = c0 * c0 + c1 * c1 + c2 * c2
         if s > best:
             best = s
@@ -423,16 +411,9 @@ def _start_tetrahedron(P):  # pragma: no cover - compiled
         s = _orient_pts(P, i0, i1, i2, j)
         if s != 0:
             # prefer a large volume among the sample
-            ax = P[i0, 0] - P[j, 0]
-            ay = P[i0, 1] - P[j, 1]
-            az = P[i0, 2] - P[j, 2]
-            bx = P[i1, 0] - P[j, 0]
-            by = P[i1, 1] - P[j, 1]
-            bz = P[i1, 2] - P[j, 2]
-            cx = P[i2, 0] - P[j, 0]
-            cy = P[i2, 1] - P[j, 1]
-            cz = P[i2, 2] - P[j, 2]
-            v = abs(ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx))
+            c0, c1, c2, _ = facet_normal(P, i0, i1, i2)
+            v = abs(c0 * (P[j, 0] - P[i0, 0]) + c1 * (P[j, 1] - P[i0, 1])
+                    + c2 * (P[j, 2] - P[i0, 2]))
             if i3 < 0 or v > bestv:
                 i3 = j
                 bestv = v
@@ -680,7 +661,8 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
 
     Returns ``(T, N, order, P)``: ``P`` the points ``unit[order]`` normalised, ``order`` the
     Hilbert-curve order of the input rows; ``T`` (2 n - 4, 3) int32 counter-clockwise triangles
-    indexing ``P``, sorted by their smallest vertex, and ``N`` their neighbours (``N[t, k]``
+    indexing ``P``, sorted by their smallest vertex and each starting at its largest angle, and
+    ``N`` their neighbours (``N[t, k]``
     across the edge opposite ``T[t, k]``).  Compiled loops over this numbering touch memory
     almost in order.
 
@@ -729,10 +711,10 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     rank = np.empty(n, np.int32)
     rank[order] = np.arange(n, dtype=np.int32)
     rank = rank[brio]
-    P[rank] = P.copy()
     T2 = np.empty_like(T)
     N2 = np.empty_like(N)
-    _renumber(T, N, rank, T2, N2, np.empty(n + 1, np.int64), work, np.empty(cap, np.int32))
+    _renumber(T, N, rank, P, T2, N2, np.empty(n + 1, np.int64), work, np.empty(cap, np.int32))
+    P[rank] = P.copy()
     return T2, N2, order, P
 
 
@@ -777,7 +759,10 @@ def spherical_delaunay(unit_points, *, check_duplicates: bool = True,
     -------
     triangles : (2 n - 4, 3) ndarray of int64
         Triangles counter-clockwise seen from outside the hull (for points spread over the
-        sphere: ``det(a, b, c) > 0``); every point is a vertex.
+        sphere: ``det(a, b, c) > 0``); every point is a vertex.  Sorted by their first vertex
+        along a Hilbert curve (neighbouring triangles are close in memory), each starting at
+        its largest angle (where ``(b - a) x (c - a)``, the circumcentre's direction, is best
+        conditioned).
     neighbors : (2 n - 4, 3) ndarray of int64
         ``neighbors[t, k]`` is the triangle across the edge opposite ``triangles[t, k]``.
 
@@ -810,11 +795,14 @@ def spherical_delaunay(unit_points, *, check_duplicates: bool = True,
 
 
 @njit(cache=True)
-def _renumber(T, N, rank, T2, N2, start, key, new):  # pragma: no cover - compiled
+def _renumber(T, N, rank, P, T2, N2, start, key, new):  # pragma: no cover - compiled
     """``T2 = rank[T]`` with the triangles sorted by their smallest new vertex (a counting
     sort), ``N2`` the neighbours renumbered alike.  With points numbered along a space-filling
-    curve, the triangles around a point end up close in memory.  Work space: ``start``
-    (n + 1,) int64, ``key`` and ``new`` (nt,) int32."""
+    curve, the triangles around a point end up close in memory.  Each triangle is also rotated
+    (orientation kept) to start at its largest angle, opposite its longest edge: there
+    ``(b - a) x (c - a)`` loses least to rounding, so circumcentres computed from the triangles
+    as given are as accurate as that float formula allows.  Work space: ``start`` (n + 1,)
+    int64, ``key`` and ``new`` (nt,) int32."""
     nt = T.shape[0]
     n = rank.shape[0]
     start[:] = 0
@@ -829,10 +817,21 @@ def _renumber(T, N, rank, T2, N2, start, key, new):  # pragma: no cover - compil
         new[t] = start[m]
         start[m] += 1
     for t in range(nt):
+        # the corner opposite the longest edge
+        best = -1.0
+        r = 0
+        for k in range(3):
+            p = T[t, (k + 1) % 3]
+            q = T[t, (k + 2) % 3]
+            d0 = P[p, 0] - P[q, 0]
+            d1 = P[p, 1] - P[q, 1]
+            d2 = P[p, 2] - P[q, 2]
+            d = d0 * d0 + d1 * d1 + d2 * d2
+            if d > best:
+                best = d
+                r = k
         s = new[t]
-        T2[s, 0] = rank[T[t, 0]]
-        T2[s, 1] = rank[T[t, 1]]
-        T2[s, 2] = rank[T[t, 2]]
-        N2[s, 0] = new[N[t, 0]]
-        N2[s, 1] = new[N[t, 1]]
-        N2[s, 2] = new[N[t, 2]]
+        for k in range(3):
+            j = (r + k) % 3
+            T2[s, k] = rank[T[t, j]]
+            N2[s, k] = new[N[t, j]]
