@@ -277,6 +277,8 @@ def voronoi_cells(T, N, order, P, outward):
     nt = T.shape[0]
     n = P.shape[0]
     nc = 3 * nt
+    # work arrays (corner and edge numbers < 3 nt) in 32 bits where they fit
+    idx = np.int32 if 3 * nt < 2**31 - 1 else np.int64
     triangles = np.empty((nt, 3), np.int64)
     neighbors = np.empty((nt, 3), np.int64)
     centres = np.empty((nt, 3))
@@ -289,7 +291,7 @@ def voronoi_cells(T, N, order, P, outward):
     areas = np.empty(n)
     ok, min_edge2 = _voronoi_cells(
         T, N, order, P, outward, triangles, neighbors, centres, cell_ptr, cell_vertices,
-        cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, np.int64),
-        np.empty(n, np.int64), np.empty((nt, 3), np.int64))
+        cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, idx),
+        np.empty(n, idx), np.empty((nt, 3), idx))
     return (ok, triangles, neighbors, centres, cell_ptr, cell_vertices, cell_neighbors,
             cell_edges, edge_cells, edge_vertices, areas, min_edge2)

@@ -659,8 +659,8 @@ def _duplicate_error(pts: np.ndarray, name: str) -> DegenerateInputError | None:
 def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     """The construction on validated unit vectors, without the duplicate check.
 
-    Returns ``(T, N, order, P)``: ``P`` the points ``unit[order]`` normalised, ``order`` the
-    Hilbert-curve order of the input rows; ``T`` (2 n - 4, 3) int32 counter-clockwise triangles
+    Returns ``(T, N, order, P)``: ``P = unit[order]``, ``order`` the Hilbert-curve order of the
+    input rows (the construction itself works on the normalised rows); ``T`` (2 n - 4, 3) int32 counter-clockwise triangles
     indexing ``P``, sorted by their smallest vertex and each starting at its largest angle, and
     ``N`` their neighbours (``N[t, k]``
     across the edge opposite ``T[t, k]``).  Compiled loops over this numbering touch memory
@@ -714,8 +714,10 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     T2 = np.empty_like(T)
     N2 = np.empty_like(N)
     _renumber(T, N, rank, P, T2, N2, np.empty(n + 1, np.int64), work, np.empty(cap, np.int32))
-    P[rank] = P.copy()
-    return T2, N2, order, P
+    del P
+    # the points as given (not normalised), so that circumcentres and areas computed from them
+    # and these triangles are those anyone computes from the caller's points
+    return T2, N2, order, np.ascontiguousarray(unit[order])
 
 
 @njit(cache=True)
