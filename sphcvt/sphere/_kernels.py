@@ -97,7 +97,7 @@ def _facet_centre(P, i0, i1, i2, outward, t, out, j):  # pragma: no cover - comp
 
 
 @njit(cache=True)
-def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_ptr,
+def _voronoi_cells(T, N, order, P, outward, triangles, centres, cell_ptr,
                    cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices, areas,
                    head, count, edge_of):  # pragma: no cover - compiled
     nt = T.shape[0]
@@ -113,7 +113,6 @@ def _voronoi_cells(T, N, order, P, outward, triangles, neighbors, centres, cell_
             head[v] = 3 * t + k
             count[v] += 1
             triangles[t, k] = order[v]
-            neighbors[t, k] = N[t, k]
         _facet_centre(P, T[t, 0], T[t, 1], T[t, 2], outward, t, centres, t)
     cell_ptr[0] = 0
     for i in range(n):
@@ -261,8 +260,9 @@ def voronoi_cells(T, N, order, P, outward):
     -------
     ok : bool
         False when ``T`` is not a closed triangulated surface with every point a vertex.
-    triangles, neighbors : (nt, 3) int64
-        The triangulation in output point numbering (triangles in the order of ``T``).
+    triangles : (nt, 3) int64
+        The triangles in output point numbering, in the order of ``T`` (so ``N`` stays their
+        neighbour table).
     centres : (nt, 3) float64
         Voronoi vertices (unit vectors) of the triangles.
     cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
@@ -280,7 +280,6 @@ def voronoi_cells(T, N, order, P, outward):
     # work arrays (corner and edge numbers < 3 nt) in 32 bits where they fit
     idx = np.int32 if 3 * nt < 2**31 - 1 else np.int64
     triangles = np.empty((nt, 3), np.int64)
-    neighbors = np.empty((nt, 3), np.int64)
     centres = np.empty((nt, 3))
     cell_ptr = np.empty(n + 1, np.int64)
     cell_vertices = np.empty(nc, np.int64)
@@ -290,8 +289,8 @@ def voronoi_cells(T, N, order, P, outward):
     edge_vertices = np.empty((nc // 2, 2), np.int64)
     areas = np.empty(n)
     ok, min_edge2 = _voronoi_cells(
-        T, N, order, P, outward, triangles, neighbors, centres, cell_ptr, cell_vertices,
+        T, N, order, P, outward, triangles, centres, cell_ptr, cell_vertices,
         cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, idx),
         np.empty(n, idx), np.empty((nt, 3), idx))
-    return (ok, triangles, neighbors, centres, cell_ptr, cell_vertices, cell_neighbors,
+    return (ok, triangles, centres, cell_ptr, cell_vertices, cell_neighbors,
             cell_edges, edge_cells, edge_vertices, areas, min_edge2)

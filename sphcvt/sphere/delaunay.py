@@ -338,19 +338,43 @@ def hilbert_keys(unit: np.ndarray) -> tuple[np.ndarray, int]:
     return _hilbert_keys(np.ascontiguousarray(unit, dtype=np.float64), bits), bits
 
 
-def insertion_order(unit: np.ndarray, *, seed: int = 0, keys=None) -> np.ndarray:
+@njit(cache=True)
+def _rounds_along_curve(curve, rounds, top):  # pragma: no cover - compiled
+    """The BRIO order: round ``top`` first, ..., round 0 last; inside each round the order of
+    ``curve``, backwards in odd rounds (a counting sort by round)."""
+    n = curve.shape[0]
+    count = np.zeros(top + 1, np.int64)
+    for i in range(n):
+        count[rounds[i]] += 1
+    head = np.empty(top + 1, np.int64)
+    acc = 0
+    for r in range(top, -1, -1):
+        head[r] = acc + (count[r] - 1 if r % 2 == 1 else 0)
+        acc += count[r]
+    out = np.empty(n, np.int64)
+    for j in range(n):
+        row = curve[j]
+        r = rounds[row]
+        out[head[r]] = row
+        head[r] += -1 if r % 2 == 1 else 1
+    return out
+
+
+def insertion_order(unit: np.ndarray, *, seed: int = 0, curve: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Biased randomized insertion order of points on the sphere, ``(n,)`` int64.
 
     Rounds of sizes about ``n / 2, n / 4, ...`` (each point joins the last round with
     probability 1/2, the one before with 1/4, ...), inserted smallest round first; inside a round
     points follow a Hilbert curve on the cube's faces, alternately forwards and backwards so that
     each round starts near where the previous one ended.  Deterministic for a given ``seed``.
-    ``keys`` is the result of :func:`hilbert_keys` when already computed.
+    ``curve`` is the Hilbert order (``argsort`` of :func:`hilbert_keys`) when already known.
     """
     n = len(unit)
-    keys, bits = hilbert_keys(unit) if keys is None else keys
+    if curve is None:
+        curve = np.argsort(hilbert_keys(unit)[0])
     if n < 64:
-        return np.argsort(keys, kind="stable").astype(np.int64)
+        return np.asarray(curve, dtype=np.int64)
     rng = np.random.default_rng(seed)
     # round index: 0 = last (largest) round; geometric with p = 1/2
     rounds = np.minimum(rng.geometric(0.5, size=n) - 1, 20).astype(np.int64)
@@ -364,9 +388,7 @@ def insertion_order(unit: np.ndarray, *, seed: int = 0, keys=None) -> np.ndarray
             top = r
             break
     rounds = np.minimum(rounds, top)
-    span = 3 + 2 * bits
-    keys = np.where(rounds % 2 == 1, (1 << span) - 1 - keys, keys)
-    return np.argsort(((top - rounds) << span) | keys).astype(np.int64)
+    return _rounds_along_curve(np.asarray(curve, dtype=np.int64), rounds, int(top))
 
 
 # --------------------------------------------------------------------------- the construction
@@ -676,8 +698,8 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
     n = len(unit)
     if n >= 2**28:
         raise DelaunayRefused(f"{name}: {n} points exceed the 32-bit indices of the kernel")
-    keys = hilbert_keys(unit)
-    brio = insertion_order(unit, keys=keys)
+    order = np.argsort(hilbert_keys(unit)[0])  # along the curve
+    brio = insertion_order(unit, curve=order)
     # triangulate the directions: normalising leaves each point within an ulp or two of the
     # sphere, so only (near-)duplicates can fall inside the hull of the others
     norms = np.sqrt(np.einsum("ij,ij->i", unit, unit))
@@ -707,7 +729,6 @@ def triangulate_unit(unit: np.ndarray, *, name: str = "points"):
         raise DelaunayRefused(f"incremental Delaunay failed (status {status}) at {name} row "
                               f"{int(brio[info])}")
     # renumber the points along the Hilbert curve (BRIO rounds interleave them)
-    order = np.argsort(keys[0])
     rank = np.empty(n, np.int32)
     rank[order] = np.arange(n, dtype=np.int32)
     rank = rank[brio]

@@ -181,9 +181,6 @@ class SphereVoronoi:
         Sphere radius.
     triangles : (nt, 3) ndarray of int64
         Delaunay triangles, counter-clockwise seen from outside the sphere.
-    triangle_neighbors : (nt, 3) ndarray of int64
-        ``triangle_neighbors[t, k]`` is the triangle across the edge opposite
-        ``triangles[t, k]``.
     vertices : (nt, 3) ndarray of float
         Voronoi vertices on the sphere; vertex ``j`` is the circumcentre of ``triangles[j]``.
     cell_ptr : (n + 1,) ndarray of int64
@@ -272,12 +269,12 @@ class SphereVoronoi:
 
     def _topology(self, tri: np.ndarray, nbr: np.ndarray, order: np.ndarray,
                   upts: np.ndarray, outward: np.ndarray) -> None:
-        (ok, triangles, neighbors, centres, cell_ptr, cv, cn, ce, ec, ev, areas,
+        (ok, triangles, centres, cell_ptr, cv, cn, ce, ec, ev, areas,
          min_edge2) = voronoi_cells(tri, nbr, order, upts, outward)
         if not ok:
             raise DegenerateInputError("the hull is not a closed triangulated surface")
         self.triangles = triangles
-        self.triangle_neighbors = neighbors
+        self._triangle_nbr = nbr  # int32 from the construction: int64 only when asked for
         self._unit_vertices = centres
         self.vertices = centres if self.radius == 1.0 else centres * self.radius
         self.cell_ptr = cell_ptr
@@ -308,6 +305,15 @@ class SphereVoronoi:
     def n_edges(self) -> int:
         """Number of Voronoi edges (= Delaunay edges)."""
         return len(self.edge_cells)
+
+    @property
+    def triangle_neighbors(self) -> np.ndarray:
+        """(nt, 3) int64: ``triangle_neighbors[t, k]`` is the triangle across the edge opposite
+        ``triangles[t, k]`` (the Delaunay adjacency; the convention of
+        :class:`sphcvt.sphere.repair.Triangulation`)."""
+        if self._triangle_nbr.dtype != np.int64:
+            self._triangle_nbr = self._triangle_nbr.astype(np.int64)
+        return self._triangle_nbr
 
     @property
     def cell_sizes(self) -> np.ndarray:
