@@ -78,6 +78,9 @@ class CellWidth:
         Known bounds (km); estimated on a 0.25-degree grid when not given.
     constant : bool
         True when the width is the same everywhere (exact closed-form moments are then used).
+    kernel : tuple, optional
+        A description of ``func`` that :mod:`sphcvt.grids.width_kernels` evaluates compiled
+        (the built-in widths set it; the density then evaluates fast).
 
     Attributes
     ----------
@@ -91,6 +94,7 @@ class CellWidth:
     h_min: float | None = None
     h_max: float | None = None
     constant: bool = False
+    kernel: tuple | None = None
 
     def __post_init__(self) -> None:
         if not callable(self.func):
@@ -130,7 +134,12 @@ class CellWidth:
         """The SCVT density ``ρ = (h_min / h)^4`` (maximum 1)."""
         if self.constant:
             return CellWidthDensity(float(self.h_min), h_min=float(self.h_min), name=self.name)
-        return CellWidthDensity(self.func, h_min=float(self.h_min), name=self.name)
+        dens = CellWidthDensity(self.func, h_min=float(self.h_min), name=self.name)
+        if self.kernel is not None:
+            from .width_kernels import fast_density
+
+            dens.fast = fast_density(self.kernel, float(self.h_min))
+        return dens
 
     def describe(self) -> dict:
         """JSON-friendly description: name, spec, h_min, h_max (km)."""
@@ -245,7 +254,9 @@ def refined_circle(lat: float, lon: float, radius_km: float, fine_km: float, coa
     # the minimum is at the centre, the maximum at the antipode
     h_min = float(width(np.array([lon]), np.array([lat]))[0])
     h_max = float(width(np.array([lon + 180.0]), np.array([-lat]))[0])
-    return CellWidth(width, name=name, spec=spec, h_min=h_min, h_max=h_max)
+    centre = lonlat_to_xyz(np.array([lon]), np.array([lat]))[0]
+    return CellWidth(width, name=name, spec=spec, h_min=h_min, h_max=h_max,
+                     kernel=("circle", centre, r, fine, coarse, w, rkm))
 
 
 def refined_box(lat_min: float, lat_max: float, lon_min: float, lon_max: float,
@@ -351,7 +362,8 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
     return CellWidth(lambda lo, la: interp_lonlat(glon, glat, gw, lo, la), name=name,
                      spec={"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
                            "checksum": float(np.round(gw.sum(), 6))},
-                     h_min=float(gw.min()), h_max=float(gw.max()))
+                     h_min=float(gw.min()), h_max=float(gw.max()),
+                     kernel=("grid", glon, glat, gw))
 
 
 def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: str = "lon",

@@ -183,6 +183,11 @@ class Run:
         self.rho = as_density(density)
         self.options = dict(options or {})
         self._evaluator_options = dict(evaluator_options or {})
+        if isinstance(self.surface, Sphere) and not self.rho.is_constant:
+            from ..sphere.repair import smooth_for
+
+            self._evaluator_options.setdefault("smooth",
+                                               smooth_for(max(self.stop.tol, accuracy)))
         z = start_points(points, self.rho, self.surface, self.rng)
         self.n = n = len(z)
         self.auto_degree = degree is None and not self.rho.is_constant
@@ -236,14 +241,18 @@ class Run:
         return self.evaluator.evaluate(points, base=self.ev if base is None else base)
 
     def raise_degree(self) -> bool:
-        """Raise an automatically chosen quadrature degree by 2 and re-evaluate the current
-        iterate (when the line search finds the quadrature energy and gradient inconsistent);
-        False when the degree was given or is at its maximum."""
+        """Make the quadrature more exact and re-evaluate the current iterate (when the line
+        search finds the quadrature energy and gradient inconsistent): first stop
+        interpolating a smooth density, then raise an automatically chosen degree by 2; False
+        when nothing is left to raise."""
         from ..sphere.triangle_rules import MAX_DEGREE
 
-        if not self.auto_degree or self.degree is None or self.degree + 2 > MAX_DEGREE:
+        if self._evaluator_options.get("smooth", 0.0) > 0:  # first: ρ at every node again
+            self._evaluator_options["smooth"] = 0.0
+        elif not self.auto_degree or self.degree is None or self.degree + 2 > MAX_DEGREE:
             return False
-        self.degree += 2
+        else:
+            self.degree += 2
         self.evaluator = self._make_evaluator(self.degree)
         self.ev = self.evaluator.evaluate(self.ev.points, base=self.ev)
         self.evaluations += 1

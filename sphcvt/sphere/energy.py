@@ -44,7 +44,7 @@ def _default_noise(density, radius):
 
 
 def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, values=None,
-                     noise=None) -> Evaluation:
+                     noise=None, smooth: float = 0.0) -> Evaluation:
     """The :class:`Evaluation` of a diagram's generators (moments by the engine).
 
     Parameters
@@ -61,13 +61,16 @@ def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, va
         Density values at quadrature nodes.
     noise : callable, optional
         ``noise(mass, energy)``: the energy's rounding-error estimate.
+    smooth : float
+        See :func:`sphcvt.tessellation.engine.sphere_moments` (0: ρ at every node).
     """
     from ..surfaces import Sphere
 
     surface = Sphere(vor.radius) if surface is None else surface
     if rule is None and not density.is_constant:
         rule = triangle_rule(DEFAULT_DEGREE)
-    areas, mass, M, E, kite = diagram_moments(vor, density, rule=rule, values=values)
+    areas, mass, M, E, kite = diagram_moments(vor, density, rule=rule, values=values,
+                                              smooth=smooth)
     z = vor.points
     grad = surface.tangent(z, 2.0 * (mass[:, None] * z - M))
     mom = CellMoments(mass=mass, first_moment=M, energy=E, points=z, surface=surface)

@@ -41,12 +41,13 @@ def edge_layout(vor: SphereVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return u, vor.unit_vertices, e4
 
 
-def diagram_moments(vor: SphereVoronoi, density, *, rule=None, values=None):
+def diagram_moments(vor: SphereVoronoi, density, *, rule=None, values=None,
+                    smooth: float = 0.0):
     """Areas, masses, first moments, energies and kite masses of a diagram's cells (see
     :func:`sphcvt.tessellation.engine.sphere_moments`)."""
     u, v, e4 = edge_layout(vor)
     return sphere_moments(vor.points, u, v, e4, radius=vor.radius, density=density, rule=rule,
-                          values=values)
+                          values=values, smooth=smooth)
 
 
 def cell_moments(diagram: SphereVoronoi, density=None, *, degree: int | None = None) -> CellMoments:

@@ -35,6 +35,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from .._validate import positive_float, positive_int
 from ..density import Density, as_density
+from ..errors import InputError
 from ..tessellation.engine import (DensityValues, constant_energy, sphere_constant_moments,
                                    sphere_constant_moments_tri, sphere_moments, triangle_edges)
 from ..tessellation.evaluation import CellMoments, Evaluation
@@ -44,7 +45,7 @@ from ..tolerances import tol
 from .triangle_rules import DEFAULT_DEGREE, triangle_rule
 
 __all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip", "spatial_order",
-           "voronoi_edge_midpoints", "FLIP_TOL"]
+           "voronoi_edge_midpoints", "FLIP_TOL", "SMOOTH", "smooth_for"]
 
 _EPS = np.finfo(float).eps
 #: relative threshold of the flip test (``sphcvt.tol.flip``):
@@ -53,6 +54,24 @@ FLIP_TOL = tol.flip
 
 #: the evaluations of this module are the package's one evaluation type
 FastEvaluation = Evaluation
+
+#: default relative variation of ρ over a fan triangle below which it is interpolated
+#: linearly from the corners instead of evaluated at the quadrature nodes: 0, exact node
+#: evaluation (the optimizers choose a positive value from their tolerance, see
+#: :func:`smooth_for`)
+SMOOTH = 0.0
+
+
+def smooth_for(tol: float) -> float:
+    """The ``smooth`` threshold for a run to the residual ``tol``: ``min(1e-2, 10 tol)``, and 0
+    (ρ at every node) for ``tol <= 1e-6``.
+
+    Measured on the 60-15 km density (472k cells): the centroids with ρ interpolated differ
+    from those with ρ at the nodes by about ``1.7e-4 smooth`` (rms; 1.7e-7 at 1e-3), far below
+    ``tol``; at tight tolerances the interpolation's small kinks would disturb the line
+    searches, so it is off.
+    """
+    return 0.0 if tol <= 1e-6 else min(1e-2, 10.0 * float(tol))
 
 
 # --------------------------------------------------------------------------- compiled kernels
@@ -257,6 +276,12 @@ class Evaluator:
         Give up the repair (and compute the hull) after ``max_flip_fraction * n`` flips.
     surface : Sphere, optional
         The sphere (default ``Sphere(radius)``).
+    smooth : float
+        With ``smooth > 0`` a non-constant density is evaluated at the generators and Voronoi
+        vertices first: cells over which it is constant (to 1e-12) take the closed forms, fan
+        triangles over whose corners it varies by at most ``smooth`` (relative) are integrated
+        with it interpolated linearly, the others at the quadrature rule's nodes (default
+        :data:`SMOOTH` = 0: always at the nodes; the optimizers use :func:`smooth_for`).
 
     Notes
     -----
@@ -269,7 +294,8 @@ class Evaluator:
     """
 
     def __init__(self, density=None, *, radius: float = 1.0, degree: int | None = None,
-                 repair: bool = True, max_flip_fraction: float = 0.25, surface=None) -> None:
+                 repair: bool = True, max_flip_fraction: float = 0.25, surface=None,
+                 smooth: float = None) -> None:
         from ..surfaces import Sphere, resolve_surface
 
         self.surface = resolve_surface(surface, radius)
@@ -284,6 +310,9 @@ class Evaluator:
         bary, w = triangle_rule(self.degree)
         self._rule = (np.ascontiguousarray(bary), w)
         self._values = DensityValues(self.density)
+        self.smooth = SMOOTH if smooth is None else float(smooth)
+        if not (np.isfinite(self.smooth) and 0.0 <= self.smooth < 1.0):
+            raise InputError(f"smooth must be in [0, 1), got {smooth}")
         self.stats = {"evaluations": 0, "repairs": 0, "hulls": 0, "core": 0, "flips": 0,
                       "failed_repairs": 0}
         if self.density.is_constant:
@@ -388,7 +417,7 @@ class Evaluator:
         self._last = None
         vor = SphereVoronoi(pts, radius=self.radius, check_duplicates=False)
         return evaluate_diagram(vor, self.density, surface=self.surface, rule=self._rule,
-                                values=self._values, noise=self._noise)
+                                values=self._values, noise=self._noise, smooth=self.smooth)
 
     def _noise(self, mass: np.ndarray, energy: float) -> float:
         """An estimate of the rounding error of the energy (absolute)."""
@@ -424,7 +453,8 @@ class Evaluator:
             e4 = triangle_edges(triang.triangles, triang.neighbors)
             areas, mass, M, E, kite = sphere_moments(pts, u, v, e4, radius=R,
                                                      density=self.density, rule=self._rule,
-                                                     values=self._values)
+                                                     values=self._values, smooth=self.smooth,
+                                                     stats=self.stats)
             if abs(areas.sum() - 4.0 * np.pi * R * R) > tol.cover * 4.0 * np.pi * R * R:
                 return None
             edges = np.ascontiguousarray(e4[:, 2:4])

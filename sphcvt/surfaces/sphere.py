@@ -70,8 +70,9 @@ class Sphere(Surface):
         return out
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-        """``v - (v·u) u`` with ``u = z / |z|`` row-wise (a new array)."""
-        u = points / np.sqrt(np.einsum("ij,ij->i", points, points))[:, None]
+        """``v - (v·u) u`` with ``u = z / R`` row-wise (a new array; ``points`` on the
+        sphere)."""
+        u = points / self.radius
         return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
 
     def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
@@ -122,13 +123,13 @@ class Sphere(Surface):
 
     # ------------------------------------------------------------------ evaluation
     def evaluator(self, density=None, *, degree: int | None = None, repair: bool = True,
-                  max_flip_fraction: float = 0.25):
+                  max_flip_fraction: float = 0.25, smooth: float | None = None):
         """A :class:`sphcvt.sphere.repair.Evaluator` (flip repair of the last triangulation;
-        ``repair=False`` builds a fresh hull every time)."""
+        ``repair=False`` builds a fresh hull every time; ``smooth``: see there)."""
         from ..sphere.repair import Evaluator
 
         return Evaluator(density, surface=self, degree=degree, repair=repair,
-                         max_flip_fraction=max_flip_fraction)
+                         max_flip_fraction=max_flip_fraction, smooth=smooth)
 
     def evaluate(self, points, density=None, *, degree: int | None = None):
         """One evaluation of ``points`` (validated) -- a convenience for a single call."""

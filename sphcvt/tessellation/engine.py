@@ -43,6 +43,10 @@ __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments
 
 _QCHUNK = 1 << 16  # Delaunay edges (two fan triangles each) or pieces per quadrature block
 
+#: a cell over which a density varies by at most this much (relative) is integrated with the
+#: constant-density closed forms (with ``smooth > 0``)
+FLAT = 1e-12
+
 
 # --------------------------------------------------------------------------- the sphere
 @njit(cache=True)
@@ -121,68 +125,155 @@ def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
     return area, fm
 
 
+@njit(cache=True, inline="always")
+def _fan_corners(e4, f):  # pragma: no cover - compiled
+    """Cell and corner vertices of fan f: side 0 of edge e is ``(p1, v[t2], v[t])``, side 1
+    ``(p2, v[t], v[t2])``."""
+    e = f // 2
+    if f % 2 == 0:
+        return e, e4[e, 2], e4[e, 1], e4[e, 0]
+    return e, e4[e, 3], e4[e, 0], e4[e, 1]
+
+
 @njit(cache=True)
-def _sphere_fan_nodes(u, v, e4, lo, hi, bary, w):  # pragma: no cover - compiled
-    """Quadrature nodes (2m, q, 3) and area weights (2m, q) of the two fans of edges lo:hi;
-    row ``2j`` is the fan of ``p1`` on edge ``lo + j``, row ``2j + 1`` that of ``p2``."""
-    m = hi - lo
+def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
+    """Quadrature nodes (m, q, 3) and area weights (m, q) of the fans ``fans`` (fan f is
+    side ``f % 2`` of edge ``f // 2``)."""
+    m = fans.shape[0]
     q = w.shape[0]
-    nodes = np.empty((2 * m, q, 3))
-    wts = np.empty((2 * m, q))
-    for j in range(m):
-        e = lo + j
-        t = e4[e, 0]
-        t2 = e4[e, 1]
-        for side in range(2):
-            if side == 0:
-                p = e4[e, 2]
-                ia = t2
-                ib = t
-            else:
-                p = e4[e, 3]
-                ia = t
-                ib = t2
-            sph_fan_nodes_into(nodes, wts, 2 * j + side, bary, w, u[p, 0], u[p, 1], u[p, 2],
-                               v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
+    nodes = np.empty((m, q, 3))
+    wts = np.empty((m, q))
+    for r in range(m):
+        _, p, ia, ib = _fan_corners(e4, fans[r])
+        sph_fan_nodes_into(nodes, wts, r, bary, w, u[p, 0], u[p, 1], u[p, 2],
+                           v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
     return nodes, wts
 
 
+@njit(cache=True, inline="always")
+def _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite):  # pragma: no cover
+    mass[p] += s
+    fm[p, 0] += s0
+    fm[p, 1] += s1
+    fm[p, 2] += s2
+    energy[p] += se
+    kite[e] += s
+
+
 @njit(cache=True)
-def _sphere_fan_accumulate(u, e4, lo, nodes, vals, mass, fm, energy, kite):  # pragma: no cover
-    """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell."""
-    m = nodes.shape[0] // 2
+def _sphere_fan_accumulate(u, e4, fans, nodes, vals, mass, fm, energy, kite):  # pragma: no cover
+    """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell (and its
+    mass to its edge's kite)."""
     q = nodes.shape[1]
-    for j in range(m):
-        e = lo + j
-        ksum = 0.0
-        for side in range(2):
-            p = e4[e, 2 + side]
-            r = 2 * j + side
-            s = 0.0
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            se = 0.0
-            for i in range(q):
-                val = vals[r, i]
-                x0 = nodes[r, i, 0]
-                x1 = nodes[r, i, 1]
-                x2 = nodes[r, i, 2]
-                d0 = x0 - u[p, 0]
-                d1 = x1 - u[p, 1]
-                d2 = x2 - u[p, 2]
-                s += val
-                s0 += val * x0
-                s1 += val * x1
-                s2 += val * x2
-                se += val * (d0 * d0 + d1 * d1 + d2 * d2)
-            mass[p] += s
-            fm[p, 0] += s0
-            fm[p, 1] += s1
-            fm[p, 2] += s2
-            energy[p] += se
-            ksum += s
-        kite[e] = ksum
+    for r in range(fans.shape[0]):
+        e, p, _, _ = _fan_corners(e4, fans[r])
+        s = 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        se = 0.0
+        for i in range(q):
+            val = vals[r, i]
+            x0 = nodes[r, i, 0]
+            x1 = nodes[r, i, 1]
+            x2 = nodes[r, i, 2]
+            d0 = x0 - u[p, 0]
+            d1 = x1 - u[p, 1]
+            d2 = x2 - u[p, 2]
+            s += val
+            s0 += val * x0
+            s1 += val * x1
+            s2 += val * x2
+            se += val * (d0 * d0 + d1 * d1 + d2 * d2)
+        _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite)
+
+
+@njit(cache=True)
+def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass, fm, energy,
+                            kite, area):  # pragma: no cover - compiled
+    """Moments of a non-constant density from its values at the generators (``rho_z``) and
+    Voronoi vertices (``rho_v``), in three tiers:
+
+    * a cell over whose generator and vertices ρ varies by at most ``flat`` (relative) takes
+      the constant-density closed forms with ρ = its generator's value;
+    * any other fan over whose three corners ρ varies by at most ``smooth`` is integrated with
+      ρ interpolated linearly from its corners;
+    * the remaining fans' ids are returned, to be integrated with ρ at the rule's nodes (fan f:
+      side ``f % 2`` of edge ``f // 2``).
+
+    Every fan's area is added to ``area`` on the way.
+    """
+    n = u.shape[0]
+    ne = e4.shape[0]
+    q = w.shape[0]
+    lo = rho_z.copy()
+    hi = rho_z.copy()
+    for e in range(ne):
+        for k in range(2):
+            t = e4[e, k]
+            r = rho_v[t]
+            for c in range(2, 4):
+                p = e4[e, c]
+                if r < lo[p]:
+                    lo[p] = r
+                if r > hi[p]:
+                    hi[p] = r
+    is_flat = np.empty(n, np.bool_)
+    for p in range(n):
+        is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
+    rough = np.empty(2 * ne, np.int64)
+    nr = 0
+    y = np.empty((1, q, 3))
+    wt = np.empty((1, q))
+    for f in range(2 * ne):
+        e, p, ia, ib = _fan_corners(e4, f)
+        a_f = sph_tri_area(u[p, 0], u[p, 1], u[p, 2], v[ia, 0], v[ia, 1], v[ia, 2],
+                           v[ib, 0], v[ib, 1], v[ib, 2])
+        area[p] += a_f
+        ra = rho_z[p]
+        if is_flat[p]:
+            m0, m1, m2 = arc_moment(v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
+            mass[p] += ra * a_f
+            fm[p, 0] += ra * m0
+            fm[p, 1] += ra * m1
+            fm[p, 2] += ra * m2
+            kite[e] += ra * a_f
+            continue
+        rb = rho_v[ia]
+        rc = rho_v[ib]
+        top = max(ra, max(rb, rc))
+        bot = min(ra, min(rb, rc))
+        if top - bot > smooth * top:
+            rough[nr] = f
+            nr += 1
+            continue
+        sph_fan_nodes_into(y, wt, 0, bary, w, u[p, 0], u[p, 1], u[p, 2],
+                           v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
+        s = 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        se = 0.0
+        for i in range(q):
+            val = wt[0, i] * (bary[i, 0] * ra + bary[i, 1] * rb + bary[i, 2] * rc)
+            x0 = y[0, i, 0]
+            x1 = y[0, i, 1]
+            x2 = y[0, i, 2]
+            d0 = x0 - u[p, 0]
+            d1 = x1 - u[p, 1]
+            d2 = x2 - u[p, 2]
+            s += val
+            s0 += val * x0
+            s1 += val * x1
+            s2 += val * x2
+            se += val * (d0 * d0 + d1 * d1 + d2 * d2)
+        _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite)
+    for p in range(n):  # the closed-form energy of the flat cells: 2 m - 2 z.M on |x| = 1
+        if is_flat[p]:
+            ep = 2.0 * mass[p] - 2.0 * (u[p, 0] * fm[p, 0] + u[p, 1] * fm[p, 1]
+                                        + u[p, 2] * fm[p, 2])
+            energy[p] = ep if ep > 0.0 else 0.0
+    return rough[:nr].copy()
 
 
 @njit(cache=True)
@@ -222,13 +313,15 @@ def constant_energy(radius: float, mass: np.ndarray, points: np.ndarray,
 class DensityValues:
     """ρ at quadrature nodes, checked once: the nodes are finite points on the surface by
     construction, so only the returned values are validated (``Density.__call__`` would
-    re-validate the points)."""
+    re-validate the points).  A density with a ``fast`` attribute (a compiled evaluator, e.g.
+    the built-in cell widths') is evaluated by it."""
 
     def __init__(self, density) -> None:
         self.density = density
+        self._eval = getattr(density, "fast", None) or density.evaluate
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        values = np.asarray(self.density.evaluate(x))
+        values = np.asarray(self._eval(x))
         if values.shape != (len(x),):
             return self.density(x)  # the density's own error message (or broadcast)
         values = values.astype(np.float64, copy=False)
@@ -239,7 +332,8 @@ class DensityValues:
 
 
 def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndarray, *,
-                   radius: float, density, rule=None, values: DensityValues | None = None):
+                   radius: float, density, rule=None, values: DensityValues | None = None,
+                   smooth: float = 0.0, stats: dict | None = None):
     """All moments of a spherical Voronoi diagram in the edge layout.
 
     Parameters
@@ -260,6 +354,14 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         Planar triangle rule for a non-constant density.
     values : DensityValues, optional
         The density evaluator to use at the nodes.
+    smooth : float
+        With ``smooth > 0`` ρ is evaluated at the generators and Voronoi vertices first: cells
+        over which it varies by at most :data:`FLAT` take the closed forms, fans over whose
+        three corners it varies by at most ``smooth`` (relative to its largest value there)
+        are integrated with ρ interpolated linearly from the corners, the others at the
+        rule's nodes; 0 evaluates ρ at every node.
+    stats : dict, optional
+        Counts ``fans`` and ``rough_fans`` (those integrated at the nodes) are added here.
 
     Returns
     -------
@@ -288,14 +390,27 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     mass = np.zeros(n)
     fm = np.zeros((n, 3))
     en = np.zeros(n)
-    kite = np.empty(ne)
-    for lo in range(0, ne, _QCHUNK):
-        hi = min(lo + _QCHUNK, ne)
-        nodes, wts = _sphere_fan_nodes(u, v, e4, lo, hi, bary, w)
+    kite = np.zeros(ne)
+    if smooth > 0:
+        # ρ at the corners (generators and Voronoi vertices): fans where it hardly varies are
+        # integrated with it interpolated, the others at the rule's nodes
+        area = np.zeros(n)
+        rough = _sphere_density_moments(u, v, e4, vals(points), vals(v * R), bary, w, smooth,
+                                        FLAT, mass, fm, en, kite, area)
+    else:
+        area = None
+        rough = np.arange(2 * ne, dtype=np.int64)
+    for lo in range(0, len(rough), 2 * _QCHUNK):
+        fans = rough[lo:lo + 2 * _QCHUNK]
+        nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
         m_, q = wts.shape
         rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
-        _sphere_fan_accumulate(u, e4, lo, nodes, rho * wts, mass, fm, en, kite)
-    area, _ = sphere_constant_moments(u, v, e4, np.empty(ne))
+        _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, mass, fm, en, kite)
+    if stats is not None:
+        stats["rough_fans"] = stats.get("rough_fans", 0) + len(rough)
+        stats["fans"] = stats.get("fans", 0) + 2 * ne
+    if area is None:
+        area, _ = sphere_constant_moments(u, v, e4, np.empty(ne))
     check_not_all_zero(mass, density.name)
     return area * (R * R), mass * (R * R), fm * R**3, en * R**4, kite * (R * R)
 

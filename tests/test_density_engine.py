@@ -1,0 +1,62 @@
+"""Variable densities in the moment engine: compiled width densities, and the three tiers
+(closed forms where ρ is flat, interpolation where it is smooth, nodes elsewhere)."""
+
+import numpy as np
+import pytest
+
+from sphcvt.grids.resolution import MPAS_EARTH_RADIUS, from_lonlat_grid, refined_circle
+from sphcvt.sphere.repair import smooth_for
+from sphcvt.surfaces import Sphere
+
+
+def test_compiled_width_densities_match_numpy():
+    x = np.random.default_rng(0).standard_normal((20000, 3)) * MPAS_EARTH_RADIUS
+    w = refined_circle(40.0, -100.0, 2000.0, 30.0, 120.0).density()
+    assert w.fast is not None
+    np.testing.assert_allclose(w.fast(x), w.evaluate(x), rtol=1e-12)
+    lon = np.linspace(-180, 180, 73)
+    lat = np.linspace(-90, 90, 37)
+    W = 30 + 20 * np.cos(np.radians(lat))[:, None] + 5 * np.sin(np.radians(lon))[None, :]
+    g = from_lonlat_grid(lon, lat, W).density()
+    np.testing.assert_allclose(g.fast(x), g.evaluate(x), rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def refined_points():
+    w = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)
+    S = Sphere(MPAS_EARTH_RADIUS)
+    return S, w.density(), S.sample(6000, w.density(), 3)
+
+
+def test_tiers_agree_with_nodes_everywhere(refined_points):
+    S, rho, z = refined_points
+    exact = S.evaluator(rho, degree=6, smooth=0.0).evaluate(z)
+    ev = S.evaluator(rho, degree=6, smooth=1e-3)
+    tiered = ev.evaluate(z)
+    d = tiered.constrained_centroids - exact.constrained_centroids
+    r = np.sqrt((d * d).sum(1) / exact.areas)
+    assert np.sqrt(np.mean(r * r)) < 1e-6 and r.max() < 1e-4
+    np.testing.assert_allclose(tiered.moments.mass, exact.moments.mass, rtol=1e-4)
+    assert tiered.energy == pytest.approx(exact.energy, rel=1e-5)  # measured 2.8e-6
+    np.testing.assert_allclose(tiered.areas, exact.areas, rtol=1e-10)
+    assert tiered.kite_mass.sum() == pytest.approx(tiered.moments.mass.sum(), rel=1e-12)
+    # most fans avoided the density at the nodes (flat or smooth there)
+    assert ev.stats["rough_fans"] < 0.5 * ev.stats["fans"]
+
+
+def test_flat_cells_use_the_closed_forms():
+    # a density that is exactly constant (but not declared so) gives the constant moments
+    S = Sphere(2.0)
+    z = S.sample(500, None, 1)
+    const = S.evaluator(None).evaluate(z)
+    flat = S.evaluator(lambda x: np.full(len(x), 1.0), degree=4, smooth=1e-3).evaluate(z)
+    np.testing.assert_allclose(flat.moments.mass, const.moments.mass, rtol=1e-13)
+    np.testing.assert_allclose(flat.moments.first_moment, const.moments.first_moment,
+                               rtol=1e-12, atol=1e-14)
+    assert flat.energy == pytest.approx(const.energy, rel=1e-12)
+
+
+def test_smooth_threshold_follows_the_tolerance():
+    assert smooth_for(1e-6) == 0.0 and smooth_for(1e-7) == 0.0
+    assert smooth_for(1e-5) == pytest.approx(1e-4)
+    assert smooth_for(1e-4) == pytest.approx(1e-3) and smooth_for(1.0) == 1e-2
