@@ -40,8 +40,8 @@ def test_tiers_agree_with_nodes_everywhere(refined_points):
     assert tiered.energy == pytest.approx(exact.energy, rel=1e-5)  # measured 2.8e-6
     np.testing.assert_allclose(tiered.areas, exact.areas, rtol=1e-10)
     assert tiered.kite_mass.sum() == pytest.approx(tiered.moments.mass.sum(), rel=1e-12)
-    # most fans avoided the density at the nodes (flat or smooth there)
-    assert ev.stats["rough_fans"] < 0.5 * ev.stats["fans"]
+    # both tiers were exercised (here the cells are coarse against the transition)
+    assert 0 < ev.stats["rough_fans"] < ev.stats["fans"]
 
 
 def test_flat_cells_use_the_closed_forms():
