@@ -9,16 +9,6 @@ Public API (heavy optional parts -- plotting, NetCDF -- are imported lazily by t
 
 __version__ = "0.1.0"
 
-from .density import (  # noqa: E402
-    CellWidthDensity,
-    ConstantDensity,
-    Density,
-    FunctionDensity,
-    LonLatGridDensity,
-    as_density,
-    lonlat_to_xyz,
-    xyz_to_lonlat,
-)
 from .errors import (  # noqa: E402
     ConvergenceWarning,
     DegenerateInputError,
@@ -27,18 +17,30 @@ from .errors import (  # noqa: E402
     InputError,
     SphcvtError,
 )
-from .sphere.energy import Evaluation, evaluate  # noqa: E402
-from .sphere.moments import CellMoments, cell_moments  # noqa: E402
-from .sphere.pointsets import fibonacci, icosahedral, uniform_random  # noqa: E402
-from .sphere.voronoi import SphereVoronoi  # noqa: E402
-from .optimize import CCVTResult, StopRule  # noqa: E402
-from .sphere.sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
-from .surface import Sphere, Surface  # noqa: E402
 from .tolerances import tol  # noqa: E402
 
-#: public names imported on first use (optimizers pull in numba kernels; products pull in
+#: public names imported on first use (numpy, scipy and the numba kernels load with the first
+#: name that needs them, so ``import sphcvt`` and ``sphcvt --help`` stay fast; products pull in
 #: heavy optional dependencies)
 _LAZY = {
+    **dict.fromkeys(("CellWidthDensity", "ConstantDensity", "Density", "FunctionDensity",
+                     "LonLatGridDensity", "as_density", "lonlat_to_xyz", "xyz_to_lonlat"),
+                    "sphcvt.density"),
+    "Evaluation": "sphcvt.sphere.energy",
+    "evaluate": "sphcvt.sphere.energy",
+    "CellMoments": "sphcvt.sphere.moments",
+    "cell_moments": "sphcvt.sphere.moments",
+    "fibonacci": "sphcvt.sphere.pointsets",
+    "icosahedral": "sphcvt.sphere.pointsets",
+    "uniform_random": "sphcvt.sphere.pointsets",
+    "SphereVoronoi": "sphcvt.sphere.voronoi",
+    "CCVTResult": "sphcvt.optimize",
+    "StopRule": "sphcvt.optimize",
+    "DensitySampler": "sphcvt.sphere.sampling",
+    "monte_carlo_points": "sphcvt.sphere.sampling",
+    "sample": "sphcvt.sphere.sampling",
+    "Sphere": "sphcvt.surface",
+    "Surface": "sphcvt.surface",
     "lloyd": "sphcvt.optimize.lloyd",
     "macqueen": "sphcvt.optimize.macqueen",
     "probabilistic_lloyd": "sphcvt.optimize.plloyd",
@@ -67,6 +69,10 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    import importlib.util
+
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")  # a subpackage, e.g. sphcvt.grids
     raise AttributeError(f"module 'sphcvt' has no attribute {name!r}")
 
 __all__ = [

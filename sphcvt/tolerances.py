@@ -19,6 +19,10 @@ class Tolerances:
     ----------
     on_sphere : float
         Largest accepted ``| |x| - r | / r`` for an input point to count as lying on the sphere.
+    on_sphere_project : float
+        Points off the sphere by more than ``on_sphere`` but at most this much (relative) are
+        projected onto it with a warning instead of refused: the threshold of scipy's
+        ``SphericalVoronoi`` (coordinates rounded to 8 decimals are off by ~1e-8).
     duplicate : float
         Two generators closer than ``duplicate * r`` (chord length) are reported as duplicates.
     coplanar : float
@@ -29,6 +33,7 @@ class Tolerances:
     """
 
     on_sphere: float = 1e-10
+    on_sphere_project: float = 1e-6
     duplicate: float = 1e-10
     coplanar: float = 1e-12
     zero: float = 1e-14

@@ -111,11 +111,11 @@ def test_cli_checkpoint_and_resume(tmp_path):
               "--checkpoint", str(ck), "--checkpoint-every", "5", "--quiet", "--no-progress"]
     full = tmp_path / "full.npy"
     assert main(["ccvt", "--n", "642", "--method", "lbfgs", "--tol", "1e-9", "--seed", "2",
-                 "--max-evals", "40", "--quiet", "--no-progress", "--out", str(full)]) == 0
-    assert main(common + ["--max-evals", "22"]) == 0  # a run cut short by its budget
+                 "--max-evals", "40", "--quiet", "--no-progress", "--out", str(full)]) == 3
+    assert main(common + ["--max-evals", "22"]) == 3  # a run cut short by its budget (status 3)
     assert ck.exists()
     out = tmp_path / "resumed.npy"
-    assert main(common + ["--max-evals", "40", "--resume", "--out", str(out)]) == 0
+    assert main(common + ["--max-evals", "40", "--resume", "--out", str(out)]) == 3
     np.testing.assert_array_equal(np.load(out), np.load(full))
     assert main(["ccvt", "--n", "50", "--method", "lloyd", "--checkpoint", str(ck)]) == 2
     assert main(["ccvt", "--n", "50", "--method", "lbfgs", "--resume"]) == 2

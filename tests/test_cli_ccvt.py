@@ -26,17 +26,20 @@ def test_outputs_and_report(tmp_path, method, capsys):
     out, rep = tmp_path / "sub" / "points.npy", tmp_path / "report.json"
     rc = main(["ccvt", "--n", "64", "--density", "exp3pole", "--method", method, "--seed", "3",
                "--max-iter", "5", "--out", str(out), "--report", str(rep)])
-    assert rc == 0
+    assert rc == 3  # stopped by --max-iter before reaching --tol: results written, status 3
     pts = np.load(out)
     assert pts.shape == (64, 3) and pts.dtype == np.float64
     report = json.loads(rep.read_text())
     assert REPORT_KEYS <= set(report)
     assert report["n"] == 64 and report["method"] == method and report["seed"] == 3
     assert report["density"] == "exp3pole" and report["iterations"] == 5
+    assert report["converged"] is False
     ev = evaluate(pts, "exp3pole")
     assert report["energy"] == pytest.approx(ev.energy, rel=1e-12)
     assert report["r_rms"] == pytest.approx(ev.r_rms, rel=1e-10)
-    assert json.loads(capsys.readouterr().out) == report  # the same report on stdout
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == report  # the same report on stdout
+    assert "not converged" in captured.err
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]  # atomic writes
 
 
@@ -56,7 +59,7 @@ def test_init_points_and_method_options(tmp_path):
     rep = tmp_path / "r.json"
     assert main(["ccvt", "--init", str(tmp_path / "start.npy"), "--normalize", "--method",
                  "plloyd", "-O", "q=4000", "--option", "alpha1=0.25", "--max-iter", "2",
-                 "--quiet", "--report", str(rep)]) == 0
+                 "--quiet", "--report", str(rep)]) == 3  # --max-iter 2: not converged
     report = json.loads(rep.read_text())
     assert report["options"] == {"q": 4000, "alpha1": 0.25}
     assert report["info"]["q"] == 4000 and report["info"]["alpha2"] == 0.75
@@ -74,7 +77,7 @@ def test_parse_option_values():
     (["--n", "3"], "--n must be >= 4"),
     (["--n", "20", "--seed", "-1"], "--seed must be >= 0"),
     (["--n", "20", "--tol", "-1"], "tol must be"),
-    (["--n", "20", "--max-evals", "0"], "max_evals must be"),
+    (["--n", "20", "--max-evals", "0"], "--max-evals must be"),
     (["--n", "20", "--radius", "0"], "radius"),
     (["--n", "20", "-O", "q=5"], "does not take option(s) q"),
     (["--n", "20", "-O", "noequals"], "KEY=VALUE"),
@@ -110,12 +113,14 @@ def test_subprocess_progress_bar_and_exit_code(tmp_path):
     ok = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "--n", "30", "--max-iter",
                          "3", "--progress", "--quiet", "--out", str(tmp_path / "p.npy")],
                         capture_output=True, text=True, env=env, timeout=120)
-    assert ok.returncode == 0, ok.stderr
+    assert ok.returncode == 3, ok.stderr  # stopped by --max-iter: not converged
     assert "ccvt lloyd" in ok.stderr  # the tqdm bar, forced on although stderr is a pipe
     quiet = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "--n", "30", "--max-iter",
                             "3", "--quiet"], capture_output=True, text=True, env=env,
                            timeout=120)
-    assert quiet.returncode == 0 and quiet.stderr == "" and quiet.stdout == ""
+    assert quiet.returncode == 3 and quiet.stdout == ""
+    assert quiet.stderr.startswith("sphcvt ccvt: warning: not converged")
+    assert len(quiet.stderr.splitlines()) == 1
     bad = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "--n", "2"],
                          capture_output=True, text=True, env=env, timeout=120)
     assert bad.returncode == 2 and "--n must be >= 4" in bad.stderr

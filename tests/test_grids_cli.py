@@ -22,7 +22,7 @@ def test_grid_quasi_uniform(tmp_path, capsys, fmt):
     code, o = _run(["grid", "--resolution", "1500km", "--format", fmt, "--out", str(out),
                     "--max-evals", "3", "--no-progress", "--quality",
                     str(tmp_path / "q.json")], capsys)
-    assert code == 0, o.err
+    assert code == 3, o.err  # --max-evals 3: stopped before --tol (status 3)
     s = json.loads(o.out)
     assert out.exists() and s["invariants_ok"] and s["format"] == fmt
     assert s["generation"]["n_cells"] == s["quality"]["nCells"]
@@ -35,11 +35,11 @@ def test_grid_refine_and_resume(tmp_path, capsys):
             "--checkpoint", str(ck), "--checkpoint-every", "1", "--no-progress", "--method",
             "lloyd"]
     code, o = _run(args, capsys)
-    assert code == 0, o.err
+    assert code == 3, o.err  # --max-evals 3: stopped before --tol (status 3)
     first = json.loads(o.out)["generation"]
     assert ck.exists() and first["start"] == "density"
     code, o = _run(args[:-2] + ["--max-evals", "6", "--resume", "--method", "lloyd"], capsys)
-    assert code == 0, o.err
+    assert code == 3, o.err  # --max-evals 6: stopped before --tol (status 3)
     second = json.loads(o.out)["generation"]
     assert second["start"].startswith("checkpoint") and second["iterations"] == 5
 
@@ -60,7 +60,7 @@ def test_grid_cell_width_file(tmp_path, capsys):
         v.units = "km"
     code, o = _run(["grid", "--cell-width", str(path), "--out", str(tmp_path / "g.nc"),
                     "--max-evals", "3", "--no-progress"], capsys)
-    assert code == 0, o.err
+    assert code == 3, o.err  # --max-evals 3: stopped before --tol (status 3)
     s = json.loads(o.out)
     assert s["generation"]["width"]["kind"] == "lonlat-grid"
 
@@ -85,7 +85,7 @@ def test_demo_small(tmp_path, capsys):
     pytest.importorskip("pyvista")
     code, o = _run(["demo", "--out", str(tmp_path), "--resolution", "1000km", "--max-evals",
                     "3", "--no-progress"], capsys)
-    assert code == 0, o.err
+    assert code == 3, o.err  # --max-evals 3: stopped before --tol (status 3)
     s = json.loads(o.out)
     assert s["invariants_ok"] and s["nCells"] == 642  # the icosahedral level-3 start
     for key in ("mesh", "quality_report"):

@@ -4,6 +4,15 @@ Each subcommand lives in its own module of this package and defines
 ``register(subparsers) -> None``, which adds a parser whose ``func`` default takes the parsed
 arguments and returns an exit code.  Modules are discovered automatically (names not starting
 with ``_``), so adding a subcommand means adding one module.
+
+Keep a subcommand module and its ``register`` light: import numpy, scipy and the rest of sphcvt
+inside ``run`` (``sphcvt --help`` imports and registers every module and must stay well under
+0.3 s); :func:`sphcvt.cli._common.add_parser` gives the help its house style (a description,
+an example, defaults shown once).
+
+Exit statuses: 0 success, 2 bad arguments or input (one line ``sphcvt CMD: error: ...`` naming
+the argument, before any long work), 3 an optimizer stopped before reaching its tolerance
+(results written, ``converged: false`` in the report), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -14,43 +23,79 @@ import pkgutil
 import sys
 
 from .. import __version__
+from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_STATUS, ArgumentParser,
+                      HelpFormatter)
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "command_names"]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every discovered subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="sphcvt",
+def command_names() -> list[str]:
+    """The subcommand modules of this package, sorted."""
+    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser with every discovered subcommand (or just ``only``)."""
+    parser = ArgumentParser(
+        prog="sphcvt", formatter_class=HelpFormatter,
         description="Centroidal Voronoi tessellations on the sphere: grids, quadrature, "
-        "interpolation.",
-    )
+        "interpolation.  'sphcvt COMMAND --help' describes a command.",
+        epilog="example:\n  sphcvt demo\n  sphcvt grid --resolution 240km --out x1.10242.nc\n"
+        "  sphcvt ccvt -n 256 --out points.npy\n\n" + EXIT_STATUS)
     parser.add_argument("--version", action="version", version=f"sphcvt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"{__name__}.{info.name}")
+    names = command_names()
+    for name in ([only] if only in names else names):
+        module = importlib.import_module(f"{__name__}.{name}")
         module.register(sub)
     return parser
 
 
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand named in ``argv`` (the first word that is not an option)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (2 for bad arguments or input)."""
-    parser = build_parser()
+    """Run the command line; returns the exit code (see the module docstring)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # only the named subcommand is imported and registered: a command starts without loading
+    # the others (``sphcvt --help`` registers them all)
+    parser = build_parser(only=_command_of(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+        parser.print_help(sys.stderr)
+        return EXIT_INPUT
+    prog = f"sphcvt {args.command}"
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError,
             NotImplementedError) as exc:
-        print(f"sphcvt {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # pragma: no cover
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except (PermissionError, EOFError) as exc:
+        print(f"{prog}: error: {_os_message(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except MemoryError:
+        print(f"{prog}: error: out of memory; ask for a smaller run (each command checks its "
+              "size estimate first: see its --help)", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:  # pragma: no cover - exercised by hand and by the optimizers
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except OSError as exc:  # disk full, read-only file system appearing mid-run, ...
+        print(f"{prog}: error: {_os_message(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+def _os_message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return f"{exc.strerror}{where}"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

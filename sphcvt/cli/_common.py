@@ -1,50 +1,113 @@
-"""Helpers shared by the subcommands: loading points, atomic writes, progress bars."""
+"""Helpers shared by the subcommands: parsers and help, loading and checking points, checking
+and writing outputs, warnings, progress bars, exit codes.
+
+This module is imported by every subcommand's registration, so it imports nothing heavy at
+module level (numpy and the rest of sphcvt load inside the functions that need them): ``sphcvt
+--help`` must stay fast.
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import os
 import sys
+import tempfile
+import textwrap
 from pathlib import Path
 
-import numpy as np
-
-from .._io import atomic_save_npy, atomic_write_bytes, atomic_write_json, json_default
 from ..errors import InputError
 
-__all__ = ["load_points", "atomic_write_bytes", "atomic_save_npy", "atomic_write_json",
-           "progress_bar", "print_json", "add_progress_arguments"]
+__all__ = ["HelpFormatter", "add_parser", "load_points", "sphere_points", "check_output",
+           "check_outputs", "save_points", "atomic_write_bytes", "atomic_save_npy",
+           "atomic_write_json", "progress_bar", "print_json", "add_progress_arguments",
+           "add_force_argument", "warn", "check_int", "check_float", "not_converged",
+           "EXIT_OK", "EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_INTERRUPTED", "EXIT_STATUS"]
+
+#: exit status: success
+EXIT_OK = 0
+#: exit status: bad arguments or input (nothing was computed)
+EXIT_INPUT = 2
+#: exit status: the optimizer stopped before reaching its tolerance (results were written)
+EXIT_NOT_CONVERGED = 3
+#: exit status: interrupted (Ctrl-C)
+EXIT_INTERRUPTED = 130
+
+#: the exit statuses as the help prints them
+EXIT_STATUS = f"""exit status:
+  {EXIT_OK}    success
+  {EXIT_INPUT}    bad arguments or input; nothing was computed
+  {EXIT_NOT_CONVERGED}    the optimizer stopped (--max-evals, --max-iter) before reaching --tol;
+       the results are written and the report says converged: false
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
 
 
-def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4)) -> tuple[np.ndarray, np.ndarray | None]:
-    """Load points from ``.npy`` (n, 3) or text with 3 or 4 columns (x y z [w]).
+# ------------------------------------------------------------------------------ parsers, help
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that reads like a Unix tool's.
 
-    Returns
-    -------
-    points : (n, 3) ndarray of float
-    weights : (n,) ndarray of float or None
-        The fourth text column, if present.
+    A default is shown once, as ``(default: X)``, and only where it says something: not for
+    flags (``--quiet``), not for ``None``, and not where the help text already describes the
+    default.  Descriptions are filled paragraph by paragraph; lines indented by two spaces
+    (examples, lists) are kept as written.
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"POINTS file {str(path)!r} does not exist")
-    if path.suffix == ".npy":
-        arr = np.load(path, allow_pickle=False)
-    else:
-        try:
-            arr = np.loadtxt(path, ndmin=2)
-        except ValueError as exc:
-            raise InputError(f"POINTS file {str(path)!r} is not a numeric text table: {exc}") from None
-    if arr.ndim != 2 or arr.shape[1] not in columns:
-        raise InputError(f"POINTS file {str(path)!r} must hold an (n, 3) or (n, 4) array, "
-                         f"got shape {arr.shape}")
-    weights = arr[:, 3].astype(float) if arr.shape[1] == 4 else None
-    return np.ascontiguousarray(arr[:, :3], dtype=float), weights
+
+    def __init__(self, prog, **kwargs):
+        kwargs.setdefault("max_help_position", 32)
+        super().__init__(prog, **kwargs)
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.nargs == 0
+                or action.default is None or action.default is False
+                or (isinstance(action.default, (list, str)) and not action.default)
+                or action.default is argparse.SUPPRESS):
+            return text
+        return text + " (default: %(default)s)"
+
+    def _fill_text(self, text, width, indent):
+        out = []
+        for block in textwrap.dedent(text).strip("\n").split("\n\n"):
+            lines = block.split("\n")
+            if any(line.startswith("  ") for line in lines[1:]) or block.startswith("  "):
+                head = [] if block.startswith("  ") else [lines.pop(0)]
+                out.append("\n".join([indent + h for h in head] + [indent + ln for ln in lines]))
+            else:
+                out.append(textwrap.fill(" ".join(lines), width, initial_indent=indent,
+                                         subsequent_indent=indent))
+        return "\n\n".join(out)
 
 
-def print_json(obj) -> None:
-    """Print ``obj`` as JSON on stdout."""
-    print(json.dumps(obj, indent=2, default=json_default))
+class ArgumentParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line: ``sphcvt CMD: error: ...`` (exit 2)."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def add_parser(sub, name: str, *, help: str, description: str, example: str | list[str],
+               status: bool = False) -> argparse.ArgumentParser:
+    """A subcommand parser with :class:`HelpFormatter`, a description and an example.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        From ``parser.add_subparsers``.
+    name, help, description : str
+        Command name, one-line summary (``sphcvt --help``) and description (``sphcvt NAME
+        --help``).
+    example : str or list of str
+        Command lines shown under ``example:``.
+    status : bool
+        Also list the exit statuses (commands that optimize).
+    """
+    examples = [example] if isinstance(example, str) else list(example)
+    epilog = "example:\n" + "\n".join(f"  {e}" for e in examples)
+    if status:
+        epilog += "\n\n" + EXIT_STATUS
+    return sub.add_parser(name, help=help, description=description, epilog=epilog,
+                          formatter_class=HelpFormatter)
 
 
 def add_progress_arguments(parser) -> None:
@@ -56,6 +119,340 @@ def add_progress_arguments(parser) -> None:
                      help="never show a progress bar")
 
 
+def add_force_argument(parser) -> None:
+    """Add ``--force``: run even where the size estimate exceeds this machine's memory."""
+    parser.add_argument("--force", action="store_true",
+                        help="run even if the size estimate exceeds the memory available")
+
+
+# ------------------------------------------------------------------------------ messages
+def _prog(cmd: str) -> str:
+    return f"sphcvt {cmd}" if cmd else "sphcvt"
+
+
+def warn(cmd: str, message: str) -> None:
+    """Print ``sphcvt CMD: warning: message`` on stderr."""
+    print(f"{_prog(cmd)}: warning: {message}", file=sys.stderr, flush=True)
+
+
+def not_converged(cmd: str, result_message: str, *, evaluations=None, hint: str = "") -> int:
+    """Say on stderr that a run stopped unconverged; return :data:`EXIT_NOT_CONVERGED`."""
+    text = result_message if "converged" in result_message else f"not converged: {result_message}"
+    if evaluations is not None:
+        text += f" after {evaluations} evaluations"
+    text += "; the results are written"
+    if hint:
+        text += f"; {hint}"
+    warn(cmd, text)
+    return EXIT_NOT_CONVERGED
+
+
+def print_json(obj) -> None:
+    """Print ``obj`` as JSON on stdout."""
+    from .._io import json_default
+
+    print(json.dumps(obj, indent=2, default=json_default))
+
+
+def check_int(value, flag: str, *, minimum: int | None = None, maximum: int | None = None,
+              why: str = "") -> int | None:
+    """``value`` (or None) checked against ``[minimum, maximum]``; the error names ``flag``."""
+    if value is None:
+        return None
+    if minimum is not None and value < minimum:
+        raise InputError(f"{flag} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise InputError(f"{flag} must be <= {maximum}, got {value}{why}")
+    return int(value)
+
+
+def check_float(value, flag: str, *, minimum: float | None = None, positive: bool = False,
+                maximum: float | None = None) -> float | None:
+    """``value`` (or None) finite and in range; the error names ``flag``."""
+    if value is None:
+        return None
+    if not math.isfinite(value):
+        raise InputError(f"{flag} must be a finite number, got {value}")
+    if positive and value <= 0:
+        raise InputError(f"{flag} must be > 0, got {value:g}")
+    if minimum is not None and value < minimum:
+        raise InputError(f"{flag} must be >= {minimum:g}, got {value:g}")
+    if maximum is not None and value > maximum:
+        raise InputError(f"{flag} must be <= {maximum:g}, got {value:g}")
+    return float(value)
+
+
+# ------------------------------------------------------------------------------ input points
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = b"PK\x03\x04"
+_NETCDF_MAGICS = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
+
+
+def _pick_npz_array(npz, label: str):
+    keys = list(npz.keys())
+    if len(keys) == 1:
+        return npz[keys[0]]
+    if "points" in keys:
+        return npz["points"]
+    raise InputError(f"{label} is a .npz archive with arrays {keys}; POINTS needs one (n, 3) "
+                     "array (or one named 'points'): save it with numpy.save as .npy")
+
+
+def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
+                flag: str = "POINTS") -> tuple:
+    """Load points from ``.npy`` / ``.npz`` (n, 3) or text with 3 or 4 columns (x y z [w]).
+
+    The format is told by the file's first bytes, not by its name, and every problem is an
+    :class:`~sphcvt.errors.InputError` naming ``flag`` and the file: missing, empty, a text
+    file named ``.npy``, a ``.npz`` with several arrays, a NetCDF file, non-numeric text, no
+    rows, wrong number of columns.
+
+    Returns
+    -------
+    points : (n, 3) ndarray of float
+    weights : (n,) ndarray of float or None
+        The fourth text column, if present.
+    """
+    import warnings
+
+    import numpy as np
+
+    path = Path(path)
+    label = f"{flag} file {str(path)!r}"
+    if not path.exists():
+        raise FileNotFoundError(f"{label} does not exist")
+    if path.is_dir():
+        raise InputError(f"{label} is a folder, not a file")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise InputError(f"{label} cannot be read: {exc.strerror or exc}") from None
+    if not head:
+        raise InputError(f"{label} is empty")
+    try:
+        if head.startswith(_NPY_MAGIC):
+            try:
+                arr = np.load(path, allow_pickle=False)
+            except ValueError as exc:
+                if "pickle" in str(exc):
+                    raise InputError(f"{label} holds Python objects, not numbers") from None
+                raise InputError(f"{label} is not a readable .npy array: {exc}") from None
+            except EOFError:
+                raise InputError(f"{label} is truncated (a .npy header without its data)") from None
+        elif head.startswith(_ZIP_MAGIC):
+            try:
+                with np.load(path, allow_pickle=False) as npz:
+                    arr = _pick_npz_array(npz, label)
+            except InputError:
+                raise
+            except Exception as exc:  # BadZipFile, pickled members, ...
+                raise InputError(f"{label} is not a readable .npz archive: {exc}") from None
+        elif any(head.startswith(m) for m in _NETCDF_MAGICS):
+            raise InputError(f"{label} is a NetCDF/HDF5 file; {flag} must be a .npy or .npz "
+                             "array or a text table with 3 columns (x y z)")
+        else:
+            if path.suffix.lower() in (".npy", ".npz"):
+                raise InputError(f"{label} is named {path.suffix} but is not a NumPy file (no "
+                                 f"NumPy header); if it is a text table, name it .txt")
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # numpy's "input contained no data"
+                    arr = np.loadtxt(path, ndmin=2, delimiter=_delimiter(path))
+            except UnicodeDecodeError:
+                raise InputError(f"{label} is a binary file, neither a .npy/.npz array nor a "
+                                 "text table") from None
+            except ValueError as exc:
+                raise InputError(f"{label} is not a numeric text table: {exc}") from None
+    except MemoryError:
+        raise InputError(f"{label} does not fit in memory") from None
+    arr = np.asarray(arr)
+    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
+        raise InputError(f"{label} must hold real numbers, got dtype {arr.dtype}")
+    cols = " or ".join(f"(n, {c})" for c in columns)
+    if arr.ndim != 2 or arr.shape[1] not in columns:
+        raise InputError(f"{label} must hold an {cols} array, got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise InputError(f"{label} holds no points (0 rows)")
+    weights = arr[:, 3].astype(float) if arr.shape[1] == 4 else None
+    return np.ascontiguousarray(arr[:, :3], dtype=float), weights
+
+
+def _delimiter(path: Path):
+    """``,`` for .csv files whose first data line holds a comma, else whitespace."""
+    if path.suffix.lower() != ".csv":
+        return None
+    with open(path, "r", errors="replace") as fh:
+        for line in fh:
+            if line.strip() and not line.lstrip().startswith("#"):
+                return "," if "," in line else None
+    return None
+
+
+def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | None = None,
+                  normalize: bool = False):
+    """Check that ``points`` lie on a sphere, for the command line; return ``(points, radius)``.
+
+    * NaN/inf rows and rows at the origin are refused, naming the rows;
+    * ``radius=None``: the sphere's radius is the points' mean norm (1 with ``normalize``);
+    * ``normalize``: every point is projected radially onto the sphere;
+    * otherwise points whose norm is off by at most ``tol.on_sphere_project`` (relative; the
+      threshold of scipy's ``SphericalVoronoi``, e.g. coordinates rounded to 8 decimals) are
+      projected onto the sphere with one warning on stderr, and points further off are refused
+      with advice to pass ``--normalize``.
+
+    Returns
+    -------
+    points : (n, 3) ndarray of float, on the sphere
+    radius : float
+    """
+    import numpy as np
+
+    from ..tolerances import tol
+
+    pts = np.asarray(points, dtype=float)
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        raise InputError(f"{flag} has NaN or inf in {_rows(rows)}")
+    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    scale = float(norms.max()) if len(norms) else 1.0
+    zero = norms <= tol.zero * max(scale, 1e-300)
+    if zero.any():
+        raise InputError(f"{flag} has points at the origin (0, 0, 0) in {_rows(np.flatnonzero(zero))}"
+                         "; a point of a sphere cannot be zero")
+    if radius is None:
+        radius = 1.0 if normalize else float(np.mean(norms))
+    if not (math.isfinite(radius) and radius > 0):
+        raise InputError(f"--radius must be a finite number > 0, got {radius:g}")
+    if normalize:
+        return pts * (radius / norms)[:, None], radius
+    rel = np.abs(norms - radius) / radius
+    worst = float(rel.max())
+    if worst <= tol.on_sphere:
+        return pts, radius
+    if worst <= tol.on_sphere_project:
+        near = int(np.count_nonzero(rel > tol.on_sphere))
+        warn(cmd, f"{flag}: {near} of {len(pts)} points are off the sphere of radius {radius:g} "
+             f"by up to {worst:.1e} (relative); projected onto it")
+        return pts * (radius / norms)[:, None], radius
+    off = rel > tol.on_sphere_project
+    i = int(np.argmax(rel))
+    raise InputError(f"{flag} must lie on the sphere of radius {radius:g}: {int(off.sum())} of "
+                     f"{len(pts)} points are off it by more than {tol.on_sphere_project:g} "
+                     f"(relative), up to {worst:.2g} (row {i} has norm {float(norms[i]):.10g}); "
+                     "pass --normalize to project them onto it")
+
+
+def _rows(rows) -> str:
+    shown = ", ".join(str(int(r)) for r in rows[:5])
+    more = f" and {len(rows) - 5} more" if len(rows) > 5 else ""
+    return f"row{'s' if len(rows) > 1 else ''} {shown}{more}"
+
+
+# ------------------------------------------------------------------------------ outputs
+#: extension -> format of point files
+POINT_FORMATS = {".npy": "npy", ".txt": "txt", ".csv": "csv"}
+
+
+def check_output(path, flag: str, *, formats: dict | None = None, folder: bool = False) -> Path:
+    """Check before any work that ``path`` can be written; return it as a Path.
+
+    ``formats`` maps the accepted extensions (lower case, e.g. ``".npy"``) to format names; an
+    other extension is refused.  ``folder=True``: ``path`` is a folder to create or write into.
+    The nearest existing folder above ``path`` must be writable (a temporary file is made and
+    removed there, so read-only file systems and missing permissions are found too).
+    """
+    p = Path(path)
+    if str(path) == "":
+        raise InputError(f"{flag} must not be empty")
+    if folder:
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{flag} {str(p)!r} exists and is not a folder")
+        target = p
+    else:
+        if formats is not None and p.suffix.lower() not in formats:
+            known = ", ".join(formats)
+            got = f"extension {p.suffix!r}" if p.suffix else "no extension"
+            raise InputError(f"{flag} {str(p)!r} has {got}; use one of {known}")
+        if p.is_dir():
+            raise InputError(f"{flag} {str(p)!r} is a folder; give a file name")
+        target = p.parent
+    probe = target
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(f"{flag} {str(p)!r}: {str(probe)!r} is a file, not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".sphcvt-write-test.")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(f"{flag} {str(p)!r} cannot be written: folder {str(probe)!r}: "
+                         f"{reason}") from None
+    return p
+
+
+def check_outputs(*items) -> None:
+    """:func:`check_output` for each ``(path, flag, kwargs)`` whose path is not None, and
+    refuse two outputs on the same path."""
+    seen: dict[str, str] = {}
+    for path, flag, kwargs in items:
+        if path is None:
+            continue
+        check_output(path, flag, **kwargs)
+        key = os.path.abspath(os.fspath(path))
+        if key in seen:
+            raise InputError(f"{flag} and {seen[key]} name the same file {str(path)!r}")
+        seen[key] = flag
+
+
+def save_points(path, points) -> None:
+    """Write ``(n, 3)`` points atomically as ``.npy`` or as text (``.txt``: spaces, ``.csv``:
+    commas), every coordinate with 17 significant digits (exact round trip)."""
+    import io
+
+    import numpy as np
+
+    p = Path(path)
+    fmt = POINT_FORMATS.get(p.suffix.lower())
+    arr = np.ascontiguousarray(points, dtype=np.float64)
+    if fmt == "npy":
+        from .._io import atomic_save_npy as _save
+
+        _save(p, arr)
+        return
+    if fmt is None:
+        raise InputError(f"points file {str(p)!r} must end in one of {', '.join(POINT_FORMATS)}")
+    buf = io.StringIO()
+    np.savetxt(buf, arr, fmt="%.17g", delimiter="," if fmt == "csv" else " ")
+    atomic_write_bytes(p, buf.getvalue().encode())
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    """:func:`sphcvt._io.atomic_write_bytes` (imported on use)."""
+    from .._io import atomic_write_bytes as _write
+
+    _write(path, data)
+
+
+def atomic_save_npy(path, array) -> None:
+    """:func:`sphcvt._io.atomic_save_npy` (imported on use)."""
+    from .._io import atomic_save_npy as _save
+
+    _save(path, array)
+
+
+def atomic_write_json(path, obj) -> None:
+    """:func:`sphcvt._io.atomic_write_json` (imported on use)."""
+    from .._io import atomic_write_json as _write
+
+    _write(path, obj)
+
+
 def progress_bar(total: int | None, *, desc: str, enabled: bool | None = None):
     """A tqdm bar on stderr, shown only when stderr is a terminal (or ``enabled=True``)."""
     from tqdm.auto import tqdm
@@ -63,3 +460,54 @@ def progress_bar(total: int | None, *, desc: str, enabled: bool | None = None):
     if enabled is None:
         enabled = sys.stderr.isatty()
     return tqdm(total=total, desc=desc, disable=not enabled, file=sys.stderr, leave=False)
+
+
+# ------------------------------------------------------------------------------ lazy help values
+class LazyChoices:
+    """A sequence of choices loaded on first use (``choices=`` of ``add_argument``).
+
+    Subcommand registration must not import numpy (``sphcvt --help`` stays fast); argparse
+    reads ``choices`` only when it checks a value or formats the subcommand's help.  Give the
+    argument a ``metavar`` so that argparse does not list the choices while registering.
+    """
+
+    def __init__(self, load):
+        self._load = load
+        self._items = None
+
+    def _get(self) -> list:
+        if self._items is None:
+            self._items = list(self._load())
+        return self._items
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+    def __getitem__(self, i):
+        return self._get()[i]
+
+    def __contains__(self, value) -> bool:
+        return value in self._get()
+
+    def __repr__(self) -> str:
+        return repr(self._get())
+
+
+class LazyValue:
+    """A value computed on first ``str()`` (e.g. a library default shown in help)."""
+
+    def __init__(self, load):
+        self._load = load
+
+    def __str__(self) -> str:
+        return str(self._load())
+
+
+def lazy_help(action, **values) -> None:
+    """Attach ``values`` (callables) to ``action`` for ``%(name)s`` in its help text, evaluated
+    only when the help is printed."""
+    for name, load in values.items():
+        setattr(action, name, LazyValue(load))

@@ -16,34 +16,52 @@ import sys
 import time
 import warnings
 
-from ._common import load_points, print_json
+from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser, check_int,
+                      check_outputs, load_points, print_json, save_points, sphere_points)
+
+#: largest polynomial degree accepted (k = (N+1)^2 = 40,401 nodes: a 13 GB Gram matrix)
+MAX_DEGREE = 200
+#: largest number of sample points accepted by --samples
+MAX_SAMPLES = 100_000_000
+
+
+def _families():
+    from ..interp.pointsets import FAMILIES
+
+    return list(FAMILIES)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from ..interp.pointsets import FAMILIES
-
-    p = sub.add_parser(
-        "analyze", help="mesh norm, Lebesgue constant, cond(G) and quadrature weights of points",
+    p = add_parser(
+        sub, "analyze", help="mesh norm, Lebesgue constant, cond(G) and quadrature weights of "
+        "points",
         description="Section 5 measures of a point set on the unit sphere for polynomial "
         "degree N: k, degree, mesh_norm, mesh_norm_sampled, h_np1, lebesgue, lebesgue_sampled, "
-        "cond, w_min, w_max (scaled by k/(4 pi)), w_sum, weights_positive, seconds.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "cond, w_min, w_max (scaled by k/(4 pi)), w_sum, weights_positive, seconds.  POINTS "
+        "off the unit sphere by at most 1e-6 (relative) are projected onto it with a warning; "
+        "--normalize projects any points.",
+        example=["sphcvt analyze points.npy --degree 15 --json",
+                 "sphcvt analyze --family fibonacci --degree 10 --save fib10.npy"])
     p.add_argument("points", metavar="POINTS", nargs="?", default=None,
-                   help=".npy (k, 3) or text with 3 or 4 columns (x y z [w])")
-    p.add_argument("--family", default=None,
+                   help=".npy/.npz (k, 3) array or text with 3 or 4 columns (x y z [w])")
+    p.add_argument("--family", default=None, metavar="NAME", choices=LazyChoices(_families),
                    help="instead of POINTS, generate the (N+1)^2 points of a family: "
-                   + ", ".join(FAMILIES))
+                   "%(choices)s")
     p.add_argument("--seed", type=int, default=0, help="seed of a random --family")
     p.add_argument("--save", metavar="PATH", default=None,
-                   help="save the --family points as .npy")
-    p.add_argument("--degree", "-n", type=int, default=None,
-                   help="polynomial degree N (default: sqrt(k) - 1 when k is a square)")
+                   help="save the --family points (.npy, or text .txt/.csv)")
+    p.add_argument("--degree", type=int, default=None, metavar="N",
+                   help=f"polynomial degree N, 0..{MAX_DEGREE} (default: sqrt(k) - 1 when k is "
+                   "a square)")
+    # the old spelling of --degree (the point count is -n in ccvt and grid)
+    p.add_argument("-n", dest="degree", type=int, help=argparse.SUPPRESS)
     p.add_argument("--samples", type=int, default=40_000,
                    help="sample points for the sampled mesh norm and Lebesgue constant")
     p.add_argument("--no-refine", action="store_true",
                    help="skip the local maximisation of the Lebesgue function")
     p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_force_argument(p)
     p.set_defaults(func=run)
 
 
@@ -53,18 +71,25 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import IllConditionedWarning, InputError
     from ..interp.analysis import analyze_points
     from ..interp.gram import unit_points
+    from ._budget import analyze_estimate, check_budget
 
-    if args.samples is None or args.samples < 1:
-        raise InputError(f"--samples must be >= 1, got {args.samples}")
+    check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)
+    check_int(args.degree, "--degree", minimum=0, maximum=MAX_DEGREE)
+    check_int(args.seed, "--seed", minimum=0)
     if (args.points is None) == (args.family is None):
         raise InputError("give either POINTS or --family (not both)")
+    if args.save is not None and args.family is None:
+        raise InputError("--save keeps the points of --family; POINTS are already in a file")
+    check_outputs((args.save, "--save", {"formats": POINT_FORMATS}))
     if args.family is not None:
         from ..interp.pointsets import family_points
 
         if args.degree is None:
             raise InputError("--family needs --degree")
-        if args.seed < 0:
-            raise InputError(f"--seed must be >= 0, got {args.seed}")
+        k = (args.degree + 1) ** 2
+        check_budget(analyze_estimate(k, args.degree, samples=args.samples,
+                                      flag=f"--degree {args.degree}"), cmd="analyze",
+                     force=args.force)
         t_gen = time.perf_counter()
         pts = family_points(args.family, args.degree, rng=args.seed)
         t_gen = time.perf_counter() - t_gen
@@ -73,12 +98,11 @@ def run(args: argparse.Namespace) -> int:
                              "points")
         wfile = None
         if args.save:
-            from ._common import atomic_save_npy
-
-            atomic_save_npy(args.save, pts)
+            save_points(args.save, pts)
     else:
         pts, wfile = load_points(args.points)
-    pts = unit_points(pts, name="POINTS", normalize=args.normalize)
+        pts, _ = sphere_points(pts, cmd="analyze", radius=1.0, normalize=args.normalize)
+    pts = unit_points(pts, name="POINTS", normalize=True)  # on the sphere to rounding here
     k = len(pts)
     degree = args.degree
     if degree is None:
@@ -86,8 +110,11 @@ def run(args: argparse.Namespace) -> int:
         if r * r != k:
             raise InputError(f"POINTS has k = {k} rows, not a square: pass --degree")
         degree = r - 1
-    if degree < 0:
-        raise InputError(f"--degree must be >= 0, got {degree}")
+        check_int(degree, "--degree (sqrt(k) - 1)", maximum=MAX_DEGREE)
+    if args.family is None:
+        check_budget(analyze_estimate(k, degree, samples=args.samples,
+                                      flag=f"POINTS {args.points} (k = {k})"), cmd="analyze",
+                     force=args.force)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IllConditionedWarning)

@@ -2,13 +2,17 @@
 
 Example::
 
-    sphcvt ccvt --n 256 --density exp6z2 --method lloyd --seed 0 \\
+    sphcvt ccvt -n 256 --density exp6z2 --method lloyd --seed 0 \\
         --out points.npy --report report.json
 
 Extending this command (e.g. checkpoint/resume options of a new method): add the argument in
 :func:`add_arguments` and put its value into the dict returned by :func:`method_options`; that
 dict is passed to the optimizer as keyword arguments, and :func:`check_options` verifies that the
 method accepts every key.
+
+Before it starts, the command checks every argument and output path and estimates the run's
+size (:mod:`sphcvt.cli._budget`); a run that stops before reaching ``--tol`` writes its results,
+says so on stderr and exits with status 3.
 """
 
 from __future__ import annotations
@@ -20,62 +24,97 @@ import numbers
 import sys
 import time
 
-import numpy as np
-
-from ..density import BUILTIN_DENSITIES
 from ..errors import InputError
-from ._common import (add_progress_arguments, atomic_save_npy, atomic_write_json, load_points,
-                      print_json, progress_bar)
+from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser,
+                      add_progress_arguments, atomic_write_json, check_float, check_int,
+                      check_outputs, lazy_help, load_points, not_converged, print_json,
+                      progress_bar, save_points, sphere_points)
 
 __all__ = ["register", "add_arguments", "method_options", "check_options", "available_methods",
-           "run"]
+           "run", "MAX_DEGREE"]
 
 #: keyword arguments every optimizer takes from the common options, not from --option
 COMMON_KEYWORDS = ("points", "density", "radius", "stop", "rng", "degree", "progress",
                    "callback")
 
+#: largest quadrature degree of the cell moments accepted by ``--degree`` (a degree-d conical
+#: product rule has ((d + 2) // 2)^2 nodes per triangle: 121 at d = 20)
+MAX_DEGREE = 20
 
-def register(sub: argparse._SubParsersAction) -> None:
+
+def _methods():
     from ..optimize import METHODS
 
-    p = sub.add_parser(
-        "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, probabilistic Lloyd, ...)",
+    return list(METHODS)
+
+
+def _densities():
+    from ..density import BUILTIN_DENSITIES
+
+    return sorted(BUILTIN_DENSITIES)
+
+
+def _criteria():
+    from ..optimize import CRITERIA
+
+    return list(CRITERIA)
+
+
+def _stop_default(name: str):
+    def load():
+        from ..optimize import StopRule
+
+        return getattr(StopRule(), name)
+
+    return load
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_parser(
+        sub, "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, L-BFGS, ...)",
         description="Compute a constrained centroidal Voronoi tessellation of the sphere for a "
-        "density, starting from a Monte Carlo set drawn by the density (--n) or from given "
-        "points (--init).  Writes the generators as an (n, 3) float64 .npy (--out) and a JSON "
-        f"report (--report).  Methods: {', '.join(METHODS)}.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "density, starting from a Monte Carlo set drawn by the density (-n) or from given "
+        "points (--init).  Writes the generators (--out: .npy, or text .txt/.csv) and a JSON "
+        "report (--report); the report is also printed on stdout.",
+        example=["sphcvt ccvt -n 256 --out points.npy",
+                 "sphcvt ccvt -n 2000 --density exp6z2 --method plbfgs --report report.json"],
+        status=True)
     add_arguments(p)
     p.set_defaults(func=run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``ccvt`` arguments to ``p``."""
-    from ..optimize import CRITERIA, METHODS, StopRule
-
-    default = StopRule()
     start = p.add_mutually_exclusive_group(required=True)
-    start.add_argument("--n", type=int, help="number of generators (Monte Carlo start by the "
-                       "density, seeded by --seed)")
+    start.add_argument("-n", "--n", dest="n", type=int, metavar="N",
+                       help="number of generators (Monte Carlo start by the density, seeded by "
+                       "--seed)")
     start.add_argument("--init", metavar="POINTS",
-                       help="starting generators: .npy (n, 3) or text with 3 columns")
-    p.add_argument("--density", default="const", choices=sorted(BUILTIN_DENSITIES),
+                       help="starting generators: .npy/.npz (n, 3) or text with 3 columns")
+    p.add_argument("--density", default="const", metavar="NAME", choices=LazyChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
                    "(exp(-3 (1 - z)^2))")
-    p.add_argument("--method", default="lloyd", choices=list(METHODS), help="optimizer")
+    p.add_argument("--method", default="lloyd", metavar="METHOD",
+                   choices=LazyChoices(_methods), help="optimizer: %(choices)s")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--radius", type=float, default=1.0, help="sphere radius")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
-    p.add_argument("--tol", type=float, default=default.tol, help="tolerance on --criterion")
-    p.add_argument("--criterion", default=default.criterion, choices=CRITERIA,
-                   help="stopping criterion")
-    p.add_argument("--max-evals", type=int, default=default.max_evals,
-                   help="cap on Voronoi evaluations")
-    p.add_argument("--max-iter", type=int, default=None, help="cap on iterations")
-    p.add_argument("--degree", type=int, default=None,
-                   help="quadrature degree of the moments for a non-constant density "
-                   "(default 4)")
+    lazy_help(p.add_argument("--tol", type=float, default=None,
+                             help="tolerance on --criterion (default: %(stop)s)"),
+              stop=_stop_default("tol"))
+    lazy_help(p.add_argument("--criterion", default=None, metavar="NAME",
+                             choices=LazyChoices(_criteria),
+                             help="stopping criterion: %(choices)s (default: %(stop)s)"),
+              stop=_stop_default("criterion"))
+    lazy_help(p.add_argument("--max-evals", type=int, default=None, metavar="K",
+                             help="cap on Voronoi evaluations (default: %(stop)s)"),
+              stop=_stop_default("max_evals"))
+    p.add_argument("--max-iter", type=int, default=None, metavar="K",
+                   help="cap on iterations (default: none)")
+    p.add_argument("--degree", type=int, default=None, metavar="D",
+                   help=f"quadrature degree of the moments for a non-constant density, 1.."
+                   f"{MAX_DEGREE} (default: 4)")
     p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
                    help="method option, repeatable, e.g. -O q=25600 -O alpha1=0.5 for plloyd; "
                    "VALUE is a Python literal (number, True/False/None) or a string")
@@ -87,10 +126,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue from --checkpoint (same problem and options); the result "
                    "equals that of an uninterrupted run")
-    p.add_argument("--out", metavar="POINTS.npy", help="write the final generators here")
+    p.add_argument("--out", metavar="POINTS.npy",
+                   help="write the final generators here: .npy, or text .txt (spaces) / .csv "
+                   "(commas) with 17 digits")
     p.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
     add_progress_arguments(p)
-    p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="do not print the report on stdout (nor the size estimate)")
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -159,6 +202,8 @@ def available_methods() -> list[str]:
 
 def _scalars(d: dict) -> dict:
     """The JSON-friendly scalar entries of ``d`` (arrays and nested objects left out)."""
+    import numpy as np
+
     out = {}
     for k, v in d.items():
         if v is None or isinstance(v, (str, bool)):
@@ -168,32 +213,57 @@ def _scalars(d: dict) -> dict:
     return out
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """The range checks of the numeric options, with messages naming the flag."""
+    check_int(args.seed, "--seed", minimum=0)
+    check_int(args.n, "--n", minimum=4)
+    check_float(args.tol, "--tol", minimum=0.0)
+    check_int(args.max_evals, "--max-evals", minimum=1)
+    check_int(args.max_iter, "--max-iter", minimum=0)
+    check_float(args.radius, "--radius", positive=True)
+    check_int(args.degree, "--degree", minimum=1, maximum=MAX_DEGREE,
+              why=" (higher degrees cost more than they gain)")
+    check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+
+
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..density import as_density
     from ..optimize import StopRule, get_method
     from ..sphere.voronoi import validate_sphere_points
+    from ._budget import ccvt_estimate, check_budget
 
+    check_arguments(args)
+    check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
+                  (args.report, "--report", {"formats": {".json": "json"}}),
+                  (args.checkpoint, "--checkpoint", {}))
     try:
         func = get_method(args.method)
     except NotImplementedError as exc:
         print(f"sphcvt ccvt: error: {exc}; available now: {', '.join(available_methods())}",
               file=sys.stderr)
         return 2
-    if args.seed < 0:
-        raise InputError(f"--seed must be >= 0, got {args.seed}")
-    stop = StopRule(tol=args.tol, criterion=args.criterion, max_evals=args.max_evals,
+    default = StopRule()
+    stop = StopRule(tol=default.tol if args.tol is None else args.tol,
+                    criterion=args.criterion or default.criterion,
+                    max_evals=default.max_evals if args.max_evals is None else args.max_evals,
                     max_iter=args.max_iter)
     options = method_options(args)
     check_options(args.method, func, options)
     density = as_density(args.density)
     if args.init is not None:
-        pts, _ = load_points(args.init)
-        points = validate_sphere_points(pts, radius=args.radius, normalize=args.normalize,
-                                        name="--init points")
+        pts, _ = load_points(args.init, flag="--init")
+        pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=args.radius,
+                               normalize=args.normalize)
+        points = validate_sphere_points(pts, radius=args.radius, name="--init points")
+        n, flag = len(points), f"--init {args.init}"
     else:
-        if args.n < 4:
-            raise InputError(f"--n must be >= 4, got {args.n}")
-        points = args.n
+        points = n = args.n
+        flag = f"-n {args.n}"
+    estimate = check_budget(ccvt_estimate(n, max_evals=stop.max_evals, flag=flag,
+                                          degree=args.degree),
+                            cmd="ccvt", force=args.force, quiet=args.quiet)
     t0 = time.perf_counter()
     bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
     try:
@@ -229,11 +299,17 @@ def run(args: argparse.Namespace) -> int:
         "options": options,
         "info": _scalars(result.info),
         "out": args.out,
+        "estimate": estimate,
     }
     if args.out:
-        atomic_save_npy(args.out, np.ascontiguousarray(result.points, dtype=np.float64))
+        save_points(args.out, result.points)
     if args.report:
         atomic_write_json(args.report, report)
     if not args.quiet:
         print_json(report)
+    if not result.converged:
+        cap = "--max-iter" if (stop.max_iter is not None
+                               and result.iterations >= stop.max_iter) else "--max-evals"
+        return not_converged("ccvt", result.message, evaluations=result.evaluations,
+                             hint=f"raise {cap} or --tol")
     return 0

@@ -10,37 +10,66 @@ quality histograms.  Prints a JSON summary with the time of each step.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
-from ._common import add_progress_arguments, print_json, progress_bar
+from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
+                      check_int, check_output, not_converged, print_json, progress_bar)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the main job on defaults: a 120 km MPAS mesh, its quality "
-                       "report and pictures in data_out/",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = add_parser(
+        sub, "demo", help="the main job on defaults: a 120 km MPAS mesh, its quality report "
+        "and pictures in data_out/",
+        description="Generate a quasi-uniform SCVT mesh (120 km: the 40,962 cells of MPAS's "
+        "x1.40962 mesh, from the icosahedral start), write it as an MPAS mesh file with its "
+        "quality report (JSON), and draw a lon/lat map and an orthographic globe of the cell "
+        "width and histograms of the quality measures, all into --out.  Prints a JSON summary "
+        "with the time of each step.  About 10 s on 2 cores.",
+        example=["sphcvt demo", "sphcvt demo --resolution 240km --out /tmp/qu240"],
+        status=True)
     p.add_argument("--out", default="data_out", help="output folder")
-    p.add_argument("--resolution", default="120km", help="quasi-uniform cell width")
+    p.add_argument("--resolution", default="120km",
+                   help="quasi-uniform cell width with its unit (km or m)")
     p.add_argument("--max-evals", type=int, default=40,
                    help="cap on Voronoi evaluations of the optimizer")
     p.add_argument("--tol", type=float, default=1e-6, help="tolerance on r_rms")
     p.add_argument("--no-pictures", action="store_true", help="skip the pictures")
-    p.add_argument("--quiet", action="store_true", help="do not print the summary")
     add_progress_arguments(p)
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="do not print the summary (nor the size estimate)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..grids import (build_mesh, generate_grid, parse_length_km, quality_report,
-                         quasi_uniform, write_mpas)
+    from ..errors import InputError
+    from ..grids import (build_mesh, estimate_cell_count, generate_grid, parse_length_km,
+                         quality_report, quasi_uniform, write_mpas)
     from .._io import atomic_write_json
     from ..optimize import StopRule
+    from ._budget import check_budget, grid_estimate
 
     t_start = time.perf_counter()
-    out = Path(args.out)
+    check_int(args.max_evals, "--max-evals", minimum=1)
+    check_float(args.tol, "--tol", minimum=0.0)
+    out = check_output(args.out, "--out", folder=True)
+    try:
+        width = quasi_uniform(parse_length_km(args.resolution))
+    except InputError as exc:
+        raise InputError(f"--{exc}" if str(exc).startswith("resolution") else
+                         f"--resolution: {exc}") from None
+    n_cells = estimate_cell_count(width)
+    hint = "use a coarser --resolution"
+    text = args.resolution.strip().lower()
+    if text.endswith("m") and not text.endswith("km"):
+        hint = f"did you mean {text[:-1].strip()}km? Use a coarser --resolution"
+    estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals,
+                                          flag=f"--resolution {args.resolution}",
+                                          pictures=not args.no_pictures, hint=hint),
+                            cmd="demo", force=args.force, quiet=args.quiet)
     out.mkdir(parents=True, exist_ok=True)
-    width = quasi_uniform(parse_length_km(args.resolution))
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     bar = progress_bar(args.max_evals, desc=f"SCVT {width.name}", enabled=args.progress)
@@ -100,9 +129,17 @@ def run(args: argparse.Namespace) -> int:
         "obtuse_triangles": quality["obtuse_triangles"],
         "hexagon_share": quality["hexagon_share"],
         "cellQuality_min": quality["cellQuality"]["min"],
+        "converged": bool(grid.report.get("converged", True)),
+        "estimate": estimate,
         "seconds": seconds,
     }
     atomic_write_json(out / "demo_summary.json", summary)
     if not args.quiet:
         print_json(summary)
+    for line in quality.get("verdict", {}).get("problems", []):
+        print(f"sphcvt demo: warning: {line}", file=sys.stderr)
+    if not summary["converged"]:
+        return not_converged("demo", grid.report.get("message", "not converged"),
+                             evaluations=grid.report.get("evaluations"),
+                             hint="raise --max-evals or --tol")
     return 0

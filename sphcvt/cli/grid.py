@@ -6,48 +6,61 @@ Examples::
     sphcvt grid --refine 40,-100,1500,30,120 --format mpas --out rrm.nc --checkpoint rrm.npz
     sphcvt grid --cell-width cellWidthVsLatLon.nc --format scrip --out grid.scrip.nc
 
-The width field is one of ``--resolution`` (quasi-uniform, e.g. ``120km``), ``--cell-width``
-(a NetCDF lon/lat tensor grid ``cellWidth(lat, lon)`` in km, MPAS-Tools' layout) or
-``--refine lat,lon,radius_km,fine_km,coarse_km`` (a refined circle with a tanh transition).
-Every file is checked against the mesh invariants before it is written; the summary printed
-on stdout (JSON) holds the generation report, the invariants and the quality report.
+The width field is one of ``--resolution`` (quasi-uniform, e.g. ``120km``; the unit is
+required), ``--cell-width`` (a NetCDF lon/lat tensor grid ``cellWidth(lat, lon)`` in km,
+MPAS-Tools' layout) or ``--refine lat,lon,radius_km,fine_km,coarse_km`` (a refined circle with a
+tanh transition).  Before any work the arguments and output paths are checked and the size
+(cells, memory, a time range) is estimated; a grid that cannot fit in memory is refused unless
+``--force``.  Every file is checked against the mesh invariants before it is written; the
+summary printed on stdout (JSON) holds the generation report, the invariants and the quality
+report.  A run that stops before reaching ``--tol`` writes its files and exits with status 3.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 from ..errors import InputError
-from ._common import add_progress_arguments, print_json, progress_bar
+from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
+                      check_int, check_outputs, not_converged, print_json, progress_bar)
 
-__all__ = ["register", "width_from_args", "run"]
+__all__ = ["register", "width_from_args", "run", "FORMATS", "NETCDF_SUFFIXES"]
 
 FORMATS = ("mpas", "scrip", "ugrid")
 
+#: accepted extensions of --out (every format is NetCDF)
+NETCDF_SUFFIXES = {".nc": "netcdf", ".nc4": "netcdf"}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "grid", help="resolution-driven SCVT grid -> MPAS / SCRIP / UGRID file",
+    p = add_parser(
+        sub, "grid", help="resolution-driven SCVT grid -> MPAS / SCRIP / UGRID file",
         description="Generate a spherical centroidal Voronoi grid for a target cell width on "
-        "the Earth's sphere and write it as an MPAS mesh, SCRIP or UGRID file, after checking "
-        "the mesh invariants.", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "the Earth's sphere and write it as an MPAS mesh, SCRIP or UGRID NetCDF file, after "
+        "checking the mesh invariants.  The size (cells, memory, time) is estimated first; a "
+        "grid that cannot fit in this machine's memory is refused (--force runs it anyway).",
+        example=["sphcvt grid --resolution 120km --out x1.40962.grid.nc",
+                 "sphcvt grid --refine 40,-100,1500,30,120 --out rrm.nc --checkpoint rrm.npz"],
+        status=True)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--resolution", metavar="WIDTH",
-                     help="quasi-uniform cell width, e.g. 240km, 120km, 60km, 30km")
+                     help="quasi-uniform cell width with its unit, e.g. 240km, 120km, 60000m")
     src.add_argument("--cell-width", metavar="FILE.nc",
                      help="NetCDF file with cellWidth(lat, lon) in km and lon, lat in degrees")
     src.add_argument("--refine", metavar="LAT,LON,RADIUS_KM,FINE_KM,COARSE_KM",
                      help="refined circle: centre, radius (km), fine and coarse widths (km)")
     p.add_argument("--transition-km", type=float, default=None,
-                   help="tanh transition width for --refine (default 5 (coarse - fine))")
+                   help="tanh transition width for --refine (default: max(10 (coarse - fine), "
+                   "coarse), which keeps the width gradient below 0.2)")
     p.add_argument("--format", default="mpas", choices=FORMATS, help="output format")
-    p.add_argument("--out", required=True, metavar="FILE", help="output NetCDF file")
+    p.add_argument("--out", required=True, metavar="FILE.nc", help="output NetCDF file (.nc)")
     p.add_argument("--quality", metavar="FILE.json", help="also write the quality report here")
     p.add_argument("--radius", type=float, default=None,
-                   help="sphere radius in m (default 6371229, as MPAS)")
-    p.add_argument("--cells", type=int, default=None,
+                   help="sphere radius in m (default: 6371229, as MPAS)")
+    p.add_argument("-n", "--n", "--cells", dest="cells", type=int, default=None, metavar="N",
                    help="number of cells (default: estimated from the width)")
     p.add_argument("--method", default="auto", help="CVT optimizer (auto: best available)")
     p.add_argument("--tol", type=float, default=1e-4, help="tolerance on r_rms")
@@ -60,7 +73,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ellipsoid", action="store_true",
                    help="add WGS84 cell areas and edge lengths (MPAS format; slow, geographiclib)")
     add_progress_arguments(p)
-    p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="do not print the summary (nor the size estimate)")
     p.set_defaults(func=run)
 
 
@@ -74,33 +89,114 @@ def _floats(text: str, count: int, name: str) -> list[float]:
         raise InputError(f"{name} needs {count} comma-separated numbers, got {text!r}") from None
 
 
+def _flag_error(exc: Exception, flag: str) -> InputError:
+    """``exc`` re-worded to name ``flag`` (the library names its Python argument)."""
+    text, name = str(exc), flag.lstrip("-")
+    return InputError(f"--{text}" if text.startswith(name) else f"{flag}: {text}")
+
+
+def _read_cell_width(path: str):
+    """:func:`~sphcvt.grids.resolution.from_netcdf` with the file checked first."""
+    import os
+
+    from ..grids import resolution as res
+    from ._common import _NETCDF_MAGICS
+
+    label = f"--cell-width file {path!r}"
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{label} does not exist")
+    if os.path.isdir(path):
+        raise InputError(f"{label} is a folder, not a file")
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if not any(head.startswith(m) for m in _NETCDF_MAGICS):
+        what = "empty" if not head else "not a NetCDF file (no NetCDF or HDF5 header)"
+        raise InputError(f"{label} is {what}; it must hold cellWidth(lat, lon) in km and lon, "
+                         "lat in degrees")
+    try:
+        return res.from_netcdf(path)
+    except InputError as exc:
+        raise InputError(f"--cell-width: {exc}") from None
+    except (OSError, KeyError, IndexError) as exc:
+        raise InputError(f"{label} cannot be read as a NetCDF cell-width grid: {exc}") from None
+
+
 def width_from_args(args: argparse.Namespace, radius: float):
     """The :class:`~sphcvt.grids.resolution.CellWidth` named by the arguments."""
     from ..grids import resolution as res
 
     if args.resolution is not None:
-        return res.quasi_uniform(res.parse_length_km(args.resolution))
+        try:
+            return res.quasi_uniform(res.parse_length_km(args.resolution))
+        except InputError as exc:
+            raise _flag_error(exc, "--resolution") from None
     if args.cell_width is not None:
-        return res.from_netcdf(args.cell_width)
+        return _read_cell_width(args.cell_width)
     lat, lon, r, fine, coarse = _floats(args.refine, 5, "--refine")
-    return res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
-                              earth_radius_m=radius)
+    try:
+        return res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
+                                  earth_radius_m=radius)
+    except InputError as exc:
+        raise InputError(f"--refine: {exc}") from None
+
+
+def _size_hint(args: argparse.Namespace) -> str:
+    """What to change when the grid is too large (a km/m mix-up first)."""
+    if args.cells is not None:
+        return "ask for fewer --cells"
+    if args.resolution is not None:
+        text = args.resolution.strip().lower()
+        if text.endswith("m") and not text.endswith("km"):
+            return (f"did you mean {text[:-1].strip()}km? Use a coarser --resolution")
+        return "use a coarser --resolution"
+    if args.refine is not None:
+        return "use a coarser fine width or a smaller radius in --refine"
+    return "use a coarser --cell-width field"
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Range checks of the numeric options and the output paths (before any work)."""
+    if args.resume and not args.checkpoint:
+        raise InputError("--resume needs --checkpoint FILE")
+    if args.ellipsoid and args.format != "mpas":
+        raise InputError("--ellipsoid is written to MPAS files only (use --format mpas)")
+    if args.transition_km is not None and args.refine is None:
+        raise InputError("--transition-km applies to --refine only")
+    check_float(args.transition_km, "--transition-km", positive=True)
+    check_float(args.radius, "--radius", positive=True)
+    check_int(args.cells, "--cells", minimum=12)
+    check_float(args.tol, "--tol", minimum=0.0)
+    check_int(args.max_evals, "--max-evals", minimum=1)
+    check_int(args.seed, "--seed", minimum=0)
+    check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+    check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
+                  (args.quality, "--quality", {"formats": {".json": "json"}}),
+                  (args.checkpoint, "--checkpoint", {}))
 
 
 def run(args: argparse.Namespace) -> int:
     from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
                          write_ugrid)
     from .._io import atomic_write_json
-    from ..grids.resolution import MPAS_EARTH_RADIUS
-    from ..optimize import StopRule
+    from ..grids.resolution import MPAS_EARTH_RADIUS, estimate_cell_count
+    from ..optimize import METHODS, StopRule
+    from ._budget import check_budget, grid_estimate
 
     t0 = time.perf_counter()
+    check_arguments(args)
+    if args.method != "auto" and args.method not in METHODS:
+        raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
+                         f"{args.method!r}")
     radius = MPAS_EARTH_RADIUS if args.radius is None else args.radius
-    if args.resume and not args.checkpoint:
-        raise InputError("--resume needs --checkpoint FILE")
-    if args.ellipsoid and args.format != "mpas":
-        raise InputError("--ellipsoid is written to MPAS files only (use --format mpas)")
     width = width_from_args(args, radius)
+    n_cells = args.cells if args.cells is not None else estimate_cell_count(width, radius=radius)
+    source = (f"--cells {args.cells}" if args.cells is not None
+              else f"--resolution {args.resolution}" if args.resolution is not None
+              else f"--refine {args.refine}" if args.refine is not None
+              else f"--cell-width {args.cell_width}")
+    estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals, flag=source,
+                                          hint=_size_hint(args)),
+                            cmd="grid", force=args.force, quiet=args.quiet)
     stop = StopRule(tol=args.tol, criterion="r_rms", max_evals=args.max_evals)
     bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
     try:
@@ -125,9 +221,16 @@ def run(args: argparse.Namespace) -> int:
         "invariants_ok": bool(invariants.get("all_ok", False)),
         "invariants": invariants,
         "quality": quality,
+        "estimate": estimate,
         "seconds": {"generate": t1 - t0, "export": time.perf_counter() - t1,
                     "total": time.perf_counter() - t0},
     }
     if not args.quiet:
         print_json(summary)
+    for line in quality.get("verdict", {}).get("problems", []):
+        print(f"sphcvt grid: warning: {line}", file=sys.stderr)
+    if not grid.report.get("converged", True):
+        return not_converged("grid", grid.report.get("message", "not converged"),
+                             evaluations=grid.report.get("evaluations"),
+                             hint="raise --max-evals or --tol, or resume with --checkpoint")
     return 0

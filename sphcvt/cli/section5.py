@@ -15,31 +15,46 @@ import argparse
 import sys
 import time
 
+from ._common import add_force_argument, add_parser, check_int, check_output
+
+#: largest degree of the sweep (k = 10,201 nodes; the paper goes to 30)
+MAX_NMAX = 100
+#: largest number of sample points accepted by --samples
+MAX_SAMPLES = 10_000_000
+
+#: the families of :data:`sphcvt.interp.analysis.SWEEP_FAMILIES`, in that order (registration
+#: must not import the analysis module; a test checks that the two agree)
+FAMILIES = ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file", "maxdet",
+            "coulomb", "fibonacci", "random", "icosahedral")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from ..interp.analysis import SWEEP_FAMILIES
-
-    p = sub.add_parser(
-        "section5", help="reproduce Section 5 of Du-Gunzburger-Ju 2003 (Figs. 5.1-5.3)",
+    p = add_parser(
+        sub, "section5", help="reproduce Section 5 of Du-Gunzburger-Ju 2003 (Figs. 5.1-5.3)",
         description="Mesh norms, Lebesgue constants, cond(G) and quadrature weights of CCVT "
-        "points and comparison families for degrees nmin..nmax; CSV, JSON and PNG figures in "
-        f"--out.  Families: {', '.join(SWEEP_FAMILIES)}.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--nmax", type=int, default=30, help="largest degree n")
+        "points and comparison families for degrees nmin..nmax; section5.csv, section5.json "
+        "and the figures fig5_1.png, fig5_2.png, fig5_3.png in --out.  The CCVT-only sweep to "
+        "n = 30 takes about 12 s on 2 cores, all families about 10 minutes.",
+        example=["sphcvt section5 --nmax 30 --families ccvt,fibonacci --out data_out/",
+                 "sphcvt section5 --nmax 12"])
+    p.add_argument("--nmax", type=int, default=30, help=f"largest degree n (<= {MAX_NMAX})")
     p.add_argument("--nmin", type=int, default=1, help="smallest degree n (>= 1)")
     p.add_argument("--out", default="data_out/", help="output folder")
-    p.add_argument("--families", default=",".join(SWEEP_FAMILIES),
-                   help="comma-separated families")
+    p.add_argument("--families", default=",".join(FAMILIES), metavar="F1,F2,...",
+                   help="comma-separated families (default: all: %(default)s)")
     p.add_argument("--samples", type=int, default=40_000,
                    help="sample points of the sampled mesh norm and Lebesgue constant")
     p.add_argument("--no-refine", action="store_true", help="skip the refined Lebesgue constants")
     p.add_argument("--seed", type=int, default=0, help="base random seed")
     p.add_argument("--method", default="auto",
-                   help="CVT optimizer of the CCVT families (auto: lbfgs if available, else lloyd)")
+                   help="CVT optimizer of the CCVT families (auto: lbfgs if available, else "
+                   "lloyd)")
     p.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     p.add_argument("--save-points", action="store_true",
                    help="also save every point set as points/<family>_nNN.npy")
-    p.add_argument("--quiet", action="store_true", help="no per-row log on stderr")
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="no per-row log and no size estimate on stderr")
     p.set_defaults(func=run)
 
 
@@ -48,18 +63,28 @@ def run(args: argparse.Namespace) -> int:
 
     from ..errors import InputError
     from ..interp.analysis import SWEEP_FAMILIES, paper_claims, section5_sweep, write_section5
+    from ._budget import check_budget, section5_estimate
     from ._common import atomic_save_npy, print_json, progress_bar
 
     fams = tuple(f.strip() for f in args.families.split(",") if f.strip())
     bad = [f for f in fams if f not in SWEEP_FAMILIES]
     if bad or not fams:
-        raise InputError(f"--families must be among {SWEEP_FAMILIES}, got {bad or fams}")
-    if args.nmin < 1 or args.nmax < args.nmin:
-        raise InputError(f"need 1 <= --nmin <= --nmax, got {args.nmin}, {args.nmax}")
-    if args.samples < 1:
-        raise InputError(f"--samples must be >= 1, got {args.samples}")
-    if args.seed < 0:
-        raise InputError(f"--seed must be >= 0, got {args.seed}")
+        raise InputError(f"--families must be among {', '.join(SWEEP_FAMILIES)}, got "
+                         f"{', '.join(bad or fams) or repr(args.families)}")
+    from ..optimize import METHODS
+
+    if args.method != "auto" and args.method not in METHODS:
+        raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
+                         f"{args.method!r}")
+    check_int(args.nmin, "--nmin", minimum=1)
+    check_int(args.nmax, "--nmax", minimum=args.nmin, maximum=MAX_NMAX,
+              why=" (the paper's figures go to 30)")
+    check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)
+    check_int(args.seed, "--seed", minimum=0)
+    check_output(args.out, "--out", folder=True)
+    check_budget(section5_estimate(args.nmin, args.nmax, fams, samples=args.samples,
+                                   flag=f"--nmax {args.nmax}"),
+                 cmd="section5", force=args.force, quiet=args.quiet)
     out = Path(args.out)
     n_rows = (args.nmax - args.nmin + 1) * len([f for f in fams if f != "icosahedral"])
     t0 = time.perf_counter()

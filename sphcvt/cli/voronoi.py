@@ -1,37 +1,45 @@
-"""``sphcvt voronoi POINTS.npy --json``: build a spherical Voronoi diagram and summarise it."""
+"""``sphcvt voronoi POINTS --json``: build a spherical Voronoi diagram and summarise it."""
 
 from __future__ import annotations
 
 import argparse
 import time
 
-from ..sphere.voronoi import SphereVoronoi
-from ._common import load_points, print_json
+from ._common import (add_force_argument, add_parser, check_float, load_points, print_json,
+                      sphere_points)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("voronoi", help="Voronoi diagram of points on a sphere; print a summary",
-                       description="Build the spherical Voronoi diagram of POINTS and print a "
-                       "summary (n_cells, n_vertices, n_edges, area_total, area_min, area_max, "
-                       "seconds).")
-    p.add_argument("points", metavar="POINTS", help=".npy (n, 3) or text with 3-4 columns")
+    p = add_parser(
+        sub, "voronoi", help="Voronoi diagram of points on a sphere; print a summary",
+        description="Build the spherical Voronoi diagram of POINTS and print a summary "
+        "(n_cells, n_vertices, n_edges, area_total, area_min, area_max, seconds).  Points off "
+        "the sphere by at most 1e-6 (relative; e.g. rounded coordinates) are projected onto "
+        "it with a warning, as scipy's SphericalVoronoi accepts them.",
+        example="sphcvt voronoi points.npy --json")
+    p.add_argument("points", metavar="POINTS",
+                   help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w])")
     p.add_argument("--radius", type=float, default=None,
-                   help="sphere radius (default: 1 with --normalize, else the mean norm of the points)")
+                   help="sphere radius (default: 1 with --normalize, else the mean norm of "
+                   "the points)")
     p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_force_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
+    from ..sphere.voronoi import SphereVoronoi
+    from ._budget import check_budget, voronoi_estimate
 
+    check_float(args.radius, "--radius", positive=True)
     pts, _ = load_points(args.points)
-    radius = args.radius
-    if radius is None:
-        norms = np.linalg.norm(pts, axis=1) if pts.size else np.ones(1)
-        radius = 1.0 if args.normalize else float(np.mean(norms))
+    check_budget(voronoi_estimate(len(pts), flag=f"POINTS {args.points}"), cmd="voronoi",
+                 force=args.force)
+    pts, radius = sphere_points(pts, cmd="voronoi", radius=args.radius,
+                                normalize=args.normalize)
     t0 = time.perf_counter()
-    vor = SphereVoronoi(pts, radius=radius, normalize=args.normalize)
+    vor = SphereVoronoi(pts, radius=radius)
     summary = vor.summary()
     summary["seconds"] = time.perf_counter() - t0
     if args.json:

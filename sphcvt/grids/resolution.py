@@ -139,16 +139,26 @@ class CellWidth:
 
 # ---------------------------------------------------------------------------------- builders
 def parse_length_km(text) -> float:
-    """Parse a length such as ``"120km"``, ``"120 km"``, ``"60000m"`` or ``120`` into km (> 0)."""
+    """Parse a length such as ``"120km"``, ``"120 km"`` or ``"60000m"`` into km (> 0).
+
+    A string needs its unit (``km`` or ``m``, any case): ``"480"`` is refused rather than
+    guessed, since ``480m`` and ``480km`` differ by 10^6 cells.  A number is taken in km.
+    """
     if isinstance(text, numbers.Real) and not isinstance(text, bool):
         return positive_float(text, name="resolution")
     if not isinstance(text, str):
         raise TypeError(f"resolution must be a number or a string like '120km', got "
                         f"{type(text).__name__}")
-    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(km|m)?\s*", text)
+    m = re.fullmatch(r"\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(km|m)?\s*", text,
+                     re.IGNORECASE)
     if not m:
         raise InputError(f"resolution must look like '120km', '120 km' or '60000m', got {text!r}")
-    value = float(m.group(1)) / (1000.0 if m.group(2) == "m" else 1.0)
+    if m.group(2) is None:
+        raise InputError(f"resolution needs a unit, km or m: '{m.group(1)}km' or "
+                         f"'{m.group(1)}m', got {text!r}")
+    value = float(m.group(1)) / (1000.0 if m.group(2).lower() == "m" else 1.0)
+    if not value > 0:
+        raise InputError(f"resolution must be > 0, got {text!r}")
     return positive_float(value, name="resolution")
 
 

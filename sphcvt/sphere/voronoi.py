@@ -57,8 +57,14 @@ def validate_sphere_points(
     TypeError
         Non-numeric input.
     ValueError
-        Wrong shape, too few points, NaN/inf, points off the sphere, duplicates, or all points
-        on one circle.
+        Wrong shape, too few points, NaN/inf, points off the sphere (relative norm error above
+        ``tol.on_sphere_project``), duplicates, or all points on one circle.
+
+    Warns
+    -----
+    UserWarning
+        Points off by more than ``tol.on_sphere`` but at most ``tol.on_sphere_project`` (as
+        scipy's ``SphericalVoronoi`` accepts) are projected onto the sphere, with one warning.
     """
     radius = positive_float(radius, name="radius")
     pts = as_points(points, name=name, min_count=min_count)
@@ -72,15 +78,26 @@ def validate_sphere_points(
             )
         pts = pts * (radius / norms)[:, None]
     else:
-        off = np.abs(norms - radius) > tol.on_sphere * radius
+        err = np.abs(norms - radius)
+        off = err > tol.on_sphere_project * radius
         if off.any():
             i = int(np.flatnonzero(off)[0])
             raise InputError(
                 f"{name} must lie on the sphere of radius {radius}: {int(off.sum())} rows are off "
-                f"it (row {i} has norm {norms[i]!r}; relative tolerance {tol.on_sphere}); "
-                "pass normalize=True to project them"
+                f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
+                f"{tol.on_sphere_project}); pass normalize=True to project them"
             )
-        pts = pts.copy()
+        near = err > tol.on_sphere * radius
+        if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
+            import warnings
+
+            warnings.warn(
+                f"{name}: {int(near.sum())} rows are off the sphere of radius {radius} by up to "
+                f"{float(err.max()) / radius:.1e} (relative); projected onto it", UserWarning,
+                stacklevel=2)
+            pts = pts * (radius / norms)[:, None]
+        else:
+            pts = pts.copy()
     if check_duplicates:
         _raise_duplicates(find_duplicates(pts, radius=radius), name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
