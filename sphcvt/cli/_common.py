@@ -511,3 +511,13 @@ def lazy_help(action, **values) -> None:
     only when the help is printed."""
     for name, load in values.items():
         setattr(action, name, LazyValue(load))
+
+
+def report_quality(cmd: str, verdict: dict | None) -> None:
+    """Print a quality verdict's problems (warnings) and advice on stderr, one line each."""
+    if not verdict or verdict.get("acceptable", True):
+        return
+    for line in verdict.get("problems", []):
+        warn(cmd, f"mesh below what MPAS users accept: {line}")
+    for line in verdict.get("advice", []):
+        print(f"{_prog(cmd)}: advice: {line}", file=sys.stderr, flush=True)

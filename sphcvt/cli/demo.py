@@ -10,12 +10,11 @@ quality histograms.  Prints a JSON summary with the time of each step.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
-                      check_int, check_output, not_converged, print_json, progress_bar)
+                      check_int, check_output, not_converged, print_json, progress_bar,
+                      report_quality, warn)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -108,10 +107,13 @@ def run(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         try:
             pictures["globe"] = str(out / f"{stem}.globe.png")
-            globe_picture(mesh, pictures["globe"], diagram=grid.diagram)
+            globe_picture(mesh, pictures["globe"], diagram=grid.diagram,
+                          title=f"{width.name} SCVT, {mesh.n_cells} cells: achieved cell width")
         except (ImportError, RuntimeError, OSError) as exc:  # no renderer / no EGL here
             pictures.pop("globe")
             pictures["globe_error"] = f"{type(exc).__name__}: {exc}"
+            warn("demo", f"no globe picture (off-screen rendering failed: {exc}); on Debian: "
+                 "apt-get install libegl1 libgl1-mesa-dri")
         seconds["picture_globe"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
     summary = {
@@ -129,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         "obtuse_triangles": quality["obtuse_triangles"],
         "hexagon_share": quality["hexagon_share"],
         "cellQuality_min": quality["cellQuality"]["min"],
+        "quality_acceptable": quality["verdict"]["acceptable"],
         "converged": bool(grid.report.get("converged", True)),
         "estimate": estimate,
         "seconds": seconds,
@@ -136,8 +139,7 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_json(out / "demo_summary.json", summary)
     if not args.quiet:
         print_json(summary)
-    for line in quality.get("verdict", {}).get("problems", []):
-        print(f"sphcvt demo: warning: {line}", file=sys.stderr)
+    report_quality("demo", quality.get("verdict"))
     if not summary["converged"]:
         return not_converged("demo", grid.report.get("message", "not converged"),
                              evaluations=grid.report.get("evaluations"),

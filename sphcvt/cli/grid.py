@@ -19,13 +19,13 @@ report.  A run that stops before reaching ``--tol`` writes its files and exits w
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 from ..errors import InputError
 from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
-                      check_int, check_outputs, not_converged, print_json, progress_bar)
+                      check_int, check_outputs, not_converged, print_json, progress_bar,
+                      report_quality)
 
 __all__ = ["register", "width_from_args", "run", "FORMATS", "NETCDF_SUFFIXES"]
 
@@ -227,8 +227,7 @@ def run(args: argparse.Namespace) -> int:
     }
     if not args.quiet:
         print_json(summary)
-    for line in quality.get("verdict", {}).get("problems", []):
-        print(f"sphcvt grid: warning: {line}", file=sys.stderr)
+    report_quality("grid", quality.get("verdict"))
     if not grid.report.get("converged", True):
         return not_converged("grid", grid.report.get("message", "not converged"),
                              evaluations=grid.report.get("evaluations"),

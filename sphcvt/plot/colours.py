@@ -116,13 +116,21 @@ def perceptual_colormap(*, n: int = 256, lightness: tuple[float, float] = (0.30,
     t = np.linspace(0.0, 1.0, n)
     L = lightness[0] + (lightness[1] - lightness[0]) * t
     h = np.radians(hue[0] + (hue[1] - hue[0]) * t)
-    c = np.full(n, float(chroma))
-    for _ in range(30):  # shrink chroma until every entry is in gamut
-        lab = np.stack([L, c * np.cos(h), c * np.sin(h)], axis=1)
-        bad = ~_in_gamut(oklab_to_srgb(lab))
-        if not bad.any():
-            break
-        c[bad] *= 0.9
+    # the largest in-gamut chroma of every entry, by bisection (so the chroma, and the colour,
+    # change continuously along the map: shrinking by fixed factors left visible steps)
+    lo, hi = np.zeros(n), np.full(n, float(chroma))
+    full = _in_gamut(oklab_to_srgb(np.stack([L, hi * np.cos(h), hi * np.sin(h)], axis=1)))
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        ok = _in_gamut(oklab_to_srgb(np.stack([L, mid * np.cos(h), mid * np.sin(h)], axis=1)))
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    cmax = np.where(full, float(chroma), lo)
+    # a smooth chroma profile under that limit: a kink in chroma reads as a bright line
+    # (a Mach band) in the colour bar and in smooth fields
+    pad = max(1, n // 8)
+    kernel = np.exp(-0.5 * (np.arange(-2 * pad, 2 * pad + 1) / pad) ** 2)
+    smooth = np.convolve(np.pad(cmax, 2 * pad, mode="edge"), kernel / kernel.sum(), "valid")
+    c = smooth * min(1.0, float(np.min(cmax / np.maximum(smooth, 1e-12))))
     rgb = np.clip(oklab_to_srgb(np.stack([L, c * np.cos(h), c * np.sin(h)], axis=1)), 0, 1)
     return ListedColormap(rgb, name=name)
 

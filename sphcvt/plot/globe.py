@@ -13,20 +13,44 @@ centre from longitude/latitude ``view``; at ``zoom = 1`` the globe's diameter is
 panel height.
 
 Rendering is off screen (``pyvista.OFF_SCREEN = True``).  On a machine without a display VTK
-needs EGL or OSMesa; on Debian: ``apt-get install libegl1 libgl1-mesa-dri``.
+needs EGL or OSMesa; on Debian: ``apt-get install libegl1 libgl1-mesa-dri``.  Without a display
+(no ``DISPLAY`` / ``WAYLAND_DISPLAY``) the render window is asked for EGL (else OSMesa) directly
+through VTK's ``VTK_DEFAULT_OPENGL_WINDOW``, so VTK does not first try X and print its "bad X
+server connection" warning; a value the user set is left alone.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["GlobeLayer", "globe_mesh", "edge_mesh", "render_globe", "render_globes",
-           "camera_vectors", "MARGIN"]
+           "camera_vectors", "globe_frame", "headless_window_class", "MARGIN", "BAR_BAND",
+           "TITLE_BAND"]
 
 #: half the panel height, in sphere radii, at zoom 1
 MARGIN = 1.05
+
+#: share of a panel's height kept below the globe for its colour bar (when it has one)
+BAR_BAND = 0.16
+#: share of a panel's height kept above the globe for its title (when it has one)
+TITLE_BAND = 0.07
+
+
+def globe_frame(*, title: bool, bar: bool) -> tuple[float, float]:
+    """Where the globe sits in a panel: ``(centre, height)`` as shares of the panel height.
+
+    Without a title or colour bar the globe is centred (``(0.5, 1.0)``); a title takes
+    :data:`TITLE_BAND` at the top and a colour bar :data:`BAR_BAND` at the bottom, and the
+    globe is drawn in what is left (with the same 5 % margin), so neither covers it.
+    """
+    bottom = BAR_BAND if bar else 0.0
+    height = 1.0 - bottom - (TITLE_BAND if title else 0.0)
+    return bottom + height / 2.0, height
 
 
 def _auto_subdivisions(diagram) -> int:
@@ -211,10 +235,13 @@ def _cell_arrays(layer: GlobeLayer) -> tuple[np.ndarray | None, np.ndarray | Non
 def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bool, edge_color,
                edge_width: float, show_generators: bool, generator_color, point_size: float,
                surface_color, nan_color, lighting: bool, subdivisions, view, zoom: float,
-               text_color, title_size: int) -> None:
+               text_color, title_size: int | None, panel_size: tuple[int, int]) -> None:
     import pyvista as pv
 
     values, colors = arrays
+    has_bar = values is not None and layer.scalar_bar_title is not None
+    centre, height = globe_frame(title=bool(layer.title), bar=has_bar)
+    panel_height = panel_size[1]
     mesh = globe_mesh(layer.diagram, subdivisions=subdivisions)
     owner = mesh.cell_data["cell_id"]
     kw = dict(lighting=lighting, show_scalar_bar=False, smooth_shading=lighting)
@@ -227,17 +254,14 @@ def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bo
             if lim[0] == lim[1]:
                 lim = (lim[0] - 0.5, lim[1] + 0.5)
         kw.update(scalars="values", cmap=cmap, clim=lim, nan_color=nan_color)
-        if layer.scalar_bar_title is not None:
-            kw.update(show_scalar_bar=True, scalar_bar_args=dict(
-                title=layer.scalar_bar_title, color=text_color, vertical=False,
-                position_x=0.2, position_y=0.02, width=0.6, height=0.08, fmt="%.3g",
-                title_font_size=14, label_font_size=12))
     elif colors is not None:
         mesh.cell_data["rgb"] = colors[owner]
         kw.update(scalars="rgb", rgb=True)
     else:
         kw.update(color=surface_color)
-    plotter.add_mesh(mesh, **kw)
+    actor = plotter.add_mesh(mesh, **kw)
+    if has_bar:
+        _add_colour_bar(plotter, actor, layer.scalar_bar_title, text_color, panel_size)
     if show_edges:
         plotter.add_mesh(edge_mesh(layer.diagram, segments=subdivisions), color=edge_color,
                          line_width=edge_width, lighting=False)
@@ -246,14 +270,68 @@ def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bo
                            point_size=point_size, render_points_as_spheres=False,
                            lighting=False)
     if layer.title:
-        plotter.add_text(layer.title, position="upper_edge", font_size=title_size,
-                         color=text_color)
+        size = title_size if title_size is not None else max(8, round(0.0105 * panel_height))
+        plotter.add_text(layer.title, position="upper_edge", font_size=size, color=text_color)
     d, up, _ = camera_vectors(view)
     R = layer.diagram.radius
-    plotter.camera_position = [tuple(4.0 * R * d), (0.0, 0.0, 0.0), tuple(up)]
+    # parallel projection: the panel spans 2 * parallel_scale world units vertically; the globe
+    # (radius R) fills ``height`` of it with the margin, centred at ``centre`` from the bottom
+    scale = MARGIN * R / (zoom * height)
+    focal = -(centre - 0.5) * 2.0 * scale * up  # the panel's centre, in world coordinates
+    plotter.camera_position = [tuple(focal + 4.0 * R * d), tuple(focal), tuple(up)]
     plotter.camera.parallel_projection = True
-    plotter.camera.parallel_scale = MARGIN * R / zoom
+    plotter.camera.parallel_scale = scale
     plotter.camera.clipping_range = (0.5 * R, 8.0 * R)
+
+
+def _add_colour_bar(plotter, actor, title: str, text_color, panel_size) -> None:
+    """A horizontal colour bar in the band below the globe: title above the bar, labels under
+    it (VTK's own bar title would sit on the labels)."""
+    w, h = panel_size
+    bar = plotter.add_scalar_bar(
+        title="", mapper=actor.mapper, color=text_color, vertical=False,
+        position_x=0.2, position_y=0.012, width=0.6, height=0.095, fmt="%.4g", n_labels=5,
+        unconstrained_font_size=True, label_font_size=max(7, round(0.014 * h)))
+    bar.SetTextPositionToPrecedeScalarBar()  # labels under the bar
+    bar.SetBarRatio(0.45)
+    bar.SetTextPad(max(1, round(0.004 * h)))
+    text = plotter.add_text(title, position=(w / 2.0, 0.115 * h), color=text_color,
+                            font_size=max(7, round(0.0105 * h)))
+    text.GetTextProperty().SetJustificationToCentered()
+
+
+def headless_window_class() -> str | None:
+    """The VTK render window to ask for off screen on this machine, or None to let VTK choose.
+
+    None where a display exists (X or Wayland), where ``VTK_DEFAULT_OPENGL_WINDOW`` is set, or
+    off Linux; else ``"vtkEGLRenderWindow"`` when libEGL is installed, ``"vtkOSOpenGLRenderWindow"``
+    when only OSMesa is.
+    """
+    if not sys.platform.startswith("linux") or os.environ.get("VTK_DEFAULT_OPENGL_WINDOW"):
+        return None
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    import ctypes.util
+
+    if ctypes.util.find_library("EGL"):
+        return "vtkEGLRenderWindow"
+    if ctypes.util.find_library("OSMesa"):
+        return "vtkOSOpenGLRenderWindow"
+    return None
+
+
+@contextlib.contextmanager
+def _offscreen_window():
+    """Within the block, VTK creates :func:`headless_window_class` windows (env restored after)."""
+    cls = headless_window_class()
+    if cls is None:
+        yield
+        return
+    os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = cls
+    try:
+        yield
+    finally:
+        os.environ.pop("VTK_DEFAULT_OPENGL_WINDOW", None)
 
 
 def _check_size(size, name: str) -> tuple[int, int]:
@@ -295,7 +373,7 @@ def _screenshot(plotter, path) -> np.ndarray:
 _STYLE_DEFAULTS = dict(cmap="viridis", clim=None, show_edges=True, edge_color="black",
                        edge_width=1.0, show_generators=False, generator_color="black",
                        point_size=4.0, surface_color="lightgray", nan_color="magenta",
-                       lighting=True, subdivisions=None, text_color="black", title_size=12)
+                       lighting=True, subdivisions=None, text_color="black", title_size=None)
 
 
 def render_globe(diagram, *, cell_values=None, cell_colors=None, path=None,
@@ -331,7 +409,7 @@ def render_globe(diagram, *, cell_values=None, cell_colors=None, path=None,
         ``show_edges`` (True), ``edge_color`` ("black"), ``edge_width`` (1.0),
         ``show_generators`` (False), ``generator_color``, ``point_size``, ``surface_color``,
         ``nan_color``, ``lighting`` (True; False draws the exact colours, unshaded),
-        ``subdivisions`` (None: automatic), ``text_color``, ``title_size`` (points, 12).
+        ``subdivisions`` (None: automatic), ``text_color``, ``title_size`` (points; default about 1 % of the panel height).
 
     Returns
     -------
@@ -395,14 +473,16 @@ def render_globes(layers, *, shape: tuple[int, int] | None = None, path=None,
             opts["subdivisions"]) != opts["subdivisions"] or opts["subdivisions"] < 1):
         raise ValueError(f"subdivisions must be an int >= 1, got {opts['subdivisions']!r}")
     pv.OFF_SCREEN = True
-    plotter = pv.Plotter(off_screen=True, shape=(rows, cols), window_size=(cols * w, rows * h),
-                         border=False)
-    try:
-        plotter.set_background(background)
-        for k, layer in enumerate(layers):
-            plotter.subplot(k // cols, k % cols)
-            (v, z) = checked[k]
-            _add_globe(plotter, layer, arrays[k], view=v, zoom=z, **opts)
-        return _screenshot(plotter, path)
-    finally:
-        plotter.close()
+    with _offscreen_window():
+        plotter = pv.Plotter(off_screen=True, shape=(rows, cols),
+                             window_size=(cols * w, rows * h), border=False)
+        try:
+            plotter.set_background(background)
+            for k, layer in enumerate(layers):
+                plotter.subplot(k // cols, k % cols)
+                (v, z) = checked[k]
+                _add_globe(plotter, layer, arrays[k], view=v, zoom=z, panel_size=(w, h),
+                           **opts)
+            return _screenshot(plotter, path)
+        finally:
+            plotter.close()

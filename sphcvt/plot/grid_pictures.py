@@ -14,8 +14,9 @@ import os
 
 import numpy as np
 
-__all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "quality_histograms",
-           "cell_width_km"]
+__all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "globe_cell_pixels",
+           "quality_histograms", "quality_histograms_figure", "cell_width_km",
+           "cell_spacing_rad", "EDGE_MIN_PIXELS"]
 
 
 def _save_figure(fig, path: str | os.PathLike, dpi: int) -> None:
@@ -27,6 +28,24 @@ def _save_figure(fig, path: str | os.PathLike, dpi: int) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     atomic_write_bytes(path, buf.getvalue())
+
+
+#: cell edges are drawn when neighbouring cell centres lie at least this many pixels apart
+EDGE_MIN_PIXELS = 6.0
+
+
+def cell_spacing_rad(n_cells: int) -> float:
+    """Distance (radians) between neighbouring centres of ``n_cells`` equal hexagons on the
+    unit sphere: ``4π / n = (√3 / 2) d²``."""
+    return float(np.sqrt(8.0 * np.pi / (np.sqrt(3.0) * max(int(n_cells), 1))))
+
+
+def _finest_spacing_rad(mesh) -> float:
+    """A small cell spacing of ``mesh`` (radians): the 5 % quantile of dcEdge / R."""
+    f = mesh.fields
+    if "dcEdge" in f and len(f["dcEdge"]):
+        return float(np.quantile(np.asarray(f["dcEdge"]), 0.05)) / float(mesh.radius)
+    return cell_spacing_rad(mesh.n_cells)
 
 
 def cell_width_km(mesh) -> np.ndarray:
@@ -132,7 +151,10 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
     dpi : int, optional
         Resolution.
     edges : bool, optional
-        Draw cell edges (default: when there are at most 20 000 cells).
+        Draw cell edges (default: where the finer cells are at least
+        :data:`EDGE_MIN_PIXELS` pixels across on the map).  Without edges every polygon is
+        outlined in its own colour, which closes the light seams anti-aliasing leaves between
+        neighbouring polygons.
     """
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
@@ -143,16 +165,19 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
     if vals.shape != (mesh.n_cells,):
         raise ValueError(f"values must have shape ({mesh.n_cells},), got {vals.shape}")
     polys, cells = cell_polygons_lonlat(mesh)
-    if edges is None:
-        edges = mesh.n_cells <= 20000
     fig = Figure(figsize=(10, 5.4))
     ax = fig.add_subplot(1, 1, 1)
+    if edges is None:  # the axes span ~0.74 of the figure width for 360 degrees of longitude
+        px_per_rad = 0.74 * 10.0 * dpi / (2.0 * np.pi)
+        edges = _finest_spacing_rad(mesh) * px_per_rad >= EDGE_MIN_PIXELS
     lo, hi = float(vals.min()), float(vals.max())
     if hi - lo < 1e-9 * max(abs(hi), 1.0):
         lo, hi = lo - 0.5, hi + 0.5
+    # without edges: each polygon outlined in its own colour (0.5 px), so anti-aliased
+    # neighbours leave no light seams (moire) between them
     coll = PolyCollection(polys, array=vals[cells], cmap=perceptual_colormap(),
-                          edgecolors=(0.15, 0.15, 0.15, 0.5) if edges else "face",
-                          linewidths=0.2 if edges else 0.05, antialiased=True)
+                          edgecolors=(0.15, 0.15, 0.15, 0.6) if edges else "face",
+                          linewidths=0.25 if edges else 36.0 / dpi, antialiased=True)
     coll.set_clim(lo, hi)
     ax.add_collection(coll)
     ax.set_xlim(-180, 180)
@@ -168,9 +193,19 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
     _save_figure(fig, path, dpi)
 
 
+def globe_cell_pixels(mesh, size=(1000, 1000)) -> float:
+    """Distance in pixels between neighbouring fine cells at the centre of the disc drawn by
+    :func:`globe_picture` at ``size`` (with its title and colour bar)."""
+    from .globe import MARGIN, globe_frame
+
+    radius_px = globe_frame(title=True, bar=True)[1] * int(size[1]) / 2.0 / MARGIN
+    return _finest_spacing_rad(mesh) * radius_px
+
+
 def globe_picture(mesh, path: str | os.PathLike, *, values: np.ndarray | None = None,
                   label: str = "cell width (km)", view: tuple[float, float] = (-60.0, 20.0),
-                  size: tuple[int, int] = (1000, 1000), diagram=None, **style) -> None:
+                  size: tuple[int, int] = (1000, 1000), diagram=None, title: str | None = None,
+                  **style) -> None:
     """An orthographic globe of the cells coloured by ``values`` (default cell width, km), PNG.
 
     Rendered off-screen with :func:`sphcvt.plot.globe.render_globe` (pyvista), with the
@@ -192,8 +227,12 @@ def globe_picture(mesh, path: str | os.PathLike, *, values: np.ndarray | None = 
         Image size in pixels.
     diagram : SphereVoronoi, optional
         The diagram of the mesh's cell centres (rebuilt when not given).
+    title : str, optional
+        Text above the globe (default: the number of cells).
     **style
-        Passed on to the renderer (e.g. ``show_edges``, ``edge_width``).
+        Passed on to the renderer (e.g. ``show_edges``, ``edge_width``).  Edges are drawn by
+        default where the finer cells are at least :data:`EDGE_MIN_PIXELS` pixels across at
+        the centre of the disc.
     """
     from ..sphere.voronoi import SphereVoronoi
     from .colours import perceptual_colormap
@@ -204,21 +243,43 @@ def globe_picture(mesh, path: str | os.PathLike, *, values: np.ndarray | None = 
         raise ValueError(f"values must have shape ({mesh.n_cells},), got {vals.shape}")
     if diagram is None:
         diagram = SphereVoronoi(mesh.cell_xyz, radius=mesh.radius, check_duplicates=False)
+    if title is None:
+        title = f"{mesh.n_cells} cells"
+    spacing_px = globe_cell_pixels(mesh, size)
     style.setdefault("cmap", perceptual_colormap())
-    style.setdefault("show_edges", mesh.n_cells <= 10000)
-    style.setdefault("edge_width", 0.5)
+    style.setdefault("show_edges", spacing_px >= EDGE_MIN_PIXELS)
+    # thin grey edges on small cells, so the colours still read; black on large ones
+    style.setdefault("edge_color", (0.1, 0.1, 0.1) if spacing_px > 25 else (0.3, 0.3, 0.3))
+    style.setdefault("edge_width", 1.0)
     style.setdefault("lighting", False)  # exact colours: shading would break the uniform scale
     lo, hi = float(vals.min()), float(vals.max())
     if hi - lo < 1e-9 * max(abs(hi), 1.0):
         lo, hi = lo - 0.5, hi + 0.5
     style.setdefault("clim", (lo, hi))
     render_globe(diagram, cell_values=vals, path=path, window_size=size, view=view,
-                 scalar_bar_title=label, **style)
+                 scalar_bar_title=label, title=title, **style)
+
+
+def _short(v: float) -> str:
+    """4 decimals below 10 (0.99998 must not read as 1), 1 decimal below 10^4."""
+    return f"{v:.4f}" if abs(v) < 10 else f"{v:.1f}" if abs(v) < 1e4 else f"{v:.4g}"
 
 
 def quality_histograms(mesh, path: str | os.PathLike, *, width=None, dpi: int = 130) -> None:
+    """:func:`quality_histograms_figure` written as a PNG (atomically)."""
+    _save_figure(quality_histograms_figure(mesh, width=width), path, dpi)
+
+
+def quality_histograms_figure(mesh, *, width=None):
     """Histograms of cellQuality, triangleAngleQuality, the largest triangle angles and the
-    achieved / target cell width (when ``width`` is given), PNG."""
+    achieved / target cell width (when ``width`` is given), PNG.
+
+    Counts are on a log scale, so that the few worst cells (pentagons, the transition zone of
+    a refined grid), which are what matters for a model, show as bars instead of vanishing
+    beside the thousands of good ones; each axis starts where its data start, and the extremes
+    are written in the panel.  Dashed lines mark the references: 90 degrees (obtuse
+    triangles) and the ratio 1.
+    """
     from matplotlib.figure import Figure
 
     from ..grids.quality import quality_fields, triangle_angles
@@ -229,23 +290,37 @@ def quality_histograms(mesh, path: str | os.PathLike, *, width=None, dpi: int = 
     X = mesh.cell_xyz / mesh.radius
     cov = f["cellsOnVertex"]
     ang = np.degrees(triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]]).max(axis=1))
-    panels = [("cellQuality (min/max dvEdge)", q["cellQuality"]),
-              ("triangleAngleQuality (min/max angle)", q["triangleAngleQuality"]),
-              ("largest Delaunay angle (degrees)", ang)]
+    panels = [("cellQuality (min/max dvEdge)", q["cellQuality"], None, "cells"),
+              ("triangleAngleQuality (min/max angle)", q["triangleAngleQuality"], None,
+               "triangles"),
+              ("largest Delaunay angle (degrees)", ang, 90.0, "triangles")]
     if width is not None:
         target = width.at_points(mesh.cell_xyz)
-        panels.append(("achieved / target cell width", cell_width_km(mesh) / target))
+        panels.append(("achieved / target cell width", cell_width_km(mesh) / target, 1.0,
+                       "cells"))
     else:
-        panels.append(("cell width (km)", cell_width_km(mesh)))
+        panels.append(("cell width (km)", cell_width_km(mesh), None, "cells"))
     colours = qualitative_palette(len(panels), lightness=0.62, chroma=0.12)
     fig = Figure(figsize=(10, 7))
-    for i, ((name, data), colour) in enumerate(zip(panels, colours)):
+    for i, ((name, data, ref, unit), colour) in enumerate(zip(panels, colours)):
         ax = fig.add_subplot(2, 2, i + 1)
-        ax.hist(np.asarray(data, dtype=float), bins=60, color=colour, edgecolor="none")
-        ax.set_xlabel(name)
-        ax.set_ylabel("count")
-        if "angle (degrees)" in name:
-            ax.axvline(90.0, color="0.2", lw=0.8, ls="--")
+        data = np.asarray(data, dtype=float)
+        data = data[np.isfinite(data)]
+        lo, hi = float(data.min()), float(data.max())
+        span = hi - lo if hi > lo else max(abs(hi), 1.0) * 0.01
+        ax.hist(data, bins=np.linspace(lo, lo + span, 61), color=colour, edgecolor="none",
+                log=True)
+        left, right = lo - 0.02 * span, lo + 1.02 * span
+        if ref is not None:
+            left, right = min(left, ref - 0.02 * span), max(right, ref + 0.02 * span)
+            ax.axvline(ref, color="0.2", lw=0.8, ls="--")
+            if ref == 90.0:
+                ax.text(ref, 0.98, "obtuse ", transform=ax.get_xaxis_transform(), ha="right",
+                        va="top", fontsize=8, color="0.2")
+        ax.set_xlim(left, right)
+        ax.set_ylim(0.7, 2.5 * ax.get_ylim()[1])
+        ax.set_xlabel(f"{name}\nmin {_short(lo)}, max {_short(hi)}")
+        ax.set_ylabel(f"{unit} (log scale)")
     fig.suptitle(f"mesh quality, {mesh.n_cells} cells")
     fig.tight_layout()
-    _save_figure(fig, path, dpi)
+    return fig

@@ -23,7 +23,8 @@ import numpy as np
 
 from .._io import atomic_write_bytes
 
-__all__ = ["figure_5_1", "figure_5_2", "figure_5_3", "plot_section5", "STYLE"]
+__all__ = ["figure_5_1", "figure_5_2", "figure_5_3", "figure_5_3_figure", "plot_section5",
+           "mark_off_scale", "STYLE", "FIG_5_3_YLIM"]
 
 #: family -> (label, colour, marker)
 STYLE = {
@@ -79,6 +80,45 @@ def _families(rows):
     return [f for f in STYLE if f in seen] + [f for f in seen if f not in STYLE]
 
 
+def _ranges(n) -> str:
+    """``[9, 10, 11, 16]`` -> ``"9-11, 16"``."""
+    n = sorted(int(v) for v in n)
+    parts, start = [], None
+    for i, v in enumerate(n):
+        if start is None:
+            start = v
+        if i + 1 == len(n) or n[i + 1] != v + 1:
+            parts.append(f"{start}" if start == v else f"{start}-{v}")
+            start = None
+    return ", ".join(parts)
+
+
+def mark_off_scale(ax, series, lo: float, hi: float) -> str:
+    """Mark the points of ``series`` outside ``[lo, hi]`` at the edge of ``ax`` and say so.
+
+    ``series`` holds ``(label, colour, n, values)``.  A point above the axis is drawn as a
+    filled triangle just inside the top edge (below: the bottom edge), and a note under the
+    axes names the families and degrees off scale, as Fig. 5.1 says "random points off scale".
+    Returns the note ("" when every point is on scale).
+    """
+    pad = 0.015 * (hi - lo)
+    off: dict[str, set] = {}
+    for label, colour, n, v in series:
+        n, v = np.asarray(n, dtype=float), np.asarray(v, dtype=float)
+        for mask, y, marker in ((v > hi, hi - pad, "^"), (v < lo, lo + pad, "v")):
+            if mask.any():
+                ax.plot(n[mask], np.full(int(mask.sum()), y), marker, color=colour, ms=6,
+                        mec="k", mew=0.4, ls="none", zorder=5)
+                off.setdefault(label, set()).update(n[mask].tolist())
+    if not off:
+        return ""
+    note = "off scale (triangles at the edge): " + "; ".join(
+        f"{label} at n = {_ranges(ns)}" for label, ns in off.items())
+    ax.text(0.0, -0.16, note, transform=ax.transAxes, ha="left", va="top", fontsize=7,
+            wrap=True)
+    return note
+
+
 def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     """Fig. 5.1: h and h (n+1) vs n; returns the PNG path."""
     fig, (ax1, ax2) = _new_figure(2)
@@ -100,14 +140,16 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     ax1.set_ylabel("mesh norm h (radians)")
     ax1.set_title("Fig. 5.1 (left): h vs n")
     ax1.legend(fontsize=7)
+    right = []
     for fam in _families(rows):
         label, colour, marker = STYLE.get(fam, (fam, None, "."))
         fn, fv = _series(rows, fam, "h_np1")
         if not len(fn) or fam == "random":
             continue
         style = "-" if fam == "ccvt" else ":"
-        ax2.plot(fn, fv, marker + style, color=colour, label=label, ms=4,
-                 lw=1.6 if fam == "ccvt" else 0.8)
+        line, = ax2.plot(fn, fv, marker + style, color=colour, label=label, ms=4,
+                         lw=1.6 if fam == "ccvt" else 0.8)
+        right.append((label, line.get_color(), fn, fv))
     n0, hs0 = _series(rows, "ccvt", "h_np1_sampled")
     if len(n0):
         ax2.plot(n0, hs0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
@@ -115,6 +157,7 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     ax2.axhline(math.sqrt(8 * math.sqrt(3) * math.pi / 9), color="grey", lw=1,
                 label="hexagonal limit 2.199")
     ax2.set_ylim(1.8, 3.4)
+    mark_off_scale(ax2, right, 1.8, 3.4)
     ax2.set_xlabel("degree n")
     ax2.set_ylabel("h (n+1)")
     ax2.set_title("Fig. 5.1 (right): h (n+1) vs n  (random points off scale)")
@@ -158,31 +201,47 @@ def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
     return _save(fig, path, dpi)
 
 
+#: the value range of Fig. 5.3's axes (scaled weights)
+FIG_5_3_YLIM = (-0.5, 2.5)
+
+
 def figure_5_3(rows, path, *, dpi: int = 130) -> Path:
-    """Fig. 5.3: max/min quadrature weights scaled by k/(4π); returns the PNG path."""
+    """Fig. 5.3: max/min quadrature weights scaled by k/(4π); returns the PNG path.
+
+    Weights outside :data:`FIG_5_3_YLIM` are drawn as triangles at the edge and named in a
+    note under the axes (:func:`mark_off_scale`).
+    """
+    return _save(figure_5_3_figure(rows), path, dpi)
+
+
+def figure_5_3_figure(rows):
+    """The matplotlib ``Figure`` of :func:`figure_5_3` (not saved)."""
     fig, (ax1, ax2) = _new_figure(2)
     for ax, fams, title in (
             (ax1, ("ccvt", "ccvt_selected", "ccvt_maxdet", "ccvt_lebesgue", "maxdet_file"),
              "CCVT-based and max-det"),
             (ax2, ("ccvt", "maxdet", "coulomb", "fibonacci"), "other families")):
+        series = []
         for fam in fams:
             label, colour, marker = STYLE.get(fam, (fam, None, "."))
             fn, wmax = _series(rows, fam, "w_max")
             _, wmin = _series(rows, fam, "w_min")
             if not len(fn):
                 continue
-            ax.plot(fn, wmax, marker + "-", color=colour, label=label, ms=4, lw=0.9)
-            ax.plot(fn, wmin, marker + "-", color=colour, ms=4, lw=0.9, mfc="none")
+            line, = ax.plot(fn, wmax, marker + "-", color=colour, label=label, ms=4, lw=0.9)
+            ax.plot(fn, wmin, marker + "-", color=line.get_color(), ms=4, lw=0.9, mfc="none")
+            series += [(label, line.get_color(), fn, wmax), (label, line.get_color(), fn, wmin)]
         ax.axhspan(0.6, 1.4, color="grey", alpha=0.12, label="[0.6, 1.4]")
         ax.axhline(0.0, color="k", lw=0.6)
         if max((r["degree"] for r in rows), default=0) > 18:
             ax.axvline(18.5, color="grey", lw=0.6, ls=":")  # the paper's n <= 18 claim
-        ax.set_ylim(-0.5, 2.5)
+        ax.set_ylim(*FIG_5_3_YLIM)
+        mark_off_scale(ax, series, *FIG_5_3_YLIM)
         ax.set_xlabel("degree n")
         ax.set_ylabel("max / min of w k / (4π)")
         ax.set_title(f"Fig. 5.3: scaled weights, {title}")
-        ax.legend(fontsize=7)
-    return _save(fig, path, dpi)
+        ax.legend(fontsize=7, loc="upper left")
+    return fig
 
 
 def plot_section5(rows, outdir, *, dpi: int = 130) -> list[Path]:
