@@ -68,7 +68,7 @@ def test_grid_cell_width_file(tmp_path, capsys):
 @pytest.mark.parametrize("argv, msg", [
     (["--resolution", "abc"], "resolution"),
     (["--refine", "40,-100,1500,30"], "--refine"),
-    (["--refine", "40,-100,1500,130,30"], "fine_km"),
+    (["--refine", "40,-100,1500,130,30"], "FINE_KM"),
     (["--resolution", "1500km", "--resume"], "--checkpoint"),
     (["--resolution", "1500km", "--format", "scrip", "--ellipsoid"], "ellipsoid"),
     (["--cell-width", "/nonexistent/cw.nc"], "does not exist"),

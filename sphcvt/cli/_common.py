@@ -294,7 +294,8 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     """Check that ``points`` lie on a sphere, for the command line; return ``(points, radius)``.
 
     * NaN/inf rows and rows at the origin are refused, naming the rows;
-    * ``radius=None``: the sphere's radius is the points' mean norm (1 with ``normalize``);
+    * ``radius=None``: the sphere's radius is the points' median norm (1 with
+      ``normalize``), so that a few stray points do not move it;
     * ``normalize``: every point is projected radially onto the sphere;
     * otherwise points whose norm is off by at most ``tol.on_sphere_project`` (relative; the
       threshold of scipy's ``SphericalVoronoi``, e.g. coordinates rounded to 8 decimals) are
@@ -322,7 +323,7 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
         raise InputError(f"{flag} has points at the origin (0, 0, 0) in {_rows(np.flatnonzero(zero))}"
                          "; a point of a sphere cannot be zero")
     if radius is None:
-        radius = 1.0 if normalize else float(np.mean(norms))
+        radius = 1.0 if normalize else float(np.median(norms))
     if not (math.isfinite(radius) and radius > 0):
         raise InputError(f"--radius must be a finite number > 0, got {radius:g}")
     if normalize:

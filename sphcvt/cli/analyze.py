@@ -66,14 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from ..errors import IllConditionedWarning, InputError
-    from ..interp.analysis import analyze_points
-    from ..interp.gram import unit_points
     from ._budget import analyze_estimate, check_budget
 
-    check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)
+    check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)  # cheap checks first
     check_int(args.degree, "--degree", minimum=0, maximum=MAX_DEGREE)
     check_int(args.seed, "--seed", minimum=0)
     if (args.points is None) == (args.family is None):
@@ -82,14 +78,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--save keeps the points of --family; POINTS are already in a file")
     check_outputs((args.save, "--save", {"formats": POINT_FORMATS}))
     if args.family is not None:
-        from ..interp.pointsets import family_points
-
         if args.degree is None:
             raise InputError("--family needs --degree")
-        k = (args.degree + 1) ** 2
-        check_budget(analyze_estimate(k, args.degree, samples=args.samples,
-                                      flag=f"--degree {args.degree}"), cmd="analyze",
-                     force=args.force)
+        check_budget(analyze_estimate((args.degree + 1) ** 2, args.degree,
+                                      samples=args.samples, flag=f"--degree {args.degree}"),
+                     cmd="analyze", force=args.force)
+
+    import numpy as np
+
+    from ..interp.analysis import analyze_points
+    from ..interp.gram import unit_points
+    if args.family is not None:
+        from ..interp.pointsets import family_points
+
         t_gen = time.perf_counter()
         pts = family_points(args.family, args.degree, rng=args.seed)
         t_gen = time.perf_counter() - t_gen

@@ -227,6 +227,12 @@ def check_arguments(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_arguments(args)  # cheap checks first: a typo costs no imports
+    check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
+                  (args.report, "--report", {"formats": {".json": "json"}}),
+                  (args.checkpoint, "--checkpoint", {}))
+    options = method_options(args)
+
     import numpy as np
 
     from ..density import as_density
@@ -234,10 +240,6 @@ def run(args: argparse.Namespace) -> int:
     from ..sphere.voronoi import validate_sphere_points
     from ._budget import ccvt_estimate, check_budget
 
-    check_arguments(args)
-    check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
-                  (args.report, "--report", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {}))
     try:
         func = get_method(args.method)
     except NotImplementedError as exc:
@@ -249,7 +251,6 @@ def run(args: argparse.Namespace) -> int:
                     criterion=args.criterion or default.criterion,
                     max_evals=default.max_evals if args.max_evals is None else args.max_evals,
                     max_iter=args.max_iter)
-    options = method_options(args)
     check_options(args.method, func, options)
     density = as_density(args.density)
     if args.init is not None:

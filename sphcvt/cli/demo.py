@@ -43,17 +43,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    t_start = time.perf_counter()
+    check_int(args.max_evals, "--max-evals", minimum=1)  # cheap checks first
+    check_float(args.tol, "--tol", minimum=0.0)
+    out = check_output(args.out, "--out", folder=True)
+
     from ..errors import InputError
     from ..grids import (build_mesh, estimate_cell_count, generate_grid, parse_length_km,
                          quality_report, quasi_uniform, write_mpas)
     from .._io import atomic_write_json
     from ..optimize import StopRule
     from ._budget import check_budget, grid_estimate
-
-    t_start = time.perf_counter()
-    check_int(args.max_evals, "--max-evals", minimum=1)
-    check_float(args.tol, "--tol", minimum=0.0)
-    out = check_output(args.out, "--out", folder=True)
     try:
         width = quasi_uniform(parse_length_km(args.resolution))
     except InputError as exc:

@@ -19,6 +19,7 @@ report.  A run that stops before reaching ``--tol`` writes its files and exits w
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -133,6 +134,15 @@ def width_from_args(args: argparse.Namespace, radius: float):
     if args.cell_width is not None:
         return _read_cell_width(args.cell_width)
     lat, lon, r, fine, coarse = _floats(args.refine, 5, "--refine")
+    if not all(map(math.isfinite, (lat, lon, r, fine, coarse))):
+        raise InputError(f"--refine needs finite numbers, got {args.refine!r}")
+    if not -90.0 <= lat <= 90.0:
+        raise InputError(f"--refine: LAT must lie in [-90, 90] degrees, got {lat:g}")
+    for name, value in (("RADIUS_KM", r), ("FINE_KM", fine), ("COARSE_KM", coarse)):
+        if value <= 0:
+            raise InputError(f"--refine: {name} must be > 0, got {value:g}")
+    if fine > coarse:
+        raise InputError(f"--refine: FINE_KM ({fine:g}) must not exceed COARSE_KM ({coarse:g})")
     try:
         return res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
                                   earth_radius_m=radius)
@@ -175,6 +185,9 @@ def check_arguments(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    check_arguments(args)  # cheap checks first: a typo costs no imports
+
     from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
                          write_ugrid)
     from .._io import atomic_write_json
@@ -182,8 +195,6 @@ def run(args: argparse.Namespace) -> int:
     from ..optimize import METHODS, StopRule
     from ._budget import check_budget, grid_estimate
 
-    t0 = time.perf_counter()
-    check_arguments(args)
     if args.method != "auto" and args.method not in METHODS:
         raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
                          f"{args.method!r}")

@@ -62,20 +62,14 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..errors import InputError
-    from ..interp.analysis import SWEEP_FAMILIES, paper_claims, section5_sweep, write_section5
     from ._budget import check_budget, section5_estimate
     from ._common import atomic_save_npy, print_json, progress_bar
 
     fams = tuple(f.strip() for f in args.families.split(",") if f.strip())
-    bad = [f for f in fams if f not in SWEEP_FAMILIES]
+    bad = [f for f in fams if f not in FAMILIES]
     if bad or not fams:
-        raise InputError(f"--families must be among {', '.join(SWEEP_FAMILIES)}, got "
+        raise InputError(f"--families must be among {', '.join(FAMILIES)}, got "
                          f"{', '.join(bad or fams) or repr(args.families)}")
-    from ..optimize import METHODS
-
-    if args.method != "auto" and args.method not in METHODS:
-        raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
-                         f"{args.method!r}")
     check_int(args.nmin, "--nmin", minimum=1)
     check_int(args.nmax, "--nmax", minimum=args.nmin, maximum=MAX_NMAX,
               why=" (the paper's figures go to 30)")
@@ -85,6 +79,13 @@ def run(args: argparse.Namespace) -> int:
     check_budget(section5_estimate(args.nmin, args.nmax, fams, samples=args.samples,
                                    flag=f"--nmax {args.nmax}"),
                  cmd="section5", force=args.force, quiet=args.quiet)
+
+    from ..interp.analysis import paper_claims, section5_sweep, write_section5
+    from ..optimize import METHODS
+
+    if args.method != "auto" and args.method not in METHODS:
+        raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
+                         f"{args.method!r}")
     out = Path(args.out)
     n_rows = (args.nmax - args.nmin + 1) * len([f for f in fams if f != "icosahedral"])
     t0 = time.perf_counter()

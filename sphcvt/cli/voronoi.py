@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("points", metavar="POINTS",
                    help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w])")
     p.add_argument("--radius", type=float, default=None,
-                   help="sphere radius (default: 1 with --normalize, else the mean norm of "
+                   help="sphere radius (default: 1 with --normalize, else the median norm of "
                    "the points)")
     p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -29,7 +29,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..sphere.voronoi import SphereVoronoi
     from ._budget import check_budget, voronoi_estimate
 
     check_float(args.radius, "--radius", positive=True)
@@ -38,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
                  force=args.force)
     pts, radius = sphere_points(pts, cmd="voronoi", radius=args.radius,
                                 normalize=args.normalize)
+
+    from ..sphere.voronoi import SphereVoronoi
     t0 = time.perf_counter()
     vor = SphereVoronoi(pts, radius=radius)
     summary = vor.summary()
