@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-__all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "globe_cell_pixels",
+__all__ = ["cell_polygons_lonlat", "lonlat_map", "lonlat_map_figure", "globe_picture", "globe_cell_pixels",
            "quality_histograms", "quality_histograms_figure", "cell_width_km",
            "cell_spacing_rad", "EDGE_MIN_PIXELS"]
 
@@ -136,20 +136,27 @@ def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
 def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = None,
                label: str = "cell width (km)", title: str | None = None, dpi: int = 150,
                edges: bool | None = None) -> None:
-    """A lon/lat map of the cells coloured by ``values`` (default: cell width in km), PNG.
+    """:func:`lonlat_map_figure` written as a PNG (atomically) at ``dpi``."""
+    fig = lonlat_map_figure(mesh, values=values, label=label, title=title, dpi=dpi,
+                            edges=edges)
+    _save_figure(fig, path, dpi)
+
+
+def lonlat_map_figure(mesh, *, values: np.ndarray | None = None,
+                      label: str = "cell width (km)", title: str | None = None, dpi: int = 150,
+                      edges: bool | None = None):
+    """A lon/lat map of the cells coloured by ``values`` (default: cell width in km).
 
     Parameters
     ----------
     mesh : MPASMesh
         The mesh.
-    path : str or path
-        Output PNG (written atomically).
     values : (nCells,) array_like of float, optional
         Cell values; default :func:`cell_width_km`.
     label, title : str, optional
         Colour-bar label and title.
     dpi : int, optional
-        Resolution.
+        Resolution the figure is meant for (sets the edge and outline widths).
     edges : bool, optional
         Draw cell edges (default: where the finer cells are at least
         :data:`EDGE_MIN_PIXELS` pixels across on the map).  Without edges every polygon is
@@ -173,11 +180,11 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
     lo, hi = float(vals.min()), float(vals.max())
     if hi - lo < 1e-9 * max(abs(hi), 1.0):
         lo, hi = lo - 0.5, hi + 0.5
-    # without edges: each polygon outlined in its own colour (0.5 px), so anti-aliased
+    # without edges: each polygon outlined in its own colour (1 px), so anti-aliased
     # neighbours leave no light seams (moire) between them
     coll = PolyCollection(polys, array=vals[cells], cmap=perceptual_colormap(),
                           edgecolors=(0.15, 0.15, 0.15, 0.6) if edges else "face",
-                          linewidths=0.25 if edges else 36.0 / dpi, antialiased=True)
+                          linewidths=0.25 if edges else 72.0 / dpi, antialiased=True)
     coll.set_clim(lo, hi)
     ax.add_collection(coll)
     ax.set_xlim(-180, 180)
@@ -190,7 +197,7 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
     ax.set_title(title or f"{mesh.n_cells} cells")
     fig.colorbar(coll, ax=ax, label=label, shrink=0.8)
     fig.tight_layout()
-    _save_figure(fig, path, dpi)
+    return fig
 
 
 def globe_cell_pixels(mesh, size=(1000, 1000)) -> float:
