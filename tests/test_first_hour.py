@@ -378,3 +378,27 @@ def test_demo_headless_quiet_honest(tmp_path):
     # every stderr line is one of ours: not converged, or the quality verdict
     for line in proc.stderr.strip().splitlines():
         assert line.startswith("sphcvt demo: "), line
+
+
+def test_library_accepts_what_scipy_accepts():
+    import warnings
+
+    from scipy.spatial import SphericalVoronoi
+
+    from sphcvt.sphere.voronoi import SphereVoronoi, validate_sphere_points
+    from sphcvt.tolerances import tol
+
+    pts = np.round(fibonacci(200), 8)
+    SphericalVoronoi(pts)  # scipy accepts them (relative threshold 1e-6)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = validate_sphere_points(pts)
+        vor = SphereVoronoi(pts)
+    assert len([w for w in caught if "projected" in str(w.message)]) == 2  # once per call
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-15)
+    assert vor.n_cells == 200
+    far = fibonacci(200)
+    far[9] *= 1.0 + 10 * tol.on_sphere_project
+    with pytest.raises(ValueError, match="off it") as exc:
+        validate_sphere_points(far)
+    assert "np.float64" not in str(exc.value)
