@@ -2,9 +2,11 @@
 
 Data flow (nothing downstream is imported upstream)::
 
-    density / surface -> Voronoi diagram -> cell moments -> optimizer -> products
+    surface + density -> tessellation -> cell moments -> optimizer -> products
 
-Public API (heavy optional parts -- plotting, NetCDF -- are imported lazily by their modules).
+Public API.  ``import sphcvt`` loads neither numpy nor anything heavier: every name below is
+imported on first use (numpy, scipy's geometry, the compiled kernels, plotting, NetCDF), so the
+command line starts fast.
 """
 
 __version__ = "0.1.0"
@@ -15,6 +17,8 @@ from .errors import (  # noqa: E402
     DensityError,
     IllConditionedWarning,
     InputError,
+    Interrupted,
+    ProjectionWarning,
     SphcvtError,
 )
 from .tolerances import tol  # noqa: E402
@@ -26,21 +30,22 @@ _LAZY = {
     **dict.fromkeys(("CellWidthDensity", "ConstantDensity", "Density", "FunctionDensity",
                      "LonLatGridDensity", "as_density", "lonlat_to_xyz", "xyz_to_lonlat"),
                     "sphcvt.density"),
-    "Evaluation": "sphcvt.sphere.energy",
-    "evaluate": "sphcvt.sphere.energy",
-    "CellMoments": "sphcvt.sphere.moments",
-    "cell_moments": "sphcvt.sphere.moments",
     "fibonacci": "sphcvt.sphere.pointsets",
     "icosahedral": "sphcvt.sphere.pointsets",
     "uniform_random": "sphcvt.sphere.pointsets",
-    "SphereVoronoi": "sphcvt.sphere.voronoi",
+    "CellMoments": "sphcvt.tessellation.evaluation",
+    "Evaluation": "sphcvt.tessellation.evaluation",
     "CCVTResult": "sphcvt.optimize",
     "StopRule": "sphcvt.optimize",
-    "DensitySampler": "sphcvt.sphere.sampling",
-    "monte_carlo_points": "sphcvt.sphere.sampling",
-    "sample": "sphcvt.sphere.sampling",
-    "Sphere": "sphcvt.surface",
-    "Surface": "sphcvt.surface",
+    "DensitySampler": "sphcvt.sampling",
+    "monte_carlo_points": "sphcvt.sampling",
+    "sample": "sphcvt.sampling",
+    "Polygon": "sphcvt.surfaces",
+    "Sphere": "sphcvt.surfaces",
+    "Surface": "sphcvt.surfaces",
+    "SphereVoronoi": "sphcvt.sphere.voronoi",
+    "evaluate": "sphcvt.sphere.energy",
+    "cell_moments": "sphcvt.sphere.moments",
     "lloyd": "sphcvt.optimize.lloyd",
     "macqueen": "sphcvt.optimize.macqueen",
     "probabilistic_lloyd": "sphcvt.optimize.plloyd",
@@ -99,6 +104,7 @@ __all__ = [
     "DensitySampler",
     "Surface",
     "Sphere",
+    "Polygon",
     "CCVTResult",
     "StopRule",
     "lloyd",
@@ -116,4 +122,6 @@ __all__ = [
     "DensityError",
     "ConvergenceWarning",
     "IllConditionedWarning",
+    "ProjectionWarning",
+    "Interrupted",
 ]

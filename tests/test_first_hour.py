@@ -398,7 +398,7 @@ def test_library_accepts_what_scipy_accepts():
     np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, rtol=1e-15)
     assert vor.n_cells == 200
     far = fibonacci(200)
-    far[9] *= 1.0 + 10 * tol.on_sphere_project
+    far[9] *= 1.0 + 10 * tol.on_surface_project
     with pytest.raises(ValueError, match="off it") as exc:
         validate_sphere_points(far)
     assert "np.float64" not in str(exc.value)

@@ -297,7 +297,7 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     * ``radius=None``: the sphere's radius is the points' median norm (1 with
       ``normalize``), so that a few stray points do not move it;
     * ``normalize``: every point is projected radially onto the sphere;
-    * otherwise points whose norm is off by at most ``tol.on_sphere_project`` (relative; the
+    * otherwise points whose norm is off by at most ``tol.on_surface_project`` (relative; the
       threshold of scipy's ``SphericalVoronoi``, e.g. coordinates rounded to 8 decimals) are
       projected onto the sphere with one warning on stderr, and points further off are refused
       with advice to pass ``--normalize``.
@@ -332,15 +332,15 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     worst = float(rel.max())
     if worst <= tol.on_sphere:
         return pts, radius
-    if worst <= tol.on_sphere_project:
+    if worst <= tol.on_surface_project:
         near = int(np.count_nonzero(rel > tol.on_sphere))
         warn(cmd, f"{flag}: {near} of {len(pts)} points are off the sphere of radius {radius:g} "
              f"by up to {worst:.1e} (relative); projected onto it")
         return pts * (radius / norms)[:, None], radius
-    off = rel > tol.on_sphere_project
+    off = rel > tol.on_surface_project
     i = int(np.argmax(rel))
     raise InputError(f"{flag} must lie on the sphere of radius {radius:g}: {int(off.sum())} of "
-                     f"{len(pts)} points are off it by more than {tol.on_sphere_project:g} "
+                     f"{len(pts)} points are off it by more than {tol.on_surface_project:g} "
                      f"(relative), up to {worst:.2g} (row {i} has norm {float(norms[i]):.10g}); "
                      "pass --normalize to project them onto it")
 

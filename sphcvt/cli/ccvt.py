@@ -21,7 +21,6 @@ import argparse
 import ast
 import inspect
 import numbers
-import sys
 import time
 
 from ..errors import InputError
@@ -30,11 +29,11 @@ from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser
                       check_outputs, lazy_help, load_points, not_converged, print_json,
                       progress_bar, save_points, sphere_points)
 
-__all__ = ["register", "add_arguments", "method_options", "check_options", "available_methods",
-           "run", "MAX_DEGREE"]
+__all__ = ["register", "add_arguments", "method_options", "check_options", "run",
+           "MAX_DEGREE"]
 
 #: keyword arguments every optimizer takes from the common options, not from --option
-COMMON_KEYWORDS = ("points", "density", "radius", "stop", "rng", "degree", "progress",
+COMMON_KEYWORDS = ("points", "density", "surface", "radius", "stop", "rng", "degree", "progress",
                    "callback")
 
 #: largest quadrature degree of the cell moments accepted by ``--degree`` (a degree-d conical
@@ -97,7 +96,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="lloyd", metavar="METHOD",
                    choices=LazyChoices(_methods), help="optimizer: %(choices)s")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
-    p.add_argument("--radius", type=float, default=1.0, help="sphere radius")
+    p.add_argument("--surface", default="sphere", metavar="SURFACE",
+                   help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
+                   "polygon:x1,y1;x2,y2;... (convex) or ngon:K,R; planar surfaces take and "
+                   "write (n, 2) points")
+    p.add_argument("--radius", type=float, default=None, help="sphere radius (default: 1)")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
     lazy_help(p.add_argument("--tol", type=float, default=None,
@@ -114,7 +117,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="cap on iterations (default: none)")
     p.add_argument("--degree", type=int, default=None, metavar="D",
                    help=f"quadrature degree of the moments for a non-constant density, 1.."
-                   f"{MAX_DEGREE} (default: 4)")
+                   f"{MAX_DEGREE} (default: chosen from the density and --tol)")
     p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
                    help="method option, repeatable, e.g. -O q=25600 -O alpha1=0.5 for plloyd; "
                    "VALUE is a Python literal (number, True/False/None) or a string")
@@ -187,19 +190,6 @@ def check_options(method: str, func, options: dict) -> None:
                          f"its options are: {', '.join(accepted) or '(none)'}")
 
 
-def available_methods() -> list[str]:
-    """The registered methods whose module exists (importable without error)."""
-    import importlib.util
-
-    from ..optimize import METHODS
-
-    names = []
-    for name, target in METHODS.items():
-        if importlib.util.find_spec(f"sphcvt.optimize.{target.split(':')[0]}") is not None:
-            names.append(name)
-    return names
-
-
 def _scalars(d: dict) -> dict:
     """The JSON-friendly scalar entries of ``d`` (arrays and nested objects left out)."""
     import numpy as np
@@ -216,7 +206,7 @@ def _scalars(d: dict) -> dict:
 def check_arguments(args: argparse.Namespace) -> None:
     """The range checks of the numeric options, with messages naming the flag."""
     check_int(args.seed, "--seed", minimum=0)
-    check_int(args.n, "--n", minimum=4)
+    check_int(args.n, "--n", minimum=1)  # the surface's own minimum is checked in run
     check_float(args.tol, "--tol", minimum=0.0)
     check_int(args.max_evals, "--max-evals", minimum=1)
     check_int(args.max_iter, "--max-iter", minimum=0)
@@ -237,15 +227,11 @@ def run(args: argparse.Namespace) -> int:
 
     from ..density import as_density
     from ..optimize import StopRule, get_method
-    from ..sphere.voronoi import validate_sphere_points
+    from ..surfaces import parse_surface
     from ._budget import ccvt_estimate, check_budget
 
-    try:
-        func = get_method(args.method)
-    except NotImplementedError as exc:
-        print(f"sphcvt ccvt: error: {exc}; available now: {', '.join(available_methods())}",
-              file=sys.stderr)
-        return 2
+    func = get_method(args.method)
+    surface = parse_surface(args.surface, radius=args.radius, name="--surface")
     default = StopRule()
     stop = StopRule(tol=default.tol if args.tol is None else args.tol,
                     criterion=args.criterion or default.criterion,
@@ -254,12 +240,18 @@ def run(args: argparse.Namespace) -> int:
     check_options(args.method, func, options)
     density = as_density(args.density)
     if args.init is not None:
-        pts, _ = load_points(args.init, flag="--init")
-        pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=args.radius,
-                               normalize=args.normalize)
-        points = validate_sphere_points(pts, radius=args.radius, name="--init points")
+        pts, _ = load_points(args.init, columns=(surface.dim, 3, 4), flag="--init")
+        if surface.dim == 2 and pts.shape[1] != 2:
+            raise InputError(f"--init points for --surface {args.surface} must have 2 "
+                             f"columns (x, y), got {pts.shape[1]}")
+        if surface.dim == 3:  # the sphere: NaN, zero rows, scipy's tolerance, --normalize
+            pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=surface.radius,
+                                   normalize=args.normalize)
+        points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
         n, flag = len(points), f"--init {args.init}"
     else:
+        if args.n < surface.min_points:
+            raise InputError(f"--n must be >= {surface.min_points}, got {args.n}")
         points = n = args.n
         flag = f"-n {args.n}"
     estimate = check_budget(ccvt_estimate(n, max_evals=stop.max_evals, flag=flag,
@@ -268,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
     try:
-        result = func(points, density, radius=args.radius, stop=stop,
+        result = func(points, density, surface=surface, stop=stop,
                       rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
                       callback=None, **options)
     finally:
@@ -279,7 +271,8 @@ def run(args: argparse.Namespace) -> int:
         "method": args.method,
         "density": args.density,
         "seed": args.seed,
-        "radius": args.radius,
+        "surface": args.surface,
+        "radius": getattr(surface, "radius", None),
         "start": "monte_carlo" if args.init is None else str(args.init),
         "iterations": result.iterations,
         "evaluations": result.evaluations,
@@ -296,7 +289,8 @@ def run(args: argparse.Namespace) -> int:
         "tol": stop.tol,
         "max_evals": stop.max_evals,
         "max_iter": stop.max_iter,
-        "degree": args.degree,
+        "degree": result.info.get("degree"),
+        "degree_auto": bool(result.info.get("degree_auto", False)),
         "options": options,
         "info": _scalars(result.info),
         "out": args.out,
