@@ -28,10 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "with the time of each step.  About 10 s on 2 cores.",
         example=["sphcvt demo", "sphcvt demo --resolution 240km --out /tmp/qu240"],
         status=True)
-    p.add_argument("--out", default="data_out", help="output folder")
-    p.add_argument("--resolution", default="120km",
+    p.add_argument("--out", default="data_out", metavar="FOLDER", help="output folder")
+    p.add_argument("--resolution", default="120km", metavar="WIDTH",
                    help="quasi-uniform cell width with its unit (km or m)")
-    p.add_argument("--max-evals", type=int, default=40,
+    p.add_argument("--max-evals", type=int, default=40, metavar="K",
                    help="cap on Voronoi evaluations of the optimizer")
     p.add_argument("--tol", type=float, default=1e-6, help="tolerance on r_rms")
     p.add_argument("--no-pictures", action="store_true", help="skip the pictures")

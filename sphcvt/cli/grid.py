@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="NetCDF file with cellWidth(lat, lon) in km and lon, lat in degrees")
     src.add_argument("--refine", metavar="LAT,LON,RADIUS_KM,FINE_KM,COARSE_KM",
                      help="refined circle: centre, radius (km), fine and coarse widths (km)")
-    p.add_argument("--transition-km", type=float, default=None,
+    p.add_argument("--transition-km", type=float, default=None, metavar="KM",
                    help="tanh transition width for --refine (default: max(10 (coarse - fine), "
                    "coarse), which keeps the width gradient below 0.2)")
     p.add_argument("--format", default="mpas", choices=FORMATS, help="output format")
@@ -63,12 +63,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sphere radius in m (default: 6371229, as MPAS)")
     p.add_argument("-n", "--n", "--cells", dest="cells", type=int, default=None, metavar="N",
                    help="number of cells (default: estimated from the width)")
-    p.add_argument("--method", default="auto", help="CVT optimizer (auto: best available)")
+    p.add_argument("--method", default="auto",
+                   help="CVT optimizer; auto picks the best available")
     p.add_argument("--tol", type=float, default=1e-4, help="tolerance on r_rms")
-    p.add_argument("--max-evals", type=int, default=200, help="cap on Voronoi evaluations")
+    p.add_argument("--max-evals", type=int, default=200, metavar="K",
+                   help="cap on Voronoi evaluations")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")
-    p.add_argument("--checkpoint-every", type=int, default=10,
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
                    help="iterations between checkpoints")
     p.add_argument("--resume", action="store_true", help="resume from --checkpoint if present")
     p.add_argument("--ellipsoid", action="store_true",

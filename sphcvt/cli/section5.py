@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                  "sphcvt section5 --nmax 12"])
     p.add_argument("--nmax", type=int, default=30, help=f"largest degree n (<= {MAX_NMAX})")
     p.add_argument("--nmin", type=int, default=1, help="smallest degree n (>= 1)")
-    p.add_argument("--out", default="data_out/", help="output folder")
+    p.add_argument("--out", default="data_out/", metavar="FOLDER", help="output folder")
     p.add_argument("--families", default=",".join(FAMILIES), metavar="F1,F2,...",
                    help="comma-separated families (default: all: %(default)s)")
     p.add_argument("--samples", type=int, default=40_000,
