@@ -4,22 +4,13 @@ Data flow (nothing downstream is imported upstream)::
 
     surface + density -> tessellation -> cell moments -> optimizer -> products
 
-Public API.  ``import sphcvt`` loads numpy only: the compiled kernels (numba), scipy's
-geometry, plotting and NetCDF are imported on first use of the names that need them.
+Public API.  ``import sphcvt`` loads neither numpy nor anything heavier: every name below is
+imported on first use (numpy, scipy's geometry, the compiled kernels, plotting, NetCDF), so the
+command line starts fast.
 """
 
 __version__ = "0.1.0"
 
-from .density import (  # noqa: E402
-    CellWidthDensity,
-    ConstantDensity,
-    Density,
-    FunctionDensity,
-    LonLatGridDensity,
-    as_density,
-    lonlat_to_xyz,
-    xyz_to_lonlat,
-)
 from .errors import (  # noqa: E402
     ConvergenceWarning,
     DegenerateInputError,
@@ -30,16 +21,28 @@ from .errors import (  # noqa: E402
     ProjectionWarning,
     SphcvtError,
 )
-from .sphere.pointsets import fibonacci, icosahedral, uniform_random  # noqa: E402
-from .tessellation.evaluation import CellMoments, Evaluation  # noqa: E402
-from .optimize import CCVTResult, StopRule  # noqa: E402
-from .sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
-from .surfaces import Polygon, Sphere, Surface  # noqa: E402
 from .tolerances import tol  # noqa: E402
 
-#: public names imported on first use (optimizers pull in numba kernels; products pull in
+#: public names imported on first use (numpy, scipy and the numba kernels load with the first
+#: name that needs them, so ``import sphcvt`` and ``sphcvt --help`` stay fast; products pull in
 #: heavy optional dependencies)
 _LAZY = {
+    **dict.fromkeys(("CellWidthDensity", "ConstantDensity", "Density", "FunctionDensity",
+                     "LonLatGridDensity", "as_density", "lonlat_to_xyz", "xyz_to_lonlat"),
+                    "sphcvt.density"),
+    "fibonacci": "sphcvt.sphere.pointsets",
+    "icosahedral": "sphcvt.sphere.pointsets",
+    "uniform_random": "sphcvt.sphere.pointsets",
+    "CellMoments": "sphcvt.tessellation.evaluation",
+    "Evaluation": "sphcvt.tessellation.evaluation",
+    "CCVTResult": "sphcvt.optimize",
+    "StopRule": "sphcvt.optimize",
+    "DensitySampler": "sphcvt.sampling",
+    "monte_carlo_points": "sphcvt.sampling",
+    "sample": "sphcvt.sampling",
+    "Polygon": "sphcvt.surfaces",
+    "Sphere": "sphcvt.surfaces",
+    "Surface": "sphcvt.surfaces",
     "SphereVoronoi": "sphcvt.sphere.voronoi",
     "evaluate": "sphcvt.sphere.energy",
     "cell_moments": "sphcvt.sphere.moments",
@@ -71,6 +74,10 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    import importlib.util
+
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")  # a subpackage, e.g. sphcvt.grids
     raise AttributeError(f"module 'sphcvt' has no attribute {name!r}")
 
 __all__ = [
