@@ -330,7 +330,13 @@ class Run:
 
     # ----------------------------------------------------------------- the end
     def result(self, message: str = "", info: dict | None = None) -> CCVTResult:
-        """The run's :class:`CCVTResult` (in the caller's point order)."""
+        """The run's :class:`CCVTResult` (in the caller's point order).  Where the run
+        interpolated a smooth density (``smooth > 0``), the final generators are evaluated
+        once more with ρ at every node, so the reported energy and residuals are exact."""
+        if self._evaluator_options.get("smooth", 0.0) > 0:
+            exact = self.surface.evaluator(self.rho, degree=self.degree,
+                                           **{**self._evaluator_options, "smooth": 0.0})
+            self.ev = exact.evaluate(self.ev.points, base=self.ev)
         converged = self.converged and not self.rec.stopped_by_callback
         full = {"density": self.rho.name, "degree": self.degree,
                 "degree_auto": self.auto_degree, "surface": self.surface.name,
