@@ -23,6 +23,11 @@ class Tolerances:
         Largest accepted distance of an input point from the surface, relative to the
         surface's length scale (the sphere: ``| |x| - r | / r``).  The same test everywhere
         (diagrams, optimizers, mesh norms, interpolation).
+    on_surface_project : float
+        Sphere points off by more than ``on_surface`` but at most this much (relative) are
+        projected onto it with a :class:`~sphcvt.errors.ProjectionWarning` instead of refused:
+        the threshold of scipy's ``SphericalVoronoi`` (coordinates rounded to 8 decimals are
+        off by ~1e-8).
     duplicate : float
         Two generators closer than ``duplicate * length_scale`` are reported as duplicates.
     coplanar : float
@@ -39,6 +44,7 @@ class Tolerances:
     """
 
     on_surface: float = 1e-10
+    on_surface_project: float = 1e-6
     duplicate: float = 1e-10
     coplanar: float = 1e-12
     zero: float = 1e-14
