@@ -15,6 +15,7 @@ __all__ = [
     "IllConditionedWarning",
     "ProjectionWarning",
     "Interrupted",
+    "caused_by_interrupt",
 ]
 
 
@@ -68,3 +69,19 @@ class Interrupted(KeyboardInterrupt):
         where = (f"; state saved to {self.checkpoint} (resume with the same arguments and "
                  "resume=True)" if self.checkpoint else "; no checkpoint was asked for")
         super().__init__(f"{method} interrupted after {self.iterations} iterations{where}")
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was caused by, a Ctrl-C.
+
+    A SIGINT that arrives while numba converts a compiled function's arguments or result is
+    reported as a ``SystemError`` ("returned a result with an exception set") chained to the
+    ``KeyboardInterrupt``; such errors are interruptions, not bugs.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

@@ -83,8 +83,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: error: out of memory; ask for a smaller run (each command checks its "
               "size estimate first: see its --help)", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:  # pragma: no cover - exercised by hand and by the optimizers
-        print("interrupted", file=sys.stderr)
+    except (KeyboardInterrupt, SystemError) as exc:  # Ctrl-C; optimizers checkpoint first
+        from ..errors import Interrupted, caused_by_interrupt
+
+        if not caused_by_interrupt(exc):
+            raise
+        if isinstance(exc, Interrupted):
+            hint = (f"; resume with the same command and --resume --checkpoint "
+                    f"{exc.checkpoint}" if exc.checkpoint else
+                    "; no --checkpoint was given, so nothing was saved")
+            print(f"{prog}: interrupted after {exc.iterations} iterations{hint}",
+                  file=sys.stderr)
+        else:
+            print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as exc:  # disk full, read-only file system appearing mid-run, ...
         print(f"{prog}: error: {_os_message(exc)}", file=sys.stderr)

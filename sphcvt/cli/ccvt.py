@@ -93,8 +93,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--density", default="const", metavar="NAME", choices=LazyChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
                    "(exp(-3 (1 - z)^2))")
-    p.add_argument("--method", default="lloyd", metavar="METHOD",
-                   choices=LazyChoices(_methods), help="optimizer: %(choices)s")
+    p.add_argument("--method", default="auto", metavar="METHOD",
+                   choices=LazyChoices(_methods),
+                   help="optimizer: %(choices)s (default: auto, the fastest robust one: the "
+                   "multilevel cascade with P-L-BFGS, or P-L-BFGS from --init points)")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",
                    help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
@@ -123,9 +125,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "VALUE is a Python literal (number, True/False/None) or a string")
     p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
                    help="write the optimizer's state to FILE atomically every "
-                   "--checkpoint-every iterations (lbfgs, plbfgs, pnlcg, anderson, multilevel)")
+                   "--checkpoint-every iterations, every --checkpoint-seconds and on Ctrl-C "
+                   "(every method)")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
-                   help="iterations between checkpoints (default: the method's, 10)")
+                   help="iterations between checkpoints (default: 10)")
+    p.add_argument("--checkpoint-seconds", type=float, default=None, metavar="S",
+                   help="also checkpoint when S seconds of wall-clock time have passed since "
+                   "the last one (default: 60)")
     p.add_argument("--resume", action="store_true",
                    help="continue from --checkpoint (same problem and options); the result "
                    "equals that of an uninterrupted run")
@@ -164,26 +170,38 @@ def method_options(args: argparse.Namespace) -> dict:
         if key in options:
             raise InputError(f"--option {key} given twice")
         options[key] = value
-    for key in ("checkpoint", "checkpoint_every", "resume"):
+    for key in ("checkpoint", "checkpoint_every", "checkpoint_seconds", "resume"):
         if key in options:
             raise InputError(f"use --{key.replace('_', '-')} instead of --option {key}=...")
+    seconds = getattr(args, "checkpoint_seconds", None)
     if getattr(args, "checkpoint", None) is not None:
         options["checkpoint"] = args.checkpoint
         if args.checkpoint_every is not None:
             options["checkpoint_every"] = args.checkpoint_every
+        if seconds is not None:
+            if not (seconds > 0 and seconds < float("inf")):
+                raise InputError(f"--checkpoint-seconds must be a number > 0, got {seconds}")
+            options["checkpoint_seconds"] = seconds
         options["resume"] = bool(args.resume)
-    elif getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None:
-        raise InputError("--resume and --checkpoint-every need --checkpoint FILE")
+    elif (getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None
+          or seconds is not None):
+        raise InputError("--resume, --checkpoint-every and --checkpoint-seconds need "
+                         "--checkpoint FILE")
     return options
 
 
 def check_options(method: str, func, options: dict) -> None:
     """Raise ``ValueError`` naming the accepted options if ``func`` does not take them all."""
-    params = inspect.signature(func).parameters
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return
-    accepted = [name for name, p in params.items()
-                if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in COMMON_KEYWORDS]
+    from ..optimize import METHODS, accepted_options
+
+    if method in METHODS:
+        accepted = [k for k in accepted_options(method) if k not in COMMON_KEYWORDS]
+    else:
+        params = inspect.signature(func).parameters
+        if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            return
+        accepted = [name for name, p in params.items()
+                    if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in COMMON_KEYWORDS]
     unknown = sorted(set(options) - set(accepted))
     if unknown:
         raise InputError(f"method {method!r} does not take option(s) {', '.join(unknown)}; "
@@ -258,7 +276,9 @@ def run(args: argparse.Namespace) -> int:
                                           degree=args.degree),
                             cmd="ccvt", force=args.force, quiet=args.quiet)
     t0 = time.perf_counter()
-    bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
+    # no total: a bar sized by --max-evals would show a made-up ETA; the postfix carries the
+    # residual, its observed rate and the iterations that rate predicts
+    bar = progress_bar(None, desc=f"ccvt {args.method}", enabled=args.progress)
     try:
         result = func(points, density, surface=surface, stop=stop,
                       rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,

@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     seconds: dict[str, float] = {}
     t = time.perf_counter()
-    bar = progress_bar(args.max_evals, desc=f"SCVT {width.name}", enabled=args.progress)
+    bar = progress_bar(None, desc=f"SCVT {width.name}", enabled=args.progress)
     try:
         grid = generate_grid(width, stop=StopRule(tol=args.tol, criterion="r_rms",
                                                   max_evals=args.max_evals), progress=bar)

@@ -72,6 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
                    help="iterations between checkpoints")
+    p.add_argument("--checkpoint-seconds", type=float, default=60.0, metavar="S",
+                   help="also checkpoint when S seconds have passed since the last one "
+                   "(and always on Ctrl-C)")
     p.add_argument("--resume", action="store_true", help="resume from --checkpoint if present")
     p.add_argument("--ellipsoid", action="store_true",
                    help="add WGS84 cell areas and edge lengths (MPAS format; slow, geographiclib)")
@@ -181,6 +184,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.max_evals, "--max-evals", minimum=1)
     check_int(args.seed, "--seed", minimum=0)
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+    check_float(args.checkpoint_seconds, "--checkpoint-seconds", positive=True)
     check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {}))
@@ -211,12 +215,13 @@ def run(args: argparse.Namespace) -> int:
                                           hint=_size_hint(args)),
                             cmd="grid", force=args.force, quiet=args.quiet)
     stop = StopRule(tol=args.tol, criterion="r_rms", max_evals=args.max_evals)
-    bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
+    bar = progress_bar(None, desc="SCVT", enabled=args.progress)  # the postfix has the rate
     try:
         grid = generate_grid(width, radius=radius, n_cells=args.cells, method=args.method,
                              stop=stop, rng=args.seed, progress=bar,
                              checkpoint=args.checkpoint, resume=args.resume,
-                             checkpoint_every=args.checkpoint_every)
+                             checkpoint_every=args.checkpoint_every,
+                             checkpoint_seconds=args.checkpoint_seconds)
     finally:
         bar.close()
     t1 = time.perf_counter()

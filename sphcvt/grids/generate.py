@@ -183,7 +183,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   n_cells: int | None = None, start="auto", method: str = "auto",
                   stop: StopRule | None = None, rng=0, progress=None,
                   checkpoint: str | os.PathLike | None = None, resume: bool = False,
-                  checkpoint_every: int = 10) -> Grid:
+                  checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0) -> Grid:
     """Generate an SCVT grid for a target cell width.
 
     Parameters
@@ -217,6 +217,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         radius).
     checkpoint_every : int, optional
         Iterations between checkpoints.
+    checkpoint_seconds : float or None, optional
+        Also checkpoint after this many seconds of wall-clock time (None: by count only).
 
     Returns
     -------
@@ -275,7 +277,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
             start = stored.get("start", start)
             n = int(stored.get("n", n))
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
-                 "resume": resuming}
+                 "checkpoint_seconds": checkpoint_seconds, "resume": resuming}
     if isinstance(start, str):
         pts, start_kind = starting_points(width, n, radius=radius, kind=start,
                                           rng=np.random.default_rng(rng.integers(2**63)))

@@ -17,7 +17,7 @@ from ..errors import InputError
 from .result import CRITERIA, CCVTResult, StopRule
 
 __all__ = ["CCVTResult", "StopRule", "CRITERIA", "METHODS", "get_method", "run", "auto",
-           "DEFAULT_METHOD"]
+           "DEFAULT_METHOD", "accepted_options"]
 
 #: name -> "module:function" inside sphcvt.optimize (imported on first use)
 METHODS: dict[str, str] = {
@@ -61,10 +61,32 @@ def auto(points, density=None, **kwargs) -> CCVTResult:
     count.  For a given starting set: P-L-BFGS from it.  Every option of the chosen method is
     accepted; the result's ``info["chosen"]`` names it.
     """
+    import inspect
+
     count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
     name = "multilevel" if count else "plbfgs"
+    func = get_method(name)
     if count:
         kwargs.setdefault("optimizer", "plbfgs")
-    res = get_method(name)(points, density, **kwargs)
+        # options of the inner optimizer (e.g. memory=) travel in optimizer_options
+        own = inspect.signature(func).parameters
+        inner = {k: kwargs.pop(k) for k in list(kwargs) if k not in own}
+        if inner:
+            kwargs["optimizer_options"] = {**(kwargs.get("optimizer_options") or {}), **inner}
+    res = func(points, density, **kwargs)
     res.info["chosen"] = name
     return res
+
+
+def accepted_options(name: str) -> list[str]:
+    """The keyword options method ``name`` accepts (for ``"auto"``: those of the cascade and
+    of P-L-BFGS)."""
+    import inspect
+
+    names = ["multilevel", "plbfgs"] if name == "auto" else [name]
+    out: list[str] = []
+    for n in names:
+        for key, p in inspect.signature(get_method(n)).parameters.items():
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and key not in out:
+                out.append(key)
+    return out

@@ -27,7 +27,7 @@ import numpy as np
 
 from .._validate import as_generator, positive_int
 from ..density import as_density
-from ..errors import InputError, Interrupted
+from ..errors import InputError, Interrupted, caused_by_interrupt
 from ..surfaces import Sphere, resolve_surface
 from ..tessellation.ordering import spatial_order
 from ._degree import choose_degree
@@ -168,13 +168,21 @@ class Run:
         The run's generator (its state is checkpointed).
     """
 
-    def __init__(self, name: str, points, density, *, surface=None, radius: float = 1.0,
+    def __init__(self, name: str, points, density, **kwargs) -> None:
+        self.name = name
+        try:
+            self._setup(points, density, **kwargs)
+        except (KeyboardInterrupt, SystemError) as exc:  # Ctrl-C before the loop began
+            if isinstance(exc, Interrupted) or not caused_by_interrupt(exc):
+                raise
+            raise Interrupted(name, checkpoint=None, iterations=0) from None
+
+    def _setup(self, points, density, *, surface=None, radius: float = 1.0,
                  stop: StopRule | None = None, rng=0, degree=None, progress=None,
                  callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
                  checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
                  resume: bool = False, options: dict | None = None,
                  evaluator_options: dict | None = None, accuracy: float = 0.0) -> None:
-        self.name = name
         self.stop, degree = check_common(stop, degree, progress, callback)
         every, seconds = check_checkpoint_args(checkpoint, checkpoint_every, resume,
                                                checkpoint_seconds)
@@ -191,11 +199,11 @@ class Run:
         z = start_points(points, self.rho, self.surface, self.rng)
         self.n = n = len(z)
         self.auto_degree = degree is None and not self.rho.is_constant
-        self.ck = Checkpointer(checkpoint, every, method=name, seconds=seconds,
+        self.ck = Checkpointer(checkpoint, every, method=self.name, seconds=seconds,
                                signature=signature(n, self.rho, self.surface, degree,
                                                    self.options))
         self.order = Ordering.of(z, self.surface)
-        self.rec = Recorder(name, self.stop, progress=progress,
+        self.rec = Recorder(self.name, self.stop, progress=progress,
                             callback=self.order.callback(callback))
         self.resumed = None
         self.degree_probes = 0
@@ -318,7 +326,9 @@ class Run:
             yield
         except Interrupted:
             raise
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not caused_by_interrupt(exc):
+                raise
             path = None
             if self.ck.enabled:
                 if self._committed is None:  # interrupted in the first iteration

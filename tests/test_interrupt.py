@@ -1,0 +1,88 @@
+"""Ctrl-C (SIGINT) on the real console script: prompt exit 130, the checkpoint written, a
+one-line message saying how to resume, and a resume that continues the run."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+SPHCVT = [shutil.which("sphcvt")] if shutil.which("sphcvt") else [sys.executable, "-m", "sphcvt"]
+
+
+def _interrupt(cmd, ck, cwd):
+    """Start ``cmd``, wait for its first checkpoint (compilation done, the loop running), send
+    SIGINT and return (seconds to exit, returncode, stderr)."""
+    proc = subprocess.Popen(cmd, cwd=cwd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            text=True)
+    t0 = time.time()
+    while not os.path.exists(ck) and time.time() - t0 < 240 and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.stderr.read()
+    os.unlink(ck)  # the checkpoint we check below must be the one written on Ctrl-C
+    time.sleep(0.5)
+    t = time.time()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    return time.time() - t, proc.returncode, err
+
+
+@pytest.mark.parametrize("method", ["lloyd", "plbfgs", "macqueen"])
+def test_ccvt_ctrl_c(tmp_path, method):
+    ck = tmp_path / "ck.npz"
+    cmd = [*SPHCVT, "ccvt", "-n", "3000", "--method", method, "--tol", "0", "--max-evals",
+           "100000", "--checkpoint", str(ck), "--checkpoint-seconds", "0.2", "--quiet",
+           "--no-progress", "--out", str(tmp_path / "p.npy")]
+    seconds, rc, err = _interrupt(cmd, ck, tmp_path)
+    assert rc == 130, err
+    assert seconds < 3.0  # the issue's ~2 s, with room for a loaded machine
+    assert ck.exists()
+    assert "interrupted after" in err and "--resume --checkpoint" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "p.npy").exists()  # nothing half-done under the final name
+    # the checkpoint resumes: a capped continuation finishes and writes its output
+    state = json.loads(bytes(np.load(ck)["__meta__"]).decode())["state"]
+    done = int(state["evaluations"])
+    cmd = cmd[:cmd.index("--max-evals") + 1] + [str(done + 3)] + cmd[cmd.index("--max-evals") + 2:]
+    proc = subprocess.run([*cmd, "--resume"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr  # capped, so unconverged by design
+    assert np.load(tmp_path / "p.npy").shape == (3000, 3)
+
+
+def test_grid_ctrl_c(tmp_path):
+    ck = tmp_path / "ck.npz"
+    cmd = [*SPHCVT, "grid", "--resolution", "240km", "--out", str(tmp_path / "g.nc"),
+           "--tol", "0", "--max-evals", "100000", "--method", "lloyd", "--checkpoint", str(ck),
+           "--checkpoint-seconds", "0.2", "--no-progress", "--quiet"]
+    seconds, rc, err = _interrupt(cmd, ck, tmp_path)
+    assert rc == 130 and seconds < 3.0, err
+    assert ck.exists() and "--resume --checkpoint" in err
+    assert not (tmp_path / "g.nc").exists()
+
+
+def test_no_checkpoint_says_nothing_was_saved(tmp_path):
+    import select
+
+    proc = subprocess.Popen([*SPHCVT, "ccvt", "-n", "3000", "--method", "lloyd", "--tol", "0",
+                             "--max-evals", "100000", "--quiet", "--progress"],
+                            cwd=tmp_path, stderr=subprocess.PIPE)
+    import re
+
+    # wait for the progress bar's first updates: the loop is running
+    seen, t0 = b"", time.time()
+    while not re.search(rb"[1-9][0-9]*it", seen) and time.time() - t0 < 240:
+        ready, _, _ = select.select([proc.stderr], [], [], 1.0)
+        if ready:
+            seen += os.read(proc.stderr.fileno(), 4096)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    err = err.decode()
+    assert proc.returncode == 130, err
+    assert "no --checkpoint was given, so nothing was saved" in err
+    assert "Traceback" not in err
