@@ -1,0 +1,664 @@
+"""Compiled kernels: the semi-Lagrangian fast-marching solver and the cell partition.
+
+The scheme is eq. (28) of Camilli & Festa (2023) with the characteristic foot constrained to the
+edge opposite the node in each triangle of its star (the variable-``h`` form of the
+semi-Lagrangian scheme, monotone and consistent):
+
+    U_i = min over triangles (i, a, b) and λ in [0, 1] of
+          λ U_a + (1 - λ) U_b + ‖X_i - (λ X_a + (1 - λ) X_b)‖_C(X_i),
+
+evaluated in fast-marching order (each node accepted once, updated only from accepted nodes), so
+the acceptance order is a topological order of the update graph: that is what makes the
+reverse (adjoint) sweep of :func:`cell_objective` exact.  All sources march together; a node
+takes the label of the source whose value reached it, and a two-point update only combines
+nodes of one label (a node's value is then a value of its own generator's distance function).
+
+Everything is written against per-triangle local 2-d coordinates ``loc`` (T, 3, 2): translated
+parameter coordinates on planar and periodic meshes, an isometric unfolding of each triangle on
+3-d surface meshes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+FAR, TRIAL, ACCEPTED = 0, 1, 2
+INF = np.inf
+
+_jit = nb.njit(cache=True, nogil=True)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _gauge(kind, s, g0, g1, g2, vx, vy):
+    if kind == 0:
+        q = g0 * vx * vx + 2.0 * g1 * vx * vy + g2 * vy * vy
+        return math.sqrt(q) if q > 0.0 else 0.0
+    ax = abs(vx)
+    ay = abs(vy)
+    if kind == 2:
+        return ax + ay
+    if kind == 3:
+        return ax if ax > ay else ay
+    m = ax if ax > ay else ay
+    if m == 0.0:
+        return 0.0
+    return m * ((ax / m) ** s + (ay / m) ** s) ** (1.0 / s)
+
+
+@nb.njit(cache=True, nogil=True)
+def _gauge_grad(kind, s, g0, g1, g2, vx, vy):
+    """A (sub)gradient of the gauge at v (zero at v = 0)."""
+    if kind == 0:
+        q = g0 * vx * vx + 2.0 * g1 * vx * vy + g2 * vy * vy
+        if q <= 0.0:
+            return 0.0, 0.0
+        r = math.sqrt(q)
+        return (g0 * vx + g1 * vy) / r, (g1 * vx + g2 * vy) / r
+    sx = 1.0 if vx > 0 else (-1.0 if vx < 0 else 0.0)
+    sy = 1.0 if vy > 0 else (-1.0 if vy < 0 else 0.0)
+    if kind == 2:
+        return sx, sy
+    ax = abs(vx)
+    ay = abs(vy)
+    if kind == 3:
+        if ax > ay:
+            return sx, 0.0
+        if ay > ax:
+            return 0.0, sy
+        return 0.5 * sx, 0.5 * sy
+    m = ax if ax > ay else ay
+    if m == 0.0:
+        return 0.0, 0.0
+    px = (ax / m) ** (s - 1.0)
+    py = (ay / m) ** (s - 1.0)
+    nrm = ((ax / m) ** s + (ay / m) ** s) ** ((s - 1.0) / s)
+    return sx * px / nrm, sy * py / nrm
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, lam):
+    return ub + lam * (ua - ub) + _gauge(kind, s, g0, g1, g2, ebx - lam * ex, eby - lam * ey)
+
+
+@nb.njit(cache=True, nogil=True)
+def _upd2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub):
+    """min over λ in [0, 1] of ub + λ (ua - ub) + ‖e_b - λ e‖ (e_b = X_i - X_b, e = X_a - X_b).
+
+    Returns (value, λ).  The function is convex in λ: closed forms for the quadratic gauge,
+    breakpoints for s = 1 and s = ∞, bisection on the derivative otherwise.
+    """
+    d = ua - ub
+    if kind == 0:
+        A = g0 * ex * ex + 2.0 * g1 * ex * ey + g2 * ey * ey
+        B = g0 * ex * ebx + g1 * (ex * eby + ey * ebx) + g2 * ey * eby
+        C = g0 * ebx * ebx + 2.0 * g1 * ebx * eby + g2 * eby * eby
+        if A <= 0.0:
+            lam = 0.0
+        elif d * d >= A:
+            lam = 0.0 if d > 0 else 1.0
+        else:
+            disc = A * C - B * B
+            if disc < 0.0:
+                disc = 0.0
+            lam = B / A - d * math.sqrt(disc) / (A * math.sqrt(A - d * d))
+            if lam < 0.0:
+                lam = 0.0
+            elif lam > 1.0:
+                lam = 1.0
+        return _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, lam), lam
+    best = _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, 0.0)
+    blam = 0.0
+    v = _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, 1.0)
+    if v < best:
+        best = v
+        blam = 1.0
+    if kind == 2 or kind == 3:
+        for c in range(2):
+            if kind == 2:
+                num = ebx if c == 0 else eby
+                den = ex if c == 0 else ey
+            else:
+                num = ebx - eby if c == 0 else ebx + eby
+                den = ex - ey if c == 0 else ex + ey
+            if den != 0.0:
+                lam = num / den
+                if 0.0 < lam < 1.0:
+                    v = _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, lam)
+                    if v < best:
+                        best = v
+                        blam = lam
+        return best, blam
+    # general s: bisection on f'(λ) = d - ∇‖w‖·e, increasing in λ
+    gx, gy = _gauge_grad(kind, s, g0, g1, g2, ebx, eby)
+    if d - (gx * ex + gy * ey) >= 0.0:
+        return best, blam
+    gx, gy = _gauge_grad(kind, s, g0, g1, g2, ebx - ex, eby - ey)
+    if d - (gx * ex + gy * ey) <= 0.0:
+        return best, blam
+    lo = 0.0
+    hi = 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        gx, gy = _gauge_grad(kind, s, g0, g1, g2, ebx - mid * ex, eby - mid * ey)
+        if d - (gx * ex + gy * ey) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    lam = 0.5 * (lo + hi)
+    v = _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, lam)
+    if v < best:
+        best = v
+        blam = lam
+    return best, blam
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sift_up(heap, hpos, key, i):
+    node = heap[i]
+    k = key[node]
+    while i > 0:
+        p = (i - 1) >> 1
+        pn = heap[p]
+        if key[pn] <= k:
+            break
+        heap[i] = pn
+        hpos[pn] = i
+        i = p
+    heap[i] = node
+    hpos[node] = i
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sift_down(heap, hpos, key, i, size):
+    node = heap[i]
+    k = key[node]
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and key[heap[c + 1]] < key[heap[c]]:
+            c += 1
+        if key[heap[c]] >= k:
+            break
+        heap[i] = heap[c]
+        hpos[heap[i]] = i
+        i = c
+    heap[i] = node
+    hpos[node] = i
+
+
+@_jit
+def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, src_labs,
+          need, n_need, u, state, lab, pa, pb, pl, order, hpos, heap, touched):
+    """Fast marching from several sources at once.
+
+    ``u``, ``state``, ``lab``, ``pa``, ``pb``, ``pl``, ``hpos`` must come in reset (inf, FAR, -1,
+    -1, -1, 1, -1).  With ``n_need > 0`` the march stops once every node with ``need > 0`` is
+    accepted.  Returns (n_accepted, n_touched); ``order[:n_accepted]`` is the acceptance order,
+    ``touched[:n_touched]`` every node whose state changed (for a cheap reset).
+    """
+    C = len(kinds)
+    per_node = gm.shape[1] > 1
+    hsize = 0
+    nt = 0
+    for q in range(len(src_nodes)):
+        v = src_nodes[q]
+        if src_vals[q] < u[v]:
+            if state[v] == FAR:
+                touched[nt] = v
+                nt += 1
+                state[v] = TRIAL
+            u[v] = src_vals[q]
+            lab[v] = src_labs[q]
+            pa[v] = -1
+            pb[v] = -1
+            pl[v] = 1.0
+            if hpos[v] < 0:
+                heap[hsize] = v
+                hsize += 1
+                _sift_up(heap, hpos, u, hsize - 1)
+            else:
+                _sift_up(heap, hpos, u, hpos[v])
+    nacc = 0
+    remaining = n_need
+    while hsize > 0:
+        a = heap[0]
+        hpos[a] = -1
+        hsize -= 1
+        if hsize > 0:
+            heap[0] = heap[hsize]
+            hpos[heap[0]] = 0
+            _sift_down(heap, hpos, u, 0, hsize)
+        state[a] = ACCEPTED
+        order[nacc] = a
+        nacc += 1
+        if n_need > 0 and need[a] > 0.0:
+            remaining -= 1
+            if remaining == 0:
+                break
+        ua = u[a]
+        la = lab[a]
+        for q in range(star_ptr[a], star_ptr[a + 1]):
+            t = star_tri[q]
+            ja = 0
+            if tri[t, 1] == a:
+                ja = 1
+            elif tri[t, 2] == a:
+                ja = 2
+            for k in range(1, 3):
+                ji = (ja + k) % 3
+                i = tri[t, ji]
+                if state[i] == ACCEPTED:
+                    continue
+                jb = 3 - ja - ji
+                b = tri[t, jb]
+                two = state[b] == ACCEPTED and lab[b] == la
+                eax = loc[t, ji, 0] - loc[t, ja, 0]
+                eay = loc[t, ji, 1] - loc[t, ja, 1]
+                gi = i if per_node else 0
+                best = INF
+                blam = 1.0
+                bb = -1
+                for c in range(C):
+                    g0 = gm[c, gi, 0]
+                    g1 = gm[c, gi, 1]
+                    g2 = gm[c, gi, 2]
+                    v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, eax, eay)
+                    if v1 < best:
+                        best = v1
+                        blam = 1.0
+                        bb = -1
+                    if two:
+                        v2, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
+                                        loc[t, ji, 0] - loc[t, jb, 0],
+                                        loc[t, ji, 1] - loc[t, jb, 1],
+                                        loc[t, ja, 0] - loc[t, jb, 0],
+                                        loc[t, ja, 1] - loc[t, jb, 1], ua, u[b])
+                        if v2 < best:
+                            best = v2
+                            blam = lam
+                            bb = b
+                if best < u[i]:
+                    if state[i] == FAR:
+                        touched[nt] = i
+                        nt += 1
+                        state[i] = TRIAL
+                    u[i] = best
+                    lab[i] = la
+                    pa[i] = a
+                    pb[i] = bb
+                    pl[i] = blam
+                    if hpos[i] < 0:
+                        heap[hsize] = i
+                        hsize += 1
+                        _sift_up(heap, hpos, u, hsize - 1)
+                    else:
+                        _sift_up(heap, hpos, u, hpos[i])
+    # nodes left in the heap after an early stop
+    for q in range(hsize):
+        hpos[heap[q]] = -1
+    return nacc, nt
+
+
+@_jit
+def reset(touched, nt, u, state, lab, pa, pb, pl, abar):
+    for q in range(nt):
+        v = touched[q]
+        u[v] = INF
+        state[v] = FAR
+        lab[v] = -1
+        pa[v] = -1
+        pb[v] = -1
+        pl[v] = 1.0
+        abar[v] = 0.0
+
+
+@_jit
+def cell_objective(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals,
+                   src_grad, need, n_need, power, u, state, lab, pa, pb, pl, order, hpos, heap,
+                   touched, abar):
+    """F(Y) = Σ_v need[v] u_Y(v)^power from one source Y (initial values ``src_vals`` at
+    ``src_nodes`` with derivatives ``src_grad`` (S, D) with respect to Y), and its gradient
+    by the reverse sweep.  Buffers are reset before returning."""
+    labs = np.zeros(len(src_nodes), dtype=np.int64)
+    nacc, nt = march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, labs,
+                     need, n_need, u, state, lab, pa, pb, pl, order, hpos, heap, touched)
+    D = src_grad.shape[1]
+    grad = np.zeros(D)
+    F = 0.0
+    got = 0
+    for idx in range(nacc):
+        v = order[idx]
+        w = need[v]
+        if w > 0.0:
+            got += 1
+            uv = u[v]
+            if power == 2.0:
+                F += w * uv * uv
+                abar[v] = 2.0 * w * uv
+            else:
+                F += w * uv ** power
+                abar[v] = power * w * uv ** (power - 1.0) if uv > 0 else 0.0
+    if got < n_need:
+        reset(touched, nt, u, state, lab, pa, pb, pl, abar)
+        return INF, grad
+    for idx in range(nacc - 1, -1, -1):
+        i = order[idx]
+        g = abar[i]
+        if g == 0.0:
+            continue
+        if pa[i] >= 0:
+            abar[pa[i]] += pl[i] * g
+            if pb[i] >= 0:
+                abar[pb[i]] += (1.0 - pl[i]) * g
+    for q in range(len(src_nodes)):
+        v = src_nodes[q]
+        if pa[v] == -1 and u[v] == src_vals[q]:
+            for d in range(D):
+                grad[d] += abar[v] * src_grad[q, d]
+    reset(touched, nt, u, state, lab, pa, pb, pl, abar)
+    return F, grad
+
+
+@_jit
+def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2):
+    """Initial values of the distance from Y = Σ b_j X_j (in triangle ``t0``) at the vertices of
+    ``t0`` and their one-rings: the gauge of X_w - Y (metric of node w), and its derivative with
+    respect to Y.  Vectors are accumulated through triangle-local frames (periodic meshes)."""
+    per_node = gm.shape[1] > 1
+    C = len(kinds)
+    yx = b0 * loc[t0, 0, 0] + b1 * loc[t0, 1, 0] + b2 * loc[t0, 2, 0]
+    yy = b0 * loc[t0, 0, 1] + b1 * loc[t0, 1, 1] + b2 * loc[t0, 2, 1]
+    cap = 64
+    nodes = np.empty(cap, dtype=np.int64)
+    vx = np.empty(cap)
+    vy = np.empty(cap)
+    n = 0
+    for j in range(3):
+        nodes[n] = tri[t0, j]
+        vx[n] = loc[t0, j, 0] - yx
+        vy[n] = loc[t0, j, 1] - yy
+        n += 1
+    for j in range(3):
+        v = tri[t0, j]
+        ox = loc[t0, j, 0] - yx
+        oy = loc[t0, j, 1] - yy
+        for q in range(star_ptr[v], star_ptr[v + 1]):
+            t = star_tri[q]
+            jv = 0
+            if tri[t, 1] == v:
+                jv = 1
+            elif tri[t, 2] == v:
+                jv = 2
+            for k in range(3):
+                w = tri[t, k]
+                seen = False
+                for r in range(n):
+                    if nodes[r] == w:
+                        seen = True
+                        break
+                if seen:
+                    continue
+                if n == cap:
+                    cap *= 2
+                    nodes2 = np.empty(cap, dtype=np.int64)
+                    vx2 = np.empty(cap)
+                    vy2 = np.empty(cap)
+                    nodes2[:n] = nodes[:n]
+                    vx2[:n] = vx[:n]
+                    vy2[:n] = vy[:n]
+                    nodes, vx, vy = nodes2, vx2, vy2
+                nodes[n] = w
+                vx[n] = loc[t, k, 0] - loc[t, jv, 0] + ox
+                vy[n] = loc[t, k, 1] - loc[t, jv, 1] + oy
+                n += 1
+    vals = np.empty(n)
+    grads = np.empty((n, 2))
+    for r in range(n):
+        w = nodes[r]
+        gi = w if per_node else 0
+        best = INF
+        bgx = 0.0
+        bgy = 0.0
+        for c in range(C):
+            val = _gauge(kinds[c], svals[c], gm[c, gi, 0], gm[c, gi, 1], gm[c, gi, 2],
+                         vx[r], vy[r])
+            if val < best:
+                best = val
+                gx, gy = _gauge_grad(kinds[c], svals[c], gm[c, gi, 0], gm[c, gi, 1],
+                                     gm[c, gi, 2], vx[r], vy[r])
+                bgx = -gx
+                bgy = -gy
+        vals[r] = best
+        grads[r, 0] = bgx
+        grads[r, 1] = bgy
+    return nodes[:n].copy(), vals, grads
+
+
+@nb.njit(cache=True, nogil=True)
+def _extend(v, k, tri, loc, star_ptr, star_tri, kinds, svals, gm, u, lab):
+    """The value at node v of label k's distance, from v's k-labelled neighbours (one layer)."""
+    per_node = gm.shape[1] > 1
+    gi = v if per_node else 0
+    best = INF
+    for q in range(star_ptr[v], star_ptr[v + 1]):
+        t = star_tri[q]
+        jv = 0
+        if tri[t, 1] == v:
+            jv = 1
+        elif tri[t, 2] == v:
+            jv = 2
+        for kk in range(1, 3):
+            ja = (jv + kk) % 3
+            a = tri[t, ja]
+            if lab[a] != k:
+                continue
+            jb = 3 - jv - ja
+            b = tri[t, jb]
+            for c in range(len(kinds)):
+                g0 = gm[c, gi, 0]
+                g1 = gm[c, gi, 1]
+                g2 = gm[c, gi, 2]
+                val = u[a] + _gauge(kinds[c], svals[c], g0, g1, g2,
+                                    loc[t, jv, 0] - loc[t, ja, 0], loc[t, jv, 1] - loc[t, ja, 1])
+                if val < best:
+                    best = val
+                if lab[b] == k:
+                    val, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
+                                     loc[t, jv, 0] - loc[t, jb, 0], loc[t, jv, 1] - loc[t, jb, 1],
+                                     loc[t, ja, 0] - loc[t, jb, 0], loc[t, ja, 1] - loc[t, jb, 1],
+                                     u[a], u[b])
+                    if val < best:
+                        best = val
+    return best
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _lin(c, p):
+    return c[0] * p[0] + c[1] * p[1] + c[2] * p[2]
+
+
+@_jit
+def partition(tri, loc, star_ptr, star_tri, kinds, svals, gm, u, lab, rho):
+    """Split every triangle among the labels by the piecewise-linear minimum of the labels'
+    distance interpolants, and integrate ρ φ_v over each piece.
+
+    ``rho`` (N,) is the density times the area element at the nodes (interpolated linearly).
+    Returns ``own`` (N,): ∫ ρ φ_v over the part of the star of v in v's own cell; the
+    foreign entries ``(node, label, weight, value)`` for (node, cell) pairs across cell
+    boundaries (``value`` the extended distance of that cell at the node); and the boundary
+    entries ``(k, j, b_kj)`` with b_kj = ∫_{Γ_kj} ρ / |∇(u_k - u_j)| ds, the derivative of cell
+    k's mass with respect to the weight of cell j (with the sign -), used by Newton's method on
+    power-diagram weights.
+    """
+    N = len(u)
+    T = len(tri)
+    own = np.zeros(N)
+    n_mixed = 0
+    for t in range(T):
+        l0 = lab[tri[t, 0]]
+        if l0 != lab[tri[t, 1]] or l0 != lab[tri[t, 2]]:
+            n_mixed += 1
+    f_node = np.empty(9 * n_mixed, dtype=np.int64)
+    f_lab = np.empty(9 * n_mixed, dtype=np.int64)
+    f_w = np.empty(9 * n_mixed)
+    f_val = np.empty(9 * n_mixed)
+    b_k = np.empty(9 * n_mixed, dtype=np.int64)
+    b_j = np.empty(9 * n_mixed, dtype=np.int64)
+    b_v = np.empty(9 * n_mixed)
+    nf = 0
+    nb_ = 0
+    P = np.empty((8, 3))
+    E = np.empty(8, dtype=np.int64)
+    Q = np.empty((8, 3))
+    F = np.empty(8, dtype=np.int64)
+    vals = np.empty((3, 3))
+    labs = np.empty(3, dtype=np.int64)
+    coef = np.empty(3)
+    for t in range(T):
+        v0 = tri[t, 0]
+        v1 = tri[t, 1]
+        v2 = tri[t, 2]
+        x0 = loc[t, 0, 0]
+        y0 = loc[t, 0, 1]
+        e1x = loc[t, 1, 0] - x0
+        e1y = loc[t, 1, 1] - y0
+        e2x = loc[t, 2, 0] - x0
+        e2y = loc[t, 2, 1] - y0
+        det = e1x * e2y - e1y * e2x
+        area = 0.5 * abs(det)
+        rh0 = rho[v0]
+        rh1 = rho[v1]
+        rh2 = rho[v2]
+        l0 = lab[v0]
+        l1 = lab[v1]
+        l2 = lab[v2]
+        if l0 == l1 and l0 == l2:
+            own[v0] += area * (2.0 * rh0 + rh1 + rh2) / 12.0
+            own[v1] += area * (rh0 + 2.0 * rh1 + rh2) / 12.0
+            own[v2] += area * (rh0 + rh1 + 2.0 * rh2) / 12.0
+            continue
+        # distinct labels
+        nl = 0
+        for j in range(3):
+            lj = lab[tri[t, j]]
+            found = False
+            for r in range(nl):
+                if labs[r] == lj:
+                    found = True
+            if not found:
+                labs[nl] = lj
+                nl += 1
+        for r in range(nl):
+            for j in range(3):
+                v = tri[t, j]
+                if lab[v] == labs[r]:
+                    vals[r, j] = u[v]
+                else:
+                    vals[r, j] = _extend(v, labs[r], tri, loc, star_ptr, star_tri, kinds, svals,
+                                         gm, u, lab)
+        for r in range(nl):
+            # the polygon of label r, in barycentric coordinates
+            P[0, 0] = 1.0; P[0, 1] = 0.0; P[0, 2] = 0.0
+            P[1, 0] = 0.0; P[1, 1] = 1.0; P[1, 2] = 0.0
+            P[2, 0] = 0.0; P[2, 1] = 0.0; P[2, 2] = 1.0
+            E[0] = -1; E[1] = -1; E[2] = -1
+            m = 3
+            for r2 in range(nl):
+                if r2 == r or m == 0:
+                    continue
+                for j in range(3):
+                    coef[j] = vals[r, j] - vals[r2, j]
+                    if not np.isfinite(coef[j]):
+                        coef[j] = 1e300 if vals[r, j] > vals[r2, j] else -1e300
+                mm = 0
+                for idx in range(m):
+                    nx = (idx + 1) % m
+                    fc = _lin(coef, P[idx])
+                    fn = _lin(coef, P[nx])
+                    if fc <= 0.0:
+                        Q[mm, :] = P[idx]
+                        F[mm] = E[idx]
+                        mm += 1
+                        if fn > 0.0:
+                            s_ = fc / (fc - fn)
+                            Q[mm, :] = P[idx] + s_ * (P[nx] - P[idx])
+                            F[mm] = labs[r2]
+                            mm += 1
+                    elif fn <= 0.0:
+                        s_ = fc / (fc - fn)
+                        Q[mm, :] = P[idx] + s_ * (P[nx] - P[idx])
+                        F[mm] = E[idx]
+                        mm += 1
+                m = mm
+                for idx in range(m):
+                    P[idx, :] = Q[idx]
+                    E[idx] = F[idx]
+            if m < 3:
+                continue
+            w0 = 0.0
+            w1 = 0.0
+            w2 = 0.0
+            for idx in range(1, m - 1):
+                # fan triangle (P0, P_idx, P_idx+1); reference area from (b1, b2)
+                a1 = P[idx, 1] - P[0, 1]
+                a2 = P[idx, 2] - P[0, 2]
+                c1 = P[idx + 1, 1] - P[0, 1]
+                c2 = P[idx + 1, 2] - P[0, 2]
+                aphys = abs(a1 * c2 - a2 * c1) * area  # 2 |T| * (ref area = |det| / 2)
+                for e in range(3):
+                    if e == 0:
+                        p_ = 0.5 * (P[0] + P[idx])
+                    elif e == 1:
+                        p_ = 0.5 * (P[idx] + P[idx + 1])
+                    else:
+                        p_ = 0.5 * (P[idx + 1] + P[0])
+                    rr = (rh0 * p_[0] + rh1 * p_[1] + rh2 * p_[2]) * aphys / 3.0
+                    w0 += rr * p_[0]
+                    w1 += rr * p_[1]
+                    w2 += rr * p_[2]
+            for j in range(3):
+                wj = w0 if j == 0 else (w1 if j == 1 else w2)
+                v = tri[t, j]
+                if lab[v] == labs[r]:
+                    own[v] += wj
+                elif wj > 0.0:
+                    f_node[nf] = v
+                    f_lab[nf] = labs[r]
+                    f_w[nf] = wj
+                    f_val[nf] = vals[r, j]
+                    nf += 1
+            # boundary pieces
+            for idx in range(m):
+                if E[idx] < 0:
+                    continue
+                nx = (idx + 1) % m
+                r2 = 0
+                for q in range(nl):
+                    if labs[q] == E[idx]:
+                        r2 = q
+                dx = (P[nx, 1] - P[idx, 1]) * e1x + (P[nx, 2] - P[idx, 2]) * e2x
+                dy = (P[nx, 1] - P[idx, 1]) * e1y + (P[nx, 2] - P[idx, 2]) * e2y
+                length = math.sqrt(dx * dx + dy * dy)
+                if length == 0.0:
+                    continue
+                f0 = vals[r, 0] - vals[r2, 0]
+                f1 = vals[r, 1] - vals[r2, 1] - f0
+                f2 = vals[r, 2] - vals[r2, 2] - f0
+                # gradient: [e1; e2] g = [f1; f2]
+                gx = (f1 * e2y - f2 * e1y) / det
+                gy = (e1x * f2 - e2x * f1) / det
+                gn = math.sqrt(gx * gx + gy * gy)
+                if not (gn > 0.0) or not np.isfinite(gn):
+                    continue
+                pm = 0.5 * (P[idx] + P[nx])
+                rm = rh0 * pm[0] + rh1 * pm[1] + rh2 * pm[2]
+                b_k[nb_] = labs[r]
+                b_j[nb_] = E[idx]
+                b_v[nb_] = rm * length / gn
+                nb_ += 1
+    return (own, f_node[:nf].copy(), f_lab[:nf].copy(), f_w[:nf].copy(), f_val[:nf].copy(),
+            b_k[:nb_].copy(), b_j[:nb_].copy(), b_v[:nb_].copy())

@@ -1,0 +1,266 @@
+"""Triangle meshes for the eikonal solver: planar, periodic parameter domains, 3-d surfaces.
+
+A :class:`TriMesh` stores the nodes, the triangles, and for every triangle the local 2-d
+coordinates of its three vertices (``loc``): the (unwrapped) parameter coordinates on planar and
+periodic meshes -- a triangle across a periodic seam keeps its vertices side by side -- and an
+isometric unfolding of the triangle on 3-d surface meshes.  The solver sees only ``loc``, so the
+same code handles the disk, the torus and the sphere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_points
+from ..errors import DegenerateInputError, InputError
+
+__all__ = ["TriMesh", "unfold_triangles"]
+
+
+def unfold_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Isometric 2-d coordinates (t, 3, 2) of 3-d triangles: vertex 0 at the origin, vertex 1 on
+    the positive x axis, vertex 2 in the upper half plane."""
+    p0, p1, p2 = (points[triangles[:, j]] for j in range(3))
+    e1 = p1 - p0
+    e2 = p2 - p0
+    l1 = np.linalg.norm(e1, axis=1)
+    ux = e1 / l1[:, None]
+    x2 = np.einsum("ij,ij->i", e2, ux)
+    y2 = np.linalg.norm(e2 - x2[:, None] * ux, axis=1)
+    loc = np.zeros((len(triangles), 3, 2))
+    loc[:, 1, 0] = l1
+    loc[:, 2, 0] = x2
+    loc[:, 2, 1] = y2
+    return loc
+
+
+class TriMesh:
+    """A conforming triangle mesh.
+
+    Parameters
+    ----------
+    points : (n, 2) or (n, 3) float
+        Node coordinates (parameter coordinates in the fundamental domain for periodic meshes).
+    triangles : (t, 3) int
+        Vertex indices.
+    loc : (t, 3, 2) float, optional
+        Local vertex coordinates per triangle (default: ``points[triangles]`` in 2-d, the
+        isometric unfolding in 3-d).  Periodic meshes pass the unwrapped coordinates.
+    period : (2,) float, optional
+        Periods (0 for a non-periodic direction) of a 2-d parameter domain.
+    origin : (2,) float, optional
+        Lower-left corner of the fundamental domain of a periodic mesh.
+    dx : float, optional
+        The target edge length the mesh was made for (default: the mean edge length).
+    """
+
+    def __init__(self, points, triangles, *, loc=None, period=None, origin=None,
+                 dx: float | None = None) -> None:
+        pts = as_points(points, name="points", dim=(2, 3), min_count=3)
+        tri = np.asarray(triangles)
+        if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
+            raise InputError(f"triangles must have shape (t, 3), got {tri.shape}")
+        if not np.issubdtype(tri.dtype, np.integer):
+            if np.issubdtype(tri.dtype, np.floating) and np.all(tri == np.round(tri)):
+                tri = tri.astype(np.int64)
+            else:
+                raise InputError(f"triangles must hold integer indices, got dtype {tri.dtype}")
+        tri = np.ascontiguousarray(tri, dtype=np.int64)
+        if tri.min() < 0 or tri.max() >= len(pts):
+            raise InputError(f"triangles index nodes outside 0..{len(pts) - 1}")
+        self.points = pts
+        self.triangles = tri
+        self.dim = pts.shape[1]
+        if loc is None:
+            loc = pts[tri] if self.dim == 2 else unfold_triangles(pts, tri)
+        loc = np.ascontiguousarray(loc, dtype=np.float64)
+        if loc.shape != (len(tri), 3, 2):
+            raise InputError(f"loc must have shape ({len(tri)}, 3, 2), got {loc.shape}")
+        self.loc = loc
+        e1 = loc[:, 1] - loc[:, 0]
+        e2 = loc[:, 2] - loc[:, 0]
+        self.areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        edges = np.concatenate([np.linalg.norm(loc[:, (j + 1) % 3] - loc[:, j], axis=1)
+                                for j in range(3)])
+        scale = edges.max()
+        bad = self.areas <= 1e-12 * scale * scale
+        if bad.any():
+            raise DegenerateInputError(f"{int(bad.sum())} triangles have zero area "
+                                       f"(first {np.flatnonzero(bad)[:5].tolist()})")
+        used = np.zeros(len(pts), bool)
+        used[tri.ravel()] = True
+        if not used.all():
+            raise InputError(f"{int((~used).sum())} nodes belong to no triangle")
+        self.h_mean = float(edges.mean())
+        self.h_max = float(edges.max())
+        self.dx = float(dx) if dx is not None else self.h_mean
+        per = np.zeros(2) if period is None else np.asarray(period, dtype=float)
+        if per.shape != (2,) or (per < 0).any():
+            raise InputError("period must be two numbers >= 0")
+        if self.dim == 3 and per.any():
+            raise InputError("periodic identification is for 2-d parameter meshes only")
+        self.period = per
+        self.origin = np.zeros(2) if origin is None else np.asarray(origin, dtype=float)
+        order = np.argsort(tri.ravel(), kind="stable")
+        self.star_tri = np.ascontiguousarray(order // 3, dtype=np.int64)
+        counts = np.bincount(tri.ravel(), minlength=len(pts))
+        self.star_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._tree = None
+
+    # -- sizes --------------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.points)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.triangles)
+
+    @property
+    def periodic(self) -> bool:
+        return bool(self.period.any())
+
+    def __repr__(self) -> str:
+        return (f"TriMesh(nodes={self.n_nodes}, triangles={self.n_triangles}, dim={self.dim}, "
+                f"h_mean={self.h_mean:.3g}, period={self.period.tolist()})")
+
+    # -- periodic helpers ---------------------------------------------------------------------
+    def wrap(self, y) -> np.ndarray:
+        """Points moved into the fundamental domain along the periodic directions."""
+        y = np.array(y, dtype=float, copy=True)
+        if self.dim == 2:
+            for d in range(2):
+                if self.period[d] > 0:
+                    y[..., d] = self.origin[d] + np.mod(y[..., d] - self.origin[d],
+                                                         self.period[d])
+        return y
+
+    def min_image(self, d) -> np.ndarray:
+        """Displacements reduced to the nearest periodic image."""
+        d = np.array(d, dtype=float, copy=True)
+        if self.dim == 2:
+            for k in range(2):
+                if self.period[k] > 0:
+                    d[..., k] -= self.period[k] * np.round(d[..., k] / self.period[k])
+        return d
+
+    # -- point location -----------------------------------------------------------------------
+    def _centroids_tree(self):
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            if self.dim == 2:
+                c = self.wrap(self.loc.mean(axis=1))
+            else:
+                c = self.points[self.triangles].mean(axis=1)
+            self._tree = cKDTree(c)
+        return self._tree
+
+    def locate(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The triangle holding each point, or the closest point of the mesh.
+
+        Parameters
+        ----------
+        y : (m, dim) float
+
+        Returns
+        -------
+        tri : (m,) int
+            Triangle index.
+        bary : (m, 3) float
+            Barycentric coordinates in that triangle (of the closest point).
+        point : (m, dim) float
+            The located point (``y`` itself, wrapped, when inside; else the closest point).
+        inside : (m,) bool
+            Whether ``y`` lies in the mesh (within 1e-9 of the mesh size).
+        """
+        y = as_points(y, name="y", dim=self.dim)
+        if self.dim == 2:
+            y = self.wrap(y)
+        tree = self._centroids_tree()
+        m = len(y)
+        out_t = np.empty(m, dtype=np.int64)
+        out_b = np.empty((m, 3))
+        out_p = np.empty_like(y)
+        inside = np.zeros(m, bool)
+        k = min(12, self.n_triangles)
+        _, cand = tree.query(y, k=k)
+        cand = cand.reshape(m, k)
+        for i in range(m):
+            t, b, p, ok = self._locate_one(y[i], cand[i])
+            if not ok:
+                _, more = tree.query(y[i], k=min(64, self.n_triangles))
+                t, b, p, ok = self._locate_one(y[i], np.atleast_1d(more))
+            out_t[i], out_b[i], out_p[i], inside[i] = t, b, p, ok
+        return out_t, out_b, out_p, inside
+
+    def _locate_one(self, y, cand):
+        eps = 1e-9
+        best = (None, None, None, np.inf)
+        for t in cand:
+            if self.dim == 2:
+                L = self.loc[t]
+                yy = y.copy()
+                c = L.mean(axis=0)
+                if self.periodic:
+                    yy = c + self.min_image(yy - c)
+                b = _bary2(L, yy)
+                if b.min() >= -eps:
+                    b = np.clip(b, 0, None)
+                    b /= b.sum()
+                    return t, b, y, True
+                q, bq = _closest_on_triangle(L, yy)
+                dist = np.linalg.norm(q - yy)
+                if dist < best[3]:
+                    best = (t, bq, self.wrap(q[None])[0] if self.periodic else q, dist)
+            else:
+                T3 = self.points[self.triangles[t]]
+                q, bq = _closest_on_triangle(T3, y)
+                dist = np.linalg.norm(q - y)
+                if dist < best[3]:
+                    best = (t, bq, q, dist)
+        t, b, q, dist = best
+        ok = self.dim == 3 and dist <= 1e-9 * self.h_mean
+        return t, b, q, ok
+
+
+def _bary2(L, y):
+    e1 = L[1] - L[0]
+    e2 = L[2] - L[0]
+    d = y - L[0]
+    det = e1[0] * e2[1] - e1[1] * e2[0]
+    b1 = (d[0] * e2[1] - d[1] * e2[0]) / det
+    b2 = (e1[0] * d[1] - e1[1] * d[0]) / det
+    return np.array([1.0 - b1 - b2, b1, b2])
+
+
+def _closest_on_triangle(T, y):
+    """Closest point of triangle ``T`` (3, D) to ``y`` (D,) and its barycentric coordinates."""
+    a, b, c = T
+    ab, ac, ap = b - a, c - a, y - a
+    d1, d2 = ab @ ap, ac @ ap
+    if d1 <= 0 and d2 <= 0:
+        return a, np.array([1.0, 0, 0])
+    bp = y - b
+    d3, d4 = ab @ bp, ac @ bp
+    if d3 >= 0 and d4 <= d3:
+        return b, np.array([0, 1.0, 0])
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        v = d1 / (d1 - d3)
+        return a + v * ab, np.array([1 - v, v, 0])
+    cp = y - c
+    d5, d6 = ab @ cp, ac @ cp
+    if d6 >= 0 and d5 <= d6:
+        return c, np.array([0, 0, 1.0])
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        w = d2 / (d2 - d6)
+        return a + w * ac, np.array([1 - w, 0, w])
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return b + w * (c - b), np.array([0, 1 - w, w])
+    denom = 1.0 / (va + vb + vc)
+    v, w = vb * denom, vc * denom
+    return a + ab * v + ac * w, np.array([1 - v - w, v, w])

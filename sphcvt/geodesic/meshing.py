@@ -1,0 +1,281 @@
+"""Meshes of the paper's domains for a target edge length ``dx``.
+
+Planar domains are meshed by Shewchuk's Triangle (the ``triangle`` package on PyPI, extra
+``geodesic``) with boundary segments of length <= dx, a maximum area of the equilateral
+triangle of side dx and a 30 degree minimum angle.  Periodic parameter rectangles (cylinder,
+torus) use a structured equilateral-type lattice, which matches across the seams by
+construction; the sphere is a subdivided icosahedron.
+
+``dx`` is the target edge length (so Test 1 at dx = 0.004 has about 2e5 nodes); the paper's
+Δx is the maximal triangle *area* -- see the notes of issue 15.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive_float
+from ..errors import InputError
+from .mesh import TriMesh
+
+__all__ = ["polygon_mesh", "disk_mesh", "lshape_mesh", "hole_domain_mesh", "rectangle_mesh",
+           "periodic_rectangle_mesh", "icosphere_mesh", "load_mesh", "estimate_nodes",
+           "MAX_NODES", "LSHAPE", "hole_domain_boundary"]
+
+#: refuse meshes beyond this many nodes (memory: about 0.5 kB a node with all buffers)
+MAX_NODES = 20_000_000
+
+#: the L-shape [0,1]^2 ∪ [-1,0]x[-1,1] of Test 3 (counter-clockwise)
+LSHAPE = np.array([[-1.0, -1.0], [0.0, -1.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
+def estimate_nodes(area: float, dx: float) -> int:
+    """Nodes of a mesh of equilateral triangles of side ``dx`` covering ``area``."""
+    return int(area / (np.sqrt(3) / 2 * dx * dx)) + 1
+
+
+def _check_dx(dx, area: float) -> float:
+    dx = positive_float(dx, name="dx")
+    n = estimate_nodes(area, dx)
+    if n > MAX_NODES:
+        raise InputError(f"dx = {dx:g} would make about {n:,} nodes (limit {MAX_NODES:,}); "
+                         "use a larger dx")
+    return dx
+
+
+def _resample(poly: np.ndarray, dx: float, closed: bool = True) -> np.ndarray:
+    """Split the edges of a polygon into pieces no longer than ``dx`` (corners kept)."""
+    out = []
+    m = len(poly)
+    for i in range(m if closed else m - 1):
+        a, b = poly[i], poly[(i + 1) % m]
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / dx - 1e-9)))
+        t = np.arange(n)[:, None] / n
+        out.append(a + t * (b - a))
+    if not closed:
+        out.append(poly[-1:])
+    return np.concatenate(out)
+
+
+def _polygon_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def polygon_mesh(outer, dx: float, *, holes=(), hole_points=None, resample: bool = True) -> TriMesh:
+    """Mesh a polygon with polygonal holes.
+
+    Parameters
+    ----------
+    outer : (m, 2) float
+        Boundary vertices (either orientation).
+    dx : float
+        Target edge length.
+    holes : sequence of (m_i, 2) float
+        Hole boundaries.
+    hole_points : (h, 2) float, optional
+        A point inside each hole (default: the vertex mean of each hole, right for convex holes).
+    resample : bool
+        Split boundary edges longer than ``dx`` (default True).
+    """
+    import triangle
+
+    outer = np.asarray(outer, dtype=float)
+    area = abs(_polygon_area(outer)) - sum(abs(_polygon_area(np.asarray(h, float))) for h in holes)
+    if not area > 0:
+        raise InputError("the domain has no area")
+    dx = _check_dx(dx, area)
+    rings = [outer] + [np.asarray(h, dtype=float) for h in holes]
+    verts, segs = [], []
+    off = 0
+    for ring in rings:
+        r = _resample(ring, dx) if resample else ring
+        n = len(r)
+        verts.append(r)
+        segs.append(off + np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1))
+        off += n
+    geom = {"vertices": np.concatenate(verts), "segments": np.concatenate(segs)}
+    if holes:
+        hp = (np.array([np.asarray(h, float).mean(axis=0) for h in holes])
+              if hole_points is None else np.asarray(hole_points, dtype=float))
+        geom["holes"] = hp
+    # Triangle's refinement leaves most triangles well below the area bound: 1.6 x the
+    # equilateral area makes the mean edge about dx (and the node count about estimate_nodes)
+    max_area = 1.6 * np.sqrt(3) / 4 * dx * dx
+    out = triangle.triangulate(geom, f"pq30a{max_area:.14f}Q")
+    pts, tri = spatial_order(out["vertices"], out["triangles"])
+    return TriMesh(pts, tri, dx=dx)
+
+
+def spatial_order(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber nodes along a Morton (Z-order) curve and triangles by their first node, so that
+    neighbours sit close in memory (the march runs about twice as fast on large meshes)."""
+    p = np.asarray(points, float)
+    bits = 16
+    span = max(float(np.ptp(p, axis=0).max()), 1e-300)
+    q = ((p - p.min(axis=0)) / span * (2 ** bits - 1)).astype(np.uint64)
+    code = np.zeros(len(p), np.uint64)
+    for b in range(bits):
+        one = np.uint64(1)
+        code |= ((q[:, 0] >> np.uint64(b)) & one) << np.uint64(2 * b)
+        code |= ((q[:, 1] >> np.uint64(b)) & one) << np.uint64(2 * b + 1)
+    perm = np.argsort(code, kind="stable")
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    tri = inv[np.asarray(triangles)]
+    tri = tri[np.argsort(tri.min(axis=1), kind="stable")]
+    return p[perm], tri
+
+
+def disk_mesh(dx: float, *, radius: float = 1.0, center=(0.0, 0.0)) -> TriMesh:
+    """The disk B(center, radius) (Test 1, Test 5)."""
+    radius = positive_float(radius, name="radius")
+    n = max(8, int(np.ceil(2 * np.pi * radius / positive_float(dx, name="dx"))))
+    th = 2 * np.pi * np.arange(n) / n
+    ring = np.asarray(center, float) + radius * np.stack([np.cos(th), np.sin(th)], axis=1)
+    return polygon_mesh(ring, dx, resample=False)
+
+
+def lshape_mesh(dx: float) -> TriMesh:
+    """The L-shape [0,1]² ∪ [-1,0]×[-1,1] of Test 3 (area 3)."""
+    return polygon_mesh(LSHAPE, dx)
+
+
+def hole_domain_boundary(dx: float) -> tuple[np.ndarray, np.ndarray]:
+    """Outer boundary and hole of Test 2: [0,1]² ∪ [-1,0]² ∪ (B(0,1) ∩ [-1,0]×[0,1]) minus
+    B((-0.4, 0.4), 0.2) (area 2 + π/4 - 0.04 π ≈ 2.66)."""
+    n_arc = max(4, int(np.ceil((np.pi / 2) / dx)))
+    th = np.pi / 2 + (np.pi / 2) * np.arange(n_arc + 1) / n_arc  # (0,1) -> (-1,0)
+    arc = np.stack([np.cos(th), np.sin(th)], axis=1)
+    corners = _resample(np.array([[-1.0, 0.0], [-1.0, -1.0], [0.0, -1.0], [0.0, 0.0], [1.0, 0.0],
+                                  [1.0, 1.0], [0.0, 1.0]]), dx, closed=False)
+    outer = np.concatenate([arc[:-1], corners[:-1]])
+    n_h = max(8, int(np.ceil(2 * np.pi * 0.2 / dx)))
+    th = 2 * np.pi * np.arange(n_h) / n_h
+    hole = np.array([-0.4, 0.4]) + 0.2 * np.stack([np.cos(th), np.sin(th)], axis=1)
+    return outer, hole
+
+
+def hole_domain_mesh(dx: float) -> TriMesh:
+    """The domain with a hole of Test 2."""
+    outer, hole = hole_domain_boundary(positive_float(dx, name="dx"))
+    return polygon_mesh(outer, dx, holes=[hole], hole_points=[[-0.4, 0.4]], resample=False)
+
+
+def rectangle_mesh(dx: float, *, bounds=(0.0, 1.0, 0.0, 1.0)) -> TriMesh:
+    """The rectangle [x0, x1] × [y0, y1] (unstructured)."""
+    x0, x1, y0, y1 = (float(b) for b in bounds)
+    if not (x1 > x0 and y1 > y0):
+        raise InputError(f"bounds must satisfy x0 < x1 and y0 < y1, got {bounds}")
+    return polygon_mesh(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), dx)
+
+
+def periodic_rectangle_mesh(dx: float, *, bounds, periodic=(True, False)) -> TriMesh:
+    """A structured mesh of [x0, x1] × [y0, y1] with periodic identification.
+
+    Rows of nodes every dy ≈ (√3/2) dx, every other row shifted by half a spacing (nearly
+    equilateral triangles).  Periodic in x always; in y too when ``periodic[1]`` (then the row
+    count is even so that the shifted rows match across the seam).
+    """
+    x0, x1, y0, y1 = (float(b) for b in bounds)
+    px, py = (bool(p) for p in periodic)
+    if not px:
+        raise InputError("periodic_rectangle_mesh needs periodic x (use rectangle_mesh otherwise)")
+    Lx, Ly = x1 - x0, y1 - y0
+    dx = _check_dx(dx, Lx * Ly)
+    nx = max(3, int(round(Lx / dx)))
+    ny = max(2, int(round(Ly / (np.sqrt(3) / 2 * dx))))
+    if py and ny % 2:
+        ny += 1
+    hx, hy = Lx / nx, Ly / ny
+    rows = ny if py else ny + 1
+    j, i = np.meshgrid(np.arange(rows), np.arange(nx), indexing="ij")
+    shift = 0.5 * (j % 2)
+    X = x0 + (i + shift) * hx
+    Y = y0 + j * hy
+    pts = np.stack([np.mod(X - x0, Lx) + x0, Y], axis=-1).reshape(-1, 2)
+
+    def node(ii, jj):
+        return (jj % rows) * nx + (ii % nx)
+
+    tris, locs = [], []
+    I = np.arange(nx)
+    for jj in range(ny):
+        s0, s1 = 0.5 * (jj % 2), 0.5 * ((jj + 1) % 2)
+        ya, yb = y0 + jj * hy, y0 + (jj + 1) * hy
+        if jj % 2 == 0:   # row jj unshifted, row jj+1 shifted by +hx/2
+            ta = [(I, jj, s0), (I + 1, jj, s0), (I, jj + 1, s1)]
+            tb = [(I + 1, jj, s0), (I + 1, jj + 1, s1), (I, jj + 1, s1)]
+        else:             # row jj shifted, row jj+1 unshifted
+            ta = [(I, jj, s0), (I + 1, jj + 1, s1), (I, jj + 1, s1)]
+            tb = [(I, jj, s0), (I + 1, jj, s0), (I + 1, jj + 1, s1)]
+        for tt in (ta, tb):
+            tris.append(np.stack([node(ii, r) for ii, r, _ in tt], axis=1))
+            locs.append(np.stack([np.stack([x0 + (ii + s) * hx,
+                                            np.full(nx, ya if r == jj else yb)], axis=1)
+                                  for ii, r, s in tt], axis=1))
+    period = (Lx, Ly if py else 0.0)
+    return TriMesh(pts, np.concatenate(tris), loc=np.concatenate(locs), period=period,
+                   origin=(x0, y0), dx=dx)
+
+
+def icosphere_mesh(level: int, *, radius: float = 1.0) -> TriMesh:
+    """The icosahedron subdivided ``level`` times, projected to the sphere (10·4^level + 2
+    nodes), as a 3-d surface mesh."""
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    for _ in range(int(level)):
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = v[uniq[:, 0]] + v[uniq[:, 1]]
+        mid /= np.linalg.norm(mid, axis=1)[:, None]
+        m = len(v) + inv.reshape(3, -1).T  # midpoints of edges 01, 12, 20
+        v = np.concatenate([v, mid])
+        f = np.concatenate([np.stack([f[:, 0], m[:, 0], m[:, 2]], 1),
+                            np.stack([f[:, 1], m[:, 1], m[:, 0]], 1),
+                            np.stack([f[:, 2], m[:, 2], m[:, 1]], 1), m])
+    return TriMesh(radius * v, f)
+
+
+def load_mesh(path) -> TriMesh:
+    """A mesh from ``.npz`` (arrays ``points`` (n, 2|3) and ``triangles`` (t, 3)) or any file
+    meshio reads (its triangle cells)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"mesh file {str(path)!r} does not exist")
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as z:
+            missing = {"points", "triangles"} - set(z.files)
+            if missing:
+                raise InputError(f"mesh file {str(path)!r} lacks arrays {sorted(missing)} "
+                                 "(needs 'points' and 'triangles')")
+            pts, tri = z["points"], z["triangles"]
+    else:
+        try:
+            import meshio
+        except ImportError:
+            raise InputError(f"reading {path.suffix} meshes needs meshio; or give an .npz with "
+                             "'points' and 'triangles'") from None
+        try:
+            m = meshio.read(path)
+        except Exception as exc:  # meshio raises many types
+            raise InputError(f"cannot read mesh {str(path)!r}: {exc}") from None
+        cells = [c.data for c in m.cells if c.type == "triangle"]
+        if not cells:
+            raise InputError(f"mesh {str(path)!r} has no triangle cells")
+        pts, tri = m.points, np.concatenate(cells)
+        if pts.shape[1] == 3 and np.allclose(pts[:, 2], 0):
+            pts = pts[:, :2]
+    pts = np.asarray(pts, float)
+    if pts.ndim == 2 and pts.shape[1] == 3 and np.ptp(pts[:, 2]) == 0:
+        pts = pts[:, :2]
+    return TriMesh(pts, tri)
