@@ -1,0 +1,355 @@
+"""Algorithms 2, 3 and 4 of Camilli & Festa (2023).
+
+* :func:`gcvt` -- geodesic centroidal Voronoi tessellation: (i) one multi-source solve labels
+  every node (the paper solves K eikonal equations and takes the minimum; one march gives the
+  same minimum and labels in O(n log n)), (ii) new centroids, by the weighted mean (Algorithm 2,
+  ``centroid="mean"``) or by the geodesic descent step (Algorithm 3, ``centroid="geodesic"``);
+  stop when max_k |μ_k^(n+1) - μ_k^(n)| < tol (default Δx / 10 as in Test 1).
+* :func:`power_diagram` -- Algorithm 4: cells from u = min_k (d(μ_k, ·) - w_k), weights by
+  Newton's ascent on the concave Lagrangian (gradient c_k - π(S_k)), centroids as above; stop
+  when the centroids and the weights move less than tol.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import as_generator, positive_int
+from ..errors import ConvergenceWarning, DegenerateInputError, InputError
+from .cells import Partition, partition
+from .centroids import geodesic_centroids, mean_centroids
+from .domains import Domain
+from .eikonal import EikonalSolution, EikonalSolver
+from .hamiltonians import Euclidean, Hamiltonian, as_hamiltonian
+
+__all__ = ["GCVTResult", "gcvt", "power_diagram", "initial_generators", "check_capacities"]
+
+
+@dataclass
+class GCVTResult:
+    """Outcome of :func:`gcvt` or :func:`power_diagram`.
+
+    Attributes
+    ----------
+    generators : (K, dim) float
+        Final generators (= centroids at convergence), parameter coordinates on surfaces.
+    embedded : (K, 3) float or None
+        The generators on the embedded surface.
+    masses : (K,) float
+        π(S_k) of the final cells.
+    weights : (K,) float or None
+        Power-diagram weights (None for Voronoi).
+    energy : float
+        The K-means functional Σ_k ∫_{S_k} ρ d(x, μ_k)² of the final cells.
+    iterations : int
+    converged : bool
+    movement : float
+        max_k |μ^(n+1) - μ^(n)| of the last iteration.
+    history : dict of lists
+        ``energy``, ``movement`` (and ``mass_error`` for power diagrams) per iteration.
+    trajectory : (iterations + 1, K, dim) float
+    partition, solution
+        The final cells and solve.
+    """
+
+    generators: np.ndarray
+    embedded: np.ndarray | None
+    masses: np.ndarray
+    weights: np.ndarray | None
+    energy: float
+    iterations: int
+    converged: bool
+    movement: float
+    history: dict = field(default_factory=dict)
+    trajectory: np.ndarray | None = None
+    partition: Partition | None = None
+    solution: EikonalSolution | None = None
+    algorithm: str = ""
+    nodes: int = 0
+    marches: int = 0
+    seconds: float = 0.0
+    message: str = ""
+
+
+def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarray:
+    """Validated starting generators: ``init`` (K, dim) inside the domain and distinct, or an
+    int K: K points drawn by the density (triangles by mass, then uniform in the triangle)."""
+    m = domain.mesh
+    if isinstance(init, (int, np.integer)) and not isinstance(init, bool):
+        K = positive_int(init, name="K")
+        gen = as_generator(rng)
+        rho = domain.node_density(density)
+        tm = m.areas * rho[m.triangles].mean(axis=1)
+        t = gen.choice(m.n_triangles, size=K, replace=K > m.n_triangles, p=tm / tm.sum())
+        r = gen.random((K, 2))
+        flip = r.sum(axis=1) > 1
+        r[flip] = 1 - r[flip]
+        b = np.stack([1 - r.sum(axis=1), r[:, 0], r[:, 1]], axis=1)
+        if m.dim == 2:
+            return m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t]))
+        pts = np.einsum("kj,kjd->kd", b, m.points[m.triangles[t]])
+        return m.locate(pts)[2]
+    y = np.asarray(init, dtype=float)
+    if y.ndim != 2 or y.shape[1] != m.dim or len(y) < 1:
+        raise InputError(f"init must have shape (K, {m.dim}), got {y.shape}")
+    if not np.isfinite(y).all():
+        raise InputError("init contains NaN or inf")
+    inside = domain.contains(y)
+    if not inside.all():
+        i = int(np.flatnonzero(~inside)[0])
+        raise InputError(f"init point {i} {y[i].tolist()} lies outside the domain "
+                         f"{domain.name!r}")
+    if len(y) > 1:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(m.wrap(y) if m.dim == 2 else y).query_pairs(1e-12 * max(1.0, m.h_mean))
+        if pairs:
+            i, j = sorted(pairs)[0]
+            raise DegenerateInputError(f"init points {i} and {j} coincide ({y[i].tolist()})")
+    return m.wrap(y) if m.dim == 2 else m.locate(y)[2]
+
+
+def _setup(domain, metric):
+    if not isinstance(domain, Domain):
+        raise TypeError(f"domain must be a Domain, got {type(domain).__name__}")
+    if metric is None:
+        h = domain.metric if domain.metric is not None else Euclidean()
+    else:
+        h = as_hamiltonian(metric)
+        if domain.metric is not None and h is not domain.metric:
+            raise InputError(f"domain {domain.name!r} comes with its own metric "
+                             f"({domain.metric.name}); do not pass another")
+    return EikonalSolver(domain.mesh, h), h
+
+
+def _centroid_kind(centroid: str, domain: Domain, h: Hamiltonian) -> str:
+    if centroid not in ("auto", "mean", "geodesic"):
+        raise InputError(f"centroid must be 'auto', 'mean' or 'geodesic', got {centroid!r}")
+    if centroid == "auto":
+        planar = domain.mesh.dim == 2 and domain.metric is None
+        return "mean" if planar and isinstance(h, Euclidean) else "geodesic"
+    return centroid
+
+
+def _movement(mesh, a, b) -> float:
+    d = mesh.min_image(a - b) if mesh.dim == 2 else a - b
+    return float(np.linalg.norm(d, axis=1).max())
+
+
+def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "auto",
+         power: float = 2.0, tol: float | None = None, max_iter: int = 200, rng=0,
+         progress=None, callback=None) -> GCVTResult:
+    """Geodesic CVT by Algorithm 2 (``centroid="mean"``) or Algorithm 3 (``"geodesic"``).
+
+    Parameters
+    ----------
+    domain : Domain
+    init : int or (K, dim) float
+        K (random start by the density, seeded by ``rng``) or the starting generators.
+    metric : Hamiltonian or str, optional
+        For planar domains (default Euclidean); surfaces bring their metric.
+    density : optional
+        Anything :func:`sphcvt.density.as_density` takes; evaluated at (n, 2) parameter or
+        (n, 3) surface points, per unit (surface) area.
+    centroid : {"auto", "mean", "geodesic"}
+        ``auto``: the mean for the Euclidean metric on a planar domain, else geodesic.
+    power : float
+        Exponent p of the centroid cost d^p (2: CVT).
+    tol : float, optional
+        Stop when no generator moves more than ``tol`` (default ``mesh.dx / 10``).
+    max_iter : int
+    progress : optional
+        An object with ``update(n)`` (e.g. a tqdm bar), advanced once per iteration.
+    callback : callable, optional
+        ``callback(iteration, generators)`` after every iteration.
+    """
+    t0 = time.perf_counter()
+    solver, h = _setup(domain, metric)
+    kind = _centroid_kind(centroid, domain, h)
+    max_iter = positive_int(max_iter, name="max_iter", minimum=0) if max_iter else 0
+    y = initial_generators(domain, init, density=density, rng=rng)
+    K = len(y)
+    tol = domain.mesh.dx / 10 if tol is None else float(tol)
+    if not tol > 0:
+        raise InputError(f"tol must be > 0, got {tol}")
+    rho = domain.node_density(density)
+    traj = [y.copy()]
+    hist = {"energy": [], "movement": []}
+    marches = 0
+    converged = False
+    move = np.inf
+    it = 0
+    for it in range(1, max_iter + 1):
+        sol = solver.solve(y)
+        part = partition(solver, sol, rho, K)
+        hist["energy"].append(part.energy())
+        marches += 1
+        if kind == "mean":
+            y_new = mean_centroids(solver, part, y)
+        else:
+            y_new, e = geodesic_centroids(solver, part, y, power=power, tol=tol / 10)
+            marches += e
+        move = _movement(domain.mesh, y_new, y)
+        hist["movement"].append(move)
+        y = y_new
+        traj.append(y.copy())
+        if progress is not None:
+            progress.update(1)
+        if callback is not None:
+            callback(it, y.copy())
+        if move < tol:
+            converged = True
+            break
+    sol = solver.solve(y)
+    part = partition(solver, sol, rho, K)
+    marches += 1
+    msg = "converged" if converged else f"stopped after max_iter={max_iter} iterations"
+    if not converged and max_iter:
+        import warnings
+
+        warnings.warn(f"gcvt: {msg} (movement {move:.3g} > tol {tol:.3g})", ConvergenceWarning,
+                      stacklevel=2)
+    return GCVTResult(y, domain.embedded(y) if domain.mesh.dim == 2 else None, part.masses,
+                      None, part.energy(), it if max_iter else 0, converged, float(move), hist,
+                      np.array(traj), part, sol,
+                      "algorithm 2 (mean)" if kind == "mean" else "algorithm 3 (geodesic)",
+                      domain.mesh.n_nodes, marches, time.perf_counter() - t0, msg)
+
+
+def check_capacities(capacities, K: int, mass: float, *, rtol: float = 1e-3) -> np.ndarray:
+    """Capacities as a (K,) array of positive numbers summing to the domain's mass."""
+    c = np.asarray(capacities, dtype=float)
+    if c.ndim != 1 or len(c) != K:
+        raise InputError(f"capacities must be {K} numbers (one per generator), got shape {c.shape}")
+    if not np.isfinite(c).all() or (c <= 0).any():
+        raise InputError("capacities must be finite and > 0")
+    if abs(c.sum() - mass) > rtol * mass:
+        raise InputError(f"capacities sum to {c.sum():.6g}, but the domain's mass is "
+                         f"{mass:.6g} (they must agree within {rtol:g} relative)")
+    return c * (mass / c.sum())
+
+
+def _solve_weights(solver, y, w, c, rho, *, mass_tol, max_newton=40):
+    """Newton's method on the concave Lagrangian: find w with π(S_k(y, w)) = c_k."""
+    K = len(y)
+    marches = 0
+    for _ in range(max_newton):
+        sol = solver.solve(y, offsets=w)
+        part = partition(solver, sol, rho, K)
+        marches += 1
+        pi = part.masses
+        r = c - pi
+        err = float(np.max(np.abs(r) / c))
+        if err < mass_tol:
+            return w, sol, part, marches, err
+        empty = pi <= 0
+        if empty.any():   # revive empty cells: make each generator win its own spot
+            uk = _value_at(solver, sol, y[empty])
+            w = w.copy()
+            w[empty] = -uk + solver.mesh.h_mean
+            continue
+        J = part.mass_jacobian()
+        reg = 1e-12 * np.trace(J) / K
+        A = J + np.outer(np.ones(K), np.ones(K)) * (np.trace(J) / K) + reg * np.eye(K)
+        try:
+            dw = np.linalg.solve(A, r)
+        except np.linalg.LinAlgError:
+            dw = r / np.maximum(np.diag(J), 1e-300)
+        # backtracking on the largest relative mass error
+        t = 1.0
+        best = None
+        while t > 1 / 64:
+            wt = w + t * dw
+            sol_t = solver.solve(y, offsets=wt)
+            part_t = partition(solver, sol_t, rho, K)
+            marches += 1
+            err_t = float(np.max(np.abs(c - part_t.masses) / c))
+            if best is None or err_t < best[0]:
+                best = (err_t, wt)
+            if err_t < err:
+                break
+            t *= 0.5
+        w = best[1]
+    sol = solver.solve(y, offsets=w)
+    part = partition(solver, sol, rho, K)
+    return w, sol, part, marches + 1, float(np.max(np.abs(c - part.masses) / c))
+
+
+def _value_at(solver, sol, pts):
+    m = solver.mesh
+    t, b, _, _ = m.locate(pts)
+    return np.einsum("kj,kj->k", b, sol.values[m.triangles[t]])
+
+
+def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None,
+                  weights=None, centroid: str = "auto", power: float = 2.0,
+                  tol: float | None = None, mass_tol: float = 1e-4, max_iter: int = 200,
+                  rng=0, progress=None, callback=None) -> GCVTResult:
+    """Geodesic centroidal power diagram with capacity constraints (Algorithm 4).
+
+    Parameters
+    ----------
+    capacities : (K,) float
+        c_k > 0 with Σ c_k = ∫ ρ dA (the domain's mass).
+    weights : (K,) float, optional
+        Starting weights (default 0).
+    mass_tol : float
+        Relative accuracy max_k |π(S_k) - c_k| / c_k of the weight solve.
+    Other parameters as :func:`gcvt`.
+    """
+    t0 = time.perf_counter()
+    solver, h = _setup(domain, metric)
+    kind = _centroid_kind(centroid, domain, h)
+    y = initial_generators(domain, init, density=density, rng=rng)
+    K = len(y)
+    rho = domain.node_density(density)
+    c = check_capacities(capacities, K, domain.mass(density))
+    w = np.zeros(K) if weights is None else np.asarray(weights, float).copy()
+    if w.shape != (K,) or not np.isfinite(w).all():
+        raise InputError(f"weights must be {K} finite numbers")
+    tol = domain.mesh.dx / 10 if tol is None else float(tol)
+    traj = [y.copy()]
+    hist = {"energy": [], "movement": [], "mass_error": [], "weight_change": []}
+    marches = 0
+    converged = False
+    move = np.inf
+    it = 0
+    for it in range(1, max_iter + 1):
+        w_old = w
+        w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
+        marches += mm
+        hist["energy"].append(part.energy(w))
+        hist["mass_error"].append(err)
+        if kind == "mean":
+            y_new = mean_centroids(solver, part, y)
+        else:
+            y_new, e = geodesic_centroids(solver, part, y, power=power, tol=tol / 10)
+            marches += e
+        move = _movement(domain.mesh, y_new, y)
+        dw = float(np.max(np.abs((w - w.mean()) - (w_old - w_old.mean()))))
+        hist["movement"].append(move)
+        hist["weight_change"].append(dw)
+        y = y_new
+        traj.append(y.copy())
+        if progress is not None:
+            progress.update(1)
+        if callback is not None:
+            callback(it, y.copy())
+        if max(move, dw) < tol:
+            converged = True
+            break
+    w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
+    marches += mm
+    w = w - w.mean()
+    msg = "converged" if converged else f"stopped after max_iter={max_iter} iterations"
+    if not converged:
+        import warnings
+
+        warnings.warn(f"power_diagram: {msg}", ConvergenceWarning, stacklevel=2)
+    return GCVTResult(y, domain.embedded(y) if domain.mesh.dim == 2 else None, part.masses, w,
+                      part.energy(w), it, converged, float(move), hist, np.array(traj), part,
+                      sol, "algorithm 4 (power)", domain.mesh.n_nodes, marches,
+                      time.perf_counter() - t0, msg)

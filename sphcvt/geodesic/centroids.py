@@ -1,0 +1,113 @@
+"""Centroids of cells: the weighted mean (Algorithm 2, eq. (27)) and the geodesic centroid by
+descent (Algorithm 3, step (ii), §5.1).
+
+The geodesic centroid of cell k minimises F_k(Y) = Σ_v w_vk d(Y, X_v)^p (p = 2: the K-means
+functional (3); p = 1 the median-type cost the paper writes in (5) and Algorithm 4).  Each
+evaluation is one march from Y stopped when the cell is covered, and its gradient -- the
+discrete version of the paper's δ_k = Σ ρ d n_Y -- comes from the reverse sweep through the
+march (:func:`sphcvt.geodesic._fmm.cell_objective`).  The step is a quasi-Newton step (inverse
+Hessian started at g(Y)⁻¹ / (2 M_k), exact for a constant metric) with backtracking on
+F_k, iterated until the step is shorter than ``tol`` (the paper's |α_k| < ε_c).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import Partition
+from .eikonal import EikonalSolver
+from .hamiltonians import Riemannian
+
+__all__ = ["mean_centroids", "geodesic_centroid", "geodesic_centroids"]
+
+
+def mean_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarray) -> np.ndarray:
+    """Σ_v w_vk X_v / Σ_v w_vk per cell (nearest periodic images relative to the generator;
+    on 3-d meshes projected back onto the mesh).  Empty cells keep their generator."""
+    m = solver.mesh
+    out = np.array(generators, dtype=float, copy=True)
+    for k, (nodes, w) in enumerate(part.cells()):
+        M = w.sum()
+        if not M > 0:
+            continue
+        d = m.min_image(m.points[nodes] - generators[k])
+        out[k] = generators[k] + (w[:, None] * d).sum(axis=0) / M
+    if m.dim == 2:
+        return m.wrap(out)
+    _, _, p, _ = m.locate(out)
+    return p
+
+
+def _inverse_metric(solver: EikonalSolver, y: np.ndarray) -> np.ndarray:
+    h = solver.hamiltonian
+    parts = getattr(h, "parts", (h,))
+    for p in parts:
+        if isinstance(p, Riemannian):
+            return np.linalg.inv(p.tensors(y[None])[0])
+    return np.eye(len(y))
+
+
+def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndarray,
+                      start: np.ndarray, *, power: float = 2.0, tol: float,
+                      max_steps: int = 30) -> tuple[np.ndarray, float, int]:
+    """Minimise F(Y) = Σ weights d(Y, X_nodes)^power from ``start``.
+
+    Returns (Y, F(Y), evaluations).
+    """
+    m = solver.mesh
+    M = float(weights.sum())
+    y = np.asarray(start, float)
+    F, g, y, _ = solver.objective(y, nodes, weights, power=power)
+    evals = 1
+    if not np.isfinite(F) or M <= 0:
+        return y, F, evals
+    if m.dim == 2:
+        scale = 1.0 / (2.0 * M) if power == 2.0 else F / (M * M)  # 1 / Hessian of M |Y - c|^p
+        Hinv = _inverse_metric(solver, y) * scale
+    else:
+        Hinv = np.eye(3) / (2.0 * M)
+    for _ in range(max_steps):
+        p = -Hinv @ g
+        slope = float(g @ p)
+        if slope >= 0:   # not a descent direction: restart from the scaled gradient
+            Hinv = np.eye(len(y)) * (1.0 / (2.0 * M))
+            p = -Hinv @ g
+            slope = float(g @ p)
+        t = 1.0
+        accepted = False
+        while t > 1e-4:
+            yt = y + t * p
+            Ft, gt, yt_loc, _ = solver.objective(yt, nodes, weights, power=power)
+            evals += 1
+            if Ft <= F + 1e-4 * t * slope:
+                accepted = True
+                break
+            t *= 0.5
+        if not accepted:
+            break
+        s = m.min_image(yt_loc - y) if m.dim == 2 else yt_loc - y
+        dg = gt - g
+        sy = float(s @ dg)
+        if m.dim == 2 and sy > 1e-300:   # BFGS update of the inverse Hessian
+            rho = 1.0 / sy
+            I = np.eye(2)
+            Hinv = (I - rho * np.outer(s, dg)) @ Hinv @ (I - rho * np.outer(dg, s)) \
+                + rho * np.outer(s, s)
+        y, F, g = yt_loc, Ft, gt
+        if np.linalg.norm(s) < tol:
+            break
+    return y, F, evals
+
+
+def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarray, *,
+                       power: float = 2.0, tol: float) -> tuple[np.ndarray, int]:
+    """:func:`geodesic_centroid` of every cell, started at its generator.  Returns the new
+    generators and the number of marches."""
+    out = np.array(generators, dtype=float, copy=True)
+    evals = 0
+    for k, (nodes, w) in enumerate(part.cells()):
+        if len(nodes) == 0 or not w.sum() > 0:
+            continue
+        out[k], _, e = geodesic_centroid(solver, nodes, w, generators[k], power=power, tol=tol)
+        evals += e
+    return out, evals

@@ -1,0 +1,131 @@
+"""A :class:`Domain`: a mesh with its measure, optional metric and embedding; the paper's
+domains by name."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive_float
+from ..density import as_density
+from ..errors import InputError
+from .hamiltonians import Hamiltonian, Riemannian
+from .mesh import TriMesh
+
+__all__ = ["Domain", "named_domain", "DOMAIN_NAMES", "surface_domain"]
+
+DOMAIN_NAMES = ("disk", "lshape", "hole", "square", "cylinder", "torus", "paraboloid",
+                "developable")
+
+
+class Domain:
+    """Where a tessellation lives.
+
+    Parameters
+    ----------
+    mesh : TriMesh
+    metric : Hamiltonian, optional
+        The metric the domain comes with (a parametric surface's induced metric); ``None`` for a
+        planar domain (any metric may then be chosen per run).
+    area_element : callable (m, 2) -> (m,), optional
+        Surface area per unit parameter area (sqrt(det g) for a surface); default 1.
+    embed : callable (m, 2) -> (m, 3), optional
+        The parametrisation, for reporting embedded coordinates.
+    name : str
+    exact_area : float, optional
+        The area of the exact domain, if known.
+    """
+
+    def __init__(self, mesh: TriMesh, *, metric: Hamiltonian | None = None, area_element=None,
+                 embed=None, name: str = "mesh", exact_area: float | None = None) -> None:
+        if not isinstance(mesh, TriMesh):
+            raise TypeError(f"mesh must be a TriMesh, got {type(mesh).__name__}")
+        self.mesh = mesh
+        self.metric = metric
+        self.area_element = area_element
+        self.embed = embed
+        self.name = name
+        self.exact_area = exact_area
+        w = np.ones(mesh.n_nodes) if area_element is None else np.asarray(
+            area_element(mesh.points), float)
+        if w.shape != (mesh.n_nodes,) or not np.isfinite(w).all() or (w <= 0).any():
+            raise InputError("area_element must return positive finite values per node")
+        self._area_w = w
+
+    def __repr__(self) -> str:
+        return f"Domain({self.name!r}, {self.mesh!r})"
+
+    def node_density(self, density=None) -> np.ndarray:
+        """ρ times the area element at the nodes (validated by :func:`sphcvt.density.as_density`)."""
+        rho = as_density(density)(self.mesh.points)
+        if not (rho > 0).any():
+            raise InputError("density is zero at every node of the domain")
+        return rho * self._area_w
+
+    def mass(self, density=None) -> float:
+        """∫ ρ dA over the mesh (P1 interpolation of ρ and the area element)."""
+        r = self.node_density(density)
+        t = self.mesh.triangles
+        return float((self.mesh.areas * r[t].mean(axis=1)).sum())
+
+    def contains(self, y, *, tol: float = 1e-9) -> np.ndarray:
+        """Whether points ``y`` (m, dim) lie in the (meshed) domain; for periodic directions
+        the parameter bounds apply."""
+        m = self.mesh
+        y = np.asarray(y, float)
+        _, _, p, inside = m.locate(y)
+        if m.dim == 3:
+            return np.linalg.norm(p - y, axis=1) <= max(tol, 1e-3) * m.h_mean * 10
+        if m.periodic:
+            lo = m.origin
+            hi = m.origin + m.period
+            ok = np.ones(len(y), bool)
+            for d in range(2):
+                if m.period[d] > 0:
+                    ok &= (y[:, d] >= lo[d] - tol) & (y[:, d] <= hi[d] + tol)
+            return ok & inside
+        return inside
+
+    def embedded(self, y) -> np.ndarray | None:
+        """Embedded coordinates (m, 3) of parameter points, if the domain has an embedding."""
+        if self.embed is None:
+            return None
+        return np.asarray(self.embed(np.asarray(y, float)), float)
+
+
+def surface_domain(surface, dx: float) -> Domain:
+    """A :class:`Domain` for a :class:`~sphcvt.geodesic.manifolds.ParametricSurface`."""
+    from .meshing import periodic_rectangle_mesh, rectangle_mesh
+
+    if surface.periodic[0]:
+        mesh = periodic_rectangle_mesh(dx, bounds=surface.bounds, periodic=surface.periodic)
+    elif surface.periodic[1]:
+        raise InputError("periodic in y only: swap the parameters")
+    else:
+        mesh = rectangle_mesh(dx, bounds=surface.bounds)
+    return Domain(mesh, metric=Riemannian(surface.metric, name=f"riemann:{surface.name}"),
+                  area_element=surface.area_element, embed=surface.embed, name=surface.name)
+
+
+def named_domain(name: str, dx: float) -> Domain:
+    """The paper's domains: ``disk`` (Test 1), ``hole`` (Test 2), ``lshape`` (Test 3),
+    ``square`` ([0, 1]², Test 6), and the surfaces ``cylinder``, ``torus``, ``paraboloid``
+    (Test 4) and ``developable`` (z = -x² over [-1, 1] × [0, 1])."""
+    from . import manifolds, meshing
+
+    dx = positive_float(dx, name="dx")
+    if name == "disk":
+        return Domain(meshing.disk_mesh(dx), name=name, exact_area=np.pi)
+    if name == "lshape":
+        return Domain(meshing.lshape_mesh(dx), name=name, exact_area=3.0)
+    if name == "hole":
+        return Domain(meshing.hole_domain_mesh(dx), name=name,
+                      exact_area=2 + np.pi / 4 - np.pi * 0.04)
+    if name == "square":
+        return Domain(meshing.rectangle_mesh(dx), name=name, exact_area=1.0)
+    makers = {"cylinder": manifolds.cylinder, "torus": manifolds.torus,
+              "paraboloid": manifolds.hyperbolic_paraboloid,
+              "developable": manifolds.developable}
+    if name in makers:
+        return surface_domain(makers[name](), dx)
+    raise InputError(f"unknown domain {name!r}; choose from {', '.join(DOMAIN_NAMES)} or "
+                     "mesh:FILE")
