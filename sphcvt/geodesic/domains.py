@@ -69,12 +69,12 @@ class Domain:
 
     def contains(self, y, *, tol: float = 1e-9) -> np.ndarray:
         """Whether points ``y`` (m, dim) lie in the (meshed) domain; for periodic directions
-        the parameter bounds apply."""
+        the parameter bounds apply; on 3-d surface meshes, whether they lie near the surface."""
         m = self.mesh
         y = np.asarray(y, float)
         _, _, p, inside = m.locate(y)
-        if m.dim == 3:
-            return np.linalg.norm(p - y, axis=1) <= max(tol, 1e-3) * m.h_mean * 10
+        if m.dim == 3:   # within a quarter of an edge of the surface (then projected onto it)
+            return np.linalg.norm(p - y, axis=1) <= 0.25 * m.h_mean
         if m.periodic:
             lo = m.origin
             hi = m.origin + m.period
