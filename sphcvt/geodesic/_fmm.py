@@ -364,10 +364,13 @@ def cell_objective(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, sr
 
 
 @_jit
-def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2):
+def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2, rings):
     """Initial values of the distance from Y = Σ b_j X_j (in triangle ``t0``) at the vertices of
-    ``t0`` and their one-rings: the gauge of X_w - Y (metric of node w), and its derivative with
-    respect to Y.  Vectors are accumulated through triangle-local frames (periodic meshes)."""
+    ``t0`` and ``rings`` rings of neighbours around them: the gauge of X_w - Y (metric of node
+    w), and its derivative with respect to Y.  The vectors X_w - Y are accumulated through
+    triangle-local frames (so they are right across periodic seams).  Exact values near the
+    source remove the largest error of fast marching (the wavefront is most curved there) and
+    make the discrete distance a smoother function of Y."""
     per_node = gm.shape[1] > 1
     C = len(kinds)
     yx = b0 * loc[t0, 0, 0] + b1 * loc[t0, 1, 0] + b2 * loc[t0, 2, 0]
@@ -382,54 +385,71 @@ def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b
         vx[n] = loc[t0, j, 0] - yx
         vy[n] = loc[t0, j, 1] - yy
         n += 1
-    for j in range(3):
-        v = tri[t0, j]
-        ox = loc[t0, j, 0] - yx
-        oy = loc[t0, j, 1] - yy
-        for q in range(star_ptr[v], star_ptr[v + 1]):
-            t = star_tri[q]
-            jv = 0
-            if tri[t, 1] == v:
-                jv = 1
-            elif tri[t, 2] == v:
-                jv = 2
-            for k in range(3):
-                w = tri[t, k]
-                seen = False
-                for r in range(n):
-                    if nodes[r] == w:
-                        seen = True
-                        break
-                if seen:
-                    continue
-                if n == cap:
-                    cap *= 2
-                    nodes2 = np.empty(cap, dtype=np.int64)
-                    vx2 = np.empty(cap)
-                    vy2 = np.empty(cap)
-                    nodes2[:n] = nodes[:n]
-                    vx2[:n] = vx[:n]
-                    vy2[:n] = vy[:n]
-                    nodes, vx, vy = nodes2, vx2, vy2
-                nodes[n] = w
-                vx[n] = loc[t, k, 0] - loc[t, jv, 0] + ox
-                vy[n] = loc[t, k, 1] - loc[t, jv, 1] + oy
-                n += 1
+    lo = 0
+    for _ in range(rings):
+        hi = n
+        for r0 in range(lo, hi):
+            v = nodes[r0]
+            ox = vx[r0]
+            oy = vy[r0]
+            for q in range(star_ptr[v], star_ptr[v + 1]):
+                t = star_tri[q]
+                jv = 0
+                if tri[t, 1] == v:
+                    jv = 1
+                elif tri[t, 2] == v:
+                    jv = 2
+                for k in range(3):
+                    w = tri[t, k]
+                    seen = False
+                    for r in range(n):
+                        if nodes[r] == w:
+                            seen = True
+                            break
+                    if seen:
+                        continue
+                    if n == cap:
+                        cap *= 2
+                        nodes2 = np.empty(cap, dtype=np.int64)
+                        vx2 = np.empty(cap)
+                        vy2 = np.empty(cap)
+                        nodes2[:n] = nodes[:n]
+                        vx2[:n] = vx[:n]
+                        vy2[:n] = vy[:n]
+                        nodes, vx, vy = nodes2, vx2, vy2
+                    nodes[n] = w
+                    vx[n] = loc[t, k, 0] - loc[t, jv, 0] + ox
+                    vy[n] = loc[t, k, 1] - loc[t, jv, 1] + oy
+                    n += 1
+        lo = hi
+    # a per-node metric is taken at the midpoint of the segment Y-X_w (the mean of its values
+    # at Y and X_w: O(r^3) accurate instead of O(r^2) for the metric frozen at one end)
+    gy_ = np.zeros((C, 3))
+    if per_node:
+        for c in range(C):
+            for d in range(3):
+                gy_[c, d] = (b0 * gm[c, tri[t0, 0], d] + b1 * gm[c, tri[t0, 1], d]
+                             + b2 * gm[c, tri[t0, 2], d])
     vals = np.empty(n)
     grads = np.empty((n, 2))
     for r in range(n):
         w = nodes[r]
-        gi = w if per_node else 0
         best = INF
         bgx = 0.0
         bgy = 0.0
         for c in range(C):
-            val = _gauge(kinds[c], svals[c], gm[c, gi, 0], gm[c, gi, 1], gm[c, gi, 2],
-                         vx[r], vy[r])
+            if per_node:
+                g0 = 0.5 * (gm[c, w, 0] + gy_[c, 0])
+                g1 = 0.5 * (gm[c, w, 1] + gy_[c, 1])
+                g2 = 0.5 * (gm[c, w, 2] + gy_[c, 2])
+            else:
+                g0 = gm[c, 0, 0]
+                g1 = gm[c, 0, 1]
+                g2 = gm[c, 0, 2]
+            val = _gauge(kinds[c], svals[c], g0, g1, g2, vx[r], vy[r])
             if val < best:
                 best = val
-                gx, gy = _gauge_grad(kinds[c], svals[c], gm[c, gi, 0], gm[c, gi, 1],
-                                     gm[c, gi, 2], vx[r], vy[r])
+                gx, gy = _gauge_grad(kinds[c], svals[c], g0, g1, g2, vx[r], vy[r])
                 bgx = -gx
                 bgy = -gy
         vals[r] = best
@@ -662,3 +682,101 @@ def partition(tri, loc, star_ptr, star_tri, kinds, svals, gm, u, lab, rho):
                 nb_ += 1
     return (own, f_node[:nf].copy(), f_lab[:nf].copy(), f_w[:nf].copy(), f_val[:nf].copy(),
             b_k[:nb_].copy(), b_j[:nb_].copy(), b_v[:nb_].copy())
+
+
+@nb.njit(cache=True, nogil=True)
+def _closest_tri(ax, ay, az, bx, by, bz, cx, cy, cz, px, py, pz):
+    """Closest point of triangle abc to p (Ericson's regions); returns barycentrics (u, v, w)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0 and d2 <= 0:
+        return 1.0, 0.0, 0.0
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0 and d4 <= d3:
+        return 0.0, 1.0, 0.0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        v = d1 / (d1 - d3)
+        return 1.0 - v, v, 0.0
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0 and d5 <= d6:
+        return 0.0, 0.0, 1.0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        w = d2 / (d2 - d6)
+        return 1.0 - w, 0.0, w
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1.0 - w, w
+    den = 1.0 / (va + vb + vc)
+    v = vb * den
+    w = vc * den
+    return 1.0 - v - w, v, w
+
+
+@_jit
+def locate_candidates(loc, pts3, tri, cand, y, period, dim):
+    """Best triangle among ``cand`` for point ``y``: in 2-d (loc, periodic images) the first
+    containing triangle, else the closest; in 3-d the closest triangle of the surface.
+
+    Returns (triangle, b0, b1, b2, inside, squared distance)."""
+    best_t = -1
+    best_d = INF
+    bb0 = bb1 = bb2 = 0.0
+    for q in range(len(cand)):
+        t = cand[q]
+        if dim == 2:
+            cx = (loc[t, 0, 0] + loc[t, 1, 0] + loc[t, 2, 0]) / 3.0
+            cy = (loc[t, 0, 1] + loc[t, 1, 1] + loc[t, 2, 1]) / 3.0
+            yx = y[0]
+            yy = y[1]
+            if period[0] > 0:
+                yx = cx + (yx - cx) - period[0] * np.round((yx - cx) / period[0])
+            if period[1] > 0:
+                yy = cy + (yy - cy) - period[1] * np.round((yy - cy) / period[1])
+            e1x = loc[t, 1, 0] - loc[t, 0, 0]
+            e1y = loc[t, 1, 1] - loc[t, 0, 1]
+            e2x = loc[t, 2, 0] - loc[t, 0, 0]
+            e2y = loc[t, 2, 1] - loc[t, 0, 1]
+            dx = yx - loc[t, 0, 0]
+            dy = yy - loc[t, 0, 1]
+            det = e1x * e2y - e1y * e2x
+            b1 = (dx * e2y - dy * e2x) / det
+            b2 = (e1x * dy - e1y * dx) / det
+            b0 = 1.0 - b1 - b2
+            if b0 >= -1e-9 and b1 >= -1e-9 and b2 >= -1e-9:
+                b0 = max(b0, 0.0)
+                b1 = max(b1, 0.0)
+                b2 = max(b2, 0.0)
+                s = b0 + b1 + b2
+                return t, b0 / s, b1 / s, b2 / s, True, 0.0
+            u0, u1, u2 = _closest_tri(loc[t, 0, 0], loc[t, 0, 1], 0.0, loc[t, 1, 0],
+                                      loc[t, 1, 1], 0.0, loc[t, 2, 0], loc[t, 2, 1], 0.0,
+                                      yx, yy, 0.0)
+            qx = u0 * loc[t, 0, 0] + u1 * loc[t, 1, 0] + u2 * loc[t, 2, 0]
+            qy = u0 * loc[t, 0, 1] + u1 * loc[t, 1, 1] + u2 * loc[t, 2, 1]
+            d = (qx - yx) ** 2 + (qy - yy) ** 2
+        else:
+            a = tri[t, 0]
+            b = tri[t, 1]
+            c = tri[t, 2]
+            u0, u1, u2 = _closest_tri(pts3[a, 0], pts3[a, 1], pts3[a, 2], pts3[b, 0],
+                                      pts3[b, 1], pts3[b, 2], pts3[c, 0], pts3[c, 1],
+                                      pts3[c, 2], y[0], y[1], y[2])
+            d = 0.0
+            for k in range(3):
+                qk = u0 * pts3[a, k] + u1 * pts3[b, k] + u2 * pts3[c, k]
+                d += (qk - y[k]) ** 2
+        if d < best_d:
+            best_d = d
+            best_t = t
+            bb0, bb1, bb2 = u0, u1, u2
+    return best_t, bb0, bb1, bb2, False, best_d

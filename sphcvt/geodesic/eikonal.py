@@ -55,13 +55,20 @@ class EikonalSolver:
     mesh : TriMesh
     hamiltonian : Hamiltonian or str, optional
         Default Euclidean.  On 3-d surface meshes only the Euclidean (isotropic) one applies.
+    rings : int
+        Rings of nodes around a source's triangle that start with the exact local distance
+        ‖X - Y‖ (metric frozen at the node; on 3-d meshes the chord), default 3.
     """
 
-    def __init__(self, mesh: TriMesh, hamiltonian: Hamiltonian | str | None = None) -> None:
+    def __init__(self, mesh: TriMesh, hamiltonian: Hamiltonian | str | None = None, *,
+                 rings: int = 3) -> None:
         if not isinstance(mesh, TriMesh):
             raise TypeError(f"mesh must be a TriMesh, got {type(mesh).__name__}")
         self.mesh = mesh
         self.hamiltonian = as_hamiltonian(hamiltonian)
+        self.rings = int(rings)
+        if self.rings < 0:
+            raise InputError(f"rings must be >= 0, got {rings}")
         if mesh.dim == 3 and not self.hamiltonian.isotropic:
             raise InputError(f"metric {self.hamiltonian.name!r} needs a 2-d (parameter) mesh; "
                              "3-d surface meshes take the Euclidean metric only")
@@ -91,14 +98,17 @@ class EikonalSolver:
         if m.dim == 2:
             nodes, vals, grads = _fmm.source_init_2d(
                 m.triangles, m.loc, m.star_ptr, m.star_tri, self.kinds, self.svals, self.gm,
-                t, b[0], b[1], b[2])
+                t, b[0], b[1], b[2], self.rings)
         else:
-            ring = np.unique(m.triangles[np.concatenate(
-                [m.star_tri[m.star_ptr[v]:m.star_ptr[v + 1]] for v in m.triangles[t]])])
+            ring = np.unique(m.triangles[t])
+            for _ in range(self.rings):
+                ring = np.unique(m.triangles[np.concatenate(
+                    [m.star_tri[m.star_ptr[v]:m.star_ptr[v + 1]] for v in ring])])
             vec = m.points[ring] - p
             vals = np.linalg.norm(vec, axis=1)
             grads = -vec / np.where(vals > 0, vals, 1.0)[:, None]
             nodes = ring.astype(np.int64)
+        self._last_triangle = t
         return nodes, vals, np.ascontiguousarray(grads), p, inside
 
     # -- solves -------------------------------------------------------------------------------
@@ -161,8 +171,7 @@ class EikonalSolver:
         finally:
             need[nodes] = 0.0
         if m.dim == 3:
-            t, _, _, _ = m.locate(p[None])
-            P = m.points[m.triangles[t[0]]]
+            P = m.points[m.triangles[self._last_triangle]]
             nrm = np.cross(P[1] - P[0], P[2] - P[0])
             nrm /= np.linalg.norm(nrm)
             g = g - (g @ nrm) * nrm

@@ -183,84 +183,30 @@ class TriMesh:
         out_b = np.empty((m, 3))
         out_p = np.empty_like(y)
         inside = np.zeros(m, bool)
+        from . import _fmm
+
         k = min(12, self.n_triangles)
         _, cand = tree.query(y, k=k)
-        cand = cand.reshape(m, k)
+        cand = np.ascontiguousarray(cand.reshape(m, k), dtype=np.int64)
+        pts3 = self.points if self.dim == 3 else np.zeros((1, 3))
         for i in range(m):
-            t, b, p, ok = self._locate_one(y[i], cand[i])
-            if not ok:
-                _, more = tree.query(y[i], k=min(64, self.n_triangles))
-                t, b, p, ok = self._locate_one(y[i], np.atleast_1d(more))
-            out_t[i], out_b[i], out_p[i], inside[i] = t, b, p, ok
-        return out_t, out_b, out_p, inside
-
-    def _locate_one(self, y, cand):
-        eps = 1e-9
-        best = (None, None, None, np.inf)
-        for t in cand:
+            for kk in (k, 64):
+                if kk != k:
+                    _, c = tree.query(y[i], k=min(kk, self.n_triangles))
+                    c = np.ascontiguousarray(np.atleast_1d(c), dtype=np.int64)
+                else:
+                    c = cand[i]
+                t, b0, b1, b2, ok, d2 = _fmm.locate_candidates(
+                    self.loc, pts3, self.triangles, c, y[i], self.period, self.dim)
+                if self.dim == 3:
+                    ok = d2 <= (1e-9 * self.h_mean) ** 2
+                if ok:
+                    break
+            out_t[i] = t
+            out_b[i] = (b0, b1, b2)
+            inside[i] = ok
             if self.dim == 2:
-                L = self.loc[t]
-                yy = y.copy()
-                c = L.mean(axis=0)
-                if self.periodic:
-                    yy = c + self.min_image(yy - c)
-                b = _bary2(L, yy)
-                if b.min() >= -eps:
-                    b = np.clip(b, 0, None)
-                    b /= b.sum()
-                    return t, b, y, True
-                q, bq = _closest_on_triangle(L, yy)
-                dist = np.linalg.norm(q - yy)
-                if dist < best[3]:
-                    best = (t, bq, self.wrap(q[None])[0] if self.periodic else q, dist)
+                out_p[i] = y[i] if ok else self.wrap(out_b[i] @ self.loc[t])
             else:
-                T3 = self.points[self.triangles[t]]
-                q, bq = _closest_on_triangle(T3, y)
-                dist = np.linalg.norm(q - y)
-                if dist < best[3]:
-                    best = (t, bq, q, dist)
-        t, b, q, dist = best
-        ok = self.dim == 3 and dist <= 1e-9 * self.h_mean
-        return t, b, q, ok
-
-
-def _bary2(L, y):
-    e1 = L[1] - L[0]
-    e2 = L[2] - L[0]
-    d = y - L[0]
-    det = e1[0] * e2[1] - e1[1] * e2[0]
-    b1 = (d[0] * e2[1] - d[1] * e2[0]) / det
-    b2 = (e1[0] * d[1] - e1[1] * d[0]) / det
-    return np.array([1.0 - b1 - b2, b1, b2])
-
-
-def _closest_on_triangle(T, y):
-    """Closest point of triangle ``T`` (3, D) to ``y`` (D,) and its barycentric coordinates."""
-    a, b, c = T
-    ab, ac, ap = b - a, c - a, y - a
-    d1, d2 = ab @ ap, ac @ ap
-    if d1 <= 0 and d2 <= 0:
-        return a, np.array([1.0, 0, 0])
-    bp = y - b
-    d3, d4 = ab @ bp, ac @ bp
-    if d3 >= 0 and d4 <= d3:
-        return b, np.array([0, 1.0, 0])
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0 and d1 >= 0 and d3 <= 0:
-        v = d1 / (d1 - d3)
-        return a + v * ab, np.array([1 - v, v, 0])
-    cp = y - c
-    d5, d6 = ab @ cp, ac @ cp
-    if d6 >= 0 and d5 <= d6:
-        return c, np.array([0, 0, 1.0])
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0 and d2 >= 0 and d6 <= 0:
-        w = d2 / (d2 - d6)
-        return a + w * ac, np.array([1 - w, 0, w])
-    va = d3 * d6 - d5 * d4
-    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return b + w * (c - b), np.array([0, 1 - w, w])
-    denom = 1.0 / (va + vb + vc)
-    v, w = vb * denom, vc * denom
-    return a + ab * v + ac * w, np.array([1 - v - w, v, w])
+                out_p[i] = out_b[i] @ self.points[self.triangles[t]]
+        return out_t, out_b, out_p, inside
