@@ -780,3 +780,59 @@ def locate_candidates(loc, pts3, tri, cand, y, period, dim):
             best_t = t
             bb0, bb1, bb2 = u0, u1, u2
     return best_t, bb0, bb1, bb2, False, best_d
+
+
+@_jit
+def source_init_3d(tri, pts, star_ptr, star_tri, t0, yx, yy, yz, rings):
+    """Euclidean (chord) distances from a point Y of triangle ``t0`` of a 3-d surface mesh to
+    the vertices of ``t0`` and ``rings`` rings around them, with d/dY."""
+    N = len(pts)
+    mark = np.zeros(0, dtype=np.int64)
+    cap = 64
+    nodes = np.empty(cap, dtype=np.int64)
+    n = 0
+    for j in range(3):
+        nodes[n] = tri[t0, j]
+        n += 1
+    lo = 0
+    for _ in range(rings):
+        hi = n
+        for r0 in range(lo, hi):
+            v = nodes[r0]
+            for q in range(star_ptr[v], star_ptr[v + 1]):
+                t = star_tri[q]
+                for k in range(3):
+                    w = tri[t, k]
+                    seen = False
+                    for r in range(n):
+                        if nodes[r] == w:
+                            seen = True
+                            break
+                    if seen:
+                        continue
+                    if n == cap:
+                        cap *= 2
+                        nodes2 = np.empty(cap, dtype=np.int64)
+                        nodes2[:n] = nodes[:n]
+                        nodes = nodes2
+                    nodes[n] = w
+                    n += 1
+        lo = hi
+    vals = np.empty(n)
+    grads = np.empty((n, 3))
+    for r in range(n):
+        w = nodes[r]
+        dx = pts[w, 0] - yx
+        dy = pts[w, 1] - yy
+        dz = pts[w, 2] - yz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        vals[r] = d
+        if d > 0:
+            grads[r, 0] = -dx / d
+            grads[r, 1] = -dy / d
+            grads[r, 2] = -dz / d
+        else:
+            grads[r, 0] = 0.0
+            grads[r, 1] = 0.0
+            grads[r, 2] = 0.0
+    return nodes[:n].copy(), vals, grads

@@ -104,10 +104,19 @@ def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.nd
     """:func:`geodesic_centroid` of every cell, started at its generator.  Returns the new
     generators and the number of marches."""
     out = np.array(generators, dtype=float, copy=True)
+    means = mean_centroids(solver, part, generators)
     evals = 0
     for k, (nodes, w) in enumerate(part.cells()):
         if len(nodes) == 0 or not w.sum() > 0:
             continue
-        out[k], _, e = geodesic_centroid(solver, nodes, w, generators[k], power=power, tol=tol)
+        # start from the generator or from the cell's mean, whichever has the lower cost (the
+        # mean is nearly the answer for nearly Euclidean cells, e.g. on the sphere)
+        start = generators[k]
+        F0 = solver.objective(start, nodes, w, power=power)[0]
+        F1 = solver.objective(means[k], nodes, w, power=power)[0]
+        evals += 2
+        if F1 < F0:
+            start = means[k]
+        out[k], _, e = geodesic_centroid(solver, nodes, w, start, power=power, tol=tol)
         evals += e
     return out, evals

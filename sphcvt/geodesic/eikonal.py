@@ -93,21 +93,15 @@ class EikonalSolver:
         """Initial nodes, values and d(value)/dY for a source at ``y`` (dim,), and the located
         point (wrapped, or projected when outside), and whether it was inside."""
         m = self.mesh
-        t, b, p, inside = m.locate(np.asarray(y, float)[None])
+        t, b, p, inside = m._locate(np.asarray(y, dtype=np.float64).reshape(1, m.dim))
         t, b, p, inside = int(t[0]), b[0], p[0], bool(inside[0])
         if m.dim == 2:
             nodes, vals, grads = _fmm.source_init_2d(
                 m.triangles, m.loc, m.star_ptr, m.star_tri, self.kinds, self.svals, self.gm,
                 t, b[0], b[1], b[2], self.rings)
         else:
-            ring = np.unique(m.triangles[t])
-            for _ in range(self.rings):
-                ring = np.unique(m.triangles[np.concatenate(
-                    [m.star_tri[m.star_ptr[v]:m.star_ptr[v + 1]] for v in ring])])
-            vec = m.points[ring] - p
-            vals = np.linalg.norm(vec, axis=1)
-            grads = -vec / np.where(vals > 0, vals, 1.0)[:, None]
-            nodes = ring.astype(np.int64)
+            nodes, vals, grads = _fmm.source_init_3d(
+                m.triangles, m.points, m.star_ptr, m.star_tri, t, p[0], p[1], p[2], self.rings)
         self._last_triangle = t
         return nodes, vals, np.ascontiguousarray(grads), p, inside
 
@@ -172,8 +166,10 @@ class EikonalSolver:
             need[nodes] = 0.0
         if m.dim == 3:
             P = m.points[m.triangles[self._last_triangle]]
-            nrm = np.cross(P[1] - P[0], P[2] - P[0])
-            nrm /= np.linalg.norm(nrm)
+            a, b = P[1] - P[0], P[2] - P[0]
+            nrm = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                            a[0] * b[1] - a[1] * b[0]])
+            nrm /= np.sqrt(nrm @ nrm)
             g = g - (g @ nrm) * nrm
         return F, g, p, inside
 

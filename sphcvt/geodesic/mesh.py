@@ -175,7 +175,11 @@ class TriMesh:
             Whether ``y`` lies in the mesh (within 1e-9 of the mesh size).
         """
         y = as_points(y, name="y", dim=self.dim)
-        if self.dim == 2:
+        return self._locate(y)
+
+    def _locate(self, y: np.ndarray):
+        """:meth:`locate` without argument checks (``y`` a float (m, dim) array)."""
+        if self.dim == 2 and self.periodic:
             y = self.wrap(y)
         tree = self._centroids_tree()
         m = len(y)
