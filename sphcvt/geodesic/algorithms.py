@@ -232,50 +232,71 @@ def check_capacities(capacities, K: int, mass: float, *, rtol: float = 1e-3) -> 
     return c * (mass / c.sum())
 
 
-def _solve_weights(solver, y, w, c, rho, *, mass_tol, max_newton=40):
-    """Newton's method on the concave Lagrangian: find w with π(S_k(y, w)) = c_k."""
+def _dual(part: Partition, w, c) -> float:
+    """The concave Lagrangian in w: ∫ min_k (d_k - w_k) ρ + Σ w_k c_k (gradient c - π)."""
+    ok = part.labels >= 0
+    return float((part.own[ok] * part.values[ok]).sum() + (part.f_weight * part.f_value).sum()
+                 + np.dot(w, c))
+
+
+def _solve_weights(solver, y, w, c, rho, *, mass_tol, max_newton=8):
+    """Newton's method with backtracking on the concave Lagrangian: w with π(S_k) = c_k.
+
+    A weight difference w_k - w_j larger than d(y_j, y_k) empties cell j, so a step changes no
+    weight by more than half the smallest generator distance; the outer iteration, which
+    spreads the generators, carries on from where this stops."""
     K = len(y)
     marches = 0
+    m = solver.mesh
+    if K > 1:
+        dy = y[:, None, :] - y[None, :, :]
+        dy = m.min_image(dy) if m.dim == 2 else dy
+        dist = np.linalg.norm(dy, axis=2)
+        diam = 0.5 * float(dist[~np.eye(K, dtype=bool)].min())
+    else:
+        diam = 1.0
+    sol = solver.solve(y, offsets=w)
+    part = partition(solver, sol, rho, K)
+    marches += 1
     for _ in range(max_newton):
-        sol = solver.solve(y, offsets=w)
-        part = partition(solver, sol, rho, K)
-        marches += 1
         pi = part.masses
         r = c - pi
         err = float(np.max(np.abs(r) / c))
         if err < mass_tol:
-            return w, sol, part, marches, err
+            break
         empty = pi <= 0
         if empty.any():   # revive empty cells: make each generator win its own spot
             uk = _value_at(solver, sol, y[empty])
             w = w.copy()
             w[empty] = -uk + solver.mesh.h_mean
+            sol = solver.solve(y, offsets=w)
+            part = partition(solver, sol, rho, K)
+            marches += 1
             continue
         J = part.mass_jacobian()
-        reg = 1e-12 * np.trace(J) / K
-        A = J + np.outer(np.ones(K), np.ones(K)) * (np.trace(J) / K) + reg * np.eye(K)
+        tr = np.trace(J) / K
+        A = J + np.outer(np.ones(K), np.ones(K)) * tr / K + 1e-9 * tr * np.eye(K)
         try:
             dw = np.linalg.solve(A, r)
         except np.linalg.LinAlgError:
             dw = r / np.maximum(np.diag(J), 1e-300)
-        # backtracking on the largest relative mass error
+        dw -= dw.mean()
+        big = np.abs(dw).max()
+        if big > diam:
+            dw *= diam / big
+        G = _dual(part, w, c)
+        slope = float(r @ dw)
         t = 1.0
-        best = None
-        while t > 1 / 64:
+        while True:
             wt = w + t * dw
             sol_t = solver.solve(y, offsets=wt)
             part_t = partition(solver, sol_t, rho, K)
             marches += 1
-            err_t = float(np.max(np.abs(c - part_t.masses) / c))
-            if best is None or err_t < best[0]:
-                best = (err_t, wt)
-            if err_t < err:
+            if _dual(part_t, wt, c) >= G + 1e-4 * t * slope or t < 1e-3:
                 break
             t *= 0.5
-        w = best[1]
-    sol = solver.solve(y, offsets=w)
-    part = partition(solver, sol, rho, K)
-    return w, sol, part, marches + 1, float(np.max(np.abs(c - part.masses) / c))
+        w, sol, part = wt, sol_t, part_t
+    return w, sol, part, marches, float(np.max(np.abs(c - part.masses) / c))
 
 
 def _value_at(solver, sol, pts):
@@ -338,10 +359,11 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
             progress.update(1)
         if callback is not None:
             callback(it, y.copy())
-        if max(move, dw) < tol:
+        if max(move, dw) < tol and err < mass_tol:
             converged = True
             break
-    w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
+    w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol,
+                                           max_newton=40)
     marches += mm
     w = w - w.mean()
     msg = "converged" if converged else f"stopped after max_iter={max_iter} iterations"

@@ -1,0 +1,112 @@
+"""``sphcvt gcvt``: report keys, outputs, and exit code 2 naming the flag for bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sphcvt.cli import main
+
+KEYS = {"centroids", "masses", "weights", "iterations", "energy", "nodes", "seconds"}
+
+
+def test_lshape_chebyshev_report_and_outputs(tmp_path, capsys):
+    rep, out = tmp_path / "r.json", tmp_path / "cells.npz"
+    rc = main(["gcvt", "--domain", "lshape", "--metric", "chebyshev", "--K", "3",
+               "--init", "-0.6,-0.6;-0.4,-0.6;-0.4,0", "--dx", "0.08", "--report", str(rep),
+               "--out", str(out)])
+    assert rc == 0
+    r = json.loads(rep.read_text())
+    assert KEYS <= set(r)
+    assert np.array(r["centroids"]).shape == (3, 2) and r["weights"] is None
+    assert r["centroids_xyz"] is None and r["nodes"] > 100 and r["iterations"] >= 1
+    assert sum(r["masses"]) == pytest.approx(3.0, rel=1e-9)
+    # Test 3's exact centroids, to a tolerance of the order of dx
+    exact = np.array([[-0.5, -0.5], [-0.5, 0.5], [0.5, 0.5]])
+    c = np.array(r["centroids"])
+    nearest = np.linalg.norm(c[:, None] - exact[None], axis=2).argmin(axis=1)
+    assert sorted(nearest) == [0, 1, 2]
+    np.testing.assert_allclose(c, exact[nearest], atol=0.05)
+    with np.load(out) as z:
+        assert z["labels"].shape == (r["nodes"],) and z["generators"].shape == (3, 2)
+    assert json.loads(capsys.readouterr().out) == r
+
+
+def test_power_diagram_and_surface(tmp_path):
+    rep = tmp_path / "p.json"
+    assert main(["gcvt", "--domain", "square", "--K", "2", "--capacities", "0.7,0.3",
+                 "--dx", "0.1", "--report", str(rep), "--quiet"]) == 0
+    r = json.loads(rep.read_text())
+    np.testing.assert_allclose(r["masses"], [0.7, 0.3], rtol=1e-3)
+    assert len(r["weights"]) == 2
+    assert main(["gcvt", "--domain", "cylinder", "--K", "3", "--dx", "0.3", "--max-iter", "3",
+                 "--report", str(rep), "--quiet"]) == 0
+    r = json.loads(rep.read_text())
+    assert np.array(r["centroids_xyz"]).shape == (3, 3)
+    assert sum(r["masses"]) == pytest.approx(4 * np.pi, rel=1e-9)
+
+
+def test_riemann_metric_module_and_mesh_file(tmp_path):
+    mod = tmp_path / "mymetric.py"
+    mod.write_text("import numpy as np\n"
+                   "def g(p):\n    out = np.zeros((len(p), 2, 2))\n"
+                   "    out[:, 0, 0] = 1 + p[:, 0] ** 2\n    out[:, 1, 1] = 1.0\n    return out\n"
+                   "def bad(p):\n    return -np.ones((len(p), 2, 2))\n")
+    rep = tmp_path / "r.json"
+    assert main(["gcvt", "--domain", "disk", "--metric", f"riemann:{mod}:g", "--K", "2",
+                 "--dx", "0.2", "--report", str(rep), "--quiet"]) == 0
+    assert json.loads(rep.read_text())["metric"].startswith("riemann:")
+    from sphcvt.geodesic.meshing import rectangle_mesh
+
+    m = rectangle_mesh(0.2)
+    np.savez(tmp_path / "m.npz", points=m.points, triangles=m.triangles)
+    assert main(["gcvt", "--domain", f"mesh:{tmp_path / 'm.npz'}", "--K", "2",
+                 "--report", str(rep), "--quiet"]) == 0
+    assert json.loads(rep.read_text())["nodes"] == m.n_nodes
+    rc = main(["gcvt", "--domain", "disk", "--metric", f"riemann:{mod}:bad", "--K", "2",
+               "--dx", "0.2", "--quiet"])
+    assert rc == 2
+
+
+@pytest.mark.parametrize("args,flag", [
+    (["--K", "0"], "--K"),
+    (["--dx", "0"], "--dx"),
+    (["--dx", "-0.1"], "--dx"),
+    (["--capacities", "1,1,0.5"], "--capacities"),       # sums to 2.5, mass is 3
+    (["--capacities", "1,2"], "--capacities"),           # two values for K = 3
+    (["--init", "2,2;0,0.5;-0.5,0.5"], "--init"),        # (2, 2) is outside the L-shape
+    (["--init", "0.5,-0.5;0.5,0.5;-0.5,0.5"], "--init"),  # (0.5, -0.5) is the missing corner
+    (["--init", "0.5,0.5"], "--init"),                   # one point for K = 3
+    (["--metric", "minkowski:0.5"], "--metric"),
+    (["--metric", "riemann:no_such_module_xyz:f"], "--metric"),
+    (["--density", "banana"], "--density"),
+    (["--dx", "1e-6"], "--dx"),                          # far too many nodes
+])
+def test_bad_input_exits_2_naming_the_flag(args, flag, capsys):
+    base = {"--K": "3", "--dx": "0.1"}
+    argv = ["gcvt", "--domain", "lshape"]
+    for k, v in base.items():
+        if k not in args:
+            argv += [k, v]
+    rc = main(argv + args + ["--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("sphcvt gcvt: error:") and flag in err and "Traceback" not in err
+
+
+def test_unknown_domain_and_surface_metric(capsys):
+    assert main(["gcvt", "--domain", "moon", "--K", "2", "--quiet"]) == 2
+    assert "--domain" in capsys.readouterr().err
+    assert main(["gcvt", "--domain", "torus", "--metric", "chebyshev", "--K", "2",
+                 "--quiet"]) == 2
+    assert "--metric" in capsys.readouterr().err
+
+
+def test_console_script_exit_code():
+    p = subprocess.run([sys.executable, "-m", "sphcvt", "gcvt", "--domain", "disk", "--K", "-1"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "--K" in p.stderr
