@@ -57,6 +57,8 @@ _LAZY = {
     "interpolatory_weights": "sphcvt.quadrature",
     "mesh_norm": "sphcvt.meshnorm",
     "mesh_norm_sampled": "sphcvt.meshnorm",
+    "gcvt": "sphcvt.geodesic.algorithms",
+    "power_diagram": "sphcvt.geodesic.algorithms",
 }
 
 

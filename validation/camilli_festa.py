@@ -135,13 +135,13 @@ def test1(q):
 def test2(q):
     out = {}
     fig, ax = plt.subplots(2, 2, figsize=(9, 9))
-    for j, dx in enumerate([0.04, 0.02] if q else [0.01, 0.004]):
+    for j, dx in enumerate([0.04, 0.02] if q else [0.02, 0.01]):
         d = named_domain("hole", dx)
         area = d.mass()
         for i, (name, dens) in enumerate([("uniform", None), ("gauss", gauss(0.5, 0.5, area))]):
             r = gcvt(d, np.array([[-0.6, -0.6], [-0.4, -0.6], [-0.4, 0.0]]), density=dens)
             r6 = gcvt(d, np.array([[-0.6, -0.6], [-0.4, -0.6], [-0.4, 0.0]]), density=dens,
-                      tol=1e-6, max_iter=500)
+                      tol=1e-6, max_iter=300)
             out[f"{name}_dx{dx}"] = summary(r, iterations_eps_1e6=r6.iterations,
                                             area=area)
             draw_cells(ax[i, j], d, r, f"Test 2 {name}, dx={dx}: {r.iterations} it. "
@@ -251,7 +251,7 @@ def test6(q):
 
 
 def developable(q):
-    dx = 0.04 if q else 0.01
+    dx = 0.04 if q else 0.02
     d = named_domain("developable", dx)
     init = np.array([[-0.5, 0.3], [0.1, 0.6], [0.6, 0.45]])
     ref, it = developable_reference(init)
@@ -280,19 +280,21 @@ def sphere(q):
     out = {"n": 256, "mesh_level": level, "nodes": d.mesh.n_nodes, "ccvt_iterations":
            cc.iterations, "ccvt_seconds": t_cc, "ccvt_energy": cc.energy}
     # 1. the geodesic CVT iteration started at the CCVT: how far it moves
-    r = gcvt(d, cc.points, centroid="geodesic", tol=1e-4, max_iter=100)
+    r = gcvt(d, cc.points, centroid="geodesic", tol=1e-4, max_iter=60)
     a = angles(r.generators, cc.points)
     out["from_ccvt"] = {"iterations": r.iterations, "converged": r.converged,
                         "seconds": r.seconds, "max_angle": float(a.max()),
                         "median_angle": float(np.median(a))}
     # 2. both from the same random start
-    if not q:
-        r2 = gcvt(d, start, centroid="geodesic", tol=1e-4, max_iter=400)
+    if not q:   # on the level-4 mesh (a run from a random start takes a few hundred steps)
+        d4 = Domain(icosphere_mesh(4), name="icosphere4")
+        r2 = gcvt(d4, start, centroid="geodesic", tol=1e-4, max_iter=300)
         a2 = angles(r2.generators, cc.points)
         out["same_start"] = {"iterations": r2.iterations, "converged": r2.converged,
                              "seconds": r2.seconds, "max_angle": float(a2.max()),
                              "median_angle": float(np.median(a2)),
-                             "fraction_within_0.01rad": float((a2 < 0.01).mean())}
+                             "fraction_within_0.01rad": float((a2 < 0.01).mean()),
+                             "mesh_level": 4, "energy_ratio_vs_ccvt": r2.energy / cc.energy}
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(111, projection="3d")
     g = r.generators

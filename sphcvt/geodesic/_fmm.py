@@ -266,12 +266,13 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                     g0 = gm[c, gi, 0]
                     g1 = gm[c, gi, 1]
                     g2 = gm[c, gi, 2]
-                    v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, eax, eay)
-                    if v1 < best:
-                        best = v1
-                        blam = 1.0
-                        bb = -1
-                    if two:
+                    if not two:   # the two-point update includes this endpoint (λ = 1)
+                        v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, eax, eay)
+                        if v1 < best:
+                            best = v1
+                            blam = 1.0
+                            bb = -1
+                    else:
                         v2, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
                                         loc[t, ji, 0] - loc[t, jb, 0],
                                         loc[t, ji, 1] - loc[t, jb, 1],
