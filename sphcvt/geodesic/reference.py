@@ -1,8 +1,7 @@
 """Exact references the geodesic solver is checked against (tests and validation only).
 
-* :func:`rectangle_lloyd` -- Lloyd's algorithm for the Euclidean CVT of a rectangle with exact
-  cells: the Voronoi diagram of the generators and their mirror images in the four sides,
-  whose cells of the original generators are exactly the cells clipped to the rectangle.
+* :func:`rectangle_lloyd` -- the Euclidean CVT of a rectangle by the library's Lloyd iteration
+  on a polygon (exactly clipped Voronoi cells; :mod:`sphcvt.surfaces.polygon`).
 * :func:`developable_reference` -- the CVT of the developable surface z = -x² as the CVT of the
   unrolled rectangle, mapped back to the parameter plane.
 * :func:`sampled_power_masses` -- masses of the exact Euclidean additively weighted diagram
@@ -15,44 +14,22 @@ import numpy as np
 
 from .manifolds import roll_parabola, unroll_parabola
 
-__all__ = ["rectangle_lloyd", "developable_reference", "sampled_power_masses",
-           "polygon_centroid"]
-
-
-def polygon_centroid(poly: np.ndarray) -> tuple[float, np.ndarray]:
-    """Area and centroid of a simple polygon (m, 2) (shoelace formula)."""
-    x, y = poly[:, 0], poly[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    a = 0.5 * cross.sum()
-    c = np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6 * a)
-    return abs(a), c
+__all__ = ["rectangle_lloyd", "developable_reference", "sampled_power_masses"]
 
 
 def rectangle_lloyd(points, bounds, *, tol: float = 1e-12, max_iter: int = 100000):
-    """Euclidean CVT of the rectangle ``bounds`` = (x0, x1, y0, y1) by Lloyd's algorithm with
-    exact cells, from ``points`` (K, 2).  Returns (generators, iterations)."""
-    from scipy.spatial import Voronoi
+    """Euclidean CVT of the rectangle ``bounds`` = (x0, x1, y0, y1) from ``points`` (K, 2):
+    the library's Lloyd iteration on a :class:`sphcvt.surfaces.polygon.Polygon` (Voronoi cells
+    clipped exactly, closed-form moments).  Returns (generators, iterations)."""
+    from ..optimize import StopRule
+    from ..optimize.lloyd import lloyd
+    from ..surfaces.polygon import Polygon
 
     x0, x1, y0, y1 = bounds
-    p = np.array(points, dtype=float, copy=True)
-    for it in range(1, max_iter + 1):
-        mir = [p,
-               np.c_[2 * x0 - p[:, 0], p[:, 1]], np.c_[2 * x1 - p[:, 0], p[:, 1]],
-               np.c_[p[:, 0], 2 * y0 - p[:, 1]], np.c_[p[:, 0], 2 * y1 - p[:, 1]]]
-        vor = Voronoi(np.concatenate(mir))
-        new = np.empty_like(p)
-        for k in range(len(p)):
-            reg = vor.regions[vor.point_region[k]]
-            poly = vor.vertices[reg]
-            c = poly.mean(axis=0)
-            ang = np.arctan2(poly[:, 1] - c[1], poly[:, 0] - c[0])
-            _, new[k] = polygon_centroid(poly[np.argsort(ang)])
-        move = np.abs(new - p).max()
-        p = new
-        if move < tol:
-            return p, it
-    return p, max_iter
+    square = Polygon([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    res = lloyd(np.asarray(points, float), surface=square,
+                stop=StopRule(tol=tol, max_evals=max_iter + 1))
+    return np.asarray(res.points), int(res.iterations)
 
 
 def developable_reference(points, bounds=(-1.0, 1.0, 0.0, 1.0), *, tol: float = 1e-12):
