@@ -75,6 +75,7 @@ def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndar
             slope = float(g @ p)
         t = 1.0
         accepted = False
+        best = None
         while t > 1e-4:
             yt = y + t * p
             Ft, gt, yt_loc, _ = solver.objective(yt, nodes, weights, power=power)
@@ -82,9 +83,15 @@ def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndar
             if Ft <= F + 1e-4 * t * slope:
                 accepted = True
                 break
+            if Ft < F and (best is None or Ft < best[0]):
+                best = (Ft, gt, yt_loc)
             t *= 0.5
         if not accepted:
-            break
+            # the discrete F is only piecewise smooth (the source's triangle changes): take the
+            # best decrease seen, if any, before giving up
+            if best is None:
+                break
+            Ft, gt, yt_loc = best
         s = m.min_image(yt_loc - y) if m.dim == 2 else yt_loc - y
         dg = gt - g
         sy = float(s @ dg)
