@@ -80,19 +80,24 @@ def main() -> None:
         res["K_scaling"].append(row)
         print(row, flush=True)
 
-    # Test 1, whole run (mesh + CVT) at dx = 0.004
-    init = np.array([[0.4, 0.6], [0.6, 0.4], [0.6, -0.4], [-0.4, -0.6], [-0.6, -0.4],
-                     [-0.6, 0.4]])
+    # Test 1, whole run (mesh + CVT) at dx = 0.004, the three starts of Fig. 2
+    inits = [
+        [[0.4, 0.6], [0.6, 0.4], [0.6, -0.4], [-0.4, -0.6], [-0.6, -0.4], [-0.6, 0.4]],
+        [[0.4, 0.6], [0.6, 0.4], [0.6, -0.4], [-0.6, -0.4], [-0.4, 0.6], [0.1, 0.1]],
+        [[0.4, 0.6], [0.6, 0.4], [-0.4, -0.6], [-0.6, -0.4], [-0.4, 0.6], [0.1, 0.1]]]
     dx = 0.01 if args.quick else 0.004
-    t0 = time.perf_counter()
-    d = named_domain("disk", dx)
-    t_mesh = time.perf_counter() - t0
-    r = gcvt(d, init)
-    total = time.perf_counter() - t0
-    res["test1"] = {"dx": dx, "nodes": d.mesh.n_nodes, "iterations": r.iterations,
-                    "mesh_s": t_mesh, "cvt_s": r.seconds, "total_s": total,
-                    "s_per_iteration": r.seconds / max(r.iterations, 1)}
-    print(res["test1"], flush=True)
+    res["test1"] = []
+    for i, init in enumerate(inits):
+        t0 = time.perf_counter()
+        d = named_domain("disk", dx)
+        t_mesh = time.perf_counter() - t0
+        r = gcvt(d, np.array(init))
+        total = time.perf_counter() - t0
+        row = {"start": i + 1, "dx": dx, "nodes": d.mesh.n_nodes, "iterations": r.iterations,
+               "mesh_s": t_mesh, "cvt_s": r.seconds, "total_s": total,
+               "s_per_iteration": r.seconds / max(r.iterations, 1)}
+        res["test1"].append(row)
+        print(row, flush=True)
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     atomic_write_json(OUT / "bench_geodesic.json", res)
 
