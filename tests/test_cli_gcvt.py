@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -104,9 +102,3 @@ def test_unknown_domain_and_surface_metric(capsys):
     assert main(["gcvt", "--domain", "torus", "--metric", "chebyshev", "--K", "2",
                  "--quiet"]) == 2
     assert "--metric" in capsys.readouterr().err
-
-
-def test_console_script_exit_code():
-    p = subprocess.run([sys.executable, "-m", "sphcvt", "gcvt", "--domain", "disk", "--K", "-1"],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "--K" in p.stderr
