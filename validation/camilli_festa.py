@@ -286,23 +286,29 @@ def sphere(q):
                         "seconds": r.seconds, "max_angle": float(a.max()),
                         "median_angle": float(np.median(a))}
     # 2. both from the same random start
-    if not q:   # on the level-4 mesh (a run from a random start takes a few hundred steps)
-        d4 = Domain(icosphere_mesh(4), name="icosphere4")
-        r2 = gcvt(d4, start, centroid="geodesic", tol=1e-4, max_iter=300)
+    a2 = None
+    if not q:   # from the same random start (a few hundred iterations)
+        r2 = gcvt(d, start, centroid="geodesic", tol=1e-4, max_iter=300)
         a2 = angles(r2.generators, cc.points)
         out["same_start"] = {"iterations": r2.iterations, "converged": r2.converged,
                              "seconds": r2.seconds, "max_angle": float(a2.max()),
                              "median_angle": float(np.median(a2)),
                              "fraction_within_0.01rad": float((a2 < 0.01).mean()),
-                             "mesh_level": 4, "energy_ratio_vs_ccvt": r2.energy / cc.energy}
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(111, projection="3d")
-    g = r.generators
-    ax.scatter(*cc.points.T, s=8, color="blue", label="CCVT (sphcvt.lloyd)")
-    ax.scatter(*g.T, s=8, color="red", marker="x", label="geodesic CVT (Algorithm 3)")
-    ax.legend()
-    ax.set_title(f"256 points, icosphere level {level}: median angle {np.median(a):.2e} rad",
-                 fontsize=8)
+                             "geodesic_energy": r2.energy,
+                             "geodesic_energy_at_ccvt_fixed_point": r.energy}
+    h = d.mesh.h_mean
+    fig, ax = plt.subplots(figsize=(6, 4))
+    bins = np.logspace(-4, 0.5, 40)
+    ax.hist(a, bins=bins, alpha=0.7, label="started at the CCVT")
+    if a2 is not None:
+        ax.hist(a2, bins=bins, alpha=0.7, label="same random start as the CCVT")
+    ax.axvline(h, color="k", ls="--", label=f"mesh edge {h:.3f} rad")
+    ax.set_xscale("log")
+    ax.set_xlabel("angle between geodesic CVT and CCVT generator (rad)")
+    ax.set_ylabel("generators")
+    ax.set_title(f"256 points, icosphere level {level} ({d.mesh.n_nodes} nodes)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
     fig.savefig(OUT / "camilli_festa_sphere.png", dpi=90)
     plt.close(fig)
     return out
