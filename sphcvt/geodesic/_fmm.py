@@ -364,42 +364,28 @@ def cell_objective(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, sr
     return F, grad
 
 
-@_jit
-def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2, rings):
-    """Initial values of the distance from Y = Σ b_j X_j (in triangle ``t0``) at the vertices of
-    ``t0`` and ``rings`` rings of neighbours around them: the gauge of X_w - Y (metric of node
-    w), and its derivative with respect to Y.  The vectors X_w - Y are accumulated through
-    triangle-local frames (so they are right across periodic seams).  Exact values near the
-    source remove the largest error of fast marching (the wavefront is most curved there) and
-    make the discrete distance a smoother function of Y."""
-    per_node = gm.shape[1] > 1
-    C = len(kinds)
-    yx = b0 * loc[t0, 0, 0] + b1 * loc[t0, 1, 0] + b2 * loc[t0, 2, 0]
-    yy = b0 * loc[t0, 0, 1] + b1 * loc[t0, 1, 1] + b2 * loc[t0, 2, 1]
+@nb.njit(cache=True, nogil=True)
+def _rings(tri, star_ptr, star_tri, t0, rings):
+    """The vertices of triangle ``t0`` and ``rings`` rings of neighbours around them, in
+    breadth-first order, each with the node it was reached from and the triangle holding both
+    (-1 for the vertices of ``t0``)."""
     cap = 64
     nodes = np.empty(cap, dtype=np.int64)
-    vx = np.empty(cap)
-    vy = np.empty(cap)
+    parent = np.empty(cap, dtype=np.int64)
+    via = np.empty(cap, dtype=np.int64)
     n = 0
     for j in range(3):
         nodes[n] = tri[t0, j]
-        vx[n] = loc[t0, j, 0] - yx
-        vy[n] = loc[t0, j, 1] - yy
+        parent[n] = -1
+        via[n] = -1
         n += 1
     lo = 0
     for _ in range(rings):
         hi = n
         for r0 in range(lo, hi):
             v = nodes[r0]
-            ox = vx[r0]
-            oy = vy[r0]
             for q in range(star_ptr[v], star_ptr[v + 1]):
                 t = star_tri[q]
-                jv = 0
-                if tri[t, 1] == v:
-                    jv = 1
-                elif tri[t, 2] == v:
-                    jv = 2
                 for k in range(3):
                     w = tri[t, k]
                     seen = False
@@ -411,18 +397,56 @@ def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b
                         continue
                     if n == cap:
                         cap *= 2
-                        nodes2 = np.empty(cap, dtype=np.int64)
-                        vx2 = np.empty(cap)
-                        vy2 = np.empty(cap)
-                        nodes2[:n] = nodes[:n]
-                        vx2[:n] = vx[:n]
-                        vy2[:n] = vy[:n]
-                        nodes, vx, vy = nodes2, vx2, vy2
+                        a = np.empty(cap, dtype=np.int64)
+                        b = np.empty(cap, dtype=np.int64)
+                        c = np.empty(cap, dtype=np.int64)
+                        a[:n] = nodes[:n]
+                        b[:n] = parent[:n]
+                        c[:n] = via[:n]
+                        nodes, parent, via = a, b, c
                     nodes[n] = w
-                    vx[n] = loc[t, k, 0] - loc[t, jv, 0] + ox
-                    vy[n] = loc[t, k, 1] - loc[t, jv, 1] + oy
+                    parent[n] = r0
+                    via[n] = t
                     n += 1
         lo = hi
+    return nodes[:n], parent[:n], via[:n]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _pos(tri, t, v):
+    if tri[t, 0] == v:
+        return 0
+    if tri[t, 1] == v:
+        return 1
+    return 2
+
+
+@_jit
+def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2, rings):
+    """Initial values of the distance from Y = Σ b_j X_j (in triangle ``t0``) at the vertices of
+    ``t0`` and ``rings`` rings of neighbours around them: the gauge of X_w - Y (metric at the
+    midpoint of Y and X_w), and its derivative with respect to Y.  The vectors X_w - Y are
+    accumulated through triangle-local frames (so they are right across periodic seams).  Exact
+    values near the source remove the largest error of fast marching (the wavefront is most
+    curved there) and make the discrete distance a smoother function of Y."""
+    per_node = gm.shape[1] > 1
+    C = len(kinds)
+    yx = b0 * loc[t0, 0, 0] + b1 * loc[t0, 1, 0] + b2 * loc[t0, 2, 0]
+    yy = b0 * loc[t0, 0, 1] + b1 * loc[t0, 1, 1] + b2 * loc[t0, 2, 1]
+    nodes, parent, via = _rings(tri, star_ptr, star_tri, t0, rings)
+    n = len(nodes)
+    vx = np.empty(n)
+    vy = np.empty(n)
+    for r in range(n):
+        if parent[r] < 0:
+            vx[r] = loc[t0, r, 0] - yx
+            vy[r] = loc[t0, r, 1] - yy
+        else:
+            t = via[r]
+            kw = _pos(tri, t, nodes[r])
+            kv = _pos(tri, t, nodes[parent[r]])
+            vx[r] = loc[t, kw, 0] - loc[t, kv, 0] + vx[parent[r]]
+            vy[r] = loc[t, kw, 1] - loc[t, kv, 1] + vy[parent[r]]
     # a per-node metric is taken at the midpoint of the segment Y-X_w (the mean of its values
     # at Y and X_w: O(r^3) accurate instead of O(r^2) for the metric frozen at one end)
     gy_ = np.zeros((C, 3))
@@ -456,7 +480,7 @@ def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b
         vals[r] = best
         grads[r, 0] = bgx
         grads[r, 1] = bgy
-    return nodes[:n].copy(), vals, grads
+    return nodes.copy(), vals, grads
 
 
 @nb.njit(cache=True, nogil=True)
@@ -787,40 +811,10 @@ def locate_candidates(loc, pts3, tri, cand, y, period, dim):
 def source_init_3d(tri, pts, star_ptr, star_tri, t0, yx, yy, yz, rings):
     """Euclidean (chord) distances from a point Y of triangle ``t0`` of a 3-d surface mesh to
     the vertices of ``t0`` and ``rings`` rings around them, with d/dY."""
-    N = len(pts)
-    mark = np.zeros(0, dtype=np.int64)
-    cap = 64
-    nodes = np.empty(cap, dtype=np.int64)
-    n = 0
-    for j in range(3):
-        nodes[n] = tri[t0, j]
-        n += 1
-    lo = 0
-    for _ in range(rings):
-        hi = n
-        for r0 in range(lo, hi):
-            v = nodes[r0]
-            for q in range(star_ptr[v], star_ptr[v + 1]):
-                t = star_tri[q]
-                for k in range(3):
-                    w = tri[t, k]
-                    seen = False
-                    for r in range(n):
-                        if nodes[r] == w:
-                            seen = True
-                            break
-                    if seen:
-                        continue
-                    if n == cap:
-                        cap *= 2
-                        nodes2 = np.empty(cap, dtype=np.int64)
-                        nodes2[:n] = nodes[:n]
-                        nodes = nodes2
-                    nodes[n] = w
-                    n += 1
-        lo = hi
+    nodes, _, _ = _rings(tri, star_ptr, star_tri, t0, rings)
+    n = len(nodes)
     vals = np.empty(n)
-    grads = np.empty((n, 3))
+    grads = np.zeros((n, 3))
     for r in range(n):
         w = nodes[r]
         dx = pts[w, 0] - yx
@@ -832,8 +826,4 @@ def source_init_3d(tri, pts, star_ptr, star_tri, t0, yx, yy, yz, rings):
             grads[r, 0] = -dx / d
             grads[r, 1] = -dy / d
             grads[r, 2] = -dz / d
-        else:
-            grads[r, 0] = 0.0
-            grads[r, 1] = 0.0
-            grads[r, 2] = 0.0
-    return nodes[:n].copy(), vals, grads
+    return nodes.copy(), vals, grads
