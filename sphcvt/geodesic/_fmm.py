@@ -156,6 +156,35 @@ def _upd2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, ub, two):
+    """The scheme's update of the node at position ``ji`` of triangle ``t`` from the node at
+    ``ja`` (value ua) alone, or, with ``two``, from the edge to the node at ``jb`` (value ub):
+    the minimum over the Hamiltonian's components.  Returns (value, λ) (λ = 1: from ``ja``
+    alone)."""
+    best = INF
+    blam = 1.0
+    for c in range(len(kinds)):
+        g0 = gm[c, gi, 0]
+        g1 = gm[c, gi, 1]
+        g2 = gm[c, gi, 2]
+        if not two:   # the two-point update includes this endpoint (λ = 1)
+            v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, loc[t, ji, 0] - loc[t, ja, 0],
+                             loc[t, ji, 1] - loc[t, ja, 1])
+            if v1 < best:
+                best = v1
+                blam = 1.0
+        else:
+            v2, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
+                            loc[t, ji, 0] - loc[t, jb, 0], loc[t, ji, 1] - loc[t, jb, 1],
+                            loc[t, ja, 0] - loc[t, jb, 0], loc[t, ja, 1] - loc[t, jb, 1],
+                            ua, ub)
+            if v2 < best:
+                best = v2
+                blam = lam
+    return best, blam
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _sift_up(heap, hpos, key, i):
     node = heap[i]
     k = key[node]
@@ -200,7 +229,6 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
     accepted.  Returns (n_accepted, n_touched); ``order[:n_accepted]`` is the acceptance order,
     ``touched[:n_touched]`` every node whose state changed (for a cheap reset).
     """
-    C = len(kinds)
     per_node = gm.shape[1] > 1
     hsize = 0
     nt = 0
@@ -256,32 +284,10 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                 jb = 3 - ja - ji
                 b = tri[t, jb]
                 two = state[b] == ACCEPTED and lab[b] == la
-                eax = loc[t, ji, 0] - loc[t, ja, 0]
-                eay = loc[t, ji, 1] - loc[t, ja, 1]
                 gi = i if per_node else 0
-                best = INF
-                blam = 1.0
-                bb = -1
-                for c in range(C):
-                    g0 = gm[c, gi, 0]
-                    g1 = gm[c, gi, 1]
-                    g2 = gm[c, gi, 2]
-                    if not two:   # the two-point update includes this endpoint (λ = 1)
-                        v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, eax, eay)
-                        if v1 < best:
-                            best = v1
-                            blam = 1.0
-                            bb = -1
-                    else:
-                        v2, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
-                                        loc[t, ji, 0] - loc[t, jb, 0],
-                                        loc[t, ji, 1] - loc[t, jb, 1],
-                                        loc[t, ja, 0] - loc[t, jb, 0],
-                                        loc[t, ja, 1] - loc[t, jb, 1], ua, u[b])
-                        if v2 < best:
-                            best = v2
-                            blam = lam
-                            bb = b
+                best, blam = _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, u[b],
+                                         two)
+                bb = b if two else -1
                 if best < u[i]:
                     if state[i] == FAR:
                         touched[nt] = i
@@ -503,21 +509,10 @@ def _extend(v, k, tri, loc, star_ptr, star_tri, kinds, svals, gm, u, lab):
                 continue
             jb = 3 - jv - ja
             b = tri[t, jb]
-            for c in range(len(kinds)):
-                g0 = gm[c, gi, 0]
-                g1 = gm[c, gi, 1]
-                g2 = gm[c, gi, 2]
-                val = u[a] + _gauge(kinds[c], svals[c], g0, g1, g2,
-                                    loc[t, jv, 0] - loc[t, ja, 0], loc[t, jv, 1] - loc[t, ja, 1])
-                if val < best:
-                    best = val
-                if lab[b] == k:
-                    val, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
-                                     loc[t, jv, 0] - loc[t, jb, 0], loc[t, jv, 1] - loc[t, jb, 1],
-                                     loc[t, ja, 0] - loc[t, jb, 0], loc[t, ja, 1] - loc[t, jb, 1],
-                                     u[a], u[b])
-                    if val < best:
-                        best = val
+            val, _ = _tri_update(kinds, svals, gm, gi, loc, t, jv, ja, jb, u[a], u[b],
+                                 lab[b] == k)
+            if val < best:
+                best = val
     return best
 
 
