@@ -83,6 +83,7 @@ def test_riemann_metric_module_and_mesh_file(tmp_path):
     (["--metric", "riemann:no_such_module_xyz:f"], "--metric"),
     (["--density", "banana"], "--density"),
     (["--dx", "1e-6"], "--dx"),                          # far too many nodes
+    (["--resume"], "--resume"),                          # without --checkpoint
 ])
 def test_bad_input_exits_2_naming_the_flag(args, flag, capsys):
     base = {"--K": "3", "--dx": "0.1"}
@@ -102,3 +103,16 @@ def test_unknown_domain_and_surface_metric(capsys):
     assert main(["gcvt", "--domain", "torus", "--metric", "chebyshev", "--K", "2",
                  "--quiet"]) == 2
     assert "--metric" in capsys.readouterr().err
+
+
+def test_checkpoint_and_resume(tmp_path):
+    ck, a, b = tmp_path / "ck.npz", tmp_path / "a.json", tmp_path / "b.json"
+    base = ["gcvt", "--domain", "square", "--K", "3", "--dx", "0.1", "--tol", "1e-9",
+            "--quiet"]
+    assert main(base + ["--max-iter", "6", "--report", str(a)]) == 0
+    assert main(base + ["--max-iter", "3", "--checkpoint", str(ck),
+                        "--checkpoint-every", "3"]) == 0
+    assert main(base + ["--max-iter", "6", "--checkpoint", str(ck), "--resume",
+                        "--report", str(b)]) == 0
+    ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
+    assert ra["centroids"] == rb["centroids"] and ra["iterations"] == rb["iterations"] == 6

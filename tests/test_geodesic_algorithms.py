@@ -150,3 +150,34 @@ def test_bad_inputs():
                       [0.5, 0.4])
     with pytest.raises(InputError, match="its own metric"):
         gcvt(named_domain("cylinder", 0.3), 3, metric="chebyshev")
+
+
+@pytest.mark.filterwarnings("ignore::sphcvt.errors.ConvergenceWarning")
+def test_checkpoint_resume_repeats_the_uninterrupted_run(tmp_path):
+    d = named_domain("lshape", 0.1)
+    init = np.array([[-0.6, -0.6], [-0.4, -0.6], [-0.4, 0.0]])
+    full = gcvt(d, init, metric="chebyshev", tol=1e-6, max_iter=8)
+    ck = tmp_path / "ck.npz"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gcvt(d, init, metric="chebyshev", tol=1e-6, max_iter=5, checkpoint=ck,
+             checkpoint_every=5)
+    again = gcvt(d, init, metric="chebyshev", tol=1e-6, max_iter=8, checkpoint=ck,
+                 resume=True)
+    np.testing.assert_array_equal(again.generators, full.generators)
+    assert again.iterations == full.iterations
+    np.testing.assert_array_equal(again.trajectory, full.trajectory)
+    with pytest.raises(InputError, match="different problem"):
+        gcvt(d, init, metric="euclid", tol=1e-6, max_iter=8, checkpoint=ck, resume=True)
+    # power diagrams too
+    sq = named_domain("square", 0.1)
+    y0 = np.array([[0.3, 0.3], [0.7, 0.6]])
+    p_full = power_diagram(sq, y0, [0.7, 0.3], max_iter=6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        power_diagram(sq, y0, [0.7, 0.3], max_iter=3, checkpoint=tmp_path / "p.npz",
+                      checkpoint_every=3)
+    p2 = power_diagram(sq, y0, [0.7, 0.3], max_iter=6, checkpoint=tmp_path / "p.npz",
+                       resume=True)
+    np.testing.assert_array_equal(p2.generators, p_full.generators)
+    np.testing.assert_array_equal(p2.weights, p_full.weights)

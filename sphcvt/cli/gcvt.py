@@ -59,6 +59,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop when no generator moves more than this (default dx/10)")
     p.add_argument("--max-iter", type=int, default=200, help="cap on iterations")
     p.add_argument("--seed", type=int, default=0, help="random seed of the default start")
+    p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
+                   help="save the iteration's state here (every --checkpoint-every iterations, "
+                   "every 60 s and on Ctrl-C)")
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
+                   help="iterations between checkpoints")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from --checkpoint (same problem; the result equals that of "
+                   "an uninterrupted run)")
     p.add_argument("--out", metavar="OUT.npz", default=None,
                    help="write generators, labels, distances, mesh and trajectory here")
     p.add_argument("--report", metavar="REPORT.json", default=None, help="write the report")
@@ -198,6 +206,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--max-iter must be >= 0, got {args.max_iter}")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
+    if args.checkpoint_every < 1:
+        raise InputError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
+    if args.resume and args.checkpoint is None:
+        raise InputError("--resume needs --checkpoint FILE")
+    if args.resume and not Path(args.checkpoint).exists():
+        raise InputError(f"--resume: checkpoint {args.checkpoint!r} does not exist")
     caps = parse_capacities(args.capacities, args.K) if args.capacities else None
     density = parse_density(args.density)
     metric = parse_metric(args.metric)
@@ -244,7 +258,9 @@ def run(args: argparse.Namespace) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             common = dict(metric=metric, density=density, centroid=args.centroid, tol=args.tol,
-                          max_iter=args.max_iter, rng=args.seed, progress=bar)
+                          max_iter=args.max_iter, rng=args.seed, progress=bar,
+                          checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
+                          resume=args.resume)
             if caps is not None:
                 res = power_diagram(domain, start, caps, **common)
             else:

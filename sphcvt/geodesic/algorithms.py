@@ -134,14 +134,77 @@ def _centroid_kind(centroid: str, domain: Domain, h: Hamiltonian) -> str:
     return centroid
 
 
+def _signature(domain, solver, K, density, kind, power, tol, capacities=None) -> dict:
+    m = domain.mesh
+    return {"domain": domain.name, "nodes": m.n_nodes, "triangles": m.n_triangles,
+            "mesh_sum": float(m.points.sum()), "K": K, "metric": solver.hamiltonian.name,
+            "density": getattr(density, "name", repr(density)), "centroid": kind,
+            "power": power, "tol": tol,
+            "capacities": None if capacities is None else [float(c) for c in capacities]}
+
+
 def _movement(mesh, a, b) -> float:
     d = mesh.min_image(a - b) if mesh.dim == 2 else a - b
     return float(np.linalg.norm(d, axis=1).max())
 
 
+def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoint,
+             checkpoint_every, resume, signature, method, hist_keys):
+    """The Lloyd-type loop shared by Algorithms 2-4, with checkpoints.
+
+    ``step(y, w) -> (y_new, w_new, record, marches, done)``; ``record`` holds one value per
+    key of ``hist_keys``.  Checkpoints (every ``checkpoint_every`` iterations and every 60 s)
+    hold the generators, weights, trajectory and histories: the iteration is a function of them
+    only, so a resumed run repeats the uninterrupted one exactly.
+    """
+    from ..optimize.checkpoint import Checkpointer, check_checkpoint_args
+
+    every, _ = check_checkpoint_args(checkpoint, checkpoint_every, resume)
+    ck = Checkpointer(checkpoint, every, method=method, signature=signature)
+    traj = [y.copy()]
+    hist = {k: [] for k in hist_keys}
+    state = {"iteration": 0, "marches": 0, "converged": False, "movement": float("inf")}
+    if resume:
+        st, arr = ck.load()
+        state.update(st)
+        y = arr["generators"].copy()
+        w = arr["weights"].copy() if arr["weights"].size else None
+        traj = list(arr["trajectory"])
+        hist = {k: arr["hist_" + k].tolist() for k in hist_keys}
+
+    def save():
+        ck.save(state, {"generators": y, "weights": np.zeros(0) if w is None else w,
+                        "trajectory": np.array(traj),
+                        **{"hist_" + k: np.asarray(v, float) for k, v in hist.items()}})
+
+    try:
+        while not state["converged"] and state["iteration"] < max_iter:
+            y_new, w_new, rec, mm, done = step(y, w)
+            state["iteration"] += 1
+            state["marches"] += mm
+            state["movement"] = rec["movement"]
+            for k in hist_keys:
+                hist[k].append(rec[k])
+            y, w = y_new, w_new
+            traj.append(y.copy())
+            if progress is not None:
+                progress.update(1)
+            if callback is not None:
+                callback(state["iteration"], y.copy())
+            state["converged"] = bool(done)
+            if ck.due(state["iteration"]) or (state["converged"] and ck.enabled):
+                save()
+    except KeyboardInterrupt:
+        if ck.enabled:
+            save()
+        raise
+    return y, w, traj, hist, state
+
+
 def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "auto",
          power: float = 2.0, tol: float | None = None, max_iter: int = 200, rng=0,
-         progress=None, callback=None) -> GCVTResult:
+         progress=None, callback=None, checkpoint=None, checkpoint_every: int = 10,
+         resume: bool = False) -> GCVTResult:
     """Geodesic CVT by Algorithm 2 (``centroid="mean"``) or Algorithm 3 (``"geodesic"``).
 
     Parameters
@@ -165,6 +228,9 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
         An object with ``update(n)`` (e.g. a tqdm bar), advanced once per iteration.
     callback : callable, optional
         ``callback(iteration, generators)`` after every iteration.
+    checkpoint : path, optional
+        Save the state here (atomically) every ``checkpoint_every`` iterations, every 60 s and
+        on Ctrl-C; ``resume=True`` continues from it (same problem, checked).
     """
     t0 = time.perf_counter()
     solver, h = _setup(domain, metric)
@@ -176,33 +242,26 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
     if not tol > 0:
         raise InputError(f"tol must be > 0, got {tol}")
     rho = domain.node_density(density)
-    traj = [y.copy()]
-    hist = {"energy": [], "movement": []}
-    marches = 0
-    converged = False
-    move = np.inf
-    it = 0
-    for it in range(1, max_iter + 1):
+
+    def step(y, w):
         sol = solver.solve(y)
         part = partition(solver, sol, rho, K)
-        hist["energy"].append(part.energy())
-        marches += 1
+        marches = 1
         if kind == "mean":
             y_new = mean_centroids(solver, part, y)
         else:
             y_new, e = geodesic_centroids(solver, part, y, power=power, tol=tol / 10)
             marches += e
         move = _movement(domain.mesh, y_new, y)
-        hist["movement"].append(move)
-        y = y_new
-        traj.append(y.copy())
-        if progress is not None:
-            progress.update(1)
-        if callback is not None:
-            callback(it, y.copy())
-        if move < tol:
-            converged = True
-            break
+        return y_new, None, {"energy": part.energy(), "movement": move}, marches, move < tol
+
+    sig = _signature(domain, solver, K, density, kind, power, tol)
+    y, _, traj, hist, state = _iterate(
+        domain, y, None, step, tol=tol, max_iter=max_iter, progress=progress,
+        callback=callback, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+        resume=resume, signature=sig, method="gcvt", hist_keys=("energy", "movement"))
+    it, marches, converged, move = (state["iteration"], state["marches"], state["converged"],
+                                    state["movement"])
     sol = solver.solve(y)
     part = partition(solver, sol, rho, K)
     marches += 1
@@ -213,7 +272,7 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
         warnings.warn(f"gcvt: {msg} (movement {move:.3g} > tol {tol:.3g})", ConvergenceWarning,
                       stacklevel=2)
     return GCVTResult(y, domain.embedded(y) if domain.mesh.dim == 2 else None, part.masses,
-                      None, part.energy(), it if max_iter else 0, converged, float(move), hist,
+                      None, part.energy(), it, converged, float(move), hist,
                       np.array(traj), part, sol,
                       "algorithm 2 (mean)" if kind == "mean" else "algorithm 3 (geodesic)",
                       domain.mesh.n_nodes, marches, time.perf_counter() - t0, msg)
@@ -308,7 +367,8 @@ def _value_at(solver, sol, pts):
 def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None,
                   weights=None, centroid: str = "auto", power: float = 2.0,
                   tol: float | None = None, mass_tol: float = 1e-4, max_iter: int = 200,
-                  rng=0, progress=None, callback=None) -> GCVTResult:
+                  rng=0, progress=None, callback=None, checkpoint=None,
+                  checkpoint_every: int = 10, resume: bool = False) -> GCVTResult:
     """Geodesic centroidal power diagram with capacity constraints (Algorithm 4).
 
     Parameters
@@ -332,42 +392,35 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
     if w.shape != (K,) or not np.isfinite(w).all():
         raise InputError(f"weights must be {K} finite numbers")
     tol = domain.mesh.dx / 10 if tol is None else float(tol)
-    traj = [y.copy()]
-    hist = {"energy": [], "movement": [], "mass_error": [], "weight_change": []}
-    marches = 0
-    converged = False
-    move = np.inf
-    it = 0
-    for it in range(1, max_iter + 1):
-        w_old = w
-        w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
-        marches += mm
-        hist["energy"].append(part.energy(w))
-        hist["mass_error"].append(err)
+    max_iter = positive_int(max_iter, name="max_iter", minimum=0) if max_iter else 0
+
+    def step(y, w):
+        w_new, sol, part, marches, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
         if kind == "mean":
             y_new = mean_centroids(solver, part, y)
         else:
             y_new, e = geodesic_centroids(solver, part, y, power=power, tol=tol / 10)
             marches += e
         move = _movement(domain.mesh, y_new, y)
-        dw = float(np.max(np.abs((w - w.mean()) - (w_old - w_old.mean()))))
-        hist["movement"].append(move)
-        hist["weight_change"].append(dw)
-        y = y_new
-        traj.append(y.copy())
-        if progress is not None:
-            progress.update(1)
-        if callback is not None:
-            callback(it, y.copy())
-        if max(move, dw) < tol and err < mass_tol:
-            converged = True
-            break
+        dw = float(np.max(np.abs((w_new - w_new.mean()) - (w - w.mean()))))
+        rec = {"energy": part.energy(w_new), "movement": move, "mass_error": err,
+               "weight_change": dw}
+        return y_new, w_new, rec, marches, max(move, dw) < tol and err < mass_tol
+
+    sig = _signature(domain, solver, K, density, kind, power, tol, c)
+    y, w, traj, hist, state = _iterate(
+        domain, y, w, step, tol=tol, max_iter=max_iter, progress=progress, callback=callback,
+        checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume, signature=sig,
+        method="power_diagram",
+        hist_keys=("energy", "movement", "mass_error", "weight_change"))
+    it, marches, converged, move = (state["iteration"], state["marches"], state["converged"],
+                                    state["movement"])
     w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol,
                                            max_newton=40)
     marches += mm
     w = w - w.mean()
     msg = "converged" if converged else f"stopped after max_iter={max_iter} iterations"
-    if not converged:
+    if not converged and max_iter:
         import warnings
 
         warnings.warn(f"power_diagram: {msg}", ConvergenceWarning, stacklevel=2)
