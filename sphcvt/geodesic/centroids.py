@@ -107,23 +107,42 @@ def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndar
 
 
 def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarray, *,
-                       power: float = 2.0, tol: float) -> tuple[np.ndarray, int]:
-    """:func:`geodesic_centroid` of every cell, started at its generator.  Returns the new
+                       power: float = 2.0, tol: float, threads: int | None = None
+                       ) -> tuple[np.ndarray, int]:
+    """:func:`geodesic_centroid` of every cell, started at its generator or at the cell's mean,
+    whichever costs less.  Cells are independent: they run on ``threads`` threads (default: up
+    to the number of CPUs, at most 4; the compiled kernels release the GIL), each with its own
+    solver buffers, so the result does not depend on the thread count.  Returns the new
     generators and the number of marches."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
     out = np.array(generators, dtype=float, copy=True)
     means = mean_centroids(solver, part, generators)
-    evals = 0
-    for k, (nodes, w) in enumerate(part.cells()):
-        if len(nodes) == 0 or not w.sum() > 0:
-            continue
-        # start from the generator or from the cell's mean, whichever has the lower cost (the
-        # mean is nearly the answer for nearly Euclidean cells, e.g. on the sphere)
-        start = generators[k]
-        F0 = solver.objective(start, nodes, w, power=power)[0]
-        F1 = solver.objective(means[k], nodes, w, power=power)[0]
-        evals += 2
-        if F1 < F0:
-            start = means[k]
-        out[k], _, e = geodesic_centroid(solver, nodes, w, start, power=power, tol=tol)
-        evals += e
+    cells = part.cells()
+    todo = [k for k, (nodes, w) in enumerate(cells) if len(nodes) and w.sum() > 0]
+    nthreads = min(4, os.cpu_count() or 1) if threads is None else max(1, int(threads))
+    nthreads = min(nthreads, max(1, len(todo)))
+    solver.mesh._centroids_tree()   # build the shared KD-tree before the threads use it
+
+    def work(s: EikonalSolver, ks) -> int:
+        evals = 0
+        for k in ks:
+            nodes, w = cells[k]
+            start = generators[k]
+            F0 = s.objective(start, nodes, w, power=power)[0]
+            F1 = s.objective(means[k], nodes, w, power=power)[0]
+            evals += 2
+            if F1 < F0:
+                start = means[k]
+            out[k], _, e = geodesic_centroid(s, nodes, w, start, power=power, tol=tol)
+            evals += e
+        return evals
+
+    if nthreads == 1:
+        return out, work(solver, todo)
+    solvers = [solver] + [solver.clone() for _ in range(nthreads - 1)]
+    chunks = [todo[i::nthreads] for i in range(nthreads)]
+    with ThreadPoolExecutor(nthreads) as pool:
+        evals = sum(pool.map(work, solvers, chunks))
     return out, evals

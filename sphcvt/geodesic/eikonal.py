@@ -75,6 +75,17 @@ class EikonalSolver:
         pts2 = mesh.points if mesh.dim == 2 else np.zeros((mesh.n_nodes, 2))
         self.kinds, self.svals, self.gm = lower(self.hamiltonian, pts2)
         n = mesh.n_nodes
+        self._alloc()
+
+    def clone(self) -> "EikonalSolver":
+        """A solver for the same mesh and Hamiltonian with its own work buffers (for threads)."""
+        other = object.__new__(EikonalSolver)
+        other.__dict__.update({k: v for k, v in self.__dict__.items() if not k.startswith("_")})
+        other._alloc()
+        return other
+
+    def _alloc(self) -> None:
+        n = self.mesh.n_nodes
         self._u = np.full(n, np.inf)
         self._state = np.zeros(n, np.int8)
         self._lab = np.full(n, -1, np.int64)
