@@ -286,14 +286,23 @@ def sphere(q):
                         "seconds": r.seconds, "max_angle": float(a.max()),
                         "median_angle": float(np.median(a))}
     # 2. both from the same random start
-    a2 = None
+    a2 = a3 = None
     if not q:   # from the same random start (a few hundred iterations)
         r2 = gcvt(d, start, centroid="geodesic", tol=1e-4, max_iter=300)
         a2 = angles(r2.generators, cc.points)
+        # the energy is rotation invariant: compare also after the best rotation (Kabsch)
+        g2 = r2.generators / np.linalg.norm(r2.generators, axis=1)[:, None]
+        U, _, Vt = np.linalg.svd(g2.T @ cc.points)
+        Rm = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+        a3 = angles(g2 @ Rm, cc.points)
         out["same_start"] = {"iterations": r2.iterations, "converged": r2.converged,
                              "seconds": r2.seconds, "max_angle": float(a2.max()),
                              "median_angle": float(np.median(a2)),
                              "fraction_within_0.01rad": float((a2 < 0.01).mean()),
+                             "after_best_rotation_median_angle": float(np.median(a3)),
+                             "after_best_rotation_max_angle": float(a3.max()),
+                             "best_rotation_angle": float(np.arccos(np.clip(
+                                 (np.trace(Rm) - 1) / 2, -1, 1))),
                              "geodesic_energy": r2.energy,
                              "geodesic_energy_at_ccvt_fixed_point": r.energy}
     h = d.mesh.h_mean
@@ -302,6 +311,7 @@ def sphere(q):
     ax.hist(a, bins=bins, alpha=0.7, label="started at the CCVT")
     if a2 is not None:
         ax.hist(a2, bins=bins, alpha=0.7, label="same random start as the CCVT")
+        ax.hist(a3, bins=bins, alpha=0.5, label="same start, after the best rotation")
     ax.axvline(h, color="k", ls="--", label=f"mesh edge {h:.3f} rad")
     ax.set_xscale("log")
     ax.set_xlabel("angle between geodesic CVT and CCVT generator (rad)")
