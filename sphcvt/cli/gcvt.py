@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="starting generators (default: K points drawn by the density, --seed)")
     p.add_argument("--density", default="const",
                    help="const | gauss | gauss:X0,Y0[,SIGMA] (Gaussian, covariance SIGMA² I, "
-                   "default centre 0,0 and SIGMA 1)")
+                   "default centre 0,0 and SIGMA 1) | a sphcvt built-in (exp6z2, exp3pole)")
     p.add_argument("--dx", type=float, default=0.02, help="target mesh edge length")
     p.add_argument("--centroid", default="auto", choices=("auto", "mean", "geodesic"),
                    help="centroid step: mean (Algorithm 2), geodesic descent (Algorithm 3); "
@@ -150,10 +150,12 @@ def parse_metric(text: str | None):
 
 def parse_density(text: str):
     """const | gauss | gauss:X0,Y0[,SIGMA] -> a density callable (or None)."""
-    from ..density import FunctionDensity
+    from ..density import BUILTIN_DENSITIES, FunctionDensity, as_density
 
     if text in ("const", "uniform"):
         return None
+    if text in BUILTIN_DENSITIES:      # e.g. exp6z2 on a 3-d sphere mesh
+        return as_density(text)
     if text == "gauss" or text.startswith("gauss:"):
         x0, y0, sig = 0.0, 0.0, 1.0
         if ":" in text:
@@ -170,8 +172,8 @@ def parse_density(text: str):
             return np.exp(-r2 / (2 * sig * sig)) / (2 * np.pi * sig * sig)
 
         return FunctionDensity(gauss, name=text)
-    raise InputError(f"--density: unknown density {text!r}; use const, gauss or "
-                     "gauss:X0,Y0[,SIGMA]")
+    raise InputError(f"--density: unknown density {text!r}; use const, gauss, "
+                     f"gauss:X0,Y0[,SIGMA] or one of {', '.join(sorted(BUILTIN_DENSITIES))}")
 
 
 def _domain(text: str, dx: float):
