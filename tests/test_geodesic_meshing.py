@@ -85,3 +85,28 @@ def test_mesh_validation():
         TriMesh(np.array([[0, 0], [1, 0], [0, 1.0], [5, 5]]), [[0, 1, 2]])
     d = Domain(lshape_mesh(0.2))
     assert d.contains(np.array([[0.5, 0.5], [0.5, -0.5]])).tolist() == [True, False]
+
+
+def test_meshes_from_other_tools(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    m = lshape_mesh(0.2)
+    pts = np.c_[m.points, np.zeros(m.n_nodes)]
+    # gmsh 2.2 file with an extra geometry point used only by a vertex cell
+    meshio.write_points_cells(tmp_path / "l.msh", np.r_[pts, [[5.0, 5.0, 0.0]]],
+                              [("triangle", m.triangles), ("vertex", np.array([[m.n_nodes]]))],
+                              file_format="gmsh22")
+    g = load_mesh(tmp_path / "l.msh")
+    assert g.dim == 2 and g.n_nodes == m.n_nodes
+    assert g.areas.sum() == pytest.approx(3.0, rel=1e-12)
+    # quadrilaterals (VTK) are split into triangles
+    X, Y = np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 4))
+    P = np.c_[X.ravel(), Y.ravel(), np.zeros(16)]
+    quads = np.array([[j * 4 + i, j * 4 + i + 1, (j + 1) * 4 + i + 1, (j + 1) * 4 + i]
+                      for j in range(3) for i in range(3)])
+    meshio.write_points_cells(tmp_path / "q.vtk", P, [("quad", quads)])
+    q = load_mesh(tmp_path / "q.vtk")
+    assert q.n_triangles == 18 and q.areas.sum() == pytest.approx(1.0)
+    # a 3-d surface (STL) stays 3-d
+    s = icosphere_mesh(1)
+    meshio.write_points_cells(tmp_path / "s.vtk", s.points, [("triangle", s.triangles)])
+    assert load_mesh(tmp_path / "s.vtk").dim == 3

@@ -270,11 +270,17 @@ def load_mesh(path) -> TriMesh:
         except Exception as exc:  # meshio raises many types
             raise InputError(f"cannot read mesh {str(path)!r}: {exc}") from None
         cells = [c.data for c in m.cells if c.type == "triangle"]
+        # quadrilaterals are split along a diagonal
+        cells += [q[:, [0, 1, 2]] for c in m.cells if c.type == "quad" for q in [c.data]]
+        cells += [q[:, [0, 2, 3]] for c in m.cells if c.type == "quad" for q in [c.data]]
         if not cells:
-            raise InputError(f"mesh {str(path)!r} has no triangle cells")
+            raise InputError(f"mesh {str(path)!r} has no triangle or quad cells")
         pts, tri = m.points, np.concatenate(cells)
-        if pts.shape[1] == 3 and np.allclose(pts[:, 2], 0):
-            pts = pts[:, :2]
+        used = np.unique(tri)
+        if len(used) < len(pts):   # drop nodes of other cell types (e.g. gmsh's geometry points)
+            remap = np.full(len(pts), -1, np.int64)
+            remap[used] = np.arange(len(used))
+            pts, tri = pts[used], remap[tri]
     pts = np.asarray(pts, float)
     if pts.ndim == 2 and pts.shape[1] == 3 and np.ptp(pts[:, 2]) == 0:
         pts = pts[:, :2]
