@@ -41,9 +41,11 @@ def test_power_diagram_and_surface(tmp_path):
     r = json.loads(rep.read_text())
     np.testing.assert_allclose(r["masses"], [0.7, 0.3], rtol=1e-3)
     assert len(r["weights"]) == 2
+    # stopped by --max-iter before --tol: exit 3, results written
     assert main(["gcvt", "--domain", "cylinder", "--K", "3", "--dx", "0.3", "--max-iter", "3",
-                 "--report", str(rep), "--quiet"]) == 0
+                 "--tol", "1e-9", "--report", str(rep), "--quiet"]) == 3
     r = json.loads(rep.read_text())
+    assert r["converged"] is False and r["iterations"] == 3
     assert np.array(r["centroids_xyz"]).shape == (3, 3)
     assert sum(r["masses"]) == pytest.approx(4 * np.pi, rel=1e-9)
 
@@ -84,6 +86,7 @@ def test_riemann_metric_module_and_mesh_file(tmp_path):
     (["--density", "banana"], "--density"),
     (["--dx", "1e-6"], "--dx"),                          # far too many nodes
     (["--resume"], "--resume"),                          # without --checkpoint
+    (["--dx", "0.0002"], "--dx"),                        # more memory than the machine has
 ])
 def test_bad_input_exits_2_naming_the_flag(args, flag, capsys):
     base = {"--K": "3", "--dx": "0.1"}
@@ -109,10 +112,18 @@ def test_checkpoint_and_resume(tmp_path):
     ck, a, b = tmp_path / "ck.npz", tmp_path / "a.json", tmp_path / "b.json"
     base = ["gcvt", "--domain", "square", "--K", "3", "--dx", "0.1", "--tol", "1e-9",
             "--quiet"]
-    assert main(base + ["--max-iter", "6", "--report", str(a)]) == 0
+    assert main(base + ["--max-iter", "6", "--report", str(a)]) == 3   # tol not reached
     assert main(base + ["--max-iter", "3", "--checkpoint", str(ck),
-                        "--checkpoint-every", "3"]) == 0
+                        "--checkpoint-every", "3"]) == 3
     assert main(base + ["--max-iter", "6", "--checkpoint", str(ck), "--resume",
-                        "--report", str(b)]) == 0
+                        "--report", str(b)]) == 3
     ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
     assert ra["centroids"] == rb["centroids"] and ra["iterations"] == rb["iterations"] == 6
+
+
+def test_help_follows_the_house_style(capsys):
+    with pytest.raises(SystemExit):
+        main(["gcvt", "--help"])
+    text = capsys.readouterr().out
+    assert "example:\n  sphcvt gcvt" in text and "exit status" in text
+    assert "(default: None)" not in text

@@ -14,14 +14,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import math
 import re
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
-from ._common import add_progress_arguments, print_json, progress_bar
+from ._common import (add_force_argument, add_parser, add_progress_arguments, not_converged,
+                      print_json, progress_bar)
 
 __all__ = ["register", "run", "parse_init", "parse_capacities", "parse_metric", "parse_density"]
 
@@ -29,13 +29,18 @@ DOMAINS = ("disk", "lshape", "hole", "square", "cylinder", "torus", "paraboloid"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "gcvt", help="geodesic CVT / power diagram on planar domains and surfaces (eikonal)",
+    p = add_parser(
+        sub, "gcvt", help="geodesic CVT / power diagram on planar domains and surfaces (eikonal)",
         description="Geodesic centroidal Voronoi tessellation (Algorithms 2-3) or, with "
         "--capacities, a geodesic centroidal power diagram (Algorithm 4) of Camilli & Festa "
-        "(2023), with distances from the eikonal equation solved by fast marching on a mesh "
-        "of the domain.  Writes the cells (.npz) and a JSON report.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "(2023), with distances from the eikonal equation H(x, Du) = 1 solved by fast "
+        "marching on a mesh of the domain (dx = target edge length).  Writes the cells "
+        "(.npz) and a JSON report.",
+        example=['sphcvt gcvt --domain lshape --metric chebyshev --K 3 '
+                 '--init "-0.6,-0.6;-0.4,-0.6;-0.4,0" --dx 0.02 --report report.json',
+                 "sphcvt gcvt --domain square --K 6 --capacities 0.3,0.25,0.18,0.12,0.1,0.05 "
+                 "--dx 0.01 --out cells.npz"],
+        status=True)
     p.add_argument("--domain", required=True,
                    help="disk | lshape | hole | square | cylinder | torus | paraboloid | "
                    "developable | mesh:FILE (.npz with points, triangles; or a meshio file)")
@@ -57,8 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "auto = mean for the Euclidean metric on a planar domain")
     p.add_argument("--tol", type=float, default=None,
                    help="stop when no generator moves more than this (default dx/10)")
-    p.add_argument("--max-iter", type=int, default=200, help="cap on iterations")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the default start")
+    p.add_argument("--max-iter", type=int, default=200, help="cap on iterations (exit 3 when "
+                   "it stops the run before --tol)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the points drawn when --init is not given")
     p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
                    help="save the iteration's state here (every --checkpoint-every iterations, "
                    "every 60 s and on Ctrl-C)")
@@ -70,6 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="OUT.npz", default=None,
                    help="write generators, labels, distances, mesh and trajectory here")
     p.add_argument("--report", metavar="REPORT.json", default=None, help="write the report")
+    add_force_argument(p)
     add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
     # let values such as --init -0.6,-0.6;... start with a minus sign (argparse otherwise
@@ -83,13 +90,15 @@ def _floats(text: str, flag: str) -> list[float]:
         vals = [float(v) for v in text.split(",") if v.strip() != ""]
     except ValueError:
         raise InputError(f"{flag}: expected comma-separated numbers, got {text!r}") from None
-    if not vals or not np.isfinite(vals).all():
+    if not vals or not all(math.isfinite(v) for v in vals):
         raise InputError(f"{flag}: expected finite numbers, got {text!r}")
     return vals
 
 
-def parse_init(text: str, K: int, dim: int = 2) -> np.ndarray:
+def parse_init(text: str, K: int, dim: int = 2):
     """``"x1,y1;x2,y2;..."`` -> (K, dim) array, or InputError naming --init."""
+    import numpy as np
+
     rows = [r for r in text.replace(" ", "").split(";") if r]
     pts = [_floats(r, "--init") for r in rows]
     if any(len(p) != dim for p in pts):
@@ -99,8 +108,10 @@ def parse_init(text: str, K: int, dim: int = 2) -> np.ndarray:
     return np.array(pts)
 
 
-def parse_capacities(text: str, K: int) -> np.ndarray:
+def parse_capacities(text: str, K: int):
     """``"c1,c2,..."`` -> (K,) positive array, or InputError naming --capacities."""
+    import numpy as np
+
     c = np.array(_floats(text, "--capacities"))
     if len(c) != K:
         raise InputError(f"--capacities: gives {len(c)} values but --K is {K}")
@@ -150,6 +161,8 @@ def parse_metric(text: str | None):
 
 def parse_density(text: str):
     """const | gauss | gauss:X0,Y0[,SIGMA] -> a density callable (or None)."""
+    import numpy as np
+
     from ..density import BUILTIN_DENSITIES, FunctionDensity, as_density
 
     if text in ("const", "uniform"):
@@ -194,9 +207,24 @@ def _domain(text: str, dx: float):
         raise InputError(f"--dx: {exc}") from None
 
 
+def estimate(nodes: int, *, flag: str, max_iter: int, geodesic: bool):
+    """Size of a run on ``nodes`` nodes: about 1 kB a node at peak (measured 842 MiB at 10^6
+    nodes, mesh generation included); 2-4 µs a node a march, one march an iteration for
+    Algorithm 2 and about ten for the geodesic centroids."""
+    from ._budget import Estimate
+
+    per_it = nodes * (2e-6 if not geodesic else 3e-5)
+    return Estimate(flag=flag, what=f"about {nodes:,} nodes", memory=1.0e3 * nodes + 2.0e8,
+                    seconds=(5 * per_it, 2 * max(1, max_iter) * per_it),
+                    hint="use a larger --dx")
+
+
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .._io import atomic_savez, atomic_write_json
     from ..geodesic.algorithms import check_capacities, gcvt, initial_generators, power_diagram
+    from ._budget import check_budget
 
     if args.K < 1:
         raise InputError(f"--K must be >= 1, got {args.K}")
@@ -220,8 +248,25 @@ def run(args: argparse.Namespace) -> int:
     if args.domain not in DOMAINS and not args.domain.startswith("mesh:"):
         raise InputError(f"--domain: unknown domain {args.domain!r}; choose from "
                          f"{', '.join(DOMAINS)} or mesh:FILE")
+    geodesic = args.centroid == "geodesic" or (args.centroid == "auto" and (
+        args.domain in ("cylinder", "torus", "paraboloid", "developable")
+        or (metric is not None and metric.name != "euclid")))
+    budget = None
+    if not args.domain.startswith("mesh:"):
+        from ..geodesic.meshing import estimate_nodes
+
+        areas = {"disk": math.pi, "lshape": 3.0, "hole": 2.66, "square": 1.0,
+                 "cylinder": 4 * math.pi, "torus": 4 * math.pi ** 2, "paraboloid": 4.0,
+                 "developable": 2.0}
+        budget = check_budget(estimate(estimate_nodes(areas[args.domain], args.dx),
+                                       flag=f"--dx {args.dx:g}", max_iter=args.max_iter,
+                                       geodesic=geodesic), cmd="gcvt", force=args.force)
     domain = _domain(args.domain, args.dx)
     mesh = domain.mesh
+    if budget is None:
+        budget = check_budget(estimate(mesh.n_nodes, flag=f"--domain {args.domain}",
+                                       max_iter=args.max_iter, geodesic=geodesic),
+                              cmd="gcvt", force=args.force)
     if metric is not None and domain.metric is not None:
         raise InputError(f"--metric: domain {args.domain!r} is a surface with its own induced "
                          f"metric; leave --metric out")
@@ -294,6 +339,7 @@ def run(args: argparse.Namespace) -> int:
         "triangles": mesh.n_triangles,
         "marches": res.marches,
         "seconds": seconds,
+        "estimate": budget,
         "out": args.out,
     }
     if args.out:
@@ -305,4 +351,6 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.report, report)
     if not args.quiet:
         print_json(report)
+    if not res.converged and args.max_iter > 0:
+        return not_converged("gcvt", res.message, hint="raise --max-iter or --tol")
     return 0
