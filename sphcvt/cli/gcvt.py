@@ -64,7 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop when no generator moves more than this (default dx/10)")
     p.add_argument("--max-iter", type=int, default=200, help="cap on iterations (exit 3 when "
                    "it stops the run before --tol)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the points drawn when --init is not given")
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of the points drawn when --init is not given")
     p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
                    help="save the iteration's state here (every --checkpoint-every iterations, "
                    "every 60 s and on Ctrl-C)")
