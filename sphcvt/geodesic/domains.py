@@ -55,7 +55,8 @@ class Domain:
         return f"Domain({self.name!r}, {self.mesh!r})"
 
     def node_density(self, density=None) -> np.ndarray:
-        """ρ times the area element at the nodes (validated by :func:`sphcvt.density.as_density`)."""
+        """ρ times the area element at the nodes (ρ validated by
+        :func:`sphcvt.density.as_density`)."""
         rho = as_density(density)(self.mesh.points)
         if not (rho > 0).any():
             raise InputError("density is zero at every node of the domain")

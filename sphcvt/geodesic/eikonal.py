@@ -74,7 +74,6 @@ class EikonalSolver:
                              "3-d surface meshes take the Euclidean metric only")
         pts2 = mesh.points if mesh.dim == 2 else np.zeros((mesh.n_nodes, 2))
         self.kinds, self.svals, self.gm = lower(self.hamiltonian, pts2)
-        n = mesh.n_nodes
         self._alloc()
 
     def clone(self) -> "EikonalSolver":

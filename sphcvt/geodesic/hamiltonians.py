@@ -144,7 +144,8 @@ class Riemannian(Hamiltonian):
         else:
             g = np.asarray(metric, dtype=float)
             if g.shape != (2, 2):
-                raise InputError(f"metric must be a callable or a (2, 2) array, got shape {g.shape}")
+                raise InputError("metric must be a callable or a (2, 2) array, got shape "
+                                 f"{g.shape}")
             self.metric = lambda x, g=g: np.broadcast_to(g, (len(x), 2, 2))
         self.name = name or ("riemann:" + getattr(metric, "__name__", "metric")
                              if callable(metric) else "riemann:const")

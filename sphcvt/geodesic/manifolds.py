@@ -57,7 +57,8 @@ def _diag(a, b):
     return out
 
 
-def cylinder(*, radius: float = 1.0, height: tuple[float, float] = (-1.0, 1.0)) -> ParametricSurface:
+def cylinder(*, radius: float = 1.0,
+             height: tuple[float, float] = (-1.0, 1.0)) -> ParametricSurface:
     """(29): X = (r cos x, r sin x, y) on [-π, π] × [y0, y1], periodic in x; g = diag(r², 1)."""
     r = positive_float(radius, name="radius")
 
