@@ -12,7 +12,7 @@ import pytest
 
 from sphcvt.cli import main
 from sphcvt.cli.ccvt import parse_option
-from sphcvt.optimize import METHODS, StopRule
+from sphcvt.optimize import METHODS, StopRule, run
 from sphcvt.optimize.lloyd import lloyd
 from sphcvt.sphere.energy import evaluate
 from sphcvt.sphere.pointsets import uniform_random
@@ -49,6 +49,11 @@ def test_matches_library_and_is_reproducible(tmp_path):
         assert main(["ccvt", "--n", "50", "--seed", "7", "--tol", "1e-3", "--quiet",
                      "--out", str(path)]) == 0
     np.testing.assert_array_equal(np.load(a), np.load(b))
+    # the default method is "auto"; the command runs exactly the library's optimizer
+    lib = run("auto", 50, None, rng=np.random.default_rng(7), stop=StopRule(tol=1e-3))
+    np.testing.assert_array_equal(np.load(a), lib.points)
+    assert main(["ccvt", "--n", "50", "--seed", "7", "--tol", "1e-3", "--quiet", "--method",
+                 "lloyd", "--out", str(a)]) == 0
     lib = lloyd(50, rng=np.random.default_rng(7), stop=StopRule(tol=1e-3))
     np.testing.assert_array_equal(np.load(a), lib.points)
 
@@ -105,7 +110,8 @@ def test_subprocess_progress_bar_and_exit_code(tmp_path):
                          "3", "--progress", "--quiet", "--out", str(tmp_path / "p.npy")],
                         capture_output=True, text=True, env=env, timeout=120)
     assert ok.returncode == 3, ok.stderr  # stopped by --max-iter: not converged
-    assert "ccvt lloyd" in ok.stderr  # the tqdm bar, forced on although stderr is a pipe
+    assert "ccvt auto" in ok.stderr  # the tqdm bar, forced on although stderr is a pipe
+    assert "r_rms=" in ok.stderr and "/it" in ok.stderr  # the residual and its observed rate
     quiet = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "--n", "30", "--max-iter",
                             "3", "--quiet"], capture_output=True, text=True, env=env,
                            timeout=120)
