@@ -48,7 +48,7 @@ from scipy.spatial import cKDTree
 from ._validate import positive_float, positive_int
 from .errors import InputError
 from .sphere.pointsets import fibonacci
-from .sphere.voronoi import SphereVoronoi, validate_sphere_points
+from .sphere.voronoi import SphereVoronoi, on_sphere
 
 __all__ = ["mesh_norm", "mesh_norm_sampled", "HEXAGONAL_CONSTANT", "DEFAULT_SAMPLES"]
 
@@ -65,16 +65,9 @@ def _angles_to_nearest(tree: cKDTree, q: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _unit(points, radius: float, name: str, min_count: int) -> np.ndarray:
-    pts = validate_sphere_points(points, radius=radius, name=name, min_count=min_count,
-                                 check_duplicates=False) if min_count >= 4 else None
-    if pts is None:  # tiny sets: only shape / finiteness / on-sphere checks
-        from ._validate import as_points
-
-        pts = as_points(points, name=name, min_count=min_count)
-        norms = np.linalg.norm(pts, axis=1)
-        if (np.abs(norms - radius) > 1e-9 * radius).any():
-            raise InputError(f"{name} must lie on the sphere of radius {radius}")
-    return pts / radius
+    """Points on the sphere of ``radius`` (the package's one on-sphere test), scaled to the
+    unit sphere."""
+    return on_sphere(points, radius=radius, name=name, min_count=min_count, stacklevel=4) / radius
 
 
 def mesh_norm_sampled(points, *, samples=DEFAULT_SAMPLES, radius: float = 1.0,

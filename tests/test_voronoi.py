@@ -241,7 +241,7 @@ def test_error_nan_inf():
 def test_error_off_sphere():
     pts = random_sphere(10)
     pts[2] *= 1.001
-    with pytest.raises(ValueError, match="must lie on the sphere of radius 1.0.*row 2.*normalize=True"):
+    with pytest.raises(ValueError, match="must lie on the unit sphere.*row 2.*normalize=True"):
         SphereVoronoi(pts)
     with pytest.raises(ValueError, match="must lie on the sphere of radius 2.0"):
         SphereVoronoi(random_sphere(10), radius=2.0)
@@ -289,3 +289,27 @@ def test_input_not_modified():
     SphereVoronoi(pts, radius=1.0, normalize=True)
     assert np.array_equal(pts, before)
     assert isinstance(InputError("x"), ValueError)
+
+
+def test_one_on_sphere_test_everywhere():
+    # diagrams, optimizers, mesh norms and interpolation accept and refuse the same points
+    import warnings
+
+    from sphcvt.errors import ProjectionWarning
+    from sphcvt.interp.gram import unit_points
+    from sphcvt.meshnorm import mesh_norm_sampled
+    from sphcvt.optimize import StopRule, run
+
+    z = np.asarray(icosahedral(1))
+    rounded = np.round(z, 8)  # off by ~1e-8, as in scipy's own fixtures: projected, once
+    far = z * (1 + 1e-4)
+    calls = [lambda p: SphereVoronoi(p), lambda p: unit_points(p),
+             lambda p: mesh_norm_sampled(p, samples=500),
+             lambda p: run("lloyd", p, None, stop=StopRule(max_evals=1))]
+    for call in calls:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            call(rounded)
+        assert [w.category for w in seen] == [ProjectionWarning]
+        with pytest.raises(ValueError, match="must lie on the unit sphere"):
+            call(far)

@@ -62,22 +62,13 @@ def unit_points(points, *, name: str = "points", normalize: bool = False,
     TypeError, ValueError
         Non-numeric input, wrong shape, NaN/inf, points off the sphere, duplicates.
     """
-    pts = as_points(points, name=name, min_count=1)
-    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
-    if normalize:
-        if (norms <= tol.zero).any():
-            raise InputError(f"{name} contains points at the origin; they cannot be projected")
-        pts = pts / norms[:, None]
-    else:
-        off = np.abs(norms - 1.0) > max(tol.on_sphere, 1e-9)
-        if off.any():
-            i = int(np.flatnonzero(off)[0])
-            raise InputError(
-                f"{name} must lie on the unit sphere: {int(off.sum())} rows are off it (row {i} "
-                f"has norm {norms[i]!r}); pass normalize=True to project them")
-        pts = pts / norms[:, None]
+    from ..sphere.voronoi import on_sphere
+
+    pts = on_sphere(points, radius=1.0, normalize=normalize, name=name, min_count=1,
+                    stacklevel=4)
+    pts = pts / np.sqrt(np.einsum("ij,ij->i", pts, pts))[:, None]  # unit to rounding
     if check_duplicates and len(pts) > 1:
-        pairs = cKDTree(pts).query_pairs(max(tol.duplicate, 1e-12), output_type="ndarray")
+        pairs = cKDTree(pts).query_pairs(tol.duplicate, output_type="ndarray")
         if len(pairs):
             a, b = np.sort(pairs, axis=1)[0].tolist()
             raise DegenerateInputError(

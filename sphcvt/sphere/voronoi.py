@@ -22,8 +22,60 @@ from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
 from ._kernels import build_topology, cell_areas, orient_triangles
 
-__all__ = ["SphereVoronoi", "validate_sphere_points", "find_duplicates",
+__all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
            "spherical_triangle_area"]
+
+
+def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
+              min_count: int = 1, stacklevel: int = 3) -> np.ndarray:
+    """The package's one on-sphere test: points ``(n, 3)`` on the sphere of ``radius``, a copy.
+
+    Relative norm errors up to ``tol.on_surface`` pass as they are; up to
+    ``tol.on_surface_project`` (scipy's ``SphericalVoronoi`` threshold, 1e-6) the points are
+    projected with one :class:`~sphcvt.errors.ProjectionWarning`; beyond it they are refused
+    unless ``normalize`` (project every point; the origin is refused).  Diagrams, optimizers,
+    mesh norms and interpolation all use it, so one point set is accepted by all or none.
+
+    Raises
+    ------
+    TypeError
+        Non-numeric input.
+    ValueError
+        Wrong shape, too few points, NaN/inf, points off the sphere.
+    """
+    radius = positive_float(radius, name="radius")
+    pts = as_points(points, name=name, min_count=min_count)
+    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    if normalize:
+        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
+        if zero.any():
+            raise InputError(
+                f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
+                "cannot be projected to the sphere"
+            )
+        return pts * (radius / norms)[:, None]
+    err = np.abs(norms - radius)
+    off = err > tol.on_surface_project * radius
+    where = "the unit sphere" if radius == 1.0 else f"the sphere of radius {radius}"
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise InputError(
+            f"{name} must lie on {where}: {int(off.sum())} rows are off "
+            f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
+            f"{tol.on_surface_project}); pass normalize=True to project them"
+        )
+    near = err > tol.on_surface * radius
+    if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
+        import warnings
+
+        from ..errors import ProjectionWarning
+
+        warnings.warn(
+            f"{name}: {int(near.sum())} rows are off {where} by up to "
+            f"{float(err.max()) / radius:.1e} (relative); projected onto it",
+            ProjectionWarning, stacklevel=stacklevel)
+        return pts * (radius / norms)[:, None]
+    return pts.copy()
 
 
 def validate_sphere_points(
@@ -67,39 +119,8 @@ def validate_sphere_points(
         scipy's ``SphericalVoronoi`` accepts) are projected onto the sphere, with one warning.
     """
     radius = positive_float(radius, name="radius")
-    pts = as_points(points, name=name, min_count=min_count)
-    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
-    if normalize:
-        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
-        if zero.any():
-            raise InputError(
-                f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
-                "cannot be projected to the sphere"
-            )
-        pts = pts * (radius / norms)[:, None]
-    else:
-        err = np.abs(norms - radius)
-        off = err > tol.on_surface_project * radius
-        if off.any():
-            i = int(np.flatnonzero(off)[0])
-            raise InputError(
-                f"{name} must lie on the sphere of radius {radius}: {int(off.sum())} rows are off "
-                f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
-                f"{tol.on_surface_project}); pass normalize=True to project them"
-            )
-        near = err > tol.on_sphere * radius
-        if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
-            import warnings
-
-            from ..errors import ProjectionWarning
-
-            warnings.warn(
-                f"{name}: {int(near.sum())} rows are off the sphere of radius {radius} by up to "
-                f"{float(err.max()) / radius:.1e} (relative); projected onto it",
-                ProjectionWarning, stacklevel=2)
-            pts = pts * (radius / norms)[:, None]
-        else:
-            pts = pts.copy()
+    pts = on_sphere(points, radius=radius, normalize=normalize, name=name,
+                    min_count=min_count)
     if check_duplicates:
         _raise_duplicates(find_duplicates(pts, radius=radius), name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
