@@ -131,7 +131,7 @@ def validate_sphere_points(
     if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
         normal = evecs[:, 0]
         offset = abs(float(pts.mean(axis=0) @ normal))
-        kind = "one great circle" if offset <= 1e-8 * radius else "one circle (a plane)"
+        kind = "one great circle" if offset <= tol.on_surface_project * radius else "one circle (a plane)"
         raise DegenerateInputError(
             f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
         )
