@@ -46,8 +46,8 @@ from ..errors import DegenerateInputError, InputError
 from ..tessellation.kernels import facet_normal
 from ..tolerances import tol
 
-__all__ = ["spherical_delaunay", "triangulate_unit", "insertion_order", "orient3d",
-           "DelaunayRefused"]
+__all__ = ["spherical_delaunay", "triangulate_unit", "insertion_order", "hilbert_keys",
+           "orient3d", "DelaunayRefused"]
 
 
 class DelaunayRefused(DegenerateInputError):
