@@ -88,7 +88,8 @@ def test_mpas_file_netcdf4_raw(files):
         assert "sphcvt" in ds.history
         dims = {k: len(v) for k, v in ds.dimensions.items()}
         assert dims == {"nCells": 162, "nEdges": 480, "nVertices": 320, "maxEdges": 6,
-                        "maxEdges2": 12, "TWO": 2, "vertexDegree": 3}
+                        "maxEdges2": 12, "TWO": 2, "vertexDegree": 3, "Time": 0}
+        assert ds.dimensions["Time"].isunlimited()  # as MPAS-Tools' converter and NCAR
         for name, var in ds.variables.items():
             assert getattr(var, "units", None) is not None, name
         voc = ds.variables["verticesOnCell"][:]

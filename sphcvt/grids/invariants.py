@@ -222,5 +222,20 @@ def _check_invariants(mesh, *, rtol: float, raise_on_failure: bool) -> dict:
 
 
 def check_before_write(mesh, check: bool) -> dict:
-    """Run :func:`check_invariants` (raising on failure) when ``check``; the report, else ``{}``."""
-    return check_invariants(mesh, raise_on_failure=True) if check else {}
+    """Check a mesh before writing it (raising on failure) when ``check``; the report, else ``{}``.
+
+    A global spherical mesh gets :func:`check_invariants`; a culled, regional or planar mesh
+    (whose areas do not add up to the sphere's) gets the errors of
+    :func:`sphcvt.grids.check.check_mesh`.
+    """
+    if not check:
+        return {}
+    if getattr(mesh, "is_global", True):
+        return check_invariants(mesh, raise_on_failure=True)
+    from .check import check_mesh
+
+    rep = check_mesh(mesh)
+    if not rep["ok"]:
+        failed = {k: rep["checks"][k] for k in rep["errors"]}
+        raise MeshInvariantError(f"mesh checks failed: {failed}")
+    return {"all_ok": True, **{k: v for k, v in rep["checks"].items()}}

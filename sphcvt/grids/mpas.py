@@ -44,8 +44,11 @@ from .. import __version__
 from ..density import as_density
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .._io import atomic_path
+from ..errors import InputError
 
-__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC"]
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
+           "choose_format", "scale_mesh", "for_target", "default_filename", "TARGETS",
+           "CDF5_MIN_CELLS"]
 
 MESH_SPEC = "1.0"
 
@@ -116,7 +119,28 @@ FIELDS: dict[str, tuple[tuple[str, ...], str, str, str]] = {
                           "geodesic polygon area of each cell on the WGS84 ellipsoid"),
     "dcEdgeEllipsoid": (("nEdges",), "f8", "m", "geodesic distance between cell centres on WGS84"),
     "dvEdgeEllipsoid": (("nEdges",), "f8", "m", "geodesic length of each edge on WGS84"),
+    # boundary fields (all 0 on a global mesh; see sphcvt.grids.subset)
+    "boundaryVertex": (("nVertices",), "i4", "1",
+                       "1 where a vertex touches a missing (culled or outside) cell"),
+    "boundaryEdge": (("nEdges",), "i4", "1", "1 where an edge has only one cell"),
+    "boundaryCell": (("nCells",), "i4", "1",
+                     "1 where a cell has a missing neighbour (lies on the mesh boundary)"),
+    # MPAS-Limited-Area's boundary masks of regional meshes (sphcvt.grids.region)
+    "bdyMaskCell": (("nCells",), "i4", "1",
+                    "0 inside, 1-5 relaxation layers, 6-7 specified layers (MPAS-A LAM)"),
+    "bdyMaskEdge": (("nEdges",), "i4", "1",
+                    "least bdyMaskCell of the edge's regional cells"),
+    "bdyMaskVertex": (("nVertices",), "i4", "1",
+                      "least bdyMaskCell of the vertex's regional cells"),
 }
+
+#: MPAS's limit of the CDF-2 (64-bit offset) format: MPAS-Limited-Area and MPAS-Tools switch to
+#: CDF-5 from this many cells
+CDF5_MIN_CELLS = 2_000_000
+
+#: CDF-2 limits: a fixed-size variable holds < 4 GiB, and no dimension may exceed 2**31 - 1
+_CDF2_MAX_VAR_BYTES = 2**32 - 4
+_CDF2_MAX_DIM = 2**31 - 1
 
 
 @dataclass
@@ -177,12 +201,32 @@ class MPASMesh:
         f = self.fields
         return np.stack([f["xEdge"], f["yEdge"], f["zEdge"]], axis=1)
 
+    @property
+    def on_sphere(self) -> bool:
+        """True for a spherical mesh (``on_a_sphere = "YES"``), False for a planar one."""
+        return str(self.attrs.get("on_a_sphere", "YES")).strip().upper() != "NO"
+
+    @property
+    def is_global(self) -> bool:
+        """True when every cell has all its neighbours (no culled or outside cells) and the
+        mesh is spherical, i.e. the mesh tiles the whole sphere."""
+        if not self.on_sphere:
+            return False
+        f = self.fields
+        return bool((f["cellsOnEdge"] >= 0).all() and (f["cellsOnVertex"] >= 0).all())
+
     def summary(self) -> dict:
         """Counts and totals."""
         f = self.fields
         return {"nCells": self.n_cells, "nEdges": self.n_edges, "nVertices": self.n_vertices,
                 "maxEdges": self.max_edges, "sphere_radius": self.radius,
                 "area_total": float(f["areaCell"].sum())}
+
+    def copy(self) -> "MPASMesh":
+        """A deep copy (arrays and attributes)."""
+        return MPASMesh(radius=self.radius,
+                        fields={k: np.array(v, copy=True) for k, v in self.fields.items()},
+                        attrs=dict(self.attrs))
 
 
 def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -334,6 +378,7 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
         top = float(rho.max())
         f["meshDensity"] = rho / top if top > 0 else np.ones(n)
 
+    f["boundaryVertex"] = np.zeros(nt, dtype=np.int64)
     mesh = MPASMesh(radius=float(R), fields=f)
     if quality:
         from .quality import quality_fields
@@ -411,26 +456,145 @@ def _dims(mesh: MPASMesh) -> dict[str, int]:
             "vertexDegree": 3}
 
 
+def _var_bytes(dims: dict[str, int], names) -> dict[str, int]:
+    """Bytes of each variable of :data:`FIELDS` named in ``names`` for dimension sizes ``dims``."""
+    out = {}
+    for name in names:
+        vdims, kind, _, _ = FIELDS[name]
+        size = 8 if kind == "f8" else 4
+        for d in vdims:
+            size *= int(dims[d])
+        out[name] = size
+    return out
+
+
+def choose_format(dims: dict[str, int], names=None) -> str:
+    """The NetCDF format for an MPAS mesh of dimension sizes ``dims``.
+
+    CDF-2 (``"NETCDF3_64BIT_OFFSET"``, what MPAS reads by default) unless the mesh has at least
+    :data:`CDF5_MIN_CELLS` cells, a dimension beyond ``2**31 - 1`` or a variable of 4 GiB or
+    more (which CDF-2 cannot hold: the limit MPAS-Tools' converter runs into at ~111M edges,
+    ``edgesOnEdge`` and ``weightsOnEdge``); then CDF-5 (``"NETCDF3_64BIT_DATA"``).
+
+    Parameters
+    ----------
+    dims : dict of str -> int
+        ``nCells``, ``nEdges``, ``nVertices``, ``maxEdges``, ``maxEdges2``, ``TWO``,
+        ``vertexDegree``.
+    names : iterable of str, optional
+        The variables to be written (default: every variable of :data:`FIELDS`).
+    """
+    names = list(FIELDS) if names is None else [n for n in names if n in FIELDS]
+    if int(dims["nCells"]) >= CDF5_MIN_CELLS:
+        return "NETCDF3_64BIT_DATA"
+    if max(int(v) for v in dims.values()) > _CDF2_MAX_DIM:
+        return "NETCDF3_64BIT_DATA"
+    sizes = _var_bytes(dims, names)
+    if sizes and max(sizes.values()) >= _CDF2_MAX_VAR_BYTES:
+        return "NETCDF3_64BIT_DATA"
+    return "NETCDF3_64BIT_OFFSET"
+
+
+#: lengths (metres) and areas (m²) rescaled by :func:`scale_mesh`
+_LENGTHS = ("xCell", "yCell", "zCell", "xEdge", "yEdge", "zEdge", "xVertex", "yVertex",
+            "zVertex", "dcEdge", "dvEdge", "gridSpacing")
+_AREAS = ("areaCell", "areaTriangle", "kiteAreasOnVertex")
+
+#: the models sphcvt writes for, and the sphere each expects its grid file on
+TARGETS = ("atmosphere", "ocean")
+
+
+def scale_mesh(mesh: MPASMesh, radius: float) -> MPASMesh:
+    """A copy of a spherical mesh on the sphere of ``radius``: lengths × r, areas × r².
+
+    The WGS84 fields (``*Ellipsoid``), which are not lengths on the mesh's sphere, are dropped
+    when the radius changes.
+    """
+    if not mesh.on_sphere:
+        raise InputError("scale_mesh needs a spherical mesh (on_a_sphere = YES)")
+    radius = float(radius)
+    if not np.isfinite(radius) or radius <= 0:
+        raise InputError(f"radius must be finite and > 0, got {radius}")
+    out = mesh.copy()
+    r = radius / float(mesh.radius)
+    if r == 1.0:
+        return out
+    for k in _LENGTHS:
+        if k in out.fields:
+            out.fields[k] = out.fields[k] * r
+    for k in _AREAS:
+        if k in out.fields:
+            out.fields[k] = out.fields[k] * (r * r)
+    for k in ("areaCellEllipsoid", "dcEdgeEllipsoid", "dvEdgeEllipsoid"):
+        out.fields.pop(k, None)
+    out.radius = radius
+    out.attrs["sphere_radius"] = radius
+    return out
+
+
+def for_target(mesh: MPASMesh, target: str | None) -> MPASMesh:
+    """The mesh as a model expects it.
+
+    ``"atmosphere"``: MPAS-Atmosphere's ``init_atmosphere`` reads grid files on the **unit
+    sphere** (``sphere_radius = 1``, as NCAR's ``x1.N.grid.nc``) and scales them by its own
+    ``sphere_radius``; ``"ocean"``: MPAS-Ocean reads the lengths in metres on the Earth's
+    sphere, i.e. the mesh as built (default radius 6,371,229 m; give another with ``--radius``).
+    ``None`` leaves the mesh as it is.
+    """
+    if target is None:
+        return mesh
+    if target not in TARGETS:
+        raise InputError(f"target must be one of {TARGETS}, got {target!r}")
+    if target == "atmosphere" and mesh.on_sphere:
+        return scale_mesh(mesh, 1.0)
+    return mesh
+
+
+def default_filename(mesh: MPASMesh, target: str | None = None) -> str:
+    """The file name each model's tools give such a mesh.
+
+    Atmosphere: ``x1.<nCells>.grid.nc`` (NCAR's quasi-uniform and regional-refinement meshes);
+    ocean: ``base_mesh.nc`` for a global mesh and ``culled_mesh.nc`` for a culled one (the
+    names of MPAS-Tools' and compass's steps); otherwise ``mesh.nc``.
+    """
+    if target == "atmosphere":
+        return f"x1.{mesh.n_cells}.grid.nc"
+    if target == "ocean":
+        return "base_mesh.nc" if mesh.is_global else "culled_mesh.nc"
+    if target is not None:
+        raise InputError(f"target must be one of {TARGETS}, got {target!r}")
+    return "mesh.nc"
+
+
 def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
-               format: str = "NETCDF3_64BIT_OFFSET") -> dict:
+               format: str = "auto") -> dict:
     """Write an MPAS mesh NetCDF file (netCDF4), atomically, after checking its invariants.
+
+    The file has MPAS's dimensions plus the unlimited ``Time`` dimension (as MPAS-Tools'
+    converter and NCAR's grids), 1-based indices with ``0`` padding, and the global
+    attributes ``on_a_sphere``, ``sphere_radius``, ``is_periodic`` (and ``x_period``,
+    ``y_period`` on periodic planar meshes), ``mesh_spec``, ``Conventions``, ``source``,
+    ``file_id`` and ``history``.  The bytes depend only on the mesh (no time stamp is added),
+    so the same mesh always gives the same file.
 
     Parameters
     ----------
     mesh : MPASMesh
-        The mesh (:func:`build_mesh`).
+        The mesh (:func:`build_mesh`, or a regional / culled / planar mesh).
     path : str or path
         Output file.
     check : bool, optional
-        Run :func:`sphcvt.grids.invariants.check_invariants` first (raises on failure).
+        Check the mesh first and raise on failure: the global invariants of
+        :func:`sphcvt.grids.invariants.check_invariants` for a global spherical mesh, the
+        errors of :func:`sphcvt.grids.check.check_mesh` for any other mesh.
     format : str, optional
-        netCDF4 file format; the default CDF-2 (64-bit offset) is what MPAS reads through
-        PnetCDF; use ``"NETCDF3_64BIT_DATA"`` for meshes with variables above 4 GiB.
+        ``"auto"`` (:func:`choose_format`: CDF-2, or CDF-5 for large meshes) or a netCDF4
+        format name.
 
     Returns
     -------
     dict
-        The invariant report (empty when ``check`` is false).
+        The check report (empty when ``check`` is false).
     """
     import netCDF4
 
@@ -440,11 +604,14 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
 
     report = check_before_write(mesh, check)
     dims = _dims(mesh)
+    if format == "auto":
+        format = choose_format(dims, mesh.fields)
     nc_int = "i4"
     with atomic_path(path, suffix=".nc") as tmp:
         with netCDF4.Dataset(tmp, "w", format=format) as ds:
             for name, size in dims.items():
                 ds.createDimension(name, size)
+            ds.createDimension("Time", None)
             for key, value in mesh.attrs.items():
                 ds.setncattr(key, value)
             for name, (vdims, kind, units, long_name) in FIELDS.items():
@@ -465,16 +632,49 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     return report
 
 
-def read_mpas(path: str | os.PathLike) -> MPASMesh:
-    """Read an MPAS mesh file (netCDF4) into an :class:`MPASMesh` (0-based, -1 padding)."""
+#: variables without which a file is not an MPAS mesh
+REQUIRED = ("nEdgesOnCell", "cellsOnCell", "edgesOnCell", "verticesOnCell", "cellsOnEdge",
+            "verticesOnEdge", "cellsOnVertex", "edgesOnVertex", "xCell", "yCell", "zCell",
+            "xVertex", "yVertex", "zVertex", "areaCell", "dcEdge", "dvEdge")
+
+
+def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMesh:
+    """Read an MPAS mesh file (netCDF4) into an :class:`MPASMesh` (0-based, -1 padding).
+
+    Any MPAS mesh is read: ours, MPAS-Tools' converter output (float32-limited metrics) and
+    NCAR's older grids (no ``sphere_radius`` attribute: the radius is then the mean norm of
+    the cell centres; padding that repeats the last index is kept as it is, for
+    :func:`sphcvt.grids.check.check_mesh` to report).
+
+    Parameters
+    ----------
+    path : str or path
+        The file.
+    extra : tuple of str, optional
+        Further variables to read as they are (e.g. ``("cullCell",)``), into ``fields``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    InputError
+        Not a NetCDF file, or not an MPAS mesh (required variables missing).
+    """
     import netCDF4
 
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
     fields = {}
-    with netCDF4.Dataset(path, "r") as ds:
+    try:
+        ds = netCDF4.Dataset(path, "r")
+    except OSError as exc:
+        raise InputError(f"{path!r} is not a NetCDF file ({exc})") from None
+    with ds:
         ds.set_auto_mask(False)
+        missing = [v for v in REQUIRED if v not in ds.variables]
+        if missing:
+            raise InputError(f"{path!r} is not an MPAS mesh: no variable(s) {missing}")
         attrs = {k: ds.getncattr(k) for k in ds.ncattrs()}
         for name, (_, kind, _, _) in FIELDS.items():
             if name not in ds.variables:
@@ -487,5 +687,15 @@ def read_mpas(path: str | os.PathLike) -> MPASMesh:
             else:
                 data = data.astype(float)
             fields[name] = data
-    radius = float(attrs.get("sphere_radius", 1.0))
+        for name in extra:
+            if name in ds.variables and name not in fields:
+                fields[name] = np.asarray(ds.variables[name][:])
+    planar = str(attrs.get("on_a_sphere", "YES")).strip().upper() == "NO"
+    if planar:
+        radius = 0.0
+    elif "sphere_radius" in attrs and float(attrs["sphere_radius"]) > 0:
+        radius = float(attrs["sphere_radius"])
+    else:
+        xyz = np.stack([fields["xCell"], fields["yCell"], fields["zCell"]], axis=1)
+        radius = float(np.mean(np.linalg.norm(xyz, axis=1)))
     return MPASMesh(radius=radius, fields=fields, attrs=attrs)

@@ -1,0 +1,663 @@
+"""``sphcvt check``: validate any MPAS mesh file -- ours, MPAS-Tools', NCAR's, culled, regional,
+planar.
+
+:func:`check_mesh` reads a mesh (or takes an :class:`~sphcvt.grids.mpas.MPASMesh`) and returns
+a report of *checks*, each ``{"ok", "severity", "value", "tol", "detail"}`` with severity
+
+``error``    broken topology or geometry: indices out of range, an edge not shared by its two
+             cells, cellsOnCell not across edgesOnCell, vertices not at the ends of their
+             edges, mixed orientations, non-positive lengths or areas, metrics that disagree
+             with the coordinates (or with each other) beyond the tolerance;
+``warning``  conventions that differ from the mesh specification but that a model can read:
+             padding that repeats indices of the cell (NCAR's older grids) instead of 0,
+             ``verticesOnCell(j)`` at the clockwise start of ``edgesOnCell(j)``, every cell
+             or edge oriented the other way round, ``lonVertex`` in [-π, π), missing
+             attributes, obtuse Delaunay triangles.
+
+The tolerance of the metric checks follows the file's precision: the median relative
+discrepancy between the stored ``dcEdge``, ``dvEdge``, ``areaCell`` and those recomputed from
+the coordinates tells double-precision files (median <= 1e-12: tolerance 1e-9) from
+float32-limited ones such as MPAS-Tools' converter output (median <= 1e-6, or a float32
+variable: tolerance 1e-4, i.e. ~1000 float32 roundings); a broken mesh disagrees by O(1) in
+some elements and fails either way.
+
+Checked (on the elements present, so culled and regional meshes are checked too):
+
+* topology: ranges, padding, ``edge_two_cells`` (boundary edges once), ``cells_across_edges``,
+  ``vertices_on_edges``, ``cells_on_vertices``, ``edges_on_vertices``, Euler characteristic
+  (2 for a global sphere, 0 for a doubly periodic plane);
+* orientation: cells and vertices counter-clockwise, ``n × t · k > 0`` on every edge,
+  ``cellsOnVertex(j)`` between ``edgesOnVertex(j)`` and ``(j+1)``;
+* metrics: ``dcEdge``, ``dvEdge``, ``areaCell`` against the coordinates, total areas (global
+  sphere), kite sums per vertex and per cell, TRiSK antisymmetry of ``weightsOnEdge``;
+* quality: obtuse triangles, cellQuality, triangle angles, polygon histogram and the
+  resolution statistics (``gridSpacing``, km).
+
+``--json`` prints the report; the exit status is 0 when no check of severity ``error`` fails.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..errors import InputError
+from ..sphere.voronoi import spherical_triangle_area
+from .mpas import MPASMesh, read_mpas
+
+__all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report"]
+
+#: tolerances of the metric checks by precision class
+TOLERANCES = {"float64": 1e-9, "float32-limited": 1e-4}
+
+
+# ======================================================================================= helpers
+def _used(f) -> np.ndarray:
+    return np.arange(f["edgesOnCell"].shape[1])[None, :] < f["nEdgesOnCell"][:, None]
+
+
+def _periods(mesh: MPASMesh) -> tuple[float, float]:
+    a = mesh.attrs
+    if str(a.get("is_periodic", "NO")).strip().upper() != "YES":
+        return 0.0, 0.0
+    return float(a.get("x_period", 0.0) or 0.0), float(a.get("y_period", 0.0) or 0.0)
+
+
+def _disp(mesh: MPASMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``b - a`` (rows), with the minimum-image convention on a periodic plane."""
+    d = b - a
+    if not mesh.on_sphere:
+        px, py = _periods(mesh)
+        if px > 0:
+            d[:, 0] -= px * np.round(d[:, 0] / px)
+        if py > 0:
+            d[:, 1] -= py * np.round(d[:, 1] / py)
+    return d
+
+
+def _normal(mesh: MPASMesh, x: np.ndarray) -> np.ndarray:
+    """Outward unit normal ``k`` of the surface at points ``x``."""
+    if mesh.on_sphere:
+        return x / np.linalg.norm(x, axis=1)[:, None]
+    k = np.zeros_like(x)
+    k[:, 2] = 1.0
+    return k
+
+
+def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cr = np.cross(a, b)
+    return np.arctan2(np.linalg.norm(cr, axis=1), np.einsum("ij,ij->i", a, b))
+
+
+def _length(mesh: MPASMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Geodesic distance between rows of ``a`` and ``b`` (sphere of the mesh, or plane)."""
+    if mesh.on_sphere:
+        R = mesh.radius
+        return R * _arc(a / R, b / R)
+    return np.linalg.norm(_disp(mesh, a, b), axis=1)
+
+
+def _tri_area(mesh: MPASMesh, a, b, c) -> np.ndarray:
+    """Signed area of triangles (a, b, c), positive counter-clockwise seen from outside."""
+    if mesh.on_sphere:
+        R = mesh.radius
+        return R * R * spherical_triangle_area(a / R, b / R, c / R)
+    ab = _disp(mesh, a, b)
+    ac = _disp(mesh, a, c)
+    return 0.5 * (ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0])
+
+
+def _rel_stats(stored: np.ndarray, computed: np.ndarray) -> tuple[float, float]:
+    """(median, max) of |stored - computed| / |computed|."""
+    if len(stored) == 0:
+        return 0.0, 0.0
+    scale = np.maximum(np.abs(computed), 1e-300)
+    r = np.abs(stored - computed) / scale
+    r = r[np.isfinite(r)] if np.isfinite(r).any() else np.array([np.inf])
+    return float(np.median(r)), float(np.max(r))
+
+
+class _Report:
+    def __init__(self) -> None:
+        self.checks: dict[str, dict] = {}
+
+    def add(self, name: str, ok: bool, severity: str, detail: str = "", value=None,
+            tol=None) -> None:
+        entry = {"ok": bool(ok), "severity": severity}
+        if value is not None:
+            entry["value"] = float(value) if np.isscalar(value) else value
+        if tol is not None:
+            entry["tol"] = float(tol)
+        if detail:
+            entry["detail"] = detail
+        self.checks[name] = entry
+
+    def metric(self, name: str, value: float, tol: float, detail: str = "") -> None:
+        ok = bool(np.isfinite(value) and value <= tol)
+        self.add(name, ok, "error", detail, value, tol)
+
+
+# =================================================================================== canonical
+def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
+    """A copy of ``mesh`` in the mesh-spec conventions, and the conventions found.
+
+    * padding beyond ``nEdgesOnCell`` (and ``nEdgesOnEdge``) becomes ``-1`` whatever it was
+      (NCAR's older grids repeat indices of the cell);
+    * ``verticesOnCell`` is rotated by one where it lists the clockwise start of each edge
+      (NCAR) rather than its counter-clockwise end (the specification, MPAS-Tools, sphcvt).
+
+    Returns
+    -------
+    mesh : MPASMesh
+    conventions : dict
+        ``"padding"``: ``"zero"``, ``"repeat"`` (indices of the cell itself) or ``"other"``; ``"verticesOnCell"``:
+        ``"ccw-end"``, ``"cw-start"`` or ``"inconsistent"``.
+    """
+    m = mesh.copy()
+    f = m.fields
+    used = _used(f)
+    conv = {}
+    styles = set()
+    for name in ("edgesOnCell", "verticesOnCell", "cellsOnCell"):
+        a = f[name]
+        pad = a[~used]
+        if pad.size == 0 or (pad == -1).all():
+            styles.add("zero")
+        else:
+            # is every padding value one of the cell's own entries (or -1)?
+            own = np.where(used, a, -2)
+            rows = np.nonzero(~used)[0]
+            inside = (own[rows] == pad[:, None]).any(axis=1) | (pad == -1)
+            styles.add("repeat" if inside.all() else "other")
+        f[name] = np.where(used, a, -1)
+    if "edgesOnEdge" in f and "nEdgesOnEdge" in f:
+        used2 = np.arange(f["edgesOnEdge"].shape[1])[None, :] < f["nEdgesOnEdge"][:, None]
+        if not (f["edgesOnEdge"][~used2] == -1).all():
+            styles.add("other")
+        f["edgesOnEdge"] = np.where(used2, f["edgesOnEdge"], -1)
+        if "weightsOnEdge" in f:
+            f["weightsOnEdge"] = np.where(used2, f["weightsOnEdge"], 0.0)
+    conv["padding"] = ("zero" if styles == {"zero"} else
+                       "repeat" if "other" not in styles else "other")
+
+    # verticesOnCell against the ends of edgesOnCell
+    eoc, voc = f["edgesOnCell"], f["verticesOnCell"]
+    voe = f["verticesOnEdge"]
+    n = f["nEdgesOnCell"]
+    ok_idx = used & (eoc >= 0) & (eoc < m.n_edges) & (voc >= 0) & (voc < m.n_vertices)
+    if ok_idx[used].all():
+        ends = voe[np.where(used, eoc, 0)]  # (nCells, maxEdges, 2)
+        nxt = np.arange(eoc.shape[1])[None, :] + 1
+        nxt = np.where(nxt >= n[:, None], 0, nxt)
+        eoc_next = np.take_along_axis(eoc, nxt, axis=1)
+        # the vertex shared by edge j and edge j+1 (ccw-end), or by j-1 and j (cw-start)
+        ends_next = voe[np.where(used, eoc_next, 0)]
+        shared = np.where((ends[..., 0] == ends_next[..., 0]) | (ends[..., 0] == ends_next[..., 1]),
+                          ends[..., 0], ends[..., 1])
+        if (voc[used] == shared[used]).all():
+            conv["verticesOnCell"] = "ccw-end"
+        else:
+            prv = np.arange(eoc.shape[1])[None, :] - 1
+            prv = np.where(prv < 0, n[:, None] - 1, prv)
+            shared_prev = np.take_along_axis(shared, prv, axis=1)
+            if (voc[used] == shared_prev[used]).all():
+                conv["verticesOnCell"] = "cw-start"
+                f["verticesOnCell"] = np.where(used, shared, -1)
+            else:
+                conv["verticesOnCell"] = "inconsistent"
+    else:
+        conv["verticesOnCell"] = "inconsistent"
+    return m, conv
+
+
+def mesh_precision(mesh: MPASMesh, float32_vars: bool = False) -> tuple[str, float, dict]:
+    """Precision class of a mesh's metrics: ``("float64" | "float32-limited", tol, evidence)``.
+
+    The evidence is the median relative discrepancy of ``dcEdge``, ``dvEdge`` and
+    ``areaCell`` with the values recomputed from the coordinates (robust to a few broken
+    elements, which the checks then report).
+    """
+    f = mesh.fields
+    X, V = mesh.cell_xyz, mesh.vertex_xyz
+    coe, voe = f["cellsOnEdge"], f["verticesOnEdge"]
+    both = (coe >= 0).all(axis=1) & (coe < mesh.n_cells).all(axis=1)
+    ev = {}
+    if both.any():
+        dc = _length(mesh, X[coe[both, 0]], X[coe[both, 1]])
+        ev["dcEdge"] = _rel_stats(f["dcEdge"][both], dc)[0]
+    okv = ((voe >= 0) & (voe < mesh.n_vertices)).all(axis=1)
+    if okv.any():
+        dv = _length(mesh, V[voe[okv, 0]], V[voe[okv, 1]])
+        ev["dvEdge"] = _rel_stats(f["dvEdge"][okv], dv)[0]
+    worst = max(ev.values()) if ev else 0.0
+    if float32_vars or worst > 1e-12:
+        return "float32-limited", TOLERANCES["float32-limited"], ev
+    return "float64", TOLERANCES["float64"], ev
+
+
+# ======================================================================================== check
+def check_mesh(mesh_or_path, *, rtol: float | None = None) -> dict:
+    """Check an MPAS mesh (a path or an :class:`MPASMesh`); see the module docstring.
+
+    Parameters
+    ----------
+    mesh_or_path : MPASMesh or str or path
+        The mesh, or an MPAS mesh file.
+    rtol : float, optional
+        Tolerance of the metric checks (default: chosen from the file's precision).
+
+    Returns
+    -------
+    dict
+        ``ok`` (no error), ``errors`` / ``warnings`` (names), ``checks``, ``conventions``,
+        ``precision``, ``tolerance``, ``mesh`` (counts and kind), ``quality``,
+        ``resolution``.
+    """
+    float32_vars = False
+    path = None
+    if isinstance(mesh_or_path, MPASMesh):
+        mesh = mesh_or_path
+    else:
+        path = os.fspath(mesh_or_path)
+        mesh = read_mpas(path)
+        float32_vars = _has_float32(path)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rep = _check(mesh, rtol=rtol, float32_vars=float32_vars)
+    if path is not None:
+        rep["file"] = path
+    return rep
+
+
+def _has_float32(path: str) -> bool:
+    import netCDF4
+
+    with netCDF4.Dataset(path) as ds:
+        return any(ds.variables[v].dtype == np.float32 for v in
+                   ("dcEdge", "dvEdge", "areaCell", "areaTriangle", "kiteAreasOnVertex")
+                   if v in ds.variables)
+
+
+def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
+    R = _Report()
+    raw = mesh
+    n, ne, nv = raw.n_cells, raw.n_edges, raw.n_vertices
+    attrs = raw.attrs
+    # ------------------------------------------------------------------ attributes
+    missing = [a for a in ("on_a_sphere", "sphere_radius", "mesh_spec", "is_periodic")
+               if a not in attrs]
+    R.add("attributes", not missing, "warning",
+          f"missing global attributes {missing}" if missing else "")
+    shapes_ok = True
+    for name, shape in (("cellsOnCell", (n, None)), ("edgesOnCell", (n, None)),
+                        ("verticesOnCell", (n, None)), ("cellsOnEdge", (ne, 2)),
+                        ("verticesOnEdge", (ne, 2)), ("cellsOnVertex", (nv, None)),
+                        ("edgesOnVertex", (nv, None)), ("dcEdge", (ne,)), ("dvEdge", (ne,))):
+        s = raw.fields[name].shape
+        if s[0] != shape[0] or (len(shape) > 1 and shape[1] is not None and s[1] != shape[1]):
+            shapes_ok = False
+    deg = raw.fields["cellsOnVertex"].shape[1]
+    R.add("dimensions", shapes_ok and deg == raw.fields["edgesOnVertex"].shape[1], "error",
+          "" if shapes_ok else "variables do not have MPAS's dimensions")
+    if not R.checks["dimensions"]["ok"]:
+        return _finish(R, raw, {}, "unknown", np.nan, {})
+
+    mesh, conv = canonical_mesh(raw)
+    f = mesh.fields
+    R.add("padding", conv["padding"] == "zero", "warning",
+          {"zero": "", "repeat": "padding beyond nEdgesOnCell repeats indices of the cell "
+           "(NCAR's older grids); the specification pads with 0",
+           "other": "padding beyond nEdgesOnCell holds other values"}[conv["padding"]])
+    used = _used(f)
+
+    # ------------------------------------------------------------------ index ranges
+    bad = 0
+    for name, limit in (("edgesOnCell", ne), ("verticesOnCell", nv)):
+        a = f[name]
+        bad += int((used & ((a < 0) | (a >= limit))).sum())
+    coc = f["cellsOnCell"]
+    bad += int((used & (coc >= n)).sum())  # -1 allowed on the boundary
+    for name, limit, allow_missing in (("cellsOnEdge", n, True), ("verticesOnEdge", nv, False),
+                                       ("cellsOnVertex", n, True), ("edgesOnVertex", ne, True)):
+        a = f[name]
+        bad += int((a >= limit).sum()) + (0 if allow_missing else int((a < 0).sum()))
+    coe = f["cellsOnEdge"]
+    bad += int((coe[:, 0] < 0).sum())  # the first cell of an edge always exists
+    eoe = f.get("edgesOnEdge")
+    if eoe is not None:
+        used2 = np.arange(eoe.shape[1])[None, :] < f["nEdgesOnEdge"][:, None]
+        bad += int((used2 & (eoe >= ne)).sum())
+    R.add("index_ranges", bad == 0, "error", f"{bad} indices out of range" if bad else "",
+          bad)
+    if bad:
+        return _finish(R, mesh, conv, "unknown", np.nan, {})
+
+    # ------------------------------------------------------------------ topology
+    cells = np.repeat(np.arange(n), f["nEdgesOnCell"])
+    edges = f["edgesOnCell"][used]
+    count = np.bincount(edges, minlength=ne)
+    first = np.bincount(edges[coe[edges, 0] == cells], minlength=ne)
+    second = np.bincount(edges[coe[edges, 1] == cells], minlength=ne)
+    interior = coe[:, 1] >= 0
+    nbad = int((interior & ((count != 2) | (first != 1) | (second != 1)
+                            | (coe[:, 0] == coe[:, 1]))).sum())
+    nbad += int((~interior & ((count != 1) | (first != 1))).sum())
+    R.add("edge_two_cells", nbad == 0, "error",
+          f"{nbad} edges not listed by exactly their cells" if nbad else "", nbad)
+    across = np.where(coe[edges, 0] == cells, coe[edges, 1], coe[edges, 0])
+    nbad = int((coc[used] != across).sum())
+    R.add("cells_across_edges", nbad == 0, "error",
+          f"{nbad} cellsOnCell entries not across edgesOnCell" if nbad else "", nbad)
+    R.add("verticesOnCell_convention", conv["verticesOnCell"] != "inconsistent",
+          "error" if conv["verticesOnCell"] == "inconsistent" else "warning",
+          {"ccw-end": "", "cw-start": "verticesOnCell(j) is the clockwise start of "
+           "edgesOnCell(j) (NCAR's older grids); the specification has its counter-clockwise "
+           "end", "inconsistent": "verticesOnCell are not the ends of edgesOnCell"}
+          [conv["verticesOnCell"]])
+    if conv["verticesOnCell"] == "cw-start":
+        R.checks["verticesOnCell_convention"]["ok"] = False
+    voe = f["verticesOnEdge"]
+    cov, eov = f["cellsOnVertex"], f["edgesOnVertex"]
+    t = np.arange(nv)[:, None]
+    has = cov >= 0
+    # every cell of a vertex lists the vertex
+    voc = f["verticesOnCell"]
+    hit = np.zeros(cov.shape, dtype=bool)
+    for j in range(voc.shape[1]):
+        col = voc[:, j]
+        ok = used[:, j]
+        # vertex col[c] lists cell c in one of its slots
+        for s in range(cov.shape[1]):
+            m = ok & (cov[np.where(ok, col, 0), s] == np.arange(n))
+            hit[col[m], s] = True
+    nbad = int((has & ~hit).sum())
+    R.add("cells_on_vertices", nbad == 0, "error",
+          f"{nbad} cellsOnVertex entries whose cell does not list the vertex" if nbad else "",
+          nbad)
+    hase = eov >= 0
+    safe = np.where(hase, eov, 0)
+    nbad = int((hase & (voe[safe, 0] != t) & (voe[safe, 1] != t)).sum())
+    R.add("edges_on_vertices", nbad == 0, "error",
+          f"{nbad} edgesOnVertex entries not ending at the vertex" if nbad else "", nbad)
+    # Euler characteristic
+    chi = nv - ne + n
+    if mesh.is_global:
+        R.add("euler", chi == 2, "error", f"V - E + F = {chi}, not 2" if chi != 2 else "", chi)
+    elif not mesh.on_sphere and not (coe < 0).any() and not (cov < 0).any():
+        R.add("euler", chi == 0, "error",
+              f"V - E + F = {chi}, not 0 (doubly periodic plane)" if chi != 0 else "", chi)
+    else:
+        R.add("euler", True, "warning", f"V - E + F = {chi} (a mesh with boundaries)", chi)
+
+    # ------------------------------------------------------------------ orientation
+    X, V, XE = mesh.cell_xyz, mesh.vertex_xyz, mesh.edge_xyz
+    k_e = _normal(mesh, XE if mesh.on_sphere else X[coe[:, 0]])
+    v1, v2 = V[voe[:, 0]], V[voe[:, 1]]
+    tvec = _disp(mesh, v1, v2)
+    mid = v1 + 0.5 * tvec
+    c2 = np.where(interior[:, None], X[np.where(interior, coe[:, 1], 0)], 0.0)
+    nvec = np.where(interior[:, None], _disp(mesh, X[coe[:, 0]], c2),
+                    _disp(mesh, X[coe[:, 0]], mid))
+    o = np.einsum("ij,ij->i", np.cross(nvec, tvec), k_e)
+    _orientation(R, "edge_orientation", o, "edges with n x t . k <= 0")
+    # cells counter-clockwise: signed area of the vertex polygon around the centre
+    k = voc.shape[1]
+    nxt = np.arange(k)[None, :] + 1
+    nxt = np.where(nxt >= f["nEdgesOnCell"][:, None], 0, nxt)
+    vn = np.take_along_axis(voc, nxt, axis=1)
+    cc = np.repeat(np.arange(n)[:, None], k, axis=1)[used]
+    area_fan = _tri_area(mesh, X[cc], V[voc[used]], V[vn[used]])
+    cell_area = np.bincount(cc, weights=area_fan, minlength=n)
+    _orientation(R, "cell_orientation", cell_area, "cells whose vertices run clockwise")
+    full = has.all(axis=1)
+    if full.any() and cov.shape[1] == 3:
+        a_tri = _tri_area(mesh, X[cov[full, 0]], X[cov[full, 1]], X[cov[full, 2]])
+        _orientation(R, "vertex_orientation", a_tri, "vertices whose cells run clockwise",
+                     mixed="warning")
+    # cellsOnVertex(j) lies between edgesOnVertex(j) and (j+1)
+    deg = cov.shape[1]
+    nxte = eov[:, list(range(1, deg)) + [0]]
+    okp = has & (eov >= 0) & (nxte >= 0)
+    sj = np.where(okp, eov, 0)
+    sn = np.where(okp, nxte, 0)
+    between = ((coe[sj, 0] == cov) | (coe[sj, 1] == cov)) & ((coe[sn, 0] == cov)
+                                                              | (coe[sn, 1] == cov))
+    nbad = int((okp & ~between).sum())
+    R.add("vertex_order", nbad == 0, "warning",
+          f"{nbad} cellsOnVertex(j) not between edgesOnVertex(j) and (j+1)" if nbad else "",
+          nbad)
+
+    # ------------------------------------------------------------------ metrics
+    precision, tol, evidence = mesh_precision(mesh, float32_vars)
+    if rtol is not None:
+        tol = float(rtol)
+    dc, dv = f["dcEdge"], f["dvEdge"]
+    nbad = int((dc[interior] <= 0).sum() + (dv <= 0).sum() + (f["areaCell"] <= 0).sum())
+    R.add("lengths_areas_positive", nbad == 0, "error",
+          f"{nbad} non-positive dcEdge / dvEdge / areaCell" if nbad else "", nbad)
+    if interior.any():
+        R.metric("dcEdge_vs_coordinates", _rel_stats(
+            dc[interior], _length(mesh, X[coe[interior, 0]], X[coe[interior, 1]]))[1], tol,
+            "max relative difference of dcEdge from the cell-centre distance")
+    R.metric("dvEdge_vs_coordinates", _rel_stats(dv, _length(mesh, v1, v2))[1], tol,
+             "max relative difference of dvEdge from the vertex distance")
+    rel = np.abs(f["areaCell"] - np.abs(cell_area)) / np.maximum(np.abs(cell_area), 1e-300)
+    off = rel > tol
+    obtuse_cells = _cells_at_obtuse(mesh, X, cov, has)
+    if off.any() and not (off & ~obtuse_cells).any():
+        R.add("areaCell_vs_coordinates", False, "warning",
+              f"areaCell differs from its vertex polygon's area (up to {rel.max():.2g}) at "
+              f"{int(off.sum())} cells, all next to obtuse Delaunay triangles: the file's "
+              "kites are unsigned (l'Huilier) areas, which do not add up to the cell there",
+              float(rel.max()), tol)
+    else:
+        R.metric("areaCell_vs_coordinates", float(np.max(np.where(obtuse_cells & off, 0.0, rel)))
+                 if len(rel) else 0.0, tol,
+                 "max relative difference of areaCell from the area of its vertex polygon "
+                 "(cells next to obtuse triangles excepted)")
+    if mesh.is_global:
+        total = 4.0 * np.pi * mesh.radius**2
+        R.metric("area_cells", abs(f["areaCell"].sum() / total - 1.0), tol,
+                 "relative difference of the total cell area from 4 pi R^2")
+        if "areaTriangle" in f:
+            R.metric("area_triangles", abs(f["areaTriangle"].sum() / total - 1.0), tol,
+                     "relative difference of the total triangle area from 4 pi R^2")
+    if "kiteAreasOnVertex" in f and "areaTriangle" in f:
+        kite = f["kiteAreasOnVertex"]
+        scale_t = float(np.mean(np.abs(f["areaTriangle"])))
+        R.metric("kites_triangle",
+                 float(np.max(np.abs(kite.sum(axis=1) - f["areaTriangle"]))) / scale_t, tol,
+                 "max |sum of a vertex's kites - areaTriangle| / mean areaTriangle")
+        per_cell = np.bincount(cov[has], weights=kite[has], minlength=n)
+        R.metric("kites_cell",
+                 float(np.max(np.abs(per_cell - f["areaCell"]))) / float(np.mean(f["areaCell"])),
+                 tol, "max |sum of a cell's kites - areaCell| / mean areaCell")
+    if eoe is not None and "weightsOnEdge" in f:
+        R.metric("trisk_antisymmetry", _antisymmetry(f), 10 * tol,
+                 "max |W(e,e') + W(e',e)| / max |W| with W = weightsOnEdge dcEdge / dvEdge")
+
+    quality = _quality(mesh, used, X, V, cov, has)
+    R.add("obtuse_triangles", quality.get("obtuse_triangles", 0) == 0, "warning",
+          f"{quality.get('obtuse_triangles', 0)} Delaunay triangles with an angle above 90 "
+          "degrees (their circumcentre, the Voronoi vertex, lies outside them)"
+          if quality.get("obtuse_triangles", 0) else "", quality.get("obtuse_triangles", 0))
+    if "lonVertex" in f and mesh.on_sphere:
+        neg = bool((f["lonVertex"] < 0).any() or (f.get("lonCell", np.zeros(1)) < 0).any())
+        R.add("longitude_range", not neg, "warning",
+              "longitudes in [-pi, pi) (NCAR's older grids); the specification uses [0, 2 pi)"
+              if neg else "")
+    return _finish(R, mesh, conv, precision, tol, evidence, quality)
+
+
+def _orientation(R: _Report, name: str, s: np.ndarray, what: str, *,
+                 mixed: str = "error") -> None:
+    """All positive: ok; all non-positive: a convention (warning); mixed: ``mixed``.
+
+    ``cellsOnVertex`` order is a convention (the kites are matched by index, MPAS loops over
+    ``vertexDegree``), so NCAR's unordered vertices are a warning; mixed cell or edge
+    orientations break the discrete operators' signs (error).
+    """
+    s = np.asarray(s)
+    pos, neg = int((s > 0).sum()), int((s <= 0).sum())
+    if neg == 0:
+        R.add(name, True, mixed, "", 0)
+    elif pos == 0:
+        R.add(name, False, "warning", f"all {what.split(' ')[0]} oriented clockwise (the "
+              "specification is counter-clockwise)", neg)
+    else:
+        R.add(name, False, mixed, f"{neg} {what}", neg)
+
+
+def _cells_at_obtuse(mesh, X, cov, has) -> np.ndarray:
+    """Cells with a vertex whose Delaunay triangle is obtuse, ``(nCells,)`` bool."""
+    out = np.zeros(mesh.n_cells, dtype=bool)
+    full = has.all(axis=1)
+    if full.any() and cov.shape[1] == 3:
+        ang = _angles(mesh, X[cov[full, 0]], X[cov[full, 1]], X[cov[full, 2]])
+        ob = ang.max(axis=1) > np.pi / 2 - 1e-9
+        out[cov[full][ob].ravel()] = True
+    return out
+
+
+def _antisymmetry(f) -> float:
+    eoe, w = f["edgesOnEdge"], f["weightsOnEdge"]
+    ne = len(eoe)
+    dc, dv = f["dcEdge"], f["dvEdge"]
+    valid = eoe >= 0
+    if not valid.any():
+        return 0.0
+    rows = np.repeat(np.arange(ne), eoe.shape[1])[valid.ravel()]
+    cols = eoe[valid].astype(np.int64)
+    m = w[valid] * dc[rows] / dv[cols]
+    key = rows * ne + cols
+    key_t = cols * ne + rows
+    order = np.argsort(key)
+    ks = key[order]
+    pos = np.clip(np.searchsorted(ks, key_t), 0, len(ks) - 1)
+    found = ks[pos] == key_t
+    if not found.any():
+        return np.inf
+    # pairs whose partner is absent (a boundary stencil cut by the region) are not compared
+    err = np.abs(m[found] + m[order][pos][found])
+    return float(np.max(err)) / max(float(np.max(np.abs(m))), 1e-300)
+
+
+def _quality(mesh, used, X, V, cov, has) -> dict:
+    f = mesh.fields
+    sizes = np.asarray(f["nEdgesOnCell"])
+    eoc = np.where(used, f["edgesOnCell"], 0)
+    dvc = f["dvEdge"][eoc]
+    dvmax = np.where(used, dvc, -np.inf).max(axis=1)
+    dvmin = np.where(used, dvc, np.inf).min(axis=1)
+    cq = dvmin / dvmax
+    coe = f["cellsOnEdge"]
+    interior = coe[:, 1] >= 0
+    dce = np.where(interior, f["dcEdge"], 0.0)[eoc]
+    cnt = (used & interior[eoc]).sum(axis=1)
+    spacing = np.where(used, dce, 0.0).sum(axis=1) / np.maximum(cnt, 1)
+    full = has.all(axis=1)
+    out = {"cellQuality": _stats(cq), "polygons": {str(k): int(v) for k, v in
+                                                    enumerate(np.bincount(sizes)) if v},
+           "hexagon_share": float(np.mean(sizes == 6))}
+    if full.any() and cov.shape[1] == 3:
+        a, b, c = X[cov[full, 0]], X[cov[full, 1]], X[cov[full, 2]]
+        ang = _angles(mesh, a, b, c)
+        out["obtuse_triangles"] = int((ang.max(axis=1) > np.pi / 2 + 1e-12).sum())
+        out["triangleAngleQuality"] = _stats(ang.min(axis=1) / ang.max(axis=1))
+        out["max_triangle_angle_deg"] = float(np.degrees(ang.max()))
+        out["min_triangle_angle_deg"] = float(np.degrees(ang.min()))
+    out["_spacing"] = spacing[cnt > 0]
+    return out
+
+
+def _angles(mesh, a, b, c) -> np.ndarray:
+    if mesh.on_sphere:
+        from .quality import triangle_angles
+
+        R = mesh.radius
+        return triangle_angles(a / R, b / R, c / R)
+
+    def ang(p, q, r):
+        u, w = _disp(mesh, p, q), _disp(mesh, p, r)
+        return np.arctan2(np.abs(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]),
+                          np.einsum("ij,ij->i", u, w))
+
+    return np.stack([ang(a, b, c), ang(b, c, a), ang(c, a, b)], axis=1)
+
+
+def _stats(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return {}
+    q = np.quantile(x, [0.01, 0.05, 0.5, 0.95, 0.99])
+    return {"min": float(x.min()), "q01": float(q[0]), "q05": float(q[1]),
+            "median": float(q[2]), "q95": float(q[3]), "q99": float(q[4]),
+            "mean": float(x.mean()), "max": float(x.max())}
+
+
+def _finish(R: _Report, mesh, conv, precision, tol, evidence, quality=None) -> dict:
+    from .resolution import MPAS_EARTH_RADIUS
+
+    errors = [k for k, v in R.checks.items() if not v["ok"] and v["severity"] == "error"]
+    warnings = [k for k, v in R.checks.items() if not v["ok"] and v["severity"] == "warning"]
+    kind = ("planar" + (" periodic" if _periods(mesh) != (0.0, 0.0) else "")
+            if not mesh.on_sphere else ("global sphere" if mesh.is_global else
+                                        "sphere with boundaries (culled or regional)"))
+    info = {"nCells": mesh.n_cells, "nEdges": mesh.n_edges, "nVertices": mesh.n_vertices,
+            "maxEdges": mesh.max_edges, "kind": kind, "sphere_radius": float(mesh.radius)}
+    for name in ("bdyMaskCell",):
+        if name in mesh.fields:
+            info["bdyMaskCell_counts"] = {str(k): int(v) for k, v in
+                                          enumerate(np.bincount(mesh.fields[name])) if v}
+    rep = {"ok": not errors, "errors": errors, "warnings": warnings, "mesh": info,
+           "conventions": conv, "precision": precision,
+           "tolerance": None if not np.isfinite(tol) else float(tol),
+           "precision_evidence": evidence, "checks": R.checks}
+    if quality:
+        spacing = quality.pop("_spacing")
+        rep["quality"] = quality
+        if len(spacing):
+            unit_sphere = mesh.on_sphere and abs(mesh.radius - 1.0) < 1e-6
+            scale = MPAS_EARTH_RADIUS / 1000.0 if unit_sphere else 1e-3
+            rep["resolution"] = {
+                "gridSpacing_km": _stats(spacing * scale),
+                "note": ("unit-sphere mesh: lengths scaled to MPAS's Earth radius "
+                         "6371.229 km" if unit_sphere else "lengths in the file's metres")}
+    return rep
+
+
+def format_report(rep: dict) -> str:
+    """A short human-readable summary of a :func:`check_mesh` report."""
+    lines = []
+    m = rep["mesh"]
+    lines.append(f"{rep.get('file', 'mesh')}: {m['kind']}, {m['nCells']} cells, "
+                 f"{m['nEdges']} edges, {m['nVertices']} vertices")
+    if rep.get("tolerance") is not None:
+        lines.append(f"precision {rep['precision']}: metric tolerance {rep['tolerance']:g}")
+    for name, c in rep["checks"].items():
+        if c["ok"]:
+            continue
+        tag = "ERROR  " if c["severity"] == "error" else "warning"
+        lines.append(f"  {tag} {name}: {c.get('detail', '')}"
+                     + (f" (value {c['value']:.3g}, tol {c['tol']:.3g})"
+                        if "tol" in c and "value" in c else ""))
+    q = rep.get("quality", {})
+    if "triangleAngleQuality" in q:
+        lines.append(f"  quality: cellQuality min {q['cellQuality']['min']:.3f}, "
+                     f"max triangle angle {q['max_triangle_angle_deg']:.1f} deg, "
+                     f"{q.get('obtuse_triangles', 0)} obtuse, hexagons "
+                     f"{100 * q['hexagon_share']:.1f} %")
+    r = rep.get("resolution", {}).get("gridSpacing_km")
+    if r:
+        lines.append(f"  gridSpacing: {r['min']:.4g} .. {r['max']:.4g} km "
+                     f"(median {r['median']:.4g})")
+    lines.append("PASS" if rep["ok"] else f"FAIL ({len(rep['errors'])} errors)")
+    return "\n".join(lines)
+
+
+def _require_mesh_file(path: str) -> None:
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
+    if os.path.isdir(path):
+        raise InputError(f"{path!r} is a folder, not an MPAS mesh file")

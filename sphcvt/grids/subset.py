@@ -1,0 +1,233 @@
+"""Subsets of MPAS meshes: the cells kept by a region or a cull mask, reindexed.
+
+:func:`subset_mesh` is the one implementation behind ``sphcvt cull`` (:mod:`.cull`) and
+``sphcvt region`` (:mod:`.region`).  It keeps the chosen cells, every vertex and edge that
+touches one of them, and rewrites the connectivity with the conventions of MPAS-Tools' cell
+culler (``MpasCellCuller.x``):
+
+* cells, edges and vertices keep their relative order; ``indexTo*ID`` become ``1..n``;
+* a vertex is kept when at least one of its cells is, an edge when at least one of its two
+  cells is (its two vertices then are kept too);
+* references to removed elements become padding (``0`` in the file, ``-1`` in memory) in place:
+  ``cellsOnCell``, ``cellsOnVertex``, ``edgesOnVertex``;
+* on a boundary edge (one cell kept) the kept cell is ``cellsOnEdge(1)``: where it was the
+  second one the edge is turned round (both cells and both vertices swapped, so
+  ``n × t · k`` keeps its sign);
+* ``kiteAreasOnVertex`` of removed cells become 0 and ``areaTriangle`` is the sum of the kites
+  left (MPAS-Tools' culler does the same);
+* ``boundaryVertex``, ``boundaryEdge`` and ``boundaryCell`` flag the elements on the new
+  boundary.
+
+Where we differ from MPAS-Tools' culler, on purpose:
+
+* an edge that is turned round also gets ``angleEdge + π`` and the sign of every TRiSK weight
+  that involves it flipped (the culler copies both unchanged, so the reconstruction of the
+  tangential velocity from a turned edge has the wrong sign);
+* on a boundary edge ``edgesOnEdge`` / ``weightsOnEdge`` keep the kept cell's half of the
+  TRiSK stencil, compacted, and ``nEdgesOnEdge`` is its length (the culler keeps the full
+  length with zeros in place of removed edges); the weights are cell-local, so the TRiSK
+  antisymmetry holds on every pair of the subset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from .mpas import FIELDS, MPASMesh
+
+__all__ = ["subset_mesh", "boundary_fields", "cell_adjacency", "graph_layers"]
+
+
+def _map(old_to_new: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Apply an old -> new index map (``-1`` = removed) to an index array with ``-1`` padding."""
+    idx = np.asarray(idx)
+    out = np.where(idx >= 0, old_to_new[np.where(idx >= 0, idx, 0)], -1)
+    return out.astype(idx.dtype if idx.dtype.kind == "i" else np.int64, copy=False)
+
+
+def boundary_fields(mesh: MPASMesh) -> dict[str, np.ndarray]:
+    """``boundaryVertex``, ``boundaryEdge``, ``boundaryCell`` of a mesh (0/1).
+
+    A vertex is on the boundary when one of its ``cellsOnVertex`` is missing, an edge when one
+    of its ``cellsOnEdge`` is, a cell when one of its ``cellsOnCell`` is.
+    """
+    f = mesh.fields
+    used = np.arange(f["cellsOnCell"].shape[1])[None, :] < f["nEdgesOnCell"][:, None]
+    return {
+        "boundaryVertex": (f["cellsOnVertex"] < 0).any(axis=1).astype(np.int64),
+        "boundaryEdge": (f["cellsOnEdge"] < 0).any(axis=1).astype(np.int64),
+        "boundaryCell": (used & (f["cellsOnCell"] < 0)).any(axis=1).astype(np.int64),
+    }
+
+
+def cell_adjacency(mesh: MPASMesh):
+    """The cell graph (``scipy.sparse.csr_matrix``, boolean, symmetric) from ``cellsOnEdge``."""
+    from scipy.sparse import csr_matrix
+
+    coe = mesh.fields["cellsOnEdge"]
+    ok = (coe >= 0).all(axis=1)
+    a, b = coe[ok, 0].astype(np.int64), coe[ok, 1].astype(np.int64)
+    n = mesh.n_cells
+    rows = np.concatenate([a, b])
+    cols = np.concatenate([b, a])
+    return csr_matrix((np.ones(len(rows), dtype=bool), (rows, cols)), shape=(n, n))
+
+
+def graph_layers(adjacency, seed: np.ndarray, layers: int) -> np.ndarray:
+    """Graph distance from the ``seed`` cells, up to ``layers`` (``-1`` beyond), ``(n,)`` int.
+
+    Layer ``k`` holds the cells ``k`` steps (through ``cellsOnCell``) from the seed set: the
+    relaxation/specified layers of MPAS-Limited-Area.
+    """
+    n = adjacency.shape[0]
+    seed = np.asarray(seed, dtype=bool)
+    if seed.shape != (n,):
+        raise InputError(f"seed must have shape ({n},), got {seed.shape}")
+    dist = np.full(n, -1, dtype=np.int64)
+    dist[seed] = 0
+    reached = seed.copy()
+    frontier = seed.copy()
+    for k in range(1, int(layers) + 1):
+        nxt = (adjacency @ frontier.astype(np.uint8)) > 0
+        nxt &= ~reached
+        if not nxt.any():
+            break
+        dist[nxt] = k
+        reached |= nxt
+        frontier = nxt
+    return dist
+
+
+def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
+                source: str = "sphcvt") -> tuple[MPASMesh, dict]:
+    """The mesh of the cells ``keep`` (MPAS-Tools' culled-mesh conventions; module docstring).
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        A global, regional or culled mesh (0-based).
+    keep : (nCells,) array_like of bool
+        Cells to keep.
+    history : str, optional
+        Line prepended to the ``history`` attribute.
+    source : str, optional
+        The ``source`` attribute.
+
+    Returns
+    -------
+    mesh : MPASMesh
+        The subset, with ``boundaryVertex/Edge/Cell``.
+    maps : dict
+        ``"cell"``, ``"edge"``, ``"vertex"``: old -> new index (``-1`` removed), and
+        ``"cells"``, ``"edges"``, ``"vertices"``: the old index of each new element; ``"flipped"``:
+        old indices of the edges turned round.
+    """
+    f = mesh.fields
+    keep = np.asarray(keep)
+    if keep.dtype != bool or keep.shape != (mesh.n_cells,):
+        raise InputError(f"keep must be a boolean array of shape ({mesh.n_cells},), "
+                         f"got {keep.dtype} {keep.shape}")
+    if not keep.any():
+        raise InputError("the subset keeps no cell")
+    cell_map = np.full(mesh.n_cells, -1, dtype=np.int64)
+    cells = np.flatnonzero(keep)
+    cell_map[cells] = np.arange(len(cells))
+    cov = f["cellsOnVertex"]
+    vkeep = ((cov >= 0) & keep[np.where(cov >= 0, cov, 0)]).any(axis=1)
+    coe = f["cellsOnEdge"]
+    ekeep = ((coe >= 0) & keep[np.where(coe >= 0, coe, 0)]).any(axis=1)
+    vertices, edges = np.flatnonzero(vkeep), np.flatnonzero(ekeep)
+    vert_map = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    vert_map[vertices] = np.arange(len(vertices))
+    edge_map = np.full(mesh.n_edges, -1, dtype=np.int64)
+    edge_map[edges] = np.arange(len(edges))
+    rows = {"nCells": cells, "nEdges": edges, "nVertices": vertices}
+
+    nsides = f["nEdgesOnCell"][cells]
+    max_edges = int(nsides.max())
+    out: dict[str, np.ndarray] = {}
+    for name, data in f.items():
+        if name not in FIELDS:
+            continue
+        dims, kind, _, _ = FIELDS[name]
+        sub = np.asarray(data)[rows[dims[0]]]
+        if len(dims) > 1 and dims[1] == "maxEdges":
+            sub = sub[:, :max_edges]
+        elif len(dims) > 1 and dims[1] == "maxEdges2":
+            sub = sub[:, :2 * max_edges]
+        out[name] = sub.copy()
+    for name, mp in (("cellsOnCell", cell_map), ("edgesOnCell", edge_map),
+                     ("verticesOnCell", vert_map), ("cellsOnEdge", cell_map),
+                     ("verticesOnEdge", vert_map), ("edgesOnEdge", edge_map),
+                     ("cellsOnVertex", cell_map), ("edgesOnVertex", edge_map)):
+        out[name] = _map(mp, out[name])
+    for name, n in (("indexToCellID", len(cells)), ("indexToEdgeID", len(edges)),
+                    ("indexToVertexID", len(vertices))):
+        out[name] = np.arange(n, dtype=np.int64)
+
+    # ------------------------------------------------------------ boundary edges
+    c_new = out["cellsOnEdge"]
+    flip_new = c_new[:, 0] < 0  # the kept cell is the second: turn the edge round
+    c_new[flip_new] = c_new[flip_new][:, ::-1]
+    out["verticesOnEdge"][flip_new] = out["verticesOnEdge"][flip_new][:, ::-1]
+    if "angleEdge" in out:
+        a = out["angleEdge"][flip_new] + np.pi
+        out["angleEdge"][flip_new] = np.where(a > np.pi, a - 2.0 * np.pi, a)
+    bnd = c_new[:, 1] < 0
+    sign = np.where(flip_new, -1.0, 1.0)
+    if "edgesOnEdge" in out:
+        eoe = out["edgesOnEdge"]
+        woe = out.get("weightsOnEdge")
+        neoe = out["nEdgesOnEdge"]
+        old_e = edges
+        # the stencil of a boundary edge: the kept cell's half of the original row
+        was_second = flip_new & bnd
+        n1_old = f["nEdgesOnCell"][np.where(coe[old_e, 0] >= 0, coe[old_e, 0], 0)]
+        n_kept = f["nEdgesOnCell"][cells[np.where(c_new[:, 0] >= 0, c_new[:, 0], 0)]]
+        if bnd.any():
+            width = eoe.shape[1]
+            col = np.arange(width)[None, :]
+            start = np.where(was_second, n1_old - 1, 0)[bnd]
+            length = (n_kept - 1)[bnd]
+            src = np.clip(start[:, None] + col, 0, width - 1)
+            take = col < length[:, None]
+            e_b = np.where(take, np.take_along_axis(eoe[bnd], src, axis=1), -1)
+            eoe[bnd] = e_b
+            neoe[bnd] = length
+            if woe is not None:
+                w_b = np.where(take, np.take_along_axis(woe[bnd], src, axis=1), 0.0)
+                woe[bnd] = w_b
+        if woe is not None:
+            valid = eoe >= 0
+            colsign = np.where(valid, sign[np.where(valid, eoe, 0)], 1.0)
+            woe *= sign[:, None] * colsign
+            woe[~valid] = 0.0
+
+    # ------------------------------------------------------------ vertices
+    cov_new = out["cellsOnVertex"]
+    if "kiteAreasOnVertex" in out:
+        out["kiteAreasOnVertex"] = np.where(cov_new >= 0, out["kiteAreasOnVertex"], 0.0)
+        partial = (cov_new < 0).any(axis=1)
+        if "areaTriangle" in out and partial.any():
+            out["areaTriangle"][partial] = out["kiteAreasOnVertex"][partial].sum(axis=1)
+
+    sub = MPASMesh(radius=mesh.radius, fields=out, attrs=dict(mesh.attrs))
+    sub.fields.update(boundary_fields(sub))
+    old_hist = str(mesh.attrs.get("history", ""))
+    if history:
+        sub.attrs["history"] = history + ("\n" + old_hist if old_hist else "")
+    if "file_id" in mesh.attrs:
+        parent = str(mesh.attrs["file_id"])
+        if mesh.attrs.get("parent_id"):
+            parent += "\n" + str(mesh.attrs["parent_id"])
+        sub.attrs["parent_id"] = parent
+    import hashlib
+
+    digest = hashlib.sha1(cells.astype(np.int64).tobytes()
+                          + str(mesh.attrs.get("file_id", "")).encode()).hexdigest()[:10]
+    sub.attrs["file_id"] = digest
+    sub.attrs["source"] = source
+    maps = {"cell": cell_map, "edge": edge_map, "vertex": vert_map, "cells": cells,
+            "edges": edges, "vertices": vertices, "flipped": edges[flip_new]}
+    return sub, maps
