@@ -1,0 +1,164 @@
+"""Graph partitions of MPAS meshes: ``graph.info`` and ``graph.info.part.<N>``.
+
+MPAS runs on ``N`` MPI tasks read the cell-to-task map ``graph.info.part.N`` (one line per
+cell, the 0-based task), which MPAS users make with METIS's ``gpmetis graph.info N`` from the
+mesh's ``graph.info``.  :func:`write_graph_info` writes that graph in METIS's format (header
+``nCells nEdges``, then, for cell ``i``, its neighbours 1-based: the cells across its interior
+edges, in ``cellsOnCell`` order, as MPAS-Tools' converter and culler write it) and
+:func:`partition_mesh` partitions it with ``pymetis`` (k-way, METIS's default load-imbalance
+tolerance ``ufactor = 30``, i.e. 1.03, contiguous parts when the graph is connected, a fixed
+seed), so the files are what ``gpmetis`` would give and the same on every run.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .._io import atomic_write_bytes
+from ..errors import InputError
+from .mpas import MPASMesh
+
+__all__ = ["graph_csr", "write_graph_info", "partition_mesh", "write_partitions",
+           "parse_partitions", "partition_report", "METIS_UFACTOR"]
+
+#: METIS's default load-imbalance tolerance for k-way partitions (1 + ufactor / 1000)
+METIS_UFACTOR = 30
+
+
+def graph_csr(mesh: MPASMesh) -> tuple[np.ndarray, np.ndarray]:
+    """The cell graph as METIS's CSR arrays ``(xadj, adjncy)`` (0-based, int64).
+
+    Row ``i`` lists the cells across cell ``i``'s interior edges in ``cellsOnCell`` order.
+    """
+    f = mesh.fields
+    coc = f["cellsOnCell"]
+    used = np.arange(coc.shape[1])[None, :] < f["nEdgesOnCell"][:, None]
+    has = used & (coc >= 0)
+    adjncy = coc[has].astype(np.int64)
+    xadj = np.concatenate([[0], np.cumsum(has.sum(axis=1))]).astype(np.int64)
+    return xadj, adjncy
+
+
+def write_graph_info(mesh: MPASMesh, path: str | os.PathLike) -> str:
+    """Write ``graph.info`` (METIS graph format) for the mesh's cells, atomically.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    xadj, adjncy = graph_csr(mesh)
+    n = mesh.n_cells
+    n_edges = len(adjncy) // 2
+    sizes = np.diff(xadj)
+    one = (adjncy + 1).astype(str)
+    parts = np.split(one, xadj[1:-1]) if n > 1 else [one]
+    lines = [f"{n} {n_edges}"]
+    lines.extend(" ".join(p) for p in parts)
+    if (sizes == 0).any() and n > 1:
+        pass  # an isolated cell is an empty line, as METIS expects
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+    return os.fspath(path)
+
+
+def parse_partitions(text) -> list[int]:
+    """Parse ``"2,4,16"`` (or a list) into sorted distinct task counts >= 2."""
+    if isinstance(text, str):
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        try:
+            values = [int(t) for t in items]
+        except ValueError:
+            raise InputError(f"--partitions needs comma-separated integers, got {text!r}") from None
+    else:
+        values = [int(v) for v in text]
+    if not values:
+        raise InputError("--partitions needs at least one task count")
+    bad = [v for v in values if v < 2]
+    if bad:
+        raise InputError(f"--partitions counts must be >= 2, got {bad}")
+    return sorted(set(values))
+
+
+def _connected(xadj, adjncy, n) -> int:
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = csr_matrix((np.ones(len(adjncy), dtype=np.int8), adjncy, xadj), shape=(n, n))
+    return int(connected_components(g, directed=False)[0])
+
+
+def partition_mesh(mesh: MPASMesh, nparts: int, *, seed: int = 0,
+                   contiguous: bool | None = None) -> np.ndarray:
+    """The METIS k-way partition of the mesh's cells into ``nparts`` parts, ``(nCells,)`` int.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The mesh.
+    nparts : int
+        Number of parts (MPI tasks), ``2 <= nparts <= nCells``.
+    seed : int, optional
+        METIS's random seed (fixed: the same partition on every run).
+    contiguous : bool, optional
+        Ask METIS for connected parts (default: when the cell graph is connected).
+    """
+    import pymetis
+
+    nparts = int(nparts)
+    if not 2 <= nparts <= mesh.n_cells:
+        raise InputError(f"nparts must be in [2, nCells = {mesh.n_cells}], got {nparts}")
+    xadj, adjncy = graph_csr(mesh)
+    if contiguous is None:
+        contiguous = _connected(xadj, adjncy, mesh.n_cells) == 1
+    opts = pymetis.Options(seed=int(seed), ufactor=METIS_UFACTOR)
+    _, parts = pymetis.part_graph(nparts, xadj=xadj.astype(np.int32),
+                                  adjncy=adjncy.astype(np.int32), contiguous=bool(contiguous),
+                                  options=opts)
+    return np.asarray(parts, dtype=np.int64)
+
+
+def partition_report(mesh: MPASMesh, parts: np.ndarray) -> dict:
+    """Balance, edge cut and connectivity of a partition (JSON-friendly)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    parts = np.asarray(parts)
+    k = int(parts.max()) + 1
+    counts = np.bincount(parts, minlength=k)
+    xadj, adjncy = graph_csr(mesh)
+    rows = np.repeat(np.arange(mesh.n_cells), np.diff(xadj))
+    cut = int((parts[rows] != parts[adjncy]).sum() // 2)
+    same = parts[rows] == parts[adjncy]
+    g = csr_matrix((np.ones(int(same.sum()), dtype=np.int8), (rows[same], adjncy[same])),
+                   shape=(mesh.n_cells, mesh.n_cells))
+    ncomp, labels = connected_components(g, directed=False)
+    pieces = np.array([len(np.unique(labels[parts == p])) for p in range(k)])
+    return {"nparts": k, "cells_min": int(counts.min()), "cells_max": int(counts.max()),
+            "imbalance": float(counts.max() / (mesh.n_cells / k)), "edge_cut": cut,
+            "parts_connected": bool((pieces == 1).all()), "pieces_max": int(pieces.max())}
+
+
+def write_partitions(mesh: MPASMesh, folder: str | os.PathLike, counts, *,
+                     graph_name: str = "graph.info", seed: int = 0,
+                     progress=None) -> dict:
+    """Write ``graph.info`` and ``graph.info.part.<N>`` for each ``N`` in ``counts``.
+
+    Returns
+    -------
+    dict
+        ``"graph"``: the graph file; ``"parts"``: ``N -> {"file", report}``.
+    """
+    counts = parse_partitions(counts)
+    folder = os.fspath(folder)
+    graph = write_graph_info(mesh, os.path.join(folder, graph_name))
+    out = {"graph": graph, "parts": {}}
+    for n in counts:
+        parts = partition_mesh(mesh, n, seed=seed)
+        name = os.path.join(folder, f"{graph_name}.part.{n}")
+        atomic_write_bytes(name, ("\n".join(map(str, parts.tolist())) + "\n").encode())
+        out["parts"][n] = {"file": name, **partition_report(mesh, parts)}
+        if progress is not None:
+            progress.update(1)
+    return out

@@ -1,0 +1,142 @@
+"""Regional (limited-area) MPAS meshes, as MPAS-Limited-Area's ``create_region`` makes them.
+
+:func:`regional_mesh` cuts a global (or larger regional) mesh to a region
+(:mod:`sphcvt.grids.regions`) plus ``layers`` rows of boundary cells, with the masks MPAS-A's
+limited-area runs read (MPAS-Limited-Area's definitions):
+
+``bdyMaskCell``    0 for the cells inside the region; ``k`` (1..7) for the cells ``k`` steps
+                   (through ``cellsOnCell``) outside it: 1-5 the relaxation zone, 6-7 the
+                   specified zone; cells further out are dropped;
+``bdyMaskEdge``    the least ``bdyMaskCell`` of the edge's cells in the region mesh;
+``bdyMaskVertex``  the least ``bdyMaskCell`` of the vertex's cells in the region mesh.
+
+The cut itself is :func:`sphcvt.grids.subset.subset_mesh` (reindexed connectivity, boundary
+fields).  :func:`regional_scvt` generates a limited-area mesh directly: an SCVT refined inside
+the region and coarsening outward, then cut.
+
+How this differs from MPAS-Limited-Area: the inside cells are those whose *centre* lies in the
+region (MPAS-Limited-Area walks from the cell nearest to each boundary point to the next by
+the neighbour closest to the great circle, marks those cells and flood-fills from the inside
+point, so cells cut by the boundary are in, and a region must be convex and away from the
+poles for the walk to close); every region kind is tested exactly, cells near the boundary one
+by one and the rest by connected groups (linear in the number of cells; the upstream walk and
+fill are Python loops).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from .mpas import MPASMesh
+from .regions import Region, select_cells
+from .subset import cell_adjacency, graph_layers, subset_mesh
+
+__all__ = ["regional_mesh", "regional_scvt", "boundary_masks", "MAX_LAYERS", "SPECIFIED_LAYERS"]
+
+#: MPAS-A's boundary rows: 5 relaxation + 2 specified
+MAX_LAYERS = 7
+#: the specified zone (bdyMaskCell 6 and 7 when there are 7 layers)
+SPECIFIED_LAYERS = 2
+
+
+def boundary_masks(mesh: MPASMesh, bdy_cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``bdyMaskEdge``, ``bdyMaskVertex`` from ``bdyMaskCell`` of a (region) mesh: the least
+    value over the element's cells present in the mesh."""
+    f = mesh.fields
+    big = np.iinfo(np.int64).max
+    coe, cov = f["cellsOnEdge"], f["cellsOnVertex"]
+    ve = np.where(coe >= 0, bdy_cell[np.where(coe >= 0, coe, 0)], big).min(axis=1)
+    vv = np.where(cov >= 0, bdy_cell[np.where(cov >= 0, cov, 0)], big).min(axis=1)
+    return ve.astype(np.int64), vv.astype(np.int64)
+
+
+def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
+                  inside: np.ndarray | None = None) -> tuple[MPASMesh, dict]:
+    """Cut ``mesh`` to ``region`` plus ``layers`` boundary rows (module docstring).
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The global mesh (any MPAS mesh on the sphere).
+    region : Region
+        The region (:func:`sphcvt.grids.regions.read_region`, :class:`~.regions.Circle` ...).
+    layers : int, optional
+        Boundary rows, 1..7 (MPAS-A's limited-area runs need 7: 5 relaxation + 2 specified).
+    inside : (nCells,) bool, optional
+        The inside cells, when already known (skips the region test).
+
+    Returns
+    -------
+    mesh : MPASMesh
+        The regional mesh with ``bdyMaskCell/Edge/Vertex`` and the boundary fields.
+    info : dict
+        Counts per mask value, the region, the maps to the global mesh.
+    """
+    if not mesh.on_sphere:
+        raise InputError("regional meshes are cut from spherical meshes")
+    if isinstance(layers, bool) or not isinstance(layers, (int, np.integer)) \
+            or not 1 <= int(layers) <= MAX_LAYERS:
+        raise InputError(f"layers must be an integer in [1, {MAX_LAYERS}], got {layers!r}")
+    layers = int(layers)
+    if inside is None:
+        inside = select_cells(mesh, region)
+    inside = np.asarray(inside, dtype=bool)
+    n_in = int(inside.sum())
+    if n_in == 0:
+        raise InputError(f"the region {region.name!r} holds no cell centre of the mesh")
+    dist = graph_layers(cell_adjacency(mesh), inside, layers)
+    keep = dist >= 0
+    if keep.all():
+        raise InputError(f"the region {region.name!r} with {layers} boundary layers keeps "
+                         f"every cell of the mesh; a regional mesh must leave some out")
+    sub, maps = subset_mesh(mesh, keep, history=f"sphcvt region ({region.name}, "
+                            f"{layers} layers)", source="sphcvt region")
+    bdy = dist[maps["cells"]]
+    be, bv = boundary_masks(sub, bdy)
+    sub.fields["bdyMaskCell"] = bdy
+    sub.fields["bdyMaskEdge"] = be
+    sub.fields["bdyMaskVertex"] = bv
+    from scipy.sparse.csgraph import connected_components
+
+    ncomp = int(connected_components(cell_adjacency(sub), directed=False)[0])
+    info = {"region": region.describe(), "layers": layers, "nCells": sub.n_cells,
+            "nEdges": sub.n_edges, "nVertices": sub.n_vertices, "inside_cells": n_in,
+            "bdyMaskCell_counts": {str(k): int(v) for k, v in enumerate(np.bincount(bdy))},
+            "connected_parts": ncomp, "maps": maps}
+    return sub, info
+
+
+def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
+                  transition_km: float | None = None, layers: int = MAX_LAYERS,
+                  radius: float | None = None, n_cells: int | None = None, stop=None, rng=0,
+                  progress=None, method: str = "auto"):
+    """A limited-area mesh generated directly: an SCVT refined in ``region``, then cut.
+
+    The target width is ``fine_km`` inside the region and rises (tanh profile of
+    :func:`sphcvt.grids.resolution.refined_circle`) to ``coarse_km`` over ``transition_km``
+    outside; the global SCVT of that width (:func:`sphcvt.grids.generate.generate_grid`) is
+    then cut by :func:`regional_mesh`, so the boundary rows are fine cells too.
+
+    Returns
+    -------
+    mesh : MPASMesh
+    info : dict
+        As :func:`regional_mesh`, plus the generation report.
+    grid : Grid
+        The global grid it was cut from.
+    """
+    from .generate import generate_grid
+    from .mpas import build_mesh
+    from .resolution import MPAS_EARTH_RADIUS
+    from .widths import region_width
+
+    radius = MPAS_EARTH_RADIUS if radius is None else float(radius)
+    width = region_width(region, fine_km, coarse_km, transition_km=transition_km)
+    grid = generate_grid(width, radius=radius, n_cells=n_cells, stop=stop, rng=rng,
+                         progress=progress, method=method)
+    mesh = build_mesh(grid.diagram, width=width,
+                      history=f"sphcvt region --scvt ({width.name}, {grid.report['method']})")
+    sub, info = regional_mesh(mesh, region, layers=layers)
+    info["generation"] = grid.report
+    return sub, info, grid
