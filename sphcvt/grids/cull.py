@@ -1,0 +1,169 @@
+"""Culling MPAS meshes (``sphcvt cull``): remove the cells a mask marks, MPAS-Tools' way.
+
+Masks (``True`` = remove the cell), from :func:`cull_mask`:
+
+``"land"`` / ``"ocean"``  the built-in land mask (:mod:`sphcvt.grids.land`) at the cell
+                          centres: ``land`` removes land cells (an ocean mesh), ``ocean``
+                          removes ocean cells;
+``"cullCell"``            the mesh file's own ``cullCell`` field (1 = remove), as MPAS-Tools'
+                          ``MpasCellCuller.x`` reads it;
+``FILE.nc``               a lon/lat mask: 1-d ``lon``/``lat`` (degrees; also ``longitude``/
+                          ``latitude``, ``x``/``y``) and a 2-d variable (``--mask-var``, default
+                          the first 2-d variable on them), nonzero = remove, looked up at the
+                          nearest grid point to each cell centre;
+``FILE.geojson``          (Multi)Polygons: the cells whose centre lies inside are removed
+                          (:class:`sphcvt.grids.regions.LonLatPolygons`).
+
+``invert=True`` keeps the marked cells and removes the others.  The culled mesh is
+:func:`sphcvt.grids.subset.subset_mesh` (MPAS-Tools' culled-mesh conventions, with the
+differences listed there) and passes ``sphcvt check``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..density import xyz_to_lonlat
+from ..errors import InputError
+from .mpas import MPASMesh
+from .subset import cell_adjacency, subset_mesh
+
+__all__ = ["cull_mask", "cull_mesh", "lonlat_mask_from_netcdf", "BUILTIN_MASKS"]
+
+BUILTIN_MASKS = ("land", "ocean", "cullCell")
+
+
+def _cell_lonlat(mesh: MPASMesh) -> tuple[np.ndarray, np.ndarray]:
+    X = mesh.cell_xyz
+    return xyz_to_lonlat(X / np.linalg.norm(X, axis=1)[:, None])
+
+
+def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
+                            variable: str | None = None) -> np.ndarray:
+    """A lon/lat mask NetCDF looked up at points (degrees): nonzero -> True, ``(m,)`` bool."""
+    import netCDF4
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"mask file {path!r} does not exist")
+    try:
+        ds = netCDF4.Dataset(path)
+    except OSError as exc:
+        raise InputError(f"mask file {path!r} is not a NetCDF file ({exc})") from None
+    with ds:
+        ds.set_auto_mask(False)
+        names = {v.lower(): v for v in ds.variables}
+        lon_name = next((names[k] for k in ("lon", "longitude", "x", "nav_lon") if k in names), None)
+        lat_name = next((names[k] for k in ("lat", "latitude", "y", "nav_lat") if k in names), None)
+        if lon_name is None or lat_name is None:
+            raise InputError(f"mask file {path!r} needs 1-d lon and lat variables "
+                             f"(has {sorted(ds.variables)})")
+        glon = np.asarray(ds.variables[lon_name][:], dtype=float)
+        glat = np.asarray(ds.variables[lat_name][:], dtype=float)
+        if glon.ndim != 1 or glat.ndim != 1:
+            raise InputError(f"mask file {path!r}: lon and lat must be 1-d")
+        if variable is None:
+            cands = [v for v, var in ds.variables.items() if var.ndim == 2
+                     and set(var.dimensions) == {ds.variables[lon_name].dimensions[0],
+                                                 ds.variables[lat_name].dimensions[0]}]
+            if not cands:
+                raise InputError(f"mask file {path!r} has no 2-d variable on ({lat_name}, "
+                                 f"{lon_name}); name it with --mask-var")
+            variable = cands[0]
+        if variable not in ds.variables:
+            raise InputError(f"mask file {path!r} has no variable {variable!r}")
+        var = ds.variables[variable]
+        data = np.asarray(var[:])
+        if data.ndim != 2:
+            raise InputError(f"mask variable {variable!r} must be 2-d, got shape {data.shape}")
+        if var.dimensions[0] == ds.variables[lon_name].dimensions[0] and len(glon) != len(glat):
+            data = data.T
+        elif data.shape == (len(glon), len(glat)) and data.shape != (len(glat), len(glon)):
+            data = data.T
+    if data.shape != (len(glat), len(glon)):
+        raise InputError(f"mask variable {variable!r} has shape {data.shape}, expected "
+                         f"(nlat, nlon) = {(len(glat), len(glon))}")
+    lon = np.asarray(lon, dtype=float)
+    lat = np.asarray(lat, dtype=float)
+    order_lat = np.argsort(glat)
+    glat_s = glat[order_lat]
+    i = np.clip(np.searchsorted(glat_s, lat), 1, len(glat_s) - 1)
+    i = np.where(np.abs(glat_s[i - 1] - lat) <= np.abs(glat_s[i] - lat), i - 1, i)
+    row = order_lat[i]
+    base = float(glon.min())
+    glon_w = (glon - base) % 360.0
+    order_lon = np.argsort(glon_w)
+    glw = glon_w[order_lon]
+    x = (lon - base) % 360.0
+    ext = np.concatenate([glw - 360.0, glw, glw + 360.0])
+    idx = np.concatenate([order_lon] * 3)
+    j = np.clip(np.searchsorted(ext, x), 1, len(ext) - 1)
+    j = np.where(np.abs(ext[j - 1] - x) <= np.abs(ext[j] - x), j - 1, j)
+    col = idx[j]
+    vals = data[row, col]
+    return np.asarray(vals != 0) & np.isfinite(vals.astype(float))
+
+
+def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
+              invert: bool = False) -> np.ndarray:
+    """Cells to remove, ``(nCells,)`` bool (see the module docstring for ``mask``)."""
+    if not isinstance(mask, str):
+        raise TypeError(f"mask must be a string, got {type(mask).__name__}")
+    lon, lat = _cell_lonlat(mesh)
+    if mask in ("land", "ocean"):
+        from .land import is_land
+
+        land = is_land(lon, lat)
+        out = land if mask == "land" else ~land
+    elif mask == "cullCell":
+        if "cullCell" not in mesh.fields:
+            raise InputError("the mesh has no cullCell field (read it with "
+                             "read_mpas(path, extra=('cullCell',)))")
+        out = np.asarray(mesh.fields["cullCell"]).astype(np.int64) == 1
+        if out.shape != (mesh.n_cells,):
+            raise InputError(f"cullCell must have shape ({mesh.n_cells},)")
+    elif mask.lower().endswith((".geojson", ".json")):
+        from .regions import read_geojson, select_cells
+
+        out = select_cells(mesh, read_geojson(mask))
+    elif mask.lower().endswith((".nc", ".nc4", ".cdf")):
+        out = lonlat_mask_from_netcdf(mask, lon, lat, variable=mask_var)
+    else:
+        raise InputError(f"mask must be 'land', 'ocean', 'cullCell', a .nc lon/lat mask or a "
+                         f".geojson file, got {mask!r}")
+    return ~out if invert else out
+
+
+def cull_mesh(mesh: MPASMesh, cull, *, history: str | None = None) -> tuple[MPASMesh, dict]:
+    """Remove the cells ``cull`` (``(nCells,)`` bool) from the mesh.
+
+    Raises
+    ------
+    InputError
+        The mask removes no cell or every cell.
+
+    Returns
+    -------
+    mesh : MPASMesh
+    info : dict
+        Counts, the number of connected parts left, the maps to the input mesh.
+    """
+    cull = np.asarray(cull, dtype=bool)
+    if cull.shape != (mesh.n_cells,):
+        raise InputError(f"the cull mask must have shape ({mesh.n_cells},), got {cull.shape}")
+    if not cull.any():
+        raise InputError("the mask removes no cell: nothing to cull")
+    if cull.all():
+        raise InputError("the mask removes every cell of the mesh")
+    sub, maps = subset_mesh(mesh, ~cull, history=history or "sphcvt cull",
+                            source="sphcvt cull")
+    from scipy.sparse.csgraph import connected_components
+
+    ncomp, labels = connected_components(cell_adjacency(sub), directed=False)
+    sizes = np.bincount(labels)
+    info = {"nCells": sub.n_cells, "nEdges": sub.n_edges, "nVertices": sub.n_vertices,
+            "removed_cells": int(cull.sum()), "connected_parts": int(ncomp),
+            "largest_part_cells": int(sizes.max()), "maps": maps}
+    return sub, info
