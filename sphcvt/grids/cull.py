@@ -119,8 +119,7 @@ def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
         out = land if mask == "land" else ~land
     elif mask == "cullCell":
         if "cullCell" not in mesh.fields:
-            raise InputError("the mesh has no cullCell field (read it with "
-                             "read_mpas(path, extra=('cullCell',)))")
+            raise InputError("the mesh has no cullCell field")
         out = np.asarray(mesh.fields["cullCell"]).astype(np.int64) == 1
         if out.shape != (mesh.n_cells,):
             raise InputError(f"cullCell must have shape ({mesh.n_cells},)")

@@ -129,7 +129,7 @@ def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
     from .generate import generate_grid
     from .mpas import build_mesh
     from .resolution import MPAS_EARTH_RADIUS
-    from .widths import region_width
+    from .presets import region_width
 
     radius = MPAS_EARTH_RADIUS if radius is None else float(radius)
     width = region_width(region, fine_km, coarse_km, transition_km=transition_km)

@@ -1,0 +1,85 @@
+"""Output options shared by the subcommands that write MPAS meshes (``grid``, ``region``,
+``cull``): ``--target``, ``--partitions``, ``--netcdf-format``, and the writer that applies
+them (mesh file, ``graph.info``, ``graph.info.part.<N>``)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+__all__ = ["add_mpas_output_arguments", "check_mpas_output_arguments", "write_mpas_outputs",
+           "graph_name"]
+
+_FORMATS = {"auto": "auto", "cdf2": "NETCDF3_64BIT_OFFSET", "cdf5": "NETCDF3_64BIT_DATA",
+            "netcdf4": "NETCDF4"}
+
+
+def add_mpas_output_arguments(p: argparse.ArgumentParser, *, out_required: bool = False) -> None:
+    """Add ``--target``, ``--partitions`` and ``--netcdf-format`` to a parser."""
+    g = p.add_argument_group("MPAS output")
+    g.add_argument("--target", choices=("atmosphere", "ocean"), default=None,
+                   help="model the file is for: atmosphere = unit sphere (sphere_radius 1, as "
+                   "init_atmosphere expects), ocean = Earth radius in m; also picks the "
+                   "default file name (x1.<nCells>.grid.nc; base_mesh.nc / culled_mesh.nc)")
+    g.add_argument("--partitions", metavar="LIST", default=None,
+                   help="comma-separated MPI task counts, e.g. 2,4,16: writes graph.info and "
+                   "graph.info.part.<N> (METIS k-way, pymetis) next to the output file")
+    g.add_argument("--netcdf-format", choices=sorted(_FORMATS), default="auto",
+                   help="auto: CDF-2 (64-bit offset), CDF-5 from 2M cells or variables "
+                   "past CDF-2's limits")
+
+
+def check_mpas_output_arguments(args: argparse.Namespace) -> list[int] | None:
+    """Validate the output arguments before any long work; the partition counts."""
+    from ..grids.partition import parse_partitions
+
+    counts = None if args.partitions is None else parse_partitions(args.partitions)
+    if counts:
+        try:
+            import pymetis  # noqa: F401
+        except ImportError:
+            raise ValueError("--partitions needs pymetis (pip install pymetis, or the "
+                             "'mpas' extra)") from None
+    out = getattr(args, "out", None)
+    if out is not None and Path(out).is_dir():
+        raise ValueError(f"--out {out!r} is a folder; give a file name")
+    return counts
+
+
+def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_name=None,
+                       progress=None, named_graph: bool = False) -> dict:
+    """Write the mesh (for ``--target``), and ``graph.info`` (+ parts) beside it."""
+    from ..grids.mpas import default_filename, for_target, write_mpas
+    from ..grids.partition import write_graph_info, write_partitions
+
+    out_mesh = for_target(mesh, args.target)
+    out = getattr(args, "out", None)
+    if out is None:
+        out = default_name or default_filename(out_mesh, args.target)
+    report = write_mpas(out_mesh, out, format=_FORMATS[args.netcdf_format])
+    folder = os.path.dirname(os.path.abspath(out))
+    name = graph_name(out, args.target, named=named_graph)
+    result = {"out": str(out), "target": args.target, "nCells": out_mesh.n_cells,
+              "sphere_radius": out_mesh.radius, "checks_ok": bool(report.get("all_ok", True))}
+    if counts:
+        result["partitions"] = write_partitions(out_mesh, folder, counts, graph_name=name,
+                                                progress=progress)
+        result["graph"] = result["partitions"]["graph"]
+    elif getattr(args, "graph_info", False):
+        result["graph"] = write_graph_info(out_mesh, os.path.join(folder, name))
+    return result
+
+
+def graph_name(out, target=None, *, named: bool = False) -> str:
+    """``graph.info``, or ``<stem>.graph.info`` for atmosphere meshes and regions (MPAS-A's
+    ``x1.40962.graph.info.part.N`` and MPAS-Limited-Area's ``<region>.graph.info``), the stem
+    being the file name without ``.grid.nc`` / ``.nc``."""
+    if target != "atmosphere" and not named:
+        return "graph.info"
+    base = os.path.basename(str(out))
+    for suffix in (".grid.nc", ".static.nc", ".nc"):
+        if base.endswith(suffix):
+            base = base[: -len(suffix)]
+            break
+    return f"{base}.graph.info"

@@ -1,0 +1,78 @@
+"""``sphcvt cull``: remove cells from an MPAS mesh (MPAS-Tools' culled-mesh conventions).
+
+Examples::
+
+    sphcvt cull base_mesh.nc --mask land --out culled_mesh.nc            # an ocean mesh
+    sphcvt cull base_mesh.nc --mask ocean --out land_mesh.nc             # a land mesh
+    sphcvt cull base_mesh.nc --mask cullCell --out culled_mesh.nc        # the file's cullCell
+    sphcvt cull base_mesh.nc --mask land_mask.nc --mask-var landmask --out culled.nc
+    sphcvt cull base_mesh.nc --mask arctic.geojson --invert --out arctic.nc
+
+``--mask`` marks the cells to remove (``land`` removes land cells); ``--invert`` keeps the
+marked ones instead.  The result passes ``sphcvt check`` and comes with ``graph.info``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ._common import print_json
+from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("cull", help="remove cells by a mask (land/ocean/cullCell/NetCDF/GeoJSON)",
+                       description="Cull an MPAS mesh: remove the cells a mask marks.",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("grid", metavar="GRID", help="MPAS mesh file")
+    p.add_argument("--mask", required=True,
+                   help="land | ocean (built-in land mask) | cullCell (the file's field) | "
+                   "FILE.nc (lon/lat mask, nonzero = remove) | FILE.geojson (cells inside "
+                   "are removed)")
+    p.add_argument("--mask-var", default=None, help="variable of a FILE.nc mask")
+    p.add_argument("--invert", action="store_true",
+                   help="keep the marked cells and remove the others")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="output mesh (default culled_mesh.nc)")
+    p.add_argument("--picture", metavar="FILE.png", default=None,
+                   help="also draw the culled mesh on a map with its boundary cells coloured")
+    add_mpas_output_arguments(p)
+    p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    p.set_defaults(func=run, graph_info=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+
+    from ..grids.cull import cull_mask, cull_mesh
+    from ..grids.mpas import read_mpas
+
+    t0 = time.perf_counter()
+    if not os.path.exists(args.grid):
+        raise FileNotFoundError(f"GRID {args.grid!r} does not exist")
+    m = args.mask
+    if m not in ("land", "ocean", "cullCell"):
+        if not m.lower().endswith((".nc", ".nc4", ".cdf", ".geojson", ".json")):
+            raise ValueError(f"--mask must be land, ocean, cullCell, a .nc or a .geojson file, "
+                             f"got {m!r}")
+        if not os.path.exists(m):
+            raise FileNotFoundError(f"--mask file {m!r} does not exist")
+    counts = check_mpas_output_arguments(args)
+    mesh = read_mpas(args.grid, extra=("cullCell",))
+    try:
+        cull = cull_mask(mesh, m, mask_var=args.mask_var, invert=args.invert)
+        sub, info = cull_mesh(mesh, cull, history=f"sphcvt cull --mask {m}"
+                              + (" --invert" if args.invert else ""))
+    except ValueError as exc:
+        raise ValueError(f"--mask {m}: {exc}") from None
+    info.pop("maps", None)
+    written = write_mpas_outputs(sub, args, counts=counts,
+                                 default_name=None if args.target else "culled_mesh.nc")
+    if args.picture:
+        from ..plot.grid_pictures import region_map
+
+        region_map(sub, args.picture, title=f"culled mesh: {sub.n_cells} cells")
+    if not args.quiet:
+        print_json({**written, **info, "seconds": time.perf_counter() - t0})
+    return 0
