@@ -213,11 +213,10 @@ def test_geostrophic_check_catches_wrong_kites():
     f = m.fields
     rng = np.random.default_rng(1)
     f["kiteAreasOnVertex"] = f["kiteAreasOnVertex"] * (1 + 0.05 * rng.random((m.n_vertices, 3)))
-    from sphcvt.grids.mpas import _trisk
+    from sphcvt.grids.trisk import trisk_weights
 
-    corner = np.argmax(g.diagram.triangles[g.diagram.cell_vertices]
-                       == g.diagram.cell_index[:, None], axis=1)
-    f["edgesOnEdge"], f["weightsOnEdge"], _ = _trisk(g.diagram, f, corner, m.max_edges)
+    assert g.diagram.n_cells == m.n_cells
+    f["edgesOnEdge"], f["weightsOnEdge"], _ = trisk_weights(f)
     rep = check_invariants(m)
     assert not rep["trisk_geostrophic"]["ok"]
 

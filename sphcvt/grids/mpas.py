@@ -28,7 +28,8 @@ Conventions (those of the MPAS mesh specification and MPAS-Tools' mesh converter
 * ``weightsOnEdge`` are the TRiSK weights of Thuburn et al. (2009, J. Comput. Phys.
   228:8321) with ``R_{i,v}`` = kite area / cell area, in MPAS's layout: for edge ``e`` the edges
   of ``cellsOnEdge(1)`` after ``e`` counter-clockwise, then those of ``cellsOnEdge(2)``;
-  ``weightsOnEdge = ±(1/2 - Σ R) dvEdge(e') / dcEdge(e)``.
+  ``weightsOnEdge = ±(1/2 - Σ R) dvEdge(e') / dcEdge(e)`` (:mod:`sphcvt.grids.trisk`, shared
+  with the planar meshes).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from .. import __version__
 from ..density import as_density
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .._io import atomic_path
+from .trisk import trisk_weights
 from ..errors import InputError
 
 __all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
@@ -365,7 +367,7 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
     f["areaCell"] = diagram.areas.copy()
 
     # ---------------------------------------------------------------- TRiSK
-    eoe, woe, neoe = _trisk(diagram, f, corner, max_edges)
+    eoe, woe, neoe = trisk_weights(f)
     f["edgesOnEdge"], f["weightsOnEdge"], f["nEdgesOnEdge"] = eoe, woe, neoe
 
     # ---------------------------------------------------------------- density
@@ -402,51 +404,6 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
                               f"{n} cells)",
     }
     return mesh
-
-
-def _trisk(diagram: SphereVoronoi, f: dict, corner: np.ndarray, max_edges: int):
-    """edgesOnEdge, weightsOnEdge, nEdgesOnEdge (0-based, -1 / 0 padding), vectorised."""
-    ptr = diagram.cell_ptr
-    sizes = diagram.cell_sizes
-    cidx = diagram.cell_index
-    nxt = diagram.next_position
-    ec = diagram.edge_cells
-    ne = diagram.n_edges
-    dc, dv = f["dcEdge"], f["dvEdge"]
-    area = f["areaCell"]
-    kav = f["kiteAreasOnVertex"]
-    # kite of cell c at the counter-clockwise end V of its CSR edge k: slot of c around V
-    vert = diagram.cell_vertices[nxt]
-    corner_at_end = corner[nxt]  # corner index of c in triangle V
-    kite_csr = kav[vert, (corner_at_end - 1) % 3]
-    G = np.concatenate([[0.0], np.cumsum(kite_csr)])
-
-    m = sizes[cidx]  # size of the cell of each CSR position
-    local = np.arange(len(cidx)) - ptr[cidx]
-    reps = m - 1
-    k_of = np.repeat(np.arange(len(cidx)), reps)
-    s = np.arange(len(k_of)) - np.repeat(np.cumsum(reps) - reps, reps) + 1  # 1..m-1
-    c = cidx[k_of]
-    base = ptr[c]
-    mm = m[k_of]
-    a = local[k_of]
-    b = a + s
-    kk = base + b % mm
-    cur = diagram.cell_edges[kk]
-    e = diagram.cell_edges[k_of]
-    wrap = b > mm
-    rsum = (G[base + np.minimum(b, mm)] - G[base + a]
-            + np.where(wrap, G[base + np.where(wrap, b - mm, 0)] - G[base], 0.0)) / area[c]
-    side = (ec[e, 0] != c).astype(np.int64)  # 0: c is cellsOnEdge(1)
-    sign = np.where(ec[cur, 0] == c, 1.0, -1.0) * np.where(side == 0, 1.0, -1.0)
-    w = sign * (0.5 - rsum) * dv[cur] / dc[e]
-    col = np.where(side == 0, s - 1, sizes[ec[e, 0]] - 1 + s - 1)
-    eoe = np.full((ne, 2 * max_edges), -1, dtype=np.int64)
-    woe = np.zeros((ne, 2 * max_edges))
-    eoe[e, col] = cur
-    woe[e, col] = w
-    neoe = (sizes[ec[:, 0]] + sizes[ec[:, 1]] - 2).astype(np.int64)
-    return eoe, woe, neoe
 
 
 # ==================================================================================== file I/O
