@@ -5,6 +5,9 @@ Examples::
     sphcvt grid --resolution 120km --format mpas --out x1.40962.grid.nc
     sphcvt grid --refine 40,-100,1500,30,120 --format mpas --out rrm.nc --checkpoint rrm.npz
     sphcvt grid --cell-width cellWidthVsLatLon.nc --format scrip --out grid.scrip.nc
+    sphcvt grid --preset EC60to30 --target ocean --partitions 16,64
+    sphcvt grid --resolution 240km --target atmosphere --partitions 4   # x1.10242.grid.nc
+    sphcvt grid --planar-hex 40,40,10000 --periodic x --out planar.nc
 
 The width field is one of ``--resolution`` (quasi-uniform, e.g. ``120km``), ``--cell-width``
 (a NetCDF lon/lat tensor grid ``cellWidth(lat, lon)`` in km, MPAS-Tools' layout) or
@@ -21,6 +24,8 @@ from pathlib import Path
 
 from ..errors import InputError
 from ._common import add_progress_arguments, print_json, progress_bar
+from ._grid_mpas import (add_grid_mpas_arguments, add_grid_sources, apply_width_options,
+                         check_grid_mpas_arguments, preset_width, run_planar, write_grid_outputs)
 
 __all__ = ["register", "width_from_args", "run"]
 
@@ -40,10 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="NetCDF file with cellWidth(lat, lon) in km and lon, lat in degrees")
     src.add_argument("--refine", metavar="LAT,LON,RADIUS_KM,FINE_KM,COARSE_KM",
                      help="refined circle: centre, radius (km), fine and coarse widths (km)")
+    add_grid_sources(src)  # --preset, --planar-hex (sphcvt.cli._grid_mpas)
     p.add_argument("--transition-km", type=float, default=None,
                    help="tanh transition width for --refine (default 5 (coarse - fine))")
     p.add_argument("--format", default="mpas", choices=FORMATS, help="output format")
-    p.add_argument("--out", required=True, metavar="FILE", help="output NetCDF file")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="output NetCDF file (MPAS: default from --target)")
     p.add_argument("--quality", metavar="FILE.json", help="also write the quality report here")
     p.add_argument("--radius", type=float, default=None,
                    help="sphere radius in m (default 6371229, as MPAS)")
@@ -59,6 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="resume from --checkpoint if present")
     p.add_argument("--ellipsoid", action="store_true",
                    help="add WGS84 cell areas and edge lengths (MPAS format; slow, geographiclib)")
+    add_grid_mpas_arguments(p)  # --coast-refine, --periodic, --target, --partitions
     add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
     p.set_defaults(func=run)
@@ -81,7 +89,11 @@ def width_from_args(args: argparse.Namespace, radius: float):
     if args.resolution is not None:
         return res.quasi_uniform(res.parse_length_km(args.resolution))
     if args.cell_width is not None:
-        return res.from_netcdf(args.cell_width)
+        from ..grids.presets import width_from_spec
+
+        return width_from_spec(args.cell_width)  # NetCDF cellWidth(lat, lon) or module:function
+    if getattr(args, "preset", None) is not None:
+        return preset_width(args)
     lat, lon, r, fine, coarse = _floats(args.refine, 5, "--refine")
     return res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
                               earth_radius_m=radius)
@@ -100,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--resume needs --checkpoint FILE")
     if args.ellipsoid and args.format != "mpas":
         raise InputError("--ellipsoid is written to MPAS files only (use --format mpas)")
-    width = width_from_args(args, radius)
+    counts = check_grid_mpas_arguments(args)
+    if args.planar_hex is not None:
+        return run_planar(args, counts)
+    width = apply_width_options(args, width_from_args(args, radius))
     stop = StopRule(tol=args.tol, criterion="r_rms", max_evals=args.max_evals)
     bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
     try:
@@ -114,7 +129,11 @@ def run(args: argparse.Namespace) -> int:
     mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid,
                       history=f"sphcvt grid ({width.name}, {grid.report['method']})")
     writer = {"mpas": write_mpas, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
-    invariants = writer(mesh, args.out)
+    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
+        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
+        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+    else:
+        invariants = writer(mesh, args.out)
     quality = quality_report(mesh, width=width, diagram=grid.diagram)
     if args.quality:
         atomic_write_json(args.quality, quality)
