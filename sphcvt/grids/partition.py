@@ -112,10 +112,9 @@ def partition_mesh(mesh: MPASMesh, nparts: int, *, seed: int = 0,
     xadj, adjncy = graph_csr(mesh)
     if contiguous is None:
         contiguous = _connected(xadj, adjncy, mesh.n_cells) == 1
-    opts = pymetis.Options(seed=int(seed), ufactor=METIS_UFACTOR)
-    _, parts = pymetis.part_graph(nparts, xadj=xadj.astype(np.int32),
-                                  adjncy=adjncy.astype(np.int32), contiguous=bool(contiguous),
-                                  options=opts)
+    opts = pymetis.Options(seed=int(seed), ufactor=METIS_UFACTOR, contig=int(bool(contiguous)))
+    graph = pymetis.CSRAdjacency(xadj.astype(np.int32), adjncy.astype(np.int32))
+    _, parts = pymetis.part_graph(nparts, graph, options=opts)
     return np.asarray(parts, dtype=np.int64)
 
 

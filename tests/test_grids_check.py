@@ -1,0 +1,165 @@
+"""``sphcvt check`` on meshes no one here made (NCAR's x1/x16 grids), on an MPAS-Tools-style
+float32-limited file, on culled/regional/planar meshes, and on broken meshes."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from sphcvt.cli import main
+from sphcvt.grids import write_mpas
+from sphcvt.grids.check import canonical_mesh, check_mesh, mesh_precision
+from sphcvt.grids.mpas import read_mpas
+
+from _grids_helpers import random_mesh, small_mesh
+
+netCDF4 = pytest.importorskip("netCDF4")
+DATA = os.path.join(os.path.dirname(__file__), "data")
+X1 = os.path.join(DATA, "x1.2562.grid.nc")
+X16 = os.path.join(DATA, "x16.2562.grid.nc")
+
+
+@pytest.mark.parametrize("path", [X1, X16])
+def test_ncar_grids_pass_with_convention_warnings(path):
+    rep = check_mesh(path)
+    assert rep["ok"], rep["errors"]
+    assert rep["mesh"]["nCells"] == 2562 and rep["mesh"]["kind"] == "global sphere"
+    assert rep["conventions"] == {"padding": "repeat", "verticesOnCell": "cw-start"}
+    for w in ("padding", "verticesOnCell_convention", "longitude_range", "attributes"):
+        assert w in rep["warnings"]
+    # topology and the exact metrics of a double-precision file
+    assert rep["precision"] == "float64" and rep["tolerance"] == 1e-9
+    for name in ("edge_two_cells", "cells_across_edges", "kites_triangle", "kites_cell",
+                 "trisk_antisymmetry", "area_cells", "euler"):
+        assert rep["checks"][name]["ok"], name
+    assert rep["mesh"]["sphere_radius"] == pytest.approx(1.0)
+
+
+def test_x16_obtuse_triangles_are_a_warning():
+    rep = check_mesh(X16)
+    q = rep["quality"]
+    assert q["obtuse_triangles"] == 3 and "obtuse_triangles" in rep["warnings"]
+    assert q["polygons"]["7"] == 18  # heptagons
+    # unsigned kites at the obtuse triangles: areaCell differs from the polygon there only
+    c = rep["checks"]["areaCell_vs_coordinates"]
+    assert c["severity"] == "warning" and 1e-3 < c["value"] < 0.1
+    r = rep["resolution"]["gridSpacing_km"]
+    assert r["max"] / r["min"] > 10  # the 16:1 refinement (length ratio ~ 16^(1/4)... ~ 20)
+
+
+def test_canonical_mesh_fixes_ncar_conventions():
+    m = read_mpas(X1)
+    c, conv = canonical_mesh(m)
+    f = c.fields
+    used = np.arange(f["edgesOnCell"].shape[1])[None, :] < f["nEdgesOnCell"][:, None]
+    assert (f["edgesOnCell"][~used] == -1).all()
+    # verticesOnCell(j) is now the vertex shared by edges j and j+1
+    voe = f["verticesOnEdge"]
+    for cell in (0, 5, 100):
+        k = f["nEdgesOnCell"][cell]
+        for j in range(k):
+            e0, e1 = f["edgesOnCell"][cell, j], f["edgesOnCell"][cell, (j + 1) % k]
+            shared = set(voe[e0]) & set(voe[e1])
+            assert f["verticesOnCell"][cell, j] in shared
+
+
+def _float32_like(mesh):
+    """What MPAS-Tools' converter writes: metrics rounded to float32, stored as doubles."""
+    m = mesh.copy()
+    for k in ("dcEdge", "dvEdge", "areaCell", "areaTriangle", "kiteAreasOnVertex",
+              "weightsOnEdge", "angleEdge", "xVertex", "yVertex", "zVertex"):
+        m.fields[k] = m.fields[k].astype(np.float32).astype(float)
+    return m
+
+
+def test_float32_limited_file_passes_with_loose_tolerance(tmp_path):
+    m = _float32_like(small_mesh(3))
+    path = tmp_path / "mpas_tools_like.nc"
+    write_mpas(m, path, check=False)
+    rep = check_mesh(path)
+    assert rep["ok"], rep["errors"]
+    assert rep["precision"] == "float32-limited" and rep["tolerance"] == 1e-4
+    # the strict tolerance the old checker used refuses it
+    assert not check_mesh(path, rtol=1e-9)["ok"]
+    cls, tol, ev = mesh_precision(m)
+    assert cls == "float32-limited" and max(ev.values()) > 1e-12
+
+
+def test_our_meshes_pass_in_double_precision():
+    for m in (small_mesh(2), random_mesh()):
+        rep = check_mesh(m)
+        assert rep["ok"] and rep["precision"] == "float64", rep["errors"]
+    assert "obtuse_triangles" in check_mesh(random_mesh())["warnings"]
+
+
+def _broken(kind):
+    m = small_mesh(2).copy()
+    f = m.fields
+    if kind == "edgesOnCell":
+        f["edgesOnCell"][3, [0, 1]] = f["edgesOnCell"][3, [1, 0]]
+        return m, "cells_across_edges"
+    if kind == "edge_listed_twice":
+        f["edgesOnCell"][3, 0] = f["edgesOnCell"][3, 1]
+        return m, "edge_two_cells"
+    if kind == "cellsOnCell":
+        f["cellsOnCell"][5, 0] = f["cellsOnCell"][6, 0]
+        return m, "cells_across_edges"
+    if kind == "orientation":
+        f["cellsOnEdge"][7] = f["cellsOnEdge"][7, ::-1]
+        return m, "edge_orientation"
+    if kind == "range":
+        f["verticesOnEdge"][0, 0] = m.n_vertices + 4
+        return m, "index_ranges"
+    if kind == "dcEdge":
+        f["dcEdge"][11] *= 1.5
+        return m, "dcEdge_vs_coordinates"
+    if kind == "kites":
+        f["kiteAreasOnVertex"][4, 0] *= 1.1
+        return m, "kites_triangle"
+    raise ValueError(kind)
+
+
+@pytest.mark.parametrize("kind", ["edgesOnCell", "edge_listed_twice", "cellsOnCell",
+                                  "orientation", "range", "dcEdge", "kites"])
+def test_broken_meshes_fail_with_errors(kind):
+    m, name = _broken(kind)
+    rep = check_mesh(m)
+    assert not rep["ok"] and name in rep["errors"]
+
+
+def test_consistently_reversed_orientation_is_a_warning():
+    m = small_mesh(2).copy()
+    f = m.fields
+    f["cellsOnEdge"] = f["cellsOnEdge"][:, ::-1].copy()
+    f["verticesOnEdge"] = f["verticesOnEdge"][:, ::-1].copy()  # n and t both flip: still fine
+    assert check_mesh(m)["checks"]["edge_orientation"]["ok"]
+    f["verticesOnEdge"] = f["verticesOnEdge"][:, ::-1].copy()  # now every edge is reversed
+    rep = check_mesh(m)
+    assert rep["checks"]["edge_orientation"]["severity"] == "warning"
+    assert "edge_orientation" in rep["warnings"] and "edge_orientation" not in rep["errors"]
+
+
+def test_cli_exit_codes_and_json(tmp_path, capsys):
+    assert main(["check", X1]) == 0
+    out = capsys.readouterr().out
+    assert "PASS" in out and "warning" in out
+    assert main(["check", X16, "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["ok"] and rep["mesh"]["nCells"] == 2562
+    m, _ = _broken("edgesOnCell")
+    bad = tmp_path / "bad.nc"
+    write_mpas(m, bad, check=False)
+    assert main(["check", str(bad)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+    junk = tmp_path / "junk.nc"
+    junk.write_text("not netcdf")
+    assert main(["check", str(junk)]) == 2
+    assert "check: error:" in capsys.readouterr().err
+    assert main(["check", str(tmp_path / "missing.nc")]) == 2
+    other = tmp_path / "other.nc"
+    with netCDF4.Dataset(other, "w") as ds:
+        ds.createDimension("x", 3)
+        ds.createVariable("v", "f8", ("x",))[:] = [1, 2, 3]
+    assert main(["check", str(other)]) == 2
+    assert "not an MPAS mesh" in capsys.readouterr().err
