@@ -99,6 +99,9 @@ def periodic_planar_mesh(points, lx: float, ly: float, *, density=None,
     if P.ndim != 2 or P.shape[1] != 2 or len(P) < 3 or not np.isfinite(P).all():
         raise InputError(f"points must be a finite (n >= 3, 2) array, got shape {P.shape}")
     L = np.array([lx, ly])
+    # cell centres on the closed rectangle are stored as given (MPAS-Tools' hex meshes put the
+    # last staggered column at x = lx); the triangulation uses them wrapped into [0, l)
+    stored = np.where((P >= 0) & (P <= L), P, np.mod(P, L))
     P = np.mod(P, L)
     n = len(P)
     tri, off = _periodic_delaunay(P, L)
@@ -214,7 +217,7 @@ def periodic_planar_mesh(points, lx: float, ly: float, *, density=None,
     f: dict[str, np.ndarray] = {}
     zc, ze, zv = np.zeros(n), np.zeros(ne), np.zeros(nt)
     f["latCell"], f["lonCell"] = zc.copy(), zc.copy()
-    f["xCell"], f["yCell"], f["zCell"] = P[:, 0].copy(), P[:, 1].copy(), zc.copy()
+    f["xCell"], f["yCell"], f["zCell"] = stored[:, 0].copy(), stored[:, 1].copy(), zc.copy()
     f["indexToCellID"] = np.arange(n, dtype=np.int64)
     xe = np.mod(xe, L)
     f["latEdge"], f["lonEdge"] = ze.copy(), ze.copy()

@@ -34,6 +34,7 @@ once on a lon/lat grid fine enough for the refinement and interpolated bilinearl
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 import os
 import re
@@ -192,8 +193,6 @@ def from_function(spec: str) -> CellWidth:
     mod_name, _, fn_name = spec.rpartition(":")
     try:
         if mod_name.endswith(".py") and os.path.exists(mod_name):
-            import importlib.util
-
             sp = importlib.util.spec_from_file_location(
                 os.path.splitext(os.path.basename(mod_name))[0], mod_name)
             module = importlib.util.module_from_spec(sp)

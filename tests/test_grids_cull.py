@@ -1,0 +1,153 @@
+"""Culling: masks (built-in land/ocean, cullCell, lon/lat NetCDF, GeoJSON), MPAS-Tools'
+culled-mesh conventions, ``sphcvt check`` on the result, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sphcvt.cli import main
+from sphcvt.errors import InputError
+from sphcvt.grids import write_mpas
+from sphcvt.grids.check import check_mesh
+from sphcvt.grids.cull import cull_mask, cull_mesh
+from sphcvt.grids.invariants import circulation, reconstruct_tangential
+from sphcvt.grids.land import coastlines, distance_to_coast_km, is_land
+from sphcvt.grids.mpas import read_mpas
+
+from _grids_helpers import small_mesh
+
+netCDF4 = pytest.importorskip("netCDF4")
+
+
+def test_builtin_land_mask_knows_the_continents():
+    lon = np.array([2.35, -100.0, 135.0, 25.0, -60.0, 0.0, -150.0, 80.0, 0.0])
+    lat = np.array([48.85, 40.0, -25.0, 0.0, -10.0, 0.0, 0.0, -10.0, -85.0])
+    np.testing.assert_array_equal(is_land(lon, lat),
+                                  [True, True, True, True, True, False, False, False, True])
+    frac = is_land(*np.meshgrid(np.arange(-180, 180, 2.0), np.arange(-89, 90, 2.0))).mean()
+    assert 0.25 < frac < 0.40  # area-unweighted; land incl. Antarctica and lakes
+    d = distance_to_coast_km([-3.0, -30.0], [56.0, 0.0])
+    assert d[0] < 150 and d[1] > 500
+    c = coastlines()
+    assert c.shape[1] == 2 and np.isnan(c[:, 0]).any() and np.nanmax(np.abs(c[:, 1])) <= 90
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return small_mesh(4)
+
+
+def test_land_and_ocean_masks_are_complementary(mesh):
+    land = cull_mask(mesh, "land")
+    ocean = cull_mask(mesh, "ocean")
+    np.testing.assert_array_equal(land, ~ocean)
+    np.testing.assert_array_equal(cull_mask(mesh, "land", invert=True), ocean)
+    assert 0.2 < land.mean() < 0.45
+
+
+@pytest.mark.parametrize("mask", ["land", "ocean"])
+def test_culled_mesh_conventions(mesh, mask):
+    sub, info = cull_mesh(mesh, cull_mask(mesh, mask))
+    f = sub.fields
+    keep = info["maps"]["cells"]
+    assert sub.n_cells == mesh.n_cells - info["removed_cells"]
+    # MPAS-Tools' culler: the kept cell of a boundary edge comes first, 0 (-1) second
+    coe = f["cellsOnEdge"]
+    assert (coe[:, 0] >= 0).all() and (coe[:, 1] < 0).any()
+    # turned edges keep n x t . k > 0 and get angleEdge + pi
+    flipped = info["maps"]["flipped"]
+    assert len(flipped)
+    emap = info["maps"]["edge"]
+    d = (f["angleEdge"][emap[flipped]] - mesh["angleEdge"][flipped]) % (2 * np.pi)
+    np.testing.assert_allclose(d, np.pi, atol=1e-12)
+    # boundary fields
+    bv = f["boundaryVertex"]
+    np.testing.assert_array_equal(bv, (f["cellsOnVertex"] < 0).any(axis=1))
+    assert bv.any() and not bv.all()
+    np.testing.assert_array_equal(f["boundaryEdge"], coe[:, 1] < 0)
+    # kites of removed cells are 0 and areaTriangle is what is left
+    np.testing.assert_allclose(f["areaTriangle"], f["kiteAreasOnVertex"].sum(axis=1))
+    assert (f["kiteAreasOnVertex"][f["cellsOnVertex"] < 0] == 0).all()
+    np.testing.assert_array_equal(f["areaCell"], mesh["areaCell"][keep])
+    rep = check_mesh(sub)
+    assert rep["ok"], rep["errors"]
+    assert rep["mesh"]["kind"].startswith("sphere with boundaries")
+
+
+def test_trisk_stays_consistent_after_culling(mesh):
+    """Interior edges keep the geostrophic identity; flipped edges change sign coherently."""
+    sub, info = cull_mesh(mesh, cull_mask(mesh, "land"))
+    f = sub.fields
+    V = sub.vertex_xyz / sub.radius
+    psi = V[:, 2] + 0.3 * V[:, 0] * V[:, 1]
+    voe = f["verticesOnEdge"]
+    u = (psi[voe[:, 1]] - psi[voe[:, 0]]) / f["dvEdge"]
+    circ = circulation(sub, reconstruct_tangential(sub, u))
+    # vertices none of whose edges' stencils were cut: all three edges interior with
+    # interior neighbours
+    interior_edge = f["cellsOnEdge"][:, 1] >= 0
+    full = ~f["boundaryVertex"].astype(bool)
+    eoe = f["edgesOnEdge"]
+    stencil_ok = np.array([interior_edge[eoe[e][eoe[e] >= 0]].all() for e in range(sub.n_edges)])
+    good = full & interior_edge[f["edgesOnVertex"]].all(axis=1) \
+        & stencil_ok[f["edgesOnVertex"]].all(axis=1)
+    scale = np.abs(u).max() * f["dcEdge"].mean() * 3
+    assert good.sum() > 100
+    assert np.abs(circ[good]).max() / scale < 1e-9
+
+
+def test_cullcell_netcdf_and_geojson_masks(mesh, tmp_path):
+    path = tmp_path / "base.nc"
+    write_mpas(mesh, path)
+    lat = np.degrees(mesh["latCell"])
+    with netCDF4.Dataset(path, "a") as ds:
+        v = ds.createVariable("cullCell", "i4", ("nCells",))
+        v[:] = (lat > 30).astype(np.int32)
+    back = read_mpas(path, extra=("cullCell",))
+    np.testing.assert_array_equal(cull_mask(back, "cullCell"), lat > 30)
+    # lon/lat mask on a 1-degree grid: remove the southern hemisphere
+    mpath = tmp_path / "mask.nc"
+    with netCDF4.Dataset(mpath, "w") as ds:
+        ds.createDimension("lat", 180)
+        ds.createDimension("lon", 360)
+        ds.createVariable("lat", "f8", ("lat",))[:] = np.arange(-89.5, 90, 1.0)
+        ds.createVariable("lon", "f8", ("lon",))[:] = np.arange(0.5, 360, 1.0)
+        ds.createVariable("landmask", "i1", ("lat", "lon"))[:] = (
+            np.arange(-89.5, 90, 1.0)[:, None] < 0).astype(np.int8) * np.ones((1, 360), np.int8)
+    np.testing.assert_array_equal(cull_mask(mesh, str(mpath)), lat < 0)
+    g = tmp_path / "box.geojson"
+    g.write_text(json.dumps({"type": "Polygon", "coordinates": [[[-30, -30], [30, -30],
+                                                                 [30, 30], [-30, 30],
+                                                                 [-30, -30]]]}))
+    lon = (np.degrees(mesh["lonCell"]) + 180) % 360 - 180
+    box = (np.abs(lon) < 30) & (np.abs(lat) < 30)
+    np.testing.assert_array_equal(cull_mask(mesh, str(g)), box)
+    sub, _ = cull_mesh(mesh, ~cull_mask(mesh, str(g)))  # keep the box only
+    assert sub.n_cells == box.sum() and check_mesh(sub)["ok"]
+
+
+def test_cull_refuses_empty_and_full_masks(mesh):
+    with pytest.raises(InputError, match="no cell"):
+        cull_mesh(mesh, np.zeros(mesh.n_cells, bool))
+    with pytest.raises(InputError, match="every cell"):
+        cull_mesh(mesh, np.ones(mesh.n_cells, bool))
+    with pytest.raises(InputError, match="mask must be"):
+        cull_mask(mesh, "swamp")
+
+
+def test_cli_cull(mesh, tmp_path, capsys):
+    base = tmp_path / "base_mesh.nc"
+    write_mpas(mesh, base)
+    out = tmp_path / "culled_mesh.nc"
+    assert main(["cull", str(base), "--mask", "land", "--out", str(out), "--quiet"]) == 0
+    assert (tmp_path / "graph.info").exists()
+    assert main(["check", str(out)]) == 0
+    culled = read_mpas(out)
+    assert culled.n_cells == mesh.n_cells - int(cull_mask(mesh, "land").sum())
+    capsys.readouterr()
+    assert main(["cull", str(base), "--mask", "cullCell"]) == 2
+    assert "cullCell" in capsys.readouterr().err
+    assert main(["cull", str(base), "--mask", str(tmp_path / "none.geojson")]) == 2
+    assert main(["cull", str(base), "--mask", "marsh"]) == 2
+    assert "--mask" in capsys.readouterr().err
