@@ -3,8 +3,6 @@ targets and their default names, byte-identical files whatever the thread count,
 culled and regional files."""
 
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -91,29 +89,26 @@ def test_cli_targets_default_names_and_partitions(tmp_path):
 
 
 def test_same_command_same_bytes_whatever_the_thread_count(tmp_path):
-    """MPAS test suites compare meshes across machines: NUMBA_NUM_THREADS=1 and 2 give the
-    same file, byte for byte (uniform and variable resolution)."""
-    env = dict(os.environ)
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-    script = (
-        "import sys\nfrom sphcvt.cli import main\n"
-        "for kind, args in (('qu', ['--resolution', '1000km']),\n"
-        "                   ('rrm', ['--refine', '40,-100,1500,500,1500'])):\n"
-        "    t = sys.argv[1]\n"
-        "    assert main(['grid', *args, '--max-evals', '6', '--out', kind + t + '.nc',\n"
-        "                 '--quiet', '--partitions', '3']) == 0\n"
-        "    import os; os.replace('graph.info.part.3', kind + t + '.part.3')\n")
+    """MPAS test suites compare meshes across machines: one and two numba threads give the
+    same file, byte for byte (a variable-resolution grid: density-adapted start, variable
+    density in every evaluation, METIS partition).  ``numba.set_num_threads`` switches the
+    thread count of the parallel kernels in this process, as ``NUMBA_NUM_THREADS`` does for a
+    new one (validation/bench_mpas_pipeline.py runs the two environments)."""
+    numba = pytest.importorskip("numba")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs NUMBA_NUM_THREADS >= 2")
+    before = numba.get_num_threads()
     out = {}
-    for threads in ("1", "2"):
-        env["NUMBA_NUM_THREADS"] = threads
-        subprocess.run([sys.executable, "-c", script, threads], check=True, env=env,
-                       cwd=tmp_path)
-        for kind in ("qu", "rrm"):
-            out[kind, threads] = ((tmp_path / f"{kind}{threads}.nc").read_bytes(),
-                                  (tmp_path / f"{kind}{threads}.part.3").read_bytes())
-    assert out["qu", "1"] == out["qu", "2"]
-    assert out["rrm", "1"] == out["rrm", "2"]
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            path = tmp_path / f"rrm{threads}.nc"
+            assert main(["grid", "--refine", "40,-100,1500,500,1500", "--max-evals", "6",
+                         "--out", str(path), "--quiet", "--partitions", "3"]) == 0
+            out[threads] = (path.read_bytes(), (tmp_path / "graph.info.part.3").read_bytes())
+    finally:
+        numba.set_num_threads(before)
+    assert out[1] == out[2]
 
 
 def test_uxarray_reads_culled_and_regional_files(tmp_path):

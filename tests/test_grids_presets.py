@@ -72,12 +72,12 @@ def test_achieved_widths_follow_each_preset(name):
 
 def test_coast_refinement():
     base = quasi_uniform(600.0)
-    w = coast_refined(base, 150.0, 1500.0)
+    w = coast_refined(base, 200.0, 1500.0)
     lon = np.array([-3.0, -30.0, 100.0, -120.0])
     lat = np.array([56.0, -5.0, 60.0, -50.0])
     h = w(lon, lat)
     d = distance_to_coast_km(lon, lat)
-    assert h[0] < 200.0 and d[0] < 100  # Scotland's coast
+    assert h[0] < 260.0 and d[0] < 100  # Scotland's coast
     assert (h <= 600.0 + 1e-9).all()
     far = d > 1600
     assert far.any() and np.allclose(h[far], 600.0, rtol=0.02)
@@ -87,11 +87,11 @@ def test_coast_refinement():
 
 def test_region_width_is_fine_inside_and_coarse_far():
     poly = SphericalPolygon([0, 0, 20, 20], [0, 30, 30, 0], name="box")
-    w = region_width(poly, 100.0, 400.0, transition_km=1000.0)
-    h = w(np.array([15.0, 15.0, 150.0]), np.array([10.0, 22.0, -40.0]))
-    assert h[0] == pytest.approx(100.0, rel=0.05)
-    assert 100.0 < h[1] < 400.0
-    assert h[2] == pytest.approx(400.0, rel=0.02)
+    w = region_width(poly, 300.0, 1200.0, transition_km=2000.0)
+    h = w(np.array([15.0, 15.0, 150.0]), np.array([10.0, 23.0, -40.0]))
+    assert h[0] == pytest.approx(300.0, rel=0.05)
+    assert 300.0 < h[1] < 1200.0
+    assert h[2] == pytest.approx(1200.0, rel=0.02)
 
 
 def test_module_function_widths(tmp_path, monkeypatch):

@@ -258,9 +258,11 @@ class SphericalPolygon(Region):
                 raise InputError(f"the polygon intersects itself (sides {int(k[0]) + lo + 1} "
                                  f"and {int(k[1]) + 1} cross)")
 
-    def contains(self, xyz, chunk: int = 4096):
+    def contains(self, xyz, chunk: int | None = None):
         xyz = np.asarray(xyz, dtype=float)
         a, b = self.vertices, np.roll(self.vertices, -1, axis=0)
+        if chunk is None:  # ~ 2**21 point-side pairs at a time (a few tens of MB)
+            chunk = max(256, 2**21 // len(a))
         out = np.empty(len(xyz), dtype=bool)
         ref = self.reference
         for lo in range(0, len(xyz), chunk):
