@@ -637,12 +637,12 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
             if name not in ds.variables:
                 continue
             data = np.asarray(ds.variables[name][:])
-            if kind == "index":
-                data = data.astype(np.int64) - 1
+            if kind == "index":  # int32 as in the file (half the memory of int64)
+                data = data.astype(np.int32) - np.int32(1)
             elif kind == "i4":
-                data = data.astype(np.int64)
+                data = data.astype(np.int32)
             else:
-                data = data.astype(float)
+                data = data.astype(float, copy=False)
             fields[name] = data
         for name in extra:
             if name in ds.variables and name not in fields:

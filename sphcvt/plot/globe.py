@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["GlobeLayer", "globe_mesh", "edge_mesh", "render_globe", "render_globes",
-           "camera_vectors", "MARGIN"]
+           "camera_vectors", "MARGIN", "coastline_mesh"]
 
 #: half the panel height, in sphere radii, at zoom 1
 MARGIN = 1.05
@@ -146,6 +146,23 @@ def edge_mesh(diagram, *, segments: int | None = None, lift: float = 1.002):
     return pv.PolyData(pts, lines=lines)
 
 
+def coastline_mesh(radius: float = 1.0, *, lift: float = 1.003):
+    """The built-in coastlines (:func:`sphcvt.grids.land.coastlines`) as polylines just above
+    the sphere of ``radius`` (pyvista ``PolyData``)."""
+    import pyvista as pv
+
+    from ..density import lonlat_to_xyz
+    from ..grids.land import coastlines
+
+    xy = coastlines().astype(float)
+    good = ~np.isnan(xy[:, 0])
+    pts = np.zeros((len(xy), 3))
+    pts[good] = radius * lift * lonlat_to_xyz(xy[good, 0], xy[good, 1])
+    start = np.flatnonzero(good[:-1] & good[1:])
+    lines = np.stack([np.full(start.size, 2), start, start + 1], 1).ravel()
+    return pv.PolyData(pts, lines=lines)
+
+
 def camera_vectors(view: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit vectors (toward the camera, screen up, screen right) for a view from lon/lat (deg)."""
     lon, lat = np.radians(view[0]), np.radians(view[1])
@@ -211,7 +228,8 @@ def _cell_arrays(layer: GlobeLayer) -> tuple[np.ndarray | None, np.ndarray | Non
 def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bool, edge_color,
                edge_width: float, show_generators: bool, generator_color, point_size: float,
                surface_color, nan_color, lighting: bool, subdivisions, view, zoom: float,
-               text_color, title_size: int) -> None:
+               text_color, title_size: int, coastlines: bool = False,
+               coastline_color="black") -> None:
     import pyvista as pv
 
     values, colors = arrays
@@ -241,6 +259,9 @@ def _add_globe(plotter, layer: GlobeLayer, arrays, *, cmap, clim, show_edges: bo
     if show_edges:
         plotter.add_mesh(edge_mesh(layer.diagram, segments=subdivisions), color=edge_color,
                          line_width=edge_width, lighting=False)
+    if coastlines:
+        plotter.add_mesh(coastline_mesh(layer.diagram.radius), color=coastline_color,
+                         line_width=2.0, lighting=False)
     if show_generators:
         plotter.add_points(pv.PolyData(layer.diagram.points * 1.004), color=generator_color,
                            point_size=point_size, render_points_as_spheres=False,
@@ -295,7 +316,8 @@ def _screenshot(plotter, path) -> np.ndarray:
 _STYLE_DEFAULTS = dict(cmap="viridis", clim=None, show_edges=True, edge_color="black",
                        edge_width=1.0, show_generators=False, generator_color="black",
                        point_size=4.0, surface_color="lightgray", nan_color="magenta",
-                       lighting=True, subdivisions=None, text_color="black", title_size=12)
+                       lighting=True, subdivisions=None, text_color="black", title_size=12,
+                       coastlines=False, coastline_color="black")
 
 
 def render_globe(diagram, *, cell_values=None, cell_colors=None, path=None,

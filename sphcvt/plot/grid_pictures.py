@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 __all__ = ["cell_polygons_lonlat", "lonlat_map", "globe_picture", "quality_histograms",
-           "cell_width_km"]
+           "cell_width_km", "draw_coastlines", "region_map"]
 
 
 def _save_figure(fig, path: str | os.PathLike, dpi: int) -> None:
@@ -79,6 +79,9 @@ def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
     for c, pole in ((int(np.argmax(z)), 90.0), (int(np.argmin(z)), -90.0)):
         m = int(sides[c])
         lo, la = lon_v[voc[c, :m]], lat_v[voc[c, :m]]
+        turn = ((np.diff(np.concatenate([lo, lo[:1]])) + 180.0) % 360.0 - 180.0).sum()
+        if abs(turn) < 180.0:  # the cell does not hold the pole (a regional or culled mesh)
+            continue
         order = np.argsort(lo)
         lo, la = lo[order], la[order]
         # where the straight side from the last vertex to the first (+360) meets lon = 180,
@@ -116,7 +119,7 @@ def cell_polygons_lonlat(mesh) -> tuple[np.ndarray, np.ndarray]:
 
 def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = None,
                label: str = "cell width (km)", title: str | None = None, dpi: int = 150,
-               edges: bool | None = None) -> None:
+               edges: bool | None = None, coastlines: bool = True) -> None:
     """A lon/lat map of the cells coloured by ``values`` (default: cell width in km), PNG.
 
     Parameters
@@ -133,6 +136,8 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
         Resolution.
     edges : bool, optional
         Draw cell edges (default: when there are at most 20 000 cells).
+    coastlines : bool, optional
+        Draw the built-in coastlines (:func:`draw_coastlines`).
     """
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
@@ -155,6 +160,8 @@ def lonlat_map(mesh, path: str | os.PathLike, *, values: np.ndarray | None = Non
                           linewidths=0.2 if edges else 0.05, antialiased=True)
     coll.set_clim(lo, hi)
     ax.add_collection(coll)
+    if coastlines:
+        draw_coastlines(ax)
     ax.set_xlim(-180, 180)
     ax.set_ylim(-90, 90)
     ax.set_aspect("equal")
@@ -207,7 +214,12 @@ def globe_picture(mesh, path: str | os.PathLike, *, values: np.ndarray | None = 
     style.setdefault("cmap", perceptual_colormap())
     style.setdefault("show_edges", mesh.n_cells <= 10000)
     style.setdefault("edge_width", 0.5)
-    style.setdefault("lighting", False)  # exact colours: shading would break the uniform scale
+    style.setdefault("lighting", True)  # lit (lighting=False: exact, unshaded colours)
+    style.setdefault("coastlines", True)  # the built-in coastlines (sphcvt.grids.land)
+    style.setdefault("coastline_color", (0.55, 0.0, 0.25))
+    style.setdefault("edge_color", (0.3, 0.3, 0.3))
+    style.setdefault("title", f"{mesh.n_cells} cells")
+    style.setdefault("zoom", 0.88)  # room for the title and the colour bar
     lo, hi = float(vals.min()), float(vals.max())
     if hi - lo < 1e-9 * max(abs(hi), 1.0):
         lo, hi = lo - 0.5, hi + 0.5
@@ -247,5 +259,113 @@ def quality_histograms(mesh, path: str | os.PathLike, *, width=None, dpi: int = 
         if "angle (degrees)" in name:
             ax.axvline(90.0, color="0.2", lw=0.8, ls="--")
     fig.suptitle(f"mesh quality, {mesh.n_cells} cells")
+    fig.tight_layout()
+    _save_figure(fig, path, dpi)
+
+
+# ----------------------------------------------------------------------- coastlines, regions
+def draw_coastlines(ax, *, shift: float = 0.0, color=(0.05, 0.05, 0.05), linewidth: float = 0.5,
+                    **kw) -> None:
+    """Draw the built-in coastlines (:func:`sphcvt.grids.land.coastlines`) on a lon/lat axes.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Axes in longitude (degrees east) / latitude (degrees).
+    shift : float, optional
+        Centre longitude of the axes: coastlines are drawn in ``[shift - 180, shift + 180)``.
+    """
+    from matplotlib.collections import LineCollection
+
+    from ..grids.land import coastlines
+
+    xy = coastlines().astype(float)
+    lon = (xy[:, 0] - shift + 180.0) % 360.0 - 180.0 + shift
+    lat = xy[:, 1]
+    # split at the NaN separators and where a line jumps across the map's edge
+    jump = np.abs(np.diff(lon)) > 180.0
+    breaks = np.isnan(lon)
+    breaks[1:] |= jump
+    seg_id = np.cumsum(breaks)
+    good = ~np.isnan(lon)
+    lines = [np.stack([lon[good & (seg_id == k)], lat[good & (seg_id == k)]], 1)
+             for k in np.unique(seg_id[good])]
+    lines = [ln for ln in lines if len(ln) > 1]
+    ax.add_collection(LineCollection(lines, colors=[color], linewidths=linewidth, zorder=3, **kw))
+
+
+def _region_extent(mesh) -> tuple[float, float, float, float, float]:
+    """(centre lon, lon_min, lon_max, lat_min, lat_max) framing the cells, dateline-safe."""
+    lon = np.degrees(mesh.fields["lonCell"])
+    lat = np.degrees(mesh.fields["latCell"])
+    z = np.exp(1j * np.radians(lon))
+    centre = float(np.degrees(np.angle(z.mean()))) if abs(z.mean()) > 1e-6 else 0.0
+    rel = (lon - centre + 180.0) % 360.0 - 180.0
+    pad = 2.0
+    lo, hi = rel.min() - pad, rel.max() + pad
+    if hi - lo > 300.0 or lat.max() > 88.0 or lat.min() < -88.0:
+        centre, lo, hi = 0.0, -180.0, 180.0  # (nearly) global or polar: the whole map
+    return centre, centre + lo, centre + hi, max(-90.0, lat.min() - pad), min(90.0, lat.max() + pad)
+
+
+def region_map(mesh, path: str | os.PathLike, *, title: str | None = None, dpi: int = 150,
+               coastlines: bool = True) -> None:
+    """A lon/lat map of a regional or culled mesh with its boundary layers coloured, PNG.
+
+    Regional meshes are coloured by ``bdyMaskCell`` (0 inside, 1-5 relaxation, 6-7 specified:
+    distinct colours per layer), culled meshes by ``boundaryCell`` (the cells on the new
+    boundary); the view frames the cells (across the dateline too) and carries the built-in
+    coastlines.
+    """
+    from matplotlib.collections import PolyCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    from .colours import qualitative_palette
+
+    f = mesh.fields
+    if "bdyMaskCell" in f:
+        cls = np.asarray(f["bdyMaskCell"], dtype=int)
+        names = ["inside"] + [f"relaxation {k}" for k in range(1, 6)] + \
+            [f"specified {k}" for k in (6, 7)]
+    else:
+        if "boundaryCell" in f:
+            cls = np.asarray(f["boundaryCell"], dtype=int)
+        else:
+            from ..grids.subset import boundary_fields
+
+            cls = boundary_fields(mesh)["boundaryCell"]
+        names = ["interior", "boundary cell"]
+    k = max(int(cls.max()) + 1, 2)
+    palette = [(0.86, 0.88, 0.90)] + [tuple(c) for c in qualitative_palette(
+        max(k - 1, 1), lightness=0.62, chroma=0.14)]
+    cmap = ListedColormap(palette[:k])
+    centre, lon0, lon1, lat0, lat1 = _region_extent(mesh)
+    polys, cells = cell_polygons_lonlat(mesh)
+    # move the polygons next to the map's centre longitude
+    if centre != 0.0:
+        shift_poly = np.round((polys[:, :, 0].mean(axis=1) - centre) / 360.0) * 360.0
+        polys = polys.copy()
+        polys[:, :, 0] -= shift_poly[:, None]
+    fig = Figure(figsize=(10, 6))
+    ax = fig.add_subplot(1, 1, 1)
+    coll = PolyCollection(polys, array=cls[cells].astype(float), cmap=cmap,
+                          edgecolors=(0.2, 0.2, 0.2, 0.6) if mesh.n_cells <= 30000 else "face",
+                          linewidths=0.2)
+    coll.set_clim(-0.5, k - 0.5)
+    ax.add_collection(coll)
+    if coastlines:
+        draw_coastlines(ax, shift=centre)
+    ax.set_xlim(lon0, lon1)
+    ax.set_ylim(lat0, lat1)
+    ax.set_aspect(1.0 / max(np.cos(np.radians(0.5 * (lat0 + lat1))), 0.2))
+    ax.set_xlabel("longitude (degrees)")
+    ax.set_ylabel("latitude (degrees)")
+    ax.set_title(title or f"{mesh.n_cells} cells")
+    present = sorted(set(np.unique(cls).tolist()))
+    ax.legend(handles=[Patch(facecolor=palette[i], edgecolor="0.3", label=names[i])
+                       for i in present if i < len(names)], loc="upper right", fontsize=7,
+              framealpha=0.85)
     fig.tight_layout()
     _save_figure(fig, path, dpi)
