@@ -80,8 +80,8 @@ def test_cli_targets_default_names_and_partitions(tmp_path):
     finally:
         os.chdir(cwd)
     names = set(os.listdir(tmp_path))
-    assert {"x1.162.grid.nc", "x1.162.graph.info", "x1.162.graph.info.part.2",
-            "x1.162.graph.info.part.4", "base_mesh.nc"} <= names
+    assert {"x1.162.grid.nc", "graph.info", "graph.info.part.2", "graph.info.part.4",
+            "base_mesh.nc"} <= names
     with netCDF4.Dataset(tmp_path / "x1.162.grid.nc") as ds:
         assert float(ds.sphere_radius) == 1.0
     with netCDF4.Dataset(tmp_path / "base_mesh.nc") as ds:

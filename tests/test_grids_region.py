@@ -271,6 +271,12 @@ def test_cli_region(tmp_path, capsys):
     assert main(["region", X1, "--polygon", str(pts)]) == 2
     assert "--polygon" in capsys.readouterr().err
     assert main(["region", str(tmp_path / "nope.nc"), "--circle", "0,0,100"]) == 2
+    assert main(["region", "--circle", "0,0,100"]) == 2  # neither GRID nor --scvt
+    assert "--scvt" in capsys.readouterr().err
+    lam = tmp_path / "lam.grid.nc"
+    assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
+                 "--max-evals", "4", "--out", str(lam), "--quiet"]) == 0
+    assert main(["check", str(lam)]) == 0
 
 
 def test_regional_scvt_generated_directly():

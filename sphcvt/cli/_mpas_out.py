@@ -72,10 +72,11 @@ def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_n
 
 
 def graph_name(out, target=None, *, named: bool = False) -> str:
-    """``graph.info``, or ``<stem>.graph.info`` for atmosphere meshes and regions (MPAS-A's
-    ``x1.40962.graph.info.part.N`` and MPAS-Limited-Area's ``<region>.graph.info``), the stem
-    being the file name without ``.grid.nc`` / ``.nc``."""
-    if target != "atmosphere" and not named:
+    """``graph.info`` (what MPAS-Tools' converter writes and MPAS-O reads by default), or
+    ``<stem>.graph.info`` for regions (MPAS-Limited-Area's ``<region>.graph.info``), the stem
+    being the file name without ``.grid.nc`` / ``.nc``.  (MPAS-A runs name the parts with
+    ``config_block_decomp_file_prefix``, e.g. ``'graph.info.part.'``.)"""
+    if not named:
         return "graph.info"
     base = os.path.basename(str(out))
     for suffix in (".grid.nc", ".static.nc", ".nc"):
