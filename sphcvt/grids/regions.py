@@ -546,8 +546,6 @@ def select_cells(mesh, region: Region) -> np.ndarray:
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    from .subset import cell_adjacency
-
     X = mesh.cell_xyz
     U = X / np.linalg.norm(X, axis=1)[:, None]
     if region.analytic:
@@ -571,18 +569,19 @@ def select_cells(mesh, region: Region) -> np.ndarray:
         out[bi] = region.contains(U[bi])
     rest = ~band
     if rest.any():
-        adj = cell_adjacency(mesh)
+        from scipy.sparse import csr_matrix
+
+        # the cell graph without the band: band cells become isolated (their own component)
+        a, b = coe[ok, 0].astype(np.int64), coe[ok, 1].astype(np.int64)
+        keep = rest[a] & rest[b]
+        a, b = a[keep], b[keep]
+        n = mesh.n_cells
+        g = csr_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
+        ncomp, labels = connected_components(g, directed=False)
         ri = np.flatnonzero(rest)
-        sub = adj[ri][:, ri]
-        ncomp, labels = connected_components(sub, directed=False)
-        reps = _first_of_each(ri, labels, ncomp)  # one cell of each component
-        inside = region.contains(U[reps])
-        out[ri] = inside[labels]
+        lab = labels[ri]
+        uniq, first = np.unique(lab, return_index=True)  # one cell of each component
+        inside = np.zeros(ncomp, dtype=bool)
+        inside[uniq] = region.contains(U[ri[first]])
+        out[ri] = inside[lab]
     return out
-
-
-def _first_of_each(ri, labels, ncomp):
-    first = np.full(ncomp, -1, dtype=np.int64)
-    order = np.arange(len(labels))[::-1]
-    first[labels[order]] = ri[order]
-    return first
