@@ -538,7 +538,8 @@ def select_cells(mesh, region: Region) -> np.ndarray:
     """Cells of ``mesh`` whose centre lies in ``region``, ``(nCells,)`` bool.
 
     Closed-form regions test every centre.  Polygons test only the cells near their boundary
-    (within the largest ``dcEdge`` of the boundary points, found with a KD-tree) one by one;
+    (within the largest ``dcEdge`` of points along it, found with a KD-tree of those points)
+    one by one;
     the other cells form connected groups that lie wholly on one side (two neighbours on
     opposite sides have a centre within ``dcEdge / 2`` of the boundary), and one cell decides
     each group.  The work is about linear in the number of cells, whatever the polygon.
@@ -555,14 +556,12 @@ def select_cells(mesh, region: Region) -> np.ndarray:
     ok = (coe >= 0).all(axis=1)
     h = float(mesh.fields["dcEdge"][ok].max()) / R if ok.any() else 0.1
     pts = region.boundary_points(h)
-    tree = cKDTree(U)
-    near = tree.query_ball_point(pts, r=1.2 * h, return_sorted=False)
-    band = np.zeros(mesh.n_cells, dtype=bool)
-    if len(near):
-        idx = np.concatenate([np.asarray(a, dtype=np.int64) for a in near])
-        band[idx] = True
-    # each cell nearest to a boundary point belongs to the band as well
-    band[tree.query(pts)[1]] = True
+    # the band: cells within 1.2 h (chord) of a boundary point (points <= h apart, so every
+    # cell within h of the boundary, and the cell holding each boundary point, are in it);
+    # the tree is built on the boundary points, so the cost is one cheap query per cell
+    tree = cKDTree(pts)
+    dist, _ = tree.query(U, distance_upper_bound=1.2 * h)
+    band = np.isfinite(dist)
     out = np.zeros(mesh.n_cells, dtype=bool)
     bi = np.flatnonzero(band)
     if len(bi):
