@@ -25,7 +25,8 @@ def test_ncar_grids_pass_with_convention_warnings(path):
     rep = check_mesh(path)
     assert rep["ok"], rep["errors"]
     assert rep["mesh"]["nCells"] == 2562 and rep["mesh"]["kind"] == "global sphere"
-    assert rep["conventions"] == {"padding": "repeat", "verticesOnCell": "cw-start"}
+    assert rep["conventions"] == {"padding": "repeat", "verticesOnCell": "cw-start",
+                                  "boundary_edges": "kept-first"}
     for w in ("padding", "verticesOnCell_convention", "longitude_range", "attributes"):
         assert w in rep["warnings"]
     # topology and the exact metrics of a double-precision file
@@ -163,3 +164,20 @@ def test_cli_exit_codes_and_json(tmp_path, capsys):
         ds.createVariable("v", "f8", ("x",))[:] = [1, 2, 3]
     assert main(["check", str(other)]) == 2
     assert "not an MPAS mesh" in capsys.readouterr().err
+
+
+def test_mpas_limited_area_style_boundary_edges_are_a_warning():
+    """MPAS-Limited-Area keeps cellsOnEdge(1) = 0 where the first cell was cut away."""
+    from sphcvt.grids.region import regional_mesh
+    from sphcvt.grids.regions import Circle
+
+    sub, info = regional_mesh(small_mesh(3), Circle(0.0, 0.0, 2000.0), layers=2)
+    m = sub.copy()
+    f = m.fields
+    flipped = info["maps"]["edge"][info["maps"]["flipped"]]
+    f["cellsOnEdge"][flipped] = f["cellsOnEdge"][flipped][:, ::-1]
+    f["verticesOnEdge"][flipped] = f["verticesOnEdge"][flipped][:, ::-1]
+    rep = check_mesh(m)
+    assert rep["ok"], rep["errors"]
+    assert "boundary_edges" in rep["warnings"]
+    assert rep["conventions"]["boundary_edges"] == "first-missing"

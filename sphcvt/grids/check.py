@@ -181,6 +181,18 @@ def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
     conv["padding"] = ("zero" if styles == {"zero"} else
                        "repeat" if "other" not in styles else "other")
 
+    # boundary edges whose first cell is the missing one (MPAS-Limited-Area leaves them so):
+    # turn them round (cells and vertices, so n x t . k keeps its sign)
+    coe = f["cellsOnEdge"]
+    first_missing = (coe[:, 0] < 0) & (coe[:, 1] >= 0)
+    conv["boundary_edges"] = "first-missing" if first_missing.any() else "kept-first"
+    if first_missing.any():
+        f["cellsOnEdge"] = coe.copy()
+        f["cellsOnEdge"][first_missing] = coe[first_missing][:, ::-1]
+        voe = f["verticesOnEdge"].copy()
+        voe[first_missing] = voe[first_missing][:, ::-1]
+        f["verticesOnEdge"] = voe
+
     # verticesOnCell against the ends of edgesOnCell
     eoc, voc = f["edgesOnCell"], f["verticesOnCell"]
     voe = f["verticesOnEdge"]
@@ -304,6 +316,10 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
 
     mesh, conv = canonical_mesh(raw)
     f = mesh.fields
+    R.add("boundary_edges", conv["boundary_edges"] == "kept-first", "warning",
+          "" if conv["boundary_edges"] == "kept-first" else "boundary edges with "
+          "cellsOnEdge(1) = 0 (MPAS-Limited-Area's cut); MPAS-Tools' culler puts the kept cell "
+          "first")
     R.add("padding", conv["padding"] == "zero", "warning",
           {"zero": "", "repeat": "padding beyond nEdgesOnCell repeats indices of the cell "
            "(NCAR's older grids); the specification pads with 0",
