@@ -67,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ValueError(f"--mask {m}: {exc}") from None
     info.pop("maps", None)
+    del mesh, cull  # the input mesh is not needed any more (large meshes)
     written = write_mpas_outputs(sub, args, counts=counts,
                                  default_name=None if args.target else "culled_mesh.nc")
     if args.picture:

@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         mesh, info = regional_mesh(glob, region, layers=args.layers)
         timings["cut"] = time.perf_counter() - t
-        del glob
+        del glob  # the input mesh is not needed any more (large meshes)
     info.pop("maps", None)
     t = time.perf_counter()
     if args.out is None:

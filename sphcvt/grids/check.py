@@ -154,7 +154,8 @@ def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
         ``"padding"``: ``"zero"``, ``"repeat"`` (indices of the cell itself) or ``"other"``; ``"verticesOnCell"``:
         ``"ccw-end"``, ``"cw-start"`` or ``"inconsistent"``.
     """
-    m = mesh.copy()
+    # a shallow copy: only the arrays rewritten below are new (large meshes stay affordable)
+    m = MPASMesh(radius=mesh.radius, fields=dict(mesh.fields), attrs=dict(mesh.attrs))
     f = m.fields
     used = _used(f)
     conv = {}
@@ -535,27 +536,43 @@ def _cells_at_obtuse(mesh, X, cov, has) -> np.ndarray:
     return out
 
 
-def _antisymmetry(f) -> float:
+def _antisymmetry(f, *, chunk: int = 8_000_000) -> float:
+    """max |W(e,e') + W(e',e)| / max |W|, W = weightsOnEdge dcEdge / dvEdge, over the pairs
+    present both ways (a boundary stencil cut by a region has no partner and is skipped).
+
+    Pairs are matched by sorting ``(e, e')`` keys, in groups of ``min(e, e') mod K`` so that
+    the sort never holds more than ``chunk`` entries (memory stays ~1 GB at 2.6M cells)."""
     eoe, w = f["edgesOnEdge"], f["weightsOnEdge"]
     ne = len(eoe)
     dc, dv = f["dcEdge"], f["dvEdge"]
     valid = eoe >= 0
-    if not valid.any():
+    total = int(valid.sum())
+    if not total:
         return 0.0
-    rows = np.repeat(np.arange(ne), eoe.shape[1])[valid.ravel()]
-    cols = eoe[valid].astype(np.int64)
+    idx_t = np.int32 if ne < 2**31 - 1 else np.int64
+    rows = np.repeat(np.arange(ne, dtype=idx_t), valid.sum(axis=1))
+    cols = eoe[valid].astype(idx_t)
     m = w[valid] * dc[rows] / dv[cols]
-    key = rows * ne + cols
-    key_t = cols * ne + rows
-    order = np.argsort(key)
-    ks = key[order]
-    pos = np.clip(np.searchsorted(ks, key_t), 0, len(ks) - 1)
-    found = ks[pos] == key_t
-    if not found.any():
+    del valid
+    scale = max(float(np.max(np.abs(m))), 1e-300)
+    groups = max(1, int(np.ceil(total / chunk)))
+    lo = np.minimum(rows, cols)
+    worst, found_any = 0.0, False
+    for g in range(groups):
+        sel = np.flatnonzero(lo % groups == g) if groups > 1 else np.arange(total)
+        r, c, v = rows[sel].astype(np.int64), cols[sel].astype(np.int64), m[sel]
+        key = r * ne + c
+        key_t = c * ne + r
+        order = np.argsort(key)
+        ks = key[order]
+        pos = np.clip(np.searchsorted(ks, key_t), 0, len(ks) - 1)
+        found = ks[pos] == key_t
+        if found.any():
+            found_any = True
+            worst = max(worst, float(np.max(np.abs(v[found] + v[order][pos][found]))))
+    if not found_any:
         return np.inf
-    # pairs whose partner is absent (a boundary stencil cut by the region) are not compared
-    err = np.abs(m[found] + m[order][pos][found])
-    return float(np.max(err)) / max(float(np.max(np.abs(m))), 1e-300)
+    return worst / scale
 
 
 def _quality(mesh, used, X, V, cov, has) -> dict:

@@ -566,6 +566,7 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     nc_int = "i4"
     with atomic_path(path, suffix=".nc") as tmp:
         with netCDF4.Dataset(tmp, "w", format=format) as ds:
+            ds.set_fill_off()  # every variable is written whole: no pre-fill pass
             for name, size in dims.items():
                 ds.createDimension(name, size)
             ds.createDimension("Time", None)

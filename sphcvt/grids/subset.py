@@ -42,8 +42,10 @@ __all__ = ["subset_mesh", "boundary_fields", "cell_adjacency", "graph_layers"]
 def _map(old_to_new: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Apply an old -> new index map (``-1`` = removed) to an index array with ``-1`` padding."""
     idx = np.asarray(idx)
-    out = np.where(idx >= 0, old_to_new[np.where(idx >= 0, idx, 0)], -1)
-    return out.astype(idx.dtype if idx.dtype.kind == "i" else np.int64, copy=False)
+    has = idx >= 0
+    out = old_to_new[np.where(has, idx, 0)]
+    out[~has] = -1
+    return out
 
 
 def boundary_fields(mesh: MPASMesh) -> dict[str, np.ndarray]:
@@ -130,7 +132,9 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
                          f"got {keep.dtype} {keep.shape}")
     if not keep.any():
         raise InputError("the subset keeps no cell")
-    cell_map = np.full(mesh.n_cells, -1, dtype=np.int64)
+    itype = np.int32 if max(mesh.n_cells, mesh.n_edges, mesh.n_vertices) < 2**31 - 1 \
+        else np.int64
+    cell_map = np.full(mesh.n_cells, -1, dtype=itype)
     cells = np.flatnonzero(keep)
     cell_map[cells] = np.arange(len(cells))
     cov = f["cellsOnVertex"]
@@ -138,9 +142,9 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
     coe = f["cellsOnEdge"]
     ekeep = ((coe >= 0) & keep[np.where(coe >= 0, coe, 0)]).any(axis=1)
     vertices, edges = np.flatnonzero(vkeep), np.flatnonzero(ekeep)
-    vert_map = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    vert_map = np.full(mesh.n_vertices, -1, dtype=itype)
     vert_map[vertices] = np.arange(len(vertices))
-    edge_map = np.full(mesh.n_edges, -1, dtype=np.int64)
+    edge_map = np.full(mesh.n_edges, -1, dtype=itype)
     edge_map[edges] = np.arange(len(edges))
     rows = {"nCells": cells, "nEdges": edges, "nVertices": vertices}
 
@@ -151,12 +155,12 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         if name not in FIELDS:
             continue
         dims, kind, _, _ = FIELDS[name]
-        sub = np.asarray(data)[rows[dims[0]]]
-        if len(dims) > 1 and dims[1] == "maxEdges":
-            sub = sub[:, :max_edges]
-        elif len(dims) > 1 and dims[1] == "maxEdges2":
-            sub = sub[:, :2 * max_edges]
-        out[name] = sub.copy()
+        data = np.asarray(data)
+        if len(dims) > 1 and dims[1] in ("maxEdges", "maxEdges2"):
+            width = max_edges if dims[1] == "maxEdges" else 2 * max_edges
+            out[name] = data[rows[dims[0]], :width]  # a new array (fancy indexing)
+        else:
+            out[name] = data[rows[dims[0]]]
     for name, mp in (("cellsOnCell", cell_map), ("edgesOnCell", edge_map),
                      ("verticesOnCell", vert_map), ("cellsOnEdge", cell_map),
                      ("verticesOnEdge", vert_map), ("edgesOnEdge", edge_map),
