@@ -34,6 +34,7 @@ Conventions (those of the MPAS mesh specification and MPAS-Tools' mesh converter
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import hashlib
 import os
@@ -565,29 +566,97 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
         format = choose_format(dims, mesh.fields)
     nc_int = "i4"
     with atomic_path(path, suffix=".nc") as tmp:
-        with netCDF4.Dataset(tmp, "w", format=format) as ds:
+        ds = _one_define_phase_dataset()(tmp, "w", format=format)
+        variables = {}
+        try:
             ds.set_fill_off()  # every variable is written whole: no pre-fill pass
+            _DEFINING.add(id(ds))  # one define phase (see _one_define_phase_dataset)
+            ds._redef()
             for name, size in dims.items():
                 ds.createDimension(name, size)
             ds.createDimension("Time", None)
             for key, value in mesh.attrs.items():
                 ds.setncattr(key, value)
-            for name, (vdims, kind, units, long_name) in FIELDS.items():
-                if name not in mesh.fields:
-                    continue
-                data = mesh.fields[name]
-                if kind == "index":
-                    var = ds.createVariable(name, nc_int, vdims)
-                    var[:] = (np.asarray(data) + 1).astype(np.int32)  # -1 padding -> 0
-                elif kind == "i4":
-                    var = ds.createVariable(name, nc_int, vdims)
-                    var[:] = np.asarray(data).astype(np.int32)
-                else:
-                    var = ds.createVariable(name, "f8", vdims)
-                    var[:] = np.asarray(data, dtype=float)
+            names = [n for n in FIELDS if n in mesh.fields]
+            for name in names:
+                vdims, kind, units, long_name = FIELDS[name]
+                var = ds.createVariable(name, "f8" if kind == "f8" else nc_int, vdims)
                 var.units = units
                 var.long_name = long_name
+                variables[name] = var
+            _DEFINING.discard(id(ds))
+            ds._enddef()
+            for name in names:
+                kind = FIELDS[name][1]
+                data = mesh.fields[name]
+                if kind == "index":
+                    variables[name][:] = (np.asarray(data) + 1).astype(np.int32)  # -1 -> 0
+                elif kind == "i4":
+                    variables[name][:] = np.asarray(data).astype(np.int32)
+                else:
+                    variables[name][:] = np.asarray(data, dtype=float)
+        finally:
+            _DEFINING.discard(id(ds))
+            if ds.isopen():
+                ds.close()
+            variables.clear()
+            with _quiet_dealloc():
+                del ds
     return report
+
+
+#: ids of datasets in their single define phase
+_DEFINING: set = set()
+_DATASET_CLASS = []
+
+
+def _one_define_phase_dataset():
+    """A ``netCDF4.Dataset`` whose classic-format files are defined in one phase.
+
+    netCDF4-python leaves define mode after every dimension, variable and attribute it
+    creates; for the classic formats each ``nc_enddef`` after the first lays the header out
+    anew and moves every variable defined so far (~2.5 s per variable at 600k x 14 doubles,
+    quadratic in the file size: minutes for a 2.6M-cell mesh).  While the dataset's id is in
+    :data:`_DEFINING` this subclass skips those intermediate ``redef``/``enddef`` calls; the
+    file is the same, byte for byte.
+    """
+    if not _DATASET_CLASS:
+        import netCDF4
+
+        class _Dataset(netCDF4.Dataset):
+            def _enddef(self):
+                if id(self) not in _DEFINING:
+                    super()._enddef()
+
+            def _redef(self):
+                if id(self) not in _DEFINING:
+                    super()._redef()
+
+        _DATASET_CLASS.append(_Dataset)
+    return _DATASET_CLASS[0]
+
+
+@contextlib.contextmanager
+def _quiet_dealloc():
+    """Silence the ignored ``AttributeError`` that netCDF4-python's ``__dealloc__`` reports
+    for a Python subclass of ``Dataset`` (it looks up a cached method the subclass no longer
+    has at that point); the file is closed before, so nothing is lost."""
+    import gc
+    import sys
+
+    old = sys.unraisablehook
+
+    def hook(u):
+        if not (isinstance(u.exc_value, AttributeError)
+                and "__dealloc__" in str(getattr(u, "err_msg", "") or "")):
+            old(u)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+        gc.collect()
+    finally:
+        sys.unraisablehook = old
 
 
 #: variables without which a file is not an MPAS mesh
