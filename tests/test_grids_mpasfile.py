@@ -73,10 +73,11 @@ def test_cli_targets_default_names_and_partitions(tmp_path):
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:
+        # exit 3: not converged in 3 evaluations, files written (sphcvt grid's convention)
         assert main(["grid", "--resolution", "2000km", "--max-evals", "3", "--target",
-                     "atmosphere", "--partitions", "2,4", "--quiet"]) == 0
+                     "atmosphere", "--partitions", "2,4", "--quiet"]) in (0, 3)
         assert main(["grid", "--resolution", "2000km", "--max-evals", "3", "--target",
-                     "ocean", "--quiet"]) == 0
+                     "ocean", "--quiet"]) in (0, 3)
     finally:
         os.chdir(cwd)
     names = set(os.listdir(tmp_path))
@@ -104,7 +105,7 @@ def test_same_command_same_bytes_whatever_the_thread_count(tmp_path):
             numba.set_num_threads(threads)
             path = tmp_path / f"rrm{threads}.nc"
             assert main(["grid", "--refine", "40,-100,1500,500,1500", "--max-evals", "6",
-                         "--out", str(path), "--quiet", "--partitions", "3"]) == 0
+                         "--out", str(path), "--quiet", "--partitions", "3"]) in (0, 3)
             out[threads] = (path.read_bytes(), (tmp_path / "graph.info.part.3").read_bytes())
     finally:
         numba.set_num_threads(before)

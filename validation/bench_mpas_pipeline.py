@@ -45,7 +45,7 @@ def _timed(cmd, **env):
                        env=_env(**env), cwd=OUT)
     wall = time.perf_counter() - t
     m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr)
-    if p.returncode != 0:
+    if p.returncode not in (0, 3):  # 3: sphcvt grid not converged, files written
         raise RuntimeError(f"{cmd} failed: {p.stderr[-2000:]}")
     return {"seconds": wall, "peak_rss_mb": int(m.group(1)) / 1024 if m else None,
             "stdout_tail": p.stdout[-400:]}
