@@ -148,10 +148,7 @@ def width_from_args(args: argparse.Namespace, radius: float):
         if ":" in args.cell_width and not os.path.exists(args.cell_width):
             from ..grids.presets import from_function
 
-            try:  # module:function (sphcvt.grids.presets)
-                return from_function(args.cell_width)
-            except InputError as exc:
-                raise _flag_error(exc, "--cell-width") from None
+            return from_function(args.cell_width)  # module:function; errors name the flag
         return _read_cell_width(args.cell_width)
     if getattr(args, "preset", None) is not None:
         try:
