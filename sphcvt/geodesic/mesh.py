@@ -1,0 +1,216 @@
+"""Triangle meshes for the eikonal solver: planar, periodic parameter domains, 3-d surfaces.
+
+A :class:`TriMesh` stores the nodes, the triangles, and for every triangle the local 2-d
+coordinates of its three vertices (``loc``): the (unwrapped) parameter coordinates on planar and
+periodic meshes -- a triangle across a periodic seam keeps its vertices side by side -- and an
+isometric unfolding of the triangle on 3-d surface meshes.  The solver sees only ``loc``, so the
+same code handles the disk, the torus and the sphere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_points
+from ..errors import DegenerateInputError, InputError
+
+__all__ = ["TriMesh", "unfold_triangles"]
+
+
+def unfold_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Isometric 2-d coordinates (t, 3, 2) of 3-d triangles: vertex 0 at the origin, vertex 1 on
+    the positive x axis, vertex 2 in the upper half plane."""
+    p0, p1, p2 = (points[triangles[:, j]] for j in range(3))
+    e1 = p1 - p0
+    e2 = p2 - p0
+    l1 = np.linalg.norm(e1, axis=1)
+    ux = e1 / l1[:, None]
+    x2 = np.einsum("ij,ij->i", e2, ux)
+    y2 = np.linalg.norm(e2 - x2[:, None] * ux, axis=1)
+    loc = np.zeros((len(triangles), 3, 2))
+    loc[:, 1, 0] = l1
+    loc[:, 2, 0] = x2
+    loc[:, 2, 1] = y2
+    return loc
+
+
+class TriMesh:
+    """A conforming triangle mesh.
+
+    Parameters
+    ----------
+    points : (n, 2) or (n, 3) float
+        Node coordinates (parameter coordinates in the fundamental domain for periodic meshes).
+    triangles : (t, 3) int
+        Vertex indices.
+    loc : (t, 3, 2) float, optional
+        Local vertex coordinates per triangle (default: ``points[triangles]`` in 2-d, the
+        isometric unfolding in 3-d).  Periodic meshes pass the unwrapped coordinates.
+    period : (2,) float, optional
+        Periods (0 for a non-periodic direction) of a 2-d parameter domain.
+    origin : (2,) float, optional
+        Lower-left corner of the fundamental domain of a periodic mesh.
+    dx : float, optional
+        The target edge length the mesh was made for (default: the mean edge length).
+    """
+
+    def __init__(self, points, triangles, *, loc=None, period=None, origin=None,
+                 dx: float | None = None) -> None:
+        pts = as_points(points, name="points", dim=(2, 3), min_count=3)
+        tri = np.asarray(triangles)
+        if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
+            raise InputError(f"triangles must have shape (t, 3), got {tri.shape}")
+        if not np.issubdtype(tri.dtype, np.integer):
+            if np.issubdtype(tri.dtype, np.floating) and np.all(tri == np.round(tri)):
+                tri = tri.astype(np.int64)
+            else:
+                raise InputError(f"triangles must hold integer indices, got dtype {tri.dtype}")
+        tri = np.ascontiguousarray(tri, dtype=np.int64)
+        if tri.min() < 0 or tri.max() >= len(pts):
+            raise InputError(f"triangles index nodes outside 0..{len(pts) - 1}")
+        self.points = pts
+        self.triangles = tri
+        self.dim = pts.shape[1]
+        if loc is None:
+            loc = pts[tri] if self.dim == 2 else unfold_triangles(pts, tri)
+        loc = np.ascontiguousarray(loc, dtype=np.float64)
+        if loc.shape != (len(tri), 3, 2):
+            raise InputError(f"loc must have shape ({len(tri)}, 3, 2), got {loc.shape}")
+        self.loc = loc
+        e1 = loc[:, 1] - loc[:, 0]
+        e2 = loc[:, 2] - loc[:, 0]
+        self.areas = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        edges = np.concatenate([np.linalg.norm(loc[:, (j + 1) % 3] - loc[:, j], axis=1)
+                                for j in range(3)])
+        scale = edges.max()
+        bad = self.areas <= 1e-12 * scale * scale
+        if bad.any():
+            raise DegenerateInputError(f"{int(bad.sum())} triangles have zero area "
+                                       f"(first {np.flatnonzero(bad)[:5].tolist()})")
+        used = np.zeros(len(pts), bool)
+        used[tri.ravel()] = True
+        if not used.all():
+            raise InputError(f"{int((~used).sum())} nodes belong to no triangle")
+        self.h_mean = float(edges.mean())
+        self.h_max = float(edges.max())
+        self.dx = float(dx) if dx is not None else self.h_mean
+        per = np.zeros(2) if period is None else np.asarray(period, dtype=float)
+        if per.shape != (2,) or (per < 0).any():
+            raise InputError("period must be two numbers >= 0")
+        if self.dim == 3 and per.any():
+            raise InputError("periodic identification is for 2-d parameter meshes only")
+        self.period = per
+        self.origin = np.zeros(2) if origin is None else np.asarray(origin, dtype=float)
+        order = np.argsort(tri.ravel(), kind="stable")
+        self.star_tri = np.ascontiguousarray(order // 3, dtype=np.int64)
+        counts = np.bincount(tri.ravel(), minlength=len(pts))
+        self.star_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._tree = None
+
+    # -- sizes --------------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.points)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.triangles)
+
+    @property
+    def periodic(self) -> bool:
+        return bool(self.period.any())
+
+    def __repr__(self) -> str:
+        return (f"TriMesh(nodes={self.n_nodes}, triangles={self.n_triangles}, dim={self.dim}, "
+                f"h_mean={self.h_mean:.3g}, period={self.period.tolist()})")
+
+    # -- periodic helpers ---------------------------------------------------------------------
+    def wrap(self, y) -> np.ndarray:
+        """Points moved into the fundamental domain along the periodic directions."""
+        y = np.array(y, dtype=float, copy=True)
+        if self.dim == 2:
+            for d in range(2):
+                if self.period[d] > 0:
+                    y[..., d] = self.origin[d] + np.mod(y[..., d] - self.origin[d],
+                                                         self.period[d])
+        return y
+
+    def min_image(self, d) -> np.ndarray:
+        """Displacements reduced to the nearest periodic image."""
+        d = np.array(d, dtype=float, copy=True)
+        if self.dim == 2:
+            for k in range(2):
+                if self.period[k] > 0:
+                    d[..., k] -= self.period[k] * np.round(d[..., k] / self.period[k])
+        return d
+
+    # -- point location -----------------------------------------------------------------------
+    def _centroids_tree(self):
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            if self.dim == 2:
+                c = self.wrap(self.loc.mean(axis=1))
+            else:
+                c = self.points[self.triangles].mean(axis=1)
+            self._tree = cKDTree(c)
+        return self._tree
+
+    def locate(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The triangle holding each point, or the closest point of the mesh.
+
+        Parameters
+        ----------
+        y : (m, dim) float
+
+        Returns
+        -------
+        tri : (m,) int
+            Triangle index.
+        bary : (m, 3) float
+            Barycentric coordinates in that triangle (of the closest point).
+        point : (m, dim) float
+            The located point (``y`` itself, wrapped, when inside; else the closest point).
+        inside : (m,) bool
+            Whether ``y`` lies in the mesh (within 1e-9 of the mesh size).
+        """
+        y = as_points(y, name="y", dim=self.dim)
+        return self._locate(y)
+
+    def _locate(self, y: np.ndarray):
+        """:meth:`locate` without argument checks (``y`` a float (m, dim) array)."""
+        if self.dim == 2 and self.periodic:
+            y = self.wrap(y)
+        tree = self._centroids_tree()
+        m = len(y)
+        out_t = np.empty(m, dtype=np.int64)
+        out_b = np.empty((m, 3))
+        out_p = np.empty_like(y)
+        inside = np.zeros(m, bool)
+        from . import _fmm
+
+        k = min(12, self.n_triangles)
+        _, cand = tree.query(y, k=k)
+        cand = np.ascontiguousarray(cand.reshape(m, k), dtype=np.int64)
+        pts3 = self.points if self.dim == 3 else np.zeros((1, 3))
+        for i in range(m):
+            for kk in (k, 64):
+                if kk != k:
+                    _, c = tree.query(y[i], k=min(kk, self.n_triangles))
+                    c = np.ascontiguousarray(np.atleast_1d(c), dtype=np.int64)
+                else:
+                    c = cand[i]
+                t, b0, b1, b2, ok, d2 = _fmm.locate_candidates(
+                    self.loc, pts3, self.triangles, c, y[i], self.period, self.dim)
+                if self.dim == 3:
+                    ok = d2 <= (1e-9 * self.h_mean) ** 2
+                if ok:
+                    break
+            out_t[i] = t
+            out_b[i] = (b0, b1, b2)
+            inside[i] = ok
+            if self.dim == 2:
+                out_p[i] = y[i] if ok else self.wrap(out_b[i] @ self.loc[t])
+            else:
+                out_p[i] = out_b[i] @ self.points[self.triangles[t]]
+        return out_t, out_b, out_p, inside
