@@ -5,6 +5,9 @@ Examples::
     sphcvt grid --resolution 120km --format mpas --out x1.40962.grid.nc
     sphcvt grid --refine 40,-100,1500,30,120 --format mpas --out rrm.nc --checkpoint rrm.npz
     sphcvt grid --cell-width cellWidthVsLatLon.nc --format scrip --out grid.scrip.nc
+    sphcvt grid --preset EC60to30 --target ocean --partitions 16,64
+    sphcvt grid --resolution 240km --target atmosphere --partitions 4   # x1.10242.grid.nc
+    sphcvt grid --planar-hex 40,40,10000 --periodic x --out planar.nc
 
 The width field is one of ``--resolution`` (quasi-uniform, e.g. ``120km``; the unit is
 required), ``--cell-width`` (a NetCDF lon/lat tensor grid ``cellWidth(lat, lon)`` in km,
@@ -27,6 +30,8 @@ from ..errors import InputError
 from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
                       check_int, check_outputs, not_converged, print_json, progress_bar,
                       report_quality)
+from ._grid_mpas import (add_grid_mpas_arguments, add_grid_sources, apply_width_options,
+                         check_grid_mpas_arguments, preset_width, run_planar, write_grid_outputs)
 
 __all__ = ["register", "width_from_args", "run", "FORMATS", "NETCDF_SUFFIXES"]
 
@@ -53,11 +58,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="NetCDF file with cellWidth(lat, lon) in km and lon, lat in degrees")
     src.add_argument("--refine", metavar="LAT,LON,RADIUS_KM,FINE_KM,COARSE_KM",
                      help="refined circle: centre, radius (km), fine and coarse widths (km)")
+    add_grid_sources(src)  # --preset, --planar-hex (sphcvt.cli._grid_mpas)
     p.add_argument("--transition-km", type=float, default=None, metavar="KM",
                    help="tanh transition width for --refine (default: max(10 (coarse - fine), "
                    "coarse), which keeps the width gradient below 0.2)")
     p.add_argument("--format", default="mpas", choices=FORMATS, help="output format")
-    p.add_argument("--out", required=True, metavar="FILE.nc", help="output NetCDF file (.nc)")
+    p.add_argument("--out", default=None, metavar="FILE.nc",
+                   help="output NetCDF file (.nc); required unless --target or --planar-hex "
+                   "gives the MPAS default name")
     p.add_argument("--quality", metavar="FILE.json", help="also write the quality report here")
     p.add_argument("--radius", type=float, default=None,
                    help="sphere radius in m (default: 6371229, as MPAS)")
@@ -78,6 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="resume from --checkpoint if present")
     p.add_argument("--ellipsoid", action="store_true",
                    help="add WGS84 cell areas and edge lengths (MPAS format; slow, geographiclib)")
+    add_grid_mpas_arguments(p)  # --coast-refine, --periodic, --target, --partitions
     add_progress_arguments(p)
     add_force_argument(p)
     p.add_argument("--quiet", action="store_true",
@@ -137,7 +146,18 @@ def width_from_args(args: argparse.Namespace, radius: float):
         except InputError as exc:
             raise _flag_error(exc, "--resolution") from None
     if args.cell_width is not None:
+        import os
+
+        if ":" in args.cell_width and not os.path.exists(args.cell_width):
+            from ..grids.presets import from_function
+
+            return from_function(args.cell_width)  # module:function; errors name the flag
         return _read_cell_width(args.cell_width)
+    if getattr(args, "preset", None) is not None:
+        try:
+            return preset_width(args)
+        except InputError as exc:
+            raise InputError(f"--preset: {exc}") from None
     lat, lon, r, fine, coarse = _floats(args.refine, 5, "--refine")
     if not all(map(math.isfinite, (lat, lon, r, fine, coarse))):
         raise InputError(f"--refine needs finite numbers, got {args.refine!r}")
@@ -205,11 +225,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
                          f"{args.method!r}")
     radius = MPAS_EARTH_RADIUS if args.radius is None else args.radius
-    width = width_from_args(args, radius)
+    counts = check_grid_mpas_arguments(args)  # --target, --partitions, --planar-hex ...
+    if args.planar_hex is not None:
+        return run_planar(args, counts)
+    width = apply_width_options(args, width_from_args(args, radius))
     n_cells = args.cells if args.cells is not None else estimate_cell_count(width, radius=radius)
     source = (f"--cells {args.cells}" if args.cells is not None
               else f"--resolution {args.resolution}" if args.resolution is not None
               else f"--refine {args.refine}" if args.refine is not None
+              else f"--preset {args.preset}" if args.preset is not None
               else f"--cell-width {args.cell_width}")
     estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals, flag=source,
                                           hint=_size_hint(args)),
@@ -228,7 +252,11 @@ def run(args: argparse.Namespace) -> int:
     mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid,
                       history=f"sphcvt grid ({width.name}, {grid.report['method']})")
     writer = {"mpas": write_mpas, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
-    invariants = writer(mesh, args.out)
+    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
+        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
+        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+    else:
+        invariants = writer(mesh, args.out)
     quality = quality_report(mesh, width=width, diagram=grid.diagram)
     if args.quality:
         atomic_write_json(args.quality, quality)
