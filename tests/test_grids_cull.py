@@ -115,7 +115,10 @@ def test_cullcell_netcdf_and_geojson_masks(mesh, tmp_path):
         ds.createVariable("lon", "f8", ("lon",))[:] = np.arange(0.5, 360, 1.0)
         ds.createVariable("landmask", "i1", ("lat", "lon"))[:] = (
             np.arange(-89.5, 90, 1.0)[:, None] < 0).astype(np.int8) * np.ones((1, 360), np.int8)
-    np.testing.assert_array_equal(cull_mask(mesh, str(mpath)), lat < 0)
+    # cells within half a mask cell of the equator may go either way (the mask is sampled at
+    # the nearest 1-degree point): compare the others
+    clear = np.abs(lat) > 0.5
+    np.testing.assert_array_equal(cull_mask(mesh, str(mpath))[clear], (lat < 0)[clear])
     g = tmp_path / "box.geojson"
     g.write_text(json.dumps({"type": "Polygon", "coordinates": [[[-30, -30], [30, -30],
                                                                  [30, 30], [-30, 30],

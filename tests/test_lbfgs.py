@@ -239,10 +239,7 @@ def test_callback_sees_the_callers_order(method):
     res = run(method, z, None, stop=StopRule(tol=0, max_evals=50), callback=cb)
     np.testing.assert_array_equal(seen["points"], z)  # internal Morton order is hidden
     ref = evaluate(z)
-    # the optimizer's evaluator (qhull facets) and SphereVoronoi (sphcvt's own Delaunay) compute
-    # circumcentres from different vertex orders: sliver triangles (a 0.34 deg angle here) round
-    # differently, by up to ~eps / sin(angle), i.e. ~2e-12 in one cell's area
-    np.testing.assert_allclose(seen["mass"], ref.moments.mass, rtol=1e-11)
+    np.testing.assert_allclose(seen["mass"], ref.moments.mass, rtol=1e-12)
     np.testing.assert_allclose(seen["grad"], ref.gradient, atol=1e-12 * np.abs(ref.gradient).max())
     assert seen["n_cells"] == 300
     assert res.message == "stopped by callback" and not res.converged

@@ -42,10 +42,7 @@ def test_kites_with_density_are_masses():
     order = np.lexsort(core.edges.T[::-1])
     mine = np.lexsort(np.sort(ev.edges, axis=1).T[::-1])
     np.testing.assert_array_equal(core.edges[order], np.sort(ev.edges, axis=1)[mine])
-    # (the evaluator's qhull facets and SphereVoronoi's own Delaunay start their triangles at
-    # different corners: circumcentres of slivers round differently, which shows in the few
-    # kites of nearly zero-length Voronoi edges, ~1e-11 relative, ~2e-16 absolute)
-    np.testing.assert_allclose(core.kite_mass[order], ev.kite_mass[mine], rtol=1e-10)
+    np.testing.assert_allclose(core.kite_mass[order], ev.kite_mass[mine], rtol=1e-12)
 
 
 @pytest.mark.parametrize("solver", ["splu", "amg", "jacobi"])

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.spatial import ConvexHull, QhullError
 
 from .._validate import positive_float, positive_int
 from ..density import Density, as_density
@@ -206,14 +205,6 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
     return flips
 
 
-def _sort_triangles(tri: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Renumber triangles by their smallest vertex (locality of the per-edge loops)."""
-    order = np.argsort(tri.min(axis=1), kind="stable")
-    inv = np.empty_like(order)
-    inv[order] = np.arange(len(order))
-    return np.ascontiguousarray(tri[order]), np.ascontiguousarray(inv[nbr[order]])
-
-
 # --------------------------------------------------------------------------- Python layer
 class Triangulation:
     """A spherical Delaunay triangulation: oriented triangles and their adjacency.
@@ -320,23 +311,18 @@ class Evaluator:
 
     # ----------------------------------------------------------------- triangulations
     def _hull(self, u: np.ndarray) -> Triangulation | None:
+        """A fresh Delaunay triangulation (:func:`sphcvt.sphere.delaunay.spherical_delaunay`,
+        the compiled hull; None where it or the triangulation path cannot handle the set)."""
+        from ..errors import DegenerateInputError
+        from .delaunay import spherical_delaunay
+
         try:
-            hull = ConvexHull(u)
-        except QhullError:
+            tri, nbr = spherical_delaunay(u, check_duplicates=False)
+        except DegenerateInputError:
             return None
-        tri = np.ascontiguousarray(hull.simplices, dtype=np.int64)
-        nbr = np.ascontiguousarray(hull.neighbors, dtype=np.int64)
-        normal = hull.equations[:, :3]
-        a, b, c = u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]
-        flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), normal) < 0
-        tri[flip, 1], tri[flip, 2] = tri[flip, 2].copy(), tri[flip, 1].copy()
-        nbr[flip, 1], nbr[flip, 2] = nbr[flip, 2].copy(), nbr[flip, 1].copy()
-        counts = np.bincount(tri.ravel(), minlength=len(u))
-        if (counts < 3).any() or len(tri) != 2 * len(u) - 4:
-            return None
-        if not _orientation_ok(u, tri):
+        if len(tri) != 2 * len(u) - 4 or not _orientation_ok(u, tri):
             return None  # e.g. points within one hemisphere: the diagram path handles those
-        return Triangulation(*_sort_triangles(tri, nbr))
+        return Triangulation(np.ascontiguousarray(tri), np.ascontiguousarray(nbr))
 
     def _triangulate(self, u: np.ndarray, base: Triangulation | None):
         if self.repair and base is not None and len(base.triangles) == 2 * len(u) - 4:
