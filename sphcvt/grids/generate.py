@@ -37,6 +37,8 @@ __all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "MULTILEVE
 #: the optimizer of every grid (inside the cascade for large density-adapted starts)
 GRID_METHOD = "plbfgs"
 
+_START_CHUNK = 1 << 20  # candidate points per piece of the density-adapted start
+
 #: with ``method="auto"``, density-adapted starts of at least this many cells are optimised by
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
 MULTILEVEL_MIN_CELLS = 8000
@@ -149,9 +151,12 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     probe = fibonacci(200_000)
     mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
     m = int(np.ceil(n / mean_accept))
-    cand = fibonacci(m, radius=radius)
-    keep = rng.random(m) < (width.h_min / width.at_points(cand)) ** 2
-    pts = cand[keep]
+    pieces = []
+    for lo in range(0, m, _START_CHUNK):  # in pieces: m can be ~16 n for a 4x refinement
+        cand = fibonacci(m, radius=radius, start=lo, stop=lo + _START_CHUNK)
+        keep = rng.random(len(cand)) < (width.h_min / width.at_points(cand)) ** 2
+        pieces.append(cand[keep])
+    pts = np.concatenate(pieces)
     if len(pts) < 4:
         raise InputError(f"the density-adapted start kept only {len(pts)} points; ask for more cells")
     return pts, "density"

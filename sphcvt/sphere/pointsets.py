@@ -29,11 +29,16 @@ def uniform_random(n: int, rng, *, radius: float = 1.0) -> np.ndarray:
     return radius * x
 
 
-def fibonacci(n: int, *, radius: float = 1.0) -> np.ndarray:
-    """The Fibonacci (golden-angle) spiral of ``n`` points, ``(n, 3)``, equal-area in z."""
+def fibonacci(n: int, *, radius: float = 1.0, start: int = 0, stop: int | None = None
+              ) -> np.ndarray:
+    """The Fibonacci (golden-angle) spiral of ``n`` points, ``(n, 3)``, equal-area in z.
+
+    ``start``/``stop`` give rows ``start:stop`` of the same spiral only (to build a large one
+    in pieces)."""
     n = positive_int(n, name="n")
     radius = positive_float(radius, name="radius")
-    i = np.arange(n, dtype=float)
+    stop = n if stop is None else min(int(stop), n)
+    i = np.arange(int(start), stop, dtype=float)
     z = 1.0 - (2.0 * i + 1.0) / n
     phi = i * np.pi * (3.0 - np.sqrt(5.0))
     s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
