@@ -37,7 +37,7 @@ __all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "MULTILEVE
 #: the optimizer of every grid (inside the cascade for large density-adapted starts)
 GRID_METHOD = "plbfgs"
 
-_START_CHUNK = 1 << 20  # candidate points per piece of the density-adapted start
+_START_CHUNK = 1 << 18  # candidate points per piece of the density-adapted start
 
 #: with ``method="auto"``, density-adapted starts of at least this many cells are optimised by
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
