@@ -234,7 +234,10 @@ class Run:
                     evaluator_options=self._evaluator_options)
             self.degree = degree
             self.evaluator = self._make_evaluator(degree)
-            self.ev = self.evaluator.evaluate(z, base=first)
+            # the degree probe's evaluation at the chosen degree is the first evaluation (same
+            # evaluator options, same result): reused, not recomputed
+            self.ev = first if first is not None else self.evaluator.evaluate(z)
+            del first
             self.evaluations = 1
             self.converged = self.rec.record(self.ev, iteration=0)
         self._first = self._snapshot() if self.ck.enabled else None

@@ -102,6 +102,12 @@ def _matmul(indptr, indices, data, x, m):  # pragma: no cover - compiled
     return out
 
 
+def _index(a: np.ndarray) -> np.ndarray:
+    """CSR index arrays as int32 where they fit (the compiled cycles take either)."""
+    dtype = np.int32 if len(a) == 0 or a.max() < 2**31 - 1 else np.int64
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
 class VCycle3:
     """One symmetric V-cycle of a pyamg hierarchy applied to several right-hand sides at once.
 
@@ -119,8 +125,8 @@ class VCycle3:
             A = sp.csr_matrix(lev.A)
             P = sp.csr_matrix(lev.P)
             R = sp.csr_matrix(P.T)
-            self.levels.append(tuple((M.indptr.astype(np.int64), M.indices.astype(np.int64),
-                                      M.data.astype(np.float64), M.shape[0])
+            self.levels.append(tuple((_index(M.indptr), _index(M.indices),
+                                      np.ascontiguousarray(M.data, dtype=np.float64), M.shape[0])
                                      for M in (A, P, R)))
         self._coarse = splu(sp.csc_matrix(ml.levels[-1].A))
 
@@ -259,8 +265,8 @@ class LaplacianPreconditioner:
             ml = pyamg.smoothed_aggregation_solver(
                 self.matrix, symmetry="symmetric", max_coarse=100, coarse_solver="splu",
                 smooth=("jacobi", {"weighting": "local"}))
-            self._ml = ml
-            self._vcycle = VCycle3(ml)
+            self._vcycle = VCycle3(ml)  # pyamg's own hierarchy is not kept: the cycle has it
+            del ml
         elif solver == "splu":
             from scipy.sparse.linalg import splu
 

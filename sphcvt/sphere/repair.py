@@ -108,9 +108,9 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
     ----------
     u : (n, 3) float64
         Unit vectors.
-    tri : (nt, 3) int64
+    tri : (nt, 3) int32 or int64
         Counter-clockwise triangles; modified in place.
-    nbr : (nt, 3) int64
+    nbr : (nt, 3) int32 or int64
         ``nbr[t, k]`` is the triangle across the edge opposite ``tri[t, k]``; modified in place.
     max_flips : int
         Give up (return -1) after this many flips.
@@ -211,9 +211,9 @@ class Triangulation:
 
     Attributes
     ----------
-    triangles : (nt, 3) ndarray of int64
+    triangles : (nt, 3) ndarray of int32 (int64 from 2^31 points on)
         Counter-clockwise seen from outside.
-    neighbors : (nt, 3) ndarray of int64
+    neighbors : (nt, 3) ndarray of int32 (int64 from 2^31 points on)
         ``neighbors[t, k]`` is the triangle across the edge opposite ``triangles[t, k]``.
     """
 
@@ -225,6 +225,11 @@ class Triangulation:
 
     def copy(self) -> "Triangulation":
         return Triangulation(self.triangles.copy(), self.neighbors.copy())
+
+
+def _index_dtype(n: int):
+    """int32 for triangulations of fewer than 2^30 points (2n triangles), else int64."""
+    return np.int32 if 2 * n < 2**31 - 1 else np.int64
 
 
 def voronoi_edge_midpoints(evaluation, surface) -> np.ndarray:
@@ -322,7 +327,9 @@ class Evaluator:
             return None
         if len(tri) != 2 * len(u) - 4 or not _orientation_ok(u, tri):
             return None  # e.g. points within one hemisphere: the diagram path handles those
-        return Triangulation(np.ascontiguousarray(tri), np.ascontiguousarray(nbr))
+        dtype = _index_dtype(len(u))  # 32-bit indices halve the triangulation's memory
+        return Triangulation(np.ascontiguousarray(tri, dtype=dtype),
+                             np.ascontiguousarray(nbr, dtype=dtype))
 
     def _triangulate(self, u: np.ndarray, base: Triangulation | None):
         if self.repair and base is not None and len(base.triangles) == 2 * len(u) - 4:
@@ -390,8 +397,9 @@ class Evaluator:
     def restore(self, points: np.ndarray, arrays: dict) -> Evaluation:
         """Re-evaluate ``points`` from a saved triangulation (exactly as before)."""
         if "tri" in arrays:
-            base = Triangulation(np.array(arrays["tri"], dtype=np.int64),
-                                 np.array(arrays["nbr"], dtype=np.int64))
+            dtype = _index_dtype(len(points))
+            base = Triangulation(np.array(arrays["tri"], dtype=dtype),
+                                 np.array(arrays["nbr"], dtype=dtype))
             return self.evaluate(points, base=base)
         return self.evaluate(points)
 
@@ -434,7 +442,8 @@ class Evaluator:
                 e4 = triangle_edges(triang.triangles, triang.neighbors)
                 k = np.empty(len(e4))
                 sphere_constant_moments(uu, vv, e4, k)
-                return np.ascontiguousarray(e4[:, 2:4]), k * (value * R * R)
+                return (np.ascontiguousarray(e4[:, 2:4], dtype=_index_dtype(len(uu))),
+                        k * (value * R * R))
         else:
             e4 = triangle_edges(triang.triangles, triang.neighbors)
             areas, mass, M, E, kite = sphere_moments(pts, u, v, e4, radius=R,
@@ -443,7 +452,8 @@ class Evaluator:
                                                      stats=self.stats)
             if abs(areas.sum() - 4.0 * np.pi * R * R) > tol.cover * 4.0 * np.pi * R * R:
                 return None
-            edges = np.ascontiguousarray(e4[:, 2:4])
+            edges = np.ascontiguousarray(e4[:, 2:4], dtype=_index_dtype(len(u)))
+            del e4
             kites = None
         grad = self.surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=self.surface)
