@@ -1,0 +1,372 @@
+"""Triangle meshes: any closed or open 2-manifold given as vertices and triangles, or read
+from a file (OBJ, PLY, STL, VTK, OFF, ... through meshio)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+
+from .._validate import as_points
+from ..errors import DegenerateInputError, InputError
+from ..tolerances import tol
+from ._embedded import EmbeddedSurface
+
+__all__ = ["TriangleMesh", "validate_mesh"]
+
+
+def _edge_keys(T: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per edge occurrence (3 nt, triangle t's edge k at 3 t + k): its key lo * nv + hi and
+    end points."""
+    a = T.ravel()
+    b = np.roll(T, -1, axis=1).ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    return lo.astype(np.int64) * nv + hi, lo, hi
+
+
+def validate_mesh(vertices, triangles, *, name: str = "mesh"):
+    """Check a triangle mesh and return ``(vertices, triangles, info)``.
+
+    Refused, with a message naming the problem and where it is: non-finite or badly shaped
+    vertices, triangle indices out of range, triangles with a repeated vertex or zero area,
+    two vertices at the same place, edges shared by more than two triangles, and vertices
+    where two fans of triangles touch (the mesh is then not a 2-manifold).  Vertices that no
+    triangle uses are dropped.  The orientation of the triangles does not matter.
+
+    Returns
+    -------
+    vertices : (nv, 3) float64
+    triangles : (nt, 3) int64
+    info : dict
+        ``boundary_edges`` (k, 2) int64, ``n_edges``, ``euler_characteristic``,
+        ``dropped_vertices``, ``components``.
+    """
+    V = as_points(vertices, name=f"{name} vertices", dim=3, min_count=3)
+    try:
+        Tr = np.asarray(triangles)
+    except Exception:  # pragma: no cover - exotic objects
+        raise TypeError(f"{name} triangles must be an integer array") from None
+    if Tr.ndim != 2 or Tr.shape[1] != 3 or len(Tr) == 0:
+        raise InputError(f"{name} triangles must have shape (nt, 3) with nt >= 1, got "
+                         f"{Tr.shape}")
+    if not np.issubdtype(Tr.dtype, np.integer):
+        if np.issubdtype(Tr.dtype, np.floating) and np.isfinite(Tr).all() and (
+                Tr == np.round(Tr)).all():
+            Tr = Tr.astype(np.int64)
+        else:
+            raise TypeError(f"{name} triangles must hold integer vertex indices, got dtype "
+                            f"{Tr.dtype}")
+    T = Tr.astype(np.int64)
+    nv = len(V)
+    if T.min() < 0 or T.max() >= nv:
+        bad = int(np.flatnonzero((T < 0).any(axis=1) | (T >= nv).any(axis=1))[0])
+        raise InputError(f"{name} triangle {bad} = {T[bad].tolist()} indexes a vertex outside "
+                         f"0..{nv - 1}")
+    rep = (T[:, 0] == T[:, 1]) | (T[:, 1] == T[:, 2]) | (T[:, 2] == T[:, 0])
+    if rep.any():
+        bad = int(np.flatnonzero(rep)[0])
+        raise DegenerateInputError(f"{name} triangle {bad} = {T[bad].tolist()} repeats a vertex "
+                                   f"({int(rep.sum())} such triangles)")
+    used = np.unique(T)
+    dropped = nv - len(used)
+    if dropped:
+        remap = np.full(nv, -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        V = np.ascontiguousarray(V[used])
+        T = remap[T]
+        nv = len(V)
+    scale = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) or 1.0
+    e1 = V[T[:, 1]] - V[T[:, 0]]
+    e2 = V[T[:, 2]] - V[T[:, 0]]
+    cr = np.linalg.norm(np.cross(e1, e2), axis=1)
+    flat = cr <= 1e-12 * (np.einsum("ij,ij->i", e1, e1) + np.einsum("ij,ij->i", e2, e2))
+    if flat.any():
+        bad = int(np.flatnonzero(flat)[0])
+        raise DegenerateInputError(f"{name} triangle {bad} = {T[bad].tolist()} has zero area "
+                                   f"(its corners are collinear; {int(flat.sum())} such "
+                                   "triangles)")
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(V).query_pairs(tol.duplicate * scale, output_type="ndarray")
+    if len(pairs):
+        a, b = sorted(pairs[0].tolist())
+        raise DegenerateInputError(
+            f"{name} vertices {a} and {b} are the same point {V[a].tolist()} ({len(pairs)} "
+            "such pairs); merge them (TriangleMesh.read does so by default)")
+    key, lo, hi = _edge_keys(T, nv)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, len(ks)])
+    if (counts > 2).any():
+        g = int(np.flatnonzero(counts > 2)[0])
+        occ = order[starts[g]:starts[g] + counts[g]]
+        raise InputError(f"{name} is not a 2-manifold: edge ({int(lo[occ[0]])}, "
+                         f"{int(hi[occ[0]])}) is shared by {int(counts[g])} triangles "
+                         f"{sorted((occ // 3).tolist())}")
+    # non-manifold vertices: the corners at a vertex must form one fan (edge-connected)
+    pair = counts == 2
+    o1 = order[starts[pair]]
+    o2 = order[starts[pair] + 1]
+    t1, k1 = o1 // 3, o1 % 3
+    t2, k2 = o2 // 3, o2 % 3
+    a1, b1 = 3 * t1 + k1, 3 * t1 + (k1 + 1) % 3
+    same = T[t2, k2] == T[t1, k1]
+    a2 = np.where(same, 3 * t2 + k2, 3 * t2 + (k2 + 1) % 3)
+    b2 = np.where(same, 3 * t2 + (k2 + 1) % 3, 3 * t2 + k2)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nc = 3 * len(T)
+    g = coo_matrix((np.ones(2 * len(a1)), (np.r_[a1, b1], np.r_[a2, b2])), shape=(nc, nc))
+    _, label = connected_components(g, directed=False)
+    vp = np.unique(np.stack([T.ravel(), label], axis=1), axis=0)
+    fans = np.bincount(vp[:, 0], minlength=nv)
+    if (fans > 1).any():
+        v = int(np.flatnonzero(fans > 1)[0])
+        raise InputError(f"{name} is not a 2-manifold: {int(fans[v])} separate fans of "
+                         f"triangles meet at vertex {v} = {V[v].tolist()} "
+                         f"({int((fans > 1).sum())} such vertices)")
+    boundary = np.stack([lo[order[starts[counts == 1]]], hi[order[starts[counts == 1]]]],
+                        axis=1).astype(np.int64)
+    tg = coo_matrix((np.ones(len(t1)), (t1, t2)), shape=(len(T), len(T)))
+    ncomp, _ = connected_components(tg, directed=False)
+    n_edges = len(starts)
+    info = {"boundary_edges": boundary, "n_edges": int(n_edges),
+            "euler_characteristic": int(nv - n_edges + len(T)), "dropped_vertices": int(dropped),
+            "components": int(ncomp)}
+    return np.ascontiguousarray(V), np.ascontiguousarray(T), info
+
+
+class TriangleMesh(EmbeddedSurface):
+    """A triangulated 2-manifold in R^3, closed or with boundary.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) array_like of float
+        Vertex coordinates (any length unit).
+    triangles : (nt, 3) array_like of int
+        Vertex indices of the triangles (either orientation).
+    name : str, optional
+        Name in reports.
+
+    Notes
+    -----
+    Validated by :func:`validate_mesh`.  The cells are the restricted Voronoi diagram
+    (:mod:`sphcvt.tessellation.rvd`): every triangle clipped by the 3-D Voronoi cells of the
+    generators, exact polygon integrals (closed forms for a constant density, triangle rules
+    otherwise).  ``project`` is the closest point of the mesh (a bounding-volume hierarchy
+    over the triangles, :class:`sphcvt.tessellation.bvh.TriangleBVH`); the tangent plane at a
+    point is that of the triangle it lies on (Liu et al. 2009, eq. 7, with the mesh's
+    piecewise constant normal).  Sampling is uniform by area: a triangle by its area, then a
+    uniform point in it.
+    """
+
+    noun = "the mesh"
+
+    def __init__(self, vertices, triangles, *, name: str | None = None) -> None:
+        V, T, info = validate_mesh(vertices, triangles)
+        self.vertices = V
+        self.triangles = T
+        self.vertices.setflags(write=False)
+        self.triangles.setflags(write=False)
+        self.info = info
+        self._boundary = info["boundary_edges"] if len(info["boundary_edges"]) else None
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        self._box = (lo, hi)
+        self._scale = 0.5 * float(np.linalg.norm(hi - lo))
+        self.name = name or f"mesh({len(T)})"
+        self._mesh = None
+        self._bvh = None
+        self._cdf = None
+        self._located: dict = {}
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def read(cls, path, *, merge_duplicates: bool = True, name: str | None = None
+             ) -> "TriangleMesh":
+        """Read a surface mesh with meshio (OBJ, PLY, STL, VTK/VTU, OFF, ...).
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The file; the format follows the extension.
+        merge_duplicates : bool
+            Merge vertices at the same place (within ``sphcvt.tol.duplicate`` of the mesh's
+            size) first -- STL stores every triangle's corners separately.
+        name : str, optional
+            Name in reports (default: the file name).
+
+        Notes
+        -----
+        Triangles are taken as they are; quadrilaterals are split into two triangles and
+        other polygons fanned.  Planar files with 2 coordinates get z = 0.
+        """
+        try:
+            import meshio
+        except ImportError:  # pragma: no cover - meshio is in the "mesh" extra
+            raise ImportError("reading meshes needs meshio: pip install 'sphcvt[mesh]'") from None
+        p = os.fspath(path)
+        if not os.path.exists(p):
+            raise FileNotFoundError(f"mesh file {p!r} does not exist")
+        try:
+            m = meshio.read(p)
+        except Exception as exc:  # meshio raises many types for unreadable files
+            raise InputError(f"mesh file {p!r} could not be read: {exc}") from None
+        pts = np.asarray(m.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+            raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
+                             f"shape {pts.shape}")
+        if pts.shape[1] == 2:
+            pts = np.column_stack([pts, np.zeros(len(pts))])
+        tris = []
+        for block in m.cells:
+            data = np.asarray(block.data, dtype=np.int64)
+            if block.type == "triangle":
+                tris.append(data)
+            elif block.type == "quad":
+                tris.append(data[:, [0, 1, 2]])
+                tris.append(data[:, [0, 2, 3]])
+            elif block.type.startswith("polygon") and data.ndim == 2 and data.shape[1] > 3:
+                for k in range(1, data.shape[1] - 1):
+                    tris.append(data[:, [0, k, k + 1]])
+        if not tris:
+            kinds = ", ".join(sorted({b.type for b in m.cells})) or "none"
+            raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
+        T = np.concatenate(tris)
+        if merge_duplicates:
+            pts, T = merge_vertices(pts, T)
+        return cls(pts, T, name=name or os.path.basename(p))
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def area(self) -> float:
+        return self.rvd_mesh().area
+
+    @property
+    def length_scale(self) -> float:
+        """Half the diagonal of the bounding box."""
+        return self._scale
+
+    @property
+    def euler_characteristic(self) -> int:
+        """V - E + F."""
+        return self.info["euler_characteristic"]
+
+    @property
+    def boundary(self):
+        """(k, 2) int64: the boundary edges (vertex pairs), or None for a closed mesh."""
+        return self._boundary
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._box[0].copy(), self._box[1].copy()
+
+    def rvd_mesh(self):
+        if self._mesh is None:
+            from ..tessellation.rvd import MeshData
+
+            self._mesh = MeshData(self.vertices, self.triangles)
+        return self._mesh
+
+    def _tree(self):
+        if self._bvh is None:
+            from ..tessellation.bvh import TriangleBVH
+
+            self._bvh = TriangleBVH(self.vertices, self.triangles)
+        return self._bvh
+
+    def closest(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Closest points ``(m, 3)`` of the mesh to ``x``, their triangles ``(m,)`` and
+        distances ``(m,)``."""
+        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
+        return self._tree().query(x)
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """The closest points of the mesh ``(m, 3)`` (non-finite rows give NaN)."""
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        ok = np.isfinite(x).all(axis=1)
+        out = np.full(x.shape, np.nan)
+        if ok.any():
+            out[ok] = self.closest(x[ok])[0]
+        return out
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        return self.closest(x)[2]
+
+    def locate(self, points: np.ndarray) -> np.ndarray:
+        """(m,) int64: the triangle each point lies on (its closest triangle); the last few
+        answers are cached."""
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        key = hashlib.blake2b(pts.tobytes(), digest_size=16).digest() + bytes(str(pts.shape),
+                                                                              "ascii")
+        hit = self._located.get(key)
+        if hit is None:
+            hit = self.closest(pts)[1]
+            if len(self._located) >= 4:
+                self._located.pop(next(iter(self._located)))
+            self._located[key] = hit
+        return hit
+
+    def normals_at(self, points: np.ndarray) -> np.ndarray:
+        """(m, 3) float: the unit normal of the triangle each point lies on."""
+        return self.rvd_mesh().normals[self.locate(points)]
+
+    def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        """``v - (v·n) n`` with n the normal of the triangle under each point."""
+        nrm = self.normals_at(points)
+        v = np.asarray(vectors, dtype=float)
+        return v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+
+    # ------------------------------------------------------------------ sampling
+    def uniform(self, m: int, rng: np.random.Generator) -> np.ndarray:
+        """``m`` points uniform by area."""
+        if self._cdf is None:
+            c = np.cumsum(self.rvd_mesh().areas)
+            self._cdf = c / c[-1]
+        t = np.minimum(np.searchsorted(self._cdf, rng.random(m), side="right"),
+                       len(self._cdf) - 1)
+        r1 = np.sqrt(rng.random(m))
+        r2 = rng.random(m)
+        V, T = self.vertices, self.triangles
+        return ((1 - r1)[:, None] * V[T[t, 0]] + (r1 * (1 - r2))[:, None] * V[T[t, 1]]
+                + (r1 * r2)[:, None] * V[T[t, 2]])
+
+    # ------------------------------------------------------------------ bookkeeping
+    def signature(self) -> dict:
+        h = hashlib.sha1(self.vertices.tobytes())
+        h.update(self.triangles.tobytes())
+        return {"surface": "mesh", "n_vertices": int(len(self.vertices)),
+                "n_triangles": int(len(self.triangles)), "sha1": h.hexdigest()}
+
+    def __repr__(self) -> str:
+        return (f"TriangleMesh(<{len(self.vertices)} vertices, {len(self.triangles)} "
+                f"triangles>, name={self.name!r})")
+
+
+def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices closer than ``rel`` (default ``sphcvt.tol.duplicate``) times the mesh's
+    size; triangles that become degenerate are dropped."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, dtype=float)
+    T = np.asarray(triangles, dtype=np.int64)
+    finite = np.isfinite(P).all(axis=1)
+    if not finite.all():
+        return P, T  # the validation names the bad rows
+    scale = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0))) or 1.0
+    r = (tol.duplicate if rel is None else rel) * scale
+    pairs = cKDTree(P).query_pairs(r, output_type="ndarray")
+    if not len(pairs):
+        return P, T
+    n = len(P)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    first = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    T = first[label[T]]
+    keep = (T[:, 0] != T[:, 1]) & (T[:, 1] != T[:, 2]) & (T[:, 2] != T[:, 0])
+    return P, T[keep]
