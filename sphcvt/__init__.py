@@ -35,6 +35,7 @@ from .tessellation.evaluation import CellMoments, Evaluation  # noqa: E402
 from .optimize import CCVTResult, StopRule  # noqa: E402
 from .sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
 from .surfaces import Polygon, Sphere, Surface  # noqa: E402
+from .surfaces import DevelopableSurface, Torus, TriangleMesh  # noqa: E402
 from .tolerances import tol  # noqa: E402
 
 #: public names imported on first use (optimizers pull in numba kernels; products pull in
@@ -98,6 +99,9 @@ __all__ = [
     "Surface",
     "Sphere",
     "Polygon",
+    "Torus",
+    "DevelopableSurface",
+    "TriangleMesh",
     "CCVTResult",
     "StopRule",
     "lloyd",

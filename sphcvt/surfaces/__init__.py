@@ -8,10 +8,14 @@ surface.
 from __future__ import annotations
 
 from .base import Surface
+from .developable import DevelopableSurface
+from .mesh import TriangleMesh
 from .polygon import Polygon
 from .sphere import Sphere
+from .torus import Torus
 
-__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "SURFACE_SPECS"]
+__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "SURFACE_SPECS",
+           "Torus", "DevelopableSurface", "TriangleMesh"]
 
 #: the forms :func:`parse_surface` reads
 SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")

@@ -381,17 +381,29 @@ class RVDPieces:
         return _piece_areas(self.ptr, self.vertices)
 
 
-def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """CSR lists of each generator's ``k[i]`` nearest other generators, nearest first."""
+def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray, old=None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """CSR lists of each generator's ``k[i]`` nearest other generators, nearest first (rows
+    whose length did not change are copied from ``old = (ptr, idx, k)``)."""
     n = len(z)
     ptr = np.zeros(n + 1, np.int64)
     ptr[1:] = np.cumsum(k)
     idx = np.empty(int(ptr[-1]), np.int64)
-    for kk in np.unique(k):
-        rows = np.flatnonzero(k == kk)
+    todo = np.ones(n, dtype=bool)
+    if old is not None:
+        optr, oidx, ok_ = old
+        same = ok_ == k
+        if same.any():
+            rows = np.flatnonzero(same)
+            src = np.repeat(optr[rows], k[rows]) + _ranks(k[rows])
+            dst = np.repeat(ptr[rows], k[rows]) + _ranks(k[rows])
+            idx[dst] = oidx[src]
+        todo = ~same
+    for kk in np.unique(k[todo]):
+        rows = np.flatnonzero(todo & (k == kk))
         if kk == 0:
             continue
-        _, nb = tree.query(z[rows], k=int(kk) + 1)
+        _, nb = tree.query(z[rows], k=int(kk) + 1, workers=-1)
         nb = np.asarray(nb, dtype=np.int64).reshape(len(rows), -1)
         is_self = nb == rows[:, None]
         pos = np.where(is_self.any(axis=1), np.argmax(is_self, axis=1), kk)
@@ -402,6 +414,13 @@ def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np
         cols = np.arange(kk)
         idx[(starts[:, None] + cols[None, :]).ravel()] = lists.ravel()
     return ptr, idx
+
+
+def _ranks(k: np.ndarray) -> np.ndarray:
+    """0, 1, ..., k[0]-1, 0, 1, ..., k[1]-1, ..."""
+    total = int(k.sum())
+    starts = np.repeat(np.cumsum(k) - k, k)
+    return np.arange(total, dtype=np.int64) - starts
 
 
 def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, *,
@@ -446,8 +465,9 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
     rounds = 1
     while fail_tri.any():
         rounds += 1
+        old = (nbr_ptr, nbr_idx, k.copy())
         k[fail_cell] = np.minimum(n - 1, 2 * k[fail_cell] + 8)
-        nbr_ptr, nbr_idx = _neighbour_lists(tree, z, k)
+        nbr_ptr, nbr_idx = _neighbour_lists(tree, z, k, old)
         redo = tris[fail_tri]
         s_ptr = np.arange(0, 3 * len(redo) + 1, 3, dtype=np.int64)
         s_idx = owner[T[redo]].ravel()
@@ -693,11 +713,10 @@ class RVDEvaluator:
             hi = min(lo + _QCHUNK, len(fan_cell))
             nodes, wts = _flat_nodes(fan_tri, lo, hi, bary, w)
             m_, q = wts.shape
-            nT = np.repeat(normals[fan_piece[lo:hi]], q, axis=0)
-            y, J = self.surface.map_nodes(nodes.reshape(-1, 3), nT)
-            aw = wts * J.reshape(m_, q)
-            vals = aw * self._rho(y).reshape(m_, q)
-            _flat_accumulate(fan_cell, lo, z, np.ascontiguousarray(y.reshape(m_, q, 3)), vals,
+            y, J = self.surface.map_nodes(nodes, normals[fan_piece[lo:hi]])
+            aw = wts * J
+            vals = aw * self._rho(y.reshape(-1, 3)).reshape(m_, q)
+            _flat_accumulate(fan_cell, lo, z, np.ascontiguousarray(y), vals,
                              mass, fm, en, tri_mass)
             ta = aw.sum(axis=1)
             tri_area[lo:hi] = ta
@@ -726,9 +745,7 @@ class RVDEvaluator:
         s = 0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])
         ws = np.array([5.0, 8.0, 5.0]) / 18.0
         x = a[:, None, :] + s[None, :, None] * (b - a)[:, None, :]
-        y, J = self.surface.map_nodes(x.reshape(-1, 3), np.repeat(nT, 3, axis=0))
-        y = y.reshape(-1, 3, 3)
-        J = J.reshape(-1, 3)
+        y, J = self.surface.map_nodes(x, nT)
         rho = self._rho(y.reshape(-1, 3)).reshape(-1, 3)
         d = z[j] - z[i]
         Pd = d - np.einsum("ij,ij->i", d, nT)[:, None] * nT

@@ -1,0 +1,280 @@
+"""The developable surface of Du, Gunzburger & Ju (2003, §4.2): ``z = -x^2``, ``|x|, |y| <= 1/2``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import positive_float
+from ..errors import InputError
+from ._embedded import EmbeddedSurface
+
+__all__ = ["DevelopableSurface", "DEFAULT_RESOLUTION", "solve_projection_cubic"]
+
+#: mesh edge length of the default triangulation, relative to the smallest radius of
+#: curvature (1/2, at x = 0)
+DEFAULT_RESOLUTION = 0.05
+
+_HALF = 0.5
+
+
+def solve_projection_cubic(x, z) -> np.ndarray:
+    """The real roots of ``X^3 + (2 z + 1)/2 X - x/2 = 0``, row-wise: ``(m, 3)`` with NaN for
+    missing roots.
+
+    This is the stationarity condition of ``(X - x)^2 + (X^2 + z)^2`` (the squared distance
+    from ``(x, ·, z)`` to the parabola ``z = -X^2``).  The paper's (4.1) prints ``- x`` for
+    ``- x/2``; its first equation ``2 X (z - Z) / (x - X) = 1`` with ``Z = -X^2`` gives the
+    ``x/2`` written here.  For ``z > -1/2`` (all of the paper's set Q) the cubic is monotone
+    and has its one real root (Cardano's formula); below, up to three (trigonometric form).
+    Every root is polished by two Newton steps.
+    """
+    x = np.asarray(x, dtype=float)
+    z = np.asarray(z, dtype=float)
+    p = 0.5 * (2.0 * z + 1.0)
+    q = -0.5 * x
+    disc = (0.5 * q) ** 2 + (p / 3.0) ** 3
+    roots = np.full(x.shape + (3,), np.nan)
+    one = disc >= 0
+    if one.any():
+        sq = np.sqrt(disc[one])
+        roots[one, 0] = np.cbrt(-0.5 * q[one] + sq) + np.cbrt(-0.5 * q[one] - sq)
+    three = ~one
+    if three.any():
+        pp = p[three]
+        m = 2.0 * np.sqrt(-pp / 3.0)
+        arg = np.clip(3.0 * q[three] / (pp * m), -1.0, 1.0)
+        phi = np.arccos(arg) / 3.0
+        for k in range(3):
+            roots[three, k] = m * np.cos(phi - 2.0 * np.pi * k / 3.0)
+    for _ in range(2):
+        f = roots**3 + p[..., None] * roots + q[..., None]
+        df = 3.0 * roots**2 + p[..., None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = np.where(df != 0, f / df, 0.0)
+        roots = roots - np.where(np.isfinite(step), step, 0.0)
+    return roots
+
+
+def _arclength(x):
+    """``∫_0^x sqrt(1 + 4 t^2) dt``."""
+    return 0.5 * x * np.sqrt(1.0 + 4.0 * x * x) + 0.25 * np.arcsinh(2.0 * x)
+
+
+class DevelopableSurface(EmbeddedSurface):
+    """The parabolic cylinder patch ``z = -x^2``, ``|x| <= 1/2``, ``|y| <= 1/2``.
+
+    Parameters
+    ----------
+    resolution : float, optional
+        Edge length of the triangulation the diagram is clipped on, relative to the smallest
+        radius of curvature 1/2 (default :data:`DEFAULT_RESOLUTION`).
+
+    Notes
+    -----
+    ``project`` is the closest point of the patch: ``y`` clamped to [-1/2, 1/2] and x from
+    the cubic (4.1) (see :func:`solve_projection_cubic`), the closest of its real roots in
+    [-1/2, 1/2] and the two ends, so that the constrained centroids of boundary cells stay
+    on the patch.  The area is ``∫ sqrt(1 + 4 x^2) dx = sqrt(2)/2 + asinh(1)/2``.
+
+    Sampling is exact: ``"uniform"`` draws the arclength of x uniformly and inverts it
+    (Newton), y uniformly; ``"procedure2"`` is the paper's Procedure 2 (steps 1-2: x, y
+    uniform, kept with probability ``sqrt((1 + 4 x^2) / 2)``), also exact.
+    """
+
+    mapped = True
+    default_degree = 4
+    noun = "the developable surface"
+    sampling_methods = ("auto", "uniform", "procedure2")
+
+    def __init__(self, *, resolution: float = DEFAULT_RESOLUTION) -> None:
+        self.resolution = positive_float(resolution, name="resolution")
+        if self.resolution > 0.5:
+            raise InputError(f"resolution must be <= 0.5 (mesh edge / radius of curvature), "
+                             f"got {self.resolution}")
+        self.name = "developable"
+        self._mesh = None
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def area(self) -> float:
+        """``sqrt(2)/2 + asinh(1)/2``."""
+        return float(2.0 * _arclength(_HALF))
+
+    @property
+    def length_scale(self) -> float:
+        """Half the diagonal of the bounding box."""
+        return 0.5 * float(np.sqrt(1.0 + 1.0 + 0.25**2))
+
+    @property
+    def euler_characteristic(self) -> int:
+        return 1
+
+    @property
+    def boundary(self) -> np.ndarray:
+        """(4, 3) float: the corners of the patch; its boundary runs along the rulings
+        ``x = ±1/2`` and the parabolas ``y = ±1/2``."""
+        return np.array([[-0.5, -0.5, -0.25], [0.5, -0.5, -0.25], [0.5, 0.5, -0.25],
+                         [-0.5, 0.5, -0.25]])
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([-0.5, -0.5, -0.25]), np.array([0.5, 0.5, 0.0])
+
+    def _closest_x(self, x, z) -> tuple[np.ndarray, np.ndarray]:
+        """The closest X in [-1/2, 1/2] and the unconstrained closest X (any real)."""
+        roots = solve_projection_cubic(x, z)
+        cand = np.concatenate([roots, np.broadcast_to([-_HALF, _HALF], x.shape + (2,))],
+                              axis=-1)
+
+        def dist2(X):
+            return (X - x[..., None]) ** 2 + (X * X + z[..., None]) ** 2
+
+        free = np.where(np.isfinite(roots), roots, np.inf)
+        d_free = np.where(np.isfinite(roots), dist2(np.where(np.isfinite(roots), roots, 0.0)),
+                          np.inf)
+        X_free = np.take_along_axis(free, np.argmin(d_free, axis=-1)[..., None], -1)[..., 0]
+        inside = np.isfinite(cand) & (np.abs(cand) <= _HALF)
+        d = np.where(inside, dist2(np.where(np.isfinite(cand), cand, 0.0)), np.inf)
+        X = np.take_along_axis(cand, np.argmin(d, axis=-1)[..., None], -1)[..., 0]
+        return X, X_free
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """The closest points of the patch ``(m, 3)`` (boundary included)."""
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        out = np.full(x.shape, np.nan)
+        ok = np.isfinite(x).all(axis=1)
+        X, _ = self._closest_x(x[ok, 0], x[ok, 2])
+        out[ok, 0] = X
+        out[ok, 1] = np.clip(x[ok, 1], -_HALF, _HALF)
+        out[ok, 2] = -X * X
+        return out
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        return np.linalg.norm(self.project(x) - x, axis=1)
+
+    def normal(self, y: np.ndarray) -> np.ndarray:
+        """Unit normals ``(2 x, 0, 1) / sqrt(1 + 4 x^2)`` (pointing up, away from the
+        concave side)."""
+        X = y[:, 0]
+        s = 1.0 / np.sqrt(1.0 + 4.0 * X * X)
+        return np.stack([2.0 * X * s, np.zeros(len(y)), s], axis=1)
+
+    def curvature(self, y: np.ndarray) -> np.ndarray:
+        """The principal curvature across the rulings, ``2 / (1 + 4 x^2)^{3/2}`` (the other
+        is 0)."""
+        return 2.0 / (1.0 + 4.0 * y[:, 0] ** 2) ** 1.5
+
+    def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        """``v - (v·n) n`` with n the normal at each point."""
+        n = self.normal(points)
+        v = np.asarray(vectors, dtype=float)
+        return v - np.einsum("ij,ij->i", v, n)[:, None] * n
+
+    def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """``proj(z + α d)``: points that would leave the patch stop on its boundary.  The
+        velocity is the exact ``(I + t S)^{-1} P d`` inside and loses its component across
+        the boundary where a point was stopped (0 at a corner)."""
+        w = points + alpha * direction
+        X, X_free = self._closest_x(w[:, 0], w[:, 2])
+        y = np.stack([X, np.clip(w[:, 1], -_HALF, _HALF), -X * X], axis=1)
+        n = self.normal(y)
+        t = np.einsum("ij,ij->i", w - y, n)
+        e1 = np.stack([np.ones(len(y)), np.zeros(len(y)), -2.0 * X], axis=1)
+        e1 /= np.linalg.norm(e1, axis=1)[:, None]
+        d = np.asarray(direction, dtype=float)
+        a1 = np.einsum("ij,ij->i", d, e1) / (1.0 + t * self.curvature(y))
+        a2 = d[:, 1].copy()
+        a1[np.abs(X_free) > _HALF] = 0.0
+        a2[np.abs(w[:, 1]) > _HALF] = 0.0
+        vel = a1[:, None] * e1
+        vel[:, 1] += a2
+        return y, vel
+
+    # ------------------------------------------------------------------ the triangulation
+    def mesh_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inscribed triangulation: a grid equally spaced in arclength across the rulings
+        and in y (even counts, so that x = 0 and y = 0 are grid lines and densities with a
+        kink there are integrated at full order), each cell split in two along alternating
+        diagonals."""
+        h = self.resolution * 0.5
+        S = self.area  # arclength across = area (the patch is 1 wide)
+        nx = 2 * max(2, int(np.ceil(S / h / 2)))  # even: x = 0 and y = 0 are grid lines
+        ny = 2 * max(2, int(np.ceil(1.0 / h / 2)))
+        s = np.linspace(-0.5 * S, 0.5 * S, nx + 1)
+        xs = self._invert_arclength(s)
+        xs[0], xs[-1] = -_HALF, _HALF
+        ys = np.linspace(-_HALF, _HALF, ny + 1)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        V = np.stack([X.ravel(), Y.ravel(), -X.ravel() ** 2], axis=1)
+        i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        i, j = i.ravel(), j.ravel()
+        a = i * (ny + 1) + j
+        b = (i + 1) * (ny + 1) + j
+        flip = (i + j) % 2 == 1  # alternate the diagonals
+        t1 = np.where(flip[:, None], np.stack([a, b, b + 1], 1), np.stack([a, b, a + 1], 1))
+        t2 = np.where(flip[:, None], np.stack([a, b + 1, a + 1], 1),
+                      np.stack([b, b + 1, a + 1], 1))
+        return V, np.concatenate([t1, t2]).astype(np.int64)
+
+    def rvd_mesh(self):
+        if self._mesh is None:
+            from ..tessellation.rvd import MeshData
+
+            self._mesh = MeshData(*self.mesh_arrays())
+        return self._mesh
+
+    def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closest points ``y`` of the patch to points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of
+        triangles with normals ``(m, 3)`` and the area Jacobian ``|n_T · n| / (1 + t κ)`` of
+        ``x -> y``."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 3:
+            m, q, _ = x.shape
+            y, J = self.map_nodes(x.reshape(-1, 3), np.repeat(normals, q, axis=0))
+            return y.reshape(m, q, 3), J.reshape(m, q)
+        y = self.project(x)
+        n = self.normal(y)
+        t = np.einsum("ij,ij->i", x - y, n)
+        J = np.abs(np.einsum("ij,ij->i", normals, n)) / (1.0 + t * self.curvature(y))
+        return y, J
+
+    # ------------------------------------------------------------------ sampling
+    @staticmethod
+    def _invert_arclength(s):
+        """x with ``∫_0^x sqrt(1 + 4 t^2) dt = s`` (Newton from a good start)."""
+        s = np.asarray(s, dtype=float)
+        x = s / np.sqrt(1.0 + 4.0 * s * s / 1.3)
+        for _ in range(8):
+            x = x - (_arclength(x) - s) / np.sqrt(1.0 + 4.0 * x * x)
+        return x
+
+    def uniform(self, m: int, rng: np.random.Generator, *, method: str = "uniform"
+                ) -> np.ndarray:
+        """``m`` points uniform by area (``"uniform"``), or the paper's Procedure 2, steps
+        1-2 (``"procedure2"``, about ``0.81 m`` points)."""
+        if method == "procedure2":
+            X = rng.random(m) - 0.5
+            Y = rng.random(m) - 0.5
+            keep = rng.random(m) < np.sqrt((1.0 + 4.0 * X * X) / 2.0)
+            X, Y = X[keep], Y[keep]
+        elif method == "uniform":
+            S = self.area
+            X = self._invert_arclength(S * (rng.random(m) - 0.5))
+            Y = rng.random(m) - 0.5
+        else:
+            raise InputError(f"method must be one of {self.sampling_methods}, got {method!r}")
+        return np.stack([X, Y, -X * X], axis=1)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def refined_count(self, n: int) -> int:
+        """About ``4 n - 3`` (as a polygon: Delaunay edges plus one point per boundary
+        edge)."""
+        return 4 * int(n) - 3
+
+    def signature(self) -> dict:
+        return {"surface": "developable", "resolution": float(self.resolution)}
+
+    def __repr__(self) -> str:
+        extra = "" if self.resolution == DEFAULT_RESOLUTION else f"resolution={self.resolution}"
+        return f"DevelopableSurface({extra})"

@@ -1,0 +1,302 @@
+"""The torus of Du, Gunzburger & Ju (2003, §4.3): centre circle of radius R in the xy-plane,
+tube radius r, axis z."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .._validate import positive_float
+from ..errors import InputError
+from ._embedded import EmbeddedSurface
+
+__all__ = ["Torus", "DEFAULT_RESOLUTION"]
+
+#: mesh edge length of the default triangulation, relative to the smallest radius of
+#: curvature min(r, R - r) (energies right to about 1e-6 relative, see the notes of Torus)
+DEFAULT_RESOLUTION = 0.14
+
+
+@njit(cache=True, inline="always")
+def _closest(x0, x1, x2, R, r):  # pragma: no cover - compiled
+    """The paper's proj of one point: ``(y, n, t, rho)`` -- closest point, outward normal,
+    signed distance ``(x - y)·n`` and distance of y from the axis; NaN where undefined."""
+    d = np.sqrt(x0 * x0 + x1 * x1)
+    nan = np.nan
+    if not d > 0.0:
+        return nan, nan, nan, nan, nan, nan, nan, nan
+    c0 = R * x0 / d
+    c1 = R * x1 / d
+    w0 = x0 - c0
+    w1 = x1 - c1
+    w2 = x2
+    dw = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    if not dw > 0.0:
+        return nan, nan, nan, nan, nan, nan, nan, nan
+    n0 = w0 / dw
+    n1 = w1 / dw
+    n2 = w2 / dw
+    y0 = c0 + r * n0
+    y1 = c1 + r * n1
+    return y0, y1, r * n2, n0, n1, n2, dw - r, np.sqrt(y0 * y0 + y1 * y1)
+
+
+@njit(cache=True)
+def _project(x, R, r):  # pragma: no cover - compiled
+    out = np.empty_like(x)
+    for k in range(x.shape[0]):
+        y0, y1, y2, _, _, _, _, _ = _closest(x[k, 0], x[k, 1], x[k, 2], R, r)
+        out[k, 0] = y0
+        out[k, 1] = y1
+        out[k, 2] = y2
+    return out
+
+
+@njit(cache=True)
+def _map(x, nrm, R, r):  # pragma: no cover - compiled
+    """Closest points (m, q, 3) of nodes x (m, q, 3) of flat triangles with normals nrm (m, 3)
+    and the area Jacobians (m, q) of the projection."""
+    m, q, _ = x.shape
+    y = np.empty((m, q, 3))
+    J = np.empty((m, q))
+    for a in range(m):
+        for b in range(q):
+            y0, y1, y2, n0, n1, n2, t, rho = _closest(x[a, b, 0], x[a, b, 1], x[a, b, 2], R, r)
+            y[a, b, 0] = y0
+            y[a, b, 1] = y1
+            y[a, b, 2] = y2
+            k2 = (rho - R) / (r * rho)
+            J[a, b] = abs(nrm[a, 0] * n0 + nrm[a, 1] * n1 + nrm[a, 2] * n2) / (
+                (1.0 + t / r) * (1.0 + t * k2))
+    return y, J
+
+
+class Torus(EmbeddedSurface):
+    """The torus ``(sqrt(x^2 + y^2) - R)^2 + z^2 = r^2`` (axis z, centred at the origin).
+
+    Parameters
+    ----------
+    R : float
+        Radius of the centre circle (the paper: 1).
+    r : float
+        Tube radius, ``0 < r < R`` (the paper: 0.3).
+    resolution : float, optional
+        Edge length of the triangulation the diagram is clipped on, relative to the smallest
+        radius of curvature ``min(r, R - r)`` (default :data:`DEFAULT_RESOLUTION`).
+
+    Notes
+    -----
+    Points are ``X(u, v) = ((R + r cos u) cos v, (R + r cos u) sin v, r sin u)``, u the angle
+    around the tube (0 on the outer equator), v the angle around the axis; the area element is
+    ``r (R + r cos u) du dv`` and the area ``4 π^2 R r``.
+
+    ``project`` is the paper's ``proj``: the closest point ``c + r (x - c) / |x - c|`` with
+    ``c = R (x, y, 0) / |(x, y)|`` the closest point of the centre circle.  It is undefined
+    (NaN) on the axis ``x = y = 0`` -- the origin included, where the paper's "except for the
+    origin" stops short: every point of the axis is equally far from the whole centre circle --
+    and on the centre circle itself.  A constrained centroid there keeps its generator.
+
+    The cells are the restricted Voronoi diagram on a fine inscribed triangulation with the
+    quadrature nodes mapped to the torus (:mod:`sphcvt.tessellation.rvd`).  Sampling is exact
+    (``"uniform"``: u by rejection against ``R + r cos u``, v uniform); the paper's Procedure 3
+    is selectable (``method="procedure3"``) but does not sample the area measure: it
+    over-samples the outer half (see :meth:`uniform`).
+    """
+
+    mapped = True
+    default_degree = 4
+    noun = "the torus"
+    sampling_methods = ("auto", "uniform", "procedure3")
+
+    def __init__(self, R: float = 1.0, r: float = 0.3, *,
+                 resolution: float = DEFAULT_RESOLUTION) -> None:
+        self.R = positive_float(R, name="R")
+        self.r = positive_float(r, name="r")
+        if not self.r < self.R:
+            raise InputError(f"the torus needs r < R (a ring torus), got R = {self.R}, "
+                             f"r = {self.r}")
+        self.resolution = positive_float(resolution, name="resolution")
+        if self.resolution > 0.5:
+            raise InputError(f"resolution must be <= 0.5 (mesh edge / radius of curvature), "
+                             f"got {self.resolution}")
+        self.name = ("torus" if (self.R, self.r) == (1.0, 0.3)
+                     else f"torus({self.R:g},{self.r:g})")
+        self._mesh = None
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def area(self) -> float:
+        """``4 π^2 R r``."""
+        return 4.0 * np.pi**2 * self.R * self.r
+
+    @property
+    def length_scale(self) -> float:
+        """R + r (the largest distance from the centre)."""
+        return self.R + self.r
+
+    @property
+    def euler_characteristic(self) -> int:
+        return 0
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        a = self.R + self.r
+        return np.array([-a, -a, -self.r]), np.array([a, a, self.r])
+
+    def point(self, u, v) -> np.ndarray:
+        """``X(u, v)`` ``(m, 3)`` for tube angles u and axis angles v (radians)."""
+        u = np.asarray(u, dtype=float)
+        v = np.asarray(v, dtype=float)
+        rho = self.R + self.r * np.cos(u)
+        return np.stack([rho * np.cos(v), rho * np.sin(v), self.r * np.sin(u)], axis=-1)
+
+    def angles(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """The tube angle u and axis angle v (radians, in (-π, π]) of points on the torus."""
+        x = np.asarray(x, dtype=float)
+        rho = np.hypot(x[:, 0], x[:, 1])
+        return np.arctan2(x[:, 2], rho - self.R), np.arctan2(x[:, 1], x[:, 0])
+
+    def _centre(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = np.hypot(x[:, 0], x[:, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = self.R / d
+        c = np.stack([x[:, 0] * s, x[:, 1] * s, np.zeros(len(x))], axis=1)
+        return c, d
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """The paper's ``proj``: closest points ``(m, 3)``; NaN on the axis and on the centre
+        circle (no unique closest point)."""
+        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
+        return _project(x, self.R, self.r)
+
+    def distance(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        d = np.hypot(x[:, 0], x[:, 1])
+        return np.abs(np.hypot(d - self.R, x[:, 2]) - self.r)
+
+    def normal(self, y: np.ndarray) -> np.ndarray:
+        """Outward unit normals ``(y - c) / r`` at points ``y`` of the torus."""
+        c, _ = self._centre(np.asarray(y, dtype=float))
+        return (y - c) / self.r
+
+    def curvatures(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Principal curvatures at points of the torus (outward normal, positive where the
+        torus bends away from it): ``1 / r`` around the tube and ``cos u / (R + r cos u)``
+        around the axis."""
+        rho = np.hypot(y[:, 0], y[:, 1])
+        return np.full(len(y), 1.0 / self.r), (rho - self.R) / (self.r * rho)
+
+    def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+        """``v - (v·n) n`` with n the torus's normal at each point."""
+        n = self.normal(points)
+        v = np.asarray(vectors, dtype=float)
+        return v - np.einsum("ij,ij->i", v, n)[:, None] * n
+
+    def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """``proj(z + α d)`` and its exact velocity ``(I + t S)^{-1} P d`` (t the distance of
+        ``z + α d`` from the torus along the normal, S the shape operator)."""
+        w = points + alpha * direction
+        y = self.project(w)
+        n = self.normal(y)
+        t = np.einsum("ij,ij->i", w - y, n)
+        k1, k2 = self.curvatures(y)
+        e2 = np.stack([-y[:, 1], y[:, 0], np.zeros(len(y))], axis=1)
+        e2 /= np.linalg.norm(e2, axis=1)[:, None]
+        e1 = np.cross(n, e2)
+        d = np.asarray(direction, dtype=float)
+        vel = (np.einsum("ij,ij->i", d, e1) / (1.0 + t * k1))[:, None] * e1 + (
+            np.einsum("ij,ij->i", d, e2) / (1.0 + t * k2))[:, None] * e2
+        return y, vel
+
+    # ------------------------------------------------------------------ the triangulation
+    def mesh_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inscribed triangulation: an ``nu x nv`` grid in (u, v) (vertices on the
+        torus, edge lengths about ``resolution * min(r, R - r)``), each cell split in two
+        along alternating diagonals.  ``nu`` and ``nv`` are multiples of 4, so the grid lines
+        include the torus's intersections with the planes x = 0, y = 0 and z = 0: densities
+        with a kink there (the paper's ``exp(-5 |y|)``) are integrated at full order, no flat
+        triangle straddling the kink."""
+        h = self.resolution * min(self.r, self.R - self.r)
+        nu = 4 * max(2, int(np.ceil(2 * np.pi * self.r / h / 4)))
+        nv = 4 * max(2, int(np.ceil(2 * np.pi * self.R / h / 4)))
+        i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+        V = self.point((2 * np.pi * i / nu).ravel(), (2 * np.pi * j / nv).ravel())
+        ii, jj = i.ravel(), j.ravel()
+        a = ii * nv + jj
+        b = ((ii + 1) % nu) * nv + jj
+        a1 = ii * nv + (jj + 1) % nv
+        b1 = ((ii + 1) % nu) * nv + (jj + 1) % nv
+        flip = ((ii + jj) % 2 == 1)[:, None]
+        t1 = np.where(flip, np.stack([a, b, b1], 1), np.stack([a, b, a1], 1))
+        t2 = np.where(flip, np.stack([a, b1, a1], 1), np.stack([b, b1, a1], 1))
+        return V, np.concatenate([t1, t2]).astype(np.int64)
+
+    def rvd_mesh(self):
+        if self._mesh is None:
+            from ..tessellation.rvd import MeshData
+
+            self._mesh = MeshData(*self.mesh_arrays())
+        return self._mesh
+
+    def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closest points ``y`` on the torus of points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of
+        triangles with normals ``(m, 3)`` and the area Jacobian ``|n_T · n| / ((1 + t κ1)(1 + t κ2))`` of ``x -> y`` (``n_T`` the triangles'
+        normals, t the signed distance of x along the normal n at y)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.ndim == 2:
+            y, J = _map(x[:, None, :], np.ascontiguousarray(normals, dtype=np.float64),
+                        self.R, self.r)
+            return y[:, 0], J[:, 0]
+        return _map(x, np.ascontiguousarray(normals, dtype=np.float64), self.R, self.r)
+
+    # ------------------------------------------------------------------ sampling
+    def uniform(self, m: int, rng: np.random.Generator, *, method: str = "uniform"
+                ) -> np.ndarray:
+        """About ``m`` points uniform by area (``"uniform"``: exactly m), or the proposals of
+        the paper's Procedure 3, steps 1-3 (``"procedure3"``: fewer than m).
+
+        Procedure 3 draws points uniformly in the solid torus (box rejection), projects them
+        radially in the tube's cross-section and keeps them with probability ``D / (R + r)``,
+        ``D = |x|`` the distance from the origin.  The solid torus already weights the tube
+        angle u by ``R + (2 r / 3) cos u`` and ``D = sqrt(R^2 + r^2 + 2 R r cos u)`` weights it
+        again, so the density of u is proportional to ``(R + 2 r cos u / 3) D`` instead of the
+        area element's ``R + r cos u``: the outer half is over-sampled (the measured bias is
+        in the notes of issue 12).
+        """
+        R, r = self.R, self.r
+        if method == "procedure3":
+            a = R + r
+            X = a * (2 * rng.random(m) - 1)
+            Y = a * (2 * rng.random(m) - 1)
+            Z = r * (2 * rng.random(m) - 1)
+            P = np.stack([X, Y, Z], axis=1)
+            c, d = self._centre(P)
+            V = np.linalg.norm(P - c, axis=1)
+            keep = (d > 0) & (V > 0) & (V <= r)
+            x = self.project(P[keep])
+            D = np.linalg.norm(x, axis=1)
+            return x[rng.random(len(x)) < D / a]
+        if method != "uniform":
+            raise InputError(f"method must be one of {self.sampling_methods}, got {method!r}")
+        u = np.empty(0)
+        while len(u) < m:
+            need = m - len(u)
+            cand = 2 * np.pi * rng.random(int(need * (R + r) / R * 1.1) + 16)
+            acc = cand[rng.random(len(cand)) * (R + r) < R + r * np.cos(cand)]
+            u = np.concatenate([u, acc[:need]])
+        v = 2 * np.pi * rng.random(m)
+        return self.point(u, v)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def refined_count(self, n: int) -> int:
+        """``4 n`` (χ = 0)."""
+        return 4 * int(n)
+
+    def signature(self) -> dict:
+        return {"surface": "torus", "R": float(self.R), "r": float(self.r),
+                "resolution": float(self.resolution)}
+
+    def __repr__(self) -> str:
+        extra = "" if self.resolution == DEFAULT_RESOLUTION else \
+            f", resolution={self.resolution}"
+        return f"Torus(R={self.R}, r={self.r}{extra})"
