@@ -9,6 +9,12 @@ shape) so that a bad density fails loudly instead of giving a wrong CVT.
 Built-ins (the densities of Du, Gunzburger & Ju 2003, Table 4.1): ``"const"`` (ρ = 1),
 ``"exp6z2"`` (ρ = exp(-6 z^2)), ``"exp3pole"`` (ρ = exp(-3 (1 - z)^2)).  On a sphere of radius R
 the built-ins are evaluated at ``x / |x|`` so that they mean the same on every radius.
+Figures 4.2 and 4.3 add ``"exp20x2"`` (ρ = exp(-20 x^2), the developable surface) and
+``"exp5y"`` (ρ = exp(-5 |y|), the torus), evaluated at the points as they are.
+
+User code is named ``"module:function"`` (or ``"path/to/file.py:function"``): the module is
+imported and its attribute, a :class:`Density` or a vectorised callable, is the density.
+Strings are never evaluated as expressions.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ __all__ = [
     "CellWidthDensity",
     "as_density",
     "BUILTIN_DENSITIES",
+    "density_from_code",
     "xyz_to_lonlat",
     "lonlat_to_xyz",
 ]
@@ -155,11 +162,72 @@ def _exp3pole(x: np.ndarray) -> np.ndarray:
     return np.exp(-3.0 * (1.0 - _unit_z(x)) ** 2)
 
 
+def _exp20x2(x: np.ndarray) -> np.ndarray:
+    return np.exp(-20.0 * x[:, 0] ** 2)
+
+
+def _exp5y(x: np.ndarray) -> np.ndarray:
+    return np.exp(-5.0 * np.abs(x[:, 1]))
+
+
 BUILTIN_DENSITIES: dict[str, Callable[[], Density]] = {
     "const": ConstantDensity,
     "exp6z2": lambda: FunctionDensity(_exp6z2, name="exp6z2", maximum=1.0),
     "exp3pole": lambda: FunctionDensity(_exp3pole, name="exp3pole", maximum=1.0),
+    "exp20x2": lambda: FunctionDensity(_exp20x2, name="exp20x2", maximum=1.0),
+    "exp5y": lambda: FunctionDensity(_exp5y, name="exp5y", maximum=1.0),
 }
+
+
+def density_from_code(spec: str, *, name: str = "density") -> Density:
+    """The density named ``"module:function"`` or ``"path/to/file.py:function"``.
+
+    The module is imported (a ``.py`` path is loaded from that file; a module name is looked
+    up on ``sys.path`` and then in the current directory) and its attribute is returned as a
+    :class:`Density`: a Density instance as it is, any other callable wrapped in
+    :class:`FunctionDensity` (its ``maximum`` attribute, if any, is the declared bound).
+    """
+    import importlib
+    import importlib.util
+    import os
+    import sys
+
+    module, sep, attr = spec.rpartition(":")
+    if not sep or not module or not attr.isidentifier():
+        raise InputError(f"{name} {spec!r}: user densities are named 'module:function' or "
+                         "'file.py:function'")
+    try:
+        if module.endswith(".py"):
+            if not os.path.isfile(module):
+                raise InputError(f"{name} {spec!r}: file {module!r} does not exist")
+            key = "_sphcvt_density_" + os.path.splitext(os.path.basename(module))[0]
+            loader = importlib.util.spec_from_file_location(key, module)
+            mod = importlib.util.module_from_spec(loader)
+            loader.loader.exec_module(mod)
+        else:
+            try:
+                mod = importlib.import_module(module)
+            except ModuleNotFoundError:
+                if os.getcwd() in sys.path:
+                    raise
+                sys.path.insert(0, os.getcwd())
+                try:
+                    mod = importlib.import_module(module)
+                finally:
+                    sys.path.remove(os.getcwd())
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{name} {spec!r}: cannot import {module!r}: "
+                         f"{type(exc).__name__}: {exc}") from None
+    obj = getattr(mod, attr, None)
+    if obj is None:
+        raise InputError(f"{name} {spec!r}: {module!r} has no attribute {attr!r}")
+    if isinstance(obj, Density):
+        return obj
+    if not callable(obj):
+        raise InputError(f"{name} {spec!r}: {attr!r} is not callable")
+    return FunctionDensity(obj, name=spec, maximum=getattr(obj, "maximum", None))
 
 
 class LonLatGridDensity(Density):
@@ -296,12 +364,16 @@ def as_density(density) -> Density:
     """Coerce ``density`` to a :class:`Density`.
 
     Accepts ``None`` (ρ = 1), a positive number, a built-in name (``"const"``, ``"exp6z2"``,
-    ``"exp3pole"``), a :class:`Density`, or a vectorised callable on ``(m, 3)`` arrays.
+    ``"exp3pole"``, ``"exp20x2"``, ``"exp5y"``), ``"module:function"`` (user code, see
+    :func:`density_from_code`), a :class:`Density`, or a vectorised callable on ``(m, 3)``
+    arrays.
     """
     if density is None:
         return ConstantDensity(1.0)
     if isinstance(density, Density):
         return density
+    if isinstance(density, str) and ":" in density:
+        return density_from_code(density)
     if isinstance(density, str):
         try:
             return BUILTIN_DENSITIES[density]()

@@ -58,15 +58,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        "density, seeded by --seed)")
     start.add_argument("--init", metavar="POINTS",
                        help="starting generators: .npy (n, 3) or text with 3 columns")
-    p.add_argument("--density", default="const", choices=sorted(BUILTIN_DENSITIES),
+    p.add_argument("--density", default="const", metavar="DENSITY",
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
-                   "(exp(-3 (1 - z)^2))")
+                   "(exp(-3 (1 - z)^2)), exp20x2 (exp(-20 x^2)), exp5y (exp(-5 |y|)), or user "
+                   "code as module:function or file.py:function (never evaluated as text)")
     p.add_argument("--method", default="lloyd", choices=list(METHODS), help="optimizer")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",
                    help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
-                   "polygon:x1,y1;x2,y2;... (convex) or ngon:K,R; planar surfaces take and "
-                   "write (n, 2) points")
+                   "polygon:x1,y1;x2,y2;... (convex), ngon:K,R, torus[:R,r], developable or "
+                   "mesh:FILE (OBJ, PLY, STL, VTK, OFF); planar surfaces take and write (n, 2) "
+                   "points")
     p.add_argument("--radius", type=float, default=None, help="sphere radius (default 1)")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
@@ -158,6 +160,23 @@ def _scalars(d: dict) -> dict:
     return out
 
 
+def _density_argument(spec: str, surface):
+    """``--density`` as a Density, refused (naming the flag) when unknown or zero on the whole
+    surface."""
+    from ..density import as_density
+
+    try:
+        density = as_density(spec)
+        if not density.is_constant:
+            values = density(surface.probe_points(4096))
+            if not (values > 0).any():
+                raise InputError(f"{spec!r} vanishes on the whole surface (zero at all "
+                                 f"{len(values)} probe points)")
+    except InputError as exc:
+        raise InputError(f"--density: {exc}") from None
+    return density
+
+
 def run(args: argparse.Namespace) -> int:
     from ..density import as_density
     from ..optimize import StopRule, get_method
@@ -171,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
                     max_iter=args.max_iter)
     options = method_options(args)
     check_options(args.method, func, options)
-    density = as_density(args.density)
+    density = _density_argument(args.density, surface)
     if args.init is not None:
         pts, _ = load_points(args.init, columns=(surface.dim, 3, 4))
         if surface.dim == 2 and pts.shape[1] != 2:

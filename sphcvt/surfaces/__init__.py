@@ -18,7 +18,8 @@ __all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "
            "Torus", "DevelopableSurface", "TriangleMesh"]
 
 #: the forms :func:`parse_surface` reads
-SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")
+SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R",
+                 "torus[:R,r]", "developable", "mesh:FILE")
 
 
 def resolve_surface(surface=None, radius: float | None = 1.0) -> Surface:
@@ -65,7 +66,9 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
     ----------
     spec : str
         ``sphere``, ``square`` ([0, 1]^2), ``rect:W,H``, ``polygon:x1,y1;x2,y2;...`` (a convex
-        polygon) or ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin).
+        polygon), ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin),
+        ``torus`` or ``torus:R,r`` (default 1, 0.3), ``developable`` (z = -x^2, |x|, |y| <=
+        1/2) or ``mesh:FILE`` (a triangle mesh read with meshio).
     radius : float, optional
         The sphere's radius (``sphere`` only).
     name : str
@@ -100,6 +103,26 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
             raise InputError(f"{name} {spec!r}: every polygon corner needs x,y")
         try:
             return Polygon(pts)
+        except InputError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
+    if kind == "torus":
+        vals = _numbers(rest, ",", name, spec) if rest else [1.0, 0.3]
+        if len(vals) != 2:
+            raise InputError(f"{name} {spec!r}: torus needs R,r")
+        try:
+            return Torus(*vals)
+        except (InputError, TypeError) as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
+    if kind == "developable" and not rest:
+        return DevelopableSurface()
+    if kind == "mesh":
+        path = spec.strip().partition(":")[2]
+        if not path:
+            raise InputError(f"{name} {spec!r}: mesh needs a file, mesh:FILE")
+        try:
+            return TriangleMesh.read(path)
+        except FileNotFoundError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
         except InputError as exc:
             raise InputError(f"{name} {spec!r}: {exc}") from None
     raise InputError(f"{name} must be one of {', '.join(SURFACE_SPECS)}, got {spec!r}")

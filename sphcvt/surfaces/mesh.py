@@ -210,8 +210,12 @@ class TriangleMesh(EmbeddedSurface):
         p = os.fspath(path)
         if not os.path.exists(p):
             raise FileNotFoundError(f"mesh file {p!r} does not exist")
+        import warnings
+
         try:
-            m = meshio.read(p)
+            with warnings.catch_warnings():  # meshio's STL sniffing overflows on ASCII files
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m = meshio.read(p)
         except Exception as exc:  # meshio raises many types for unreadable files
             raise InputError(f"mesh file {p!r} could not be read: {exc}") from None
         pts = np.asarray(m.points, dtype=float)

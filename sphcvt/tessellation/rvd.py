@@ -290,6 +290,60 @@ def _edge_rows(pptr, plab, ptri, tri_adj, kind):  # pragma: no cover - compiled
     return out
 
 
+#: 3-point Gauss-Legendre rule on [0, 1]: nodes and weights
+_GAUSS3 = (0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)]),
+           np.array([5.0, 8.0, 5.0]) / 18.0)
+
+
+@njit(cache=True)
+def _edge_nodes(pv, rows, s):  # pragma: no cover - compiled
+    """Nodes ``a + s_g (b - a)`` (ne, g, 3) of a 1-D rule on the piece edges ``rows``."""
+    ne = rows.shape[0]
+    g = s.shape[0]
+    x = np.empty((ne, g, 3))
+    for e in range(ne):
+        p = rows[e, 1]
+        p2 = rows[e, 2]
+        for k in range(g):
+            for c in range(3):
+                x[e, k, c] = pv[p, c] + s[k] * (pv[p2, c] - pv[p, c])
+    return x
+
+
+@njit(cache=True)
+def _boundary_sum(rows, pcell, plab, pv, x, y, J, rho, nT, z, ws):  # pragma: no cover
+    """``B_i = Σ_edges Σ_g w_g |b - a| 2 ρ J ((y - x)·d) (x - z_i) / |P_T d|`` (module notes)."""
+    n = z.shape[0]
+    B = np.zeros((n, 3))
+    for e in range(rows.shape[0]):
+        k = rows[e, 0]
+        p = rows[e, 1]
+        p2 = rows[e, 2]
+        i = pcell[k]
+        j = plab[p]
+        d0 = z[j, 0] - z[i, 0]
+        d1 = z[j, 1] - z[i, 1]
+        d2 = z[j, 2] - z[i, 2]
+        dn = d0 * nT[e, 0] + d1 * nT[e, 1] + d2 * nT[e, 2]
+        t0 = d0 - dn * nT[e, 0]
+        t1 = d1 - dn * nT[e, 1]
+        t2 = d2 - dn * nT[e, 2]
+        norm = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+        if not norm > 0.0:
+            continue
+        l0 = pv[p2, 0] - pv[p, 0]
+        l1 = pv[p2, 1] - pv[p, 1]
+        l2 = pv[p2, 2] - pv[p, 2]
+        scale = 2.0 * np.sqrt(l0 * l0 + l1 * l1 + l2 * l2) / norm
+        for g in range(ws.shape[0]):
+            gap = ((y[e, g, 0] - x[e, g, 0]) * d0 + (y[e, g, 1] - x[e, g, 1]) * d1
+                   + (y[e, g, 2] - x[e, g, 2]) * d2)
+            c = ws[g] * scale * rho[e, g] * J[e, g] * gap
+            for a in range(3):
+                B[i, a] += c * (x[e, g, a] - z[i, a])
+    return B
+
+
 # --------------------------------------------------------------------------- the mesh
 class MeshData:
     """A triangulation as the RVD needs it.
@@ -403,7 +457,7 @@ def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray, old=None
         rows = np.flatnonzero(todo & (k == kk))
         if kk == 0:
             continue
-        _, nb = tree.query(z[rows], k=int(kk) + 1, workers=-1)
+        _, nb = tree.query(z[rows], k=int(kk) + 1, workers=-1 if len(rows) > 20000 else 1)
         nb = np.asarray(nb, dtype=np.int64).reshape(len(rows), -1)
         is_self = nb == rows[:, None]
         pos = np.where(is_self.any(axis=1), np.argmax(is_self, axis=1), kk)
@@ -736,27 +790,12 @@ class RVDEvaluator:
         n = len(z)
         if not len(rows):
             return np.zeros((n, 3))
-        k, p, p2 = rows[:, 0], rows[:, 1], rows[:, 2]
-        i = pieces.cell[k]
-        j = pieces.labels[p]
-        a = pieces.vertices[p]
-        b = pieces.vertices[p2]
-        nT = normals[k]
-        s = 0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])
-        ws = np.array([5.0, 8.0, 5.0]) / 18.0
-        x = a[:, None, :] + s[None, :, None] * (b - a)[:, None, :]
+        x = _edge_nodes(pieces.vertices, rows, _GAUSS3[0])
+        nT = normals[rows[:, 0]]
         y, J = self.surface.map_nodes(x, nT)
-        rho = self._rho(y.reshape(-1, 3)).reshape(-1, 3)
-        d = z[j] - z[i]
-        Pd = d - np.einsum("ij,ij->i", d, nT)[:, None] * nT
-        norm = np.sqrt(np.einsum("ij,ij->i", Pd, Pd))
-        length = np.linalg.norm(b - a, axis=1)
-        g = np.einsum("ekc,ec->ek", y - x, d)
-        coef = 2.0 * ws[None, :] * rho * J * g * (length / np.where(norm > 0, norm, np.inf)
-                                                  )[:, None]
-        contrib = np.einsum("ek,ekc->ec", coef, x - z[i][:, None, :])
-        return np.stack([np.bincount(i, weights=contrib[:, c], minlength=n) for c in range(3)],
-                        axis=1)
+        rho = self._rho(y.reshape(-1, 3)).reshape(J.shape)
+        return _boundary_sum(rows, pieces.cell, pieces.labels, pieces.vertices, x, y, J, rho,
+                             nT, z, _GAUSS3[1])
 
     # ----------------------------------------------------------------- evaluate
     def evaluate(self, points: np.ndarray, *, base=None) -> Evaluation:
