@@ -55,7 +55,7 @@ from .engine import DensityValues, _flat_accumulate, _flat_nodes, adjacency_kite
 from .evaluation import CellMoments, Evaluation
 from .kernels import flat_tri_jacobian
 
-__all__ = ["MeshData", "triangle_adjacency", "RVDPieces", "restricted_voronoi", "RestrictedVoronoi", "RVDEvaluator",
+__all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi", "RestrictedVoronoi", "RVDEvaluator",
            "DEFAULT_NEIGHBOURS", "piece_components"]
 
 #: neighbours first tried per generator (the list grows where the security radius needs it)
@@ -373,6 +373,27 @@ class MeshData:
     @property
     def area(self) -> float:
         return float(self.areas.sum())
+
+
+def patch_areas(surface, mesh: MeshData, degree: int = 12) -> np.ndarray:
+    """(nt,) float: the areas of the patches of an analytic surface that its triangulation's
+    triangles map to (degree-12 rule on each whole triangle, mapped nodes; computed once per
+    mesh and cached on it)."""
+    cached = getattr(mesh, "_patch_areas", None)
+    if cached is not None:
+        return cached
+    from ..sphere.triangle_rules import triangle_rule
+
+    bary, w = triangle_rule(degree)
+    tri = np.ascontiguousarray(mesh.vertices[mesh.triangles])
+    out = np.empty(len(tri))
+    for lo in range(0, len(tri), _QCHUNK):
+        hi = min(lo + _QCHUNK, len(tri))
+        nodes, wts = _flat_nodes(tri, lo, hi, np.ascontiguousarray(bary), w)
+        _, J = surface.map_nodes(nodes, mesh.normals[lo:hi])
+        out[lo:hi] = (wts * J).sum(axis=1)
+    mesh._patch_areas = out
+    return out
 
 
 def triangle_adjacency(triangles: np.ndarray) -> np.ndarray:
@@ -753,29 +774,45 @@ class RVDEvaluator:
         return flat_moments(fan_cell, fan_tri, z, density=self.density, rule=self._rule,
                             values=self._values)
 
-    def _mapped(self, fan_cell, fan_piece, fan_tri, z, normals):
-        """Moments with the nodes mapped to the exact surface."""
+    def _mapped(self, fan_cell, fan_piece, fan_tri, z, pieces, mesh):
+        """Moments with the nodes mapped to the exact surface.  The node weights of every
+        mesh triangle's pieces are scaled by one factor (1 + O(quadrature error)) so that
+        they add up to the exact area of the triangle's patch of the surface
+        (:func:`patch_areas`): cell areas then sum to the surface's area to rounding."""
         bary, w = self._rule
-        n = len(z)
-        mass = np.zeros(n)
-        fm = np.zeros((n, 3))
-        en = np.zeros(n)
-        area = np.zeros(n)
-        tri_mass = np.empty(len(fan_cell))
-        tri_area = np.empty(len(fan_cell))
-        for lo in range(0, len(fan_cell), _QCHUNK):
-            hi = min(lo + _QCHUNK, len(fan_cell))
+        nf = len(fan_cell)
+        own = np.arange(nf, dtype=np.int64)
+        zf = np.ascontiguousarray(z[fan_cell])
+        mass = np.zeros(nf)
+        fm = np.zeros((nf, 3))
+        en = np.zeros(nf)
+        tri_mass = np.empty(nf)
+        tri_area = np.empty(nf)
+        normals = mesh.normals[pieces.triangle]
+        for lo in range(0, nf, _QCHUNK):
+            hi = min(lo + _QCHUNK, nf)
             nodes, wts = _flat_nodes(fan_tri, lo, hi, bary, w)
             m_, q = wts.shape
             y, J = self.surface.map_nodes(nodes, normals[fan_piece[lo:hi]])
             aw = wts * J
             vals = aw * self._rho(y.reshape(-1, 3)).reshape(m_, q)
-            _flat_accumulate(fan_cell, lo, z, np.ascontiguousarray(y), vals,
-                             mass, fm, en, tri_mass)
-            ta = aw.sum(axis=1)
-            tri_area[lo:hi] = ta
-            area += np.bincount(fan_cell[lo:hi], weights=ta, minlength=n)
-        return area, mass, fm, en, tri_mass, tri_area
+            _flat_accumulate(own, lo, zf, np.ascontiguousarray(y), vals, mass, fm, en, tri_mass)
+            tri_area[lo:hi] = aw.sum(axis=1)
+        tri = pieces.triangle[fan_piece]
+        got = np.bincount(tri, weights=tri_area, minlength=len(mesh.triangles))
+        exact = patch_areas(self.surface, mesh)
+        scale = np.where(got > 0, exact / np.where(got > 0, got, 1.0), 1.0)[tri]
+        n = len(z)
+
+        def per_cell(v):
+            return np.bincount(fan_cell, weights=v * scale, minlength=n)
+
+        tri_mass *= scale
+        tri_area *= scale
+        M = np.stack([per_cell(fm[:, c]) for c in range(3)], axis=1)
+        return (np.bincount(fan_cell, weights=tri_area, minlength=n),
+                np.bincount(fan_cell, weights=tri_mass, minlength=n), M, per_cell(en),
+                tri_mass, tri_area)
 
     def _rho(self, y):
         if self.density.is_constant:
@@ -810,11 +847,10 @@ class RVDEvaluator:
         self.stats["extra_rounds"] += pieces.rounds - 1
         fan_cell, fan_piece, fan_tri = _fans(pieces.cell, pieces.ptr, pieces.vertices)
         if self.mapped:
-            normals = mesh.normals[pieces.triangle]
             areas, mass, M, E, tri_mass, tri_area = self._mapped(fan_cell, fan_piece, fan_tri,
-                                                                 pts, normals)
+                                                                 pts, pieces, mesh)
             check_not_all_zero(mass, self.density.name)
-            B = self._boundary_term(pieces, pts, normals)
+            B = self._boundary_term(pieces, pts, mesh.normals[pieces.triangle])
             M = M - 0.5 * B
         else:
             areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, pts)
