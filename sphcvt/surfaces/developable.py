@@ -26,33 +26,13 @@ def solve_projection_cubic(x, z) -> np.ndarray:
     ``- x/2``; its first equation ``2 X (z - Z) / (x - X) = 1`` with ``Z = -X^2`` gives the
     ``x/2`` written here.  For ``z > -1/2`` (all of the paper's set Q) the cubic is monotone
     and has its one real root (Cardano's formula); below, up to three (trigonometric form).
-    Every root is polished by two Newton steps.
+    Every root is polished by two Newton steps.  Compiled loop over the rows.
     """
-    x = np.asarray(x, dtype=float)
-    z = np.asarray(z, dtype=float)
-    p = 0.5 * (2.0 * z + 1.0)
-    q = -0.5 * x
-    disc = (0.5 * q) ** 2 + (p / 3.0) ** 3
-    roots = np.full(x.shape + (3,), np.nan)
-    one = disc >= 0
-    if one.any():
-        sq = np.sqrt(disc[one])
-        roots[one, 0] = np.cbrt(-0.5 * q[one] + sq) + np.cbrt(-0.5 * q[one] - sq)
-    three = ~one
-    if three.any():
-        pp = p[three]
-        m = 2.0 * np.sqrt(-pp / 3.0)
-        arg = np.clip(3.0 * q[three] / (pp * m), -1.0, 1.0)
-        phi = np.arccos(arg) / 3.0
-        for k in range(3):
-            roots[three, k] = m * np.cos(phi - 2.0 * np.pi * k / 3.0)
-    for _ in range(2):
-        f = roots**3 + p[..., None] * roots + q[..., None]
-        df = 3.0 * roots**2 + p[..., None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.where(df != 0, f / df, 0.0)
-        roots = roots - np.where(np.isfinite(step), step, 0.0)
-    return roots
+    from ._analytic import parabola_roots
+
+    x = np.ascontiguousarray(x, dtype=np.float64).ravel()
+    z = np.ascontiguousarray(z, dtype=np.float64).ravel()
+    return parabola_roots(x, z)
 
 
 def _arclength(x):
@@ -119,33 +99,15 @@ class DevelopableSurface(EmbeddedSurface):
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
         return np.array([-0.5, -0.5, -0.25]), np.array([0.5, 0.5, 0.0])
 
-    def _closest_x(self, x, z) -> tuple[np.ndarray, np.ndarray]:
-        """The closest X in [-1/2, 1/2] and the unconstrained closest X (any real)."""
-        roots = solve_projection_cubic(x, z)
-        cand = np.concatenate([roots, np.broadcast_to([-_HALF, _HALF], x.shape + (2,))],
-                              axis=-1)
-
-        def dist2(X):
-            return (X - x[..., None]) ** 2 + (X * X + z[..., None]) ** 2
-
-        free = np.where(np.isfinite(roots), roots, np.inf)
-        d_free = np.where(np.isfinite(roots), dist2(np.where(np.isfinite(roots), roots, 0.0)),
-                          np.inf)
-        X_free = np.take_along_axis(free, np.argmin(d_free, axis=-1)[..., None], -1)[..., 0]
-        inside = np.isfinite(cand) & (np.abs(cand) <= _HALF)
-        d = np.where(inside, dist2(np.where(np.isfinite(cand), cand, 0.0)), np.inf)
-        X = np.take_along_axis(cand, np.argmin(d, axis=-1)[..., None], -1)[..., 0]
-        return X, X_free
-
     def project(self, x: np.ndarray) -> np.ndarray:
-        """The closest points of the patch ``(m, 3)`` (boundary included)."""
-        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        """The closest points of the patch ``(m, 3)`` (boundary included; the closest of the
+        real roots of the cubic (4.1) in [-1/2, 1/2] and the two ends)."""
+        from ._analytic import patch_project
+
+        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
         out = np.full(x.shape, np.nan)
         ok = np.isfinite(x).all(axis=1)
-        X, _ = self._closest_x(x[ok, 0], x[ok, 2])
-        out[ok, 0] = X
-        out[ok, 1] = np.clip(x[ok, 1], -_HALF, _HALF)
-        out[ok, 2] = -X * X
+        out[ok] = patch_project(np.ascontiguousarray(x[ok]))[0]
         return out
 
     def distance(self, x: np.ndarray) -> np.ndarray:
@@ -175,9 +137,11 @@ class DevelopableSurface(EmbeddedSurface):
         """``proj(z + α d)``: points that would leave the patch stop on its boundary.  The
         velocity is the exact ``(I + t S)^{-1} P d`` inside and loses its component across
         the boundary where a point was stopped (0 at a corner)."""
-        w = points + alpha * direction
-        X, X_free = self._closest_x(w[:, 0], w[:, 2])
-        y = np.stack([X, np.clip(w[:, 1], -_HALF, _HALF), -X * X], axis=1)
+        from ._analytic import patch_project
+
+        w = np.ascontiguousarray(points + alpha * direction, dtype=np.float64)
+        y, X_free = patch_project(w)
+        X = y[:, 0]
         n = self.normal(y)
         t = np.einsum("ij,ij->i", w - y, n)
         e1 = np.stack([np.ones(len(y)), np.zeros(len(y)), -2.0 * X], axis=1)
@@ -228,16 +192,14 @@ class DevelopableSurface(EmbeddedSurface):
         """Closest points ``y`` of the patch to points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of
         triangles with normals ``(m, 3)`` and the area Jacobian ``|n_T · n| / (1 + t κ)`` of
         ``x -> y``."""
-        x = np.asarray(x, dtype=float)
-        if x.ndim == 3:
-            m, q, _ = x.shape
-            y, J = self.map_nodes(x.reshape(-1, 3), np.repeat(normals, q, axis=0))
-            return y.reshape(m, q, 3), J.reshape(m, q)
-        y = self.project(x)
-        n = self.normal(y)
-        t = np.einsum("ij,ij->i", x - y, n)
-        J = np.abs(np.einsum("ij,ij->i", normals, n)) / (1.0 + t * self.curvature(y))
-        return y, J
+        from ._analytic import patch_map
+
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        nrm = np.ascontiguousarray(normals, dtype=np.float64)
+        if x.ndim == 2:
+            y, J = patch_map(x[:, None, :], nrm)
+            return y[:, 0], J[:, 0]
+        return patch_map(x, nrm)
 
     # ------------------------------------------------------------------ sampling
     @staticmethod

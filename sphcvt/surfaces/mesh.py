@@ -3,7 +3,6 @@ from a file (OBJ, PLY, STL, VTK, OFF, ... through meshio)."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 
 import numpy as np
@@ -301,6 +300,8 @@ class TriangleMesh(EmbeddedSurface):
     def locate(self, points: np.ndarray) -> np.ndarray:
         """(m,) int64: the triangle each point lies on (its closest triangle); the last few
         answers are cached."""
+        import hashlib
+
         pts = np.ascontiguousarray(points, dtype=np.float64)
         key = hashlib.blake2b(pts.tobytes(), digest_size=16).digest() + bytes(str(pts.shape),
                                                                               "ascii")
@@ -338,6 +339,8 @@ class TriangleMesh(EmbeddedSurface):
 
     # ------------------------------------------------------------------ bookkeeping
     def signature(self) -> dict:
+        import hashlib
+
         h = hashlib.sha1(self.vertices.tobytes())
         h.update(self.triangles.tobytes())
         return {"surface": "mesh", "n_vertices": int(len(self.vertices)),

@@ -4,7 +4,6 @@ tube radius r, axis z."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .._validate import positive_float
 from ..errors import InputError
@@ -15,60 +14,6 @@ __all__ = ["Torus", "DEFAULT_RESOLUTION"]
 #: mesh edge length of the default triangulation, relative to the smallest radius of
 #: curvature min(r, R - r) (energies right to about 1e-6 relative, see the notes of Torus)
 DEFAULT_RESOLUTION = 0.14
-
-
-@njit(cache=True, inline="always")
-def _closest(x0, x1, x2, R, r):  # pragma: no cover - compiled
-    """The paper's proj of one point: ``(y, n, t, rho)`` -- closest point, outward normal,
-    signed distance ``(x - y)·n`` and distance of y from the axis; NaN where undefined."""
-    d = np.sqrt(x0 * x0 + x1 * x1)
-    nan = np.nan
-    if not d > 0.0:
-        return nan, nan, nan, nan, nan, nan, nan, nan
-    c0 = R * x0 / d
-    c1 = R * x1 / d
-    w0 = x0 - c0
-    w1 = x1 - c1
-    w2 = x2
-    dw = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-    if not dw > 0.0:
-        return nan, nan, nan, nan, nan, nan, nan, nan
-    n0 = w0 / dw
-    n1 = w1 / dw
-    n2 = w2 / dw
-    y0 = c0 + r * n0
-    y1 = c1 + r * n1
-    return y0, y1, r * n2, n0, n1, n2, dw - r, np.sqrt(y0 * y0 + y1 * y1)
-
-
-@njit(cache=True)
-def _project(x, R, r):  # pragma: no cover - compiled
-    out = np.empty_like(x)
-    for k in range(x.shape[0]):
-        y0, y1, y2, _, _, _, _, _ = _closest(x[k, 0], x[k, 1], x[k, 2], R, r)
-        out[k, 0] = y0
-        out[k, 1] = y1
-        out[k, 2] = y2
-    return out
-
-
-@njit(cache=True)
-def _map(x, nrm, R, r):  # pragma: no cover - compiled
-    """Closest points (m, q, 3) of nodes x (m, q, 3) of flat triangles with normals nrm (m, 3)
-    and the area Jacobians (m, q) of the projection."""
-    m, q, _ = x.shape
-    y = np.empty((m, q, 3))
-    J = np.empty((m, q))
-    for a in range(m):
-        for b in range(q):
-            y0, y1, y2, n0, n1, n2, t, rho = _closest(x[a, b, 0], x[a, b, 1], x[a, b, 2], R, r)
-            y[a, b, 0] = y0
-            y[a, b, 1] = y1
-            y[a, b, 2] = y2
-            k2 = (rho - R) / (r * rho)
-            J[a, b] = abs(nrm[a, 0] * n0 + nrm[a, 1] * n1 + nrm[a, 2] * n2) / (
-                (1.0 + t / r) * (1.0 + t * k2))
-    return y, J
 
 
 class Torus(EmbeddedSurface):
@@ -165,8 +110,10 @@ class Torus(EmbeddedSurface):
     def project(self, x: np.ndarray) -> np.ndarray:
         """The paper's ``proj``: closest points ``(m, 3)``; NaN on the axis and on the centre
         circle (no unique closest point)."""
+        from ._analytic import torus_project
+
         x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
-        return _project(x, self.R, self.r)
+        return torus_project(x, self.R, self.r)
 
     def distance(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float).reshape(-1, 3)
@@ -242,12 +189,14 @@ class Torus(EmbeddedSurface):
         """Closest points ``y`` on the torus of points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of
         triangles with normals ``(m, 3)`` and the area Jacobian ``|n_T · n| / ((1 + t κ1)(1 + t κ2))`` of ``x -> y`` (``n_T`` the triangles'
         normals, t the signed distance of x along the normal n at y)."""
+        from ._analytic import torus_map
+
         x = np.ascontiguousarray(x, dtype=np.float64)
+        nrm = np.ascontiguousarray(normals, dtype=np.float64)
         if x.ndim == 2:
-            y, J = _map(x[:, None, :], np.ascontiguousarray(normals, dtype=np.float64),
-                        self.R, self.r)
+            y, J = torus_map(x[:, None, :], nrm, self.R, self.r)
             return y[:, 0], J[:, 0]
-        return _map(x, np.ascontiguousarray(normals, dtype=np.float64), self.R, self.r)
+        return torus_map(x, nrm, self.R, self.r)
 
     # ------------------------------------------------------------------ sampling
     def uniform(self, m: int, rng: np.random.Generator, *, method: str = "uniform"

@@ -1,0 +1,153 @@
+"""Triangle meshes as surfaces: reading, validation, projection, sampling, every method."""
+
+import os
+import warnings
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.spatial import ConvexHull
+
+import sphcvt
+from sphcvt import TriangleMesh
+from sphcvt.optimize import METHODS, StopRule, run
+
+
+def ico(level=2):
+    v = sphcvt.icosahedral(level)
+    return v, ConvexHull(v).simplices
+
+
+@pytest.fixture(scope="module")
+def sphere_mesh():
+    return TriangleMesh(*ico(2))
+
+
+def pyvista_example(name):
+    pv = pytest.importorskip("pyvista")
+    return os.path.join(os.path.dirname(pv.examples.__file__), name)
+
+
+@pytest.mark.parametrize("ext", ["obj", "ply", "stl", "vtk", "off"])
+def test_read_formats(tmp_path, ext):
+    import meshio
+
+    v, t = ico(2)
+    path = tmp_path / f"m.{ext}"
+    meshio.write_points_cells(str(path), v, [("triangle", t)])
+    m = TriangleMesh.read(path)
+    assert len(m.triangles) == len(t) and len(m.vertices) == len(v)  # STL merged back
+    assert m.area == pytest.approx(TriangleMesh(v, t).area, rel=1e-6)  # STL stores float32
+    assert m.euler_characteristic == 2 and m.boundary is None
+
+
+def test_quads_are_split_and_planar_files_padded(tmp_path):
+    import meshio
+
+    pts = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    meshio.write_points_cells(str(tmp_path / "q.vtk"), pts, [("quad", np.array([[0, 1, 2, 3]]))])
+    m = TriangleMesh.read(tmp_path / "q.vtk")
+    assert len(m.triangles) == 2 and m.area == pytest.approx(1.0)
+    assert m.euler_characteristic == 1 and len(m.boundary) == 4
+
+
+@pytest.mark.parametrize("case,needle", [
+    ("nan", "contains NaN"),
+    ("index", "indexes a vertex outside"),
+    ("repeat", "repeats a vertex"),
+    ("flat", "has zero area"),
+    ("duplicate", "are the same point"),
+    ("edge", "is shared by 3 triangles"),
+    ("vertex", "separate fans of triangles meet at vertex"),
+])
+def test_bad_meshes_are_refused_with_a_clear_error(case, needle):
+    v, t = ico(1)
+    v = v.copy()
+    t = t.copy()
+    if case == "nan":
+        v[3, 1] = np.nan
+    elif case == "index":
+        t[5, 2] = len(v)
+    elif case == "repeat":
+        t[0, 1] = t[0, 0]
+    elif case == "flat":
+        v = np.vstack([v, 0.5 * (v[t[0, 0]] + v[t[0, 1]])])
+        t = np.vstack([t, [t[0, 0], t[0, 1], len(v) - 1]])
+    elif case == "duplicate":
+        v = np.vstack([v, v[:1]])
+        t = np.vstack([t, [len(v) - 1, 1, 2]])
+    elif case == "edge":
+        v = np.vstack([v, [[2.0, 2.0, 2.0]]])
+        t = np.vstack([t, [t[0, 0], t[0, 1], len(v) - 1]])
+    elif case == "vertex":  # two tetrahedra touching at one vertex
+        a = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+        v = np.vstack([a, -a[1:]])
+        f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+        t = np.vstack([f, np.where(f == 0, 0, f + 3)])
+    with pytest.raises(ValueError, match=needle):
+        TriangleMesh(v, t)
+
+
+def test_a_real_non_manifold_file_is_refused():
+    with pytest.raises(ValueError, match="not a 2-manifold"):
+        TriangleMesh.read(pyvista_example("airplane.ply"))
+
+
+def test_projection_is_the_closest_point(sphere_mesh):
+    m = sphere_mesh
+    rng = np.random.default_rng(0)
+    q = rng.standard_normal((300, 3)) * 1.5
+    p, tri, d = m.closest(q)
+    # brute force over all triangles by sampling them densely
+    dense = m.sample(400000, None, 1)
+    from scipy.spatial import cKDTree
+
+    near, _ = cKDTree(dense).query(q)
+    assert (d <= near + 1e-12).all() and (near - d).max() < 5e-3
+    np.testing.assert_allclose(m.project(p), p, atol=1e-15)
+    nrm = m.normals_at(p)
+    assert np.abs(np.einsum("ij,ij->i", m.tangent(p, nrm), nrm)).max() < 1e-15
+    with pytest.raises(ValueError, match="must lie on the mesh"):
+        m.validate_points(q[:3])
+    np.testing.assert_allclose(m.validate_points(q[:3], normalize=True), p[:3])
+
+
+def test_sampling_is_uniform_by_area():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [3, 0, 0], [0, 0, 2]], float)
+    t = np.array([[0, 1, 2], [0, 1, 4], [1, 3, 4]])
+    m = TriangleMesh(v, t)
+    x = m.sample(120000, None, 2)
+    tri = m.closest(x)[1]
+    expected = m.rvd_mesh().areas / m.area * len(x)
+    assert stats.chisquare(np.bincount(tri, minlength=3), expected).pvalue > 1e-3
+    # within the first triangle (the unit right triangle) x has density 2 (1 - x)
+    inside = x[tri == 0]
+    assert stats.kstest(inside[:, 0], lambda s: 1 - (1 - s) ** 2).pvalue > 1e-3
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_every_method_runs_on_a_mesh(sphere_mesh, method):
+    opts = {"eval_every": 4} if method in ("macqueen", "plloyd") else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run(method, 30, "exp6z2", surface=sphere_mesh,
+                  stop=StopRule(tol=1e-3, max_evals=12), rng=3, **opts)
+    assert res.energy < res.energy_history[0]
+    assert sphere_mesh.distance(res.points).max() < 1e-12
+
+
+def test_a_standard_mesh_from_a_package(tmp_path):
+    """pyvista's nut.ply (shipped with the package, no network): closed, genus 1."""
+    m = TriangleMesh.read(pyvista_example("nut.ply"))
+    assert m.euler_characteristic == 0 and m.boundary is None
+    res = sphcvt.lbfgs(150, None, surface=m, stop=StopRule(tol=1e-4, max_evals=200), rng=4)
+    d = m.tessellate(res.points)
+    assert d.areas.sum() == pytest.approx(m.area, rel=1e-12)
+    assert res.energy < 0.6 * res.energy_history[0]
+
+
+def test_signature_and_equality(sphere_mesh):
+    v, t = ico(2)
+    assert TriangleMesh(v, t) == sphere_mesh
+    assert TriangleMesh(*ico(1)) != sphere_mesh
+    assert sphere_mesh.signature()["n_triangles"] == len(t)
