@@ -11,36 +11,64 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-from ._common import add_progress_arguments, print_json, progress_bar
+from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
+                      check_int, check_output, not_converged, print_json, progress_bar,
+                      report_quality, warn)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the main job on defaults: a 120 km MPAS mesh, its quality "
-                       "report and pictures in data_out/",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--out", default="data_out", help="output folder")
-    p.add_argument("--resolution", default="120km", help="quasi-uniform cell width")
-    p.add_argument("--max-evals", type=int, default=40,
+    p = add_parser(
+        sub, "demo", help="the main job on defaults: a 120 km MPAS mesh, its quality report "
+        "and pictures in data_out/",
+        description="Generate a quasi-uniform SCVT mesh (120 km: the 40,962 cells of MPAS's "
+        "x1.40962 mesh, from the icosahedral start), write it as an MPAS mesh file with its "
+        "quality report (JSON), and draw a lon/lat map and an orthographic globe of the cell "
+        "width and histograms of the quality measures, all into --out.  Prints a JSON summary "
+        "with the time of each step.  About 10 s on 2 cores.",
+        example=["sphcvt demo", "sphcvt demo --resolution 240km --out /tmp/qu240"],
+        status=True)
+    p.add_argument("--out", default="data_out", metavar="FOLDER", help="output folder")
+    p.add_argument("--resolution", default="120km", metavar="WIDTH",
+                   help="quasi-uniform cell width with its unit (km or m)")
+    p.add_argument("--max-evals", type=int, default=40, metavar="K",
                    help="cap on Voronoi evaluations of the optimizer")
     p.add_argument("--tol", type=float, default=1e-6, help="tolerance on r_rms")
     p.add_argument("--no-pictures", action="store_true", help="skip the pictures")
-    p.add_argument("--quiet", action="store_true", help="do not print the summary")
     add_progress_arguments(p)
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="do not print the summary (nor the size estimate)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..grids import (build_mesh, generate_grid, parse_length_km, quality_report,
-                         quasi_uniform, write_mpas)
+    t_start = time.perf_counter()
+    check_int(args.max_evals, "--max-evals", minimum=1)  # cheap checks first
+    check_float(args.tol, "--tol", minimum=0.0)
+    out = check_output(args.out, "--out", folder=True)
+
+    from ..errors import InputError
+    from ..grids import (build_mesh, estimate_cell_count, generate_grid, parse_length_km,
+                         quality_report, quasi_uniform, write_mpas)
     from .._io import atomic_write_json
     from ..optimize import StopRule
-
-    t_start = time.perf_counter()
-    out = Path(args.out)
+    from ._budget import check_budget, grid_estimate
+    try:
+        width = quasi_uniform(parse_length_km(args.resolution))
+    except InputError as exc:
+        raise InputError(f"--{exc}" if str(exc).startswith("resolution") else
+                         f"--resolution: {exc}") from None
+    n_cells = estimate_cell_count(width)
+    hint = "use a coarser --resolution"
+    text = args.resolution.strip().lower()
+    if text.endswith("m") and not text.endswith("km"):
+        hint = f"did you mean {text[:-1].strip()}km? Use a coarser --resolution"
+    estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals,
+                                          flag=f"--resolution {args.resolution}",
+                                          pictures=not args.no_pictures, hint=hint),
+                            cmd="demo", force=args.force, quiet=args.quiet)
     out.mkdir(parents=True, exist_ok=True)
-    width = quasi_uniform(parse_length_km(args.resolution))
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     bar = progress_bar(args.max_evals, desc=f"SCVT {width.name}", enabled=args.progress)
@@ -79,10 +107,13 @@ def run(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         try:
             pictures["globe"] = str(out / f"{stem}.globe.png")
-            globe_picture(mesh, pictures["globe"], diagram=grid.diagram)
+            globe_picture(mesh, pictures["globe"], diagram=grid.diagram,
+                          title=f"{width.name} SCVT, {mesh.n_cells} cells: achieved cell width")
         except (ImportError, RuntimeError, OSError) as exc:  # no renderer / no EGL here
             pictures.pop("globe")
             pictures["globe_error"] = f"{type(exc).__name__}: {exc}"
+            warn("demo", f"no globe picture (off-screen rendering failed: {exc}); on Debian: "
+                 "apt-get install libegl1 libgl1-mesa-dri")
         seconds["picture_globe"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
     summary = {
@@ -100,9 +131,17 @@ def run(args: argparse.Namespace) -> int:
         "obtuse_triangles": quality["obtuse_triangles"],
         "hexagon_share": quality["hexagon_share"],
         "cellQuality_min": quality["cellQuality"]["min"],
+        "quality_acceptable": quality["verdict"]["acceptable"],
+        "converged": bool(grid.report.get("converged", True)),
+        "estimate": estimate,
         "seconds": seconds,
     }
     atomic_write_json(out / "demo_summary.json", summary)
     if not args.quiet:
         print_json(summary)
+    report_quality("demo", quality.get("verdict"))
+    if not summary["converged"]:
+        return not_converged("demo", grid.report.get("message", "not converged"),
+                             evaluations=grid.report.get("evaluations"),
+                             hint="raise --max-evals or --tol")
     return 0
