@@ -263,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         if surface.dim == 2 and pts.shape[1] != 2:
             raise InputError(f"--init points for --surface {args.surface} must have 2 "
                              f"columns (x, y), got {pts.shape[1]}")
-        if surface.dim == 3:  # the sphere: NaN, zero rows, scipy's tolerance, --normalize
+        if getattr(surface, "radius", None) is not None:  # the sphere: NaN, zero rows, ...
             pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=surface.radius,
                                    normalize=args.normalize)
         points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
