@@ -53,6 +53,13 @@ def _densities():
     return sorted(BUILTIN_DENSITIES)
 
 
+class _DensityChoices(LazyChoices):
+    """The built-in density names, and any ``module:function`` (user code)."""
+
+    def __contains__(self, value) -> bool:
+        return (isinstance(value, str) and ":" in value) or super().__contains__(value)
+
+
 def _criteria():
     from ..optimize import CRITERIA
 
@@ -91,7 +98,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     start.add_argument("--init", metavar="POINTS",
                        help="starting generators: .npy/.npz (n, 3) or text with 3 columns")
     p.add_argument("--density", default="const", metavar="NAME",
-                   help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
+                   choices=_DensityChoices(_densities), help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
                    "(exp(-3 (1 - z)^2)), exp20x2 (exp(-20 x^2)), exp5y (exp(-5 |y|)), or user "
                    "code as module:function or file.py:function (never evaluated as text)")
     p.add_argument("--method", default="lloyd", metavar="METHOD",
