@@ -122,3 +122,20 @@ def test_cells_of_several_pieces_are_reported():
     np.testing.assert_allclose(d.areas, [1.0, 1.0], rtol=1e-14)
     assert d.summary()["multi_component_cells"] == 2
     assert len(d.cell(0)) >= 2
+
+
+def test_pictures_of_restricted_cells(tmp_path):
+    """The cells drawn off screen: neighbouring cells in distinct palette colours."""
+    pytest.importorskip("pyvista")
+    from sphcvt.plot.colours import is_proper_coloring, color_cells
+    from sphcvt.plot.surface import render_surface
+
+    torus = sphcvt.Torus(resolution=0.3)
+    d = torus.tessellate(torus.sample(60, None, 6))
+    assert is_proper_coloring(d, color_cells(d))
+    img = render_surface(d, path=tmp_path / "t.png", window_size=(320, 240))
+    assert img.shape == (240, 320, 3) and (tmp_path / "t.png").stat().st_size > 1000
+    colours = np.unique(img.reshape(-1, 3) // 16, axis=0)
+    assert len(colours) > 20  # shaded patches of several palette colours, not a blank frame
+    with pytest.raises(TypeError, match="RestrictedVoronoi"):
+        render_surface(sphcvt.Sphere().tessellate(sphcvt.fibonacci(20)))

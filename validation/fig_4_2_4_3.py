@@ -80,8 +80,9 @@ def figures(n: int = 256, seed: int = 2003) -> dict:
             d_cv = surface.tessellate(res.points)
             row["multi_component_cells"] = {"monte_carlo": int((d_mc.components > 1).sum()),
                                             "ccvt": int((d_cv.components > 1).sum())}
-            label = "ρ = 1" if density == "const" else {"exp20x2": "ρ = exp(-20 x²)",
-                                                        "exp5y": "ρ = exp(-5 |y|)"}[density]
+            label = "rho = 1" if density == "const" else {"exp20x2": "rho = exp(-20 x^2)",
+                                                          "exp5y": "rho = exp(-5 abs(y))"}[
+                density]  # ASCII: VTK's default font lacks the Greek letters
             layers += [SurfaceLayer(d_mc, title=f"Monte Carlo, {label}: E = {e_mc:.5f}"),
                        SurfaceLayer(d_cv, title=f"CCVT, {label}: E = {res.energy:.5f}")]
             rows.append(row)
