@@ -20,7 +20,25 @@ from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
 from .base import Surface
 
-__all__ = ["EmbeddedSurface"]
+__all__ = ["EmbeddedSurface", "AnalyticSurface", "grid_triangles"]
+
+
+def grid_triangles(rows: int, cols: int, *, wrap: bool) -> np.ndarray:
+    """Triangles ``(2 rows cols, 3)`` of a grid of ``rows x cols`` cells whose vertex (i, j) is
+    number ``i * nj + j`` (``nj = cols`` when ``wrap``, periodic in both directions, else
+    ``cols + 1``), each cell split in two along alternating diagonals."""
+    ni, nj = (rows, cols) if wrap else (rows + 1, cols + 1)
+    i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+
+    def idx(a, b):
+        return (a % ni) * nj + (b % nj)
+
+    a, b, a1, b1 = idx(i, j), idx(i + 1, j), idx(i, j + 1), idx(i + 1, j + 1)
+    flip = ((i + j) % 2 == 1)[:, None]
+    t1 = np.where(flip, np.stack([a, b, b1], 1), np.stack([a, b, a1], 1))
+    t2 = np.where(flip, np.stack([a, b1, a1], 1), np.stack([b, b1, a1], 1))
+    return np.concatenate([t1, t2]).astype(np.int64)
 
 
 class EmbeddedSurface(Surface):
@@ -136,3 +154,27 @@ class EmbeddedSurface(Surface):
         new = self.project(np.vstack(mid))
         new = new[np.isfinite(new).all(axis=1)]
         return np.concatenate([points, new])
+
+
+class AnalyticSurface(EmbeddedSurface):
+    """An exact surface evaluated on its own inscribed triangulation with mapped nodes
+    (``mesh_arrays()`` gives the triangulation, ``map_nodes`` the map)."""
+
+    mapped = True
+    _mesh = None
+
+    @abc.abstractmethod
+    def mesh_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Vertices (on the surface) and triangles of the inscribed triangulation."""
+
+    @abc.abstractmethod
+    def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closest points of the surface to nodes ``x`` of triangles with ``normals`` and the
+        area Jacobians of that map."""
+
+    def rvd_mesh(self):
+        if self._mesh is None:
+            from ..tessellation.rvd import MeshData
+
+            self._mesh = MeshData(*self.mesh_arrays())
+        return self._mesh

@@ -6,7 +6,7 @@ import numpy as np
 
 from .._validate import positive_float
 from ..errors import InputError
-from ._embedded import EmbeddedSurface
+from ._embedded import AnalyticSurface, grid_triangles
 
 __all__ = ["DevelopableSurface", "DEFAULT_RESOLUTION", "solve_projection_cubic"]
 
@@ -40,7 +40,7 @@ def _arclength(x):
     return 0.5 * x * np.sqrt(1.0 + 4.0 * x * x) + 0.25 * np.arcsinh(2.0 * x)
 
 
-class DevelopableSurface(EmbeddedSurface):
+class DevelopableSurface(AnalyticSurface):
     """The parabolic cylinder patch ``z = -x^2``, ``|x| <= 1/2``, ``|y| <= 1/2``.
 
     Parameters
@@ -61,7 +61,6 @@ class DevelopableSurface(EmbeddedSurface):
     uniform, kept with probability ``sqrt((1 + 4 x^2) / 2)``), also exact.
     """
 
-    mapped = True
     default_degree = 4
     noun = "the developable surface"
     sampling_methods = ("auto", "uniform", "procedure2")
@@ -171,22 +170,7 @@ class DevelopableSurface(EmbeddedSurface):
         ys = np.linspace(-_HALF, _HALF, ny + 1)
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         V = np.stack([X.ravel(), Y.ravel(), -X.ravel() ** 2], axis=1)
-        i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-        i, j = i.ravel(), j.ravel()
-        a = i * (ny + 1) + j
-        b = (i + 1) * (ny + 1) + j
-        flip = (i + j) % 2 == 1  # alternate the diagonals
-        t1 = np.where(flip[:, None], np.stack([a, b, b + 1], 1), np.stack([a, b, a + 1], 1))
-        t2 = np.where(flip[:, None], np.stack([a, b + 1, a + 1], 1),
-                      np.stack([b, b + 1, a + 1], 1))
-        return V, np.concatenate([t1, t2]).astype(np.int64)
-
-    def rvd_mesh(self):
-        if self._mesh is None:
-            from ..tessellation.rvd import MeshData
-
-            self._mesh = MeshData(*self.mesh_arrays())
-        return self._mesh
+        return V, grid_triangles(nx, ny, wrap=False)
 
     def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest points ``y`` of the patch to points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of

@@ -7,7 +7,7 @@ import numpy as np
 
 from .._validate import positive_float
 from ..errors import InputError
-from ._embedded import EmbeddedSurface
+from ._embedded import AnalyticSurface, grid_triangles
 
 __all__ = ["Torus", "DEFAULT_RESOLUTION"]
 
@@ -16,7 +16,7 @@ __all__ = ["Torus", "DEFAULT_RESOLUTION"]
 DEFAULT_RESOLUTION = 0.14
 
 
-class Torus(EmbeddedSurface):
+class Torus(AnalyticSurface):
     """The torus ``(sqrt(x^2 + y^2) - R)^2 + z^2 = r^2`` (axis z, centred at the origin).
 
     Parameters
@@ -48,7 +48,6 @@ class Torus(EmbeddedSurface):
     over-samples the outer half (see :meth:`uniform`).
     """
 
-    mapped = True
     default_degree = 4
     noun = "the torus"
     sampling_methods = ("auto", "uniform", "procedure3")
@@ -168,22 +167,7 @@ class Torus(EmbeddedSurface):
         nv = 4 * max(2, int(np.ceil(2 * np.pi * self.R / h / 4)))
         i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
         V = self.point((2 * np.pi * i / nu).ravel(), (2 * np.pi * j / nv).ravel())
-        ii, jj = i.ravel(), j.ravel()
-        a = ii * nv + jj
-        b = ((ii + 1) % nu) * nv + jj
-        a1 = ii * nv + (jj + 1) % nv
-        b1 = ((ii + 1) % nu) * nv + (jj + 1) % nv
-        flip = ((ii + jj) % 2 == 1)[:, None]
-        t1 = np.where(flip, np.stack([a, b, b1], 1), np.stack([a, b, a1], 1))
-        t2 = np.where(flip, np.stack([a, b1, a1], 1), np.stack([b, b1, a1], 1))
-        return V, np.concatenate([t1, t2]).astype(np.int64)
-
-    def rvd_mesh(self):
-        if self._mesh is None:
-            from ..tessellation.rvd import MeshData
-
-            self._mesh = MeshData(*self.mesh_arrays())
-        return self._mesh
+        return V, grid_triangles(nu, nv, wrap=True)
 
     def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest points ``y`` on the torus of points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of
