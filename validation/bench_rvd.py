@@ -120,7 +120,20 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the 10^5 / 10^6 configuration")
     ap.add_argument("--child", nargs=3, type=int, help=argparse.SUPPRESS)
     ap.add_argument("--skip-lbfgs", action="store_true")
+    ap.add_argument("--only-lbfgs", action="store_true",
+                    help="rerun the L-BFGS part only (merged into an existing bench_rvd.json)")
     args = ap.parse_args()
+    if args.only_lbfgs:
+        from sphcvt._io import atomic_write_json
+
+        path = OUT / "bench_rvd.json"
+        result = json.loads(path.read_text()) if path.exists() else {"factor": args.factor}
+        lb = lbfgs_torus(10000, 1e-6)
+        lb["target_seconds"] = 60.0 * args.factor
+        print(lb, flush=True)
+        result["lbfgs_torus"] = lb
+        atomic_write_json(path, result)
+        return
     if args.child:
         print(json.dumps(one(*args.child)))
         return

@@ -33,7 +33,9 @@ __all__ = ["retract", "transport", "LineSearchResult", "strong_wolfe", "inner"]
 
 def inner(a: np.ndarray, b: np.ndarray) -> float:
     """Euclidean inner product of two (n, 3) fields (the metric of the product of spheres)."""
-    return float(np.dot(np.ravel(a), np.ravel(b)))
+    # einsum, not np.dot: on a busy 2-core machine OpenBLAS's threaded dot took 17 ms for
+    # 3 x 10^4 numbers (0.05 ms here) -- half of an L-BFGS run's time at 10^4 generators
+    return float(np.einsum("i,i->", np.ravel(a), np.ravel(b)))
 
 
 def retract(points: np.ndarray, direction: np.ndarray, alpha: float, radius: float
