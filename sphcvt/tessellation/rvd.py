@@ -810,6 +810,10 @@ class RVDEvaluator:
         tri_mass *= scale
         tri_area *= scale
         M = np.stack([per_cell(fm[:, c]) for c in range(3)], axis=1)
+        # the size of the quadrature error, by the weight correction it took: the rule's
+        # error changes abruptly where a piece's fan changes (a corner crossing a bisector),
+        # so energy differences below this are noise to the line search
+        self._quadrature_noise = float(np.sum(np.abs(scale - 1.0) * en))
         return (np.bincount(fan_cell, weights=tri_area, minlength=n),
                 np.bincount(fan_cell, weights=tri_mass, minlength=n), M, per_cell(en),
                 tri_mass, tri_area)
@@ -866,8 +870,9 @@ class RVDEvaluator:
         def tessellate():
             return RestrictedVoronoi(surface, pts, _pieces=pieces, _areas=areas)
 
+        noise = 64.0 * _EPS * abs(energy) + (self._quadrature_noise if self.mapped else 0.0)
         return Evaluation(pts, energy, grad, mom, areas, surface=surface, kites=kites,
-                          noise=64.0 * _EPS * abs(energy), tessellate=tessellate)
+                          noise=noise, tessellate=tessellate)
 
     __call__ = evaluate
 
