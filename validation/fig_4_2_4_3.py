@@ -133,7 +133,6 @@ def samplers(samples: int = 2_000_000, seed: int = 7) -> dict:
                                                        "pvalue": float(ks_b.pvalue)}
             row["outer_half_predicted"] = float(cdf_biased(np.pi / 2)[0]
                                                 + 1 - cdf_biased(3 * np.pi / 2)[0])
-            row["acceptance"] = "about 0.40 of the box proposals"
         out[f"torus_{method}"] = row
         print("torus", method, row, flush=True)
     D = sphcvt.DevelopableSurface()
@@ -154,7 +153,7 @@ def samplers(samples: int = 2_000_000, seed: int = 7) -> dict:
 def resolution() -> tuple[list, dict]:
     rows = []
     configs = [("torus", lambda res: sphcvt.Torus(resolution=res), "exp5y",
-                (0.56, 0.28, 0.14, 0.07), 0.035),
+                (0.42, 0.28, 0.14, 0.07), 0.035),
                ("developable", lambda res: sphcvt.DevelopableSurface(resolution=res), "exp20x2",
                 (0.2, 0.1, 0.05, 0.025), 0.0125)]
     summary = {}
