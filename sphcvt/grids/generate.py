@@ -37,6 +37,8 @@ __all__ = ["Grid", "generate_grid", "starting_points", "pick_method", "MULTILEVE
 #: the optimizer of every grid (inside the cascade for large density-adapted starts)
 GRID_METHOD = "plbfgs"
 
+_START_CHUNK = 1 << 18  # candidate points per piece of the density-adapted start
+
 #: with ``method="auto"``, density-adapted starts of at least this many cells are optimised by
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
 MULTILEVEL_MIN_CELLS = 8000
@@ -149,9 +151,12 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     probe = fibonacci(200_000)
     mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
     m = int(np.ceil(n / mean_accept))
-    cand = fibonacci(m, radius=radius)
-    keep = rng.random(m) < (width.h_min / width.at_points(cand)) ** 2
-    pts = cand[keep]
+    pieces = []
+    for lo in range(0, m, _START_CHUNK):  # in pieces: m can be ~16 n for a 4x refinement
+        cand = fibonacci(m, radius=radius, start=lo, stop=lo + _START_CHUNK)
+        keep = rng.random(len(cand)) < (width.h_min / width.at_points(cand)) ** 2
+        pieces.append(cand[keep])
+    pts = np.concatenate(pieces)
     if len(pts) < 4:
         raise InputError(f"the density-adapted start kept only {len(pts)} points; ask for more cells")
     return pts, "density"
@@ -183,7 +188,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   n_cells: int | None = None, start="auto", method: str = "auto",
                   stop: StopRule | None = None, rng=0, progress=None,
                   checkpoint: str | os.PathLike | None = None, resume: bool = False,
-                  checkpoint_every: int = 10) -> Grid:
+                  checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0) -> Grid:
     """Generate an SCVT grid for a target cell width.
 
     Parameters
@@ -217,6 +222,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         radius).
     checkpoint_every : int, optional
         Iterations between checkpoints.
+    checkpoint_seconds : float or None, optional
+        Also checkpoint after this many seconds of wall-clock time (None: by count only).
 
     Returns
     -------
@@ -275,7 +282,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
             start = stored.get("start", start)
             n = int(stored.get("n", n))
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
-                 "resume": resuming}
+                 "checkpoint_seconds": checkpoint_seconds, "resume": resuming}
     if isinstance(start, str):
         pts, start_kind = starting_points(width, n, radius=radius, kind=start,
                                           rng=np.random.default_rng(rng.integers(2**63)))

@@ -1,7 +1,7 @@
-"""Compiled (numba) loops behind the sphere core: topology, cell areas, closed-form moments.
+"""Compiled (numba) loops behind the sphere's Voronoi diagram: orientation, cells and areas.
 
-Each kernel is a single pass over cells or CSR positions; they are cached on disk after the
-first compilation.
+The formulas themselves live in :mod:`sphcvt.tessellation.kernels` (once each); kernels are
+cached on disk after the first compilation.
 """
 
 from __future__ import annotations
@@ -9,141 +9,34 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..tessellation.kernels import facet_normal, sph_tri_area
+from ..tessellation.kernels import det3, facet_normal
+from .delaunay import _two_product
 
-__all__ = ["build_topology", "cell_areas", "orient_triangles"]
-
-
-@njit(cache=True)
-def build_topology(tri, nbr, counts):  # pragma: no cover - compiled
-    """Cells of the Voronoi diagram from an oriented triangulation.
-
-    Parameters
-    ----------
-    tri : (nt, 3) int64
-        Counter-clockwise triangles.
-    nbr : (nt, 3) int64
-        ``nbr[t, j]`` is the triangle opposite vertex ``tri[t, j]``.
-    counts : (n,) int64
-        Number of triangles at each generator (all >= 3).
-
-    Returns
-    -------
-    ok : bool
-        False when the triangulation is not a closed surface.
-    cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
-        See :class:`sphcvt.SphereVoronoi`.
-    """
-    nt = tri.shape[0]
-    n = counts.shape[0]
-    nc = 3 * nt
-    cell_ptr = np.zeros(n + 1, np.int64)
-    for i in range(n):
-        cell_ptr[i + 1] = cell_ptr[i] + counts[i]
-    head = np.full(n, -1, np.int64)
-    for c in range(nc):
-        p = tri[c // 3, c % 3]
-        if head[p] < 0:
-            head[p] = c
-    cell_vertices = np.empty(nc, np.int64)
-    cell_neighbors = np.empty(nc, np.int64)
-    pos_corner = np.empty(nc, np.int64)  # corner at each position
-    ok = True
-    for p in range(n):
-        c = head[p]
-        for j in range(counts[p]):
-            pos = cell_ptr[p] + j
-            t = c // 3
-            k = c % 3
-            cell_vertices[pos] = t
-            cell_neighbors[pos] = tri[t, (k + 2) % 3]
-            pos_corner[pos] = c
-            # next triangle counter-clockwise around p: across the edge (p, r), i.e. opposite
-            # the corner at position k + 1
-            tn = nbr[t, (k + 1) % 3]
-            if tri[tn, 0] == p:
-                kn = 0
-            elif tri[tn, 1] == p:
-                kn = 1
-            elif tri[tn, 2] == p:
-                kn = 2
-            else:
-                ok = False
-                kn = 0
-            c = 3 * tn + kn
-        if c != head[p]:
-            ok = False
-    # corner -> position
-    corner_pos = np.empty(nc, np.int64)
-    for pos in range(nc):
-        corner_pos[pos_corner[pos]] = pos
-    ne = nc // 2
-    cell_edges = np.full(nc, -1, np.int64)
-    edge_cells = np.empty((ne, 2), np.int64)
-    edge_vertices = np.empty((ne, 2), np.int64)
-    e = 0
-    for p in range(n):
-        start = cell_ptr[p]
-        end = cell_ptr[p + 1]
-        for pos in range(start, end):
-            r = cell_neighbors[pos]
-            if p < r:
-                if e >= ne:
-                    ok = False
-                    break
-                nxt = pos + 1 if pos + 1 < end else start
-                cell_edges[pos] = e
-                edge_cells[e, 0] = p
-                edge_cells[e, 1] = r
-                edge_vertices[e, 0] = cell_vertices[pos]
-                edge_vertices[e, 1] = cell_vertices[nxt]
-                e += 1
-    if e != ne:
-        ok = False
-    if ok:
-        for p in range(n):
-            start = cell_ptr[p]
-            end = cell_ptr[p + 1]
-            for pos in range(start, end):
-                if cell_edges[pos] < 0:
-                    # twin: the corner of r in the next triangle around p
-                    nxt = pos + 1 if pos + 1 < end else start
-                    tn = cell_vertices[nxt]
-                    kn = pos_corner[nxt] % 3
-                    twin = 3 * tn + (kn + 1) % 3
-                    cell_edges[pos] = cell_edges[corner_pos[twin]]
-    return ok, cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
+__all__ = ["orient_triangles", "voronoi_cells"]
 
 
-@njit(cache=True)
-def cell_areas(z, v, cell_ptr, cell_vertices):  # pragma: no cover - compiled
-    """Areas of the cells on the unit sphere: sum of signed fan triangles (z_i, v_j, v_j+1)."""
-    n = z.shape[0]
-    out = np.zeros(n)
-    for i in range(n):
-        start = cell_ptr[i]
-        end = cell_ptr[i + 1]
-        s = 0.0
-        for pos in range(start, end):
-            a = cell_vertices[pos]
-            b = cell_vertices[pos + 1] if pos + 1 < end else cell_vertices[start]
-            s += sph_tri_area(z[i, 0], z[i, 1], z[i, 2], v[a, 0], v[a, 1], v[a, 2],
-                           v[b, 0], v[b, 1], v[b, 2])
-        out[i] = s
-    return out
+@njit(cache=True, inline="always")
+def _excess_terms(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """``(det, den)`` with ``E = 2 arg(den + i det)`` the signed excess of the spherical
+    triangle ``(z, a, b)`` of unit vectors: the two terms of
+    :func:`sphcvt.tessellation.kernels.sph_tri_area` (Van Oosterom & Strackee), kept apart so
+    that the cell kernel can multiply a whole fan as complex numbers (one arctan2 a cell)."""
+    det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+    za = z0 * a0 + z1 * a1 + z2 * a2
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    bz = b0 * z0 + b1 * z1 + b2 * z2
+    return det, 1.0 + za + ab + bz
 
 
 @njit(cache=True)
 def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
-    """Orient hull facets counter-clockwise from outside; return their circumcentre directions.
+    """Orient hull facets counter-clockwise from outside, in place; count facets per point.
 
-    ``tri`` and ``nbr`` are modified in place (columns 1 and 2 swapped where a facet is
-    clockwise).  The circumcentre of a facet on the sphere is the pole of its plane on the
-    outward side: the normalised ``(b - a) x (c - a)``; a facet of (near) zero area uses qhull's
-    plane normal ``outward`` instead.  Also returns the number of facets at each point.
+    ``tri`` and ``nbr`` get columns 1 and 2 swapped where a facet's ``(b - a) x (c - a)`` points
+    against its outward plane normal ``outward[t]`` (qhull's).  Returns the number of facets
+    at each point, ``(n,)`` int64 (points missing from the hull have 0).
     """
     nt = tri.shape[0]
-    centres = np.empty((nt, 3))
     counts = np.zeros(unit.shape[0], np.int64)
     for t in range(nt):
         i0 = tri[t, 0]
@@ -156,19 +49,248 @@ def orient_triangles(tri, nbr, unit, outward):  # pragma: no cover - compiled
             k = nbr[t, 1]
             nbr[t, 1] = nbr[t, 2]
             nbr[t, 2] = k
-            c0 = -c0
-            c1 = -c1
-            c2 = -c2
-        norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        if norm <= 1e-14 * scale:
-            c0 = outward[t, 0]
-            c1 = outward[t, 1]
-            c2 = outward[t, 2]
-            norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-        centres[t, 0] = c0 / norm
-        centres[t, 1] = c1 / norm
-        centres[t, 2] = c2 / norm
         counts[i0] += 1
         counts[i1] += 1
         counts[i2] += 1
-    return centres, counts
+    return counts
+
+
+@njit(cache=True, inline="always")
+def _facet_centre(P, i0, i1, i2, outward, t, out, j):  # pragma: no cover - compiled
+    """out[j] = unit normal of the oriented facet (i0, i1, i2): its circumcentre on the sphere.
+
+    A (near) zero float normal (tiny or sliver facets) is recomputed from the same differences
+    with error-free products, or taken from ``outward[t]`` when such normals are given.
+    """
+    c0, c1, c2, scale = facet_normal(P, i0, i1, i2)
+    norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    if norm <= 1e-14 * scale:
+        if outward.shape[0] > 0:
+            c0 = outward[t, 0]
+            c1 = outward[t, 1]
+            c2 = outward[t, 2]
+        else:
+            u0 = P[i1, 0] - P[i0, 0]
+            u1 = P[i1, 1] - P[i0, 1]
+            u2 = P[i1, 2] - P[i0, 2]
+            w0 = P[i2, 0] - P[i0, 0]
+            w1 = P[i2, 1] - P[i0, 1]
+            w2 = P[i2, 2] - P[i0, 2]
+            x1, x0 = _two_product(u1, w2)
+            y1, y0 = _two_product(u2, w1)
+            c0 = (x1 - y1) + (x0 - y0)
+            x1, x0 = _two_product(u2, w0)
+            y1, y0 = _two_product(u0, w2)
+            c1 = (x1 - y1) + (x0 - y0)
+            x1, x0 = _two_product(u0, w1)
+            y1, y0 = _two_product(u1, w0)
+            c2 = (x1 - y1) + (x0 - y0)
+        norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not norm > 0.0:  # exactly degenerate (duplicates): any direction
+            c0 = P[i0, 0]
+            c1 = P[i0, 1]
+            c2 = P[i0, 2]
+            norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    out[j, 0] = c0 / norm
+    out[j, 1] = c1 / norm
+    out[j, 2] = c2 / norm
+
+
+@njit(cache=True)
+def _voronoi_cells(T, N, order, P, outward, triangles, centres, cell_ptr,
+                   cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices, areas,
+                   head, count, edge_of):  # pragma: no cover - compiled
+    nt = T.shape[0]
+    n = P.shape[0]
+    nc = 3 * nt
+    ne = nc // 2
+    ok = True
+    count[:] = 0
+    head[:] = -1
+    for t in range(nt):
+        for k in range(3):
+            v = T[t, k]
+            head[v] = 3 * t + k
+            count[v] += 1
+            triangles[t, k] = order[v]
+        _facet_centre(P, T[t, 0], T[t, 1], T[t, 2], outward, t, centres, t)
+    cell_ptr[0] = 0
+    for i in range(n):
+        if head[i] < 0:
+            ok = False
+        cell_ptr[order[i] + 1] = count[i]
+    for p in range(n):
+        cell_ptr[p + 1] += cell_ptr[p]
+    if not ok or cell_ptr[n] != nc or nc % 2 != 0:
+        return False, 0.0
+    edge_of[:] = -1  # edge opposite each corner
+    e = 0
+    min_edge2 = np.inf
+    for i in range(n):
+        p = order[i]
+        c = head[i]
+        t = c // 3
+        k = c % 3
+        start = cell_ptr[p]
+        deg = cell_ptr[p + 1] - start
+        z0 = P[i, 0]
+        z1 = P[i, 1]
+        z2 = P[i, 2]
+        # The cell's area is the sum of its fan triangles' excesses E_j = 2 arg(den_j + i det_j):
+        # while every half-excess is in [0, pi/2) the complex numbers are multiplied instead
+        # (one arctan2 a cell), counting the turns of pi the product makes.
+        area = 0.0
+        wr = 1.0
+        wi = 0.0
+        turns = 0
+        prev = -1
+        pk = 0
+        # j = deg closes the fan on its first triangle
+        for j in range(deg + 1):
+            b = t
+            if j > 0:
+                # Voronoi edge prev -> t, dual to the Delaunay edge (i, r) opposite corner
+                # pk + 1 of prev; its slot in t is opposite corner k + 2
+                a = prev
+                k1 = pk + 1 if pk < 2 else 0
+                ed = edge_of[prev, k1]
+                if ed < 0:
+                    r = T[prev, (pk + 2) % 3]
+                    rr = order[r]
+                    if e >= ne or rr == p:
+                        ok = False
+                        break
+                    ed = e
+                    e += 1
+                    edge_of[prev, k1] = ed
+                    edge_of[t, (k + 2) % 3] = ed
+                    if p < rr:
+                        edge_cells[ed, 0] = p
+                        edge_cells[ed, 1] = rr
+                        edge_vertices[ed, 0] = a
+                        edge_vertices[ed, 1] = b
+                    else:
+                        edge_cells[ed, 0] = rr
+                        edge_cells[ed, 1] = p
+                        edge_vertices[ed, 0] = b
+                        edge_vertices[ed, 1] = a
+                    d0 = P[r, 0] - z0
+                    d1 = P[r, 1] - z1
+                    d2 = P[r, 2] - z2
+                    d = d0 * d0 + d1 * d1 + d2 * d2
+                    if d < min_edge2:
+                        min_edge2 = d
+                cell_edges[start + j - 1] = ed
+                det, den = _excess_terms(z0, z1, z2, centres[a, 0], centres[a, 1],
+                                         centres[a, 2], centres[b, 0], centres[b, 1],
+                                         centres[b, 2])
+                if det >= 0.0 and den > 0.0:
+                    xr = wr * den - wi * det
+                    wi = wr * det + wi * den
+                    wr = xr
+                    if wi < 0.0:
+                        wr = -wr
+                        wi = -wi
+                        turns += 1
+                    m = abs(wr) + wi
+                    if m > 1e100 or m < 1e-100:
+                        wr /= m
+                        wi /= m
+                else:
+                    area += 2.0 * (np.arctan2(wi, wr) + turns * np.pi) + 2.0 * np.arctan2(det,
+                                                                                         den)
+                    wr = 1.0
+                    wi = 0.0
+                    turns = 0
+            if j == deg:
+                break
+            pos = start + j
+            cell_vertices[pos] = b
+            cell_neighbors[pos] = order[T[t, (k + 2) % 3]]
+            # next triangle counter-clockwise around i: across the edge (r, i)
+            tn = N[t, (k + 1) % 3]
+            if T[tn, 0] == i:
+                kn = 0
+            elif T[tn, 1] == i:
+                kn = 1
+            elif T[tn, 2] == i:
+                kn = 2
+            else:
+                ok = False
+                break
+            prev = t
+            pk = k
+            t = tn
+            k = kn
+        if not ok or 3 * t + k != head[i]:
+            ok = False
+            break
+        areas[p] = area + 2.0 * (np.arctan2(wi, wr) + turns * np.pi)
+    if not ok or e != ne:
+        return False, 0.0
+    return ok, min_edge2
+
+
+def voronoi_cells(T, N, order, P, outward):
+    """Voronoi diagram (CSR cells, edges, areas) from an oriented spherical Delaunay triangulation.
+
+    A pass over the triangles computes the circumcentres; then one walk around every generator,
+    in the triangulation's own point order (spatially coherent when the points follow a
+    space-filling curve and the triangles their smallest vertex, as
+    :func:`~sphcvt.sphere.delaunay.triangulate_unit` gives them), numbers the edges in
+    first-visit order and writes each cell's counter-clockwise vertices, neighbours, edges and
+    area.  Memory is touched almost in order, except for the cells' own CSR runs (in the output
+    numbering).
+
+    Parameters
+    ----------
+    T : (nt, 3) int32 or int64
+        Counter-clockwise triangles, indices into ``P``.
+    N : (nt, 3) same dtype
+        ``N[t, k]`` is the triangle across the edge opposite ``T[t, k]``.
+    order : (n,) int64
+        Output (user) index of each point of ``P``: the cells and every index returned are in
+        this numbering.
+    P : (n, 3) float64
+        Unit vectors.
+    outward : (nt, 3) or (0, 3) float64
+        Outward facet normals used where a facet's own normal is (near) zero, or none.
+
+    Returns
+    -------
+    ok : bool
+        False when ``T`` is not a closed triangulated surface with every point a vertex.
+    triangles : (nt, 3) int64
+        The triangles in output point numbering, in the order of ``T`` (so ``N`` stays their
+        neighbour table).
+    centres : (nt, 3) float64
+        Voronoi vertices (unit vectors) of the triangles.
+    cell_ptr, cell_vertices, cell_neighbors, cell_edges, edge_cells, edge_vertices
+        See :class:`sphcvt.SphereVoronoi`.
+    areas : (n,) float64
+        Cell areas on the unit sphere.
+    min_edge2 : float
+        Smallest squared chord length of a Delaunay edge.
+    """
+    # Arrays are allocated by numpy, which asks for transparent huge pages: the walks below
+    # touch them out of order, and 4 kB pages cost a TLB miss on most of those touches.
+    nt = T.shape[0]
+    n = P.shape[0]
+    nc = 3 * nt
+    # work arrays (corner and edge numbers < 3 nt) in 32 bits where they fit
+    idx = np.int32 if 3 * nt < 2**31 - 1 else np.int64
+    triangles = np.empty((nt, 3), np.int64)
+    centres = np.empty((nt, 3))
+    cell_ptr = np.empty(n + 1, np.int64)
+    cell_vertices = np.empty(nc, np.int64)
+    cell_neighbors = np.empty(nc, np.int64)
+    cell_edges = np.empty(nc, np.int64)
+    edge_cells = np.empty((nc // 2, 2), np.int64)
+    edge_vertices = np.empty((nc // 2, 2), np.int64)
+    areas = np.empty(n)
+    ok, min_edge2 = _voronoi_cells(
+        T, N, order, P, outward, triangles, centres, cell_ptr, cell_vertices,
+        cell_neighbors, cell_edges, edge_cells, edge_vertices, areas, np.empty(n, idx),
+        np.empty(n, idx), np.empty((nt, 3), idx))
+    return (ok, triangles, centres, cell_ptr, cell_vertices, cell_neighbors,
+            cell_edges, edge_cells, edge_vertices, areas, min_edge2)

@@ -1,15 +1,20 @@
 """Voronoi diagram of points on a sphere, built from the convex hull (STRIPACK-style).
 
-The Delaunay triangulation of points on a sphere is the convex hull of the points (scipy's
-qhull).  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's plane on the
-*outward* side of the hull, i.e. the circumcentre of the triangle projected to the sphere.  Using
-the outward facet normal (and not the normalised circumcentre) keeps the construction correct
-when all points lie in one hemisphere: the hull then does not contain the centre, and the
-"base" facets of the hull have their (large, but empty) circumcircles on the far side.
+The Delaunay triangulation of points on a sphere is the convex hull of the points.  It is built
+by :func:`sphcvt.sphere.delaunay.spherical_delaunay`'s compiled incremental construction (exact
+predicates); scipy's qhull (joggled if need be) is the fallback for the rare inputs that
+construction refuses.  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's
+plane on the *outward* side of the hull, i.e. the circumcentre of the triangle projected to the
+sphere.  Using the outward facet normal (and not the normalised circumcentre) keeps the
+construction correct when all points lie in one hemisphere: the hull then does not contain the
+centre, and the "base" facets of the hull have their (large, but empty) circumcircles on the far
+side.
 
-Topology is stored in flat CSR arrays and built without any Python loop over cells: the cyclic
-order of the triangles around each generator is recovered from qhull's facet adjacency by
-walking each generator's fan once (a compiled loop), so no angular sort is needed.
+Topology is stored in flat CSR arrays and built without any Python loop over cells: one compiled
+walk around every generator's fan of triangles (in the construction's Hilbert-curve point
+order, with the triangles sorted by their first vertex along it) gives each cell's cyclic
+vertex order, its neighbours, edges and area, so no angular sort is needed and memory is
+touched almost in order.
 """
 
 from __future__ import annotations
@@ -20,10 +25,63 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from .._validate import as_points, positive_float
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
-from ._kernels import build_topology, cell_areas, orient_triangles
+from ._kernels import orient_triangles, voronoi_cells
+from .delaunay import DelaunayRefused, triangulate_unit
 
-__all__ = ["SphereVoronoi", "validate_sphere_points", "find_duplicates",
+__all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
            "spherical_triangle_area"]
+
+
+def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
+              min_count: int = 1, stacklevel: int = 3) -> np.ndarray:
+    """The package's one on-sphere test: points ``(n, 3)`` on the sphere of ``radius``, a copy.
+
+    Relative norm errors up to ``tol.on_surface`` pass as they are; up to
+    ``tol.on_surface_project`` (scipy's ``SphericalVoronoi`` threshold, 1e-6) the points are
+    projected with one :class:`~sphcvt.errors.ProjectionWarning`; beyond it they are refused
+    unless ``normalize`` (project every point; the origin is refused).  Diagrams, optimizers,
+    mesh norms and interpolation all use it, so one point set is accepted by all or none.
+
+    Raises
+    ------
+    TypeError
+        Non-numeric input.
+    ValueError
+        Wrong shape, too few points, NaN/inf, points off the sphere.
+    """
+    radius = positive_float(radius, name="radius")
+    pts = as_points(points, name=name, min_count=min_count)
+    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    if normalize:
+        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
+        if zero.any():
+            raise InputError(
+                f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
+                "cannot be projected to the sphere"
+            )
+        return pts * (radius / norms)[:, None]
+    err = np.abs(norms - radius)
+    off = err > tol.on_surface_project * radius
+    where = "the unit sphere" if radius == 1.0 else f"the sphere of radius {radius}"
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise InputError(
+            f"{name} must lie on {where}: {int(off.sum())} rows are off "
+            f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
+            f"{tol.on_surface_project}); pass normalize=True to project them"
+        )
+    near = err > tol.on_surface * radius
+    if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
+        import warnings
+
+        from ..errors import ProjectionWarning
+
+        warnings.warn(
+            f"{name}: {int(near.sum())} rows are off {where} by up to "
+            f"{float(err.max()) / radius:.1e} (relative); projected onto it",
+            ProjectionWarning, stacklevel=stacklevel)
+        return pts * (radius / norms)[:, None]
+    return pts.copy()
 
 
 def validate_sphere_points(
@@ -67,39 +125,8 @@ def validate_sphere_points(
         scipy's ``SphericalVoronoi`` accepts) are projected onto the sphere, with one warning.
     """
     radius = positive_float(radius, name="radius")
-    pts = as_points(points, name=name, min_count=min_count)
-    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
-    if normalize:
-        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
-        if zero.any():
-            raise InputError(
-                f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
-                "cannot be projected to the sphere"
-            )
-        pts = pts * (radius / norms)[:, None]
-    else:
-        err = np.abs(norms - radius)
-        off = err > tol.on_surface_project * radius
-        if off.any():
-            i = int(np.flatnonzero(off)[0])
-            raise InputError(
-                f"{name} must lie on the sphere of radius {radius}: {int(off.sum())} rows are off "
-                f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
-                f"{tol.on_surface_project}); pass normalize=True to project them"
-            )
-        near = err > tol.on_sphere * radius
-        if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
-            import warnings
-
-            from ..errors import ProjectionWarning
-
-            warnings.warn(
-                f"{name}: {int(near.sum())} rows are off the sphere of radius {radius} by up to "
-                f"{float(err.max()) / radius:.1e} (relative); projected onto it",
-                ProjectionWarning, stacklevel=2)
-            pts = pts * (radius / norms)[:, None]
-        else:
-            pts = pts.copy()
+    pts = on_sphere(points, radius=radius, normalize=normalize, name=name,
+                    min_count=min_count)
     if check_duplicates:
         _raise_duplicates(find_duplicates(pts, radius=radius), name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
@@ -110,7 +137,7 @@ def validate_sphere_points(
     if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
         normal = evecs[:, 0]
         offset = abs(float(pts.mean(axis=0) @ normal))
-        kind = "one great circle" if offset <= 1e-8 * radius else "one circle (a plane)"
+        kind = "one great circle" if offset <= tol.on_surface_project * radius else "one circle (a plane)"
         raise DegenerateInputError(
             f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
         )
@@ -159,6 +186,9 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
 
     f = np.ascontiguousarray
     return sph_tri_areas(f(a, dtype=float), f(b, dtype=float), f(c, dtype=float))
+
+
+_NO_NORMALS = np.empty((0, 3))
 
 
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
@@ -234,48 +264,59 @@ class SphereVoronoi:
         if check_duplicates:
             # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
             # show up as short Delaunay edges: no KD-tree is needed on the common path.
-            d = self.points[self.edge_cells[:, 0]] - self.points[self.edge_cells[:, 1]]
-            short = np.einsum("ij,ij->i", d, d) < (tol.duplicate * self.radius) ** 2
-            if short.any():
+            if self._min_edge2 < tol.duplicate**2:  # smallest Delaunay edge (unit sphere)
                 _raise_duplicates(find_duplicates(self.points, radius=self.radius))
 
     # ------------------------------------------------------------------ construction
     def _build(self) -> None:
         pts = self.points
-        n = len(pts)
-        unit = pts / self.radius
+        unit = pts if self.radius == 1.0 else pts / self.radius
+        try:
+            tri, nbr, order, upts = triangulate_unit(unit)
+            outward = _NO_NORMALS
+        except DelaunayRefused:
+            # a point inside the hull of the others within rounding: qhull, which joggles
+            tri, nbr, outward = self._qhull(unit)
+            order = np.arange(len(unit), dtype=np.int64)
+            upts = unit
+        self._topology(tri, nbr, order, upts, outward)
+
+    def _qhull(self, unit: np.ndarray):
         hull = _hull(unit, None)
-        tri, nbr, centres, counts = self._orient(hull, unit)
+        tri, nbr, outward, counts = self._orient(hull, unit)
         if (counts < 3).any():
             # Some generators were dropped from the hull: duplicates, or points that are
             # "coplanar" in qhull's sense (near co-circular).  Duplicates are reported by the
             # caller; otherwise joggle, which keeps every input point a vertex.
-            if len(find_duplicates(pts, radius=self.radius)):
+            if len(find_duplicates(self.points, radius=self.radius)):
                 raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
-            tri, nbr, centres, counts = self._orient(hull, unit)
+            tri, nbr, outward, counts = self._orient(hull, unit)
             if (counts < 3).any():
                 missing = np.flatnonzero(counts < 3)[:5].tolist()
                 raise DegenerateInputError(
                     f"points {missing} are not vertices of the Delaunay triangulation"
                 )
-        self.triangles = tri
-        self._unit_vertices = centres
-        self.vertices = centres * self.radius
-        self._topology(tri, nbr, counts, n)
+        return tri, nbr, outward
 
     @staticmethod
     def _orient(hull: ConvexHull, unit: np.ndarray):
         tri = np.array(hull.simplices, dtype=np.int64, order="C")
         nbr = np.array(hull.neighbors, dtype=np.int64, order="C")
         outward = np.ascontiguousarray(hull.equations[:, :3])
-        centres, counts = orient_triangles(tri, nbr, unit, outward)
-        return tri, nbr, centres, counts
+        counts = orient_triangles(tri, nbr, unit, outward)
+        return tri, nbr, outward, counts
 
-    def _topology(self, tri: np.ndarray, nbr: np.ndarray, counts: np.ndarray, n: int) -> None:
-        ok, cell_ptr, cv, cn, ce, ec, ev = build_topology(tri, nbr, counts)
+    def _topology(self, tri: np.ndarray, nbr: np.ndarray, order: np.ndarray,
+                  upts: np.ndarray, outward: np.ndarray) -> None:
+        (ok, triangles, centres, cell_ptr, cv, cn, ce, ec, ev, areas,
+         min_edge2) = voronoi_cells(tri, nbr, order, upts, outward)
         if not ok:
             raise DegenerateInputError("the hull is not a closed triangulated surface")
+        self.triangles = triangles
+        self._triangle_nbr = nbr  # int32 from the construction: int64 only when asked for
+        self._unit_vertices = centres
+        self.vertices = centres if self.radius == 1.0 else centres * self.radius
         self.cell_ptr = cell_ptr
         self.cell_vertices = cv
         self.cell_neighbors = cn
@@ -284,8 +325,10 @@ class SphereVoronoi:
         self.edge_vertices = ev
         self._cell_of_pos = None
         self._next_pos = None
-        self.areas = cell_areas(self.points / self.radius, self._unit_vertices, cell_ptr, cv)
-        self.areas *= self.radius**2
+        self._min_edge2 = float(min_edge2)
+        if self.radius != 1.0:
+            areas *= self.radius**2
+        self.areas = areas
 
     # ------------------------------------------------------------------ properties
     @property
@@ -302,6 +345,15 @@ class SphereVoronoi:
     def n_edges(self) -> int:
         """Number of Voronoi edges (= Delaunay edges)."""
         return len(self.edge_cells)
+
+    @property
+    def triangle_neighbors(self) -> np.ndarray:
+        """(nt, 3) int64: ``triangle_neighbors[t, k]`` is the triangle across the edge opposite
+        ``triangles[t, k]`` (the Delaunay adjacency; the convention of
+        :class:`sphcvt.sphere.repair.Triangulation`)."""
+        if self._triangle_nbr.dtype != np.int64:
+            self._triangle_nbr = self._triangle_nbr.astype(np.int64)
+        return self._triangle_nbr
 
     @property
     def cell_sizes(self) -> np.ndarray:
