@@ -34,7 +34,7 @@ from .sphere.pointsets import fibonacci, icosahedral, uniform_random  # noqa: E4
 from .tessellation.evaluation import CellMoments, Evaluation  # noqa: E402
 from .optimize import CCVTResult, StopRule  # noqa: E402
 from .sampling import DensitySampler, monte_carlo_points, sample  # noqa: E402
-from .surfaces import Polygon, Sphere, Surface  # noqa: E402
+from .surfaces import Interval, Polygon, Sphere, Surface  # noqa: E402
 from .tolerances import tol  # noqa: E402
 
 #: public names imported on first use (optimizers pull in numba kernels; products pull in
@@ -51,7 +51,8 @@ _LAZY = {
     "plbfgs": "sphcvt.optimize.lbfgs",
     "pnlcg": "sphcvt.optimize.nlcg",
     "multilevel": "sphcvt.optimize.multilevel",
-    "energy_hessian": "sphcvt.sphere.hessian",
+    "newton": "sphcvt.optimize.newton",
+    "energy_hessian": "sphcvt.tessellation.hessian",
     "jacobi_kernel": "sphcvt.interp",
     "gram_matrix": "sphcvt.interp",
     "Interpolator": "sphcvt.interp",
@@ -98,6 +99,7 @@ __all__ = [
     "Surface",
     "Sphere",
     "Polygon",
+    "Interval",
     "CCVTResult",
     "StopRule",
     "lloyd",
@@ -108,6 +110,7 @@ __all__ = [
     "plbfgs",
     "pnlcg",
     "multilevel",
+    "newton",
     "energy_hessian",
     "SphcvtError",
     "InputError",

@@ -73,7 +73,7 @@ class Density:
         raise NotImplementedError
 
     def __call__(self, x) -> np.ndarray:
-        x = as_points(x, name="x", dim=(2, 3))
+        x = as_points(x, name="x", dim=(1, 2, 3))
         values = np.asarray(self.evaluate(x))
         return _check_values(values, len(x), self.name)
 

@@ -30,6 +30,7 @@ METHODS: dict[str, str] = {
     "plbfgs": "lbfgs:plbfgs",
     "pnlcg": "nlcg:pnlcg",
     "multilevel": "multilevel:multilevel",
+    "newton": "newton:newton",
 }
 
 #: what the command line and the grid generator use unless told otherwise

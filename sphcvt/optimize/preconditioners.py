@@ -16,7 +16,8 @@ tangent planes: ``x = P A_σ^{-1} P g`` (P the surface's tangent projection; the
 the plane).  On a surface with a boundary eq. (8) adds twice the mass of each cell's fan
 triangles against the boundary to its diagonal (the reflection of Hateley et al.'s Fig. 2),
 which keeps ``a_ii`` near the Hessian's ``2 m_i`` for boundary cells too and makes A
-definite.  This is symmetric positive
+definite, so no shift is added there (σ = 0, as Hateley et al. factor it).  This is symmetric
+positive
 definite on the tangent space, whatever the accuracy of the inner solve, as long as the solve is
 a fixed symmetric positive definite operator (an exact factorisation or a fixed number of
 symmetric AMG V-cycles).
@@ -203,7 +204,8 @@ class LaplacianPreconditioner:
     radius : float
         The surface's length scale L (the sphere's radius).
     shift : float
-        Relative shift factor (σ = shift * areas_mean / L^2).
+        Relative shift factor (σ = shift * areas_mean / L^2; no shift when ``boundary_mass``
+        has a positive entry, which makes A definite).
     solver : {"amg", "splu", "jacobi"}, optional
         Inner solver (default :func:`default_solver`).
     cycles : int
@@ -241,7 +243,11 @@ class LaplacianPreconditioner:
 
         self._tangent = (surface if surface is not None else Sphere()).tangent
         A = graph_laplacian(edges, kite_mass, n, boundary_mass)
-        self.sigma = shift * areas_mean / radius**2
+        # with a boundary, eq. (8)'s boundary term makes A irreducibly diagonally dominant,
+        # hence definite: no shift (Hateley et al. factor it as it is; a shift would slow the
+        # smoothest modes, by 1 - O(1/n) per iteration on an interval)
+        definite = boundary_mass is not None and bool(np.any(np.asarray(boundary_mass) > 0))
+        self.sigma = 0.0 if definite else shift * areas_mean / radius**2
         d = A.diagonal()
         if mass is not None and not (d > 0).all():
             zero = d <= 0
@@ -293,10 +299,13 @@ class LaplacianPreconditioner:
                    boundary_mass=evaluation.boundary_mass, **kwargs)
 
 
-def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12):
+def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12,
+                      exact_first: bool = False):
     """Factor ``K + τ diag(D)`` for the smallest ``τ`` of ``tau, 10 tau, 100 tau, ...`` that
     makes it positive definite (Nocedal & Wright, Algorithm 3.3, "Cholesky with added
-    multiple of the identity", with the diagonal scaling ``D``).
+    multiple of the identity", with the diagonal scaling ``D``); with ``exact_first``,
+    ``τ = 0`` is tried before (K itself when it is positive definite, as Algorithm 3.3 does
+    when the diagonal is positive).
 
     The sparse factorisation is SuperLU's in symmetric mode (a symmetric fill-reducing
     ordering, diagonal pivots): ``Π A Π^T = L U`` with unit lower ``L``, so ``U = Δ L^T`` and,
@@ -312,6 +321,8 @@ def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: i
         First shift (> 0).
     max_tries : int
         Number of shifts tried.
+    exact_first : bool
+        Try ``τ = 0`` first.
 
     Returns
     -------
@@ -325,44 +336,50 @@ def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: i
     if D.shape != (K.shape[0],) or not (D > 0).all():
         raise InputError(f"D must be {K.shape[0]} positive numbers")
     K = sp.csc_matrix(K)
-    for _ in range(positive_int(max_tries, name="max_tries")):
+    shifts = [0.0] if exact_first else []
+    shifts += [tau * 10.0**k for k in range(positive_int(max_tries, name="max_tries"))]
+    for tau in shifts:
         A = (K + sp.diags(tau * D)).tocsc()
         try:
             lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                       options={"SymmetricMode": True})
         except RuntimeError:  # exactly singular
-            tau *= 10.0
             continue
         if np.array_equal(lu.perm_r, lu.perm_c) and (lu.U.diagonal() > 0).all():
             return lu, tau
-        tau *= 10.0
+    tau *= 10.0
     raise InputError(f"no positive definite shift found up to tau = {tau:.3e}")
 
 
 class HessianPreconditioner:
-    """``g -> P (H + N + τ D)^{-1} P g`` with the exact Hessian H of the energy.
+    """``g -> P (H + N + τ D)^{-1} P g`` with the exact Hessian H of the energy, on any surface
+    that has one (:meth:`sphcvt.surfaces.Surface.energy_hessian`).
 
-    H (:func:`sphcvt.sphere.hessian.energy_hessian`) is symmetric on the tangent space, zero
-    on the normals and indefinite away from a minimum; ``N = Σ_i 2 m_i z_i z_i^T`` fills the
-    normal directions and the smallest ``τ = shift × mean cell area / R^2 × 10^k`` that makes
-    the sum definite is found by :func:`modified_cholesky` (``D = 2 m_i`` per component; at a
-    CVT only the three rotations are singular, and the gradient never has a component along
-    them).
+    H is symmetric on the tangent spaces and indefinite away from a minimum.  On a curved
+    surface it is zero on the normals: ``N = Σ_i 2 m_i (I - P_i)`` (P_i the tangent projection
+    at z_i; ``2 m_i z_i z_i^T`` on the unit sphere, nothing in the plane) fills them.  The
+    smallest ``τ = shift × mean cell area / L^2 × 10^k`` that makes the sum definite is found by
+    :func:`modified_cholesky` (``D = 2 m_i`` per component).  On a closed surface (the sphere)
+    the rigid rotations are singular at a CVT, so the search starts at ``k = 0``; on a surface
+    with a boundary (a polygon, an interval) nothing is singular at a stable CVT and ``τ = 0``
+    -- the exact Newton step -- is tried first.
 
     Parameters
     ----------
-    hessian : (3n, 3n) sparse matrix
+    hessian : (n dim, n dim) sparse matrix
         The Hessian at ``points``.
-    points : (n, 3) array_like of float
+    points : (n, dim) array_like of float
         Generators.
     mass : (n,) array_like of float
         Cell masses.
     areas_mean : float
         Mean cell area (unit^2).
     radius : float
-        Sphere radius.
+        The surface's length scale L (the sphere's radius).
     shift : float
         Relative first shift.
+    surface : Surface, optional
+        The surface (default: the unit sphere's tangent projection).
 
     Attributes
     ----------
@@ -372,42 +389,58 @@ class HessianPreconditioner:
     """
 
     def __init__(self, hessian, points, mass, *, areas_mean: float, radius: float = 1.0,
-                 shift: float = 1.0) -> None:
+                 shift: float = 1.0, surface=None) -> None:
         import time
+
+        from ..surfaces import Sphere
 
         t0 = time.perf_counter()
         radius = positive_float(radius, name="radius")
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
+        self.surface = Sphere() if surface is None else surface
         z = np.asarray(points, dtype=float)
-        u = z / np.linalg.norm(z, axis=1)[:, None]
         m = np.asarray(mass, dtype=float)
-        n = len(z)
-        if hessian.shape != (3 * n, 3 * n):
-            raise InputError(f"hessian must have shape ({3 * n}, {3 * n}), got {hessian.shape}")
+        n, dim = z.shape
+        if hessian.shape != (dim * n, dim * n):
+            raise InputError(f"hessian must have shape ({dim * n}, {dim * n}), "
+                             f"got {hessian.shape}")
         if not (m > 0).all():
             raise InputError("every cell needs a positive mass")
-        blocks = (2.0 * m)[:, None, None] * (u[:, :, None] * u[:, None, :])
-        N = _block_diag(blocks)
-        D = np.repeat(2.0 * m, 3)
-        self.factor, self.tau = modified_cholesky(sp.csr_matrix(hessian) + N, D,
-                                                  tau=shift * areas_mean / radius**2)
+        K = sp.csr_matrix(hessian)
+        normal = _normal_projectors(self.surface, z)
+        if normal is not None:
+            K = K + _block_diag((2.0 * m)[:, None, None] * normal)
+        D = np.repeat(2.0 * m, dim)
+        self.factor, self.tau = modified_cholesky(K, D, tau=shift * areas_mean / radius**2,
+                                                  exact_first=self.surface.has_boundary)
         self.setup_seconds = time.perf_counter() - t0
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
         """The preconditioned tangent field at ``points``."""
-        from ..surfaces import Sphere
-
-        tangent = Sphere().tangent
+        tangent = self.surface.tangent
         pg = tangent(points, g)
-        x = self.factor.solve(np.ascontiguousarray(pg).reshape(-1)).reshape(-1, 3)
+        x = self.factor.solve(np.ascontiguousarray(pg).reshape(-1)).reshape(pg.shape)
         return tangent(points, x)
 
 
+def _normal_projectors(surface, z: np.ndarray):
+    """``I - P_i`` per generator, ``(n, dim, dim)``, or None where the tangent projection is
+    the identity (planar surfaces)."""
+    n, dim = z.shape
+    cols = [surface.tangent(z, np.broadcast_to(e, z.shape).copy()) for e in np.eye(dim)]
+    P = np.stack(cols, axis=2)                                           # P[:, :, k] = P e_k
+    Q = np.eye(dim)[None] - P
+    if not np.abs(Q).max(initial=0.0) > 0:
+        return None
+    return 0.5 * (Q + np.transpose(Q, (0, 2, 1)))
+
+
 def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
-    """Block-diagonal CSR matrix of (n, 3, 3) blocks."""
-    n = len(blocks)
-    return sp.bsr_matrix((blocks, np.arange(n), np.arange(n + 1)), shape=(3 * n, 3 * n)).tocsr()
+    """Block-diagonal CSR matrix of (n, dim, dim) blocks."""
+    n, dim, _ = blocks.shape
+    return sp.bsr_matrix((blocks, np.arange(n), np.arange(n + 1)),
+                         shape=(dim * n, dim * n)).tocsr()
 
 
 #: preconditioners :class:`PreconditionerCache` can build
@@ -425,12 +458,13 @@ class PreconditionerCache:
         See :class:`LaplacianPreconditioner`.
     kind : {"laplacian", "hessian"}
         The graph Laplacian of Hateley et al. or the exact Hessian with a modified Cholesky
-        factorisation (:class:`HessianPreconditioner`, on the sphere only; ``solver`` and
-        ``cycles`` do not apply: it is factored exactly).
+        factorisation (:class:`HessianPreconditioner`, on surfaces with
+        :meth:`~sphcvt.surfaces.Surface.energy_hessian`: the sphere, polygons, intervals;
+        ``solver`` and ``cycles`` do not apply: it is factored exactly).
     density : Density, optional
         ρ, needed by ``kind="hessian"``.
     surface : Surface, optional
-        The surface (default: a sphere; the Hessian exists for spheres only).
+        The surface (default: a sphere).
     """
 
     def __init__(self, *, every: int = 20, shift: float = 1.0, solver: str | None = None,
@@ -440,9 +474,10 @@ class PreconditionerCache:
         if kind not in KINDS:
             raise InputError(f"preconditioner must be one of {KINDS}, got {kind!r}")
         self.surface = Sphere() if surface is None else surface
-        if kind == "hessian" and not isinstance(self.surface, Sphere):
-            raise InputError(f"preconditioner='hessian' needs the sphere (the exact Hessian is "
-                             f"written for it), got {self.surface!r}; use 'laplacian'")
+        if kind == "hessian" and not self.surface.has_hessian:
+            raise InputError(f"preconditioner='hessian' needs a surface with an exact Hessian "
+                             f"(sphere, polygon, interval), got {self.surface!r}; use "
+                             f"'laplacian'")
         self.kind = kind
         self.density = density
         self.every = positive_int(every, name="update_every")
@@ -471,7 +506,8 @@ class PreconditionerCache:
 
     def _build_hessian(self, H, points, mass, areas_mean, radius) -> None:
         self._pre = HessianPreconditioner(H, points, mass, areas_mean=areas_mean,
-                                          radius=radius, shift=self.shift)
+                                          radius=radius, shift=self.shift,
+                                          surface=self.surface)
         self._data = (sp.csr_matrix(H), np.array(points), np.array(mass), float(areas_mean),
                       float(radius))
         self.builds += 1
@@ -485,9 +521,8 @@ class PreconditionerCache:
         areas_mean = float(np.mean(evaluation.areas))
         scale = self.surface.length_scale
         if self.kind == "hessian":
-            from ..sphere.hessian import energy_hessian
-
-            self._build_hessian(energy_hessian(evaluation, self.density), evaluation.points,
+            self._build_hessian(self.surface.energy_hessian(evaluation, self.density),
+                                evaluation.points,
                                 evaluation.moments.mass, areas_mean, scale)
         else:
             self._build(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
@@ -523,8 +558,9 @@ class PreconditionerCache:
         if state.get("built_at") is None:
             return
         if self.kind == "hessian":
+            k = len(arrays["pre_h_indptr"]) - 1
             H = sp.csr_matrix((arrays["pre_h_data"], arrays["pre_h_indices"],
-                               arrays["pre_h_indptr"]), shape=(3 * n, 3 * n))
+                               arrays["pre_h_indptr"]), shape=(k, k))
             self._build_hessian(H, arrays["pre_points"], arrays["pre_mass"],
                                 state["areas_mean"], state["radius"])
         else:

@@ -8,9 +8,17 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["CCVTResult", "StopRule", "CRITERIA"]
+__all__ = ["CCVTResult", "StopRule", "CRITERIA", "grad_norm"]
 
-CRITERIA = ("r_rms", "r_max", "grad_scaled")
+CRITERIA = ("r_rms", "r_max", "grad_scaled", "grad_norm")
+
+
+def grad_norm(evaluation) -> float:
+    """Liu et al.'s (2009) ``||∇F||``: the Euclidean norm of the whole (tangent) gradient,
+    unscaled (energy / length units; compare :attr:`Evaluation.grad_scaled`, which divides
+    each cell's gradient by its mass)."""
+    g = np.asarray(evaluation.gradient, dtype=float)
+    return float(np.sqrt(np.einsum("ij,ij->", g, g)))
 
 
 @dataclass
@@ -92,8 +100,11 @@ class StopRule:
     ----------
     tol : float
         Tolerance on ``criterion``.
-    criterion : {"r_rms", "r_max", "grad_scaled"}
-        Which residual is compared with ``tol``.
+    criterion : {"r_rms", "r_max", "grad_scaled", "grad_norm"}
+        Which residual is compared with ``tol``: the centroidal residuals (dimensionless),
+        Hateley et al.'s mass-scaled gradient ``||D^{-1} ∇F||`` (length units) or Liu et al.'s
+        plain gradient norm ``||∇F||`` (:func:`grad_norm`; energy / length units, so its
+        tolerance depends on the domain's size and density).
     max_evals : int
         Cap on Voronoi evaluations.
     max_iter : int or None
@@ -116,5 +127,7 @@ class StopRule:
             raise InputError(f"max_iter must be >= 0, got {self.max_iter}")
 
     def value(self, evaluation) -> float:
-        """The criterion's value for an :class:`sphcvt.sphere.energy.Evaluation`."""
+        """The criterion's value for an :class:`sphcvt.tessellation.evaluation.Evaluation`."""
+        if self.criterion == "grad_norm":
+            return grad_norm(evaluation)
         return float(getattr(evaluation, self.criterion))

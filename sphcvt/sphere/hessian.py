@@ -26,6 +26,7 @@ import scipy.sparse as sp
 
 from .._validate import positive_int
 from ..density import as_density
+from ..tessellation.hessian import assemble_blocks, euclidean_blocks, moments_from_nodes
 
 __all__ = ["energy_hessian", "voronoi_edge_arcs"]
 
@@ -86,7 +87,6 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     mom = evaluation.moments
     R = float(mom.radius)
     z = np.asarray(evaluation.points, dtype=float) / R
-    n = len(z)
     m = np.asarray(mom.mass, dtype=float) / R**2
     M = np.asarray(mom.first_moment, dtype=float) / R**3
     cells, a, b = voronoi_edge_arcs(evaluation)
@@ -109,28 +109,14 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     else:
         wts = wts * np.asarray(rho.evaluate(R * x.reshape(-1, 3)), dtype=float).reshape(
             wts.shape)
-    S = np.einsum("eq,eqa,eqb->eab", wts, x, x)                         # (ne, 3, 3)
-    d = np.linalg.norm(z[i] - z[j], axis=1)
-    c = np.where(d > 0, 2.0 / np.where(d > 0, d, 1.0), 0.0)
-    Sc = S * c[:, None, None]
-
+    # the Euclidean blocks of the arcs (one formula for every surface), then the Riemannian
+    # Hessian: projected to the tangent planes, with the sphere's curvature term -(z_i.g_i) P_i
+    T0, T1, T2 = moments_from_nodes(x, wts)
+    diag, off = euclidean_blocks(z, m, i, j, T0, T1, T2)
     eye = np.eye(3)
     P = eye[None] - z[:, :, None] * z[:, None, :]                       # (n, 3, 3)
     g = 2.0 * (m[:, None] * z - M)
-    diag = ((2.0 * m - np.einsum("ij,ij->i", z, g))[:, None, None] * eye[None])
-    np.add.at(diag, i, -Sc)
-    np.add.at(diag, j, -Sc)
+    diag = diag - np.einsum("ij,ij->i", z, g)[:, None, None] * eye[None]
     diag = P @ diag @ P
-    off = P[i] @ Sc @ P[j]                                              # block (i, j)
-
-    def coo(rows_blk, cols_blk, blocks):
-        r = (3 * rows_blk[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
-        cc = (3 * cols_blk[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1)
-        return r.ravel(), cc.ravel(), blocks.ravel()
-
-    idx = np.arange(n)
-    parts = [coo(idx, idx, diag), coo(i, j, off), coo(j, i, np.transpose(off, (0, 2, 1)))]
-    rows = np.concatenate([p[0] for p in parts])
-    cols = np.concatenate([p[1] for p in parts])
-    vals = np.concatenate([p[2] for p in parts]) * R**2
-    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+    off = P[i] @ off @ P[j]                                             # block (i, j)
+    return assemble_blocks(diag * R**2, off * R**2, i, j)

@@ -1,6 +1,7 @@
 """Surfaces: where CVTs live (the argument of every optimizer).
 
-:class:`Surface` is the interface; :class:`Sphere` and :class:`Polygon` implement it.
+:class:`Surface` is the interface; :class:`Sphere`, :class:`Polygon` and :class:`Interval`
+implement it.
 :func:`resolve_surface` turns the ``surface=`` / ``radius=`` arguments of the optimizers into a
 surface.
 """
@@ -8,10 +9,12 @@ surface.
 from __future__ import annotations
 
 from .base import Surface
+from .interval import Interval
 from .polygon import Polygon
 from .sphere import Sphere
 
-__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "SURFACE_SPECS"]
+__all__ = ["Surface", "Sphere", "Polygon", "Interval", "resolve_surface", "parse_surface",
+           "SURFACE_SPECS"]
 
 #: the forms :func:`parse_surface` reads
 SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")

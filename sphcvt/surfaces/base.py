@@ -183,6 +183,19 @@ class Surface(abc.ABC):
     def tessellate(self, points):
         """The Voronoi diagram of ``points`` on this surface (CSR cells, areas)."""
 
+    def energy_hessian(self, evaluation, density=None, **options):
+        """The exact Hessian of the CVT energy at ``evaluation`` (a sparse ``(n dim, n dim)``
+        matrix, see :mod:`sphcvt.tessellation.hessian`); surfaces without one raise
+        :class:`~sphcvt.errors.InputError`."""
+        from ..errors import InputError
+
+        raise InputError(f"no exact Hessian is implemented for {self!r}")
+
+    @property
+    def has_hessian(self) -> bool:
+        """Whether :meth:`energy_hessian` is implemented."""
+        return type(self).energy_hessian is not Surface.energy_hessian
+
     def refine(self, points: np.ndarray, evaluation) -> np.ndarray:
         """About four times the generators: the old ones and the surface projection of the
         midpoint of every pair of adjacent cells (``evaluation`` is an evaluation of

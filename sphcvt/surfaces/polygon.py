@@ -270,6 +270,13 @@ class Polygon(Surface):
         pts = self.validate_points(points, check_duplicates=False)
         return self.evaluator(density, degree=degree).evaluate(pts)
 
+    def energy_hessian(self, evaluation, density=None, **options):
+        """The exact Hessian (Iri / Asami): :func:`sphcvt.tessellation.planar_hessian.
+        polygon_energy_hessian`."""
+        from ..tessellation.planar_hessian import polygon_energy_hessian
+
+        return polygon_energy_hessian(evaluation, density, **options)
+
     def refine(self, points: np.ndarray, evaluation) -> np.ndarray:
         """About four times the generators: the old ones, the midpoint of every pair of
         adjacent cells, and for every cell edge on the polygon's boundary the point halfway

@@ -141,6 +141,12 @@ class Sphere(Surface):
 
         return SphereVoronoi(points, radius=self.radius, check_duplicates=False)
 
+    def energy_hessian(self, evaluation, density=None, **options):
+        """The Riemannian Hessian: :func:`sphcvt.sphere.hessian.energy_hessian`."""
+        from ..sphere.hessian import energy_hessian
+
+        return energy_hessian(evaluation, density, **options)
+
     def refine(self, points: np.ndarray, evaluation, *, method: str = "delaunay"
                ) -> np.ndarray:
         """One new generator per Delaunay edge: the projected midpoint of the edge

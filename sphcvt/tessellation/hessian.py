@@ -1,0 +1,172 @@
+"""The exact Hessian of the CVT energy, once for every surface (Iri, Murota & Ohya 1984; Asami
+1991; Liu et al. 2009 §4.3; Hateley, Wei & Chen 2015 §3 and eq. 9).
+
+For generators z_i with cells ``V_i`` and the gradient ``g_i = 2 ∫_{V_i} ρ (z_i - x) dx``,
+moving ``z_j`` by δ moves the face ``e_ij`` between cells i and j along its normal by
+``(z_j - x)·δ / d_ij`` and moving ``z_i`` by ``(x - z_i)·δ / d_ij`` (``d_ij = |z_i - z_j|``);
+faces on the domain's boundary stay put.  Differentiating the gradient gives the Euclidean
+blocks ::
+
+    H_ij = (2 / d_ij) ∫_{e_ij} ρ (x - z_i)(x - z_j)^T dσ                    (i ~ j)
+    H_ii = 2 m_i I - Σ_j (2 / d_ij) ∫_{e_ij} ρ (x - z_i)(x - z_i)^T dσ
+
+in any dimension: ``e_ij`` is a Voronoi edge (a segment, dσ its length) in the plane and a
+point (dσ the counting measure) on the line, where they reduce to Hateley et al.'s eq. (9).
+Written with the face moments ``T0 = ∫ρ dσ``, ``T1 = ∫ρ x dσ``, ``T2 = ∫ρ x x^T dσ`` they are
+:func:`euclidean_blocks`.  The sphere's Riemannian Hessian (:mod:`sphcvt.sphere.hessian`) is
+these blocks on its great-circle arcs, projected to the tangent planes, plus the sphere's
+curvature term.
+
+This module holds the shared pieces: the face moments of straight segments by Gauss-Legendre
+(:func:`segment_moments`), the blocks, their assembly into one sparse matrix
+(:func:`assemble_blocks`), and :func:`energy_hessian`, which asks the evaluation's surface for
+its Hessian (:meth:`sphcvt.surfaces.Surface.energy_hessian`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["energy_hessian", "euclidean_blocks", "assemble_blocks", "segment_moments",
+           "gauss_legendre"]
+
+
+def energy_hessian(evaluation, density=None, **options) -> sp.csr_matrix:
+    """The exact Hessian of the CVT energy at an evaluated generator set, on its surface.
+
+    Parameters
+    ----------
+    evaluation : Evaluation
+        An evaluation of the generators (the optimizers' evaluator or
+        ``surface.evaluate(points, density)``), with the same ``density``.
+    density : None, float, str, callable or Density, optional
+        ρ (``None``: ρ = 1).
+    **options :
+        Passed to the surface's Hessian (e.g. ``nodes``: quadrature points per face).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (n dim, n dim)
+        Symmetric; acts on fields flattened row-wise (``v.reshape(-1)`` for ``v`` of shape
+        (n, dim)).  Units: density × length^dim.
+
+    Raises
+    ------
+    InputError
+        When the surface has no exact Hessian.
+    """
+    return evaluation.surface.energy_hessian(evaluation, density, **options)
+
+
+def gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre points on [0, 1] and their weights (summing to 1)."""
+    t, w = np.polynomial.legendre.leggauss(int(nodes))
+    return 0.5 * (t + 1.0), 0.5 * w
+
+
+def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):
+    """``∫ ρ dσ``, ``∫ ρ x dσ`` and ``∫ ρ x x^T dσ`` over straight segments ``a -> b``.
+
+    Parameters
+    ----------
+    a, b : (ne, dim) float
+        End points.
+    density : Density
+        ρ (a constant density is evaluated once; 2 points then integrate exactly).
+    nodes : int
+        Gauss-Legendre points per segment for a non-constant density.
+
+    Returns
+    -------
+    T0 : (ne,) float
+    T1 : (ne, dim) float
+    T2 : (ne, dim, dim) float
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    q = 2 if density.is_constant else int(nodes)
+    s, w = gauss_legendre(q)
+    x = a[:, None, :] + s[None, :, None] * (b - a)[:, None, :]           # (ne, q, dim)
+    length = np.sqrt(np.einsum("ij,ij->i", b - a, b - a))
+    wts = length[:, None] * w[None, :]                                    # (ne, q)
+    if density.is_constant:
+        wts = wts * float(np.asarray(density.evaluate(a[:1]))[0]) if len(a) else wts
+    else:
+        from .engine import DensityValues
+
+        dim = a.shape[1]
+        wts = wts * DensityValues(density)(x.reshape(-1, dim)).reshape(wts.shape)
+    return moments_from_nodes(x, wts)
+
+
+def moments_from_nodes(x: np.ndarray, wts: np.ndarray):
+    """``(T0, T1, T2)`` of faces from quadrature nodes ``x (ne, q, dim)`` and weights
+    ``wts (ne, q)`` (ρ included)."""
+    T0 = wts.sum(axis=1)
+    T1 = np.einsum("eq,eqa->ea", wts, x)
+    T2 = np.einsum("eq,eqa,eqb->eab", wts, x, x)
+    return T0, T1, T2
+
+
+def euclidean_blocks(points: np.ndarray, mass: np.ndarray, i: np.ndarray, j: np.ndarray,
+                     T0: np.ndarray, T1: np.ndarray, T2: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The Euclidean Hessian blocks (see the module notes) from the face moments.
+
+    Parameters
+    ----------
+    points : (n, dim) float
+        Generators.
+    mass : (n,) float
+        Cell masses ``m_i``.
+    i, j : (ne,) int
+        The two cells of each face.
+    T0, T1, T2 : (ne,), (ne, dim), (ne, dim, dim) float
+        Face moments ``∫ρ``, ``∫ρ x``, ``∫ρ x x^T`` (:func:`segment_moments`).
+
+    Returns
+    -------
+    diag : (n, dim, dim) float
+        ``H_ii``.
+    off : (ne, dim, dim) float
+        ``H_ij`` (row block i, column block j; ``H_ji = H_ij^T``).
+    """
+    z = np.asarray(points, dtype=float)
+    n, dim = z.shape
+    zi, zj = z[i], z[j]
+    d = np.sqrt(np.einsum("ij,ij->i", zi - zj, zi - zj))
+    c = np.where(d > 0, 2.0 / np.where(d > 0, d, 1.0), 0.0)
+
+    def second(p, q):
+        """``∫ ρ (x - p)(x - q)^T`` per face."""
+        return (T2 - T1[:, :, None] * q[:, None, :] - p[:, :, None] * T1[:, None, :]
+                + T0[:, None, None] * (p[:, :, None] * q[:, None, :]))
+
+    off = c[:, None, None] * second(zi, zj)
+    diag = (2.0 * np.asarray(mass, dtype=float))[:, None, None] * np.eye(dim)[None]
+    np.add.at(diag, i, -c[:, None, None] * second(zi, zi))
+    np.add.at(diag, j, -c[:, None, None] * second(zj, zj))
+    return diag, off
+
+
+def assemble_blocks(diag: np.ndarray, off: np.ndarray, i: np.ndarray, j: np.ndarray
+                    ) -> sp.csr_matrix:
+    """The symmetric sparse matrix with diagonal blocks ``diag (n, dim, dim)`` and blocks
+    ``off (ne, dim, dim)`` at (i, j) and their transposes at (j, i)."""
+    n, dim, _ = diag.shape
+    k = np.arange(dim)
+
+    def coo(rows_blk, cols_blk, blocks):
+        r = np.broadcast_to(dim * rows_blk[:, None, None] + k[None, :, None],
+                            blocks.shape)
+        cc = np.broadcast_to(dim * cols_blk[:, None, None] + k[None, None, :],
+                             blocks.shape)
+        return r.ravel(), cc.ravel(), blocks.ravel()
+
+    idx = np.arange(n)
+    parts = [coo(idx, idx, diag), coo(i, j, off), coo(j, i, np.transpose(off, (0, 2, 1)))]
+    rows = np.concatenate([p[0] for p in parts])
+    cols = np.concatenate([p[1] for p in parts])
+    vals = np.concatenate([p[2] for p in parts])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(dim * n, dim * n))
