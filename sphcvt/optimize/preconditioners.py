@@ -300,7 +300,7 @@ class LaplacianPreconditioner:
 
 
 def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: int = 12,
-                      exact_first: bool = False):
+                      exact_first: bool = False, start: float | None = None):
     """Factor ``K + τ diag(D)`` for the smallest ``τ`` of ``tau, 10 tau, 100 tau, ...`` that
     makes it positive definite (Nocedal & Wright, Algorithm 3.3, "Cholesky with added
     multiple of the identity", with the diagonal scaling ``D``); with ``exact_first``,
@@ -323,6 +323,8 @@ def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: i
         Number of shifts tried.
     exact_first : bool
         Try ``τ = 0`` first.
+    start : float, optional
+        Begin the ladder here instead of at ``tau`` (a warm start from the previous shift).
 
     Returns
     -------
@@ -337,7 +339,8 @@ def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: i
         raise InputError(f"D must be {K.shape[0]} positive numbers")
     K = sp.csc_matrix(K)
     shifts = [0.0] if exact_first else []
-    shifts += [tau * 10.0**k for k in range(positive_int(max_tries, name="max_tries"))]
+    first = tau if start is None else positive_float(start, name="start")
+    shifts += [first * 10.0**k for k in range(positive_int(max_tries, name="max_tries"))]
     for tau in shifts:
         A = (K + sp.diags(tau * D)).tocsc()
         try:
@@ -362,7 +365,11 @@ class HessianPreconditioner:
     :func:`modified_cholesky` (``D = 2 m_i`` per component).  On a closed surface (the sphere)
     the rigid rotations are singular at a CVT, so the search starts at ``k = 0``; on a surface
     with a boundary (a polygon, an interval) nothing is singular at a stable CVT and ``τ = 0``
-    -- the exact Newton step -- is tried first.
+    -- the exact Newton step -- is tried first.  Rebuilt along an optimisation
+    (``previous_tau``), the ladder starts a tenth below the previous shift (it may fall by 10
+    per rebuild; τ = 0 is tried once it has fallen to the first shift): on a Monte Carlo
+    start the shift found is large (10^2 D for 2000 generators in the octagon) and climbing
+    to it from the first shift took a dozen factorisations per Newton step.
 
     Parameters
     ----------
@@ -380,6 +387,8 @@ class HessianPreconditioner:
         Relative first shift.
     surface : Surface, optional
         The surface (default: the unit sphere's tangent projection).
+    previous_tau : float, optional
+        The shift of the previous build (a warm start).
 
     Attributes
     ----------
@@ -389,7 +398,8 @@ class HessianPreconditioner:
     """
 
     def __init__(self, hessian, points, mass, *, areas_mean: float, radius: float = 1.0,
-                 shift: float = 1.0, surface=None) -> None:
+                 shift: float = 1.0, surface=None, previous_tau: float | None = None
+                 ) -> None:
         import time
 
         from ..surfaces import Sphere
@@ -412,8 +422,12 @@ class HessianPreconditioner:
         if normal is not None:
             K = K + _block_diag((2.0 * m)[:, None, None] * normal)
         D = np.repeat(2.0 * m, dim)
-        self.factor, self.tau = modified_cholesky(K, D, tau=shift * areas_mean / radius**2,
-                                                  exact_first=self.surface.has_boundary)
+        tau0 = shift * areas_mean / radius**2
+        exact_first, start = self.surface.has_boundary, None
+        if previous_tau is not None and previous_tau / 10.0 > tau0:
+            exact_first, start = False, previous_tau / 10.0
+        self.factor, self.tau = modified_cholesky(K, D, tau=tau0, exact_first=exact_first,
+                                                  start=start)
         self.setup_seconds = time.perf_counter() - t0
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
@@ -504,12 +518,12 @@ class PreconditionerCache:
         self.builds += 1
         self.setup_seconds += self._pre.setup_seconds
 
-    def _build_hessian(self, H, points, mass, areas_mean, radius) -> None:
+    def _build_hessian(self, H, points, mass, areas_mean, radius, previous_tau=None) -> None:
         self._pre = HessianPreconditioner(H, points, mass, areas_mean=areas_mean,
                                           radius=radius, shift=self.shift,
-                                          surface=self.surface)
+                                          surface=self.surface, previous_tau=previous_tau)
         self._data = (sp.csr_matrix(H), np.array(points), np.array(mass), float(areas_mean),
-                      float(radius))
+                      float(radius), previous_tau)
         self.builds += 1
         self.setup_seconds += self._pre.setup_seconds
         self.tau = self._pre.tau
@@ -523,7 +537,8 @@ class PreconditionerCache:
         if self.kind == "hessian":
             self._build_hessian(self.surface.energy_hessian(evaluation, self.density),
                                 evaluation.points,
-                                evaluation.moments.mass, areas_mean, scale)
+                                evaluation.moments.mass, areas_mean, scale,
+                                getattr(self, "tau", None))
         else:
             self._build(evaluation.edges, evaluation.kite_mass, len(evaluation.points),
                         areas_mean, scale, evaluation.moments.mass, evaluation.boundary_mass)
@@ -543,8 +558,9 @@ class PreconditionerCache:
         if self._pre is None:
             return {"built_at": None}, {}
         if self.kind == "hessian":
-            H, z, m, am, radius = self._data
-            return ({"built_at": self.built_at, "areas_mean": am, "radius": radius},
+            H, z, m, am, radius, previous_tau = self._data
+            return ({"built_at": self.built_at, "areas_mean": am, "radius": radius,
+                     "previous_tau": previous_tau},
                     {"pre_h_data": H.data, "pre_h_indices": H.indices,
                      "pre_h_indptr": H.indptr, "pre_points": z, "pre_mass": m})
         edges, kite, am, scale, mass, boundary = self._data
@@ -562,7 +578,8 @@ class PreconditionerCache:
             H = sp.csr_matrix((arrays["pre_h_data"], arrays["pre_h_indices"],
                                arrays["pre_h_indptr"]), shape=(k, k))
             self._build_hessian(H, arrays["pre_points"], arrays["pre_mass"],
-                                state["areas_mean"], state["radius"])
+                                state["areas_mean"], state["radius"],
+                                state.get("previous_tau"))
         else:
             self._build(arrays["pre_edges"], arrays["pre_kite"], n, state["areas_mean"],
                         state["radius"], arrays["pre_mass"], arrays.get("pre_boundary"))

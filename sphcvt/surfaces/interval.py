@@ -94,11 +94,21 @@ class Interval(Surface):
 
     def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
                 ) -> tuple[np.ndarray, np.ndarray]:
-        """``clip(z + α d)``: points that would leave stop at an end point, with velocity 0."""
+        """``z + α d`` folded back into ``[a, b]`` by reflection at the end points.
+
+        The boundary of an interval is two points: stopping every generator that would leave
+        at the end point (the polygon's projection) would put all of them on the same point
+        and make them coincide, for good (a cell of zero mass has zero gradient).  Reflecting
+        keeps them apart (as Hateley et al.'s reflection of generators across the boundary),
+        is continuous in α and has the exact velocity ``±d``.
+        """
         w = np.asarray(points, dtype=float) + alpha * np.asarray(direction, dtype=float)
-        new = np.clip(w, self.a, self.b)
-        vel = np.where((w < self.a) | (w > self.b), 0.0, direction)
-        return new, np.array(vel, dtype=float)
+        L = self.b - self.a
+        u = np.mod(w - self.a, 2.0 * L)
+        back = u > L
+        new = self.a + np.where(back, 2.0 * L - u, u)
+        vel = np.where(back, -1.0, 1.0) * np.asarray(direction, dtype=float)
+        return new, vel
 
     def spacing(self, n: int) -> float:
         """The mean generator spacing ``(b - a) / n``."""

@@ -66,7 +66,8 @@ def gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):
-    """``∫ ρ dσ``, ``∫ ρ x dσ`` and ``∫ ρ x x^T dσ`` over straight segments ``a -> b``.
+    """``∫ ρ dσ``, ``∫ ρ y dσ`` and ``∫ ρ y y^T dσ`` over straight segments ``a -> b``, with
+    ``y = x - o`` measured from each segment's midpoint o (no cancellation in the blocks).
 
     Parameters
     ----------
@@ -82,6 +83,8 @@ def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):
     T0 : (ne,) float
     T1 : (ne, dim) float
     T2 : (ne, dim, dim) float
+    origin : (ne, dim) float
+        The midpoints o.
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -97,7 +100,8 @@ def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):
 
         dim = a.shape[1]
         wts = wts * DensityValues(density)(x.reshape(-1, dim)).reshape(wts.shape)
-    return moments_from_nodes(x, wts)
+    origin = 0.5 * (a + b)
+    return (*moments_from_nodes(x - origin[:, None, :], wts), origin)
 
 
 def moments_from_nodes(x: np.ndarray, wts: np.ndarray):
@@ -110,7 +114,7 @@ def moments_from_nodes(x: np.ndarray, wts: np.ndarray):
 
 
 def euclidean_blocks(points: np.ndarray, mass: np.ndarray, i: np.ndarray, j: np.ndarray,
-                     T0: np.ndarray, T1: np.ndarray, T2: np.ndarray
+                     T0: np.ndarray, T1: np.ndarray, T2: np.ndarray, origin=None
                      ) -> tuple[np.ndarray, np.ndarray]:
     """The Euclidean Hessian blocks (see the module notes) from the face moments.
 
@@ -123,7 +127,9 @@ def euclidean_blocks(points: np.ndarray, mass: np.ndarray, i: np.ndarray, j: np.
     i, j : (ne,) int
         The two cells of each face.
     T0, T1, T2 : (ne,), (ne, dim), (ne, dim, dim) float
-        Face moments ``∫ρ``, ``∫ρ x``, ``∫ρ x x^T`` (:func:`segment_moments`).
+        Face moments ``∫ρ``, ``∫ρ y``, ``∫ρ y y^T`` with ``y = x - o`` (:func:`segment_moments`).
+    origin : (ne, dim) float, optional
+        The points o the moments are measured from (default 0: ``y = x``).
 
     Returns
     -------
@@ -136,17 +142,22 @@ def euclidean_blocks(points: np.ndarray, mass: np.ndarray, i: np.ndarray, j: np.
     n, dim = z.shape
     zi, zj = z[i], z[j]
     d = np.sqrt(np.einsum("ij,ij->i", zi - zj, zi - zj))
+    if origin is not None:
+        zi, zj = zi - origin, zj - origin
     c = np.where(d > 0, 2.0 / np.where(d > 0, d, 1.0), 0.0)
 
     def second(p, q):
-        """``∫ ρ (x - p)(x - q)^T`` per face."""
+        """``∫ ρ (y - p)(y - q)^T`` per face."""
         return (T2 - T1[:, :, None] * q[:, None, :] - p[:, :, None] * T1[:, None, :]
                 + T0[:, None, None] * (p[:, :, None] * q[:, None, :]))
 
     off = c[:, None, None] * second(zi, zj)
     diag = (2.0 * np.asarray(mass, dtype=float))[:, None, None] * np.eye(dim)[None]
-    np.add.at(diag, i, -c[:, None, None] * second(zi, zi))
-    np.add.at(diag, j, -c[:, None, None] * second(zj, zj))
+    for cells, p in ((i, zi), (j, zj)):
+        w = -c[:, None, None] * second(p, p)
+        for a in range(dim):
+            for b in range(dim):
+                diag[:, a, b] += np.bincount(cells, weights=w[:, a, b], minlength=n)
     return diag, off
 
 

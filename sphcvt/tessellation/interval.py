@@ -261,10 +261,9 @@ def interval_energy_hessian(evaluation, density=None) -> "scipy.sparse.csr_matri
     vor = evaluation.diagram
     e = vor.edge_cells
     d = vor.breakpoints
-    # the face between two cells is the point d: ∫ρ f dσ = ρ(d) f(d)
+    # the face between two cells is the point d: ∫ρ f dσ = ρ(d) f(d) (moments about d)
     T0 = _density_at(rho, DensityValues(rho), d)
-    T1 = (T0 * d)[:, None]
-    T2 = (T0 * d * d)[:, None, None]
+    zero = np.zeros((len(d), 1))
     diag, off = euclidean_blocks(evaluation.points, evaluation.moments.mass, e[:, 0], e[:, 1],
-                                 T0, T1, T2)
+                                 T0, zero, zero[:, :, None], d[:, None])
     return assemble_blocks(diag, off, e[:, 0], e[:, 1])

@@ -58,7 +58,8 @@ def polygon_energy_hessian(evaluation, density=None, *, nodes: int = 8) -> sp.cs
     nodes = positive_int(nodes, name="nodes")
     rho = as_density(density)
     cells, a, b = polygon_voronoi_edges(evaluation.diagram)
-    T0, T1, T2 = segment_moments(a, b, rho, nodes=nodes)
+    T0, T1, T2, origin = segment_moments(a, b, rho, nodes=nodes)
     i, j = cells[:, 0], cells[:, 1]
-    diag, off = euclidean_blocks(evaluation.points, evaluation.moments.mass, i, j, T0, T1, T2)
+    diag, off = euclidean_blocks(evaluation.points, evaluation.moments.mass, i, j, T0, T1, T2,
+                                 origin)
     return assemble_blocks(diag, off, i, j)
