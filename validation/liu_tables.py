@@ -8,7 +8,8 @@ hexagon of circumradius 2, Lloyd vs L-BFGS(M) vs P-L-BFGS(M, T) vs Newton.
 Stopping rule as in the paper (§5.1): ``||∇F|| <= 1e-7`` (the plain Euclidean norm of the
 gradient ``2 m_i (x_i - c_i)``, criterion ``grad_norm``), at most 1000 iterations, or no
 sufficient decrease in a line search.  Methods as the paper names them: Lloyd; L-BFGS(M)
-(``lbfgs``, ``H_0 = γ I``, ``h0="scalar"``, the paper's "typical choice"); P-L-BFGS(M, T)
+(``lbfgs``, ``H_0 = γ I``, ``h0="scalar"``, the paper's "typical choice"; the row
+"L-BFGS(7) H0=(2D)^-1" is our default ``h0="mass"``, Lloyd's step as ``H_0``); P-L-BFGS(M, T)
 (``plbfgs(preconditioner="hessian", update_every=T)``: the exact Hessian, made definite by a
 modified Cholesky factorisation, as ``H_0`` rebuilt every T iterations); Newton (``newton``:
 the exact Hessian every iteration, line search).  Energies are the unnormalised
@@ -62,6 +63,7 @@ PUBLISHED = {
 METHODS = {
     "lloyd": ("Lloyd", "lloyd", {}),
     "lbfgs7": ("L-BFGS(7)", "lbfgs", {"memory": 7, "h0": "scalar"}),
+    "lbfgs7_mass": ("L-BFGS(7) H0=(2D)^-1", "lbfgs", {"memory": 7, "h0": "mass"}),
     "lbfgs20": ("L-BFGS(20)", "lbfgs", {"memory": 20, "h0": "scalar"}),
     "plbfgs20_10": ("P-L-BFGS(20,10)", "plbfgs", {"memory": 20, "update_every": 10,
                                                  "preconditioner": "hessian"}),
@@ -140,7 +142,8 @@ def main(argv=None) -> int:
         by = {}
         for r in recs:
             by.setdefault(r["case"]["label"].split(":", 1)[1], []).append(r)
-        rows = [summary_row(label, rs, PUBLISHED[t].get(label)) for label, rs in by.items()]
+        rows = [summary_row(label, rs, PUBLISHED[t].get(label.split(" ")[0]))
+                for label, rs in by.items()]
         p = PROBLEMS[t]
         tables[t] = {"problem": f"{p['surface']}, rho = {p['density']}, n = {args.n}",
                      "rows": rows}

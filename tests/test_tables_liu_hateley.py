@@ -1,0 +1,102 @@
+"""Published numbers of Liu et al. (2009, Tables I-II) and Hateley, Wei & Chen (2015, Tables
+1-6) that a run of the suite's size can check (the full reproductions, with every row and the
+averages over random starts, are validation/liu_tables.py and validation/hateley_tables.py;
+what cannot be matched, and why, is in the notes of issue 12).
+
+Tolerances from the issue: final energies within 0.5 % of the published ones, evaluation
+(or iteration) counts no worse than 1.2 times the published ones, for the same method and
+stopping rule.  The papers start from random sets we cannot reproduce; the tests use the
+first seed (0), fixed in advance.
+"""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+import sphcvt
+from sphcvt.optimize import StopRule, run
+from sphcvt.optimize.result import grad_norm
+
+
+# --------------------------------------------------------------------------- Liu et al.
+def test_liu_table_I_lbfgs_20():
+    # Liu et al. Table I (Example 3): 2000 sites, rho = 1, regular octagon of circumradius 2
+    # (bounding box [-2, 2]^2), uniform random start; L-BFGS(20) (H_0 = gamma I): 451
+    # iterations, 490 CVT function calls, F = 1.0363602e-2, stopping at ||grad F|| <= 1e-7
+    # (§5.1).  A run's count depends on its start (and, chaotically, on rounding): over five
+    # starts ours took 325-562 calls (validation/liu_tables.py), all within 1.2 x 490.
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(2000, None, np.random.default_rng(0))
+    res = run("lbfgs", z, None, surface=octagon, memory=20, h0="scalar",
+              stop=StopRule(tol=1e-7, criterion="grad_norm", max_iter=1000, max_evals=5000))
+    assert res.converged
+    assert grad_norm(octagon.evaluate(res.points)) <= 1e-7
+    assert res.energy == pytest.approx(1.0363602e-2, rel=5e-3)
+    assert res.evaluations <= 1.2 * 490
+
+
+# --------------------------------------------------------------------------- Hateley 1-D
+GAUSS = (sphcvt.Interval(-1.0, 1.0), lambda x: np.exp(-10.0 * x[:, 0] ** 2))
+WEIBULL = (sphcvt.Interval(0.0, 2.0), lambda x: 6.0 * x[:, 0] ** 2 * np.exp(-2.0 * x[:, 0] ** 3))
+#: Hateley et al. Tables 1 and 2, levels L = 7 and 8: iterations and energies
+PUBLISHED_1D = {"gauss": {7: (10, 1.3264e-04), 8: (10, 3.3677e-05)},
+                "weibull": {7: (12, 1.0288e-05), 8: (12, 2.5822e-06)}}
+
+
+def _two_grid_start(surface, rho, n):
+    """Hateley et al. §4.1: Lloyd from 32 equally spaced generators until ||D^-1 F|| < 1e-4,
+    then successive uniform refinements to n."""
+    coarse = run("lloyd", surface.grid(32), rho, surface=surface, degree=12,
+                 stop=StopRule(tol=1e-4, criterion="grad_scaled", max_evals=5000))
+    assert coarse.converged
+    z = coarse.points
+    while len(z) < n:
+        z = surface.refine(z)
+    return z
+
+
+@pytest.mark.parametrize("name", ["gauss", "weibull"])
+def test_hateley_tables_1_2_iterations_of_the_graph_laplacian_quasi_newton(name):
+    surface, rho = GAUSS if name == "gauss" else WEIBULL
+    c = quad(lambda t: rho(np.array([[t]]))[0] ** (1 / 3), surface.a, surface.b)[0]
+    ratios = []
+    for L in (7, 8):
+        z = _two_grid_start(surface, rho, 2**L)
+        assert len(z) == 2**L
+        stop = StopRule(tol=1e-6, criterion="grad_scaled")
+        # the quasi-Newton method with the graph Laplacian of eq. (10), rebuilt and solved
+        # exactly every iteration, with 7 secant pairs
+        res = run("plbfgs", z, rho, surface=surface, degree=12, stop=stop, memory=7,
+                  update_every=1, solver="splu")
+        iters, energy = PUBLISHED_1D[name][L]
+        assert res.converged and res.iterations <= 1.2 * iters
+        # the exact Hessian (eq. 9): Newton needs fewer
+        newton = run("newton", z, rho, surface=surface, degree=12, stop=stop)
+        assert newton.converged and newton.iterations <= iters
+        assert newton.energy == pytest.approx(res.energy, rel=1e-8)
+        # the published energies are not ours (see the notes): ours are the optimal
+        # quantiser's, (∫ rho^1/3)^3 / (12 n^2) (1 + o(1)) (Panter & Dite; within 0.8 % at
+        # n = 128 for the Weibull density, whose rho^1/3 is singular at 0), theirs are not
+        assert res.energy == pytest.approx(c**3 / (12 * 4**L), rel=1e-2)
+        ratios.append(energy / res.energy)
+    if name == "weibull":
+        # Table 2's energies are ours times one constant (1.142 at every level): a
+        # normalisation, not a different CVT
+        assert ratios[0] == pytest.approx(ratios[1], rel=5e-3)
+        assert ratios[0] == pytest.approx(1.142, rel=5e-3)
+    else:
+        # Table 1's are 29.5-30 times ours and the factor drifts with the level
+        assert 25 < ratios[0] < ratios[1] < 35
+
+
+# --------------------------------------------------------------------------- Hateley 2-D
+def test_hateley_table_6_refinement_count():
+    # Hateley et al. Table 6: a coarse grid of 2000 generators refines to 7895 on average
+    # (their extended-boundary midpoint refinement, §6); ours adds the Delaunay midpoints
+    # and one generator per boundary edge
+    hexagon = sphcvt.Polygon.regular(6, 2.0)
+    octagon_like = hexagon.sample(2000, None, np.random.default_rng(0))
+    res = run("lloyd", octagon_like, None, surface=hexagon, stop=StopRule(max_evals=30))
+    fine = hexagon.refine(res.points, hexagon.evaluate(res.points))
+    assert abs(len(fine) / 7895 - 1) < 0.02
+    assert hexagon.outside_distance(fine).max() <= 1e-12
