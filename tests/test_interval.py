@@ -194,3 +194,25 @@ def test_checkpoint_resume_on_an_interval(tmp_path):
     res = run("plbfgs", 64, gauss, **kw, checkpoint=path, resume=True)
     np.testing.assert_array_equal(res.points, full.points)
     assert res.evaluations == full.evaluations
+
+
+def test_command_line_runs_on_an_interval(tmp_path):
+    import json
+
+    from sphcvt.cli import main
+    from sphcvt.surfaces import parse_surface
+
+    assert parse_surface("interval:-1,2") == Interval(-1.0, 2.0)
+    with pytest.raises(InputError, match="interval needs A,B"):
+        parse_surface("interval:1")
+    with pytest.raises(InputError, match="a < b"):
+        parse_surface("interval:2,1")
+    out, rep = tmp_path / "z.npy", tmp_path / "r.json"
+    rc = main(["ccvt", "--surface", "interval:0,3", "--n", "24", "--method", "newton",
+               "--criterion", "grad_norm", "--tol", "1e-12", "--out", str(out),
+               "--report", str(rep), "--quiet", "--no-progress"])
+    assert rc == 0
+    z = np.load(out)
+    assert z.shape == (24, 1)
+    np.testing.assert_allclose(np.sort(z[:, 0]), Interval(0, 3).grid(24)[:, 0], atol=1e-10)
+    assert json.loads(rep.read_text())["converged"]

@@ -17,7 +17,8 @@ __all__ = ["Surface", "Sphere", "Polygon", "Interval", "resolve_surface", "parse
            "SURFACE_SPECS"]
 
 #: the forms :func:`parse_surface` reads
-SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")
+SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R",
+                 "interval:A,B")
 
 
 def resolve_surface(surface=None, radius: float | None = 1.0) -> Surface:
@@ -64,7 +65,8 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
     ----------
     spec : str
         ``sphere``, ``square`` ([0, 1]^2), ``rect:W,H``, ``polygon:x1,y1;x2,y2;...`` (a convex
-        polygon) or ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin).
+        polygon), ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin) or
+        ``interval:A,B`` (the segment [A, B] of the line).
     radius : float, optional
         The sphere's radius (``sphere`` only).
     name : str
@@ -92,6 +94,14 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
         if len(vals) != 2 or vals[0] != int(vals[0]):
             raise InputError(f"{name} {spec!r}: ngon needs K,R with an integer K")
         return Polygon.regular(int(vals[0]), vals[1])
+    if kind == "interval":
+        vals = _numbers(rest, ",", name, spec)
+        if len(vals) != 2:
+            raise InputError(f"{name} {spec!r}: interval needs A,B")
+        try:
+            return Interval(*vals)
+        except InputError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
     if kind == "polygon":
         corners = [c for c in rest.split(";") if c.strip()]
         pts = [_numbers(c, ",", name, spec) for c in corners]
