@@ -79,7 +79,8 @@ def test_interval_hessian_is_eq_9():
     rd = rho(dmid[:, None])
     np.testing.assert_allclose(np.diag(H, 1), -0.5 * rd * np.diff(zz), rtol=1e-10)
     m = I.evaluator(rho, degree=20).evaluate(z).moments.mass
-    off = np.concatenate([[0], 0.5 * rd * np.diff(zz)]) + np.concatenate([0.5 * rd * np.diff(zz), [0]])
+    half = 0.5 * rd * np.diff(zz)
+    off = np.concatenate([[0], half]) + np.concatenate([half, [0]])
     np.testing.assert_allclose(np.diag(H), 2 * m - off, rtol=1e-10)
     assert np.count_nonzero(np.triu(H, 2)) == 0
 

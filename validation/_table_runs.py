@@ -84,7 +84,6 @@ def _history(res, keep: int = 400) -> dict:
 
 def start_points(case: dict, surf, rho):
     """The case's starting generators."""
-    import sphcvt
     from sphcvt.optimize import StopRule, run
 
     start = case["start"]

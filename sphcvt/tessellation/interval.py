@@ -241,7 +241,7 @@ def _density_at(density, values, x: np.ndarray) -> np.ndarray:
     return values(np.ascontiguousarray(x[:, None]))
 
 
-def interval_energy_hessian(evaluation, density=None) -> "scipy.sparse.csr_matrix":  # noqa: F821
+def interval_energy_hessian(evaluation, density=None):
     """The exact Hessian (eq. 9 of Hateley et al.) at an evaluated generator set.
 
     Parameters
