@@ -48,7 +48,8 @@ def test_init_points_on_a_planar_surface(tmp_path):
     np.savetxt(tmp_path / "s.txt", start)
     out = tmp_path / "o.npy"
     assert main(["ccvt", "--init", str(tmp_path / "s.txt"), "--surface", "square",
-                 "--max-iter", "3", "--method", "lloyd", "--out", str(out), "--quiet"]) == 0
+                 "--max-iter", "3", "--method", "lloyd", "--out", str(out),
+                 "--quiet"]) == 3  # stopped by --max-iter before --tol: exit status 3
     assert np.load(out).shape == (30, 2)
 
 

@@ -2,13 +2,17 @@
 
 Example::
 
-    sphcvt ccvt --n 256 --density exp6z2 --method lloyd --seed 0 \\
+    sphcvt ccvt -n 256 --density exp6z2 --method lloyd --seed 0 \\
         --out points.npy --report report.json
 
 Extending this command (e.g. checkpoint/resume options of a new method): add the argument in
 :func:`add_arguments` and put its value into the dict returned by :func:`method_options`; that
 dict is passed to the optimizer as keyword arguments, and :func:`check_options` verifies that the
 method accepts every key.
+
+Before it starts, the command checks every argument and output path and estimates the run's
+size (:mod:`sphcvt.cli._budget`); a run that stops before reaching ``--tol`` writes its results,
+says so on stderr and exits with status 3.
 """
 
 from __future__ import annotations
@@ -17,83 +21,128 @@ import argparse
 import ast
 import inspect
 import numbers
-import sys
 import time
 
-import numpy as np
-
-from ..density import BUILTIN_DENSITIES
 from ..errors import InputError
-from ._common import (add_progress_arguments, atomic_save_npy, atomic_write_json, load_points,
-                      print_json, progress_bar)
+from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser,
+                      add_progress_arguments, atomic_write_json, check_float, check_int,
+                      check_outputs, lazy_help, load_points, not_converged, print_json,
+                      progress_bar, save_points, sphere_points)
 
-__all__ = ["register", "add_arguments", "method_options", "check_options", "run"]
+__all__ = ["register", "add_arguments", "method_options", "check_options", "run",
+           "MAX_DEGREE"]
 
 #: keyword arguments every optimizer takes from the common options, not from --option
 COMMON_KEYWORDS = ("points", "density", "surface", "radius", "stop", "rng", "degree", "progress",
                    "callback")
 
+#: largest quadrature degree of the cell moments accepted by ``--degree`` (a degree-d conical
+#: product rule has ((d + 2) // 2)^2 nodes per triangle: 121 at d = 20)
+MAX_DEGREE = 20
 
-def register(sub: argparse._SubParsersAction) -> None:
+
+def _methods():
     from ..optimize import METHODS
 
-    p = sub.add_parser(
-        "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, probabilistic Lloyd, ...)",
+    return list(METHODS)
+
+
+def _densities():
+    from ..density import BUILTIN_DENSITIES
+
+    return sorted(BUILTIN_DENSITIES)
+
+
+def _criteria():
+    from ..optimize import CRITERIA
+
+    return list(CRITERIA)
+
+
+def _stop_default(name: str):
+    def load():
+        from ..optimize import StopRule
+
+        return getattr(StopRule(), name)
+
+    return load
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_parser(
+        sub, "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, L-BFGS, ...)",
         description="Compute a constrained centroidal Voronoi tessellation of the sphere for a "
-        "density, starting from a Monte Carlo set drawn by the density (--n) or from given "
-        "points (--init).  Writes the generators as an (n, 3) float64 .npy (--out) and a JSON "
-        f"report (--report).  Methods: {', '.join(METHODS)}.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "density, starting from a Monte Carlo set drawn by the density (-n) or from given "
+        "points (--init).  Writes the generators (--out: .npy, or text .txt/.csv) and a JSON "
+        "report (--report); the report is also printed on stdout.",
+        example=["sphcvt ccvt -n 256 --out points.npy",
+                 "sphcvt ccvt -n 2000 --density exp6z2 --method plbfgs --report report.json"],
+        status=True)
     add_arguments(p)
     p.set_defaults(func=run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ``ccvt`` arguments to ``p``."""
-    from ..optimize import CRITERIA, METHODS, StopRule
-
-    default = StopRule()
     start = p.add_mutually_exclusive_group(required=True)
-    start.add_argument("--n", type=int, help="number of generators (Monte Carlo start by the "
-                       "density, seeded by --seed)")
+    start.add_argument("-n", "--n", dest="n", type=int, metavar="N",
+                       help="number of generators (Monte Carlo start by the density, seeded by "
+                       "--seed)")
     start.add_argument("--init", metavar="POINTS",
-                       help="starting generators: .npy (n, 3) or text with 3 columns")
-    p.add_argument("--density", default="const", choices=sorted(BUILTIN_DENSITIES),
+                       help="starting generators: .npy/.npz (n, 3) or text with 3 columns")
+    p.add_argument("--density", default="const", metavar="NAME", choices=LazyChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
                    "(exp(-3 (1 - z)^2))")
-    p.add_argument("--method", default="lloyd", choices=list(METHODS), help="optimizer")
+    p.add_argument("--method", default="auto", metavar="METHOD",
+                   choices=LazyChoices(_methods),
+                   help="optimizer: %(choices)s (default: auto, the fastest robust one: the "
+                   "multilevel cascade with P-L-BFGS, or P-L-BFGS from --init points)")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",
                    help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
                    "polygon:x1,y1;x2,y2;... (convex) or ngon:K,R; planar surfaces take and "
                    "write (n, 2) points")
-    p.add_argument("--radius", type=float, default=None, help="sphere radius (default 1)")
+    p.add_argument("--radius", type=float, default=None, help="sphere radius (default: 1)")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
-    p.add_argument("--tol", type=float, default=default.tol, help="tolerance on --criterion")
-    p.add_argument("--criterion", default=default.criterion, choices=CRITERIA,
-                   help="stopping criterion")
-    p.add_argument("--max-evals", type=int, default=default.max_evals,
-                   help="cap on Voronoi evaluations")
-    p.add_argument("--max-iter", type=int, default=None, help="cap on iterations")
-    p.add_argument("--degree", type=int, default=None,
-                   help="quadrature degree of the moments for a non-constant density "
-                   "(default 4)")
+    lazy_help(p.add_argument("--tol", type=float, default=None,
+                             help="tolerance on --criterion (default: %(stop)s)"),
+              stop=_stop_default("tol"))
+    lazy_help(p.add_argument("--criterion", default=None, metavar="NAME",
+                             choices=LazyChoices(_criteria),
+                             help="stopping criterion: %(choices)s (default: %(stop)s)"),
+              stop=_stop_default("criterion"))
+    lazy_help(p.add_argument("--max-evals", type=int, default=None, metavar="K",
+                             help="cap on Voronoi evaluations (default: %(stop)s)"),
+              stop=_stop_default("max_evals"))
+    p.add_argument("--max-iter", type=int, default=None, metavar="K",
+                   help="cap on iterations (default: none)")
+    p.add_argument("--degree", type=int, default=None, metavar="D",
+                   help=f"quadrature degree of the moments for a non-constant density, 1.."
+                   f"{MAX_DEGREE} (default: chosen from the density and --tol)")
     p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
                    help="method option, repeatable, e.g. -O q=25600 -O alpha1=0.5 for plloyd; "
                    "VALUE is a Python literal (number, True/False/None) or a string")
     p.add_argument("--checkpoint", metavar="FILE.npz", default=None,
                    help="write the optimizer's state to FILE atomically every "
-                   "--checkpoint-every iterations (lbfgs, plbfgs, pnlcg, anderson, multilevel)")
+                   "--checkpoint-every iterations, every --checkpoint-seconds and on Ctrl-C "
+                   "(every method)")
     p.add_argument("--checkpoint-every", type=int, default=None, metavar="K",
-                   help="iterations between checkpoints (default: the method's, 10)")
+                   help="iterations between checkpoints (default: 10)")
+    p.add_argument("--checkpoint-seconds", type=float, default=None, metavar="S",
+                   help="also checkpoint when S seconds of wall-clock time have passed since "
+                   "the last one (default: 60)")
     p.add_argument("--resume", action="store_true",
                    help="continue from --checkpoint (same problem and options); the result "
                    "equals that of an uninterrupted run")
-    p.add_argument("--out", metavar="POINTS.npy", help="write the final generators here")
+    p.add_argument("--out", metavar="POINTS.npy",
+                   help="write the final generators here: .npy, or text .txt (spaces) / .csv "
+                   "(commas) with 17 digits")
     p.add_argument("--report", metavar="REPORT.json", help="write the JSON report here")
     add_progress_arguments(p)
-    p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
+    add_force_argument(p)
+    p.add_argument("--quiet", action="store_true",
+                   help="do not print the report on stdout (nor the size estimate)")
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -121,26 +170,38 @@ def method_options(args: argparse.Namespace) -> dict:
         if key in options:
             raise InputError(f"--option {key} given twice")
         options[key] = value
-    for key in ("checkpoint", "checkpoint_every", "resume"):
+    for key in ("checkpoint", "checkpoint_every", "checkpoint_seconds", "resume"):
         if key in options:
             raise InputError(f"use --{key.replace('_', '-')} instead of --option {key}=...")
+    seconds = getattr(args, "checkpoint_seconds", None)
     if getattr(args, "checkpoint", None) is not None:
         options["checkpoint"] = args.checkpoint
         if args.checkpoint_every is not None:
             options["checkpoint_every"] = args.checkpoint_every
+        if seconds is not None:
+            if not (seconds > 0 and seconds < float("inf")):
+                raise InputError(f"--checkpoint-seconds must be a number > 0, got {seconds}")
+            options["checkpoint_seconds"] = seconds
         options["resume"] = bool(args.resume)
-    elif getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None:
-        raise InputError("--resume and --checkpoint-every need --checkpoint FILE")
+    elif (getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None
+          or seconds is not None):
+        raise InputError("--resume, --checkpoint-every and --checkpoint-seconds need "
+                         "--checkpoint FILE")
     return options
 
 
 def check_options(method: str, func, options: dict) -> None:
     """Raise ``ValueError`` naming the accepted options if ``func`` does not take them all."""
-    params = inspect.signature(func).parameters
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return
-    accepted = [name for name, p in params.items()
-                if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in COMMON_KEYWORDS]
+    from ..optimize import METHODS, accepted_options
+
+    if method in METHODS:
+        accepted = [k for k in accepted_options(method) if k not in COMMON_KEYWORDS]
+    else:
+        params = inspect.signature(func).parameters
+        if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            return
+        accepted = [name for name, p in params.items()
+                    if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in COMMON_KEYWORDS]
     unknown = sorted(set(options) - set(accepted))
     if unknown:
         raise InputError(f"method {method!r} does not take option(s) {', '.join(unknown)}; "
@@ -149,6 +210,8 @@ def check_options(method: str, func, options: dict) -> None:
 
 def _scalars(d: dict) -> dict:
     """The JSON-friendly scalar entries of ``d`` (arrays and nested objects left out)."""
+    import numpy as np
+
     out = {}
     for k, v in d.items():
         if v is None or isinstance(v, (str, bool)):
@@ -158,32 +221,64 @@ def _scalars(d: dict) -> dict:
     return out
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """The range checks of the numeric options, with messages naming the flag."""
+    check_int(args.seed, "--seed", minimum=0)
+    check_int(args.n, "--n", minimum=1)  # the surface's own minimum is checked in run
+    check_float(args.tol, "--tol", minimum=0.0)
+    check_int(args.max_evals, "--max-evals", minimum=1)
+    check_int(args.max_iter, "--max-iter", minimum=0)
+    check_float(args.radius, "--radius", positive=True)
+    check_int(args.degree, "--degree", minimum=1, maximum=MAX_DEGREE,
+              why=" (higher degrees cost more than they gain)")
+    check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+
+
 def run(args: argparse.Namespace) -> int:
+    check_arguments(args)  # cheap checks first: a typo costs no imports
+    check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
+                  (args.report, "--report", {"formats": {".json": "json"}}),
+                  (args.checkpoint, "--checkpoint", {}))
+    options = method_options(args)
+
+    import numpy as np
+
     from ..density import as_density
     from ..optimize import StopRule, get_method
     from ..surfaces import parse_surface
+    from ._budget import ccvt_estimate, check_budget
 
     func = get_method(args.method)
     surface = parse_surface(args.surface, radius=args.radius, name="--surface")
-    if args.seed < 0:
-        raise InputError(f"--seed must be >= 0, got {args.seed}")
-    stop = StopRule(tol=args.tol, criterion=args.criterion, max_evals=args.max_evals,
+    default = StopRule()
+    stop = StopRule(tol=default.tol if args.tol is None else args.tol,
+                    criterion=args.criterion or default.criterion,
+                    max_evals=default.max_evals if args.max_evals is None else args.max_evals,
                     max_iter=args.max_iter)
-    options = method_options(args)
     check_options(args.method, func, options)
     density = as_density(args.density)
     if args.init is not None:
-        pts, _ = load_points(args.init, columns=(surface.dim, 3, 4))
+        pts, _ = load_points(args.init, columns=(surface.dim, 3, 4), flag="--init")
         if surface.dim == 2 and pts.shape[1] != 2:
             raise InputError(f"--init points for --surface {args.surface} must have 2 "
                              f"columns (x, y), got {pts.shape[1]}")
+        if surface.dim == 3:  # the sphere: NaN, zero rows, scipy's tolerance, --normalize
+            pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=surface.radius,
+                                   normalize=args.normalize)
         points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
+        n, flag = len(points), f"--init {args.init}"
     else:
         if args.n < surface.min_points:
             raise InputError(f"--n must be >= {surface.min_points}, got {args.n}")
-        points = args.n
+        points = n = args.n
+        flag = f"-n {args.n}"
+    estimate = check_budget(ccvt_estimate(n, max_evals=stop.max_evals, flag=flag,
+                                          degree=args.degree),
+                            cmd="ccvt", force=args.force, quiet=args.quiet)
     t0 = time.perf_counter()
-    bar = progress_bar(stop.max_evals, desc=f"ccvt {args.method}", enabled=args.progress)
+    # no total: a bar sized by --max-evals would show a made-up ETA; the postfix carries the
+    # residual, its observed rate and the iterations that rate predicts
+    bar = progress_bar(None, desc=f"ccvt {args.method}", enabled=args.progress)
     try:
         result = func(points, density, surface=surface, stop=stop,
                       rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
@@ -219,11 +314,17 @@ def run(args: argparse.Namespace) -> int:
         "options": options,
         "info": _scalars(result.info),
         "out": args.out,
+        "estimate": estimate,
     }
     if args.out:
-        atomic_save_npy(args.out, np.ascontiguousarray(result.points, dtype=np.float64))
+        save_points(args.out, result.points)
     if args.report:
         atomic_write_json(args.report, report)
     if not args.quiet:
         print_json(report)
+    if not result.converged:
+        cap = "--max-iter" if (stop.max_iter is not None
+                               and result.iterations >= stop.max_iter) else "--max-evals"
+        return not_converged("ccvt", result.message, evaluations=result.evaluations,
+                             hint=f"raise {cap} or --tol")
     return 0

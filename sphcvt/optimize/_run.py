@@ -27,7 +27,7 @@ import numpy as np
 
 from .._validate import as_generator, positive_int
 from ..density import as_density
-from ..errors import InputError, Interrupted
+from ..errors import InputError, Interrupted, caused_by_interrupt
 from ..surfaces import Sphere, resolve_surface
 from ..tessellation.ordering import spatial_order
 from ._degree import choose_degree
@@ -168,13 +168,21 @@ class Run:
         The run's generator (its state is checkpointed).
     """
 
-    def __init__(self, name: str, points, density, *, surface=None, radius: float = 1.0,
+    def __init__(self, name: str, points, density, **kwargs) -> None:
+        self.name = name
+        try:
+            self._setup(points, density, **kwargs)
+        except (KeyboardInterrupt, SystemError) as exc:  # Ctrl-C before the loop began
+            if isinstance(exc, Interrupted) or not caused_by_interrupt(exc):
+                raise
+            raise Interrupted(name, checkpoint=None, iterations=0) from None
+
+    def _setup(self, points, density, *, surface=None, radius: float = 1.0,
                  stop: StopRule | None = None, rng=0, degree=None, progress=None,
                  callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
                  checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
                  resume: bool = False, options: dict | None = None,
                  evaluator_options: dict | None = None, accuracy: float = 0.0) -> None:
-        self.name = name
         self.stop, degree = check_common(stop, degree, progress, callback)
         every, seconds = check_checkpoint_args(checkpoint, checkpoint_every, resume,
                                                checkpoint_seconds)
@@ -183,14 +191,19 @@ class Run:
         self.rho = as_density(density)
         self.options = dict(options or {})
         self._evaluator_options = dict(evaluator_options or {})
+        if isinstance(self.surface, Sphere) and not self.rho.is_constant:
+            from ..sphere.repair import smooth_for
+
+            self._evaluator_options.setdefault("smooth",
+                                               smooth_for(max(self.stop.tol, accuracy)))
         z = start_points(points, self.rho, self.surface, self.rng)
         self.n = n = len(z)
         self.auto_degree = degree is None and not self.rho.is_constant
-        self.ck = Checkpointer(checkpoint, every, method=name, seconds=seconds,
+        self.ck = Checkpointer(checkpoint, every, method=self.name, seconds=seconds,
                                signature=signature(n, self.rho, self.surface, degree,
                                                    self.options))
         self.order = Ordering.of(z, self.surface)
-        self.rec = Recorder(name, self.stop, progress=progress,
+        self.rec = Recorder(self.name, self.stop, progress=progress,
                             callback=self.order.callback(callback))
         self.resumed = None
         self.degree_probes = 0
@@ -236,14 +249,18 @@ class Run:
         return self.evaluator.evaluate(points, base=self.ev if base is None else base)
 
     def raise_degree(self) -> bool:
-        """Raise an automatically chosen quadrature degree by 2 and re-evaluate the current
-        iterate (when the line search finds the quadrature energy and gradient inconsistent);
-        False when the degree was given or is at its maximum."""
+        """Make the quadrature more exact and re-evaluate the current iterate (when the line
+        search finds the quadrature energy and gradient inconsistent): first stop
+        interpolating a smooth density, then raise an automatically chosen degree by 2; False
+        when nothing is left to raise."""
         from ..sphere.triangle_rules import MAX_DEGREE
 
-        if not self.auto_degree or self.degree is None or self.degree + 2 > MAX_DEGREE:
+        if self._evaluator_options.get("smooth", 0.0) > 0:  # first: ρ at every node again
+            self._evaluator_options["smooth"] = 0.0
+        elif not self.auto_degree or self.degree is None or self.degree + 2 > MAX_DEGREE:
             return False
-        self.degree += 2
+        else:
+            self.degree += 2
         self.evaluator = self._make_evaluator(self.degree)
         self.ev = self.evaluator.evaluate(self.ev.points, base=self.ev)
         self.evaluations += 1
@@ -309,7 +326,9 @@ class Run:
             yield
         except Interrupted:
             raise
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not caused_by_interrupt(exc):
+                raise
             path = None
             if self.ck.enabled:
                 if self._committed is None:  # interrupted in the first iteration
@@ -321,7 +340,13 @@ class Run:
 
     # ----------------------------------------------------------------- the end
     def result(self, message: str = "", info: dict | None = None) -> CCVTResult:
-        """The run's :class:`CCVTResult` (in the caller's point order)."""
+        """The run's :class:`CCVTResult` (in the caller's point order).  Where the run
+        interpolated a smooth density (``smooth > 0``), the final generators are evaluated
+        once more with ρ at every node, so the reported energy and residuals are exact."""
+        if self._evaluator_options.get("smooth", 0.0) > 0:
+            exact = self.surface.evaluator(self.rho, degree=self.degree,
+                                           **{**self._evaluator_options, "smooth": 0.0})
+            self.ev = exact.evaluate(self.ev.points, base=self.ev)
         converged = self.converged and not self.rec.stopped_by_callback
         full = {"density": self.rho.name, "degree": self.degree,
                 "degree_auto": self.auto_degree, "surface": self.surface.name,
