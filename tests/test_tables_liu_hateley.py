@@ -19,20 +19,39 @@ from sphcvt.optimize.result import grad_norm
 
 
 # --------------------------------------------------------------------------- Liu et al.
-def test_liu_table_I_lbfgs_20():
+@pytest.fixture(scope="module")
+def octagon_liu():
+    """Liu et al. Example 3 run with L-BFGS(20) (H_0 = gamma I) to ||grad F|| <= 1e-7."""
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(2000, None, np.random.default_rng(0))
+    res = run("lbfgs", z, None, surface=octagon, memory=20, h0="scalar",
+              stop=StopRule(tol=1e-7, criterion="grad_norm", max_iter=1000, max_evals=5000))
+    return octagon, res
+
+
+def test_liu_table_I_lbfgs_20(octagon_liu):
     # Liu et al. Table I (Example 3): 2000 sites, rho = 1, regular octagon of circumradius 2
     # (bounding box [-2, 2]^2), uniform random start; L-BFGS(20) (H_0 = gamma I): 451
     # iterations, 490 CVT function calls, F = 1.0363602e-2, stopping at ||grad F|| <= 1e-7
     # (§5.1).  A run's count depends on its start (and, chaotically, on rounding): over five
     # starts ours took 325-562 calls (validation/liu_tables.py), all within 1.2 x 490.
-    octagon = sphcvt.Polygon.regular(8, 2.0)
-    z = octagon.sample(2000, None, np.random.default_rng(0))
-    res = run("lbfgs", z, None, surface=octagon, memory=20, h0="scalar",
-              stop=StopRule(tol=1e-7, criterion="grad_norm", max_iter=1000, max_evals=5000))
+    octagon, res = octagon_liu
     assert res.converged
     assert grad_norm(octagon.evaluate(res.points)) <= 1e-7
     assert res.energy == pytest.approx(1.0363602e-2, rel=5e-3)
     assert res.evaluations <= 1.2 * 490
+
+
+def test_hateley_table_3_energy_at_the_scaled_tolerance(octagon_liu):
+    # Hateley et al. Table 3 (the same octagon, rho = 1, 2000 generators): PLBFGS(7) to
+    # ||D^-1 grad E|| < 1e-6 ends at E = 1.0366e-2 on average (the five methods: 1.0362e-2 -
+    # 1.0366e-2).  Continued from Liu's tolerance with PLBFGS(7) and the graph Laplacian:
+    octagon, liu = octagon_liu
+    res = run("plbfgs", liu.points, None, surface=octagon, memory=7, update_every=1,
+              stop=StopRule(tol=1e-6, criterion="grad_scaled", max_evals=2000))
+    assert res.converged and octagon.evaluate(res.points).grad_scaled < 1e-6
+    assert res.energy == pytest.approx(1.0366e-2, rel=5e-3)
+    assert res.energy <= liu.energy
 
 
 # --------------------------------------------------------------------------- Hateley 1-D
