@@ -127,11 +127,20 @@ def one_d_cases(table: str, methods) -> list[dict]:
              "stop": STOP} for label in methods for L in LEVELS]
 
 
+#: Table 5's density has a kink along the unit circle: triangle rules on the cells it crosses
+#: converge slowly, the quadrature's energy and gradient disagree near 1e-6 and strict Wolfe
+#: line searches stall (LBFGS(7) used its 5000 evaluations at ||D^-1 F|| = 2e-4); Hager &
+#: Zhang's approximate Wolfe conditions with ε = 1e-6 (``energy_tol``) tolerate it
+EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
+
+
 def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list[dict]:
     surf, dens, degree = TWO_D[table]
     out = []
     for label in methods:
         method, options = TWO_D_METHODS[label]
+        if label != "Lloyd":
+            options = {**options, **EXTRA_OPTIONS.get(table, {})}
         k = lloyd_runs if label == "Lloyd" else runs
         out += [{"label": f"{table}:{label}", "surface": surf, "density": dens,
                  "degree": degree, "start": {"kind": "random", "n": n}, "seed": seed,
