@@ -18,7 +18,9 @@ Tables 3-5 (2,000 generators, random by the density, ``--runs`` starts, the pape
 octagon of circumradius 2 with ρ = 1, the hexagon of circumradius 2 with Liu et al.'s density,
 the square (-1, 1)^2 with ρ = exp(-10 |x^2 + y^2 - 1|).  Rows: Lloyd, LBFGS(7) (``lbfgs``,
 ``H_0 = γ I``), PLBFGS(7) (``plbfgs(memory=7, update_every=1)``: eq. (8)'s Laplacian ``A_k``
-at every iteration), NLCG (``pnlcg(preconditioner="none")``), PNLCG (``pnlcg`` with ``A_k``).
+at every iteration), NLCG (``pnlcg(preconditioner="none")``), PNLCG (``pnlcg`` with ``A_k``);
+both start every line search from the paper's ``α⁰ = F^T A^{-1} F / |p^T H p|`` with the exact
+Hessian (§2.4; ``initial_step="hessian"``, strong Wolfe with ``c2 = 0.9``).
 
 Table 6 (the two-grid method, §6): Liu's density in the hexagon; 2,000 random generators
 optimised to ``||D^{-1} ∇E|| < 1e-4``, refined (``Polygon.refine``: about 4x, boundary-aware)
@@ -114,8 +116,9 @@ TWO_D = {"3": ("octagon", "const", None), "4": ("hexagon", "liu_hexagon", 10),
 TWO_D_METHODS = {"Lloyd": ("lloyd", {}),
                  "LBFGS(7)": ("lbfgs", {"memory": 7, "h0": "scalar"}),
                  "PLBFGS(7)": ("plbfgs", {"memory": 7, "update_every": 1}),
-                 "NLCG": ("pnlcg", {"preconditioner": "none"}),
-                 "PNLCG": ("pnlcg", {"preconditioner": "laplacian", "update_every": 1})}
+                 "NLCG": ("pnlcg", {"preconditioner": "none", "initial_step": "hessian"}),
+                 "PNLCG": ("pnlcg", {"preconditioner": "laplacian", "update_every": 1,
+                                     "initial_step": "hessian"})}
 
 
 def one_d_cases(table: str, methods) -> list[dict]:
@@ -152,7 +155,7 @@ def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list
 def table6_cases(runs: int, lloyd_runs: int, n: int) -> list[dict]:
     out = []
     for label, method, options in (("PLBFGS(7)", "plbfgs", {"memory": 7, "update_every": 1}),
-                                   ("PNLCG", "pnlcg", {"update_every": 1}),
+                                   ("PNLCG", "pnlcg", {"update_every": 1, "initial_step": "hessian"}),
                                    ("Lloyd", "lloyd", {})):
         k = lloyd_runs if label == "Lloyd" else runs
         stop = dict(STOP)

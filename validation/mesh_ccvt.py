@@ -62,13 +62,14 @@ def genus_two(cells: int = 160) -> sphcvt.TriangleMesh:
     return sphcvt.TriangleMesh(V, T, name="genus-2 tube")
 
 
-def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1) -> tuple[dict, object]:
+def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1, *, tol: float = 1e-5,
+        max_evals: int = 4000) -> tuple[dict, object]:
     rng = np.random.default_rng(seed)
     mc = mesh.sample(n, None, rng)
     e_mc = mesh.evaluate(mc).energy
     t0 = time.perf_counter()
     res = sphcvt.optimize.run("auto", n, None, surface=mesh,
-                              stop=StopRule(tol=1e-5, max_evals=4000), rng=seed)
+                              stop=StopRule(tol=tol, max_evals=max_evals), rng=seed)
     sec = time.perf_counter() - t0
     d = mesh.tessellate(res.points)
     row = {"mesh": mesh.name, "triangles": int(len(mesh.triangles)),
@@ -76,7 +77,7 @@ def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1) -> tuple[dict, object]
            "area": mesh.area, "n": n, "energy_monte_carlo": e_mc, "energy_ccvt": res.energy,
            "ratio": res.energy / e_mc, "r_rms": res.r_rms, "r_max": res.r_max,
            "converged": res.converged, "evaluations": res.evaluations,
-           "iterations": res.iterations, "seconds": sec, "pieces": int(d.n_pieces),
+           "iterations": res.iterations, "seconds": sec, "tol": tol, "pieces": int(d.n_pieces),
            "area_rel_error": abs(d.areas.sum() / mesh.area - 1),
            "multi_component_cells": int((d.components > 1).sum())}
     print(row, flush=True)
@@ -86,21 +87,34 @@ def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1) -> tuple[dict, object]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10000)
+    ap.add_argument("--only", nargs="+", choices=["nut", "genus2"], default=["nut", "genus2"],
+                    help="which meshes (rows of the other one already in the JSON are kept)")
+    ap.add_argument("--tol", type=float, default=1e-5, help="r_rms stopping tolerance")
+    ap.add_argument("--max-evals", type=int, default=4000)
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     from sphcvt._io import atomic_write_json
     from sphcvt.plot.surface import render_surface
 
+    import json
+
+    path = OUT / "mesh_ccvt.json"
+    old = json.loads(path.read_text()) if path.exists() else []
     rows = []
     for name, make, view, zoom in (("nut", nut, (-35.0, 55.0), 1.25),
                                    ("genus2", genus_two, (-70.0, 50.0), 1.3)):
+        if name not in args.only:
+            rows += [r for r in old if r.get("name") == name]
+            continue
         mesh = make()
-        row, d = run(mesh, args.n)
+        row, d = run(mesh, args.n, tol=args.tol, max_evals=args.max_evals)
+        row["name"] = name
         render_surface(d, path=OUT / f"mesh_ccvt_{name}.png", window_size=(1400, 1000),
                        view=view, zoom=zoom, show_generators=False, edge_width=0.6,
                        title=f"{mesh.name}: {args.n} sites, E/E_MC = {row['ratio']:.3f}")
         rows.append(row)
-    atomic_write_json(OUT / "mesh_ccvt.json", rows)
+        atomic_write_json(path, rows + [r for r in old if r.get("name") not in args.only])
+    atomic_write_json(path, rows)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,26 @@ Hateley, Wei & Chen (2015, §2.4): with a symmetric positive definite preconditi
 previous gradient and direction are transported by projection onto the current tangent planes,
 the step follows the surface's retraction (on the sphere ``R (z + α p) / |z + α p|``) and
 satisfies the strong Wolfe
-conditions (``c2 = 0.1`` by default, as nonlinear CG needs).  The first trial step of each line
-search is ``α_{k-1} φ'_{k-1}(0) / φ'_k(0)`` (Nocedal & Wright §3.5), capped at 10 ``α_{k-1}``.
+conditions (``c2 = 0.9`` with the Hessian's initial step, ``0.1`` with the previous step's).
+
+First trial step of each line search (``initial_step``):
+
+* ``"hessian"`` -- Hateley et al.'s ``α⁰_k = F_k^T A_k^{-1} F_k / |p_k^T H(z_k) p_k|`` (§2.4)
+  with the exact Hessian ``H`` of the surface (:meth:`sphcvt.surfaces.Surface.energy_hessian`:
+  polygons, intervals, the sphere) and ``A_k`` the preconditioner (the identity for plain
+  NLCG, ``2 diag(m)`` for ``"mass"``).  On a conjugate direction after an exact line search
+  ``F^T A^{-1} F = -F^T p``, so ``α⁰`` is the minimiser of the quadratic model along ``p``;
+  it meets the strong Wolfe conditions at once in most iterations (one evaluation per
+  iteration) at the price of one Hessian assembly per iteration (no Voronoi diagram: built
+  from the evaluation's faces, ~0.7 of an evaluation for 2,000 sites in a polygon).  Where
+  ``α⁰`` is not finite and positive the rule below is used.
+* ``"previous"`` -- ``α_{k-1} φ'_{k-1}(0) / φ'_k(0)`` (Nocedal & Wright §3.5), capped at
+  10 ``α_{k-1}``; costs nothing, about two evaluations per iteration.
+* ``"auto"`` (default) -- ``"hessian"`` on surfaces with an exact Hessian other than the
+  sphere (polygons, intervals), ``"previous"`` elsewhere (the sphere keeps its behaviour: its
+  Hessian, with the curvature term, is built per iteration at the cost of another
+  evaluation and the multi-million-site grids run on it; the torus, the developable surface
+  and meshes have no Hessian).
 
 Preconditioners: ``"laplacian"`` -- the graph Laplacian of eq. (8) (see
 :mod:`sphcvt.optimize.preconditioners`), rebuilt every ``update_every`` iterations;
@@ -31,6 +49,22 @@ from .result import CCVTResult, StopRule
 __all__ = ["pnlcg"]
 
 PRECONDITIONERS = ("laplacian", "hessian", "mass", "none")
+INITIAL_STEPS = ("auto", "hessian", "previous")
+
+
+def _initial_step_rule(initial_step: str, surface) -> str:
+    """The rule ``initial_step`` stands for on ``surface`` ("hessian" or "previous")."""
+    from ..surfaces import Sphere
+
+    if initial_step not in INITIAL_STEPS:
+        raise InputError(f"initial_step must be one of {INITIAL_STEPS}, got {initial_step!r}")
+    if initial_step == "auto":
+        return "hessian" if surface.has_hessian and not isinstance(surface, Sphere) \
+            else "previous"
+    if initial_step == "hessian" and not surface.has_hessian:
+        raise InputError(f"initial_step='hessian' needs a surface with an exact Hessian "
+                         f"(polygon, interval, sphere), got {surface!r}; use 'previous'")
+    return initial_step
 
 
 def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
@@ -38,9 +72,9 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
           callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
           checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS, resume: bool = False,
           preconditioner: str = "laplacian", update_every: int = 20, shift: float = 1.0,
-          solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.1,
-          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
-          ) -> CCVTResult:
+          solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float | None = None,
+          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
+          initial_step: str = "auto") -> CCVTResult:
     """Preconditioned nonlinear CG (PR+) for a constrained CVT on a surface.
 
     Parameters
@@ -53,13 +87,21 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
     update_every, shift, solver, cycles :
         Graph-Laplacian options, as for :func:`sphcvt.optimize.lbfgs.plbfgs`.
     c1, c2 : float
-        Wolfe constants (``c2 = 0.1`` keeps the directions conjugate).
+        Wolfe constants; ``c2`` None: 0.9 with the Hessian's initial step (it is already
+        close to the minimiser along ``p``, so the directions stay conjugate; Hateley et al.'s
+        counts are reproduced with it, see ``validation/hateley_tables.py``), 0.1 with the
+        previous step's (which needs the tighter search to keep them conjugate).
+    initial_step : {"auto", "hessian", "previous"}
+        First trial step of each line search (module notes): Hateley et al.'s Hessian-based
+        ``α⁰`` or Nocedal & Wright's from the previous step; ``"auto"``: the Hessian's on
+        polygons and intervals, the previous step's elsewhere.
 
     Returns
     -------
     CCVTResult
-        ``info`` has line-search statistics and ``restarts`` (β = 0 or a non-descent
-        direction replaced by the preconditioned gradient).
+        ``info`` has line-search statistics, ``restarts`` (β = 0 or a non-descent
+        direction replaced by the preconditioned gradient), ``initial_step`` (the rule used)
+        and ``first_trial_accepted`` (line searches that took their first trial step).
     """
     if preconditioner not in PRECONDITIONERS:
         raise InputError(f"preconditioner must be one of {PRECONDITIONERS}, "
@@ -69,14 +111,20 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
                      "kind": preconditioner}
     common = dict(surface=surface, radius=radius)
+    from ..surfaces import resolve_surface
+
+    rule = _initial_step_rule(initial_step, resolve_surface(surface, radius))
+    if c2 is None:
+        c2 = 0.9 if rule == "hessian" else 0.1
     run = LineSearchRun("pnlcg", points, density, **common, stop=stop, rng=rng,
                         degree=degree, progress=progress, callback=callback,
                         checkpoint=checkpoint, checkpoint_every=checkpoint_every,
                         checkpoint_seconds=checkpoint_seconds, resume=resume, c1=c1, c2=c2,
                         max_linesearch=max_linesearch, energy_tol=energy_tol,
                         evaluator_options=_repair_option(common, repair),
-                        options={"preconditioner": preconditioner}, laplacian=laplacian,
-                        counters=("restarts",))
+                        options={"preconditioner": preconditioner, "initial_step": rule},
+                        laplacian=laplacian,
+                        counters=("restarts", "first_trial_accepted", "hessian_steps"))
     tangent = run.surface.tangent
     ls = run.ls
     p_prev = g_prev = x_prev = None
@@ -99,6 +147,14 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             return -g / (2.0 * np.where(m > 0, m, np.inf))[:, None]
         return -g / (2.0 * float(np.mean(m)))
 
+    def hessian_step(ev, g: np.ndarray, x: np.ndarray, p: np.ndarray) -> float | None:
+        """Hateley et al.'s ``F^T A^{-1} F / |p^T H p|`` (None where it is no step)."""
+        H = run.surface.energy_hessian(ev, run.rho)
+        pf = p.reshape(-1)
+        curvature = abs(float(pf @ (H @ pf)))
+        alpha = -inner(g, x) / curvature if curvature > 0 else np.nan
+        return float(alpha) if np.isfinite(alpha) and alpha > 0 else None
+
     with run.guard():
         while run.running():
             ev = run.ev
@@ -120,12 +176,18 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
                 restart = True
             if restart and p_prev is not None:
                 ls["restarts"] += 1
-            alpha0 = 1.0
-            if dphi_prev is not None and dphi0 < 0:
+            alpha0 = hessian_step(ev, g, x, p) if rule == "hessian" else None
+            if alpha0 is not None:
+                ls["hessian_steps"] += 1
+            elif dphi_prev is not None and dphi0 < 0:
                 alpha0 = min(alpha_prev * dphi_prev / dphi0, 10.0 * alpha_prev)
                 if not np.isfinite(alpha0) or alpha0 <= 0:
                     alpha0 = 1.0
+            else:
+                alpha0 = 1.0
             res = run.search(p, dphi0, alpha0=alpha0)
+            if res.ok and res.alpha == alpha0:
+                ls["first_trial_accepted"] += 1
             if not res.ok:
                 if p_prev is not None and run.budget_left():
                     p_prev = g_prev = x_prev = None
@@ -144,5 +206,5 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             run.accept(new)
             run.commit({"alpha_prev": alpha_prev, "dphi_prev": dphi_prev},
                        {"p_prev": p_prev, "g_prev": g_prev, "x_prev": x_prev})
-    return run.result(message, {"preconditioner": preconditioner},
+    return run.result(message, {"preconditioner": preconditioner, "initial_step": rule},
                       preconditioner_key="laplacian")
