@@ -1,0 +1,69 @@
+"""pnlcg's initial step: Hateley, Wei & Chen's Hessian-based α⁰ (§2.4) against Nocedal &
+Wright's previous-step rule; which one ``initial_step="auto"`` picks on which surface."""
+
+import numpy as np
+import pytest
+
+import sphcvt
+from sphcvt.errors import InputError
+from sphcvt.optimize import StopRule, run
+from sphcvt.optimize.nlcg import _initial_step_rule
+
+STOP = StopRule(tol=1e-6, criterion="grad_scaled", max_evals=3000)
+
+
+def test_auto_uses_the_hessian_where_the_paper_does_and_keeps_the_sphere_as_it_was():
+    assert _initial_step_rule("auto", sphcvt.Polygon.regular(8, 2.0)) == "hessian"
+    assert _initial_step_rule("auto", sphcvt.Interval(0.0, 1.0)) == "hessian"
+    assert _initial_step_rule("auto", sphcvt.Sphere()) == "previous"
+    assert _initial_step_rule("auto", sphcvt.Torus()) == "previous"
+    assert _initial_step_rule("hessian", sphcvt.Sphere()) == "hessian"
+    with pytest.raises(InputError, match="initial_step='hessian' needs a surface"):
+        _initial_step_rule("hessian", sphcvt.Torus())
+    with pytest.raises(InputError, match="initial_step must be one of"):
+        _initial_step_rule("newton", sphcvt.Sphere())
+
+
+def test_hessian_initial_step_meets_wolfe_at_once_and_saves_evaluations():
+    # Hateley et al. §2.4: with α⁰ = F^T A^-1 F / |p^T H p| "the strong Wolfe condition will
+    # be satisfied" in most iterations.  200 generators in their octagon, a random start:
+    # measured 0.90 of the line searches take α⁰, 0.70 of the evaluations of the previous-step
+    # rule (seeds 0-2, with and without the graph Laplacian: 0.48-0.70)
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(200, None, np.random.default_rng(0))
+    opts = dict(surface=octagon, preconditioner="laplacian", update_every=1, stop=STOP)
+    fast = run("pnlcg", z, None, **opts)
+    slow = run("pnlcg", z, None, initial_step="previous", **opts)
+    assert fast.converged and slow.converged
+    assert fast.info["initial_step"] == "hessian" and slow.info["initial_step"] == "previous"
+    ls = fast.info["line_search"]
+    assert ls["hessian_steps"] == ls["line_searches"]
+    assert ls["first_trial_accepted"] >= 0.75 * ls["line_searches"]
+    assert fast.evaluations <= 0.8 * slow.evaluations
+    assert fast.energy == pytest.approx(slow.energy, rel=5e-3)  # other local minima (0.2 %)
+
+
+def test_plain_nlcg_with_the_hessian_step_and_exact_resume(tmp_path):
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(120, None, np.random.default_rng(1))
+    stop = StopRule(tol=1e-6, criterion="grad_scaled", max_evals=60)
+    ck = tmp_path / "nlcg.npz"
+    ref = run("pnlcg", z, None, surface=octagon, preconditioner="none", stop=stop)
+    part = run("pnlcg", z, None, surface=octagon, preconditioner="none", checkpoint=ck,
+               checkpoint_every=1, stop=StopRule(tol=1e-6, criterion="grad_scaled",
+                                                 max_evals=30))
+    assert part.evaluations <= 30 and ck.exists()
+    done = run("pnlcg", z, None, surface=octagon, preconditioner="none", checkpoint=ck,
+               resume=True, stop=stop)
+    assert done.evaluations == ref.evaluations
+    np.testing.assert_array_equal(done.points, ref.points)
+
+
+def test_sphere_default_is_the_previous_step_rule():
+    z = sphcvt.Sphere().sample(100, None, np.random.default_rng(2))
+    stop = StopRule(tol=1e-4, max_evals=40)
+    a = run("pnlcg", z, None, stop=stop)
+    b = run("pnlcg", z, None, stop=stop, initial_step="previous", c2=0.1)
+    assert a.info["initial_step"] == "previous"
+    np.testing.assert_array_equal(a.points, b.points)
+    assert a.evaluations == b.evaluations
