@@ -54,6 +54,23 @@ def test_hateley_table_3_energy_at_the_scaled_tolerance(octagon_liu):
     assert res.energy <= liu.energy
 
 
+def test_hateley_table_3_pnlcg_with_the_hessian_initial_step():
+    # Hateley et al. Table 3 (octagon, rho = 1, 2000 generators, ||D^-1 grad E|| < 1e-6):
+    # PNLCG 219.85 iterations, 240.70 nFeval, E = 1.0366e-2 (average of 20 random starts).
+    # Their line search starts from α⁰ = F^T A^-1 F / |p^T H p| (§2.4), pnlcg's default on
+    # polygons; from seed 0 ours takes 203 iterations, 232 evaluations (over ten starts see
+    # validation/hateley_tables.py and the notes of issue 12)
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(2000, None, np.random.default_rng(0))
+    res = run("pnlcg", z, None, surface=octagon, preconditioner="laplacian", update_every=1,
+              stop=StopRule(tol=1e-6, criterion="grad_scaled", max_evals=5000))
+    assert res.converged and res.info["initial_step"] == "hessian"
+    assert octagon.evaluate(res.points).grad_scaled < 1e-6
+    assert res.energy == pytest.approx(1.0366e-2, rel=5e-3)
+    assert res.evaluations <= 1.2 * 240.70
+    assert res.iterations <= 1.2 * 219.85
+
+
 # --------------------------------------------------------------------------- Hateley 1-D
 GAUSS = (sphcvt.Interval(-1.0, 1.0), lambda x: np.exp(-10.0 * x[:, 0] ** 2))
 WEIBULL = (sphcvt.Interval(0.0, 2.0), lambda x: 6.0 * x[:, 0] ** 2 * np.exp(-2.0 * x[:, 0] ** 3))
