@@ -63,7 +63,7 @@ def genus_two(cells: int = 160) -> sphcvt.TriangleMesh:
 
 
 def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1, *, tol: float = 1e-5,
-        max_evals: int = 4000) -> tuple[dict, object]:
+        max_evals: int = 4000, save: Path | None = None) -> tuple[dict, object]:
     rng = np.random.default_rng(seed)
     mc = mesh.sample(n, None, rng)
     e_mc = mesh.evaluate(mc).energy
@@ -71,6 +71,11 @@ def run(mesh: sphcvt.TriangleMesh, n: int, seed: int = 1, *, tol: float = 1e-5,
     res = sphcvt.optimize.run("auto", n, None, surface=mesh,
                               stop=StopRule(tol=tol, max_evals=max_evals), rng=seed)
     sec = time.perf_counter() - t0
+    if save is not None:  # the generators, to draw the picture again without the run
+        from sphcvt._io import atomic_path
+
+        with atomic_path(save, suffix=".npy") as tmp:
+            np.save(tmp, res.points)
     d = mesh.tessellate(res.points)
     row = {"mesh": mesh.name, "triangles": int(len(mesh.triangles)),
            "euler_characteristic": mesh.euler_characteristic, "genus": (2 - mesh.euler_characteristic) // 2,
@@ -102,12 +107,13 @@ def main() -> None:
     old = json.loads(path.read_text()) if path.exists() else []
     rows = []
     for name, make, view, zoom in (("nut", nut, (-35.0, 55.0), 1.25),
-                                   ("genus2", genus_two, (-70.0, 50.0), 1.3)):
+                                   ("genus2", genus_two, (-70.0, 50.0), 1.15)):
         if name not in args.only:
             rows += [r for r in old if r.get("name") == name]
             continue
         mesh = make()
-        row, d = run(mesh, args.n, tol=args.tol, max_evals=args.max_evals)
+        row, d = run(mesh, args.n, tol=args.tol, max_evals=args.max_evals,
+                     save=OUT / f"mesh_ccvt_{name}.npy")
         row["name"] = name
         render_surface(d, path=OUT / f"mesh_ccvt_{name}.png", window_size=(1400, 1000),
                        view=view, zoom=zoom, show_generators=False, edge_width=0.6,
