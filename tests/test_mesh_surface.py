@@ -10,6 +10,7 @@ from scipy.spatial import ConvexHull
 
 import sphcvt
 from sphcvt import TriangleMesh
+from sphcvt.errors import InputError
 from sphcvt.optimize import METHODS, StopRule, run
 
 
@@ -128,6 +129,11 @@ def test_sampling_is_uniform_by_area():
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_every_method_runs_on_a_mesh(sphere_mesh, method):
     opts = {"eval_every": 4} if method in ("macqueen", "plloyd") else {}
+    if method == "newton":  # needs an exact Hessian: a clear error, before any work
+        assert not sphere_mesh.has_hessian
+        with pytest.raises(InputError, match="exact Hessian"):
+            run(method, 30, "exp6z2", surface=sphere_mesh, stop=StopRule(tol=1e-3, max_evals=12))
+        return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = run(method, 30, "exp6z2", surface=sphere_mesh,

@@ -8,6 +8,7 @@ from scipy import integrate, stats
 
 import sphcvt
 from sphcvt import Torus
+from sphcvt.errors import InputError
 from sphcvt.optimize import METHODS, StopRule, run
 
 #: a coarse triangulation keeps the tests fast (the default is 0.14)
@@ -137,6 +138,11 @@ def test_uniform_sampler_follows_the_area_measure_and_procedure3_does_not():
 @pytest.mark.parametrize("method", sorted(METHODS))
 def test_every_method_runs_on_the_torus(torus, method):
     opts = {"eval_every": 4} if method in ("macqueen", "plloyd") else {}
+    if method == "newton":  # needs an exact Hessian: a clear error, before any work
+        assert not torus.has_hessian
+        with pytest.raises(InputError, match="exact Hessian"):
+            run(method, 40, "exp5y", surface=torus, stop=StopRule(tol=1e-3, max_evals=12))
+        return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = run(method, 40, "exp5y", surface=torus, stop=StopRule(tol=1e-3, max_evals=12),
