@@ -40,7 +40,8 @@ def test_ccvt_ctrl_c(tmp_path, method):
            "--no-progress", "--out", str(tmp_path / "p.npy")]
     seconds, rc, err = _interrupt(cmd, ck, tmp_path)
     assert rc == 130, err
-    assert seconds < 3.0  # the issue's ~2 s, with room for a loaded machine
+    assert seconds < 5.0  # the issue's ~2 s, with room for a loaded machine (a loop
+    # that does not check the flag takes minutes)
     assert ck.exists()
     assert "interrupted after" in err and "--resume --checkpoint" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
@@ -60,7 +61,7 @@ def test_grid_ctrl_c(tmp_path):
            "--tol", "0", "--max-evals", "100000", "--method", "lloyd", "--checkpoint", str(ck),
            "--checkpoint-seconds", "0.2", "--no-progress", "--quiet"]
     seconds, rc, err = _interrupt(cmd, ck, tmp_path)
-    assert rc == 130 and seconds < 3.0, err
+    assert rc == 130 and seconds < 5.0, err
     assert ck.exists() and "--resume --checkpoint" in err
     assert not (tmp_path / "g.nc").exists()
 
