@@ -71,6 +71,19 @@ def test_hateley_table_3_pnlcg_with_the_hessian_initial_step():
     assert res.iterations <= 1.2 * 219.85
 
 
+def test_hateley_table_3_nlcg_with_the_hessian_initial_step():
+    # Hateley et al. Table 3: NLCG 363.10 iterations, 374.70 nFeval, E = 1.0365e-2; ours from
+    # seed 0: 345 iterations, 367 evaluations (ten starts: 413.2 on average, 1.10 x)
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(2000, None, np.random.default_rng(0))
+    res = run("pnlcg", z, None, surface=octagon, preconditioner="none",
+              stop=StopRule(tol=1e-6, criterion="grad_scaled", max_evals=5000))
+    assert res.converged and res.info["initial_step"] == "hessian"
+    assert res.energy == pytest.approx(1.0365e-2, rel=5e-3)
+    assert res.evaluations <= 1.2 * 374.70
+    assert res.iterations <= 1.2 * 363.10
+
+
 # --------------------------------------------------------------------------- Hateley 1-D
 GAUSS = (sphcvt.Interval(-1.0, 1.0), lambda x: np.exp(-10.0 * x[:, 0] ** 2))
 WEIBULL = (sphcvt.Interval(0.0, 2.0), lambda x: 6.0 * x[:, 0] ** 2 * np.exp(-2.0 * x[:, 0] ** 3))
