@@ -95,3 +95,16 @@ def test_demo_small(tmp_path, capsys):
         if key in s["pictures"]:
             assert (tmp_path / s["pictures"][key].split("/")[-1]).stat().st_size > 10000
     assert json.loads((tmp_path / "demo_summary.json").read_text())["nCells"] == 642
+
+
+
+def test_grid_max_evals_default_is_the_library_s():
+    import argparse
+
+    from sphcvt.cli import grid as cli_grid
+    from sphcvt.grids.generate import GRID_MAX_EVALS
+
+    parser = argparse.ArgumentParser()
+    cli_grid.register(parser.add_subparsers())
+    args = parser.parse_args(["grid", "--resolution", "240km", "--out", "x.nc"])
+    assert args.max_evals == GRID_MAX_EVALS

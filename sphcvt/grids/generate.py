@@ -43,6 +43,10 @@ _START_CHUNK = 1 << 18  # candidate points per piece of the density-adapted star
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
 MULTILEVEL_MIN_CELLS = 8000
 
+#: default cap on Voronoi evaluations: a cap, not a stopping rule -- quasi-uniform grids reach
+#: the default tolerance in about 100 evaluations, the 60-15 km grid (472,706 cells) needed 714
+GRID_MAX_EVALS = 2000
+
 
 @dataclass
 class Grid:
@@ -208,7 +212,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         for density-adapted starts of at least :data:`MULTILEVEL_MIN_CELLS` cells.
         ``"multilevel"`` forces the cascade (at least one refinement).
     stop : StopRule, optional
-        Default ``StopRule(tol=1e-4, criterion="r_rms", max_evals=200)``.
+        Default ``StopRule(tol=1e-4, criterion="r_rms", max_evals=GRID_MAX_EVALS)``.
     rng : numpy.random.Generator or int, optional
         Seed for the density-adapted start and the optimizer.
     progress : tqdm-like, optional
@@ -234,7 +238,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     radius = positive_float(radius, name="radius")
     rng = as_generator(rng)
     if stop is None:
-        stop = StopRule(tol=1e-4, criterion="r_rms", max_evals=200)
+        stop = StopRule(tol=1e-4, criterion="r_rms", max_evals=GRID_MAX_EVALS)
     if not isinstance(stop, StopRule):
         raise TypeError(f"stop must be a StopRule, got {type(stop).__name__}")
     checkpoint_every = positive_int(checkpoint_every, name="checkpoint_every")
