@@ -459,7 +459,10 @@ class PreconditionerCache:
         self._data = None  # what the current build was made from (saved in checkpoints)
 
     def _build(self, edges, kite, n, areas_mean, scale, mass, boundary) -> None:
-        self._pre = LaplacianPreconditioner(edges, kite, n, areas_mean=areas_mean,
+        # a surface may say where its preconditioner lives (the distributed sphere: per block
+        # on the workers); it takes LaplacianPreconditioner's arguments
+        factory = getattr(self.surface, "laplacian_preconditioner", LaplacianPreconditioner)
+        self._pre = factory(edges, kite, n, areas_mean=areas_mean,
                                             radius=scale, shift=self.shift,
                                             solver=self.solver, cycles=self.cycles,
                                             surface=self.surface, mass=mass,

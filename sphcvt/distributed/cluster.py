@@ -1,0 +1,145 @@
+"""Clients and maps: ``--dask local:N | tcp://HOST:PORT``, ordered maps with a progress bar.
+
+:func:`parse_dask_spec` checks a ``--dask`` value without importing Dask (so a typo is an exit 2
+before any work); :func:`connect` makes the client -- a ``LocalCluster`` of N single-threaded
+worker processes on this machine, or a connection to a running scheduler -- and is a context
+manager that closes what it made.  :func:`dask_map` maps a function over items on a client and
+returns the results in the items' order (the ensembles: one task per member, each running the
+same serial code as a single run, so the outputs are those of the serial runs).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from typing import Callable, Iterable
+
+from ..errors import InputError
+
+__all__ = ["parse_dask_spec", "connect", "dask_map", "client_mapper", "require_dask"]
+
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc|ws|wss)://[^\s/:]+(:\d{1,5})?/?$")
+#: most local workers accepted (this is a single machine)
+MAX_LOCAL_WORKERS = 256
+
+
+def require_dask(flag: str = "--dask") -> None:
+    """Raise :class:`~sphcvt.errors.InputError` naming ``flag`` when dask.distributed is
+    missing."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InputError(f"{flag} needs dask.distributed: pip install 'sphcvt[dask]'") from None
+
+
+def parse_dask_spec(spec: str, *, flag: str = "--dask") -> tuple[str, object]:
+    """``("local", N)`` for ``local:N`` (or ``local``: one worker per core), ``("address",
+    ADDRESS)`` for a scheduler address such as ``tcp://SCHEDULER:8786``.
+
+    Raises
+    ------
+    InputError
+        Naming ``flag``, for anything else.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise InputError(f"{flag} must be local:N or a scheduler address such as "
+                         f"tcp://SCHEDULER:8786, got {spec!r}")
+    text = spec.strip()
+    if text == "local" or text.startswith("local:"):
+        _, _, count = text.partition(":")
+        if not count:
+            import os
+
+            return "local", max(1, os.cpu_count() or 1)
+        try:
+            n = int(count)
+        except ValueError:
+            raise InputError(f"{flag} local:N needs an integer N, got {spec!r}") from None
+        if not 1 <= n <= MAX_LOCAL_WORKERS:
+            raise InputError(f"{flag} local:N needs 1 <= N <= {MAX_LOCAL_WORKERS}, got {n}")
+        return "local", n
+    if _ADDRESS.match(text):
+        port = text.rstrip("/").rsplit(":", 1)[-1]
+        if port.isdigit() and not 0 < int(port) < 65536:
+            raise InputError(f"{flag}: port {port} is out of range in {spec!r}")
+        return "address", text
+    raise InputError(f"{flag} must be local:N or a scheduler address such as "
+                     f"tcp://SCHEDULER:8786, got {spec!r}")
+
+
+@contextlib.contextmanager
+def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = True,
+            dashboard: bool = False):
+    """A ``distributed.Client`` for ``spec`` (``local:N`` or an address), closed on exit.
+
+    ``local:N`` starts a ``LocalCluster`` of N worker processes with one thread each (the
+    evaluation kernels are single-threaded; one process per core) and closes it on exit; an
+    address connects to a running scheduler and leaves it running.
+    """
+    kind, value = parse_dask_spec(spec, flag=flag)
+    require_dask(flag)
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if quiet:  # the workers' start/stop chatter is not the user's business
+        for name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                     "distributed.worker", "distributed.core", "distributed.http.proxy"):
+            logging.getLogger(name).setLevel(logging.ERROR)
+    if kind == "local":
+        cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
+                               memory_limit=memory_limit,
+                               dashboard_address=":0" if dashboard else None)
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
+    else:
+        try:
+            client = Client(value, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"{flag} {value}: cannot reach the scheduler ({exc})") from None
+        try:
+            yield client
+        finally:
+            client.close()
+
+
+def dask_map(client, func: Callable, items: Iterable, *, progress=None,
+             pure: bool = False) -> list:
+    """``[func(x) for x in items]`` as Dask tasks, in the items' order.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    func : callable
+        Must be importable or picklable by cloudpickle.
+    items : iterable
+        Arguments, one per task.
+    progress : tqdm-like, optional
+        Advanced by one as each task finishes.
+    pure : bool
+        Let Dask share the results of identical calls (off: every item runs).
+    """
+    from distributed import as_completed
+
+    items = list(items)
+    futures = client.map(func, items, pure=pure)
+    index = {f.key: i for i, f in enumerate(futures)}
+    out: list = [None] * len(items)
+    for fut in as_completed(futures):
+        out[index[fut.key]] = fut.result()
+        if progress is not None:
+            progress.update(1)
+    return out
+
+
+def client_mapper(client, *, progress=None) -> Callable:
+    """A ``mapper(func, items) -> list`` running on ``client`` (the ensembles' hook)."""
+
+    def mapper(func, items):
+        return dask_map(client, func, items, progress=progress)
+
+    return mapper
