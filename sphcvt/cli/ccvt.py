@@ -24,6 +24,8 @@ import numbers
 import time
 
 from ..errors import InputError
+from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
+                    dask_surface)
 from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser,
                       add_progress_arguments, atomic_write_json, check_float, check_int,
                       check_outputs, lazy_help, load_points, not_converged, print_json,
@@ -143,6 +145,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_force_argument(p)
     p.add_argument("--quiet", action="store_true",
                    help="do not print the report on stdout (nor the size estimate)")
+    add_dask_arguments(p)  # --dask local:N | tcp://SCHEDULER:8786 (sphcvt.cli._dask)
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -232,6 +235,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.degree, "--degree", minimum=1, maximum=MAX_DEGREE,
               why=" (higher degrees cost more than they gain)")
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+    check_dask_arguments(args)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -250,6 +254,8 @@ def run(args: argparse.Namespace) -> int:
 
     func = get_method(args.method)
     surface = parse_surface(args.surface, radius=args.radius, name="--surface")
+    if args.dask is not None and surface.dim != 3:
+        raise InputError(f"--dask distributes the sphere; --surface {args.surface} is planar")
     default = StopRule()
     stop = StopRule(tol=default.tol if args.tol is None else args.tol,
                     criterion=args.criterion or default.criterion,
@@ -279,10 +285,15 @@ def run(args: argparse.Namespace) -> int:
     # no total: a bar sized by --max-evals would show a made-up ETA; the postfix carries the
     # residual, its observed rate and the iterations that rate predicts
     bar = progress_bar(None, desc=f"ccvt {args.method}", enabled=args.progress)
+    dask_info = {}
     try:
-        result = func(points, density, surface=surface, stop=stop,
-                      rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
-                      callback=None, **options)
+        with dask_client(args, "ccvt") as client:
+            if client is not None:
+                surface = dask_surface(client, surface.radius, args)
+            result = func(points, density, surface=surface, stop=stop,
+                          rng=np.random.default_rng(args.seed), degree=args.degree,
+                          progress=bar, callback=None, **options)
+            dask_info = dask_report(surface if client is not None else None)
     finally:
         bar.close()
     wall = time.perf_counter() - t0
@@ -316,6 +327,8 @@ def run(args: argparse.Namespace) -> int:
         "out": args.out,
         "estimate": estimate,
     }
+    if dask_info:
+        report["dask"] = dask_info
     if args.out:
         save_points(args.out, result.points)
     if args.report:

@@ -30,6 +30,9 @@ from ..errors import InputError
 from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
                       check_int, check_outputs, not_converged, print_json, progress_bar,
                       report_quality)
+from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
+                    dask_surface)
+from ._ensemble import add_ensemble_arguments, grid_members, run_grid_ensemble
 from ._grid_mpas import (add_grid_mpas_arguments, add_grid_sources, apply_width_options,
                          check_grid_mpas_arguments, preset_width, run_planar, write_grid_outputs)
 
@@ -91,6 +94,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_force_argument(p)
     p.add_argument("--quiet", action="store_true",
                    help="do not print the summary (nor the size estimate)")
+    add_ensemble_arguments(p)  # --seeds, --preset lists (sphcvt.cli._ensemble)
+    add_dask_arguments(p)  # --dask local:N | tcp://SCHEDULER:8786 (sphcvt.cli._dask)
     p.set_defaults(func=run)
 
 
@@ -208,10 +213,15 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {}))
+    check_dask_arguments(args)
 
 
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
+    members = grid_members(args)  # several presets or seeds: an ensemble
+    if members is not None:
+        check_dask_arguments(args)
+        return run_grid_ensemble(args, members, run)
     check_arguments(args)  # cheap checks first: a typo costs no imports
 
     from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
@@ -238,14 +248,20 @@ def run(args: argparse.Namespace) -> int:
     estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals, flag=source,
                                           hint=_size_hint(args)),
                             cmd="grid", force=args.force, quiet=args.quiet)
+    if getattr(args, "check_only", False):  # an ensemble checks every member first
+        return 0
     stop = StopRule(tol=args.tol, criterion="r_rms", max_evals=args.max_evals)
     bar = progress_bar(None, desc="SCVT", enabled=args.progress)  # the postfix has the rate
+    dask_info = {}
     try:
-        grid = generate_grid(width, radius=radius, n_cells=args.cells, method=args.method,
-                             stop=stop, rng=args.seed, progress=bar,
-                             checkpoint=args.checkpoint, resume=args.resume,
-                             checkpoint_every=args.checkpoint_every,
-                             checkpoint_seconds=args.checkpoint_seconds)
+        with dask_client(args, "grid") as client:
+            surface = None if client is None else dask_surface(client, radius, args)
+            grid = generate_grid(width, radius=radius, n_cells=args.cells, method=args.method,
+                                 stop=stop, rng=args.seed, progress=bar,
+                                 checkpoint=args.checkpoint, resume=args.resume,
+                                 checkpoint_every=args.checkpoint_every,
+                                 checkpoint_seconds=args.checkpoint_seconds, surface=surface)
+            dask_info = dask_report(surface)
     finally:
         bar.close()
     t1 = time.perf_counter()
@@ -271,6 +287,8 @@ def run(args: argparse.Namespace) -> int:
         "seconds": {"generate": t1 - t0, "export": time.perf_counter() - t1,
                     "total": time.perf_counter() - t0},
     }
+    if dask_info:
+        summary["dask"] = dask_info
     if not args.quiet:
         print_json(summary)
     report_quality("grid", quality.get("verdict"))

@@ -183,7 +183,6 @@ class Block:
         self.mask = None  # (|L|,) bool: owned
         self.where = None  # (m,) positions of the owned cells in the local set
         self.complete = False
-        self.built_at = 0.0  # the client's displacement bound when the halo was built
         self.tri = None
         self._kites: OrderedDict = OrderedDict()
         self._pre = None
@@ -241,7 +240,7 @@ class Block:
                                    z - centre * self.radius))
         return centre, float(np.max(spread + self.h))
 
-    def set_halo(self, owned_coords, cand_ids, cand_coords, ghost_ids, *, built_at: float,
+    def set_halo(self, owned_coords, cand_ids, cand_coords, ghost_ids, *,
                  complete: bool = False):
         """Build the local set from candidates (every generator of the cap of
         :meth:`plan_halo`, owned ones excluded, at current positions) and ghosts.
@@ -262,20 +261,18 @@ class Block:
         else:
             keep = cand_ids
         local = np.union1d(np.union1d(self.owned, keep), np.asarray(ghost_ids, np.int64))
-        self._set_local(local, complete=complete or len(local) == self.n_total,
-                        built_at=built_at)
+        self._set_local(local, complete=complete or len(local) == self.n_total)
         self.stats["halo_builds"] += 1
         return self.local, self.h
 
-    def restore_halo(self, local, h, *, built_at: float, complete: bool) -> None:
+    def restore_halo(self, local, h, *, complete: bool) -> None:
         """Re-create a block (e.g. on a new worker) from its local set and halo radii."""
         self.h = np.array(h, dtype=np.float64)
-        self._set_local(np.asarray(local, dtype=np.int64), complete=complete, built_at=built_at)
+        self._set_local(np.asarray(local, dtype=np.int64), complete=complete)
 
-    def _set_local(self, local: np.ndarray, *, complete: bool, built_at: float) -> None:
+    def _set_local(self, local: np.ndarray, *, complete: bool) -> None:
         same = self.local is not None and np.array_equal(local, self.local)
         self.complete = bool(complete)
-        self.built_at = float(built_at)
         self.grow = None
         if same:  # the same local set: keep the triangulation (and the kites)
             return
@@ -312,7 +309,9 @@ class Block:
         dict
             ``status`` "ok" with the owned cells' ``mass, first_moment, energy, areas,
             gradient`` (in the order of :attr:`owned`), exact partial sums ``energy_sum,
-            area_sum`` and the repair's ``flips`` (-1: a fresh hull); or "halo" (some owned
+            area_sum``, the repair's ``flips`` (-1: a fresh hull) and ``slack`` (how far the
+            points may move from the halo's positions before this check must fail: the
+            client rebuilds the halo before that); or "halo" (some owned
             cells cannot be proven exact: rebuild the halo) with their count; or "degenerate"
             (no valid triangulation: the client evaluates these points itself).
         """
@@ -340,7 +339,9 @@ class Block:
         if not self.complete:
             bad = 2.0 * r > (self.h - 2.0 * float(delta)) * (1.0 - _MARGIN)
             if bad.any():
-                self.grow = bad
+                # cells too big for their halo grow; the others failed only because the
+                # points moved, and a rebuild at the current positions is enough for them
+                self.grow = 2.0 * r > self.h * (1.0 - _MARGIN)
                 self.stats["checks_failed"] += 1
                 return {"status": "halo", "cells": int(bad.sum())}
         self.grow = None
@@ -374,9 +375,11 @@ class Block:
                                 np.ascontiguousarray(kite[mine]))
         while len(self._kites) > _KITE_MEMORY:
             self._kites.popitem(last=False)
+        slack = np.inf if self.complete else float(np.min(self.h * (1.0 - _MARGIN) - 2.0 * r))
         return {"status": "ok", "mass": mass[w], "first_moment": M[w], "energy": E[w],
                 "areas": areas[w], "gradient": grad, "energy_sum": exact_partial(E[w]),
-                "area_sum": exact_partial(areas[w]), "flips": int(flips)}
+                "area_sum": exact_partial(areas[w]), "flips": int(flips),
+                "slack": 0.5 * slack}
 
     def kites(self, eval_id: int):
         """``(edges (k, 2) global ids, kite masses (k,))`` of a recent evaluation, or None."""

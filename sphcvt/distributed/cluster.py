@@ -82,14 +82,21 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
 
     from distributed import Client, LocalCluster
 
-    if quiet:  # the workers' start/stop chatter is not the user's business
+    if quiet:  # the workers' start/stop chatter (and a lost worker's) is not the user's business
         for name in ("distributed", "distributed.nanny", "distributed.scheduler",
-                     "distributed.worker", "distributed.core", "distributed.http.proxy"):
-            logging.getLogger(name).setLevel(logging.ERROR)
+                     "distributed.worker", "distributed.core", "distributed.http.proxy",
+                     "distributed.comm"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     if kind == "local":
+        if dashboard:
+            try:
+                import bokeh  # noqa: F401  (Dask's dashboard needs it)
+            except ImportError:
+                dashboard = False
         cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
                                memory_limit=memory_limit,
-                               dashboard_address=":0" if dashboard else None)
+                               dashboard_address=":0" if dashboard else None,
+                               silence_logs=logging.CRITICAL if quiet else logging.WARNING)
         client = Client(cluster)
         try:
             yield client

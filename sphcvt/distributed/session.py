@@ -8,12 +8,17 @@ coordinates of its local set, collects the owned cells' moments and assembles th
 
 Halos
 -----
-The client keeps a KD-tree of the generators as they were when it was built and a bound ``D``
-on how far any generator has moved since the session began (the sum over evaluations of the
-largest displacement).  A halo is built from the cap a block asks for (:meth:`Block.plan_halo`):
-the tree's points within the cap's radius plus the movement since the tree was built are the
-candidates, which the block filters by its per-cell radii at the current positions.  The tree is
-rebuilt when the generators have moved by more than a tenth of the mean spacing.
+The client keeps reference positions (those of the last halo build of any block), the
+largest displacement ``m`` of any generator from them, and per block a bound ``e_b`` on the
+displacement from the positions its halo was built at to the reference; the points have moved
+by at most ``δ_b = m + e_b`` since (the exactness test of :mod:`sphcvt.distributed.block`
+needs it).  A halo is built from the cap a block asks for (:meth:`Block.plan_halo`): the points
+of a KD-tree within the cap's radius plus the tree's own displacement bound are the
+candidates, which the block filters by its per-cell radii at the current positions.  The tree
+is rebuilt when that bound passes a quarter of the mean spacing.  Each block
+says how much movement its halo still allows (``slack``); a block whose ``δ_b`` has used it up
+gets a new halo before it is evaluated, so a retry (two evaluations of one block in one
+iteration) happens only when cells grow.
 
 Ghosts
 ------
@@ -62,19 +67,24 @@ class Session:
         A given partition (a resumed checkpoint's).
     h : (n,) float, optional
         Initial halo radii per generator (a resumed checkpoint's).
+    initial_halo : float
+        Otherwise the first halo radius, in mean generator spacings.
     """
 
     _ids = itertools.count()
 
     def __init__(self, radius: float, points: np.ndarray, blocks: int, client=None, *,
-                 partition: Partition | None = None, h: np.ndarray | None = None) -> None:
+                 partition: Partition | None = None, h: np.ndarray | None = None,
+                 initial_halo: float = 5.0) -> None:
         self.radius = float(radius)
         z = np.ascontiguousarray(points, dtype=np.float64)
         self.n = n = len(z)
         self.client = client
+        self.initial_halo = float(initial_halo)
         self.partition = partition if partition is not None else partition_points(z, blocks)
         self.owner = self.partition.owner()
         self.stats = {"evaluations": 0, "halo_builds": 0, "halo_retries": 0,
+                      "halo_rebuilds_due": 0,
                       "repartitions": 0, "tree_builds": 0, "blocks_recreated": 0,
                       "bytes_sent": 0, "bytes_received": 0, "seconds_client": 0.0,
                       "seconds_blocks": 0.0, "serial_fallbacks": 0}
@@ -90,13 +100,12 @@ class Session:
         self.backend = make_backend(self.client, specs)
         self.local = [None] * B  # per block: global ids of its local set
         self.h = [None] * B  # per block: halo radii of its owned cells
-        self.built_at = [0.0] * B
+        self.e = [0.0] * B  # per block: displacement from the reference when it was built
+        self.slack = [None] * B  # per block: the movement its halo still allows
         self.complete = [False] * B
         self._pre_specs = None
-        self.D = 0.0
-        self._prev = None
-        self._tree = None
-        self._tree_at = 0.0
+        self.m = 0.0
+        self._ref = np.array(z, copy=True)
         self._build_tree(z)
         # ghosts: the generators nearest to well-spread directions
         from ..sphere.pointsets import fibonacci
@@ -106,16 +115,25 @@ class Session:
         self.ghosts = np.unique(np.asarray(g, dtype=np.int64))
         for key, cfg in self._configs.items():
             self._configure_all(key, *cfg)
-        # first halos: five mean spacings, or the checkpoint's radii
+        # first halos: a few mean spacings, or the checkpoint's radii
         spacing = np.sqrt(4.0 * np.pi * self.radius**2 / n)
         self._rebuild(z, list(range(B)),
                       h0=[None if h is None else h[self.partition.owned(b)] for b in range(B)],
-                      initial=5.0 * spacing)
+                      initial=self.initial_halo * spacing)
 
     def _build_tree(self, z: np.ndarray) -> None:
+        """A KD-tree of the generators at ``z`` (the reference positions)."""
         self._tree = cKDTree(z)
-        self._tree_at = self.D
+        self._tree_e = 0.0  # bound on the displacement from the tree's points to the reference
         self.stats["tree_builds"] += 1
+
+    def _refresh(self, z: np.ndarray) -> None:
+        """Make ``z`` the reference positions (every bound grows by the move ``m``)."""
+        if self.m > 0.0:
+            self.e = [e + self.m for e in self.e]
+            self._tree_e += self.m
+            self._ref = np.array(z, copy=True)
+            self.m = 0.0
 
     def configure(self, key, density, degree: int, smooth: float) -> None:
         """Register an evaluator's density options on every block (once per key)."""
@@ -138,7 +156,7 @@ class Session:
             be.results({0: be.call(b, "configure", key, density, degree, smooth)})
         if self.local[b] is not None:
             be.results({0: be.call(b, "restore_halo", self.local[b], self.h[b],
-                                   built_at=self.built_at[b], complete=self.complete[b])})
+                                   complete=self.complete[b])})
         if self._pre_specs is not None:
             args, kwargs = self._pre_specs[b]
             be.results({0: be.call(b, "build_preconditioner", *args, **kwargs)})
@@ -147,9 +165,10 @@ class Session:
     def _rebuild(self, z: np.ndarray, blocks: list[int], *, h0=None, initial=None) -> None:
         """(Re)build the halos of ``blocks`` at the current positions ``z``."""
         be = self.backend
-        if self.D - self._tree_at > 0.1 * np.sqrt(4.0 * np.pi * self.radius**2 / self.n):
+        self._refresh(z)
+        if self._tree_e > 0.25 * np.sqrt(4.0 * np.pi * self.radius**2 / self.n):
             self._build_tree(z)
-        move = self.D - self._tree_at  # the tree's points are at most this far from z
+        move = self._tree_e  # the tree's points are at most this far from z
         owned = {b: z[self.partition.owned(b)] for b in blocks}
         given = {b: None if h0 is None else h0[b] for b in blocks}
         plans = be.results({b: be.call(b, "plan_halo", owned[b], initial, given[b])
@@ -167,12 +186,13 @@ class Session:
                 cand = cand[self.owner[cand] != b]
             self.stats["bytes_sent"] += owned[b].nbytes + 24 * len(cand)
             handles[b] = be.call(b, "set_halo", owned[b], cand, z[cand], self.ghosts,
-                                 built_at=self.D, complete=bool(complete))
+                                 complete=bool(complete))
             self.complete[b] = bool(complete)
         out = be.results(handles, replay=self._replay)
         for b in blocks:
             self.local[b], self.h[b] = out[b]
-            self.built_at[b] = self.D
+            self.e[b] = 0.0
+            self.slack[b] = None
             self.stats["halo_builds"] += 1
 
     def halo_fraction(self) -> float:
@@ -181,10 +201,8 @@ class Session:
 
     # ------------------------------------------------------------------ evaluation
     def _moved(self, z: np.ndarray) -> None:
-        if self._prev is not None:
-            d = z - self._prev
-            self.D += float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
-        self._prev = z
+        d = z - self._ref
+        self.m = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
 
     def evaluate(self, key, z: np.ndarray, *, repair: bool, max_flip_fraction: float):
         """Evaluate every block at the generators ``z``; returns ``(eval_id, results)`` with
@@ -199,13 +217,17 @@ class Session:
         results: dict = {}
         retries = {b: 0 for b in todo}
         wait = 0.0
+        due = [b for b in todo if self.slack[b] is not None and self.m + self.e[b] >= self.slack[b]]
+        if due:  # their halos allow no more movement: rebuild before evaluating
+            self.stats["halo_rebuilds_due"] += len(due)
+            self._rebuild(z, due)
         while todo:
             handles = {}
             for b in todo:
                 coords = z[self.local[b]]
                 self.stats["bytes_sent"] += coords.nbytes
                 handles[b] = be.call(b, "evaluate", key, eval_id, coords,
-                                     self.D - self.built_at[b], repair=repair,
+                                     self.m + self.e[b], repair=repair,
                                      max_flip_fraction=max_flip_fraction)
             t1 = time.perf_counter()
             out = be.results(handles, replay=self._replay)
@@ -214,6 +236,7 @@ class Session:
             for b, res in out.items():
                 if res["status"] == "ok":
                     results[b] = res
+                    self.slack[b] = res["slack"]
                     self.stats["bytes_received"] += sum(
                         res[k].nbytes for k in ("mass", "first_moment", "energy", "areas",
                                                 "gradient"))
@@ -249,7 +272,6 @@ class Session:
         self.owner = self.partition.owner()
         self.stats["repartitions"] += 1
         self._start(z, None)
-        self._prev = z
 
     def assemble(self, results: dict):
         """Global arrays from the blocks' owned rows: ``mass, first_moment, energy, areas,

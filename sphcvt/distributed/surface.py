@@ -24,7 +24,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .._validate import positive_int
+from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..surfaces.sphere import Sphere
 
@@ -60,6 +60,10 @@ class DistributedSphere(Sphere):
         ``global_preconditioner_max`` cells and blockwise beyond (``"auto"``).
     global_preconditioner_max : int
         See ``preconditioner``.
+    initial_halo : float
+        Halo radius of a new partition's first evaluation, in mean generator spacings
+        ``sqrt(4 π R^2 / n)``; later halos come from the cells' Voronoi radii.  Too thin a
+        halo is detected and grown (never a wrong cell), so this sets cost only.
 
     Notes
     -----
@@ -72,7 +76,8 @@ class DistributedSphere(Sphere):
     def __init__(self, radius: float = 1.0, *, client=None, blocks: int | None = None,
                  min_cells: int = 100_000, block_cells: int = 1_000_000,
                  preconditioner: str = "auto",
-                 global_preconditioner_max: int = 2_000_000) -> None:
+                 global_preconditioner_max: int = 2_000_000,
+                 initial_halo: float = 5.0) -> None:
         super().__init__(radius)
         if client is not None and not (hasattr(client, "submit")
                                        and hasattr(client, "scheduler_info")):
@@ -88,6 +93,7 @@ class DistributedSphere(Sphere):
         self.global_preconditioner_max = positive_int(global_preconditioner_max,
                                                       name="global_preconditioner_max",
                                                       minimum=0)
+        self.initial_halo = positive_float(initial_halo, name="initial_halo")
         self._sessions: OrderedDict = OrderedDict()
         self.name = "sphere" if self.radius == 1.0 else f"sphere({self.radius:g})"
 
@@ -132,7 +138,8 @@ class DistributedSphere(Sphere):
             s.close()
         blocks = partition.blocks if partition is not None else self.blocks_for(n)
         client = self.client if n >= self.min_cells else None
-        s = Session(self.radius, points, blocks, client, partition=partition, h=h)
+        s = Session(self.radius, points, blocks, client, partition=partition, h=h,
+                    initial_halo=self.initial_halo)
         self._sessions[n] = s
         while len(self._sessions) > 2:  # a cascade moves on: free the coarse level's blocks
             _, old = self._sessions.popitem(last=False)

@@ -183,7 +183,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   n_cells: int | None = None, start="auto", method: str = "auto",
                   stop: StopRule | None = None, rng=0, progress=None,
                   checkpoint: str | os.PathLike | None = None, resume: bool = False,
-                  checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0) -> Grid:
+                  checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0,
+                  surface=None) -> Grid:
     """Generate an SCVT grid for a target cell width.
 
     Parameters
@@ -219,6 +220,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         Iterations between checkpoints.
     checkpoint_seconds : float or None, optional
         Also checkpoint after this many seconds of wall-clock time (None: by count only).
+    surface : Sphere, optional
+        The sphere of ``radius`` the optimizer works on (e.g. a
+        :class:`sphcvt.distributed.DistributedSphere`, to generate on a Dask cluster);
+        default ``Sphere(radius)``.
 
     Returns
     -------
@@ -233,6 +238,11 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if not isinstance(stop, StopRule):
         raise TypeError(f"stop must be a StopRule, got {type(stop).__name__}")
     checkpoint_every = positive_int(checkpoint_every, name="checkpoint_every")
+    if surface is not None:
+        from ..surfaces import Sphere
+
+        if not isinstance(surface, Sphere) or surface.radius != radius:
+            raise InputError(f"surface must be a Sphere of radius {radius:g}, got {surface!r}")
     if resume and checkpoint is None:
         raise InputError("resume=True needs a checkpoint path")
     t0 = time.perf_counter()
@@ -292,8 +302,9 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
                                     "n": int(n)})
-    result = func(pts, density, radius=radius, stop=stop, rng=rng, progress=progress,
-                  **extra, **options)
+    where = {"radius": radius} if surface is None else {"surface": surface}
+    result = func(pts, density, stop=stop, rng=rng, progress=progress, **where, **extra,
+                  **options)
     target = 4**levels * (len(pts) - 2) + 2 if levels else len(pts)
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
