@@ -16,6 +16,7 @@ import sys
 import time
 
 from ._common import add_force_argument, add_parser, check_int, check_output
+from ._dask import add_dask_arguments, check_dask_arguments, dask_client
 
 #: largest degree of the sweep (k = 10,201 nodes; the paper goes to 30)
 MAX_NMAX = 100
@@ -55,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_force_argument(p)
     p.add_argument("--quiet", action="store_true",
                    help="no per-row log and no size estimate on stderr")
+    add_dask_arguments(p, blocks=False)  # --dask: one task per degree (sphcvt.cli._dask)
     p.set_defaults(func=run)
 
 
@@ -76,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)
     check_int(args.seed, "--seed", minimum=0)
     check_output(args.out, "--out", folder=True)
+    check_dask_arguments(args)
     check_budget(section5_estimate(args.nmin, args.nmax, fams, samples=args.samples,
                                    flag=f"--nmax {args.nmax}"),
                  cmd="section5", force=args.force, quiet=args.quiet)
@@ -90,11 +93,17 @@ def run(args: argparse.Namespace) -> int:
     n_rows = (args.nmax - args.nmin + 1) * len([f for f in fams if f != "icosahedral"])
     t0 = time.perf_counter()
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    with progress_bar(n_rows, desc="section5") as bar:
+    with progress_bar(n_rows, desc="section5") as bar, dask_client(args, "section5") as client:
+        mapper = None
+        if client is not None:  # one task per degree; the bar moves by the degree's rows
+            from ..distributed.cluster import client_mapper
+
+            mapper = client_mapper(client, progress=_Rows(bar, len([f for f in fams
+                                                                     if f != "icosahedral"])))
         rows = section5_sweep(args.nmax, nmin=args.nmin, families=fams, samples=args.samples,
                               refine=not args.no_refine, seed=args.seed,
                               ccvt_method=args.method, keep_points=args.save_points,
-                              progress=bar, log=log)
+                              progress=bar, log=log, mapper=mapper)
     seconds = time.perf_counter() - t0
     meta = {"nmin": args.nmin, "nmax": args.nmax, "families": list(fams),
             "samples": args.samples, "refine": not args.no_refine, "seed": args.seed,
@@ -112,3 +121,13 @@ def run(args: argparse.Namespace) -> int:
     print_json({"seconds": seconds, "rows": len(rows), "files": [str(p) for p in paths],
                 "claims": paper_claims(rows)})
     return 0
+
+
+class _Rows:
+    """Advance a bar by ``per`` for every finished degree."""
+
+    def __init__(self, bar, per: int) -> None:
+        self.bar, self.per = bar, per
+
+    def update(self, k: int = 1) -> None:
+        self.bar.update(k * self.per)

@@ -136,7 +136,8 @@ def _rng(seed: int, family: str, degree: int) -> np.random.Generator:
 def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples=DEFAULT_SAMPLES,
                    refine: bool = True, seed: int = 0, ccvt_method: str = "auto",
                    ccvt_tol: float = 1e-5, selected_starts: int = 4, polish_options=None,
-                   keep_points: bool = False, progress=None, log=None) -> list[dict]:
+                   keep_points: bool = False, progress=None, log=None,
+                   mapper=None) -> list[dict]:
     """Rows of Section 5 measures for every family and degree n = nmin..nmax.
 
     Parameters
@@ -168,6 +169,11 @@ def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples
         Advanced once per (family, degree).
     log : callable, optional
         ``log(str)`` for one line per row.
+    mapper : callable, optional
+        ``mapper(func, items) -> list`` (e.g. :func:`sphcvt.distributed.client_mapper` of a
+        Dask client): the degrees are computed as one task each, with the same rows (every
+        (family, degree) has its own seed) except the timings; ``progress`` is then the
+        mapper's business and ``log`` runs when the rows are back.
 
     Returns
     -------
@@ -185,6 +191,20 @@ def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples
         raise InputError(f"families must be among {SWEEP_FAMILIES}, got {bad}")
     polish_options = dict(polish_options or {})
     rows: list[dict] = []
+    if mapper is not None:
+        per_degree = tuple(f for f in families if f != "icosahedral")
+        options = dict(families=per_degree, samples=samples, refine=refine, seed=seed,
+                       ccvt_method=ccvt_method, ccvt_tol=ccvt_tol,
+                       selected_starts=selected_starts, polish_options=polish_options,
+                       keep_points=keep_points)
+        if per_degree:
+            for chunk in mapper(_sweep_degree, [(n, options) for n in range(nmin, nmax + 1)]):
+                rows.extend(chunk)
+        if log is not None:
+            for row in rows:
+                log(_row_line(row))
+        families = ("icosahedral",) if "icosahedral" in families else ()
+        nmin = nmax + 1  # the degree loop below has nothing left to do
 
     def add(family, n, pts, gen_seconds, extra=None):
         row = {"family": family}
@@ -195,10 +215,7 @@ def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples
             row["points"] = np.asarray(pts)
         rows.append(row)
         if log is not None:
-            log(f"{family:>14} n={n:2d} k={row['k']:4d}  h(n+1)={row['h_np1']:.3f}  "
-                f"Λ={row['lebesgue']:10.3f} (sampled {row['lebesgue_sampled']:10.3f})  "
-                f"w∈[{row['w_min']:.3f}, {row['w_max']:.3f}]  cond={row['cond']:.3g}  "
-                f"gen {gen_seconds:.2f}s  analysis {row['seconds']:.2f}s")
+            log(_row_line(row))
         if progress is not None:
             progress.update(1)
 
@@ -275,6 +292,21 @@ def section5_sweep(nmax: int = 30, *, nmin: int = 1, families=("ccvt",), samples
                 log(f"{'icosahedral':>14} k={kk:4d}  h sqrt(k)={row['h_sqrtk']:.3f}")
             level += 1
     return rows
+
+
+def _row_line(row: dict) -> str:
+    """The log line of a sweep row."""
+    return (f"{row['family']:>14} n={int(row['degree']):2d} k={row['k']:4d}  "
+            f"h(n+1)={row['h_np1']:.3f}  "
+            f"Λ={row['lebesgue']:10.3f} (sampled {row['lebesgue_sampled']:10.3f})  "
+            f"w∈[{row['w_min']:.3f}, {row['w_max']:.3f}]  cond={row['cond']:.3g}  "
+            f"gen {row['gen_seconds']:.2f}s  analysis {row['seconds']:.2f}s")
+
+
+def _sweep_degree(item) -> list[dict]:
+    """The sweep rows of one degree (a task of :func:`section5_sweep`'s ``mapper``)."""
+    n, options = item
+    return section5_sweep(n, nmin=n, **options)
 
 
 # --------------------------------------------------------------------------- claims and output

@@ -461,8 +461,8 @@ def _minimize_lebesgue(x, n, m, peaks, outer, inner, p, max_move, rng, verbose):
 
 # --------------------------------------------------------------------------- selection
 def select_ccvt(degree: int, rng, *, starts: int = 4, criterion: str = "lebesgue",
-                samples: int = 10_000, method: str = "auto", tol: float = 1e-4
-                ) -> tuple[np.ndarray, dict]:
+                samples: int = 10_000, method: str = "auto", tol: float = 1e-4,
+                mapper=None) -> tuple[np.ndarray, dict]:
     """Multi-start CCVT: keep the best of ``starts`` CCVTs by the sampled Λ or by cond(G).
 
     Parameters
@@ -479,6 +479,10 @@ def select_ccvt(degree: int, rng, *, starts: int = 4, criterion: str = "lebesgue
         Sample points for the Lebesgue criterion (no refinement).
     method, tol
         Passed to :func:`ccvt_points`.
+    mapper : callable, optional
+        ``mapper(func, items) -> list`` (e.g. :func:`sphcvt.distributed.client_mapper` of a
+        Dask client): the starts' CCVTs are computed as one task each; the selection is the
+        same as the serial one (each start has its own child generator).
 
     Returns
     -------
@@ -497,8 +501,12 @@ def select_ccvt(degree: int, rng, *, starts: int = 4, criterion: str = "lebesgue
     rng = as_generator(rng)
     k = dimension(n)
     best, values = None, []
-    for child in rng.spawn(starts):
-        pts = ccvt_points(k, child, method=method, tol=tol).points
+    children = rng.spawn(starts)
+    if mapper is None:
+        sets = (ccvt_points(k, child, method=method, tol=tol).points for child in children)
+    else:
+        sets = mapper(_ccvt_start, [(k, child, method, tol) for child in children])
+    for pts in sets:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
             ip = Interpolator(pts, n)
@@ -511,6 +519,12 @@ def select_ccvt(degree: int, rng, *, starts: int = 4, criterion: str = "lebesgue
         if best is None or v < best[0]:
             best = (v, pts)
     return best[1], {"values": values, "chosen": int(np.argmin(values)), "criterion": criterion}
+
+
+def _ccvt_start(item) -> np.ndarray:
+    """One start of :func:`select_ccvt` (a task of its ``mapper``)."""
+    k, rng, method, tol = item
+    return ccvt_points(k, rng, method=method, tol=tol).points
 
 
 # --------------------------------------------------------------------------- maxdet files
