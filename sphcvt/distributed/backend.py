@@ -48,6 +48,10 @@ class LocalBackend:
         self.blocks = []
 
 
+#: what :meth:`DaskBackend._wait` returns for a call whose worker is gone
+_LOST = object()
+
+
 def _lost(exc: BaseException) -> bool:
     """Whether an exception from an actor call means its worker is gone."""
     from distributed.comm.core import CommClosedError
@@ -65,11 +69,13 @@ class DaskBackend:
     ----------
     client : distributed.Client
         The cluster.
-    factories : sequence of (callable, args)
-        ``(Block, args)`` per block: how to create (and re-create) each block.
+    specs : sequence of tuple
+        The :class:`Block` arguments of every block: how to create (and re-create) it.
     """
 
     kind = "dask"
+    #: seconds between checks that a block's worker is alive while its call runs
+    poll = 0.5
 
     def __init__(self, client, specs: Sequence[tuple]) -> None:
         self.client = client
@@ -100,34 +106,63 @@ class DaskBackend:
         return list(self._where)
 
     def call(self, b: int, method: str, *args, **kwargs):
-        return (b, method, args, kwargs, getattr(self.actors[b], method)(*args, **kwargs))
+        try:
+            fut = getattr(self.actors[b], method)(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - the actor's worker is gone: see results()
+            if not _lost(exc):
+                raise
+            fut = None
+        return (b, method, args, kwargs, fut)
 
     def _recreate(self, b: int, replay: Callable | None) -> None:
         addrs = self._alive(wait=True)
         load = {a: self._where.count(a) for a in addrs}
         target = min(addrs, key=lambda a: (load[a], a))
+        old = self._futures[b]
         fut = self.client.submit(Block, *self.specs[b], actor=True, workers=[target], pure=False)
         self.actors[b] = fut.result()
         self._futures[b] = fut
         self._where[b] = target
         self.recreated += 1
+        try:  # the scheduler may try to re-run the lost actor's task: it is not wanted
+            self.client.cancel([old])
+        except Exception:  # noqa: BLE001 - nothing left to cancel
+            pass
         if replay is not None:
             replay(b)
+
+    def _wait(self, b: int, fut):
+        """The result of an actor call, or :data:`_LOST` when block ``b``'s worker is gone.
+
+        An actor call to a worker that dies does not always fail (the actor waits for its
+        task to be recomputed, which a task pinned to a dead worker never is): the call is
+        waited for in slices of :attr:`poll` seconds, and between them the worker's presence
+        in the scheduler is checked."""
+        if fut is None:
+            return _LOST
+        while True:
+            try:
+                return fut.result(timeout=self.poll)
+            except TimeoutError:
+                if self._where[b] not in self._alive():
+                    return _LOST
+            except Exception as exc:  # noqa: BLE001 - classified here
+                if _lost(exc) or self._where[b] not in self._alive():
+                    return _LOST
+                raise
 
     def results(self, handles: dict, replay: Callable | None = None) -> dict:
         """Wait for the calls; a block whose worker was lost is re-created (``replay(b)``
         restores its state) and its call repeated."""
         out = {}
         for key, (b, method, args, kwargs, fut) in handles.items():
-            for attempt in range(5):
-                try:
-                    out[key] = fut.result()
+            for _ in range(5):
+                got = self._wait(b, fut)
+                if got is not _LOST:
+                    out[key] = got
                     break
-                except Exception as exc:  # noqa: BLE001 - classified below
-                    if not (_lost(exc) or self._where[b] not in self._alive()):
-                        raise
-                    self._recreate(b, replay)
-                    fut = getattr(self.actors[b], method)(*args, **kwargs)
+                self._recreate(b, replay)
+                fut = self.call(b, method, *args, **kwargs)[4]
             else:  # pragma: no cover - five lost workers in a row
                 raise RuntimeError(f"block {b} could not be evaluated: its workers keep failing")
         return out
