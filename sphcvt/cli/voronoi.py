@@ -24,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "the points)")
     p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--surface", default="sphere", metavar="SURFACE",
+                   help="sphere (default), torus[:R,r], developable or mesh:FILE: on the "
+                   "others the restricted Voronoi diagram is summarised (cells, pieces, "
+                   "cells of several components, areas)")
     add_force_argument(p)
     p.set_defaults(func=run)
 
@@ -32,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
     from ._budget import check_budget, voronoi_estimate
 
     check_float(args.radius, "--radius", positive=True)
+    if getattr(args, "surface", "sphere") != "sphere":
+        return _run_restricted(args)
     pts, _ = load_points(args.points)
     check_budget(voronoi_estimate(len(pts), flag=f"POINTS {args.points}"), cmd="voronoi",
                  force=args.force)
@@ -48,4 +54,29 @@ def run(args: argparse.Namespace) -> int:
     else:
         for k, v in summary.items():
             print(f"{k:>12}: {v}")
+    return 0
+
+
+def _run_restricted(args: argparse.Namespace) -> int:
+    """The summary of a restricted Voronoi diagram on ``--surface``."""
+    from ..errors import InputError
+    from ..surfaces import parse_surface
+
+    surface = parse_surface(args.surface, name="--surface")
+    if surface.dim != 3:
+        raise InputError(f"--surface {args.surface!r}: sphcvt voronoi summarises diagrams on "
+                         "surfaces in R^3 (sphere, torus, developable, mesh)")
+    if args.radius is not None:
+        raise InputError("--radius applies to the sphere only")
+    pts, _ = load_points(args.points)
+    pts = surface.validate_points(pts, normalize=args.normalize, name="POINTS")
+    t0 = time.perf_counter()
+    summary = surface.tessellate(pts).summary()
+    summary["surface"] = args.surface
+    summary["seconds"] = time.perf_counter() - t0
+    if args.json:
+        print_json(summary)
+    else:
+        for k, v in summary.items():
+            print(f"{k:>22}: {v}")
     return 0

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.spatial import ConvexHull, QhullError
 
 from .._validate import positive_float, positive_int
 from ..density import Density, as_density
@@ -109,9 +108,9 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
     ----------
     u : (n, 3) float64
         Unit vectors.
-    tri : (nt, 3) int64
+    tri : (nt, 3) int32 or int64
         Counter-clockwise triangles; modified in place.
-    nbr : (nt, 3) int64
+    nbr : (nt, 3) int32 or int64
         ``nbr[t, k]`` is the triangle across the edge opposite ``tri[t, k]``; modified in place.
     max_flips : int
         Give up (return -1) after this many flips.
@@ -206,23 +205,15 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
     return flips
 
 
-def _sort_triangles(tri: np.ndarray, nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Renumber triangles by their smallest vertex (locality of the per-edge loops)."""
-    order = np.argsort(tri.min(axis=1), kind="stable")
-    inv = np.empty_like(order)
-    inv[order] = np.arange(len(order))
-    return np.ascontiguousarray(tri[order]), np.ascontiguousarray(inv[nbr[order]])
-
-
 # --------------------------------------------------------------------------- Python layer
 class Triangulation:
     """A spherical Delaunay triangulation: oriented triangles and their adjacency.
 
     Attributes
     ----------
-    triangles : (nt, 3) ndarray of int64
+    triangles : (nt, 3) ndarray of int32 (int64 from 2^31 points on)
         Counter-clockwise seen from outside.
-    neighbors : (nt, 3) ndarray of int64
+    neighbors : (nt, 3) ndarray of int32 (int64 from 2^31 points on)
         ``neighbors[t, k]`` is the triangle across the edge opposite ``triangles[t, k]``.
     """
 
@@ -234,6 +225,11 @@ class Triangulation:
 
     def copy(self) -> "Triangulation":
         return Triangulation(self.triangles.copy(), self.neighbors.copy())
+
+
+def _index_dtype(n: int):
+    """int32 for triangulations of fewer than 2^30 points (2n triangles), else int64."""
+    return np.int32 if 2 * n < 2**31 - 1 else np.int64
 
 
 def voronoi_edge_midpoints(evaluation, surface) -> np.ndarray:
@@ -320,23 +316,20 @@ class Evaluator:
 
     # ----------------------------------------------------------------- triangulations
     def _hull(self, u: np.ndarray) -> Triangulation | None:
+        """A fresh Delaunay triangulation (:func:`sphcvt.sphere.delaunay.spherical_delaunay`,
+        the compiled hull; None where it or the triangulation path cannot handle the set)."""
+        from ..errors import DegenerateInputError
+        from .delaunay import spherical_delaunay
+
         try:
-            hull = ConvexHull(u)
-        except QhullError:
+            tri, nbr = spherical_delaunay(u, check_duplicates=False)
+        except DegenerateInputError:
             return None
-        tri = np.ascontiguousarray(hull.simplices, dtype=np.int64)
-        nbr = np.ascontiguousarray(hull.neighbors, dtype=np.int64)
-        normal = hull.equations[:, :3]
-        a, b, c = u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]
-        flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), normal) < 0
-        tri[flip, 1], tri[flip, 2] = tri[flip, 2].copy(), tri[flip, 1].copy()
-        nbr[flip, 1], nbr[flip, 2] = nbr[flip, 2].copy(), nbr[flip, 1].copy()
-        counts = np.bincount(tri.ravel(), minlength=len(u))
-        if (counts < 3).any() or len(tri) != 2 * len(u) - 4:
-            return None
-        if not _orientation_ok(u, tri):
+        if len(tri) != 2 * len(u) - 4 or not _orientation_ok(u, tri):
             return None  # e.g. points within one hemisphere: the diagram path handles those
-        return Triangulation(*_sort_triangles(tri, nbr))
+        dtype = _index_dtype(len(u))  # 32-bit indices halve the triangulation's memory
+        return Triangulation(np.ascontiguousarray(tri, dtype=dtype),
+                             np.ascontiguousarray(nbr, dtype=dtype))
 
     def _triangulate(self, u: np.ndarray, base: Triangulation | None):
         if self.repair and base is not None and len(base.triangles) == 2 * len(u) - 4:
@@ -404,8 +397,9 @@ class Evaluator:
     def restore(self, points: np.ndarray, arrays: dict) -> Evaluation:
         """Re-evaluate ``points`` from a saved triangulation (exactly as before)."""
         if "tri" in arrays:
-            base = Triangulation(np.array(arrays["tri"], dtype=np.int64),
-                                 np.array(arrays["nbr"], dtype=np.int64))
+            dtype = _index_dtype(len(points))
+            base = Triangulation(np.array(arrays["tri"], dtype=dtype),
+                                 np.array(arrays["nbr"], dtype=dtype))
             return self.evaluate(points, base=base)
         return self.evaluate(points)
 
@@ -448,7 +442,8 @@ class Evaluator:
                 e4 = triangle_edges(triang.triangles, triang.neighbors)
                 k = np.empty(len(e4))
                 sphere_constant_moments(uu, vv, e4, k)
-                return np.ascontiguousarray(e4[:, 2:4]), k * (value * R * R)
+                return (np.ascontiguousarray(e4[:, 2:4], dtype=_index_dtype(len(uu))),
+                        k * (value * R * R))
         else:
             e4 = triangle_edges(triang.triangles, triang.neighbors)
             areas, mass, M, E, kite = sphere_moments(pts, u, v, e4, radius=R,
@@ -457,7 +452,8 @@ class Evaluator:
                                                      stats=self.stats)
             if abs(areas.sum() - 4.0 * np.pi * R * R) > tol.cover * 4.0 * np.pi * R * R:
                 return None
-            edges = np.ascontiguousarray(e4[:, 2:4])
+            edges = np.ascontiguousarray(e4[:, 2:4], dtype=_index_dtype(len(u)))
+            del e4
             kites = None
         grad = self.surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=self.surface)
