@@ -90,6 +90,44 @@ def test_worker_killed_mid_run_same_result(client, start, reference):
     surf.close()
 
 
+class _KillsItsWorker:
+    """ρ = 1 + z²/2, which kills the worker process evaluating it once a flag file exists
+    (the first process to take the flag dies in the middle of a block's evaluation)."""
+
+    def __init__(self, flag: str, client_pid: int) -> None:
+        self.flag, self.client_pid = flag, client_pid
+
+    def __call__(self, x):
+        if os.getpid() != self.client_pid:
+            try:
+                os.rename(self.flag, self.flag + ".taken")  # one process wins the flag
+            except FileNotFoundError:
+                pass
+            else:
+                os.kill(os.getpid(), signal.SIGKILL)
+        return 1.0 + 0.5 * x[:, 2] ** 2
+
+
+def test_worker_killed_during_a_block_evaluation_same_result(client, start, tmp_path):
+    client.wait_for_workers(2, timeout=60)
+    flag = str(tmp_path / "kill")
+    rho = _KillsItsWorker(flag, os.getpid())
+    stop = StopRule(tol=1e-4, max_evals=16)
+    ref = run("plbfgs", start, rho, surface=_surface(), stop=stop)
+
+    def arm(iteration, evaluation):
+        if iteration == 3:
+            open(flag, "w").close()
+
+    surf = _surface(client)
+    res = run("plbfgs", start, rho, surface=surf, stop=stop, callback=arm)
+    assert os.path.exists(flag + ".taken")  # a worker took the flag and died mid-call
+    assert surf.info()["blocks_recreated"] >= 1
+    assert np.array_equal(res.points, ref.points) and res.energy == ref.energy
+    client.wait_for_workers(2, timeout=60)
+    surf.close()
+
+
 def test_checkpoint_on_two_workers_resumes_on_three(client, start, reference, tmp_path):
     ck = tmp_path / "run.npz"
 

@@ -276,13 +276,13 @@ def run(args: argparse.Namespace) -> int:
 
     from ..density import as_density
     from ..optimize import StopRule, get_method
-    from ..surfaces import parse_surface
+    from ..surfaces import Sphere, parse_surface
     from ._budget import ccvt_estimate, check_budget
 
     func = get_method(args.method)
     surface = parse_surface(args.surface, radius=args.radius, name="--surface")
-    if args.dask is not None and surface.dim != 3:
-        raise InputError(f"--dask distributes the sphere; --surface {args.surface} is planar")
+    if args.dask is not None and not isinstance(surface, Sphere):
+        raise InputError(f"--dask distributes the sphere only, not --surface {args.surface}")
     default = StopRule()
     stop = StopRule(tol=default.tol if args.tol is None else args.tol,
                     criterion=args.criterion or default.criterion,

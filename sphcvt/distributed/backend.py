@@ -76,11 +76,14 @@ class DaskBackend:
     kind = "dask"
     #: seconds between checks that a block's worker is alive while its call runs
     poll = 0.5
+    #: seconds to wait for a live worker when a block must be re-created
+    recreate_timeout = 120.0
 
     def __init__(self, client, specs: Sequence[tuple]) -> None:
         self.client = client
         self.specs = list(specs)
         self.recreated = 0
+        self._dead: set[str] = set()  # workers a block was lost on
         addrs = self._alive(wait=True)
         futures = [client.submit(Block, *args, actor=True, workers=[addrs[b % len(addrs)]],
                                  pure=False)
@@ -115,12 +118,29 @@ class DaskBackend:
         return (b, method, args, kwargs, fut)
 
     def _recreate(self, b: int, replay: Callable | None) -> None:
-        addrs = self._alive(wait=True)
-        load = {a: self._where.count(a) for a in addrs}
-        target = min(addrs, key=lambda a: (load[a], a))
+        """Create block ``b`` again on a live worker (not the one it was lost on: the
+        scheduler may list a dead worker for a while) and restore its state."""
+        self._dead.add(self._where[b])
         old = self._futures[b]
-        fut = self.client.submit(Block, *self.specs[b], actor=True, workers=[target], pure=False)
-        self.actors[b] = fut.result()
+        t0 = time.monotonic()
+        while True:
+            addrs = [a for a in self._alive() if a not in self._dead]
+            if not addrs:
+                if time.monotonic() - t0 > self.recreate_timeout:
+                    raise RuntimeError(f"block {b}: no live Dask worker to re-create it on "
+                                       f"within {self.recreate_timeout:g} s")
+                time.sleep(0.2)
+                continue
+            load = {a: self._where.count(a) for a in addrs}
+            target = min(addrs, key=lambda a: (load[a], a))
+            fut = self.client.submit(Block, *self.specs[b], actor=True, workers=[target],
+                                     pure=False)
+            actor = self._wait_task(fut, target)
+            if actor is not _LOST:
+                break
+            self._dead.add(target)
+            self.client.cancel([fut])
+        self.actors[b] = actor
         self._futures[b] = fut
         self._where[b] = target
         self.recreated += 1
@@ -131,6 +151,19 @@ class DaskBackend:
         if replay is not None:
             replay(b)
 
+    def _wait_task(self, fut, where: str):
+        """The result of a task pinned to worker ``where``, or :data:`_LOST` if it dies."""
+        while True:
+            try:
+                return fut.result(timeout=self.poll)
+            except TimeoutError:
+                if where not in self._alive():
+                    return _LOST
+            except Exception as exc:  # noqa: BLE001 - classified here
+                if _lost(exc) or where not in self._alive():
+                    return _LOST
+                raise
+
     def _wait(self, b: int, fut):
         """The result of an actor call, or :data:`_LOST` when block ``b``'s worker is gone.
 
@@ -140,16 +173,7 @@ class DaskBackend:
         in the scheduler is checked."""
         if fut is None:
             return _LOST
-        while True:
-            try:
-                return fut.result(timeout=self.poll)
-            except TimeoutError:
-                if self._where[b] not in self._alive():
-                    return _LOST
-            except Exception as exc:  # noqa: BLE001 - classified here
-                if _lost(exc) or self._where[b] not in self._alive():
-                    return _LOST
-                raise
+        return self._wait_task(fut, self._where[b])
 
     def results(self, handles: dict, replay: Callable | None = None) -> dict:
         """Wait for the calls; a block whose worker was lost is re-created (``replay(b)``

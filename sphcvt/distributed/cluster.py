@@ -21,6 +21,8 @@ __all__ = ["parse_dask_spec", "connect", "dask_map", "client_mapper", "require_d
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc|ws|wss)://[^\s/:]+(:\d{1,5})?/?$")
 #: most local workers accepted (this is a single machine)
 MAX_LOCAL_WORKERS = 256
+#: seconds to wait for a scheduler address to answer
+CONNECT_TIMEOUT = 10.0
 
 
 def require_dask(flag: str = "--dask") -> None:
@@ -69,12 +71,14 @@ def parse_dask_spec(spec: str, *, flag: str = "--dask") -> tuple[str, object]:
 
 @contextlib.contextmanager
 def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = True,
-            dashboard: bool = False):
+            dashboard: bool = False, timeout: float | None = None):
     """A ``distributed.Client`` for ``spec`` (``local:N`` or an address), closed on exit.
 
     ``local:N`` starts a ``LocalCluster`` of N worker processes with one thread each (the
     evaluation kernels are single-threaded; one process per core) and closes it on exit; an
-    address connects to a running scheduler and leaves it running.
+    address connects to a running scheduler and leaves it running.  A scheduler that does not
+    answer within ``timeout`` seconds (default :data:`CONNECT_TIMEOUT`) is an
+    :class:`~sphcvt.errors.InputError` naming ``flag``.
     """
     kind, value = parse_dask_spec(spec, flag=flag)
     require_dask(flag)
@@ -104,10 +108,12 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
             client.close()
             cluster.close()
     else:
+        wait = CONNECT_TIMEOUT if timeout is None else float(timeout)
         try:
-            client = Client(value, timeout=30)
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"{flag} {value}: cannot reach the scheduler ({exc})") from None
+            client = Client(value, timeout=wait)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"{flag} {value}: cannot reach the scheduler within {wait:g} s "
+                             f"({exc})") from None
         try:
             yield client
         finally:

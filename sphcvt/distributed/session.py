@@ -149,17 +149,19 @@ class Session:
         be.results(handles, replay=self._replay)
 
     def _replay(self, b: int) -> None:
-        """Restore block ``b`` after its worker was lost (configs, halo, preconditioner)."""
+        """Restore block ``b`` after its worker was lost (configs, halo, preconditioner); a
+        block lost again while it is restored is restored again from the start."""
         be = self.backend
         self.stats["blocks_recreated"] += 1
+        again = self._replay
         for key, (density, degree, smooth) in self._configs.items():
-            be.results({0: be.call(b, "configure", key, density, degree, smooth)})
+            be.results({0: be.call(b, "configure", key, density, degree, smooth)}, replay=again)
         if self.local[b] is not None:
             be.results({0: be.call(b, "restore_halo", self.local[b], self.h[b],
-                                   complete=self.complete[b])})
+                                   complete=self.complete[b])}, replay=again)
         if self._pre_specs is not None:
             args, kwargs = self._pre_specs[b]
-            be.results({0: be.call(b, "build_preconditioner", *args, **kwargs)})
+            be.results({0: be.call(b, "build_preconditioner", *args, **kwargs)}, replay=again)
 
     # ------------------------------------------------------------------ halos
     def _rebuild(self, z: np.ndarray, blocks: list[int], *, h0=None, initial=None) -> None:
