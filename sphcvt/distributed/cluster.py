@@ -97,9 +97,11 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
                 import bokeh  # noqa: F401  (Dask's dashboard needs it)
             except ImportError:
                 dashboard = False
+        # the scheduler's HTTP server (the dashboard, when asked for) on a free port: the
+        # default 8787 may belong to another cluster on this machine
         cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
-                               memory_limit=memory_limit,
-                               dashboard_address=":0" if dashboard else None,
+                               memory_limit=memory_limit, dashboard_address=":0",
+                               scheduler_kwargs={"dashboard": bool(dashboard)},
                                silence_logs=logging.CRITICAL if quiet else logging.WARNING)
         client = Client(cluster)
         try:
