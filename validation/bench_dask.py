@@ -137,7 +137,9 @@ def main(argv=None) -> int:
     for n in sizes:
         sets = moves(n, args.repeat + 1, seed=n)
         t_serial, serial_evs = timed_evaluations(sphcvt.Sphere().evaluator(None), sets)
-        case = {"n": n, "serial_seconds": t_serial}
+        case = {"n": n, "serial_seconds": t_serial,
+                # the serial evaluation's own rounding estimate of its energy (relative)
+                "serial_energy_noise_rel": max(e.energy_noise / e.energy for e in serial_evs)}
         for W in (1, 2):
             with connect(f"local:{W}") as client:  # a fresh cluster: peaks of this case only
                 bare = client.run(process_memory)
@@ -147,7 +149,8 @@ def main(argv=None) -> int:
             print(f"n={n} W={W}: {res['seconds']:.3f} s/eval (serial {t_serial:.3f}), "
                   f"halo {res['halo_fraction']:.3f}, "
                   f"sent {res['per_evaluation']['bytes_sent'] / 1e6:.1f} MB, "
-                  f"rel {res['energy_rel_diff_vs_serial']:.1e}", flush=True)
+                  f"rel {res['energy_rel_diff_vs_serial']:.1e} (serial noise "
+                  f"{case['serial_energy_noise_rel']:.1e})", flush=True)
         case["bitwise_1_vs_2_workers"] = case["w1"]["energies"] == case["w2"]["energies"]
         case["strong_speedup_1_to_2"] = case["w1"]["seconds"] / case["w2"]["seconds"]
         case["serial_over_2_workers"] = t_serial / case["w2"]["seconds"]

@@ -419,16 +419,32 @@ class Block:
 
 
 def process_memory() -> dict:
-    """The current and peak resident set size of this process (bytes)."""
-    import resource
+    """The current and peak resident set size of this process (bytes).
 
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    On Linux from ``/proc/self/status`` (``VmRSS``, ``VmHWM``: this process's own memory map);
+    ``getrusage``'s ``ru_maxrss`` is the fallback, but it is not used where ``/proc`` exists:
+    a worker process spawned by a large client inherits the client's resident size in it.
+    """
+    rss = peak = None
     try:
-        import psutil
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    peak = int(line.split()[1]) * 1024
+                elif line.startswith("VmRSS:"):
+                    rss = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    if peak is None or rss is None:
+        import resource
 
-        rss = psutil.Process().memory_info().rss
-    except ImportError:  # pragma: no cover - psutil comes with distributed
-        rss = peak
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        try:
+            import psutil
+
+            rss = psutil.Process().memory_info().rss
+        except ImportError:  # pragma: no cover - psutil comes with distributed
+            rss = peak
     return {"rss": int(rss), "peak_rss": int(peak)}
 
 
