@@ -67,6 +67,15 @@ def test_unreachable_scheduler_is_exit_2_within_the_timeout(monkeypatch, capsys)
     assert "--dask tcp://127.0.0.1:9" in line and "cannot reach the scheduler" in line
 
 
+def test_scheduler_without_workers_is_exit_2(monkeypatch, capsys):
+    import sphcvt.distributed.cluster as cluster
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
+    with distributed.LocalCluster(n_workers=0, dashboard_address=":0") as empty:
+        assert main(["ccvt", "--n", "50", "--quiet", "--dask", empty.scheduler_address]) == 2
+    assert "has no workers" in _error(capsys)
+
+
 def test_ccvt_on_a_cluster_is_the_library_run_with_a_progress_bar(address, tmp_path, capsys):
     out, rep = tmp_path / "a.npy", tmp_path / "r.json"
     assert main(["ccvt", "--n", "300", "--seed", "4", "--tol", "1e-3", "--method", "plbfgs",

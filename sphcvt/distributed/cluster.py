@@ -116,6 +116,12 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"{flag} {value}: cannot reach the scheduler within {wait:g} s "
                              f"({exc})") from None
+        try:  # a scheduler without workers would leave every task waiting
+            client.wait_for_workers(1, timeout=wait)
+        except (OSError, TimeoutError) as exc:
+            client.close()
+            raise InputError(f"{flag} {value}: the scheduler has no workers (none joined "
+                             f"within {wait:g} s)") from exc
         try:
             yield client
         finally:
