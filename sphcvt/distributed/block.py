@@ -39,6 +39,7 @@ triangulation, and a block rebuilt after its worker died.
 
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -187,7 +188,8 @@ class Block:
         self._kites: OrderedDict = OrderedDict()
         self._pre = None
         self.stats = {"evaluations": 0, "repairs": 0, "hulls": 0, "flips": 0,
-                      "failed_repairs": 0, "checks_failed": 0, "halo_builds": 0}
+                      "failed_repairs": 0, "checks_failed": 0, "halo_builds": 0,
+                      "seconds_evaluate": 0.0}
 
     # ------------------------------------------------------------------ set-up
     def configure(self, key, density, degree: int, smooth: float) -> None:
@@ -315,6 +317,13 @@ class Block:
             cells cannot be proven exact: rebuild the halo) with their count; or "degenerate"
             (no valid triangulation: the client evaluates these points itself).
         """
+        t0 = time.perf_counter()
+        try:
+            return self._evaluate(key, eval_id, coords, delta, repair, max_flip_fraction)
+        finally:
+            self.stats["seconds_evaluate"] += time.perf_counter() - t0
+
+    def _evaluate(self, key, eval_id, coords, delta, repair, max_flip_fraction) -> dict:
         cfg = self._configs[key]
         pts = np.ascontiguousarray(coords, dtype=np.float64)
         R = self.radius

@@ -99,10 +99,17 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
                 dashboard = False
         # the scheduler's HTTP server (the dashboard, when asked for) on a free port: the
         # default 8787 may belong to another cluster on this machine
-        cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
-                               memory_limit=memory_limit, dashboard_address=":0",
-                               scheduler_kwargs={"dashboard": bool(dashboard)},
-                               silence_logs=logging.CRITICAL if quiet else logging.WARNING)
+        import dask
+
+        # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ for its workers, which turns off glibc's
+        # adaptive mmap threshold: every array over 128 KiB is then a fresh mmap, and the
+        # block evaluation (many such arrays) ran 1.6x slower
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
+                              None}):
+            cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
+                                   memory_limit=memory_limit, dashboard_address=":0",
+                                   scheduler_kwargs={"dashboard": bool(dashboard)},
+                                   silence_logs=logging.CRITICAL if quiet else logging.WARNING)
         client = Client(cluster)
         try:
             yield client
