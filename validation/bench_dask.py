@@ -181,7 +181,7 @@ def main(argv=None) -> int:
     doc["loadavg_end"] = os.getloadavg()
     doc["load_seconds_end"] = load_factor()
     # ---------------------------------------------------------------- models (projections)
-    xs, ys, owned = [], [], []
+    xs, ys = [], []
     for c in doc["cases"]:
         for W in (1, 2):
             for where, w in c[f"w{W}"]["workers"].items():

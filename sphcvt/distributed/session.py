@@ -78,7 +78,7 @@ class Session:
                  initial_halo: float = 5.0) -> None:
         self.radius = float(radius)
         z = np.ascontiguousarray(points, dtype=np.float64)
-        self.n = n = len(z)
+        self.n = len(z)
         self.client = client
         self.initial_halo = float(initial_halo)
         self.partition = partition if partition is not None else partition_points(z, blocks)

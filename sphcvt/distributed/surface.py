@@ -22,8 +22,6 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 
-import numpy as np
-
 from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..surfaces.sphere import Sphere
