@@ -22,3 +22,13 @@ def random_rotation(seed=0):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# hypothesis profiles of the reliability suite (issue 17): "ci" (default), "quick", "long";
+# choose with HYPOTHESIS_PROFILE
+try:
+    from _reliability import register_profiles
+except ImportError:  # hypothesis not installed: the property tests are not collected either
+    pass
+else:
+    register_profiles()
