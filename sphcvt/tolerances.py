@@ -41,6 +41,12 @@ class Tolerances:
     cover : float
         A tessellation whose cell areas sum to the surface's area within ``cover`` (relative)
         covers it once; a repaired triangulation failing this is rebuilt from scratch.
+    hull_resolution : float
+        The closest two generators of a spherical Voronoi diagram may be (relative to the
+        radius).  The convex hull places a Voronoi vertex of a triangle with side s to about
+        eps / s, so below ~1e-7 the vertices move by more than the cells are wide: such sets
+        are refused (:class:`~sphcvt.errors.DegenerateInputError` naming the pair), not
+        answered wrongly; up to 100 times this the empty-circle property is verified.
     """
 
     on_surface: float = 1e-10
@@ -50,6 +56,7 @@ class Tolerances:
     zero: float = 1e-14
     flip: float = 1e-12
     cover: float = 1e-8
+    hull_resolution: float = 1e-7
 
     @property
     def on_sphere(self) -> float:

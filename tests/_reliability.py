@@ -176,6 +176,12 @@ class SphereCase:
         return np.asarray(self.points, dtype=float)
 
 
+def _hull_resolution() -> float:
+    from sphcvt.tolerances import tol
+
+    return tol.hull_resolution
+
+
 def _unit(x):
     x = np.asarray(x, dtype=float)
     return x / np.linalg.norm(x, axis=1)[:, None]
@@ -317,8 +323,10 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
             offs.append(_unit(base + d * (np.cos(a) * t1 + np.sin(a) * t2)))
         pts = np.vstack([base, *offs])
         params.update(spacing=d, copies=k)
-        must_succeed = family == "cluster"
-        must_fail = family == "duplicates"
+        # near-duplicates are resolved down to sphcvt.tol.hull_resolution (1e-7) and
+        # refused below it: a clear error, never a wrong diagram
+        must_succeed = family == "cluster" and d >= 10 * _hull_resolution()
+        must_fail = family == "duplicates" or d < _hull_resolution()
     elif family == "antipodal":
         m = max(size // 2, 3)
         half = _unit(rng.standard_normal((m, 3)))
@@ -395,7 +403,7 @@ if st is not None:
             lambda r: r > 0)) if family != "integer" else 1.0
         layout = draw(st.sampled_from(layouts))
         size = draw(st.integers(4, max_size))
-        scale = draw(st.sampled_from((1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1,
+        scale = draw(st.sampled_from((1e-9, 1e-8, 3e-8, 1e-7, 2e-7, 5e-7, 1e-6, 3e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1,
                                       0.5, 1.0)))
         return make_sphere_case(family, seed, radius=radius, layout=layout, size=size,
                                 scale=scale)

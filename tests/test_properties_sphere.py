@@ -71,8 +71,11 @@ def test_cell_moments_hostile(case):
         assert np.abs(mom.first_moment.sum(axis=0)).max() <= 1e-9 * R * area
         assert (mom.mass >= -1e-12 * area).all()
         assert (mom.energy >= -1e-12 * R * R * mom.mass - 1e-300).all(), mom.energy.min()
+        # |c_i| <= R, to the rounding of the closed form: Σ_e θ_e n_e cancels down to the
+        # cell's area, so the relative error is ~eps / (cell width / R)
         c = mom.first_moment / np.maximum(mom.mass, 1e-300)[:, None]
-        assert (np.linalg.norm(c, axis=1) <= R * (1 + 1e-9)).all()
+        width = np.sqrt(np.maximum(mom.mass, 1e-300)) / R
+        assert (np.linalg.norm(c, axis=1) <= R * (1 + 1e-12 + 100 * 2.2e-16 / width)).all()
         for density in ("exp6z2", lambda x: 1.0 + (x[:, 0] / np.linalg.norm(x, axis=1)) ** 2):
             m2 = sphcvt.cell_moments(vor, density, degree=4)
             assert np.isfinite(m2.mass).all() and np.isfinite(m2.energy).all()

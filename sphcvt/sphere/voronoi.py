@@ -25,6 +25,10 @@ from ._kernels import build_topology, cell_areas, orient_triangles
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
            "spherical_triangle_area"]
 
+#: Diagrams whose shortest Delaunay edge is below this multiple of ``tol.hull_resolution``
+#: (or that come from a joggled hull) have their empty-circle property verified.
+VERIFY_FACTOR = 100.0
+
 
 def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
               min_count: int = 1, stacklevel: int = 3) -> np.ndarray:
@@ -252,19 +256,58 @@ class SphereVoronoi:
             if check_duplicates:  # a clearer diagnosis than a broken triangulation
                 _raise_duplicates(find_duplicates(self.points, radius=self.radius))
             raise
-        if check_duplicates:
-            # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
-            # show up as short Delaunay edges: no KD-tree is needed on the common path.
-            d = self.points[self.edge_cells[:, 0]] - self.points[self.edge_cells[:, 1]]
-            short = np.einsum("ij,ij->i", d, d) < (tol.duplicate * self.radius) ** 2
-            if short.any():
-                _raise_duplicates(find_duplicates(self.points, radius=self.radius))
+        # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
+        # and near-duplicates show up as short Delaunay edges: no KD-tree on the common path.
+        u = self.points / self.radius
+        d = u[self.edge_cells[:, 0]] - u[self.edge_cells[:, 1]]
+        len2 = np.einsum("ij,ij->i", d, d)
+        if check_duplicates and (len2 < tol.duplicate ** 2).any():
+            _raise_duplicates(find_duplicates(self.points, radius=self.radius))
+        if (len2 < tol.hull_resolution ** 2).any():
+            self._refuse_close(np.sqrt(len2))
+        if self._joggled or (len2 < (VERIFY_FACTOR * tol.hull_resolution) ** 2).any():
+            self._verify_delaunay(np.sqrt(len2))
 
     # ------------------------------------------------------------------ construction
+    def _verify_delaunay(self, edge_len: np.ndarray) -> None:
+        """Check the empty-circle property where the convex hull may not resolve it.
+
+        Generators closer than ``VERIFY_FACTOR * tol.hull_resolution`` (relative) lie near
+        the rounding of the plane of their hull facets (the sagitta of a chord d is d²/2),
+        and a joggled hull
+        (qhull's ``QJ``) is the hull of moved points, so qhull's triangulation there may not
+        be Delaunay: a Voronoi vertex would then have a generator closer than its own three
+        and the cells would overlap.  Every Voronoi vertex is tested (a KD-tree query); a
+        violation beyond the rounding of the circumcentre (``eps / shortest side``) is
+        refused, naming the closest pair, instead of returning a wrong diagram.
+        """
+        u = self.points / self.radius
+        tri, V = self.triangles, self._unit_vertices
+        own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
+        side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
+                                  for a, b in ((0, 1), (1, 2), (2, 0))])
+        slack = 1e-12 + 64 * np.finfo(float).eps / np.maximum(side, 1e-300)
+        if self._joggled:
+            slack = slack + 1e-9  # qhull's joggle moves points by up to ~1e-10
+        near, _ = cKDTree(u).query(V, k=1)
+        bad = own - near > slack
+        if bad.any():
+            self._refuse_close(edge_len, f"; {int(bad.sum())} Voronoi vertices would be wrong")
+
+    def _refuse_close(self, edge_len: np.ndarray, why: str = "") -> None:
+        k = int(np.argmin(edge_len))
+        i, j = (int(x) for x in self.edge_cells[k])
+        raise DegenerateInputError(
+            f"points {i} and {j} are {edge_len[k]:.1e} apart (relative to the radius): "
+            f"closer than the convex hull resolves in double precision (sphcvt.tol."
+            f"hull_resolution = {tol.hull_resolution:g}){why}. Merge or separate such "
+            "near-duplicates")
+
     def _build(self) -> None:
         pts = self.points
         n = len(pts)
         unit = pts / self.radius
+        self._joggled = False
         hull = _hull(unit, None)
         tri, nbr, centres, counts = self._orient(hull, unit)
         if (counts < 3).any():
@@ -274,11 +317,16 @@ class SphereVoronoi:
             if len(find_duplicates(pts, radius=self.radius)):
                 raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
+            self._joggled = True
             tri, nbr, centres, counts = self._orient(hull, unit)
             if (counts < 3).any():
                 missing = np.flatnonzero(counts < 3)[:5].tolist()
+                dist, _ = cKDTree(unit).query(unit[missing], k=2)
                 raise DegenerateInputError(
-                    f"points {missing} are not vertices of the Delaunay triangulation"
+                    f"points {missing} are not vertices of the Delaunay triangulation: the "
+                    f"nearest other generator is {float(dist[:, 1].min()):.1e} away (relative "
+                    f"to the radius), too close for the convex hull to resolve in double "
+                    f"precision. Merge or separate such near-duplicates"
                 )
         self.triangles = tri
         self._unit_vertices = centres

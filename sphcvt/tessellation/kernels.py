@@ -38,20 +38,82 @@ def det3(a0, a1, a2, b0, b1, b2, c0, c1, c2):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def sph_tri_area(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """Signed spherical excess of the triangle ``(z, a, b)`` of unit vectors (steradians)."""
+    """Signed spherical excess of the triangle ``(z, a, b)`` of unit vectors (steradians).
+
+    ``det² + den² = 2 (1 + z·a)(1 + a·b)(1 + b·z)``, so the rounding of ``den`` (~1e-16) is
+    amplified where two corners are nearly antipodal (a cell reaching almost to the antipode
+    of its generator: points in a tiny cap or a hemisphere).  Such triangles (a side longer
+    than 2π/3) are cut at the midpoints of their sides instead (:func:`_sph_tri_area_split`),
+    which leaves only the inherent sensitivity of a near-antipodal side's great circle.
+    """
+    za = z0 * a0 + z1 * a1 + z2 * a2
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    bz = b0 * z0 + b1 * z1 + b2 * z2
+    if za < -0.5 or ab < -0.5 or bz < -0.5:
+        return _sph_tri_area_split(z0, z1, z2, a0, a1, a2, b0, b1, b2)
     det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
-    den = 1.0 + (z0 * a0 + z1 * a1 + z2 * a2) + (a0 * b0 + a1 * b1 + a2 * b2) + (
-        b0 * z0 + b1 * z1 + b2 * z2)
-    return 2.0 * np.arctan2(det, den)
+    return 2.0 * np.arctan2(det, 1.0 + za + ab + bz)
+
+
+@njit(cache=True)
+def _sph_tri_area_split(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """:func:`sph_tri_area` of a triangle with a side near π: the signed sum over its
+    midpoint subdivision (4 triangles, each side halved; repeated up to 8 levels deep).
+    The midpoint of a minor arc ``x -> y`` is ``(x + y) / |x + y|``."""
+    stack = np.empty((64, 9))
+    depth = np.empty(64, np.int64)
+    stack[0, 0], stack[0, 1], stack[0, 2] = z0, z1, z2
+    stack[0, 3], stack[0, 4], stack[0, 5] = a0, a1, a2
+    stack[0, 6], stack[0, 7], stack[0, 8] = b0, b1, b2
+    depth[0] = 0
+    top = 1
+    total = 0.0
+    while top > 0:
+        top -= 1
+        t = stack[top].copy()
+        d = depth[top]
+        za = t[0] * t[3] + t[1] * t[4] + t[2] * t[5]
+        ab = t[3] * t[6] + t[4] * t[7] + t[5] * t[8]
+        bz = t[6] * t[0] + t[7] * t[1] + t[8] * t[2]
+        if (za >= -0.5 and ab >= -0.5 and bz >= -0.5) or d >= 8 or top + 4 > 64:
+            det = det3(t[0], t[1], t[2], t[3] - t[0], t[4] - t[1], t[5] - t[2],
+                       t[6] - t[0], t[7] - t[1], t[8] - t[2])
+            total += 2.0 * np.arctan2(det, 1.0 + za + ab + bz)
+            continue
+        m = np.empty(9)  # midpoints of z-a, a-b, b-z
+        for k, (p, q) in enumerate(((0, 3), (3, 6), (6, 0))):
+            x0 = t[p] + t[q]
+            x1 = t[p + 1] + t[q + 1]
+            x2 = t[p + 2] + t[q + 2]
+            r = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+            if r == 0.0:  # exactly antipodal: no minor arc; keep the plain formula
+                r = 1.0
+            m[3 * k], m[3 * k + 1], m[3 * k + 2] = x0 / r, x1 / r, x2 / r
+        # (z, m_za, m_bz), (m_za, a, m_ab), (m_bz, m_ab, b), (m_za, m_ab, m_bz)
+        for corners in ((t[0:3], m[0:3], m[6:9]), (m[0:3], t[3:6], m[3:6]),
+                        (m[6:9], m[3:6], t[6:9]), (m[0:3], m[3:6], m[6:9])):
+            stack[top, 0:3] = corners[0]
+            stack[top, 3:6] = corners[1]
+            stack[top, 6:9] = corners[2]
+            depth[top] = d + 1
+            top += 1
+    return total
 
 
 @njit(cache=True, inline="always")
 def arc_moment(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
     """``½ θ n`` of the directed great-circle arc ``a -> b`` (unit vectors; θ the arc length,
-    n the unit normal ``a x b / |a x b|``): the arc's share of a cell's ``∫ x dA``."""
-    c0 = a1 * b2 - a2 * b1
-    c1 = a2 * b0 - a0 * b2
-    c2 = a0 * b1 - a1 * b0
+    n the unit normal ``a x b / |a x b|``): the arc's share of a cell's ``∫ x dA``.
+
+    ``a x b`` is evaluated as ``a x (b - a)``: for a short arc the difference is exact, so the
+    normal keeps its relative accuracy (``a x b`` of nearly parallel vectors loses it: the
+    centroid of a cell 1e-7 wide would be off by 1e-3 of its width)."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    d2 = b2 - a2
+    c0 = a1 * d2 - a2 * d1
+    c1 = a2 * d0 - a0 * d2
+    c2 = a0 * d1 - a1 * d0
     s = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
     if s > 0.0:
         f = 0.5 * np.arctan2(s, a0 * b0 + a1 * b1 + a2 * b2) / s
