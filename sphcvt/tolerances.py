@@ -44,7 +44,7 @@ class Tolerances:
     hull_resolution : float
         The closest two generators of a spherical Voronoi diagram may be (relative to the
         radius).  The convex hull places a Voronoi vertex of a triangle with side s to about
-        eps / s, so below ~1e-7 the vertices move by more than the cells are wide: such sets
+        eps / s (relative error eps / s² of the cell width: 10 % at 3e-8), so closer sets
         are refused (:class:`~sphcvt.errors.DegenerateInputError` naming the pair), not
         answered wrongly; up to 100 times this the empty-circle property is verified.
     """
@@ -56,7 +56,7 @@ class Tolerances:
     zero: float = 1e-14
     flip: float = 1e-12
     cover: float = 1e-8
-    hull_resolution: float = 1e-7
+    hull_resolution: float = 3e-8
 
     @property
     def on_sphere(self) -> float:

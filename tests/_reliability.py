@@ -411,17 +411,18 @@ if st is not None:
 
 # ============================================================================ invariants
 def _cell_contains(vor, unit_pts_of_cells: np.ndarray, cells: np.ndarray,
-                   tol_: np.ndarray | float) -> np.ndarray:
-    """Whether each point (unit) lies in the cell given (all its edges' half-spaces)."""
+                   vertex_err: np.ndarray, tol_: float = 1e-12) -> np.ndarray:
+    """Whether each point (unit) lies in the cell given: on the inner side of all its edges,
+    to the rounding of the edge's two Voronoi vertices (``vertex_err``, per vertex)."""
     V = vor.unit_vertices
     ok = np.ones(len(cells), dtype=bool)
     ptr = vor.cell_ptr
     for k, (x, c) in enumerate(zip(unit_pts_of_cells, cells)):
         cv = vor.cell_vertices[ptr[c]:ptr[c + 1]]
-        a, b = V[cv], V[np.roll(cv, -1)]
-        det = np.einsum("ij,ij->i", np.cross(a, b), np.broadcast_to(x, a.shape))
-        t = tol_[k] if np.ndim(tol_) else tol_
-        ok[k] = bool((det >= -t).all())
+        nx = np.roll(cv, -1)
+        a, b = V[cv], V[nx]
+        det = np.einsum("ij,ij->i", np.cross(a, b - a), np.broadcast_to(x, a.shape))
+        ok[k] = bool((det >= -(tol_ + vertex_err[cv] + vertex_err[nx])).all())
     return ok
 
 
@@ -437,7 +438,7 @@ def check_voronoi(vor, *, samples: int = 64, rng=0) -> None:
 
     Tolerances follow the conditioning: a circumcentre of a triangle with sides s is known to
     about eps / s (near-duplicates 1e-9 apart: 1e-7), so the distance tests allow
-    ``1e-12 + 64 eps / s_min`` per vertex.
+    ``1e-12 + 16 eps / s_min`` per vertex.
     """
     from scipy.spatial import cKDTree
 
@@ -460,29 +461,27 @@ def check_voronoi(vor, *, samples: int = 64, rng=0) -> None:
     d3 = np.linalg.norm(V[:, None, :] - u[tri], axis=2)  # chords to the 3 generators
     s = np.linalg.norm(u[tri] - u[np.roll(tri, 1, axis=1)], axis=2).min(axis=1)
     eps = np.finfo(float).eps
-    tol_v = 1e-12 + 64 * eps / np.maximum(s, 1e-300)
+    tol_v = 1e-12 + 16 * eps / np.maximum(s, 1e-300)
     assert (d3.max(axis=1) - d3.min(axis=1) <= tol_v).all(), "vertex not equidistant"
     near, _ = cKDTree(u).query(V, k=1)
     gap = d3.min(axis=1) - near
     bad = gap > tol_v
     assert not bad.any(), (f"{int(bad.sum())} Voronoi vertices have a generator closer than "
                            f"their own three (gap {gap.max():.3g})")
-    # each generator in its own cell
-    scale_c = np.array([1e-12 + 64 * eps / max(float(x), 1e-300) for x in
-                        np.bincount(tri.ravel(), weights=np.repeat(s, 3), minlength=n)
-                        / np.maximum(np.bincount(tri.ravel(), minlength=n), 1)])
+    # each generator in its own cell, and random points in the cell of their nearest
+    # generator (a vertex is placed to ~16 eps / its triangle's shortest side)
+    vertex_err = 16 * eps / np.maximum(s, 1e-300)
     step = max(1, n // 200)
     idx = np.arange(0, n, step)
-    ok = _cell_contains(vor, u[idx], idx, scale_c[idx])
+    ok = _cell_contains(vor, u[idx], idx, vertex_err)
     assert ok.all(), f"generators {idx[~ok][:5].tolist()} outside their own cell"
-    # random points in the cell of their nearest generator
     g = np.random.default_rng(rng)
     x = g.standard_normal((samples, 3))
     x /= np.linalg.norm(x, axis=1)[:, None]
     dist, nearest = cKDTree(u).query(x, k=2)
     clear = dist[:, 1] - dist[:, 0] > 1e-9  # not on a bisector
     x, nearest = x[clear], nearest[clear, 0]
-    ok = _cell_contains(vor, x, nearest, 1e-9)
+    ok = _cell_contains(vor, x, nearest, vertex_err, 1e-9)
     assert ok.all(), f"sample points outside the cell of their nearest generator"
 
 

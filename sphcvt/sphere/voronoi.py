@@ -286,7 +286,8 @@ class SphereVoronoi:
         own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
         side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
                                   for a, b in ((0, 1), (1, 2), (2, 0))])
-        slack = 1e-12 + 64 * np.finfo(float).eps / np.maximum(side, 1e-300)
+        # a circumcentre moves by ~ (radial rounding of the corners, ~eps) / (shortest side)
+        slack = 1e-13 + 8 * np.finfo(float).eps / np.maximum(side, 1e-300)
         if self._joggled:
             slack = slack + 1e-9  # qhull's joggle moves points by up to ~1e-10
         near, _ = cKDTree(u).query(V, k=1)
