@@ -126,7 +126,7 @@ def validate_sphere_points(
     pts = on_sphere(points, radius=radius, normalize=normalize, name=name,
                     min_count=min_count)
     if check_duplicates:
-        _raise_duplicates(find_duplicates(pts, radius=radius), name)
+        _raise_close_pairs(pts, radius, name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
     # triangulation.  Test the smallest principal axis of the cloud relative to the radius.
     centred = pts - pts.mean(axis=0)
@@ -153,6 +153,24 @@ def find_duplicates(points: np.ndarray, *, radius: float = 1.0) -> np.ndarray:
     pairs = cKDTree(points).query_pairs(tol.duplicate * radius, output_type="ndarray")
     pairs = np.sort(pairs.reshape(-1, 2).astype(np.int64), axis=1)
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _raise_close_pairs(pts: np.ndarray, radius: float, name: str) -> None:
+    """Refuse duplicates (closer than ``tol.duplicate``) and pairs closer than
+    ``tol.hull_resolution`` (relative), which no spherical diagram of sphcvt resolves."""
+    limit = max(tol.duplicate, tol.hull_resolution)
+    pairs = cKDTree(pts / radius).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
+    if not len(pairs):
+        return
+    _raise_duplicates(find_duplicates(pts, radius=radius), name)
+    d = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1) / radius
+    k = int(np.argmin(d))
+    i, j = sorted(int(x) for x in pairs[k])
+    raise DegenerateInputError(
+        f"{name} rows {i} and {j} are {d[k]:.1e} apart (relative to the radius): closer than "
+        f"the convex hull resolves in double precision (sphcvt.tol.hull_resolution = "
+        f"{tol.hull_resolution:g}; {len(pairs)} such pairs). Merge or separate such "
+        "near-duplicates")
 
 
 def _raise_duplicates(pairs: np.ndarray, name: str = "points") -> None:
