@@ -47,7 +47,7 @@ from ..density import as_density
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .._io import atomic_path
 from .trisk import trisk_weights
-from ..errors import InputError
+from ..errors import DegenerateInputError, InputError
 
 __all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
            "choose_format", "scale_mesh", "for_target", "default_filename", "TARGETS",
@@ -276,6 +276,44 @@ def _pad(ptr: np.ndarray, values: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+def _refuse_degenerate_edges(diagram: SphereVoronoi, dv: np.ndarray, c1, c2) -> None:
+    """Refuse diagrams an MPAS mesh cannot hold: a Delaunay triangle wider than a hemisphere,
+    or Voronoi edges shorter than the rounding of their two vertices.
+
+    Co-circular generators (a cube, a dodecahedron, a lat/lon grid) give Voronoi vertices of
+    degree 4 or more, which the triangulation splits into coincident vertices joined by edges
+    of zero length; MPAS needs ``dvEdge > 0``, a definite orientation of every edge and
+    ``vertexDegree = 3``.  A vertex of a triangle with shortest side s is placed to about
+    ``16 eps / s`` (unit sphere), so an edge shorter than its two vertices' errors has no
+    orientation.
+    """
+    u = diagram.points / diagram.radius
+    tri = diagram.triangles
+    # a Delaunay triangle whose circumcircle is wider than a hemisphere (generators leaving
+    # an empty cap of more than 90 degrees) is the complement of the minor-arc triangle that
+    # MPAS's areaTriangle, kites and edge orientation assume
+    far = np.einsum("ij,ij->i", diagram.unit_vertices, u[tri[:, 0]]) <= 1e-12
+    if far.any():
+        t = int(np.flatnonzero(far)[0])
+        raise DegenerateInputError(
+            f"the generators leave an empty cap wider than a hemisphere: Voronoi vertex {t} is "
+            f"more than 90 degrees from its cells {tri[t].tolist()} ({int(far.sum())} such "
+            "vertices); an MPAS mesh needs Delaunay triangles smaller than a hemisphere "
+            "(spread the points over the sphere, or add points in the empty region)")
+    side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
+                              for a, b in ((0, 1), (1, 2), (2, 0))])
+    err = 16 * np.finfo(float).eps / np.maximum(side, 1e-300)
+    ev = diagram.edge_vertices
+    bad = dv <= 1e-13 + err[ev[:, 0]] + err[ev[:, 1]]
+    if bad.any():
+        e = int(np.flatnonzero(bad)[0])
+        raise DegenerateInputError(
+            f"{int(bad.sum())} Voronoi edges have (near) zero length, e.g. between cells "
+            f"{int(c1[e])} and {int(c2[e])} ({dv[e]:.1e} relative to the radius): four or more "
+            "generators are co-circular there (a cube, a lat/lon grid, ...), which MPAS meshes "
+            "cannot hold (dvEdge > 0, vertexDegree = 3); perturb or optimize the points first")
+
+
 def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
                ellipsoid: bool = False, history: str | None = None) -> MPASMesh:
     """All MPAS mesh fields of a spherical Voronoi diagram.
@@ -344,6 +382,7 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
     f["verticesOnEdge"] = np.stack([v1, v2], axis=1).astype(np.int64)
     dc = R * _arc(X[c1], X[c2])
     dv = R * _arc(V[v1], V[v2])
+    _refuse_degenerate_edges(diagram, dv / R, c1, c2)
     f["dcEdge"], f["dvEdge"] = dc, dv
     normal = _unit(X[c2] - X[c1])  # tangent to the sphere at XE (XE lies on the bisector plane)
     east, north = east_north(XE)

@@ -144,7 +144,8 @@ def _refine(ip: Interpolator, x0: np.ndarray, lam0: np.ndarray, *, step0: float,
             newton = -np.einsum("mij,mj->mi", inv, g2)
         gnorm = np.linalg.norm(g2, axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            steep = g2 / gnorm[:, None]
+            # a flat λ (degree 0, or a critical point) has no ascent direction: stay put
+            steep = np.where(gnorm[:, None] > 0, g2 / gnorm[:, None], 0.0)
         d2 = np.where(neg_def[:, None] & np.isfinite(newton).all(1, keepdims=True), newton,
                       steep * radius[ia][:, None])
         dn = np.linalg.norm(d2, axis=1)
