@@ -511,7 +511,7 @@ def check_polygon_voronoi(vor, surface, pts) -> None:
     g = np.random.default_rng(0)
     lo, hi = surface.bounding_box()
     x = lo + (hi - lo) * g.random((400, 2))
-    x = x[surface.contains(x)] if hasattr(surface, "contains") else x
+    x = x[surface.outside_distance(x) <= 0]
     dist, nearest = cKDTree(pts).query(x, k=min(2, n))
     if n > 1:
         clear = dist[:, 1] - dist[:, 0] > 1e-9 * L

@@ -110,7 +110,7 @@ class Polygon(Surface):
     # ------------------------------------------------------------------ geometry
     @property
     def area(self) -> float:
-        v = self.vertices
+        v = self.vertices - self.vertices[0]  # about a corner: no digits lost far from 0
         return 0.5 * float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
 
     @property

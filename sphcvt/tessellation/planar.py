@@ -80,11 +80,14 @@ def clip_cells(z, poly, nbr_ptr, nbr_idx):  # pragma: no cover - compiled
                 continue
             d0 = z[j, 0] - zi0
             d1 = z[j, 1] - zi1
-            c = 0.5 * (z[j, 0] * z[j, 0] + z[j, 1] * z[j, 1] - zi0 * zi0 - zi1 * zi1)
-            # f(x) = x.d - c <= 0 keeps x (closer to z_i)
+            # f(x) = (x - midpoint).d <= 0 keeps x (closer to z_i); about the midpoint, not
+            # as x.d - (|z_j|^2 - |z_i|^2)/2, which loses the digits of close generators far
+            # from the origin
+            m0 = zi0 + 0.5 * d0
+            m1 = zi1 + 0.5 * d1
             fmax = -np.inf
             for p in range(m):
-                f = cur[p, 0] * d0 + cur[p, 1] * d1 - c
+                f = (cur[p, 0] - m0) * d0 + (cur[p, 1] - m1) * d1
                 if f > fmax:
                     fmax = f
             if fmax <= 0.0:
@@ -96,8 +99,8 @@ def clip_cells(z, poly, nbr_ptr, nbr_idx):  # pragma: no cover - compiled
                 a1 = cur[p, 1]
                 b0 = cur[p2, 0]
                 b1 = cur[p2, 1]
-                fa = a0 * d0 + a1 * d1 - c
-                fb = b0 * d0 + b1 * d1 - c
+                fa = (a0 - m0) * d0 + (a1 - m1) * d1
+                fb = (b0 - m0) * d0 + (b1 - m1) * d1
                 if fa <= 0.0:
                     nxt[mm, 0] = a0
                     nxt[mm, 1] = a1
@@ -220,11 +223,7 @@ class PolygonVoronoi:
         self._label = label
         self.cell_neighbors = np.where(label >= 0, label, -1)
         self.boundary_edges = np.where(label < 0, -1 - label, -1)
-        v = verts
-        w = v[_next_position(cell_ptr)]
-        cross = v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]
-        self.areas = 0.5 * np.add.reduceat(cross, cell_ptr[:-1]) if len(v) else np.zeros(len(pts))
-        self.areas[np.diff(cell_ptr) == 0] = 0.0
+        self.areas = _cell_areas(pts, cell_ptr, verts)
 
     @property
     def n_cells(self) -> int:
@@ -277,20 +276,37 @@ def clip_polygon_cells(surface, points: np.ndarray):
     poly = np.ascontiguousarray(surface.vertices)
     ptr, idx = delaunay_neighbors(pts)
     out = clip_cells(pts, poly, ptr, idx)
-    if not _tiles(out, surface) and len(pts) <= 4000:
+    if not _tiles(out, surface, pts) and len(pts) <= 4000:
         out = clip_cells(pts, poly, *_all_pairs(len(pts)))
-    if not _tiles(out, surface):
+    if not _tiles(out, surface, pts):
         raise DegenerateInputError("the clipped Voronoi cells do not tile the polygon (duplicate "
                                    "or nearly coincident generators?)")
     return out
 
 
-def _tiles(out, surface) -> bool:
+def _cell_areas(points: np.ndarray, cell_ptr: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """Shoelace areas of the cells, each about its own generator (translation invariant: a
+    polygon far from the origin keeps its digits; about the origin, a cell 1e-6 wide at 1e-3
+    lost 3e-9 of its area)."""
+    n = len(points)
+    if len(verts) == 0:
+        return np.zeros(n)
+    sizes = np.diff(cell_ptr)
+    anchor = np.repeat(np.asarray(points, dtype=float), sizes, axis=0)
+    v = verts - anchor
+    w = verts[_next_position(cell_ptr)] - anchor
+    cross = v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]
+    areas = np.zeros(n)
+    nz = sizes > 0
+    areas[nz] = 0.5 * np.add.reduceat(cross, cell_ptr[:-1][nz])
+    return areas
+
+
+def _tiles(out, surface, points) -> bool:
     cell_ptr, v, _ = out
     if len(v) == 0:
         return False
-    w = v[_next_position(cell_ptr)]
-    total = 0.5 * float(np.sum(v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]))
+    total = float(_cell_areas(points, cell_ptr, v).sum())
     return abs(total - surface.area) <= tol.cover * surface.area
 
 
