@@ -106,15 +106,26 @@ class CaseTimeout(AssertionError):
     """A case ran past its time limit (a hang, as far as the suite is concerned)."""
 
 
+_TIMED: set = set()
+
+
 @contextlib.contextmanager
-def time_limit(seconds: float | None = None):
+def time_limit(seconds: float | None = None, *, first: str | None = None):
     """Fail the enclosed case if it runs longer than ``seconds`` (default: the profile's).
+
+    The first case of each test (``first``: any key; default the calling test's name) in a
+    process gets 10 minutes: it compiles the numba kernels it needs (a cold cache, a loaded
+    machine), which is no hang.
 
     SIGALRM raises :class:`CaseTimeout` in Python code; a case stuck in compiled code is
     ended by ``faulthandler`` (tracebacks of every thread, then exit) after twice the limit,
     so a hang can never stall the suite.  Only in the main thread (elsewhere: no limit).
     """
     seconds = CASE_SECONDS[profile()] if seconds is None else float(seconds)
+    key = first if first is not None else os.environ.get("PYTEST_CURRENT_TEST", "").split(" ")[0]
+    if key not in _TIMED:
+        _TIMED.add(key)
+        seconds = max(seconds, 600.0)
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -1,15 +1,20 @@
 """Voronoi diagram of points on a sphere, built from the convex hull (STRIPACK-style).
 
-The Delaunay triangulation of points on a sphere is the convex hull of the points (scipy's
-qhull).  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's plane on the
-*outward* side of the hull, i.e. the circumcentre of the triangle projected to the sphere.  Using
-the outward facet normal (and not the normalised circumcentre) keeps the construction correct
-when all points lie in one hemisphere: the hull then does not contain the centre, and the
-"base" facets of the hull have their (large, but empty) circumcircles on the far side.
+The Delaunay triangulation of points on a sphere is the convex hull of the points.  It is built
+by :func:`sphcvt.sphere.delaunay.spherical_delaunay`'s compiled incremental construction (exact
+predicates); scipy's qhull (joggled if need be) is the fallback for the rare inputs that
+construction refuses.  The Voronoi vertex of a Delaunay triangle is the pole of the triangle's
+plane on the *outward* side of the hull, i.e. the circumcentre of the triangle projected to the
+sphere.  Using the outward facet normal (and not the normalised circumcentre) keeps the
+construction correct when all points lie in one hemisphere: the hull then does not contain the
+centre, and the "base" facets of the hull have their (large, but empty) circumcircles on the far
+side.
 
-Topology is stored in flat CSR arrays and built without any Python loop over cells: the cyclic
-order of the triangles around each generator is recovered from qhull's facet adjacency by
-walking each generator's fan once (a compiled loop), so no angular sort is needed.
+Topology is stored in flat CSR arrays and built without any Python loop over cells: one compiled
+walk around every generator's fan of triangles (in the construction's Hilbert-curve point
+order, with the triangles sorted by their first vertex along it) gives each cell's cyclic
+vertex order, its neighbours, edges and area, so no angular sort is needed and memory is
+touched almost in order.
 """
 
 from __future__ import annotations
@@ -20,14 +25,11 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from .._validate import as_points, positive_float
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
-from ._kernels import build_topology, cell_areas, orient_triangles
+from ._kernels import orient_triangles, voronoi_cells
+from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
            "spherical_triangle_area"]
-
-#: Diagrams whose shortest Delaunay edge is below this multiple of ``tol.hull_resolution``
-#: (or that come from a joggled hull) have their empty-circle property verified.
-VERIFY_FACTOR = 100.0
 
 
 def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
@@ -204,6 +206,13 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     return sph_tri_areas(f(a, dtype=float), f(b, dtype=float), f(c, dtype=float))
 
 
+_NO_NORMALS = np.empty((0, 3))
+
+#: Diagrams whose shortest Delaunay edge is below this multiple of ``tol.hull_resolution``
+#: (or that come from qhull's joggled fallback) have their empty-circle property verified.
+VERIFY_FACTOR = 100.0
+
+
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
     try:
         return ConvexHull(pts, qhull_options=options)
@@ -274,33 +283,33 @@ class SphereVoronoi:
             if check_duplicates:  # a clearer diagnosis than a broken triangulation
                 _raise_duplicates(find_duplicates(self.points, radius=self.radius))
             raise
-        # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
-        # and near-duplicates show up as short Delaunay edges: no KD-tree on the common path.
-        u = self.points / self.radius
-        d = u[self.edge_cells[:, 0]] - u[self.edge_cells[:, 1]]
-        len2 = np.einsum("ij,ij->i", d, d)
-        if check_duplicates and (len2 < tol.duplicate ** 2).any():
+        # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates and
+        # near-duplicates show up as short Delaunay edges: no KD-tree on the common path.
+        if check_duplicates and self._min_edge2 < tol.duplicate**2:
             _raise_duplicates(find_duplicates(self.points, radius=self.radius))
-        if (len2 < tol.hull_resolution ** 2).any():
-            self._refuse_close(np.sqrt(len2))
-        if self._joggled or (len2 < (VERIFY_FACTOR * tol.hull_resolution) ** 2).any():
-            self._verify_delaunay(np.sqrt(len2))
+        if self._min_edge2 < tol.hull_resolution**2:
+            self._refuse_close()
+        if self._joggled or self._min_edge2 < (VERIFY_FACTOR * tol.hull_resolution) ** 2:
+            self._verify_delaunay()
 
     # ------------------------------------------------------------------ construction
-    def _verify_delaunay(self, edge_len: np.ndarray) -> None:
-        """Check the empty-circle property where the convex hull may not resolve it.
+    def _edge_lengths_unit(self) -> np.ndarray:
+        u = self.points / self.radius
+        return np.linalg.norm(u[self.edge_cells[:, 0]] - u[self.edge_cells[:, 1]], axis=1)
 
-        Generators closer than ``VERIFY_FACTOR * tol.hull_resolution`` (relative) lie near
-        the rounding of the plane of their hull facets (the sagitta of a chord d is d²/2),
-        and a joggled hull
-        (qhull's ``QJ``) is the hull of moved points, so qhull's triangulation there may not
-        be Delaunay: a Voronoi vertex would then have a generator closer than its own three
-        and the cells would overlap.  Every Voronoi vertex is tested (a KD-tree query); a
-        violation beyond the rounding of the circumcentre (``eps / shortest side``) is
-        refused, naming the closest pair, instead of returning a wrong diagram.
+    def _verify_delaunay(self) -> None:
+        """Check the empty-circle property where the construction may not resolve it.
+
+        Generators closer than ``VERIFY_FACTOR * tol.hull_resolution`` (relative) rise less
+        than d²/2 above their neighbours' plane, near the rounding of the points themselves,
+        and qhull's joggled fallback is the hull of moved points: a Voronoi vertex could then
+        have a generator closer than its own three and cells would overlap.  Every Voronoi
+        vertex is tested (a KD-tree query); a violation beyond the rounding of the
+        circumcentre (~eps / shortest side) is refused, naming the closest pair, instead of
+        returning a wrong diagram.
         """
         u = self.points / self.radius
-        tri, V = self.triangles, self._unit_vertices
+        tri, V = np.asarray(self.triangles, dtype=np.int64), self._unit_vertices
         own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
         side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
                                   for a, b in ((0, 1), (1, 2), (2, 0))])
@@ -311,9 +320,10 @@ class SphereVoronoi:
         near, _ = cKDTree(u).query(V, k=1)
         bad = own - near > slack
         if bad.any():
-            self._refuse_close(edge_len, f"; {int(bad.sum())} Voronoi vertices would be wrong")
+            self._refuse_close(f"; {int(bad.sum())} Voronoi vertices would be wrong")
 
-    def _refuse_close(self, edge_len: np.ndarray, why: str = "") -> None:
+    def _refuse_close(self, why: str = "") -> None:
+        edge_len = self._edge_lengths_unit()
         k = int(np.argmin(edge_len))
         i, j = (int(x) for x in self.edge_cells[k])
         raise DegenerateInputError(
@@ -324,20 +334,30 @@ class SphereVoronoi:
 
     def _build(self) -> None:
         pts = self.points
-        n = len(pts)
-        unit = pts / self.radius
         self._joggled = False
+        unit = pts if self.radius == 1.0 else pts / self.radius
+        try:
+            tri, nbr, order, upts = triangulate_unit(unit)
+            outward = _NO_NORMALS
+        except DelaunayRefused:
+            # a point inside the hull of the others within rounding: qhull, which joggles
+            tri, nbr, outward = self._qhull(unit)
+            order = np.arange(len(unit), dtype=np.int64)
+            upts = unit
+        self._topology(tri, nbr, order, upts, outward)
+
+    def _qhull(self, unit: np.ndarray):
         hull = _hull(unit, None)
-        tri, nbr, centres, counts = self._orient(hull, unit)
+        tri, nbr, outward, counts = self._orient(hull, unit)
         if (counts < 3).any():
             # Some generators were dropped from the hull: duplicates, or points that are
             # "coplanar" in qhull's sense (near co-circular).  Duplicates are reported by the
             # caller; otherwise joggle, which keeps every input point a vertex.
-            if len(find_duplicates(pts, radius=self.radius)):
+            if len(find_duplicates(self.points, radius=self.radius)):
                 raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
             self._joggled = True
-            tri, nbr, centres, counts = self._orient(hull, unit)
+            tri, nbr, outward, counts = self._orient(hull, unit)
             if (counts < 3).any():
                 missing = np.flatnonzero(counts < 3)[:5].tolist()
                 dist, _ = cKDTree(unit).query(unit[missing], k=2)
@@ -347,23 +367,26 @@ class SphereVoronoi:
                     f"to the radius), too close for the convex hull to resolve in double "
                     f"precision. Merge or separate such near-duplicates"
                 )
-        self.triangles = tri
-        self._unit_vertices = centres
-        self.vertices = centres * self.radius
-        self._topology(tri, nbr, counts, n)
+        return tri, nbr, outward
 
     @staticmethod
     def _orient(hull: ConvexHull, unit: np.ndarray):
         tri = np.array(hull.simplices, dtype=np.int64, order="C")
         nbr = np.array(hull.neighbors, dtype=np.int64, order="C")
         outward = np.ascontiguousarray(hull.equations[:, :3])
-        centres, counts = orient_triangles(tri, nbr, unit, outward)
-        return tri, nbr, centres, counts
+        counts = orient_triangles(tri, nbr, unit, outward)
+        return tri, nbr, outward, counts
 
-    def _topology(self, tri: np.ndarray, nbr: np.ndarray, counts: np.ndarray, n: int) -> None:
-        ok, cell_ptr, cv, cn, ce, ec, ev = build_topology(tri, nbr, counts)
+    def _topology(self, tri: np.ndarray, nbr: np.ndarray, order: np.ndarray,
+                  upts: np.ndarray, outward: np.ndarray) -> None:
+        (ok, triangles, centres, cell_ptr, cv, cn, ce, ec, ev, areas,
+         min_edge2) = voronoi_cells(tri, nbr, order, upts, outward)
         if not ok:
             raise DegenerateInputError("the hull is not a closed triangulated surface")
+        self.triangles = triangles
+        self._triangle_nbr = nbr  # int32 from the construction: int64 only when asked for
+        self._unit_vertices = centres
+        self.vertices = centres if self.radius == 1.0 else centres * self.radius
         self.cell_ptr = cell_ptr
         self.cell_vertices = cv
         self.cell_neighbors = cn
@@ -372,8 +395,10 @@ class SphereVoronoi:
         self.edge_vertices = ev
         self._cell_of_pos = None
         self._next_pos = None
-        self.areas = cell_areas(self.points / self.radius, self._unit_vertices, cell_ptr, cv)
-        self.areas *= self.radius**2
+        self._min_edge2 = float(min_edge2)
+        if self.radius != 1.0:
+            areas *= self.radius**2
+        self.areas = areas
 
     # ------------------------------------------------------------------ properties
     @property
@@ -390,6 +415,15 @@ class SphereVoronoi:
     def n_edges(self) -> int:
         """Number of Voronoi edges (= Delaunay edges)."""
         return len(self.edge_cells)
+
+    @property
+    def triangle_neighbors(self) -> np.ndarray:
+        """(nt, 3) int64: ``triangle_neighbors[t, k]`` is the triangle across the edge opposite
+        ``triangles[t, k]`` (the Delaunay adjacency; the convention of
+        :class:`sphcvt.sphere.repair.Triangulation`)."""
+        if self._triangle_nbr.dtype != np.int64:
+            self._triangle_nbr = self._triangle_nbr.astype(np.int64)
+        return self._triangle_nbr
 
     @property
     def cell_sizes(self) -> np.ndarray:
