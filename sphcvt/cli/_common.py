@@ -232,6 +232,7 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
         raise InputError(f"{label} is empty")
     try:
         if head.startswith(_NPY_MAGIC):
+            _check_npy_header(path, label)
             try:
                 arr = np.load(path, allow_pickle=False)
             except ValueError as exc:
@@ -240,6 +241,11 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
                 raise InputError(f"{label} is not a readable .npy array: {exc}") from None
             except EOFError:
                 raise InputError(f"{label} is truncated (a .npy header without its data)") from None
+            except MemoryError:
+                raise
+            except Exception as exc:  # a corrupt header: tokenize/SyntaxError, ...
+                raise InputError(f"{label} is not a readable .npy array (corrupt header: "
+                                 f"{type(exc).__name__})") from None
         elif head.startswith(_ZIP_MAGIC):
             try:
                 with np.load(path, allow_pickle=False) as npz:
@@ -276,6 +282,34 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
         raise InputError(f"{label} holds no points (0 rows)")
     weights = arr[:, 3].astype(float) if arr.shape[1] == 4 else None
     return np.ascontiguousarray(arr[:, :3], dtype=float), weights
+
+
+def _check_npy_header(path: Path, label: str) -> None:
+    """Refuse a ``.npy`` whose header is corrupt or claims more data than the file holds
+    (a header saying 10^12 rows must not be allocated)."""
+    import numpy as np
+
+    fmt = np.lib.format
+    try:
+        with open(path, "rb") as fh:
+            major, _ = fmt.read_magic(fh)
+            read = fmt.read_array_header_1_0 if major == 1 else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+            start = fh.tell()
+    except Exception as exc:  # ValueError, tokenize/SyntaxError of a mangled header dict, ...
+        raise InputError(f"{label} is not a readable .npy array (corrupt header: "
+                         f"{type(exc).__name__}: {exc})") from None
+    if dtype.hasobject:
+        raise InputError(f"{label} holds Python objects, not numbers")
+    count = 1
+    for s in shape:
+        count *= int(s)
+    need = count * dtype.itemsize
+    have = os.path.getsize(path) - start
+    if need > have:
+        raise InputError(f"{label} is truncated or corrupt: its header claims shape "
+                         f"{tuple(shape)} ({need:,} bytes of data) but the file holds "
+                         f"{have:,} bytes after it")
 
 
 def _delimiter(path: Path):

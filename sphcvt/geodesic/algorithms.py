@@ -157,7 +157,7 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
     hold the generators, weights, trajectory and histories: the iteration is a function of them
     only, so a resumed run repeats the uninterrupted one exactly.
     """
-    from ..optimize.checkpoint import Checkpointer, check_checkpoint_args
+    from ..optimize.checkpoint import Checkpointer, check_checkpoint_args, restoring
 
     every, _ = check_checkpoint_args(checkpoint, checkpoint_every, resume)
     ck = Checkpointer(checkpoint, every, method=method, signature=signature)
@@ -166,11 +166,15 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
     state = {"iteration": 0, "marches": 0, "converged": False, "movement": float("inf")}
     if resume:
         st, arr = ck.load()
-        state.update(st)
-        y = arr["generators"].copy()
-        w = arr["weights"].copy() if arr["weights"].size else None
-        traj = list(arr["trajectory"])
-        hist = {k: arr["hist_" + k].tolist() for k in hist_keys}
+        with restoring(ck.path):
+            state.update(st)
+            y = arr["generators"].copy()
+            w = arr["weights"].copy() if arr["weights"].size else None
+            traj = list(arr["trajectory"])
+            hist = {k: arr["hist_" + k].tolist() for k in hist_keys}
+            if y.shape != traj[0].shape:
+                raise ValueError(f"generators of shape {y.shape}, trajectory of "
+                                 f"{traj[0].shape}")
 
     def save():
         ck.save(state, {"generators": y, "weights": np.zeros(0) if w is None else w,

@@ -253,22 +253,34 @@ def load_mesh(path) -> TriMesh:
     if not path.exists():
         raise FileNotFoundError(f"mesh file {str(path)!r} does not exist")
     if path.suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            missing = {"points", "triangles"} - set(z.files)
-            if missing:
-                raise InputError(f"mesh file {str(path)!r} lacks arrays {sorted(missing)} "
-                                 "(needs 'points' and 'triangles')")
-            pts, tri = z["points"], z["triangles"]
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = {"points", "triangles"} - set(z.files)
+                if missing:
+                    raise InputError(f"mesh file {str(path)!r} lacks arrays {sorted(missing)} "
+                                     "(needs 'points' and 'triangles')")
+                pts, tri = z["points"], z["triangles"]
+        except InputError:
+            raise
+        except Exception as exc:  # BadZipFile, pickled arrays, corrupt members, ...
+            raise InputError(f"mesh file {str(path)!r} is not a readable .npz archive "
+                             f"({type(exc).__name__}: {exc})") from None
     else:
         try:
             import meshio
         except ImportError:
             raise InputError(f"reading {path.suffix} meshes needs meshio; or give an .npz with "
                              "'points' and 'triangles'") from None
-        try:
-            m = meshio.read(path)
-        except Exception as exc:  # meshio raises many types
-            raise InputError(f"cannot read mesh {str(path)!r}: {exc}") from None
+        import contextlib
+        import io
+
+        try:  # meshio raises many types, prints, and calls sys.exit(1) on some files
+            with contextlib.redirect_stdout(io.StringIO()), \
+                    contextlib.redirect_stderr(io.StringIO()):
+                m = meshio.read(path)
+        except (Exception, SystemExit) as exc:
+            raise InputError(f"cannot read mesh {str(path)!r} "
+                             f"({type(exc).__name__}: {exc})") from None
         cells = [c.data for c in m.cells if c.type == "triangle"]
         # quadrilaterals are split along a diagonal
         cells += [q[:, [0, 1, 2]] for c in m.cells if c.type == "quad" for q in [c.data]]
@@ -276,6 +288,9 @@ def load_mesh(path) -> TriMesh:
         if not cells:
             raise InputError(f"mesh {str(path)!r} has no triangle or quad cells")
         pts, tri = m.points, np.concatenate(cells)
+        if len(tri) and (tri.min() < 0 or tri.max() >= len(pts)):
+            raise InputError(f"mesh {str(path)!r}: cells refer to nodes outside "
+                             f"[0, {len(pts)}) (e.g. {int(tri.max())})")
         used = np.unique(tri)
         if len(used) < len(pts):   # drop nodes of other cell types (e.g. gmsh's geometry points)
             remap = np.full(len(pts), -1, np.int64)

@@ -310,8 +310,14 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
         if s[0] != shape[0] or (len(shape) > 1 and shape[1] is not None and s[1] != shape[1]):
             shapes_ok = False
     deg = raw.fields["cellsOnVertex"].shape[1]
-    R.add("dimensions", shapes_ok and deg == raw.fields["edgesOnVertex"].shape[1], "error",
-          "" if shapes_ok else "variables do not have MPAS's dimensions")
+    ne_cell = raw.fields["nEdgesOnCell"]
+    counts_ok = bool(ne_cell.shape == (n,) and len(ne_cell) == n and (
+        n == 0 or (ne_cell.min() >= 0 and ne_cell.max() <= raw.fields["edgesOnCell"].shape[1])))
+    R.add("dimensions", shapes_ok and counts_ok and n > 0 and ne > 0 and nv > 0
+          and deg == raw.fields["edgesOnVertex"].shape[1], "error",
+          "" if shapes_ok and counts_ok and n > 0 else
+          "nEdgesOnCell outside [0, maxEdges]" if shapes_ok and n > 0 else
+          "no cells" if shapes_ok else "variables do not have MPAS's dimensions")
     if not R.checks["dimensions"]["ok"]:
         return _finish(R, raw, {}, "unknown", np.nan, {})
 

@@ -50,7 +50,7 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         raise FileNotFoundError(f"mask file {path!r} does not exist")
     try:
         ds = netCDF4.Dataset(path)
-    except OSError as exc:
+    except (OSError, RuntimeError, UnicodeDecodeError) as exc:
         raise InputError(f"mask file {path!r} is not a NetCDF file ({exc})") from None
     with ds:
         ds.set_auto_mask(False)
@@ -75,6 +75,9 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         if variable not in ds.variables:
             raise InputError(f"mask file {path!r} has no variable {variable!r}")
         var = ds.variables[variable]
+        from .netcdf_guard import check_netcdf_sizes
+
+        check_netcdf_sizes(ds, path, (lon_name, lat_name, variable))
         data = np.asarray(var[:])
         if data.ndim != 2:
             raise InputError(f"mask variable {variable!r} must be 2-d, got shape {data.shape}")

@@ -48,6 +48,7 @@ from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .._io import atomic_path
 from .trisk import trisk_weights
 from ..errors import DegenerateInputError, InputError
+from .netcdf_guard import check_netcdf_sizes
 
 __all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
            "choose_format", "scale_mesh", "for_target", "default_filename", "TARGETS",
@@ -734,33 +735,67 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
     fields = {}
     try:
         ds = netCDF4.Dataset(path, "r")
-    except OSError as exc:
-        raise InputError(f"{path!r} is not a NetCDF file ({exc})") from None
-    with ds:
-        ds.set_auto_mask(False)
-        missing = [v for v in REQUIRED if v not in ds.variables]
-        if missing:
-            raise InputError(f"{path!r} is not an MPAS mesh: no variable(s) {missing}")
+    except (OSError, RuntimeError, UnicodeDecodeError) as exc:  # names decoded on opening
+        raise InputError(f"{path!r} is not a readable NetCDF file ({exc})") from None
+    try:
+        with ds:
+            return _read_dataset(ds, path, extra)
+    except (RuntimeError, OSError, UnicodeDecodeError, KeyError) as exc:  # a corrupt file
+        raise InputError(f"{path!r} cannot be read as an MPAS mesh ({type(exc).__name__}: "
+                         f"{exc})") from None
+
+
+def _positive_attr(value) -> bool:
+    try:
+        v = float(np.asarray(value).ravel()[0])
+    except (TypeError, ValueError, IndexError):
+        return False
+    return bool(np.isfinite(v) and v > 0)
+
+
+def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
+    fields = {}
+    ds.set_auto_mask(False)
+    missing = [v for v in REQUIRED if v not in ds.variables]
+    if missing:
+        raise InputError(f"{path!r} is not an MPAS mesh: no variable(s) {missing}")
+    try:
         attrs = {k: ds.getncattr(k) for k in ds.ncattrs()}
-        for name, (_, kind, _, _) in FIELDS.items():
-            if name not in ds.variables:
-                continue
-            data = np.asarray(ds.variables[name][:])
-            if kind == "index":  # int32 as in the file (half the memory of int64)
-                data = data.astype(np.int32) - np.int32(1)
-            elif kind == "i4":
-                data = data.astype(np.int32)
-            else:
-                data = data.astype(float, copy=False)
-            fields[name] = data
-        for name in extra:
-            if name in ds.variables and name not in fields:
+    except (UnicodeDecodeError, OSError, RuntimeError) as exc:
+        raise InputError(f"{path!r} has unreadable global attributes ({exc})") from None
+    names = [n for n in FIELDS if n in ds.variables] + [
+        n for n in extra if n in ds.variables and n not in FIELDS]
+    check_netcdf_sizes(ds, path, names)
+    for name, (_, kind, _, _) in FIELDS.items():
+        if name not in ds.variables:
+            continue
+        var = ds.variables[name]
+        if var.dtype.kind not in "iuf":
+            raise InputError(f"{path!r}: variable {name} has type {var.dtype}, expected "
+                             f"{'integers' if kind in ('index', 'i4') else 'numbers'}")
+        try:
+            data = np.asarray(var[:])
+        except (OSError, RuntimeError, IndexError, ValueError) as exc:
+            raise InputError(f"{path!r}: variable {name} cannot be read ({exc}); the file "
+                             "is truncated or corrupt") from None
+        if kind == "index":  # int32 as in the file (half the memory of int64)
+            data = data.astype(np.int32) - np.int32(1)
+        elif kind == "i4":
+            data = data.astype(np.int32)
+        else:
+            data = data.astype(float, copy=False)
+        fields[name] = data
+    for name in extra:
+        if name in ds.variables and name not in fields:
+            try:
                 fields[name] = np.asarray(ds.variables[name][:])
+            except (OSError, RuntimeError, IndexError, ValueError) as exc:
+                raise InputError(f"{path!r}: variable {name} cannot be read ({exc})") from None
     planar = str(attrs.get("on_a_sphere", "YES")).strip().upper() == "NO"
     if planar:
         radius = 0.0
-    elif "sphere_radius" in attrs and float(attrs["sphere_radius"]) > 0:
-        radius = float(attrs["sphere_radius"])
+    elif "sphere_radius" in attrs and _positive_attr(attrs["sphere_radius"]):
+        radius = float(np.asarray(attrs["sphere_radius"]).ravel()[0])
     else:
         xyz = np.stack([fields["xCell"], fields["yCell"], fields["zCell"]], axis=1)
         radius = float(np.mean(np.linalg.norm(xyz, axis=1)))

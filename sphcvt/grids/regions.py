@@ -420,22 +420,26 @@ def read_pts(path: str | os.PathLike) -> Region:
     if not os.path.exists(path):
         raise FileNotFoundError(f"points file {path!r} does not exist")
     keys, points = {}, []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, 1):
-            line = line.split("#")[0].strip()
-            if not line:
-                continue
-            if ":" in line:
-                k, v = line.split(":", 1)
-                keys[k.strip().lower()] = v.strip()
-            elif "," in line:
-                try:
-                    lat, lon = (float(t) for t in line.split(",")[:2])
-                except ValueError:
-                    raise InputError(f"{path}:{lineno}: expected 'lat, lon', got {line!r}") from None
-                points.append((lat, lon))
-            else:
-                raise InputError(f"{path}:{lineno}: cannot read {line!r}")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.readlines()
+    except UnicodeDecodeError:
+        raise InputError(f"points file {path!r} is not a text file") from None
+    for lineno, line in enumerate(lines, 1):
+        line = line.split("#")[0].strip()
+        if not line:
+            continue
+        if ":" in line:
+            k, v = line.split(":", 1)
+            keys[k.strip().lower()] = v.strip()
+        elif "," in line:
+            try:
+                lat, lon = (float(t) for t in line.split(",")[:2])
+            except ValueError:
+                raise InputError(f"{path}:{lineno}: expected 'lat, lon', got {line!r}") from None
+            points.append((lat, lon))
+        else:
+            raise InputError(f"{path}:{lineno}: cannot read {line!r}")
     kind = keys.get("type", "").lower()
     name = keys.get("name") or os.path.splitext(os.path.basename(path))[0].split(".")[0]
 
@@ -458,8 +462,9 @@ def read_pts(path: str | os.PathLike) -> Region:
         return lat, lon
 
     if kind == "circle":
-        lat, lon = point() if "point" in keys else (
-            tuple(float(t) for t in keys.get("center", "").split(",")[:2]) or point())
+        if "point" not in keys and "center" in keys:
+            keys["point"] = keys["center"]
+        lat, lon = point()
         radius = num("radius")
         if re.search(r"\bm$", keys["radius"].strip()) and not keys["radius"].strip().lower().endswith("km"):
             radius /= 1000.0
@@ -470,11 +475,11 @@ def read_pts(path: str | os.PathLike) -> Region:
                        num("semi-minor-axis") / 1000.0, num("orientation-angle")
                        if "orientation-angle" in keys else 0.0, name=name)
     if kind == "channel":
-        up = next((keys[k] for k in ("ulat", "upper-lat") if k in keys), None)
-        lo = next((keys[k] for k in ("llat", "lower-lat") if k in keys), None)
+        up = next((k for k in ("ulat", "upper-lat") if k in keys), None)
+        lo = next((k for k in ("llat", "lower-lat") if k in keys), None)
         if up is None or lo is None:
             raise InputError(f"{path}: Type channel needs 'ulat:' and 'llat:'")
-        return LatitudeBand(float(lo), float(up), name=name)
+        return LatitudeBand(num(lo), num(up), name=name)
     if kind == "custom":
         if len(points) < 3:
             raise InputError(f"{path}: a custom polygon needs at least 3 'lat, lon' lines")
@@ -491,10 +496,13 @@ def read_geojson(path: str | os.PathLike, *, name: str | None = None) -> LonLatP
     if not os.path.exists(path):
         raise FileNotFoundError(f"GeoJSON file {path!r} does not exist")
     try:
-        with open(path) as fh:
+        with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path!r} is not a JSON file ({exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise InputError(f"{path!r} is not a JSON file ({type(exc).__name__}: {exc})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path!r} is not GeoJSON: the top level is a "
+                         f"{type(data).__name__}, not an object")
     polys = []
 
     def geometry(g):
@@ -509,20 +517,32 @@ def read_geojson(path: str | os.PathLike, *, name: str | None = None) -> LonLatP
             for h in g.get("geometries", []):
                 geometry(h)
 
-    if data.get("type") == "FeatureCollection":
-        for feat in data.get("features", []):
-            geometry(feat.get("geometry"))
-        if name is None and data.get("features"):
-            name = (data["features"][0].get("properties") or {}).get("name")
-    elif data.get("type") == "Feature":
-        geometry(data.get("geometry"))
-        name = name or (data.get("properties") or {}).get("name")
-    else:
-        geometry(data)
+    try:
+        if data.get("type") == "FeatureCollection":
+            feats = [f for f in data.get("features") or [] if isinstance(f, dict)]
+            for feat in feats:
+                geometry(feat.get("geometry"))
+            if name is None and feats:
+                props = feats[0].get("properties")
+                name = props.get("name") if isinstance(props, dict) else None
+        elif data.get("type") == "Feature":
+            geometry(data.get("geometry"))
+            props = data.get("properties")
+            name = name or (props.get("name") if isinstance(props, dict) else None)
+        else:
+            geometry(data)
+    except (KeyError, TypeError, AttributeError, RecursionError) as exc:
+        raise InputError(f"{path!r} is not valid GeoJSON ({type(exc).__name__}: {exc})") from None
     if not polys:
         raise InputError(f"{path!r} holds no Polygon or MultiPolygon")
     name = name or os.path.splitext(os.path.basename(path))[0]
-    return LonLatPolygons(polys, name=str(name).replace(" ", "_"))
+    try:
+        return LonLatPolygons(polys, name=str(name).replace(" ", "_"))
+    except InputError as exc:
+        raise InputError(f"{path!r}: {exc}") from None
+    except (ValueError, TypeError, IndexError) as exc:
+        raise InputError(f"{path!r}: coordinates are not lists of [lon, lat] numbers "
+                         f"({type(exc).__name__}: {exc})") from None
 
 
 def read_region(path: str | os.PathLike) -> Region:

@@ -393,16 +393,32 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"cell-width file {path!r} does not exist")
-    with netCDF4.Dataset(path, "r") as ds:
+    from .netcdf_guard import check_netcdf_sizes
+
+    try:
+        ds = netCDF4.Dataset(path, "r")
+    except (OSError, RuntimeError, UnicodeDecodeError) as exc:  # names decoded on opening
+        raise InputError(f"cell-width file {path!r} is not a readable NetCDF file "
+                         f"({getattr(exc, 'strerror', None) or exc})") from None
+    with ds:
         for v in (variable, lon, lat):
             if v not in ds.variables:
                 raise InputError(f"cell-width file {path!r} has no variable {v!r} "
                                  f"(variables: {sorted(ds.variables)})")
+        for v in (variable, lon, lat):
+            if ds.variables[v].dtype.kind not in "iuf":
+                raise InputError(f"cell-width file {path!r}: {v} has type "
+                                 f"{ds.variables[v].dtype}, expected numbers")
+        check_netcdf_sizes(ds, path, (variable, lon, lat))
         var = ds.variables[variable]
-        units = getattr(var, "units", "km").strip().lower()
-        data = np.asarray(var[:], dtype=float)
-        glon = np.asarray(ds.variables[lon][:], dtype=float)
-        glat = np.asarray(ds.variables[lat][:], dtype=float)
+        try:
+            units = str(getattr(var, "units", "km")).strip().lower()
+            data = np.asarray(var[:], dtype=float)
+            glon = np.asarray(ds.variables[lon][:], dtype=float)
+            glat = np.asarray(ds.variables[lat][:], dtype=float)
+        except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"cell-width file {path!r} cannot be read ({exc}); truncated or "
+                             "corrupt") from None
         dims = var.dimensions
     scale = {"km": 1.0, "kilometers": 1.0, "kilometres": 1.0, "m": 1e-3, "meters": 1e-3,
              "metres": 1e-3}.get(units)

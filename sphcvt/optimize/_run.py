@@ -33,6 +33,7 @@ from ..tessellation.ordering import spatial_order
 from ._degree import choose_degree
 from ._history import Recorder
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, Checkpointer, check_checkpoint_args,
+                         restoring,
                          recorder_state, restore_recorder)
 from .result import CCVTResult, StopRule
 
@@ -211,18 +212,23 @@ class Run:
         self.iterations = self.evaluations = 0
         if resume:
             state, arrays = self.ck.load()
-            self.order = Ordering(arrays["perm"])
-            self.rec.callback = self.order.callback(callback)
-            self.degree = state.get("degree_used")
-            self.evaluator = self._make_evaluator(self.degree)
-            z = np.array(arrays["points"], dtype=float)
-            self.ev = self.evaluator.restore(z, arrays)
-            self.iterations = int(state["iterations"])
-            self.evaluations = int(state["evaluations"])
-            self.degree_probes = int(state.get("degree_probes", 0))
-            restore_recorder(self.rec, state["recorder"], arrays)
-            if "rng" in state:
-                self.rng.bit_generator.state = state["rng"]
+            with restoring(self.ck.path):
+                self.order = Ordering(arrays["perm"])
+                z = np.array(arrays["points"], dtype=float)
+                if z.shape != (n, self.surface.dim) or np.shape(arrays["perm"]) != (n,):
+                    raise InputError(f"checkpoint file {str(self.ck.path)!r} is incomplete or "
+                                     f"corrupt: points of shape {z.shape}, expected "
+                                     f"({n}, {self.surface.dim})")
+                self.rec.callback = self.order.callback(callback)
+                self.degree = state.get("degree_used")
+                self.evaluator = self._make_evaluator(self.degree)
+                self.ev = self.evaluator.restore(z, arrays)
+                self.iterations = int(state["iterations"])
+                self.evaluations = int(state["evaluations"])
+                self.degree_probes = int(state.get("degree_probes", 0))
+                restore_recorder(self.rec, state["recorder"], arrays)
+                if "rng" in state:
+                    self.rng.bit_generator.state = state["rng"]
             self.converged = bool(self.rec.residual) and self.rec.residual[-1] <= self.stop.tol
             self.resumed = (state, arrays)
         else:

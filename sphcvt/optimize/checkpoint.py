@@ -16,6 +16,7 @@ radius, density, degree, method options); resuming with a different problem is r
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -28,7 +29,7 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoint",
-           "check_checkpoint_args", "CHECKPOINT_VERSION", "DEFAULT_CHECKPOINT_SECONDS"]
+           "check_checkpoint_args", "restoring", "CHECKPOINT_VERSION", "DEFAULT_CHECKPOINT_SECONDS"]
 
 CHECKPOINT_VERSION = 2
 
@@ -68,12 +69,33 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(bytes(data["__meta__"]).decode())
             arrays = {k: data[k] for k in data.files if k != "__meta__"}
-    except (ValueError, KeyError, OSError) as exc:
-        raise InputError(f"checkpoint file {str(path)!r} is not a sphcvt checkpoint: {exc}") from None
+    except MemoryError:
+        raise
+    except Exception as exc:  # ValueError, KeyError, OSError, BadZipFile (a bad CRC), zlib...
+        raise InputError(f"checkpoint file {str(path)!r} is not a sphcvt checkpoint "
+                         f"({type(exc).__name__}: {exc})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"checkpoint file {str(path)!r} is not a sphcvt checkpoint: its "
+                         f"header is a {type(meta).__name__}, not an object")
     if meta.get("version") != CHECKPOINT_VERSION:
         raise InputError(f"checkpoint file {str(path)!r} has version {meta.get('version')}, "
                          f"expected {CHECKPOINT_VERSION}")
     return meta, arrays
+
+
+@contextlib.contextmanager
+def restoring(path):
+    """Around the code that rebuilds a run from a checkpoint's state and arrays: a key or
+    array missing, or of the wrong type or shape (a corrupt or hand-made file), becomes an
+    :class:`InputError` naming the file instead of a traceback."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (KeyError, IndexError, ValueError, TypeError, AttributeError) as exc:
+        raise InputError(f"checkpoint file {str(os.fspath(path))!r} is incomplete or corrupt "
+                         f"({type(exc).__name__}: {exc}); start again without --resume"
+                         ) from None
 
 
 class CheckpointTarget:
@@ -162,6 +184,9 @@ class Checkpointer:
         if self.path is None:
             raise InputError("resume=True needs a checkpoint file")
         meta, arrays = load_checkpoint(self.path)
+        if not isinstance(meta.get("state"), dict):
+            raise InputError(f"checkpoint file {str(self.path)!r} is incomplete or corrupt "
+                             "(no optimizer state in its header)")
         if meta.get("method") != self.method:
             raise InputError(f"checkpoint {str(self.path)!r} was written by method "
                              f"{meta.get('method')!r}, not {self.method!r}")

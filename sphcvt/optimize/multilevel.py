@@ -33,7 +33,7 @@ from ..errors import InputError
 from ..surfaces import Sphere, resolve_surface
 from ._run import check_common, start_points
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
-                         load_checkpoint)
+                         load_checkpoint, restoring)
 from .result import CCVTResult, StopRule
 
 __all__ = ["multilevel", "refine", "coarse_count", "auto_levels", "default_coarse_tol",
@@ -326,14 +326,17 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if resume:
         meta, arrays = load_checkpoint(ck_path)
         outer = meta.get("outer")
-        if outer is None or outer.get("driver") != "multilevel":
+        if not isinstance(outer, dict) or outer.get("driver") != "multilevel":
             raise InputError(f"checkpoint {str(ck_path)!r} was not written by multilevel")
         if outer.get("levels") != levels:
             raise InputError(f"checkpoint {str(ck_path)!r} is for a different number of levels "
                              f"({outer.get('levels')}, now {levels})")
-        first_level = int(outer["level"])
-        summaries = list(outer["summaries"])
-        z = np.array(arrays["outer_level_start"], dtype=float)
+        with restoring(ck_path):
+            first_level = int(outer["level"])
+            summaries = list(outer["summaries"])
+            z = np.array(arrays["outer_level_start"], dtype=float)
+            if not 0 <= first_level <= levels or z.ndim != 2:
+                raise ValueError(f"level {first_level} of {levels}, points of shape {z.shape}")
     used = sum(s["evaluations"] for s in summaries)
     res = None
     for level in range(first_level, levels + 1):

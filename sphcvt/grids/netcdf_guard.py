@@ -1,0 +1,219 @@
+"""Checks a NetCDF reader runs before it reads: the file holds what its header claims.
+
+Two faults are refused here, before any array is allocated:
+
+* **A truncated classic file** (CDF-1, CDF-2, CDF-5).  The netCDF C library reads the part of
+  a variable that lies past the end of a truncated classic file as *zeros*, without an error
+  (a mesh file cut short by a full disk or a killed copy then reads as a mesh whose last cells
+  lie at the origin).  :func:`classic_layout` parses the header (the format is public: the
+  NetCDF Classic Format Specification) and :func:`check_netcdf_sizes` compares the byte
+  where each variable read ends with the file's size.
+* **An absurd header** (a dimension of 10^12 cells, which a NETCDF4/HDF5 file can declare
+  without storing the data): the variables read must fit in the memory this process may use
+  (physical memory, or the address-space limit ``ulimit -v`` when one is set).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+
+from ..errors import InputError
+
+__all__ = ["check_netcdf_sizes", "classic_layout"]
+
+#: bytes per value of each classic nc_type (1 byte .. 11 uint64)
+_TYPE_SIZE = {1: 1, 2: 1, 3: 2, 4: 4, 5: 4, 6: 8, 7: 1, 8: 2, 9: 4, 10: 8, 11: 8}
+_DIMENSION, _VARIABLE, _ATTRIBUTE = 10, 11, 12
+
+
+class _Header:
+    def __init__(self, data: bytes, version: int) -> None:
+        self.data = data
+        self.pos = 4
+        self.cdf5 = version == 5
+        self.offset_size = 4 if version == 1 else 8
+
+    def _take(self, n: int) -> bytes:
+        if self.pos + n > len(self.data):
+            raise ValueError("header ends early")
+        out = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return out
+
+    def int32(self) -> int:
+        return struct.unpack(">i", self._take(4))[0]
+
+    def count(self) -> int:  # NON_NEG / nelems: 8 bytes in CDF-5
+        v = struct.unpack(">q" if self.cdf5 else ">i", self._take(8 if self.cdf5 else 4))[0]
+        if v < 0:
+            raise ValueError("negative count")
+        return v
+
+    def offset(self) -> int:
+        return struct.unpack(">q" if self.offset_size == 8 else ">i",
+                             self._take(self.offset_size))[0]
+
+    def name(self) -> str:
+        n = self.count()
+        raw = self._take(n)
+        self._take((-n) % 4)
+        return raw.decode("utf-8", "replace")
+
+    def values(self, nc_type: int) -> None:
+        n = self.count()
+        size = n * _TYPE_SIZE[nc_type]
+        self._take(size + (-size) % 4)
+
+    def list_header(self, tag: int) -> int:
+        t, n = self.int32(), self.count()
+        if t == 0 and n == 0:
+            return 0
+        if t != tag:
+            raise ValueError(f"tag {t}, expected {tag}")
+        return n
+
+    def attributes(self) -> None:
+        for _ in range(self.list_header(_ATTRIBUTE)):
+            self.name()
+            t = self.int32()
+            if t not in _TYPE_SIZE:
+                raise ValueError(f"attribute type {t}")
+            self.values(t)
+
+
+def classic_layout(path: str | os.PathLike, *, max_header: int = 1 << 26) -> dict | None:
+    """Where each variable of a classic NetCDF file ends, from its header.
+
+    Returns
+    -------
+    dict or None
+        ``{name: (end_byte, dims)}`` with ``dims`` ``((dim_name, length), ...)`` (a record
+        dimension's length is the number of records), or None when ``path`` is not a classic
+        file (HDF5, or too short to tell).
+
+    Raises
+    ------
+    InputError
+        The file starts like a classic file but its header cannot be parsed.
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as fh:
+        data = fh.read(max_header)
+    if len(data) < 8 or data[:3] != b"CDF" or data[3] not in (1, 2, 5):
+        return None
+    h = _Header(data, data[3])
+    try:
+        raw = data[4:12] if h.cdf5 else data[4:8]
+        streaming = raw == b"\xff" * len(raw)
+        numrecs = 0 if streaming else h.count()
+        if streaming:
+            h.pos += len(raw)
+        dims = []
+        for _ in range(h.list_header(_DIMENSION)):
+            dims.append((h.name(), h.count()))
+        h.attributes()
+        vars_ = []
+        for _ in range(h.list_header(_VARIABLE)):
+            name = h.name()
+            ids = [h.count() for _ in range(h.count())]
+            h.attributes()
+            t = h.int32()
+            if t not in _TYPE_SIZE or any(i >= len(dims) for i in ids):
+                raise ValueError(f"variable {name}: type {t} or dimension ids {ids}")
+            h.count()  # vsize (may be clipped for > 4 GiB variables): recomputed below
+            vars_.append((name, ids, _TYPE_SIZE[t], h.offset()))
+    except (ValueError, KeyError, struct.error) as exc:
+        raise InputError(f"{path!r} has a corrupt NetCDF header ({exc})") from None
+    is_record = lambda ids: bool(ids) and dims[ids[0]][1] == 0  # noqa: E731
+    per_record = {}
+    for name, ids, size, _ in vars_:
+        if is_record(ids):
+            n = size
+            for i in ids[1:]:
+                n *= dims[i][1]
+            per_record[name] = n
+    if len(per_record) == 1:  # a lone record variable is not padded
+        recsize = next(iter(per_record.values()))
+    else:
+        recsize = sum(n + (-n) % 4 for n in per_record.values())
+    out = {}
+    for name, ids, size, begin in vars_:
+        shape = tuple((dims[i][0], numrecs if dims[i][1] == 0 else dims[i][1]) for i in ids)
+        if is_record(ids):
+            if streaming or numrecs == 0:
+                continue
+            end = begin + (numrecs - 1) * recsize + per_record[name]
+        else:
+            n = size
+            for _, d in shape:
+                n *= d
+            end = begin + n
+        out[name] = (end, shape)
+    return out
+
+
+def check_netcdf_sizes(ds, path: str | os.PathLike, names) -> None:
+    """Refuse, before reading, a NetCDF file that does not hold what its header claims.
+
+    Parameters
+    ----------
+    ds : netCDF4.Dataset
+        The open file.
+    path : str or PathLike
+        Its path (named in the errors).
+    names : iterable of str
+        The variables about to be read.
+
+    Raises
+    ------
+    InputError
+        A classic file shorter than the end of a variable read (truncated, or a corrupt
+        header), or variables that would not fit in the memory this process may use; the
+        error names the file, the variable and its dimensions.
+    """
+    path = os.fspath(path)
+    names = [n for n in names if n in ds.variables]
+    if not names:
+        return
+    if str(ds.data_model).startswith("NETCDF3"):
+        layout = classic_layout(path) or {}
+        have = os.path.getsize(path)
+        for name in names:
+            if name in layout and layout[name][0] > have:
+                end, shape = layout[name]
+                dims = ", ".join(f"{d} = {n:,}" for d, n in shape)
+                raise InputError(f"{path!r} is truncated or corrupt: variable {name}({dims}) "
+                                 f"ends at byte {end:,} but the file has {have:,} bytes")
+    sizes = {}
+    for name in names:
+        var = ds.variables[name]
+        count = 1
+        for d in var.shape:
+            count *= int(d)
+        sizes[name] = count * var.dtype.itemsize
+    total = sum(sizes.values())
+    big = max(sizes, key=sizes.get)
+    mem = _memory_limit()
+    if mem is not None and total > mem:
+        dims = ", ".join(f"{d} = {len(ds.dimensions[d]):,}" for d in ds.variables[big].dimensions)
+        raise InputError(f"{path!r} is too large to read: its header claims {big}({dims}): "
+                         f"{total:,} bytes in the variables read, more than the {mem:,} bytes "
+                         "of memory this process may use")
+
+
+def _memory_limit() -> int | None:
+    """Bytes this process may allocate: physical memory, or ``RLIMIT_AS`` when lower."""
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return None
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY and soft > 0:
+            mem = min(mem, soft)
+    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
+        pass
+    return mem
