@@ -1,6 +1,7 @@
 """Surfaces: where CVTs live (the argument of every optimizer).
 
-:class:`Surface` is the interface; :class:`Sphere` and :class:`Polygon` implement it.
+:class:`Surface` is the interface; :class:`Sphere`, :class:`Polygon`, :class:`Interval`,
+:class:`Torus`, :class:`DevelopableSurface` and :class:`TriangleMesh` implement it.
 :func:`resolve_surface` turns the ``surface=`` / ``radius=`` arguments of the optimizers into a
 surface.
 """
@@ -8,13 +9,19 @@ surface.
 from __future__ import annotations
 
 from .base import Surface
+from .developable import DevelopableSurface
+from .interval import Interval
+from .mesh import TriangleMesh
 from .polygon import Polygon
 from .sphere import Sphere
+from .torus import Torus
 
-__all__ = ["Surface", "Sphere", "Polygon", "resolve_surface", "parse_surface", "SURFACE_SPECS"]
+__all__ = ["Surface", "Sphere", "Polygon", "Interval", "resolve_surface", "parse_surface",
+           "SURFACE_SPECS", "Torus", "DevelopableSurface", "TriangleMesh"]
 
 #: the forms :func:`parse_surface` reads
-SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R")
+SURFACE_SPECS = ("sphere", "square", "rect:W,H", "polygon:x1,y1;x2,y2;...", "ngon:K,R",
+                 "interval:A,B", "torus[:R,r]", "developable", "mesh:FILE")
 
 
 def resolve_surface(surface=None, radius: float | None = 1.0) -> Surface:
@@ -61,7 +68,10 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
     ----------
     spec : str
         ``sphere``, ``square`` ([0, 1]^2), ``rect:W,H``, ``polygon:x1,y1;x2,y2;...`` (a convex
-        polygon) or ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin).
+        polygon), ``ngon:K,R`` (the regular K-gon of circumradius R centred at the origin),
+        ``interval:A,B`` (the segment [A, B] of the line), ``torus`` or ``torus:R,r`` (default
+        1, 0.3), ``developable`` (z = -x^2, |x|, |y| <= 1/2) or ``mesh:FILE`` (a triangle mesh
+        read with meshio).
     radius : float, optional
         The sphere's radius (``sphere`` only).
     name : str
@@ -89,6 +99,14 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
         if len(vals) != 2 or vals[0] != int(vals[0]):
             raise InputError(f"{name} {spec!r}: ngon needs K,R with an integer K")
         return Polygon.regular(int(vals[0]), vals[1])
+    if kind == "interval":
+        vals = _numbers(rest, ",", name, spec)
+        if len(vals) != 2:
+            raise InputError(f"{name} {spec!r}: interval needs A,B")
+        try:
+            return Interval(*vals)
+        except InputError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
     if kind == "polygon":
         corners = [c for c in rest.split(";") if c.strip()]
         pts = [_numbers(c, ",", name, spec) for c in corners]
@@ -96,6 +114,26 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
             raise InputError(f"{name} {spec!r}: every polygon corner needs x,y")
         try:
             return Polygon(pts)
+        except InputError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
+    if kind == "torus":
+        vals = _numbers(rest, ",", name, spec) if rest else [1.0, 0.3]
+        if len(vals) != 2:
+            raise InputError(f"{name} {spec!r}: torus needs R,r")
+        try:
+            return Torus(*vals)
+        except (InputError, TypeError) as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
+    if kind == "developable" and not rest:
+        return DevelopableSurface()
+    if kind == "mesh":
+        path = spec.strip().partition(":")[2]
+        if not path:
+            raise InputError(f"{name} {spec!r}: mesh needs a file, mesh:FILE")
+        try:
+            return TriangleMesh.read(path)
+        except FileNotFoundError as exc:
+            raise InputError(f"{name} {spec!r}: {exc}") from None
         except InputError as exc:
             raise InputError(f"{name} {spec!r}: {exc}") from None
     raise InputError(f"{name} must be one of {', '.join(SURFACE_SPECS)}, got {spec!r}")
