@@ -28,8 +28,11 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp"):
     raises, the temporary file is removed and ``path`` is left untouched.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    except OSError as exc:  # a read-only or full file system, no permission
+        raise _naming(exc, path) from None
     os.close(fd)
     os.unlink(tmp)  # writers such as netCDF4 want to create the file themselves
     try:
@@ -39,10 +42,54 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp"):
                 os.fsync(fh.fileno())
             os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno is not None and (
+                exc.filename is None or os.path.basename(os.fspath(exc.filename))
+                .startswith(f".{path.name}.")):
+            # disk full (ENOSPC, or EFBIG under `ulimit -f`) while writing the temporary
+            # file: name the file the user asked for, not the temporary one
+            raise _naming(exc, path) from None
+        errno_ = _library_os_error(exc)
+        if errno_ is not None:  # netCDF4 reports a full disk as RuntimeError("File too large")
+            raise _naming(OSError(errno_, os.strerror(errno_)), path) from None
+        if isinstance(exc, RuntimeError) and any(m in str(exc) for m in _LIBRARY_IO_FAILURES):
+            import errno
+
+            raise _naming(OSError(errno.EIO, f"{exc} (a full disk or a file-size limit?)"),
+                          path) from None
         raise
+
+
+#: the errors of a file system that a C library (netCDF, HDF5) reports by their message only
+_FS_ERRNOS = tuple(getattr(__import__("errno"), name) for name in
+                   ("ENOSPC", "EFBIG", "EDQUOT", "EROFS", "EIO", "EACCES", "EPERM")
+                   if hasattr(__import__("errno"), name))
+
+
+#: messages of the netCDF library when the file system failed under it (HDF5 hides the errno)
+_LIBRARY_IO_FAILURES = ("NetCDF: HDF error", "NetCDF: I/O failure", "NetCDF: Write to read only")
+
+
+def _library_os_error(exc: BaseException) -> int | None:
+    """The errno of a file-system error that a library raised as a RuntimeError carrying
+    only ``strerror`` (netCDF4 does: ``RuntimeError: File too large``), else None."""
+    if not isinstance(exc, RuntimeError):
+        return None
+    text = str(exc).strip()
+    for e in _FS_ERRNOS:
+        msg = os.strerror(e)
+        if text == msg or text.endswith(": " + msg) or text.startswith(msg + ":"):
+            return e
+    return None
+
+
+def _naming(exc: OSError, path: Path) -> OSError:
+    """``exc`` (same class and errno) saying that ``path`` was not written."""
+    kept = " (the file already there is kept)" if path.exists() else ""
+    return type(exc)(exc.errno, f"{exc.strerror or exc}{kept}: nothing written to",
+                     os.fspath(path))
 
 
 def _umask() -> int:

@@ -38,7 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-READERS = ("points", "cellwidth", "mpas_check", "regions", "surface_mesh", "checkpoint")
+READERS = ("points", "cellwidth", "mpas_check", "regions", "surface_mesh", "checkpoint",
+           "trimesh")
 
 #: address-space limit of the worker (bytes)
 WORKER_MEMORY = 4 * 2**30
@@ -165,6 +166,8 @@ def make_seeds(reader: str, folder: Path) -> list[Path]:
         out += _surface_mesh_seeds(folder)
     elif reader == "checkpoint":
         out += _checkpoint_seeds(folder)
+    elif reader == "trimesh":
+        out += _trimesh_seeds(folder)
     else:
         raise ValueError(reader)
     return out
@@ -267,6 +270,14 @@ def _small_mesh():
     return _MESH_CACHE["mesh"]
 
 
+def write_small_mpas(path: Path, **kw) -> Path:
+    """The fuzzer's small valid MPAS mesh (a perturbed 162-cell icosahedral grid)."""
+    from sphcvt.grids import write_mpas
+
+    write_mpas(_small_mesh(), path, **kw)
+    return path
+
+
 def _mesh_seeds(folder: Path) -> list[Path]:
     import shutil
 
@@ -316,9 +327,30 @@ def _mesh_seeds(folder: Path) -> list[Path]:
         out.append(p)
     finally:
         src.close()
-    # a NETCDF4 header that honestly claims 10^11 cells (HDF5 stores no unwritten chunks, so
-    # the file is small): reading it would allocate terabytes
     p = folder / "huge4_cells.nc"
+    write_huge4(p)
+    out.append(p)
+    write_mpas(mesh, folder / "m5.nc", format="NETCDF3_64BIT_DATA")
+    for src_name, name, dim, n in (("m.nc", "huge_cells.nc", "nCells", 2**31 - 1),
+                                   ("m5.nc", "huge5_cells.nc", "nCells", 10**12),
+                                   ("m5.nc", "huge5_edges.nc", "nEdges", 10**12),
+                                   ("m.nc", "huge_maxedges.nc", "maxEdges", 2**31 - 1),
+                                   ("m.nc", "big_cells.nc", "nCells", 10**8),
+                                   ("m5.nc", "big5_cells.nc", "nCells", 3 * 10**8),
+                                   ("m.nc", "zero_cells.nc", "nCells", 0)):
+        data = patch_netcdf3_dim((folder / src_name).read_bytes(), dim, n)
+        (folder / name).write_bytes(data)
+        out.append(folder / name)
+    return out
+
+
+def write_huge4(p: Path) -> None:
+    """A NETCDF4 MPAS header that honestly claims 10^11 cells (HDF5 stores no unwritten
+    chunks, so the file is small): reading it would allocate terabytes."""
+    import netCDF4
+
+    from sphcvt.grids.mpas import REQUIRED
+
     with netCDF4.Dataset(p, "w", format="NETCDF4") as ds:
         for d, n in (("nCells", 10**11), ("nEdges", 3 * 10**11), ("nVertices", 2 * 10**11),
                      ("maxEdges", 6), ("maxEdges2", 12), ("vertexDegree", 3),
@@ -337,19 +369,6 @@ def _mesh_seeds(folder: Path) -> list[Path]:
             ds.createVariable(name, "i4" if name[0] in "nce" or name.startswith("vert")
                               else "f8", dims, chunksizes=tuple(
                                   min(1024, len(ds.dimensions[d])) for d in dims))
-    out.append(p)
-    write_mpas(mesh, folder / "m5.nc", format="NETCDF3_64BIT_DATA")
-    for src_name, name, dim, n in (("m.nc", "huge_cells.nc", "nCells", 2**31 - 1),
-                                   ("m5.nc", "huge5_cells.nc", "nCells", 10**12),
-                                   ("m5.nc", "huge5_edges.nc", "nEdges", 10**12),
-                                   ("m.nc", "huge_maxedges.nc", "maxEdges", 2**31 - 1),
-                                   ("m.nc", "big_cells.nc", "nCells", 10**8),
-                                   ("m5.nc", "big5_cells.nc", "nCells", 3 * 10**8),
-                                   ("m.nc", "zero_cells.nc", "nCells", 0)):
-        data = patch_netcdf3_dim((folder / src_name).read_bytes(), dim, n)
-        (folder / name).write_bytes(data)
-        out.append(folder / name)
-    return out
 
 
 def _copy_nc(src, path, *, drop=None, retype=None, change=None, reshape=None):
@@ -422,18 +441,55 @@ def _surface_mesh_seeds(folder: Path) -> list[Path]:
     return out
 
 
+def _trimesh_seeds(folder: Path) -> list[Path]:
+    """Meshes for ``--surface mesh:FILE`` (TriangleMesh.read): the flat square's files and a
+    closed surface (a subdivided octahedron on the unit sphere) in meshio's formats."""
+    import meshio
+
+    out = [p for p in _surface_mesh_seeds(folder) if p.suffix != ".npz"]
+    V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+    T = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5],
+                  [3, 1, 5], [0, 3, 5]])
+    for _ in range(2):  # midpoint subdivision, projected
+        edges = {}
+        V = list(V)
+        newT = []
+        for a, b, c in T:
+            mids = []
+            for i, j in ((a, b), (b, c), (c, a)):
+                key = (min(i, j), max(i, j))
+                if key not in edges:
+                    m = (np.asarray(V[i]) + np.asarray(V[j])) / 2
+                    V.append(m / np.linalg.norm(m))
+                    edges[key] = len(V) - 1
+                mids.append(edges[key])
+            ab, bc, ca = mids
+            newT += [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+        V, T = np.array(V), np.array(newT)
+    m = meshio.Mesh(V, [("triangle", T)])
+    for ext in (".obj", ".ply", ".stl", ".off", ".vtk"):
+        p = folder / f"ball{ext}"
+        try:
+            meshio.write(p, m, binary=False) if ext == ".stl" else meshio.write(p, m)
+        except Exception:
+            continue
+        out.append(p)
+    return out
+
+
 #: the ``sphcvt ccvt`` run whose checkpoints the checkpoint reader resumes (method from the name)
 CKPT_RUN = ["-n", "40", "--seed", "3", "--max-iter", "4", "--checkpoint-every", "1", "--quiet",
             "--no-progress"]
 CKPT_METHODS = ("lloyd", "lbfgs", "multilevel")
 
 
-def _checkpoint_seeds(folder: Path) -> list[Path]:
-    """Checkpoints of short ``sphcvt ccvt`` runs (one per method in ``CKPT_METHODS``)."""
+def _checkpoint_seeds(folder: Path, methods=CKPT_METHODS) -> list[Path]:
+    """Checkpoints of short ``sphcvt ccvt`` runs (one per method of ``methods``, which must
+    include lbfgs) and structurally wrong variants of the lbfgs one."""
     import shutil
 
     out = []
-    for m in CKPT_METHODS:
+    for m in methods:
         p = folder / f"ck_{m}.npz"
         rc = _cli(["ccvt", *CKPT_RUN, "--method", m, "--checkpoint", str(p)])
         if rc != "ok" or not p.exists():
@@ -567,6 +623,9 @@ def read_one(reader: str, path: str) -> str:
                 method = next(m for m in CKPT_METHODS if f"ck_{m}" in name)
                 return _cli(["ccvt", *CKPT_RUN, "--method", method, "--max-iter", "6",
                              "--checkpoint", path, "--resume"])
+            if reader == "trimesh":  # read, then a CCVT's first iterations on it
+                return _cli(["ccvt", "--surface", f"mesh:{path}", "-n", "12", "--seed", "1",
+                             "--max-iter", "2", "--quiet", "--no-progress"])
             if reader == "surface_mesh":
                 from sphcvt.geodesic.meshing import load_mesh
 

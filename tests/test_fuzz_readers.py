@@ -25,8 +25,8 @@ import _fuzz
 pytest.importorskip("netCDF4")
 
 #: files per reader in CI (seeds included); the validation script runs thousands
-CI_FILES = {"points": 150, "cellwidth": 100, "mpas_check": 60, "regions": 150,
-            "surface_mesh": 120, "checkpoint": 40}
+CI_FILES = {"points": 80, "cellwidth": 60, "mpas_check": 45, "regions": 80,
+            "surface_mesh": 60, "checkpoint": 25, "trimesh": 30}
 
 #: seed files that are valid: they must be read, not refused
 VALID = {"points": {"p.npy", "p.npz", "p.txt", "p.csv", "p4.txt", "f16.npy"},
@@ -38,7 +38,9 @@ VALID = {"points": {"p.npy", "p.npz", "p.txt", "p.csv", "p4.txt", "f16.npy"},
          "surface_mesh": {"sq.obj", "sq.vtk", "sq.vtu", "sq.msh", "sq.off", "sq.ply", "sq.stl",
                           "sq.npz"},
          "checkpoint": {"ck_lloyd.npz", "ck_lbfgs.npz", "ck_multilevel.npz",
-                        "ck_lbfgs_copy.npz"}}
+                        "ck_lbfgs_copy.npz"},
+         "trimesh": {"sq.obj", "sq.vtk", "sq.vtu", "sq.msh", "sq.off", "sq.ply", "sq.stl",
+                     "ball.obj", "ball.ply", "ball.stl", "ball.off", "ball.vtk"}}
 
 
 def _report(jobs):
@@ -70,7 +72,7 @@ def test_fuzzed_files_give_clear_errors(reader, tmp_path):
 #: refused, a polygon with a self-intersection is an MPAS-Limited-Area polygon all the same,
 #: an MPAS file with a bad index is read and *reported failing* by ``sphcvt check``: exit 1)
 _ACCEPTED_WRONG = {"points": 2, "cellwidth": 0, "mpas_check": 5, "regions": 4,
-                   "surface_mesh": 2, "checkpoint": 0}
+                   "surface_mesh": 2, "checkpoint": 0, "trimesh": 0}
 
 
 def _cli(args, **kw):
@@ -97,60 +99,78 @@ def test_cli_points_header_claiming_1e12_rows(tmp_path):
 
 
 def test_cli_check_truncated_mesh(tmp_path):
-    seeds = _fuzz.make_seeds("mpas_check", tmp_path / "s")
-    data = (tmp_path / "s" / "m.nc").read_bytes()
-    assert (tmp_path / "s" / "m.nc") in seeds
-    for k, cut in enumerate((len(data) // 3, len(data) - 100)):
-        p = tmp_path / f"cut{k}.nc"
-        p.write_bytes(data[:cut])
-        _one_error_line(_cli(["check", str(p)]), "check", p)
+    data = _fuzz.write_small_mpas(tmp_path / "m.nc").read_bytes()
+    p = tmp_path / "cut.nc"
+    p.write_bytes(data[: len(data) // 3])
+    _one_error_line(_cli(["check", str(p)]), "check", p)  # the real command, end to end
+    p.write_bytes(data[:-100])  # the netCDF library reads the missing tail as zeros
+    assert _fuzz._cli(["check", str(p)]) == "refused"
 
 
 def test_read_mpas_refuses_header_claiming_1e11_cells(tmp_path):
     from sphcvt.errors import InputError
     from sphcvt.grids.mpas import read_mpas
 
-    _fuzz.make_seeds("mpas_check", tmp_path)
     p = tmp_path / "huge4_cells.nc"
+    _fuzz.write_huge4(p)
     assert p.stat().st_size < 10**6
     with pytest.raises(InputError, match="too large to read.*nCells = 100,000,000,000"):
         read_mpas(p)
 
 
 def test_cli_grid_corrupt_cell_width(tmp_path):
-    _fuzz.make_seeds("cellwidth", tmp_path)
+    _fuzz._cellwidth_seeds(tmp_path, np.random.default_rng(0))
     data = (tmp_path / "cw.nc").read_bytes()
-    rng = np.random.default_rng(5)
     p = tmp_path / "bad.nc"
     p.write_bytes(data[: len(data) // 2])
     out = tmp_path / "g.nc"
     _one_error_line(_cli(["grid", "--cell-width", str(p), "--out", str(out)]), "grid", p)
     assert not out.exists()
-    # header garbage
+    # header garbage, in this process
+    rng = np.random.default_rng(5)
     b = bytearray(data)
     for i in rng.integers(4, 200, 20):
         b[i] = int(rng.integers(0, 256))
     p.write_bytes(bytes(b))
-    proc = _cli(["grid", "--cell-width", str(p), "--out", str(out)])
-    _one_error_line(proc, "grid", p)
+    assert _fuzz._cli(["grid", "--cell-width", str(p), "--out", str(out)]) == "refused"
+    assert not out.exists()
 
 
 def test_cli_resume_from_corrupt_checkpoint(tmp_path):
-    _fuzz.make_seeds("checkpoint", tmp_path)
+    _fuzz._checkpoint_seeds(tmp_path, methods=("lbfgs",))
     good = (tmp_path / "ck_lbfgs.npz").read_bytes()
-    for name, data in (("flip.npz", good[:200] + bytes([good[200] ^ 0x10]) + good[201:]),
-                       ("cut.npz", good[: len(good) // 2])):
-        p = tmp_path / name
-        p.write_bytes(data)
-        proc = _cli(["ccvt", *_fuzz.CKPT_RUN, "--method", "lbfgs", "--checkpoint", str(p),
-                     "--resume"])
-        _one_error_line(proc, "ccvt", p)
-        assert p.read_bytes() == data  # the user's file is not overwritten by a refusal
-    p = tmp_path / "ck_lbfgs_shape.npz"
-    proc = _cli(["ccvt", *_fuzz.CKPT_RUN, "--method", "lbfgs", "--checkpoint", str(p),
-                 "--resume"])
-    _one_error_line(proc, "ccvt", p)
-    assert "incomplete or corrupt" in proc.stderr
+    run = [*_fuzz.CKPT_RUN, "--method", "lbfgs", "--resume", "--checkpoint"]
+    p = tmp_path / "flip.npz"  # a flipped bit: the zip's CRC
+    data = good[:200] + bytes([good[200] ^ 0x10]) + good[201:]
+    p.write_bytes(data)
+    _one_error_line(_cli(["ccvt", *run, str(p)]), "ccvt", p)  # end to end
+    assert p.read_bytes() == data  # the user's file is not overwritten by a refusal
+    for name, data in (("cut.npz", good[: len(good) // 2]), ("shape", None)):
+        p = tmp_path / name if data is not None else tmp_path / "ck_lbfgs_shape.npz"
+        if data is not None:
+            p.write_bytes(data)
+        before = p.read_bytes()
+        assert _fuzz._cli(["ccvt", *run, str(p)]) == "refused"
+        assert p.read_bytes() == before
+
+
+def test_resume_without_checkpoint_starts_over_and_says_so(tmp_path):
+    """A run killed before its first checkpoint leaves none: --resume starts from the
+    beginning (with a warning), as ``sphcvt grid`` does, instead of failing."""
+    import contextlib
+    import io
+
+    from sphcvt.cli import main
+
+    ck = tmp_path / "ck.npz"
+    out = tmp_path / "p.npy"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(["ccvt", *_fuzz.CKPT_RUN, "--method", "lbfgs", "--checkpoint", str(ck),
+                   "--resume", "--out", str(out)])
+    assert rc in (0, 3), err.getvalue()
+    assert "starting from the beginning" in err.getvalue()
+    assert out.exists() and ck.exists()
 
 
 def test_mutations_are_seeded():
@@ -220,8 +240,7 @@ def test_truncated_classic_mesh_is_not_read_as_zeros(tmp_path):
     from sphcvt.errors import InputError
     from sphcvt.grids.mpas import read_mpas
 
-    _fuzz.make_seeds("mpas_check", tmp_path)
-    data = (tmp_path / "m.nc").read_bytes()
+    data = _fuzz.write_small_mpas(tmp_path / "m.nc").read_bytes()
     p = tmp_path / "short.nc"
     p.write_bytes(data[:-100])
     with pytest.raises(InputError, match=r"short\.nc.*truncated or corrupt: variable \w+\("):

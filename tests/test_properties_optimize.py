@@ -68,3 +68,26 @@ def _may_refuse(case, method):
     """An optimizer may refuse a well-posed start only where an iterate becomes degenerate:
     a step that merges near-duplicates of a cluster below sphcvt.tol.hull_resolution."""
     return case.family in ("cluster", "cap", "n4", "hemisphere")
+
+
+def test_newton_hessian_at_co_circular_generators_is_finite():
+    """Regression (issue 17, found by ``test_first_iterations_hostile[newton]``): the 12
+    lattice points x^2 + y^2 + z^2 = 2 (a cuboctahedron: four generators on each of six
+    circles) have zero-length Voronoi edges; their Gauss nodes were the zero vector, a
+    non-constant density was NaN there, the Hessian NaN, and Newton refused a well-posed
+    start ("no positive definite shift found up to tau = 1e12")."""
+    import sphcvt
+    from sphcvt.sphere.hessian import energy_hessian
+
+    from _reliability import lattice_sphere
+
+    pts = lattice_sphere(2).astype(float)
+    R = np.sqrt(2.0)
+    ev = sphcvt.Sphere(R).evaluate(pts, "exp6z2", degree=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        H = energy_hessian(ev, "exp6z2")
+    assert np.isfinite(H.data).all()
+    res = run("newton", pts, "exp6z2", radius=R, stop=StopRule(tol=0, max_iter=2, max_evals=8),
+              rng=1, degree=4)
+    assert np.isfinite(res.energy) and res.energy > 0

@@ -21,6 +21,7 @@ import argparse
 import ast
 import inspect
 import numbers
+import os
 import time
 
 from ..errors import InputError
@@ -193,6 +194,13 @@ def method_options(args: argparse.Namespace) -> dict:
                 raise InputError(f"--checkpoint-seconds must be a number > 0, got {seconds}")
             options["checkpoint_seconds"] = seconds
         options["resume"] = bool(args.resume)
+        if args.resume and not os.path.exists(args.checkpoint):
+            # killed before its first checkpoint: nothing to resume (as `sphcvt grid`)
+            from ._common import warn
+
+            warn("ccvt", f"--resume: no checkpoint {str(args.checkpoint)!r} yet (the run was "
+                 "stopped before its first one); starting from the beginning")
+            options["resume"] = False
     elif (getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None
           or seconds is not None):
         raise InputError("--resume, --checkpoint-every and --checkpoint-seconds need "

@@ -103,6 +103,9 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     phi = 0.5 * theta[:, None] * (1.0 + t[None, :])                     # (ne, q)
     x = (np.sin(theta[:, None] - phi)[..., None] * a[:, None, :]
          + np.sin(phi)[..., None] * b[:, None, :]) / sin_safe[:, None, None]
+    # a zero-length edge (co-circular generators) has weight 0; its nodes would be the zero
+    # vector, where a density is undefined (0 * NaN = NaN): put them at the edge's point
+    x = np.where(live[:, None, None], x, a[:, None, :])
     wts = 0.5 * theta[:, None] * w[None, :]                             # (ne, q)
     if rho.is_constant:  # one value (at any point)
         wts = wts * float(np.asarray(rho.evaluate(R * a[:1]))[0])
