@@ -49,8 +49,8 @@ ROOT = Path(__file__).resolve().parent.parent
 #: the commands: arguments (``{out}``, ``{ck}``, ``{grid}`` filled in), output name, whether
 #: it checkpoints (and so resumes), and the arguments of the *previous* output's run
 COMMANDS = {
-    "ccvt": dict(args=["ccvt", "-n", "1500", "--method", "lbfgs", "--seed", "1", "--tol", "0",
-                       "--max-iter", "60", "--checkpoint", "{ck}", "--checkpoint-every", "3",
+    "ccvt": dict(args=["ccvt", "-n", "4000", "--method", "lbfgs", "--seed", "1", "--tol", "0",
+                       "--max-iter", "150", "--checkpoint", "{ck}", "--checkpoint-every", "5",
                        "--out", "{out}", "--quiet", "--no-progress"],
                  out="points.npy", resumable=True,
                  prev=["ccvt", "-n", "50", "--max-iter", "2", "--out", "{out}", "--quiet",
@@ -154,24 +154,26 @@ def _temporaries(folder: Path) -> list[str]:
 class Harness:
     """The reference run and the previous output of one command, in ``workdir``."""
 
-    def __init__(self, name: str, workdir: Path, *, seed: int = 0) -> None:
+    def __init__(self, name: str, workdir: Path, *, seed: int = 0, spec: dict | None = None,
+                 source: list[str] | None = None, repeats: int = 2,
+                 prev_bytes: bytes | None = None, grid_file: Path | None = None) -> None:
         self.name = name
-        self.spec = COMMANDS[name]
+        self.spec = COMMANDS[name] if spec is None else spec
         self.work = Path(workdir) / name
         self.work.mkdir(parents=True, exist_ok=True)
         self.rng = np.random.default_rng(seed)
         self.grid = None
         if name == "region":
-            self.grid = self.work / "global.nc"
+            self.grid = Path(grid_file) if grid_file else self.work / "global.nc"
             if not self.grid.exists():
-                proc, _ = _run(_fill(REGION_SOURCE, out=self.grid), self.work)
+                proc, _ = _run(_fill(source or REGION_SOURCE, out=self.grid), self.work)
                 if proc.returncode not in (0, 3):
                     raise RuntimeError(f"global mesh: {proc.stderr[-2000:]}")
         ref = self.work / "ref"
         ref.mkdir(exist_ok=True)
         out = ref / self.spec["out"]
         runs = []
-        for _ in range(2):  # the first run may compile (numba's cache): time the second
+        for _ in range(repeats):  # the first run may compile (numba's cache): time the last
             for p in ref.iterdir():
                 p.unlink()
             proc, seconds = _run(self.args(ref), ref)
@@ -180,9 +182,12 @@ class Harness:
                                    f"{proc.stderr[-2000:]}")
             runs.append(content(out))
         self.seconds = seconds
-        if not same_content(*runs):
+        if not all(same_content(runs[0], r) for r in runs[1:]):
             raise RuntimeError(f"{name}: two uninterrupted runs differ (not reproducible)")
         self.reference = runs[0]
+        if prev_bytes is not None:  # any bytes will do to see whether they survive
+            self.prev_bytes = prev_bytes
+            return
         prev = self.work / "prev"
         prev.mkdir(exist_ok=True)
         self.prev_file = prev / self.spec["out"]
@@ -207,14 +212,15 @@ class Harness:
             return float(self.rng.uniform(0.8, 1.1) * T)
         return float(self.rng.uniform(0.02, 1.1) * T)
 
-    def kill_once(self, k: int) -> dict:
-        """One kill -9 and the rerun; a record of what was found."""
+    def kill_once(self, k: int, *, fraction: float | None = None) -> dict:
+        """One kill -9 (after ``fraction`` of the reference time, default random) and the
+        rerun; a record of what was found."""
         folder = self.work / f"kill{k:03d}"
         shutil.rmtree(folder, ignore_errors=True)
         folder.mkdir()
         out = folder / self.spec["out"]
         out.write_bytes(self.prev_bytes)
-        delay = self._delay()
+        delay = self._delay() if fraction is None else fraction * self.seconds
         proc = self._start(folder)
         try:
             proc.wait(timeout=delay)

@@ -44,6 +44,13 @@ def check_mpas_output_arguments(args: argparse.Namespace) -> list[int] | None:
     out = getattr(args, "out", None)
     if out is not None and Path(out).is_dir():
         raise ValueError(f"--out {out!r} is a folder; give a file name")
+    from ._common import check_output
+
+    # a read-only or missing folder is found now, not after the work
+    if out is not None:
+        check_output(out, "--out")
+    else:
+        check_output(".", "--out (default: the current folder)", folder=True)
     return counts
 
 
