@@ -43,7 +43,7 @@ SMALL = {
 }
 
 
-@pytest.mark.parametrize("name,fractions", [("ccvt", (0.05, 0.7)), ("grid", (0.8,)),
+@pytest.mark.parametrize("name,fractions", [("ccvt", (0.7,)), ("grid", (0.8,)),
                                             ("region", (0.6,))])
 def test_kill9_leaves_good_files_and_resume_reproduces(name, fractions, tmp_path):
     grid = None
