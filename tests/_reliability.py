@@ -81,9 +81,17 @@ def budget(fraction: float = 1.0, *, minimum: int = 10):
 _COUNTS: dict = defaultdict(lambda: defaultdict(int))
 
 
+_RECORDED = [0]
+
+
 def record(routine: str, outcome: str) -> None:
-    """Count one input tried on ``routine`` with ``outcome`` (``"ok"``, ``"refused:Type"``)."""
+    """Count one input tried on ``routine`` with ``outcome`` (``"ok"``, ``"refused:Type"``);
+    the counts are also written every 250 inputs (a long run stopped by a time limit keeps
+    what it counted)."""
     _COUNTS[routine][outcome] += 1
+    _RECORDED[0] += 1
+    if _RECORDED[0] % 250 == 0:
+        _dump_counts()
 
 
 def counts() -> dict:
@@ -95,8 +103,10 @@ def _dump_counts() -> None:
     if not where or not _COUNTS:
         return
     os.makedirs(where, exist_ok=True)
-    with open(os.path.join(where, f"counts-{os.getpid()}.json"), "w") as fh:
+    path = os.path.join(where, f"counts-{os.getpid()}.json")
+    with open(path + ".tmp", "w") as fh:
         json.dump(counts(), fh)
+    os.replace(path + ".tmp", path)  # a run killed mid-write keeps the previous counts
 
 
 atexit.register(_dump_counts)
