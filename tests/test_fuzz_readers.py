@@ -246,3 +246,17 @@ def test_truncated_classic_mesh_is_not_read_as_zeros(tmp_path):
     p.write_bytes(data[:-100])
     with pytest.raises(InputError, match=r"short\.nc.*truncated or corrupt: variable \w+\("):
         read_mpas(p)
+
+
+def test_cell_width_with_a_corrupt_variable_type(tmp_path):
+    """Regression (issue 17, found by the long fuzz run, seed 2024, mutant 629: four bits
+    flipped in cw_f4.nc): netCDF4 raised a bare ValueError on opening ("Variable length
+    strings are only supported for the NETCDF4 format"); now an InputError naming the file."""
+    from sphcvt.errors import InputError
+    from sphcvt.grids import from_netcdf
+
+    jobs = _fuzz.fuzz_files("cellwidth", tmp_path, 630 + 24, seed=2024)
+    path = next(j["path"] for j in jobs if Path(j["path"]).name.startswith("00629-"))
+    assert Path(path).name == "00629-cw_f4.nc"
+    with pytest.raises(InputError, match="00629-cw_f4.nc.*NETCDF4 format"):
+        from_netcdf(path)

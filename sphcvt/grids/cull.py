@@ -50,7 +50,7 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         raise FileNotFoundError(f"mask file {path!r} does not exist")
     try:
         ds = netCDF4.Dataset(path)
-    except (OSError, RuntimeError, UnicodeDecodeError) as exc:
+    except (OSError, RuntimeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise InputError(f"mask file {path!r} is not a NetCDF file ({exc})") from None
     with ds:
         ds.set_auto_mask(False)

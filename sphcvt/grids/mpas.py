@@ -735,7 +735,8 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
     fields = {}
     try:
         ds = netCDF4.Dataset(path, "r")
-    except (OSError, RuntimeError, UnicodeDecodeError) as exc:  # names decoded on opening
+    # a corrupt header: OSError, RuntimeError, ValueError (undecodable names, bad types)
+    except (OSError, RuntimeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise InputError(f"{path!r} is not a readable NetCDF file ({exc})") from None
     try:
         with ds:

@@ -397,7 +397,8 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
 
     try:
         ds = netCDF4.Dataset(path, "r")
-    except (OSError, RuntimeError, UnicodeDecodeError) as exc:  # names decoded on opening
+    # a corrupt header: OSError, RuntimeError, ValueError (undecodable names, bad types)
+    except (OSError, RuntimeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise InputError(f"cell-width file {path!r} is not a readable NetCDF file "
                          f"({getattr(exc, 'strerror', None) or exc})") from None
     with ds:
