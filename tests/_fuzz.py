@@ -676,9 +676,11 @@ def run_jobs(jobs: list[dict], *, workdir: Path, timeout: float = FILE_SECONDS) 
         rf = workdir / "results.jsonl"
         jf.write_text(json.dumps([dict(jobs[i], index=i) for i in todo]))
         rf.write_text("")
-        proc = subprocess.run([sys.executable, "-m", "_fuzz", "worker", str(jf), str(rf),
-                               str(timeout)], env=env, cwd=workdir, capture_output=True,
-                              timeout=timeout * (len(todo) + 5))
+        with open(workdir / "worker.err", "wb") as err:  # a file: a pipe could fill up
+            proc = _watch(subprocess.Popen(
+                [sys.executable, "-m", "_fuzz", "worker", str(jf), str(rf), str(timeout)],
+                env=env, cwd=workdir, stdout=subprocess.DEVNULL, stderr=err), rf,
+                2 * timeout + 30, workdir / "worker.err")
         started = None
         for line in rf.read_text().splitlines():
             rec = json.loads(line)
@@ -687,13 +689,37 @@ def run_jobs(jobs: list[dict], *, workdir: Path, timeout: float = FILE_SECONDS) 
                 started = None
             else:
                 started = rec["index"]
-        if started is not None:  # the worker died on this one
+        if started is not None:  # the worker died on this one (or hung and was killed)
             sig = -proc.returncode if proc.returncode < 0 else proc.returncode
-            done[started] = f"failure:crash (worker exit {proc.returncode}, signal {sig})"
+            what = "hang in compiled code" if proc.stderr == b"(killed: hang)" else "crash"
+            done[started] = f"failure:{what} (worker exit {proc.returncode}, signal {sig})"
         elif proc.returncode != 0 and len(done) < len(jobs):
             raise RuntimeError(f"fuzz worker failed: {proc.stderr.decode()[-2000:]}")
         todo = [i for i in todo if i not in done]
     return [dict(j, outcome=done[i]) for i, j in enumerate(jobs)]
+
+
+class _Done:
+    def __init__(self, returncode, stderr):
+        self.returncode, self.stderr = returncode, stderr
+
+
+def _watch(proc, results: Path, limit: float, errfile: Path) -> _Done:
+    """Wait for the worker; kill it when its results file has not grown for ``limit``
+    seconds (a hang in compiled code, which the worker's own alarm cannot interrupt)."""
+    import time
+
+    last, size = time.monotonic(), -1
+    while proc.poll() is None:
+        time.sleep(0.5)
+        now_size = results.stat().st_size if results.exists() else 0
+        if now_size != size:
+            last, size = time.monotonic(), now_size
+        elif time.monotonic() - last > limit:
+            proc.kill()
+            proc.wait()
+            return _Done(-signal.SIGKILL, b"(killed: hang)")
+    return _Done(proc.returncode, errfile.read_bytes())
 
 
 def _worker(jobs_file: str, results_file: str, timeout: str) -> None:
