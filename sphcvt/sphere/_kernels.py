@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..tessellation.kernels import det3, facet_normal
+from ..tessellation.kernels import _sph_tri_area_split, det3, facet_normal
 from .delaunay import _two_product
 
 __all__ = ["orient_triangles", "voronoi_cells"]
@@ -25,6 +25,11 @@ def _excess_terms(z0, z1, z2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - com
     za = z0 * a0 + z1 * a1 + z2 * a2
     ab = a0 * b0 + a1 * b1 + a2 * b2
     bz = b0 * z0 + b1 * z1 + b2 * z2
+    if za < -0.5 or ab < -0.5 or bz < -0.5:
+        # nearly antipodal corners: den has lost its digits; the subdivided formula of
+        # sph_tri_area, as (cos E/2, sin E/2) so that the fan product stays one formula
+        e = 0.5 * _sph_tri_area_split(z0, z1, z2, a0, a1, a2, b0, b1, b2)
+        return np.sin(e), np.cos(e)
     return det, 1.0 + za + ab + bz
 
 

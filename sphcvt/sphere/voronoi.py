@@ -128,7 +128,7 @@ def validate_sphere_points(
     pts = on_sphere(points, radius=radius, normalize=normalize, name=name,
                     min_count=min_count)
     if check_duplicates:
-        _raise_duplicates(find_duplicates(pts, radius=radius), name)
+        _raise_close_pairs(pts, radius, name)
     # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
     # triangulation.  Test the smallest principal axis of the cloud relative to the radius.
     centred = pts - pts.mean(axis=0)
@@ -155,6 +155,24 @@ def find_duplicates(points: np.ndarray, *, radius: float = 1.0) -> np.ndarray:
     pairs = cKDTree(points).query_pairs(tol.duplicate * radius, output_type="ndarray")
     pairs = np.sort(pairs.reshape(-1, 2).astype(np.int64), axis=1)
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _raise_close_pairs(pts: np.ndarray, radius: float, name: str) -> None:
+    """Refuse duplicates (closer than ``tol.duplicate``) and pairs closer than
+    ``tol.hull_resolution`` (relative), which no spherical diagram of sphcvt resolves."""
+    limit = max(tol.duplicate, tol.hull_resolution)
+    pairs = cKDTree(pts / radius).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
+    if not len(pairs):
+        return
+    _raise_duplicates(find_duplicates(pts, radius=radius), name)
+    d = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1) / radius
+    k = int(np.argmin(d))
+    i, j = sorted(int(x) for x in pairs[k])
+    raise DegenerateInputError(
+        f"{name} rows {i} and {j} are {d[k]:.1e} apart (relative to the radius): closer than "
+        f"the convex hull resolves in double precision (sphcvt.tol.hull_resolution = "
+        f"{tol.hull_resolution:g}; {len(pairs)} such pairs). Merge or separate such "
+        "near-duplicates")
 
 
 def _raise_duplicates(pairs: np.ndarray, name: str = "points") -> None:
@@ -189,6 +207,10 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
 
 
 _NO_NORMALS = np.empty((0, 3))
+
+#: Diagrams whose shortest Delaunay edge is below this multiple of ``tol.hull_resolution``
+#: (or that come from qhull's joggled fallback) have their empty-circle property verified.
+VERIFY_FACTOR = 100.0
 
 
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
@@ -261,15 +283,58 @@ class SphereVoronoi:
             if check_duplicates:  # a clearer diagnosis than a broken triangulation
                 _raise_duplicates(find_duplicates(self.points, radius=self.radius))
             raise
-        if check_duplicates:
-            # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates
-            # show up as short Delaunay edges: no KD-tree is needed on the common path.
-            if self._min_edge2 < tol.duplicate**2:  # smallest Delaunay edge (unit sphere)
-                _raise_duplicates(find_duplicates(self.points, radius=self.radius))
+        # The nearest neighbour of every generator is a Delaunay neighbour, so duplicates and
+        # near-duplicates show up as short Delaunay edges: no KD-tree on the common path.
+        if check_duplicates and self._min_edge2 < tol.duplicate**2:
+            _raise_duplicates(find_duplicates(self.points, radius=self.radius))
+        if self._min_edge2 < tol.hull_resolution**2:
+            self._refuse_close()
+        if self._joggled or self._min_edge2 < (VERIFY_FACTOR * tol.hull_resolution) ** 2:
+            self._verify_delaunay()
 
     # ------------------------------------------------------------------ construction
+    def _edge_lengths_unit(self) -> np.ndarray:
+        u = self.points / self.radius
+        return np.linalg.norm(u[self.edge_cells[:, 0]] - u[self.edge_cells[:, 1]], axis=1)
+
+    def _verify_delaunay(self) -> None:
+        """Check the empty-circle property where the construction may not resolve it.
+
+        Generators closer than ``VERIFY_FACTOR * tol.hull_resolution`` (relative) rise less
+        than d²/2 above their neighbours' plane, near the rounding of the points themselves,
+        and qhull's joggled fallback is the hull of moved points: a Voronoi vertex could then
+        have a generator closer than its own three and cells would overlap.  Every Voronoi
+        vertex is tested (a KD-tree query); a violation beyond the rounding of the
+        circumcentre (~eps / shortest side) is refused, naming the closest pair, instead of
+        returning a wrong diagram.
+        """
+        u = self.points / self.radius
+        tri, V = np.asarray(self.triangles, dtype=np.int64), self._unit_vertices
+        own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
+        side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
+                                  for a, b in ((0, 1), (1, 2), (2, 0))])
+        # a circumcentre moves by ~ (radial rounding of the corners, ~eps) / (shortest side)
+        slack = 1e-13 + 8 * np.finfo(float).eps / np.maximum(side, 1e-300)
+        if self._joggled:
+            slack = slack + 1e-9  # qhull's joggle moves points by up to ~1e-10
+        near, _ = cKDTree(u).query(V, k=1)
+        bad = own - near > slack
+        if bad.any():
+            self._refuse_close(f"; {int(bad.sum())} Voronoi vertices would be wrong")
+
+    def _refuse_close(self, why: str = "") -> None:
+        edge_len = self._edge_lengths_unit()
+        k = int(np.argmin(edge_len))
+        i, j = (int(x) for x in self.edge_cells[k])
+        raise DegenerateInputError(
+            f"points {i} and {j} are {edge_len[k]:.1e} apart (relative to the radius): "
+            f"closer than the convex hull resolves in double precision (sphcvt.tol."
+            f"hull_resolution = {tol.hull_resolution:g}){why}. Merge or separate such "
+            "near-duplicates")
+
     def _build(self) -> None:
         pts = self.points
+        self._joggled = False
         unit = pts if self.radius == 1.0 else pts / self.radius
         try:
             tri, nbr, order, upts = triangulate_unit(unit)
@@ -291,11 +356,16 @@ class SphereVoronoi:
             if len(find_duplicates(self.points, radius=self.radius)):
                 raise DegenerateInputError("duplicate generators")
             hull = _hull(unit, "QJ")
+            self._joggled = True
             tri, nbr, outward, counts = self._orient(hull, unit)
             if (counts < 3).any():
                 missing = np.flatnonzero(counts < 3)[:5].tolist()
+                dist, _ = cKDTree(unit).query(unit[missing], k=2)
                 raise DegenerateInputError(
-                    f"points {missing} are not vertices of the Delaunay triangulation"
+                    f"points {missing} are not vertices of the Delaunay triangulation: the "
+                    f"nearest other generator is {float(dist[:, 1].min()):.1e} away (relative "
+                    f"to the radius), too close for the convex hull to resolve in double "
+                    f"precision. Merge or separate such near-duplicates"
                 )
         return tri, nbr, outward
 
