@@ -257,34 +257,6 @@ class Run:
         self.evaluations += 1
         return self.evaluator.evaluate(points, base=self.ev if base is None else base)
 
-    def lloyd_polish(self, steps: int, *, stall: float = 0.9) -> bool:
-        """Try up to ``steps`` Lloyd steps from the current iterate; accept the first one that
-        meets the stopping rule and return True, else keep the current iterate (the
-        evaluations spent are counted) and return False.
-
-        Near a variable-density CVT the residual r left by a quasi-Newton method is mostly
-        local (cell by cell), which the Lloyd map removes at once, while the method itself
-        keeps moving defects along directions of low curvature: at 472,706 cells of the
-        60-15 km width, 15 Lloyd steps took r_rms from 5.4e-4 to 2.0e-4 where 40 P-L-BFGS
-        steps reached 4.7e-4.  The probe stops early when a step reduces the criterion by
-        less than the factor ``stall``.
-        """
-        from .lloyd import lloyd_step
-
-        ev, value = self.ev, self.stop.value(self.ev)
-        for _ in range(steps):
-            if not self.budget_left():
-                break
-            new = self.evaluate(lloyd_step(ev), base=ev)
-            v = self.stop.value(new)
-            if v <= self.stop.tol:
-                self.accept(new)
-                return True
-            if not v < stall * value:
-                break
-            ev, value = new, v
-        return False
-
     def raise_degree(self) -> bool:
         """Make the quadrature more exact and re-evaluate the current iterate (when the line
         search finds the quadrature energy and gradient inconsistent): first stop

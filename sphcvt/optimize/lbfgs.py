@@ -40,18 +40,8 @@ __all__ = ["lbfgs", "plbfgs"]
 H0_CHOICES = ("scalar", "mass", "laplacian", "hessian")
 
 
-#: the stopping criteria for which a Lloyd polish is tried (the Lloyd map removes the local
-#: residual r; a gradient norm is not what it targets)
-POLISH_CRITERIA = ("r_rms", "r_max")
-#: a polish is tried when the criterion is within this factor of the tolerance ...
-POLISH_FACTOR = 2.0
-#: ... and at least this many iterations after the previous try
-POLISH_EVERY = 10
-
-
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
-                  shift: float, solver, cycles: int, repair: bool, polish: int = 5,
-                  **common) -> CCVTResult:
+                  shift: float, solver, cycles: int, repair: bool, **common) -> CCVTResult:
     memory = positive_int(memory, name="memory", minimum=0)
     if h0 not in H0_CHOICES:
         raise InputError(f"h0 must be one of {H0_CHOICES}, got {h0!r}")
@@ -60,12 +50,8 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
         laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
                      "kind": h0}
     common["evaluator_options"] = _repair_option(common, repair)
-    polish = positive_int(polish, name="polish", minimum=0)
-    run = LineSearchRun(name, points, density, options={"memory": memory, "h0": h0,
-                                                        "polish": polish},
-                        laplacian=laplacian,
-                        counters=("resets", "first_step_accepted", "polish_probes",
-                                  "last_polish", "polished"),
+    run = LineSearchRun(name, points, density, options={"memory": memory, "h0": h0},
+                        laplacian=laplacian, counters=("resets", "first_step_accepted"),
                         **common)
     n, ls, tangent = run.n, run.ls, run.surface.tangent
     S: list[np.ndarray] = []
@@ -142,16 +128,8 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
                 if len(S) > memory:
                     del S[0], Y[0]
             run.accept(new)
-            if (polish and not run.converged and run.stop.criterion in POLISH_CRITERIA
-                    and run.iterations - ls["last_polish"] >= POLISH_EVERY
-                    and run.stop.value(new) <= POLISH_FACTOR * run.stop.tol):
-                ls["last_polish"] = run.iterations
-                ls["polish_probes"] += 1
-                if run.lloyd_polish(polish):
-                    ls["polished"] = 1
-                    break
             run.commit({}, {"S": S, "Y": Y})
-    return run.result(message, {"memory": memory, "h0": h0, "polish": polish},
+    return run.result(message, {"memory": memory, "h0": h0},
                       preconditioner_key="preconditioner")
 
 
@@ -160,8 +138,8 @@ def lbfgs(points, density=None, *, surface=None, radius: float = 1.0,
           callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
           checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS, resume: bool = False,
           memory: int = 7, h0: str = "mass", c1: float = 1e-4, c2: float = 0.9,
-          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
-          polish: int = 5) -> CCVTResult:
+          max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True
+          ) -> CCVTResult:
     """Riemannian L-BFGS(M) for a constrained CVT on a surface (Liu et al. 2009, §4.2).
 
     Parameters
@@ -217,21 +195,13 @@ def lbfgs(points, density=None, *, surface=None, radius: float = 1.0,
     repair : bool
         On the sphere: reuse the previous triangulation by edge flips (default) instead of a
         fresh hull.
-    polish : int
-        With an ``r_rms`` or ``r_max`` criterion: once the criterion is within
-        :data:`POLISH_FACTOR` (2) of the tolerance, and then every :data:`POLISH_EVERY` (10)
-        iterations while it stays there, up to ``polish`` Lloyd steps are tried from the
-        iterate (:meth:`Run.lloyd_polish`); the run ends on the first one that meets the
-        tolerance, otherwise it goes on from the iterate as if nothing had been tried (the
-        evaluations spent count).  0 turns this off.  Gradient-norm criteria never polish.
 
     Returns
     -------
     CCVTResult
         ``info`` has line-search statistics (``first_step_accepted``, ``approximate`` =
         steps accepted on the derivative test within the energy's rounding noise, resets,
-        failures, ``polish_probes``, ``polished`` = 1 when a Lloyd polish ended the run) and
-        the evaluator's counts of repairs, hulls and flips.
+        failures) and the evaluator's counts of repairs, hulls and flips.
     """
     if h0 not in ("mass", "scalar"):
         raise InputError(f"h0 must be 'mass' or 'scalar' for lbfgs, got {h0!r} "
@@ -241,8 +211,7 @@ def lbfgs(points, density=None, *, surface=None, radius: float = 1.0,
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
                          checkpoint_seconds=checkpoint_seconds, resume=resume, memory=memory,
                          h0=h0, update_every=1, shift=1.0, solver=None, cycles=1, c1=c1, c2=c2,
-                         max_linesearch=max_linesearch, repair=repair, energy_tol=energy_tol,
-                         polish=polish)
+                         max_linesearch=max_linesearch, repair=repair, energy_tol=energy_tol)
 
 
 def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
@@ -252,7 +221,7 @@ def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
            resume: bool = False, memory: int = 7, update_every: int = 20, shift: float = 1.0,
            solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float = 0.9,
            max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
-           preconditioner: str = "laplacian", polish: int = 5) -> CCVTResult:
+           preconditioner: str = "laplacian") -> CCVTResult:
     """P-L-BFGS(M, T) with the graph-Laplacian preconditioner (Hateley, Wei & Chen 2015).
 
     As :func:`lbfgs`, with ``H_0 = P A_σ^{-1} P`` where ``A`` is the graph Laplacian of eq. (8)
@@ -264,7 +233,7 @@ def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
     ----------
     points, density, surface, radius, stop, rng, degree, progress, callback, checkpoint,
     checkpoint_every, checkpoint_seconds, resume, memory, c1, c2, max_linesearch, energy_tol,
-    repair, polish :
+    repair :
         As for :func:`lbfgs`.
     update_every : int
         T: iterations between rebuilds of the Laplacian and its solver.
@@ -297,7 +266,7 @@ def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
                          h0=preconditioner,
                          update_every=update_every, shift=shift, solver=solver, cycles=cycles,
                          c1=c1, c2=c2, max_linesearch=max_linesearch, repair=repair,
-                         energy_tol=energy_tol, polish=polish)
+                         energy_tol=energy_tol)
 
 
 def _repair_option(common: dict, repair: bool) -> dict:
