@@ -43,15 +43,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..density import as_density
-from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
+from ..sphere.voronoi import SphereVoronoi
 from .._io import atomic_path
-from .trisk import trisk_weights
 from ..errors import InputError
+from .mpas_fields import CHUNK, DiagramFields, east_north, index_dtype
 
-__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
-           "choose_format", "scale_mesh", "for_target", "default_filename", "TARGETS",
-           "CDF5_MIN_CELLS"]
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "export_mpas", "read_mpas", "east_north",
+           "FIELDS", "MESH_SPEC", "choose_format", "scale_mesh", "for_target", "default_filename",
+           "TARGETS", "CDF5_MIN_CELLS"]
 
 MESH_SPEC = "1.0"
 
@@ -232,52 +231,9 @@ class MPASMesh:
                         attrs=dict(self.attrs))
 
 
-def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cr = np.cross(a, b)
-    return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
-
-
-def _latlon(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lat = np.arctan2(u[:, 2], np.hypot(u[:, 0], u[:, 1]))
-    lon = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2.0 * np.pi)
-    lon = np.where(lon >= 2.0 * np.pi, 0.0, lon)
-    return lat, lon
-
-
-def east_north(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Local unit east and north vectors ``(m, 3)`` at unit points ``u``.
-
-    At a pole (where they are undefined) the limit along the meridian ``lon = atan2(y, x)``
-    is used, i.e. the convention of ``lonEdge``.
-    """
-    lat, lon = _latlon(u)
-    sl, cl = np.sin(lon), np.cos(lon)
-    sp, cp = np.sin(lat), np.cos(lat)
-    east = np.stack([-sl, cl, np.zeros_like(sl)], axis=1)
-    north = np.stack([-sp * cl, -sp * sl, cp], axis=1)
-    return east, north
-
-
-def _pad(ptr: np.ndarray, values: np.ndarray, width: int) -> np.ndarray:
-    """CSR rows -> dense (rows, width) array padded with -1 (integers) or 0 (floats)."""
-    rows = len(ptr) - 1
-    if values.dtype.kind == "f":
-        out = np.zeros((rows, width), dtype=float)
-    else:
-        out = np.full((rows, width), -1, dtype=np.int64)
-    sizes = np.diff(ptr)
-    r = np.repeat(np.arange(rows), sizes)
-    c = np.arange(len(values)) - ptr[r]
-    out[r, c] = values
-    return out
-
-
 def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
-               ellipsoid: bool = False, history: str | None = None) -> MPASMesh:
+               ellipsoid: bool = False, history: str | None = None,
+               chunk: int = CHUNK) -> MPASMesh:
     """All MPAS mesh fields of a spherical Voronoi diagram.
 
     Parameters
@@ -296,115 +252,55 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
         for large grids: pure Python per cell and edge).
     history : str, optional
         The ``history`` attribute (default: who made it and when).
+    chunk : int, optional
+        Rows computed at a time (:class:`~sphcvt.grids.mpas_fields.DiagramFields`); the
+        fields do not depend on it.
 
     Returns
     -------
     MPASMesh
+        Indices int32 (int64 beyond ``2**31 - 1`` elements).  To write a large mesh without
+        holding it, use :func:`export_mpas`.
     """
-    if not isinstance(diagram, SphereVoronoi):
-        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
-    R = diagram.radius
-    X = diagram.points / R
-    V = diagram.unit_vertices
-    tri = diagram.triangles
-    n, ne, nt = diagram.n_cells, diagram.n_edges, diagram.n_vertices
-    ptr = diagram.cell_ptr
-    sizes = diagram.cell_sizes
-    nxt = diagram.next_position
-    cidx = diagram.cell_index
-    max_edges = int(sizes.max())
+    src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
+    dims = {"nCells": src.n_cells, "nEdges": src.n_edges, "nVertices": src.n_vertices}
     f: dict[str, np.ndarray] = {}
-
-    # ---------------------------------------------------------------- coordinates
-    lat, lon = _latlon(X)
-    f["latCell"], f["lonCell"] = lat, lon
-    f["xCell"], f["yCell"], f["zCell"] = (diagram.points[:, i].copy() for i in range(3))
-    f["indexToCellID"] = np.arange(n, dtype=np.int64)
-    c1, c2 = diagram.edge_cells[:, 0], diagram.edge_cells[:, 1]
-    v1, v2 = diagram.edge_vertices[:, 0], diagram.edge_vertices[:, 1]
-    XE = _unit(X[c1] + X[c2])
-    lat, lon = _latlon(XE)
-    f["latEdge"], f["lonEdge"] = lat, lon
-    f["xEdge"], f["yEdge"], f["zEdge"] = (R * XE[:, i] for i in range(3))
-    f["indexToEdgeID"] = np.arange(ne, dtype=np.int64)
-    lat, lon = _latlon(V)
-    f["latVertex"], f["lonVertex"] = lat, lon
-    f["xVertex"], f["yVertex"], f["zVertex"] = (R * V[:, i] for i in range(3))
-    f["indexToVertexID"] = np.arange(nt, dtype=np.int64)
-
-    # ---------------------------------------------------------------- cells
-    f["nEdgesOnCell"] = sizes.astype(np.int64)
-    f["edgesOnCell"] = _pad(ptr, diagram.cell_edges, max_edges)
-    ccw_end = diagram.cell_vertices[nxt]  # counter-clockwise end of each CSR edge
-    f["verticesOnCell"] = _pad(ptr, ccw_end, max_edges)
-    f["cellsOnCell"] = _pad(ptr, diagram.cell_neighbors, max_edges)
-
-    # ---------------------------------------------------------------- edges
-    f["cellsOnEdge"] = np.stack([c1, c2], axis=1).astype(np.int64)
-    f["verticesOnEdge"] = np.stack([v1, v2], axis=1).astype(np.int64)
-    dc = R * _arc(X[c1], X[c2])
-    dv = R * _arc(V[v1], V[v2])
-    f["dcEdge"], f["dvEdge"] = dc, dv
-    normal = _unit(X[c2] - X[c1])  # tangent to the sphere at XE (XE lies on the bisector plane)
-    east, north = east_north(XE)
-    f["angleEdge"] = np.arctan2(np.einsum("ij,ij->i", normal, north),
-                                np.einsum("ij,ij->i", normal, east))
-
-    # ---------------------------------------------------------------- vertices
-    # corner_edge[t, k]: the edge between corner k of triangle t and corner k - 1 (mod 3).
-    corner = np.argmax(tri[diagram.cell_vertices] == cidx[:, None], axis=1)
-    corner_edge = np.empty((nt, 3), dtype=np.int64)
-    corner_edge[diagram.cell_vertices, corner] = diagram.cell_edges
-    eov = corner_edge[:, [1, 2, 0]]  # (p0p1, p1p2, p2p0): counter-clockwise around the vertex
-    cov = tri[:, [1, 2, 0]]  # the cell after each edge, counter-clockwise
-    f["edgesOnVertex"], f["cellsOnVertex"] = eov, cov.astype(np.int64)
-    vt = np.repeat(V, 3, axis=0)
-    xc = X[cov.ravel()]
-    xe_j = XE[eov.ravel()]
-    xe_next = XE[eov[:, [1, 2, 0]].ravel()]
-    kites = spherical_triangle_area(vt, xe_j, xc) + spherical_triangle_area(vt, xc, xe_next)
-    f["kiteAreasOnVertex"] = (R * R) * kites.reshape(nt, 3)
-    f["areaTriangle"] = (R * R) * spherical_triangle_area(X[tri[:, 0]], X[tri[:, 1]], X[tri[:, 2]])
-    f["areaCell"] = diagram.areas.copy()
-
-    # ---------------------------------------------------------------- TRiSK
-    eoe, woe, neoe = trisk_weights(f)
-    f["edgesOnEdge"], f["weightsOnEdge"], f["nEdgesOnEdge"] = eoe, woe, neoe
-
-    # ---------------------------------------------------------------- density
-    if density is None and width is not None:
-        density = width.density()
-    if density is None:
-        f["meshDensity"] = np.ones(n)
-    else:
-        rho = as_density(density)(diagram.points)
-        top = float(rho.max())
-        f["meshDensity"] = rho / top if top > 0 else np.ones(n)
-
-    f["boundaryVertex"] = np.zeros(nt, dtype=np.int64)
-    mesh = MPASMesh(radius=float(R), fields=f)
-    if quality:
-        from .quality import quality_fields
-
-        f.update(quality_fields(mesh))
+    for piece in src.pieces():
+        total = dims[piece.dim]
+        for name, data in piece.fields.items():
+            if name.startswith("_"):
+                continue
+            if piece.start == 0 and piece.stop == total:
+                f[name] = data
+                continue
+            if name not in f:
+                f[name] = np.empty((total,) + data.shape[1:], dtype=data.dtype)
+            f[name][piece.start:piece.stop] = data
+    f = {k: f[k] for k in FIELDS if k in f}
+    mesh = MPASMesh(radius=src.radius, fields=f)
+    del src
     if ellipsoid:
         from .ellipsoid import ellipsoid_metrics
 
         f.update(ellipsoid_metrics(mesh))
+    mesh.attrs = _mesh_attrs(diagram, history)
+    return mesh
+
+
+def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    mesh.attrs = {
+    return {
         "on_a_sphere": "YES",
-        "sphere_radius": float(R),
+        "sphere_radius": float(diagram.radius if radius is None else radius),
         "is_periodic": "NO",
         "mesh_spec": MESH_SPEC,
         "Conventions": "MPAS",
         "source": f"sphcvt {__version__}",
         "file_id": digest,
         "history": history or f"{stamp}: created by sphcvt {__version__} (SCVT, "
-                              f"{n} cells)",
+                              f"{diagram.n_cells} cells)",
     }
-    return mesh
 
 
 # ==================================================================================== file I/O
@@ -414,12 +310,20 @@ def _dims(mesh: MPASMesh) -> dict[str, int]:
             "vertexDegree": 3}
 
 
+def _index_type(dims: dict[str, int]) -> str:
+    """The file type of the index variables: ``i4`` (MPAS's), ``i8`` where a count passes
+    ``2**31 - 1`` (CDF-5 or NetCDF-4 only)."""
+    big = max(int(dims[k]) for k in ("nCells", "nEdges", "nVertices"))
+    return "i4" if index_dtype(big) == np.int32 else "i8"
+
+
 def _var_bytes(dims: dict[str, int], names) -> dict[str, int]:
     """Bytes of each variable of :data:`FIELDS` named in ``names`` for dimension sizes ``dims``."""
     out = {}
+    wide = _index_type(dims) == "i8"
     for name in names:
         vdims, kind, _, _ = FIELDS[name]
-        size = 8 if kind == "f8" else 4
+        size = 8 if kind == "f8" or (kind == "index" and wide) else 4
         for d in vdims:
             size *= int(dims[d])
         out[name] = size
@@ -554,8 +458,6 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     dict
         The check report (empty when ``check`` is false).
     """
-    import netCDF4
-
     if not isinstance(mesh, MPASMesh):
         raise TypeError(f"mesh must be an MPASMesh, got {type(mesh).__name__}")
     from .invariants import check_before_write
@@ -564,45 +466,181 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     dims = _dims(mesh)
     if format == "auto":
         format = choose_format(dims, mesh.fields)
-    nc_int = "i4"
+    names = [n for n in FIELDS if n in mesh.fields]
     with atomic_path(path, suffix=".nc") as tmp:
-        ds = _one_define_phase_dataset()(tmp, "w", format=format)
-        variables = {}
-        try:
-            ds.set_fill_off()  # every variable is written whole: no pre-fill pass
-            _DEFINING.add(id(ds))  # one define phase (see _one_define_phase_dataset)
-            ds._redef()
-            for name, size in dims.items():
-                ds.createDimension(name, size)
-            ds.createDimension("Time", None)
-            for key, value in mesh.attrs.items():
-                ds.setncattr(key, value)
-            names = [n for n in FIELDS if n in mesh.fields]
+        with _mesh_file(tmp, format, dims, mesh.attrs, names) as variables:
             for name in names:
-                vdims, kind, units, long_name = FIELDS[name]
-                var = ds.createVariable(name, "f8" if kind == "f8" else nc_int, vdims)
-                var.units = units
-                var.long_name = long_name
-                variables[name] = var
-            _DEFINING.discard(id(ds))
-            ds._enddef()
-            for name in names:
-                kind = FIELDS[name][1]
-                data = mesh.fields[name]
-                if kind == "index":
-                    variables[name][:] = (np.asarray(data) + 1).astype(np.int32)  # -1 -> 0
-                elif kind == "i4":
-                    variables[name][:] = np.asarray(data).astype(np.int32)
-                else:
-                    variables[name][:] = np.asarray(data, dtype=float)
-        finally:
-            _DEFINING.discard(id(ds))
-            if ds.isopen():
-                ds.close()
-            variables.clear()
-            with _quiet_dealloc():
-                del ds
+                _put(variables[name], name, mesh.fields[name])
     return report
+
+
+def _put(var, name: str, data, start: int | None = None, stop: int | None = None) -> None:
+    """Write rows ``start:stop`` (default all) of variable ``name`` in the file's type and
+    convention (indices 1-based, ``0`` padding)."""
+    kind = FIELDS[name][1]
+    data = np.asarray(data)
+    if kind == "index":
+        values = np.add(data, 1, dtype=var.dtype)  # -1 -> 0
+    elif kind == "i4":
+        values = data.astype(np.int32, copy=False)
+    else:
+        values = data.astype(float, copy=False)
+    if start is None:
+        var[:] = values
+    else:
+        var[start:stop] = values
+
+
+@contextlib.contextmanager
+def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: list[str]):
+    """A new MPAS mesh file with its dimensions, attributes and variables defined in one
+    define phase, fill off; yields ``name -> variable`` (closed on exit)."""
+    nc_int = _index_type(dims)
+    ds = _one_define_phase_dataset()(tmp, "w", format=format)
+    variables = {}
+    try:
+        ds.set_fill_off()  # every variable is written whole: no pre-fill pass
+        _DEFINING.add(id(ds))  # one define phase (see _one_define_phase_dataset)
+        ds._redef()
+        for name, size in dims.items():
+            ds.createDimension(name, size)
+        ds.createDimension("Time", None)
+        for key, value in attrs.items():
+            ds.setncattr(key, value)
+        for name in names:
+            vdims, kind, units, long_name = FIELDS[name]
+            var = ds.createVariable(name, {"f8": "f8", "i4": "i4"}.get(kind, nc_int), vdims)
+            var.units = units
+            var.long_name = long_name
+            variables[name] = var
+        _DEFINING.discard(id(ds))
+        ds._enddef()
+        yield variables
+    finally:
+        _DEFINING.discard(id(ds))
+        if ds.isopen():
+            ds.close()
+        variables.clear()
+        with _quiet_dealloc():
+            del ds
+
+
+def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None, width=None,
+                quality: bool = True, history: str | None = None, check: bool = True,
+                format: str = "auto", target: str | None = None, report: bool = True,
+                residuals: bool = True, chunk: int = CHUNK) -> dict:
+    """Compute the MPAS mesh of a diagram and write it, piece by piece, without holding it.
+
+    The file is the one ``write_mpas(for_target(build_mesh(diagram, ...), target), path)``
+    writes, byte for byte, but each group of fields is computed in pieces of ``chunk`` rows
+    (:class:`~sphcvt.grids.mpas_fields.DiagramFields`), written and dropped: beyond the
+    diagram the export holds ~0.3 kB per cell (what the later groups need, the checks' and
+    the quality report's parts) instead of the whole mesh (~1.5 kB per cell in memory, more
+    with the temporaries).  The invariants of :func:`sphcvt.grids.invariants.check_invariants`
+    are checked on the pieces as they are written (an index out of range stops at once) and
+    the file is renamed into place only when every check passed; on failure
+    :class:`~sphcvt.grids.invariants.MeshInvariantError` is raised and nothing is left at
+    ``path``.  With ``target="atmosphere"`` the lengths and areas are scaled to the unit sphere
+    as they are written (:func:`scale_mesh`); the checks run on the mesh before scaling.
+
+    Parameters
+    ----------
+    diagram : SphereVoronoi
+        The grid.
+    path : str or path
+        Output file.
+    density, width, quality, history :
+        As :func:`build_mesh`.
+    check : bool, optional
+        Check the invariants (raise on failure).
+    format : str, optional
+        ``"auto"`` (:func:`choose_format`) or a netCDF4 format name.  NetCDF-4 (HDF5) files
+        depend on the order the variables are written in, so for those the mesh is built whole
+        and written by :func:`write_mpas` (same file, no memory saving).
+    target : {None, "atmosphere", "ocean"}
+        As :func:`for_target`.
+    report : bool, optional
+        Also return the quality report (:func:`sphcvt.grids.quality.quality_report`, computed
+        from the same pieces).
+    residuals : bool, optional
+        Include the centroidal residuals in the quality report (one energy evaluation).
+    chunk : int, optional
+        Rows per piece (the file does not depend on it).
+
+    Returns
+    -------
+    dict
+        ``out`` (the path), ``format``, ``nCells``, ``sphere_radius`` (as written),
+        ``invariants`` (the check report, empty when ``check`` is false) and ``quality`` (the
+        quality report, or None).
+    """
+    from .invariants import InvariantChecks, MeshInvariantError
+    from .quality import QualityParts, finish_quality_report, quality_report
+
+    if target is not None and target not in TARGETS:
+        raise InputError(f"target must be one of {TARGETS}, got {target!r}")
+    if not isinstance(diagram, SphereVoronoi):
+        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    R = float(diagram.radius)
+    if format in ("NETCDF4", "NETCDF4_CLASSIC"):
+        mesh = build_mesh(diagram, density=density, width=width, quality=quality,
+                          history=history, chunk=chunk)
+        out_mesh = for_target(mesh, target)
+        inv = write_mpas(out_mesh, path, check=check, format=format)
+        qrep = (quality_report(mesh, width=width, density=density, diagram=diagram,
+                               residuals=residuals) if report else None)
+        return {"out": str(path), "format": format, "nCells": mesh.n_cells,
+                "sphere_radius": out_mesh.radius, "invariants": inv, "quality": qrep}
+    src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
+    dims = src.dims
+    names = [n for n in FIELDS if n in src.names]
+    if format == "auto":
+        format = choose_format(dims, names)
+    radius = 1.0 if target == "atmosphere" else R
+    r = radius / R
+    attrs = _mesh_attrs(diagram, history, radius=radius)
+    checks = parts = None
+    if check:
+        checks = InvariantChecks(n_cells=src.n_cells, n_edges=src.n_edges,
+                                 n_vertices=src.n_vertices, radius=R,
+                                 cells_on_edge=diagram.edge_cells,
+                                 vertices_on_edge=diagram.edge_vertices,
+                                 cell_xyz=diagram.points, vertex_xyz=diagram.vertices,
+                                 dc=src.dc, dv=src.dv, area_cell=diagram.areas)
+    if report:
+        h = width.at_points(diagram.points) if width is not None else None
+        parts = QualityParts(sizes=src.sizes, n_edges=src.n_edges, n_vertices=src.n_vertices,
+                             radius=R, X=src.X, dc=src.dc, dv=src.dv, width_at_cells=h)
+    inv: dict = {}
+    with atomic_path(path, suffix=".nc") as tmp:
+        with _mesh_file(tmp, format, dims, attrs, names) as variables:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                for piece in src.pieces(partner=check):
+                    for name, data in piece.fields.items():
+                        if name in variables:
+                            if r != 1.0 and name in _LENGTHS:
+                                data = data * r
+                            elif r != 1.0 and name in _AREAS:
+                                data = data * (r * r)
+                            _put(variables[name], name, data, piece.start, piece.stop)
+                    if checks is not None:
+                        checks.feed(piece)
+                    if parts is not None:
+                        parts.feed(piece)
+                if checks is not None:
+                    inv = checks.finish(edges_on_vertex=src.edges_on_vertex)
+            if checks is not None and not inv["all_ok"]:
+                failed = {k: v for k, v in inv.items() if isinstance(v, dict) and not v["ok"]}
+                raise MeshInvariantError(f"mesh invariants failed: {failed}")
+    n = src.n_cells
+    qrep = None
+    del checks, src
+    if parts is not None:
+        qrep = finish_quality_report(parts.report(), mesh_points=diagram.points, radius=R,
+                                     width=width, density=density, diagram=diagram,
+                                     residuals=residuals, width_gradient=parts.gradient)
+    return {"out": str(path), "format": format, "nCells": n, "sphere_radius": radius,
+            "invariants": inv, "quality": qrep}
 
 
 #: ids of datasets in their single define phase

@@ -27,7 +27,8 @@ from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .._io import atomic_write_json
 
 __all__ = ["quality_fields", "triangle_angles", "quality_report", "write_quality_json",
-           "mpas_verdict", "MPAS_LIMITS"]
+           "mpas_verdict", "MPAS_LIMITS", "cell_quality", "triangle_quality", "QualityParts",
+           "finish_quality_report"]
 
 #: What an MPAS mesh is expected to meet (rules of thumb of the MPAS community, not a formal
 #: specification; quasi-uniform SCVTs meet them with room to spare: cellQuality >= 0.60,
@@ -77,6 +78,58 @@ def triangle_angles(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.stack([angle(a, b, c), angle(b, c, a), angle(c, a, b)], axis=1)
 
 
+def cell_quality(n_edges_on_cell, edges_on_cell, dv, dc) -> tuple[np.ndarray, np.ndarray]:
+    """``cellQuality`` and ``gridSpacing`` of rows of cells.
+
+    Parameters
+    ----------
+    n_edges_on_cell : (k,) int
+    edges_on_cell : (k, maxEdges) int
+        0-based, padding beyond ``n_edges_on_cell``.
+    dv, dc : (nEdges,) float
+        ``dvEdge`` and ``dcEdge`` of the whole mesh.
+    """
+    eoc = edges_on_cell
+    used = np.arange(eoc.shape[1])[None, :] < n_edges_on_cell[:, None]
+    safe = np.where(used, eoc, 0)
+    dvc = dv[safe]
+    dcc = dc[safe]
+    dvmax = np.where(used, dvc, -np.inf).max(axis=1)
+    dvmin = np.where(used, dvc, np.inf).min(axis=1)
+    cell_q = np.where(dvmax > 0, dvmin / np.where(dvmax > 0, dvmax, 1.0), 0.0)
+    spacing = np.where(used, dcc, 0.0).sum(axis=1) / n_edges_on_cell
+    return cell_q, spacing
+
+
+def triangle_quality(edges_on_vertex, cells_on_vertex, dc, X):
+    """``triangleQuality``, ``triangleAngleQuality``, ``obtuseTriangle`` and the spherical
+    angles ``(k, 3)`` of rows of Delaunay triangles.
+
+    Parameters
+    ----------
+    edges_on_vertex, cells_on_vertex : (k, 3) int
+    dc : (nEdges,) float
+        ``dcEdge`` of the whole mesh.
+    X : (nCells, 3) float
+        Unit cell centres.
+    """
+    dct = dc[edges_on_vertex]
+    tri_q = dct.min(axis=1) / dct.max(axis=1)
+    cov = cells_on_vertex
+    ang = triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]])
+    amax = ang.max(axis=1)
+    return tri_q, ang.min(axis=1) / amax, (amax > np.pi / 2).astype(np.int32), ang
+
+
+#: rows per piece of the quality computations on a mesh in memory
+_ROWS = 1 << 16
+
+
+def _ranges(total: int, rows: int = _ROWS):
+    for a in range(0, total, rows):
+        yield a, min(a + rows, total)
+
+
 def quality_fields(mesh) -> dict:
     """cellQuality, gridSpacing, triangleQuality, triangleAngleQuality, obtuseTriangle.
 
@@ -90,27 +143,154 @@ def quality_fields(mesh) -> dict:
     dict of str -> ndarray
     """
     f = mesh.fields
-    eoc = f["edgesOnCell"]
-    used = np.arange(eoc.shape[1])[None, :] < f["nEdgesOnCell"][:, None]
-    safe = np.where(used, eoc, 0)
-    dv = f["dvEdge"][safe]
-    dc = f["dcEdge"][safe]
-    dvmax = np.where(used, dv, -np.inf).max(axis=1)
-    dvmin = np.where(used, dv, np.inf).min(axis=1)
-    cell_q = np.where(dvmax > 0, dvmin / np.where(dvmax > 0, dvmax, 1.0), 0.0)
-    spacing = np.where(used, dc, 0.0).sum(axis=1) / f["nEdgesOnCell"]
-    dct = f["dcEdge"][f["edgesOnVertex"]]
-    tri_q = dct.min(axis=1) / dct.max(axis=1)
+    n, nv = mesh.n_cells, mesh.n_vertices
+    out = {"cellQuality": np.empty(n), "gridSpacing": np.empty(n),
+           "triangleQuality": np.empty(nv), "triangleAngleQuality": np.empty(nv),
+           "obtuseTriangle": np.empty(nv, dtype=np.int32)}
+    dv, dc = f["dvEdge"], f["dcEdge"]
+    for a, b in _ranges(n):
+        out["cellQuality"][a:b], out["gridSpacing"][a:b] = cell_quality(
+            f["nEdgesOnCell"][a:b], f["edgesOnCell"][a:b], dv, dc)
     X = mesh.cell_xyz / mesh.radius
-    cov = f["cellsOnVertex"]
-    ang = triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]])
-    return {
-        "cellQuality": cell_q,
-        "gridSpacing": spacing,
-        "triangleQuality": tri_q,
-        "triangleAngleQuality": ang.min(axis=1) / ang.max(axis=1),
-        "obtuseTriangle": (ang.max(axis=1) > np.pi / 2).astype(np.int64),
-    }
+    for a, b in _ranges(nv):
+        (out["triangleQuality"][a:b], out["triangleAngleQuality"][a:b],
+         out["obtuseTriangle"][a:b], _) = triangle_quality(
+            f["edgesOnVertex"][a:b], f["cellsOnVertex"][a:b], dc, X)
+    return out
+
+
+class QualityParts:
+    """The per-element parts of :func:`quality_report`, gathered piece by piece.
+
+    :meth:`feed` takes the rows of one group of fields (a
+    :class:`~sphcvt.grids.mpas_fields.Piece`: ``edges``, ``cells`` or ``vertices``; every row
+    once, in any order); :meth:`report` gives the report's mesh part.  Keeps 8 bytes per cell,
+    vertex and edge for the quantiles (cellQuality, gridSpacing, triangleQuality,
+    triangleAngleQuality, dvEdge / dcEdge).
+
+    Parameters
+    ----------
+    sizes : (nCells,) int
+        ``nEdgesOnCell``.
+    n_edges, n_vertices : int
+    radius : float
+        Sphere radius (m).
+    X : (nCells, 3) float
+        Unit cell centres.
+    dc, dv : (nEdges,) float
+        ``dcEdge`` and ``dvEdge`` (used where a piece lacks the quality fields).
+    width_at_cells : (nCells,) float, optional
+        Target width (km) at the cell centres, for ``width_gradient_max``.
+    """
+
+    def __init__(self, *, sizes, n_edges: int, n_vertices: int, radius: float, X, dc, dv,
+                 width_at_cells=None) -> None:
+        self.sizes = np.asarray(sizes)
+        self.defect = self.sizes != 6
+        n = len(self.sizes)
+        self.n_edges, self.n_vertices, self.radius, self.X = n_edges, n_vertices, radius, X
+        self.dc, self.dv = dc, dv
+        self.h = width_at_cells
+        self.cq, self.spacing = np.empty(n), np.empty(n)
+        self.tq, self.taq = np.empty(n_vertices), np.empty(n_vertices)
+        self.ratio = np.empty(n_edges)
+        self.area_min, self.area_max = np.inf, -np.inf
+        self.dc_min, self.dc_max = np.inf, -np.inf
+        self.ang_min, self.ang_max = np.inf, -np.inf
+        self.obtuse = self.outside = self.low = self.low_near = 0
+        self.gradient: float | None = None
+
+    def feed(self, piece) -> None:
+        """Rows ``piece.start:piece.stop`` of a group of fields (other groups are ignored).
+        Quality fields the piece holds are taken as they are (a file's may follow MPAS-Tools'
+        definitions); missing ones are computed."""
+        f, a, b = piece.fields, piece.start, piece.stop
+        if piece.group == "cells":
+            if "cellQuality" in f and "gridSpacing" in f:
+                cq, gs = f["cellQuality"], f["gridSpacing"]
+            else:
+                cq, gs = cell_quality(f["nEdgesOnCell"], f["edgesOnCell"], self.dv, self.dc)
+            self._cells(a, b, cq, gs, f["areaCell"], f["cellsOnCell"])
+        elif piece.group == "edges":
+            self._edges(a, b, f["dcEdge"], f["dvEdge"], f["cellsOnEdge"])
+        elif piece.group == "vertices":
+            cov = f["cellsOnVertex"]
+            if "_angles" in f:
+                tq, taq, ob, ang = (f["triangleQuality"], f["triangleAngleQuality"],
+                                    f["obtuseTriangle"], f["_angles"])
+            else:
+                tq, taq, ob, ang = triangle_quality(f["edgesOnVertex"], cov, self.dc, self.X)
+                tq = f.get("triangleQuality", tq)
+                taq = f.get("triangleAngleQuality", taq)
+                ob = f.get("obtuseTriangle", ob)
+            V = np.stack([f["xVertex"], f["yVertex"], f["zVertex"]], axis=1) / self.radius
+            self._vertices(a, b, cov, V, tq, taq, ang, ob)
+
+    def _cells(self, a, b, cell_q, spacing, area, cells_on_cell) -> None:
+        self.cq[a:b], self.spacing[a:b] = cell_q, spacing
+        self.area_min = min(self.area_min, float(np.min(area)))
+        self.area_max = max(self.area_max, float(np.max(area)))
+        low = np.asarray(cell_q) < MPAS_LIMITS["cellQuality_min"]
+        coc = np.asarray(cells_on_cell)
+        defect = self.defect
+        near = defect[a:b] | (np.where(coc >= 0, defect[np.where(coc >= 0, coc, 0)],
+                                       False)).any(axis=1)
+        self.low += int(low.sum())
+        self.low_near += int((low & near).sum())
+
+    def _edges(self, a, b, dc, dv, cells_on_edge) -> None:
+        dc = np.asarray(dc, dtype=float)
+        self.ratio[a:b] = np.asarray(dv, dtype=float) / dc
+        self.dc_min = min(self.dc_min, float(dc.min()))
+        self.dc_max = max(self.dc_max, float(dc.max()))
+        if self.h is not None:
+            coe = np.asarray(cells_on_edge)
+            ok = (coe >= 0).all(axis=1)
+            if ok.any():
+                dh = np.abs(self.h[coe[ok, 0]] - self.h[coe[ok, 1]])
+                g = float(np.max(dh / (dc[ok] / 1000.0)))
+                self.gradient = g if self.gradient is None else max(self.gradient, g)
+
+    def _vertices(self, a, b, cov, V, tri_q, tri_angle_q, angles, obtuse) -> None:
+        self.tq[a:b] = tri_q
+        self.taq[a:b] = tri_angle_q
+        self.ang_min = min(self.ang_min, float(angles.min()))
+        self.ang_max = max(self.ang_max, float(angles.max()))
+        self.obtuse += int(np.sum(obtuse))
+        X = self.X
+        p, q, r = X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]]
+        inside = np.stack([spherical_triangle_area(V, p, q), spherical_triangle_area(V, q, r),
+                           spherical_triangle_area(V, r, p)], axis=1)
+        self.outside += int((inside.min(axis=1) < 0).sum())
+
+    def report(self) -> dict:
+        """The mesh part of the report (every row fed)."""
+        sizes = self.sizes
+        hist = np.bincount(sizes)
+        rep = {
+            "nCells": int(len(sizes)),
+            "nEdges": int(self.n_edges),
+            "nVertices": int(self.n_vertices),
+            "sphere_radius_m": self.radius,
+            "cellQuality": _stats(self.cq),
+            "triangleQuality": _stats(self.tq),
+            "triangleAngleQuality": _stats(self.taq),
+            "max_triangle_angle_deg": float(np.degrees(self.ang_max)),
+            "min_triangle_angle_deg": float(np.degrees(self.ang_min)),
+            "obtuse_triangles": int(self.obtuse),
+            "circumcentre_outside_triangles": int(self.outside),
+            "hexagon_share": float(np.mean(sizes == 6)),
+            "polygons": {str(k): int(v) for k, v in enumerate(hist) if v},
+            "area_ratio_max_min": float(self.area_max / self.area_min),
+            "dcEdge_ratio_max_min": float(self.dc_max / self.dc_min),
+            "gridSpacing_km": {k: v / 1000.0 for k, v in _stats(self.spacing).items()},
+        }
+        rep["dvEdge_over_dcEdge"] = _stats(self.ratio)
+        rep["short_edges"] = int(np.sum(self.ratio < MPAS_LIMITS["dvEdge_over_dcEdge_min"]))
+        rep["defects"] = int(np.sum(sizes != 6))
+        rep["low_quality_cells"] = int(self.low)
+        rep["low_quality_cells_at_defects"] = int(self.low_near)
+        return rep
 
 
 def quality_report(mesh, *, width=None, density=None, diagram: SphereVoronoi | None = None,
@@ -131,77 +311,52 @@ def quality_report(mesh, *, width=None, density=None, diagram: SphereVoronoi | N
     residuals : bool, optional
         Compute r_max / r_rms (one energy evaluation).
     """
+    from .mpas_fields import Piece
+
     f = mesh.fields
-    q = {k: f[k] for k in ("cellQuality", "gridSpacing", "triangleQuality",
-                           "triangleAngleQuality", "obtuseTriangle") if k in f}
-    if len(q) < 5:
-        q = quality_fields(mesh)
-    sizes = np.asarray(f["nEdgesOnCell"])
-    hist = np.bincount(sizes)
-    area = f["areaCell"]
-    X = mesh.cell_xyz / mesh.radius
-    V = mesh.vertex_xyz / mesh.radius
-    cov = f["cellsOnVertex"]
-    a, b, c = X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]]
-    inside = np.stack([spherical_triangle_area(V, a, b), spherical_triangle_area(V, b, c),
-                       spherical_triangle_area(V, c, a)], axis=1)
-    ang = triangle_angles(a, b, c)
-    rep = {
-        "nCells": mesh.n_cells,
-        "nEdges": mesh.n_edges,
-        "nVertices": mesh.n_vertices,
-        "sphere_radius_m": mesh.radius,
-        "cellQuality": _stats(q["cellQuality"]),
-        "triangleQuality": _stats(q["triangleQuality"]),
-        "triangleAngleQuality": _stats(q["triangleAngleQuality"]),
-        "max_triangle_angle_deg": float(np.degrees(ang.max())),
-        "min_triangle_angle_deg": float(np.degrees(ang.min())),
-        "obtuse_triangles": int(np.sum(q["obtuseTriangle"])),
-        "circumcentre_outside_triangles": int((inside.min(axis=1) < 0).sum()),
-        "hexagon_share": float(np.mean(sizes == 6)),
-        "polygons": {str(k): int(v) for k, v in enumerate(hist) if v},
-        "area_ratio_max_min": float(area.max() / area.min()),
-        "dcEdge_ratio_max_min": float(f["dcEdge"].max() / f["dcEdge"].min()),
-        "gridSpacing_km": {k: v / 1000.0 for k, v in _stats(q["gridSpacing"]).items()},
-    }
-    ratio = np.asarray(f["dvEdge"], dtype=float) / np.asarray(f["dcEdge"], dtype=float)
-    rep["dvEdge_over_dcEdge"] = _stats(ratio)
-    rep["short_edges"] = int(np.sum(ratio < MPAS_LIMITS["dvEdge_over_dcEdge_min"]))
-    rep["defects"] = int(np.sum(sizes != 6))
-    low = np.asarray(q["cellQuality"]) < MPAS_LIMITS["cellQuality_min"]
-    defect = sizes != 6
-    coc = np.asarray(f["cellsOnCell"])
-    near = defect | (np.where(coc >= 0, defect[np.where(coc >= 0, coc, 0)], False)).any(axis=1)
-    rep["low_quality_cells"] = int(low.sum())
-    rep["low_quality_cells_at_defects"] = int((low & near).sum())
+    n, ne, nv = mesh.n_cells, mesh.n_edges, mesh.n_vertices
+    h = width.at_points(mesh.cell_xyz) if width is not None else None
+    parts = QualityParts(sizes=f["nEdgesOnCell"], n_edges=ne, n_vertices=nv,
+                         radius=mesh.radius, X=mesh.cell_xyz / mesh.radius, dc=f["dcEdge"],
+                         dv=f["dvEdge"], width_at_cells=h)
+    stored = all(k in f for k in ("cellQuality", "gridSpacing", "triangleQuality",
+                                  "triangleAngleQuality", "obtuseTriangle"))
+    groups = (("cells", n, ("nEdgesOnCell", "edgesOnCell", "areaCell", "cellsOnCell")
+               + (("cellQuality", "gridSpacing") if stored else ())),
+              ("edges", ne, ("dcEdge", "dvEdge", "cellsOnEdge")),
+              ("vertices", nv, ("edgesOnVertex", "cellsOnVertex", "xVertex", "yVertex",
+                                "zVertex") + (("triangleQuality", "triangleAngleQuality",
+                                              "obtuseTriangle") if stored else ())))
+    for group, total, names in groups:
+        for a, b in _ranges(total):
+            parts.feed(Piece(group, "", a, b, {k: f[k][a:b] for k in names}))
+    return finish_quality_report(parts.report(), mesh_points=mesh.cell_xyz, radius=mesh.radius,
+                                 width=width, density=density, diagram=diagram,
+                                 residuals=residuals, width_gradient=parts.gradient)
+
+
+def finish_quality_report(rep: dict, *, mesh_points, radius: float, width=None, density=None,
+                          diagram: SphereVoronoi | None = None, residuals: bool = True,
+                          width_gradient: float | None = None) -> dict:
+    """Add to the mesh part of a report (:meth:`QualityParts.report`) the centroidal
+    residuals, the achieved-vs-target width and the verdict (see :func:`quality_report`)."""
     need_diagram = residuals or width is not None
     if need_diagram and diagram is None:
-        diagram = SphereVoronoi(mesh.cell_xyz, radius=mesh.radius, check_duplicates=False)
+        diagram = SphereVoronoi(mesh_points, radius=radius, check_duplicates=False)
     if residuals:
         from ..sphere.energy import evaluate
 
         rho = density if density is not None else (width.density() if width is not None else None)
-        ev = evaluate(diagram.points, rho, radius=mesh.radius, diagram=diagram)
+        ev = evaluate(diagram.points, rho, radius=radius, diagram=diagram)
         rep["r_max"] = ev.r_max
         rep["r_rms"] = ev.r_rms
     if width is not None:
         from .resolution import resolution_report
 
         rep["cell_width"] = resolution_report(diagram, width)
-        rep["width_gradient_max"] = _width_gradient(mesh, width)
+        rep["width_gradient_max"] = 0.0 if width_gradient is None else float(width_gradient)
     rep["verdict"] = mpas_verdict(rep, variable=width is not None and not width.constant)
     return rep
-
-
-def _width_gradient(mesh, width) -> float:
-    """Steepest change of the target width between neighbouring cells: max |Δh| / dcEdge."""
-    f = mesh.fields
-    h = width.at_points(mesh.cell_xyz)
-    coe = np.asarray(f["cellsOnEdge"])
-    ok = (coe >= 0).all(axis=1)
-    dh = np.abs(h[coe[ok, 0]] - h[coe[ok, 1]])
-    dc = np.asarray(f["dcEdge"], dtype=float)[ok] / 1000.0
-    return float(np.max(dh / dc)) if len(dc) else 0.0
 
 
 def mpas_verdict(rep: dict, *, variable: bool = False, limits: dict | None = None) -> dict:
