@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from pathlib import Path
 
@@ -210,12 +211,62 @@ def check_arguments(args: argparse.Namespace) -> None:
                   (args.checkpoint, "--checkpoint", {}))
 
 
+def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
+    """Write the grid's file(s); the invariant report and the quality report.
+
+    MPAS files are written piece by piece from the diagram (:func:`sphcvt.grids.mpas.export_mpas`:
+    the mesh is never held whole, ~0.3 kB per cell beyond the diagram); ``--ellipsoid``
+    (geographiclib on the whole mesh) and the SCRIP / UGRID writers build the mesh in memory.
+    """
+    from ..grids import build_mesh, quality_report, write_scrip, write_ugrid
+    from ..grids.mpas import cell_graph_mesh, export_mpas, release_memory
+    from ._mpas_out import _FORMATS, graph_name
+
+    history = f"sphcvt grid ({width.name}, {grid.report['method']})"
+    if args.format == "mpas" and not args.ellipsoid:
+        n = grid.diagram.n_cells
+        out = args.out
+        if out is None:
+            out = (f"x1.{n}.grid.nc" if args.target == "atmosphere" else "base_mesh.nc"
+                   if args.target == "ocean" else "mesh.nc")
+        res = export_mpas(grid.diagram, out, width=width, history=history,
+                          format=_FORMATS[args.netcdf_format], target=args.target)
+        release_memory()
+        invariants, quality = res["invariants"], res["quality"]
+        if args.target or counts or args.netcdf_format != "auto":
+            mpas_out = {"out": str(out), "target": args.target, "nCells": n,
+                        "sphere_radius": res["sphere_radius"],
+                        "checks_ok": bool(invariants.get("all_ok", True))}
+            if counts:
+                from ..grids.partition import write_partitions
+
+                folder = os.path.dirname(os.path.abspath(out))
+                mpas_out["partitions"] = write_partitions(
+                    cell_graph_mesh(grid.diagram), folder, counts,
+                    graph_name=graph_name(out, args.target))
+                mpas_out["graph"] = mpas_out["partitions"]["graph"]
+            invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+        return invariants, quality
+    mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid, history=history)
+    writer = {"mpas": None, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
+    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
+        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
+        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+    elif args.format == "mpas":
+        from ..grids import write_mpas
+
+        invariants = write_mpas(mesh, args.out)
+    else:
+        invariants = writer(mesh, args.out)
+    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    return invariants, quality
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     check_arguments(args)  # cheap checks first: a typo costs no imports
 
-    from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
-                         write_ugrid)
+    from ..grids import generate_grid
     from .._io import atomic_write_json
     from ..grids.resolution import MPAS_EARTH_RADIUS, estimate_cell_count
     from ..optimize import METHODS, StopRule
@@ -249,19 +300,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     t1 = time.perf_counter()
-    mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid,
-                      history=f"sphcvt grid ({width.name}, {grid.report['method']})")
-    writer = {"mpas": write_mpas, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
-    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
-        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
-        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
-    else:
-        invariants = writer(mesh, args.out)
-    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    invariants, quality = _export(args, grid, width, counts)
     if args.quality:
         atomic_write_json(args.quality, quality)
     summary = {
-        "out": str(Path(args.out)),
+        "out": str(Path(args.out)) if args.out is not None else invariants["mpas_outputs"]["out"],
         "format": args.format,
         "generation": grid.report,
         "invariants_ok": bool(invariants.get("all_ok", False)),

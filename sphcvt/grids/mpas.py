@@ -287,6 +287,35 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
     return mesh
 
 
+def cell_graph_mesh(diagram: SphereVoronoi) -> MPASMesh:
+    """An :class:`MPASMesh` holding only the cell graph of a diagram (``nEdgesOnCell``,
+    ``cellsOnCell``, ``areaCell``): what :func:`sphcvt.grids.partition.write_partitions` reads,
+    at ~40 B per cell instead of the whole mesh."""
+    from .mpas_fields import _pad
+
+    itype = index_dtype(diagram.n_cells, diagram.n_edges, diagram.n_vertices)
+    sizes = diagram.cell_sizes
+    coc = _pad(diagram.cell_ptr, diagram.cell_neighbors, int(sizes.max()), itype)
+    return MPASMesh(radius=float(diagram.radius),
+                    fields={"nEdgesOnCell": sizes.astype(itype), "cellsOnCell": coc,
+                            "areaCell": diagram.areas})
+
+
+def release_memory() -> None:
+    """Hand memory freed by the last large computation back to the operating system
+    (glibc's ``malloc_trim``; elsewhere a no-op).  NumPy's row pieces of a few MB come from the
+    C heap, whose freed blocks glibc keeps: without this the export's pieces stay resident."""
+    import gc
+
+    gc.collect()
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
@@ -635,6 +664,7 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
     n = src.n_cells
     qrep = None
     del checks, src
+    release_memory()
     if parts is not None:
         qrep = finish_quality_report(parts.report(), mesh_points=diagram.points, radius=R,
                                      width=width, density=density, diagram=diagram,
