@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from ..grids import (build_mesh, estimate_cell_count, generate_grid, parse_length_km,
                          quality_report, quasi_uniform, write_mpas)
     from .._io import atomic_write_json
+    from ..grids.mpas import export_mpas
     from ..optimize import StopRule
     from ._budget import check_budget, grid_estimate
     try:
@@ -79,20 +80,27 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     seconds["generate"] = time.perf_counter() - t
     stem = f"demo_{width.name}_{grid.diagram.n_cells}"
-    t = time.perf_counter()
-    mesh = build_mesh(grid.diagram, width=width,
-                      history=f"sphcvt demo ({width.name}, {grid.report['method']})")
-    seconds["mesh_fields"] = time.perf_counter() - t
-    t = time.perf_counter()
+    history = f"sphcvt demo ({width.name}, {grid.report['method']})"
     mesh_path = out / f"{stem}.mpas.nc"
-    invariants = write_mpas(mesh, mesh_path)
-    seconds["invariants_and_write"] = time.perf_counter() - t
     t = time.perf_counter()
-    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    if args.no_pictures:
+        # the file and the quality report from pieces of the mesh, never held whole
+        res = export_mpas(grid.diagram, mesh_path, width=width, history=history)
+        invariants, quality = res["invariants"], res["quality"]
+        seconds["mesh_fields_invariants_write_quality"] = time.perf_counter() - t
+        mesh = None
+    else:  # the pictures draw the mesh: build it once, in memory
+        mesh = build_mesh(grid.diagram, width=width, history=history)
+        seconds["mesh_fields"] = time.perf_counter() - t
+        t = time.perf_counter()
+        invariants = write_mpas(mesh, mesh_path)
+        seconds["invariants_and_write"] = time.perf_counter() - t
+        t = time.perf_counter()
+        quality = quality_report(mesh, width=width, diagram=grid.diagram)
+        seconds["quality"] = time.perf_counter() - t
     quality_path = out / f"{stem}.quality.json"
     atomic_write_json(quality_path, {"generation": grid.report, "invariants": invariants,
                                      "quality": quality})
-    seconds["quality"] = time.perf_counter() - t
     pictures: dict[str, str] = {}
     if not args.no_pictures:
         from ..plot.grid_pictures import globe_picture, lonlat_map, quality_histograms
@@ -120,9 +128,9 @@ def run(args: argparse.Namespace) -> int:
         "mesh": str(mesh_path),
         "quality_report": str(quality_path),
         "pictures": pictures,
-        "nCells": mesh.n_cells,
-        "nEdges": mesh.n_edges,
-        "nVertices": mesh.n_vertices,
+        "nCells": quality["nCells"],
+        "nEdges": quality["nEdges"],
+        "nVertices": quality["nVertices"],
         "method": grid.report["method"],
         "iterations": grid.report["iterations"],
         "r_rms": quality.get("r_rms"),
