@@ -53,6 +53,13 @@ def _densities():
     return sorted(BUILTIN_DENSITIES)
 
 
+class _DensityChoices(LazyChoices):
+    """The built-in density names, and any ``module:function`` (user code)."""
+
+    def __contains__(self, value) -> bool:
+        return (isinstance(value, str) and ":" in value) or super().__contains__(value)
+
+
 def _criteria():
     from ..optimize import CRITERIA
 
@@ -90,9 +97,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        "--seed)")
     start.add_argument("--init", metavar="POINTS",
                        help="starting generators: .npy/.npz (n, 3) or text with 3 columns")
-    p.add_argument("--density", default="const", metavar="NAME", choices=LazyChoices(_densities),
+    p.add_argument("--density", default="const", metavar="NAME",
+                   choices=_DensityChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
-                   "(exp(-3 (1 - z)^2))")
+                   "(exp(-3 (1 - z)^2)), exp20x2 (exp(-20 x^2)), exp5y (exp(-5 |y|)), or user "
+                   "code as module:function or file.py:function (never evaluated as text)")
     p.add_argument("--method", default="auto", metavar="METHOD",
                    choices=LazyChoices(_methods),
                    help="optimizer: %(choices)s (default: auto, the fastest robust one: the "
@@ -100,8 +109,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",
                    help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
-                   "polygon:x1,y1;x2,y2;... (convex) or ngon:K,R; planar surfaces take and "
-                   "write (n, 2) points")
+                   "polygon:x1,y1;x2,y2;... (convex), ngon:K,R, torus[:R,r], developable or "
+                   "mesh:FILE (OBJ, PLY, STL, VTK, OFF); planar surfaces take and write (n, 2) "
+                   "points")
     p.add_argument("--radius", type=float, default=None, help="sphere radius (default: 1)")
     p.add_argument("--normalize", action="store_true",
                    help="project the --init points radially onto the sphere")
@@ -234,6 +244,23 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
 
 
+def _density_argument(spec: str, surface):
+    """``--density`` as a Density, refused (naming the flag) when unknown or zero on the whole
+    surface."""
+    from ..density import as_density
+
+    try:
+        density = as_density(spec)
+        if not density.is_constant:
+            values = density(surface.probe_points(4096))
+            if not (values > 0).any():
+                raise InputError(f"{spec!r} vanishes on the whole surface (zero at all "
+                                 f"{len(values)} probe points)")
+    except InputError as exc:
+        raise InputError(f"--density: {exc}") from None
+    return density
+
+
 def run(args: argparse.Namespace) -> int:
     check_arguments(args)  # cheap checks first: a typo costs no imports
     check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
@@ -256,13 +283,13 @@ def run(args: argparse.Namespace) -> int:
                     max_evals=default.max_evals if args.max_evals is None else args.max_evals,
                     max_iter=args.max_iter)
     check_options(args.method, func, options)
-    density = as_density(args.density)
+    density = _density_argument(args.density, surface)
     if args.init is not None:
         pts, _ = load_points(args.init, columns=(surface.dim, 3, 4), flag="--init")
         if surface.dim == 2 and pts.shape[1] != 2:
             raise InputError(f"--init points for --surface {args.surface} must have 2 "
                              f"columns (x, y), got {pts.shape[1]}")
-        if surface.dim == 3:  # the sphere: NaN, zero rows, scipy's tolerance, --normalize
+        if getattr(surface, "radius", None) is not None:  # the sphere: NaN, zero rows, ...
             pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=surface.radius,
                                    normalize=args.normalize)
         points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
