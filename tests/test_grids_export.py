@@ -159,3 +159,78 @@ def test_export_holds_a_fraction_of_the_mesh(tmp_path):
         tracemalloc.stop()
     assert piecewise < 700, piecewise  # bytes per cell
     assert piecewise < 0.25 * whole, (piecewise, whole)
+
+
+# ------------------------------------------------------------------ SCRIP, UGRID, kept fields
+@pytest.mark.parametrize("fmt", ["scrip", "ugrid"])
+def test_scrip_and_ugrid_from_the_pieces_same_bytes(tmp_path, refined, fmt):
+    from sphcvt.grids import write_scrip, write_ugrid
+    from sphcvt.grids.mpas import collect_mesh
+    from sphcvt.grids.scrip import SCRIP_FIELDS
+    from sphcvt.grids.ugrid import UGRID_FIELDS
+
+    d, w = refined
+    writer, names = {"scrip": (write_scrip, SCRIP_FIELDS), "ugrid": (write_ugrid, UGRID_FIELDS)}[fmt]
+    whole = tmp_path / "whole.nc"
+    ref = writer(build_mesh(d, width=w, history="h"), whole)
+    res = collect_mesh(d, names=names, width=w, history="h", chunk=45)
+    assert set(res["mesh"].fields) == set(names)  # only what the file needs is held
+    piece = tmp_path / "piece.nc"
+    writer(res["mesh"], piece, check=False)
+    assert piece.read_bytes() == whole.read_bytes()
+    assert {k: v["ok"] for k, v in res["invariants"].items() if isinstance(v, dict)} == \
+        {k: v["ok"] for k, v in ref.items() if isinstance(v, dict)}
+    assert res["quality"] == quality_report(build_mesh(d, width=w), width=w, diagram=d)
+
+
+def test_collect_mesh_checks_before_anything_is_written(monkeypatch, refined):
+    from sphcvt.grids.mpas import collect_mesh
+
+    d, w = refined
+    _corrupt(monkeypatch, "vertices", lambda f: f["kiteAreasOnVertex"].__setitem__((-1, 0), 0.0))
+    with pytest.raises(MeshInvariantError, match="kites_triangle"):
+        collect_mesh(d, names=("latCell",), width=w, chunk=50)
+
+
+def test_collect_mesh_rejects_unknown_names(refined):
+    from sphcvt.errors import InputError
+    from sphcvt.grids.mpas import collect_mesh
+
+    with pytest.raises(InputError, match="names"):
+        collect_mesh(refined[0], names=("latCell", "noSuchField"))
+
+
+def test_kept_fields_are_those_of_build_mesh(tmp_path, refined):
+    d, w = refined
+    m = build_mesh(d, width=w, history="h")
+    out = export_mpas(d, tmp_path / "a.nc", width=w, history="h", target="atmosphere",
+                      keep=("verticesOnCell", "areaCell", "cellQuality"), chunk=30, report=False)
+    kept = out["mesh"]
+    assert set(kept.fields) == {"verticesOnCell", "areaCell", "cellQuality"}
+    assert kept.radius == R and kept.n_cells == d.n_cells and kept.max_edges == m.max_edges
+    for k, v in kept.fields.items():
+        assert v.dtype == m[k].dtype and np.array_equal(v, m[k]), k  # before the unit sphere
+    full = export_mpas(d, tmp_path / "b.nc", width=w, history="h", keep="all", report=False)
+    assert list(full["mesh"].fields) == list(m.fields)
+    write_mpas(m, tmp_path / "c.nc")
+    assert (tmp_path / "b.nc").read_bytes() == (tmp_path / "c.nc").read_bytes()
+
+
+def test_export_same_bytes_for_one_and_two_numba_threads(tmp_path, refined):
+    numba = pytest.importorskip("numba")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs NUMBA_NUM_THREADS >= 2")
+    d = _random_diagram(800, seed=11)
+    before = numba.get_num_threads()
+    files = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            p = tmp_path / f"t{threads}.nc"
+            export_mpas(d, p, history="h", chunk=100)
+            files.append(p.read_bytes())
+    finally:
+        numba.set_num_threads(before)
+    whole = tmp_path / "whole.nc"
+    write_mpas(build_mesh(d, history="h"), whole)
+    assert files[0] == files[1] == whole.read_bytes()

@@ -16,6 +16,11 @@ from ._common import (add_force_argument, add_parser, add_progress_arguments, ch
                       check_int, check_output, not_converged, print_json, progress_bar,
                       report_quality, warn)
 
+#: the MPAS variables the pictures draw (sphcvt.plot.grid_pictures)
+PICTURE_FIELDS = ("xCell", "yCell", "zCell", "latCell", "lonCell", "latVertex", "lonVertex",
+                  "nEdgesOnCell", "verticesOnCell", "cellsOnVertex", "dcEdge", "areaCell",
+                  "cellQuality", "gridSpacing", "triangleAngleQuality")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_parser(
@@ -49,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_output(args.out, "--out", folder=True)
 
     from ..errors import InputError
-    from ..grids import (build_mesh, estimate_cell_count, generate_grid, parse_length_km,
-                         quality_report, quasi_uniform, write_mpas)
+    from ..grids import estimate_cell_count, generate_grid, parse_length_km, quasi_uniform
     from .._io import atomic_write_json
     from ..grids.mpas import export_mpas
     from ..optimize import StopRule
@@ -83,21 +87,12 @@ def run(args: argparse.Namespace) -> int:
     history = f"sphcvt demo ({width.name}, {grid.report['method']})"
     mesh_path = out / f"{stem}.mpas.nc"
     t = time.perf_counter()
-    if args.no_pictures:
-        # the file and the quality report from pieces of the mesh, never held whole
-        res = export_mpas(grid.diagram, mesh_path, width=width, history=history)
-        invariants, quality = res["invariants"], res["quality"]
-        seconds["mesh_fields_invariants_write_quality"] = time.perf_counter() - t
-        mesh = None
-    else:  # the pictures draw the mesh: build it once, in memory
-        mesh = build_mesh(grid.diagram, width=width, history=history)
-        seconds["mesh_fields"] = time.perf_counter() - t
-        t = time.perf_counter()
-        invariants = write_mpas(mesh, mesh_path)
-        seconds["invariants_and_write"] = time.perf_counter() - t
-        t = time.perf_counter()
-        quality = quality_report(mesh, width=width, diagram=grid.diagram)
-        seconds["quality"] = time.perf_counter() - t
+    # the file, its checks and the quality report from pieces of the mesh, never held whole;
+    # the pictures keep the few variables they draw, gathered from the same pieces
+    res = export_mpas(grid.diagram, mesh_path, width=width, history=history,
+                      keep=None if args.no_pictures else PICTURE_FIELDS)
+    invariants, quality, mesh = res["invariants"], res["quality"], res.get("mesh")
+    seconds["mesh_fields_invariants_write_quality"] = time.perf_counter() - t
     quality_path = out / f"{stem}.quality.json"
     atomic_write_json(quality_path, {"generation": grid.report, "invariants": invariants,
                                      "quality": quality})

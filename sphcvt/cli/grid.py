@@ -214,12 +214,17 @@ def check_arguments(args: argparse.Namespace) -> None:
 def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     """Write the grid's file(s); the invariant report and the quality report.
 
-    MPAS files are written piece by piece from the diagram (:func:`sphcvt.grids.mpas.export_mpas`:
-    the mesh is never held whole, ~0.3 kB per cell beyond the diagram); ``--ellipsoid``
-    (geographiclib on the whole mesh) and the SCRIP / UGRID writers build the mesh in memory.
+    Every file comes from the diagram piece by piece, checked against the mesh invariants on
+    the way (before the file is renamed into place): MPAS files are written as the pieces are
+    computed (:func:`sphcvt.grids.mpas.export_mpas`, ~0.3 kB per cell beyond the diagram; the
+    partitions from the cell graph alone), SCRIP and UGRID files from the few variables they
+    hold (:func:`sphcvt.grids.mpas.collect_mesh`).  Only ``--ellipsoid`` (geographiclib on the
+    whole mesh) builds the mesh in memory.
     """
     from ..grids import build_mesh, quality_report, write_scrip, write_ugrid
-    from ..grids.mpas import cell_graph_mesh, export_mpas, release_memory
+    from ..grids.mpas import cell_graph_mesh, collect_mesh, export_mpas, release_memory
+    from ..grids.scrip import SCRIP_FIELDS
+    from ..grids.ugrid import UGRID_FIELDS
     from ._mpas_out import _FORMATS, graph_name
 
     history = f"sphcvt grid ({width.name}, {grid.report['method']})"
@@ -247,17 +252,22 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
                 mpas_out["graph"] = mpas_out["partitions"]["graph"]
             invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
         return invariants, quality
-    mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid, history=history)
-    writer = {"mpas": None, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
-    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
+    if args.format in ("scrip", "ugrid"):
+        writer, names = {"scrip": (write_scrip, SCRIP_FIELDS),
+                         "ugrid": (write_ugrid, UGRID_FIELDS)}[args.format]
+        res = collect_mesh(grid.diagram, names=names, width=width, history=history)
+        release_memory()
+        writer(res["mesh"], args.out, check=False)  # checked on the way (raises on failure)
+        return res["invariants"], res["quality"]
+    # --ellipsoid: the WGS84 metrics need the whole mesh
+    mesh = build_mesh(grid.diagram, width=width, ellipsoid=True, history=history)
+    if args.target or counts or args.netcdf_format != "auto":
         mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
         invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
-    elif args.format == "mpas":
+    else:
         from ..grids import write_mpas
 
         invariants = write_mpas(mesh, args.out)
-    else:
-        invariants = writer(mesh, args.out)
     quality = quality_report(mesh, width=width, diagram=grid.diagram)
     return invariants, quality
 

@@ -48,7 +48,7 @@ from .._io import atomic_path
 from ..errors import InputError
 from .mpas_fields import CHUNK, DiagramFields, east_north, index_dtype
 
-__all__ = ["MPASMesh", "build_mesh", "write_mpas", "export_mpas", "read_mpas", "east_north",
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "export_mpas", "collect_mesh", "read_mpas", "east_north",
            "FIELDS", "MESH_SPEC", "choose_format", "scale_mesh", "for_target", "default_filename",
            "TARGETS", "CDF5_MIN_CELLS"]
 
@@ -169,21 +169,34 @@ class MPASMesh:
     def __contains__(self, name: str) -> bool:
         return name in self.fields
 
+    def _rows(self, names: tuple[str, ...]) -> int:
+        """Rows of the first of ``names`` held (a mesh may hold a few variables only, see
+        :func:`collect_mesh`)."""
+        for name in names:
+            if name in self.fields:
+                return int(len(self.fields[name]))
+        raise KeyError(f"the mesh holds none of {names}")
+
     @property
     def n_cells(self) -> int:
-        return int(len(self.fields["areaCell"]))
+        return self._rows(("areaCell", "nEdgesOnCell", "latCell", "xCell", "verticesOnCell",
+                           "cellsOnCell", "edgesOnCell"))
 
     @property
     def n_edges(self) -> int:
-        return int(len(self.fields["dcEdge"]))
+        return self._rows(("dcEdge", "cellsOnEdge", "verticesOnEdge", "latEdge", "xEdge"))
 
     @property
     def n_vertices(self) -> int:
-        return int(len(self.fields["areaTriangle"]))
+        return self._rows(("areaTriangle", "cellsOnVertex", "edgesOnVertex", "latVertex",
+                           "xVertex"))
 
     @property
     def max_edges(self) -> int:
-        return int(self.fields["edgesOnCell"].shape[1])
+        for name in ("edgesOnCell", "verticesOnCell", "cellsOnCell"):
+            if name in self.fields:
+                return int(self.fields[name].shape[1])
+        raise KeyError("the mesh holds none of edgesOnCell, verticesOnCell, cellsOnCell")
 
     @property
     def cell_xyz(self) -> np.ndarray:
@@ -263,22 +276,12 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
         holding it, use :func:`export_mpas`.
     """
     src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
-    dims = {"nCells": src.n_cells, "nEdges": src.n_edges, "nVertices": src.n_vertices}
-    f: dict[str, np.ndarray] = {}
+    keep = _Collector(src.dims)
     for piece in src.pieces():
-        total = dims[piece.dim]
-        for name, data in piece.fields.items():
-            if name.startswith("_"):
-                continue
-            if piece.start == 0 and piece.stop == total:
-                f[name] = data
-                continue
-            if name not in f:
-                f[name] = np.empty((total,) + data.shape[1:], dtype=data.dtype)
-            f[name][piece.start:piece.stop] = data
-    f = {k: f[k] for k in FIELDS if k in f}
-    mesh = MPASMesh(radius=src.radius, fields=f)
-    del src
+        keep(piece)
+    mesh = keep.mesh(src.radius, {})
+    f = mesh.fields
+    del src, keep
     if ellipsoid:
         from .ellipsoid import ellipsoid_metrics
 
@@ -554,10 +557,153 @@ def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: 
             del ds
 
 
+class _FieldStream:
+    """The pieces of :class:`~sphcvt.grids.mpas_fields.DiagramFields` with the invariant checks
+    and the quality report's parts fed on the way: what :func:`export_mpas` and
+    :func:`collect_mesh` share."""
+
+    def __init__(self, diagram: SphereVoronoi, *, density, width, quality: bool, check: bool,
+                 report: bool, chunk: int) -> None:
+        from .invariants import InvariantChecks
+        from .quality import QualityParts
+
+        if not isinstance(diagram, SphereVoronoi):
+            raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+        self.diagram, self.width, self.density = diagram, width, density
+        self.src = src = DiagramFields(diagram, density=density, width=width, quality=quality,
+                                       chunk=chunk)
+        self.R = float(diagram.radius)
+        self.dims = src.dims
+        self.names = [n for n in FIELDS if n in src.names]
+        self.checks = self.parts = None
+        if check:
+            self.checks = InvariantChecks(n_cells=src.n_cells, n_edges=src.n_edges,
+                                          n_vertices=src.n_vertices, radius=self.R,
+                                          cells_on_edge=diagram.edge_cells,
+                                          vertices_on_edge=diagram.edge_vertices,
+                                          cell_xyz=diagram.points, vertex_xyz=diagram.vertices,
+                                          dc=src.dc, dv=src.dv, area_cell=diagram.areas)
+        if report:
+            h = width.at_points(diagram.points) if width is not None else None
+            self.parts = QualityParts(sizes=src.sizes, n_edges=src.n_edges,
+                                      n_vertices=src.n_vertices, radius=self.R, X=src.X,
+                                      dc=src.dc, dv=src.dv, width_at_cells=h)
+
+    def run(self, use) -> dict:
+        """Call ``use(piece)`` on every piece, feeding the checks and the report's parts; the
+        invariant report (``{}`` without checks).  Raises
+        :class:`~sphcvt.grids.invariants.MeshInvariantError` when a check fails (an index out of
+        range at once, the others once every piece has been seen)."""
+        from .invariants import MeshInvariantError
+
+        checks, parts = self.checks, self.parts
+        inv: dict = {}
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for piece in self.src.pieces(partner=checks is not None):
+                use(piece)
+                if checks is not None:
+                    checks.feed(piece)
+                if parts is not None:
+                    parts.feed(piece)
+            if checks is not None:
+                inv = checks.finish(edges_on_vertex=self.src.edges_on_vertex)
+        self.checks = None
+        if inv and not inv["all_ok"]:
+            failed = {k: v for k, v in inv.items() if isinstance(v, dict) and not v["ok"]}
+            raise MeshInvariantError(f"mesh invariants failed: {failed}")
+        return inv
+
+    def quality_report(self, *, residuals: bool) -> dict | None:
+        """The quality report (after :meth:`run`; the pieces' state is dropped first)."""
+        from .quality import finish_quality_report
+
+        self.src = None
+        release_memory()
+        parts, self.parts = self.parts, None
+        if parts is None:
+            return None
+        return finish_quality_report(parts.report(), mesh_points=self.diagram.points,
+                                     radius=self.R, width=self.width, density=self.density,
+                                     diagram=self.diagram, residuals=residuals,
+                                     width_gradient=parts.gradient)
+
+
+class _Collector:
+    """Gathers the pieces' fields named in ``names`` (all when None) into whole arrays."""
+
+    def __init__(self, dims: dict[str, int], names=None) -> None:
+        self.totals = {k: dims[k] for k in ("nCells", "nEdges", "nVertices")}
+        self.names = None if names is None else set(names)
+        self.fields: dict[str, np.ndarray] = {}
+
+    def __call__(self, piece) -> None:
+        total, f = self.totals[piece.dim], self.fields
+        for name, data in piece.fields.items():
+            if name.startswith("_") or (self.names is not None and name not in self.names):
+                continue
+            if piece.start == 0 and piece.stop == total:
+                f[name] = data
+                continue
+            if name not in f:
+                f[name] = np.empty((total,) + data.shape[1:], dtype=data.dtype)
+            f[name][piece.start:piece.stop] = data
+
+    def mesh(self, radius: float, attrs: dict) -> MPASMesh:
+        return MPASMesh(radius=radius, fields={k: self.fields[k] for k in FIELDS
+                                               if k in self.fields}, attrs=attrs)
+
+
+def collect_mesh(diagram: SphereVoronoi, *, names=None, density=None, width=None,
+                 quality: bool = True, history: str | None = None, check: bool = True,
+                 report: bool = True, residuals: bool = True, chunk: int = CHUNK) -> dict:
+    """Some of the MPAS fields of a diagram, computed in pieces, checked on the way.
+
+    The fields are those of :func:`build_mesh` (the same values), but only ``names`` are kept:
+    a writer that needs a few variables (SCRIP, UGRID) gets them checked against every mesh
+    invariant and with the quality report, holding those variables and ~0.3 kB per cell
+    instead of the whole mesh.
+
+    Parameters
+    ----------
+    diagram : SphereVoronoi
+        The grid.
+    names : iterable of str, optional
+        Variables of :data:`FIELDS` to keep (default: all, i.e. :func:`build_mesh`'s mesh).
+    density, width, quality, history :
+        As :func:`build_mesh`.
+    check : bool, optional
+        Check the invariants of the whole mesh (raise
+        :class:`~sphcvt.grids.invariants.MeshInvariantError` on failure).
+    report, residuals : bool, optional
+        Also compute the quality report (with the centroidal residuals).
+    chunk : int, optional
+        Rows per piece.
+
+    Returns
+    -------
+    dict
+        ``mesh`` (an :class:`MPASMesh` holding the kept fields; its counts come from them),
+        ``invariants`` (``{}`` without ``check``) and ``quality`` (or None).
+    """
+    if names is not None:
+        names = list(names)
+        unknown = [n for n in names if n not in FIELDS]
+        if unknown:
+            raise InputError(f"names: not MPAS mesh variables: {unknown}")
+    stream = _FieldStream(diagram, density=density, width=width, quality=quality, check=check,
+                          report=report, chunk=chunk)
+    keep = _Collector(stream.dims, names)
+    inv = stream.run(keep)
+    mesh = keep.mesh(stream.R, _mesh_attrs(diagram, history))
+    del keep
+    return {"mesh": mesh, "invariants": inv,
+            "quality": stream.quality_report(residuals=residuals)}
+
+
 def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None, width=None,
                 quality: bool = True, history: str | None = None, check: bool = True,
                 format: str = "auto", target: str | None = None, report: bool = True,
-                residuals: bool = True, chunk: int = CHUNK) -> dict:
+                residuals: bool = True, keep=None, chunk: int = CHUNK) -> dict:
     """Compute the MPAS mesh of a diagram and write it, piece by piece, without holding it.
 
     The file is the one ``write_mpas(for_target(build_mesh(diagram, ...), target), path)``
@@ -593,6 +739,10 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
         from the same pieces).
     residuals : bool, optional
         Include the centroidal residuals in the quality report (one energy evaluation).
+    keep : iterable of str or "all", optional
+        Variables to gather while writing, returned as ``mesh`` (an :class:`MPASMesh` as
+        :func:`build_mesh` makes it, before any ``target`` scaling): e.g. the mesh a picture
+        draws, from the same pieces as the file.
     chunk : int, optional
         Rows per piece (the file does not depend on it).
 
@@ -600,77 +750,64 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
     -------
     dict
         ``out`` (the path), ``format``, ``nCells``, ``sphere_radius`` (as written),
-        ``invariants`` (the check report, empty when ``check`` is false) and ``quality`` (the
-        quality report, or None).
+        ``invariants`` (the check report, empty when ``check`` is false), ``quality`` (the
+        quality report, or None) and, with ``keep``, ``mesh``.
     """
-    from .invariants import InvariantChecks, MeshInvariantError
-    from .quality import QualityParts, finish_quality_report, quality_report
-
     if target is not None and target not in TARGETS:
         raise InputError(f"target must be one of {TARGETS}, got {target!r}")
     if not isinstance(diagram, SphereVoronoi):
         raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    if isinstance(keep, str):
+        if keep != "all":
+            raise InputError(f"keep must be 'all' or variable names, got {keep!r}")
+        keep = list(FIELDS)
     R = float(diagram.radius)
     if format in ("NETCDF4", "NETCDF4_CLASSIC"):
+        from .quality import quality_report
+
         mesh = build_mesh(diagram, density=density, width=width, quality=quality,
                           history=history, chunk=chunk)
         out_mesh = for_target(mesh, target)
         inv = write_mpas(out_mesh, path, check=check, format=format)
         qrep = (quality_report(mesh, width=width, density=density, diagram=diagram,
                                residuals=residuals) if report else None)
-        return {"out": str(path), "format": format, "nCells": mesh.n_cells,
-                "sphere_radius": out_mesh.radius, "invariants": inv, "quality": qrep}
-    src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
-    dims = src.dims
-    names = [n for n in FIELDS if n in src.names]
+        out = {"out": str(path), "format": format, "nCells": mesh.n_cells,
+               "sphere_radius": out_mesh.radius, "invariants": inv, "quality": qrep}
+        if keep is not None:
+            mesh.fields = {k: v for k, v in mesh.fields.items() if k in set(keep)}
+            out["mesh"] = mesh
+        return out
+    stream = _FieldStream(diagram, density=density, width=width, quality=quality, check=check,
+                          report=report, chunk=chunk)
+    dims, names = stream.dims, stream.names
     if format == "auto":
         format = choose_format(dims, names)
     radius = 1.0 if target == "atmosphere" else R
     r = radius / R
     attrs = _mesh_attrs(diagram, history, radius=radius)
-    checks = parts = None
-    if check:
-        checks = InvariantChecks(n_cells=src.n_cells, n_edges=src.n_edges,
-                                 n_vertices=src.n_vertices, radius=R,
-                                 cells_on_edge=diagram.edge_cells,
-                                 vertices_on_edge=diagram.edge_vertices,
-                                 cell_xyz=diagram.points, vertex_xyz=diagram.vertices,
-                                 dc=src.dc, dv=src.dv, area_cell=diagram.areas)
-    if report:
-        h = width.at_points(diagram.points) if width is not None else None
-        parts = QualityParts(sizes=src.sizes, n_edges=src.n_edges, n_vertices=src.n_vertices,
-                             radius=R, X=src.X, dc=src.dc, dv=src.dv, width_at_cells=h)
-    inv: dict = {}
+    collect = _Collector(dims, keep) if keep is not None else None
     with atomic_path(path, suffix=".nc") as tmp:
         with _mesh_file(tmp, format, dims, attrs, names) as variables:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                for piece in src.pieces(partner=check):
-                    for name, data in piece.fields.items():
-                        if name in variables:
-                            if r != 1.0 and name in _LENGTHS:
-                                data = data * r
-                            elif r != 1.0 and name in _AREAS:
-                                data = data * (r * r)
-                            _put(variables[name], name, data, piece.start, piece.stop)
-                    if checks is not None:
-                        checks.feed(piece)
-                    if parts is not None:
-                        parts.feed(piece)
-                if checks is not None:
-                    inv = checks.finish(edges_on_vertex=src.edges_on_vertex)
-            if checks is not None and not inv["all_ok"]:
-                failed = {k: v for k, v in inv.items() if isinstance(v, dict) and not v["ok"]}
-                raise MeshInvariantError(f"mesh invariants failed: {failed}")
-    n = src.n_cells
-    qrep = None
-    del checks, src
-    release_memory()
-    if parts is not None:
-        qrep = finish_quality_report(parts.report(), mesh_points=diagram.points, radius=R,
-                                     width=width, density=density, diagram=diagram,
-                                     residuals=residuals, width_gradient=parts.gradient)
-    return {"out": str(path), "format": format, "nCells": n, "sphere_radius": radius,
-            "invariants": inv, "quality": qrep}
+
+            def write(piece) -> None:
+                for name, data in piece.fields.items():
+                    if name in variables:
+                        if r != 1.0 and name in _LENGTHS:
+                            data = data * r
+                        elif r != 1.0 and name in _AREAS:
+                            data = data * (r * r)
+                        _put(variables[name], name, data, piece.start, piece.stop)
+                if collect is not None:
+                    collect(piece)
+
+            inv = stream.run(write)
+    out = {"out": str(path), "format": format, "nCells": dims["nCells"],
+           "sphere_radius": radius, "invariants": inv}
+    if collect is not None:
+        out["mesh"] = collect.mesh(R, _mesh_attrs(diagram, history))
+        del collect
+    out["quality"] = stream.quality_report(residuals=residuals)
+    return out
 
 
 #: ids of datasets in their single define phase

@@ -15,7 +15,12 @@ import numpy as np
 
 from .._io import atomic_path
 
-__all__ = ["scrip_arrays", "write_scrip"]
+__all__ = ["scrip_arrays", "write_scrip", "SCRIP_FIELDS"]
+
+#: the MPAS mesh variables a SCRIP file is made from (what
+#: :func:`sphcvt.grids.mpas.collect_mesh` keeps for :func:`write_scrip`)
+SCRIP_FIELDS = ("latCell", "lonCell", "latVertex", "lonVertex", "nEdgesOnCell",
+                "verticesOnCell", "areaCell")
 
 
 def scrip_arrays(mesh) -> dict[str, np.ndarray]:
@@ -42,6 +47,10 @@ def scrip_arrays(mesh) -> dict[str, np.ndarray]:
 def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
                 format: str = "NETCDF3_64BIT_OFFSET") -> dict:
     """Write a SCRIP file (netCDF4), atomically, after checking the mesh invariants.
+
+    ``mesh`` needs the variables :data:`SCRIP_FIELDS` only, unless ``check`` (which checks the
+    whole mesh: a mesh of those variables alone, from :func:`sphcvt.grids.mpas.collect_mesh`,
+    was checked there and is written with ``check=False``).
 
     Returns
     -------

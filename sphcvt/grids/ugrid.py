@@ -15,7 +15,13 @@ import numpy as np
 
 from .._io import atomic_path
 
-__all__ = ["write_ugrid", "FILL"]
+__all__ = ["write_ugrid", "FILL", "UGRID_FIELDS"]
+
+#: the MPAS mesh variables a UGRID file is made from (what
+#: :func:`sphcvt.grids.mpas.collect_mesh` keeps for :func:`write_ugrid`)
+UGRID_FIELDS = ("latCell", "lonCell", "latVertex", "lonVertex", "latEdge", "lonEdge",
+                "verticesOnCell", "edgesOnCell", "cellsOnCell", "verticesOnEdge",
+                "cellsOnEdge", "areaCell")
 
 #: fill value of the connectivity arrays
 FILL = -1
@@ -24,6 +30,9 @@ FILL = -1
 def write_ugrid(mesh, path: str | os.PathLike, *, check: bool = True,
                 format: str = "NETCDF4") -> dict:
     """Write a UGRID file (netCDF4), atomically, after checking the mesh invariants.
+
+    ``mesh`` needs the variables :data:`UGRID_FIELDS` only, unless ``check`` (see
+    :func:`sphcvt.grids.scrip.write_scrip`).
 
     Returns
     -------
