@@ -43,6 +43,7 @@ OUT = os.path.join(ROOT, "data_out", "grid_memory")
 CASES = {
     "small": ["--resolution", "240km"],
     "refine": ["--refine", "40,-100,4500,15,60"],
+    "refine-30": ["--refine", "40,-100,4500,30,120"],
     "refine-scrip": ["--refine", "40,-100,4500,15,60", "--format", "scrip"],
     "refine-ugrid": ["--refine", "40,-100,4500,15,60", "--format", "ugrid"],
     "qu30": ["--resolution", "30km"],
@@ -112,6 +113,8 @@ def child(argv: list[str]) -> None:
                    "export_peak": peak(g1, marks["end"]) if g1 else None,
                    "process_peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024},
     }
+    step = max(len(samples) // 60, 1)  # a coarse timeline: ~60 (seconds, MB) points
+    rec["timeline"] = [(round(t - marks["start"], 2), round(m, 1)) for t, m in samples[::step]]
     print("BENCH " + json.dumps(rec), flush=True)
 
 
@@ -170,6 +173,9 @@ def main() -> None:
     ap.add_argument("--max-evals", type=int, default=None,
                     help="cap the optimizer (default: the command's own default)")
     ap.add_argument("--threads", default=None, help="NUMBA_NUM_THREADS for the children")
+    ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                    help="more environment for the children (repeatable)")
+    ap.add_argument("--tag", default="", help="a label stored with the records")
     args = ap.parse_args()
     if args.child is not None:
         child(json.loads(args.child))
@@ -180,6 +186,9 @@ def main() -> None:
         ap.error(f"--cases: unknown {bad}; known: {', '.join(CASES)}")
     factor = speed_factor()
     env_extra = {"NUMBA_NUM_THREADS": args.threads} if args.threads else {}
+    for item in args.env:
+        key, _, value = item.partition("=")
+        env_extra[key] = value
     path = os.path.join(OUT, "bench_grid_memory.json")
     os.makedirs(OUT, exist_ok=True)
     old = []
@@ -190,6 +199,7 @@ def main() -> None:
         rec = run_case(name, args.max_evals, env_extra)
         rec["speed_factor"] = factor
         rec["load_average"] = os.getloadavg()
+        rec["tag"] = args.tag
         if name in TARGETS:
             mb, secs = TARGETS[name]
             rec["target"] = {"peak_rss_mb": mb,
