@@ -56,7 +56,9 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..grids import estimate_cell_count, generate_grid, parse_length_km, quasi_uniform
     from .._io import atomic_write_json
-    from ..grids.mpas import export_mpas
+    from ..grids.mpas import export_mpas, limit_heap_retention
+
+    limit_heap_retention()  # freed arrays go back to the system: the peak is what is alive
     from ..optimize import StopRule
     from ._budget import check_budget, grid_estimate
     try:

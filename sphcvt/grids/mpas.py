@@ -319,6 +319,38 @@ def release_memory() -> None:
         pass
 
 
+#: glibc's mallopt parameter numbers
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def limit_heap_retention(mmap_threshold: int = 256 * 1024) -> bool:
+    """Make this process give freed large arrays back to the operating system at once.
+
+    glibc's ``malloc`` serves a block of 128 kB or more with its own ``mmap`` (unmapped when
+    freed), but raises that threshold to the size of every such block freed, up to 32 MB: after
+    the first iterations of an optimizer, its arrays of a few MB (one float per cell) come from
+    the heap, which keeps what is freed and fragments, so the resident set grows far past what
+    is alive (~0.6 GB more than live at 472k cells after generation, ~0.25 kB per cell at the
+    peak).  Setting the threshold (and the trim threshold) explicitly turns the raising off.
+    The long commands (``sphcvt grid``, ``sphcvt demo``) call this first; elsewhere (not glibc)
+    it does nothing.
+
+    Returns
+    -------
+    bool
+        True where the thresholds were set.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, int(mmap_threshold))
+        ok &= libc.mallopt(_M_TRIM_THRESHOLD, 2 * int(mmap_threshold))
+        return bool(ok)
+    except (OSError, AttributeError):
+        return False
+
+
 def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
