@@ -234,37 +234,3 @@ def test_export_same_bytes_for_one_and_two_numba_threads(tmp_path, refined):
     whole = tmp_path / "whole.nc"
     write_mpas(build_mesh(d, history="h"), whole)
     assert files[0] == files[1] == whole.read_bytes()
-
-
-def test_limit_heap_retention_sets_glibc_thresholds():
-    import platform
-    import subprocess
-    import sys
-
-    from sphcvt.grids.mpas import limit_heap_retention
-
-    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
-        assert limit_heap_retention() in (True, False)
-        return
-    # in a fresh process (the thresholds are process-wide): forty 4 MB arrays freed under a
-    # 1 MB block made after them go back to the system at once; by default glibc has raised
-    # its mmap threshold to 16 MB (the size of a block freed before), serves them from the
-    # heap and keeps the 160 MB
-    code = (
-        "import numpy as np, sys\n"
-        "from sphcvt.grids.mpas import limit_heap_retention\n"
-        "if sys.argv[1] == '1': assert limit_heap_retention()\n"
-        "def rss():\n"
-        "    return int(open('/proc/self/statm').read().split()[1]) * 4096\n"
-        "big = np.ones(2 << 20); del big\n"
-        "base = rss()\n"
-        "arrays = [np.ones(1 << 19) for i in range(40)]\n"
-        "pin = np.ones(1 << 17)\n"
-        "del arrays\n"
-        "print((rss() - base) / 2**20)\n")
-    kept = {}
-    for flag in ("0", "1"):
-        p = subprocess.run([sys.executable, "-c", code, flag], capture_output=True, text=True,
-                           check=True)
-        kept[flag] = float(p.stdout.split()[-1])
-    assert kept["1"] < 8.0, kept  # MB still resident after freeing 160 MB

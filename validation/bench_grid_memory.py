@@ -80,16 +80,25 @@ def child(argv: list[str]) -> None:
 
     original = grids.generate_grid
 
+    cpu: dict[str, tuple[float, float]] = {}
+
+    def usage() -> tuple[float, float]:
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        return ru.ru_utime, ru.ru_stime
+
     def generate_grid(*a, **k):
         marks["generate_start"] = time.perf_counter()
+        cpu["generate_start"] = usage()
         out = original(*a, **k)
         marks["generate_end"] = time.perf_counter()
+        cpu["generate_end"] = usage()
         return out
 
     grids.generate_grid = generate_grid
     marks["imported"] = time.perf_counter()
     code = main(argv)
     marks["end"] = time.perf_counter()
+    cpu["end"] = usage()
     done.set()
     time.sleep(0.05)
 
@@ -107,6 +116,11 @@ def child(argv: list[str]) -> None:
         "seconds": {"total": marks["end"] - marks["start"],
                     "generate": (g1 - g0) if g1 else None,
                     "export": (marks["end"] - g1) if g1 else None},
+        "cpu_user_sys_s": {
+            "generate": ([b - a for a, b in zip(cpu["generate_start"], cpu["generate_end"])]
+                         if g1 else None),
+            "export": ([b - a for a, b in zip(cpu["generate_end"], cpu["end"])]
+                       if g1 else None)},
         "rss_mb": {"before_generate": at(g0),
                    "generate_peak": peak(g0, g1) if g1 else None,
                    "after_generate": at(g1) if g1 else None,

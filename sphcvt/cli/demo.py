@@ -56,9 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..grids import estimate_cell_count, generate_grid, parse_length_km, quasi_uniform
     from .._io import atomic_write_json
-    from ..grids.mpas import export_mpas, limit_heap_retention
-
-    limit_heap_retention()  # freed arrays go back to the system: the peak is what is alive
+    from ..grids.mpas import export_mpas, release_memory
     from ..optimize import StopRule
     from ._budget import check_budget, grid_estimate
     try:
@@ -85,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     seconds["generate"] = time.perf_counter() - t
+    release_memory()  # the heap the optimizer freed goes back before the export
     stem = f"demo_{width.name}_{grid.diagram.n_cells}"
     history = f"sphcvt demo ({width.name}, {grid.report['method']})"
     mesh_path = out / f"{stem}.mpas.nc"

@@ -276,10 +276,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     check_arguments(args)  # cheap checks first: a typo costs no imports
 
-    from ..grids.mpas import limit_heap_retention, release_memory
-
-    limit_heap_retention()  # freed arrays go back to the system: the peak is what is alive
     from ..grids import generate_grid
+    from ..grids.mpas import release_memory
     from .._io import atomic_write_json
     from ..grids.resolution import MPAS_EARTH_RADIUS, estimate_cell_count
     from ..optimize import METHODS, StopRule
@@ -313,7 +311,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     t1 = time.perf_counter()
-    release_memory()  # what the optimizer freed, before the export
+    release_memory()  # the heap the optimizer freed goes back before the export
     invariants, quality = _export(args, grid, width, counts)
     if args.quality:
         atomic_write_json(args.quality, quality)

@@ -319,38 +319,6 @@ def release_memory() -> None:
         pass
 
 
-#: glibc's mallopt parameter numbers
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-
-
-def limit_heap_retention(mmap_threshold: int = 256 * 1024) -> bool:
-    """Make this process give freed large arrays back to the operating system at once.
-
-    glibc's ``malloc`` serves a block of 128 kB or more with its own ``mmap`` (unmapped when
-    freed), but raises that threshold to the size of every such block freed, up to 32 MB: after
-    the first iterations of an optimizer, its arrays of a few MB (one float per cell) come from
-    the heap, which keeps what is freed and fragments, so the resident set grows far past what
-    is alive (~0.6 GB more than live at 472k cells after generation, ~0.25 kB per cell at the
-    peak).  Setting the threshold (and the trim threshold) explicitly turns the raising off.
-    The long commands (``sphcvt grid``, ``sphcvt demo``) call this first; elsewhere (not glibc)
-    it does nothing.
-
-    Returns
-    -------
-    bool
-        True where the thresholds were set.
-    """
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        ok = libc.mallopt(_M_MMAP_THRESHOLD, int(mmap_threshold))
-        ok &= libc.mallopt(_M_TRIM_THRESHOLD, 2 * int(mmap_threshold))
-        return bool(ok)
-    except (OSError, AttributeError):
-        return False
-
-
 def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
@@ -607,7 +575,7 @@ class _FieldStream:
         self.R = float(diagram.radius)
         self.dims = src.dims
         self.names = [n for n in FIELDS if n in src.names]
-        self.checks = self.parts = None
+        self.checks = self.parts = self.from_diagram = None
         if check:
             self.checks = InvariantChecks(n_cells=src.n_cells, n_edges=src.n_edges,
                                           n_vertices=src.n_vertices, radius=self.R,
@@ -645,19 +613,33 @@ class _FieldStream:
             raise MeshInvariantError(f"mesh invariants failed: {failed}")
         return inv
 
-    def quality_report(self, *, residuals: bool) -> dict | None:
+    def diagram_quality(self, *, residuals: bool) -> None:
+        """The report's parts from the diagram (residuals, achieved width), computed first,
+        while only the diagram is held (their temporaries, ~0.5-0.8 kB per cell, then do not
+        add to the pieces' state)."""
+        from .quality import diagram_quality
+
+        if self.parts is not None:
+            self.from_diagram = diagram_quality(self.diagram, width=self.width,
+                                                density=self.density, residuals=residuals)
+            release_memory()
+
+    def quality_report(self) -> dict | None:
         """The quality report (after :meth:`run`; the pieces' state is dropped first)."""
         from .quality import finish_quality_report
 
         self.src = None
-        release_memory()
         parts, self.parts = self.parts, None
         if parts is None:
+            release_memory()
             return None
-        return finish_quality_report(parts.report(), mesh_points=self.diagram.points,
-                                     radius=self.R, width=self.width, density=self.density,
-                                     diagram=self.diagram, residuals=residuals,
-                                     width_gradient=parts.gradient)
+        rep, gradient = parts.report(), parts.gradient
+        del parts
+        release_memory()
+        return finish_quality_report(rep, mesh_points=self.diagram.points, radius=self.R,
+                                     width=self.width, density=self.density,
+                                     diagram=self.diagram, width_gradient=gradient,
+                                     from_diagram=self.from_diagram)
 
 
 class _Collector:
@@ -724,12 +706,12 @@ def collect_mesh(diagram: SphereVoronoi, *, names=None, density=None, width=None
             raise InputError(f"names: not MPAS mesh variables: {unknown}")
     stream = _FieldStream(diagram, density=density, width=width, quality=quality, check=check,
                           report=report, chunk=chunk)
+    stream.diagram_quality(residuals=residuals)
     keep = _Collector(stream.dims, names)
     inv = stream.run(keep)
     mesh = keep.mesh(stream.R, _mesh_attrs(diagram, history))
     del keep
-    return {"mesh": mesh, "invariants": inv,
-            "quality": stream.quality_report(residuals=residuals)}
+    return {"mesh": mesh, "invariants": inv, "quality": stream.quality_report()}
 
 
 def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None, width=None,
@@ -818,6 +800,7 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
     r = radius / R
     attrs = _mesh_attrs(diagram, history, radius=radius)
     collect = _Collector(dims, keep) if keep is not None else None
+    stream.diagram_quality(residuals=residuals)
     with atomic_path(path, suffix=".nc") as tmp:
         with _mesh_file(tmp, format, dims, attrs, names) as variables:
 
@@ -838,7 +821,7 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
     if collect is not None:
         out["mesh"] = collect.mesh(R, _mesh_attrs(diagram, history))
         del collect
-    out["quality"] = stream.quality_report(residuals=residuals)
+    out["quality"] = stream.quality_report()
     return out
 
 

@@ -28,7 +28,7 @@ from .._io import atomic_write_json
 
 __all__ = ["quality_fields", "triangle_angles", "quality_report", "write_quality_json",
            "mpas_verdict", "MPAS_LIMITS", "cell_quality", "triangle_quality", "QualityParts",
-           "finish_quality_report"]
+           "finish_quality_report", "diagram_quality"]
 
 #: What an MPAS mesh is expected to meet (rules of thumb of the MPAS community, not a formal
 #: specification; quasi-uniform SCVTs meet them with room to spare: cellQuality >= 0.60,
@@ -335,25 +335,50 @@ def quality_report(mesh, *, width=None, density=None, diagram: SphereVoronoi | N
                                  residuals=residuals, width_gradient=parts.gradient)
 
 
-def finish_quality_report(rep: dict, *, mesh_points, radius: float, width=None, density=None,
-                          diagram: SphereVoronoi | None = None, residuals: bool = True,
-                          width_gradient: float | None = None) -> dict:
-    """Add to the mesh part of a report (:meth:`QualityParts.report`) the centroidal
-    residuals, the achieved-vs-target width and the verdict (see :func:`quality_report`)."""
-    need_diagram = residuals or width is not None
-    if need_diagram and diagram is None:
-        diagram = SphereVoronoi(mesh_points, radius=radius, check_duplicates=False)
+def diagram_quality(diagram: SphereVoronoi, *, width=None, density=None,
+                    residuals: bool = True, radius: float | None = None) -> dict:
+    """The parts of :func:`quality_report` that come from the diagram itself: the centroidal
+    residuals ``r_max``, ``r_rms`` (one energy evaluation) and, with ``width``, the achieved
+    vs target width (``cell_width``, :func:`sphcvt.grids.resolution.resolution_report`).
+
+    :func:`sphcvt.grids.mpas.export_mpas` computes them before the mesh's pieces, while only
+    the diagram is held, so that their temporaries do not add to the pieces' state.
+    """
+    out: dict = {}
     if residuals:
         from ..sphere.energy import evaluate
 
         rho = density if density is not None else (width.density() if width is not None else None)
-        ev = evaluate(diagram.points, rho, radius=radius, diagram=diagram)
-        rep["r_max"] = ev.r_max
-        rep["r_rms"] = ev.r_rms
+        ev = evaluate(diagram.points, rho, diagram=diagram,
+                      radius=float(diagram.radius if radius is None else radius))
+        out["r_max"] = ev.r_max
+        out["r_rms"] = ev.r_rms
+        del ev
     if width is not None:
         from .resolution import resolution_report
 
-        rep["cell_width"] = resolution_report(diagram, width)
+        out["cell_width"] = resolution_report(diagram, width)
+    return out
+
+
+def finish_quality_report(rep: dict, *, mesh_points, radius: float, width=None, density=None,
+                          diagram: SphereVoronoi | None = None, residuals: bool = True,
+                          width_gradient: float | None = None,
+                          from_diagram: dict | None = None) -> dict:
+    """Add to the mesh part of a report (:meth:`QualityParts.report`) the centroidal
+    residuals, the achieved-vs-target width and the verdict (see :func:`quality_report`);
+    ``from_diagram``: those parts already computed (:func:`diagram_quality`)."""
+    if from_diagram is None:
+        need_diagram = residuals or width is not None
+        if need_diagram and diagram is None:
+            diagram = SphereVoronoi(mesh_points, radius=radius, check_duplicates=False)
+        from_diagram = diagram_quality(diagram, width=width, density=density,
+                                       residuals=residuals, radius=radius) if need_diagram else {}
+    for key in ("r_max", "r_rms"):
+        if key in from_diagram:
+            rep[key] = from_diagram[key]
+    if width is not None:
+        rep["cell_width"] = from_diagram["cell_width"]
         rep["width_gradient_max"] = 0.0 if width_gradient is None else float(width_gradient)
     rep["verdict"] = mpas_verdict(rep, variable=width is not None and not width.constant)
     return rep
