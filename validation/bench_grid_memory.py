@@ -132,10 +132,13 @@ def child(argv: list[str]) -> None:
     print("BENCH " + json.dumps(rec), flush=True)
 
 
-def speed_factor() -> float | None:
-    """``shared/tools/speed_unit.py``'s factor, when that tool is found next to the checkout."""
-    for base in (ROOT, os.path.dirname(ROOT), os.path.dirname(os.path.dirname(ROOT))):
-        tool = os.path.join(base, "shared", "tools", "speed_unit.py")
+def speed_factor(tool: str | None = None) -> float | None:
+    """``shared/tools/speed_unit.py``'s factor (``tool``, or that tool found next to the
+    checkout)."""
+    bases = (ROOT, os.path.dirname(ROOT), os.path.dirname(os.path.dirname(ROOT)))
+    tools = [tool] if tool else [os.path.join(b, "shared", "tools", "speed_unit.py")
+                                 for b in bases]
+    for tool in tools:
         if os.path.exists(tool):
             p = subprocess.run([sys.executable, tool], capture_output=True, text=True)
             for word in p.stdout.split():
@@ -190,6 +193,8 @@ def main() -> None:
     ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                     help="more environment for the children (repeatable)")
     ap.add_argument("--tag", default="", help="a label stored with the records")
+    ap.add_argument("--speed-unit", default=None, metavar="PATH",
+                    help="speed_unit.py to run (default: shared/tools/ beside the checkout)")
     args = ap.parse_args()
     if args.child is not None:
         child(json.loads(args.child))
@@ -198,7 +203,7 @@ def main() -> None:
     bad = [c for c in names if c not in CASES]
     if bad:
         ap.error(f"--cases: unknown {bad}; known: {', '.join(CASES)}")
-    factor = speed_factor()
+    factor = speed_factor(args.speed_unit)
     env_extra = {"NUMBA_NUM_THREADS": args.threads} if args.threads else {}
     for item in args.env:
         key, _, value = item.partition("=")
@@ -212,6 +217,7 @@ def main() -> None:
     for name in names:
         rec = run_case(name, args.max_evals, env_extra)
         rec["speed_factor"] = factor
+        rec["speed_factor_after"] = speed_factor(args.speed_unit)
         rec["load_average"] = os.getloadavg()
         rec["tag"] = args.tag
         if name in TARGETS:
