@@ -30,6 +30,7 @@ file).  Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -171,8 +172,13 @@ def run_case(name: str, max_evals: int | None, env_extra: dict) -> dict:
         q = json.load(fh)
     n = int(q["nCells"])
     rss = rec["rss_mb"]
+    digest = hashlib.sha1()
+    with open(out, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 24), b""):
+            digest.update(block)
     rec.update(case=name, command="sphcvt " + " ".join(a for a in argv),
                wall_s=wall, nCells=n, file_mb=os.path.getsize(out) / 2**20,
+               file_sha1=digest.hexdigest(), r_rms=q.get("r_rms"),
                env=env_extra, max_evals=max_evals,
                kB_per_cell={k: (v * 1024 / n if v is not None else None) for k, v in rss.items()},
                export_increment_kB_per_cell=(
