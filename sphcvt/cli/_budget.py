@@ -35,10 +35,11 @@ ANNOUNCE_SECONDS = 30.0
 BASE_BYTES = 250e6
 
 # peak RSS per generator / cell (bytes), measured: ccvt (lloyd 1.4 KB, plbfgs 2.3 KB),
-# grid (generate + MPAS fields + invariants + write + quality: 6.8 KB), demo (+ pictures),
-# voronoi (0.74 KB)
+# grid (generation is the peak since the piecewise export, issue 14: 1.2 KB at 2.6M cells,
+# 1.4 KB at 655k, 2.1 KB for the refined 60-15 km; validation/bench_grid_memory.py), demo
+# (+ pictures), voronoi (0.74 KB)
 CCVT_BYTES_PER_POINT = 2.5e3
-GRID_BYTES_PER_CELL = 7.5e3
+GRID_BYTES_PER_CELL = 2.5e3
 PICTURE_BYTES_PER_CELL = 6.5e3
 VORONOI_BYTES_PER_POINT = 1.0e3
 
