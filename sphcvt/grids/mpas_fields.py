@@ -32,6 +32,7 @@ from typing import Iterator
 import numpy as np
 
 from ..density import as_density
+from ..errors import DegenerateInputError
 from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
 from .quality import cell_quality, triangle_quality
 from .trisk import TriskCells, kite_prefix_sums, trisk_rows
@@ -148,6 +149,7 @@ class DiagramFields:
         self.density = density
         self.X = diagram.points / diagram.radius  # unit cell centres
         self.dc, self.dv = np.empty(self.n_edges), np.empty(self.n_edges)  # filled by "edges"
+        self._refuse_degenerate()  # fills dv
         self._eov = np.empty((self.n_vertices, 3), dtype=self.itype)  # filled by "cells"
         self._kites = None
         self._used = False
@@ -190,6 +192,62 @@ class DiagramFields:
         X = self.X
         return _unit(X[ec[edges, 0]] + X[ec[edges, 1]])
 
+    def _refuse_degenerate(self) -> None:
+        """Refuse diagrams an MPAS mesh cannot hold (raises
+        :class:`~sphcvt.errors.DegenerateInputError`): a Delaunay triangle wider than a
+        hemisphere, or Voronoi edges shorter than the rounding of their two vertices.
+
+        Co-circular generators (a cube, a dodecahedron, a lat/lon grid) give Voronoi vertices
+        of degree 4 or more, which the triangulation splits into coincident vertices joined by
+        edges of zero length; MPAS needs ``dvEdge > 0``, a definite orientation of every edge
+        and ``vertexDegree = 3``.  A vertex of a triangle with shortest side s is placed to
+        about ``16 eps / s`` (unit sphere), so an edge shorter than its two vertices' errors
+        has no orientation.  Done in row pieces before any field (``dvEdge`` is kept);
+        8 bytes per vertex while it runs.
+        """
+        d, u, R = self.diagram, self.X, self.radius
+        V, tri = d.unit_vertices, d.triangles
+        nv = self.n_vertices
+        err = np.empty(nv)
+        far_count, far_first = 0, -1
+        for t0, t1 in self._ranges(nv):
+            tc = tri[t0:t1]
+            # a Delaunay triangle whose circumcircle is wider than a hemisphere (generators
+            # leaving an empty cap of more than 90 degrees) is the complement of the minor-arc
+            # triangle that MPAS's areaTriangle, kites and edge orientation assume
+            far = np.einsum("ij,ij->i", V[t0:t1], u[tc[:, 0]]) <= 1e-12
+            if far.any():
+                if far_first < 0:
+                    far_first = t0 + int(np.flatnonzero(far)[0])
+                far_count += int(far.sum())
+            side = np.minimum.reduce([np.linalg.norm(u[tc[:, a]] - u[tc[:, b]], axis=1)
+                                      for a, b in ((0, 1), (1, 2), (2, 0))])
+            err[t0:t1] = 16 * np.finfo(float).eps / np.maximum(side, 1e-300)
+        if far_count:
+            raise DegenerateInputError(
+                f"the generators leave an empty cap wider than a hemisphere: Voronoi vertex "
+                f"{far_first} is more than 90 degrees from its cells {tri[far_first].tolist()} "
+                f"({far_count} such vertices); an MPAS mesh needs Delaunay triangles smaller "
+                "than a hemisphere (spread the points over the sphere, or add points in the "
+                "empty region)")
+        bad_count, bad_first = 0, -1
+        for e0, e1 in self._ranges(self.n_edges):
+            ev = d.edge_vertices[e0:e1]
+            self.dv[e0:e1] = R * _arc(V[ev[:, 0]], V[ev[:, 1]])
+            bad = self.dv[e0:e1] / R <= 1e-13 + err[ev[:, 0]] + err[ev[:, 1]]
+            if bad.any():
+                if bad_first < 0:
+                    bad_first = e0 + int(np.flatnonzero(bad)[0])
+                bad_count += int(bad.sum())
+        if bad_count:
+            c1, c2 = d.edge_cells[bad_first]
+            raise DegenerateInputError(
+                f"{bad_count} Voronoi edges have (near) zero length, e.g. between cells "
+                f"{int(c1)} and {int(c2)} ({self.dv[bad_first] / R:.1e} relative to the "
+                "radius): four or more generators are co-circular there (a cube, a lat/lon "
+                "grid, ...), which MPAS meshes cannot hold (dvEdge > 0, vertexDegree = 3); "
+                "perturb or optimize the points first")
+
     # ------------------------------------------------------------------ the groups
     def pieces(self, *, partner: bool = False) -> Iterator[Piece]:
         """Every piece, group after group (see the module docstring); ``partner`` adds
@@ -205,7 +263,6 @@ class DiagramFields:
 
     def _edges(self) -> Iterator[Piece]:
         d, R, X, it = self.diagram, self.radius, self.X, self.itype
-        V = d.unit_vertices
         ne = self.n_edges
         for e0, e1 in self._ranges(ne):
             ec, ev = d.edge_cells[e0:e1], d.edge_vertices[e0:e1]
@@ -217,8 +274,7 @@ class DiagramFields:
             f["indexToEdgeID"] = np.arange(e0, e1, dtype=it)
             f["cellsOnEdge"] = ec.astype(it)
             f["verticesOnEdge"] = ev.astype(it)
-            self.dc[e0:e1] = R * _arc(X[c1], X[c2])
-            self.dv[e0:e1] = R * _arc(V[ev[:, 0]], V[ev[:, 1]])
+            self.dc[e0:e1] = R * _arc(X[c1], X[c2])  # dvEdge: computed by _refuse_degenerate
             f["dcEdge"], f["dvEdge"] = self.dc[e0:e1], self.dv[e0:e1]
             normal = _unit(X[c2] - X[c1])  # tangent at XE (XE lies on the bisector plane)
             east, north = east_north(XE)

@@ -33,6 +33,7 @@ from ..tessellation.ordering import spatial_order
 from ._degree import choose_degree
 from ._history import Recorder
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, Checkpointer, check_checkpoint_args,
+                         restoring,
                          recorder_state, restore_recorder)
 from .result import CCVTResult, StopRule
 
@@ -211,18 +212,23 @@ class Run:
         self.iterations = self.evaluations = 0
         if resume:
             state, arrays = self.ck.load()
-            self.order = Ordering(arrays["perm"])
-            self.rec.callback = self.order.callback(callback)
-            self.degree = state.get("degree_used")
-            self.evaluator = self._make_evaluator(self.degree)
-            z = np.array(arrays["points"], dtype=float)
-            self.ev = self.evaluator.restore(z, arrays)
-            self.iterations = int(state["iterations"])
-            self.evaluations = int(state["evaluations"])
-            self.degree_probes = int(state.get("degree_probes", 0))
-            restore_recorder(self.rec, state["recorder"], arrays)
-            if "rng" in state:
-                self.rng.bit_generator.state = state["rng"]
+            with restoring(self.ck.path):
+                self.order = Ordering(arrays["perm"])
+                z = np.array(arrays["points"], dtype=float)
+                if z.shape != (n, self.surface.dim) or np.shape(arrays["perm"]) != (n,):
+                    raise InputError(f"checkpoint file {str(self.ck.path)!r} is incomplete or "
+                                     f"corrupt: points of shape {z.shape}, expected "
+                                     f"({n}, {self.surface.dim})")
+                self.rec.callback = self.order.callback(callback)
+                self.degree = state.get("degree_used")
+                self.evaluator = self._make_evaluator(self.degree)
+                self.ev = self.evaluator.restore(z, arrays)
+                self.iterations = int(state["iterations"])
+                self.evaluations = int(state["evaluations"])
+                self.degree_probes = int(state.get("degree_probes", 0))
+                restore_recorder(self.rec, state["recorder"], arrays)
+                if "rng" in state:
+                    self.rng.bit_generator.state = state["rng"]
             self.converged = bool(self.rec.residual) and self.rec.residual[-1] <= self.stop.tol
             self.resumed = (state, arrays)
         else:
@@ -250,6 +256,34 @@ class Run:
         """Evaluate ``points`` (internal order), counting the evaluation."""
         self.evaluations += 1
         return self.evaluator.evaluate(points, base=self.ev if base is None else base)
+
+    def lloyd_polish(self, steps: int, *, stall: float = 0.9) -> bool:
+        """Try up to ``steps`` Lloyd steps from the current iterate; accept the first one that
+        meets the stopping rule and return True, else keep the current iterate (the
+        evaluations spent are counted) and return False.
+
+        Near a variable-density CVT the residual r left by a quasi-Newton method is mostly
+        local (cell by cell), which the Lloyd map removes at once, while the method itself
+        keeps moving defects along directions of low curvature: at 472,706 cells of the
+        60-15 km width, 15 Lloyd steps took r_rms from 5.4e-4 to 2.0e-4 where 40 P-L-BFGS
+        steps reached 4.7e-4.  The probe stops early when a step reduces the criterion by
+        less than the factor ``stall``.
+        """
+        from .lloyd import lloyd_step
+
+        ev, value = self.ev, self.stop.value(self.ev)
+        for _ in range(steps):
+            if not self.budget_left():
+                break
+            new = self.evaluate(lloyd_step(ev), base=ev)
+            v = self.stop.value(new)
+            if v <= self.stop.tol:
+                self.accept(new)
+                return True
+            if not v < stall * value:
+                break
+            ev, value = new, v
+        return False
 
     def raise_degree(self) -> bool:
         """Make the quadrature more exact and re-evaluate the current iterate (when the line
