@@ -234,3 +234,17 @@ def test_export_same_bytes_for_one_and_two_numba_threads(tmp_path, refined):
     whole = tmp_path / "whole.nc"
     write_mpas(build_mesh(d, history="h"), whole)
     assert files[0] == files[1] == whole.read_bytes()
+
+
+def test_co_circular_generators_refused_before_any_file(tmp_path):
+    from sphcvt.errors import DegenerateInputError
+    from sphcvt.grids.mpas import collect_mesh
+
+    cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    d = SphereVoronoi(R * cube / np.sqrt(3.0), radius=R)
+    path = tmp_path / "cube.nc"
+    for call in (lambda: export_mpas(d, path, chunk=3), lambda: collect_mesh(d),
+                 lambda: build_mesh(d, chunk=2)):
+        with pytest.raises(DegenerateInputError, match="co-circular"):
+            call()
+    assert not path.exists() and not list(tmp_path.iterdir())
