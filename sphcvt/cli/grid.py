@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from pathlib import Path
 
@@ -218,6 +219,67 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_dask_arguments(args)
 
 
+def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
+    """Write the grid's file(s); the invariant report and the quality report.
+
+    Every file comes from the diagram piece by piece, checked against the mesh invariants on
+    the way (before the file is renamed into place): MPAS files are written as the pieces are
+    computed (:func:`sphcvt.grids.mpas.export_mpas`, ~0.3 kB per cell beyond the diagram; the
+    partitions from the cell graph alone), SCRIP and UGRID files from the few variables they
+    hold (:func:`sphcvt.grids.mpas.collect_mesh`).  Only ``--ellipsoid`` (geographiclib on the
+    whole mesh) builds the mesh in memory.
+    """
+    from ..grids import build_mesh, quality_report, write_scrip, write_ugrid
+    from ..grids.mpas import cell_graph_mesh, collect_mesh, export_mpas, release_memory
+    from ..grids.scrip import SCRIP_FIELDS
+    from ..grids.ugrid import UGRID_FIELDS
+    from ._mpas_out import _FORMATS, graph_name
+
+    history = f"sphcvt grid ({width.name}, {grid.report['method']})"
+    if args.format == "mpas" and not args.ellipsoid:
+        n = grid.diagram.n_cells
+        out = args.out
+        if out is None:
+            out = (f"x1.{n}.grid.nc" if args.target == "atmosphere" else "base_mesh.nc"
+                   if args.target == "ocean" else "mesh.nc")
+        res = export_mpas(grid.diagram, out, width=width, history=history,
+                          format=_FORMATS[args.netcdf_format], target=args.target)
+        release_memory()
+        invariants, quality = res["invariants"], res["quality"]
+        if args.target or counts or args.netcdf_format != "auto":
+            mpas_out = {"out": str(out), "target": args.target, "nCells": n,
+                        "sphere_radius": res["sphere_radius"],
+                        "checks_ok": bool(invariants.get("all_ok", True))}
+            if counts:
+                from ..grids.partition import write_partitions
+
+                folder = os.path.dirname(os.path.abspath(out))
+                mpas_out["partitions"] = write_partitions(
+                    cell_graph_mesh(grid.diagram), folder, counts,
+                    graph_name=graph_name(out, args.target))
+                mpas_out["graph"] = mpas_out["partitions"]["graph"]
+            invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+        return invariants, quality
+    if args.format in ("scrip", "ugrid"):
+        writer, names = {"scrip": (write_scrip, SCRIP_FIELDS),
+                         "ugrid": (write_ugrid, UGRID_FIELDS)}[args.format]
+        res = collect_mesh(grid.diagram, names=names, width=width, history=history)
+        release_memory()
+        writer(res["mesh"], args.out, check=False)  # checked on the way (raises on failure)
+        return res["invariants"], res["quality"]
+    # --ellipsoid: the WGS84 metrics need the whole mesh
+    mesh = build_mesh(grid.diagram, width=width, ellipsoid=True, history=history)
+    if args.target or counts or args.netcdf_format != "auto":
+        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
+        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
+    else:
+        from ..grids import write_mpas
+
+        invariants = write_mpas(mesh, args.out)
+    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    return invariants, quality
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     members = grid_members(args)  # several presets or seeds: an ensemble
@@ -226,8 +288,8 @@ def run(args: argparse.Namespace) -> int:
         return run_grid_ensemble(args, members, run)
     check_arguments(args)  # cheap checks first: a typo costs no imports
 
-    from ..grids import (build_mesh, generate_grid, quality_report, write_mpas, write_scrip,
-                         write_ugrid)
+    from ..grids import generate_grid
+    from ..grids.mpas import release_memory
     from .._io import atomic_write_json
     from ..grids.resolution import MPAS_EARTH_RADIUS, estimate_cell_count
     from ..optimize import METHODS, StopRule
@@ -267,19 +329,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     t1 = time.perf_counter()
-    mesh = build_mesh(grid.diagram, width=width, ellipsoid=args.ellipsoid,
-                      history=f"sphcvt grid ({width.name}, {grid.report['method']})")
-    writer = {"mpas": write_mpas, "scrip": write_scrip, "ugrid": write_ugrid}[args.format]
-    if args.format == "mpas" and (args.target or counts or args.netcdf_format != "auto"):
-        mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
-        invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
-    else:
-        invariants = writer(mesh, args.out)
-    quality = quality_report(mesh, width=width, diagram=grid.diagram)
+    release_memory()  # the heap the optimizer freed goes back before the export
+    invariants, quality = _export(args, grid, width, counts)
     if args.quality:
         atomic_write_json(args.quality, quality)
     summary = {
-        "out": str(Path(args.out)),
+        "out": str(Path(args.out)) if args.out is not None else invariants["mpas_outputs"]["out"],
         "format": args.format,
         "generation": grid.report,
         "invariants_ok": bool(invariants.get("all_ok", False)),

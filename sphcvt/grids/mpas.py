@@ -43,16 +43,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..density import as_density
-from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
+from ..sphere.voronoi import SphereVoronoi
 from .._io import atomic_path
-from .trisk import trisk_weights
-from ..errors import DegenerateInputError, InputError
+from ..errors import InputError
+from .mpas_fields import CHUNK, DiagramFields, east_north, index_dtype
 from .netcdf_guard import check_netcdf_sizes
 
-__all__ = ["MPASMesh", "build_mesh", "write_mpas", "read_mpas", "east_north", "FIELDS", "MESH_SPEC",
-           "choose_format", "scale_mesh", "for_target", "default_filename", "TARGETS",
-           "CDF5_MIN_CELLS"]
+__all__ = ["MPASMesh", "build_mesh", "write_mpas", "export_mpas", "collect_mesh", "read_mpas", "east_north",
+           "FIELDS", "MESH_SPEC", "choose_format", "scale_mesh", "for_target", "default_filename",
+           "TARGETS", "CDF5_MIN_CELLS"]
 
 MESH_SPEC = "1.0"
 
@@ -171,21 +170,34 @@ class MPASMesh:
     def __contains__(self, name: str) -> bool:
         return name in self.fields
 
+    def _rows(self, names: tuple[str, ...]) -> int:
+        """Rows of the first of ``names`` held (a mesh may hold a few variables only, see
+        :func:`collect_mesh`)."""
+        for name in names:
+            if name in self.fields:
+                return int(len(self.fields[name]))
+        raise KeyError(f"the mesh holds none of {names}")
+
     @property
     def n_cells(self) -> int:
-        return int(len(self.fields["areaCell"]))
+        return self._rows(("areaCell", "nEdgesOnCell", "latCell", "xCell", "verticesOnCell",
+                           "cellsOnCell", "edgesOnCell"))
 
     @property
     def n_edges(self) -> int:
-        return int(len(self.fields["dcEdge"]))
+        return self._rows(("dcEdge", "cellsOnEdge", "verticesOnEdge", "latEdge", "xEdge"))
 
     @property
     def n_vertices(self) -> int:
-        return int(len(self.fields["areaTriangle"]))
+        return self._rows(("areaTriangle", "cellsOnVertex", "edgesOnVertex", "latVertex",
+                           "xVertex"))
 
     @property
     def max_edges(self) -> int:
-        return int(self.fields["edgesOnCell"].shape[1])
+        for name in ("edgesOnCell", "verticesOnCell", "cellsOnCell"):
+            if name in self.fields:
+                return int(self.fields[name].shape[1])
+        raise KeyError("the mesh holds none of edgesOnCell, verticesOnCell, cellsOnCell")
 
     @property
     def cell_xyz(self) -> np.ndarray:
@@ -233,90 +245,9 @@ class MPASMesh:
                         attrs=dict(self.attrs))
 
 
-def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cr = np.cross(a, b)
-    return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
-
-
-def _latlon(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lat = np.arctan2(u[:, 2], np.hypot(u[:, 0], u[:, 1]))
-    lon = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2.0 * np.pi)
-    lon = np.where(lon >= 2.0 * np.pi, 0.0, lon)
-    return lat, lon
-
-
-def east_north(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Local unit east and north vectors ``(m, 3)`` at unit points ``u``.
-
-    At a pole (where they are undefined) the limit along the meridian ``lon = atan2(y, x)``
-    is used, i.e. the convention of ``lonEdge``.
-    """
-    lat, lon = _latlon(u)
-    sl, cl = np.sin(lon), np.cos(lon)
-    sp, cp = np.sin(lat), np.cos(lat)
-    east = np.stack([-sl, cl, np.zeros_like(sl)], axis=1)
-    north = np.stack([-sp * cl, -sp * sl, cp], axis=1)
-    return east, north
-
-
-def _pad(ptr: np.ndarray, values: np.ndarray, width: int) -> np.ndarray:
-    """CSR rows -> dense (rows, width) array padded with -1 (integers) or 0 (floats)."""
-    rows = len(ptr) - 1
-    if values.dtype.kind == "f":
-        out = np.zeros((rows, width), dtype=float)
-    else:
-        out = np.full((rows, width), -1, dtype=np.int64)
-    sizes = np.diff(ptr)
-    r = np.repeat(np.arange(rows), sizes)
-    c = np.arange(len(values)) - ptr[r]
-    out[r, c] = values
-    return out
-
-
-def _refuse_degenerate_edges(diagram: SphereVoronoi, dv: np.ndarray, c1, c2) -> None:
-    """Refuse diagrams an MPAS mesh cannot hold: a Delaunay triangle wider than a hemisphere,
-    or Voronoi edges shorter than the rounding of their two vertices.
-
-    Co-circular generators (a cube, a dodecahedron, a lat/lon grid) give Voronoi vertices of
-    degree 4 or more, which the triangulation splits into coincident vertices joined by edges
-    of zero length; MPAS needs ``dvEdge > 0``, a definite orientation of every edge and
-    ``vertexDegree = 3``.  A vertex of a triangle with shortest side s is placed to about
-    ``16 eps / s`` (unit sphere), so an edge shorter than its two vertices' errors has no
-    orientation.
-    """
-    u = diagram.points / diagram.radius
-    tri = diagram.triangles
-    # a Delaunay triangle whose circumcircle is wider than a hemisphere (generators leaving
-    # an empty cap of more than 90 degrees) is the complement of the minor-arc triangle that
-    # MPAS's areaTriangle, kites and edge orientation assume
-    far = np.einsum("ij,ij->i", diagram.unit_vertices, u[tri[:, 0]]) <= 1e-12
-    if far.any():
-        t = int(np.flatnonzero(far)[0])
-        raise DegenerateInputError(
-            f"the generators leave an empty cap wider than a hemisphere: Voronoi vertex {t} is "
-            f"more than 90 degrees from its cells {tri[t].tolist()} ({int(far.sum())} such "
-            "vertices); an MPAS mesh needs Delaunay triangles smaller than a hemisphere "
-            "(spread the points over the sphere, or add points in the empty region)")
-    side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
-                              for a, b in ((0, 1), (1, 2), (2, 0))])
-    err = 16 * np.finfo(float).eps / np.maximum(side, 1e-300)
-    ev = diagram.edge_vertices
-    bad = dv <= 1e-13 + err[ev[:, 0]] + err[ev[:, 1]]
-    if bad.any():
-        e = int(np.flatnonzero(bad)[0])
-        raise DegenerateInputError(
-            f"{int(bad.sum())} Voronoi edges have (near) zero length, e.g. between cells "
-            f"{int(c1[e])} and {int(c2[e])} ({dv[e]:.1e} relative to the radius): four or more "
-            "generators are co-circular there (a cube, a lat/lon grid, ...), which MPAS meshes "
-            "cannot hold (dvEdge > 0, vertexDegree = 3); perturb or optimize the points first")
-
-
 def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
-               ellipsoid: bool = False, history: str | None = None) -> MPASMesh:
+               ellipsoid: bool = False, history: str | None = None,
+               chunk: int = CHUNK) -> MPASMesh:
     """All MPAS mesh fields of a spherical Voronoi diagram.
 
     Parameters
@@ -335,116 +266,74 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
         for large grids: pure Python per cell and edge).
     history : str, optional
         The ``history`` attribute (default: who made it and when).
+    chunk : int, optional
+        Rows computed at a time (:class:`~sphcvt.grids.mpas_fields.DiagramFields`); the
+        fields do not depend on it.
 
     Returns
     -------
     MPASMesh
+        Indices int32 (int64 beyond ``2**31 - 1`` elements).  To write a large mesh without
+        holding it, use :func:`export_mpas`.
     """
-    if not isinstance(diagram, SphereVoronoi):
-        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
-    R = diagram.radius
-    X = diagram.points / R
-    V = diagram.unit_vertices
-    tri = diagram.triangles
-    n, ne, nt = diagram.n_cells, diagram.n_edges, diagram.n_vertices
-    ptr = diagram.cell_ptr
-    sizes = diagram.cell_sizes
-    nxt = diagram.next_position
-    cidx = diagram.cell_index
-    max_edges = int(sizes.max())
-    f: dict[str, np.ndarray] = {}
-
-    # ---------------------------------------------------------------- coordinates
-    lat, lon = _latlon(X)
-    f["latCell"], f["lonCell"] = lat, lon
-    f["xCell"], f["yCell"], f["zCell"] = (diagram.points[:, i].copy() for i in range(3))
-    f["indexToCellID"] = np.arange(n, dtype=np.int64)
-    c1, c2 = diagram.edge_cells[:, 0], diagram.edge_cells[:, 1]
-    v1, v2 = diagram.edge_vertices[:, 0], diagram.edge_vertices[:, 1]
-    XE = _unit(X[c1] + X[c2])
-    lat, lon = _latlon(XE)
-    f["latEdge"], f["lonEdge"] = lat, lon
-    f["xEdge"], f["yEdge"], f["zEdge"] = (R * XE[:, i] for i in range(3))
-    f["indexToEdgeID"] = np.arange(ne, dtype=np.int64)
-    lat, lon = _latlon(V)
-    f["latVertex"], f["lonVertex"] = lat, lon
-    f["xVertex"], f["yVertex"], f["zVertex"] = (R * V[:, i] for i in range(3))
-    f["indexToVertexID"] = np.arange(nt, dtype=np.int64)
-
-    # ---------------------------------------------------------------- cells
-    f["nEdgesOnCell"] = sizes.astype(np.int64)
-    f["edgesOnCell"] = _pad(ptr, diagram.cell_edges, max_edges)
-    ccw_end = diagram.cell_vertices[nxt]  # counter-clockwise end of each CSR edge
-    f["verticesOnCell"] = _pad(ptr, ccw_end, max_edges)
-    f["cellsOnCell"] = _pad(ptr, diagram.cell_neighbors, max_edges)
-
-    # ---------------------------------------------------------------- edges
-    f["cellsOnEdge"] = np.stack([c1, c2], axis=1).astype(np.int64)
-    f["verticesOnEdge"] = np.stack([v1, v2], axis=1).astype(np.int64)
-    dc = R * _arc(X[c1], X[c2])
-    dv = R * _arc(V[v1], V[v2])
-    _refuse_degenerate_edges(diagram, dv / R, c1, c2)
-    f["dcEdge"], f["dvEdge"] = dc, dv
-    normal = _unit(X[c2] - X[c1])  # tangent to the sphere at XE (XE lies on the bisector plane)
-    east, north = east_north(XE)
-    f["angleEdge"] = np.arctan2(np.einsum("ij,ij->i", normal, north),
-                                np.einsum("ij,ij->i", normal, east))
-
-    # ---------------------------------------------------------------- vertices
-    # corner_edge[t, k]: the edge between corner k of triangle t and corner k - 1 (mod 3).
-    corner = np.argmax(tri[diagram.cell_vertices] == cidx[:, None], axis=1)
-    corner_edge = np.empty((nt, 3), dtype=np.int64)
-    corner_edge[diagram.cell_vertices, corner] = diagram.cell_edges
-    eov = corner_edge[:, [1, 2, 0]]  # (p0p1, p1p2, p2p0): counter-clockwise around the vertex
-    cov = tri[:, [1, 2, 0]]  # the cell after each edge, counter-clockwise
-    f["edgesOnVertex"], f["cellsOnVertex"] = eov, cov.astype(np.int64)
-    vt = np.repeat(V, 3, axis=0)
-    xc = X[cov.ravel()]
-    xe_j = XE[eov.ravel()]
-    xe_next = XE[eov[:, [1, 2, 0]].ravel()]
-    kites = spherical_triangle_area(vt, xe_j, xc) + spherical_triangle_area(vt, xc, xe_next)
-    f["kiteAreasOnVertex"] = (R * R) * kites.reshape(nt, 3)
-    f["areaTriangle"] = (R * R) * spherical_triangle_area(X[tri[:, 0]], X[tri[:, 1]], X[tri[:, 2]])
-    f["areaCell"] = diagram.areas.copy()
-
-    # ---------------------------------------------------------------- TRiSK
-    eoe, woe, neoe = trisk_weights(f)
-    f["edgesOnEdge"], f["weightsOnEdge"], f["nEdgesOnEdge"] = eoe, woe, neoe
-
-    # ---------------------------------------------------------------- density
-    if density is None and width is not None:
-        density = width.density()
-    if density is None:
-        f["meshDensity"] = np.ones(n)
-    else:
-        rho = as_density(density)(diagram.points)
-        top = float(rho.max())
-        f["meshDensity"] = rho / top if top > 0 else np.ones(n)
-
-    f["boundaryVertex"] = np.zeros(nt, dtype=np.int64)
-    mesh = MPASMesh(radius=float(R), fields=f)
-    if quality:
-        from .quality import quality_fields
-
-        f.update(quality_fields(mesh))
+    src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
+    keep = _Collector(src.dims)
+    for piece in src.pieces():
+        keep(piece)
+    mesh = keep.mesh(src.radius, {})
+    f = mesh.fields
+    del src, keep
     if ellipsoid:
         from .ellipsoid import ellipsoid_metrics
 
         f.update(ellipsoid_metrics(mesh))
+    mesh.attrs = _mesh_attrs(diagram, history)
+    return mesh
+
+
+def cell_graph_mesh(diagram: SphereVoronoi) -> MPASMesh:
+    """An :class:`MPASMesh` holding only the cell graph of a diagram (``nEdgesOnCell``,
+    ``cellsOnCell``, ``areaCell``): what :func:`sphcvt.grids.partition.write_partitions` reads,
+    at ~40 B per cell instead of the whole mesh."""
+    from .mpas_fields import _pad
+
+    itype = index_dtype(diagram.n_cells, diagram.n_edges, diagram.n_vertices)
+    sizes = diagram.cell_sizes
+    coc = _pad(diagram.cell_ptr, diagram.cell_neighbors, int(sizes.max()), itype)
+    return MPASMesh(radius=float(diagram.radius),
+                    fields={"nEdgesOnCell": sizes.astype(itype), "cellsOnCell": coc,
+                            "areaCell": diagram.areas})
+
+
+def release_memory() -> None:
+    """Hand memory freed by the last large computation back to the operating system
+    (glibc's ``malloc_trim``; elsewhere a no-op).  NumPy's row pieces of a few MB come from the
+    C heap, whose freed blocks glibc keeps: without this the export's pieces stay resident."""
+    import gc
+
+    gc.collect()
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    mesh.attrs = {
+    return {
         "on_a_sphere": "YES",
-        "sphere_radius": float(R),
+        "sphere_radius": float(diagram.radius if radius is None else radius),
         "is_periodic": "NO",
         "mesh_spec": MESH_SPEC,
         "Conventions": "MPAS",
         "source": f"sphcvt {__version__}",
         "file_id": digest,
         "history": history or f"{stamp}: created by sphcvt {__version__} (SCVT, "
-                              f"{n} cells)",
+                              f"{diagram.n_cells} cells)",
     }
-    return mesh
 
 
 # ==================================================================================== file I/O
@@ -454,12 +343,20 @@ def _dims(mesh: MPASMesh) -> dict[str, int]:
             "vertexDegree": 3}
 
 
+def _index_type(dims: dict[str, int]) -> str:
+    """The file type of the index variables: ``i4`` (MPAS's), ``i8`` where a count passes
+    ``2**31 - 1`` (CDF-5 or NetCDF-4 only)."""
+    big = max(int(dims[k]) for k in ("nCells", "nEdges", "nVertices"))
+    return "i4" if index_dtype(big) == np.int32 else "i8"
+
+
 def _var_bytes(dims: dict[str, int], names) -> dict[str, int]:
     """Bytes of each variable of :data:`FIELDS` named in ``names`` for dimension sizes ``dims``."""
     out = {}
+    wide = _index_type(dims) == "i8"
     for name in names:
         vdims, kind, _, _ = FIELDS[name]
-        size = 8 if kind == "f8" else 4
+        size = 8 if kind == "f8" or (kind == "index" and wide) else 4
         for d in vdims:
             size *= int(dims[d])
         out[name] = size
@@ -594,8 +491,6 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     dict
         The check report (empty when ``check`` is false).
     """
-    import netCDF4
-
     if not isinstance(mesh, MPASMesh):
         raise TypeError(f"mesh must be an MPASMesh, got {type(mesh).__name__}")
     from .invariants import check_before_write
@@ -604,45 +499,331 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     dims = _dims(mesh)
     if format == "auto":
         format = choose_format(dims, mesh.fields)
-    nc_int = "i4"
+    names = [n for n in FIELDS if n in mesh.fields]
     with atomic_path(path, suffix=".nc") as tmp:
-        ds = _one_define_phase_dataset()(tmp, "w", format=format)
-        variables = {}
-        try:
-            ds.set_fill_off()  # every variable is written whole: no pre-fill pass
-            _DEFINING.add(id(ds))  # one define phase (see _one_define_phase_dataset)
-            ds._redef()
-            for name, size in dims.items():
-                ds.createDimension(name, size)
-            ds.createDimension("Time", None)
-            for key, value in mesh.attrs.items():
-                ds.setncattr(key, value)
-            names = [n for n in FIELDS if n in mesh.fields]
+        with _mesh_file(tmp, format, dims, mesh.attrs, names) as variables:
             for name in names:
-                vdims, kind, units, long_name = FIELDS[name]
-                var = ds.createVariable(name, "f8" if kind == "f8" else nc_int, vdims)
-                var.units = units
-                var.long_name = long_name
-                variables[name] = var
-            _DEFINING.discard(id(ds))
-            ds._enddef()
-            for name in names:
-                kind = FIELDS[name][1]
-                data = mesh.fields[name]
-                if kind == "index":
-                    variables[name][:] = (np.asarray(data) + 1).astype(np.int32)  # -1 -> 0
-                elif kind == "i4":
-                    variables[name][:] = np.asarray(data).astype(np.int32)
-                else:
-                    variables[name][:] = np.asarray(data, dtype=float)
-        finally:
-            _DEFINING.discard(id(ds))
-            if ds.isopen():
-                ds.close()
-            variables.clear()
-            with _quiet_dealloc():
-                del ds
+                _put(variables[name], name, mesh.fields[name])
     return report
+
+
+def _put(var, name: str, data, start: int | None = None, stop: int | None = None) -> None:
+    """Write rows ``start:stop`` (default all) of variable ``name`` in the file's type and
+    convention (indices 1-based, ``0`` padding)."""
+    kind = FIELDS[name][1]
+    data = np.asarray(data)
+    if kind == "index":
+        values = np.add(data, 1, dtype=var.dtype)  # -1 -> 0
+    elif kind == "i4":
+        values = data.astype(np.int32, copy=False)
+    else:
+        values = data.astype(float, copy=False)
+    if start is None:
+        var[:] = values
+    else:
+        var[start:stop] = values
+
+
+@contextlib.contextmanager
+def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: list[str]):
+    """A new MPAS mesh file with its dimensions, attributes and variables defined in one
+    define phase, fill off; yields ``name -> variable`` (closed on exit)."""
+    nc_int = _index_type(dims)
+    ds = _one_define_phase_dataset()(tmp, "w", format=format)
+    variables = {}
+    try:
+        ds.set_fill_off()  # every variable is written whole: no pre-fill pass
+        _DEFINING.add(id(ds))  # one define phase (see _one_define_phase_dataset)
+        ds._redef()
+        for name, size in dims.items():
+            ds.createDimension(name, size)
+        ds.createDimension("Time", None)
+        for key, value in attrs.items():
+            ds.setncattr(key, value)
+        for name in names:
+            vdims, kind, units, long_name = FIELDS[name]
+            var = ds.createVariable(name, {"f8": "f8", "i4": "i4"}.get(kind, nc_int), vdims)
+            var.units = units
+            var.long_name = long_name
+            variables[name] = var
+        _DEFINING.discard(id(ds))
+        ds._enddef()
+        yield variables
+    finally:
+        _DEFINING.discard(id(ds))
+        if ds.isopen():
+            ds.close()
+        variables.clear()
+        with _quiet_dealloc():
+            del ds
+
+
+class _FieldStream:
+    """The pieces of :class:`~sphcvt.grids.mpas_fields.DiagramFields` with the invariant checks
+    and the quality report's parts fed on the way: what :func:`export_mpas` and
+    :func:`collect_mesh` share."""
+
+    def __init__(self, diagram: SphereVoronoi, *, density, width, quality: bool, check: bool,
+                 report: bool, chunk: int) -> None:
+        from .invariants import InvariantChecks
+        from .quality import QualityParts
+
+        if not isinstance(diagram, SphereVoronoi):
+            raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+        self.diagram, self.width, self.density = diagram, width, density
+        self.src = src = DiagramFields(diagram, density=density, width=width, quality=quality,
+                                       chunk=chunk)
+        self.R = float(diagram.radius)
+        self.dims = src.dims
+        self.names = [n for n in FIELDS if n in src.names]
+        self.checks = self.parts = self.from_diagram = None
+        if check:
+            self.checks = InvariantChecks(n_cells=src.n_cells, n_edges=src.n_edges,
+                                          n_vertices=src.n_vertices, radius=self.R,
+                                          cells_on_edge=diagram.edge_cells,
+                                          vertices_on_edge=diagram.edge_vertices,
+                                          cell_xyz=diagram.points, vertex_xyz=diagram.vertices,
+                                          dc=src.dc, dv=src.dv, area_cell=diagram.areas)
+        if report:
+            h = width.at_points(diagram.points) if width is not None else None
+            self.parts = QualityParts(sizes=src.sizes, n_edges=src.n_edges,
+                                      n_vertices=src.n_vertices, radius=self.R, X=src.X,
+                                      dc=src.dc, dv=src.dv, width_at_cells=h)
+
+    def run(self, use) -> dict:
+        """Call ``use(piece)`` on every piece, feeding the checks and the report's parts; the
+        invariant report (``{}`` without checks).  Raises
+        :class:`~sphcvt.grids.invariants.MeshInvariantError` when a check fails (an index out of
+        range at once, the others once every piece has been seen)."""
+        from .invariants import MeshInvariantError
+
+        checks, parts = self.checks, self.parts
+        inv: dict = {}
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for piece in self.src.pieces(partner=checks is not None):
+                use(piece)
+                if checks is not None:
+                    checks.feed(piece)
+                if parts is not None:
+                    parts.feed(piece)
+            if checks is not None:
+                inv = checks.finish(edges_on_vertex=self.src.edges_on_vertex)
+        self.checks = None
+        if inv and not inv["all_ok"]:
+            failed = {k: v for k, v in inv.items() if isinstance(v, dict) and not v["ok"]}
+            raise MeshInvariantError(f"mesh invariants failed: {failed}")
+        return inv
+
+    def diagram_quality(self, *, residuals: bool) -> None:
+        """The report's parts from the diagram (residuals, achieved width), computed first,
+        while only the diagram is held (their temporaries, ~0.5-0.8 kB per cell, then do not
+        add to the pieces' state)."""
+        from .quality import diagram_quality
+
+        if self.parts is not None:
+            self.from_diagram = diagram_quality(self.diagram, width=self.width,
+                                                density=self.density, residuals=residuals)
+            release_memory()
+
+    def quality_report(self) -> dict | None:
+        """The quality report (after :meth:`run`; the pieces' state is dropped first)."""
+        from .quality import finish_quality_report
+
+        self.src = None
+        parts, self.parts = self.parts, None
+        if parts is None:
+            release_memory()
+            return None
+        rep, gradient = parts.report(), parts.gradient
+        del parts
+        release_memory()
+        return finish_quality_report(rep, mesh_points=self.diagram.points, radius=self.R,
+                                     width=self.width, density=self.density,
+                                     diagram=self.diagram, width_gradient=gradient,
+                                     from_diagram=self.from_diagram)
+
+
+class _Collector:
+    """Gathers the pieces' fields named in ``names`` (all when None) into whole arrays."""
+
+    def __init__(self, dims: dict[str, int], names=None) -> None:
+        self.totals = {k: dims[k] for k in ("nCells", "nEdges", "nVertices")}
+        self.names = None if names is None else set(names)
+        self.fields: dict[str, np.ndarray] = {}
+
+    def __call__(self, piece) -> None:
+        total, f = self.totals[piece.dim], self.fields
+        for name, data in piece.fields.items():
+            if name.startswith("_") or (self.names is not None and name not in self.names):
+                continue
+            if piece.start == 0 and piece.stop == total:
+                f[name] = data
+                continue
+            if name not in f:
+                f[name] = np.empty((total,) + data.shape[1:], dtype=data.dtype)
+            f[name][piece.start:piece.stop] = data
+
+    def mesh(self, radius: float, attrs: dict) -> MPASMesh:
+        return MPASMesh(radius=radius, fields={k: self.fields[k] for k in FIELDS
+                                               if k in self.fields}, attrs=attrs)
+
+
+def collect_mesh(diagram: SphereVoronoi, *, names=None, density=None, width=None,
+                 quality: bool = True, history: str | None = None, check: bool = True,
+                 report: bool = True, residuals: bool = True, chunk: int = CHUNK) -> dict:
+    """Some of the MPAS fields of a diagram, computed in pieces, checked on the way.
+
+    The fields are those of :func:`build_mesh` (the same values), but only ``names`` are kept:
+    a writer that needs a few variables (SCRIP, UGRID) gets them checked against every mesh
+    invariant and with the quality report, holding those variables and ~0.3 kB per cell
+    instead of the whole mesh.
+
+    Parameters
+    ----------
+    diagram : SphereVoronoi
+        The grid.
+    names : iterable of str, optional
+        Variables of :data:`FIELDS` to keep (default: all, i.e. :func:`build_mesh`'s mesh).
+    density, width, quality, history :
+        As :func:`build_mesh`.
+    check : bool, optional
+        Check the invariants of the whole mesh (raise
+        :class:`~sphcvt.grids.invariants.MeshInvariantError` on failure).
+    report, residuals : bool, optional
+        Also compute the quality report (with the centroidal residuals).
+    chunk : int, optional
+        Rows per piece.
+
+    Returns
+    -------
+    dict
+        ``mesh`` (an :class:`MPASMesh` holding the kept fields; its counts come from them),
+        ``invariants`` (``{}`` without ``check``) and ``quality`` (or None).
+    """
+    if names is not None:
+        names = list(names)
+        unknown = [n for n in names if n not in FIELDS]
+        if unknown:
+            raise InputError(f"names: not MPAS mesh variables: {unknown}")
+    stream = _FieldStream(diagram, density=density, width=width, quality=quality, check=check,
+                          report=report, chunk=chunk)
+    stream.diagram_quality(residuals=residuals)
+    keep = _Collector(stream.dims, names)
+    inv = stream.run(keep)
+    mesh = keep.mesh(stream.R, _mesh_attrs(diagram, history))
+    del keep
+    return {"mesh": mesh, "invariants": inv, "quality": stream.quality_report()}
+
+
+def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None, width=None,
+                quality: bool = True, history: str | None = None, check: bool = True,
+                format: str = "auto", target: str | None = None, report: bool = True,
+                residuals: bool = True, keep=None, chunk: int = CHUNK) -> dict:
+    """Compute the MPAS mesh of a diagram and write it, piece by piece, without holding it.
+
+    The file is the one ``write_mpas(for_target(build_mesh(diagram, ...), target), path)``
+    writes, byte for byte, but each group of fields is computed in pieces of ``chunk`` rows
+    (:class:`~sphcvt.grids.mpas_fields.DiagramFields`), written and dropped: beyond the
+    diagram the export holds ~0.3 kB per cell (what the later groups need, the checks' and
+    the quality report's parts) instead of the whole mesh (~1.5 kB per cell in memory, more
+    with the temporaries).  The invariants of :func:`sphcvt.grids.invariants.check_invariants`
+    are checked on the pieces as they are written (an index out of range stops at once) and
+    the file is renamed into place only when every check passed; on failure
+    :class:`~sphcvt.grids.invariants.MeshInvariantError` is raised and nothing is left at
+    ``path``.  With ``target="atmosphere"`` the lengths and areas are scaled to the unit sphere
+    as they are written (:func:`scale_mesh`); the checks run on the mesh before scaling.
+
+    Parameters
+    ----------
+    diagram : SphereVoronoi
+        The grid.
+    path : str or path
+        Output file.
+    density, width, quality, history :
+        As :func:`build_mesh`.
+    check : bool, optional
+        Check the invariants (raise on failure).
+    format : str, optional
+        ``"auto"`` (:func:`choose_format`) or a netCDF4 format name.  NetCDF-4 (HDF5) files
+        depend on the order the variables are written in, so for those the mesh is built whole
+        and written by :func:`write_mpas` (same file, no memory saving).
+    target : {None, "atmosphere", "ocean"}
+        As :func:`for_target`.
+    report : bool, optional
+        Also return the quality report (:func:`sphcvt.grids.quality.quality_report`, computed
+        from the same pieces).
+    residuals : bool, optional
+        Include the centroidal residuals in the quality report (one energy evaluation).
+    keep : iterable of str or "all", optional
+        Variables to gather while writing, returned as ``mesh`` (an :class:`MPASMesh` as
+        :func:`build_mesh` makes it, before any ``target`` scaling): e.g. the mesh a picture
+        draws, from the same pieces as the file.
+    chunk : int, optional
+        Rows per piece (the file does not depend on it).
+
+    Returns
+    -------
+    dict
+        ``out`` (the path), ``format``, ``nCells``, ``sphere_radius`` (as written),
+        ``invariants`` (the check report, empty when ``check`` is false), ``quality`` (the
+        quality report, or None) and, with ``keep``, ``mesh``.
+    """
+    if target is not None and target not in TARGETS:
+        raise InputError(f"target must be one of {TARGETS}, got {target!r}")
+    if not isinstance(diagram, SphereVoronoi):
+        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    if isinstance(keep, str):
+        if keep != "all":
+            raise InputError(f"keep must be 'all' or variable names, got {keep!r}")
+        keep = list(FIELDS)
+    R = float(diagram.radius)
+    if format in ("NETCDF4", "NETCDF4_CLASSIC"):
+        from .quality import quality_report
+
+        mesh = build_mesh(diagram, density=density, width=width, quality=quality,
+                          history=history, chunk=chunk)
+        out_mesh = for_target(mesh, target)
+        inv = write_mpas(out_mesh, path, check=check, format=format)
+        qrep = (quality_report(mesh, width=width, density=density, diagram=diagram,
+                               residuals=residuals) if report else None)
+        out = {"out": str(path), "format": format, "nCells": mesh.n_cells,
+               "sphere_radius": out_mesh.radius, "invariants": inv, "quality": qrep}
+        if keep is not None:
+            mesh.fields = {k: v for k, v in mesh.fields.items() if k in set(keep)}
+            out["mesh"] = mesh
+        return out
+    stream = _FieldStream(diagram, density=density, width=width, quality=quality, check=check,
+                          report=report, chunk=chunk)
+    dims, names = stream.dims, stream.names
+    if format == "auto":
+        format = choose_format(dims, names)
+    radius = 1.0 if target == "atmosphere" else R
+    r = radius / R
+    attrs = _mesh_attrs(diagram, history, radius=radius)
+    collect = _Collector(dims, keep) if keep is not None else None
+    stream.diagram_quality(residuals=residuals)
+    with atomic_path(path, suffix=".nc") as tmp:
+        with _mesh_file(tmp, format, dims, attrs, names) as variables:
+
+            def write(piece) -> None:
+                for name, data in piece.fields.items():
+                    if name in variables:
+                        if r != 1.0 and name in _LENGTHS:
+                            data = data * r
+                        elif r != 1.0 and name in _AREAS:
+                            data = data * (r * r)
+                        _put(variables[name], name, data, piece.start, piece.stop)
+                if collect is not None:
+                    collect(piece)
+
+            inv = stream.run(write)
+    out = {"out": str(path), "format": format, "nCells": dims["nCells"],
+           "sphere_radius": radius, "invariants": inv}
+    if collect is not None:
+        out["mesh"] = collect.mesh(R, _mesh_attrs(diagram, history))
+        del collect
+    out["quality"] = stream.quality_report()
+    return out
 
 
 #: ids of datasets in their single define phase
@@ -732,7 +913,6 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
-    fields = {}
     try:
         ds = netCDF4.Dataset(path, "r")
     # a corrupt header: OSError, RuntimeError, ValueError (undecodable names, bad types)
