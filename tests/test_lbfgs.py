@@ -269,3 +269,31 @@ def test_points_in_one_hemisphere_use_the_core_path_then_the_fast_one():
     res = run("plbfgs", z, None, stop=StopRule(tol=1e-6, max_evals=600))
     assert res.converged
     assert res.info["evaluator"]["repairs"] > res.evaluations // 2
+
+
+@pytest.mark.parametrize("method", ["lbfgs", "plbfgs"])
+def test_float32_history_converges_like_float64_and_resumes_exactly(method, monkeypatch,
+                                                                    tmp_path):
+    """Large runs keep their secant pairs in float32 (``FLOAT32_HISTORY_MIN``); forced here."""
+    import sphcvt.optimize.lbfgs as qn
+    from sphcvt.optimize.checkpoint import load_checkpoint
+
+    stop = StopRule(tol=1e-6, max_evals=1500)
+    ref = run(method, 1500, "exp6z2", stop=stop, rng=5)
+    monkeypatch.setattr(qn, "FLOAT32_HISTORY_MIN", 0)
+    low = run(method, 1500, "exp6z2", stop=stop, rng=5)
+    assert ref.converged and low.converged
+    # another rounding, another trajectory: a CVT of the same quality (local minima of this
+    # size differ by ~0.1 % in energy), at a similar cost -- the count itself is chaotic: P-L-BFGS
+    # from seeds 1, 2, 3, 4, 6 took 318/485/381/248/503 evaluations in float64 and
+    # 264/378/227/356/478 with float32 pairs
+    assert low.energy == pytest.approx(ref.energy, rel=3e-3)
+    assert low.evaluations <= 2 * ref.evaluations
+    ck = tmp_path / "ck.npz"
+    part = run(method, 1500, "exp6z2", stop=StopRule(tol=1e-6, max_evals=40), rng=5,
+               checkpoint=ck, checkpoint_every=1)
+    assert not part.converged
+    _, arrays = load_checkpoint(ck)
+    assert arrays["S"][0].dtype == np.float32 and arrays["Y"][0].dtype == np.float32
+    resumed = run(method, 1500, "exp6z2", stop=stop, rng=5, checkpoint=ck, resume=True)
+    np.testing.assert_array_equal(resumed.points, low.points)

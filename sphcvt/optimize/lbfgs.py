@@ -40,6 +40,13 @@ __all__ = ["lbfgs", "plbfgs"]
 H0_CHOICES = ("scalar", "mass", "laplacian", "hessian")
 
 
+#: from this many generators on, the secant pairs (s, y) are stored in float32: the history
+#: is the largest state an L-BFGS run holds (2 M n 3 numbers: 220 MB in float64 at 655,362
+#: generators and M = 7), and a relative rounding of 6e-8 in s and y is far below what the
+#: quasi-Newton model resolves (the inner products are still accumulated in float64)
+FLOAT32_HISTORY_MIN = 100_000
+
+
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
                   shift: float, solver, cycles: int, repair: bool, **common) -> CCVTResult:
     memory = positive_int(memory, name="memory", minimum=0)
@@ -123,6 +130,8 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
             y = new.gradient - tangent(new.points, g)
             sy = inner(s, y)
             if memory > 0 and sy > 1e-12 * np.sqrt(inner(s, s) * inner(y, y)):
+                if n >= FLOAT32_HISTORY_MIN:
+                    s, y = s.astype(np.float32), y.astype(np.float32)
                 S.append(s)
                 Y.append(y)
                 if len(S) > memory:
