@@ -1,4 +1,5 @@
-"""``sphcvt ccvt``: compute a constrained CVT on the sphere with any registered optimizer.
+"""``sphcvt ccvt``: compute a constrained CVT on any surface (``--surface``; the sphere by
+default) with any registered optimizer.
 
 Example::
 
@@ -77,11 +78,14 @@ def _stop_default(name: str):
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_parser(
-        sub, "ccvt", help="constrained CVT on the sphere (Lloyd, MacQueen, L-BFGS, ...)",
-        description="Compute a constrained centroidal Voronoi tessellation of the sphere for a "
-        "density, starting from a Monte Carlo set drawn by the density (-n) or from given "
-        "points (--init).  Writes the generators (--out: .npy, or text .txt/.csv) and a JSON "
-        "report (--report); the report is also printed on stdout.",
+        sub, "ccvt", help="constrained CVT on the sphere or another surface (Lloyd, L-BFGS, "
+        "...)",
+        description="Compute a constrained centroidal Voronoi tessellation of a surface "
+        "(--surface: the sphere by default, a planar polygon, an interval, the torus, the "
+        "developable patch or a triangle mesh) for a density, starting from a Monte Carlo set "
+        "drawn by the density (-n) or from given points (--init).  Writes the generators "
+        "(--out: .npy, or text .txt/.csv) and a JSON report (--report); the report is also "
+        "printed on stdout.",
         example=["sphcvt ccvt -n 256 --out points.npy",
                  "sphcvt ccvt -n 2000 --density exp6z2 --method plbfgs --report report.json"],
         status=True)
@@ -96,7 +100,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        help="number of generators (Monte Carlo start by the density, seeded by "
                        "--seed)")
     start.add_argument("--init", metavar="POINTS",
-                       help="starting generators: .npy/.npz (n, 3) or text with 3 columns")
+                       help="starting generators: .npy/.npz or text; (n, 3) points, (n, 2) on "
+                       "planar surfaces, (n, 1) on an interval")
     p.add_argument("--density", default="const", metavar="NAME",
                    choices=_DensityChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
@@ -109,12 +114,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",
                    help="where the generators live: sphere, square ([0,1]^2), rect:W,H, "
-                   "polygon:x1,y1;x2,y2;... (convex), ngon:K,R, torus[:R,r], developable or "
-                   "mesh:FILE (OBJ, PLY, STL, VTK, OFF); planar surfaces take and write (n, 2) "
-                   "points")
+                   "polygon:x1,y1;x2,y2;... (convex), ngon:K,R, interval:A,B, torus[:R,r], "
+                   "developable or mesh:FILE (OBJ, PLY, STL, VTK, OFF); planar surfaces take and "
+                   "write (n, 2) points, an interval (n, 1)")
     p.add_argument("--radius", type=float, default=None, help="sphere radius (default: 1)")
     p.add_argument("--normalize", action="store_true",
-                   help="project the --init points radially onto the sphere")
+                   help="move --init points that lie off the surface onto it (radially on the "
+                   "sphere; without it they are refused)")
     lazy_help(p.add_argument("--tol", type=float, default=None,
                              help="tolerance on --criterion (default: %(stop)s)"),
               stop=_stop_default("tol"))
