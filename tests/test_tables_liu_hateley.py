@@ -146,6 +146,16 @@ def test_hateley_table_6_refinement_count():
     hexagon = sphcvt.Polygon.regular(6, 2.0)
     octagon_like = hexagon.sample(2000, None, np.random.default_rng(0))
     res = run("lloyd", octagon_like, None, surface=hexagon, stop=StopRule(max_evals=30))
-    fine = hexagon.refine(res.points, hexagon.evaluate(res.points))
+    coarse = hexagon.evaluate(res.points)
+    fine = hexagon.refine(res.points, coarse)
     assert abs(len(fine) / 7895 - 1) < 0.02
     assert hexagon.outside_distance(fine).max() <= 1e-12
+    # §6 / Fig. 17: refining takes the energy to "slightly more than one fourth of the old
+    # one" (theirs 1.5284e-4 -> 4.5757e-5, 0.299, with 2000 -> 7902 generators): every cell,
+    # boundary cells included, is split into about four of a fourth of its energy.  Ours
+    # 0.254 here (rho = 1; 0.290 with Liu's density, 0.283 after the Table 6 coarse runs);
+    # the Delaunay midpoints alone, without the points towards the boundary edges, give 7844
+    # generators and 0.265 (measured), hence the bound 0.26 for this case.
+    ratio = hexagon.evaluate(fine).energy / coarse.energy
+    assert 0.25 <= ratio <= 0.2994
+    assert ratio < 0.26
