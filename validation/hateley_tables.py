@@ -262,9 +262,7 @@ def summarize_6(two: list[dict], single: list[dict]) -> dict:
             if name == "two-grid fine":
                 row["energy_after_refinement"] = float(np.mean([p["start_energy"]
                                                                 for p in part]))
-            if pub:
-                row["evaluations_ratio"] = row["evaluations"] / pub["nfeval"]
-                row["energy_rel_diff"] = row["energy"] / pub["E"] - 1.0
+            _compare_6(row, pub)
             rows.append(row)
         srs = sby.get(label, [])
         if srs:
@@ -272,11 +270,28 @@ def summarize_6(two: list[dict], single: list[dict]) -> dict:
             pub = PUBLISHED["6"].get(f"{label} single", {})
             row.update(n=float(np.mean([r["n"] for r in srs])),
                        published_nfeval=pub.get("nfeval"), published_E=pub.get("E"))
-            if pub:
-                row["evaluations_ratio"] = row["evaluations"] / pub["nfeval"]
-                row["energy_rel_diff"] = row["energy"] / pub["E"] - 1.0
+            _compare_6(row, pub)
             rows.append(row)
     return {"problem": "hexagon, rho = liu_hexagon, coarse 2000 -> fine", "rows": rows}
+
+
+#: Table 6's mean fine-grid count (their refinement; ours gives 4n + 3 = 8003 from 2000)
+TABLE_6_FINE_N = 7895
+
+
+def _compare_6(row: dict, pub: dict) -> None:
+    """Ratios of a Table 6 row to the published one.  Their "nFeval" column adds up to the
+    iteration counts of their text (§6: PLBFGS(7) 260 = 46.55 + 213.45, PNLCG 238 = 68.85 +
+    168.60), so ``iterations_ratio`` is against it too.  The fine energies scale as 1/n:
+    ``energy_at_published_n`` is ours times ``n / 7895`` (coarse rows: n = 2000 on both)."""
+    if not pub:
+        return
+    row["evaluations_ratio"] = row["evaluations"] / pub["nfeval"]
+    row["iterations_ratio"] = row["iterations"] / pub["nfeval"]
+    row["energy_rel_diff"] = row["energy"] / pub["E"] - 1.0
+    n_pub = 2000 if row["method"].endswith("coarse") else TABLE_6_FINE_N
+    row["energy_at_published_n"] = row["energy"] * row["n"] / n_pub
+    row["energy_at_published_n_rel_diff"] = row["energy_at_published_n"] / pub["E"] - 1.0
 
 
 def print_table(t: str, tab: dict) -> None:
@@ -297,6 +312,9 @@ def print_table(t: str, tab: dict) -> None:
     print(f"{'method':26s} {'runs':>4s} {'iters':>7s} {'(pub)':>7s} {'nFeval':>7s} "
           f"{'(pub)':>7s} {'ratio':>6s} {'E':>11s} {'(pub)':>11s} {'dE %':>7s} "
           f"{'||D^-1 F||':>10s}")
+    if t == "6":
+        print(f"(Table 6: the published column is nFeval = their iterations; "
+              f"E at n = {TABLE_6_FINE_N}: ours times n / {TABLE_6_FINE_N})")
     for r in rows:
         pit = r.get("published_iters") or np.nan
         pnf = r.get("published_nfeval") or np.nan
@@ -304,7 +322,10 @@ def print_table(t: str, tab: dict) -> None:
         print(f"{r['method']:26s} {r['runs']:4d} {r['iterations']:7.1f} {pit:7.1f} "
               f"{r['evaluations']:7.1f} {pnf:7.1f} {r.get('evaluations_ratio', np.nan):6.2f} "
               f"{r['energy']:11.5e} {pe:11.5e} {100 * r.get('energy_rel_diff', np.nan):7.2f} "
-              f"{r.get('grad_scaled', np.nan):10.3e}")
+              f"{r.get('grad_scaled', np.nan):10.3e}"
+              + (f"  n {r['n']:.0f}, it/pub {r.get('iterations_ratio', np.nan):.2f}, "
+                 f"E at n_pub {100 * r.get('energy_at_published_n_rel_diff', np.nan):+.2f} %"
+                 if t == "6" else ""))
 
 
 def plot(tables: dict, path: Path) -> None:
