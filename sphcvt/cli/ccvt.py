@@ -22,9 +22,12 @@ import argparse
 import ast
 import inspect
 import numbers
+import os
 import time
 
 from ..errors import InputError
+from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
+                    dask_surface)
 from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser,
                       add_progress_arguments, atomic_write_json, check_float, check_int,
                       check_outputs, lazy_help, load_points, not_converged, print_json,
@@ -159,6 +162,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_force_argument(p)
     p.add_argument("--quiet", action="store_true",
                    help="do not print the report on stdout (nor the size estimate)")
+    add_dask_arguments(p)  # --dask local:N | tcp://SCHEDULER:8786 (sphcvt.cli._dask)
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -199,6 +203,13 @@ def method_options(args: argparse.Namespace) -> dict:
                 raise InputError(f"--checkpoint-seconds must be a number > 0, got {seconds}")
             options["checkpoint_seconds"] = seconds
         options["resume"] = bool(args.resume)
+        if args.resume and not os.path.exists(args.checkpoint):
+            # killed before its first checkpoint: nothing to resume (as `sphcvt grid`)
+            from ._common import warn
+
+            warn("ccvt", f"--resume: no checkpoint {str(args.checkpoint)!r} yet (the run was "
+                 "stopped before its first one); starting from the beginning")
+            options["resume"] = False
     elif (getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None
           or seconds is not None):
         raise InputError("--resume, --checkpoint-every and --checkpoint-seconds need "
@@ -248,6 +259,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.degree, "--degree", minimum=1, maximum=MAX_DEGREE,
               why=" (higher degrees cost more than they gain)")
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
+    check_dask_arguments(args)
 
 
 def _density_argument(spec: str, surface):
@@ -278,11 +290,13 @@ def run(args: argparse.Namespace) -> int:
 
     from ..density import as_density
     from ..optimize import StopRule, get_method
-    from ..surfaces import parse_surface
+    from ..surfaces import Sphere, parse_surface
     from ._budget import ccvt_estimate, check_budget
 
     func = get_method(args.method)
     surface = parse_surface(args.surface, radius=args.radius, name="--surface")
+    if args.dask is not None and not isinstance(surface, Sphere):
+        raise InputError(f"--dask distributes the sphere only, not --surface {args.surface}")
     default = StopRule()
     stop = StopRule(tol=default.tol if args.tol is None else args.tol,
                     criterion=args.criterion or default.criterion,
@@ -312,10 +326,15 @@ def run(args: argparse.Namespace) -> int:
     # no total: a bar sized by --max-evals would show a made-up ETA; the postfix carries the
     # residual, its observed rate and the iterations that rate predicts
     bar = progress_bar(None, desc=f"ccvt {args.method}", enabled=args.progress)
+    dask_info = {}
     try:
-        result = func(points, density, surface=surface, stop=stop,
-                      rng=np.random.default_rng(args.seed), degree=args.degree, progress=bar,
-                      callback=None, **options)
+        with dask_client(args, "ccvt") as client:
+            if client is not None:
+                surface = dask_surface(client, surface.radius, args)
+            result = func(points, density, surface=surface, stop=stop,
+                          rng=np.random.default_rng(args.seed), degree=args.degree,
+                          progress=bar, callback=None, **options)
+            dask_info = dask_report(surface if client is not None else None)
     finally:
         bar.close()
     wall = time.perf_counter() - t0
@@ -349,6 +368,8 @@ def run(args: argparse.Namespace) -> int:
         "out": args.out,
         "estimate": estimate,
     }
+    if dask_info:
+        report["dask"] = dask_info
     if args.out:
         save_points(args.out, result.points)
     if args.report:
