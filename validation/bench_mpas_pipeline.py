@@ -80,7 +80,9 @@ def main() -> None:
     os.makedirs(OUT, exist_ok=True)
     res = {"machine_load": os.getloadavg()}
     try:
-        f = subprocess.run([sys.executable, "/work/shared/tools/speed_unit.py"],
+        unit = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
+                            "tools", "speed_unit.py")  # ../shared/ beside the repository
+        f = subprocess.run([sys.executable, unit],
                            capture_output=True, text=True, timeout=300)
         res["speed_unit"] = f.stdout.strip()[-200:]
     except Exception as exc:  # noqa: BLE001

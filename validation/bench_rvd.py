@@ -6,7 +6,7 @@
 * L-BFGS on the torus with 10^4 sites to gradient 1e-6: <= 60 s.
 
 The targets are for the reference machine: pass this machine's factor
-(``python3 /work/shared/tools/speed_unit.py`` prints it) as ``--factor``; targets are
+(``python3 ../shared/tools/speed_unit.py`` from the repository root prints it) as ``--factor``; targets are
 multiplied by it.  Baseline in the same run: the sphere core's evaluation (convex hull, closed
 forms) of the same number of generators.
 

@@ -8,8 +8,8 @@ estimated to take more than :data:`ANNOUNCE_SECONDS` (or more than half the memo
 announced on stderr.  ``SPHCVT_MEMORY_LIMIT`` (bytes, or with a unit: ``8G``, ``500M``)
 replaces the memory found on the machine.
 
-The models are linear fits of peak RSS and wall time measured on a 2-core machine (numbers in
-``/work/notes/issue-10.md``); the time range spans a fast machine and an early convergence
+The models are linear fits of peak RSS and wall time measured on a 2-core machine (the
+closing notes of the first-hour and memory work give the numbers); the time range spans a fast machine and an early convergence
 (low end) to a slow one using every allowed evaluation (high end).  They are estimates: their
 job is to tell 10^5 cells from 10^9, not 1.0 GB from 1.2 GB.
 """
