@@ -87,3 +87,31 @@ def test_no_checkpoint_says_nothing_was_saved(tmp_path):
     assert proc.returncode == 130, err
     assert "no --checkpoint was given, so nothing was saved" in err
     assert "Traceback" not in err
+
+
+def test_region_ctrl_c_is_never_exit_0(tmp_path):
+    """netCDF4 swallows a KeyboardInterrupt raised inside its reads (the command then finishes):
+    the CLI records every SIGINT and still exits 130, saying the outputs are complete."""
+    grid = tmp_path / "g.nc"
+    subprocess.run(SPHCVT + ["grid", "--resolution", "240km", "--out", str(grid), "--quiet"],
+                   check=True, capture_output=True)
+    out = tmp_path / "r.nc"
+    signalled = 0
+    for delay in np.linspace(0.1, 1.5, 15):
+        if out.exists():
+            out.unlink()
+        proc = subprocess.Popen(SPHCVT + ["region", str(grid), "--circle", "40,-100,3000",
+                                          "--out", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        if proc.poll() is not None:  # finished before the signal: nothing to check
+            proc.communicate()
+            continue
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        signalled += 1
+        # 130, or killed by SIGINT itself while the interpreter was already shutting down
+        assert proc.returncode in (130, -signal.SIGINT), (delay, proc.returncode, err)
+        if proc.returncode == 130:
+            assert "interrupted" in err
+    assert signalled >= 1

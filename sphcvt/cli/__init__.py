@@ -70,6 +70,47 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_INPUT
     prog = f"sphcvt {args.command}"
+    with _recording_interrupts() as interrupts:
+        code = _run(args, prog)
+    if interrupts and code == 0:
+        # Ctrl-C arrived inside a library that swallowed the KeyboardInterrupt (netCDF4's
+        # Cython checks raise it where it cannot propagate): the command went on and finished
+        print(f"{prog}: interrupted (the interrupt came inside a library that ignored it; the "
+              "command had finished and its outputs are complete)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return code
+
+
+class _recording_interrupts:
+    """Count SIGINTs while a command runs (the default behaviour, a KeyboardInterrupt, is kept).
+
+    Only where Python's default handler is installed, in the main thread: a SIGINT ignored by
+    the parent (a background job of a non-interactive shell) stays ignored.
+    """
+
+    def __enter__(self) -> list:
+        import signal
+        import threading
+
+        self.seen: list = []
+        self.previous = None
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            def on_sigint(signum, frame):
+                self.seen.append(signum)
+                raise KeyboardInterrupt
+
+            self.previous = signal.signal(signal.SIGINT, on_sigint)
+        return self.seen
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
+def _run(args: argparse.Namespace, prog: str) -> int:
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError,
