@@ -48,6 +48,9 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"mask file {path!r} does not exist")
+    from .netcdf_guard import probe_open
+
+    probe_open(path, what="mask file")
     try:
         ds = netCDF4.Dataset(path)
     except (OSError, RuntimeError, ValueError, KeyError, IndexError, OverflowError) as exc:

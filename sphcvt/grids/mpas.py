@@ -913,6 +913,9 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
+    from .netcdf_guard import probe_open
+
+    probe_open(path, what="MPAS mesh")
     try:
         ds = netCDF4.Dataset(path, "r")
     # a corrupt header: OSError, RuntimeError, ValueError (undecodable names, bad types)

@@ -11,6 +11,11 @@ Two faults are refused here, before any array is allocated:
 * **An absurd header** (a dimension of 10^12 cells, which a NETCDF4/HDF5 file can declare
   without storing the data): the variables read must fit in the memory this process may use
   (physical memory, or the address-space limit ``ulimit -v`` when one is set).
+* **An HDF5 file the library cannot finish opening**: a corrupted NETCDF4/HDF5 header can keep
+  the HDF5 library looping in compiled code, beyond Ctrl-C (found by the fuzzer: a mutant of a
+  header declaring 10^11 cells did not open in 20 minutes).  :func:`probe_open` opens such a
+  file first in a child process with a time limit, and refuses it when the child does not
+  finish or dies; classic files (the MPAS default) are opened directly.
 """
 
 from __future__ import annotations
@@ -20,7 +25,60 @@ import struct
 
 from ..errors import InputError
 
-__all__ = ["check_netcdf_sizes", "classic_layout"]
+__all__ = ["check_netcdf_sizes", "classic_layout", "probe_open", "HDF5_OPEN_SECONDS"]
+
+#: seconds a child process is given to open a NETCDF4/HDF5 file (an intact file opens in well
+#: under a second; the child's start and imports take about one)
+HDF5_OPEN_SECONDS = 60.0
+
+#: the HDF5 superblock signature, at byte 0 or 512, 1024, 2048, ... (a user block before it)
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _is_hdf5(path: str) -> bool:
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as fh:
+            offset = 0
+            while offset + 8 <= size and offset <= 1 << 20:
+                fh.seek(offset)
+                if fh.read(8) == _HDF5_SIGNATURE:
+                    return True
+                offset = 512 if offset == 0 else 2 * offset
+    except OSError:
+        return False
+    return False
+
+
+def probe_open(path: str | os.PathLike, *, what: str = "NetCDF file",
+               seconds: float | None = None) -> None:
+    """Refuse a NETCDF4/HDF5 file that the library cannot open in a child process within
+    ``seconds`` (default :data:`HDF5_OPEN_SECONDS`) or that kills the child; other files, and
+    ordinary open errors (left to the caller's own open), pass.
+
+    Raises
+    ------
+    InputError
+        Naming ``what`` and the path.
+    """
+    import subprocess
+    import sys
+
+    path = os.fspath(path)
+    if not _is_hdf5(path):
+        return
+    seconds = HDF5_OPEN_SECONDS if seconds is None else float(seconds)
+    code = "import sys, netCDF4\ntry:\n    netCDF4.Dataset(sys.argv[1], 'r').close()\n" \
+           "except Exception:\n    pass\n"
+    try:
+        child = subprocess.run([sys.executable, "-c", code, path], capture_output=True,
+                               timeout=seconds)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"{what} {path!r}: the NetCDF-4/HDF5 library did not finish opening it "
+                         f"in {seconds:g} s (a corrupt HDF5 header?)") from None
+    if child.returncode < 0:
+        raise InputError(f"{what} {path!r}: the NetCDF-4/HDF5 library crashed opening it "
+                         f"(signal {-child.returncode}; a corrupt HDF5 file?)")
 
 #: bytes per value of each classic nc_type (1 byte .. 11 uint64)
 _TYPE_SIZE = {1: 1, 2: 1, 3: 2, 4: 4, 5: 4, 6: 8, 7: 1, 8: 2, 9: 4, 10: 8, 11: 8}

@@ -393,8 +393,9 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"cell-width file {path!r} does not exist")
-    from .netcdf_guard import check_netcdf_sizes
+    from .netcdf_guard import check_netcdf_sizes, probe_open
 
+    probe_open(path, what="cell-width file")
     try:
         ds = netCDF4.Dataset(path, "r")
     # a corrupt header: OSError, RuntimeError, ValueError (undecodable names, bad types)
