@@ -293,15 +293,23 @@ class Harness:
             rec = {"sigint": k, "delay_s": round(delay, 3), "finished_before": False,
                    "exit": proc.returncode, "failures": []}
             lines = [ln for ln in err.splitlines() if ln.strip()]
-            if proc.returncode != 130:
+            # 130; or killed by SIGINT itself (-2, a shell's 130) when it came while the
+            # interpreter was already shutting down, after every output was written
+            if proc.returncode not in (130, -signal.SIGINT):
                 rec["failures"].append(f"exit {proc.returncode} after SIGINT: {err[-300:]}")
-            elif self.spec["resumable"]:
-                ck = folder / "ck.npz"
-                if not (ck.exists() and _checkpoint_loads(ck)):
-                    rec["failures"].append("no loadable checkpoint after SIGINT")
-                if not (len(lines) == 1 and "--resume" in lines[0]):
-                    rec["failures"].append(f"SIGINT message is not one line naming --resume: "
-                                           f"{lines}")
+            elif proc.returncode == 130 and self.spec["resumable"]:
+                text = " ".join(lines)
+                finished = "had finished" in text  # swallowed inside a library; outputs done
+                before = "before the first checkpoint" in text
+                if len(lines) != 1:
+                    rec["failures"].append(f"SIGINT message is not one line: {lines}")
+                elif not (finished or before):
+                    ck = folder / "ck.npz"
+                    if not (ck.exists() and _checkpoint_loads(ck)):
+                        rec["failures"].append("no loadable checkpoint after SIGINT")
+                    if "--resume" not in lines[0]:
+                        rec["failures"].append(f"SIGINT message does not name --resume: "
+                                               f"{lines}")
         if proc.returncode is None:
             proc.wait()
         shutil.rmtree(folder, ignore_errors=True)

@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
 from .. import __version__
-from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_STATUS, ArgumentParser,
+from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_STATUS,
+                      ArgumentParser,
                       HelpFormatter)
 
 __all__ = ["main", "build_parser", "command_names"]
@@ -72,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = f"sphcvt {args.command}"
     with _recording_interrupts() as interrupts:
         code = _run(args, prog)
-    if interrupts and code == 0:
+    if interrupts and code in (EXIT_OK, EXIT_NOT_CONVERGED):
         # Ctrl-C arrived inside a library that swallowed the KeyboardInterrupt (netCDF4's
         # Cython checks raise it where it cannot propagate): the command went on and finished
         print(f"{prog}: interrupted (the interrupt came inside a library that ignored it; the "
@@ -130,13 +132,26 @@ def _run(args: argparse.Namespace, prog: str) -> int:
         if not caused_by_interrupt(exc):
             raise
         if isinstance(exc, Interrupted):
-            hint = (f"; resume with the same command and --resume --checkpoint "
-                    f"{exc.checkpoint}" if exc.checkpoint else
-                    "; no --checkpoint was given, so nothing was saved")
+            if exc.checkpoint:
+                hint = (f"; resume with the same command and --resume --checkpoint "
+                        f"{exc.checkpoint}")
+            elif getattr(args, "checkpoint", None):
+                hint = ("; before the first checkpoint, so nothing was saved yet (the same "
+                        "command with --resume starts from the beginning)")
+            else:
+                hint = "; no --checkpoint was given, so nothing was saved"
             print(f"{prog}: interrupted after {exc.iterations} iterations{hint}",
                   file=sys.stderr)
-        else:
-            print(f"{prog}: interrupted", file=sys.stderr)
+        else:  # outside an optimizer's loop (a start, an export, a reader)
+            ck = getattr(args, "checkpoint", None)
+            if ck and os.path.exists(ck):
+                hint = f"; resume with the same command and --resume --checkpoint {ck}"
+            elif ck:
+                hint = ("; before the first checkpoint, so nothing was saved yet (the same "
+                        "command with --resume starts from the beginning)")
+            else:
+                hint = ""
+            print(f"{prog}: interrupted{hint}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as exc:  # disk full, read-only file system appearing mid-run, ...
         print(f"{prog}: error: {_os_message(exc)}", file=sys.stderr)
