@@ -104,7 +104,9 @@ def test_region_ctrl_c_is_never_exit_0(tmp_path):
                                           "--out", str(out)],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
-        if proc.poll() is not None:  # finished before the signal: nothing to check
+        # finished, or its output already renamed into place (the process is ending: a signal
+        # then may land after the interpreter stopped running handlers): nothing to check
+        if proc.poll() is not None or out.exists():
             proc.communicate()
             continue
         proc.send_signal(signal.SIGINT)
