@@ -292,7 +292,7 @@ def eval_only(n: int) -> dict:
     h = math.sqrt(4 * math.pi / n)
     times = []
     flips = []
-    for _ in range(5):
+    for _ in range(8):  # the first few also pay the heap's growth (page faults)
         q = p + 0.02 * h * rng.standard_normal(p.shape)
         q /= np.linalg.norm(q, axis=1)[:, None]
         t = time.perf_counter()

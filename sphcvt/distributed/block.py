@@ -140,7 +140,7 @@ class _Config:
     """What one evaluator asks of a block: the density, its quadrature rule and ``smooth``."""
 
     def __init__(self, density, degree: int, smooth: float) -> None:
-        from ..sphere.triangle_rules import triangle_rule
+        from ..tessellation.triangle_rules import triangle_rule
         from ..tessellation.engine import DensityValues
 
         self.density = as_density(density)

@@ -52,7 +52,7 @@ def json_copy(obj):
 def check_common(stop: StopRule | None, degree, progress, callback: Callable | None
                  ) -> tuple[StopRule, int | None]:
     """Validate ``stop``, ``degree``, ``progress``, ``callback``; return ``(stop, degree)``."""
-    from ..sphere.triangle_rules import MAX_DEGREE
+    from ..tessellation.triangle_rules import MAX_DEGREE
 
     if stop is None:
         stop = StopRule()
@@ -192,11 +192,9 @@ class Run:
         self.rho = as_density(density)
         self.options = dict(options or {})
         self._evaluator_options = dict(evaluator_options or {})
-        if isinstance(self.surface, Sphere) and not self.rho.is_constant:
-            from ..sphere.repair import smooth_for
-
-            self._evaluator_options.setdefault("smooth",
-                                               smooth_for(max(self.stop.tol, accuracy)))
+        for key, value in self.surface.evaluator_defaults(
+                self.rho, max(self.stop.tol, accuracy)).items():
+            self._evaluator_options.setdefault(key, value)
         z = start_points(points, self.rho, self.surface, self.rng)
         self.n = n = len(z)
         self.auto_degree = degree is None and not self.rho.is_constant
@@ -262,7 +260,7 @@ class Run:
         search finds the quadrature energy and gradient inconsistent): first stop
         interpolating a smooth density, then raise an automatically chosen degree by 2; False
         when nothing is left to raise."""
-        from ..sphere.triangle_rules import MAX_DEGREE
+        from ..tessellation.triangle_rules import MAX_DEGREE
 
         if self._evaluator_options.get("smooth", 0.0) > 0:  # first: ρ at every node again
             self._evaluator_options["smooth"] = 0.0

@@ -17,7 +17,7 @@ from ..density import as_density
 from ..tessellation.evaluation import (CellMoments, Evaluation, ResidualMeasures,
                                        centroidal_residuals)
 from .moments import diagram_moments
-from .triangle_rules import DEFAULT_DEGREE, triangle_rule
+from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
 
 __all__ = ["Evaluation", "ResidualMeasures", "evaluate", "evaluate_diagram", "tangent_project",

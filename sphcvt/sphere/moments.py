@@ -24,7 +24,7 @@ from .._validate import positive_int
 from ..density import as_density
 from ..tessellation.engine import sphere_moments
 from ..tessellation.evaluation import CellMoments
-from .triangle_rules import DEFAULT_DEGREE, triangle_rule
+from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
 
 __all__ = ["CellMoments", "cell_moments", "DEFAULT_DEGREE", "edge_layout", "diagram_moments"]

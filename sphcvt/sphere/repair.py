@@ -41,7 +41,7 @@ from ..tessellation.evaluation import CellMoments, Evaluation
 from ..tessellation.kernels import circumcentres, det3
 from ..tessellation.ordering import spatial_order
 from ..tolerances import tol
-from .triangle_rules import DEFAULT_DEGREE, triangle_rule
+from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 
 __all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip", "spatial_order",
            "voronoi_edge_midpoints", "FLIP_TOL", "SMOOTH", "smooth_for"]

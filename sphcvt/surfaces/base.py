@@ -179,6 +179,11 @@ class Surface(abc.ABC):
         ``stats`` counts what it did.
         """
 
+    def evaluator_defaults(self, density, tol: float) -> dict:
+        """Options of :meth:`evaluator` that suit a run to the tolerance ``tol`` with
+        ``density`` (the optimizers pass them unless given; none by default)."""
+        return {}
+
     @abc.abstractmethod
     def tessellate(self, points):
         """The Voronoi diagram of ``points`` on this surface (CSR cells, areas)."""

@@ -62,9 +62,12 @@ class Sphere(Surface):
                              fallback: np.ndarray) -> np.ndarray:
         """``R M_i / |M_i|`` (the radial projection of the centroid); zero-mass cells and
         ``M_i = 0`` keep ``fallback``."""
-        fm = np.where(mass[:, None] > 0, first_moment, 0.0)
+        positive = mass > 0
+        fm = first_moment if positive.all() else np.where(positive[:, None], first_moment, 0.0)
         norm = np.sqrt(np.einsum("ij,ij->i", fm, fm))
         ok = norm > 0
+        if ok.all():  # the usual case, without the masked copies (a third of r_rms at 10^6)
+            return fm * (self.radius / norm)[:, None]
         out = np.array(fallback, dtype=float, copy=True)
         out[ok] = fm[ok] * (self.radius / norm[ok])[:, None]
         return out
@@ -130,6 +133,15 @@ class Sphere(Surface):
 
         return Evaluator(density, surface=self, degree=degree, repair=repair,
                          max_flip_fraction=max_flip_fraction, smooth=smooth)
+
+    def evaluator_defaults(self, density, tol: float) -> dict:
+        """``smooth`` for a non-constant density: interpolate ρ linearly on the fans over
+        which it varies by less than :func:`sphcvt.sphere.repair.smooth_for` (``tol``)."""
+        if density.is_constant:
+            return {}
+        from ..sphere.repair import smooth_for
+
+        return {"smooth": smooth_for(tol)}
 
     def evaluate(self, points, density=None, *, degree: int | None = None):
         """One evaluation of ``points`` (validated) -- a convenience for a single call."""

@@ -34,8 +34,8 @@ import numpy as np
 from numba import njit
 
 from ..density import check_not_all_zero
-from .kernels import (arc_moment, flat_tri_jacobian, flat_tri_moments, sph_fan_nodes_into,
-                      sph_tri_area)
+from .kernels import (arc_moment, det3, flat_tri_jacobian, flat_tri_moments,
+                      sph_fan_nodes_into, sph_rule_node, sph_tri_area)
 
 __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
            "sphere_moments", "constant_energy", "flat_moments", "DensityValues",
@@ -74,65 +74,79 @@ def triangle_edges(tri, nbr):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _edge_constant(u, v, t, t2, p1, p2, area, fm):  # pragma: no cover - compiled
-    """Add the Voronoi edge ``v[t2] -> v[t]`` between cells ``p1`` (left) and ``p2``: the two
-    fan-triangle areas and the arc's first moment; returns the kite area."""
-    A0 = v[t2, 0]
-    A1 = v[t2, 1]
-    A2 = v[t2, 2]
-    B0 = v[t, 0]
-    B1 = v[t, 1]
-    B2 = v[t, 2]
+def _edge_constant(z0, z1, z2, y0, y1, y2, A0, A1, A2, B0, B1, B2):  # pragma: no cover
+    """The Voronoi edge ``A -> B`` between cells with generators ``z`` (left) and ``y``: the
+    two fan-triangle areas ``(z, A, B)``, ``(y, B, A)`` and the arc's first moment.
+
+    Scalars in and out: an array argument of an inlined helper costs a reference count per
+    call, a third of the loop's time at 10^6 cells (measured)."""
     m0, m1, m2 = arc_moment(A0, A1, A2, B0, B1, B2)
-    a1 = sph_tri_area(u[p1, 0], u[p1, 1], u[p1, 2], A0, A1, A2, B0, B1, B2)
-    a2 = sph_tri_area(u[p2, 0], u[p2, 1], u[p2, 2], B0, B1, B2, A0, A1, A2)
-    area[p1] += a1
-    area[p2] += a2
-    fm[p1, 0] += m0
-    fm[p1, 1] += m1
-    fm[p1, 2] += m2
-    fm[p2, 0] -= m0
-    fm[p2, 1] -= m1
-    fm[p2, 2] -= m2
-    return a1 + a2
+    a1 = sph_tri_area(z0, z1, z2, A0, A1, A2, B0, B1, B2)
+    a2 = sph_tri_area(y0, y1, y2, B0, B1, B2, A0, A1, A2)
+    return a1, a2, m0, m1, m2
 
 
 @njit(cache=True)
-def sphere_constant_moments(u, v, e4, kite):  # pragma: no cover - compiled
-    """Unit-sphere cell areas and ``∫ x dA`` (closed forms) from the edge layout; the kite
-    areas are written into ``kite`` (one per edge)."""
+def _constant_edges(u, v, tri, nbr, e4, kite):  # pragma: no cover - compiled
+    """Cell areas and ``∫ x dA`` on the unit sphere over the Voronoi edges: those of the edge
+    layout ``e4`` (kite areas into ``kite``) or, with ``e4 = None``, of the triangles' edges
+    ``t < nbr[t, k]`` (no edge list, no kites).  ``e4 is None`` is decided when numba
+    compiles, so each form is its own loop."""
     n = u.shape[0]
     area = np.zeros(n)
     fm = np.zeros((n, 3))
-    for e in range(e4.shape[0]):
-        kite[e] = _edge_constant(u, v, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3], area, fm)
-    return area, fm
-
-
-@njit(cache=True)
-def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
-    """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
-    list, no kites): the hot path of the sphere's constant-density evaluation."""
-    n = u.shape[0]
-    area = np.zeros(n)
-    fm = np.zeros((n, 3))
-    for t in range(tri.shape[0]):
-        for k in range(3):
+    ne = 3 * tri.shape[0] if e4 is None else e4.shape[0]
+    for e in range(ne):
+        if e4 is None:
+            t = e // 3
+            k = e - 3 * t
             t2 = nbr[t, k]
             if t2 <= t:
                 continue
-            _edge_constant(u, v, t, t2, tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], area, fm)
+            p1 = tri[t, (k + 1) % 3]
+            p2 = tri[t, (k + 2) % 3]
+        else:
+            t, t2, p1, p2 = e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3]
+        a1, a2, m0, m1, m2 = _edge_constant(u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0], u[p2, 1],
+                                            u[p2, 2], v[t2, 0], v[t2, 1], v[t2, 2], v[t, 0],
+                                            v[t, 1], v[t, 2])
+        area[p1] += a1
+        area[p2] += a2
+        fm[p1, 0] += m0
+        fm[p1, 1] += m1
+        fm[p1, 2] += m2
+        fm[p2, 0] -= m0
+        fm[p2, 1] -= m1
+        fm[p2, 2] -= m2
+        if e4 is not None:
+            kite[e] = a1 + a2
     return area, fm
 
 
+def sphere_constant_moments(u: np.ndarray, v: np.ndarray, e4: np.ndarray, kite: np.ndarray):
+    """Unit-sphere cell areas ``(n,)`` and ``∫ x dA`` ``(n, 3)`` (closed forms) from the edge
+    layout ``e4 (ne, 4)``; the kite areas are written into ``kite (ne,)``."""
+    return _constant_edges(u, v, _NO_TRI, _NO_TRI, e4, kite)
+
+
+def sphere_constant_moments_tri(u: np.ndarray, v: np.ndarray, tri: np.ndarray,
+                                nbr: np.ndarray):
+    """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
+    list, no kites): the hot path of the sphere's constant-density evaluation."""
+    return _constant_edges(u, v, tri, nbr, None, None)
+
+
+_NO_TRI = np.zeros((0, 3), np.int32)
+
+
 @njit(cache=True, inline="always")
-def _fan_corners(e4, f):  # pragma: no cover - compiled
-    """Cell and corner vertices of fan f: side 0 of edge e is ``(p1, v[t2], v[t])``, side 1
-    ``(p2, v[t], v[t2])``."""
-    e = f // 2
-    if f % 2 == 0:
-        return e, e4[e, 2], e4[e, 1], e4[e, 0]
-    return e, e4[e, 3], e4[e, 0], e4[e, 1]
+def _fan_corners(side, t, t2, p1, p2):  # pragma: no cover - compiled
+    """Cell and corner vertices of side ``side`` of the edge ``(t, t2, p1, p2)``: side 0 is
+    ``(p1, v[t2], v[t])``, side 1 ``(p2, v[t], v[t2])``.  Scalars only: an array argument of
+    an inlined helper costs reference counting on every call (measured: a third of a loop)."""
+    if side == 0:
+        return p1, t2, t
+    return p2, t, t2
 
 
 @njit(cache=True)
@@ -144,20 +158,11 @@ def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
     nodes = np.empty((m, q, 3))
     wts = np.empty((m, q))
     for r in range(m):
-        _, p, ia, ib = _fan_corners(e4, fans[r])
+        e = fans[r] // 2
+        p, ia, ib = _fan_corners(fans[r] % 2, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         sph_fan_nodes_into(nodes, wts, r, bary, w, u[p, 0], u[p, 1], u[p, 2],
                            v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
     return nodes, wts
-
-
-@njit(cache=True, inline="always")
-def _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite):  # pragma: no cover
-    mass[p] += s
-    fm[p, 0] += s0
-    fm[p, 1] += s1
-    fm[p, 2] += s2
-    energy[p] += se
-    kite[e] += s
 
 
 @njit(cache=True)
@@ -166,7 +171,8 @@ def _sphere_fan_accumulate(u, e4, fans, nodes, vals, mass, fm, energy, kite):  #
     mass to its edge's kite)."""
     q = nodes.shape[1]
     for r in range(fans.shape[0]):
-        e, p, _, _ = _fan_corners(e4, fans[r])
+        e = fans[r] // 2
+        p, _, _ = _fan_corners(fans[r] % 2, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         s = 0.0
         s0 = 0.0
         s1 = 0.0
@@ -185,7 +191,12 @@ def _sphere_fan_accumulate(u, e4, fans, nodes, vals, mass, fm, energy, kite):  #
             s1 += val * x1
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
-        _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite)
+        mass[p] += s
+        fm[p, 0] += s0
+        fm[p, 1] += s1
+        fm[p, 2] += s2
+        energy[p] += se
+        kite[e] += s
 
 
 @njit(cache=True)
@@ -223,16 +234,22 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
         is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
     rough = np.empty(2 * ne, np.int64)
     nr = 0
-    y = np.empty((1, q, 3))
-    wt = np.empty((1, q))
+    c0 = c1 = c2 = 0.0  # side 0's arc moment, reused (negated) by side 1 of the same edge
     for f in range(2 * ne):
-        e, p, ia, ib = _fan_corners(e4, f)
+        e = f // 2
+        side = f % 2
+        p, ia, ib = _fan_corners(side, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         a_f = sph_tri_area(u[p, 0], u[p, 1], u[p, 2], v[ia, 0], v[ia, 1], v[ia, 2],
                            v[ib, 0], v[ib, 1], v[ib, 2])
         area[p] += a_f
         ra = rho_z[p]
         if is_flat[p]:
-            m0, m1, m2 = arc_moment(v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
+            if side == 1 and is_flat[e4[e, 2]]:  # the arc's moment once per edge
+                m0, m1, m2 = -c0, -c1, -c2
+            else:
+                m0, m1, m2 = arc_moment(v[ia, 0], v[ia, 1], v[ia, 2],
+                                        v[ib, 0], v[ib, 1], v[ib, 2])
+                c0, c1, c2 = m0, m1, m2
             mass[p] += ra * a_f
             fm[p, 0] += ra * m0
             fm[p, 1] += ra * m1
@@ -247,18 +264,19 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
             rough[nr] = f
             nr += 1
             continue
-        sph_fan_nodes_into(y, wt, 0, bary, w, u[p, 0], u[p, 1], u[p, 2],
-                           v[ia, 0], v[ia, 1], v[ia, 2], v[ib, 0], v[ib, 1], v[ib, 2])
+        z0, z1, z2 = u[p, 0], u[p, 1], u[p, 2]
+        a0, a1, a2 = v[ia, 0], v[ia, 1], v[ia, 2]
+        b0, b1, b2 = v[ib, 0], v[ib, 1], v[ib, 2]
+        det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
         s = 0.0
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         se = 0.0
         for i in range(q):
-            val = wt[0, i] * (bary[i, 0] * ra + bary[i, 1] * rb + bary[i, 2] * rc)
-            x0 = y[0, i, 0]
-            x1 = y[0, i, 1]
-            x2 = y[0, i, 2]
+            x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
+                                           z0, z1, z2, a0, a1, a2, b0, b1, b2)
+            val = wt * (bary[i, 0] * ra + bary[i, 1] * rb + bary[i, 2] * rc)
             d0 = x0 - u[p, 0]
             d1 = x1 - u[p, 1]
             d2 = x2 - u[p, 2]
@@ -267,7 +285,12 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
             s1 += val * x1
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
-        _add_fan(u, p, e, s, s0, s1, s2, se, mass, fm, energy, kite)
+        mass[p] += s
+        fm[p, 0] += s0
+        fm[p, 1] += s1
+        fm[p, 2] += s2
+        energy[p] += se
+        kite[e] += s
     for p in range(n):  # the closed-form energy of the flat cells: 2 m - 2 z.M on |x| = 1
         if is_flat[p]:
             ep = 2.0 * mass[p] - 2.0 * (u[p, 0] * fm[p, 0] + u[p, 1] * fm[p, 1]

@@ -174,7 +174,7 @@ class IntervalEvaluator:
     """
 
     def __init__(self, surface, density=None, *, degree: int | None = None) -> None:
-        from ..sphere.triangle_rules import DEFAULT_DEGREE
+        from .triangle_rules import DEFAULT_DEGREE
 
         self.surface = surface
         self.density = as_density(density)

@@ -328,7 +328,7 @@ class PolygonEvaluator:
     """
 
     def __init__(self, surface, density=None, *, degree: int | None = None) -> None:
-        from ..sphere.triangle_rules import DEFAULT_DEGREE, triangle_rule
+        from .triangle_rules import DEFAULT_DEGREE, triangle_rule
 
         self.surface = surface
         self.density = as_density(density)

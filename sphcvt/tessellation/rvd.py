@@ -382,7 +382,7 @@ def patch_areas(surface, mesh: MeshData, degree: int = 12) -> np.ndarray:
     cached = getattr(mesh, "_patch_areas", None)
     if cached is not None:
         return cached
-    from ..sphere.triangle_rules import triangle_rule
+    from .triangle_rules import triangle_rule
 
     bary, w = triangle_rule(degree)
     tri = np.ascontiguousarray(mesh.vertices[mesh.triangles])
@@ -754,7 +754,7 @@ class RVDEvaluator:
 
     def __init__(self, surface, density=None, *, degree: int | None = None,
                  neighbours: int = DEFAULT_NEIGHBOURS) -> None:
-        from ..sphere.triangle_rules import triangle_rule
+        from .triangle_rules import triangle_rule
 
         self.surface = surface
         self.density = as_density(density)
