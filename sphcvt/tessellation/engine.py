@@ -87,26 +87,14 @@ def _edge_constant(z0, z1, z2, y0, y1, y2, A0, A1, A2, B0, B1, B2):  # pragma: n
 
 
 @njit(cache=True)
-def _constant_edges(u, v, tri, nbr, e4, kite):  # pragma: no cover - compiled
-    """Cell areas and ``∫ x dA`` on the unit sphere over the Voronoi edges: those of the edge
-    layout ``e4`` (kite areas into ``kite``) or, with ``e4 = None``, of the triangles' edges
-    ``t < nbr[t, k]`` (no edge list, no kites).  ``e4 is None`` is decided when numba
-    compiles, so each form is its own loop."""
+def sphere_constant_moments(u, v, e4, kite):  # pragma: no cover - compiled
+    """Unit-sphere cell areas ``(n,)`` and ``∫ x dA`` ``(n, 3)`` (closed forms) from the edge
+    layout ``e4 (ne, 4)``; the kite areas are written into ``kite (ne,)``."""
     n = u.shape[0]
     area = np.zeros(n)
     fm = np.zeros((n, 3))
-    ne = 3 * tri.shape[0] if e4 is None else e4.shape[0]
-    for e in range(ne):
-        if e4 is None:
-            t = e // 3
-            k = e - 3 * t
-            t2 = nbr[t, k]
-            if t2 <= t:
-                continue
-            p1 = tri[t, (k + 1) % 3]
-            p2 = tri[t, (k + 2) % 3]
-        else:
-            t, t2, p1, p2 = e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3]
+    for e in range(e4.shape[0]):
+        t, t2, p1, p2 = e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3]
         a1, a2, m0, m1, m2 = _edge_constant(u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0], u[p2, 1],
                                             u[p2, 2], v[t2, 0], v[t2, 1], v[t2, 2], v[t, 0],
                                             v[t, 1], v[t, 2])
@@ -118,25 +106,38 @@ def _constant_edges(u, v, tri, nbr, e4, kite):  # pragma: no cover - compiled
         fm[p2, 0] -= m0
         fm[p2, 1] -= m1
         fm[p2, 2] -= m2
-        if e4 is not None:
-            kite[e] = a1 + a2
+        kite[e] = a1 + a2
     return area, fm
 
 
-def sphere_constant_moments(u: np.ndarray, v: np.ndarray, e4: np.ndarray, kite: np.ndarray):
-    """Unit-sphere cell areas ``(n,)`` and ``∫ x dA`` ``(n, 3)`` (closed forms) from the edge
-    layout ``e4 (ne, 4)``; the kite areas are written into ``kite (ne,)``."""
-    return _constant_edges(u, v, _NO_TRI, _NO_TRI, e4, kite)
-
-
-def sphere_constant_moments_tri(u: np.ndarray, v: np.ndarray, tri: np.ndarray,
-                                nbr: np.ndarray):
+@njit(cache=True)
+def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
     """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
-    list, no kites): the hot path of the sphere's constant-density evaluation."""
-    return _constant_edges(u, v, tri, nbr, None, None)
-
-
-_NO_TRI = np.zeros((0, 3), np.int32)
+    list, no kites): the hot path of the sphere's constant-density evaluation.  The loop is
+    written out again on purpose: one loop for both layouts (by an index division or a
+    branch) measured 9 % slower at 10^6 cells."""
+    n = u.shape[0]
+    area = np.zeros(n)
+    fm = np.zeros((n, 3))
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            t2 = nbr[t, k]
+            if t2 <= t:
+                continue
+            p1 = tri[t, (k + 1) % 3]
+            p2 = tri[t, (k + 2) % 3]
+            a1, a2, m0, m1, m2 = _edge_constant(u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0],
+                                                u[p2, 1], u[p2, 2], v[t2, 0], v[t2, 1],
+                                                v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
+            area[p1] += a1
+            area[p2] += a2
+            fm[p1, 0] += m0
+            fm[p1, 1] += m1
+            fm[p1, 2] += m2
+            fm[p2, 0] -= m0
+            fm[p2, 1] -= m1
+            fm[p2, 2] -= m2
+    return area, fm
 
 
 @njit(cache=True, inline="always")
