@@ -42,6 +42,9 @@ FIXED = (
     "ccvt --resume without a checkpoint failed instead of starting over",
     "region/cull: read-only output folder found only after the work",
     "readers: .npy headers claiming 10^12 rows, meshio's sys.exit, GeoJSON/pts edge cases",
+    "NetCDF readers: a corrupt variable type raised netCDF4's bare ValueError on opening",
+    "an HDF5 mutant of a cell-width/MPAS file kept the HDF5 library looping (a hang)",
+    "sphcvt region exited 0 after Ctrl-C (netCDF4 swallowed the interrupt during its reads)",
 )
 
 

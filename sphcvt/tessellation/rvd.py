@@ -555,17 +555,57 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
 
 
 def _replace(ptri, pcell, pptr, pv, plab, redo, new):
-    """The pieces with those of the triangles ``redo`` replaced by ``new``."""
-    drop = np.isin(ptri, redo)
-    keep = np.flatnonzero(~drop)
-    sizes = np.diff(pptr)
-    corner_keep = np.repeat(~drop, sizes)
-    ntri, ncell, nptr, nv, nlab = new
-    sizes_all = np.concatenate([sizes[keep], np.diff(nptr)])
-    ptr = np.zeros(len(sizes_all) + 1, np.int64)
-    ptr[1:] = np.cumsum(sizes_all)
-    return (np.concatenate([ptri[keep], ntri]), np.concatenate([pcell[keep], ncell]), ptr,
-            np.concatenate([pv[corner_keep], nv]), np.concatenate([plab[corner_keep], nlab]))
+    """The pieces with those of the triangles ``redo`` replaced by ``new`` (the kept pieces in
+    their order, then the new ones)."""
+    drop = np.zeros(int(max(ptri.max(initial=-1), redo.max(initial=-1))) + 1, np.bool_)
+    drop[redo] = True
+    return _splice(ptri, pcell, pptr, pv, plab, drop, *new)
+
+
+@njit(cache=True)
+def _splice(ptri, pcell, pptr, pv, plab, drop, ntri, ncell, nptr, nv, nlab
+            ):  # pragma: no cover - compiled
+    """:func:`_replace` in one pass (numpy's masked copies of the corners took a third of an
+    evaluation at 4e5 triangles)."""
+    kp = 0
+    kc = 0
+    for i in range(ptri.shape[0]):
+        if not drop[ptri[i]]:
+            kp += 1
+            kc += pptr[i + 1] - pptr[i]
+    m = ntri.shape[0]
+    mc = nptr[m]
+    o_tri = np.empty(kp + m, ptri.dtype)
+    o_cell = np.empty(kp + m, pcell.dtype)
+    o_ptr = np.empty(kp + m + 1, pptr.dtype)
+    o_v = np.empty((kc + mc, pv.shape[1]), pv.dtype)
+    o_lab = np.empty(kc + mc, plab.dtype)
+    o_ptr[0] = 0
+    q = 0
+    c = 0
+    for i in range(ptri.shape[0]):
+        if drop[ptri[i]]:
+            continue
+        o_tri[q] = ptri[i]
+        o_cell[q] = pcell[i]
+        for j in range(pptr[i], pptr[i + 1]):
+            for d in range(pv.shape[1]):
+                o_v[c, d] = pv[j, d]
+            o_lab[c] = plab[j]
+            c += 1
+        q += 1
+        o_ptr[q] = c
+    for i in range(m):
+        o_tri[q] = ntri[i]
+        o_cell[q] = ncell[i]
+        for j in range(nptr[i], nptr[i + 1]):
+            for d in range(pv.shape[1]):
+                o_v[c, d] = nv[j, d]
+            o_lab[c] = nlab[j]
+            c += 1
+        q += 1
+        o_ptr[q] = c
+    return o_tri, o_cell, o_ptr, o_v, o_lab
 
 
 def _check_cover(pieces: RVDPieces, V, T, tree, z, owner, nbr_ptr, nbr_idx) -> None:
