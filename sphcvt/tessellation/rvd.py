@@ -583,28 +583,24 @@ def _splice(ptri, pcell, pptr, pv, plab, drop, ntri, ncell, nptr, nv, nlab
     o_ptr[0] = 0
     q = 0
     c = 0
-    for i in range(ptri.shape[0]):
-        if drop[ptri[i]]:
-            continue
-        o_tri[q] = ptri[i]
-        o_cell[q] = pcell[i]
-        for j in range(pptr[i], pptr[i + 1]):
-            for d in range(pv.shape[1]):
-                o_v[c, d] = pv[j, d]
-            o_lab[c] = plab[j]
-            c += 1
-        q += 1
-        o_ptr[q] = c
-    for i in range(m):
-        o_tri[q] = ntri[i]
-        o_cell[q] = ncell[i]
-        for j in range(nptr[i], nptr[i + 1]):
-            for d in range(pv.shape[1]):
-                o_v[c, d] = nv[j, d]
-            o_lab[c] = nlab[j]
-            c += 1
-        q += 1
-        o_ptr[q] = c
+    for part in range(2):  # the kept pieces, then the new ones
+        a_tri = ptri if part == 0 else ntri
+        a_cell = pcell if part == 0 else ncell
+        a_ptr = pptr if part == 0 else nptr
+        a_v = pv if part == 0 else nv
+        a_lab = plab if part == 0 else nlab
+        for i in range(a_tri.shape[0]):
+            if part == 0 and drop[a_tri[i]]:
+                continue
+            o_tri[q] = a_tri[i]
+            o_cell[q] = a_cell[i]
+            for j in range(a_ptr[i], a_ptr[i + 1]):
+                for d in range(a_v.shape[1]):
+                    o_v[c, d] = a_v[j, d]
+                o_lab[c] = a_lab[j]
+                c += 1
+            q += 1
+            o_ptr[q] = c
     return o_tri, o_cell, o_ptr, o_v, o_lab
 
 
