@@ -156,6 +156,17 @@ def _upd2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _component_update(kind, s, g0, g1, g2, lix, liy, lax, lay, lbx, lby, ua, ub, two):
+    """One component of the Hamiltonian: the update of the node at ``li`` from the node at
+    ``la`` (value ua) alone, or, with ``two``, from the edge to the node at ``lb`` (value ub).
+    Returns (value, λ) (λ = 1: from ``la`` alone).  Scalars only (an array argument of an
+    inlined helper is reference-counted on every call)."""
+    if not two:   # the two-point update includes this endpoint (λ = 1)
+        return ua + _gauge(kind, s, g0, g1, g2, lix - lax, liy - lay), 1.0
+    return _upd2(kind, s, g0, g1, g2, lix - lbx, liy - lby, lax - lbx, lay - lby, ua, ub)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, ub, two):
     """The scheme's update of the node at position ``ji`` of triangle ``t`` from the node at
     ``ja`` (value ua) alone, or, with ``two``, from the edge to the node at ``jb`` (value ub):
@@ -164,23 +175,12 @@ def _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, ub, two):
     best = INF
     blam = 1.0
     for c in range(len(kinds)):
-        g0 = gm[c, gi, 0]
-        g1 = gm[c, gi, 1]
-        g2 = gm[c, gi, 2]
-        if not two:   # the two-point update includes this endpoint (λ = 1)
-            v1 = ua + _gauge(kinds[c], svals[c], g0, g1, g2, loc[t, ji, 0] - loc[t, ja, 0],
-                             loc[t, ji, 1] - loc[t, ja, 1])
-            if v1 < best:
-                best = v1
-                blam = 1.0
-        else:
-            v2, lam = _upd2(kinds[c], svals[c], g0, g1, g2,
-                            loc[t, ji, 0] - loc[t, jb, 0], loc[t, ji, 1] - loc[t, jb, 1],
-                            loc[t, ja, 0] - loc[t, jb, 0], loc[t, ja, 1] - loc[t, jb, 1],
-                            ua, ub)
-            if v2 < best:
-                best = v2
-                blam = lam
+        v, lam = _component_update(kinds[c], svals[c], gm[c, gi, 0], gm[c, gi, 1], gm[c, gi, 2],
+                                   loc[t, ji, 0], loc[t, ji, 1], loc[t, ja, 0], loc[t, ja, 1],
+                                   loc[t, jb, 0], loc[t, jb, 1], ua, ub, two)
+        if v < best:
+            best = v
+            blam = lam
     return best, blam
 
 
@@ -230,6 +230,9 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
     ``touched[:n_touched]`` every node whose state changed (for a cheap reset).
     """
     per_node = gm.shape[1] > 1
+    nk = len(kinds)
+    k0 = kinds[0] if nk > 0 else 0
+    s0 = svals[0] if nk > 0 else 0.0
     hsize = 0
     nt = 0
     for q in range(len(src_nodes)):
@@ -285,8 +288,14 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                 b = tri[t, jb]
                 two = state[b] == ACCEPTED and lab[b] == la
                 gi = i if per_node else 0
-                best, blam = _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, u[b],
-                                         two)
+                if nk == 1:  # the usual case, without the arrays' reference counts
+                    best, blam = _component_update(
+                        k0, s0, gm[0, gi, 0], gm[0, gi, 1], gm[0, gi, 2], loc[t, ji, 0],
+                        loc[t, ji, 1], loc[t, ja, 0], loc[t, ja, 1], loc[t, jb, 0],
+                        loc[t, jb, 1], ua, u[b], two)
+                else:
+                    best, blam = _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua,
+                                             u[b], two)
                 bb = b if two else -1
                 if best < u[i]:
                     if state[i] == FAR:
