@@ -129,6 +129,30 @@ def test_broken_meshes_fail_with_errors(kind):
     assert not rep["ok"] and name in rep["errors"]
 
 
+def test_short_edges_of_an_earth_radius_mesh_are_not_an_error():
+    # Found by the long property profile (issue 17; size_limit family, seed 18354): 20,000
+    # random generators on the Earth-radius sphere have Voronoi edges ~1e-7 R long, whose
+    # length recomputed from the stored coordinates carries their rounding (~1e-16 R): 1.1e-9
+    # relative, above the double-precision tolerance 1e-9 -- `sphcvt check` called a correct
+    # mesh broken.  Lengths are now compared beyond the coordinates' own rounding.
+    import sphcvt
+    from sphcvt.grids import build_mesh
+
+    R = 6.4e6
+    pts = sphcvt.uniform_random(20000, rng=np.random.default_rng(18354)) * R
+    mesh = build_mesh(sphcvt.SphereVoronoi(pts, radius=R))
+    dv = mesh.fields["dvEdge"]
+    assert dv.min() < 1e-6 * R  # the short edges the case is about
+    rep = check_mesh(mesh)
+    assert rep["ok"], rep["errors"]
+    # ... while a real error of the stored lengths is still found
+    bad = mesh.copy()
+    wrong = dv.copy()
+    wrong[np.argsort(dv)[:20]] *= 1 + 1e-6  # the shortest edges, 1e-6 off
+    bad.fields["dvEdge"] = wrong
+    assert "dvEdge_vs_coordinates" in check_mesh(bad)["errors"]
+
+
 def test_consistently_reversed_orientation_is_a_warning():
     m = small_mesh(2).copy()
     f = m.fields

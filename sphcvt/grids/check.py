@@ -98,6 +98,19 @@ def _length(mesh: MPASMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(_disp(mesh, a, b), axis=1)
 
 
+def _coordinate_floor(mesh: MPASMesh, *coords: np.ndarray) -> float:
+    """The absolute uncertainty of a length recomputed from the stored coordinates: their
+    rounding (a few units of their precision times the mesh's size), which a short edge's
+    length inherits whole -- relative to that length it can exceed any relative tolerance
+    (an Earth-radius mesh's 10 m edges: ~1e-9)."""
+    eps = max(np.finfo(np.asarray(c).dtype).eps if np.issubdtype(np.asarray(c).dtype,
+                                                                    np.floating)
+              else np.finfo(float).eps for c in coords)
+    size = mesh.radius if mesh.on_sphere else max(float(np.max(np.abs(c))) if np.size(c) else
+                                                  0.0 for c in coords)
+    return 16.0 * eps * size
+
+
 def _tri_area(mesh: MPASMesh, a, b, c) -> np.ndarray:
     """Signed area of triangles (a, b, c), positive counter-clockwise seen from outside."""
     if mesh.on_sphere:
@@ -108,12 +121,14 @@ def _tri_area(mesh: MPASMesh, a, b, c) -> np.ndarray:
     return 0.5 * (ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0])
 
 
-def _rel_stats(stored: np.ndarray, computed: np.ndarray) -> tuple[float, float]:
-    """(median, max) of |stored - computed| / |computed|."""
+def _rel_stats(stored: np.ndarray, computed: np.ndarray, floor: float = 0.0
+               ) -> tuple[float, float]:
+    """(median, max) of ``max(|stored - computed| - floor, 0) / |computed|``: ``floor`` is
+    the absolute uncertainty of ``computed`` itself (see :func:`_coordinate_floor`)."""
     if len(stored) == 0:
         return 0.0, 0.0
     scale = np.maximum(np.abs(computed), 1e-300)
-    r = np.abs(stored - computed) / scale
+    r = np.maximum(np.abs(stored - computed) - floor, 0.0) / scale
     r = r[np.isfinite(r)] if np.isfinite(r).any() else np.array([np.inf])
     return float(np.median(r)), float(np.max(r))
 
@@ -460,10 +475,14 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
           f"{nbad} non-positive dcEdge / dvEdge / areaCell" if nbad else "", nbad)
     if interior.any():
         R.metric("dcEdge_vs_coordinates", _rel_stats(
-            dc[interior], _length(mesh, X[coe[interior, 0]], X[coe[interior, 1]]))[1], tol,
-            "max relative difference of dcEdge from the cell-centre distance")
-    R.metric("dvEdge_vs_coordinates", _rel_stats(dv, _length(mesh, v1, v2))[1], tol,
-             "max relative difference of dvEdge from the vertex distance")
+            dc[interior], _length(mesh, X[coe[interior, 0]], X[coe[interior, 1]]),
+            _coordinate_floor(mesh, X))[1], tol,
+            "max relative difference of dcEdge from the cell-centre distance (beyond the "
+            "coordinates' rounding)")
+    R.metric("dvEdge_vs_coordinates", _rel_stats(dv, _length(mesh, v1, v2),
+                                                 _coordinate_floor(mesh, V))[1], tol,
+             "max relative difference of dvEdge from the vertex distance (beyond the "
+             "coordinates' rounding)")
     rel = np.abs(f["areaCell"] - np.abs(cell_area)) / np.maximum(np.abs(cell_area), 1e-300)
     off = rel > tol
     obtuse_cells = _cells_at_obtuse(mesh, X, cov, has)
