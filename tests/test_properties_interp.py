@@ -21,7 +21,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import sphcvt
-from sphcvt.errors import IllConditionedWarning, InputError, ProjectionWarning, SphcvtError
+from sphcvt.errors import (DegenerateInputError, IllConditionedWarning, InputError,
+                           ProjectionWarning, SphcvtError)
 from sphcvt.interp.gram import COND_WARN
 
 from _reliability import budget, record, refused, sphere_case, time_limit
@@ -59,6 +60,17 @@ def _duplicates(nodes) -> bool:
     return len(u) > 1 and len(cKDTree(u).query_pairs(sphcvt.tol.duplicate)) > 0
 
 
+def _not_unisolvent(nodes, degree) -> bool:
+    """Whether the Gram matrix of the nodes is rank-deficient at this degree, computed
+    independently (Legendre series of the reproducing kernel, numpy's SVD rank)."""
+    from scipy.special import eval_legendre
+
+    u = nodes / np.linalg.norm(nodes, axis=1)[:, None]
+    t = np.clip(u @ u.T, -1.0, 1.0)
+    g = sum((2 * l + 1) / (4 * np.pi) * eval_legendre(l, t) for l in range(degree + 1))
+    return np.linalg.matrix_rank(g) < len(u)
+
+
 def _nodes(case, k):
     """The first k points of a case, as unit vectors (a strided view: non-contiguous)."""
     a = case.array()
@@ -83,7 +95,8 @@ def test_lebesgue_constant_hostile(case, degree, scaled, fill):
                                            max_iter=8)
         except SphcvtError as exc:
             record("lebesgue_constant", refused(exc))
-            assert scaled or case.must_fail or _duplicates(nodes), (
+            assert scaled or case.must_fail or _duplicates(nodes) or (
+                isinstance(exc, DegenerateInputError) and _not_unisolvent(nodes, degree)), (
                 f"{case.label()} k={k} n={degree} refused: {exc}")
             return
         assert not scaled, "points off the unit sphere accepted"
@@ -111,7 +124,8 @@ def test_interpolatory_weights_hostile(case, degree, extra):
             w = sphcvt.interpolatory_weights(nodes, degree)
         except SphcvtError as exc:
             record("interpolatory_weights", refused(exc))
-            assert extra or case.must_fail or _duplicates(nodes), (
+            assert extra or case.must_fail or _duplicates(nodes) or (
+                isinstance(exc, DegenerateInputError) and _not_unisolvent(nodes, degree)), (
                 f"{case.label()} n={degree} refused: {exc}")
             if extra and not _duplicates(nodes):
                 assert isinstance(exc, InputError) and "dimension" in str(exc)

@@ -76,9 +76,10 @@ def test_near_singular_gram_warns_with_condition_number():
     a /= np.linalg.norm(a, axis=1)[:, None]
     with pytest.warns(IllConditionedWarning, match=r"cond\(G\) = [0-9.]+e\+1[0-9]"):
         Interpolator(a, 1)
-    # exactly on the equator: G is singular, Cholesky fails -> LU with a warning, never silent
+    # exactly on the equator: G is singular to working precision -- a clear error, not NaN
+    # weights with a warning (found by the long property profile, issue 17)
     b = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
-    with pytest.warns(IllConditionedWarning, match="not numerically positive definite|ill"):
+    with pytest.raises(DegenerateInputError, match="not unisolvent at degree 1"):
         interpolatory_weights(b, 1)
     # a well-conditioned set gives no warning
     with warnings.catch_warnings():

@@ -201,6 +201,13 @@ class Interpolator:
             rcond, info = sla.lapack.dgecon(lu, anorm, norm="1")
             self.cond_estimate = float(1.0 / rcond) if rcond > 0 else math.inf
             inv = sla.lu_solve((lu, piv), np.eye(self.k), check_finite=False)
+            if not rcond >= np.finfo(float).eps or not np.isfinite(inv).all():
+                # singular to working precision: every result would be NaN or noise
+                raise DegenerateInputError(
+                    f"the {self.k} points are not unisolvent at degree {self.degree}: their "
+                    f"Gram matrix is singular to working precision (cond(G) ≈ "
+                    f"{self.cond_estimate:.1e}; e.g. {self.k} points on one circle or in one "
+                    "plane for a degree that needs them spread)")
             warnings.warn(
                 f"Gram matrix of {self.k} points at degree {self.degree} is not numerically "
                 f"positive definite (cond(G) = {self.cond:.3e}): the points are (nearly) not "
