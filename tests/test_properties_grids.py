@@ -55,10 +55,12 @@ def test_mpas_builder_and_check_hostile(case):
                 assert not case.must_succeed, f"{case.label()} refused: {exc}"
             return
         width = np.sqrt(vor.areas)
-        if width.max() / width.min() > 1e3:
+        if width.max() / width.min() > 1e3 or _pair_conditioning(vor.points / case.radius) > 1e-10:
             # TRiSK antisymmetry and kite sums lose digits as (width ratio)^2 (1e-8 at a
-            # ratio of 5e3; MPAS meshes stay below ~100): the checker reports it, and the
-            # export refuses to write such a mesh -- never silently
+            # ratio of 5e3; MPAS meshes stay below ~100), and the Voronoi vertices of two
+            # generators d apart carry errors ~ eps / d (3e-9 of the kite sums at d = 1e-7,
+            # found by the long profile): the checker reports it, and the export refuses to
+            # write such a mesh -- never silently
             rep = check_mesh(mesh)
             assert set(rep["errors"]) <= {"trisk_antisymmetry", "kites_cell"}, rep["errors"]
             if rep["errors"]:
@@ -73,6 +75,14 @@ def test_mpas_builder_and_check_hostile(case):
         np.testing.assert_allclose(mesh.fields["areaCell"].sum(),
                                    4 * np.pi * case.radius**2, rtol=1e-9)
         record("build_mesh+check", "ok")
+
+
+def _pair_conditioning(unit: np.ndarray) -> float:
+    """``eps / d_min``: the relative error of the Voronoi vertices of the closest pair."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(unit).query(unit, k=2)
+    return float(np.finfo(float).eps / max(d[:, 1].min(), 1e-300))
 
 
 def _co_circular(case) -> bool:
@@ -195,3 +205,20 @@ def test_builder_refuses_co_circular_generators(solid):
     vor = sphcvt.SphereVoronoi(platonic(solid))
     with pytest.raises(sphcvt.DegenerateInputError, match="co-circular"):
         build_mesh(vor)
+
+
+def test_regression_close_pairs_are_refused_by_the_export_not_written(tmp_path):
+    # Found by the long profile (issue 17): 16 pairs of generators 1e-7 apart; their Voronoi
+    # vertices carry ~eps / 1e-7 errors, so the kites miss areaCell by 3e-9 (tolerance 1e-9).
+    # `sphcvt check` reports it and the MPAS writer refuses the mesh instead of writing it.
+    from _reliability import make_sphere_case
+
+    from sphcvt.grids import MeshInvariantError, write_mpas
+
+    case = make_sphere_case("cluster", 0, radius=1.0, layout="c", size=80, scale=1e-7)
+    mesh = build_mesh(sphcvt.SphereVoronoi(case.points, radius=1.0))
+    assert _pair_conditioning(case.points) > 1e-10
+    assert check_mesh(mesh)["errors"] == ["kites_cell"]
+    with pytest.raises(MeshInvariantError, match="kites_cell"):
+        write_mpas(mesh, tmp_path / "m.nc")
+    assert not (tmp_path / "m.nc").exists()
