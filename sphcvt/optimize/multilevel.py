@@ -29,7 +29,7 @@ import numpy as np
 
 from .._validate import as_generator, positive_float, positive_int
 from ..density import as_density
-from ..errors import InputError
+from ..errors import DegenerateInputError, InputError
 from ..surfaces import Sphere, resolve_surface
 from ._run import check_common, start_points
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
@@ -131,6 +131,18 @@ def default_coarse_tol(tol: float) -> float:
     ``100 tol``, within ``[tol, 3e-3]`` (``1e-4`` for the optimizers' default ``1e-6``, ``3e-3``
     for the grid generator's ``1e-4``): a coarse level needs to be a good start, not a CVT."""
     return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
+
+
+def _drop_duplicate_midpoints(z: np.ndarray, kept: int, surface) -> np.ndarray:
+    """``z`` without the new points (index >= ``kept``) closer than ``tol.duplicate`` (relative
+    to the surface's length scale) to another point."""
+    from scipy.spatial import cKDTree
+
+    from ..tolerances import tol
+
+    pairs = cKDTree(z).query_pairs(tol.duplicate * surface.length_scale, output_type="ndarray")
+    drop = np.unique(pairs.max(axis=1)) if len(pairs) else np.zeros(0, np.int64)
+    return np.delete(z, drop[drop >= kept], axis=0)
 
 
 def refine(points, *, radius: float = 1.0, method: str = "delaunay", evaluation=None,
@@ -349,15 +361,31 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                         max_iter=stop.max_iter if fine else None)
         outer_state = {"driver": "multilevel", "levels": levels, "level": level,
                        "summaries": summaries}
-        kwargs = dict(options)
-        kwargs.update(surface=surface, stop=rule, rng=rng, degree=degree,
-                      callback=callback if fine else None, progress=progress if fine else None)
-        if ck_path is not None:
-            kwargs.update(checkpoint=CheckpointTarget(ck_path, extra_state=outer_state,
-                                                      extra_arrays={"level_start": z}),
-                          checkpoint_every=every, checkpoint_seconds=seconds,
-                          resume=resume and level == first_level)
-        res = get_method(name)(z, rho, **kwargs)
+        def run_level(z):
+            kwargs = dict(options)
+            kwargs.update(surface=surface, stop=rule, rng=rng, degree=degree,
+                          callback=callback if fine else None,
+                          progress=progress if fine else None)
+            if ck_path is not None:
+                kwargs.update(checkpoint=CheckpointTarget(ck_path, extra_state=outer_state,
+                                                          extra_arrays={"level_start": z}),
+                              checkpoint_every=every, checkpoint_seconds=seconds,
+                              resume=resume and level == first_level)
+            return get_method(name)(z, rho, **kwargs)
+
+        try:
+            res = run_level(z)
+        except DegenerateInputError as exc:
+            # a degenerate (co-circular) coarse diagram can give two edges the same midpoint,
+            # or a midpoint on an old generator: drop those midpoints and go on
+            if level == first_level or "duplicate" not in str(exc):
+                raise
+            z2 = _drop_duplicate_midpoints(z, kept, surface)
+            if len(z2) == len(z):
+                raise
+            z = z2 if not (count and fine) else adjust_count(
+                z2, target, keep=kept, surface=surface, density=rho, rng=rng)
+            res = run_level(z)
         used += res.evaluations
         summaries.append({"level": level, "n": len(z), "method": name,
                           "evaluations": res.evaluations, "iterations": res.iterations,
@@ -371,6 +399,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         t0 = time.perf_counter()
         ev = surface.evaluator(None).evaluate(res.points)
         z = refine(res.points, surface=surface, method=refine_method, evaluation=ev)
+        kept = len(res.points)
         if count and level + 1 == levels:
             z = adjust_count(z, target, keep=len(res.points), surface=surface, density=rho,
                              rng=rng)
