@@ -49,10 +49,10 @@ def test_first_iterations_hostile(method, case, density):
         if method == "multilevel":  # an array is the coarse level: 4^k (n - 2) + 2 at the end
             levels = len(res.info["levels"]) - 1
             full = 4**levels * (n - 2) + 2
-            if case.family in ("platonic", "latlon", "poles_dateline", "integer"):
-                # co-circular generators: the diagram's zero-length edges are no adjacency,
-                # and midpoints that coincide are dropped (found by the long profile)
-                assert res.points.shape[1] == 3 and n < len(res.points) <= full
+            if any(s["short_of_refinement"] for s in res.info["levels"]):
+                # a symmetric (co-circular) level: its zero-length Voronoi edges are no
+                # adjacency and coinciding midpoints are dropped (found by the long profile)
+                assert res.points.shape[1] == 3 and n < len(res.points) < full
             else:
                 assert res.points.shape == (full, 3)
         else:

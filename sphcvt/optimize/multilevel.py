@@ -351,6 +351,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                 raise ValueError(f"level {first_level} of {levels}, points of shape {z.shape}")
     used = sum(s["evaluations"] for s in summaries)
     res = None
+    short = 0
     for level in range(first_level, levels + 1):
         fine = level == levels
         name = method if fine else coarse_method
@@ -386,8 +387,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
             z = z2 if not (count and fine) else adjust_count(
                 z2, target, keep=kept, surface=surface, density=rho, rng=rng)
             res = run_level(z)
+            short = max(short, surface.refined_count(kept) - len(z)) if not count else short
         used += res.evaluations
         summaries.append({"level": level, "n": len(z), "method": name,
+                          "short_of_refinement": int(short),
                           "evaluations": res.evaluations, "iterations": res.iterations,
                           "seconds": res.seconds, "energy": res.energy, "r_rms": res.r_rms,
                           "r_max": res.r_max, "converged": res.converged,
@@ -400,6 +403,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         ev = surface.evaluator(None).evaluate(res.points)
         z = refine(res.points, surface=surface, method=refine_method, evaluation=ev)
         kept = len(res.points)
+        # generators fewer than a full refinement (a degenerate diagram's missing edges)
+        short = max(0, surface.refined_count(kept) - len(z)) if not count else 0
         if count and level + 1 == levels:
             z = adjust_count(z, target, keep=len(res.points), surface=surface, density=rho,
                              rng=rng)
