@@ -151,7 +151,11 @@ class FunctionDensity(Density):
 
 
 def _unit_z(x: np.ndarray) -> np.ndarray:
-    return x[:, 2] / np.sqrt(np.einsum("ij,ij->i", x, x))
+    """``z / |x|`` (the sphere densities' variable, any radius); 0 at the origin, which other
+    surfaces can contain (the developable patch does; found by the long property profile)."""
+    norm = np.sqrt(np.einsum("ij,ij->i", x, x))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm > 0, x[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
 
 
 def _exp6z2(x: np.ndarray) -> np.ndarray:

@@ -95,3 +95,13 @@ def test_cell_width_density():
         CellWidthDensity(-5.0)
     with pytest.raises(TypeError, match="width must be a callable or a number"):
         CellWidthDensity("30km")
+
+
+def test_sphere_densities_are_finite_at_the_origin():
+    # Found by the long property profile (issue 17): the developable patch z = -x^2 contains
+    # the origin, where z / |x| was 0 / 0 and `exp6z2` NaN (a DensityError on a valid input).
+    x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
+    for name in ("exp6z2", "exp3pole"):
+        v = as_density(name)(x)
+        assert np.isfinite(v).all(), name
+    np.testing.assert_allclose(as_density("exp6z2")(x), [1.0, np.exp(-6.0)])
