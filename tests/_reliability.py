@@ -292,7 +292,12 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
         pts = np.stack([np.cos(ang), np.sin(ang), lift * sign], axis=1)
         pts = _unit(pts) @ _rotation(rng) if rng.random() < 0.5 else _unit(pts)
         params["lift"] = lift
-        must_succeed = lift > 1e-4
+        # the library refuses clouds flatter than tol.coplanar (smallest to largest principal
+        # variance): two of the four points close together make the set that flat whatever the
+        # lift (found by the long profile: lift 1.6e-4, variance ratio 5e-13)
+        cen = pts - pts.mean(axis=0)
+        ev = np.linalg.eigvalsh(cen.T @ cen)
+        must_succeed = lift > 1e-4 and ev[0] > 100 * 1e-12 * ev[2]
     elif family == "platonic":
         names = ("tetrahedron", "octahedron", "cube", "icosahedron", "dodecahedron")
         name = names[seed % len(names)]
