@@ -292,12 +292,8 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
         pts = np.stack([np.cos(ang), np.sin(ang), lift * sign], axis=1)
         pts = _unit(pts) @ _rotation(rng) if rng.random() < 0.5 else _unit(pts)
         params["lift"] = lift
-        # the library refuses clouds flatter than tol.coplanar (smallest to largest principal
-        # variance): two of the four points close together make the set that flat whatever the
-        # lift (found by the long profile: lift 1.6e-4, variance ratio 5e-13)
-        cen = pts - pts.mean(axis=0)
-        ev = np.linalg.eigvalsh(cen.T @ cen)
-        must_succeed = lift > 1e-4 and ev[0] > 100 * 1e-12 * ev[2]
+        # (two of the four close together make the set flat whatever the lift: see _flat)
+        must_succeed = lift > 1e-4
     elif family == "platonic":
         names = ("tetrahedron", "octahedron", "cube", "icosahedron", "dodecahedron")
         name = names[seed % len(names)]
@@ -392,7 +388,23 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
         sep = scale if family in ("cluster", "cap") else 1.0
         if sep < 1e-5:
             must_succeed = False
+    if must_succeed and _flat(pts / radius):
+        # as flat as the library's documented coplanarity tolerance (a few points of a tiny
+        # cap, two of them close together): "all on one circle" may be the answer (found by
+        # the long profile: 4 points in a 1e-3 cap)
+        must_succeed = False
     return SphereCase(family, arr, float(radius), layout, params, must_succeed, must_fail)
+
+
+def _flat(unit: np.ndarray) -> bool:
+    """Whether the cloud is within 100x of sphcvt.tol.coplanar's flatness (smallest to largest
+    principal variance, or the smallest against the radius)."""
+    import sphcvt
+
+    cen = unit - unit.mean(axis=0)
+    ev = np.linalg.eigvalsh(cen.T @ cen / len(unit))
+    c = 100 * sphcvt.tol.coplanar
+    return bool(ev[0] <= 3 * c * c or ev[0] <= c * ev[2])
 
 
 def _layout(pts: np.ndarray, layout: str):
