@@ -33,3 +33,24 @@ def test_intact_and_classic_files_pass(tmp_path):
     junk = tmp_path / "junk.nc"
     junk.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)  # an HDF5 signature, then nothing
     probe_open(junk, seconds=30)  # the library's own error is left to the caller's open
+
+
+SEGFAULT = Path(__file__).parent / "data" / "classic_header_segfault.nc"
+
+
+def test_a_classic_header_that_crashes_the_library_is_refused_before_it_opens(tmp_path):
+    # issue 17's long fuzz run: netCDF4.Dataset(SEGFAULT) kills the interpreter (signal 11)
+    import subprocess
+    import sys
+
+    crash = subprocess.run([sys.executable, "-c", "import netCDF4, sys; "
+                            "netCDF4.Dataset(sys.argv[1])", str(SEGFAULT)], capture_output=True)
+    assert crash.returncode != 0  # the library itself does not survive it
+    with pytest.raises(InputError, match="corrupt NetCDF header"):
+        probe_open(SEGFAULT, what="cell-width file")
+    grid = subprocess.run([sys.executable, "-m", "sphcvt", "grid", "--cell-width", str(SEGFAULT),
+                           "--out", str(tmp_path / "g.nc")], capture_output=True, text=True)
+    assert grid.returncode == 2 and "--cell-width" in grid.stderr and "corrupt" in grid.stderr
+    check = subprocess.run([sys.executable, "-m", "sphcvt", "check", str(SEGFAULT)],
+                           capture_output=True, text=True)
+    assert check.returncode == 2 and "corrupt" in check.stderr

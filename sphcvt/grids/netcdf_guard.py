@@ -15,7 +15,8 @@ Two faults are refused here, before any array is allocated:
   the HDF5 library looping in compiled code, beyond Ctrl-C (found by the fuzzer: a mutant of a
   header declaring 10^11 cells did not open in 20 minutes).  :func:`probe_open` opens such a
   file first in a child process with a time limit, and refuses it when the child does not
-  finish or dies; classic files (the MPAS default) are opened directly.
+  finish or dies; classic files (the MPAS default) have their header parsed first (a corrupt
+  classic header can crash the library inside ``nc_open``).
 """
 
 from __future__ import annotations
@@ -66,6 +67,13 @@ def probe_open(path: str | os.PathLike, *, what: str = "NetCDF file",
 
     path = os.fspath(path)
     if not _is_hdf5(path):
+        # a classic file's header is parsed here first (by the public format): the netCDF C
+        # library can crash the interpreter on some corrupt classic headers (found by the
+        # fuzzer: a mutated header byte, signal 11 inside nc_open)
+        try:
+            classic_layout(path)
+        except InputError as exc:
+            raise InputError(f"{what} {path!r}: {str(exc).split(' has ', 1)[-1]}") from None
         return
     seconds = HDF5_OPEN_SECONDS if seconds is None else float(seconds)
     code = "import sys, netCDF4\ntry:\n    netCDF4.Dataset(sys.argv[1], 'r').close()\n" \
