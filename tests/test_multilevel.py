@@ -156,3 +156,29 @@ def test_time_history_counts_from_the_start_of_the_cascade():
     assert res.time_history[0] >= coarse > 0
     assert np.all(np.diff(res.time_history) >= 0)
     assert res.time_history[-1] <= res.seconds + 1e-6
+
+
+def test_symmetric_coarse_levels_drop_coinciding_midpoints_and_say_so():
+    # Found by the long property profile (issue 17): from four points near one circle the
+    # cascade's second level is a symmetric (co-circular) set whose refinement gives midpoints
+    # that coincide; the next level used to refuse its start as "duplicates" of the user's
+    # points.  Now they are dropped and each level says how short of 4n - 6 its start was.
+    import warnings
+
+    from sphcvt.errors import ConvergenceWarning
+    from sphcvt.optimize import StopRule, run
+
+    from _reliability import make_sphere_case
+
+    pts = make_sphere_case("n4", 0, size=4).points  # the profile's case (lift 0.0066)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        res = run("multilevel", pts, "exp6z2", stop=StopRule(tol=0.0, max_iter=2, max_evals=8),
+                  rng=1, degree=4, levels=2)
+    short = [lev["short_of_refinement"] for lev in res.info["levels"]]
+    assert short[:2] == [0, 0] and short[2] > 0  # the last level's start lost midpoints
+    assert len(res.points) == 4 * 10 - 6 - short[2]
+    assert np.allclose(np.linalg.norm(res.points, axis=1), 1.0)
+    from scipy.spatial import cKDTree
+
+    assert not cKDTree(res.points).query_pairs(1e-9)  # no duplicates left
