@@ -29,8 +29,9 @@ from ..errors import InputError
 __all__ = ["check_netcdf_sizes", "classic_layout", "probe_open", "HDF5_OPEN_SECONDS"]
 
 #: seconds a child process is given to open a NETCDF4/HDF5 file (an intact file opens in well
-#: under a second; the child's start and imports take about one)
-HDF5_OPEN_SECONDS = 60.0
+#: under a second; the child's start and imports take about one; 60 s made a refusal look
+#: like a hang to the fuzzer's per-file limit)
+HDF5_OPEN_SECONDS = 20.0
 
 #: the HDF5 superblock signature, at byte 0 or 512, 1024, 2048, ... (a user block before it)
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
