@@ -157,3 +157,12 @@ def test_signature_and_equality(sphere_mesh):
     assert TriangleMesh(v, t) == sphere_mesh
     assert TriangleMesh(*ico(1)) != sphere_mesh
     assert sphere_mesh.signature()["n_triangles"] == len(t)
+
+
+def test_triangles_indexing_missing_vertices_are_refused_with_the_file(tmp_path):
+    # issue 17's long fuzz run: OBJ/PLY files whose faces name vertices that do not exist
+    # gave IndexError tracebacks (before the constructor's own check, in the vertex merge)
+    p = tmp_path / "bad.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 99999999999\n")
+    with pytest.raises(InputError, match=r"bad\.obj.*refers to a vertex outside 0\.\.3"):
+        sphcvt.TriangleMesh.read(p)

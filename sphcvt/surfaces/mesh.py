@@ -238,6 +238,11 @@ class TriangleMesh(EmbeddedSurface):
             kinds = ", ".join(sorted({b.type for b in m.cells})) or "none"
             raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
         T = np.concatenate(tris)
+        bad = np.flatnonzero(((T < 0) | (T >= len(pts))).any(axis=1))
+        if len(bad):  # before anything indexes with them (found by the long fuzz run)
+            raise InputError(f"mesh file {p!r}: triangle {int(bad[0])} = {T[bad[0]].tolist()} "
+                             f"refers to a vertex outside 0..{len(pts) - 1} ({len(bad)} such "
+                             "triangles)")
         if merge_duplicates:
             pts, T = merge_vertices(pts, T)
         return cls(pts, T, name=name or os.path.basename(p))
