@@ -540,7 +540,11 @@ def check_polygon_voronoi(vor, surface, pts) -> None:
             return False
         w = np.roll(v, -1, axis=0)
         cr = (w[:, 0] - v[:, 0]) * (x[1] - v[:, 1]) - (w[:, 1] - v[:, 1]) * (x[0] - v[:, 0])
-        return bool((cr >= -t * np.linalg.norm(w - v, axis=1)).all())
+        ln = np.linalg.norm(w - v, axis=1)
+        # an edge of rounding length (two clipped vertices 1e-17 L apart, found by the long
+        # profile in a 1e-6-wide polygon) has no direction to test against
+        real = ln > 1e-12 * L
+        return bool((cr[real] >= -t * ln[real]).all())
 
     n = len(pts)
     for i in range(0, n, max(1, n // 100)):
