@@ -531,7 +531,16 @@ def check_polygon_voronoi(vor, surface, pts) -> None:
     A = surface.area
     L = surface.length_scale
     assert np.isfinite(vor.areas).all()
-    assert abs(vor.areas.sum() / A - 1) <= 1e-9, vor.areas.sum() / A
+    # the bisector of two generators d apart, at distance M from the origin, is placed to
+    # ~eps M / d of the polygon's width: the area sum's rounding (found by the long profile:
+    # 1.2e-9 for a cluster 1e-9 apart in a 1e-6-wide polygon 1e-3 from the origin)
+    if len(pts) > 1:
+        dmin = cKDTree(pts).query(pts, k=2)[0][:, 1].min()
+        cond = float(np.abs(pts).max()) / max(dmin, 1e-300)
+    else:
+        cond = 1.0
+    area_tol = max(1e-9, 16 * np.finfo(float).eps * cond)
+    assert abs(vor.areas.sum() / A - 1) <= area_tol, (vor.areas.sum() / A, area_tol)
     assert (vor.areas >= -1e-12 * A).all()
 
     def inside(c, x, t):

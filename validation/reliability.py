@@ -45,6 +45,14 @@ FIXED = (
     "NetCDF readers: a corrupt variable type raised netCDF4's bare ValueError on opening",
     "an HDF5 mutant of a cell-width/MPAS file kept the HDF5 library looping (a hang)",
     "sphcvt region exited 0 after Ctrl-C (netCDF4 swallowed the interrupt during its reads)",
+    "sphcvt check called correct Earth-radius meshes with short edges broken (length tolerance "
+    "below the coordinates' own rounding)",
+    "Interpolator: NaN Lebesgue constants and weights for non-unisolvent nodes",
+    "multilevel refused its own refined level (coinciding midpoints of a symmetric diagram)",
+    "exp6z2/exp3pole NaN at the origin (the developable patch contains it)",
+    "a corrupt classic NetCDF header crashed the interpreter inside nc_open (signal 11)",
+    "two corrupt HDF5 files took the 60 s probe limit (counted as hangs): limit now 20 s",
+    "mesh files whose faces name missing vertices gave IndexError tracebacks",
 )
 
 
@@ -89,7 +97,9 @@ def table(s: dict) -> str:
                     f"{', ' + other if other else ''} |")
     for k, v in s["commands"].items():
         rows.append(f"| faults: `{k}` | {v['kills']} kill -9 + {v['sigints']} SIGINT | "
-                    f"after kill {v['after_kill']}; resumed = uninterrupted "
+                    f"after kill: " + ", ".join(f"{a.replace('_', ' ')} {b}" for a, b in
+                                                sorted(v['after_kill'].items())) +
+                    f"; resumed = uninterrupted "
                     f"{v['reruns_equal_to_uninterrupted']}/{v['kills']}; lost "
                     f"{v['results_lost']} |")
     for k, v in s["readers"].items():
