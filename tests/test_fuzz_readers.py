@@ -258,5 +258,7 @@ def test_cell_width_with_a_corrupt_variable_type(tmp_path):
     jobs = _fuzz.fuzz_files("cellwidth", tmp_path, 630 + 24, seed=2024)
     path = next(j["path"] for j in jobs if Path(j["path"]).name.startswith("00629-"))
     assert Path(path).name == "00629-cw_f4.nc"
-    with pytest.raises(InputError, match="00629-cw_f4.nc.*NETCDF4 format"):
+    # (since the classic header is parsed before netCDF4 opens it, the parser names it first)
+    with pytest.raises(InputError,
+                       match=r"00629-cw_f4.nc.*(NETCDF4 format|corrupt NetCDF header)"):
         from_netcdf(path)
