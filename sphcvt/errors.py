@@ -10,6 +10,7 @@ __all__ = [
     "SphcvtError",
     "InputError",
     "DegenerateInputError",
+    "DuplicatePointsError",
     "DensityError",
     "ConvergenceWarning",
     "IllConditionedWarning",
@@ -29,6 +30,20 @@ class InputError(SphcvtError, ValueError):
 
 class DegenerateInputError(InputError):
     """The input is geometrically degenerate (duplicates, coplanar, one great circle)."""
+
+
+class DuplicatePointsError(DegenerateInputError):
+    """Two or more generators closer than ``sphcvt.tol.duplicate`` (made by
+    :func:`duplicate_pairs_error`)."""
+
+
+def duplicate_pairs_error(name: str, pairs, scale: str) -> DuplicatePointsError:
+    """The one message for duplicate generators: ``pairs`` of indices, ``scale`` how the
+    threshold is written (``"1e-10 * radius"``)."""
+    pairs = [(int(a), int(b)) for a, b in pairs]
+    shown = ", ".join(f"({a}, {b})" for a, b in pairs[:5])
+    return DuplicatePointsError(f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
+                                f"(closer than {scale}): indices {shown}")
 
 
 class DensityError(InputError):

@@ -129,3 +129,21 @@ def test_uxarray_reads_culled_and_regional_files(tmp_path):
         np.testing.assert_allclose(areas, sub["areaCell"] / sub.radius**2, rtol=1e-5)
         back = read_mpas(p)
         np.testing.assert_array_equal(back["cellsOnEdge"], sub["cellsOnEdge"])
+
+
+def test_forced_cdf2_that_cannot_hold_the_mesh_is_refused_before_the_work(tmp_path, capsys):
+    # review finding: --netcdf-format cdf2 for ~18M+ cells failed in netCDF4 (RuntimeError:
+    # variable sizes violate format constraints) only after the whole SCVT
+    from sphcvt.cli import main
+    from sphcvt.grids.mpas import cdf2_fits
+
+    small = {"nCells": 40962, "nEdges": 122880, "nVertices": 81920, "maxEdges": 10,
+             "maxEdges2": 20, "TWO": 2, "vertexDegree": 3}
+    assert cdf2_fits(small)
+    big = {k: (v * 1000 if k in ("nCells", "nEdges", "nVertices") else v)
+           for k, v in small.items()}
+    assert not cdf2_fits(big)  # edgesOnEdge: 1.2e8 x 20 x 4 bytes > 4 GiB
+    assert main(["grid", "--resolution", "4km", "--netcdf-format", "cdf2",
+                 "--out", str(tmp_path / "g.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "--netcdf-format cdf2 cannot hold" in err and not (tmp_path / "g.nc").exists()

@@ -69,7 +69,7 @@ def dask_client(args: argparse.Namespace, cmd: str):
     quiet = getattr(args, "quiet", False)
     with connect(spec, flag="--dask", dashboard=not quiet) as client:
         if not quiet:
-            n = len(client.scheduler_info(n_workers=-1)["workers"])
+            n = len(client.nthreads())  # every worker (scheduler_info lists a few)
             link = _dashboard(client)
             where = f"; dashboard {link}" if link else ""
             print(f"sphcvt {cmd}: dask: {n} worker{'s' if n != 1 else ''} ({spec}){where}",

@@ -17,6 +17,7 @@ import contextlib
 import copy
 import io
 import json
+import os
 import string
 
 from ..errors import InputError
@@ -106,7 +107,8 @@ def grid_members(args: argparse.Namespace) -> list[argparse.Namespace] | None:
             for name in _NAMED:
                 value = getattr(args, name, None)
                 if value is not None:
-                    setattr(m, name, value.format(preset=p, seed=s))
+                    # absolute: a member may run on a worker in another directory
+                    setattr(m, name, os.path.abspath(value.format(preset=p, seed=s)))
             m.dask = None  # a member runs serially (on a worker, with --dask)
             m.dask_blocks = m.dask_min_cells = None
             m.progress = False

@@ -304,6 +304,16 @@ def run(args: argparse.Namespace) -> int:
         return run_planar(args, counts)
     width = apply_width_options(args, width_from_args(args, radius))
     n_cells = args.cells if args.cells is not None else estimate_cell_count(width, radius=radius)
+    mpas_out = getattr(args, "format", "mpas") == "mpas"
+    if getattr(args, "netcdf_format", "auto") == "cdf2" and mpas_out:
+        from ..grids.mpas import cdf2_fits
+
+        n = int(n_cells)  # about 3n edges and 2n vertices; at most 10 edges a cell (estimate)
+        dims = {"nCells": n, "nEdges": 3 * n, "nVertices": 2 * n, "maxEdges": 10,
+                "maxEdges2": 20, "TWO": 2, "vertexDegree": 3}
+        if not cdf2_fits(dims):
+            raise InputError(f"--netcdf-format cdf2 cannot hold a mesh of about {n:,} cells "
+                             "(a variable of 4 GiB or more); use cdf5 or auto")
     source = (f"--cells {args.cells}" if args.cells is not None
               else f"--resolution {args.resolution}" if args.resolution is not None
               else f"--refine {args.refine}" if args.refine is not None

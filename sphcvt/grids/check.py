@@ -43,7 +43,7 @@ import os
 import numpy as np
 
 from ..errors import InputError
-from ..sphere.voronoi import spherical_triangle_area
+from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
 from .mpas import MPASMesh, read_mpas
 
 __all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report"]
@@ -85,30 +85,24 @@ def _normal(mesh: MPASMesh, x: np.ndarray) -> np.ndarray:
     return k
 
 
-def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cr = np.cross(a, b)
-    return np.arctan2(np.linalg.norm(cr, axis=1), np.einsum("ij,ij->i", a, b))
-
-
 def _length(mesh: MPASMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Geodesic distance between rows of ``a`` and ``b`` (sphere of the mesh, or plane)."""
     if mesh.on_sphere:
         R = mesh.radius
-        return R * _arc(a / R, b / R)
+        return R * great_circle_angle(a / R, b / R)
     return np.linalg.norm(_disp(mesh, a, b), axis=1)
 
 
-def _coordinate_floor(mesh: MPASMesh, *coords: np.ndarray) -> float:
-    """The absolute uncertainty of a length recomputed from the stored coordinates: their
-    rounding (a few units of their precision times the mesh's size), which a short edge's
+def _coordinate_floor(mesh: MPASMesh, coords: np.ndarray) -> float:
+    """The absolute uncertainty of a length recomputed from the stored coordinates ``(m, 3)``:
+    their rounding (16 units of double precision times the mesh's size), which a short edge's
     length inherits whole -- relative to that length it can exceed any relative tolerance
     (an Earth-radius mesh's 10 m edges: ~1e-9)."""
-    eps = max(np.finfo(np.asarray(c).dtype).eps if np.issubdtype(np.asarray(c).dtype,
-                                                                    np.floating)
-              else np.finfo(float).eps for c in coords)
-    size = mesh.radius if mesh.on_sphere else max(float(np.max(np.abs(c))) if np.size(c) else
-                                                  0.0 for c in coords)
-    return 16.0 * eps * size
+    size = mesh.radius if mesh.on_sphere else float(np.max(np.abs(coords), initial=0.0))
+    # double precision's rounding only: a float32-limited file's coarser rounding is what its
+    # looser tolerance is for, and a floor of 16 float32 units (12 m at the Earth's radius)
+    # would let a 30 km edge be 4e-4 off unnoticed
+    return 16.0 * float(np.finfo(np.float64).eps) * size
 
 
 def _tri_area(mesh: MPASMesh, a, b, c) -> np.ndarray:

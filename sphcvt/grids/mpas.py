@@ -363,6 +363,16 @@ def _var_bytes(dims: dict[str, int], names) -> dict[str, int]:
     return out
 
 
+def cdf2_fits(dims: dict[str, int], names=None) -> bool:
+    """Whether CDF-2 can hold an MPAS mesh of dimension sizes ``dims``: no dimension beyond
+    ``2**31 - 1`` and no variable of 4 GiB or more (``names`` as in :func:`choose_format`)."""
+    names = list(FIELDS) if names is None else [n for n in names if n in FIELDS]
+    if max(int(v) for v in dims.values()) > _CDF2_MAX_DIM:
+        return False
+    sizes = _var_bytes(dims, names)
+    return not (sizes and max(sizes.values()) >= _CDF2_MAX_VAR_BYTES)
+
+
 def choose_format(dims: dict[str, int], names=None) -> str:
     """The NetCDF format for an MPAS mesh of dimension sizes ``dims``.
 
@@ -379,13 +389,7 @@ def choose_format(dims: dict[str, int], names=None) -> str:
     names : iterable of str, optional
         The variables to be written (default: every variable of :data:`FIELDS`).
     """
-    names = list(FIELDS) if names is None else [n for n in names if n in FIELDS]
-    if int(dims["nCells"]) >= CDF5_MIN_CELLS:
-        return "NETCDF3_64BIT_DATA"
-    if max(int(v) for v in dims.values()) > _CDF2_MAX_DIM:
-        return "NETCDF3_64BIT_DATA"
-    sizes = _var_bytes(dims, names)
-    if sizes and max(sizes.values()) >= _CDF2_MAX_VAR_BYTES:
+    if int(dims["nCells"]) >= CDF5_MIN_CELLS or not cdf2_fits(dims, names):
         return "NETCDF3_64BIT_DATA"
     return "NETCDF3_64BIT_OFFSET"
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..density import as_density
 from ..errors import DegenerateInputError
-from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
+from ..sphere.voronoi import SphereVoronoi, great_circle_angle, spherical_triangle_area
 from .quality import cell_quality, triangle_quality
 from .trisk import TriskCells, kite_prefix_sums, trisk_rows
 
@@ -46,11 +46,6 @@ CHUNK = 1 << 16
 def index_dtype(*counts: int):
     """int32 when every count (hence every index, 1-based in the file) fits, else int64."""
     return np.int32 if max(int(c) for c in counts) <= 2**31 - 1 else np.int64
-
-
-def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cr = np.cross(a, b)
-    return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -233,7 +228,7 @@ class DiagramFields:
         bad_count, bad_first = 0, -1
         for e0, e1 in self._ranges(self.n_edges):
             ev = d.edge_vertices[e0:e1]
-            self.dv[e0:e1] = R * _arc(V[ev[:, 0]], V[ev[:, 1]])
+            self.dv[e0:e1] = R * great_circle_angle(V[ev[:, 0]], V[ev[:, 1]])
             bad = self.dv[e0:e1] / R <= 1e-13 + err[ev[:, 0]] + err[ev[:, 1]]
             if bad.any():
                 if bad_first < 0:
@@ -274,7 +269,8 @@ class DiagramFields:
             f["indexToEdgeID"] = np.arange(e0, e1, dtype=it)
             f["cellsOnEdge"] = ec.astype(it)
             f["verticesOnEdge"] = ev.astype(it)
-            self.dc[e0:e1] = R * _arc(X[c1], X[c2])  # dvEdge: computed by _refuse_degenerate
+            # dvEdge: computed by _refuse_degenerate
+            self.dc[e0:e1] = R * great_circle_angle(X[c1], X[c2])
             f["dcEdge"], f["dvEdge"] = self.dc[e0:e1], self.dv[e0:e1]
             normal = _unit(X[c2] - X[c1])  # tangent at XE (XE lies on the bisector plane)
             east, north = east_north(XE)

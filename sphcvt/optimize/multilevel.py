@@ -29,7 +29,7 @@ import numpy as np
 
 from .._validate import as_generator, positive_float, positive_int
 from ..density import as_density
-from ..errors import DegenerateInputError, InputError
+from ..errors import DuplicatePointsError, InputError
 from ..surfaces import Sphere, resolve_surface
 from ._run import check_common, start_points
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
@@ -351,7 +351,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                 raise ValueError(f"level {first_level} of {levels}, points of shape {z.shape}")
     used = sum(s["evaluations"] for s in summaries)
     res = None
-    short = 0
+    short = kept = 0
     for level in range(first_level, levels + 1):
         fine = level == levels
         name = method if fine else coarse_method
@@ -376,10 +376,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
 
         try:
             res = run_level(z)
-        except DegenerateInputError as exc:
+        except DuplicatePointsError:
             # a degenerate (co-circular) coarse diagram can give two edges the same midpoint,
             # or a midpoint on an old generator: drop those midpoints and go on
-            if level == first_level or "duplicate" not in str(exc):
+            if level == first_level:
                 raise
             z2 = _drop_duplicate_midpoints(z, kept, surface)
             if len(z2) == len(z):

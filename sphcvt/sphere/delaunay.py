@@ -42,7 +42,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..errors import DegenerateInputError, InputError
+from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tessellation.kernels import facet_normal
 from ..tolerances import tol
 
@@ -670,11 +670,7 @@ def _duplicate_error(pts: np.ndarray, name: str) -> DegenerateInputError | None:
 
     pairs = find_duplicates(pts)
     if len(pairs):
-        shown = ", ".join(f"({a}, {b})" for a, b in pairs[:5].tolist())
-        return DegenerateInputError(
-            f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
-            f"(closer than {tol.duplicate} * radius): indices {shown}"
-        )
+        return duplicate_pairs_error(name, pairs.tolist(), f"{tol.duplicate} * radius")
     return None
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .._validate import as_points, positive_float
-from ..errors import DegenerateInputError, InputError
+from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tolerances import tol
 from ._kernels import orient_triangles, voronoi_cells
 from .delaunay import DelaunayRefused, triangulate_unit
@@ -177,11 +177,7 @@ def _raise_close_pairs(pts: np.ndarray, radius: float, name: str) -> None:
 
 def _raise_duplicates(pairs: np.ndarray, name: str = "points") -> None:
     if len(pairs):
-        shown = ", ".join(f"({a}, {b})" for a, b in pairs[:5].tolist())
-        raise DegenerateInputError(
-            f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
-            f"(closer than {tol.duplicate} * radius): indices {shown}"
-        )
+        raise duplicate_pairs_error(name, pairs.tolist(), f"{tol.duplicate} * radius")
 
 
 def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -466,12 +462,13 @@ class SphereVoronoi:
         """(ne,) float: great-circle lengths of the Voronoi edges (unit of ``radius``)."""
         a = self._unit_vertices[self.edge_vertices[:, 0]]
         b = self._unit_vertices[self.edge_vertices[:, 1]]
-        return self.radius * _arc(a, b)
+        return self.radius * great_circle_angle(a, b)
 
     def dual_edge_lengths(self) -> np.ndarray:
         """(ne,) float: great-circle distances between the two generators of each edge."""
         u = self.points / self.radius
-        return self.radius * _arc(u[self.edge_cells[:, 0]], u[self.edge_cells[:, 1]])
+        return self.radius * great_circle_angle(u[self.edge_cells[:, 0]],
+                                                u[self.edge_cells[:, 1]])
 
     def summary(self) -> dict:
         """Counts and area statistics as a JSON-friendly dict."""
@@ -490,7 +487,8 @@ class SphereVoronoi:
                 f"n_edges={self.n_edges}, radius={self.radius})")
 
 
-def _arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Great-circle angle between rows of unit vectors (accurate for tiny and large angles)."""
+def great_circle_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Great-circle angle (radians) between rows of unit vectors ``(m, 3)`` (accurate for tiny
+    and large angles: atan2 of |a x b| and a . b)."""
     cr = np.cross(a, b)
     return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))

@@ -14,7 +14,7 @@ import numbers
 import numpy as np
 
 from .._validate import as_points, positive_int
-from ..errors import DegenerateInputError, InputError
+from ..errors import InputError, duplicate_pairs_error
 from ..tolerances import tol
 from .base import Surface
 
@@ -142,10 +142,8 @@ class Interval(Surface):
             gap = np.diff(pts[order, 0])
             close = np.flatnonzero(gap <= tol.duplicate * L)
             if len(close):
-                shown = ", ".join(f"({int(order[k])}, {int(order[k + 1])})" for k in close[:5])
-                raise DegenerateInputError(
-                    f"{name} contains {len(close)} duplicate or near-duplicate pairs (closer "
-                    f"than {tol.duplicate} * length): indices {shown}")
+                raise duplicate_pairs_error(
+                    name, [(order[k], order[k + 1]) for k in close], f"{tol.duplicate} * length")
         return pts
 
     def uniform(self, m: int, rng: np.random.Generator) -> np.ndarray:

@@ -7,7 +7,7 @@ import numbers
 import numpy as np
 
 from .._validate import as_points, positive_float, positive_int
-from ..errors import DegenerateInputError, InputError
+from ..errors import InputError, duplicate_pairs_error
 from ..tolerances import tol
 from .base import Surface
 
@@ -225,10 +225,8 @@ class Polygon(Surface):
             if len(pairs):
                 pairs = np.sort(pairs, axis=1)
                 pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-                shown = ", ".join(f"({a}, {b})" for a, b in pairs[:5].tolist())
-                raise DegenerateInputError(
-                    f"{name} contains {len(pairs)} duplicate or near-duplicate pairs "
-                    f"(closer than {tol.duplicate} * length_scale): indices {shown}")
+                raise duplicate_pairs_error(name, pairs.tolist(),
+                                            f"{tol.duplicate} * length_scale")
         return pts
 
     def uniform(self, m: int, rng: np.random.Generator) -> np.ndarray:
