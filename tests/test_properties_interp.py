@@ -14,6 +14,7 @@ Points off the unit sphere (the interpolation routines take unit vectors) must b
 a ``sphcvt.errors`` error.
 """
 
+import math
 import warnings
 
 import numpy as np
@@ -114,10 +115,12 @@ def test_lebesgue_constant_hostile(case, degree, scaled, fill):
 @given(case=sphere_case(families=INTERP_FAMILIES, max_size=60, radii=(1.0,)),
        degree=st.integers(0, 6), extra=st.booleans())
 def test_interpolatory_weights_hostile(case, degree, extra):
+    # every case counts: the degree drawn, or the largest that the case's points allow
+    # ((n+1)^2 + extra nodes; every family has at least 4 points, so degree >= 0)
+    degree = min(degree, math.isqrt(len(case.array()) - int(extra)) - 1)
     dim = (degree + 1) ** 2
-    if len(case.array()) < dim + extra:
-        return
     nodes = _nodes(case, dim + int(extra))
+    assert len(nodes) == dim + int(extra)
     with time_limit(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

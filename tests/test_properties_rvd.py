@@ -19,6 +19,7 @@ points off the surface must be refused, never accepted.
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, cKDTree
@@ -71,9 +72,23 @@ def surface_for(kind: str, scale: float, offset: float):
     return _SURFACES[key]
 
 
+#: the routines of the RVD test, one parametrized instance each (so each gets the profile's
+#: full count of cases: 10^4 in the long profile); "mesh" draws among the MESHES
+ROUTINES = ("torus", "developable", "mesh")
+#: the optimizers of the first-iterations test, one parametrized instance each
+METHODS = ("lloyd", "lbfgs", "plbfgs", "macqueen", "anderson", "pnlcg")
+
+
+def _kinds(routine=None):
+    """The surface kinds of a routine's cases (None: every kind)."""
+    if routine is None:
+        return ("torus", "developable") + MESHES
+    return MESHES if routine == "mesh" else (routine,)
+
+
 @st.composite
-def rvd_case(draw):
-    kind = draw(st.sampled_from(("torus", "developable") + MESHES))
+def rvd_case(draw, routine=None):
+    kind = draw(st.sampled_from(_kinds(routine)))
     scale = 1.0 if kind == "developable" else draw(st.sampled_from(SCALES))
     offset = draw(st.sampled_from([0.0, 0.0, 10.0])) if kind in MESHES else 0.0
     gen = draw(st.sampled_from(["random", "random", "cluster", "vertices", "edges",
@@ -173,13 +188,16 @@ def _check_diagram(s, d, z):
             assert (d.areas > 0).all(), np.flatnonzero(d.areas <= 0)
 
 
-@budget(0.3)
-@given(rvd_case())
-def test_restricted_voronoi_hostile(c):
+# CI: a third of the 0.3 the single test over all surfaces had, per routine
+@pytest.mark.parametrize("routine", ROUTINES)
+@budget(0.1)
+@given(data=st.data())
+def test_restricted_voronoi_hostile(routine, data):
+    c = data.draw(rvd_case(routine), label="case")
     with time_limit(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         s = surface_for(c["kind"], c["scale"], c["offset"])
-        routine = f"rvd.{'mesh' if c['kind'] in MESHES else c['kind']}"
+        routine = f"rvd.{routine}"
         pts_in = _generators(s, c)
         try:
             d = s.tessellate(pts_in)
@@ -199,11 +217,11 @@ def test_restricted_voronoi_hostile(c):
         record(routine, "ok")
 
 
-@budget(0.12, minimum=8)
-@given(rvd_case(), st.sampled_from(["lloyd", "lbfgs", "plbfgs", "macqueen", "anderson",
-                                     "pnlcg"]),
-       st.sampled_from([None, "exp6z2"]))
-def test_rvd_first_iterations_hostile(c, method, density):
+# CI: a sixth of the 0.12 the single test over all methods had, per method
+@pytest.mark.parametrize("method", METHODS)
+@budget(0.02, minimum=8)
+@given(c=rvd_case(), density=st.sampled_from([None, "exp6z2"]))
+def test_rvd_first_iterations_hostile(method, c, density):
     with time_limit(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         s = surface_for(c["kind"], c["scale"], c["offset"])

@@ -11,6 +11,7 @@ its area), each contains its generator and only points nearest to it; or a clear
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -138,9 +139,16 @@ def test_polygon_voronoi_hostile(c):
         record("Polygon.tessellate", "ok")
 
 
-@budget(0.25)
-@given(polygon_case(), st.sampled_from(["lloyd", "plbfgs", "macqueen", "anderson"]))
-def test_polygon_first_iterations_hostile(c, method):
+#: the optimizers of the first-iterations test, one parametrized instance each (so each
+#: routine ``Polygon.<method>`` gets the profile's full count: 10^4 in the long profile)
+METHODS = ("lloyd", "plbfgs", "macqueen", "anderson")
+
+
+# CI: a quarter of the 0.25 the single test over all methods had, per method
+@pytest.mark.parametrize("method", METHODS)
+@budget(0.0625)
+@given(c=polygon_case())
+def test_polygon_first_iterations_hostile(method, c):
     with time_limit(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:

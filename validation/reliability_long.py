@@ -7,7 +7,11 @@ counted per routine (``SPHCVT_RELIABILITY_COUNTS``), and the reader fuzzer
 
     python3 validation/reliability_long.py [--profile long] [--files 10000]
         [--only test_properties_rvd.py,...] [--readers points,mpas_check,...]
-        [--timeout 7200] [--out data_out/reliability_long.json]
+        [--workers 2] [--timeout 7200] [--out data_out/reliability_long.json]
+
+``--workers N`` runs the property tests in N pytest-xdist processes (``-n N --dist
+worksteal``, each with its share of the cores' BLAS threads; 1: one serial process); each
+process writes its own counts file, and the summary adds them up.
 
 The summary holds, per routine, the inputs tried and their outcomes (``ok``, ``refused:Type``),
 per reader the files read and their outcomes, the pytest exit status and every failure
@@ -19,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -30,8 +35,24 @@ ROOT = Path(__file__).resolve().parent.parent
 TESTS = ROOT / "tests"
 
 
-def run_properties(profile: str, only: list[str] | None, timeout: float, log=print) -> dict:
-    """pytest on the property tests under ``profile``; counts per routine and failures."""
+def _xdist_args(workers: int, log=print) -> list[str]:
+    """The pytest arguments of ``workers`` xdist processes (none: serial)."""
+    if workers <= 1:
+        return []
+    try:
+        import xdist  # noqa: F401
+    except ImportError:
+        log("pytest-xdist is not installed: the property tests run in one process")
+        return []
+    # worksteal: an idle worker takes tests queued on a busy one (the tests' lengths differ
+    # by orders of magnitude in the long profile)
+    return ["-n", str(workers), "--dist", "worksteal"]
+
+
+def run_properties(profile: str, only: list[str] | None, timeout: float, log=print,
+                   workers: int = 2) -> dict:
+    """pytest on the property tests under ``profile`` (in ``workers`` processes); counts per
+    routine and failures."""
     files = sorted(p.name for p in TESTS.glob("test_properties*.py"))
     if only:
         files = [f for f in files if f in only]
@@ -40,16 +61,21 @@ def run_properties(profile: str, only: list[str] | None, timeout: float, log=pri
                    PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in os.environ.get(
                        "PYTHONPATH", "").split(os.pathsep) if p]))
         t0 = time.time()
+        xdist = _xdist_args(workers, log)
+        if xdist:  # the cores shared among the workers: no BLAS threads fighting over them
+            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+                env.setdefault(var, str(max(1, (os.cpu_count() or 1) // workers)))
         cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-               "-o", "faulthandler_timeout=0", *[str(TESTS / f) for f in files]]
+               "-o", "faulthandler_timeout=0", *xdist, *[str(TESTS / f) for f in files]]
+        # a session of its own: a timeout ends pytest and its xdist workers together
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
         try:
-            proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
-                                  timeout=timeout)
-            status, out = proc.returncode, proc.stdout + proc.stderr
-        except subprocess.TimeoutExpired as exc:
+            out, _ = proc.communicate(timeout=timeout)
+            status = proc.returncode
+        except subprocess.TimeoutExpired:
             status = "timeout"
-            out = (exc.stdout or b"").decode(errors="replace") if isinstance(
-                exc.stdout, bytes) else (exc.stdout or "")
+            out = _stop(proc)
         seconds = time.time() - t0
         routines: dict = {}
         for f in Path(counts).glob("counts-*.json"):
@@ -60,7 +86,8 @@ def run_properties(profile: str, only: list[str] | None, timeout: float, log=pri
     examples = [blk for blk in out.split("Falsifying example")[1:]]
     log(f"properties ({profile}): exit {status}, {sum(sum(c.values()) for c in routines.values())}"
         f" inputs in {seconds:.0f} s, {len(failures)} failed tests")
-    return {"profile": profile, "files": files, "pytest_exit": status,
+    return {"profile": profile, "files": files, "workers": workers if xdist else 1,
+            "pytest_exit": status,
             "seconds": round(seconds, 1),
             "routines": {k: {"inputs": sum(v.values()), **dict(v)}
                          for k, v in sorted(routines.items())},
@@ -68,6 +95,22 @@ def run_properties(profile: str, only: list[str] | None, timeout: float, log=pri
             "failed_tests": failures,
             "falsifying_examples": ["Falsifying example" + e[:3000] for e in examples],
             "summary_line": out.strip().splitlines()[-1] if out.strip() else ""}
+
+
+def _stop(proc) -> str:
+    """End a timed-out pytest and its workers; its output so far.  SIGINT first (what Ctrl-C
+    sends: pytest reports the failures so far and each process writes its counts at exit),
+    then SIGTERM and SIGKILL for a process stuck in compiled code."""
+    for sig, wait in ((signal.SIGINT, 120), (signal.SIGTERM, 30), (signal.SIGKILL, 30)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            return proc.communicate(timeout=wait)[0] or ""
+        except subprocess.TimeoutExpired:
+            continue
+    return ""
 
 
 def run_fuzz(readers: list[str], files: int, seed: int, log=print) -> dict:
@@ -95,6 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("--readers", default="", help="readers to fuzz (default: all)")
     ap.add_argument("--no-properties", action="store_true")
     ap.add_argument("--seed", type=int, default=2024)
+    ap.add_argument("--workers", type=int, default=2,
+                    help="pytest-xdist processes for the property tests (1: serial)")
     ap.add_argument("--timeout", type=float, default=7200.0,
                     help="seconds for the property tests")
     ap.add_argument("--out", default=str(ROOT / "data_out" / "reliability_long.json"))
@@ -107,7 +152,7 @@ def main(argv=None) -> int:
     summary = {"started": time.strftime("%Y-%m-%d %H:%M:%S")}
     if not a.no_properties:
         summary["properties"] = run_properties(a.profile, [f for f in a.only.split(",") if f],
-                                               a.timeout)
+                                               a.timeout, workers=a.workers)
     summary["fuzz"] = run_fuzz(readers, a.files, a.seed) if a.files > 0 else {}
     summary["inputs_tried"] = summary.get("properties", {}).get("inputs_tried", 0)
     summary["files_fuzzed"] = sum(v["files"] for v in summary["fuzz"].values())
