@@ -103,11 +103,15 @@ def _upd2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub):
             disc = A * C - B * B
             if disc < 0.0:
                 disc = 0.0
-            lam = B / A - d * math.sqrt(disc) / (A * math.sqrt(A - d * d))
-            if lam < 0.0:
+            sd = math.sqrt(disc)
+            sa = math.sqrt(A - d * d)
+            lam = B / A - d * sd / (A * sa)
+            if lam <= 0.0:
                 lam = 0.0
-            elif lam > 1.0:
+            elif lam >= 1.0:
                 lam = 1.0
+            else:   # the minimum in closed form: ub + λ d + ‖e_b - λ e‖ at this λ
+                return ub + (d * B + sd * sa) / A, lam
         return _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, lam), lam
     best = _f2(kind, s, g0, g1, g2, ebx, eby, ex, ey, ua, ub, 0.0)
     blam = 0.0
@@ -185,49 +189,58 @@ def _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, ub, two):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _sift_up(heap, hpos, key, i):
-    node = heap[i]
-    k = key[node]
+def _sift_up(heap, hkey, hpos, node, k, i):
+    """Put ``node`` with key ``k`` at heap position ``i`` or above (the keys live in the heap,
+    beside the nodes: comparisons read one contiguous array)."""
     while i > 0:
         p = (i - 1) >> 1
-        pn = heap[p]
-        if key[pn] <= k:
+        kp = hkey[p]
+        if kp <= k:
             break
+        pn = heap[p]
         heap[i] = pn
+        hkey[i] = kp
         hpos[pn] = i
         i = p
     heap[i] = node
+    hkey[i] = k
     hpos[node] = i
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _sift_down(heap, hpos, key, i, size):
-    node = heap[i]
-    k = key[node]
+def _sift_down(heap, hkey, hpos, node, k, i, size):
     while True:
         c = 2 * i + 1
         if c >= size:
             break
-        if c + 1 < size and key[heap[c + 1]] < key[heap[c]]:
+        kc = hkey[c]
+        if c + 1 < size and hkey[c + 1] < kc:
             c += 1
-        if key[heap[c]] >= k:
+            kc = hkey[c]
+        if kc >= k:
             break
         heap[i] = heap[c]
+        hkey[i] = kc
         hpos[heap[i]] = i
         i = c
     heap[i] = node
+    hkey[i] = k
     hpos[node] = i
 
 
 @_jit
-def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, src_labs,
-          need, n_need, u, state, lab, pa, pb, pl, order, hpos, heap, touched):
+def march(tri, loc, star_ptr, star_tri, star_j, kinds, svals, gm, src_nodes, src_vals,
+          src_labs, need, n_need, track, u, state, lab, pa, pb, pl, order, hpos, heap, hkey,
+          touched):
     """Fast marching from several sources at once.
 
+    ``star_j[q]`` is the position of node ``a`` in triangle ``star_tri[q]`` of its star.
     ``u``, ``state``, ``lab``, ``pa``, ``pb``, ``pl``, ``hpos`` must come in reset (inf, FAR, -1,
-    -1, -1, 1, -1).  With ``n_need > 0`` the march stops once every node with ``need > 0`` is
-    accepted.  Returns (n_accepted, n_touched); ``order[:n_accepted]`` is the acceptance order,
-    ``touched[:n_touched]`` every node whose state changed (for a cheap reset).
+    -1, -1, 1, -1); ``heap`` and ``hkey`` are work space.  ``pa``, ``pb``, ``pl`` (each node's
+    update stencil, for the reverse sweep) are written only with ``track``.  With ``n_need > 0``
+    the march stops once every node with ``need > 0`` is accepted.  Returns (n_accepted,
+    n_touched); ``order[:n_accepted]`` is the acceptance order, ``touched[:n_touched]`` every
+    node whose state changed (for a cheap reset).
     """
     per_node = gm.shape[1] > 1
     nk = len(kinds)
@@ -244,15 +257,15 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                 state[v] = TRIAL
             u[v] = src_vals[q]
             lab[v] = src_labs[q]
-            pa[v] = -1
-            pb[v] = -1
-            pl[v] = 1.0
+            if track:
+                pa[v] = -1
+                pb[v] = -1
+                pl[v] = 1.0
             if hpos[v] < 0:
-                heap[hsize] = v
                 hsize += 1
-                _sift_up(heap, hpos, u, hsize - 1)
+                _sift_up(heap, hkey, hpos, v, u[v], hsize - 1)
             else:
-                _sift_up(heap, hpos, u, hpos[v])
+                _sift_up(heap, hkey, hpos, v, u[v], hpos[v])
     nacc = 0
     remaining = n_need
     while hsize > 0:
@@ -260,9 +273,7 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
         hpos[a] = -1
         hsize -= 1
         if hsize > 0:
-            heap[0] = heap[hsize]
-            hpos[heap[0]] = 0
-            _sift_down(heap, hpos, u, 0, hsize)
+            _sift_down(heap, hkey, hpos, heap[hsize], hkey[hsize], 0, hsize)
         state[a] = ACCEPTED
         order[nacc] = a
         nacc += 1
@@ -274,11 +285,7 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
         la = lab[a]
         for q in range(star_ptr[a], star_ptr[a + 1]):
             t = star_tri[q]
-            ja = 0
-            if tri[t, 1] == a:
-                ja = 1
-            elif tri[t, 2] == a:
-                ja = 2
+            ja = np.int64(star_j[q])
             for k in range(1, 3):
                 ji = (ja + k) % 3
                 i = tri[t, ji]
@@ -296,7 +303,6 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                 else:
                     best, blam = _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua,
                                              u[b], two)
-                bb = b if two else -1
                 if best < u[i]:
                     if state[i] == FAR:
                         touched[nt] = i
@@ -304,15 +310,15 @@ def march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, s
                         state[i] = TRIAL
                     u[i] = best
                     lab[i] = la
-                    pa[i] = a
-                    pb[i] = bb
-                    pl[i] = blam
+                    if track:
+                        pa[i] = a
+                        pb[i] = b if two else -1
+                        pl[i] = blam
                     if hpos[i] < 0:
-                        heap[hsize] = i
                         hsize += 1
-                        _sift_up(heap, hpos, u, hsize - 1)
+                        _sift_up(heap, hkey, hpos, i, best, hsize - 1)
                     else:
-                        _sift_up(heap, hpos, u, hpos[i])
+                        _sift_up(heap, hkey, hpos, i, best, hpos[i])
     # nodes left in the heap after an early stop
     for q in range(hsize):
         hpos[heap[q]] = -1
@@ -333,15 +339,16 @@ def reset(touched, nt, u, state, lab, pa, pb, pl, abar):
 
 
 @_jit
-def cell_objective(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals,
-                   src_grad, need, n_need, power, u, state, lab, pa, pb, pl, order, hpos, heap,
-                   touched, abar):
+def cell_objective(tri, loc, star_ptr, star_tri, star_j, kinds, svals, gm, src_nodes,
+                   src_vals, src_grad, need, n_need, power, u, state, lab, pa, pb, pl, order,
+                   hpos, heap, hkey, touched, abar):
     """F(Y) = Σ_v need[v] u_Y(v)^power from one source Y (initial values ``src_vals`` at
     ``src_nodes`` with derivatives ``src_grad`` (S, D) with respect to Y), and its gradient
     by the reverse sweep.  Buffers are reset before returning."""
     labs = np.zeros(len(src_nodes), dtype=np.int64)
-    nacc, nt = march(tri, loc, star_ptr, star_tri, kinds, svals, gm, src_nodes, src_vals, labs,
-                     need, n_need, u, state, lab, pa, pb, pl, order, hpos, heap, touched)
+    nacc, nt = march(tri, loc, star_ptr, star_tri, star_j, kinds, svals, gm, src_nodes,
+                     src_vals, labs, need, n_need, True, u, state, lab, pa, pb, pl, order, hpos,
+                     heap, hkey, touched)
     D = src_grad.shape[1]
     grad = np.zeros(D)
     F = 0.0

@@ -75,14 +75,18 @@ class Partition:
         """The K-means functional Σ_k ∫_{S_k} ρ d(x, y_k)² dx."""
         return float(self.cell_energies(offsets).sum())
 
-    def cells(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """For every cell, its nodes and their weights (own and foreign)."""
+    def entries(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every (node, cell, weight > 0) of the diagram, own and foreign: (e,) arrays."""
         ok = np.flatnonzero(self.labels >= 0)
         nodes = np.concatenate([ok, self.f_node])
         labs = np.concatenate([self.labels[ok], self.f_label])
         wts = np.concatenate([self.own[ok], self.f_weight])
         keep = wts > 0
-        nodes, labs, wts = nodes[keep], labs[keep], wts[keep]
+        return nodes[keep], labs[keep], wts[keep]
+
+    def cells(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For every cell, its nodes and their weights (own and foreign)."""
+        nodes, labs, wts = self.entries()
         order = np.argsort(labs, kind="stable")
         bounds = np.searchsorted(labs[order], np.arange(self.K + 1))
         return [(nodes[order[bounds[k]:bounds[k + 1]]], wts[order[bounds[k]:bounds[k + 1]]])

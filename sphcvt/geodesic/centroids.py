@@ -26,12 +26,16 @@ def mean_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarra
     on 3-d meshes projected back onto the mesh).  Empty cells keep their generator."""
     m = solver.mesh
     out = np.array(generators, dtype=float, copy=True)
-    for k, (nodes, w) in enumerate(part.cells()):
-        M = w.sum()
-        if not M > 0:
-            continue
-        d = m.min_image(m.points[nodes] - generators[k])
-        out[k] = generators[k] + (w[:, None] * d).sum(axis=0) / M
+    nodes, labs, w = part.entries()
+    M = np.bincount(labs, w, minlength=part.K)[:part.K]
+    full = M > 0
+    d = np.empty((m.dim, len(nodes)))
+    for j in range(m.dim):   # column by column: 1-d gathers are several times faster
+        d[j] = m.points[:, j][nodes] - out[:, j][labs]
+    d = m.min_image(d.T)
+    for j in range(m.dim):
+        S = np.bincount(labs, w * d[:, j], minlength=part.K)[:part.K]
+        out[full, j] += S[full] / M[full]
     if m.dim == 2:
         return m.wrap(out)
     _, _, p, _ = m.locate(out)

@@ -85,16 +85,18 @@ class EikonalSolver:
 
     def _alloc(self) -> None:
         n = self.mesh.n_nodes
+        it = self.mesh.march_arrays[0].dtype
         self._u = np.full(n, np.inf)
         self._state = np.zeros(n, np.int8)
-        self._lab = np.full(n, -1, np.int64)
-        self._pa = np.full(n, -1, np.int64)
-        self._pb = np.full(n, -1, np.int64)
+        self._lab = np.full(n, -1, it)
+        self._pa = np.full(n, -1, it)
+        self._pb = np.full(n, -1, it)
         self._pl = np.ones(n)
-        self._order = np.empty(n, np.int64)
-        self._hpos = np.full(n, -1, np.int64)
-        self._heap = np.empty(n, np.int64)
-        self._touched = np.empty(n, np.int64)
+        self._order = np.empty(n, it)
+        self._hpos = np.full(n, -1, it)
+        self._heap = np.empty(n, it)
+        self._hkey = np.empty(n)
+        self._touched = np.empty(n, it)
         self._abar = np.zeros(n)
         self._need = np.zeros(n)
 
@@ -139,19 +141,21 @@ class EikonalSolver:
             vals.append(vl - w[k])
             labs.append(np.full(len(nd), k, np.int64))
             located[k], inside[k] = p, ok
+        tri, star_ptr, star_tri, star_j = m.march_arrays
+        it = tri.dtype
         u = np.full(m.n_nodes, np.inf)
         state = np.zeros(m.n_nodes, np.int8)
-        lab = np.full(m.n_nodes, -1, np.int64)
-        pa = np.full(m.n_nodes, -1, np.int64)
-        pb = np.full(m.n_nodes, -1, np.int64)
-        pl = np.ones(m.n_nodes)
-        order = np.empty(m.n_nodes, np.int64)
-        hpos = np.full(m.n_nodes, -1, np.int64)
-        nacc, _ = _fmm.march(m.triangles, m.loc, m.star_ptr, m.star_tri, self.kinds, self.svals,
+        lab = np.full(m.n_nodes, -1, it)
+        hpos = np.full(m.n_nodes, -1, it)
+        order = np.empty(m.n_nodes, it)
+        none = np.empty(0, it)   # no stencils kept (``track`` off): only cell_objective's need them
+        nacc, _ = _fmm.march(tri, m.loc, star_ptr, star_tri, star_j, self.kinds, self.svals,
                              self.gm, np.concatenate(nodes), np.concatenate(vals),
-                             np.concatenate(labs), self._need, 0, u, state, lab, pa, pb, pl,
-                             order, hpos, self._heap, self._touched)
-        return EikonalSolution(u, lab, order[:nacc].copy(), located, inside)
+                             np.concatenate(labs), self._need, 0, False, u, state, lab, none,
+                             none, np.empty(0), order, hpos, self._heap, self._hkey,
+                             self._touched)
+        return EikonalSolution(u, lab.astype(np.int64), order[:nacc].astype(np.int64), located,
+                               inside)
 
     def objective(self, y, nodes, weights, *, power: float = 2.0):
         """F(Y) = Σ_j weights_j d(Y, X_nodes_j)^power and dF/dY, by a march from Y stopped once
@@ -167,11 +171,12 @@ class EikonalSolver:
         need[nodes] = weights
         n_need = int(np.count_nonzero(need[nodes] > 0))
         try:
-            F, g = _fmm.cell_objective(m.triangles, m.loc, m.star_ptr, m.star_tri, self.kinds,
+            tri, star_ptr, star_tri, star_j = m.march_arrays
+            F, g = _fmm.cell_objective(tri, m.loc, star_ptr, star_tri, star_j, self.kinds,
                                        self.svals, self.gm, src, vals, grads, need, n_need,
                                        float(power), self._u, self._state, self._lab, self._pa,
                                        self._pb, self._pl, self._order, self._hpos, self._heap,
-                                       self._touched, self._abar)
+                                       self._hkey, self._touched, self._abar)
         finally:
             need[nodes] = 0.0
         if m.dim == 3:

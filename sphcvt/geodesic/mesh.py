@@ -106,6 +106,22 @@ class TriMesh:
         counts = np.bincount(tri.ravel(), minlength=len(pts))
         self.star_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self._tree = None
+        self._march = None
+
+    @property
+    def march_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(triangles, star_ptr, star_tri, star_j) for the fast-marching kernel: 32-bit indices
+        (half the memory traffic of the march) and ``star_j[q]``, the position of node ``a``
+        in its star's triangle ``star_tri[q]`` (int8).  Built once per mesh."""
+        if self._march is None:
+            it = np.int32 if 3 * self.n_triangles < 2 ** 31 - 1 else np.int64
+            st = self.star_tri
+            a = np.repeat(np.arange(self.n_nodes), np.diff(self.star_ptr))
+            star_j = np.argmax(self.triangles[st] == a[:, None], axis=1).astype(np.int8)
+            self._march = (np.ascontiguousarray(self.triangles, dtype=it),
+                           np.ascontiguousarray(self.star_ptr, dtype=it),
+                           np.ascontiguousarray(st, dtype=it), star_j)
+        return self._march
 
     # -- sizes --------------------------------------------------------------------------------
     @property
