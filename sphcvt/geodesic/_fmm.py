@@ -190,10 +190,11 @@ def _tri_update(kinds, svals, gm, gi, loc, t, ji, ja, jb, ua, ub, two):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _sift_up(heap, hkey, hpos, node, k, i):
-    """Put ``node`` with key ``k`` at heap position ``i`` or above (the keys live in the heap,
-    beside the nodes: comparisons read one contiguous array)."""
+    """Put ``node`` with key ``k`` at heap position ``i`` or above.  A 4-ary heap (children of
+    ``i``: ``4 i + 1 .. 4 i + 4``; half the levels of a binary one) whose keys live beside the
+    nodes, so comparisons read one contiguous array."""
     while i > 0:
-        p = (i - 1) >> 1
+        p = (i - 1) >> 2
         kp = hkey[p]
         if kp <= k:
             break
@@ -210,13 +211,16 @@ def _sift_up(heap, hkey, hpos, node, k, i):
 @nb.njit(cache=True, nogil=True, inline="always")
 def _sift_down(heap, hkey, hpos, node, k, i, size):
     while True:
-        c = 2 * i + 1
-        if c >= size:
+        c0 = 4 * i + 1
+        if c0 >= size:
             break
-        kc = hkey[c]
-        if c + 1 < size and hkey[c + 1] < kc:
-            c += 1
-            kc = hkey[c]
+        c = c0
+        kc = hkey[c0]
+        e = c0 + 4 if c0 + 4 < size else size
+        for cc in range(c0 + 1, e):
+            if hkey[cc] < kc:
+                c = cc
+                kc = hkey[cc]
         if kc >= k:
             break
         heap[i] = heap[c]

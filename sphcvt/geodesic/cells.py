@@ -112,8 +112,9 @@ def partition(solver: EikonalSolver, solution: EikonalSolution, rho_nodes: np.nd
     m = solver.mesh
     lab = np.ascontiguousarray(solution.labels, dtype=np.int64)
     u = np.ascontiguousarray(solution.values, dtype=np.float64)
+    tri, star_ptr, star_tri, _ = m.march_arrays
     own, fn, fl, fw, fv, bk, bj, bv = _fmm.partition(
-        m.triangles, m.loc, m.star_ptr, m.star_tri, solver.kinds, solver.svals, solver.gm, u,
+        tri, m.loc, star_ptr, star_tri, solver.kinds, solver.svals, solver.gm, u,
         lab, np.ascontiguousarray(rho_nodes, dtype=np.float64))
     # merge foreign entries of the same (node, cell)
     if len(fn):
