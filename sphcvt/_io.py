@@ -8,16 +8,59 @@ destroys the previous version.  Files get the usual ``0o666 & ~umask`` permissio
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import os
+import socket
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_json", "atomic_savez",
-           "atomic_save_npy", "json_default"]
+__all__ = ["atomic_path", "remove_stale_temporaries", "atomic_write_bytes", "atomic_write_json",
+           "atomic_savez", "atomic_save_npy", "json_default"]
+
+#: this host, as it appears in the names of temporary files
+_HOST = "".join(c if c.isalnum() or c in "-_" else "_" for c in socket.gethostname())[:40] or "host"
+
+
+def _temporary_prefix(path: Path) -> str:
+    """``.<name>.<host>.<pid>.``: the temporaries of ``path`` written by this process."""
+    return f".{path.name}.{_HOST}.{os.getpid()}."
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True   # someone else's process (or not a pid): leave its file alone
+    return True
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[str]:
+    """Remove the temporaries of ``path`` left by writers on this host that are gone (a
+    ``kill -9`` between creating and renaming them).  Returns the names removed."""
+    path = Path(path)
+    head = f".{path.name}.{_HOST}."
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return removed
+    for e in entries:
+        if not e.name.startswith(head):
+            continue
+        pid = e.name[len(head):].split(".", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            try:
+                os.unlink(e.path)
+                removed.append(e.name)
+            except OSError:
+                pass
+    return removed
 
 
 @contextlib.contextmanager
@@ -25,12 +68,16 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp"):
     """Yield a temporary path in the folder of ``path``; on success rename it onto ``path``.
 
     The caller writes the whole file to the yielded path (e.g. with netCDF4).  If the block
-    raises, the temporary file is removed and ``path`` is left untouched.
+    raises, the temporary file is removed and ``path`` is left untouched.  The temporary's name
+    carries this host and process (``.<name>.<host>.<pid>.<random><suffix>``), so the next
+    write of ``path`` removes one that a killed process left.
     """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        remove_stale_temporaries(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temporary_prefix(path),
+                                   suffix=suffix)
     except OSError as exc:  # a read-only or full file system, no permission
         raise _naming(exc, path) from None
     os.close(fd)
@@ -45,21 +92,24 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp"):
     except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        if isinstance(exc, OSError) and exc.errno is not None and (
-                exc.filename is None or os.path.basename(os.fspath(exc.filename))
-                .startswith(f".{path.name}.")):
-            # disk full (ENOSPC, or EFBIG under `ulimit -f`) while writing the temporary
-            # file: name the file the user asked for, not the temporary one
-            raise _naming(exc, path) from None
-        errno_ = _library_os_error(exc)
-        if errno_ is not None:  # netCDF4 reports a full disk as RuntimeError("File too large")
-            raise _naming(OSError(errno_, os.strerror(errno_)), path) from None
-        if isinstance(exc, RuntimeError) and any(m in str(exc) for m in _LIBRARY_IO_FAILURES):
-            import errno
+        _reraise(exc, path)
 
-            raise _naming(OSError(errno.EIO, f"{exc} (a full disk or a file-size limit?)"),
-                          path) from None
-        raise
+
+def _reraise(exc: BaseException, path: Path):
+    """Raise ``exc`` from writing ``path``, a failed file system named by ``path``."""
+    if isinstance(exc, OSError) and exc.errno is not None and (
+            exc.filename is None or os.path.basename(os.fspath(exc.filename))
+            .startswith(f".{path.name}.")):
+        # disk full (ENOSPC, or EFBIG under `ulimit -f`) while writing the temporary
+        # file: name the file the user asked for, not the temporary one
+        raise _naming(exc, path) from None
+    errno_ = _library_os_error(exc)
+    if errno_ is not None:  # netCDF4 reports a full disk as RuntimeError("File too large")
+        raise _naming(OSError(errno_, os.strerror(errno_)), path) from None
+    if isinstance(exc, RuntimeError) and any(m in str(exc) for m in _LIBRARY_IO_FAILURES):
+        raise _naming(OSError(errno.EIO, f"{exc} (a full disk or a file-size limit?)"),
+                      path) from None
+    raise exc
 
 
 #: the errors of a file system that a C library (netCDF, HDF5) reports by their message only

@@ -175,3 +175,27 @@ def test_checkpoints_by_wall_clock(tmp_path):
     assert res.info["checkpoints"] == 0
     with pytest.raises(ValueError, match="checkpoint_seconds"):
         run("lbfgs", 162, None, checkpoint=path, checkpoint_seconds=0)
+
+
+def test_a_temporary_left_by_a_killed_writer_is_removed_by_the_next_write(tmp_path):
+    """kill -9 between creating a temporary and renaming it leaves the temporary; the next
+    atomic write of the same file removes it (its writer is gone), and leaves alone those of
+    live writers and of other files."""
+    import subprocess
+    import sys
+
+    from sphcvt._io import _HOST, atomic_write_bytes
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    pid = int(dead.stdout)
+    target = tmp_path / "ck.npz"
+    stale = tmp_path / f".ck.npz.{_HOST}.{pid}.abc123.tmp"
+    live = tmp_path / f".ck.npz.{_HOST}.{os.getpid()}.def456.tmp"
+    other = tmp_path / f".other.npz.{_HOST}.{pid}.abc123.tmp"
+    for p in (stale, live, other):
+        p.write_bytes(b"half a file")
+    atomic_write_bytes(target, b"whole file")
+    assert target.read_bytes() == b"whole file"
+    assert not stale.exists()
+    assert live.exists() and other.exists()

@@ -146,8 +146,9 @@ def _checkpoint_loads(path: Path) -> bool:
 
 
 def _temporaries(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".")
-                  and p.name.endswith(".tmp"))
+    """Hidden files in a kill's folder: temporaries of the atomic writes (``.tmp``, ``.nc``,
+    ``.png``: the folder holds nothing else hidden)."""
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
 
 
 # ------------------------------------------------------------------------------ harness
@@ -248,7 +249,9 @@ class Harness:
         rec["checkpoint"] = ck.exists()
         if ck.exists() and not _checkpoint_loads(ck):
             rec["failures"].append("the checkpoint left by the kill does not load")
-        rec["temporaries"] = _temporaries(folder)
+        # a kill -9 between creating a temporary and renaming it leaves the temporary (no
+        # process can clean up after SIGKILL); the next write of that file removes it
+        rec["left_by_kill"] = _temporaries(folder)
         # the rerun: --resume where the command checkpoints
         resume = self.spec["resumable"]
         proc, _ = _run(self.args(folder, resume=resume), folder)
@@ -268,6 +271,9 @@ class Harness:
                 if not rec["restart_said"]:
                     rec["failures"].append("--resume without a checkpoint did not say it "
                                            "starts from the beginning")
+        rec["temporaries"] = _temporaries(folder)
+        if rec["temporaries"]:
+            rec["failures"].append(f"temporaries left after the rerun: {rec['temporaries']}")
         shutil.rmtree(folder, ignore_errors=True)
         return rec
 
@@ -330,6 +336,7 @@ def summarise(name: str, h: Harness, kills: list[dict], ints: list[dict]) -> dic
                                               r["finished_before_kill"] for r in kills),
         "reruns_equal_to_uninterrupted": sum(bool(r.get("rerun_equal")) for r in kills),
         "leftover_temporaries": sum(len(r["temporaries"]) for r in kills),
+        "temporaries_left_by_kills": sum(len(r.get("left_by_kill", [])) for r in kills),
         "sigints": len(ints),
         "sigints_mid_run": sum(not r["finished_before"] for r in ints),
         "results_lost": sum(r["after_kill"] == "corrupt" or not r.get("rerun_equal")
