@@ -25,7 +25,7 @@ from typing import Callable
 import numpy as np
 
 from ._validate import as_points
-from .errors import DensityError, InputError
+from .errors import DensityError, InputError, ZeroDensityError
 
 __all__ = [
     "Density",
@@ -398,4 +398,4 @@ def as_density(density) -> Density:
 def check_not_all_zero(values: np.ndarray, name: str) -> None:
     """Raise if a density is zero on every sample (a CVT is then undefined)."""
     if not (values > 0).any():
-        raise DensityError(f"density {name!r} is zero at every sample point")
+        raise ZeroDensityError(f"density {name!r} is zero at every sample point")

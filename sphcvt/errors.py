@@ -12,6 +12,8 @@ __all__ = [
     "DegenerateInputError",
     "DuplicatePointsError",
     "DensityError",
+    "ZeroDensityError",
+    "ClusterError",
     "ConvergenceWarning",
     "IllConditionedWarning",
     "ProjectionWarning",
@@ -48,6 +50,15 @@ def duplicate_pairs_error(name: str, pairs, scale: str) -> DuplicatePointsError:
 
 class DensityError(InputError):
     """A density function returned values that cannot be a density."""
+
+
+class ZeroDensityError(DensityError):
+    """A density is zero at every sample point of a diagram (its CVT is undefined)."""
+
+
+class ClusterError(SphcvtError, ConnectionError):
+    """A Dask cluster lost the work it was given (a worker killed too often, a task
+    cancelled) -- the run's inputs were fine."""
 
 
 class ConvergenceWarning(UserWarning):

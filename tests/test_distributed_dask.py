@@ -177,3 +177,25 @@ def test_maps_keep_order_and_multistart_selection_is_serial(client):
     serial, info = select_ccvt(3, 5, starts=3, samples=500)
     mapped, info2 = select_ccvt(3, 5, starts=3, samples=500, mapper=client_mapper(client))
     assert np.array_equal(serial, mapped) and info == info2
+
+
+def _die(x):
+    if x == 2:
+        os._exit(1)   # the worker process dies with the task
+    return x
+
+
+def test_a_task_that_kills_its_worker_is_a_cluster_error_not_a_traceback():
+    """dask_map turns the cluster's KilledWorker into sphcvt.errors.ClusterError (a
+    ConnectionError: the command line reports it in one line) naming the task."""
+    import dask
+
+    from sphcvt.errors import ClusterError
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with connect("local:1") as c:
+            # the task that died, or another one the dying worker held
+            with pytest.raises(ClusterError, match=r"task [1-4] of 4 \(_die\) was lost") as info:
+                dask_map(c, _die, range(4))
+    assert isinstance(info.value, ConnectionError)
+    assert isinstance(info.value.__cause__, distributed.KilledWorker)

@@ -5,7 +5,7 @@ import pytest
 from scipy.special import erf
 
 from sphcvt import SphereVoronoi, cell_moments, evaluate
-from sphcvt.errors import DensityError
+from sphcvt.errors import DensityError, ZeroDensityError
 from sphcvt.sphere.triangle_rules import spherical_triangle_rule, triangle_rule
 
 from conftest import random_sphere
@@ -119,7 +119,7 @@ def test_bad_density_errors(vor):
         cell_moments(vor, lambda x: x[:, 2])
     with pytest.raises(DensityError, match="NaN or inf"):
         cell_moments(vor, lambda x: np.full(len(x), np.nan))
-    with pytest.raises(DensityError, match="zero at every sample"):
+    with pytest.raises(ZeroDensityError, match="zero at every sample"):
         cell_moments(vor, lambda x: np.zeros(len(x)))
     with pytest.raises(DensityError, match=r"must return shape \(\d+,\)"):
         cell_moments(vor, lambda x: np.ones((len(x), 2)))

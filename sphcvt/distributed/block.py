@@ -47,7 +47,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from ..density import as_density
-from ..errors import DensityError
+from ..errors import ZeroDensityError
 from ..tessellation.engine import sphere_constant_moments, sphere_moments, triangle_edges
 from ..tessellation.kernels import circumcentres
 from ..tolerances import tol
@@ -362,9 +362,7 @@ class Block:
                                                      density=cfg.density, rule=cfg.rule,
                                                      values=cfg.values, smooth=cfg.smooth,
                                                      stats=self.stats)
-        except DensityError as exc:
-            if "zero at every sample" not in str(exc):
-                raise
+        except ZeroDensityError:
             # ρ vanishes on this whole neighbourhood (the whole sphere is checked by the
             # client): every moment is zero, the areas are those of the closed forms
             unit, _ = sphere_constant_moments(u, v, e4, np.empty(len(e4)))

@@ -14,7 +14,7 @@ import contextlib
 import re
 from typing import Callable, Iterable
 
-from ..errors import InputError
+from ..errors import ClusterError, InputError
 
 __all__ = ["parse_dask_spec", "connect", "dask_map", "client_mapper", "require_dask"]
 
@@ -151,14 +151,23 @@ def dask_map(client, func: Callable, items: Iterable, *, progress=None,
     pure : bool
         Let Dask share the results of identical calls (off: every item runs).
     """
-    from distributed import as_completed
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker, as_completed
 
     items = list(items)
     futures = client.map(func, items, pure=pure)
     index = {f.key: i for i, f in enumerate(futures)}
     out: list = [None] * len(items)
     for fut in as_completed(futures):
-        out[index[fut.key]] = fut.result()
+        i = index[fut.key]
+        try:
+            out[i] = fut.result()
+        except (KilledWorker, CancelledError) as exc:  # the cluster's failure, not the task's
+            client.cancel(futures)
+            raise ClusterError(
+                f"task {i + 1} of {len(items)} ({getattr(func, '__name__', 'task')}) was lost "
+                f"by the Dask cluster: {type(exc).__name__}: {exc}".rstrip(": ")) from exc
         if progress is not None:
             progress.update(1)
     return out
