@@ -11,6 +11,9 @@ per-reader detail -- and ``data_out/reliability_table.md``, the table of the REA
     python3 validation/reliability.py              # long profile, 10^4 files, 50 kills
     python3 validation/reliability.py --from-existing
 
+``--from-existing`` reads ``data_out/reliability_long*.json`` and ``reliability_fuzz*.json``
+(the property tests and the fuzzer may run apart) and every ``fault_injection*.json``.
+
 ``failures_found`` counts the failures of this run plus the bugs the suite found and that
 were fixed during issue 17 (``FIXED``: each has a regression test).
 """
@@ -62,13 +65,18 @@ def _run(script: str, *args: str) -> None:
 
 
 def collect() -> dict:
-    long = json.loads((OUT / "reliability_long.json").read_text()) if (
-        OUT / "reliability_long.json").exists() else {}
+    # the property tests and the fuzzer may have run apart (``reliability_long.py
+    # --files 0`` and ``--no-properties --out data_out/reliability_fuzz.json``)
+    props, fuzz = {}, {}
+    for p in sorted(OUT.glob("reliability_long*.json")) + sorted(
+            OUT.glob("reliability_fuzz*.json")):
+        run = json.loads(p.read_text())
+        if run.get("properties", {}).get("inputs_tried"):
+            props = run["properties"]
+        fuzz.update(run.get("fuzz") or {})
     faults = {}
     for p in sorted(OUT.glob("fault_injection*.json")):
         faults.update(json.loads(p.read_text()).get("commands", {}))
-    props = long.get("properties", {})
-    fuzz = long.get("fuzz", {})
     fails_now = (len(props.get("failed_tests", [])) + sum(len(v.get("failures", []))
                                                           for v in fuzz.values())
                  + sum(len(v["failures"]) for v in faults.values()))
