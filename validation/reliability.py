@@ -56,6 +56,8 @@ FIXED = (
     "a corrupt classic NetCDF header crashed the interpreter inside nc_open (signal 11)",
     "two corrupt HDF5 files took the 60 s probe limit (counted as hangs): limit now 20 s",
     "mesh files whose faces name missing vertices gave IndexError tracebacks",
+    "a kill -9 during an atomic write left its temporary file for good (now removed by the "
+    "next write of that file)",
 )
 
 
