@@ -91,6 +91,14 @@ def _fill(args, **kw):
     return [a.format(**kw) for a in args]
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child: SIGINT back to its default disposition.  A harness started in the
+    background by a non-interactive shell (``... &``) inherits SIGINT *ignored*, and so would
+    every command it starts: Python then installs no Ctrl-C handler and the SIGINT trials would
+    test nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _run(args, cwd, timeout=900):
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "sphcvt", *args], cwd=cwd, env=_env(),
@@ -205,7 +213,8 @@ class Harness:
     def _start(self, folder: Path):
         return subprocess.Popen([sys.executable, "-m", "sphcvt", *self.args(folder)],
                                 cwd=folder, env=_env(), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True, start_new_session=True)
+                                stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                preexec_fn=_sigint_as_in_a_terminal)
 
     def _delay(self) -> float:
         T = self.seconds
