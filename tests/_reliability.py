@@ -67,13 +67,15 @@ def profile() -> str:
 
 
 def budget(fraction: float = 1.0, *, minimum: int = 10):
-    """Hypothesis settings with ``fraction`` of the profile's cases (at least ``minimum``).
+    """Hypothesis settings: the profile's cases for each routine, ``fraction`` of them (at least
+    ``minimum``) in the quick profile.
 
-    In the long profile every routine gets its full 10^4 (the issue's figure), whatever the
-    fraction; in CI slow routines take a share of the suite's time budget.
+    Every routine gets the profile's full count in CI (200: "a few hundred per routine") and in
+    the long profile (10^4, the issue's figure); only the quick profile (``reliability.py
+    --quick``, a few minutes) lets slow routines take a share.
     """
     n = PROFILE_EXAMPLES[profile()]
-    if profile() != "long":
+    if profile() == "quick":
         n = max(minimum, int(round(n * fraction)))
     return settings(max_examples=n)
 
