@@ -159,3 +159,29 @@ def test_hamiltonian_arguments():
         Riemannian(np.array([[1.0, 2.0], [2.0, 1.0]])).tensors(np.zeros((3, 2)))
     with pytest.raises(InputError, match="3-d surface meshes"):
         EikonalSolver(icosphere_mesh(1), "chebyshev")
+
+
+@pytest.mark.parametrize("metric", ["euclid", "minkowski:3"])
+def test_march_arrays_and_index_width_do_not_change_the_solution(metric):
+    """The march reads 32-bit copies of the mesh's index arrays and each star entry's vertex
+    position; the 64-bit arrays (meshes beyond 2^31 entries) give bitwise the same solve and
+    the same objective and gradient (the reverse sweep's stencils)."""
+    m = disk_mesh(0.05)
+    tri, star_ptr, star_tri, star_j = m.march_arrays
+    assert tri.dtype == np.int32 and star_j.dtype == np.int8
+    a = np.repeat(np.arange(m.n_nodes), np.diff(m.star_ptr))
+    assert np.array_equal(m.triangles[m.star_tri, star_j.astype(np.int64)], a)
+    y = np.array([[0.3, 0.1], [-0.4, 0.2], [0.0, -0.5]])
+    nodes = np.flatnonzero(np.linalg.norm(m.points - [0.3, 0.1], axis=1) < 0.4)
+    w = np.full(len(nodes), 1e-3)
+    s32 = EikonalSolver(m, metric)
+    sol32, obj32 = s32.solve(y), s32.objective(y[0], nodes, w)[:2]
+    m._march = (m.triangles.astype(np.int64), m.star_ptr.astype(np.int64),
+                m.star_tri.astype(np.int64), star_j)
+    s64 = EikonalSolver(m, metric)
+    sol64, obj64 = s64.solve(y), s64.objective(y[0], nodes, w)[:2]
+    assert s64._heap.dtype == np.int64
+    assert np.array_equal(sol32.values, sol64.values)
+    assert np.array_equal(sol32.labels, sol64.labels) and sol32.labels.dtype == np.int64
+    assert np.array_equal(sol32.order, sol64.order)
+    assert obj32[0] == obj64[0] and np.array_equal(obj32[1], obj64[1])
