@@ -243,3 +243,21 @@ def test_rvd_first_iterations_hostile(method, c, density):
         hist = np.asarray(res.energy_history)
         assert np.isfinite(hist).all() and (hist >= 0).all()
         record(routine, "ok")
+
+
+@pytest.mark.parametrize("solver", ["amg", "splu"])
+def test_regression_preconditioner_of_1e9_clusters_on_a_planar_mesh(solver):
+    """Found by the long profile (pnlcg, 2026-12-23): generators on mesh edges in clusters
+    1e-9 apart give kite masses spanning ~1e16, and the coarsest AMG matrix factored as
+    exactly singular (scipy RuntimeError).  The coarse solve now falls back to a
+    pseudo-inverse, a singular direct factorization to the diagonal."""
+    c = {"kind": "square", "scale": 1.0, "offset": 0.0, "gen": "edges", "n": 89, "seed": 89,
+         "spacing": 1e-09, "layout": "c"}
+    s = surface_for(c["kind"], c["scale"], c["offset"])
+    pts = _generators(s, c)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run("pnlcg", pts, "exp6z2", surface=s, solver=solver, rng=0, degree=4,
+                  stop=StopRule(tol=0, max_iter=2, max_evals=6))
+    assert np.isfinite(res.points).all() and np.isfinite(res.energy) and res.energy >= 0
+    assert (s.distance(res.points) <= 1e-8 * s.length_scale).all()

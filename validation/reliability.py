@@ -58,6 +58,8 @@ FIXED = (
     "mesh files whose faces name missing vertices gave IndexError tracebacks",
     "a kill -9 during an atomic write left its temporary file for good (now removed by the "
     "next write of that file)",
+    "preconditioned optimizers on 1e-9 clusters: the graph Laplacian's coarsest AMG matrix "
+    "(or its direct factorization) singular to rounding, a scipy RuntimeError",
 )
 
 

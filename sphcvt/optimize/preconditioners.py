@@ -109,6 +109,14 @@ def _index(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=dtype)
 
 
+def _pseudo_inverse(A: np.ndarray) -> np.ndarray:
+    """The pseudo-inverse of a symmetric positive semi-definite (m, m) matrix, eigenvalues
+    below ``m eps`` of the largest dropped."""
+    w, V = np.linalg.eigh(0.5 * (A + A.T))
+    keep = w > len(w) * np.finfo(float).eps * max(float(w.max()), 0.0)
+    return (V[:, keep] / w[keep]) @ V[:, keep].T
+
+
 class VCycle3:
     """One symmetric V-cycle of a pyamg hierarchy applied to several right-hand sides at once.
 
@@ -129,14 +137,20 @@ class VCycle3:
             self.levels.append(tuple((_index(M.indptr), _index(M.indices),
                                       np.ascontiguousarray(M.data, dtype=np.float64), M.shape[0])
                                      for M in (A, P, R)))
-        self._coarse = splu(sp.csc_matrix(ml.levels[-1].A))
+        Ac = sp.csc_matrix(ml.levels[-1].A)
+        try:
+            self._coarse = splu(Ac).solve
+        except RuntimeError:  # "Factor is exactly singular": kite masses spanning ~1e16
+            # (generators 1e-9 apart) round the coarsest matrix to a singular one; its
+            # pseudo-inverse (at most max_coarse rows) keeps the cycle symmetric semi-definite
+            self._coarse = _pseudo_inverse(Ac.toarray()).__matmul__
 
     def __call__(self, b: np.ndarray) -> np.ndarray:
         return self._cycle(0, np.ascontiguousarray(b, dtype=np.float64))
 
     def _cycle(self, lvl: int, b: np.ndarray) -> np.ndarray:
         if lvl == len(self.levels):
-            return self._coarse.solve(b)
+            return self._coarse(b)
         (ai, aj, ad, n), (pi, pj, pd, _), (ri, rj, rd, nc) = self.levels[lvl]
         x = np.zeros_like(b)
         _gs(ai, aj, ad, x, b, True)
@@ -276,7 +290,10 @@ class LaplacianPreconditioner:
         elif solver == "splu":
             from scipy.sparse.linalg import splu
 
-            self._lu = splu(self.matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            try:
+                self._lu = splu(self.matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            except RuntimeError:  # singular to rounding (see VCycle3): the diagonal instead
+                self.solver = "jacobi"
         self.setup_seconds = time.perf_counter() - t0
 
     def solve(self, b: np.ndarray) -> np.ndarray:
