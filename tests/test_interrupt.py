@@ -111,6 +111,12 @@ def test_region_ctrl_c_is_never_exit_0(tmp_path):
             continue
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
+        assert proc.returncode != 0, (delay, err)   # never exit 0 after a SIGINT
+        if (proc.returncode not in (130, -signal.SIGINT) and "sphcvt region" not in err
+                and "sphcvt" + os.sep not in err):
+            # on a loaded machine the SIGINT can land during the interpreter's own start-up
+            # (site, frozen imports: "KeyboardInterrupt", exit 1) before any sphcvt code runs
+            continue
         signalled += 1
         # 130, or killed by SIGINT itself while the interpreter was already shutting down
         assert proc.returncode in (130, -signal.SIGINT), (delay, proc.returncode, err)
