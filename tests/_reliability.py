@@ -1,10 +1,11 @@
 """Shared machinery of the reliability suite (issue 17): hostile inputs, invariants, counters,
 per-case time limits.
 
-* **Profiles** (registered in ``tests/conftest.py``): ``ci`` (the default: a few hundred cases
-  per routine, derandomised so CI runs the same cases every time) and ``long`` (10^4 cases per
-  routine, random; ``validation/reliability.py`` runs it).  :func:`budget` scales a routine's
-  share of the profile (slow routines take a fraction).
+* **Profiles** (registered in ``tests/conftest.py``): ``ci`` (the default: 200 cases per
+  routine, derandomised so CI runs the same cases every time), ``quick`` (10^3, where
+  :func:`budget` lets slow routines take a fraction) and ``long`` (10^4 cases per routine,
+  random; ``validation/reliability.py`` runs it).  One parametrized instance of a test is one
+  routine, so each gets the profile's full count.
 * **Hostile inputs**: :func:`sphere_case` draws a point set of one of the issue's families
   (co-circular / co-spherical sets, hemispheres, tiny caps, near-duplicates down to 1e-9,
   antipodal pairs, poles and dateline, integer lattice points, n = 4, n at the size limit) on
