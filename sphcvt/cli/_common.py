@@ -420,10 +420,9 @@ def check_output(path, flag: str, *, formats: dict | None = None, folder: bool =
         probe = probe.parent
     if not probe.is_dir():
         raise InputError(f"{flag} {str(p)!r}: {str(probe)!r} is a file, not a folder")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".sphcvt-write-test.")
-        os.close(fd)
-        os.unlink(tmp)
+    try:  # an unnamed file where the system has O_TMPFILE: a kill -9 here leaves nothing
+        with tempfile.TemporaryFile(dir=probe, prefix=".sphcvt-write-test."):
+            pass
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
         raise InputError(f"{flag} {str(p)!r} cannot be written: folder {str(probe)!r}: "
