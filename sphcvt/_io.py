@@ -15,6 +15,7 @@ import os
 import socket
 import tempfile
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -95,7 +96,7 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = ".tmp"):
         _reraise(exc, path)
 
 
-def _reraise(exc: BaseException, path: Path):
+def _reraise(exc: BaseException, path: Path) -> NoReturn:
     """Raise ``exc`` from writing ``path``, a failed file system named by ``path``."""
     if isinstance(exc, OSError) and exc.errno is not None and (
             exc.filename is None or os.path.basename(os.fspath(exc.filename))

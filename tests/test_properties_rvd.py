@@ -188,7 +188,7 @@ def _check_diagram(s, d, z):
             assert (d.areas > 0).all(), np.flatnonzero(d.areas <= 0)
 
 
-# CI: a third of the 0.3 the single test over all surfaces had, per routine
+# every profile but quick gives each routine its full count; quick: a tenth of 10^3 each
 @pytest.mark.parametrize("routine", ROUTINES)
 @budget(0.1)
 @given(data=st.data())
@@ -217,7 +217,7 @@ def test_restricted_voronoi_hostile(routine, data):
         record(routine, "ok")
 
 
-# CI: a sixth of the 0.12 the single test over all methods had, per method
+# quick profile: 2 % of 10^3 per method (the slowest routines); CI and long: the full count
 @pytest.mark.parametrize("method", METHODS)
 @budget(0.02, minimum=8)
 @given(c=rvd_case(), density=st.sampled_from([None, "exp6z2"]))

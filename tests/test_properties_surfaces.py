@@ -144,7 +144,7 @@ def test_polygon_voronoi_hostile(c):
 METHODS = ("lloyd", "plbfgs", "macqueen", "anderson")
 
 
-# CI: a quarter of the 0.25 the single test over all methods had, per method
+# quick profile: 6 % of 10^3 per method; CI and long: the full count
 @pytest.mark.parametrize("method", METHODS)
 @budget(0.0625)
 @given(c=polygon_case())

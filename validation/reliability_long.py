@@ -68,8 +68,12 @@ def run_properties(profile: str, only: list[str] | None, timeout: float, log=pri
         cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                "-o", "faulthandler_timeout=0", *xdist, *[str(TESTS / f) for f in files]]
         # a session of its own: a timeout ends pytest and its xdist workers together
+        # SIGINT at its default even when this script was started with '&' (see _stop)
+        from fault_injection import _sigint_as_in_a_terminal
+
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                                preexec_fn=_sigint_as_in_a_terminal)
         try:
             out, _ = proc.communicate(timeout=timeout)
             status = proc.returncode

@@ -27,7 +27,7 @@ def mean_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarra
     m = solver.mesh
     out = np.array(generators, dtype=float, copy=True)
     nodes, labs, w = part.entries()
-    M = np.bincount(labs, w, minlength=part.K)[:part.K]
+    M = part.masses
     full = M > 0
     d = np.empty((m.dim, len(nodes)))
     for j in range(m.dim):   # column by column: 1-d gathers are several times faster
