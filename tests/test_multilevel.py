@@ -182,3 +182,24 @@ def test_symmetric_coarse_levels_drop_coinciding_midpoints_and_say_so():
     from scipy.spatial import cKDTree
 
     assert not cKDTree(res.points).query_pairs(1e-9)  # no duplicates left
+
+
+def test_coarse_levels_of_a_variable_density_converge_to_1e4():
+    """A variable density's coarse levels stop at r_rms <= 1e-4 (not 3e-3) under the grid
+    generator's tolerance 1e-4: they place the transition zone's defects for the fine level
+    (default_coarse_tol; measured by validation/bench_cascade_tol.py)."""
+    from sphcvt.optimize.multilevel import default_coarse_tol
+
+    assert default_coarse_tol(1e-4, constant=True) == pytest.approx(3e-3)
+    assert default_coarse_tol(1e-4, constant=False) == pytest.approx(1e-4)
+    assert default_coarse_tol(1e-6, constant=False) == pytest.approx(1e-4)
+    assert default_coarse_tol(1e-3, constant=False) == pytest.approx(1e-3)  # never below tol
+    res = run("multilevel", 650, "exp6z2", stop=StopRule(tol=1e-4, criterion="r_rms",
+                                                         max_evals=2000), rng=2, levels=1)
+    assert res.info["coarse_tol"] == pytest.approx(1e-4)
+    coarse, fine = res.info["levels"]
+    assert coarse["converged"] and coarse["r_rms"] <= 1e-4
+    assert fine["converged"] and fine["r_rms"] <= 1e-4
+    res_c = run("multilevel", 650, None, stop=StopRule(tol=1e-4, criterion="r_rms",
+                                                       max_evals=2000), rng=2, levels=1)
+    assert res_c.info["coarse_tol"] == pytest.approx(3e-3)

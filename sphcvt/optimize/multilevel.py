@@ -126,11 +126,26 @@ def auto_levels(n: int, *, constant: bool = True, surface=None) -> int:
     return best
 
 
-def default_coarse_tol(tol: float) -> float:
-    """The tolerance of a cascade's coarse levels for a final tolerance ``tol``:
-    ``100 tol``, within ``[tol, 3e-3]`` (``1e-4`` for the optimizers' default ``1e-6``, ``3e-3``
-    for the grid generator's ``1e-4``): a coarse level needs to be a good start, not a CVT."""
-    return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
+def default_coarse_tol(tol: float, *, constant: bool = True) -> float:
+    """The tolerance of a cascade's coarse levels for a final tolerance ``tol``.
+
+    Constant density: ``100 tol`` within ``[tol, 3e-3]`` (``1e-4`` for the optimizers' default
+    ``1e-6``, ``3e-3`` for ``1e-4``): a coarse level needs to be a good start, not a CVT.
+
+    Variable density: ``100 tol`` within ``[tol, 1e-4]`` (``1e-4`` for the grid generator's
+    ``1e-4``).  Under a refined width the fine level has to create the pentagon/heptagon pairs
+    of the transition zone that a coarse level cannot hold (midpoint refinement keeps the coarse
+    level's defects, the fine level needs about twice as many), and it starts that from where
+    the coarse level put its own: a coarse level stopped at ``3e-3`` has not put them anywhere
+    yet.  Measured (``validation/bench_cascade_tol.py``): on the 60-15 km width (472,706 cells)
+    the fine level took 682 evaluations after coarse levels at ``3e-3`` and 247 after coarse
+    levels at ``1e-4``, and the cascade's time fell from 584 s to 277 s; on 4x coarser copies of
+    that width (~32k and ~120k cells, several seeds) the fine level's evaluations fell by
+    1.0-2.8x, never rose by more than 3 %.
+    """
+    if constant:
+        return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
+    return float(min(max(100.0 * tol, tol), max(1e-4, tol)))
 
 
 def _drop_duplicate_midpoints(z: np.ndarray, kept: int, surface) -> np.ndarray:
@@ -267,7 +282,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     coarse_optimizer : str, optional
         Optimizer of the coarse levels (default ``optimizer``).
     coarse_tol : float, optional
-        Tolerance of the coarse levels (default :func:`default_coarse_tol` of ``stop.tol``).
+        Tolerance of the coarse levels (default :func:`default_coarse_tol` of ``stop.tol``,
+        tighter for a variable density).
     refine_method : {"delaunay", "voronoi"}
         See :func:`refine`.
     optimizer_options : dict, optional
@@ -298,9 +314,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     every, seconds = check_checkpoint_args(checkpoint, checkpoint_every, resume,
                                            checkpoint_seconds)
     coarse_max_evals = positive_int(coarse_max_evals, name="coarse_max_evals")
-    coarse_tol = default_coarse_tol(stop.tol) if coarse_tol is None else float(coarse_tol)
-    if not np.isfinite(coarse_tol) or coarse_tol < 0:
-        raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
+    if coarse_tol is not None:
+        coarse_tol = float(coarse_tol)
+        if not np.isfinite(coarse_tol) or coarse_tol < 0:
+            raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
     if method is not None:
         optimizer = method
     coarse_budget = positive_float(coarse_budget, name="coarse_budget")
@@ -322,6 +339,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         raise InputError("refine_method='voronoi' is written for the sphere; use 'delaunay'")
     rng = as_generator(rng)
     rho = as_density(density)
+    if coarse_tol is None:
+        coarse_tol = default_coarse_tol(stop.tol, constant=rho.is_constant)
     count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
     target = positive_int(points, name="n", minimum=surface.min_points) if count else None
     if levels is None:
