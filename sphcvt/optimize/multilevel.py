@@ -137,11 +137,12 @@ def default_coarse_tol(tol: float, *, constant: bool = True) -> float:
     of the transition zone that a coarse level cannot hold (midpoint refinement keeps the coarse
     level's defects, the fine level needs about twice as many), and it starts that from where
     the coarse level put its own: a coarse level stopped at ``3e-3`` has not put them anywhere
-    yet.  Measured (``validation/bench_cascade_tol.py``): on the 60-15 km width (472,706 cells)
-    the fine level took 682 evaluations after coarse levels at ``3e-3`` and 247 after coarse
-    levels at ``1e-4``, and the cascade's time fell from 584 s to 277 s; on 4x coarser copies of
-    that width (~32k and ~120k cells, several seeds) the fine level's evaluations fell by
-    1.0-2.8x, never rose by more than 3 %.
+    yet.  Measured (``validation/bench_cascade_tol.py``, fine-level evaluations and the
+    cascade's wall time, 3e-3 -> 1e-4): the 60-15 km width (472,706 cells, seed 0) 682 -> 247
+    and 584 -> 277 s; a 2x coarser copy (~121k cells, seeds 0-3) 381-462 -> 168-248 and 1.4-1.9x
+    faster; a 4x coarser copy (~32k, seeds 0-5) 0.97-2.4x fewer fine-level evaluations and
+    0.82-2.6x faster (slower for two seeds of six: the coarse levels cost relatively more
+    there).
     """
     if constant:
         return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
