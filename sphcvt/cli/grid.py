@@ -80,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tol", type=float, default=1e-4, help="tolerance on r_rms")
     # = sphcvt.grids.generate.GRID_MAX_EVALS (not imported here: the parser stays light;
     # tests/test_grids_cli.py checks they agree)
-    p.add_argument("--max-evals", type=int, default=2000, metavar="K",
+    p.add_argument("--max-evals", type=int, default=4000, metavar="K",
                    help="cap on Voronoi evaluations")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")

@@ -43,9 +43,11 @@ _START_CHUNK = 1 << 18  # candidate points per piece of the density-adapted star
 #: the multilevel cascade (coarse CVT, refine 4x, optimise), which is several times cheaper
 MULTILEVEL_MIN_CELLS = 8000
 
-#: default cap on Voronoi evaluations: a cap, not a stopping rule -- quasi-uniform grids reach
-#: the default tolerance in about 100 evaluations, the 60-15 km grid (472,706 cells) needed 714
-GRID_MAX_EVALS = 2000
+#: default cap on Voronoi evaluations, all cascade levels together: a cap, not a stopping rule --
+#: quasi-uniform grids reach the default tolerance in about 100 evaluations; the 60-15 km grid
+#: (472,706 cells) needed 1,256 (247 of them on the finest level, the rest on levels 4-64x
+#: cheaper), and 1,914 at tol 1e-5
+GRID_MAX_EVALS = 4000
 
 
 @dataclass
