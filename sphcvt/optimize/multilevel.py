@@ -135,7 +135,7 @@ def default_coarse_tol(tol: float, *, constant: bool = True) -> float:
     Variable density: ``100 tol`` within ``[tol, 1e-4]`` (``1e-4`` for the grid generator's
     ``1e-4``).  Under a refined width the fine level has to create the pentagon/heptagon pairs
     of the transition zone that a coarse level cannot hold (midpoint refinement keeps the coarse
-    level's defects, the fine level needs about twice as many), and it starts that from where
+    level's defects, the fine level needs 1.6-2x as many), and it starts that from where
     the coarse level put its own: a coarse level stopped at ``3e-3`` has not put them anywhere
     yet.  Measured (``validation/bench_cascade_tol.py``, fine-level evaluations and the
     cascade's wall time, 3e-3 -> 1e-4): the 60-15 km width (472,706 cells, seed 0) 682 -> 247
