@@ -240,3 +240,25 @@ def test_blockwise_preconditioner_and_the_cascade():
     # the same mesh as the serial cascade (refined in another order: by sorted edges)
     assert _same_mesh(res.points, serial.points)
     assert res.energy == pytest.approx(serial.energy, rel=1e-9)
+
+
+def test_auto_keeps_the_global_preconditioner_and_the_serial_counts():
+    """'auto' applies the global graph-Laplacian preconditioner up to GLOBAL_PRECONDITIONER_MAX
+    cells, so a distributed P-L-BFGS run takes the serial run's evaluations; block Jacobi
+    ('blockwise') is weaker and takes more (163,842 cells, 16 blocks: 32 against 11)."""
+    from sphcvt.distributed.surface import GLOBAL_PRECONDITIONER_MAX
+    from sphcvt.grids.generate import polar_icosahedral
+    from sphcvt.optimize import StopRule, run
+
+    assert GLOBAL_PRECONDITIONER_MAX >= 10_000_000
+    z = polar_icosahedral(4, radius=1.0)
+    stop = StopRule(tol=1e-5, criterion="r_rms", max_evals=300)
+    serial = run("plbfgs", z, None, stop=stop, rng=0)
+    auto = run("plbfgs", z, None, stop=stop, rng=0,
+               surface=DistributedSphere(1.0, blocks=4, min_cells=0))
+    block = run("plbfgs", z, None, stop=stop, rng=0,
+                surface=DistributedSphere(1.0, blocks=4, min_cells=0,
+                                          preconditioner="blockwise"))
+    assert serial.converged and auto.converged and block.converged
+    assert auto.evaluations == serial.evaluations
+    assert block.evaluations > serial.evaluations

@@ -10,9 +10,14 @@ preconditioner on its worker, in parallel.
 
 Each diagonal block is a principal submatrix of the symmetric positive definite ``A_σ``, so it
 is symmetric positive definite, and so is the block-diagonal operator: L-BFGS keeps its
-descent guarantee.  It is weaker than the global one at low frequencies (modes that span
-several blocks), which costs some iterations; the benchmark (``validation/bench_dask.py``)
-measures how many.
+descent guarantee.  It is much weaker than the global one (each block is Dirichlet-like at
+its boundary, which caps its gain on the smoothest modes): from the icosahedral start P-L-BFGS
+needed 25-32 evaluations in 2-16 blocks against 11 globally at 163,842 cells, ~38 against 13 at
+2,621,442, and stalled at r_rms ~ 3.5e-4 at 10^7 cells.  ``DistributedSphere``'s ``"auto"`` therefore
+keeps the global preconditioner up to :data:`~sphcvt.distributed.surface.GLOBAL_PRECONDITIONER_MAX`
+cells; this one is for meshes whose Laplacian does not fit on the client.  (A piecewise-constant
+two-level correction on top, aggregates of 64-4,096 cells, was tried: 27-36 evaluations against
+32, not kept.)
 """
 
 from __future__ import annotations

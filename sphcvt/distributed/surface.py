@@ -26,7 +26,15 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..surfaces.sphere import Sphere
 
-__all__ = ["DistributedSphere", "PRECONDITIONERS"]
+__all__ = ["DistributedSphere", "PRECONDITIONERS", "GLOBAL_PRECONDITIONER_MAX"]
+
+#: largest mesh whose graph-Laplacian preconditioner ``"auto"`` builds on the client for the
+#: whole mesh (blockwise beyond).  Block Jacobi is much weaker: P-L-BFGS from the icosahedral
+#: start needed 13 evaluations with the global preconditioner and ~38 blockwise at 2,621,442
+#: cells on 2 workers (the global one gives the serial run's count and residual), 25-32 against
+#: 11 at 163,842 cells in 2-16 blocks, and stalled at r_rms ~ 3.5e-4 at 10^7 cells; the client
+#: already holds every n-vector, and its peak was 4.2 GB at 2.6M cells with the global one.
+GLOBAL_PRECONDITIONER_MAX = 20_000_000
 
 #: where P-L-BFGS applies the graph-Laplacian preconditioner
 PRECONDITIONERS = ("auto", "global", "blockwise")
@@ -55,7 +63,8 @@ class DistributedSphere(Sphere):
         Where P-L-BFGS applies the graph-Laplacian preconditioner: on the client for the whole
         mesh (``"global"``), per block on the workers (``"blockwise"``, block Jacobi:
         :class:`~sphcvt.distributed.preconditioner.BlockPreconditioner`), or globally up to
-        ``global_preconditioner_max`` cells and blockwise beyond (``"auto"``).
+        ``global_preconditioner_max`` cells and blockwise beyond (``"auto"``; default
+        :data:`GLOBAL_PRECONDITIONER_MAX`, 2e7: block Jacobi costs about 3x the evaluations).
     global_preconditioner_max : int
         See ``preconditioner``.
     initial_halo : float
@@ -74,7 +83,7 @@ class DistributedSphere(Sphere):
     def __init__(self, radius: float = 1.0, *, client=None, blocks: int | None = None,
                  min_cells: int = 100_000, block_cells: int = 1_000_000,
                  preconditioner: str = "auto",
-                 global_preconditioner_max: int = 2_000_000,
+                 global_preconditioner_max: int = GLOBAL_PRECONDITIONER_MAX,
                  initial_halo: float = 5.0) -> None:
         super().__init__(radius)
         if client is not None and not (hasattr(client, "submit")
