@@ -264,3 +264,17 @@ def test_trisk_reconstructs_the_tangential_wind():
     a = f["angleEdge"]
     np.testing.assert_allclose(np.cos(a)[:, None] * east + np.sin(a)[:, None] * north, n,
                                atol=1e-9)
+
+
+def test_trisk_tolerance_grows_with_the_weights_rounding_only_beyond_half_a_million_cells():
+    """trisk_antisymmetry's rounding grows like eps (R/h)^2 ∝ nCells (2.76e-9 at 2.6M cells,
+    1.10e-8 at 10.5M, icosahedral SCVTs): the tolerance is 10 rtol up to ~565,000 cells and the
+    rounding floor beyond, which still refuses a wrong weight (1e-3 here) at any size."""
+    from sphcvt.grids.invariants import TRISK_ROUNDING_PER_CELL, trisk_tolerance
+
+    assert trisk_tolerance(1e-9, 40962) == pytest.approx(1e-8)
+    assert trisk_tolerance(1e-9, 500_000) == pytest.approx(1e-8)
+    big = trisk_tolerance(1e-9, 10_485_762)
+    assert big == pytest.approx(TRISK_ROUNDING_PER_CELL * 10_485_762)
+    assert 1.10e-8 * 10 < big < 1e-6  # the measured rounding passes with room; 1e-3 does not
+    assert trisk_tolerance(1e-9, 10**9) < 1e-3

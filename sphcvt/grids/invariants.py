@@ -17,7 +17,9 @@ read back from a file):
 ``vertex_order``        cellsOnVertex(j) is the cell between edgesOnVertex(j) and (j+1)
 ``trisk_antisymmetry``  dcEdge(e) w(e,e') / dvEdge(e') = −dcEdge(e') w(e',e) / dvEdge(e):
                         the Coriolis term does no work (Thuburn et al. 2009, energy
-                        conservation); zero relative to max |w|
+                        conservation); zero relative to max |w| (tolerance
+                        :func:`trisk_tolerance`: 10 rtol, or the weights' rounding floor
+                        ∝ nCells beyond ~565,000 cells)
 ``area_cells_ellipsoid`` (when WGS84 metrics are present) Σ areaCellEllipsoid = the WGS84 area
 ``trisk_geostrophic``   the weights map a discretely divergence-free velocity (from a vertex
                         streamfunction ψ, u = Δψ / dvEdge) to a discrete gradient: its
@@ -34,11 +36,28 @@ import numpy as np
 from ..errors import SphcvtError
 
 __all__ = ["MeshInvariantError", "check_invariants", "check_before_write", "circulation",
-           "reconstruct_tangential", "InvariantChecks", "index_errors"]
+           "reconstruct_tangential", "InvariantChecks", "index_errors", "trisk_tolerance",
+           "TRISK_ROUNDING_PER_CELL"]
 
 
 class MeshInvariantError(SphcvtError, ValueError):
     """A mesh violates an invariant (see :func:`check_invariants`)."""
+
+
+#: rounding floor of ``trisk_antisymmetry`` per cell.  The weights are ratios of kite and cell
+#: areas, which for cells of width h on a sphere of radius R carry a relative rounding of about
+#: ε (R/h)^2 ∝ ε n; measured on icosahedral SCVTs: 2.76e-9 at 2,621,442 cells and 1.10e-8 at
+#: 10,485,762 (1.05e-15 n, both correct meshes), so a fixed 1e-8 refused every mesh beyond ~9.5
+#: million cells.  The floor, 1000 ε / (4π) per cell, is 17x the measured rounding and still
+#: ~1e-7 at 10^7 cells, far below what a wrong weight gives (1e-3 and more)
+TRISK_ROUNDING_PER_CELL = 1000.0 * float(np.finfo(float).eps) / (4.0 * np.pi)
+
+
+def trisk_tolerance(rtol: float, n_cells: int) -> float:
+    """Tolerance of ``trisk_antisymmetry`` for a mesh of ``n_cells`` cells:
+    ``max(10 rtol, TRISK_ROUNDING_PER_CELL * n_cells)`` (the second term exceeds the first only
+    beyond ~565,000 cells at the default ``rtol`` 1e-9)."""
+    return max(10.0 * float(rtol), TRISK_ROUNDING_PER_CELL * int(n_cells))
 
 
 def reconstruct_tangential(mesh, u: np.ndarray) -> np.ndarray:
@@ -302,7 +321,8 @@ class InvariantChecks:
                "verticesOnCell(j) not the counter-clockwise end of edgesOnCell(j)")
         _check(rep, "vertex_order", self.order_bad, 0,
                "cellsOnVertex(j) not between edgesOnVertex(j) and edgesOnVertex(j+1)")
-        _check(rep, "trisk_antisymmetry", self.anti / max(self.m_max, 1e-300), rtol * 10)
+        _check(rep, "trisk_antisymmetry", self.anti / max(self.m_max, 1e-300),
+               trisk_tolerance(rtol, n))
         worst = 0.0
         dc, voe, x = self.dc, self.voe, self.x
         scales = [float(np.max(np.abs(x[i]))) * float(np.mean(dc)) * 3.0 for i in range(3)]
