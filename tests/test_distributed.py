@@ -244,21 +244,26 @@ def test_blockwise_preconditioner_and_the_cascade():
 
 def test_auto_keeps_the_global_preconditioner_and_the_serial_counts():
     """'auto' applies the global graph-Laplacian preconditioner up to GLOBAL_PRECONDITIONER_MAX
-    cells, so a distributed P-L-BFGS run takes the serial run's evaluations; block Jacobi
-    ('blockwise') is weaker and takes more (163,842 cells, 16 blocks: 32 against 11)."""
+    cells (2e7; it was 2e6, where a 2.6M-cell run took 38 evaluations blockwise against the
+    serial 13, and a 10^7-cell run stalled), so a distributed P-L-BFGS run takes the serial
+    run's evaluations; block Jacobi ('blockwise') is weaker and takes more."""
     from sphcvt.distributed.surface import GLOBAL_PRECONDITIONER_MAX
     from sphcvt.grids.generate import polar_icosahedral
     from sphcvt.optimize import StopRule, run
 
-    assert GLOBAL_PRECONDITIONER_MAX >= 10_000_000
+    auto = DistributedSphere(1.0, blocks=4, min_cells=0)
+    assert auto.preconditioner_for(2_621_442) == "global"   # blockwise under the old 2e6
+    assert auto.preconditioner_for(10_485_762) == "global"
+    assert auto.preconditioner_for(GLOBAL_PRECONDITIONER_MAX + 1) == "blockwise"
+    assert DistributedSphere(1.0, global_preconditioner_max=100).preconditioner_for(101) \
+        == "blockwise"
     z = polar_icosahedral(4, radius=1.0)
     stop = StopRule(tol=1e-5, criterion="r_rms", max_evals=300)
     serial = run("plbfgs", z, None, stop=stop, rng=0)
-    auto = run("plbfgs", z, None, stop=stop, rng=0,
-               surface=DistributedSphere(1.0, blocks=4, min_cells=0))
+    a = run("plbfgs", z, None, stop=stop, rng=0, surface=auto)
     block = run("plbfgs", z, None, stop=stop, rng=0,
                 surface=DistributedSphere(1.0, blocks=4, min_cells=0,
                                           preconditioner="blockwise"))
-    assert serial.converged and auto.converged and block.converged
-    assert auto.evaluations == serial.evaluations
+    assert serial.converged and a.converged and block.converged
+    assert a.evaluations == serial.evaluations
     assert block.evaluations > serial.evaluations

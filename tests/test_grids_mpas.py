@@ -266,15 +266,24 @@ def test_trisk_reconstructs_the_tangential_wind():
                                atol=1e-9)
 
 
-def test_trisk_tolerance_grows_with_the_weights_rounding_only_beyond_half_a_million_cells():
-    """trisk_antisymmetry's rounding grows like eps (R/h)^2 ∝ nCells (2.76e-9 at 2.6M cells,
-    1.10e-8 at 10.5M, icosahedral SCVTs): the tolerance is 10 rtol up to ~565,000 cells and the
-    rounding floor beyond, which still refuses a wrong weight (1e-3 here) at any size."""
+def test_trisk_rounding_grows_with_the_cell_count_and_stays_below_its_floor():
+    """trisk_antisymmetry's rounding grows like eps (R/h)^2 ∝ nCells (measured 7-9e-16 n from
+    2,562 to 163,842 cells, 1.05e-15 n at 2.6M and 10.5M cells, icosahedral grids): the
+    tolerance is 10 rtol up to ~565,000 cells and the floor TRISK_ROUNDING_PER_CELL n beyond,
+    which keeps a 10x margin over the rounding and still refuses a wrong weight (1e-3)."""
+    from sphcvt.grids.check import _antisymmetry
+    from sphcvt.grids.generate import polar_icosahedral
     from sphcvt.grids.invariants import TRISK_ROUNDING_PER_CELL, trisk_tolerance
+    from sphcvt.sphere.voronoi import SphereVoronoi
 
-    assert trisk_tolerance(1e-9, 40962) == pytest.approx(1e-8)
-    assert trisk_tolerance(1e-9, 500_000) == pytest.approx(1e-8)
-    big = trisk_tolerance(1e-9, 10_485_762)
-    assert big == pytest.approx(TRISK_ROUNDING_PER_CELL * 10_485_762)
-    assert 1.10e-8 * 10 < big < 1e-6  # the measured rounding passes with room; 1e-3 does not
-    assert trisk_tolerance(1e-9, 10**9) < 1e-3
+    R = 6371229.0
+    per_cell = []
+    for level in (4, 5):
+        z = polar_icosahedral(level, radius=R)
+        mesh = build_mesh(SphereVoronoi(z, radius=R), quality=False)
+        per_cell.append(_antisymmetry(mesh.fields) / len(z))
+    assert max(per_cell) < 0.1 * TRISK_ROUNDING_PER_CELL        # the floor's margin
+    assert 0.25 < per_cell[1] / per_cell[0] < 4.0               # ∝ n, not faster
+    assert trisk_tolerance(1e-9, 40962) == pytest.approx(1e-8)  # small meshes: unchanged
+    assert trisk_tolerance(1e-9, 10_485_762) > 1.10e-8 * 10     # the measured 10^7 rounding
+    assert trisk_tolerance(1e-9, 10**9) < 1e-3                  # a wrong weight still fails

@@ -12,7 +12,7 @@ Each diagonal block is a principal submatrix of the symmetric positive definite 
 is symmetric positive definite, and so is the block-diagonal operator: L-BFGS keeps its
 descent guarantee.  It is much weaker than the global one (each block is Dirichlet-like at
 its boundary, which caps its gain on the smoothest modes): from the icosahedral start P-L-BFGS
-needed 25-32 evaluations in 2-16 blocks against 11 globally at 163,842 cells, ~38 against 13 at
+needed 25-32 evaluations in 2-16 blocks against 11 globally at 163,842 cells, 38 against 13 at
 2,621,442, and stalled at r_rms ~ 3.5e-4 at 10^7 cells.  ``DistributedSphere``'s ``"auto"`` therefore
 keeps the global preconditioner up to :data:`~sphcvt.distributed.surface.GLOBAL_PRECONDITIONER_MAX`
 cells; this one is for meshes whose Laplacian does not fit on the client.  (A piecewise-constant

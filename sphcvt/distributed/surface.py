@@ -30,7 +30,7 @@ __all__ = ["DistributedSphere", "PRECONDITIONERS", "GLOBAL_PRECONDITIONER_MAX"]
 
 #: largest mesh whose graph-Laplacian preconditioner ``"auto"`` builds on the client for the
 #: whole mesh (blockwise beyond).  Block Jacobi is much weaker: P-L-BFGS from the icosahedral
-#: start needed 13 evaluations with the global preconditioner and ~38 blockwise at 2,621,442
+#: start needed 13 evaluations with the global preconditioner and 38 blockwise at 2,621,442
 #: cells on 2 workers (the global one gives the serial run's count and residual), 25-32 against
 #: 11 at 163,842 cells in 2-16 blocks, and stalled at r_rms ~ 3.5e-4 at 10^7 cells; the client
 #: already holds every n-vector, and its peak was 4.2 GB at 2.6M cells with the global one.
@@ -153,6 +153,14 @@ class DistributedSphere(Sphere):
             old.close()
         return s
 
+    def preconditioner_for(self, n: int) -> str:
+        """``"global"`` or ``"blockwise"``: where P-L-BFGS's preconditioner of ``n`` generators
+        is applied (``preconditioner``; ``"auto"``: global up to
+        ``global_preconditioner_max``)."""
+        if self.preconditioner == "auto":
+            return "global" if n <= self.global_preconditioner_max else "blockwise"
+        return self.preconditioner
+
     def laplacian_preconditioner(self, edges, kite_mass, n: int, **kwargs):
         """The graph-Laplacian preconditioner P-L-BFGS uses on this surface (see
         ``preconditioner``): global, or a
@@ -161,9 +169,8 @@ class DistributedSphere(Sphere):
         from ..optimize.preconditioners import LaplacianPreconditioner
 
         s = self._sessions.get(n)
-        blockwise = (self.preconditioner == "blockwise"
-                     or (self.preconditioner == "auto" and n > self.global_preconditioner_max))
-        if not blockwise or s is None or s.closed or s.partition.blocks == 1:
+        if (self.preconditioner_for(n) == "global" or s is None or s.closed
+                or s.partition.blocks == 1):
             return LaplacianPreconditioner(edges, kite_mass, n, **kwargs)
         from .preconditioner import BlockPreconditioner
 

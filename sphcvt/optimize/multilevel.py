@@ -144,9 +144,8 @@ def default_coarse_tol(tol: float, *, constant: bool = True) -> float:
     0.82-2.6x faster (slower for two seeds of six: the coarse levels cost relatively more
     there).
     """
-    if constant:
-        return float(min(max(100.0 * tol, tol), max(3e-3, tol)))
-    return float(min(max(100.0 * tol, tol), max(1e-4, tol)))
+    cap = 3e-3 if constant else 1e-4
+    return float(min(max(100.0 * tol, tol), max(cap, tol)))
 
 
 def _drop_duplicate_midpoints(z: np.ndarray, kept: int, surface) -> np.ndarray:

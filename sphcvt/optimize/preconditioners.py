@@ -109,14 +109,6 @@ def _index(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=dtype)
 
 
-def _pseudo_inverse(A: np.ndarray) -> np.ndarray:
-    """The pseudo-inverse of a symmetric positive semi-definite (m, m) matrix, eigenvalues
-    below ``m eps`` of the largest dropped."""
-    w, V = np.linalg.eigh(0.5 * (A + A.T))
-    keep = w > len(w) * np.finfo(float).eps * max(float(w.max()), 0.0)
-    return (V[:, keep] / w[keep]) @ V[:, keep].T
-
-
 class VCycle3:
     """One symmetric V-cycle of a pyamg hierarchy applied to several right-hand sides at once.
 
@@ -142,8 +134,11 @@ class VCycle3:
             self._coarse = splu(Ac).solve
         except RuntimeError:  # "Factor is exactly singular": kite masses spanning ~1e16
             # (generators 1e-9 apart) round the coarsest matrix to a singular one; its
-            # pseudo-inverse (at most max_coarse rows) keeps the cycle symmetric semi-definite
-            self._coarse = _pseudo_inverse(Ac.toarray()).__matmul__
+            # pseudo-inverse (at most max_coarse rows; scipy's, eigenvalues below n eps of the
+            # largest dropped) keeps the cycle symmetric semi-definite
+            from scipy.linalg import pinvh
+
+            self._coarse = pinvh(Ac.toarray()).__matmul__
 
     def __call__(self, b: np.ndarray) -> np.ndarray:
         return self._cycle(0, np.ascontiguousarray(b, dtype=np.float64))
