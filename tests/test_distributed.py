@@ -17,7 +17,7 @@ import pytest
 import sphcvt
 from sphcvt.distributed import DistributedSphere, exact_sum, partition_points
 from sphcvt.distributed.block import Block, canonical_triangles
-from sphcvt.distributed.exact import exact_partial, exact_value, tree_reduce
+from sphcvt.tessellation.exact import exact_partial, exact_value, tree_reduce
 from sphcvt.optimize import StopRule, run
 
 
@@ -101,25 +101,69 @@ def test_canonical_order_does_not_depend_on_the_input_order():
 
 
 # ---------------------------------------------------------------------------- exactness
+def _bitwise_equal(ev, serial) -> None:
+    assert ev.energy == serial.energy
+    assert np.array_equal(ev.gradient, serial.gradient)
+    assert np.array_equal(ev.moments.mass, serial.moments.mass)
+    assert np.array_equal(ev.moments.first_moment, serial.moments.first_moment)
+    assert np.array_equal(ev.moments.energy, serial.moments.energy)
+    assert np.array_equal(ev.areas, serial.areas)
+    assert ev.energy_noise == serial.energy_noise
+
+
 @pytest.mark.parametrize("density", [None, "exp6z2"])
 def test_equals_the_serial_evaluation(points, density):
+    """Issue 16 asks for 1e-12; the evaluations are equal bitwise: every cell adds its fan
+    triangles in compensated sums, each edge's arc moment is computed from one side fixed by
+    the cells' numbers, each circumcentre from its triangle's smallest vertex, and the total
+    energy is the correctly rounded sum -- so the order of the triangles (the serial repair's,
+    a block's canonical one) no longer shows in any number."""
     serial = sphcvt.Sphere().evaluator(density, smooth=1e-3).evaluate(points)
     ev = _local(5, initial_halo=2.0).evaluator(density, smooth=1e-3).evaluate(points)
-    assert abs(ev.energy - serial.energy) <= 1e-12 * serial.energy
-    g, gs = ev.gradient, serial.gradient
-    assert np.linalg.norm(g - gs) <= 1e-12 * np.linalg.norm(gs)
-    np.testing.assert_allclose(ev.moments.mass, serial.moments.mass, rtol=1e-12)
-    np.testing.assert_allclose(ev.areas, serial.areas, rtol=1e-12)
-    np.testing.assert_allclose(ev.moments.first_moment, serial.moments.first_moment,
-                               rtol=0, atol=1e-12 * np.abs(serial.moments.first_moment).max())
+    _bitwise_equal(ev, serial)
     assert _edges(ev) == _edges(serial)  # the same Delaunay topology
-    # kite masses edge by edge (ours are sorted by (i, j))
+    # kite masses edge by edge (ours are sorted by (i, j)), equal bitwise too
     key = {tuple(e): k for e, k in zip(np.sort(serial.edges, axis=1).tolist(),
                                         serial.kite_mass)}
     mine = np.array([key[tuple(e)] for e in ev.edges.tolist()])
-    np.testing.assert_allclose(ev.kite_mass, mine, rtol=1e-11)
-    assert ev.r_rms == pytest.approx(serial.r_rms, rel=1e-10)
-    assert abs(ev.energy - serial.energy) <= serial.energy_noise
+    assert np.array_equal(ev.kite_mass, mine)
+    assert ev.r_rms == serial.r_rms
+
+
+@pytest.mark.parametrize("density", [None, "exp6z2"])
+def test_equals_the_serial_evaluation_near_a_minimum(density):
+    """Near a minimum the gradient 2(m z - M) is a small difference of large terms: there
+    the earlier, order-dependent sums disagreed by 1.25e-12 relative in the gradient at 2,562
+    icosahedral cells and 3.7e-11 at 40,962 (measured); now bitwise, on a repaired
+    triangulation as on a fresh one."""
+    from sphcvt.grids.generate import polar_icosahedral
+
+    z = run("plbfgs", polar_icosahedral(4), density,
+            stop=StopRule(tol=1e-6, criterion="r_rms", max_evals=300)).points
+    serial_ev = sphcvt.Sphere().evaluator(density, smooth=1e-3)
+    dist_ev = _local(4).evaluator(density, smooth=1e-3)
+    rng = np.random.default_rng(11)
+    for step in range(3):  # the second and third evaluations repair their triangulations
+        y = sphcvt.Sphere().project(z + 1e-6 * step * rng.standard_normal(z.shape))
+        serial, ev = serial_ev.evaluate(y), dist_ev.evaluate(y)
+        assert serial.r_rms < 1e-3  # near a minimum (polar_icosahedral(4): 1.7e-2)
+        _bitwise_equal(ev, serial)
+    assert serial_ev.stats["repairs"] >= 1
+
+
+@pytest.mark.parametrize("method", ["lbfgs", "plbfgs"])
+def test_optimizer_runs_are_the_serial_runs(method):
+    """With bitwise-equal evaluations (and a Laplacian assembled in canonical order) the
+    distributed run takes the serial run's steps: the same points bitwise, so the converged
+    mesh has the serial mesh's topology."""
+    z = sphcvt.uniform_random(400, np.random.default_rng(8))
+    stop = StopRule(tol=1e-6, max_evals=400)
+    for density in (None, "exp6z2"):
+        s = run(method, z, density, stop=stop)
+        a = run(method, z, density, stop=stop, surface=_local(3))
+        assert s.converged and a.converged
+        assert a.evaluations == s.evaluations
+        assert np.array_equal(a.points, s.points) and a.energy == s.energy
 
 
 def test_bitwise_the_same_for_every_partition_and_history(points):

@@ -51,7 +51,7 @@ from ..errors import ZeroDensityError
 from ..tessellation.engine import sphere_constant_moments, sphere_moments, triangle_edges
 from ..tessellation.kernels import circumcentres
 from ..tolerances import tol
-from .exact import exact_partial
+from ..tessellation.exact import exact_partial
 
 __all__ = ["Block", "canonical_triangles", "star_radii", "SAFETY", "HALO_GROWTH"]
 

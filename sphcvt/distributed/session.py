@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .backend import make_backend
-from .exact import exact_value, tree_reduce
+from ..tessellation.exact import exact_value, tree_reduce
 from .partition import Partition, partition_points
 
 __all__ = ["Session", "GHOSTS"]

@@ -193,16 +193,21 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
     i = edges[:, 0].astype(np.int64)
     j = edges[:, 1].astype(np.int64)
     w = np.abs(w)
-    diag = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
     if boundary_mass is not None:
         b = np.asarray(boundary_mass, dtype=float)
         if b.shape != (n,) or not np.isfinite(b).all():
             raise InputError(f"boundary_mass must be {n} finite numbers")
+    # the weights in canonical CSR order (rows, then columns sorted) and the diagonal summed
+    # along those rows: the matrix, and the AMG hierarchy built on it, are the same bitwise
+    # whatever the order of ``edges`` (the distributed evaluator lists them sorted, the
+    # serial one in its triangulation's order -- issue 16: same answers)
+    W = sp.csr_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                      shape=(n, n))
+    W.sum_duplicates()  # sorts the indices
+    diag = W @ np.ones(n)
+    if boundary_mass is not None:
         diag = diag + 2.0 * np.abs(b)
-    rows = np.concatenate([i, j, np.arange(n)])
-    cols = np.concatenate([j, i, np.arange(n)])
-    vals = np.concatenate([-w, -w, diag])
-    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    return (sp.diags(diag, format="csr") - W).tocsr()
 
 
 class LaplacianPreconditioner:

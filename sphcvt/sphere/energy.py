@@ -16,6 +16,7 @@ from .._validate import positive_int
 from ..density import as_density
 from ..tessellation.evaluation import (CellMoments, Evaluation, ResidualMeasures,
                                        centroidal_residuals)
+from ..tessellation.exact import exact_sum
 from .moments import diagram_moments
 from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
@@ -32,13 +33,21 @@ def tangent_project(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return Sphere().tangent(points, vectors)
 
 
-def _default_noise(density, radius):
-    eps = np.finfo(float).eps
+def energy_noise(mass: np.ndarray, energy: float, *, radius: float, constant: bool) -> float:
+    """An estimate of the absolute rounding error of a sphere's total energy (R^4 units).
 
+    With a constant density ``E_i = 2 R^2 m_i - 2 z_i·M_i`` cancels, so the error is about
+    ``ε · 2 R^2 Σ|m_i|``; otherwise the energy's terms are integrated directly and the error
+    is about ``ε |E|``; both times 64 (the terms' own rounding, summed)."""
+    eps = np.finfo(float).eps
+    if constant:
+        return float(64.0 * eps * 2.0 * radius * radius * np.sum(np.abs(mass)))
+    return float(64.0 * eps * abs(energy))
+
+
+def _default_noise(density, radius):
     def noise(mass, energy):
-        if density.is_constant:
-            return float(64.0 * eps * 2.0 * radius * radius * np.sum(np.abs(mass)))
-        return float(64.0 * eps * abs(energy))
+        return energy_noise(mass, energy, radius=radius, constant=density.is_constant)
 
     return noise
 
@@ -74,7 +83,7 @@ def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, va
     z = vor.points
     grad = surface.tangent(z, 2.0 * (mass[:, None] * z - M))
     mom = CellMoments(mass=mass, first_moment=M, energy=E, points=z, surface=surface)
-    energy = float(E.sum())
+    energy = exact_sum(E)  # correctly rounded: the same total in any order (issue 16)
     noise = noise or _default_noise(density, vor.radius)
     return Evaluation(z, energy, grad, mom, areas, surface=surface,
                       edges=np.asarray(vor.edge_cells), kite_mass=kite,

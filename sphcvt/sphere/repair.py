@@ -38,6 +38,7 @@ from ..errors import InputError
 from ..tessellation.engine import (DensityValues, constant_energy, sphere_constant_moments,
                                    sphere_constant_moments_tri, sphere_moments, triangle_edges)
 from ..tessellation.evaluation import CellMoments, Evaluation
+from ..tessellation.exact import exact_sum
 from ..tessellation.kernels import circumcentres, det3
 from ..tessellation.ordering import spatial_order
 from ..tolerances import tol
@@ -46,7 +47,6 @@ from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 __all__ = ["Evaluator", "FastEvaluation", "Triangulation", "lawson_flip", "spatial_order",
            "voronoi_edge_midpoints", "FLIP_TOL", "SMOOTH", "smooth_for"]
 
-_EPS = np.finfo(float).eps
 #: relative threshold of the flip test (``sphcvt.tol.flip``):
 #: ``orient3d > FLIP_TOL * |b-a| |c-a| |d-a|``
 FLIP_TOL = tol.flip
@@ -415,10 +415,9 @@ class Evaluator:
 
     def _noise(self, mass: np.ndarray, energy: float) -> float:
         """An estimate of the rounding error of the energy (absolute)."""
-        R = self.radius
-        if self.density.is_constant:  # E = 2 R^2 m - 2 z.M cancels: error ~ eps * 2 R^2 m
-            return float(64.0 * _EPS * 2.0 * R * R * np.sum(np.abs(mass)))
-        return float(64.0 * _EPS * abs(energy))
+        from .energy import energy_noise
+
+        return energy_noise(mass, energy, radius=self.radius, constant=self.density.is_constant)
 
     def _moments(self, pts, u, triang: Triangulation, flips: int) -> Evaluation | None:
         R = self.radius
@@ -457,7 +456,7 @@ class Evaluator:
             kites = None
         grad = self.surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=self.surface)
-        energy = float(E.sum())
+        energy = exact_sum(E)  # correctly rounded: the same total in any order (issue 16)
         return Evaluation(pts, energy, grad, mom, areas, surface=self.surface, edges=edges,
                           kite_mass=kite, kites=kites, noise=self._noise(mass, energy),
                           state=triang, flips=flips)

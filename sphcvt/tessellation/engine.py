@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from ..density import check_not_all_zero
-from .kernels import (arc_moment, det3, flat_tri_jacobian, flat_tri_moments,
+from .kernels import (comp_add, det3, edge_arc_moment, flat_tri_jacobian, flat_tri_moments,
                       sph_fan_nodes_into, sph_rule_node, sph_tri_area)
 
 __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
@@ -74,40 +74,59 @@ def triangle_edges(tri, nbr):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _edge_constant(z0, z1, z2, y0, y1, y2, A0, A1, A2, B0, B1, B2):  # pragma: no cover
-    """The Voronoi edge ``A -> B`` between cells with generators ``z`` (left) and ``y``: the
-    two fan-triangle areas ``(z, A, B)``, ``(y, B, A)`` and the arc's first moment.
+def _edge_constant(p1, p2, z0, z1, z2, y0, y1, y2, A0, A1, A2, B0, B1, B2):  # pragma: no cover
+    """The Voronoi edge ``A -> B`` between cells ``p1`` (generator ``z``, on the left) and
+    ``p2`` (``y``): the two fan-triangle areas ``(z, A, B)``, ``(y, B, A)`` and the arc's first
+    moment as ``p1``'s share (:func:`~sphcvt.tessellation.kernels.edge_arc_moment`).
 
     Scalars in and out: an array argument of an inlined helper costs a reference count per
     call, a third of the loop's time at 10^6 cells (measured)."""
-    m0, m1, m2 = arc_moment(A0, A1, A2, B0, B1, B2)
+    m0, m1, m2 = edge_arc_moment(p1, p2, A0, A1, A2, B0, B1, B2)
     a1 = sph_tri_area(z0, z1, z2, A0, A1, A2, B0, B1, B2)
     a2 = sph_tri_area(y0, y1, y2, B0, B1, B2, A0, A1, A2)
     return a1, a2, m0, m1, m2
 
 
+@njit(cache=True, inline="always")
+def _add_row(acc, err, p, a, m0, m1, m2):  # pragma: no cover - compiled
+    """Add one fan triangle's area ``a`` and arc moment ``m`` to row ``p`` of the compensated
+    sums ``acc (n, 4)`` (area, fm_x, fm_y, fm_z) with their running errors ``err (n, 4)``."""
+    s0, c0 = comp_add(acc[p, 0], err[p, 0], a)
+    s1, c1 = comp_add(acc[p, 1], err[p, 1], m0)
+    s2, c2 = comp_add(acc[p, 2], err[p, 2], m1)
+    s3, c3 = comp_add(acc[p, 3], err[p, 3], m2)
+    acc[p, 0], acc[p, 1], acc[p, 2], acc[p, 3] = s0, s1, s2, s3
+    err[p, 0], err[p, 1], err[p, 2], err[p, 3] = c0, c1, c2, c3
+
+
+@njit(cache=True)
+def _fold(acc, err):  # pragma: no cover - compiled
+    """Add the running errors into the sums, in place."""
+    for p in range(acc.shape[0]):
+        for j in range(acc.shape[1]):
+            acc[p, j] += err[p, j]
+
+
 @njit(cache=True)
 def sphere_constant_moments(u, v, e4, kite):  # pragma: no cover - compiled
     """Unit-sphere cell areas ``(n,)`` and ``∫ x dA`` ``(n, 3)`` (closed forms) from the edge
-    layout ``e4 (ne, 4)``; the kite areas are written into ``kite (ne,)``."""
+    layout ``e4 (ne, 4)``; the kite areas are written into ``kite (ne,)``.  Each cell's sums
+    are compensated (:func:`~sphcvt.tessellation.kernels.comp_add`) and each edge's terms
+    independent of its direction in ``e4``: the result does not depend on the order of the
+    edges or of the triangles they came from."""
     n = u.shape[0]
-    area = np.zeros(n)
-    fm = np.zeros((n, 3))
+    acc = np.zeros((n, 4))
+    err = np.zeros((n, 4))
     for e in range(e4.shape[0]):
         t, t2, p1, p2 = e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3]
-        a1, a2, m0, m1, m2 = _edge_constant(u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0], u[p2, 1],
-                                            u[p2, 2], v[t2, 0], v[t2, 1], v[t2, 2], v[t, 0],
-                                            v[t, 1], v[t, 2])
-        area[p1] += a1
-        area[p2] += a2
-        fm[p1, 0] += m0
-        fm[p1, 1] += m1
-        fm[p1, 2] += m2
-        fm[p2, 0] -= m0
-        fm[p2, 1] -= m1
-        fm[p2, 2] -= m2
+        a1, a2, m0, m1, m2 = _edge_constant(p1, p2, u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0],
+                                            u[p2, 1], u[p2, 2], v[t2, 0], v[t2, 1], v[t2, 2],
+                                            v[t, 0], v[t, 1], v[t, 2])
+        _add_row(acc, err, p1, a1, m0, m1, m2)
+        _add_row(acc, err, p2, a2, -m0, -m1, -m2)
         kite[e] = a1 + a2
-    return area, fm
+    _fold(acc, err)
+    return acc[:, 0], acc[:, 1:]
 
 
 @njit(cache=True)
@@ -117,8 +136,8 @@ def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
     written out again on purpose: one loop for both layouts (by an index division or a
     branch) measured 9 % slower at 10^6 cells."""
     n = u.shape[0]
-    area = np.zeros(n)
-    fm = np.zeros((n, 3))
+    acc = np.zeros((n, 4))
+    err = np.zeros((n, 4))
     for t in range(tri.shape[0]):
         for k in range(3):
             t2 = nbr[t, k]
@@ -126,18 +145,13 @@ def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
                 continue
             p1 = tri[t, (k + 1) % 3]
             p2 = tri[t, (k + 2) % 3]
-            a1, a2, m0, m1, m2 = _edge_constant(u[p1, 0], u[p1, 1], u[p1, 2], u[p2, 0],
-                                                u[p2, 1], u[p2, 2], v[t2, 0], v[t2, 1],
-                                                v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
-            area[p1] += a1
-            area[p2] += a2
-            fm[p1, 0] += m0
-            fm[p1, 1] += m1
-            fm[p1, 2] += m2
-            fm[p2, 0] -= m0
-            fm[p2, 1] -= m1
-            fm[p2, 2] -= m2
-    return area, fm
+            a1, a2, m0, m1, m2 = _edge_constant(p1, p2, u[p1, 0], u[p1, 1], u[p1, 2],
+                                                u[p2, 0], u[p2, 1], u[p2, 2], v[t2, 0],
+                                                v[t2, 1], v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
+            _add_row(acc, err, p1, a1, m0, m1, m2)
+            _add_row(acc, err, p2, a2, -m0, -m1, -m2)
+    _fold(acc, err)
+    return acc[:, 0], acc[:, 1:]
 
 
 @njit(cache=True, inline="always")
@@ -166,10 +180,22 @@ def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
     return nodes, wts
 
 
+@njit(cache=True, inline="always")
+def _add_fan(acc, err, p, a, s, s0, s1, s2, se):  # pragma: no cover - compiled
+    """Add a fan's area ``a``, mass ``s``, first moment and energy to row ``p`` of the
+    compensated sums ``acc (n, 6)`` (area, mass, fm_xyz, energy) with errors ``err (n, 6)``."""
+    acc[p, 0], err[p, 0] = comp_add(acc[p, 0], err[p, 0], a)
+    acc[p, 1], err[p, 1] = comp_add(acc[p, 1], err[p, 1], s)
+    acc[p, 2], err[p, 2] = comp_add(acc[p, 2], err[p, 2], s0)
+    acc[p, 3], err[p, 3] = comp_add(acc[p, 3], err[p, 3], s1)
+    acc[p, 4], err[p, 4] = comp_add(acc[p, 4], err[p, 4], s2)
+    acc[p, 5], err[p, 5] = comp_add(acc[p, 5], err[p, 5], se)
+
+
 @njit(cache=True)
-def _sphere_fan_accumulate(u, e4, fans, nodes, vals, mass, fm, energy, kite):  # pragma: no cover
-    """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell (and its
-    mass to its edge's kite)."""
+def _sphere_fan_accumulate(u, e4, fans, nodes, vals, acc, err, kite):  # pragma: no cover
+    """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell's
+    compensated sums (and its mass to its edge's kite)."""
     q = nodes.shape[1]
     for r in range(fans.shape[0]):
         e = fans[r] // 2
@@ -192,17 +218,13 @@ def _sphere_fan_accumulate(u, e4, fans, nodes, vals, mass, fm, energy, kite):  #
             s1 += val * x1
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
-        mass[p] += s
-        fm[p, 0] += s0
-        fm[p, 1] += s1
-        fm[p, 2] += s2
-        energy[p] += se
+        _add_fan(acc, err, p, 0.0, s, s0, s1, s2, se)
         kite[e] += s
 
 
 @njit(cache=True)
-def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass, fm, energy,
-                            kite, area):  # pragma: no cover - compiled
+def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, err,
+                            kite):  # pragma: no cover - compiled
     """Moments of a non-constant density from its values at the generators (``rho_z``) and
     Voronoi vertices (``rho_v``), in three tiers:
 
@@ -213,7 +235,9 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
     * the remaining fans' ids are returned, to be integrated with ρ at the rule's nodes (fan f:
       side ``f % 2`` of edge ``f // 2``).
 
-    Every fan's area is added to ``area`` on the way.
+    Every fan's area is added on the way.  The sums ``acc``/``err`` are those of
+    :func:`_add_fan`; each edge's arc moment is :func:`edge_arc_moment` (the same from either
+    side), so a cell's moments do not depend on the order of the edges.
     """
     n = u.shape[0]
     ne = e4.shape[0]
@@ -235,26 +259,22 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
         is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
     rough = np.empty(2 * ne, np.int64)
     nr = 0
-    c0 = c1 = c2 = 0.0  # side 0's arc moment, reused (negated) by side 1 of the same edge
+    c0 = c1 = c2 = 0.0  # the edge's arc moment as its cell p1's share, for both sides
     for f in range(2 * ne):
         e = f // 2
         side = f % 2
         p, ia, ib = _fan_corners(side, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         a_f = sph_tri_area(u[p, 0], u[p, 1], u[p, 2], v[ia, 0], v[ia, 1], v[ia, 2],
                            v[ib, 0], v[ib, 1], v[ib, 2])
-        area[p] += a_f
         ra = rho_z[p]
         if is_flat[p]:
-            if side == 1 and is_flat[e4[e, 2]]:  # the arc's moment once per edge
-                m0, m1, m2 = -c0, -c1, -c2
-            else:
-                m0, m1, m2 = arc_moment(v[ia, 0], v[ia, 1], v[ia, 2],
-                                        v[ib, 0], v[ib, 1], v[ib, 2])
-                c0, c1, c2 = m0, m1, m2
-            mass[p] += ra * a_f
-            fm[p, 0] += ra * m0
-            fm[p, 1] += ra * m1
-            fm[p, 2] += ra * m2
+            if side == 0 or not is_flat[e4[e, 2]]:  # the arc's moment once per edge
+                t, t2 = e4[e, 0], e4[e, 1]
+                c0, c1, c2 = edge_arc_moment(e4[e, 2], e4[e, 3], v[t2, 0], v[t2, 1],
+                                             v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
+            sg = 1.0 if side == 0 else -1.0
+            _add_fan(acc, err, p, a_f, ra * a_f, ra * (sg * c0), ra * (sg * c1),
+                     ra * (sg * c2), 0.0)
             kite[e] += ra * a_f
             continue
         rb = rho_v[ia]
@@ -264,6 +284,7 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
         if top - bot > smooth * top:
             rough[nr] = f
             nr += 1
+            _add_fan(acc, err, p, a_f, 0.0, 0.0, 0.0, 0.0, 0.0)
             continue
         z0, z1, z2 = u[p, 0], u[p, 1], u[p, 2]
         a0, a1, a2 = v[ia, 0], v[ia, 1], v[ia, 2]
@@ -286,17 +307,17 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, mass,
             s1 += val * x1
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
-        mass[p] += s
-        fm[p, 0] += s0
-        fm[p, 1] += s1
-        fm[p, 2] += s2
-        energy[p] += se
+        _add_fan(acc, err, p, a_f, s, s0, s1, s2, se)
         kite[e] += s
     for p in range(n):  # the closed-form energy of the flat cells: 2 m - 2 z.M on |x| = 1
         if is_flat[p]:
-            ep = 2.0 * mass[p] - 2.0 * (u[p, 0] * fm[p, 0] + u[p, 1] * fm[p, 1]
-                                        + u[p, 2] * fm[p, 2])
-            energy[p] = ep if ep > 0.0 else 0.0
+            for j in range(5):
+                acc[p, j] += err[p, j]
+                err[p, j] = 0.0
+            ep = 2.0 * acc[p, 1] - 2.0 * (u[p, 0] * acc[p, 2] + u[p, 1] * acc[p, 3]
+                                          + u[p, 2] * acc[p, 4])
+            acc[p, 5] = ep if ep > 0.0 else 0.0
+            err[p, 5] = 0.0
     return rough[:nr].copy()
 
 
@@ -411,32 +432,31 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     bary, w = rule
     vals = values if values is not None else DensityValues(density)
     n = len(u)
-    mass = np.zeros(n)
-    fm = np.zeros((n, 3))
-    en = np.zeros(n)
+    acc = np.zeros((n, 6))  # area, mass, fm, energy: compensated sums (order-independent)
+    err = np.zeros((n, 6))
     kite = np.zeros(ne)
     if smooth > 0:
         # ρ at the corners (generators and Voronoi vertices): fans where it hardly varies are
         # integrated with it interpolated, the others at the rule's nodes
-        area = np.zeros(n)
         rough = _sphere_density_moments(u, v, e4, vals(points), vals(v * R), bary, w, smooth,
-                                        FLAT, mass, fm, en, kite, area)
+                                        FLAT, acc, err, kite)
     else:
-        area = None
         rough = np.arange(2 * ne, dtype=np.int64)
     for lo in range(0, len(rough), 2 * _QCHUNK):
         fans = rough[lo:lo + 2 * _QCHUNK]
         nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
         m_, q = wts.shape
         rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
-        _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, mass, fm, en, kite)
+        _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite)
     if stats is not None:
         stats["rough_fans"] = stats.get("rough_fans", 0) + len(rough)
         stats["fans"] = stats.get("fans", 0) + 2 * ne
-    if area is None:
-        area, _ = sphere_constant_moments(u, v, e4, np.empty(ne))
+    _fold(acc, err)
+    del err
+    area = acc[:, 0] if smooth > 0 else sphere_constant_moments(u, v, e4, np.empty(ne))[0]
+    mass = acc[:, 1]
     check_not_all_zero(mass, density.name)
-    return area * (R * R), mass * (R * R), fm * R**3, en * R**4, kite * (R * R)
+    return area * (R * R), mass * (R * R), acc[:, 2:5] * R**3, acc[:, 5] * R**4, kite * (R * R)
 
 
 # --------------------------------------------------------------------------- flat triangles

@@ -9,6 +9,8 @@ Spherical triangles (unit sphere; the sphere's fast path)
     * :func:`sph_tri_area` -- the signed area ``2 atan2(det(z, a, b), 1 + z·a + a·b + b·z)``
       (Van Oosterom & Strackee 1983, determinant on differences for small triangles);
     * :func:`arc_moment` -- ``½ θ n`` of a directed great-circle arc: its share of ``∫ x dA``;
+      :func:`edge_arc_moment` -- the same for a Voronoi edge, computed from one side chosen by
+      the cells' numbers (so that the value does not depend on which side a loop reaches first);
     * :func:`facet_normal` -- ``(b - a) × (c - a)``: the direction of a triangle's circumcentre;
     * :func:`sph_rule_node` -- a planar rule's node mapped radially onto the sphere with its
       Jacobian ``det(z, a, b) / |y|^3``.
@@ -16,6 +18,14 @@ Spherical triangles (unit sphere; the sphere's fast path)
 Flat triangles in R^2 or R^3 (planar surfaces, restricted Voronoi pieces)
     * :func:`flat_tri_moments` -- area, ``∫ x dA`` and ``∫ |x - p|^2 dA`` in closed form
       (second moment about a point ``p``: ``A/6 (|e1|^2 + |e2|^2 + e1·e2) + ...``).
+
+Accumulation
+    * :func:`comp_add` -- one step of compensated summation (Ogita, Rump & Oishi 2005, Sum2:
+      Knuth's TwoSum and a running error term).  Cells add their fan triangles with it: a
+      cell's sum is then (but for ties at the level of ε² of its terms) the correctly rounded
+      sum of its terms, the same in whatever order a loop visits them -- so a block of a
+      distributed evaluation and the serial evaluator agree bitwise on every cell whatever
+      their triangle orders (issue 16).
 
 Kernels are ``inline="always"`` so the loops that use them (over CSR cells, Delaunay edges,
 clipped pieces) compile them in place.
@@ -26,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["det3", "sph_tri_area", "arc_moment", "facet_normal", "sph_rule_node",
+__all__ = ["det3", "sph_tri_area", "arc_moment", "edge_arc_moment", "comp_add", "facet_normal", "sph_rule_node",
            "sph_fan_nodes_into", "flat_tri_jacobian", "flat_tri_moments", "circumcentres"]
 
 
@@ -123,6 +133,30 @@ def arc_moment(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
+def edge_arc_moment(p1, p2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """:func:`arc_moment` of the Voronoi edge ``a -> b`` (counter-clockwise around cell
+    ``p1``, clockwise around ``p2``) as cell ``p1``'s share, evaluated from the side of the
+    cell with the lower number: ``arc_moment(a, b)`` if ``p1 < p2``, else ``-arc_moment(b,
+    a)`` (equal in exact arithmetic; in floating point they differ in the last bits, and the
+    choice must not depend on the order in which a loop meets the edge)."""
+    low = p1 < p2  # selects, not a branch (its outcome is random along a loop)
+    x0, x1, x2 = (a0 if low else b0), (a1 if low else b1), (a2 if low else b2)
+    y0, y1, y2 = (b0 if low else a0), (b1 if low else a1), (b2 if low else a2)
+    sg = 1.0 if low else -1.0
+    m0, m1, m2 = arc_moment(x0, x1, x2, y0, y1, y2)
+    return sg * m0, sg * m1, sg * m2
+
+
+@njit(cache=True, inline="always")
+def comp_add(s, c, x):  # pragma: no cover - compiled
+    """One step of compensated summation: ``(fl(s + x), c + e)`` with ``e`` the exact
+    rounding error of ``s + x`` (TwoSum); the sum is ``s + c`` at the end."""
+    t = s + x
+    bb = t - s
+    return t, c + ((s - (t - bb)) + (x - bb))
+
+
+@njit(cache=True, inline="always")
 def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
     """``(b - a) x (c - a)`` of the facet of points ``(i0, i1, i2)`` and the scale
     ``|b - a|^2 + |c - a|^2`` against which a (near) zero normal is judged."""
@@ -142,14 +176,20 @@ def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
 def circumcentres(u, tri, rel_zero):  # pragma: no cover - compiled
     """Circumcentres on the unit sphere of counter-clockwise triangles of unit vectors.
 
-    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t, and
-    ``ok`` False when a triangle is degenerate (normal below ``rel_zero`` times its scale).
+    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t (taken
+    from its smallest vertex, whatever the rotation it is stored in), and ``ok`` False when a
+    triangle is degenerate (normal below ``rel_zero`` times its scale).
     """
     nt = tri.shape[0]
     v = np.empty((nt, 3))
     ok = True
     for t in range(nt):
-        c0, c1, c2, scale = facet_normal(u, tri[t, 0], tri[t, 1], tri[t, 2])
+        i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
+        if i1 < i0 and i1 < i2:  # start at the smallest vertex (orientation kept): the
+            i0, i1, i2 = i1, i2, i0  # rounding then does not depend on how a triangle
+        elif i2 < i0 and i2 < i1:  # is stored (serial and distributed agree bitwise)
+            i0, i1, i2 = i2, i0, i1
+        c0, c1, c2, scale = facet_normal(u, i0, i1, i2)
         norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
         if norm <= rel_zero * scale:
             ok = False
