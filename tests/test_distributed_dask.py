@@ -1,10 +1,10 @@
 """The distributed evaluator on a real Dask ``LocalCluster`` of worker processes (issue 16).
 
 One cluster serves the module: 2 worker processes first, scaled to 3.  The same runs give
-bitwise the same points on 2 and 3 workers, as in this process; a worker killed mid-run is
-replaced and the result is unchanged; a run checkpointed on 2 workers resumes on 3 with its
-partition and ends exactly where the uninterrupted run ends; ensembles map over the cluster
-with the serial results.
+bitwise the same points on 2 and 3 workers, as in this process and as the serial (unblocked)
+run; a worker killed mid-run is replaced and the result is unchanged; a run checkpointed on 2
+workers resumes on 3 with its partition and ends exactly where the uninterrupted run ends;
+ensembles map over the cluster with the serial results.
 """
 
 from __future__ import annotations
@@ -59,6 +59,8 @@ def test_two_workers_same_bits_and_memory_per_worker(client, start, reference):
     res = run("plbfgs", start, None, surface=surf, stop=STOP)
     assert np.array_equal(res.points, reference.points)
     assert res.energy == reference.energy and res.iterations == reference.iterations
+    serial = run("plbfgs", start, None, stop=STOP)  # one process, no blocks: the same bits
+    assert np.array_equal(res.points, serial.points) and res.energy == serial.energy
     info = surf.info()
     assert info["backend"] == "dask" and info["workers"] == 2 and info["blocks"] == BLOCKS
     assert 0 < info["halo_fraction"] < BLOCKS - 1  # the blocks do not all hold everything
