@@ -116,12 +116,22 @@ def test_multilevel_cascade_uses_the_optimizers_policy():
                                                                          max_evals=30))
     rep = g.report
     assert rep["method"].startswith("multilevel(1 levels")
-    assert abs(rep["n_cells"] / 2000 - 1) < 0.1 and rep["r_rms"] < 5e-3
+    assert rep["n_cells"] == 2000 and rep["r_rms"] < 5e-3  # a count the user fixed, exactly
+    assert len(g.points) == 2000
 
 
 def test_multilevel_budget_spent_on_coarse_level_still_gives_fine_grid():
     w = refined_circle(0.0, 0.0, 2000.0, 500.0, 1500.0)
     g = generate_grid(w, n_cells=2000, method="multilevel", stop=StopRule(tol=1e-9,
                                                                          max_evals=3))
-    assert abs(g.report["n_cells"] / 2000 - 1) < 0.1
+    assert g.report["n_cells"] == 2000
     assert not g.report["converged"] and g.report["evaluations"] <= 3
+
+
+def test_an_estimated_count_keeps_the_cascades_count():
+    """Without n_cells the count follows the width: the estimate, or the cascade's nearby
+    icosahedral-like count (within 1 %)."""
+    w = refined_circle(0.0, 0.0, 2000.0, 250.0, 750.0)
+    g = generate_grid(w, stop=StopRule(tol=1e-3, max_evals=40), method="multilevel")
+    est = g.report["n_cells_estimated"]
+    assert abs(g.report["n_cells"] / est - 1) < 0.01

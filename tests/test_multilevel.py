@@ -74,6 +74,23 @@ def test_multilevel_ends_with_exactly_the_requested_count(n, density):
     assert d[:, 1].min() > 0.2 * np.sqrt(4 * np.pi / n)
 
 
+def test_array_start_with_n_ends_with_exactly_n():
+    """An array start and ``n``: the cascade refines the given set and adjusts the count."""
+    import sphcvt
+
+    z = sphcvt.Sphere().sample(700, "exp6z2", np.random.default_rng(3))
+    res = run("multilevel", z, "exp6z2", levels=1, n=2790, rng=2,
+              stop=StopRule(tol=1e-3, max_evals=200))
+    assert len(res.points) == 2790 and res.info["levels"][-1]["n"] == 2790
+    assert res.info["levels"][0]["n"] == 700
+    free = run("multilevel", z, "exp6z2", levels=1, rng=2, stop=StopRule(tol=1e-3, max_evals=200))
+    assert len(free.points) == 4 * 700 - 6  # without n: what the refinement gives
+    with pytest.raises(ValueError, match="not both"):
+        run("multilevel", 2790, None, n=2790)
+    with pytest.raises(ValueError, match="refinement"):
+        run("multilevel", z, None, levels=0, n=800)
+
+
 def test_coarse_count():
     assert coarse_count(2621442, 4) == 10242
     assert coarse_count(163842, 3) == 2562

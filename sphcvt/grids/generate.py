@@ -205,7 +205,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     radius : float, optional
         Sphere radius (m); MPAS's 6,371,229 m by default.
     n_cells : int, optional
-        Number of cells; default :func:`estimate_cell_count`.
+        Number of cells, reached exactly (also through the multilevel cascade); default
+        :func:`estimate_cell_count` (then the cascade's own count, within 1 % of it).
     start : str or (n, 3) array_like, optional
         ``"auto"``, ``"icosahedral"``, ``"fibonacci"``, ``"density"`` (see
         :func:`starting_points`) or explicit generators on the sphere of ``radius``.
@@ -275,6 +276,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
             levels = max(1, levels)
         if levels:
             options = {"levels": levels, "optimizer": name}
+            if n_cells is not None:  # a count the user fixed is reached exactly
+                options["n"] = int(n)
             name, func = "multilevel", get_method("multilevel")
             n = coarse_count(n, levels)  # the cascade starts from the coarse set
     density = width.density()
@@ -316,7 +319,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     where = {"radius": radius} if surface is None else {"surface": surface}
     result = func(pts, density, stop=stop, rng=rng, progress=progress, **where, **extra,
                   **options)
-    target = 4**levels * (len(pts) - 2) + 2 if levels else len(pts)
+    target = options.get("n", 4**levels * (len(pts) - 2) + 2) if levels else len(pts)
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)

@@ -251,7 +251,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                coarse_optimizer: str | None = None, coarse_tol: float | None = None,
                refine_method: str = "delaunay", optimizer_options: dict | None = None,
                coarse_budget: float = 0.5, coarse_max_evals: int = 2000,
-               method: str | None = None) -> CCVTResult:
+               method: str | None = None, n: int | None = None) -> CCVTResult:
     """Grid-cascading CCVT: optimise, refine about 4x, optimise again, ``levels`` times.
 
     Parameters
@@ -262,7 +262,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         the finest level starts from the refined set with the count adjusted to n
         (:func:`adjust_count`; nothing to adjust for the icosahedral counts
         ``10 * 4^k + 2``).  An array is the coarse starting set (the final count is then what
-        ``levels`` refinements give).
+        ``levels`` refinements give, or ``n``).
     density, surface, radius, stop, rng, degree, progress, callback :
         As for the other optimizers.  ``stop`` applies to the finest level (its
         ``max_evals`` caps the evaluations of all levels together); coarse levels stop at
@@ -298,6 +298,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         not use the budget of the fine one).
     method : str, optional
         Alias of ``optimizer``.
+    n : int, optional
+        With an array ``points``: the final generator count, reached exactly as for an int
+        ``points`` (the refined set is adjusted to it before the finest level); e.g. a grid
+        whose cell count the user fixed, started from a density-adapted coarse set.
 
     Returns
     -------
@@ -342,7 +346,13 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if coarse_tol is None:
         coarse_tol = default_coarse_tol(stop.tol, constant=rho.is_constant)
     count = isinstance(points, numbers.Integral) and not isinstance(points, bool)
-    target = positive_int(points, name="n", minimum=surface.min_points) if count else None
+    if n is not None and count:
+        raise InputError("give the final count as points or as n, not both")
+    if count:
+        target = positive_int(points, name="n", minimum=surface.min_points)
+    else:
+        target = None if n is None else positive_int(n, name="n", minimum=surface.min_points)
+    exact = target is not None  # the finest level has exactly `target` generators
     if levels is None:
         levels = auto_levels(target, constant=rho.is_constant, surface=surface) if count else 2
     levels = positive_int(levels, name="levels", minimum=0)
@@ -350,6 +360,9 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if count and levels == 0:
         start = target
     z = start_points(start, rho, surface, rng)
+    if exact and levels == 0 and len(z) != target:
+        raise InputError(f"n={target} needs at least one refinement of the {len(z)} points "
+                         "given (levels=0)")
     coarse_method = coarse_method or method
     summaries: list[dict] = []
     first_level = 0
@@ -403,10 +416,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
             z2 = _drop_duplicate_midpoints(z, kept, surface)
             if len(z2) == len(z):
                 raise
-            z = z2 if not (count and fine) else adjust_count(
+            z = z2 if not (exact and fine) else adjust_count(
                 z2, target, keep=kept, surface=surface, density=rho, rng=rng)
             res = run_level(z)
-            short = max(short, surface.refined_count(kept) - len(z)) if not count else short
+            short = max(short, surface.refined_count(kept) - len(z)) if not exact else short
         used += res.evaluations
         summaries.append({"level": level, "n": len(z), "method": name,
                           "short_of_refinement": int(short),
@@ -423,8 +436,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         z = refine(res.points, surface=surface, method=refine_method, evaluation=ev)
         kept = len(res.points)
         # generators fewer than a full refinement (a degenerate diagram's missing edges)
-        short = max(0, surface.refined_count(kept) - len(z)) if not count else 0
-        if count and level + 1 == levels:
+        short = max(0, surface.refined_count(kept) - len(z)) if not exact else 0
+        if exact and level + 1 == levels:
             z = adjust_count(z, target, keep=len(res.points), surface=surface, density=rho,
                              rng=rng)
         summaries[-1]["refine_seconds"] = time.perf_counter() - t0
