@@ -287,3 +287,22 @@ def test_trisk_rounding_grows_with_the_cell_count_and_stays_below_its_floor():
     assert trisk_tolerance(1e-9, 40962) == pytest.approx(1e-8)  # small meshes: unchanged
     assert trisk_tolerance(1e-9, 10_485_762) > 1.10e-8 * 10     # the measured 10^7 rounding
     assert trisk_tolerance(1e-9, 10**9) < 1e-3                  # a wrong weight still fails
+
+
+def test_trisk_floor_follows_the_smallest_cells():
+    """A refined mesh rounds like a quasi-uniform mesh of its smallest cells: the 60-3 km
+    mesh (``sphcvt grid --refine 40,-100,1280,3,60 --tol 1e-5``, 835,586 cells, smallest cell
+    5.44 km^2) measured trisk_antisymmetry 5.52e-8, which the nCells floor (1.48e-8) refused
+    after a 56-minute run; Σ areaCell / min areaCell = 9.38e7 gives the floor 1.66e-6."""
+    from sphcvt.grids.invariants import trisk_cells, trisk_tolerance
+
+    uniform = np.full(1000, 2.0)
+    assert trisk_cells(uniform) == pytest.approx(1000)
+    refined = np.concatenate([np.full(900, 1.0), np.full(100, 400.0)])  # a 20x width ratio
+    assert trisk_cells(refined) == pytest.approx(900 + 100 * 400)
+    assert trisk_cells(np.array([])) == 0.0 and trisk_cells(np.array([0.0, 1.0])) == 2.0
+    sphere = 4 * np.pi * 6371.229**2  # km^2
+    cells_60_3 = sphere / 5.44
+    assert trisk_tolerance(1e-9, cells_60_3) > 10 * 5.5e-8       # the measured rounding
+    assert trisk_tolerance(1e-9, 835_586) < 5.5e-8               # what refused it
+    assert trisk_tolerance(1e-9, cells_60_3) < 1e-4              # a wrong weight still fails

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
-from .invariants import trisk_tolerance
+from .invariants import trisk_cells, trisk_tolerance
 from .mpas import MPASMesh, read_mpas
 
 __all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report"]
@@ -510,7 +510,8 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                  float(np.max(np.abs(per_cell - f["areaCell"]))) / float(np.mean(f["areaCell"])),
                  tol, "max |sum of a cell's kites - areaCell| / mean areaCell")
     if eoe is not None and "weightsOnEdge" in f:
-        R.metric("trisk_antisymmetry", _antisymmetry(f), trisk_tolerance(tol, n),
+        cells = trisk_cells(f["areaCell"]) if "areaCell" in f else n
+        R.metric("trisk_antisymmetry", _antisymmetry(f), trisk_tolerance(tol, cells),
                  "max |W(e,e') + W(e',e)| / max |W| with W = weightsOnEdge dcEdge / dvEdge")
 
     quality = _quality(mesh, used, X, V, cov, has)

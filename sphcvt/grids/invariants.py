@@ -19,7 +19,7 @@ read back from a file):
                         the Coriolis term does no work (Thuburn et al. 2009, energy
                         conservation); zero relative to max |w| (tolerance
                         :func:`trisk_tolerance`: 10 rtol, or the weights' rounding floor
-                        ∝ nCells beyond ~565,000 cells)
+                        ∝ Σ areaCell / min areaCell beyond ~565,000 such cells)
 ``area_cells_ellipsoid`` (when WGS84 metrics are present) Σ areaCellEllipsoid = the WGS84 area
 ``trisk_geostrophic``   the weights map a discretely divergence-free velocity (from a vertex
                         streamfunction ψ, u = Δψ / dvEdge) to a discrete gradient: its
@@ -37,7 +37,7 @@ from ..errors import SphcvtError
 
 __all__ = ["MeshInvariantError", "check_invariants", "check_before_write", "circulation",
            "reconstruct_tangential", "InvariantChecks", "index_errors", "trisk_tolerance",
-           "TRISK_ROUNDING_PER_CELL"]
+           "trisk_cells", "TRISK_ROUNDING_PER_CELL"]
 
 
 class MeshInvariantError(SphcvtError, ValueError):
@@ -53,11 +53,27 @@ class MeshInvariantError(SphcvtError, ValueError):
 TRISK_ROUNDING_PER_CELL = 1000.0 * float(np.finfo(float).eps) / (4.0 * np.pi)
 
 
-def trisk_tolerance(rtol: float, n_cells: int) -> float:
-    """Tolerance of ``trisk_antisymmetry`` for a mesh of ``n_cells`` cells:
-    ``max(10 rtol, TRISK_ROUNDING_PER_CELL * n_cells)`` (the second term exceeds the first only
-    beyond ~565,000 cells at the default ``rtol`` 1e-9)."""
-    return max(10.0 * float(rtol), TRISK_ROUNDING_PER_CELL * int(n_cells))
+def trisk_tolerance(rtol: float, n_cells: float) -> float:
+    """Tolerance of ``trisk_antisymmetry`` for a mesh of ``n_cells`` cells -- for a
+    variable-resolution mesh its :func:`trisk_cells`, the count of a quasi-uniform mesh of its
+    smallest cells: ``max(10 rtol, TRISK_ROUNDING_PER_CELL * n_cells)`` (the second term
+    exceeds the first only beyond ~565,000 cells at the default ``rtol`` 1e-9)."""
+    return max(10.0 * float(rtol), TRISK_ROUNDING_PER_CELL * float(n_cells))
+
+
+def trisk_cells(area_cell) -> float:
+    """``Σ areaCell / min areaCell``: the cell count of a quasi-uniform mesh whose cells are as
+    small as this mesh's smallest (about nCells for a quasi-uniform mesh).
+
+    The weights' rounding is ε (R/h)^2 at the *smallest* cells, so a refined mesh needs the
+    floor of its finest width: a 60-3 km mesh of 835,586 cells (smallest cell 5.44 km²)
+    rounds like a 9.4e7-cell quasi-uniform mesh (measured 5.52e-8, against the nCells floor
+    1.48e-8 that refused it; the floor is now 1.66e-6)."""
+    a = np.asarray(area_cell, dtype=float)
+    if a.size == 0:
+        return 0.0
+    lo = float(np.min(a))
+    return float(np.sum(a)) / lo if lo > 0 and np.isfinite(lo) else float(a.size)
 
 
 def reconstruct_tangential(mesh, u: np.ndarray) -> np.ndarray:
@@ -322,7 +338,7 @@ class InvariantChecks:
         _check(rep, "vertex_order", self.order_bad, 0,
                "cellsOnVertex(j) not between edgesOnVertex(j) and edgesOnVertex(j+1)")
         _check(rep, "trisk_antisymmetry", self.anti / max(self.m_max, 1e-300),
-               trisk_tolerance(rtol, n))
+               trisk_tolerance(rtol, trisk_cells(self.area)))
         worst = 0.0
         dc, voe, x = self.dc, self.voe, self.x
         scales = [float(np.max(np.abs(x[i]))) * float(np.mean(dc)) * 3.0 for i in range(3)]
