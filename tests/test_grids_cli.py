@@ -108,3 +108,29 @@ def test_grid_max_evals_default_is_the_library_s():
     cli_grid.register(parser.add_subparsers())
     args = parser.parse_args(["grid", "--resolution", "240km", "--out", "x.nc"])
     assert args.max_evals == GRID_MAX_EVALS
+
+
+def test_a_failed_export_keeps_the_optimized_generators(tmp_path, capsys, monkeypatch):
+    """An export refused by the invariants (the 60-3 km mesh was, after 56 minutes, by a
+    too-tight TRiSK floor) is exit 2 -- and the optimisation is not lost: the generators go
+    to ``OUT.generators.npy``, or the checkpoint is named for ``--resume``."""
+    import sphcvt.cli.grid as grid_cli
+    from sphcvt.grids.invariants import MeshInvariantError
+
+    def refuse(*a, **k):
+        raise MeshInvariantError("mesh invariants failed: {'trisk_antisymmetry': ...}")
+
+    monkeypatch.setattr(grid_cli, "_export", refuse)
+    out = tmp_path / "g.nc"
+    base = ["grid", "--resolution", "1500km", "--out", str(out), "--max-evals", "3",
+            "--no-progress"]
+    code, o = _run(base, capsys)
+    assert code == 2 and "trisk_antisymmetry" in o.err and "Traceback" not in o.err
+    kept = tmp_path / "g.nc.generators.npy"
+    assert kept.exists() and str(kept) in o.err and not out.exists()
+    z = np.load(kept)
+    assert z.ndim == 2 and z.shape[1] == 3
+    np.testing.assert_allclose(np.linalg.norm(z, axis=1), 6371229.0, rtol=1e-12)
+    ck = tmp_path / "ck.npz"
+    code, o = _run(base + ["--checkpoint", str(ck), "--checkpoint-every", "1"], capsys)
+    assert code == 2 and str(ck) in o.err and "--resume" in o.err

@@ -27,7 +27,7 @@ import os
 import time
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import DegenerateInputError, InputError
 from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
                       check_int, check_outputs, not_converged, print_json, progress_bar,
                       report_quality)
@@ -280,6 +280,23 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     return invariants, quality
 
 
+def _keep_generators(args: argparse.Namespace, grid) -> str:
+    """Where the optimized generators of a grid whose export failed are kept (a sentence)."""
+    if args.checkpoint is not None and os.path.exists(args.checkpoint):
+        return (f"the optimized generators are in the checkpoint {args.checkpoint}: the same "
+                "command with --resume exports them without optimizing again")
+    from .._io import atomic_save_npy
+
+    path = f"{args.out if args.out is not None else 'mesh.nc'}.generators.npy"
+    try:
+        atomic_save_npy(path, grid.points)
+    except OSError as err:
+        return f"the optimized generators could not be saved ({err})"
+    return (f"the optimized generators (metres, (n, 3)) are saved in {path}: "
+            "sphcvt.grids.generate_grid(width, start=numpy.load(path), method='plbfgs') "
+            "starts from them")
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     members = grid_members(args)  # several presets or seeds: an ensemble
@@ -340,7 +357,13 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     t1 = time.perf_counter()
     release_memory()  # the heap the optimizer freed goes back before the export
-    invariants, quality = _export(args, grid, width, counts)
+    from ..grids.invariants import MeshInvariantError
+
+    try:
+        invariants, quality = _export(args, grid, width, counts)
+    except (MeshInvariantError, DegenerateInputError) as exc:
+        # the optimisation may have taken an hour: keep its result before reporting
+        raise type(exc)(f"{exc}; {_keep_generators(args, grid)}") from exc
     if args.quality:
         atomic_write_json(args.quality, quality)
     summary = {
