@@ -281,9 +281,24 @@ def test_blockwise_preconditioner_and_the_cascade():
     pre = res.info["preconditioner"]
     assert pre["builds"] >= 1
     serial = run("multilevel", 2562, None, stop=stop, rng=0)
-    # the same mesh as the serial cascade (refined in another order: by sorted edges)
+    # the same mesh as the serial cascade (block Jacobi takes other steps than the serial
+    # global preconditioner, so not bitwise)
     assert _same_mesh(res.points, serial.points)
     assert res.energy == pytest.approx(serial.energy, rel=1e-9)
+
+
+@pytest.mark.parametrize("density", [None, "exp6z2"])
+def test_the_cascade_is_the_serial_cascade(density):
+    """Refinement takes the edges in canonical order, so a distributed cascade (its fine
+    levels in 4 blocks, the global preconditioner) ends on the serial cascade's points,
+    bitwise -- the same mesh with the same numbering."""
+    stop = StopRule(tol=1e-6, max_evals=600)
+    surf = DistributedSphere(1.0, blocks=4, min_cells=600)
+    res = run("multilevel", 2562, density, surface=surf, stop=stop, rng=0)
+    serial = run("multilevel", 2562, density, stop=stop, rng=0)
+    assert surf.info()["blocks"] == 4 and res.converged and serial.converged
+    assert res.evaluations == serial.evaluations
+    assert np.array_equal(res.points, serial.points) and res.energy == serial.energy
 
 
 def test_auto_keeps_the_global_preconditioner_and_the_serial_counts():

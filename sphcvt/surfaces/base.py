@@ -205,7 +205,11 @@ class Surface(abc.ABC):
         """About four times the generators: the old ones and the surface projection of the
         midpoint of every pair of adjacent cells (``evaluation`` is an evaluation of
         ``points``)."""
-        e = evaluation.edges
+        e = np.sort(np.asarray(evaluation.edges), axis=1)
+        # in canonical order (by the cells' numbers): the refined set is then the same array
+        # whichever evaluator listed the edges (the serial one in its triangulation's order,
+        # the distributed one sorted), so serial and distributed cascades agree bitwise
+        e = e[np.lexsort((e[:, 1], e[:, 0]))]
         mid = self.project(0.5 * (points[e[:, 0]] + points[e[:, 1]]))
         bad = ~np.isfinite(mid).all(axis=1)
         if bad.any():
