@@ -34,7 +34,10 @@ their first two vertices) before the moments are computed.  The edges of an owne
 order in which the engine (:func:`sphcvt.tessellation.engine.sphere_moments`) adds their fan
 triangles, are then those of the global canonical order restricted to the block: every per-cell
 number is bitwise the same for any partition, any number of workers, a repaired or a fresh
-triangulation, and a block rebuilt after its worker died.
+triangulation, and a block rebuilt after its worker died.  The engine's per-cell sums do not
+depend on that order either (compensated sums, each edge's arc moment from a fixed side, each
+circumcentre from its triangle's smallest vertex): the serial evaluator, whose repaired
+triangulation is in another order, gives the same bits too.
 """
 
 from __future__ import annotations
