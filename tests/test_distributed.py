@@ -287,15 +287,16 @@ def test_blockwise_preconditioner_and_the_cascade():
     assert res.energy == pytest.approx(serial.energy, rel=1e-9)
 
 
-@pytest.mark.parametrize("density", [None, "exp6z2"])
-def test_the_cascade_is_the_serial_cascade(density):
+@pytest.mark.parametrize("n,density,tol", [(2562, None, 1e-6), (10242, "exp6z2", 1e-5)])
+def test_the_cascade_is_the_serial_cascade(n, density, tol):
     """Refinement takes the edges in canonical order, so a distributed cascade (its fine
     levels in 4 blocks, the global preconditioner) ends on the serial cascade's points,
     bitwise -- the same mesh with the same numbering."""
-    stop = StopRule(tol=1e-6, max_evals=600)
+    stop = StopRule(tol=tol, max_evals=2000)
     surf = DistributedSphere(1.0, blocks=4, min_cells=600)
-    res = run("multilevel", 2562, density, surface=surf, stop=stop, rng=0)
-    serial = run("multilevel", 2562, density, stop=stop, rng=0)
+    res = run("multilevel", n, density, surface=surf, stop=stop, rng=0)
+    serial = run("multilevel", n, density, stop=stop, rng=0)
+    assert len(res.info["levels"]) >= 2  # a cascade: refined at least once
     assert surf.info()["blocks"] == 4 and res.converged and serial.converged
     assert res.evaluations == serial.evaluations
     assert np.array_equal(res.points, serial.points) and res.energy == serial.energy

@@ -172,23 +172,52 @@ def facet_normal(unit, i0, i1, i2):  # pragma: no cover - compiled
     return c0, c1, c2, u0 * u0 + u1 * u1 + u2 * u2 + w0 * w0 + w1 * w1 + w2 * w2
 
 
+@njit(cache=True, inline="always")
+def _dist2(u, i, j):  # pragma: no cover - compiled
+    d0 = u[i, 0] - u[j, 0]
+    d1 = u[i, 1] - u[j, 1]
+    d2 = u[i, 2] - u[j, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+@njit(cache=True, inline="always")
+def _largest_angle_first(u, i0, i1, i2):  # pragma: no cover - compiled
+    """The rotation of the counter-clockwise triangle ``(i0, i1, i2)`` that starts at its
+    largest angle (opposite the longest edge; ties: the lowest vertex number).  Symmetric in
+    the rotation given: the squared lengths are the same numbers from either end."""
+    L0 = _dist2(u, i1, i2)  # opposite i0
+    L1 = _dist2(u, i2, i0)  # opposite i1
+    L2 = _dist2(u, i0, i1)  # opposite i2
+    best, bl, bi = 0, L0, i0
+    if L1 > bl or (L1 == bl and i1 < bi):
+        best, bl, bi = 1, L1, i1
+    if L2 > bl or (L2 == bl and i2 < bi):
+        best = 2
+    if best == 1:
+        return i1, i2, i0
+    if best == 2:
+        return i2, i0, i1
+    return i0, i1, i2
+
+
 @njit(cache=True)
 def circumcentres(u, tri, rel_zero):  # pragma: no cover - compiled
     """Circumcentres on the unit sphere of counter-clockwise triangles of unit vectors.
 
-    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t (taken
-    from its smallest vertex, whatever the rotation it is stored in), and ``ok`` False when a
-    triangle is degenerate (normal below ``rel_zero`` times its scale).
+    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t, and ``ok``
+    False when a triangle is degenerate (normal below ``rel_zero`` times its scale).
+
+    The normal is taken from the vertex at the triangle's largest angle (opposite its longest
+    edge; equal lengths: the lower-numbered vertex), whatever the rotation the triangle is
+    stored in: the two edges from there are the short ones, so the cross product is as
+    accurate as the formula allows, and the rounding does not depend on the storage (the
+    serial evaluator and a distributed block agree bitwise).
     """
     nt = tri.shape[0]
     v = np.empty((nt, 3))
     ok = True
     for t in range(nt):
-        i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        if i1 < i0 and i1 < i2:  # start at the smallest vertex (orientation kept): the
-            i0, i1, i2 = i1, i2, i0  # rounding then does not depend on how a triangle
-        elif i2 < i0 and i2 < i1:  # is stored (serial and distributed agree bitwise)
-            i0, i1, i2 = i2, i0, i1
+        i0, i1, i2 = _largest_angle_first(u, tri[t, 0], tri[t, 1], tri[t, 2])
         c0, c1, c2, scale = facet_normal(u, i0, i1, i2)
         norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
         if norm <= rel_zero * scale:
