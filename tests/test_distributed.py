@@ -115,7 +115,7 @@ def _bitwise_equal(ev, serial) -> None:
 def test_equals_the_serial_evaluation(points, density):
     """Issue 16 asks for 1e-12; the evaluations are equal bitwise: every cell adds its fan
     triangles in compensated sums, each edge's arc moment is computed from one side fixed by
-    the cells' numbers, each circumcentre from its triangle's smallest vertex, and the total
+    the cells' numbers, each circumcentre from its triangle's largest angle, and the total
     energy is the correctly rounded sum -- so the order of the triangles (the serial repair's,
     a block's canonical one) no longer shows in any number."""
     serial = sphcvt.Sphere().evaluator(density, smooth=1e-3).evaluate(points)

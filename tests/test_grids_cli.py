@@ -113,11 +113,15 @@ def test_grid_max_evals_default_is_the_library_s():
 def test_a_failed_export_keeps_the_optimized_generators(tmp_path, capsys, monkeypatch):
     """An export refused by the invariants (the 60-3 km mesh was, after 56 minutes, by a
     too-tight TRiSK floor) is exit 2 -- and the optimisation is not lost: the generators go
-    to ``OUT.generators.npy``, or the checkpoint is named for ``--resume``."""
+    to ``OUT.generators.npy`` (and a checkpoint, when there is one, is named for
+    ``--resume``)."""
     import sphcvt.cli.grid as grid_cli
     from sphcvt.grids.invariants import MeshInvariantError
 
-    def refuse(*a, **k):
+    seen = []
+
+    def refuse(args, grid, width, counts):
+        seen.append(np.array(grid.points))
         raise MeshInvariantError("mesh invariants failed: {'trisk_antisymmetry': ...}")
 
     monkeypatch.setattr(grid_cli, "_export", refuse)
@@ -127,10 +131,10 @@ def test_a_failed_export_keeps_the_optimized_generators(tmp_path, capsys, monkey
     code, o = _run(base, capsys)
     assert code == 2 and "trisk_antisymmetry" in o.err and "Traceback" not in o.err
     kept = tmp_path / "g.nc.generators.npy"
-    assert kept.exists() and str(kept) in o.err and not out.exists()
-    z = np.load(kept)
-    assert z.ndim == 2 and z.shape[1] == 3
-    np.testing.assert_allclose(np.linalg.norm(z, axis=1), 6371229.0, rtol=1e-12)
+    assert kept.exists() and str(kept) in o.err and "--resume" not in o.err
+    assert np.array_equal(np.load(kept), seen[-1])  # exactly the optimized generators
+    kept.unlink()
     ck = tmp_path / "ck.npz"
     code, o = _run(base + ["--checkpoint", str(ck), "--checkpoint-every", "1"], capsys)
     assert code == 2 and str(ck) in o.err and "--resume" in o.err
+    assert np.array_equal(np.load(kept), seen[-1])  # saved with a checkpoint too

@@ -293,16 +293,44 @@ def test_trisk_floor_follows_the_smallest_cells():
     """A refined mesh rounds like a quasi-uniform mesh of its smallest cells: the 60-3 km
     mesh (``sphcvt grid --refine 40,-100,1280,3,60 --tol 1e-5``, 835,586 cells, smallest cell
     5.44 km^2) measured trisk_antisymmetry 5.52e-8, which the nCells floor (1.48e-8) refused
-    after a 56-minute run; Σ areaCell / min areaCell = 9.38e7 gives the floor 1.66e-6."""
-    from sphcvt.grids.invariants import trisk_cells, trisk_tolerance
+    after a 56-minute run; 4 pi R^2 / min areaCell = 9.38e7 gives the floor 1.66e-6.  Here a
+    small mesh with a 32x width ratio: the writer's invariants and ``sphcvt check`` both use
+    the smallest-cell count (above the 565,000 where the floor starts to count), and the cap
+    keeps the check able to fail."""
+    from sphcvt.grids import check_invariants
+    from sphcvt.grids.check import check_mesh
+    from sphcvt.grids.generate import polar_icosahedral
+    from sphcvt.grids.invariants import TRISK_FLOOR_MAX, trisk_cells, trisk_tolerance
+    from sphcvt.sphere.voronoi import SphereVoronoi
 
     uniform = np.full(1000, 2.0)
     assert trisk_cells(uniform) == pytest.approx(1000)
     refined = np.concatenate([np.full(900, 1.0), np.full(100, 400.0)])  # a 20x width ratio
     assert trisk_cells(refined) == pytest.approx(900 + 100 * 400)
+    assert trisk_cells(refined, 1e6) == pytest.approx(1e6)  # a regional mesh: the sphere's
     assert trisk_cells(np.array([])) == 0.0 and trisk_cells(np.array([0.0, 1.0])) == 2.0
     sphere = 4 * np.pi * 6371.229**2  # km^2
-    cells_60_3 = sphere / 5.44
-    assert trisk_tolerance(1e-9, cells_60_3) > 10 * 5.5e-8       # the measured rounding
+    assert trisk_tolerance(1e-9, sphere / 5.44) > 10 * 5.5e-8    # the measured 60-3 rounding
     assert trisk_tolerance(1e-9, 835_586) < 5.5e-8               # what refused it
-    assert trisk_tolerance(1e-9, cells_60_3) < 1e-4              # a wrong weight still fails
+    assert trisk_tolerance(1e-9, 1e20) == TRISK_FLOOR_MAX < 1e-4  # one tiny cell: capped
+
+    R = 6371229.0
+    rng = np.random.default_rng(0)
+    a, b = polar_icosahedral(9), polar_icosahedral(4)
+    a = a + 0.05 * rng.standard_normal(a.shape) / 2**9
+    b = b + 0.05 * rng.standard_normal(b.shape) / 2**4
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    b /= np.linalg.norm(b, axis=1)[:, None]
+    z = np.concatenate([a[a[:, 2] > np.cos(0.02)], b[b[:, 2] < np.cos(0.02) - 1.5 / 2**4]]) * R
+    mesh = build_mesh(SphereVoronoi(z, radius=R), quality=False)
+    cells = trisk_cells(mesh.fields["areaCell"], 4 * np.pi * R * R)
+    assert cells > 565_000 > 100 * mesh.n_cells  # the smallest cells are far below the mean
+    rep = check_invariants(mesh)
+    assert rep["all_ok"]
+    assert rep["trisk_antisymmetry"]["tol"] == trisk_tolerance(1e-9, cells)
+    assert rep["trisk_antisymmetry"]["tol"] > trisk_tolerance(1e-9, mesh.n_cells)
+    assert rep["trisk_antisymmetry"]["value"] < 0.01 * rep["trisk_antisymmetry"]["tol"]
+    checked = check_mesh(mesh)  # sphcvt check: the same floor from the stored areaCell
+    entry = checked["checks"]["trisk_antisymmetry"]
+    assert entry["ok"] and entry["tol"] > 10 * float(checked["tolerance"])
+    assert entry["tol"] == pytest.approx(trisk_tolerance(float(checked["tolerance"]), cells))

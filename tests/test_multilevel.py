@@ -89,6 +89,9 @@ def test_array_start_with_n_ends_with_exactly_n():
         run("multilevel", 2790, None, n=2790)
     with pytest.raises(ValueError, match="refinement"):
         run("multilevel", z, None, levels=0, n=800)
+    for far in (500, 20000):  # fewer than the coarse set / mostly random samples: refused
+        with pytest.raises(ValueError, match="within 25 %"):
+            run("multilevel", z, None, levels=1, n=far)
 
 
 def test_coarse_count():

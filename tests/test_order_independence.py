@@ -53,12 +53,20 @@ def test_constant_moments_do_not_depend_on_the_triangle_order(layout):
     assert abs(a.sum() - 4 * np.pi) < 1e-12  # and still the sphere's area
 
 
+def _clipped(x):
+    """Constant below z = 0.3, varying above: cells there take the flat tier (closed forms
+    with their sums folded before the energy), the others the interpolated / node tiers."""
+    return np.where(x[:, 2] < 0.3, 1.0, 1.0 + 4.0 * (x[:, 2] - 0.3) ** 2)
+
+
+@pytest.mark.parametrize("density", ["exp6z2", _clipped])
 @pytest.mark.parametrize("smooth", [0.0, 1e-3])
-def test_density_moments_do_not_depend_on_the_edge_order_or_direction(layout, smooth):
+def test_density_moments_do_not_depend_on_the_edge_order_or_direction(layout, smooth,
+                                                                      density):
     z, tri, nbr = layout
     v, _ = circumcentres(z, tri, tol.zero)
     e4 = triangle_edges(tri, nbr)
-    dens = as_density("exp6z2")
+    dens = as_density(density)
     kw = dict(radius=1.0, density=dens, rule=triangle_rule(6), values=DensityValues(dens),
               smooth=smooth)
     ref = sphere_moments(z, z, v, e4, **kw)
@@ -71,6 +79,15 @@ def test_density_moments_do_not_depend_on_the_edge_order_or_direction(layout, sm
     for x, y in zip(ref[:4], out[:4]):  # area, mass, first moment, energy
         assert np.array_equal(x, y)
     assert np.array_equal(ref[4][perm], out[4])  # kites follow their edges
+    if density is _clipped and smooth > 0:  # the flat tier ran: its closed-form energies
+        low = z[:, 2] < 0.2  # (cells well inside the constant part) equal the constant's
+        const = sphere_moments(z, z, v, e4, radius=1.0, density=as_density(None))
+        # to the rounding of 2m - 2 z.M (numpy's einsum there, a scalar loop here: ~1e-12);
+        # the rule's nodes would miss the closed form by far more
+        np.testing.assert_allclose(ref[3][low], const[3][low], rtol=1e-10, atol=0)
+        nodes = sphere_moments(z, z, v, e4, radius=1.0, density=dens, rule=kw["rule"],
+                               values=kw["values"], smooth=0.0)
+        assert np.max(np.abs(nodes[3][low] / const[3][low] - 1)) > 1e-9
 
 
 def test_graph_laplacian_does_not_depend_on_the_edge_order():

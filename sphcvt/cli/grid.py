@@ -238,10 +238,7 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     history = f"sphcvt grid ({width.name}, {grid.report['method']})"
     if args.format == "mpas" and not args.ellipsoid:
         n = grid.diagram.n_cells
-        out = args.out
-        if out is None:
-            out = (f"x1.{n}.grid.nc" if args.target == "atmosphere" else "base_mesh.nc"
-                   if args.target == "ocean" else "mesh.nc")
+        out = args.out if args.out is not None else _default_out(args, n)
         res = export_mpas(grid.diagram, out, width=width, history=history,
                           format=_FORMATS[args.netcdf_format], target=args.target)
         release_memory()
@@ -280,21 +277,31 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     return invariants, quality
 
 
+def _default_out(args: argparse.Namespace, n: int) -> str:
+    """The MPAS file name when ``--out`` is not given (``--target`` picks MPAS-Tools' names)."""
+    return (f"x1.{n}.grid.nc" if args.target == "atmosphere" else "base_mesh.nc"
+            if args.target == "ocean" else "mesh.nc")
+
+
 def _keep_generators(args: argparse.Namespace, grid) -> str:
-    """Where the optimized generators of a grid whose export failed are kept (a sentence)."""
-    if args.checkpoint is not None and os.path.exists(args.checkpoint):
-        return (f"the optimized generators are in the checkpoint {args.checkpoint}: the same "
-                "command with --resume exports them without optimizing again")
+    """Save the optimized generators of a grid whose export failed next to the output file;
+    returns the sentence that says where (and what ``--resume`` would do)."""
     from .._io import atomic_save_npy
 
-    path = f"{args.out if args.out is not None else 'mesh.nc'}.generators.npy"
+    out = args.out if args.out is not None else _default_out(args, len(grid.points))
+    path = f"{out}.generators.npy"
     try:
         atomic_save_npy(path, grid.points)
     except OSError as err:
-        return f"the optimized generators could not be saved ({err})"
-    return (f"the optimized generators (metres, (n, 3)) are saved in {path}: "
-            "sphcvt.grids.generate_grid(width, start=numpy.load(path), method='plbfgs') "
-            "starts from them")
+        kept = f"the optimized generators could not be saved ({err})"
+    else:
+        kept = (f"the optimized generators (metres, (n, 3)) are saved in {path}: "
+                "sphcvt.grids.generate_grid(width, start=numpy.load(path), method='plbfgs') "
+                "starts from them")
+    if args.checkpoint is not None and os.path.exists(args.checkpoint):
+        kept += (f"; or rerun with --resume: it continues from the checkpoint "
+                 f"{args.checkpoint} (the iterations since its last write are redone)")
+    return kept
 
 
 def run(args: argparse.Namespace) -> int:

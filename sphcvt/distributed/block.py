@@ -36,7 +36,7 @@ triangles, are then those of the global canonical order restricted to the block:
 number is bitwise the same for any partition, any number of workers, a repaired or a fresh
 triangulation, and a block rebuilt after its worker died.  The engine's per-cell sums do not
 depend on that order either (compensated sums, each edge's arc moment from a fixed side, each
-circumcentre from its triangle's smallest vertex): the serial evaluator, whose repaired
+circumcentre from its triangle's largest angle): the serial evaluator, whose repaired
 triangulation is in another order, gives the same bits too.
 """
 

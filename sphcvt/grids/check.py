@@ -510,7 +510,8 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                  float(np.max(np.abs(per_cell - f["areaCell"]))) / float(np.mean(f["areaCell"])),
                  tol, "max |sum of a cell's kites - areaCell| / mean areaCell")
     if eoe is not None and "weightsOnEdge" in f:
-        cells = trisk_cells(f["areaCell"]) if "areaCell" in f else n
+        sphere = 4.0 * np.pi * mesh.radius**2 if mesh.on_sphere and mesh.radius else None
+        cells = trisk_cells(f["areaCell"], sphere) if "areaCell" in f else n
         R.metric("trisk_antisymmetry", _antisymmetry(f), trisk_tolerance(tol, cells),
                  "max |W(e,e') + W(e',e)| / max |W| with W = weightsOnEdge dcEdge / dvEdge")
 

@@ -37,7 +37,7 @@ from ..errors import SphcvtError
 
 __all__ = ["MeshInvariantError", "check_invariants", "check_before_write", "circulation",
            "reconstruct_tangential", "InvariantChecks", "index_errors", "trisk_tolerance",
-           "trisk_cells", "TRISK_ROUNDING_PER_CELL"]
+           "trisk_cells", "TRISK_ROUNDING_PER_CELL", "TRISK_FLOOR_MAX"]
 
 
 class MeshInvariantError(SphcvtError, ValueError):
@@ -53,27 +53,36 @@ class MeshInvariantError(SphcvtError, ValueError):
 TRISK_ROUNDING_PER_CELL = 1000.0 * float(np.finfo(float).eps) / (4.0 * np.pi)
 
 
+#: the largest rounding floor ``trisk_antisymmetry`` is ever given: a wrong weight shows at
+#: 1e-3 and more, so the check can always fail, however small a mesh's smallest cell
+TRISK_FLOOR_MAX = 1e-5
+
+
 def trisk_tolerance(rtol: float, n_cells: float) -> float:
     """Tolerance of ``trisk_antisymmetry`` for a mesh of ``n_cells`` cells -- for a
     variable-resolution mesh its :func:`trisk_cells`, the count of a quasi-uniform mesh of its
-    smallest cells: ``max(10 rtol, TRISK_ROUNDING_PER_CELL * n_cells)`` (the second term
-    exceeds the first only beyond ~565,000 cells at the default ``rtol`` 1e-9)."""
-    return max(10.0 * float(rtol), TRISK_ROUNDING_PER_CELL * float(n_cells))
+    smallest cells: ``max(10 rtol, min(TRISK_ROUNDING_PER_CELL * n_cells, TRISK_FLOOR_MAX))``
+    (the floor exceeds 10 rtol only beyond ~565,000 such cells at the default ``rtol`` 1e-9)."""
+    return max(10.0 * float(rtol),
+               min(TRISK_ROUNDING_PER_CELL * float(n_cells), TRISK_FLOOR_MAX))
 
 
-def trisk_cells(area_cell) -> float:
-    """``Σ areaCell / min areaCell``: the cell count of a quasi-uniform mesh whose cells are as
-    small as this mesh's smallest (about nCells for a quasi-uniform mesh).
+def trisk_cells(area_cell, sphere_area: float | None = None) -> float:
+    """``A / min areaCell``: the cell count of a quasi-uniform mesh on the whole surface whose
+    cells are as small as this mesh's smallest (about nCells for a quasi-uniform global mesh).
 
-    The weights' rounding is ε (R/h)^2 at the *smallest* cells, so a refined mesh needs the
-    floor of its finest width: a 60-3 km mesh of 835,586 cells (smallest cell 5.44 km²)
-    rounds like a 9.4e7-cell quasi-uniform mesh (measured 5.52e-8, against the nCells floor
-    1.48e-8 that refused it; the floor is now 1.66e-6)."""
+    ``A`` is the sphere's area ``4 π R^2`` when given (a regional mesh rounds like the global
+    mesh its coordinates come from), else ``Σ areaCell``.  The weights' rounding is ε (R/h)^2
+    at the *smallest* cells, so a refined mesh needs the floor of its finest width: a 60-3 km
+    mesh of 835,586 cells (smallest cell 5.44 km²) rounds like a 9.4e7-cell quasi-uniform mesh
+    (measured 5.52e-8, against the nCells floor 1.48e-8 that refused it; its floor is now
+    1.66e-6).  :data:`TRISK_FLOOR_MAX` caps what one tiny cell can do."""
     a = np.asarray(area_cell, dtype=float)
     if a.size == 0:
         return 0.0
     lo = float(np.min(a))
-    return float(np.sum(a)) / lo if lo > 0 and np.isfinite(lo) else float(a.size)
+    total = float(sphere_area) if sphere_area else float(np.sum(a))
+    return total / lo if lo > 0 and np.isfinite(lo) else float(a.size)
 
 
 def reconstruct_tangential(mesh, u: np.ndarray) -> np.ndarray:
@@ -338,7 +347,7 @@ class InvariantChecks:
         _check(rep, "vertex_order", self.order_bad, 0,
                "cellsOnVertex(j) not between edgesOnVertex(j) and edgesOnVertex(j+1)")
         _check(rep, "trisk_antisymmetry", self.anti / max(self.m_max, 1e-300),
-               trisk_tolerance(rtol, trisk_cells(self.area)))
+               trisk_tolerance(rtol, trisk_cells(self.area, total)))
         worst = 0.0
         dc, voe, x = self.dc, self.voe, self.x
         scales = [float(np.max(np.abs(x[i]))) * float(np.mean(dc)) * 3.0 for i in range(3)]

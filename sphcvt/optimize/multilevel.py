@@ -301,7 +301,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     n : int, optional
         With an array ``points``: the final generator count, reached exactly as for an int
         ``points`` (the refined set is adjusted to it before the finest level); e.g. a grid
-        whose cell count the user fixed, started from a density-adapted coarse set.
+        whose cell count the user fixed, started from a density-adapted coarse set.  It must
+        lie within 25 % of what ``levels`` refinements of ``points`` give.
 
     Returns
     -------
@@ -360,9 +361,17 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if count and levels == 0:
         start = target
     z = start_points(start, rho, surface, rng)
-    if exact and levels == 0 and len(z) != target:
-        raise InputError(f"n={target} needs at least one refinement of the {len(z)} points "
-                         "given (levels=0)")
+    if exact and not count:
+        if levels == 0 and len(z) != target:
+            raise InputError(f"n={target} needs at least one refinement of the {len(z)} points "
+                             "given (levels=0)")
+        refined = len(z)
+        for _ in range(levels):
+            refined = surface.refined_count(refined)
+        if levels and not 0.75 * refined <= target <= 1.25 * refined:
+            raise InputError(f"n={target} is too far from the {refined} generators that "
+                             f"{levels} refinement(s) of the {len(z)} given make: give n "
+                             f"within 25 % of it, or change levels or the start")
     coarse_method = coarse_method or method
     summaries: list[dict] = []
     first_level = 0
