@@ -15,7 +15,7 @@ import numpy as np
 from .._validate import positive_int
 from ..density import as_density
 from ..tessellation.evaluation import (CellMoments, Evaluation, ResidualMeasures,
-                                       centroidal_residuals)
+                                       centroidal_residuals, energy_noise)
 from ..tessellation.exact import exact_sum
 from .moments import diagram_moments
 from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
@@ -33,21 +33,21 @@ def tangent_project(points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return Sphere().tangent(points, vectors)
 
 
-def energy_noise(mass: np.ndarray, energy: float, *, radius: float, constant: bool) -> float:
-    """An estimate of the absolute rounding error of a sphere's total energy (R^4 units).
-
-    With a constant density ``E_i = 2 R^2 m_i - 2 z_i·M_i`` cancels, so the error is about
-    ``ε · 2 R^2 Σ|m_i|``; otherwise the energy's terms are integrated directly and the error
-    is about ``ε |E|``; both times 64 (the terms' own rounding, summed)."""
-    eps = np.finfo(float).eps
+def sphere_energy_noise(mass: np.ndarray, energy: float, *, radius: float,
+                        constant: bool) -> float:
+    """:func:`~sphcvt.tessellation.evaluation.energy_noise` of a sphere's total energy (R^4
+    units): with a constant density ``E_i = 2 R^2 m_i - 2 z_i·M_i`` cancels, so the scale is
+    ``2 R^2 Σ|m_i|``; otherwise ``|E|``."""
     if constant:
-        return float(64.0 * eps * 2.0 * radius * radius * np.sum(np.abs(mass)))
-    return float(64.0 * eps * abs(energy))
+        return energy_noise(energy, cancelling=2.0 * radius * radius
+                            * float(np.sum(np.abs(mass))))
+    return energy_noise(energy)
 
 
 def _default_noise(density, radius):
     def noise(mass, energy):
-        return energy_noise(mass, energy, radius=radius, constant=density.is_constant)
+        return sphere_energy_noise(mass, energy, radius=radius,
+                                   constant=density.is_constant)
 
     return noise
 

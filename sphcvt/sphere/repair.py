@@ -415,9 +415,10 @@ class Evaluator:
 
     def _noise(self, mass: np.ndarray, energy: float) -> float:
         """An estimate of the rounding error of the energy (absolute)."""
-        from .energy import energy_noise
+        from .energy import sphere_energy_noise
 
-        return energy_noise(mass, energy, radius=self.radius, constant=self.density.is_constant)
+        return sphere_energy_noise(mass, energy, radius=self.radius,
+                                   constant=self.density.is_constant)
 
     def _moments(self, pts, u, triang: Triangulation, flips: int) -> Evaluation | None:
         R = self.radius

@@ -27,7 +27,18 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Evaluation", "CellMoments", "ResidualMeasures", "centroidal_residuals"]
+__all__ = ["Evaluation", "CellMoments", "ResidualMeasures", "centroidal_residuals",
+           "energy_noise"]
+
+
+def energy_noise(energy: float, *, cancelling: float | None = None) -> float:
+    """An estimate of the absolute rounding error of a total energy: ``64 ε |E|`` for energies
+    integrated term by term, or ``64 ε cancelling`` when each term is a difference of larger
+    ones (the sphere's constant density ``E_i = 2 R^2 m_i - 2 z_i·M_i``: ``cancelling =
+    2 R^2 Σ|m_i|``); 64 covers the terms' own rounding, summed.  The line searches treat energy
+    changes below it as noise."""
+    scale = abs(float(energy)) if cancelling is None else float(cancelling)
+    return float(64.0 * np.finfo(float).eps * scale)
 
 
 @dataclass

@@ -32,13 +32,12 @@ import numpy as np
 from .._validate import positive_int
 from ..density import as_density, check_not_all_zero
 from .engine import DensityValues
-from .evaluation import CellMoments, Evaluation
+from .evaluation import CellMoments, Evaluation, energy_noise
 from .hessian import assemble_blocks, euclidean_blocks
 
 __all__ = ["IntervalVoronoi", "IntervalEvaluator", "interval_energy_hessian",
            "segment_rule", "interval_moments"]
 
-_EPS = np.finfo(float).eps
 
 
 def segment_rule(degree: int) -> tuple[np.ndarray, np.ndarray]:
@@ -220,7 +219,7 @@ class IntervalEvaluator:
             return e, kite, boundary
 
         return Evaluation(pts, energy, grad, mom, length, surface=surface, kites=kites,
-                          noise=64.0 * _EPS * abs(energy), diagram=vor)
+                          noise=energy_noise(energy), diagram=vor)
 
     __call__ = evaluate
 

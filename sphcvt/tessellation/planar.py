@@ -20,11 +20,10 @@ from ..density import as_density
 from ..errors import DegenerateInputError
 from ..tolerances import tol
 from .engine import DensityValues, adjacency_kites, flat_moments
-from .evaluation import CellMoments, Evaluation
+from .evaluation import CellMoments, Evaluation, energy_noise
 
 __all__ = ["PolygonVoronoi", "PolygonEvaluator", "clip_cells", "delaunay_neighbors"]
 
-_EPS = np.finfo(float).eps
 
 
 @njit(cache=True)
@@ -358,7 +357,7 @@ class PolygonEvaluator:
             return PolygonVoronoi(surface, pts, _arrays=(cell_ptr, verts, label))
 
         return Evaluation(pts, energy, grad, mom, areas, surface=surface, kites=kites,
-                          noise=64.0 * _EPS * abs(energy), tessellate=tessellate)
+                          noise=energy_noise(energy), tessellate=tessellate)
 
     __call__ = evaluate
 

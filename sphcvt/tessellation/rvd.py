@@ -52,7 +52,7 @@ from .._validate import positive_int
 from ..density import ConstantDensity, as_density, check_not_all_zero
 from ..errors import DegenerateInputError
 from .engine import DensityValues, _flat_accumulate, _flat_nodes, adjacency_kites, flat_moments
-from .evaluation import CellMoments, Evaluation
+from .evaluation import CellMoments, Evaluation, energy_noise
 from .kernels import flat_tri_jacobian
 
 __all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi", "RestrictedVoronoi", "RVDEvaluator",
@@ -61,7 +61,6 @@ __all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restri
 #: neighbours first tried per generator (the list grows where the security radius needs it)
 DEFAULT_NEIGHBOURS = 20
 
-_EPS = np.finfo(float).eps
 _QCHUNK = 1 << 16
 
 
@@ -906,7 +905,7 @@ class RVDEvaluator:
         def tessellate():
             return RestrictedVoronoi(surface, pts, _pieces=pieces, _areas=areas)
 
-        noise = 64.0 * _EPS * abs(energy) + (self._quadrature_noise if self.mapped else 0.0)
+        noise = energy_noise(energy) + (self._quadrature_noise if self.mapped else 0.0)
         return Evaluation(pts, energy, grad, mom, areas, surface=surface, kites=kites,
                           noise=noise, tessellate=tessellate)
 
