@@ -37,7 +37,9 @@ number is bitwise the same for any partition, any number of workers, a repaired 
 triangulation, and a block rebuilt after its worker died.  The engine's per-cell sums do not
 depend on that order either (compensated sums, each edge's arc moment from a fixed side, each
 circumcentre from its triangle's largest angle): the serial evaluator, whose repaired
-triangulation is in another order, gives the same bits too.
+triangulation is in another order, gives the same bits too.  The canonical order is kept
+because it pays for itself in memory locality: a repaired evaluation of 655,362 cells in 4
+blocks took 0.27-0.30 s with it and 0.33-0.38 s without (same bits).
 """
 
 from __future__ import annotations

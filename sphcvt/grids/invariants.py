@@ -19,7 +19,7 @@ read back from a file):
                         the Coriolis term does no work (Thuburn et al. 2009, energy
                         conservation); zero relative to max |w| (tolerance
                         :func:`trisk_tolerance`: 10 rtol, or the weights' rounding floor
-                        ∝ Σ areaCell / min areaCell beyond ~565,000 such cells)
+                        ∝ 4πR² / min areaCell beyond ~565,000 such cells, at most 1e-5)
 ``area_cells_ellipsoid`` (when WGS84 metrics are present) Σ areaCellEllipsoid = the WGS84 area
 ``trisk_geostrophic``   the weights map a discretely divergence-free velocity (from a vertex
                         streamfunction ψ, u = Δψ / dvEdge) to a discrete gradient: its

@@ -193,10 +193,9 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
     i = edges[:, 0].astype(np.int64)
     j = edges[:, 1].astype(np.int64)
     w = np.abs(w)
-    if boundary_mass is not None:
-        b = np.asarray(boundary_mass, dtype=float)
-        if b.shape != (n,) or not np.isfinite(b).all():
-            raise InputError(f"boundary_mass must be {n} finite numbers")
+    b = None if boundary_mass is None else np.asarray(boundary_mass, dtype=float)
+    if b is not None and (b.shape != (n,) or not np.isfinite(b).all()):
+        raise InputError(f"boundary_mass must be {n} finite numbers")
     # the weights in canonical CSR order (rows, then columns sorted) and the diagonal summed
     # along those rows: the matrix, and the AMG hierarchy built on it, are the same bitwise
     # whatever the order of ``edges`` (the distributed evaluator lists them sorted, the
@@ -205,7 +204,7 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
                       shape=(n, n))
     W.sum_duplicates()  # sorts the indices
     diag = W @ np.ones(n)
-    if boundary_mass is not None:
+    if b is not None:
         diag = diag + 2.0 * np.abs(b)
     return (sp.diags(diag, format="csr") - W).tocsr()
 

@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
-from ..tessellation.kernels import facet_normal
+from ..tessellation.kernels import facet_normal, two_sum as _two_sum
 from ..tolerances import tol
 
 __all__ = ["spherical_delaunay", "triangulate_unit", "insertion_order", "hilbert_keys",
@@ -61,14 +61,6 @@ _EPS = 2.0 ** -53
 _SPLITTER = 134217729.0  # 2^27 + 1
 #: Shewchuk's static error bound of orient3d evaluated on differences
 _O3D_BOUND = (7.0 + 56.0 * _EPS) * _EPS
-
-
-@njit(cache=True, inline="always")
-def _two_sum(a, b):  # pragma: no cover - compiled
-    x = a + b
-    bv = x - a
-    av = x - bv
-    return x, (a - av) + (b - bv)
 
 
 @njit(cache=True, inline="always")

@@ -20,12 +20,14 @@ Flat triangles in R^2 or R^3 (planar surfaces, restricted Voronoi pieces)
       (second moment about a point ``p``: ``A/6 (|e1|^2 + |e2|^2 + e1·e2) + ...``).
 
 Accumulation
-    * :func:`comp_add` -- one step of compensated summation (Ogita, Rump & Oishi 2005, Sum2:
-      Knuth's TwoSum and a running error term).  Cells add their fan triangles with it: a
-      cell's sum is then (but for ties at the level of ε² of its terms) the correctly rounded
-      sum of its terms, the same in whatever order a loop visits them -- so a block of a
-      distributed evaluation and the serial evaluator agree bitwise on every cell whatever
-      their triangle orders (issue 16).
+    * :func:`two_sum` -- Knuth's error-free sum (also the building block of the exact
+      predicates in :mod:`sphcvt.sphere.delaunay`); :func:`comp_add` -- one step of
+      compensated summation (Ogita, Rump & Oishi 2005, Sum2: TwoSum and a running error term).
+      Cells add their fan triangles with it: a cell's sum is then as accurate as if summed in
+      twice the working precision and rounded once, so its value does not depend on the order
+      in which a loop visits the terms (but for exact sums within ~ε² of a rounding boundary)
+      -- a block of a distributed evaluation and the serial evaluator agree bitwise on every
+      cell whatever their triangle orders (issue 16; measured on up to 655,362 cells).
 
 Kernels are ``inline="always"`` so the loops that use them (over CSR cells, Delaunay edges,
 clipped pieces) compile them in place.
@@ -36,8 +38,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["det3", "sph_tri_area", "arc_moment", "edge_arc_moment", "comp_add", "facet_normal", "sph_rule_node",
-           "sph_fan_nodes_into", "flat_tri_jacobian", "flat_tri_moments", "circumcentres"]
+__all__ = ["det3", "sph_tri_area", "arc_moment", "edge_arc_moment", "two_sum", "comp_add",
+           "facet_normal", "sph_rule_node", "sph_fan_nodes_into", "flat_tri_jacobian",
+           "flat_tri_moments", "circumcentres"]
 
 
 @njit(cache=True, inline="always")
@@ -148,12 +151,20 @@ def edge_arc_moment(p1, p2, a0, a1, a2, b0, b1, b2):  # pragma: no cover - compi
 
 
 @njit(cache=True, inline="always")
+def two_sum(a, b):  # pragma: no cover - compiled
+    """Knuth's TwoSum: ``(x, y)`` with ``x = fl(a + b)`` and ``x + y = a + b`` exactly."""
+    x = a + b
+    bv = x - a
+    av = x - bv
+    return x, (a - av) + (b - bv)
+
+
+@njit(cache=True, inline="always")
 def comp_add(s, c, x):  # pragma: no cover - compiled
     """One step of compensated summation: ``(fl(s + x), c + e)`` with ``e`` the exact
-    rounding error of ``s + x`` (TwoSum); the sum is ``s + c`` at the end."""
-    t = s + x
-    bb = t - s
-    return t, c + ((s - (t - bb)) + (x - bb))
+    rounding error of ``s + x`` (:func:`two_sum`); the sum is ``s + c`` at the end."""
+    t, e = two_sum(s, x)
+    return t, c + e
 
 
 @njit(cache=True, inline="always")
