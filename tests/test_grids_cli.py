@@ -138,3 +138,13 @@ def test_a_failed_export_keeps_the_optimized_generators(tmp_path, capsys, monkey
     code, o = _run(base + ["--checkpoint", str(ck), "--checkpoint-every", "1"], capsys)
     assert code == 2 and str(ck) in o.err and "--resume" in o.err
     assert np.array_equal(np.load(kept), seen[-1])  # saved with a checkpoint too
+
+
+def test_grid_small_forced_cascade_count_is_exact(tmp_path, capsys):
+    """``--method multilevel -n 13``: the coarse set is the 12-point minimum, its refinement
+    makes 42, and the count is adjusted down to 13 (not refused)."""
+    out = tmp_path / "g13.nc"
+    code, o = _run(["grid", "--resolution", "1500km", "-n", "13", "--method", "multilevel",
+                    "--max-evals", "20", "--out", str(out), "--no-progress"], capsys)
+    assert code in (0, 3), o.err
+    assert json.loads(o.out)["generation"]["n_cells"] == 13 and out.exists()

@@ -89,8 +89,8 @@ def test_array_start_with_n_ends_with_exactly_n():
         run("multilevel", 2790, None, n=2790)
     with pytest.raises(ValueError, match="refinement"):
         run("multilevel", z, None, levels=0, n=800)
-    for far in (500, 20000):  # fewer than the coarse set / mostly random samples: refused
-        with pytest.raises(ValueError, match="within 25 %"):
+    for far in (500, 700, 5589):  # not above the coarse set / mostly random samples
+        with pytest.raises(ValueError, match=r"must lie in \(700, 5588\]"):
             run("multilevel", z, None, levels=1, n=far)
 
 

@@ -302,7 +302,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         With an array ``points``: the final generator count, reached exactly as for an int
         ``points`` (the refined set is adjusted to it before the finest level); e.g. a grid
         whose cell count the user fixed, started from a density-adapted coarse set.  It must
-        lie within 25 % of what ``levels`` refinements of ``points`` give.
+        exceed the count before the last refinement and be at most twice what ``levels``
+        refinements of ``points`` give.
 
     Returns
     -------
@@ -365,13 +366,15 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         if levels == 0 and len(z) != target:
             raise InputError(f"n={target} needs at least one refinement of the {len(z)} points "
                              "given (levels=0)")
-        refined = len(z)
+        before = refined = len(z)
         for _ in range(levels):
-            refined = surface.refined_count(refined)
-        if levels and not 0.75 * refined <= target <= 1.25 * refined:
-            raise InputError(f"n={target} is too far from the {refined} generators that "
-                             f"{levels} refinement(s) of the {len(z)} given make: give n "
-                             f"within 25 % of it, or change levels or the start")
+            before, refined = refined, surface.refined_count(refined)
+        # adjust_count keeps the last coarse level and drops or adds new points: more than
+        # that level, and at most twice the refinement (beyond, most would be random samples)
+        if levels and not before < target <= 2 * refined:
+            raise InputError(f"n={target} cannot come from {levels} refinement(s) of the "
+                             f"{len(z)} points given: they make {refined}, and n must lie in "
+                             f"({before}, {2 * refined}]; change levels or the start")
     coarse_method = coarse_method or method
     summaries: list[dict] = []
     first_level = 0
