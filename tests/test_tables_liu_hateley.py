@@ -33,8 +33,8 @@ def test_liu_table_I_lbfgs_20(octagon_liu):
     # Liu et al. Table I (Example 3): 2000 sites, rho = 1, regular octagon of circumradius 2
     # (bounding box [-2, 2]^2), uniform random start; L-BFGS(20) (H_0 = gamma I): 451
     # iterations, 490 CVT function calls, F = 1.0363602e-2, stopping at ||grad F|| <= 1e-7
-    # (§5.1).  A run's count depends on its start (and, chaotically, on rounding): over five
-    # starts ours took 325-562 calls (validation/liu_tables.py), all within 1.2 x 490.
+    # (§5.1).  A run's count depends on its start (and, chaotically, on rounding): over 20
+    # starts ours took 240-649 calls, mean 368, median 357 (validation/liu_tables.py).
     octagon, res = octagon_liu
     assert res.converged
     assert grad_norm(octagon.evaluate(res.points)) <= 1e-7
@@ -82,6 +82,54 @@ def test_hateley_table_3_nlcg_with_the_hessian_initial_step():
     assert res.energy == pytest.approx(1.0365e-2, rel=5e-3)
     assert res.evaluations <= 1.2 * 374.70
     assert res.iterations <= 1.2 * 363.10
+
+
+def _liu_example_4():
+    hexagon = sphcvt.Polygon.regular(6, 2.0)   # bounding box [-2, 2] x [-1.732, 1.732]
+
+    def rho(x):
+        return (np.exp(-20.0 * (x[:, 0] ** 2 + x[:, 1] ** 2))
+                + 0.05 * np.sin(np.pi * x[:, 0]) ** 2 * np.sin(np.pi * x[:, 1]) ** 2)
+
+    return hexagon, rho
+
+
+def _central(z):
+    return int(np.sum((np.abs(z[:, 0]) < 1.0) & (np.abs(z[:, 1]) < 1.0)))
+
+
+def test_liu_table_II_the_start_sets_the_energy():
+    # Liu et al. Table II (Example 4): the final energies (1.4174e-4 - 1.4402e-4) are a
+    # property of the start, not of the method.  rho <= e^-20 on the lines |x| = 1 and
+    # |y| = 1, so no optimizer moves a site across them: the number of sites the start put in
+    # the central square decides the energy, ~0.09 % per site
+    # (validation/liu_table_II_starts.py: 20 random starts by the density end at
+    # 1.404e-4 - 1.512e-4, and their central counts 1363-1442, binomial 1402.5 +- 20.5).
+    # The published P-L-BFGS(20,10) energy is that of a start with ~1371 central sites
+    # (1.55 sd below the mean); at a fixed count the starts still differ by 0.5 % (sd), the
+    # tolerance here is two of those.
+    hexagon, rho = _liu_example_4()
+
+    def inside(x):
+        return (np.abs(x[:, 0]) < 1.0) & (np.abs(x[:, 1]) < 1.0)
+
+    energies = {}
+    for inner in (1371, 1440):
+        g = np.random.default_rng(0)
+        z = np.vstack([hexagon.sample(inner, lambda x: rho(x) * inside(x), g),
+                       hexagon.sample(2000 - inner, lambda x: rho(x) * ~inside(x), g)])
+        assert _central(z) == inner
+        res = run("plbfgs", z, rho, surface=hexagon, degree=10, memory=20, update_every=10,
+                  preconditioner="hessian",
+                  stop=StopRule(tol=1e-7, criterion="grad_norm", max_iter=1000,
+                                max_evals=5000))
+        assert res.converged
+        assert abs(_central(res.points) - inner) <= 3
+        energies[inner] = res.energy
+    assert energies[1371] == pytest.approx(1.4173879e-4, rel=1e-2)
+    # 69 more central sites: ~6 % more energy (0.09 % per site), beyond every published row
+    assert energies[1440] > 1.04 * energies[1371]
+    assert energies[1440] > 1.4401771e-4 * 1.02
 
 
 # --------------------------------------------------------------------------- Hateley 1-D

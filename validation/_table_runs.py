@@ -89,6 +89,17 @@ def start_points(case: dict, surf, rho):
     start = case["start"]
     if start["kind"] == "random":                 # Monte Carlo by the density
         return surf.sample(int(start["n"]), rho, np.random.default_rng(case["seed"]))
+    if start["kind"] == "split":                  # by the density, a fixed count inside a box
+        g = np.random.default_rng(case["seed"])
+        box = float(start["box"])
+
+        def inside(x):
+            return (np.abs(x[:, 0]) < box) & (np.abs(x[:, 1]) < box)
+
+        n_in = int(start["inner"])
+        return np.vstack([surf.sample(n_in, lambda x: rho(x) * inside(x), g),
+                          surf.sample(int(start["n"]) - n_in, lambda x: rho(x) * ~inside(x),
+                                      g)])
     if start["kind"] == "two_grid_1d":            # Hateley et al. §4.1
         coarse = run("lloyd", surf.grid(int(start["coarse"])), rho, surface=surf,
                      degree=case.get("degree"),
@@ -125,6 +136,11 @@ def run_case(case: dict) -> dict:
            "message": res.message, "seconds": float(res.seconds), "setup_seconds": setup,
            "degree": res.info.get("degree"), "start_energy": float(res.energy_history[0]),
            "history": _history(res)}
+    if "count_box" in case:    # sites inside |x|, |y| < box at the start and at the end
+        box = float(case["count_box"])
+        rec["inner_start"], rec["inner_end"] = (
+            int(np.sum((np.abs(z[:, 0]) < box) & (np.abs(z[:, 1]) < box)))
+            for z in (z0, res.points))
     if "levels" in res.info:
         rec["levels"] = [{k: v for k, v in lev.items()} for lev in res.info["levels"]]
     pre = res.info.get("preconditioner")
@@ -186,6 +202,10 @@ def summary_row(label: str, records: list[dict], published: dict | None) -> dict
            "energy": mean_of(records, "energy"),
            "energy_min": float(min(r["energy"] for r in records)) if records else None,
            "energy_max": float(max(r["energy"] for r in records)) if records else None,
+           "evaluations_min": int(min(r["evaluations"] for r in records)) if records else None,
+           "evaluations_median": (float(np.median([r["evaluations"] for r in records]))
+                                  if records else None),
+           "evaluations_max": int(max(r["evaluations"] for r in records)) if records else None,
            "grad_norm": mean_of(records, "grad_norm"),
            "grad_scaled": mean_of(records, "grad_scaled"),
            "converged": int(sum(r["converged"] for r in records)),
@@ -200,6 +220,10 @@ def summary_row(label: str, records: list[dict], published: dict | None) -> dict
     calls = pub.get("calls", pub.get("nfeval"))
     if calls:
         row["evaluations_ratio"] = row["evaluations"] / calls
+        # where one published run (from a start we do not have) falls among our starts
+        row["published_calls_percentile"] = (
+            100.0 * float(np.mean([r["evaluations"] <= calls for r in records]))
+            if records else None)
     if pub.get("iters"):
         row["iterations_ratio"] = row["iterations"] / pub["iters"]
     return row

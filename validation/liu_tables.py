@@ -18,7 +18,9 @@ of 2000 near-hexagonal cells of area 11.3/2000).
 
 The paper reports one run from one random start per method; we run ``--runs`` random starts
 (seeds 0, 1, ...) and report their means beside the published numbers (and every run in the
-JSON).  Writes ``data_out/liu_tables.{csv,json,png}``.
+JSON), with the spread of the counts and the published count's percentile among ours.
+Table II's energies depend on the start's allocation of sites, not on the method: see
+``validation/liu_table_II_starts.py``.  Writes ``data_out/liu_tables.{csv,json,png}``.
 
 Usage::
 
