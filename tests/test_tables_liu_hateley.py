@@ -140,6 +140,43 @@ PUBLISHED_1D = {"gauss": {7: (10, 1.3264e-04), 8: (10, 3.3677e-05)},
                 "weibull": {7: (12, 1.0288e-05), 8: (12, 2.5822e-06)}}
 
 
+def _moments_gauss(x, a=10.0):
+    """∫_0^x t^k exp(-a t^2) dt, k = 0, 1, 2, in closed form (up to constants that cancel)."""
+    from scipy.special import erf
+
+    e = np.exp(-a * x * x)
+    m0 = np.sqrt(np.pi) / (2.0 * np.sqrt(a)) * erf(np.sqrt(a) * x)
+    return m0, -e / (2.0 * a), m0 / (2.0 * a) - x * e / (2.0 * a)
+
+
+def _moments_weibull(x):
+    """∫_0^x t^k 6 t^2 exp(-2 t^3) dt = 2^(-k/3) Γ(k/3 + 1) P(k/3 + 1, 2 x^3), k = 0, 1, 2."""
+    from scipy.special import gamma, gammainc
+
+    return tuple(2.0 ** (-k / 3) * gamma(k / 3 + 1) * gammainc(k / 3 + 1, 2.0 * x**3)
+                 for k in (0, 1, 2))
+
+
+def _cvt_1d_exact(moments, a, b, n):
+    """The CVT of (a, b) with n generators, independently of sphcvt: the centroid equations
+    with exact cell integrals, solved by scipy's hybrid Powell method from a uniform grid.
+    Both test densities are log-concave, so this CVT is the only one (Fleischer 1964)."""
+    from scipy.optimize import root
+
+    def cells(z):
+        d = np.r_[a, 0.5 * (z[1:] + z[:-1]), b]
+        return [np.diff(m) for m in moments(d)]
+
+    def F(z):
+        m0, m1, _ = cells(z)
+        return z - m1 / m0
+
+    z = root(F, a + (b - a) * (np.arange(n) + 0.5) / n, method="hybr", tol=1e-14).x
+    assert np.abs(F(z)).max() < 1e-11
+    m0, m1, m2 = cells(z)
+    return float(np.sum(m2 - 2.0 * z * m1 + z * z * m0))
+
+
 def _two_grid_start(surface, rho, n):
     """Hateley et al. §4.1: Lloyd from 32 equally spaced generators until ||D^-1 F|| < 1e-4,
     then successive uniform refinements to n."""
@@ -171,10 +208,16 @@ def test_hateley_tables_1_2_iterations_of_the_graph_laplacian_quasi_newton(name)
         newton = run("newton", z, rho, surface=surface, degree=12, stop=stop)
         assert newton.converged and newton.iterations <= iters
         assert newton.energy == pytest.approx(res.energy, rel=1e-8)
-        # the published energies are not ours (see the notes): ours are the optimal
+        # the published energies are not ours (see the notes), and not the CVT energy of the
+        # stated problem: that CVT is unique, and ours is its energy (checked below against an
+        # independent solution with exact integrals).  Ours are also the optimal
         # quantiser's, (∫ rho^1/3)^3 / (12 n^2) (1 + o(1)) (Panter & Dite; within 0.8 % at
         # n = 128 for the Weibull density, whose rho^1/3 is singular at 0), theirs are not
         assert res.energy == pytest.approx(c**3 / (12 * 4**L), rel=1e-2)
+        # and exactly the energy of the unique CVT computed independently
+        exact = _cvt_1d_exact(_moments_gauss if name == "gauss" else _moments_weibull,
+                              surface.a, surface.b, 2**L)
+        assert res.energy == pytest.approx(exact, rel=1e-8)
         ratios.append(energy / res.energy)
     if name == "weibull":
         # Table 2's energies are ours times one constant (1.142 at every level): a
