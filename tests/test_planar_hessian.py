@@ -190,3 +190,23 @@ def test_grad_norm_criterion():
     assert rule.value(e) == pytest.approx(float(np.linalg.norm(e.gradient)), rel=1e-14)
     with pytest.raises(InputError, match="criterion"):
         StopRule(criterion="gradnorm")
+
+
+def test_grad_sqrt_scaled_criterion_is_the_lloyd_energy_gap():
+    # ||D^-1/2 grad F|| = 2 (Σ m_i |z_i - c_i|^2)^(1/2): with grad_i F = 2 m_i (z_i - c_i),
+    # twice the root of the energy one Lloyd step releases with the cells held fixed
+    from sphcvt.optimize import CRITERIA
+    from sphcvt.optimize.result import grad_sqrt_scaled
+
+    assert "grad_sqrt_scaled" in CRITERIA
+    P = Polygon.regular(6, 2.0)
+    z = P.sample(300, lambda x: 1.0 + x[:, 0] ** 2, np.random.default_rng(3))
+    ev = P.evaluator(lambda x: 1.0 + x[:, 0] ** 2, degree=8).evaluate(z)
+    m, c = ev.moments.mass, ev.moments.centroid
+    gap = float(np.sum(m * np.sum((z - c) ** 2, axis=1)))
+    rule = StopRule(tol=1e-6, criterion="grad_sqrt_scaled")
+    assert rule.value(ev) == pytest.approx(2.0 * np.sqrt(gap), rel=1e-12)
+    assert grad_sqrt_scaled(ev) == rule.value(ev)
+    # ||D^-1 F|| scaled by sqrt(m) bounds it from both sides
+    assert (np.sqrt(m.min()) * ev.grad_scaled <= rule.value(ev)
+            <= np.sqrt(m.max()) * ev.grad_scaled)

@@ -54,6 +54,35 @@ def test_hateley_table_3_energy_at_the_scaled_tolerance(octagon_liu):
     assert res.energy <= liu.energy
 
 
+def test_hateley_tables_3_4_stop_on_the_square_root_scaling(octagon_liu):
+    # Hateley et al. Table 3 (rho = 1, every cell mass m ~ 5.65e-3) tabulates ||F|| and
+    # ||D^-1 F||, D = diag(m).  Their Lloyd row's ratio is m, as labelled:
+    # 9.4723e-6 / 1.6852e-3; their quasi-Newton rows' ratio is sqrt(m): LBFGS(7)
+    # 6.8850e-8 / 9.1543e-7, PLBFGS(7) 6.9348e-8 / 9.2603e-7, NLCG 7.2866e-8 / 9.6693e-7,
+    # PNLCG 6.9517e-8 / 9.2846e-7.  So what those rows stop on (< 1e-6) is ||D^-1/2 F||.
+    from sphcvt.optimize.result import grad_norm, grad_sqrt_scaled
+
+    octagon, res = octagon_liu
+    ev = octagon.evaluate(res.points)
+    ratio_m = grad_norm(ev) / ev.grad_scaled          # ~ m
+    ratio_sqrt = grad_norm(ev) / grad_sqrt_scaled(ev)  # ~ sqrt(m)
+    assert 9.4723e-6 / 1.6852e-3 == pytest.approx(ratio_m, rel=0.02)
+    for f, g in ((6.8850e-8, 9.1543e-7), (6.9348e-8, 9.2603e-7), (7.2866e-8, 9.6693e-7),
+                 (6.9517e-8, 9.2846e-7)):
+        assert f / g == pytest.approx(ratio_sqrt, rel=0.02)
+        assert f / g > 10 * ratio_m
+    # Table 4 (Liu's density in the hexagon): PLBFGS(7), 230.90 iterations and 252.95 nFeval
+    # on average, stopping on ||D^-1/2 F|| < 1e-6; ours from seed 0 (as labelled,
+    # ||D^-1 F|| < 1e-6, ours average 337 evaluations over five starts: 1.33 x)
+    hexagon, rho = _liu_example_4()
+    z = hexagon.sample(2000, rho, np.random.default_rng(0))
+    plb = run("plbfgs", z, rho, surface=hexagon, degree=10, memory=7, update_every=1,
+              stop=StopRule(tol=1e-6, criterion="grad_sqrt_scaled", max_evals=5000))
+    assert plb.converged
+    assert grad_sqrt_scaled(hexagon.evaluator(rho, degree=10).evaluate(plb.points)) < 1e-6
+    assert plb.evaluations <= 1.2 * 252.95 and plb.iterations <= 1.2 * 230.90
+
+
 def test_hateley_table_3_pnlcg_with_the_hessian_initial_step():
     # Hateley et al. Table 3 (octagon, rho = 1, 2000 generators, ||D^-1 grad E|| < 1e-6):
     # PNLCG 219.85 iterations, 240.70 nFeval, E = 1.0366e-2 (average of 20 random starts).

@@ -115,7 +115,7 @@ def start_points(case: dict, surf, rho):
 def run_case(case: dict) -> dict:
     """Run one case (see the module notes) and return its record."""
     from sphcvt.optimize import StopRule, run
-    from sphcvt.optimize.result import grad_norm
+    from sphcvt.optimize.result import grad_norm, grad_sqrt_scaled
 
     surf = surface(case["surface"])
     rho = DENSITIES[case["density"]]
@@ -132,6 +132,7 @@ def run_case(case: dict) -> dict:
     rec = {"case": case, "n": int(len(res.points)), "iterations": int(res.iterations),
            "evaluations": int(res.evaluations), "energy": float(res.energy),
            "grad_norm": grad_norm(ev), "grad_scaled": float(ev.grad_scaled),
+           "grad_sqrt_scaled": grad_sqrt_scaled(ev),
            "r_rms": float(res.r_rms), "converged": bool(res.converged),
            "message": res.message, "seconds": float(res.seconds), "setup_seconds": setup,
            "degree": res.info.get("degree"), "start_energy": float(res.energy_history[0]),
@@ -208,6 +209,8 @@ def summary_row(label: str, records: list[dict], published: dict | None) -> dict
            "evaluations_max": int(max(r["evaluations"] for r in records)) if records else None,
            "grad_norm": mean_of(records, "grad_norm"),
            "grad_scaled": mean_of(records, "grad_scaled"),
+           "grad_sqrt_scaled": (mean_of(records, "grad_sqrt_scaled")
+                                if all("grad_sqrt_scaled" in r for r in records) else None),
            "converged": int(sum(r["converged"] for r in records)),
            "seconds": mean_of(records, "seconds")}
     pub = published or {}

@@ -2,8 +2,11 @@
 method, in one dimension (Tables 1-2) and in planar polygons (Tables 3-6).
 
 Stopping rule of the paper: ``||D^{-1} ∇E|| < 1e-6`` with D = diag(cell masses) (criterion
-``grad_scaled``; Lloyd capped at 1000 iterations); energies are the unnormalised
-``E = Σ ∫_{V_i} ρ |x - z_i|^2`` of their eq. (2).
+``grad_scaled``; Lloyd capped at 1000 iterations).  In the 2-D tables their quasi-Newton
+rows' ``||F|| / ||D^{-1} F||`` columns are in the ratio ``sqrt(m)``, not ``m``: the quantity
+tabulated and stopped on there is ``||D^{-1/2} ∇E||`` (criterion ``grad_sqrt_scaled``, the
+default of Tables 3-6 here; ``--criterion grad_scaled`` runs the rule as labelled).  Energies
+are the unnormalised ``E = Σ ∫_{V_i} ρ |x - z_i|^2`` of their eq. (2).
 
 Tables 1-2 (``sphcvt.Interval``): ρ = exp(-10 x^2) on (-1, 1) and 6 x^2 exp(-2 x^3) on (0, 2);
 the paper's two-grid start (§4.1): Lloyd from 32 equally spaced generators until
@@ -100,6 +103,11 @@ PUBLISHED = {
 }
 
 STOP = {"tol": 1e-6, "criterion": "grad_scaled", "max_evals": 5000}
+#: the 2-D tables (3-6): the quantity their quasi-Newton rows stop on (and tabulate as
+#: ||D^-1 F||) is ||D^-1/2 F||: their ||F|| / ||D^-1 F|| columns are in the ratio sqrt(m)
+#: (0.0752 in Table 3, where every m ~ 5.65e-3), their Lloyd rows' in the ratio m (see
+#: sphcvt.optimize.result.grad_sqrt_scaled); --criterion grad_scaled runs the rule as labelled
+STOP_2D = {"tol": 1e-6, "criterion": "grad_sqrt_scaled", "max_evals": 5000}
 LLOYD_STOP = {"tol": 1e-6, "criterion": "grad_scaled", "max_iter": 1000, "max_evals": 5000}
 
 ONE_D = {"1": ("interval(-1,1)", "gauss_1d"), "2": ("interval(0,2)", "weibull_1d")}
@@ -148,7 +156,7 @@ def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list
         out += [{"label": f"{table}:{label}", "surface": surf, "density": dens,
                  "degree": degree, "start": {"kind": "random", "n": n}, "seed": seed,
                  "method": method, "options": options,
-                 "stop": LLOYD_STOP if label == "Lloyd" else STOP} for seed in range(k)]
+                 "stop": LLOYD_STOP if label == "Lloyd" else STOP_2D} for seed in range(k)]
     return out
 
 
@@ -158,7 +166,7 @@ def table6_cases(runs: int, lloyd_runs: int, n: int) -> list[dict]:
                                    ("PNLCG", "pnlcg", {"update_every": 1, "initial_step": "hessian"}),
                                    ("Lloyd", "lloyd", {})):
         k = lloyd_runs if label == "Lloyd" else runs
-        stop = dict(STOP)
+        stop = dict(STOP_2D)
         mo = {"levels": 1, "optimizer": method, "coarse_tol": 1e-4,
               "optimizer_options": options}
         if label == "Lloyd":
@@ -178,7 +186,7 @@ def table6_single(two_grid: list[dict]) -> list[dict]:
         c = rec["case"]
         label = c["label"].split(":")[1]
         o = c["options"]
-        stop = dict(STOP)
+        stop = dict(STOP_2D)
         if label == "Lloyd":
             stop.update(max_iter=1000)
         out.append({"label": f"6:{label}:single", "surface": c["surface"],
@@ -375,7 +383,12 @@ def main(argv=None) -> int:
                     help="restrict the rows (labels as printed)")
     ap.add_argument("--jobs", type=int, default=default_jobs())
     ap.add_argument("--fresh", action="store_true")
+    ap.add_argument("--criterion", default=STOP_2D["criterion"],
+                    choices=["grad_sqrt_scaled", "grad_scaled"],
+                    help="stopping rule of the 2-D tables (default: the one their columns "
+                         "imply, ||D^-1/2 F|| < 1e-6; grad_scaled: ||D^-1 F|| as labelled)")
     args = ap.parse_args(argv)
+    STOP_2D["criterion"] = args.criterion
     LEVELS[:] = [L for L in LEVELS if L in args.levels]
     lloyd_runs = args.lloyd_runs or args.runs
     tables = {}
@@ -400,7 +413,7 @@ def main(argv=None) -> int:
             tables[t] = summarize_6(two, single)
         print_table(t, tables[t])
     meta = {"paper": "Hateley, Wei & Chen 2015, J. Sci. Comput. 63, 185-212",
-            "stop": STOP, "runs": args.runs, "lloyd_runs": lloyd_runs, "n": args.n,
+            "stop": STOP, "stop_2d": STOP_2D, "runs": args.runs, "lloyd_runs": lloyd_runs, "n": args.n,
             "one_d_degree": ONE_D_DEGREE}
     paths, merged = write_outputs("hateley_tables", tables, meta)
     plot(dict(sorted(merged.items())), OUT / "hateley_tables.png")

@@ -8,9 +8,9 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["CCVTResult", "StopRule", "CRITERIA", "grad_norm"]
+__all__ = ["CCVTResult", "StopRule", "CRITERIA", "grad_norm", "grad_sqrt_scaled"]
 
-CRITERIA = ("r_rms", "r_max", "grad_scaled", "grad_norm")
+CRITERIA = ("r_rms", "r_max", "grad_scaled", "grad_sqrt_scaled", "grad_norm")
 
 
 def grad_norm(evaluation) -> float:
@@ -19,6 +19,24 @@ def grad_norm(evaluation) -> float:
     each cell's gradient by its mass)."""
     g = np.asarray(evaluation.gradient, dtype=float)
     return float(np.sqrt(np.einsum("ij,ij->", g, g)))
+
+
+def grad_sqrt_scaled(evaluation) -> float:
+    """``||D^{-1/2} ∇F||`` with D = diag(m_i): each cell's gradient divided by the square
+    root of its mass (energy^(1/2) units).
+
+    For the CVT gradient ``∇_i F = 2 m_i (z_i - c_i)`` this is
+    ``2 (Σ_i m_i |z_i - c_i|^2)^(1/2)``: twice the square root of the energy a Lloyd step
+    would release with the cells held fixed.  It is the quantity Hateley, Wei & Chen (2015)
+    tabulate, and stop on, as ``||D^{-1} F||`` in their quasi-Newton rows: there their
+    ``||F|| / ||D^{-1} F||`` columns are in the ratio ``sqrt(m)`` (0.0752 for ρ = 1 in the
+    octagon, where every m ≈ 5.65e-3), not ``m`` as in their Lloyd rows.  Cells of zero mass
+    contribute 0.
+    """
+    m = np.asarray(evaluation.moments.mass, dtype=float)
+    g = np.asarray(evaluation.gradient, dtype=float)
+    w = np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+    return float(np.sqrt(np.einsum("ij,ij,i->", g, g, w)))
 
 
 @dataclass
@@ -100,11 +118,13 @@ class StopRule:
     ----------
     tol : float
         Tolerance on ``criterion``.
-    criterion : {"r_rms", "r_max", "grad_scaled", "grad_norm"}
+    criterion : {"r_rms", "r_max", "grad_scaled", "grad_sqrt_scaled", "grad_norm"}
         Which residual is compared with ``tol``: the centroidal residuals (dimensionless),
-        Hateley et al.'s mass-scaled gradient ``||D^{-1} ∇F||`` (length units) or Liu et al.'s
-        plain gradient norm ``||∇F||`` (:func:`grad_norm`; energy / length units, so its
-        tolerance depends on the domain's size and density).
+        Hateley et al.'s mass-scaled gradient ``||D^{-1} ∇F||`` (length units), its square-root
+        scaling ``||D^{-1/2} ∇F||`` (:func:`grad_sqrt_scaled`, what Hateley et al.'s 2-D
+        quasi-Newton rows stop on), or Liu et al.'s plain gradient norm ``||∇F||``
+        (:func:`grad_norm`; energy / length units, so its tolerance depends on the domain's
+        size and density).
     max_evals : int
         Cap on Voronoi evaluations.
     max_iter : int or None
@@ -130,4 +150,6 @@ class StopRule:
         """The criterion's value for an :class:`sphcvt.tessellation.evaluation.Evaluation`."""
         if self.criterion == "grad_norm":
             return grad_norm(evaluation)
+        if self.criterion == "grad_sqrt_scaled":
+            return grad_sqrt_scaled(evaluation)
         return float(getattr(evaluation, self.criterion))
