@@ -109,3 +109,15 @@ def test_refinement_adds_points_along_the_boundary(patch):
     ml = sphcvt.multilevel(120, None, surface=patch, levels=1,
                            stop=StopRule(tol=1e-4, max_evals=200), rng=7)
     assert len(ml.points) == 120 and ml.converged
+
+
+def test_default_resolution_gets_energies_right_to_1e_5():
+    """The issue's target: energies within 1e-5 (relative) of a much finer evaluation."""
+    from sphcvt.surfaces.developable import DEFAULT_RESOLUTION, DevelopableSurface
+
+    z = DevelopableSurface().sample(64, "exp20x2", 2)
+    for density in (None, "exp20x2"):
+        default = DevelopableSurface().evaluate(z, density).energy
+        fine = DevelopableSurface(resolution=DEFAULT_RESOLUTION / 4).evaluate(
+            z, density, degree=6).energy
+        assert abs(default / fine - 1) < 1e-5

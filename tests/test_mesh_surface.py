@@ -89,6 +89,25 @@ def test_bad_meshes_are_refused_with_a_clear_error(case, needle):
         TriangleMesh(v, t)
 
 
+@pytest.mark.parametrize("suffix", [".ply", ".vtk", ".obj", ".stl", ".off"])
+def test_unparsable_mesh_files_are_an_input_error(tmp_path, suffix):
+    # meshio calls sys.exit for some files it cannot parse (PLY, VTK): that must not end
+    # the caller's process, and the command line must exit 2 naming the flag
+    import subprocess
+    import sys
+
+    from sphcvt.errors import InputError
+
+    path = tmp_path / f"junk{suffix}"
+    path.write_text("garbage\n")
+    with pytest.raises(InputError, match="could not be read|no triangles|points"):
+        TriangleMesh.read(path)
+    proc = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "-n", "20", "--surface",
+                           f"mesh:{path}"], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "--surface" in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_a_real_non_manifold_file_is_refused():
     with pytest.raises(ValueError, match="not a 2-manifold"):
         TriangleMesh.read(pyvista_example("airplane.ply"))

@@ -262,6 +262,10 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_dask_arguments(args)
 
 
+#: points at which --density is probed for being positive somewhere on the surface
+PROBE_POINTS = 65536
+
+
 def _density_argument(spec: str, surface):
     """``--density`` as a Density, refused (naming the flag) when unknown or zero on the whole
     surface."""
@@ -270,10 +274,11 @@ def _density_argument(spec: str, surface):
     try:
         density = as_density(spec)
         if not density.is_constant:
-            values = density(surface.probe_points(4096))
+            values = density(surface.probe_points(PROBE_POINTS))
             if not (values > 0).any():
-                raise InputError(f"{spec!r} vanishes on the whole surface (zero at all "
-                                 f"{len(values)} probe points)")
+                raise InputError(f"{spec!r} is zero at all {len(values)} probe points spread "
+                                 "over the surface: it must be positive on a region the "
+                                 "cells can resolve")
     except InputError as exc:
         raise InputError(f"--density: {exc}") from None
     return density

@@ -11,11 +11,14 @@ from ._common import (add_force_argument, add_parser, check_float, load_points, 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_parser(
-        sub, "voronoi", help="Voronoi diagram of points on a sphere; print a summary",
-        description="Build the spherical Voronoi diagram of POINTS and print a summary "
-        "(n_cells, n_vertices, n_edges, area_total, area_min, area_max, seconds).  Points off "
-        "the sphere by at most 1e-6 (relative; e.g. rounded coordinates) are projected onto "
-        "it with a warning, as scipy's SphericalVoronoi accepts them.",
+        sub, "voronoi", help="Voronoi diagram of points on a surface; print a summary",
+        description="Build the Voronoi diagram of POINTS on the sphere (default) or, with "
+        "--surface, the restricted Voronoi diagram on a torus, the developable surface or a "
+        "triangle mesh, and print a summary (sphere: n_cells, n_vertices, n_edges, "
+        "area_total, area_min, area_max, seconds; other surfaces: cells, pieces, cells of "
+        "several components, areas).  Points off the sphere by at most 1e-6 (relative; e.g. "
+        "rounded coordinates) are projected onto it with a warning, as scipy's "
+        "SphericalVoronoi accepts them.",
         example="sphcvt voronoi points.npy --json")
     p.add_argument("points", metavar="POINTS",
                    help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w])")

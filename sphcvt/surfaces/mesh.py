@@ -209,14 +209,23 @@ class TriangleMesh(EmbeddedSurface):
         p = os.fspath(path)
         if not os.path.exists(p):
             raise FileNotFoundError(f"mesh file {p!r} does not exist")
+        import contextlib
+        import io
         import warnings
 
+        said = io.StringIO()  # meshio prints its complaints; they go into our message
         try:
-            with warnings.catch_warnings():  # meshio's STL sniffing overflows on ASCII files
-                warnings.simplefilter("ignore", RuntimeWarning)
+            with warnings.catch_warnings(), contextlib.redirect_stdout(said), \
+                    contextlib.redirect_stderr(said):
+                warnings.simplefilter("ignore", RuntimeWarning)  # STL sniffing of ASCII files
                 m = meshio.read(p)
-        except Exception as exc:  # meshio raises many types for unreadable files
-            raise InputError(f"mesh file {p!r} could not be read: {exc}") from None
+        except (Exception, SystemExit) as exc:  # meshio raises many types for unreadable
+            # files, and calls sys.exit for some (a PLY or VTK file it cannot parse)
+            why = " ".join(said.getvalue().split())
+            if not isinstance(exc, SystemExit):
+                why = f"{why} {exc}".strip()
+            raise InputError(f"mesh file {p!r} could not be read: "
+                             f"{why or type(exc).__name__}") from None
         pts = np.asarray(m.points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] not in (2, 3):
             raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
