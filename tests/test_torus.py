@@ -177,3 +177,25 @@ def test_macqueen_batches_match_the_sample_by_sample_algorithm(torus):
         energies[spi] = res.energy
     assert energies[30] == pytest.approx(energies[1], rel=0.05)
     assert stop.max_evals == 2
+
+
+def test_ccvt_over_monte_carlo_energy_is_one_half():
+    """Figs. 4.2-4.3's energy ratio, against independent mathematics: N uniform points on a
+    surface of area A have E[E_MC] = A^2 / (π (N + 1)) (the squared distance to the nearest
+    of N points), an optimal quantiser E ≈ 2 G A^2 / N with the hexagon's G = 5 / (36 √3)
+    (Fejes Tóth), so CCVT / Monte Carlo -> 5 π / (18 √3) = 0.5038.  Measured at N = 256 on
+    the torus (no boundary): Monte Carlo mean 0.3 % from the first, CCVT 0.6 % above the
+    second, ratio 0.508."""
+    from sphcvt.optimize import StopRule
+
+    torus = Torus(1.0, 0.3)
+    n, area = 256, 4 * np.pi**2 * 1.0 * 0.3
+    mc = [torus.evaluate(torus.sample(n, None, np.random.default_rng(s))).energy
+          for s in range(20)]
+    assert np.mean(mc) == pytest.approx(area**2 / (np.pi * (n + 1)), rel=0.03)  # 1 % sd
+    res = sphcvt.lbfgs(torus.sample(n, None, np.random.default_rng(2003)), None,
+                       surface=torus, stop=StopRule(tol=1e-5, max_evals=2000))
+    assert res.converged
+    hexagonal = 2 * 5 / (36 * np.sqrt(3)) * area**2 / n
+    assert 0.995 * hexagonal < res.energy < 1.03 * hexagonal
+    assert res.energy / np.mean(mc) == pytest.approx(5 * np.pi / (18 * np.sqrt(3)), abs=0.02)
