@@ -67,3 +67,33 @@ def test_sphere_default_is_the_previous_step_rule():
     assert a.info["initial_step"] == "previous"
     np.testing.assert_array_equal(a.points, b.points)
     assert a.evaluations == b.evaluations
+
+
+def test_conjugacy_rules():
+    # Hateley et al. Table 4's problem (Liu's density in the hexagon), 300 generators: every
+    # rule converges, they are different methods, and the default PR+ is unchanged by the
+    # option; an unknown rule is an InputError naming the option
+    import sphcvt
+    from sphcvt.errors import InputError
+    from sphcvt.optimize import StopRule, run
+
+    hexagon = sphcvt.Polygon.regular(6, 2.0)
+
+    def rho(x):
+        return (np.exp(-20.0 * (x[:, 0] ** 2 + x[:, 1] ** 2))
+                + 0.05 * np.sin(np.pi * x[:, 0]) ** 2 * np.sin(np.pi * x[:, 1]) ** 2)
+
+    z = hexagon.sample(300, rho, np.random.default_rng(1))
+    stop = StopRule(tol=1e-6, criterion="grad_sqrt_scaled", max_evals=3000)
+    out = {}
+    for beta in (None, "pr+", "pr", "hs+"):
+        kw = {} if beta is None else {"beta": beta}
+        res = run("pnlcg", z, rho, surface=hexagon, degree=8, stop=stop, update_every=1,
+                  **kw)
+        assert res.converged and res.info.get("beta", "pr+") == (beta or "pr+")
+        out[beta] = res
+    np.testing.assert_array_equal(out[None].points, out["pr+"].points)
+    assert out["pr"].evaluations != out["pr+"].evaluations
+    assert out["hs+"].evaluations != out["pr+"].evaluations
+    with pytest.raises(InputError, match="beta"):
+        run("pnlcg", z, rho, surface=hexagon, beta="dy")

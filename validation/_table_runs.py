@@ -186,7 +186,7 @@ def _log_run(log, table, k, total, rec, t0):
     log(f"  [{table} {k}/{total}, {time.perf_counter() - t0:.0f} s] {c['label']} seed "
         f"{c.get('seed', 0)}: {rec['iterations']} it, {rec['evaluations']} evals, "
         f"E = {rec['energy']:.8g}, {c['stop']['criterion']} = "
-        f"{rec['grad_norm' if c['stop']['criterion'] == 'grad_norm' else 'grad_scaled']:.3g}, "
+        f"{rec.get(c['stop']['criterion'], float('nan')):.3g}, "
         f"{rec['seconds']:.0f} s")
 
 

@@ -145,6 +145,11 @@ def one_d_cases(table: str, methods) -> list[dict]:
 EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
 
 
+#: conjugacy rule of the NLCG rows (``--nlcg-beta``): sphcvt's default PR+; "pr" is the
+#: paper's stated β^PR unclipped; "hs+" Hestenes-Stiefel (see sphcvt.optimize.nlcg.pnlcg)
+NLCG_BETA = {"beta": "pr+"}
+
+
 def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list[dict]:
     surf, dens, degree = TWO_D[table]
     out = []
@@ -152,8 +157,12 @@ def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list
         method, options = TWO_D_METHODS[label]
         if label != "Lloyd":
             options = {**options, **EXTRA_OPTIONS.get(table, {})}
+        row = label
+        if method == "pnlcg" and NLCG_BETA["beta"] != "pr+":
+            options = {**options, "beta": NLCG_BETA["beta"]}
+            row = f"{label} [{NLCG_BETA['beta']}]"
         k = lloyd_runs if label == "Lloyd" else runs
-        out += [{"label": f"{table}:{label}", "surface": surf, "density": dens,
+        out += [{"label": f"{table}:{row}", "surface": surf, "density": dens,
                  "degree": degree, "start": {"kind": "random", "n": n}, "seed": seed,
                  "method": method, "options": options,
                  "stop": LLOYD_STOP if label == "Lloyd" else STOP_2D} for seed in range(k)]
@@ -238,7 +247,8 @@ def summarize_2d(table: str, recs: list[dict]) -> dict:
     by = {}
     for r in recs:
         by.setdefault(r["case"]["label"].split(":", 1)[1], []).append(r)
-    rows = [summary_row(label, rs, PUBLISHED[table].get(label)) for label, rs in by.items()]
+    rows = [summary_row(label, rs, PUBLISHED[table].get(label.split(" [")[0]))
+            for label, rs in by.items()]
     surf, dens, _ = TWO_D.get(table, ("hexagon", "liu_hexagon", 10))
     return {"problem": f"{surf}, rho = {dens}", "rows": rows}
 
@@ -319,7 +329,7 @@ def print_table(t: str, tab: dict) -> None:
         return
     print(f"{'method':26s} {'runs':>4s} {'iters':>7s} {'(pub)':>7s} {'nFeval':>7s} "
           f"{'(pub)':>7s} {'ratio':>6s} {'E':>11s} {'(pub)':>11s} {'dE %':>7s} "
-          f"{'||D^-1 F||':>10s}")
+          f"{'||D^-1 F||':>10s} {'||D^-½ F||':>10s}")
     if t == "6":
         print(f"(Table 6: the published column is nFeval = their iterations; "
               f"E at n = {TABLE_6_FINE_N}: ours times n / {TABLE_6_FINE_N})")
@@ -330,7 +340,8 @@ def print_table(t: str, tab: dict) -> None:
         print(f"{r['method']:26s} {r['runs']:4d} {r['iterations']:7.1f} {pit:7.1f} "
               f"{r['evaluations']:7.1f} {pnf:7.1f} {r.get('evaluations_ratio', np.nan):6.2f} "
               f"{r['energy']:11.5e} {pe:11.5e} {100 * r.get('energy_rel_diff', np.nan):7.2f} "
-              f"{r.get('grad_scaled', np.nan):10.3e}"
+              f"{r.get('grad_scaled', np.nan):10.3e} "
+              f"{r.get('grad_sqrt_scaled') or np.nan:10.3e}"
               + (f"  n {r['n']:.0f}, it/pub {r.get('iterations_ratio', np.nan):.2f}, "
                  f"E at n_pub {100 * r.get('energy_at_published_n_rel_diff', np.nan):+.2f} %"
                  if t == "6" else ""))
@@ -387,8 +398,11 @@ def main(argv=None) -> int:
                     choices=["grad_sqrt_scaled", "grad_scaled"],
                     help="stopping rule of the 2-D tables (default: the one their columns "
                          "imply, ||D^-1/2 F|| < 1e-6; grad_scaled: ||D^-1 F|| as labelled)")
+    ap.add_argument("--nlcg-beta", default="pr+", choices=["pr+", "pr", "hs+"],
+                    help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-5")
     args = ap.parse_args(argv)
     STOP_2D["criterion"] = args.criterion
+    NLCG_BETA["beta"] = args.nlcg_beta
     LEVELS[:] = [L for L in LEVELS if L in args.levels]
     lloyd_runs = args.lloyd_runs or args.runs
     tables = {}

@@ -50,6 +50,7 @@ __all__ = ["pnlcg"]
 
 PRECONDITIONERS = ("laplacian", "hessian", "mass", "none")
 INITIAL_STEPS = ("auto", "hessian", "previous")
+BETAS = ("pr+", "pr", "hs+")
 
 
 def _initial_step_rule(initial_step: str, surface) -> str:
@@ -74,8 +75,8 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
           preconditioner: str = "laplacian", update_every: int = 20, shift: float = 1.0,
           solver: str | None = None, cycles: int = 1, c1: float = 1e-4, c2: float | None = None,
           max_linesearch: int = 20, energy_tol: float = 0.0, repair: bool = True,
-          initial_step: str = "auto") -> CCVTResult:
-    """Preconditioned nonlinear CG (PR+) for a constrained CVT on a surface.
+          initial_step: str = "auto", beta: str = "pr+") -> CCVTResult:
+    """Preconditioned nonlinear CG (PR+ by default) for a constrained CVT on a surface.
 
     Parameters
     ----------
@@ -95,6 +96,13 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         First trial step of each line search (module notes): Hateley et al.'s Hessian-based
         ``α⁰`` or Nocedal & Wright's from the previous step; ``"auto"``: the Hessian's on
         polygons and intervals, the previous step's elsewhere.
+    beta : {"pr+", "pr", "hs+"}
+        The conjugacy coefficient, with ``y = g_k - g_{k-1}`` (transported) and ``A`` the
+        preconditioner: Polak-Ribière ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``
+        clipped at 0 (``"pr+"``) or not (``"pr"``, Hateley et al.'s stated choice), or
+        Hestenes-Stiefel ``g_k^T A_k^{-1} y / p_{k-1}^T y`` clipped at 0 (``"hs+"``).  A
+        direction that is not a descent direction is replaced by the preconditioned gradient
+        whichever the rule.
 
     Returns
     -------
@@ -106,6 +114,8 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
     if preconditioner not in PRECONDITIONERS:
         raise InputError(f"preconditioner must be one of {PRECONDITIONERS}, "
                          f"got {preconditioner!r}")
+    if beta not in BETAS:
+        raise InputError(f"beta must be one of {BETAS}, got {beta!r}")
     laplacian = None
     if preconditioner in ("laplacian", "hessian"):
         laplacian = {"every": update_every, "shift": shift, "solver": solver, "cycles": cycles,
@@ -122,7 +132,9 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
                         checkpoint_seconds=checkpoint_seconds, resume=resume, c1=c1, c2=c2,
                         max_linesearch=max_linesearch, energy_tol=energy_tol,
                         evaluator_options=_repair_option(common, repair),
-                        options={"preconditioner": preconditioner, "initial_step": rule},
+                        # beta only when not the default: older checkpoints stay valid
+                        options={"preconditioner": preconditioner, "initial_step": rule,
+                                 **({} if beta == "pr+" else {"beta": beta})},
                         laplacian=laplacian,
                         counters=("restarts", "first_trial_accepted", "hessian_steps"))
     tangent = run.surface.tangent
@@ -162,11 +174,15 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             x = precondition(g)
             restart = p_prev is None
             if not restart:
-                gp = tangent(ev.points, g_prev)
-                den = -inner(g_prev, x_prev)
-                beta = max(0.0, -inner(x, g - gp) / den) if den > 0 else 0.0
-                p = x + beta * tangent(ev.points, p_prev)
-                restart = beta == 0.0
+                y = g - tangent(ev.points, g_prev)
+                pp = tangent(ev.points, p_prev)
+                # -x = A_k^{-1} g_k; the previous step's -x_prev = A_{k-1}^{-1} g_{k-1}
+                den = inner(pp, y) if beta == "hs+" else -inner(g_prev, x_prev)
+                b = -inner(x, y) / den if den > 0 else 0.0
+                if beta != "pr":
+                    b = max(0.0, b)
+                p = x + b * pp
+                restart = b == 0.0
             else:
                 p = x
             dphi0 = inner(g, p)
@@ -206,5 +222,6 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             run.accept(new)
             run.commit({"alpha_prev": alpha_prev, "dphi_prev": dphi_prev},
                        {"p_prev": p_prev, "g_prev": g_prev, "x_prev": x_prev})
-    return run.result(message, {"preconditioner": preconditioner, "initial_step": rule},
+    return run.result(message, {"preconditioner": preconditioner, "initial_step": rule,
+                                "beta": beta},
                       preconditioner_key="laplacian")
