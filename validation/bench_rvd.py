@@ -87,30 +87,27 @@ def one(sites: int, triangles: int, repeats: int) -> dict:
 
 
 def lbfgs_torus(sites: int, tol: float) -> dict:
+    """L-BFGS on the torus from a uniform random start: to Liu et al.'s ``||∇F|| <= tol``
+    (criterion ``grad_norm``; the default memory 7 and memory 20) and to the stricter
+    ``||D^{-1} ∇F|| <= tol``.  Each run stops on its own criterion (no callback: one that
+    watches every iteration costs ~20 % of the run in reordered evaluations)."""
     import sphcvt
     from sphcvt.optimize import StopRule
 
     T = sphcvt.Torus()
     z0 = T.sample(sites, None, 3)
-    marks = {}
-    t0 = time.perf_counter()
-
-    def callback(it, ev):
-        g = float(np.linalg.norm(ev.gradient))
-        if "liu" not in marks and g <= tol:
-            marks["liu"] = {"iterations": it, "seconds": time.perf_counter() - t0,
-                            "grad_norm": g, "r_rms": ev.r_rms, "energy": ev.energy}
-        return False
-
-    res = sphcvt.lbfgs(z0, None, surface=T, callback=callback,
-                       stop=StopRule(tol=tol, criterion="grad_scaled", max_evals=6000), rng=3)
-    wall = time.perf_counter() - t0
-    return {"sites": sites, "to_liu_grad_norm_1e-6": marks.get("liu"),
-            "to_grad_scaled_1e-6": {"converged": res.converged, "iterations": res.iterations,
-                                    "evaluations": res.evaluations, "seconds": wall,
-                                    "grad_scaled": res.grad_scaled, "r_rms": res.r_rms,
-                                    "energy": res.energy, "message": res.message,
-                                    "line_search": res.info["line_search"]}}
+    out = {"sites": sites}
+    for key, criterion, memory in (("to_liu_grad_norm", "grad_norm", 7),
+                                   ("to_liu_grad_norm_memory_20", "grad_norm", 20),
+                                   ("to_grad_scaled", "grad_scaled", 7)):
+        t0 = time.perf_counter()
+        res = sphcvt.lbfgs(z0, None, surface=T, memory=memory, rng=3,
+                           stop=StopRule(tol=tol, criterion=criterion, max_evals=6000))
+        out[key] = {"memory": memory, "converged": res.converged,
+                    "iterations": res.iterations, "evaluations": res.evaluations,
+                    "seconds": time.perf_counter() - t0, "grad_scaled": res.grad_scaled,
+                    "r_rms": res.r_rms, "energy": res.energy, "message": res.message}
+    return out
 
 
 def main() -> None:
