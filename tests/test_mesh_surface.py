@@ -185,3 +185,48 @@ def test_triangles_indexing_missing_vertices_are_refused_with_the_file(tmp_path)
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 99999999999\n")
     with pytest.raises(InputError, match=r"bad\.obj.*refers to a vertex outside 0\.\.3"):
         sphcvt.TriangleMesh.read(p)
+
+
+def test_kink_stationary_generators_on_a_ridge():
+    # a roof: two rectangles meeting in a ridge along the z axis (slopes -0.2).  A generator
+    # on the ridge whose mass centroid lies above it has the ridge point as its closest
+    # point (the feet on both planes fall beyond the ridge): it is its own constrained
+    # centroid (Theorem 2.1) although one triangle's tangent gradient says "move"; with the
+    # centroid below the ridge the closest point lies on a face, and it is not
+    V = np.array([[-1, -0.2, 0], [0, 0, 0], [1, -0.2, 0], [-1, -0.2, 1], [0, 0, 1],
+                  [1, -0.2, 1]], float)
+    roof = TriangleMesh(V, np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]))
+    z = np.array([[0.0, 0.0, 0.5], [-0.5, -0.1, 0.3]])
+    assert list(roof.on_features(z)) == [True, False]
+    mass = np.array([0.1, 0.1])
+    for height, expected in ((0.05, True), (-0.05, False)):
+        c = np.array([[0.0, height, 0.5], [-0.5, -0.1 + height, 0.3]])
+        M = mass[:, None] * c
+        grad = roof.tangent(z, 2.0 * (mass[:, None] * z - M))
+        assert np.linalg.norm(grad[0]) > 1e-3
+        flags = roof.kink_stationary(z, M, mass, grad)
+        assert flags[0] == expected and not flags[1]
+        if expected:
+            np.testing.assert_allclose(roof.project(c[:1]), z[:1], atol=1e-12)
+
+
+def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance():
+    # pyvista's hex nut (sharp creases): 1,000 sites.  Without the constrained Lloyd moves
+    # of generators stuck on the wrong side of a crease (LineSearchRun.centroid_jump) and the
+    # zero gradient of generators at their own constrained centroid on a crease, P-L-BFGS
+    # stopped at r_rms 2.9e-3 (r_max 0.067) with failed line searches (measured
+    # 2026-12-24); now it converges
+    from sphcvt.optimize import StopRule, run
+
+    nut = TriangleMesh.read(pyvista_example("nut.ply"))
+    z = nut.sample(1000, None, np.random.default_rng(1))
+    res = run("plbfgs", z, None, surface=nut, stop=StopRule(tol=1e-5, max_evals=2500))
+    assert res.converged and res.r_rms <= 1e-5 and res.r_max < 1e-3
+    assert res.info["line_search"].get("jumped_generators", 0) > 0
+    ev = nut.evaluate(res.points)
+    assert ev.r_rms <= 1e-5
+    # the evaluator's gradient is the tangent gradient, zero where kink_stationary says so
+    m, M = ev.moments.mass, ev.moments.first_moment
+    raw = nut.tangent(ev.points, 2.0 * (m[:, None] * ev.points - M))
+    flags = nut.kink_stationary(ev.points, M, m, raw)
+    np.testing.assert_array_equal(ev.gradient, np.where(flags[:, None], 0.0, raw))

@@ -10,9 +10,18 @@ import numpy as np
 
 from .._validate import positive_float, positive_int
 from ..errors import InputError
+from ..surfaces.sphere import Sphere
 from ._run import Run
 from .linesearch import strong_wolfe
 from .preconditioners import PreconditionerCache
+
+#: how often (iterations) line-search methods look for generators stuck away from their
+#: constrained centroids (:meth:`LineSearchRun.centroid_jump`), and the residual that counts
+JUMP_EVERY = 10
+JUMP_RESIDUAL = 1e-3
+#: constrained Lloyd steps a line-search method may take after failed line searches (off the
+#: sphere), so that a run that cannot make progress still ends
+MAX_LLOYD_RECOVERIES = 200
 
 __all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
 
@@ -86,11 +95,54 @@ class LineSearchRun(Run):
                 self.pre.restore(state["pre"], arrays, self.n)
 
     def running(self) -> bool:
-        """As :meth:`Run.running`; also refreshes the preconditioner when it is due."""
+        """As :meth:`Run.running`; also refreshes the preconditioner when it is due, and every
+        :data:`JUMP_EVERY` iterations moves generators stuck away from their constrained
+        centroids to them (:meth:`centroid_jump`)."""
         if not super().running():
             return False
+        if (self.iterations and self.iterations % JUMP_EVERY == 0
+                and not isinstance(self.surface, Sphere) and self.centroid_jump()):
+            if not super().running():
+                return False
         if self.pre is not None:
             self.pre.refresh(self.ev, self.iterations)
+        return True
+
+    def centroid_jump(self) -> bool:
+        """A constrained Lloyd step (Du, Gunzburger & Ju 2003, Theorem 2.1: ``z_i <- proj(c_i)``,
+        the closest point of the surface to the mass centroid) for the generators whose
+        tangent gradient says "stationary" while they are far from their constrained
+        centroids: residual ``r_i > JUMP_RESIDUAL`` and ``|z_i - proj(c_i)|`` more than
+        ten times ``|∇_i F| / (2 m_i)``.
+
+        On a smooth surface the two agree to first order and this never happens; on a
+        triangle mesh with creases the distance from ``c_i`` to the surface can have a local
+        minimum on one face while its closest point lies on the other: the generator sits at
+        the local one, a stationary point that gradient steps cannot leave and that is not
+        a constrained CVT.  With the cells held fixed the step lowers each moved cell's
+        energy by ``m_i (|z_i - c_i|^2 - |proj(c_i) - c_i|^2)``; it is taken (one evaluation,
+        one iteration) only if the new diagram's energy is lower too.  Returns whether it was
+        taken."""
+        ev = self.ev
+        m = ev.moments.mass
+        r = ev.residuals
+        if not (r > JUMP_RESIDUAL).any():
+            return False
+        target = ev.moments.constrained_centroid
+        apart = np.linalg.norm(ev.points - target, axis=1)
+        along = np.linalg.norm(ev.gradient, axis=1) / (2.0 * np.where(m > 0, m, np.inf))
+        stuck = (r > JUMP_RESIDUAL) & (apart > 10.0 * along) & (m > 0)
+        if not stuck.any() or not self.budget_left():
+            return False
+        z = ev.points.copy()
+        z[stuck] = target[stuck]
+        new = self.evaluate(self.surface.validate_points(z, check_duplicates=False))
+        self.ls["centroid_jump_tries"] = self.ls.get("centroid_jump_tries", 0) + 1
+        if not new.energy < ev.energy - ev.energy_noise:
+            return False
+        self.ls["centroid_jumps"] = self.ls.get("centroid_jumps", 0) + 1
+        self.ls["jumped_generators"] = self.ls.get("jumped_generators", 0) + int(stuck.sum())
+        self.accept(new)
         return True
 
     def precondition(self, g: np.ndarray) -> np.ndarray:
@@ -118,12 +170,34 @@ class LineSearchRun(Run):
     def recover(self) -> bool:
         """After a failed line search with no quasi-Newton memory to drop: raise an
         automatically chosen quadrature degree (the energy and gradient may disagree at this
-        accuracy) and go on; False when nothing is left to try."""
-        if self.rho.is_constant or not self.budget_left() or not self.raise_degree():
+        accuracy) and go on; off the sphere, else take one constrained Lloyd step
+        (:meth:`lloyd_step`: on a creased mesh the energy along a retracted line can be
+        non-smooth where a line search needs it smooth); False when nothing is left to try."""
+        if not self.budget_left():
             return False
-        self.ls["degree_raised"] += 1
+        if not self.rho.is_constant and self.raise_degree():
+            self.ls["degree_raised"] += 1
+        elif isinstance(self.surface, Sphere) or not self.lloyd_step():
+            return False
         if self.pre is not None:
             self.pre.refresh(self.ev, self.iterations, force=True)
+        return True
+
+    def lloyd_step(self) -> bool:
+        """Every generator to its constrained centroid (one evaluation, one iteration), taken
+        if the energy falls (with the cells held fixed it cannot rise); at most
+        :data:`MAX_LLOYD_RECOVERIES` times in a run."""
+        if self.ls.get("lloyd_step_tries", 0) >= MAX_LLOYD_RECOVERIES:
+            return False
+        ev = self.ev
+        z = self.surface.validate_points(ev.moments.constrained_centroid,
+                                         check_duplicates=False)
+        new = self.evaluate(z)
+        self.ls["lloyd_step_tries"] = self.ls.get("lloyd_step_tries", 0) + 1
+        if not new.energy < ev.energy - ev.energy_noise:
+            return False
+        self.ls["lloyd_steps"] = self.ls.get("lloyd_steps", 0) + 1
+        self.accept(new)
         return True
 
     def failure_message(self) -> str:

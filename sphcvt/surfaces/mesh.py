@@ -138,6 +138,26 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
     return np.ascontiguousarray(V), np.ascontiguousarray(T), info
 
 
+#: barycentric coordinate below which a point counts as lying on its triangle's edge or vertex
+#: (closest-point projections land there to rounding, ~1e-16)
+FEATURE_BARYCENTRIC = 1e-9
+
+
+def _barycentric(p, a, b, c) -> np.ndarray:
+    """(m, 3) barycentric coordinates of points ``p`` in the triangles ``(a, b, c)``."""
+    v0, v1, v2 = b - a, c - a, p - a
+    d00 = np.einsum("ij,ij->i", v0, v0)
+    d01 = np.einsum("ij,ij->i", v0, v1)
+    d11 = np.einsum("ij,ij->i", v1, v1)
+    d20 = np.einsum("ij,ij->i", v2, v0)
+    d21 = np.einsum("ij,ij->i", v2, v1)
+    den = d00 * d11 - d01 * d01
+    den = np.where(den > 0, den, 1.0)
+    l1 = (d11 * d20 - d01 * d21) / den
+    l2 = (d00 * d21 - d01 * d20) / den
+    return np.column_stack([1.0 - l1 - l2, l1, l2])
+
+
 class TriangleMesh(EmbeddedSurface):
     """A triangulated 2-manifold in R^3, closed or with boundary.
 
@@ -330,6 +350,37 @@ class TriangleMesh(EmbeddedSurface):
     def normals_at(self, points: np.ndarray) -> np.ndarray:
         """(m, 3) float: the unit normal of the triangle each point lies on."""
         return self.rvd_mesh().normals[self.locate(points)]
+
+    def on_features(self, points: np.ndarray) -> np.ndarray:
+        """(m,) bool: points on an edge or a vertex of their triangle (a barycentric
+        coordinate below :data:`FEATURE_BARYCENTRIC`), where closest-point projections of
+        points beyond a crease land."""
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        T = self.triangles[self.locate(pts)]
+        V = self.vertices
+        lam = _barycentric(pts, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
+        return (lam < FEATURE_BARYCENTRIC).any(axis=1)
+
+    def kink_stationary(self, points: np.ndarray, first_moment: np.ndarray,
+                        mass: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """(m,) bool: generators on an edge or vertex that are their own constrained centroid
+        (``|z_i - proj(c_i)|`` below 1 % of ``|∇_i F| / (2 m_i)``).
+
+        At a crease the tangent gradient of one triangle is no descent direction: ``c_i - z_i``
+        lies in the normal cone of the edge or vertex, every move along the surface raises
+        the energy, and by Theorem 2.1 the generator is where a constrained CVT wants it.
+        The evaluators report a zero gradient for these generators (a gradient step would
+        only be projected back onto the crease)."""
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros(len(pts), dtype=bool)
+        feat = np.flatnonzero(self.on_features(pts) & (mass > 0))
+        if len(feat) == 0:
+            return out
+        c = first_moment[feat] / mass[feat, None]
+        apart = np.linalg.norm(pts[feat] - self.project(c), axis=1)
+        along = np.linalg.norm(gradient[feat], axis=1) / (2.0 * mass[feat])
+        out[feat] = apart < 1e-2 * along
+        return out
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the normal of the triangle under each point."""
