@@ -187,46 +187,57 @@ def test_triangles_indexing_missing_vertices_are_refused_with_the_file(tmp_path)
         sphcvt.TriangleMesh.read(p)
 
 
-def test_kink_stationary_generators_on_a_ridge():
+def test_generators_held_on_a_ridge():
     # a roof: two rectangles meeting in a ridge along the z axis (slopes -0.2).  A generator
-    # on the ridge whose mass centroid lies above it has the ridge point as its closest
-    # point (the feet on both planes fall beyond the ridge): it is its own constrained
-    # centroid (Theorem 2.1) although one triangle's tangent gradient says "move"; with the
-    # centroid below the ridge the closest point lies on a face, and it is not
+    # on the ridge whose mass centroid lies above it has its closest point on the ridge (the
+    # feet on both planes fall beyond it): it is held there, and its gradient is the part
+    # along the ridge, 2 m (z - proj(c))·e.  With the centroid below the ridge the closest
+    # point lies on a face and the gradient is left alone; so is a generator on a face
     V = np.array([[-1, -0.2, 0], [0, 0, 0], [1, -0.2, 0], [-1, -0.2, 1], [0, 0, 1],
                   [1, -0.2, 1]], float)
     roof = TriangleMesh(V, np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]))
+    assert roof.creased
     z = np.array([[0.0, 0.0, 0.5], [-0.5, -0.1, 0.3]])
     assert list(roof.on_features(z)) == [True, False]
     mass = np.array([0.1, 0.1])
-    for height, expected in ((0.05, True), (-0.05, False)):
-        c = np.array([[0.0, height, 0.5], [-0.5, -0.1 + height, 0.3]])
+    e = np.array([0.0, 0.0, 1.0])
+    for height, shift, held in ((0.05, 0.0, True), (0.05, 9e-5, True), (-0.05, 0.0, False)):
+        c = np.array([[0.0, height, 0.5 + shift], [-0.5, -0.1 + height, 0.3]])
         M = mass[:, None] * c
-        grad = roof.tangent(z, 2.0 * (mass[:, None] * z - M))
-        assert np.linalg.norm(grad[0]) > 1e-3
-        flags = roof.kink_stationary(z, M, mass, grad)
-        assert flags[0] == expected and not flags[1]
-        if expected:
-            np.testing.assert_allclose(roof.project(c[:1]), z[:1], atol=1e-12)
+        raw = roof.tangent(z, 2.0 * (mass[:, None] * z - M))
+        assert np.linalg.norm(raw[0]) > 1e-3          # one face's plane says "move across"
+        g = roof.crease_gradient(z, M, mass, raw)
+        np.testing.assert_array_equal(g[1], raw[1])
+        if held:
+            np.testing.assert_allclose(roof.project(c[:1])[0, :2], [0.0, 0.0], atol=1e-12)
+            np.testing.assert_allclose(g[0], 2 * mass[0] * (z[0, 2] - c[0, 2]) * e,
+                                       atol=1e-15)
+        else:
+            np.testing.assert_array_equal(g[0], raw[0])
+    # the evaluator applies it: a flat mesh is not creased and keeps the plain gradient
+    flat = TriangleMesh(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
+                        np.array([[0, 1, 2], [0, 2, 3]]))
+    assert not flat.creased
 
 
-def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance():
-    # pyvista's hex nut (sharp creases): 1,000 sites.  Without the constrained Lloyd moves
-    # of generators stuck on the wrong side of a crease (LineSearchRun.centroid_jump) and the
-    # zero gradient of generators at their own constrained centroid on a crease, P-L-BFGS
-    # stopped at r_rms 2.9e-3 (r_max 0.067) with failed line searches (measured
-    # 2026-12-24); now it converges
+def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch):
+    # pyvista's hex nut (sharp creases): 1,000 sites.  With the crease handling (generators
+    # stuck on the wrong face moved to their constrained centroids, a Lloyd step after a
+    # failed line search, the gradient of generators held on a crease along it) P-L-BFGS
+    # converges; without it, it stops at r_rms ~3e-3 on failed line searches
     from sphcvt.optimize import StopRule, run
 
     nut = TriangleMesh.read(pyvista_example("nut.ply"))
+    assert nut.creased
     z = nut.sample(1000, None, np.random.default_rng(1))
-    res = run("plbfgs", z, None, surface=nut, stop=StopRule(tol=1e-5, max_evals=2500))
+    stop = StopRule(tol=1e-5, max_evals=2500)
+    res = run("plbfgs", z, None, surface=nut, stop=stop)
     assert res.converged and res.r_rms <= 1e-5 and res.r_max < 1e-3
-    assert res.info["line_search"].get("jumped_generators", 0) > 0
-    ev = nut.evaluate(res.points)
-    assert ev.r_rms <= 1e-5
-    # the evaluator's gradient is the tangent gradient, zero where kink_stationary says so
-    m, M = ev.moments.mass, ev.moments.first_moment
-    raw = nut.tangent(ev.points, 2.0 * (m[:, None] * ev.points - M))
-    flags = nut.kink_stationary(ev.points, M, m, raw)
-    np.testing.assert_array_equal(ev.gradient, np.where(flags[:, None], 0.0, raw))
+    ls = res.info["line_search"]
+    assert ls.get("jumped_generators", 0) + ls.get("lloyd_steps", 0) > 0
+    assert nut.evaluate(res.points).r_rms <= 1e-5
+    with monkeypatch.context() as mp:
+        mp.setattr(TriangleMesh, "creased", property(lambda self: False))
+        mp.setattr(TriangleMesh, "crease_gradient", None)
+        bare = run("plbfgs", z, None, surface=nut, stop=stop)
+    assert not bare.converged and bare.r_rms > 1e-3

@@ -5,19 +5,21 @@ The 60-15 km width (``--refine 40,-100,4500,15,60``) with every length multiplie
 ``--scale`` (4: ~32,600 cells, seconds; 1: the real 472,706-cell case, minutes).  The
 cascade is the one ``sphcvt grid`` runs (levels from ``auto_levels``, the default start,
 P-L-BFGS to r_rms 1e-4); a callback counts cells whose Voronoi degree is not 6 every
-``--every`` iterations of the finest level.  The defects of the last coarse level and of the
-result are grouped into connected clusters of non-hexagonal cells (a lone ``5`` or ``7`` is a
+``--every`` iterations of the finest level.  The defects of the finest level's start (the
+refined coarse level) and of the result are grouped into connected clusters of non-hexagonal cells (a lone ``5`` or ``7`` is a
 disclination; ``57`` an adjacent pair, i.e. a dislocation; longer strings are scars).
 
-Measured (2026-12-24, ``--scale 4``): the finest level starts with the coarse level's 258
-defects and ends with 388 after 149 evaluations, the count rising steadily while r_rms stays
-at 2e-4 - 7e-4; the last coarse level's defects are mostly lone 5s (101) and 7s (82), with
-only 15 adjacent 5-7 pairs: splitting the coarse dislocations that midpoint refinement doubles
-(a 5-6-7 string) explicitly does not remove the slow phase (149 -> 142 evaluations, the
-splits' extra defects gone within ten iterations).  The finest level's time is spent growing
+Measured (2026-12-24, ``--scale 4``): the finest level starts with 258 defects and ends with 388 after 149 evaluations, the count rising steadily while r_rms stays
+at 2e-4 - 7e-4.  The refined start's defects are 129 lone 5s, 117 lone 7s and three 5-5-7-7
+clusters: refinement puts a hexagon between the two cells of every adjacent 5-7 pair of the
+coarse level (252 defects, 15 such pairs, measured separately).
+A one-off experiment (not kept as a script) split the coarse dislocations that midpoint
+refinement doubles (a 5-6-7 string) by pushing two fine points of each across the flip that
+separates it (28 splits): 149 -> 142 evaluations, the splits' extra defects gone within ten
+iterations -- not the bottleneck.  The finest level's time is spent growing
 the defect structure (~1.5x as many defects at 4x the cells), not relaxing a fixed one: the
-lone disclinations stay (101 5s; 7s 82 -> 96) while dislocations attach to them and multiply
-(adjacent 5-7 pairs 15 -> 29, 5-5-7 clusters 2 -> 17, 5-7-7 1 -> 10) -- the scars of curved
+result has 101 lone 5s and 96 lone 7s, 29 adjacent 5-7 pairs, 17 5-5-7 and 10 5-7-7
+clusters: dislocations re-form and attach to the disclinations -- the scars of curved
 crystals, whose length grows with the resolution, here screening the effective curvature of
 the width function's transition zone.
 
@@ -85,8 +87,11 @@ def main(argv=None) -> int:
     pts, _ = starting_points(width, coarse_count(n, levels), kind="auto",
                              rng=np.random.default_rng(args.seed))
     history = []
+    start = {}
 
     def count(iteration, evaluation):
+        if iteration == 0:  # the refined last coarse level: its defects
+            start.update(clusters(evaluation))
         if iteration % args.every == 0:
             history.append({"iteration": int(iteration),
                             "defects": int(np.sum(degrees(evaluation) != 6)),
@@ -106,6 +111,9 @@ def main(argv=None) -> int:
     for h in history[:: max(1, len(history) // 20)]:
         print(f"  finest iteration {h['iteration']:4d}: {h['defects']:6d} defects, "
               f"r_rms {h['r_rms']:.2e}")
+    if start:
+        print(f"finest start (the refined coarse level): {start['defects']} defects, clusters "
+              f"{dict(list(start['clusters'].items())[:8])}")
     print(f"result: {final['defects']} defects, degrees {final['degrees']}, clusters "
           f"{dict(list(final['clusters'].items())[:8])}")
     OUT.mkdir(exist_ok=True)
@@ -115,7 +123,7 @@ def main(argv=None) -> int:
                       {"scale": args.scale, "cells": len(res.points), "levels": levels,
                        "evaluations": int(res.evaluations), "seconds": seconds,
                        "level_summaries": res.info["levels"], "finest_history": history,
-                       "result": final})
+                       "finest_start": start, "result": final})
     print("wrote", OUT / "defect_growth.json")
     return 0
 

@@ -10,8 +10,8 @@ import numpy as np
 
 from .._validate import positive_float, positive_int
 from ..errors import InputError
-from ..surfaces.sphere import Sphere
 from ._run import Run
+from .lloyd import lloyd_step
 from .linesearch import strong_wolfe
 from .preconditioners import PreconditionerCache
 
@@ -22,6 +22,12 @@ JUMP_RESIDUAL = 1e-3
 #: constrained Lloyd steps a line-search method may take after failed line searches (off the
 #: sphere), so that a run that cannot make progress still ends
 MAX_LLOYD_RECOVERIES = 200
+
+
+def _creased(surface) -> bool:
+    """Whether the surface has creases (a triangle mesh whose neighbouring triangles are not
+    all coplanar): where the jumps and Lloyd recoveries apply."""
+    return bool(getattr(surface, "creased", False))
 
 __all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
 
@@ -84,6 +90,7 @@ class LineSearchRun(Run):
         self.ls = {"line_searches": 0, "trial_evaluations": 0, "approximate": 0,
                    "failures": 0, "degree_raised": 0, **{k: 0 for k in counters}}
         self.pre = pre
+        self._restart = False
         super().__init__(name, points, density, options=options, **common)
         if pre is not None:
             pre.density = self.rho
@@ -95,18 +102,28 @@ class LineSearchRun(Run):
                 self.pre.restore(state["pre"], arrays, self.n)
 
     def running(self) -> bool:
-        """As :meth:`Run.running`; also refreshes the preconditioner when it is due, and every
-        :data:`JUMP_EVERY` iterations moves generators stuck away from their constrained
-        centroids to them (:meth:`centroid_jump`)."""
+        """As :meth:`Run.running`; also refreshes the preconditioner when it is due, and on a
+        creased surface every :data:`JUMP_EVERY` iterations moves generators stuck away from
+        their constrained centroids to them (:meth:`centroid_jump`; the method's own memory
+        must then be dropped: :meth:`take_restart`)."""
         if not super().running():
             return False
-        if (self.iterations and self.iterations % JUMP_EVERY == 0
-                and not isinstance(self.surface, Sphere) and self.centroid_jump()):
-            if not super().running():
-                return False
+        if (self.iterations and self.iterations % JUMP_EVERY == 0 and _creased(self.surface)
+                and self.ls.get("jump_checked") != self.iterations):
+            self.ls["jump_checked"] = self.iterations  # once per iteration count
+            if self.centroid_jump():
+                if not super().running():
+                    return False
         if self.pre is not None:
-            self.pre.refresh(self.ev, self.iterations)
+            self.pre.refresh(self.ev, self.iterations, force=self._restart)
         return True
+
+    def take_restart(self) -> bool:
+        """Whether the iterate was moved outside a line search since the last call (a
+        centroid jump or a Lloyd step): quasi-Newton pairs and conjugate directions of the
+        old iterate no longer apply."""
+        restart, self._restart = self._restart, False
+        return restart
 
     def centroid_jump(self) -> bool:
         """A constrained Lloyd step (Du, Gunzburger & Ju 2003, Theorem 2.1: ``z_i <- proj(c_i)``,
@@ -119,30 +136,41 @@ class LineSearchRun(Run):
         triangle mesh with creases the distance from ``c_i`` to the surface can have a local
         minimum on one face while its closest point lies on the other: the generator sits at
         the local one, a stationary point that gradient steps cannot leave and that is not
-        a constrained CVT.  With the cells held fixed the step lowers each moved cell's
+        a constrained CVT.  With the cells held fixed the move lowers each moved cell's
         energy by ``m_i (|z_i - c_i|^2 - |proj(c_i) - c_i|^2)``; it is taken (one evaluation,
         one iteration) only if the new diagram's energy is lower too.  Returns whether it was
         taken."""
         ev = self.ev
-        m = ev.moments.mass
         r = ev.residuals
         if not (r > JUMP_RESIDUAL).any():
             return False
-        target = ev.moments.constrained_centroid
+        m = ev.moments.mass
+        target = lloyd_step(ev)
         apart = np.linalg.norm(ev.points - target, axis=1)
         along = np.linalg.norm(ev.gradient, axis=1) / (2.0 * np.where(m > 0, m, np.inf))
         stuck = (r > JUMP_RESIDUAL) & (apart > 10.0 * along) & (m > 0)
-        if not stuck.any() or not self.budget_left():
+        if not stuck.any():
             return False
         z = ev.points.copy()
         z[stuck] = target[stuck]
-        new = self.evaluate(self.surface.validate_points(z, check_duplicates=False))
-        self.ls["centroid_jump_tries"] = self.ls.get("centroid_jump_tries", 0) + 1
+        if not self._move_if_lower(z, "centroid_jump"):
+            return False
+        self.ls["jumped_generators"] = self.ls.get("jumped_generators", 0) + int(stuck.sum())
+        return True
+
+    def _move_if_lower(self, z: np.ndarray, kind: str) -> bool:
+        """Evaluate ``z`` (one evaluation) and move there as one iteration if its energy is
+        lower beyond rounding; counts ``<kind>_tries`` and ``<kind>s``."""
+        if not self.budget_left():
+            return False
+        ev = self.ev
+        new = self.evaluate(z)
+        self.ls[f"{kind}_tries"] = self.ls.get(f"{kind}_tries", 0) + 1
         if not new.energy < ev.energy - ev.energy_noise:
             return False
-        self.ls["centroid_jumps"] = self.ls.get("centroid_jumps", 0) + 1
-        self.ls["jumped_generators"] = self.ls.get("jumped_generators", 0) + int(stuck.sum())
+        self.ls[f"{kind}s"] = self.ls.get(f"{kind}s", 0) + 1
         self.accept(new)
+        self._restart = True
         return True
 
     def precondition(self, g: np.ndarray) -> np.ndarray:
@@ -170,35 +198,20 @@ class LineSearchRun(Run):
     def recover(self) -> bool:
         """After a failed line search with no quasi-Newton memory to drop: raise an
         automatically chosen quadrature degree (the energy and gradient may disagree at this
-        accuracy) and go on; off the sphere, else take one constrained Lloyd step
-        (:meth:`lloyd_step`: on a creased mesh the energy along a retracted line can be
-        non-smooth where a line search needs it smooth); False when nothing is left to try."""
+        accuracy) and go on; else, on a creased surface, take one constrained Lloyd step
+        (the energy along a retracted line is not smooth where it crosses a crease; at most
+        :data:`MAX_LLOYD_RECOVERIES` in a run); False when nothing is left to try."""
         if not self.budget_left():
             return False
         if not self.rho.is_constant and self.raise_degree():
             self.ls["degree_raised"] += 1
-        elif isinstance(self.surface, Sphere) or not self.lloyd_step():
-            return False
-        if self.pre is not None:
-            self.pre.refresh(self.ev, self.iterations, force=True)
-        return True
-
-    def lloyd_step(self) -> bool:
-        """Every generator to its constrained centroid (one evaluation, one iteration), taken
-        if the energy falls (with the cells held fixed it cannot rise); at most
-        :data:`MAX_LLOYD_RECOVERIES` times in a run."""
-        if self.ls.get("lloyd_step_tries", 0) >= MAX_LLOYD_RECOVERIES:
-            return False
-        ev = self.ev
-        z = self.surface.validate_points(ev.moments.constrained_centroid,
-                                         check_duplicates=False)
-        new = self.evaluate(z)
-        self.ls["lloyd_step_tries"] = self.ls.get("lloyd_step_tries", 0) + 1
-        if not new.energy < ev.energy - ev.energy_noise:
-            return False
-        self.ls["lloyd_steps"] = self.ls.get("lloyd_steps", 0) + 1
-        self.accept(new)
-        return True
+            if self.pre is not None:
+                self.pre.refresh(self.ev, self.iterations, force=True)
+            return True
+        # a Lloyd step sets the restart flag: running() rebuilds the preconditioner
+        return (_creased(self.surface)
+                and self.ls.get("lloyd_step_tries", 0) < MAX_LLOYD_RECOVERIES
+                and self._move_if_lower(lloyd_step(self.ev), "lloyd_step"))
 
     def failure_message(self) -> str:
         """The message of a run that ends on a failed line search."""

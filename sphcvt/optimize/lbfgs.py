@@ -88,6 +88,9 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
 
     with run.guard():
         while run.running():
+            if run.take_restart():  # moved outside a line search: the pairs no longer apply
+                S.clear()
+                Y.clear()
             ev = run.ev
             g = ev.gradient
             # two-loop recursion

@@ -169,6 +169,9 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
 
     with run.guard():
         while run.running():
+            if run.take_restart():  # moved outside a line search: restart the directions
+                p_prev = g_prev = x_prev = None
+                dphi_prev = None
             ev = run.ev
             g = ev.gradient
             x = precondition(g)

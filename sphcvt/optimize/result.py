@@ -25,12 +25,14 @@ def grad_sqrt_scaled(evaluation) -> float:
     """``||D^{-1/2} ∇F||`` with D = diag(m_i): each cell's gradient divided by the square
     root of its mass (energy^(1/2) units).
 
-    For the CVT gradient ``∇_i F = 2 m_i (z_i - c_i)`` this is
+    In the plane, where ``∇_i F = 2 m_i (z_i - c_i)``, this is
     ``2 (Σ_i m_i |z_i - c_i|^2)^(1/2)``: twice the square root of the energy a Lloyd step
-    would release with the cells held fixed.  It is the quantity Hateley, Wei & Chen (2015)
-    tabulate, and stop on, as ``||D^{-1} F||`` in their quasi-Newton rows: there their
-    ``||F|| / ||D^{-1} F||`` columns are in the ratio ``sqrt(m)`` (0.0752 for ρ = 1 in the
-    octagon, where every m ≈ 5.65e-3), not ``m`` as in their Lloyd rows.  Cells of zero mass
+    would release with the cells held fixed (on a curved surface the gradient is the tangent
+    part, and the identity holds to first order).  Hateley, Wei & Chen's (2015) 2-D
+    quasi-Newton rows tabulate a quantity labelled ``||D^{-1} F||`` whose ratio to their
+    ``||F||`` column is ``sqrt(m)`` (0.0752 for ρ = 1 in the octagon, where every
+    m ≈ 5.65e-3), not ``m`` as in their Lloyd rows: this one; stopping on it reproduces
+    their evaluation counts (``validation/hateley_tables.py``).  Cells of zero mass
     contribute 0.
     """
     m = np.asarray(evaluation.moments.mass, dtype=float)

@@ -199,6 +199,7 @@ class TriangleMesh(EmbeddedSurface):
         self._mesh = None
         self._bvh = None
         self._cdf = None
+        self._creased = None
         self._located: dict = {}
 
     # ------------------------------------------------------------------ constructors
@@ -246,6 +247,9 @@ class TriangleMesh(EmbeddedSurface):
                 why = f"{why} {exc}".strip()
             raise InputError(f"mesh file {p!r} could not be read: "
                              f"{why or type(exc).__name__}") from None
+        if said.getvalue().strip():  # what meshio said about a file it did read
+            warnings.warn(f"meshio reading {p!r}: {' '.join(said.getvalue().split())}",
+                          stacklevel=2)
         pts = np.asarray(m.points, dtype=float)
         if pts.ndim != 2 or pts.shape[1] not in (2, 3):
             raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
@@ -351,36 +355,75 @@ class TriangleMesh(EmbeddedSurface):
         """(m, 3) float: the unit normal of the triangle each point lies on."""
         return self.rvd_mesh().normals[self.locate(points)]
 
+    @property
+    def creased(self) -> bool:
+        """Whether some neighbouring triangles are not coplanar (the optimizers' crease
+        handling applies: :meth:`crease_gradient`,
+        :meth:`sphcvt.optimize._descent.LineSearchRun.centroid_jump`)."""
+        if self._creased is None:
+            mesh = self.rvd_mesh()
+            adj = mesh.adjacency
+            t, k = np.nonzero(adj >= 0)
+            cos = np.einsum("ij,ij->i", mesh.normals[t], mesh.normals[adj[t, k]])
+            self._creased = bool((cos < 1.0 - 1e-12).any())
+        return self._creased
+
+    def _feature_of(self, points: np.ndarray):
+        """For each point: its triangle, the number of barycentric coordinates below
+        :data:`FEATURE_BARYCENTRIC` (1: on an edge, 2: at a vertex) and which."""
+        tri = self.locate(points)
+        T = self.triangles[tri]
+        V = self.vertices
+        lam = _barycentric(points, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
+        small = lam < FEATURE_BARYCENTRIC
+        return T, lam, small, small.sum(axis=1)
+
     def on_features(self, points: np.ndarray) -> np.ndarray:
         """(m,) bool: points on an edge or a vertex of their triangle (a barycentric
         coordinate below :data:`FEATURE_BARYCENTRIC`), where closest-point projections of
         points beyond a crease land."""
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        T = self.triangles[self.locate(pts)]
-        V = self.vertices
-        lam = _barycentric(pts, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
-        return (lam < FEATURE_BARYCENTRIC).any(axis=1)
+        return self._feature_of(pts)[3] > 0
 
-    def kink_stationary(self, points: np.ndarray, first_moment: np.ndarray,
+    def crease_gradient(self, points: np.ndarray, first_moment: np.ndarray,
                         mass: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """(m,) bool: generators on an edge or vertex that are their own constrained centroid
-        (``|z_i - proj(c_i)|`` below 1 % of ``|∇_i F| / (2 m_i)``).
+        """The tangent gradient ``(m, 3)`` corrected for generators held on a crease.
 
-        At a crease the tangent gradient of one triangle is no descent direction: ``c_i - z_i``
-        lies in the normal cone of the edge or vertex, every move along the surface raises
-        the energy, and by Theorem 2.1 the generator is where a constrained CVT wants it.
-        The evaluators report a zero gradient for these generators (a gradient step would
-        only be projected back onto the crease)."""
+        A generator on an edge (or vertex) whose constrained centroid ``proj(c_i)`` lies on
+        the same edge line (is the same vertex) is held there: ``c_i - z_i`` lies in the
+        crease's normal cone, and the one triangle's tangent gradient points across the
+        crease, where no move along the surface lowers the energy.  Its gradient becomes its
+        component along the edge (``2 m_i (z_i - proj(c_i))·e``, exact: ``c_i - proj(c_i)``
+        is normal to the edge), or zero at a vertex.  Every other row is returned as given.
+        """
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.zeros(len(pts), dtype=bool)
-        feat = np.flatnonzero(self.on_features(pts) & (mass > 0))
+        g = np.array(gradient, dtype=float, copy=True)
+        T, lam, small, count = self._feature_of(pts)
+        feat = np.flatnonzero((count > 0) & (mass > 0))
         if len(feat) == 0:
-            return out
-        c = first_moment[feat] / mass[feat, None]
-        apart = np.linalg.norm(pts[feat] - self.project(c), axis=1)
-        along = np.linalg.norm(gradient[feat], axis=1) / (2.0 * mass[feat])
-        out[feat] = apart < 1e-2 * along
-        return out
+            return g
+        pc = self.project(first_moment[feat] / mass[feat, None])
+        tol = 1e-10 * self._scale
+        V = self.vertices
+        edge = count[feat] == 1
+        if edge.any():
+            f = feat[edge]
+            j = np.argmax(small[f], axis=1)
+            a = V[T[f, (j + 1) % 3]]
+            b = V[T[f, (j + 2) % 3]]
+            e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+            off = pc[edge] - a
+            off -= np.einsum("ij,ij->i", off, e)[:, None] * e   # distance from the edge line
+            held = np.linalg.norm(off, axis=1) < tol
+            h = f[held]
+            g[h] = np.einsum("ij,ij->i", g[h], e[held])[:, None] * e[held]
+        vert = ~edge
+        if vert.any():
+            f = feat[vert]
+            v = V[T[f, np.argmax(lam[f], axis=1)]]
+            held = np.linalg.norm(pc[vert] - v, axis=1) < tol
+            g[f[held]] = 0.0
+        return g
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the normal of the triangle under each point."""

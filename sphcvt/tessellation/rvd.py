@@ -895,9 +895,9 @@ class RVDEvaluator:
             areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, pts)
             tri_area = None
         grad = surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
-        kinks = getattr(surface, "kink_stationary", None)
-        if kinks is not None:  # generators on a crease at their own constrained centroid
-            grad[kinks(pts, M, mass, grad)] = 0.0
+        crease = getattr(surface, "crease_gradient", None)
+        if crease is not None:  # generators held on a crease (see TriangleMesh)
+            grad = crease(pts, M, mass, grad)
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=surface)
         energy = float(E.sum())
         value = self._const
