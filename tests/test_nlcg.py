@@ -97,3 +97,26 @@ def test_conjugacy_rules():
     assert out["hs+"].evaluations != out["pr+"].evaluations
     with pytest.raises(InputError, match="beta"):
         run("pnlcg", z, rho, surface=hexagon, beta="dy")
+
+
+def test_conjugacy_coefficients_by_hand():
+    # one generator in the plane, A = 2 I: x = -g / 2
+    from sphcvt.optimize.nlcg import conjugacy
+
+    g_prev = np.array([[2.0, 0.0]])
+    g = np.array([[1.0, 1.0]])
+    x_prev, x = -g_prev / 2, -g / 2
+    p_prev = np.array([[-1.0, 0.5]])
+    y = g - g_prev                                          # (-1, 1)
+    # PR: g^T A^-1 y / g_prev^T A^-1 g_prev = (1/2)(-1 + 1) / (1/2)(4) = 0
+    assert conjugacy("pr", x, y, p_prev, g_prev, x_prev) == pytest.approx(0.0)
+    y2 = np.array([[0.5, 1.0]])
+    # PR with y2: (1/2)(0.5 + 1) / 2 = 0.375; HS: (1/2)(1.5) / (p_prev . y2 = 0) -> 0
+    assert conjugacy("pr", x, y2, p_prev, g_prev, x_prev) == pytest.approx(0.375)
+    assert conjugacy("hs+", x, y2, p_prev, g_prev, x_prev) == 0.0
+    p2 = np.array([[1.0, 1.0]])                             # p . y2 = 1.5
+    assert conjugacy("hs+", x, y2, p2, g_prev, x_prev) == pytest.approx(0.5)
+    # clipping: a negative PR is 0 for pr+, kept for pr
+    y3 = np.array([[-2.0, 0.0]])                            # g^T A^-1 y3 = -1
+    assert conjugacy("pr", x, y3, p_prev, g_prev, x_prev) == pytest.approx(-0.5)
+    assert conjugacy("pr+", x, y3, p_prev, g_prev, x_prev) == 0.0

@@ -112,6 +112,19 @@ def start_points(case: dict, surf, rho):
     raise ValueError(start)
 
 
+def _code_version() -> str:
+    """The git commit of this checkout (the cache keys ignore it: ``--fresh`` recomputes
+    records made by other code), or "unknown"."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def run_case(case: dict) -> dict:
     """Run one case (see the module notes) and return its record."""
     from sphcvt.optimize import StopRule, run
@@ -137,6 +150,7 @@ def run_case(case: dict) -> dict:
            "message": res.message, "seconds": float(res.seconds), "setup_seconds": setup,
            "degree": res.info.get("degree"), "start_energy": float(res.energy_history[0]),
            "history": _history(res)}
+    rec["code"] = _code_version()
     if "count_box" in case:    # sites inside |x|, |y| < box at the start and at the end
         box = float(case["count_box"])
         rec["inner_start"], rec["inner_end"] = (

@@ -68,6 +68,34 @@ def _initial_step_rule(initial_step: str, surface) -> str:
     return initial_step
 
 
+def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
+              g_prev: np.ndarray, x_prev: np.ndarray) -> float:
+    """The coefficient β of ``p_k = x_k + β p_{k-1}``.
+
+    Parameters
+    ----------
+    rule : {"pr+", "pr", "hs+"}
+        Polak-Ribière clipped at 0, unclipped, or Hestenes-Stiefel clipped at 0.
+    x : (n, dim) float
+        ``x_k = -A_k^{-1} g_k``, the preconditioned steepest-descent direction.
+    y : (n, dim) float
+        ``g_k - g_{k-1}`` (the old gradient transported).
+    p_prev : (n, dim) float
+        The previous direction (transported).
+    g_prev, x_prev : (n, dim) float
+        The previous gradient and ``-A_{k-1}^{-1} g_{k-1}``.
+
+    Returns
+    -------
+    float
+        PR: ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``; HS:
+        ``g_k^T A_k^{-1} y / p_{k-1}^T y``; 0 where the denominator is not positive.
+    """
+    den = inner(p_prev, y) if rule == "hs+" else -inner(g_prev, x_prev)
+    b = -inner(x, y) / den if den > 0 else 0.0
+    return b if rule == "pr" else max(0.0, b)
+
+
 def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
           stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
           callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
@@ -179,11 +207,7 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             if not restart:
                 y = g - tangent(ev.points, g_prev)
                 pp = tangent(ev.points, p_prev)
-                # -x = A_k^{-1} g_k; the previous step's -x_prev = A_{k-1}^{-1} g_{k-1}
-                den = inner(pp, y) if beta == "hs+" else -inner(g_prev, x_prev)
-                b = -inner(x, y) / den if den > 0 else 0.0
-                if beta != "pr":
-                    b = max(0.0, b)
+                b = conjugacy(beta, x, y, pp, g_prev, x_prev)
                 p = x + b * pp
                 restart = b == 0.0
             else:
