@@ -205,3 +205,16 @@ def test_mpas_limited_area_style_boundary_edges_are_a_warning():
     assert rep["ok"], rep["errors"]
     assert "boundary_edges" in rep["warnings"]
     assert rep["conventions"]["boundary_edges"] == "first-missing"
+
+
+@pytest.mark.parametrize("name, kind", [("outCSne8.scrip.nc", "a SCRIP grid file"),
+                                        ("quad-hexagon.ugrid.nc", "a UGRID mesh")])
+def test_scrip_and_ugrid_files_are_named_as_such(name, kind, capsys):
+    # real files made by other tools (uxarray's test data): not MPAS meshes; the refusal
+    # (exit 2) says what the file is
+    path = os.path.join(DATA, name)
+    assert main(["check", path]) == 2
+    err = capsys.readouterr().err
+    assert "is not an MPAS mesh but " + kind in err and "Traceback" not in err
+    with pytest.raises(ValueError, match=kind):
+        read_mpas(path)

@@ -933,6 +933,24 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
                          f"{exc})") from None
 
 
+def _other_grid_format(ds) -> str:
+    """What a NetCDF file that is not an MPAS mesh looks like ("a SCRIP grid file", "a UGRID
+    mesh (topology 'mesh')", ...), or "" when it resembles neither."""
+    names = set(ds.variables)
+    if {"grid_center_lat", "grid_corner_lat"} <= names or "grid_corner_lon" in names:
+        return "a SCRIP grid file (grid_center_lat / grid_corner_lat)"
+    for name, var in ds.variables.items():
+        try:
+            role = var.getncattr("cf_role") if "cf_role" in var.ncattrs() else ""
+        except (UnicodeDecodeError, OSError, RuntimeError):
+            continue
+        if role == "mesh_topology":
+            return f"a UGRID mesh (topology variable {name!r})"
+    if "elementConn" in names or "nodeCoords" in names:
+        return "an ESMF unstructured grid file (nodeCoords / elementConn)"
+    return ""
+
+
 def _positive_attr(value) -> bool:
     try:
         v = float(np.asarray(value).ravel()[0])
@@ -946,6 +964,10 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
     ds.set_auto_mask(False)
     missing = [v for v in REQUIRED if v not in ds.variables]
     if missing:
+        kind = _other_grid_format(ds)
+        if kind:
+            raise InputError(f"{path!r} is not an MPAS mesh but {kind}; MPAS mesh files "
+                             f"need {missing}")
         raise InputError(f"{path!r} is not an MPAS mesh: no variable(s) {missing}")
     try:
         attrs = {k: ds.getncattr(k) for k in ds.ncattrs()}
