@@ -18,7 +18,7 @@ from sphcvt.sphere.energy import evaluate
 from sphcvt.sphere.pointsets import uniform_random
 
 REPORT_KEYS = {"n", "method", "density", "seed", "iterations", "evaluations", "energy", "r_max",
-               "r_rms", "grad_scaled", "seconds"}
+               "r_rms", "grad_scaled", "grad_sqrt_scaled", "seconds"}
 
 
 @pytest.mark.parametrize("method", ["lloyd", "macqueen", "plloyd"])

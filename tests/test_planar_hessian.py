@@ -207,6 +207,14 @@ def test_grad_sqrt_scaled_criterion_is_the_lloyd_energy_gap():
     rule = StopRule(tol=1e-6, criterion="grad_sqrt_scaled")
     assert rule.value(ev) == pytest.approx(2.0 * np.sqrt(gap), rel=1e-12)
     assert grad_sqrt_scaled(ev) == rule.value(ev)
+    # every result reports it for its final generators
+    res = run("lbfgs", z, lambda x: 1.0 + x[:, 0] ** 2, surface=P, degree=8,
+              stop=StopRule(tol=1e-6, criterion="grad_sqrt_scaled", max_evals=500))
+    assert res.converged and res.grad_sqrt_scaled < 1e-6
+    assert res.grad_sqrt_scaled == pytest.approx(
+        grad_sqrt_scaled(P.evaluator(lambda x: 1.0 + x[:, 0] ** 2, degree=8).evaluate(
+            res.points)), rel=1e-12)
+    assert res.report()["grad_sqrt_scaled"] == res.grad_sqrt_scaled
     # ||D^-1 F|| scaled by sqrt(m) bounds it from both sides
     assert (np.sqrt(m.min()) * ev.grad_scaled <= rule.value(ev)
             <= np.sqrt(m.max()) * ev.grad_scaled)

@@ -358,6 +358,7 @@ def run(args: argparse.Namespace) -> int:
         "r_max": result.r_max,
         "r_rms": result.r_rms,
         "grad_scaled": result.grad_scaled,
+        "grad_sqrt_scaled": result.grad_sqrt_scaled,
         "seconds": result.seconds,
         "seconds_total": wall,
         "converged": result.converged,

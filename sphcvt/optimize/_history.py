@@ -7,7 +7,7 @@ from typing import Callable
 
 import numpy as np
 
-from .result import CCVTResult, StopRule
+from .result import CCVTResult, StopRule, grad_sqrt_scaled
 
 __all__ = ["Recorder"]
 
@@ -115,4 +115,5 @@ class Recorder:
             time_history=np.asarray(self.times, dtype=float),
             iteration_history=np.asarray(self.iterations, dtype=np.int64),
             info=dict(info or {}),
+            grad_sqrt_scaled=grad_sqrt_scaled(evaluation),
         )

@@ -471,4 +471,5 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                       converged=bool(res.converged), message=res.message,
                       residual_history=res.residual_history,
                       time_history=np.asarray(res.time_history) + before_fine,
-                      iteration_history=res.iteration_history, info=info)
+                      iteration_history=res.iteration_history, info=info,
+                      grad_sqrt_scaled=res.grad_sqrt_scaled)

@@ -78,6 +78,8 @@ class CCVTResult:
         every iteration; sampling methods may evaluate only every few iterations).
     info : dict
         Method-specific extras (e.g. line-search statistics, levels of a multilevel run).
+    grad_sqrt_scaled : float
+        ``||D^{-1/2} ∇F||`` (:func:`grad_sqrt_scaled`; NaN where not computed).
     """
 
     points: np.ndarray
@@ -96,6 +98,7 @@ class CCVTResult:
     time_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     iteration_history: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: dict = field(default_factory=dict)
+    grad_sqrt_scaled: float = float("nan")
 
     def report(self) -> dict:
         """JSON-friendly summary (no arrays but the histories' lengths).
