@@ -241,3 +241,21 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch):
         mp.setattr(TriangleMesh, "crease_gradient", None)
         bare = run("plbfgs", z, None, surface=nut, stop=stop)
     assert not bare.converged and bare.r_rms > 1e-3
+
+
+def test_checkpoint_resume_is_exact_across_centroid_jumps(tmp_path):
+    # the crease handling moves generators between line searches; a run interrupted and
+    # resumed from its checkpoint still ends on the uninterrupted run's points bitwise
+    from sphcvt.optimize import StopRule, run
+
+    nut = TriangleMesh.read(pyvista_example("nut.ply"))
+    z = nut.sample(400, None, np.random.default_rng(1))
+    full = run("plbfgs", z, None, surface=nut, stop=StopRule(tol=1e-6, max_evals=250))
+    assert full.info["line_search"].get("centroid_jumps", 0) > 0
+    ck = tmp_path / "ck.npz"
+    run("plbfgs", z, None, surface=nut, stop=StopRule(tol=1e-6, max_evals=97),
+        checkpoint=ck, checkpoint_every=1)
+    res = run("plbfgs", z, None, surface=nut, stop=StopRule(tol=1e-6, max_evals=250),
+              checkpoint=ck, checkpoint_every=1, resume=True)
+    assert res.evaluations == full.evaluations
+    np.testing.assert_array_equal(res.points, full.points)
