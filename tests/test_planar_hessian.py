@@ -206,7 +206,6 @@ def test_grad_sqrt_scaled_criterion_is_the_lloyd_energy_gap():
     gap = float(np.sum(m * np.sum((z - c) ** 2, axis=1)))
     rule = StopRule(tol=1e-6, criterion="grad_sqrt_scaled")
     assert rule.value(ev) == pytest.approx(2.0 * np.sqrt(gap), rel=1e-12)
-    assert grad_sqrt_scaled(ev) == rule.value(ev)
     # every result reports it for its final generators
     res = run("lbfgs", z, lambda x: 1.0 + x[:, 0] ** 2, surface=P, degree=8,
               stop=StopRule(tol=1e-6, criterion="grad_sqrt_scaled", max_evals=500))

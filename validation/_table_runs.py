@@ -9,6 +9,7 @@ interrupted reproduction resumes where it stopped (``--fresh`` recomputes).  Cas
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import multiprocessing as mp
@@ -112,6 +113,7 @@ def start_points(case: dict, surf, rho):
     raise ValueError(start)
 
 
+@functools.lru_cache(maxsize=1)
 def _code_version() -> str:
     """The git commit of this checkout (the cache keys ignore it: ``--fresh`` recomputes
     records made by other code), or "unknown"."""

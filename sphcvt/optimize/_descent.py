@@ -146,7 +146,7 @@ class LineSearchRun(Run):
             return False
         m = ev.moments.mass
         target = lloyd_step(ev)
-        apart = np.linalg.norm(ev.points - target, axis=1)
+        apart = r * np.sqrt(ev.cell_areas)   # |z_i - proj(c_i)| (the residual's numerator)
         along = np.linalg.norm(ev.gradient, axis=1) / (2.0 * np.where(m > 0, m, np.inf))
         stuck = (r > JUMP_RESIDUAL) & (apart > 10.0 * along) & (m > 0)
         if not stuck.any():

@@ -35,10 +35,7 @@ def grad_sqrt_scaled(evaluation) -> float:
     their evaluation counts (``validation/hateley_tables.py``).  Cells of zero mass
     contribute 0.
     """
-    m = np.asarray(evaluation.moments.mass, dtype=float)
-    g = np.asarray(evaluation.gradient, dtype=float)
-    w = np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
-    return float(np.sqrt(np.einsum("ij,ij,i->", g, g, w)))
+    return float(evaluation.grad_sqrt_scaled)  # Evaluation's, beside grad_scaled
 
 
 @dataclass
@@ -155,6 +152,4 @@ class StopRule:
         """The criterion's value for an :class:`sphcvt.tessellation.evaluation.Evaluation`."""
         if self.criterion == "grad_norm":
             return grad_norm(evaluation)
-        if self.criterion == "grad_sqrt_scaled":
-            return grad_sqrt_scaled(evaluation)
         return float(getattr(evaluation, self.criterion))

@@ -396,13 +396,15 @@ class TriangleMesh(EmbeddedSurface):
         component along the edge (``2 m_i (z_i - proj(c_i))·e``, exact: ``c_i - proj(c_i)``
         is normal to the edge), or zero at a vertex.  Every other row is returned as given.
         """
-        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         g = np.array(gradient, dtype=float, copy=True)
+        if not self.creased:  # no crease: the triangles' common plane is the tangent plane
+            return g
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         T, lam, small, count = self._feature_of(pts)
         feat = np.flatnonzero((count > 0) & (mass > 0))
         if len(feat) == 0:
             return g
-        pc = self.project(first_moment[feat] / mass[feat, None])
+        pc = self.constrained_centroid(first_moment[feat], mass[feat], fallback=pts[feat])
         tol = 1e-10 * self._scale
         V = self.vertices
         edge = count[feat] == 1

@@ -138,6 +138,16 @@ class ResidualMeasures:
         g = np.where(m[:, None] > 0, self.gradient / np.where(m > 0, m, 1.0)[:, None], 0.0)
         return float(np.sqrt(np.einsum("ij,ij->", g, g)))
 
+    @property
+    def grad_sqrt_scaled(self) -> float:
+        """``||D^{-1/2} ∇F||`` with D = diag(m_i): each cell's gradient divided by the square
+        root of its mass (see :func:`sphcvt.optimize.result.grad_sqrt_scaled`); cells of zero
+        mass contribute 0."""
+        m = np.asarray(self.moments.mass, dtype=float)
+        g = np.asarray(self.gradient, dtype=float)
+        w = np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+        return float(np.sqrt(np.einsum("ij,ij,i->", g, g, w)))
+
 
 class Evaluation(ResidualMeasures):
     """Everything one energy evaluation knows (see the module notes).
