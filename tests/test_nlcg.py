@@ -120,3 +120,12 @@ def test_conjugacy_coefficients_by_hand():
     y3 = np.array([[-2.0, 0.0]])                            # g^T A^-1 y3 = -1
     assert conjugacy("pr", x, y3, p_prev, g_prev, x_prev) == pytest.approx(-0.5)
     assert conjugacy("pr+", x, y3, p_prev, g_prev, x_prev) == 0.0
+    # PR bounded by FR = g^T A^-1 g / g_prev^T A^-1 g_prev = (1/2)(2) / 2 = 0.5
+    assert conjugacy("prfr", x, y2, p_prev, g_prev, x_prev, g) == pytest.approx(0.375)
+    assert conjugacy("prfr", x, y3, p_prev, g_prev, x_prev, g) == pytest.approx(-0.5)
+    y4 = np.array([[3.0, 3.0]])                             # PR = 1.5 -> FR
+    assert conjugacy("prfr", x, y4, p_prev, g_prev, x_prev, g) == pytest.approx(0.5)
+    y5 = np.array([[-4.0, 0.0]])                            # PR = -1 -> -FR
+    assert conjugacy("prfr", x, y5, p_prev, g_prev, x_prev, g) == pytest.approx(-0.5)
+    with pytest.raises(InputError, match="gradient"):
+        conjugacy("prfr", x, y5, p_prev, g_prev, x_prev)

@@ -6,7 +6,8 @@ import scipy.sparse as sp
 
 from sphcvt.errors import InputError
 from sphcvt.optimize.linesearch import transport
-from sphcvt.optimize.preconditioners import LaplacianPreconditioner, graph_laplacian
+from sphcvt.optimize.preconditioners import (LaplacianPreconditioner, graph_laplacian, ic0_solve,
+                                             incomplete_cholesky)
 from sphcvt.sphere.energy import evaluate
 from sphcvt.sphere.pointsets import icosahedral, uniform_random
 from sphcvt.sphere.repair import Evaluator
@@ -45,7 +46,7 @@ def test_kites_with_density_are_masses():
     np.testing.assert_allclose(core.kite_mass[order], ev.kite_mass[mine], rtol=1e-12)
 
 
-@pytest.mark.parametrize("solver", ["splu", "amg", "jacobi"])
+@pytest.mark.parametrize("solver", ["splu", "amg", "jacobi", "ic0"])
 def test_preconditioner_is_spd_on_the_tangent_space(ico_eval, solver):
     ev = ico_eval
     rng = np.random.default_rng(0)
@@ -80,6 +81,53 @@ def test_amg_approximates_the_exact_solve_on_smooth_fields(ico_eval):
     g = transport(z, np.stack([z[:, 1] * z[:, 2], np.sin(2 * z[:, 0]), z[:, 0]], 1))
     x0, x1 = exact.apply(z, g), amg.apply(z, g)
     assert np.linalg.norm(x1 - x0) <= 0.05 * np.linalg.norm(x0)
+
+
+def _dense_ic0(D):
+    """IC(0) by its definition, dense and slow: Cholesky with every update outside A's
+    pattern dropped."""
+    n = len(D)
+    P = D != 0
+    M = D.astype(float).copy()
+    L = np.zeros_like(M)
+    for k in range(n):
+        L[k, k] = np.sqrt(M[k, k])
+        for i in range(k + 1, n):
+            if P[i, k]:
+                L[i, k] = M[i, k] / L[k, k]
+        for j in range(k + 1, n):
+            for i in range(j, n):
+                if P[i, j] and P[i, k] and P[j, k]:
+                    M[i, j] -= L[i, k] * L[j, k]
+    return L
+
+
+def test_ic0_is_the_zero_fill_cholesky_factor(ico_eval):
+    # on a shifted graph Laplacian of 42 cells: the compiled factor equals the definition's,
+    # and the solve inverts L L^T
+    small = evaluate(icosahedral(1), None)
+    pre = LaplacianPreconditioner.from_evaluation(small, solver="ic0")
+    D = pre.matrix.toarray()
+    L = _dense_ic0(D)
+    ip, ix, data = incomplete_cholesky(pre.matrix)
+    mine = sp.csc_matrix((data, ix, ip), shape=D.shape).toarray()
+    np.testing.assert_allclose(mine, L, rtol=1e-13, atol=1e-15 * np.abs(L).max())
+    assert not np.allclose(L @ L.T, D)  # incomplete: fill was dropped
+    # on the pattern of A, L L^T equals A (the defining property of IC(0))
+    np.testing.assert_allclose((L @ L.T)[D != 0], D[D != 0], rtol=1e-12)
+    b = np.random.default_rng(2).standard_normal((len(D), 3))
+    np.testing.assert_allclose(L @ (L.T @ pre.solve(b)), b, atol=1e-12 * np.abs(b).max())
+
+
+def test_ic0_is_exact_without_fill():
+    # a path graph in natural order has no fill: IC(0) is the Cholesky factor
+    n = 40
+    A = sp.diags([-np.ones(n - 1), 2.01 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tocsr()
+    b = np.random.default_rng(3).standard_normal(n)
+    x = ic0_solve(incomplete_cholesky(A), b)
+    np.testing.assert_allclose(A @ x, b, atol=1e-12)
+    with pytest.raises(InputError, match="non-positive pivot"):
+        incomplete_cholesky(sp.diags([-np.ones(2), np.ones(3), -np.ones(2)], [-1, 0, 1]))
 
 
 def test_bad_input():

@@ -23,7 +23,10 @@ the square (-1, 1)^2 with ρ = exp(-10 |x^2 + y^2 - 1|).  Rows: Lloyd, LBFGS(7) 
 ``H_0 = γ I``), PLBFGS(7) (``plbfgs(memory=7, update_every=1)``: eq. (8)'s Laplacian ``A_k``
 at every iteration), NLCG (``pnlcg(preconditioner="none")``), PNLCG (``pnlcg`` with ``A_k``);
 both start every line search from the paper's ``α⁰ = F^T A^{-1} F / |p^T H p|`` with the exact
-Hessian (§2.4; ``initial_step="hessian"``, strong Wolfe with ``c2 = 0.9``).
+Hessian (§2.4; ``initial_step="hessian"``) and run as Overton's NLCG code, which the paper
+used (§5), does by default: β = PR bounded by FR, strong Wolfe with ``c2 = 0.49``.  The
+Laplacian is solved by IC(0), the paper's incomplete Cholesky (§3), in the PLBFGS and PNLCG
+rows.
 
 Table 6 (the two-grid method, §6): Liu's density in the hexagon; 2,000 random generators
 optimised to ``||D^{-1} ∇E|| < 1e-4``, refined (``Polygon.refine``: about 4x, boundary-aware)
@@ -145,9 +148,28 @@ def one_d_cases(table: str, methods) -> list[dict]:
 EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
 
 
-#: conjugacy rule of the NLCG rows (``--nlcg-beta``): sphcvt's default PR+; "pr" is the
-#: paper's stated β^PR unclipped; "hs+" Hestenes-Stiefel (see sphcvt.optimize.nlcg.pnlcg)
-NLCG_BETA = {"beta": "pr+"}
+#: the NLCG and PNLCG rows as Hateley et al. ran them (§5: Overton's NLCG package, which they
+#: preconditioned): its default β, version 'C' -- Polak-Ribière bounded by Fletcher-Reeves
+#: (``--nlcg-beta``; "pr+" is sphcvt's default, "pr" the paper's stated β^PR unclipped) --
+#: and its strong-Wolfe constants c1 = 1e-4, c2 = 0.49 (``--nlcg-c2``)
+NLCG_BETA = {"beta": "prfr", "c2": 0.49}
+
+#: inner solve of the graph Laplacian in the PLBFGS and PNLCG rows (``--solver``): the paper
+#: "report[s] results using an incomplete Cholesky factorization" (§3), i.e. MATLAB's ichol,
+#: zero fill in natural order (``solver="ic0"``); "amg" is sphcvt's default.  For PNLCG the
+#: weaker IC(0) is the better preconditioner (Table 4, seeds 0-9: 213 evaluations against 285
+#: with one AMG V-cycle and 316 with the exact LU, seeds 0-4)
+LAPLACIAN_SOLVER = {"solver": "ic0"}
+
+
+def _row_options(method: str, options: dict) -> dict:
+    """A 2-D row's options with the paper's solver and NLCG settings."""
+    out = dict(options)
+    if method in ("plbfgs", "pnlcg") and out.get("preconditioner", "laplacian") == "laplacian":
+        out["solver"] = LAPLACIAN_SOLVER["solver"]
+    if method == "pnlcg":
+        out.update(beta=NLCG_BETA["beta"], c2=NLCG_BETA["c2"])
+    return out
 
 
 def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list[dict]:
@@ -157,10 +179,8 @@ def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list
         method, options = TWO_D_METHODS[label]
         if label != "Lloyd":
             options = {**options, **EXTRA_OPTIONS.get(table, {})}
+        options = _row_options(method, options)
         row = label
-        if method == "pnlcg" and NLCG_BETA["beta"] != "pr+":
-            options = {**options, "beta": NLCG_BETA["beta"]}
-            row = f"{label} [{NLCG_BETA['beta']}]"
         k = lloyd_runs if label == "Lloyd" else runs
         out += [{"label": f"{table}:{row}", "surface": surf, "density": dens,
                  "degree": degree, "start": {"kind": "random", "n": n}, "seed": seed,
@@ -177,7 +197,7 @@ def table6_cases(runs: int, lloyd_runs: int, n: int) -> list[dict]:
         k = lloyd_runs if label == "Lloyd" else runs
         stop = dict(STOP_2D)
         mo = {"levels": 1, "optimizer": method, "coarse_tol": 1e-4,
-              "optimizer_options": options}
+              "optimizer_options": _row_options(method, options)}
         if label == "Lloyd":
             stop.update(max_iter=1000, max_evals=2001)
             mo.update(coarse_max_evals=1001)
@@ -398,11 +418,20 @@ def main(argv=None) -> int:
                     choices=["grad_sqrt_scaled", "grad_scaled"],
                     help="stopping rule of the 2-D tables (default: the one their columns "
                          "imply, ||D^-1/2 F|| < 1e-6; grad_scaled: ||D^-1 F|| as labelled)")
-    ap.add_argument("--nlcg-beta", default="pr+", choices=["pr+", "pr", "hs+"],
-                    help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-5")
+    ap.add_argument("--nlcg-beta", default=NLCG_BETA["beta"],
+                    choices=["prfr", "pr+", "pr", "hs+"],
+                    help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-6 (default: "
+                         "Overton's NLCG code's, PR bounded by FR)")
+    ap.add_argument("--nlcg-c2", type=float, default=NLCG_BETA["c2"],
+                    help="strong-Wolfe c2 of the NLCG and PNLCG rows (default: Overton's 0.49)")
+    ap.add_argument("--solver", default=LAPLACIAN_SOLVER["solver"],
+                    choices=["ic0", "amg", "splu", "jacobi"],
+                    help="inner solve of the graph Laplacian in the PLBFGS and PNLCG rows "
+                         "(default: the paper's incomplete Cholesky, IC(0))")
     args = ap.parse_args(argv)
     STOP_2D["criterion"] = args.criterion
-    NLCG_BETA["beta"] = args.nlcg_beta
+    NLCG_BETA.update(beta=args.nlcg_beta, c2=args.nlcg_c2)
+    LAPLACIAN_SOLVER["solver"] = args.solver
     LEVELS[:] = [L for L in LEVELS if L in args.levels]
     lloyd_runs = args.lloyd_runs or args.runs
     tables = {}
@@ -427,7 +456,9 @@ def main(argv=None) -> int:
             tables[t] = summarize_6(two, single)
         print_table(t, tables[t])
     meta = {"paper": "Hateley, Wei & Chen 2015, J. Sci. Comput. 63, 185-212",
-            "stop": STOP, "stop_2d": STOP_2D, "runs": args.runs, "lloyd_runs": lloyd_runs, "n": args.n,
+            "stop": STOP, "stop_2d": STOP_2D, "nlcg": dict(NLCG_BETA),
+            "laplacian_solver": LAPLACIAN_SOLVER["solver"], "runs": args.runs,
+            "lloyd_runs": lloyd_runs, "n": args.n,
             "one_d_degree": ONE_D_DEGREE}
     paths, merged = write_outputs("hateley_tables", tables, meta)
     plot(dict(sorted(merged.items())), OUT / "hateley_tables.png")

@@ -251,7 +251,7 @@ def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
         T: iterations between rebuilds of the Laplacian and its solver.
     shift : float
         Relative shift of the Laplacian (see above).
-    solver : {"amg", "splu", "jacobi"}, optional
+    solver : {"amg", "splu", "jacobi", "ic0"}, optional
         Inner solver: pyamg smoothed-aggregation V-cycles (default when pyamg is installed),
         scipy's sparse LU, or the diagonal.
     cycles : int

@@ -50,7 +50,7 @@ __all__ = ["pnlcg"]
 
 PRECONDITIONERS = ("laplacian", "hessian", "mass", "none")
 INITIAL_STEPS = ("auto", "hessian", "previous")
-BETAS = ("pr+", "pr", "hs+")
+BETAS = ("pr+", "pr", "hs+", "prfr")
 
 
 def _initial_step_rule(initial_step: str, surface) -> str:
@@ -69,13 +69,16 @@ def _initial_step_rule(initial_step: str, surface) -> str:
 
 
 def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
-              g_prev: np.ndarray, x_prev: np.ndarray) -> float:
+              g_prev: np.ndarray, x_prev: np.ndarray, g: np.ndarray | None = None) -> float:
     """The coefficient β of ``p_k = x_k + β p_{k-1}``.
 
     Parameters
     ----------
-    rule : {"pr+", "pr", "hs+"}
-        Polak-Ribière clipped at 0, unclipped, or Hestenes-Stiefel clipped at 0.
+    rule : {"pr+", "pr", "hs+", "prfr"}
+        Polak-Ribière clipped at 0, unclipped, Hestenes-Stiefel clipped at 0, or
+        Polak-Ribière bounded by Fletcher-Reeves, ``max(-β_FR, min(β_PR, β_FR))`` (Gilbert &
+        Nocedal 1992; the default, version 'C', of Overton's NLCG code, which Hateley et al.
+        ran).
     x : (n, dim) float
         ``x_k = -A_k^{-1} g_k``, the preconditioned steepest-descent direction.
     y : (n, dim) float
@@ -84,15 +87,25 @@ def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
         The previous direction (transported).
     g_prev, x_prev : (n, dim) float
         The previous gradient and ``-A_{k-1}^{-1} g_{k-1}``.
+    g : (n, dim) float, optional
+        The gradient ``g_k`` (needed by ``"prfr"`` only).
 
     Returns
     -------
     float
         PR: ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``; HS:
-        ``g_k^T A_k^{-1} y / p_{k-1}^T y``; 0 where the denominator is not positive.
+        ``g_k^T A_k^{-1} y / p_{k-1}^T y``; FR: ``g_k^T A_k^{-1} g_k / g_{k-1}^T A_{k-1}^{-1}
+        g_{k-1}``; 0 where the denominator is not positive.
     """
     den = inner(p_prev, y) if rule == "hs+" else -inner(g_prev, x_prev)
-    b = -inner(x, y) / den if den > 0 else 0.0
+    if not den > 0:
+        return 0.0
+    b = -inner(x, y) / den
+    if rule == "prfr":
+        if g is None:
+            raise InputError("beta='prfr' needs the gradient g")
+        fr = -inner(x, g) / den
+        return max(-fr, min(b, fr))
     return b if rule == "pr" else max(0.0, b)
 
 
@@ -124,11 +137,13 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         First trial step of each line search (module notes): Hateley et al.'s Hessian-based
         ``α⁰`` or Nocedal & Wright's from the previous step; ``"auto"``: the Hessian's on
         polygons and intervals, the previous step's elsewhere.
-    beta : {"pr+", "pr", "hs+"}
+    beta : {"pr+", "pr", "hs+", "prfr"}
         The conjugacy coefficient, with ``y = g_k - g_{k-1}`` (transported) and ``A`` the
         preconditioner: Polak-Ribière ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``
-        clipped at 0 (``"pr+"``) or not (``"pr"``, Hateley et al.'s stated choice), or
-        Hestenes-Stiefel ``g_k^T A_k^{-1} y / p_{k-1}^T y`` clipped at 0 (``"hs+"``).  A
+        clipped at 0 (``"pr+"``) or not (``"pr"``, Hateley et al.'s stated choice),
+        Hestenes-Stiefel ``g_k^T A_k^{-1} y / p_{k-1}^T y`` clipped at 0 (``"hs+"``), or PR
+        bounded by Fletcher-Reeves ``max(-β_FR, min(β_PR, β_FR))`` (``"prfr"``, the default of
+        Overton's NLCG code that Hateley et al. used).  A
         direction that is not a descent direction is replaced by the preconditioned gradient
         whichever the rule.
 
@@ -207,7 +222,7 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
             if not restart:
                 y = g - tangent(ev.points, g_prev)
                 pp = tangent(ev.points, p_prev)
-                b = conjugacy(beta, x, y, pp, g_prev, x_prev)
+                b = conjugacy(beta, x, y, pp, g_prev, x_prev, g)
                 p = x + b * pp
                 restart = b == 0.0
             else:

@@ -24,7 +24,12 @@ symmetric AMG V-cycles).
 
 Solvers: ``"amg"`` -- pyamg smoothed aggregation, ``cycles`` symmetric V-cycles (default when
 pyamg is installed; linear cost); ``"splu"`` -- scipy's sparse LU (SuperLU, exact; fine up to a
-few 10^5 cells); ``"jacobi"`` -- ``diag(A_σ)^{-1}``, a baseline.
+few 10^5 cells); ``"ic0"`` -- the zero-fill incomplete Cholesky factorisation ``L L^T`` of
+``A_σ`` in the cells' natural order (MATLAB's ``ichol`` default, the "ICF" Hateley et al.
+report their PNLCG and PLBFGS rows with: a weaker solve than AMG's, and for PNLCG a better
+preconditioner -- ``validation/hateley_tables.py``); ``"jacobi"`` -- ``diag(A_σ)^{-1}``, a
+baseline.  IC(0) exists for every such ``A_σ``: it is a symmetric M-matrix, strictly diagonally
+dominant after the shift (Meijerink & van der Vorst 1977).
 """
 
 from __future__ import annotations
@@ -37,9 +42,9 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
-           "default_solver", "VCycle3", "modified_cholesky", "PreconditionerCache", "KINDS"]
+           "default_solver", "VCycle3", "incomplete_cholesky", "ic0_solve", "modified_cholesky", "PreconditionerCache", "KINDS"]
 
-SOLVERS = ("amg", "splu", "jacobi")
+SOLVERS = ("amg", "splu", "jacobi", "ic0")
 
 
 def default_solver() -> str:
@@ -49,6 +54,100 @@ def default_solver() -> str:
     except ImportError:  # pragma: no cover - pyamg is an optional dependency
         return "splu"
     return "amg"
+
+
+@njit(cache=True)
+def _ic0_factor(indptr, indices, data):  # pragma: no cover - compiled
+    """IC(0) in place: ``data`` holds the lower triangle of a symmetric matrix in CSC layout
+    (row indices sorted, the diagonal first in each column) and becomes L with ``A ≈ L L^T``
+    on A's own pattern.  Returns False at a non-positive pivot."""
+    n = indptr.shape[0] - 1
+    for k in range(n):
+        p0 = indptr[k]
+        d = data[p0]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        data[p0] = d
+        for p in range(p0 + 1, indptr[k + 1]):
+            data[p] /= d
+        for pj in range(p0 + 1, indptr[k + 1]):  # column j > k: a_ij -= l_ik l_jk, i >= j
+            j = indices[pj]
+            ljk = data[pj]
+            q = indptr[j]
+            end = indptr[j + 1]
+            for pi in range(pj, indptr[k + 1]):
+                i = indices[pi]
+                while q < end and indices[q] < i:
+                    q += 1
+                if q < end and indices[q] == i:
+                    data[q] -= data[pi] * ljk
+    return True
+
+
+@njit(cache=True)
+def _ic0_solve(indptr, indices, data, b):  # pragma: no cover - compiled
+    """``(L L^T)^{-1} b`` for every column of b (n, k), L from :func:`_ic0_factor`."""
+    n = indptr.shape[0] - 1
+    x = b.copy()
+    k = x.shape[1]
+    for j in range(n):  # L y = b, by columns of L
+        p0 = indptr[j]
+        for c in range(k):
+            x[j, c] /= data[p0]
+        for p in range(p0 + 1, indptr[j + 1]):
+            i = indices[p]
+            for c in range(k):
+                x[i, c] -= data[p] * x[j, c]
+    for j in range(n - 1, -1, -1):  # L^T x = y
+        p0 = indptr[j]
+        for p in range(p0 + 1, indptr[j + 1]):
+            i = indices[p]
+            for c in range(k):
+                x[j, c] -= data[p] * x[i, c]
+        for c in range(k):
+            x[j, c] /= data[p0]
+    return x
+
+
+def incomplete_cholesky(A: sp.spmatrix):
+    """Zero-fill incomplete Cholesky factor of a symmetric matrix, natural order.
+
+    Parameters
+    ----------
+    A : (n, n) sparse matrix
+        Symmetric with a positive diagonal (only its lower triangle is read).
+
+    Returns
+    -------
+    (indptr, indices, data) : tuple of arrays
+        The lower-triangular factor L (``A ≈ L L^T``, L on A's lower pattern) in CSC layout,
+        for :func:`ic0_solve`.
+
+    Raises
+    ------
+    InputError
+        At a non-positive pivot (A is not positive definite enough for IC(0)).
+    """
+    L = sp.tril(sp.csc_matrix(A), format="csc")
+    L.sum_duplicates()
+    L.sort_indices()
+    indptr = L.indptr.astype(np.int64)
+    indices = L.indices.astype(np.int64)
+    n = A.shape[0]
+    if len(indices) < n or not np.array_equal(indices[indptr[:-1]], np.arange(n)):
+        raise InputError("incomplete Cholesky needs every diagonal entry stored")
+    data = L.data.astype(float)
+    if not _ic0_factor(indptr, indices, data):
+        raise InputError("incomplete Cholesky met a non-positive pivot")
+    return indptr, indices, data
+
+
+def ic0_solve(factor, b: np.ndarray) -> np.ndarray:
+    """``(L L^T)^{-1} b`` column-wise, ``b`` of shape (n,) or (n, k)."""
+    b = np.asarray(b, dtype=float)
+    x = _ic0_solve(*factor, np.ascontiguousarray(b.reshape(len(b), -1)))
+    return x.reshape(b.shape)
 
 
 @njit(cache=True)
@@ -225,7 +324,7 @@ class LaplacianPreconditioner:
     shift : float
         Relative shift factor (σ = shift * areas_mean / L^2; no shift when ``boundary_mass``
         has a positive entry, which makes A definite).
-    solver : {"amg", "splu", "jacobi"}, optional
+    solver : {"amg", "splu", "jacobi", "ic0"}, optional
         Inner solver (default :func:`default_solver`).
     cycles : int
         AMG V-cycles per application.
@@ -293,6 +392,8 @@ class LaplacianPreconditioner:
                 self._lu = splu(self.matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
             except RuntimeError:  # singular to rounding (see VCycle3): the diagonal instead
                 self.solver = "jacobi"
+        elif solver == "ic0":
+            self._ic0 = incomplete_cholesky(self.matrix)
         self.setup_seconds = time.perf_counter() - t0
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -301,6 +402,8 @@ class LaplacianPreconditioner:
             return b / self._diag[:, None]
         if self.solver == "splu":
             return self._lu.solve(np.asarray(b, dtype=float))
+        if self.solver == "ic0":
+            return ic0_solve(self._ic0, b)
         x = self._vcycle(b)
         for _ in range(self.cycles - 1):  # further V-cycles on the residual
             x = x + self._vcycle(b - self.matrix @ x)
