@@ -59,6 +59,29 @@ def test_plain_nlcg_with_the_hessian_step_and_exact_resume(tmp_path):
     np.testing.assert_array_equal(done.points, ref.points)
 
 
+def test_pnlcg_prfr_with_ic0_converges_and_resumes_exactly(tmp_path):
+    # PR bounded by FR, the Laplacian solved by IC(0), c2 = 0.49: converges on 150 generators
+    # in the octagon, and an interrupted run resumes bitwise
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(150, None, np.random.default_rng(4))
+    opts = dict(surface=octagon, solver="ic0", beta="prfr", c2=0.49, update_every=1)
+    stop = StopRule(tol=1e-6, criterion="grad_scaled", max_evals=400)
+    ref = run("pnlcg", z, None, stop=stop, **opts)
+    assert ref.converged
+    assert octagon.evaluate(ref.points).grad_scaled < 1e-6
+    ck = tmp_path / "prfr.npz"
+    part = run("pnlcg", z, None, checkpoint=ck, checkpoint_every=1, **opts,
+               stop=StopRule(tol=1e-6, criterion="grad_scaled", max_evals=25))
+    assert not part.converged and ck.exists()
+    done = run("pnlcg", z, None, checkpoint=ck, resume=True, stop=stop, **opts)
+    assert done.evaluations == ref.evaluations
+    np.testing.assert_array_equal(done.points, ref.points)
+    # a checkpoint of another rule or solver is refused
+    with pytest.raises(InputError):
+        run("pnlcg", z, None, checkpoint=ck, resume=True, stop=stop,
+            **{**opts, "solver": "amg"})
+
+
 def test_sphere_default_is_the_previous_step_rule():
     z = sphcvt.Sphere().sample(100, None, np.random.default_rng(2))
     stop = StopRule(tol=1e-4, max_evals=40)

@@ -102,7 +102,7 @@ def _dense_ic0(D):
     return L
 
 
-def test_ic0_is_the_zero_fill_cholesky_factor(ico_eval):
+def test_ic0_is_the_zero_fill_cholesky_factor():
     # on a shifted graph Laplacian of 42 cells: the compiled factor equals the definition's,
     # and the solve inverts L L^T
     small = evaluate(icosahedral(1), None)
@@ -128,6 +128,27 @@ def test_ic0_is_exact_without_fill():
     np.testing.assert_allclose(A @ x, b, atol=1e-12)
     with pytest.raises(InputError, match="non-positive pivot"):
         incomplete_cholesky(sp.diags([-np.ones(2), np.ones(3), -np.ones(2)], [-1, 0, 1]))
+    f = incomplete_cholesky(A)
+    with pytest.raises(InputError, match=r"b must have shape \(40,\)"):
+        ic0_solve(f, np.ones(3))
+    with pytest.raises(InputError, match="square"):
+        incomplete_cholesky(sp.csr_matrix(np.ones((2, 3))))
+    with pytest.raises(InputError, match="diagonal entry"):
+        incomplete_cholesky(sp.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]])))
+
+
+def test_ic0_falls_back_to_the_diagonal_on_a_singular_laplacian():
+    # a boundary only at cell 0 of two separate pairs: the pair {2, 3} has σ = 0 and a zero
+    # row sum, so A is singular there and IC(0) meets a zero pivot; the sparse LU path's
+    # fallback (the diagonal) is taken, not an error in the middle of a run
+    pre = LaplacianPreconditioner(np.array([[0, 1], [2, 3]]), np.ones(2), 4, areas_mean=1.0,
+                                  solver="ic0", boundary_mass=np.array([1.0, 0.0, 0.0, 0.0]))
+    assert pre.solver == "jacobi"
+    ok = LaplacianPreconditioner(np.array([[0, 1], [1, 2]]), np.ones(2), 3, areas_mean=1.0,
+                                 solver="ic0", boundary_mass=np.array([1.0, 0.0, 0.0]))
+    assert ok.solver == "ic0"
+    b = np.random.default_rng(5).standard_normal((3, 2))
+    np.testing.assert_allclose(ok.matrix @ ok.solve(b), b, atol=1e-12)  # a path: no fill
 
 
 def test_bad_input():

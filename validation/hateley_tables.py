@@ -23,10 +23,9 @@ the square (-1, 1)^2 with ρ = exp(-10 |x^2 + y^2 - 1|).  Rows: Lloyd, LBFGS(7) 
 ``H_0 = γ I``), PLBFGS(7) (``plbfgs(memory=7, update_every=1)``: eq. (8)'s Laplacian ``A_k``
 at every iteration), NLCG (``pnlcg(preconditioner="none")``), PNLCG (``pnlcg`` with ``A_k``);
 both start every line search from the paper's ``α⁰ = F^T A^{-1} F / |p^T H p|`` with the exact
-Hessian (§2.4; ``initial_step="hessian"``) and run as Overton's NLCG code, which the paper
-used (§5), does by default: β = PR bounded by FR, strong Wolfe with ``c2 = 0.49``.  The
-Laplacian is solved by IC(0), the paper's incomplete Cholesky (§3), in the PLBFGS and PNLCG
-rows.
+Hessian (§2.4; ``initial_step="hessian"``, strong Wolfe with ``c2 = 0.9``).  The Laplacian
+is solved by IC(0), the paper's incomplete Cholesky (§3), in the PLBFGS and PNLCG rows
+(``--solver amg`` for sphcvt's default).
 
 Table 6 (the two-grid method, §6): Liu's density in the hexagon; 2,000 random generators
 optimised to ``||D^{-1} ∇E|| < 1e-4``, refined (``Polygon.refine``: about 4x, boundary-aware)
@@ -148,28 +147,42 @@ def one_d_cases(table: str, methods) -> list[dict]:
 EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
 
 
-#: the NLCG and PNLCG rows as Hateley et al. ran them (§5: Overton's NLCG package, which they
-#: preconditioned): its default β, version 'C' -- Polak-Ribière bounded by Fletcher-Reeves
-#: (``--nlcg-beta``; "pr+" is sphcvt's default, "pr" the paper's stated β^PR unclipped) --
-#: and its strong-Wolfe constants c1 = 1e-4, c2 = 0.49 (``--nlcg-c2``)
-NLCG_BETA = {"beta": "prfr", "c2": 0.49}
+#: conjugacy rule and Wolfe c2 of the NLCG and PNLCG rows (``--nlcg-beta``, ``--nlcg-c2``):
+#: sphcvt's defaults, PR+ and c2 = 0.9 with the Hessian's initial step.  The paper ran
+#: Overton's NLCG package (§5); read as defaulting to PR bounded by FR ("prfr") with
+#: c2 = 0.49, those settings gave (seeds 0-7, mean evaluations, prfr/0.49 vs the defaults)
+#: NLCG 463 vs 367 in Table 3 (published 374.7) and 493 vs 536 in Table 4 (443.9) -- better in
+#: one table, worse in the other --, PNLCG with IC(0) 324 vs 288 in Table 3 (240.7) and 214 vs
+#: 212 in Table 4 (176.6) -- no better in either: not the default
+NLCG_BETA = {"beta": "pr+", "c2": None}
 
 #: inner solve of the graph Laplacian in the PLBFGS and PNLCG rows (``--solver``): the paper
 #: "report[s] results using an incomplete Cholesky factorization" (§3), i.e. MATLAB's ichol,
-#: zero fill in natural order (``solver="ic0"``); "amg" is sphcvt's default.  For PNLCG the
-#: weaker IC(0) is the better preconditioner (Table 4, seeds 0-9: 213 evaluations against 285
-#: with one AMG V-cycle and 316 with the exact LU, seeds 0-4)
+#: zero fill in natural order (``solver="ic0"``, the default here); "amg" is sphcvt's default.
+#: Measured (seeds 0-7, mean evaluations, IC(0) vs one AMG V-cycle; published): PNLCG Table 3
+#: 288 vs 260 (240.7), Table 4 212 vs 300 (176.6), Table 5 257 vs 306 (192.9); PLBFGS(7)
+#: Table 3 361 (seeds 0-19) vs 317 (seeds 0-7; 315.1)
 LAPLACIAN_SOLVER = {"solver": "ic0"}
 
 
-def _row_options(method: str, options: dict) -> dict:
-    """A 2-D row's options with the paper's solver and NLCG settings."""
+def _row_options(method: str, options: dict) -> tuple[dict, str]:
+    """A 2-D row's options with the Laplacian solver and the NLCG settings chosen, and the
+    suffix of its label naming those that differ from this script's defaults (rows of other
+    settings are kept apart in the merged outputs)."""
     out = dict(options)
+    tags = []
     if method in ("plbfgs", "pnlcg") and out.get("preconditioner", "laplacian") == "laplacian":
         out["solver"] = LAPLACIAN_SOLVER["solver"]
+        if out["solver"] != "ic0":
+            tags.append(out["solver"])
     if method == "pnlcg":
-        out.update(beta=NLCG_BETA["beta"], c2=NLCG_BETA["c2"])
-    return out
+        if NLCG_BETA["beta"] != "pr+":
+            out["beta"] = NLCG_BETA["beta"]
+            tags.append(out["beta"])
+        if NLCG_BETA["c2"] is not None:
+            out["c2"] = NLCG_BETA["c2"]
+            tags.append(f"c2={out['c2']:g}")
+    return out, (f" [{', '.join(tags)}]" if tags else "")
 
 
 def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list[dict]:
@@ -179,8 +192,8 @@ def two_d_cases(table: str, methods, runs: int, lloyd_runs: int, n: int) -> list
         method, options = TWO_D_METHODS[label]
         if label != "Lloyd":
             options = {**options, **EXTRA_OPTIONS.get(table, {})}
-        options = _row_options(method, options)
-        row = label
+        options, tag = _row_options(method, options)
+        row = label + tag
         k = lloyd_runs if label == "Lloyd" else runs
         out += [{"label": f"{table}:{row}", "surface": surf, "density": dens,
                  "degree": degree, "start": {"kind": "random", "n": n}, "seed": seed,
@@ -196,12 +209,13 @@ def table6_cases(runs: int, lloyd_runs: int, n: int) -> list[dict]:
                                    ("Lloyd", "lloyd", {})):
         k = lloyd_runs if label == "Lloyd" else runs
         stop = dict(STOP_2D)
+        options, tag = _row_options(method, options)
         mo = {"levels": 1, "optimizer": method, "coarse_tol": 1e-4,
-              "optimizer_options": _row_options(method, options)}
+              "optimizer_options": options}
         if label == "Lloyd":
             stop.update(max_iter=1000, max_evals=2001)
             mo.update(coarse_max_evals=1001)
-        out += [{"label": f"6:{label}:two-grid", "surface": "hexagon", "density": "liu_hexagon",
+        out += [{"label": f"6:{label}{tag}:two-grid", "surface": "hexagon", "density": "liu_hexagon",
                  "degree": 10, "start": {"kind": "random", "n": n}, "seed": seed,
                  "method": "multilevel", "options": mo, "stop": stop} for seed in range(k)]
     return out
@@ -282,6 +296,7 @@ def summarize_6(two: list[dict], single: list[dict]) -> dict:
     for r in single:
         sby.setdefault(r["case"]["label"].split(":")[1], []).append(r)
     for label, rs in by.items():
+        base = label.split(" [")[0]  # the published row of a run with other settings
         coarse = [{"evaluations": r["levels"][0]["evaluations"],
                    "iterations": r["levels"][0]["iterations"],
                    "energy": r["levels"][0]["energy"], "n": r["levels"][0]["n"]} for r in rs]
@@ -290,7 +305,7 @@ def summarize_6(two: list[dict], single: list[dict]) -> dict:
                  "energy": r["levels"][1]["energy"], "n": r["n"],
                  "start_energy": r["levels"][1]["start_energy"]} for r in rs]
         for name, part in (("two-grid coarse", coarse), ("two-grid fine", fine)):
-            pub = PUBLISHED["6"].get(f"{label} {name}", {})
+            pub = PUBLISHED["6"].get(f"{base} {name}", {})
             row = {"method": f"{label} {name}", "runs": len(part),
                    "n": float(np.mean([p["n"] for p in part])),
                    "iterations": float(np.mean([p["iterations"] for p in part])),
@@ -305,7 +320,7 @@ def summarize_6(two: list[dict], single: list[dict]) -> dict:
         srs = sby.get(label, [])
         if srs:
             row = summary_row(f"{label} single", srs, None)
-            pub = PUBLISHED["6"].get(f"{label} single", {})
+            pub = PUBLISHED["6"].get(f"{base} single", {})
             row.update(n=float(np.mean([r["n"] for r in srs])),
                        published_nfeval=pub.get("nfeval"), published_E=pub.get("E"))
             _compare_6(row, pub)
@@ -419,11 +434,11 @@ def main(argv=None) -> int:
                     help="stopping rule of the 2-D tables (default: the one their columns "
                          "imply, ||D^-1/2 F|| < 1e-6; grad_scaled: ||D^-1 F|| as labelled)")
     ap.add_argument("--nlcg-beta", default=NLCG_BETA["beta"],
-                    choices=["prfr", "pr+", "pr", "hs+"],
-                    help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-6 (default: "
-                         "Overton's NLCG code's, PR bounded by FR)")
+                    choices=["pr+", "pr", "hs+", "prfr"],
+                    help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-6 (prfr: PR "
+                         "bounded by FR)")
     ap.add_argument("--nlcg-c2", type=float, default=NLCG_BETA["c2"],
-                    help="strong-Wolfe c2 of the NLCG and PNLCG rows (default: Overton's 0.49)")
+                    help="strong-Wolfe c2 of the NLCG and PNLCG rows (default: pnlcg's)")
     ap.add_argument("--solver", default=LAPLACIAN_SOLVER["solver"],
                     choices=["ic0", "amg", "splu", "jacobi"],
                     help="inner solve of the graph Laplacian in the PLBFGS and PNLCG rows "
@@ -449,7 +464,8 @@ def main(argv=None) -> int:
             tables[t] = summarize_2d(t, recs)
         else:
             cs = [c for c in table6_cases(args.runs, lloyd_runs, args.n)
-                  if args.methods is None or c["label"].split(":")[1] in args.methods]
+                  if args.methods is None
+                  or c["label"].split(":")[1].split(" [")[0] in args.methods]
             two = run_cases("hateley_6", cs, jobs=args.jobs, fresh=args.fresh)
             single = run_cases("hateley_6_single", table6_single(two), jobs=args.jobs,
                                fresh=args.fresh)

@@ -253,7 +253,7 @@ def plbfgs(points, density=None, *, surface=None, radius: float = 1.0,
         Relative shift of the Laplacian (see above).
     solver : {"amg", "splu", "jacobi", "ic0"}, optional
         Inner solver: pyamg smoothed-aggregation V-cycles (default when pyamg is installed),
-        scipy's sparse LU, or the diagonal.
+        scipy's sparse LU, the diagonal, or the zero-fill incomplete Cholesky factorisation.
     cycles : int
         AMG V-cycles per application.
     preconditioner : {"laplacian", "hessian"}

@@ -77,8 +77,8 @@ def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
     rule : {"pr+", "pr", "hs+", "prfr"}
         Polak-Ribière clipped at 0, unclipped, Hestenes-Stiefel clipped at 0, or
         Polak-Ribière bounded by Fletcher-Reeves, ``max(-β_FR, min(β_PR, β_FR))`` (Gilbert &
-        Nocedal 1992; the default, version 'C', of Overton's NLCG code, which Hateley et al.
-        ran).
+        Nocedal 1992, whose convergence result assumes strong Wolfe steps with ``c2 < 1/2``;
+        as we read it, the default of Overton's NLCG code, which Hateley et al. used).
     x : (n, dim) float
         ``x_k = -A_k^{-1} g_k``, the preconditioned steepest-descent direction.
     y : (n, dim) float
@@ -97,13 +97,13 @@ def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
         ``g_k^T A_k^{-1} y / p_{k-1}^T y``; FR: ``g_k^T A_k^{-1} g_k / g_{k-1}^T A_{k-1}^{-1}
         g_{k-1}``; 0 where the denominator is not positive.
     """
+    if rule == "prfr" and g is None:
+        raise InputError("beta='prfr' needs the gradient g")
     den = inner(p_prev, y) if rule == "hs+" else -inner(g_prev, x_prev)
     if not den > 0:
         return 0.0
     b = -inner(x, y) / den
     if rule == "prfr":
-        if g is None:
-            raise InputError("beta='prfr' needs the gradient g")
         fr = -inner(x, g) / den
         return max(-fr, min(b, fr))
     return b if rule == "pr" else max(0.0, b)
@@ -142,8 +142,9 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         preconditioner: Polak-Ribière ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``
         clipped at 0 (``"pr+"``) or not (``"pr"``, Hateley et al.'s stated choice),
         Hestenes-Stiefel ``g_k^T A_k^{-1} y / p_{k-1}^T y`` clipped at 0 (``"hs+"``), or PR
-        bounded by Fletcher-Reeves ``max(-β_FR, min(β_PR, β_FR))`` (``"prfr"``, the default of
-        Overton's NLCG code that Hateley et al. used).  A
+        bounded by Fletcher-Reeves ``max(-β_FR, min(β_PR, β_FR))`` (``"prfr"``; as we read it,
+        the default of Overton's NLCG code, which Hateley et al. used; its theory wants
+        ``c2 < 1/2``).  A
         direction that is not a descent direction is replaced by the preconditioned gradient
         whichever the rule.
 

@@ -26,10 +26,12 @@ Solvers: ``"amg"`` -- pyamg smoothed aggregation, ``cycles`` symmetric V-cycles 
 pyamg is installed; linear cost); ``"splu"`` -- scipy's sparse LU (SuperLU, exact; fine up to a
 few 10^5 cells); ``"ic0"`` -- the zero-fill incomplete Cholesky factorisation ``L L^T`` of
 ``A_σ`` in the cells' natural order (MATLAB's ``ichol`` default, the "ICF" Hateley et al.
-report their PNLCG and PLBFGS rows with: a weaker solve than AMG's, and for PNLCG a better
-preconditioner -- ``validation/hateley_tables.py``); ``"jacobi"`` -- ``diag(A_σ)^{-1}``, a
-baseline.  IC(0) exists for every such ``A_σ``: it is a symmetric M-matrix, strictly diagonally
-dominant after the shift (Meijerink & van der Vorst 1977).
+report their PNLCG and PLBFGS rows with; against one AMG V-cycle it changes their Tables 3-5's
+PNLCG counts by -29 % to +11 %, ``validation/hateley_tables.py``); ``"jacobi"`` --
+``diag(A_σ)^{-1}``, a baseline.  IC(0) exists for a symmetric M-matrix that is strictly
+diagonally dominant (Meijerink & van der Vorst 1977), as ``A_σ`` is after the shift; on a
+surface with a boundary (σ = 0) a cell group that touches no boundary makes A singular, and
+IC(0) falls back to the diagonal as the sparse LU does.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
-           "default_solver", "VCycle3", "incomplete_cholesky", "ic0_solve", "modified_cholesky", "PreconditionerCache", "KINDS"]
+           "default_solver", "VCycle3", "incomplete_cholesky", "ic0_solve", "modified_cholesky",
+           "PreconditionerCache", "KINDS"]
 
 SOLVERS = ("amg", "splu", "jacobi", "ic0")
 
@@ -120,33 +123,55 @@ def incomplete_cholesky(A: sp.spmatrix):
 
     Returns
     -------
-    (indptr, indices, data) : tuple of arrays
+    indptr : (n + 1,) int64
+    indices : (nnz,) int64
+    data : (nnz,) float
         The lower-triangular factor L (``A ≈ L L^T``, L on A's lower pattern) in CSC layout,
-        for :func:`ic0_solve`.
+        the diagonal first in each column, for :func:`ic0_solve`.
 
     Raises
     ------
     InputError
-        At a non-positive pivot (A is not positive definite enough for IC(0)).
+        If ``A`` is not square, lacks a stored diagonal entry, or meets a non-positive pivot
+        (it is not positive definite enough for IC(0)).
     """
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise InputError(f"A must be a square matrix, got shape {A.shape}")
     L = sp.tril(sp.csc_matrix(A), format="csc")
     L.sum_duplicates()
     L.sort_indices()
     indptr = L.indptr.astype(np.int64)
     indices = L.indices.astype(np.int64)
     n = A.shape[0]
-    if len(indices) < n or not np.array_equal(indices[indptr[:-1]], np.arange(n)):
-        raise InputError("incomplete Cholesky needs every diagonal entry stored")
+    nonempty = np.diff(indptr) > 0
+    if not nonempty.all() or not np.array_equal(indices[indptr[:-1]], np.arange(n)):
+        raise InputError("A must have every diagonal entry stored for incomplete Cholesky")
     data = L.data.astype(float)
     if not _ic0_factor(indptr, indices, data):
-        raise InputError("incomplete Cholesky met a non-positive pivot")
+        raise InputError("A: incomplete Cholesky met a non-positive pivot")
     return indptr, indices, data
 
 
 def ic0_solve(factor, b: np.ndarray) -> np.ndarray:
-    """``(L L^T)^{-1} b`` column-wise, ``b`` of shape (n,) or (n, k)."""
+    """Apply the inverse of an incomplete Cholesky factorisation.
+
+    Parameters
+    ----------
+    factor : tuple
+        ``(indptr, indices, data)`` from :func:`incomplete_cholesky` for an (n, n) matrix.
+    b : (n,) or (n, k) array_like of float
+        Right-hand side(s).
+
+    Returns
+    -------
+    (n,) or (n, k) float
+        ``(L L^T)^{-1} b``, column by column.
+    """
     b = np.asarray(b, dtype=float)
-    x = _ic0_solve(*factor, np.ascontiguousarray(b.reshape(len(b), -1)))
+    n = len(factor[0]) - 1
+    if b.ndim not in (1, 2) or b.shape[0] != n:
+        raise InputError(f"b must have shape ({n},) or ({n}, k), got {b.shape}")
+    x = _ic0_solve(*factor, np.ascontiguousarray(b.reshape(n, -1)))
     return x.reshape(b.shape)
 
 
@@ -393,7 +418,10 @@ class LaplacianPreconditioner:
             except RuntimeError:  # singular to rounding (see VCycle3): the diagonal instead
                 self.solver = "jacobi"
         elif solver == "ic0":
-            self._ic0 = incomplete_cholesky(self.matrix)
+            try:
+                self._ic0 = incomplete_cholesky(self.matrix)
+            except InputError:  # singular (see the module notes): the diagonal instead
+                self.solver = "jacobi"
         self.setup_seconds = time.perf_counter() - t0
 
     def solve(self, b: np.ndarray) -> np.ndarray:
