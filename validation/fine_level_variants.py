@@ -21,17 +21,20 @@ min, short edges, non-hexagonal cells).  The baseline row also says how global t
 is: the share of cells that move by more than 1 % of their size (sqrt of the cell area) from
 iteration 30 to the end.
 
-Measured (2026-12-24, ``--scale 4``, seed 1; baseline 149 evaluations, 39.1°, 2 obtuse):
-jitter 0.05 / 0.15 / 0.3: 146 / 188 / 224 evaluations (the 0.3 start ends 0.09 % lower in
-energy with twice the defects, 782); 20 Lloyd steps first: 198; L-BFGS 163; PNLCG 193;
-Anderson 959; the exact-Hessian preconditioner 172 (8x slower); IC(0) 194; at ``--scale 2``
-the last coarse level stopped at 3e-4 instead of 1e-4: 282 evaluations against 233 (1e-3:
-not run to the end there).  The smallest angle stayed 38.4-40.4° in every variant.  No
-variant shortens the finest level beyond noise (146 against 149 is one start): its
-evaluations are spent rearranging defects (``validation/defect_growth.py``), and from
-iteration 30 on 99 % of the cells still move by more than 1 % of their size (``--scale 2``,
-measured by the baseline row), so the motion is global (elastic), not confined to the
-transition zone.
+Measured (2026-12-24, ``--scale 4``, seed 1; this script's output): baseline 149 evaluations
+(39.1°, 2 obtuse, cellQuality 0.020); jitter 0.05 / 0.15 / 0.3: 145 / 146 / 158 (another
+jitter draw gave 146 / 188 / 224; the 0.3 start ends 0.07 % lower in energy); 20 Lloyd steps
+first 198; L-BFGS 163; PNLCG 193; Anderson 959; the exact-Hessian preconditioner 172 (10x
+the time); IC(0) 194; the last coarse level stopped at 3e-4 / 1e-3 instead of 1e-4: 165 / 116.
+At ``--scale 2`` (121,362 cells): baseline 233, last coarse level at 3e-4 / 1e-3: 282 / 199.
+The smallest angle stayed 37.8-40.4° and cellQuality min 0.004-0.19 in every run.  Only the
+looser last coarse level (1e-3) shortened the finest level (by 15-22 %, one seed each), and it
+ends in a higher minimum (+1.3e-4 / +2.6e-5 relative energy) with, at ``--scale 2``, a smaller
+angle: a lead, not a default.  The evaluations are spent rearranging defects
+(``validation/defect_growth.py``), and from iteration 30 on 97 % (``--scale 4``) to 99 %
+(``--scale 2``) of the cells still move by more than 1 % of their size (the baseline row's
+``share_moving_after_30``): the motion is global (elastic), not confined to the transition
+zone.
 
 Usage::
 
