@@ -26,15 +26,16 @@ Measured (2026-12-24, ``--scale 4``, seed 1; this script's output): baseline 149
 jitter draw gave 146 / 188 / 224; the 0.3 start ends 0.07 % lower in energy); 20 Lloyd steps
 first 198; L-BFGS 163; PNLCG 193; Anderson 959; the exact-Hessian preconditioner 172 (10x
 the time); IC(0) 194; the last coarse level stopped at 3e-4 / 1e-3 instead of 1e-4: 165 / 116.
-At ``--scale 2`` (121,362 cells): baseline 233, last coarse level at 3e-4 / 1e-3: 282 / 199.
-The smallest angle stayed 37.8-40.4° and cellQuality min 0.004-0.19 in every run.  Only the
-looser last coarse level (1e-3) shortened the finest level (by 15-22 %, one seed each), and it
-ends in a higher minimum (+1.3e-4 / +2.6e-5 relative energy) with, at ``--scale 2``, a smaller
-angle: a lead, not a default.  The evaluations are spent rearranging defects
-(``validation/defect_growth.py``), and from iteration 30 on 97 % (``--scale 4``) to 99 %
-(``--scale 2``) of the cells still move by more than 1 % of their size (the baseline row's
-``share_moving_after_30``): the motion is global (elastic), not confined to the transition
-zone.
+At ``--scale 2`` (121,362 cells): baseline 233, last coarse level at 3e-4 / 1e-3: 282 / 199;
+at ``--scale 1`` (the real 471,298-cell finest level): baseline 249 (37.9°, 18 obtuse,
+cellQuality 0.0024), last coarse level at 1e-3: 315.  The smallest angle stayed 37.8-40.4°
+and cellQuality min 0.002-0.19 in every run.  The looser last coarse level shortened the
+finest level at the two smaller scales (by 15-22 %, into higher minima) and lengthened it by
+27 % at full scale: no variant helps.  The evaluations are spent rearranging defects
+(``validation/defect_growth.py``), and from iteration 30 on 97 % (``--scale 4``), 99 %
+(``--scale 2``) and 99.7 % (``--scale 1``) of the cells still move by more than 1 % of their
+size (the baseline row's ``share_moving_after_30``): the motion is global (elastic), not
+confined to the transition zone.
 
 Usage::
 
