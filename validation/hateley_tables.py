@@ -153,7 +153,8 @@ EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
 #: c2 = 0.49, those settings gave (seeds 0-7, mean evaluations, prfr/0.49 vs the defaults)
 #: NLCG 463 vs 367 in Table 3 (published 374.7) and 493 vs 536 in Table 4 (443.9) -- better in
 #: one table, worse in the other --, PNLCG with IC(0) 324 vs 288 in Table 3 (240.7) and 214 vs
-#: 212 in Table 4 (176.6) -- no better in either: not the default
+#: 212 in Table 4 (176.6) -- no better in either: not the default.  PR+ with c2 = 0.49 and IC(0):
+#: PNLCG 347 / 255 / 280 in Tables 3 / 4 / 5 (against 288 / 212 / 257 with c2 = 0.9)
 NLCG_BETA = {"beta": "pr+", "c2": None}
 
 #: inner solve of the graph Laplacian in the PLBFGS and PNLCG rows (``--solver``): the paper
