@@ -47,7 +47,9 @@ SAMPLING_METHODS = ("auto", "uniform", "procedure1")
 
 _MAX_BATCH = 1 << 18  # proposals per batch (bounds memory: ~6 MB of float64 coordinates)
 _MIN_BATCH = 256
-_DEFAULT_PROBE = 4096
+#: evenly spread points at which a density is probed (its bound, and whether it is zero
+#: everywhere); ``sphcvt ccvt --density`` is checked at the same points
+PROBE_POINTS = 4096
 _DEFAULT_SAFETY = 1.25
 
 
@@ -93,7 +95,7 @@ class DensitySampler:
 
     def __init__(self, density=None, *, radius: float = 1.0, method: str = "auto",
                  bound: float | None = None, safety: float = _DEFAULT_SAFETY,
-                 probe: int = _DEFAULT_PROBE, surface=None) -> None:
+                 probe: int = PROBE_POINTS, surface=None) -> None:
         from .surfaces import resolve_surface
 
         self.density: Density = as_density(density)

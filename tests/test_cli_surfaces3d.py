@@ -122,7 +122,9 @@ def test_bad_input_exits_2_naming_the_argument(tmp_path, capsys):
         err = capsys.readouterr().err
         assert needle in err and "error:" in err and "Traceback" not in err, err
         if "zero.py" in " ".join(argv):
-            assert "is zero at all 65536 probe points" in err
+            from sphcvt.sampling import PROBE_POINTS
+
+            assert f"is zero at all {PROBE_POINTS} probe points" in err
     # and as the real command, without a traceback
     proc = subprocess.run([*SPHCVT, *cases[3][0]], capture_output=True, text=True)
     assert proc.returncode == 2 and "not a 2-manifold" in proc.stderr

@@ -112,7 +112,9 @@ def test_refinement_adds_points_along_the_boundary(patch):
 
 
 def test_default_resolution_gets_energies_right_to_1e_5():
-    """The issue's target: energies within 1e-5 (relative) of a much finer evaluation."""
+    """The issue's target: energies within 1e-5 (relative) of a much finer evaluation.
+    Measured 5.9e-10 (ρ = 1) and 2.5e-9 (exp20x2); the bound 1e-8 keeps that margin
+    visible (a regression of the default would otherwise hide under the target)."""
     from sphcvt.surfaces.developable import DEFAULT_RESOLUTION, DevelopableSurface
 
     z = DevelopableSurface().sample(64, "exp20x2", 2)
@@ -120,4 +122,4 @@ def test_default_resolution_gets_energies_right_to_1e_5():
         default = DevelopableSurface().evaluate(z, density).energy
         fine = DevelopableSurface(resolution=DEFAULT_RESOLUTION / 4).evaluate(
             z, density, degree=6).energy
-        assert abs(default / fine - 1) < 1e-5
+        assert abs(default / fine - 1) < 1e-8

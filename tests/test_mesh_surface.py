@@ -214,16 +214,43 @@ def test_generators_held_on_a_ridge():
                                        atol=1e-15)
         else:
             np.testing.assert_array_equal(g[0], raw[0])
-    # the evaluator applies it: a flat mesh is not creased and keeps the plain gradient
+    # a flat mesh is not creased, whatever its triangles' orientation
     flat = TriangleMesh(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
                         np.array([[0, 1, 2], [0, 2, 3]]))
     assert not flat.creased
+    flipped = TriangleMesh(flat.vertices, np.array([[0, 1, 2], [0, 3, 2]]))
+    assert not flipped.creased
+
+
+def test_the_evaluator_passes_its_gradient_through_crease_gradient(monkeypatch):
+    # the wiring: the RVD evaluator hands its tangent gradient, moments and masses to the
+    # surface's crease_gradient and returns what that gives (which rows it changes is the
+    # ridge test above)
+    V = np.array([[-1, -0.2, 0], [0, 0, 0], [1, -0.2, 0], [-1, -0.2, 1], [0, 0, 1],
+                  [1, -0.2, 1]], float)
+    roof = TriangleMesh(V, np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]))
+    z = np.array([[0.0, 0.0, 0.45], [-0.6, -0.12, 0.2], [0.6, -0.12, 0.8], [-0.5, -0.1, 0.8]])
+    plain = roof.evaluate(z)
+    m, M = plain.moments.mass, plain.moments.first_moment
+    raw = roof.tangent(z, 2.0 * (m[:, None] * z - M))
+    np.testing.assert_allclose(plain.gradient, roof.crease_gradient(z, M, m, raw), atol=1e-15)
+    seen = []
+
+    def marked(pts, first_moment, mass, gradient):
+        seen.append((first_moment.copy(), mass.copy(), gradient.copy()))
+        return np.full_like(gradient, 7.0)
+
+    monkeypatch.setattr(roof, "crease_gradient", marked)
+    ev = roof.evaluate(z)
+    assert len(seen) == 1 and np.all(ev.gradient == 7.0)
+    np.testing.assert_allclose(seen[0][0], M, rtol=1e-14)
+    np.testing.assert_allclose(seen[0][2], raw, rtol=1e-12, atol=1e-15)
 
 
 def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch):
     # pyvista's hex nut (sharp creases): 1,000 sites.  With the crease handling (generators
-    # stuck on the wrong face moved to their constrained centroids, a Lloyd step after a
-    # failed line search, the gradient of generators held on a crease along it) P-L-BFGS
+    # stuck on the wrong face moved to their constrained centroids, the gradient of
+    # generators held on a crease along it) P-L-BFGS
     # converges; without it, it stops at r_rms ~3e-3 on failed line searches
     from sphcvt.optimize import StopRule, run
 
@@ -234,7 +261,7 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch):
     res = run("plbfgs", z, None, surface=nut, stop=stop)
     assert res.converged and res.r_rms <= 1e-5 and res.r_max < 1e-3
     ls = res.info["line_search"]
-    assert ls.get("jumped_generators", 0) + ls.get("lloyd_steps", 0) > 0
+    assert ls.get("jumped_generators", 0) > 0
     assert nut.evaluate(res.points).r_rms <= 1e-5
     with monkeypatch.context() as mp:
         mp.setattr(TriangleMesh, "creased", property(lambda self: False))

@@ -77,9 +77,9 @@ def test_pnlcg_prfr_with_ic0_converges_and_resumes_exactly(tmp_path):
     assert done.evaluations == ref.evaluations
     np.testing.assert_array_equal(done.points, ref.points)
     # a checkpoint of another rule or solver is refused
-    with pytest.raises(InputError):
-        run("pnlcg", z, None, checkpoint=ck, resume=True, stop=stop,
-            **{**opts, "solver": "amg"})
+    for other in ({"solver": "amg"}, {"beta": "pr+"}):
+        with pytest.raises(InputError):
+            run("pnlcg", z, None, checkpoint=ck, resume=True, stop=stop, **{**opts, **other})
 
 
 def test_sphere_default_is_the_previous_step_rule():
@@ -152,3 +152,5 @@ def test_conjugacy_coefficients_by_hand():
     assert conjugacy("prfr", x, y5, p_prev, g_prev, x_prev, g) == pytest.approx(-0.5)
     with pytest.raises(InputError, match="gradient"):
         conjugacy("prfr", x, y5, p_prev, g_prev, x_prev)
+    with pytest.raises(InputError, match="beta must be one of"):
+        conjugacy("fr", x, y5, p_prev, g_prev, x_prev, g)

@@ -2,26 +2,26 @@
 of non-hexagonal cells over its iterations, and what the defects are.
 
 The 60-15 km width (``--refine 40,-100,4500,15,60``) with every length multiplied by
-``--scale`` (4: ~32,600 cells, seconds; 1: the real 472,706-cell case, minutes).  The
-cascade is the one ``sphcvt grid`` runs (levels from ``auto_levels``, the default start,
-P-L-BFGS to r_rms 1e-4); a callback counts cells whose Voronoi degree is not 6 every
-``--every`` iterations of the finest level.  The defects of the finest level's start (the
-refined coarse level) and of the result are grouped into connected clusters of non-hexagonal cells (a lone ``5`` or ``7`` is a
+``--scale`` (4: 32,562 cells, seconds; 1: the real case, 471,298 cells, minutes). The cascade is
+the one ``sphcvt grid`` runs (levels from ``auto_levels``, the default start, P-L-BFGS to r_rms
+1e-4); a callback counts cells whose Voronoi degree is not 6 every ``--every`` iterations of
+the finest level. The defects of the finest level's start (the refined coarse level) and of the
+result are grouped into connected clusters of non-hexagonal cells (a lone ``5`` or ``7`` is a
 disclination; ``57`` an adjacent pair, i.e. a dislocation; longer strings are scars).
 
-Measured (2026-12-24, ``--scale 4``): the finest level starts with 258 defects and ends with 388 after 149 evaluations, the count rising steadily while r_rms stays
-at 2e-4 - 7e-4.  The refined start's defects are 129 lone 5s, 117 lone 7s and three 5-5-7-7
-clusters: refinement puts a hexagon between the two cells of every adjacent 5-7 pair of the
-coarse level (252 defects, 15 such pairs, measured separately).
-A one-off experiment (not kept as a script) split the coarse dislocations that midpoint
-refinement doubles (a 5-6-7 string) by pushing two fine points of each across the flip that
-separates it (28 splits): 149 -> 142 evaluations, the splits' extra defects gone within ten
-iterations -- not the bottleneck.  The finest level's time is spent growing
-the defect structure (~1.5x as many defects at 4x the cells), not relaxing a fixed one: the
-result has 101 lone 5s and 96 lone 7s, 29 adjacent 5-7 pairs, 17 5-5-7 and 10 5-7-7
-clusters: dislocations re-form and attach to the disclinations -- the scars of curved
-crystals, whose length grows with the resolution, here screening the effective curvature of
-the width function's transition zone.
+Measured (2026-12-24, ``--scale 4``): the finest level starts with 258 defects and ends with
+388 after 149 evaluations, the count rising steadily while r_rms stays at 2e-4 - 7e-4. The
+refined start's defects are 129 lone 5s, 117 lone 7s and three 5-5-7-7 clusters: refinement
+puts a hexagon between the two cells of every adjacent 5-7 pair of the coarse level (252
+defects, 15 such pairs, measured separately). A one-off experiment (not kept as a script) split
+the coarse dislocations that midpoint refinement doubles (a 5-6-7 string) by pushing two fine
+points of each across the flip that separates it (28 splits): 149 -> 142 evaluations, the
+splits' extra defects gone within ten iterations -- not the bottleneck. The finest level's time
+is spent growing the defect structure (~1.5x as many defects at 4x the cells), not relaxing a
+fixed one: the result has 101 lone 5s and 96 lone 7s, 29 adjacent 5-7 pairs, 17 5-5-7 and 10
+5-7-7 clusters: dislocations re-form and attach to the disclinations -- the scars of curved
+crystals, whose length grows with the resolution, here screening the effective curvature of the
+width function's transition zone.
 
 Usage::
 
@@ -32,7 +32,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -61,8 +60,11 @@ def clusters(evaluation) -> dict:
     graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     kinds: dict[str, int] = {}
-    for c in np.unique(label[bad]):
-        key = "".join(sorted(str(int(d)) for d in deg[label == c]))
+    cells = np.flatnonzero(bad)
+    order = cells[np.argsort(label[cells], kind="stable")]  # defect cells grouped by cluster
+    starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
+    for group in np.split(order, starts[1:]):
+        key = "".join(sorted(str(int(d)) for d in deg[group]))
         kinds[key] = kinds.get(key, 0) + 1
     return {"defects": int(bad.sum()),
             "degrees": {str(int(k)): int(v) for k, v in zip(*np.unique(deg, return_counts=True))},

@@ -2,10 +2,10 @@
 which choices change its evaluation count or its mesh quality.
 
 The 60-15 km width (``--refine 40,-100,4500,15,60``) with every length multiplied by
-``--scale`` (4: 32,562 cells, seconds to two minutes per variant; 2: ~121,600 cells).  The coarse levels
-run once as ``sphcvt grid`` runs them (``auto_levels``, the default start, P-L-BFGS to r_rms
-1e-4, coarse tolerance 1e-4); the last coarse level is refined by midpoints, and that start
-is optimised to r_rms 1e-4 by each variant:
+``--scale`` (4: 32,562 cells, seconds to two minutes per variant; 2: ~121,600 cells). The
+coarse levels run once as ``sphcvt grid`` runs them (``auto_levels``, the default start,
+P-L-BFGS to r_rms 1e-4, coarse tolerance 1e-4); the last coarse level is refined by midpoints,
+and that start is optimised to r_rms 1e-4 by each variant:
 
 * ``baseline`` -- P-L-BFGS(7, 20) with the graph Laplacian (AMG), the cascade's choice;
 * ``jitter:A`` -- the start moved by a random tangent step of A times each cell's size;
@@ -22,20 +22,20 @@ is: the share of cells that move by more than 1 % of their size (sqrt of the cel
 iteration 30 to the end.
 
 Measured (2026-12-24, ``--scale 4``, seed 1; this script's output): baseline 149 evaluations
-(39.1°, 2 obtuse, cellQuality 0.020); jitter 0.05 / 0.15 / 0.3: 145 / 146 / 158 (another
-jitter draw gave 146 / 188 / 224; the 0.3 start ends 0.07 % lower in energy); 20 Lloyd steps
-first 198; L-BFGS 163; PNLCG 193; Anderson 959; the exact-Hessian preconditioner 172 (10x
+(39.1°, 2 obtuse, cellQuality 0.020); jitter 0.05 / 0.15 / 0.3: 145 / 146 / 158
+(``--jitter-seed 7``: 146 / 188 / 224; the 0.3 start ends 0.07 % lower in energy); 20 Lloyd
+steps first 198; L-BFGS 163; PNLCG 193; Anderson 959; the exact-Hessian preconditioner 172 (10x
 the time); IC(0) 194; the last coarse level stopped at 3e-4 / 1e-3 instead of 1e-4: 165 / 116.
-At ``--scale 2`` (121,362 cells): baseline 233, last coarse level at 3e-4 / 1e-3: 282 / 199;
-at ``--scale 1`` (the real 471,298-cell finest level): baseline 249 (37.9°, 18 obtuse,
-cellQuality 0.0024), last coarse level at 1e-3: 315.  The smallest angle stayed 37.8-40.4°
-and cellQuality min 0.002-0.19 in every run.  The looser last coarse level shortened the
-finest level at the two smaller scales (by 15-22 %, into higher minima) and lengthened it by
-27 % at full scale: no variant helps.  The evaluations are spent rearranging defects
-(``validation/defect_growth.py``), and from iteration 30 on 97 % (``--scale 4``), 99 %
-(``--scale 2``) and 99.7 % (``--scale 1``) of the cells still move by more than 1 % of their
-size (the baseline row's ``share_moving_after_30``): the motion is global (elastic), not
-confined to the transition zone.
+At ``--scale 2`` (121,362 cells): baseline 233, last coarse level at 3e-4 / 1e-3: 282 / 199; at
+``--scale 1`` (the real 471,298-cell finest level): baseline 249 (37.9°, 18 obtuse, cellQuality
+0.0024), last coarse level at 1e-3: 315. The smallest angle stayed 37.8-40.4° and cellQuality
+min 0.002-0.19 in every run. The looser last coarse level shortened the finest level at the two
+smaller scales (by 15-22 %, into higher minima) and lengthened it by 27 % at full scale: no
+variant helps. The evaluations are spent rearranging defects (``validation/defect_growth.py``),
+and from iteration 30 on 97 % (``--scale 4``), 99 % (``--scale 2``) and 99.7 % (``--scale 1``)
+of the cells still move by more than 1 % of their size (the baseline row's
+``share_moving_after_30``): the motion is global (elastic), not confined to the transition
+zone.
 
 Usage::
 
@@ -68,8 +68,8 @@ def mesh_quality(points: np.ndarray, radius: float, width) -> dict:
     from sphcvt.grids.quality import quality_report
     from sphcvt.sphere.voronoi import SphereVoronoi
 
-    mesh = build_mesh(SphereVoronoi(points, radius=radius, check_duplicates=False), width=width)
-    rep = quality_report(mesh, width=width, residuals=False)
+    vor = SphereVoronoi(points, radius=radius, check_duplicates=False)
+    rep = quality_report(build_mesh(vor, width=width), diagram=vor, residuals=False)
     return {"min_angle": rep["min_triangle_angle_deg"], "obtuse": rep["obtuse_triangles"],
             "cell_quality_min": rep["cellQuality"]["min"], "short_edges": rep["short_edges"],
             "defects": rep["defects"]}
@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=float, default=4.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--variants", nargs="+", default=DEFAULT)
+    ap.add_argument("--jitter-seed", type=int, default=1001,
+                    help="seed of the jitter variants' random steps")
     args = ap.parse_args(argv)
     from sphcvt import Sphere
     from sphcvt.grids.generate import starting_points
@@ -102,11 +104,13 @@ def main(argv=None) -> int:
     below = refine(below, surface=sphere, evaluation=sphere.evaluator(None).evaluate(below))
     coarse = {}
 
-    def last_coarse(tol: float) -> np.ndarray:
+    def refined_start(tol: float) -> np.ndarray:
+        """The last coarse level stopped at ``tol``, refined (computed once per tol)."""
         if tol not in coarse:
-            coarse[tol] = get_method("plbfgs")(below, rho, surface=sphere,
-                                               stop=StopRule(tol=tol)).points
-        return coarse[tol]
+            c = get_method("plbfgs")(below, rho, surface=sphere, stop=StopRule(tol=tol)).points
+            coarse[tol] = refine(c, surface=sphere,
+                                 evaluation=sphere.evaluator(None).evaluate(c))
+        return coarse[tol].copy()
 
     rows = []
     base_energy = None
@@ -118,13 +122,12 @@ def main(argv=None) -> int:
             except ValueError:
                 raise SystemExit(f"--variants: {variant!r} needs a number after ':'") from None
         tol = value if name == "coarse_tol" else 1e-4
-        c = last_coarse(tol)
-        z = refine(c, surface=sphere, evaluation=sphere.evaluator(None).evaluate(c))
+        z = refined_start(tol)
         method, options, extra = "plbfgs", {}, 0
         t0 = time.perf_counter()
         if name == "jitter":
-            ev = sphere.evaluator(rho).evaluate(z)
-            d = np.random.default_rng(args.seed + 1000).standard_normal(z.shape)
+            ev = sphere.evaluator(None).evaluate(z)  # the cells' areas
+            d = np.random.default_rng(args.jitter_seed).standard_normal(z.shape)
             d = sphere.tangent(z, d)
             z = z + value * np.sqrt(ev.cell_areas)[:, None] * d / np.sqrt(2.0)
             z = R * z / np.linalg.norm(z, axis=1)[:, None]

@@ -28,9 +28,10 @@ is solved by IC(0), the paper's incomplete Cholesky (§3), in the PLBFGS and PNL
 (``--solver amg`` for sphcvt's default).
 
 Table 6 (the two-grid method, §6): Liu's density in the hexagon; 2,000 random generators
-optimised to ``||D^{-1} ∇E|| < 1e-4``, refined (``Polygon.refine``: about 4x, boundary-aware)
-and optimised to 1e-6 on the fine grid, with the same method on both (``multilevel`` with
-``levels=1``); "single": a random start with the fine grid's count, optimised directly.
+optimised to 1e-4 under the 2-D rule (``--criterion``, default ``||D^{-1/2} ∇E||``), refined
+(``Polygon.refine``: about 4x, boundary-aware) and optimised to 1e-6 on the fine grid, with the
+same method on both (``multilevel`` with ``levels=1``); "single": a random start with the fine
+grid's count, optimised directly.
 
 Writes ``data_out/hateley_tables.{csv,json,png}``; finished runs are cached in
 ``data_out/table_runs/`` (re-running resumes).
@@ -471,6 +472,9 @@ def main(argv=None) -> int:
             single = run_cases("hateley_6_single", table6_single(two), jobs=args.jobs,
                                fresh=args.fresh)
             tables[t] = summarize_6(two, single)
+        if t not in ("1", "2"):  # kept with the table: merged outputs may mix runs
+            tables[t]["settings"] = {"criterion": STOP_2D["criterion"], **NLCG_BETA,
+                                     "laplacian_solver": LAPLACIAN_SOLVER["solver"]}
         print_table(t, tables[t])
     meta = {"paper": "Hateley, Wei & Chen 2015, J. Sci. Comput. 63, 185-212",
             "stop": STOP, "stop_2d": STOP_2D, "nlcg": dict(NLCG_BETA),

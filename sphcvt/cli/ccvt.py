@@ -262,14 +262,11 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_dask_arguments(args)
 
 
-#: points at which --density is probed for being positive somewhere on the surface
-PROBE_POINTS = 65536
-
-
 def _density_argument(spec: str, surface):
     """``--density`` as a Density, refused (naming the flag) when unknown or zero on the whole
     surface."""
     from ..density import as_density
+    from ..sampling import PROBE_POINTS  # the sampler's own probe: one check, not two
 
     try:
         density = as_density(spec)

@@ -19,14 +19,11 @@ from .preconditioners import PreconditionerCache
 #: constrained centroids (:meth:`LineSearchRun.centroid_jump`), and the residual that counts
 JUMP_EVERY = 10
 JUMP_RESIDUAL = 1e-3
-#: constrained Lloyd steps a line-search method may take after failed line searches (off the
-#: sphere), so that a run that cannot make progress still ends
-MAX_LLOYD_RECOVERIES = 200
 
 
 def _creased(surface) -> bool:
     """Whether the surface has creases (a triangle mesh whose neighbouring triangles are not
-    all coplanar): where the jumps and Lloyd recoveries apply."""
+    all coplanar): where the centroid jumps apply."""
     return bool(getattr(surface, "creased", False))
 
 __all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
@@ -120,7 +117,7 @@ class LineSearchRun(Run):
 
     def take_restart(self) -> bool:
         """Whether the iterate was moved outside a line search since the last call (a
-        centroid jump or a Lloyd step): quasi-Newton pairs and conjugate directions of the
+        centroid jump): quasi-Newton pairs and conjugate directions of the
         old iterate no longer apply."""
         restart, self._restart = self._restart, False
         return restart
@@ -145,8 +142,8 @@ class LineSearchRun(Run):
         if not (r > JUMP_RESIDUAL).any():
             return False
         m = ev.moments.mass
-        target = lloyd_step(ev)
-        apart = r * np.sqrt(ev.cell_areas)   # |z_i - proj(c_i)| (the residual's numerator)
+        target = lloyd_step(ev)  # proj(c_i): the projection the residuals were computed from
+        apart = np.linalg.norm(ev.points - target, axis=1)
         along = np.linalg.norm(ev.gradient, axis=1) / (2.0 * np.where(m > 0, m, np.inf))
         stuck = (r > JUMP_RESIDUAL) & (apart > 10.0 * along) & (m > 0)
         if not stuck.any():
@@ -198,20 +195,13 @@ class LineSearchRun(Run):
     def recover(self) -> bool:
         """After a failed line search with no quasi-Newton memory to drop: raise an
         automatically chosen quadrature degree (the energy and gradient may disagree at this
-        accuracy) and go on; else, on a creased surface, take one constrained Lloyd step
-        (the energy along a retracted line is not smooth where it crosses a crease; at most
-        :data:`MAX_LLOYD_RECOVERIES` in a run); False when nothing is left to try."""
-        if not self.budget_left():
+        accuracy) and go on; False when nothing is left to try."""
+        if self.rho.is_constant or not self.budget_left() or not self.raise_degree():
             return False
-        if not self.rho.is_constant and self.raise_degree():
-            self.ls["degree_raised"] += 1
-            if self.pre is not None:
-                self.pre.refresh(self.ev, self.iterations, force=True)
-            return True
-        # a Lloyd step sets the restart flag: running() rebuilds the preconditioner
-        return (_creased(self.surface)
-                and self.ls.get("lloyd_step_tries", 0) < MAX_LLOYD_RECOVERIES
-                and self._move_if_lower(lloyd_step(self.ev), "lloyd_step"))
+        self.ls["degree_raised"] += 1
+        if self.pre is not None:
+            self.pre.refresh(self.ev, self.iterations, force=True)
+        return True
 
     def failure_message(self) -> str:
         """The message of a run that ends on a failed line search."""

@@ -97,6 +97,8 @@ def conjugacy(rule: str, x: np.ndarray, y: np.ndarray, p_prev: np.ndarray,
         ``g_k^T A_k^{-1} y / p_{k-1}^T y``; FR: ``g_k^T A_k^{-1} g_k / g_{k-1}^T A_{k-1}^{-1}
         g_{k-1}``; 0 where the denominator is not positive.
     """
+    if rule not in BETAS:
+        raise InputError(f"beta must be one of {BETAS}, got {rule!r}")
     if rule == "prfr" and g is None:
         raise InputError("beta='prfr' needs the gradient g")
     den = inner(p_prev, y) if rule == "hs+" else -inner(g_prev, x_prev)

@@ -365,7 +365,8 @@ class TriangleMesh(EmbeddedSurface):
             adj = mesh.adjacency
             t, k = np.nonzero(adj >= 0)
             cos = np.einsum("ij,ij->i", mesh.normals[t], mesh.normals[adj[t, k]])
-            self._creased = bool((cos < 1.0 - 1e-12).any())
+            # |cos|: the triangles' orientation does not matter (validate_mesh)
+            self._creased = bool((np.abs(cos) < 1.0 - 1e-12).any())
         return self._creased
 
     def _feature_of(self, points: np.ndarray):

@@ -13,7 +13,7 @@ __all__ = ["Torus", "DEFAULT_RESOLUTION"]
 
 #: mesh edge length of the default triangulation, relative to the smallest radius of
 #: curvature min(r, R - r) (energies right to about 4e-7 relative: 3.7e-7 for 1,024 sites
-#: against a triangulation twice as fine, see the notes of Torus)
+#: against a triangulation twice as fine, a measurement the README reports)
 DEFAULT_RESOLUTION = 0.14
 
 

@@ -22,6 +22,8 @@ arrays from its own tessellation:
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from typing import Callable
 
@@ -75,10 +77,11 @@ class CellMoments:
         """(n, dim) float: mass centroids ``M_i / m_i`` (off a curved surface)."""
         return self.first_moment / self.mass[:, None]
 
-    @property
+    @functools.cached_property
     def constrained_centroid(self) -> np.ndarray:
         """(n, dim) float: the constrained centroids ``proj(M_i / m_i)`` on the surface;
-        cells of zero mass keep their generator."""
+        cells of zero mass keep their generator.  Projected once and kept (the residuals, a
+        Lloyd step and the optimizers' checks share it)."""
         return self.surface.constrained_centroid(self.first_moment, self.mass,
                                                  fallback=self.points)
 
