@@ -247,27 +247,62 @@ def test_the_evaluator_passes_its_gradient_through_crease_gradient(monkeypatch):
     np.testing.assert_allclose(seen[0][2], raw, rtol=1e-12, atol=1e-15)
 
 
-def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch):
-    # pyvista's hex nut (sharp creases): 1,000 sites.  With the crease handling (generators
-    # stuck on the wrong face moved to their constrained centroids, the gradient of
-    # generators held on a crease along it) P-L-BFGS
-    # converges; without it, it stops at r_rms ~3e-3 on failed line searches
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
+    # pyvista's hex nut (sharp creases): 1,000 sites.  With the crease handling (the exact
+    # velocity of the retraction where it folds onto a crease and the one-sided phi'(0),
+    # generators stuck on the wrong face moved to their constrained centroids, the gradient of
+    # generators held on a crease along it, a constrained Lloyd step after a failed line
+    # search) P-L-BFGS converges from both starts (seed 2 stopped at r_rms 3e-5 on failed
+    # line searches before the velocity was exact); without it, it stops on a failed line
+    # search above the tolerance
     from sphcvt.optimize import StopRule, run
+    from sphcvt.surfaces._embedded import EmbeddedSurface
 
     nut = TriangleMesh.read(pyvista_example("nut.ply"))
     assert nut.creased
-    z = nut.sample(1000, None, np.random.default_rng(1))
+    z = nut.sample(1000, None, np.random.default_rng(seed))
     stop = StopRule(tol=1e-5, max_evals=2500)
     res = run("plbfgs", z, None, surface=nut, stop=stop)
     assert res.converged and res.r_rms <= 1e-5 and res.r_max < 1e-3
     ls = res.info["line_search"]
     assert ls.get("jumped_generators", 0) > 0
     assert nut.evaluate(res.points).r_rms <= 1e-5
+    if seed != 1:
+        return
     with monkeypatch.context() as mp:
         mp.setattr(TriangleMesh, "creased", property(lambda self: False))
         mp.setattr(TriangleMesh, "crease_gradient", None)
+        mp.setattr(TriangleMesh, "retract", EmbeddedSurface.retract)
         bare = run("plbfgs", z, None, surface=nut, stop=stop)
-    assert not bare.converged and bare.r_rms > 1e-3
+    assert not bare.converged and bare.r_rms > 2e-5
+    assert bare.evaluations < stop.max_evals and "no sufficient decrease" in bare.message
+
+
+def test_the_mesh_retraction_velocity_is_the_derivative_of_the_path():
+    # the closest-point map folds points beyond a convex crease onto it: the velocity the
+    # retraction reports is then the direction projected to the edge, and d/dalpha of the
+    # retracted points by finite differences agrees with it on faces, edges and vertices
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    t = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    tet = TriangleMesh(v, t)
+    rng = np.random.default_rng(3)
+    z = tet.sample(200, None, rng)
+    d = rng.normal(size=z.shape)
+    for alpha in (0.05, 0.3, 2.0):   # small steps stay on faces, long ones fold onto features
+        p, vel = tet.retract(z, d, alpha)
+        h = 1e-7
+        fd = (tet.retract(z, d, alpha + h)[0] - tet.retract(z, d, alpha - h)[0]) / (2 * h)
+        np.testing.assert_allclose(vel, fd, atol=1e-6)
+    _, tri, _, bary = tet._tree().query(z + 2.0 * d, barycentric=True)
+    kinds = set((bary == 0.0).sum(axis=1).tolist())
+    assert {0, 1, 2} <= kinds      # the check covered faces, edges and vertices
+    # the one-sided velocity at 0+: a point on an edge moved off its face slides along it
+    e = np.array([[0.5, 0.0, 0.0]])                   # on the edge (0,1), faces z=0 and y=0
+    out = np.array([[0.2, -1.0, 0.0]])                # in the plane z = 0, away from the face
+    np.testing.assert_allclose(tet.initial_velocity(e, out), [[0.2, 0.0, 0.0]], atol=1e-12)
+    into = np.array([[0.2, 1.0, 0.0]])                # into the face z = 0
+    np.testing.assert_allclose(tet.initial_velocity(e, into), into, atol=1e-12)
 
 
 def test_checkpoint_resume_is_exact_across_centroid_jumps(tmp_path):

@@ -25,6 +25,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ..tessellation.bvh import closest_point_triangle
+
 FAR, TRIAL, ACCEPTED = 0, 1, 2
 INF = np.inf
 
@@ -724,48 +726,10 @@ def partition(tri, loc, star_ptr, star_tri, kinds, svals, gm, u, lab, rho):
             b_k[:nb_].copy(), b_j[:nb_].copy(), b_v[:nb_].copy())
 
 
-@nb.njit(cache=True, nogil=True)
-def _closest_tri(ax, ay, az, bx, by, bz, cx, cy, cz, px, py, pz):
-    """Closest point of triangle abc to p (Ericson's regions); returns barycentrics (u, v, w)."""
-    abx, aby, abz = bx - ax, by - ay, bz - az
-    acx, acy, acz = cx - ax, cy - ay, cz - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0 and d2 <= 0:
-        return 1.0, 0.0, 0.0
-    bpx, bpy, bpz = px - bx, py - by, pz - bz
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0 and d4 <= d3:
-        return 0.0, 1.0, 0.0
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0 and d1 >= 0 and d3 <= 0:
-        v = d1 / (d1 - d3)
-        return 1.0 - v, v, 0.0
-    cpx, cpy, cpz = px - cx, py - cy, pz - cz
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0 and d5 <= d6:
-        return 0.0, 0.0, 1.0
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0 and d2 >= 0 and d6 <= 0:
-        w = d2 / (d2 - d6)
-        return 1.0 - w, 0.0, w
-    va = d3 * d6 - d5 * d4
-    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return 0.0, 1.0 - w, w
-    den = 1.0 / (va + vb + vc)
-    v = vb * den
-    w = vc * den
-    return 1.0 - v - w, v, w
-
-
 @_jit
-def locate_candidates(loc, pts3, tri, cand, y, period, dim):
-    """Best triangle among ``cand`` for point ``y``: in 2-d (loc, periodic images) the first
-    containing triangle, else the closest; in 3-d the closest triangle of the surface.
+def locate_candidates(loc, cand, y, period):
+    """Best triangle among ``cand`` for the planar point ``y`` (periodic images): the first
+    containing triangle, else the closest.
 
     Returns (triangle, b0, b1, b2, inside, squared distance)."""
     best_t = -1
@@ -773,48 +737,36 @@ def locate_candidates(loc, pts3, tri, cand, y, period, dim):
     bb0 = bb1 = bb2 = 0.0
     for q in range(len(cand)):
         t = cand[q]
-        if dim == 2:
-            cx = (loc[t, 0, 0] + loc[t, 1, 0] + loc[t, 2, 0]) / 3.0
-            cy = (loc[t, 0, 1] + loc[t, 1, 1] + loc[t, 2, 1]) / 3.0
-            yx = y[0]
-            yy = y[1]
-            if period[0] > 0:
-                yx = cx + (yx - cx) - period[0] * np.round((yx - cx) / period[0])
-            if period[1] > 0:
-                yy = cy + (yy - cy) - period[1] * np.round((yy - cy) / period[1])
-            e1x = loc[t, 1, 0] - loc[t, 0, 0]
-            e1y = loc[t, 1, 1] - loc[t, 0, 1]
-            e2x = loc[t, 2, 0] - loc[t, 0, 0]
-            e2y = loc[t, 2, 1] - loc[t, 0, 1]
-            dx = yx - loc[t, 0, 0]
-            dy = yy - loc[t, 0, 1]
-            det = e1x * e2y - e1y * e2x
-            b1 = (dx * e2y - dy * e2x) / det
-            b2 = (e1x * dy - e1y * dx) / det
-            b0 = 1.0 - b1 - b2
-            if b0 >= -1e-9 and b1 >= -1e-9 and b2 >= -1e-9:
-                b0 = max(b0, 0.0)
-                b1 = max(b1, 0.0)
-                b2 = max(b2, 0.0)
-                s = b0 + b1 + b2
-                return t, b0 / s, b1 / s, b2 / s, True, 0.0
-            u0, u1, u2 = _closest_tri(loc[t, 0, 0], loc[t, 0, 1], 0.0, loc[t, 1, 0],
-                                      loc[t, 1, 1], 0.0, loc[t, 2, 0], loc[t, 2, 1], 0.0,
-                                      yx, yy, 0.0)
-            qx = u0 * loc[t, 0, 0] + u1 * loc[t, 1, 0] + u2 * loc[t, 2, 0]
-            qy = u0 * loc[t, 0, 1] + u1 * loc[t, 1, 1] + u2 * loc[t, 2, 1]
-            d = (qx - yx) ** 2 + (qy - yy) ** 2
-        else:
-            a = tri[t, 0]
-            b = tri[t, 1]
-            c = tri[t, 2]
-            u0, u1, u2 = _closest_tri(pts3[a, 0], pts3[a, 1], pts3[a, 2], pts3[b, 0],
-                                      pts3[b, 1], pts3[b, 2], pts3[c, 0], pts3[c, 1],
-                                      pts3[c, 2], y[0], y[1], y[2])
-            d = 0.0
-            for k in range(3):
-                qk = u0 * pts3[a, k] + u1 * pts3[b, k] + u2 * pts3[c, k]
-                d += (qk - y[k]) ** 2
+        cx = (loc[t, 0, 0] + loc[t, 1, 0] + loc[t, 2, 0]) / 3.0
+        cy = (loc[t, 0, 1] + loc[t, 1, 1] + loc[t, 2, 1]) / 3.0
+        yx = y[0]
+        yy = y[1]
+        if period[0] > 0:
+            yx = cx + (yx - cx) - period[0] * np.round((yx - cx) / period[0])
+        if period[1] > 0:
+            yy = cy + (yy - cy) - period[1] * np.round((yy - cy) / period[1])
+        e1x = loc[t, 1, 0] - loc[t, 0, 0]
+        e1y = loc[t, 1, 1] - loc[t, 0, 1]
+        e2x = loc[t, 2, 0] - loc[t, 0, 0]
+        e2y = loc[t, 2, 1] - loc[t, 0, 1]
+        dx = yx - loc[t, 0, 0]
+        dy = yy - loc[t, 0, 1]
+        det = e1x * e2y - e1y * e2x
+        b1 = (dx * e2y - dy * e2x) / det
+        b2 = (e1x * dy - e1y * dx) / det
+        b0 = 1.0 - b1 - b2
+        if b0 >= -1e-9 and b1 >= -1e-9 and b2 >= -1e-9:
+            b0 = max(b0, 0.0)
+            b1 = max(b1, 0.0)
+            b2 = max(b2, 0.0)
+            s = b0 + b1 + b2
+            return t, b0 / s, b1 / s, b2 / s, True, 0.0
+        u0, u1, u2 = closest_point_triangle(loc[t, 0, 0], loc[t, 0, 1], 0.0, loc[t, 1, 0],
+                                            loc[t, 1, 1], 0.0, loc[t, 2, 0], loc[t, 2, 1], 0.0,
+                                            yx, yy, 0.0)
+        qx = u0 * loc[t, 0, 0] + u1 * loc[t, 1, 0] + u2 * loc[t, 2, 0]
+        qy = u0 * loc[t, 0, 1] + u1 * loc[t, 1, 1] + u2 * loc[t, 2, 1]
+        d = (qx - yx) ** 2 + (qy - yy) ** 2
         if d < best_d:
             best_d = d
             best_t = t

@@ -127,7 +127,7 @@ def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.nd
     todo = [k for k, (nodes, w) in enumerate(cells) if len(nodes) and w.sum() > 0]
     nthreads = min(4, os.cpu_count() or 1) if threads is None else max(1, int(threads))
     nthreads = min(nthreads, max(1, len(todo)))
-    solver.mesh._centroids_tree()   # build the shared KD-tree before the threads use it
+    solver.mesh._point_locator()   # build the shared point locator before the threads use it
 
     def work(s: EikonalSolver, ks) -> int:
         evals = 0

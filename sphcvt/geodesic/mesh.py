@@ -161,15 +161,18 @@ class TriMesh:
         return d
 
     # -- point location -----------------------------------------------------------------------
-    def _centroids_tree(self):
+    def _point_locator(self):
+        """A KD-tree of the (wrapped) triangle centroids of a planar mesh; for a surface mesh
+        the exact closest-point BVH (:class:`sphcvt.tessellation.bvh.TriangleBVH`)."""
         if self._tree is None:
-            from scipy.spatial import cKDTree
-
             if self.dim == 2:
-                c = self.wrap(self.loc.mean(axis=1))
+                from scipy.spatial import cKDTree
+
+                self._tree = cKDTree(self.wrap(self.loc.mean(axis=1)))
             else:
-                c = self.points[self.triangles].mean(axis=1)
-            self._tree = cKDTree(c)
+                from ..tessellation.bvh import TriangleBVH
+
+                self._tree = TriangleBVH(self.points, self.triangles)
         return self._tree
 
     def locate(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -195,9 +198,12 @@ class TriMesh:
 
     def _locate(self, y: np.ndarray):
         """:meth:`locate` without argument checks (``y`` a float (m, dim) array)."""
-        if self.dim == 2 and self.periodic:
+        if self.dim == 3:  # the closest point of the surface, exact
+            p, t, d, b = self._point_locator().query(y, barycentric=True)
+            return t, b, p, d <= 1e-9 * self.h_mean
+        if self.periodic:
             y = self.wrap(y)
-        tree = self._centroids_tree()
+        tree = self._point_locator()
         m = len(y)
         out_t = np.empty(m, dtype=np.int64)
         out_b = np.empty((m, 3))
@@ -208,7 +214,6 @@ class TriMesh:
         k = min(12, self.n_triangles)
         _, cand = tree.query(y, k=k)
         cand = np.ascontiguousarray(cand.reshape(m, k), dtype=np.int64)
-        pts3 = self.points if self.dim == 3 else np.zeros((1, 3))
         for i in range(m):
             for kk in (k, 64):
                 if kk != k:
@@ -216,17 +221,11 @@ class TriMesh:
                     c = np.ascontiguousarray(np.atleast_1d(c), dtype=np.int64)
                 else:
                     c = cand[i]
-                t, b0, b1, b2, ok, d2 = _fmm.locate_candidates(
-                    self.loc, pts3, self.triangles, c, y[i], self.period, self.dim)
-                if self.dim == 3:
-                    ok = d2 <= (1e-9 * self.h_mean) ** 2
+                t, b0, b1, b2, ok, _ = _fmm.locate_candidates(self.loc, c, y[i], self.period)
                 if ok:
                     break
             out_t[i] = t
             out_b[i] = (b0, b1, b2)
             inside[i] = ok
-            if self.dim == 2:
-                out_p[i] = y[i] if ok else self.wrap(out_b[i] @ self.loc[t])
-            else:
-                out_p[i] = out_b[i] @ self.points[self.triangles[t]]
+            out_p[i] = y[i] if ok else self.wrap(out_b[i] @ self.loc[t])
         return out_t, out_b, out_p, inside

@@ -12,18 +12,21 @@ from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ._run import Run
 from .lloyd import lloyd_step
-from .linesearch import strong_wolfe
+from .linesearch import inner, strong_wolfe
 from .preconditioners import PreconditionerCache
 
 #: how often (iterations) line-search methods look for generators stuck away from their
 #: constrained centroids (:meth:`LineSearchRun.centroid_jump`), and the residual that counts
 JUMP_EVERY = 10
 JUMP_RESIDUAL = 1e-3
+#: constrained Lloyd steps a line-search method may take after failed line searches on a
+#: creased surface, so that a run that cannot make progress still ends
+MAX_LLOYD_RECOVERIES = 200
 
 
 def _creased(surface) -> bool:
     """Whether the surface has creases (a triangle mesh whose neighbouring triangles are not
-    all coplanar): where the centroid jumps apply."""
+    all coplanar): where the centroid jumps and Lloyd recoveries apply."""
     return bool(getattr(surface, "creased", False))
 
 __all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
@@ -117,7 +120,7 @@ class LineSearchRun(Run):
 
     def take_restart(self) -> bool:
         """Whether the iterate was moved outside a line search since the last call (a
-        centroid jump): quasi-Newton pairs and conjugate directions of the
+        centroid jump or a Lloyd step): quasi-Newton pairs and conjugate directions of the
         old iterate no longer apply."""
         restart, self._restart = self._restart, False
         return restart
@@ -175,8 +178,15 @@ class LineSearchRun(Run):
         return self.pre.apply(self.ev.points, g)
 
     def search(self, direction: np.ndarray, dphi0: float, *, alpha0: float = 1.0):
-        """A strong-Wolfe line search from the current iterate; returns its result."""
+        """A strong-Wolfe line search from the current iterate; returns its result.
+
+        On a creased surface ``φ'(0)`` is recomputed from the retraction's one-sided
+        velocity (:meth:`~sphcvt.surfaces.TriangleMesh.initial_velocity`): a generator on a
+        crease whose direction points off its face moves along the crease, not along
+        ``d``, and ``<g, d>`` would promise a decrease the path does not have."""
         ev = self.ev
+        if _creased(self.surface):
+            dphi0 = inner(ev.gradient, self.surface.initial_velocity(ev.points, direction))
         res = strong_wolfe(lambda p: self.evaluator.evaluate(p, base=ev), ev.points, direction,
                            ev.energy, dphi0, retract=self.surface.retract, alpha0=alpha0,
                            c1=self.c1, c2=self.c2,
@@ -195,13 +205,24 @@ class LineSearchRun(Run):
     def recover(self) -> bool:
         """After a failed line search with no quasi-Newton memory to drop: raise an
         automatically chosen quadrature degree (the energy and gradient may disagree at this
-        accuracy) and go on; False when nothing is left to try."""
-        if self.rho.is_constant or not self.budget_left() or not self.raise_degree():
+        accuracy) and go on; else, on a creased surface, take one constrained Lloyd step
+        (Du, Gunzburger & Ju 2003, Theorem 2.1: ``z_i <- proj(c_i)``, which lowers the energy
+        of every cell with the cells held fixed): along a retracted line the energy is not
+        smooth where a generator crosses or slides off a crease, and a line search can fail
+        there far from a constrained CVT (on pyvista's nut with 1,000 sites two of four
+        starts stopped at r_rms 3e-5 and 8e-5).  At most :data:`MAX_LLOYD_RECOVERIES` in a
+        run; False when nothing is left to try."""
+        if not self.budget_left():
             return False
-        self.ls["degree_raised"] += 1
-        if self.pre is not None:
-            self.pre.refresh(self.ev, self.iterations, force=True)
-        return True
+        if not self.rho.is_constant and self.raise_degree():
+            self.ls["degree_raised"] += 1
+            if self.pre is not None:
+                self.pre.refresh(self.ev, self.iterations, force=True)
+            return True
+        # a Lloyd step sets the restart flag: running() rebuilds the preconditioner
+        return (_creased(self.surface)
+                and self.ls.get("lloyd_step_tries", 0) < MAX_LLOYD_RECOVERIES
+                and self._move_if_lower(lloyd_step(self.ev), "lloyd_step"))
 
     def failure_message(self) -> str:
         """The message of a run that ends on a failed line search."""

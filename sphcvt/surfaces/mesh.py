@@ -143,21 +143,6 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
 FEATURE_BARYCENTRIC = 1e-9
 
 
-def _barycentric(p, a, b, c) -> np.ndarray:
-    """(m, 3) barycentric coordinates of points ``p`` in the triangles ``(a, b, c)``."""
-    v0, v1, v2 = b - a, c - a, p - a
-    d00 = np.einsum("ij,ij->i", v0, v0)
-    d01 = np.einsum("ij,ij->i", v0, v1)
-    d11 = np.einsum("ij,ij->i", v1, v1)
-    d20 = np.einsum("ij,ij->i", v2, v0)
-    d21 = np.einsum("ij,ij->i", v2, v1)
-    den = d00 * d11 - d01 * d01
-    den = np.where(den > 0, den, 1.0)
-    l1 = (d11 * d20 - d01 * d21) / den
-    l2 = (d00 * d21 - d01 * d20) / den
-    return np.column_stack([1.0 - l1 - l2, l1, l2])
-
-
 class TriangleMesh(EmbeddedSurface):
     """A triangulated 2-manifold in R^3, closed or with boundary.
 
@@ -338,6 +323,12 @@ class TriangleMesh(EmbeddedSurface):
     def locate(self, points: np.ndarray) -> np.ndarray:
         """(m,) int64: the triangle each point lies on (its closest triangle); the last few
         answers are cached."""
+        return self._located_at(points)[0]
+
+    def _located_at(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The closest triangle ``(m,)`` of each point and the barycentric coordinates
+        ``(m, 3)`` of its closest point there (the BVH's own, one query); cached for the
+        last few point sets."""
         import hashlib
 
         pts = np.ascontiguousarray(points, dtype=np.float64)
@@ -345,7 +336,8 @@ class TriangleMesh(EmbeddedSurface):
                                                                               "ascii")
         hit = self._located.get(key)
         if hit is None:
-            hit = self.closest(pts)[1]
+            _, tri, _, bary = self._tree().query(pts, barycentric=True)
+            hit = (tri, bary)
             if len(self._located) >= 4:
                 self._located.pop(next(iter(self._located)))
             self._located[key] = hit
@@ -372,10 +364,8 @@ class TriangleMesh(EmbeddedSurface):
     def _feature_of(self, points: np.ndarray):
         """For each point: its triangle, the number of barycentric coordinates below
         :data:`FEATURE_BARYCENTRIC` (1: on an edge, 2: at a vertex) and which."""
-        tri = self.locate(points)
+        tri, lam = self._located_at(points)
         T = self.triangles[tri]
-        V = self.vertices
-        lam = _barycentric(points, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
         small = lam < FEATURE_BARYCENTRIC
         return T, lam, small, small.sum(axis=1)
 
@@ -427,6 +417,46 @@ class TriangleMesh(EmbeddedSurface):
             held = np.linalg.norm(pc[vert] - v, axis=1) < tol
             g[f[held]] = 0.0
         return g
+
+    def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Move ``points`` ``(m, 3)`` along ``direction`` ``(m, 3)`` by ``alpha``: the closest
+        points of the mesh to ``z + α d`` and their exact velocity ``d/dα``.
+
+        The closest-point map is piecewise linear in ``α``: where the closest point lies
+        inside a triangle its velocity is ``d`` projected to that triangle's plane, on an
+        edge (a point beyond a convex crease, which the map folds onto it) ``d`` projected
+        to the edge's line, at a vertex zero -- the feature the BVH's region test reports
+        (exact zero barycentric coordinates).  The line search's ``φ'(α)`` is then the true
+        derivative of the energy along the retracted path, also where it folds onto a crease.
+        """
+        x = np.asarray(points, dtype=float) + alpha * np.asarray(direction, dtype=float)
+        new, tri, _, bary = self._tree().query(x, barycentric=True)
+        d = np.asarray(direction, dtype=float).reshape(-1, 3)
+        zero = bary == 0.0
+        count = zero.sum(axis=1)
+        nrm = self.rvd_mesh().normals[tri]
+        vel = d - np.einsum("ij,ij->i", d, nrm)[:, None] * nrm
+        edge = np.flatnonzero(count == 1)
+        if len(edge):
+            T = self.triangles[tri[edge]]
+            j = np.argmax(zero[edge], axis=1)        # the vertex off the edge
+            a = self.vertices[T[np.arange(len(edge)), (j + 1) % 3]]
+            b = self.vertices[T[np.arange(len(edge)), (j + 2) % 3]]
+            e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+            vel[edge] = np.einsum("ij,ij->i", d[edge], e)[:, None] * e
+        vel[count >= 2] = 0.0
+        return new, vel
+
+    def initial_velocity(self, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """The one-sided velocity ``d/dα`` at ``α = 0+`` of :meth:`retract` ``(m, 3)``: at a
+        generator on a crease it depends on the side ``d`` points to (along the face, or
+        folded onto the edge), so it is read off a step of ``1e-9`` of the mesh's size."""
+        d = np.asarray(direction, dtype=float)
+        size = float(np.max(np.linalg.norm(d, axis=1))) if d.size else 0.0
+        if not size > 0:
+            return np.zeros_like(d)
+        return self.retract(points, d, 1e-9 * self._scale / size)[1]
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the normal of the triangle under each point."""

@@ -23,53 +23,46 @@ LEAF = 4
 
 
 @njit(cache=True, inline="always")
-def closest_point_triangle(p0, p1, p2, a, b, c):  # pragma: no cover - compiled
-    """Closest point of the triangle ``(a, b, c)`` to ``p`` (Ericson's Voronoi-region test);
-    returns its coordinates."""
-    ab0 = b[0] - a[0]
-    ab1 = b[1] - a[1]
-    ab2 = b[2] - a[2]
-    ac0 = c[0] - a[0]
-    ac1 = c[1] - a[1]
-    ac2 = c[2] - a[2]
-    ap0 = p0 - a[0]
-    ap1 = p1 - a[1]
-    ap2 = p2 - a[2]
-    d1 = ab0 * ap0 + ab1 * ap1 + ab2 * ap2
-    d2 = ac0 * ap0 + ac1 * ap1 + ac2 * ap2
+def closest_point_triangle(ax, ay, az, bx, by, bz, cx, cy, cz, px, py, pz
+                           ):  # pragma: no cover - compiled
+    """Closest point of the triangle ``abc`` to ``p`` (Ericson's Voronoi-region test,
+    *Real-Time Collision Detection* §5.1.5): its barycentric coordinates ``(u, v, w)``, the
+    point being ``u a + v b + w c``, exact zeros for the vertices off the closest feature.
+    The one implementation of this test (the BVH's queries, the geodesic meshes' point
+    location)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
-        return a[0], a[1], a[2]
-    bp0 = p0 - b[0]
-    bp1 = p1 - b[1]
-    bp2 = p2 - b[2]
-    d3 = ab0 * bp0 + ab1 * bp1 + ab2 * bp2
-    d4 = ac0 * bp0 + ac1 * bp1 + ac2 * bp2
+        return 1.0, 0.0, 0.0
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:
-        return b[0], b[1], b[2]
+        return 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
-        return a[0] + v * ab0, a[1] + v * ab1, a[2] + v * ab2
-    cp0 = p0 - c[0]
-    cp1 = p1 - c[1]
-    cp2 = p2 - c[2]
-    d5 = ab0 * cp0 + ab1 * cp1 + ab2 * cp2
-    d6 = ac0 * cp0 + ac1 * cp1 + ac2 * cp2
+        return 1.0 - v, v, 0.0
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:
-        return c[0], c[1], c[2]
+        return 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
         w = d2 / (d2 - d6)
-        return a[0] + w * ac0, a[1] + w * ac1, a[2] + w * ac2
+        return 1.0 - w, 0.0, w
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return (b[0] + w * (c[0] - b[0]), b[1] + w * (c[1] - b[1]),
-                b[2] + w * (c[2] - b[2]))
+        return 0.0, 1.0 - w, w
     den = 1.0 / (va + vb + vc)
     v = vb * den
     w = vc * den
-    return (a[0] + ab0 * v + ac0 * w, a[1] + ab1 * v + ac1 * w, a[2] + ab2 * v + ac2 * w)
+    return 1.0 - v - w, v, w
 
 
 @njit(cache=True)
@@ -144,9 +137,11 @@ def _box_dist2(box, node, p0, p1, p2):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - compiled
-    """Closest points (m, 3), their triangles (m,) and squared distances (m,)."""
+    """Closest points (m, 3), their triangles (m,), squared distances (m,) and barycentric
+    coordinates (m, 3)."""
     m = x.shape[0]
     out = np.empty((m, 3))
+    bary = np.empty((m, 3))
     tri = np.empty(m, np.int64)
     dist = np.empty(m)
     stack = np.empty(128, np.int64)
@@ -159,6 +154,9 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
         b0 = 0.0
         b1 = 0.0
         b2 = 0.0
+        u0 = 1.0
+        u1 = 0.0
+        u2 = 0.0
         top = 1
         stack[0] = 0
         while top > 0:
@@ -169,8 +167,14 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
             if left[node] < 0:
                 for r in range(lo[node], hi[node]):
                     t = order[r]
-                    c0, c1, c2 = closest_point_triangle(p0, p1, p2, V[T[t, 0]], V[T[t, 1]],
-                                                        V[T[t, 2]])
+                    va = V[T[t, 0]]
+                    vb = V[T[t, 1]]
+                    vc = V[T[t, 2]]
+                    w0, w1, w2 = closest_point_triangle(va[0], va[1], va[2], vb[0], vb[1],
+                                                        vb[2], vc[0], vc[1], vc[2], p0, p1, p2)
+                    c0 = w0 * va[0] + w1 * vb[0] + w2 * vc[0]
+                    c1 = w0 * va[1] + w1 * vb[1] + w2 * vc[1]
+                    c2 = w0 * va[2] + w1 * vb[2] + w2 * vc[2]
                     d = (c0 - p0) ** 2 + (c1 - p1) ** 2 + (c2 - p2) ** 2
                     if d < best:
                         best = d
@@ -178,6 +182,9 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
                         b0 = c0
                         b1 = c1
                         b2 = c2
+                        u0 = w0
+                        u1 = w1
+                        u2 = w2
                 continue
             a = left[node]
             b = right[node]
@@ -195,7 +202,10 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
         out[q, 2] = b2
         tri[q] = bt
         dist[q] = best
-    return out, tri, dist
+        bary[q, 0] = u0
+        bary[q, 1] = u1
+        bary[q, 2] = u2
+    return out, tri, dist, bary
 
 
 class TriangleBVH:
@@ -217,8 +227,15 @@ class TriangleBVH:
         self.order = np.argsort(_morton_keys(cen, lo, hi), kind="stable").astype(np.int64)
         self._nodes = _build(self.order, self.vertices, self.triangles, LEAF)
 
-    def query(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def query(self, x: np.ndarray, *, barycentric: bool = False) -> tuple[np.ndarray, ...]:
         """Closest points of the mesh to ``x`` ``(m, 3)``.
+
+        Parameters
+        ----------
+        x : (m, 3) float
+            Query points.
+        barycentric : bool, optional
+            Also return the closest points' barycentric coordinates in their triangles.
 
         Returns
         -------
@@ -228,7 +245,11 @@ class TriangleBVH:
             The triangle each lies on (one of them where several are equally close).
         distance : (m,) float
             The distances |x - points|.
+        barycentric : (m, 3) float
+            Only with ``barycentric=True``: ``points = Σ_k b_k V[triangles[triangle, k]]``,
+            with exact zeros for the vertices off the closest feature (an edge: one zero, a
+            vertex: two).
         """
         x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
-        p, t, d2 = _query(x, self.vertices, self.triangles, self.order, *self._nodes)
-        return p, t, np.sqrt(d2)
+        p, t, d2, b = _query(x, self.vertices, self.triangles, self.order, *self._nodes)
+        return (p, t, np.sqrt(d2), b) if barycentric else (p, t, np.sqrt(d2))
