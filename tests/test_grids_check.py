@@ -218,3 +218,31 @@ def test_scrip_and_ugrid_files_are_named_as_such(name, kind, capsys):
     assert "is not an MPAS mesh but " + kind in err and "Traceback" not in err
     with pytest.raises(ValueError, match=kind):
         read_mpas(path)
+
+
+@pytest.mark.parametrize("variables, kind", [
+    ({"grid_center_lon": ("n",), "grid_corner_lon": ("n", "c")}, "a SCRIP grid file"),
+    ({"grid_center_lat": ("n",), "grid_center_lon": ("n",)}, "a SCRIP grid file"),
+    ({"nodeCoords": ("nodeCount", "coordDim"), "elementConn": ("elementCount", "c"),
+      "numElementConn": ("elementCount",)}, "an ESMF unstructured grid file"),
+    ({"xCell": ("n",)}, None)])
+def test_other_grid_formats_are_named_from_any_of_their_variables(tmp_path, variables, kind):
+    # ESMF's unstructured format (nodeCoords / elementConn / numElementConn) and SCRIP files
+    # that carry only some of the four centre/corner variables are recognised; a lone MPAS
+    # variable is just "not an MPAS mesh"
+    import netCDF4
+
+    path = tmp_path / "other.nc"
+    with netCDF4.Dataset(path, "w") as ds:
+        for dim, size in (("n", 4), ("c", 4), ("nodeCount", 4), ("coordDim", 2),
+                          ("elementCount", 2)):
+            ds.createDimension(dim, size)
+        for name, dims in variables.items():
+            ds.createVariable(name, "f8" if name != "elementConn" else "i4", dims)[:] = 0
+    with pytest.raises(ValueError) as err:
+        read_mpas(path)
+    msg = str(err.value)
+    if kind is None:
+        assert "is not an MPAS mesh: no variable(s)" in msg
+    else:
+        assert "is not an MPAS mesh but " + kind in msg

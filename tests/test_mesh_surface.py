@@ -272,7 +272,8 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
         return
     with monkeypatch.context() as mp:
         mp.setattr(TriangleMesh, "creased", property(lambda self: False))
-        mp.setattr(TriangleMesh, "crease_gradient", None)
+        mp.setattr(TriangleMesh, "crease_gradient",
+                   lambda self, points, first_moment, mass, gradient: gradient)
         mp.setattr(TriangleMesh, "retract", EmbeddedSurface.retract)
         bare = run("plbfgs", z, None, surface=nut, stop=stop)
     assert not bare.converged and bare.r_rms > 2e-5

@@ -115,8 +115,9 @@ def start_points(case: dict, surf, rho):
 
 @functools.lru_cache(maxsize=1)
 def _code_version() -> str:
-    """The git commit of this checkout (the cache keys ignore it: ``--fresh`` recomputes
-    records made by other code), or "unknown"."""
+    """The git commit of this checkout, or "unknown".  The cache keys ignore it (a record
+    stays valid across commits that do not touch its method); :func:`run_cases` says how many
+    loaded records other commits made, and ``--fresh`` recomputes them."""
     import subprocess
 
     try:
@@ -194,7 +195,14 @@ def run_cases(table: str, cases: list[dict], *, jobs: int = 1, fresh: bool = Fal
         else:
             for k, item in enumerate(todo, 1):
                 _log_run(log, table, k, len(todo), _worker(item), t0)
-    return [json.loads(p.read_text()) for p in paths]
+    records = [json.loads(p.read_text()) for p in paths]
+    here = _code_version()
+    other = sorted({str(r.get("code", "unknown")) for r in records} - {here})
+    if other:
+        stale = sum(str(r.get("code", "unknown")) != here for r in records)
+        log(f"{table}: {stale} of {len(records)} records were made by other code "
+            f"({', '.join(other)}; this checkout {here}): --fresh recomputes them")
+    return records
 
 
 def _log_run(log, table, k, total, rec, t0):
@@ -228,7 +236,9 @@ def summary_row(label: str, records: list[dict], published: dict | None) -> dict
            "grad_sqrt_scaled": (mean_of(records, "grad_sqrt_scaled")
                                 if all("grad_sqrt_scaled" in r for r in records) else None),
            "converged": int(sum(r["converged"] for r in records)),
-           "seconds": mean_of(records, "seconds")}
+           "seconds": mean_of(records, "seconds"),
+           # the commits whose code made these records (cached records may be older)
+           "code": ",".join(sorted({str(r.get("code", "unknown")) for r in records}))}
     pub = published or {}
     for k in ("iters", "calls", "F", "E", "grad", "grad_scaled", "nfeval"):
         if k in pub:

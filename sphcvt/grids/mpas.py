@@ -937,7 +937,8 @@ def _other_grid_format(ds) -> str:
     """What a NetCDF file that is not an MPAS mesh looks like ("a SCRIP grid file", "a UGRID
     mesh (topology 'mesh')", ...), or "" when it resembles neither."""
     names = set(ds.variables)
-    if {"grid_center_lat", "grid_corner_lat"} <= names or "grid_corner_lon" in names:
+    scrip = {"grid_center_lat", "grid_center_lon", "grid_corner_lat", "grid_corner_lon"}
+    if len(scrip & names) >= 2 or "grid_imask" in names and scrip & names:
         return "a SCRIP grid file (grid_center_lat / grid_corner_lat)"
     for name, var in ds.variables.items():
         try:
@@ -946,7 +947,7 @@ def _other_grid_format(ds) -> str:
             continue
         if role == "mesh_topology":
             return f"a UGRID mesh (topology variable {name!r})"
-    if "elementConn" in names or "nodeCoords" in names:
+    if len({"nodeCoords", "elementConn", "numElementConn", "centerCoords"} & names) >= 2:
         return "an ESMF unstructured grid file (nodeCoords / elementConn)"
     return ""
 

@@ -24,11 +24,6 @@ JUMP_RESIDUAL = 1e-3
 MAX_LLOYD_RECOVERIES = 200
 
 
-def _creased(surface) -> bool:
-    """Whether the surface has creases (a triangle mesh whose neighbouring triangles are not
-    all coplanar): where the centroid jumps and Lloyd recoveries apply."""
-    return bool(getattr(surface, "creased", False))
-
 __all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
 
 
@@ -108,7 +103,7 @@ class LineSearchRun(Run):
         must then be dropped: :meth:`take_restart`)."""
         if not super().running():
             return False
-        if (self.iterations and self.iterations % JUMP_EVERY == 0 and _creased(self.surface)
+        if (self.iterations and self.iterations % JUMP_EVERY == 0 and self.surface.creased
                 and self.ls.get("jump_checked") != self.iterations):
             self.ls["jump_checked"] = self.iterations  # once per iteration count
             if self.centroid_jump():
@@ -185,7 +180,7 @@ class LineSearchRun(Run):
         crease whose direction points off its face moves along the crease, not along
         ``d``, and ``<g, d>`` would promise a decrease the path does not have."""
         ev = self.ev
-        if _creased(self.surface):
+        if self.surface.creased:
             dphi0 = inner(ev.gradient, self.surface.initial_velocity(ev.points, direction))
         res = strong_wolfe(lambda p: self.evaluator.evaluate(p, base=ev), ev.points, direction,
                            ev.energy, dphi0, retract=self.surface.retract, alpha0=alpha0,
@@ -220,7 +215,7 @@ class LineSearchRun(Run):
                 self.pre.refresh(self.ev, self.iterations, force=True)
             return True
         # a Lloyd step sets the restart flag: running() rebuilds the preconditioner
-        return (_creased(self.surface)
+        return (self.surface.creased
                 and self.ls.get("lloyd_step_tries", 0) < MAX_LLOYD_RECOVERIES
                 and self._move_if_lower(lloyd_step(self.ev), "lloyd_step"))
 

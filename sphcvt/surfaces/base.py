@@ -117,6 +117,26 @@ class Surface(abc.ABC):
         new = self.project(points + alpha * direction)
         return new, self.tangent(new, direction)
 
+    def initial_velocity(self, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """The velocity ``(m, dim)`` of :meth:`retract` at ``α = 0+`` (the line search's
+        ``φ'(0) = Σ g_i · velocity_i``); surfaces with creases override it, where it depends
+        on the side ``direction`` points to."""
+        return self.retract(points, direction, 0.0)[1]
+
+    @property
+    def creased(self) -> bool:
+        """Whether the surface has creases inside (neighbouring faces of a triangle mesh at an
+        angle), where the optimizers' crease handling applies
+        (:meth:`sphcvt.optimize._descent.LineSearchRun.centroid_jump`, the Lloyd recovery,
+        :meth:`initial_velocity`, :meth:`crease_gradient`); False for a smooth surface."""
+        return False
+
+    def crease_gradient(self, points: np.ndarray, first_moment: np.ndarray,
+                        mass: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """The tangent gradient ``(m, dim)`` corrected for generators held on a crease; on a
+        surface without creases ``gradient`` itself."""
+        return gradient
+
     def spacing(self, n: int) -> float:
         """The mean generator spacing ``sqrt(area / n)`` (length)."""
         return float(np.sqrt(self.area / positive_int(n, name="n")))

@@ -11,6 +11,7 @@ from .._validate import as_points
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
 from ._embedded import EmbeddedSurface
+from ._features import along_edges
 
 __all__ = ["TriangleMesh", "validate_mesh"]
 
@@ -404,12 +405,11 @@ class TriangleMesh(EmbeddedSurface):
             j = np.argmax(small[f], axis=1)
             a = V[T[f, (j + 1) % 3]]
             b = V[T[f, (j + 2) % 3]]
-            e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
             off = pc[edge] - a
-            off -= np.einsum("ij,ij->i", off, e)[:, None] * e   # distance from the edge line
+            off -= along_edges(off, a, b)                       # distance from the edge line
             held = np.linalg.norm(off, axis=1) < tol
             h = f[held]
-            g[h] = np.einsum("ij,ij->i", g[h], e[held])[:, None] * e[held]
+            g[h] = along_edges(g[h], a[held], b[held])
         vert = ~edge
         if vert.any():
             f = feat[vert]
@@ -441,10 +441,9 @@ class TriangleMesh(EmbeddedSurface):
         if len(edge):
             T = self.triangles[tri[edge]]
             j = np.argmax(zero[edge], axis=1)        # the vertex off the edge
-            a = self.vertices[T[np.arange(len(edge)), (j + 1) % 3]]
-            b = self.vertices[T[np.arange(len(edge)), (j + 2) % 3]]
-            e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
-            vel[edge] = np.einsum("ij,ij->i", d[edge], e)[:, None] * e
+            r = np.arange(len(edge))
+            vel[edge] = along_edges(d[edge], self.vertices[T[r, (j + 1) % 3]],
+                                    self.vertices[T[r, (j + 2) % 3]])
         vel[count >= 2] = 0.0
         return new, vel
 

@@ -9,6 +9,7 @@ import numpy as np
 from .._validate import as_points, positive_float, positive_int
 from ..errors import InputError, duplicate_pairs_error
 from ..tolerances import tol
+from ._features import along_edges
 from .base import Surface
 
 __all__ = ["Polygon"]
@@ -191,10 +192,9 @@ class Polygon(Surface):
         k = len(self.vertices)
         on_edge = (where >= 0) & (where < k)
         if on_edge.any():
-            e = np.roll(self.vertices, -1, axis=0) - self.vertices
-            t = e[where[on_edge]]
-            t /= np.sqrt(np.einsum("ij,ij->i", t, t))[:, None]
-            vel[on_edge] = np.einsum("ij,ij->i", vel[on_edge], t)[:, None] * t
+            i = where[on_edge]
+            vel[on_edge] = along_edges(vel[on_edge], self.vertices[i],
+                                       self.vertices[(i + 1) % k])
         vel[where >= k] = 0.0
         return new, vel
 

@@ -895,9 +895,7 @@ class RVDEvaluator:
             areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, pts)
             tri_area = None
         grad = surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
-        crease = getattr(surface, "crease_gradient", None)
-        if crease is not None:  # generators held on a crease (see TriangleMesh)
-            grad = crease(pts, M, mass, grad)
+        grad = surface.crease_gradient(pts, M, mass, grad)  # held on a crease (TriangleMesh)
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=surface)
         energy = float(E.sum())
         value = self._const
