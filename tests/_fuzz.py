@@ -474,6 +474,27 @@ def _trimesh_seeds(folder: Path) -> list[Path]:
         except Exception:
             continue
         out.append(p)
+    # files meshio refuses, read by the fallback readers (TriangleMesh.read): quadrilateral
+    # OFF, an OBJ whose normals are indexed apart, legacy VTK POLYDATA and XML .vtp
+    cube_v = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1),
+              (0, 1, 1)]
+    cube_q = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    (folder / "cubeq.off").write_text(
+        "OFF\n8 6 0\n" + "".join(f"{x} {y} {z}\n" for x, y, z in cube_v)
+        + "".join(f"4 {' '.join(map(str, q))}\n" for q in cube_q))
+    (folder / "cubevn.obj").write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in cube_v) + "vn 0 0 1\n"
+        + "".join("f " + " ".join(f"{i + 1}//1" for i in q) + "\n" for q in cube_q))
+    out += [folder / "cubeq.off", folder / "cubevn.obj"]
+    try:
+        import pyvista as pv
+
+        cube = pv.PolyData(np.array(cube_v, float), np.hstack([[4, *q] for q in cube_q]))
+        for ext in (".vtk", ".vtp"):
+            cube.save(folder / f"cubepoly{ext}", binary=False)
+            out.append(folder / f"cubepoly{ext}")
+    except ImportError:
+        pass
     return out
 
 

@@ -40,7 +40,8 @@ VALID = {"points": {"p.npy", "p.npz", "p.txt", "p.csv", "p4.txt", "f16.npy"},
          "checkpoint": {"ck_lloyd.npz", "ck_lbfgs.npz", "ck_multilevel.npz",
                         "ck_lbfgs_copy.npz"},
          "trimesh": {"sq.obj", "sq.vtk", "sq.vtu", "sq.msh", "sq.off", "sq.ply", "sq.stl",
-                     "ball.obj", "ball.ply", "ball.stl", "ball.off", "ball.vtk"}}
+                     "ball.obj", "ball.ply", "ball.stl", "ball.off", "ball.vtk",
+                     "cubeq.off", "cubevn.obj", "cubepoly.vtk", "cubepoly.vtp"}}
 
 
 def _report(jobs):

@@ -89,6 +89,62 @@ def test_bad_meshes_are_refused_with_a_clear_error(case, needle):
         TriangleMesh(v, t)
 
 
+CUBE_V = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+CUBE_Q = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+
+
+def _write_refused_by_meshio(tmp_path):
+    """Cube files other tools write that meshio refuses: an OBJ with one shared normal (``vn``
+    indexed apart from ``v``), an OFF of quadrilaterals with a colour per face, legacy VTK
+    POLYDATA and XML .vtp (as VTK / ParaView / pyvista save surfaces)."""
+    pv = pytest.importorskip("pyvista")
+    obj = tmp_path / "cube.obj"
+    obj.write_text("# exported\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
+                   + "vn 0 0 1\nvt 0 0\n"
+                   + "".join("f " + " ".join(f"{i + 1}/1/1" for i in q) + "\n" for q in CUBE_Q))
+    off = tmp_path / "cube.off"
+    off.write_text("OFF\n# a comment\n8 6 0\n" + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+                   + "".join(f"4 {' '.join(map(str, q))} 255 0 0\n" for q in CUBE_Q))
+    faces = np.hstack([[4, *q] for q in CUBE_Q])
+    cube = pv.PolyData(np.array(CUBE_V, float), faces)
+    cube.save(tmp_path / "cube.vtk")
+    cube.save(tmp_path / "cube.vtp")
+    return [obj, off, tmp_path / "cube.vtk", tmp_path / "cube.vtp"]
+
+
+def test_files_meshio_refuses_are_read_by_the_other_readers(tmp_path):
+    import meshio
+
+    for path in _write_refused_by_meshio(tmp_path):
+        with pytest.raises((Exception, SystemExit)):   # what the reader chain works around
+            meshio.read(path)
+        m = TriangleMesh.read(path)
+        assert len(m.vertices) == 8 and len(m.triangles) == 12, path
+        assert m.area == pytest.approx(6.0, rel=1e-14) and m.euler_characteristic == 2
+        assert m.boundary is None
+        from sphcvt.geodesic.meshing import load_mesh
+
+        g = load_mesh(path)               # the geodesic backend reads the same files
+        assert g.n_triangles == 12
+
+
+def test_damaged_files_of_those_formats_stay_refused(tmp_path):
+    # the fallback readers are tried only when meshio names its own limitation: a damaged
+    # OFF (a face with a vertex out of range, a short vertex list) is refused naming the file
+    from sphcvt.errors import InputError
+
+    bad = tmp_path / "bad.off"
+    bad.write_text("OFF\n8 6 0\n" + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+                   + "".join(f"4 {' '.join(map(str, q))}\n" for q in CUBE_Q[:-1])
+                   + "4 0 1 2 99\n")
+    with pytest.raises(InputError, match="outside"):
+        TriangleMesh.read(bad)
+    short = tmp_path / "short.off"
+    short.write_text("OFF\n8 6 0\n0 0 0\n1 0 0\n4 0 1 2 3\n")
+    with pytest.raises(InputError, match="could not be read .meshio: "):
+        TriangleMesh.read(short)
+
+
 @pytest.mark.parametrize("suffix", [".ply", ".vtk", ".obj", ".stl", ".off"])
 def test_unparsable_mesh_files_are_an_input_error(tmp_path, suffix):
     # meshio calls sys.exit for some files it cannot parse (PLY, VTK): that must not end

@@ -245,8 +245,9 @@ def icosphere_mesh(level: int, *, radius: float = 1.0) -> TriMesh:
 
 
 def load_mesh(path) -> TriMesh:
-    """A mesh from ``.npz`` (arrays ``points`` (n, 2|3) and ``triangles`` (t, 3)) or any file
-    meshio reads (its triangle cells)."""
+    """A mesh from ``.npz`` (arrays ``points`` (n, 2|3) and ``triangles`` (t, 3)) or a mesh
+    file (:func:`sphcvt.surfaces._mesh_io.read_polygons`: meshio, VTK's readers, OFF; its
+    triangles, quadrilaterals and polygons, fanned)."""
     from pathlib import Path
 
     path = Path(path)
@@ -260,35 +261,26 @@ def load_mesh(path) -> TriMesh:
                     raise InputError(f"mesh file {str(path)!r} lacks arrays {sorted(missing)} "
                                      "(needs 'points' and 'triangles')")
                 pts, tri = z["points"], z["triangles"]
+                pts = np.asarray(pts, dtype=float)
+                tri = np.asarray(tri)
         except InputError:
             raise
         except Exception as exc:  # BadZipFile, pickled arrays, corrupt members, ...
             raise InputError(f"mesh file {str(path)!r} is not a readable .npz archive "
                              f"({type(exc).__name__}: {exc})") from None
     else:
+        from ..surfaces._mesh_io import read_polygons, triangulate_polygons
+
         try:
-            import meshio
+            pts, blocks, kinds = read_polygons(path)
         except ImportError:
             raise InputError(f"reading {path.suffix} meshes needs meshio; or give an .npz with "
                              "'points' and 'triangles'") from None
-        import contextlib
-        import io
-
-        try:  # meshio raises many types, prints, and calls sys.exit(1) on some files
-            with contextlib.redirect_stdout(io.StringIO()), \
-                    contextlib.redirect_stderr(io.StringIO()):
-                m = meshio.read(path)
-        except (Exception, SystemExit) as exc:
-            raise InputError(f"cannot read mesh {str(path)!r} "
-                             f"({type(exc).__name__}: {exc})") from None
-        cells = [c.data for c in m.cells if c.type == "triangle"]
-        # quadrilaterals are split along a diagonal
-        cells += [q[:, [0, 1, 2]] for c in m.cells if c.type == "quad" for q in [c.data]]
-        cells += [q[:, [0, 2, 3]] for c in m.cells if c.type == "quad" for q in [c.data]]
-        if not cells:
-            raise InputError(f"mesh {str(path)!r} has no triangle or quad cells")
-        pts, tri = m.points, np.concatenate(cells)
-        if len(tri) and (tri.min() < 0 or tri.max() >= len(pts)):
+        tri = triangulate_polygons(blocks)   # quadrilaterals and polygons fanned
+        if not len(tri):
+            raise InputError(f"mesh {str(path)!r} has no triangle, quad or polygon cells "
+                             f"(cell types: {', '.join(sorted(set(kinds))) or 'none'})")
+        if tri.min() < 0 or tri.max() >= len(pts):
             raise InputError(f"mesh {str(path)!r}: cells refer to nodes outside "
                              f"[0, {len(pts)}) (e.g. {int(tri.max())})")
         used = np.unique(tri)

@@ -192,7 +192,8 @@ class TriangleMesh(EmbeddedSurface):
     @classmethod
     def read(cls, path, *, merge_duplicates: bool = True, name: str | None = None
              ) -> "TriangleMesh":
-        """Read a surface mesh with meshio (OBJ, PLY, STL, VTK/VTU, OFF, ...).
+        """Read a surface mesh (OBJ, PLY, STL, VTK/VTP/VTU, OFF, ...): meshio, then VTK's
+        readers or a plain OFF reader for files meshio refuses (:mod:`._mesh_io`).
 
         Parameters
         ----------
@@ -209,54 +210,19 @@ class TriangleMesh(EmbeddedSurface):
         Triangles are taken as they are; quadrilaterals are split into two triangles and
         other polygons fanned.  Planar files with 2 coordinates get z = 0.
         """
-        try:
-            import meshio
-        except ImportError:  # pragma: no cover - meshio is in the "mesh" extra
-            raise ImportError("reading meshes needs meshio: pip install 'sphcvt[mesh]'") from None
-        p = os.fspath(path)
-        if not os.path.exists(p):
-            raise FileNotFoundError(f"mesh file {p!r} does not exist")
-        import contextlib
-        import io
-        import warnings
+        from ._mesh_io import read_polygons, triangulate_polygons
 
-        said = io.StringIO()  # meshio prints its complaints; they go into our message
-        try:
-            with warnings.catch_warnings(), contextlib.redirect_stdout(said), \
-                    contextlib.redirect_stderr(said):
-                warnings.simplefilter("ignore", RuntimeWarning)  # STL sniffing of ASCII files
-                m = meshio.read(p)
-        except (Exception, SystemExit) as exc:  # meshio raises many types for unreadable
-            # files, and calls sys.exit for some (a PLY or VTK file it cannot parse)
-            why = " ".join(said.getvalue().split())
-            if not isinstance(exc, SystemExit):
-                why = f"{why} {exc}".strip()
-            raise InputError(f"mesh file {p!r} could not be read: "
-                             f"{why or type(exc).__name__}") from None
-        if said.getvalue().strip():  # what meshio said about a file it did read
-            warnings.warn(f"meshio reading {p!r}: {' '.join(said.getvalue().split())}",
-                          stacklevel=2)
-        pts = np.asarray(m.points, dtype=float)
+        p = os.fspath(path)
+        pts, blocks, kinds = read_polygons(p)
         if pts.ndim != 2 or pts.shape[1] not in (2, 3):
             raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
                              f"shape {pts.shape}")
         if pts.shape[1] == 2:
             pts = np.column_stack([pts, np.zeros(len(pts))])
-        tris = []
-        for block in m.cells:
-            data = np.asarray(block.data, dtype=np.int64)
-            if block.type == "triangle":
-                tris.append(data)
-            elif block.type == "quad":
-                tris.append(data[:, [0, 1, 2]])
-                tris.append(data[:, [0, 2, 3]])
-            elif block.type.startswith("polygon") and data.ndim == 2 and data.shape[1] > 3:
-                for k in range(1, data.shape[1] - 1):
-                    tris.append(data[:, [0, k, k + 1]])
-        if not tris:
-            kinds = ", ".join(sorted({b.type for b in m.cells})) or "none"
+        T = triangulate_polygons(blocks)
+        if not len(T):
+            kinds = ", ".join(sorted(set(kinds))) or "none"
             raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
-        T = np.concatenate(tris)
         bad = np.flatnonzero(((T < 0) | (T >= len(pts))).any(axis=1))
         if len(bad):  # before anything indexes with them (found by the long fuzz run)
             raise InputError(f"mesh file {p!r}: triangle {int(bad[0])} = {T[bad[0]].tolist()} "
