@@ -128,9 +128,65 @@ def test_files_meshio_refuses_are_read_by_the_other_readers(tmp_path):
         assert g.n_triangles == 12
 
 
+def _cube_variants():
+    vs = "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+    fs = "".join(f"4 {' '.join(map(str, q))}\n" for q in CUBE_Q)
+    ov = "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
+    return {
+        "coff.off": "COFF\n8 6 0\n" + "".join(f"{x} {y} {z} 255 0 0 255\n" for x, y, z in CUBE_V)
+                    + fs,
+        "noff.off": "NOFF\n8 6 0\n" + "".join(f"{x} {y} {z} 0 0 1\n" for x, y, z in CUBE_V) + fs,
+        "4off.off": "4OFF\n8 6 0\n" + "".join(f"{2 * x} {2 * y} {2 * z} 2\n" for x, y, z in CUBE_V)
+                    + fs,
+        "counts_on_header.off": "OFF 8 6 0\n" + vs + fs,
+        "comment_first.off": "# made by a tool\nOFF\n8 6 0\n" + vs + fs,
+        "lowercase.off": "off\n8 6 0\n" + vs + fs,
+        "free_format.off": "OFF\n8 6 0\n" + vs.replace("\n", " ") + "\n" + fs,
+        "negative.obj": ov + "".join("f " + " ".join(str(i - 8) for i in q) + "\n"
+                                     for q in CUBE_Q),
+        "continued.obj": ov + "".join("f " + " \\\n".join(str(i + 1) for i in q) + "\n"
+                                      for q in CUBE_Q),
+        "bom.obj": "\ufeff" + ov + "vn 0 0 1\n" + "".join(
+            "f " + " ".join(f"{i + 1}//1" for i in q) + "\n" for q in CUBE_Q),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_cube_variants()))
+def test_obj_and_off_variants_other_tools_write(tmp_path, name):
+    # header variants (COFF, NOFF, 4OFF with w = 2, counts on the header line, a comment
+    # first, lowercase, free format), OBJ with relative (negative) indices, backslash
+    # continuations, a byte-order mark: the same cube
+    path = tmp_path / name
+    path.write_text(_cube_variants()[name], encoding="utf-8")
+    m = TriangleMesh.read(path)
+    assert len(m.vertices) == 8 and len(m.triangles) == 12
+    assert m.area == pytest.approx(6.0, rel=1e-14) and m.boundary is None
+    np.testing.assert_allclose(np.sort(m.vertices, axis=0), np.sort(np.array(CUBE_V, float),
+                                                                      axis=0))
+
+
+def test_odd_bytes_in_mesh_files_are_read_or_refused_cleanly(tmp_path):
+    from sphcvt.errors import InputError
+
+    latin = tmp_path / "latin.obj"              # a Latin-1 group name
+    latin.write_bytes(("g caf\xe9\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
+                       + "".join("f " + " ".join(str(i + 1) for i in q) + "\n"
+                                 for q in CUBE_Q)).encode("latin-1"))
+    assert len(TriangleMesh.read(latin).triangles) == 12
+    vtk = tmp_path / "bad.vtk"                  # VTK echoes the damaged bytes on stderr
+    vtk.write_bytes(b"# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n"
+                    b"0 0 0 1 0 0 0 1 0\nPOLYG\xe9NS 1 4\n3 0 1 2\n")
+    with pytest.raises(InputError, match="bad.vtk"):
+        TriangleMesh.read(vtk)
+    ndim = tmp_path / "ndim.off"
+    ndim.write_text("nOFF\n3\n8 6 0\n")
+    with pytest.raises(InputError, match="nOFF"):
+        TriangleMesh.read(ndim)
+
+
 def test_damaged_files_of_those_formats_stay_refused(tmp_path):
-    # the fallback readers are tried only when meshio names its own limitation: a damaged
-    # OFF (a face with a vertex out of range, a short vertex list) is refused naming the file
+    # a damaged OFF (a face with a vertex out of range: read, then refused by the index
+    # check; a short vertex list: meshio's own refusal, no fallback) is refused naming it
     from sphcvt.errors import InputError
 
     bad = tmp_path / "bad.off"
@@ -334,6 +390,56 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
         bare = run("plbfgs", z, None, surface=nut, stop=stop)
     assert not bare.converged and bare.r_rms > 2e-5
     assert bare.evaluations < stop.max_evals and "no sufficient decrease" in bare.message
+
+
+@pytest.mark.parametrize("angle", [60.0, 120.0])
+def test_the_line_search_slope_on_a_crease_is_the_one_sided_derivative(angle):
+    # a roof whose two faces meet at a ridge, their normals `angle` degrees apart: generators
+    # on the ridge with directions pointing across it move onto the other face (60 degrees)
+    # or are folded onto the ridge (120 degrees); the slope the line search starts from is
+    # the one-sided derivative of the energy along the retracted path (finite differences)
+    from sphcvt.optimize._descent import one_sided_slope
+
+    t = np.radians(90.0 - angle / 2.0)          # each face's slope against the horizontal
+    c, h = np.cos(t), np.sin(t)
+    v = np.array([[0, -1, 0], [0, 1, 0], [-c, -1, -h], [-c, 1, -h], [c, -1, -h], [c, 1, -h]],
+                 float)
+    tri = np.array([[0, 1, 3], [0, 3, 2], [0, 5, 1], [0, 4, 5]])
+    roof = TriangleMesh(v, tri)
+    rng = np.random.default_rng(4)
+    z = roof.sample(40, None, rng)
+    z[:6] = np.column_stack([np.zeros(6), np.linspace(-0.8, 0.8, 6), np.zeros(6)])  # ridge
+    ev = roof.evaluate(z)
+    worst = 0.0
+    for trial in range(20):
+        d = roof.tangent(z, rng.normal(size=z.shape))
+        d[:6] = rng.normal(size=(6, 3)) * [1, 1, 0]     # horizontal: across the ridge
+        slope = one_sided_slope(roof, ev, d)
+        hstep = 1e-6
+        fd = (roof.evaluate(roof.retract(z, d, hstep)[0]).energy - ev.energy) / hstep
+        worst = max(worst, abs(slope - fd) / max(abs(fd), 1e-3))
+    assert worst < 1e-3
+    # the tangent gradient of the generator's own face would be wrong at 60 degrees
+    if angle == 60.0:
+        d = np.zeros_like(z)
+        d[0] = [1.0, 0.0, 0.0]
+        v0 = roof.initial_velocity(z, d)
+        assert abs(v0[0, 2]) > 0.1                       # moved onto the sloping face
+        fd = (roof.evaluate(roof.retract(z, d, 1e-6)[0]).energy - ev.energy) / 1e-6
+        assert one_sided_slope(roof, ev, d) == pytest.approx(fd, rel=1e-3, abs=1e-9)
+
+
+def test_retraction_of_a_step_too_long_gives_nan_rows():
+    from sphcvt.surfaces._embedded import EmbeddedSurface
+
+    m = TriangleMesh(*ico(2))
+    z = m.sample(5, None, np.random.default_rng(0))
+    d = np.ones_like(z)
+    d[2] = np.inf
+    new, vel = m.retract(z, d, 1.0)
+    assert np.isnan(new[2]).all() and (vel[2] == 0).all()
+    ref = EmbeddedSurface.retract(m, np.delete(z, 2, 0), np.delete(d, 2, 0), 1.0)[0]
+    np.testing.assert_allclose(np.delete(new, 2, 0), ref, atol=1e-14)
 
 
 def test_the_mesh_retraction_velocity_is_the_derivative_of_the_path():

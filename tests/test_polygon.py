@@ -219,3 +219,14 @@ def test_graph_laplacian_counts_boundary_fans_twice():
     # without the boundary term the boundary rows would be short of 2 m_i
     A0 = graph_laplacian(ev.edges, ev.kite_mass, 25)
     assert (A0.diagonal() < 2 * ev.moments.mass - 1e-12).sum() == 16
+
+
+def test_the_one_sided_velocity_at_the_boundary_follows_the_fold():
+    # a generator on the boundary moved outwards is held on the edge (the retraction folds
+    # it onto it): the line search's phi'(0) uses that velocity, not the direction
+    sq = Polygon([(0, 0), (1, 0), (1, 1), (0, 1)])
+    z = np.array([[0.5, 0.0], [0.5, 0.5], [1.0, 1.0]])
+    d = np.array([[0.3, -1.0], [0.3, -1.0], [1.0, 0.5]])
+    v = sq.initial_velocity(z, d)
+    np.testing.assert_allclose(v, [[0.3, 0.0], [0.3, -1.0], [0.0, 0.0]], atol=1e-12)
+    assert sq.has_features

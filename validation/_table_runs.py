@@ -115,7 +115,8 @@ def start_points(case: dict, surf, rho):
 
 @functools.lru_cache(maxsize=1)
 def _code_version() -> str:
-    """The git commit of this checkout, or "unknown".  The cache keys ignore it (a record
+    """The git commit of this checkout (``+dirty`` when the package has uncommitted
+    changes), or "unknown".  The cache keys ignore it (a record
     stays valid across commits that do not touch its method); :func:`run_cases` says how many
     loaded records other commits made, and ``--fresh`` recomputes them."""
     import subprocess
@@ -123,7 +124,10 @@ def _code_version() -> str:
     try:
         out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
                              capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--",
+                                "sphcvt"], capture_output=True, text=True, timeout=10)
+        head = out.stdout.strip() or "unknown"
+        return head + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 

@@ -24,7 +24,22 @@ JUMP_RESIDUAL = 1e-3
 MAX_LLOYD_RECOVERIES = 200
 
 
-__all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol"]
+__all__ = ["LineSearchRun", "check_wolfe", "check_energy_tol", "one_sided_slope"]
+
+
+def one_sided_slope(surface, ev, direction: np.ndarray) -> float:
+    """``φ'(0+)`` of the energy along ``surface.retract(ev.points, direction, α)``.
+
+    The retraction's one-sided velocity (:meth:`~sphcvt.surfaces.Surface.initial_velocity`)
+    against the gradient; on a creased mesh the gradient in R^3, ``2 (m_i z_i - M_i)``
+    (the velocity of a generator on a crease may lie in the neighbouring face's plane, where
+    the tangent gradient of its own face is not the derivative)."""
+    v0 = surface.initial_velocity(ev.points, direction)
+    g = ev.gradient
+    if surface.creased:
+        mom = ev.moments
+        g = 2.0 * (mom.mass[:, None] * ev.points - mom.first_moment)
+    return inner(g, v0)
 
 
 def check_wolfe(c1, c2) -> tuple[float, float]:
@@ -175,13 +190,18 @@ class LineSearchRun(Run):
     def search(self, direction: np.ndarray, dphi0: float, *, alpha0: float = 1.0):
         """A strong-Wolfe line search from the current iterate; returns its result.
 
-        On a creased surface ``φ'(0)`` is recomputed from the retraction's one-sided
-        velocity (:meth:`~sphcvt.surfaces.TriangleMesh.initial_velocity`): a generator on a
-        crease whose direction points off its face moves along the crease, not along
-        ``d``, and ``<g, d>`` would promise a decrease the path does not have."""
+        Where the retraction can fold points onto a feature (a boundary or a crease:
+        :attr:`~sphcvt.surfaces.Surface.has_features`) ``φ'(0)`` is recomputed from its
+        one-sided velocity (:meth:`~sphcvt.surfaces.Surface.initial_velocity`): a generator
+        on a feature whose direction points off its face or out of the domain moves along
+        the feature or onto the neighbouring face, not along ``d``, and ``<g, d>`` would
+        promise a decrease the path does not have.  On a creased mesh the velocity may lie
+        in another face's plane than the one the tangent gradient was projected to, so the
+        derivative is taken with the energy's gradient in R^3, ``2 (m_i z_i - M_i)``, which
+        is exact for any velocity along the surface."""
         ev = self.ev
-        if self.surface.creased:
-            dphi0 = inner(ev.gradient, self.surface.initial_velocity(ev.points, direction))
+        if self.surface.has_features:
+            dphi0 = one_sided_slope(self.surface, ev, direction)
         res = strong_wolfe(lambda p: self.evaluator.evaluate(p, base=ev), ev.points, direction,
                            ev.energy, dphi0, retract=self.surface.retract, alpha0=alpha0,
                            c1=self.c1, c2=self.c2,

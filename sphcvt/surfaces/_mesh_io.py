@@ -1,5 +1,5 @@
-"""Reading surface-mesh files: meshio first, then the readers of VTK (through pyvista) and a
-plain OFF reader for the files meshio refuses.
+"""Reading surface-mesh files: meshio first, then plain OBJ and OFF readers or VTK's readers
+(through pyvista) for the files meshio refuses.
 
 meshio reads most files, but refuses some that other tools write every day: legacy VTK
 ``POLYDATA`` (what VTK, ParaView and pyvista write for a surface), OBJ files whose normals or
@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import warnings
 
 import numpy as np
@@ -96,7 +97,7 @@ np.savez(sys.argv[2], points=np.asarray(mesh.points, float),
 """
 
 #: seconds VTK's reader may take in the child process
-VTK_TIMEOUT = 600.0
+VTK_TIMEOUT = 120.0
 
 
 def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
@@ -108,13 +109,15 @@ def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
         out = os.path.join(tmp, "mesh.npz")
         try:
             proc = subprocess.run([sys.executable, "-c", _VTK_CHILD, os.path.abspath(p), out],
-                                  capture_output=True, text=True, timeout=VTK_TIMEOUT)
+                                  capture_output=True, text=True, errors="replace",
+                                  timeout=VTK_TIMEOUT)
         except subprocess.TimeoutExpired:
             raise _Unreadable(f"VTK's reader took more than {VTK_TIMEOUT:g} s") from None
         except OSError as exc:
             raise _Unreadable(f"VTK's reader could not be started ({exc})") from None
         if proc.returncode != 0 or not os.path.exists(out):
-            last = (proc.stderr.strip().splitlines() or [""])[-1][:300]
+            last = re.sub(r"\x1b\[[0-9;]*m", "", proc.stderr).strip()   # VTK's colours
+            last = (last.splitlines() or [""])[-1][:300]
             how = (f"crashed (signal {-proc.returncode})" if proc.returncode < 0
                    else f"failed ({last or f'exit {proc.returncode}'})")
             raise _Unreadable(f"VTK's reader {how}")
@@ -139,9 +142,15 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     """
     try:
         with open(p, "rb") as fh:
-            text = fh.read().decode("utf-8", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _Unreadable(f"not a text OBJ file ({exc})") from None
+            raw = fh.read()
+    except OSError as exc:
+        raise _Unreadable(f"cannot read the OBJ file ({exc})") from None
+    if b"\0" in raw:
+        raise _Unreadable("not a text OBJ file (NUL bytes)")
+    # a byte-order mark is dropped; bytes that are not UTF-8 (a Latin-1 group or material
+    # name) can only be in names, which are ignored
+    text = raw.decode("utf-8-sig", errors="replace")
+    text = re.sub(r"\\[ \t]*\r?\n", " ", text)     # a backslash continues the line
     verts: list[list[float]] = []
     groups: dict[int, list[list[int]]] = {}
     try:
@@ -171,8 +180,12 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
 
 
 def read_off(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
-    """An OFF file (``OFF``/``COFF``/``NOFF``/``CNOFF`` header, counts, vertices, faces of any
-    number of corners; ``#`` comments; per-vertex or per-face colours ignored).
+    """An OFF file: header ``OFF`` (any case) with the optional prefixes ``ST``, ``C``,
+    ``N``, ``4`` (texture coordinates, colours and normals per vertex are skipped; ``4OFF``'s
+    homogeneous coordinates are divided by w), the counts on the header line or the next,
+    then one vertex per line and one face per line (any number of corners, a colour after
+    them ignored), or vertices and faces as a free-format token stream; ``#`` comments.
+    ``nOFF`` (other dimensions than 3) and binary OFF are refused.
 
     Returns
     -------
@@ -183,44 +196,75 @@ def read_off(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     """
     try:
         with open(p, "rb") as fh:
-            raw = fh.read()
-        text = raw.decode("ascii")
+            text = fh.read().decode("utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise _Unreadable(f"not an ASCII OFF file ({exc})") from None
-    tokens = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if line:
-            tokens.append(line.split())
-    if not tokens or not tokens[0][0].upper().endswith("OFF"):
-        raise _Unreadable("no OFF header")
-    head = tokens[0][1:] or (tokens[1] if len(tokens) > 1 else [])
-    body = tokens[1:] if tokens[0][1:] else tokens[2:]
+    lines = [ln.split("#", 1)[0].split() for ln in text.splitlines()]
+    lines = [ln for ln in lines if ln]
+    if not lines:
+        raise _Unreadable("an empty OFF file")
+    match = re.fullmatch(r"(ST)?(C)?(N)?(4)?(n)?(?i:off)", lines[0][0])
+    if match is None or "BINARY" in (x.upper() for x in lines[0][1:]):
+        raise _Unreadable(f"no (ASCII, 3-D) OFF header: {lines[0][0]!r}")
+    if match.group(5):
+        raise _Unreadable("nOFF files (vertices of another dimension than 3) are not read")
+    homogeneous = bool(match.group(4))
+    first = 4 if homogeneous else 3              # the coordinates of each vertex
     try:
-        nv, nf = int(head[0]), int(head[1])
-        if nv < 0 or nf < 0 or len(body) < nv + nf:
-            raise ValueError(f"{nv} vertices and {nf} faces announced, {len(body)} lines given")
-        pts = np.array([[float(x) for x in row[:3]] for row in body[:nv]], dtype=float)
+        if len(lines[0]) >= 3:                   # the counts on the header line
+            counts, body = lines[0][1:], lines[1:]
+        else:
+            counts, body = lines[1], lines[2:]
+        nv, nf = int(counts[0]), int(counts[1])
+        if nv < 0 or nf < 0:
+            raise ValueError("negative counts")
+        if len(body) >= nv + nf and all(len(ln) >= first for ln in body[:nv]):
+            # one vertex per line (what writers do): colours / normals after it skipped
+            vals = np.array([ln[:first] for ln in body[:nv]], dtype=float).reshape(nv, first)
+            faces = body[nv:nv + nf]
+        else:                                    # free format: vertices as a token stream
+            per_vertex = (first + (3 if match.group(3) else 0) + (4 if match.group(2) else 0)
+                          + (2 if match.group(1) else 0))
+            flat = [t for ln in body for t in ln]
+            vals = np.array(flat[:nv * per_vertex], dtype=float)
+            if len(vals) != nv * per_vertex:
+                raise ValueError(f"{nv} vertices announced, {len(vals) // per_vertex} given")
+            vals = vals.reshape(nv, per_vertex)[:, :first]
+            rest = flat[nv * per_vertex:]
+            faces = []
+            while rest and len(faces) < nf:      # a face's corners (no colours here)
+                c = int(rest[0])
+                faces.append(rest[:1 + c])
+                rest = rest[1 + c:]
+        pts = vals[:, :3].copy()
+        if homogeneous:
+            w = vals[:, 3]
+            if not (np.abs(w) > 0).all():
+                raise ValueError("a homogeneous coordinate w = 0")
+            pts /= w[:, None]
+        if len(faces) != nf:
+            raise ValueError(f"{nf} faces announced, {len(faces)} given")
         groups: dict[int, list[list[int]]] = {}
-        for row in body[nv:nv + nf]:
-            k = int(row[0])
-            if k < 3 or len(row) < k + 1:
-                raise ValueError(f"face {row!r} has fewer than 3 corners")
-            groups.setdefault(k, []).append([int(x) for x in row[1:k + 1]])
+        for ln in faces:                         # "c i_1 ... i_c [colour]"
+            c = int(ln[0])
+            if c < 3 or len(ln) < c + 1:
+                raise ValueError(f"a face {' '.join(ln[:8])!r} with fewer than 3 corners or "
+                                 "fewer corners than it announces")
+            groups.setdefault(c, []).append([int(x) for x in ln[1:c + 1]])
     except (ValueError, IndexError) as exc:
         raise _Unreadable(f"malformed OFF file ({exc})") from None
-    if pts.shape != (nv, 3):
-        raise _Unreadable("malformed OFF file (vertices need 3 coordinates)")
     blocks = [np.array(v, dtype=np.int64) for _, v in sorted(groups.items())]
-    return pts, blocks, [f"polygon{k}" for k in sorted(groups)]
+    return pts, blocks, [f"polygon{c}" for c in sorted(groups)]
 
 
 #: extension -> (does meshio's message name the limitation?, the other reader's name, reader)
 _FALLBACKS = {
     ".vtk": (lambda why: "POLYDATA" in why, "VTK (pyvista)", _pyvista),
     ".vtp": (lambda why: "deduce file format" in why, "VTK (pyvista)", _pyvista),
-    ".obj": (lambda why: "point_data" in why, "the OBJ reader", read_obj),
-    ".off": (lambda why: "triangular faces" in why, "the OFF reader", read_off),
+    # the OBJ reader is plain Python (a damaged file is refused, it cannot crash): always
+    ".obj": (lambda why: True, "the OBJ reader", read_obj),
+    ".off": (lambda why: "triangular faces" in why or "first line" in why, "the OFF reader",
+             read_off),
 }
 
 
@@ -254,9 +298,18 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
         raise FileNotFoundError(f"mesh file {p!r} does not exist")
     ext = os.path.splitext(p)[1].lower()
     try:
-        return _meshio(p)
+        got = _meshio(p)
     except _Unreadable as exc:
         first = str(exc)
+    else:
+        # meshio passes an OBJ's negative (relative) indices through as they are
+        if ext == ".obj" and any(len(b) and b.min() < 0 for b in got[1]):
+            try:
+                return read_obj(p)
+            except _Unreadable as exc:
+                raise InputError(f"mesh file {p!r} could not be read (the OBJ reader: "
+                                 f"{exc})") from None
+        return got
     # only the files meshio refuses for a known limitation of its own go on to another
     # reader (a damaged file stays meshio's refusal: VTK's readers are lenient)
     fallback = _FALLBACKS.get(ext)

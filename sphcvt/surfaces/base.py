@@ -118,10 +118,30 @@ class Surface(abc.ABC):
         return new, self.tangent(new, direction)
 
     def initial_velocity(self, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
-        """The velocity ``(m, dim)`` of :meth:`retract` at ``α = 0+`` (the line search's
-        ``φ'(0) = Σ g_i · velocity_i``); surfaces with creases override it, where it depends
-        on the side ``direction`` points to."""
-        return self.retract(points, direction, 0.0)[1]
+        """The one-sided velocity ``(m, dim)`` of :meth:`retract` at ``α = 0+`` (the line
+        search's ``φ'(0)``).
+
+        Where the retraction folds points onto a feature (a polygon's or an open mesh's
+        boundary, a mesh's crease) it depends on the side each row of ``direction`` points
+        to, so it is read off a step of ``1e-9 ·`` :attr:`length_scale` along each row's
+        unit direction (each row its own step: the region a generator moves into does not
+        depend on how long its direction is) and scaled back by ``|d_i|``."""
+        d = np.asarray(direction, dtype=float)
+        size = np.linalg.norm(d, axis=1)
+        moving = size > 0
+        out = np.zeros_like(d)
+        if moving.any():
+            unit = np.zeros_like(d)
+            unit[moving] = d[moving] / size[moving, None]
+            vel = self.retract(points, unit, 1e-9 * self.length_scale)[1]
+            out[moving] = vel[moving] * size[moving, None]
+        return out
+
+    @property
+    def has_features(self) -> bool:
+        """Whether the retraction can fold points onto a feature (a boundary or a crease):
+        there line searches take ``φ'(0)`` from :meth:`initial_velocity`."""
+        return self.creased or self.has_boundary
 
     @property
     def creased(self) -> bool:

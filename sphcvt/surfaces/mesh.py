@@ -192,8 +192,8 @@ class TriangleMesh(EmbeddedSurface):
     @classmethod
     def read(cls, path, *, merge_duplicates: bool = True, name: str | None = None
              ) -> "TriangleMesh":
-        """Read a surface mesh (OBJ, PLY, STL, VTK/VTP/VTU, OFF, ...): meshio, then VTK's
-        readers or a plain OFF reader for files meshio refuses (:mod:`._mesh_io`).
+        """Read a surface mesh (OBJ, PLY, STL, VTK/VTP/VTU, OFF, ...): meshio, then plain OBJ
+        and OFF readers or VTK's readers for files meshio refuses (:mod:`._mesh_io`).
 
         Parameters
         ----------
@@ -317,7 +317,8 @@ class TriangleMesh(EmbeddedSurface):
     @property
     def creased(self) -> bool:
         """Whether some neighbouring triangles are not coplanar (the optimizers' crease
-        handling applies: :meth:`crease_gradient`,
+        handling applies: :meth:`crease_gradient`, the line searches' one-sided ``φ'(0)``
+        (:meth:`initial_velocity`) and Lloyd recovery,
         :meth:`sphcvt.optimize._descent.LineSearchRun.centroid_jump`)."""
         if self._creased is None:
             mesh = self.rvd_mesh()
@@ -396,9 +397,17 @@ class TriangleMesh(EmbeddedSurface):
         (exact zero barycentric coordinates).  The line search's ``φ'(α)`` is then the true
         derivative of the energy along the retracted path, also where it folds onto a crease.
         """
-        x = np.asarray(points, dtype=float) + alpha * np.asarray(direction, dtype=float)
-        new, tri, _, bary = self._tree().query(x, barycentric=True)
+        z = np.asarray(points, dtype=float).reshape(-1, 3)
         d = np.asarray(direction, dtype=float).reshape(-1, 3)
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = z + alpha * d
+        ok = np.isfinite(x).all(axis=1)
+        if not ok.all():  # a step too long for floating point: NaN rows, as project() gives
+            new, vel = np.full(x.shape, np.nan), np.zeros_like(x)
+            if ok.any():
+                new[ok], vel[ok] = self.retract(z[ok], d[ok], alpha)
+            return new, vel
+        new, tri, _, bary = self._tree().query(x, barycentric=True)
         zero = bary == 0.0
         count = zero.sum(axis=1)
         nrm = self.rvd_mesh().normals[tri]
@@ -412,16 +421,6 @@ class TriangleMesh(EmbeddedSurface):
                                     self.vertices[T[r, (j + 2) % 3]])
         vel[count >= 2] = 0.0
         return new, vel
-
-    def initial_velocity(self, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
-        """The one-sided velocity ``d/dα`` at ``α = 0+`` of :meth:`retract` ``(m, 3)``: at a
-        generator on a crease it depends on the side ``d`` points to (along the face, or
-        folded onto the edge), so it is read off a step of ``1e-9`` of the mesh's size."""
-        d = np.asarray(direction, dtype=float)
-        size = float(np.max(np.linalg.norm(d, axis=1))) if d.size else 0.0
-        if not size > 0:
-            return np.zeros_like(d)
-        return self.retract(points, d, 1e-9 * self._scale / size)[1]
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the normal of the triangle under each point."""

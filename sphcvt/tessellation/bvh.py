@@ -135,7 +135,7 @@ def _box_dist2(box, node, p0, p1, p2):  # pragma: no cover - compiled
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - compiled
     """Closest points (m, 3), their triangles (m,), squared distances (m,) and barycentric
     coordinates (m, 3)."""
