@@ -60,3 +60,39 @@ def test_unknown_option_exit_2():
     with pytest.raises(SystemExit) as e:
         main(["voronoi"])
     assert e.value.code == 2
+
+
+def _table_variants(x):
+    rows = [[f"{v:.17g}" for v in r] for r in x]
+    return {
+        "header.csv": "x,y,z\n" + "\n".join(",".join(r) for r in rows),     # pandas / Excel
+        "bom.csv": "\ufeff" + "\n".join(",".join(r) for r in rows),       # Excel "CSV UTF-8"
+        "semicolon.txt": "\n".join(";".join(r) for r in rows),            # European Excel
+        "comma.xyz": "\n".join(",".join(r) for r in rows),                # commas, any name
+        "percent.txt": "% made by octave\n" + "\n".join(" ".join(r) for r in rows),
+        "tabs.tsv": "x\ty\tz\r\n" + "\r\n".join("\t".join(r) for r in rows) + "\r\n\r\n",
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_table_variants(np.eye(3))))
+def test_text_tables_other_tools_write_are_read(tmp_path, name):
+    from sphcvt.cli._common import load_points
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(30, 3))
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    path = tmp_path / name
+    path.write_text(_table_variants(x)[name], encoding="utf-8")
+    pts, w = load_points(path)
+    np.testing.assert_array_equal(pts, x)
+    assert w is None
+
+
+def test_a_table_of_words_names_its_first_line(tmp_path):
+    from sphcvt.cli._common import load_points
+    from sphcvt.errors import InputError
+
+    path = tmp_path / "words.txt"
+    path.write_text("hello world\nfoo bar\n")
+    with pytest.raises(InputError, match="first line is not numbers"):
+        load_points(path)

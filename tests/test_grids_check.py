@@ -246,3 +246,19 @@ def test_other_grid_formats_are_named_from_any_of_their_variables(tmp_path, vari
         assert "is not an MPAS mesh: no variable(s)" in msg
     else:
         assert "is not an MPAS mesh but " + kind in msg
+
+
+def test_a_cut_of_ncars_x16_mesh_passes_as_the_mesh_does(tmp_path, capsys):
+    # NCAR's x16.2562 passes `sphcvt check` with areaCell warnings (cells next to obtuse
+    # triangles, unsigned kites); after a cut the boundary vertices have lost the third cell
+    # that showed the triangle obtuse -- those cells keep the exemption, so cull works
+    out = tmp_path / "x16_ocean.nc"
+    assert main(["cull", X16, "--mask", "land", "--out", str(out)]) == 0
+    rep = check_mesh(read_mpas(out))
+    assert rep["ok"], rep["errors"]
+    assert "areaCell_vs_coordinates" in rep["warnings"]
+    # a cut mesh whose areaCell is wrong is still refused: the exemption needs the interior
+    # to show the convention
+    m = read_mpas(out)
+    m.fields["areaCell"] = m.fields["areaCell"] * 1.05
+    assert not check_mesh(m)["ok"]

@@ -294,3 +294,22 @@ def test_regional_scvt_generated_directly():
     coarse = np.median(achieved_width_km(grid.diagram)[far])
     assert np.median(width[b == 0]) < 0.5 * coarse
     assert info["inside_cells"] > 20 and set(np.unique(b)) == set(range(8))
+
+
+def test_a_southern_or_western_first_coordinate_is_a_value_not_an_option(tmp_path):
+    # argparse takes "-33.9,151.2,2000" for an option ("expected one argument"); the command
+    # line joins it to its flag, as --circle=-33.9,151.2,2000 always worked
+    from sphcvt.cli import _join_negative_values, build_parser
+
+    path = tmp_path / "m.nc"
+    write_mpas(small_mesh(3), path)
+    for spec in (["--circle", "-33.9,151.2,3000"], ["--ellipse", "-33.9,-151.2,3000,2000"]):
+        out = tmp_path / "r.nc"
+        assert main(["region", str(path), *spec, "--out", str(out)]) == 0
+        assert read_mpas(out).n_cells > 0
+        out.unlink()
+    parser = build_parser()
+    # only options that take a value are joined; a lone negative number stays where it was
+    assert _join_negative_values(parser, ["grid", "--refine", "-33.9,151.2,1000,50,200"]) == \
+        ["grid", "--refine=-33.9,151.2,1000,50,200"]
+    assert _join_negative_values(parser, ["grid", "--quiet", "-5"]) == ["grid", "--quiet", "-5"]

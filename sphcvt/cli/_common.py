@@ -261,21 +261,13 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
             if path.suffix.lower() in (".npy", ".npz"):
                 raise InputError(f"{label} is named {path.suffix} but is not a NumPy file (no "
                                  f"NumPy header); if it is a text table, name it .txt")
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")  # numpy's "input contained no data"
-                    arr = np.loadtxt(path, ndmin=2, delimiter=_delimiter(path))
-            except UnicodeDecodeError:
-                raise InputError(f"{label} is a binary file, neither a .npy/.npz array nor a "
-                                 "text table") from None
-            except ValueError as exc:
-                raise InputError(f"{label} is not a numeric text table: {exc}") from None
+            arr = _read_text_table(path, label)
     except MemoryError:
         raise InputError(f"{label} does not fit in memory") from None
     arr = np.asarray(arr)
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
         raise InputError(f"{label} must hold real numbers, got dtype {arr.dtype}")
-    cols = " or ".join(f"(n, {c})" for c in columns)
+    cols = " or ".join(f"(n, {c})" for c in sorted(set(columns)))
     if arr.ndim != 2 or arr.shape[1] not in columns:
         raise InputError(f"{label} must hold an {cols} array, got shape {arr.shape}")
     if arr.shape[0] == 0:
@@ -312,15 +304,60 @@ def _check_npy_header(path: Path, label: str) -> None:
                          f"{have:,} bytes after it")
 
 
-def _delimiter(path: Path):
-    """``,`` for .csv files whose first data line holds a comma, else whitespace."""
-    if path.suffix.lower() != ".csv":
-        return None
-    with open(path, "r", errors="replace") as fh:
-        for line in fh:
-            if line.strip() and not line.lstrip().startswith("#"):
-                return "," if "," in line else None
-    return None
+#: comment markers of the text tables other tools write (numpy, MATLAB/Octave, C-style)
+_COMMENTS = ("#", "%", "//")
+
+
+def _read_text_table(path: Path, label: str):
+    """A numeric text table as spreadsheets, pandas, numpy and MATLAB write them.
+
+    Lines starting with ``#``, ``%`` or ``//`` are comments; a UTF-8 byte-order mark and
+    Windows line ends are dropped; the separator is told from the first data line (comma,
+    semicolon, tab or blanks), whatever the file is called; one header line of column names
+    (``x,y,z``) before the numbers is skipped.
+    """
+    import warnings
+
+    import numpy as np
+
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(f"{label} is a binary file, neither a .npy/.npz array nor a "
+                         "text table") from None
+    except OSError as exc:
+        raise InputError(f"{label} cannot be read: {exc.strerror or exc}") from None
+    if "\0" in text:
+        raise InputError(f"{label} is a binary file, neither a .npy/.npz array nor a text table")
+    lines = [ln.strip() for ln in text.splitlines()]
+    lines = [ln for ln in lines if ln and not ln.startswith(_COMMENTS)]
+    if not lines:
+        return np.zeros((0, 0))
+    first = lines[0]
+    delimiter = next((d for d in (",", ";", "\t") if d in first), None)
+
+    def numeric(line: str) -> bool:
+        try:
+            [float(t) for t in (line.split(delimiter) if delimiter else line.split()) if t.strip()]
+            return True
+        except ValueError:
+            return False
+
+    header = None
+    if not numeric(first) and len(lines) > 1 and numeric(lines[1]):
+        header, lines = first, lines[1:]   # column names
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy's "input contained no data"
+            arr = np.loadtxt(lines, ndmin=2, delimiter=delimiter)
+    except ValueError as exc:
+        why = str(exc)
+        if header is None and not numeric(first):
+            why += " (the first line is not numbers: a header line must be followed by numbers)"
+        raise InputError(f"{label} is not a numeric text table: {why}") from None
+    return arr
 
 
 def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | None = None,

@@ -357,7 +357,7 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
     coe = f["cellsOnEdge"]
     bad += int((coe[:, 0] < 0).sum())  # the first cell of an edge always exists
     eoe = f.get("edgesOnEdge")
-    if eoe is not None:
+    if eoe is not None and "nEdgesOnEdge" in f:
         used2 = np.arange(eoe.shape[1])[None, :] < f["nEdgesOnEdge"][:, None]
         bad += int((used2 & (eoe >= ne)).sum())
     R.add("index_ranges", bad == 0, "error", f"{bad} indices out of range" if bad else "",
@@ -481,10 +481,22 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
     rel = np.abs(f["areaCell"] - np.abs(cell_area)) / np.maximum(np.abs(cell_area), 1e-300)
     off = rel > tol
     obtuse_cells = _cells_at_obtuse(mesh, X, cov, has)
-    if off.any() and not (off & ~obtuse_cells).any():
+    # at a cut mesh's boundary a vertex has lost a cell, and with it the triangle that would
+    # say whether it was obtuse: cells there are excepted when the interior shows the
+    # convention (some interior cell next to an obtuse triangle differs too)
+    cut = np.zeros(mesh.n_cells, dtype=bool)
+    partial = ~has.all(axis=1) & has.any(axis=1)
+    if partial.any():
+        cut[cov[partial][has[partial]]] = True
+    convention = bool((off & obtuse_cells & ~cut).any())
+    excepted = obtuse_cells | (cut if convention else False)
+    if off.any() and not (off & ~excepted).any():
+        at_cut = int((off & cut & ~obtuse_cells).sum())
         R.add("areaCell_vs_coordinates", False, "warning",
               f"areaCell differs from its vertex polygon's area (up to {rel.max():.2g}) at "
-              f"{int(off.sum())} cells, all next to obtuse Delaunay triangles: the file's "
+              f"{int(off.sum())} cells, all next to obtuse Delaunay triangles"
+              + (f" ({at_cut} at the cut boundary, where the triangle is gone)" if at_cut
+                 else "") + ": the file's "
               "kites are unsigned (l'Huilier) areas, which do not add up to the cell there",
               float(rel.max()), tol)
     else:

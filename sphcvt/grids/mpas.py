@@ -213,9 +213,21 @@ class MPASMesh:
 
     @property
     def edge_xyz(self) -> np.ndarray:
-        """(nEdges, 3) edge points (m)."""
+        """(nEdges, 3) edge points (m); a file without ``xEdge/yEdge/zEdge`` gets MPAS's
+        definition, the midpoint of the two cell centres (on the sphere: projected to it),
+        or of the edge's two vertices where it has one cell."""
         f = self.fields
-        return np.stack([f["xEdge"], f["yEdge"], f["zEdge"]], axis=1)
+        if all(k in f for k in ("xEdge", "yEdge", "zEdge")):
+            return np.stack([f["xEdge"], f["yEdge"], f["zEdge"]], axis=1)
+        X, V = self.cell_xyz, self.vertex_xyz
+        coe, voe = f["cellsOnEdge"], f["verticesOnEdge"]
+        both = (coe >= 0).all(axis=1)
+        mid = 0.5 * (V[np.maximum(voe[:, 0], 0)] + V[np.maximum(voe[:, 1], 0)])
+        mid[both] = 0.5 * (X[coe[both, 0]] + X[coe[both, 1]])
+        if self.on_sphere:
+            r = float(np.mean(np.linalg.norm(X, axis=1)))
+            mid *= r / np.linalg.norm(mid, axis=1, keepdims=True)
+        return mid
 
     @property
     def on_sphere(self) -> bool:

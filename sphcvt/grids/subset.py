@@ -101,6 +101,10 @@ def graph_layers(adjacency, seed: np.ndarray, layers: int) -> np.ndarray:
     return dist
 
 
+#: variables beyond :data:`sphcvt.grids.mpas.REQUIRED` that :func:`subset_mesh` renumbers
+SUBSET_NEEDS = ("nEdgesOnEdge", "edgesOnEdge")
+
+
 def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
                 source: str = "sphcvt") -> tuple[MPASMesh, dict]:
     """The mesh of the cells ``keep`` (MPAS-Tools' culled-mesh conventions; module docstring).
@@ -126,6 +130,10 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         old indices of the edges turned round.
     """
     f = mesh.fields
+    missing = [v for v in SUBSET_NEEDS if v not in f]
+    if missing:  # the cut mesh's TRiSK connectivity is renumbered from these
+        raise InputError(f"the mesh has no variable(s) {missing}, which cutting it needs "
+                         "(the TRiSK edge connectivity of a model-ready MPAS mesh)")
     keep = np.asarray(keep)
     if keep.dtype != bool or keep.shape != (mesh.n_cells,):
         raise InputError(f"keep must be a boolean array of shape ({mesh.n_cells},), "
