@@ -154,3 +154,63 @@ def test_cli_cull(mesh, tmp_path, capsys):
     assert main(["cull", str(base), "--mask", str(tmp_path / "none.geojson")]) == 2
     assert main(["cull", str(base), "--mask", "marsh"]) == 2
     assert "--mask" in capsys.readouterr().err
+
+
+def _mask_file(path, *, extra_first=None, time=False, fill=None, xy_metres=False):
+    import netCDF4
+
+    lon = np.arange(-179.5, 180, 1.0)
+    lat = np.arange(-89.5, 90, 1.0)
+    mask = (np.abs(lat) < 30)[:, None] * np.ones(len(lon))       # remove the tropics
+    with netCDF4.Dataset(path, "w") as ds:
+        names = ("x", "y") if xy_metres else ("lon", "lat")
+        ds.createDimension(names[0], len(lon))
+        ds.createDimension(names[1], len(lat))
+        if time:
+            ds.createDimension("time", 1)
+        a = ds.createVariable(names[0], "f8", (names[0],))
+        b = ds.createVariable(names[1], "f8", (names[1],))
+        a[:], b[:] = (lon * 1e5, lat * 1e5) if xy_metres else (lon, lat)
+        if xy_metres:
+            a.units = b.units = "meters"
+        dims = (("time",) if time else ()) + (names[1], names[0])
+        if extra_first:
+            ds.createVariable(extra_first, "f8", dims)[:] = 1.0
+        v = ds.createVariable("landmask", "f8", dims, fill_value=fill)
+        data = mask.copy()
+        if fill is not None:
+            data = np.ma.masked_array(data, mask=np.zeros_like(data, bool))
+            data.mask[:, :10] = True                       # missing: kept
+        v[:] = data[None] if time else data
+
+
+def test_mask_files_as_other_tools_write_them(tmp_path):
+    from sphcvt.grids.cull import lonlat_mask_from_netcdf
+
+    lon = np.array([0.0, 100.0, -175.0, 0.0])
+    lat = np.array([0.0, 10.0, -20.0, 60.0])
+    want = np.array([True, True, False, False])   # lon -175 lies in the missing columns
+    for kw in ({}, {"time": True}, {"extra_first": "area"}, {"fill": -9999.0}):
+        path = tmp_path / f"m{len(kw)}_{'_'.join(kw)}.nc"
+        _mask_file(path, **kw)
+        got = lonlat_mask_from_netcdf(path, lon, lat)
+        expect = want.copy()
+        if "fill" not in kw:
+            expect[2] = True                          # no missing values: -175 is tropical
+        np.testing.assert_array_equal(got, expect, err_msg=str(kw))
+
+
+def test_mask_files_that_would_cull_the_wrong_cells_are_refused(tmp_path):
+    from sphcvt.grids.cull import lonlat_mask_from_netcdf
+
+    _mask_file(tmp_path / "xy.nc", xy_metres=True)    # BedMachine-like x/y in metres
+    with pytest.raises(InputError, match="degrees"):
+        lonlat_mask_from_netcdf(tmp_path / "xy.nc", [0.0], [0.0])
+    _mask_file(tmp_path / "two.nc", extra_first="area")
+    import netCDF4
+
+    with netCDF4.Dataset(tmp_path / "two.nc", "a") as ds:   # two candidates, none "mask"
+        ds.renameVariable("landmask", "flag")
+    with pytest.raises(InputError, match="several 2-d variables"):
+        lonlat_mask_from_netcdf(tmp_path / "two.nc", [0.0], [0.0])
+    assert lonlat_mask_from_netcdf(tmp_path / "two.nc", [0.0], [0.0], variable="flag")[0]

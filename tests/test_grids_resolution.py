@@ -160,3 +160,67 @@ def test_resolution_report_on_quasi_uniform_grid():
     h = np.sqrt(4 * np.pi * RKM**2 / 162 / (np.sqrt(3) / 2))
     assert rep["achieved_km"]["mean"] == pytest.approx(h, rel=0.03)
     assert rep["ratio_achieved_to_target"]["mean"] == pytest.approx(h / 2000.0, rel=0.03)
+
+
+def _write_cell_width(path, data, *, dims=("lat", "lon"), units=None, coord_units=None,
+                      masked=None, names=("lon", "lat"), scale=1.0):
+    import netCDF4
+
+    lon = np.linspace(-180, 180, 73) * scale
+    lat = np.linspace(-90, 90, 37) * scale
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension(names[1], len(lat))
+        ds.createDimension(names[0], len(lon))
+        if "Time" in dims:
+            ds.createDimension("Time", 1)
+        a = ds.createVariable(names[0], "f8", (names[0],))
+        a[:] = lon
+        b = ds.createVariable(names[1], "f8", (names[1],))
+        b[:] = lat
+        if coord_units:
+            a.units = b.units = coord_units
+        v = ds.createVariable("cellWidth", "f8",
+                              tuple({"lat": names[1], "lon": names[0]}.get(d, d) for d in dims))
+        if units:
+            v.units = units
+        v[:] = data if masked is None else np.ma.masked_array(data, mask=masked)
+
+
+def test_cell_width_files_as_other_tools_write_them(tmp_path):
+    # a size-1 time axis (CDO, xarray), CF coordinate names, radians with their units,
+    # UDUNITS spellings of the units: the same width as the plain file
+    from sphcvt.grids.resolution import from_netcdf
+
+    lat = np.linspace(-90, 90, 37)
+    cw = np.repeat(np.where(np.abs(lat) < 30, 240.0, 480.0)[:, None], 73, axis=1)
+    _write_cell_width(tmp_path / "plain.nc", cw)
+    ref = from_netcdf(tmp_path / "plain.nc")
+    probe = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.0, 0.0, 1.0], [0.5, 0.5, 0.7071]])
+    want = ref.at_points(probe)
+    cases = {"time.nc": dict(data=cw[None], dims=("Time", "lat", "lon")),
+             "cf.nc": dict(data=cw, names=("longitude", "latitude")),
+             "radians.nc": dict(data=cw, coord_units="radians", scale=np.pi / 180),
+             "meter.nc": dict(data=cw * 1000, units="meter"),
+             "kilometer.nc": dict(data=cw, units="kilometer")}
+    for name, kw in cases.items():
+        _write_cell_width(tmp_path / name, **kw)
+        np.testing.assert_allclose(from_netcdf(tmp_path / name).at_points(probe), want,
+                                   rtol=1e-12, err_msg=name)
+
+
+def test_cell_width_files_that_would_give_a_wrong_grid_are_refused(tmp_path):
+    from sphcvt.errors import InputError
+    from sphcvt.grids.resolution import from_netcdf
+
+    lat = np.linspace(-90, 90, 37)
+    cw = np.repeat(np.where(np.abs(lat) < 30, 240.0, 480.0)[:, None], 73, axis=1)
+    LA = np.repeat(lat[:, None], 73, axis=1)
+    _write_cell_width(tmp_path / "masked.nc", cw, masked=LA < -60)   # netCDF's default fill
+    with pytest.raises(InputError, match="missing values"):
+        from_netcdf(tmp_path / "masked.nc")
+    _write_cell_width(tmp_path / "metres.nc", cw * 1000)              # JIGSAW's metres, no units
+    with pytest.raises(InputError, match="no units .* metres"):
+        from_netcdf(tmp_path / "metres.nc")
+    _write_cell_width(tmp_path / "feet.nc", cw, coord_units="feet")
+    with pytest.raises(InputError, match="degrees or radians"):
+        from_netcdf(tmp_path / "feet.nc")

@@ -8,9 +8,11 @@ Masks (``True`` = remove the cell), from :func:`cull_mask`:
 ``"cullCell"``            the mesh file's own ``cullCell`` field (1 = remove), as MPAS-Tools'
                           ``MpasCellCuller.x`` reads it;
 ``FILE.nc``               a lon/lat mask: 1-d ``lon``/``lat`` (degrees; also ``longitude``/
-                          ``latitude``, ``x``/``y``) and a 2-d variable (``--mask-var``, default
-                          the first 2-d variable on them), nonzero = remove, looked up at the
-                          nearest grid point to each cell centre;
+                          ``latitude``, ``x``/``y`` when they hold degrees) and a 2-d variable
+                          (``--mask-var``; default the only 2-d variable on them, or the one
+                          whose name holds "mask"; a size-1 leading time axis is dropped),
+                          nonzero = remove, missing values (fill value, NaN) = keep, looked up
+                          at the nearest grid point to each cell centre;
 ``FILE.geojson``          (Multi)Polygons: the cells whose centre lies inside are removed
                           (:class:`sphcvt.grids.regions.LonLatPolygons`).
 
@@ -67,14 +69,32 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         glat = np.asarray(ds.variables[lat_name][:], dtype=float)
         if glon.ndim != 1 or glat.ndim != 1:
             raise InputError(f"mask file {path!r}: lon and lat must be 1-d")
+        for name, values, bound in ((lon_name, glon, 720.0), (lat_name, glat, 90.0 + 1e-6)):
+            units = str(getattr(ds.variables[name], "units", "")).strip().lower()
+            if (units and not units.startswith("degree") and units not in ("deg",)) or (
+                    values.size and np.nanmax(np.abs(values)) > bound):
+                raise InputError(f"mask file {path!r}: {name} must be a longitude/latitude in "
+                                 f"degrees (units {units or 'none'!r}, values up to "
+                                 f"{float(np.nanmax(np.abs(values))):.4g}); a projected x/y "
+                                 "grid (metres) is not a lon/lat mask")
+        grid_dims = {ds.variables[lon_name].dimensions[0], ds.variables[lat_name].dimensions[0]}
+
+        def on_grid(var) -> bool:   # (lat, lon), (lon, lat), or after a size-1 leading axis
+            dims, shape = var.dimensions, var.shape
+            if len(dims) == 3 and shape[0] == 1:
+                dims = dims[1:]
+            return len(dims) == 2 and set(dims) == grid_dims
+
         if variable is None:
-            cands = [v for v, var in ds.variables.items() if var.ndim == 2
-                     and set(var.dimensions) == {ds.variables[lon_name].dimensions[0],
-                                                 ds.variables[lat_name].dimensions[0]}]
+            cands = [v for v, var in ds.variables.items() if on_grid(var)]
             if not cands:
                 raise InputError(f"mask file {path!r} has no 2-d variable on ({lat_name}, "
                                  f"{lon_name}); name it with --mask-var")
-            variable = cands[0]
+            named = [v for v in cands if "mask" in v.lower()]
+            if len(cands) > 1 and len(named) != 1:
+                raise InputError(f"mask file {path!r} has several 2-d variables on "
+                                 f"({lat_name}, {lon_name}): {cands}; name one with --mask-var")
+            variable = named[0] if len(cands) > 1 else cands[0]
         if variable not in ds.variables:
             raise InputError(f"mask file {path!r} has no variable {variable!r}")
         var = ds.variables[variable]
@@ -82,9 +102,25 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
 
         check_netcdf_sizes(ds, path, (lon_name, lat_name, variable))
         data = np.asarray(var[:])
+        vdims = var.dimensions
+        if data.ndim == 3 and data.shape[0] == 1:      # a size-1 time axis (CDO, xarray)
+            data, vdims = data[0], vdims[1:]
         if data.ndim != 2:
             raise InputError(f"mask variable {variable!r} must be 2-d, got shape {data.shape}")
-        if var.dimensions[0] == ds.variables[lon_name].dimensions[0] and len(glon) != len(glat):
+        # missing values (the fill value, missing_value, NaN) count as 0: keep
+        data = data.astype(float)
+        for attr in ("_FillValue", "missing_value"):
+            if attr in var.ncattrs():
+                fill = np.asarray(var.getncattr(attr), dtype=float).ravel()
+                data[np.isin(data, fill)] = 0.0
+        if var.dtype.kind == "f" and "_FillValue" not in var.ncattrs():
+            import netCDF4 as _nc
+
+            default = _nc.default_fillvals.get(var.dtype.str[1:])
+            if default is not None:
+                data[data == float(np.asarray(default, dtype=var.dtype))] = 0.0
+        data[~np.isfinite(data)] = 0.0
+        if vdims[0] == ds.variables[lon_name].dimensions[0] and len(glon) != len(glat):
             data = data.T
         elif data.shape == (len(glon), len(glat)) and data.shape != (len(glat), len(glon)):
             data = data.T
@@ -109,7 +145,7 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
     j = np.where(np.abs(ext[j - 1] - x) <= np.abs(ext[j] - x), j - 1, j)
     col = idx[j]
     vals = data[row, col]
-    return np.asarray(vals != 0) & np.isfinite(vals.astype(float))
+    return np.asarray(vals != 0)
 
 
 def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
@@ -126,7 +162,10 @@ def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
     elif mask == "cullCell":
         if "cullCell" not in mesh.fields:
             raise InputError("the mesh has no cullCell field")
-        out = np.asarray(mesh.fields["cullCell"]).astype(np.int64) == 1
+        field = np.asarray(mesh.fields["cullCell"])
+        if field.ndim == 2 and field.shape[0] == 1:   # cullCell(Time, nCells), one time
+            field = field[0]
+        out = field.astype(np.int64) == 1
         if out.shape != (mesh.n_cells,):
             raise InputError(f"cullCell must have shape ({mesh.n_cells},)")
     elif mask.lower().endswith((".geojson", ".json")):

@@ -403,6 +403,11 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
         raise InputError(f"cell-width file {path!r} is not a readable NetCDF file "
                          f"({getattr(exc, 'strerror', None) or exc})") from None
     with ds:
+        # the CF names where the MPAS-Tools defaults are absent
+        if lon == "lon" and "lon" not in ds.variables and "longitude" in ds.variables:
+            lon = "longitude"
+        if lat == "lat" and "lat" not in ds.variables and "latitude" in ds.variables:
+            lat = "latitude"
         for v in (variable, lon, lat):
             if v not in ds.variables:
                 raise InputError(f"cell-width file {path!r} has no variable {v!r} "
@@ -414,18 +419,44 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
         check_netcdf_sizes(ds, path, (variable, lon, lat))
         var = ds.variables[variable]
         try:
-            units = str(getattr(var, "units", "km")).strip().lower()
-            data = np.asarray(var[:], dtype=float)
-            glon = np.asarray(ds.variables[lon][:], dtype=float)
-            glat = np.asarray(ds.variables[lat][:], dtype=float)
+            given_units = getattr(var, "units", None)
+            units = str("km" if given_units is None else given_units).strip().lower()
+            raw = var[:]
+            coords = [ds.variables[name][:] for name in (lon, lat)]
+            coord_units = [str(getattr(ds.variables[name], "units", "")).strip().lower()
+                           for name in (lon, lat)]
         except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
             raise InputError(f"cell-width file {path!r} cannot be read ({exc}); truncated or "
                              "corrupt") from None
         dims = var.dimensions
-    scale = {"km": 1.0, "kilometers": 1.0, "kilometres": 1.0, "m": 1e-3, "meters": 1e-3,
+    for name, values in ((variable, raw), (lon, coords[0]), (lat, coords[1])):
+        if np.ma.is_masked(values):
+            raise InputError(f"cell-width file {path!r}: {name} has "
+                             f"{int(np.ma.count_masked(values))} missing values (_FillValue / "
+                             "missing_value); a width is needed everywhere")
+    data = np.asarray(np.ma.getdata(raw), dtype=float)
+    glon, glat = (np.asarray(np.ma.getdata(c), dtype=float) for c in coords)
+    while data.ndim > 2 and data.shape[0] == 1:   # a size-1 time axis (CDO, xarray)
+        data = data[0]
+        dims = dims[1:]
+    for k, (name, cu) in enumerate(zip((lon, lat), coord_units)):
+        if cu in ("radian", "radians", "rad"):
+            (glon, glat)[k][...] = np.degrees((glon, glat)[k])
+        elif cu and not cu.startswith("degree") and cu not in ("deg", "degrees_east",
+                                                               "degrees_north"):
+            raise InputError(f"cell-width file {path!r}: {name} units must be degrees or "
+                             f"radians, got {cu!r}")
+    scale = {"km": 1.0, "kilometer": 1.0, "kilometre": 1.0, "kilometers": 1.0,
+             "kilometres": 1.0, "m": 1e-3, "meter": 1e-3, "metre": 1e-3, "meters": 1e-3,
              "metres": 1e-3}.get(units)
     if scale is None:
         raise InputError(f"{variable} units must be km or m, got {units!r}")
+    finite = data[np.isfinite(data)]
+    if given_units is None and finite.size and float(finite.max()) > 20_000.0:
+        raise InputError(f"cell-width file {path!r}: {variable} has no units and widths up to "
+                         f"{float(finite.max()):.4g}, more than half the Earth's circumference "
+                         "in km: if they are metres (as JIGSAW writes them), set its units "
+                         "attribute to \"m\"")
     if data.ndim != 2:
         raise InputError(f"{variable} must be 2-d (lat, lon), got shape {data.shape}")
     if data.shape == (len(glon), len(glat)) and data.shape != (len(glat), len(glon)):
