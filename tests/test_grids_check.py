@@ -262,3 +262,25 @@ def test_a_cut_of_ncars_x16_mesh_passes_as_the_mesh_does(tmp_path, capsys):
     m = read_mpas(out)
     m.fields["areaCell"] = m.fields["areaCell"] * 1.05
     assert not check_mesh(m)["ok"]
+
+
+def test_a_sphere_radius_that_disagrees_with_the_coordinates_is_named(tmp_path):
+    # NCAR's unit-sphere x1.2562 given sphere_radius = 6371229 (or the reverse): every length
+    # and area check fails; the report says why, and a refusal before writing is one line
+    from sphcvt.grids import subset
+    from sphcvt.grids.invariants import MeshInvariantError, check_before_write
+
+    m = read_mpas(X1)
+    m.attrs["sphere_radius"] = 6371229.0
+    m.radius = 6371229.0
+    rep = check_mesh(m)
+    assert "sphere_radius_vs_coordinates" in rep["errors"]
+    assert "disagrees with the cell centres" in rep["checks"]["sphere_radius_vs_coordinates"][
+        "detail"]
+    assert "sphere_radius_vs_coordinates" not in check_mesh(read_mpas(X1))["errors"]
+    cut, _ = subset.subset_mesh(m, np.arange(m.n_cells) < m.n_cells // 2)
+    with pytest.raises(MeshInvariantError) as err:
+        check_before_write(cut, True)
+    msg = str(err.value)
+    assert msg.startswith("mesh checks failed: ") and "{" not in msg
+    assert "sphere_radius_vs_coordinates" in msg and "tolerance" in msg

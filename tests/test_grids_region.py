@@ -313,3 +313,20 @@ def test_a_southern_or_western_first_coordinate_is_a_value_not_an_option(tmp_pat
     assert _join_negative_values(parser, ["grid", "--refine", "-33.9,151.2,1000,50,200"]) == \
         ["grid", "--refine=-33.9,151.2,1000,50,200"]
     assert _join_negative_values(parser, ["grid", "--quiet", "-5"]) == ["grid", "--quiet", "-5"]
+
+
+def test_a_geojson_with_a_bom_and_a_slash_in_its_name(tmp_path, monkeypatch):
+    # geojson.io / Excel-style files with a byte-order mark are read; a region name with a
+    # path separator gives a file name in the working folder, not a new folder
+    gj = {"type": "Feature", "properties": {"name": "My Region/US"},
+          "geometry": {"type": "Polygon", "coordinates": [[[-110, 30], [-90, 30], [-90, 45],
+                                                           [-110, 45], [-110, 30]]]}}
+    path = tmp_path / "r.geojson"
+    path.write_text(json.dumps(gj), encoding="utf-8-sig")
+    mesh = tmp_path / "m.nc"
+    write_mpas(small_mesh(3), mesh)
+    monkeypatch.chdir(tmp_path)
+    assert main(["region", str(mesh), "--polygon", str(path)]) == 0
+    written = sorted(p.name for p in tmp_path.glob("*.grid.nc"))
+    assert len(written) == 1 and "/" not in written[0] and written[0].startswith("My_Region")
+    assert not (tmp_path / "My Region").exists()

@@ -18,6 +18,7 @@ connectivity and ``graph.info``.  ``--scvt FINE_KM,COARSE_KM`` generates the glo
 from __future__ import annotations
 
 import argparse
+import re
 import time
 
 from ._common import add_progress_arguments, print_json, progress_bar
@@ -145,7 +146,9 @@ def run(args: argparse.Namespace) -> int:
     info.pop("maps", None)
     t = time.perf_counter()
     if args.out is None:
-        args.out = f"{region.name}.grid.nc"
+        # a region's name may hold path separators or other characters files cannot have
+        safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", str(region.name)).strip("._") or "region"
+        args.out = f"{safe}.grid.nc"
     # MPAS-Limited-Area names the graph file after the region: <name>.graph.info
     written = write_mpas_outputs(mesh, args, counts=counts, named_graph=True)
     timings["write"] = time.perf_counter() - t

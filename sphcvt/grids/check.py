@@ -311,6 +311,16 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                if a not in attrs]
     R.add("attributes", not missing, "warning",
           f"missing global attributes {missing}" if missing else "")
+    if raw.on_sphere and "sphere_radius" in attrs and raw.radius:
+        f0 = raw.fields
+        norm = float(np.median(np.linalg.norm(np.stack([f0["xCell"], f0["yCell"], f0["zCell"]],
+                                                       axis=1), axis=1)))
+        rel = abs(norm / raw.radius - 1.0)
+        R.add("sphere_radius_vs_coordinates", rel < 1e-3, "error",
+              "" if rel < 1e-3 else
+              f"the sphere_radius attribute ({raw.radius:.8g}) disagrees with the cell "
+              f"centres' distance from the origin ({norm:.8g}); every length and area check "
+              "below is off by that factor", rel)
     shapes_ok = True
     for name, shape in (("cellsOnCell", (n, None)), ("edgesOnCell", (n, None)),
                         ("verticesOnCell", (n, None)), ("cellsOnEdge", (ne, 2)),

@@ -453,6 +453,18 @@ def _check_invariants(mesh, *, rtol: float, rows: int) -> dict:
     return rep
 
 
+def _describe_failure(name: str, check: dict) -> str:
+    """One readable clause for a failed check of :func:`sphcvt.grids.check.check_mesh`."""
+    detail = str(check.get("detail", "")).strip()
+    value, tol_ = check.get("value"), check.get("tol")
+    out = name
+    if isinstance(value, (int, float)) and isinstance(tol_, (int, float)):
+        out += f" = {value:.3g} (tolerance {tol_:.3g})"
+    elif value is not None:
+        out += f" = {value}"
+    return f"{out}: {detail}" if detail else out
+
+
 def check_before_write(mesh, check: bool) -> dict:
     """Check a mesh before writing it (raising on failure) when ``check``; the report, else ``{}``.
 
@@ -468,6 +480,6 @@ def check_before_write(mesh, check: bool) -> dict:
 
     rep = check_mesh(mesh)
     if not rep["ok"]:
-        failed = {k: rep["checks"][k] for k in rep["errors"]}
-        raise MeshInvariantError(f"mesh checks failed: {failed}")
+        raise MeshInvariantError("mesh checks failed: " + "; ".join(
+            _describe_failure(k, rep["checks"][k]) for k in rep["errors"]))
     return {"all_ok": True, **{k: v for k, v in rep["checks"].items()}}

@@ -496,7 +496,7 @@ def read_geojson(path: str | os.PathLike, *, name: str | None = None) -> LonLatP
     if not os.path.exists(path):
         raise FileNotFoundError(f"GeoJSON file {path!r} does not exist")
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:   # a byte-order mark is dropped
             data = json.load(fh)
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise InputError(f"{path!r} is not a JSON file ({type(exc).__name__}: {exc})") from None
