@@ -330,3 +330,17 @@ def test_a_geojson_with_a_bom_and_a_slash_in_its_name(tmp_path, monkeypatch):
     written = sorted(p.name for p in tmp_path.glob("*.grid.nc"))
     assert len(written) == 1 and "/" not in written[0] and written[0].startswith("My_Region")
     assert not (tmp_path / "My Region").exists()
+
+
+def test_a_region_holding_most_of_the_mesh_is_warned_about(tmp_path, capsys):
+    # the band |lat| < 60 minus a thin gap at the antimeridian: 85 % of the sphere
+    south = [[lon, -60] for lon in range(-175, 176, 5)]
+    north = [[lon, 60] for lon in range(175, -176, -5)]
+    gj = {"type": "Polygon", "coordinates": [south + north + [south[0]]]}
+    path = tmp_path / "big.geojson"
+    path.write_text(json.dumps(gj))
+    mesh = tmp_path / "m.nc"
+    write_mpas(small_mesh(3), mesh)
+    assert main(["region", str(mesh), "--polygon", str(path), "--layers", "1",
+                 "--out", str(tmp_path / "r.nc")]) == 0
+    assert "more than half the mesh" in capsys.readouterr().err

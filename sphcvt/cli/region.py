@@ -21,7 +21,7 @@ import argparse
 import re
 import time
 
-from ._common import add_progress_arguments, print_json, progress_bar
+from ._common import add_progress_arguments, print_json, progress_bar, warn
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
@@ -142,6 +142,11 @@ def run(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         mesh, info = regional_mesh(glob, region, layers=args.layers)
         timings["cut"] = time.perf_counter() - t
+        if info.get("inside_cells", 0) > 0.5 * glob.n_cells:
+            warn("region", f"the region holds {info['inside_cells']} of the {glob.n_cells} "
+                 "cell centres, more than half the mesh: if its points run clockwise, reverse "
+                 "them (the interior is on the left of a counter-clockwise ring) or give an "
+                 "inside point (Point: in a .pts file)")
         del glob  # the input mesh is not needed any more (large meshes)
     info.pop("maps", None)
     t = time.perf_counter()

@@ -21,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "SphericalVoronoi accepts them.",
         example="sphcvt voronoi points.npy --json")
     p.add_argument("points", metavar="POINTS",
-                   help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w])")
+                   help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w]; a fourth column, "
+                        "e.g. quadrature weights, is read and ignored here)")
     p.add_argument("--radius", type=float, default=None,
                    help="sphere radius (default: 1 with --normalize, else the median norm of "
                    "the points)")

@@ -88,8 +88,13 @@ def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
     dist = graph_layers(cell_adjacency(mesh), inside, layers)
     keep = dist >= 0
     if keep.all():
+        hint = ""
+        if n_in > 0.5 * mesh.n_cells:   # a polygon read the wrong way round
+            hint = (f"; it holds {n_in} of the {mesh.n_cells} cell centres: if its points run "
+                    "clockwise, reverse them (the interior is on the left of a "
+                    "counter-clockwise ring) or give an inside point (Point: in a .pts file)")
         raise InputError(f"the region {region.name!r} with {layers} boundary layers keeps "
-                         f"every cell of the mesh; a regional mesh must leave some out")
+                         f"every cell of the mesh; a regional mesh must leave some out{hint}")
     sub, maps = subset_mesh(mesh, keep, history=f"sphcvt region ({region.name}, "
                             f"{layers} layers)", source="sphcvt region")
     bdy = dist[maps["cells"]]
