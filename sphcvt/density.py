@@ -147,7 +147,15 @@ class FunctionDensity(Density):
         self.maximum = maximum
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
-        return self.func(x)
+        """``func(x)``; an exception in the user's function becomes a
+        :class:`~sphcvt.errors.DensityError` naming the density (the original is chained)."""
+        try:
+            return self.func(x)
+        except (InputError, KeyboardInterrupt, MemoryError):
+            raise
+        except Exception as exc:
+            raise DensityError(f"density {self.name!r} raised {type(exc).__name__}: "
+                               f"{exc}") from exc
 
 
 def _unit_z(x: np.ndarray) -> np.ndarray:

@@ -121,3 +121,14 @@ def test_subprocess_progress_bar_and_exit_code(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "--n", "2"],
                          capture_output=True, text=True, env=env, timeout=120)
     assert bad.returncode == 2 and "--n must be >= 4" in bad.stderr
+
+
+def test_a_user_density_that_raises_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    # module:function densities run the user's code: an exception there is one line naming
+    # --density and the exception, exit 2 (it was a traceback)
+    (tmp_path / "userdens.py").write_text("def boom(x):\n    raise RuntimeError('user bug')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert main(["ccvt", "-n", "30", "--density", "userdens:boom",
+                 "--out", str(tmp_path / "p.npy")]) == 2
+    err = capsys.readouterr().err
+    assert "--density" in err and "RuntimeError: user bug" in err and "Traceback" not in err

@@ -127,3 +127,25 @@ def test_help_follows_the_house_style(capsys):
     text = capsys.readouterr().out
     assert "example:\n  sphcvt gcvt" in text and "exit status" in text
     assert "(default: None)" not in text
+
+
+def test_gcvt_refuses_generators_that_would_leave_the_mesh_uncovered(tmp_path, capsys):
+    # two disjoint spheres with both generators on one: the other's points belonged to no
+    # cell (infinite distances, half the mass missing) and the run said "converged"; more
+    # generators than nodes gave empty cells
+    import meshio
+
+    from sphcvt.geodesic.meshing import icosphere_mesh
+
+    s = icosphere_mesh(1)
+    pts = np.vstack([s.points, s.points + [3.0, 0.0, 0.0]])
+    tri = np.vstack([s.triangles, s.triangles + len(s.points)])
+    path = tmp_path / "two.ply"
+    meshio.write_points_cells(str(path), pts, [("triangle", tri)])
+    base = ["gcvt", "--domain", f"mesh:{path}", "--out", str(tmp_path / "o.npz"),
+            "--report", str(tmp_path / "r.json"), "--max-iter", "2"]
+    assert main(base + ["--K", "2", "--init", "0,0,1;0,0,-1"]) == 2
+    assert "connected components" in capsys.readouterr().err
+    assert main(base + ["--K", str(len(pts) + 1)]) == 2
+    assert "--K" in capsys.readouterr().err
+    assert main(base + ["--K", "2", "--init", "0,0,1;3,0,-1"]) in (0, 3)

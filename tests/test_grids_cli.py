@@ -148,3 +148,23 @@ def test_grid_small_forced_cascade_count_is_exact(tmp_path, capsys):
                     "--max-evals", "20", "--out", str(out), "--no-progress"], capsys)
     assert code in (0, 3), o.err
     assert json.loads(o.out)["generation"]["n_cells"] == 13 and out.exists()
+
+
+@pytest.mark.parametrize("fmt, nc, model", [("ugrid", "cdf5", "NETCDF3_64BIT_DATA"),
+                                            ("scrip", "netcdf4", "NETCDF4")])
+def test_netcdf_format_applies_to_ugrid_and_scrip(tmp_path, fmt, nc, model):
+    # --netcdf-format was honoured for MPAS files only (UGRID stayed NETCDF4, SCRIP CDF-2)
+    import netCDF4
+
+    out = tmp_path / "g.nc"
+    assert main(["grid", "--resolution", "960km", "--format", fmt, "--netcdf-format", nc,
+                 "--out", str(out), "--quiet"]) == 0
+    with netCDF4.Dataset(out) as ds:
+        assert ds.data_model == model
+
+
+def test_a_radius_in_the_wrong_unit_is_refused(capsys):
+    # --radius is in metres: --radius 1 with 480 km cells gave a 4-cell tetrahedron, exit 0
+    assert main(["grid", "--resolution", "480km", "--radius", "1", "--out", "t.nc"]) == 2
+    err = capsys.readouterr().err
+    assert "--radius" in err and "metres" in err

@@ -484,3 +484,19 @@ def test_checkpoint_resume_is_exact_across_centroid_jumps(tmp_path):
               checkpoint=ck, checkpoint_every=1, resume=True)
     assert res.evaluations == full.evaluations
     np.testing.assert_array_equal(res.points, full.points)
+
+
+def test_points_rounded_like_float32_are_projected_with_a_warning():
+    # float32 or 8-decimal coordinates lie ~1e-8 of the size off a surface: projected with one
+    # ProjectionWarning, as on the sphere; farther off they are refused, naming normalize
+    from sphcvt.errors import InputError, ProjectionWarning
+
+    m = TriangleMesh(*ico(2))
+    z = m.sample(50, None, np.random.default_rng(2))
+    z32 = z.astype(np.float32).astype(float)
+    assert m.distance(z32).max() > 1e-10 * m.length_scale      # the old tolerance refused it
+    with pytest.warns(ProjectionWarning, match="projected onto it"):
+        out = m.validate_points(z32)
+    assert m.distance(out).max() <= 1e-12 * m.length_scale
+    with pytest.raises(InputError, match="normalize"):
+        m.validate_points(z * 1.01)

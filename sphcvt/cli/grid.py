@@ -262,7 +262,8 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
                          "ugrid": (write_ugrid, UGRID_FIELDS)}[args.format]
         res = collect_mesh(grid.diagram, names=names, width=width, history=history)
         release_memory()
-        writer(res["mesh"], args.out, check=False)  # checked on the way (raises on failure)
+        fmt = {} if args.netcdf_format == "auto" else {"format": _FORMATS[args.netcdf_format]}
+        writer(res["mesh"], args.out, check=False, **fmt)  # checked on the way (raises)
         return res["invariants"], res["quality"]
     # --ellipsoid: the WGS84 metrics need the whole mesh
     mesh = build_mesh(grid.diagram, width=width, ellipsoid=True, history=history)
@@ -328,6 +329,15 @@ def run(args: argparse.Namespace) -> int:
         return run_planar(args, counts)
     width = apply_width_options(args, width_from_args(args, radius))
     n_cells = args.cells if args.cells is not None else estimate_cell_count(width, radius=radius)
+    if args.cells is None and n_cells < 12:
+        if args.radius is not None:   # e.g. --resolution 480km --radius 1: metres
+            raise InputError(f"--radius {radius:g} (metres) with a cell width of "
+                             f"{width.h_min:g} km or more gives about {n_cells} cells, fewer "
+                             "than an icosahedron's 12; --radius is in metres (a unit-sphere "
+                             "MPAS mesh for MPAS-A: --target atmosphere)")
+        raise InputError(f"a cell width of {width.h_min:g} km or more gives about {n_cells} "
+                         "cells on the Earth, fewer than an icosahedron's 12; ask for a finer "
+                         "width")
     mpas_out = getattr(args, "format", "mpas") == "mpas"
     if getattr(args, "netcdf_format", "auto") == "cdf2" and mpas_out:
         from ..grids.mpas import cdf2_fits

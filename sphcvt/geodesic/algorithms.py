@@ -74,12 +74,50 @@ class GCVTResult:
     message: str = ""
 
 
+def _node_components(m) -> tuple[int, np.ndarray]:
+    """Connected components of a mesh's node graph: their number and each node's label."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    t = m.triangles
+    i = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    j = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    g = coo_matrix((np.ones(len(i)), (i, j)), shape=(m.n_nodes, m.n_nodes))
+    return connected_components(g, directed=False)
+
+
+def _check_generators(m, y: np.ndarray) -> np.ndarray:
+    """Refuse generator sets that leave cells empty or parts of the mesh unreached: more
+    generators than nodes, or a connected component of the mesh without a generator (its
+    nodes would keep infinite distances and no cell).  Returns ``y``."""
+    K = len(y)
+    if K > m.n_nodes:
+        raise InputError(f"{K} generators on a mesh of {m.n_nodes} nodes: a cell needs at least "
+                         "one node; use fewer generators or a finer mesh (smaller --dx)")
+    count, label = _node_components(m)
+    if count > 1:
+        tri = m.locate(y)[0]
+        have = np.unique(label[m.triangles[tri, 0]])
+        empty = np.setdiff1d(np.arange(count), have)
+        if len(empty):
+            share = float(np.isin(label, empty).mean())
+            raise InputError(f"the mesh has {count} connected components and {len(empty)} of "
+                             f"them ({100 * share:.0f} % of the nodes) hold no generator: their "
+                             "points would belong to no cell; give generators in every "
+                             "component (--init) or use one component")
+    return y
+
+
 def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarray:
     """Validated starting generators: ``init`` (K, dim) inside the domain and distinct, or an
-    int K: K points drawn by the density (triangles by mass, then uniform in the triangle)."""
+    int K: K points drawn by the density (triangles by mass, then uniform in the triangle).
+    Either way there are at most as many generators as mesh nodes and at least one in each
+    connected component of the mesh."""
     m = domain.mesh
     if isinstance(init, (int, np.integer)) and not isinstance(init, bool):
         K = positive_int(init, name="K")
+        if K > m.n_nodes:
+            _check_generators(m, np.zeros((K, m.dim)))
         gen = as_generator(rng)
         rho = domain.node_density(density)
         tm = m.areas * rho[m.triangles].mean(axis=1)
@@ -89,9 +127,9 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
         r[flip] = 1 - r[flip]
         b = np.stack([1 - r.sum(axis=1), r[:, 0], r[:, 1]], axis=1)
         if m.dim == 2:
-            return m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t]))
+            return _check_generators(m, m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t])))
         pts = np.einsum("kj,kjd->kd", b, m.points[m.triangles[t]])
-        return m.locate(pts)[2]
+        return _check_generators(m, m.locate(pts)[2])
     y = np.asarray(init, dtype=float)
     if y.ndim != 2 or y.shape[1] != m.dim or len(y) < 1:
         raise InputError(f"init must have shape (K, {m.dim}), got {y.shape}")
@@ -109,7 +147,7 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
         if pairs:
             i, j = sorted(pairs)[0]
             raise DegenerateInputError(f"init points {i} and {j} coincide ({y[i].tolist()})")
-    return m.wrap(y) if m.dim == 2 else m.locate(y)[2]
+    return _check_generators(m, m.wrap(y) if m.dim == 2 else m.locate(y)[2])
 
 
 def _setup(domain, metric):

@@ -68,22 +68,35 @@ class EmbeddedSurface(Surface):
         """Validate ``(n, 3)`` generators on the surface (a projected copy).
 
         Points within ``sphcvt.tol.on_surface`` times :attr:`length_scale` of the surface are
-        moved onto it; points farther off are refused (``normalize=True`` projects them to
-        their closest points instead).  Points without a unique closest point (e.g. on the
-        torus's axis) are refused either way.
+        moved onto it; points up to ``sphcvt.tol.on_surface_project`` times it (float32 or
+        8-decimal coordinates) too, with one :class:`~sphcvt.errors.ProjectionWarning`, as on
+        the sphere; points farther off are refused (``normalize=True`` projects them to their
+        closest points instead).  Points without a unique closest point (e.g. on the torus's
+        axis) are refused either way.
         """
         pts = as_points(points, name=name, dim=3,
                         min_count=self.min_points if min_count is None else min_count)
         L = self.length_scale
         if len(pts):
             dist = self.distance(pts)
-            far = ~(dist <= tol.on_surface * L)
+            far = ~(dist <= tol.on_surface_project * L)
             if far.any() and not normalize:
                 i = int(np.flatnonzero(far)[0])
                 raise InputError(f"{name} must lie on {self.noun}: {int(far.sum())} rows are "
                                  f"off it (row {i} = {pts[i].tolist()} is "
                                  f"{float(dist[i]):.3g} away; tolerance "
-                                 f"{tol.on_surface:g} x length scale {L:.4g})")
+                                 f"{tol.on_surface_project:g} x length scale {L:.4g}); pass "
+                                 "normalize=True (the command line: --normalize) to project "
+                                 "them")
+            near = dist > tol.on_surface * L
+            if near.any() and not normalize:
+                import warnings
+
+                from ..errors import ProjectionWarning
+
+                warnings.warn(f"{name}: {int(near.sum())} rows are off {self.noun} by up to "
+                              f"{float(dist.max()) / L:.1e} of its length scale; projected "
+                              "onto it", ProjectionWarning, stacklevel=3)
         out = self.project(pts)
         bad = ~np.isfinite(out).all(axis=1)
         if bad.any():
