@@ -62,9 +62,11 @@ def test_checkpoint_interval(tmp_path):
     path = tmp_path / "c.npz"
     res = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=40, max_iter=10), rng=1,
               checkpoint=path, checkpoint_every=3)
-    assert res.info["checkpoints"] == 3  # iterations 3, 6, 9
+    # iterations 3, 6, 9, and the last one (10): the run stopped at its cap, unconverged,
+    # so that raising the cap and resuming goes on from where it ended
+    assert res.info["checkpoints"] == 4
     meta, arrays = load_checkpoint(path)
-    assert meta["state"]["iterations"] == 9
+    assert meta["state"]["iterations"] == 10
     assert arrays["points"].shape == (162, 3)
     assert meta["signature"]["n"] == 162
 
@@ -172,7 +174,7 @@ def test_checkpoints_by_wall_clock(tmp_path):
     assert res.info["checkpoints"] == 6  # every iteration: the clock is always due
     res = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=40, max_iter=6), rng=1,
               checkpoint=tmp_path / "d.npz", checkpoint_every=1000, checkpoint_seconds=3600)
-    assert res.info["checkpoints"] == 0
+    assert res.info["checkpoints"] == 1  # none due: only the final, unconverged state
     with pytest.raises(ValueError, match="checkpoint_seconds"):
         run("lbfgs", 162, None, checkpoint=path, checkpoint_seconds=0)
 
@@ -199,3 +201,21 @@ def test_a_temporary_left_by_a_killed_writer_is_removed_by_the_next_write(tmp_pa
     assert target.read_bytes() == b"whole file"
     assert not stale.exists()
     assert live.exists() and other.exists()
+
+
+def test_a_run_stopped_at_its_cap_resumes_where_it_ended(tmp_path):
+    # no checkpoint was due (every 1000 iterations), yet the capped run leaves its last state:
+    # raising the cap and resuming equals one run with the higher cap
+    path = tmp_path / "c.npz"
+    short = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=100, max_iter=5), rng=1,
+                checkpoint=path, checkpoint_every=1000)
+    assert not short.converged and load_checkpoint(path)[0]["state"]["iterations"] == 5
+    resumed = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=100, max_iter=12), rng=1,
+                  checkpoint=path, checkpoint_every=1000, resume=True)
+    full = run("lbfgs", 162, None, stop=StopRule(tol=0, max_evals=100, max_iter=12), rng=1)
+    assert resumed.iterations == full.iterations == 12
+    np.testing.assert_array_equal(resumed.points, full.points)
+    # a converged run writes nothing extra
+    done = run("lbfgs", 162, None, stop=StopRule(tol=1e-3, max_evals=500), rng=1,
+               checkpoint=tmp_path / "d.npz", checkpoint_every=1000)
+    assert done.converged and done.info["checkpoints"] == 0

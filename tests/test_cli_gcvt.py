@@ -149,3 +149,21 @@ def test_gcvt_refuses_generators_that_would_leave_the_mesh_uncovered(tmp_path, c
     assert main(base + ["--K", str(len(pts) + 1)]) == 2
     assert "--K" in capsys.readouterr().err
     assert main(base + ["--K", "2", "--init", "0,0,1;3,0,-1"]) in (0, 3)
+
+
+def test_gcvt_stopped_at_max_iter_can_be_resumed(tmp_path):
+    # the warning says "raise --max-iter": the capped run leaves its last state (no checkpoint
+    # was due after 2 iterations), and the resumed run equals one run of 5 iterations
+    ck = tmp_path / "g.npz"
+    base = ["gcvt", "--domain", "disk", "--K", "5", "--dx", "0.05", "--seed", "3"]
+    assert main(base + ["--max-iter", "2", "--checkpoint", str(ck), "--out",
+                        str(tmp_path / "a.npz"), "--report", str(tmp_path / "a.json")]) == 3
+    assert ck.exists()
+    assert main(base + ["--max-iter", "5", "--checkpoint", str(ck), "--resume", "--out",
+                        str(tmp_path / "b.npz"), "--report", str(tmp_path / "b.json")]) in (0, 3)
+    assert main(base + ["--max-iter", "5", "--out", str(tmp_path / "c.npz"), "--report",
+                        str(tmp_path / "c.json")]) in (0, 3)
+    b = json.loads((tmp_path / "b.json").read_text())
+    c = json.loads((tmp_path / "c.json").read_text())
+    assert b["iterations"] == c["iterations"]
+    np.testing.assert_allclose(b["centroids"], c["centroids"], rtol=0, atol=1e-14)

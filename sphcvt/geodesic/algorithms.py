@@ -214,7 +214,10 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
                 raise ValueError(f"generators of shape {y.shape}, trajectory of "
                                  f"{traj[0].shape}")
 
+    saved = [state["iteration"]]
+
     def save():
+        saved[0] = state["iteration"]
         ck.save(state, {"generators": y, "weights": np.zeros(0) if w is None else w,
                         "trajectory": np.array(traj),
                         **{"hist_" + k: np.asarray(v, float) for k, v in hist.items()}})
@@ -240,6 +243,8 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
         if ck.enabled:
             save()
         raise
+    if ck.enabled and not state["converged"] and state["iteration"] != saved[0]:
+        save()   # stopped at max_iter: the last state, so that a raised max_iter resumes it
     return y, w, traj, hist, state
 
 

@@ -325,6 +325,7 @@ class Run:
         full_arrays = {"points": ev.points, "perm": self.order.perm, **rarrays,
                        **self.evaluator.checkpoint_arrays(ev), **snap["xarrays"], **arrays}
         self.ck.save(full_state, full_arrays)
+        self._saved_iterations = snap["iterations"]
 
     @contextlib.contextmanager
     def guard(self):
@@ -355,6 +356,11 @@ class Run:
                                            **{**self._evaluator_options, "smooth": 0.0})
             self.ev = exact.evaluate(self.ev.points, base=self.ev)
         converged = self.converged and not self.rec.stopped_by_callback
+        if (self.ck.enabled and not converged and self._committed is not None
+                and self._committed[2]["iterations"] != getattr(self, "_saved_iterations", None)):
+            # stopped short of the tolerance (a cap, a failed line search): the last state is
+            # written, so that "raise --max-evals and resume" goes on from where the run ended
+            self._save()
         full = {"density": self.rho.name, "degree": self.degree,
                 "degree_auto": self.auto_degree, "surface": self.surface.name,
                 **(info or {}), "evaluator": dict(self.evaluator.stats),
