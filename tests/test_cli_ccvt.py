@@ -132,3 +132,22 @@ def test_a_user_density_that_raises_is_a_clear_error(tmp_path, monkeypatch, caps
                  "--out", str(tmp_path / "p.npy")]) == 2
     err = capsys.readouterr().err
     assert "--density" in err and "RuntimeError: user bug" in err and "Traceback" not in err
+
+
+def test_resume_names_what_changed_and_that_init_is_not_used(tmp_path, capsys):
+    ck = tmp_path / "ck.npz"
+    out = str(tmp_path / "p.npy")
+    assert main(["ccvt", "-n", "2000", "--checkpoint", str(ck), "--max-evals", "15",
+                 "--out", out]) == 3
+    capsys.readouterr()
+    assert main(["ccvt", "-n", "1000", "--checkpoint", str(ck), "--resume", "--out", out]) == 2
+    assert "written for n = 2000, not 1000" in capsys.readouterr().err
+    assert main(["ccvt", "-n", "2000", "--density", "exp6z2", "--checkpoint", str(ck),
+                 "--resume", "--out", out]) == 2
+    assert "density = 'const', not 'exp6z2'" in capsys.readouterr().err
+    import numpy as np
+
+    np.save(tmp_path / "z.npy", np.load(out))
+    main(["ccvt", "--init", str(tmp_path / "z.npy"), "--checkpoint", str(ck),
+          "--resume", "--max-evals", "20", "--out", out])
+    assert "--init" in capsys.readouterr().err

@@ -210,6 +210,11 @@ def method_options(args: argparse.Namespace) -> dict:
             warn("ccvt", f"--resume: no checkpoint {str(args.checkpoint)!r} yet (the run was "
                  "stopped before its first one); starting from the beginning")
             options["resume"] = False
+        elif args.resume and getattr(args, "init", None):
+            from ._common import warn
+
+            warn("ccvt", f"--init {args.init!r} is not used: the run goes on from the "
+                 f"checkpoint {str(args.checkpoint)!r} (drop --resume to start from --init)")
     elif (getattr(args, "resume", False) or getattr(args, "checkpoint_every", None) is not None
           or seconds is not None):
         raise InputError("--resume, --checkpoint-every and --checkpoint-seconds need "

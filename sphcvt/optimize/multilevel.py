@@ -21,6 +21,7 @@ The one cascade policy of the package (the grid generator uses it too): the dept
 
 from __future__ import annotations
 
+import json
 import numbers
 import time
 from typing import Callable
@@ -379,11 +380,22 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     summaries: list[dict] = []
     first_level = 0
     ck_path = checkpoint
+    # what a resume must match, said by name before the level count (which follows from it)
+    problem = {"n": None if target is None else int(target), "density": rho.name,
+               "surface": surface.name,
+               "surface_signature": json.loads(json.dumps(surface.signature(), default=str))}
     if resume:
         meta, arrays = load_checkpoint(ck_path)
         outer = meta.get("outer")
         if not isinstance(outer, dict) or outer.get("driver") != "multilevel":
             raise InputError(f"checkpoint {str(ck_path)!r} was not written by multilevel")
+        saved = outer.get("problem")
+        if isinstance(saved, dict):
+            for key in ("n", "density", "surface", "surface_signature"):
+                if saved.get(key) != problem[key]:
+                    raise InputError(f"checkpoint {str(ck_path)!r} was written for {key} = "
+                                     f"{saved.get(key)!r}, not {problem[key]!r}; resume with "
+                                     "the same problem or start a new checkpoint")
         if outer.get("levels") != levels:
             raise InputError(f"checkpoint {str(ck_path)!r} is for a different number of levels "
                              f"({outer.get('levels')}, now {levels})")
@@ -405,7 +417,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                                                                int(coarse_budget * left))),
                         max_iter=stop.max_iter if fine else None)
         outer_state = {"driver": "multilevel", "levels": levels, "level": level,
-                       "summaries": summaries}
+                       "summaries": summaries, "problem": problem}
         def run_level(z):
             kwargs = dict(options)
             kwargs.update(surface=surface, stop=rule, rng=rng, degree=degree,
