@@ -167,3 +167,12 @@ def test_gcvt_stopped_at_max_iter_can_be_resumed(tmp_path):
     c = json.loads((tmp_path / "c.json").read_text())
     assert b["iterations"] == c["iterations"]
     np.testing.assert_allclose(b["centroids"], c["centroids"], rtol=0, atol=1e-14)
+
+
+def test_gcvt_resume_without_a_checkpoint_starts_over(tmp_path, capsys):
+    ck = tmp_path / "none.npz"
+    assert main(["gcvt", "--domain", "disk", "--K", "3", "--dx", "0.1", "--max-iter", "2",
+                 "--checkpoint", str(ck), "--resume", "--out", str(tmp_path / "o.npz"),
+                 "--report", str(tmp_path / "r.json")]) in (0, 3)
+    assert "starting from the beginning" in capsys.readouterr().err
+    assert ck.exists()

@@ -500,3 +500,12 @@ def test_points_rounded_like_float32_are_projected_with_a_warning():
     assert m.distance(out).max() <= 1e-12 * m.length_scale
     with pytest.raises(InputError, match="normalize"):
         m.validate_points(z * 1.01)
+
+
+def test_a_duplicated_triangle_is_named_as_such():
+    from sphcvt.errors import InputError
+
+    v, t = ico(1)
+    t2 = np.vstack([t, t[5][[1, 2, 0]]])       # the same triangle again, rotated
+    with pytest.raises(InputError, match=r"triangles \[5, 80\] are the same triangle"):
+        TriangleMesh(v, t2)

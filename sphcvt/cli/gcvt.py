@@ -242,7 +242,12 @@ def run(args: argparse.Namespace) -> int:
     if args.resume and args.checkpoint is None:
         raise InputError("--resume needs --checkpoint FILE")
     if args.resume and not Path(args.checkpoint).exists():
-        raise InputError(f"--resume: checkpoint {args.checkpoint!r} does not exist")
+        # killed before its first checkpoint: nothing to resume (as ccvt and grid)
+        from ._common import warn
+
+        warn("gcvt", f"--resume: no checkpoint {args.checkpoint!r} yet (the run was stopped "
+             "before its first one); starting from the beginning")
+        args.resume = False
     caps = parse_capacities(args.capacities, args.K) if args.capacities else None
     density = parse_density(args.density)
     metric = parse_metric(args.metric)
@@ -330,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
         "metric": (metric.name if metric is not None else
                    (domain.metric.name if domain.metric is not None else "euclid")),
         "K": args.K,
-        "dx": args.dx,
+        "dx": None if args.domain.startswith("mesh:") else args.dx,  # a mesh is as given
         "density": args.density,
         "algorithm": res.algorithm,
         "centroids": res.generators.tolist(),

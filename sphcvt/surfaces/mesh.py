@@ -94,6 +94,14 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         raise DegenerateInputError(
             f"{name} vertices {a} and {b} are the same point {V[a].tolist()} ({len(pairs)} "
             "such pairs); merge them (TriangleMesh.read does so by default)")
+    st = np.sort(T, axis=1)
+    uniq, first, inv = np.unique(st, axis=0, return_index=True, return_inverse=True)
+    if len(uniq) < len(T):   # the same triangle twice (an exporter's duplicated face)
+        dup = np.flatnonzero(np.bincount(inv.ravel()) > 1)
+        same = np.flatnonzero(inv.ravel() == dup[0])
+        raise InputError(f"{name}: triangles {same.tolist()} are the same triangle "
+                         f"{T[same[0]].tolist()} ({len(T) - len(uniq)} duplicated); remove the "
+                         "copies")
     key, lo, hi = _edge_keys(T, nv)
     order = np.argsort(key, kind="stable")
     ks = key[order]
