@@ -119,3 +119,16 @@ def test_section5_plots(tmp_path, capsys):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
     shutil.rmtree(tmp_path)
+
+
+def test_fewer_points_than_the_degree_needs_are_refused(tmp_path, capsys):
+    # 50 points at degree 120 gave a "Lebesgue constant" of 0.18 and weights summing to 0.04
+    # with exit 0; a square count names the degree that fits
+    import numpy as np
+
+    x = np.random.default_rng(0).normal(size=(49, 3))
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    np.save(tmp_path / "p.npy", x)
+    assert main(["analyze", str(tmp_path / "p.npy"), "--degree", "12", "--samples", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "--degree 12 needs (N+1)^2 = 169" in err and "--degree 6" in err

@@ -112,6 +112,16 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"POINTS has k = {k} rows, not a square: pass --degree")
         degree = r - 1
         check_int(degree, "--degree (sqrt(k) - 1)", maximum=MAX_DEGREE)
+    dim = (degree + 1) ** 2
+    if k < dim:
+        # the Lagrange functions of k < (N+1)^2 points do not span the degree-N space: the
+        # measures (a "Lebesgue constant" below 1, weights summing to less than 4 pi) mean nothing
+        r = math.isqrt(k)
+        hint = (f"--degree {r - 1} (or leave it out)" if r * r == k
+                else "a set of (N+1)^2 points")
+        raise InputError(f"--degree {degree} needs (N+1)^2 = {dim} points to interpolate, and "
+                         f"POINTS has k = {k}: the measures of fewer points mean nothing (a "
+                         f"Lebesgue constant below 1, weights not summing to 4 pi); give {hint}")
     if args.family is None:
         check_budget(analyze_estimate(k, degree, samples=args.samples,
                                       flag=f"POINTS {args.points} (k = {k})"), cmd="analyze",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -141,8 +143,16 @@ class StopRule:
     def __post_init__(self) -> None:
         if self.criterion not in CRITERIA:
             raise InputError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
+        if isinstance(self.tol, bool) or not isinstance(self.tol, numbers.Real):
+            raise InputError(f"tol must be a number, got {self.tol!r}")
         if not np.isfinite(self.tol) or self.tol < 0:
             raise InputError(f"tol must be a finite number >= 0, got {self.tol}")
+        for name in ("max_evals", "max_iter"):
+            value = getattr(self, name)
+            if value is None and name == "max_iter":
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise InputError(f"{name} must be an integer, got {value!r}")
         if int(self.max_evals) < 1:
             raise InputError(f"max_evals must be >= 1, got {self.max_evals}")
         if self.max_iter is not None and int(self.max_iter) < 0:

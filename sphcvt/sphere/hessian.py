@@ -110,8 +110,9 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     if rho.is_constant:  # one value (at any point)
         wts = wts * float(np.asarray(rho.evaluate(R * a[:1]))[0])
     else:
-        wts = wts * np.asarray(rho.evaluate(R * x.reshape(-1, 3)), dtype=float).reshape(
-            wts.shape)
+        from ..tessellation.engine import DensityValues   # validated, scalars broadcast
+
+        wts = wts * DensityValues(rho)(R * x.reshape(-1, 3)).reshape(wts.shape)
     # the Euclidean blocks of the arcs (one formula for every surface), then the Riemannian
     # Hessian: projected to the tangent planes, with the sphere's curvature term -(z_i.g_i) P_i
     T0, T1, T2 = moments_from_nodes(x, wts)
