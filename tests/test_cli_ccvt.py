@@ -151,3 +151,9 @@ def test_resume_names_what_changed_and_that_init_is_not_used(tmp_path, capsys):
     main(["ccvt", "--init", str(tmp_path / "z.npy"), "--checkpoint", str(ck),
           "--resume", "--max-evals", "20", "--out", out])
     assert "--init" in capsys.readouterr().err
+
+
+def test_too_few_sites_get_one_message(capsys):
+    for n in ("0", "3"):
+        assert main(["ccvt", "-n", n]) == 2
+        assert "--n must be >= 4" in capsys.readouterr().err

@@ -237,7 +237,7 @@ def main(argv=None) -> int:
     text = "\n".join(rep) + "\n"
     atomic_write_bytes(out / "report.txt", text.encode())
     print(text)
-    ok = all(claims.get(f, {}).get("lebesgue_no_worse_than_maxdet_all_n", True)
+    ok = all(claims.get(f, {}).get("lebesgue_no_worse_than_maxdet_all_n", True) is not False
              and claims.get(f, {}).get("all_weights_positive", True)
              for f in ("ccvt_lebesgue",) if f in fams)
     return 0 if ok else 1

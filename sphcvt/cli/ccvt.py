@@ -256,7 +256,8 @@ def _scalars(d: dict) -> dict:
 def check_arguments(args: argparse.Namespace) -> None:
     """The range checks of the numeric options, with messages naming the flag."""
     check_int(args.seed, "--seed", minimum=0)
-    check_int(args.n, "--n", minimum=1)  # the surface's own minimum is checked in run
+    # the sphere's minimum here (one message for -n 0 and -n 3); another surface's in run
+    check_int(args.n, "--n", minimum=4 if getattr(args, "surface", "sphere") == "sphere" else 1)
     check_float(args.tol, "--tol", minimum=0.0)
     check_int(args.max_evals, "--max-evals", minimum=1)
     check_int(args.max_iter, "--max-iter", minimum=0)

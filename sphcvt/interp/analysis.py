@@ -353,7 +353,8 @@ def paper_claims(rows: list[dict]) -> dict:
         worse = [n for n in common if rs[n]["lebesgue"] > ref[n]["lebesgue"] * (1 + 1e-4)]
         entry = out.setdefault(fam, {})
         entry.update({
-            "lebesgue_no_worse_than_maxdet_all_n": bool(common) and not worse,
+            # None when no maximum-determinant set was run to compare with
+            "lebesgue_no_worse_than_maxdet_all_n": (not worse) if common else None,
             "lebesgue_worse_than_maxdet_n": worse,
             "lebesgue_ratio_to_maxdet": {int(n): rs[n]["lebesgue"] / ref[n]["lebesgue"]
                                          for n in common},
