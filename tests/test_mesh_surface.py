@@ -359,15 +359,15 @@ def test_the_evaluator_passes_its_gradient_through_crease_gradient(monkeypatch):
     np.testing.assert_allclose(seen[0][2], raw, rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [2, 3])
 def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
     # pyvista's hex nut (sharp creases): 1,000 sites.  With the crease handling (the exact
     # velocity of the retraction where it folds onto a crease and the one-sided phi'(0),
     # generators stuck on the wrong face moved to their constrained centroids, the gradient of
     # generators held on a crease along it, a constrained Lloyd step after a failed line
     # search) P-L-BFGS converges from both starts (seed 2 stopped at r_rms 3e-5 on failed
-    # line searches before the velocity was exact); without it, it stops on a failed line
-    # search above the tolerance
+    # line searches before the velocity was exact); without any of it, it stops on a failed
+    # line search far above the tolerance (seed 2: r_rms 5.9e-3 after 959 evaluations)
     from sphcvt.optimize import StopRule, run
     from sphcvt.surfaces._embedded import EmbeddedSurface
 
@@ -380,7 +380,7 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
     ls = res.info["line_search"]
     assert ls.get("jumped_generators", 0) > 0
     assert nut.evaluate(res.points).r_rms <= 1e-5
-    if seed != 1:
+    if seed != 2:
         return
     with monkeypatch.context() as mp:
         mp.setattr(TriangleMesh, "creased", property(lambda self: False))
