@@ -67,6 +67,14 @@ def positive_int(value, *, name: str, minimum: int = 1) -> int:
     return value
 
 
+def as_flag(value, *, name: str) -> bool:
+    """``value`` as a bool; anything but ``True``/``False`` (a numpy bool included) is refused
+    naming ``name`` (the string ``"no"`` would otherwise count as true)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise InputError(f"{name} must be True or False, got {value!r}")
+
+
 def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
     """Return a ``numpy.random.Generator`` from a Generator, an integer seed or None.
 

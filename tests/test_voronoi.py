@@ -313,3 +313,16 @@ def test_one_on_sphere_test_everywhere():
         assert [w.category for w in seen] == [ProjectionWarning]
         with pytest.raises(ValueError, match="must lie on the unit sphere"):
             call(far)
+
+
+def test_flags_must_be_booleans():
+    # normalize="no" was true (a non-empty string); a numpy bool is a bool
+    import sphcvt
+    from sphcvt.errors import InputError
+
+    p = np.random.default_rng(0).normal(size=(20, 3))
+    with pytest.raises(InputError, match="normalize must be True or False"):
+        sphcvt.SphereVoronoi(p, normalize="no")
+    with pytest.raises(InputError, match="check_duplicates must be True or False"):
+        sphcvt.SphereVoronoi(p / np.linalg.norm(p, axis=1)[:, None], check_duplicates=1)
+    assert sphcvt.SphereVoronoi(p, normalize=np.True_).n_cells == 20

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from .._validate import as_points, positive_float
+from .._validate import as_flag, as_points, positive_float
 from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tolerances import tol
 from ._kernels import orient_triangles, voronoi_cells
@@ -50,6 +50,7 @@ def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str
         Wrong shape, too few points, NaN/inf, points off the sphere.
     """
     radius = positive_float(radius, name="radius")
+    normalize = as_flag(normalize, name="normalize")
     pts = as_points(points, name=name, min_count=min_count)
     norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
     if normalize:
@@ -270,6 +271,7 @@ class SphereVoronoi:
     def __init__(self, points, *, radius: float = 1.0, normalize: bool = False,
                  check_duplicates: bool = True) -> None:
         self.radius = positive_float(radius, name="radius")
+        check_duplicates = as_flag(check_duplicates, name="check_duplicates")
         self.points = validate_sphere_points(
             points, radius=self.radius, normalize=normalize, check_duplicates=False
         )

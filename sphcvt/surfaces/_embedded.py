@@ -15,7 +15,7 @@ import abc
 
 import numpy as np
 
-from .._validate import as_points
+from .._validate import as_flag, as_points
 from ..errors import InputError, duplicate_pairs_error
 from ..tolerances import tol
 from .base import Surface
@@ -74,6 +74,7 @@ class EmbeddedSurface(Surface):
         closest points instead).  Points without a unique closest point (e.g. on the torus's
         axis) are refused either way.
         """
+        normalize = as_flag(normalize, name="normalize")
         pts = as_points(points, name=name, dim=3,
                         min_count=self.min_points if min_count is None else min_count)
         L = self.length_scale
