@@ -111,7 +111,7 @@ def test_refinement_adds_points_along_the_boundary(patch):
     assert len(ml.points) == 120 and ml.converged
 
 
-def test_default_resolution_gets_energies_right_to_1e_5():
+def test_default_resolution_gets_energies_right_to_1e_8():
     """The issue's target: energies within 1e-5 (relative) of a much finer evaluation.
     Measured 5.9e-10 (ρ = 1) and 2.5e-9 (exp20x2); the bound 1e-8 keeps that margin
     visible (a regression of the default would otherwise hide under the target)."""

@@ -11,6 +11,7 @@ from scipy.spatial import ConvexHull
 import sphcvt
 from sphcvt import TriangleMesh
 from sphcvt.errors import InputError
+from sphcvt.tessellation.evaluation import CellMoments
 from sphcvt.optimize import METHODS, StopRule, run
 
 
@@ -91,6 +92,12 @@ def test_bad_meshes_are_refused_with_a_clear_error(case, needle):
 
 CUBE_V = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
 CUBE_Q = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+#: the cube's vertex lines (OFF: "x y z", OBJ: "v x y z") and faces (OFF: "4 i j k l", 0-based;
+#: OBJ: "f i j k l", 1-based), the pieces of the format tests' files
+CUBE_OFF_V = "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+CUBE_OFF_F = "".join(f"4 {' '.join(map(str, q))}\n" for q in CUBE_Q)
+CUBE_OBJ_V = "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
+CUBE_OBJ_F = "".join("f " + " ".join(str(i + 1) for i in q) + "\n" for q in CUBE_Q)
 
 
 def _write_refused_by_meshio(tmp_path):
@@ -99,11 +106,10 @@ def _write_refused_by_meshio(tmp_path):
     POLYDATA and XML .vtp (as VTK / ParaView / pyvista save surfaces)."""
     pv = pytest.importorskip("pyvista")
     obj = tmp_path / "cube.obj"
-    obj.write_text("# exported\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
-                   + "vn 0 0 1\nvt 0 0\n"
+    obj.write_text("# exported\n" + CUBE_OBJ_V + "vn 0 0 1\nvt 0 0\n"
                    + "".join("f " + " ".join(f"{i + 1}/1/1" for i in q) + "\n" for q in CUBE_Q))
     off = tmp_path / "cube.off"
-    off.write_text("OFF\n# a comment\n8 6 0\n" + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+    off.write_text("OFF\n# a comment\n8 6 0\n" + CUBE_OFF_V
                    + "".join(f"4 {' '.join(map(str, q))} 255 0 0\n" for q in CUBE_Q))
     faces = np.hstack([[4, *q] for q in CUBE_Q])
     cube = pv.PolyData(np.array(CUBE_V, float), faces)
@@ -129,9 +135,7 @@ def test_files_meshio_refuses_are_read_by_the_other_readers(tmp_path):
 
 
 def _cube_variants():
-    vs = "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
-    fs = "".join(f"4 {' '.join(map(str, q))}\n" for q in CUBE_Q)
-    ov = "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
+    vs, fs, ov = CUBE_OFF_V, CUBE_OFF_F, CUBE_OBJ_V
     return {
         "coff.off": "COFF\n8 6 0\n" + "".join(f"{x} {y} {z} 255 0 0 255\n" for x, y, z in CUBE_V)
                     + fs,
@@ -169,9 +173,7 @@ def test_odd_bytes_in_mesh_files_are_read_or_refused_cleanly(tmp_path):
     from sphcvt.errors import InputError
 
     latin = tmp_path / "latin.obj"              # a Latin-1 group name
-    latin.write_bytes(("g caf\xe9\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_V)
-                       + "".join("f " + " ".join(str(i + 1) for i in q) + "\n"
-                                 for q in CUBE_Q)).encode("latin-1"))
+    latin.write_bytes(("g caf\xe9\n" + CUBE_OBJ_V + CUBE_OBJ_F).encode("latin-1"))
     assert len(TriangleMesh.read(latin).triangles) == 12
     vtk = tmp_path / "bad.vtk"                  # VTK echoes the damaged bytes on stderr
     vtk.write_bytes(b"# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n"
@@ -190,8 +192,7 @@ def test_damaged_files_of_those_formats_stay_refused(tmp_path):
     from sphcvt.errors import InputError
 
     bad = tmp_path / "bad.off"
-    bad.write_text("OFF\n8 6 0\n" + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
-                   + "".join(f"4 {' '.join(map(str, q))}\n" for q in CUBE_Q[:-1])
+    bad.write_text("OFF\n8 6 0\n" + CUBE_OFF_V + "".join(CUBE_OFF_F.splitlines(True)[:-1])
                    + "4 0 1 2 99\n")
     with pytest.raises(InputError, match="outside"):
         TriangleMesh.read(bad)
@@ -316,9 +317,11 @@ def test_generators_held_on_a_ridge():
     for height, shift, held in ((0.05, 0.0, True), (0.05, 9e-5, True), (-0.05, 0.0, False)):
         c = np.array([[0.0, height, 0.5 + shift], [-0.5, -0.1 + height, 0.3]])
         M = mass[:, None] * c
-        raw = roof.tangent(z, 2.0 * (mass[:, None] * z - M))
+        mom = CellMoments(mass=mass, first_moment=M, energy=np.zeros(2), points=z,
+                          surface=roof)
+        raw = roof.tangent(z, mom.ambient_gradient)
         assert np.linalg.norm(raw[0]) > 1e-3          # one face's plane says "move across"
-        g = roof.crease_gradient(z, M, mass, raw)
+        g = roof.crease_gradient(mom, raw)
         np.testing.assert_array_equal(g[1], raw[1])
         if held:
             np.testing.assert_allclose(roof.project(c[:1])[0, :2], [0.0, 0.0], atol=1e-12)
@@ -335,21 +338,21 @@ def test_generators_held_on_a_ridge():
 
 
 def test_the_evaluator_passes_its_gradient_through_crease_gradient(monkeypatch):
-    # the wiring: the RVD evaluator hands its tangent gradient, moments and masses to the
-    # surface's crease_gradient and returns what that gives (which rows it changes is the
-    # ridge test above)
+    # the wiring: the RVD evaluator hands its tangent gradient and moments to the surface's
+    # crease_gradient and returns what that gives (which rows it changes is the ridge test
+    # above: on this convex roof no generator is held, so the evaluator's own gradient could
+    # not tell whether the call happens)
     V = np.array([[-1, -0.2, 0], [0, 0, 0], [1, -0.2, 0], [-1, -0.2, 1], [0, 0, 1],
                   [1, -0.2, 1]], float)
     roof = TriangleMesh(V, np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]))
     z = np.array([[0.0, 0.0, 0.45], [-0.6, -0.12, 0.2], [0.6, -0.12, 0.8], [-0.5, -0.1, 0.8]])
     plain = roof.evaluate(z)
-    m, M = plain.moments.mass, plain.moments.first_moment
-    raw = roof.tangent(z, 2.0 * (m[:, None] * z - M))
-    np.testing.assert_allclose(plain.gradient, roof.crease_gradient(z, M, m, raw), atol=1e-15)
+    M = plain.moments.first_moment
+    raw = roof.tangent(z, plain.moments.ambient_gradient)
     seen = []
 
-    def marked(pts, first_moment, mass, gradient):
-        seen.append((first_moment.copy(), mass.copy(), gradient.copy()))
+    def marked(moments, gradient):
+        seen.append((moments.first_moment.copy(), moments.mass.copy(), gradient.copy()))
         return np.full_like(gradient, 7.0)
 
     monkeypatch.setattr(roof, "crease_gradient", marked)
@@ -384,8 +387,7 @@ def test_a_ccvt_on_a_creased_mesh_reaches_its_tolerance(monkeypatch, seed):
         return
     with monkeypatch.context() as mp:
         mp.setattr(TriangleMesh, "creased", property(lambda self: False))
-        mp.setattr(TriangleMesh, "crease_gradient",
-                   lambda self, points, first_moment, mass, gradient: gradient)
+        mp.setattr(TriangleMesh, "crease_gradient", lambda self, moments, gradient: gradient)
         mp.setattr(TriangleMesh, "retract", EmbeddedSurface.retract)
         bare = run("plbfgs", z, None, surface=nut, stop=stop)
     assert not bare.converged and bare.r_rms > 2e-5

@@ -78,7 +78,7 @@ def test_pnlcg_prfr_with_ic0_converges_and_resumes_exactly(tmp_path):
     np.testing.assert_array_equal(done.points, ref.points)
     # a checkpoint of another rule or solver is refused
     for other in ({"solver": "amg"}, {"beta": "pr+"}):
-        with pytest.raises(InputError):
+        with pytest.raises(InputError, match="different problem"):
             run("pnlcg", z, None, checkpoint=ck, resume=True, stop=stop, **{**opts, **other})
 
 

@@ -137,16 +137,23 @@ def test_ic0_is_exact_without_fill():
         incomplete_cholesky(sp.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]])))
 
 
-def test_ic0_falls_back_to_the_diagonal_on_a_singular_laplacian():
-    # a boundary only at cell 0 of two separate pairs: the pair {2, 3} has σ = 0 and a zero
-    # row sum, so A is singular there and IC(0) meets a zero pivot; the sparse LU path's
-    # fallback (the diagonal) is taken, not an error in the middle of a run
-    pre = LaplacianPreconditioner(np.array([[0, 1], [2, 3]]), np.ones(2), 4, areas_mean=1.0,
-                                  solver="ic0", boundary_mass=np.array([1.0, 0.0, 0.0, 0.0]))
-    assert pre.solver == "jacobi"
+def test_a_component_without_boundary_contact_is_shifted():
+    # a boundary only at cell 0 of two separate pairs: the pair {2, 3} has zero row sums, so
+    # A is singular there -- exactly with unit weights, to rounding with random ones (IC(0)
+    # then met a pivot of ~1e-8 and its solves gave 1e15); such a component gets the shift
+    # of a closed surface, and IC(0) and the exact solve stay in use
+    rng = np.random.default_rng(7)
+    for weights in (np.ones(3), rng.uniform(0.3, 3.0, 3)):
+        for solver in ("ic0", "splu"):
+            pre = LaplacianPreconditioner(np.array([[0, 1], [2, 3], [3, 4]]), weights, 5,
+                                          areas_mean=1.0, solver=solver,
+                                          boundary_mass=np.array([1.0, 0, 0, 0, 0]))
+            assert pre.solver == solver and pre.sigma > 0
+            b = rng.standard_normal((5, 2))
+            np.testing.assert_allclose(pre.matrix @ pre.solve(b), b, atol=1e-10)
     ok = LaplacianPreconditioner(np.array([[0, 1], [1, 2]]), np.ones(2), 3, areas_mean=1.0,
                                  solver="ic0", boundary_mass=np.array([1.0, 0.0, 0.0]))
-    assert ok.solver == "ic0"
+    assert ok.solver == "ic0" and ok.sigma == 0.0    # one component touching the boundary
     b = np.random.default_rng(5).standard_normal((3, 2))
     np.testing.assert_allclose(ok.matrix @ ok.solve(b), b, atol=1e-12)  # a path: no fill
 

@@ -63,7 +63,7 @@ def clusters(evaluation) -> dict:
     cells = np.flatnonzero(bad)
     order = cells[np.argsort(label[cells], kind="stable")]  # defect cells grouped by cluster
     starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
-    for group in np.split(order, starts[1:]):
+    for group in (np.split(order, starts[1:]) if len(cells) else []):
         key = "".join(sorted(str(int(d)) for d in deg[group]))
         kinds[key] = kinds.get(key, 0) + 1
     return {"defects": int(bad.sum()),

@@ -2,7 +2,7 @@
 which choices change its evaluation count or its mesh quality.
 
 The 60-15 km width (``--refine 40,-100,4500,15,60``) with every length multiplied by
-``--scale`` (4: 32,562 cells, seconds to two minutes per variant; 2: ~121,600 cells). The
+``--scale`` (4: 32,562 cells, seconds to two minutes per variant; 2: 121,362 cells). The
 coarse levels run once as ``sphcvt grid`` runs them (``auto_levels``, the default start,
 P-L-BFGS to r_rms 1e-4, coarse tolerance 1e-4); the last coarse level is refined by midpoints,
 and that start is optimised to r_rms 1e-4 by each variant:
@@ -75,6 +75,27 @@ def mesh_quality(points: np.ndarray, radius: float, width) -> dict:
             "defects": rep["defects"]}
 
 
+#: the variants and whether each takes a number after ':'
+VARIANTS = {"baseline": False, "jitter": True, "lloyd": True, "lbfgs": False, "pnlcg": False,
+            "anderson": False, "hessian": False, "ic0": False, "coarse_tol": True}
+
+
+def _parse_variant(variant: str) -> tuple[str, float | None]:
+    """``name[:number]`` checked (a bad one ends the script before any long work)."""
+    name, _, arg = variant.partition(":")
+    if name not in VARIANTS:
+        raise SystemExit(f"--variants: unknown variant {variant!r} (one of {sorted(VARIANTS)})")
+    if not VARIANTS[name]:
+        return name, None
+    try:
+        value = float(arg)
+    except ValueError:
+        raise SystemExit(f"--variants: {variant!r} needs a number after ':'") from None
+    if not (np.isfinite(value) and value > 0):
+        raise SystemExit(f"--variants: {variant!r} needs a number > 0")
+    return name, value
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scale", type=float, default=4.0)
@@ -83,6 +104,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jitter-seed", type=int, default=1001,
                     help="seed of the jitter variants' random steps")
     args = ap.parse_args(argv)
+    for v in args.variants:   # checked before the cascade runs
+        _parse_variant(v)
     from sphcvt import Sphere
     from sphcvt.grids.generate import starting_points
     from sphcvt.grids.resolution import MPAS_EARTH_RADIUS, estimate_cell_count, refined_circle
@@ -115,12 +138,7 @@ def main(argv=None) -> int:
     rows = []
     base_energy = None
     for variant in args.variants:
-        name, _, arg = variant.partition(":")
-        if name in ("jitter", "lloyd", "coarse_tol"):
-            try:
-                value = float(arg)
-            except ValueError:
-                raise SystemExit(f"--variants: {variant!r} needs a number after ':'") from None
+        name, value = _parse_variant(variant)
         tol = value if name == "coarse_tol" else 1e-4
         z = refined_start(tol)
         method, options, extra = "plbfgs", {}, 0
@@ -130,7 +148,7 @@ def main(argv=None) -> int:
             d = np.random.default_rng(args.jitter_seed).standard_normal(z.shape)
             d = sphere.tangent(z, d)
             z = z + value * np.sqrt(ev.cell_areas)[:, None] * d / np.sqrt(2.0)
-            z = R * z / np.linalg.norm(z, axis=1)[:, None]
+            z = sphere.project(z)
         elif name == "lloyd":
             r = get_method("lloyd")(z, rho, surface=sphere,
                                     stop=StopRule(tol=1e-4, max_iter=int(value)))
@@ -141,8 +159,6 @@ def main(argv=None) -> int:
             options = {"preconditioner": "hessian"}
         elif name == "ic0":
             options = {"solver": "ic0"}
-        elif name not in ("baseline", "coarse_tol"):
-            raise SystemExit(f"--variants: unknown variant {variant!r}")
         snap = {}
 
         def at_30(iteration, evaluation):

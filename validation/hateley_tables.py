@@ -55,6 +55,10 @@ import numpy as np  # noqa: E402
 
 from _table_runs import OUT, default_jobs, run_cases, summary_row, write_outputs  # noqa: E402
 
+from sphcvt.optimize._descent import check_wolfe  # noqa: E402
+from sphcvt.optimize.nlcg import BETAS  # noqa: E402
+from sphcvt.optimize.preconditioners import SOLVERS  # noqa: E402
+
 LEVELS = list(range(7, 17))
 
 #: published numbers (Hateley, Wei & Chen 2015): iterations and energies of Tables 1-2 per
@@ -436,16 +440,21 @@ def main(argv=None) -> int:
                     help="stopping rule of the 2-D tables (default: the one their columns "
                          "imply, ||D^-1/2 F|| < 1e-6; grad_scaled: ||D^-1 F|| as labelled)")
     ap.add_argument("--nlcg-beta", default=NLCG_BETA["beta"],
-                    choices=["pr+", "pr", "hs+", "prfr"],
+                    choices=list(BETAS),
                     help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-6 (prfr: PR "
                          "bounded by FR)")
     ap.add_argument("--nlcg-c2", type=float, default=NLCG_BETA["c2"],
                     help="strong-Wolfe c2 of the NLCG and PNLCG rows (default: pnlcg's)")
     ap.add_argument("--solver", default=LAPLACIAN_SOLVER["solver"],
-                    choices=["ic0", "amg", "splu", "jacobi"],
+                    choices=list(SOLVERS),
                     help="inner solve of the graph Laplacian in the PLBFGS and PNLCG rows "
                          "(default: the paper's incomplete Cholesky, IC(0))")
     args = ap.parse_args(argv)
+    if args.nlcg_c2 is not None:   # before any table runs (pnlcg's own c1 = 1e-4)
+        try:
+            check_wolfe(1e-4, args.nlcg_c2)
+        except ValueError as exc:
+            ap.error(f"--nlcg-c2: {exc}")
     STOP_2D["criterion"] = args.criterion
     NLCG_BETA.update(beta=args.nlcg_beta, c2=args.nlcg_c2)
     LAPLACIAN_SOLVER["solver"] = args.solver

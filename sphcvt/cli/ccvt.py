@@ -272,7 +272,9 @@ def _density_argument(spec: str, surface):
     """``--density`` as a Density, refused (naming the flag) when unknown or zero on the whole
     surface."""
     from ..density import as_density
-    from ..sampling import PROBE_POINTS  # the sampler's own probe: one check, not two
+    # the sampler's own probe: its verdict up front, named by the flag (the sampler
+    # evaluates the same points again when it draws the start: 4096 density calls)
+    from ..sampling import PROBE_POINTS
 
     try:
         density = as_density(spec)

@@ -300,14 +300,12 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--init: {exc}") from None
         start = y0
     else:
-        if args.K > mesh.n_nodes:
-            raise InputError(f"--K {args.K}: more generators than the mesh's {mesh.n_nodes} "
-                             "nodes (a cell needs at least one); use fewer or a finer mesh")
-        from ..geodesic.algorithms import _node_components
+        from ..geodesic.algorithms import check_generator_count
 
-        if _node_components(mesh)[0] > args.K:
-            raise InputError(f"--K {args.K}: the mesh has more connected components than "
-                             "generators; each component needs one")
+        try:   # before the run (the library checks it too, without the flag's name)
+            check_generator_count(mesh, args.K)
+        except InputError as exc:
+            raise InputError(f"--K {args.K}: {exc}") from None
         start = args.K
     bar = progress_bar(args.max_iter, desc="gcvt", enabled=args.progress)
     t0 = time.perf_counter()

@@ -25,7 +25,8 @@ from .domains import Domain
 from .eikonal import EikonalSolution, EikonalSolver
 from .hamiltonians import Euclidean, Hamiltonian, as_hamiltonian
 
-__all__ = ["GCVTResult", "gcvt", "power_diagram", "initial_generators", "check_capacities"]
+__all__ = ["GCVTResult", "gcvt", "power_diagram", "initial_generators", "check_capacities",
+           "check_generator_count"]
 
 
 @dataclass
@@ -86,15 +87,25 @@ def _node_components(m) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
-def _check_generators(m, y: np.ndarray) -> np.ndarray:
-    """Refuse generator sets that leave cells empty or parts of the mesh unreached: more
-    generators than nodes, or a connected component of the mesh without a generator (its
-    nodes would keep infinite distances and no cell).  Returns ``y``."""
-    K = len(y)
+def check_generator_count(m, K: int) -> tuple[int, np.ndarray]:
+    """Refuse ``K`` generators that must leave cells empty or parts of the mesh ``m``
+    unreached: more generators than nodes, or fewer than the mesh's connected components.
+    Returns the components (:func:`_node_components`)."""
     if K > m.n_nodes:
         raise InputError(f"{K} generators on a mesh of {m.n_nodes} nodes: a cell needs at least "
-                         "one node; use fewer generators or a finer mesh (smaller --dx)")
+                         "one node; use fewer generators or a finer mesh")
     count, label = _node_components(m)
+    if count > K:
+        raise InputError(f"{K} generators on a mesh of {count} connected components: each "
+                         "component needs one")
+    return count, label
+
+
+def _check_generators(m, y: np.ndarray) -> np.ndarray:
+    """:func:`check_generator_count` for the generators ``y``, and refuse a connected
+    component of the mesh without one (its nodes would keep infinite distances and belong to
+    no cell).  Returns ``y``."""
+    count, label = check_generator_count(m, len(y))
     if count > 1:
         tri = m.locate(y)[0]
         have = np.unique(label[m.triangles[tri, 0]])
@@ -116,8 +127,7 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
     m = domain.mesh
     if isinstance(init, (int, np.integer)) and not isinstance(init, bool):
         K = positive_int(init, name="K")
-        if K > m.n_nodes:
-            _check_generators(m, np.zeros((K, m.dim)))
+        check_generator_count(m, K)
         gen = as_generator(rng)
         rho = domain.node_density(density)
         tm = m.areas * rho[m.triangles].mean(axis=1)

@@ -114,9 +114,7 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
                 fill = np.asarray(var.getncattr(attr), dtype=float).ravel()
                 data[np.isin(data, fill)] = 0.0
         if var.dtype.kind == "f" and "_FillValue" not in var.ncattrs():
-            import netCDF4 as _nc
-
-            default = _nc.default_fillvals.get(var.dtype.str[1:])
+            default = netCDF4.default_fillvals.get(var.dtype.str[1:])
             if default is not None:
                 data[data == float(np.asarray(default, dtype=var.dtype))] = 0.0
         data[~np.isfinite(data)] = 0.0

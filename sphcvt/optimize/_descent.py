@@ -37,8 +37,7 @@ def one_sided_slope(surface, ev, direction: np.ndarray) -> float:
     v0 = surface.initial_velocity(ev.points, direction)
     g = ev.gradient
     if surface.creased:
-        mom = ev.moments
-        g = 2.0 * (mom.mass[:, None] * ev.points - mom.first_moment)
+        g = ev.moments.ambient_gradient
     return inner(g, v0)
 
 

@@ -207,6 +207,7 @@ class Run:
         self.resumed = None
         self.degree_probes = 0
         self._committed = None
+        self._saved_iterations = None  # the iteration count of the last checkpoint written
         self.iterations = self.evaluations = 0
         if resume:
             state, arrays = self.ck.load()
@@ -357,7 +358,7 @@ class Run:
             self.ev = exact.evaluate(self.ev.points, base=self.ev)
         converged = self.converged and not self.rec.stopped_by_callback
         if (self.ck.enabled and not converged and self._committed is not None
-                and self._committed[2]["iterations"] != getattr(self, "_saved_iterations", None)):
+                and self._committed[2]["iterations"] != self._saved_iterations):
             # stopped short of the tolerance (a cap, a failed line search): the last state is
             # written, so that "raise --max-evals and resume" goes on from where the run ended
             self._save()

@@ -30,8 +30,9 @@ report their PNLCG and PLBFGS rows with; against one AMG V-cycle it changes thei
 PNLCG counts by -29 % to +11 %, ``validation/hateley_tables.py``); ``"jacobi"`` --
 ``diag(A_σ)^{-1}``, a baseline.  IC(0) exists for a symmetric M-matrix that is strictly
 diagonally dominant (Meijerink & van der Vorst 1977), as ``A_σ`` is after the shift; on a
-surface with a boundary (σ = 0) a cell group that touches no boundary makes A singular, and
-IC(0) falls back to the diagonal as the sparse LU does.
+surface with a boundary σ = 0 only where every connected group of cells touches the boundary
+(a group that does not would make A singular: then the closed surface's shift is used); a
+factorisation that still fails falls back to the diagonal.
 """
 
 from __future__ import annotations
@@ -282,6 +283,21 @@ class VCycle3:
         return x
 
 
+def _every_component_touches(edges: np.ndarray, n: int, marked: np.ndarray) -> bool:
+    """Whether every connected component of the cell graph holds a ``marked`` cell (a cell
+    against the boundary: then eq. (8)'s boundary term makes A definite there; a component
+    without one has zero row sums, singular -- to rounding only, with non-unit weights, where
+    IC(0) meets a pivot of 1e-8 instead of 0 and its solves blow up)."""
+    if not marked.any():
+        return False
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    count, label = connected_components(g, directed=False)
+    return bool(np.isin(np.arange(count), label[marked]).all())
+
+
 def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
                     boundary_mass: np.ndarray | None = None) -> sp.csr_matrix:
     """The graph Laplacian ``A`` of eq. (8) as an (n, n) CSR matrix.
@@ -386,10 +402,11 @@ class LaplacianPreconditioner:
 
         self._tangent = (surface if surface is not None else Sphere()).tangent
         A = graph_laplacian(edges, kite_mass, n, boundary_mass)
-        # with a boundary, eq. (8)'s boundary term makes A irreducibly diagonally dominant,
-        # hence definite: no shift (Hateley et al. factor it as it is; a shift would slow the
+        # with a boundary in every component, eq. (8)'s boundary term makes A irreducibly
+        # diagonally dominant, hence definite: no shift (Hateley et al. factor it as it is; a shift would slow the
         # smoothest modes, by 1 - O(1/n) per iteration on an interval)
-        definite = boundary_mass is not None and bool(np.any(np.asarray(boundary_mass) > 0))
+        definite = boundary_mass is not None and _every_component_touches(
+            edges, n, np.asarray(boundary_mass) > 0)
         self.sigma = 0.0 if definite else shift * areas_mean / radius**2
         d = A.diagonal()
         if mass is not None and not (d > 0).all():

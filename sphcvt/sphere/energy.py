@@ -81,8 +81,8 @@ def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, va
     areas, mass, M, E, kite = diagram_moments(vor, density, rule=rule, values=values,
                                               smooth=smooth)
     z = vor.points
-    grad = surface.tangent(z, 2.0 * (mass[:, None] * z - M))
     mom = CellMoments(mass=mass, first_moment=M, energy=E, points=z, surface=surface)
+    grad = surface.tangent(z, mom.ambient_gradient)
     energy = exact_sum(E)  # correctly rounded: the same total in any order (issue 16)
     noise = noise or _default_noise(density, vor.radius)
     return Evaluation(z, energy, grad, mom, areas, surface=surface,

@@ -88,7 +88,6 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     R = float(mom.radius)
     z = np.asarray(evaluation.points, dtype=float) / R
     m = np.asarray(mom.mass, dtype=float) / R**2
-    M = np.asarray(mom.first_moment, dtype=float) / R**3
     cells, a, b = voronoi_edge_arcs(evaluation)
     i, j = cells[:, 0], cells[:, 1]
 
@@ -119,7 +118,7 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     diag, off = euclidean_blocks(z, m, i, j, T0, T1, T2)
     eye = np.eye(3)
     P = eye[None] - z[:, :, None] * z[:, None, :]                       # (n, 3, 3)
-    g = 2.0 * (m[:, None] * z - M)
+    g = mom.ambient_gradient / R**3          # in the unit sphere's scaling of z, m, M
     diag = diag - np.einsum("ij,ij->i", z, g)[:, None, None] * eye[None]
     diag = P @ diag @ P
     off = P[i] @ off @ P[j]                                             # block (i, j)

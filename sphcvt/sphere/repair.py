@@ -455,8 +455,8 @@ class Evaluator:
             edges = np.ascontiguousarray(e4[:, 2:4], dtype=_index_dtype(len(u)))
             del e4
             kites = None
-        grad = self.surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=self.surface)
+        grad = self.surface.tangent(pts, mom.ambient_gradient)
         energy = exact_sum(E)  # correctly rounded: the same total in any order (issue 16)
         return Evaluation(pts, energy, grad, mom, areas, surface=self.surface, edges=edges,
                           kite_mass=kite, kites=kites, noise=self._noise(mass, energy),

@@ -151,10 +151,9 @@ class Surface(abc.ABC):
         :meth:`initial_velocity`, :meth:`crease_gradient`); False for a smooth surface."""
         return False
 
-    def crease_gradient(self, points: np.ndarray, first_moment: np.ndarray,
-                        mass: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """The tangent gradient ``(m, dim)`` corrected for generators held on a crease; on a
-        surface without creases ``gradient`` itself."""
+    def crease_gradient(self, moments, gradient: np.ndarray) -> np.ndarray:
+        """The tangent gradient ``(m, dim)`` of the cells ``moments`` corrected for generators
+        held on a crease; on a surface without creases ``gradient`` itself."""
         return gradient
 
     def spacing(self, n: int) -> float:

@@ -95,7 +95,7 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
             f"{name} vertices {a} and {b} are the same point {V[a].tolist()} ({len(pairs)} "
             "such pairs); merge them (TriangleMesh.read does so by default)")
     st = np.sort(T, axis=1)
-    uniq, first, inv = np.unique(st, axis=0, return_index=True, return_inverse=True)
+    uniq, inv = np.unique(st, axis=0, return_inverse=True)
     if len(uniq) < len(T):   # the same triangle twice (an exporter's duplicated face)
         dup = np.flatnonzero(np.bincount(inv.ravel()) > 1)
         same = np.flatnonzero(inv.ravel() == dup[0])
@@ -352,9 +352,10 @@ class TriangleMesh(EmbeddedSurface):
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         return self._feature_of(pts)[3] > 0
 
-    def crease_gradient(self, points: np.ndarray, first_moment: np.ndarray,
-                        mass: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """The tangent gradient ``(m, 3)`` corrected for generators held on a crease.
+    def crease_gradient(self, moments, gradient: np.ndarray) -> np.ndarray:
+        """The tangent gradient ``(m, 3)`` of the cells ``moments``
+        (:class:`~sphcvt.tessellation.evaluation.CellMoments`) corrected for generators held
+        on a crease.
 
         A generator on an edge (or vertex) whose constrained centroid ``proj(c_i)`` lies on
         the same edge line (is the same vertex) is held there: ``c_i - z_i`` lies in the
@@ -366,12 +367,13 @@ class TriangleMesh(EmbeddedSurface):
         g = np.array(gradient, dtype=float, copy=True)
         if not self.creased:  # no crease: the triangles' common plane is the tangent plane
             return g
-        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        pts = np.ascontiguousarray(moments.points, dtype=np.float64).reshape(-1, 3)
+        mass = moments.mass
         T, lam, small, count = self._feature_of(pts)
         feat = np.flatnonzero((count > 0) & (mass > 0))
         if len(feat) == 0:
             return g
-        pc = self.constrained_centroid(first_moment[feat], mass[feat], fallback=pts[feat])
+        pc = moments.constrained_centroid[feat]  # projected once, shared with the residuals
         tol = 1e-10 * self._scale
         V = self.vertices
         edge = count[feat] == 1

@@ -77,6 +77,13 @@ class CellMoments:
         """(n, dim) float: mass centroids ``M_i / m_i`` (off a curved surface)."""
         return self.first_moment / self.mass[:, None]
 
+    @property
+    def ambient_gradient(self) -> np.ndarray:
+        """(n, dim) float: the energy's gradient in the ambient space, ``2 (m_i z_i - M_i)``
+        (the one formula; the tangent gradient is its projection to the surface, and on a
+        creased mesh the line search's one-sided slope takes it as it is)."""
+        return 2.0 * (self.mass[:, None] * self.points - self.first_moment)
+
     @functools.cached_property
     def constrained_centroid(self) -> np.ndarray:
         """(n, dim) float: the constrained centroids ``proj(M_i / m_i)`` on the surface;

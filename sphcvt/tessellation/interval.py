@@ -192,9 +192,9 @@ class IntervalEvaluator:
         length, mass, M, E = interval_moments(vor.left, vor.right, z, density=self.density,
                                               rule=self._rule, values=self._values)
         check_not_all_zero(mass, self.density.name)
-        grad = (2.0 * (mass * z - M))[:, None]
         mom = CellMoments(mass=mass, first_moment=M[:, None], energy=E, points=pts,
                           surface=surface)
+        grad = mom.ambient_gradient
         energy = float(E.sum())
         density, values = self.density, self._values
 

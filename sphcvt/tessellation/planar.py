@@ -345,8 +345,8 @@ class PolygonEvaluator:
         cell, tri = _fans(pts, cell_ptr, verts)
         areas, mass, M, E, tri_mass = flat_moments(cell, tri, pts, density=self.density,
                                                    rule=self._rule, values=self._values)
-        grad = 2.0 * (mass[:, None] * pts - M)
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=self.surface)
+        grad = mom.ambient_gradient
         energy = float(E.sum())
         surface = self.surface
 

@@ -894,9 +894,9 @@ class RVDEvaluator:
         else:
             areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, pts)
             tri_area = None
-        grad = surface.tangent(pts, 2.0 * (mass[:, None] * pts - M))
-        grad = surface.crease_gradient(pts, M, mass, grad)  # held on a crease (TriangleMesh)
         mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=surface)
+        grad = surface.tangent(pts, mom.ambient_gradient)
+        grad = surface.crease_gradient(mom, grad)  # generators held on a crease (meshes)
         energy = float(E.sum())
         value = self._const
 
