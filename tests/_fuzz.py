@@ -292,6 +292,7 @@ def _mesh_seeds(folder: Path) -> list[Path]:
     write_scrip(mesh, folder / "scrip.nc")
     write_ugrid(mesh, folder / "ugrid.nc")
     out += [folder / n for n in ("m.nc", "m4.nc", "scrip.nc", "ugrid.nc")]
+    out.append(_esmf_seed(mesh, folder / "esmf.nc"))
     ncar = Path(__file__).parent / "data" / "x1.2562.grid.nc"
     if ncar.exists():
         shutil.copy(ncar, folder / "ncar.nc")
@@ -342,6 +343,35 @@ def _mesh_seeds(folder: Path) -> list[Path]:
         (folder / name).write_bytes(data)
         out.append(folder / name)
     return out
+
+
+def _esmf_seed(mesh, path: Path) -> Path:
+    """The small mesh as an ESMF unstructured file (1-based elementConn, as ESMF writes)."""
+    import netCDF4
+
+    f = mesh.fields
+    with netCDF4.Dataset(path, "w", format="NETCDF3_64BIT_OFFSET") as ds:
+        ds.createDimension("nodeCount", mesh.n_vertices)
+        ds.createDimension("elementCount", mesh.n_cells)
+        ds.createDimension("maxNodePElement", mesh.max_edges)
+        ds.createDimension("coordDim", 2)
+        v = ds.createVariable("nodeCoords", "f8", ("nodeCount", "coordDim"))
+        v[:] = np.degrees(np.stack([f["lonVertex"], f["latVertex"]], axis=1))
+        v.units = "degrees"
+        c = ds.createVariable("elementConn", "i4", ("elementCount", "maxNodePElement"),
+                              fill_value=-1)
+        voc = f["verticesOnCell"]
+        c[:] = np.where(voc >= 0, voc + 1, -1)
+        c.start_index = 1
+        ds.createVariable("numElementConn", "i4", ("elementCount",))[:] = f["nEdgesOnCell"]
+        v = ds.createVariable("centerCoords", "f8", ("elementCount", "coordDim"))
+        v[:] = np.degrees(np.stack([f["lonCell"], f["latCell"]], axis=1))
+        v.units = "degrees"
+        a = ds.createVariable("elementArea", "f8", ("elementCount",))
+        a[:] = f["areaCell"] / mesh.radius**2
+        a.units = "radians^2"
+        ds.createVariable("elementMask", "i4", ("elementCount",))[:] = 1
+    return path
 
 
 def write_huge4(p: Path) -> None:

@@ -708,10 +708,14 @@ def format_report(rep: dict) -> str:
     """A short human-readable summary of a :func:`check_mesh` report."""
     lines = []
     m = rep["mesh"]
-    lines.append(f"{rep.get('file', 'mesh')}: {m['kind']}, {m['nCells']} cells, "
-                 f"{m['nEdges']} edges, {m['nVertices']} vertices")
+    fmt = f"{rep['format']} " if rep.get("format", "MPAS") != "MPAS" else ""
+    lines.append(f"{rep.get('file', 'mesh')}: {fmt}{m['kind']}, {m['nCells']} cells, "
+                 f"{m['nEdges']} edges, {m['nVertices']} {'nodes' if fmt else 'vertices'}")
+    if fmt:
+        lines.extend(f"  note: {c}" for c in rep.get("conventions", []))
     if rep.get("tolerance") is not None:
-        lines.append(f"precision {rep['precision']}: metric tolerance {rep['tolerance']:g}")
+        lines.append(f"precision {rep['precision']}: {'area' if fmt else 'metric'} tolerance "
+                     f"{rep['tolerance']:g}")
     for name, c in rep["checks"].items():
         if c["ok"]:
             continue
@@ -728,6 +732,10 @@ def format_report(rep: dict) -> str:
     r = rep.get("resolution", {}).get("gridSpacing_km")
     if r:
         lines.append(f"  gridSpacing: {r['min']:.4g} .. {r['max']:.4g} km "
+                     f"(median {r['median']:.4g})")
+    r = rep.get("resolution", {}).get("cell_size_km")
+    if r:
+        lines.append(f"  cell size (sqrt area): {r['min']:.4g} .. {r['max']:.4g} km "
                      f"(median {r['median']:.4g})")
     lines.append("PASS" if rep["ok"] else f"FAIL ({len(rep['errors'])} errors)")
     return "\n".join(lines)
