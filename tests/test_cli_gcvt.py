@@ -108,6 +108,23 @@ def test_unknown_domain_and_surface_metric(capsys):
     assert "--metric" in capsys.readouterr().err
 
 
+def test_torus_with_its_radii(tmp_path, capsys):
+    """--domain torus:R,r as ccvt's --surface: the cells' masses tile the torus, 4 pi^2 R r."""
+    rep = tmp_path / "t.json"
+    rc = main(["gcvt", "--domain", "torus:2,0.5", "--K", "8", "--dx", "0.15", "--max-iter", "2",
+               "--report", str(rep), "--quiet", "--no-progress"])
+    assert rc in (0, 3)
+    r = json.loads(rep.read_text())
+    assert sum(r["masses"]) == pytest.approx(4 * np.pi ** 2 * 2 * 0.5, rel=1e-6)
+    xyz = np.asarray(r["centroids_xyz"])
+    rho = np.hypot(xyz[:, 0], xyz[:, 1])   # on the torus: (rho - R)^2 + z^2 = r^2
+    np.testing.assert_allclose((rho - 2.0) ** 2 + xyz[:, 2] ** 2, 0.25, rtol=1e-9)
+    for bad in ("torus:1,2", "torus:a,b", "torus:1", "disk:1"):
+        assert main(["gcvt", "--domain", bad, "--K", "3", "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert "--domain" in err and "Traceback" not in err
+
+
 def test_checkpoint_and_resume(tmp_path):
     ck, a, b = tmp_path / "ck.npz", tmp_path / "a.json", tmp_path / "b.json"
     base = ["gcvt", "--domain", "square", "--K", "3", "--dx", "0.1", "--tol", "1e-9",

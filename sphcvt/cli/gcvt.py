@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                  "--dx 0.01 --out cells.npz"],
         status=True)
     p.add_argument("--domain", required=True,
-                   help="disk | lshape | hole | square | cylinder | torus | paraboloid | "
+                   help="disk | lshape | hole | square | cylinder | torus[:R,r] | paraboloid | "
                    "developable | mesh:FILE (.npz with points, triangles; or a meshio file)")
     p.add_argument("--metric", default=None,
                    help="euclid | chebyshev | manhattan | minkowski:S | riemann:MODULE:FUNC "
@@ -199,13 +199,29 @@ def _domain(text: str, dx: float):
             return Domain(load_mesh(text[5:]), name=text)
         except (InputError, FileNotFoundError) as exc:
             raise InputError(f"--domain: {exc}") from None
-    if text not in DOMAINS:
-        raise InputError(f"--domain: unknown domain {text!r}; choose from "
-                         f"{', '.join(DOMAINS)} or mesh:FILE")
+    name, params = parse_domain(text)
     try:
-        return named_domain(text, dx)
+        return named_domain(name, dx, **params)
     except InputError as exc:
-        raise InputError(f"--dx: {exc}") from None
+        raise InputError(f"--{'domain' if 'torus needs' in str(exc) else 'dx'}: {exc}") \
+            from None
+
+
+def parse_domain(text: str) -> tuple[str, dict]:
+    """``name`` or ``torus:R,r`` -> (name, the surface's parameters), checked (--domain)."""
+    name, sep, rest = text.partition(":")
+    if name not in DOMAINS or (sep and name != "torus"):
+        raise InputError(f"--domain: unknown domain {text!r}; choose from "
+                         f"{', '.join(DOMAINS)}, torus:R,r or mesh:FILE")
+    if not sep:
+        return name, {}
+    try:
+        vals = [float(v) for v in rest.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals) or not vals[0] > vals[1] > 0:
+        raise InputError(f"--domain {text!r}: torus:R,r needs two numbers R > r > 0")
+    return name, {"R": vals[0], "r": vals[1]}
 
 
 def estimate(nodes: int, *, flag: str, max_iter: int, geodesic: bool):
@@ -251,11 +267,10 @@ def run(args: argparse.Namespace) -> int:
     caps = parse_capacities(args.capacities, args.K) if args.capacities else None
     density = parse_density(args.density)
     metric = parse_metric(args.metric)
-    if args.domain not in DOMAINS and not args.domain.startswith("mesh:"):
-        raise InputError(f"--domain: unknown domain {args.domain!r}; choose from "
-                         f"{', '.join(DOMAINS)} or mesh:FILE")
+    name, params = (args.domain, {}) if args.domain.startswith("mesh:") else \
+        parse_domain(args.domain)
     geodesic = args.centroid == "geodesic" or (args.centroid == "auto" and (
-        args.domain in ("cylinder", "torus", "paraboloid", "developable")
+        name in ("cylinder", "torus", "paraboloid", "developable")
         or (metric is not None and metric.name != "euclid")))
     budget = None
     if not args.domain.startswith("mesh:"):
@@ -264,7 +279,8 @@ def run(args: argparse.Namespace) -> int:
         areas = {"disk": math.pi, "lshape": 3.0, "hole": 2.66, "square": 1.0,
                  "cylinder": 4 * math.pi, "torus": 4 * math.pi ** 2, "paraboloid": 4.0,
                  "developable": 2.0}
-        budget = check_budget(estimate(estimate_nodes(areas[args.domain], args.dx),
+        area = 4 * math.pi ** 2 * params["R"] * params["r"] if params else areas[name]
+        budget = check_budget(estimate(estimate_nodes(area, args.dx),
                                        flag=f"--dx {args.dx:g}", max_iter=args.max_iter,
                                        geodesic=geodesic), cmd="gcvt", force=args.force)
     domain = _domain(args.domain, args.dx)

@@ -107,13 +107,23 @@ def surface_domain(surface, dx: float) -> Domain:
                   area_element=surface.area_element, embed=surface.embed, name=surface.name)
 
 
-def named_domain(name: str, dx: float) -> Domain:
+def named_domain(name: str, dx: float, **params) -> Domain:
     """The paper's domains: ``disk`` (Test 1), ``hole`` (Test 2), ``lshape`` (Test 3),
     ``square`` ([0, 1]², Test 6), and the surfaces ``cylinder``, ``torus``, ``paraboloid``
-    (Test 4) and ``developable`` (z = -x² over [-1, 1] × [0, 1])."""
+    (Test 4) and ``developable`` (z = -x² over [-1, 1] × [0, 1]).
+
+    ``params`` go to the surface's maker: ``torus`` takes ``R`` and ``r`` (default 1 and 0.5,
+    the paper's; ``R > r > 0``)."""
     from . import manifolds, meshing
 
     dx = positive_float(dx, name="dx")
+    if params and name != "torus":
+        raise InputError(f"domain {name!r} takes no parameters, got {sorted(params)}")
+    if name == "torus" and params:
+        R, r = float(params.get("R", 1.0)), float(params.get("r", 0.5))
+        if not (np.isfinite(R) and np.isfinite(r) and R > r > 0):
+            raise InputError(f"torus needs R > r > 0, got R={R:g}, r={r:g}")
+        return surface_domain(manifolds.torus(R=R, r=r), dx)
     if name == "disk":
         return Domain(meshing.disk_mesh(dx), name=name, exact_area=np.pi)
     if name == "lshape":
