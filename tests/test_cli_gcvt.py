@@ -125,6 +125,16 @@ def test_torus_with_its_radii(tmp_path, capsys):
         assert "--domain" in err and "Traceback" not in err
 
 
+def test_non_manifold_mesh_is_refused(tmp_path, capsys):
+    """As ccvt --surface mesh:FILE: three triangles on one edge, exit 2 naming --domain."""
+    p = tmp_path / "nm.npz"
+    np.savez(p, points=np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1.0]]),
+             triangles=np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
+    assert main(["gcvt", "--domain", f"mesh:{p}", "--K", "2", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--domain" in err and "not a 2-manifold" in err and "edge (0, 1)" in err
+
+
 def test_checkpoint_and_resume(tmp_path):
     ck, a, b = tmp_path / "ck.npz", tmp_path / "a.json", tmp_path / "b.json"
     base = ["gcvt", "--domain", "square", "--K", "3", "--dx", "0.1", "--tol", "1e-9",

@@ -247,7 +247,16 @@ def icosphere_mesh(level: int, *, radius: float = 1.0) -> TriMesh:
 def load_mesh(path) -> TriMesh:
     """A mesh from ``.npz`` (arrays ``points`` (n, 2|3) and ``triangles`` (t, 3)) or a mesh
     file (:func:`sphcvt.surfaces._mesh_io.read_polygons`: meshio, VTK's readers, OFF; its
-    triangles, quadrilaterals and polygons, fanned)."""
+    triangles, quadrilaterals and polygons, fanned).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    InputError
+        An unreadable file, or a mesh that is not a 2-manifold (an edge of three triangles,
+        fans of triangles touching at a vertex), with coincident vertices or repeated or flat
+        triangles (:func:`sphcvt.surfaces.mesh.validate_mesh`)."""
     from pathlib import Path
 
     path = Path(path)
@@ -291,4 +300,20 @@ def load_mesh(path) -> TriMesh:
     pts = np.asarray(pts, float)
     if pts.ndim == 2 and pts.shape[1] == 3 and np.ptp(pts[:, 2]) == 0:
         pts = pts[:, :2]
-    return TriMesh(pts, tri)
+    mesh = TriMesh(pts, tri)   # its shape and type checks first
+    _check_manifold(mesh.points, mesh.triangles, path)
+    return mesh
+
+
+def _check_manifold(pts: np.ndarray, tri: np.ndarray, path) -> None:
+    """The surface backend's mesh check (:func:`sphcvt.surfaces.mesh.validate_mesh`): an edge
+    of three triangles, fans touching at a vertex, coincident vertices, repeated or flat
+    triangles are refused here as by ``ccvt --surface mesh:FILE``."""
+    from ..surfaces.mesh import validate_mesh
+
+    p = np.asarray(pts, float)
+    if p.ndim == 2 and p.shape[1] == 2:
+        p = np.column_stack([p, np.zeros(len(p))])
+    if p.ndim != 2 or p.shape[1] != 3 or np.asarray(tri).ndim != 2:
+        return   # left to TriMesh's own shape checks
+    validate_mesh(p, tri, name=f"mesh {str(path)!r}")
