@@ -187,7 +187,7 @@ def test_cli_exit_codes_and_json(tmp_path, capsys):
         ds.createDimension("x", 3)
         ds.createVariable("v", "f8", ("x",))[:] = [1, 2, 3]
     assert main(["check", str(other)]) == 2
-    assert "not an MPAS mesh" in capsys.readouterr().err
+    assert "is none of MPAS mesh, UGRID, SCRIP or ESMF mesh" in capsys.readouterr().err
 
 
 def test_mpas_limited_area_style_boundary_edges_are_a_warning():
@@ -207,15 +207,18 @@ def test_mpas_limited_area_style_boundary_edges_are_a_warning():
     assert rep["conventions"]["boundary_edges"] == "first-missing"
 
 
-@pytest.mark.parametrize("name, kind", [("outCSne8.scrip.nc", "a SCRIP grid file"),
-                                        ("quad-hexagon.ugrid.nc", "a UGRID mesh")])
-def test_scrip_and_ugrid_files_are_named_as_such(name, kind, capsys):
-    # real files made by other tools (uxarray's test data): not MPAS meshes; the refusal
-    # (exit 2) says what the file is
+@pytest.mark.parametrize("name, kind, summary", [
+    ("outCSne8.scrip.nc", "a SCRIP grid file", "SCRIP global sphere, 384 cells, 768 edges"),
+    ("quad-hexagon.ugrid.nc", "a UGRID mesh", "UGRID sphere with boundaries (regional or "
+                                              "culled), 4 cells, 19 edges")])
+def test_scrip_and_ugrid_files_from_other_tools(name, kind, summary, capsys):
+    # real files made by other tools (uxarray's test data: TempestRemap's cubed sphere ne8 as
+    # SCRIP, four MPAS hexagons as UGRID): `check` checks them as what they are (a cube's
+    # 6 * 8^2 cells, V - E + F = 386 - 768 + 384 = 2), read_mpas names what they are
     path = os.path.join(DATA, name)
-    assert main(["check", path]) == 2
-    err = capsys.readouterr().err
-    assert "is not an MPAS mesh but " + kind in err and "Traceback" not in err
+    assert main(["check", path]) == 0
+    out = capsys.readouterr().out
+    assert summary in out and "PASS" in out
     with pytest.raises(ValueError, match=kind):
         read_mpas(path)
 
