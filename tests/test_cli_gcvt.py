@@ -119,6 +119,17 @@ def test_torus_with_its_radii(tmp_path, capsys):
     xyz = np.asarray(r["centroids_xyz"])
     rho = np.hypot(xyz[:, 0], xyz[:, 1])   # on the torus: (rho - R)^2 + z^2 = r^2
     np.testing.assert_allclose((rho - 2.0) ** 2 + xyz[:, 2] ** 2, 0.25, rtol=1e-9)
+    # the mesh lives on the parameter square whatever the radii: no size refusal for big ones
+    assert main(["gcvt", "--domain", "torus:20,10", "--K", "4", "--dx", "0.3", "--max-iter",
+                 "1", "--quiet", "--no-progress"]) in (0, 3)
+    # a checkpoint of one torus does not resume on another
+    ck = tmp_path / "ck.npz"
+    base = ["--K", "4", "--dx", "0.3", "--quiet", "--no-progress", "--checkpoint", str(ck)]
+    assert main(["gcvt", "--domain", "torus:2,0.5", "--max-iter", "2",
+                 "--checkpoint-every", "1", *base]) in (0, 3)
+    capsys.readouterr()
+    assert main(["gcvt", "--domain", "torus:5,1", "--max-iter", "3", "--resume", *base]) == 2
+    assert "torus(2,0.5)" in capsys.readouterr().err
     for bad in ("torus:1,2", "torus:a,b", "torus:1", "disk:1"):
         assert main(["gcvt", "--domain", bad, "--K", "3", "--quiet"]) == 2
         err = capsys.readouterr().err

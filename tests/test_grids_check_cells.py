@@ -70,7 +70,8 @@ def test_uxarray_exports_pass(files, tmp_path, fmt):
     assert rep["mesh"]["kind"] == "global sphere"
 
 
-def _latlon_scrip(path, d, *, clockwise=False, area_scale=1.0):
+def _latlon_scrip(path, d, *, clockwise=False, area_scale=1.0, dtype="f8", units="degrees",
+                  rank=2, dims=None, jitter=0.0):
     """A regular d-degree latitude-longitude SCRIP grid as CDO writes one (grid_rank 2, each
     cell's corners counter-clockwise from its south-west corner, areas of latitude bands)."""
     lon, lat = np.arange(0, 360, d), np.arange(-90, 90, d)
@@ -82,18 +83,22 @@ def _latlon_scrip(path, d, *, clockwise=False, area_scale=1.0):
     if clockwise:
         clon, clat = clon[:, ::-1], clat[:, ::-1]
     area = np.radians(d) * (np.sin(np.radians(la1)) - np.sin(np.radians(la0))) * area_scale
+    if jitter:   # each cell's copy of a shared corner computed apart (a global grid unjoined)
+        clon = clon + jitter * np.random.default_rng(0).standard_normal(clon.shape)
+    f = np.radians if units == "radians" else (lambda a: a)
     with netCDF4.Dataset(path, "w") as ds:
         ds.createDimension("grid_size", len(lo0))
         ds.createDimension("grid_corners", 4)
-        ds.createDimension("grid_rank", 2)
-        ds.createVariable("grid_dims", "i4", ("grid_rank",))[:] = [len(lon), len(lat)]
-        for name, val, dims in (("grid_center_lat", la0 + d / 2, ("grid_size",)),
-                                ("grid_center_lon", lo0 + d / 2, ("grid_size",)),
-                                ("grid_corner_lat", clat, ("grid_size", "grid_corners")),
-                                ("grid_corner_lon", clon, ("grid_size", "grid_corners"))):
-            v = ds.createVariable(name, "f8", dims)
-            v[:] = val
-            v.units = "degrees"
+        ds.createDimension("grid_rank", rank)
+        ds.createVariable("grid_dims", "i4", ("grid_rank",))[:] = (
+            dims if dims is not None else [len(lon), len(lat)])
+        for name, val, dims_ in (("grid_center_lat", la0 + d / 2, ("grid_size",)),
+                                 ("grid_center_lon", lo0 + d / 2, ("grid_size",)),
+                                 ("grid_corner_lat", clat, ("grid_size", "grid_corners")),
+                                 ("grid_corner_lon", clon, ("grid_size", "grid_corners"))):
+            v = ds.createVariable(name, dtype, dims_)
+            v[:] = f(val)
+            v.units = units
         ds.createVariable("grid_imask", "i4", ("grid_size",))[:] = 1
         v = ds.createVariable("grid_area", "f8", ("grid_size",))
         v[:] = area
@@ -121,6 +126,36 @@ def test_latlon_scrip_clockwise_and_wrong_areas_are_errors(tmp_path):
     rep = check_grid_file(_latlon_scrip(tmp_path / "x2.nc", 10.0, area_scale=2.0))
     assert _errors(rep) == {"stored_areas"}
     assert rep["checks"]["stored_areas"]["value"] == pytest.approx(1.0, rel=0.05)
+
+
+def test_conventions_other_tools_write(tmp_path):
+    """From a cold review: float32 radians reach a float32 pi/2 just above 90 degrees at the
+    poles (clamped); TempestRemap's older SCRIP has grid_rank 1 with grid_dims [1] (a
+    warning); a global grid whose cells keep their own copies of shared corners is named."""
+    rep = check_grid_file(_latlon_scrip(tmp_path / "f4.nc", 3.0, dtype="f4", units="radians"))
+    assert rep["ok"], rep["errors"]
+    assert rep["mesh"]["kind"] == "global sphere" and rep["precision"] == "float32"
+    rep = check_grid_file(_latlon_scrip(tmp_path / "tr.nc", 10.0, rank=1, dims=[1]))
+    assert rep["ok"] and "grid_dims" in rep["warnings"]
+    rep = check_grid_file(_latlon_scrip(tmp_path / "j.nc", 10.0, jitter=1e-9))
+    assert rep["mesh"]["kind"].startswith("sphere with boundaries")
+    assert "boundary_on_a_closed_sphere" in rep["warnings"]
+
+
+def test_ugrid_data_variables_are_not_cell_areas(files, tmp_path):
+    import shutil
+
+    m, paths = files
+    p = tmp_path / "data.nc"
+    shutil.copy(paths["ugrid"], p)
+    with netCDF4.Dataset(p, "a") as ds:
+        v = ds.createVariable("sea_ice_area", "f8", ("n_face",))
+        v.mesh, v.location, v.units = "mesh", "face", "1"
+        v.standard_name = "sea_ice_area_fraction"
+        v[:] = np.random.default_rng(0).uniform(0, 1, m.n_cells)
+    rep = check_grid_file(p)
+    assert rep["ok"], rep["errors"]
+    assert rep["checks"]["stored_areas"]["value"] < 1e-9   # mesh_face_area (cell_area) it is
 
 
 def _cells(files):

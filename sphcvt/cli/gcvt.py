@@ -43,7 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         status=True)
     p.add_argument("--domain", required=True,
                    help="disk | lshape | hole | square | cylinder | torus[:R,r] | paraboloid | "
-                   "developable | mesh:FILE (.npz with points, triangles; or a meshio file)")
+                   "developable | mesh:FILE (.npz with points, triangles; or a meshio file); "
+                   "on the surfaces --dx is a spacing of their parameters (the torus: "
+                   "[-pi, pi]^2)")
     p.add_argument("--metric", default=None,
                    help="euclid | chebyshev | manhattan | minkowski:S | riemann:MODULE:FUNC "
                    "(FUNC(points (m, 2)) -> (m, 2, 2) metric tensors; MODULE a module name or "
@@ -56,7 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--density", default="const",
                    help="const | gauss | gauss:X0,Y0[,SIGMA] (Gaussian, covariance SIGMA² I, "
                    "default centre 0,0 and SIGMA 1) | a sphcvt built-in (exp6z2, exp3pole)")
-    p.add_argument("--dx", type=float, default=0.02, help="target mesh edge length")
+    p.add_argument("--dx", type=float, default=0.02,
+                   help="target mesh edge length (on the parametric surfaces: in their "
+                   "parameters)")
     p.add_argument("--centroid", default="auto", choices=("auto", "mean", "geodesic"),
                    help="centroid step: mean (Algorithm 2), geodesic descent (Algorithm 3); "
                    "auto = mean for the Euclidean metric on a planar domain")
@@ -279,8 +283,9 @@ def run(args: argparse.Namespace) -> int:
         areas = {"disk": math.pi, "lshape": 3.0, "hole": 2.66, "square": 1.0,
                  "cylinder": 4 * math.pi, "torus": 4 * math.pi ** 2, "paraboloid": 4.0,
                  "developable": 2.0}
-        area = 4 * math.pi ** 2 * params["R"] * params["r"] if params else areas[name]
-        budget = check_budget(estimate(estimate_nodes(area, args.dx),
+        # a surface's mesh lives on its parameter domain (the torus: [-pi, pi]^2 whatever
+        # R and r), so --dx is a parameter spacing there
+        budget = check_budget(estimate(estimate_nodes(areas[name], args.dx),
                                        flag=f"--dx {args.dx:g}", max_iter=args.max_iter,
                                        geodesic=geodesic), cmd="gcvt", force=args.force)
     domain = _domain(args.domain, args.dx)

@@ -87,7 +87,9 @@ def torus(*, R: float = 1.0, r: float = 0.5) -> ParametricSurface:
         rho = r * np.cos(p[:, 0]) + R
         return np.stack([rho * np.cos(p[:, 1]), rho * np.sin(p[:, 1]), r * np.sin(p[:, 0])], 1)
 
-    return ParametricSurface("torus", (-np.pi, np.pi, -np.pi, np.pi), (True, True), metric, embed)
+    # the name carries other radii (a checkpoint's signature refuses a resume on another torus)
+    name = "torus" if (R, r) == (1.0, 0.5) else f"torus({R:g},{r:g})"
+    return ParametricSurface(name, (-np.pi, np.pi, -np.pi, np.pi), (True, True), metric, embed)
 
 
 def hyperbolic_paraboloid(*, bounds=(-1.0, 1.0, -1.0, 1.0)) -> ParametricSurface:

@@ -48,9 +48,8 @@ __all__ = ["CellPolygons", "read_cell_polygons", "grid_file_format", "MERGE_RADI
 #: a node index in the file that is neither a node nor the fill value (kept for the check)
 BAD_INDEX = -2
 
-#: SCRIP corners closer than this many units of their precision (on the unit sphere) are one
-#: node
-MERGE_RADIUS = 16.0
+#: SCRIP corners closer than this many roundings of their stored angles are one node
+MERGE_RADIUS = 4.0
 
 
 @dataclass
@@ -86,6 +85,11 @@ class CellPolygons:
         ``"float32"`` when the node coordinates are stored in single precision.
     n_grid_cells : int
         SCRIP's ``grid_dims`` product (``-1`` when absent).
+    grid_rank : int
+        SCRIP's ``grid_rank`` dimension (``-1`` when absent).
+    rounding : float
+        The rounding of the stored node coordinates (radians on the unit sphere, the file's
+        unit on a plane): the scale of the tolerances.
     """
 
     format: str
@@ -101,6 +105,8 @@ class CellPolygons:
     notes: list = field(default_factory=list)
     precision: str = "float64"
     n_grid_cells: int = -1
+    grid_rank: int = -1
+    rounding: float = 0.0
 
 
 # ======================================================================================= helpers
@@ -144,9 +150,22 @@ def _angle_factor(var, name: str, notes: list, path: str) -> float:
                      "radians")
 
 
+def _eps(a) -> float:
+    a = np.asarray(a)
+    return float(np.finfo(a.dtype).eps) if a.dtype.kind == "f" else float(np.finfo(float).eps)
+
+
 def _lonlat_xyz(lon: np.ndarray, lat: np.ndarray, f_lon: float, f_lat: float) -> np.ndarray:
-    """Unit vectors of longitudes/latitudes stored in units of ``f`` radians (NaN kept)."""
-    return lonlat_to_xyz(np.degrees(lon * f_lon), np.degrees(lat * f_lat))
+    """Unit vectors of longitudes/latitudes stored in units of ``f`` radians; NaN rows where a
+    coordinate is not finite or the latitude lies beyond +-90 degrees by more than the
+    rounding of its stored type (a float32 pi/2 is 1.5707964, above pi/2: clamped)."""
+    la = np.asarray(lat, dtype=float) * f_lat
+    slack = 8.0 * _eps(lat) * (np.pi / 2)
+    beyond = np.abs(la) > np.pi / 2 + slack
+    xyz = lonlat_to_xyz(np.degrees(np.asarray(lon, dtype=float) * f_lon),
+                        np.degrees(np.clip(la, -np.pi / 2, np.pi / 2)))
+    xyz[beyond] = np.nan
+    return xyz
 
 
 def _indices(raw: np.ndarray, *, start: int, fill, n: int) -> np.ndarray:
@@ -155,8 +174,8 @@ def _indices(raw: np.ndarray, *, start: int, fill, n: int) -> np.ndarray:
     index in ``[0, n)``."""
     raw = np.asarray(raw)
     if raw.dtype.kind == "f":
-        ok = np.isfinite(raw) & (raw == np.round(raw))
-        vals = np.where(ok, raw, -(2 ** 62)).astype(np.int64)
+        ok = np.isfinite(raw) & (raw == np.round(raw)) & (np.abs(raw) < 2.0 ** 62)
+        vals = np.where(ok, raw, 2 ** 62).astype(np.int64)     # a non-integer: no index
         is_fill = ~np.isfinite(raw)
     else:
         vals = raw.astype(np.int64)
@@ -291,18 +310,25 @@ def _split_names(value, what: str, path: str, ds) -> list[str]:
 def _lonlat_pair(ds, names: list[str], path: str, what: str):
     """(lon name, lat name) of a coordinate pair, or None when it is planar x/y."""
     lon = lat = None
+    angular = []
     for n in names:
         v = ds.variables[n]
         sn = _text(_attr(v, "standard_name")).lower()
         units = _text(_attr(v, "units")).lower()
-        if sn == "longitude" or units in ("degrees_east", "degree_east", "degrees_e") \
+        if sn in ("longitude", "grid_longitude") or units in ("degrees_east", "degree_east",
+                                                               "degrees_e") \
                 or (not sn and n.lower().split("_")[-1].startswith("lon")):
             lon = n
-        elif sn == "latitude" or units in ("degrees_north", "degree_north", "degrees_n") \
+        elif sn in ("latitude", "grid_latitude") or units in ("degrees_north", "degree_north",
+                                                               "degrees_n") \
                 or (not sn and n.lower().split("_")[-1].startswith("lat")):
             lat = n
+        if units.startswith(("degree", "radian")) or units in ("deg", "rad"):
+            angular.append(n)
     if lon and lat:
         return lon, lat
+    if len(angular) >= 2 and len(names) >= 2:   # angles without names: UGRID's x, y order
+        return angular[0], angular[1]
     if len(names) >= 2:
         return None
     raise InputError(f"{path!r}: the mesh topology's {what} {names} are not a coordinate pair")
@@ -350,12 +376,15 @@ def _read_ugrid(ds, path: str) -> CellPolygons:
             raise InputError(f"{path!r}: {pair[0]} and {pair[1]} have different lengths")
         nodes = _lonlat_xyz(lon, lat, f_lon, f_lat)
         precision = _precision(lon, lat)
-        bad_lat = np.abs(lat * f_lat) > np.pi / 2 * (1 + 1e-12)
-        nodes[bad_lat] = np.nan
+        fin = np.abs(lon[np.isfinite(lon)]) if len(lon) else np.zeros(1)
+        rounding = _eps(lon) * float(max(fin.max(initial=0.0), 1.0)) * f_lon
     else:
         x, y = (_read(ds, path, n, ndim=1) for n in node_names[:2])
         nodes = np.stack([x, y, np.zeros_like(x, dtype=float)], axis=1).astype(float)
         precision = _precision(x, y)
+        fin = np.abs(np.concatenate([x, y]).astype(float))
+        fin = fin[np.isfinite(fin)]
+        rounding = _eps(x) * float(max(fin.max(initial=0.0), 1e-300))
     n_node = len(nodes)
     face_dim = _text(_attr(topo, "face_dimension")) or None
     faces = _ugrid_connectivity(ds, path, topo, "face_node_connectivity", face_dim, n_node,
@@ -409,7 +438,7 @@ def _read_ugrid(ds, path: str) -> CellPolygons:
             break
     return CellPolygons("UGRID", nodes, faces, on_sphere=on_sphere, radius=radius,
                         centers=centers, area=area, area_units=units, connectivity=conn,
-                        notes=notes, precision=precision)
+                        notes=notes, precision=precision, rounding=rounding)
 
 
 def _area_units(units: str, on_sphere: bool) -> str | None:
@@ -427,19 +456,30 @@ def _area_units(units: str, on_sphere: bool) -> str | None:
 
 
 def _ugrid_area(ds, path, tname, topo, n_face, on_sphere):
+    """The cell areas of the faces: a face variable of this mesh with ``standard_name =
+    cell_area``, or the one a face variable's ``cell_measures = "area: NAME"`` names (other
+    variables whose names merely end in "area" are data, e.g. a sea-ice area fraction)."""
     face_dim = _text(_attr(topo, "face_dimension"))
+    names = []
     for name, var in ds.variables.items():
-        if _text(_attr(var, "mesh")) != tname or _text(_attr(var, "location")) != "face":
+        measures = _text(_attr(var, "cell_measures"))
+        if "area:" in measures:
+            names.append(measures.split("area:", 1)[1].split()[0] if
+                         measures.split("area:", 1)[1].split() else "")
+    for name, var in ds.variables.items():
+        if _text(_attr(var, "standard_name")) == "cell_area":
+            names.append(name)
+    for name in dict.fromkeys(n for n in names if n in ds.variables):
+        var = ds.variables[name]
+        if _text(_attr(var, "mesh")) not in ("", tname) or var.ndim != 1 or (
+                face_dim and var.dimensions[0] != face_dim):
             continue
-        if _text(_attr(var, "standard_name")) == "cell_area" or name.lower().endswith("area"):
-            if var.ndim != 1 or (face_dim and var.dimensions[0] != face_dim):
-                continue
-            units = _area_units(_text(_attr(var, "units")), on_sphere)
-            if units is None:
-                return None, "sr"
-            a = _read(ds, path, name, ndim=1).astype(float)
-            if len(a) == n_face:
-                return a, units
+        units = _area_units(_text(_attr(var, "units")), on_sphere)
+        if units is None:
+            continue
+        a = _read(ds, path, name, ndim=1).astype(float)
+        if len(a) == n_face:
+            return a, units
     return None, "sr"
 
 
@@ -464,6 +504,13 @@ def _merge_nodes(xyz: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray
         first = np.full(label.max() + 1, -1, dtype=np.int64)
         order = np.arange(len(uniq))[::-1]
         first[label[order]] = order
+        # a chain of close corners is no node: points farther than twice the radius from
+        # their cluster's first point keep their own node
+        far = np.linalg.norm(uniq - uniq[first[label]], axis=1) > 2 * radius
+        if far.any():
+            label = label.copy()
+            label[far] = label.max() + 1 + np.arange(int(far.sum()))
+            first = np.concatenate([first, np.flatnonzero(far)])
         nodes = uniq[np.sort(first)]
         renum = np.empty(len(first), dtype=np.int64)
         renum[np.argsort(first)] = np.arange(len(first))
@@ -504,16 +551,26 @@ def _read_scrip(ds, path: str) -> CellPolygons:
     f_lat = _angle_factor(ds.variables["grid_corner_lat"], "grid_corner_lat", notes, path)
     f_lon = _angle_factor(ds.variables["grid_corner_lon"], "grid_corner_lon", notes, path)
     precision = _precision(clat, clon)
-    lat_r = clat.astype(float).ravel() * f_lat
-    xyz = _lonlat_xyz(clon.astype(float).ravel(), clat.astype(float).ravel(), f_lon, f_lat)
-    missing = ~np.all(np.isfinite(xyz), axis=1)        # NaN corners: padding (uxarray's)
+    lat_raw, lon_raw = clat.ravel(), clon.ravel()
+    # padding: non-finite corners (uxarray's NaN) or the variables' declared fill values
+    missing = ~(np.isfinite(lat_raw) & np.isfinite(lon_raw))
+    for name, raw in (("grid_corner_lat", lat_raw), ("grid_corner_lon", lon_raw)):
+        var = ds.variables[name]
+        for key in ("_FillValue", "missing_value"):
+            fill = _attr(var, key)
+            if fill is not None:
+                try:
+                    missing |= raw == np.asarray(fill).astype(raw.dtype).ravel()[0]
+                except (TypeError, ValueError, OverflowError, IndexError):
+                    pass
     if missing.any():
-        notes.append(f"{int(missing.sum())} non-finite corners read as padding")
-    beyond = ~missing & (np.abs(lat_r) > np.pi / 2 * (1 + 1e-12))
-    xyz[beyond] = np.nan
-    eps = float(np.finfo(np.float32 if precision == "float32" else np.float64).eps)
-    # the rounding of a stored angle (up to 2 pi) on the unit sphere, times the merge factor
-    nodes, inverse = _merge_nodes(xyz, max(MERGE_RADIUS * eps * 2 * np.pi, 1e-12))
+        notes.append(f"{int(missing.sum())} non-finite or fill-value corners read as padding")
+    xyz = _lonlat_xyz(np.where(missing, 0, lon_raw), np.where(missing, 0, lat_raw), f_lon,
+                      f_lat)
+    finite_lon = np.abs(lon_raw[~missing]) if (~missing).any() else np.zeros(1)
+    rounding = _eps(clon) * float(max(finite_lon.max(initial=0.0), 1.0)) * f_lon
+    # a stored angle's rounding (at the largest longitude) times the merge factor
+    nodes, inverse = _merge_nodes(xyz, max(MERGE_RADIUS * rounding, 1e-14))
     inverse[missing] = -1
     grid = inverse.reshape(clat.shape)
     inner = missing.reshape(clat.shape) & (np.cumsum(~missing.reshape(clat.shape)[:, ::-1],
@@ -556,8 +613,12 @@ def _read_scrip(ds, path: str) -> CellPolygons:
     if "grid_dims" in ds.variables:
         d = _read(ds, path, "grid_dims").ravel()
         dims = int(np.prod(d.astype(np.int64))) if len(d) else -1
+    rank = -1
+    if "grid_rank" in ds.dimensions:
+        rank = len(ds.dimensions["grid_rank"])
     return CellPolygons("SCRIP", nodes, faces, centers=centers, area=area, area_units=units,
-                        mask=mask, notes=notes, precision=precision, n_grid_cells=dims)
+                        mask=mask, notes=notes, precision=precision, n_grid_cells=dims,
+                        grid_rank=rank, rounding=rounding)
 
 
 # ========================================================================================== ESMF
@@ -569,14 +630,16 @@ def _read_esmf(ds, path: str) -> CellPolygons:
         raise InputError(f"{path!r}: nodeCoords has {nc.shape[1]} coordinates per node; "
                          "only coordDim = 2 (longitude, latitude or x, y) is read")
     units = _text(_attr(var, "units")).lower()
-    on_sphere = not units or units.startswith(("degree", "radian"))
+    on_sphere = not units or units.startswith(("degree", "radian")) or units in ("deg", "rad")
     precision = _precision(nc)
+    fin = np.abs(nc[np.isfinite(nc)]).astype(float) if nc.size else np.zeros(1)
     if on_sphere:
         f = _angle_factor(var, "nodeCoords", notes, path)
-        nodes = _lonlat_xyz(nc[:, 0].astype(float), nc[:, 1].astype(float), f, f)
-        nodes[np.abs(nc[:, 1] * f) > np.pi / 2 * (1 + 1e-12)] = np.nan
+        nodes = _lonlat_xyz(nc[:, 0], nc[:, 1], f, f)
+        rounding = _eps(nc) * float(max(fin.max(initial=0.0), 1.0)) * f
     else:
         nodes = np.stack([nc[:, 0], nc[:, 1], np.zeros(len(nc))], axis=1).astype(float)
+        rounding = _eps(nc) * float(max(fin.max(initial=0.0), 1e-300))
     conn = ds.variables["elementConn"]
     raw = _read(ds, path, "elementConn")
     if raw.ndim == 1:
@@ -600,7 +663,10 @@ def _read_esmf(ds, path: str) -> CellPolygons:
     centers = area = mask = None
     if "centerCoords" in ds.variables:
         cc = _read(ds, path, "centerCoords", ndim=2)
-        if len(cc) == len(faces):
+        if len(cc) != len(faces) or cc.shape[1] != 2:
+            raise InputError(f"{path!r}: centerCoords has shape {cc.shape} for {len(faces)} "
+                             "elements")
+        if True:
             if on_sphere:
                 f = _angle_factor(ds.variables["centerCoords"], "centerCoords", notes, path)
                 centers = _lonlat_xyz(cc[:, 0].astype(float), cc[:, 1].astype(float), f, f)
@@ -615,7 +681,14 @@ def _read_esmf(ds, path: str) -> CellPolygons:
             notes.append("elementArea has an unknown unit: not checked")
         else:
             area = _read(ds, path, "elementArea", ndim=1).astype(float)
+            if len(area) != len(faces):
+                raise InputError(f"{path!r}: elementArea has {len(area)} values for "
+                                 f"{len(faces)} elements")
     if "elementMask" in ds.variables:
         mask = _read(ds, path, "elementMask", ndim=1)
+        if len(mask) != len(faces):
+            raise InputError(f"{path!r}: elementMask has {len(mask)} values for "
+                             f"{len(faces)} elements")
     return CellPolygons("ESMF", nodes, faces, on_sphere=on_sphere, centers=centers, area=area,
-                        area_units=area_units, mask=mask, notes=notes, precision=precision)
+                        area_units=area_units, mask=mask, notes=notes, precision=precision,
+                        rounding=rounding)

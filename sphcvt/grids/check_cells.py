@@ -39,7 +39,11 @@ __all__ = ["check_cell_polygons", "check_grid_file", "cell_areas"]
 
 #: stored-area tolerance by precision class (relative); beyond AREA_ERROR it is an error
 AREA_TOLERANCES = {"float64": 1e-6, "float32": 1e-3}
-AREA_ERROR = 0.01
+#: stored areas this far off are an error (a wrong unit or the wrong cells), not cells whose
+#: edges are not great circles (a 20-degree latitude-longitude cell's band area: 1.9 %)
+AREA_ERROR = 0.1
+#: stored areas given in m² without a radius fit one; outside this range (m) it is no planet
+PLAUSIBLE_RADIUS = (1e5, 1e9)
 
 
 def _sides(faces: np.ndarray):
@@ -229,6 +233,13 @@ def _check(cp: CellPolygons, rtol) -> dict:
           _count_detail(repeated, "cells that visit a node twice"))
     good = ~few & ~repeated & ~bad
     area = cell_areas(cpF)
+    if rtol is None and cp.rounding > 0:
+        # areas from coordinates rounded to cp.rounding are that uncertain relative to the
+        # cell's size (small float32 cells: a few 1e-3)
+        pos = np.abs(area[good & np.isfinite(area)])
+        size = float(np.sqrt(np.median(pos))) if len(pos) else 0.0
+        if size > 0:
+            tol = max(tol, 4.0 * cp.rounding / size)
     neg = good & (area < 0)
     zero = good & (area == 0)
     detail = ""
@@ -268,20 +279,30 @@ def _check(cp: CellPolygons, rtol) -> dict:
         R.metric("total_area", rel, 1e-6,
                  f"cells cover {total / np.pi:.9g} pi sr of the sphere's 4 pi (overlaps or "
                  "gaps)" if rel > 1e-6 else "")
+    if cp.on_sphere and not closed and boundary and m:
+        total = float(np.nansum(np.where(good, area, 0.0)))
+        whole = abs(total / (4 * np.pi) - 1.0) < 0.02
+        R.add("boundary_on_a_closed_sphere", not whole, "warning",
+              f"the cells cover (nearly) the whole sphere ({total / np.pi:.6g} pi sr) but "
+              f"{boundary} "
+              "edges belong to one cell only: corners that should be one node differ, or "
+              "cells do not meet edge to edge" if whole else "")
     unused = int(np.sum(~used))
     R.add("nodes_used", unused == 0, "warning",
           f"{unused} nodes belong to no cell" if unused else "")
-    if cp.format != "SCRIP" and finite.any():   # SCRIP's nodes are merged by position already
+    if finite.any():
         from scipy.spatial import cKDTree
 
         P = cp.nodes[used & finite]
-        scale = 1.0 if cp.on_sphere else max(float(np.ptp(P[:, :2])), 1e-300) if len(P) else 1
-        eps = float(np.finfo(np.float32 if cp.precision == "float32" else np.float64).eps)
-        pairs = cKDTree(P).query_pairs(16 * eps * 2 * np.pi * scale, output_type="ndarray") \
+        # SCRIP's corners were merged within 4 roundings: nodes within 8 are suspect there
+        # (and explicit nodes within 4); more would flag small float32 cells themselves
+        radius = max((8.0 if cp.format == "SCRIP" else 4.0) * cp.rounding, 1e-300)
+        pairs = cKDTree(P).query_pairs(radius, output_type="ndarray") \
             if len(P) > 1 else np.empty((0, 2))
         R.add("nodes_distinct", len(pairs) == 0, "warning",
-              f"{len(pairs)} pairs of distinct nodes at the same position (cells that do not "
-              "share them are not joined)" if len(pairs) else "")
+              f"{len(pairs)} pairs of distinct nodes within {radius:.3g} of each other "
+              f"({'radians' if cp.on_sphere else 'length units'}; cells that do not share "
+              "them are not joined)" if len(pairs) else "")
 
     # -------------------------------------------------------------------------- stored values
     if cp.area is not None and len(cp.area) == m:
@@ -292,27 +313,43 @@ def _check(cp: CellPolygons, rtol) -> dict:
             if cp.radius:
                 scale = cp.radius ** 2 / unit
             else:   # no radius stated: the one that fits the areas best, reported
-                ok = good & np.isfinite(stored) & (area > 0)
-                scale = float(np.sum(stored[ok]) / np.sum(area[ok])) if ok.any() else 1.0
-                fitted = float(np.sqrt(scale * unit))
+                ok = good & np.isfinite(stored) & (area > 0) & (stored > 0)
+                scale = float(np.sum(stored[ok]) / np.sum(area[ok])) if ok.any() else 0.0
+                fitted = float(np.sqrt(scale * unit)) if scale > 0 else 0.0
+                scale = scale if scale > 0 else 1.0
             stored = stored / scale
         ok = good & np.isfinite(area) & (area > 0)
+        broken = ok & ~(np.isfinite(stored) & (stored > 0))
         r = np.abs(stored[ok] - area[ok]) / area[ok]
-        worst = float(np.nanmax(r, initial=0.0)) if len(r) else 0.0
-        sev = "error" if worst > AREA_ERROR else "warning"
-        R.add("stored_areas", bool(worst <= tol), sev,
-              (f"stored areas differ from the polygons' by up to {worst:.3g} (median "
-               f"{float(np.median(r)):.3g})" + ("" if sev == "error" else
-                                               "; cells whose edges are not great circles "
-                                               "differ by this much")) if worst > tol else "",
+        r = np.where(np.isfinite(r), r, np.inf)
+        worst = float(r.max(initial=0.0))
+        sev = "error" if worst > max(AREA_ERROR, 4 * tol) or broken.any() else "warning"
+        detail = ""
+        if broken.any():
+            detail = f"{int(broken.sum())} stored areas are zero, negative or not finite; "
+        if worst > tol:
+            detail += (f"stored areas differ from the polygons' by up to {worst:.3g} (median "
+                       f"{float(np.median(r)):.3g}); cells whose edges are not great circles "
+                       "(e.g. latitude circles) differ by a little, a wrong unit by a factor")
+        R.add("stored_areas", bool(worst <= tol and not broken.any()), sev, detail,
               worst, tol)
         if fitted is not None:
             R.checks["stored_areas"]["fitted_radius_m"] = fitted
+            lo, hi = PLAUSIBLE_RADIUS
+            R.add("stored_area_radius", lo <= fitted <= hi, "warning",
+                  "" if lo <= fitted <= hi else
+                  f"the stored areas in {cp.area_units} fit a sphere of radius {fitted:.4g} m "
+                  "(the file states none): a wrong unit?", fitted)
     if cp.centers is not None and len(cp.centers) == m:
         c = np.asarray(cp.centers, dtype=float)
         okc = good & np.all(np.isfinite(c), axis=1)
         w = _winding(cpF, np.where(okc[:, None], c, 0.0))
         outside = okc & (w != 1)
+        if outside.any():   # a centre on one of its corners (a pole row's) is inside
+            Fo = np.where(F[outside] >= 0, F[outside], 0)
+            d = np.linalg.norm(cp.nodes[Fo] - c[outside][:, None, :], axis=2)
+            at = np.any((F[outside] >= 0) & (d <= max(16 * cp.rounding, 1e-12)), axis=1)
+            outside[np.flatnonzero(outside)[at]] = False
         R.add("centers_inside_cells", not outside.any(), "warning",
               _count_detail(outside, "cell centres outside their cells"))
     if cp.mask is not None:
@@ -321,7 +358,9 @@ def _check(cp: CellPolygons, rtol) -> dict:
         R.add("mask_values", not badm.any(), "error",
               f"{int(badm.sum())} mask values other than 0 and 1" if badm.any() else "")
     if cp.n_grid_cells >= 0:
-        R.add("grid_dims", cp.n_grid_cells == m, "error",
+        # an unstructured grid (grid_rank 1) is read whatever its grid_dims say (TempestRemap
+        # has written [1]); a structured one must multiply out
+        R.add("grid_dims", cp.n_grid_cells == m, "warning" if cp.grid_rank == 1 else "error",
               f"grid_dims multiply to {cp.n_grid_cells}, the file has {m} cells"
               if cp.n_grid_cells != m else "")
     _connectivity(R, cp, F, face, a, b, key, n_node)
@@ -379,7 +418,8 @@ def _connectivity(R, cp, F, face, a, b, key, n_node) -> None:
             np.full(len(key), -1, dtype=np.int64)
         if "face_edge" in conn:
             fe = conn["face_edge"]
-            mine = np.sort(np.where(fe >= 0, fe, -1), axis=1)
+            mine = np.sort(np.where(fe == BAD_INDEX, BAD_INDEX, np.where(fe >= 0, fe, -1)),
+                           axis=1)
             start = np.searchsorted(face, np.arange(m))
             rank = np.arange(len(face)) - start[face]
             if fe.shape[1] >= F.shape[1] and len(fe) == m:
@@ -403,8 +443,8 @@ def _connectivity(R, cp, F, face, a, b, key, n_node) -> None:
             first[1:] = ee[1:] != ee[:-1]
             want[ee[first], 0] = ff[first]
             want[ee[~first], 1] = ff[~first]
-            bad = np.any(np.sort(want, axis=1) != np.sort(np.where(ef >= 0, ef, -1), axis=1),
-                         axis=1)
+            bad = np.any(np.sort(want, axis=1) != np.sort(np.where(ef >= 0, ef, np.where(
+                ef == BAD_INDEX, BAD_INDEX, -1)), axis=1), axis=1)
             R.add("edge_face_connectivity", not bad.any(), "error",
                   f"{int(bad.sum())} edges whose listed cells are not the cells on them"
                   if bad.any() else "")
@@ -428,7 +468,8 @@ def _connectivity(R, cp, F, face, a, b, key, n_node) -> None:
         want = np.full((m, width), -1, dtype=np.int64)
         want[face, rank] = nb
         have = np.full((m, width), -1, dtype=np.int64)
-        have[:, :ffc.shape[1]] = np.where(ffc >= 0, ffc, -1)
+        have[:, :ffc.shape[1]] = np.where(ffc >= 0, ffc, np.where(ffc == BAD_INDEX, BAD_INDEX,
+                                                                  -1))
         bad = np.any(np.sort(want, axis=1) != np.sort(have, axis=1), axis=1) \
             if len(ffc) == m else np.ones(m, dtype=bool)
         R.add("face_face_connectivity", not bad.any(), "error",

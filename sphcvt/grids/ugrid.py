@@ -115,6 +115,7 @@ def write_ugrid(mesh, path: str | os.PathLike, *, check: bool = True,
             area = ds.createVariable("mesh_face_area", "f8", ("n_face",))
             area[:] = f["areaCell"]
             area.units = "m2"
+            area.standard_name = "cell_area"
             area.long_name = "spherical area of each cell"
             area.mesh = "mesh"
             area.location = "face"
