@@ -83,6 +83,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-evals", type=int, default=4000, metavar="K",
                    help="cap on Voronoi evaluations")
     p.add_argument("--seed", type=int, default=0, help="random seed (>= 0)")
+    p.add_argument("--no-relax", dest="relax", action="store_false",
+                   help="keep the optimizer's generators as they are (default: relax the "
+                   "spots it left with obtuse triangles or nearly degenerate Voronoi vertices "
+                   "by local Lloyd iterations)")
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
                    help="iterations between checkpoints")
@@ -368,7 +372,8 @@ def run(args: argparse.Namespace) -> int:
                                  stop=stop, rng=args.seed, progress=bar,
                                  checkpoint=args.checkpoint, resume=args.resume,
                                  checkpoint_every=args.checkpoint_every,
-                                 checkpoint_seconds=args.checkpoint_seconds, surface=surface)
+                                 checkpoint_seconds=args.checkpoint_seconds, surface=surface,
+                                 relax=args.relax)
             dask_info = dask_report(surface)
     finally:
         bar.close()

@@ -195,7 +195,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   stop: StopRule | None = None, rng=0, progress=None,
                   checkpoint: str | os.PathLike | None = None, resume: bool = False,
                   checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0,
-                  surface=None) -> Grid:
+                  surface=None, relax: bool = True) -> Grid:
     """Generate an SCVT grid for a target cell width.
 
     Parameters
@@ -236,6 +236,11 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         The sphere of ``radius`` the optimizer works on (e.g. a
         :class:`sphcvt.distributed.DistributedSphere`, to generate on a Dask cluster);
         default ``Sphere(radius)``.
+    relax : bool, optional
+        Afterwards, relax the spots the optimizer left with obtuse Delaunay triangles or
+        nearly degenerate Voronoi vertices by local Lloyd iterations
+        (:func:`sphcvt.grids.relax.relax_spots`; reported under ``relax``); a mesh
+        without such spots is left as it is.
 
     Returns
     -------
@@ -323,6 +328,18 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
+    r_max, r_rms, energy = float(result.r_max), float(result.r_rms), float(result.energy)
+    relaxed = None
+    if relax:
+        from .relax import relax_spots
+        from ..surfaces import Sphere
+
+        points, ev, relaxed = relax_spots(result.points, density, surface=Sphere(radius),
+                                          tol=stop.tol, diagram=diagram)
+        if relaxed["kept"]:
+            diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
+            r_max, r_rms, energy = float(ev.r_max), float(ev.r_rms), float(ev.energy)
+        relaxed = {k: (round(v, 3) if k == "seconds" else v) for k, v in relaxed.items()}
     report = {
         "width": width.describe(),
         "radius_m": radius,
@@ -334,11 +351,13 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "evaluations": int(result.evaluations),
         "converged": bool(result.converged),
         "message": result.message,
-        "r_max": float(result.r_max),
-        "r_rms": float(result.r_rms),
-        "energy": float(result.energy),
+        "r_max": r_max,
+        "r_rms": r_rms,
+        "energy": energy,
         "optimizer_seconds": float(result.seconds),
         "seconds": time.perf_counter() - t0,
     }
+    if relaxed is not None:
+        report["relax"] = relaxed
     return Grid(points=diagram.points, radius=radius, width=width, diagram=diagram,
                 report=report)

@@ -23,7 +23,7 @@ import os
 
 import numpy as np
 
-from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area
+from ..sphere.voronoi import SphereVoronoi, spherical_triangle_area, triangle_angles
 from .._io import atomic_write_json
 
 __all__ = ["quality_fields", "triangle_angles", "quality_report", "write_quality_json",
@@ -64,18 +64,6 @@ def _stats(x: np.ndarray) -> dict:
     q01, q05, q50 = np.quantile(x, [0.01, 0.05, 0.5])
     return {"min": float(x.min()), "q01": float(q01), "q05": float(q05), "median": float(q50),
             "mean": float(x.mean()), "max": float(x.max())}
-
-
-def triangle_angles(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Spherical angles ``(m, 3)`` (radians) at corners a, b, c of triangles of unit vectors."""
-
-    def angle(p, q, r):
-        tq = q - np.einsum("ij,ij->i", p, q)[:, None] * p
-        tr = r - np.einsum("ij,ij->i", p, r)[:, None] * p
-        cr = np.cross(tq, tr)
-        return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", tq, tr))
-
-    return np.stack([angle(a, b, c), angle(b, c, a), angle(c, a, b)], axis=1)
 
 
 def cell_quality(n_edges_on_cell, edges_on_cell, dv, dc) -> tuple[np.ndarray, np.ndarray]:

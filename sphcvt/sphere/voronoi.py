@@ -203,6 +203,20 @@ def spherical_triangle_area(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     return sph_tri_areas(f(a, dtype=float), f(b, dtype=float), f(c, dtype=float))
 
 
+def triangle_angles(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Spherical angles ``(m, 3)`` (radians) at corners a, b, c of triangles of unit vectors
+    ``(m, 3)`` (the angles between the great circles, atan2 of the tangents' cross and dot
+    products)."""
+
+    def angle(p, q, r):
+        tq = q - np.einsum("ij,ij->i", p, q)[:, None] * p
+        tr = r - np.einsum("ij,ij->i", p, r)[:, None] * p
+        cr = np.cross(tq, tr)
+        return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", tq, tr))
+
+    return np.stack([angle(a, b, c), angle(b, c, a), angle(c, a, b)], axis=1)
+
+
 _NO_NORMALS = np.empty((0, 3))
 
 #: Diagrams whose shortest Delaunay edge is below this multiple of ``tol.hull_resolution``

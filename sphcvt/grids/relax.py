@@ -1,0 +1,303 @@
+"""Local Lloyd relaxation of the spots where a spherical CVT still has obtuse Delaunay
+triangles or nearly degenerate Voronoi vertices.
+
+An optimizer stopped at ``r_rms <= 1e-4`` on a variable-resolution width leaves a few dozen
+places in the transition zone that are still rearranging (``r_max`` ~ 1e-2 there): their
+Delaunay triangles can be obtuse, which MPAS does not accept (TRiSK and the vertex operators
+take each Voronoi vertex to lie inside its triangle), and Voronoi edges can be nearly zero
+(cellQuality ~ 1e-2).  Converging the whole mesh further costs ~3x the run (``--tol 1e-5``);
+these spots only need their own neighbourhood relaxed -- the converged CVT has neither
+(``validation/cvt_defect_quality.py``: no obtuse triangle, cellQuality >= 0.16).
+
+:func:`relax_spots` takes the generators around every spot (the corners of an obtuse triangle,
+the two cells of a Voronoi edge shorter than :data:`SHORT_EDGE` times its Delaunay edge) and
+``rings`` rings of Delaunay neighbours (the *free* cells), with ``halo`` further rings held
+fixed, and moves the free generators to their cells' constrained centroids ``iterations``
+times (Lloyd's map, evaluated on that patch alone -- the free cells' Voronoi cells are the
+global ones while the halo holds all their neighbours), pass after pass while the spots
+decrease.  Lloyd's map with the other generators fixed never raises the energy; the result is
+kept only if the global energy did not rise (to its rounding) and no kind of spot increased.
+A triangle still obtuse by at most :data:`NUDGE_MAX_DEGREES` then has its obtuse corner moved
+outward to :data:`NUDGE_TARGET_DEGREES` (reported: how many, and the largest move over the
+cell's size).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InputError
+from .._validate import positive_int
+
+__all__ = ["relax_spots", "obtuse_triangles", "SHORT_EDGE"]
+
+#: rows per piece of the mesh-wide tests
+CHUNK = 1 << 20
+
+
+
+
+def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
+                     max_angle: float = 90.0) -> np.ndarray:
+    """Which Delaunay triangles have a spherical angle above ``max_angle``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Generators (any radius).
+    triangles : (nt, 3) int
+        Their Delaunay triangles.
+    max_angle : float, optional
+        Degrees.
+
+    Returns
+    -------
+    (nt,) bool
+    """
+    from ..sphere.voronoi import triangle_angles
+
+    u = points / np.linalg.norm(points, axis=1)[:, None]
+    t = np.asarray(triangles)
+    out = np.empty(len(t), dtype=bool)
+    for a in range(0, len(t), CHUNK):   # in pieces: a 2.6M-cell mesh's temporaries stay small
+        s = t[a:a + CHUNK]
+        out[a:a + CHUNK] = triangle_angles(u[s[:, 0]], u[s[:, 1]], u[s[:, 2]]).max(axis=1) \
+            > np.radians(max_angle)
+    return out
+
+
+#: a Voronoi edge shorter than this fraction of its Delaunay edge marks a spot too (a nearly
+#: degenerate Voronoi vertex: cellQuality and dvEdge / dcEdge near 0)
+SHORT_EDGE = 0.1
+
+
+def _spots(points: np.ndarray, evaluation) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """(triangles, seed cells, obtuse triangles, short Voronoi edges) of an evaluation (or a
+    SphereVoronoi): the seeds are the corners of obtuse triangles and the two cells of each
+    Voronoi edge below SHORT_EDGE times its Delaunay edge."""
+    from ..tessellation.engine import triangle_edges
+    from ..tessellation.kernels import circumcentres
+    from ..tolerances import tol
+
+    u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None])
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is not None:
+        tri = np.asarray(tr.triangles)
+        v, _ = circumcentres(u, tr.triangles, tol.zero)
+        e4 = triangle_edges(tr.triangles, tr.neighbors)
+        ev_, cells = e4[:, :2], e4[:, 2:4]
+    else:
+        vor = evaluation if hasattr(evaluation, "edge_cells") else evaluation.diagram
+        tri = np.asarray(vor.triangles)
+        v = vor.unit_vertices
+        ev_, cells = vor.edge_vertices, vor.edge_cells
+    obtuse = obtuse_triangles(u, tri)
+    short = np.empty(len(cells), dtype=bool)
+    for a in range(0, len(cells), CHUNK):
+        c = np.asarray(cells[a:a + CHUNK])
+        e = np.asarray(ev_[a:a + CHUNK])   # the Voronoi edge's two vertices
+        short[a:a + CHUNK] = (np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+                              < SHORT_EDGE * np.linalg.norm(u[c[:, 0]] - u[c[:, 1]], axis=1))
+    seeds = np.zeros(len(u), dtype=bool)
+    seeds[tri[obtuse].ravel()] = True
+    seeds[np.asarray(cells)[short].ravel()] = True
+    return tri, seeds, int(obtuse.sum()), int(short.sum())
+
+
+def _grow(adj, mask: np.ndarray, rings: int) -> np.ndarray:
+    for _ in range(rings):
+        mask = mask | (adj @ mask.astype(np.int8) > 0)
+    return mask
+
+
+def _adjacency(triangles: np.ndarray, n: int):
+    from scipy.sparse import coo_matrix
+
+    t = np.asarray(triangles, dtype=np.int64)
+    a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    adj = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n)).tocsr()
+    return ((adj + adj.T) > 0).astype(np.int8)
+
+
+def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
+                 iterations: int = 100, passes: int = 6, tol: float = 1e-4,
+                 diagram=None, evaluation=None, nudge: bool = True
+                 ) -> tuple[np.ndarray, object, dict]:
+    """Relax the neighbourhoods of obtuse Delaunay triangles and short Voronoi edges by local
+    Lloyd iterations (see the module docstring).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Generators on ``surface`` (an optimizer's result).
+    density : Density or callable, optional
+        The density the generators were optimised for (default ρ = 1).
+    surface : Sphere
+        The sphere (the evaluator settings follow :meth:`Sphere.evaluator_defaults`).
+    rings, halo : int, optional
+        Rings of Delaunay neighbours that move with an obtuse triangle's corners, and rings
+        held fixed around them.
+    iterations, passes : int, optional
+        Lloyd steps per pass; passes over the obtuse triangles left.
+    tol : float, optional
+        The optimizer's tolerance (chooses the evaluator's density interpolation, as the
+        optimizer's).
+    diagram : SphereVoronoi, optional
+        The diagram of ``points``: when it has no obtuse triangle and no short Voronoi edge
+        nothing is evaluated.
+    evaluation : Evaluation, optional
+        The optimizer's last evaluation of ``points`` (saves one).
+    nudge : bool, optional
+        Afterwards, move the obtuse corner of each triangle still obtuse by at most
+        :data:`NUDGE_MAX_DEGREES` outward until its angle is :data:`NUDGE_TARGET_DEGREES`
+        (kept when the obtuse triangles fall and the energy rises by at most
+        :data:`NUDGE_ENERGY`, relative).
+
+    Returns
+    -------
+    points : (n, 3) float
+        The relaxed generators (``points`` itself when nothing improved).
+    evaluation : Evaluation or None
+        The global evaluation of the returned points (None when nothing was evaluated).
+    report : dict
+        ``obtuse_before``, ``obtuse_after``, ``short_edges_before``, ``short_edges_after``
+        (Voronoi edges below :data:`SHORT_EDGE`), ``moved`` (free cells over all passes),
+        ``passes``, ``nudged`` (generators), ``nudge_max`` (the largest nudge over the cell's
+        size sqrt(area)), ``energy_change`` (relative), ``kept``, ``seconds``.
+    """
+    from ..density import as_density
+    from ..surfaces import Sphere
+
+    if not isinstance(surface, Sphere):
+        raise InputError(f"surface must be a Sphere, got {surface!r}")
+    rings = positive_int(rings, name="rings")
+    halo = positive_int(halo, name="halo", minimum=2)
+    iterations = positive_int(iterations, name="iterations")
+    passes = positive_int(passes, name="passes")
+    t0 = time.perf_counter()
+    z = np.array(points, dtype=float)
+    n = len(z)
+    report = {"obtuse_before": 0, "obtuse_after": 0, "short_edges_before": 0,
+              "short_edges_after": 0, "moved": 0, "passes": 0, "nudged": 0,
+              "nudge_max": 0.0, "energy_change": 0.0, "kept": False}
+    if diagram is not None:
+        _, seeds, n_obtuse, n_short = _spots(z, diagram)
+        if not seeds.any():
+            report["seconds"] = time.perf_counter() - t0
+            return np.asarray(points), evaluation, report
+    rho = as_density(density)
+    options = surface.evaluator_defaults(rho, tol)
+
+    def evaluate(x):
+        return surface.evaluator(rho, **options).evaluate(x)
+
+    ev0 = evaluation if evaluation is not None else evaluate(z)
+    tri, seeds, n_obtuse, n_short = _spots(z, ev0)
+    report.update(obtuse_before=n_obtuse, obtuse_after=n_obtuse, short_edges_before=n_short,
+                  short_edges_after=n_short)
+    if not seeds.any():
+        report["seconds"] = time.perf_counter() - t0
+        return np.asarray(points), ev0, report
+    new, ev = z.copy(), ev0
+    moved = np.zeros(n, dtype=bool)
+    spots = n_obtuse + n_short
+    for _ in range(passes):
+        adj = _adjacency(tri, n)
+        free = _grow(adj, seeds, rings)
+        patch = np.flatnonzero(_grow(adj, free, halo))
+        mine = free[patch]
+        moved |= free
+        p = new[patch].copy()
+        local = surface.evaluator(rho, **options)
+        for _ in range(iterations):
+            p[mine] = local.evaluate(p).constrained_centroids[mine]
+        new[patch[mine]] = p[mine]
+        report["passes"] += 1
+        ev = evaluate(new)
+        tri, seeds, n_obtuse, n_short = _spots(new, ev)
+        if not seeds.any() or n_obtuse + n_short >= spots:   # done, or no longer improving
+            break
+        spots = n_obtuse + n_short
+    bad = obtuse_triangles(new, tri)
+    change = (ev.energy - ev0.energy) / abs(ev0.energy)
+    # Lloyd's map cannot raise the energy: a rise beyond rounding means the patch missed a
+    # neighbour of a free cell -- keep the optimizer's points then
+    before = report["obtuse_before"], report["short_edges_before"]
+    if not (change <= 64 * np.finfo(float).eps and (n_obtuse, n_short) != before
+            and n_obtuse <= before[0] and n_short <= before[1]):
+        report.update(moved=int(moved.sum()), energy_change=float(change),
+                      seconds=time.perf_counter() - t0)
+        return np.asarray(points), ev0, report
+    if nudge and bad.any():
+        pushed, k, frac = _nudge(new, np.asarray(tri)[bad], ev.cell_areas)
+        if k:
+            ev2 = evaluate(pushed)
+            tri2 = _triangles(ev2, surface)
+            bad2 = obtuse_triangles(pushed, tri2)
+            change2 = (ev2.energy - ev0.energy) / abs(ev0.energy)
+            if bad2.sum() < bad.sum() and change2 - change <= NUDGE_ENERGY:
+                new, ev, bad, change = pushed, ev2, bad2, change2
+                n_short = _spots(new, ev)[3]
+                report.update(nudged=k, nudge_max=frac)
+    report.update(obtuse_after=int(bad.sum()), short_edges_after=n_short, moved=int(moved.sum()),
+                  energy_change=float(change), kept=True, seconds=time.perf_counter() - t0)
+    return new, ev, report
+
+
+#: triangles still obtuse after the passes are nudged when their largest angle is at most this
+NUDGE_MAX_DEGREES = 95.0
+#: ... to this angle at the obtuse corner
+NUDGE_TARGET_DEGREES = 89.5
+#: the energy a nudge may add (relative to the total)
+NUDGE_ENERGY = 1e-7
+
+
+def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
+    """Move the obtuse corner C of each triangle (A, B, C) away from the midpoint of AB along
+    the sphere until its angle is NUDGE_TARGET_DEGREES (bisection on the step); triangles
+    beyond NUDGE_MAX_DEGREES are left.  Returns (points, generators moved, largest move over
+    sqrt(cell area))."""
+    from ..sphere.voronoi import triangle_angles
+
+    R = float(np.linalg.norm(points[0]))
+    u = points / np.linalg.norm(points, axis=1)[:, None]
+    ang = np.degrees(triangle_angles(u[tris[:, 0]], u[tris[:, 1]], u[tris[:, 2]]))
+    k = ang.argmax(axis=1)
+    ok = ang.max(axis=1) <= NUDGE_MAX_DEGREES
+    rows = np.flatnonzero(ok)
+    if not len(rows):
+        return points, 0, 0.0
+    c = tris[rows, k[rows]]
+    a = tris[rows, (k[rows] + 1) % 3]
+    b = tris[rows, (k[rows] + 2) % 3]
+    C, A, B = u[c], u[a], u[b]
+    m = A + B
+    m /= np.linalg.norm(m, axis=1)[:, None]
+    d = C - m
+    d -= np.einsum("ij,ij->i", d, C)[:, None] * C        # tangent at C, away from AB
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    lo = np.zeros(len(rows))
+    hi = np.linalg.norm(A - B, axis=1) * 0.25
+    for _ in range(40):
+        s = 0.5 * (lo + hi)
+        Cs = C + s[:, None] * d
+        Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+        g = np.degrees(triangle_angles(Cs, A, B)[:, 0])
+        big = g > NUDGE_TARGET_DEGREES
+        lo, hi = np.where(big, s, lo), np.where(big, hi, s)
+    Cs = C + hi[:, None] * d
+    Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+    out = points.copy()
+    out[c] = Cs * R
+    frac = float(np.max(np.linalg.norm(out[c] - points[c], axis=1) / np.sqrt(areas[c])))
+    return out, int(len(np.unique(c))), frac
+
+
+def _triangles(evaluation, surface) -> np.ndarray:
+    tr = evaluation.triangulation
+    if tr is not None:
+        return np.asarray(tr.triangles)
+    return np.asarray(surface.tessellate(evaluation.points).triangles)

@@ -1,0 +1,97 @@
+"""Local relaxation of obtuse triangles and short Voronoi edges (sphcvt.grids.relax): a
+converged CVT with three generators pushed off their centroids gets its obtuse triangles back
+out, only near the pushes, and its energy back to the converged one; a mesh without spots is
+not touched; the nudge puts an obtuse corner at its target angle; generate_grid reports it."""
+
+import numpy as np
+import pytest
+
+from sphcvt import Sphere
+from sphcvt.optimize import StopRule, get_method
+from sphcvt.grids.relax import (NUDGE_TARGET_DEGREES, _nudge, obtuse_triangles,
+                                   relax_spots)
+from sphcvt.sphere.voronoi import SphereVoronoi, triangle_angles
+
+
+@pytest.fixture(scope="module")
+def converged():
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal((1500, 3))
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    r = get_method("plbfgs")(x, None, surface=Sphere(1.0), stop=StopRule(tol=1e-6))
+    return r.points
+
+
+def _pushed(z, rng, step=0.6):
+    ev = Sphere(1.0).evaluator(None).evaluate(z)
+    h = np.sqrt(ev.cell_areas).mean()
+    zz = z.copy()
+    for i in (10, 500, 1000):
+        d = rng.standard_normal(3)
+        d -= d.dot(zz[i]) * zz[i]
+        zz[i] += step * h * d / np.linalg.norm(d)
+        zz[i] /= np.linalg.norm(zz[i])
+    return zz, ev.energy
+
+
+def test_pushed_generators_are_relaxed_locally(converged):
+    S = Sphere(1.0)
+    assert not obtuse_triangles(converged, SphereVoronoi(converged).triangles).any()
+    zz, e_conv = _pushed(converged, np.random.default_rng(3))
+    e_pushed = S.evaluator(None).evaluate(zz).energy
+    p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-6)
+    assert rep["obtuse_before"] > 0 and rep["kept"]
+    assert rep["obtuse_after"] == 0 and rep["short_edges_after"] == 0
+    assert not obtuse_triangles(p, SphereVoronoi(p).triangles).any()   # independently
+    # Lloyd's map lowers the energy back to (about) the converged CVT's
+    assert ev.energy < e_pushed and ev.energy == pytest.approx(e_conv, rel=1e-6)
+    assert rep["energy_change"] == pytest.approx(ev.energy / e_pushed - 1, rel=1e-9)
+    # only the pushes' neighbourhoods moved
+    same = np.all(p == zz, axis=1)
+    assert same.sum() >= 1000 and rep["moved"] == int((~same).sum())
+
+
+def test_no_spots_nothing_is_touched(converged):
+    d = SphereVoronoi(converged)
+    p, ev, rep = relax_spots(converged, None, surface=Sphere(1.0), diagram=d)
+    assert p is converged or np.array_equal(p, converged)
+    assert ev is None and not rep["kept"] and rep["obtuse_before"] == 0
+
+
+def test_nudge_reaches_its_target_angle():
+    # an isosceles triangle with a 93 degree corner at C, small on the unit sphere
+    A = np.array([1.0, -0.01, 0.0])
+    B = np.array([1.0, 0.01, 0.0])
+    half = np.radians(93.0) / 2
+    C = np.array([1.0, 0.0, 0.01 / np.tan(half)])
+    P = np.stack([A, B, C]) / np.linalg.norm(np.stack([A, B, C]), axis=1)[:, None]
+    before = np.degrees(triangle_angles(P[[2]], P[[0]], P[[1]])[0, 0])
+    assert before == pytest.approx(93.0, abs=0.05)
+    out, k, frac = _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-4))
+    after = np.degrees(triangle_angles(out[[2]], out[[0]], out[[1]])[0, 0])
+    assert k == 1 and after == pytest.approx(NUDGE_TARGET_DEGREES, abs=1e-6)
+    assert np.array_equal(out[:2], P[:2]) and np.linalg.norm(out[2]) == pytest.approx(1.0)
+    assert 0 < frac < 0.5
+
+
+def test_bad_arguments_are_named(converged):
+    with pytest.raises(ValueError, match="halo"):
+        relax_spots(converged, None, surface=Sphere(1.0), halo=1)
+    with pytest.raises(ValueError, match="surface"):
+        relax_spots(converged, None, surface="sphere")
+
+
+def test_generate_grid_reports_the_relaxation():
+    from sphcvt.grids import generate_grid, quasi_uniform
+
+    width = quasi_uniform(1500.0)
+    a = generate_grid(width, n_cells=300, start="density", method="lloyd",
+                      stop=StopRule(tol=0.0, max_evals=3), rng=1)
+    b = generate_grid(width, n_cells=300, start="density", method="lloyd",
+                      stop=StopRule(tol=0.0, max_evals=3), rng=1, relax=False)
+    rep = a.report["relax"]
+    assert "relax" not in b.report
+    assert rep["obtuse_before"] > 0 and rep["kept"]    # three Lloyd steps from random points
+    assert rep["obtuse_after"] < rep["obtuse_before"]
+    assert a.report["energy"] < b.report["energy"]
+    np.testing.assert_array_equal(b.points, SphereVoronoi(b.points, radius=b.radius).points)
