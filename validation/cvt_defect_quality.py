@@ -16,14 +16,17 @@ dislocation (a 5 or 7 whose only non-hexagon within two rings is its partner) an
 the cellQuality (shortest over longest Voronoi edge of a cell) at the same cells; obtuse
 triangles.  JSON into ``data_out/cvt_defect_quality.json``.
 
-Measured (2026-12-24, ``python3 validation/cvt_defect_quality.py``; 10,000 generators, seed 1,
-r_rms 1e-7, 733 evaluations): the isolated dislocations' smallest angles span 43.4-48.0°
-(median 45.9°; 10 % of them below 44.6°), hexagon-only triangles >= 47.2°, the mesh's
-smallest 41.4° (at clustered defects), cellQuality min 0.21, no obtuse triangle.  The
-refined width at scale 4 (32,562 cells, r_rms 8e-8): smallest angle 39.9°, cellQuality min
-0.16, no obtuse triangle.  So a smallest angle >= 45° or a cellQuality >= 0.3 over a mesh
-with thousands of dislocations is beyond a CVT -- one in ten isolated dislocations of an
-undistorted CVT is below 45° -- while obtuse triangles go once the mesh is converged.
+Measured (2026-12-24, ``python3 validation/cvt_defect_quality.py``): 10,000 generators, seed
+1, r_rms 9.7e-8 after 733 evaluations, 1,188 defects: the 88 isolated dislocations' smallest
+angles span 43.4-48.0° (10th percentile 44.6°, median 45.9°; 24 % of them below 45°), their
+cells' cellQuality 0.23 at the least (10th percentile 0.36), hexagon-only triangles >= 47.2°,
+the mesh's smallest angle 41.4° (at clustered defects), cellQuality min 0.21, no obtuse
+triangle.  The refined width at scale 4 (32,562 cells, r_rms 8.5e-8, 390 defects): smallest
+angle 39.9° (46 % of its isolated dislocations below 45°), cellQuality min 0.17, no obtuse
+triangle.  So a smallest angle >= 45° or a cellQuality >= 0.3 over a mesh with thousands of
+dislocations is beyond a CVT -- a quarter of the isolated dislocations of an undistorted CVT
+are below 45° -- while obtuse triangles go once the mesh is converged (or its unconverged
+spots relaxed: :mod:`sphcvt.grids.relax`).
 """
 
 from __future__ import annotations

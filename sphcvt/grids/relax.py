@@ -7,7 +7,7 @@ Delaunay triangles can be obtuse, which MPAS does not accept (TRiSK and the vert
 take each Voronoi vertex to lie inside its triangle), and Voronoi edges can be nearly zero
 (cellQuality ~ 1e-2).  Converging the whole mesh further costs ~3x the run (``--tol 1e-5``);
 these spots only need their own neighbourhood relaxed -- the converged CVT has neither
-(``validation/cvt_defect_quality.py``: no obtuse triangle, cellQuality >= 0.16).
+(``validation/cvt_defect_quality.py``: no obtuse triangle, cellQuality >= 0.17 at 60-15 km x4).
 
 :func:`relax_spots` takes the generators around every spot (the corners of an obtuse triangle,
 the two cells of a Voronoi edge shorter than :data:`SHORT_EDGE` times its Delaunay edge) and
