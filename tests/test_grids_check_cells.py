@@ -220,6 +220,16 @@ def test_a_region_is_a_sphere_with_boundaries(files):
     assert rep["warnings"] == ["nodes_used"]   # the nodes of the cells left out
 
 
+def test_pieces_give_the_same_report(files, monkeypatch):
+    import sphcvt.grids.check_cells as cc
+
+    cp = _cells(files)
+    whole = cc.check_cell_polygons(cp)
+    monkeypatch.setattr(cc, "ROWS", 7)
+    pieces = cc.check_cell_polygons(cp)
+    assert pieces["checks"] == whole["checks"] and pieces["quality"] == whole["quality"]
+
+
 def test_areas_invariant_under_rotation(files):
     cp = _cells(files)
     q, _ = np.linalg.qr(np.random.default_rng(2).standard_normal((3, 3)))

@@ -59,6 +59,22 @@ def _sides(faces: np.ndarray):
     return face[valid], faces[valid], b[valid], n
 
 
+#: cells per piece of the per-cell geometry (the temporaries of a 4M-cell grid stay small)
+ROWS = 1 << 18
+
+
+def _by_rows(func, cp: CellPolygons, *extra) -> np.ndarray:
+    """``func`` over pieces of ``ROWS`` cells (``extra`` arrays sliced alongside)."""
+    m = len(cp.faces)
+    if m <= ROWS:
+        return func(cp, *extra)
+    parts = []
+    for a in range(0, m, ROWS):
+        piece = CellPolygons(cp.format, cp.nodes, cp.faces[a:a + ROWS], on_sphere=cp.on_sphere)
+        parts.append(func(piece, *(x[a:a + ROWS] for x in extra)))
+    return np.concatenate(parts)
+
+
 def cell_areas(cp: CellPolygons) -> np.ndarray:
     """Signed areas of the cells of ``cp`` (steradians on the sphere, unit² on a plane).
 
@@ -232,7 +248,7 @@ def _check(cp: CellPolygons, rtol) -> dict:
     R.add("cell_nodes_distinct", not repeated.any(), "error",
           _count_detail(repeated, "cells that visit a node twice"))
     good = ~few & ~repeated & ~bad
-    area = cell_areas(cpF)
+    area = _by_rows(cell_areas, cpF)
     if rtol is None and cp.rounding > 0:
         # areas from coordinates rounded to cp.rounding are that uncertain relative to the
         # cell's size (small float32 cells: a few 1e-3)
@@ -343,7 +359,7 @@ def _check(cp: CellPolygons, rtol) -> dict:
     if cp.centers is not None and len(cp.centers) == m:
         c = np.asarray(cp.centers, dtype=float)
         okc = good & np.all(np.isfinite(c), axis=1)
-        w = _winding(cpF, np.where(okc[:, None], c, 0.0))
+        w = _by_rows(_winding, cpF, np.where(okc[:, None], c, 0.0))
         outside = okc & (w != 1)
         if outside.any():   # a centre on one of its corners (a pole row's) is inside
             Fo = np.where(F[outside] >= 0, F[outside], 0)
@@ -366,7 +382,7 @@ def _check(cp: CellPolygons, rtol) -> dict:
     _connectivity(R, cp, F, face, a, b, key, n_node)
 
     # ---------------------------------------------------------------------------- convexity
-    nonconvex = _nonconvex(cpF) & good
+    nonconvex = _by_rows(_nonconvex, cpF) & good
     R.add("cells_convex", not nonconvex.any(), "warning",
           _count_detail(nonconvex, "non-convex cells"))
     return _finish(R, cp, m, n_edge, n_node, boundary, closed, area, ns, good, tol)
