@@ -8,8 +8,8 @@ import pytest
 
 from sphcvt import Sphere
 from sphcvt.optimize import StopRule, get_method
-from sphcvt.grids.relax import (NUDGE_TARGET_DEGREES, _nudge, obtuse_triangles,
-                                   relax_spots)
+from sphcvt.grids.relax import (NUDGE_MAX_MOVE, NUDGE_TARGET_DEGREES, _nudge,
+                                obtuse_triangles, relax_spots)
 from sphcvt.sphere.voronoi import SphereVoronoi, triangle_angles
 
 
@@ -48,7 +48,7 @@ def test_pushed_generators_are_relaxed_locally(converged):
     assert rep["energy_change"] == pytest.approx(ev.energy / e_pushed - 1, rel=1e-9)
     # only the pushes' neighbourhoods moved
     same = np.all(p == zz, axis=1)
-    assert same.sum() >= 1000 and rep["moved"] == int((~same).sum())
+    assert same.sum() >= 800 and rep["moved"] == int((~same).sum())
 
 
 def test_no_spots_nothing_is_touched(converged):
@@ -58,20 +58,31 @@ def test_no_spots_nothing_is_touched(converged):
     assert ev is None and not rep["kept"] and rep["obtuse_before"] == 0
 
 
-def test_nudge_reaches_its_target_angle():
-    # an isosceles triangle with a 93 degree corner at C, small on the unit sphere
+def _obtuse_triangle(degrees):
+    """An isosceles triangle with a ``degrees`` corner at C, small, on the unit sphere."""
     A = np.array([1.0, -0.01, 0.0])
     B = np.array([1.0, 0.01, 0.0])
-    half = np.radians(93.0) / 2
-    C = np.array([1.0, 0.0, 0.01 / np.tan(half)])
-    P = np.stack([A, B, C]) / np.linalg.norm(np.stack([A, B, C]), axis=1)[:, None]
+    C = np.array([1.0, 0.0, 0.01 / np.tan(np.radians(degrees) / 2)])
+    P = np.stack([A, B, C])
+    return P / np.linalg.norm(P, axis=1)[:, None]
+
+
+def test_nudge_reaches_its_target_angle():
+    P = _obtuse_triangle(91.5)
     before = np.degrees(triangle_angles(P[[2]], P[[0]], P[[1]])[0, 0])
-    assert before == pytest.approx(93.0, abs=0.05)
-    out, k, frac = _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-4))
+    assert before == pytest.approx(91.5, abs=0.05)
+    out, k, frac = _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-2))
     after = np.degrees(triangle_angles(out[[2]], out[[0]], out[[1]])[0, 0])
     assert k == 1 and after == pytest.approx(NUDGE_TARGET_DEGREES, abs=1e-6)
     assert np.array_equal(out[:2], P[:2]) and np.linalg.norm(out[2]) == pytest.approx(1.0)
-    assert 0 < frac < 0.5
+    assert 0 < frac <= NUDGE_MAX_MOVE
+
+
+def test_nudge_leaves_large_angles_and_large_moves():
+    P = _obtuse_triangle(93.0)                      # beyond NUDGE_MAX_DEGREES
+    assert _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-2))[1] == 0
+    P = _obtuse_triangle(91.5)                      # a tiny cell: the move would be too large
+    assert _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-8))[1] == 0
 
 
 def test_bad_arguments_are_named(converged):
@@ -81,17 +92,41 @@ def test_bad_arguments_are_named(converged):
         relax_spots(converged, None, surface="sphere")
 
 
-def test_generate_grid_reports_the_relaxation():
+def test_generate_grid_reports_the_relaxation(converged):
+    from sphcvt.grids import generate_grid, quasi_uniform
+    from sphcvt.grids.resolution import MPAS_EARTH_RADIUS as R
+
+    zz, _ = _pushed(converged, np.random.default_rng(3))
+    width = quasi_uniform(600.0)
+    # a stop rule the pushed start already meets: the optimizer returns it as converged
+    stop = StopRule(tol=0.5, max_evals=3)
+    a = generate_grid(width, n_cells=len(zz), start=zz * R, method="lloyd", stop=stop)
+    b = generate_grid(width, n_cells=len(zz), start=zz * R, method="lloyd", stop=stop,
+                      relax=False)
+    rep = a.report["relax"]
+    assert "relax" not in b.report and b.report["converged"]
+    assert rep["kept"] and rep["obtuse_before"] > 0 and rep["obtuse_after"] == 0
+    assert a.report["energy"] < b.report["energy"]
+    assert a.report["r_rms"] <= max(0.5, b.report["r_rms"])
+    assert "relaxed to 0" in a.report["message"]
+    np.testing.assert_array_equal(b.points, zz * R)
+
+
+def test_unconverged_runs_are_not_relaxed():
     from sphcvt.grids import generate_grid, quasi_uniform
 
-    width = quasi_uniform(1500.0)
-    a = generate_grid(width, n_cells=300, start="density", method="lloyd",
-                      stop=StopRule(tol=0.0, max_evals=3), rng=1)
-    b = generate_grid(width, n_cells=300, start="density", method="lloyd",
-                      stop=StopRule(tol=0.0, max_evals=3), rng=1, relax=False)
-    rep = a.report["relax"]
-    assert "relax" not in b.report
-    assert rep["obtuse_before"] > 0 and rep["kept"]    # three Lloyd steps from random points
-    assert rep["obtuse_after"] < rep["obtuse_before"]
-    assert a.report["energy"] < b.report["energy"]
-    np.testing.assert_array_equal(b.points, SphereVoronoi(b.points, radius=b.radius).points)
+    g = generate_grid(quasi_uniform(1500.0), n_cells=300, start="density", method="lloyd",
+                      stop=StopRule(tol=1e-9, max_evals=3), rng=1)
+    assert not g.report["converged"]
+    assert not g.report["relax"]["kept"] and "did not converge" in g.report["relax"]["reason"]
+
+
+def test_kept_results_stay_within_the_tolerance(converged):
+    zz, _ = _pushed(converged, np.random.default_rng(5), step=0.5)
+    S = Sphere(1.0)
+    r0 = S.evaluator(None).evaluate(zz).r_rms
+    p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-6)
+    if rep["kept"]:
+        assert ev.r_rms <= max(1e-6, r0)
+    else:
+        assert rep["reason"] and p is zz or np.array_equal(p, zz)

@@ -237,10 +237,12 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         :class:`sphcvt.distributed.DistributedSphere`, to generate on a Dask cluster);
         default ``Sphere(radius)``.
     relax : bool, optional
-        Afterwards, relax the spots the optimizer left with obtuse Delaunay triangles or
-        nearly degenerate Voronoi vertices by local Lloyd iterations
-        (:func:`sphcvt.grids.relax.relax_spots`; reported under ``relax``); a mesh
-        without such spots is left as it is.
+        Afterwards, relax the spots a converged optimizer left with obtuse Delaunay triangles
+        or nearly degenerate Voronoi vertices by local Lloyd iterations
+        (:func:`sphcvt.grids.relax.relax_spots`, kept only if r_rms stays within ``stop``'s
+        tolerance; reported under ``relax``, and the report's r_rms, r_max, energy and
+        message are then the relaxed mesh's); a mesh without such spots, and an unconverged
+        run, are left as they are.
 
     Returns
     -------
@@ -329,16 +331,25 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
     r_max, r_rms, energy = float(result.r_max), float(result.r_rms), float(result.energy)
+    message = result.message
     relaxed = None
-    if relax:
-        from .relax import relax_spots
+    if relax and not result.converged:
+        relaxed = {"kept": False, "reason": "the optimizer did not converge: an unconverged "
+                   "mesh is resumed or optimised further, not relaxed in spots"}
+    elif relax:
         from ..surfaces import Sphere
+        from .relax import relax_spots
 
         points, ev, relaxed = relax_spots(result.points, density, surface=Sphere(radius),
-                                          tol=stop.tol, diagram=diagram)
+                                          tol=stop.tol if stop.criterion == "r_rms" else
+                                          float(result.r_rms), diagram=diagram)
         if relaxed["kept"]:
             diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
             r_max, r_rms, energy = float(ev.r_max), float(ev.r_rms), float(ev.energy)
+            message += (f"; then {relaxed['obtuse_before']} obtuse triangles and "
+                        f"{relaxed['short_edges_before']} short Voronoi edges relaxed to "
+                        f"{relaxed['obtuse_after']} and {relaxed['short_edges_after']}: "
+                        f"r_rms = {r_rms:.3e}")
         relaxed = {k: (round(v, 3) if k == "seconds" else v) for k, v in relaxed.items()}
     report = {
         "width": width.describe(),
@@ -350,7 +361,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "iterations": int(result.iterations),
         "evaluations": int(result.evaluations),
         "converged": bool(result.converged),
-        "message": result.message,
+        "message": message,
         "r_max": r_max,
         "r_rms": r_rms,
         "energy": energy,

@@ -14,12 +14,15 @@ the two cells of a Voronoi edge shorter than :data:`SHORT_EDGE` times its Delaun
 ``rings`` rings of Delaunay neighbours (the *free* cells), with ``halo`` further rings held
 fixed, and moves the free generators to their cells' constrained centroids ``iterations``
 times (Lloyd's map, evaluated on that patch alone -- the free cells' Voronoi cells are the
-global ones while the halo holds all their neighbours), pass after pass while the spots
-decrease.  Lloyd's map with the other generators fixed never raises the energy; the result is
-kept only if the global energy did not rise (to its rounding) and no kind of spot increased.
-A triangle still obtuse by at most :data:`NUDGE_MAX_DEGREES` then has its obtuse corner moved
-outward to :data:`NUDGE_TARGET_DEGREES` (reported: how many, and the largest move over the
-cell's size).
+global ones while the halo holds all their neighbours), then fewer times on two wider rings (so
+that the mismatch at the fixed halo spreads out instead of staying as residual), pass after
+pass while the spots decrease.  The best pass is kept, and only if no kind of spot increased,
+the global energy did not rise (Lloyd's map with the other generators fixed lowers it, but for
+its quadrature's error) and r_rms stays within the optimizer's tolerance.  A
+triangle still obtuse by at most :data:`NUDGE_MAX_DEGREES` then has its obtuse corner moved
+outward to :data:`NUDGE_TARGET_DEGREES` by at most :data:`NUDGE_MAX_MOVE` of its cell's size
+(reported: how many, and the largest move).  Meshes whose spots' neighbourhoods hold more than
+``max_share`` of the cells are left alone: they are unconverged, not spotted.
 """
 
 from __future__ import annotations
@@ -123,38 +126,41 @@ def _adjacency(triangles: np.ndarray, n: int):
 
 
 def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
-                 iterations: int = 100, passes: int = 6, tol: float = 1e-4,
-                 diagram=None, evaluation=None, nudge: bool = True
-                 ) -> tuple[np.ndarray, object, dict]:
+                iterations: int = 100, passes: int = 6, tol: float = 1e-4,
+                diagram=None, evaluation=None, nudge: bool = True,
+                max_share: float = 0.5) -> tuple[np.ndarray, object, dict]:
     """Relax the neighbourhoods of obtuse Delaunay triangles and short Voronoi edges by local
     Lloyd iterations (see the module docstring).
 
     Parameters
     ----------
     points : (n, 3) float
-        Generators on ``surface`` (an optimizer's result).
+        Generators on ``surface``: a converged optimizer's result.
     density : Density or callable, optional
         The density the generators were optimised for (default ρ = 1).
     surface : Sphere
         The sphere (the evaluator settings follow :meth:`Sphere.evaluator_defaults`).
     rings, halo : int, optional
-        Rings of Delaunay neighbours that move with an obtuse triangle's corners, and rings
-        held fixed around them.
+        Rings of Delaunay neighbours that move with a spot's cells, and rings held fixed
+        around them.
     iterations, passes : int, optional
-        Lloyd steps per pass; passes over the obtuse triangles left.
+        Lloyd steps per pass; passes over the spots left.
     tol : float, optional
-        The optimizer's tolerance (chooses the evaluator's density interpolation, as the
-        optimizer's).
+        The optimizer's tolerance on r_rms: the result is kept only if its r_rms stays at or
+        below ``max(tol, r_rms of points)`` (and the evaluator interpolates the density as the
+        optimizer's did).
     diagram : SphereVoronoi, optional
-        The diagram of ``points``: when it has no obtuse triangle and no short Voronoi edge
-        nothing is evaluated.
+        The diagram of ``points``: when it has no spot nothing is evaluated.
     evaluation : Evaluation, optional
         The optimizer's last evaluation of ``points`` (saves one).
     nudge : bool, optional
         Afterwards, move the obtuse corner of each triangle still obtuse by at most
-        :data:`NUDGE_MAX_DEGREES` outward until its angle is :data:`NUDGE_TARGET_DEGREES`
-        (kept when the obtuse triangles fall and the energy rises by at most
-        :data:`NUDGE_ENERGY`, relative).
+        :data:`NUDGE_MAX_DEGREES` outward until its angle is :data:`NUDGE_TARGET_DEGREES`, by
+        at most :data:`NUDGE_MAX_MOVE` of its cell's size (kept when the obtuse triangles fall,
+        none grows more obtuse, the short edges do not grow and r_rms stays within ``tol``).
+    max_share : float, optional
+        Spots whose free cells exceed this share of the mesh are left (not a converged mesh
+        with a few unconverged spots, but an unconverged one).
 
     Returns
     -------
@@ -164,9 +170,11 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         The global evaluation of the returned points (None when nothing was evaluated).
     report : dict
         ``obtuse_before``, ``obtuse_after``, ``short_edges_before``, ``short_edges_after``
-        (Voronoi edges below :data:`SHORT_EDGE`), ``moved`` (free cells over all passes),
+        (Voronoi edges below :data:`SHORT_EDGE`), ``moved`` (free cells of the kept passes),
         ``passes``, ``nudged`` (generators), ``nudge_max`` (the largest nudge over the cell's
-        size sqrt(area)), ``energy_change`` (relative), ``kept``, ``seconds``.
+        size sqrt(area)), ``r_rms_before``, ``energy_change`` (relative), ``evaluations``
+        (global ones) and ``patch_evaluations``, ``kept``, ``reason`` (why not, if not),
+        ``seconds``.
     """
     from ..density import as_density
     from ..surfaces import Sphere
@@ -177,88 +185,135 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
     halo = positive_int(halo, name="halo", minimum=2)
     iterations = positive_int(iterations, name="iterations")
     passes = positive_int(passes, name="passes")
+    if not (0 < float(max_share) <= 1):
+        raise InputError(f"max_share must be in (0, 1], got {max_share!r}")
     t0 = time.perf_counter()
     z = np.array(points, dtype=float)
     n = len(z)
     report = {"obtuse_before": 0, "obtuse_after": 0, "short_edges_before": 0,
               "short_edges_after": 0, "moved": 0, "passes": 0, "nudged": 0,
-              "nudge_max": 0.0, "energy_change": 0.0, "kept": False}
+              "nudge_max": 0.0, "energy_change": 0.0, "evaluations": 0,
+              "patch_evaluations": 0, "kept": False, "reason": "no spots"}
+
+    def done(p, e):
+        report["seconds"] = time.perf_counter() - t0
+        return p, e, report
+
     if diagram is not None:
         _, seeds, n_obtuse, n_short = _spots(z, diagram)
+        report.update(obtuse_before=n_obtuse, obtuse_after=n_obtuse,
+                      short_edges_before=n_short, short_edges_after=n_short)
         if not seeds.any():
-            report["seconds"] = time.perf_counter() - t0
-            return np.asarray(points), evaluation, report
+            return done(np.asarray(points), evaluation)
     rho = as_density(density)
     options = surface.evaluator_defaults(rho, tol)
 
     def evaluate(x):
+        report["evaluations"] += 1
         return surface.evaluator(rho, **options).evaluate(x)
 
     ev0 = evaluation if evaluation is not None else evaluate(z)
     tri, seeds, n_obtuse, n_short = _spots(z, ev0)
+    r0 = float(ev0.r_rms)
     report.update(obtuse_before=n_obtuse, obtuse_after=n_obtuse, short_edges_before=n_short,
-                  short_edges_after=n_short)
+                  short_edges_after=n_short, r_rms_before=r0)
     if not seeds.any():
-        report["seconds"] = time.perf_counter() - t0
-        return np.asarray(points), ev0, report
-    new, ev = z.copy(), ev0
+        return done(np.asarray(points), ev0)
+    r_limit = max(float(tol), r0)
+    best = (z, ev0, tri, seeds, (n_obtuse, n_short))   # the best state so far: fewest spots
     moved = np.zeros(n, dtype=bool)
-    spots = n_obtuse + n_short
+    report["reason"] = ""
     for _ in range(passes):
-        adj = _adjacency(tri, n)
-        free = _grow(adj, seeds, rings)
-        patch = np.flatnonzero(_grow(adj, free, halo))
-        mine = free[patch]
-        moved |= free
-        p = new[patch].copy()
-        local = surface.evaluator(rho, **options)
-        for _ in range(iterations):
-            p[mine] = local.evaluate(p).constrained_centroids[mine]
-        new[patch[mine]] = p[mine]
+        cur, _, tri_c, seeds_c, spots_c = best
+        adj = _adjacency(tri_c, n)
+        free = _grow(adj, seeds_c, rings)
+        if free.sum() > max_share * n:
+            report["reason"] = (f"the spots' neighbourhoods hold {int(free.sum())} of {n} "
+                                "cells: not a converged mesh")
+            break
+        new = cur.copy()
+        wide = free
+        # Lloyd on the free cells, then on two wider rings with fewer steps: the mismatch the
+        # fixed halo leaves at the free cells' edge spreads out instead of staying as residual
+        for grow_by, steps in ((0, iterations), (3, iterations // 3), (6, iterations // 6)):
+            wide = _grow(adj, free, grow_by) if grow_by else free
+            patch = np.flatnonzero(_grow(adj, wide, halo))
+            mine = wide[patch]
+            p = new[patch].copy()
+            local = surface.evaluator(rho, **options)
+            for _ in range(max(steps, 1)):
+                p[mine] = local.evaluate(p).constrained_centroids[mine]
+                report["patch_evaluations"] += 1
+            new[patch[mine]] = p[mine]
         report["passes"] += 1
         ev = evaluate(new)
         tri, seeds, n_obtuse, n_short = _spots(new, ev)
-        if not seeds.any() or n_obtuse + n_short >= spots:   # done, or no longer improving
+        if not (n_obtuse <= spots_c[0] and n_short <= spots_c[1]
+                and (n_obtuse, n_short) != spots_c):
+            break                                # keep the best pass, not the last
+        moved |= wide
+        best = (new, ev, tri, seeds, (n_obtuse, n_short))
+        if not seeds.any():
             break
-        spots = n_obtuse + n_short
-    bad = obtuse_triangles(new, tri)
+    new, ev, tri, seeds, (n_obtuse, n_short) = best
+    if new is z:
+        report["reason"] = report["reason"] or "no pass reduced the spots"
+        return done(np.asarray(points), ev0)
     change = (ev.energy - ev0.energy) / abs(ev0.energy)
-    # Lloyd's map cannot raise the energy: a rise beyond rounding means the patch missed a
-    # neighbour of a free cell -- keep the optimizer's points then
-    before = report["obtuse_before"], report["short_edges_before"]
-    if not (change <= 64 * np.finfo(float).eps and (n_obtuse, n_short) != before
-            and n_obtuse <= before[0] and n_short <= before[1]):
-        report.update(moved=int(moved.sum()), energy_change=float(change),
-                      seconds=time.perf_counter() - t0)
-        return np.asarray(points), ev0, report
-    if nudge and bad.any():
-        pushed, k, frac = _nudge(new, np.asarray(tri)[bad], ev.cell_areas)
-        if k:
-            ev2 = evaluate(pushed)
-            tri2 = _triangles(ev2, surface)
-            bad2 = obtuse_triangles(pushed, tri2)
-            change2 = (ev2.energy - ev0.energy) / abs(ev0.energy)
-            if bad2.sum() < bad.sum() and change2 - change <= NUDGE_ENERGY:
-                new, ev, bad, change = pushed, ev2, bad2, change2
-                n_short = _spots(new, ev)[3]
-                report.update(nudged=k, nudge_max=frac)
-    report.update(obtuse_after=int(bad.sum()), short_edges_after=n_short, moved=int(moved.sum()),
-                  energy_change=float(change), kept=True, seconds=time.perf_counter() - t0)
-    return new, ev, report
+    # Lloyd's map with the other generators fixed lowers the energy but for the quadrature's
+    # error; a larger rise means the patch missed a neighbour of a free cell
+    if change > ENERGY_SLACK or float(ev.r_rms) > r_limit:
+        report.update(energy_change=float(change),
+                      reason=("the relaxed mesh's energy rose" if change > ENERGY_SLACK else
+                              f"its r_rms {float(ev.r_rms):.3g} exceeded {r_limit:.3g}"))
+        return done(np.asarray(points), ev0)
+    if nudge:
+        bad = obtuse_triangles(new, tri)
+        if bad.any():
+            pushed, k, frac = _nudge(new, np.asarray(tri)[bad], ev.cell_areas)
+            if k:
+                ev2 = evaluate(pushed)
+                tri2, _, o2, s2 = _spots(pushed, ev2)
+                if (o2 < n_obtuse and s2 <= n_short
+                        and _largest_angle(pushed, tri2) <= _largest_angle(new, tri)
+                        and float(ev2.r_rms) <= r_limit):
+                    new, ev, n_obtuse, n_short = pushed, ev2, o2, s2
+                    change = (ev.energy - ev0.energy) / abs(ev0.energy)
+                    report.update(nudged=k, nudge_max=frac)
+    report.update(obtuse_after=n_obtuse, short_edges_after=n_short, moved=int(moved.sum()),
+                  energy_change=float(change), kept=True, reason="")
+    return done(new, ev)
 
 
+def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
+    """The largest spherical angle (degrees) of the obtuse triangles (90 if none)."""
+    from ..sphere.voronoi import triangle_angles
+
+    bad = obtuse_triangles(points, triangles)
+    if not bad.any():
+        return 90.0
+    u = points / np.linalg.norm(points, axis=1)[:, None]
+    t = np.asarray(triangles)[bad]
+    return float(np.degrees(triangle_angles(u[t[:, 0]], u[t[:, 1]], u[t[:, 2]]).max()))
+
+
+#: the energy the relaxation may add (relative): the quadrature's error in the Lloyd map's
+#: centroids (a nearly vanishing density raised it by up to 1e-4 in a review's case; on the
+#: grids' widths it falls every step)
+ENERGY_SLACK = 1e-9
 #: triangles still obtuse after the passes are nudged when their largest angle is at most this
-NUDGE_MAX_DEGREES = 95.0
+NUDGE_MAX_DEGREES = 92.0
 #: ... to this angle at the obtuse corner
 NUDGE_TARGET_DEGREES = 89.5
-#: the energy a nudge may add (relative to the total)
-NUDGE_ENERGY = 1e-7
+#: ... by at most this share of the cell's size sqrt(area)
+NUDGE_MAX_MOVE = 0.03
 
 
 def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     """Move the obtuse corner C of each triangle (A, B, C) away from the midpoint of AB along
     the sphere until its angle is NUDGE_TARGET_DEGREES (bisection on the step); triangles
-    beyond NUDGE_MAX_DEGREES are left.  Returns (points, generators moved, largest move over
+    beyond NUDGE_MAX_DEGREES, or whose corner would move by more than NUDGE_MAX_MOVE of its
+    cell's size, are left.  Returns (points, generators moved, largest move over
     sqrt(cell area))."""
     from ..sphere.voronoi import triangle_angles
 
@@ -290,10 +345,13 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
         lo, hi = np.where(big, s, lo), np.where(big, hi, s)
     Cs = C + hi[:, None] * d
     Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+    move = np.linalg.norm(Cs * R - points[c], axis=1) / np.sqrt(areas[c])
+    small = move <= NUDGE_MAX_MOVE            # a larger move would leave the CVT: not nudged
+    if not small.any():
+        return points, 0, 0.0
     out = points.copy()
-    out[c] = Cs * R
-    frac = float(np.max(np.linalg.norm(out[c] - points[c], axis=1) / np.sqrt(areas[c])))
-    return out, int(len(np.unique(c))), frac
+    out[c[small]] = Cs[small] * R
+    return out, int(len(np.unique(c[small]))), float(move[small].max())
 
 
 def _triangles(evaluation, surface) -> np.ndarray:
