@@ -338,13 +338,18 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                    "mesh is resumed or optimised further, not relaxed in spots"}
     elif relax:
         from ..surfaces import Sphere
-        from .relax import relax_spots
+        from .relax import has_spots, relax_spots
 
+        spotted = has_spots(result.points, diagram)
+        if spotted:
+            del diagram   # its memory is the relaxation's: rebuilt below
         points, ev, relaxed = relax_spots(result.points, density, surface=Sphere(radius),
                                           tol=stop.tol if stop.criterion == "r_rms" else
-                                          float(result.r_rms), diagram=diagram)
-        if relaxed["kept"]:
+                                          float(result.r_rms),
+                                          diagram=None if spotted else diagram)
+        if spotted:
             diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
+        if relaxed["kept"]:
             r_max, r_rms, energy = float(ev.r_max), float(ev.r_rms), float(ev.energy)
             message += (f"; then {relaxed['obtuse_before']} obtuse triangles and "
                         f"{relaxed['short_edges_before']} short Voronoi edges relaxed to "

@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import InputError
 from .._validate import positive_int
 
-__all__ = ["relax_spots", "obtuse_triangles", "SHORT_EDGE"]
+__all__ = ["relax_spots", "has_spots", "obtuse_triangles", "SHORT_EDGE"]
 
 #: rows per piece of the mesh-wide tests
 CHUNK = 1 << 20
@@ -107,6 +107,12 @@ def _spots(points: np.ndarray, evaluation) -> tuple[np.ndarray, np.ndarray, int,
     seeds[tri[obtuse].ravel()] = True
     seeds[np.asarray(cells)[short].ravel()] = True
     return tri, seeds, int(obtuse.sum()), int(short.sum())
+
+
+def has_spots(points: np.ndarray, diagram) -> bool:
+    """Whether the diagram of ``points`` (a :class:`SphereVoronoi`) has an obtuse Delaunay
+    triangle or a Voronoi edge below :data:`SHORT_EDGE` of its Delaunay edge."""
+    return bool(_spots(np.asarray(points, dtype=float), diagram)[1].any())
 
 
 def _grow(adj, mask: np.ndarray, rings: int) -> np.ndarray:
