@@ -277,6 +277,10 @@ def test_cli_region(tmp_path, capsys):
     assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
                  "--max-evals", "4", "--out", str(lam), "--quiet"]) == 0
     assert main(["check", str(lam)]) == 0
+    raw = tmp_path / "raw.grid.nc"   # the optimizer's generators as they are
+    assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
+                 "--max-evals", "4", "--out", str(raw), "--quiet", "--no-relax"]) == 0
+    assert main(["check", str(raw)]) == 0
 
 
 def test_regional_scvt_generated_directly():

@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cells", type=int, default=None, help="--scvt: number of cells")
     p.add_argument("--max-evals", type=int, default=60, help="--scvt: optimizer budget")
     p.add_argument("--seed", type=int, default=0, help="--scvt: random seed")
+    p.add_argument("--no-relax", dest="relax", action="store_false",
+                   help="--scvt: keep the optimizer's generators (default: relax the spots a "
+                   "converged run leaves with obtuse triangles, as sphcvt grid)")
     p.add_argument("--picture", metavar="FILE.png", default=None,
                    help="also draw the region on a map, boundary layers coloured")
     add_mpas_output_arguments(p)
@@ -130,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
                                           layers=args.layers, n_cells=args.cells,
                                           stop=StopRule(tol=1e-4, criterion="r_rms",
                                                         max_evals=args.max_evals),
-                                          rng=args.seed, progress=bar)
+                                          rng=args.seed, progress=bar, relax=args.relax)
         finally:
             bar.close()
     else:
