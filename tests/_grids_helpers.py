@@ -34,3 +34,16 @@ def random_mesh(n: int = 400, seed: int = 3):
     x = rng.standard_normal((n, 3))
     x = R * x / np.linalg.norm(x, axis=1)[:, None]
     return build_mesh(SphereVoronoi(x, radius=R))
+
+
+def mesh_files(folder):
+    """``small_mesh(2)`` written as MPAS, SCRIP and UGRID files in ``folder``: (mesh, paths)."""
+    from sphcvt.grids import write_mpas, write_scrip, write_ugrid
+
+    m = small_mesh(2)
+    paths = {"mpas": folder / "mesh.nc", "scrip": folder / "scrip.nc",
+             "ugrid": folder / "ugrid.nc"}
+    write_mpas(m, paths["mpas"])
+    write_scrip(m, paths["scrip"])
+    write_ugrid(m, paths["ugrid"])
+    return m, paths

@@ -10,24 +10,17 @@ import sys
 import numpy as np
 import pytest
 
-from sphcvt.grids import write_mpas, write_scrip, write_ugrid
 from sphcvt.grids.cell_files import CellPolygons, read_cell_polygons
 from sphcvt.grids.check_cells import cell_areas, check_cell_polygons, check_grid_file
 
-from _grids_helpers import R, small_mesh
+from _grids_helpers import R, mesh_files
 
 netCDF4 = pytest.importorskip("netCDF4")
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("cells")
-    m = small_mesh(2)
-    paths = {"mpas": d / "mesh.nc", "scrip": d / "scrip.nc", "ugrid": d / "ugrid.nc"}
-    write_mpas(m, paths["mpas"])
-    write_scrip(m, paths["scrip"])
-    write_ugrid(m, paths["ugrid"])
-    return m, paths
+    return mesh_files(tmp_path_factory.mktemp("cells"))
 
 
 def _errors(rep):

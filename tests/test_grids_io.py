@@ -9,7 +9,7 @@ import pytest
 from sphcvt.grids import check_invariants, read_mpas, write_mpas, write_scrip, write_ugrid
 from sphcvt.grids.invariants import MeshInvariantError
 
-from _grids_helpers import R, small_mesh
+from _grids_helpers import R, mesh_files, small_mesh
 
 netCDF4 = pytest.importorskip("netCDF4")
 xr = pytest.importorskip("xarray")
@@ -18,13 +18,7 @@ ux = pytest.importorskip("uxarray")
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("grids")
-    m = small_mesh(2)
-    paths = {"mpas": d / "mesh.nc", "scrip": d / "scrip.nc", "ugrid": d / "ugrid.nc"}
-    write_mpas(m, paths["mpas"])
-    write_scrip(m, paths["scrip"])
-    write_ugrid(m, paths["ugrid"])
-    return m, paths
+    return mesh_files(tmp_path_factory.mktemp("grids"))
 
 
 def _uxarray_areas(grid):

@@ -585,7 +585,7 @@ def _read_scrip(ds, path: str) -> CellPolygons:
         if len(la) != n or len(lo) != n:
             raise InputError(f"{path!r}: grid_center_lat/lon have {len(la)}/{len(lo)} values "
                              f"for {n} cells")
-        centers = _lonlat_xyz(lo.astype(float), la.astype(float),
+        centers = _lonlat_xyz(lo, la,
                               _angle_factor(ds.variables["grid_center_lon"], "grid_center_lon",
                                             notes, path),
                               _angle_factor(ds.variables["grid_center_lat"], "grid_center_lat",
@@ -666,12 +666,11 @@ def _read_esmf(ds, path: str) -> CellPolygons:
         if len(cc) != len(faces) or cc.shape[1] != 2:
             raise InputError(f"{path!r}: centerCoords has shape {cc.shape} for {len(faces)} "
                              "elements")
-        if True:
-            if on_sphere:
-                f = _angle_factor(ds.variables["centerCoords"], "centerCoords", notes, path)
-                centers = _lonlat_xyz(cc[:, 0].astype(float), cc[:, 1].astype(float), f, f)
-            else:
-                centers = np.stack([cc[:, 0], cc[:, 1], np.zeros(len(cc))], 1).astype(float)
+        if on_sphere:
+            f = _angle_factor(ds.variables["centerCoords"], "centerCoords", notes, path)
+            centers = _lonlat_xyz(cc[:, 0], cc[:, 1], f, f)
+        else:
+            centers = np.stack([cc[:, 0], cc[:, 1], np.zeros(len(cc))], 1).astype(float)
     area_units = "sr"
     if "elementArea" in ds.variables:
         area_units = _area_units(_text(_attr(ds.variables["elementArea"], "units")),
