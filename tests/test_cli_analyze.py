@@ -93,9 +93,15 @@ def test_analyze_a_generated_family(tmp_path, capsys):
 
 def test_section5_command_writes_csv_json(tmp_path, capsys):
     fams = "ccvt,fibonacci,icosahedral,maxdet_file"
+    (tmp_path / "fig5_1.png").write_bytes(b"an earlier run's figure")
     assert main(["section5", "--nmax", "3", "--families", fams, "--samples", "3000",
                  "--out", str(tmp_path), "--no-plots", "--quiet", "--save-points"]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    # --no-plots leaves the earlier figure (the user's file) and says it is not this run's
+    assert (tmp_path / "fig5_1.png").read_bytes() == b"an earlier run's figure"
+    assert "fig5_1.png" in captured.err and "earlier run" in captured.err
+    assert summary["earlier_figures"] == [str(tmp_path / "fig5_1.png")]
     assert summary["claims"]["ccvt"]["weights_positive_all_n"]
     with open(tmp_path / "section5.csv") as fh:
         rows = list(csv.DictReader(fh))

@@ -109,16 +109,25 @@ def run(args: argparse.Namespace) -> int:
             "samples": args.samples, "refine": not args.no_refine, "seed": args.seed,
             "method": args.method, "seconds": seconds}
     paths = write_section5(rows, out, meta=meta)
+    stale = []
     if not args.no_plots:
         from ..plot.section5 import plot_section5
 
         paths += plot_section5(rows, out)
+    else:   # figures of an earlier run are the user's files: left, but named
+        stale = sorted(str(p) for p in out.glob("fig5_*.png"))
+        if stale:
+            from ._common import warn
+
+            warn("section5", f"--no-plots: {', '.join(Path(p).name for p in stale)} in "
+                 f"{str(out)!r} are from an earlier run (left as they were)")
     if args.save_points:
         for r in rows:
             if "points" in r:
                 p = out / "points" / f"{r['family']}_n{int(r['degree']):02d}.npy"
                 atomic_save_npy(p, r["points"])
     print_json({"seconds": seconds, "rows": len(rows), "files": [str(p) for p in paths],
+                **({"earlier_figures": stale} if stale else {}),
                 "claims": paper_claims(rows)})
     return 0
 
