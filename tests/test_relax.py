@@ -121,12 +121,18 @@ def test_unconverged_runs_are_not_relaxed():
     assert not g.report["relax"]["kept"] and "did not converge" in g.report["relax"]["reason"]
 
 
-def test_kept_results_stay_within_the_tolerance(converged):
+def test_kept_results_stay_within_the_tolerance(converged, monkeypatch):
     zz, _ = _pushed(converged, np.random.default_rng(5), step=0.5)
     S = Sphere(1.0)
     r0 = S.evaluator(None).evaluate(zz).r_rms
     p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-6)
-    if rep["kept"]:
-        assert ev.r_rms <= max(1e-6, r0)
-    else:
-        assert rep["reason"] and p is zz or np.array_equal(p, zz)
+    assert rep["kept"] and rep["obtuse_after"] < rep["obtuse_before"]
+    assert ev.r_rms <= max(1e-6, r0) and ev.r_rms < r0
+    # a limit it cannot meet (no energy change allowed): the optimizer's points come back
+    # unchanged, with the reason
+    import sphcvt.grids.relax as rx
+
+    monkeypatch.setattr(rx, "ENERGY_SLACK", -1.0)
+    q, ev2, rep2 = relax_spots(zz, None, surface=S, tol=1e-6)
+    assert not rep2["kept"] and "energy" in rep2["reason"]
+    assert np.array_equal(q, zz) and ev2.r_rms == pytest.approx(r0, rel=1e-12)

@@ -2,8 +2,9 @@
 Delaunay angle and cellQuality at the defects of fully converged CVTs.
 
 A variable-resolution mesh needs defects: where the width changes, the number of cells around a
-ring changes, and each 5-7 pair (a dislocation) adds or removes a row (~1.4 10^3 of them for
-the 60-15 km width, ``validation/defect_growth.py``).  This script measures what a *converged*
+ring changes, and each 5-7 pair (a dislocation) adds or removes a row (an estimate for the
+60-15 km width: 2 pi 4500 km (1/15 - 1/60) / km ~ 1.4 10^3 rows end around its circle; the
+default mesh has 1,914 non-hexagonal cells, measured).  This script measures what a *converged*
 CVT (r_rms <= ``--tol``, default 1e-7) has at its defects, independent of how it was reached:
 
 * ``uniform`` rows: ρ = 1 on the unit sphere from random starts (``--n`` generators, seeds

@@ -207,8 +207,7 @@ def _domain(text: str, dx: float):
     try:
         return named_domain(name, dx, **params)
     except InputError as exc:
-        raise InputError(f"--{'domain' if 'torus needs' in str(exc) else 'dx'}: {exc}") \
-            from None
+        raise InputError(f"--dx: {exc}") from None
 
 
 def parse_domain(text: str) -> tuple[str, dict]:
@@ -219,12 +218,16 @@ def parse_domain(text: str) -> tuple[str, dict]:
                          f"{', '.join(DOMAINS)}, torus:R,r or mesh:FILE")
     if not sep:
         return name, {}
-    try:
-        vals = [float(v) for v in rest.split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 2 or not all(math.isfinite(v) for v in vals) or not vals[0] > vals[1] > 0:
+    from ..geodesic.manifolds import torus
+    from ..surfaces import _numbers
+
+    vals = _numbers(rest, ",", "--domain", text)
+    if len(vals) != 2:
         raise InputError(f"--domain {text!r}: torus:R,r needs two numbers R > r > 0")
+    try:
+        torus(R=vals[0], r=vals[1])   # the maker's own check (R > r > 0, finite)
+    except (InputError, TypeError) as exc:
+        raise InputError(f"--domain {text!r}: {exc}") from None
     return name, {"R": vals[0], "r": vals[1]}
 
 

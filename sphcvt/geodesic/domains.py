@@ -119,11 +119,6 @@ def named_domain(name: str, dx: float, **params) -> Domain:
     dx = positive_float(dx, name="dx")
     if params and name != "torus":
         raise InputError(f"domain {name!r} takes no parameters, got {sorted(params)}")
-    if name == "torus" and params:
-        R, r = float(params.get("R", 1.0)), float(params.get("r", 0.5))
-        if not (np.isfinite(R) and np.isfinite(r) and R > r > 0):
-            raise InputError(f"torus needs R > r > 0, got R={R:g}, r={r:g}")
-        return surface_domain(manifolds.torus(R=R, r=r), dx)
     if name == "disk":
         return Domain(meshing.disk_mesh(dx), name=name, exact_area=np.pi)
     if name == "lshape":
@@ -137,6 +132,6 @@ def named_domain(name: str, dx: float, **params) -> Domain:
               "paraboloid": manifolds.hyperbolic_paraboloid,
               "developable": manifolds.developable}
     if name in makers:
-        return surface_domain(makers[name](), dx)
+        return surface_domain(makers[name](**params), dx)
     raise InputError(f"unknown domain {name!r}; choose from {', '.join(DOMAIN_NAMES)} or "
                      "mesh:FILE")

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from .._validate import positive_float
+from ..errors import InputError
 
 __all__ = ["ParametricSurface", "cylinder", "torus", "hyperbolic_paraboloid", "developable",
            "unroll_parabola", "roll_parabola"]
@@ -78,6 +79,8 @@ def torus(*, R: float = 1.0, r: float = 0.5) -> ParametricSurface:
     ways; induced metric diag(r², (R + r cos x)²)."""
     R = positive_float(R, name="R")
     r = positive_float(r, name="r")
+    if not R > r:   # R + r cos x vanishes at x = pi: a degenerate metric
+        raise InputError(f"torus needs R > r > 0, got R={R:g}, r={r:g}")
 
     def metric(p):
         return _diag(np.full(len(p), r * r), (R + r * np.cos(p[:, 0])) ** 2)

@@ -45,6 +45,9 @@ from ..errors import InputError
 __all__ = ["CellPolygons", "read_cell_polygons", "grid_file_format", "MERGE_RADIUS",
            "BAD_INDEX"]
 
+#: variables only an MPAS mesh has (with some missing, the file is still read as one)
+MPAS_MARKERS = frozenset({"nEdgesOnCell", "xCell", "latCell", "cellsOnCell", "verticesOnCell"})
+
 #: a node index in the file that is neither a node nor the fill value (kept for the check)
 BAD_INDEX = -2
 
@@ -198,7 +201,9 @@ def _precision(*arrays) -> str:
 
 
 def grid_file_format(path: str | os.PathLike) -> str:
-    """``"MPAS"``, ``"UGRID"``, ``"SCRIP"``, ``"ESMF"`` or ``""`` for a NetCDF file.
+    """``"MPAS"``, ``"UGRID"``, ``"SCRIP"``, ``"ESMF"`` or ``""`` for a NetCDF file (a file
+    with the MPAS mesh variables, or with some of them and none of the other formats, is
+    ``"MPAS"``).
 
     Raises
     ------
@@ -223,6 +228,8 @@ def _format_of(ds) -> str:
     for var in ds.variables.values():
         if _text(_attr(var, "cf_role")) == "mesh_topology":
             return "UGRID"
+    if MPAS_MARKERS & names:   # an MPAS mesh with variables missing: its check names them
+        return "MPAS"
     return ""
 
 
@@ -462,11 +469,8 @@ def _ugrid_area(ds, path, tname, topo, n_face, on_sphere):
     face_dim = _text(_attr(topo, "face_dimension"))
     names = []
     for name, var in ds.variables.items():
-        measures = _text(_attr(var, "cell_measures"))
-        if "area:" in measures:
-            names.append(measures.split("area:", 1)[1].split()[0] if
-                         measures.split("area:", 1)[1].split() else "")
-    for name, var in ds.variables.items():
+        named = _text(_attr(var, "cell_measures")).partition("area:")[2].split()
+        names += named[:1]
         if _text(_attr(var, "standard_name")) == "cell_area":
             names.append(name)
     for name in dict.fromkeys(n for n in names if n in ds.variables):

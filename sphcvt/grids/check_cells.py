@@ -165,25 +165,17 @@ def check_grid_file(path: str | os.PathLike, *, rtol: float | None = None) -> di
 
     path = os.fspath(path)
     kind = grid_file_format(path)
-    if not kind and not _looks_like_mpas(path):
+    if not kind:
         raise InputError(f"{path!r} is none of MPAS mesh, UGRID, SCRIP or ESMF mesh (no "
                          "nEdgesOnCell/xCell, mesh_topology variable, grid_corner_lat/lon or "
                          "nodeCoords/elementConn)")
-    if kind == "MPAS" or not kind:
+    if kind == "MPAS":
         rep = check_mesh(path, rtol=rtol)   # names the MPAS variables that are missing
         rep["format"] = "MPAS"
         return rep
     rep = check_cell_polygons(read_cell_polygons(path), rtol=rtol)
     rep["file"] = path
     return rep
-
-
-def _looks_like_mpas(path: str) -> bool:
-    import netCDF4
-
-    with netCDF4.Dataset(path, "r") as ds:
-        return bool({"nEdgesOnCell", "xCell", "latCell", "cellsOnCell", "verticesOnCell"}
-                    & set(ds.variables))
 
 
 def check_cell_polygons(cp: CellPolygons, *, rtol: float | None = None) -> dict:

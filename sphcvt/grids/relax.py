@@ -358,10 +358,3 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     out = points.copy()
     out[c[small]] = Cs[small] * R
     return out, int(len(np.unique(c[small]))), float(move[small].max())
-
-
-def _triangles(evaluation, surface) -> np.ndarray:
-    tr = evaluation.triangulation
-    if tr is not None:
-        return np.asarray(tr.triangles)
-    return np.asarray(surface.tessellate(evaluation.points).triangles)
