@@ -151,9 +151,13 @@ class FunctionDensity(Density):
         :class:`~sphcvt.errors.DensityError` naming the density (the original is chained)."""
         try:
             return self.func(x)
-        except (InputError, KeyboardInterrupt, MemoryError):
+        except (InputError, MemoryError):
             raise
         except Exception as exc:
+            from .errors import caused_by_interrupt
+
+            if caused_by_interrupt(exc):   # a Ctrl-C inside compiled code: not the density's
+                raise
             raise DensityError(f"density {self.name!r} raised {type(exc).__name__}: "
                                f"{exc}") from exc
 

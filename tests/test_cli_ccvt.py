@@ -148,9 +148,10 @@ def test_resume_names_what_changed_and_that_init_is_not_used(tmp_path, capsys):
     import numpy as np
 
     np.save(tmp_path / "z.npy", np.load(out))
-    main(["ccvt", "--init", str(tmp_path / "z.npy"), "--checkpoint", str(ck),
-          "--resume", "--max-evals", "20", "--out", out])
-    assert "--init" in capsys.readouterr().err
+    rc = main(["ccvt", "--init", str(tmp_path / "z.npy"), "--checkpoint", str(ck),
+               "--resume", "--max-evals", "20", "--out", out])
+    err = capsys.readouterr().err
+    assert rc in (0, 3) and "--init" in err and "not used" in err
 
 
 def test_too_few_sites_get_one_message(capsys):

@@ -136,6 +136,28 @@ def test_torus_with_its_radii(tmp_path, capsys):
         assert "--domain" in err and "Traceback" not in err
 
 
+def test_random_start_puts_a_generator_in_every_component(tmp_path):
+    """Two spheres far apart, one tiny: the by-mass draw of K = 2 alone would miss the tiny
+    one most of the time (and the start was then refused); every component gets one."""
+    import pyvista as pv
+
+    big = pv.Sphere(radius=1.0, theta_resolution=10, phi_resolution=10).triangulate()
+    tiny = pv.Sphere(radius=0.1, center=(3, 0, 0), theta_resolution=10,
+                     phi_resolution=10).triangulate()
+    pts = np.vstack([big.points, tiny.points])
+    tri = np.vstack([big.faces.reshape(-1, 4)[:, 1:],
+                     tiny.faces.reshape(-1, 4)[:, 1:] + big.n_points])
+    p = tmp_path / "two.npz"
+    np.savez(p, points=pts, triangles=tri)
+    for seed in range(3):
+        rep = tmp_path / f"r{seed}.json"
+        rc = main(["gcvt", "--domain", f"mesh:{p}", "--K", "2", "--seed", str(seed),
+                   "--max-iter", "1", "--report", str(rep), "--quiet", "--no-progress"])
+        assert rc in (0, 3)
+        c = np.asarray(json.loads(rep.read_text())["centroids"])
+        assert sorted(np.round(np.linalg.norm(c - [3, 0, 0], axis=1) < 0.5)) == [0, 1]
+
+
 def test_non_manifold_mesh_is_refused(tmp_path, capsys):
     """As ccvt --surface mesh:FILE: three triangles on one edge, exit 2 naming --domain."""
     p = tmp_path / "nm.npz"

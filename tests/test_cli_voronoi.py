@@ -71,6 +71,7 @@ def _table_variants(x):
         "comma.xyz": "\n".join(",".join(r) for r in rows),                # commas, any name
         "percent.txt": "% made by octave\n" + "\n".join(" ".join(r) for r in rows),
         "tabs.tsv": "x\ty\tz\r\n" + "\r\n".join("\t".join(r) for r in rows) + "\r\n\r\n",
+        "spacehead.csv": "x y z\n" + "\n".join(",".join(r) for r in rows),  # names, then commas
     }
 
 
@@ -94,5 +95,17 @@ def test_a_table_of_words_names_its_first_line(tmp_path):
 
     path = tmp_path / "words.txt"
     path.write_text("hello world\nfoo bar\n")
-    with pytest.raises(InputError, match="first line is not numbers"):
+    with pytest.raises(InputError, match="after the column names 'hello world'"):
+        load_points(path)
+
+
+def test_a_data_row_with_a_bad_field_is_refused_not_dropped(tmp_path):
+    # a first row with one non-number is data gone wrong, not column names: refused, where
+    # taking it for a header would lose a point silently
+    from sphcvt.cli._common import load_points
+    from sphcvt.errors import InputError
+
+    path = tmp_path / "bad.txt"
+    path.write_text("1 0 0 x\n0 1 0\n0 0 1\n")
+    with pytest.raises(InputError, match="first line is not all numbers"):
         load_points(path)

@@ -105,3 +105,25 @@ def test_sphere_densities_are_finite_at_the_origin():
         v = as_density(name)(x)
         assert np.isfinite(v).all(), name
     np.testing.assert_allclose(as_density("exp6z2")(x), [1.0, np.exp(-6.0)])
+
+
+def test_a_ctrl_c_inside_a_density_is_not_a_density_error():
+    """numba reports a SIGINT during argument conversion as a SystemError chained to the
+    KeyboardInterrupt: that stays an interruption (exit 130), not 'density raised ...'."""
+    from sphcvt.density import FunctionDensity
+    from sphcvt.errors import DensityError
+
+    def interrupted(x):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("returned a result with an exception set") from exc
+
+    with pytest.raises(SystemError):
+        FunctionDensity(interrupted).evaluate(np.zeros((2, 3)))
+
+    def broken(x):
+        raise ZeroDivisionError("1/0")
+
+    with pytest.raises(DensityError, match="ZeroDivisionError"):
+        FunctionDensity(broken).evaluate(np.zeros((2, 3)))

@@ -163,8 +163,10 @@ def test_netcdf_format_applies_to_ugrid_and_scrip(tmp_path, fmt, nc, model):
         assert ds.data_model == model
 
 
-def test_a_radius_in_the_wrong_unit_is_refused(capsys):
+def test_a_radius_in_the_wrong_unit_is_refused(capsys, tmp_path):
     # --radius is in metres: --radius 1 with 480 km cells gave a 4-cell tetrahedron, exit 0
-    assert main(["grid", "--resolution", "480km", "--radius", "1", "--out", "t.nc"]) == 2
+    out = tmp_path / "t.nc"
+    assert main(["grid", "--resolution", "480km", "--radius", "1", "--out", str(out)]) == 2
+    assert not out.exists()
     err = capsys.readouterr().err
     assert "--radius" in err and "metres" in err

@@ -200,6 +200,26 @@ def test_mask_files_as_other_tools_write_them(tmp_path):
         np.testing.assert_array_equal(got, expect, err_msg=str(kw))
 
 
+def test_never_written_parts_of_an_integer_mask_are_missing(tmp_path):
+    """An int32 mask whose northern half was never written holds netCDF's default fill
+    there (no _FillValue attribute): missing, so kept -- not 'remove' (nonzero)."""
+    import netCDF4
+
+    from sphcvt.grids.cull import lonlat_mask_from_netcdf
+
+    path = tmp_path / "int.nc"
+    lon, lat = np.arange(-179.5, 180, 1.0), np.arange(-89.5, 90, 1.0)
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lon", len(lon))
+        ds.createDimension("lat", len(lat))
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat
+        v = ds.createVariable("landmask", "i4", ("lat", "lon"))
+        v[:90, :] = 1                                  # the south: remove; the north: unwritten
+    got = lonlat_mask_from_netcdf(path, np.array([10.0, 10.0]), np.array([-45.0, 45.0]))
+    np.testing.assert_array_equal(got, [True, False])
+
+
 def test_mask_files_that_would_cull_the_wrong_cells_are_refused(tmp_path):
     from sphcvt.grids.cull import lonlat_mask_from_netcdf
 
@@ -214,3 +234,22 @@ def test_mask_files_that_would_cull_the_wrong_cells_are_refused(tmp_path):
     with pytest.raises(InputError, match="several 2-d variables"):
         lonlat_mask_from_netcdf(tmp_path / "two.nc", [0.0], [0.0])
     assert lonlat_mask_from_netcdf(tmp_path / "two.nc", [0.0], [0.0], variable="flag")[0]
+
+
+def test_a_mesh_without_the_trisk_edge_connectivity_is_refused_naming_grid(tmp_path, capsys):
+    """cull and region name GRID (not --mask) before any mask is built."""
+    import copy
+
+    from sphcvt.grids import write_mpas
+
+    m = copy.deepcopy(small_mesh(2))
+    del m.fields["edgesOnEdge"], m.fields["nEdgesOnEdge"]
+    path = tmp_path / "bare.nc"
+    write_mpas(m, path, check=False)
+    assert main(["cull", str(path), "--mask", "land", "--out", str(tmp_path / "c.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "GRID" in err and "edgesOnEdge" in err and "--mask" not in err
+    assert main(["region", str(path), "--circle", "0,0,2000", "--out",
+                 str(tmp_path / "r.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "GRID" in err and "edgesOnEdge" in err

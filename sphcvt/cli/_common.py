@@ -213,8 +213,6 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
     weights : (n,) ndarray of float or None
         The fourth text column, if present.
     """
-    import warnings
-
     import numpy as np
 
     path = Path(path)
@@ -335,19 +333,30 @@ def _read_text_table(path: Path, label: str):
     lines = [ln for ln in lines if ln and not ln.startswith(_COMMENTS)]
     if not lines:
         return np.zeros((0, 0))
-    first = lines[0]
-    delimiter = next((d for d in (",", ";", "\t") if d in first), None)
+    def tokens(line: str, delimiter) -> list[str]:
+        return [t for t in (line.split(delimiter) if delimiter else line.split()) if t.strip()]
 
-    def numeric(line: str) -> bool:
+    def number(t: str) -> bool:
         try:
-            [float(t) for t in (line.split(delimiter) if delimiter else line.split()) if t.strip()]
+            float(t)
             return True
         except ValueError:
             return False
 
+    def sep(line: str):
+        return next((d for d in (",", ";", "\t") if d in line), None)
+
+    first = lines[0]
     header = None
-    if not numeric(first) and len(lines) > 1 and numeric(lines[1]):
-        header, lines = first, lines[1:]   # column names
+    # column names: a first line none of whose fields is a number (a data row with one bad
+    # field is refused below, not dropped as a header)
+    if len(lines) > 1 and not any(number(t) for t in tokens(first, sep(first))):
+        header, lines = first, lines[1:]
+    delimiter = sep(lines[0])   # from the first data line
+
+    def numeric(line: str) -> bool:
+        return all(number(t) for t in tokens(line, delimiter))
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # numpy's "input contained no data"
@@ -355,7 +364,10 @@ def _read_text_table(path: Path, label: str):
     except ValueError as exc:
         why = str(exc)
         if header is None and not numeric(first):
-            why += " (the first line is not numbers: a header line must be followed by numbers)"
+            why += (" (the first line is not all numbers: a header line may hold names only, "
+                    "and must be followed by numbers)")
+        elif header is not None:
+            why += f" (read after the column names {header[:60]!r})"
         raise InputError(f"{label} is not a numeric text table: {why}") from None
     return arr
 

@@ -60,6 +60,9 @@ def run(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"--mask file {m!r} does not exist")
     counts = check_mpas_output_arguments(args)
     mesh = read_mpas(args.grid, extra=("cullCell",))
+    from ..grids.subset import require_subset_fields
+
+    require_subset_fields(mesh, name=f"GRID {args.grid!r}")
     try:
         cull = cull_mask(mesh, m, mask_var=args.mask_var, invert=args.invert)
         sub, info = cull_mesh(mesh, cull, history=f"sphcvt cull --mask {m}"

@@ -141,6 +141,9 @@ def run(args: argparse.Namespace) -> int:
 
         t = time.perf_counter()
         glob = read_mpas(args.grid)
+        from ..grids.subset import require_subset_fields
+
+        require_subset_fields(glob, name=f"GRID {args.grid!r}")
         timings["read"] = time.perf_counter() - t
         t = time.perf_counter()
         mesh, info = regional_mesh(glob, region, layers=args.layers)

@@ -127,19 +127,25 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
     m = domain.mesh
     if isinstance(init, (int, np.integer)) and not isinstance(init, bool):
         K = positive_int(init, name="K")
-        check_generator_count(m, K)
+        count, label = check_generator_count(m, K)
         gen = as_generator(rng)
         rho = domain.node_density(density)
         tm = m.areas * rho[m.triangles].mean(axis=1)
         t = gen.choice(m.n_triangles, size=K, replace=K > m.n_triangles, p=tm / tm.sum())
+        if count > 1:   # every component gets a draw (its own mass's pick), from the fullest
+            comp = label[m.triangles[:, 0]]
+            for c in np.setdiff1d(np.arange(count), comp[t]):
+                mine = np.flatnonzero(comp == c)
+                fullest = np.bincount(comp[t], minlength=count).argmax()
+                t[np.flatnonzero(comp[t] == fullest)[0]] = gen.choice(
+                    mine, p=tm[mine] / tm[mine].sum())
         r = gen.random((K, 2))
         flip = r.sum(axis=1) > 1
         r[flip] = 1 - r[flip]
         b = np.stack([1 - r.sum(axis=1), r[:, 0], r[:, 1]], axis=1)
         if m.dim == 2:
-            return _check_generators(m, m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t])))
-        pts = np.einsum("kj,kjd->kd", b, m.points[m.triangles[t]])
-        return _check_generators(m, m.locate(pts)[2])
+            return m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t]))
+        return m.locate(np.einsum("kj,kjd->kd", b, m.points[m.triangles[t]]))[2]
     y = np.asarray(init, dtype=float)
     if y.ndim != 2 or y.shape[1] != m.dim or len(y) < 1:
         raise InputError(f"init must have shape (K, {m.dim}), got {y.shape}")

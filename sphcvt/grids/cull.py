@@ -101,22 +101,15 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         from .netcdf_guard import check_netcdf_sizes
 
         check_netcdf_sizes(ds, path, (lon_name, lat_name, variable))
-        data = np.asarray(var[:])
+        var.set_auto_maskandscale(True)   # netCDF4 masks _FillValue, missing_value and the
+        data = np.ma.asarray(var[:])      # default fill of never-written data, and unpacks
         vdims = var.dimensions
         if data.ndim == 3 and data.shape[0] == 1:      # a size-1 time axis (CDO, xarray)
             data, vdims = data[0], vdims[1:]
         if data.ndim != 2:
             raise InputError(f"mask variable {variable!r} must be 2-d, got shape {data.shape}")
-        # missing values (the fill value, missing_value, NaN) count as 0: keep
-        data = data.astype(float)
-        for attr in ("_FillValue", "missing_value"):
-            if attr in var.ncattrs():
-                fill = np.asarray(var.getncattr(attr), dtype=float).ravel()
-                data[np.isin(data, fill)] = 0.0
-        if var.dtype.kind == "f" and "_FillValue" not in var.ncattrs():
-            default = netCDF4.default_fillvals.get(var.dtype.str[1:])
-            if default is not None:
-                data[data == float(np.asarray(default, dtype=var.dtype))] = 0.0
+        # missing values (masked by netCDF4, NaN) count as 0: keep
+        data = np.ma.filled(data.astype(float), 0.0)
         data[~np.isfinite(data)] = 0.0
         if vdims[0] == ds.variables[lon_name].dimensions[0] and len(glon) != len(glat):
             data = data.T

@@ -105,6 +105,21 @@ def graph_layers(adjacency, seed: np.ndarray, layers: int) -> np.ndarray:
 SUBSET_NEEDS = ("nEdgesOnEdge", "edgesOnEdge")
 
 
+def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh") -> None:
+    """Refuse a mesh that :func:`subset_mesh` cannot cut (before any long work: the command
+    line calls this right after reading GRID).
+
+    Raises
+    ------
+    InputError
+        Naming ``name`` and the missing variables of :data:`SUBSET_NEEDS`.
+    """
+    missing = [v for v in SUBSET_NEEDS if v not in mesh.fields]
+    if missing:  # the cut mesh's TRiSK connectivity is renumbered from these
+        raise InputError(f"{name} has no variable(s) {missing}, which cutting it needs "
+                         "(the TRiSK edge connectivity of a model-ready MPAS mesh)")
+
+
 def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
                 source: str = "sphcvt") -> tuple[MPASMesh, dict]:
     """The mesh of the cells ``keep`` (MPAS-Tools' culled-mesh conventions; module docstring).
@@ -130,10 +145,7 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         old indices of the edges turned round.
     """
     f = mesh.fields
-    missing = [v for v in SUBSET_NEEDS if v not in f]
-    if missing:  # the cut mesh's TRiSK connectivity is renumbered from these
-        raise InputError(f"the mesh has no variable(s) {missing}, which cutting it needs "
-                         "(the TRiSK edge connectivity of a model-ready MPAS mesh)")
+    require_subset_fields(mesh)
     keep = np.asarray(keep)
     if keep.dtype != bool or keep.shape != (mesh.n_cells,):
         raise InputError(f"keep must be a boolean array of shape ({mesh.n_cells},), "

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .._io import atomic_path, json_default_or_str
-from .._validate import positive_float, positive_int
+from .._validate import as_flag, positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoint",
@@ -43,8 +43,7 @@ def check_checkpoint_args(checkpoint, checkpoint_every, resume, checkpoint_secon
     every = positive_int(checkpoint_every, name="checkpoint_every")
     if checkpoint_seconds is not None:
         checkpoint_seconds = positive_float(checkpoint_seconds, name="checkpoint_seconds")
-    if not isinstance(resume, bool):
-        raise TypeError(f"resume must be a bool, got {type(resume).__name__}")
+    resume = as_flag(resume, name="resume")
     if resume and checkpoint is None:
         raise InputError("resume=True needs checkpoint=<file>")
     return every, checkpoint_seconds

@@ -285,7 +285,8 @@ def _repair_option(common: dict, repair: bool) -> dict:
     """``{"repair": repair}`` for the sphere's evaluator (other evaluators keep no state)."""
     from ..surfaces import Sphere, resolve_surface
 
-    if not isinstance(repair, bool):
-        raise TypeError(f"repair must be a bool, got {type(repair).__name__}")
+    from .._validate import as_flag
+
+    repair = as_flag(repair, name="repair")
     surface = resolve_surface(common.get("surface"), common.get("radius", 1.0))
     return {"repair": repair} if isinstance(surface, Sphere) else {}
