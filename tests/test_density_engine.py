@@ -21,6 +21,30 @@ def test_compiled_width_densities_match_numpy():
     np.testing.assert_allclose(g.fast(x), g.evaluate(x), rtol=1e-12)
 
 
+@pytest.mark.parametrize("radius_km, fine, coarse", [(4500.0, 15.0, 60.0), (100.0, 3.0, 60.0),
+                                                     (19000.0, 10.0, 200.0)])
+def test_circle_density_saturated_shortcut_matches_the_formula(radius_km, fine, coarse):
+    # a sweep from the cap's centre to its antipode, densest around the two angles where the
+    # compiled kernel switches to the saturated values (|4 s / w - 2| = 22)
+    w = refined_circle(40.0, -100.0, radius_km, fine, coarse)
+    d = w.density()
+    c = np.asarray(w.kernel[1], dtype=float)
+    wkm = w.kernel[4]
+    t = np.cross(c, [0.3, 0.5, 0.8])
+    t /= np.linalg.norm(t)
+    marks = [a for a in ((radius_km - 5 * wkm) / 6371.229, (radius_km + 6 * wkm) / 6371.229)
+             if 0 < a < np.pi]
+    ang = np.concatenate([np.linspace(0, np.pi, 20001)]
+                         + [a + np.linspace(-1e-6, 1e-6, 2001) for a in marks])
+    x = (np.cos(ang)[:, None] * c + np.sin(ang)[:, None] * t) * MPAS_EARTH_RADIUS
+    fast, slow = d.fast(x), d.evaluate(x)
+    np.testing.assert_allclose(fast, slow, rtol=1e-12)
+    order = np.argsort(ang)
+    assert np.all(np.diff(fast[order]) <= 0)  # the width only grows away from the centre
+    assert fast.max() == pytest.approx(1.0)  # at the centre, where h = h_min
+    assert fast.min() == pytest.approx((w.h_min / w.h_max) ** 4)
+
+
 @pytest.fixture(scope="module")
 def refined_points():
     w = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)
@@ -58,5 +82,21 @@ def test_flat_cells_use_the_closed_forms():
 
 def test_smooth_threshold_follows_the_tolerance():
     assert smooth_for(1e-6) == 0.0 and smooth_for(1e-7) == 0.0
-    assert smooth_for(1e-5) == pytest.approx(1e-4)
-    assert smooth_for(1e-4) == pytest.approx(1e-3) and smooth_for(1.0) == 1e-2
+    assert smooth_for(1e-5) == pytest.approx(1e-3)
+    assert smooth_for(1e-4) == pytest.approx(1e-2) and smooth_for(1.0) == 1e-2
+
+
+@pytest.mark.parametrize("tol", [1e-4, 1e-5])
+def test_smooth_threshold_keeps_centroids_well_inside_the_tolerance(refined_points, tol):
+    # the interpolation's centroid error must stay a small fraction of the run's tolerance:
+    # measured 6.4 % / 8.5 % of it (rms) on these 6,000 random points, whose cells are coarse
+    # against the transition; 1.7 % on the converged 60-15 km width x2.  (choose_degree
+    # accepts a quadrature disagreement of 10 tol on a start.)
+    S, rho, z = refined_points
+    exact = S.evaluator(rho, smooth=0.0).evaluate(z)
+    ev = S.evaluator(rho, smooth=smooth_for(tol))
+    tiered = ev.evaluate(z)
+    d = tiered.constrained_centroids - exact.constrained_centroids
+    r = np.sqrt((d * d).sum(1) / exact.areas)
+    assert np.sqrt(np.mean(r * r)) < 0.1 * tol
+    assert 0 < ev.stats["rough_fans"] < ev.stats["fans"]
