@@ -136,3 +136,120 @@ def test_kept_results_stay_within_the_tolerance(converged, monkeypatch):
     q, ev2, rep2 = relax_spots(zz, None, surface=S, tol=1e-6)
     assert not rep2["kept"] and "energy" in rep2["reason"]
     assert np.array_equal(q, zz) and ev2.r_rms == pytest.approx(r0, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- settle_residuals
+def test_settle_brings_a_disturbed_cvt_below_the_tolerance_locally(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    S = Sphere(1.0)
+    zz, e_conv = _pushed(converged, np.random.default_rng(7), step=0.3)
+    ev0 = S.evaluator(None).evaluate(zz)
+    tol = 1e-4
+    assert ev0.r_rms > 10 * tol
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=tol, steps=60)
+    assert rep["converged"] and rep["rounds"] >= 1
+    # the returned evaluation is of the returned points, checked independently
+    check = S.evaluator(None).evaluate(p)
+    assert check.r_rms == pytest.approx(ev.r_rms, rel=1e-9) and check.r_rms <= tol
+    assert rep["r_rms_after"] == pytest.approx(check.r_rms, rel=1e-9)
+    assert check.energy < ev0.energy and rep["energy_change"] < 0
+    # only the disturbed neighbourhoods moved, and the work is a fraction of global steps
+    same = np.all(p == zz, axis=1)
+    assert same.sum() >= 700 and rep["moved"] >= int((~same).sum())
+    assert rep["cell_evaluations"] < rep["patch_evaluations"]
+
+
+def test_settle_without_residual_above_tol_touches_nothing(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    S = Sphere(1.0)
+    ev = S.evaluator(None).evaluate(converged)
+    p, ev2, rep = settle_residuals(converged, None, surface=S, tol=1e-3, evaluation=ev)
+    assert p is converged and ev2 is ev
+    assert rep["rounds"] == 0 and rep["converged"] and rep["evaluations"] == 0
+
+
+def test_settle_keeps_no_round_that_raises_the_energy(converged, monkeypatch):
+    import sphcvt.grids.relax as rx
+    from sphcvt.grids.relax import settle_residuals
+
+    S = Sphere(1.0)
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    # an energy limit no round can meet: the points come back unchanged, with their own
+    # evaluation
+    monkeypatch.setattr(rx, "ENERGY_SLACK", -1.0)
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-8)
+    assert rep["rounds"] == 1 and rep["best_round"] == 0 and not rep["converged"]
+    assert np.array_equal(p, zz) and rep["r_rms_after"] == pytest.approx(rep["r_rms_before"])
+
+
+def test_settle_rounds_are_bounded_and_the_best_comes_back(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    S = Sphere(1.0)
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    # a tolerance below what three short rounds reach: they all run, and the state of the
+    # lowest r_rms is returned with its own evaluation
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-12, steps=5, max_rounds=3)
+    assert not rep["converged"] and rep["rounds"] == 3 and 1 <= rep["best_round"] <= 3
+    assert ev.r_rms == pytest.approx(S.evaluator(None).evaluate(p).r_rms, rel=1e-9)
+    assert ev.r_rms < rep["r_rms_before"]
+
+
+def test_settle_bad_arguments_are_named(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    for kw, name in (({"tol": 0.0}, "tol"), ({"tol": 1e-4, "patience": 0}, "patience"),
+                     ({"tol": 1e-4, "halo": 1}, "halo"), ({"tol": 1e-4, "steps": 0}, "steps")):
+        with pytest.raises(ValueError, match=name):
+            settle_residuals(converged, None, surface=Sphere(1.0), **kw)
+    with pytest.raises(ValueError, match="surface"):
+        settle_residuals(converged, None, surface="sphere", tol=1e-4)
+
+
+@pytest.fixture()
+def small_refined():
+    from sphcvt.grids import refined_circle
+
+    return refined_circle(40.0, -100.0, 2500.0, 300.0, 1200.0)
+
+
+def test_generate_grid_settles_after_its_iterations(small_refined, monkeypatch):
+    import sphcvt.grids.generate as gen
+    from sphcvt.grids import generate_grid
+
+    monkeypatch.setattr(gen, "SETTLE_AFTER", 8)
+    stop = StopRule(tol=1e-4, max_evals=2000)
+    a = generate_grid(small_refined, stop=stop, relax=False, rng=2)
+    b = generate_grid(small_refined, stop=stop, relax=False, rng=2, settle=False)
+    rep = a.report["settle"]
+    assert "settle" not in b.report and b.report["converged"]
+    assert a.report["converged"] and a.report["r_rms"] <= 1e-4
+    assert "local rounds from iteration 8" in a.report["message"]
+    assert rep["r_rms_after"] < rep["r_rms_before"] or rep["rounds"] == 0
+    # the report's residual is the result's, evaluated independently with rho at every node
+    S = Sphere(a.radius)
+    ev = S.evaluator(small_refined.density(), smooth=0.0).evaluate(a.points)
+    assert ev.r_rms == pytest.approx(a.report["r_rms"], rel=1e-3)
+    assert len(a.points) == len(b.points)
+
+
+def test_generate_grid_settle_continues_with_a_checkpoint(small_refined, monkeypatch,
+                                                          tmp_path):
+    import sphcvt.grids.generate as gen
+    from sphcvt.grids import generate_grid
+
+    monkeypatch.setattr(gen, "SETTLE_AFTER", 2)   # too early for the rounds alone
+    ck = tmp_path / "g.npz"
+    stop = StopRule(tol=1e-5, max_evals=3000)
+    a = generate_grid(small_refined, stop=stop, relax=False, rng=2, checkpoint=ck,
+                      checkpoint_every=1)
+    assert a.report["converged"] and a.report["r_rms"] <= 1.05e-5
+    assert not a.report["settle"]["converged"]       # the optimizer went on after it
+    assert (tmp_path / "g.npz.settled.npz").exists()  # ... into its own checkpoint
+    assert "after" in a.report["message"] and "local rounds" in a.report["message"]
+    # a resume of the finished run ends at the same tolerance
+    b = generate_grid(small_refined, stop=stop, relax=False, rng=2, checkpoint=ck,
+                      resume=True, checkpoint_every=1)
+    assert b.report["converged"] and b.report["r_rms"] <= 1.05e-5

@@ -87,6 +87,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keep the optimizer's generators as they are (default: relax the "
                    "spots it left with obtuse triangles or nearly degenerate Voronoi vertices "
                    "by local Lloyd iterations)")
+    p.add_argument("--no-settle", dest="settle", action="store_false",
+                   help="a variable width: let the optimizer reach --tol by itself (default: "
+                   "after 60 iterations of its finest level, settle the cells still above "
+                   "--tol by local Lloyd rounds, then optimise on if needed)")
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
                    help="iterations between checkpoints")
@@ -373,7 +377,7 @@ def run(args: argparse.Namespace) -> int:
                                  checkpoint=args.checkpoint, resume=args.resume,
                                  checkpoint_every=args.checkpoint_every,
                                  checkpoint_seconds=args.checkpoint_seconds, surface=surface,
-                                 relax=args.relax)
+                                 relax=args.relax, settle=args.settle)
             dask_info = dask_report(surface)
     finally:
         bar.close()

@@ -55,6 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-relax", dest="relax", action="store_false",
                    help="--scvt: keep the optimizer's generators (default: relax the spots a "
                    "converged run leaves with obtuse triangles, as sphcvt grid)")
+    p.add_argument("--no-settle", dest="settle", action="store_false",
+                   help="--scvt: no local settling of the finest level's residual (as "
+                   "sphcvt grid --no-settle)")
     p.add_argument("--picture", metavar="FILE.png", default=None,
                    help="also draw the region on a map, boundary layers coloured")
     add_mpas_output_arguments(p)
@@ -133,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
                                           layers=args.layers, n_cells=args.cells,
                                           stop=StopRule(tol=1e-4, criterion="r_rms",
                                                         max_evals=args.max_evals),
-                                          rng=args.seed, progress=bar, relax=args.relax)
+                                          rng=args.seed, progress=bar, relax=args.relax,
+                                          settle=args.settle)
         finally:
             bar.close()
     else:

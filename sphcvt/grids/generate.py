@@ -49,6 +49,12 @@ MULTILEVEL_MIN_CELLS = 8000
 #: cheaper), and 1,914 at tol 1e-5
 GRID_MAX_EVALS = 4000
 
+#: the finest level's iterations after which :func:`generate_grid` settles a variable-width
+#: grid's remaining residual locally (``settle=True``): by then the 60-15 km level's residual
+#: sits in a few per cent of its cells (measured: settling from iteration 60 reached r_rms 1e-4
+#: in 8 rounds, 62 s, where the optimizer took 247 more evaluations, ~220 s)
+SETTLE_AFTER = 60
+
 
 @dataclass
 class Grid:
@@ -186,6 +192,59 @@ def pick_method(method: str = "auto") -> tuple[str, Callable]:
     return method, get_method(method)
 
 
+def _stop_after(iterations: int) -> Callable:
+    """An optimizer callback that stops the run (its finest level) at ``iterations``."""
+    return lambda it, ev: it >= iterations
+
+
+def _settle(result, density, *, radius: float, stop: StopRule, rng, progress, where: dict,
+            method: str, checkpoint, resume: bool, extra: dict):
+    """Settle ``result``'s residual locally, then optimise on with ``method`` if needed.
+
+    Returns the combined result (the later optimisation's, or the settled points evaluated
+    with ρ at every node) and the settling's report."""
+    import dataclasses
+
+    from ..surfaces import Sphere
+    from .relax import settle_residuals
+
+    degree = result.info.get("degree")
+    sphere = Sphere(radius)
+    points, ev, report = settle_residuals(result.points, density, surface=sphere,
+                                          tol=stop.tol, degree=degree)
+    used = int(result.evaluations) + report["evaluations"]
+    report = {k: (round(v, 3) if k == "seconds" else v) for k, v in report.items()}
+    seconds = float(result.seconds) + report["seconds"]
+    if report["converged"]:
+        # the reported residuals with ρ at every node, as the optimizers report theirs
+        exact = sphere.evaluator(density, **({"degree": degree} if degree else {}),
+                                 smooth=0.0).evaluate(points, base=ev)
+        message = (f"converged: r_rms = {float(exact.r_rms):.3e} (tol {stop.tol:.1e}) after "
+                   f"{report['rounds']} local rounds from iteration {SETTLE_AFTER} of the "
+                   "finest level")
+        return dataclasses.replace(
+            result, points=points, energy=float(exact.energy), r_max=float(exact.r_max),
+            r_rms=float(exact.r_rms), evaluations=used + 1, converged=True, message=message,
+            seconds=seconds), report
+    rule = StopRule(tol=stop.tol, criterion=stop.criterion,
+                    max_evals=max(1, stop.max_evals - used), max_iter=stop.max_iter)
+    ck = {}
+    if checkpoint is not None:
+        later = os.fspath(checkpoint) + ".settled.npz"
+        ck = {"checkpoint": later, "checkpoint_every": extra["checkpoint_every"],
+              "checkpoint_seconds": extra["checkpoint_seconds"],
+              "resume": resume and os.path.exists(later)}
+    cont = get_method(method)(points, density, stop=rule, rng=rng, progress=progress,
+                              degree=degree, **where, **ck)
+    message = (f"{cont.message} (after {report['rounds']} local rounds from iteration "
+               f"{SETTLE_AFTER} of the finest level)")
+    return dataclasses.replace(
+        cont, evaluations=used + int(cont.evaluations),
+        iterations=int(result.iterations) + int(cont.iterations),
+        seconds=seconds + float(cont.seconds), message=message,
+        info={**result.info, "continued": cont.info}), report
+
+
 def _signature(width: CellWidth, radius: float) -> str:
     return json.dumps({"width": width.describe(), "radius": radius}, sort_keys=True)
 
@@ -195,7 +254,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   stop: StopRule | None = None, rng=0, progress=None,
                   checkpoint: str | os.PathLike | None = None, resume: bool = False,
                   checkpoint_every: int = 10, checkpoint_seconds: float | None = 60.0,
-                  surface=None, relax: bool = True) -> Grid:
+                  surface=None, relax: bool = True, settle: bool = True) -> Grid:
     """Generate an SCVT grid for a target cell width.
 
     Parameters
@@ -243,6 +302,14 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         tolerance; reported under ``relax``, and the report's r_rms, r_max, energy and
         message are then the relaxed mesh's); a mesh without such spots, and an unconverged
         run, are left as they are.
+    settle : bool, optional
+        For a variable width (and the default ``r_rms`` criterion): stop the optimizer's
+        finest level after :data:`SETTLE_AFTER` iterations, settle the cells whose residual
+        still exceeds the tolerance by local Lloyd rounds
+        (:func:`sphcvt.grids.relax.settle_residuals`), and optimise on from there when that did
+        not reach the tolerance (reported under ``settle``).  With a checkpoint, the later
+        optimisation writes ``<checkpoint>.settled.npz``; a resume redoes the settling
+        (deterministic) and resumes that file.
 
     Returns
     -------
@@ -324,8 +391,15 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                                     "start": start if isinstance(start, str) else "given",
                                     "n": int(n)})
     where = {"radius": radius} if surface is None else {"surface": surface}
+    settling = bool(settle) and not width.constant and stop.criterion == "r_rms"
     result = func(pts, density, stop=stop, rng=rng, progress=progress, **where, **extra,
-                  **options)
+                  **options, **({"callback": _stop_after(SETTLE_AFTER)} if settling else {}))
+    settled = None
+    if settling and result.message == "stopped by callback":
+        result, settled = _settle(result, density, radius=radius, stop=stop, rng=rng,
+                                  progress=progress, where=where,
+                                  method=options.get("optimizer", name), checkpoint=checkpoint,
+                                  resume=bool(extra.get("resume")), extra=extra)
     target = options.get("n", 4**levels * (len(pts) - 2) + 2) if levels else len(pts)
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
@@ -373,6 +447,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         "optimizer_seconds": float(result.seconds),
         "seconds": time.perf_counter() - t0,
     }
+    if settled is not None:
+        report["settle"] = settled
     if relaxed is not None:
         report["relax"] = relaxed
     return Grid(points=diagram.points, radius=radius, width=width, diagram=diagram,

@@ -115,14 +115,15 @@ def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
 def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
                   transition_km: float | None = None, layers: int = MAX_LAYERS,
                   radius: float | None = None, n_cells: int | None = None, stop=None, rng=0,
-                  progress=None, method: str = "auto", relax: bool = True):
+                  progress=None, method: str = "auto", relax: bool = True,
+                  settle: bool = True):
     """A limited-area mesh generated directly: an SCVT refined in ``region``, then cut.
 
     The target width is ``fine_km`` inside the region and rises (tanh profile of
     :func:`sphcvt.grids.resolution.refined_circle`) to ``coarse_km`` over ``transition_km``
     outside; the global SCVT of that width (:func:`sphcvt.grids.generate.generate_grid`) is
-    then cut by :func:`regional_mesh`, so the boundary rows are fine cells too.  ``relax``:
-    see :func:`~sphcvt.grids.generate.generate_grid`.
+    then cut by :func:`regional_mesh`, so the boundary rows are fine cells too.  ``relax``,
+    ``settle``: see :func:`~sphcvt.grids.generate.generate_grid`.
 
     Returns
     -------
@@ -140,7 +141,7 @@ def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
     radius = MPAS_EARTH_RADIUS if radius is None else float(radius)
     width = region_width(region, fine_km, coarse_km, transition_km=transition_km)
     grid = generate_grid(width, radius=radius, n_cells=n_cells, stop=stop, rng=rng,
-                         progress=progress, method=method, relax=relax)
+                         progress=progress, method=method, relax=relax, settle=settle)
     mesh = build_mesh(grid.diagram, width=width,
                       history=f"sphcvt region --scvt ({width.name}, {grid.report['method']})")
     sub, info = regional_mesh(mesh, region, layers=layers)

@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import InputError
 from .._validate import positive_int
 
-__all__ = ["relax_spots", "has_spots", "obtuse_triangles", "SHORT_EDGE"]
+__all__ = ["relax_spots", "settle_residuals", "has_spots", "obtuse_triangles", "SHORT_EDGE"]
 
 #: rows per piece of the mesh-wide tests
 CHUNK = 1 << 20
@@ -289,6 +289,125 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
     report.update(obtuse_after=n_obtuse, short_edges_after=n_short, moved=int(moved.sum()),
                   energy_change=float(change), kept=True, reason="")
     return done(new, ev)
+
+
+def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 3,
+                     halo: int = 3, steps: int = 40, max_rounds: int = 16,
+                     patience: int = 3, degree: int | None = None,
+                     evaluation=None) -> tuple[np.ndarray, object, dict]:
+    """Local Lloyd rounds on the cells whose centroidal residual exceeds ``tol``.
+
+    On the finest level of a variable-resolution cascade the residual soon sits in a few per
+    cent of the cells -- the transition zone's defects settling (60-15 km, 472,706 cells: the
+    1 % largest residuals hold 80-94 % of ``r_rms^2`` from the 30th iteration on) -- while the
+    optimizer takes 200-250 more global evaluations to bring ``r_rms`` from ~3e-4 to 1e-4.
+    Each round here takes the cells with ``r_i > tol``, ``rings`` rings of Delaunay
+    neighbours around them (the free cells) and ``halo`` rings held fixed, moves the free
+    generators ``steps`` times to their cells' constrained centroids (evaluated on the patch
+    alone, as :func:`relax_spots` does), and evaluates the whole mesh once.  Rounds go on
+    from each other while the energy does not rise (Lloyd's map with the rest fixed lowers
+    it) -- ``r_rms`` itself may rise for a round, as the fixed halo's mismatch moves outward --
+    until ``r_rms <= tol``, ``patience`` rounds in a row without a new lowest ``r_rms``, or
+    ``max_rounds``; the state of the lowest ``r_rms`` is returned.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Generators on ``surface``.
+    density : Density or callable, optional
+        The density (default ρ = 1).
+    surface : Sphere
+        The sphere.
+    tol : float
+        The target ``r_rms`` (and the residual above which a cell is a seed).
+    rings, halo, steps, max_rounds : int, optional
+        Free rings, fixed rings, Lloyd steps per round, rounds at most.
+    patience : int, optional
+        Rounds in a row without a new lowest ``r_rms`` after which the rounds stop.
+    degree : int, optional
+        The quadrature degree (the optimizer's); default the evaluator's.
+    evaluation : Evaluation, optional
+        An evaluation of ``points`` with the optimizer's settings (saves one).
+
+    Returns
+    -------
+    points : (n, 3) float
+        The settled generators: those of the lowest ``r_rms`` (``points`` itself when no
+        round lowered it).
+    evaluation : Evaluation
+        The global evaluation of the returned points.
+    report : dict
+        ``rounds`` (made), ``best_round`` (0: the input), ``r_rms_before``, ``r_rms_after``,
+        ``energy_change`` (relative),
+        ``evaluations`` (global), ``patch_evaluations``, ``cell_evaluations`` (free and halo
+        cells evaluated, summed over the Lloyd steps, over n: the work in global
+        evaluations), ``moved`` (cells freed at least once), ``converged`` (``r_rms <= tol``),
+        ``seconds``.
+    """
+    from ..density import as_density
+    from ..surfaces import Sphere
+
+    if not isinstance(surface, Sphere):
+        raise InputError(f"surface must be a Sphere, got {surface!r}")
+    tol = float(tol)
+    if not (np.isfinite(tol) and tol > 0):
+        raise InputError(f"tol must be a finite number > 0, got {tol!r}")
+    rings = positive_int(rings, name="rings")
+    halo = positive_int(halo, name="halo", minimum=2)
+    steps = positive_int(steps, name="steps")
+    max_rounds = positive_int(max_rounds, name="max_rounds", minimum=0)
+    patience = positive_int(patience, name="patience")
+    t0 = time.perf_counter()
+    rho = as_density(density)
+    options = dict(surface.evaluator_defaults(rho, tol))
+    if degree is not None:
+        options["degree"] = int(degree)
+    z = np.array(points, dtype=float)
+    n = len(z)
+    report = {"rounds": 0, "best_round": 0, "evaluations": 0, "patch_evaluations": 0,
+              "cell_evaluations": 0.0, "moved": 0}
+    if evaluation is None:
+        evaluation = surface.evaluator(rho, **options).evaluate(z)
+        report["evaluations"] += 1
+    ev = evaluation
+    r0, e0 = float(ev.r_rms), float(ev.energy)
+    report["r_rms_before"] = r0
+    moved = np.zeros(n, dtype=bool)
+    cells = 0
+    best = (z, ev)
+    since = 0
+    while (report["rounds"] < max_rounds and float(best[1].r_rms) > tol
+           and since < patience):
+        adj = _adjacency(np.asarray(ev.triangulation.triangles) if ev.triangulation
+                         is not None else ev.diagram.triangles, n)
+        free = _grow(adj, ev.residuals > tol, rings)
+        patch = np.flatnonzero(_grow(adj, free, halo))
+        mine = free[patch]
+        p = z[patch].copy()
+        local = surface.evaluator(rho, **options)
+        for _ in range(steps):
+            p[mine] = local.evaluate(p).constrained_centroids[mine]
+        report["patch_evaluations"] += steps
+        cells += steps * len(patch)
+        new = z.copy()
+        new[patch[mine]] = p[mine]
+        ev_new = surface.evaluator(rho, **options).evaluate(new)
+        report["evaluations"] += 1
+        report["rounds"] += 1
+        if not float(ev_new.energy) <= float(ev.energy) * (1.0 + ENERGY_SLACK):
+            break                     # the patch missed a neighbour: keep what came before
+        z, ev = new, ev_new
+        moved |= free
+        since += 1
+        if float(ev.r_rms) < float(best[1].r_rms):
+            best, since = (z, ev), 0
+            report["best_round"] = report["rounds"]
+    z, ev = best
+    report.update(r_rms_after=float(ev.r_rms), converged=bool(float(ev.r_rms) <= tol),
+                  energy_change=(float(ev.energy) - e0) / abs(e0) if e0 else 0.0,
+                  cell_evaluations=cells / max(n, 1), moved=int(moved.sum()),
+                  seconds=time.perf_counter() - t0)
+    return (z if report["best_round"] else np.asarray(points)), ev, report
 
 
 def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
