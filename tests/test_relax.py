@@ -8,7 +8,7 @@ import pytest
 
 from sphcvt import Sphere
 from sphcvt.optimize import StopRule, get_method
-from sphcvt.grids.relax import (NUDGE_MAX_MOVE, NUDGE_TARGET_DEGREES, _nudge,
+from sphcvt.grids.relax import (NUDGE_MAX_DEGREES, NUDGE_MAX_MOVE, NUDGE_TARGET_DEGREES, _nudge,
                                 obtuse_triangles, relax_spots)
 from sphcvt.sphere.voronoi import SphereVoronoi, triangle_angles
 
@@ -79,7 +79,7 @@ def test_nudge_reaches_its_target_angle():
 
 
 def test_nudge_leaves_large_angles_and_large_moves():
-    P = _obtuse_triangle(93.0)                      # beyond NUDGE_MAX_DEGREES
+    P = _obtuse_triangle(NUDGE_MAX_DEGREES + 1.0)   # beyond NUDGE_MAX_DEGREES
     assert _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-2))[1] == 0
     P = _obtuse_triangle(91.5)                      # a tiny cell: the move would be too large
     assert _nudge(P, np.array([[0, 1, 2]]), np.full(3, 1e-8))[1] == 0
@@ -179,7 +179,7 @@ def test_settle_keeps_no_round_that_raises_the_energy(converged, monkeypatch):
     # an energy limit no round can meet: the points come back unchanged, with their own
     # evaluation
     monkeypatch.setattr(rx, "ENERGY_SLACK", -1.0)
-    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-8)
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-5)
     assert rep["rounds"] == 1 and rep["best_round"] == 0 and not rep["converged"]
     assert np.array_equal(p, zz) and rep["r_rms_after"] == pytest.approx(rep["r_rms_before"])
 
@@ -191,17 +191,29 @@ def test_settle_rounds_are_bounded_and_the_best_comes_back(converged):
     zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
     # a tolerance below what three short rounds reach: they all run, and the state of the
     # lowest r_rms is returned with its own evaluation
-    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-12, steps=5, max_rounds=3)
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-5, steps=1, max_rounds=3)
     assert not rep["converged"] and rep["rounds"] == 3 and 1 <= rep["best_round"] <= 3
     assert ev.r_rms == pytest.approx(S.evaluator(None).evaluate(p).r_rms, rel=1e-9)
     assert ev.r_rms < rep["r_rms_before"]
+
+
+def test_settle_refuses_a_residual_that_is_not_in_spots(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    S = Sphere(1.0)
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    # every cell is above 1e-12: local rounds would be global Lloyd steps
+    p, ev, rep = settle_residuals(zz, None, surface=S, tol=1e-12)
+    assert rep["rounds"] == 0 and "not in spots" in rep["reason"]
+    assert p is zz or np.array_equal(p, zz)
 
 
 def test_settle_bad_arguments_are_named(converged):
     from sphcvt.grids.relax import settle_residuals
 
     for kw, name in (({"tol": 0.0}, "tol"), ({"tol": 1e-4, "patience": 0}, "patience"),
-                     ({"tol": 1e-4, "halo": 1}, "halo"), ({"tol": 1e-4, "steps": 0}, "steps")):
+                     ({"tol": 1e-4, "halo": 1}, "halo"), ({"tol": 1e-4, "steps": 0}, "steps"),
+                     ({"tol": 1e-4, "max_share": 0.0}, "max_share")):
         with pytest.raises(ValueError, match=name):
             settle_residuals(converged, None, surface=Sphere(1.0), **kw)
     with pytest.raises(ValueError, match="surface"):
@@ -219,15 +231,20 @@ def test_generate_grid_settles_after_its_iterations(small_refined, monkeypatch):
     import sphcvt.grids.generate as gen
     from sphcvt.grids import generate_grid
 
+    import sphcvt.grids.relax as rx
+
+    # a small grid's residual is never in spots: let the rounds take the whole mesh
     monkeypatch.setattr(gen, "SETTLE_AFTER", 8)
+    monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
     stop = StopRule(tol=1e-4, max_evals=2000)
     a = generate_grid(small_refined, stop=stop, relax=False, rng=2)
     b = generate_grid(small_refined, stop=stop, relax=False, rng=2, settle=False)
     rep = a.report["settle"]
     assert "settle" not in b.report and b.report["converged"]
     assert a.report["converged"] and a.report["r_rms"] <= 1e-4
-    assert "local rounds from iteration 8" in a.report["message"]
-    assert rep["r_rms_after"] < rep["r_rms_before"] or rep["rounds"] == 0
+    assert "local rounds from iteration 8 of the finest level" in a.report["message"]
+    assert rep["rounds"] >= 1 and rep["r_rms_after"] < rep["r_rms_before"]
     # the report's residual is the result's, evaluated independently with rho at every node
     S = Sphere(a.radius)
     ev = S.evaluator(small_refined.density(), smooth=0.0).evaluate(a.points)
@@ -240,7 +257,11 @@ def test_generate_grid_settle_continues_with_a_checkpoint(small_refined, monkeyp
     import sphcvt.grids.generate as gen
     from sphcvt.grids import generate_grid
 
+    import sphcvt.grids.relax as rx
+
     monkeypatch.setattr(gen, "SETTLE_AFTER", 2)   # too early for the rounds alone
+    monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
     ck = tmp_path / "g.npz"
     stop = StopRule(tol=1e-5, max_evals=3000)
     a = generate_grid(small_refined, stop=stop, relax=False, rng=2, checkpoint=ck,
@@ -249,7 +270,48 @@ def test_generate_grid_settle_continues_with_a_checkpoint(small_refined, monkeyp
     assert not a.report["settle"]["converged"]       # the optimizer went on after it
     assert (tmp_path / "g.npz.settled.npz").exists()  # ... into its own checkpoint
     assert "after" in a.report["message"] and "local rounds" in a.report["message"]
-    # a resume of the finished run ends at the same tolerance
+    assert (tmp_path / "g.npz.settled.json").exists()
+    # a resume goes on from the later optimisation: neither the cascade nor the settling is
+    # redone (the same settling is reported)
     b = generate_grid(small_refined, stop=stop, relax=False, rng=2, checkpoint=ck,
                       resume=True, checkpoint_every=1)
     assert b.report["converged"] and b.report["r_rms"] <= 1.05e-5
+    assert b.report["settle"] == a.report["settle"]
+    assert b.report["evaluations"] >= a.report["evaluations"] - 2
+    # a fresh run at the same path removes the earlier run's settling files
+    generate_grid(small_refined, stop=StopRule(tol=1e-3, max_evals=5), relax=False, rng=2,
+                  checkpoint=ck, settle=False)
+    assert not (tmp_path / "g.npz.settled.npz").exists()
+    assert not (tmp_path / "g.npz.settled.json").exists()
+
+
+def test_generate_grid_settle_keeps_the_evaluation_budget(small_refined, monkeypatch):
+    import sphcvt.grids.generate as gen
+    import sphcvt.grids.relax as rx
+    from sphcvt.grids import generate_grid
+
+    monkeypatch.setattr(gen, "SETTLE_AFTER", 2)
+    monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
+    for cap in (12, 40):
+        g = generate_grid(small_refined, stop=StopRule(tol=1e-9, max_evals=cap), relax=False,
+                          rng=2, method="plbfgs")
+        assert not g.report["converged"] and g.report["evaluations"] <= cap
+
+
+def test_the_finest_level_stops_for_settling_only_with_few_cells_above_tol(converged):
+    from sphcvt.grids.generate import _stop_to_settle
+    from sphcvt.grids.relax import settle_share
+
+    S = Sphere(1.0)
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    pushed = S.evaluator(None).evaluate(zz)
+    done = S.evaluator(None).evaluate(converged)
+    share, free = settle_share(pushed, 1e-4)
+    assert 0 < share < free < 0.6        # the pushes' neighbourhoods: spots
+    stop = _stop_to_settle(10, 1e-4, 0.25)
+    assert stop.internal_order
+    assert not stop(9, pushed) and stop(10, pushed) and stop(50, pushed)
+    assert not stop(10, done)                                  # converged already
+    assert not _stop_to_settle(10, 1e-4, share / 2)(10, pushed)  # too many above tol
+    assert not _stop_to_settle(10, 1e-12, 1.0)(10, pushed)       # all cells would be free

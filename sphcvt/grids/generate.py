@@ -11,7 +11,12 @@ spherical centroidal Voronoi tessellation:
 3. the generators are optimised by preconditioned L-BFGS, inside the multilevel cascade for
    large density-adapted starts (the optimizers' one cascade policy:
    :func:`sphcvt.optimize.multilevel.auto_levels`), with the optimizers' checkpoints, which a
-   later run resumes from exactly.
+   later run resumes from exactly;
+4. for a variable width, the finest level stops after :data:`SETTLE_AFTER` iterations (once
+   few cells are above the tolerance) and those cells are settled by local Lloyd rounds
+   (:func:`sphcvt.grids.relax.settle_residuals`; the optimizer goes on only if they did not
+   reach it), and the spots a converged run leaves with obtuse triangles or nearly degenerate
+   Voronoi vertices are relaxed (:func:`sphcvt.grids.relax.relax_spots`).
 """
 
 from __future__ import annotations
@@ -49,11 +54,18 @@ MULTILEVEL_MIN_CELLS = 8000
 #: cheaper), and 1,914 at tol 1e-5
 GRID_MAX_EVALS = 4000
 
-#: the finest level's iterations after which :func:`generate_grid` settles a variable-width
-#: grid's remaining residual locally (``settle=True``): by then the 60-15 km level's residual
-#: sits in a few per cent of its cells (measured: settling from iteration 60 reached r_rms 1e-4
-#: in 8 rounds, 62 s, where the optimizer took 247 more evaluations, ~220 s)
-SETTLE_AFTER = 60
+#: the finest level's iterations after which :func:`generate_grid` may settle a variable-width
+#: grid's remaining residual locally (``settle=True``), once at most :data:`SETTLE_SHARE` of
+#: the cells are above the tolerance.  Measured on the 60-15 km default (472,706 cells, seed 0,
+#: one session): without settling 1,079 evaluations and 296 s; settling after 15 / 30 / 60 /
+#: 100 iterations 803 / 819 / 844 / 878 evaluations and 159 / 172 / 155 / 136 s (12 / 13 / 8 /
+#: 2 rounds: the later, the fewer)
+SETTLE_AFTER = 100
+
+#: the largest share of cells above the tolerance at which the finest level is stopped for
+#: settling (60-15 km: 9.6 % at iteration 100; its x2 copy 41 %): beyond it the residual is not
+#: in spots and local rounds would be global Lloyd steps
+SETTLE_SHARE = 0.25
 
 
 @dataclass
@@ -192,9 +204,60 @@ def pick_method(method: str = "auto") -> tuple[str, Callable]:
     return method, get_method(method)
 
 
-def _stop_after(iterations: int) -> Callable:
-    """An optimizer callback that stops the run (its finest level) at ``iterations``."""
-    return lambda it, ev: it >= iterations
+def _stop_to_settle(iterations: int, tol: float, share: float) -> Callable:
+    """An optimizer callback that stops the run (its finest level) from ``iterations`` on, at
+    the first iteration not yet converged with at most ``share`` of the cells' residuals above
+    ``tol`` and few enough cells around them for :func:`~sphcvt.grids.relax.settle_residuals`
+    to take (its ``max_share``).  It reads only order-free quantities, so it takes the
+    optimizer's internal evaluation (``internal_order``)."""
+    from .relax import SETTLE_MAX_SHARE, settle_share
+
+    def stop(it, ev) -> bool:
+        if it < iterations or not float(ev.r_rms) > tol:
+            return False
+        if float(np.mean(ev.residuals > tol)) > share:
+            return False
+        return settle_share(ev, tol)[1] <= SETTLE_MAX_SHARE
+
+    stop.internal_order = True
+    return stop
+
+
+def _settled_paths(checkpoint) -> tuple[str, str]:
+    """The later optimisation's checkpoint and the settling's record beside ``checkpoint``."""
+    base = os.fspath(checkpoint)
+    return base + ".settled.npz", base + ".settled.json"
+
+
+def _continue(points, density, *, n: int, stop: StopRule, rng, progress, where: dict,
+              method: str, checkpoint, resume: bool, extra: dict, base: dict, report: dict):
+    """Optimise on from the settled ``points`` (or resume that optimisation) and combine the
+    result with the run before it (``base``: evaluations, iterations, seconds, info, at)."""
+    import dataclasses
+
+    left_evals = stop.max_evals - base["evaluations"]
+    left_iter = None if stop.max_iter is None else stop.max_iter - base["at"]
+    rule = StopRule(tol=stop.tol, criterion=stop.criterion, max_evals=max(1, left_evals),
+                    max_iter=None if left_iter is None else max(1, left_iter))
+    ck = {}
+    if checkpoint is not None:
+        later, record = _settled_paths(checkpoint)
+        ck = {"checkpoint": later, "checkpoint_every": extra["checkpoint_every"],
+              "checkpoint_seconds": extra["checkpoint_seconds"],
+              "resume": resume and os.path.exists(later)}
+        if not ck["resume"]:
+            from .._io import atomic_write_json
+
+            atomic_write_json(record, {"base": base, "settle": report})
+    cont = get_method(method)(points if points is not None else n, density, stop=rule,
+                              rng=rng, progress=progress, **where, **ck)
+    message = (f"{cont.message} (after {report['rounds']} local rounds from iteration "
+               f"{base['at']} of the finest level)")
+    return dataclasses.replace(
+        cont, evaluations=base["evaluations"] + int(cont.evaluations),
+        iterations=base["iterations"] + int(cont.iterations),
+        seconds=base["seconds"] + float(cont.seconds), message=message,
+        info={**base.get("info", {}), "continued": cont.info})
 
 
 def _settle(result, density, *, radius: float, stop: StopRule, rng, progress, where: dict,
@@ -209,40 +272,45 @@ def _settle(result, density, *, radius: float, stop: StopRule, rng, progress, wh
     from .relax import settle_residuals
 
     degree = result.info.get("degree")
+    levels = result.info.get("levels")
+    at = int(levels[-1]["iterations"]) if levels else int(result.iterations)
     sphere = Sphere(radius)
+    left = stop.max_evals - int(result.evaluations)
     points, ev, report = settle_residuals(result.points, density, surface=sphere,
-                                          tol=stop.tol, degree=degree)
+                                          tol=stop.tol, degree=degree,
+                                          max_rounds=max(0, min(16, left - 2)))
     used = int(result.evaluations) + report["evaluations"]
     report = {k: (round(v, 3) if k == "seconds" else v) for k, v in report.items()}
     seconds = float(result.seconds) + report["seconds"]
-    if report["converged"]:
+    if report["converged"] or used >= stop.max_evals:
         # the reported residuals with ρ at every node, as the optimizers report theirs
         exact = sphere.evaluator(density, **({"degree": degree} if degree else {}),
                                  smooth=0.0).evaluate(points, base=ev)
-        message = (f"converged: r_rms = {float(exact.r_rms):.3e} (tol {stop.tol:.1e}) after "
-                   f"{report['rounds']} local rounds from iteration {SETTLE_AFTER} of the "
-                   "finest level")
+        del ev
+        done = bool(report["converged"])
+        message = ((f"converged: r_rms = {float(exact.r_rms):.3e} (tol {stop.tol:.1e}) after "
+                    if done else
+                    f"not converged: r_rms = {float(exact.r_rms):.3e} (tol {stop.tol:.1e}), "
+                    f"max_evals reached, after ")
+                   + f"{report['rounds']} local rounds from iteration {at} of the finest level")
         return dataclasses.replace(
             result, points=points, energy=float(exact.energy), r_max=float(exact.r_max),
-            r_rms=float(exact.r_rms), evaluations=used + 1, converged=True, message=message,
-            seconds=seconds), report
-    rule = StopRule(tol=stop.tol, criterion=stop.criterion,
-                    max_evals=max(1, stop.max_evals - used), max_iter=stop.max_iter)
-    ck = {}
-    if checkpoint is not None:
-        later = os.fspath(checkpoint) + ".settled.npz"
-        ck = {"checkpoint": later, "checkpoint_every": extra["checkpoint_every"],
-              "checkpoint_seconds": extra["checkpoint_seconds"],
-              "resume": resume and os.path.exists(later)}
-    cont = get_method(method)(points, density, stop=rule, rng=rng, progress=progress,
-                              degree=degree, **where, **ck)
-    message = (f"{cont.message} (after {report['rounds']} local rounds from iteration "
-               f"{SETTLE_AFTER} of the finest level)")
-    return dataclasses.replace(
-        cont, evaluations=used + int(cont.evaluations),
-        iterations=int(result.iterations) + int(cont.iterations),
-        seconds=seconds + float(cont.seconds), message=message,
-        info={**result.info, "continued": cont.info}), report
+            r_rms=float(exact.r_rms), grad_scaled=float(exact.grad_scaled),
+            grad_sqrt_scaled=float(exact.grad_sqrt_scaled), evaluations=used + 1,
+            converged=done, message=message, seconds=seconds), report
+    del ev
+    base = {"evaluations": used, "iterations": int(result.iterations), "seconds": seconds,
+            "at": at, "info": {"levels": result.info.get("levels")} if levels else {}}
+    cont = _continue(points, density, n=len(points), stop=stop, rng=rng, progress=progress,
+                     where=where, method=method, checkpoint=checkpoint, resume=resume,
+                     extra=extra, base=_json_safe(base), report=report)
+    return cont, report
+
+
+def _json_safe(obj):
+    """``obj`` through JSON (numpy scalars become numbers)."""
+    return json.loads(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item")
+                                 else str(o)))
 
 
 def _signature(width: CellWidth, radius: float) -> str:
@@ -304,8 +372,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         run, are left as they are.
     settle : bool, optional
         For a variable width (and the default ``r_rms`` criterion): stop the optimizer's
-        finest level after :data:`SETTLE_AFTER` iterations, settle the cells whose residual
-        still exceeds the tolerance by local Lloyd rounds
+        finest level after :data:`SETTLE_AFTER` iterations, once at most :data:`SETTLE_SHARE`
+        of its cells are above the tolerance, settle those cells by local Lloyd rounds
         (:func:`sphcvt.grids.relax.settle_residuals`), and optimise on from there when that did
         not reach the tolerance (reported under ``settle``).  With a checkpoint, the later
         optimisation writes ``<checkpoint>.settled.npz``; a resume redoes the settling
@@ -390,17 +458,40 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
                                     "n": int(n)})
-    where = {"radius": radius} if surface is None else {"surface": surface}
-    settling = bool(settle) and not width.constant and stop.criterion == "r_rms"
-    result = func(pts, density, stop=stop, rng=rng, progress=progress, **where, **extra,
-                  **options, **({"callback": _stop_after(SETTLE_AFTER)} if settling else {}))
-    settled = None
-    if settling and result.message == "stopped by callback":
-        result, settled = _settle(result, density, radius=radius, stop=stop, rng=rng,
-                                  progress=progress, where=where,
-                                  method=options.get("optimizer", name), checkpoint=checkpoint,
-                                  resume=bool(extra.get("resume")), extra=extra)
+        for stale in _settled_paths(checkpoint):  # an earlier run's settling is not this one's
+            if os.path.exists(stale):
+                os.remove(stale)
+    from ..surfaces import Sphere
+
     target = options.get("n", 4**levels * (len(pts) - 2) + 2) if levels else len(pts)
+    where = {"radius": radius} if surface is None else {"surface": surface}
+    # the settling's local rounds run on the plain sphere in this process (a distributed
+    # sphere's grids optimise as they did)
+    settling = (bool(settle) and not width.constant and stop.criterion == "r_rms"
+                and (surface is None or type(surface) is Sphere))
+    later_method = options.get("optimizer", name)
+    settled = None
+    record = _settled_paths(checkpoint)[1] if checkpoint is not None else None
+    if settling and extra.get("resume") and all(os.path.exists(p) for p in
+                                                 _settled_paths(checkpoint)):
+        # the run was settled and then optimised on: resume that optimisation
+        with open(record) as fh:
+            saved = json.load(fh)
+        settled = saved["settle"]
+        result = _continue(None, density, n=int(target),
+                           stop=stop, rng=rng, progress=progress, where=where,
+                           method=later_method, checkpoint=checkpoint, resume=True,
+                           extra=extra, base=saved["base"], report=settled)
+    else:
+        result = func(pts, density, stop=stop, rng=rng, progress=progress, **where, **extra,
+                      **options, **({"callback": _stop_to_settle(SETTLE_AFTER, stop.tol,
+                                                                 SETTLE_SHARE)}
+                                   if settling else {}))
+        if settling and result.message == "stopped by callback":
+            result, settled = _settle(result, density, radius=radius, stop=stop, rng=rng,
+                                      progress=progress, where=where, method=later_method,
+                                      checkpoint=checkpoint, resume=bool(extra.get("resume")),
+                                      extra=extra)
     if len(result.points) != target:  # the multilevel cascade always ends on the finest level
         raise RuntimeError(f"optimizer returned {len(result.points)} points, expected {target}")
     diagram = SphereVoronoi(result.points, radius=radius, check_duplicates=False)
@@ -424,6 +515,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         if spotted:
             diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
         if relaxed["kept"]:
+            # the reported residuals with ρ at every node, as the optimizers report theirs
+            degree = result.info.get("degree")
+            ev = Sphere(radius).evaluator(density, **({"degree": degree} if degree else {}),
+                                          smooth=0.0).evaluate(points, base=ev)
             r_max, r_rms, energy = float(ev.r_max), float(ev.r_rms), float(ev.energy)
             message += (f"; then {relaxed['obtuse_before']} obtuse triangles and "
                         f"{relaxed['short_edges_before']} short Voronoi edges relaxed to "

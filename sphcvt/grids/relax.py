@@ -34,10 +34,15 @@ import numpy as np
 from ..errors import InputError
 from .._validate import positive_int
 
-__all__ = ["relax_spots", "settle_residuals", "has_spots", "obtuse_triangles", "SHORT_EDGE"]
+__all__ = ["relax_spots", "settle_residuals", "settle_share", "has_spots", "obtuse_triangles", "SHORT_EDGE"]
 
 #: rows per piece of the mesh-wide tests
 CHUNK = 1 << 20
+
+#: the largest share of the mesh :func:`settle_residuals` frees in a round: beyond it the
+#: residual is not in spots, and local rounds would be global Lloyd steps (60-15 km: 24 % at
+#: the finest level's 100th iteration)
+SETTLE_MAX_SHARE = 0.6
 
 
 
@@ -121,6 +126,22 @@ def _grow(adj, mask: np.ndarray, rings: int) -> np.ndarray:
     return mask
 
 
+def _patch_lloyd(z: np.ndarray, adj, free: np.ndarray, halo: int, steps: int, surface, rho,
+                 options: dict) -> int:
+    """Lloyd's map ``steps`` times on the ``free`` generators of ``z`` (in place), evaluated
+    on the free cells and ``halo`` rings of fixed neighbours alone: while the halo holds all
+    their neighbours the free cells' Voronoi cells are the global ones.  Returns the cells
+    evaluated per step."""
+    patch = np.flatnonzero(_grow(adj, free, halo))
+    mine = free[patch]
+    p = z[patch].copy()
+    local = surface.evaluator(rho, **options)
+    for _ in range(steps):
+        p[mine] = local.evaluate(p).constrained_centroids[mine]
+    z[patch[mine]] = p[mine]
+    return len(patch)
+
+
 def _adjacency(triangles: np.ndarray, n: int):
     from scipy.sparse import coo_matrix
 
@@ -191,6 +212,7 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
     halo = positive_int(halo, name="halo", minimum=2)
     iterations = positive_int(iterations, name="iterations")
     passes = positive_int(passes, name="passes")
+    max_share = SETTLE_MAX_SHARE if max_share is None else max_share
     if not (0 < float(max_share) <= 1):
         raise InputError(f"max_share must be in (0, 1], got {max_share!r}")
     t0 = time.perf_counter()
@@ -243,14 +265,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         # fixed halo leaves at the free cells' edge spreads out instead of staying as residual
         for grow_by, steps in ((0, iterations), (3, iterations // 3), (6, iterations // 6)):
             wide = _grow(adj, free, grow_by) if grow_by else free
-            patch = np.flatnonzero(_grow(adj, wide, halo))
-            mine = wide[patch]
-            p = new[patch].copy()
-            local = surface.evaluator(rho, **options)
-            for _ in range(max(steps, 1)):
-                p[mine] = local.evaluate(p).constrained_centroids[mine]
-                report["patch_evaluations"] += 1
-            new[patch[mine]] = p[mine]
+            _patch_lloyd(new, adj, wide, halo, max(steps, 1), surface, rho, options)
+            report["patch_evaluations"] += max(steps, 1)
         report["passes"] += 1
         ev = evaluate(new)
         tri, seeds, n_obtuse, n_short = _spots(new, ev)
@@ -262,13 +278,15 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         if not seeds.any():
             break
     new, ev, tri, seeds, (n_obtuse, n_short) = best
-    if new is z:
+    unrelaxed = new is z   # no pass reduced the spots: the nudge may still mend a triangle
+    if unrelaxed:
         report["reason"] = report["reason"] or "no pass reduced the spots"
-        return done(np.asarray(points), ev0)
+        if not nudge:
+            return done(np.asarray(points), ev0)
     change = (ev.energy - ev0.energy) / abs(ev0.energy)
     # Lloyd's map with the other generators fixed lowers the energy but for the quadrature's
     # error; a larger rise means the patch missed a neighbour of a free cell
-    if change > ENERGY_SLACK or float(ev.r_rms) > r_limit:
+    if not unrelaxed and (change > ENERGY_SLACK or float(ev.r_rms) > r_limit):
         report.update(energy_change=float(change),
                       reason=("the relaxed mesh's energy rose" if change > ENERGY_SLACK else
                               f"its r_rms {float(ev.r_rms):.3g} exceeded {r_limit:.3g}"))
@@ -286,6 +304,9 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
                     new, ev, n_obtuse, n_short = pushed, ev2, o2, s2
                     change = (ev.energy - ev0.energy) / abs(ev0.energy)
                     report.update(nudged=k, nudge_max=frac)
+                    unrelaxed = False
+    if unrelaxed:
+        return done(np.asarray(points), ev0)
     report.update(obtuse_after=n_obtuse, short_edges_after=n_short, moved=int(moved.sum()),
                   energy_change=float(change), kept=True, reason="")
     return done(new, ev)
@@ -293,7 +314,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
 
 def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 3,
                      halo: int = 3, steps: int = 40, max_rounds: int = 16,
-                     patience: int = 3, degree: int | None = None,
+                     patience: int = 3, max_share: float | None = None,
+                     degree: int | None = None,
                      evaluation=None) -> tuple[np.ndarray, object, dict]:
     """Local Lloyd rounds on the cells whose centroidal residual exceeds ``tol``.
 
@@ -307,8 +329,10 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     alone, as :func:`relax_spots` does), and evaluates the whole mesh once.  Rounds go on
     from each other while the energy does not rise (Lloyd's map with the rest fixed lowers
     it) -- ``r_rms`` itself may rise for a round, as the fixed halo's mismatch moves outward --
-    until ``r_rms <= tol``, ``patience`` rounds in a row without a new lowest ``r_rms``, or
-    ``max_rounds``; the state of the lowest ``r_rms`` is returned.
+    until ``r_rms <= tol``, ``patience`` rounds in a row without a new lowest ``r_rms``,
+    ``max_rounds``, or a round whose free cells would exceed ``max_share`` of the mesh (the
+    residual is then not in spots: local rounds would be global Lloyd steps); the state of the
+    lowest ``r_rms`` is returned.
 
     Parameters
     ----------
@@ -324,6 +348,9 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
         Free rings, fixed rings, Lloyd steps per round, rounds at most.
     patience : int, optional
         Rounds in a row without a new lowest ``r_rms`` after which the rounds stop.
+    max_share : float, optional
+        The largest share of free cells a round may have (default
+        :data:`SETTLE_MAX_SHARE`).
     degree : int, optional
         The quadrature degree (the optimizer's); default the evaluator's.
     evaluation : Evaluation, optional
@@ -339,7 +366,8 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     report : dict
         ``rounds`` (made), ``best_round`` (0: the input), ``r_rms_before``, ``r_rms_after``,
         ``energy_change`` (relative),
-        ``evaluations`` (global), ``patch_evaluations``, ``cell_evaluations`` (free and halo
+        ``evaluations`` (global), ``patch_evaluations``, ``reason`` (why the rounds stopped
+        short, if a share limit stopped them), ``cell_evaluations`` (free and halo
         cells evaluated, summed over the Lloyd steps, over n: the work in global
         evaluations), ``moved`` (cells freed at least once), ``converged`` (``r_rms <= tol``),
         ``seconds``.
@@ -357,6 +385,9 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     steps = positive_int(steps, name="steps")
     max_rounds = positive_int(max_rounds, name="max_rounds", minimum=0)
     patience = positive_int(patience, name="patience")
+    max_share = SETTLE_MAX_SHARE if max_share is None else max_share
+    if not (0 < float(max_share) <= 1):
+        raise InputError(f"max_share must be in (0, 1], got {max_share!r}")
     t0 = time.perf_counter()
     rho = as_density(density)
     options = dict(surface.evaluator_defaults(rho, tol))
@@ -365,7 +396,7 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     z = np.array(points, dtype=float)
     n = len(z)
     report = {"rounds": 0, "best_round": 0, "evaluations": 0, "patch_evaluations": 0,
-              "cell_evaluations": 0.0, "moved": 0}
+              "cell_evaluations": 0.0, "moved": 0, "reason": ""}
     if evaluation is None:
         evaluation = surface.evaluator(rho, **options).evaluate(z)
         report["evaluations"] += 1
@@ -374,40 +405,58 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     report["r_rms_before"] = r0
     moved = np.zeros(n, dtype=bool)
     cells = 0
-    best = (z, ev)
+    best = (z, r0)   # the points of the lowest r_rms (their evaluation is kept only if current)
     since = 0
-    while (report["rounds"] < max_rounds and float(best[1].r_rms) > tol
-           and since < patience):
-        adj = _adjacency(np.asarray(ev.triangulation.triangles) if ev.triangulation
-                         is not None else ev.diagram.triangles, n)
+    while (report["rounds"] < max_rounds and best[1] > tol and since < patience):
+        adj = _adjacency(_triangles_of(ev), n)
         free = _grow(adj, ev.residuals > tol, rings)
-        patch = np.flatnonzero(_grow(adj, free, halo))
-        mine = free[patch]
-        p = z[patch].copy()
-        local = surface.evaluator(rho, **options)
-        for _ in range(steps):
-            p[mine] = local.evaluate(p).constrained_centroids[mine]
-        report["patch_evaluations"] += steps
-        cells += steps * len(patch)
+        if free.sum() > max_share * n:
+            report["reason"] = (f"{int(free.sum())} of {n} cells would be free: the residual is "
+                                "not in spots")
+            break
         new = z.copy()
-        new[patch[mine]] = p[mine]
+        cells += steps * _patch_lloyd(new, adj, free, halo, steps, surface, rho, options)
+        report["patch_evaluations"] += steps
         ev_new = surface.evaluator(rho, **options).evaluate(new)
         report["evaluations"] += 1
         report["rounds"] += 1
         if not float(ev_new.energy) <= float(ev.energy) * (1.0 + ENERGY_SLACK):
             break                     # the patch missed a neighbour: keep what came before
         z, ev = new, ev_new
+        del ev_new
         moved |= free
         since += 1
-        if float(ev.r_rms) < float(best[1].r_rms):
-            best, since = (z, ev), 0
+        if float(ev.r_rms) < best[1]:
+            best, since = (z, float(ev.r_rms)), 0
             report["best_round"] = report["rounds"]
-    z, ev = best
+    if best[0] is not z:       # a later round was not better: the best points, evaluated
+        z = best[0]
+        del ev
+        ev = surface.evaluator(rho, **options).evaluate(z)
+        report["evaluations"] += 1
     report.update(r_rms_after=float(ev.r_rms), converged=bool(float(ev.r_rms) <= tol),
                   energy_change=(float(ev.energy) - e0) / abs(e0) if e0 else 0.0,
                   cell_evaluations=cells / max(n, 1), moved=int(moved.sum()),
                   seconds=time.perf_counter() - t0)
     return (z if report["best_round"] else np.asarray(points)), ev, report
+
+
+def _triangles_of(evaluation) -> np.ndarray:
+    """The Delaunay triangles of a sphere evaluation (repair path or diagram path)."""
+    tr = evaluation.triangulation
+    return np.asarray(tr.triangles if tr is not None else evaluation.diagram.triangles)
+
+
+def settle_share(evaluation, tol: float, *, rings: int = 3) -> tuple[float, float]:
+    """(share of cells with a residual above ``tol``, share that :func:`settle_residuals`
+    would free around them with ``rings`` rings) of a sphere evaluation."""
+    above = evaluation.residuals > tol
+    n = len(above)
+    share = float(above.mean()) if n else 0.0
+    if not above.any():
+        return share, 0.0
+    free = _grow(_adjacency(_triangles_of(evaluation), n), above, rings)
+    return share, float(free.mean())
 
 
 def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
@@ -427,11 +476,12 @@ def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
 #: grids' widths it falls every step)
 ENERGY_SLACK = 1e-9
 #: triangles still obtuse after the passes are nudged when their largest angle is at most this
-NUDGE_MAX_DEGREES = 92.0
+#: (92 before: the settled 60-15 km mesh kept one 92.9 deg triangle, mended by a 4.5 % move)
+NUDGE_MAX_DEGREES = 94.0
 #: ... to this angle at the obtuse corner
 NUDGE_TARGET_DEGREES = 89.5
 #: ... by at most this share of the cell's size sqrt(area)
-NUDGE_MAX_MOVE = 0.03
+NUDGE_MAX_MOVE = 0.05
 
 
 def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):

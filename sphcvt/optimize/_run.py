@@ -114,9 +114,15 @@ class Ordering:
         return np.ascontiguousarray(x[self.inv])
 
     def callback(self, callback):
-        """Wrap a user callback so that it sees evaluations in the user's order."""
+        """Wrap a user callback so that it sees evaluations in the user's order.  A callback
+        with a true ``internal_order`` attribute (one that reads only order-free quantities,
+        e.g. the share of residuals above a bound, and indices consistent within the
+        evaluation) gets the internal evaluation as it is: reordering every evaluation costs
+        a fifth of one at 4e5 generators, and forces a distributed evaluation's lazy parts."""
         if callback is None:
             return None
+        if getattr(callback, "internal_order", False):
+            return callback
 
         def wrapped(iteration, evaluation):
             return callback(iteration, evaluation.reordered(self.inv))
