@@ -82,21 +82,21 @@ def test_flat_cells_use_the_closed_forms():
 
 def test_smooth_threshold_follows_the_tolerance():
     assert smooth_for(1e-6) == 0.0 and smooth_for(1e-7) == 0.0
-    assert smooth_for(1e-5) == pytest.approx(1e-3)
-    assert smooth_for(1e-4) == pytest.approx(1e-2) and smooth_for(1.0) == 1e-2
+    assert smooth_for(1e-5) == pytest.approx(1e-4)
+    assert smooth_for(1e-4) == pytest.approx(1e-3) and smooth_for(1.0) == 1e-2
 
 
 @pytest.mark.parametrize("tol", [1e-4, 1e-5])
 def test_smooth_threshold_keeps_centroids_well_inside_the_tolerance(refined_points, tol):
-    # the interpolation's centroid error must stay a small fraction of the run's tolerance:
-    # measured 6.4 % / 8.5 % of it (rms) on these 6,000 random points, whose cells are coarse
-    # against the transition; 1.7 % on the converged 60-15 km width x2.  (choose_degree
-    # accepts a quadrature disagreement of 10 tol on a start.)
+    # the interpolation's centroid error must stay a small fraction of the run's tolerance
+    # (a run converged on the interpolated residual reports it with rho at every node): on
+    # these 6,000 random points, whose cells are coarse against the transition, 100 tol gave
+    # 6.4 % / 8.5 % of it (rms); 10 tol, the rule, a tenth of that
     S, rho, z = refined_points
     exact = S.evaluator(rho, smooth=0.0).evaluate(z)
     ev = S.evaluator(rho, smooth=smooth_for(tol))
     tiered = ev.evaluate(z)
     d = tiered.constrained_centroids - exact.constrained_centroids
     r = np.sqrt((d * d).sum(1) / exact.areas)
-    assert np.sqrt(np.mean(r * r)) < 0.1 * tol
+    assert np.sqrt(np.mean(r * r)) < 0.02 * tol
     assert 0 < ev.stats["rough_fans"] < ev.stats["fans"]

@@ -62,18 +62,19 @@ SMOOTH = 0.0
 
 
 def smooth_for(tol: float) -> float:
-    """The ``smooth`` threshold for a run to the residual ``tol``: ``min(1e-2, 100 tol)``, and 0
+    """The ``smooth`` threshold for a run to the residual ``tol``: ``min(1e-2, 10 tol)``, and 0
     (ρ at every node) for ``tol <= 1e-6``.
 
-    Measured on the 60-15 km density x2 (121,826 cells, converged to 1e-4): the centroids with
-    ρ interpolated differ from those with ρ at the nodes by about ``1.7e-4 smooth`` (rms;
-    1.7e-6 at 1e-2, 1.7 % of the grid's default tolerance 1e-4; max 5e-5), and 1e-2 leaves 84k
-    of its 731k fans at the nodes against 137k at 1e-3 (an evaluation 24 % cheaper).  The
-    cascade's evaluation counts did not change beyond their seed-to-seed spread (three seeds
-    at 1e-4, four at 1e-5 on a x4 copy); ``10 tol`` before.  At tight tolerances the
-    interpolation's small kinks would disturb the line searches, so it is off.
+    Measured on the 60-15 km density (472k cells): the centroids with ρ interpolated differ
+    from those with ρ at the nodes by about ``1.7e-4 smooth`` (rms; 1.7e-7 at 1e-3), far below
+    ``tol``; at tight tolerances the interpolation's small kinks would disturb the line
+    searches, so it is off.  ``100 tol`` was tried (2026-12-24: an evaluation 8 % cheaper at
+    60-15 km, centroid error 1.7 % of the tolerance there) and dropped: on coarse cells
+    against a steep density the error is larger (6-8 % of tol on 6,000 random points of a
+    100/400 km width), and a run converged on the interpolated residual then reported, with
+    ρ at every node, r_rms 1.07e-4 against its tolerance 1e-4 (650 generators, ``exp6z2``).
     """
-    return 0.0 if tol <= 1e-6 else min(1e-2, 100.0 * float(tol))
+    return 0.0 if tol <= 1e-6 else min(1e-2, 10.0 * float(tol))
 
 
 # --------------------------------------------------------------------------- compiled kernels
