@@ -475,9 +475,15 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if settling and extra.get("resume") and all(os.path.exists(p) for p in
                                                  _settled_paths(checkpoint)):
         # the run was settled and then optimised on: resume that optimisation
-        with open(record) as fh:
-            saved = json.load(fh)
-        settled = saved["settle"]
+        try:
+            with open(record) as fh:
+                saved = json.load(fh)
+            settled = saved["settle"]
+            _ = (int(saved["base"]["evaluations"]), int(saved["base"]["at"]))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"checkpoint record {record!r} is unreadable ({exc}); remove it "
+                             f"and {_settled_paths(checkpoint)[0]!r} to redo the settling"
+                             ) from None
         result = _continue(None, density, n=int(target),
                            stop=stop, rng=rng, progress=progress, where=where,
                            method=later_method, checkpoint=checkpoint, resume=True,
