@@ -8,9 +8,11 @@ The 60-15 km width (``--refine 40,-100,4500,15,60``) with every length times ``-
 seeds ``--seeds``, tolerance ``--tol``.  One JSON row per (scale, seed) into
 ``data_out/bench_settle.json``.
 
-Measured (2026-12-24, ``python3 validation/bench_settle.py --scale 2 --seeds 0 1``, before the
-callback read the internal evaluation; full scale by ``/usr/bin/time -v sphcvt grid --refine
-40,-100,4500,15,60`` with and without ``--no-settle``, see README.md):
+Measured (2026-12-24, the cases of ``python3 validation/bench_settle.py --scale 2 --seeds 0 1``
+run by a scratch script before the callback read the internal evaluation, and with the density
+interpolated on more fans, ``smooth = 100 tol``, a variant not kept; full scale by
+``/usr/bin/time -v sphcvt grid --refine 40,-100,4500,15,60`` with and without ``--no-settle``,
+see README.md):
 
 =====  ====  ===============  ===========  ==============================================
 scale  seed  evaluations      seconds      settling
