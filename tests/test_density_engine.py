@@ -23,9 +23,10 @@ def test_compiled_width_densities_match_numpy():
 
 @pytest.mark.parametrize("radius_km, fine, coarse", [(4500.0, 15.0, 60.0), (100.0, 3.0, 60.0),
                                                      (19000.0, 10.0, 200.0)])
-def test_circle_density_saturated_shortcut_matches_the_formula(radius_km, fine, coarse):
+def test_circle_density_kernel_matches_the_formula_centre_to_antipode(radius_km, fine, coarse):
     # a sweep from the cap's centre to its antipode, densest around the two angles where the
-    # compiled kernel switches to the saturated values (|4 s / w - 2| = 22)
+    # tanh profile saturates (|4 s / w - 2| = 22): a shortcut there was measured twice and
+    # gained nothing (stops 25, 27), so the kernel evaluates the formula everywhere
     w = refined_circle(40.0, -100.0, radius_km, fine, coarse)
     d = w.density()
     c = np.asarray(w.kernel[1], dtype=float)

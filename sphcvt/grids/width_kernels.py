@@ -17,41 +17,13 @@ from numba import njit
 __all__ = ["circle_density", "grid_density", "fast_density"]
 
 
-#: |4 s / w - 2| beyond which the circle's tanh profile is exactly ±1 in double precision
-#: (it is from 19.1 on; libm returns ±1 outright beyond 22)
-_SATURATED = 22.0
-
-
-@njit(cache=True, inline="always")
-def _circle_rho(t, fine, coarse, h_min):  # pragma: no cover - compiled
-    """ρ = (h_min / h)^4 of the circle's profile at ``t = tanh(4 s / w - 2)``."""
-    h = fine + (coarse - fine) * 0.5 * (1.0 + t)
-    r = h_min / h
-    r2 = r * r
-    return r2 * r2
-
-
 @njit(cache=True)
 def circle_density(x, c, radius_km, fine, coarse, w, rkm, h_min):  # pragma: no cover
     """ρ of :func:`~sphcvt.grids.resolution.refined_circle` at points ``x (m, 3)`` (any
     radius): ``h = fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2``, ``s`` the great-circle
-    distance (km) to the centre ``c`` (unit vector) minus ``radius_km``.
-
-    Points deep inside the cap or far outside it (``|4 s / w - 2| >= 22``, told by their dot
-    product with ``c`` alone) take the profile's saturated values ``tanh = ±1`` without the
-    arctangent and tanh -- the same numbers, bitwise, as the full formula there.
-    """
+    distance (km) to the centre ``c`` (unit vector) minus ``radius_km``."""
     m = x.shape[0]
     out = np.empty(m)
-    # cos of the angles (rad) where 4 s / w - 2 = -22 and +22; 2 / -2: no such region
-    a_in = (radius_km - 5.0 * w) / rkm
-    a_out = (radius_km + 6.0 * w) / rkm
-    d_in = np.cos(a_in) if a_in > 0.0 else 2.0
-    d_out = np.cos(a_out) if a_out < np.pi else -2.0
-    if not (np.tanh(-_SATURATED) == -1.0 and np.tanh(_SATURATED) == 1.0):
-        d_in, d_out = 2.0, -2.0  # pragma: no cover - a libm whose tanh does not saturate
-    rho_in = _circle_rho(-1.0, fine, coarse, h_min)
-    rho_out = _circle_rho(1.0, fine, coarse, h_min)
     for i in range(m):
         x0 = x[i, 0]
         x1 = x[i, 1]
@@ -60,21 +32,15 @@ def circle_density(x, c, radius_km, fine, coarse, w, rkm, h_min):  # pragma: no 
         x0 /= nx
         x1 /= nx
         x2 /= nx
-        dot = x0 * c[0] + x1 * c[1] + x2 * c[2]
-        # the thresholds sit 3 units of the tanh argument inside its saturation (19.1), far
-        # beyond the rounding of dot against the arctangent's angle
-        if dot > d_in:
-            out[i] = rho_in
-            continue
-        if dot < d_out:
-            out[i] = rho_out
-            continue
         k0 = x1 * c[2] - x2 * c[1]
         k1 = x2 * c[0] - x0 * c[2]
         k2 = x0 * c[1] - x1 * c[0]
-        ang = np.arctan2(np.sqrt(k0 * k0 + k1 * k1 + k2 * k2), dot)
+        ang = np.arctan2(np.sqrt(k0 * k0 + k1 * k1 + k2 * k2), x0 * c[0] + x1 * c[1] + x2 * c[2])
         s = rkm * ang - radius_km
-        out[i] = _circle_rho(np.tanh(4.0 * s / w - 2.0), fine, coarse, h_min)
+        h = fine + (coarse - fine) * 0.5 * (1.0 + np.tanh(4.0 * s / w - 2.0))
+        r = h_min / h
+        r2 = r * r
+        out[i] = r2 * r2
     return out
 
 
