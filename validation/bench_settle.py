@@ -37,18 +37,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "data_out"
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def quality(points, radius, width) -> dict:
-    """The quality report's headline numbers (:func:`sphcvt.grids.quality.quality_report`)."""
-    from sphcvt.grids.mpas import build_mesh
-    from sphcvt.grids.quality import quality_report
-    from sphcvt.sphere.voronoi import SphereVoronoi
-
-    vor = SphereVoronoi(points, radius=radius, check_duplicates=False)
-    rep = quality_report(build_mesh(vor, width=width), diagram=vor, residuals=False)
-    return {"obtuse": rep["obtuse_triangles"], "min_angle": rep["min_triangle_angle_deg"],
-            "cell_quality_min": rep["cellQuality"]["min"], "short_edges": rep["short_edges"]}
+from bench_relax import quality  # noqa: E402  (the same headline numbers)
 
 
 def main(argv=None) -> int:
