@@ -261,6 +261,7 @@ def test_generate_grid_settle_continues_with_a_checkpoint(small_refined, monkeyp
 
     monkeypatch.setattr(gen, "SETTLE_AFTER", 2)   # too early for the rounds alone
     monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(gen, "SETTLE_MIN_TOL", 1e-6)
     monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
     ck = tmp_path / "g.npz"
     stop = StopRule(tol=1e-5, max_evals=3000)
@@ -292,6 +293,7 @@ def test_generate_grid_settle_keeps_the_evaluation_budget(small_refined, monkeyp
 
     monkeypatch.setattr(gen, "SETTLE_AFTER", 2)
     monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(gen, "SETTLE_MIN_TOL", 1e-12)
     monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
     for cap in (12, 40):
         g = generate_grid(small_refined, stop=StopRule(tol=1e-9, max_evals=cap), relax=False,
@@ -315,3 +317,16 @@ def test_the_finest_level_stops_for_settling_only_with_few_cells_above_tol(conve
     assert not stop(10, done)                                  # converged already
     assert not _stop_to_settle(10, 1e-4, share / 2)(10, pushed)  # too many above tol
     assert not _stop_to_settle(10, 1e-12, 1.0)(10, pushed)       # all cells would be free
+
+
+def test_tight_tolerances_are_not_settled(small_refined, monkeypatch):
+    import sphcvt.grids.generate as gen
+    import sphcvt.grids.relax as rx
+    from sphcvt.grids import generate_grid
+
+    monkeypatch.setattr(gen, "SETTLE_AFTER", 2)
+    monkeypatch.setattr(gen, "SETTLE_SHARE", 1.0)
+    monkeypatch.setattr(rx, "SETTLE_MAX_SHARE", 1.0)
+    g = generate_grid(small_refined, stop=StopRule(tol=1e-5, max_evals=3000), relax=False,
+                      rng=2)
+    assert "settle" not in g.report and g.report["converged"]

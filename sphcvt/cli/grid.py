@@ -90,7 +90,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-settle", dest="settle", action="store_false",
                    help="a variable width: let the optimizer reach --tol by itself (default: "
                    "from the 100th iteration of its finest level, once few cells are above "
-                   "--tol, settle them by local Lloyd rounds, then optimise on if needed)")
+                   "--tol, settle them by local Lloyd rounds, then optimise on if needed; "
+                   "for --tol 1e-4 and above)")
     p.add_argument("--checkpoint", metavar="FILE.npz", help="checkpoint file")
     p.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
                    help="iterations between checkpoints")

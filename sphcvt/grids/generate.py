@@ -67,6 +67,12 @@ SETTLE_AFTER = 100
 #: in spots and local rounds would be global Lloyd steps
 SETTLE_SHARE = 0.25
 
+#: the tightest tolerance settled: at 1e-5 the 60-15 km grid's finest level had its residual in
+#: spots only from iteration 181, 16 rounds did not reach the tolerance, and the optimizer's
+#: continuation made the run as long as without settling (1,329 evaluations, 428 s, against
+#: 1,357 and 458 s at stop 26) and left one obtuse triangle the relaxation could not mend
+SETTLE_MIN_TOL = 1e-4
+
 
 @dataclass
 class Grid:
@@ -371,7 +377,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         message are then the relaxed mesh's); a mesh without such spots, and an unconverged
         run, are left as they are.
     settle : bool, optional
-        For a variable width (and the default ``r_rms`` criterion): stop the optimizer's
+        For a variable width (the ``r_rms`` criterion, a tolerance of at least
+        :data:`SETTLE_MIN_TOL`): stop the optimizer's
         finest level after :data:`SETTLE_AFTER` iterations, once at most :data:`SETTLE_SHARE`
         of its cells are above the tolerance, settle those cells by local Lloyd rounds
         (:func:`sphcvt.grids.relax.settle_residuals`), and optimise on from there when that did
@@ -468,7 +475,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     # the settling's local rounds run on the plain sphere in this process (a distributed
     # sphere's grids optimise as they did)
     settling = (bool(settle) and not width.constant and stop.criterion == "r_rms"
-                and (surface is None or type(surface) is Sphere))
+                and stop.tol >= SETTLE_MIN_TOL and (surface is None or type(surface) is Sphere))
     later_method = options.get("optimizer", name)
     settled = None
     record = _settled_paths(checkpoint)[1] if checkpoint is not None else None
