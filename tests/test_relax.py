@@ -160,6 +160,23 @@ def test_settle_brings_a_disturbed_cvt_below_the_tolerance_locally(converged):
     assert rep["cell_evaluations"] < rep["patch_evaluations"]
 
 
+def test_settle_tells_a_progress_bar_each_round(converged):
+    from sphcvt.grids.relax import settle_residuals
+
+    class Bar:
+        def __init__(self):
+            self.said = []
+
+        def set_postfix_str(self, text):
+            self.said.append(text)
+
+    bar = Bar()
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    _, _, rep = settle_residuals(zz, None, surface=Sphere(1.0), tol=1e-4, steps=60,
+                                 progress=bar)
+    assert len(bar.said) == rep["rounds"] >= 1 and "settling: round 1" in bar.said[0]
+
+
 def test_settle_without_residual_above_tol_touches_nothing(converged):
     from sphcvt.grids.relax import settle_residuals
 

@@ -284,7 +284,8 @@ def _settle(result, density, *, radius: float, stop: StopRule, rng, progress, wh
     left = stop.max_evals - int(result.evaluations)
     points, ev, report = settle_residuals(result.points, density, surface=sphere,
                                           tol=stop.tol, degree=degree,
-                                          max_rounds=max(0, min(16, left - 2)))
+                                          max_rounds=max(0, min(16, left - 2)),
+                                          progress=progress)
     used = int(result.evaluations) + report["evaluations"]
     report = {k: (round(v, 3) if k == "seconds" else v) for k, v in report.items()}
     seconds = float(result.seconds) + report["seconds"]

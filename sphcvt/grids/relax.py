@@ -315,8 +315,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
 def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 3,
                      halo: int = 3, steps: int = 40, max_rounds: int = 16,
                      patience: int = 3, max_share: float | None = None,
-                     degree: int | None = None,
-                     evaluation=None) -> tuple[np.ndarray, object, dict]:
+                     degree: int | None = None, evaluation=None,
+                     progress=None) -> tuple[np.ndarray, object, dict]:
     """Local Lloyd rounds on the cells whose centroidal residual exceeds ``tol``.
 
     On the finest level of a variable-resolution cascade the residual soon sits in a few per
@@ -355,6 +355,8 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
         The quadrature degree (the optimizer's); default the evaluator's.
     evaluation : Evaluation, optional
         An evaluation of ``points`` with the optimizer's settings (saves one).
+    progress : tqdm-like, optional
+        Told each round's r_rms (``set_postfix_str``); nothing is printed otherwise.
 
     Returns
     -------
@@ -424,6 +426,9 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
             break                     # the patch missed a neighbour: keep what came before
         z, ev = new, ev_new
         del ev_new
+        if progress is not None and hasattr(progress, "set_postfix_str"):
+            progress.set_postfix_str(f"settling: round {report['rounds']}, "
+                                     f"r_rms {float(ev.r_rms):.2e} (tol {tol:.0e})")
         moved |= free
         since += 1
         if float(ev.r_rms) < best[1]:
