@@ -347,3 +347,33 @@ def test_tight_tolerances_are_not_settled(small_refined, monkeypatch):
     g = generate_grid(small_refined, stop=StopRule(tol=1e-5, max_evals=3000), relax=False,
                       rng=2)
     assert "settle" not in g.report and g.report["converged"]
+
+
+def test_nudge_mends_a_mesh_no_pass_improved(converged, monkeypatch):
+    import sphcvt.grids.relax as rx
+
+    S = Sphere(1.0)
+    h = np.sqrt(S.evaluator(None).evaluate(converged).cell_areas).mean()
+    d = np.cross(converged[10], [0.3, 0.5, 0.8])
+    d /= np.linalg.norm(d)
+
+    def pushed(step):
+        zz = converged.copy()
+        zz[10] += step * h * d
+        zz[10] /= np.linalg.norm(zz[10])
+        return zz
+
+    monkeypatch.setattr(rx, "_patch_lloyd", lambda *a, **k: 1)   # passes change nothing
+    # one triangle of ~90.8 deg: the nudge alone mends it, within the tolerance
+    zz = pushed(0.45)
+    tri = SphereVoronoi(zz).triangles
+    assert obtuse_triangles(zz, tri).sum() == 1
+    p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-2)
+    assert rep["kept"] and rep["nudged"] == 1 and rep["obtuse_after"] == 0
+    assert not obtuse_triangles(p, SphereVoronoi(p).triangles).any()
+    assert ev.r_rms <= 1e-2 and 0 < rep["nudge_max"] <= NUDGE_MAX_MOVE
+    # far beyond NUDGE_MAX_DEGREES (~104 deg here): left as it was, with the reason
+    zz = pushed(0.65)
+    p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-2)
+    assert not rep["kept"] and rep["nudged"] == 0 and "no pass" in rep["reason"]
+    assert np.array_equal(p, zz)

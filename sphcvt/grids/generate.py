@@ -57,9 +57,11 @@ GRID_MAX_EVALS = 4000
 #: the finest level's iterations after which :func:`generate_grid` may settle a variable-width
 #: grid's remaining residual locally (``settle=True``), once at most :data:`SETTLE_SHARE` of
 #: the cells are above the tolerance.  Measured on the 60-15 km default (472,706 cells, seed 0,
-#: one session): without settling 1,079 evaluations and 296 s; settling after 15 / 30 / 60 /
+#: one session, with the density interpolated on more fans -- ``smooth = 100 tol``, a variant
+#: since reverted): without settling 1,079 evaluations and 296 s; settling after 15 / 30 / 60 /
 #: 100 iterations 803 / 819 / 844 / 878 evaluations and 159 / 172 / 155 / 136 s (12 / 13 / 8 /
-#: 2 rounds: the later, the fewer)
+#: 2 rounds: the later, the fewer).  With the code as it is: 982 evaluations, 146 s against
+#: 1,102 and 201 s (README.md)
 SETTLE_AFTER = 100
 
 #: the largest share of cells above the tolerance at which the finest level is stopped for
@@ -229,6 +231,16 @@ def _stop_to_settle(iterations: int, tol: float, share: float) -> Callable:
     return stop
 
 
+def _exact_evaluation(points, density, *, radius: float, degree, base):
+    """``points`` evaluated with ρ at every quadrature node (``smooth=0``) at the optimizer's
+    ``degree``, from ``base``'s triangulation: the residuals and energy a report gives, as the
+    optimizers report theirs (:meth:`sphcvt.optimize._run.Run.result`)."""
+    from ..surfaces import Sphere
+
+    return Sphere(radius).evaluator(density, **({"degree": degree} if degree else {}),
+                                    smooth=0.0).evaluate(points, base=base)
+
+
 def _settled_paths(checkpoint) -> tuple[str, str]:
     """The later optimisation's checkpoint and the settling's record beside ``checkpoint``."""
     base = os.fspath(checkpoint)
@@ -290,9 +302,7 @@ def _settle(result, density, *, radius: float, stop: StopRule, rng, progress, wh
     report = {k: (round(v, 3) if k == "seconds" else v) for k, v in report.items()}
     seconds = float(result.seconds) + report["seconds"]
     if report["converged"] or used >= stop.max_evals:
-        # the reported residuals with ρ at every node, as the optimizers report theirs
-        exact = sphere.evaluator(density, **({"degree": degree} if degree else {}),
-                                 smooth=0.0).evaluate(points, base=ev)
+        exact = _exact_evaluation(points, density, radius=radius, degree=degree, base=ev)
         del ev
         done = bool(report["converged"])
         message = ((f"converged: r_rms = {float(exact.r_rms):.3e} (tol {stop.tol:.1e}) after "
@@ -529,10 +539,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         if spotted:
             diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
         if relaxed["kept"]:
-            # the reported residuals with ρ at every node, as the optimizers report theirs
-            degree = result.info.get("degree")
-            ev = Sphere(radius).evaluator(density, **({"degree": degree} if degree else {}),
-                                          smooth=0.0).evaluate(points, base=ev)
+            ev = _exact_evaluation(points, density, radius=radius,
+                                   degree=result.info.get("degree"), base=ev)
             r_max, r_rms, energy = float(ev.r_max), float(ev.r_rms), float(ev.energy)
             message += (f"; then {relaxed['obtuse_before']} obtuse triangles and "
                         f"{relaxed['short_edges_before']} short Voronoi edges relaxed to "

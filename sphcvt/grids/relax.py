@@ -410,8 +410,7 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     best = (z, r0)   # the points of the lowest r_rms (their evaluation is kept only if current)
     since = 0
     while (report["rounds"] < max_rounds and best[1] > tol and since < patience):
-        adj = _adjacency(_triangles_of(ev), n)
-        free = _grow(adj, ev.residuals > tol, rings)
+        adj, free = _settle_free(ev, tol, rings)
         if free.sum() > max_share * n:
             report["reason"] = (f"{int(free.sum())} of {n} cells would be free: the residual is "
                                 "not in spots")
@@ -456,12 +455,17 @@ def settle_share(evaluation, tol: float, *, rings: int = 3) -> tuple[float, floa
     """(share of cells with a residual above ``tol``, share that :func:`settle_residuals`
     would free around them with ``rings`` rings) of a sphere evaluation."""
     above = evaluation.residuals > tol
-    n = len(above)
-    share = float(above.mean()) if n else 0.0
+    share = float(above.mean()) if len(above) else 0.0
     if not above.any():
         return share, 0.0
-    free = _grow(_adjacency(_triangles_of(evaluation), n), above, rings)
-    return share, float(free.mean())
+    return share, float(_settle_free(evaluation, tol, rings)[1].mean())
+
+
+def _settle_free(evaluation, tol: float, rings: int):
+    """(Delaunay adjacency, the cells with a residual above ``tol`` grown by ``rings`` rings):
+    the free cells of a settling round."""
+    adj = _adjacency(_triangles_of(evaluation), len(evaluation.residuals))
+    return adj, _grow(adj, evaluation.residuals > tol, rings)
 
 
 def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
