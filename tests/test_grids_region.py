@@ -301,22 +301,30 @@ def test_regional_scvt_generated_directly():
 
 
 def test_a_southern_or_western_first_coordinate_is_a_value_not_an_option(tmp_path):
-    # argparse takes "-33.9,151.2,2000" for an option ("expected one argument"); the command
-    # line joins it to its flag, as --circle=-33.9,151.2,2000 always worked
-    from sphcvt.cli import _join_negative_values, build_parser
+    # argparse takes "-33.9,151.2,2000" for an option ("expected one argument"); every sphcvt
+    # parser takes a word starting with -<digit> or -.<digit> for a value, abbreviated flags
+    # (--ref, --circ) included
+    from sphcvt.cli import build_parser
 
     path = tmp_path / "m.nc"
     write_mpas(small_mesh(3), path)
-    for spec in (["--circle", "-33.9,151.2,3000"], ["--ellipse", "-33.9,-151.2,3000,2000"]):
+    for spec in (["--circle", "-33.9,151.2,3000"], ["--ellipse", "-33.9,-151.2,3000,2000"],
+                 ["--circ", "-33.9,151.2,3000"], ["--ell", "-.5,-151.2,3000,2000"]):
         out = tmp_path / "r.nc"
         assert main(["region", str(path), *spec, "--out", str(out)]) == 0
         assert read_mpas(out).n_cells > 0
         out.unlink()
     parser = build_parser()
-    # only options that take a value are joined; a lone negative number stays where it was
-    assert _join_negative_values(parser, ["grid", "--refine", "-33.9,151.2,1000,50,200"]) == \
-        ["grid", "--refine=-33.9,151.2,1000,50,200"]
-    assert _join_negative_values(parser, ["grid", "--quiet", "-5"]) == ["grid", "--quiet", "-5"]
+    for flag in ("--refine", "--ref"):
+        args = parser.parse_args(["grid", flag, "-33.9,151.2,1000,50,200"])
+        assert args.refine == "-33.9,151.2,1000,50,200"
+    # a flag that takes no value still refuses a stray negative number
+    with pytest.raises(SystemExit) as e:
+        parser.parse_args(["grid", "--resolution", "480km", "--force", "-5"])
+    assert e.value.code == 2
+    # an option's value can still be another option's name only where argparse allows it
+    with pytest.raises(SystemExit):
+        parser.parse_args(["grid", "--refine", "--force"])
 
 
 def test_a_geojson_with_a_bom_and_a_slash_in_its_name(tmp_path, monkeypatch):

@@ -21,7 +21,6 @@ import argparse
 import importlib
 import os
 import pkgutil
-import re
 import sys
 
 from .. import __version__
@@ -62,48 +61,13 @@ def _command_of(argv: list[str]) -> str | None:
     return None
 
 
-_NEGATIVE_LIST = re.compile(r"-(\d|\.\d)[0-9.eE+-]*(,[-+]?[0-9.eE+-]*)*")
-
-
-def _join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
-    """``--circle -33.9,151.2,2000`` as ``--circle=-33.9,151.2,2000``: argparse takes a value
-    that starts with ``-`` and is not a plain negative number for an option, so a southern or
-    western first coordinate was refused ("expected one argument")."""
-    actions: dict[str, argparse.Action] = {}
-
-    def collect(p: argparse.ArgumentParser) -> None:
-        for a in p._actions:
-            for name in a.option_strings:
-                actions.setdefault(name, a)
-            if isinstance(a, argparse._SubParsersAction):
-                for sub in a.choices.values():
-                    collect(sub)
-
-    collect(parser)
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        word = argv[i]
-        action = actions.get(word)
-        if (action is not None and action.nargs is None and i + 1 < len(argv)
-                and _NEGATIVE_LIST.fullmatch(argv[i + 1])
-                and not isinstance(action, (argparse._StoreConstAction, argparse._HelpAction,
-                                            argparse._VersionAction, argparse._CountAction))):
-            out.append(f"{word}={argv[i + 1]}")
-            i += 2
-            continue
-        out.append(word)
-        i += 1
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (see the module docstring)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     # only the named subcommand is imported and registered: a command starts without loading
     # the others (``sphcvt --help`` registers them all)
     parser = build_parser(only=_command_of(argv))
-    args = parser.parse_args(_join_negative_values(parser, argv))
+    args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_INPUT

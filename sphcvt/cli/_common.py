@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import textwrap
@@ -79,8 +80,21 @@ class HelpFormatter(argparse.HelpFormatter):
         return "\n\n".join(out)
 
 
+# a word such as "-33.9,151.2,2000" is a value, not an option: argparse's own rule takes only a
+# plain negative number for a value, so a southern or western first coordinate was refused
+# ("expected one argument"), abbreviated flags included (``--ref -33.9,...``).  No option of
+# sphcvt starts with a minus sign and a digit; Python 3.13's argparse uses this same pattern.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
 class ArgumentParser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line: ``sphcvt CMD: error: ...`` (exit 2)."""
+    """An argparse parser whose errors are one line: ``sphcvt CMD: error: ...`` (exit 2), and
+    which takes ``-<digit>...`` and ``-.<digit>...`` for values (coordinate lists such as
+    ``--refine -33.9,151.2,...``).  Subcommand parsers are of this class too."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message):  # noqa: D401 - argparse API
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

@@ -15,7 +15,6 @@ import argparse
 import importlib
 import importlib.util
 import math
-import re
 import time
 from pathlib import Path
 
@@ -84,9 +83,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_force_argument(p)
     add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the report on stdout")
-    # let values such as --init -0.6,-0.6;... start with a minus sign (argparse otherwise
-    # takes anything starting with '-' that is not a plain number for an option)
-    p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.set_defaults(func=run)
 
 
