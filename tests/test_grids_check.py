@@ -287,3 +287,12 @@ def test_a_sphere_radius_that_disagrees_with_the_coordinates_is_named(tmp_path):
     msg = str(err.value)
     assert msg.startswith("mesh checks failed: ") and "{" not in msg
     assert "sphere_radius_vs_coordinates" in msg and "tolerance" in msg
+    # `sphcvt check` and the refusal before writing state a failed check in the same words
+    from sphcvt.grids.check import format_report
+    from sphcvt.grids.invariants import describe_failure
+
+    cut_rep = check_mesh(cut)
+    text = format_report(cut_rep)
+    for name in cut_rep["errors"]:
+        clause = describe_failure(name, cut_rep["checks"][name])
+        assert clause in msg and clause in text

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
-from .invariants import trisk_cells, trisk_tolerance
+from .invariants import describe_failure, trisk_cells, trisk_tolerance
 from .mpas import MPASMesh, read_mpas
 
 __all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report"]
@@ -720,9 +720,7 @@ def format_report(rep: dict) -> str:
         if c["ok"]:
             continue
         tag = "ERROR  " if c["severity"] == "error" else "warning"
-        lines.append(f"  {tag} {name}: {c.get('detail', '')}"
-                     + (f" (value {c['value']:.3g}, tol {c['tol']:.3g})"
-                        if "tol" in c and "value" in c else ""))
+        lines.append(f"  {tag} {describe_failure(name, c)}")
     q = rep.get("quality", {})
     if "triangleAngleQuality" in q:
         lines.append(f"  quality: cellQuality min {q['cellQuality']['min']:.3f}, "

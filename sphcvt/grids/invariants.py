@@ -453,16 +453,17 @@ def _check_invariants(mesh, *, rtol: float, rows: int) -> dict:
     return rep
 
 
-def _describe_failure(name: str, check: dict) -> str:
-    """One readable clause for a failed check of :func:`sphcvt.grids.check.check_mesh`."""
+def describe_failure(name: str, check: dict) -> str:
+    """One readable clause for a failed check of :func:`sphcvt.grids.check.check_mesh`:
+    ``name: detail (value v, tolerance t)`` (the parts the check has)."""
     detail = str(check.get("detail", "")).strip()
     value, tol_ = check.get("value"), check.get("tol")
-    out = name
+    out = f"{name}: {detail}" if detail else name
     if isinstance(value, (int, float)) and isinstance(tol_, (int, float)):
-        out += f" = {value:.3g} (tolerance {tol_:.3g})"
-    elif value is not None:
-        out += f" = {value}"
-    return f"{out}: {detail}" if detail else out
+        out += f" (value {value:.3g}, tolerance {tol_:.3g})"
+    elif isinstance(value, (int, float)):
+        out += f" (value {value:.3g})"
+    return out
 
 
 def check_before_write(mesh, check: bool) -> dict:
@@ -481,5 +482,5 @@ def check_before_write(mesh, check: bool) -> dict:
     rep = check_mesh(mesh)
     if not rep["ok"]:
         raise MeshInvariantError("mesh checks failed: " + "; ".join(
-            _describe_failure(k, rep["checks"][k]) for k in rep["errors"]))
+            describe_failure(k, rep["checks"][k]) for k in rep["errors"]))
     return {"all_ok": True, **{k: v for k, v in rep["checks"].items()}}
