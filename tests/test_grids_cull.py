@@ -156,7 +156,8 @@ def test_cli_cull(mesh, tmp_path, capsys):
     assert "--mask" in capsys.readouterr().err
 
 
-def _mask_file(path, *, extra_first=None, time=False, fill=None, xy_metres=False):
+def _mask_file(path, *, extra_first=None, time=False, fill=None, xy_metres=False,
+               radians=False, lon_first=False):
     import netCDF4
 
     lon = np.arange(-179.5, 180, 1.0)
@@ -170,10 +171,14 @@ def _mask_file(path, *, extra_first=None, time=False, fill=None, xy_metres=False
             ds.createDimension("time", 1)
         a = ds.createVariable(names[0], "f8", (names[0],))
         b = ds.createVariable(names[1], "f8", (names[1],))
-        a[:], b[:] = (lon * 1e5, lat * 1e5) if xy_metres else (lon, lat)
+        a[:], b[:] = (lon * 1e5, lat * 1e5) if xy_metres else (
+            (np.radians(lon), np.radians(lat)) if radians else (lon, lat))
         if xy_metres:
             a.units = b.units = "meters"
-        dims = (("time",) if time else ()) + (names[1], names[0])
+        if radians:
+            a.units = b.units = "radians"
+        dims = (("time",) if time else ()) + (
+            (names[0], names[1]) if lon_first else (names[1], names[0]))
         if extra_first:
             ds.createVariable(extra_first, "f8", dims)[:] = 1.0
         v = ds.createVariable("landmask", "f8", dims, fill_value=fill)
@@ -181,6 +186,8 @@ def _mask_file(path, *, extra_first=None, time=False, fill=None, xy_metres=False
         if fill is not None:
             data = np.ma.masked_array(data, mask=np.zeros_like(data, bool))
             data.mask[:, :10] = True                       # missing: kept
+        if lon_first:
+            data = data.T
         v[:] = data[None] if time else data
 
 
@@ -190,7 +197,10 @@ def test_mask_files_as_other_tools_write_them(tmp_path):
     lon = np.array([0.0, 100.0, -175.0, 0.0])
     lat = np.array([0.0, 10.0, -20.0, 60.0])
     want = np.array([True, True, False, False])   # lon -175 lies in the missing columns
-    for kw in ({}, {"time": True}, {"extra_first": "area"}, {"fill": -9999.0}):
+    # radian axes with their units are converted, as a cell-width file's are; a mask stored
+    # (lon, lat) is transposed
+    for kw in ({}, {"time": True}, {"extra_first": "area"}, {"fill": -9999.0},
+               {"radians": True}, {"lon_first": True}):
         path = tmp_path / f"m{len(kw)}_{'_'.join(kw)}.nc"
         _mask_file(path, **kw)
         got = lonlat_mask_from_netcdf(path, lon, lat)

@@ -224,3 +224,25 @@ def test_cell_width_files_that_would_give_a_wrong_grid_are_refused(tmp_path):
     _write_cell_width(tmp_path / "feet.nc", cw, coord_units="feet")
     with pytest.raises(InputError, match="degrees or radians"):
         from_netcdf(tmp_path / "feet.nc")
+
+
+def test_a_square_cell_width_grid_stored_lon_first_is_read_by_its_dimensions(tmp_path):
+    # nlon == nlat, so only the dimensions say the field is (lon, lat); the coordinate
+    # variables' dimensions are named apart from them (nx, ny), as some writers do
+    import netCDF4
+
+    from sphcvt.grids.resolution import from_lonlat_grid, from_netcdf
+
+    lon = np.linspace(-180.0, 180.0, 19)
+    lat = np.linspace(-90.0, 90.0, 19)
+    w = 200.0 + 100.0 * np.sin(np.radians(lat))[:, None] + 0.5 * lon[None, :] ** 2 / 180.0
+    with netCDF4.Dataset(tmp_path / "sq.nc", "w") as ds:
+        ds.createDimension("nx", len(lon))
+        ds.createDimension("ny", len(lat))
+        ds.createVariable("lon", "f8", ("nx",))[:] = lon
+        ds.createVariable("lat", "f8", ("ny",))[:] = lat
+        ds.createVariable("cellWidth", "f8", ("nx", "ny"))[:] = w.T
+    probe = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [-0.3, -0.4, -0.866], [0.5, 0.5, 0.7071]])
+    probe /= np.linalg.norm(probe, axis=1)[:, None]
+    np.testing.assert_allclose(from_netcdf(tmp_path / "sq.nc").at_points(probe),
+                               from_lonlat_grid(lon, lat, w).at_points(probe), rtol=1e-12)

@@ -7,8 +7,9 @@ Masks (``True`` = remove the cell), from :func:`cull_mask`:
                           removes ocean cells;
 ``"cullCell"``            the mesh file's own ``cullCell`` field (1 = remove), as MPAS-Tools'
                           ``MpasCellCuller.x`` reads it;
-``FILE.nc``               a lon/lat mask: 1-d ``lon``/``lat`` (degrees; also ``longitude``/
-                          ``latitude``, ``x``/``y`` when they hold degrees) and a 2-d variable
+``FILE.nc``               a lon/lat mask: 1-d ``lon``/``lat`` (degrees or radians; also
+                          ``longitude``/``latitude``, ``x``/``y`` when they hold degrees; read
+                          by :mod:`sphcvt.grids.lonlat_netcdf`) and a 2-d variable
                           (``--mask-var``; default the only 2-d variable on them, or the one
                           whose name holds "mask"; a size-1 leading time axis is dropped),
                           nonzero = remove, missing values (fill value, NaN) = keep, looked up
@@ -29,6 +30,7 @@ import numpy as np
 
 from ..density import xyz_to_lonlat
 from ..errors import InputError
+from .lonlat_netcdf import as_lat_lon, lonlat_axes
 from .mpas import MPASMesh
 from .subset import cell_adjacency, subset_mesh
 
@@ -59,24 +61,7 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         raise InputError(f"mask file {path!r} is not a NetCDF file ({exc})") from None
     with ds:
         ds.set_auto_mask(False)
-        names = {v.lower(): v for v in ds.variables}
-        lon_name = next((names[k] for k in ("lon", "longitude", "x", "nav_lon") if k in names), None)
-        lat_name = next((names[k] for k in ("lat", "latitude", "y", "nav_lat") if k in names), None)
-        if lon_name is None or lat_name is None:
-            raise InputError(f"mask file {path!r} needs 1-d lon and lat variables "
-                             f"(has {sorted(ds.variables)})")
-        glon = np.asarray(ds.variables[lon_name][:], dtype=float)
-        glat = np.asarray(ds.variables[lat_name][:], dtype=float)
-        if glon.ndim != 1 or glat.ndim != 1:
-            raise InputError(f"mask file {path!r}: lon and lat must be 1-d")
-        for name, values, bound in ((lon_name, glon, 720.0), (lat_name, glat, 90.0 + 1e-6)):
-            units = str(getattr(ds.variables[name], "units", "")).strip().lower()
-            if (units and not units.startswith("degree") and units not in ("deg",)) or (
-                    values.size and np.nanmax(np.abs(values)) > bound):
-                raise InputError(f"mask file {path!r}: {name} must be a longitude/latitude in "
-                                 f"degrees (units {units or 'none'!r}, values up to "
-                                 f"{float(np.nanmax(np.abs(values))):.4g}); a projected x/y "
-                                 "grid (metres) is not a lon/lat mask")
+        lon_name, lat_name, glon, glat = lonlat_axes(ds, path, what="mask file")
         grid_dims = {ds.variables[lon_name].dimensions[0], ds.variables[lat_name].dimensions[0]}
 
         def on_grid(var) -> bool:   # (lat, lon), (lon, lat), or after a size-1 leading axis
@@ -103,21 +88,11 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         check_netcdf_sizes(ds, path, (lon_name, lat_name, variable))
         var.set_auto_maskandscale(True)   # netCDF4 masks _FillValue, missing_value and the
         data = np.ma.asarray(var[:])      # default fill of never-written data, and unpacks
-        vdims = var.dimensions
-        if data.ndim == 3 and data.shape[0] == 1:      # a size-1 time axis (CDO, xarray)
-            data, vdims = data[0], vdims[1:]
-        if data.ndim != 2:
-            raise InputError(f"mask variable {variable!r} must be 2-d, got shape {data.shape}")
         # missing values (masked by netCDF4, NaN) count as 0: keep
         data = np.ma.filled(data.astype(float), 0.0)
         data[~np.isfinite(data)] = 0.0
-        if vdims[0] == ds.variables[lon_name].dimensions[0] and len(glon) != len(glat):
-            data = data.T
-        elif data.shape == (len(glon), len(glat)) and data.shape != (len(glat), len(glon)):
-            data = data.T
-    if data.shape != (len(glat), len(glon)):
-        raise InputError(f"mask variable {variable!r} has shape {data.shape}, expected "
-                         f"(nlat, nlon) = {(len(glat), len(glon))}")
+        data = as_lat_lon(ds, data, var.dimensions, lon_name, lat_name, path=path,
+                          what="mask file", variable=variable)
     lon = np.asarray(lon, dtype=float)
     lat = np.asarray(lat, dtype=float)
     order_lat = np.argsort(glat)

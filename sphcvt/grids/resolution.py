@@ -383,16 +383,20 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
     Parameters
     ----------
     path : str or path
-        The file, holding ``variable(lat, lon)`` in km and 1-d ``lon``, ``lat`` in degrees (the
-        MPAS-Tools names by default).
+        The file, holding ``variable(lat, lon)`` (or ``(lon, lat)``) in km (``units`` "km" or
+        "m"; none means km) and 1-d ``lon``, ``lat`` in degrees or radians (the MPAS-Tools
+        names by default; the axes are read by :func:`sphcvt.grids.lonlat_netcdf.lonlat_axes`,
+        as a lon/lat mask's are).
     variable, lon, lat : str, optional
-        Variable names.
+        Variable names; ``lon``/``lat`` left at their defaults also find ``longitude``/
+        ``latitude`` (and the other names of :data:`~sphcvt.grids.lonlat_netcdf.LON_NAMES`).
     """
     import netCDF4
 
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"cell-width file {path!r} does not exist")
+    from .lonlat_netcdf import as_lat_lon, lonlat_axes
     from .netcdf_guard import check_netcdf_sizes, probe_open
 
     probe_open(path, what="cell-width file")
@@ -403,49 +407,33 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
         raise InputError(f"cell-width file {path!r} is not a readable NetCDF file "
                          f"({getattr(exc, 'strerror', None) or exc})") from None
     with ds:
-        # the CF names where the MPAS-Tools defaults are absent
-        if lon == "lon" and "lon" not in ds.variables and "longitude" in ds.variables:
-            lon = "longitude"
-        if lat == "lat" and "lat" not in ds.variables and "latitude" in ds.variables:
-            lat = "latitude"
-        for v in (variable, lon, lat):
-            if v not in ds.variables:
-                raise InputError(f"cell-width file {path!r} has no variable {v!r} "
-                                 f"(variables: {sorted(ds.variables)})")
-        for v in (variable, lon, lat):
-            if ds.variables[v].dtype.kind not in "iuf":
-                raise InputError(f"cell-width file {path!r}: {v} has type "
-                                 f"{ds.variables[v].dtype}, expected numbers")
-        check_netcdf_sizes(ds, path, (variable, lon, lat))
+        # the MPAS-Tools names by default, else the CF ones (longitude, ...); the axes' units
+        # and ranges checked as for a lon/lat mask
+        lon_name, lat_name, glon, glat = lonlat_axes(
+            ds, path, what="cell-width file", lon=None if lon == "lon" else lon,
+            lat=None if lat == "lat" else lat)
+        if variable not in ds.variables:
+            raise InputError(f"cell-width file {path!r} has no variable {variable!r} "
+                             f"(variables: {sorted(ds.variables)})")
         var = ds.variables[variable]
+        if var.dtype.kind not in "iuf":
+            raise InputError(f"cell-width file {path!r}: {variable} has type {var.dtype}, "
+                             "expected numbers")
+        check_netcdf_sizes(ds, path, (variable,))
         try:
             given_units = getattr(var, "units", None)
             units = str("km" if given_units is None else given_units).strip().lower()
             raw = var[:]
-            coords = [ds.variables[name][:] for name in (lon, lat)]
-            coord_units = [str(getattr(ds.variables[name], "units", "")).strip().lower()
-                           for name in (lon, lat)]
         except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
             raise InputError(f"cell-width file {path!r} cannot be read ({exc}); truncated or "
                              "corrupt") from None
-        dims = var.dimensions
-    for name, values in ((variable, raw), (lon, coords[0]), (lat, coords[1])):
-        if np.ma.is_masked(values):
-            raise InputError(f"cell-width file {path!r}: {name} has "
-                             f"{int(np.ma.count_masked(values))} missing values (_FillValue / "
+        if np.ma.is_masked(raw):
+            raise InputError(f"cell-width file {path!r}: {variable} has "
+                             f"{int(np.ma.count_masked(raw))} missing values (_FillValue / "
                              "missing_value); a width is needed everywhere")
-    data = np.asarray(np.ma.getdata(raw), dtype=float)
-    glon, glat = (np.asarray(np.ma.getdata(c), dtype=float) for c in coords)
-    while data.ndim > 2 and data.shape[0] == 1:   # a size-1 time axis (CDO, xarray)
-        data = data[0]
-        dims = dims[1:]
-    for k, (name, cu) in enumerate(zip((lon, lat), coord_units)):
-        if cu in ("radian", "radians", "rad"):
-            (glon, glat)[k][...] = np.degrees((glon, glat)[k])
-        elif cu and not cu.startswith("degree") and cu not in ("deg", "degrees_east",
-                                                               "degrees_north"):
-            raise InputError(f"cell-width file {path!r}: {name} units must be degrees or "
-                             f"radians, got {cu!r}")
+        data = as_lat_lon(ds, np.asarray(np.ma.getdata(raw), dtype=float), var.dimensions,
+                          lon_name, lat_name, path=path, what="cell-width file",
+                          variable=variable)
     scale = {"km": 1.0, "kilometer": 1.0, "kilometre": 1.0, "kilometers": 1.0,
              "kilometres": 1.0, "m": 1e-3, "meter": 1e-3, "metre": 1e-3, "meters": 1e-3,
              "metres": 1e-3}.get(units)
@@ -457,12 +445,6 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
                          f"{float(finite.max()):.4g}, more than half the Earth's circumference "
                          "in km: if they are metres (as JIGSAW writes them), set its units "
                          "attribute to \"m\"")
-    if data.ndim != 2:
-        raise InputError(f"{variable} must be 2-d (lat, lon), got shape {data.shape}")
-    if data.shape == (len(glon), len(glat)) and data.shape != (len(glat), len(glon)):
-        data = data.T  # stored (lon, lat)
-    elif len(dims) == 2 and dims[0] == lon and dims[1] == lat:
-        data = data.T
     cw = from_lonlat_grid(glon, glat, data * scale, name=os.path.basename(path))
     cw.spec["path"] = os.path.abspath(path)
     return cw
