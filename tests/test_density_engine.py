@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sphcvt.grids.resolution import MPAS_EARTH_RADIUS, from_lonlat_grid, refined_circle
+from sphcvt.grids.width_kernels import circle_density, circle_table
 from sphcvt.sphere.repair import smooth_for
 from sphcvt.surfaces import Sphere
 
@@ -40,10 +41,46 @@ def test_circle_density_kernel_matches_the_formula_centre_to_antipode(radius_km,
     x = (np.cos(ang)[:, None] * c + np.sin(ang)[:, None] * t) * MPAS_EARTH_RADIUS
     fast, slow = d.fast(x), d.evaluate(x)
     np.testing.assert_allclose(fast, slow, rtol=1e-12)
+    kernel = circle_density(x, c, *w.kernel[2:], float(w.h_min))
+    np.testing.assert_allclose(kernel, slow, rtol=1e-12)
     order = np.argsort(ang)
-    assert np.all(np.diff(fast[order]) <= 0)  # the width only grows away from the centre
+    assert np.all(np.diff(kernel[order]) <= 0)  # the width only grows away from the centre
+    # the tabulated density (the fast path where it has a table) interpolates: monotone to
+    # rounding (measured rises of at most 4.4e-16 relative, two ulps)
+    assert np.all(np.diff(fast[order]) <= 1e-15 * fast[order][1:])
     assert fast.max() == pytest.approx(1.0)  # at the centre, where h = h_min
     assert fast.min() == pytest.approx((w.h_min / w.h_max) ** 4)
+
+
+@pytest.mark.parametrize("radius_km, fine, coarse", [(4500.0, 15.0, 60.0), (50.0, 1.0, 30.0),
+                                                     (15000.0, 15.0, 60.0)])
+def test_the_tabulated_circle_density_is_the_formula_to_rounding(radius_km, fine, coarse):
+    # 10^5 random points, most within the transition band (where the table interpolates),
+    # some inside, beyond, near the centre (the cone point: one-sided stencils) and at any
+    # radius; the fast path is the table whenever one is built
+    w = refined_circle(-33.9, 151.2, radius_km, fine, coarse)
+    c = np.asarray(w.kernel[1], dtype=float)
+    wkm, rkm = w.kernel[4], w.kernel[5]
+    assert circle_table(c, *w.kernel[2:], float(w.h_min)) is not None
+    rng = np.random.default_rng(7)
+    n = 100_000
+    ang = np.clip(radius_km + rng.uniform(-7 * wkm, 8 * wkm, n), 0.0, None) / rkm
+    ang[:2000] = rng.uniform(0.0, 2 * wkm / rkm, 2000)
+    ang = np.minimum(ang, np.pi)
+    t = np.cross(c, rng.standard_normal((n, 3)))
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    x = (np.cos(ang)[:, None] * c + np.sin(ang)[:, None] * t) * rng.uniform(0.5, 2e7, n)[:, None]
+    np.testing.assert_allclose(w.density().fast(x), circle_density(x, c, *w.kernel[2:],
+                                                                   float(w.h_min)), rtol=1e-12)
+
+
+def test_a_transition_reaching_the_antipode_is_not_tabulated():
+    # the chord is a singular coordinate at the antipode: the formula is evaluated there
+    w = refined_circle(40.0, -100.0, 19000.0, 10.0, 200.0)
+    assert circle_table(np.asarray(w.kernel[1]), *w.kernel[2:], float(w.h_min)) is None
+    x = np.random.default_rng(1).standard_normal((5000, 3))
+    np.testing.assert_array_equal(w.density().fast(x), circle_density(
+        x, np.asarray(w.kernel[1], dtype=float), *w.kernel[2:], float(w.h_min)))
 
 
 @pytest.fixture(scope="module")

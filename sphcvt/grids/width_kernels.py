@@ -14,7 +14,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["circle_density", "grid_density", "fast_density"]
+__all__ = ["circle_density", "circle_table", "circle_density_tabulated", "grid_density",
+           "fast_density", "CIRCLE_TABLE_NODES_PER_WIDTH"]
+
+#: nodes per transition width ``w`` of the tabulated circle density (cubic interpolation in the
+#: chord to the centre): measured relative error 3e-14 - 3e-13 against :func:`circle_density`
+#: on 10^6 random points in and around the transition (60-15 km, 30-120 km, 3-60 km, 1-30 km,
+#: a 15,000 km cap; 8192 nodes gave up to 1.3e-12), 12-14 ns a point against 44-52 ns (the
+#: arctangent and tanh of every point); the 60-15 km table has 197,642 nodes (1.6 MB)
+CIRCLE_TABLE_NODES_PER_WIDTH = 16384
+#: the most nodes a table may have (16 MB); a longer one is evaluated by the formula
+_CIRCLE_TABLE_MAX_NODES = 1 << 21
+#: ``|4 s / w - 2|`` beyond which ``tanh`` is ±1 in double precision (from 19.1 on): the
+#: table spans ``s`` in ``[-5 w, 6 w]`` and the width is ``fine`` / ``coarse`` outside
+_TANH_SATURATED = 22.0
 
 
 @njit(cache=True)
@@ -41,6 +54,76 @@ def circle_density(x, c, radius_km, fine, coarse, w, rkm, h_min):  # pragma: no 
         r = h_min / h
         r2 = r * r
         out[i] = r2 * r2
+    return out
+
+
+def circle_table(c, radius_km: float, fine: float, coarse: float, w: float, rkm: float,
+                 h_min: float) -> tuple | None:
+    """A table of :func:`circle_density` against the chord ``v = |x̂ - c|`` to the centre.
+
+    The width's ``tanh`` profile varies only for ``s`` in ``[-5 w, 6 w]`` (beyond it ``tanh``
+    is ±1 in double precision), so ρ is tabulated there at ``CIRCLE_TABLE_NODES_PER_WIDTH``
+    nodes per ``w``, by the formula itself (:func:`circle_density` at points at those chords),
+    and is ``ρ(centre)`` / ``ρ(antipode)`` inside / outside the band.  ρ is smooth in ``v``
+    on ``[0, 2)`` (``angle = 2 asin(v / 2)``), so cubic interpolation converges at ``O(dv^4)``
+    even when the band reaches the centre (where ρ has a cone point: one-sided stencils).
+
+    Returns
+    -------
+    (v_lo, dv, table, rho_in, rho_out) or None
+        None when the band reaches within ~6° of the antipode (where ``v`` is a singular
+        coordinate) or would need more than 2^21 nodes: evaluate :func:`circle_density`.
+    """
+    c = np.ascontiguousarray(c, dtype=np.float64)
+    a_lo = max(0.0, (radius_km - 5.0 * w) / rkm)
+    a_hi = (radius_km + 6.0 * w) / rkm
+    if a_hi >= np.pi or np.cos(a_hi / 2.0) < 0.05:
+        return None
+    v_lo, v_hi = 2.0 * np.sin(a_lo / 2.0), 2.0 * np.sin(a_hi / 2.0)
+    # d(angle)/dv = 1 / cos(angle / 2) grows outward: the spacing is set at the band's far end
+    dv = (w / rkm) / CIRCLE_TABLE_NODES_PER_WIDTH * np.cos(a_hi / 2.0)
+    n = max(3, int(np.ceil((v_hi - v_lo) / dv)))
+    if n + 1 > _CIRCLE_TABLE_MAX_NODES:
+        return None
+    ang = 2.0 * np.arcsin(np.minimum((v_lo + np.arange(n + 1) * dv) / 2.0, 1.0))
+    t = np.cross(c, [0.3, 0.5, 0.8] if abs(c[2]) < 0.9 else [1.0, 0.0, 0.0])
+    t /= np.linalg.norm(t)
+    nodes = np.cos(ang)[:, None] * c + np.sin(ang)[:, None] * t
+    table = circle_density(nodes, c, radius_km, fine, coarse, w, rkm, h_min)
+    ends = circle_density(np.stack([c, -c]), c, radius_km, fine, coarse, w, rkm, h_min)
+    return float(v_lo), float(dv), table, float(ends[0]), float(ends[1])
+
+
+@njit(cache=True)
+def circle_density_tabulated(x, c, v_lo, dv, table, rho_in, rho_out):  # pragma: no cover
+    """:func:`circle_density` at points ``x (m, 3)`` from :func:`circle_table`'s table:
+    cubic Lagrange interpolation in the chord to the centre, one-sided at the table's ends."""
+    m = x.shape[0]
+    out = np.empty(m)
+    n = table.shape[0] - 1
+    inv = 1.0 / dv
+    for i in range(m):
+        x0 = x[i, 0]
+        x1 = x[i, 1]
+        x2 = x[i, 2]
+        r = 1.0 / np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        d0 = x0 * r - c[0]
+        d1 = x1 * r - c[1]
+        d2 = x2 * r - c[2]
+        q = (np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - v_lo) * inv
+        if q < 0.0:
+            out[i] = rho_in
+        elif q >= n:
+            out[i] = rho_out
+        else:
+            j = min(max(int(q) - 1, 0), n - 3)
+            f = q - j
+            f1 = f - 1.0
+            f2 = f - 2.0
+            f3 = f - 3.0
+            # the Lagrange basis on the nodes j, j+1, j+2, j+3 (at 0, 1, 2, 3)
+            out[i] = (-(1.0 / 6.0) * f1 * f2 * f3 * table[j] + 0.5 * f * f2 * f3 * table[j + 1]
+                      - 0.5 * f * f1 * f3 * table[j + 2] + (1.0 / 6.0) * f * f1 * f2 * table[j + 3])
     return out
 
 
@@ -99,6 +182,10 @@ def fast_density(kernel: tuple, h_min: float):
     if kind == "circle":
         c, radius_km, fine, coarse, w, rkm = kernel[1:]
         c = np.ascontiguousarray(c, dtype=np.float64)
+        tab = circle_table(c, radius_km, fine, coarse, w, rkm, h_min)
+        if tab is not None:
+            return lambda x: circle_density_tabulated(np.ascontiguousarray(x, dtype=np.float64),
+                                                      c, *tab)
         return lambda x: circle_density(np.ascontiguousarray(x, dtype=np.float64), c,
                                         radius_km, fine, coarse, w, rkm, h_min)
     if kind == "grid":
