@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from sphcvt.grids.resolution import MPAS_EARTH_RADIUS, from_lonlat_grid, refined_circle
-from sphcvt.grids.width_kernels import circle_density, circle_table
+from sphcvt.grids.width_kernels import (circle_density, circle_table, grid_density,
+                                        uniform_inverse_step)
 from sphcvt.sphere.repair import smooth_for
 from sphcvt.surfaces import Sphere
 
@@ -81,6 +82,36 @@ def test_a_transition_reaching_the_antipode_is_not_tabulated():
     x = np.random.default_rng(1).standard_normal((5000, 3))
     np.testing.assert_array_equal(w.density().fast(x), circle_density(
         x, np.asarray(w.kernel[1], dtype=float), *w.kernel[2:], float(w.h_min)))
+
+
+@pytest.mark.parametrize("lon0, nlon, nlat", [(-180.0, 721, 361), (0.25, 1440, 720),
+                                              (-179.0, 37, 19)])
+def test_a_uniform_grid_finds_its_cells_as_the_binary_search_does(lon0, nlon, nlat):
+    # the O(1) first guess on a uniform axis, corrected, gives bitwise the binary search's
+    # result, at random points and at points on the grid's own nodes, the seam and the poles
+    from sphcvt.density import lonlat_to_xyz
+
+    lon = lon0 + np.arange(nlon) * 360.0 / (nlon - 1 if lon0 == -180.0 else nlon)
+    lat = np.linspace(-90.0, 90.0, nlat)
+    W = 30 + 20 * np.cos(np.radians(lat))[:, None] + 5 * np.sin(np.radians(lon))[None, :]
+    cw = from_lonlat_grid(lon, lat, W)
+    _, glon, glat, gw = cw.kernel
+    assert uniform_inverse_step(glon) > 0 and uniform_inverse_step(glat) > 0
+    rng = np.random.default_rng(3)
+    LO, LA = np.meshgrid(glon, glat)
+    x = np.concatenate([rng.standard_normal((50_000, 3)),
+                        lonlat_to_xyz(LO.ravel(), LA.ravel()),
+                        lonlat_to_xyz(np.full(5, glon[0] + 360.0), np.linspace(-90, 90, 5))])
+    h_min = float(cw.h_min)
+    fast = grid_density(x, glon, glat, gw, h_min, uniform_inverse_step(glon),
+                        uniform_inverse_step(glat))
+    np.testing.assert_array_equal(fast, grid_density(x, glon, glat, gw, h_min))
+    np.testing.assert_array_equal(cw.density().fast(x), fast)
+    np.testing.assert_allclose(fast, cw.density().evaluate(x), rtol=1e-12)
+    # an axis with a node more than half a step off its uniform place keeps the search
+    bent = glat.copy()
+    bent[len(bent) // 2] += 0.6 * (bent[1] - bent[0])
+    assert uniform_inverse_step(np.sort(bent)) == 0.0
 
 
 @pytest.fixture(scope="module")

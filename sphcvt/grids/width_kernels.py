@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["circle_density", "circle_table", "circle_density_tabulated", "grid_density",
-           "fast_density", "CIRCLE_TABLE_NODES_PER_WIDTH"]
+           "uniform_inverse_step", "fast_density", "CIRCLE_TABLE_NODES_PER_WIDTH"]
 
 #: nodes per transition width ``w`` of the tabulated circle density (cubic interpolation in the
 #: chord to the centre): measured relative error 3e-14 - 3e-13 against :func:`circle_density`
@@ -128,9 +128,35 @@ def circle_density_tabulated(x, c, v_lo, dv, table, rho_in, rho_out):  # pragma:
 
 
 @njit(cache=True)
-def grid_density(x, glon, glat, gw, h_min):  # pragma: no cover - compiled
+def _interval(axis, n_top, q, inv_step):  # pragma: no cover - compiled
+    """The largest ``k`` in ``[0, n_top]`` with ``axis[k] <= q`` (0 when there is none), as a
+    binary search finds it; on a (nearly) uniform axis (``inv_step > 0``: every node within
+    half a step of ``axis[0] + k step``) from the first guess ``(q - axis[0]) / step``,
+    corrected by at most a step or two."""
+    if inv_step > 0.0:
+        k = int((q - axis[0]) * inv_step)
+        k = min(max(k, 0), n_top)
+        while k > 0 and axis[k] > q:
+            k -= 1
+        while k < n_top and axis[k + 1] <= q:
+            k += 1
+        return k
+    lo = 0
+    hi = n_top + 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if axis[mid] <= q:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def grid_density(x, glon, glat, gw, h_min, inv_dlon=0.0, inv_dlat=0.0):  # pragma: no cover
     """ρ of a lon/lat tensor grid of widths (km), interpolated bilinearly (periodic in lon,
-    clamped in lat) exactly as :func:`sphcvt.density.interp_lonlat`."""
+    clamped in lat) exactly as :func:`sphcvt.density.interp_lonlat`; ``inv_dlon`` /
+    ``inv_dlat`` > 0 (:func:`uniform_inverse_step`) find the cell without a binary search."""
     m = x.shape[0]
     nlon = glon.shape[0]
     nlat = glat.shape[0]
@@ -141,14 +167,7 @@ def grid_density(x, glon, glat, gw, h_min):  # pragma: no cover - compiled
         lat = np.arctan2(x[i, 2], np.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])) * deg
         lq = (lon - glon[0]) % 360.0 + glon[0]
         # column: the last interval wraps to glon[0] + 360
-        lo = 0
-        hi = nlon  # search in the extended axis of nlon + 1 entries
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if glon[mid] <= lq:
-                lo = mid
-            else:
-                hi = mid
+        lo = _interval(glon, nlon - 1, lq, inv_dlon)
         a = glon[lo]
         b = glon[lo + 1] if lo + 1 < nlon else glon[0] + 360.0
         fx = (lq - a) / (b - a)
@@ -156,14 +175,7 @@ def grid_density(x, glon, glat, gw, h_min):  # pragma: no cover - compiled
         c0 = lo
         c1 = lo + 1 if lo + 1 < nlon else 0
         latq = min(max(lat, glat[0]), glat[nlat - 1])
-        lo = 0
-        hi = nlat - 1
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if glat[mid] <= latq:
-                lo = mid
-            else:
-                hi = mid
+        lo = _interval(glat, nlat - 2, latq, inv_dlat)
         fy = (latq - glat[lo]) / (glat[lo + 1] - glat[lo])
         v00 = gw[lo, c0]
         v01 = gw[lo, c1]
@@ -174,6 +186,20 @@ def grid_density(x, glon, glat, gw, h_min):  # pragma: no cover - compiled
         r2 = r * r
         out[i] = r2 * r2
     return out
+
+
+def uniform_inverse_step(axis: np.ndarray) -> float:
+    """``1 / step`` of an increasing axis whose every node lies within half a step of
+    ``axis[0] + k step`` (``step`` the mean spacing); 0.0 for any other axis."""
+    if len(axis) < 2:
+        return 0.0
+    step = (axis[-1] - axis[0]) / (len(axis) - 1)
+    if not step > 0.0:
+        return 0.0
+    k = np.arange(len(axis))
+    if np.max(np.abs(axis - (axis[0] + k * step))) > 0.5 * step:
+        return 0.0
+    return float(1.0 / step)
 
 
 def fast_density(kernel: tuple, h_min: float):
@@ -190,6 +216,7 @@ def fast_density(kernel: tuple, h_min: float):
                                         radius_km, fine, coarse, w, rkm, h_min)
     if kind == "grid":
         glon, glat, gw = (np.ascontiguousarray(a, dtype=np.float64) for a in kernel[1:])
+        inv_lon, inv_lat = uniform_inverse_step(glon), uniform_inverse_step(glat)
         return lambda x: grid_density(np.ascontiguousarray(x, dtype=np.float64), glon, glat,
-                                      gw, h_min)
+                                      gw, h_min, inv_lon, inv_lat)
     return None
