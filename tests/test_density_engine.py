@@ -6,7 +6,7 @@ import pytest
 
 from sphcvt.grids.resolution import MPAS_EARTH_RADIUS, from_lonlat_grid, refined_circle
 from sphcvt.grids.width_kernels import (circle_density, circle_table, grid_density,
-                                        uniform_inverse_step)
+                                        radial_table, radial_tabulated, uniform_inverse_step)
 from sphcvt.sphere.repair import smooth_for
 from sphcvt.surfaces import Sphere
 
@@ -112,6 +112,44 @@ def test_a_uniform_grid_finds_its_cells_as_the_binary_search_does(lon0, nlon, nl
     bent = glat.copy()
     bent[len(bent) // 2] += 0.6 * (bent[1] - bent[0])
     assert uniform_inverse_step(np.sort(bent)) == 0.0
+
+
+@pytest.mark.parametrize("name", ["EC60to30", "RRS18to6", "EC120to60"])
+def test_the_zonal_presets_tabulated_are_their_formulas_to_rounding(name):
+    # EC and RRS widths depend on latitude only: tabulated per hemisphere against the chord
+    # to the pole; EC's switch at 40 degrees (a 0.1 % jump) is a segment end, so each side
+    # keeps its own formula up to 1e-9 degrees from it; the poles and the equator included
+    from sphcvt.density import lonlat_to_xyz
+    from sphcvt.grids.presets import preset
+
+    d = preset(name).density()
+    assert d.fast is not None
+    rng = np.random.default_rng(11)
+    lat = np.concatenate([rng.uniform(-90, 90, 60_000), [90.0, -90.0, 0.0, 1e-13, -1e-13],
+                          40.0 + rng.uniform(1e-9, 1e-5, 500) * rng.choice([-1, 1], 500),
+                          -40.0 + rng.uniform(1e-9, 1e-5, 500) * rng.choice([-1, 1], 500)])
+    x = lonlat_to_xyz(rng.uniform(-180, 180, len(lat)), lat) * rng.uniform(0.5, 2e7, len(lat))[
+        :, None]
+    np.testing.assert_allclose(d.fast(x), d.evaluate(x), rtol=1e-12)
+
+
+def test_a_radial_table_keeps_a_jump_at_a_segment_end():
+    # rho = 1 within 0.5 rad of the centre, 2 beyond (a jump), plus a smooth part constant
+    # beyond the table's last angle (2.5 rad): with the jump at a segment end the table is
+    # the function on both sides, up to the jump itself
+    c = np.array([0.0, 0.6, 0.8])
+
+    def values(p):
+        p = p / np.linalg.norm(p, axis=1)[:, None]
+        a = np.arccos(np.clip(p @ c, -1.0, 1.0))
+        return np.where(a < 0.5, 1.0, 2.0) + 0.1 * np.cos(3 * np.minimum(a, 2.5))
+
+    tab = radial_table(c, [[(0.0, 0.5, 2000), (0.5, 2.5, 4000)]], values, hemi=False)
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal((40_000, 3))
+    a = np.arccos(np.clip((x / np.linalg.norm(x, axis=1)[:, None]) @ c, -1.0, 1.0))
+    keep = np.abs(a - 0.5) > 1e-9
+    np.testing.assert_allclose(radial_tabulated(x, tab)[keep], values(x)[keep], rtol=1e-10)
 
 
 @pytest.fixture(scope="module")

@@ -53,8 +53,13 @@ PRESET_PATTERN = re.compile(r"^(QU|EC|RRS)(\d+(?:\.\d+)?)(?:to(\d+(?:\.\d+)?))?(
                             re.IGNORECASE)
 
 
+#: the latitude (degrees) where the EC width switches from its equatorial to its polar step
+#: (a jump of ~0.1 % in density there)
+EC_LAT_SWITCH = 40.0
+
+
 def ec_width_km(lat, *, eq: float = 30.0, mid: float = 60.0, pole: float = 35.0,
-                lat_eq: float = 15.0, lat_pole: float = 73.0, lat_switch: float = 40.0,
+                lat_eq: float = 15.0, lat_pole: float = 73.0, lat_switch: float = EC_LAT_SWITCH,
                 width_eq: float = 6.0, width_pole: float = 9.0) -> np.ndarray:
     """The eddy-closure width (km) at latitudes ``lat`` (degrees); E3SM's EC60to30 by default."""
     lat = np.abs(np.asarray(lat, dtype=float))
@@ -98,14 +103,17 @@ def preset(name: str) -> CellWidth:
             return quasi_uniform(lo)
         func = lambda lon, lat: ec_width_km(lat, eq=lo, mid=hi, pole=pole)  # noqa: E731
         spec = {"kind": "EC", "eq_km": lo, "midlat_km": hi, "pole_km": pole}
+        # a width of latitude only, with its switch at 40 degrees (a jump of 0.1 %):
+        # tabulated per hemisphere (sphcvt.grids.width_kernels.zonal_table)
         return CellWidth(func, name=label, spec=spec, h_min=lo,
                          h_max=float(np.max(ec_width_km(np.linspace(-90, 90, 3601), eq=lo,
-                                                        mid=hi, pole=pole))))
+                                                        mid=hi, pole=pole))),
+                         kernel=("zonal", (EC_LAT_SWITCH,)))
     if lo == hi:
         return quasi_uniform(lo)
     func = lambda lon, lat: rrs_width_km(lat, eq=hi, pole=lo)  # noqa: E731
     return CellWidth(func, name=label, spec={"kind": "RRS", "eq_km": hi, "pole_km": lo},
-                     h_min=lo, h_max=hi)
+                     h_min=lo, h_max=hi, kernel=("zonal", ()))
 
 
 def tabulate(func, *, step_deg: float, name: str, spec: dict) -> CellWidth:

@@ -138,7 +138,7 @@ class CellWidth:
         if self.kernel is not None:
             from .width_kernels import fast_density
 
-            dens.fast = fast_density(self.kernel, float(self.h_min))
+            dens.fast = fast_density(self.kernel, float(self.h_min), dens.evaluate)
         return dens
 
     def describe(self) -> dict:
