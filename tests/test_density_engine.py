@@ -152,6 +152,29 @@ def test_a_radial_table_keeps_a_jump_at_a_segment_end():
     np.testing.assert_allclose(radial_tabulated(x, tab)[keep], values(x)[keep], rtol=1e-10)
 
 
+def test_a_zonal_table_is_right_beside_any_break_and_at_any_radius():
+    # rounding at a join could put a point a few ulps inside a segment past its last node:
+    # it then took the equator's value (25 % off with a break at 14.75 degrees; review);
+    # points at extreme radii are scaled before squaring, the origin and NaN give NaN
+    from sphcvt.density import lonlat_to_xyz
+    from sphcvt.grids.presets import preset
+    from sphcvt.grids.width_kernels import zonal_table
+
+    d = preset("RRS18to6").density()
+    for b in (1.5, 14.75, 33.1, 61.3, 88.0):
+        tab = zonal_table(d.evaluate, (b,))
+        lat = np.concatenate([b + np.arange(-300, 300) * 1e-14, -b + np.arange(-300, 300) * 1e-14])
+        x = lonlat_to_xyz(np.zeros_like(lat), lat)
+        np.testing.assert_allclose(radial_tabulated(x, tab), d.evaluate(x), rtol=1e-10)
+    tab = zonal_table(d.evaluate, ())
+    x = np.random.default_rng(4).standard_normal((2000, 3))
+    ref = radial_tabulated(x, tab)
+    for scale in (1e-200, 1e-160, 1e160, 1e200):
+        np.testing.assert_allclose(radial_tabulated(x * scale, tab), ref, rtol=1e-13)
+    odd = np.array([[0.0, 0.0, 0.0], [np.nan, 0.0, 1.0], [np.inf, 0.0, 0.0]])
+    assert np.isnan(radial_tabulated(odd, tab)).all()
+
+
 @pytest.fixture(scope="module")
 def refined_points():
     w = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)

@@ -230,6 +230,36 @@ def test_never_written_parts_of_an_integer_mask_are_missing(tmp_path):
     np.testing.assert_array_equal(got, [True, False])
 
 
+def test_float32_radian_axes_and_two_size_1_leading_axes_in_a_mask(tmp_path):
+    # pi/2 stored in float32 is 90.0000025 degrees in float64 (converted in the stored
+    # precision it is 90); a (1, 1, lat, lon) mask is found without --mask-var, as with one
+    # size-1 axis; a missing value in an axis is refused as in a cell-width file
+    import netCDF4
+
+    from sphcvt.grids.cull import lonlat_mask_from_netcdf
+
+    lon = np.radians(np.linspace(-180.0, 180.0, 73)).astype(np.float32)
+    lat = np.radians(np.linspace(-90.0, 90.0, 37)).astype(np.float32)
+    path = tmp_path / "r32.nc"
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lon", len(lon))
+        ds.createDimension("lat", len(lat))
+        ds.createDimension("t", 1)
+        ds.createDimension("z", 1)
+        a = ds.createVariable("lon", "f4", ("lon",))
+        b = ds.createVariable("lat", "f4", ("lat",))
+        a[:], b[:] = lon, lat
+        a.units = b.units = "radians"
+        v = ds.createVariable("land", "f8", ("t", "z", "lat", "lon"))
+        v[:] = (np.abs(np.degrees(lat)) < 30)[None, None, :, None] * np.ones((1, 1, 37, 73))
+    got = lonlat_mask_from_netcdf(path, np.array([0.0, 10.0]), np.array([0.0, 60.0]))
+    np.testing.assert_array_equal(got, [True, False])
+    with netCDF4.Dataset(path, "a") as ds:
+        ds.variables["lat"][3] = np.ma.masked    # netCDF's default fill: missing
+    with pytest.raises(InputError, match="missing values"):
+        lonlat_mask_from_netcdf(path, [0.0], [0.0])
+
+
 def test_mask_files_that_would_cull_the_wrong_cells_are_refused(tmp_path):
     from sphcvt.grids.cull import lonlat_mask_from_netcdf
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..density import xyz_to_lonlat
 from ..errors import InputError
-from .lonlat_netcdf import as_lat_lon, lonlat_axes
+from .lonlat_netcdf import as_lat_lon, field_dims, lonlat_axes
 from .mpas import MPASMesh
 from .subset import cell_adjacency, subset_mesh
 
@@ -60,14 +60,13 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
     except (OSError, RuntimeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise InputError(f"mask file {path!r} is not a NetCDF file ({exc})") from None
     with ds:
-        ds.set_auto_mask(False)
+        # the axes with their missing values masked (refused), as a cell-width file's
         lon_name, lat_name, glon, glat = lonlat_axes(ds, path, what="mask file")
+        ds.set_auto_mask(False)
         grid_dims = {ds.variables[lon_name].dimensions[0], ds.variables[lat_name].dimensions[0]}
 
-        def on_grid(var) -> bool:   # (lat, lon), (lon, lat), or after a size-1 leading axis
-            dims, shape = var.dimensions, var.shape
-            if len(dims) == 3 and shape[0] == 1:
-                dims = dims[1:]
+        def on_grid(var) -> bool:   # (lat, lon), (lon, lat), after size-1 leading axes
+            dims, _ = field_dims(var)
             return len(dims) == 2 and set(dims) == grid_dims
 
         if variable is None:

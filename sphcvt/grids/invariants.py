@@ -455,14 +455,13 @@ def _check_invariants(mesh, *, rtol: float, rows: int) -> dict:
 
 def describe_failure(name: str, check: dict) -> str:
     """One readable clause for a failed check of :func:`sphcvt.grids.check.check_mesh`:
-    ``name: detail (value v, tolerance t)`` (the parts the check has)."""
+    ``name: detail (value v, tolerance t)``; the value only beside a tolerance (a count is
+    in the detail already)."""
     detail = str(check.get("detail", "")).strip()
     value, tol_ = check.get("value"), check.get("tol")
     out = f"{name}: {detail}" if detail else name
     if isinstance(value, (int, float)) and isinstance(tol_, (int, float)):
         out += f" (value {value:.3g}, tolerance {tol_:.3g})"
-    elif isinstance(value, (int, float)):
-        out += f" (value {value:.3g})"
     return out
 
 

@@ -5,10 +5,13 @@ A cell-width file (:func:`sphcvt.grids.resolution.from_netcdf`) and a lon/lat ma
 and latitude axes.  Both are read here:
 
 * **names**: the ones given, else the first present of ``lon``, ``longitude``, ``x``,
-  ``nav_lon`` (and ``lat``, ``latitude``, ``y``, ``nav_lat``), compared case-insensitively;
+  ``nav_lon`` (and ``lat``, ``latitude``, ``y``, ``nav_lat``), exactly, else compared
+  case-insensitively;
 * **units**: ``degrees`` (``degree``, ``deg``, ``degrees_east``, ``degrees_north``, any
   ``degree...``) or none, taken as given; ``radians`` (``radian``, ``rad``) converted to
-  degrees; anything else (``m``, ``km``: a projected grid) refused, naming the variable;
+  degrees in the stored precision; anything else (``m``, ``km``: a projected grid) refused,
+  naming the variable;
+* **missing values** (``_FillValue``, ``missing_value``) in an axis are refused;
 * **values**: finite, not masked, within 720 degrees of longitude and 90 of latitude (after
   the conversion), so that an x/y grid in metres without units is refused too;
 * **orientation**: a 2-d field is returned as ``(nlat, nlon)``, transposed when its first
@@ -23,7 +26,7 @@ import numpy as np
 from ..errors import InputError
 from .netcdf_guard import check_netcdf_sizes
 
-__all__ = ["LON_NAMES", "LAT_NAMES", "lonlat_axes", "as_lat_lon"]
+__all__ = ["LON_NAMES", "LAT_NAMES", "lonlat_axes", "as_lat_lon", "field_dims"]
 
 #: longitude / latitude variable names tried, in order, when none is given
 LON_NAMES = ("lon", "longitude", "x", "nav_lon")
@@ -38,8 +41,22 @@ _BOUNDS = (720.0, 90.0 + 1e-6)
 def _find(ds, given: str | None, names: tuple[str, ...]) -> str | None:
     if given is not None:
         return given if given in ds.variables else None
-    lower = {v.lower(): v for v in ds.variables}
+    exact = next((k for k in names if k in ds.variables), None)
+    if exact is not None:       # "lon" before "Lon" when a file holds both
+        return exact
+    lower: dict[str, str] = {}
+    for v in ds.variables:
+        lower.setdefault(v.lower(), v)
     return next((lower[k] for k in names if k in lower), None)
+
+
+def field_dims(var) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """A variable's dimensions and shape without its size-1 leading axes (a time axis that
+    CDO or xarray writes)."""
+    dims, shape = tuple(var.dimensions), tuple(var.shape)
+    while len(dims) > 2 and shape[0] == 1:
+        dims, shape = dims[1:], shape[1:]
+    return dims, shape
 
 
 def lonlat_axes(ds, path: str, *, what: str, lon: str | None = None,
@@ -97,12 +114,15 @@ def lonlat_axes(ds, path: str, *, what: str, lon: str | None = None,
         if np.ma.is_masked(raw):
             raise InputError(f"{what} {path!r}: {name} has {int(np.ma.count_masked(raw))} "
                              "missing values (_FillValue / missing_value)")
-        values = np.array(np.ma.getdata(raw), dtype=float)
+        values = np.asarray(np.ma.getdata(raw))
         if units in _RADIANS:
+            # in the stored precision: pi/2 in float32 is 90.0000025 degrees in float64, but
+            # exactly 90 in float32
             values = np.degrees(values)
         elif units and not (units.startswith("degree") or units == "deg"):
             raise InputError(f"{what} {path!r}: {name} units must be degrees or radians, got "
                              f"{units!r} (a projected x/y grid is not a lon/lat grid)")
+        values = np.array(values, dtype=float)
         if not np.all(np.isfinite(values)):
             raise InputError(f"{what} {path!r}: {name} has values that are not finite")
         top = float(np.max(np.abs(values))) if values.size else 0.0
@@ -138,7 +158,8 @@ def as_lat_lon(ds, data: np.ndarray, dims: tuple[str, ...], lon_name: str, lat_n
     """
     nlon = len(ds.variables[lon_name])
     nlat = len(ds.variables[lat_name])
-    while data.ndim > 2 and data.shape[0] == 1:
+    dims = tuple(dims)
+    while data.ndim > 2 and data.shape[0] == 1:   # as field_dims drops them
         data, dims = data[0], dims[1:]
     if data.ndim != 2:
         raise InputError(f"{what} {path!r}: {variable} must be 2-d (lat, lon), got shape "

@@ -205,7 +205,9 @@ def _profile(s: np.ndarray, fine: float, coarse: float, w: float) -> np.ndarray:
     """Width at signed distance ``s`` (km, negative inside) from a refined region's boundary.
 
     ``fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2``: within 1.8 % of the jump of
-    ``fine`` on the boundary and of ``coarse`` at ``w`` beyond it.
+    ``fine`` on the boundary and of ``coarse`` at ``w`` beyond it.  (Compiled for the refined
+    circle in :func:`sphcvt.grids.width_kernels.circle_density`, whose table spans the
+    ``s`` in ``[-5 w, 6 w]`` where ``tanh`` is not ±1: keep the three together.)
     """
     return fine + (coarse - fine) * 0.5 * (1.0 + np.tanh(4.0 * s / w - 2.0))
 

@@ -129,14 +129,24 @@ def radial_table(c, sides, values, *, hemi: bool) -> RadialTable:
 @njit(cache=True)
 def _radial_tabulated(x, c, hemi, seg_v0, seg_inv, seg_start, seg_n, side_first, rho_below,
                       rho_above, table):  # pragma: no cover - compiled
-    """ρ at points ``x (m, 3)`` (any radius) from a :class:`RadialTable`: cubic Lagrange
-    interpolation in the chord, one-sided at each segment's ends."""
+    """ρ at points ``x (m, 3)`` (any nonzero finite radius; NaN at the origin or a non-finite
+    point) from a :class:`RadialTable`: cubic Lagrange interpolation in the chord, one-sided
+    at each segment's ends."""
     m = x.shape[0]
     out = np.empty(m)
     for i in range(m):
         x0 = x[i, 0]
         x1 = x[i, 1]
         x2 = x[i, 2]
+        # scaled by the largest component first: no overflow or underflow at any radius; the
+        # origin and non-finite points give NaN (which the engine's checks refuse)
+        big = max(abs(x0), max(abs(x1), abs(x2)))
+        if not (big > 0.0 and big < np.inf):
+            out[i] = np.nan
+            continue
+        x0 /= big
+        x1 /= big
+        x2 /= big
         r = 1.0 / np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
         x0 *= r
         x1 *= r
@@ -155,13 +165,17 @@ def _radial_tabulated(x, c, hemi, seg_v0, seg_inv, seg_start, seg_n, side_first,
         if v < seg_v0[k]:
             out[i] = rho_below[side]
             continue
-        while k < last and v >= seg_v0[k + 1]:
+        # a point exactly at a join belongs to the segment nearer the centre (EC: |lat| = 40
+        # is on the poleward side, as ec_width_km has it)
+        while k < last and v > seg_v0[k + 1]:
             k += 1
         q = (v - seg_v0[k]) * seg_inv[k]
         n = seg_n[k]
         if q >= n:
-            out[i] = rho_above[side]
-            continue
+            if k == last:
+                out[i] = rho_above[side]
+                continue
+            q = float(n)  # rounding at a join: the segment's own last node
         j = min(max(int(q) - 1, 0), n - 3)
         f = q - j
         f1 = f - 1.0
@@ -224,6 +238,7 @@ def circle_table(c, radius_km: float, fine: float, coarse: float, w: float, rkm:
         coordinate) or would need more than 2^21 nodes: evaluate :func:`circle_density`.
     """
     c = np.ascontiguousarray(c, dtype=np.float64)
+    # the band of resolution._profile's tanh(4 s / w - 2) where tanh is not ±1
     a_lo = max(0.0, (radius_km - 5.0 * w) / rkm)
     a_hi = (radius_km + 6.0 * w) / rkm
     if a_hi >= np.pi or np.cos(a_hi / 2.0) < 0.05:
