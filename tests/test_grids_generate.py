@@ -27,7 +27,9 @@ def test_starting_points_kinds():
     assert kind == "fibonacci" and len(p) == 20000
     r = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)
     p, kind = starting_points(r, 3000, rng=0)
-    assert kind == "density" and abs(len(p) / 3000 - 1) < 0.1
+    assert kind == "density" and len(p) == 3000   # exactly n (1,387 for 1,400 asked before)
+    for n in (7, 1400, 7999):
+        assert len(starting_points(r, n, rng=n)[0]) == n
     # denser where the width is small: count within 1500 km of the centre vs the antipode
     cosd = p[:, 0] / R
     near = (cosd > np.cos(1500 / 6371.229)).sum()

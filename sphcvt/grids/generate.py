@@ -143,7 +143,8 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     width : CellWidth
         Target width (km).
     n : int
-        Number of generators wanted (the icosahedral start uses the nearest icosahedral count).
+        Number of generators wanted (the icosahedral start uses the nearest icosahedral count;
+        the Fibonacci and density-adapted starts have exactly ``n``).
     radius : float, optional
         Sphere radius (m).
     kind : {"auto", "icosahedral", "fibonacci", "density"}, optional
@@ -178,17 +179,27 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     if kind == "fibonacci" or width.constant:
         return fibonacci(n, radius=radius), "fibonacci"
     rng = as_generator(rng)
-    # Thin a Fibonacci set with acceptance p = (h_min/h)^2; the candidate count is chosen so that
-    # the expected number accepted is n.
+    # Thin a Fibonacci set with acceptance p = (h_min/h)^2, the candidate count chosen so that
+    # the expected number accepted is n -- and exactly n kept: with keys u / p (u uniform),
+    # the n smallest keys are the thinning with acceptance min(1, t p) for the threshold t
+    # (~1) that keeps n.  Keys above a slack are dropped on the way (memory: m can be ~16 n
+    # for a 4x refinement); with fewer than n below it (not seen: the slack is ~25 % plus
+    # five standard deviations) every candidate below it is kept.
     probe = fibonacci(200_000)
     mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
     m = int(np.ceil(n / mean_accept))
-    pieces = []
-    for lo in range(0, m, _START_CHUNK):  # in pieces: m can be ~16 n for a 4x refinement
+    slack = 1.25 + 5.0 / np.sqrt(n)
+    pieces, keys = [], []
+    for lo in range(0, m, _START_CHUNK):  # in pieces
         cand = fibonacci(m, radius=radius, start=lo, stop=lo + _START_CHUNK)
-        keep = rng.random(len(cand)) < (width.h_min / width.at_points(cand)) ** 2
-        pieces.append(cand[keep])
+        key = rng.random(len(cand)) / (width.h_min / width.at_points(cand)) ** 2
+        sel = key < slack
+        pieces.append(cand[sel])
+        keys.append(key[sel])
     pts = np.concatenate(pieces)
+    key = np.concatenate(keys)
+    if len(pts) > n:
+        pts = pts[np.sort(np.argpartition(key, n - 1)[:n])]
     if len(pts) < 4:
         raise InputError(f"the density-adapted start kept only {len(pts)} points; ask for more cells")
     return pts, "density"
