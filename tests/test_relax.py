@@ -377,3 +377,49 @@ def test_nudge_mends_a_mesh_no_pass_improved(converged, monkeypatch):
     p, ev, rep = relax_spots(zz, None, surface=S, tol=1e-2)
     assert not rep["kept"] and rep["nudged"] == 0 and "no pass" in rep["reason"]
     assert np.array_equal(p, zz)
+
+
+def test_a_closed_patch_gives_the_free_cells_the_same_lloyd_steps(converged):
+    # the patch's Lloyd steps on the sphere run with closing points (the repair path); the
+    # free cells' centroids are those of the open patch (its general diagram path), bitwise,
+    # and the closing points keep three local spacings from every patch point
+    from scipy.spatial import cKDTree
+
+    from sphcvt.grids import relax
+
+    rng = np.random.default_rng(5)
+    z, _ = _pushed(converged, rng)
+    S = Sphere(1.0)
+    ev = S.evaluator(None).evaluate(z)
+    adj = relax._adjacency(np.asarray(ev.triangulation.triangles), len(z))
+    seeds = np.zeros(len(z), dtype=bool)
+    seeds[[10, 500, 1000]] = True
+    free = relax._grow(adj, seeds, 2)
+    patch = relax._grow(adj, free, 3)
+    g = relax.closing_points(z[patch])
+    assert len(g) > 20
+    d, j = cKDTree(z[patch]).query(g)
+    nn = cKDTree(z[patch]).query(z[patch], k=2)[0][:, 1]
+    assert np.all(d > relax.CLOSING_GAP * nn[j])
+
+    class OpenSphere(Sphere):   # the same sphere, not closed (only a plain Sphere is)
+        pass
+
+    closed, opened = z.copy(), z.copy()
+    stats = {}
+    orig = S.evaluator
+
+    def spy(rho, **kw):
+        e = orig(rho, **kw)
+        stats["e"] = e
+        return e
+
+    S.evaluator = spy
+    try:
+        relax._patch_lloyd(closed, adj, free, 3, 5, S, None, {})
+    finally:
+        del S.evaluator
+    assert stats["e"].stats["repairs"] >= 4 and stats["e"].stats["core"] == 0
+    relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
+    assert np.abs(closed - z).max() > 1e-3   # the free generators moved
+    np.testing.assert_array_equal(closed, opened)
