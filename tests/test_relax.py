@@ -423,3 +423,46 @@ def test_a_closed_patch_gives_the_free_cells_the_same_lloyd_steps(converged):
     relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
     assert np.abs(closed - z).max() > 1e-3   # the free generators moved
     np.testing.assert_array_equal(closed, opened)
+
+
+def test_a_relaxed_mesh_above_the_tolerance_is_polished_back_within_it(converged, monkeypatch):
+    # at a tight tolerance the fixed halos' mismatch can leave the relaxed mesh's r_rms just
+    # above it (60-15 km at --tol 1e-5: 9.4e-6 -> 1.04e-5, its 4 obtuse triangles gone): a few
+    # P-L-BFGS evaluations bring it back, kept when no kind of spot comes back; polish=0 keeps
+    # the refusal.  Here the patch steps are followed by a small disturbance of the free
+    # generators (so the relaxed r_rms exceeds the tolerance), and the optimizer's evaluation
+    # says it had converged (r_rms 1e-7: the limit is the tolerance itself).
+    import sphcvt.grids.relax as rx
+
+    zz, _ = _pushed(converged, np.random.default_rng(3))
+    S = Sphere(1.0)
+    h = np.sqrt(4 * np.pi / len(zz))
+    real = rx._patch_lloyd
+
+    def disturbed(z, adj, free, *args):
+        out = real(z, adj, free, *args)
+        idx = np.flatnonzero(free)
+        d = np.random.default_rng(len(idx)).standard_normal((len(idx), 3))
+        z[idx] += 2e-3 * h * d
+        z[idx] /= np.linalg.norm(z[idx], axis=1)[:, None]
+        return out
+
+    class Converged:   # the optimizer's evaluation, as if it had met the tolerance
+        def __init__(self, ev):
+            self._ev = ev
+            self.r_rms = 1e-7
+
+        def __getattr__(self, name):
+            return getattr(self._ev, name)
+
+    monkeypatch.setattr(rx, "_patch_lloyd", disturbed)
+    tol = 1e-4
+    fake = Converged(S.evaluator(None).evaluate(zz))
+    q, ev0, rep0 = relax_spots(zz, None, surface=S, tol=tol, evaluation=fake, polish=0)
+    assert not rep0["kept"] and "exceeded" in rep0["reason"] and rep0["obtuse_before"] > 0
+    assert np.array_equal(q, zz)
+    p, ev, rep = relax_spots(zz, None, surface=S, tol=tol, evaluation=fake)
+    assert rep["kept"] and 1 <= rep["polish_evaluations"] <= rx.POLISH_EVALUATIONS + 1
+    assert ev.r_rms <= tol and rep["obtuse_after"] == 0 and rep["short_edges_after"] == 0
+    assert not obtuse_triangles(p, SphereVoronoi(p).triangles).any()   # independently
+    assert S.evaluator(None).evaluate(p).r_rms == pytest.approx(ev.r_rms, rel=1e-9)

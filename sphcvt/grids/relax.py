@@ -200,10 +200,29 @@ def _adjacency(triangles: np.ndarray, n: int):
     return ((adj + adj.T) > 0).astype(np.int8)
 
 
+#: optimizer evaluations :func:`relax_spots` may spend to bring a relaxed mesh's r_rms back
+#: within the tolerance (the 60-15 km mesh at --tol 1e-5: 5, from 1.04e-5 to 9.4e-6, its 4
+#: obtuse triangles and 4 short edges staying 0)
+POLISH_EVALUATIONS = 50
+
+
+def _polish(points, rho, surface, tol: float, max_evals: int, options: dict):
+    """P-L-BFGS from ``points`` to ``r_rms <= tol`` within ``max_evals`` evaluations; the
+    points, their evaluation (with ``options``) and the evaluations used."""
+    from ..optimize import StopRule, get_method
+
+    res = get_method("plbfgs")(points, rho, surface=surface,
+                               stop=StopRule(tol=tol, max_evals=int(max_evals)),
+                               degree=options.get("degree"))
+    ev = surface.evaluator(rho, **options).evaluate(res.points)
+    return np.asarray(res.points), ev, int(res.evaluations) + 1
+
+
 def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
                 iterations: int = 100, passes: int = 6, tol: float = 1e-4,
                 diagram=None, evaluation=None, nudge: bool = True,
-                max_share: float = 0.5) -> tuple[np.ndarray, object, dict]:
+                max_share: float = 0.5,
+                polish: int = POLISH_EVALUATIONS) -> tuple[np.ndarray, object, dict]:
     """Relax the neighbourhoods of obtuse Delaunay triangles and short Voronoi edges by local
     Lloyd iterations (see the module docstring).
 
@@ -236,6 +255,10 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
     max_share : float, optional
         Spots whose free cells exceed this share of the mesh are left (not a converged mesh
         with a few unconverged spots, but an unconverged one).
+    polish : int, optional
+        When the relaxed mesh has fewer spots but its r_rms exceeds the limit, up to this many
+        P-L-BFGS evaluations from it toward the limit; kept when r_rms is then within it and
+        no kind of spot increased (0: never).
 
     Returns
     -------
@@ -248,7 +271,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         (Voronoi edges below :data:`SHORT_EDGE`), ``moved`` (free cells of the kept passes),
         ``passes``, ``nudged`` (generators), ``nudge_max`` (the largest nudge over the cell's
         size sqrt(area)), ``r_rms_before``, ``energy_change`` (relative), ``evaluations``
-        (global ones) and ``patch_evaluations``, ``kept``, ``reason`` (why not, if not),
+        (global ones, the polish's included) and ``patch_evaluations``,
+        ``polish_evaluations`` (when it polished), ``kept``, ``reason`` (why not, if not),
         ``seconds``.
     """
     from ..density import as_density
@@ -260,6 +284,7 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
     halo = positive_int(halo, name="halo", minimum=2)
     iterations = positive_int(iterations, name="iterations")
     passes = positive_int(passes, name="passes")
+    polish = positive_int(polish, name="polish", minimum=0)
     max_share = SETTLE_MAX_SHARE if max_share is None else max_share
     if not (0 < float(max_share) <= 1):
         raise InputError(f"max_share must be in (0, 1], got {max_share!r}")
@@ -332,6 +357,18 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         if not nudge:
             return done(np.asarray(points), ev0)
     change = (ev.energy - ev0.energy) / abs(ev0.energy)
+    if (not unrelaxed and change <= ENERGY_SLACK and float(ev.r_rms) > r_limit
+            and polish > 0):
+        # fewer spots, but the fixed halos' mismatch left r_rms above the tolerance (a tight
+        # one: --tol 1e-5 had 9.4e-6 -> 1.04e-5): a few optimizer steps from the relaxed mesh
+        polished, ev_p, used = _polish(new, rho, surface, r_limit, polish, options)
+        report["evaluations"] += used
+        report["polish_evaluations"] = used
+        tri_p, seeds_p, o_p, s_p = _spots(polished, ev_p)
+        if (o_p <= n_obtuse and s_p <= n_short and float(ev_p.r_rms) <= r_limit
+                and float(ev_p.energy) <= float(ev.energy) * (1.0 + ENERGY_SLACK)):
+            new, ev, tri, seeds, n_obtuse, n_short = polished, ev_p, tri_p, seeds_p, o_p, s_p
+            change = (ev.energy - ev0.energy) / abs(ev0.energy)
     # Lloyd's map with the other generators fixed lowers the energy but for the quadrature's
     # error; a larger rise means the patch missed a neighbour of a free cell
     if not unrelaxed and (change > ENERGY_SLACK or float(ev.r_rms) > r_limit):
