@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import InputError
 from .netcdf_guard import check_netcdf_sizes
 
-__all__ = ["LON_NAMES", "LAT_NAMES", "lonlat_axes", "as_lat_lon", "field_dims"]
+__all__ = ["LON_NAMES", "LAT_NAMES", "lonlat_axes", "as_lat_lon", "field_dims", "read_complete"]
 
 #: longitude / latitude variable names tried, in order, when none is given
 LON_NAMES = ("lon", "longitude", "x", "nav_lon")
@@ -57,6 +57,21 @@ def field_dims(var) -> tuple[tuple[str, ...], tuple[int, ...]]:
     while len(dims) > 2 and shape[0] == 1:
         dims, shape = dims[1:], shape[1:]
     return dims, shape
+
+
+def read_complete(var, *, path: str, what: str, name: str, why: str = "") -> np.ndarray:
+    """A NetCDF variable's values, refused (naming the file and the variable) when it cannot
+    be read or has missing values (``_FillValue`` / ``missing_value``, netCDF's default
+    fill); ``why`` is added to the latter message."""
+    try:
+        raw = var[:]
+    except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"{what} {path!r}: {name} cannot be read ({exc}); truncated or "
+                         "corrupt") from None
+    if np.ma.is_masked(raw):
+        raise InputError(f"{what} {path!r}: {name} has {int(np.ma.count_masked(raw))} "
+                         f"missing values (_FillValue / missing_value){why}")
+    return np.asarray(np.ma.getdata(raw))
 
 
 def lonlat_axes(ds, path: str, *, what: str, lon: str | None = None,
@@ -106,15 +121,7 @@ def lonlat_axes(ds, path: str, *, what: str, lon: str | None = None,
             raise InputError(f"{what} {path!r}: {name} must be 1-d, has dimensions "
                              f"{var.dimensions}")
         units = str(getattr(var, "units", "")).strip().lower()
-        try:
-            raw = var[:]
-        except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
-            raise InputError(f"{what} {path!r}: {name} cannot be read ({exc}); truncated or "
-                             "corrupt") from None
-        if np.ma.is_masked(raw):
-            raise InputError(f"{what} {path!r}: {name} has {int(np.ma.count_masked(raw))} "
-                             "missing values (_FillValue / missing_value)")
-        values = np.asarray(np.ma.getdata(raw))
+        values = read_complete(var, path=path, what=what, name=name)
         if units in _RADIANS:
             # in the stored precision: pi/2 in float32 is 90.0000025 degrees in float64, but
             # exactly 90 in float32

@@ -398,7 +398,7 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"cell-width file {path!r} does not exist")
-    from .lonlat_netcdf import as_lat_lon, lonlat_axes
+    from .lonlat_netcdf import as_lat_lon, lonlat_axes, read_complete
     from .netcdf_guard import check_netcdf_sizes, probe_open
 
     probe_open(path, what="cell-width file")
@@ -422,18 +422,11 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
             raise InputError(f"cell-width file {path!r}: {variable} has type {var.dtype}, "
                              "expected numbers")
         check_netcdf_sizes(ds, path, (variable,))
-        try:
-            given_units = getattr(var, "units", None)
-            units = str("km" if given_units is None else given_units).strip().lower()
-            raw = var[:]
-        except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
-            raise InputError(f"cell-width file {path!r} cannot be read ({exc}); truncated or "
-                             "corrupt") from None
-        if np.ma.is_masked(raw):
-            raise InputError(f"cell-width file {path!r}: {variable} has "
-                             f"{int(np.ma.count_masked(raw))} missing values (_FillValue / "
-                             "missing_value); a width is needed everywhere")
-        data = as_lat_lon(ds, np.asarray(np.ma.getdata(raw), dtype=float), var.dimensions,
+        given_units = getattr(var, "units", None)
+        units = str("km" if given_units is None else given_units).strip().lower()
+        raw = read_complete(var, path=path, what="cell-width file", name=variable,
+                            why="; a width is needed everywhere")
+        data = as_lat_lon(ds, np.asarray(raw, dtype=float), var.dimensions,
                           lon_name, lat_name, path=path, what="cell-width file",
                           variable=variable)
     scale = {"km": 1.0, "kilometer": 1.0, "kilometre": 1.0, "kilometers": 1.0,
