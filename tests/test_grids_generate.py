@@ -30,6 +30,15 @@ def test_starting_points_kinds():
     assert kind == "density" and len(p) == 3000   # exactly n (1,387 for 1,400 asked before)
     for n in (7, 1400, 7999):
         assert len(starting_points(r, n, rng=n)[0]) == n
+    # p ~ 1 almost everywhere: the slack adds nothing there, the candidates' surplus does
+    # (19,998 for 20,000 before it; review)
+    from sphcvt.grids.resolution import from_lonlat_grid
+
+    lon, lat = np.linspace(-180, 180, 361), np.linspace(-90, 90, 181)
+    LO, LA = np.meshgrid(lon, lat)
+    flat = from_lonlat_grid(lon, lat, np.where(np.hypot(LO, LA) < 10, 1000.0, 100.0))
+    for seed in (1, 2):   # 59,998 with seed 1 before
+        assert len(starting_points(flat, 60000, rng=seed)[0]) == 60000
     # denser where the width is small: count within 1500 km of the centre vs the antipode
     cosd = p[:, 0] / R
     near = (cosd > np.cos(1500 / 6371.229)).sum()

@@ -466,3 +466,27 @@ def test_a_relaxed_mesh_above_the_tolerance_is_polished_back_within_it(converged
     assert ev.r_rms <= tol and rep["obtuse_after"] == 0 and rep["short_edges_after"] == 0
     assert not obtuse_triangles(p, SphereVoronoi(p).triangles).any()   # independently
     assert S.evaluator(None).evaluate(p).r_rms == pytest.approx(ev.r_rms, rel=1e-9)
+
+
+def test_closing_points_give_way_where_they_would_touch_a_free_cell():
+    # on a set far from centroidal (random points) a closing point can become a Delaunay
+    # neighbour of a free cell (a review found 8-22 such cells): the steps then go on without
+    # them, so the closed patch's result is still the open patch's, bitwise
+    from sphcvt.grids import relax
+
+    class OpenSphere(Sphere):
+        pass
+
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        z = rng.standard_normal((3000, 3))
+        z /= np.linalg.norm(z, axis=1)[:, None]
+        ev = Sphere(1.0).evaluator(None).evaluate(z)
+        adj = relax._adjacency(np.asarray(ev.triangulation.triangles), len(z))
+        seeds = np.zeros(len(z), dtype=bool)
+        seeds[rng.choice(len(z), 12, replace=False)] = True
+        free = relax._grow(adj, seeds, 3)
+        closed, opened = z.copy(), z.copy()
+        relax._patch_lloyd(closed, adj, free, 3, 5, Sphere(1.0), None, {})
+        relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
+        np.testing.assert_array_equal(closed, opened)

@@ -180,14 +180,18 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
         return fibonacci(n, radius=radius), "fibonacci"
     rng = as_generator(rng)
     # Thin a Fibonacci set with acceptance p = (h_min/h)^2, the candidate count chosen so that
-    # the expected number accepted is n -- and exactly n kept: with keys u / p (u uniform),
+    # the expected number accepted is a little more than n -- and exactly n kept: with keys u / p (u uniform),
     # the n smallest keys are the thinning with acceptance min(1, t p) for the threshold t
     # (~1) that keeps n.  Keys above a slack are dropped on the way (memory: m can be ~16 n
     # for a 4x refinement); with fewer than n below it (not seen: the slack is ~25 % plus
     # five standard deviations) every candidate below it is kept.
     probe = fibonacci(200_000)
     mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
-    m = int(np.ceil(n / mean_accept))
+    # 5 % more candidates than the expected need (and 10): the probe's estimate of the mean
+    # acceptance may be a little high, and where p ~ 1 almost everywhere the slack adds
+    # nothing (a review found 19,998 kept for 20,000 asked); the n smallest keys then
+    # always exist, the threshold t moving to ~0.95
+    m = int(np.ceil(1.05 * n / mean_accept)) + 10
     slack = 1.25 + 5.0 / np.sqrt(n)
     pieces, keys = [], []
     for lo in range(0, m, _START_CHUNK):  # in pieces
@@ -546,7 +550,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         points, ev, relaxed = relax_spots(result.points, density, surface=Sphere(radius),
                                           tol=stop.tol if stop.criterion == "r_rms" else
                                           float(result.r_rms),
-                                          diagram=None if spotted else diagram)
+                                          diagram=None if spotted else diagram,
+                                          degree=result.info.get("degree"))
         if spotted:
             diagram = SphereVoronoi(points, radius=radius, check_duplicates=False)
         if relaxed["kept"]:

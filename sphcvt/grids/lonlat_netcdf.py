@@ -120,7 +120,11 @@ def lonlat_axes(ds, path: str, *, what: str, lon: str | None = None,
         if len(var.dimensions) != 1:
             raise InputError(f"{what} {path!r}: {name} must be 1-d, has dimensions "
                              f"{var.dimensions}")
-        units = str(getattr(var, "units", "")).strip().lower()
+        try:
+            units = str(getattr(var, "units", "")).strip().lower()
+        except (OSError, RuntimeError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"{what} {path!r}: {name}'s units cannot be read ({exc}); "
+                             "corrupt") from None
         values = read_complete(var, path=path, what=what, name=name)
         if units in _RADIANS:
             # in the stored precision: pi/2 in float32 is 90.0000025 degrees in float64, but

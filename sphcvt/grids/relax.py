@@ -180,14 +180,37 @@ def _patch_lloyd(z: np.ndarray, adj, free: np.ndarray, halo: int, steps: int, su
     patch = np.flatnonzero(_grow(adj, free, halo))
     mine = np.flatnonzero(free[patch])
     p = z[patch].copy()
-    if type(surface) is Sphere:
+    closed = type(surface) is Sphere
+    if closed:
         R = surface.radius
         p = np.concatenate([p, closing_points(p / R) * R])
+        closed = len(p) > len(patch)
+        is_mine = np.zeros(len(p), dtype=bool)
+        is_mine[mine] = True
     local = surface.evaluator(rho, **options)
     for _ in range(steps):
-        p[mine] = local.evaluate(p).constrained_centroids[mine]
+        ev = local.evaluate(p)
+        if closed and not _closing_points_apart(ev, is_mine, len(patch)):
+            # a closing point became a Delaunay neighbour of a free cell (a mesh far from
+            # centroidal, uneven spacing): the rest of the steps on the open patch
+            p = p[:len(patch)]
+            closed = False
+            local = surface.evaluator(rho, **options)
+            ev = local.evaluate(p)
+        p[mine] = ev.constrained_centroids[mine]
     z[patch[mine]] = p[mine]
     return len(patch)
+
+
+def _closing_points_apart(evaluation, is_mine: np.ndarray, n_patch: int) -> bool:
+    """Whether no Delaunay triangle of ``evaluation`` joins a free cell (``is_mine``) and a
+    closing point (index ``>= n_patch``); False when the evaluation has no triangulation."""
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is None:
+        return False
+    t = np.asarray(tr.triangles)
+    closing = (t >= n_patch).any(axis=1)
+    return not bool(is_mine[t[closing]].any())
 
 
 def _adjacency(triangles: np.ndarray, n: int):
@@ -215,14 +238,15 @@ def _polish(points, rho, surface, tol: float, max_evals: int, options: dict):
                                stop=StopRule(tol=tol, max_evals=int(max_evals)),
                                degree=options.get("degree"))
     ev = surface.evaluator(rho, **options).evaluate(res.points)
-    return np.asarray(res.points), ev, int(res.evaluations) + 1
+    used = int(res.evaluations) + int(res.info.get("degree_probe_evaluations", 0)) + 1
+    return np.asarray(res.points), ev, used
 
 
 def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
                 iterations: int = 100, passes: int = 6, tol: float = 1e-4,
                 diagram=None, evaluation=None, nudge: bool = True,
-                max_share: float = 0.5,
-                polish: int = POLISH_EVALUATIONS) -> tuple[np.ndarray, object, dict]:
+                max_share: float = 0.5, polish: int = POLISH_EVALUATIONS,
+                degree: int | None = None) -> tuple[np.ndarray, object, dict]:
     """Relax the neighbourhoods of obtuse Delaunay triangles and short Voronoi edges by local
     Lloyd iterations (see the module docstring).
 
@@ -259,6 +283,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         When the relaxed mesh has fewer spots but its r_rms exceeds the limit, up to this many
         P-L-BFGS evaluations from it toward the limit; kept when r_rms is then within it and
         no kind of spot increased (0: never).
+    degree : int, optional
+        The quadrature degree (the optimizer's); default the evaluator's.
 
     Returns
     -------
@@ -272,8 +298,8 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         ``passes``, ``nudged`` (generators), ``nudge_max`` (the largest nudge over the cell's
         size sqrt(area)), ``r_rms_before``, ``energy_change`` (relative), ``evaluations``
         (global ones, the polish's included) and ``patch_evaluations``,
-        ``polish_evaluations`` (when it polished), ``kept``, ``reason`` (why not, if not),
-        ``seconds``.
+        ``polish_evaluations`` and ``polished`` (when it tried), ``kept``, ``reason`` (why
+        not, if not), ``seconds``.
     """
     from ..density import as_density
     from ..surfaces import Sphere
@@ -307,7 +333,9 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         if not seeds.any():
             return done(np.asarray(points), evaluation)
     rho = as_density(density)
-    options = surface.evaluator_defaults(rho, tol)
+    options = dict(surface.evaluator_defaults(rho, tol))
+    if degree is not None:
+        options["degree"] = positive_int(degree, name="degree")
 
     def evaluate(x):
         report["evaluations"] += 1
@@ -364,11 +392,14 @@ def relax_spots(points, density=None, *, surface, rings: int = 6, halo: int = 3,
         polished, ev_p, used = _polish(new, rho, surface, r_limit, polish, options)
         report["evaluations"] += used
         report["polish_evaluations"] = used
+        report["polished"] = False
         tri_p, seeds_p, o_p, s_p = _spots(polished, ev_p)
         if (o_p <= n_obtuse and s_p <= n_short and float(ev_p.r_rms) <= r_limit
                 and float(ev_p.energy) <= float(ev.energy) * (1.0 + ENERGY_SLACK)):
             new, ev, tri, seeds, n_obtuse, n_short = polished, ev_p, tri_p, seeds_p, o_p, s_p
             change = (ev.energy - ev0.energy) / abs(ev0.energy)
+            report["polished"] = True
+            moved |= np.any(polished != best[0], axis=1)
     # Lloyd's map with the other generators fixed lowers the energy but for the quadrature's
     # error; a larger rise means the patch missed a neighbour of a free cell
     if not unrelaxed and (change > ENERGY_SLACK or float(ev.r_rms) > r_limit):

@@ -422,8 +422,12 @@ def from_netcdf(path: str | os.PathLike, *, variable: str = "cellWidth", lon: st
             raise InputError(f"cell-width file {path!r}: {variable} has type {var.dtype}, "
                              "expected numbers")
         check_netcdf_sizes(ds, path, (variable,))
-        given_units = getattr(var, "units", None)
-        units = str("km" if given_units is None else given_units).strip().lower()
+        try:
+            given_units = getattr(var, "units", None)
+            units = str("km" if given_units is None else given_units).strip().lower()
+        except (OSError, RuntimeError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"cell-width file {path!r}: {variable}'s units cannot be read "
+                             f"({exc}); corrupt") from None
         raw = read_complete(var, path=path, what="cell-width file", name=variable,
                             why="; a width is needed everywhere")
         data = as_lat_lon(ds, np.asarray(raw, dtype=float), var.dimensions,
