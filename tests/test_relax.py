@@ -336,6 +336,23 @@ def test_the_finest_level_stops_for_settling_only_with_few_cells_above_tol(conve
     assert not _stop_to_settle(10, 1e-12, 1.0)(10, pushed)       # all cells would be free
 
 
+def test_the_cells_a_settling_would_free_are_retested_every_few_iterations(converged,
+                                                                           monkeypatch):
+    # the grown share builds the mesh's adjacency (a sixth to a third of an evaluation at
+    # 472k cells): once it has failed it is not tried again at every iteration
+    import sphcvt.grids.generate as gen
+    import sphcvt.grids.relax as rx
+
+    S = Sphere(1.0)
+    zz, _ = _pushed(converged, np.random.default_rng(7), step=0.3)
+    pushed = S.evaluator(None).evaluate(zz)
+    calls = []
+    monkeypatch.setattr(rx, "settle_share", lambda ev, tol: calls.append(1) or (0.1, 0.9))
+    stop = gen._stop_to_settle(10, 1e-4, 0.25)
+    assert not any(stop(it, pushed) for it in range(10, 10 + 3 * gen._SETTLE_RETEST))
+    assert len(calls) == 3
+
+
 def test_tight_tolerances_are_not_settled(small_refined, monkeypatch):
     import sphcvt.grids.generate as gen
     import sphcvt.grids.relax as rx

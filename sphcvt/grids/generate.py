@@ -179,18 +179,14 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     if kind == "fibonacci" or width.constant:
         return fibonacci(n, radius=radius), "fibonacci"
     rng = as_generator(rng)
-    # Thin a Fibonacci set with acceptance p = (h_min/h)^2, the candidate count chosen so that
-    # the expected number accepted is a little more than n -- and exactly n kept: with keys u / p (u uniform),
-    # the n smallest keys are the thinning with acceptance min(1, t p) for the threshold t
-    # (~1) that keeps n.  Keys above a slack are dropped on the way (memory: m can be ~16 n
-    # for a 4x refinement); with fewer than n below it (not seen: the slack is ~25 % plus
-    # five standard deviations) every candidate below it is kept.
+    # Thin a Fibonacci set with acceptance p = (h_min/h)^2 and keep exactly n: with keys u / p
+    # (u uniform) the n smallest keys are the thinning with acceptance min(1, t p) for the
+    # threshold t that keeps n.  5 % more candidates than the expected need (and 10) make t
+    # ~0.95, so that n keys exist even where p ~ 1 almost everywhere or the probe's mean is a
+    # little high (a review found 19,998 kept for 20,000 asked); keys above a slack are
+    # dropped chunk by chunk (memory: m can be ~16 n for a 4x refinement).
     probe = fibonacci(200_000)
     mean_accept = float(np.mean((width.h_min / width.at_points(probe)) ** 2))
-    # 5 % more candidates than the expected need (and 10): the probe's estimate of the mean
-    # acceptance may be a little high, and where p ~ 1 almost everywhere the slack adds
-    # nothing (a review found 19,998 kept for 20,000 asked); the n smallest keys then
-    # always exist, the threshold t moving to ~0.95
     m = int(np.ceil(1.05 * n / mean_accept)) + 10
     slack = 1.25 + 5.0 / np.sqrt(n)
     pieces, keys = [], []
@@ -227,6 +223,12 @@ def pick_method(method: str = "auto") -> tuple[str, Callable]:
     return method, get_method(method)
 
 
+#: iterations between two tests of the cells a settling would free (each builds the mesh's
+#: adjacency: 0.08-0.23 s against 0.48-0.66 s an evaluation at 472,706 cells), once few cells
+#: are above the tolerance but their rings hold too many
+_SETTLE_RETEST = 10
+
+
 def _stop_to_settle(iterations: int, tol: float, share: float) -> Callable:
     """An optimizer callback that stops the run (its finest level) from ``iterations`` on, at
     the first iteration not yet converged with at most ``share`` of the cells' residuals above
@@ -235,11 +237,16 @@ def _stop_to_settle(iterations: int, tol: float, share: float) -> Callable:
     optimizer's internal evaluation (``internal_order``)."""
     from .relax import SETTLE_MAX_SHARE, settle_share
 
+    last = [-(1 << 30)]   # the iteration of the last grown-share test (a mesh-wide adjacency)
+
     def stop(it, ev) -> bool:
         if it < iterations or not float(ev.r_rms) > tol:
             return False
         if float(np.mean(ev.residuals > tol)) > share:
             return False
+        if it - last[0] < _SETTLE_RETEST:
+            return False
+        last[0] = it
         return settle_share(ev, tol)[1] <= SETTLE_MAX_SHARE
 
     stop.internal_order = True

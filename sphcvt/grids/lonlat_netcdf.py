@@ -50,13 +50,19 @@ def _find(ds, given: str | None, names: tuple[str, ...]) -> str | None:
     return next((lower[k] for k in names if k in lower), None)
 
 
+def _leading_ones(shape) -> int:
+    """How many size-1 leading axes a field of ``shape`` has beyond its two lon/lat axes (a
+    time axis that CDO or xarray writes)."""
+    k = 0
+    while len(shape) - k > 2 and shape[k] == 1:
+        k += 1
+    return k
+
+
 def field_dims(var) -> tuple[tuple[str, ...], tuple[int, ...]]:
-    """A variable's dimensions and shape without its size-1 leading axes (a time axis that
-    CDO or xarray writes)."""
-    dims, shape = tuple(var.dimensions), tuple(var.shape)
-    while len(dims) > 2 and shape[0] == 1:
-        dims, shape = dims[1:], shape[1:]
-    return dims, shape
+    """A variable's dimensions and shape without its size-1 leading axes."""
+    k = _leading_ones(tuple(var.shape))
+    return tuple(var.dimensions)[k:], tuple(var.shape)[k:]
 
 
 def read_complete(var, *, path: str, what: str, name: str, why: str = "") -> np.ndarray:
@@ -169,9 +175,8 @@ def as_lat_lon(ds, data: np.ndarray, dims: tuple[str, ...], lon_name: str, lat_n
     """
     nlon = len(ds.variables[lon_name])
     nlat = len(ds.variables[lat_name])
-    dims = tuple(dims)
-    while data.ndim > 2 and data.shape[0] == 1:   # as field_dims drops them
-        data, dims = data[0], dims[1:]
+    k = _leading_ones(data.shape)
+    data, dims = data.reshape(data.shape[k:]), tuple(dims)[k:]
     if data.ndim != 2:
         raise InputError(f"{what} {path!r}: {variable} must be 2-d (lat, lon), got shape "
                          f"{data.shape}")

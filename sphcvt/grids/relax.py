@@ -91,15 +91,14 @@ def _spots(points: np.ndarray, evaluation) -> tuple[np.ndarray, np.ndarray, int,
     from ..tolerances import tol
 
     u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None])
+    tri = _triangles_of(evaluation)
     tr = getattr(evaluation, "triangulation", None)
     if tr is not None:
-        tri = np.asarray(tr.triangles)
         v, _ = circumcentres(u, tr.triangles, tol.zero)
         e4 = triangle_edges(tr.triangles, tr.neighbors)
         ev_, cells = e4[:, :2], e4[:, 2:4]
     else:
         vor = evaluation if hasattr(evaluation, "edge_cells") else evaluation.diagram
-        tri = np.asarray(vor.triangles)
         v = vor.unit_vertices
         ev_, cells = vor.edge_vertices, vor.edge_cells
     obtuse = obtuse_triangles(u, tri)
@@ -140,11 +139,14 @@ def closing_points(u: np.ndarray) -> np.ndarray:
     general diagram path (a fresh Voronoi diagram each Lloyd step).  Points of a Fibonacci set
     ``CLOSING_GAP`` times the patch's largest spacing apart, kept where they lie more than
     ``CLOSING_GAP`` local spacings from every patch point, fill the rest of the sphere: the
-    hull is then a Delaunay triangulation that later steps repair by flips.  They are no
-    Delaunay neighbours of a cell within the halo (they lie beyond three of its spacings), so
-    the free cells' Voronoi cells -- and their centroids, bitwise: a cell's moments do not
-    depend on its edges' order -- are those without them (measured on the 60-15 km mesh:
-    22,375 free cells of a 42,596-cell patch, 40 steps, 2.3 s against 3.7 s CPU).
+    hull is then a Delaunay triangulation that later steps repair by flips.  On a mesh near
+    a CVT they are no Delaunay neighbours of a free cell (they lie beyond three spacings of
+    every patch point), so the free cells' Voronoi cells -- and their centroids, bitwise: a
+    cell's moments do not depend on its edges' order -- are those without them (measured on
+    the 60-15 km mesh: 22,375 free cells of a 42,596-cell patch, 40 steps, 2.3 s against
+    3.7 s CPU); :func:`_patch_lloyd` checks that at every step and goes on without them
+    where it fails (uneven or unconverged sets: a review found 8-22 such free cells on
+    random points).
 
     Returns
     -------
@@ -510,7 +512,7 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
     rho = as_density(density)
     options = dict(surface.evaluator_defaults(rho, tol))
     if degree is not None:
-        options["degree"] = int(degree)
+        options["degree"] = positive_int(degree, name="degree")
     z = np.array(points, dtype=float)
     n = len(z)
     report = {"rounds": 0, "best_round": 0, "evaluations": 0, "patch_evaluations": 0,
@@ -562,9 +564,13 @@ def settle_residuals(points, density=None, *, surface, tol: float, rings: int = 
 
 
 def _triangles_of(evaluation) -> np.ndarray:
-    """The Delaunay triangles of a sphere evaluation (repair path or diagram path)."""
-    tr = evaluation.triangulation
-    return np.asarray(tr.triangles if tr is not None else evaluation.diagram.triangles)
+    """The Delaunay triangles of a sphere evaluation (repair path or diagram path) or of a
+    :class:`~sphcvt.sphere.voronoi.SphereVoronoi`."""
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is not None:
+        return np.asarray(tr.triangles)
+    vor = evaluation if hasattr(evaluation, "edge_cells") else evaluation.diagram
+    return np.asarray(vor.triangles)
 
 
 def settle_share(evaluation, tol: float, *, rings: int = 3) -> tuple[float, float]:

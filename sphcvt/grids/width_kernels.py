@@ -32,7 +32,9 @@ __all__ = ["circle_density", "circle_table", "zonal_table", "radial_table", "rad
 #: nodes per transition width ``w`` of the tabulated circle density (cubic interpolation in the
 #: chord to the centre): measured relative error 3e-14 - 3e-13 against :func:`circle_density`
 #: on 10^6 random points in and around the transition (60-15 km, 30-120 km, 3-60 km, 1-30 km,
-#: a 15,000 km cap; 8192 nodes gave up to 1.3e-12), 12-14 ns a point against 44-52 ns (the
+#: a 15,000 km cap; 8192 nodes gave up to 1.3e-12; a review found up to 5e-12 for bands
+#: reaching near the antipode, where the chord's spacing in angle grows), 12-14 ns a point
+#: against 44-52 ns (the
 #: arctangent and tanh of every point); the 60-15 km table has 197,642 nodes (1.6 MB)
 CIRCLE_TABLE_NODES_PER_WIDTH = 16384
 #: nodes per hemisphere of a tabulated zonal density (a width that depends on latitude only)
