@@ -70,6 +70,8 @@ _LAZY = {
     "mesh_norm": "sphcvt.meshnorm",
     "mesh_norm_sampled": "sphcvt.meshnorm",
     "gcvt": "sphcvt.geodesic.algorithms",
+    "get_num_threads": "sphcvt._threads",
+    "set_num_threads": "sphcvt._threads",
     "power_diagram": "sphcvt.geodesic.algorithms",
 }
 

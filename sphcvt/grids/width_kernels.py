@@ -128,7 +128,7 @@ def radial_table(c, sides, values, *, hemi: bool) -> RadialTable:
                        np.concatenate(parts))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _radial_tabulated(x, c, hemi, seg_v0, seg_inv, seg_start, seg_n, side_first, rho_below,
                       rho_above, table):  # pragma: no cover - compiled
     """ρ at points ``x (m, 3)`` (any nonzero finite radius; NaN at the origin or a non-finite
@@ -197,7 +197,7 @@ def radial_tabulated(x, tab: RadialTable) -> np.ndarray:
                              tab.side_first, tab.rho_below, tab.rho_above, tab.table)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def circle_density(x, c, radius_km, fine, coarse, w, rkm, h_min):  # pragma: no cover
     """ρ of :func:`~sphcvt.grids.resolution.refined_circle` at points ``x (m, 3)`` (any
     radius): ``h = fine + (coarse - fine) (1 + tanh(4 s / w - 2)) / 2``, ``s`` the great-circle
@@ -275,7 +275,7 @@ def zonal_table(values, breaks_deg=()) -> RadialTable:
     return radial_table(np.array([0.0, 0.0, 1.0]), [segs, segs], values, hemi=True)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _interval(axis, n_top, q, inv_step):  # pragma: no cover - compiled
     """The largest ``k`` in ``[0, n_top]`` with ``axis[k] <= q`` (0 when there is none), as a
     binary search finds it; on a (nearly) uniform axis (``inv_step > 0``: every node within
@@ -300,7 +300,7 @@ def _interval(axis, n_top, q, inv_step):  # pragma: no cover - compiled
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_density(x, glon, glat, gw, h_min, inv_dlon=0.0, inv_dlat=0.0):  # pragma: no cover
     """ρ of a lon/lat tensor grid of widths (km), interpolated bilinearly (periodic in lon,
     clamped in lat) exactly as :func:`sphcvt.density.interp_lonlat`; ``inv_dlon`` /

@@ -176,16 +176,17 @@ def ic0_solve(factor, b: np.ndarray) -> np.ndarray:
     return x.reshape(b.shape)
 
 
-@njit(cache=True)
-def _gs(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
-    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A)."""
+@njit(cache=True, nogil=True)
+def _gs_columns(indptr, indices, data, x, b, forward, c0, cstep):  # pragma: no cover
+    """One Gauss-Seidel sweep on the columns ``c0, c0 + cstep, ...`` of x (n, k) for A x = b
+    (CSR A); each column's arithmetic is the same whichever others are swept with it."""
     n = x.shape[0]
     k = x.shape[1]
     acc = np.empty(k)
     for step in range(n):
         i = step if forward else n - 1 - step
         diag = 0.0
-        for c in range(k):
+        for c in range(c0, k, cstep):
             acc[c] = b[i, c]
         for p in range(indptr[i], indptr[i + 1]):
             j = indices[p]
@@ -193,18 +194,28 @@ def _gs(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
                 diag += data[p]
             else:
                 a = data[p]
-                for c in range(k):
+                for c in range(c0, k, cstep):
                     acc[c] -= a * x[j, c]
         if diag != 0.0:
-            for c in range(k):
+            for c in range(c0, k, cstep):
                 x[i, c] = acc[c] / diag
 
 
-@njit(cache=True)
-def _residual(indptr, indices, data, x, b):  # pragma: no cover - compiled
-    n, k = x.shape
-    r = np.empty((n, k))
-    for i in range(n):
+def _gs(indptr, indices, data, x, b, forward) -> None:
+    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A), the columns
+    shared among the kernels' threads (the same values for any count)."""
+    from .._threads import parts_here, run_parts
+
+    k = x.shape[1]
+    parts = min(parts_here(), k) if x.shape[0] >= _PARALLEL_MIN_ROWS else 1
+    run_parts(lambda c, step: _gs_columns(indptr, indices, data, x, b, forward, c, step),
+              parts)
+
+
+@njit(cache=True, nogil=True)
+def _residual_rows(indptr, indices, data, x, b, r, lo, hi):  # pragma: no cover - compiled
+    k = x.shape[1]
+    for i in range(lo, hi):
         for c in range(k):
             r[i, c] = b[i, c]
         for p in range(indptr[i], indptr[i + 1]):
@@ -212,20 +223,43 @@ def _residual(indptr, indices, data, x, b):  # pragma: no cover - compiled
             a = data[p]
             for c in range(k):
                 r[i, c] -= a * x[j, c]
+
+
+def _residual(indptr, indices, data, x, b) -> np.ndarray:
+    """``b - A x`` (CSR A), rows shared among the kernels' threads."""
+    from .._threads import run_ranges
+
+    r = np.empty(x.shape)
+    run_ranges(lambda lo, hi: _residual_rows(indptr, indices, data, x, b, r, lo, hi),
+               x.shape[0], min_items=_PARALLEL_MIN_ROWS)
     return r
 
 
-@njit(cache=True)
-def _matmul(indptr, indices, data, x, m):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True)
+def _matmul_rows(indptr, indices, data, x, out, lo, hi):  # pragma: no cover - compiled
     k = x.shape[1]
-    out = np.zeros((m, k))
-    for i in range(m):
+    for i in range(lo, hi):
+        for c in range(k):
+            out[i, c] = 0.0
         for p in range(indptr[i], indptr[i + 1]):
             j = indices[p]
             a = data[p]
             for c in range(k):
                 out[i, c] += a * x[j, c]
+
+
+def _matmul(indptr, indices, data, x, m) -> np.ndarray:
+    """``A x`` for a CSR A of ``m`` rows, rows shared among the kernels' threads."""
+    from .._threads import run_ranges
+
+    out = np.empty((m, x.shape[1]))
+    run_ranges(lambda lo, hi: _matmul_rows(indptr, indices, data, x, out, lo, hi), m,
+               min_items=_PARALLEL_MIN_ROWS)
     return out
+
+
+#: smoothing sweeps and products on fewer rows run in one thread
+_PARALLEL_MIN_ROWS = 20000
 
 
 def _index(a: np.ndarray) -> np.ndarray:

@@ -78,10 +78,16 @@ def smooth_for(tol: float) -> float:
 
 
 # --------------------------------------------------------------------------- compiled kernels
-@njit(cache=True)
-def _orientation_ok(u, tri):  # pragma: no cover - compiled
+def _orientation_ok(u, tri) -> bool:
     """True when every triangle is counter-clockwise seen from outside (det(a, b, c) > 0)."""
-    for t in range(tri.shape[0]):
+    from .._threads import run_ranges
+
+    return all(run_ranges(lambda lo, hi: _orientation_ok_range(u, tri, lo, hi), len(tri)))
+
+
+@njit(cache=True, nogil=True)
+def _orientation_ok_range(u, tri, lo, hi):  # pragma: no cover - compiled
+    for t in range(lo, hi):
         a = tri[t, 0]
         b = tri[t, 1]
         c = tri[t, 2]

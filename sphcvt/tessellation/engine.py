@@ -30,9 +30,13 @@ Flat triangles (pieces layout)
 
 from __future__ import annotations
 
+import contextlib
+import threading
+
 import numpy as np
 from numba import njit
 
+from .._threads import owners, parts_here, run_parts
 from ..density import check_not_all_zero
 from .kernels import (comp_add, det3, edge_arc_moment, flat_tri_jacobian, flat_tri_moments,
                       sph_fan_nodes_into, sph_rule_node, sph_tri_area)
@@ -47,21 +51,27 @@ _QCHUNK = 1 << 16  # Delaunay edges (two fan triangles each) or pieces per quadr
 #: constant-density closed forms (with ``smooth > 0``)
 FLAT = 1e-12
 
+#: diagrams of fewer cells are integrated by one thread (a part's start costs ~0.1 ms)
+PARALLEL_MIN_CELLS = 20000
+
+#: a compiled density is evaluated by one thread at fewer points
+PARALLEL_MIN_POINTS = 50000
+
 
 # --------------------------------------------------------------------------- the sphere
-@njit(cache=True)
-def triangle_edges(tri, nbr):  # pragma: no cover - compiled
-    """Delaunay edges once each: ``(t, t2, p1, p2)`` with ``t < t2`` and ``p1 -> p2`` the edge
-    in triangle ``t`` (so the Voronoi edge ``v[t2] -> v[t]`` is counter-clockwise around p1)."""
-    nt = tri.shape[0]
+@njit(cache=True, nogil=True)
+def _count_edges(tri, nbr, lo, hi):  # pragma: no cover - compiled
     ne = 0
-    for t in range(nt):
+    for t in range(lo, hi):
         for k in range(3):
             if t < nbr[t, k]:
                 ne += 1
-    out = np.empty((ne, 4), np.int64)
-    e = 0
-    for t in range(nt):
+    return ne
+
+
+@njit(cache=True, nogil=True)
+def _edges_into(tri, nbr, lo, hi, out, e):  # pragma: no cover - compiled
+    for t in range(lo, hi):
         for k in range(3):
             t2 = nbr[t, k]
             if t < t2:
@@ -70,6 +80,32 @@ def triangle_edges(tri, nbr):  # pragma: no cover - compiled
                 out[e, 2] = tri[t, (k + 1) % 3]
                 out[e, 3] = tri[t, (k + 2) % 3]
                 e += 1
+
+
+def triangle_edges(tri, nbr):
+    """Delaunay edges once each: ``(t, t2, p1, p2)`` with ``t < t2`` and ``p1 -> p2`` the edge
+    in triangle ``t`` (so the Voronoi edge ``v[t2] -> v[t]`` is counter-clockwise around p1);
+    ``(ne, 4) int64`` in triangle order (threads fill consecutive ranges)."""
+    from .._threads import run_ranges
+
+    nt = tri.shape[0]
+    bounds: dict = {}
+
+    def count(lo, hi):
+        bounds[lo] = hi
+        return _count_edges(tri, nbr, lo, hi)
+
+    counts = run_ranges(count, nt)
+    out = np.empty((int(sum(counts)), 4), np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    los = sorted(bounds)
+    if len(los) == 1:
+        _edges_into(tri, nbr, 0, nt, out, 0)
+    else:
+        from .._threads import run_parts
+
+        run_parts(lambda k, _: _edges_into(tri, nbr, los[k], bounds[los[k]], out,
+                                           int(starts[k])), len(los))
     return out
 
 
@@ -164,7 +200,21 @@ def _fan_corners(side, t, t2, p1, p2):  # pragma: no cover - compiled
     return p2, t, t2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _owned_fans(e4, owner, part):  # pragma: no cover - compiled
+    """The fans (``f``: side ``f % 2`` of edge ``f // 2``) of the cells of part ``part``."""
+    ne = e4.shape[0]
+    out = np.empty(2 * ne, np.int64)
+    m = 0
+    for f in range(2 * ne):
+        p = e4[f // 2, 2 + f % 2]
+        if owner[p] == part:
+            out[m] = f
+            m += 1
+    return out[:m].copy()
+
+
+@njit(cache=True, nogil=True)
 def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
     """Quadrature nodes (m, q, 3) and area weights (m, q) of the fans ``fans`` (fan f is
     side ``f % 2`` of edge ``f // 2``)."""
@@ -192,14 +242,17 @@ def _add_fan(acc, err, p, a, s, s0, s1, s2, se):  # pragma: no cover - compiled
     acc[p, 5], err[p, 5] = comp_add(acc[p, 5], err[p, 5], se)
 
 
-@njit(cache=True)
-def _sphere_fan_accumulate(u, e4, fans, nodes, vals, acc, err, kite):  # pragma: no cover
+@njit(cache=True, nogil=True)
+def _sphere_fan_accumulate(u, e4, fans, nodes, vals, acc, err, kite,
+                           kite_b):  # pragma: no cover - compiled
     """Add ``Σ vals``, ``Σ vals x`` and ``Σ vals |x - z|^2`` of each fan to its cell's
-    compensated sums (and its mass to its edge's kite)."""
+    compensated sums (and its mass to its edge's kite: side 0's to ``kite``, side 1's to
+    ``kite_b``, which is ``kite`` itself for one part)."""
     q = nodes.shape[1]
     for r in range(fans.shape[0]):
         e = fans[r] // 2
-        p, _, _ = _fan_corners(fans[r] % 2, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
+        side = fans[r] % 2
+        p, _, _ = _fan_corners(side, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         s = 0.0
         s0 = 0.0
         s1 = 0.0
@@ -219,12 +272,15 @@ def _sphere_fan_accumulate(u, e4, fans, nodes, vals, acc, err, kite):  # pragma:
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
         _add_fan(acc, err, p, 0.0, s, s0, s1, s2, se)
-        kite[e] += s
+        if side == 0:
+            kite[e] += s
+        else:
+            kite_b[e] += s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, err,
-                            kite):  # pragma: no cover - compiled
+                            kite, kite_b, owner, part):  # pragma: no cover - compiled
     """Moments of a non-constant density from its values at the generators (``rho_z``) and
     Voronoi vertices (``rho_v``), in three tiers:
 
@@ -238,6 +294,11 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     Every fan's area is added on the way.  The sums ``acc``/``err`` are those of
     :func:`_add_fan`; each edge's arc moment is :func:`edge_arc_moment` (the same from either
     side), so a cell's moments do not depend on the order of the edges.
+
+    Only the cells of part ``part`` (``owner[p] == part``, :func:`sphcvt._threads.owners`) are
+    computed, each with its fans in edge order, so any split gives a single part's sums
+    bitwise; the kites' side-0 masses go to ``kite``, side 1's to ``kite_b`` (the same array
+    for one part: two parts may own the two sides of an edge).
     """
     n = u.shape[0]
     ne = e4.shape[0]
@@ -245,11 +306,12 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     lo = rho_z.copy()
     hi = rho_z.copy()
     for e in range(ne):
-        for k in range(2):
-            t = e4[e, k]
-            r = rho_v[t]
-            for c in range(2, 4):
-                p = e4[e, c]
+        for c in range(2, 4):
+            p = e4[e, c]
+            if owner[p] != part:
+                continue
+            for k in range(2):
+                r = rho_v[e4[e, k]]
                 if r < lo[p]:
                     lo[p] = r
                 if r > hi[p]:
@@ -260,22 +322,30 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     rough = np.empty(2 * ne, np.int64)
     nr = 0
     c0 = c1 = c2 = 0.0  # the edge's arc moment as its cell p1's share, for both sides
+    arc_of = -1  # the edge whose arc moment c0, c1, c2 hold
     for f in range(2 * ne):
         e = f // 2
         side = f % 2
+        p = e4[e, 2 + side]
+        if owner[p] != part:
+            continue
         p, ia, ib = _fan_corners(side, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
         a_f = sph_tri_area(u[p, 0], u[p, 1], u[p, 2], v[ia, 0], v[ia, 1], v[ia, 2],
                            v[ib, 0], v[ib, 1], v[ib, 2])
         ra = rho_z[p]
         if is_flat[p]:
-            if side == 0 or not is_flat[e4[e, 2]]:  # the arc's moment once per edge
+            if arc_of != e:  # the arc's moment once per edge (and part)
                 t, t2 = e4[e, 0], e4[e, 1]
                 c0, c1, c2 = edge_arc_moment(e4[e, 2], e4[e, 3], v[t2, 0], v[t2, 1],
                                              v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
+                arc_of = e
             sg = 1.0 if side == 0 else -1.0
             _add_fan(acc, err, p, a_f, ra * a_f, ra * (sg * c0), ra * (sg * c1),
                      ra * (sg * c2), 0.0)
-            kite[e] += ra * a_f
+            if side == 0:
+                kite[e] += ra * a_f
+            else:
+                kite_b[e] += ra * a_f
             continue
         rb = rho_v[ia]
         rc = rho_v[ib]
@@ -308,9 +378,12 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
             s2 += val * x2
             se += val * (d0 * d0 + d1 * d1 + d2 * d2)
         _add_fan(acc, err, p, a_f, s, s0, s1, s2, se)
-        kite[e] += s
+        if side == 0:
+            kite[e] += s
+        else:
+            kite_b[e] += s
     for p in range(n):  # the closed-form energy of the flat cells: 2 m - 2 z.M on |x| = 1
-        if is_flat[p]:
+        if is_flat[p] and owner[p] == part:
             for j in range(5):
                 acc[p, j] += err[p, j]
                 err[p, j] = 0.0
@@ -363,10 +436,25 @@ class DensityValues:
 
     def __init__(self, density) -> None:
         self.density = density
-        self._eval = getattr(density, "fast", None) or density.evaluate
+        fast = getattr(density, "fast", None)
+        self._eval = fast or density.evaluate
+        #: whether several threads may call it at once (a compiled ``nogil`` evaluator: the
+        #: built-in widths'); other densities are called by one thread at a time
+        self.threadsafe = fast is not None
+
+    def _values(self, x: np.ndarray) -> np.ndarray:
+        parts = parts_here() if self.threadsafe and len(x) >= PARALLEL_MIN_POINTS else 1
+        if parts == 1:
+            return np.asarray(self._eval(x))
+        bounds = np.linspace(0, len(x), parts + 1).astype(np.int64)
+        pieces = run_parts(lambda k, _: np.asarray(self._eval(x[bounds[k]:bounds[k + 1]])),
+                           parts)
+        if any(p.shape != (bounds[k + 1] - bounds[k],) for k, p in enumerate(pieces)):
+            return np.asarray(self._eval(x))  # a shape the caller reports
+        return np.concatenate(pieces)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        values = np.asarray(self._eval(x))
+        values = self._values(x)
         if values.shape != (len(x),):
             return self.density(x)  # the density's own error message (or broadcast)
         values = values.astype(np.float64, copy=False)
@@ -435,21 +523,43 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     acc = np.zeros((n, 6))  # area, mass, fm, energy: compensated sums (order-independent)
     err = np.zeros((n, 6))
     kite = np.zeros(ne)
+    parts = parts_here() if n >= PARALLEL_MIN_CELLS else 1
+    kite_b = kite if parts == 1 else np.zeros(ne)
     if smooth > 0:
         # ρ at the corners (generators and Voronoi vertices): fans where it hardly varies are
         # integrated with it interpolated, the others at the rule's nodes
-        rough = _sphere_density_moments(u, v, e4, vals(points), vals(v * R), bary, w, smooth,
-                                        FLAT, acc, err, kite)
-    else:
-        rough = np.arange(2 * ne, dtype=np.int64)
-    for lo in range(0, len(rough), 2 * _QCHUNK):
-        fans = rough[lo:lo + 2 * _QCHUNK]
-        nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
-        m_, q = wts.shape
-        rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
-        _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite)
+        rho_z, rho_v = vals(points), vals(v * R)
+    # a density without a compiled evaluator is called by one thread at a time
+    guard = contextlib.nullcontext() if vals.threadsafe else threading.Lock()
+    counted = [0] * parts
+    owner = owners(n, parts)
+
+    def part_job(k: int, parts: int) -> None:
+        # each part integrates its own cells, rough fans included, in edge order: any number
+        # of parts gives the same sums bitwise
+        if smooth > 0:
+            rough = _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, FLAT,
+                                            acc, err, kite, kite_b, owner, k)
+        elif parts == 1:
+            rough = np.arange(2 * ne, dtype=np.int64)
+        else:
+            rough = _owned_fans(e4, owner, k)
+        counted[k] = len(rough)
+        step = max(1, 2 * _QCHUNK // parts)
+        for lo in range(0, len(rough), step):
+            fans = rough[lo:lo + step]
+            nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
+            m_, q = wts.shape
+            with guard:
+                rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
+            _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite, kite_b)
+
+    run_parts(part_job, parts)
+    if kite_b is not kite:
+        kite += kite_b
+        del kite_b
     if stats is not None:
-        stats["rough_fans"] = stats.get("rough_fans", 0) + len(rough)
+        stats["rough_fans"] = stats.get("rough_fans", 0) + sum(counted)
         stats["fans"] = stats.get("fans", 0) + 2 * ne
     _fold(acc, err)
     del err

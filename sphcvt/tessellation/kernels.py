@@ -211,23 +211,12 @@ def _largest_angle_first(u, i0, i1, i2):  # pragma: no cover - compiled
     return i0, i1, i2
 
 
-@njit(cache=True)
-def circumcentres(u, tri, rel_zero):  # pragma: no cover - compiled
-    """Circumcentres on the unit sphere of counter-clockwise triangles of unit vectors.
-
-    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t, and ``ok``
-    False when a triangle is degenerate (normal below ``rel_zero`` times its scale).
-
-    The normal is taken from the vertex at the triangle's largest angle (opposite its longest
-    edge; equal lengths: the lower-numbered vertex), whatever the rotation the triangle is
-    stored in: the two edges from there are the short ones, so the cross product is as
-    accurate as the formula allows, and the rounding does not depend on the storage (the
-    serial evaluator and a distributed block agree bitwise).
-    """
-    nt = tri.shape[0]
-    v = np.empty((nt, 3))
+@njit(cache=True, nogil=True)
+def _circumcentres_into(u, tri, rel_zero, v, lo, hi):  # pragma: no cover - compiled
+    """:func:`circumcentres` of the triangles ``lo <= t < hi`` into ``v``; False when one of
+    them is degenerate."""
     ok = True
-    for t in range(nt):
+    for t in range(lo, hi):
         i0, i1, i2 = _largest_angle_first(u, tri[t, 0], tri[t, 1], tri[t, 2])
         c0, c1, c2, scale = facet_normal(u, i0, i1, i2)
         norm = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
@@ -237,7 +226,28 @@ def circumcentres(u, tri, rel_zero):  # pragma: no cover - compiled
         v[t, 0] = c0 / norm
         v[t, 1] = c1 / norm
         v[t, 2] = c2 / norm
-    return v, ok
+    return ok
+
+
+def circumcentres(u, tri, rel_zero):
+    """Circumcentres on the unit sphere of counter-clockwise triangles of unit vectors.
+
+    Returns ``(v, ok)``: ``v[t]`` the normalised :func:`facet_normal` of triangle t, and ``ok``
+    False when a triangle is degenerate (normal below ``rel_zero`` times its scale).
+
+    The normal is taken from the vertex at the triangle's largest angle (opposite its longest
+    edge; equal lengths: the lower-numbered vertex), whatever the rotation the triangle is
+    stored in: the two edges from there are the short ones, so the cross product is as
+    accurate as the formula allows, and the rounding does not depend on the storage (the
+    serial evaluator and a distributed block agree bitwise).  Large sets are split among
+    the kernels' threads (:func:`sphcvt.set_num_threads`; the same values).
+    """
+    from .._threads import run_ranges
+
+    nt = tri.shape[0]
+    v = np.empty((nt, 3))
+    oks = run_ranges(lambda lo, hi: _circumcentres_into(u, tri, rel_zero, v, lo, hi), nt)
+    return v, all(oks)
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,225 @@
+"""Worker threads for the compiled kernels (``sphcvt.set_num_threads``).
+
+The hot kernels of an evaluation (the moments of a spherical Voronoi diagram, the tabulated
+densities) are compiled without the GIL and split into ``parts``: part ``k`` owns the cells
+``p`` with ``(p >> OWNER_SHIFT) % parts == k`` and adds each of its cells' terms in the same
+order as a single thread would, so **the results are bitwise the same for any number of
+threads**.  The parts run on a pool of Python threads (not numba's threading layer: its
+OpenMP pool spins after each parallel region, which slows the BLAS and sparse calls that
+follow every evaluation, see :data:`sphcvt.interp.kernel.PARALLEL_WORK`).
+
+The count is, in this order: :func:`set_num_threads`, the environment variable
+``SPHCVT_NUM_THREADS``, or the cores this process may run on (at most :data:`MAX_DEFAULT`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from typing import Callable, Iterator
+
+__all__ = ["get_num_threads", "set_num_threads", "num_threads", "parts_here", "owners", "run_parts", "run_ranges",
+           "PARALLEL_MIN_ITEMS", "OWNER_SHIFT",
+           "MAX_DEFAULT", "ENV"]
+
+#: cells are dealt to the parts in blocks of ``2**OWNER_SHIFT`` consecutive indices
+OWNER_SHIFT = 10
+
+#: the default thread count is the usable cores, at most this many
+MAX_DEFAULT = 8
+
+#: :func:`run_ranges` splits at least this many items per part
+PARALLEL_MIN_ITEMS = 50000
+
+#: the environment variable read when no count was set in the program
+ENV = "SPHCVT_NUM_THREADS"
+
+_lock = threading.Lock()
+_local = threading.local()  # .inside: this thread is running a part
+_setting: int | None = None
+_owners: dict = {}
+_pool = None
+_pool_workers = 0
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _check(n, name: str) -> int:
+    from .errors import InputError
+
+    try:
+        value = int(n)
+        ok = value == n if not isinstance(n, str) else str(value) == n.strip()
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or isinstance(n, bool) or value < 1:
+        raise InputError(f"{name} must be a whole number >= 1, got {n!r}")
+    return value
+
+
+def get_num_threads() -> int:
+    """The number of threads the compiled kernels use.
+
+    Returns
+    -------
+    int
+        :func:`set_num_threads`' value, else ``$SPHCVT_NUM_THREADS``, else
+        ``min(usable cores, MAX_DEFAULT)``.
+    """
+    if _setting is not None:
+        return _setting
+    env = os.environ.get(ENV, "").strip()
+    if env:
+        return _check(env, ENV)
+    return min(_cores(), MAX_DEFAULT)
+
+
+def owners(n: int, parts: int):
+    """``(n,) int32``: the part of each cell, ``(p >> OWNER_SHIFT) % parts`` (cached)."""
+    import numpy as np
+
+    key = (int(n), int(parts), OWNER_SHIFT)
+    with _lock:
+        hit = _owners.get(key)
+    if hit is None:
+        hit = ((np.arange(n) >> OWNER_SHIFT) % parts).astype(np.int32)
+        hit.flags.writeable = False
+        with _lock:
+            _owners.clear() if len(_owners) >= 4 else None
+            _owners[key] = hit
+    return hit
+
+
+def parts_here() -> int:
+    """The parts a kernel should split into when called from this thread: 1 within a part
+    (parts run their nested kernels in their own thread), else :func:`get_num_threads`."""
+    return 1 if getattr(_local, "inside", False) else get_num_threads()
+
+
+def set_num_threads(n: int | None) -> int | None:
+    """Set the number of threads of the compiled kernels (``None``: back to the default).
+
+    Results do not depend on it (bitwise); only the wall time does.
+
+    Parameters
+    ----------
+    n : int or None
+        Threads, >= 1.
+
+    Returns
+    -------
+    int or None
+        The previous setting (``None`` if there was none).
+    """
+    global _setting
+    value = None if n is None else _check(n, "n")
+    with _lock:
+        previous, _setting = _setting, value
+    return previous
+
+
+@contextlib.contextmanager
+def num_threads(n: int | None) -> Iterator[None]:
+    """``with num_threads(2): ...`` -- :func:`set_num_threads` for a block."""
+    previous = set_num_threads(n)
+    try:
+        yield
+    finally:
+        set_num_threads(previous)
+
+
+def _executor(workers: int):
+    global _pool, _pool_workers
+    with _lock:
+        if _pool is None or _pool_workers < workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            old = _pool
+            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sphcvt")
+            _pool_workers = workers
+            if old is not None:
+                old.shutdown(wait=False)
+        return _pool
+
+
+def _forget_pool() -> None:  # pragma: no cover - runs in a forked child
+    """A forked child has none of the parent's threads: start a new pool when needed."""
+    global _pool, _pool_workers, _lock
+    _pool, _pool_workers, _lock = None, 0, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def _as_part(job, k: int, parts: int):
+    before = getattr(_local, "inside", False)
+    _local.inside = True
+    try:
+        return job(k, parts)
+    finally:
+        _local.inside = before
+
+
+def run_parts(job: Callable[[int, int], object], parts: int | None = None) -> list:
+    """``[job(k, parts) for k in range(parts)]``, the parts on the thread pool.
+
+    Part 0 runs in the calling thread.  An exception of any part is raised here (the first
+    part's first), after every part has finished.  Called from within a part, the parts run
+    one after the other in that thread (no nested pool work, no deadlock).
+
+    Parameters
+    ----------
+    job : callable ``(k, parts) -> object``
+        One part's work; it must release the GIL to run concurrently (compiled ``nogil``).
+    parts : int, optional
+        Default :func:`get_num_threads`.
+    """
+    parts = get_num_threads() if parts is None else _check(parts, "parts")
+    if parts == 1 or getattr(_local, "inside", False):
+        return [job(k, parts) for k in range(parts)]
+    pool = _executor(parts - 1)
+    futures = [pool.submit(_as_part, job, k, parts) for k in range(1, parts)]
+    first = None
+    try:
+        out0 = _as_part(job, 0, parts)
+    except BaseException as exc:  # wait for the others before raising
+        first, out0 = exc, None
+    results = [out0]
+    for f in futures:
+        try:
+            results.append(f.result())
+        except BaseException as exc:
+            first = first or exc
+            results.append(None)
+    if first is not None:
+        raise first
+    return results
+
+
+def run_ranges(job: Callable[[int, int], object], n: int, *,
+               min_items: int | None = None) -> list:
+    """``job(lo, hi)`` on consecutive ranges covering ``range(n)``, one per part (at most
+    ``n // min_items`` parts, at least one), in order of the ranges.
+
+    Parameters
+    ----------
+    job : callable ``(lo, hi) -> object``
+        Works on the items ``lo <= i < hi`` (compiled ``nogil`` to run concurrently).
+    n : int
+        Items.
+    min_items : int, optional
+        Smallest range worth a thread (default :data:`PARALLEL_MIN_ITEMS`).
+    """
+    least = PARALLEL_MIN_ITEMS if min_items is None else int(min_items)
+    parts = max(1, min(parts_here(), int(n) // max(1, least)))
+    if parts == 1:
+        return [job(0, int(n))]
+    bounds = [int(n) * k // parts for k in range(parts + 1)]
+    return run_parts(lambda k, _: job(bounds[k], bounds[k + 1]), parts)

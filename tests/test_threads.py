@@ -1,0 +1,187 @@
+"""The compiled kernels' threads: the same results bitwise for any thread count."""
+
+import multiprocessing
+import os
+
+import numpy as np
+import pytest
+
+import sphcvt
+from sphcvt import _threads
+from sphcvt.errors import InputError
+
+
+@pytest.fixture
+def small_parts(monkeypatch):
+    """Split even small sets among threads, so the tests reach the parallel paths."""
+    from sphcvt.tessellation import engine
+
+    monkeypatch.setattr(_threads, "PARALLEL_MIN_ITEMS", 7)
+    monkeypatch.setattr(_threads, "OWNER_SHIFT", 3)
+    monkeypatch.setattr(engine, "PARALLEL_MIN_CELLS", 10)
+    monkeypatch.setattr(engine, "PARALLEL_MIN_POINTS", 10)
+
+
+def test_setting_and_environment(monkeypatch):
+    monkeypatch.delenv(_threads.ENV, raising=False)
+    default = sphcvt.get_num_threads()
+    assert 1 <= default <= _threads.MAX_DEFAULT
+    assert sphcvt.set_num_threads(3) is None
+    assert sphcvt.get_num_threads() == 3
+    assert sphcvt.set_num_threads(None) == 3
+    monkeypatch.setenv(_threads.ENV, "2")
+    assert sphcvt.get_num_threads() == 2
+    with _threads.num_threads(1):
+        assert sphcvt.get_num_threads() == 1
+    assert sphcvt.get_num_threads() == 2
+    for bad in (0, -1, 1.5, "two", True):
+        with pytest.raises(InputError, match="n must be a whole number"):
+            sphcvt.set_num_threads(bad)
+    monkeypatch.setenv(_threads.ENV, "zero")
+    with pytest.raises(InputError, match="SPHCVT_NUM_THREADS"):
+        sphcvt.get_num_threads()
+
+
+def test_parts_raise_and_nest():
+    def job(k, parts):
+        if k == 1:
+            raise ValueError("part 1 failed")
+        return k
+
+    with pytest.raises(ValueError, match="part 1 failed"):
+        _threads.run_parts(job, 3)
+    assert _threads.run_parts(lambda k, p: (k, p), 3) == [(0, 3), (1, 3), (2, 3)]
+
+    # a part that splits again runs its own parts in its own thread
+    def outer(k, parts):
+        return (_threads.parts_here(), _threads.run_parts(lambda j, q: j * 10 + k, 2))
+
+    assert _threads.run_parts(outer, 2) == [(1, [0, 10]), (1, [1, 11])]
+    assert _threads.run_ranges(lambda lo, hi: (lo, hi), 20, min_items=5) in (
+        [(0, 20)], [(0, 10), (10, 20)], [(0, 6), (6, 13), (13, 20)],
+        [(0, 5), (5, 10), (10, 15), (15, 20)])
+
+
+def _child(queue):
+    queue.put(_threads.run_parts(lambda k, p: k, 2))
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork only")
+def test_pool_survives_fork():
+    _threads.run_parts(lambda k, p: k, 2)  # the parent's pool exists
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(queue,))
+    proc.start()
+    proc.join(60)
+    assert proc.exitcode == 0
+    assert queue.get(timeout=5) == [0, 1]
+
+
+def _variable_width():
+    from sphcvt.grids.resolution import refined_circle
+
+    return refined_circle(30.0, 10.0, 3000.0, 150.0, 600.0)
+
+
+@pytest.mark.parametrize("smooth", [0.0, 1e-3])
+def test_evaluation_bitwise_for_any_thread_count(small_parts, smooth):
+    from sphcvt.grids.generate import starting_points
+    from sphcvt.grids.resolution import MPAS_EARTH_RADIUS
+    from sphcvt.surfaces import Sphere
+
+    w = _variable_width()
+    X, _ = starting_points(w, 3000, rng=1)
+    S = Sphere(MPAS_EARTH_RADIUS)
+    rng = np.random.default_rng(2)
+    q = S.project(X + 0.05 * S.spacing(len(X)) * rng.standard_normal(X.shape))
+    results = []
+    for threads in (1, 2, 3):
+        with _threads.num_threads(threads):
+            ev = S.evaluator(w.density(), degree=4, smooth=smooth)
+            base = ev.evaluate(X)
+            e = ev.evaluate(q, base=base)
+            results.append((e, ev.stats["rough_fans"], ev.stats["repairs"]))
+    e1, rough1, rep1 = results[0]
+    assert rep1 == 1 and 0 < rough1 <= ev.stats["fans"]
+    for e, rough, rep in results[1:]:
+        assert e.energy == e1.energy
+        assert np.array_equal(e.gradient, e1.gradient)
+        assert np.array_equal(e.moments.mass, e1.moments.mass)
+        assert np.array_equal(e.moments.first_moment, e1.moments.first_moment)
+        assert np.array_equal(e.moments.energy, e1.moments.energy)
+        assert np.array_equal(e.kite_mass, e1.kite_mass)
+        assert np.array_equal(e.areas, e1.areas)
+        assert (rough, rep) == (rough1, rep1)
+
+
+def test_python_density_is_called_by_one_thread(small_parts):
+    """A density without a compiled evaluator is never called by two threads at once."""
+    import threading
+
+    from sphcvt.sphere.pointsets import fibonacci
+    from sphcvt.surfaces import Sphere
+
+    busy = threading.Lock()
+    calls = []
+
+    def rho(x):
+        assert busy.acquire(blocking=False), "called concurrently"
+        try:
+            calls.append(len(x))
+            return np.exp(2.0 * x[:, 2])
+        finally:
+            busy.release()
+
+    X = fibonacci(500)
+    out = []
+    for threads in (1, 2):
+        with _threads.num_threads(threads):
+            out.append(Sphere().evaluator(sphcvt.as_density(rho), degree=3).evaluate(X))
+    assert len(calls) > 2
+    assert out[0].energy == out[1].energy
+    assert np.array_equal(out[0].gradient, out[1].gradient)
+
+
+def test_geometry_kernels_bitwise(small_parts):
+    from sphcvt.sphere.pointsets import fibonacci
+    from sphcvt.sphere.repair import _orientation_ok
+    from sphcvt.surfaces import Sphere
+    from sphcvt.tessellation.engine import triangle_edges
+    from sphcvt.tessellation.kernels import circumcentres
+
+    u = fibonacci(1000)
+    tr = Sphere().evaluator(None).evaluate(u).triangulation
+    out = []
+    for threads in (1, 2, 3):
+        with _threads.num_threads(threads):
+            v, ok = circumcentres(u, tr.triangles, 1e-12)
+            e4 = triangle_edges(tr.triangles, tr.neighbors)
+            out.append((v, ok, e4, _orientation_ok(u, tr.triangles),
+                        _orientation_ok(u, tr.triangles[:, ::-1].copy())))
+    v1, ok1, e41, o1, r1 = out[0]
+    assert ok1 and o1 and not r1 and len(e41) == 3 * len(u) - 6
+    for v, ok, e4, o, r in out[1:]:
+        assert np.array_equal(v, v1) and ok == ok1 and np.array_equal(e4, e41)
+        assert (o, r) == (o1, r1)
+
+
+def test_vcycle_bitwise_for_any_thread_count(small_parts, monkeypatch):
+    from sphcvt.optimize import preconditioners as pc
+    from sphcvt.sphere.pointsets import fibonacci
+    from sphcvt.surfaces import Sphere
+
+    monkeypatch.setattr(pc, "_PARALLEL_MIN_ROWS", 5)
+    X = fibonacci(3000)
+    ev = Sphere().evaluator(None).evaluate(X)
+    g = np.random.default_rng(3).standard_normal(X.shape)
+    out = []
+    for threads in (1, 2, 3):
+        with _threads.num_threads(threads):
+            pre = pc.LaplacianPreconditioner(ev.edges, ev.kite_mass, len(X),
+                                             areas_mean=4 * np.pi / len(X), radius=1.0,
+                                             solver="amg")
+            out.append(pre.apply(X, g) if hasattr(pre, "apply") else pre(g))
+    assert np.abs(out[0]).max() > 0
+    for y in out[1:]:
+        assert np.array_equal(y, out[0])
