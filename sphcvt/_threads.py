@@ -20,7 +20,7 @@ import threading
 from typing import Callable, Iterator
 
 __all__ = ["get_num_threads", "set_num_threads", "num_threads", "parts_here", "owners", "run_parts", "run_ranges",
-           "PARALLEL_MIN_ITEMS", "OWNER_SHIFT",
+           "PARALLEL_MIN_ITEMS", "MAX_THREADS", "OWNER_SHIFT",
            "MAX_DEFAULT", "ENV"]
 
 #: cells are dealt to the parts in blocks of ``2**OWNER_SHIFT`` consecutive indices
@@ -28,6 +28,9 @@ OWNER_SHIFT = 10
 
 #: the default thread count is the usable cores, at most this many
 MAX_DEFAULT = 8
+
+#: the largest count :func:`set_num_threads` takes
+MAX_THREADS = 256
 
 #: :func:`run_ranges` splits at least this many items per part
 PARALLEL_MIN_ITEMS = 50000
@@ -56,10 +59,10 @@ def _check(n, name: str) -> int:
     try:
         value = int(n)
         ok = value == n if not isinstance(n, str) else str(value) == n.strip()
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         ok = False
-    if not ok or isinstance(n, bool) or value < 1:
-        raise InputError(f"{name} must be a whole number >= 1, got {n!r}")
+    if not ok or isinstance(n, bool) or not 1 <= value <= MAX_THREADS:
+        raise InputError(f"{name} must be a whole number from 1 to {MAX_THREADS}, got {n!r}")
     return value
 
 
@@ -69,9 +72,12 @@ def get_num_threads() -> int:
     Returns
     -------
     int
-        :func:`set_num_threads`' value, else ``$SPHCVT_NUM_THREADS``, else
-        ``min(usable cores, MAX_DEFAULT)``.
+        This thread's :func:`num_threads` block's value, else :func:`set_num_threads`'
+        (process-wide), else ``$SPHCVT_NUM_THREADS``, else ``min(usable cores, MAX_DEFAULT)``.
     """
+    mine = getattr(_local, "setting", None)
+    if mine is not None:
+        return mine
     if _setting is not None:
         return _setting
     env = os.environ.get(ENV, "").strip()
@@ -103,7 +109,8 @@ def parts_here() -> int:
 
 
 def set_num_threads(n: int | None) -> int | None:
-    """Set the number of threads of the compiled kernels (``None``: back to the default).
+    """Set the number of threads of the compiled kernels, for the whole process (``None``:
+    back to the default).
 
     Results do not depend on it (bitwise); only the wall time does.
 
@@ -126,26 +133,39 @@ def set_num_threads(n: int | None) -> int | None:
 
 @contextlib.contextmanager
 def num_threads(n: int | None) -> Iterator[None]:
-    """``with num_threads(2): ...`` -- :func:`set_num_threads` for a block."""
-    previous = set_num_threads(n)
+    """``with num_threads(2): ...`` -- the kernels' thread count for a block, in this thread
+    only (other threads keep theirs; ``None``: the process-wide count)."""
+    value = None if n is None else _check(n, "n")
+    previous = getattr(_local, "setting", None)
+    _local.setting = value
     try:
         yield
     finally:
-        set_num_threads(previous)
+        _local.setting = previous
 
 
-def _executor(workers: int):
+def _submit(workers: int, jobs: list) -> list:
+    """Submit ``jobs`` (``(fn, args)``) to a pool of at least ``workers`` threads, under the
+    lock, so that no other thread replaces the pool in between (a replaced pool finishes
+    what it was given).  Returns the futures of the first jobs that could be submitted: all
+    of them, or fewer while the interpreter shuts down (it takes no new threads then)."""
     global _pool, _pool_workers
+    futures: list = []
     with _lock:
-        if _pool is None or _pool_workers < workers:
-            from concurrent.futures import ThreadPoolExecutor
+        try:
+            if _pool is None or _pool_workers < workers:
+                from concurrent.futures import ThreadPoolExecutor
 
-            old = _pool
-            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sphcvt")
-            _pool_workers = workers
-            if old is not None:
-                old.shutdown(wait=False)
-        return _pool
+                old = _pool
+                _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="sphcvt")
+                _pool_workers = workers
+                if old is not None:
+                    old.shutdown(wait=False)
+            for fn, args in jobs:
+                futures.append(_pool.submit(fn, *args))
+        except RuntimeError:  # "cannot schedule new futures after (interpreter) shutdown"
+            pass
+    return futures
 
 
 def _forget_pool() -> None:  # pragma: no cover - runs in a forked child
@@ -171,8 +191,9 @@ def run_parts(job: Callable[[int, int], object], parts: int | None = None) -> li
     """``[job(k, parts) for k in range(parts)]``, the parts on the thread pool.
 
     Part 0 runs in the calling thread.  An exception of any part is raised here (the first
-    part's first), after every part has finished.  Called from within a part, the parts run
-    one after the other in that thread (no nested pool work, no deadlock).
+    part's first), after every part has finished.  Called from within a part, or while the
+    interpreter shuts down (no new threads then), the parts run one after the other in the
+    calling thread (no nested pool work, no deadlock).
 
     Parameters
     ----------
@@ -184,20 +205,23 @@ def run_parts(job: Callable[[int, int], object], parts: int | None = None) -> li
     parts = get_num_threads() if parts is None else _check(parts, "parts")
     if parts == 1 or getattr(_local, "inside", False):
         return [job(k, parts) for k in range(parts)]
-    pool = _executor(parts - 1)
-    futures = [pool.submit(_as_part, job, k, parts) for k in range(1, parts)]
+    futures = _submit(parts - 1, [(_as_part, (job, k, parts)) for k in range(1, parts)])
     first = None
-    try:
-        out0 = _as_part(job, 0, parts)
-    except BaseException as exc:  # wait for the others before raising
-        first, out0 = exc, None
-    results = [out0]
+    here = [0] + list(range(1 + len(futures), parts))  # parts no thread took run here
+    done = {}
+    for k in here:
+        try:
+            done[k] = _as_part(job, k, parts)
+        except BaseException as exc:  # wait for the others before raising
+            first, done[k] = first or exc, None
+    results = [done[0]]
     for f in futures:
         try:
             results.append(f.result())
         except BaseException as exc:
             first = first or exc
             results.append(None)
+    results += [done[k] for k in here[1:]]
     if first is not None:
         raise first
     return results

@@ -53,6 +53,15 @@ def _workers(client) -> int:
     return len(client.scheduler_info(n_workers=-1)["workers"])
 
 
+def _kernel_threads():
+    return sphcvt.get_num_threads()
+
+
+def test_local_workers_run_one_kernel_thread_each(client):
+    # the worker processes share the cores already (sphcvt's kernel threads per worker: 1)
+    assert set(client.run(_kernel_threads).values()) == {1}
+
+
 def test_two_workers_same_bits_and_memory_per_worker(client, start, reference):
     assert _workers(client) == 2
     surf = _surface(client)

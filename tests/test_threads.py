@@ -35,7 +35,7 @@ def test_setting_and_environment(monkeypatch):
         assert sphcvt.get_num_threads() == 1
     assert sphcvt.get_num_threads() == 2
     for bad in (0, -1, 1.5, "two", True):
-        with pytest.raises(InputError, match="n must be a whole number"):
+        with pytest.raises(InputError, match="n must be a whole number from 1 to"):
             sphcvt.set_num_threads(bad)
     monkeypatch.setenv(_threads.ENV, "zero")
     with pytest.raises(InputError, match="SPHCVT_NUM_THREADS"):
@@ -115,32 +115,89 @@ def test_evaluation_bitwise_for_any_thread_count(small_parts, smooth):
         assert (rough, rep) == (rough1, rep1)
 
 
-def test_python_density_is_called_by_one_thread(small_parts):
-    """A density without a compiled evaluator is never called by two threads at once."""
+@pytest.mark.parametrize("smooth", [0.0, 1e-3])
+def test_python_density_is_called_by_the_calling_thread(small_parts, smooth):
+    """A density without a compiled evaluator is called by the calling thread only (it may
+    not be thread-safe; numpy's error state is the caller's)."""
     import threading
 
     from sphcvt.sphere.pointsets import fibonacci
     from sphcvt.surfaces import Sphere
 
-    busy = threading.Lock()
     calls = []
 
     def rho(x):
-        assert busy.acquire(blocking=False), "called concurrently"
-        try:
-            calls.append(len(x))
+        calls.append((threading.get_ident(), len(x)))
+        with np.errstate(over="raise"):
             return np.exp(2.0 * x[:, 2])
-        finally:
-            busy.release()
 
-    X = fibonacci(500)
+    X = fibonacci(3000)
     out = []
-    for threads in (1, 2):
+    for threads in (1, 2, 3):
         with _threads.num_threads(threads):
-            out.append(Sphere().evaluator(sphcvt.as_density(rho), degree=3).evaluate(X))
-    assert len(calls) > 2
-    assert out[0].energy == out[1].energy
-    assert np.array_equal(out[0].gradient, out[1].gradient)
+            ev = Sphere().evaluator(sphcvt.as_density(rho), degree=3, smooth=smooth)
+            out.append(ev.evaluate(X))
+    assert {who for who, _ in calls} == {threading.get_ident()}
+    assert len(calls) > 3
+    for e in out[1:]:
+        assert e.energy == out[0].energy
+        assert np.array_equal(e.gradient, out[0].gradient)
+        assert np.array_equal(e.kite_mass, out[0].kite_mass)
+
+
+def test_thread_settings_are_per_block_and_checked(monkeypatch):
+    import threading
+
+    monkeypatch.delenv(_threads.ENV, raising=False)
+    seen = {}
+
+    def other():
+        with _threads.num_threads(4):
+            seen["inner"] = sphcvt.get_num_threads()
+
+    with _threads.num_threads(1):
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+        assert sphcvt.get_num_threads() == 1  # the other thread's block is its own
+    assert seen["inner"] == 4
+    assert _threads._setting is None
+    for bad in (float("inf"), float("nan"), _threads.MAX_THREADS + 1):
+        with pytest.raises(InputError, match="from 1 to"):
+            sphcvt.set_num_threads(bad)
+
+
+def test_parts_when_no_thread_can_start(monkeypatch):
+    """While the interpreter shuts down no pool takes work: every part runs here, once."""
+    monkeypatch.setattr(_threads, "_submit", lambda workers, jobs: [])
+    ran = []
+    assert _threads.run_parts(lambda k, p: ran.append(k) or k, 3) == [0, 1, 2]
+    assert ran == [0, 1, 2]
+
+
+def test_concurrent_callers_and_a_growing_pool():
+    """Callers in several threads, each asking for more parts than the last (the pool is
+    replaced while others use it): every call gets all its parts' results."""
+    import threading
+
+    errors, results = [], {}
+
+    def caller(i):
+        try:
+            for rep in range(30):
+                parts = 2 + (i + rep) % 6
+                out = _threads.run_parts(lambda k, p: (k, p), parts)
+                assert out == [(k, parts) for k in range(parts)]
+            results[i] = True
+        except BaseException as exc:  # pragma: no cover - the failure reported below
+            errors.append(repr(exc))
+
+    threads = [threading.Thread(target=caller, args=(i,)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors and len(results) == 6
 
 
 def test_geometry_kernels_bitwise(small_parts):

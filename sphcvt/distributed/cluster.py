@@ -103,9 +103,11 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
 
         # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ for its workers, which turns off glibc's
         # adaptive mmap threshold: every array over 128 KiB is then a fresh mmap, and the
-        # block evaluation (many such arrays) ran 1.6x slower
+        # block evaluation (many such arrays) ran 1.6x slower.  One kernel thread a worker:
+        # the workers share the cores already
         with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
-                              None}):
+                              None,
+                              "distributed.nanny.pre-spawn-environ.SPHCVT_NUM_THREADS": "1"}):
             cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
                                    memory_limit=memory_limit, dashboard_address=":0",
                                    scheduler_kwargs={"dashboard": bool(dashboard)},

@@ -176,17 +176,16 @@ def ic0_solve(factor, b: np.ndarray) -> np.ndarray:
     return x.reshape(b.shape)
 
 
-@njit(cache=True, nogil=True)
-def _gs_columns(indptr, indices, data, x, b, forward, c0, cstep):  # pragma: no cover
-    """One Gauss-Seidel sweep on the columns ``c0, c0 + cstep, ...`` of x (n, k) for A x = b
-    (CSR A); each column's arithmetic is the same whichever others are swept with it."""
+@njit(cache=True)
+def _gs_all(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
+    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A)."""
     n = x.shape[0]
     k = x.shape[1]
     acc = np.empty(k)
     for step in range(n):
         i = step if forward else n - 1 - step
         diag = 0.0
-        for c in range(c0, k, cstep):
+        for c in range(k):
             acc[c] = b[i, c]
         for p in range(indptr[i], indptr[i + 1]):
             j = indices[p]
@@ -194,22 +193,51 @@ def _gs_columns(indptr, indices, data, x, b, forward, c0, cstep):  # pragma: no 
                 diag += data[p]
             else:
                 a = data[p]
-                for c in range(c0, k, cstep):
+                for c in range(k):
                     acc[c] -= a * x[j, c]
         if diag != 0.0:
-            for c in range(c0, k, cstep):
+            for c in range(k):
                 x[i, c] = acc[c] / diag
 
 
+@njit(cache=True, nogil=True)
+def _gs_column(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
+    """:func:`_gs_all` of one column (contiguous ``x (n,)``, ``b (n,)``): the same
+    arithmetic, so the same values."""
+    n = x.shape[0]
+    for step in range(n):
+        i = step if forward else n - 1 - step
+        diag = 0.0
+        acc = b[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j == i:
+                diag += data[p]
+            else:
+                acc -= data[p] * x[j]
+        if diag != 0.0:
+            x[i] = acc / diag
+
+
 def _gs(indptr, indices, data, x, b, forward) -> None:
-    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A), the columns
-    shared among the kernels' threads (the same values for any count)."""
+    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A); on threads,
+    one column each (copied apart: columns of one array share cache lines)."""
     from .._threads import parts_here, run_parts
 
     k = x.shape[1]
     parts = min(parts_here(), k) if x.shape[0] >= _PARALLEL_MIN_ROWS else 1
-    run_parts(lambda c, step: _gs_columns(indptr, indices, data, x, b, forward, c, step),
-              parts)
+    if parts == 1:
+        _gs_all(indptr, indices, data, x, b, forward)
+        return
+    xt = np.ascontiguousarray(x.T)
+    bt = np.ascontiguousarray(b.T)
+
+    def sweep(part: int, parts: int) -> None:
+        for c in range(part, k, parts):
+            _gs_column(indptr, indices, data, xt[c], bt[c], forward)
+
+    run_parts(sweep, parts)
+    x[:] = xt.T
 
 
 @njit(cache=True, nogil=True)

@@ -30,9 +30,6 @@ Flat triangles (pieces layout)
 
 from __future__ import annotations
 
-import contextlib
-import threading
-
 import numpy as np
 from numba import njit
 
@@ -51,8 +48,9 @@ _QCHUNK = 1 << 16  # Delaunay edges (two fan triangles each) or pieces per quadr
 #: constant-density closed forms (with ``smooth > 0``)
 FLAT = 1e-12
 
-#: diagrams of fewer cells are integrated by one thread (a part's start costs ~0.1 ms)
-PARALLEL_MIN_CELLS = 20000
+#: the fewest cells of a part of a diagram's moments (each part scans every edge; below
+#: twice this, one thread)
+PARALLEL_MIN_CELLS = 10000
 
 #: a compiled density is evaluated by one thread at fewer points
 PARALLEL_MIN_POINTS = 50000
@@ -439,7 +437,7 @@ class DensityValues:
         fast = getattr(density, "fast", None)
         self._eval = fast or density.evaluate
         #: whether several threads may call it at once (a compiled ``nogil`` evaluator: the
-        #: built-in widths'); other densities are called by one thread at a time
+        #: built-in widths'); other densities are called by the calling thread only
         self.threadsafe = fast is not None
 
     def _values(self, x: np.ndarray) -> np.ndarray:
@@ -523,20 +521,29 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     acc = np.zeros((n, 6))  # area, mass, fm, energy: compensated sums (order-independent)
     err = np.zeros((n, 6))
     kite = np.zeros(ne)
-    parts = parts_here() if n >= PARALLEL_MIN_CELLS else 1
+    # parts of at least PARALLEL_MIN_CELLS cells (each part scans every edge)
+    parts = max(1, min(parts_here(), n // PARALLEL_MIN_CELLS))
     kite_b = kite if parts == 1 else np.zeros(ne)
     if smooth > 0:
         # ρ at the corners (generators and Voronoi vertices): fans where it hardly varies are
         # integrated with it interpolated, the others at the rule's nodes
         rho_z, rho_v = vals(points), vals(v * R)
-    # a density without a compiled evaluator is called by one thread at a time
-    guard = contextlib.nullcontext() if vals.threadsafe else threading.Lock()
     counted = [0] * parts
     owner = owners(n, parts)
 
-    def part_job(k: int, parts: int) -> None:
-        # each part integrates its own cells, rough fans included, in edge order: any number
-        # of parts gives the same sums bitwise
+    def integrate_rough(rough: np.ndarray, step: int) -> None:
+        for lo in range(0, len(rough), step):
+            fans = rough[lo:lo + step]
+            nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
+            m_, q = wts.shape
+            rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
+            _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite, kite_b)
+
+    def part_job(k: int, parts: int):
+        # each part integrates its own cells in edge order, so any number of parts gives the
+        # same sums bitwise; a compiled density is evaluated in the part too, any other by
+        # the calling thread afterwards (it may not be thread-safe, and the caller's numpy
+        # error state and thread-bound resources are not the workers')
         if smooth > 0:
             rough = _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, FLAT,
                                             acc, err, kite, kite_b, owner, k)
@@ -545,16 +552,14 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         else:
             rough = _owned_fans(e4, owner, k)
         counted[k] = len(rough)
-        step = max(1, 2 * _QCHUNK // parts)
-        for lo in range(0, len(rough), step):
-            fans = rough[lo:lo + step]
-            nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
-            m_, q = wts.shape
-            with guard:
-                rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
-            _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite, kite_b)
+        if not vals.threadsafe:
+            return rough
+        integrate_rough(rough, max(1, 2 * _QCHUNK // parts))
+        return None
 
-    run_parts(part_job, parts)
+    for rough in run_parts(part_job, parts):
+        if rough is not None:  # a part's cells take their rough fans in edge order
+            integrate_rough(rough, 2 * _QCHUNK)
     if kite_b is not kite:
         kite += kite_b
         del kite_b
