@@ -71,6 +71,7 @@ _LAZY = {
     "mesh_norm_sampled": "sphcvt.meshnorm",
     "gcvt": "sphcvt.geodesic.algorithms",
     "get_num_threads": "sphcvt._threads",
+    "num_threads": "sphcvt._threads",
     "set_num_threads": "sphcvt._threads",
     "power_diagram": "sphcvt.geodesic.algorithms",
 }
@@ -130,6 +131,9 @@ __all__ = [
     "multilevel",
     "newton",
     "energy_hessian",
+    "get_num_threads",
+    "set_num_threads",
+    "num_threads",
     "SphcvtError",
     "InputError",
     "DegenerateInputError",

@@ -242,3 +242,21 @@ def test_vcycle_bitwise_for_any_thread_count(small_parts, monkeypatch):
     assert np.abs(out[0]).max() > 0
     for y in out[1:]:
         assert np.array_equal(y, out[0])
+
+
+def test_constant_density_evaluation_bitwise(small_parts):
+    from sphcvt.surfaces import Sphere
+
+    X = sphcvt.uniform_random(4000, np.random.default_rng(5))
+    out = []
+    for threads in (1, 2, 3):
+        with _threads.num_threads(threads):
+            ev = Sphere(2.0).evaluator(None)
+            base = ev.evaluate(2.0 * X)
+            out.append(ev.evaluate(Sphere(2.0).project(2.0 * X + 1e-4), base=base))
+    for e in out[1:]:
+        assert e.energy == out[0].energy
+        assert np.array_equal(e.gradient, out[0].gradient)
+        assert np.array_equal(e.areas, out[0].areas)
+        assert np.array_equal(e.moments.first_moment, out[0].moments.first_moment)
+    assert abs(out[0].areas.sum() - 16 * np.pi) < 1e-9

@@ -39,6 +39,7 @@ from .kernels import (comp_add, det3, edge_arc_moment, flat_tri_jacobian, flat_t
                       sph_fan_nodes_into, sph_rule_node, sph_tri_area)
 
 __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
+           "sphere_constant_moments_threads",
            "sphere_moments", "constant_energy", "flat_moments", "DensityValues",
            "sph_tri_areas", "sph_fan_rule", "adjacency_kites"]
 
@@ -184,6 +185,46 @@ def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
                                                 v[t2, 1], v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
             _add_row(acc, err, p1, a1, m0, m1, m2)
             _add_row(acc, err, p2, a2, -m0, -m1, -m2)
+    _fold(acc, err)
+    return acc[:, 0], acc[:, 1:]
+
+
+@njit(cache=True, nogil=True)
+def _constant_moments_part(u, v, tri, nbr, owner, part, acc, err):  # pragma: no cover
+    """:func:`sphere_constant_moments_tri`'s sums of the cells of part ``part`` (``owner[p]
+    == part``) into ``acc``/``err`` (not folded), each cell's terms in the same order and
+    from the same helpers as the one-thread loop: the same values bitwise."""
+    for t in range(tri.shape[0]):
+        for k in range(3):
+            t2 = nbr[t, k]
+            if t2 <= t:
+                continue
+            p1 = tri[t, (k + 1) % 3]
+            p2 = tri[t, (k + 2) % 3]
+            mine1 = owner[p1] == part
+            mine2 = owner[p2] == part
+            if not (mine1 or mine2):
+                continue
+            a1, a2, m0, m1, m2 = _edge_constant(p1, p2, u[p1, 0], u[p1, 1], u[p1, 2],
+                                                u[p2, 0], u[p2, 1], u[p2, 2], v[t2, 0],
+                                                v[t2, 1], v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
+            if mine1:
+                _add_row(acc, err, p1, a1, m0, m1, m2)
+            if mine2:
+                _add_row(acc, err, p2, a2, -m0, -m1, -m2)
+
+
+def sphere_constant_moments_threads(u, v, tri, nbr):
+    """:func:`sphere_constant_moments_tri` with the cells shared among the kernels' threads
+    (:func:`sphcvt.set_num_threads`): bitwise the same areas and moments."""
+    n = u.shape[0]
+    parts = max(1, min(parts_here(), n // PARALLEL_MIN_CELLS))
+    if parts == 1:
+        return sphere_constant_moments_tri(u, v, tri, nbr)
+    acc = np.zeros((n, 4))
+    err = np.zeros((n, 4))
+    owner = owners(n, parts)
+    run_parts(lambda k, _: _constant_moments_part(u, v, tri, nbr, owner, k, acc, err), parts)
     _fold(acc, err)
     return acc[:, 0], acc[:, 1:]
 
