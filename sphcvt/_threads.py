@@ -8,8 +8,10 @@ threads**.  The parts run on a pool of Python threads (not numba's threading lay
 OpenMP pool spins after each parallel region, which slows the BLAS and sparse calls that
 follow every evaluation, see :data:`sphcvt.interp.kernel.PARALLEL_WORK`).
 
-The count is, in this order: :func:`set_num_threads`, the environment variable
-``SPHCVT_NUM_THREADS``, or the cores this process may run on (at most :data:`MAX_DEFAULT`).
+The count is, in this order: the calling thread's :func:`num_threads` block, the process's
+:func:`set_num_threads`, the environment variable ``SPHCVT_NUM_THREADS``, or the cores this
+process may run on (at most :data:`MAX_DEFAULT`).  Within a part, nested kernels run in that
+part's thread (:func:`parts_here` is 1 there).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ PARALLEL_MIN_ITEMS = 50000
 ENV = "SPHCVT_NUM_THREADS"
 
 _lock = threading.Lock()
-_local = threading.local()  # .inside: this thread is running a part
+_local = threading.local()  # .inside: running a part; .setting: a num_threads block's count
 _setting: int | None = None
 _owners: dict = {}
 _pool = None
@@ -147,8 +149,10 @@ def num_threads(n: int | None) -> Iterator[None]:
 def _submit(workers: int, jobs: list) -> list:
     """Submit ``jobs`` (``(fn, args)``) to a pool of at least ``workers`` threads, under the
     lock, so that no other thread replaces the pool in between (a replaced pool finishes
-    what it was given).  Returns the futures of the first jobs that could be submitted: all
-    of them, or fewer while the interpreter shuts down (it takes no new threads then)."""
+    what it was given).  Returns the futures of the jobs submitted: all of them, or fewer
+    when the pool takes no more (the interpreter shutting down) or cannot start a thread; a
+    job queued whose thread did not start may still run later (the callers' claims keep
+    each part to one run)."""
     global _pool, _pool_workers
     futures: list = []
     with _lock:
@@ -163,8 +167,8 @@ def _submit(workers: int, jobs: list) -> list:
                     old.shutdown(wait=False)
             for fn, args in jobs:
                 futures.append(_pool.submit(fn, *args))
-        except RuntimeError:  # "cannot schedule new futures after (interpreter) shutdown"
-            pass
+        except RuntimeError:  # "cannot schedule new futures after (interpreter) shutdown",
+            pass              # "can't start new thread"
     return futures
 
 
@@ -190,10 +194,12 @@ def _as_part(job, k: int, parts: int):
 def run_parts(job: Callable[[int, int], object], parts: int | None = None) -> list:
     """``[job(k, parts) for k in range(parts)]``, the parts on the thread pool.
 
-    Part 0 runs in the calling thread.  An exception of any part is raised here (the first
-    part's first), after every part has finished.  Called from within a part, or while the
-    interpreter shuts down (no new threads then), the parts run one after the other in the
-    calling thread (no nested pool work, no deadlock).
+    Every part runs exactly once: a worker or the calling thread claims it first (the caller
+    runs part 0 and then any part no worker has started, so a busy or missing pool costs
+    time, never a part).  The parts' exceptions are raised here after every part has
+    finished, the lowest part's first; a ``KeyboardInterrupt`` while waiting is raised once
+    the running parts end (they write into the caller's arrays).  Called from within a part,
+    the parts run one after the other in that thread (no nested pool work, no deadlock).
 
     Parameters
     ----------
@@ -205,25 +211,40 @@ def run_parts(job: Callable[[int, int], object], parts: int | None = None) -> li
     parts = get_num_threads() if parts is None else _check(parts, "parts")
     if parts == 1 or getattr(_local, "inside", False):
         return [job(k, parts) for k in range(parts)]
-    futures = _submit(parts - 1, [(_as_part, (job, k, parts)) for k in range(1, parts)])
-    first = None
-    here = [0] + list(range(1 + len(futures), parts))  # parts no thread took run here
-    done = {}
-    for k in here:
+    claim = threading.Lock()
+    claimed = [False] * parts
+    results: list = [None] * parts
+    errors: list = [None] * parts
+
+    def attempt(k: int) -> None:
+        with claim:
+            if claimed[k]:
+                return
+            claimed[k] = True
         try:
-            done[k] = _as_part(job, k, parts)
-        except BaseException as exc:  # wait for the others before raising
-            first, done[k] = first or exc, None
-    results = [done[0]]
+            results[k] = _as_part(job, k, parts)
+        except BaseException as exc:  # raised by the caller, in part order
+            errors[k] = exc
+
+    futures = _submit(parts - 1, [(attempt, (k,)) for k in range(1, parts)])
+    interrupted = None
+    for k in range(parts):
+        try:
+            attempt(k)
+        except KeyboardInterrupt as exc:  # pragma: no cover - timing
+            interrupted = interrupted or exc
     for f in futures:
-        try:
-            results.append(f.result())
-        except BaseException as exc:
-            first = first or exc
-            results.append(None)
-    results += [done[k] for k in here[1:]]
-    if first is not None:
-        raise first
+        while True:
+            try:
+                f.result()
+                break
+            except KeyboardInterrupt as exc:  # pragma: no cover - timing
+                interrupted = interrupted or exc
+    if interrupted is not None:  # pragma: no cover - timing
+        raise interrupted
+    for exc in errors:
+        if exc is not None:
+            raise exc
     return results
 
 

@@ -260,3 +260,38 @@ def test_constant_density_evaluation_bitwise(small_parts):
         assert np.array_equal(e.areas, out[0].areas)
         assert np.array_equal(e.moments.first_moment, out[0].moments.first_moment)
     assert abs(out[0].areas.sum() - 16 * np.pi) < 1e-9
+
+
+def test_a_thread_that_does_not_start_runs_no_part_twice(monkeypatch):
+    """The pool queues a job before it starts the job's thread: when the start fails the
+    caller runs that part, and the queued job, run later by another worker, must not."""
+    import threading
+
+    real_start = threading.Thread.start
+    started = []
+
+    def start(self):
+        if self.name.startswith("sphcvt"):
+            started.append(self.name)
+            if len(started) == 2:
+                raise RuntimeError("can't start new thread")
+        return real_start(self)
+
+    monkeypatch.setattr(_threads, "_pool", None)
+    monkeypatch.setattr(_threads, "_pool_workers", 0)
+    monkeypatch.setattr(threading.Thread, "start", start)
+    lock = threading.Lock()
+    calls = []
+
+    def job(k, parts):
+        with lock:
+            calls.append(k)
+        return k * k
+
+    assert _threads.run_parts(job, 3) == [0, 1, 4]
+    monkeypatch.setattr(threading.Thread, "start", real_start)
+    assert _threads.run_parts(job, 3) == [0, 1, 4]   # the pool's live worker takes the rest
+    import time
+
+    time.sleep(0.2)  # a queued job a worker picks up late finds its part claimed
+    assert sorted(calls) == [0, 0, 1, 1, 2, 2]

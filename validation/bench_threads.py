@@ -4,12 +4,13 @@ Two modes:
 
 * default: one energy + gradient evaluation of a variable-width mesh (the repair path at the
   grid generator's tiers, tol 1e-4) and one AMG V-cycle of its graph Laplacian, with 1 and
-  with ``--threads`` kernel threads, alternated ``--pairs`` times in this process (this
-  machine's speed drifts by 2x within minutes); minimum and median wall times, and a check
-  that both give bitwise the same values.
+  with ``--threads`` kernel threads, alternated in this process, ``2 * --pairs`` times each
+  (this machine's speed drifts by 2x within minutes); minimum and median wall times, and a
+  check that both give bitwise the same values.
 * ``--grid``: the whole ``sphcvt grid --refine 40,-100,4500,15,60`` command (or ``--args``), a
-  fresh process each, ``SPHCVT_NUM_THREADS=1`` and the default alternated: wall time, peak RSS
-  and whether the two MPAS files are byte-identical.
+  fresh process each, ``SPHCVT_NUM_THREADS=--threads`` and ``=1`` alternated, ``--pairs``
+  times each: wall time, peak RSS and whether every run's MPAS file is byte-identical to the
+  first's (a failed run, one without a file, is reported and makes it false).
 
 Usage::
 
@@ -111,12 +112,10 @@ def bench_grid(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         order = []
         for r in range(args.pairs):
-            order += [None, "1"] if r % 2 == 0 else ["1", None]
+            many = str(args.threads)
+            order += [many, "1"] if r % 2 == 0 else ["1", many]
         for i, setting in enumerate(order):
-            env = dict(os.environ)
-            env.pop("SPHCVT_NUM_THREADS", None)
-            if setting is not None:
-                env["SPHCVT_NUM_THREADS"] = setting
+            env = dict(os.environ, SPHCVT_NUM_THREADS=setting)
             out = os.path.join(tmp, f"run{i}.nc")
             cmd = [sys.executable, "-c", _CHILD, "grid", *shlex.split(args.args), "--out", out,
                    "--no-progress"]
@@ -125,24 +124,28 @@ def bench_grid(args) -> dict:
             proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
             wall = time.perf_counter() - t0
             peak = [ln for ln in proc.stdout.splitlines() if ln.startswith("PEAK_KB")]
-            runs.append({"threads": int(setting) if setting else get_num_threads(),
-                         "returncode": proc.returncode, "wall_s": wall,
-                         "peak_rss_gb": int(peak[-1].split()[1]) / 1e6 if peak else None,
-                         "speed_before": before, "speed_after": _speed(), "out": out})
-            print(json.dumps({k: v for k, v in runs[-1].items() if k != "out"}), flush=True)
-        ones = [r["out"] for r in runs if r["threads"] == 1 and r["returncode"] == 0]
-        many = [r["out"] for r in runs if r["threads"] != 1 and r["returncode"] == 0]
-        same = (bool(ones and many) and all(filecmp.cmp(ones[0], p, shallow=False)
-                                            for p in ones[1:] + many))
-    for r in runs:
-        r.pop("out")
-    return {"args": args.args, "runs": runs, "files_byte_identical": same}
+            run = {"threads": int(setting), "returncode": proc.returncode, "wall_s": wall,
+                   # ru_maxrss is in KiB on Linux
+                   "peak_rss_gb": int(peak[-1].split()[1]) * 1024 / 1e9 if peak else None,
+                   "speed_before": before, "speed_after": _speed(),
+                   "file": os.path.exists(out)}
+            if proc.returncode not in (0, 3):  # 3: written, not converged
+                run["stderr_tail"] = proc.stderr[-2000:]
+            runs.append((run, out))
+            print(json.dumps(run), flush=True)
+        files = [out for run, out in runs if run["file"]]
+        same = (len(files) == len(runs) and len(files) >= 2
+                and all(filecmp.cmp(files[0], p, shallow=False) for p in files[1:]))
+    return {"args": args.args, "runs": [run for run, _ in runs],
+            "files_byte_identical": same,
+            "failed_runs": sum(1 for run, _ in runs if not run["file"])}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mesh", default=None, help="generators from this MPAS mesh")
-    ap.add_argument("--threads", type=int, default=max(2, get_num_threads()))
+    ap.add_argument("--threads", type=int, default=max(2, get_num_threads()),
+                    help="the thread count compared with 1 (at least 2)")
     ap.add_argument("--pairs", type=int, default=None)
     ap.add_argument("--grid", action="store_true", help="time the whole sphcvt grid command")
     ap.add_argument("--args", default="--refine 40,-100,4500,15,60",
@@ -151,6 +154,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.pairs is None:
         args.pairs = 1 if args.grid else 4
+    if args.threads < 2 or args.pairs < 1:
+        ap.error("--threads must be at least 2 and --pairs at least 1")
     print(_speed(), flush=True)
     result = bench_grid(args) if args.grid else bench_kernels(args)
     result["speed_unit"] = _speed()

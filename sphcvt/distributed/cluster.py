@@ -103,16 +103,19 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
 
         # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ for its workers, which turns off glibc's
         # adaptive mmap threshold: every array over 128 KiB is then a fresh mmap, and the
-        # block evaluation (many such arrays) ran 1.6x slower.  One kernel thread a worker:
-        # the workers share the cores already
+        # block evaluation (many such arrays) ran 1.6x slower
         with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_":
-                              None,
-                              "distributed.nanny.pre-spawn-environ.SPHCVT_NUM_THREADS": "1"}):
+                              None}):
             cluster = LocalCluster(n_workers=int(value), threads_per_worker=1, processes=True,
                                    memory_limit=memory_limit, dashboard_address=":0",
                                    scheduler_kwargs={"dashboard": bool(dashboard)},
                                    silence_logs=logging.CRITICAL if quiet else logging.WARNING)
         client = Client(cluster)
+        from ._plugin import OneKernelThread
+
+        # one kernel thread a worker (the workers share the cores already), also in workers
+        # that replace lost ones; this process keeps its own count
+        client.register_plugin(OneKernelThread(), name="sphcvt-one-kernel-thread")
         try:
             yield client
         finally:

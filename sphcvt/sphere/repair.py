@@ -36,8 +36,7 @@ from .._validate import positive_float, positive_int
 from ..density import Density, as_density
 from ..errors import InputError
 from ..tessellation.engine import (DensityValues, constant_energy, sphere_constant_moments,
-                                   sphere_constant_moments_threads, sphere_moments,
-                                   triangle_edges)
+                                   sphere_constant_moments_tri, sphere_moments, triangle_edges)
 from ..tessellation.evaluation import CellMoments, Evaluation
 from ..tessellation.exact import exact_sum
 from ..tessellation.kernels import circumcentres, det3
@@ -437,8 +436,7 @@ class Evaluator:
         if not ok:
             return None
         if self.density.is_constant:
-            area, fm = sphere_constant_moments_threads(u, v, triang.triangles,
-                                                       triang.neighbors)
+            area, fm = sphere_constant_moments_tri(u, v, triang.triangles, triang.neighbors)
             if abs(area.sum() - 4.0 * np.pi) > tol.cover * 4.0 * np.pi:
                 return None
             value = self._value

@@ -39,7 +39,6 @@ from .kernels import (comp_add, det3, edge_arc_moment, flat_tri_jacobian, flat_t
                       sph_fan_nodes_into, sph_rule_node, sph_tri_area)
 
 __all__ = ["triangle_edges", "sphere_constant_moments", "sphere_constant_moments_tri",
-           "sphere_constant_moments_threads",
            "sphere_moments", "constant_energy", "flat_moments", "DensityValues",
            "sph_tri_areas", "sph_fan_rule", "adjacency_kites"]
 
@@ -164,36 +163,12 @@ def sphere_constant_moments(u, v, e4, kite):  # pragma: no cover - compiled
     return acc[:, 0], acc[:, 1:]
 
 
-@njit(cache=True)
-def sphere_constant_moments_tri(u, v, tri, nbr):  # pragma: no cover - compiled
-    """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
-    list, no kites): the hot path of the sphere's constant-density evaluation.  The loop is
-    written out again on purpose: one loop for both layouts (by an index division or a
-    branch) measured 9 % slower at 10^6 cells."""
-    n = u.shape[0]
-    acc = np.zeros((n, 4))
-    err = np.zeros((n, 4))
-    for t in range(tri.shape[0]):
-        for k in range(3):
-            t2 = nbr[t, k]
-            if t2 <= t:
-                continue
-            p1 = tri[t, (k + 1) % 3]
-            p2 = tri[t, (k + 2) % 3]
-            a1, a2, m0, m1, m2 = _edge_constant(p1, p2, u[p1, 0], u[p1, 1], u[p1, 2],
-                                                u[p2, 0], u[p2, 1], u[p2, 2], v[t2, 0],
-                                                v[t2, 1], v[t2, 2], v[t, 0], v[t, 1], v[t, 2])
-            _add_row(acc, err, p1, a1, m0, m1, m2)
-            _add_row(acc, err, p2, a2, -m0, -m1, -m2)
-    _fold(acc, err)
-    return acc[:, 0], acc[:, 1:]
-
-
 @njit(cache=True, nogil=True)
 def _constant_moments_part(u, v, tri, nbr, owner, part, acc, err):  # pragma: no cover
     """:func:`sphere_constant_moments_tri`'s sums of the cells of part ``part`` (``owner[p]
-    == part``) into ``acc``/``err`` (not folded), each cell's terms in the same order and
-    from the same helpers as the one-thread loop: the same values bitwise."""
+    == part``) into ``acc``/``err`` (not folded): each cell's terms in triangle order, so any
+    split gives the same values bitwise.  (The edge walk of :func:`triangle_edges` written
+    out here: an edge list costs 32 bytes an edge, and the closed forms need none.)"""
     for t in range(tri.shape[0]):
         for k in range(3):
             t2 = nbr[t, k]
@@ -214,13 +189,13 @@ def _constant_moments_part(u, v, tri, nbr, owner, part, acc, err):  # pragma: no
                 _add_row(acc, err, p2, a2, -m0, -m1, -m2)
 
 
-def sphere_constant_moments_threads(u, v, tri, nbr):
-    """:func:`sphere_constant_moments_tri` with the cells shared among the kernels' threads
-    (:func:`sphcvt.set_num_threads`): bitwise the same areas and moments."""
+def sphere_constant_moments_tri(u, v, tri, nbr):
+    """As :func:`sphere_constant_moments`, looping over the triangles' edges directly (no edge
+    list, no kites): the hot path of the sphere's constant-density evaluation, the cells
+    shared among the kernels' threads (:func:`sphcvt.set_num_threads`; bitwise the same
+    areas and moments for any count).  Returns areas ``(n,)`` and ``∫ x dA`` ``(n, 3)``."""
     n = u.shape[0]
     parts = max(1, min(parts_here(), n // PARALLEL_MIN_CELLS))
-    if parts == 1:
-        return sphere_constant_moments_tri(u, v, tri, nbr)
     acc = np.zeros((n, 4))
     err = np.zeros((n, 4))
     owner = owners(n, parts)
