@@ -1,7 +1,18 @@
 """Shared fixtures and helpers for the test suite."""
 
+import os
+
 import numpy as np
 import pytest
+
+#: SPHCVT_NUM_THREADS as the test run found it
+THREADS_ENV_AT_START = os.environ.get("SPHCVT_NUM_THREADS")
+if "PYTEST_XDIST_WORKER" in os.environ and THREADS_ENV_AT_START is None:
+    # several test processes share the cores: one kernel thread each (tests/test_threads.py
+    # sets its own counts; results do not depend on them)
+    os.environ["SPHCVT_NUM_THREADS"] = "1"
+#: SPHCVT_NUM_THREADS during the tests
+THREADS_ENV = os.environ.get("SPHCVT_NUM_THREADS")
 
 
 def random_sphere(n, seed=0, radius=1.0):

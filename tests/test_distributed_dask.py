@@ -60,9 +60,13 @@ def _kernel_threads():
 def test_local_workers_run_one_kernel_thread_each(client):
     # the worker processes share the cores already (sphcvt's kernel threads per worker: 1);
     # this process keeps its own count and environment
+    from conftest import THREADS_ENV
+
+    from sphcvt import _threads
+
     assert set(client.run(_kernel_threads).values()) == {1}
-    assert "SPHCVT_NUM_THREADS" not in os.environ
-    assert sphcvt.get_num_threads() == min(len(os.sched_getaffinity(0)), 8)
+    assert os.environ.get("SPHCVT_NUM_THREADS") == THREADS_ENV
+    assert _threads._setting is None
 
 
 def test_two_workers_same_bits_and_memory_per_worker(client, start, reference):
