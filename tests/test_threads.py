@@ -295,3 +295,13 @@ def test_a_thread_that_does_not_start_runs_no_part_twice(monkeypatch):
 
     time.sleep(0.2)  # a queued job a worker picks up late finds its part claimed
     assert sorted(calls) == [0, 0, 1, 1, 2, 2]
+
+
+def test_cli_refuses_a_bad_thread_count_before_any_work(monkeypatch, tmp_path, capsys):
+    from sphcvt.cli import main
+
+    monkeypatch.setenv(_threads.ENV, "zero")
+    out = tmp_path / "p.npy"
+    assert main(["ccvt", "-n", "100", "--out", str(out)]) == 2
+    assert "SPHCVT_NUM_THREADS must be a whole number" in capsys.readouterr().err
+    assert not out.exists()

@@ -114,6 +114,9 @@ class _recording_interrupts:
 
 def _run(args: argparse.Namespace, prog: str) -> int:
     try:
+        from .._threads import get_num_threads
+
+        get_num_threads()  # a bad SPHCVT_NUM_THREADS is refused before any work
         return int(args.func(args) or 0)
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError,
             NotImplementedError) as exc:

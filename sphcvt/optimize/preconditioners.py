@@ -203,7 +203,9 @@ def _gs_all(indptr, indices, data, x, b, forward):  # pragma: no cover - compile
 @njit(cache=True, nogil=True)
 def _gs_column(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
     """:func:`_gs_all` of one column (contiguous ``x (n,)``, ``b (n,)``): the same
-    arithmetic, so the same values."""
+    arithmetic, so the same values.  For the threads only: one thread sweeping the three
+    columns one by one reads the matrix three times (0.021 against 0.011 s a sweep at 472k
+    rows), so :func:`_gs_all` stays the one-thread sweep."""
     n = x.shape[0]
     for step in range(n):
         i = step if forward else n - 1 - step

@@ -84,26 +84,14 @@ def triangle_edges(tri, nbr):
     """Delaunay edges once each: ``(t, t2, p1, p2)`` with ``t < t2`` and ``p1 -> p2`` the edge
     in triangle ``t`` (so the Voronoi edge ``v[t2] -> v[t]`` is counter-clockwise around p1);
     ``(ne, 4) int64`` in triangle order (threads fill consecutive ranges)."""
-    from .._threads import run_ranges
+    from .._threads import run_parts, run_ranges
 
-    nt = tri.shape[0]
-    bounds: dict = {}
-
-    def count(lo, hi):
-        bounds[lo] = hi
-        return _count_edges(tri, nbr, lo, hi)
-
-    counts = run_ranges(count, nt)
-    out = np.empty((int(sum(counts)), 4), np.int64)
-    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    los = sorted(bounds)
-    if len(los) == 1:
-        _edges_into(tri, nbr, 0, nt, out, 0)
-    else:
-        from .._threads import run_parts
-
-        run_parts(lambda k, _: _edges_into(tri, nbr, los[k], bounds[los[k]], out,
-                                           int(starts[k])), len(los))
+    ranges = run_ranges(lambda lo, hi: (lo, hi, _count_edges(tri, nbr, lo, hi)),
+                        tri.shape[0])
+    starts = np.cumsum([0] + [c for _, _, c in ranges])
+    out = np.empty((int(starts[-1]), 4), np.int64)
+    run_parts(lambda k, _: _edges_into(tri, nbr, ranges[k][0], ranges[k][1], out,
+                                       int(starts[k])), len(ranges))
     return out
 
 
