@@ -171,3 +171,58 @@ def test_bad_input():
     with pytest.raises(InputError, match="zero row"):
         LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 3, areas_mean=1.0,
                                 solver="jacobi")
+
+
+def _scipy_laplacian(edges, w, n, b=None, sigma=None):
+    """Eq. (8) by scipy's sparse arithmetic: the reference the in-place assembly must equal."""
+    i, j = edges[:, 0].astype(np.int64), edges[:, 1].astype(np.int64)
+    w = np.abs(w)
+    W = sp.csr_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                      shape=(n, n))
+    W.sum_duplicates()
+    diag = W @ np.ones(n)
+    if b is not None:
+        diag = diag + 2.0 * np.abs(b)
+    A = (sp.diags(diag, format="csr") - W).tocsr()
+    if sigma is not None:
+        A = (A + sp.diags(sigma * A.diagonal())).tocsr()
+    return A
+
+
+def _same_csr(A, B):
+    A, B = sp.csr_matrix(A), sp.csr_matrix(B)
+    np.testing.assert_array_equal(A.indptr, B.indptr)
+    np.testing.assert_array_equal(A.indices, B.indices)
+    assert A.data.tobytes() == B.data.tobytes()  # bitwise
+
+
+@pytest.mark.parametrize("case", ["sphere", "shuffled", "boundary", "int64", "duplicate", "loop",
+                                  "zero weight", "isolated"])
+def test_graph_laplacian_equals_scipys_arithmetic_bitwise(ico_eval, case):
+    # the in-place assembly (issue 14: a third of the temporary memory) must give the matrix
+    # scipy's sums give, entry by entry and bit by bit, and hand the inputs it does not cover
+    # (repeated edges, loops, zero weights, cells without edges) to that arithmetic itself
+    rng = np.random.default_rng(3)
+    edges, w, n = ico_eval.edges.copy(), ico_eval.kite_mass.copy(), len(ico_eval.points)
+    b = None
+    if case == "shuffled":
+        p = rng.permutation(len(edges))
+        edges, w = edges[p][:, ::-1].copy(), w[p] * np.where(rng.random(len(p)) < 0.5, -1, 1)
+    elif case == "boundary":
+        b = rng.random(n) * (rng.random(n) < 0.3)
+    elif case == "int64":
+        edges = edges.astype(np.int64)
+    elif case == "duplicate":
+        edges, w = np.vstack([edges, edges[:5, ::-1]]), np.concatenate([w, w[:5] * 0.5])
+    elif case == "loop":
+        edges, w = np.vstack([edges, [[7, 7]]]).astype(edges.dtype), np.concatenate([w, [1.0]])
+    elif case == "zero weight":
+        w[11] = 0.0
+    elif case == "isolated":
+        n = n + 2
+    _same_csr(graph_laplacian(edges, w, n, b), _scipy_laplacian(edges, w, n, b))
+    if case not in ("isolated", "zero weight"):
+        areas_mean = 4 * np.pi * 4.0 / len(ico_eval.points)
+        pre = LaplacianPreconditioner(edges, w, n, areas_mean=areas_mean, radius=2.0,
+                                      solver="jacobi", boundary_mass=b)
+        _same_csr(pre.matrix, _scipy_laplacian(edges, w, n, b, sigma=pre.sigma))

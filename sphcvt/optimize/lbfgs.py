@@ -106,6 +106,7 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
                 b = rho_i * inner(y, r)
                 r = r + (a - b) * s
             d = tangent(ev.points, r)
+            del q, r
             dphi0 = inner(g, d)
             if not dphi0 < 0 and S:
                 S.clear()
@@ -141,6 +142,9 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
                     del S[0], Y[0]
             run.accept(new)
             run.commit({}, {"S": S, "Y": Y})
+            # the previous iterate's evaluation is not held through the next preconditioner
+            # build (about 90 MB at 4.7e5 cells)
+            ev = new = res = g = d = s = y = None
     return run.result(message, {"memory": memory, "h0": h0},
                       preconditioner_key="preconditioner")
 

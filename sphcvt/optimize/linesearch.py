@@ -137,6 +137,7 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
     while used < max_evals:
         pts, velocity = retract(points, direction, alpha)
         used += 1
+        ev = None  # the last trial (unless it is lo_ev) is not held through the next one
         try:
             ev = evaluate(pts)
         except DegenerateInputError:

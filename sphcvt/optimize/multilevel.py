@@ -458,6 +458,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         t0 = time.perf_counter()
         ev = surface.evaluator(None).evaluate(res.points)
         z = refine(res.points, surface=surface, method=refine_method, evaluation=ev)
+        del ev  # not held through the next level
         kept = len(res.points)
         # generators fewer than a full refinement (a degenerate diagram's missing edges)
         short = max(0, surface.refined_count(kept) - len(z)) if not exact else 0

@@ -362,6 +362,103 @@ def _every_component_touches(edges: np.ndarray, n: int, marked: np.ndarray) -> b
     return bool(np.isin(np.arange(count), label[marked]).all())
 
 
+@njit(cache=True)
+def _laplacian_rows(edges, n):  # pragma: no cover - compiled
+    """Entries per row of the graph Laplacian (the diagonal included) for ``edges``; -1 when
+    an edge is a loop (then the general assembly is used)."""
+    count = np.ones(n, dtype=np.int64)
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        if i == j:
+            count[0] = -1
+            return count
+        count[i] += 1
+        count[j] += 1
+    return count
+
+
+@njit(cache=True)
+def _laplacian_fill(edges, w, extra, has_extra, indptr, indices, data,
+                    diag_at):  # pragma: no cover - compiled
+    """Fill the CSR arrays of ``diag(W 1 [+ extra]) - W`` in canonical order (columns sorted
+    in each row, the diagonal in its place), the diagonal summed along each row in that
+    order as ``W @ ones`` sums it.  Returns False (arrays unusable) for a repeated edge, a
+    weight that is not positive or a row without edges: the general assembly handles those
+    exactly as scipy's sparse arithmetic does (duplicates summed, zeros dropped)."""
+    n = indptr.shape[0] - 1
+    fill = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        fill[r] = indptr[r] + 1  # the first slot of each row is the diagonal's, for now
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        if not w[e] > 0.0:
+            return False
+        indices[fill[i]] = j
+        data[fill[i]] = w[e]
+        fill[i] += 1
+        indices[fill[j]] = i
+        data[fill[j]] = w[e]
+        fill[j] += 1
+    for r in range(n):
+        lo, hi = indptr[r] + 1, indptr[r + 1]
+        if hi == lo:
+            return False
+        for a in range(lo + 1, hi):  # insertion sort: a handful of neighbours a row
+            c, v = indices[a], data[a]
+            b = a - 1
+            while b >= lo and indices[b] > c:
+                indices[b + 1] = indices[b]
+                data[b + 1] = data[b]
+                b -= 1
+            indices[b + 1] = c
+            data[b + 1] = v
+        s = 0.0
+        for a in range(lo, hi):
+            if a > lo and indices[a] == indices[a - 1]:
+                return False
+            s += data[a] * 1.0
+        if has_extra:
+            s = s + extra[r]
+        # shift the columns below r one slot left, the diagonal into its place, negate the rest
+        a = lo
+        while a < hi and indices[a] < r:
+            indices[a - 1] = indices[a]
+            data[a - 1] = 0.0 - data[a]
+            a += 1
+        indices[a - 1] = r
+        data[a - 1] = s
+        diag_at[r] = a - 1
+        while a < hi:
+            data[a] = 0.0 - data[a]
+            a += 1
+    return True
+
+
+def _laplacian(edges: np.ndarray, w: np.ndarray, n: int, extra: np.ndarray | None):
+    """``(A, diag_at)``: the graph Laplacian assembled in place (about a third of scipy's
+    temporary memory at 10^6 cells) and the positions of its diagonal in ``A.data``; None
+    where the input needs the general assembly (see :func:`_laplacian_fill`)."""
+    count = _laplacian_rows(edges, n)
+    if n == 0 or count[0] < 0:
+        return None
+    nnz = int(count.sum())
+    dtype = np.int32 if max(nnz, n) < 2**31 - 1 else np.int64  # as scipy chooses
+    indptr = np.zeros(n + 1, dtype=dtype)
+    np.cumsum(count, out=indptr[1:])
+    del count
+    indices = np.empty(nnz, dtype=dtype)
+    data = np.empty(nnz)
+    diag_at = np.empty(n, dtype=np.int64)
+    has_extra = extra is not None
+    if not _laplacian_fill(edges, w, extra if has_extra else np.zeros(1), has_extra,
+                           indptr, indices, data, diag_at):
+        return None
+    A = sp.csr_matrix((data, indices, indptr), shape=(n, n), copy=False)
+    A.has_sorted_indices = True
+    A.has_canonical_format = True
+    return A, diag_at
+
+
 def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
                     boundary_mass: np.ndarray | None = None) -> sp.csr_matrix:
     """The graph Laplacian ``A`` of eq. (8) as an (n, n) CSR matrix.
@@ -383,6 +480,12 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
     scipy.sparse.csr_matrix
         Symmetric, non-positive off-diagonal entries, zero row sums on a closed surface.
     """
+    return _assemble_laplacian(edges, kite_mass, n, boundary_mass)[0]
+
+
+def _assemble_laplacian(edges, kite_mass, n, boundary_mass):
+    """:func:`graph_laplacian` and the positions of its diagonal in its data (None when the
+    general assembly made it)."""
     n = positive_int(n, name="n")
     edges = np.asarray(edges)
     w = np.asarray(kite_mass, dtype=float)
@@ -394,12 +497,17 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
         raise InputError("kite_mass contains NaN or inf")
     if len(edges) and (edges.min() < 0 or edges.max() >= n):
         raise InputError(f"edges must index cells 0..{n - 1}")
-    i = edges[:, 0].astype(np.int64)
-    j = edges[:, 1].astype(np.int64)
     w = np.abs(w)
     b = None if boundary_mass is None else np.asarray(boundary_mass, dtype=float)
     if b is not None and (b.shape != (n,) or not np.isfinite(b).all()):
         raise InputError(f"boundary_mass must be {n} finite numbers")
+    extra = None if b is None else 2.0 * np.abs(b)
+    if edges.dtype.kind == "i" and len(edges):
+        lean = _laplacian(np.ascontiguousarray(edges), np.ascontiguousarray(w), n, extra)
+        if lean is not None:
+            return lean
+    i = edges[:, 0].astype(np.int64)
+    j = edges[:, 1].astype(np.int64)
     # the weights in canonical CSR order (rows, then columns sorted) and the diagonal summed
     # along those rows: the matrix, and the AMG hierarchy built on it, are the same bitwise
     # whatever the order of ``edges`` (the distributed evaluator lists them sorted, the
@@ -410,7 +518,7 @@ def graph_laplacian(edges: np.ndarray, kite_mass: np.ndarray, n: int,
     diag = W @ np.ones(n)
     if b is not None:
         diag = diag + 2.0 * np.abs(b)
-    return (sp.diags(diag, format="csr") - W).tocsr()
+    return (sp.diags(diag, format="csr") - W).tocsr(), None
 
 
 class LaplacianPreconditioner:
@@ -465,7 +573,7 @@ class LaplacianPreconditioner:
         from ..surfaces import Sphere
 
         self._tangent = (surface if surface is not None else Sphere()).tangent
-        A = graph_laplacian(edges, kite_mass, n, boundary_mass)
+        A, diag_at = _assemble_laplacian(edges, kite_mass, n, boundary_mass)
         # with a boundary in every component, eq. (8)'s boundary term makes A irreducibly
         # diagonally dominant, hence definite: no shift (Hateley et al. factor it as it is; a shift would slow the
         # smoothest modes, by 1 - O(1/n) per iteration on an interval)
@@ -477,9 +585,15 @@ class LaplacianPreconditioner:
             zero = d <= 0
             A = A + sp.diags(np.where(zero, 2.0 * np.asarray(mass, dtype=float), 0.0))
             d = A.diagonal()
+            diag_at = None
         if not (d > 0).all():
             raise InputError("the graph Laplacian has a zero row (a cell of zero mass)")
-        self.matrix = (A + sp.diags(self.sigma * d)).tocsr()
+        if diag_at is not None:  # in place: A + diag(σ d) entry by entry, as scipy adds them
+            A.data[diag_at] = d + self.sigma * d
+            self.matrix = A
+        else:
+            self.matrix = (A + sp.diags(self.sigma * d)).tocsr()
+        del A, diag_at
         self._diag = self.matrix.diagonal()
         if solver == "amg":
             import pyamg
@@ -771,6 +885,9 @@ class PreconditionerCache:
             return
         areas_mean = float(np.mean(evaluation.areas))
         scale = self.surface.length_scale
+        # the old solver goes before the new one is built: at 4.7e5 cells its hierarchy is
+        # ~80 MB, held through a build that itself peaks at ~200 MB above its input
+        self._pre = self._data = None
         if self.kind == "hessian":
             self._build_hessian(self.surface.energy_hessian(evaluation, self.density),
                                 evaluation.points,
