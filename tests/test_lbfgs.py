@@ -297,3 +297,64 @@ def test_float32_history_converges_like_float64_and_resumes_exactly(method, monk
     assert arrays["S"][0].dtype == np.float32 and arrays["Y"][0].dtype == np.float32
     resumed = run(method, 1500, "exp6z2", stop=stop, rng=5, checkpoint=ck, resume=True)
     np.testing.assert_array_equal(resumed.points, low.points)
+
+
+def test_memory_a_preconditioner_build_holds_only_the_current_iterate(monkeypatch):
+    # issue 14 (peak memory): when P-L-BFGS rebuilds its preconditioner, the old solver is
+    # gone and the previous iterate's and line-search trials' evaluations are not held (at
+    # 4.7e5 cells each is ~90 MB and the build peaks at ~200 MB above its input)
+    import gc
+    import weakref
+
+    from sphcvt.optimize import preconditioners as P
+    from sphcvt.tessellation.evaluation import Evaluation
+
+    evaluations, solvers, seen = [], [], []
+    init_ev, init_pre = Evaluation.__init__, P.LaplacianPreconditioner.__init__
+
+    def track_ev(self, *a, **k):
+        init_ev(self, *a, **k)
+        evaluations.append(weakref.ref(self))
+
+    def track_pre(self, *a, **k):
+        gc.collect()
+        seen.append((sum(r() is not None for r in evaluations),
+                     sum(r() is not None for r in solvers)))
+        init_pre(self, *a, **k)
+        solvers.append(weakref.ref(self))
+
+    monkeypatch.setattr(Evaluation, "__init__", track_ev)
+    monkeypatch.setattr(P.LaplacianPreconditioner, "__init__", track_pre)
+    z = uniform_random(400, 5)
+    res = run("plbfgs", z, "exp6z2", stop=StopRule(tol=1e-12, max_evals=40), update_every=3)
+    assert res.evaluations >= 30 and len(seen) >= 5
+    assert all(old == 0 for _, old in seen)          # the old solver went first
+    assert all(alive == 1 for alive, _ in seen[1:])  # the current iterate's evaluation only
+
+
+def test_memory_the_line_search_holds_the_best_trial_only():
+    # a trial that is neither the current bracket's low end nor the result is released before
+    # the next trial is evaluated
+    import gc
+    import weakref
+
+    z = uniform_random(300, 2)
+    ev_fn = Evaluator(None)
+    ev0 = ev_fn(z)
+    refs, alive_at = [], []
+
+    def evaluate(p):
+        gc.collect()
+        alive_at.append(sum(r() is not None for r in refs))
+        e = ev_fn(p)
+        refs.append(weakref.ref(e))
+        return e
+
+    # a direction far too long: trials shrink through several rejected steps
+    d = -1e3 * ev0.gradient
+    res = strong_wolfe(evaluate, ev0.points, d, ev0.energy,
+                       float(np.sum(ev0.gradient * d)), max_evals=8)
+    assert res.ok and len(alive_at) >= 3
+    # here every earlier trial was too long (the bracket's high end, which keeps no
+    # evaluation): none of them may be held while the next is evaluated
+    assert alive_at == [0] * len(alive_at), alive_at
