@@ -203,20 +203,6 @@ def _fan_corners(side, t, t2, p1, p2):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _owned_fans(e4, owner, part):  # pragma: no cover - compiled
-    """The fans (``f``: side ``f % 2`` of edge ``f // 2``) of the cells of part ``part``."""
-    ne = e4.shape[0]
-    out = np.empty(2 * ne, np.int64)
-    m = 0
-    for f in range(2 * ne):
-        p = e4[f // 2, 2 + f % 2]
-        if owner[p] == part:
-            out[m] = f
-            m += 1
-    return out[:m].copy()
-
-
-@njit(cache=True, nogil=True)
 def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
     """Quadrature nodes (m, q, 3) and area weights (m, q) of the fans ``fans`` (fan f is
     side ``f % 2`` of edge ``f // 2``)."""
@@ -305,22 +291,23 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     n = u.shape[0]
     ne = e4.shape[0]
     q = w.shape[0]
-    lo = rho_z.copy()
-    hi = rho_z.copy()
-    for e in range(ne):
-        for c in range(2, 4):
-            p = e4[e, c]
-            if owner[p] != part:
-                continue
-            for k in range(2):
-                r = rho_v[e4[e, k]]
-                if r < lo[p]:
-                    lo[p] = r
-                if r > hi[p]:
-                    hi[p] = r
-    is_flat = np.empty(n, np.bool_)
-    for p in range(n):
-        is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
+    is_flat = np.zeros(n, np.bool_)
+    if flat >= 0.0:  # (a negative ``flat``: no cell is flat, and ρ's range is not needed)
+        lo = rho_z.copy()
+        hi = rho_z.copy()
+        for e in range(ne):
+            for c in range(2, 4):
+                p = e4[e, c]
+                if owner[p] != part:
+                    continue
+                for k in range(2):
+                    r = rho_v[e4[e, k]]
+                    if r < lo[p]:
+                        lo[p] = r
+                    if r > hi[p]:
+                        hi[p] = r
+        for p in range(n):
+            is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
     rough = np.empty(2 * ne, np.int64)
     nr = 0
     c0 = c1 = c2 = 0.0  # the edge's arc moment as its cell p1's share, for both sides
@@ -532,6 +519,13 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         # ρ at the corners (generators and Voronoi vertices): fans where it hardly varies are
         # integrated with it interpolated, the others at the rule's nodes
         rho_z, rho_v = vals(points), vals(v * R)
+        tier_smooth, tier_flat = smooth, FLAT
+    else:
+        # ρ at every node: the tiers' kernel with thresholds no cell or fan meets lists every
+        # fan (each cell's in edge order) and adds its closed-form area on the way -- the sums
+        # a separate constant-density pass gave bitwise, in the parts' threads
+        rho_z, rho_v = np.ones(n), np.ones(len(v))
+        tier_smooth = tier_flat = -1.0
     counted = [0] * parts
     owner = owners(n, parts)
 
@@ -548,13 +542,8 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         # same sums bitwise; a compiled density is evaluated in the part too, any other by
         # the calling thread afterwards (it may not be thread-safe, and the caller's numpy
         # error state and thread-bound resources are not the workers')
-        if smooth > 0:
-            rough = _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, FLAT,
-                                            acc, err, kite, kite_b, owner, k)
-        elif parts == 1:
-            rough = np.arange(2 * ne, dtype=np.int64)
-        else:
-            rough = _owned_fans(e4, owner, k)
+        rough = _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, tier_smooth,
+                                        tier_flat, acc, err, kite, kite_b, owner, k)
         counted[k] = len(rough)
         if not vals.threadsafe:
             return rough
@@ -572,7 +561,7 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         stats["fans"] = stats.get("fans", 0) + 2 * ne
     _fold(acc, err)
     del err
-    area = acc[:, 0] if smooth > 0 else sphere_constant_moments(u, v, e4, np.empty(ne))[0]
+    area = acc[:, 0]
     mass = acc[:, 1]
     check_not_all_zero(mass, density.name)
     return area * (R * R), mass * (R * R), acc[:, 2:5] * R**3, acc[:, 5] * R**4, kite * (R * R)
