@@ -191,13 +191,17 @@ def _scipy_laplacian(edges, w, n, b=None, sigma=None):
 
 def _same_csr(A, B):
     A, B = sp.csr_matrix(A), sp.csr_matrix(B)
+    assert (A.indptr.dtype, A.indices.dtype) == (B.indptr.dtype, B.indices.dtype)
     np.testing.assert_array_equal(A.indptr, B.indptr)
     np.testing.assert_array_equal(A.indices, B.indices)
     assert A.data.tobytes() == B.data.tobytes()  # bitwise
 
 
-@pytest.mark.parametrize("case", ["sphere", "shuffled", "boundary", "int64", "duplicate", "loop",
-                                  "zero weight", "isolated"])
+_LEAN = ("sphere", "shuffled", "boundary", "int64")
+
+
+@pytest.mark.parametrize("case", [*_LEAN, "duplicate", "loop", "zero weight", "isolated",
+                                  "big-endian", "hub"])
 def test_graph_laplacian_equals_scipys_arithmetic_bitwise(ico_eval, case):
     # the in-place assembly (issue 14: a third of the temporary memory) must give the matrix
     # scipy's sums give, entry by entry and bit by bit, and hand the inputs it does not cover
@@ -220,7 +224,18 @@ def test_graph_laplacian_equals_scipys_arithmetic_bitwise(ico_eval, case):
         w[11] = 0.0
     elif case == "isolated":
         n = n + 2
-    _same_csr(graph_laplacian(edges, w, n, b), _scipy_laplacian(edges, w, n, b))
+    elif case == "big-endian":  # e.g. read from a file written on another machine
+        edges = edges.astype(">i8")
+    elif case == "hub":  # one cell next to 100 others, listed backwards
+        edges = np.vstack([edges, [[n + k, 0] for k in range(99, -1, -1)]]).astype(edges.dtype)
+        w, n = np.concatenate([w, np.full(100, 0.5)]), n + 100
+        edges = np.vstack([edges, [[n - 1 - k, n - 2 - k] for k in range(99)]]).astype(edges.dtype)
+        w = np.concatenate([w, np.full(99, 0.25)])
+    from sphcvt.optimize.preconditioners import _assemble_laplacian
+
+    A, lean = _assemble_laplacian(edges, w, n, b)
+    assert (lean is not None) == (case in _LEAN)  # the in-place assembly ran where it should
+    _same_csr(A, _scipy_laplacian(edges, w, n, b))
     if case not in ("isolated", "zero weight"):
         areas_mean = 4 * np.pi * 4.0 / len(ico_eval.points)
         pre = LaplacianPreconditioner(edges, w, n, areas_mean=areas_mean, radius=2.0,

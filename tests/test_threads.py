@@ -305,3 +305,30 @@ def test_cli_refuses_a_bad_thread_count_before_any_work(monkeypatch, tmp_path, c
     assert main(["ccvt", "-n", "100", "--out", str(out)]) == 2
     assert "SPHCVT_NUM_THREADS must be a whole number" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_every_node_areas_are_the_constant_closed_forms_bitwise(small_parts, threads):
+    # with ρ at every node (smooth = 0) the cell areas come from the tiers' kernel, cell by
+    # cell in edge order: bitwise the constant-density closed forms' compensated sums
+    from sphcvt.grids.generate import starting_points
+    from sphcvt.sphere.repair import Evaluator
+    from sphcvt.tessellation.engine import sphere_constant_moments, sphere_moments, triangle_edges
+    from sphcvt.tessellation.kernels import circumcentres
+    from sphcvt.tessellation.triangle_rules import triangle_rule
+
+    w = _variable_width()
+    R = 6.371e6
+    X, _ = starting_points(w, 2000, rng=3)
+    u = np.ascontiguousarray(X / np.linalg.norm(X, axis=1)[:, None])
+    tr = Evaluator(None)(u).triangulation
+    v, ok = circumcentres(u, tr.triangles, 1e-14)
+    e4 = triangle_edges(tr.triangles, tr.neighbors)
+    area_closed, _ = sphere_constant_moments(u, v, e4, np.empty(len(e4)))
+    with _threads.num_threads(threads):
+        stats = {}
+        area, mass, *_ = sphere_moments(u * R, u, v, e4, radius=R, density=w.density(),
+                                        rule=triangle_rule(4), smooth=0.0, stats=stats)
+    assert ok and stats["rough_fans"] == stats["fans"] == 2 * len(e4)  # every fan at the nodes
+    assert np.array_equal(area, area_closed * (R * R))
+    assert (mass > 0).all()

@@ -406,6 +406,7 @@ class Block:
         twice to the diagonal).  Returns its set-up time (s)."""
         from ..optimize.preconditioners import LaplacianPreconditioner
 
+        self._pre = None  # the old block solver goes before the new one is built
         self._pre = LaplacianPreconditioner(edges, kite, len(self.owned), areas_mean=areas_mean,
                                             radius=self.radius, shift=shift, solver=solver,
                                             cycles=cycles, surface=self.surface, mass=mass,

@@ -434,13 +434,18 @@ def _laplacian_fill(edges, w, extra, has_extra, indptr, indices, data,
     return True
 
 
+#: rows with more neighbours than this go through scipy's assembly (its sort is O(d log d), the
+#: in-place one's insertion sort O(d^2); a Voronoi cell has ~6)
+LEAN_MAX_DEGREE = 64
+
+
 def _laplacian(edges: np.ndarray, w: np.ndarray, n: int, extra: np.ndarray | None):
     """``(A, diag_at)``: the graph Laplacian assembled in place (about a third of scipy's
     temporary memory at 10^6 cells) and the positions of its diagonal in ``A.data``; None
     where the input needs the general assembly (see :func:`_laplacian_fill`)."""
     count = _laplacian_rows(edges, n)
-    if n == 0 or count[0] < 0:
-        return None
+    if n == 0 or count[0] < 0 or count.min() < 2 or count.max() > LEAN_MAX_DEGREE + 1:
+        return None  # a loop, a row without edges, or a hub the per-row sort would crawl on
     nnz = int(count.sum())
     dtype = np.int32 if max(nnz, n) < 2**31 - 1 else np.int64  # as scipy chooses
     indptr = np.zeros(n + 1, dtype=dtype)
@@ -502,7 +507,7 @@ def _assemble_laplacian(edges, kite_mass, n, boundary_mass):
     if b is not None and (b.shape != (n,) or not np.isfinite(b).all()):
         raise InputError(f"boundary_mass must be {n} finite numbers")
     extra = None if b is None else 2.0 * np.abs(b)
-    if edges.dtype.kind == "i" and len(edges):
+    if edges.dtype.kind == "i" and edges.dtype.isnative and len(edges):
         lean = _laplacian(np.ascontiguousarray(edges), np.ascontiguousarray(w), n, extra)
         if lean is not None:
             return lean
