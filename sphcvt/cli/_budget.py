@@ -35,9 +35,11 @@ ANNOUNCE_SECONDS = 30.0
 BASE_BYTES = 250e6
 
 # peak RSS per generator / cell (bytes), measured: ccvt (lloyd 1.4 KB, plbfgs 2.3 KB),
-# grid (generation is the peak since the piecewise export, issue 14: 1.2 KB at 2.6M cells,
-# 1.4 KB at 655k, 2.1 KB for the refined 60-15 km; validation/bench_grid_memory.py), demo
-# (+ pictures), voronoi (0.74 KB)
+# grid (generation is the peak since the piecewise export, issue 14: 1.1 KB at 2.6M cells,
+# 1.3 KB at 655k, 1.9 KB for the refined 60-15 km -- 0.90 GB, 1.4 KB above BASE_BYTES -- and
+# 2.1-2.4 KB for 60-3 km at tol 1e-5 before the preconditioner's rebuilds were slimmed;
+# validation/bench_grid_memory.py), demo (+ pictures), voronoi (0.74 KB): 2.5 KB keeps the
+# tight-tolerance variable widths inside the estimate
 CCVT_BYTES_PER_POINT = 2.5e3
 GRID_BYTES_PER_CELL = 2.5e3
 PICTURE_BYTES_PER_CELL = 6.5e3
