@@ -21,8 +21,8 @@ import os
 import threading
 from typing import Callable, Iterator
 
-__all__ = ["get_num_threads", "set_num_threads", "num_threads", "parts_here", "owners", "run_parts", "run_ranges",
-           "PARALLEL_MIN_ITEMS", "MAX_THREADS", "OWNER_SHIFT",
+__all__ = ["get_num_threads", "set_num_threads", "num_threads", "parts_here", "owners",
+           "run_parts", "run_ranges", "PARALLEL_MIN_ITEMS", "MAX_THREADS", "OWNER_SHIFT",
            "MAX_DEFAULT", "ENV"]
 
 #: cells are dealt to the parts in blocks of ``2**OWNER_SHIFT`` consecutive indices
@@ -99,7 +99,8 @@ def owners(n: int, parts: int):
         hit = ((np.arange(n) >> OWNER_SHIFT) % parts).astype(np.int32)
         hit.flags.writeable = False
         with _lock:
-            _owners.clear() if len(_owners) >= 4 else None
+            if len(_owners) >= 4:
+                _owners.clear()
             _owners[key] = hit
     return hit
 

@@ -15,6 +15,17 @@ if "PYTEST_XDIST_WORKER" in os.environ and THREADS_ENV_AT_START is None:
 THREADS_ENV = os.environ.get("SPHCVT_NUM_THREADS")
 
 
+def assert_same_evaluation(ev, ref) -> None:
+    """Two evaluations agree bit for bit: energy, gradient, moments, areas, rounding noise."""
+    assert ev.energy == ref.energy
+    assert np.array_equal(ev.gradient, ref.gradient)
+    assert np.array_equal(ev.moments.mass, ref.moments.mass)
+    assert np.array_equal(ev.moments.first_moment, ref.moments.first_moment)
+    assert np.array_equal(ev.moments.energy, ref.moments.energy)
+    assert np.array_equal(ev.areas, ref.areas)
+    assert ev.energy_noise == ref.energy_noise
+
+
 def random_sphere(n, seed=0, radius=1.0):
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((n, 3))

@@ -20,6 +20,8 @@ from sphcvt.distributed.block import Block, canonical_triangles
 from sphcvt.tessellation.exact import exact_partial, exact_value, tree_reduce
 from sphcvt.optimize import StopRule, run
 
+from conftest import assert_same_evaluation
+
 
 def _edges(ev) -> set:
     e = np.sort(np.asarray(ev.edges), axis=1)
@@ -101,16 +103,6 @@ def test_canonical_order_does_not_depend_on_the_input_order():
 
 
 # ---------------------------------------------------------------------------- exactness
-def _bitwise_equal(ev, serial) -> None:
-    assert ev.energy == serial.energy
-    assert np.array_equal(ev.gradient, serial.gradient)
-    assert np.array_equal(ev.moments.mass, serial.moments.mass)
-    assert np.array_equal(ev.moments.first_moment, serial.moments.first_moment)
-    assert np.array_equal(ev.moments.energy, serial.moments.energy)
-    assert np.array_equal(ev.areas, serial.areas)
-    assert ev.energy_noise == serial.energy_noise
-
-
 @pytest.mark.parametrize("density", [None, "exp6z2"])
 def test_equals_the_serial_evaluation(points, density):
     """Issue 16 asks for 1e-12; the evaluations are equal bitwise: every cell adds its fan
@@ -120,7 +112,7 @@ def test_equals_the_serial_evaluation(points, density):
     a block's canonical one) no longer shows in any number."""
     serial = sphcvt.Sphere().evaluator(density, smooth=1e-3).evaluate(points)
     ev = _local(5, initial_halo=2.0).evaluator(density, smooth=1e-3).evaluate(points)
-    _bitwise_equal(ev, serial)
+    assert_same_evaluation(ev, serial)
     assert _edges(ev) == _edges(serial)  # the same Delaunay topology
     # kite masses edge by edge (ours are sorted by (i, j)), equal bitwise too
     key = {tuple(e): k for e, k in zip(np.sort(serial.edges, axis=1).tolist(),
@@ -147,7 +139,7 @@ def test_equals_the_serial_evaluation_near_a_minimum(density):
         y = sphcvt.Sphere().project(z + 1e-6 * step * rng.standard_normal(z.shape))
         serial, ev = serial_ev.evaluate(y), dist_ev.evaluate(y)
         assert serial.r_rms < 1e-3  # near a minimum (polar_icosahedral(4): 1.7e-2)
-        _bitwise_equal(ev, serial)
+        assert_same_evaluation(ev, serial)
     assert serial_ev.stats["repairs"] >= 1
 
 

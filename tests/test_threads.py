@@ -10,6 +10,8 @@ import sphcvt
 from sphcvt import _threads
 from sphcvt.errors import InputError
 
+from conftest import assert_same_evaluation
+
 
 @pytest.fixture
 def small_parts(monkeypatch):
@@ -57,9 +59,12 @@ def test_parts_raise_and_nest():
         return (_threads.parts_here(), _threads.run_parts(lambda j, q: j * 10 + k, 2))
 
     assert _threads.run_parts(outer, 2) == [(1, [0, 10]), (1, [1, 11])]
-    assert _threads.run_ranges(lambda lo, hi: (lo, hi), 20, min_items=5) in (
-        [(0, 20)], [(0, 10), (10, 20)], [(0, 6), (6, 13), (13, 20)],
-        [(0, 5), (5, 10), (10, 15), (15, 20)])
+    with _threads.num_threads(3):  # consecutive ranges, at most n // min_items of them
+        assert _threads.run_ranges(lambda lo, hi: (lo, hi), 20, min_items=5) == [
+            (0, 6), (6, 13), (13, 20)]
+        assert _threads.run_ranges(lambda lo, hi: (lo, hi), 14, min_items=5) == [
+            (0, 7), (7, 14)]
+        assert _threads.run_ranges(lambda lo, hi: (lo, hi), 9, min_items=5) == [(0, 9)]
 
 
 def _child(queue):
@@ -105,13 +110,8 @@ def test_evaluation_bitwise_for_any_thread_count(small_parts, smooth):
     e1, rough1, rep1 = results[0]
     assert rep1 == 1 and 0 < rough1 <= ev.stats["fans"]
     for e, rough, rep in results[1:]:
-        assert e.energy == e1.energy
-        assert np.array_equal(e.gradient, e1.gradient)
-        assert np.array_equal(e.moments.mass, e1.moments.mass)
-        assert np.array_equal(e.moments.first_moment, e1.moments.first_moment)
-        assert np.array_equal(e.moments.energy, e1.moments.energy)
+        assert_same_evaluation(e, e1)
         assert np.array_equal(e.kite_mass, e1.kite_mass)
-        assert np.array_equal(e.areas, e1.areas)
         assert (rough, rep) == (rough1, rep1)
 
 
@@ -238,7 +238,7 @@ def test_vcycle_bitwise_for_any_thread_count(small_parts, monkeypatch):
             pre = pc.LaplacianPreconditioner(ev.edges, ev.kite_mass, len(X),
                                              areas_mean=4 * np.pi / len(X), radius=1.0,
                                              solver="amg")
-            out.append(pre.apply(X, g) if hasattr(pre, "apply") else pre(g))
+            out.append(pre.apply(X, g))
     assert np.abs(out[0]).max() > 0
     for y in out[1:]:
         assert np.array_equal(y, out[0])

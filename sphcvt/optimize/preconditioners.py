@@ -41,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from .._threads import parts_here, run_parts, run_ranges
 from .._validate import positive_float, positive_int
 from ..errors import InputError
 
@@ -224,8 +225,6 @@ def _gs_column(indptr, indices, data, x, b, forward):  # pragma: no cover - comp
 def _gs(indptr, indices, data, x, b, forward) -> None:
     """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A); on threads,
     one column each (copied apart: columns of one array share cache lines)."""
-    from .._threads import parts_here, run_parts
-
     k = x.shape[1]
     parts = min(parts_here(), k) if x.shape[0] >= _PARALLEL_MIN_ROWS else 1
     if parts == 1:
@@ -257,8 +256,6 @@ def _residual_rows(indptr, indices, data, x, b, r, lo, hi):  # pragma: no cover 
 
 def _residual(indptr, indices, data, x, b) -> np.ndarray:
     """``b - A x`` (CSR A), rows shared among the kernels' threads."""
-    from .._threads import run_ranges
-
     r = np.empty(x.shape)
     run_ranges(lambda lo, hi: _residual_rows(indptr, indices, data, x, b, r, lo, hi),
                x.shape[0], min_items=_PARALLEL_MIN_ROWS)
@@ -280,8 +277,6 @@ def _matmul_rows(indptr, indices, data, x, out, lo, hi):  # pragma: no cover - c
 
 def _matmul(indptr, indices, data, x, m) -> np.ndarray:
     """``A x`` for a CSR A of ``m`` rows, rows shared among the kernels' threads."""
-    from .._threads import run_ranges
-
     out = np.empty((m, x.shape[1]))
     run_ranges(lambda lo, hi: _matmul_rows(indptr, indices, data, x, out, lo, hi), m,
                min_items=_PARALLEL_MIN_ROWS)
@@ -364,13 +359,13 @@ def _every_component_touches(edges: np.ndarray, n: int, marked: np.ndarray) -> b
 
 @njit(cache=True)
 def _laplacian_rows(edges, n):  # pragma: no cover - compiled
-    """Entries per row of the graph Laplacian (the diagonal included) for ``edges``; -1 when
-    an edge is a loop (then the general assembly is used)."""
+    """Entries per row of the graph Laplacian (the diagonal included) for ``edges``; all -1
+    at the first loop (an edge from a cell to itself: the general assembly takes those)."""
     count = np.ones(n, dtype=np.int64)
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
         if i == j:
-            count[0] = -1
+            count[:] = -1
             return count
         count[i] += 1
         count[j] += 1
@@ -382,9 +377,10 @@ def _laplacian_fill(edges, w, extra, has_extra, indptr, indices, data,
                     diag_at):  # pragma: no cover - compiled
     """Fill the CSR arrays of ``diag(W 1 [+ extra]) - W`` in canonical order (columns sorted
     in each row, the diagonal in its place), the diagonal summed along each row in that
-    order as ``W @ ones`` sums it.  Returns False (arrays unusable) for a repeated edge, a
-    weight that is not positive or a row without edges: the general assembly handles those
-    exactly as scipy's sparse arithmetic does (duplicates summed, zeros dropped)."""
+    order as ``W @ ones`` sums it; every row has an edge (the caller checks).  Returns False
+    (arrays unusable) for a repeated edge or a weight that is not positive: the general
+    assembly handles those exactly as scipy's sparse arithmetic does (duplicates summed,
+    zeros dropped)."""
     n = indptr.shape[0] - 1
     fill = np.empty(n, dtype=np.int64)
     for r in range(n):
@@ -401,8 +397,6 @@ def _laplacian_fill(edges, w, extra, has_extra, indptr, indices, data,
         fill[j] += 1
     for r in range(n):
         lo, hi = indptr[r] + 1, indptr[r + 1]
-        if hi == lo:
-            return False
         for a in range(lo + 1, hi):  # insertion sort: a handful of neighbours a row
             c, v = indices[a], data[a]
             b = a - 1
@@ -444,7 +438,7 @@ def _laplacian(edges: np.ndarray, w: np.ndarray, n: int, extra: np.ndarray | Non
     temporary memory at 10^6 cells) and the positions of its diagonal in ``A.data``; None
     where the input needs the general assembly (see :func:`_laplacian_fill`)."""
     count = _laplacian_rows(edges, n)
-    if n == 0 or count[0] < 0 or count.min() < 2 or count.max() > LEAN_MAX_DEGREE + 1:
+    if count.min() < 2 or count.max() > LEAN_MAX_DEGREE + 1:
         return None  # a loop, a row without edges, or a hub the per-row sort would crawl on
     nnz = int(count.sum())
     dtype = np.int32 if max(nnz, n) < 2**31 - 1 else np.int64  # as scipy chooses
@@ -521,8 +515,8 @@ def _assemble_laplacian(edges, kite_mass, n, boundary_mass):
                       shape=(n, n))
     W.sum_duplicates()  # sorts the indices
     diag = W @ np.ones(n)
-    if b is not None:
-        diag = diag + 2.0 * np.abs(b)
+    if extra is not None:
+        diag = diag + extra
     return (sp.diags(diag, format="csr") - W).tocsr(), None
 
 

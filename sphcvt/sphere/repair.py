@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .._threads import run_ranges
 from .._validate import positive_float, positive_int
 from ..density import Density, as_density
 from ..errors import InputError
@@ -80,8 +81,6 @@ def smooth_for(tol: float) -> float:
 # --------------------------------------------------------------------------- compiled kernels
 def _orientation_ok(u, tri) -> bool:
     """True when every triangle is counter-clockwise seen from outside (det(a, b, c) > 0)."""
-    from .._threads import run_ranges
-
     return all(run_ranges(lambda lo, hi: _orientation_ok_range(u, tri, lo, hi), len(tri)))
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._threads import owners, parts_here, run_parts
+from .._threads import owners, parts_here, run_parts, run_ranges
 from ..density import check_not_all_zero
 from .kernels import (comp_add, det3, edge_arc_moment, flat_tri_jacobian, flat_tri_moments,
                       sph_fan_nodes_into, sph_rule_node, sph_tri_area)
@@ -52,7 +52,7 @@ FLAT = 1e-12
 #: twice this, one thread)
 PARALLEL_MIN_CELLS = 10000
 
-#: a compiled density is evaluated by one thread at fewer points
+#: a compiled density is evaluated by one thread per this many points (at least one)
 PARALLEL_MIN_POINTS = 50000
 
 
@@ -84,8 +84,6 @@ def triangle_edges(tri, nbr):
     """Delaunay edges once each: ``(t, t2, p1, p2)`` with ``t < t2`` and ``p1 -> p2`` the edge
     in triangle ``t`` (so the Voronoi edge ``v[t2] -> v[t]`` is counter-clockwise around p1);
     ``(ne, 4) int64`` in triangle order (threads fill consecutive ranges)."""
-    from .._threads import run_parts, run_ranges
-
     ranges = run_ranges(lambda lo, hi: (lo, hi, _count_edges(tri, nbr, lo, hi)),
                         tri.shape[0])
     starts = np.cumsum([0] + [c for _, _, c in ranges])
@@ -432,15 +430,15 @@ class DensityValues:
         self.threadsafe = fast is not None
 
     def _values(self, x: np.ndarray) -> np.ndarray:
-        parts = parts_here() if self.threadsafe and len(x) >= PARALLEL_MIN_POINTS else 1
-        if parts == 1:
+        if not self.threadsafe:
             return np.asarray(self._eval(x))
-        bounds = np.linspace(0, len(x), parts + 1).astype(np.int64)
-        pieces = run_parts(lambda k, _: np.asarray(self._eval(x[bounds[k]:bounds[k + 1]])),
-                           parts)
-        if any(p.shape != (bounds[k + 1] - bounds[k],) for k, p in enumerate(pieces)):
+        pieces = run_ranges(lambda lo, hi: (hi - lo, np.asarray(self._eval(x[lo:hi]))), len(x),
+                            min_items=PARALLEL_MIN_POINTS)
+        if len(pieces) == 1:
+            return pieces[0][1]
+        if any(p.shape != (m,) for m, p in pieces):
             return np.asarray(self._eval(x))  # a shape the caller reports
-        return np.concatenate(pieces)
+        return np.concatenate([p for _, p in pieces])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         values = self._values(x)

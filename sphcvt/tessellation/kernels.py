@@ -38,6 +38,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .._threads import run_ranges
+
 __all__ = ["det3", "sph_tri_area", "arc_moment", "edge_arc_moment", "two_sum", "comp_add",
            "facet_normal", "sph_rule_node", "sph_fan_nodes_into", "flat_tri_jacobian",
            "flat_tri_moments", "circumcentres"]
@@ -242,8 +244,6 @@ def circumcentres(u, tri, rel_zero):
     serial evaluator and a distributed block agree bitwise).  Large sets are split among
     the kernels' threads (:func:`sphcvt.set_num_threads`; the same values).
     """
-    from .._threads import run_ranges
-
     nt = tri.shape[0]
     v = np.empty((nt, 3))
     oks = run_ranges(lambda lo, hi: _circumcentres_into(u, tri, rel_zero, v, lo, hi), nt)
