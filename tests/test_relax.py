@@ -507,3 +507,95 @@ def test_closing_points_give_way_where_they_would_touch_a_free_cell():
         relax._patch_lloyd(closed, adj, free, 3, 5, Sphere(1.0), None, {})
         relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
         np.testing.assert_array_equal(closed, opened)
+
+
+def test_the_compiled_obtuse_test_is_the_angles_test():
+    # obtuse_triangles at 90 degrees is the sign of the tangents' dot product (compiled); it
+    # is the largest-angle test of triangle_angles on random triangulations (half their
+    # triangles obtuse), on a generator radius other than 1, int32 and strided triangles, and
+    # on triangles built a hair either side of a right angle; other limits compare angles
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        z = rng.standard_normal((5000, 3)) * 7.0
+        tri = SphereVoronoi(z, normalize=True).triangles
+        u = z / np.linalg.norm(z, axis=1)[:, None]
+        ang = triangle_angles(u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]).max(axis=1)
+        got = obtuse_triangles(z, tri)
+        assert 0.2 < got.mean() < 0.8
+        np.testing.assert_array_equal(got, ang > np.pi / 2)
+        np.testing.assert_array_equal(obtuse_triangles(z, tri.astype(np.int32)), got)
+        wide = np.repeat(tri, 2, axis=1)[:, ::2]   # a non-contiguous view of the same rows
+        np.testing.assert_array_equal(obtuse_triangles(z, wide), got)
+        np.testing.assert_array_equal(obtuse_triangles(z, tri, max_angle=100.0),
+                                      ang > np.radians(100.0))
+    # corner C at angle 90 +- 1e-6 degrees: A, B on the equator, C above the midpoint of AB
+    # at the height that makes the angle at C exactly right for a flat triangle's limit
+    pts, tris = [], []
+    for k, delta in enumerate((-1e-4, 1e-4)):
+        h = 0.05
+        a = np.array([np.cos(h), np.sin(h), 0.0])
+        b = np.array([np.cos(h), -np.sin(h), 0.0])
+        # the spherical angle at C for a height g: found by bisection to 90 + delta degrees
+        lo, hi = 1e-3, 0.2
+        for _ in range(200):
+            g = 0.5 * (lo + hi)
+            c = np.array([np.cos(g), 0.0, np.sin(g)])
+            if np.degrees(triangle_angles(c[None], a[None], b[None])[0, 0]) > 90 + delta:
+                lo = g
+            else:
+                hi = g
+        pts += [a, b, c]
+        tris.append([3 * k, 3 * k + 1, 3 * k + 2])
+    got = obtuse_triangles(np.array(pts), np.array(tris))
+    np.testing.assert_array_equal(got, [False, True])
+
+
+def test_closing_points_are_no_more_than_the_patch():
+    # a patch of small cells (here ~70 of a 30,000-point Fibonacci set) is closed by at most
+    # as many points as it has (a Fibonacci set at three of its spacings would be ~15x more),
+    # still three local spacings from each, and its Lloyd steps stay the open patch's
+    from scipy.spatial import cKDTree
+
+    from sphcvt.grids import relax
+    from sphcvt.sphere.pointsets import fibonacci
+
+    z = fibonacci(30000)
+    ev = Sphere(1.0).evaluator(None).evaluate(z)
+    adj = relax._adjacency(np.asarray(ev.triangulation.triangles), len(z))
+    seeds = np.zeros(len(z), dtype=bool)
+    seeds[7000] = True
+    free = relax._grow(adj, seeds, 1)
+    patch = np.flatnonzero(relax._grow(adj, free, 3))
+    g = relax.closing_points(z[patch])
+    nn = cKDTree(z[patch]).query(z[patch], k=2)[0][:, 1]
+    assert relax.CLOSING_MIN // 2 <= len(g) <= max(relax.CLOSING_MIN, len(patch))
+    assert 4.0 / (relax.CLOSING_GAP * nn.max()) ** 2 > 10 * len(patch)   # the old count
+    d, j = cKDTree(z[patch]).query(g)
+    assert np.all(d > relax.CLOSING_GAP * nn[j])
+
+    class OpenSphere(Sphere):
+        pass
+
+    rng = np.random.default_rng(1)
+    zz = z.copy()
+    zz[7000] += 0.3 * np.sqrt(4 * np.pi / len(z)) * rng.standard_normal(3)
+    zz[7000] /= np.linalg.norm(zz[7000])
+    closed, opened = zz.copy(), zz.copy()
+    stats = {}
+    S = Sphere(1.0)
+    orig = S.evaluator
+
+    def spy(rho, **kw):
+        e = orig(rho, **kw)
+        stats["e"] = e
+        return e
+
+    S.evaluator = spy
+    try:
+        relax._patch_lloyd(closed, adj, free, 3, 5, S, None, {})
+    finally:
+        del S.evaluator
+    assert stats["e"].stats["repairs"] >= 4 and stats["e"].stats["core"] == 0   # stayed closed
+    relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
+    assert np.abs(closed - zz).max() > 1e-5
+    np.testing.assert_array_equal(closed, opened)

@@ -52,6 +52,11 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
                      max_angle: float = 90.0) -> np.ndarray:
     """Which Delaunay triangles have a spherical angle above ``max_angle``.
 
+    At 90 degrees (the default) the test is the sign of the tangents' dot product at each
+    corner, compiled (the angle exceeds 90 degrees where it is negative; it agrees with
+    :func:`~sphcvt.sphere.voronoi.triangle_angles` but within rounding of a right angle,
+    ~1e-16 rad); other limits compare those angles.
+
     Parameters
     ----------
     points : (n, 3) float
@@ -65,11 +70,17 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     -------
     (nt,) bool
     """
+    from .._threads import run_ranges
+    from ..sphere._kernels import obtuse_rows
     from ..sphere.voronoi import triangle_angles
 
-    u = points / np.linalg.norm(points, axis=1)[:, None]
+    u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None], dtype=float)
     t = np.asarray(triangles)
     out = np.empty(len(t), dtype=bool)
+    if float(max_angle) == 90.0:
+        t = np.ascontiguousarray(t, dtype=np.int64 if t.dtype.itemsize > 4 else np.int32)
+        run_ranges(lambda lo, hi: obtuse_rows(u, t, out, lo, hi), len(t))
+        return out
     for a in range(0, len(t), CHUNK):   # in pieces: a 2.6M-cell mesh's temporaries stay small
         s = t[a:a + CHUNK]
         out[a:a + CHUNK] = triangle_angles(u[s[:, 0]], u[s[:, 1]], u[s[:, 2]]).max(axis=1) \
@@ -129,6 +140,8 @@ def _grow(adj, mask: np.ndarray, rings: int) -> np.ndarray:
 #: closing points lie at least this many local spacings (nearest-neighbour distances) from
 #: every patch point, on a Fibonacci set this many largest spacings apart
 CLOSING_GAP = 3.0
+#: the fewest points of the Fibonacci set closing a patch
+CLOSING_MIN = 32
 
 
 def closing_points(u: np.ndarray) -> np.ndarray:
@@ -137,7 +150,9 @@ def closing_points(u: np.ndarray) -> np.ndarray:
     A patch of cells (spots with their rings and halo) is a set within parts of the sphere:
     its convex hull is no spherical Delaunay triangulation, so every evaluation of it took the
     general diagram path (a fresh Voronoi diagram each Lloyd step).  Points of a Fibonacci set
-    ``CLOSING_GAP`` times the patch's largest spacing apart, kept where they lie more than
+    ``CLOSING_GAP`` times the patch's largest spacing apart -- but no more points than the
+    patch has (at least :data:`CLOSING_MIN`): far from a small patch they only close the hull
+    --, kept where they lie more than
     ``CLOSING_GAP`` local spacings from every patch point, fill the rest of the sphere: the
     hull is then a Delaunay triangulation that later steps repair by flips.  On a mesh near
     a CVT they are no Delaunay neighbours of a free cell (they lie beyond three spacings of
@@ -164,7 +179,11 @@ def closing_points(u: np.ndarray) -> np.ndarray:
     big = float(spacing.max())
     if not big > 0.0:
         return np.empty((0, 3))
-    k = int(min(1 << 16, max(32, np.ceil(4.0 / (CLOSING_GAP * big) ** 2))))
+    # no more of them than the patch has points: the farther ones only close the hull, and a
+    # patch of small cells (60-15 km's last relaxation pass: 300 points of 15 km) would
+    # otherwise take 65,536 of them, 99.5 % of every step's work
+    k = int(min(1 << 16, len(u), np.ceil(4.0 / (CLOSING_GAP * big) ** 2)))
+    k = max(k, CLOSING_MIN)
     g = fibonacci(k)
     d, j = tree.query(g)
     return g[d > CLOSING_GAP * spacing[j]]

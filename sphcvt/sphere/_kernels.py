@@ -12,7 +12,7 @@ from numba import njit
 from ..tessellation.kernels import _sph_tri_area_split, det3, facet_normal
 from .delaunay import _two_product
 
-__all__ = ["orient_triangles", "voronoi_cells"]
+__all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows"]
 
 
 @njit(cache=True, inline="always")
@@ -299,3 +299,27 @@ def voronoi_cells(T, N, order, P, outward):
         np.empty(n, idx), np.empty((nt, 3), idx))
     return (ok, triangles, centres, cell_ptr, cell_vertices, cell_neighbors,
             cell_edges, edge_cells, edge_vertices, areas, min_edge2)
+
+
+@njit(cache=True, inline="always")
+def _corner_dot(u, p, q, r):  # pragma: no cover - compiled
+    """The dot product of the tangents at unit vector ``u[p]`` towards ``u[q]`` and ``u[r]``:
+    its sign is that of the cosine of the triangle's spherical angle at ``p``."""
+    pq = u[p, 0] * u[q, 0] + u[p, 1] * u[q, 1] + u[p, 2] * u[q, 2]
+    pr = u[p, 0] * u[r, 0] + u[p, 1] * u[r, 1] + u[p, 2] * u[r, 2]
+    d = 0.0
+    for k in range(3):
+        d += (u[q, k] - pq * u[p, k]) * (u[r, k] - pr * u[p, k])
+    return d
+
+
+@njit(cache=True, nogil=True)
+def obtuse_rows(u, tri, out, lo, hi):  # pragma: no cover - compiled
+    """``out[t] = True`` where triangle ``tri[t]`` of unit vectors ``u`` has a spherical angle
+    above 90 degrees (a negative tangent dot product at a corner), for ``lo <= t < hi``."""
+    for t in range(lo, hi):
+        a = tri[t, 0]
+        b = tri[t, 1]
+        c = tri[t, 2]
+        out[t] = (_corner_dot(u, a, b, c) < 0.0 or _corner_dot(u, b, c, a) < 0.0
+                  or _corner_dot(u, c, a, b) < 0.0)
