@@ -418,28 +418,37 @@ def test_a_closed_patch_gives_the_free_cells_the_same_lloyd_steps(converged):
     d, j = cKDTree(z[patch]).query(g)
     nn = cKDTree(z[patch]).query(z[patch], k=2)[0][:, 1]
     assert np.all(d > relax.CLOSING_GAP * nn[j])
+    closed, opened, made = _closed_and_open_lloyd(z, adj, free)
+    assert len(made) == 1 and made[0].stats["repairs"] >= 4 and made[0].stats["core"] == 0
+    assert np.abs(closed - z).max() > 1e-3   # the free generators moved
+    np.testing.assert_array_equal(closed, opened)
+
+
+def _closed_and_open_lloyd(z, adj, free):
+    """Five patch Lloyd steps from ``z`` on the unit sphere closed (a plain Sphere) and open
+    (a subclass, which is not closed), the closed run's evaluators (the first closed; a
+    second one when the steps went on without the closing points)."""
+    from sphcvt.grids import relax
 
     class OpenSphere(Sphere):   # the same sphere, not closed (only a plain Sphere is)
         pass
 
+    S = Sphere(1.0)
     closed, opened = z.copy(), z.copy()
-    stats = {}
+    made = []
     orig = S.evaluator
 
     def spy(rho, **kw):
-        e = orig(rho, **kw)
-        stats["e"] = e
-        return e
+        made.append(orig(rho, **kw))
+        return made[-1]
 
     S.evaluator = spy
     try:
         relax._patch_lloyd(closed, adj, free, 3, 5, S, None, {})
     finally:
         del S.evaluator
-    assert stats["e"].stats["repairs"] >= 4 and stats["e"].stats["core"] == 0
     relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
-    assert np.abs(closed - z).max() > 1e-3   # the free generators moved
-    np.testing.assert_array_equal(closed, opened)
+    return closed, opened, made
 
 
 def test_a_relaxed_mesh_above_the_tolerance_is_polished_back_within_it(converged, monkeypatch):
@@ -491,9 +500,7 @@ def test_closing_points_give_way_where_they_would_touch_a_free_cell():
     # them, so the closed patch's result is still the open patch's, bitwise
     from sphcvt.grids import relax
 
-    class OpenSphere(Sphere):
-        pass
-
+    gave_way = 0
     for seed in range(3):
         rng = np.random.default_rng(seed)
         z = rng.standard_normal((3000, 3))
@@ -503,10 +510,10 @@ def test_closing_points_give_way_where_they_would_touch_a_free_cell():
         seeds = np.zeros(len(z), dtype=bool)
         seeds[rng.choice(len(z), 12, replace=False)] = True
         free = relax._grow(adj, seeds, 3)
-        closed, opened = z.copy(), z.copy()
-        relax._patch_lloyd(closed, adj, free, 3, 5, Sphere(1.0), None, {})
-        relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
+        closed, opened, made = _closed_and_open_lloyd(z, adj, free)
         np.testing.assert_array_equal(closed, opened)
+        gave_way += len(made) > 1   # a second evaluator: the open patch's
+    assert gave_way >= 1
 
 
 def test_the_compiled_obtuse_test_is_the_angles_test():
@@ -573,29 +580,11 @@ def test_closing_points_are_no_more_than_the_patch():
     d, j = cKDTree(z[patch]).query(g)
     assert np.all(d > relax.CLOSING_GAP * nn[j])
 
-    class OpenSphere(Sphere):
-        pass
-
     rng = np.random.default_rng(1)
     zz = z.copy()
     zz[7000] += 0.3 * np.sqrt(4 * np.pi / len(z)) * rng.standard_normal(3)
     zz[7000] /= np.linalg.norm(zz[7000])
-    closed, opened = zz.copy(), zz.copy()
-    stats = {}
-    S = Sphere(1.0)
-    orig = S.evaluator
-
-    def spy(rho, **kw):
-        e = orig(rho, **kw)
-        stats["e"] = e
-        return e
-
-    S.evaluator = spy
-    try:
-        relax._patch_lloyd(closed, adj, free, 3, 5, S, None, {})
-    finally:
-        del S.evaluator
-    assert stats["e"].stats["repairs"] >= 4 and stats["e"].stats["core"] == 0   # stayed closed
-    relax._patch_lloyd(opened, adj, free, 3, 5, OpenSphere(1.0), None, {})
+    closed, opened, made = _closed_and_open_lloyd(zz, adj, free)
+    assert len(made) == 1 and made[0].stats["repairs"] >= 4   # stayed closed
     assert np.abs(closed - zz).max() > 1e-5
     np.testing.assert_array_equal(closed, opened)
