@@ -95,3 +95,37 @@ def test_incomplete_surface_cannot_be_instantiated():
     import sphcvt.surface
 
     assert sphcvt.surface.Sphere is Sphere  # the old module name still works
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatch):
+    # Sphere.tangent and Sphere.retract run compiled row loops (threaded): their values are
+    # those of the numpy formulas v - (v·u) u and R w / |w|, (R / |w|) d, bitwise, for any
+    # thread count, float32 and strided inputs; bad shapes are refused by name
+    from sphcvt import _threads
+
+    monkeypatch.setattr(_threads, "PARALLEL_MIN_ITEMS", 7)
+    rng = np.random.default_rng(threads)
+    S = Sphere(6371.0)
+    z = S.project(rng.standard_normal((1001, 3)))
+    v = rng.standard_normal((1001, 3)) * 3.0
+    u = z / S.radius
+    w = z + 0.37 * v
+    s = S.radius / np.sqrt(np.einsum("ij,ij->i", w, w))
+    with _threads.num_threads(threads):
+        t = S.tangent(z, v)
+        new, vel = S.retract(z, v, 0.37)
+        t32 = S.tangent(z[::2], v[::2].astype(np.float32))
+    np.testing.assert_array_equal(t, v - np.einsum("ij,ij->i", v, u)[:, None] * u)
+    np.testing.assert_array_equal(new, w * s[:, None])
+    np.testing.assert_array_equal(vel, v * s[:, None])
+    v32 = v[::2].astype(np.float32).astype(float)
+    np.testing.assert_array_equal(
+        t32, v32 - np.einsum("ij,ij->i", v32, u[::2])[:, None] * u[::2])
+    assert np.abs(np.einsum("ij,ij->i", t, u)).max() < 1e-12 * np.abs(v).max()
+    with pytest.raises(ValueError, match="vectors"):
+        S.tangent(z, v[:, :2])
+    with pytest.raises(ValueError, match="differ"):
+        S.tangent(z, v[:-1])
+    with pytest.raises(ValueError, match="direction"):
+        S.retract(z, v[0], 0.1)

@@ -12,7 +12,7 @@ from numba import njit
 from ..tessellation.kernels import _sph_tri_area_split, det3, facet_normal
 from .delaunay import _two_product
 
-__all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows"]
+__all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows", "tangent_rows", "retract_rows"]
 
 
 @njit(cache=True, inline="always")
@@ -323,3 +323,35 @@ def obtuse_rows(u, tri, out, lo, hi):  # pragma: no cover - compiled
         c = tri[t, 2]
         out[t] = (_corner_dot(u, a, b, c) < 0.0 or _corner_dot(u, b, c, a) < 0.0
                   or _corner_dot(u, c, a, b) < 0.0)
+
+
+@njit(cache=True, nogil=True)
+def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
+    """``out[i] = v[i] - (v[i]·u) u`` with ``u = z[i] / radius``, for ``lo <= i < hi`` (the
+    dot product summed as numpy's ``einsum("ij,ij->i")`` sums three columns, so the values
+    are numpy's)."""
+    for i in range(lo, hi):
+        u0 = z[i, 0] / radius
+        u1 = z[i, 1] / radius
+        u2 = z[i, 2] / radius
+        d = (v[i, 0] * u0 + v[i, 2] * u2) + v[i, 1] * u1
+        out[i, 0] = v[i, 0] - d * u0
+        out[i, 1] = v[i, 1] - d * u1
+        out[i, 2] = v[i, 2] - d * u2
+
+
+@njit(cache=True, nogil=True)
+def retract_rows(z, d, alpha, radius, new, vel, lo, hi):  # pragma: no cover - compiled
+    """``new[i] = R w / |w|`` with ``w = z[i] + α d[i]`` and ``vel[i] = (R / |w|) d[i]``, for
+    ``lo <= i < hi`` (``|w|^2`` summed as numpy's ``einsum`` sums three columns)."""
+    for i in range(lo, hi):
+        w0 = z[i, 0] + alpha * d[i, 0]
+        w1 = z[i, 1] + alpha * d[i, 1]
+        w2 = z[i, 2] + alpha * d[i, 2]
+        s = radius / np.sqrt((w0 * w0 + w2 * w2) + w1 * w1)
+        new[i, 0] = w0 * s
+        new[i, 1] = w1 * s
+        new[i, 2] = w2 * s
+        vel[i, 0] = d[i, 0] * s
+        vel[i, 1] = d[i, 1] * s
+        vel[i, 2] = d[i, 2] * s

@@ -10,6 +10,14 @@ from .base import Surface
 __all__ = ["Sphere"]
 
 
+def _rows3(a, name: str) -> np.ndarray:
+    """``a`` as C-contiguous float64 rows of three (a copy only where it is not)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (m, 3), got {a.shape}")
+    return a
+
+
 class Sphere(Surface):
     """The sphere of radius ``radius`` centred at the origin.
 
@@ -75,17 +83,31 @@ class Sphere(Surface):
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·u) u`` with ``u = z / R`` row-wise (a new array; ``points`` on the
         sphere)."""
-        u = points / self.radius
-        return vectors - np.einsum("ij,ij->i", vectors, u)[:, None] * u
+        from .._threads import run_ranges
+        from ..sphere._kernels import tangent_rows
+
+        z, v = _rows3(points, "points"), _rows3(vectors, "vectors")
+        if z.shape != v.shape:
+            raise ValueError(f"points {z.shape} and vectors {v.shape} differ in shape")
+        out = np.empty_like(v)
+        run_ranges(lambda lo, hi: tangent_rows(z, v, self.radius, out, lo, hi), len(z))
+        return out
 
     def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
                 ) -> tuple[np.ndarray, np.ndarray]:
         """``R (z + α d) / |z + α d|``; the velocity is returned as ``(R / |z + α d|) d``,
         whose inner product with any tangent field at the new points equals that of the
         exact velocity ``(R / |w|) P d``."""
-        w = points + alpha * direction
-        scale = self.radius / np.sqrt(np.einsum("ij,ij->i", w, w))
-        return w * scale[:, None], direction * scale[:, None]
+        from .._threads import run_ranges
+        from ..sphere._kernels import retract_rows
+
+        z, d = _rows3(points, "points"), _rows3(direction, "direction")
+        if z.shape != d.shape:
+            raise ValueError(f"points {z.shape} and direction {d.shape} differ in shape")
+        new, vel = np.empty_like(z), np.empty_like(d)
+        a = float(alpha)
+        run_ranges(lambda lo, hi: retract_rows(z, d, a, self.radius, new, vel, lo, hi), len(z))
+        return new, vel
 
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
         r = self.radius
