@@ -100,9 +100,14 @@ def test_incomplete_surface_cannot_be_instantiated():
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatch):
     # Sphere.tangent and Sphere.retract run compiled row loops (threaded): their values are
-    # those of the numpy formulas v - (v·u) u and R w / |w|, (R / |w|) d, bitwise, for any
-    # thread count, float32 and strided inputs; bad shapes are refused by name
+    # those of the formulas v - (v·u) u and R w / |w|, (R / |w|) d written elementwise in
+    # numpy (the dot products summed as (x0 y0 + x2 y2) + x1 y1, einsum's order here), bitwise,
+    # for any thread count, float32 and strided inputs, and einsum's to rounding; bad shapes
+    # are refused by name
     from sphcvt import _threads
+
+    def dot(x, y):
+        return (x[:, 0] * y[:, 0] + x[:, 2] * y[:, 2]) + x[:, 1] * y[:, 1]
 
     monkeypatch.setattr(_threads, "PARALLEL_MIN_ITEMS", 7)
     rng = np.random.default_rng(threads)
@@ -111,17 +116,18 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
     v = rng.standard_normal((1001, 3)) * 3.0
     u = z / S.radius
     w = z + 0.37 * v
-    s = S.radius / np.sqrt(np.einsum("ij,ij->i", w, w))
+    s = S.radius / np.sqrt(dot(w, w))
     with _threads.num_threads(threads):
         t = S.tangent(z, v)
         new, vel = S.retract(z, v, 0.37)
         t32 = S.tangent(z[::2], v[::2].astype(np.float32))
-    np.testing.assert_array_equal(t, v - np.einsum("ij,ij->i", v, u)[:, None] * u)
+    np.testing.assert_array_equal(t, v - dot(v, u)[:, None] * u)
     np.testing.assert_array_equal(new, w * s[:, None])
     np.testing.assert_array_equal(vel, v * s[:, None])
     v32 = v[::2].astype(np.float32).astype(float)
-    np.testing.assert_array_equal(
-        t32, v32 - np.einsum("ij,ij->i", v32, u[::2])[:, None] * u[::2])
+    np.testing.assert_array_equal(t32, v32 - dot(v32, u[::2])[:, None] * u[::2])
+    np.testing.assert_allclose(t, v - np.einsum("ij,ij->i", v, u)[:, None] * u,
+                               rtol=0, atol=1e-14 * np.abs(v).max())
     assert np.abs(np.einsum("ij,ij->i", t, u)).max() < 1e-12 * np.abs(v).max()
     with pytest.raises(ValueError, match="vectors"):
         S.tangent(z, v[:, :2])

@@ -328,8 +328,9 @@ def obtuse_rows(u, tri, out, lo, hi):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
     """``out[i] = v[i] - (v[i]·u) u`` with ``u = z[i] / radius``, for ``lo <= i < hi`` (the
-    dot product summed as numpy's ``einsum("ij,ij->i")`` sums three columns, so the values
-    are numpy's)."""
+    dot product summed ``(v0 u0 + v2 u2) + v1 u1``, the order in which numpy's
+    ``einsum("ij,ij->i")`` sums three columns on the machines measured: the values of the
+    numpy formula these loops replaced)."""
     for i in range(lo, hi):
         u0 = z[i, 0] / radius
         u1 = z[i, 1] / radius
@@ -343,7 +344,7 @@ def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def retract_rows(z, d, alpha, radius, new, vel, lo, hi):  # pragma: no cover - compiled
     """``new[i] = R w / |w|`` with ``w = z[i] + α d[i]`` and ``vel[i] = (R / |w|) d[i]``, for
-    ``lo <= i < hi`` (``|w|^2`` summed as numpy's ``einsum`` sums three columns)."""
+    ``lo <= i < hi`` (``|w|^2`` summed in the same order as in :func:`tangent_rows`)."""
     for i in range(lo, hi):
         w0 = z[i, 0] + alpha * d[i, 0]
         w1 = z[i, 1] + alpha * d[i, 1]
