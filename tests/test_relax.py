@@ -10,6 +10,7 @@ from sphcvt import Sphere
 from sphcvt.optimize import StopRule, get_method
 from sphcvt.grids.relax import (NUDGE_MAX_DEGREES, NUDGE_MAX_MOVE, NUDGE_TARGET_DEGREES, _nudge,
                                 obtuse_triangles, relax_spots)
+from sphcvt.errors import InputError
 from sphcvt.sphere.voronoi import SphereVoronoi, triangle_angles
 
 
@@ -516,7 +517,7 @@ def test_closing_points_give_way_where_they_would_touch_a_free_cell():
     assert gave_way >= 1
 
 
-def test_the_compiled_obtuse_test_is_the_angles_test():
+def test_the_compiled_obtuse_test_is_the_angles_test(monkeypatch):
     # obtuse_triangles at 90 degrees is the sign of the tangents' dot product (compiled); it
     # is the largest-angle test of triangle_angles on random triangulations (half their
     # triangles obtuse), on a generator radius other than 1, int32 and strided triangles, and
@@ -535,8 +536,8 @@ def test_the_compiled_obtuse_test_is_the_angles_test():
         np.testing.assert_array_equal(obtuse_triangles(z, wide), got)
         np.testing.assert_array_equal(obtuse_triangles(z, tri, max_angle=100.0),
                                       ang > np.radians(100.0))
-    # corner C at angle 90 +- 1e-6 degrees: A, B on the equator, C above the midpoint of AB
-    # at the height that makes the angle at C exactly right for a flat triangle's limit
+    # corner C at angle 90 -+ 1e-4 degrees: A, B on the equator, C on the meridian between
+    # them at the height g (found by bisection) that gives its angle
     pts, tris = [], []
     for k, delta in enumerate((-1e-4, 1e-4)):
         h = 0.05
@@ -555,6 +556,23 @@ def test_the_compiled_obtuse_test_is_the_angles_test():
         tris.append([3 * k, 3 * k + 1, 3 * k + 2])
     got = obtuse_triangles(np.array(pts), np.array(tris))
     np.testing.assert_array_equal(got, [False, True])
+    # the 90-degree test does not go through the angles at all (the compiled branch ran)
+    import sphcvt.sphere.voronoi as voronoi
+
+    def refuse(*args):
+        raise AssertionError("triangle_angles called")
+
+    monkeypatch.setattr(voronoi, "triangle_angles", refuse)
+    np.testing.assert_array_equal(obtuse_triangles(np.array(pts), np.array(tris)),
+                                  [False, True])
+    assert obtuse_triangles(np.array(pts), np.empty((0, 3), dtype=int)).shape == (0,)
+    assert obtuse_triangles(np.array(pts), []).shape == (0,)
+    for bad, what in ((np.array([[0, 1, 6]]), "in \\[0, 6\\)"),
+                      (np.array([[0, -1, 2]]), "in \\[0, 6\\)"),
+                      (np.array([[0.0, 1.0, 2.0]]), "integer"),
+                      (np.array([0, 1, 2]), "integer")):
+        with pytest.raises(InputError, match=what):
+            obtuse_triangles(np.array(pts), bad)
 
 
 def test_closing_points_are_no_more_than_the_patch():
@@ -588,3 +606,16 @@ def test_closing_points_are_no_more_than_the_patch():
     assert len(made) == 1 and made[0].stats["repairs"] >= 4   # stayed closed
     assert np.abs(closed - zz).max() > 1e-5
     np.testing.assert_array_equal(closed, opened)
+
+
+def test_a_small_patch_gets_at_least_the_fewest_closing_points():
+    # a patch of 7 points (fewer than CLOSING_MIN) is closed from a Fibonacci set of
+    # CLOSING_MIN points, those three local spacings from it kept
+    from sphcvt.grids import relax
+    from sphcvt.sphere.pointsets import fibonacci
+
+    z = fibonacci(30000)
+    near = np.argsort(z @ z[123])[-7:]
+    g = relax.closing_points(z[near])
+    assert relax.CLOSING_MIN - 2 <= len(g) <= relax.CLOSING_MIN
+    np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1.0, rtol=1e-14)

@@ -120,7 +120,7 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
     with _threads.num_threads(threads):
         t = S.tangent(z, v)
         new, vel = S.retract(z, v, 0.37)
-        t32 = S.tangent(z[::2], v[::2].astype(np.float32))
+        t32 = S.tangent(z[::2], v.astype(np.float32)[::2])   # strided float32
     np.testing.assert_array_equal(t, v - dot(v, u)[:, None] * u)
     np.testing.assert_array_equal(new, w * s[:, None])
     np.testing.assert_array_equal(vel, v * s[:, None])
@@ -129,9 +129,11 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
     np.testing.assert_allclose(t, v - np.einsum("ij,ij->i", v, u)[:, None] * u,
                                rtol=0, atol=1e-14 * np.abs(v).max())
     assert np.abs(np.einsum("ij,ij->i", t, u)).max() < 1e-12 * np.abs(v).max()
-    with pytest.raises(ValueError, match="vectors"):
+    from sphcvt.errors import InputError
+
+    with pytest.raises(InputError, match="vectors"):
         S.tangent(z, v[:, :2])
-    with pytest.raises(ValueError, match="differ"):
+    with pytest.raises(InputError, match="differ"):
         S.tangent(z, v[:-1])
-    with pytest.raises(ValueError, match="direction"):
+    with pytest.raises(InputError, match="direction"):
         S.retract(z, v[0], 0.1)

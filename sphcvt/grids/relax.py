@@ -53,9 +53,11 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     """Which Delaunay triangles have a spherical angle above ``max_angle``.
 
     At 90 degrees (the default) the test is the sign of the tangents' dot product at each
-    corner, compiled (the angle exceeds 90 degrees where it is negative; it agrees with
-    :func:`~sphcvt.sphere.voronoi.triangle_angles` but within rounding of a right angle,
-    ~1e-16 rad); other limits compare those angles.
+    corner, compiled (the angle exceeds 90 degrees where it is negative).  It agrees with the
+    angles of :func:`~sphcvt.sphere.voronoi.triangle_angles` but within rounding of a right
+    angle: the tangents lose digits to cancellation, so the band is ~eps / edge length rad
+    (measured: 2e-15 rad at edge 0.1, 7e-14 at 2.4e-3 -- 15 km on the Earth -- and 1e-12 at
+    1.6e-4); other limits compare those angles.
 
     Parameters
     ----------
@@ -76,6 +78,13 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
 
     u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None], dtype=float)
     t = np.asarray(triangles)
+    if t.size == 0 and (t.ndim == 1 or len(t) == 0):   # no triangles, e.g. []
+        t = np.empty((0, 3), dtype=np.int64)
+    if t.ndim != 2 or t.shape[1] != 3 or t.dtype.kind not in "iu":
+        raise InputError(f"triangles must be an (nt, 3) integer array, got shape {t.shape} "
+                         f"of {t.dtype}")
+    if len(t) and not (int(t.min()) >= 0 and int(t.max()) < len(u)):
+        raise InputError(f"triangles index {len(u)} points: entries must be in [0, {len(u)})")
     out = np.empty(len(t), dtype=bool)
     if float(max_angle) == 90.0:
         t = np.ascontiguousarray(t, dtype=np.int64 if t.dtype.itemsize > 4 else np.int32)
@@ -138,7 +147,8 @@ def _grow(adj, mask: np.ndarray, rings: int) -> np.ndarray:
 
 
 #: closing points lie at least this many local spacings (nearest-neighbour distances) from
-#: every patch point, on a Fibonacci set this many largest spacings apart
+#: every patch point, on a Fibonacci set this many largest spacings apart or coarser (at most
+#: as many points as the patch, at least :data:`CLOSING_MIN`)
 CLOSING_GAP = 3.0
 #: the fewest points of the Fibonacci set closing a patch
 CLOSING_MIN = 32
@@ -150,10 +160,11 @@ def closing_points(u: np.ndarray) -> np.ndarray:
     A patch of cells (spots with their rings and halo) is a set within parts of the sphere:
     its convex hull is no spherical Delaunay triangulation, so every evaluation of it took the
     general diagram path (a fresh Voronoi diagram each Lloyd step).  Points of a Fibonacci set
-    ``CLOSING_GAP`` times the patch's largest spacing apart -- but no more points than the
-    patch has (at least :data:`CLOSING_MIN`): far from a small patch they only close the hull
-    --, kept where they lie more than
-    ``CLOSING_GAP`` local spacings from every patch point, fill the rest of the sphere: the
+    ``CLOSING_GAP`` times the patch's largest spacing apart, kept where they lie more than
+    ``CLOSING_GAP`` local spacings from every patch point, fill the rest of the sphere; the
+    set has no more points than the patch (at least :data:`CLOSING_MIN`), as far from a
+    small patch they only close the hull (the 60-15 km relaxation's last pass: 300 patch
+    points of 15 km would have taken 65,525, 99.5 % of each step's work).  The
     hull is then a Delaunay triangulation that later steps repair by flips.  On a mesh near
     a CVT they are no Delaunay neighbours of a free cell (they lie beyond three spacings of
     every patch point), so the free cells' Voronoi cells -- and their centroids, bitwise: a
@@ -179,9 +190,6 @@ def closing_points(u: np.ndarray) -> np.ndarray:
     big = float(spacing.max())
     if not big > 0.0:
         return np.empty((0, 3))
-    # no more of them than the patch has points: the farther ones only close the hull, and a
-    # patch of small cells (60-15 km's last relaxation pass: 300 points of 15 km) would
-    # otherwise take 65,536 of them, 99.5 % of every step's work
     k = int(min(1 << 16, len(u), np.ceil(4.0 / (CLOSING_GAP * big) ** 2)))
     k = max(k, CLOSING_MIN)
     g = fibonacci(k)

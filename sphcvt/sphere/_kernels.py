@@ -302,15 +302,28 @@ def voronoi_cells(T, N, order, P, outward):
 
 
 @njit(cache=True, inline="always")
+def _dot3(x0, x1, x2, y0, y1, y2):  # pragma: no cover - compiled
+    """``x · y`` of three components, summed ``(x0 y0 + x2 y2) + x1 y1`` -- the order in
+    which numpy's ``einsum("ij,ij->i")`` sums C-contiguous rows of three on the machines
+    measured (numpy 2.x, x86-64), so the loops below give the values of the numpy formulas
+    they replaced; the order here is the specification."""
+    return (x0 * y0 + x2 * y2) + x1 * y1
+
+
+@njit(cache=True, inline="always")
+def _tangent3(u0, u1, u2, v0, v1, v2):  # pragma: no cover - compiled
+    """``v - (v·u) u``: the tangent part of ``v`` at the unit vector ``u``."""
+    d = _dot3(v0, v1, v2, u0, u1, u2)
+    return v0 - d * u0, v1 - d * u1, v2 - d * u2
+
+
+@njit(cache=True, inline="always")
 def _corner_dot(u, p, q, r):  # pragma: no cover - compiled
     """The dot product of the tangents at unit vector ``u[p]`` towards ``u[q]`` and ``u[r]``:
     its sign is that of the cosine of the triangle's spherical angle at ``p``."""
-    pq = u[p, 0] * u[q, 0] + u[p, 1] * u[q, 1] + u[p, 2] * u[q, 2]
-    pr = u[p, 0] * u[r, 0] + u[p, 1] * u[r, 1] + u[p, 2] * u[r, 2]
-    d = 0.0
-    for k in range(3):
-        d += (u[q, k] - pq * u[p, k]) * (u[r, k] - pr * u[p, k])
-    return d
+    a0, a1, a2 = _tangent3(u[p, 0], u[p, 1], u[p, 2], u[q, 0], u[q, 1], u[q, 2])
+    b0, b1, b2 = _tangent3(u[p, 0], u[p, 1], u[p, 2], u[r, 0], u[r, 1], u[r, 2])
+    return _dot3(a0, a1, a2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
@@ -327,29 +340,21 @@ def obtuse_rows(u, tri, out, lo, hi):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
-    """``out[i] = v[i] - (v[i]·u) u`` with ``u = z[i] / radius``, for ``lo <= i < hi`` (the
-    dot product summed ``(v0 u0 + v2 u2) + v1 u1``, the order in which numpy's
-    ``einsum("ij,ij->i")`` sums three columns on the machines measured: the values of the
-    numpy formula these loops replaced)."""
+    """``out[i] = v[i] - (v[i]·u) u`` with ``u = z[i] / radius``, for ``lo <= i < hi``."""
     for i in range(lo, hi):
-        u0 = z[i, 0] / radius
-        u1 = z[i, 1] / radius
-        u2 = z[i, 2] / radius
-        d = (v[i, 0] * u0 + v[i, 2] * u2) + v[i, 1] * u1
-        out[i, 0] = v[i, 0] - d * u0
-        out[i, 1] = v[i, 1] - d * u1
-        out[i, 2] = v[i, 2] - d * u2
+        out[i, 0], out[i, 1], out[i, 2] = _tangent3(
+            z[i, 0] / radius, z[i, 1] / radius, z[i, 2] / radius, v[i, 0], v[i, 1], v[i, 2])
 
 
 @njit(cache=True, nogil=True)
 def retract_rows(z, d, alpha, radius, new, vel, lo, hi):  # pragma: no cover - compiled
     """``new[i] = R w / |w|`` with ``w = z[i] + α d[i]`` and ``vel[i] = (R / |w|) d[i]``, for
-    ``lo <= i < hi`` (``|w|^2`` summed in the same order as in :func:`tangent_rows`)."""
+    ``lo <= i < hi``."""
     for i in range(lo, hi):
         w0 = z[i, 0] + alpha * d[i, 0]
         w1 = z[i, 1] + alpha * d[i, 1]
         w2 = z[i, 2] + alpha * d[i, 2]
-        s = radius / np.sqrt((w0 * w0 + w2 * w2) + w1 * w1)
+        s = radius / np.sqrt(_dot3(w0, w1, w2, w0, w1, w2))
         new[i, 0] = w0 * s
         new[i, 1] = w1 * s
         new[i, 2] = w2 * s

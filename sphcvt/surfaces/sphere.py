@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import positive_float
+from ..errors import InputError
 from .base import Surface
 
 __all__ = ["Sphere"]
@@ -14,7 +15,7 @@ def _rows3(a, name: str) -> np.ndarray:
     """``a`` as C-contiguous float64 rows of three (a copy only where it is not)."""
     a = np.ascontiguousarray(a, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (m, 3), got {a.shape}")
+        raise InputError(f"{name} must have shape (m, 3), got {a.shape}")
     return a
 
 
@@ -81,14 +82,26 @@ class Sphere(Surface):
         return out
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-        """``v - (v·u) u`` with ``u = z / R`` row-wise (a new array; ``points`` on the
-        sphere)."""
+        """``v - (v·u) u`` with ``u = z / R`` row-wise.
+
+        Parameters
+        ----------
+        points : (m, 3) float
+            Points on the sphere.
+        vectors : (m, 3) float
+            Vectors at them (the same shape; no broadcasting).
+
+        Returns
+        -------
+        (m, 3) float64
+            A new array (compiled rows, :func:`sphcvt.sphere._kernels.tangent_rows`).
+        """
         from .._threads import run_ranges
         from ..sphere._kernels import tangent_rows
 
         z, v = _rows3(points, "points"), _rows3(vectors, "vectors")
         if z.shape != v.shape:
-            raise ValueError(f"points {z.shape} and vectors {v.shape} differ in shape")
+            raise InputError(f"points {z.shape} and vectors {v.shape} differ in shape")
         out = np.empty_like(v)
         run_ranges(lambda lo, hi: tangent_rows(z, v, self.radius, out, lo, hi), len(z))
         return out
@@ -97,13 +110,25 @@ class Sphere(Surface):
                 ) -> tuple[np.ndarray, np.ndarray]:
         """``R (z + α d) / |z + α d|``; the velocity is returned as ``(R / |z + α d|) d``,
         whose inner product with any tangent field at the new points equals that of the
-        exact velocity ``(R / |w|) P d``."""
+        exact velocity ``(R / |w|) P d``.
+
+        Parameters
+        ----------
+        points, direction : (m, 3) float
+            Points on the sphere and a direction at each (the same shape).
+        alpha : float
+            The step (one scalar).
+
+        Returns
+        -------
+        new, velocity : (m, 3) float64
+        """
         from .._threads import run_ranges
         from ..sphere._kernels import retract_rows
 
         z, d = _rows3(points, "points"), _rows3(direction, "direction")
         if z.shape != d.shape:
-            raise ValueError(f"points {z.shape} and direction {d.shape} differ in shape")
+            raise InputError(f"points {z.shape} and direction {d.shape} differ in shape")
         new, vel = np.empty_like(z), np.empty_like(d)
         a = float(alpha)
         run_ranges(lambda lo, hi: retract_rows(z, d, a, self.radius, new, vel, lo, hi), len(z))
