@@ -229,19 +229,31 @@ def test_vcycle_bitwise_for_any_thread_count(small_parts, monkeypatch):
     from sphcvt.surfaces import Sphere
 
     monkeypatch.setattr(pc, "_PARALLEL_MIN_ROWS", 5)
+    column_sweeps = []
+    real = pc._gs_column
+
+    def counted(*args):
+        column_sweeps.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(pc, "_gs_column", counted)
     X = fibonacci(3000)
     ev = Sphere().evaluator(None).evaluate(X)
     g = np.random.default_rng(3).standard_normal(X.shape)
-    out = []
+    out, sweeps = [], []
     for threads in (1, 2, 3):
         with _threads.num_threads(threads):
             pre = pc.LaplacianPreconditioner(ev.edges, ev.kite_mass, len(X),
                                              areas_mean=4 * np.pi / len(X), radius=1.0,
                                              solver="amg")
+            column_sweeps.clear()
             out.append(pre.apply(X, g))
+            sweeps.append(len(column_sweeps))
     assert np.abs(out[0]).max() > 0
     for y in out[1:]:
         assert np.array_equal(y, out[0])
+    # a thread per column sweeps the columns apart; fewer threads sweep all three in one
+    assert sweeps[0] == sweeps[1] == 0 and sweeps[2] > 0 and sweeps[2] % 3 == 0
 
 
 def test_constant_density_evaluation_bitwise(small_parts):

@@ -204,9 +204,9 @@ def _gs_all(indptr, indices, data, x, b, forward):  # pragma: no cover - compile
 @njit(cache=True, nogil=True)
 def _gs_column(indptr, indices, data, x, b, forward):  # pragma: no cover - compiled
     """:func:`_gs_all` of one column (contiguous ``x (n,)``, ``b (n,)``): the same
-    arithmetic, so the same values.  For the threads only: one thread sweeping the three
-    columns one by one reads the matrix three times (0.021 against 0.011 s a sweep at 472k
-    rows), so :func:`_gs_all` stays the one-thread sweep."""
+    arithmetic, so the same values.  For a thread per column only: one thread sweeping the
+    three columns one by one reads the matrix three times (0.021 against 0.011 s a sweep at
+    472k rows), so :func:`_gs_all` stays the sweep of a thread with several columns."""
     n = x.shape[0]
     for step in range(n):
         i = step if forward else n - 1 - step
@@ -223,21 +223,25 @@ def _gs_column(indptr, indices, data, x, b, forward):  # pragma: no cover - comp
 
 
 def _gs(indptr, indices, data, x, b, forward) -> None:
-    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A); on threads,
-    one column each (copied apart: columns of one array share cache lines)."""
+    """One Gauss-Seidel sweep on every column of x (n, k) for A x = b (CSR A); with a thread
+    for every column, one column each (copied apart: columns of one array share cache lines).
+
+    Fewer threads than columns sweep all columns in one thread: a thread with two columns
+    reads the matrix twice, which costs more than one three-column sweep (the 60-15 km
+    preconditioner, 471,618 rows, 2 threads: 94-98 ms a V-cycle against 106-109 ms with the
+    columns split 2 + 1, the same values)."""
     k = x.shape[1]
-    parts = min(parts_here(), k) if x.shape[0] >= _PARALLEL_MIN_ROWS else 1
-    if parts == 1:
+    parts = parts_here() if x.shape[0] >= _PARALLEL_MIN_ROWS else 1
+    if parts < k or k == 1:
         _gs_all(indptr, indices, data, x, b, forward)
         return
     xt = np.ascontiguousarray(x.T)
     bt = np.ascontiguousarray(b.T)
 
     def sweep(part: int, parts: int) -> None:
-        for c in range(part, k, parts):
-            _gs_column(indptr, indices, data, xt[c], bt[c], forward)
+        _gs_column(indptr, indices, data, xt[part], bt[part], forward)
 
-    run_parts(sweep, parts)
+    run_parts(sweep, k)
     x[:] = xt.T
 
 
