@@ -619,3 +619,30 @@ def test_a_small_patch_gets_at_least_the_fewest_closing_points():
     g = relax.closing_points(z[near])
     assert relax.CLOSING_MIN - 2 <= len(g) <= relax.CLOSING_MIN
     np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1.0, rtol=1e-14)
+
+
+def test_the_obtuse_sign_test_and_the_angles_disagree_only_at_a_rounded_right_angle():
+    # the compiled test takes the sign of the dot product triangle_angles takes the arctangent
+    # of (the same arithmetic, the same order): on triangles within 1e-11 rad of a right angle
+    # at small edges (where the tangents lose digits) the two differ only where the angle
+    # rounds to pi/2 itself
+    rng = np.random.default_rng(0)
+    m, h = 20000, 1.6e-4
+    C = rng.standard_normal((m, 3))
+    C /= np.linalg.norm(C, axis=1)[:, None]
+    t1 = rng.standard_normal((m, 3))
+    t1 -= np.sum(t1 * C, axis=1)[:, None] * C
+    t1 /= np.linalg.norm(t1, axis=1)[:, None]
+    t2 = np.cross(C, t1)
+    e = rng.uniform(-1e-11, 1e-11, m)[:, None]
+    A, B = C + h * t1, C + h * (np.cos(e) * t2 + np.sin(e) * t1)
+    P = np.concatenate([C, A, B])
+    P /= np.linalg.norm(P, axis=1)[:, None]
+    tri = np.arange(3 * m).reshape(3, m).T
+    u = P / np.linalg.norm(P, axis=1)[:, None]   # the unit vectors obtuse_triangles takes
+    ang = triangle_angles(u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]])
+    sign = obtuse_triangles(P, tri)
+    by_angle = ang.max(axis=1) > np.pi / 2
+    assert 0.3 < sign.mean() < 0.7                     # both sides of the right angle
+    differ = sign != by_angle
+    assert np.all(ang[differ].max(axis=1) == np.pi / 2)

@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from ..errors import InputError
+from .._threads import run_ranges
 from .._validate import positive_int
 
 __all__ = ["relax_spots", "settle_residuals", "settle_share", "has_spots", "obtuse_triangles",
@@ -53,11 +54,12 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     """Which Delaunay triangles have a spherical angle above ``max_angle``.
 
     At 90 degrees (the default) the test is the sign of the tangents' dot product at each
-    corner, compiled (the angle exceeds 90 degrees where it is negative).  It agrees with the
-    angles of :func:`~sphcvt.sphere.voronoi.triangle_angles` but within rounding of a right
-    angle: the tangents lose digits to cancellation, so the band is ~eps / edge length rad
-    (measured: 2e-15 rad at edge 0.1, 7e-14 at 2.4e-3 -- 15 km on the Earth -- and 1e-12 at
-    1.6e-4); other limits compare those angles.
+    corner, compiled (the angle exceeds 90 degrees where it is negative).  That dot product
+    is the one :func:`~sphcvt.sphere.voronoi.triangle_angles` takes the arctangent of, with
+    the same arithmetic in the same order, so the two tests differ only for an angle whose
+    arctangent rounds to exactly pi/2 (200,000 triangles within 1e-11 rad of a right angle
+    per edge length 0.1, 2.4e-3 and 1.6e-4: 0, 1 and 0 such); other limits compare the
+    angles.
 
     Parameters
     ----------
@@ -72,7 +74,6 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     -------
     (nt,) bool
     """
-    from .._threads import run_ranges
     from ..sphere._kernels import obtuse_rows
     from ..sphere.voronoi import triangle_angles
 
@@ -649,6 +650,7 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     cell's size, are left.  Returns (points, generators moved, largest move over
     sqrt(cell area))."""
     from ..sphere.voronoi import triangle_angles
+    from ..surfaces import Sphere
 
     R = float(np.linalg.norm(points[0]))
     u = points / np.linalg.norm(points, axis=1)[:, None]
@@ -664,8 +666,7 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     C, A, B = u[c], u[a], u[b]
     m = A + B
     m /= np.linalg.norm(m, axis=1)[:, None]
-    d = C - m
-    d -= np.einsum("ij,ij->i", d, C)[:, None] * C        # tangent at C, away from AB
+    d = Sphere(1.0).tangent(C, C - m)                      # tangent at C, away from AB
     d /= np.linalg.norm(d, axis=1)[:, None]
     lo = np.zeros(len(rows))
     hi = np.linalg.norm(A - B, axis=1) * 0.25

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._threads import run_ranges
 from .._validate import positive_float
 from ..errors import InputError
 from .base import Surface
@@ -96,7 +97,6 @@ class Sphere(Surface):
         (m, 3) float64
             A new array (compiled rows, :func:`sphcvt.sphere._kernels.tangent_rows`).
         """
-        from .._threads import run_ranges
         from ..sphere._kernels import tangent_rows
 
         z, v = _rows3(points, "points"), _rows3(vectors, "vectors")
@@ -123,7 +123,6 @@ class Sphere(Surface):
         -------
         new, velocity : (m, 3) float64
         """
-        from .._threads import run_ranges
         from ..sphere._kernels import retract_rows
 
         z, d = _rows3(points, "points"), _rows3(direction, "direction")
