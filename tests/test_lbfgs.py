@@ -74,6 +74,65 @@ def test_lawson_flip_reports_inconsistent_input():
     assert lawson_flip(z, tri.triangles, tri.neighbors, 100, FLIP_TOL) == -1
 
 
+def _plain_lawson(u, tri, nbr, max_flips, rel_tol):
+    """Lawson's algorithm as first written (every listed edge on one stack, popped and tested
+    in turn): the reference the marked first pass must reproduce flip for flip."""
+    from sphcvt.sphere.repair import _flip_excess, _slot
+
+    stack = [3 * t + k for t in range(len(tri)) for k in range(3) if t < nbr[t, k]]
+    flips = 0
+    while stack:
+        e = stack.pop()
+        t, k = divmod(e, 3)
+        t2 = nbr[t, k]
+        k2 = _slot(nbr, t2, t)
+        a, b, c, d = tri[t, k], tri[t, (k + 1) % 3], tri[t, (k + 2) % 3], tri[t2, k2]
+        if not _flip_excess(u, a, b, c, d, rel_tol):
+            continue
+        if flips >= max_flips:
+            return -1
+        n_ab, n_ca = nbr[t, (k + 2) % 3], nbr[t, (k + 1) % 3]
+        n_dc, n_bd = nbr[t2, (k2 + 2) % 3], nbr[t2, (k2 + 1) % 3]
+        tri[t], nbr[t] = (a, b, d), (n_bd, t2, n_ab)
+        tri[t2], nbr[t2] = (a, d, c), (n_dc, n_ca, t)
+        nbr[n_bd, _slot(nbr, n_bd, t2)] = t
+        nbr[n_ca, _slot(nbr, n_ca, t)] = t2
+        stack += [3 * t, 3 * t + 2, 3 * t2, 3 * t2 + 1]
+        flips += 1
+    return flips
+
+
+@pytest.mark.parametrize("amplitude", [0.0, 0.05, 0.2])
+def test_lawson_flip_is_the_plain_algorithm_for_any_thread_count(amplitude, monkeypatch):
+    # a smooth deformation of a Delaunay triangulation's points (hundreds of flips at 0.2,
+    # none at 0): the same flips, triangles and neighbours as the one-stack algorithm, for 1-3
+    # threads, and the result is the new points' Delaunay triangulation (every edge kept)
+    from sphcvt import _threads
+    from sphcvt.sphere.repair import _flip_marks
+
+    monkeypatch.setattr(_threads, "PARALLEL_MIN_ITEMS", 100)
+    z = uniform_random(3000, 5)
+    base = Evaluator(None)(z).triangulation
+    w = z + amplitude * np.stack([np.sin(3 * z[:, 1]), np.cos(2 * z[:, 2]),
+                                  np.sin(2.5 * z[:, 0])], axis=1)
+    w = np.ascontiguousarray(w / np.linalg.norm(w, axis=1)[:, None])
+    ref = base.copy()
+    want = _plain_lawson(w, ref.triangles, ref.neighbors, 10**6, FLIP_TOL)
+    assert (want > 300) if amplitude == 0.2 else (want == 0 if amplitude == 0 else want > 0)
+    for threads in (1, 2, 3):
+        got = base.copy()
+        with _threads.num_threads(threads):
+            assert lawson_flip(w, got.triangles, got.neighbors, 10**6, FLIP_TOL) == want
+        np.testing.assert_array_equal(got.triangles, ref.triangles)
+        np.testing.assert_array_equal(got.neighbors, ref.neighbors)
+    mark = np.empty(3 * len(got.triangles), np.uint8)
+    assert not _flip_marks(w, got.triangles, got.neighbors, FLIP_TOL, mark, 0,
+                           len(got.triangles))
+    if want:  # too few flips allowed: refused, as before
+        assert lawson_flip(w, base.copy().triangles, base.copy().neighbors, want - 1,
+                           FLIP_TOL) == -1
+
+
 @pytest.mark.parametrize("density,degree,rtol", [(None, None, 1e-6), ("exp3pole", 10, 1e-5)])
 def test_gradient_matches_finite_differences(density, degree, rtol):
     rng = np.random.default_rng(11)

@@ -213,7 +213,7 @@ def test_unparsable_mesh_files_are_an_input_error(tmp_path, suffix):
 
     path = tmp_path / f"junk{suffix}"
     path.write_text("garbage\n")
-    with pytest.raises(InputError, match="could not be read|no triangles|points"):
+    with pytest.raises(InputError, match="could not be read|no triangles|no vertices|points"):
         TriangleMesh.read(path)
     proc = subprocess.run([sys.executable, "-m", "sphcvt", "ccvt", "-n", "20", "--surface",
                            f"mesh:{path}"], capture_output=True, text=True)
@@ -511,3 +511,150 @@ def test_a_duplicated_triangle_is_named_as_such():
     t2 = np.vstack([t, t[5][[1, 2, 0]]])       # the same triangle again, rotated
     with pytest.raises(InputError, match=r"triangles \[5, 80\] are the same triangle"):
         TriangleMesh(v, t2)
+
+
+# --------------------------------------------------------------------------- files other tools write
+def _write_binary_stl(path, V, F, jitter_ulps=0):
+    """A binary STL (float32 corners, nothing shared); the k-th facet using a vertex writes its
+    largest coordinate ``k * jitter_ulps`` float32 steps off (exporters that compute each
+    facet's corners on their own)."""
+    import struct
+
+    seen = np.zeros(len(V), int)
+    with open(path, "wb") as f:
+        f.write(b"made by another tool".ljust(80, b" "))
+        f.write(struct.pack("<I", len(F)))
+        for t in F:
+            P = V[t].astype(np.float32)
+            for c, i in enumerate(t):
+                a = int(np.argmax(np.abs(P[c])))
+                for _ in range(seen[i] * jitter_ulps):
+                    P[c, a] = np.nextafter(P[c, a], np.float32(np.inf))
+                seen[i] += 1
+            f.write(struct.pack("<12f", 0, 0, 0, *P.ravel().astype(float)) + b"\0\0")
+
+
+@pytest.mark.parametrize("jitter", [0, 1])
+def test_stl_corners_differing_in_float32_last_bits_are_welded(tmp_path, jitter):
+    # an STL shares no vertex: the copies of one corner must be welded back even when they
+    # differ by float32 steps (here up to 6), or a closed icosphere reads as 1,280 loose
+    # triangles (the audit of stop 32); 4 float32 steps of the largest coordinate, chained
+    v, t = ico(3)
+    path = tmp_path / "soup.stl"
+    _write_binary_stl(path, v * 1000.0 + 5000.0, t, jitter)   # millimetres, off the origin
+    m = TriangleMesh.read(path)
+    assert len(m.vertices) == len(v) and len(m.triangles) == len(t)
+    assert m.boundary is None and m.euler_characteristic == 2 and m.info["components"] == 1
+    assert m.area == pytest.approx(TriangleMesh(v * 1000.0, t).area, rel=1e-6)
+
+
+def test_a_stray_far_vertex_does_not_widen_the_weld(tmp_path):
+    # the weld's scale is the box of the vertices the faces use: a leftover point at 1e6 once
+    # welded a 2e-5 edge of a unit square and dropped two of its six triangles
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0], [0.5, 0.50002, 0]])
+    F = np.array([[0, 1, 4], [1, 2, 5], [1, 5, 4], [2, 3, 5], [3, 0, 4], [3, 4, 5]])
+    p = tmp_path / "stray.obj"
+    p.write_text("".join("v %r %r %r\n" % tuple(map(float, x)) for x in V) + "v 1e6 0 0\n"
+                 + "".join("f %d %d %d\n" % tuple(x + 1) for x in F))
+    m = TriangleMesh.read(p)
+    assert len(m.triangles) == 6 and m.area == pytest.approx(1.0, rel=1e-14)
+
+
+def test_concave_polygons_are_ear_clipped_and_convex_ones_fanned(tmp_path):
+    # an L-shaped prism whose caps are one hexagon each, listed from a corner that does not see
+    # the whole L: a fan covered the notch (area 15, the notch on the mesh); ear clipping
+    # gives the true area 2 * 3 + 8 * 1 = 14
+    from sphcvt.surfaces._mesh_io import triangulate_polygons
+
+    L2 = [(1, 2), (0, 2), (0, 0), (2, 0), (2, 1), (1, 1)]
+    k = len(L2)
+    V = [(x, y, 0.0) for x, y in L2] + [(x, y, 1.0) for x, y in L2]
+    faces = [list(range(k))[::-1], list(range(k, 2 * k))]
+    faces += [[i, (i + 1) % k, k + (i + 1) % k, k + i] for i in range(k)]
+    p = tmp_path / "L.obj"
+    p.write_text("".join("v %g %g %g\n" % x for x in V)
+                 + "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in faces))
+    m = TriangleMesh.read(p)
+    assert m.area == pytest.approx(14.0, rel=1e-14) and m.boundary is None
+    assert m.distance(np.array([[1.5, 1.5, 1.0]]))[0] == pytest.approx(0.5)
+    # a convex hexagon and a quadrilateral keep the fan from their first corner
+    hexagon = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.arange(6) * np.pi / 3])
+    T = triangulate_polygons([np.array([[0, 1, 2, 3, 4, 5]])], hexagon)
+    np.testing.assert_array_equal(T, [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]])
+    # a concave face that crosses itself has no ear: refused, naming the face
+    Q = np.array([(0, 0, 0), (3, 0, 0), (3, 1, 0), (1, 1, 0), (1, -1, 0), (0, -1, 0)], float)
+    with pytest.raises(InputError, match="crosses itself"):
+        triangulate_polygons([np.arange(6)[None]], Q)
+
+
+def test_obj_vertex_colours_and_weights_are_read(tmp_path):
+    # "v x y z r g b" (MeshLab, Open3D, scanners) and "v x y z w": meshio gives 6 or 4
+    # columns; the OBJ reader takes x, y, z
+    V = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    F = [(1, 3, 2), (1, 2, 4), (1, 4, 3), (2, 3, 4)]
+    area = TriangleMesh(np.array(V, float), np.array(F) - 1).area
+    for tag, extra in (("rgb", " 0.8 0.2 0.1"), ("w", " 1.0")):
+        p = tmp_path / f"tet_{tag}.obj"
+        p.write_text("".join("v %g %g %g%s\n" % (*x, extra) for x in V)
+                     + "".join("f %d %d %d\n" % f for f in F))
+        m = TriangleMesh.read(p)
+        assert len(m.vertices) == 4 and m.area == pytest.approx(area, rel=1e-14)
+
+
+def test_ply_layouts_meshio_refuses_go_to_vtk_and_off_colours_to_the_off_reader(tmp_path):
+    # a binary PLY with a colour per face (MeshLab) and an ASCII PLY whose face list is named
+    # vertex_index (PCL): VTK's reader; an OFF with RGBA float colours after each face: ours
+    import struct
+
+    V = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    F = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    area = TriangleMesh(np.array(V, float), np.array(F)).area
+    a = tmp_path / "facecol.ply"
+    head = ("ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n"
+            "property float y\nproperty float z\nelement face 4\n"
+            "property list uchar int vertex_indices\nproperty uchar red\nproperty uchar green\n"
+            "property uchar blue\nproperty uchar alpha\nend_header\n")
+    with open(a, "wb") as f:
+        f.write(head.encode())
+        for x in V:
+            f.write(struct.pack("<3f", *x))
+        for t in F:
+            f.write(struct.pack("<B3i4B", 3, *t, 255, 0, 0, 255))
+    b = tmp_path / "vertex_index.ply"
+    b.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                 "property float z\nelement face 4\nproperty list uchar int vertex_index\n"
+                 "end_header\n" + "".join("%g %g %g\n" % x for x in V)
+                 + "".join("3 %d %d %d\n" % t for t in F))
+    c = tmp_path / "fcolf.off"
+    c.write_text("OFF\n4 4 0\n" + "".join("%g %g %g\n" % x for x in V)
+                 + "".join("3 %d %d %d 0.8 0.2 0.1 1.0\n" % t for t in F))
+    for p in (a, b, c):
+        m = TriangleMesh.read(p)
+        assert len(m.triangles) == 4 and m.area == pytest.approx(area, rel=1e-6), p
+    # a damaged PLY (no end_header) stays meshio's refusal
+    d = tmp_path / "damaged.ply"
+    d.write_text("ply\nformat ascii 1.0\nelement vertex 4\n")
+    with pytest.raises(InputError, match="could not be read"):
+        TriangleMesh.read(d)
+
+
+def test_points_on_a_mesh_far_from_the_origin_are_not_warned_about(tmp_path):
+    # a georeferenced mesh (coordinates ~1e6, size ~1): the distance of a sampled point is
+    # computed to the rounding of its coordinates, 1e-10 of the size -- no ProjectionWarning
+    # for the mesh's own samples, and points truly off it are still refused
+    v, t = ico(2)
+    m = TriangleMesh(v + 1e6, t)
+    z = m.sample(200, rng=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m.validate_points(z)
+    with pytest.raises(InputError, match="must lie on"):
+        m.validate_points(z + 1e-3)
+
+
+def test_an_empty_mesh_file_says_it_has_no_vertices(tmp_path):
+    for ext in ("obj", "stl"):
+        p = tmp_path / f"empty.{ext}"
+        p.write_text("")
+        with pytest.raises(InputError, match="no vertices"):
+            TriangleMesh.read(p)

@@ -99,8 +99,9 @@ def test_incomplete_surface_cannot_be_instantiated():
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatch):
-    # Sphere.tangent and Sphere.retract run compiled row loops (threaded): their values are
-    # those of the formulas v - (v·u) u and R w / |w|, (R / |w|) d written elementwise in
+    # Sphere.tangent, Sphere.retract and Sphere.project run compiled row loops (threaded):
+    # their values are those of the formulas v - (v·u) u, R w / |w|, (R / |w|) d and R x / |x|
+    # written elementwise in
     # numpy (the dot products summed as (x0 y0 + x2 y2) + x1 y1, einsum's order here), bitwise,
     # for any thread count, float32 and strided inputs, and einsum's to rounding; bad shapes
     # are refused by name
@@ -121,6 +122,15 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
         t = S.tangent(z, v)
         new, vel = S.retract(z, v, 0.37)
         t32 = S.tangent(z[::2], v.astype(np.float32)[::2])   # strided float32
+        p = S.project(v)
+        p32 = S.project(v.astype(np.float32)[::3])
+        c = S.constrained_centroid(v, np.ones(len(v)), fallback=z)
+    np.testing.assert_array_equal(p, v * (S.radius / np.sqrt(dot(v, v)))[:, None])
+    np.testing.assert_array_equal(c, p)  # the centroid's projection is project's
+    v32 = v[::3].astype(np.float32).astype(float)
+    np.testing.assert_array_equal(p32, v32 * (S.radius / np.sqrt(dot(v32, v32)))[:, None])
+    np.testing.assert_allclose(p, v * (S.radius / np.linalg.norm(v, axis=1))[:, None],
+                               rtol=2e-16 * 4, atol=0)
     np.testing.assert_array_equal(t, v - dot(v, u)[:, None] * u)
     np.testing.assert_array_equal(new, w * s[:, None])
     np.testing.assert_array_equal(vel, v * s[:, None])
@@ -137,3 +147,18 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
         S.tangent(z, v[:-1])
     with pytest.raises(InputError, match="direction"):
         S.retract(z, v[0], 0.1)
+    with pytest.raises(InputError, match="x must have shape"):
+        S.project(v[:, :2])
+
+
+def test_sphere_constrained_centroid_keeps_the_fallback_where_there_is_no_direction():
+    # M_i = 0, |M_i|^2 underflowing, a NaN moment or a massless cell: the fallback row
+    S = Sphere(2.0)
+    fm = np.array([[1.0, 2.0, 2.0], [0.0, 0.0, 0.0], [1e-170, 0.0, 0.0], [np.nan, 1.0, 0.0],
+                   [3.0, 0.0, 4.0]])
+    mass = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
+    fb = np.arange(15.0).reshape(5, 3)
+    c = S.constrained_centroid(fm, mass, fallback=fb)
+    np.testing.assert_allclose(c[0], [2 / 3, 4 / 3, 4 / 3], rtol=1e-15)
+    np.testing.assert_array_equal(c[1:], fb[1:])
+    assert np.isnan(S.project(fm[1:4])).all()

@@ -222,25 +222,9 @@ def periodic_rectangle_mesh(dx: float, *, bounds, periodic=(True, False)) -> Tri
 def icosphere_mesh(level: int, *, radius: float = 1.0) -> TriMesh:
     """The icosahedron subdivided ``level`` times, projected to the sphere (10·4^level + 2
     nodes), as a 3-d surface mesh."""
-    t = (1 + 5 ** 0.5) / 2
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
-                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
-                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-                  [8, 6, 7], [9, 8, 1]])
-    v /= np.linalg.norm(v, axis=1)[:, None]
-    for _ in range(int(level)):
-        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-        e.sort(axis=1)
-        uniq, inv = np.unique(e, axis=0, return_inverse=True)
-        mid = v[uniq[:, 0]] + v[uniq[:, 1]]
-        mid /= np.linalg.norm(mid, axis=1)[:, None]
-        m = len(v) + inv.reshape(3, -1).T  # midpoints of edges 01, 12, 20
-        v = np.concatenate([v, mid])
-        f = np.concatenate([np.stack([f[:, 0], m[:, 0], m[:, 2]], 1),
-                            np.stack([f[:, 1], m[:, 1], m[:, 0]], 1),
-                            np.stack([f[:, 2], m[:, 2], m[:, 1]], 1), m])
+    from ..sphere.pointsets import icosphere
+
+    v, f = icosphere(level)
     return TriMesh(radius * v, f)
 
 
@@ -278,20 +262,13 @@ def load_mesh(path) -> TriMesh:
             raise InputError(f"mesh file {str(path)!r} is not a readable .npz archive "
                              f"({type(exc).__name__}: {exc})") from None
     else:
-        from ..surfaces._mesh_io import read_polygons, triangulate_polygons
+        from ..surfaces._mesh_io import read_triangles
 
         try:
-            pts, blocks, kinds = read_polygons(path)
+            pts, tri = read_triangles(path)   # polygons triangulated, STL corners welded
         except ImportError:
             raise InputError(f"reading {path.suffix} meshes needs meshio; or give an .npz with "
                              "'points' and 'triangles'") from None
-        tri = triangulate_polygons(blocks)   # quadrilaterals and polygons fanned
-        if not len(tri):
-            raise InputError(f"mesh {str(path)!r} has no triangle, quad or polygon cells "
-                             f"(cell types: {', '.join(sorted(set(kinds))) or 'none'})")
-        if tri.min() < 0 or tri.max() >= len(pts):
-            raise InputError(f"mesh {str(path)!r}: cells refer to nodes outside "
-                             f"[0, {len(pts)}) (e.g. {int(tri.max())})")
         used = np.unique(tri)
         if len(used) < len(pts):   # drop nodes of other cell types (e.g. gmsh's geometry points)
             remap = np.full(len(pts), -1, np.int64)

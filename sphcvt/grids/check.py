@@ -42,6 +42,7 @@ import os
 
 import numpy as np
 
+from .._vectors import unit_rows
 from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
 from .invariants import describe_failure, trisk_cells, trisk_tolerance
@@ -80,7 +81,7 @@ def _disp(mesh: MPASMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _normal(mesh: MPASMesh, x: np.ndarray) -> np.ndarray:
     """Outward unit normal ``k`` of the surface at points ``x``."""
     if mesh.on_sphere:
-        return x / np.linalg.norm(x, axis=1)[:, None]
+        return unit_rows(x)
     k = np.zeros_like(x)
     k[:, 2] = 1.0
     return k

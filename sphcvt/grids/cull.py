@@ -28,6 +28,7 @@ import os
 
 import numpy as np
 
+from .._vectors import unit_rows
 from ..density import xyz_to_lonlat
 from ..errors import InputError
 from .lonlat_netcdf import as_lat_lon, field_dims, lonlat_axes
@@ -41,7 +42,7 @@ BUILTIN_MASKS = ("land", "ocean", "cullCell")
 
 def _cell_lonlat(mesh: MPASMesh) -> tuple[np.ndarray, np.ndarray]:
     X = mesh.cell_xyz
-    return xyz_to_lonlat(X / np.linalg.norm(X, axis=1)[:, None])
+    return xyz_to_lonlat(unit_rows(X))
 
 
 def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,

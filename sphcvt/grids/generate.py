@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 
 from .._validate import as_generator, positive_float, positive_int
+from .._vectors import unit_rows
 from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
 from ..sphere.pointsets import fibonacci, icosahedral
@@ -130,7 +131,7 @@ def polar_icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
     pts = icosahedral(level)
     rot = _rotation_to_north(pts[0] / np.linalg.norm(pts[0]))
     out = pts @ rot.T
-    out /= np.linalg.norm(out, axis=1)[:, None]
+    unit_rows(out, out=out)
     return radius * out
 
 

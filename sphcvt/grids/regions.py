@@ -32,6 +32,7 @@ import re
 
 import numpy as np
 
+from .._vectors import unit_rows
 from ..density import lonlat_to_xyz, xyz_to_lonlat
 from ..errors import InputError
 from .resolution import MPAS_EARTH_RADIUS
@@ -41,10 +42,6 @@ __all__ = ["Region", "Circle", "Ellipse", "LatitudeBand", "SphericalPolygon", "L
 
 #: MPAS's Earth radius in km: region sizes in km are angles on this sphere
 EARTH_KM = MPAS_EARTH_RADIUS / 1000.0
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.linalg.norm(x, axis=-1, keepdims=True)
 
 
 def _check_latlon(lat, lon, what: str) -> tuple[float, float]:
@@ -233,10 +230,10 @@ class SphericalPolygon(Region):
         self._check_simple()
         if inside is None:
             a, b = v[0], v[1]
-            mid = _unit(a + b)
-            left = _unit(np.cross(a, b))
+            mid = unit_rows(a + b)
+            left = unit_rows(np.cross(a, b))
             step = 1e-6 * np.arccos(np.clip(a @ b, -1, 1))
-            self.reference = _unit(mid + step * left)
+            self.reference = unit_rows(mid + step * left)
         else:
             lat, lon = _check_latlon(inside[0], inside[1], "polygon inside point")
             self.reference = lonlat_to_xyz(np.array([lon]), np.array([lat]))[0]
@@ -278,7 +275,7 @@ class SphericalPolygon(Region):
 
     def _contains_via(self, xyz):
         a, b = self.vertices, np.roll(self.vertices, -1, axis=0)
-        mid = _unit(np.cross(self.reference, np.array([0.3, 0.5, 0.81])))
+        mid = unit_rows(np.cross(self.reference, np.array([0.3, 0.5, 0.81])))
         inside_mid = self.contains(mid[None, :])[0]
         k = _arcs_cross(xyz, np.broadcast_to(mid, xyz.shape), a, b).sum(axis=1)
         return (k % 2 == 0) == inside_mid
@@ -568,7 +565,7 @@ def select_cells(mesh, region: Region) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     X = mesh.cell_xyz
-    U = X / np.linalg.norm(X, axis=1)[:, None]
+    U = unit_rows(X)
     if region.analytic:
         return np.asarray(region.contains(U), dtype=bool)
     R = float(np.linalg.norm(X[0]))

@@ -34,6 +34,7 @@ import numpy as np
 from ..errors import InputError
 from .._threads import run_ranges
 from .._validate import positive_int
+from .._vectors import unit_rows
 
 __all__ = ["relax_spots", "settle_residuals", "settle_share", "has_spots", "obtuse_triangles",
            "closing_points", "SHORT_EDGE"]
@@ -77,7 +78,7 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     from ..sphere._kernels import obtuse_rows
     from ..sphere.voronoi import triangle_angles
 
-    u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None], dtype=float)
+    u = np.ascontiguousarray(unit_rows(points))
     t = np.asarray(triangles)
     if t.size == 0 and (t.ndim == 1 or len(t) == 0):   # no triangles, e.g. []
         t = np.empty((0, 3), dtype=np.int64)
@@ -111,7 +112,7 @@ def _spots(points: np.ndarray, evaluation) -> tuple[np.ndarray, np.ndarray, int,
     from ..tessellation.kernels import circumcentres
     from ..tolerances import tol
 
-    u = np.ascontiguousarray(points / np.linalg.norm(points, axis=1)[:, None])
+    u = np.ascontiguousarray(unit_rows(points))
     tri = _triangles_of(evaluation)
     tr = getattr(evaluation, "triangulation", None)
     if tr is not None:
@@ -625,7 +626,7 @@ def _largest_angle(points: np.ndarray, triangles: np.ndarray) -> float:
     bad = obtuse_triangles(points, triangles)
     if not bad.any():
         return 90.0
-    u = points / np.linalg.norm(points, axis=1)[:, None]
+    u = unit_rows(points)
     t = np.asarray(triangles)[bad]
     return float(np.degrees(triangle_angles(u[t[:, 0]], u[t[:, 1]], u[t[:, 2]]).max()))
 
@@ -653,7 +654,7 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     from ..surfaces import Sphere
 
     R = float(np.linalg.norm(points[0]))
-    u = points / np.linalg.norm(points, axis=1)[:, None]
+    u = unit_rows(points)
     ang = np.degrees(triangle_angles(u[tris[:, 0]], u[tris[:, 1]], u[tris[:, 2]]))
     k = ang.argmax(axis=1)
     ok = ang.max(axis=1) <= NUDGE_MAX_DEGREES
@@ -665,20 +666,20 @@ def _nudge(points: np.ndarray, tris: np.ndarray, areas: np.ndarray):
     b = tris[rows, (k[rows] + 2) % 3]
     C, A, B = u[c], u[a], u[b]
     m = A + B
-    m /= np.linalg.norm(m, axis=1)[:, None]
+    unit_rows(m, out=m)
     d = Sphere(1.0).tangent(C, C - m)                      # tangent at C, away from AB
-    d /= np.linalg.norm(d, axis=1)[:, None]
+    unit_rows(d, out=d)
     lo = np.zeros(len(rows))
     hi = np.linalg.norm(A - B, axis=1) * 0.25
     for _ in range(40):
         s = 0.5 * (lo + hi)
         Cs = C + s[:, None] * d
-        Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+        unit_rows(Cs, out=Cs)
         g = np.degrees(triangle_angles(Cs, A, B)[:, 0])
         big = g > NUDGE_TARGET_DEGREES
         lo, hi = np.where(big, s, lo), np.where(big, hi, s)
     Cs = C + hi[:, None] * d
-    Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+    unit_rows(Cs, out=Cs)
     move = np.linalg.norm(Cs * R - points[c], axis=1) / np.sqrt(areas[c])
     small = move <= NUDGE_MAX_MOVE            # a larger move would leave the CVT: not nudged
     if not small.any():

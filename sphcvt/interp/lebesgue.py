@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._validate import positive_int
+from .._vectors import unit_rows
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci
 from ._threads import blas_threads
@@ -158,7 +159,7 @@ def _refine(ip: Interpolator, x0: np.ndarray, lam0: np.ndarray, *, step0: float,
             u = d3 / dn[:, None]
         u = np.where(dn[:, None] > 0, u, 0.0)
         xn = np.cos(dn)[:, None] * xa + np.sin(dn)[:, None] * u
-        xn /= np.linalg.norm(xn, axis=1)[:, None]
+        unit_rows(xn, out=xn)
         lam_n = ip.lebesgue_function(xn)
         better = lam_n > lam[ia]
         x[ia[better]] = xn[better]

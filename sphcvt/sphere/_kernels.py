@@ -12,7 +12,8 @@ from numba import njit
 from ..tessellation.kernels import _sph_tri_area_split, det3, facet_normal
 from .delaunay import _two_product
 
-__all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows", "tangent_rows", "retract_rows"]
+__all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows", "tangent_rows", "project_rows",
+           "retract_rows"]
 
 
 @njit(cache=True, inline="always")
@@ -346,15 +347,35 @@ def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
             z[i, 0] / radius, z[i, 1] / radius, z[i, 2] / radius, v[i, 0], v[i, 1], v[i, 2])
 
 
+@njit(cache=True, inline="always")
+def _radial_scale(w0, w1, w2, radius):  # pragma: no cover - compiled
+    """``R / |w|``, the factor of the radial projection ``R w / |w|`` onto the sphere of
+    radius R; NaN for ``w = 0`` (also where ``|w|^2`` underflows to 0)."""
+    n2 = _dot3(w0, w1, w2, w0, w1, w2)
+    if n2 == 0.0:
+        return np.nan
+    return radius / np.sqrt(n2)
+
+
+@njit(cache=True, nogil=True)
+def project_rows(x, radius, out, lo, hi):  # pragma: no cover - compiled
+    """``out[i] = R x[i] / |x[i]|`` (NaN rows for ``x[i] = 0``), for ``lo <= i < hi``."""
+    for i in range(lo, hi):
+        s = _radial_scale(x[i, 0], x[i, 1], x[i, 2], radius)
+        out[i, 0] = x[i, 0] * s
+        out[i, 1] = x[i, 1] * s
+        out[i, 2] = x[i, 2] * s
+
+
 @njit(cache=True, nogil=True)
 def retract_rows(z, d, alpha, radius, new, vel, lo, hi):  # pragma: no cover - compiled
     """``new[i] = R w / |w|`` with ``w = z[i] + α d[i]`` and ``vel[i] = (R / |w|) d[i]``, for
-    ``lo <= i < hi``."""
+    ``lo <= i < hi`` (the projection of :func:`project_rows`)."""
     for i in range(lo, hi):
         w0 = z[i, 0] + alpha * d[i, 0]
         w1 = z[i, 1] + alpha * d[i, 1]
         w2 = z[i, 2] + alpha * d[i, 2]
-        s = radius / np.sqrt(_dot3(w0, w1, w2, w0, w1, w2))
+        s = _radial_scale(w0, w1, w2, radius)
         new[i, 0] = w0 * s
         new[i, 1] = w1 * s
         new[i, 2] = w2 * s

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_generator, positive_float, positive_int
+from .._vectors import unit_rows
 
-__all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron"]
+__all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron",
+           "icosphere"]
 
 
 def uniform_random(n: int, rng, *, radius: float = 1.0) -> np.ndarray:
@@ -51,7 +53,7 @@ def icosahedron() -> tuple[np.ndarray, np.ndarray]:
     v = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0],
                   [0, -1, g], [0, 1, g], [0, -1, -g], [0, 1, -g],
                   [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]], dtype=float)
-    v /= np.linalg.norm(v, axis=1)[:, None]
+    unit_rows(v, out=v)
     f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
                   [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
                   [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
@@ -65,12 +67,18 @@ def icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
     Level 0 is the icosahedron (12), then 42, 162, 642, 2562, 10242, 40962, 163842, ...
     (the usual MPAS sizes).  Each level inserts the projected midpoint of every edge.
     """
-    level = positive_int(level, name="level", minimum=0)
     radius = positive_float(radius, name="radius")
+    return radius * icosphere(level)[0]
+
+
+def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
+    """The icosahedron bisected ``level`` times: unit vertices ``(10 4^level + 2, 3)`` (those
+    of :func:`icosahedral`, in its order) and counter-clockwise faces ``(20 4^level, 3)``."""
+    level = positive_int(level, name="level", minimum=0)
     v, f = icosahedron()
     for _ in range(level):
         v, f = _bisect(v, f)
-    return radius * v
+    return v, f
 
 
 def icosahedral_level(n: int) -> int | None:
@@ -91,7 +99,7 @@ def _bisect(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     uniq, inv = np.unique(e, axis=0, return_inverse=True)
     inv = inv.ravel()
     mid = v[uniq[:, 0]] + v[uniq[:, 1]]
-    mid /= np.linalg.norm(mid, axis=1)[:, None]
+    unit_rows(mid, out=mid)
     nv = len(v)
     nf = len(f)
     m01, m12, m20 = (inv[:nf] + nv, inv[nf:2 * nf] + nv, inv[2 * nf:] + nv)

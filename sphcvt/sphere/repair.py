@@ -109,41 +109,106 @@ def _slot(nbr, t, value):  # pragma: no cover - compiled
     return -1
 
 
-@njit(cache=True)
-def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
-    """Flip locally non-convex edges of a closed triangulation of unit vectors, in place.
+@njit(cache=True, inline="always")
+def _flip_excess(u, a, b, c, d, rel_tol):  # pragma: no cover - compiled
+    """Lawson's test of the edge ``bc`` of the triangles ``abc`` and ``dcb``: flip it while
+    ``orient3d(a, b, c, d) = det(d-a, b-a, c-a) > rel_tol |b-a| |c-a| |d-a|`` (``d`` strictly
+    outside the plane of ``abc``).  The one arithmetic of the test, for the first pass and
+    the flips alike."""
+    ba0 = u[b, 0] - u[a, 0]
+    ba1 = u[b, 1] - u[a, 1]
+    ba2 = u[b, 2] - u[a, 2]
+    ca0 = u[c, 0] - u[a, 0]
+    ca1 = u[c, 1] - u[a, 1]
+    ca2 = u[c, 2] - u[a, 2]
+    da0 = u[d, 0] - u[a, 0]
+    da1 = u[d, 1] - u[a, 1]
+    da2 = u[d, 2] - u[a, 2]
+    det = det3(da0, da1, da2, ba0, ba1, ba2, ca0, ca1, ca2)
+    if det <= 0.0:
+        return False
+    scale = np.sqrt((ba0 * ba0 + ba1 * ba1 + ba2 * ba2) * (ca0 * ca0 + ca1 * ca1 + ca2 * ca2)
+                    * (da0 * da0 + da1 * da1 + da2 * da2))
+    return det > rel_tol * scale
 
-    Parameters
-    ----------
-    u : (n, 3) float64
-        Unit vectors.
-    tri : (nt, 3) int32 or int64
-        Counter-clockwise triangles; modified in place.
-    nbr : (nt, 3) int32 or int64
-        ``nbr[t, k]`` is the triangle across the edge opposite ``tri[t, k]``; modified in place.
-    max_flips : int
-        Give up (return -1) after this many flips.
-    rel_tol : float
-        Flip only when ``orient3d(a, b, c, d) > rel_tol * |b-a| |c-a| |d-a|``.
 
-    Returns
-    -------
-    int
-        The number of flips, or -1 when the triangulation is inconsistent, a flip would create
-        a degenerate or inverted triangle, or ``max_flips`` is exceeded.
-    """
-    nt = tri.shape[0]
-    stack = np.empty(3 * nt + 4 * max_flips + 8, np.int64)
-    top = 0
-    for t in range(nt):
+#: :func:`_flip_marks` codes of an edge slot ``3 t + k``
+_NOT_LISTED, _KEEP, _TEST = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def _flip_marks(u, tri, nbr, rel_tol, mark, lo, hi):  # pragma: no cover - compiled
+    """``mark[3 t + k]`` for triangles ``lo <= t < hi`` before any flip: ``_NOT_LISTED``
+    where Lawson's first pass does not list the slot (``t > nbr[t, k]``), ``_KEEP`` where its
+    test keeps the edge, ``_TEST`` where it flips it or finds the adjacency inconsistent.
+    Returns whether any slot of the range is ``_TEST``.  (The adjacency checks are those of
+    :func:`_lawson_marked`, written flat here: behind a helper's several returns the loop ran
+    2.5x slower.)"""
+    any_test = False
+    for t in range(lo, hi):
         for k in range(3):
-            if t < nbr[t, k]:
-                stack[top] = 3 * t + k
-                top += 1
+            t2 = nbr[t, k]
+            m = _NOT_LISTED
+            if t < t2:
+                m = _KEEP
+                k2 = _slot(nbr, t2, t)
+                if k2 < 0:
+                    m = _TEST
+                else:
+                    b = tri[t, (k + 1) % 3]
+                    c = tri[t, (k + 2) % 3]
+                    if tri[t2, (k2 + 1) % 3] != c or tri[t2, (k2 + 2) % 3] != b:
+                        m = _TEST
+                    elif _flip_excess(u, tri[t, k], b, c, tri[t2, k2], rel_tol):
+                        m = _TEST
+                if m == _TEST:
+                    any_test = True
+            mark[3 * t + k] = m
+    return any_test
+
+
+@njit(cache=True, inline="always")
+def _mark_rewritten(nbr, mark, y):  # pragma: no cover - compiled
+    """Triangle ``y``'s corners or neighbours were rewritten by a flip: every listed slot whose
+    edge borders ``y`` -- ``y``'s own three and its neighbours' slots towards it -- is to be
+    tested again (``_KEEP`` -> ``_TEST``).  A slot whose neighbour changes later belongs to a
+    triangle rewritten then, so this covers every test whose inputs changed."""
+    for k in range(3):
+        if mark[3 * y + k] == _KEEP:
+            mark[3 * y + k] = _TEST
+        x = nbr[y, k]
+        s = _slot(nbr, x, y)
+        if s >= 0 and mark[3 * x + s] == _KEEP:
+            mark[3 * x + s] = _TEST
+
+
+@njit(cache=True)
+def _lawson_marked(u, tri, nbr, max_flips, rel_tol, mark):  # pragma: no cover - compiled
+    """Lawson's flips from the first pass's marks (:func:`_flip_marks`), in place.
+
+    The flips and their order are those of the plain algorithm -- every listed slot
+    ``3 t + k`` pushed in ascending order, then popped and tested, the four outer edges of
+    each flip pushed on top -- but a listed slot whose test kept its edge before any flip is
+    tested again only once one of the edge's two triangles has been rewritten (its corners
+    or neighbours; :func:`_mark_rewritten`): until then its test gives the same answer."""
+    nt = tri.shape[0]
+    stack = np.empty(4 * max_flips + 8, np.int64)
+    top = 0
+    pos = 3 * nt  # the listed slots, popped from the highest down
     flips = 0
-    while top > 0:
-        top -= 1
-        e = stack[top]
+    while True:
+        if top > 0:
+            top -= 1
+            e = stack[top]
+        else:
+            e = -1
+            while pos > 0:
+                pos -= 1
+                if mark[pos] == _TEST:
+                    e = pos
+                    break
+            if e < 0:
+                return flips
         t = e // 3
         k = e % 3
         t2 = nbr[t, k]
@@ -156,21 +221,7 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
         d = tri[t2, k2]
         if tri[t2, (k2 + 1) % 3] != c or tri[t2, (k2 + 2) % 3] != b:
             return -1
-        ba0 = u[b, 0] - u[a, 0]
-        ba1 = u[b, 1] - u[a, 1]
-        ba2 = u[b, 2] - u[a, 2]
-        ca0 = u[c, 0] - u[a, 0]
-        ca1 = u[c, 1] - u[a, 1]
-        ca2 = u[c, 2] - u[a, 2]
-        da0 = u[d, 0] - u[a, 0]
-        da1 = u[d, 1] - u[a, 1]
-        da2 = u[d, 2] - u[a, 2]
-        det = det3(da0, da1, da2, ba0, ba1, ba2, ca0, ca1, ca2)
-        if det <= 0.0:
-            continue
-        scale = np.sqrt((ba0 * ba0 + ba1 * ba1 + ba2 * ba2) * (ca0 * ca0 + ca1 * ca1 + ca2 * ca2)
-                        * (da0 * da0 + da1 * da1 + da2 * da2))
-        if det <= rel_tol * scale:
+        if not _flip_excess(u, a, b, c, d, rel_tol):
             continue
         if flips >= max_flips:
             return -1
@@ -181,6 +232,15 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
         if n_ab == n_bd or n_ca == n_dc or a == d:
             return -1  # a vertex of degree 3 would drop to 2: not a hull configuration
         # new triangles (a, b, d) and (a, d, c) must be counter-clockwise
+        ba0 = u[b, 0] - u[a, 0]
+        ba1 = u[b, 1] - u[a, 1]
+        ba2 = u[b, 2] - u[a, 2]
+        ca0 = u[c, 0] - u[a, 0]
+        ca1 = u[c, 1] - u[a, 1]
+        ca2 = u[c, 2] - u[a, 2]
+        da0 = u[d, 0] - u[a, 0]
+        da1 = u[d, 1] - u[a, 1]
+        da2 = u[d, 2] - u[a, 2]
         o1 = det3(u[a, 0], u[a, 1], u[a, 2], ba0, ba1, ba2, da0, da1, da2)
         o2 = det3(u[a, 0], u[a, 1], u[a, 2], da0, da1, da2, ca0, ca1, ca2)
         if not (o1 > 0.0 and o2 > 0.0):
@@ -205,13 +265,52 @@ def lawson_flip(u, tri, nbr, max_flips, rel_tol):  # pragma: no cover - compiled
         if s < 0:
             return -1
         nbr[n_ca, s] = t2
+        _mark_rewritten(nbr, mark, t)
+        _mark_rewritten(nbr, mark, t2)
+        _mark_rewritten(nbr, mark, n_bd)
+        _mark_rewritten(nbr, mark, n_ca)
         stack[top] = 3 * t
         stack[top + 1] = 3 * t + 2
         stack[top + 2] = 3 * t2
         stack[top + 3] = 3 * t2 + 1
         top += 4
         flips += 1
-    return flips
+
+
+def lawson_flip(u: np.ndarray, tri: np.ndarray, nbr: np.ndarray, max_flips: int,
+                rel_tol: float) -> int:
+    """Flip locally non-convex edges of a closed triangulation of unit vectors, in place.
+
+    The first pass over every edge -- most of the work when few edges flip, as between an
+    optimizer's iterations -- runs on the kernels' threads (:func:`sphcvt.set_num_threads`);
+    the flips follow in one thread, the same flips in the same order for any thread count.
+
+    Parameters
+    ----------
+    u : (n, 3) float64
+        Unit vectors.
+    tri : (nt, 3) int32 or int64
+        Counter-clockwise triangles; modified in place.
+    nbr : (nt, 3) int32 or int64
+        ``nbr[t, k]`` is the triangle across the edge opposite ``tri[t, k]``; modified in place.
+    max_flips : int
+        Give up (return -1) after this many flips.
+    rel_tol : float
+        Flip only when ``orient3d(a, b, c, d) > rel_tol * |b-a| |c-a| |d-a|``.
+
+    Returns
+    -------
+    int
+        The number of flips, or -1 when the triangulation is inconsistent, a flip would create
+        a degenerate or inverted triangle, or ``max_flips`` is exceeded.
+    """
+    nt = len(tri)
+    mark = np.empty(3 * nt, np.uint8)
+    rt = float(rel_tol)
+    hits = run_ranges(lambda lo, hi: _flip_marks(u, tri, nbr, rt, mark, lo, hi), nt)
+    if not any(hits):
+        return 0
+    return int(_lawson_marked(u, tri, nbr, int(max_flips), rt, mark))
 
 
 # --------------------------------------------------------------------------- Python layer

@@ -80,7 +80,11 @@ class EmbeddedSurface(Surface):
         L = self.length_scale
         if len(pts):
             dist = self.distance(pts)
-            far = ~(dist <= tol.on_surface_project * L)
+            # a distance is computed to the rounding of the coordinates: far from the origin
+            # (a georeferenced mesh) that is more than the tolerances times the surface's size
+            lo, hi = self.bounding_box()
+            rounding = 64.0 * np.finfo(float).eps * float(np.abs(np.concatenate([lo, hi])).max())
+            far = ~(dist <= max(tol.on_surface_project * L, rounding))
             if far.any() and not normalize:
                 i = int(np.flatnonzero(far)[0])
                 raise InputError(f"{name} must lie on {self.noun}: {int(far.sum())} rows are "
@@ -89,7 +93,7 @@ class EmbeddedSurface(Surface):
                                  f"{tol.on_surface_project:g} x length scale {L:.4g}); pass "
                                  "normalize=True (the command line: --normalize) to project "
                                  "them")
-            near = dist > tol.on_surface * L
+            near = dist > max(tol.on_surface * L, rounding)
             if near.any() and not normalize:
                 import warnings
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._vectors import unit_rows
+
 __all__ = ["along_edges"]
 
 
@@ -29,5 +31,5 @@ def along_edges(vectors: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
         ``(v·e) e`` with ``e = (b - a) / |b - a|``.
     """
     e = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
-    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    unit_rows(e, out=e)
     return np.einsum("ij,ij->i", np.asarray(vectors, dtype=float), e)[:, None] * e

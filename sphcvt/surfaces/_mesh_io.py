@@ -24,7 +24,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["read_polygons", "read_off", "read_obj", "triangulate_polygons"]
+__all__ = ["read_polygons", "read_triangles", "read_off", "read_obj",
+           "triangulate_polygons"]
 
 
 
@@ -32,23 +33,120 @@ class _Unreadable(Exception):
     """One reader's failure (its message goes into the final error)."""
 
 
-def triangulate_polygons(blocks: list[np.ndarray]) -> np.ndarray:
-    """Fan triangulation of polygon blocks.
+def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = None
+                         ) -> np.ndarray:
+    """Triangles of polygon blocks: a fan from the first corner, or, given the ``points``, ear
+    clipping for a polygon with a reflex (inward) corner -- a fan would cover the outside of
+    a concave face (an L-shaped cap, as CAD and Blender write n-gons).
 
     Parameters
     ----------
     blocks : list of (m_k, k) int arrays
         Faces of ``k >= 3`` corners each.
+    points : (n, 3) float, optional
+        The vertices (without them every polygon is fanned).
 
     Returns
     -------
     (t, 3) int64
-        Triangles ``(c0, c_j, c_{j+1})`` (a quadrilateral gives two).
+        Triangles with the polygons' winding (a convex quadrilateral gives
+        ``(c0, c1, c2), (c0, c2, c3)``).
+
+    Raises
+    ------
+    InputError
+        A concave polygon that has no ear (it crosses itself).
     """
-    tris = [np.asarray(b, dtype=np.int64)[:, [0, j, j + 1]]
-            for b in blocks if b.ndim == 2 and b.shape[1] >= 3 and len(b)
-            for j in range(1, b.shape[1] - 1)]
+    tris = []
+    for b in blocks:
+        b = np.asarray(b, dtype=np.int64)
+        if b.ndim != 2 or b.shape[1] < 3 or not len(b):
+            continue
+        k = b.shape[1]
+        concave = (_reflex_rows(points, b) if points is not None and k > 3
+                   else np.zeros(len(b), dtype=bool))
+        fan = b[~concave]
+        tris += [fan[:, [0, j, j + 1]] for j in range(1, k - 1)]
+        tris += [row[_ear_clip(points[row], row)] for row in b[concave]]
     return np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
+
+
+def _plane_frame(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newell's normal ``(m, 3)`` of polygons ``P (m, k, 3)`` (twice the vector area; the
+    winding is counter-clockwise about it) and two unit vectors spanning its plane."""
+    c = P.mean(axis=1, keepdims=True)
+    n = np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1)
+    nn = np.linalg.norm(n, axis=1, keepdims=True)
+    nu = np.divide(n, nn, out=np.zeros_like(n), where=nn > 0)
+    helper = np.where(np.abs(nu[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(nu, helper)
+    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    return n, e1, np.cross(nu, e1)
+
+
+def _turns(Q: np.ndarray) -> np.ndarray:
+    """The turn ``(m, k)`` at each corner of plane polygons ``Q (m, k, 2)``: the cross product
+    of the incoming and outgoing sides, relative to their lengths (the sine of the turn;
+    negative at a reflex corner of a counter-clockwise polygon)."""
+    a = Q - np.roll(Q, 1, axis=1)
+    b = np.roll(Q, -1, axis=1) - Q
+    cr = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    size = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    return np.divide(cr, size, out=np.zeros_like(cr), where=size > 0)
+
+
+#: a corner turning inward by more than this sine is reflex (collinear corners are not)
+_REFLEX = 1e-9
+
+
+def _reflex_rows(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Which polygons ``faces (m, k)`` have a reflex corner in their own plane, ``(m,)``."""
+    P = np.asarray(points, dtype=float)[faces]
+    if P.shape[-1] == 2:
+        P = np.concatenate([P, np.zeros(P.shape[:-1] + (1,))], axis=-1)
+    _, e1, e2 = _plane_frame(P)
+    Q = np.stack([np.einsum("mkc,mc->mk", P, e1), np.einsum("mkc,mc->mk", P, e2)], axis=-1)
+    return (_turns(Q) < -_REFLEX).any(axis=1)
+
+
+def _ear_clip(P: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """Ear clipping of one simple polygon ``P (k, 2|3)`` (corners in order): ``(k - 2, 3)``
+    corner numbers, wound as the polygon."""
+    if P.shape[1] == 2:
+        P = np.column_stack([P, np.zeros(len(P))])
+    _, e1, e2 = _plane_frame(P[None])
+    Q = np.column_stack([P @ e1[0], P @ e2[0]])
+    idx = list(range(len(Q)))
+    out = []
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    while len(idx) > 3:
+        m = len(idx)
+        for j in range(m):
+            i0, i1, i2 = idx[j - 1], idx[j], idx[(j + 1) % m]
+            a, b, c = Q[i0], Q[i1], Q[i2]
+            area = cross(a, b, c)
+            if area <= _REFLEX * np.linalg.norm(b - a) * np.linalg.norm(c - b):
+                continue  # a reflex or straight corner is no ear
+            inside = False
+            for r in idx:
+                if r in (i0, i1, i2):
+                    continue
+                q = Q[r]
+                if cross(a, b, q) >= 0 and cross(b, c, q) >= 0 and cross(c, a, q) >= 0:
+                    inside = True
+                    break
+            if not inside:
+                out.append((i0, i1, i2))
+                del idx[j]
+                break
+        else:
+            raise InputError(f"a polygonal face {row.tolist()[:12]} has a reflex corner and "
+                             "no ear: it crosses itself (not a simple polygon)")
+    out.append(tuple(idx))
+    return np.array(out, dtype=np.int64)
 
 
 def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
@@ -76,7 +174,8 @@ def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
         if (block.type in ("triangle", "quad") or block.type.startswith("polygon")) \
                 and data.ndim == 2 and data.shape[1] >= 3:
             blocks.append(data)
-    return np.asarray(m.points, dtype=float), blocks, kinds
+    pts = np.asarray(m.points)
+    return (pts if pts.dtype == np.float32 else pts.astype(float)), blocks, kinds
 
 
 #: run in a child process: VTK's readers can crash (a segmentation fault) on damaged files,
@@ -92,7 +191,8 @@ if isinstance(mesh, pv.MultiBlock):
 if not isinstance(mesh, pv.PolyData):
     mesh = mesh.extract_surface()
 mesh = mesh.triangulate()
-np.savez(sys.argv[2], points=np.asarray(mesh.points, float),
+pts = np.asarray(mesh.points)
+np.savez(sys.argv[2], points=pts if pts.dtype == np.float32 else pts.astype(float),
          faces=np.asarray(mesh.faces, np.int64))
 """
 
@@ -257,14 +357,43 @@ def read_off(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     return pts, blocks, [f"polygon{c}" for c in sorted(groups)]
 
 
+def _ply_header(p: str) -> list[list[str]] | None:
+    """The lines of a PLY file's header (split into words), or None when the file does not
+    start with ``ply`` or has no ``end_header`` in its first 64 KiB."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(65536)
+    except OSError:
+        return None
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return None
+    return [ln.split() for ln in head[:end].decode("ascii", "replace").splitlines()]
+
+
+def _ply_header_ok(p: str) -> bool:
+    """Whether ``p`` has a complete PLY header (``ply``, a known ``format`` line, ``element
+    vertex`` and ``element face`` declarations, ``end_header``) -- a file meshio refuses for a
+    layout it does not read (per-face properties in a binary file, a face list named
+    ``vertex_index``), not a damaged one."""
+    lines = _ply_header(p)
+    if lines is None:
+        return False
+    formats = {"ascii", "binary_little_endian", "binary_big_endian"}
+    return (any(ln[:1] == ["format"] and len(ln) > 1 and ln[1] in formats for ln in lines)
+            and any(ln[:2] == ["element", "vertex"] for ln in lines)
+            and any(ln[:2] == ["element", "face"] for ln in lines))
+
+
 #: extension -> (does meshio's message name the limitation?, the other reader's name, reader)
 _FALLBACKS = {
-    ".vtk": (lambda why: "POLYDATA" in why, "VTK (pyvista)", _pyvista),
-    ".vtp": (lambda why: "deduce file format" in why, "VTK (pyvista)", _pyvista),
+    ".vtk": (lambda why, p: "POLYDATA" in why, "VTK (pyvista)", _pyvista),
+    ".vtp": (lambda why, p: "deduce file format" in why, "VTK (pyvista)", _pyvista),
     # the OBJ reader is plain Python (a damaged file is refused, it cannot crash): always
-    ".obj": (lambda why: True, "the OBJ reader", read_obj),
-    ".off": (lambda why: "triangular faces" in why or "first line" in why, "the OFF reader",
-             read_off),
+    ".obj": (lambda why, p: True, "the OBJ reader", read_obj),
+    ".off": (lambda why, p: ("triangular faces" in why or "first line" in why
+                             or "unmatched data" in why), "the OFF reader", read_off),
+    ".ply": (lambda why, p: _ply_header_ok(p), "VTK (pyvista)", _pyvista),
 }
 
 
@@ -297,13 +426,20 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     if not os.path.exists(p):
         raise FileNotFoundError(f"mesh file {p!r} does not exist")
     ext = os.path.splitext(p)[1].lower()
+    if ext == ".ply" and _ply_header(p) is None:
+        # meshio reads a PLY header line by line until "end_header": without one it never
+        # returns (a truncated or damaged file)
+        raise InputError(f"mesh file {p!r} could not be read (no PLY header ending in "
+                         "'end_header' in its first 64 KiB: damaged or not a PLY file)")
     try:
         got = _meshio(p)
     except _Unreadable as exc:
         first = str(exc)
     else:
-        # meshio passes an OBJ's negative (relative) indices through as they are
-        if ext == ".obj" and any(len(b) and b.min() < 0 for b in got[1]):
+        # meshio passes an OBJ's negative (relative) indices through as they are, and a
+        # vertex's colour or weight (``v x y z r g b``, ``v x y z w``) as more coordinates
+        if ext == ".obj" and (any(len(b) and b.min() < 0 for b in got[1])
+                              or (got[0].ndim == 2 and got[0].shape[1] > 3)):
             try:
                 return read_obj(p)
             except _Unreadable as exc:
@@ -314,9 +450,63 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     # reader (a damaged file stays meshio's refusal: VTK's readers are lenient)
     fallback = _FALLBACKS.get(ext)
     reasons = [f"meshio: {first}"]
-    if fallback is not None and fallback[0](first):
+    if fallback is not None and fallback[0](first, p):
         try:
             return fallback[2](p)
         except _Unreadable as exc:
             reasons.append(f"{fallback[1]}: {exc}")
     raise InputError(f"mesh file {p!r} could not be read ({'; '.join(reasons)})")
+
+
+def read_triangles(path, *, merge_duplicates: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices and triangles of a surface-mesh file, checked and welded.
+
+    Polygons are triangulated (:func:`triangulate_polygons`); with ``merge_duplicates``
+    vertices at the same place are merged (:func:`sphcvt.surfaces.mesh.merge_vertices`) --
+    STL stores every triangle's corners separately -- within the precision of the file's
+    numbers: ``sphcvt.tol.duplicate`` of the mesh's size, or four float32 steps of its
+    largest coordinate for single-precision coordinates (STL always; PLY, VTK or OBJ where
+    the file stores float32).
+
+    Parameters
+    ----------
+    path : str or PathLike
+    merge_duplicates : bool
+
+    Returns
+    -------
+    points : (n, 3) float64
+        Planar files (2 coordinates) get z = 0.
+    triangles : (t, 3) int64
+
+    Raises
+    ------
+    FileNotFoundError
+    InputError
+        Unreadable, no vertices, no triangles, or faces referring to missing vertices.
+    """
+    from .mesh import merge_vertices
+
+    p = os.fspath(path)
+    pts, blocks, kinds = read_polygons(p)
+    single = pts.dtype == np.float32 or os.path.splitext(p)[1].lower() == ".stl"
+    pts = np.asarray(pts, dtype=float)
+    if pts.size == 0:
+        raise InputError(f"mesh file {p!r} has no vertices")
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
+                         f"shape {pts.shape}")
+    if pts.shape[1] == 2:
+        pts = np.column_stack([pts, np.zeros(len(pts))])
+    for b in blocks:  # before anything indexes with them (found by the long fuzz run)
+        bad = np.flatnonzero(((b < 0) | (b >= len(pts))).any(axis=1)) if b.ndim == 2 else []
+        if len(bad):
+            raise InputError(f"mesh file {p!r}: face {b[bad[0]].tolist()[:12]} refers to a "
+                             f"vertex outside 0..{len(pts) - 1} ({len(bad)} such faces)")
+    T = triangulate_polygons(blocks, pts)
+    if not len(T):
+        kinds = ", ".join(sorted(set(kinds))) or "none"
+        raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
+    if merge_duplicates:
+        pts, T = merge_vertices(pts, T, ulps=4 if single else 0)
+    return pts, T

@@ -208,36 +208,23 @@ class TriangleMesh(EmbeddedSurface):
         path : str or PathLike
             The file; the format follows the extension.
         merge_duplicates : bool
-            Merge vertices at the same place (within ``sphcvt.tol.duplicate`` of the mesh's
-            size) first -- STL stores every triangle's corners separately.
+            Merge vertices at the same place first -- STL stores every triangle's corners
+            separately -- within ``sphcvt.tol.duplicate`` of the mesh's size, or four float32
+            steps of its largest coordinate for single-precision files
+            (:func:`sphcvt.surfaces._mesh_io.read_triangles`).
         name : str, optional
             Name in reports (default: the file name).
 
         Notes
         -----
         Triangles are taken as they are; quadrilaterals are split into two triangles and
-        other polygons fanned.  Planar files with 2 coordinates get z = 0.
+        other polygons fanned, or ear-clipped where they are concave.  Planar files with 2
+        coordinates get z = 0.
         """
-        from ._mesh_io import read_polygons, triangulate_polygons
+        from ._mesh_io import read_triangles
 
         p = os.fspath(path)
-        pts, blocks, kinds = read_polygons(p)
-        if pts.ndim != 2 or pts.shape[1] not in (2, 3):
-            raise InputError(f"mesh file {p!r}: points must have 2 or 3 coordinates, got "
-                             f"shape {pts.shape}")
-        if pts.shape[1] == 2:
-            pts = np.column_stack([pts, np.zeros(len(pts))])
-        T = triangulate_polygons(blocks)
-        if not len(T):
-            kinds = ", ".join(sorted(set(kinds))) or "none"
-            raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
-        bad = np.flatnonzero(((T < 0) | (T >= len(pts))).any(axis=1))
-        if len(bad):  # before anything indexes with them (found by the long fuzz run)
-            raise InputError(f"mesh file {p!r}: triangle {int(bad[0])} = {T[bad[0]].tolist()} "
-                             f"refers to a vertex outside 0..{len(pts) - 1} ({len(bad)} such "
-                             "triangles)")
-        if merge_duplicates:
-            pts, T = merge_vertices(pts, T)
+        pts, T = read_triangles(p, merge_duplicates=merge_duplicates)
         return cls(pts, T, name=name or os.path.basename(p))
 
     # ------------------------------------------------------------------ geometry
@@ -466,10 +453,28 @@ class TriangleMesh(EmbeddedSurface):
                 f"triangles>, name={self.name!r})")
 
 
-def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | None = None,
+                   ulps: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Merge vertices closer than ``rel`` (default ``sphcvt.tol.duplicate``) times the mesh's
-    size; triangles that become degenerate are dropped."""
+    size -- the diagonal of the box around the vertices the triangles use -- or, with
+    ``ulps > 0``, than that many float32 steps of the largest coordinate (coordinates stored
+    in single precision: an STL file's corners of one vertex may differ in their last bits);
+    triangles that become degenerate are dropped.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    triangles : (t, 3) int
+    rel : float, optional
+    ulps : int
+        Float32 steps (0: ``rel`` only).
+
+    Returns
+    -------
+    points : (n, 3) float
+        Unchanged (merged vertices stay, unreferenced).
+    triangles : (t', 3) int64
+    """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -477,10 +482,13 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
     P = np.asarray(points, dtype=float)
     T = np.asarray(triangles, dtype=np.int64)
     finite = np.isfinite(P).all(axis=1)
-    if not finite.all():
+    if not finite.all() or not T.size:
         return P, T  # the validation names the bad rows
-    scale = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0))) or 1.0
+    used = P[np.unique(T)]  # a stray vertex far away must not widen the tolerance
+    scale = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0))) or 1.0
     r = (tol.duplicate if rel is None else rel) * scale
+    if ulps > 0:
+        r = max(r, float(ulps) * float(np.finfo(np.float32).eps) * float(np.abs(used).max()))
     pairs = cKDTree(P).query_pairs(r, output_type="ndarray")
     if not len(pairs):
         return P, T

@@ -60,26 +60,37 @@ class Sphere(Surface):
         return 2
 
     def project(self, x: np.ndarray) -> np.ndarray:
-        """``R x / |x|`` row-wise, ``(m, 3)``; rows with ``x = 0`` give NaN."""
-        x = np.asarray(x, dtype=float)
-        norm = np.sqrt(np.einsum("ij,ij->i", x, x))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out = x * (self.radius / norm)[:, None]
-        out[norm == 0] = np.nan
+        """``R x / |x|`` row-wise: the radial projection ``proj`` of Du, Gunzburger & Ju.
+
+        Parameters
+        ----------
+        x : (m, 3) float
+            Points (any norm).
+
+        Returns
+        -------
+        (m, 3) float64
+            A new array; rows with ``x = 0`` are NaN (compiled rows,
+            :func:`sphcvt.sphere._kernels.project_rows`, the projection
+            :meth:`retract` ends with).
+        """
+        from ..sphere._kernels import project_rows
+
+        x = _rows3(x, "x")
+        out = np.empty_like(x)
+        run_ranges(lambda lo, hi: project_rows(x, self.radius, out, lo, hi), len(x))
         return out
 
     def constrained_centroid(self, first_moment: np.ndarray, mass: np.ndarray, *,
                              fallback: np.ndarray) -> np.ndarray:
-        """``R M_i / |M_i|`` (the radial projection of the centroid); zero-mass cells and
+        """``R M_i / |M_i|`` (:meth:`project` of the centroid); zero-mass cells and
         ``M_i = 0`` keep ``fallback``."""
         positive = mass > 0
         fm = first_moment if positive.all() else np.where(positive[:, None], first_moment, 0.0)
-        norm = np.sqrt(np.einsum("ij,ij->i", fm, fm))
-        ok = norm > 0
-        if ok.all():  # the usual case, without the masked copies (a third of r_rms at 10^6)
-            return fm * (self.radius / norm)[:, None]
-        out = np.array(fallback, dtype=float, copy=True)
-        out[ok] = fm[ok] * (self.radius / norm[ok])[:, None]
+        out = self.project(fm)
+        keep = np.isnan(out).any(axis=1)  # M_i = 0 (also |M_i|^2 underflowing to 0), or not a number
+        if keep.any():
+            out[keep] = np.asarray(fallback, dtype=float)[keep]
         return out
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
