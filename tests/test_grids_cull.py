@@ -293,3 +293,78 @@ def test_a_mesh_without_the_trisk_edge_connectivity_is_refused_naming_grid(tmp_p
                  str(tmp_path / "r.nc")]) == 2
     err = capsys.readouterr().err
     assert "GRID" in err and "edgesOnEdge" in err
+
+
+def _as_other_tools_cut(glob, sub, info, *, style):
+    """A regional mesh as another tool leaves it (from sphcvt's own cut ``sub`` of ``glob``,
+    whose boundary edges hold their kept cell first and that cell's half of the stencil):
+
+    * ``"mpas-tools"``: MPAS-Tools' culler turns an edge whose first cell is removed round but
+      keeps its whole original row, in place: the removed cell's edges as 0, the weights as
+      they were (signs of the original orientation);
+    * ``"limited-area"``: MPAS-Limited-Area leaves an edge whose first cell is gone as
+      ``(0, kept)`` with the vertices as they were (its row and its entries in other rows in
+      that orientation).
+    """
+    import copy
+
+    out = copy.deepcopy(sub)
+    f = out.fields
+    emap = info["maps"]["edge"]
+    flipped = np.asarray(info["maps"]["flipped"])
+    sel = emap[flipped]
+    sel = sel[f["cellsOnEdge"][sel, 1] < 0]   # turned round and now on the boundary
+    if style == "limited-area":
+        f["cellsOnEdge"][sel] = f["cellsOnEdge"][sel][:, ::-1]
+        f["verticesOnEdge"][sel] = f["verticesOnEdge"][sel][:, ::-1]
+        if "angleEdge" in f:
+            a = f["angleEdge"][sel] + np.pi
+            f["angleEdge"][sel] = np.where(a > np.pi, a - 2 * np.pi, a)
+        f["weightsOnEdge"][sel] *= -1.0     # the row of an edge turned round (W is odd in e)
+        holds = np.isin(f["edgesOnEdge"], sel)
+        f["weightsOnEdge"][holds] *= -1.0   # and its entries in other rows
+    else:
+        old = np.flatnonzero(np.isin(emap, sel))
+        old = old[np.argsort(emap[old])]
+        row = glob["edgesOnEdge"][old]
+        f["edgesOnEdge"][sel] = np.where(row >= 0, emap[np.where(row >= 0, row, 0)], -1)
+        f["weightsOnEdge"][sel] = glob["weightsOnEdge"][old]
+        f["nEdgesOnEdge"][sel] = glob["nEdgesOnEdge"][old]
+    assert len(sel) > 10
+    return out
+
+
+@pytest.mark.parametrize("style", ["mpas-tools", "limited-area"])
+def test_cutting_a_mesh_another_tool_cut_gives_each_boundary_edge_its_cells_stencil(mesh, style):
+    # the audit of stop 32: a boundary edge's stencil was taken by position from the given
+    # row, so re-cutting another tool's regional mesh put edges of the removed cell (or of
+    # an unrelated cell) in it, and the checks passed; now the kept cell's edges in order,
+    # the weights from the TRiSK formula on the subset (the given mesh's boundary rows are
+    # its tool's), antisymmetric, with the geostrophic identity at interior vertices
+    lat = np.degrees(np.arcsin(mesh.cell_xyz[:, 2] / mesh.radius))
+    first, info = cull_mesh(mesh, lat < -20.0)
+    given = _as_other_tools_cut(mesh, first, info, style=style)
+    sub, _ = cull_mesh(given, cull_mask(given, "land"))
+    f = sub.fields
+    coe, eoe, neoe = f["cellsOnEdge"], f["edgesOnEdge"], f["nEdgesOnEdge"]
+    eoc, nec = f["edgesOnCell"], f["nEdgesOnCell"]
+    bnd = np.flatnonzero(coe[:, 1] < 0)
+    assert len(bnd) > 50
+    for e in bnd:
+        c = coe[e, 0]
+        own = list(eoc[c, :nec[c]])
+        k = own.index(e)
+        want = [own[(k + 1 + j) % nec[c]] for j in range(nec[c] - 1)]
+        assert list(eoe[e, :neoe[e]]) == want, e
+    rep = check_mesh(sub)
+    assert rep["ok"], rep["errors"]
+    V = sub.vertex_xyz / sub.radius
+    psi = V[:, 2] + 0.3 * V[:, 0] * V[:, 1]
+    voe = f["verticesOnEdge"]
+    u = (psi[voe[:, 1]] - psi[voe[:, 0]]) / f["dvEdge"]
+    circ = circulation(sub, reconstruct_tangential(sub, u))
+    inner = ~f["boundaryVertex"].astype(bool) & (coe[f["edgesOnVertex"], 1] >= 0).all(axis=1)
+    stencil_ok = np.array([(coe[eoe[e][eoe[e] >= 0], 1] >= 0).all() for e in range(sub.n_edges)])
+    good = inner & stencil_ok[f["edgesOnVertex"]].all(axis=1)
+    assert good.sum() > 50
+    assert np.abs(circ[good]).max() / (np.abs(u).max() * f["dcEdge"].mean() * 3) < 1e-9

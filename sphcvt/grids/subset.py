@@ -120,6 +120,62 @@ def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh") -> None:
                          "(the TRiSK edge connectivity of a model-ready MPAS mesh)")
 
 
+def _kept_half(out: dict, bnd: np.ndarray, eoe: np.ndarray, woe, neoe: np.ndarray,
+               was_boundary: np.ndarray) -> np.ndarray:
+    """The TRiSK stencil of each boundary edge ``bnd`` of a subset (its kept cell first):
+    the kept cell's edges counter-clockwise after it, in place of the row of the mesh it was
+    cut from (``eoe`` and ``woe`` already renumbered, removed edges -1).
+
+    The entries are found by edge, not by position: a mesh cut by another tool keeps rows
+    whose halves no longer follow ``cellsOnEdge`` (MPAS-Tools' culler turns an edge round but
+    leaves its row, MPAS-Limited-Area keeps a first cell that is gone).  Each kept entry
+    takes the weight it had in the row.  Returns the rows whose weights are to be computed
+    instead (:func:`_formula_rows`, once the signs are fixed): those without the whole half,
+    and those that were boundary edges already (``was_boundary``): how a tool keeps a boundary
+    row -- its halves, their order, the weights' signs after turning the edge round -- is
+    its own."""
+    eoc, ne_c = out["edgesOnCell"], np.asarray(out["nEdgesOnCell"], dtype=np.int64)
+    rows = np.flatnonzero(bnd)
+    c = out["cellsOnEdge"][rows, 0]
+    m = ne_c[c]
+    width = eoe.shape[1]
+    me = eoc.shape[1]
+    j = np.arange(me)[None, :]
+    a = np.argmax((eoc[c] == rows[:, None]) & (j < m[:, None]), axis=1)   # e's place in c
+    want = np.where(j < (m - 1)[:, None], eoc[c[:, None], (a[:, None] + 1 + j) % m[:, None]], -1)
+    if want.shape[1] < width:
+        want = np.pad(want, ((0, 0), (0, width - want.shape[1])), constant_values=-1)
+    want = want[:, :width]
+    old = eoe[rows]
+    hit = (old[:, None, :] == want[:, :, None]) & (want[:, :, None] >= 0)   # (k, width, width)
+    found = hit.any(axis=2)
+    complete = (found | (want < 0)).all(axis=1) & ~was_boundary[rows]
+    if woe is not None:
+        w_old = woe[rows]
+        w = np.where(found, np.take_along_axis(w_old, np.argmax(hit, axis=2), axis=1), 0.0)
+    eoe[rows] = want
+    neoe[rows] = m - 1
+    if woe is None:
+        return rows[:0]
+    woe[rows] = w
+    return rows[~complete]
+
+
+def _formula_rows(out: dict, redo: np.ndarray, eoe: np.ndarray, woe: np.ndarray,
+                  neoe: np.ndarray) -> None:
+    """Rows ``redo`` from the TRiSK formula on the subset's own fields and orientation
+    (a boundary edge, its kept cell first: that cell's half)."""
+    from .trisk import trisk_cells, trisk_rows
+
+    t = trisk_cells(out)
+    one = t.edge_cells[redo, 1] < 0
+    for rows, first_only in ((redo[one], True), (redo[~one], False)):
+        if len(rows):
+            e_r, w_r, n_r = trisk_rows(t, rows, width=eoe.shape[1], first_only=first_only)
+            eoe[rows], woe[rows], neoe[rows] = e_r, w_r, n_r
+
+
+
 def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
                 source: str = "sphcvt") -> tuple[MPASMesh, dict]:
     """The mesh of the cells ``keep`` (MPAS-Tools' culled-mesh conventions; module docstring).
@@ -204,29 +260,23 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         eoe = out["edgesOnEdge"]
         woe = out.get("weightsOnEdge")
         neoe = out["nEdgesOnEdge"]
-        old_e = edges
-        # the stencil of a boundary edge: the kept cell's half of the original row
-        was_second = flip_new & bnd
-        n1_old = f["nEdgesOnCell"][np.where(coe[old_e, 0] >= 0, coe[old_e, 0], 0)]
-        n_kept = f["nEdgesOnCell"][cells[np.where(c_new[:, 0] >= 0, c_new[:, 0], 0)]]
-        if bnd.any():
-            width = eoe.shape[1]
-            col = np.arange(width)[None, :]
-            start = np.where(was_second, n1_old - 1, 0)[bnd]
-            length = (n_kept - 1)[bnd]
-            src = np.clip(start[:, None] + col, 0, width - 1)
-            take = col < length[:, None]
-            e_b = np.where(take, np.take_along_axis(eoe[bnd], src, axis=1), -1)
-            eoe[bnd] = e_b
-            neoe[bnd] = length
-            if woe is not None:
-                w_b = np.where(take, np.take_along_axis(woe[bnd], src, axis=1), 0.0)
-                woe[bnd] = w_b
+        # a mesh cut already (by another tool, or an earlier cut): how it kept its boundary
+        # rows is its own -- MPAS-Tools' culler turns an edge round without changing the
+        # signs of its weights, nor of the rows that hold it -- so its weights are computed
+        # again here from the TRiSK formula on the subset's fields
+        cut_before = bool((coe < 0).any())
+        was_boundary = np.full(len(edges), cut_before)
+        redo = (_kept_half(out, bnd, eoe, woe, neoe, was_boundary) if bnd.any()
+                else bnd[:0])
+        if cut_before and woe is not None:
+            redo = np.arange(len(eoe))
         if woe is not None:
             valid = eoe >= 0
             colsign = np.where(valid, sign[np.where(valid, eoe, 0)], 1.0)
             woe *= sign[:, None] * colsign
             woe[~valid] = 0.0
+            if len(redo):
+                _formula_rows(out, redo, eoe, woe, neoe)
 
     # ------------------------------------------------------------ vertices
     cov_new = out["cellsOnVertex"]

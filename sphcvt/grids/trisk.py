@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["trisk_weights", "trisk_rows", "TriskCells", "kite_prefix_sums"]
+__all__ = ["trisk_weights", "trisk_rows", "trisk_cells", "TriskCells", "kite_prefix_sums"]
 
 #: edge rows per piece in :func:`trisk_weights` (~10 stencil entries each)
 ROWS = 1 << 14
@@ -99,7 +99,7 @@ def _local_position(t: TriskCells, edges: np.ndarray, cells: np.ndarray, width: 
 
 
 def trisk_rows(t: TriskCells, edges, *, width: int | None = None, dtype=np.int64,
-               partner: bool = False):
+               partner: bool = False, first_only: bool = False):
     """Rows ``edges`` of ``edgesOnEdge`` (0-based, -1 padding), ``weightsOnEdge`` and
     ``nEdgesOnEdge``.
 
@@ -118,6 +118,9 @@ def trisk_rows(t: TriskCells, edges, *, width: int | None = None, dtype=np.int64
         entry ``W(e', e) = w(e', e) dcEdge(e') / dvEdge(e)`` (0 in padding), computed from the
         same cell: the rows of ``e'`` hold that weight, so the invariant checks can test
         ``W(e, e') = -W(e', e)`` without holding every row.
+    first_only : bool
+        Only the half of ``cellsOnEdge(1)`` (a boundary edge of a regional mesh, whose second
+        cell is missing).
 
     Returns
     -------
@@ -132,7 +135,7 @@ def trisk_rows(t: TriskCells, edges, *, width: int | None = None, dtype=np.int64
     wp = np.zeros((k, width)) if partner else None
     ec = t.edge_cells
     first_size = t.sizes[ec[edges, 0]]
-    for side in (0, 1):
+    for side in ((0,) if first_only else (0, 1)):
         c_of = ec[edges, side]
         a_of = _local_position(t, edges, c_of, me)
         m_of = t.sizes[c_of]
@@ -154,10 +157,30 @@ def trisk_rows(t: TriskCells, edges, *, width: int | None = None, dtype=np.int64
             side_p = (ec[cur, 0] != c).astype(np.int64)
             w_p = _weights(t, c, (a + s) % mm, mm - s, cur, e, side_p)
             wp[k_of, col] = w_p * t.dc[cur] / t.dv[e]
-    neoe = (t.sizes[ec[edges, 0]] + t.sizes[ec[edges, 1]] - 2).astype(dtype)
+    neoe = (t.sizes[ec[edges, 0]] - 1 if first_only
+            else t.sizes[ec[edges, 0]] + t.sizes[ec[edges, 1]] - 2).astype(dtype)
     if partner:
         return eoe, woe, neoe, wp
     return eoe, woe, neoe
+
+
+def trisk_cells(f: dict) -> TriskCells:
+    """The :class:`TriskCells` of mesh fields (``nEdgesOnCell``, ``edgesOnCell``,
+    ``verticesOnCell``, ``cellsOnEdge``, ``cellsOnVertex``, ``kiteAreasOnVertex``,
+    ``areaCell``, ``dcEdge``, ``dvEdge``; 0-based, -1 padding)."""
+    sizes = np.asarray(f["nEdgesOnCell"]).astype(np.int64)
+    eoc, voc = f["edgesOnCell"], f["verticesOnCell"]
+    cov, kav = f["cellsOnVertex"], f["kiteAreasOnVertex"]
+    n, me = eoc.shape
+    used = np.arange(me)[None, :] < sizes[:, None]
+    cidx = np.repeat(np.arange(n), sizes)  # CSR order: cell by cell, slot by slot
+    vert = voc[used]  # counter-clockwise end of each CSR edge
+    slot = np.argmax(cov[vert] == cidx[:, None], axis=1)
+    G = kite_prefix_sums(kav[vert, slot])
+    del vert, slot, cidx
+    return TriskCells(sizes=sizes, ptr=np.concatenate([[0], np.cumsum(sizes)]),
+                      cell_edges=eoc[used].astype(np.int64), G=G, area=f["areaCell"],
+                      edge_cells=np.asarray(f["cellsOnEdge"]), dc=f["dcEdge"], dv=f["dvEdge"])
 
 
 def trisk_weights(f: dict, *, rows: int = ROWS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -172,23 +195,11 @@ def trisk_weights(f: dict, *, rows: int = ROWS) -> tuple[np.ndarray, np.ndarray,
     rows : int, optional
         Edge rows computed at a time.
     """
-    sizes = np.asarray(f["nEdgesOnCell"]).astype(np.int64)
-    eoc, voc = f["edgesOnCell"], f["verticesOnCell"]
-    cov, kav = f["cellsOnVertex"], f["kiteAreasOnVertex"]
-    n, me = eoc.shape
-    used = np.arange(me)[None, :] < sizes[:, None]
-    cidx = np.repeat(np.arange(n), sizes)  # CSR order: cell by cell, slot by slot
-    vert = voc[used]  # counter-clockwise end of each CSR edge
-    slot = np.argmax(cov[vert] == cidx[:, None], axis=1)
-    G = kite_prefix_sums(kav[vert, slot])
-    del vert, slot, cidx
-    ec = np.asarray(f["cellsOnEdge"])
-    t = TriskCells(sizes=sizes, ptr=np.concatenate([[0], np.cumsum(sizes)]),
-                   cell_edges=eoc[used].astype(np.int64), G=G, area=f["areaCell"],
-                   edge_cells=ec, dc=f["dcEdge"], dv=f["dvEdge"])
+    t = trisk_cells(f)
+    ec = t.edge_cells
     ne = len(ec)
     dtype = np.int32 if ne <= 2**31 - 1 else np.int64
-    max_edges = int(sizes.max())
+    max_edges = t.max_edges
     eoe = np.empty((ne, 2 * max_edges), dtype=dtype)
     woe = np.empty((ne, 2 * max_edges))
     neoe = np.empty(ne, dtype=dtype)
