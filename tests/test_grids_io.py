@@ -144,3 +144,95 @@ def test_writers_refuse_broken_mesh(tmp_path):
             writer(m, path)
         assert not path.exists()
     assert list(tmp_path.iterdir()) == []  # no temporary file left behind
+
+
+def test_index_arrays_written_back_as_floats_with_nan_padding_read_as_the_integers(tmp_path):
+    # xarray decodes an integer variable with a _FillValue to floats with NaN and writes it
+    # back so: read as padding (cull and region once crashed on INT_MAX indices); a
+    # fractional index is refused naming the variable
+    import netCDF4
+
+    from sphcvt.errors import InputError
+    from sphcvt.grids.mpas import FIELDS
+
+    m = small_mesh(2)
+    src = tmp_path / "m.nc"
+    write_mpas(m, src)
+    ref = read_mpas(src)
+    dst = tmp_path / "xr.nc"
+    with netCDF4.Dataset(src) as a, netCDF4.Dataset(dst, "w", format="NETCDF4") as b:
+        b.setncatts({k: a.getncattr(k) for k in a.ncattrs()})
+        for d, dim in a.dimensions.items():
+            b.createDimension(d, None if dim.isunlimited() else len(dim))
+        for name, v in a.variables.items():
+            index = name in FIELDS and FIELDS[name][1] == "index"
+            if index:
+                w = b.createVariable(name, "f8", v.dimensions, fill_value=np.nan)
+                x = np.asarray(v[:], dtype=float)
+                w[:] = np.where(x == 0, np.nan, x)
+            else:
+                w = b.createVariable(name, v.dtype, v.dimensions)
+                w[:] = v[:]
+    got = read_mpas(dst)
+    for name in ("cellsOnCell", "edgesOnCell", "verticesOnCell", "edgesOnEdge",
+                 "cellsOnVertex", "cellsOnEdge"):
+        np.testing.assert_array_equal(got.fields[name], ref.fields[name])
+    with netCDF4.Dataset(dst, "a") as b:
+        b["cellsOnCell"][0, 0] = 1.5
+    with pytest.raises(InputError, match="cellsOnCell.*whole numbers"):
+        read_mpas(dst)
+
+
+def test_meshes_other_tools_made_are_written_back_with_the_attributes_mpas_requires(tmp_path):
+    # NCAR's x1 grid (indices padded by repetition, no sphere_radius): written as MPAS, SCRIP
+    # and UGRID after the checks `sphcvt check` runs on files (the strict invariants of a mesh
+    # built here refused it: 20,520 "out-of-range" indices); the MPAS file carries
+    # on_a_sphere, sphere_radius, is_periodic and mesh_spec; for the ocean a unit-sphere
+    # mesh is scaled to metres
+    import os
+
+    import netCDF4
+
+    from sphcvt.grids.mpas import for_target
+    from sphcvt.grids.resolution import MPAS_EARTH_RADIUS
+
+    src = os.path.join(os.path.dirname(__file__), "data", "x1.2562.grid.nc")
+    m = read_mpas(src)
+    assert m.read_from == src and m.copy().read_from == src
+    write_mpas(m, tmp_path / "a.nc")
+    write_scrip(m, tmp_path / "s.nc")
+    write_ugrid(m, tmp_path / "u.nc")
+    with netCDF4.Dataset(tmp_path / "a.nc") as ds:
+        assert ds.on_a_sphere == "YES" and ds.is_periodic == "NO"
+        assert float(ds.sphere_radius) == pytest.approx(m.radius) and ds.mesh_spec
+    ocean = for_target(m, "ocean")
+    assert ocean.radius == MPAS_EARTH_RADIUS == 6371229.0
+    np.testing.assert_allclose(ocean.fields["dcEdge"], m.fields["dcEdge"] * MPAS_EARTH_RADIUS
+                               / m.radius, rtol=1e-15)
+    assert for_target(ocean, "ocean") is ocean     # a mesh in metres is left as it is
+
+
+def test_planar_meshes_are_refused_by_the_lonlat_formats_and_masks(tmp_path):
+    from sphcvt.errors import InputError
+    from sphcvt.grids.cull import cull_mask
+    from sphcvt.grids.planar import planar_hex_mesh
+
+    m = planar_hex_mesh(6, 6, 1000.0)
+    for w in (write_scrip, write_ugrid):
+        with pytest.raises(InputError, match="planar mesh"):
+            w(m, tmp_path / "x.nc")
+    for mask in ("land", "ocean", "coast.geojson"):
+        with pytest.raises(InputError, match="longitude and latitude"):
+            cull_mask(m, mask)
+    m.fields["cullCell"] = (np.arange(m.n_cells) < 5).astype(np.int32)
+    assert cull_mask(m, "cullCell").sum() == 5
+
+
+def test_scrip_and_ugrid_name_the_variables_a_mesh_lacks(tmp_path):
+    from sphcvt.errors import InputError
+
+    m = small_mesh(2).copy()
+    del m.fields["latVertex"]
+    for w in (write_scrip, write_ugrid):
+        with pytest.raises(InputError, match="latVertex"):
+            w(m, tmp_path / "x.nc", check=False)

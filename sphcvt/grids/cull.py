@@ -119,7 +119,10 @@ def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
     """Cells to remove, ``(nCells,)`` bool (see the module docstring for ``mask``)."""
     if not isinstance(mask, str):
         raise TypeError(f"mask must be a string, got {type(mask).__name__}")
-    lon, lat = _cell_lonlat(mesh)
+    if not mesh.on_sphere and mask != "cullCell":
+        raise InputError(f"mask {mask!r} selects cells by longitude and latitude, which a "
+                         "planar mesh does not have: cull it by its cullCell field")
+    lon, lat = _cell_lonlat(mesh) if mesh.on_sphere else (None, None)
     if mask in ("land", "ocean"):
         from .land import is_land
 

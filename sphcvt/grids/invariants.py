@@ -468,13 +468,15 @@ def describe_failure(name: str, check: dict) -> str:
 def check_before_write(mesh, check: bool) -> dict:
     """Check a mesh before writing it (raising on failure) when ``check``; the report, else ``{}``.
 
-    A global spherical mesh gets :func:`check_invariants`; a culled, regional or planar mesh
-    (whose areas do not add up to the sphere's) gets the errors of
-    :func:`sphcvt.grids.check.check_mesh`.
+    A global spherical mesh built here gets :func:`check_invariants` (sphcvt's conventions,
+    to rounding); a culled, regional or planar mesh (whose areas do not add up to the
+    sphere's) and a mesh read from a file (another tool's: NCAR's grids pad with repeated
+    indices, MPAS-Tools' converter rounds its metrics to float32) get the errors of
+    :func:`sphcvt.grids.check.check_mesh`, the checks ``sphcvt check`` runs on any file.
     """
     if not check:
         return {}
-    if getattr(mesh, "is_global", True):
+    if getattr(mesh, "is_global", True) and getattr(mesh, "read_from", None) is None:
         return check_invariants(mesh, raise_on_failure=True)
     from .check import check_mesh
 

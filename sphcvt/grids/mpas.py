@@ -158,11 +158,17 @@ class MPASMesh:
         The variables of :data:`FIELDS` (those computed), named as in MPAS.
     attrs : dict
         Global attributes.
+    read_from : str or None
+        The file it was read from (:func:`read_mpas`; None for a mesh built here).  A mesh
+        read from a file is checked before writing as ``sphcvt check`` checks files (another
+        tool's conventions: NCAR's repeated padding, MPAS-Tools' float32 metrics), a mesh
+        built here by its own invariants (:func:`~sphcvt.grids.invariants.check_before_write`).
     """
 
     radius: float
     fields: dict = field(default_factory=dict)
     attrs: dict = field(default_factory=dict)
+    read_from: str | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.fields[name]
@@ -254,7 +260,7 @@ class MPASMesh:
         """A deep copy (arrays and attributes)."""
         return MPASMesh(radius=self.radius,
                         fields={k: np.array(v, copy=True) for k, v in self.fields.items()},
-                        attrs=dict(self.attrs))
+                        attrs=dict(self.attrs), read_from=self.read_from)
 
 
 def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
@@ -449,8 +455,8 @@ def for_target(mesh: MPASMesh, target: str | None) -> MPASMesh:
     ``"atmosphere"``: MPAS-Atmosphere's ``init_atmosphere`` reads grid files on the **unit
     sphere** (``sphere_radius = 1``, as NCAR's ``x1.N.grid.nc``) and scales them by its own
     ``sphere_radius``; ``"ocean"``: MPAS-Ocean reads the lengths in metres on the Earth's
-    sphere, i.e. the mesh as built (default radius 6,371,229 m; give another with ``--radius``).
-    ``None`` leaves the mesh as it is.
+    sphere, i.e. the mesh as built (default radius 6,371,229 m; give another with ``--radius``),
+    and a mesh on the unit sphere scaled to 6,371,229 m.  ``None`` leaves the mesh as it is.
     """
     if target is None:
         return mesh
@@ -458,6 +464,11 @@ def for_target(mesh: MPASMesh, target: str | None) -> MPASMesh:
         raise InputError(f"target must be one of {TARGETS}, got {target!r}")
     if target == "atmosphere" and mesh.on_sphere:
         return scale_mesh(mesh, 1.0)
+    if target == "ocean" and mesh.on_sphere and abs(float(mesh.radius) - 1.0) < 1e-6:
+        # a unit-sphere mesh (NCAR's x1 grids, or one written for the atmosphere): metres
+        from .resolution import MPAS_EARTH_RADIUS
+
+        return scale_mesh(mesh, MPAS_EARTH_RADIUS)
     return mesh
 
 
@@ -475,6 +486,20 @@ def default_filename(mesh: MPASMesh, target: str | None = None) -> str:
     if target is not None:
         raise InputError(f"target must be one of {TARGETS}, got {target!r}")
     return "mesh.nc"
+
+
+def required_attrs(mesh: MPASMesh) -> dict:
+    """The mesh's global attributes with those the MPAS mesh specification requires set from
+    the mesh itself: ``on_a_sphere`` and ``sphere_radius`` (0 on a plane) always -- a file
+    another tool wrote may lack them or carry a stale radius -- and ``is_periodic`` ("NO") and
+    ``mesh_spec`` where missing (MPAS-Tools' readers, e.g. ``scrip_from_mpas``, open them
+    first)."""
+    attrs = dict(mesh.attrs)
+    attrs["on_a_sphere"] = "YES" if mesh.on_sphere else "NO"
+    attrs["sphere_radius"] = float(mesh.radius) if mesh.on_sphere else 0.0
+    attrs.setdefault("is_periodic", "NO")
+    attrs.setdefault("mesh_spec", MESH_SPEC)
+    return attrs
 
 
 def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
@@ -517,7 +542,7 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
         format = choose_format(dims, mesh.fields)
     names = [n for n in FIELDS if n in mesh.fields]
     with atomic_path(path, suffix=".nc") as tmp:
-        with _mesh_file(tmp, format, dims, mesh.attrs, names) as variables:
+        with _mesh_file(tmp, format, dims, required_attrs(mesh), names) as variables:
             for name in names:
                 _put(variables[name], name, mesh.fields[name])
     return report
@@ -902,6 +927,28 @@ REQUIRED = ("nEdgesOnCell", "cellsOnCell", "edgesOnCell", "verticesOnCell", "cel
             "xVertex", "yVertex", "zVertex", "areaCell", "dcEdge", "dvEdge")
 
 
+def _integers(raw, name: str, path: str) -> np.ndarray:
+    """An integer variable of a mesh file as int32: entries masked by its ``_FillValue`` and
+    NaN (a mesh re-written by xarray stores its index arrays as floats with NaN padding) are
+    0, MPAS's padding; a fractional or out-of-range value is refused naming the variable."""
+    mask = np.ma.getmaskarray(raw) if np.ma.isMaskedArray(raw) else None
+    data = np.asarray(np.ma.getdata(raw))
+    if data.dtype.kind == "f":
+        bad = np.isnan(data) if mask is None else (np.isnan(data) | mask)
+        vals = np.where(bad, 0.0, data)
+        if not np.isfinite(vals).all() or (vals != np.round(vals)).any():
+            raise InputError(f"{path!r}: variable {name} holds values that are not whole "
+                             "numbers (an index array must hold integers, NaN or a fill value "
+                             "for padding)")
+        data, mask = vals, None
+    if mask is not None and mask.any():
+        data = np.where(mask, 0, data)
+    if data.size and (data.min() < np.iinfo(np.int32).min or data.max() > np.iinfo(np.int32).max):
+        raise InputError(f"{path!r}: variable {name} holds values beyond the 32-bit range "
+                         f"({data.min()} .. {data.max()})")
+    return data.astype(np.int32)
+
+
 def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMesh:
     """Read an MPAS mesh file (netCDF4) into an :class:`MPASMesh` (0-based, -1 padding).
 
@@ -997,16 +1044,16 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
             raise InputError(f"{path!r}: variable {name} has type {var.dtype}, expected "
                              f"{'integers' if kind in ('index', 'i4') else 'numbers'}")
         try:
-            data = np.asarray(var[:])
+            raw = var[:]
         except (OSError, RuntimeError, IndexError, ValueError) as exc:
             raise InputError(f"{path!r}: variable {name} cannot be read ({exc}); the file "
                              "is truncated or corrupt") from None
-        if kind == "index":  # int32 as in the file (half the memory of int64)
-            data = data.astype(np.int32) - np.int32(1)
-        elif kind == "i4":
-            data = data.astype(np.int32)
+        if kind in ("index", "i4"):
+            data = _integers(raw, name, path)
+            if kind == "index":  # int32 as in the file (half the memory of int64)
+                data -= np.int32(1)
         else:
-            data = data.astype(float, copy=False)
+            data = np.asarray(raw).astype(float, copy=False)
         fields[name] = data
     for name in extra:
         if name in ds.variables and name not in fields:
@@ -1022,4 +1069,4 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
     else:
         xyz = np.stack([fields["xCell"], fields["yCell"], fields["zCell"]], axis=1)
         radius = float(np.mean(np.linalg.norm(xyz, axis=1)))
-    return MPASMesh(radius=radius, fields=fields, attrs=attrs)
+    return MPASMesh(radius=radius, fields=fields, attrs=attrs, read_from=os.fspath(path))

@@ -61,6 +61,17 @@ def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
 
     from .invariants import check_before_write
 
+    if not getattr(mesh, "on_sphere", True):
+        from ..errors import InputError
+
+        raise InputError("a SCRIP file gives cells in longitude and latitude: a planar mesh "
+                         "has none (write it as an MPAS mesh)")
+    missing = [n for n in SCRIP_FIELDS if n not in mesh.fields]
+    if missing:
+        from ..errors import InputError
+
+        raise InputError(f"a SCRIP file needs the mesh variables {missing}, which this mesh "
+                         "lacks")
     report = check_before_write(mesh, check)
     a = scrip_arrays(mesh)
     meta = {
