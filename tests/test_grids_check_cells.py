@@ -61,6 +61,8 @@ def test_uxarray_exports_pass(files, tmp_path, fmt):
     assert rep["ok"], rep["errors"]
     assert rep["format"] == fmt and rep["mesh"]["nCells"] == m.n_cells
     assert rep["mesh"]["kind"] == "global sphere"
+    # every node a corner of a cell: a NaN padding corner once became a node at (0, 0)
+    assert rep["mesh"]["nVertices"] == m.n_vertices
 
 
 def _latlon_scrip(path, d, *, clockwise=False, area_scale=1.0, dtype="f8", units="degrees",

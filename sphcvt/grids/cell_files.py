@@ -574,8 +574,10 @@ def _read_scrip(ds, path: str) -> CellPolygons:
     finite_lon = np.abs(lon_raw[~missing]) if (~missing).any() else np.zeros(1)
     rounding = _eps(clon) * float(max(finite_lon.max(initial=0.0), 1.0)) * f_lon
     # a stored angle's rounding (at the largest longitude) times the merge factor
-    nodes, inverse = _merge_nodes(xyz, max(MERGE_RADIUS * rounding, 1e-14))
-    inverse[missing] = -1
+    # only the corners given: a padding corner's placeholder (0, 0) is no node
+    nodes, given = _merge_nodes(xyz[~missing], max(MERGE_RADIUS * rounding, 1e-14))
+    inverse = np.full(len(xyz), -1, dtype=given.dtype if len(given) else np.int64)
+    inverse[~missing] = given
     grid = inverse.reshape(clat.shape)
     inner = missing.reshape(clat.shape) & (np.cumsum(~missing.reshape(clat.shape)[:, ::-1],
                                                      axis=1)[:, ::-1] > 0)
