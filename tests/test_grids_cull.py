@@ -368,3 +368,62 @@ def test_cutting_a_mesh_another_tool_cut_gives_each_boundary_edge_its_cells_sten
     good = inner & stencil_ok[f["edgesOnVertex"]].all(axis=1)
     assert good.sum() > 50
     assert np.abs(circ[good]).max() / (np.abs(u).max() * f["dcEdge"].mean() * 3) < 1e-9
+
+
+def test_a_cut_keeps_the_other_variables_of_the_file(mesh, tmp_path):
+    # a static or initial file (what MPAS-Limited-Area cuts): fields on cells, edges and
+    # vertices, with Time and vertical levels, xtime, unsigned and 64-bit integers, are kept
+    # on the kept rows by `sphcvt cull` and `sphcvt region`; variables on the slot dimensions
+    # (indices a cut would renumber) are not carried
+    import netCDF4
+
+    src = tmp_path / "static.nc"
+    write_mpas(mesh, src)
+    rng = np.random.default_rng(0)
+    nc, ne, nv = mesh.n_cells, mesh.n_edges, mesh.n_vertices
+    ter = rng.random(nc)
+    u = rng.random((2, ne, 3)).astype(np.float32)
+    flag = rng.integers(0, 255, nv).astype(np.uint8)
+    big = np.arange(nc, dtype=np.int64) * 3
+    with netCDF4.Dataset(src, "a") as ds:
+        ds.createDimension("nVertLevels", 3)
+        ds.createDimension("StrLen", 64)
+        v = ds.createVariable("ter", "f8", ("nCells",))
+        v[:] = ter
+        v.units = "m"
+        ds.createVariable("u", "f4", ("Time", "nEdges", "nVertLevels"))[:] = u
+        ds.createVariable("flag", "i2", ("nVertices",))[:] = flag   # CDF-2: no uint8
+        ds.createVariable("big", "i4", ("nCells",))[:] = big
+        x = ds.createVariable("xtime", "S1", ("Time", "StrLen"))
+        x[:] = netCDF4.stringtochar(np.array(["2000-01-01_00:00:00", "2000-01-02_00:00:00"],
+                                             dtype="S64"))
+        ds.createVariable("myIndex", "i4", ("nCells", "maxEdges"))[:] = 1
+    m = read_mpas(src, carry=True)
+    assert set(m.carried) == {"ter", "u", "flag", "big", "xtime"}
+    m.carried["flag"].data = flag           # as another tool holds them: uint8, int64
+    m.carried["big"].data = big
+    cull = cull_mask(m, "land")
+    sub, info = cull_mesh(m, cull)
+    keep_c = info["maps"]["cells"]
+    out = tmp_path / "cut.nc"
+    write_mpas(sub, out)
+    with netCDF4.Dataset(out) as ds:
+        ds.set_auto_mask(False)
+        np.testing.assert_array_equal(ds["ter"][:], ter[keep_c])
+        assert ds["ter"].units == "m"
+        np.testing.assert_array_equal(ds["big"][:], big[keep_c])
+        assert ds["u"].shape == (2, sub.n_edges, 3) and ds["flag"].dtype == np.int16
+        assert netCDF4.chartostring(ds["xtime"][:])[1] == "2000-01-02_00:00:00"
+        assert "myIndex" not in ds.variables
+        emap = info["maps"]["edge"]
+        kept_e = np.flatnonzero(emap >= 0)
+        np.testing.assert_array_equal(ds["u"][:][:, emap[kept_e]], u[:, kept_e])
+    # the command lines keep them too
+    assert main(["cull", str(src), "--mask", "land", "--out", str(tmp_path / "c.nc"),
+                 "--quiet"]) == 0
+    assert main(["region", str(src), "--circle", "40,-100,3000", "--out",
+                 str(tmp_path / "r.nc"), "--quiet"]) == 0
+    for p in ("c.nc", "r.nc"):
+        with netCDF4.Dataset(tmp_path / p) as ds:
+            assert {"ter", "u", "xtime"} <= set(ds.variables)
+            assert len(ds["ter"]) == len(ds.dimensions["nCells"])

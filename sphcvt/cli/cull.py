@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         if not os.path.exists(m):
             raise FileNotFoundError(f"--mask file {m!r} does not exist")
     counts = check_mpas_output_arguments(args)
-    mesh = read_mpas(args.grid, extra=("cullCell",))
+    mesh = read_mpas(args.grid, extra=("cullCell",), carry=True)  # static fields kept
     from ..grids.subset import require_subset_fields
 
     require_subset_fields(mesh, name=f"GRID {args.grid!r}")

@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         from ..grids.mpas import read_mpas
 
         t = time.perf_counter()
-        glob = read_mpas(args.grid)
+        glob = read_mpas(args.grid, carry=True)  # a static file's fields are kept
         from ..grids.subset import require_subset_fields
 
         require_subset_fields(glob, name=f"GRID {args.grid!r}")

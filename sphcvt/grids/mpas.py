@@ -146,6 +146,39 @@ _CDF2_MAX_VAR_BYTES = 2**32 - 4
 _CDF2_MAX_DIM = 2**31 - 1
 
 
+#: the dimensions a carried variable is cut along (at most one of them per variable)
+MESH_DIMS = ("nCells", "nEdges", "nVertices")
+#: dimensions of the mesh's own index arrays: a variable on them holds indices or per-slot
+#: values that a cut would have to renumber, so it is not carried
+_SLOT_DIMS = ("maxEdges", "maxEdges2", "vertexDegree", "TWO")
+
+
+@dataclass
+class CarriedVariable:
+    """A variable of a mesh file that is not a mesh field, as read (``data`` in the file's
+    type, fill values as stored).
+
+    Attributes
+    ----------
+    dims : tuple of str
+    data : ndarray
+    attrs : dict
+        Its attributes (``_FillValue`` included).
+    """
+
+    dims: tuple
+    data: np.ndarray
+    attrs: dict = field(default_factory=dict)
+
+    def rows(self, keep: dict) -> "CarriedVariable":
+        """The variable with, along its mesh dimension, the rows ``keep[dim]`` only."""
+        for axis, d in enumerate(self.dims):
+            if d in keep:
+                return CarriedVariable(self.dims, np.take(self.data, keep[d], axis=axis),
+                                       dict(self.attrs))
+        return CarriedVariable(self.dims, self.data, dict(self.attrs))
+
+
 @dataclass
 class MPASMesh:
     """An MPAS mesh in memory (0-based indices, ``-1`` padding).
@@ -163,12 +196,17 @@ class MPASMesh:
         read from a file is checked before writing as ``sphcvt check`` checks files (another
         tool's conventions: NCAR's repeated padding, MPAS-Tools' float32 metrics), a mesh
         built here by its own invariants (:func:`~sphcvt.grids.invariants.check_before_write`).
+    carried : dict of str -> CarriedVariable
+        The file's other variables (a model's static or initial fields, ``xtime``, masks),
+        read with ``read_mpas(..., carry=True)``: cuts keep their rows of the kept cells,
+        edges and vertices, and :func:`write_mpas` writes them after the mesh.
     """
 
     radius: float
     fields: dict = field(default_factory=dict)
     attrs: dict = field(default_factory=dict)
     read_from: str | None = None
+    carried: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.fields[name]
@@ -260,7 +298,10 @@ class MPASMesh:
         """A deep copy (arrays and attributes)."""
         return MPASMesh(radius=self.radius,
                         fields={k: np.array(v, copy=True) for k, v in self.fields.items()},
-                        attrs=dict(self.attrs), read_from=self.read_from)
+                        attrs=dict(self.attrs), read_from=self.read_from,
+                        carried={k: CarriedVariable(v.dims, np.array(v.data, copy=True),
+                                                    dict(v.attrs))
+                                 for k, v in self.carried.items()})
 
 
 def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: bool = True,
@@ -542,9 +583,19 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
         format = choose_format(dims, mesh.fields)
     names = [n for n in FIELDS if n in mesh.fields]
     with atomic_path(path, suffix=".nc") as tmp:
-        with _mesh_file(tmp, format, dims, required_attrs(mesh), names) as variables:
+        with _mesh_file(tmp, format, dims, required_attrs(mesh), names,
+                        mesh.carried) as variables:
             for name in names:
                 _put(variables[name], name, mesh.fields[name])
+            for name, cv in mesh.carried.items():
+                var = variables[name]
+                data = cv.data
+                if var.dtype != data.dtype and var.dtype.kind == "i" and data.size and (
+                        data.min() < np.iinfo(var.dtype).min
+                        or data.max() > np.iinfo(var.dtype).max):
+                    raise InputError(f"carried variable {name} ({data.dtype}) holds values "
+                                     f"beyond {var.dtype} in a {format} file; write NETCDF4")
+                var[:] = data
     return report
 
 
@@ -565,10 +616,29 @@ def _put(var, name: str, data, start: int | None = None, stop: int | None = None
         var[start:stop] = values
 
 
+def _carried_type(dtype: np.dtype, format: str, name: str):
+    """A carried variable's type in the file: its own, or in a classic (CDF-1/2) file, which
+    has no 64-bit or unsigned integers, the next signed type that holds its values."""
+    dtype = np.dtype(dtype)
+    if dtype.kind == "S":
+        return "S1"
+    if dtype.kind == "b":
+        return "i1"
+    if format.startswith("NETCDF3") and format != "NETCDF3_64BIT_DATA":
+        if dtype.kind in "iu" and dtype.itemsize == 8 or dtype == np.uint32:
+            return "i4"   # values checked when written (_put_carried)
+        if dtype.kind == "u":
+            return {1: "i2", 2: "i4"}[dtype.itemsize]
+    return dtype
+
+
 @contextlib.contextmanager
-def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: list[str]):
+def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: list[str],
+               carried: dict | None = None):
     """A new MPAS mesh file with its dimensions, attributes and variables defined in one
-    define phase, fill off; yields ``name -> variable`` (closed on exit)."""
+    define phase, fill off; yields ``name -> variable`` (closed on exit).  ``carried``
+    variables (:class:`CarriedVariable`) are defined after the mesh's, with their own
+    dimensions and attributes, in a type the format holds (:func:`_carried_type`)."""
     nc_int = _index_type(dims)
     ds = _one_define_phase_dataset()(tmp, "w", format=format)
     variables = {}
@@ -586,6 +656,19 @@ def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: 
             var = ds.createVariable(name, {"f8": "f8", "i4": "i4"}.get(kind, nc_int), vdims)
             var.units = units
             var.long_name = long_name
+            variables[name] = var
+        for name, cv in (carried or {}).items():
+            for d, size in zip(cv.dims, cv.data.shape):
+                if d not in ds.dimensions:
+                    ds.createDimension(d, size)
+                elif not ds.dimensions[d].isunlimited() and len(ds.dimensions[d]) != size:
+                    raise InputError(f"carried variable {name} has {size} entries along {d}, "
+                                     f"the mesh {len(ds.dimensions[d])}")
+            vattrs = dict(cv.attrs)
+            fill = vattrs.pop("_FillValue", None)
+            dtype = _carried_type(cv.data.dtype, format, name)
+            var = ds.createVariable(name, dtype, cv.dims, fill_value=fill)
+            var.setncatts(vattrs)
             variables[name] = var
         _DEFINING.discard(id(ds))
         ds._enddef()
@@ -949,7 +1032,8 @@ def _integers(raw, name: str, path: str) -> np.ndarray:
     return data.astype(np.int32)
 
 
-def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMesh:
+def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = (),
+              carry: bool = False) -> MPASMesh:
     """Read an MPAS mesh file (netCDF4) into an :class:`MPASMesh` (0-based, -1 padding).
 
     Any MPAS mesh is read: ours, MPAS-Tools' converter output (float32-limited metrics) and
@@ -963,6 +1047,12 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
         The file.
     extra : tuple of str, optional
         Further variables to read as they are (e.g. ``("cullCell",)``), into ``fields``.
+    carry : bool, optional
+        Also read every other variable on at most one of ``nCells`` / ``nEdges`` /
+        ``nVertices`` (and any other dimensions, ``Time`` included) into ``carried``, for a
+        cut to keep (what MPAS-Limited-Area keeps of a ``static.nc``).  Variables on the
+        mesh's slot dimensions (``maxEdges``, ``vertexDegree``, ...) are not carried: their
+        entries would need renumbering.
 
     Raises
     ------
@@ -986,7 +1076,7 @@ def read_mpas(path: str | os.PathLike, *, extra: tuple[str, ...] = ()) -> MPASMe
         raise InputError(f"{path!r} is not a readable NetCDF file ({exc})") from None
     try:
         with ds:
-            return _read_dataset(ds, path, extra)
+            return _read_dataset(ds, path, extra, carry)
     except (RuntimeError, OSError, UnicodeDecodeError, KeyError) as exc:  # a corrupt file
         raise InputError(f"{path!r} cannot be read as an MPAS mesh ({type(exc).__name__}: "
                          f"{exc})") from None
@@ -1019,7 +1109,7 @@ def _positive_attr(value) -> bool:
     return bool(np.isfinite(v) and v > 0)
 
 
-def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
+def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) -> MPASMesh:
     fields = {}
     ds.set_auto_mask(False)
     missing = [v for v in REQUIRED if v not in ds.variables]
@@ -1061,6 +1151,22 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
                 fields[name] = np.asarray(ds.variables[name][:])
             except (OSError, RuntimeError, IndexError, ValueError) as exc:
                 raise InputError(f"{path!r}: variable {name} cannot be read ({exc})") from None
+    carried = {}
+    if carry:
+        others = [n for n in ds.variables if n not in FIELDS and n not in fields]
+        check_netcdf_sizes(ds, path, others)
+        for name in others:
+            var = ds.variables[name]
+            dims = tuple(var.dimensions)
+            if (sum(d in MESH_DIMS for d in dims) > 1 or any(d in _SLOT_DIMS for d in dims)
+                    or var.dtype == str):
+                continue  # indices to renumber, or a variable-length string
+            try:
+                data = np.asarray(var[:])
+                vattrs = {k: var.getncattr(k) for k in var.ncattrs()}
+            except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
+                raise InputError(f"{path!r}: variable {name} cannot be read ({exc})") from None
+            carried[name] = CarriedVariable(dims, data, vattrs)
     planar = str(attrs.get("on_a_sphere", "YES")).strip().upper() == "NO"
     if planar:
         radius = 0.0
@@ -1069,4 +1175,5 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...]) -> MPASMesh:
     else:
         xyz = np.stack([fields["xCell"], fields["yCell"], fields["zCell"]], axis=1)
         radius = float(np.mean(np.linalg.norm(xyz, axis=1)))
-    return MPASMesh(radius=radius, fields=fields, attrs=attrs, read_from=os.fspath(path))
+    return MPASMesh(radius=radius, fields=fields, attrs=attrs, read_from=os.fspath(path),
+                    carried=carried)

@@ -286,7 +286,9 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         if "areaTriangle" in out and partial.any():
             out["areaTriangle"][partial] = out["kiteAreasOnVertex"][partial].sum(axis=1)
 
-    sub = MPASMesh(radius=mesh.radius, fields=out, attrs=dict(mesh.attrs))
+    sub = MPASMesh(radius=mesh.radius, fields=out, attrs=dict(mesh.attrs),
+                   read_from=mesh.read_from,
+                   carried={k: v.rows(rows) for k, v in mesh.carried.items()})
     sub.fields.update(boundary_fields(sub))
     old_hist = str(mesh.attrs.get("history", ""))
     if history:
