@@ -358,6 +358,9 @@ def test_cutting_a_mesh_another_tool_cut_gives_each_boundary_edge_its_cells_sten
         assert list(eoe[e, :neoe[e]]) == want, e
     rep = check_mesh(sub)
     assert rep["ok"], rep["errors"]
+    assert rep["checks"]["boundary_stencils"]["ok"]
+    if style == "mpas-tools":   # the given mesh's whole rows: a warning of `sphcvt check`
+        assert check_mesh(given)["checks"]["boundary_stencils"]["value"] > 10
     V = sub.vertex_xyz / sub.radius
     psi = V[:, 2] + 0.3 * V[:, 0] * V[:, 1]
     voe = f["verticesOnEdge"]

@@ -537,6 +537,13 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
         cells = trisk_cells(f["areaCell"], sphere) if "areaCell" in f else n
         R.metric("trisk_antisymmetry", _antisymmetry(f), trisk_tolerance(tol, cells),
                  "max |W(e,e') + W(e',e)| / max |W| with W = weightsOnEdge dcEdge / dvEdge")
+    if eoe is not None and "nEdgesOnEdge" in f:
+        nbad = _foreign_boundary_stencils(f)
+        R.add("boundary_stencils", nbad == 0, "warning",
+              f"{nbad} boundary edges whose TRiSK stencil (edgesOnEdge) holds edges that are "
+              "not their cell's (a culler that keeps the whole row, as MPAS-Tools' does); "
+              "sphcvt cull and sphcvt region give such an edge its cell's edges" if nbad
+              else "", nbad)
 
     quality = _quality(mesh, used, X, V, cov, has)
     R.add("obtuse_triangles", quality.get("obtuse_triangles", 0) == 0, "warning",
@@ -579,6 +586,23 @@ def _cells_at_obtuse(mesh, X, cov, has) -> np.ndarray:
         ob = ang.max(axis=1) > np.pi / 2 - 1e-9
         out[cov[full][ob].ravel()] = True
     return out
+
+
+def _foreign_boundary_stencils(f) -> int:
+    """Boundary edges (``cellsOnEdge(2)`` missing) whose stencil entries are not all edges of
+    their one cell, or not as many as it has other edges."""
+    coe, eoe, neoe = f["cellsOnEdge"], f["edgesOnEdge"], f["nEdgesOnEdge"]
+    bnd = np.flatnonzero((coe[:, 1] < 0) & (coe[:, 0] >= 0))
+    if not len(bnd):
+        return 0
+    c = coe[bnd, 0]
+    eoc, nec = f["edgesOnCell"], f["nEdgesOnCell"]
+    own = np.where(np.arange(eoc.shape[1])[None, :] < nec[c][:, None], eoc[c], -2)
+    used = np.arange(eoe.shape[1])[None, :] < neoe[bnd][:, None]
+    row = np.where(used, eoe[bnd], -3)
+    member = (row[:, :, None] == own[:, None, :]).any(axis=2)
+    bad = (used & ~member).any(axis=1) | (neoe[bnd] != nec[c] - 1)
+    return int(bad.sum())
 
 
 def _antisymmetry(f, *, chunk: int = 8_000_000) -> float:
