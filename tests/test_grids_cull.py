@@ -324,6 +324,7 @@ def _as_other_tools_cut(glob, sub, info, *, style):
         holds = np.isin(f["edgesOnEdge"], sel)
         f["weightsOnEdge"][holds] *= -1.0   # and its entries in other rows
     else:
+        out.attrs["source"] = "MpasCellCuller.x"   # what the culler writes
         old = np.flatnonzero(np.isin(emap, sel))
         old = old[np.argsort(emap[old])]
         row = glob["edgesOnEdge"][old]
@@ -398,13 +399,21 @@ def test_a_cut_keeps_the_other_variables_of_the_file(mesh, tmp_path):
         ds.createVariable("flag", "i2", ("nVertices",))[:] = flag   # CDF-2: no uint8
         ds.createVariable("big", "i4", ("nCells",))[:] = big
         x = ds.createVariable("xtime", "S1", ("Time", "StrLen"))
-        x[:] = netCDF4.stringtochar(np.array(["2000-01-01_00:00:00", "2000-01-02_00:00:00"],
-                                             dtype="S64"))
+        x._Encoding = "utf-8"     # as xarray writes it: netCDF4 would decode it to strings
+        x[:] = np.array(["2000-01-01_00:00:00", "2000-01-02_00:00:00"])
         ds.createVariable("myIndex", "i4", ("nCells", "maxEdges"))[:] = 1
+        lm = ds.createVariable("landmask", "i4", ("nCells",))
+        lm[:] = 1
+        lm.flag_values = np.array([0, 1], np.int32)
+        ds.createVariable("normalVelocity", "f8", ("Time", "nEdges"))[:] = np.tile(
+            mesh.fields["angleEdge"], (2, 1))
     m = read_mpas(src, carry=True)
-    assert set(m.carried) == {"ter", "u", "flag", "big", "xtime"}
-    m.carried["flag"].data = flag           # as another tool holds them: uint8, int64
-    m.carried["big"].data = big
+    assert set(m.carried) == {"ter", "u", "flag", "big", "xtime", "landmask", "normalVelocity"}
+    m.carried["flag"].data = flag           # as another tool holds them: uint8, int64 with
+    m.carried["big"].data = big             # netCDF's default int64 fill, uint8 attributes
+    m.carried["big"].data[0] = netCDF4.default_fillvals["i8"]
+    m.carried["big"].attrs["_FillValue"] = np.int64(netCDF4.default_fillvals["i8"])
+    m.carried["landmask"].attrs["flag_values"] = np.array([0, 1], np.uint8)
     cull = cull_mask(m, "land")
     sub, info = cull_mesh(m, cull)
     keep_c = info["maps"]["cells"]
@@ -414,13 +423,27 @@ def test_a_cut_keeps_the_other_variables_of_the_file(mesh, tmp_path):
         ds.set_auto_mask(False)
         np.testing.assert_array_equal(ds["ter"][:], ter[keep_c])
         assert ds["ter"].units == "m"
-        np.testing.assert_array_equal(ds["big"][:], big[keep_c])
+        want = big[keep_c].astype(np.int64)
+        want[keep_c == 0] = netCDF4.default_fillvals["i4"]   # the fill, in the new type
+        np.testing.assert_array_equal(ds["big"][:], want)
+        assert ds["big"]._FillValue == netCDF4.default_fillvals["i4"]
+        assert ds["landmask"].flag_values.dtype.kind == "i"
         assert ds["u"].shape == (2, sub.n_edges, 3) and ds["flag"].dtype == np.int16
+        ds["xtime"].set_auto_chartostring(False)
         assert netCDF4.chartostring(ds["xtime"][:])[1] == "2000-01-02_00:00:00"
         assert "myIndex" not in ds.variables
         emap = info["maps"]["edge"]
         kept_e = np.flatnonzero(emap >= 0)
-        np.testing.assert_array_equal(ds["u"][:][:, emap[kept_e]], u[:, kept_e])
+        # normal components (MPAS's u, normalVelocity) are negated on the edges the cut
+        # turned round
+        flipped = np.zeros(sub.n_edges, bool)
+        flipped[emap[np.asarray(info["maps"]["flipped"], dtype=np.int64)]] = True
+        assert flipped.any()
+        sign = np.where(flipped, -1.0, 1.0)
+        np.testing.assert_array_equal(ds["u"][:][:, emap[kept_e]],
+                                      u[:, kept_e] * sign[emap[kept_e]][None, :, None])
+        old = mesh.fields["angleEdge"][kept_e][np.argsort(emap[kept_e])]
+        np.testing.assert_array_equal(ds["normalVelocity"][:][1], sign * old)
     # the command lines keep them too
     assert main(["cull", str(src), "--mask", "land", "--out", str(tmp_path / "c.nc"),
                  "--quiet"]) == 0

@@ -581,6 +581,25 @@ def test_concave_polygons_are_ear_clipped_and_convex_ones_fanned(tmp_path):
     hexagon = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.arange(6) * np.pi / 3])
     T = triangulate_polygons([np.array([[0, 1, 2, 3, 4, 5]])], hexagon)
     np.testing.assert_array_equal(T, [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]])
+    # an L seen whole from its first corner keeps the fan; rotated and moved off the origin
+    # from a corner that does not see it all, ear clipping leaves no flat sliver along a
+    # diagonal through a reflex corner (the review of stop 32: a -7e-14 triangle); repeated
+    # corners ("1 2 2 3 ...", "1 2 3 3") add nothing
+    from scipy.spatial.transform import Rotation
+
+    L = np.array([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)], float)
+    rot = Rotation.from_euler("xyz", [0.3, 1.1, -0.7]).as_matrix()
+    for start in range(6):
+        P3 = (np.column_stack([np.roll(L, -start, axis=0), np.zeros(6)]) @ rot.T) + 1e3
+        T = triangulate_polygons([np.arange(6)[None]], P3)
+        A = 0.5 * np.linalg.norm(np.cross(P3[T[:, 1]] - P3[T[:, 0]], P3[T[:, 2]] - P3[T[:, 0]]),
+                                 axis=1)
+        assert len(T) == 4 and A.min() > 0.4 and A.sum() == pytest.approx(3.0, rel=1e-12)
+        if start == 0:   # (0,0) sees the whole L
+            np.testing.assert_array_equal(T, [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]])
+    T = triangulate_polygons([np.array([[0, 1, 1, 2, 3, 4, 5]]), np.array([[0, 1, 2, 2]])],
+                             np.column_stack([L, np.zeros(6)]))
+    assert len(T) == 5 and (T[:, 0] != T[:, 1]).all() and (T[:, 1] != T[:, 2]).all()
     # a concave face that crosses itself has no ear: refused, naming the face
     Q = np.array([(0, 0, 0), (3, 0, 0), (3, 1, 0), (1, 1, 0), (1, -1, 0), (0, -1, 0)], float)
     with pytest.raises(InputError, match="crosses itself"):

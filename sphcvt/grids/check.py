@@ -720,7 +720,7 @@ def _finish(R: _Report, mesh, conv, precision, tol, evidence, quality=None) -> d
         spacing = quality.pop("_spacing")
         rep["quality"] = quality
         if len(spacing):
-            unit_sphere = mesh.on_sphere and abs(mesh.radius - 1.0) < 1e-6
+            unit_sphere = mesh.on_unit_sphere
             scale = MPAS_EARTH_RADIUS / 1000.0 if unit_sphere else 1e-3
             rep["resolution"] = {
                 "gridSpacing_km": _stats(spacing * scale),

@@ -237,6 +237,11 @@ class MPASMesh:
                            "xVertex"))
 
     @property
+    def on_unit_sphere(self) -> bool:
+        """A spherical mesh of radius 1 (to 1e-6): NCAR's ``x1`` grids, MPAS-A's input."""
+        return bool(self.on_sphere and abs(float(self.radius) - 1.0) < 1e-6)
+
+    @property
     def max_edges(self) -> int:
         for name in ("edgesOnCell", "verticesOnCell", "cellsOnCell"):
             if name in self.fields:
@@ -505,7 +510,7 @@ def for_target(mesh: MPASMesh, target: str | None) -> MPASMesh:
         raise InputError(f"target must be one of {TARGETS}, got {target!r}")
     if target == "atmosphere" and mesh.on_sphere:
         return scale_mesh(mesh, 1.0)
-    if target == "ocean" and mesh.on_sphere and abs(float(mesh.radius) - 1.0) < 1e-6:
+    if target == "ocean" and mesh.on_unit_sphere:
         # a unit-sphere mesh (NCAR's x1 grids, or one written for the atmosphere): metres
         from .resolution import MPAS_EARTH_RADIUS
 
@@ -582,20 +587,13 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
     if format == "auto":
         format = choose_format(dims, mesh.fields)
     names = [n for n in FIELDS if n in mesh.fields]
+    carried = {k: _for_format(v, format, k) for k, v in mesh.carried.items()}
     with atomic_path(path, suffix=".nc") as tmp:
-        with _mesh_file(tmp, format, dims, required_attrs(mesh), names,
-                        mesh.carried) as variables:
+        with _mesh_file(tmp, format, dims, required_attrs(mesh), names, carried) as variables:
             for name in names:
                 _put(variables[name], name, mesh.fields[name])
-            for name, cv in mesh.carried.items():
-                var = variables[name]
-                data = cv.data
-                if var.dtype != data.dtype and var.dtype.kind == "i" and data.size and (
-                        data.min() < np.iinfo(var.dtype).min
-                        or data.max() > np.iinfo(var.dtype).max):
-                    raise InputError(f"carried variable {name} ({data.dtype}) holds values "
-                                     f"beyond {var.dtype} in a {format} file; write NETCDF4")
-                var[:] = data
+            for name, cv in carried.items():
+                variables[name][:] = cv.data
     return report
 
 
@@ -616,20 +614,71 @@ def _put(var, name: str, data, start: int | None = None, stop: int | None = None
         var[start:stop] = values
 
 
-def _carried_type(dtype: np.dtype, format: str, name: str):
-    """A carried variable's type in the file: its own, or in a classic (CDF-1/2) file, which
-    has no 64-bit or unsigned integers, the next signed type that holds its values."""
+def _classic(format: str) -> bool:
+    """Whether a netCDF format is CDF-1 or CDF-2 (no 64-bit or unsigned integers)."""
+    return format.startswith("NETCDF3") and format != "NETCDF3_64BIT_DATA"
+
+
+def _carried_type(dtype: np.dtype, format: str):
+    """A carried variable's type in the file: its own, or in a classic (CDF-1/2) file the
+    next signed type that holds its values (checked by :func:`_in_type` when written)."""
     dtype = np.dtype(dtype)
     if dtype.kind == "S":
-        return "S1"
+        return np.dtype("S1")
     if dtype.kind == "b":
-        return "i1"
-    if format.startswith("NETCDF3") and format != "NETCDF3_64BIT_DATA":
-        if dtype.kind in "iu" and dtype.itemsize == 8 or dtype == np.uint32:
-            return "i4"   # values checked when written (_put_carried)
+        return np.dtype("i1")
+    if _classic(format) and dtype.kind in "iu":
+        if dtype.itemsize == 8 or dtype == np.uint32:
+            return np.dtype("i4")
         if dtype.kind == "u":
-            return {1: "i2", 2: "i4"}[dtype.itemsize]
+            return np.dtype({1: "i2", 2: "i4"}[dtype.itemsize])
     return dtype
+
+
+def _in_type(values: np.ndarray, dtype, name: str, what: str) -> np.ndarray:
+    """``values`` in ``dtype``; an integer beyond its range is refused naming the variable
+    (a fill value wrapped into range would mark good entries missing)."""
+    values = np.asarray(values)
+    dtype = np.dtype(dtype)
+    if dtype.kind == "i" and values.dtype.kind in "iub" and values.size and (
+            values.min() < np.iinfo(dtype).min or values.max() > np.iinfo(dtype).max):
+        raise InputError(f"carried variable {name}: its {what} ({values.dtype}) holds values "
+                         f"beyond {dtype}, which this file format holds; write NETCDF4")
+    return values.astype(dtype) if values.dtype != dtype and dtype.kind != "S" else values
+
+
+def _classic_attr(value, format: str, name: str, key: str):
+    """An attribute in a type the format holds (CF's ``flag_values`` are often uint8)."""
+    arr = np.asarray(value)
+    if _classic(format) and arr.dtype.kind in "iu" and (arr.dtype.itemsize == 8
+                                                         or arr.dtype.kind == "u"):
+        return _in_type(arr, _carried_type(arr.dtype, format), name, f"attribute {key}")
+    return value
+
+
+def _for_format(cv: "CarriedVariable", format: str, name: str) -> "CarriedVariable":
+    """A carried variable with its values, fill value and attributes in types ``format``
+    holds.  netCDF's default fill of the variable's own type (xarray writes it) becomes the
+    default fill of the new type, in the values too; another fill value or value beyond the
+    new type is refused naming the variable."""
+    import netCDF4
+
+    dtype = _carried_type(cv.data.dtype, format)
+    data = cv.data
+    attrs = dict(cv.attrs)
+    if dtype != data.dtype and dtype.kind == "i":
+        fill = attrs.get("_FillValue")
+        default = netCDF4.default_fillvals.get(data.dtype.str[1:])
+        if fill is not None and default is not None and np.asarray(fill).ravel()[0] == default:
+            new = netCDF4.default_fillvals[dtype.str[1:]]
+            data = np.where(data == default, new, data)
+            attrs["_FillValue"] = np.asarray(new, dtype=dtype)
+        elif fill is not None:
+            attrs["_FillValue"] = _in_type(np.asarray(fill).ravel()[:1], dtype, name,
+                                           "_FillValue")[0]
+    data = _in_type(data, dtype, name, "values")
+    attrs = {k: _classic_attr(v, format, name, k) for k, v in attrs.items()}
+    return CarriedVariable(cv.dims, data, attrs)
 
 
 @contextlib.contextmanager
@@ -638,7 +687,7 @@ def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: 
     """A new MPAS mesh file with its dimensions, attributes and variables defined in one
     define phase, fill off; yields ``name -> variable`` (closed on exit).  ``carried``
     variables (:class:`CarriedVariable`) are defined after the mesh's, with their own
-    dimensions and attributes, in a type the format holds (:func:`_carried_type`)."""
+    dimensions, type and attributes (:func:`_for_format` gives types the format holds)."""
     nc_int = _index_type(dims)
     ds = _one_define_phase_dataset()(tmp, "w", format=format)
     variables = {}
@@ -666,8 +715,7 @@ def _mesh_file(tmp: str, format: str, dims: dict[str, int], attrs: dict, names: 
                                      f"the mesh {len(ds.dimensions[d])}")
             vattrs = dict(cv.attrs)
             fill = vattrs.pop("_FillValue", None)
-            dtype = _carried_type(cv.data.dtype, format, name)
-            var = ds.createVariable(name, dtype, cv.dims, fill_value=fill)
+            var = ds.createVariable(name, cv.data.dtype, cv.dims, fill_value=fill)
             var.setncatts(vattrs)
             variables[name] = var
         _DEFINING.discard(id(ds))
@@ -1010,22 +1058,32 @@ REQUIRED = ("nEdgesOnCell", "cellsOnCell", "edgesOnCell", "verticesOnCell", "cel
             "xVertex", "yVertex", "zVertex", "areaCell", "dcEdge", "dvEdge")
 
 
-def _integers(raw, name: str, path: str) -> np.ndarray:
-    """An integer variable of a mesh file as int32: entries masked by its ``_FillValue`` and
-    NaN (a mesh re-written by xarray stores its index arrays as floats with NaN padding) are
-    0, MPAS's padding; a fractional or out-of-range value is refused naming the variable."""
-    mask = np.ma.getmaskarray(raw) if np.ma.isMaskedArray(raw) else None
-    data = np.asarray(np.ma.getdata(raw))
+def _integers(var, raw, name: str, path: str) -> np.ndarray:
+    """An integer variable ``var`` of a mesh file (read as ``raw``, unmasked) as int32:
+    entries equal to its ``_FillValue`` (or netCDF's default fill, never-written data) and
+    NaN (xarray writes index arrays back as floats with NaN padding) are 0, MPAS's padding;
+    a fractional or out-of-range value is refused naming the variable."""
+    import netCDF4
+
+    data = np.asarray(raw)
+    fill = (var.getncattr("_FillValue") if "_FillValue" in var.ncattrs()
+            else netCDF4.default_fillvals.get(var.dtype.str[1:]))
+    if fill is not None:
+        try:
+            f = np.asarray(fill, dtype=data.dtype).ravel()[0]
+        except (TypeError, ValueError, OverflowError, IndexError):
+            f = None
+        if f is not None and not (data.dtype.kind == "f" and np.isnan(f)):
+            hit = data == f
+            if hit.any():
+                data = np.where(hit, 0, data)
     if data.dtype.kind == "f":
-        bad = np.isnan(data) if mask is None else (np.isnan(data) | mask)
-        vals = np.where(bad, 0.0, data)
+        vals = np.where(np.isnan(data), 0.0, data)
         if not np.isfinite(vals).all() or (vals != np.round(vals)).any():
             raise InputError(f"{path!r}: variable {name} holds values that are not whole "
                              "numbers (an index array must hold integers, NaN or a fill value "
                              "for padding)")
-        data, mask = vals, None
-    if mask is not None and mask.any():
-        data = np.where(mask, 0, data)
+        data = vals
     if data.size and (data.min() < np.iinfo(np.int32).min or data.max() > np.iinfo(np.int32).max):
         raise InputError(f"{path!r}: variable {name} holds values beyond the 32-bit range "
                          f"({data.min()} .. {data.max()})")
@@ -1139,7 +1197,7 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) ->
             raise InputError(f"{path!r}: variable {name} cannot be read ({exc}); the file "
                              "is truncated or corrupt") from None
         if kind in ("index", "i4"):
-            data = _integers(raw, name, path)
+            data = _integers(var, raw, name, path)
             if kind == "index":  # int32 as in the file (half the memory of int64)
                 data -= np.int32(1)
         else:
@@ -1159,13 +1217,17 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) ->
             var = ds.variables[name]
             dims = tuple(var.dimensions)
             if (sum(d in MESH_DIMS for d in dims) > 1 or any(d in _SLOT_DIMS for d in dims)
-                    or var.dtype == str):
-                continue  # indices to renumber, or a variable-length string
+                    or var.dtype == str or any(len(ds.dimensions[d]) == 0 and d != "Time"
+                                               for d in dims)):
+                continue  # indices to renumber, a variable-length string, or no entries
             try:
+                var.set_auto_chartostring(False)   # characters as stored (xtime's StrLen)
                 data = np.asarray(var[:])
                 vattrs = {k: var.getncattr(k) for k in var.ncattrs()}
             except (OSError, RuntimeError, IndexError, ValueError, UnicodeDecodeError) as exc:
                 raise InputError(f"{path!r}: variable {name} cannot be read ({exc})") from None
+            if data.ndim != len(dims):
+                continue
             carried[name] = CarriedVariable(dims, data, vattrs)
     planar = str(attrs.get("on_a_sphere", "YES")).strip().upper() == "NO"
     if planar:

@@ -44,6 +44,20 @@ def scrip_arrays(mesh) -> dict[str, np.ndarray]:
     }
 
 
+def require_lonlat_fields(mesh, what: str, fields: tuple[str, ...]) -> None:
+    """Refuse, naming ``what``, a mesh a lon/lat cell file cannot describe: a planar one, or
+    one without the variables ``fields``."""
+    from ..errors import InputError
+
+    if not getattr(mesh, "on_sphere", True):
+        raise InputError(f"a {what} file gives cells in longitude and latitude: a planar mesh "
+                         "has none (write it as an MPAS mesh)")
+    missing = [n for n in fields if n not in mesh.fields]
+    if missing:
+        raise InputError(f"a {what} file needs the mesh variables {missing}, which this mesh "
+                         "lacks")
+
+
 def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
                 format: str = "NETCDF3_64BIT_OFFSET") -> dict:
     """Write a SCRIP file (netCDF4), atomically, after checking the mesh invariants.
@@ -61,17 +75,7 @@ def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
 
     from .invariants import check_before_write
 
-    if not getattr(mesh, "on_sphere", True):
-        from ..errors import InputError
-
-        raise InputError("a SCRIP file gives cells in longitude and latitude: a planar mesh "
-                         "has none (write it as an MPAS mesh)")
-    missing = [n for n in SCRIP_FIELDS if n not in mesh.fields]
-    if missing:
-        from ..errors import InputError
-
-        raise InputError(f"a SCRIP file needs the mesh variables {missing}, which this mesh "
-                         "lacks")
+    require_lonlat_fields(mesh, "SCRIP", SCRIP_FIELDS)
     report = check_before_write(mesh, check)
     a = scrip_arrays(mesh)
     meta = {

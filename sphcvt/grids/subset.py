@@ -176,6 +176,16 @@ def _formula_rows(out: dict, redo: np.ndarray, eoe: np.ndarray, woe: np.ndarray,
 
 
 
+#: carried edge variables that are components along the edge's normal or tangent (MPAS-A's
+#: and MPAS-O's names): negated on an edge a cut turns round; other carried variables are
+#: copied as they are (``info["maps"]["flipped"]`` lists the turned edges)
+NORMAL_COMPONENTS = frozenset({
+    "u", "u_init", "ru", "ru_p", "ru_save", "tend_u", "v",
+    "normalVelocity", "normalVelocityForcing", "normalBarotropicVelocity",
+    "normalBaroclinicVelocity", "normalTransportVelocity", "normalGMBolusVelocity",
+    "tangentialVelocity", "edgeNormalVectors", "edgeTangentVectors"})
+
+
 def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
                 source: str = "sphcvt") -> tuple[MPASMesh, dict]:
     """The mesh of the cells ``keep`` (MPAS-Tools' culled-mesh conventions; module docstring).
@@ -260,16 +270,21 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         eoe = out["edgesOnEdge"]
         woe = out.get("weightsOnEdge")
         neoe = out["nEdgesOnEdge"]
-        # a mesh cut already (by another tool, or an earlier cut): how it kept its boundary
-        # rows is its own -- MPAS-Tools' culler turns an edge round without changing the
-        # signs of its weights, nor of the rows that hold it -- so its weights are computed
-        # again here from the TRiSK formula on the subset's fields
-        cut_before = bool((coe < 0).any())
-        was_boundary = np.full(len(edges), cut_before)
+        # a mesh another tool cut: how it kept its boundary rows is its own -- MPAS-Tools'
+        # culler turns an edge round without changing the signs of its weights, nor of the
+        # rows that hold it -- so its weights are computed again from the TRiSK formula on
+        # the subset's fields (with the kites it needs); sphcvt's own cuts keep their rows
+        # (and their files' bytes)
+        ours = str(mesh.attrs.get("source", "")).startswith("sphcvt")
+        foreign = (bool((coe < 0).any()) and not ours and woe is not None
+                   and "kiteAreasOnVertex" in out and "areaCell" in out)
+        was_boundary = np.full(len(edges), foreign)
         redo = (_kept_half(out, bnd, eoe, woe, neoe, was_boundary) if bnd.any()
                 else bnd[:0])
-        if cut_before and woe is not None:
+        if foreign:
             redo = np.arange(len(eoe))
+        elif woe is not None and "kiteAreasOnVertex" not in out:
+            redo = redo[:0]   # no kites, no formula: the rows found by edge stay
         if woe is not None:
             valid = eoe >= 0
             colsign = np.where(valid, sign[np.where(valid, eoe, 0)], 1.0)
@@ -286,9 +301,16 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         if "areaTriangle" in out and partial.any():
             out["areaTriangle"][partial] = out["kiteAreasOnVertex"][partial].sum(axis=1)
 
+    carried = {k: v.rows(rows) for k, v in mesh.carried.items()}
+    for k, v in carried.items():
+        if k in NORMAL_COMPONENTS and "nEdges" in v.dims and flip_new.any():
+            # an edge turned round: its normal (and tangent) points the other way
+            axis = v.dims.index("nEdges")
+            shape = [1] * v.data.ndim
+            shape[axis] = -1
+            v.data = v.data * np.where(flip_new, -1, 1).reshape(shape).astype(v.data.dtype)
     sub = MPASMesh(radius=mesh.radius, fields=out, attrs=dict(mesh.attrs),
-                   read_from=mesh.read_from,
-                   carried={k: v.rows(rows) for k, v in mesh.carried.items()})
+                   read_from=mesh.read_from, carried=carried)
     sub.fields.update(boundary_fields(sub))
     old_hist = str(mesh.attrs.get("history", ""))
     if history:

@@ -43,17 +43,9 @@ def write_ugrid(mesh, path: str | os.PathLike, *, check: bool = True,
 
     from .invariants import check_before_write
 
-    if not getattr(mesh, "on_sphere", True):
-        from ..errors import InputError
+    from .scrip import require_lonlat_fields
 
-        raise InputError("a UGRID file gives cells in longitude and latitude: a planar mesh "
-                         "has none (write it as an MPAS mesh)")
-    missing = [n for n in UGRID_FIELDS if n not in mesh.fields]
-    if missing:
-        from ..errors import InputError
-
-        raise InputError(f"a UGRID file needs the mesh variables {missing}, which this mesh "
-                         "lacks")
+    require_lonlat_fields(mesh, "UGRID", UGRID_FIELDS)
     report = check_before_write(mesh, check)
     f = mesh.fields
     with atomic_path(path, suffix=".nc") as tmp:

@@ -35,9 +35,9 @@ class _Unreadable(Exception):
 
 def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = None
                          ) -> np.ndarray:
-    """Triangles of polygon blocks: a fan from the first corner, or, given the ``points``, ear
-    clipping for a polygon with a reflex (inward) corner -- a fan would cover the outside of
-    a concave face (an L-shaped cap, as CAD and Blender write n-gons).
+    """Triangles of polygon blocks: a fan from the first corner, or, given the ``points``,
+    ear clipping for a polygon the fan would fold over -- a concave face seen from a corner
+    that does not see all of it (an L-shaped cap, as CAD and Blender write n-gons).
 
     Parameters
     ----------
@@ -49,13 +49,13 @@ def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = N
     Returns
     -------
     (t, 3) int64
-        Triangles with the polygons' winding (a convex quadrilateral gives
-        ``(c0, c1, c2), (c0, c2, c3)``).
+        Triangles with the polygons' winding: a polygon whose fan covers it (every fan
+        triangle turning its way, flat ones included) keeps the fan ``(c0, c_j, c_{j+1})``.
 
     Raises
     ------
     InputError
-        A concave polygon that has no ear (it crosses itself).
+        A polygon the fan folds over that has no ear (it crosses itself).
     """
     tris = []
     for b in blocks:
@@ -63,17 +63,24 @@ def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = N
         if b.ndim != 2 or b.shape[1] < 3 or not len(b):
             continue
         k = b.shape[1]
-        concave = (_reflex_rows(points, b) if points is not None and k > 3
-                   else np.zeros(len(b), dtype=bool))
-        fan = b[~concave]
-        tris += [fan[:, [0, j, j + 1]] for j in range(1, k - 1)]
-        tris += [row[_ear_clip(points[row], row)] for row in b[concave]]
+        folded = (_fan_folds(points, b) if points is not None and k > 3
+                  else np.zeros(len(b), dtype=bool))
+        fan = b[~folded]
+        parts = [fan[:, [0, j, j + 1]] for j in range(1, k - 1)]
+        parts += [_ear_clip(points, row) for row in b[folded]]
+        t = np.concatenate(parts) if parts else np.zeros((0, 3), np.int64)
+        if k > 3:  # a polygon's repeated corner (a triangle written as "1 2 3 3") adds nothing
+            t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 2] != t[:, 0])]
+        tris.append(t)
     return np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
 
 
-def _plane_frame(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newell's normal ``(m, 3)`` of polygons ``P (m, k, 3)`` (twice the vector area; the
-    winding is counter-clockwise about it) and two unit vectors spanning its plane."""
+def _plane_coords(P: np.ndarray) -> np.ndarray:
+    """Polygons ``P (m, k, 2|3)`` in coordinates of their own plane, ``(m, k, 2)``: the
+    plane of Newell's normal (twice the vector area), about which the winding is
+    counter-clockwise."""
+    if P.shape[-1] == 2:
+        P = np.concatenate([P, np.zeros(P.shape[:-1] + (1,))], axis=-1)
     c = P.mean(axis=1, keepdims=True)
     n = np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1)
     nn = np.linalg.norm(n, axis=1, keepdims=True)
@@ -81,72 +88,73 @@ def _plane_frame(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     helper = np.where(np.abs(nu[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     e1 = np.cross(nu, helper)
     e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
-    return n, e1, np.cross(nu, e1)
+    e2 = np.cross(nu, e1)
+    Q = P - c
+    return np.stack([np.einsum("mkc,mc->mk", Q, e1), np.einsum("mkc,mc->mk", Q, e2)], axis=-1)
 
 
-def _turns(Q: np.ndarray) -> np.ndarray:
-    """The turn ``(m, k)`` at each corner of plane polygons ``Q (m, k, 2)``: the cross product
-    of the incoming and outgoing sides, relative to their lengths (the sine of the turn;
-    negative at a reflex corner of a counter-clockwise polygon)."""
-    a = Q - np.roll(Q, 1, axis=1)
-    b = np.roll(Q, -1, axis=1) - Q
-    cr = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    size = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+def _turn(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The turn of ``o -> a -> b`` in the plane (``(..., 2)`` points): ``(a - o) x (b - o)``
+    over ``|a - o| |b - o|`` (the sine of the angle at ``o``; 0 where a side has no length).
+    The one orientation test of the polygon code."""
+    u, v = a - o, b - o
+    cr = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    size = np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1)
     return np.divide(cr, size, out=np.zeros_like(cr), where=size > 0)
 
 
-#: a corner turning inward by more than this sine is reflex (collinear corners are not)
+#: a turn whose sine is below minus this is the other way round (straight corners, flat
+#: fan triangles and rounding in the polygon's plane are not)
 _REFLEX = 1e-9
 
 
-def _reflex_rows(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Which polygons ``faces (m, k)`` have a reflex corner in their own plane, ``(m,)``."""
-    P = np.asarray(points, dtype=float)[faces]
-    if P.shape[-1] == 2:
-        P = np.concatenate([P, np.zeros(P.shape[:-1] + (1,))], axis=-1)
-    _, e1, e2 = _plane_frame(P)
-    Q = np.stack([np.einsum("mkc,mc->mk", P, e1), np.einsum("mkc,mc->mk", P, e2)], axis=-1)
-    return (_turns(Q) < -_REFLEX).any(axis=1)
+def _fan_folds(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Which polygons ``faces (m, k)`` a fan from their first corner folds over (a fan
+    triangle turning against the polygon), ``(m,)``."""
+    Q = _plane_coords(np.asarray(points, dtype=float)[faces])
+    turns = _turn(Q[:, :1], Q[:, 1:-1], Q[:, 2:])
+    return (turns < -_REFLEX).any(axis=1)
 
 
-def _ear_clip(P: np.ndarray, row: np.ndarray) -> np.ndarray:
-    """Ear clipping of one simple polygon ``P (k, 2|3)`` (corners in order): ``(k - 2, 3)``
-    corner numbers, wound as the polygon."""
-    if P.shape[1] == 2:
-        P = np.column_stack([P, np.zeros(len(P))])
-    _, e1, e2 = _plane_frame(P[None])
-    Q = np.column_stack([P @ e1[0], P @ e2[0]])
-    idx = list(range(len(Q)))
+def _ear_clip(points: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """Ear clipping of one simple polygon (corner indices ``row`` into ``points``):
+    ``(k' - 2, 3)`` triangles of its vertex indices, wound as the polygon; repeated corners
+    (the same index, or the same place, one after the other) are dropped first."""
+    P = np.asarray(points, dtype=float)[row]
+    Q = _plane_coords(P[None])[0]
+    keep = [0]
+    for i in range(1, len(row)):
+        if row[i] != row[keep[-1]] and not np.array_equal(Q[i], Q[keep[-1]]):
+            keep.append(i)
+    while len(keep) > 1 and (row[keep[-1]] == row[keep[0]]
+                             or np.array_equal(Q[keep[-1]], Q[keep[0]])):
+        keep.pop()
+    idx = list(keep)
     out = []
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
     while len(idx) > 3:
         m = len(idx)
         for j in range(m):
             i0, i1, i2 = idx[j - 1], idx[j], idx[(j + 1) % m]
             a, b, c = Q[i0], Q[i1], Q[i2]
-            area = cross(a, b, c)
-            if area <= _REFLEX * np.linalg.norm(b - a) * np.linalg.norm(c - b):
+            if _turn(b, c, a) <= _REFLEX:
                 continue  # a reflex or straight corner is no ear
-            inside = False
-            for r in idx:
-                if r in (i0, i1, i2):
+            # no other corner inside the ear or on its sides (within the plane's rounding):
+            # a corner on the closing diagonal would leave a flat triangle behind
+            rest = np.array([r for r in idx if r not in (i0, i1, i2)])
+            if len(rest):
+                q = Q[rest]
+                if ((_turn(a, b, q) >= -_REFLEX) & (_turn(b, c, q) >= -_REFLEX)
+                        & (_turn(c, a, q) >= -_REFLEX)).any():
                     continue
-                q = Q[r]
-                if cross(a, b, q) >= 0 and cross(b, c, q) >= 0 and cross(c, a, q) >= 0:
-                    inside = True
-                    break
-            if not inside:
-                out.append((i0, i1, i2))
-                del idx[j]
-                break
+            out.append((i0, i1, i2))
+            del idx[j]
+            break
         else:
-            raise InputError(f"a polygonal face {row.tolist()[:12]} has a reflex corner and "
-                             "no ear: it crosses itself (not a simple polygon)")
-    out.append(tuple(idx))
-    return np.array(out, dtype=np.int64)
+            raise InputError(f"a polygonal face {row.tolist()[:12]} turns against itself "
+                             "and has no ear: it crosses itself (not a simple polygon)")
+    if len(idx) == 3:
+        out.append(tuple(idx))
+    return row[np.array(out, dtype=np.int64).reshape(-1, 3)]
 
 
 def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
