@@ -195,28 +195,32 @@ BUILTIN_DENSITIES: dict[str, Callable[[], Density]] = {
 }
 
 
-def density_from_code(spec: str, *, name: str = "density") -> Density:
-    """The density named ``"module:function"`` or ``"path/to/file.py:function"``.
+def user_attribute(spec: str, *, name: str, what: str = "function"):
+    """The attribute named by ``"module:function"`` or ``"path/to/file.py:function"``: the
+    module is imported (a ``.py`` path is loaded from that file; a module name is looked up
+    on ``sys.path`` and then in the current directory).  The one loader of user code
+    (densities, cell widths).
 
-    The module is imported (a ``.py`` path is loaded from that file; a module name is looked
-    up on ``sys.path`` and then in the current directory) and its attribute is returned as a
-    :class:`Density`: a Density instance as it is, any other callable wrapped in
-    :class:`FunctionDensity` (its ``maximum`` attribute, if any, is the declared bound).
+    Raises
+    ------
+    InputError
+        Naming ``name`` (the argument or flag): a malformed name, a missing file or module, an
+        import that fails, or no such attribute.
     """
     import importlib
     import importlib.util
     import os
     import sys
 
-    module, sep, attr = spec.rpartition(":")
+    module, sep, attr = spec.rpartition(":") if isinstance(spec, str) else ("", "", "")
     if not sep or not module or not attr.isidentifier():
-        raise InputError(f"{name} {spec!r}: user densities are named 'module:function' or "
-                         "'file.py:function'")
+        raise InputError(f"{name} {spec!r}: user code is named 'module:{what}' or "
+                         f"'file.py:{what}'")
     try:
         if module.endswith(".py"):
             if not os.path.isfile(module):
                 raise InputError(f"{name} {spec!r}: file {module!r} does not exist")
-            key = "_sphcvt_density_" + os.path.splitext(os.path.basename(module))[0]
+            key = "_sphcvt_user_" + os.path.splitext(os.path.basename(module))[0]
             loader = importlib.util.spec_from_file_location(key, module)
             mod = importlib.util.module_from_spec(loader)
             loader.loader.exec_module(mod)
@@ -239,10 +243,19 @@ def density_from_code(spec: str, *, name: str = "density") -> Density:
     obj = getattr(mod, attr, None)
     if obj is None:
         raise InputError(f"{name} {spec!r}: {module!r} has no attribute {attr!r}")
+    return obj
+
+
+def density_from_code(spec: str, *, name: str = "density") -> Density:
+    """The density named ``"module:function"`` or ``"path/to/file.py:function"``
+    (:func:`user_attribute`): a :class:`Density` instance as it is, any other callable
+    wrapped in :class:`FunctionDensity` (its ``maximum`` attribute, if any, is the declared
+    bound)."""
+    obj = user_attribute(spec, name=name)
     if isinstance(obj, Density):
         return obj
     if not callable(obj):
-        raise InputError(f"{name} {spec!r}: {attr!r} is not callable")
+        raise InputError(f"{name} {spec!r}: {spec.rpartition(':')[2]!r} is not callable")
     return FunctionDensity(obj, name=spec, maximum=getattr(obj, "maximum", None))
 
 
@@ -295,6 +308,33 @@ def _check_grid(lon, lat, values, *, what: str):
     if not np.isfinite(vals).all():
         raise InputError(f"{what} contain NaN or inf")
     return lon, lat, vals
+
+
+def require_whole_sphere(lon, lat, *, what: str) -> None:
+    """Refuse a lon/lat grid (degrees) that does not cover the sphere: one gap between
+    longitudes (taken modulo 360, around the circle) wider than twice every other, or a pole
+    farther from the last latitude than its largest step.  :func:`interp_lonlat` would
+    fill the gap linearly across the seam and hold the last latitude to the pole -- a regional
+    file's widths stretched over the globe.
+
+    Raises
+    ------
+    InputError
+        Naming ``what`` and the grid's extent.
+    """
+    lo = np.unique(np.mod(np.asarray(lon, dtype=float), 360.0))
+    la = np.sort(np.asarray(lat, dtype=float))
+    if len(lo) < 2 or len(la) < 2:
+        raise InputError(f"{what} needs at least 2 longitudes and 2 latitudes")
+    gaps = np.sort(np.append(np.diff(lo), lo[0] + 360.0 - lo[-1]))  # around the circle
+    dlat = float(np.diff(la).max())
+    south, north = la[0] + 90.0, 90.0 - la[-1]
+    if gaps[-1] > 2.0 * gaps[-2] + 1e-9 or max(south, north) > dlat + 1e-9:
+        raise InputError(f"{what} covers longitudes {float(np.min(lon)):g}..{float(np.max(lon)):g} "
+                         f"and latitudes {float(la[0]):g}..{float(la[-1]):g} degrees: it must "
+                         "cover the whole sphere (a global lon/lat grid spans -180..180 and "
+                         "-90..90, as MPAS-Tools' cellWidthVsLatLon); a regional grid would be "
+                         "stretched over the rest of the globe")
 
 
 def interp_lonlat(glon, glat, gvals, lon, lat) -> np.ndarray:

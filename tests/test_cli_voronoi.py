@@ -72,6 +72,11 @@ def _table_variants(x):
         "percent.txt": "% made by octave\n" + "\n".join(" ".join(r) for r in rows),
         "tabs.tsv": "x\ty\tz\r\n" + "\r\n".join("\t".join(r) for r in rows) + "\r\n\r\n",
         "spacehead.csv": "x y z\n" + "\n".join(",".join(r) for r in rows),  # names, then commas
+        # pandas' DataFrame.to_csv(): an unnamed index column first
+        "pandas.csv": ",x,y,z\n" + "\n".join(f"{i}," + ",".join(r) for i, r in enumerate(rows)),
+        # Fortran's double-precision exponents
+        "fortran.txt": "\n".join(" ".join(f"{float(v):.16E}".replace("E", "D") for v in r)
+                                 for r in rows),
     }
 
 
@@ -85,7 +90,10 @@ def test_text_tables_other_tools_write_are_read(tmp_path, name):
     path = tmp_path / name
     path.write_text(_table_variants(x)[name], encoding="utf-8")
     pts, w = load_points(path)
-    np.testing.assert_array_equal(pts, x)
+    if name == "fortran.txt":   # 17 significant digits written as 16 decimals of D
+        np.testing.assert_allclose(pts, x, rtol=1e-15)
+    else:
+        np.testing.assert_array_equal(pts, x)
     assert w is None
 
 

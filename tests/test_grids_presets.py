@@ -113,3 +113,22 @@ def test_module_function_widths(tmp_path, monkeypatch):
     for bad in ("mywidths:nothere", "no_such_module_xyz:f", "plain"):
         with pytest.raises(InputError):
             width_from_spec(bad)
+
+
+def test_module_function_widths_that_fail_name_the_flag(tmp_path, monkeypatch, capsys):
+    # a width function that raises, or is not vectorised, is an error naming --cell-width
+    # with exit 2 (it was a traceback), and a module in the current folder is found by the
+    # installed command as --density's is
+    from sphcvt.cli import main
+
+    (tmp_path / "badwidths.py").write_text(
+        "import math\n"
+        "def boom(lon, lat):\n    raise RuntimeError('user bug')\n"
+        "def scalar(lon, lat):\n    return 400.0 + 100 * math.cos(math.radians(lat))\n")
+    monkeypatch.chdir(tmp_path)
+    for fn, needle in (("boom", "raised RuntimeError: user bug"), ("scalar", "raised TypeError")):
+        with pytest.raises(InputError, match=needle):
+            width_from_spec(f"badwidths:{fn}")
+        assert main(["grid", "--cell-width", f"badwidths:{fn}", "--out",
+                     str(tmp_path / "x.nc")]) == 2
+        assert "--cell-width" in capsys.readouterr().err

@@ -356,3 +356,46 @@ def test_a_region_holding_most_of_the_mesh_is_warned_about(tmp_path, capsys):
     assert main(["region", str(mesh), "--polygon", str(path), "--layers", "1",
                  "--out", str(tmp_path / "r.nc")]) == 0
     assert "more than half the mesh" in capsys.readouterr().err
+
+
+def test_geojson_rings_along_the_antimeridian_and_pts_units(tmp_path):
+    # the audit of stop 32: a ring whose side runs from -180 to 180 (Natural Earth's
+    # Antarctica, a polar-cap box) was unwrapped as a dateline crossing and selected the rest
+    # of the globe; .pts lengths with explicit units ("1580 km", "385500m") were read in the
+    # wrong unit; a byte-order mark hid the first key
+    import json
+
+    from sphcvt.density import lonlat_to_xyz
+    from sphcvt.grids.regions import read_geojson, read_pts
+
+    lon = np.linspace(-180, 180, 73)
+    lat = -70 + 3 * np.sin(np.radians(3 * lon))
+    ring = [[float(a), float(b)] for a, b in zip(lon, lat)] + [[180.0, -90.0], [-180.0, -90.0],
+                                                              [-180.0, float(lat[0])]]
+    (tmp_path / "ant.geojson").write_text(json.dumps({"type": "Polygon",
+                                                      "coordinates": [ring]}))
+    (tmp_path / "cap.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [[
+        [-180, -90], [180, -90], [180, -60], [-180, -60], [-180, -90]]]}))
+    p = lonlat_to_xyz(np.array([0.0, 100.0, 0.0, -150.0]), np.array([-85.0, -75.0, 0.0, 60.0]))
+    np.testing.assert_array_equal(read_geojson(tmp_path / "ant.geojson").contains(p),
+                                  [True, True, False, False])
+    np.testing.assert_array_equal(read_geojson(tmp_path / "cap.geojson").contains(p),
+                                  [True, True, False, False])
+    # a ring crossing the dateline (170 -> -170) is still unwrapped
+    (tmp_path / "dl.geojson").write_text(json.dumps({"type": "Polygon", "coordinates": [[
+        [170, -10], [-170, -10], [-170, 10], [170, 10], [170, -10]]]}))
+    q = lonlat_to_xyz(np.array([180.0, 0.0]), np.array([0.0, 0.0]))
+    np.testing.assert_array_equal(read_geojson(tmp_path / "dl.geojson").contains(q),
+                                  [True, False])
+    e = tmp_path / "japan.ellipse.pts"
+    e.write_text("Name: japan\nType: ellipse\nPoint: 38.0, 138.0\nSemi-major-axis: 1580 km\n"
+                 "Semi-minor-axis: 1000000\nOrientation-angle: 45\n")
+    d = read_pts(e).describe()
+    assert d["semi_major_km"] == 1580.0 and d["semi_minor_km"] == 1000.0
+    c = tmp_path / "c.circle.pts"
+    c.write_text("\ufeffName: colorado\nType: circle\nPoint: 38.9, -105.7\nRadius: 385500m\n",
+                 encoding="utf-8")
+    d = read_pts(c).describe()
+    assert d["radius_km"] == 385.5 and d["name"] == "colorado"
+    c.write_text("Type: circle\nPoint: 38.9, -105.7\nRadius: 385.5 km\n")
+    assert read_pts(c).describe()["radius_km"] == 385.5

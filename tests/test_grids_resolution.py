@@ -246,3 +246,36 @@ def test_a_square_cell_width_grid_stored_lon_first_is_read_by_its_dimensions(tmp
     probe /= np.linalg.norm(probe, axis=1)[:, None]
     np.testing.assert_allclose(from_netcdf(tmp_path / "sq.nc").at_points(probe),
                                from_lonlat_grid(lon, lat, w).at_points(probe), rtol=1e-12)
+
+
+def test_a_regional_width_grid_or_mask_is_refused_not_stretched(tmp_path):
+    # the audit of stop 32: a cell-width grid over lon -10..40, lat 30..70 was interpolated
+    # linearly across the 310-degree gap and held to the poles (464 km at 180 E, 80 S), and a
+    # regional cull mask was extended by nearest neighbour over the globe
+    from sphcvt.errors import InputError
+    from sphcvt.grids.resolution import from_lonlat_grid
+
+    lon, lat = np.arange(-10.0, 41.0, 1.0), np.arange(30.0, 71.0, 1.0)
+    with pytest.raises(InputError, match="whole sphere"):
+        from_lonlat_grid(lon, lat, np.full((len(lat), len(lon)), 100.0))
+    glon, glat = np.arange(-180.0, 180.0, 2.0), np.arange(-89.0, 90.0, 2.0)
+    w = from_lonlat_grid(glon, glat, np.full((len(glat), len(glon)), 100.0))
+    assert w.h_min == 100.0
+    # the lat axis must reach within a step of each pole, lon close within two steps
+    with pytest.raises(InputError, match="whole sphere"):
+        from_lonlat_grid(glon, glat[5:], np.full((len(glat) - 5, len(glon)), 100.0))
+    with pytest.raises(InputError, match="whole sphere"):
+        from_lonlat_grid(glon[:-5], glat, np.full((len(glat), len(glon) - 5), 100.0))
+    import netCDF4
+
+    from sphcvt.grids.cull import lonlat_mask_from_netcdf
+
+    path = tmp_path / "regmask.nc"
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lon", len(lon))
+        ds.createDimension("lat", len(lat))
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat
+        ds.createVariable("mask", "i4", ("lat", "lon"))[:] = 1
+    with pytest.raises(InputError, match="whole sphere"):
+        lonlat_mask_from_netcdf(str(path), np.array([0.0]), np.array([0.0]))

@@ -350,6 +350,10 @@ def _read_text_table(path: Path, label: str):
     def tokens(line: str, delimiter) -> list[str]:
         return [t for t in (line.split(delimiter) if delimiter else line.split()) if t.strip()]
 
+    # Fortran's double-precision exponent (1.0D+00, 9.98d-02) as numpy's
+    fortran = re.compile(r"(?<=[0-9.])[dD](?=[+-]?[0-9])")
+    lines = [fortran.sub("e", ln) for ln in lines]
+
     def number(t: str) -> bool:
         try:
             float(t)
@@ -383,6 +387,10 @@ def _read_text_table(path: Path, label: str):
         elif header is not None:
             why += f" (read after the column names {header[:60]!r})"
         raise InputError(f"{label} is not a numeric text table: {why}") from None
+    if header is not None and delimiter:
+        names = [t.strip() for t in header.split(delimiter)]
+        if names and names[0] == "" and len(names) == arr.shape[1]:
+            arr = arr[:, 1:]   # pandas' to_csv: an unnamed first column holds the row index
     return arr
 
 

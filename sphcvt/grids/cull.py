@@ -29,7 +29,7 @@ import os
 import numpy as np
 
 from .._vectors import unit_rows
-from ..density import xyz_to_lonlat
+from ..density import require_whole_sphere, xyz_to_lonlat
 from ..errors import InputError
 from .lonlat_netcdf import as_lat_lon, field_dims, lonlat_axes
 from .mpas import MPASMesh
@@ -93,6 +93,8 @@ def lonlat_mask_from_netcdf(path: str | os.PathLike, lon, lat, *,
         data[~np.isfinite(data)] = 0.0
         data = as_lat_lon(ds, data, var.dimensions, lon_name, lat_name, path=path,
                           what="mask file", variable=variable)
+    # nearest-neighbour lookup would extend a regional mask over the whole globe
+    require_whole_sphere(glon, glat, what=f"mask file {path!r}")
     lon = np.asarray(lon, dtype=float)
     lat = np.asarray(lat, dtype=float)
     order_lat = np.argsort(glat)

@@ -33,8 +33,6 @@ once on a lon/lat grid fine enough for the refinement and interpolated bilinearl
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import inspect
 import os
 import re
@@ -196,23 +194,11 @@ def region_width(region, fine_km: float, coarse_km: float, *,
 
 def from_function(spec: str) -> CellWidth:
     """A width from a Python function named ``module:function`` (module docstring)."""
-    if not isinstance(spec, str) or ":" not in spec:
-        raise InputError(f"--cell-width function must be 'module:function', got {spec!r}")
-    mod_name, _, fn_name = spec.rpartition(":")
-    try:
-        if mod_name.endswith(".py") and os.path.exists(mod_name):
-            sp = importlib.util.spec_from_file_location(
-                os.path.splitext(os.path.basename(mod_name))[0], mod_name)
-            module = importlib.util.module_from_spec(sp)
-            sp.loader.exec_module(module)
-        else:
-            module = importlib.import_module(mod_name)
-    except Exception as exc:  # noqa: BLE001 - any import failure is the user's argument
-        raise InputError(f"--cell-width: cannot import {mod_name!r} ({type(exc).__name__}: "
-                         f"{exc})") from None
-    fn = getattr(module, fn_name, None)
+    from ..density import user_attribute
+
+    fn = user_attribute(spec, name="--cell-width")
     if not callable(fn):
-        raise InputError(f"--cell-width: {mod_name!r} has no function {fn_name!r}")
+        raise InputError(f"--cell-width {spec!r}: {spec.rpartition(':')[2]!r} is not callable")
     try:
         nparams = len([p for p in inspect.signature(fn).parameters.values()
                        if p.default is inspect.Parameter.empty
@@ -220,13 +206,25 @@ def from_function(spec: str) -> CellWidth:
     except (TypeError, ValueError):
         nparams = 2
     if nparams == 0:  # MPAS-Tools' cellWidthVsLatLon(): (cellWidth, lon, lat)
-        out = fn()
+        try:
+            out = fn()
+        except Exception as exc:  # noqa: BLE001 - the user's code
+            raise InputError(f"--cell-width {spec!r} raised {type(exc).__name__}: {exc}") \
+                from None
         if not (isinstance(out, tuple) and len(out) == 3):
             raise InputError(f"--cell-width: {spec}() must return (cellWidth, lon, lat)")
         cw, lon, lat = out
         return from_lonlat_grid(lon, lat, cw, name=spec)
-    return CellWidth(lambda lon, lat: fn(lon, lat), name=spec,
-                     spec={"kind": "function", "function": spec})
+    def width(lon, lat):
+        try:
+            return fn(lon, lat)
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the user's code
+            raise InputError(f"--cell-width {spec!r} raised {type(exc).__name__}: {exc}") \
+                from None
+
+    return CellWidth(width, name=spec, spec={"kind": "function", "function": spec})
 
 
 def width_from_spec(text: str) -> CellWidth:

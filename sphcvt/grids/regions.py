@@ -317,7 +317,11 @@ def _ring_prepare(ring: np.ndarray) -> np.ndarray:
     lon = ring[:, 0].copy()
     step = np.diff(np.concatenate([lon, lon[:1]]))
     wrapped = (step + 180.0) % 360.0 - 180.0
-    if np.abs(step).max() > 180.0:  # a jump across the antimeridian: unwrap
+    # a side from -180 to 180 (or back) runs along the map's edge, as RFC 7946 reads a ring
+    # in the lon/lat plane (Natural Earth's Antarctica, a polar cap box): the ring is taken as
+    # given; any other jump of more than 180 degrees is a crossing of the antimeridian
+    full = np.abs(np.abs(step) - 360.0) < 1e-9
+    if np.abs(step).max() > 180.0 and not full.any():  # across the antimeridian: unwrap
         lon = lon[0] + np.concatenate([[0.0], np.cumsum(wrapped[:-1])])
         turn = wrapped.sum()
     else:
@@ -418,7 +422,7 @@ def read_pts(path: str | os.PathLike) -> Region:
         raise FileNotFoundError(f"points file {path!r} does not exist")
     keys, points = {}, []
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:   # a byte-order mark is no key
             lines = fh.readlines()
     except UnicodeDecodeError:
         raise InputError(f"points file {path!r} is not a text file") from None
@@ -449,6 +453,14 @@ def read_pts(path: str | os.PathLike) -> Region:
         except ValueError:
             raise InputError(f"{path}: '{key}:' must be a number, got {keys[key]!r}") from None
 
+    def km(key, bare: str) -> float:
+        """A length in km: an explicit unit (``1580 km``, ``385500m``) wins, a bare number
+        is in ``bare`` units (MPAS-Limited-Area's: km for a radius, m for semi-axes)."""
+        value = num(key)
+        unit = re.search(r"(km|m)$", keys[key].strip(), flags=re.I)
+        unit = unit.group(1).lower() if unit else bare
+        return value if unit == "km" else value / 1000.0
+
     def point():
         if "point" not in keys:
             raise InputError(f"{path}: Type {kind} needs 'Point: lat, lon'")
@@ -462,15 +474,12 @@ def read_pts(path: str | os.PathLike) -> Region:
         if "point" not in keys and "center" in keys:
             keys["point"] = keys["center"]
         lat, lon = point()
-        radius = num("radius")
-        if re.search(r"\bm$", keys["radius"].strip()) and not keys["radius"].strip().lower().endswith("km"):
-            radius /= 1000.0
-        return Circle(lat, lon, radius, name=name)
+        return Circle(lat, lon, km("radius", "km"), name=name)
     if kind == "ellipse":
         lat, lon = point()
-        return Ellipse(lat, lon, num("semi-major-axis") / 1000.0,
-                       num("semi-minor-axis") / 1000.0, num("orientation-angle")
-                       if "orientation-angle" in keys else 0.0, name=name)
+        return Ellipse(lat, lon, km("semi-major-axis", "m"), km("semi-minor-axis", "m"),
+                       num("orientation-angle") if "orientation-angle" in keys else 0.0,
+                       name=name)
     if kind == "channel":
         up = next((k for k in ("ulat", "upper-lat") if k in keys), None)
         lo = next((k for k in ("llat", "lower-lat") if k in keys), None)

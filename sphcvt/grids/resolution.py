@@ -31,7 +31,8 @@ from typing import Callable
 import numpy as np
 
 from .._validate import positive_float, positive_int
-from ..density import CellWidthDensity, interp_lonlat, lonlat_to_xyz, xyz_to_lonlat
+from ..density import (CellWidthDensity, interp_lonlat, lonlat_to_xyz, require_whole_sphere,
+                       xyz_to_lonlat)
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci
 
@@ -370,6 +371,7 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
         lon = lon[:-1]
         w = w[:, :-1]
     dens = CellWidthDensity.from_grid(lon, lat, w)  # validates the grid (reuses the core checks)
+    require_whole_sphere(lon, lat, what="the cell-width grid")
     glon, glat, gw = dens.grid
     return CellWidth(lambda lo, la: interp_lonlat(glon, glat, gw, lo, la), name=name,
                      spec={"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
