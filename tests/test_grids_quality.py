@@ -36,6 +36,26 @@ def test_triangle_angles_octant():
     np.testing.assert_allclose(triangle_angles(a, b, c), np.pi / 2, rtol=1e-14)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_octahedron_right_angles_are_not_obtuse(seed):
+    # the octahedron's Delaunay triangles are octants, three right angles each; rotated, their
+    # computed angles are pi/2 to a rounding (2.2e-16 above it for seeds 1, 2, 4, 5), which
+    # the file's obtuseTriangle and quality_report called obtuse while sphcvt check did not
+    from scipy.spatial.transform import Rotation
+
+    from sphcvt.grids.check import check_mesh
+
+    Q = Rotation.random(random_state=seed).as_matrix()
+    m = build_mesh(SphereVoronoi(R * np.vstack([np.eye(3), -np.eye(3)]) @ Q.T, radius=R))
+    X = m.cell_xyz / R
+    cov = m["cellsOnVertex"]
+    ang = triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]])
+    np.testing.assert_allclose(ang, np.pi / 2, atol=1e-14)
+    assert quality_fields(m)["obtuseTriangle"].sum() == 0
+    assert quality_report(m, residuals=False)["obtuse_triangles"] == 0
+    assert check_mesh(m)["quality"]["obtuse_triangles"] == 0
+
+
 def test_obtuse_count_matches_brute_force():
     m = random_mesh()
     X = m.cell_xyz / R

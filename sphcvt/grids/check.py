@@ -663,8 +663,10 @@ def _quality(mesh, used, X, V, cov, has) -> dict:
            "hexagon_share": float(np.mean(sizes == 6))}
     if full.any() and cov.shape[1] == 3:
         a, b, c = X[cov[full, 0]], X[cov[full, 1]], X[cov[full, 2]]
+        from .quality import is_obtuse
+
         ang = _angles(mesh, a, b, c)
-        out["obtuse_triangles"] = int((ang.max(axis=1) > np.pi / 2 + 1e-12).sum())
+        out["obtuse_triangles"] = int(is_obtuse(ang.max(axis=1)).sum())
         out["triangleAngleQuality"] = _stats(ang.min(axis=1) / ang.max(axis=1))
         out["max_triangle_angle_deg"] = float(np.degrees(ang.max()))
         out["min_triangle_angle_deg"] = float(np.degrees(ang.min()))

@@ -28,6 +28,7 @@ from .. import __version__
 from .._validate import as_generator, positive_float, positive_int
 from ..errors import InputError
 from .mpas import MESH_SPEC, MPASMesh
+from .quality import is_obtuse
 from .trisk import trisk_weights
 
 __all__ = ["planar_hex_mesh", "periodic_planar_mesh", "planar_scvt", "hex_generators"]
@@ -269,7 +270,7 @@ def _planar_quality(f) -> dict:
     return {"cellQuality": dvmin / dvmax, "gridSpacing": spacing,
             "triangleQuality": dct.min(axis=1) / dct.max(axis=1),
             "triangleAngleQuality": angles.min(axis=1) / angles.max(axis=1),
-            "obtuseTriangle": (angles.max(axis=1) > np.pi / 2 + 1e-12).astype(np.int64)}
+            "obtuseTriangle": is_obtuse(angles.max(axis=1)).astype(np.int64)}
 
 
 def planar_hex_mesh(nx: int, ny: int, dc: float, *, periodic_x: bool = True,

@@ -28,7 +28,18 @@ from .._io import atomic_write_json
 
 __all__ = ["quality_fields", "triangle_angles", "quality_report", "write_quality_json",
            "mpas_verdict", "MPAS_LIMITS", "cell_quality", "triangle_quality", "QualityParts",
-           "finish_quality_report", "diagram_quality"]
+           "finish_quality_report", "diagram_quality", "is_obtuse", "OBTUSE_SLACK"]
+
+#: radians by which a triangle's largest angle must exceed pi/2 to count as obtuse: the
+#: rounding of angles computed from coordinates or side lengths, so that a right angle (the
+#: octahedron's, a square grid's) is not called obtuse by one reader and right by another
+OBTUSE_SLACK = 1e-12
+
+
+def is_obtuse(max_angle):
+    """Whether triangles whose largest angle is ``max_angle`` (radians, any shape) are obtuse:
+    the one test of the file's ``obtuseTriangle``, :func:`quality_report` and ``sphcvt check``."""
+    return np.asarray(max_angle) > np.pi / 2 + OBTUSE_SLACK
 
 #: What an MPAS mesh is expected to meet (rules of thumb of the MPAS community, not a formal
 #: specification; quasi-uniform SCVTs meet them with room to spare: cellQuality >= 0.60,
@@ -106,7 +117,7 @@ def triangle_quality(edges_on_vertex, cells_on_vertex, dc, X):
     cov = cells_on_vertex
     ang = triangle_angles(X[cov[:, 0]], X[cov[:, 1]], X[cov[:, 2]])
     amax = ang.max(axis=1)
-    return tri_q, ang.min(axis=1) / amax, (amax > np.pi / 2).astype(np.int32), ang
+    return tri_q, ang.min(axis=1) / amax, is_obtuse(amax).astype(np.int32), ang
 
 
 #: rows per piece of the quality computations on a mesh in memory

@@ -60,7 +60,9 @@ def obtuse_triangles(points: np.ndarray, triangles: np.ndarray, *,
     the same arithmetic in the same order, so the two tests differ only for an angle whose
     arctangent rounds to exactly pi/2 (200,000 triangles within 1e-11 rad of a right angle
     per edge length 0.1, 2.4e-3 and 1.6e-4: 0, 1 and 0 such); other limits compare the
-    angles.
+    angles.  It is stricter than :func:`~sphcvt.grids.quality.is_obtuse` (the reports'
+    test), which lets a right angle's rounding pass: what relaxation leaves, no report calls
+    obtuse.
 
     Parameters
     ----------
