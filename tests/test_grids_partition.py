@@ -61,3 +61,60 @@ def test_parse_partitions():
             parse_partitions(bad)
     with pytest.raises(InputError, match="nparts"):
         partition_mesh(small_mesh(2), 10_000)
+
+
+def test_report_counts_empty_parts_at_the_top():
+    # ids 0..2 used, parts 3 and 4 empty: the report of 5 parts says so
+    m = small_mesh(2)
+    parts = np.arange(m.n_cells) % 3
+    rep = partition_report(m, parts, 5)
+    assert rep["nparts"] == 5 and rep["empty_parts"] == 2 and rep["cells_min"] == 0
+    assert not rep["parts_connected"]
+    assert partition_report(m, parts)["nparts"] == 3  # without nparts: the ids seen
+
+
+def test_pieces_counted_per_part():
+    # two parts, one of them split into two pieces: cells of part 1 = two far-apart cells
+    m = small_mesh(2)
+    parts = np.zeros(m.n_cells, dtype=int)
+    X = m.cell_xyz
+    far = int(np.argmax(np.linalg.norm(X - X[0], axis=1)))
+    parts[[0, far]] = 1
+    rep = partition_report(m, parts)
+    assert rep["pieces_max"] == 2 and not rep["parts_connected"]
+
+
+def test_too_many_tasks_refused_before_any_file(tmp_path):
+    from sphcvt.grids.partition import check_partition_counts
+
+    m = small_mesh(2)
+    with pytest.raises(InputError, match="--partitions 5000"):
+        write_partitions(m, tmp_path, [4, 5000])
+    assert list(tmp_path.iterdir()) == []
+    check_partition_counts([m.n_cells], m.n_cells)
+    with pytest.raises(InputError, match="about"):
+        check_partition_counts([2 * m.n_cells], m.n_cells, about=True)
+
+
+def test_empty_parts_and_stale_files_reported(tmp_path):
+    m = small_mesh(2)   # 162 cells
+    (tmp_path / "graph.info.part.7").write_text("0\n" * 10)          # another mesh's
+    (tmp_path / "graph.info.part.9").write_text("0\n" * m.n_cells)   # this mesh's size
+    out = write_partitions(m, tmp_path, [100, 4])
+    assert out["parts"][100]["empty_parts"] > 0     # METIS leaves tasks empty near nCells
+    assert out["parts"][4]["empty_parts"] == 0
+    assert [p.rsplit("/", 1)[-1] for p in out["stale"]] == ["graph.info.part.7"]
+
+
+def test_cli_partitions_refused_before_the_work(tmp_path, capsys):
+    from sphcvt.cli import main
+
+    code = main(["grid", "--resolution", "2000km", "--out", str(tmp_path / "g.nc"),
+                 "--partitions", "4,5000", "--quiet", "--no-progress"])
+    assert code == 2 and list(tmp_path.iterdir()) == []
+    assert "--partitions 5000" in capsys.readouterr().err
+    # about as many tasks as cells: written, with a warning of the tasks METIS left empty
+    code = main(["grid", "--resolution", "2000km", "--out", str(tmp_path / "g.nc"),
+                 "--partitions", "100", "--quiet", "--no-progress"])
+    assert code == 0 and (tmp_path / "graph.info.part.100").exists()
+    assert "tasks no cell" in capsys.readouterr().err

@@ -58,8 +58,11 @@ def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_n
                        progress=None, named_graph: bool = False) -> dict:
     """Write the mesh (for ``--target``), and ``graph.info`` (+ parts) beside it."""
     from ..grids.mpas import default_filename, for_target, write_mpas
-    from ..grids.partition import write_graph_info, write_partitions
+    from ..grids.partition import (check_partition_counts, stale_part_files, write_graph_info,
+                                   write_partitions)
 
+    if counts:
+        check_partition_counts(counts, mesh.n_cells)   # before the mesh file is written
     out_mesh = for_target(mesh, args.target)
     out = getattr(args, "out", None)
     if out is None:
@@ -75,7 +78,29 @@ def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_n
         result["graph"] = result["partitions"]["graph"]
     elif getattr(args, "graph_info", False):
         result["graph"] = write_graph_info(out_mesh, os.path.join(folder, name))
+        result["stale_partitions"] = stale_part_files(folder, name, out_mesh.n_cells)
+    warn_partitions(getattr(args, "command", "grid"), result)
     return result
+
+
+def warn_partitions(cmd: str, result: dict) -> None:
+    """Warn on stderr of partitions with empty parts and of stale part files beside the
+    graph just written (``result`` as :func:`write_mpas_outputs` returns it)."""
+    from ._common import warn
+
+    parts = result.get("partitions") or {}
+    for n, rep in (parts.get("parts") or {}).items():
+        if rep.get("empty_parts"):
+            warn(cmd, f"--partitions {n}: METIS gave {rep['empty_parts']} of the {n} tasks no "
+                 f"cell ({result.get('nCells', '?')} cells); MPAS needs cells on every task: "
+                 "ask for fewer tasks")
+    stale = list(parts.get("stale") or []) + list(result.get("stale_partitions") or [])
+    if stale:
+        shown = ", ".join(os.path.basename(p) for p in stale[:4])
+        warn(cmd, f"{len(stale)} partition file(s) beside {os.path.basename(str(result.get('graph', '')))} "
+             f"are another mesh's (their line counts are not {result.get('nCells', '?')}): "
+             f"{shown}{', ...' if len(stale) > 4 else ''}; remove them or write into another "
+             "folder")
 
 
 def graph_name(out, target=None, *, named: bool = False) -> str:

@@ -242,11 +242,15 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     from ..grids.mpas import cell_graph_mesh, collect_mesh, export_mpas, release_memory
     from ..grids.scrip import SCRIP_FIELDS
     from ..grids.ugrid import UGRID_FIELDS
-    from ._mpas_out import _FORMATS, graph_name
+    from ._mpas_out import _FORMATS, graph_name, warn_partitions
 
     history = f"sphcvt grid ({width.name}, {grid.report['method']})"
     if args.format == "mpas" and not args.ellipsoid:
         n = grid.diagram.n_cells
+        if counts:
+            from ..grids.partition import check_partition_counts
+
+            check_partition_counts(counts, n)   # before the mesh file is written
         out = args.out if args.out is not None else _default_out(args, n)
         res = export_mpas(grid.diagram, out, width=width, history=history,
                           format=_FORMATS[args.netcdf_format], target=args.target)
@@ -264,6 +268,7 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
                     cell_graph_mesh(grid.diagram), folder, counts,
                     graph_name=graph_name(out, args.target))
                 mpas_out["graph"] = mpas_out["partitions"]["graph"]
+                warn_partitions("grid", mpas_out)
             invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
         return invariants, quality
     if args.format in ("scrip", "ugrid"):
@@ -338,6 +343,10 @@ def run(args: argparse.Namespace) -> int:
         return run_planar(args, counts)
     width = apply_width_options(args, width_from_args(args, radius))
     n_cells = args.cells if args.cells is not None else estimate_cell_count(width, radius=radius)
+    if counts:
+        from ..grids.partition import check_partition_counts
+
+        check_partition_counts(counts, n_cells, about=args.cells is None)
     if args.cells is None and n_cells < 12:
         if args.radius is not None:   # e.g. --resolution 480km --radius 1: metres
             raise InputError(f"--radius {radius:g} (metres) with a cell width of "

@@ -21,7 +21,8 @@ from ..errors import InputError
 from .mpas import MPASMesh
 
 __all__ = ["graph_csr", "write_graph_info", "partition_mesh", "write_partitions",
-           "parse_partitions", "partition_report", "METIS_UFACTOR"]
+           "parse_partitions", "partition_report", "check_partition_counts",
+           "stale_part_files", "METIS_UFACTOR"]
 
 #: METIS's default load-imbalance tolerance for k-way partitions (1 + ufactor / 1000)
 METIS_UFACTOR = 30
@@ -52,13 +53,10 @@ def write_graph_info(mesh: MPASMesh, path: str | os.PathLike) -> str:
     xadj, adjncy = graph_csr(mesh)
     n = mesh.n_cells
     n_edges = len(adjncy) // 2
-    sizes = np.diff(xadj)
     one = (adjncy + 1).astype(str)
     parts = np.split(one, xadj[1:-1]) if n > 1 else [one]
     lines = [f"{n} {n_edges}"]
-    lines.extend(" ".join(p) for p in parts)
-    if (sizes == 0).any() and n > 1:
-        pass  # an isolated cell is an empty line, as METIS expects
+    lines.extend(" ".join(p) for p in parts)  # an isolated cell is an empty line, as METIS expects
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return os.fspath(path)
 
@@ -79,6 +77,54 @@ def parse_partitions(text) -> list[int]:
     if bad:
         raise InputError(f"--partitions counts must be >= 2, got {bad}")
     return sorted(set(values))
+
+
+def check_partition_counts(counts, n_cells: int, *, about: bool = False) -> None:
+    """Refuse task counts above the mesh's number of cells (each MPI task owns cells).
+
+    Parameters
+    ----------
+    counts : list of int
+        Task counts (:func:`parse_partitions`).
+    n_cells : int
+        The mesh's cells, or an estimate of them (``about=True``: the message says so, and a
+        count up to 25 % above it passes, to be checked against the mesh itself later: the
+        estimate of a coarse grid's count is 10 % off).
+
+    Raises
+    ------
+    InputError
+        Naming ``--partitions`` and the counts that are too large.
+    """
+    limit = int(n_cells * 1.25) + 1 if about else int(n_cells)
+    big = [int(n) for n in counts if int(n) > limit]
+    if big:
+        raise InputError(f"--partitions {','.join(map(str, big))}: more MPI tasks than the "
+                         f"mesh's {'about ' if about else ''}{int(n_cells):,} cells (each task "
+                         "must own cells)")
+
+
+def stale_part_files(folder: str | os.PathLike, graph_name: str, n_cells: int,
+                     written=()) -> list[str]:
+    """Partition files ``<graph_name>.part.<N>`` in ``folder``, not among the counts just
+    ``written``, whose line count is not ``n_cells``: left by another mesh's run beside a
+    ``graph_name`` that now describes this mesh."""
+    import glob
+
+    prefix = os.path.join(os.fspath(folder), f"{graph_name}.part.")
+    stale = []
+    for path in sorted(glob.glob(glob.escape(prefix) + "*")):
+        tail = path[len(prefix):]
+        if not tail.isdigit() or int(tail) in set(map(int, written)):
+            continue
+        try:
+            with open(path, "rb") as fh:
+                lines = sum(1 for _ in fh)
+        except OSError:
+            continue
+        if lines != int(n_cells):
+            stale.append(path)
+    return stale
 
 
 def _connected(xadj, adjncy, n) -> int:
@@ -118,13 +164,14 @@ def partition_mesh(mesh: MPASMesh, nparts: int, *, seed: int = 0,
     return np.asarray(parts, dtype=np.int64)
 
 
-def partition_report(mesh: MPASMesh, parts: np.ndarray) -> dict:
-    """Balance, edge cut and connectivity of a partition (JSON-friendly)."""
+def partition_report(mesh: MPASMesh, parts: np.ndarray, nparts: int | None = None) -> dict:
+    """Balance, edge cut and connectivity of a partition into ``nparts`` parts (default: the
+    largest part id + 1; give it, or parts left empty at the top are not counted) — JSON-friendly."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
     parts = np.asarray(parts)
-    k = int(parts.max()) + 1
+    k = int(parts.max()) + 1 if nparts is None else int(nparts)
     counts = np.bincount(parts, minlength=k)
     xadj, adjncy = graph_csr(mesh)
     rows = np.repeat(np.arange(mesh.n_cells), np.diff(xadj))
@@ -133,8 +180,11 @@ def partition_report(mesh: MPASMesh, parts: np.ndarray) -> dict:
     g = csr_matrix((np.ones(int(same.sum()), dtype=np.int8), (rows[same], adjncy[same])),
                    shape=(mesh.n_cells, mesh.n_cells))
     ncomp, labels = connected_components(g, directed=False)
-    pieces = np.array([len(np.unique(labels[parts == p])) for p in range(k)])
+    # pieces of each part: the distinct (part, component) pairs (one pass, not one per part)
+    pair = np.unique(parts.astype(np.int64) * max(int(ncomp), 1) + labels)
+    pieces = np.bincount(pair // max(int(ncomp), 1), minlength=k)
     return {"nparts": k, "cells_min": int(counts.min()), "cells_max": int(counts.max()),
+            "empty_parts": int((counts == 0).sum()),
             "imbalance": float(counts.max() / (mesh.n_cells / k)), "edge_cut": cut,
             "parts_connected": bool((pieces == 1).all()), "pieces_max": int(pieces.max())}
 
@@ -147,9 +197,13 @@ def write_partitions(mesh: MPASMesh, folder: str | os.PathLike, counts, *,
     Returns
     -------
     dict
-        ``"graph"``: the graph file; ``"parts"``: ``N -> {"file", report}``.
+        ``"graph"``: the graph file; ``"parts"``: ``N -> {"file", report}`` (the report's
+        ``empty_parts``: tasks METIS gave no cell, which happens when ``N`` is near
+        ``nCells``); ``"stale"``: other ``<graph_name>.part.<K>`` files in the folder whose
+        line count is not this mesh's ``nCells`` (:func:`stale_part_files`).
     """
     counts = parse_partitions(counts)
+    check_partition_counts(counts, mesh.n_cells)  # before any file is written
     folder = os.fspath(folder)
     graph = write_graph_info(mesh, os.path.join(folder, graph_name))
     out = {"graph": graph, "parts": {}}
@@ -157,7 +211,8 @@ def write_partitions(mesh: MPASMesh, folder: str | os.PathLike, counts, *,
         parts = partition_mesh(mesh, n, seed=seed)
         name = os.path.join(folder, f"{graph_name}.part.{n}")
         atomic_write_bytes(name, ("\n".join(map(str, parts.tolist())) + "\n").encode())
-        out["parts"][n] = {"file": name, **partition_report(mesh, parts)}
+        out["parts"][n] = {"file": name, **partition_report(mesh, parts, n)}
         if progress is not None:
             progress.update(1)
+    out["stale"] = stale_part_files(folder, graph_name, mesh.n_cells, counts)
     return out
