@@ -62,6 +62,10 @@ def test_atmosphere_target_is_the_unit_sphere(tmp_path):
     np.testing.assert_allclose(a["dcEdge"], m["dcEdge"] / MPAS_EARTH_RADIUS, rtol=1e-15)
     np.testing.assert_allclose(np.linalg.norm(a.cell_xyz, axis=1), 1.0, rtol=1e-14)
     np.testing.assert_array_equal(a["angleEdge"], m["angleEdge"])
+    # another file, another file_id (MPAS mesh spec: it identifies the file); the same one
+    # however the mesh came to the unit sphere (test_grids_export: byte-identical files)
+    assert a.attrs["file_id"] != m.attrs["file_id"]
+    assert scale_mesh(m, 1.0).attrs["file_id"] == a.attrs["file_id"]
     assert for_target(m, "ocean").radius == MPAS_EARTH_RADIUS
     assert default_filename(a, "atmosphere") == "x1.162.grid.nc"
     assert default_filename(m, "ocean") == "base_mesh.nc"

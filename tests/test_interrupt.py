@@ -123,3 +123,31 @@ def test_region_ctrl_c_is_never_exit_0(tmp_path):
         if proc.returncode == 130:
             assert "interrupted" in err
     assert signalled >= 1
+
+
+def test_error_an_interrupt_caused_is_an_interruption(monkeypatch, capsys):
+    """A Ctrl-C inside an import raises numpy's ImportError with the KeyboardInterrupt not
+    chained (seen in CI: a SIGINT 0.1 s into 'sphcvt region'): exit 130 and one line, no
+    traceback."""
+    import sphcvt.cli.check as check_cli
+    from sphcvt.cli import main
+
+    def interrupted_import(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
+
+    monkeypatch.setattr(check_cli, "run", interrupted_import)
+    assert main(["check", "whatever.nc"]) == 130
+    err = capsys.readouterr().err
+    assert "sphcvt check: interrupted" in err and "Traceback" not in err
+
+    def plain_error(args):
+        raise ImportError("a real import error")
+
+    monkeypatch.setattr(check_cli, "run", plain_error)  # without an interrupt: raised as before
+    with pytest.raises(ImportError, match="real"):
+        main(["check", "whatever.nc"])

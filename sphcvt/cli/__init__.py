@@ -73,12 +73,23 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT
     prog = f"sphcvt {args.command}"
     with _recording_interrupts() as interrupts:
-        code = _run(args, prog)
+        try:
+            code = _run(args, prog)
+        except Exception:
+            if not interrupts:
+                raise
+            # an error the interrupt caused where the KeyboardInterrupt was not chained:
+            # numpy's import, interrupted, raises ImportError("PyCapsule_Import could not
+            # import module 'datetime'") without it
+            code = None
     if interrupts and code in (EXIT_OK, EXIT_NOT_CONVERGED):
         # Ctrl-C arrived inside a library that swallowed the KeyboardInterrupt (netCDF4's
         # Cython checks raise it where it cannot propagate): the command went on and finished
         print(f"{prog}: interrupted (the interrupt came inside a library that ignored it; the "
               "command had finished and its outputs are complete)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if interrupts and code is None:
+        print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     return code
 

@@ -384,8 +384,17 @@ def release_memory() -> None:
         pass
 
 
+def _rescaled_id(file_id: str, radius: float) -> str:
+    """The ``file_id`` of a mesh identified by ``file_id`` written on the sphere of ``radius``:
+    another file, so another identifier (the same for the same mesh and radius, however it
+    was scaled there)."""
+    return hashlib.sha1(f"{file_id}@{float(radius)!r}".encode()).hexdigest()[:10]
+
+
 def _mesh_attrs(diagram: SphereVoronoi, history: str | None, radius: float | None = None) -> dict:
     digest = hashlib.sha1(np.ascontiguousarray(diagram.points).tobytes()).hexdigest()[:10]
+    if radius is not None and float(radius) != float(diagram.radius):
+        digest = _rescaled_id(digest, radius)
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     return {
         "on_a_sphere": "YES",
@@ -492,6 +501,8 @@ def scale_mesh(mesh: MPASMesh, radius: float) -> MPASMesh:
         out.fields.pop(k, None)
     out.radius = radius
     out.attrs["sphere_radius"] = radius
+    if "file_id" in out.attrs:
+        out.attrs["file_id"] = _rescaled_id(str(out.attrs["file_id"]), radius)
     return out
 
 
