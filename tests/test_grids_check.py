@@ -296,3 +296,62 @@ def test_a_sphere_radius_that_disagrees_with_the_coordinates_is_named(tmp_path):
     for name in cut_rep["errors"]:
         clause = describe_failure(name, cut_rep["checks"][name])
         assert clause in msg and clause in text
+
+
+def test_index_ids_mesh_density_and_angle_edge():
+    # the MPAS variables check read but did not check (audit of stop 33): 0-based IDs, a
+    # zero meshDensity, an angleEdge turned by pi on one edge
+    base = small_mesh(2)
+    rep = check_mesh(base)
+    assert rep["ok"] and rep["checks"]["angleEdge"]["ok"]
+    assert rep["checks"]["angleEdge"]["value"] < 1e-12
+    for name in ("indexToCellID", "indexToEdgeID", "indexToVertexID", "meshDensity"):
+        assert rep["checks"][name]["ok"], name
+    m = base.copy()
+    m.fields["indexToCellID"] = m.fields["indexToCellID"] - 1   # 0..n-1 in the file
+    rep = check_mesh(m)
+    assert "indexToCellID" in rep["errors"] and "0-based" in rep["checks"]["indexToCellID"]["detail"]
+    m = base.copy()
+    m.fields["indexToVertexID"] = m.fields["indexToVertexID"][::-1].copy()
+    rep = check_mesh(m)
+    assert rep["ok"] and "indexToVertexID" in rep["warnings"]
+    m = base.copy()
+    m.fields["meshDensity"] = np.zeros(m.n_cells)
+    assert "meshDensity" in check_mesh(m)["errors"]
+    m = base.copy()
+    m.fields["angleEdge"] = m.fields["angleEdge"].copy()
+    m.fields["angleEdge"][5] += np.pi
+    rep = check_mesh(m)
+    assert rep["ok"] and "angleEdge" in rep["warnings"]
+    assert rep["checks"]["angleEdge"]["value"] == pytest.approx(np.pi, abs=1e-9)
+
+
+def test_angle_edge_of_ncars_grids_is_a_warning():
+    # NCAR's older generator: 0.02 rad off near the poles (x1), up to 2 rad in the coarse
+    # cells of x16; the files still pass
+    for path, worst in ((X1, 0.0199), (X16, 2.03)):
+        rep = check_mesh(path)
+        assert rep["ok"] and "angleEdge" in rep["warnings"]
+        assert rep["checks"]["angleEdge"]["value"] == pytest.approx(worst, abs=0.005)
+
+
+def test_ugrid_rows_out_of_side_order_are_a_warning(tmp_path):
+    from sphcvt.grids.check_cells import check_grid_file
+
+    from _grids_helpers import mesh_files
+
+    _, paths = mesh_files(tmp_path)
+    rep = check_grid_file(paths["ugrid"])
+    assert rep["ok"] and rep["checks"]["face_edge_order"]["ok"]
+    assert rep["checks"]["face_face_order"]["ok"]
+    with netCDF4.Dataset(paths["ugrid"], "a") as ds:
+        for name in ("face_edge_connectivity", "face_face_connectivity"):
+            v = ds[name]
+            a = v[:]
+            row = a[3].compressed() if np.ma.isMaskedArray(a) else a[3][a[3] >= 0]
+            a[3, :len(row)] = np.roll(row, 2)   # one cell's row turned by two places
+            v[:] = a
+    rep = check_grid_file(paths["ugrid"])
+    assert rep["ok"]
+    for name in ("face_edge_order", "face_face_order"):
+        assert name in rep["warnings"] and "1 cells" in rep["checks"][name]["detail"]

@@ -444,6 +444,13 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                     _disp(mesh, X[coe[:, 0]], mid))
     o = np.einsum("ij,ij->i", np.cross(nvec, tvec), k_e)
     _orientation(R, "edge_orientation", o, "edges with n x t . k <= 0")
+    if "angleEdge" in f:
+        worst, nbad = _angle_edge(mesh, f["angleEdge"], np.cross(tvec, k_e), k_e)
+        R.add("angleEdge", nbad == 0, "warning",
+              f"{nbad} edges whose angleEdge is more than {ANGLE_EDGE_TOL:g} rad (up to "
+              f"{worst:.3g}) from the angle of their normal (t x k, cellsOnEdge(1) towards "
+              "(2)) to local east at xEdge (to the x axis on a plane); MPAS turns winds to "
+              "and from the edge normals by it" if nbad else "", worst)
     # cells counter-clockwise: signed area of the vertex polygon around the centre
     k = voc.shape[1]
     nxt = np.arange(k)[None, :] + 1
@@ -550,6 +557,13 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
           f"{quality.get('obtuse_triangles', 0)} Delaunay triangles with an angle above 90 "
           "degrees (their circumcentre, the Voronoi vertex, lies outside them)"
           if quality.get("obtuse_triangles", 0) else "", quality.get("obtuse_triangles", 0))
+    _index_ids(R, f, (("indexToCellID", n), ("indexToEdgeID", ne), ("indexToVertexID", nv)))
+    if "meshDensity" in f:
+        dens = np.asarray(f["meshDensity"], dtype=np.float64)
+        nbad = int((~(np.isfinite(dens) & (dens > 0))).sum())
+        R.add("meshDensity", nbad == 0, "error",
+              f"{nbad} cells whose meshDensity is not positive and finite (MPAS-A scales "
+              "its horizontal diffusion by its inverse 4th root)" if nbad else "", nbad)
     if "lonVertex" in f and mesh.on_sphere:
         neg = bool((f["lonVertex"] < 0).any() or (f.get("lonCell", np.zeros(1)) < 0).any())
         R.add("longitude_range", not neg, "warning",
@@ -575,6 +589,55 @@ def _orientation(R: _Report, name: str, s: np.ndarray, what: str, *,
               "specification is counter-clockwise)", neg)
     else:
         R.add(name, False, mixed, f"{neg} {what}", neg)
+
+
+#: radians angleEdge may differ from the normal's direction before ``sphcvt check`` warns
+#: (sphcvt's and MPAS-Tools' files agree to ~1e-15; NCAR's older x1 grids are 0.02 off near
+#: the poles, and its x16 grid up to 2 rad where its coarse cells are large)
+ANGLE_EDGE_TOL = 1e-3
+
+
+def _angle_edge(mesh, angle, n, k) -> tuple[float, int]:
+    """The largest difference (radians, wrapped to [0, pi]) between the stored ``angleEdge``
+    and the angle from local east (the x axis on a plane) to the normals ``n`` at the edges,
+    and how many differ by more than :data:`ANGLE_EDGE_TOL`; edges within 1e-9 of a pole,
+    where east is undefined, and of zero length are skipped."""
+    if mesh.on_sphere:
+        east = np.stack([-k[:, 1], k[:, 0], np.zeros(len(k))], axis=1)
+        size = np.linalg.norm(east, axis=1)
+        north = np.cross(k, east)
+        ang = np.arctan2(np.einsum("ij,ij->i", n, north), np.einsum("ij,ij->i", n, east))
+        ok = size > 1e-9
+    else:
+        ang = np.arctan2(n[:, 1], n[:, 0])
+        ok = np.ones(len(n), dtype=bool)
+    ok &= np.einsum("ij,ij->i", n, n) > 0
+    diff = np.abs(np.angle(np.exp(1j * (ang - np.asarray(angle, dtype=np.float64)))))
+    diff = np.where(ok & np.isfinite(diff), diff, np.where(ok, np.pi, 0.0))
+    return (float(diff.max()) if len(diff) else 0.0), int((diff > ANGLE_EDGE_TOL).sum())
+
+
+def _index_ids(R, f, sizes) -> None:
+    """``indexToCellID`` / ``indexToEdgeID`` / ``indexToVertexID`` (read 0-based, as every
+    index): MPAS reads the connectivity as these global IDs, 1-based in the file; sphcvt's
+    readers take the connectivity as positions (as in every file the MPAS tools write, where
+    the IDs are 1..n)."""
+    for name, n in sizes:
+        if name not in f:
+            continue
+        ids = np.asarray(f[name]).astype(np.int64).ravel()
+        if len(ids) == n and np.array_equal(ids, np.arange(n)):
+            R.add(name, True, "error", "")
+            continue
+        if len(ids) == n and np.array_equal(np.sort(ids), np.arange(n)):
+            R.add(name, False, "warning", f"{name} is a permutation of 1..{n}, not in order: "
+                  "MPAS reads the connectivity as these IDs, sphcvt as positions")
+            continue
+        hint = " (0-based: MPAS's IDs start at 1)" if len(ids) == n and np.array_equal(
+            ids, np.arange(-1, n - 1)) else ""
+        R.add(name, False, "error", f"{name} is not the IDs 1..{n}{hint}: "
+              f"from {ids.min() + 1 if len(ids) else '-'} to "
+              f"{ids.max() + 1 if len(ids) else '-'}, {len(ids) - len(np.unique(ids))} repeated")
 
 
 def _cells_at_obtuse(mesh, X, cov, has) -> np.ndarray:

@@ -438,6 +438,9 @@ def _connectivity(R, cp, F, face, a, b, key, n_node) -> None:
                 bad = np.ones(m, dtype=bool)
             R.add("face_edge_connectivity", not bad.any(), "error",
                   _count_detail(bad, "cells whose listed edges are not their sides"))
+            if not bad.any():
+                _side_order(R, "face_edge_order", fe, face, rank, side_edge, m,
+                            "edges")
         if "edge_face" in conn:
             ef = conn["edge_face"]
             if len(ef) != len(en) or ef.shape[1] != 2:
@@ -483,6 +486,34 @@ def _connectivity(R, cp, F, face, a, b, key, n_node) -> None:
         R.add("face_face_connectivity", not bad.any(), "error",
               _count_detail(bad, "cells whose listed neighbours are not the cells across "
                             "their sides"))
+        if not bad.any():
+            _side_order(R, "face_face_order", have, face, rank, nb, m, "neighbours")
+
+
+def _side_order(R, name, listed, face, rank, per_side, m, what) -> None:
+    """Whether each cell lists its edges (or neighbours) in the order of its sides, with one
+    alignment for the whole file: entry ``j`` on the side from node ``j`` to ``j + 1``
+    (uxarray's and xugrid's derivation), or from node ``j - 1`` to ``j`` (MPAS's
+    ``edgesOnCell``, which sphcvt writes).  UGRID 1.0 fixes neither, so this is a warning:
+    a rotated or shuffled row would put edge data on the wrong side."""
+    listed = np.where(listed >= 0, listed, -1)
+    n_side = np.bincount(face, minlength=m)
+    prev = np.where(rank > 0, rank - 1, n_side[face] - 1)
+    got = listed[face, rank]
+    nxt_ok = np.bincount(face, weights=(got == per_side), minlength=m) == n_side
+    # the entry at rank j is the side that ends at node j: the side of rank j - 1
+    at = np.full(listed.shape, -1, dtype=np.int64)
+    at[face, rank] = per_side
+    prev_ok = np.bincount(face, weights=(got == at[face, prev]), minlength=m) == n_side
+    if prev_ok.all() or nxt_ok.all():
+        R.add(name, True, "warning", "")
+        return
+    mpas = prev_ok.sum() >= nxt_ok.sum()
+    bad = ~(prev_ok if mpas else nxt_ok)
+    R.add(name, False, "warning",
+          _count_detail(bad, f"cells whose {what} are not listed in the order of their sides "
+                        "as the other cells' (entry j on the side from node "
+                        + ("j - 1 to j)" if mpas else "j to j + 1)")))
 
 
 def _finish(R, cp, m, n_edge, n_node, boundary, closed, area, ns, good, tol) -> dict:
