@@ -60,7 +60,8 @@ def require_lonlat_fields(mesh, what: str, fields: tuple[str, ...]) -> None:
 
 def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
                 format: str = "NETCDF3_64BIT_OFFSET") -> dict:
-    """Write a SCRIP file (netCDF4), atomically, after checking the mesh invariants.
+    """Write a SCRIP file (NetCDF, CDF-2 unless ``format`` says otherwise), atomically, after
+    checking the mesh invariants.
 
     ``mesh`` needs the variables :data:`SCRIP_FIELDS` only, unless ``check`` (which checks the
     whole mesh: a mesh of those variables alone, from :func:`sphcvt.grids.mpas.collect_mesh`,
