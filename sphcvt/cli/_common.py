@@ -21,7 +21,7 @@ from pathlib import Path
 from ..errors import InputError
 
 __all__ = ["HelpFormatter", "add_parser", "load_points", "sphere_points", "check_output",
-           "check_outputs", "save_points", "atomic_write_bytes", "atomic_save_npy",
+           "check_outputs", "refuse_overwriting_inputs", "save_points", "atomic_write_bytes", "atomic_save_npy",
            "atomic_write_json", "progress_bar", "print_json", "add_progress_arguments",
            "add_force_argument", "warn", "check_int", "check_float", "not_converged",
            "EXIT_OK", "EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_INTERRUPTED", "EXIT_STATUS"]
@@ -501,9 +501,10 @@ def check_output(path, flag: str, *, formats: dict | None = None, folder: bool =
     return p
 
 
-def check_outputs(*items) -> None:
+def check_outputs(*items, inputs=()) -> None:
     """:func:`check_output` for each ``(path, flag, kwargs)`` whose path is not None, and
-    refuse two outputs on the same path."""
+    refuse two outputs on the same path, or an output on one of the ``inputs`` (``(path,
+    flag)`` pairs; None skipped): writing it would destroy what the user gave."""
     seen: dict[str, str] = {}
     for path, flag, kwargs in items:
         if path is None:
@@ -513,6 +514,25 @@ def check_outputs(*items) -> None:
         if key in seen:
             raise InputError(f"{flag} and {seen[key]} name the same file {str(path)!r}")
         seen[key] = flag
+    refuse_overwriting_inputs([(p, f) for p, f, _ in items], inputs)
+
+
+def refuse_overwriting_inputs(outputs, inputs) -> None:
+    """Refuse an output ``(path, flag)`` that names an existing input file ``(path, flag)``
+    (the same file by any path: links and ``./`` included)."""
+    for out, oflag in outputs:
+        if out is None or not os.path.exists(out):
+            continue
+        for src, iflag in inputs:
+            if src is None or not os.path.exists(src):
+                continue
+            try:
+                same = os.path.samefile(out, src)
+            except OSError:
+                same = False
+            if same:
+                raise InputError(f"{oflag} {str(out)!r} is the {iflag} input: writing it "
+                                 f"would destroy it; give {oflag} another name")
 
 
 def save_points(path, points) -> None:

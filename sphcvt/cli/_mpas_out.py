@@ -11,6 +11,9 @@ from pathlib import Path
 __all__ = ["add_mpas_output_arguments", "check_mpas_output_arguments", "write_mpas_outputs",
            "graph_name"]
 
+#: file name endings of the mesh files written (``--out``)
+NETCDF_SUFFIXES = {".nc": "netcdf", ".nc4": "netcdf"}
+
 _FORMATS = {"auto": "auto", "cdf2": "NETCDF3_64BIT_OFFSET", "cdf5": "NETCDF3_64BIT_DATA",
             "netcdf4": "NETCDF4"}
 
@@ -30,8 +33,10 @@ def add_mpas_output_arguments(p: argparse.ArgumentParser, *, out_required: bool 
                    "past CDF-2's limits")
 
 
-def check_mpas_output_arguments(args: argparse.Namespace) -> list[int] | None:
-    """Validate the output arguments before any long work; the partition counts."""
+def check_mpas_output_arguments(args: argparse.Namespace, *, inputs=()) -> list[int] | None:
+    """Validate the output arguments before any long work (``--out``, and ``--picture``
+    where the command has it, writable, not one of the ``inputs`` ``(path, flag)``, not the
+    same file); the partition counts."""
     from ..grids.partition import parse_partitions
 
     counts = None if args.partitions is None else parse_partitions(args.partitions)
@@ -44,13 +49,14 @@ def check_mpas_output_arguments(args: argparse.Namespace) -> list[int] | None:
     out = getattr(args, "out", None)
     if out is not None and Path(out).is_dir():
         raise ValueError(f"--out {out!r} is a folder; give a file name")
-    from ._common import check_output
+    from ._common import check_output, check_outputs
 
     # a read-only or missing folder is found now, not after the work
-    if out is not None:
-        check_output(out, "--out")
-    else:
+    if out is None:
         check_output(".", "--out (default: the current folder)", folder=True)
+    picture = getattr(args, "picture", None)
+    check_outputs((out, "--out", {"formats": NETCDF_SUFFIXES}),
+                  (picture, "--picture", {"formats": {".png": "png"}}), inputs=inputs)
     return counts
 
 

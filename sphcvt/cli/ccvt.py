@@ -293,7 +293,8 @@ def run(args: argparse.Namespace) -> int:
     check_arguments(args)  # cheap checks first: a typo costs no imports
     check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
                   (args.report, "--report", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {}))
+                  (args.checkpoint, "--checkpoint", {}),
+                  inputs=[(getattr(args, "init", None), "--init")])
     options = method_options(args)
 
     import numpy as np

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                              f"got {m!r}")
         if not os.path.exists(m):
             raise FileNotFoundError(f"--mask file {m!r} does not exist")
-    counts = check_mpas_output_arguments(args)
+    counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID"), (m, "--mask")])
     mesh = read_mpas(args.grid, extra=("cullCell",), carry=True)  # static fields kept
     from ..grids.subset import require_subset_fields
 

@@ -260,6 +260,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
     if args.resume and args.checkpoint is None:
         raise InputError("--resume needs --checkpoint FILE")
+    from ._common import check_outputs
+
+    mesh_file = args.domain[5:] if args.domain.startswith("mesh:") else None
+    check_outputs((args.out, "--out", {"formats": {".npz": "npz"}}),
+                  (args.report, "--report", {"formats": {".json": "json"}}),
+                  (args.checkpoint, "--checkpoint", {"formats": {".npz": "npz"}}),
+                  inputs=[(mesh_file, "--domain mesh:")])
+    if mesh_file is not None and not Path(mesh_file).exists():
+        raise InputError(f"--domain mesh:{mesh_file}: no such file")
     if args.resume and not Path(args.checkpoint).exists():
         # killed before its first checkpoint: nothing to resume (as ccvt and grid)
         from ._common import warn
@@ -383,6 +392,6 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.report, report)
     if not args.quiet:
         print_json(report)
-    if not res.converged and args.max_iter > 0:
+    if not res.converged:   # --max-iter 0 included, as ccvt
         return not_converged("gcvt", res.message, hint="raise --max-iter or --tol")
     return 0

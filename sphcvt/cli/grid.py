@@ -36,13 +36,11 @@ from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_
 from ._ensemble import add_ensemble_arguments, grid_members, run_grid_ensemble
 from ._grid_mpas import (add_grid_mpas_arguments, add_grid_sources, apply_width_options,
                          check_grid_mpas_arguments, preset_width, run_planar, write_grid_outputs)
+from ._mpas_out import NETCDF_SUFFIXES  # accepted extensions of --out (every format is NetCDF)
 
 __all__ = ["register", "width_from_args", "run", "FORMATS", "NETCDF_SUFFIXES"]
 
 FORMATS = ("mpas", "scrip", "ugrid")
-
-#: accepted extensions of --out (every format is NetCDF)
-NETCDF_SUFFIXES = {".nc": "netcdf", ".nc4": "netcdf"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -224,7 +222,8 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_float(args.checkpoint_seconds, "--checkpoint-seconds", positive=True)
     check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {}))
+                  (args.checkpoint, "--checkpoint", {}),
+                  inputs=[(getattr(args, "cell_width", None), "--cell-width")])
     check_dask_arguments(args)
 
 

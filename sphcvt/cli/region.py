@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give either GRID or --scvt, not both")
     if args.grid is not None and not os.path.exists(args.grid):
         raise FileNotFoundError(f"GRID {args.grid!r} does not exist")
-    counts = check_mpas_output_arguments(args)
+    counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID")])
     region = region_from_args(args)
     timings = {}
     if args.scvt is not None:

@@ -153,7 +153,17 @@ class Riemannian(Hamiltonian):
     def tensors(self, points) -> np.ndarray:
         """The validated metric tensors (m, 2, 2) at ``points`` (m, 2)."""
         pts = np.asarray(points, dtype=float)
-        g = np.asarray(self.metric(pts), dtype=float)
+        try:
+            g = np.asarray(self.metric(pts), dtype=float)
+        except (InputError, MemoryError):
+            raise
+        except Exception as exc:   # the user's function: named, the original chained
+            from ..errors import caused_by_interrupt
+
+            if caused_by_interrupt(exc):
+                raise
+            raise InputError(f"metric {self.name!r} raised {type(exc).__name__}: {exc}") \
+                from exc
         if g.shape != (len(pts), 2, 2):
             raise InputError(f"metric {self.name!r} must return shape ({len(pts)}, 2, 2), "
                              f"got {g.shape}")

@@ -118,6 +118,28 @@ def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh") -> None:
     if missing:  # the cut mesh's TRiSK connectivity is renumbered from these
         raise InputError(f"{name} has no variable(s) {missing}, which cutting it needs "
                          "(the TRiSK edge connectivity of a model-ready MPAS mesh)")
+    f = mesh.fields
+    sizes = {"nCells": mesh.n_cells, "nEdges": mesh.n_edges, "nVertices": mesh.n_vertices}
+    bad = []
+    for var, dim in _INDEX_TARGETS.items():
+        if var in f:
+            a = np.asarray(f[var])
+            k = int(((a < -1) | (a >= sizes[dim])).sum())
+            if k:
+                bad.append(f"{var} ({k} outside 1..{sizes[dim]})")
+    for var in ("xCell", "yCell", "zCell", "xVertex", "yVertex", "zVertex", "xEdge", "yEdge",
+                "zEdge", "latCell", "lonCell"):
+        if var in f and not np.all(np.isfinite(f[var])):
+            bad.append(f"{var} (not finite)")
+    if bad:
+        raise InputError(f"{name} is not a valid MPAS mesh: {', '.join(bad)}; sphcvt check "
+                         "says more")
+
+
+#: index variables and the dimension their entries point into
+_INDEX_TARGETS = {"cellsOnCell": "nCells", "edgesOnCell": "nEdges", "verticesOnCell": "nVertices",
+                  "cellsOnEdge": "nCells", "verticesOnEdge": "nVertices", "edgesOnEdge": "nEdges",
+                  "cellsOnVertex": "nCells", "edgesOnVertex": "nEdges"}
 
 
 def _kept_half(out: dict, bnd: np.ndarray, eoe: np.ndarray, woe, neoe: np.ndarray,

@@ -362,6 +362,16 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     start = coarse_count(target, levels, surface=surface) if count else points
     if count and levels == 0:
         start = target
+    if count and levels:
+        # the cascade keeps its last coarse level whole: that level must hold fewer than n
+        # (a deep cascade from the smallest coarse level would otherwise grow far past n)
+        before = _refined(start, levels - 1, surface)
+        if before >= target:
+            deepest = max((k for k in range(levels) if k == 0 or _refined(
+                coarse_count(target, k, surface=surface), k - 1, surface) < target), default=0)
+            raise InputError(f"levels={levels} is too deep for n={target}: the coarsest level "
+                             f"has at least {start} generators, and {levels - 1} refinement(s) "
+                             f"of it already make {before}; use levels <= {deepest}")
     z = start_points(start, rho, surface, rng)
     if exact and not count:
         if levels == 0 and len(z) != target:

@@ -1,0 +1,109 @@
+"""What the user gave is never overwritten or lost, and outputs and bad meshes are refused
+before the work (audit of stop 33, helper-47): an output on an input, an unwritable
+--picture, a mesh with indices out of range, a user metric that fails, a cascade deeper than
+its count allows."""
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from sphcvt.cli import main
+
+from _grids_helpers import small_mesh
+
+netCDF4 = pytest.importorskip("netCDF4")
+
+
+@pytest.fixture
+def grid_file(tmp_path):
+    from sphcvt.grids import write_mpas
+
+    path = tmp_path / "g.nc"
+    write_mpas(small_mesh(2), path)
+    return path
+
+
+def _err(capsys):
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", [["cull", "{g}", "--mask", "land", "--out", "{g}"],
+                                 ["region", "{g}", "--circle", "0,0,3000", "--out", "{d}/./g.nc"]])
+def test_cut_onto_its_own_grid_is_refused(grid_file, tmp_path, capsys, cmd):
+    before = grid_file.read_bytes()
+    args = [a.format(g=grid_file, d=tmp_path) for a in cmd]
+    assert main(args) == 2
+    assert "is the GRID input" in _err(capsys)
+    assert grid_file.read_bytes() == before
+
+
+def test_ccvt_onto_its_init_and_grid_onto_its_width_are_refused(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((50, 3))
+    p = tmp_path / "p.npy"
+    np.save(p, x / np.linalg.norm(x, axis=1)[:, None])
+    before = p.read_bytes()
+    assert main(["ccvt", "--init", str(p), "--out", str(p), "--quiet"]) == 2
+    assert "--init input" in _err(capsys) and p.read_bytes() == before
+    cw = tmp_path / "cw.nc"
+    with netCDF4.Dataset(cw, "w") as ds:
+        ds.createDimension("lat", 19)
+        ds.createDimension("lon", 36)
+        ds.createVariable("lat", "f8", ("lat",))[:] = np.linspace(-90, 90, 19)
+        ds.createVariable("lon", "f8", ("lon",))[:] = np.linspace(0, 350, 36)
+        ds.createVariable("cellWidth", "f8", ("lat", "lon"))[:] = 1500.0
+    before = cw.read_bytes()
+    os.symlink(cw, tmp_path / "link.nc")   # the same file by another name
+    assert main(["grid", "--cell-width", str(cw), "--out", str(tmp_path / "link.nc"),
+                 "--quiet"]) == 2
+    assert "--cell-width input" in _err(capsys) and cw.read_bytes() == before
+
+
+def test_outputs_checked_before_the_cut(grid_file, tmp_path, capsys):
+    out = tmp_path / "c.nc"
+    for extra, said in ((["--picture", "/proc/x.png"], "--picture"),
+                        (["--picture", str(tmp_path / "x.jpg")], "--picture"),
+                        ([], None)):
+        target = out if said is not None else tmp_path / "c.txt"
+        code = main(["cull", str(grid_file), "--mask", "land", "--out", str(target), *extra])
+        assert code == 2 and not target.exists()
+        assert (said or "--out") in _err(capsys)
+
+
+def test_a_mesh_with_bad_indices_is_refused_naming_them(grid_file, tmp_path, capsys):
+    bad = tmp_path / "bad.nc"
+    shutil.copy(grid_file, bad)
+    with netCDF4.Dataset(bad, "a") as ds:
+        ds["cellsOnCell"][0, 0] = 99999
+    for cmd in (["cull", str(bad), "--mask", "land", "--out", str(tmp_path / "c.nc")],
+                ["region", str(bad), "--circle", "0,0,2000", "--out", str(tmp_path / "r.nc")]):
+        assert main(cmd) == 2
+        err = _err(capsys)
+        assert "cellsOnCell (1 outside 1..162)" in err and "Traceback" not in err
+
+
+def test_gcvt_outputs_and_metric_errors(tmp_path, capsys):
+    base = ["gcvt", "--domain", "square", "--K", "3", "--dx", "0.1"]
+    assert main(base + ["--out", str(tmp_path / "a.npz"), "--report", str(tmp_path / "a.npz")]) == 2
+    assert "--report" in _err(capsys)
+    assert main(base + ["--out", "/proc/sphcvt/a.npz"]) == 2
+    assert "--out" in _err(capsys)
+    assert main(["gcvt", "--domain", f"mesh:{tmp_path / 'none.npz'}", "--K", "3"]) == 2
+    assert "no such file" in _err(capsys)
+    mod = tmp_path / "badmetric.py"
+    mod.write_text("def g(p):\n    return p[:, 2]\n")   # a 2-D point has no p[:, 2]
+    assert main(base + [f"--metric", f"riemann:{mod}:g"]) == 2
+    err = _err(capsys)
+    assert "raised IndexError" in err and "Traceback" not in err
+    assert main(base + ["--max-iter", "0", "--quiet"]) == 3   # stopped before --tol, as ccvt
+
+
+@pytest.mark.parametrize("levels", [3, 5, 12])
+def test_too_deep_a_cascade_is_refused_at_once(tmp_path, capsys, levels):
+    # 100 generators: 12 coarse ones refined twice already make 162 (levels=12 used to run
+    # towards 2e8 generators; 5 ended in numpy's "larger sample than population")
+    assert main(["ccvt", "-n", "100", "--method", "multilevel", "-O", f"levels={levels}",
+                 "--out", str(tmp_path / "o.npy"), "--quiet"]) == 2
+    assert "use levels <= 2" in _err(capsys)
