@@ -8,7 +8,23 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["as_points", "positive_float", "positive_int", "as_generator"]
+__all__ = ["as_points", "real_array", "positive_float", "positive_int", "sphere_radius",
+           "as_generator", "RADIUS_RANGE"]
+
+
+def real_array(values, *, name: str) -> np.ndarray:
+    """``values`` as a numpy array of real numbers (any shape, its own dtype), or a
+    ``TypeError`` naming ``name``: object, string and complex arrays are refused (numpy would
+    drop an imaginary part with only a warning)."""
+    try:
+        arr = np.asarray(values)
+    except Exception as exc:  # pragma: no cover - exotic objects
+        raise TypeError(f"{name} must be array-like, got {type(values).__name__}") from exc
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+    if np.iscomplexobj(arr):
+        raise TypeError(f"{name} must be real, got dtype {arr.dtype}")
+    return arr
 
 
 def as_points(points, *, name: str = "points", dim: int | tuple[int, ...] = 3,
@@ -25,14 +41,7 @@ def as_points(points, *, name: str = "points", dim: int | tuple[int, ...] = 3,
     ValueError
         If the shape is wrong, there are fewer than ``min_count`` rows, or values are not finite.
     """
-    try:
-        arr = np.asarray(points)
-    except Exception as exc:  # pragma: no cover - exotic objects
-        raise TypeError(f"{name} must be array-like, got {type(points).__name__}") from exc
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
-    if np.iscomplexobj(arr):
-        raise TypeError(f"{name} must be real, got dtype {arr.dtype}")
+    arr = real_array(points, name=name)
     dims = (dim,) if isinstance(dim, numbers.Integral) else tuple(dim)
     if arr.ndim != 2 or arr.shape[1] not in dims:
         want = " or ".join(f"(n, {d})" for d in dims)
@@ -55,6 +64,21 @@ def positive_float(value, *, name: str) -> float:
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"{name} must be a finite number > 0, got {value}")
     return value
+
+
+#: the radii a sphere may have: its areas (R^2) and their reciprocals stay normal doubles
+RADIUS_RANGE = (1e-150, 1e150)
+
+
+def sphere_radius(value, *, name: str = "radius") -> float:
+    """``value`` as a sphere radius: a finite float > 0 within :data:`RADIUS_RANGE` (beyond
+    it R^2 over- or underflows: a point on a sphere of radius 1e300 has norm inf)."""
+    r = positive_float(value, name=name)
+    lo, hi = RADIUS_RANGE
+    if not lo <= r <= hi:
+        raise InputError(f"{name} must lie in [{lo:g}, {hi:g}] (its square must be a finite "
+                         f"double), got {r:g}")
+    return r
 
 
 def positive_int(value, *, name: str, minimum: int = 1) -> int:

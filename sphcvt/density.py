@@ -291,9 +291,11 @@ class LonLatGridDensity(Density):
 
 
 def _check_grid(lon, lat, values, *, what: str):
-    lon = np.asarray(lon, dtype=float)
-    lat = np.asarray(lat, dtype=float)
-    vals = np.asarray(values, dtype=float)
+    from ._validate import real_array
+
+    lon = real_array(lon, name="lon").astype(float)
+    lat = real_array(lat, name="lat").astype(float)
+    vals = real_array(values, name=what).astype(float)
     if lon.ndim != 1 or len(lon) < 2 or not (np.diff(lon) > 0).all():
         raise InputError("lon must be a strictly increasing 1-d array of at least 2 values")
     if lon[-1] - lon[0] >= 360.0 + 1e-9:

@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validate import positive_float, positive_int
+from ._validate import positive_int, sphere_radius
 from .errors import InputError
 from .sphere.pointsets import fibonacci
 from .sphere.voronoi import SphereVoronoi, on_sphere
@@ -92,7 +92,7 @@ def mesh_norm_sampled(points, *, samples=DEFAULT_SAMPLES, radius: float = 1.0,
         ``h_M`` in radians (multiply by ``radius`` for a length); ``h_M <= h``.
     (3,) ndarray, only with ``return_point``
     """
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     unit = _unit(points, radius, "points", 1)
     if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
         y = fibonacci(positive_int(samples, name="samples"))
@@ -131,7 +131,7 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
         h in radians (multiply by ``radius`` for a length).
     (3,) ndarray, only with ``return_point``
     """
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     if diagram is None:
         diagram = SphereVoronoi(points, radius=radius)
     elif not isinstance(diagram, SphereVoronoi):

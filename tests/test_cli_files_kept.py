@@ -107,3 +107,48 @@ def test_too_deep_a_cascade_is_refused_at_once(tmp_path, capsys, levels):
     assert main(["ccvt", "-n", "100", "--method", "multilevel", "-O", f"levels={levels}",
                  "--out", str(tmp_path / "o.npy"), "--quiet"]) == 2
     assert "use levels <= 2" in _err(capsys)
+
+
+def test_flags_named_and_ranges_checked(tmp_path, capsys, grid_file):
+    out = str(tmp_path / "a.npy")
+    cases = [
+        (["ccvt", "-n", "50", "--radius", "1e300", "--out", out], "--radius must lie in"),
+        (["ccvt", "-n", "50", "--surface", "rect:0,1", "--out", out], "--surface 'rect:0,1'"),
+        (["ccvt", "-n", "50", "--surface", "ngon:2,1", "--out", out], "--surface 'ngon:2,1'"),
+        (["ccvt", "-n", "50", "--method", "plloyd", "-O", "q=-5", "--out", out], "-O q must"),
+        (["grid", "--refine", "40,-100,30000,300,1200", "--out", str(tmp_path / "r.nc")],
+         "covers the whole sphere"),
+        (["grid", "--resolution", "2000km", "--periodic", "x", "--out", str(tmp_path / "r.nc")],
+         "--periodic applies to --planar-hex only"),
+        (["region", str(grid_file), "--circle", "0,0,2000", "--cells", "100",
+          "--out", str(tmp_path / "r.nc")], "--cells applies to --scvt only"),
+        (["region", "--scvt", "400,1200", "--circle", "0,0,2000", "--cells", "0",
+          "--out", str(tmp_path / "r.nc")], "--cells must be >= 4"),
+    ]
+    for argv, said in cases:
+        assert main(argv) == 2, argv
+        assert said in _err(capsys), argv
+    assert not list(tmp_path.glob("r.nc")) and not list(tmp_path.glob("a.npy"))
+
+
+def test_a_fine_width_the_transition_hides_is_warned_of(capsys):
+    # 100 km in a 500 km circle under the default 11,000 km transition: 113.8 km at the centre
+    from sphcvt.cli.grid import width_from_args
+    import argparse
+
+    args = argparse.Namespace(resolution=None, cell_width=None, preset=None,
+                              refine="40,-100,500,100,1200", transition_km=None, quiet=False)
+    w = width_from_args(args, 6371229.0)
+    assert w.h_min == pytest.approx(113.8, abs=0.1)
+    assert "not FINE_KM 100" in _err(capsys)
+    args.refine = "40,-100,4500,15,60"   # the 60-15 km grid reaches its 15 km
+    width_from_args(args, 6371229.0)
+    assert _err(capsys) == ""
+
+
+def test_complex_density_grid_values_are_refused():
+    from sphcvt.density import LonLatGridDensity
+
+    lon, lat = np.linspace(0, 350, 36), np.linspace(-90, 90, 19)
+    with pytest.raises(TypeError, match="must be real"):
+        LonLatGridDensity(lon, lat, np.ones((19, 36)) + 1j)

@@ -29,8 +29,9 @@ def add_grid_mpas_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--coast-refine", metavar="FINE_KM,WIDTH_KM", default=None,
                    help="refine to FINE_KM at the built-in coastline, back to the base width "
                    "over WIDTH_KM")
-    g.add_argument("--periodic", metavar="x,y", default="x,y",
-                   help="--planar-hex: periodic directions (x, y, 'x,y' or 'none')")
+    g.add_argument("--periodic", metavar="x,y", default=None,
+                   help="--planar-hex: periodic directions (x, y, 'x,y' or 'none'; "
+                   "default x,y)")
     add_mpas_output_arguments(p)
 
 
@@ -66,6 +67,8 @@ def check_grid_mpas_arguments(args: argparse.Namespace):
     if args.out is None and not (args.format == "mpas" and (args.target or args.planar_hex)):
         raise ValueError("--out is required (it has a default only for --target or "
                          "--planar-hex MPAS files)")
+    if args.periodic is not None and args.planar_hex is None:
+        raise ValueError("--periodic applies to --planar-hex only")
     _periodic(args.periodic)
     return check_mpas_output_arguments(args)
 
@@ -98,7 +101,7 @@ def run_planar(args: argparse.Namespace, counts) -> int:
     except (ValueError, IndexError):
         raise ValueError(f"--planar-hex needs NX,NY,DC (two integers and metres), got "
                          f"{args.planar_hex!r}") from None
-    px, py = _periodic(args.periodic)
+    px, py = _periodic("x,y" if args.periodic is None else args.periodic)
     try:
         mesh = planar_hex_mesh(nx, ny, dc, periodic_x=px, periodic_y=py)
     except ValueError as exc:

@@ -262,6 +262,10 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.max_evals, "--max-evals", minimum=1)
     check_int(args.max_iter, "--max-iter", minimum=0)
     check_float(args.radius, "--radius", positive=True)
+    if args.radius is not None:
+        from .._validate import sphere_radius
+
+        sphere_radius(args.radius, name="--radius")
     check_int(args.degree, "--degree", minimum=1, maximum=MAX_DEGREE,
               why=" (higher degrees cost more than they gain)")
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
@@ -342,9 +346,15 @@ def run(args: argparse.Namespace) -> int:
         with dask_client(args, "ccvt") as client:
             if client is not None:
                 surface = dask_surface(client, surface.radius, args)
-            result = func(points, density, surface=surface, stop=stop,
-                          rng=np.random.default_rng(args.seed), degree=args.degree,
-                          progress=bar, callback=None, **options)
+            try:
+                result = func(points, density, surface=surface, stop=stop,
+                              rng=np.random.default_rng(args.seed), degree=args.degree,
+                              progress=bar, callback=None, **options)
+            except InputError as exc:   # an -O value the method refused: name the flag
+                word = str(exc).split(" ", 1)[0]
+                if word in options and word not in ("checkpoint", "resume"):
+                    raise InputError(f"-O {exc}") from None
+                raise
             dask_info = dask_report(surface if client is not None else None)
     finally:
         bar.close()

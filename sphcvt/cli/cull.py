@@ -17,14 +17,14 @@ from __future__ import annotations
 import argparse
 import time
 
-from ._common import print_json
+from ._common import HelpFormatter, print_json
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cull", help="remove cells by a mask (land/ocean/cullCell/NetCDF/GeoJSON)",
                        description="Cull an MPAS mesh: remove the cells a mask marks.",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=HelpFormatter)
     p.add_argument("grid", metavar="GRID", help="MPAS mesh file")
     p.add_argument("--mask", required=True,
                    help="land | ocean (built-in land mask) | cullCell (the file's field) | "

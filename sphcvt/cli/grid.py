@@ -184,10 +184,20 @@ def width_from_args(args: argparse.Namespace, radius: float):
     if fine > coarse:
         raise InputError(f"--refine: FINE_KM ({fine:g}) must not exceed COARSE_KM ({coarse:g})")
     try:
-        return res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
-                                  earth_radius_m=radius)
+        width = res.refined_circle(lat, lon, r, fine, coarse, transition_km=args.transition_km,
+                                   earth_radius_m=radius)
     except InputError as exc:
         raise InputError(f"--refine: {exc}") from None
+    if width.h_min > 1.05 * fine and not getattr(args, "quiet", False):
+        from ._common import warn
+
+        w_km = width.spec["transition_km"]
+        warn("grid", f"--refine: the width at the circle's centre is {width.h_min:.4g} km, not "
+             f"FINE_KM {fine:g}: its transition ({w_km:g} km"
+             + (", the default max(10 (COARSE - FINE), COARSE)" if args.transition_km is None
+                else "") + f") is too wide for a radius of {r:g} km; give a larger RADIUS_KM "
+             "or a smaller --transition-km")
+    return width
 
 
 def _size_hint(args: argparse.Namespace) -> str:
@@ -214,6 +224,10 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise InputError("--transition-km applies to --refine only")
     check_float(args.transition_km, "--transition-km", positive=True)
     check_float(args.radius, "--radius", positive=True)
+    if args.radius is not None:
+        from .._validate import sphere_radius
+
+        sphere_radius(args.radius, name="--radius")
     check_int(args.cells, "--cells", minimum=12)
     check_float(args.tol, "--tol", minimum=0.0)
     check_int(args.max_evals, "--max-evals", minimum=1)

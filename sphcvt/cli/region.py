@@ -21,7 +21,7 @@ import argparse
 import re
 import time
 
-from ._common import add_progress_arguments, print_json, progress_bar, warn
+from ._common import HelpFormatter, add_progress_arguments, print_json, progress_bar, warn
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("region", help="regional (limited-area) mesh with boundary layers",
                        description="Cut a regional MPAS mesh with MPAS-Limited-Area's "
                        "bdyMask layers from a global mesh, or generate one directly.",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=HelpFormatter)
     p.add_argument("grid", metavar="GRID", nargs="?", default=None,
                    help="global MPAS mesh file (omit with --scvt)")
     shape = p.add_mutually_exclusive_group(required=True)
@@ -119,6 +119,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give GRID (a global MPAS mesh) or --scvt FINE_KM,COARSE_KM")
     if args.scvt is not None and args.grid is not None:
         raise ValueError("give either GRID or --scvt, not both")
+    if args.grid is not None:
+        unused = [flag for flag, value in (("--cells", args.cells),
+                                           ("--transition-km", args.transition_km))
+                  if value is not None]
+        if unused:
+            verb = "applies" if len(unused) == 1 else "apply"
+            raise ValueError(f"{', '.join(unused)} {verb} to --scvt only (a cut of GRID keeps "
+                             "its cells)")
     if args.grid is not None and not os.path.exists(args.grid):
         raise FileNotFoundError(f"GRID {args.grid!r} does not exist")
     counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID")])
@@ -130,6 +138,12 @@ def run(args: argparse.Namespace) -> int:
         fine, coarse = _floats(args.scvt, 2, 2, "--scvt")
         if not (fine > 0 and coarse >= fine):
             raise ValueError(f"--scvt needs 0 < FINE_KM <= COARSE_KM, got {args.scvt!r}")
+        from ._common import check_float, check_int
+
+        check_int(args.cells, "--cells", minimum=4)
+        check_int(args.max_evals, "--max-evals", minimum=1)
+        check_int(args.seed, "--seed", minimum=0)
+        check_float(args.transition_km, "--transition-km", positive=True)
         bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
         try:
             mesh, info, _ = regional_scvt(region, fine, coarse, transition_km=args.transition_km,

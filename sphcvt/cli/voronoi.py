@@ -40,6 +40,10 @@ def run(args: argparse.Namespace) -> int:
     from ._budget import check_budget, voronoi_estimate
 
     check_float(args.radius, "--radius", positive=True)
+    if args.radius is not None:
+        from .._validate import sphere_radius
+
+        sphere_radius(args.radius, name="--radius")
     if getattr(args, "surface", "sphere") != "sphere":
         return _run_restricted(args)
     pts, _ = load_points(args.points)

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import positive_float, positive_int, sphere_radius
 
 __all__ = ["BlockPreconditioner"]
 
@@ -51,7 +51,7 @@ class BlockPreconditioner:
         from ..optimize.preconditioners import default_solver
 
         t0 = time.perf_counter()
-        positive_float(radius, name="radius")
+        sphere_radius(radius)
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
         cycles = positive_int(cycles, name="cycles")

@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import as_generator, positive_float, positive_int
+from .._validate import as_generator, positive_int, sphere_radius
 from .._vectors import unit_rows
 from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
@@ -127,7 +127,7 @@ def polar_icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
     lands on the south pole), as in the MPAS quasi-uniform ``x1`` meshes.
     """
     level = positive_int(level, name="level", minimum=0)
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     pts = icosahedral(level)
     rot = _rotation_to_north(pts[0] / np.linalg.norm(pts[0]))
     out = pts @ rot.T
@@ -164,7 +164,7 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     if not isinstance(width, CellWidth):
         raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
     n = positive_int(n, name="n", minimum=4)
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     if kind not in ("auto", "icosahedral", "fibonacci", "density"):
         raise InputError(f"kind must be 'auto', 'icosahedral', 'fibonacci' or 'density', "
                          f"got {kind!r}")
@@ -426,7 +426,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     """
     if not isinstance(width, CellWidth):
         raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     rng = as_generator(rng)
     if stop is None:
         stop = StopRule(tol=1e-4, criterion="r_rms", max_evals=GRID_MAX_EVALS)

@@ -256,6 +256,10 @@ def refined_circle(lat: float, lon: float, radius_km: float, fine_km: float, coa
         raise InputError(f"fine_km ({fine}) must not exceed coarse_km ({coarse})")
     w = _transition(fine, coarse, transition_km)
     rkm = positive_float(earth_radius_m, name="earth_radius_m") / 1000.0
+    if r >= np.pi * rkm:
+        raise InputError(f"radius_km {r:g} covers the whole sphere (max {np.pi * rkm:.0f} km, "
+                         "half its circumference): the grid would be uniform; ask for "
+                         "--resolution instead")
 
     def width(lo, la):
         d = _great_circle_km(lo, la, np.full(np.shape(lo), lon), np.full(np.shape(lo), lat), rkm)

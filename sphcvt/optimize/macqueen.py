@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from .._validate import positive_float, positive_int
+from .._validate import positive_float, positive_int, sphere_radius
 from ..errors import InputError
 from ._run import Run
 from ._sampled import check_loop_options, sampled_loop
@@ -103,7 +103,7 @@ def macqueen_sweep(z: np.ndarray, counts: np.ndarray, samples: np.ndarray, *,
     if samples.ndim != 2 or samples.shape[1] != z.shape[1]:
         raise ValueError(f"samples must have shape (m, {z.shape[1]}), got {samples.shape}")
     jmax = np.inf if max_count is None else positive_float(max_count, name="max_count")
-    radius = 0.0 if radius == 0 else positive_float(radius, name="radius")
+    radius = 0.0 if radius == 0 else sphere_radius(radius)
     _sweep(z, counts, samples, radius, float(jmax))
 
 

@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from .._threads import parts_here, run_parts, run_ranges
-from .._validate import positive_float, positive_int
+from .._validate import positive_float, positive_int, sphere_radius
 from ..errors import InputError
 
 __all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
@@ -565,7 +565,7 @@ class LaplacianPreconditioner:
         import time
 
         t0 = time.perf_counter()
-        radius = positive_float(radius, name="radius")
+        radius = sphere_radius(radius)
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
         self.cycles = positive_int(cycles, name="cycles")
@@ -756,7 +756,7 @@ class HessianPreconditioner:
         from ..surfaces import Sphere
 
         t0 = time.perf_counter()
-        radius = positive_float(radius, name="radius")
+        radius = sphere_radius(radius)
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
         self.surface = Sphere() if surface is None else surface

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_generator, positive_float, positive_int
+from .._validate import as_generator, positive_int, sphere_radius
 from .._vectors import unit_rows
 
 __all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron",
@@ -25,7 +25,7 @@ def uniform_random(n: int, rng, *, radius: float = 1.0) -> np.ndarray:
     """
     n = positive_int(n, name="n")
     rng = as_generator(rng)
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     x = rng.standard_normal((n, 3))
     x /= np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
     return radius * x
@@ -38,7 +38,7 @@ def fibonacci(n: int, *, radius: float = 1.0, start: int = 0, stop: int | None =
     ``start``/``stop`` give rows ``start:stop`` of the same spiral only (to build a large one
     in pieces)."""
     n = positive_int(n, name="n")
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     stop = n if stop is None else min(int(stop), n)
     i = np.arange(int(start), stop, dtype=float)
     z = 1.0 - (2.0 * i + 1.0) / n
@@ -67,7 +67,7 @@ def icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
     Level 0 is the icosahedron (12), then 42, 162, 642, 2562, 10242, 40962, 163842, ...
     (the usual MPAS sizes).  Each level inserts the projected midpoint of every edge.
     """
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     return radius * icosphere(level)[0]
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from .._validate import as_flag, as_points, positive_float
+from .._validate import as_flag, as_points, sphere_radius
 from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tolerances import tol
 from ._kernels import orient_triangles, voronoi_cells
@@ -49,7 +49,7 @@ def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str
     ValueError
         Wrong shape, too few points, NaN/inf, points off the sphere.
     """
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     normalize = as_flag(normalize, name="normalize")
     pts = as_points(points, name=name, min_count=min_count)
     norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
@@ -125,7 +125,7 @@ def validate_sphere_points(
         Points off by more than ``tol.on_sphere`` but at most ``tol.on_surface_project`` (as
         scipy's ``SphericalVoronoi`` accepts) are projected onto the sphere, with one warning.
     """
-    radius = positive_float(radius, name="radius")
+    radius = sphere_radius(radius)
     pts = on_sphere(points, radius=radius, normalize=normalize, name=name,
                     min_count=min_count)
     if check_duplicates:
@@ -284,7 +284,7 @@ class SphereVoronoi:
 
     def __init__(self, points, *, radius: float = 1.0, normalize: bool = False,
                  check_duplicates: bool = True) -> None:
-        self.radius = positive_float(radius, name="radius")
+        self.radius = sphere_radius(radius)
         check_duplicates = as_flag(check_duplicates, name="check_duplicates")
         self.points = validate_sphere_points(
             points, radius=self.radius, normalize=normalize, check_duplicates=False

@@ -75,8 +75,19 @@ def parse_surface(spec: str, *, radius: float | None = None, name: str = "surfac
     radius : float, optional
         The sphere's radius (``sphere`` only).
     name : str
-        How to name the argument in error messages.
+        How to name the argument in error messages (every message starts with it).
     """
+    from ..errors import InputError
+
+    try:
+        return _parse_surface(spec, radius=radius, name=name)
+    except InputError as exc:
+        if str(exc).startswith(name):
+            raise
+        raise InputError(f"{name} {spec!r}: {exc}") from None
+
+
+def _parse_surface(spec: str, *, radius: float | None, name: str) -> Surface:
     from ..errors import InputError
 
     if not isinstance(spec, str):

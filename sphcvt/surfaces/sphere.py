@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._threads import run_ranges
-from .._validate import positive_float
+from .._validate import sphere_radius
 from ..errors import InputError
 from .base import Surface
 
@@ -41,7 +41,7 @@ class Sphere(Surface):
     min_points = 4
 
     def __init__(self, radius: float = 1.0) -> None:
-        self.radius = positive_float(radius, name="radius")
+        self.radius = sphere_radius(radius)
         self.name = "sphere" if self.radius == 1.0 else f"sphere({self.radius:g})"
 
     # ------------------------------------------------------------------ geometry
