@@ -152,3 +152,21 @@ def test_complex_density_grid_values_are_refused():
     lon, lat = np.linspace(0, 350, 36), np.linspace(-90, 90, 19)
     with pytest.raises(TypeError, match="must be real"):
         LonLatGridDensity(lon, lat, np.ones((19, 36)) + 1j)
+
+
+def test_sizes_refused_with_their_flag(tmp_path, capsys):
+    from sphcvt.cli._budget import format_seconds
+    from sphcvt.surfaces import Polygon
+
+    assert main(["grid", "--planar-hex", "1000000,1000000,1000", "--out",
+                 str(tmp_path / "p.nc")]) == 2
+    assert "--planar-hex 1000000,1000000,1000 means about" in _err(capsys)
+    assert main(["ccvt", "--surface", "ngon:1000000,1", "-n", "50",
+                 "--out", str(tmp_path / "a.npy")]) == 2
+    assert "more than the 10,000 allowed" in _err(capsys)
+    assert format_seconds(3e25) == "forever" and format_seconds(7200) == "2 h"
+    # the duplicate test of a large polygon is a k-d tree's, not k^2 pairs
+    p = Polygon.regular(10_000)
+    assert p.area == pytest.approx(np.pi, rel=1e-6)
+    with pytest.raises(ValueError, match="vertices 0 and 3 of the polygon are the same"):
+        Polygon([[0, 0], [1, 0], [1, 1], [0, 1e-13], [0, 1]])

@@ -112,8 +112,8 @@ def format_bytes(n: float) -> str:
 def format_seconds(s: float) -> str:
     """A duration in the largest sensible unit: ``"40 s"``, ``"3 min"``, ``"2.5 h"``, ``"4 days"``."""
     s = float(s)
-    if not math.isfinite(s):
-        return "forever"
+    if not math.isfinite(s) or s >= 1000 * 3.156e7:
+        return "forever"   # beyond a millennium the digits say nothing
     for unit, size in (("years", 3.156e7), ("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
         if s >= size:
             v = s / size

@@ -102,6 +102,12 @@ def run_planar(args: argparse.Namespace, counts) -> int:
         raise ValueError(f"--planar-hex needs NX,NY,DC (two integers and metres), got "
                          f"{args.planar_hex!r}") from None
     px, py = _periodic("x,y" if args.periodic is None else args.periodic)
+    if nx > 0 and ny > 0:   # the size first: a mesh that cannot fit is refused, not attempted
+        from ._budget import check_budget, grid_estimate
+
+        check_budget(grid_estimate(nx * ny, max_evals=0, flag=f"--planar-hex {args.planar_hex}",
+                                   hint="ask for a smaller NX,NY"),
+                     cmd="grid", force=getattr(args, "force", False), quiet=args.quiet)
     try:
         mesh = planar_hex_mesh(nx, ny, dc, periodic_x=px, periodic_y=py)
     except ValueError as exc:

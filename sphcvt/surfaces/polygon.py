@@ -15,6 +15,11 @@ from .base import Surface
 __all__ = ["Polygon"]
 
 
+#: the most vertices a :class:`Polygon` may have (its sides are tested against every point:
+#: memory and time grow with points x sides)
+MAX_VERTICES = 10_000
+
+
 class Polygon(Surface):
     """A convex polygon in the plane; points are ``(n, 2)``.
 
@@ -40,6 +45,10 @@ class Polygon(Surface):
         v = as_points(vertices, name="vertices", dim=2)
         if len(v) < 3:
             raise InputError(f"a polygon needs at least 3 vertices, got {len(v)}")
+        if len(v) > MAX_VERTICES:
+            raise InputError(f"a polygon of {len(v):,} vertices is more than the "
+                             f"{MAX_VERTICES:,} allowed: every point is tested against each side "
+                             "(a convex polygon that fine is a disk to the tessellation)")
         scale = float(np.max(np.abs(v - v.mean(axis=0)))) or 1.0
         d = np.diff(np.vstack([v, v[:1]]), axis=0)
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
@@ -47,10 +56,12 @@ class Polygon(Surface):
             i = int(np.flatnonzero(length <= tol.duplicate * scale)[0])
             raise InputError(f"vertices {i} and {(i + 1) % len(v)} of the polygon are the same "
                              f"point {v[i].tolist()}")
-        far = np.abs(v[:, None, :] - v[None, :, :]).max(axis=2) <= tol.duplicate * scale
-        np.fill_diagonal(far, False)
-        if far.any():
-            i, j = np.argwhere(far)[0]
+        from scipy.spatial import cKDTree
+
+        # repeated vertices anywhere (a k-d tree, not all k^2 pairs: a 10^5-gon is fine)
+        pairs = cKDTree(v).query_pairs(tol.duplicate * scale, p=np.inf, output_type="ndarray")
+        if len(pairs):
+            i, j = sorted(map(int, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))][0]))
             raise InputError(f"vertices {i} and {j} of the polygon are the same point "
                              f"{v[i].tolist()}")
         area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
