@@ -170,3 +170,15 @@ def test_sizes_refused_with_their_flag(tmp_path, capsys):
     assert p.area == pytest.approx(np.pi, rel=1e-6)
     with pytest.raises(ValueError, match="vertices 0 and 3 of the polygon are the same"):
         Polygon([[0, 0], [1, 0], [1, 1], [0, 1e-13], [0, 1]])
+
+
+def test_messages_say_what_is_wrong(capsys):
+    from sphcvt.grids.quality import _below
+    from sphcvt.optimize import run
+
+    assert _below(0.4996, 0.5) == "0.4996" and _below(0.33, 0.5) == "0.33"  # not "0.50 < 0.5"
+    for bad in (100.0, True, 2.5):
+        with pytest.raises(TypeError, match="generator count"):
+            run("lloyd", bad)
+    assert main(["analyze"]) == 2
+    assert "give POINTS (a point file) or --family NAME" in _err(capsys)

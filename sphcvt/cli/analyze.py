@@ -72,8 +72,10 @@ def run(args: argparse.Namespace) -> int:
     check_int(args.samples, "--samples", minimum=1, maximum=MAX_SAMPLES)  # cheap checks first
     check_int(args.degree, "--degree", minimum=0, maximum=MAX_DEGREE)
     check_int(args.seed, "--seed", minimum=0)
-    if (args.points is None) == (args.family is None):
-        raise InputError("give either POINTS or --family (not both)")
+    if args.points is None and args.family is None:
+        raise InputError("give POINTS (a point file) or --family NAME")
+    if args.points is not None and args.family is not None:
+        raise InputError("give either POINTS or --family, not both")
     if args.save is not None and args.family is None:
         raise InputError("--save keeps the points of --family; POINTS are already in a file")
     check_outputs((args.save, "--save", {"formats": POINT_FORMATS}))

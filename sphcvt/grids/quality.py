@@ -383,6 +383,16 @@ def finish_quality_report(rep: dict, *, mesh_points, radius: float, width=None, 
     return rep
 
 
+def _below(value: float, limit: float) -> str:
+    """``value`` with two decimals, or as many more as it takes to show it below ``limit``
+    (0.4996 against 0.5 reads 0.4996, not 0.50)."""
+    for digits in range(2, 10):
+        text = f"{value:.{digits}f}"
+        if float(text) < limit:
+            return text
+    return repr(float(value))
+
+
 def mpas_verdict(rep: dict, *, variable: bool = False, limits: dict | None = None) -> dict:
     """Whether a quality report meets :data:`MPAS_LIMITS`, what falls short, what to change.
 
@@ -430,14 +440,17 @@ def mpas_verdict(rep: dict, *, variable: bool = False, limits: dict | None = Non
                         f"{rep.get('max_triangle_angle_deg', float('nan')):.1f} degrees): MPAS "
                         "needs every Voronoi vertex inside its triangle")
     if not checks["cellQuality_min"][2]:
-        problems.append(f"cellQuality min {rep['cellQuality']['min']:.2f} < "
+        cq = _below(rep["cellQuality"]["min"], lim["cellQuality_min"])
+        problems.append(f"cellQuality min {cq} < "
                         f"{lim['cellQuality_min']}: some cells have a very short edge")
     if not checks["dvEdge_over_dcEdge_min"][2]:
-        problems.append(f"dvEdge / dcEdge min {rep['dvEdge_over_dcEdge']['min']:.2f} < "
+        ratio = _below(rep["dvEdge_over_dcEdge"]["min"], lim["dvEdge_over_dcEdge_min"])
+        problems.append(f"dvEdge / dcEdge min {ratio} < "
                         f"{lim['dvEdge_over_dcEdge_min']} ({rep.get('short_edges', 0)} short "
                         "Voronoi edges: nearly degenerate vertices)")
     if not checks["triangleAngleQuality_min"][2]:
-        problems.append(f"triangleAngleQuality min {rep['triangleAngleQuality']['min']:.2f} < "
+        taq = _below(rep["triangleAngleQuality"]["min"], lim["triangleAngleQuality_min"])
+        problems.append(f"triangleAngleQuality min {taq} < "
                         f"{lim['triangleAngleQuality_min']}: distorted Delaunay triangles")
     if not checks["defects_share"][2]:
         problems.append(f"{excess} cells beyond the 12 pentagons are not hexagons "

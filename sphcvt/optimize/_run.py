@@ -76,6 +76,9 @@ def start_points(points, density, surface, rng: np.random.Generator) -> np.ndarr
     if isinstance(points, numbers.Integral) and not isinstance(points, bool):
         n = positive_int(points, name="n", minimum=surface.min_points)
         return surface.sample(n, density, rng)
+    if np.ndim(points) == 0:   # 100.0, True, "100": a count that is not an integer
+        raise TypeError(f"points must be a generator count (an integer) or an (n, d) array, "
+                        f"got {type(points).__name__} {points!r}")
     return surface.validate_points(points, name="points", check_duplicates=True)
 
 

@@ -41,6 +41,13 @@ STYLE = {
 }
 
 
+def _legend(ax, **kwargs) -> None:
+    """``ax.legend(**kwargs)`` where the axes have labelled artists (matplotlib warns of an
+    empty legend; a run without some families draws none)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kwargs)
+
+
 def _new_figure(ncols: int = 1, width: float = 6.4):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -139,7 +146,7 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     ax1.set_xlabel("degree n  (k = (n+1)²)")
     ax1.set_ylabel("mesh norm h (radians)")
     ax1.set_title("Fig. 5.1 (left): h vs n")
-    ax1.legend(fontsize=7)
+    _legend(ax1, fontsize=7)
     right = []
     for fam in _families(rows):
         label, colour, marker = STYLE.get(fam, (fam, None, "."))
@@ -161,7 +168,7 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     ax2.set_xlabel("degree n")
     ax2.set_ylabel("h (n+1)")
     ax2.set_title("Fig. 5.1 (right): h (n+1) vs n  (random points off scale)")
-    ax2.legend(fontsize=6, ncol=2)
+    _legend(ax2, fontsize=6, ncol=2)
     return _save(fig, path, dpi)
 
 
@@ -194,10 +201,10 @@ def figure_5_2(rows, path, *, dpi: int = 130) -> Path:
         a.set_ylabel("Lebesgue constant Λ_n")
     ax.set_yscale("log")
     ax.set_title("Fig. 5.2: norm of the interpolation operator")
-    ax.legend(fontsize=6, ncol=2)
+    _legend(ax, fontsize=6, ncol=2)
     az.set_ylim(0, 1.5 * nmax + 3)
     az.set_title("polished CCVTs vs max-det sets (linear scale)")
-    az.legend(fontsize=7)
+    _legend(az, fontsize=7)
     return _save(fig, path, dpi)
 
 
@@ -240,7 +247,7 @@ def figure_5_3_figure(rows):
         ax.set_xlabel("degree n")
         ax.set_ylabel("max / min of w k / (4π)")
         ax.set_title(f"Fig. 5.3: scaled weights, {title}")
-        ax.legend(fontsize=7, loc="upper left")
+        _legend(ax, fontsize=7, loc="upper left")
     return fig
 
 
