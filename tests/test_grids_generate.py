@@ -84,7 +84,7 @@ def test_refined_grid_follows_the_width():
 
 @pytest.mark.parametrize("method", ["auto", "lloyd"])
 def test_checkpoint_and_resume(tmp_path, method):
-    w = quasi_uniform(1500.0)
+    w = quasi_quasi_uniform(1500.0)
     ck = tmp_path / "ck.npz"
     kw = dict(n_cells=300, start="fibonacci", method=method, rng=0, checkpoint=ck,
               checkpoint_every=2)
@@ -103,10 +103,10 @@ def test_checkpoint_and_resume(tmp_path, method):
 
 def test_resume_refuses_another_grid(tmp_path):
     ck = tmp_path / "ck.npz"
-    generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
+    generate_grid(quasi_quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
                   stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, checkpoint_every=1)
     with pytest.raises(ValueError, match="another grid"):
-        generate_grid(quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
+        generate_grid(quasi_quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
                       stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, resume=True)
 
 
@@ -114,7 +114,7 @@ def test_generate_rejects_bad_input():
     with pytest.raises(TypeError, match="CellWidth"):
         generate_grid(120.0)
     with pytest.raises(ValueError, match="checkpoint"):
-        generate_grid(quasi_uniform(1500.0), resume=True)
+        generate_grid(quasi_quasi_uniform(1500.0), resume=True)
 
 
 def test_multilevel_cascade_uses_the_optimizers_policy():
@@ -146,3 +146,14 @@ def test_an_estimated_count_keeps_the_cascades_count():
     g = generate_grid(w, stop=StopRule(tol=1e-3, max_evals=40), method="multilevel")
     est = g.report["n_cells_estimated"]
     assert abs(g.report["n_cells"] / est - 1) < 0.01
+
+
+def test_resume_says_what_differs_and_checks_the_seed(tmp_path):
+    # a resumed grid must be the run it continues: another seed, or another width, is named
+    ck = tmp_path / "ck.npz"
+    stop = StopRule(tol=1e-9, criterion="r_rms", max_evals=3)
+    generate_grid(quasi_uniform(1500.0), stop=stop, rng=0, checkpoint=ck, relax=False)
+    with pytest.raises(ValueError, match="another grid or method: seed 0, not 3"):
+        generate_grid(quasi_uniform(1500.0), stop=stop, rng=3, checkpoint=ck, resume=True)
+    with pytest.raises(ValueError, match="width_km 1500.0, not 1000.0"):
+        generate_grid(quasi_uniform(1000.0), stop=stop, rng=0, checkpoint=ck, resume=True)

@@ -22,6 +22,7 @@ spherical centroidal Voronoi tessellation:
 from __future__ import annotations
 
 import json
+import numbers
 import os
 import time
 from dataclasses import dataclass, field
@@ -357,6 +358,33 @@ def _signature(width: CellWidth, radius: float) -> str:
     return json.dumps({"width": width.describe(), "radius": radius}, sort_keys=True)
 
 
+def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
+                         seed: int | None) -> list[str]:
+    """What a checkpoint's sidecar says that this run does not: ``"width fine_km 15, not
+    20"`` and the like (empty when the run may resume)."""
+    out = []
+    try:
+        old = json.loads(stored.get("signature") or "{}")
+    except (TypeError, ValueError):
+        old = {}
+    new = json.loads(sig)
+    if old.get("radius") != new.get("radius"):
+        out.append(f"radius {old.get('radius')} m, not {new.get('radius')} m")
+    ow, nw = old.get("width") or {}, new.get("width") or {}
+    if ow != nw:
+        keys = sorted(set(ow) | set(nw), key=str)
+        changed = [f"{k} {ow.get(k)!r}, not {nw.get(k)!r}" for k in keys
+                   if ow.get(k) != nw.get(k)]
+        out.append("width " + ", ".join(changed[:4]) + (", ..." if len(changed) > 4 else ""))
+    if stored.get("method") != method:
+        out.append(f"method {stored.get('method')!r}, not {method!r}")
+    if stored.get("options", {}) != json.loads(json.dumps(options)):
+        out.append(f"options {stored.get('options', {})}, not {options}")
+    if seed is not None and stored.get("seed") is not None and stored["seed"] != seed:
+        out.append(f"seed {stored['seed']}, not {seed}")
+    return out
+
+
 def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                   n_cells: int | None = None, start="auto", method: str = "auto",
                   stop: StopRule | None = None, rng=0, progress=None,
@@ -427,6 +455,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if not isinstance(width, CellWidth):
         raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
     radius = sphere_radius(radius)
+    seed = int(rng) if isinstance(rng, numbers.Integral) and not isinstance(rng, bool) else None
     rng = as_generator(rng)
     if stop is None:
         stop = StopRule(tol=1e-4, criterion="r_rms", max_evals=GRID_MAX_EVALS)
@@ -477,10 +506,12 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                                  "was not written by generate_grid")
             with open(sidecar) as fh:
                 stored = json.load(fh)
-            if (stored.get("signature") != sig or stored.get("method") != name
-                    or stored.get("options", {}) != json.loads(json.dumps(options))):
+            differs = _sidecar_differences(stored, sig=sig, method=name, options=options,
+                                           seed=seed)
+            if differs:
                 raise InputError(f"checkpoint {os.fspath(checkpoint)!r} was written for another "
-                                 f"grid or method ({stored}); remove it or change --checkpoint")
+                                 f"grid or method: {'; '.join(differs)}; resume with the same options, or "
+                                 "remove it or change --checkpoint")
             start = stored.get("start", start)
             n = int(stored.get("n", n))
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
@@ -498,7 +529,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
 
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
-                                    "n": int(n)})
+                                    "n": int(n), "seed": seed})
         for stale in _settled_paths(checkpoint):  # an earlier run's settling is not this one's
             if os.path.exists(stale):
                 os.remove(stale)

@@ -55,8 +55,14 @@ def energy_hessian(evaluation, density=None, **options) -> sp.csr_matrix:
     ------
     InputError
         When the surface has no exact Hessian.
+    TypeError
+        When ``evaluation`` is not an evaluation (no ``surface``).
     """
-    return evaluation.surface.energy_hessian(evaluation, density, **options)
+    surface = getattr(evaluation, "surface", None)
+    if surface is None or not hasattr(surface, "energy_hessian"):
+        raise TypeError("evaluation must be an Evaluation (surface.evaluate(points, density) "
+                        f"or an optimizer's), got {type(evaluation).__name__}")
+    return surface.energy_hessian(evaluation, density, **options)
 
 
 def gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
