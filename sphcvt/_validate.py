@@ -66,18 +66,20 @@ def positive_float(value, *, name: str) -> float:
     return value
 
 
-#: the radii a sphere may have: its areas (R^2) and their reciprocals stay normal doubles
-RADIUS_RANGE = (1e-150, 1e150)
+#: the radii a sphere may have: its energies (R^4 times a density) and their reciprocals stay
+#: well inside double precision (at 1e50 the optimizer's residuals already differ from those
+#: at radius 1; at 1e-60 the energy underflows to 0 and a run "converges" at once)
+RADIUS_RANGE = (1e-30, 1e30)
 
 
 def sphere_radius(value, *, name: str = "radius") -> float:
     """``value`` as a sphere radius: a finite float > 0 within :data:`RADIUS_RANGE` (beyond
-    it R^2 over- or underflows: a point on a sphere of radius 1e300 has norm inf)."""
+    it powers of R over- or underflow: a point on a sphere of radius 1e300 has norm inf)."""
     r = positive_float(value, name=name)
     lo, hi = RADIUS_RANGE
     if not lo <= r <= hi:
-        raise InputError(f"{name} must lie in [{lo:g}, {hi:g}] (its square must be a finite "
-                         f"double), got {r:g}")
+        raise InputError(f"{name} must lie in [{lo:g}, {hi:g}] (the energies' powers of R must "
+                         f"stay finite doubles), got {r:g}")
     return r
 
 

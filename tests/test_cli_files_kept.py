@@ -182,3 +182,25 @@ def test_messages_say_what_is_wrong(capsys):
             run("lloyd", bad)
     assert main(["analyze"]) == 2
     assert "give POINTS (a point file) or --family NAME" in _err(capsys)
+
+
+def test_default_out_that_is_the_input_is_refused(tmp_path, capsys, monkeypatch):
+    # without --out, cull writes culled_mesh.nc into the current folder: a GRID of that name
+    # must not be replaced by its own cut (helper-48)
+    from sphcvt.grids import write_mpas
+
+    monkeypatch.chdir(tmp_path)
+    write_mpas(small_mesh(2), tmp_path / "culled_mesh.nc")
+    before = (tmp_path / "culled_mesh.nc").read_bytes()
+    assert main(["cull", "culled_mesh.nc", "--mask", "land"]) == 2
+    assert "--out (default)" in _err(capsys)
+    assert (tmp_path / "culled_mesh.nc").read_bytes() == before
+
+
+def test_stale_part_files_ignore_non_ascii_digits(tmp_path):
+    from sphcvt.grids.partition import stale_part_files
+
+    (tmp_path / "graph.info.part.\u00b2").write_text("0\n")   # '²'.isdigit() is True
+    (tmp_path / "graph.info.part.3").write_text("0\n")
+    assert [os.path.basename(p) for p in stale_part_files(tmp_path, "graph.info", 162)] == \
+        ["graph.info.part.3"]

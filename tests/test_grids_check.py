@@ -355,3 +355,26 @@ def test_ugrid_rows_out_of_side_order_are_a_warning(tmp_path):
     assert rep["ok"]
     for name in ("face_edge_order", "face_face_order"):
         assert name in rep["warnings"] and "1 cells" in rep["checks"][name]["detail"]
+
+
+def test_angle_edge_of_boundary_edges_turned_as_mpas_limited_area_leaves_them(tmp_path):
+    # MPAS-Limited-Area keeps the global cellsOnEdge order (the outside cell becomes 0 in
+    # slot 1) and angleEdge as it was: check turns such edges round, and their angle with them
+    from sphcvt.grids.region import regional_mesh
+    from sphcvt.grids.regions import Circle
+
+    mesh, _ = regional_mesh(small_mesh(3), Circle(0.0, 0.0, 3000.0))
+    f = mesh.fields
+    bnd = np.flatnonzero(f["cellsOnEdge"][:, 1] < 0)
+    assert len(bnd)
+    m = mesh.copy()
+    g = m.fields
+    g["cellsOnEdge"] = f["cellsOnEdge"].copy()
+    g["cellsOnEdge"][bnd] = f["cellsOnEdge"][bnd][:, ::-1]
+    g["verticesOnEdge"] = f["verticesOnEdge"].copy()
+    g["verticesOnEdge"][bnd] = f["verticesOnEdge"][bnd][:, ::-1]
+    g["angleEdge"] = f["angleEdge"].copy()
+    g["angleEdge"][bnd] = np.angle(np.exp(1j * (f["angleEdge"][bnd] + np.pi)))
+    rep = check_mesh(m)
+    assert rep["conventions"]["boundary_edges"] == "first-missing"
+    assert rep["checks"]["angleEdge"]["ok"], rep["checks"]["angleEdge"]

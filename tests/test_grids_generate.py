@@ -84,7 +84,7 @@ def test_refined_grid_follows_the_width():
 
 @pytest.mark.parametrize("method", ["auto", "lloyd"])
 def test_checkpoint_and_resume(tmp_path, method):
-    w = quasi_quasi_uniform(1500.0)
+    w = quasi_uniform(1500.0)
     ck = tmp_path / "ck.npz"
     kw = dict(n_cells=300, start="fibonacci", method=method, rng=0, checkpoint=ck,
               checkpoint_every=2)
@@ -103,10 +103,10 @@ def test_checkpoint_and_resume(tmp_path, method):
 
 def test_resume_refuses_another_grid(tmp_path):
     ck = tmp_path / "ck.npz"
-    generate_grid(quasi_quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
+    generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
                   stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, checkpoint_every=1)
     with pytest.raises(ValueError, match="another grid"):
-        generate_grid(quasi_quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
+        generate_grid(quasi_uniform(1000.0), n_cells=200, start="fibonacci", method="lloyd",
                       stop=StopRule(tol=0.0, max_evals=2), checkpoint=ck, resume=True)
 
 
@@ -114,7 +114,7 @@ def test_generate_rejects_bad_input():
     with pytest.raises(TypeError, match="CellWidth"):
         generate_grid(120.0)
     with pytest.raises(ValueError, match="checkpoint"):
-        generate_grid(quasi_quasi_uniform(1500.0), resume=True)
+        generate_grid(quasi_uniform(1500.0), resume=True)
 
 
 def test_multilevel_cascade_uses_the_optimizers_policy():

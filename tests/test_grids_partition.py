@@ -106,8 +106,20 @@ def test_empty_parts_and_stale_files_reported(tmp_path):
     assert [p.rsplit("/", 1)[-1] for p in out["stale"]] == ["graph.info.part.7"]
 
 
-def test_cli_partitions_refused_before_the_work(tmp_path, capsys):
+def test_cli_partitions_refused_before_the_work(tmp_path, capsys, monkeypatch):
+    import sphcvt.grids
     from sphcvt.cli import main
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the grid was generated before --partitions was checked")
+
+    with monkeypatch.context() as mp:   # refused against the estimate, before any work
+        mp.setattr(sphcvt.grids, "generate_grid", no_work)
+        assert main(["grid", "--resolution", "2000km", "--out", str(tmp_path / "g.nc"),
+                     "--partitions", "4,5000", "--quiet", "--no-progress"]) == 2
+        assert main(["grid", "--resolution", "2000km", "--cells", "150", "--out",
+                     str(tmp_path / "g.nc"), "--partitions", "1000", "--no-progress"]) == 2
+    capsys.readouterr()
 
     code = main(["grid", "--resolution", "2000km", "--out", str(tmp_path / "g.nc"),
                  "--partitions", "4,5000", "--quiet", "--no-progress"])
@@ -118,3 +130,17 @@ def test_cli_partitions_refused_before_the_work(tmp_path, capsys):
                  "--partitions", "100", "--quiet", "--no-progress"])
     assert code == 0 and (tmp_path / "graph.info.part.100").exists()
     assert "tasks no cell" in capsys.readouterr().err
+
+
+def test_cli_partitions_above_the_final_count_do_not_lose_the_run(tmp_path, capsys):
+    # --cells 700 with a constant width snaps to the icosahedral 642: the estimate let 680
+    # tasks pass; the mesh is written and that partition left out with a warning
+    from sphcvt.cli import main
+
+    out = tmp_path / "g.nc"
+    code = main(["grid", "--resolution", "1000km", "--cells", "700", "--max-evals", "5",
+                 "--out", str(out), "--partitions", "4,680", "--quiet", "--no-progress"])
+    assert code in (0, 3) and out.exists()
+    assert (tmp_path / "graph.info.part.4").exists()
+    assert not (tmp_path / "graph.info.part.680").exists()
+    assert "--partitions 680: more MPI tasks than the mesh's 642 cells" in capsys.readouterr().err

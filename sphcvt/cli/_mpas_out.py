@@ -57,6 +57,7 @@ def check_mpas_output_arguments(args: argparse.Namespace, *, inputs=()) -> list[
     picture = getattr(args, "picture", None)
     check_outputs((out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (picture, "--picture", {"formats": {".png": "png"}}), inputs=inputs)
+    args.mpas_inputs = list(inputs)   # checked again against the default --out, once named
     return counts
 
 
@@ -73,6 +74,9 @@ def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_n
     out = getattr(args, "out", None)
     if out is None:
         out = default_name or default_filename(out_mesh, args.target)
+        from ._common import refuse_overwriting_inputs
+
+        refuse_overwriting_inputs([(out, "--out (default)")], getattr(args, "mpas_inputs", ()))
     report = write_mpas(out_mesh, out, format=_FORMATS[args.netcdf_format])
     folder = os.path.dirname(os.path.abspath(out))
     name = graph_name(out, args.target, named=named_graph)

@@ -293,12 +293,20 @@ def _density_argument(spec: str, surface):
     return density
 
 
+def _mesh_file(surface) -> str | None:
+    """The file of ``--surface mesh:FILE`` (None for the other surfaces)."""
+    if isinstance(surface, str) and surface.strip().lower().startswith("mesh:"):
+        return surface.strip()[5:]
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     check_arguments(args)  # cheap checks first: a typo costs no imports
     check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
                   (args.report, "--report", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {}),
-                  inputs=[(getattr(args, "init", None), "--init")])
+                  inputs=[(getattr(args, "init", None), "--init"),
+                          (_mesh_file(getattr(args, "surface", None)), "--surface mesh:")])
     options = method_options(args)
 
     import numpy as np

@@ -258,13 +258,21 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
     from ._mpas_out import _FORMATS, graph_name, warn_partitions
 
     history = f"sphcvt grid ({width.name}, {grid.report['method']})"
+    big = [c for c in (counts or ()) if c > grid.diagram.n_cells]
+    if big:   # the estimate let them pass: the run is not lost for them, the mesh is written
+        from ._common import warn
+
+        warn("grid", f"--partitions {','.join(map(str, big))}: more MPI tasks than the mesh's "
+             f"{grid.diagram.n_cells:,} cells; those partitions are not written")
+        counts = [c for c in counts if c <= grid.diagram.n_cells]
     if args.format == "mpas" and not args.ellipsoid:
         n = grid.diagram.n_cells
-        if counts:
-            from ..grids.partition import check_partition_counts
-
-            check_partition_counts(counts, n)   # before the mesh file is written
         out = args.out if args.out is not None else _default_out(args, n)
+        if args.out is None:
+            from ._common import refuse_overwriting_inputs
+
+            refuse_overwriting_inputs([(out, "--out (default)")],
+                                      [(getattr(args, "cell_width", None), "--cell-width")])
         res = export_mpas(grid.diagram, out, width=width, history=history,
                           format=_FORMATS[args.netcdf_format], target=args.target)
         release_memory()
@@ -359,7 +367,8 @@ def run(args: argparse.Namespace) -> int:
     if counts:
         from ..grids.partition import check_partition_counts
 
-        check_partition_counts(counts, n_cells, about=args.cells is None)
+        # --cells too is a request: a constant width snaps to the icosahedral count near it
+        check_partition_counts(counts, n_cells, about=True)
     if args.cells is None and n_cells < 12:
         if args.radius is not None:   # e.g. --resolution 480km --radius 1: metres
             raise InputError(f"--radius {radius:g} (metres) with a cell width of "

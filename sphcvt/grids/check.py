@@ -204,6 +204,10 @@ def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
         voe = f["verticesOnEdge"].copy()
         voe[first_missing] = voe[first_missing][:, ::-1]
         f["verticesOnEdge"] = voe
+        if "angleEdge" in f:   # the turned edge's normal points the other way
+            ang = np.asarray(f["angleEdge"], dtype=np.float64).copy()
+            ang[first_missing] = np.angle(np.exp(1j * (ang[first_missing] + np.pi)))
+            f["angleEdge"] = ang
 
     # verticesOnCell against the ends of edgesOnCell
     eoc, voc = f["edgesOnCell"], f["verticesOnCell"]

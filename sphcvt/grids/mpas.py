@@ -484,9 +484,9 @@ def scale_mesh(mesh: MPASMesh, radius: float) -> MPASMesh:
     """
     if not mesh.on_sphere:
         raise InputError("scale_mesh needs a spherical mesh (on_a_sphere = YES)")
-    radius = float(radius)
-    if not np.isfinite(radius) or radius <= 0:
-        raise InputError(f"radius must be finite and > 0, got {radius}")
+    from .._validate import sphere_radius
+
+    radius = sphere_radius(radius)
     out = mesh.copy()
     r = radius / float(mesh.radius)
     if r == 1.0:

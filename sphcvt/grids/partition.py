@@ -112,10 +112,11 @@ def stale_part_files(folder: str | os.PathLike, graph_name: str, n_cells: int,
     import glob
 
     prefix = os.path.join(os.fspath(folder), f"{graph_name}.part.")
+    written = set(map(int, written))
     stale = []
     for path in sorted(glob.glob(glob.escape(prefix) + "*")):
         tail = path[len(prefix):]
-        if not tail.isdigit() or int(tail) in set(map(int, written)):
+        if not (tail.isascii() and tail.isdigit()) or int(tail) in written:   # not '²'
             continue
         try:
             with open(path, "rb") as fh:

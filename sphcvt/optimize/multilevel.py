@@ -365,10 +365,13 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if count and levels:
         # the cascade keeps its last coarse level whole: that level must hold fewer than n
         # (a deep cascade from the smallest coarse level would otherwise grow far past n)
-        before = _refined(start, levels - 1, surface)
+        def last_coarse(k: int) -> int:   # the level before the finest, for k levels
+            return _refined(coarse_count(target, k, surface=surface), k - 1, surface)
+
+        before = last_coarse(levels)
         if before >= target:
-            deepest = max((k for k in range(levels) if k == 0 or _refined(
-                coarse_count(target, k, surface=surface), k - 1, surface) < target), default=0)
+            deepest = max((k for k in range(levels) if k == 0 or last_coarse(k) < target),
+                          default=0)
             raise InputError(f"levels={levels} is too deep for n={target}: the coarsest level "
                              f"has at least {start} generators, and {levels - 1} refinement(s) "
                              f"of it already make {before}; use levels <= {deepest}")

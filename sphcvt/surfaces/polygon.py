@@ -58,7 +58,7 @@ class Polygon(Surface):
                              f"point {v[i].tolist()}")
         from scipy.spatial import cKDTree
 
-        # repeated vertices anywhere (a k-d tree, not all k^2 pairs: a 10^5-gon is fine)
+        # repeated vertices anywhere (a k-d tree, not all k^2 pairs: O(k log k))
         pairs = cKDTree(v).query_pairs(tol.duplicate * scale, p=np.inf, output_type="ndarray")
         if len(pairs):
             i, j = sorted(map(int, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))][0]))
