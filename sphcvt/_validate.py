@@ -9,7 +9,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["as_points", "real_array", "positive_float", "positive_int", "sphere_radius",
-           "as_generator", "RADIUS_RANGE"]
+           "surface_length", "as_generator", "RADIUS_RANGE"]
 
 
 def real_array(values, *, name: str) -> np.ndarray:
@@ -75,11 +75,18 @@ RADIUS_RANGE = (1e-30, 1e30)
 def sphere_radius(value, *, name: str = "radius") -> float:
     """``value`` as a sphere radius: a finite float > 0 within :data:`RADIUS_RANGE` (beyond
     it powers of R over- or underflow: a point on a sphere of radius 1e300 has norm inf)."""
+    return surface_length(value, name=name)
+
+
+def surface_length(value, *, name: str) -> float:
+    """``value`` as a length of a surface (a radius, a side, a mesh's extent): a finite
+    float > 0 within :data:`RADIUS_RANGE`, where the CVT energy (length^4 times a density)
+    and its gradients stay finite, normal doubles; the error names ``name``."""
     r = positive_float(value, name=name)
     lo, hi = RADIUS_RANGE
     if not lo <= r <= hi:
-        raise InputError(f"{name} must lie in [{lo:g}, {hi:g}] (the energies' powers of R must "
-                         f"stay finite doubles), got {r:g}")
+        raise InputError(f"{name} must lie in [{lo:g}, {hi:g}] (the energies' powers of lengths "
+                         f"must stay finite doubles), got {r:g}")
     return r
 
 

@@ -204,3 +204,30 @@ def test_stale_part_files_ignore_non_ascii_digits(tmp_path):
     (tmp_path / "graph.info.part.3").write_text("0\n")
     assert [os.path.basename(p) for p in stale_part_files(tmp_path, "graph.info", 162)] == \
         ["graph.info.part.3"]
+
+
+def test_surfaces_outside_the_lengths_the_energies_hold_are_refused(tmp_path, capsys):
+    # a mesh scaled by 1e80 "converged" with energy inf at once (exit 0); Torus(1, 0.99)
+    # asked for 1.47 TiB (helper-49)
+    import sphcvt
+    from sphcvt.surfaces import Interval, Polygon
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]])
+    for s in (1e80, 1e-80):
+        with pytest.raises(ValueError, match="scale the mesh"):
+            sphcvt.TriangleMesh(V * s, F)
+    sphcvt.TriangleMesh(V * 1e6 + 1e6, F)   # far from the origin, but within range
+    with pytest.raises(ValueError, match="R must lie in"):
+        sphcvt.Torus(1e100, 3e99)
+    with pytest.raises(ValueError, match="39,889,344 triangles"):
+        sphcvt.Torus(1, 0.99)
+    with pytest.raises(ValueError, match="triangles"):
+        sphcvt.Torus(resolution=1e-9)
+    with pytest.raises(ValueError, match="size"):
+        Polygon.rectangle(1e300, 1e300)
+    with pytest.raises(ValueError, match="length b - a"):
+        Interval(0, 1e308)
+    assert main(["ccvt", "--surface", "torus:1,0.99", "-n", "10",
+                 "--out", str(tmp_path / "a.npy")]) == 2
+    assert "--surface 'torus:1,0.99'" in _err(capsys)

@@ -57,6 +57,12 @@ class Interval(Surface):
         b = _real(b, "b")
         if not b > a:
             raise InputError(f"an interval needs a < b, got a={a}, b={b}")
+        from .._validate import RADIUS_RANGE, surface_length
+
+        surface_length(b - a, name="its length b - a")
+        if max(abs(a), abs(b)) > RADIUS_RANGE[1]:
+            raise InputError(f"an interval's ends must lie within +-{RADIUS_RANGE[1]:g}, got "
+                             f"a={a:g}, b={b:g}")
         self.a = a
         self.b = b
         self.name = f"interval({a:g}, {b:g})"

@@ -77,6 +77,15 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         T = remap[T]
         nv = len(V)
     scale = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) or 1.0
+    from .._validate import RADIUS_RANGE
+
+    lo, hi = RADIUS_RANGE   # its size and place within the lengths the energies can hold
+    far = float(np.abs(V).max())
+    if not (lo <= scale <= hi and far <= hi):
+        raise InputError(f"{name} vertices: the mesh's size (its bounding box's diagonal) is "
+                         f"{scale:g} (it must lie in [{lo:g}, {hi:g}]) and its coordinates "
+                         f"reach {far:g} (at most {hi:g}): beyond, the energies' powers of "
+                         "lengths leave the doubles; scale the mesh")
     e1 = V[T[:, 1]] - V[T[:, 0]]
     e2 = V[T[:, 2]] - V[T[:, 0]]
     cr = np.linalg.norm(np.cross(e1, e2), axis=1)

@@ -50,6 +50,11 @@ class Polygon(Surface):
                              f"{MAX_VERTICES:,} allowed: every point is tested against each side "
                              "(a convex polygon that fine is a disk to the tessellation)")
         scale = float(np.max(np.abs(v - v.mean(axis=0)))) or 1.0
+        from .._validate import RADIUS_RANGE, surface_length
+
+        surface_length(scale, name="the polygon's size (its largest vertex offset from the mean)")
+        if float(np.abs(v).max()) > RADIUS_RANGE[1]:
+            raise InputError(f"the polygon's vertices must lie within +-{RADIUS_RANGE[1]:g}")
         d = np.diff(np.vstack([v, v[:1]]), axis=0)
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
         if (length <= tol.duplicate * scale).any():

@@ -16,6 +16,10 @@ __all__ = ["Torus", "DEFAULT_RESOLUTION"]
 #: against a triangulation twice as fine, a measurement the README reports)
 DEFAULT_RESOLUTION = 0.14
 
+#: the most triangles a torus's inscribed triangulation may have (a thin tube, or one whose
+#: radius nears R, needs a fine one: Torus(1, 0.99) would need 40 million)
+MAX_TRIANGLES = 5_000_000
+
 
 class Torus(AnalyticSurface):
     """The torus ``(sqrt(x^2 + y^2) - R)^2 + z^2 = r^2`` (axis z, centred at the origin).
@@ -55,8 +59,10 @@ class Torus(AnalyticSurface):
 
     def __init__(self, R: float = 1.0, r: float = 0.3, *,
                  resolution: float = DEFAULT_RESOLUTION) -> None:
-        self.R = positive_float(R, name="R")
-        self.r = positive_float(r, name="r")
+        from .._validate import surface_length
+
+        self.R = surface_length(R, name="R")
+        self.r = surface_length(r, name="r")
         if not self.r < self.R:
             raise InputError(f"the torus needs r < R (a ring torus), got R = {self.R}, "
                              f"r = {self.r}")
@@ -64,6 +70,14 @@ class Torus(AnalyticSurface):
         if self.resolution > 0.5:
             raise InputError(f"resolution must be <= 0.5 (mesh edge / radius of curvature), "
                              f"got {self.resolution}")
+        nu, nv = self._grid()
+        if 2 * nu * nv > MAX_TRIANGLES:   # refused before anything is allocated
+            raise InputError(
+                f"the torus R = {self.R:g}, r = {self.r:g} at resolution {self.resolution:g} "
+                f"needs {2 * nu * nv:,} triangles (edges of {self.resolution:g} x min(r, R - r)"
+                f" = {self.resolution * min(self.r, self.R - self.r):.3g}), more than "
+                f"{MAX_TRIANGLES:,}: ask for a tube neither thin against R nor close to it, or "
+                "a coarser resolution")
         self.name = ("torus" if (self.R, self.r) == (1.0, 0.3)
                      else f"torus({self.R:g},{self.r:g})")
         self._mesh = None
@@ -156,6 +170,13 @@ class Torus(AnalyticSurface):
         return y, vel
 
     # ------------------------------------------------------------------ the triangulation
+    def _grid(self) -> tuple[int, int]:
+        """``(nu, nv)`` of :meth:`mesh_arrays`' grid."""
+        h = self.resolution * min(self.r, self.R - self.r)
+        nu = 4 * max(2, int(np.ceil(2 * np.pi * self.r / h / 4)))
+        nv = 4 * max(2, int(np.ceil(2 * np.pi * self.R / h / 4)))
+        return nu, nv
+
     def mesh_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """The inscribed triangulation: an ``nu x nv`` grid in (u, v) (vertices on the
         torus, edge lengths about ``resolution * min(r, R - r)``), each cell split in two
@@ -163,9 +184,7 @@ class Torus(AnalyticSurface):
         include the torus's intersections with the planes x = 0, y = 0 and z = 0: densities
         with a kink there (the paper's ``exp(-5 |y|)``) are integrated at full order, no flat
         triangle straddling the kink."""
-        h = self.resolution * min(self.r, self.R - self.r)
-        nu = 4 * max(2, int(np.ceil(2 * np.pi * self.r / h / 4)))
-        nv = 4 * max(2, int(np.ceil(2 * np.pi * self.R / h / 4)))
+        nu, nv = self._grid()
         i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
         V = self.point((2 * np.pi * i / nu).ravel(), (2 * np.pi * j / nv).ravel())
         return V, grid_triangles(nu, nv, wrap=True)
