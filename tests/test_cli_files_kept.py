@@ -231,3 +231,23 @@ def test_surfaces_outside_the_lengths_the_energies_hold_are_refused(tmp_path, ca
     assert main(["ccvt", "--surface", "torus:1,0.99", "-n", "10",
                  "--out", str(tmp_path / "a.npy")]) == 2
     assert "--surface 'torus:1,0.99'" in _err(capsys)
+
+
+def test_newton_without_a_hessian_and_one_line_warnings(tmp_path, capsys):
+    import warnings
+
+    from sphcvt.cli import _one_line_warning
+    from sphcvt.errors import ProjectionWarning
+
+    assert main(["ccvt", "--surface", "torus", "-n", "30", "--method", "newton",
+                 "--out", str(tmp_path / "a.npy")]) == 2
+    assert "method 'newton' needs the exact Hessian" in _err(capsys)
+    fmt = _one_line_warning("sphcvt voronoi")
+    assert fmt(ProjectionWarning("projected"), ProjectionWarning, "f.py", 1) == \
+        "sphcvt voronoi: warning: projected\n"
+    assert fmt(RuntimeWarning("overflow"), RuntimeWarning, "f.py", 1) == \
+        "sphcvt voronoi: warning: RuntimeWarning: overflow\n"
+    before = warnings.formatwarning
+    main(["analyze"])   # the command line restores Python's formatter afterwards
+    assert warnings.formatwarning is before
+    capsys.readouterr()

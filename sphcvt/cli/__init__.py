@@ -124,6 +124,30 @@ class _recording_interrupts:
 
 
 def _run(args: argparse.Namespace, prog: str) -> int:
+    import warnings
+
+    before = warnings.formatwarning
+    warnings.formatwarning = _one_line_warning(prog)   # printed warnings only: a recorder
+    try:                                                # (pytest's, catch_warnings) sees them
+        return _run_command(args, prog)                 # as they are
+    finally:
+        warnings.formatwarning = before
+
+
+def _one_line_warning(prog: str):
+    """``warnings.formatwarning`` for the command line: ``sphcvt CMD: warning: message``, one
+    line, without the source line Python prints (sphcvt's own warnings say what to do; other
+    libraries' keep their category's name)."""
+    def fmt(message, category, filename, lineno, line=None) -> str:
+        from .. import errors
+
+        ours = category.__module__ == errors.__name__
+        text = str(message) if ours else f"{category.__name__}: {message}"
+        return f"{prog}: warning: {text}\n"
+    return fmt
+
+
+def _run_command(args: argparse.Namespace, prog: str) -> int:
     try:
         from .._threads import get_num_threads
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+from ..errors import InputError
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .lbfgs import _quasi_newton
 from .result import CCVTResult, StopRule
@@ -53,6 +54,14 @@ def newton(points, density=None, *, surface=None, radius: float = 1.0,
     The surface must have an exact Hessian (the sphere, polygons, intervals); an exact sparse
     factorisation per iteration limits it to about 10^5 generators.
     """
+    from ..surfaces import resolve_surface
+
+    where = resolve_surface(surface, radius)
+    if not where.has_hessian:   # said in the method's terms, before any work
+        raise InputError(f"method 'newton' needs the exact Hessian of the energy, which "
+                         f"{getattr(where, 'noun', where.name)} has not (the sphere, polygons "
+                         "and intervals have it); use 'plbfgs' (the graph-Laplacian "
+                         "preconditioner) or 'lbfgs'")
     return _quasi_newton("newton", points, density, surface=surface, radius=radius, stop=stop,
                          rng=rng, degree=degree, progress=progress, callback=callback,
                          checkpoint=checkpoint, checkpoint_every=checkpoint_every,
