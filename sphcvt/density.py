@@ -89,13 +89,15 @@ class Density:
 
 
 def _check_values(values: np.ndarray, m: int, name: str) -> np.ndarray:
-    if values.shape == () and m >= 0:
+    if np.iscomplexobj(values):   # before a scalar is cast (numpy would drop its imaginary part)
+        raise DensityError(f"density {name!r} must return real numbers, got {values.dtype}")
+    if values.shape == () and m >= 0:   # one value for every point (a constant)
         values = np.full(m, float(values))
     if values.shape != (m,):
         raise DensityError(
             f"density {name!r} must return shape ({m},) for {m} points, got {values.shape}"
         )
-    if not np.issubdtype(values.dtype, np.number) or np.iscomplexobj(values):
+    if not np.issubdtype(values.dtype, np.number):
         raise DensityError(f"density {name!r} must return real numbers, got {values.dtype}")
     values = values.astype(np.float64, copy=False)
     if not np.isfinite(values).all():

@@ -104,7 +104,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        "--seed)")
     start.add_argument("--init", metavar="POINTS",
                        help="starting generators: .npy/.npz or text; (n, 3) points, (n, 2) on "
-                       "planar surfaces, (n, 1) on an interval")
+                       "planar surfaces, (n, 1) on an interval (--method multilevel: the "
+                       "coarsest level, refined -O levels=K times, 2 by default, so the result "
+                       "has about 16 n generators)")
     p.add_argument("--density", default="const", metavar="NAME",
                    choices=_DensityChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
@@ -337,6 +339,12 @@ def run(args: argparse.Namespace) -> int:
                                    normalize=args.normalize)
         points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
         n, flag = len(points), f"--init {args.init}"
+        if args.method == "multilevel" and not args.quiet:
+            from ._common import warn
+
+            k = int(options.get("levels", 2))
+            warn("ccvt", f"--method multilevel refines the {n:,} --init points {k} time(s): the "
+                 f"result has about {n * 4 ** k:,} generators (-O levels=0 keeps {n:,})")
     else:
         if args.n < surface.min_points:
             raise InputError(f"--n must be >= {surface.min_points}, got {args.n}")
