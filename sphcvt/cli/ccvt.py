@@ -339,10 +339,12 @@ def run(args: argparse.Namespace) -> int:
                                    normalize=args.normalize)
         points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
         n, flag = len(points), f"--init {args.init}"
-        if args.method == "multilevel" and not args.quiet:
+        levels = options.get("levels", 2)
+        if args.method == "multilevel" and not args.quiet and isinstance(levels, int) \
+                and levels >= 0:
             from ._common import warn
 
-            k = int(options.get("levels", 2))
+            k = levels
             warn("ccvt", f"--method multilevel refines the {n:,} --init points {k} time(s): the "
                  f"result has about {n * 4 ** k:,} generators (-O levels=0 keeps {n:,})")
     else:
