@@ -251,3 +251,28 @@ def test_newton_without_a_hessian_and_one_line_warnings(tmp_path, capsys):
     main(["analyze"])   # the command line restores Python's formatter afterwards
     assert warnings.formatwarning is before
     capsys.readouterr()
+
+
+def test_section5_measures_say_what_they_need(tmp_path, capsys):
+    # helper-50: weights of too few points did not sum to 4 pi, a Lebesgue constant fell below
+    # 1, the degree had no bound, kernel_matrix took any vectors, --json printed NaN
+    import json
+
+    from sphcvt.interp import kernel_matrix, lebesgue_constant
+    from sphcvt.interp.kernel import MAX_DEGREE
+    from sphcvt.quadrature import interpolatory_weights
+    from sphcvt.sphere.pointsets import icosahedral
+
+    x = icosahedral(0)   # 12 points: degree 2 has dimension 9, degree 3 has 16
+    with pytest.raises(ValueError, match=r"needs k = \(n\+1\)\^2 = 16 points"):
+        interpolatory_weights(x, 3)
+    lam = lebesgue_constant(x, 40, samples=200, refine=False)
+    assert lam.sampled >= 1.0 and lam.samples == 200   # the nodes are candidates too
+    with pytest.raises(ValueError, match=f"degree must be <= {MAX_DEGREE:,}"):
+        lebesgue_constant(x, 2**40)
+    with pytest.raises(ValueError, match="unit sphere"):
+        kernel_matrix(3 * x, x, 3)
+    np.save(tmp_path / "one.npy", np.array([[0.0, 0.0, 1.0]]))
+    main(["analyze", str(tmp_path / "one.npy"), "--json"])
+    out = capsys.readouterr().out
+    json.loads(out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))

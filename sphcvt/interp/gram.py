@@ -92,9 +92,11 @@ def kernel_matrix(nodes, targets, degree: int, *, backend: str = "auto") -> np.n
         Kernel evaluation backend.
     """
     n = _degree(degree)
-    x = as_points(nodes, name="nodes")
-    y = as_points(targets, name="targets")
+    # G_n(x . y) means nothing off the unit sphere; repeated rows are fine here
+    x = unit_points(nodes, name="nodes", check_duplicates=False)
+    y = unit_points(targets, name="targets", check_duplicates=False)
     t = x @ y.T
+    np.clip(t, -1.0, 1.0, out=t)
     return jacobi_kernel(t, n, out=t, backend=backend)
 
 
@@ -162,6 +164,16 @@ class Interpolator:
     cond_estimate : float
         LAPACK's cheap 1-norm estimate of cond(G) from the factorisation.
     """
+
+    def require_unisolvent_count(self, what: str) -> None:
+        """Refuse fewer than ``(n+1)^2`` points for ``what`` (a Lebesgue constant, quadrature
+        weights), which mean nothing then: a Lebesgue constant below 1, weights that do not
+        sum to 4π (the interpolant itself is the minimum-norm one, and allowed)."""
+        dim = dimension(self.degree)
+        if self.k != dim:
+            raise InputError(f"{what} needs k = (n+1)^2 = {dim} points for degree "
+                             f"{self.degree}, got {self.k}: with fewer, a Lebesgue constant "
+                             "falls below 1 and the weights do not sum to 4 pi")
 
     def __init__(self, points, degree: int, *, normalize: bool = False,
                  cond_warn: float = COND_WARN, backend: str = "auto") -> None:

@@ -43,12 +43,19 @@ __all__ = [
 _FOUR_PI = 4.0 * math.pi
 
 
+#: the largest polynomial degree accepted (the kernel's cost grows with it; a Gram matrix of
+#: degree 10,000 would have 10^8 rows)
+MAX_DEGREE = 10_000
+
+
 def _degree(degree, name: str = "degree") -> int:
     if isinstance(degree, bool) or not isinstance(degree, numbers.Integral):
         raise TypeError(f"{name} must be an integer, got {type(degree).__name__}")
     degree = int(degree)
     if degree < 0:
         raise InputError(f"{name} must be >= 0, got {degree}")
+    if degree > MAX_DEGREE:
+        raise InputError(f"{name} must be <= {MAX_DEGREE:,}, got {degree:,}")
     return degree
 
 

@@ -219,7 +219,10 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
     else:
         ip = Interpolator(points, n, cond_warn=cond_warn)
     with blas_threads(ip.k):
-        y = sample_points(samples)
+        # the nodes too, where the Lebesgue function is 1: fewer nodes than the dimension (a
+        # minimum-norm interpolant) can have it below 1 everywhere else (16 nodes at degree 40)
+        sample = sample_points(samples)
+        y = np.vstack([sample, ip.points])
         lam = ip.lebesgue_function(y, chunk=_chunk_size(ip.k))
         i_best = int(np.argmax(lam))
         sampled = float(lam[i_best])
@@ -229,7 +232,7 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
         if refine:
             cand = _candidates(y, lam, n_starts)
             starts = len(cand)
-            spacing = float(np.sqrt(4.0 * np.pi / len(y)))
+            spacing = float(np.sqrt(4.0 * np.pi / len(sample)))
             xr, lr, _ = _refine(ip, y[cand], lam[cand], step0=max(spacing, 0.05 / (n + 1)),
                                 max_iter=max_iter, xtol=1e-9)
             j = int(np.argmax(lr))
@@ -239,5 +242,5 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
         cond = ip.cond
     return LebesgueResult(degree=n, k=ip.k, sampled=sampled, refined=refined,
                           argmax_sampled=y[i_best].copy(), argmax=np.asarray(best_x),
-                          samples=len(y), starts=starts, cond=cond,
+                          samples=len(sample), starts=starts, cond=cond,
                           seconds=time.perf_counter() - t0)

@@ -47,6 +47,7 @@ def interpolatory_weights(points, degree: int, *, interpolator: Interpolator | N
     """
     ip = interpolator if interpolator is not None else Interpolator(points, degree,
                                                                      cond_warn=cond_warn)
+    ip.require_unisolvent_count("interpolatory quadrature weights")
     return ip.solve(np.ones(ip.k))
 
 
