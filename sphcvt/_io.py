@@ -11,7 +11,6 @@ import contextlib
 import errno
 import io
 import json
-import math
 import os
 import socket
 import tempfile
@@ -177,30 +176,9 @@ def json_default_or_str(o):
         return str(o)
 
 
-def finite_json(obj):
-    """``obj`` with NaN and infinities as ``None`` (JSON's null: strict parsers refuse
-    ``NaN``), NumPy scalars and arrays as Python numbers and lists, recursively."""
-    if isinstance(obj, np.ndarray):
-        obj = obj.tolist()
-    elif isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite_json(v) for v in obj]
-    return obj
-
-
-def json_text(obj) -> str:
-    """``obj`` as indented, strict JSON (:func:`finite_json`; paths as strings)."""
-    return json.dumps(finite_json(obj), indent=2, default=json_default, allow_nan=False)
-
-
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
-    """Write ``obj`` as indented, strict JSON (NaN and infinities as null), atomically."""
-    atomic_write_bytes(path, (json_text(obj) + "\n").encode())
+    """Write ``obj`` as indented JSON, atomically."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=json_default) + "\n").encode())
 
 
 def atomic_savez(path: str | os.PathLike, **arrays) -> None:

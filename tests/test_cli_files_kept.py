@@ -255,9 +255,7 @@ def test_newton_without_a_hessian_and_one_line_warnings(tmp_path, capsys):
 
 def test_section5_measures_say_what_they_need(tmp_path, capsys):
     # helper-50: weights of too few points did not sum to 4 pi, a Lebesgue constant fell below
-    # 1, the degree had no bound, kernel_matrix took any vectors, --json printed NaN
-    import json
-
+    # 1, the degree had no bound, kernel_matrix took any vectors
     from sphcvt.interp import kernel_matrix, lebesgue_constant
     from sphcvt.interp.kernel import MAX_DEGREE
     from sphcvt.quadrature import interpolatory_weights
@@ -272,7 +270,3 @@ def test_section5_measures_say_what_they_need(tmp_path, capsys):
         lebesgue_constant(x, 2**40)
     with pytest.raises(ValueError, match="unit sphere"):
         kernel_matrix(3 * x, x, 3)
-    np.save(tmp_path / "one.npy", np.array([[0.0, 0.0, 1.0]]))
-    main(["analyze", str(tmp_path / "one.npy"), "--json"])
-    out = capsys.readouterr().out
-    json.loads(out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
