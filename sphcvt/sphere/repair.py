@@ -110,20 +110,21 @@ def _slot(nbr, t, value):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
+def _from_a(u, a, b, c, d):  # pragma: no cover - compiled
+    """``b - a``, ``c - a``, ``d - a`` (nine components) of the rows of ``u``: the vectors of
+    the flip test and of the flipped triangles' orientation."""
+    return (u[b, 0] - u[a, 0], u[b, 1] - u[a, 1], u[b, 2] - u[a, 2],
+            u[c, 0] - u[a, 0], u[c, 1] - u[a, 1], u[c, 2] - u[a, 2],
+            u[d, 0] - u[a, 0], u[d, 1] - u[a, 1], u[d, 2] - u[a, 2])
+
+
+@njit(cache=True, inline="always")
 def _flip_excess(u, a, b, c, d, rel_tol):  # pragma: no cover - compiled
     """Lawson's test of the edge ``bc`` of the triangles ``abc`` and ``dcb``: flip it while
     ``orient3d(a, b, c, d) = det(d-a, b-a, c-a) > rel_tol |b-a| |c-a| |d-a|`` (``d`` strictly
     outside the plane of ``abc``).  The one arithmetic of the test, for the first pass and
     the flips alike."""
-    ba0 = u[b, 0] - u[a, 0]
-    ba1 = u[b, 1] - u[a, 1]
-    ba2 = u[b, 2] - u[a, 2]
-    ca0 = u[c, 0] - u[a, 0]
-    ca1 = u[c, 1] - u[a, 1]
-    ca2 = u[c, 2] - u[a, 2]
-    da0 = u[d, 0] - u[a, 0]
-    da1 = u[d, 1] - u[a, 1]
-    da2 = u[d, 2] - u[a, 2]
+    ba0, ba1, ba2, ca0, ca1, ca2, da0, da1, da2 = _from_a(u, a, b, c, d)
     det = det3(da0, da1, da2, ba0, ba1, ba2, ca0, ca1, ca2)
     if det <= 0.0:
         return False
@@ -232,15 +233,7 @@ def _lawson_marked(u, tri, nbr, max_flips, rel_tol, mark):  # pragma: no cover -
         if n_ab == n_bd or n_ca == n_dc or a == d:
             return -1  # a vertex of degree 3 would drop to 2: not a hull configuration
         # new triangles (a, b, d) and (a, d, c) must be counter-clockwise
-        ba0 = u[b, 0] - u[a, 0]
-        ba1 = u[b, 1] - u[a, 1]
-        ba2 = u[b, 2] - u[a, 2]
-        ca0 = u[c, 0] - u[a, 0]
-        ca1 = u[c, 1] - u[a, 1]
-        ca2 = u[c, 2] - u[a, 2]
-        da0 = u[d, 0] - u[a, 0]
-        da1 = u[d, 1] - u[a, 1]
-        da2 = u[d, 2] - u[a, 2]
+        ba0, ba1, ba2, ca0, ca1, ca2, da0, da1, da2 = _from_a(u, a, b, c, d)
         o1 = det3(u[a, 0], u[a, 1], u[a, 2], ba0, ba1, ba2, da0, da1, da2)
         o2 = det3(u[a, 0], u[a, 1], u[a, 2], da0, da1, da2, ca0, ca1, ca2)
         if not (o1 > 0.0 and o2 > 0.0):
