@@ -32,6 +32,16 @@ chords) and returns the largest, so it is exact in all cases; when ``h < π/2`` 
 the outward pole of a hull facet whose plane passes on the far side of the centre is such a
 vertex, so the case split is consistent.)
 
+Sets with no diagram
+--------------------
+Fewer than four distinct points, or points all on one circle, have no spherical Delaunay
+triangulation, but their mesh norm is defined: the bisectors of neighbours along the circle are
+great circles through its two poles ``±n``, so the poles are the only Voronoi vertices and the
+candidates are ``±n``, the antipodes and the long-arc midpoints of neighbours along the circle
+(one point: its antipode, ``h = π``).  Points closer than ``tol.hull_resolution`` are counted
+once to find the candidates, and the candidates' distances are taken to the points as given:
+``h`` is the distance of the point returned, within that resolution of the exact value.
+
 Example: for the regular tetrahedron the Voronoi vertices are the face centres ``-x_opp``, at
 angle ``arccos(1/3) ≈ 1.2310`` rad (70.53°) from the three vertices of their face; so
 ``h = arccos(1/3)`` (``arccos(-1/3) ≈ 109.47°`` is the angle between two vertices).
@@ -48,7 +58,8 @@ from scipy.spatial import cKDTree
 from ._validate import positive_int, sphere_radius
 from .errors import InputError
 from .sphere.pointsets import fibonacci
-from .sphere.voronoi import SphereVoronoi, on_sphere
+from .sphere.voronoi import SphereVoronoi, great_circle_angle, on_sphere, one_circle_normal
+from .tolerances import tol
 
 __all__ = ["mesh_norm", "mesh_norm_sampled", "HEXAGONAL_CONSTANT", "DEFAULT_SAMPLES"]
 
@@ -60,8 +71,22 @@ DEFAULT_SAMPLES = 40_000
 
 
 def _angles_to_nearest(tree: cKDTree, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    chord, idx = tree.query(q, k=1)
-    return 2.0 * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0)), idx
+    # The angle as atan2 of |q x p| and q . p, accurate at every angle (2 arcsin(chord/2) loses
+    # half the digits near pi, where the mesh norm of a small cluster lies).  Near pi chords
+    # differ by less than their rounding, so there the nearest of the 8 nearest chords is taken.
+    _, idx = tree.query(q, k=1)
+    ang = great_circle_angle(q, tree.data[idx])
+    far = np.flatnonzero(ang > np.pi - 1e-4)
+    if len(far) and tree.n > 1:
+        k = min(8, tree.n)
+        _, nbr = tree.query(q[far], k=k)
+        a = great_circle_angle(np.repeat(q[far], k, axis=0),
+                               tree.data[nbr].reshape(-1, 3)).reshape(-1, k)
+        j = np.argmin(a, axis=1)
+        rows = np.arange(len(far))
+        ang[far], idx[far] = a[rows, j], nbr[rows, j]
+    return ang, idx
+
 
 
 def _unit(points, radius: float, name: str, min_count: int) -> np.ndarray:
@@ -117,7 +142,9 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
     Parameters
     ----------
     points : (k, 3) array_like of float
-        Points on the sphere of ``radius``, k >= 4, not all on one circle, no duplicates.
+        Points on the sphere of ``radius``, k >= 1.  Points closer than
+        ``tol.hull_resolution * radius`` count once; fewer than four distinct points, or points all
+        on one circle, are handled without a diagram (their cells meet at the circle's poles).
     radius : float, optional
         Sphere radius.
     diagram : SphereVoronoi, optional
@@ -133,20 +160,76 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
     """
     radius = sphere_radius(radius)
     if diagram is None:
-        diagram = SphereVoronoi(points, radius=radius)
+        given = _unit(points, radius, "points", 1)
+        unit = _distinct(given)
+        normal = one_circle_normal(unit) if len(unit) >= 3 else None
+        if len(unit) < 4 or normal is not None:
+            # distances to the points as given: h is the distance of the point returned
+            return _farthest(cKDTree(given), _one_circle_candidates(unit, normal), return_point)
+        diagram = SphereVoronoi(unit)
+        if len(unit) < len(given):
+            tree = cKDTree(given)
+            return _farthest(tree, _diagram_candidates(diagram, tree), return_point)
     elif not isinstance(diagram, SphereVoronoi):
         raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
-    unit = diagram.points / diagram.radius
-    tree = cKDTree(unit)
+    tree = cKDTree(diagram.points / diagram.radius)
+    return _farthest(tree, _diagram_candidates(diagram, tree), return_point)
+
+
+def _diagram_candidates(diagram: SphereVoronoi, tree: cKDTree) -> np.ndarray:
+    """The Voronoi vertices, and if they reach pi/2 (points in a closed hemisphere) the
+    antipodes and the long-arc midpoints of neighbours too (module notes)."""
     cands = [diagram.unit_vertices]
     ang_v, _ = _angles_to_nearest(tree, diagram.unit_vertices)
     if ang_v.max() >= np.pi / 2 - 1e-12:
-        # points in a closed hemisphere: antipodes and long-arc midpoints of neighbours too
-        s = unit[diagram.edge_cells[:, 0]] + unit[diagram.edge_cells[:, 1]]
-        ns = np.linalg.norm(s, axis=1)
-        mids = -s[ns > 0] / ns[ns > 0][:, None]
-        cands += [-unit, mids]
-    q = np.concatenate(cands)
+        unit = diagram.points / diagram.radius
+        cands += [-unit, _long_arc_midpoints(unit, diagram.edge_cells)]
+    return np.concatenate(cands)
+
+
+def _long_arc_midpoints(unit: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """``-(x_i + x_j) / |x_i + x_j|`` for the pairs ``(m, 2)`` that are not antipodal."""
+    s = unit[pairs[:, 0]] + unit[pairs[:, 1]]
+    ns = np.linalg.norm(s, axis=1)
+    return -s[ns > 0] / ns[ns > 0][:, None]
+
+
+def _distinct(unit: np.ndarray) -> np.ndarray:
+    """Unit points without repeats: of two points closer than ``tol.hull_resolution`` (or
+    ``tol.duplicate``) the later is dropped, which moves the mesh norm by at most that."""
+    limit = max(tol.duplicate, tol.hull_resolution)
+    pairs = cKDTree(unit).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
+    if not len(pairs):
+        return unit
+    keep = np.ones(len(unit), dtype=bool)
+    keep[pairs.max(axis=1)] = False
+    return unit[keep]
+
+
+def _one_circle_candidates(unit: np.ndarray, normal: np.ndarray | None) -> np.ndarray:
+    """The local maxima of the distance for 1--3 points, or points all on one circle.
+
+    Their Voronoi cells are bounded by the bisectors of neighbours along the circle, great
+    circles through its two poles ``±n``: the poles are the only Voronoi vertices, so the
+    farthest point is a pole, an antipode ``-x_i`` or the long-arc midpoint of two neighbours
+    (module notes).
+    """
+    k = len(unit)
+    if k == 1:
+        return -unit
+    if normal is None:  # k = 2, or rounding hid the plane of three points
+        _, _, vt = np.linalg.svd(unit - unit.mean(axis=0) if k >= 3 else unit)
+        normal = vt[-1]
+    n = normal / np.linalg.norm(normal)
+    e0 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e0 /= np.linalg.norm(e0)
+    ang = np.arctan2(unit @ np.cross(n, e0), unit @ e0)
+    order = np.argsort(ang, kind="stable")
+    pairs = np.stack([order, np.roll(order, -1)], axis=1)
+    return np.concatenate([n[None, :], -n[None, :], -unit, _long_arc_midpoints(unit, pairs)])
+
+
+def _farthest(tree: cKDTree, q: np.ndarray, return_point: bool):
     ang, _ = _angles_to_nearest(tree, q)
     i = int(np.argmax(ang))
     h = float(ang[i])

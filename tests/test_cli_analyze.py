@@ -60,8 +60,10 @@ def test_analyze_warns_on_ill_conditioned_points(tmp_path, capsys):
     assert out["cond"] > 1e12
     assert out["warnings"] and "cond(G)" in out["warnings"][0]
     assert "warning" in captured.err and "cond(G)" in captured.err
-    # the points are too flat for a Voronoi diagram: exact mesh norm NaN, with the reason
-    assert math.isnan(out["mesh_norm"]) and "great circle" in out["mesh_norm_note"]
+    # too flat for a Voronoi diagram, but the mesh norm is defined: the poles, pi/2 away to the
+    # size of the flatness (the sampled estimate is below it)
+    assert out["mesh_norm"] == pytest.approx(math.pi / 2, abs=1e-6)
+    assert "mesh_norm_note" not in out and out["mesh_norm_sampled"] <= out["mesh_norm"] + 1e-12
 
 
 def test_analyze_bad_input(tmp_path, capsys):

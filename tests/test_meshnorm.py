@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from sphcvt.errors import InputError
 from sphcvt.meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
@@ -74,6 +75,52 @@ def test_ccvt_like_sets_are_near_the_hexagonal_constant():
     x = icosahedral(3)
     assert 2.2 < mesh_norm(x) * math.sqrt(len(x)) < 2.6
     assert HEXAGONAL_CONSTANT == pytest.approx(2.199, abs=1e-3)
+
+
+def _sampled_bound(pts, h, m=200_000):
+    # the sampled estimate is below h and within the samples' own covering radius of it
+    hs = mesh_norm_sampled(pts, samples=m)
+    assert hs <= h + 1e-12 and h - hs < 0.02
+
+
+def test_few_points_and_points_on_one_circle():
+    # no Voronoi diagram: the poles of the circle, antipodes and long-arc midpoints
+    rng = np.random.default_rng(7)
+    z = np.array([0.0, 0.0, 1.0])
+    assert mesh_norm(z[None, :]) == pytest.approx(math.pi, abs=1e-15)
+    a = 0.7  # two points an angle a apart: the long-arc midpoint, pi - a/2 from both
+    two = np.array([[0, 0, 1], [math.sin(a), 0, math.cos(a)]])
+    h, where = mesh_norm(two, return_point=True)
+    assert h == pytest.approx(math.pi - a / 2, abs=1e-14)
+    assert abs(where @ two[0] - where @ two[1]) < 1e-14
+    assert mesh_norm(np.array([z, -z])) == pytest.approx(math.pi / 2, abs=1e-14)
+    # three points: the two circumcentres of the triangle are the Voronoi vertices
+    three = np.eye(3)
+    assert mesh_norm(three) == pytest.approx(math.acos(-1 / math.sqrt(3)), abs=1e-14)
+    c = 0.8
+    for k in (3, 5, 9):
+        r = Rotation.random(random_state=rng).as_matrix()
+        # k regular points on a small circle at height c: the far pole, pi - arccos(c) away
+        t = rng.uniform(0, 2 * math.pi) + 2 * math.pi * np.arange(k) / k
+        pts = np.stack([0.6 * np.cos(t), 0.6 * np.sin(t), np.full(k, c)], axis=1) @ r.T
+        h = mesh_norm(pts)
+        assert h == pytest.approx(math.pi - math.acos(c), abs=1e-12)
+        _sampled_bound(pts, h)
+        # k random points on it: no closed form, bounded by the sampled estimate
+        t = rng.uniform(0, 2 * math.pi, k)
+        pts = np.stack([0.6 * np.cos(t), 0.6 * np.sin(t), np.full(k, c)], axis=1) @ r.T
+        h = mesh_norm(pts)
+        assert h >= math.pi - math.acos(c) - 1e-12
+        _sampled_bound(pts, h)
+    # on a great circle with a gap wider than pi: the long-arc midpoint of the gap's ends
+    t = np.array([0.0, 0.5, 1.0, 2.0])
+    pts = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
+    h = mesh_norm(pts)
+    assert h == pytest.approx(math.pi - 1.0, abs=1e-14)  # half of the 2 pi - 2 arc, from 0 or 2
+    _sampled_bound(pts, h)
+    # a repeated point counts once; with ties the answer is the distinct set's
+    tet_twice = np.concatenate([TETRAHEDRON, TETRAHEDRON[:2]])
+    assert mesh_norm(tet_twice) == pytest.approx(math.acos(1 / 3), abs=1e-14)
 
 
 def test_bad_input():

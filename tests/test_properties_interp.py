@@ -42,11 +42,12 @@ def test_mesh_norm_hostile(case):
         except SphcvtError as exc:
             record("mesh_norm", refused(exc))
             assert not case.must_succeed, f"{case.label()} refused: {exc}"
+            # defined for every point set on the sphere: duplicates, one circle, 1-3 points
+            assert not isinstance(exc, DegenerateInputError), f"{case.label()} refused: {exc}"
             return
-        assert not case.must_fail
         assert np.isfinite(h) and 0 < h <= np.pi
         u = case.array() / np.linalg.norm(case.array(), axis=1)[:, None]
-        ang = np.arccos(np.clip(u @ x, -1, 1))
+        ang = np.arctan2(np.linalg.norm(np.cross(u, x), axis=1), u @ x)  # accurate near pi
         assert abs(ang.min() - h) <= 1e-9 * max(1.0, h), (ang.min(), h)
         hs = sphcvt.mesh_norm_sampled(case.points, radius=case.radius, samples=2000)
         assert hs <= h + 1e-9, (hs, h)

@@ -38,7 +38,7 @@ import warnings
 import numpy as np
 
 from .._io import atomic_write_bytes, json_default
-from ..errors import DegenerateInputError, IllConditionedWarning, InputError
+from ..errors import IllConditionedWarning, InputError
 from ..meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
 from ._threads import blas_threads
 from .gram import Interpolator, unit_points
@@ -80,9 +80,8 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
     dict
         ``k, degree, mesh_norm, mesh_norm_sampled, h_np1, h_np1_sampled, h_sqrtk, lebesgue,
         lebesgue_sampled, cond, log_det, w_min, w_max`` (scaled by k/(4π)), ``w_sum,
-        weights_positive, factorization, seconds``.  Angles in radians.  When the exact mesh
-        norm is not defined (k < 4, or all points on one great circle) it is NaN and
-        ``mesh_norm_note`` says why.
+        weights_positive, factorization, seconds``.  Angles in radians.  The exact mesh norm
+        is defined for any k >= 1 (:func:`~sphcvt.meshnorm.mesh_norm`).
     """
     t0 = time.perf_counter()
     n = _degree(degree)
@@ -96,16 +95,10 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
                                 interpolator=ip)
         w = ip.solve(np.ones(k))
     ms = samples if mesh_samples is None else mesh_samples
-    h, h_note = math.nan, "fewer than 4 points: no Voronoi diagram"
-    if k >= 4:
-        try:
-            h, h_note = mesh_norm(x), ""
-        except DegenerateInputError as exc:  # e.g. all points (nearly) on one great circle
-            h_note = f"exact mesh norm not available: {exc}"
+    h = mesh_norm(x)
     hs = mesh_norm_sampled(x, samples=ms)
     scaled = w * (k / (4.0 * math.pi))
-    extra = {"mesh_norm_note": h_note} if h_note else {}
-    return {**extra, 
+    return {
         "k": int(k),
         "degree": int(n),
         "mesh_norm": float(h),

@@ -29,6 +29,7 @@ from ._kernels import orient_triangles, voronoi_cells
 from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
+           "one_circle_normal",
            "spherical_triangle_area"]
 
 
@@ -130,19 +131,29 @@ def validate_sphere_points(
                     min_count=min_count)
     if check_duplicates:
         _raise_close_pairs(pts, radius, name)
-    # All points on one plane <=> all on one circle: the hull is flat and there is no 2-sphere
-    # triangulation.  Test the smallest principal axis of the cloud relative to the radius.
-    centred = pts - pts.mean(axis=0)
-    cov = centred.T @ centred / len(pts)
-    evals, evecs = np.linalg.eigh(cov)
-    if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
-        normal = evecs[:, 0]
+    normal = one_circle_normal(pts, radius=radius)
+    if normal is not None:
         offset = abs(float(pts.mean(axis=0) @ normal))
         kind = "one great circle" if offset <= tol.on_surface_project * radius else "one circle (a plane)"
         raise DegenerateInputError(
             f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
         )
     return pts
+
+
+def one_circle_normal(pts: np.ndarray, *, radius: float = 1.0) -> np.ndarray | None:
+    """The unit normal of the plane of ``pts`` ``(n, 3)`` if they all lie on one circle (one
+    plane, to ``tol.coplanar`` relative to ``radius``), else ``None``.
+
+    Points on one plane <=> on one circle: the hull is flat and there is no 2-sphere
+    triangulation.  The test is on the smallest principal axis of the cloud.
+    """
+    centred = pts - pts.mean(axis=0)
+    cov = centred.T @ centred / len(pts)
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
+        return evecs[:, 0]
+    return None
 
 
 def find_duplicates(points: np.ndarray, *, radius: float = 1.0) -> np.ndarray:
