@@ -86,6 +86,22 @@ def test_resume_refuses_another_problem(tmp_path):
         run("lbfgs", 162, None, checkpoint=tmp_path / "none.npz", resume=True)
 
 
+@pytest.mark.parametrize("method", ["lloyd", "plbfgs", "multilevel"])
+def test_resume_refuses_another_integer_seed(tmp_path, method):
+    # the saved random state would continue as if the first seed had been given
+    path = tmp_path / "c.npz"
+    stop = StopRule(tol=0, max_evals=6)
+    run(method, 400, "exp6z2", stop=stop, checkpoint=path, checkpoint_every=1, rng=3)
+    with pytest.raises(InputError, match="rng: .*seed 3, not 4"):
+        run(method, 400, "exp6z2", stop=stop, checkpoint=path, resume=True, rng=4)
+    more = StopRule(tol=0, max_evals=9)
+    a = run(method, 400, "exp6z2", stop=more, checkpoint=path, resume=True, rng=3)
+    # a Generator has no seed to compare: it resumes the saved state, as before
+    b = run(method, 400, "exp6z2", stop=more, checkpoint=path, resume=True,
+            rng=np.random.default_rng(4))
+    assert a.evaluations == b.evaluations
+
+
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
     path = tmp_path / "c.npz"
     save_checkpoint(path, {"a": 1}, {"x": np.arange(3)})

@@ -145,6 +145,9 @@ def test_resume_names_what_changed_and_that_init_is_not_used(tmp_path, capsys):
     assert main(["ccvt", "-n", "2000", "--density", "exp6z2", "--checkpoint", str(ck),
                  "--resume", "--out", out]) == 2
     assert "density = 'const', not 'exp6z2'" in capsys.readouterr().err
+    assert main(["ccvt", "-n", "2000", "--seed", "5", "--checkpoint", str(ck), "--resume",
+                 "--out", out]) == 2
+    assert "--seed: checkpoint" in capsys.readouterr().err
     import numpy as np
 
     np.save(tmp_path / "z.npy", np.load(out))

@@ -366,9 +366,11 @@ def run(args: argparse.Namespace) -> int:
                 surface = dask_surface(client, surface.radius, args)
             try:
                 result = func(points, density, surface=surface, stop=stop,
-                              rng=np.random.default_rng(args.seed), degree=args.degree,
+                              rng=args.seed, degree=args.degree,
                               progress=bar, callback=None, **options)
             except InputError as exc:   # an -O value the method refused: name the flag
+                if str(exc).startswith("rng: "):   # resumed with another seed
+                    raise InputError("--seed: " + str(exc)[5:]) from None
                 word = str(exc).split(" ", 1)[0]
                 if word in options and word not in ("checkpoint", "resume"):
                     raise InputError(f"-O {exc}") from None

@@ -33,7 +33,7 @@ from ..tessellation.ordering import spatial_order
 from ._degree import choose_degree
 from ._history import Recorder
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, Checkpointer, check_checkpoint_args,
-                         restoring,
+                         check_seed, restoring, seed_of,
                          recorder_state, restore_recorder)
 from .result import CCVTResult, StopRule
 
@@ -198,6 +198,7 @@ class Run:
                                                checkpoint_seconds)
         self.surface = resolve_surface(surface, radius)
         self.rng = as_generator(rng)
+        self.seed = seed_of(rng)
         self.rho = as_density(density)
         self.options = dict(options or {})
         self._evaluator_options = dict(evaluator_options or {})
@@ -220,6 +221,7 @@ class Run:
         self.iterations = self.evaluations = 0
         if resume:
             state, arrays = self.ck.load()
+            check_seed(self.ck.path, state.get("seed"), self.seed)
             with restoring(self.ck.path):
                 self.order = Ordering(arrays["perm"])
                 z = np.array(arrays["points"], dtype=float)
@@ -331,7 +333,8 @@ class Run:
         ev = snap["ev"]
         full_state = {"iterations": snap["iterations"], "evaluations": snap["evaluations"],
                       "degree_used": snap["degree_used"], "degree_probes": snap["degree_probes"],
-                      "rng": snap["rng"], "recorder": rstate, **snap["xstate"], **state}
+                      "rng": snap["rng"], "seed": self.seed, "recorder": rstate,
+                      **snap["xstate"], **state}
         full_arrays = {"points": ev.points, "perm": self.order.perm, **rarrays,
                        **self.evaluator.checkpoint_arrays(ev), **snap["xarrays"], **arrays}
         self.ck.save(full_state, full_arrays)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import numbers
 import os
 import time
 from pathlib import Path
@@ -95,6 +96,26 @@ def restoring(path):
         raise InputError(f"checkpoint file {str(os.fspath(path))!r} is incomplete or corrupt "
                          f"({type(exc).__name__}: {exc}); start again without --resume"
                          ) from None
+
+
+def seed_of(rng) -> int | None:
+    """The integer seed given as an optimizer's ``rng`` (None for a Generator or None).
+
+    Stored with a checkpoint so that resuming with another seed is refused: the saved random
+    state would otherwise continue silently, as if the first seed had been given.
+    """
+    if isinstance(rng, numbers.Integral) and not isinstance(rng, bool):
+        return int(rng)
+    return None
+
+
+def check_seed(path, saved, seed: int | None) -> None:
+    """Refuse to resume checkpoint ``path`` written with integer seed ``saved`` under another
+    integer ``seed`` (either None: nothing to compare).  The message starts with ``rng:``."""
+    if saved is not None and seed is not None and int(saved) != int(seed):
+        raise InputError(f"rng: checkpoint {str(path)!r} was written with seed {int(saved)}, "
+                         f"not {int(seed)}; resume with the same seed, or start a new "
+                         "checkpoint")
 
 
 class CheckpointTarget:

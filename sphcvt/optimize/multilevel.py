@@ -34,7 +34,7 @@ from ..errors import DuplicatePointsError, InputError
 from ..surfaces import Sphere, resolve_surface
 from ._run import check_common, start_points
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
-                         load_checkpoint, restoring)
+                         check_seed, load_checkpoint, restoring, seed_of)
 from .result import CCVTResult, StopRule
 
 __all__ = ["multilevel", "refine", "coarse_count", "auto_levels", "default_coarse_tol",
@@ -344,6 +344,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     surface = resolve_surface(surface, radius)
     if refine_method == "voronoi" and not isinstance(surface, Sphere):
         raise InputError("refine_method='voronoi' is written for the sphere; use 'delaunay'")
+    seed = seed_of(rng)
     rng = as_generator(rng)
     rho = as_density(density)
     if coarse_tol is None:
@@ -396,7 +397,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     # what a resume must match, said by name before the level count (which follows from it)
     problem = {"n": None if target is None else int(target), "density": rho.name,
                "surface": surface.name,
-               "surface_signature": json.loads(json.dumps(surface.signature(), default=str))}
+               "surface_signature": json.loads(json.dumps(surface.signature(), default=str)),
+               "seed": seed}
     if resume:
         meta, arrays = load_checkpoint(ck_path)
         outer = meta.get("outer")
@@ -404,6 +406,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
             raise InputError(f"checkpoint {str(ck_path)!r} was not written by multilevel")
         saved = outer.get("problem")
         if isinstance(saved, dict):
+            check_seed(ck_path, saved.get("seed"), seed)
             for key in ("n", "density", "surface", "surface_signature"):
                 if saved.get(key) != problem[key]:
                     raise InputError(f"checkpoint {str(ck_path)!r} was written for {key} = "
