@@ -120,3 +120,22 @@ def test_optimizers_with_the_exact_hessian_converge(method):
     assert res.energy == pytest.approx(ref.energy, rel=5e-3)
     with pytest.raises(ValueError, match="preconditioner"):
         run(method, 50, None, preconditioner="cholesky")
+
+
+@pytest.mark.parametrize("n, density, tol0", [(50, None, 1e-3), (400, None, 1e-4),
+                                             (50, "exp6z2", 1e-3)])
+def test_newton_converges_superlinearly_on_the_sphere(n, density, tol0):
+    # the rotations make H singular at a CVT; the shift falls by 10 per Newton step instead
+    # of staying at tau_0 = mean area (0.25 at n = 50: a linear rate, 118 iterations from
+    # r_rms 1e-3 to 1e-10 before the change, 95 at n = 400 and 159 unconverged with exp6z2)
+    start = run("lbfgs", n, density, rng=1, stop=StopRule(tol=tol0)).points
+    # a fixed degree: the automatic one is raised on the way (a jump in the residual)
+    res = run("newton", start, density, stop=StopRule(tol=1e-10, max_evals=40), degree=16)
+    assert res.converged and res.iterations <= 8, (res.iterations, res.message)
+    if density is None:
+        r = res.residual_history
+        q = r[-3:] / r[-4:-1]   # contraction factors shrink (a linear rate keeps them constant)
+        assert (q[1:] < 0.5 * q[:-1]).all(), q
+        assert res.info["preconditioner"]["tau"] < 1e-3 * (4 * np.pi / n)
+    # with exp6z2 the shift stops at 1e-3 tau_0, where H + tau D stops factoring (the density's
+    # Hessian at degree 16 is definite only to about that): a linear rate of about 0.04

@@ -8,6 +8,10 @@ the search starts at ``τ_0``, see :class:`~sphcvt.optimize.preconditioners.Hess
 solves for the direction ``d = -(H + τ D)^{-1} g`` and takes a strong-Wolfe line search along
 the surface's retraction from the full step ``α = 1``.  Near a stable CVT the factorisation is
 exact (τ = 0 on a polygon or an interval) and the step is accepted: convergence is quadratic.
+On the sphere the rotations make H singular at every CVT; there the shift falls by 10 per
+step while ``H + τ D`` stays definite (to ``1e-8 τ_0``), and since the gradient is orthogonal
+to the rotations the step tends to Newton's on their complement: superlinear (5 iterations
+from r_rms 1e-3 to 1e-10 at 50 generators, where a shift held at ``τ_0`` took 118).
 
 It is P-L-BFGS with no secant pairs and the Hessian rebuilt every iteration
 (``plbfgs(memory=0, update_every=1, preconditioner="hessian")``), registered under its own name.

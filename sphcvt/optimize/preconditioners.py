@@ -705,6 +705,10 @@ def modified_cholesky(K: sp.spmatrix, D: np.ndarray, *, tau: float, max_tries: i
     raise InputError(f"no positive definite shift found up to tau = {tau:.3e}")
 
 
+#: The smallest shift of the Hessian on a closed surface, relative to the first (``τ_0``).
+TAU_FLOOR = 1e-8
+
+
 class HessianPreconditioner:
     """``g -> P (H + N + τ D)^{-1} P g`` with the exact Hessian H of the energy, on any surface
     that has one (:meth:`sphcvt.surfaces.Surface.energy_hessian`).
@@ -718,7 +722,10 @@ class HessianPreconditioner:
     with a boundary (a polygon, an interval) nothing is singular at a stable CVT and ``τ = 0``
     -- the exact Newton step -- is tried first.  Rebuilt along an optimisation
     (``previous_tau``), the ladder starts a tenth below the previous shift (it may fall by 10
-    per rebuild; τ = 0 is tried once it has fallen to the first shift): on a Monte Carlo
+    per rebuild; with a boundary τ = 0 is tried once it has fallen to the first shift, on a
+    closed surface it goes on falling to ``TAU_FLOOR τ_0``: the gradient is orthogonal to the
+    rotations, so ``(H + τ D)^{-1} g`` tends to the Newton step on their complement and the
+    convergence is superlinear, where a shift held at ``τ_0`` made it linear): on a Monte Carlo
     start the shift found is large (10^2 D for 2000 generators in the octagon) and climbing
     to it from the first shift took a dozen factorisations per Newton step.
 
@@ -774,11 +781,19 @@ class HessianPreconditioner:
             K = K + _block_diag((2.0 * m)[:, None, None] * normal)
         D = np.repeat(2.0 * m, dim)
         tau0 = shift * areas_mean / radius**2
-        exact_first, start = self.surface.has_boundary, None
-        if previous_tau is not None and previous_tau / 10.0 > tau0:
-            exact_first, start = False, previous_tau / 10.0
+        exact_first, start, tries = self.surface.has_boundary, None, 12
+        if previous_tau is not None:
+            if previous_tau / 10.0 > tau0:
+                exact_first, start = False, previous_tau / 10.0
+            elif not self.surface.has_boundary:
+                # closed: tau = 0 is singular (the rotations), so the shift goes on falling
+                # by 10 per build towards TAU_FLOOR tau_0 while H + tau D stays definite --
+                # near a CVT the step tends to Newton's on the complement of the rotations
+                # (the gradient is orthogonal to them), and convergence is superlinear
+                start = max(previous_tau / 10.0, TAU_FLOOR * tau0)
+                tries += int(round(np.log10(tau0 / start)))
         self.factor, self.tau = modified_cholesky(K, D, tau=tau0, exact_first=exact_first,
-                                                  start=start)
+                                                  start=start, max_tries=tries)
         self.setup_seconds = time.perf_counter() - t0
 
     def apply(self, points: np.ndarray, g: np.ndarray) -> np.ndarray:
