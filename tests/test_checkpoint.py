@@ -235,3 +235,25 @@ def test_a_run_stopped_at_its_cap_resumes_where_it_ended(tmp_path):
     done = run("lbfgs", 162, None, stop=StopRule(tol=1e-3, max_evals=500), rng=1,
                checkpoint=tmp_path / "d.npz", checkpoint_every=1000)
     assert done.converged and done.info["checkpoints"] == 0
+
+
+@pytest.mark.parametrize("edit", ["nbr_range", "tri_range", "nbr_swapped", "tri_shape"])
+def test_a_corrupt_saved_triangulation_is_refused_not_walked(tmp_path, edit):
+    # compiled code walks the saved triangulation: out-of-range indices crashed the process
+    path = tmp_path / "c.npz"
+    stop = StopRule(tol=0, max_evals=5)
+    run("lbfgs", 300, None, stop=stop, checkpoint=path, checkpoint_every=1)
+    meta, arrays = load_checkpoint(path)
+    tri, nbr = arrays["tri"].copy(), arrays["nbr"].copy()
+    if edit == "nbr_range":
+        nbr[0, 0] = 10**7
+    elif edit == "tri_range":
+        tri += 10**6
+    elif edit == "nbr_swapped":
+        nbr[[0, 1]] = nbr[[1, 0]]
+    else:
+        tri = tri[:-2]
+    save_checkpoint(path, meta, {**arrays, "tri": tri, "nbr": nbr})
+    with pytest.raises(InputError, match="corrupt"):
+        run("lbfgs", 300, None, stop=StopRule(tol=0, max_evals=8), checkpoint=path,
+            resume=True)

@@ -328,6 +328,38 @@ class Triangulation:
         return Triangulation(self.triangles.copy(), self.neighbors.copy())
 
 
+def _saved_triangulation(tri, nbr, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A triangulation of ``n`` points read from a file, checked before compiled code walks
+    it: ``2n - 4`` triangles of distinct indices in ``[0, n)``, each neighbour across an edge
+    a triangle that has this one across the same edge.  A ValueError otherwise (a corrupt or
+    hand-edited checkpoint; out-of-range indices crashed the process)."""
+    tri = np.asarray(tri)
+    nbr = np.asarray(nbr)
+    m = 2 * n - 4
+    if tri.shape != (m, 3) or nbr.shape != (m, 3):
+        raise ValueError(f"a triangulation of {n} points has {m} triangles; the saved one has "
+                         f"triangles of shape {tri.shape} and neighbours of shape {nbr.shape}")
+    if not (np.issubdtype(tri.dtype, np.integer) and np.issubdtype(nbr.dtype, np.integer)):
+        raise ValueError("the saved triangles and neighbours are not integers")
+    tri = tri.astype(np.int64)
+    nbr = nbr.astype(np.int64)
+    if m and not (tri.min() >= 0 and tri.max() < n and nbr.min() >= 0 and nbr.max() < m):
+        raise ValueError("the saved triangulation has indices out of range")
+    if ((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])).any():
+        raise ValueError("a saved triangle repeats a point")
+    # the edge opposite corner k of t is (tri[t, k+1], tri[t, k+2]); its neighbour u holds the
+    # same two points and has t across from its third one
+    t = np.repeat(np.arange(m), 3)
+    k = np.tile(np.arange(3), m)
+    u = nbr.reshape(-1)
+    a, b = tri[t, (k + 1) % 3], tri[t, (k + 2) % 3]
+    back = (nbr[u] == t[:, None]) & (tri[u] != a[:, None]) & (tri[u] != b[:, None])
+    if not (back.sum(axis=1) == 1).all() or not ((tri[u] == a[:, None]).any(axis=1)
+                                                   & (tri[u] == b[:, None]).any(axis=1)).all():
+        raise ValueError("the saved neighbours do not match the saved triangles")
+    return tri, nbr
+
+
 def _index_dtype(n: int):
     """int32 for triangulations of fewer than 2^30 points (2n triangles), else int64."""
     return np.int32 if 2 * n < 2**31 - 1 else np.int64
@@ -499,9 +531,9 @@ class Evaluator:
         """Re-evaluate ``points`` from a saved triangulation (exactly as before)."""
         if "tri" in arrays:
             dtype = _index_dtype(len(points))
-            base = Triangulation(np.array(arrays["tri"], dtype=dtype),
-                                 np.array(arrays["nbr"], dtype=dtype))
-            return self.evaluate(points, base=base)
+            tri, nbr = _saved_triangulation(arrays["tri"], arrays["nbr"], len(points))
+            return self.evaluate(points, base=Triangulation(tri.astype(dtype),
+                                                            nbr.astype(dtype)))
         return self.evaluate(points)
 
     def _core(self, pts: np.ndarray) -> Evaluation:
