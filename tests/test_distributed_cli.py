@@ -67,6 +67,44 @@ def test_unreachable_scheduler_is_exit_2_within_the_timeout(monkeypatch, capsys)
     assert "--dask tcp://127.0.0.1:9" in line and "cannot reach the scheduler" in line
 
 
+@pytest.mark.parametrize("reply", [None, b"SSH-2.0-OpenSSH_9.6\r\n" * 4])
+def test_a_server_that_is_not_dask_is_exit_2_not_a_hang(reply, monkeypatch, capsys):
+    # a port that accepts and stays silent blocked Dask's handshake for good; one that sends
+    # other bytes was read as a frame of exabytes and reported as "out of memory"
+    import socket
+    import threading
+
+    import sphcvt.distributed.cluster as cluster
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            held.append(conn)
+            if reply is not None:
+                conn.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    t0 = time.perf_counter()
+    try:
+        assert main(["ccvt", "--n", "50", "--quiet", "--dask", address]) == 2
+    finally:
+        server.close()
+    assert time.perf_counter() - t0 < 30
+    line = _error(capsys)
+    assert f"--dask {address}" in line and "out of memory" not in line
+    assert ("no Dask scheduler" in line) if reply is None else ("not a Dask scheduler" in line)
+
+
 def test_scheduler_without_workers_is_exit_2(monkeypatch, capsys):
     import sphcvt.distributed.cluster as cluster
 

@@ -123,11 +123,7 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
             cluster.close()
     else:
         wait = CONNECT_TIMEOUT if timeout is None else float(timeout)
-        try:
-            client = Client(value, timeout=wait)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"{flag} {value}: cannot reach the scheduler within {wait:g} s "
-                             f"({exc})") from None
+        client = _client_within(Client, value, wait, flag)
         try:  # a scheduler without workers would leave every task waiting
             client.wait_for_workers(1, timeout=wait)
         except (OSError, TimeoutError) as exc:
@@ -138,6 +134,44 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
             yield client
         finally:
             client.close()
+
+
+def _client_within(Client, address: str, wait: float, flag: str):
+    """``Client(address)`` within ``wait`` seconds (plus a grace of 5), or an InputError.
+
+    ``Client(timeout=)`` bounds the TCP connection but not Dask's handshake: a port that
+    accepts connections and never answers (another server) blocked for good, and one that
+    sends other bytes was read as a frame of exabytes (a MemoryError).  The client is made
+    in a daemon thread and given up on when it takes too long.
+    """
+    import threading
+
+    box: dict = {}
+
+    def make() -> None:
+        try:
+            box["client"] = Client(address, timeout=wait)
+        except BaseException as exc:  # noqa: BLE001  (handed to the caller below)
+            box["error"] = exc
+
+    thread = threading.Thread(target=make, name="sphcvt-dask-connect", daemon=True)
+    thread.start()
+    thread.join(wait + 5.0)
+    if thread.is_alive():
+        raise InputError(f"{flag} {address}: something answers there, but no Dask scheduler "
+                         f"did within {wait:g} s (another kind of server?)")
+    exc = box.get("error")
+    if exc is None:
+        return box["client"]
+    if isinstance(exc, (OSError, TimeoutError, ValueError)):
+        raise InputError(f"{flag} {address}: cannot reach the scheduler within {wait:g} s "
+                         f"({exc})") from None
+    if isinstance(exc, KeyboardInterrupt):
+        raise exc
+    if isinstance(exc, Exception) or isinstance(exc, MemoryError):
+        raise InputError(f"{flag} {address}: not a Dask scheduler (its reply could not be "
+                         f"read: {type(exc).__name__})") from None
+    raise exc
 
 
 def dask_map(client, func: Callable, items: Iterable, *, progress=None,
