@@ -157,3 +157,25 @@ def test_resume_says_what_differs_and_checks_the_seed(tmp_path):
         generate_grid(quasi_uniform(1500.0), stop=stop, rng=3, checkpoint=ck, resume=True)
     with pytest.raises(ValueError, match="width_km 1500.0, not 1000.0"):
         generate_grid(quasi_uniform(1000.0), stop=stop, rng=0, checkpoint=ck, resume=True)
+
+
+@pytest.mark.parametrize("text", ["[]", "null", "{", '{"n": null}', '{"n": "x"}', "\xff"])
+def test_a_corrupt_sidecar_is_named(tmp_path, text):
+    # valid JSON that is not an object was an AttributeError traceback, a truncated file a
+    # bare JSON message
+    ck = tmp_path / "ck.npz"
+    stop = StopRule(tol=0.0, max_evals=2)
+    generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
+                  stop=stop, checkpoint=ck, checkpoint_every=1)
+    side = tmp_path / "ck.npz.grid.json"
+    if text.startswith("{\"n\""):   # a real sidecar with n spoiled
+        import json
+
+        stored = json.loads(side.read_text())
+        stored["n"] = json.loads(text)["n"]
+        side.write_text(json.dumps(stored))
+    else:
+        side.write_bytes(text.encode("latin-1"))
+    with pytest.raises(ValueError, match="ck.npz.grid.json"):
+        generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
+                      stop=stop, checkpoint=ck, resume=True)

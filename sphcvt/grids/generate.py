@@ -358,6 +358,20 @@ def _signature(width: CellWidth, radius: float) -> str:
     return json.dumps({"width": width.describe(), "radius": radius}, sort_keys=True)
 
 
+def _read_sidecar(path: str) -> dict:
+    """A grid checkpoint's sidecar: a JSON object, or an InputError naming the file."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            stored = json.load(fh)
+    except (OSError, ValueError) as exc:   # unreadable, truncated, not JSON or not UTF-8
+        raise InputError(f"{path!r} cannot be read ({type(exc).__name__}: {exc}); remove it "
+                         "and the checkpoint, or change --checkpoint") from None
+    if not isinstance(stored, dict):
+        raise InputError(f"{path!r} is corrupt: {json.dumps(stored)[:40]} is not a JSON "
+                         "object; remove it and the checkpoint, or change --checkpoint")
+    return stored
+
+
 def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
                          seed: int | None) -> list[str]:
     """What a checkpoint's sidecar says that this run does not: ``"width fine_km 15, not
@@ -367,10 +381,14 @@ def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
         old = json.loads(stored.get("signature") or "{}")
     except (TypeError, ValueError):
         old = {}
+    if not isinstance(old, dict):
+        old = {}
     new = json.loads(sig)
     if old.get("radius") != new.get("radius"):
         out.append(f"radius {old.get('radius')} m, not {new.get('radius')} m")
     ow, nw = old.get("width") or {}, new.get("width") or {}
+    if not isinstance(ow, dict):
+        ow = {"width": ow}
     if ow != nw:
         keys = sorted(set(ow) | set(nw), key=str)
         changed = [f"{k} {ow.get(k)!r}, not {nw.get(k)!r}" for k in keys
@@ -504,8 +522,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
             if not os.path.exists(sidecar):
                 raise InputError(f"checkpoint {os.fspath(checkpoint)!r} has no {sidecar!r}; it "
                                  "was not written by generate_grid")
-            with open(sidecar) as fh:
-                stored = json.load(fh)
+            stored = _read_sidecar(sidecar)
             differs = _sidecar_differences(stored, sig=sig, method=name, options=options,
                                            seed=seed)
             if differs:
@@ -513,7 +530,12 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                                  f"grid or method: {'; '.join(differs)}; resume with the same options, or "
                                  "remove it or change --checkpoint")
             start = stored.get("start", start)
-            n = int(stored.get("n", n))
+            n = stored.get("n", n)
+            if not isinstance(start, str) or isinstance(n, bool) or not isinstance(n, int) \
+                    or n < 4:
+                raise InputError(f"{sidecar!r} is corrupt: start {start!r} and n {n!r} (a "
+                                 "word and a count >= 4); remove it and the checkpoint, or "
+                                 "change --checkpoint")
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
                  "checkpoint_seconds": checkpoint_seconds, "resume": resuming}
     if isinstance(start, str):
