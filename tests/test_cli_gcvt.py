@@ -236,3 +236,36 @@ def test_gcvt_resume_without_a_checkpoint_starts_over(tmp_path, capsys):
                  "--report", str(tmp_path / "r.json")]) in (0, 3)
     assert "starting from the beginning" in capsys.readouterr().err
     assert ck.exists()
+
+
+def test_gcvt_resume_names_another_seed_or_start_and_checks_the_count(tmp_path, capsys):
+    # a resume with another --seed or --init continued the saved run as if the first had been
+    # given; a checkpoint whose generators disagree with --K was an IndexError traceback
+    ck = tmp_path / "c.npz"
+    base = ["gcvt", "--domain", "square", "--K", "5", "--dx", "0.05", "--quiet",
+            "--checkpoint", str(ck)]
+    assert main(base + ["--max-iter", "3", "--seed", "0"]) == 3
+    capsys.readouterr()
+    assert main(base + ["--max-iter", "40", "--resume", "--seed", "7"]) == 2
+    assert "seed = 0 in the file, 7 now" in capsys.readouterr().err
+    init = "0.1,0.1;0.2,0.3;0.5,0.2;0.7,0.7;0.9,0.1"
+    assert main(base + ["--max-iter", "40", "--resume", "--init", init]) == 2
+    assert "different problem" in capsys.readouterr().err
+    from sphcvt.optimize.checkpoint import load_checkpoint, save_checkpoint
+
+    meta, arrays = load_checkpoint(ck)
+    save_checkpoint(ck, meta, {**arrays, "generators": arrays["generators"][:3],
+                               "trajectory": arrays["trajectory"][:, :3]})
+    assert main(base + ["--max-iter", "40", "--resume", "--seed", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt" in err and "Traceback" not in err
+
+
+def test_gcvt_warns_about_cells_without_nodes(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    main(["gcvt", "--domain", "square", "--dx", "0.2", "--K", "30", "--quiet",
+          "--report", str(out)])
+    err = capsys.readouterr().err
+    rep = json.loads(out.read_text())
+    assert rep["empty_cells"] == sum(m <= 0 for m in rep["masses"]) > 0
+    assert f"{rep['empty_cells']} of the 30 cells hold no mesh node" in err

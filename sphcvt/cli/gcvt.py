@@ -368,6 +368,7 @@ def run(args: argparse.Namespace) -> int:
         "centroids": res.generators.tolist(),
         "centroids_xyz": None if res.embedded is None else res.embedded.tolist(),
         "masses": res.masses.tolist(),
+        "empty_cells": int((res.masses <= 0).sum()),
         "capacities": None if caps is None else caps.tolist(),
         "weights": None if res.weights is None else res.weights.tolist(),
         "iterations": res.iterations,
@@ -392,6 +393,13 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.report, report)
     if not args.quiet:
         print_json(report)
+    empty = int((res.masses <= 0).sum())
+    if empty:   # a generator no node is nearest to: the mesh cannot resolve K cells
+        from ._common import warn
+
+        warn("gcvt", f"{empty} of the {args.K} cells hold no mesh node (zero mass): the mesh "
+                     f"of {mesh.n_nodes} nodes is too coarse for --K {args.K}; lower --dx or "
+                     "--K")
     if not res.converged:   # --max-iter 0 included, as ccvt
         return not_converged("gcvt", res.message, hint="raise --max-iter or --tol")
     return 0

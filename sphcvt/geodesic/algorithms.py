@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -188,13 +189,25 @@ def _centroid_kind(centroid: str, domain: Domain, h: Hamiltonian) -> str:
     return centroid
 
 
-def _signature(domain, solver, K, density, kind, power, tol, capacities=None) -> dict:
+def _signature(domain, solver, y0, init, rng, density, kind, power, tol,
+               capacities=None) -> dict:
+    """What a resume must match: the problem, and the start (the seed of a drawn start, a
+    digest of the starting generators: a resume with another ``rng`` or ``init`` continued the
+    saved run as if the first had been given)."""
+    import hashlib
+
+    from ..optimize.checkpoint import seed_of
+
     m = domain.mesh
+    drawn = isinstance(init, numbers.Integral) and not isinstance(init, bool)
     return {"domain": domain.name, "nodes": m.n_nodes, "triangles": m.n_triangles,
-            "mesh_sum": float(m.points.sum()), "K": K, "metric": solver.hamiltonian.name,
+            "mesh_sum": float(m.points.sum()), "K": len(y0), "metric": solver.hamiltonian.name,
             "density": getattr(density, "name", repr(density)), "centroid": kind,
             "power": power, "tol": tol,
-            "capacities": None if capacities is None else [float(c) for c in capacities]}
+            "capacities": None if capacities is None else [float(c) for c in capacities],
+            "seed": seed_of(rng) if drawn else None,
+            "start_sha1": hashlib.sha1(np.ascontiguousarray(y0, dtype=np.float64).tobytes()
+                                       ).hexdigest()[:16]}
 
 
 def _movement(mesh, a, b) -> float:
@@ -218,6 +231,7 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
     traj = [y.copy()]
     hist = {k: [] for k in hist_keys}
     state = {"iteration": 0, "marches": 0, "converged": False, "movement": float("inf")}
+    shape = y.shape
     if resume:
         st, arr = ck.load()
         with restoring(ck.path):
@@ -226,9 +240,10 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
             w = arr["weights"].copy() if arr["weights"].size else None
             traj = list(arr["trajectory"])
             hist = {k: arr["hist_" + k].tolist() for k in hist_keys}
-            if y.shape != traj[0].shape:
+            if y.shape != shape or traj[0].shape != shape or (
+                    w is not None and w.shape != shape[:1]):
                 raise ValueError(f"generators of shape {y.shape}, trajectory of "
-                                 f"{traj[0].shape}")
+                                 f"{traj[0].shape}, expected {shape}")
 
     saved = [state["iteration"]]
 
@@ -318,7 +333,7 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
         move = _movement(domain.mesh, y_new, y)
         return y_new, None, {"energy": part.energy(), "movement": move}, marches, move < tol
 
-    sig = _signature(domain, solver, K, density, kind, power, tol)
+    sig = _signature(domain, solver, y, init, rng, density, kind, power, tol)
     y, _, traj, hist, state = _iterate(
         domain, y, None, step, tol=tol, max_iter=max_iter, progress=progress,
         callback=callback, checkpoint=checkpoint, checkpoint_every=checkpoint_every,
@@ -470,7 +485,7 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
                "weight_change": dw}
         return y_new, w_new, rec, marches, max(move, dw) < tol and err < mass_tol
 
-    sig = _signature(domain, solver, K, density, kind, power, tol, c)
+    sig = _signature(domain, solver, y, init, rng, density, kind, power, tol, c)
     y, w, traj, hist, state = _iterate(
         domain, y, w, step, tol=tol, max_iter=max_iter, progress=progress, callback=callback,
         checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume, signature=sig,
