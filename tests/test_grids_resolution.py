@@ -279,3 +279,25 @@ def test_a_regional_width_grid_or_mask_is_refused_not_stretched(tmp_path):
         ds.createVariable("mask", "i4", ("lat", "lon"))[:] = 1
     with pytest.raises(InputError, match="whole sphere"):
         lonlat_mask_from_netcdf(str(path), np.array([0.0]), np.array([0.0]))
+
+
+def test_a_constant_lonlat_grid_is_a_constant_width():
+    # a cellWidth file of one value everywhere: the interpolated density came out as
+    # 1 - 1e-15 here and there and the grid had 131 pentagons and 119 heptagons for 12 / 0
+    from sphcvt.grids.resolution import from_lonlat_grid, quasi_uniform
+    from sphcvt.grids.generate import generate_grid
+    from sphcvt.optimize import StopRule
+
+    lon, lat = np.linspace(-180, 180, 73), np.linspace(-90, 90, 37)
+    w = from_lonlat_grid(lon, lat, np.full((37, 73), 1500.0))
+    assert w.constant and w.h_min == w.h_max == 1500.0
+    assert w.density().is_constant
+    stop = StopRule(tol=1e-4, max_evals=200)
+    a = generate_grid(w, stop=stop)
+    b = generate_grid(quasi_uniform(1500.0), stop=stop)
+    assert len(a.points) == len(b.points)
+    np.testing.assert_allclose(a.points, b.points, atol=1e-9 * 6.371e6)
+    # a grid that varies is not constant
+    v = np.full((37, 73), 1500.0)
+    v[0, 0] = 1500.0 * (1 + 1e-9)
+    assert not from_lonlat_grid(lon, lat, v).constant

@@ -377,10 +377,16 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
     dens = CellWidthDensity.from_grid(lon, lat, w)  # validates the grid (reuses the core checks)
     require_whole_sphere(lon, lat, what="the cell-width grid")
     glon, glat, gw = dens.grid
+    spec = {"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
+            "checksum": float(np.round(gw.sum(), 6))}
+    if float(gw.max()) - float(gw.min()) <= 1e-12 * float(gw.max()):
+        # one width everywhere: the constant width's exact moments and icosahedral start (the
+        # interpolated density, 1 - 1e-15 here and there, gave 131 pentagons for 12)
+        h = float(gw.min())
+        return CellWidth(lambda lo, la: np.full(np.shape(lo), h), name=name,
+                         spec={**spec, "width_km": h}, h_min=h, h_max=h, constant=True)
     return CellWidth(lambda lo, la: interp_lonlat(glon, glat, gw, lo, la), name=name,
-                     spec={"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
-                           "checksum": float(np.round(gw.sum(), 6))},
-                     h_min=float(gw.min()), h_max=float(gw.max()),
+                     spec=spec, h_min=float(gw.min()), h_max=float(gw.max()),
                      kernel=("grid", glon, glat, gw))
 
 
