@@ -154,7 +154,10 @@ def test_grid_ensemble_on_a_cluster_writes_the_serial_files(address, tmp_path, c
     base = ["grid", "--resolution", "1500km", "--seeds", "0,3", "--max-evals", "8",
             "--no-progress"]
     assert main([*base, "--out", str(tmp_path / "s" / "g{seed}.nc")]) == 3  # not converged
-    serial = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    serial = json.loads(captured.out)
+    # a constant width draws no seed: said, since the members are the same grid
+    assert "--seeds: the constant width starts from fixed points" in captured.err
     assert main([*base, "--out", str(tmp_path / "d" / "g{seed}.nc"), "--dask", address]) == 3
     mapped = json.loads(capsys.readouterr().out)
     assert serial["ensemble"] == mapped["ensemble"] == 2

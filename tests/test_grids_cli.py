@@ -170,3 +170,12 @@ def test_a_radius_in_the_wrong_unit_is_refused(capsys, tmp_path):
     assert not out.exists()
     err = capsys.readouterr().err
     assert "--radius" in err and "metres" in err
+
+
+def test_seeds_of_a_variable_width_differ_and_no_warning(tmp_path, capsys):
+    out = str(tmp_path / "g{seed}.nc")
+    rc = main(["grid", "--refine", "40,-100,3000,700,1400", "--seeds", "0,1", "--max-evals",
+               "6", "--no-progress", "--out", out])
+    assert rc in (0, 3)
+    assert "members are identical" not in capsys.readouterr().err
+    assert (tmp_path / "g0.nc").read_bytes() != (tmp_path / "g1.nc").read_bytes()

@@ -141,10 +141,21 @@ def run_grid_ensemble(args: argparse.Namespace, members: list, run) -> int:
     from ._common import print_json, progress_bar
     from ._dask import dask_client
 
+    constant = set()
     for m in members:
         probe = copy.copy(m)
         probe.check_only = True
         run(probe)
+        if getattr(probe, "constant_width", False):
+            constant.add(m.preset)
+    if constant and len({m.seed for m in members}) > 1:
+        from ._common import warn
+
+        # a constant width starts from the icosahedral or Fibonacci points: no seed is drawn
+        what = "the constant width" if constant == {None} else \
+            "the constant-width preset(s) " + ", ".join(sorted(str(p) for p in constant))
+        warn("grid", f"--seeds: {what} starts from fixed points (icosahedral or Fibonacci) "
+                     "whatever the seed: those members are identical")
     bar = progress_bar(len(members), desc="grid ensemble", enabled=args.progress)
     try:
         with dask_client(args, "grid") as client:

@@ -397,6 +397,7 @@ def run(args: argparse.Namespace) -> int:
                                           hint=_size_hint(args)),
                             cmd="grid", force=args.force, quiet=args.quiet)
     if getattr(args, "check_only", False):  # an ensemble checks every member first
+        args.constant_width = bool(width.constant)
         return 0
     stop = StopRule(tol=args.tol, criterion="r_rms", max_evals=args.max_evals)
     bar = progress_bar(None, desc="SCVT", enabled=args.progress)  # the postfix has the rate
