@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sphcvt.grids import generate_grid, polar_icosahedral, quasi_uniform, refined_circle
+from sphcvt.grids.resolution import MPAS_EARTH_RADIUS
 from sphcvt.grids.generate import GRID_METHOD, pick_method, starting_points
 from sphcvt.optimize import StopRule, get_method
 
@@ -23,8 +24,18 @@ def test_starting_points_kinds():
     w = quasi_uniform(120.0)
     p, kind = starting_points(w, 40904)
     assert kind == "icosahedral-L6" and len(p) == 40962
-    p, kind = starting_points(w, 20000)  # no icosahedral count within 15 %
+    # no bisected icosahedron within 15 %: the geodesic grid of the nearest frequency
+    # (nu = 45: 20,252), 12 pentagons (a Fibonacci start of 20,000 left hundreds of defects)
+    p, kind = starting_points(w, 20000)
+    assert kind == "icosahedral-nu45" and len(p) == 20252
+    np.testing.assert_allclose(p[0], [0, 0, MPAS_EARTH_RADIUS], atol=1e-6)  # a pole vertex
+    # a count the user fixed: exactly it, the geodesic grid only at its own counts
+    p, kind = starting_points(w, 20000, exact=True)
     assert kind == "fibonacci" and len(p) == 20000
+    p, kind = starting_points(w, 20252, exact=True)
+    assert kind == "icosahedral-nu45" and len(p) == 20252
+    p, kind = starting_points(w, 40962, exact=True)
+    assert kind == "icosahedral-L6"
     r = refined_circle(0.0, 0.0, 1500.0, 100.0, 400.0)
     p, kind = starting_points(r, 3000, rng=0)
     assert kind == "density" and len(p) == 3000   # exactly n (1,387 for 1,400 asked before)
@@ -179,3 +190,28 @@ def test_a_corrupt_sidecar_is_named(tmp_path, text):
     with pytest.raises(ValueError, match="ck.npz.grid.json"):
         generate_grid(quasi_uniform(1500.0), n_cells=200, start="fibonacci", method="lloyd",
                       stop=stop, checkpoint=ck, resume=True)
+
+
+@pytest.mark.parametrize("nu", [1, 2, 3, 5, 7])
+def test_geodesic_icosahedral_grid_has_twelve_pentagons(nu):
+    from sphcvt.sphere.pointsets import geodesic_icosahedral
+    from sphcvt.sphere.voronoi import SphereVoronoi
+
+    x = geodesic_icosahedral(nu, radius=2.0)
+    assert x.shape == (10 * nu * nu + 2, 3)
+    np.testing.assert_allclose(np.linalg.norm(x, axis=1), 2.0, rtol=1e-15)
+    sides = np.diff(SphereVoronoi(x, radius=2.0).cell_ptr)  # no duplicates, no gaps
+    assert (sides == 5).sum() == 12 and (sides[sides != 5] == 6).all()
+
+
+def test_quasi_uniform_grid_away_from_the_mpas_sizes_and_exact_counts():
+    # 1,500 km asks for about 240 cells: the geodesic grid nu = 5 (252), no defects; -n N is
+    # exactly N (the icosahedral 2562 came back for any N within 15 % of it)
+    stop = StopRule(tol=1e-4, max_evals=300)
+    w = quasi_uniform(1500.0)
+    g = generate_grid(w, stop=stop)
+    assert g.report["start"] == "icosahedral-nu5" and g.report["n_cells"] == 252
+    sides = np.diff(g.diagram.cell_ptr)
+    assert (sides == 5).sum() == 12 and (sides == 6).sum() == 240
+    for n in (230, 252):
+        assert generate_grid(w, n_cells=n, stop=stop).report["n_cells"] == n

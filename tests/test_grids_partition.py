@@ -133,12 +133,12 @@ def test_cli_partitions_refused_before_the_work(tmp_path, capsys, monkeypatch):
 
 
 def test_cli_partitions_above_the_final_count_do_not_lose_the_run(tmp_path, capsys):
-    # --cells 700 with a constant width snaps to the icosahedral 642: the estimate let 680
+    # 920 km asks for about 696 cells and snaps to the icosahedral 642: the estimate let 680
     # tasks pass; the mesh is written and that partition left out with a warning
     from sphcvt.cli import main
 
     out = tmp_path / "g.nc"
-    code = main(["grid", "--resolution", "1000km", "--cells", "700", "--max-evals", "5",
+    code = main(["grid", "--resolution", "920km", "--max-evals", "5",
                  "--out", str(out), "--partitions", "4,680", "--quiet", "--no-progress"])
     assert code in (0, 3) and out.exists()
     assert (tmp_path / "graph.info.part.4").exists()

@@ -367,8 +367,9 @@ def run(args: argparse.Namespace) -> int:
     if counts:
         from ..grids.partition import check_partition_counts
 
-        # --cells too is a request: a constant width snaps to the icosahedral count near it
-        check_partition_counts(counts, n_cells, about=True)
+        # --cells is reached exactly; the estimate is a request (a constant width snaps to the
+        # icosahedral count near it, a variable one to the cascade's)
+        check_partition_counts(counts, n_cells, about=args.cells is None)
     if args.cells is None and n_cells < 12:
         if args.radius is not None:   # e.g. --resolution 480km --radius 1: metres
             raise InputError(f"--radius {radius:g} (metres) with a cell width of "

@@ -34,7 +34,7 @@ from .._validate import as_generator, positive_int, sphere_radius
 from .._vectors import unit_rows
 from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
-from ..sphere.pointsets import fibonacci, icosahedral
+from ..sphere.pointsets import fibonacci, geodesic_icosahedral, icosahedral
 from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
 
@@ -128,16 +128,26 @@ def polar_icosahedral(level: int, *, radius: float = 1.0) -> np.ndarray:
     lands on the south pole), as in the MPAS quasi-uniform ``x1`` meshes.
     """
     level = positive_int(level, name="level", minimum=0)
-    radius = sphere_radius(radius)
-    pts = icosahedral(level)
+    return _polar(icosahedral(level), sphere_radius(radius))
+
+
+def _polar(pts: np.ndarray, radius: float) -> np.ndarray:
+    """Unit points of an icosahedral family turned so that their first vertex (an icosahedron
+    vertex) is the north pole, on the sphere of ``radius``."""
     rot = _rotation_to_north(pts[0] / np.linalg.norm(pts[0]))
     out = pts @ rot.T
     unit_rows(out, out=out)
     return radius * out
 
 
+def _frequency_near(n: int) -> int:
+    """The geodesic frequency ν whose ``10 ν^2 + 2`` is nearest to ``n``."""
+    nu = max(1, int(np.floor(np.sqrt(max(n - 2, 10) / 10.0))))
+    return min((nu, nu + 1), key=lambda k: abs(10 * k * k + 2 - n))
+
+
 def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADIUS,
-                    kind: str = "auto", rng=0) -> tuple[np.ndarray, str]:
+                    kind: str = "auto", rng=0, exact: bool = False) -> tuple[np.ndarray, str]:
     """A starting generator set for ``n`` cells of the target ``width``.
 
     Parameters
@@ -149,11 +159,17 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
         the Fibonacci and density-adapted starts have exactly ``n``).
     radius : float, optional
         Sphere radius (m).
-    kind : {"auto", "icosahedral", "fibonacci", "density"}, optional
-        ``"auto"``: icosahedral for a constant width within 15 % of an icosahedral count,
-        Fibonacci for other constant widths, density-adapted otherwise.
+    kind : {"auto", "icosahedral", "geodesic", "fibonacci", "density"}, optional
+        ``"geodesic"``: the geodesic grid of the frequency nearest to ``n``.
+        ``"auto"``: for a constant width the bisected icosahedron (``10·4^L + 2``, the MPAS
+        sizes) within 15 % of ``n``, else the geodesic grid of the frequency ν nearest to
+        ``n`` (``10 ν^2 + 2``, within a few per cent: 12 pentagons and hexagons, where a
+        Fibonacci start left hundreds of defects); density-adapted for other widths.
     rng : numpy.random.Generator or int, optional
         Used by the density-adapted start's thinning only.
+    exact : bool, optional
+        ``n`` is a count the user fixed: an icosahedral start only when ``n`` is one of its
+        counts, else Fibonacci (exactly ``n``).
 
     Returns
     -------
@@ -166,18 +182,24 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
         raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
     n = positive_int(n, name="n", minimum=4)
     radius = sphere_radius(radius)
-    if kind not in ("auto", "icosahedral", "fibonacci", "density"):
-        raise InputError(f"kind must be 'auto', 'icosahedral', 'fibonacci' or 'density', "
-                         f"got {kind!r}")
+    if kind not in ("auto", "icosahedral", "geodesic", "fibonacci", "density"):
+        raise InputError(f"kind must be 'auto', 'icosahedral', 'geodesic', 'fibonacci' or "
+                         f"'density', got {kind!r}")
     level = max(0, int(round(np.log((max(n, 12) - 2) / 10.0) / np.log(4.0))))
     n_ico = 10 * 4**level + 2
+    nu = _frequency_near(n)
     if kind == "auto":
-        if width.constant:
-            kind = "icosahedral" if abs(n_ico / n - 1.0) <= 0.15 else "fibonacci"
-        else:
+        if not width.constant:
             kind = "density"
+        elif exact:
+            kind = ("icosahedral" if n == n_ico else
+                    "geodesic" if n == 10 * nu * nu + 2 else "fibonacci")
+        else:
+            kind = "icosahedral" if abs(n_ico / n - 1.0) <= 0.15 else "geodesic"
     if kind == "icosahedral":
         return polar_icosahedral(level, radius=radius), f"icosahedral-L{level}"
+    if kind == "geodesic":
+        return _polar(geodesic_icosahedral(nu), radius), f"icosahedral-nu{nu}"
     if kind == "fibonacci" or width.constant:
         return fibonacci(n, radius=radius), "fibonacci"
     rng = as_generator(rng)
@@ -421,7 +443,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         Number of cells, reached exactly (also through the multilevel cascade); default
         :func:`estimate_cell_count` (then the cascade's own count, within 1 % of it).
     start : str or (n, 3) array_like, optional
-        ``"auto"``, ``"icosahedral"``, ``"fibonacci"``, ``"density"`` (see
+        ``"auto"``, ``"icosahedral"``, ``"geodesic"``, ``"fibonacci"``, ``"density"`` (see
         :func:`starting_points`) or explicit generators on the sphere of ``radius``.
     method : str, optional
         A key of :data:`sphcvt.optimize.METHODS`, or ``"auto"``: :data:`GRID_METHOD`, inside
@@ -540,7 +562,8 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                  "checkpoint_seconds": checkpoint_seconds, "resume": resuming}
     if isinstance(start, str):
         pts, start_kind = starting_points(width, n, radius=radius, kind=start,
-                                          rng=np.random.default_rng(rng.integers(2**63)))
+                                          rng=np.random.default_rng(rng.integers(2**63)),
+                                          exact=n_cells is not None and name != "multilevel")
     else:
         pts = validate_sphere_points(start, radius=radius, name="start")
         start_kind = "given"

@@ -8,6 +8,7 @@ from .._validate import as_generator, positive_int, sphere_radius
 from .._vectors import unit_rows
 
 __all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron",
+           "geodesic_icosahedral",
            "icosphere"]
 
 
@@ -79,6 +80,40 @@ def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
     for _ in range(level):
         v, f = _bisect(v, f)
     return v, f
+
+
+def geodesic_icosahedral(frequency: int, *, radius: float = 1.0) -> np.ndarray:
+    """The class-I geodesic grid of ``frequency`` ν: ``10 ν^2 + 2`` points, ``(n, 3)``.
+
+    Every icosahedron face is divided into ν^2 triangles (ν - 1 points inside every edge,
+    ``(ν - 1)(ν - 2) / 2`` inside every face) and the points are projected to the sphere:
+    12 pentagons and hexagons elsewhere for any ν, not only ν = 2^L as bisection gives
+    (:func:`icosahedral`), so a quasi-uniform start exists near any count (ν = 38: 14,442).
+    Edge points are made from the edge's two ends in one order, so faces sharing an edge
+    share its points exactly.
+    """
+    nu = positive_int(frequency, name="frequency")
+    radius = sphere_radius(radius)
+    v, f = icosahedron()
+    pieces = [v]
+    if nu > 1:
+        t = np.arange(1, nu, dtype=float) / nu
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        e = np.unique(e, axis=0)                                               # 30 edges
+        a, b = v[e[:, 0]], v[e[:, 1]]
+        pieces.append((a[:, None, :] * (1 - t)[None, :, None]
+                       + b[:, None, :] * t[None, :, None]).reshape(-1, 3))
+    if nu > 2:
+        i, j = np.meshgrid(np.arange(1, nu), np.arange(1, nu), indexing="ij")
+        inside = (i + j) < nu
+        wi, wj = i[inside] / nu, j[inside] / nu
+        wk = 1.0 - wi - wj
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        pieces.append((a[:, None, :] * wk[None, :, None] + b[:, None, :] * wi[None, :, None]
+                       + c[:, None, :] * wj[None, :, None]).reshape(-1, 3))
+    x = np.concatenate(pieces)
+    unit_rows(x, out=x)
+    return radius * x
 
 
 def icosahedral_level(n: int) -> int | None:
