@@ -301,3 +301,8 @@ def test_a_constant_lonlat_grid_is_a_constant_width():
     v = np.full((37, 73), 1500.0)
     v[0, 0] = 1500.0 * (1 + 1e-9)
     assert not from_lonlat_grid(lon, lat, v).constant
+    # a refinement whose fine and coarse widths agree is constant too
+    from sphcvt.grids.resolution import refined_circle
+
+    assert refined_circle(40.0, -100.0, 2000.0, 240.0, 240.0).constant
+    assert not refined_circle(40.0, -100.0, 2000.0, 240.0, 241.0).constant

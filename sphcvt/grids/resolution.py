@@ -109,6 +109,12 @@ class CellWidth:
                 self.h_max = float(h.max())
         self.h_min = positive_float(self.h_min, name="h_min")
         self.h_max = positive_float(self.h_max, name="h_max")
+        if self.h_max - self.h_min <= 1e-12 * self.h_max:
+            # one width everywhere (a refinement with fine = coarse, a uniform cellWidth
+            # file): the constant width's exact moments and icosahedral start (the density
+            # path, 1 - 1e-15 here and there, gave 131 pentagons for 12 and cellQuality 0.16
+            # for the 0.60 of --resolution)
+            self.constant = True
 
     def __call__(self, lon, lat) -> np.ndarray:
         """Width (km) at longitudes/latitudes in degrees; validated finite and > 0."""
@@ -379,12 +385,6 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
     glon, glat, gw = dens.grid
     spec = {"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
             "checksum": float(np.round(gw.sum(), 6))}
-    if float(gw.max()) - float(gw.min()) <= 1e-12 * float(gw.max()):
-        # one width everywhere: the constant width's exact moments and icosahedral start (the
-        # interpolated density, 1 - 1e-15 here and there, gave 131 pentagons for 12)
-        h = float(gw.min())
-        return CellWidth(lambda lo, la: np.full(np.shape(lo), h), name=name,
-                         spec={**spec, "width_km": h}, h_min=h, h_max=h, constant=True)
     return CellWidth(lambda lo, la: interp_lonlat(glon, glat, gw, lo, la), name=name,
                      spec=spec, h_min=float(gw.min()), h_max=float(gw.max()),
                      kernel=("grid", glon, glat, gw))
