@@ -27,6 +27,7 @@ def test_icosahedron_is_perfect():
     assert rep["hexagon_share"] == 0.0 and rep["polygons"] == {"5": 12}
     assert rep["max_triangle_angle_deg"] == pytest.approx(72.0, abs=1e-9)
     assert rep["area_ratio_max_min"] == pytest.approx(1.0, abs=1e-12)
+    assert rep["dcEdge_ratio_neighbours"]["max"] == pytest.approx(1.0, abs=1e-12)
     assert rep["r_max"] < 1e-12  # the icosahedron is a CVT
 
 
@@ -88,3 +89,21 @@ def test_report_on_scvt_and_json(tmp_path):
     write_quality_json(rep, path)
     back = json.loads(path.read_text())
     assert back["nCells"] == 162 and back["polygons"] == rep["polygons"]
+
+
+def test_dcedge_ratio_across_neighbours_against_a_direct_count():
+    # per cell: the largest over the smallest distance to its neighbours (issue 14, "dcEdge
+    # ratio across neighbours"); checked against the cell centres' own distances
+    m = random_mesh(300, seed=5)
+    rep = quality_report(m, residuals=False)
+    f = m.fields
+    X = m.cell_xyz / m.radius
+    direct = []
+    for i in range(m.n_cells):
+        nb = f["cellsOnCell"][i, :f["nEdgesOnCell"][i]]
+        d = np.arccos(np.clip(X[nb] @ X[i], -1, 1)) * m.radius
+        direct.append(d.max() / d.min())
+    stats = rep["dcEdge_ratio_neighbours"]
+    assert stats["max"] == pytest.approx(max(direct), rel=1e-9)
+    assert stats["median"] == pytest.approx(float(np.median(direct)), rel=1e-9)
+    assert 1.0 <= stats["min"] <= stats["median"] <= stats["max"]

@@ -100,6 +100,27 @@ def cell_quality(n_edges_on_cell, edges_on_cell, dv, dc) -> tuple[np.ndarray, np
     return cell_q, spacing
 
 
+def neighbour_dc_ratio(n_edges_on_cell, edges_on_cell, dc) -> np.ndarray:
+    """Per cell, the largest over the smallest ``dcEdge`` of its edges: how much the distance
+    to its neighbours varies across one cell (1 on a regular hexagon; the grading of a
+    transition zone, or a defect, raises it).
+
+    Parameters
+    ----------
+    n_edges_on_cell : (k,) int
+    edges_on_cell : (k, maxEdges) int
+        0-based, padding beyond ``n_edges_on_cell``.
+    dc : (nEdges,) float
+        ``dcEdge`` of the whole mesh (m).
+    """
+    eoc = np.asarray(edges_on_cell)
+    used = np.arange(eoc.shape[1])[None, :] < np.asarray(n_edges_on_cell)[:, None]
+    d = np.asarray(dc, dtype=float)[np.where(used, eoc, 0)]
+    lo = np.where(used, d, np.inf).min(axis=1)
+    return np.where(lo > 0, np.where(used, d, -np.inf).max(axis=1) / np.where(lo > 0, lo, 1.0),
+                    np.inf)
+
+
 def triangle_quality(edges_on_vertex, cells_on_vertex, dc, X):
     """``triangleQuality``, ``triangleAngleQuality``, ``obtuseTriangle`` and the spherical
     angles ``(k, 3)`` of rows of Delaunay triangles.
@@ -193,6 +214,7 @@ class QualityParts:
         self.cq, self.spacing = np.empty(n), np.empty(n)
         self.tq, self.taq = np.empty(n_vertices), np.empty(n_vertices)
         self.ratio = np.empty(n_edges)
+        self.dc_nbr = np.empty(n)
         self.area_min, self.area_max = np.inf, -np.inf
         self.dc_min, self.dc_max = np.inf, -np.inf
         self.ang_min, self.ang_max = np.inf, -np.inf
@@ -210,6 +232,7 @@ class QualityParts:
             else:
                 cq, gs = cell_quality(f["nEdgesOnCell"], f["edgesOnCell"], self.dv, self.dc)
             self._cells(a, b, cq, gs, f["areaCell"], f["cellsOnCell"])
+            self.dc_nbr[a:b] = neighbour_dc_ratio(f["nEdgesOnCell"], f["edgesOnCell"], self.dc)
         elif piece.group == "edges":
             self._edges(a, b, f["dcEdge"], f["dvEdge"], f["cellsOnEdge"])
         elif piece.group == "vertices":
@@ -282,6 +305,7 @@ class QualityParts:
             "polygons": {str(k): int(v) for k, v in enumerate(hist) if v},
             "area_ratio_max_min": float(self.area_max / self.area_min),
             "dcEdge_ratio_max_min": float(self.dc_max / self.dc_min),
+            "dcEdge_ratio_neighbours": _stats(self.dc_nbr),
             "gridSpacing_km": {k: v / 1000.0 for k, v in _stats(self.spacing).items()},
         }
         rep["dvEdge_over_dcEdge"] = _stats(self.ratio)
