@@ -58,7 +58,8 @@ from scipy.spatial import cKDTree
 from ._validate import positive_int, sphere_radius
 from .errors import InputError
 from .sphere.pointsets import fibonacci
-from .sphere.voronoi import SphereVoronoi, great_circle_angle, on_sphere, one_circle_normal
+from .sphere.voronoi import (SphereVoronoi, diagram_of, great_circle_angle, on_sphere,
+                             one_circle_normal)
 from .tolerances import tol
 
 __all__ = ["mesh_norm", "mesh_norm_sampled", "HEXAGONAL_CONSTANT", "DEFAULT_SAMPLES"]
@@ -148,7 +149,8 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
     radius : float, optional
         Sphere radius.
     diagram : SphereVoronoi, optional
-        The Voronoi diagram of ``points`` if already built.
+        The Voronoi diagram of ``points`` on the sphere of ``radius`` if already built
+        (checked).
     return_point : bool, optional
         Also return the farthest point (a unit vector).
 
@@ -170,8 +172,8 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
         if len(unit) < len(given):
             tree = cKDTree(given)
             return _farthest(tree, _diagram_candidates(diagram, tree), return_point)
-    elif not isinstance(diagram, SphereVoronoi):
-        raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    else:
+        diagram = diagram_of(diagram, points, radius)
     tree = cKDTree(diagram.points / diagram.radius)
     return _farthest(tree, _diagram_candidates(diagram, tree), return_point)
 

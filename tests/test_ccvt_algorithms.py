@@ -209,7 +209,7 @@ def test_bad_options():
         macqueen(z, max_count=0.5)
     with pytest.raises(ValueError, match="samples_per_iteration"):
         macqueen(z, samples_per_iteration=0)
-    with pytest.raises(ValueError, match="method must be"):
+    with pytest.raises(ValueError, match="sampling must be"):
         probabilistic_lloyd(z, sampling="grid")
     with pytest.raises(TypeError, match="unexpected keyword"):
         macqueen(z, q=10)

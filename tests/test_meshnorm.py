@@ -149,3 +149,17 @@ def test_two_point_maximum_off_the_voronoi_vertices():
     assert h == pytest.approx(math.pi - a, abs=1e-12)
     assert h > h_vertices + 1e-3
     np.testing.assert_allclose(where, [0, 0, -1], atol=1e-12)
+
+
+def test_a_diagram_of_other_points_is_refused():
+    # mesh_norm and evaluate gave the other diagram's answers for the points given
+    from sphcvt.sphere.energy import evaluate
+
+    p, q = fibonacci(50), fibonacci(60)
+    d = SphereVoronoi(q)
+    for f in (lambda: mesh_norm(p, diagram=d), lambda: evaluate(p, diagram=d),
+              lambda: evaluate(3 * q, radius=3.0, diagram=d)):
+        with pytest.raises(InputError, match="diagram"):
+            f()
+    assert mesh_norm(q, diagram=d) == mesh_norm(q)
+    assert evaluate(q, diagram=d).energy == evaluate(q).energy

@@ -359,7 +359,7 @@ def quality_report(mesh, *, width=None, density=None, diagram: SphereVoronoi | N
 
 
 def diagram_quality(diagram: SphereVoronoi, *, width=None, density=None,
-                    residuals: bool = True, radius: float | None = None) -> dict:
+                    residuals: bool = True) -> dict:
     """The parts of :func:`quality_report` that come from the diagram itself: the centroidal
     residuals ``r_max``, ``r_rms`` (one energy evaluation) and, with ``width``, the achieved
     vs target width (``cell_width``, :func:`sphcvt.grids.resolution.resolution_report`).
@@ -372,8 +372,9 @@ def diagram_quality(diagram: SphereVoronoi, *, width=None, density=None,
         from ..sphere.energy import evaluate
 
         rho = density if density is not None else (width.density() if width is not None else None)
-        ev = evaluate(diagram.points, rho, diagram=diagram,
-                      radius=float(diagram.radius if radius is None else radius))
+        # the diagram's own radius (the residuals are relative; a mesh rescaled for MPAS-A
+        # keeps the Earth-radius diagram it came from)
+        ev = evaluate(diagram.points, rho, diagram=diagram, radius=float(diagram.radius))
         out["r_max"] = ev.r_max
         out["r_rms"] = ev.r_rms
         del ev
@@ -396,7 +397,7 @@ def finish_quality_report(rep: dict, *, mesh_points, radius: float, width=None, 
         if need_diagram and diagram is None:
             diagram = SphereVoronoi(mesh_points, radius=radius, check_duplicates=False)
         from_diagram = diagram_quality(diagram, width=width, density=density,
-                                       residuals=residuals, radius=radius) if need_diagram else {}
+                                       residuals=residuals) if need_diagram else {}
     for key in ("r_max", "r_rms"):
         if key in from_diagram:
             rep[key] = from_diagram[key]

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import as_flag, positive_float, positive_int
 from ..errors import InputError
 from ._run import Run
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
@@ -73,7 +73,7 @@ def anderson_lloyd(points, density=None, *, surface=None, radius: float = 1.0,
     regularization = float(regularization)
     if not np.isfinite(regularization) or regularization < 0:
         raise InputError(f"regularization must be >= 0, got {regularization}")
-    safeguard = bool(safeguard)
+    safeguard = as_flag(safeguard, name="safeguard")
     common = dict(surface=surface, radius=radius)
     run = Run("anderson", points, density, **common, stop=stop, rng=rng, degree=degree,
               progress=progress, callback=callback, checkpoint=checkpoint,

@@ -26,7 +26,7 @@ from numba import njit
 from .._validate import positive_float, positive_int, sphere_radius
 from ..errors import InputError
 from ._run import Run
-from ._sampled import check_loop_options, sampled_loop
+from ._sampled import check_loop_options, check_sampling, sampled_loop
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .result import CCVTResult, StopRule
 
@@ -170,6 +170,7 @@ def macqueen(points, density=None, *, surface=None, radius: float = 1.0,
         raise InputError(f"max_count must be >= 1, got {max_count}")
     if samples_per_iteration is not None:
         samples_per_iteration = positive_int(samples_per_iteration, name="samples_per_iteration")
+    sampling = check_sampling(sampling, surface, radius)
     run = Run("macqueen", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
               degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
               checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,

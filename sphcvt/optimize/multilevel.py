@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import numbers
 import time
+from collections.abc import Mapping
 from typing import Callable
 
 import numpy as np
@@ -322,6 +323,8 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                                            checkpoint_seconds)
     coarse_max_evals = positive_int(coarse_max_evals, name="coarse_max_evals")
     if coarse_tol is not None:
+        if isinstance(coarse_tol, bool) or not isinstance(coarse_tol, numbers.Real):
+            raise TypeError(f"coarse_tol must be a number, got {type(coarse_tol).__name__}")
         coarse_tol = float(coarse_tol)
         if not np.isfinite(coarse_tol) or coarse_tol < 0:
             raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
@@ -338,6 +341,9 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                              f" got {name!r}")
     if refine_method not in REFINEMENTS:
         raise InputError(f"refine_method must be one of {REFINEMENTS}, got {refine_method!r}")
+    if optimizer_options is not None and not isinstance(optimizer_options, Mapping):
+        raise TypeError(f"optimizer_options must be a dict, got "
+                        f"{type(optimizer_options).__name__}")
     options = dict(optimizer_options or {})
     if not all(isinstance(k, str) for k in options):
         raise TypeError("optimizer_options must be a dict with str keys")

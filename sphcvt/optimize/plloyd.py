@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from .._validate import positive_int
 from ..errors import InputError
 from ._run import Run
-from ._sampled import check_loop_options, sampled_loop
+from ._sampled import check_loop_options, check_sampling, sampled_loop
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .result import CCVTResult, StopRule
 
@@ -139,6 +139,7 @@ def probabilistic_lloyd(points, density=None, *, surface=None, radius: float = 1
         q = positive_int(q, name="q")
     n_start = int(points) if isinstance(points, numbers.Integral) else len(points)
     noise = 0.4 / np.sqrt((SAMPLES_PER_CELL * n_start if q is None else q) / max(n_start, 1))
+    sampling = check_sampling(sampling, surface, radius)
     run = Run("plloyd", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
               degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
               checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,

@@ -19,7 +19,7 @@ from ..tessellation.evaluation import (CellMoments, Evaluation, ResidualMeasures
 from ..tessellation.exact import exact_sum
 from .moments import diagram_moments
 from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
-from .voronoi import SphereVoronoi
+from .voronoi import SphereVoronoi, diagram_of
 
 __all__ = ["Evaluation", "ResidualMeasures", "evaluate", "evaluate_diagram", "tangent_project",
            "centroidal_residuals"]
@@ -107,14 +107,14 @@ def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = 
     check_duplicates : bool
         Check for near-duplicate generators (off by default inside optimizers).
     diagram : SphereVoronoi, optional
-        A diagram of exactly these points, to reuse.
+        A diagram of exactly these points on the sphere of ``radius``, to reuse (checked).
 
     Returns
     -------
     Evaluation
     """
     rho = as_density(density)
-    vor = diagram if diagram is not None else SphereVoronoi(
+    vor = diagram_of(diagram, points, radius) if diagram is not None else SphereVoronoi(
         points, radius=radius, check_duplicates=check_duplicates)
     rule = None
     if not rho.is_constant:

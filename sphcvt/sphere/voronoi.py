@@ -29,7 +29,7 @@ from ._kernels import orient_triangles, voronoi_cells
 from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
-           "one_circle_normal",
+           "one_circle_normal", "diagram_of",
            "spherical_triangle_area"]
 
 
@@ -70,7 +70,8 @@ def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str
         raise InputError(
             f"{name} must lie on {where}: {int(off.sum())} rows are off "
             f"it (row {i} has norm {float(norms[i])!r}; relative tolerance "
-            f"{tol.on_surface_project}); pass normalize=True to project them"
+            f"{tol.on_surface_project}); project them first (x * radius / |x|; "
+            "SphereVoronoi(normalize=True) and the command line's --normalize do it)"
         )
     near = err > tol.on_surface * radius
     if near.any():  # within scipy's SphericalVoronoi threshold: project, say so once
@@ -477,6 +478,8 @@ class SphereVoronoi:
 
     def cell(self, i: int) -> np.ndarray:
         """Return the vertex coordinates of cell ``i``, ``(m, 3)``, counter-clockwise."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"cell index must be an integer, got {type(i).__name__}")
         if not 0 <= i < self.n_cells:
             raise IndexError(f"cell index {i} out of range [0, {self.n_cells})")
         return self.vertices[self.cell_vertices[self.cell_ptr[i]:self.cell_ptr[i + 1]]]
@@ -512,6 +515,24 @@ class SphereVoronoi:
     def __repr__(self) -> str:
         return (f"SphereVoronoi(n_cells={self.n_cells}, n_vertices={self.n_vertices}, "
                 f"n_edges={self.n_edges}, radius={self.radius})")
+
+
+def diagram_of(diagram, points, radius: float, *, name: str = "diagram") -> "SphereVoronoi":
+    """``diagram`` if it is a :class:`SphereVoronoi` of ``points`` on the sphere of ``radius``
+    (the same rows, to the on-sphere projection tolerance); else a TypeError or InputError
+    naming ``name`` (a diagram of other points was used silently, its answers given for
+    ``points``)."""
+    if not isinstance(diagram, SphereVoronoi):
+        raise TypeError(f"{name} must be a SphereVoronoi, got {type(diagram).__name__}")
+    radius = sphere_radius(radius)
+    if abs(diagram.radius - radius) > 1e-12 * radius:
+        raise InputError(f"{name} is on the sphere of radius {diagram.radius!r}, not {radius!r}")
+    pts = as_points(points, name="points", min_count=1)
+    if pts.shape != diagram.points.shape or not np.allclose(
+            pts, diagram.points, rtol=0.0, atol=tol.on_surface_project * radius):
+        raise InputError(f"{name} is not the diagram of these points ({len(pts)} given, its "
+                         f"{diagram.n_cells} generators differ)")
+    return diagram
 
 
 def great_circle_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:

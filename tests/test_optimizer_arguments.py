@@ -1,0 +1,40 @@
+"""Optimizer keywords that are wrong say which keyword and why, before any work (an audit
+found ones that were taken silently or failed deep inside with another name)."""
+
+import numpy as np
+import pytest
+
+import sphcvt
+from sphcvt.optimize import StopRule, run
+
+STOP = StopRule(max_evals=3)
+
+
+@pytest.mark.parametrize("method, kw, error, words", [
+    ("anderson", {"safeguard": "no"}, ValueError, "safeguard"),   # was bool("no") = True
+    ("multilevel", {"coarse_tol": "a"}, TypeError, "coarse_tol"),
+    ("multilevel", {"optimizer_options": "x"}, TypeError, "optimizer_options"),
+    ("macqueen", {"sampling": "bogus"}, ValueError, "sampling must be one of"),  # "method"
+    ("plloyd", {"sampling": "bogus"}, ValueError, "sampling must be one of"),
+])
+def test_bad_keywords_are_named(method, kw, error, words):
+    with pytest.raises(error, match=words):
+        run(method, 200, None, stop=STOP, **kw)
+
+
+def test_good_values_of_those_keywords_run():
+    assert run("anderson", 200, None, stop=STOP, safeguard=False).evaluations == 3
+    assert run("macqueen", 200, None, stop=STOP, sampling="uniform").evaluations >= 1
+
+
+def test_cell_index_must_be_an_integer():
+    v = sphcvt.SphereVoronoi(sphcvt.fibonacci(40))
+    with pytest.raises(TypeError, match="integer"):
+        v.cell(1.5)
+    assert v.cell(np.int64(3)).shape[1] == 3
+
+
+def test_off_sphere_points_are_told_how_to_project_them():
+    # the message offered normalize=True to functions that have no such keyword
+    with pytest.raises(ValueError, match=r"x \* radius / \|x\|"):
+        run("lloyd", 2 * sphcvt.fibonacci(40), None, stop=STOP)
