@@ -38,3 +38,19 @@ def test_off_sphere_points_are_told_how_to_project_them():
     # the message offered normalize=True to functions that have no such keyword
     with pytest.raises(ValueError, match=r"x \* radius / \|x\|"):
         run("lloyd", 2 * sphcvt.fibonacci(40), None, stop=STOP)
+
+
+@pytest.mark.parametrize("method", ["auto", "multilevel"])
+def test_the_cascade_keeps_the_iteration_cap_over_all_levels(method):
+    # max_iter=0 ran 62 iterations on the coarse levels; max_iter caps all levels together
+    for cap in (0, 5):
+        r = run(method, 200, None, stop=StopRule(max_iter=cap))
+        levels = len(r.info["levels"])
+        assert r.iterations == sum(s["iterations"] for s in r.info["levels"]) <= cap
+        assert not r.converged and r.message.startswith("not converged")
+        if cap == 0:
+            assert r.evaluations == levels   # one evaluation of each level's start
+    # one message for every method that runs out of evaluations
+    for m in ("lloyd", "lbfgs", "pnlcg", "auto"):
+        assert run(m, 200, None, stop=StopRule(max_evals=4)).message.startswith(
+            "not converged: r_rms")

@@ -241,9 +241,9 @@ class LineSearchRun(Run):
     def failure_message(self) -> str:
         """The message of a run that ends on a failed line search."""
         stop = self.stop
-        if not self.budget_left():   # the cap cut the line search short: say so
-            return (f"stopped: max_evals={stop.max_evals} evaluations reached "
-                    f"({stop.criterion} = {stop.value(self.ev):.3e}, tol {stop.tol:.1e})")
+        if not self.budget_left():   # the cap cut the line search short: as every method says
+            return (f"not converged: {stop.criterion} = {stop.value(self.ev):.3e} "
+                    f"(tol {stop.tol:.1e})")
         message = ("stopped: no sufficient decrease along the search direction "
                    f"({stop.criterion} = {stop.value(self.ev):.3e}, tol {stop.tol:.1e})")
         if not self.rho.is_constant:

@@ -267,8 +267,9 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         ``levels`` refinements give, or ``n``).
     density, surface, radius, stop, rng, degree, progress, callback :
         As for the other optimizers.  ``stop`` applies to the finest level (its
-        ``max_evals`` caps the evaluations of all levels together); coarse levels stop at
-        ``coarse_tol`` on the same criterion.
+        ``max_evals`` and ``max_iter`` cap the evaluations and iterations of all levels
+        together; every level costs at least one evaluation, its start's, so at least
+        ``levels + 1`` are made); coarse levels stop at ``coarse_tol`` on the same criterion.
     checkpoint, checkpoint_every, checkpoint_seconds, resume :
         Checkpointing of the level in progress, whatever its optimizer (the file also records
         the level); resuming skips finished levels and continues the level in progress
@@ -310,8 +311,9 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     Returns
     -------
     CCVTResult
-        The finest level's result (its energy, residual and time histories; times count from
-        the start of the cascade); ``evaluations`` counts all levels, ``info["levels"]`` has
+        The finest level's result (its energy, residual, iteration and time histories, and
+        ``callback`` calls; times count from the start of the cascade); ``evaluations`` and
+        ``iterations`` count all levels, ``info["levels"]`` has
         one summary per level (n, evaluations, seconds, energies after refinement and after
         optimisation) and ``info["fine_equivalent_evaluations"]`` weighs each level's
         evaluations by its size relative to the finest.
@@ -434,10 +436,14 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         fine = level == levels
         name = method if fine else coarse_method
         left = max(1, stop.max_evals - used)
+        # max_iter caps the iterations of all levels together, as max_evals their evaluations
+        # (max_iter=0: every level returns its start; each level costs one evaluation)
+        iters_left = (None if stop.max_iter is None else
+                      max(0, stop.max_iter - sum(s["iterations"] for s in summaries)))
         rule = StopRule(tol=stop.tol if fine else coarse_tol, criterion=stop.criterion,
                         max_evals=left if fine else max(1, min(coarse_max_evals,
                                                                int(coarse_budget * left))),
-                        max_iter=stop.max_iter if fine else None)
+                        max_iter=iters_left)
         outer_state = {"driver": "multilevel", "levels": levels, "level": level,
                        "summaries": summaries, "problem": problem}
         def run_level(z):
