@@ -54,3 +54,18 @@ def test_the_cascade_keeps_the_iteration_cap_over_all_levels(method):
     for m in ("lloyd", "lbfgs", "pnlcg", "auto"):
         assert run(m, 200, None, stop=StopRule(max_evals=4)).message.startswith(
             "not converged: r_rms")
+
+
+@pytest.mark.parametrize("method", ["plbfgs", "pnlcg", "auto", "newton", "lloyd"])
+def test_a_density_zero_on_part_of_the_sphere_is_taken_by_every_method(method):
+    # the graph-Laplacian and Hessian preconditioners refused cells of zero mass ("zero
+    # row"), so the default method refused what lloyd and lbfgs take
+    def north(x):
+        return np.where(x[:, 2] > 0, 1.0 + x[:, 2], 0.0)
+
+    z = sphcvt.fibonacci(60)
+    r = run(method, z, north, stop=StopRule(tol=1e-4, max_evals=40))
+    e0 = sphcvt.evaluate(z, north).energy
+    assert np.isfinite(r.points).all() and r.energy <= e0 * (1 + 1e-12)
+    south = z[:, 2] < -0.6   # cells wholly where rho = 0 keep their generators
+    np.testing.assert_allclose(r.points[south], z[south], atol=1e-12)

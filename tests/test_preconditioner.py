@@ -168,9 +168,14 @@ def test_bad_input():
     with pytest.raises(InputError, match="solver"):
         LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 2, areas_mean=1.0,
                                 solver="nope")
-    with pytest.raises(InputError, match="zero row"):
-        LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 3, areas_mean=1.0,
+    with pytest.raises(InputError, match="zero row"):   # nothing but zero rows
+        LaplacianPreconditioner(np.array([[0, 1]]), np.zeros(1), 3, areas_mean=1.0,
                                 solver="jacobi")
+    # an isolated cell (rho = 0 on it and around it) gets the mean diagonal: definite
+    pre = LaplacianPreconditioner(np.array([[0, 1]]), np.ones(1), 3, areas_mean=1.0,
+                                  solver="jacobi")
+    d = pre.matrix.diagonal()
+    assert d[2] > 0 and d[2] == pytest.approx(d[0])   # the mean of the rows that have one
 
 
 def _scipy_laplacian(edges, w, n, b=None, sigma=None):

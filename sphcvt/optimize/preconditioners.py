@@ -589,6 +589,13 @@ class LaplacianPreconditioner:
             A = A + sp.diags(np.where(zero, 2.0 * np.asarray(mass, dtype=float), 0.0))
             d = A.diagonal()
             diag_at = None
+        if not (d > 0).all() and (d > 0).any():
+            # cells where the density vanishes on the cell and around it (ρ = 0 on part of the
+            # surface): no kites, no mass, a zero gradient; the mean diagonal keeps the row
+            # definite (it only ever divides a zero)
+            A = A + sp.diags(np.where(d > 0, 0.0, float(d[d > 0].mean())))
+            d = A.diagonal()
+            diag_at = None
         if not (d > 0).all():
             raise InputError("the graph Laplacian has a zero row (a cell of zero mass)")
         if diag_at is not None:  # in place: A + diag(σ d) entry by entry, as scipy adds them
@@ -773,13 +780,16 @@ class HessianPreconditioner:
         if hessian.shape != (dim * n, dim * n):
             raise InputError(f"hessian must have shape ({dim * n}, {dim * n}), "
                              f"got {hessian.shape}")
-        if not (m > 0).all():
-            raise InputError("every cell needs a positive mass")
+        if not (m >= 0).all() or not (m > 0).any():
+            raise InputError("every cell needs a mass >= 0, and some a positive one")
+        # cells of zero mass (ρ = 0 on them): zero Hessian rows and a zero gradient; the mean
+        # mass scales their shift, which then keeps them definite (it only divides a zero)
+        m_shift = np.where(m > 0, m, float(m[m > 0].mean()))
         K = sp.csr_matrix(hessian)
         normal = _normal_projectors(self.surface, z)
         if normal is not None:
-            K = K + _block_diag((2.0 * m)[:, None, None] * normal)
-        D = np.repeat(2.0 * m, dim)
+            K = K + _block_diag((2.0 * m_shift)[:, None, None] * normal)
+        D = np.repeat(2.0 * m_shift, dim)
         tau0 = shift * areas_mean / radius**2
         exact_first, start, tries = self.surface.has_boundary, None, 12
         if previous_tau is not None:
