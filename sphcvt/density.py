@@ -88,17 +88,24 @@ class Density:
         return f"{type(self).__name__}({self.name!r})"
 
 
-def _check_values(values: np.ndarray, m: int, name: str) -> np.ndarray:
-    if np.iscomplexobj(values):   # before a scalar is cast (numpy would drop its imaginary part)
+def _real(values, name: str) -> np.ndarray:
+    """``values`` as an array of real numbers (any shape), else a DensityError: complex
+    before a scalar is cast (numpy would drop its imaginary part), strings and objects
+    before numpy's own "could not convert" reaches the user."""
+    values = np.asarray(values)
+    if np.iscomplexobj(values) or not np.issubdtype(values.dtype, np.number):
         raise DensityError(f"density {name!r} must return real numbers, got {values.dtype}")
+    return values
+
+
+def _check_values(values: np.ndarray, m: int, name: str) -> np.ndarray:
+    values = _real(values, name)
     if values.shape == () and m >= 0:   # one value for every point (a constant)
         values = np.full(m, float(values))
     if values.shape != (m,):
         raise DensityError(
             f"density {name!r} must return shape ({m},) for {m} points, got {values.shape}"
         )
-    if not np.issubdtype(values.dtype, np.number):
-        raise DensityError(f"density {name!r} must return real numbers, got {values.dtype}")
     values = values.astype(np.float64, copy=False)
     if not np.isfinite(values).all():
         raise DensityError(f"density {name!r} returned NaN or inf")
@@ -152,7 +159,7 @@ class FunctionDensity(Density):
         """``func(x)``; an exception in the user's function becomes a
         :class:`~sphcvt.errors.DensityError` naming the density (the original is chained)."""
         try:
-            return self.func(x)
+            values = self.func(x)
         except (InputError, MemoryError):
             raise
         except Exception as exc:
@@ -162,6 +169,7 @@ class FunctionDensity(Density):
                 raise
             raise DensityError(f"density {self.name!r} raised {type(exc).__name__}: "
                                f"{exc}") from exc
+        return _real(values, self.name)
 
 
 def _unit_z(x: np.ndarray) -> np.ndarray:

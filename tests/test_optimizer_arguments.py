@@ -69,3 +69,17 @@ def test_a_density_zero_on_part_of_the_sphere_is_taken_by_every_method(method):
     assert np.isfinite(r.points).all() and r.energy <= e0 * (1 + 1e-12)
     south = z[:, 2] < -0.6   # cells wholly where rho = 0 keep their generators
     np.testing.assert_allclose(r.points[south], z[south], atol=1e-12)
+
+
+def test_a_density_of_strings_is_a_density_error_on_every_surface():
+    # sample() said so; evaluate() let numpy's "could not convert string to float" through
+    from sphcvt.errors import DensityError
+
+    def words(x):
+        return np.array(["a"] * len(x))
+
+    for surface in (sphcvt.Torus(), sphcvt.DevelopableSurface()):
+        with pytest.raises(DensityError, match="real numbers"):
+            surface.evaluate(surface.sample(10, None, 0), words)
+    with pytest.raises(DensityError, match="real numbers"):
+        sphcvt.evaluate(sphcvt.fibonacci(20), words, degree=4)
