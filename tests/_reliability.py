@@ -378,7 +378,9 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
         n = max(size, 4)
         a = rng.uniform(0, 2 * np.pi, n)
         pts = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1) @ _rotation(rng)
-        must_succeed, must_fail = False, True
+        # float32 rounds them off the circle by ~6e-8: a thin band the hull resolves (thicker
+        # than sphcvt.sphere.voronoi.THIN_RELATIVE), which may or may not be refused
+        must_succeed, must_fail = False, layout != "float32"
     else:
         raise ValueError(f"unknown family {family!r}")
     pts = np.asarray(pts, dtype=float) * radius
@@ -400,14 +402,18 @@ def make_sphere_case(family: str, seed: int, *, radius: float = 1.0, layout: str
 
 
 def _flat(unit: np.ndarray) -> bool:
-    """Whether the cloud is within 100x of sphcvt.tol.coplanar's flatness (smallest to largest
-    principal variance, or the smallest against the radius)."""
+    """Whether the cloud is within 100x of the library's flatness (its thickness along the
+    smallest principal axis against the radius, sphcvt.tol.coplanar, or against its extent,
+    THIN_RELATIVE)."""
     import sphcvt
 
+    from sphcvt.sphere.voronoi import THIN_RELATIVE
+
     cen = unit - unit.mean(axis=0)
-    ev = np.linalg.eigvalsh(cen.T @ cen / len(unit))
-    c = 100 * sphcvt.tol.coplanar
-    return bool(ev[0] <= 3 * c * c or ev[0] <= c * ev[2])
+    ev, vec = np.linalg.eigh(cen.T @ cen / len(unit))
+    thickness = float(np.abs(cen @ vec[:, 0]).max())
+    return bool(thickness <= 100 * sphcvt.tol.coplanar
+                or thickness <= 100 * THIN_RELATIVE * np.sqrt(max(ev[2], 0.0)))
 
 
 def _layout(pts: np.ndarray, layout: str):

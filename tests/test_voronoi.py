@@ -326,3 +326,23 @@ def test_flags_must_be_booleans():
     with pytest.raises(InputError, match="check_duplicates must be True or False"):
         sphcvt.SphereVoronoi(p / np.linalg.norm(p, axis=1)[:, None], check_duplicates=1)
     assert sphcvt.SphereVoronoi(p, normalize=np.True_).n_cells == 20
+
+
+def test_a_thin_band_is_a_diagram_and_a_great_circle_is_not():
+    # 40 points 3e-7 either side of the equator were refused as "one great circle" (the
+    # flatness test was on the variances: a thickness of 1e-6); scipy resolves them
+    from scipy.spatial import SphericalVoronoi
+
+    rng = np.random.default_rng(2)
+    t = np.sort(rng.uniform(0, 2 * np.pi, 40))
+    lat = 3e-7 * np.where(np.arange(40) % 2, 1.0, -1.0)
+    x = np.stack([np.cos(t) * np.cos(lat), np.sin(t) * np.cos(lat), np.sin(lat)], axis=1)
+    v = SphereVoronoi(x)
+    assert v.areas.sum() == pytest.approx(4 * np.pi, rel=1e-12)
+    ref = SphericalVoronoi(x)
+    np.testing.assert_allclose(v.areas, ref.calculate_areas(), rtol=1e-8)
+    flat = x.copy()
+    flat[:, 2] = 0.0
+    flat /= np.linalg.norm(flat, axis=1)[:, None]
+    with pytest.raises(ValueError, match=r"one great circle \(within"):
+        SphereVoronoi(flat)

@@ -136,10 +136,16 @@ def validate_sphere_points(
     if normal is not None:
         offset = abs(float(pts.mean(axis=0) @ normal))
         kind = "one great circle" if offset <= tol.on_surface_project * radius else "one circle (a plane)"
+        spread = float(np.std((pts - pts.mean(axis=0)) @ normal)) / radius
         raise DegenerateInputError(
-            f"all {name} lie on {kind}; the spherical Delaunay triangulation is not defined"
+            f"all {name} lie on {kind} (within {spread:.1e} of its plane, relative to the "
+            "radius); the spherical Delaunay triangulation is not defined"
         )
     return pts
+
+
+#: Point clouds thinner than this fraction of their extent count as flat (on one circle).
+THIN_RELATIVE = 1e-9
 
 
 def one_circle_normal(pts: np.ndarray, *, radius: float = 1.0) -> np.ndarray | None:
@@ -152,8 +158,16 @@ def one_circle_normal(pts: np.ndarray, *, radius: float = 1.0) -> np.ndarray | N
     centred = pts - pts.mean(axis=0)
     cov = centred.T @ centred / len(pts)
     evals, evecs = np.linalg.eigh(cov)
-    if evals[0] <= (tol.coplanar * radius) ** 2 * 3 or evals[0] <= tol.coplanar * evals[2]:
-        return evecs[:, 0]
+    normal = evecs[:, 0]
+    # the thickness measured along the normal (an eigenvalue is only good to ~eps of the
+    # largest, a thickness of ~1e-8): flat to tol.coplanar of the radius, or thinner than
+    # THIN_RELATIVE of the cloud's extent (the test on the variances had been a thickness of
+    # 1e-6 of it: a band 3e-7 either side of the equator was called "one circle", which
+    # scipy and the hull resolve; the diagram's own vertex check refuses what they cannot)
+    thickness = float(np.abs(centred @ normal).max())
+    extent = float(np.sqrt(max(evals[2], 0.0)))
+    if thickness <= tol.coplanar * radius or thickness <= THIN_RELATIVE * extent:
+        return normal
     return None
 
 
