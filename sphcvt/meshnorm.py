@@ -52,6 +52,8 @@ the paper plots ``h (n + 1)`` for ``k = (n + 1)^2``.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -66,6 +68,9 @@ __all__ = ["mesh_norm", "mesh_norm_sampled", "HEXAGONAL_CONSTANT", "DEFAULT_SAMP
 
 #: ``sqrt(8 sqrt(3) π / 9)``: the limit of ``h sqrt(k)`` for a hexagonal tessellation.
 HEXAGONAL_CONSTANT = float(np.sqrt(8.0 * np.sqrt(3.0) * np.pi / 9.0))
+
+#: Flat sets up to this size take every pair and triple as candidates (exact).
+SMALL_SET = 40
 
 #: The paper's number of sample points.
 DEFAULT_SAMPLES = 40_000
@@ -197,14 +202,19 @@ def _long_arc_midpoints(unit: np.ndarray, pairs: np.ndarray) -> np.ndarray:
 
 
 def _distinct(unit: np.ndarray) -> np.ndarray:
-    """Unit points without repeats: of two points closer than ``tol.hull_resolution`` (or
-    ``tol.duplicate``) the later is dropped, which moves the mesh norm by at most that."""
+    """Unit points without repeats: a point closer than ``tol.hull_resolution`` (or
+    ``tol.duplicate``) to an earlier kept one is dropped, which moves the mesh norm by at most
+    that."""
     limit = max(tol.duplicate, tol.hull_resolution)
     pairs = cKDTree(unit).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
     if not len(pairs):
         return unit
+    pairs = np.sort(pairs, axis=1)
+    pairs = pairs[np.lexsort((pairs[:, 0], pairs[:, 1]))]
     keep = np.ones(len(unit), dtype=bool)
-    keep[pairs.max(axis=1)] = False
+    for i, j in pairs.tolist():   # in order of j: keep[i] is final when j is reached
+        if keep[i]:
+            keep[j] = False       # dropped only next to a kept point (no chains)
     return unit[keep]
 
 
@@ -223,6 +233,20 @@ def _one_circle_candidates(unit: np.ndarray, normal: np.ndarray | None) -> np.nd
         _, _, vt = np.linalg.svd(unit - unit.mean(axis=0) if k >= 3 else unit)
         normal = vt[-1]
     n = normal / np.linalg.norm(normal)
+    if k <= SMALL_SET:
+        # a handful of points, flat only to the test's tolerance (a tiny cluster's own bulge
+        # passes it): every pair's long-arc midpoint and every triple's two circumcentres,
+        # the Voronoi vertices whatever the diagram (exact, where the circle's poles were
+        # 1.5e-7 off for a cluster 1e-6 wide)
+        i, j = np.triu_indices(k, 1)
+        pairs = np.stack([i, j], axis=1)
+        a, b, c = np.array(list(itertools.combinations(range(k), 3)),
+                           dtype=np.int64).reshape(-1, 3).T
+        cc = np.cross(unit[b] - unit[a], unit[c] - unit[a])
+        norm = np.linalg.norm(cc, axis=1)
+        cc = cc[norm > 0] / norm[norm > 0][:, None]
+        return np.concatenate([n[None, :], -n[None, :], cc, -cc, -unit,
+                               _long_arc_midpoints(unit, pairs)])
     e0 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     e0 /= np.linalg.norm(e0)
     ang = np.arctan2(unit @ np.cross(n, e0), unit @ e0)

@@ -269,3 +269,18 @@ def test_gcvt_warns_about_cells_without_nodes(tmp_path, capsys):
     rep = json.loads(out.read_text())
     assert rep["empty_cells"] == sum(m <= 0 for m in rep["masses"]) > 0
     assert f"{rep['empty_cells']} of the 30 cells hold no mesh node" in err
+
+
+def test_a_gcvt_checkpoint_from_before_the_start_was_recorded_resumes(tmp_path, capsys):
+    # files written before seed / start_sha1 were in the signature lack them: not compared
+    from sphcvt.optimize.checkpoint import load_checkpoint, save_checkpoint
+
+    ck = tmp_path / "c.npz"
+    base = ["gcvt", "--domain", "square", "--K", "5", "--dx", "0.05", "--quiet",
+            "--checkpoint", str(ck)]
+    assert main(base + ["--max-iter", "3"]) == 3
+    meta, arrays = load_checkpoint(ck)
+    for key in ("seed", "start_sha1"):
+        meta["signature"].pop(key)
+    save_checkpoint(ck, meta, arrays)
+    assert main(base + ["--max-iter", "40", "--resume"]) == 0

@@ -153,12 +153,13 @@ def test_grid_on_a_cluster_has_the_serial_topology(address, tmp_path, capsys):
 def test_grid_ensemble_on_a_cluster_writes_the_serial_files(address, tmp_path, capsys):
     base = ["grid", "--resolution", "1500km", "--seeds", "0,3", "--max-evals", "8",
             "--no-progress"]
-    assert main([*base, "--out", str(tmp_path / "s" / "g{seed}.nc")]) == 3  # not converged
+    code = main([*base, "--out", str(tmp_path / "s" / "g{seed}.nc")])
+    assert code in (0, 3)   # the geodesic start (252 cells) may converge in 8 evaluations
     captured = capsys.readouterr()
     serial = json.loads(captured.out)
     # a constant width draws no seed: said, since the members are the same grid
     assert "--seeds: the constant width starts from fixed points" in captured.err
-    assert main([*base, "--out", str(tmp_path / "d" / "g{seed}.nc"), "--dask", address]) == 3
+    assert main([*base, "--out", str(tmp_path / "d" / "g{seed}.nc"), "--dask", address]) == code
     mapped = json.loads(capsys.readouterr().out)
     assert serial["ensemble"] == mapped["ensemble"] == 2
     for seed in (0, 3):
@@ -166,10 +167,10 @@ def test_grid_ensemble_on_a_cluster_writes_the_serial_files(address, tmp_path, c
         assert a == (tmp_path / "d" / f"g{seed}.nc").read_bytes()  # byte-identical
     # a member is the single run of its seed
     assert main(["grid", "--resolution", "1500km", "--seed", "3", "--max-evals", "8",
-                 "--no-progress", "--quiet", "--out", str(tmp_path / "one.nc")]) == 3
+                 "--no-progress", "--quiet", "--out", str(tmp_path / "one.nc")]) == code
     assert (tmp_path / "one.nc").read_bytes() == (tmp_path / "d" / "g3.nc").read_bytes()
     for m, n in zip(serial["members"], mapped["members"]):
-        assert m["seed"] == n["seed"] and m["exit"] == n["exit"] == 3
+        assert m["seed"] == n["seed"] and m["exit"] == n["exit"] == code
         assert m["summary"]["quality"] == n["summary"]["quality"]
         assert m["summary"]["invariants_ok"] and n["summary"]["invariants_ok"]
 

@@ -179,3 +179,13 @@ def test_seeds_of_a_variable_width_differ_and_no_warning(tmp_path, capsys):
     assert rc in (0, 3)
     assert "members are identical" not in capsys.readouterr().err
     assert (tmp_path / "g0.nc").read_bytes() != (tmp_path / "g1.nc").read_bytes()
+
+
+def test_seeds_of_a_constant_width_with_a_sampling_method_are_not_called_identical(tmp_path,
+                                                                                  capsys):
+    out = str(tmp_path / "g{seed}.nc")
+    rc = main(["grid", "--resolution", "1500km", "--method", "macqueen", "--seeds", "0,1",
+               "--max-evals", "4", "--no-progress", "--quiet", "--out", out])
+    assert rc in (0, 3)
+    assert "members are identical" not in capsys.readouterr().err
+    assert (tmp_path / "g0.nc").read_bytes() != (tmp_path / "g1.nc").read_bytes()

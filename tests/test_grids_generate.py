@@ -215,3 +215,23 @@ def test_quasi_uniform_grid_away_from_the_mpas_sizes_and_exact_counts():
     assert (sides == 5).sum() == 12 and (sides == 6).sum() == 240
     for n in (230, 252):
         assert generate_grid(w, n_cells=n, stop=stop).report["n_cells"] == n
+
+
+def test_a_grid_checkpoint_resumes_at_its_stored_count(tmp_path):
+    # a sidecar says start "auto": what "auto" picks changed (Fibonacci 262 -> geodesic 252
+    # at 1,500 km), and the resume was refused as "another problem"; it restarts from the
+    # stored count exactly
+    import json
+
+    ck = tmp_path / "ck.npz"
+    stop = StopRule(tol=0.0, max_evals=3)
+    generate_grid(quasi_uniform(1500.0), n_cells=262, method="lloyd", stop=stop,
+                  checkpoint=ck, checkpoint_every=1, relax=False)
+    side = tmp_path / "ck.npz.grid.json"
+    stored = json.loads(side.read_text())
+    assert stored["n"] == 262
+    stored["start"] = "auto"
+    side.write_text(json.dumps(stored))
+    g = generate_grid(quasi_uniform(1500.0), method="lloyd", stop=StopRule(tol=0.0, max_evals=5),
+                      checkpoint=ck, resume=True, relax=False)
+    assert g.report["n_cells"] == 262

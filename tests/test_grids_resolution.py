@@ -306,3 +306,16 @@ def test_a_constant_lonlat_grid_is_a_constant_width():
 
     assert refined_circle(40.0, -100.0, 2000.0, 240.0, 240.0).constant
     assert not refined_circle(40.0, -100.0, 2000.0, 240.0, 241.0).constant
+
+
+def test_a_width_whose_estimate_looks_flat_is_not_made_constant():
+    # a 10 km spot between the 0.25-degree estimate's nodes: h_min = h_max = 120 by the
+    # estimate, but the width varies, and its density must keep the spot
+    from sphcvt.grids.resolution import CellWidth
+
+    def spot(lon, lat):
+        d = np.hypot(np.asarray(lon) - 0.125, np.asarray(lat) - 0.125)
+        return np.where(d < 0.05, 20.0, 120.0)
+
+    w = CellWidth(spot, name="spot")
+    assert w.h_min == w.h_max == 120.0 and not w.constant

@@ -163,3 +163,44 @@ def test_a_diagram_of_other_points_is_refused():
             f()
     assert mesh_norm(q, diagram=d) == mesh_norm(q)
     assert evaluate(q, diagram=d).energy == evaluate(q).energy
+
+
+def test_a_tiny_cluster_and_a_chain_of_near_duplicates_are_exact():
+    # a cluster 1e-6 wide is flat to the one-circle test: the circle's pole was 1.5e-7 off the
+    # farthest point; a chain of points 2.5e-8 apart lost its far end when repeats were
+    # dropped transitively.  Reference: the sampled estimate on a dense cap around the answer
+    # (always below h), and its own convergence
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        p = rng.normal(size=(6, 3)) * 1e-6 + [0, 0, 1]
+        p /= np.linalg.norm(p, axis=1)[:, None]
+        h, where = mesh_norm(p, return_point=True)
+        q = rng.normal(size=(200_000, 3)) * 1e-7 + where
+        q /= np.linalg.norm(q, axis=1)[:, None]
+        hs = mesh_norm_sampled(p, samples=q)
+        assert hs <= h + 1e-15 and h - hs < 2e-9   # the pole was 1.5e-7 below
+    t = TETRAHEDRON.copy()
+    t[0] = (t[0] + [0.1, 0, 0]) / np.linalg.norm(t[0] + [0.1, 0, 0])  # one farthest point
+    far = mesh_norm(t, return_point=True)[1]
+    a = t[np.argmax(t @ far)]              # a nearest vertex; the chain runs towards far
+    d = far - (far @ a) * a
+    d /= np.linalg.norm(d)
+    chain = a + 2.5e-8 * np.arange(1, 21)[:, None] * d
+    chain /= np.linalg.norm(chain, axis=1)[:, None]
+    pts = np.vstack([t, chain])
+    h, where = mesh_norm(pts, return_point=True)
+    q = rng.normal(size=(200_000, 3)) * 1e-7 + where
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    hs = mesh_norm_sampled(pts, samples=q)
+    assert hs <= h + 1e-15 and h - hs < 2e-9
+
+
+def test_a_diagram_built_with_normalize_from_the_points_is_theirs():
+    rng = np.random.default_rng(0)
+    off = fibonacci(100) * (1 + 1e-3 * rng.random((100, 1)))
+    d = SphereVoronoi(off, normalize=True)
+    assert mesh_norm(off / np.linalg.norm(off, axis=1)[:, None], diagram=d) == \
+        mesh_norm(d.points, diagram=d)
+    from sphcvt.sphere.energy import evaluate
+
+    assert evaluate(off, diagram=d).energy == evaluate(d.points).energy

@@ -148,10 +148,11 @@ def run_grid_ensemble(args: argparse.Namespace, members: list, run) -> int:
         run(probe)
         if getattr(probe, "constant_width", False):
             constant.add(m.preset)
-    if constant and len({m.seed for m in members}) > 1:
+    sampled = getattr(args, "method", None) in ("macqueen", "plloyd")  # they draw samples
+    if constant and not sampled and len({m.seed for m in members}) > 1:
         from ._common import warn
 
-        # a constant width starts from the icosahedral or Fibonacci points: no seed is drawn
+        # a constant width starts from fixed points and the default optimizer draws nothing
         what = "the constant width" if constant == {None} else \
             "the constant-width preset(s) " + ", ".join(sorted(str(p) for p in constant))
         warn("grid", f"--seeds: {what} starts from fixed points (icosahedral or Fibonacci) "

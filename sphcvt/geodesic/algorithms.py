@@ -227,7 +227,8 @@ def _iterate(domain, y, w, step, *, tol, max_iter, progress, callback, checkpoin
     from ..optimize.checkpoint import Checkpointer, check_checkpoint_args, restoring
 
     every, _ = check_checkpoint_args(checkpoint, checkpoint_every, resume)
-    ck = Checkpointer(checkpoint, every, method=method, signature=signature)
+    ck = Checkpointer(checkpoint, every, method=method, signature=signature,
+                      newer_keys=("seed", "start_sha1"))
     traj = [y.copy()]
     hist = {k: [] for k in hist_keys}
     state = {"iteration": 0, "marches": 0, "converged": False, "movement": float("inf")}

@@ -4,10 +4,12 @@
 spherical centroidal Voronoi tessellation:
 
 1. the number of cells is estimated from the width (or given);
-2. a starting set is built: the bisected icosahedron rotated so that a vertex sits on each pole
-   (the MPAS ``x1`` layout) when the count is within 15 % of an icosahedral one and the width is
-   constant; otherwise a density-adapted set, Fibonacci points thinned with acceptance
-   ``(h_min / h)^2`` (an SCVT has ``∝ h^-2`` generators per unit area);
+2. a starting set is built: for a constant width the bisected icosahedron rotated so that a
+   vertex sits on each pole (the MPAS ``x1`` layout) when the count is within 15 % of an
+   icosahedral one, else the class-I geodesic grid of the nearest frequency (``10 ν^2 + 2``),
+   the same way up (a count the user fixed: exactly it, the Fibonacci spiral where it is
+   neither); for a variable width a density-adapted set, Fibonacci points thinned with
+   acceptance ``(h_min / h)^2`` (an SCVT has ``∝ h^-2`` generators per unit area);
 3. the generators are optimised by preconditioned L-BFGS, inside the multilevel cascade for
    large density-adapted starts (the optimizers' one cascade policy:
    :func:`sphcvt.optimize.multilevel.auto_levels`), with the optimizers' checkpoints, which a
@@ -563,7 +565,10 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
     if isinstance(start, str):
         pts, start_kind = starting_points(width, n, radius=radius, kind=start,
                                           rng=np.random.default_rng(rng.integers(2**63)),
-                                          exact=n_cells is not None and name != "multilevel")
+                                          # a resume restarts from the stored count exactly
+                                          # (what "auto" picks may change between versions)
+                                          exact=(n_cells is not None or bool(extra.get("resume")))
+                                          and name != "multilevel")
     else:
         pts = validate_sphere_points(start, radius=radius, name="start")
         start_kind = "given"

@@ -100,7 +100,8 @@ class CellWidth:
     def __post_init__(self) -> None:
         if not callable(self.func):
             raise TypeError(f"func must be callable, got {type(self.func).__name__}")
-        if self.h_min is None or self.h_max is None:
+        estimated = self.h_min is None or self.h_max is None
+        if estimated:
             lon, lat = np.meshgrid(np.arange(-180.0, 180.0, 0.25), np.arange(-90.0, 90.001, 0.25))
             h = self(lon.ravel(), lat.ravel())
             if self.h_min is None:
@@ -109,9 +110,10 @@ class CellWidth:
                 self.h_max = float(h.max())
         self.h_min = positive_float(self.h_min, name="h_min")
         self.h_max = positive_float(self.h_max, name="h_max")
-        if self.h_max - self.h_min <= 1e-12 * self.h_max:
-            # one width everywhere (a refinement with fine = coarse, a uniform cellWidth
-            # file): the constant width's exact moments and icosahedral start (the density
+        if not estimated and self.h_max - self.h_min <= 1e-12 * self.h_max:
+            # one width everywhere, by the builder's own bounds (a refinement with fine =
+            # coarse, a uniform cellWidth file; never from the 0.25-degree estimate, which can
+            # miss a small feature): the constant width's exact moments and icosahedral start (the density
             # path, 1 - 1e-15 here and there, gave 131 pentagons for 12 and cellQuality 0.16
             # for the 0.60 of --resolution)
             self.constant = True

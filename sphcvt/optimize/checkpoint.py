@@ -149,13 +149,16 @@ class Checkpointer:
         Optimizer name.
     signature : dict
         JSON-able description of the problem; must match on resume.
+    newer_keys : tuple of str, optional
+        Keys of ``signature`` that files written by earlier versions lack: not compared then.
     seconds : float, optional
         Also save when this many wall-clock seconds have passed since the last save (or the
         start); None: only by iteration count.
     """
 
     def __init__(self, path, every: int, *, method: str, signature: dict,
-                 seconds: float | None = DEFAULT_CHECKPOINT_SECONDS) -> None:
+                 seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
+                 newer_keys: tuple = ()) -> None:
         self.extra_state: dict = {}
         self.extra_arrays: dict = {}
         if isinstance(path, CheckpointTarget):
@@ -168,6 +171,7 @@ class Checkpointer:
         self.signature = json.loads(json.dumps(signature, default=json_default_or_str))
         self.interval = None if seconds is None else positive_float(seconds,
                                                                      name="checkpoint_seconds")
+        self.newer_keys = tuple(newer_keys)
         self.saves = 0
         self.seconds = 0.0
         self._last_save = time.perf_counter()
@@ -212,6 +216,8 @@ class Checkpointer:
                              f"{meta.get('method')!r}, not {self.method!r}")
         saved = meta.get("signature", {})
         for key in sorted(set(saved) | set(self.signature)):
+            if key in self.newer_keys and key not in saved:
+                continue   # a file written before the key was recorded
             if saved.get(key) != self.signature.get(key):
                 raise InputError(
                     f"checkpoint {str(self.path)!r} is for a different problem: {key} = "

@@ -348,15 +348,18 @@ def _saved_triangulation(tri, nbr, n: int) -> tuple[np.ndarray, np.ndarray]:
     if ((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])).any():
         raise ValueError("a saved triangle repeats a point")
     # the edge opposite corner k of t is (tri[t, k+1], tri[t, k+2]); its neighbour u holds the
-    # same two points and has t across from its third one
-    t = np.repeat(np.arange(m), 3)
-    k = np.tile(np.arange(3), m)
-    u = nbr.reshape(-1)
-    a, b = tri[t, (k + 1) % 3], tri[t, (k + 2) % 3]
-    back = (nbr[u] == t[:, None]) & (tri[u] != a[:, None]) & (tri[u] != b[:, None])
-    if not (back.sum(axis=1) == 1).all() or not ((tri[u] == a[:, None]).any(axis=1)
-                                                   & (tri[u] == b[:, None]).any(axis=1)).all():
-        raise ValueError("the saved neighbours do not match the saved triangles")
+    # same two points and has t across from its third one (in pieces: ~100 B per triangle)
+    for lo in range(0, m, 1 << 18):
+        hi = min(m, lo + (1 << 18))
+        t = np.repeat(np.arange(lo, hi), 3)
+        k = np.tile(np.arange(3), hi - lo)
+        u = nbr[lo:hi].reshape(-1)
+        a, b = tri[t, (k + 1) % 3], tri[t, (k + 2) % 3]
+        tu = tri[u]
+        back = (nbr[u] == t[:, None]) & (tu != a[:, None]) & (tu != b[:, None])
+        if not (back.sum(axis=1) == 1).all() or not ((tu == a[:, None]).any(axis=1)
+                                                       & (tu == b[:, None]).any(axis=1)).all():
+            raise ValueError("the saved neighbours do not match the saved triangles")
     return tri, nbr
 
 

@@ -542,8 +542,13 @@ def diagram_of(diagram, points, radius: float, *, name: str = "diagram") -> "Sph
     if abs(diagram.radius - radius) > 1e-12 * radius:
         raise InputError(f"{name} is on the sphere of radius {diagram.radius!r}, not {radius!r}")
     pts = as_points(points, name="points", min_count=1)
-    if pts.shape != diagram.points.shape or not np.allclose(
-            pts, diagram.points, rtol=0.0, atol=tol.on_surface_project * radius):
+    same = pts.shape == diagram.points.shape and np.allclose(
+        pts, diagram.points, rtol=0.0, atol=tol.on_surface_project * radius)
+    if not same and pts.shape == diagram.points.shape:   # built with normalize=True from them
+        norms = np.linalg.norm(pts, axis=1)
+        same = bool((norms > 0).all()) and np.allclose(
+            pts * (radius / norms)[:, None], diagram.points, rtol=0.0, atol=1e-12 * radius)
+    if not same:
         raise InputError(f"{name} is not the diagram of these points ({len(pts)} given, its "
                          f"{diagram.n_cells} generators differ)")
     return diagram
