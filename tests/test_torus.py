@@ -199,3 +199,16 @@ def test_ccvt_over_monte_carlo_energy_is_one_half():
     hexagonal = 2 * 5 / (36 * np.sqrt(3)) * area**2 / n
     assert 0.995 * hexagonal < res.energy < 1.03 * hexagonal
     assert res.energy / np.mean(mc) == pytest.approx(5 * np.pi / (18 * np.sqrt(3)), abs=0.02)
+
+
+def test_a_lone_generator_at_its_minimum_is_centroidal():
+    # its cell's mass centroid is the torus's centre (to rounding), whose closest points are the
+    # whole inner equator: the one projected to was arbitrary, r_rms 0.47, and lbfgs ran out
+    # of evaluations at the minimum; the generator is one of those closest points
+    from sphcvt.optimize import StopRule, run
+
+    t = Torus(2.0, 0.5)
+    for method in ("lbfgs", "plbfgs", "lloyd"):
+        r = run(method, 1, None, surface=t, rng=0, stop=StopRule(tol=1e-6, max_evals=100))
+        assert r.converged and r.evaluations < 20, (method, r.message)
+        assert np.linalg.norm(r.points[0]) == pytest.approx(1.5, abs=1e-9)  # inner equator

@@ -33,7 +33,11 @@ import numpy as np
 
 from .._validate import positive_int
 
-__all__ = ["Surface"]
+__all__ = ["Surface", "TIE_RTOL"]
+
+#: Squared distances from a centroid to its projection and to its generator closer than this
+#: (relative) are a tie: the generator is a closest point too (``constrained_centroid``).
+TIE_RTOL = 1e-13
 
 
 class Surface(abc.ABC):
@@ -87,13 +91,25 @@ class Surface(abc.ABC):
     def constrained_centroid(self, first_moment: np.ndarray, mass: np.ndarray, *,
                              fallback: np.ndarray) -> np.ndarray:
         """``proj(M_i / m_i)`` row-wise (Theorem 2.1); rows of zero mass, or whose centroid has
-        no projection, take ``fallback``."""
+        no projection, take ``fallback`` (the generators); so do rows whose generator is as
+        close to the centroid as its projection (squared distances within ``TIE_RTOL``): a
+        closest point too, where the closest point is not unique."""
         ok = mass > 0
         c = np.where(ok[:, None], first_moment / np.where(ok, mass, 1.0)[:, None], 0.0)
         out = self.project(c)
         bad = ~ok | ~np.isfinite(out).all(axis=1)
         if bad.any():
             out[bad] = fallback[bad]
+        # a centroid on (or within rounding of) the surface's medial axis -- a torus's axis,
+        # a cube's centre -- has several closest points, and the one found is arbitrary: where
+        # the generator is as close to the centroid as that point (to rounding), it is one of
+        # them, and it is the constrained centroid (a lone generator at the minimum had
+        # r_rms 0.47 and never converged)
+        dz = np.einsum("ij,ij->i", c - fallback, c - fallback)
+        dp = np.einsum("ij,ij->i", c - out, c - out)
+        tie = ok & ~bad & (dz <= dp * (1.0 + TIE_RTOL))
+        if tie.any():
+            out[tie] = fallback[tie]
         return out
 
     @abc.abstractmethod
