@@ -235,3 +235,23 @@ def test_a_grid_checkpoint_resumes_at_its_stored_count(tmp_path):
     g = generate_grid(quasi_uniform(1500.0), method="lloyd", stop=StopRule(tol=0.0, max_evals=5),
                       checkpoint=ck, resume=True, relax=False)
     assert g.report["n_cells"] == 262
+
+
+def test_a_sidecar_with_the_estimate_for_its_count_resumes_at_the_started_count(tmp_path):
+    # sidecars written before the start's own count was recorded hold the estimate (696 for
+    # the icosahedral 642 at 920 km): the resume takes the optimizer checkpoint's count (found
+    # by the kill -9 harness)
+    import json
+
+    ck = tmp_path / "ck.npz"
+    w = quasi_uniform(920.0)
+    generate_grid(w, method="lloyd", stop=StopRule(tol=0.0, max_evals=3), checkpoint=ck,
+                  checkpoint_every=1, relax=False)
+    side = tmp_path / "ck.npz.grid.json"
+    stored = json.loads(side.read_text())
+    assert stored["n"] == 642
+    stored["n"] = 696
+    side.write_text(json.dumps(stored))
+    g = generate_grid(w, method="lloyd", stop=StopRule(tol=0.0, max_evals=5), checkpoint=ck,
+                      resume=True, relax=False)
+    assert g.report["n_cells"] == 642

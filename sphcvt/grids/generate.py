@@ -560,6 +560,14 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                 raise InputError(f"{sidecar!r} is corrupt: start {start!r} and n {n!r} (a "
                                  "word and a count >= 4); remove it and the checkpoint, or "
                                  "change --checkpoint")
+            if name != "multilevel":
+                # the count the run started from is the optimizer's (a sidecar written before
+                # it recorded the start's own count has the estimate: 727 for the 642 used)
+                from ..optimize.checkpoint import checkpoint_header
+
+                saved_n = checkpoint_header(checkpoint).get("signature", {}).get("n")
+                if isinstance(saved_n, int) and not isinstance(saved_n, bool) and saved_n >= 4:
+                    n = saved_n
         extra = {"checkpoint": checkpoint, "checkpoint_every": checkpoint_every,
                  "checkpoint_seconds": checkpoint_seconds, "resume": resuming}
     if isinstance(start, str):
@@ -579,7 +587,7 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
 
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
-                                    "n": int(n), "seed": seed})
+                                    "n": int(len(pts)), "seed": seed})
         for stale in _settled_paths(checkpoint):  # an earlier run's settling is not this one's
             if os.path.exists(stale):
                 os.remove(stale)

@@ -62,13 +62,22 @@ def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.nd
 
 def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
     """Read a checkpoint written by :func:`save_checkpoint`: ``(meta, arrays)``."""
+    return _read_checkpoint(path, arrays=True)
+
+
+def checkpoint_header(path: str | os.PathLike) -> dict:
+    """The header (``meta``) of a checkpoint alone, without reading its arrays."""
+    return _read_checkpoint(path, arrays=False)[0]
+
+
+def _read_checkpoint(path, *, arrays: bool) -> tuple[dict, dict[str, np.ndarray]]:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint file {str(path)!r} does not exist")
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(bytes(data["__meta__"]).decode())
-            arrays = {k: data[k] for k in data.files if k != "__meta__"}
+            arrays = {k: data[k] for k in data.files if k != "__meta__"} if arrays else {}
     except MemoryError:
         raise
     except Exception as exc:  # ValueError, KeyError, OSError, BadZipFile (a bad CRC), zlib...
