@@ -117,3 +117,16 @@ def test_a_data_row_with_a_bad_field_is_refused_not_dropped(tmp_path):
     path.write_text("1 0 0 x\n0 1 0\n0 0 1\n")
     with pytest.raises(InputError, match="first line is not all numbers"):
         load_points(path)
+
+
+def test_points_within_the_tolerance_of_the_unit_sphere_on_both_sides(tmp_path, capsys):
+    # points at 1 +- 5e-7: the median norm 0.9999995 put the outer ones 1.0e-6 off, and the
+    # run was refused with "radius 1 ... off by more than 1e-06, up to 1e-06"
+    from sphcvt.sphere.pointsets import fibonacci
+
+    p = fibonacci(200)
+    path = tmp_path / "o.npy"
+    np.save(path, p * (1 + 5e-7 * np.sign(p[:, :1])))
+    assert main(["voronoi", str(path), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["radius"] == 1.0 and "projected onto it" in captured.err

@@ -162,6 +162,27 @@ def test_memory_limit_refuses_and_force_runs(points_dir, capsys, monkeypatch):
     assert json.loads(forced.stdout)["n_cells"] == 100
 
 
+def test_commands_that_read_a_mesh_estimate_it_too(tmp_path, capsys, monkeypatch):
+    # check, cull and region read the whole file (7.8 / 6.1 / 2.6 kB per cell measured) and
+    # had no estimate and no --force; region --scvt generated a global grid unannounced
+    from sphcvt.cli import main
+
+    mesh = tmp_path / "m.nc"
+    assert main(["grid", "--resolution", "1500km", "--out", str(mesh), "--quiet"]) in (0, 3)
+    env = {"SPHCVT_MEMORY_LIMIT": "20M"}
+    for argv, flag in ((["check", mesh], "FILE"),
+                       (["cull", mesh, "--mask", "land", "--out", tmp_path / "c.nc"], "GRID"),
+                       (["region", mesh, "--circle", "0,0,2000", "--out", tmp_path / "r.nc"],
+                        "GRID"),
+                       (["region", "--scvt", "600,1200", "--circle", "0,0,2000", "--out",
+                         tmp_path / "s.nc"], "--scvt 600,1200")):
+        assert_clean_error(run_main(capsys, *argv, env=env, monkeypatch=monkeypatch),
+                           flag, "SPHCVT_MEMORY_LIMIT", "--force")
+    forced = run_main(capsys, "check", mesh, "--force", env=env, monkeypatch=monkeypatch)
+    assert forced.returncode == 0 and "--force" in forced.stderr
+    assert not (tmp_path / "c.nc").exists() and not (tmp_path / "r.nc").exists()
+
+
 def test_ccvt_report_holds_its_estimate(tmp_path, capsys):
     rep = tmp_path / "r.json"
     proc = run_main(capsys, "ccvt", "-n", "40", "--tol", "1e-2", "--quiet", "--report", rep)

@@ -274,13 +274,20 @@ def test_cli_region(tmp_path, capsys):
     assert main(["region", "--circle", "0,0,100"]) == 2  # neither GRID nor --scvt
     assert "--scvt" in capsys.readouterr().err
     lam = tmp_path / "lam.grid.nc"
+    capsys.readouterr()
+    # stopped by --max-evals before r_rms 1e-4: written, and said (exit 3, as sphcvt grid;
+    # it had been exit 0 in silence)
     assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
-                 "--max-evals", "4", "--out", str(lam), "--quiet"]) == 0
+                 "--max-evals", "4", "--out", str(lam), "--quiet"]) == 3
+    assert "not converged" in capsys.readouterr().err
     assert main(["check", str(lam)]) == 0
     raw = tmp_path / "raw.grid.nc"   # the optimizer's generators as they are
     assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
-                 "--max-evals", "4", "--out", str(raw), "--quiet", "--no-relax"]) == 0
+                 "--max-evals", "4", "--out", str(raw), "--quiet", "--no-relax"]) == 3
     assert main(["check", str(raw)]) == 0
+    done = tmp_path / "done.grid.nc"   # the default budget converges: exit 0
+    assert main(["region", "--scvt", "500,1500", "--circle", "45,10,1500", "--cells", "500",
+                 "--out", str(done), "--quiet"]) == 0
 
 
 def test_regional_scvt_generated_directly():

@@ -220,6 +220,39 @@ def grid_estimate(n: int, *, max_evals: int, flag: str, pictures: bool = False,
                     extra={"cells": int(n)})
 
 
+#: Peak memory and seconds per cell of the commands that read a whole mesh file (measured
+#: 2026-12-25 on a 163,842-cell MPAS file: check 1.28 GB / 7.3 s, cull --mask land 1.0 GB /
+#: 8.1 s, region --circle 0.43 GB / 3.7 s, the base included)
+MESH_FILE_COST = {"check": (8.0e3, 45e-6), "cull": (6.5e3, 50e-6), "region": (3.0e3, 25e-6)}
+
+
+def mesh_file_cells(path) -> int | None:
+    """The cell count a mesh file declares (``nCells``, SCRIP's ``grid_size``, else its
+    largest dimension), read from its header; None where the file cannot be read (the command
+    then says why)."""
+    try:
+        import netCDF4
+
+        with netCDF4.Dataset(path) as ds:
+            dims = {k: len(v) for k, v in ds.dimensions.items()}
+    except Exception:   # noqa: BLE001  (not NetCDF, missing: the command's reader says so)
+        return None
+    for name in ("nCells", "grid_size"):
+        if name in dims:
+            return int(dims[name])
+    return int(max(dims.values())) if dims else None
+
+
+def mesh_file_estimate(path, *, cmd: str, flag: str) -> Estimate | None:
+    """``sphcvt check`` / ``cull`` / ``region``: the whole mesh file read, worked on, written."""
+    n = mesh_file_cells(path)
+    if n is None:
+        return None
+    per_cell, secs = MESH_FILE_COST[cmd]
+    return Estimate(flag, f"a mesh of {_count(n)} cells", BASE_BYTES + n * per_cell,
+                    (0.5 + 0.5 * n * secs, 2.0 + 3.0 * n * secs), extra={"cells": int(n)})
+
+
 def voronoi_estimate(n: int, *, flag: str) -> Estimate:
     """``sphcvt voronoi``: the diagram of ``n`` points."""
     return Estimate(flag, f"{_count(n)} points", BASE_BYTES + n * VORONOI_BYTES_PER_POINT,

@@ -428,7 +428,7 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
         raise InputError(f"{flag} has points at the origin (0, 0, 0) in {_rows(np.flatnonzero(zero))}"
                          "; a point of a sphere cannot be zero")
     if radius is None:
-        radius = 1.0 if normalize else float(np.median(norms))
+        radius = 1.0 if normalize else _radius_of(norms, tol.on_surface_project)
     if not (math.isfinite(radius) and radius > 0):
         raise InputError(f"--radius must be a finite number > 0, got {radius:g}")
     if normalize:
@@ -444,10 +444,26 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
         return pts * (radius / norms)[:, None], radius
     off = rel > tol.on_surface_project
     i = int(np.argmax(rel))
-    raise InputError(f"{flag} must lie on the sphere of radius {radius:g}: {int(off.sum())} of "
+    raise InputError(f"{flag} must lie on the sphere of radius {radius:.10g}: {int(off.sum())} of "
                      f"{len(pts)} points are off it by more than {tol.on_surface_project:g} "
                      f"(relative), up to {worst:.2g} (row {i} has norm {float(norms[i]):.10g}); "
                      "pass --normalize to project them onto it")
+
+
+def _radius_of(norms, within: float) -> float:
+    """The sphere's radius when none is given: 1 if every norm is within ``within`` of it
+    (relative), else the median norm (a few stray points do not move it), or the mid-range
+    where only that takes every point within ``within`` (points at 1 ± 5e-7 have the median
+    0.9999995, from which the outer ones are 1.0e-6 off)."""
+    import numpy as np
+
+    if float(np.abs(norms - 1.0).max()) <= within:
+        return 1.0
+    med = float(np.median(norms))
+    if float((np.abs(norms - med) / med).max()) <= within:
+        return med
+    mid = 0.5 * (float(norms.max()) + float(norms.min()))
+    return mid if float((np.abs(norms - mid) / mid).max()) <= within else med
 
 
 def _rows(rows) -> str:

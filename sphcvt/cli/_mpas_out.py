@@ -18,13 +18,16 @@ _FORMATS = {"auto": "auto", "cdf2": "NETCDF3_64BIT_OFFSET", "cdf5": "NETCDF3_64B
             "netcdf4": "NETCDF4"}
 
 
-def add_mpas_output_arguments(p: argparse.ArgumentParser, *, out_required: bool = False) -> None:
-    """Add ``--target``, ``--partitions`` and ``--netcdf-format`` to a parser."""
+def add_mpas_output_arguments(p: argparse.ArgumentParser, *, out_required: bool = False,
+                              names: bool = True) -> None:
+    """Add ``--target``, ``--partitions`` and ``--netcdf-format`` to a parser (``names``:
+    whether ``--target`` picks the default file name there)."""
     g = p.add_argument_group("MPAS output")
     g.add_argument("--target", choices=("atmosphere", "ocean"), default=None,
                    help="model the file is for: atmosphere = unit sphere (sphere_radius 1, as "
-                   "init_atmosphere expects), ocean = Earth radius in m; also picks the "
-                   "default file name (x1.<nCells>.grid.nc; base_mesh.nc / culled_mesh.nc)")
+                   "init_atmosphere expects), ocean = Earth radius in m"
+                   + ("; also picks the default file name (x1.<nCells>.grid.nc; base_mesh.nc "
+                      "/ culled_mesh.nc)" if names else ""))
     g.add_argument("--partitions", metavar="LIST", default=None,
                    help="comma-separated MPI task counts, e.g. 2,4,16: writes graph.info and "
                    "graph.info.part.<N> (METIS k-way, pymetis) next to the output file")

@@ -17,21 +17,24 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import print_json
+from ._common import add_force_argument, add_parser, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("check", help="validate an MPAS, UGRID, SCRIP or ESMF mesh file (any "
-                       "generator)",
-                       description="Check an MPAS mesh file against the mesh specification, "
-                       "or a UGRID, SCRIP or ESMF unstructured mesh file against its "
-                       "conventions (indices, orientation, shared edges, areas), with "
-                       "tolerances chosen for the file's precision; exit 0 (pass), 1 (fail) "
-                       "or 2 (none of these formats).")
+    p = add_parser(sub, "check", help="validate an MPAS, UGRID, SCRIP or ESMF mesh file (any "
+                   "generator)",
+                   description="Check an MPAS mesh file against the mesh specification, "
+                   "or a UGRID, SCRIP or ESMF unstructured mesh file against its "
+                   "conventions (indices, orientation, shared edges, areas), with "
+                   "tolerances chosen for the file's precision; exit 0 (pass), 1 (fail) "
+                   "or 2 (none of these formats).",
+                   example=["sphcvt check x1.40962.grid.nc",
+                            "sphcvt check scrip.nc --json > report.json"])
     p.add_argument("file", metavar="FILE.nc", help="MPAS, UGRID, SCRIP or ESMF mesh file")
     p.add_argument("--json", action="store_true", help="print the full report as JSON")
     p.add_argument("--rtol", type=float, default=None,
                    help="tolerance of the metric checks (default: from the file's precision)")
+    add_force_argument(p)
     p.set_defaults(func=run)
 
 
@@ -47,6 +50,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"FILE {args.file!r} is a folder, not a mesh file")
     if args.rtol is not None and not (args.rtol > 0):
         raise ValueError(f"--rtol must be > 0, got {args.rtol}")
+    from ._budget import check_budget, mesh_file_estimate
+
+    est = mesh_file_estimate(args.file, cmd="check", flag=f"FILE {args.file!r}")
+    if est is not None:   # a file too large for this machine is refused before it is read
+        check_budget(est, cmd="check", force=args.force, quiet=args.json)
     rep = check_grid_file(args.file, rtol=args.rtol)
     if args.json:
         print_json(rep)

@@ -17,14 +17,16 @@ from __future__ import annotations
 import argparse
 import time
 
-from ._common import HelpFormatter, print_json
+from ._common import add_force_argument, add_parser, print_json
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("cull", help="remove cells by a mask (land/ocean/cullCell/NetCDF/GeoJSON)",
-                       description="Cull an MPAS mesh: remove the cells a mask marks.",
-                       formatter_class=HelpFormatter)
+    p = add_parser(sub, "cull", help="remove cells by a mask (land/ocean/cullCell/NetCDF/GeoJSON)",
+                   description="Cull an MPAS mesh: remove the cells a mask marks.",
+                   example=["sphcvt cull base_mesh.nc --mask land --out culled_mesh.nc",
+                            "sphcvt cull x1.40962.grid.nc --mask region.geojson --invert "
+                            "--target atmosphere"])
     p.add_argument("grid", metavar="GRID", help="MPAS mesh file")
     p.add_argument("--mask", required=True,
                    help="land | ocean (built-in land mask) | cullCell (the file's field) | "
@@ -39,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also draw the culled mesh on a map with its boundary cells coloured")
     add_mpas_output_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    add_force_argument(p)
     p.set_defaults(func=run, graph_info=True)
 
 
@@ -59,6 +62,11 @@ def run(args: argparse.Namespace) -> int:
         if not os.path.exists(m):
             raise FileNotFoundError(f"--mask file {m!r} does not exist")
     counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID"), (m, "--mask")])
+    from ._budget import check_budget, mesh_file_estimate
+
+    est = mesh_file_estimate(args.grid, cmd="cull", flag=f"GRID {args.grid!r}")
+    if est is not None:
+        check_budget(est, cmd="cull", force=args.force, quiet=args.quiet)
     mesh = read_mpas(args.grid, extra=("cullCell",), carry=True)  # static fields kept
     from ..grids.subset import require_subset_fields
 

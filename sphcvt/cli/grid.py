@@ -211,6 +211,8 @@ def _size_hint(args: argparse.Namespace) -> str:
         return "use a coarser --resolution"
     if args.refine is not None:
         return "use a coarser fine width or a smaller radius in --refine"
+    if getattr(args, "preset", None) is not None:
+        return "use a coarser --preset"
     return "use a coarser --cell-width field"
 
 

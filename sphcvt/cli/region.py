@@ -21,15 +21,20 @@ import argparse
 import re
 import time
 
-from ._common import HelpFormatter, add_progress_arguments, print_json, progress_bar, warn
+from ._common import (add_force_argument, add_parser, add_progress_arguments, print_json,
+                      progress_bar, warn)
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("region", help="regional (limited-area) mesh with boundary layers",
-                       description="Cut a regional MPAS mesh with MPAS-Limited-Area's "
-                       "bdyMask layers from a global mesh, or generate one directly.",
-                       formatter_class=HelpFormatter)
+    p = add_parser(sub, "region", help="regional (limited-area) mesh with boundary layers",
+                   description="Cut a regional MPAS mesh with MPAS-Limited-Area's "
+                   "bdyMask layers from a global mesh, or generate one directly.",
+                   example=["sphcvt region x1.40962.grid.nc --circle 40,-105,1500 "
+                            "--out conus.grid.nc",
+                            "sphcvt region --scvt 60,240 --circle 40,-105,1500 "
+                            "--out lam.grid.nc"],
+                   status=True)
     p.add_argument("grid", metavar="GRID", nargs="?", default=None,
                    help="global MPAS mesh file (omit with --scvt)")
     shape = p.add_mutually_exclusive_group(required=True)
@@ -43,14 +48,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="boundary rows (1-7; MPAS-A needs 7: 5 relaxation + 2 specified)")
     p.add_argument("--name", default=None, help="region name (default: from the shape)")
     p.add_argument("--out", metavar="FILE", default=None,
-                   help="output mesh (default <name>.grid.nc)")
+                   help="output mesh (default <name>.grid.nc, whatever --target)")
     p.add_argument("--scvt", metavar="FINE_KM,COARSE_KM", default=None,
                    help="generate the global SCVT refined in the region instead of reading "
                    "GRID")
     p.add_argument("--transition-km", type=float, default=None,
                    help="--scvt: width of the fine-to-coarse transition (km)")
     p.add_argument("--cells", type=int, default=None, help="--scvt: number of cells")
-    p.add_argument("--max-evals", type=int, default=60, help="--scvt: optimizer budget")
+    p.add_argument("--max-evals", type=int, default=4000,
+                   help="--scvt: cap on Voronoi evaluations (as sphcvt grid; exit 3 when it "
+                   "stops the run before r_rms 1e-4)")
     p.add_argument("--seed", type=int, default=0, help="--scvt: random seed")
     p.add_argument("--no-relax", dest="relax", action="store_false",
                    help="--scvt: keep the optimizer's generators (default: relax the spots a "
@@ -60,9 +67,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "sphcvt grid --no-settle)")
     p.add_argument("--picture", metavar="FILE.png", default=None,
                    help="also draw the region on a map, boundary layers coloured")
-    add_mpas_output_arguments(p)
+    add_mpas_output_arguments(p, names=False)
     add_progress_arguments(p)
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
+    add_force_argument(p)
     p.set_defaults(func=run, graph_info=True)
 
 
@@ -144,6 +152,15 @@ def run(args: argparse.Namespace) -> int:
         check_int(args.max_evals, "--max-evals", minimum=1)
         check_int(args.seed, "--seed", minimum=0)
         check_float(args.transition_km, "--transition-km", positive=True)
+        from ..grids.presets import region_width
+        from ..grids.resolution import estimate_cell_count
+        from ._budget import check_budget, grid_estimate
+
+        n_est = args.cells if args.cells is not None else estimate_cell_count(
+            region_width(region, fine, coarse, transition_km=args.transition_km))
+        check_budget(grid_estimate(n_est, max_evals=args.max_evals, flag=f"--scvt {args.scvt}",
+                                   hint="ask for coarser widths"),
+                     cmd="region", force=args.force, quiet=args.quiet)
         bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
         try:
             mesh, info, _ = regional_scvt(region, fine, coarse, transition_km=args.transition_km,
@@ -156,7 +173,11 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     else:
         from ..grids.mpas import read_mpas
+        from ._budget import check_budget, mesh_file_estimate
 
+        est = mesh_file_estimate(args.grid, cmd="region", flag=f"GRID {args.grid!r}")
+        if est is not None:
+            check_budget(est, cmd="region", force=args.force, quiet=args.quiet)
         t = time.perf_counter()
         glob = read_mpas(args.grid, carry=True)  # a static file's fields are kept
         from ..grids.subset import require_subset_fields
@@ -189,4 +210,11 @@ def run(args: argparse.Namespace) -> int:
     timings["total"] = time.perf_counter() - t0
     if not args.quiet:
         print_json({**written, **info, "seconds": timings})
+    gen = info.get("generation") or {}
+    if args.scvt is not None and gen.get("converged") is False:   # as sphcvt grid: exit 3
+        from ._common import not_converged
+
+        return not_converged("region", f"r_rms = {gen.get('r_rms', float('nan')):.3e} "
+                             f"(tol 1.0e-04)", evaluations=gen.get("evaluations"),
+                             hint="raise --max-evals")
     return 0
