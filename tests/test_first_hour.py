@@ -287,7 +287,8 @@ def test_output_extensions_honoured_or_refused(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------- item 8
-COMMANDS = ("analyze", "ccvt", "demo", "grid", "section5", "voronoi")
+COMMANDS = ("analyze", "ccvt", "check", "cull", "demo", "gcvt", "grid", "region", "section5",
+            "voronoi")
 
 
 def test_top_level_help_is_light_and_lists_commands():

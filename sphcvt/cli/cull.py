@@ -23,7 +23,10 @@ from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, w
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_parser(sub, "cull", help="remove cells by a mask (land/ocean/cullCell/NetCDF/GeoJSON)",
-                   description="Cull an MPAS mesh: remove the cells a mask marks.",
+                   description="Cull an MPAS mesh: remove the cells a mask marks (the "
+                   "built-in land or ocean mask, the file's cullCell, a lon/lat NetCDF mask or "
+                   "GeoJSON polygons) and renumber what is left, as MPAS-Tools' "
+                   "MpasCellCuller does.",
                    example=["sphcvt cull base_mesh.nc --mask land --out culled_mesh.nc",
                             "sphcvt cull x1.40962.grid.nc --mask region.geojson --invert "
                             "--target atmosphere"])
