@@ -222,8 +222,9 @@ def grid_estimate(n: int, *, max_evals: int, flag: str, pictures: bool = False,
 
 #: Peak memory and seconds per cell of the commands that read a whole mesh file (measured
 #: 2026-12-25 on a 163,842-cell MPAS file: check 1.28 GB / 7.3 s, cull --mask land 1.0 GB /
-#: 8.1 s, region --circle 0.43 GB / 3.7 s, the base included)
-MESH_FILE_COST = {"check": (8.0e3, 45e-6), "cull": (6.5e3, 50e-6), "region": (3.0e3, 25e-6)}
+#: 8.1 s, region --circle 0.43 GB / 3.7 s; 6.3 / 4.6 / 1.1 kB per cell beyond the base,
+#: region's rounded up for a large region)
+MESH_FILE_COST = {"check": (6.5e3, 45e-6), "cull": (5.0e3, 50e-6), "region": (3.0e3, 25e-6)}
 
 
 def mesh_file_cells(path) -> int | None:
