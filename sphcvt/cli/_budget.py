@@ -231,12 +231,21 @@ def mesh_file_cells(path) -> int | None:
     """The cell count a mesh file declares (``nCells``, SCRIP's ``grid_size``, else its
     largest dimension), read from its header; None where the file cannot be read (the command
     then says why)."""
-    try:
-        import netCDF4
+    from ..grids.netcdf_guard import classic_layout, probe_open
 
-        with netCDF4.Dataset(path) as ds:
-            dims = {k: len(v) for k, v in ds.dimensions.items()}
-    except Exception:   # noqa: BLE001  (not NetCDF, missing: the command's reader says so)
+    try:
+        # a classic header is parsed here (the netCDF library can crash the interpreter on a
+        # corrupt one); a NETCDF4/HDF5 file is opened only after a child process survived it
+        layout = classic_layout(path)
+        if layout is not None:
+            dims = {d: int(k) for _, ds_dims in layout.values() for d, k in ds_dims}
+        else:
+            probe_open(path, what="mesh file")
+            import netCDF4
+
+            with netCDF4.Dataset(path) as ds:
+                dims = {k: len(v) for k, v in ds.dimensions.items()}
+    except Exception:   # noqa: BLE001  (corrupt, not NetCDF: the command's reader says so)
         return None
     for name in ("nCells", "grid_size"):
         if name in dims:
