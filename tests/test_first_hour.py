@@ -424,3 +424,16 @@ def test_library_accepts_what_scipy_accepts():
     with pytest.raises(ValueError, match="off it") as exc:
         validate_sphere_points(far)
     assert "np.float64" not in str(exc.value)
+
+
+def test_the_mesh_file_estimate_counts_cells_in_every_format(tmp_path):
+    # a UGRID file's largest dimension is its edges: 1,920 "cells" for 642
+    from sphcvt.cli import main
+    from sphcvt.cli._budget import mesh_file_cells
+
+    for fmt in ("mpas", "scrip", "ugrid"):
+        out = tmp_path / f"g_{fmt}.nc"
+        assert main(["grid", "--resolution", "920km", "--format", fmt, "--out", str(out),
+                     "--quiet"]) in (0, 3)
+        assert mesh_file_cells(out) == 642, fmt
+    assert mesh_file_cells(tmp_path / "missing.nc") is None

@@ -249,9 +249,42 @@ def test_a_sidecar_with_the_estimate_for_its_count_resumes_at_the_started_count(
                   checkpoint_every=1, relax=False)
     side = tmp_path / "ck.npz.grid.json"
     stored = json.loads(side.read_text())
-    assert stored["n"] == 642
-    stored["n"] = 696
+    assert stored["n"] == 696 and stored["n_started"] == 642
+    del stored["n_started"]   # as written before the start's own count was recorded
     side.write_text(json.dumps(stored))
     g = generate_grid(w, method="lloyd", stop=StopRule(tol=0.0, max_evals=5), checkpoint=ck,
                       resume=True, relax=False)
     assert g.report["n_cells"] == 642
+
+
+def test_a_stale_checkpoint_under_a_new_sidecar_is_refused_and_given_starts_resume(tmp_path):
+    # a fresh run rewrites the sidecar; killed before its first save, the old checkpoint is
+    # left under it: the resume must not continue the old run (300 cells for the 400 asked)
+    import shutil
+
+    ck = tmp_path / "ck.npz"
+    stop = StopRule(tol=0.0, max_evals=3)
+    generate_grid(quasi_uniform(1500.0), n_cells=300, method="lloyd", stop=stop,
+                  checkpoint=ck, checkpoint_every=1, relax=False)
+    old = tmp_path / "old.npz"
+    shutil.copy(ck, old)
+    generate_grid(quasi_uniform(1500.0), n_cells=400, method="lloyd", stop=stop,
+                  checkpoint=ck, checkpoint_every=1, relax=False)
+    shutil.copy(old, ck)   # as if the second run had been killed before its first save
+    with pytest.raises(ValueError, match="n = 300 in the file, 400 now"):
+        generate_grid(quasi_uniform(1500.0), n_cells=400, method="lloyd", stop=stop,
+                      checkpoint=ck, resume=True, relax=False)
+    # -n is compared on resume too
+    with pytest.raises(ValueError, match="cells 400, not 500"):
+        generate_grid(quasi_uniform(1500.0), n_cells=500, method="lloyd", stop=stop,
+                      checkpoint=ck, resume=True, relax=False)
+    # a run from given points resumes (the sidecar's start "given" was passed on as a kind)
+    from sphcvt.sphere.pointsets import fibonacci
+
+    ck2 = tmp_path / "given.npz"
+    z = fibonacci(260, radius=MPAS_EARTH_RADIUS)
+    generate_grid(quasi_uniform(1500.0), start=z, method="lloyd", stop=stop, checkpoint=ck2,
+                  checkpoint_every=1, relax=False)
+    g = generate_grid(quasi_uniform(1500.0), method="lloyd", checkpoint=ck2, resume=True,
+                      stop=StopRule(tol=0.0, max_evals=5), relax=False)
+    assert g.report["n_cells"] == 260

@@ -228,9 +228,9 @@ MESH_FILE_COST = {"check": (6.5e3, 45e-6), "cull": (5.0e3, 50e-6), "region": (3.
 
 
 def mesh_file_cells(path) -> int | None:
-    """The cell count a mesh file declares (``nCells``, SCRIP's ``grid_size``, else its
-    largest dimension), read from its header; None where the file cannot be read (the command
-    then says why)."""
+    """The cell count a mesh file declares (MPAS ``nCells``, SCRIP ``grid_size``, ESMF
+    ``elementCount``, a UGRID face dimension, else its largest dimension), read from its
+    header; None where the file cannot be read (the command then says why)."""
     from ..grids.netcdf_guard import classic_layout, probe_open
 
     try:
@@ -247,9 +247,13 @@ def mesh_file_cells(path) -> int | None:
                 dims = {k: len(v) for k, v in ds.dimensions.items()}
     except Exception:   # noqa: BLE001  (corrupt, not NetCDF: the command's reader says so)
         return None
-    for name in ("nCells", "grid_size"):
+    for name in ("nCells", "grid_size", "elementCount"):   # MPAS, SCRIP, ESMF
         if name in dims:
             return int(dims[name])
+    faces = [k for k, v in dims.items() if "face" in k.lower() and "max" not in k.lower()
+             and "edge" not in k.lower() and "node" not in k.lower()]   # UGRID's n_face
+    if faces:
+        return int(max(dims[k] for k in faces))
     return int(max(dims.values())) if dims else None
 
 

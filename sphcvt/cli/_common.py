@@ -101,7 +101,7 @@ class ArgumentParser(argparse.ArgumentParser):
 
 
 def add_parser(sub, name: str, *, help: str, description: str, example: str | list[str],
-               status: bool = False) -> argparse.ArgumentParser:
+               status: bool | str = False) -> argparse.ArgumentParser:
     """A subcommand parser with :class:`HelpFormatter`, a description and an example.
 
     Parameters
@@ -113,13 +113,14 @@ def add_parser(sub, name: str, *, help: str, description: str, example: str | li
         --help``).
     example : str or list of str
         Command lines shown under ``example:``.
-    status : bool
-        Also list the exit statuses (commands that optimize).
+    status : bool or str
+        Also list the exit statuses (commands that optimize); a string replaces the
+        standard list.
     """
     examples = [example] if isinstance(example, str) else list(example)
     epilog = "example:\n" + "\n".join(f"  {e}" for e in examples)
     if status:
-        epilog += "\n\n" + EXIT_STATUS
+        epilog += "\n\n" + (status if isinstance(status, str) else EXIT_STATUS)
     return sub.add_parser(name, help=help, description=description, epilog=epilog,
                           formatter_class=HelpFormatter)
 
@@ -399,8 +400,9 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     """Check that ``points`` lie on a sphere, for the command line; return ``(points, radius)``.
 
     * NaN/inf rows and rows at the origin are refused, naming the rows;
-    * ``radius=None``: the sphere's radius is the points' median norm (1 with
-      ``normalize``), so that a few stray points do not move it;
+    * ``radius=None``: the sphere's radius is 1 (with ``normalize``, or where every point is
+      within the tolerance of it), else the points' median norm, so that a few stray points
+      do not move it, or the mid-range where only that holds them all;
     * ``normalize``: every point is projected radially onto the sphere;
     * otherwise points whose norm is off by at most ``tol.on_surface_project`` (relative; the
       threshold of scipy's ``SphericalVoronoi``, e.g. coordinates rounded to 8 decimals) are
@@ -439,7 +441,7 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
         return pts, radius
     if worst <= tol.on_surface_project:
         near = int(np.count_nonzero(rel > tol.on_sphere))
-        warn(cmd, f"{flag}: {near} of {len(pts)} points are off the sphere of radius {radius:g} "
+        warn(cmd, f"{flag}: {near} of {len(pts)} points are off the sphere of radius {radius:.10g} "
              f"by up to {worst:.1e} (relative); projected onto it")
         return pts * (radius / norms)[:, None], radius
     off = rel > tol.on_surface_project

@@ -26,6 +26,14 @@ from ._common import (add_force_argument, add_parser, add_progress_arguments, pr
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
+REGION_STATUS = """exit status:
+  0    success
+  2    bad arguments or input; nothing was computed
+  3    --scvt: the optimizer stopped at --max-evals before r_rms 1e-4; the mesh is written
+       and the summary says converged: false
+  130  interrupted (Ctrl-C)"""
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_parser(sub, "region", help="regional (limited-area) mesh with boundary layers",
                    description="Cut a regional MPAS mesh with MPAS-Limited-Area's "
@@ -34,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "--out conus.grid.nc",
                             "sphcvt region --scvt 60,240 --circle 40,-105,1500 "
                             "--out lam.grid.nc"],
-                   status=True)
+                   status=REGION_STATUS)
     p.add_argument("grid", metavar="GRID", nargs="?", default=None,
                    help="global MPAS mesh file (omit with --scvt)")
     shape = p.add_mutually_exclusive_group(required=True)

@@ -24,8 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=".npy/.npz (n, 3) array or text with 3-4 columns (x y z [w]; a fourth column, "
                         "e.g. quadrature weights, is read and ignored here)")
     p.add_argument("--radius", type=float, default=None,
-                   help="sphere radius (default: 1 with --normalize, else the median norm of "
-                   "the points)")
+                   help="sphere radius (default: 1 with --normalize or where every point is "
+                   "within 1e-6 of it, else the median norm of the points, or their mid-range "
+                   "where only that holds them all within 1e-6)")
     p.add_argument("--normalize", action="store_true", help="project the points to the sphere")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--surface", default="sphere", metavar="SURFACE",

@@ -397,7 +397,7 @@ def _read_sidecar(path: str) -> dict:
 
 
 def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
-                         seed: int | None) -> list[str]:
+                         seed: int | None, n_cells: int | None = None) -> list[str]:
     """What a checkpoint's sidecar says that this run does not: ``"width fine_km 15, not
     20"`` and the like (empty when the run may resume)."""
     out = []
@@ -424,6 +424,8 @@ def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
         out.append(f"options {stored.get('options', {})}, not {options}")
     if seed is not None and stored.get("seed") is not None and stored["seed"] != seed:
         out.append(f"seed {stored['seed']}, not {seed}")
+    if n_cells is not None and stored.get("n_cells") is not None and stored["n_cells"] != n_cells:
+        out.append(f"cells {stored['n_cells']}, not {n_cells}")
     return out
 
 
@@ -548,21 +550,26 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
                                  "was not written by generate_grid")
             stored = _read_sidecar(sidecar)
             differs = _sidecar_differences(stored, sig=sig, method=name, options=options,
-                                           seed=seed)
+                                           seed=seed, n_cells=n_cells)
             if differs:
                 raise InputError(f"checkpoint {os.fspath(checkpoint)!r} was written for another "
                                  f"grid or method: {'; '.join(differs)}; resume with the same options, or "
                                  "remove it or change --checkpoint")
-            start = stored.get("start", start)
-            n = stored.get("n", n)
-            if not isinstance(start, str) or isinstance(n, bool) or not isinstance(n, int) \
-                    or n < 4:
-                raise InputError(f"{sidecar!r} is corrupt: start {start!r} and n {n!r} (a "
-                                 "word and a count >= 4); remove it and the checkpoint, or "
-                                 "change --checkpoint")
-            if name != "multilevel":
-                # the count the run started from is the optimizer's (a sidecar written before
-                # it recorded the start's own count has the estimate: 727 for the 642 used)
+            stored_start = stored.get("start", "auto")
+            counts = [stored.get(k, n) for k in ("n", "n_started")]
+            if not isinstance(stored_start, str) or any(
+                    isinstance(c, bool) or not isinstance(c, int) or c < 4 for c in counts):
+                raise InputError(f"{sidecar!r} is corrupt: start {stored_start!r} and n "
+                                 f"{counts[0]!r}, {counts[1]!r} (a word and counts >= 4); "
+                                 "remove it and the checkpoint, or change --checkpoint")
+            n = counts[1] if "n_started" in stored else counts[0]
+            if stored_start != "given":
+                start = stored_start
+            elif isinstance(start, str):   # the checkpoint holds the points: a start of n
+                start = "fibonacci"
+            if "n_started" not in stored and name != "multilevel":
+                # a sidecar written before it recorded the start's own count has the
+                # estimate (727 for the icosahedral 642): the optimizer checkpoint's count
                 from ..optimize.checkpoint import checkpoint_header
 
                 saved_n = checkpoint_header(checkpoint).get("signature", {}).get("n")
@@ -587,7 +594,9 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
 
         atomic_write_json(sidecar, {"signature": sig, "method": name, "options": options,
                                     "start": start if isinstance(start, str) else "given",
-                                    "n": int(len(pts)), "seed": seed})
+                                    "n": int(n), "n_started": int(len(pts)),
+                                    "n_cells": None if n_cells is None else int(n_cells),
+                                    "seed": seed})
         for stale in _settled_paths(checkpoint):  # an earlier run's settling is not this one's
             if os.path.exists(stale):
                 os.remove(stale)

@@ -37,7 +37,7 @@ __all__ = ["Surface", "TIE_RTOL"]
 
 #: Squared distances from a centroid to its projection and to its generator closer than this
 #: (relative) are a tie: the generator is a closest point too (``constrained_centroid``).
-TIE_RTOL = 1e-13
+TIE_RTOL = 4e-15   # ~18 ulps: rounding only (1e-13 let a generator 3e-7 off the tie pass)
 
 
 class Surface(abc.ABC):
