@@ -137,41 +137,62 @@ def connect(spec, *, flag: str = "--dask", memory_limit="auto", quiet: bool = Tr
 
 
 def _client_within(Client, address: str, wait: float, flag: str):
-    """``Client(address)`` within ``wait`` seconds (plus a grace of 5), or an InputError.
+    """``Client(address)`` once a bounded probe found a Dask scheduler there, or an
+    InputError naming ``flag``.
 
     ``Client(timeout=)`` bounds the TCP connection but not Dask's handshake: a port that
     accepts connections and never answers (another server) blocked for good, and one that
-    sends other bytes was read as a frame of exabytes (a MemoryError).  The client is made
-    in a daemon thread and given up on when it takes too long.
+    sends other bytes was read as a frame of exabytes (a MemoryError).  The probe asks for
+    the scheduler's identity on its own event loop under ``asyncio.wait_for``, so a silent
+    server is given up on after ``wait`` seconds and leaves no thread behind (a client left
+    waiting in a thread had kept the next LocalCluster's loop from starting).
     """
     import threading
 
     box: dict = {}
 
-    def make() -> None:
+    def probe() -> None:
+        import asyncio
+
+        from distributed.comm import connect as comm_connect
+
+        async def identity():
+            comm = await comm_connect(address, timeout=wait)
+            try:
+                await comm.write({"op": "identity"})
+                return await comm.read()
+            finally:
+                await comm.close()
+
         try:
-            box["client"] = Client(address, timeout=wait)
+            box["reply"] = asyncio.run(asyncio.wait_for(identity(), wait + 1.0))
         except BaseException as exc:  # noqa: BLE001  (handed to the caller below)
             box["error"] = exc
 
-    thread = threading.Thread(target=make, name="sphcvt-dask-connect", daemon=True)
+    thread = threading.Thread(target=probe, name="sphcvt-dask-probe", daemon=True)
     thread.start()
     thread.join(wait + 5.0)
-    if thread.is_alive():
+    exc = box.get("error")
+    # asyncio.wait_for's own timeout is a bare TimeoutError; distributed's connect says
+    # "handshake" when the TCP connection was made and nothing answered
+    if thread.is_alive() or type(exc) is TimeoutError or "handshake" in str(exc):
         raise InputError(f"{flag} {address}: something answers there, but no Dask scheduler "
                          f"did within {wait:g} s (another kind of server?)")
-    exc = box.get("error")
-    if exc is None:
-        return box["client"]
-    if isinstance(exc, (OSError, TimeoutError, ValueError)):
+    if isinstance(exc, (OSError, ValueError)):
         raise InputError(f"{flag} {address}: cannot reach the scheduler within {wait:g} s "
                          f"({exc})") from None
     if isinstance(exc, KeyboardInterrupt):
         raise exc
-    if isinstance(exc, Exception) or isinstance(exc, MemoryError):
+    reply = box.get("reply")
+    if exc is not None or not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        what = type(exc).__name__ if exc is not None else f"a reply of {type(reply).__name__}"
         raise InputError(f"{flag} {address}: not a Dask scheduler (its reply could not be "
-                         f"read: {type(exc).__name__})") from None
-    raise exc
+                         f"read: {what})") from None
+    try:
+        return Client(address, timeout=wait)
+    except (OSError, TimeoutError, ValueError) as exc2:
+        raise InputError(f"{flag} {address}: cannot reach the scheduler within {wait:g} s "
+                         f"({exc2})") from None
 
 
 def dask_map(client, func: Callable, items: Iterable, *, progress=None,
