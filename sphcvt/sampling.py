@@ -53,6 +53,14 @@ PROBE_POINTS = 4096
 _DEFAULT_SAFETY = 1.25
 
 
+def check_sampling_method(surface, method, *, name: str = "method") -> str:
+    """``method`` if the surface's sampler has it, else an InputError naming ``name``."""
+    methods = tuple(getattr(surface, "sampling_methods", ("auto", "uniform")))
+    if not isinstance(method, str) or method not in methods:
+        raise InputError(f"{name} must be one of {methods}, got {method!r}")
+    return method
+
+
 class DensitySampler:
     """Draws points on a surface distributed with probability density proportional to ρ.
 
@@ -100,9 +108,7 @@ class DensitySampler:
 
         self.density: Density = as_density(density)
         self.surface = resolve_surface(surface, radius)
-        methods = getattr(self.surface, "sampling_methods", ("auto", "uniform"))
-        if not isinstance(method, str) or method not in methods:
-            raise InputError(f"method must be one of {methods}, got {method!r}")
+        check_sampling_method(self.surface, method)
         self.method = "uniform" if method == "auto" else method
         self.safety = positive_float(safety, name="safety")
         if self.safety <= 1.0:

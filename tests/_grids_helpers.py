@@ -47,3 +47,17 @@ def mesh_files(folder):
     write_scrip(m, paths["scrip"])
     write_ugrid(m, paths["ugrid"])
     return m, paths
+
+
+def write_lonlat(path, lat, lon, name: str, values, dtype: str = "f8") -> None:
+    """A NetCDF lon/lat field ``name`` (lat, lon) with its two axes, as other tools write
+    cell-width and mask files."""
+    import netCDF4
+
+    lat, lon = np.asarray(lat, float), np.asarray(lon, float)
+    with netCDF4.Dataset(path, "w") as ds:
+        ds.createDimension("lat", len(lat))
+        ds.createDimension("lon", len(lon))
+        ds.createVariable("lat", "f8", ("lat",))[:] = lat
+        ds.createVariable("lon", "f8", ("lon",))[:] = lon
+        ds.createVariable(name, dtype, ("lat", "lon"))[:] = values

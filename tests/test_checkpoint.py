@@ -96,10 +96,11 @@ def test_resume_refuses_another_integer_seed(tmp_path, method):
         run(method, 400, "exp6z2", stop=stop, checkpoint=path, resume=True, rng=4)
     more = StopRule(tol=0, max_evals=9)
     a = run(method, 400, "exp6z2", stop=more, checkpoint=path, resume=True, rng=3)
+    assert a.evaluations == 9   # the same seed goes on from the sixth evaluation
     # a Generator has no seed to compare: it resumes the saved state, as before
-    b = run(method, 400, "exp6z2", stop=more, checkpoint=path, resume=True,
-            rng=np.random.default_rng(4))
-    assert a.evaluations == b.evaluations
+    b = run(method, 400, "exp6z2", stop=StopRule(tol=0, max_evals=11), checkpoint=path,
+            resume=True, rng=np.random.default_rng(4))
+    assert b.evaluations == 11
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ import pytest
 
 from sphcvt.cli import main
 
-from _grids_helpers import small_mesh
+from _grids_helpers import small_mesh, write_lonlat
 
 netCDF4 = pytest.importorskip("netCDF4")
 
@@ -48,12 +48,7 @@ def test_ccvt_onto_its_init_and_grid_onto_its_width_are_refused(tmp_path, capsys
     assert main(["ccvt", "--init", str(p), "--out", str(p), "--quiet"]) == 2
     assert "--init input" in _err(capsys) and p.read_bytes() == before
     cw = tmp_path / "cw.nc"
-    with netCDF4.Dataset(cw, "w") as ds:
-        ds.createDimension("lat", 19)
-        ds.createDimension("lon", 36)
-        ds.createVariable("lat", "f8", ("lat",))[:] = np.linspace(-90, 90, 19)
-        ds.createVariable("lon", "f8", ("lon",))[:] = np.linspace(0, 350, 36)
-        ds.createVariable("cellWidth", "f8", ("lat", "lon"))[:] = 1500.0
+    write_lonlat(cw, np.linspace(-90, 90, 19), np.linspace(0, 350, 36), "cellWidth", 1500.0)
     before = cw.read_bytes()
     os.symlink(cw, tmp_path / "link.nc")   # the same file by another name
     assert main(["grid", "--cell-width", str(cw), "--out", str(tmp_path / "link.nc"),

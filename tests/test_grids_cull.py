@@ -15,7 +15,7 @@ from sphcvt.grids.invariants import circulation, reconstruct_tangential
 from sphcvt.grids.land import coastlines, distance_to_coast_km, is_land
 from sphcvt.grids.mpas import read_mpas
 
-from _grids_helpers import small_mesh
+from _grids_helpers import small_mesh, write_lonlat
 
 netCDF4 = pytest.importorskip("netCDF4")
 
@@ -108,13 +108,9 @@ def test_cullcell_netcdf_and_geojson_masks(mesh, tmp_path):
     np.testing.assert_array_equal(cull_mask(back, "cullCell"), lat > 30)
     # lon/lat mask on a 1-degree grid: remove the southern hemisphere
     mpath = tmp_path / "mask.nc"
-    with netCDF4.Dataset(mpath, "w") as ds:
-        ds.createDimension("lat", 180)
-        ds.createDimension("lon", 360)
-        ds.createVariable("lat", "f8", ("lat",))[:] = np.arange(-89.5, 90, 1.0)
-        ds.createVariable("lon", "f8", ("lon",))[:] = np.arange(0.5, 360, 1.0)
-        ds.createVariable("landmask", "i1", ("lat", "lon"))[:] = (
-            np.arange(-89.5, 90, 1.0)[:, None] < 0).astype(np.int8) * np.ones((1, 360), np.int8)
+    mlat = np.arange(-89.5, 90, 1.0)
+    write_lonlat(mpath, mlat, np.arange(0.5, 360, 1.0), "landmask",
+                 (mlat[:, None] < 0).astype(np.int8) * np.ones((1, 360), np.int8), dtype="i1")
     # cells within half a mask cell of the equator may go either way (the mask is sampled at
     # the nearest 1-degree point): compare the others
     clear = np.abs(lat) > 0.5

@@ -217,23 +217,31 @@ def test_quasi_uniform_grid_away_from_the_mpas_sizes_and_exact_counts():
         assert generate_grid(w, n_cells=n, stop=stop).report["n_cells"] == n
 
 
+def _resume_after_editing_the_sidecar(tmp_path, width, edit, **kw):
+    """A 3-evaluation lloyd grid checkpointed every iteration, its sidecar edited by
+    ``edit(stored)`` (after its checks), then resumed for 5 evaluations: the resumed grid."""
+    import json
+
+    ck = tmp_path / "ck.npz"
+    generate_grid(width, method="lloyd", stop=StopRule(tol=0.0, max_evals=3), checkpoint=ck,
+                  checkpoint_every=1, relax=False, **kw)
+    side = tmp_path / "ck.npz.grid.json"
+    stored = json.loads(side.read_text())
+    edit(stored)
+    side.write_text(json.dumps(stored))
+    return generate_grid(width, method="lloyd", stop=StopRule(tol=0.0, max_evals=5),
+                         checkpoint=ck, resume=True, relax=False)
+
+
 def test_a_grid_checkpoint_resumes_at_its_stored_count(tmp_path):
     # a sidecar says start "auto": what "auto" picks changed (Fibonacci 262 -> geodesic 252
     # at 1,500 km), and the resume was refused as "another problem"; it restarts from the
     # stored count exactly
-    import json
+    def auto(stored):
+        assert stored["n_started"] == 262
+        stored["start"] = "auto"
 
-    ck = tmp_path / "ck.npz"
-    stop = StopRule(tol=0.0, max_evals=3)
-    generate_grid(quasi_uniform(1500.0), n_cells=262, method="lloyd", stop=stop,
-                  checkpoint=ck, checkpoint_every=1, relax=False)
-    side = tmp_path / "ck.npz.grid.json"
-    stored = json.loads(side.read_text())
-    assert stored["n"] == 262
-    stored["start"] = "auto"
-    side.write_text(json.dumps(stored))
-    g = generate_grid(quasi_uniform(1500.0), method="lloyd", stop=StopRule(tol=0.0, max_evals=5),
-                      checkpoint=ck, resume=True, relax=False)
+    g = _resume_after_editing_the_sidecar(tmp_path, quasi_uniform(1500.0), auto, n_cells=262)
     assert g.report["n_cells"] == 262
 
 
@@ -241,19 +249,11 @@ def test_a_sidecar_with_the_estimate_for_its_count_resumes_at_the_started_count(
     # sidecars written before the start's own count was recorded hold the estimate (696 for
     # the icosahedral 642 at 920 km): the resume takes the optimizer checkpoint's count (found
     # by the kill -9 harness)
-    import json
+    def legacy(stored):
+        assert stored["n"] == 696 and stored["n_started"] == 642
+        del stored["n_started"]   # as written before the start's own count was recorded
 
-    ck = tmp_path / "ck.npz"
-    w = quasi_uniform(920.0)
-    generate_grid(w, method="lloyd", stop=StopRule(tol=0.0, max_evals=3), checkpoint=ck,
-                  checkpoint_every=1, relax=False)
-    side = tmp_path / "ck.npz.grid.json"
-    stored = json.loads(side.read_text())
-    assert stored["n"] == 696 and stored["n_started"] == 642
-    del stored["n_started"]   # as written before the start's own count was recorded
-    side.write_text(json.dumps(stored))
-    g = generate_grid(w, method="lloyd", stop=StopRule(tol=0.0, max_evals=5), checkpoint=ck,
-                      resume=True, relax=False)
+    g = _resume_after_editing_the_sidecar(tmp_path, quasi_uniform(920.0), legacy)
     assert g.report["n_cells"] == 642
 
 

@@ -21,17 +21,18 @@ import argparse
 import re
 import time
 
-from ._common import (add_force_argument, add_parser, add_progress_arguments, print_json,
+from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
+                      add_force_argument, add_parser, add_progress_arguments, print_json,
                       progress_bar, warn)
 from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
 
 
-REGION_STATUS = """exit status:
-  0    success
-  2    bad arguments or input; nothing was computed
-  3    --scvt: the optimizer stopped at --max-evals before r_rms 1e-4; the mesh is written
-       and the summary says converged: false
-  130  interrupted (Ctrl-C)"""
+REGION_STATUS = f"""exit status:
+  {EXIT_OK}    success
+  {EXIT_INPUT}    bad arguments or input; nothing was computed
+  {EXIT_NOT_CONVERGED}    --scvt: the optimizer stopped at --max-evals before r_rms 1e-4; the mesh is
+       written and the summary says converged: false
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -164,14 +165,14 @@ def run(args: argparse.Namespace) -> int:
         from ..grids.resolution import estimate_cell_count
         from ._budget import check_budget, grid_estimate
 
-        n_est = args.cells if args.cells is not None else estimate_cell_count(
-            region_width(region, fine, coarse, transition_km=args.transition_km))
+        width = region_width(region, fine, coarse, transition_km=args.transition_km)
+        n_est = args.cells if args.cells is not None else estimate_cell_count(width)
         check_budget(grid_estimate(n_est, max_evals=args.max_evals, flag=f"--scvt {args.scvt}",
                                    hint="ask for coarser widths"),
                      cmd="region", force=args.force, quiet=args.quiet)
         bar = progress_bar(args.max_evals, desc="SCVT", enabled=args.progress)
         try:
-            mesh, info, _ = regional_scvt(region, fine, coarse, transition_km=args.transition_km,
+            mesh, info, _ = regional_scvt(region, fine, coarse, width=width,
                                           layers=args.layers, n_cells=args.cells,
                                           stop=StopRule(tol=1e-4, criterion="r_rms",
                                                         max_evals=args.max_evals),

@@ -88,16 +88,25 @@ def cell_quality(n_edges_on_cell, edges_on_cell, dv, dc) -> tuple[np.ndarray, np
     dv, dc : (nEdges,) float
         ``dvEdge`` and ``dcEdge`` of the whole mesh.
     """
-    eoc = edges_on_cell
-    used = np.arange(eoc.shape[1])[None, :] < n_edges_on_cell[:, None]
-    safe = np.where(used, eoc, 0)
-    dvc = dv[safe]
-    dcc = dc[safe]
-    dvmax = np.where(used, dvc, -np.inf).max(axis=1)
-    dvmin = np.where(used, dvc, np.inf).min(axis=1)
+    used, dvc = _on_cell_edges(n_edges_on_cell, edges_on_cell, dv)
+    dcc = np.asarray(dc)[np.where(used, edges_on_cell, 0)]
+    dvmin, dvmax = _min_max(used, dvc)
     cell_q = np.where(dvmax > 0, dvmin / np.where(dvmax > 0, dvmax, 1.0), 0.0)
     spacing = np.where(used, dcc, 0.0).sum(axis=1) / n_edges_on_cell
     return cell_q, spacing
+
+
+def _on_cell_edges(n_edges_on_cell, edges_on_cell, values):
+    """``(used, v)``: which slots of ``edges_on_cell`` ``(k, maxEdges)`` are edges, and the
+    per-edge ``values`` gathered into them (padding slots hold edge 0's)."""
+    eoc = np.asarray(edges_on_cell)
+    used = np.arange(eoc.shape[1])[None, :] < np.asarray(n_edges_on_cell)[:, None]
+    return used, np.asarray(values, dtype=float)[np.where(used, eoc, 0)]
+
+
+def _min_max(used, v):
+    """Row-wise smallest and largest of ``v`` over the ``used`` slots."""
+    return np.where(used, v, np.inf).min(axis=1), np.where(used, v, -np.inf).max(axis=1)
 
 
 def neighbour_dc_ratio(n_edges_on_cell, edges_on_cell, dc) -> np.ndarray:
@@ -113,12 +122,9 @@ def neighbour_dc_ratio(n_edges_on_cell, edges_on_cell, dc) -> np.ndarray:
     dc : (nEdges,) float
         ``dcEdge`` of the whole mesh (m).
     """
-    eoc = np.asarray(edges_on_cell)
-    used = np.arange(eoc.shape[1])[None, :] < np.asarray(n_edges_on_cell)[:, None]
-    d = np.asarray(dc, dtype=float)[np.where(used, eoc, 0)]
-    lo = np.where(used, d, np.inf).min(axis=1)
-    return np.where(lo > 0, np.where(used, d, -np.inf).max(axis=1) / np.where(lo > 0, lo, 1.0),
-                    np.inf)
+    used, d = _on_cell_edges(n_edges_on_cell, edges_on_cell, dc)
+    lo, hi = _min_max(used, d)
+    return np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.inf)
 
 
 def triangle_quality(edges_on_vertex, cells_on_vertex, dc, X):

@@ -116,14 +116,16 @@ def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
                   transition_km: float | None = None, layers: int = MAX_LAYERS,
                   radius: float | None = None, n_cells: int | None = None, stop=None, rng=0,
                   progress=None, method: str = "auto", relax: bool = True,
-                  settle: bool = True):
+                  settle: bool = True, width=None):
     """A limited-area mesh generated directly: an SCVT refined in ``region``, then cut.
 
     The target width is ``fine_km`` inside the region and rises (tanh profile of
     :func:`sphcvt.grids.resolution.refined_circle`) to ``coarse_km`` over ``transition_km``
     outside; the global SCVT of that width (:func:`sphcvt.grids.generate.generate_grid`) is
     then cut by :func:`regional_mesh`, so the boundary rows are fine cells too.  ``relax``,
-    ``settle``: see :func:`~sphcvt.grids.generate.generate_grid`.
+    ``settle``: see :func:`~sphcvt.grids.generate.generate_grid`.  ``width``: the
+    :class:`~sphcvt.grids.resolution.CellWidth` those arguments make, when the caller built it
+    already (``sphcvt region`` does, for its size estimate).
 
     Returns
     -------
@@ -139,7 +141,8 @@ def regional_scvt(region: Region, fine_km: float, coarse_km: float, *,
     from .presets import region_width
 
     radius = MPAS_EARTH_RADIUS if radius is None else float(radius)
-    width = region_width(region, fine_km, coarse_km, transition_km=transition_km)
+    if width is None:
+        width = region_width(region, fine_km, coarse_km, transition_km=transition_km)
     grid = generate_grid(width, radius=radius, n_cells=n_cells, stop=stop, rng=rng,
                          progress=progress, method=method, relax=relax, settle=settle)
     mesh = build_mesh(grid.diagram, width=width,

@@ -24,13 +24,10 @@ __all__ = ["sampled_loop", "check_loop_options", "check_sampling"]
 def check_sampling(sampling, surface, radius) -> str:
     """``sampling`` if the surface's sampler has it (before any work), else an InputError
     naming ``sampling`` (it said "method")."""
-    from ..errors import InputError
+    from ..sampling import check_sampling_method
     from ..surfaces import resolve_surface
 
-    methods = getattr(resolve_surface(surface, radius), "sampling_methods", ("auto", "uniform"))
-    if not isinstance(sampling, str) or sampling not in methods:
-        raise InputError(f"sampling must be one of {tuple(methods)}, got {sampling!r}")
-    return sampling
+    return check_sampling_method(resolve_surface(surface, radius), sampling, name="sampling")
 
 
 def check_loop_options(eval_every, move_tol) -> tuple[int, float | None]:
