@@ -7,6 +7,7 @@ so that callers can catch either the specific or the generic type.
 from __future__ import annotations
 
 __all__ = [
+    "MeshFileWarning",
     "SphcvtError",
     "InputError",
     "DegenerateInputError",
@@ -71,6 +72,11 @@ class IllConditionedWarning(UserWarning):
 
 class ProjectionWarning(UserWarning):
     """Input points slightly off the surface were projected onto it."""
+
+
+class MeshFileWarning(UserWarning):
+    """A mesh file read is usable but not as its conventions say (a stale ``sphere_radius``,
+    NaN in a mask, a header's count that its size contradicts)."""
 
 
 class Interrupted(KeyboardInterrupt):

@@ -296,7 +296,10 @@ def test_triangles_indexing_missing_vertices_are_refused_with_the_file(tmp_path)
     # gave IndexError tracebacks (before the constructor's own check, in the vertex merge)
     p = tmp_path / "bad.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 99999999999\n")
-    with pytest.raises(InputError, match=r"bad\.obj.*refers to a vertex outside 0\.\.3"):
+    # the index as written in the file (1-based), with its line (helper-57's audit: it had
+    # been given 0-based, "[0, 1, 98] ... outside 0..2")
+    with pytest.raises(InputError, match=r"bad\.obj.*line 6: face 'f 1 2 99999999999' refers "
+                                         r"to a vertex beyond the file's 4 \(OBJ indices 1\.\.4"):
         sphcvt.TriangleMesh.read(p)
 
 

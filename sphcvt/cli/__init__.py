@@ -24,7 +24,8 @@ import pkgutil
 import sys
 
 from .. import __version__
-from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_STATUS,
+from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_PIPE,
+                      EXIT_STATUS,
                       ArgumentParser,
                       HelpFormatter)
 
@@ -91,7 +92,25 @@ def main(argv: list[str] | None = None) -> int:
     if interrupts and code is None:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if code != EXIT_PIPE:
+        try:   # what is still buffered: a reader that went away at the end is a closed pipe too
+            sys.stdout.flush()
+        except BrokenPipeError:
+            code = _closed_pipe()
     return code
+
+
+def _closed_pipe() -> int:
+    """Standard output's reader went away (``sphcvt ... | head``): say nothing more, point
+    standard output at /dev/null so that the interpreter's own last flush stays quiet, and
+    exit as a Unix tool ended by SIGPIPE would."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a captured stdout)
+        pass
+    return EXIT_PIPE
 
 
 class _recording_interrupts:
@@ -153,6 +172,8 @@ def _run_command(args: argparse.Namespace, prog: str) -> int:
 
         get_num_threads()  # a bad SPHCVT_NUM_THREADS is refused before any work
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # before OSError: the reader of standard output went away
+        return _closed_pipe()
     except (ValueError, TypeError, FileNotFoundError, IsADirectoryError,
             NotImplementedError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -24,7 +24,8 @@ __all__ = ["HelpFormatter", "add_parser", "load_points", "sphere_points", "check
            "check_outputs", "refuse_overwriting_inputs", "save_points", "atomic_write_bytes", "atomic_save_npy",
            "atomic_write_json", "progress_bar", "print_json", "add_progress_arguments",
            "add_force_argument", "warn", "check_int", "check_float", "not_converged",
-           "EXIT_OK", "EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_INTERRUPTED", "EXIT_STATUS"]
+           "EXIT_OK", "EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_INTERRUPTED", "EXIT_PIPE",
+           "EXIT_STATUS"]
 
 #: exit status: success
 EXIT_OK = 0
@@ -34,6 +35,9 @@ EXIT_INPUT = 2
 EXIT_NOT_CONVERGED = 3
 #: exit status: interrupted (Ctrl-C)
 EXIT_INTERRUPTED = 130
+#: exit status: standard output was closed by its reader (``sphcvt ... | head``), as for a
+#: Unix tool ended by SIGPIPE (128 + 13); nothing is printed
+EXIT_PIPE = 141
 
 #: the exit statuses as the help prints them
 EXIT_STATUS = f"""exit status:
@@ -41,7 +45,8 @@ EXIT_STATUS = f"""exit status:
   {EXIT_INPUT}    bad arguments or input; nothing was computed
   {EXIT_NOT_CONVERGED}    the optimizer stopped (--max-evals, --max-iter) before reaching --tol;
        the results are written and the report says converged: false
-  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
+  {EXIT_PIPE}  the reader of standard output closed it (| head); files written are complete"""
 
 
 # ------------------------------------------------------------------------------ parsers, help

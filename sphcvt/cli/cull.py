@@ -55,8 +55,9 @@ def run(args: argparse.Namespace) -> int:
     from ..grids.mpas import read_mpas
 
     t0 = time.perf_counter()
-    if not os.path.exists(args.grid):
-        raise FileNotFoundError(f"GRID {args.grid!r} does not exist")
+    from ..grids.check import require_mesh_file
+
+    require_mesh_file(args.grid, "GRID")   # a folder: as sphcvt check says it
     m = args.mask
     if m not in ("land", "ocean", "cullCell"):
         if not m.lower().endswith((".nc", ".nc4", ".cdf", ".geojson", ".json")):

@@ -45,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "--out lam.grid.nc"],
                    status=REGION_STATUS)
     p.add_argument("grid", metavar="GRID", nargs="?", default=None,
-                   help="global MPAS mesh file (omit with --scvt)")
+                   help="global MPAS mesh file (omit with --scvt); a culled or regional "
+                   "one only where the region and its layers stay clear of its boundary")
     shape = p.add_mutually_exclusive_group(required=True)
     shape.add_argument("--circle", metavar="LAT,LON,RADIUS_KM", help="circle")
     shape.add_argument("--ellipse", metavar="LAT,LON,SEMIMAJOR_KM,SEMIMINOR_KM[,ORIENT_DEG]",
@@ -144,8 +145,10 @@ def run(args: argparse.Namespace) -> int:
             verb = "applies" if len(unused) == 1 else "apply"
             raise ValueError(f"{', '.join(unused)} {verb} to --scvt only (a cut of GRID keeps "
                              "its cells)")
-    if args.grid is not None and not os.path.exists(args.grid):
-        raise FileNotFoundError(f"GRID {args.grid!r} does not exist")
+    if args.grid is not None:
+        from ..grids.check import require_mesh_file
+
+        require_mesh_file(args.grid, "GRID")   # a folder: as sphcvt check says it
     counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID")])
     region = region_from_args(args)
     timings = {}
@@ -194,7 +197,8 @@ def run(args: argparse.Namespace) -> int:
         require_subset_fields(glob, name=f"GRID {args.grid!r}")
         timings["read"] = time.perf_counter() - t
         t = time.perf_counter()
-        mesh, info = regional_mesh(glob, region, layers=args.layers)
+        mesh, info = regional_mesh(glob, region, layers=args.layers,
+                                   name=f"GRID {args.grid!r}")
         timings["cut"] = time.perf_counter() - t
         if info.get("inside_cells", 0) > 0.5 * glob.n_cells:
             warn("region", f"the region holds {info['inside_cells']} of the {glob.n_cells} "

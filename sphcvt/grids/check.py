@@ -30,6 +30,15 @@ Checked (on the elements present, so culled and regional meshes are checked too)
   ``cellsOnVertex(j)`` between ``edgesOnVertex(j)`` and ``(j+1)``;
 * metrics: ``dcEdge``, ``dvEdge``, ``areaCell`` against the coordinates, total areas (global
   sphere), kite sums per vertex and per cell, TRiSK antisymmetry of ``weightsOnEdge``;
+* coordinates: ``sphere_radius`` against the cell centres' distance from the origin (an
+  error beyond :data:`RADIUS_ERROR`, a warning beyond their rounding, :data:`RADIUS_WARNING`),
+  ``latCell/lonCell``, ``latEdge/lonEdge``, ``latVertex/lonVertex`` in range and the
+  directions of their x/y/z (:func:`latlon_problems`; cull and region select by x/y/z and
+  copy lat/lon); on a plane with ``is_periodic = YES``, ``x_period`` and ``y_period``
+  present (else that one error: no distance across a seam can be checked);
+* boundary layers: ``bdyMaskCell/Edge/Vertex``, when present, run outward as
+  :func:`sphcvt.grids.region.regional_mesh` writes them
+  (:func:`~sphcvt.grids.region.boundary_mask_problems`);
 * quality: obtuse triangles, cellQuality, triangle angles, polygon histogram and the
   resolution statistics (``gridSpacing``, km).
 
@@ -48,10 +57,19 @@ from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
 from .invariants import describe_failure, trisk_cells, trisk_tolerance
 from .mpas import MPASMesh, read_mpas
 
-__all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report"]
+__all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report", "latlon_problems",
+           "radius_mismatch", "require_mesh_file", "RADIUS_ERROR", "RADIUS_WARNING"]
 
-#: tolerances of the metric checks by precision class
+#: tolerances of the metric checks by precision class (also of lat/lon against x/y/z, in
+#: radians: 1e-9 is 6 mm on the Earth, 1e-4 ~1000 float32 roundings of an angle)
 TOLERANCES = {"float64": 1e-9, "float32-limited": 1e-4}
+
+#: relative difference of ``sphere_radius`` from the cell centres' distance from the origin
+#: beyond which every length and area check is off: an error
+RADIUS_ERROR = 1e-3
+#: ... and beyond which it is more than the coordinates' rounding (8 float32 units; a float64
+#: file's centres agree to ~1e-16): a warning (6,371,000 against 6,371,229 m is 3.6e-5)
+RADIUS_WARNING = 1e-6
 
 
 # ======================================================================================= helpers
@@ -127,6 +145,125 @@ def _rel_stats(stored: np.ndarray, computed: np.ndarray, floor: float = 0.0
     r = np.maximum(np.abs(stored - computed) - floor, 0.0) / scale
     r = r[np.isfinite(r)] if np.isfinite(r).any() else np.array([np.inf])
     return float(np.median(r)), float(np.max(r))
+
+
+def radius_mismatch(mesh: MPASMesh) -> tuple[float, float]:
+    """``(|median |x_cell| / radius - 1|, median |x_cell|)`` of a spherical mesh: how far its
+    ``sphere_radius`` is from its coordinates' (compare with :data:`RADIUS_WARNING` and
+    :data:`RADIUS_ERROR`); ``(0, 0)`` on a plane or without a radius."""
+    if not mesh.on_sphere or not mesh.radius or "xCell" not in mesh.fields:
+        return 0.0, 0.0
+    norm = float(np.median(np.linalg.norm(mesh.cell_xyz, axis=1)))
+    return abs(norm / float(mesh.radius) - 1.0), norm
+
+
+def _float32_valued(a: np.ndarray) -> bool:
+    """Whether an array holds float32 values (stored in single precision, read as double)."""
+    a = np.asarray(a)
+    if a.dtype == np.float32:
+        return True
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.array_equal(a.astype(np.float32).astype(a.dtype), a, equal_nan=True))
+
+
+#: the elements whose ``lat*``/``lon*`` are checked against their ``x*``/``y*``/``z*``
+_ELEMENTS = (("Cell", "cells"), ("Edge", "edges"), ("Vertex", "vertices"))
+
+
+def latlon_problems(mesh: MPASMesh, *, tol: float | None = None
+                    ) -> tuple[list[str], list[str], float, float]:
+    """What is wrong with a spherical mesh's ``latCell/lonCell``, ``latEdge/lonEdge`` and
+    ``latVertex/lonVertex`` (those present, with their ``x/y/z``).
+
+    A latitude must lie in [-π/2, π/2] and a longitude in [-π, 2π] (MPAS's [0, 2π), NCAR's
+    older [-π, π)), and the point they give must be the direction of ``(x, y, z)``:
+    ``lat = asin(z / |r|)``, ``lon = atan2(y, x)`` modulo 2π.  The two are compared as the
+    distance (radians) between the unit vectors, which does not blow up at the poles where
+    the longitude is undefined.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        A mesh on the sphere (a planar mesh has nothing to check).
+    tol : float, optional
+        Tolerance (radians) of the comparison; default the mesh's precision class
+        (:func:`mesh_precision`: :data:`TOLERANCES`).  Coordinates stored in single precision
+        (float32 values, however they were read) raise it to the float32 class's.
+
+    Returns
+    -------
+    ranges, mismatches : list of str
+        One clause per element whose values are out of range, and per element whose values
+        disagree with its x/y/z (only for elements whose ranges are right).
+    worst, tol : float
+        The largest disagreement (radians) and the tolerance used.
+    """
+    from ..density import lonlat_to_xyz
+
+    f = mesh.fields
+    if not mesh.on_sphere:
+        return [], [], 0.0, 0.0
+    if tol is None:
+        try:
+            tol = mesh_precision(mesh)[1]
+        except (IndexError, ValueError):   # metrics of the wrong lengths (checked elsewhere)
+            tol = TOLERANCES["float32-limited"]
+    found = [(el, what) for el, what in _ELEMENTS
+             if all(f"{c}{el}" in f for c in ("lat", "lon", "x", "y", "z"))]
+    ranges = [f"lat{el}/lon{el} and x{el}/y{el}/z{el} have different lengths"
+              for el, _ in found
+              if len({np.shape(f[f"{c}{el}"]) for c in ("lat", "lon", "x", "y", "z")}) > 1]
+    found = [(el, what) for el, what in found
+             if len({np.shape(f[f"{c}{el}"]) for c in ("lat", "lon", "x", "y", "z")}) == 1
+             and np.ndim(f[f"lat{el}"]) == 1]
+    if any(_float32_valued(f[f"{c}{el}"]) for el, _ in found for c in ("lat", "lon", "x", "y",
+                                                                       "z")):
+        tol = max(float(tol), TOLERANCES["float32-limited"])
+    tol = float(tol)
+    # float32's pi/2 is 4e-8 above pi/2: the ranges allow a few float32 roundings of 2 pi
+    slack = 4.0 * float(np.finfo(np.float32).eps) * 2.0 * np.pi
+    mismatches, worst, degrees = [], 0.0, False
+    for el, what in found:
+        lat = np.asarray(f[f"lat{el}"], dtype=np.float64)
+        lon = np.asarray(f[f"lon{el}"], dtype=np.float64)
+        bad_lat = ~(np.abs(lat) <= np.pi / 2 + slack)
+        bad_lon = ~((lon >= -np.pi - slack) & (lon <= 2 * np.pi + slack))
+        if bad_lat.any() or bad_lon.any():
+            fin = np.abs(lat[np.isfinite(lat)])
+            degrees = degrees or bool(len(fin) and np.pi / 2 < fin.max() <= 90.0)
+            ranges.append(f"{int(bad_lat.sum())} lat{el} outside [-pi/2, pi/2] and "
+                          f"{int(bad_lon.sum())} lon{el} outside [-pi, 2 pi]")
+            continue
+        xyz = np.stack([f[f"{c}{el}"] for c in ("x", "y", "z")], axis=1).astype(np.float64)
+        r = np.linalg.norm(xyz, axis=1)
+        d = np.linalg.norm(lonlat_to_xyz(np.degrees(lon), np.degrees(lat))
+                           - xyz / np.where(r > 0, r, np.nan)[:, None], axis=1)
+        d = np.where(np.isfinite(d), d, np.inf)
+        off = d > tol
+        worst = max(worst, float(d.max(initial=0.0)))
+        if off.any():
+            mismatches.append(f"{int(off.sum())} of {len(d)} {what} whose lat{el}/lon{el} are "
+                              f"not the direction of their x{el}/y{el}/z{el}")
+    if degrees:
+        ranges.append("they look like degrees: MPAS stores radians")
+    return ranges, mismatches, worst, tol
+
+
+def require_mesh_file(path, what: str = "FILE") -> None:
+    """Refuse a path that is no file (before a reader's ``[Errno 21]``), naming ``what``.
+
+    Raises
+    ------
+    FileNotFoundError
+        Nothing at ``path``.
+    InputError
+        ``path`` is a folder.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{what} {path!r} does not exist")
+    if os.path.isdir(path):
+        raise InputError(f"{what} {path!r} is a folder, not a mesh file")
 
 
 class _Report:
@@ -317,15 +454,24 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
     R.add("attributes", not missing, "warning",
           f"missing global attributes {missing}" if missing else "")
     if raw.on_sphere and "sphere_radius" in attrs and raw.radius:
-        f0 = raw.fields
-        norm = float(np.median(np.linalg.norm(np.stack([f0["xCell"], f0["yCell"], f0["zCell"]],
-                                                       axis=1), axis=1)))
-        rel = abs(norm / raw.radius - 1.0)
-        R.add("sphere_radius_vs_coordinates", rel < 1e-3, "error",
-              "" if rel < 1e-3 else
-              f"the sphere_radius attribute ({raw.radius:.8g}) disagrees with the cell "
-              f"centres' distance from the origin ({norm:.8g}); every length and area check "
-              "below is off by that factor", rel)
+        rel, norm = radius_mismatch(raw)
+        gross = not rel < RADIUS_ERROR
+        R.add("sphere_radius_vs_coordinates", rel <= RADIUS_WARNING,
+              "error" if gross else "warning",
+              "" if rel <= RADIUS_WARNING else
+              f"the sphere_radius attribute ({raw.radius:.10g}) disagrees with the cell "
+              f"centres' distance from the origin ({norm:.10g}; {rel:.2g} relative)"
+              + ("; every length and area check below is off by that factor" if gross else
+                 ", beyond the coordinates' rounding: lengths and areas computed from the "
+                 "attribute and from the coordinates differ by that much"), rel)
+    if not raw.on_sphere and str(attrs.get("is_periodic", "NO")).strip().upper() == "YES":
+        gone = [a for a in ("x_period", "y_period") if a not in attrs]
+        if gone:   # every distance across the seam would be checked without its period
+            R.add("periodic_attributes", False, "error",
+                  f"is_periodic is YES but x_period/y_period are missing ({', '.join(gone)} "
+                  "absent; a direction that is not periodic has period 0): the distances "
+                  "across the periodic seams cannot be checked")
+            return _finish(R, raw, {}, "unknown", np.nan, {})
     shapes_ok = True
     for name, shape in (("cellsOnCell", (n, None)), ("edgesOnCell", (n, None)),
                         ("verticesOnCell", (n, None)), ("cellsOnEdge", (ne, 2)),
@@ -573,6 +719,18 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
         R.add("longitude_range", not neg, "warning",
               "longitudes in [-pi, pi) (NCAR's older grids); the specification uses [0, 2 pi)"
               if neg else "")
+    if mesh.on_sphere:
+        ranges, mismatch, worst, ltol = latlon_problems(mesh, tol=tol)
+        R.add("latlon_range", not ranges, "error", "; ".join(ranges))
+        R.add("latlon_vs_coordinates", not mismatch, "error",
+              "; ".join(mismatch) + (f" (up to {worst:.3g} rad, tolerance {ltol:.3g}): "
+                                     "cull and region select by x/y/z and copy lat/lon"
+                                     if mismatch else ""))
+    if "bdyMaskCell" in f:
+        from .region import boundary_mask_problems
+
+        bad = boundary_mask_problems(mesh)
+        R.add("bdyMask_layers", not bad, "error", "; ".join(bad))
     return _finish(R, mesh, conv, precision, tol, evidence, quality)
 
 
@@ -831,10 +989,3 @@ def format_report(rep: dict) -> str:
                      f"(median {r['median']:.4g})")
     lines.append("PASS" if rep["ok"] else f"FAIL ({len(rep['errors'])} errors)")
     return "\n".join(lines)
-
-
-def _require_mesh_file(path: str) -> None:
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"MPAS mesh {path!r} does not exist")
-    if os.path.isdir(path):
-        raise InputError(f"{path!r} is a folder, not an MPAS mesh file")

@@ -217,9 +217,14 @@ def _check(cp: CellPolygons, rtol) -> dict:
         return _finish(R, cp, m, 0, n_node, 0, False, np.full(m, np.nan), zeros,
                        zeros.astype(bool), tol)
     bad = np.any(faces == BAD_INDEX, axis=1)
+    one_based = (cp.format == "UGRID" and bool(bad.any()) and n_node > 0
+                 and not bool((faces == 0).any()))
     R.add("node_indices_in_range", not bad.any(), "error",
           _count_detail(bad, "cells with a node index that is no node nor the fill value (SCRIP: "
-                        "a corner that is no point)"))
+                        "a corner that is no point)")
+          + ("; no cell uses node 0 and indices run past the last node (the max index "
+             "equals the node count?): 1-based? set start_index = 1 on the connectivity"
+             if one_based else ""))
     valid = faces >= 0
     gap = np.any(~valid[:, :-1] & valid[:, 1:], axis=1) & ~bad
     R.add("padding_at_end", not gap.any(), "error",
@@ -377,7 +382,29 @@ def _check(cp: CellPolygons, rtol) -> dict:
     nonconvex = _by_rows(_nonconvex, cpF) & good
     R.add("cells_convex", not nonconvex.any(), "warning",
           _count_detail(nonconvex, "non-convex cells"))
+    hint = _radians_hint(cp, finite)
+    for name in ("total_area", "stored_areas") if hint else ():
+        c = R.checks.get(name)
+        if c is not None and not c["ok"]:
+            c["detail"] = (c.get("detail", "") + "; " + hint).lstrip("; ")
     return _finish(R, cp, m, n_edge, n_node, boundary, closed, area, ns, good, tol)
+
+
+def _radians_hint(cp: CellPolygons, finite: np.ndarray) -> str:
+    """A hint for area errors when every node, as read (degrees), lies within latitudes
+    [-pi/2, pi/2] and longitudes [-pi, 2 pi]: radians read as degrees (a SCRIP file's
+    corners without ``units``); ``""`` otherwise."""
+    if not cp.on_sphere or not finite.any():
+        return ""
+    from ..density import xyz_to_lonlat
+
+    lon, lat = xyz_to_lonlat(cp.nodes[finite])
+    slack = 1e-6
+    if (np.abs(lat) <= np.pi / 2 + slack).all() and (lon >= -np.pi - slack).all() \
+            and (lon <= 2 * np.pi + slack).all():
+        return ("every node lies within [-pi/2, pi/2] latitude and [-pi, 2 pi] longitude "
+                "read as degrees: radians? give the coordinates units = \"radians\"")
+    return ""
 
 
 def _nonconvex(cp: CellPolygons) -> np.ndarray:

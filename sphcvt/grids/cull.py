@@ -6,7 +6,8 @@ Masks (``True`` = remove the cell), from :func:`cull_mask`:
                           centres: ``land`` removes land cells (an ocean mesh), ``ocean``
                           removes ocean cells;
 ``"cullCell"``            the mesh file's own ``cullCell`` field (1 = remove), as MPAS-Tools'
-                          ``MpasCellCuller.x`` reads it;
+                          ``MpasCellCuller.x`` reads it (a NaN keeps its cell, with a
+                          warning that counts them);
 ``FILE.nc``               a lon/lat mask: 1-d ``lon``/``lat`` (degrees or radians; also
                           ``longitude``/``latitude``, ``x``/``y`` when they hold degrees; read
                           by :mod:`sphcvt.grids.lonlat_netcdf`) and a 2-d variable
@@ -136,6 +137,17 @@ def cull_mask(mesh: MPASMesh, mask: str, *, mask_var: str | None = None,
         field = np.asarray(mesh.fields["cullCell"])
         if field.ndim == 2 and field.shape[0] == 1:   # cullCell(Time, nCells), one time
             field = field[0]
+        if field.dtype.kind == "f":   # NaN (or inf) cannot be cast; it keeps the cell
+            blank = ~np.isfinite(field)
+            if blank.any():
+                import warnings
+
+                from ..errors import MeshFileWarning
+
+                warnings.warn(f"cullCell has {int(blank.sum())} NaN or infinite values of "
+                              f"{field.size}: those cells are kept (as cullCell 0)",
+                              MeshFileWarning, stacklevel=2)
+                field = np.where(blank, 0.0, field)
         out = field.astype(np.int64) == 1
         if out.shape != (mesh.n_cells,):
             raise InputError(f"cullCell must have shape ({mesh.n_cells},)")

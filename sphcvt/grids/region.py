@@ -10,6 +10,11 @@ limited-area runs read (MPAS-Limited-Area's definitions):
 ``bdyMaskEdge``    the least ``bdyMaskCell`` of the edge's cells in the region mesh;
 ``bdyMaskVertex``  the least ``bdyMaskCell`` of the vertex's cells in the region mesh.
 
+So the layers run outward: neighbouring cells differ by at most one, every cell of layer
+``k > 0`` has a neighbour in layer ``k - 1``, and the cells at the mesh's boundary (a
+``cellsOnEdge`` missing) are all in the outermost layer; :func:`boundary_mask_problems` says
+where a mesh breaks these rules (``sphcvt check`` reports it).
+
 The cut itself is :func:`sphcvt.grids.subset.subset_mesh` (reindexed connectivity, boundary
 fields).  :func:`regional_scvt` generates a limited-area mesh directly: an SCVT refined inside
 the region and coarsening outward, then cut.
@@ -32,7 +37,8 @@ from .mpas import MPASMesh
 from .regions import Region, select_cells
 from .subset import cell_adjacency, graph_layers, subset_mesh
 
-__all__ = ["regional_mesh", "regional_scvt", "boundary_masks", "MAX_LAYERS", "SPECIFIED_LAYERS"]
+__all__ = ["regional_mesh", "regional_scvt", "boundary_masks", "boundary_mask_problems",
+           "MAX_LAYERS", "SPECIFIED_LAYERS"]
 
 #: MPAS-A's boundary rows: 5 relaxation + 2 specified
 MAX_LAYERS = 7
@@ -51,20 +57,107 @@ def boundary_masks(mesh: MPASMesh, bdy_cell: np.ndarray) -> tuple[np.ndarray, np
     return ve.astype(np.int64), vv.astype(np.int64)
 
 
-def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
-                  inside: np.ndarray | None = None) -> tuple[MPASMesh, dict]:
-    """Cut ``mesh`` to ``region`` plus ``layers`` boundary rows (module docstring).
+def boundary_mask_problems(mesh: MPASMesh) -> list[str]:
+    """Where a mesh's ``bdyMaskCell`` (and ``bdyMaskEdge``/``bdyMaskVertex``, when present)
+    break the layering :func:`regional_mesh` writes (module docstring); ``[]`` when none.
 
     Parameters
     ----------
     mesh : MPASMesh
-        The global mesh (any MPAS mesh on the sphere).
+        A mesh with ``bdyMaskCell`` (0-based, ``-1`` padding beyond ``nEdgesOnCell``).
+
+    Returns
+    -------
+    list of str
+        One clause per rule broken, with the number of cells, edges or vertices.
+    """
+    f = mesh.fields
+    b = np.asarray(f["bdyMaskCell"])
+    if b.ndim == 2 and b.shape[0] == 1:   # bdyMaskCell(Time, nCells)
+        b = b[0]
+    if b.shape != (mesh.n_cells,):
+        return [f"bdyMaskCell has shape {b.shape}, not ({mesh.n_cells},)"]
+    if b.dtype.kind == "f":
+        if not (np.isfinite(b).all() and (b == np.round(b)).all()):
+            return ["bdyMaskCell holds values that are not integers"]
+    b = b.astype(np.int64)
+    out = []
+    bad = (b < 0) | (b > MAX_LAYERS)
+    if bad.any():
+        return [f"{int(bad.sum())} cells whose bdyMaskCell is outside 0..{MAX_LAYERS}"]
+    coe = f["cellsOnEdge"]
+    inner = (coe >= 0).all(axis=1)
+    a, c = coe[inner, 0], coe[inner, 1]
+    edge_cells = coe[~inner].max(axis=1)
+    at_boundary = np.zeros(mesh.n_cells, dtype=bool)
+    at_boundary[edge_cells[edge_cells >= 0]] = True
+    top = int(b.max(initial=0))
+    if at_boundary.any():
+        wrong = at_boundary & (b != top)
+        if top == 0:
+            out.append(f"bdyMaskCell is 0 everywhere, also on the {int(at_boundary.sum())} "
+                       "cells at the mesh's boundary: a limited-area mesh's boundary cells "
+                       "are in its outermost layer (1..7)")
+        elif wrong.any():
+            out.append(f"{int(wrong.sum())} cells at the mesh's boundary whose bdyMaskCell is "
+                       f"not the outermost layer {top} (e.g. cell {int(np.flatnonzero(wrong)[0])}"
+                       f", layer {int(b[np.flatnonzero(wrong)[0]])}, 0-based)")
+    elif top > 0:
+        out.append(f"bdyMaskCell reaches {top} on a mesh without a boundary (the layers run "
+                   "out to a limited-area mesh's edge)")
+    jump = np.abs(b[a] - b[c]) > 1
+    if jump.any():
+        out.append(f"{int(jump.sum())} edges between cells whose bdyMaskCell differ by more "
+                   "than one layer")
+    big = np.iinfo(np.int64).max
+    lowest = np.full(mesh.n_cells, big, dtype=np.int64)
+    np.minimum.at(lowest, a, b[c])
+    np.minimum.at(lowest, c, b[a])
+    orphan = (b > 0) & (lowest >= b)
+    if orphan.any():
+        out.append(f"{int(orphan.sum())} cells of a layer k > 0 with no neighbour in layer "
+                   "k - 1 (the layers must run outward from bdyMaskCell 0)")
+    if not out:
+        be, bv = boundary_masks(mesh, b)
+        for name, want, what in (("bdyMaskEdge", be, "edges"), ("bdyMaskVertex", bv,
+                                                                "vertices")):
+            if name in f:
+                got = np.asarray(f[name]).reshape(-1)
+                k = int((got != want).sum()) if got.shape == want.shape else len(want)
+                if k:
+                    out.append(f"{k} {what} whose {name} is not the least bdyMaskCell of "
+                               "their cells")
+    return out
+
+
+def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
+                  inside: np.ndarray | None = None, name: str = "the mesh"
+                  ) -> tuple[MPASMesh, dict]:
+    """Cut ``mesh`` to ``region`` plus ``layers`` boundary rows (module docstring).
+
+    A mesh with a boundary of its own (culled, or regional: a ``cellsOnEdge`` missing) is cut
+    only where the region and its first ``layers - 1`` rows stay clear of that boundary: a
+    cell there would miss a neighbour without being in the outermost layer, which MPAS-A's
+    limited-area runs take for interior.  Only the outermost row may touch it.
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The global mesh (any MPAS mesh on the sphere), or a culled or regional one (above).
     region : Region
         The region (:func:`sphcvt.grids.regions.read_region`, :class:`~.regions.Circle` ...).
     layers : int, optional
         Boundary rows, 1..7 (MPAS-A's limited-area runs need 7: 5 relaxation + 2 specified).
     inside : (nCells,) bool, optional
         The inside cells, when already known (skips the region test).
+    name : str, optional
+        How errors name ``mesh`` (the command line: ``GRID 'file.nc'``).
+
+    Raises
+    ------
+    InputError
+        No cell centre in the region; the region keeps every cell; the region reaches the
+        boundary of a mesh that has one (above).
 
     Returns
     -------
@@ -87,6 +180,20 @@ def regional_mesh(mesh: MPASMesh, region: Region, *, layers: int = MAX_LAYERS,
         raise InputError(f"the region {region.name!r} holds no cell centre of the mesh")
     dist = graph_layers(cell_adjacency(mesh), inside, layers)
     keep = dist >= 0
+    coe = mesh.fields["cellsOnEdge"]
+    cut = (coe < 0).any(axis=1)
+    if cut.any():   # a culled or regional mesh: its boundary must lie in the outermost row
+        on_boundary = np.zeros(mesh.n_cells, dtype=bool)
+        c = coe[cut].max(axis=1)
+        on_boundary[c[c >= 0]] = True
+        near = on_boundary & keep & (dist < layers)
+        if near.any():
+            raise InputError(
+                f"{name} is not a global mesh (it has {int(cut.sum())} boundary edges) and "
+                f"the region {region.name!r} with its {layers} boundary layers reaches that "
+                f"boundary at {int(near.sum())} cells inside the outermost layer, which would "
+                f"get bdyMaskCell < {layers} at a missing neighbour; cut the region from a "
+                "global mesh, or choose one that stays clear of the mesh's boundary")
     if keep.all():
         hint = ""
         if n_in > 0.5 * mesh.n_cells:   # a polygon read the wrong way round

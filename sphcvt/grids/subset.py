@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, MeshFileWarning
 from .mpas import FIELDS, MPASMesh
 
 __all__ = ["subset_mesh", "boundary_fields", "cell_adjacency", "graph_layers"]
@@ -105,14 +105,30 @@ def graph_layers(adjacency, seed: np.ndarray, layers: int) -> np.ndarray:
 SUBSET_NEEDS = ("nEdgesOnEdge", "edgesOnEdge")
 
 
-def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh") -> None:
+def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh",
+                          coordinates: bool = True) -> None:
     """Refuse a mesh that :func:`subset_mesh` cannot cut (before any long work: the command
     line calls this right after reading GRID).
+
+    Parameters
+    ----------
+    mesh : MPASMesh
+        The mesh to cut.
+    name : str, optional
+        How the messages name it (the command line: ``GRID 'file.nc'``).
+    coordinates : bool, optional
+        Also refuse a spherical mesh whose ``lat*``/``lon*`` are out of range or are not the
+        directions of its ``x/y/z`` (:func:`sphcvt.grids.check.latlon_problems`): a cut
+        selects by x/y/z and copies lat/lon, so its output would carry them wrong; and warn
+        (:class:`~sphcvt.errors.MeshFileWarning`) when ``sphere_radius`` is off the coordinates' radius by more than
+        their rounding (:data:`~sphcvt.grids.check.RADIUS_WARNING`; the cut keeps both as
+        they are).  :func:`subset_mesh` itself leaves these to the check before writing.
 
     Raises
     ------
     InputError
-        Naming ``name`` and the missing variables of :data:`SUBSET_NEEDS`.
+        Naming ``name``: the missing variables of :data:`SUBSET_NEEDS`, indices out of
+        range, coordinates not finite, lat/lon wrong (``coordinates``).
     """
     missing = [v for v in SUBSET_NEEDS if v not in mesh.fields]
     if missing:  # the cut mesh's TRiSK connectivity is renumbered from these
@@ -134,6 +150,25 @@ def require_subset_fields(mesh: MPASMesh, *, name: str = "the mesh") -> None:
     if bad:
         raise InputError(f"{name} is not a valid MPAS mesh: {', '.join(bad)}; sphcvt check "
                          "says more")
+    if coordinates and mesh.on_sphere:
+        from .check import RADIUS_ERROR, RADIUS_WARNING, latlon_problems, radius_mismatch
+
+        ranges, mismatch, worst, tol = latlon_problems(mesh)
+        if ranges or mismatch:
+            said = "; ".join(ranges + mismatch)
+            if mismatch:
+                said += f" (up to {worst:.3g} rad, tolerance {tol:.3g})"
+            raise InputError(f"{name} has wrong latitudes/longitudes: {said}; a cut selects "
+                             "cells by x/y/z and would copy them into its output (sphcvt "
+                             "check says more)")
+        rel, norm = radius_mismatch(mesh)
+        if RADIUS_WARNING < rel < RADIUS_ERROR:
+            import warnings
+
+            warnings.warn(f"{name}: sphere_radius {float(mesh.radius):.10g} differs from the "
+                          f"cell centres' distance from the origin {norm:.10g} ({rel:.2g} "
+                          "relative); the output keeps both as they are (sphcvt check "
+                          "warns of it too)", MeshFileWarning, stacklevel=2)
 
 
 #: index variables and the dimension their entries point into
@@ -233,7 +268,7 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         old indices of the edges turned round.
     """
     f = mesh.fields
-    require_subset_fields(mesh)
+    require_subset_fields(mesh, coordinates=False)
     keep = np.asarray(keep)
     if keep.dtype != bool or keep.shape != (mesh.n_cells,):
         raise InputError(f"keep must be a boolean array of shape ({mesh.n_cells},), "

@@ -22,10 +22,10 @@ import warnings
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, MeshFileWarning
 
-__all__ = ["read_polygons", "read_triangles", "read_off", "read_obj",
-           "triangulate_polygons"]
+__all__ = ["read_polygons", "read_triangles", "read_off", "read_obj", "read_stl",
+           "read_vtk_legacy", "triangulate_polygons"]
 
 
 
@@ -55,7 +55,8 @@ def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = N
     Raises
     ------
     InputError
-        A polygon the fan folds over that has no ear (it crosses itself).
+        A polygon whose sides cross, or whose vector area is zero (a symmetric bow tie), or
+        one the fan folds over that has no ear.
     """
     tris = []
     for b in blocks:
@@ -63,6 +64,8 @@ def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = N
         if b.ndim != 2 or b.shape[1] < 3 or not len(b):
             continue
         k = b.shape[1]
+        if points is not None and k > 3:
+            _refuse_crossing(points, b)
         folded = (_fan_folds(points, b) if points is not None and k > 3
                   else np.zeros(len(b), dtype=bool))
         fan = b[~folded]
@@ -106,6 +109,41 @@ def _turn(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 #: a turn whose sine is below minus this is the other way round (straight corners, flat
 #: fan triangles and rounding in the polygon's plane are not)
 _REFLEX = 1e-9
+
+
+def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> None:
+    """Refuse polygons ``faces (m, k)`` that are not simple: two sides that are not neighbours
+    cross (in the polygon's own plane; touching is not crossing), or the vector area is zero
+    while the sides are not (a symmetric bow tie, whose halves cancel)."""
+    P = np.asarray(points, dtype=float)[faces]
+    m, k = faces.shape
+    side = np.roll(P, -1, axis=1) - P
+    c = P.mean(axis=1, keepdims=True)
+    newell = np.linalg.norm(np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1), axis=1)
+    flat = newell <= 1e-12 * (side ** 2).sum(axis=(1, 2))
+    bad = flat.copy()
+    i, j = np.triu_indices(k, 2)
+    keep = ~((i == 0) & (j == k - 1))
+    i, j = i[keep], j[keep]
+    if len(i) and (~flat).any():
+        rows = np.flatnonzero(~flat)
+        for lo in range(0, len(rows), max(1, 2_000_000 // len(i))):
+            r = rows[lo:lo + max(1, 2_000_000 // len(i))]
+            Q = _plane_coords(P[r])
+            a, b = Q[:, i], Q[:, (i + 1) % k]
+            c2, d = Q[:, j], Q[:, (j + 1) % k]
+            t1, t2 = _turn(a, b, c2), _turn(a, b, d)
+            t3, t4 = _turn(c2, d, a), _turn(c2, d, b)
+            cross = (((t1 > _REFLEX) & (t2 < -_REFLEX)) | ((t1 < -_REFLEX) & (t2 > _REFLEX))) \
+                & (((t3 > _REFLEX) & (t4 < -_REFLEX)) | ((t3 < -_REFLEX) & (t4 > _REFLEX)))
+            bad[r] |= cross.any(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        how = ("its vector area is zero: its halves cancel (a bow tie that crosses itself) "
+               "or its corners lie on a line" if flat[first]
+               else "it crosses itself (two of its sides cross)")
+        raise InputError(f"a polygonal face {faces[first].tolist()[:12]} is not a simple "
+                         f"polygon: {how} ({int(bad.sum())} such faces of {k} corners)")
 
 
 def _fan_folds(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -198,17 +236,20 @@ if isinstance(mesh, pv.MultiBlock):
     mesh = mesh.combine()
 if not isinstance(mesh, pv.PolyData):
     mesh = mesh.extract_surface()
+cells = mesh.n_cells
 mesh = mesh.triangulate()
 pts = np.asarray(mesh.points)
 np.savez(sys.argv[2], points=pts if pts.dtype == np.float32 else pts.astype(float),
-         faces=np.asarray(mesh.faces, np.int64))
+         faces=np.asarray(mesh.faces, np.int64), cells=cells)
 """
 
 #: seconds VTK's reader may take in the child process
 VTK_TIMEOUT = 120.0
 
 
-def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
+def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str], int]:
+    """VTK's reader in a child process: points, triangles, cell types and the number of cells
+    before triangulation."""
     import subprocess
     import sys
     import tempfile
@@ -229,11 +270,15 @@ def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
             how = (f"crashed (signal {-proc.returncode})" if proc.returncode < 0
                    else f"failed ({last or f'exit {proc.returncode}'})")
             raise _Unreadable(f"VTK's reader {how}")
+        errors = [ln for ln in re.sub(r"\x1b\[[0-9;]*m", "", proc.stderr).splitlines()
+                  if "ERR|" in ln or ln.startswith("ERROR")]
+        if errors:   # VTK reports a damaged file and returns what it read
+            raise _Unreadable(f"VTK's reader reported an error ({errors[0].strip()[:300]})")
         with np.load(out) as z:
-            pts, faces = z["points"], z["faces"]
+            pts, faces, cells = z["points"], z["faces"], int(z["cells"])
     if len(faces) % 4 or (len(faces) and (faces[::4] != 3).any()):
         raise _Unreadable("VTK's triangulation left faces that are not triangles")
-    return (pts, [faces.reshape(-1, 4)[:, 1:]], ["triangle"] if len(faces) else [])
+    return (pts, [faces.reshape(-1, 4)[:, 1:]], ["triangle"] if len(faces) else [], cells)
 
 
 def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
@@ -261,6 +306,7 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     text = re.sub(r"\\[ \t]*\r?\n", " ", text)     # a backslash continues the line
     verts: list[list[float]] = []
     groups: dict[int, list[list[int]]] = {}
+    lines_of: dict[int, list[tuple[int, str]]] = {}
     try:
         for number, line in enumerate(text.splitlines(), 1):
             parts = line.split("#", 1)[0].split()
@@ -279,9 +325,20 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
                     face.append(i - 1 if i > 0 else len(verts) + i)
                 if len(face) < 3:
                     raise ValueError(f"line {number}: a face needs 3 corners")
+                if min(face) < 0:   # a relative index before the vertex it counts back to
+                    raise ValueError(f"line {number}: face {line.strip()[:80]!r} counts back "
+                                     f"past the first vertex ({len(verts)} read so far)")
                 groups.setdefault(len(face), []).append(face)
+                lines_of.setdefault(len(face), []).append((number, line.strip()))
     except ValueError as exc:
         raise _Unreadable(f"malformed OBJ file ({exc})") from None
+    for k, faces in groups.items():   # the indices as written in the file, 1-based
+        high = np.flatnonzero(np.array(faces).max(axis=1) >= len(verts))
+        if len(high):
+            number, line = lines_of[k][high[0]]
+            raise _Unreadable(f"malformed OBJ file (line {number}: face {line[:80]!r} refers "
+                              f"to a vertex beyond the file's {len(verts)} (OBJ indices "
+                              f"1..{len(verts)}); {len(high)} such faces)")
     pts = np.array(verts, dtype=float).reshape(-1, 3)
     blocks = [np.array(v, dtype=np.int64) for _, v in sorted(groups.items())]
     return pts, blocks, [f"polygon{k}" for k in sorted(groups)]
@@ -365,6 +422,311 @@ def read_off(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     return pts, blocks, [f"polygon{c}" for c in sorted(groups)]
 
 
+#: legacy VTK data types -> numpy (binary legacy files are big-endian)
+_VTK_TYPES = {"bit": None, "unsigned_char": "u1", "char": "i1", "short": "i2",
+              "unsigned_short": "u2", "int": "i4", "unsigned_int": "u4", "long": "i8",
+              "unsigned_long": "u8", "vtktypeint64": "i8", "vtktypeuint64": "u8",
+              "vtkidtype": "i4", "float": "f4", "double": "f8"}
+
+#: VTK cell types kept (their corners as a polygon; the pixel's are in lexicographic order)
+_VTK_CELLS = {5: "triangle", 6: "triangle_strip", 7: "polygon", 8: "pixel", 9: "quad"}
+
+
+class _LegacyVTK:
+    """A cursor over a legacy VTK file's body: keyword lines and counted values, in ASCII (a
+    token stream) or BINARY (big-endian raw values after each keyword line)."""
+
+    def __init__(self, raw: bytes, start: int, binary: bool) -> None:
+        self.raw, self.pos, self.binary = raw, start, binary
+        if not binary:
+            self.tokens = raw[start:].split()
+            self.k = 0
+
+    def keyword(self, nargs: int) -> list[str] | None:
+        """The next keyword and its ``nargs`` arguments (None at the end of the file)."""
+        if not self.binary:
+            if self.k >= len(self.tokens):
+                return None
+            words = [t.decode("ascii", "replace") for t in self.tokens[self.k:self.k + 1]]
+            n = {"POINTS": 2, "POLYGONS": 2, "TRIANGLE_STRIPS": 2, "VERTICES": 2, "LINES": 2,
+                 "CELLS": 2, "CELL_TYPES": 1, "OFFSETS": 1, "CONNECTIVITY": 1,
+                 "POINT_DATA": 1, "CELL_DATA": 1, "FIELD": 2}.get(words[0].upper(), 0)
+            words = [t.decode("ascii", "replace") for t in self.tokens[self.k:self.k + 1 + n]]
+            self.k += 1 + n
+            return words
+        while self.pos < len(self.raw):
+            end = self.raw.find(b"\n", self.pos)
+            end = len(self.raw) if end < 0 else end
+            line = self.raw[self.pos:end].decode("ascii", "replace").split()
+            self.pos = end + 1
+            if line:
+                return line
+        return None
+
+    def peek(self) -> str | None:
+        """The next keyword without taking it."""
+        if not self.binary:
+            return (self.tokens[self.k].decode("ascii", "replace").upper()
+                    if self.k < len(self.tokens) else None)
+        pos = self.pos
+        words = self.keyword(0)
+        self.pos = pos
+        return words[0].upper() if words else None
+
+    def values(self, count: int, dtype: str, what: str) -> np.ndarray:
+        """``count`` values of the legacy type ``dtype``."""
+        code = _VTK_TYPES.get(dtype.lower())
+        if code is None:
+            raise _Unreadable(f"legacy VTK: {what} of type {dtype!r} are not read")
+        if count < 0:
+            raise _Unreadable(f"legacy VTK: {what}: a negative count {count}")
+        if not self.binary:
+            got = self.tokens[self.k:self.k + count]
+            if len(got) < count:
+                raise _Unreadable(f"legacy VTK file truncated: {what} announces {count} "
+                                  f"values, the file holds {len(got)}")
+            self.k += count
+            try:
+                return np.array(got, dtype=float if code[0] == "f" else np.int64)
+            except ValueError as exc:
+                raise _Unreadable(f"legacy VTK: {what}: {exc}") from None
+        size = count * int(code[1:])
+        if self.pos + size > len(self.raw):
+            raise _Unreadable(f"legacy VTK file truncated: {what} announces {count} values "
+                              f"({size} bytes), the file holds "
+                              f"{max(len(self.raw) - self.pos, 0)} bytes")
+        out = np.frombuffer(self.raw, dtype=">" + code, count=count, offset=self.pos)
+        self.pos += size
+        if self.pos < len(self.raw) and self.raw[self.pos:self.pos + 1] == b"\n":
+            self.pos += 1
+        return out.astype(float if code[0] == "f" else np.int64)
+
+    def cells(self, n: int, size: int, what: str) -> list[np.ndarray]:
+        """``n`` cells as index arrays: the classic ``count i_1 .. i_count`` list of ``size``
+        values, or VTK 5's ``OFFSETS`` / ``CONNECTIVITY`` arrays (``n`` offsets)."""
+        if self.peek() == "OFFSETS":
+            kw = self.keyword(1)
+            offsets = self.values(n, kw[1] if len(kw) > 1 else "vtktypeint64", f"{what} OFFSETS")
+            kw = self.keyword(1)
+            if not kw or kw[0].upper() != "CONNECTIVITY":
+                raise _Unreadable(f"legacy VTK: {what} OFFSETS without CONNECTIVITY")
+            conn = self.values(size, kw[1] if len(kw) > 1 else "vtktypeint64",
+                               f"{what} CONNECTIVITY")
+            if n == 0:
+                return []
+            if offsets[0] != 0 or (np.diff(offsets) < 0).any() or offsets[-1] > len(conn):
+                raise _Unreadable(f"legacy VTK: {what} OFFSETS are not increasing from 0")
+            return [conn[a:b] for a, b in zip(offsets[:-1], offsets[1:])]
+        flat = self.values(size, "int", what)
+        out, i = [], 0
+        for _ in range(n):
+            if i >= len(flat) or flat[i] < 0 or i + 1 + flat[i] > len(flat):
+                raise _Unreadable(f"legacy VTK: {what}: {n} cells announced in {size} values, "
+                                  "the counts do not add up")
+            out.append(flat[i + 1:i + 1 + flat[i]])
+            i += 1 + flat[i]
+        if i != size:
+            raise _Unreadable(f"legacy VTK: {what}: {size} values announced, the cells use {i}")
+        return out
+
+
+def _strip_triangles(strip: np.ndarray) -> list[list[int]]:
+    """The triangles of a triangle strip, wound alike (every other one turned)."""
+    s = [int(v) for v in strip]
+    return [[s[i], s[i + 1], s[i + 2]] if i % 2 == 0 else [s[i + 1], s[i], s[i + 2]]
+            for i in range(len(s) - 2)]
+
+
+def read_vtk_legacy(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
+    """A legacy VTK file's points and surface cells (``DATASET POLYDATA``: ``POLYGONS`` and
+    ``TRIANGLE_STRIPS``; ``DATASET UNSTRUCTURED_GRID``: triangles, quads, polygons, pixels and
+    triangle strips), ASCII or BINARY, classic cell lists or VTK 5's offsets and
+    connectivity; point and cell data, fields and metadata skipped.  Every section is read to
+    its announced length: a truncated file is refused (VTK's own reader fills the missing
+    values with zeros).  Other datasets (structured grids) raise ``_Unreadable`` with
+    "DATASET" in the message.
+
+    Returns
+    -------
+    points : (n, 3) float
+    blocks : list of (m_k, k) int64
+        The faces grouped by their number of corners.
+    kinds : list of str
+        The cell types found (kept or not).
+    """
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise _Unreadable(f"cannot read the VTK file ({exc})") from None
+    pos, head = 0, []
+    while len(head) < 4 and pos < len(raw):      # version, title, ASCII|BINARY, DATASET
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        line = raw[pos:end].decode("ascii", "replace").strip()
+        pos = end + 1
+        if line or len(head) == 1:               # the title may be empty
+            head.append(line)
+    if len(head) < 4 or not head[0].lower().startswith("# vtk datafile"):
+        raise _Unreadable("no legacy VTK header ('# vtk DataFile Version')")
+    mode = head[2].upper()
+    if mode not in ("ASCII", "BINARY"):
+        raise _Unreadable(f"legacy VTK: the third line must be ASCII or BINARY, got {head[2]!r}")
+    dataset = head[3].split()
+    kind = dataset[1].upper() if len(dataset) > 1 and dataset[0].upper() == "DATASET" else None
+    if kind not in ("POLYDATA", "UNSTRUCTURED_GRID"):
+        raise _Unreadable(f"legacy VTK DATASET {kind or head[3]!r} is not read here")
+    cur = _LegacyVTK(raw, pos, mode == "BINARY")
+    pts = None
+    polys: list[np.ndarray] = []
+    strips: list[np.ndarray] = []
+    ug_cells: list[np.ndarray] | None = None
+    kinds: set[str] = set()
+    while True:
+        kw = cur.keyword(0)
+        if kw is None:
+            break
+        key = kw[0].upper()
+        try:
+            if key == "POINTS":
+                n, dtype = int(kw[1]), kw[2]
+                pts = cur.values(3 * n, dtype, "POINTS").reshape(n, 3)
+            elif key in ("POLYGONS", "TRIANGLE_STRIPS", "VERTICES", "LINES", "CELLS"):
+                got = cur.cells(int(kw[1]), int(kw[2]), key)
+                kinds.add(key.lower())
+                if key == "POLYGONS":
+                    polys += got
+                elif key == "TRIANGLE_STRIPS":
+                    strips += got
+                elif key == "CELLS":
+                    ug_cells = got
+            elif key == "CELL_TYPES":
+                types = cur.values(int(kw[1]), "int", "CELL_TYPES")
+                if ug_cells is None or len(types) != len(ug_cells):
+                    raise _Unreadable("legacy VTK: CELL_TYPES does not match CELLS")
+                kinds.discard("cells")
+                for t, c in zip(types.tolist(), ug_cells):
+                    name = _VTK_CELLS.get(t, f"vtk cell type {t}")
+                    kinds.add(name)
+                    if t == 6:
+                        strips.append(c)
+                    elif t == 8 and len(c) == 4:
+                        polys.append(c[[0, 1, 3, 2]])
+                    elif t in (5, 7, 9):
+                        polys.append(c)
+            elif key == "FIELD":
+                for _ in range(int(kw[2])):
+                    arr = cur.keyword(0) if cur.binary else None
+                    if not cur.binary:   # "name ncomp ntuples type" as four tokens
+                        arr = [t.decode("ascii", "replace") for t in cur.tokens[cur.k:cur.k + 4]]
+                        cur.k += 4
+                    if arr is None or len(arr) < 4:
+                        raise _Unreadable("legacy VTK file truncated in a FIELD")
+                    cur.values(int(arr[1]) * int(arr[2]), arr[3], f"FIELD array {arr[0]!r}")
+            elif key == "METADATA":
+                while (w := cur.peek()) is not None and w in ("INFORMATION", "COMPONENT_NAMES",
+                                                              "NAME", "DATA"):
+                    cur.keyword(0)    # metadata is written by VTK 9 after a points array
+                if not cur.binary:    # in ASCII its lines are skipped up to the next keyword
+                    known = {b"POINTS", b"POLYGONS", b"TRIANGLE_STRIPS", b"VERTICES",
+                             b"LINES", b"CELLS", b"CELL_TYPES", b"POINT_DATA", b"CELL_DATA",
+                             b"FIELD"}
+                    while cur.k < len(cur.tokens) and cur.tokens[cur.k].upper() not in known:
+                        cur.k += 1
+            elif key in ("POINT_DATA", "CELL_DATA"):
+                break                 # the geometry is complete: data is not needed
+            else:
+                raise _Unreadable(f"legacy VTK: unknown section {kw[0]!r}")
+        except (ValueError, IndexError):
+            raise _Unreadable(f"legacy VTK: a malformed {key} line {' '.join(kw)!r}") from None
+    if pts is None:
+        raise _Unreadable("legacy VTK file without POINTS")
+    groups: dict[int, list] = {}
+    for c in polys:
+        if len(c) >= 3:
+            groups.setdefault(len(c), []).append(c)
+    for s in strips:
+        for t in _strip_triangles(s):
+            groups.setdefault(3, []).append(np.array(t))
+    blocks = [np.array(v, dtype=np.int64).reshape(len(v), k) for k, v in sorted(groups.items())]
+    return pts, blocks, sorted(kinds)
+
+
+def _binary_stl_count_wrong(p: str) -> bool:
+    """Whether ``p`` is a binary STL file (not UTF-8 text) whose header's triangle count is
+    not the one its size holds, or whose size is no binary STL's (truncated): meshio trusts
+    the count, or reads such a file beginning with "solid" as an empty ASCII one."""
+    try:
+        size = os.path.getsize(p)
+        with open(p, "rb") as fh:
+            head = fh.read(min(size, 4096))
+    except OSError:
+        return False
+    if head.lstrip()[:5].lower() == b"solid" and b"\0" not in head:
+        try:
+            head.decode("utf-8")
+            return False      # ASCII
+        except UnicodeDecodeError:
+            pass
+    if size < 84 or (size - 84) % 50:
+        return True
+    return int(np.frombuffer(head, "<u4", count=1, offset=80)[0]) != (size - 84) // 50
+
+
+def read_stl(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
+    """An STL file meshio refuses: ASCII with keywords in any case (``SOLID``, ``FACET``,
+    ``VERTEX``), or binary whose triangle count in the header disagrees with its size (CAD
+    writers leave it 0).  A binary file whose size is not 84 + 50 t bytes is refused as
+    truncated.
+
+    Returns
+    -------
+    points : (3 t, 3) float32
+        Every triangle's corners (merged later, as for any STL file).
+    blocks : list of one (t, 3) int64
+    kinds : list of str
+    """
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise _Unreadable(f"cannot read the STL file ({exc})") from None
+    size = len(raw)
+    text = raw.lstrip()[:5].lower() == b"solid" and b"\0" not in raw[:4096]
+    if text:
+        try:
+            body = raw.decode("utf-8", "strict")
+        except UnicodeDecodeError:
+            text = False
+    if text:
+        num = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf)"
+        found = re.findall(rf"(?im)^\s*vertex\s+({num})\s+({num})\s+({num})\s*$", body)
+        facets = len(re.findall(r"(?im)^\s*endfacet\b", body))
+        if not found:
+            raise _Unreadable("an ASCII STL file without vertex lines")
+        if len(found) != 3 * facets:
+            raise _Unreadable(f"ASCII STL: {len(found)} vertex lines for {facets} facets "
+                              "(3 each): truncated or damaged")
+        pts = np.array(found, dtype=np.float32).reshape(-1, 3)
+    else:
+        if size < 84:
+            raise _Unreadable(f"a binary STL file needs at least 84 bytes, it has {size}")
+        said = int(np.frombuffer(raw, "<u4", count=1, offset=80)[0])
+        if (size - 84) % 50:
+            raise _Unreadable(f"binary STL: its header says {said} triangles ({84 + 50 * said} "
+                              f"bytes), the file has {size} bytes, not 84 + 50 t: truncated "
+                              "or damaged")
+        t = (size - 84) // 50
+        if said != t:
+            warnings.warn(f"binary STL {p!r}: its header says {said} triangles, its size "
+                          f"holds {t}; reading {t}", MeshFileWarning, stacklevel=4)
+        rec = np.frombuffer(raw, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
+                                                 ("a", "<u2")]), count=t, offset=84)
+        pts = rec["v"].reshape(-1, 3).copy()
+    n = len(pts) // 3
+    return pts, [np.arange(3 * n, dtype=np.int64).reshape(n, 3)], ["triangle"]
+
+
 def _ply_header(p: str) -> list[list[str]] | None:
     """The lines of a PLY file's header (split into words), or None when the file does not
     start with ``ply`` or has no ``end_header`` in its first 64 KiB."""
@@ -393,15 +755,18 @@ def _ply_header_ok(p: str) -> bool:
             and any(ln[:2] == ["element", "face"] for ln in lines))
 
 
-#: extension -> (does meshio's message name the limitation?, the other reader's name, reader)
+#: extension -> the readers tried, in turn, after meshio refused a file: (is this reader for
+#: it?, given meshio's and the previous readers' reasons; its name; the reader).  The plain
+#: Python readers are strict and cannot crash, so they take any file meshio refuses; VTK's
+#: (lenient: it reads a damaged file) only what the others name as beyond them
 _FALLBACKS = {
-    ".vtk": (lambda why, p: "POLYDATA" in why, "VTK (pyvista)", _pyvista),
-    ".vtp": (lambda why, p: "deduce file format" in why, "VTK (pyvista)", _pyvista),
-    # the OBJ reader is plain Python (a damaged file is refused, it cannot crash): always
-    ".obj": (lambda why, p: True, "the OBJ reader", read_obj),
-    ".off": (lambda why, p: ("triangular faces" in why or "first line" in why
-                             or "unmatched data" in why), "the OFF reader", read_off),
-    ".ply": (lambda why, p: _ply_header_ok(p), "VTK (pyvista)", _pyvista),
+    ".vtk": [(lambda why, p: True, "the legacy VTK reader", read_vtk_legacy),
+             (lambda why, p: "DATASET" in why[-1], "VTK (pyvista)", _pyvista)],
+    ".vtp": [(lambda why, p: "deduce file format" in why[0], "VTK (pyvista)", _pyvista)],
+    ".obj": [(lambda why, p: True, "the OBJ reader", read_obj)],
+    ".off": [(lambda why, p: True, "the OFF reader", read_off)],
+    ".stl": [(lambda why, p: True, "the STL reader", read_stl)],
+    ".ply": [(lambda why, p: _ply_header_ok(p), "VTK (pyvista)", _pyvista)],
 }
 
 
@@ -434,6 +799,8 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     if not os.path.exists(p):
         raise FileNotFoundError(f"mesh file {p!r} does not exist")
     ext = os.path.splitext(p)[1].lower()
+    if os.path.isfile(p) and os.path.getsize(p) == 0:
+        raise InputError(f"mesh file {p!r} is empty: it has no vertices")
     if ext == ".ply" and _ply_header(p) is None:
         # meshio reads a PLY header line by line until "end_header": without one it never
         # returns (a truncated or damaged file)
@@ -446,24 +813,52 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     else:
         # meshio passes an OBJ's negative (relative) indices through as they are, and a
         # vertex's colour or weight (``v x y z r g b``, ``v x y z w``) as more coordinates
-        if ext == ".obj" and (any(len(b) and b.min() < 0 for b in got[1])
+        if ext == ".obj" and (any(len(b) and (b.min() < 0 or b.max() >= len(got[0]))
+                                  for b in got[1])
                               or (got[0].ndim == 2 and got[0].shape[1] > 3)):
             try:
                 return read_obj(p)
             except _Unreadable as exc:
                 raise InputError(f"mesh file {p!r} could not be read (the OBJ reader: "
                                  f"{exc})") from None
+        if ext == ".ply":
+            _check_ply_counts(p, len(got[0]), sum(len(b) for b in got[1]))
+        if ext == ".stl" and _binary_stl_count_wrong(p):   # meshio trusts the header's count
+            try:
+                return read_stl(p)
+            except _Unreadable as exc:
+                raise InputError(f"mesh file {p!r} could not be read (the STL reader: "
+                                 f"{exc})") from None
         return got
-    # only the files meshio refuses for a known limitation of its own go on to another
-    # reader (a damaged file stays meshio's refusal: VTK's readers are lenient)
-    fallback = _FALLBACKS.get(ext)
+    # only the files meshio refuses for a known limitation of its own go on to VTK's readers
+    # (a damaged file stays refused: VTK's readers are lenient)
     reasons = [f"meshio: {first}"]
-    if fallback is not None and fallback[0](first, p):
+    why = [first]
+    for applies, name, reader in _FALLBACKS.get(ext, []):
+        if not applies(why, p):
+            break
         try:
-            return fallback[2](p)
+            got = reader(p)
         except _Unreadable as exc:
-            reasons.append(f"{fallback[1]}: {exc}")
+            reasons.append(f"{name}: {exc}")
+            why.append(str(exc))
+            continue
+        if ext == ".ply":
+            _check_ply_counts(p, len(got[0]), got[3] if reader is _pyvista else
+                              sum(len(b) for b in got[1]))
+        return got[:3]
     raise InputError(f"mesh file {p!r} could not be read ({'; '.join(reasons)})")
+
+
+def _check_ply_counts(p: str, n_pts: int, n_faces: int) -> None:
+    """meshio's and VTK's PLY readers return what they could read of a truncated binary file:
+    the vertices and faces read must be the header's counts."""
+    counts = {ln[1]: int(ln[2]) for ln in (_ply_header(p) or [])
+              if len(ln) >= 3 and ln[0] == "element" and ln[2].isdigit()}
+    if counts.get("vertex", n_pts) != n_pts or counts.get("face", n_faces) != n_faces:
+        raise InputError(f"mesh file {p!r} could not be read (truncated or damaged: its PLY "
+                         f"header announces {counts.get('vertex')} vertices and "
+                         f"{counts.get('face')} faces, the file holds {n_pts} and {n_faces})")
 
 
 def read_triangles(path, *, merge_duplicates: bool = True) -> tuple[np.ndarray, np.ndarray]:

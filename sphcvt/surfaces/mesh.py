@@ -25,6 +25,27 @@ def _edge_keys(T: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return lo.astype(np.int64) * nv + hi, lo, hi
 
 
+def _drop_unused_nonfinite(vertices, triangles):
+    """Vertices that no triangle uses are dropped anyway: a NaN among them (a placeholder row
+    of an exporter) must not refuse the mesh.  Returns the inputs unchanged unless both are
+    well-formed arrays and every non-finite row is unused."""
+    try:
+        V = np.asarray(vertices, dtype=float)
+        T = np.asarray(triangles)
+    except (TypeError, ValueError):
+        return vertices, triangles
+    if (V.ndim != 2 or V.shape[1] != 3 or T.ndim != 2 or T.shape[1] != 3 or not T.size
+            or not np.issubdtype(T.dtype, np.integer) or T.min() < 0 or T.max() >= len(V)):
+        return vertices, triangles
+    bad = ~np.isfinite(V).all(axis=1)
+    if not bad.any() or bad[T.ravel()].any():
+        return vertices, triangles
+    keep = np.flatnonzero(~bad)
+    remap = np.full(len(V), -1, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    return V[keep], remap[T.astype(np.int64)]
+
+
 def validate_mesh(vertices, triangles, *, name: str = "mesh"):
     """Check a triangle mesh and return ``(vertices, triangles, info)``.
 
@@ -42,6 +63,7 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         ``boundary_edges`` (k, 2) int64, ``n_edges``, ``euler_characteristic``,
         ``dropped_vertices``, ``components``.
     """
+    vertices, triangles = _drop_unused_nonfinite(vertices, triangles)
     V = as_points(vertices, name=f"{name} vertices", dim=3, min_count=3)
     try:
         Tr = np.asarray(triangles)
@@ -468,7 +490,7 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
     size -- the diagonal of the box around the vertices the triangles use -- or, with
     ``ulps > 0``, than that many float32 steps of the largest coordinate (coordinates stored
     in single precision: an STL file's corners of one vertex may differ in their last bits);
-    triangles that become degenerate are dropped.
+    triangles with a repeated vertex (as the file gives them, or after the merge) are dropped.
 
     Parameters
     ----------
@@ -490,15 +512,18 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
 
     P = np.asarray(points, dtype=float)
     T = np.asarray(triangles, dtype=np.int64)
-    finite = np.isfinite(P).all(axis=1)
-    if not finite.all() or not T.size:
+    if not T.size or T.min() < 0 or T.max() >= len(P):
         return P, T  # the validation names the bad rows
-    used = P[np.unique(T)]  # a stray vertex far away must not widen the tolerance
+    T = T[(T[:, 0] != T[:, 1]) & (T[:, 1] != T[:, 2]) & (T[:, 2] != T[:, 0])]
+    if not np.isfinite(P[np.unique(T)]).all() or not T.size:
+        return P, T  # the validation names the bad rows
+    idx = np.unique(T)
+    used = P[idx]  # a stray vertex far away must not widen the tolerance
     scale = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0))) or 1.0
     r = (tol.duplicate if rel is None else rel) * scale
     if ulps > 0:
         r = max(r, float(ulps) * float(np.finfo(np.float32).eps) * float(np.abs(used).max()))
-    pairs = cKDTree(P).query_pairs(r, output_type="ndarray")
+    pairs = idx[cKDTree(used).query_pairs(r, output_type="ndarray")]
     if not len(pairs):
         return P, T
     n = len(P)

@@ -1,0 +1,179 @@
+"""Mesh files as other tools write them (helper-57's audit of the readers): OFF count lines
+with comments or without the edge count, legacy VTK unstructured grids with point data,
+truncated files refused rather than read in part, binary STL headers with a wrong count,
+upper-case ASCII STL, facets with a repeated corner dropped, polygons that cross themselves
+refused, unreferenced NaN vertices dropped."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import sphcvt
+from sphcvt.errors import InputError
+from sphcvt.surfaces._mesh_io import read_vtk_legacy
+
+TETRA_AREA = 1.5 + np.sqrt(3) / 2  # the corner tetrahedron (0, e_x, e_y, e_z)
+
+
+@pytest.mark.parametrize("counts", ["4 4 6  # counts", "4  4  6", "4\t4\t6", "4 4"])
+def test_off_count_lines_meshio_refuses(tmp_path, counts):
+    p = tmp_path / "t.off"
+    p.write_text(f"OFF\n{counts}\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n"
+                 "3 1 2 3\n")
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == 4 and m.area == pytest.approx(TETRA_AREA, rel=1e-14)
+
+
+def _sphere_vtk(tmp_path, *, binary: bool, normals: bool = True):
+    pv = pytest.importorskip("pyvista")
+    s = pv.Sphere(theta_resolution=12, phi_resolution=8)
+    ug = s.cast_to_unstructured_grid()
+    if not normals:
+        ug.point_data.clear()
+    ug.cell_data["id"] = np.arange(ug.n_cells)
+    p = tmp_path / ("ug_bin.vtk" if binary else "ug.vtk")
+    ug.save(p, binary=binary)
+    return p, s
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_legacy_vtk_unstructured_grid_with_point_data(tmp_path, binary):
+    # pyvista / ParaView write NORMALS and integer cell data, which meshio refuses
+    p, s = _sphere_vtk(tmp_path, binary=binary)
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == s.n_cells
+    assert m.area == pytest.approx(s.area, rel=1e-6)   # float32 points
+
+
+def test_legacy_vtk_polydata_and_strips_read_strictly(tmp_path):
+    # a square as two triangle strips and a polygon, ASCII, in the classic cell lists
+    p = tmp_path / "strip.vtk"
+    p.write_text("# vtk DataFile Version 3.0\nsquare\nASCII\nDATASET POLYDATA\n"
+                 "POINTS 6 float\n0 0 0 1 0 0 0 1 0 1 1 0 2 0 0 2 1 0\n"
+                 "TRIANGLE_STRIPS 1 5\n4 0 1 2 3\nPOLYGONS 1 5\n4 1 4 5 3\n"
+                 "POINT_DATA 6\nSCALARS s float 1\nLOOKUP_TABLE default\n0 1 2 3 4 5\n")
+    pts, blocks, kinds = read_vtk_legacy(str(p))
+    m = sphcvt.TriangleMesh.read(p)
+    assert m.area == pytest.approx(2.0, rel=1e-15) and len(m.triangles) == 4
+    assert "triangle_strips" in kinds and "polygons" in kinds
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_truncated_legacy_vtk_is_refused(tmp_path, binary):
+    # VTK's own reader fills what is missing with zeros and reports nothing
+    p, _ = _sphere_vtk(tmp_path, binary=binary, normals=False)
+    raw = p.read_bytes()
+    cut = raw.find(b"CELL_TYPES")
+    q = tmp_path / "cut.vtk"
+    q.write_bytes(raw[:cut // 2])      # inside the POINTS or CELLS
+    with pytest.raises(InputError, match="cut.vtk.*truncated"):
+        sphcvt.TriangleMesh.read(q)
+
+
+def test_truncated_binary_ply_is_refused(tmp_path):
+    pv = pytest.importorskip("pyvista")
+    p = tmp_path / "s.ply"
+    pv.Sphere().save(p)
+    raw = p.read_bytes()
+    q = tmp_path / "cut.ply"
+    q.write_bytes(raw[:len(raw) - 13 * 100])   # 100 faces of 13 bytes short
+    # it had been read as 1580 of its 1680 faces, in silence
+    with pytest.raises(InputError, match=r"cut\.ply.*truncated.*1680 faces.*1580"):
+        sphcvt.TriangleMesh.read(q)
+    assert len(sphcvt.TriangleMesh.read(p).triangles) == 1680
+
+
+def _binary_stl(tris: np.ndarray, count: int) -> bytes:
+    out = bytearray(b"solid binary but not ASCII".ljust(80, b" "))
+    out += struct.pack("<I", count)
+    for t in tris:
+        out += struct.pack("<3f", 0, 0, 0) + t.astype("<f4").tobytes() + b"\0\0"
+    return bytes(out)
+
+
+def _tetra_soup() -> np.ndarray:
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    return V[[[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]]
+
+
+@pytest.mark.parametrize("count", [0, 7])
+def test_binary_stl_with_a_wrong_count_in_its_header(tmp_path, count):
+    p = tmp_path / "b.stl"
+    p.write_bytes(_binary_stl(_tetra_soup(), count))
+    with pytest.warns(UserWarning, match="header says %d triangles, its size holds 4" % count):
+        m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == 4 and m.area == pytest.approx(TETRA_AREA, rel=1e-6)
+
+
+def test_truncated_binary_stl_is_refused(tmp_path):
+    p = tmp_path / "b.stl"
+    p.write_bytes(_binary_stl(_tetra_soup(), 4)[:-20])
+    with pytest.raises(InputError, match="header says 4 triangles.*truncated"):
+        sphcvt.TriangleMesh.read(p)
+
+
+def test_ascii_stl_in_upper_case_and_a_facet_with_a_repeated_corner(tmp_path):
+    facets = "".join(
+        "FACET NORMAL 0 0 0\nOUTER LOOP\n" + "".join(f"VERTEX {x:g} {y:g} {z:g}\n"
+                                                      for x, y, z in t) + "ENDLOOP\nENDFACET\n"
+        for t in _tetra_soup())
+    # CAD exports hold facets with two equal corners: dropped, as the reader's docs say
+    facets += "facet normal 0 0 0\nouter loop\nvertex 0 0 0\nvertex 0 0 0\nvertex 1 0 0\n" \
+              "endloop\nendfacet\n"
+    p = tmp_path / "up.stl"
+    p.write_text(f"SOLID x\n{facets}ENDSOLID x\n")
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == 4 and m.area == pytest.approx(TETRA_AREA, rel=1e-6)
+
+
+@pytest.mark.parametrize("corners, face", [
+    ("0 0 0|3 0 0|3 1 0|0 2 0", "1 3 2 4"),          # a bow tie: two sides cross
+    ("0 0 0|1 0 0|1 1 0|0 1 0", "1 3 2 4"),          # a symmetric one: no vector area
+    ("0 0 0|1 0 0|2 1 0|1 2 0|0 1 0", "1 3 5 2 4"),  # a pentagram
+])
+def test_polygons_that_cross_themselves_are_refused(tmp_path, corners, face):
+    p = tmp_path / "x.obj"
+    p.write_text("".join(f"v {c}\n" for c in corners.split("|")) + f"f {face}\n")
+    # they had become overlapping triangles (area 4.5 for the first, 1 for the second)
+    with pytest.raises(InputError, match="not a simple polygon"):
+        sphcvt.TriangleMesh.read(p)
+
+
+def test_simple_polygons_still_read(tmp_path):
+    # an L-shaped hexagon (concave, ear-clipped) and a convex quad beside it
+    p = tmp_path / "l.obj"
+    p.write_text("v 0 0 0\nv 2 0 0\nv 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\nv 3 0 0\nv 3 1 0\n"
+                 "f 1 2 3 4 5 6\nf 2 7 8 3\n")
+    assert sphcvt.TriangleMesh.read(p).area == pytest.approx(4.0, rel=1e-15)
+
+
+def test_an_unreferenced_nan_vertex_is_dropped(tmp_path):
+    p = tmp_path / "un.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv nan nan nan\nv 0 1 0\nf 1 2 4\n")
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.vertices) == 3 and m.area == pytest.approx(0.5, rel=1e-15)
+    # the same through the constructor; a NaN a triangle uses is still refused
+    V = np.array([[0, 0, 0], [1, 0, 0], [np.nan] * 3, [0, 1, 0]])
+    assert sphcvt.TriangleMesh(V, [[0, 1, 3]]).area == pytest.approx(0.5, rel=1e-15)
+    with pytest.raises(InputError, match="NaN"):
+        sphcvt.TriangleMesh(V, [[0, 1, 2]])
+
+
+def test_a_closed_output_pipe_ends_quietly(tmp_path):
+    # `sphcvt ... | head` had printed "error: Broken pipe" and exited 1 or 2
+    import os
+
+    pts = tmp_path / "p.npy"
+    np.save(pts, sphcvt.sphere.pointsets.fibonacci(50))
+    r, w = os.pipe()
+    os.close(r)
+    proc = subprocess.run([sys.executable, "-m", "sphcvt", "voronoi", str(pts), "--json"],
+                          stdout=w, stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(w)
+    assert proc.returncode == 141, proc.stderr
+    assert "Broken pipe" not in proc.stderr and "Traceback" not in proc.stderr
