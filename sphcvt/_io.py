@@ -11,6 +11,7 @@ import contextlib
 import errno
 import io
 import json
+import math
 import os
 import socket
 import tempfile
@@ -20,7 +21,8 @@ from typing import NoReturn
 import numpy as np
 
 __all__ = ["atomic_path", "remove_stale_temporaries", "atomic_write_bytes", "atomic_write_json",
-           "atomic_savez", "atomic_save_npy", "json_default"]
+           "atomic_savez", "atomic_save_npy", "json_default", "json_text",
+           "finite_json"]
 
 #: this host, as it appears in the names of temporary files
 _HOST = "".join(c if c.isalnum() or c in "-_" else "_" for c in socket.gethostname())[:40] or "host"
@@ -176,9 +178,31 @@ def json_default_or_str(o):
         return str(o)
 
 
+def finite_json(obj):
+    """``obj`` with every NaN or infinite number (Python, NumPy scalar or array element)
+    replaced by None: JSON (RFC 8259) has no NaN or Infinity, and strict readers (a browser's
+    ``JSON.parse``, Go, Rust's serde) refuse the files Python writes with them."""
+    if isinstance(obj, float):     # numpy's float64 is one too
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return finite_json(obj.tolist())
+    if isinstance(obj, np.floating):
+        return finite_json(float(obj))
+    return obj
+
+
+def json_text(obj, *, indent: int | None = 2) -> str:
+    """``obj`` as strict JSON text (NaN and infinities as null: :func:`finite_json`)."""
+    return json.dumps(finite_json(obj), indent=indent, default=json_default, allow_nan=False)
+
+
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
-    """Write ``obj`` as indented JSON, atomically."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, default=json_default) + "\n").encode())
+    """Write ``obj`` as indented, strict JSON (non-finite numbers as null), atomically."""
+    atomic_write_bytes(path, (json_text(obj) + "\n").encode())
 
 
 def atomic_savez(path: str | os.PathLike, **arrays) -> None:

@@ -115,7 +115,7 @@ def test_bad_input():
         lebesgue_constant(pts, 2, n_starts=0)
     with pytest.raises(InputError, match="samples"):
         lebesgue_constant(pts, 2, samples=0)
-    with pytest.raises(InputError, match="other nodes"):
+    with pytest.raises(InputError, match="built for degree 3, not 2"):
         lebesgue_constant(pts, 2, interpolator=Interpolator(pts, 3))
     with pytest.raises(TypeError, match="Interpolator"):
         lebesgue_constant(pts, 2, interpolator="x")

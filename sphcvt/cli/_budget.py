@@ -56,6 +56,11 @@ VORONOI_SECONDS = (2e-6, 20e-6)
 # interpolation analysis: O(k^3) factorisations and O(k^2 M) Lebesgue sampling
 ANALYZE_K3_SECONDS = (0.7e-9, 6e-9)
 ANALYZE_K2M_SECONDS = (2e-11, 1.2e-10)
+#: per sample point, whatever k: the Fibonacci set, its copy beside the nodes, the Lebesgue
+#: values and their sort, the sampled mesh norm's k-d tree queries (helper-60 measured 25 s and
+#: 1.67 GB for 10^7 samples of 16 nodes, where the k^2 M term had said 3 s and 0.9 GB)
+ANALYZE_SAMPLE_SECONDS = (1.5e-6, 4e-6)
+ANALYZE_SAMPLE_BYTES = 170.0
 #: the work arrays of the Gram matrix: G, its factor, a copy, the kernel matrix (k x k each)
 ANALYZE_MATRICES = 4
 #: bytes of the chunked (k, m) work arrays of :mod:`sphcvt.interp.gram`
@@ -275,9 +280,10 @@ def voronoi_estimate(n: int, *, flag: str) -> Estimate:
 
 
 def _analyze_cost(k: int, samples: int, fixed=(0.5, 3.0)) -> tuple[float, tuple[float, float]]:
-    mem = BASE_BYTES + ANALYZE_MATRICES * 8.0 * k * k + ANALYZE_CHUNK_BYTES + 48.0 * samples
-    secs = (fixed[0] + ANALYZE_K3_SECONDS[0] * k**3 + ANALYZE_K2M_SECONDS[0] * k * k * samples,
-            fixed[1] + ANALYZE_K3_SECONDS[1] * k**3 + ANALYZE_K2M_SECONDS[1] * k * k * samples)
+    mem = (BASE_BYTES + ANALYZE_MATRICES * 8.0 * k * k + ANALYZE_CHUNK_BYTES
+           + ANALYZE_SAMPLE_BYTES * samples)
+    secs = tuple(fixed[i] + ANALYZE_K3_SECONDS[i] * k**3 + ANALYZE_K2M_SECONDS[i] * k * k * samples
+                 + ANALYZE_SAMPLE_SECONDS[i] * samples for i in (0, 1))
     return mem, secs
 
 

@@ -9,7 +9,6 @@ module level (numpy and the rest of sphcvt load inside the functions that need t
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import re
@@ -168,10 +167,10 @@ def not_converged(cmd: str, result_message: str, *, evaluations=None, hint: str 
 
 
 def print_json(obj) -> None:
-    """Print ``obj`` as JSON on stdout."""
-    from .._io import json_default
+    """Print ``obj`` as strict JSON on stdout (NaN and infinities as null)."""
+    from .._io import json_text
 
-    print(json.dumps(obj, indent=2, default=json_default))
+    print(json_text(obj))
 
 
 def check_int(value, flag: str, *, minimum: int | None = None, maximum: int | None = None,

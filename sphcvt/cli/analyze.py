@@ -115,6 +115,12 @@ def run(args: argparse.Namespace) -> int:
         degree = r - 1
         check_int(degree, "--degree (sqrt(k) - 1)", maximum=MAX_DEGREE)
     dim = (degree + 1) ** 2
+    if k > dim:
+        r = math.isqrt(k)
+        hint = f"--degree {r - 1} (or leave it out)" if r * r == k else "fewer points"
+        raise InputError(f"--degree {degree} has (N+1)^2 = {dim} polynomials and POINTS has "
+                         f"k = {k} rows: with more nodes than that the Gram matrix is singular; "
+                         f"give {hint}")
     if k < dim:
         # the Lagrange functions of k < (N+1)^2 points do not span the degree-N space: the
         # measures (a "Lebesgue constant" below 1, weights summing to less than 4 pi) mean nothing

@@ -37,7 +37,7 @@ import warnings
 
 import numpy as np
 
-from .._io import atomic_write_bytes, json_default
+from .._io import atomic_write_bytes, json_text
 from ..errors import IllConditionedWarning, InputError
 from ..meshnorm import HEXAGONAL_CONSTANT, mesh_norm, mesh_norm_sampled
 from ._threads import blas_threads
@@ -80,8 +80,10 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
     dict
         ``k, degree, mesh_norm, mesh_norm_sampled, h_np1, h_np1_sampled, h_sqrtk, lebesgue,
         lebesgue_sampled, cond, log_det, w_min, w_max`` (scaled by k/(4π)), ``w_sum,
-        weights_positive, factorization, seconds``.  Angles in radians.  The exact mesh norm
-        is defined for any k >= 1 (:func:`~sphcvt.meshnorm.mesh_norm`).
+        weights_positive, minimum_norm, factorization, seconds``.  Angles in radians.  The
+        exact mesh norm is defined for any k >= 1 (:func:`~sphcvt.meshnorm.mesh_norm`).  With
+        k < (n+1)^2 (``minimum_norm`` True) the Lebesgue values are those of the minimum-norm
+        interpolant and the weights are None: ``G^{-1} e`` is then no interpolatory rule.
     """
     t0 = time.perf_counter()
     n = _degree(degree)
@@ -93,11 +95,13 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
         ip = Interpolator(x, n)
         leb = lebesgue_constant(x, n, samples=samples, refine=refine, n_starts=n_starts,
                                 interpolator=ip)
-        w = ip.solve(np.ones(k))
+        # fewer nodes than the dimension: the interpolant is the minimum-norm one, and G^-1 e
+        # is no interpolatory rule (its weights do not sum to 4 pi): no weights then
+        w = ip.solve(np.ones(k)) if k == dimension(n) else None
     ms = samples if mesh_samples is None else mesh_samples
     h = mesh_norm(x)
     hs = mesh_norm_sampled(x, samples=ms)
-    scaled = w * (k / (4.0 * math.pi))
+    scaled = None if w is None else w * (k / (4.0 * math.pi))
     return {
         "k": int(k),
         "degree": int(n),
@@ -110,10 +114,11 @@ def analyze_points(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: bool
         "lebesgue_sampled": float(leb.sampled),
         "cond": float(ip.cond),
         "log_det": float(ip.log_det),
-        "w_min": float(scaled.min()),
-        "w_max": float(scaled.max()),
-        "w_sum": float(w.sum()),
-        "weights_positive": bool((w > 0).all()),
+        "w_min": None if w is None else float(scaled.min()),
+        "w_max": None if w is None else float(scaled.max()),
+        "w_sum": None if w is None else float(w.sum()),
+        "weights_positive": None if w is None else bool((w > 0).all()),
+        "minimum_norm": bool(k < dimension(n)),
         "factorization": ip.factorization,
         "samples": int(leb.samples),
         "seconds": time.perf_counter() - t0,
@@ -399,7 +404,6 @@ DIFFERENCES_FROM_PAPER = (
 def write_section5(rows: list[dict], outdir, *, meta: dict | None = None) -> list:
     """Write ``section5.csv`` and ``section5.json`` (rows, claims, notes) into ``outdir``
     atomically; returns the paths.  The figures are :func:`sphcvt.plot.section5.plot_section5`."""
-    import json
     from pathlib import Path
 
     out = Path(outdir)
@@ -410,6 +414,5 @@ def write_section5(rows: list[dict], outdir, *, meta: dict | None = None) -> lis
            "rows": clean}
     paths = [out / "section5.csv", out / "section5.json"]
     atomic_write_bytes(paths[0], rows_to_csv(rows).encode())
-    atomic_write_bytes(paths[1], (json.dumps(doc, indent=1, default=json_default,
-                                             allow_nan=True) + "\n").encode())
+    atomic_write_bytes(paths[1], (json_text(doc, indent=1) + "\n").encode())
     return paths

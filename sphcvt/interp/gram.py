@@ -206,6 +206,9 @@ class Interpolator:
             self._factor = (c, lower)
             self.cond_estimate = float(1.0 / rcond) if rcond > 0 else math.inf
             inv = sla.cho_solve((c, lower), np.eye(self.k), check_finite=False)
+            # a factor can exist for a matrix singular to working precision (a node 1e-9 from
+            # another): the same rule as LU's below (helper-60: weights 99.99 % wrong)
+            self._refuse_singular(rcond, inv)
         except np.linalg.LinAlgError:
             lu, piv = sla.lu_factor(g, check_finite=False)
             self.factorization = "lu"
@@ -213,13 +216,7 @@ class Interpolator:
             rcond, info = sla.lapack.dgecon(lu, anorm, norm="1")
             self.cond_estimate = float(1.0 / rcond) if rcond > 0 else math.inf
             inv = sla.lu_solve((lu, piv), np.eye(self.k), check_finite=False)
-            if not rcond >= np.finfo(float).eps or not np.isfinite(inv).all():
-                # singular to working precision: every result would be NaN or noise
-                raise DegenerateInputError(
-                    f"the {self.k} points are not unisolvent at degree {self.degree}: their "
-                    f"Gram matrix is singular to working precision (cond(G) ≈ "
-                    f"{self.cond_estimate:.1e}; e.g. {self.k} points on one circle or in one "
-                    "plane for a degree that needs them spread)")
+            self._refuse_singular(rcond, inv)
             warnings.warn(
                 f"Gram matrix of {self.k} points at degree {self.degree} is not numerically "
                 f"positive definite (cond(G) = {self.cond:.3e}): the points are (nearly) not "
@@ -233,6 +230,38 @@ class Interpolator:
                 f"Gram matrix of {self.k} points at degree {self.degree} is ill-conditioned: "
                 f"cond(G) = {self.cond:.3e} (> {self.cond_warn:.1e}); expect relative errors "
                 f"near {self.cond * 2.2e-16:.1e}", IllConditionedWarning, stacklevel=3)
+
+    def _refuse_singular(self, rcond: float, inv: np.ndarray) -> None:
+        """Refuse G singular to working precision (LAPACK's reciprocal condition estimate
+        below the machine epsilon, or an inverse that is not finite): every result would be
+        NaN or noise."""
+        if not rcond >= np.finfo(float).eps or not np.isfinite(inv).all():
+            raise DegenerateInputError(
+                f"the {self.k} points are not unisolvent at degree {self.degree}: their "
+                f"Gram matrix is singular to working precision (cond(G) ≈ "
+                f"{self.cond_estimate:.1e}; e.g. two points closer than the degree resolves, "
+                f"or {self.k} points on one circle or in one plane for a degree that needs "
+                "them spread)")
+
+    def require_same(self, points, degree: int, *, name: str = "interpolator") -> None:
+        """Refuse reuse for other nodes or another degree (``points`` None: the degree only).
+
+        Raises
+        ------
+        TypeError
+            Not an :class:`Interpolator`.
+        InputError
+            ``degree`` is not this one's, or ``points`` (as unit vectors) are not its nodes.
+        """
+        n = _degree(degree)
+        if n != self.degree:
+            raise InputError(f"{name} was built for degree {self.degree}, not {n}")
+        if points is not None:
+            x = unit_points(points, normalize=True, check_duplicates=False)  # directions
+            if x.shape != self.points.shape or not np.allclose(x, self.points, rtol=0,
+                                                               atol=4 * np.finfo(float).eps):
+                raise InputError(f"{name} was built for other nodes than points ({self.k} "
+                                 f"nodes; points has {len(x)} rows)")
 
     @property
     def eigenvalues(self) -> np.ndarray:

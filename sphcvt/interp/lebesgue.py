@@ -27,9 +27,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._validate import positive_int
+from .._validate import as_flag, positive_int
 from .._vectors import unit_rows
-from ..errors import InputError
 from ..sphere.pointsets import fibonacci
 from ._threads import blas_threads
 from .gram import COND_WARN, Interpolator, _chunk_size, unit_points
@@ -46,6 +45,9 @@ def sample_points(samples) -> np.ndarray:
     """The sample set for maxima over the sphere: ``int`` M -> Fibonacci spiral, or (M, 3) points."""
     if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
         return fibonacci(positive_int(samples, name="samples"))
+    if isinstance(samples, (bool, float, np.floating, str)) or np.ndim(samples) < 2:
+        raise TypeError(f"samples must be an int (a number of Fibonacci points) or an (M, 3) "
+                        f"array of points, got {samples!r}"[:200])
     return unit_points(samples, name="samples", normalize=True, check_duplicates=False)
 
 
@@ -97,8 +99,18 @@ class LebesgueResult:
 def lebesgue_function(points, degree: int, x, *, interpolator: Interpolator | None = None
                       ) -> np.ndarray:
     """λ(x) for nodes ``points`` (k, 3) and degree n at targets ``x`` (m, 3); returns (m,)."""
-    ip = interpolator if interpolator is not None else Interpolator(points, degree)
+    ip = _reused(interpolator, points, degree) or Interpolator(points, degree)
     return ip.lebesgue_function(x)
+
+
+def _reused(interpolator, points, degree) -> Interpolator | None:
+    """``interpolator`` checked against ``points`` (None: not compared) and ``degree``."""
+    if interpolator is None:
+        return None
+    if not isinstance(interpolator, Interpolator):
+        raise TypeError(f"interpolator must be an Interpolator, got {type(interpolator).__name__}")
+    interpolator.require_same(points, degree)
+    return interpolator
 
 
 def _candidates(y: np.ndarray, lam: np.ndarray, n_starts: int, neighbours: int = 8) -> np.ndarray:
@@ -210,14 +222,8 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
     n = _degree(degree)
     n_starts = positive_int(n_starts, name="n_starts")
     max_iter = positive_int(max_iter, name="max_iter")
-    if interpolator is not None:
-        if not isinstance(interpolator, Interpolator):
-            raise TypeError("interpolator must be an Interpolator")
-        if interpolator.degree != n or interpolator.points.shape != np.shape(points):
-            raise InputError("interpolator was built for other nodes or another degree")
-        ip = interpolator
-    else:
-        ip = Interpolator(points, n, cond_warn=cond_warn)
+    refine = as_flag(refine, name="refine")
+    ip = _reused(interpolator, points, n) or Interpolator(points, n, cond_warn=cond_warn)
     with blas_threads(ip.k):
         # the nodes too, where the Lebesgue function is 1: fewer nodes than the dimension (a
         # minimum-norm interpolant) can have it below 1 everywhere else (16 nodes at degree 40)

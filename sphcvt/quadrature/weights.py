@@ -45,8 +45,14 @@ def interpolatory_weights(points, degree: int, *, interpolator: Interpolator | N
     (k,) ndarray of float
         Weights (steradians); they sum to 4π.
     """
-    ip = interpolator if interpolator is not None else Interpolator(points, degree,
-                                                                     cond_warn=cond_warn)
+    if interpolator is not None:
+        if not isinstance(interpolator, Interpolator):
+            raise TypeError(f"interpolator must be an Interpolator, got "
+                            f"{type(interpolator).__name__}")
+        interpolator.require_same(points, degree)
+        ip = interpolator
+    else:
+        ip = Interpolator(points, degree, cond_warn=cond_warn)
     ip.require_unisolvent_count("interpolatory quadrature weights")
     return ip.solve(np.ones(ip.k))
 
@@ -61,7 +67,8 @@ class Quadrature:
     weights : (k,) array_like of float, optional
         Weights (steradians).  If omitted, the interpolatory weights of ``degree`` are computed.
     degree : int, optional
-        Polynomial degree the rule is exact for (required when ``weights`` is omitted).
+        Polynomial degree the rule is exact for (required when ``weights`` is omitted; with
+        ``weights`` it is checked: weights not exact for it are refused).
     cond_warn : float, optional
         Warning threshold for cond(G) when computing weights.
 
@@ -95,6 +102,34 @@ class Quadrature:
             if not np.isfinite(w).all():
                 raise InputError("weights contains NaN or inf")
             self.weights = w.copy()
+            if self.degree is not None:
+                self._require_exact()
+
+    #: relative error of ``Σ_i w_i G_n(x_i . y) = 1`` above which given weights are refused
+    #: as not exact for the degree given
+    EXACT_RTOL = 1e-8
+
+    def _require_exact(self) -> None:
+        """Refuse given weights that do not integrate every polynomial of ``degree`` exactly:
+        a rule is exact for degree n if and only if ``Σ_i w_i G_n(x_i . y) = 1`` for every y
+        (G_n the reproducing kernel of the degree-n polynomials, whose integral is 1), checked
+        at ``2 (n+1)^2`` Fibonacci points (more than the dimension: a unisolvent set)."""
+        from ..interp.gram import kernel_matrix
+        from ..interp.kernel import dimension
+        from ..sphere.pointsets import fibonacci
+
+        n = self.degree
+        y = fibonacci(max(2 * dimension(n), 16))
+        err = 0.0
+        for lo in range(0, len(y), 4096):
+            r = self.weights @ kernel_matrix(self.points, y[lo:lo + 4096], n) - 1.0
+            err = max(err, float(np.abs(r).max()))
+        scale = float(np.abs(self.weights).sum()) / (4.0 * math.pi)
+        if not err <= self.EXACT_RTOL * max(scale, 1.0):
+            raise InputError(f"weights are not exact for degree {n}: sum_i w_i G_n(x_i . y) "
+                             f"differs from 1 by up to {err:.3g} (the weights sum to "
+                             f"{float(self.weights.sum()):.10g}, 4 pi = {4 * math.pi:.10g}); "
+                             "leave degree out for a rule of unknown degree")
 
     @classmethod
     def interpolatory(cls, points, degree: int, **kw) -> "Quadrature":
