@@ -342,7 +342,11 @@ def require_whole_sphere(lon, lat, *, what: str) -> None:
     dlat = float(np.diff(la).max())
     south, north = la[0] + 90.0, 90.0 - la[-1]
     if gaps[-1] > 2.0 * gaps[-2] + 1e-9 or max(south, north) > dlat + 1e-9:
-        raise InputError(f"{what} covers longitudes {float(np.min(lon)):g}..{float(np.max(lon)):g} "
+        radians = (float(np.max(np.abs(lon))) <= 2 * np.pi + 1e-9
+                   and float(np.max(np.abs(la))) <= np.pi / 2 + 1e-9)
+        hint = (" (these values look like radians: the file's lon/lat need units "
+                "\"radians\", or degrees)" if radians else "")
+        raise InputError(f"{what}{hint} covers longitudes {float(np.min(lon)):g}..{float(np.max(lon)):g} "
                          f"and latitudes {float(la[0]):g}..{float(la[-1]):g} degrees: it must "
                          "cover the whole sphere (a global lon/lat grid spans -180..180 and "
                          "-90..90, as MPAS-Tools' cellWidthVsLatLon); a regional grid would be "

@@ -32,8 +32,17 @@ def add_mpas_output_arguments(p: argparse.ArgumentParser, *, out_required: bool 
                    help="comma-separated MPI task counts, e.g. 2,4,16: writes graph.info and "
                    "graph.info.part.<N> (METIS k-way, pymetis) next to the output file")
     g.add_argument("--netcdf-format", choices=sorted(_FORMATS), default="auto",
-                   help="auto: CDF-2 (64-bit offset), CDF-5 from 2M cells or variables "
-                   "past CDF-2's limits")
+                   help="auto: NetCDF-4 for --out *.nc4, else CDF-2 (64-bit offset), "
+                   "CDF-5 from 2M cells or variables past CDF-2's limits")
+
+
+def netcdf_format_from_extension(args: argparse.Namespace) -> None:
+    """``--netcdf-format auto`` with ``--out *.nc4``: NetCDF-4, as the name says (it had been
+    written as CDF-2 under that name)."""
+    out = getattr(args, "out", None)
+    if getattr(args, "netcdf_format", None) == "auto" and out and str(out).lower().endswith(
+            ".nc4"):
+        args.netcdf_format = "netcdf4"
 
 
 def check_mpas_output_arguments(args: argparse.Namespace, *, inputs=()) -> list[int] | None:
@@ -42,6 +51,7 @@ def check_mpas_output_arguments(args: argparse.Namespace, *, inputs=()) -> list[
     same file); the partition counts."""
     from ..grids.partition import parse_partitions
 
+    netcdf_format_from_extension(args)
     counts = None if args.partitions is None else parse_partitions(args.partitions)
     if counts:
         try:

@@ -56,8 +56,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--resolution", metavar="WIDTH",
                      help="quasi-uniform cell width with its unit, e.g. 240km, 120km, 60000m")
-    src.add_argument("--cell-width", metavar="FILE.nc",
-                     help="NetCDF file with cellWidth(lat, lon) in km and lon, lat in degrees")
+    src.add_argument("--cell-width", metavar="FILE.nc|MODULE:FUNCTION",
+                     help="NetCDF file with cellWidth(lat, lon) in km (or m, by its units) and "
+                     "lon, lat in degrees; or Python code: function(lon, lat) -> km "
+                     "(degrees, vectorised), or MPAS-Tools' cellWidthVsLatLon() returning "
+                     "(cellWidth, lon, lat)")
     src.add_argument("--refine", metavar="LAT,LON,RADIUS_KM,FINE_KM,COARSE_KM",
                      help="refined circle: centre, radius (km), fine and coarse widths (km)")
     add_grid_sources(src)  # --preset, --planar-hex (sphcvt.cli._grid_mpas)
@@ -222,6 +225,12 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise InputError("--resume needs --checkpoint FILE")
     if args.ellipsoid and args.format != "mpas":
         raise InputError("--ellipsoid is written to MPAS files only (use --format mpas)")
+    if args.ellipsoid and getattr(args, "target", None) == "atmosphere":
+        # the unit-sphere rescale would drop them in silence (helper-61)
+        raise InputError("--ellipsoid with --target atmosphere: MPAS-Atmosphere's grid is on "
+                         "the unit sphere, where areas and lengths on the WGS84 ellipsoid (m) "
+                         "do not belong; leave out one of the two (--target ocean keeps "
+                         "metres)")
     if args.transition_km is not None and args.refine is None:
         raise InputError("--transition-km applies to --refine only")
     check_float(args.transition_km, "--transition-km", positive=True)
@@ -236,6 +245,9 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_int(args.seed, "--seed", minimum=0)
     check_int(args.checkpoint_every, "--checkpoint-every", minimum=1)
     check_float(args.checkpoint_seconds, "--checkpoint-seconds", positive=True)
+    from ._mpas_out import netcdf_format_from_extension
+
+    netcdf_format_from_extension(args)
     check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {}),
@@ -304,6 +316,9 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
         return res["invariants"], res["quality"]
     # --ellipsoid: the WGS84 metrics need the whole mesh
     mesh = build_mesh(grid.diagram, width=width, ellipsoid=True, history=history)
+    # the quality report before any file is in place: an interrupt after it leaves no
+    # --out without its --quality (helper-61)
+    quality = quality_report(mesh, width=width, diagram=grid.diagram)
     if args.target or counts or args.netcdf_format != "auto":
         mpas_out = write_grid_outputs(mesh, args, counts)  # --target, --partitions
         invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}
@@ -311,7 +326,6 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
         from ..grids import write_mpas
 
         invariants = write_mpas(mesh, args.out)
-    quality = quality_report(mesh, width=width, diagram=grid.diagram)
     return invariants, quality
 
 
@@ -372,15 +386,20 @@ def run(args: argparse.Namespace) -> int:
         # --cells is reached exactly; the estimate is a request (a constant width snaps to the
         # icosahedral count near it, a variable one to the cascade's)
         check_partition_counts(counts, n_cells, about=args.cells is None)
+    source = (f"--cells {args.cells}" if args.cells is not None
+              else f"--resolution {args.resolution}" if args.resolution is not None
+              else f"--refine {args.refine}" if args.refine is not None
+              else f"--preset {args.preset}" if args.preset is not None
+              else f"--cell-width {args.cell_width}")
     if args.cells is None and n_cells < 12:
         if args.radius is not None:   # e.g. --resolution 480km --radius 1: metres
             raise InputError(f"--radius {radius:g} (metres) with a cell width of "
                              f"{width.h_min:g} km or more gives about {n_cells} cells, fewer "
                              "than an icosahedron's 12; --radius is in metres (a unit-sphere "
                              "MPAS mesh for MPAS-A: --target atmosphere)")
-        raise InputError(f"a cell width of {width.h_min:g} km or more gives about {n_cells} "
-                         "cells on the Earth, fewer than an icosahedron's 12; ask for a finer "
-                         "width")
+        raise InputError(f"{source}: a cell width of {width.h_min:g} km or more gives about "
+                         f"{n_cells} cells on the Earth, fewer than an icosahedron's 12; ask "
+                         "for a finer width")
     mpas_out = getattr(args, "format", "mpas") == "mpas"
     if getattr(args, "netcdf_format", "auto") == "cdf2" and mpas_out:
         from ..grids.mpas import cdf2_fits
@@ -391,11 +410,6 @@ def run(args: argparse.Namespace) -> int:
         if not cdf2_fits(dims):
             raise InputError(f"--netcdf-format cdf2 cannot hold a mesh of about {n:,} cells "
                              "(a variable of 4 GiB or more); use cdf5 or auto")
-    source = (f"--cells {args.cells}" if args.cells is not None
-              else f"--resolution {args.resolution}" if args.resolution is not None
-              else f"--refine {args.refine}" if args.refine is not None
-              else f"--preset {args.preset}" if args.preset is not None
-              else f"--cell-width {args.cell_width}")
     estimate = check_budget(grid_estimate(n_cells, max_evals=args.max_evals, flag=source,
                                           hint=_size_hint(args)),
                             cmd="grid", force=args.force, quiet=args.quiet)

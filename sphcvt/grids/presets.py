@@ -214,7 +214,10 @@ def from_function(spec: str) -> CellWidth:
         if not (isinstance(out, tuple) and len(out) == 3):
             raise InputError(f"--cell-width: {spec}() must return (cellWidth, lon, lat)")
         cw, lon, lat = out
-        return from_lonlat_grid(lon, lat, cw, name=spec)
+        try:
+            return from_lonlat_grid(lon, lat, cw, name=spec)
+        except InputError as exc:   # the grid's own message, with the flag that gave it
+            raise InputError(f"--cell-width {spec!r}: {exc}") from None
     def width(lon, lat):
         try:
             return fn(lon, lat)
