@@ -154,3 +154,22 @@ def test_conjugacy_coefficients_by_hand():
         conjugacy("prfr", x, y5, p_prev, g_prev, x_prev)
     with pytest.raises(InputError, match="beta must be one of"):
         conjugacy("fr", x, y5, p_prev, g_prev, x_prev, g)
+
+
+def test_the_quadratic_initial_step_is_the_model_minimiser_along_p():
+    # initial_step="quadratic": -g'p / p'Hp, the minimiser of the quadratic model along p
+    # (stop 35's experiment on Hateley et al.'s tables).  Along the first direction (p = x, the
+    # preconditioned gradient) it equals the paper's F'A^-1 F / |p'Hp|, so the two runs start
+    # alike; both converge to local minima of the same depth; the rule needs a Hessian
+    octagon = sphcvt.Polygon.regular(8, 2.0)
+    z = octagon.sample(200, None, np.random.default_rng(0))
+    opts = dict(surface=octagon, preconditioner="laplacian", update_every=1, stop=STOP)
+    quad = run("pnlcg", z, None, initial_step="quadratic", **opts)
+    paper = run("pnlcg", z, None, initial_step="hessian", **opts)
+    assert quad.converged and quad.info["initial_step"] == "quadratic"
+    ls = quad.info["line_search"]
+    assert ls["hessian_steps"] >= 0.9 * ls["line_searches"]
+    assert quad.energy_history[1] == pytest.approx(paper.energy_history[1], rel=1e-12)
+    assert quad.energy == pytest.approx(paper.energy, rel=5e-3)
+    with pytest.raises(InputError, match="initial_step='quadratic' needs a surface"):
+        _initial_step_rule("quadratic", sphcvt.Torus())

@@ -160,7 +160,7 @@ EXTRA_OPTIONS = {"5": {"energy_tol": 1e-6}}
 #: one table, worse in the other --, PNLCG with IC(0) 324 vs 288 in Table 3 (240.7) and 214 vs
 #: 212 in Table 4 (176.6) -- no better in either: not the default.  PR+ with c2 = 0.49 and IC(0):
 #: PNLCG 347 / 255 / 280 in Tables 3 / 4 / 5 (against 288 / 212 / 257 with c2 = 0.9)
-NLCG_BETA = {"beta": "pr+", "c2": None}
+NLCG_BETA = {"beta": "pr+", "c2": None, "initial_step": "hessian"}
 
 #: inner solve of the graph Laplacian in the PLBFGS and PNLCG rows (``--solver``): the paper
 #: "report[s] results using an incomplete Cholesky factorization" (§3), i.e. MATLAB's ichol,
@@ -185,6 +185,9 @@ def _row_options(method: str, options: dict) -> tuple[dict, str]:
         if NLCG_BETA["beta"] != "pr+":
             out["beta"] = NLCG_BETA["beta"]
             tags.append(out["beta"])
+        if NLCG_BETA["initial_step"] != "hessian":   # --nlcg-initial-step
+            out["initial_step"] = NLCG_BETA["initial_step"]
+            tags.append(out["initial_step"])
         if NLCG_BETA["c2"] is not None:
             out["c2"] = NLCG_BETA["c2"]
             tags.append(f"c2={out['c2']:g}")
@@ -443,6 +446,10 @@ def main(argv=None) -> int:
                     choices=list(BETAS),
                     help="conjugacy rule of the NLCG and PNLCG rows of Tables 3-6 (prfr: PR "
                          "bounded by FR)")
+    ap.add_argument("--nlcg-initial-step", choices=("hessian", "quadratic"),
+                    default=NLCG_BETA["initial_step"],
+                    help="first trial step of the NLCG and PNLCG rows: the paper's "
+                    "F'A^-1 F / |p'Hp| (default) or the quadratic model's -g'p / p'Hp")
     ap.add_argument("--nlcg-c2", type=float, default=NLCG_BETA["c2"],
                     help="strong-Wolfe c2 of the NLCG and PNLCG rows (default: pnlcg's)")
     ap.add_argument("--solver", default=LAPLACIAN_SOLVER["solver"],
@@ -456,7 +463,8 @@ def main(argv=None) -> int:
         except ValueError as exc:
             ap.error(f"--nlcg-c2: {exc}")
     STOP_2D["criterion"] = args.criterion
-    NLCG_BETA.update(beta=args.nlcg_beta, c2=args.nlcg_c2)
+    NLCG_BETA.update(beta=args.nlcg_beta, c2=args.nlcg_c2,
+                     initial_step=args.nlcg_initial_step)
     LAPLACIAN_SOLVER["solver"] = args.solver
     LEVELS[:] = [L for L in LEVELS if L in args.levels]
     lloyd_runs = args.lloyd_runs or args.runs

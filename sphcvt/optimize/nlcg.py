@@ -19,6 +19,13 @@ First trial step of each line search (``initial_step``):
   iteration) at the price of one Hessian assembly per iteration (no Voronoi diagram: built
   from the evaluation's faces, ~0.7 of an evaluation for 2,000 sites in a polygon).  Where
   ``α⁰`` is not finite and positive the rule below is used.
+* ``"quadratic"`` -- the minimiser of the quadratic model along ``p``, ``-g_k^T p_k /
+  p_k^T H p_k`` (``"previous"``'s rule where ``p^T H p <= 0``): after an inexact line search
+  (``c2 = 0.9``) ``-g^T p`` is not ``F^T A^{-1} F``, and Hateley et al.'s ``α⁰`` then overshoots
+  the minimiser about twofold every few iterations (measured on their Table 3: 28 of 275 line
+  searches needed a second evaluation, 16 of 248 with this rule).  Not the default: over 20
+  starts of their Tables 4 and 5 it saved nothing (``validation/hateley_tables.py
+  --nlcg-initial-step quadratic``; the closing note of stop 35).
 * ``"previous"`` -- ``α_{k-1} φ'_{k-1}(0) / φ'_k(0)`` (Nocedal & Wright §3.5), capped at
   10 ``α_{k-1}``; costs nothing, about two evaluations per iteration.
 * ``"auto"`` (default) -- ``"hessian"`` on surfaces with an exact Hessian other than the
@@ -49,7 +56,7 @@ from .result import CCVTResult, StopRule
 __all__ = ["pnlcg"]
 
 PRECONDITIONERS = ("laplacian", "hessian", "mass", "none")
-INITIAL_STEPS = ("auto", "hessian", "previous")
+INITIAL_STEPS = ("auto", "hessian", "quadratic", "previous")
 BETAS = ("pr+", "pr", "hs+", "prfr")
 
 
@@ -62,8 +69,8 @@ def _initial_step_rule(initial_step: str, surface) -> str:
     if initial_step == "auto":
         return "hessian" if surface.has_hessian and not isinstance(surface, Sphere) \
             else "previous"
-    if initial_step == "hessian" and not surface.has_hessian:
-        raise InputError(f"initial_step='hessian' needs a surface with an exact Hessian "
+    if initial_step in ("hessian", "quadratic") and not surface.has_hessian:
+        raise InputError(f"initial_step={initial_step!r} needs a surface with an exact Hessian "
                          f"(polygon, interval, sphere), got {surface!r}; use 'previous'")
     return initial_step
 
@@ -135,10 +142,10 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         close to the minimiser along ``p``, so the directions stay conjugate; Hateley et al.'s
         counts are reproduced with it, see ``validation/hateley_tables.py``), 0.1 with the
         previous step's (which needs the tighter search to keep them conjugate).
-    initial_step : {"auto", "hessian", "previous"}
+    initial_step : {"auto", "hessian", "quadratic", "previous"}
         First trial step of each line search (module notes): Hateley et al.'s Hessian-based
-        ``α⁰`` or Nocedal & Wright's from the previous step; ``"auto"``: the Hessian's on
-        polygons and intervals, the previous step's elsewhere.
+        ``α⁰``, the quadratic model's minimiser, or Nocedal & Wright's from the previous step;
+        ``"auto"``: the Hessian's on polygons and intervals, the previous step's elsewhere.
     beta : {"pr+", "pr", "hs+", "prfr"}
         The conjugacy coefficient, with ``y = g_k - g_{k-1}`` (transported) and ``A`` the
         preconditioner: Polak-Ribière ``g_k^T A_k^{-1} y / g_{k-1}^T A_{k-1}^{-1} g_{k-1}``
@@ -171,7 +178,7 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
 
     rule = _initial_step_rule(initial_step, resolve_surface(surface, radius))
     if c2 is None:
-        c2 = 0.9 if rule == "hessian" else 0.1
+        c2 = 0.9 if rule in ("hessian", "quadratic") else 0.1
     run = LineSearchRun("pnlcg", points, density, **common, stop=stop, rng=rng,
                         degree=degree, progress=progress, callback=callback,
                         checkpoint=checkpoint, checkpoint_every=checkpoint_every,
@@ -206,11 +213,16 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
         return -g / (2.0 * float(np.mean(m)))
 
     def hessian_step(ev, g: np.ndarray, x: np.ndarray, p: np.ndarray) -> float | None:
-        """Hateley et al.'s ``F^T A^{-1} F / |p^T H p|`` (None where it is no step)."""
+        """Hateley et al.'s ``F^T A^{-1} F / |p^T H p|``, or the quadratic model's minimiser
+        ``-g^T p / p^T H p`` (None where it is no step)."""
         H = run.surface.energy_hessian(ev, run.rho)
         pf = p.reshape(-1)
-        curvature = abs(float(pf @ (H @ pf)))
-        alpha = -inner(g, x) / curvature if curvature > 0 else np.nan
+        curvature = float(pf @ (H @ pf))
+        if rule == "quadratic":
+            alpha = -inner(g, p) / curvature if curvature > 0 else np.nan
+        else:
+            curvature = abs(curvature)
+            alpha = -inner(g, x) / curvature if curvature > 0 else np.nan
         return float(alpha) if np.isfinite(alpha) and alpha > 0 else None
 
     with run.guard():
@@ -237,7 +249,7 @@ def pnlcg(points, density=None, *, surface=None, radius: float = 1.0,
                 restart = True
             if restart and p_prev is not None:
                 ls["restarts"] += 1
-            alpha0 = hessian_step(ev, g, x, p) if rule == "hessian" else None
+            alpha0 = hessian_step(ev, g, x, p) if rule in ("hessian", "quadratic") else None
             if alpha0 is not None:
                 ls["hessian_steps"] += 1
             elif dphi_prev is not None and dphi0 < 0:
