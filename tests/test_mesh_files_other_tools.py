@@ -157,6 +157,7 @@ def test_an_unreferenced_nan_vertex_is_dropped(tmp_path):
     p.write_text("v 0 0 0\nv 1 0 0\nv nan nan nan\nv 0 1 0\nf 1 2 4\n")
     m = sphcvt.TriangleMesh.read(p)
     assert len(m.vertices) == 3 and m.area == pytest.approx(0.5, rel=1e-15)
+    assert m.info["dropped_vertices"] == 1
     # the same through the constructor; a NaN a triangle uses is still refused
     V = np.array([[0, 0, 0], [1, 0, 0], [np.nan] * 3, [0, 1, 0]])
     assert sphcvt.TriangleMesh(V, [[0, 1, 3]]).area == pytest.approx(0.5, rel=1e-15)
@@ -177,3 +178,74 @@ def test_a_closed_output_pipe_ends_quietly(tmp_path):
     os.close(w)
     assert proc.returncode == 141, proc.stderr
     assert "Broken pipe" not in proc.stderr and "Traceback" not in proc.stderr
+
+
+# ---------------------------------------------------------------- helper-62's review
+def test_legacy_vtk_the_strict_reader_does_not_read_goes_to_vtk(tmp_path):
+    # a string FIELD array (and VTK 9's METADATA component names): read by VTK, as before
+    pv = pytest.importorskip("pyvista")
+    s = pv.Sphere(theta_resolution=8, phi_resolution=6)
+    s.field_data["name"] = ["hello"]
+    for binary in (False, True):
+        p = tmp_path / f"f{binary}.vtk"
+        s.save(p, binary=binary)
+        m = sphcvt.TriangleMesh.read(p)
+        assert len(m.triangles) == s.n_cells
+
+
+def test_legacy_vtk_metadata_in_a_binary_file(tmp_path):
+    pv = pytest.importorskip("pyvista")
+    s = pv.Sphere(theta_resolution=8, phi_resolution=6)
+    s.points = s.points.astype(np.float64)
+    arr = s.GetPoints().GetData()
+    for c, name in enumerate("XYZ"):
+        arr.SetComponentName(c, name)
+    p = tmp_path / "meta.vtk"
+    s.save(p, binary=True)
+    assert b"METADATA" in p.read_bytes()
+    pts, blocks, _ = read_vtk_legacy(str(p))   # the strict reader itself skips it
+    assert len(pts) == s.n_points and sum(len(b) for b in blocks) == s.n_cells
+
+
+def test_a_ply_face_of_two_corners_is_not_truncation(tmp_path):
+    V = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]
+    F = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3), (3, 4)]
+    p = tmp_path / "two.ply"
+    p.write_text("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+                 "property float z\nelement face 5\nproperty list uchar int vertex_indices\n"
+                 "end_header\n" + "".join(" ".join(map(str, v)) + "\n" for v in V)
+                 + "".join(f"{len(f)} " + " ".join(map(str, f)) + "\n" for f in F))
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == 4 and m.area == pytest.approx(TETRA_AREA, rel=1e-6)
+
+
+def test_a_sliver_polygon_with_corners_on_a_line_is_not_refused(tmp_path):
+    # CAD exports hold such faces; the same face as a triangle was accepted already
+    from sphcvt.surfaces._mesh_io import triangulate_polygons
+
+    P = np.array([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0.5, 0, 0)], float)
+    T = triangulate_polygons([np.array([[0, 4, 1, 4]])], P)
+    assert len(T) <= 2
+    # a convex polygon of many corners passes in O(k) (a 16,000-gon: 0.1 s, 36 MB)
+    k = 16_000
+    t = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    C = np.c_[np.cos(t), np.sin(t), np.zeros(k)]
+    assert len(triangulate_polygons([np.arange(k)[None]], C)) == k - 2
+    # a star of many corners that crosses itself is still found
+    star = np.c_[np.cos(3 * t[::50]), np.sin(3 * t[::50]), np.zeros(len(t[::50]))]
+    with pytest.raises(InputError, match="crosses itself"):
+        triangulate_polygons([np.arange(len(star))[None]], star)
+
+
+def test_stl_with_a_latin1_name_a_bom_or_trailing_bytes(tmp_path):
+    body = "".join("facet normal 0 0 0\nouter loop\n" + "".join(
+        f"vertex {x:g} {y:g} {z:g}\n" for x, y, z in t) + "endloop\nendfacet\n"
+        for t in _tetra_soup())
+    p = tmp_path / "latin.stl"
+    p.write_bytes(b"\xef\xbb\xbfsolid Fl\xe4che\n" + body.encode() + b"endsolid\n")
+    m = sphcvt.TriangleMesh.read(p)
+    assert len(m.triangles) == 4
+    q = tmp_path / "tail.stl"
+    q.write_bytes(_binary_stl(_tetra_soup(), 4) + b"\n")
+    with pytest.warns(UserWarning, match="1 bytes after its 4 triangles"):
+        assert len(sphcvt.TriangleMesh.read(q).triangles) == 4

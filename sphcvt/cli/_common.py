@@ -45,7 +45,8 @@ EXIT_STATUS = f"""exit status:
   {EXIT_NOT_CONVERGED}    the optimizer stopped (--max-evals, --max-iter) before reaching --tol;
        the results are written and the report says converged: false
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
-  {EXIT_PIPE}  the reader of standard output closed it (| head); files written are complete"""
+  {EXIT_PIPE}  the reader of standard output closed it (| head); the command stopped there:
+       files already written are complete, later ones were not written"""
 
 
 # ------------------------------------------------------------------------------ parsers, help

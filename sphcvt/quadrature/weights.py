@@ -105,31 +105,40 @@ class Quadrature:
             if self.degree is not None:
                 self._require_exact()
 
-    #: relative error of ``Σ_i w_i G_n(x_i . y) = 1`` above which given weights are refused
-    #: as not exact for the degree given
-    EXACT_RTOL = 1e-8
+    #: largest ``|Σ_i w_i G_n(x_i . y) - 1|`` of given weights called exact for their degree
+    #: (above it they are refused: a wrong label errs by O(0.1-1)); between ``EXACT_WARN``
+    #: and it they are accepted with an :class:`~sphcvt.errors.IllConditionedWarning` (the
+    #: package's own weights of ill-conditioned sets, cond(G) 1e12, err by ~1e-3)
+    EXACT_TOL = 1e-2
+    EXACT_WARN = 1e-8
+    #: the points y the identity is checked at: a residual polynomial that is not zero is
+    #: nonzero at almost every point, so a fixed set of this many finds a wrong label
+    EXACT_POINTS = 128
 
     def _require_exact(self) -> None:
         """Refuse given weights that do not integrate every polynomial of ``degree`` exactly:
         a rule is exact for degree n if and only if ``Σ_i w_i G_n(x_i . y) = 1`` for every y
-        (G_n the reproducing kernel of the degree-n polynomials, whose integral is 1), checked
-        at ``2 (n+1)^2`` Fibonacci points (more than the dimension: a unisolvent set)."""
+        (G_n the reproducing kernel of the degree-n polynomials, whose integral is 1).
+        Checked at :data:`EXACT_POINTS` Fibonacci points (O(k n) work per point)."""
+        from ..errors import IllConditionedWarning
         from ..interp.gram import kernel_matrix
-        from ..interp.kernel import dimension
         from ..sphere.pointsets import fibonacci
 
         n = self.degree
-        y = fibonacci(max(2 * dimension(n), 16))
-        err = 0.0
-        for lo in range(0, len(y), 4096):
-            r = self.weights @ kernel_matrix(self.points, y[lo:lo + 4096], n) - 1.0
-            err = max(err, float(np.abs(r).max()))
-        scale = float(np.abs(self.weights).sum()) / (4.0 * math.pi)
-        if not err <= self.EXACT_RTOL * max(scale, 1.0):
+        r = self.weights @ kernel_matrix(self.points, fibonacci(self.EXACT_POINTS), n) - 1.0
+        err = float(np.abs(r).max())
+        scale = max(float(np.abs(self.weights).sum()) / (4.0 * math.pi), 1.0)
+        if not err <= self.EXACT_TOL * scale:
             raise InputError(f"weights are not exact for degree {n}: sum_i w_i G_n(x_i . y) "
                              f"differs from 1 by up to {err:.3g} (the weights sum to "
                              f"{float(self.weights.sum()):.10g}, 4 pi = {4 * math.pi:.10g}); "
                              "leave degree out for a rule of unknown degree")
+        if err > self.EXACT_WARN * scale:
+            import warnings
+
+            warnings.warn(f"weights are exact for degree {n} only to {err:.2g} (sum_i w_i "
+                          "G_n(x_i . y) - 1): an ill-conditioned rule", IllConditionedWarning,
+                          stacklevel=3)
 
     @classmethod
     def interpolatory(cls, points, degree: int, **kw) -> "Quadrature":

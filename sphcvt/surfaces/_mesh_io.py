@@ -112,38 +112,51 @@ _REFLEX = 1e-9
 
 
 def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> None:
-    """Refuse polygons ``faces (m, k)`` that are not simple: two sides that are not neighbours
-    cross (in the polygon's own plane; touching is not crossing), or the vector area is zero
-    while the sides are not (a symmetric bow tie, whose halves cancel)."""
+    """Refuse polygons ``faces (m, k)`` whose sides cross (a bow tie, a pentagram), in the
+    polygon's own plane -- Newell's, or for a polygon of zero vector area (a symmetric bow tie)
+    the plane its corners span; touching is not crossing, and corners on one line (a sliver)
+    are left to the triangles' own checks.  Convex polygons (every turn one way, one turn in
+    all) are passed in O(k); the others compare every pair of sides, in pieces of bounded
+    memory."""
     P = np.asarray(points, dtype=float)[faces]
     m, k = faces.shape
-    side = np.roll(P, -1, axis=1) - P
     c = P.mean(axis=1, keepdims=True)
     newell = np.linalg.norm(np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1), axis=1)
-    flat = newell <= 1e-12 * (side ** 2).sum(axis=(1, 2))
-    bad = flat.copy()
+    side2 = ((np.roll(P, -1, axis=1) - P) ** 2).sum(axis=(1, 2))
+    flat = newell <= 1e-12 * side2
+    Q = _plane_coords(P)
+    if flat.any():   # the plane of the two largest principal directions
+        R = P[flat] - c[flat]
+        _, _, vt = np.linalg.svd(R, full_matrices=False)
+        Q[flat] = np.einsum("mkc,mdc->mkd", R, vt[:, :2])
+    e = np.roll(Q, -1, axis=1) - Q
+    cr = e[..., 0] * np.roll(e, -1, axis=1)[..., 1] - e[..., 1] * np.roll(e, -1, axis=1)[..., 0]
+    dot = (e * np.roll(e, -1, axis=1)).sum(axis=-1)
+    turning = np.abs(np.arctan2(cr, dot).sum(axis=1))
+    convex = ~flat & ((_turn(Q, np.roll(Q, -1, axis=1), np.roll(Q, -2, axis=1)) >= -_REFLEX)
+                      .all(axis=1)) & (turning < 3.0 * np.pi)
+    rows = np.flatnonzero(~convex)
+    if not len(rows):
+        return
     i, j = np.triu_indices(k, 2)
     keep = ~((i == 0) & (j == k - 1))
     i, j = i[keep], j[keep]
-    if len(i) and (~flat).any():
-        rows = np.flatnonzero(~flat)
-        for lo in range(0, len(rows), max(1, 2_000_000 // len(i))):
-            r = rows[lo:lo + max(1, 2_000_000 // len(i))]
-            Q = _plane_coords(P[r])
-            a, b = Q[:, i], Q[:, (i + 1) % k]
-            c2, d = Q[:, j], Q[:, (j + 1) % k]
-            t1, t2 = _turn(a, b, c2), _turn(a, b, d)
-            t3, t4 = _turn(c2, d, a), _turn(c2, d, b)
-            cross = (((t1 > _REFLEX) & (t2 < -_REFLEX)) | ((t1 < -_REFLEX) & (t2 > _REFLEX))) \
-                & (((t3 > _REFLEX) & (t4 < -_REFLEX)) | ((t3 < -_REFLEX) & (t4 > _REFLEX)))
-            bad[r] |= cross.any(axis=1)
+    bad = np.zeros(m, dtype=bool)
+    Qr = Q[rows]
+    step = max(1, 250_000 // len(rows))   # ~40 MB of work arrays per piece
+    for lo in range(0, len(i), step):
+        a, b = Qr[:, i[lo:lo + step]], Qr[:, (i[lo:lo + step] + 1) % k]
+        c2, d = Qr[:, j[lo:lo + step]], Qr[:, (j[lo:lo + step] + 1) % k]
+        t1, t2 = _turn(a, b, c2), _turn(a, b, d)
+        t3, t4 = _turn(c2, d, a), _turn(c2, d, b)
+        cross = (((t1 > _REFLEX) & (t2 < -_REFLEX)) | ((t1 < -_REFLEX) & (t2 > _REFLEX))) \
+            & (((t3 > _REFLEX) & (t4 < -_REFLEX)) | ((t3 < -_REFLEX) & (t4 > _REFLEX)))
+        bad[rows] |= cross.any(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
-        how = ("its vector area is zero: its halves cancel (a bow tie that crosses itself) "
-               "or its corners lie on a line" if flat[first]
-               else "it crosses itself (two of its sides cross)")
         raise InputError(f"a polygonal face {faces[first].tolist()[:12]} is not a simple "
-                         f"polygon: {how} ({int(bad.sum())} such faces of {k} corners)")
+                         f"polygon: it crosses itself (two of its sides cross; "
+                         f"{int(bad.sum())} such faces of {k} corners)")
 
 
 def _fan_folds(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -195,7 +208,8 @@ def _ear_clip(points: np.ndarray, row: np.ndarray) -> np.ndarray:
     return row[np.array(out, dtype=np.int64).reshape(-1, 3)]
 
 
-def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
+def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str], int]:
+    """meshio's points, polygon blocks, cell types, and the number of cells of every type."""
     import meshio
 
     said = io.StringIO()  # meshio prints its complaints; they go into our message
@@ -221,7 +235,8 @@ def _meshio(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
                 and data.ndim == 2 and data.shape[1] >= 3:
             blocks.append(data)
     pts = np.asarray(m.points)
-    return (pts if pts.dtype == np.float32 else pts.astype(float)), blocks, kinds
+    cells = sum(len(block.data) for block in m.cells)   # faces of any size (a PLY's count)
+    return (pts if pts.dtype == np.float32 else pts.astype(float)), blocks, kinds, cells
 
 
 #: run in a child process: VTK's readers can crash (a segmentation fault) on damaged files,
@@ -306,7 +321,7 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     text = re.sub(r"\\[ \t]*\r?\n", " ", text)     # a backslash continues the line
     verts: list[list[float]] = []
     groups: dict[int, list[list[int]]] = {}
-    lines_of: dict[int, list[tuple[int, str]]] = {}
+    lines_of: dict[int, list[int]] = {}   # the line number of every face
     try:
         for number, line in enumerate(text.splitlines(), 1):
             parts = line.split("#", 1)[0].split()
@@ -329,13 +344,14 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
                     raise ValueError(f"line {number}: face {line.strip()[:80]!r} counts back "
                                      f"past the first vertex ({len(verts)} read so far)")
                 groups.setdefault(len(face), []).append(face)
-                lines_of.setdefault(len(face), []).append((number, line.strip()))
+                lines_of.setdefault(len(face), []).append(number)
     except ValueError as exc:
         raise _Unreadable(f"malformed OBJ file ({exc})") from None
     for k, faces in groups.items():   # the indices as written in the file, 1-based
         high = np.flatnonzero(np.array(faces).max(axis=1) >= len(verts))
         if len(high):
-            number, line = lines_of[k][high[0]]
+            number = lines_of[k][high[0]]
+            line = text.splitlines()[number - 1].strip()
             raise _Unreadable(f"malformed OBJ file (line {number}: face {line[:80]!r} refers "
                               f"to a vertex beyond the file's {len(verts)} (OBJ indices "
                               f"1..{len(verts)}); {len(high)} such faces)")
@@ -623,11 +639,16 @@ def read_vtk_legacy(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
                     if arr is None or len(arr) < 4:
                         raise _Unreadable("legacy VTK file truncated in a FIELD")
                     cur.values(int(arr[1]) * int(arr[2]), arr[3], f"FIELD array {arr[0]!r}")
-            elif key == "METADATA":
-                while (w := cur.peek()) is not None and w in ("INFORMATION", "COMPONENT_NAMES",
-                                                              "NAME", "DATA"):
-                    cur.keyword(0)    # metadata is written by VTK 9 after a points array
-                if not cur.binary:    # in ASCII its lines are skipped up to the next keyword
+            elif key == "METADATA":   # VTK 9 writes it after an array; it ends at a blank line
+                if cur.binary:
+                    while cur.pos < len(cur.raw):
+                        end = cur.raw.find(b"\n", cur.pos)
+                        end = len(cur.raw) if end < 0 else end
+                        line = cur.raw[cur.pos:end].strip()
+                        cur.pos = end + 1
+                        if not line:
+                            break
+                else:                 # in ASCII its lines are skipped up to the next keyword
                     known = {b"POINTS", b"POLYGONS", b"TRIANGLE_STRIPS", b"VERTICES",
                              b"LINES", b"CELLS", b"CELL_TYPES", b"POINT_DATA", b"CELL_DATA",
                              b"FIELD"}
@@ -652,6 +673,14 @@ def read_vtk_legacy(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     return pts, blocks, sorted(kinds)
 
 
+def _stl_is_ascii(head: bytes) -> bool:
+    """Whether an STL file starting with ``head`` (its first 4 KiB) is ASCII: ``solid`` first
+    (after a byte-order mark and blanks) and no NUL byte -- a binary file's floats and
+    attribute words hold zeros; its 80-byte header may begin with "solid" too."""
+    body = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
+    return body.lstrip()[:5].lower() == b"solid" and b"\0" not in head
+
+
 def _binary_stl_count_wrong(p: str) -> bool:
     """Whether ``p`` is a binary STL file (not UTF-8 text) whose header's triangle count is
     not the one its size holds, or whose size is no binary STL's (truncated): meshio trusts
@@ -662,12 +691,8 @@ def _binary_stl_count_wrong(p: str) -> bool:
             head = fh.read(min(size, 4096))
     except OSError:
         return False
-    if head.lstrip()[:5].lower() == b"solid" and b"\0" not in head:
-        try:
-            head.decode("utf-8")
-            return False      # ASCII
-        except UnicodeDecodeError:
-            pass
+    if _stl_is_ascii(head):
+        return False
     if size < 84 or (size - 84) % 50:
         return True
     return int(np.frombuffer(head, "<u4", count=1, offset=80)[0]) != (size - 84) // 50
@@ -692,13 +717,9 @@ def read_stl(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     except OSError as exc:
         raise _Unreadable(f"cannot read the STL file ({exc})") from None
     size = len(raw)
-    text = raw.lstrip()[:5].lower() == b"solid" and b"\0" not in raw[:4096]
+    text = _stl_is_ascii(raw[:4096])
     if text:
-        try:
-            body = raw.decode("utf-8", "strict")
-        except UnicodeDecodeError:
-            text = False
-    if text:
+        body = raw.decode("latin-1")   # a solid's name may be in any 8-bit encoding
         num = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf)"
         found = re.findall(rf"(?im)^\s*vertex\s+({num})\s+({num})\s+({num})\s*$", body)
         facets = len(re.findall(r"(?im)^\s*endfacet\b", body))
@@ -712,6 +733,10 @@ def read_stl(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
         if size < 84:
             raise _Unreadable(f"a binary STL file needs at least 84 bytes, it has {size}")
         said = int(np.frombuffer(raw, "<u4", count=1, offset=80)[0])
+        if (size - 84) % 50 and 84 + 50 * said < size:   # bytes after the announced triangles
+            warnings.warn(f"binary STL {p!r}: {size - 84 - 50 * said} bytes after its {said} "
+                          "triangles are ignored", MeshFileWarning, stacklevel=4)
+            raw, size = raw[:84 + 50 * said], 84 + 50 * said
         if (size - 84) % 50:
             raise _Unreadable(f"binary STL: its header says {said} triangles ({84 + 50 * said} "
                               f"bytes), the file has {size} bytes, not 84 + 50 t: truncated "
@@ -760,8 +785,10 @@ def _ply_header_ok(p: str) -> bool:
 #: Python readers are strict and cannot crash, so they take any file meshio refuses; VTK's
 #: (lenient: it reads a damaged file) only what the others name as beyond them
 _FALLBACKS = {
+    # VTK takes what the strict reader does not read (a string FIELD, metadata it does not
+    # know, structured grids), not what it found truncated (VTK would fill it with zeros)
     ".vtk": [(lambda why, p: True, "the legacy VTK reader", read_vtk_legacy),
-             (lambda why, p: "DATASET" in why[-1], "VTK (pyvista)", _pyvista)],
+             (lambda why, p: "truncated" not in why[-1], "VTK (pyvista)", _pyvista)],
     ".vtp": [(lambda why, p: "deduce file format" in why[0], "VTK (pyvista)", _pyvista)],
     ".obj": [(lambda why, p: True, "the OBJ reader", read_obj)],
     ".off": [(lambda why, p: True, "the OFF reader", read_off)],
@@ -822,14 +849,14 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
                 raise InputError(f"mesh file {p!r} could not be read (the OBJ reader: "
                                  f"{exc})") from None
         if ext == ".ply":
-            _check_ply_counts(p, len(got[0]), sum(len(b) for b in got[1]))
+            _check_ply_counts(p, len(got[0]), got[3])
         if ext == ".stl" and _binary_stl_count_wrong(p):   # meshio trusts the header's count
             try:
                 return read_stl(p)
             except _Unreadable as exc:
                 raise InputError(f"mesh file {p!r} could not be read (the STL reader: "
                                  f"{exc})") from None
-        return got
+        return got[:3]
     # only the files meshio refuses for a known limitation of its own go on to VTK's readers
     # (a damaged file stays refused: VTK's readers are lenient)
     reasons = [f"meshio: {first}"]
@@ -844,8 +871,7 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
             why.append(str(exc))
             continue
         if ext == ".ply":
-            _check_ply_counts(p, len(got[0]), got[3] if reader is _pyvista else
-                              sum(len(b) for b in got[1]))
+            _check_ply_counts(p, len(got[0]), got[3])
         return got[:3]
     raise InputError(f"mesh file {p!r} could not be read ({'; '.join(reasons)})")
 

@@ -63,8 +63,10 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         ``boundary_edges`` (k, 2) int64, ``n_edges``, ``euler_characteristic``,
         ``dropped_vertices``, ``components``.
     """
+    n_given = np.shape(vertices)[0] if np.ndim(vertices) == 2 else None
     vertices, triangles = _drop_unused_nonfinite(vertices, triangles)
     V = as_points(vertices, name=f"{name} vertices", dim=3, min_count=3)
+    nonfinite_dropped = (n_given - len(V)) if n_given is not None else 0
     try:
         Tr = np.asarray(triangles)
     except Exception:  # pragma: no cover - exotic objects
@@ -91,7 +93,7 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         raise DegenerateInputError(f"{name} triangle {bad} = {T[bad].tolist()} repeats a vertex "
                                    f"({int(rep.sum())} such triangles)")
     used = np.unique(T)
-    dropped = nv - len(used)
+    dropped = nv - len(used) + nonfinite_dropped
     if dropped:
         remap = np.full(nv, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
