@@ -287,3 +287,20 @@ def test_a_one_based_ugrid_without_start_index_gets_a_hint(tmp_path):
     rep = check_grid_file(_edit(DATA / "quad-hexagon.ugrid.nc", tmp_path / "u.nc", one_based))
     assert "node_indices_in_range" in rep["errors"]
     assert "1-based? set start_index" in rep["checks"]["node_indices_in_range"]["detail"]
+
+
+def test_cull_refuses_a_limited_area_mesh_before_the_work(tmp_path):
+    # its new boundary would have no boundary layers; the check before writing had refused
+    # the output with "bdyMask_layers" after the cut
+    import subprocess
+    import sys
+
+    base = tmp_path / "base.nc"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "sphcvt", *a], capture_output=True,  # noqa: E731
+                                    text=True, timeout=300, cwd=tmp_path)
+    assert run("grid", "--resolution", "960km", "--out", str(base), "--quiet").returncode == 0
+    assert run("region", str(base), "--circle", "10,-30,4000", "--layers", "2", "--out",
+               "lam.nc").returncode == 0
+    r = run("cull", "lam.nc", "--mask", "land", "--out", "lamc.nc")
+    assert r.returncode == 2 and "limited-area mesh" in r.stderr, r.stderr
+    assert not (tmp_path / "lamc.nc").exists()

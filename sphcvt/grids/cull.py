@@ -169,7 +169,8 @@ def cull_mesh(mesh: MPASMesh, cull, *, history: str | None = None) -> tuple[MPAS
     Raises
     ------
     InputError
-        The mask removes no cell or every cell.
+        The mask removes no cell or every cell, or the mesh is a limited-area one
+        (``bdyMaskCell`` not all 0).
 
     Returns
     -------
@@ -184,6 +185,14 @@ def cull_mesh(mesh: MPASMesh, cull, *, history: str | None = None) -> tuple[MPAS
         raise InputError("the mask removes no cell: nothing to cull")
     if cull.all():
         raise InputError("the mask removes every cell of the mesh")
+    bdy = mesh.fields.get("bdyMaskCell")
+    if bdy is not None and np.any(np.asarray(bdy) != 0):
+        # the cut's new boundary would have no specified / relaxation rows (sphcvt check's
+        # bdyMask_layers would refuse the output after all the work)
+        raise InputError(f"the mesh is a limited-area mesh (bdyMaskCell up to "
+                         f"{int(np.max(bdy))}): culling it leaves cells at the new boundary "
+                         "without boundary layers; cull the global mesh first, then cut the "
+                         "region from it (sphcvt region)")
     sub, maps = subset_mesh(mesh, ~cull, history=history or "sphcvt cull",
                             source="sphcvt cull")
     from scipy.sparse.csgraph import connected_components
