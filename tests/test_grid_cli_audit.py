@@ -65,3 +65,16 @@ def test_a_lonlat_width_grid_in_radians_gets_a_hint():
     with pytest.raises(InputError, match="look like radians"):
         require_whole_sphere(lon, lat, what="cell-width file 'w.nc'")
     require_whole_sphere(np.degrees(lon), np.degrees(lat), what="w")   # degrees: whole sphere
+
+
+def test_cell_width_grid_messages_give_the_file_as_it_is():
+    from sphcvt.grids.resolution import from_lonlat_grid
+
+    lon = np.linspace(-180, 180, 37)          # the MPAS-Tools layout, periodic column kept
+    with pytest.raises(InputError, match=r"covers longitudes -180\.\.180 and latitudes -40"):
+        from_lonlat_grid(lon, np.linspace(-40, 40, 9), np.full((9, 37), 100.0))
+    with pytest.raises(InputError, match="lat must be strictly monotonic"):
+        from_lonlat_grid(lon, np.array([0, 10, 5, 20.0]), np.full((4, 37), 100.0))
+    # descending latitudes are accepted, as before
+    cw = from_lonlat_grid(lon, np.linspace(90, -90, 19), np.full((19, 37), 100.0))
+    assert cw.h_min == pytest.approx(100.0)

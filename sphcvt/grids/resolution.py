@@ -373,9 +373,14 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
                          f"got {w.shape}")
     if not np.isfinite(w).all() or (w <= 0).any():
         raise InputError("width_km must be finite and > 0 everywhere")
+    d = np.diff(lat)
+    if len(lat) >= 2 and not ((d > 0).all() or (d < 0).all()):
+        raise InputError("lat must be strictly monotonic (increasing or decreasing), "
+                         f"got {lat[:6].tolist()}{' ...' if len(lat) > 6 else ''}")
     if len(lat) >= 2 and lat[0] > lat[-1]:
         lat = lat[::-1]
         w = w[::-1]
+    given_lon = lon    # for the coverage message: the range as the file gives it
     if len(lon) >= 3 and abs(lon[-1] - lon[0] - 360.0) <= 1e-9:
         if not np.allclose(w[:, -1], w[:, 0], rtol=1e-6):
             raise InputError("the last longitude repeats the first one (+360) but its widths "
@@ -383,7 +388,7 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
         lon = lon[:-1]
         w = w[:, :-1]
     dens = CellWidthDensity.from_grid(lon, lat, w)  # validates the grid (reuses the core checks)
-    require_whole_sphere(lon, lat, what="the cell-width grid")
+    require_whole_sphere(given_lon, lat, what="the cell-width grid")
     glon, glat, gw = dens.grid
     spec = {"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
             "checksum": float(np.round(gw.sum(), 6))}
