@@ -249,3 +249,12 @@ def test_stl_with_a_latin1_name_a_bom_or_trailing_bytes(tmp_path):
     q.write_bytes(_binary_stl(_tetra_soup(), 4) + b"\n")
     with pytest.warns(UserWarning, match="1 bytes after its 4 triangles"):
         assert len(sphcvt.TriangleMesh.read(q).triangles) == 4
+
+
+def test_a_ragged_points_table_is_named_without_numpys_advice(tmp_path):
+    p = tmp_path / "ragged.txt"
+    p.write_text("1 0 0\n0 1 0 5\n0 0 1\n")
+    r = subprocess.run([sys.executable, "-m", "sphcvt", "voronoi", str(p)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2
+    assert "columns changed from 3 to 4 at row 2" in r.stderr and "usecols" not in r.stderr

@@ -386,7 +386,8 @@ def _read_text_table(path: Path, label: str):
             warnings.simplefilter("ignore")  # numpy's "input contained no data"
             arr = np.loadtxt(lines, ndmin=2, delimiter=delimiter)
     except ValueError as exc:
-        why = str(exc)
+        # numpy's advice ("use `usecols` ...") is for its own API, not for this file
+        why = re.sub(r";?\s*use `usecols`.*$", "", str(exc)).strip()
         if header is None and not numeric(first):
             why += (" (the first line is not all numbers: a header line may hold names only, "
                     "and must be followed by numbers)")
