@@ -258,3 +258,12 @@ def test_a_ragged_points_table_is_named_without_numpys_advice(tmp_path):
                        text=True, timeout=120)
     assert r.returncode == 2
     assert "columns changed from 3 to 4 at row 2" in r.stderr and "usecols" not in r.stderr
+
+
+def test_the_off_surface_advice_on_the_command_line_names_the_flag(tmp_path):
+    p = tmp_path / "p.npy"
+    np.save(p, np.zeros((1, 3)))
+    r = subprocess.run([sys.executable, "-m", "sphcvt", "voronoi", "--surface", "torus", str(p)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "pass --normalize to project them" in r.stderr
+    assert "normalize=True" not in r.stderr

@@ -21,7 +21,8 @@ from ..errors import InputError
 
 __all__ = ["HelpFormatter", "add_parser", "load_points", "sphere_points", "check_output",
            "check_outputs", "refuse_overwriting_inputs", "save_points", "atomic_write_bytes", "atomic_save_npy",
-           "atomic_write_json", "progress_bar", "print_json", "add_progress_arguments",
+           "atomic_write_json", "progress_bar", "print_json", "surface_points",
+           "add_progress_arguments",
            "add_force_argument", "warn", "check_int", "check_float", "not_converged",
            "EXIT_OK", "EXIT_INPUT", "EXIT_NOT_CONVERGED", "EXIT_INTERRUPTED", "EXIT_PIPE",
            "EXIT_STATUS"]
@@ -165,6 +166,20 @@ def not_converged(cmd: str, result_message: str, *, evaluations=None, hint: str 
         text += f"; {hint}"
     warn(cmd, text)
     return EXIT_NOT_CONVERGED
+
+
+def surface_points(surface, points, *, name: str, normalize: bool):
+    """``surface.validate_points`` for the command line: its advice names ``--normalize``
+    (the library's names the keyword ``normalize=True``)."""
+    from ..errors import InputError
+
+    try:
+        return surface.validate_points(points, normalize=normalize, name=name)
+    except InputError as exc:
+        text = str(exc).replace("normalize=True (the command line: --normalize)", "--normalize")
+        if text == str(exc):
+            raise
+        raise type(exc)(text) from None
 
 
 def print_json(obj) -> None:

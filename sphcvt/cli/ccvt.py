@@ -337,7 +337,9 @@ def run(args: argparse.Namespace) -> int:
         if getattr(surface, "radius", None) is not None:  # the sphere: NaN, zero rows, ...
             pts, _ = sphere_points(pts, cmd="ccvt", flag="--init", radius=surface.radius,
                                    normalize=args.normalize)
-        points = surface.validate_points(pts, normalize=args.normalize, name="--init points")
+        from ._common import surface_points
+
+        points = surface_points(surface, pts, normalize=args.normalize, name="--init points")
         n, flag = len(points), f"--init {args.init}"
         levels = options.get("levels", 2)
         if args.method == "multilevel" and not args.quiet and isinstance(levels, int) \

@@ -78,7 +78,9 @@ def _run_restricted(args: argparse.Namespace) -> int:
     if args.radius is not None:
         raise InputError("--radius applies to the sphere only")
     pts, _ = load_points(args.points)
-    pts = surface.validate_points(pts, normalize=args.normalize, name="POINTS")
+    from ._common import surface_points
+
+    pts = surface_points(surface, pts, normalize=args.normalize, name="POINTS")
     t0 = time.perf_counter()
     summary = surface.tessellate(pts).summary()
     summary["surface"] = args.surface
