@@ -169,8 +169,10 @@ def test_a_closed_output_pipe_ends_quietly(tmp_path):
     # `sphcvt ... | head` had printed "error: Broken pipe" and exited 1 or 2
     import os
 
+    from sphcvt.sphere.pointsets import fibonacci
+
     pts = tmp_path / "p.npy"
-    np.save(pts, sphcvt.sphere.pointsets.fibonacci(50))
+    np.save(pts, fibonacci(50))
     r, w = os.pipe()
     os.close(r)
     proc = subprocess.run([sys.executable, "-m", "sphcvt", "voronoi", str(pts), "--json"],
@@ -267,3 +269,10 @@ def test_the_off_surface_advice_on_the_command_line_names_the_flag(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "pass --normalize to project them" in r.stderr
     assert "normalize=True" not in r.stderr
+
+
+def test_a_folder_given_as_a_mesh_is_named(tmp_path):
+    d = tmp_path / "mesh.obj"
+    d.mkdir()
+    with pytest.raises(InputError, match="is a folder, not a mesh file"):
+        sphcvt.TriangleMesh.read(d)

@@ -826,6 +826,8 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     if not os.path.exists(p):
         raise FileNotFoundError(f"mesh file {p!r} does not exist")
     ext = os.path.splitext(p)[1].lower()
+    if os.path.isdir(p):
+        raise InputError(f"mesh file {p!r} is a folder, not a mesh file")
     if os.path.isfile(p) and os.path.getsize(p) == 0:
         raise InputError(f"mesh file {p!r} is empty: it has no vertices")
     if ext == ".ply" and _ply_header(p) is None:
