@@ -243,6 +243,18 @@ class Interpolator:
                 f"or {self.k} points on one circle or in one plane for a degree that needs "
                 "them spread)")
 
+    @classmethod
+    def reused(cls, interpolator, points, degree: int) -> "Interpolator | None":
+        """``interpolator`` (None: None) checked to be an Interpolator of ``points`` (None: not
+        compared) and ``degree`` -- the one check of every ``interpolator=`` keyword."""
+        if interpolator is None:
+            return None
+        if not isinstance(interpolator, cls):
+            raise TypeError(f"interpolator must be an Interpolator, got "
+                            f"{type(interpolator).__name__}")
+        interpolator.require_same(points, degree)
+        return interpolator
+
     def require_same(self, points, degree: int, *, name: str = "interpolator") -> None:
         """Refuse reuse for other nodes or another degree (``points`` None: the degree only).
 

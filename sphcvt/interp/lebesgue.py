@@ -99,18 +99,8 @@ class LebesgueResult:
 def lebesgue_function(points, degree: int, x, *, interpolator: Interpolator | None = None
                       ) -> np.ndarray:
     """λ(x) for nodes ``points`` (k, 3) and degree n at targets ``x`` (m, 3); returns (m,)."""
-    ip = _reused(interpolator, points, degree) or Interpolator(points, degree)
+    ip = Interpolator.reused(interpolator, points, degree) or Interpolator(points, degree)
     return ip.lebesgue_function(x)
-
-
-def _reused(interpolator, points, degree) -> Interpolator | None:
-    """``interpolator`` checked against ``points`` (None: not compared) and ``degree``."""
-    if interpolator is None:
-        return None
-    if not isinstance(interpolator, Interpolator):
-        raise TypeError(f"interpolator must be an Interpolator, got {type(interpolator).__name__}")
-    interpolator.require_same(points, degree)
-    return interpolator
 
 
 def _candidates(y: np.ndarray, lam: np.ndarray, n_starts: int, neighbours: int = 8) -> np.ndarray:
@@ -223,7 +213,8 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
     n_starts = positive_int(n_starts, name="n_starts")
     max_iter = positive_int(max_iter, name="max_iter")
     refine = as_flag(refine, name="refine")
-    ip = _reused(interpolator, points, n) or Interpolator(points, n, cond_warn=cond_warn)
+    ip = (Interpolator.reused(interpolator, points, n)
+          or Interpolator(points, n, cond_warn=cond_warn))
     with blas_threads(ip.k):
         # the nodes too, where the Lebesgue function is 1: fewer nodes than the dimension (a
         # minimum-norm interpolant) can have it below 1 everywhere else (16 nodes at degree 40)

@@ -45,14 +45,8 @@ def interpolatory_weights(points, degree: int, *, interpolator: Interpolator | N
     (k,) ndarray of float
         Weights (steradians); they sum to 4π.
     """
-    if interpolator is not None:
-        if not isinstance(interpolator, Interpolator):
-            raise TypeError(f"interpolator must be an Interpolator, got "
-                            f"{type(interpolator).__name__}")
-        interpolator.require_same(points, degree)
-        ip = interpolator
-    else:
-        ip = Interpolator(points, degree, cond_warn=cond_warn)
+    ip = (Interpolator.reused(interpolator, points, degree)
+          or Interpolator(points, degree, cond_warn=cond_warn))
     ip.require_unisolvent_count("interpolatory quadrature weights")
     return ip.solve(np.ones(ip.k))
 

@@ -65,9 +65,9 @@ def triangulate_polygons(blocks: list[np.ndarray], points: np.ndarray | None = N
             continue
         k = b.shape[1]
         if points is not None and k > 3:
-            _refuse_crossing(points, b)
-        folded = (_fan_folds(points, b) if points is not None and k > 3
-                  else np.zeros(len(b), dtype=bool))
+            folded = _fan_folds(_refuse_crossing(points, b))
+        else:
+            folded = np.zeros(len(b), dtype=bool)
         fan = b[~folded]
         parts = [fan[:, [0, j, j + 1]] for j in range(1, k - 1)]
         parts += [_ear_clip(points, row) for row in b[folded]]
@@ -111,20 +111,22 @@ def _turn(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 _REFLEX = 1e-9
 
 
-def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> None:
+def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Refuse polygons ``faces (m, k)`` whose sides cross (a bow tie, a pentagram), in the
     polygon's own plane -- Newell's, or for a polygon of zero vector area (a symmetric bow tie)
     the plane its corners span; touching is not crossing, and corners on one line (a sliver)
     are left to the triangles' own checks.  Convex polygons (every turn one way, one turn in
     all) are passed in O(k); the others compare every pair of sides, in pieces of bounded
-    memory."""
+    memory.  Returns the polygons in their planes' coordinates ``(m, k, 2)`` (Newell's plane,
+    where the fold test of :func:`_fan_folds` reads them)."""
     P = np.asarray(points, dtype=float)[faces]
     m, k = faces.shape
     c = P.mean(axis=1, keepdims=True)
     newell = np.linalg.norm(np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1), axis=1)
     side2 = ((np.roll(P, -1, axis=1) - P) ** 2).sum(axis=(1, 2))
     flat = newell <= 1e-12 * side2
-    Q = _plane_coords(P)
+    newell_q = _plane_coords(P)
+    Q = newell_q.copy()
     if flat.any():   # the plane of the two largest principal directions
         R = P[flat] - c[flat]
         _, _, vt = np.linalg.svd(R, full_matrices=False)
@@ -137,7 +139,7 @@ def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> None:
                       .all(axis=1)) & (turning < 3.0 * np.pi)
     rows = np.flatnonzero(~convex)
     if not len(rows):
-        return
+        return newell_q
     i, j = np.triu_indices(k, 2)
     keep = ~((i == 0) & (j == k - 1))
     i, j = i[keep], j[keep]
@@ -157,12 +159,12 @@ def _refuse_crossing(points: np.ndarray, faces: np.ndarray) -> None:
         raise InputError(f"a polygonal face {faces[first].tolist()[:12]} is not a simple "
                          f"polygon: it crosses itself (two of its sides cross; "
                          f"{int(bad.sum())} such faces of {k} corners)")
+    return newell_q
 
 
-def _fan_folds(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Which polygons ``faces (m, k)`` a fan from their first corner folds over (a fan
-    triangle turning against the polygon), ``(m,)``."""
-    Q = _plane_coords(np.asarray(points, dtype=float)[faces])
+def _fan_folds(Q: np.ndarray) -> np.ndarray:
+    """Which polygons ``Q (m, k, 2)`` (in their own planes, :func:`_plane_coords`) a fan from
+    their first corner folds over (a fan triangle turning against the polygon), ``(m,)``."""
     turns = _turn(Q[:, :1], Q[:, 1:-1], Q[:, 2:])
     return (turns < -_REFLEX).any(axis=1)
 
@@ -296,6 +298,15 @@ def _pyvista(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str], int]:
     return (pts, [faces.reshape(-1, 4)[:, 1:]], ["triangle"] if len(faces) else [], cells)
 
 
+def _read_bytes(p: str, kind: str) -> bytes:
+    """The whole file, or the plain readers' refusal naming its ``kind`` (OBJ, VTK, STL)."""
+    try:
+        with open(p, "rb") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise _Unreadable(f"cannot read the {kind} file ({exc})") from None
+
+
 def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     """A Wavefront OBJ file's vertices (``v``) and faces (``f``, any number of corners,
     ``i``, ``i/t``, ``i/t/n``, ``i//n`` and negative, relative indices); everything else
@@ -308,11 +319,7 @@ def read_obj(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
         The faces grouped by their number of corners, 0-based.
     kinds : list of str
     """
-    try:
-        with open(p, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise _Unreadable(f"cannot read the OBJ file ({exc})") from None
+    raw = _read_bytes(p, "OBJ")
     if b"\0" in raw:
         raise _Unreadable("not a text OBJ file (NUL bytes)")
     # a byte-order mark is dropped; bytes that are not UTF-8 (a Latin-1 group or material
@@ -570,11 +577,7 @@ def read_vtk_legacy(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     kinds : list of str
         The cell types found (kept or not).
     """
-    try:
-        with open(p, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise _Unreadable(f"cannot read the VTK file ({exc})") from None
+    raw = _read_bytes(p, "VTK")
     pos, head = 0, []
     while len(head) < 4 and pos < len(raw):      # version, title, ASCII|BINARY, DATASET
         end = raw.find(b"\n", pos)
@@ -711,11 +714,7 @@ def read_stl(p: str) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     blocks : list of one (t, 3) int64
     kinds : list of str
     """
-    try:
-        with open(p, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise _Unreadable(f"cannot read the STL file ({exc})") from None
+    raw = _read_bytes(p, "STL")
     size = len(raw)
     text = _stl_is_ascii(raw[:4096])
     if text:
