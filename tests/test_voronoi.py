@@ -346,3 +346,101 @@ def test_a_thin_band_is_a_diagram_and_a_great_circle_is_not():
     flat /= np.linalg.norm(flat, axis=1)[:, None]
     with pytest.raises(ValueError, match=r"one great circle \(within"):
         SphereVoronoi(flat)
+
+
+# --------------------------------------------------------------- the empty-circle verification
+def _circumcentres(u, tri):
+    a, b, c = u[tri[:, 0]], u[tri[:, 1]], u[tri[:, 2]]
+    n = np.cross(b - a, c - a)
+    return n / np.linalg.norm(n, axis=1)[:, None]
+
+
+def _global_violations(u, tri, V):
+    """The pre-stop-36 test: every Voronoi vertex against every generator (KD-tree)."""
+    from scipy.spatial import cKDTree
+
+    own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
+    side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
+                              for a, b in ((0, 1), (1, 2), (2, 0))])
+    slack = 1e-13 + 8 * np.finfo(float).eps / side
+    near, _ = cKDTree(u).query(V, k=1)
+    return int((own - near > slack).sum())
+
+
+def test_local_empty_circle_test_agrees_with_the_global_one():
+    # Delaunay's lemma: the neighbour test finds a violation whenever a generator is inside
+    # some triangle's circumcircle; moving generators with the triangles kept makes some
+    from sphcvt.sphere._kernels import empty_circle_violations
+
+    rng = np.random.default_rng(3)
+    u0 = random_sphere(400, seed=11)
+    vor = SphereVoronoi(u0)
+    tri, nbr = np.asarray(vor.triangles), vor.triangle_neighbors
+    flags = np.zeros(len(tri), dtype=np.bool_)
+    assert empty_circle_violations(tri, nbr, vor.unit_vertices, u0, 0.0, 0.0, flags) == 0
+    seen = {True: 0, False: 0}
+    for trial in range(40):
+        u = u0.copy()
+        i = rng.integers(len(u))
+        u[i] += rng.uniform(0.0, 0.08) * rng.standard_normal(3)
+        u[i] /= np.linalg.norm(u[i])
+        V = _circumcentres(u, tri)
+        if (np.einsum("ij,ij->i", V, u[tri[:, 0]]) <= 0).any():
+            continue  # a folded triangle: no longer a triangulation
+        local = empty_circle_violations(tri, nbr, V, u, 0.0, 0.0, flags)
+        glob = _global_violations(u, tri, V)
+        assert (local > 0) == (glob > 0), (trial, local, glob)
+        seen[glob > 0] += 1
+    assert seen[True] >= 5 and seen[False] >= 5  # both outcomes exercised
+
+
+def test_verification_near_a_short_edge(monkeypatch):
+    pts = random_sphere(500, seed=4)
+    extra = pts[0] + 1e-7 * np.cross(pts[0], [0, 0, 1])
+    pts = np.vstack([pts, extra / np.linalg.norm(extra)])
+    calls = []
+    real = SphereVoronoi._verify_delaunay
+    monkeypatch.setattr(SphereVoronoi, "_verify_delaunay",
+                        lambda self: calls.append(1) or real(self))
+    vor = SphereVoronoi(pts)  # verified (the pair is 1e-7 apart) and right
+    assert calls == [1]
+    check_topology(vor)
+    # A Voronoi vertex of the pair's cell moved towards a generator two rings away is refused
+    # by the KD-tree test alone (the local one switched off), and one far from the pair that a
+    # neighbour's corner is nearer to by the local test (the KD-tree does not look there).
+    import sphcvt.sphere.voronoi as voronoi_module
+
+    real_local = voronoi_module.empty_circle_violations
+    ring2 = np.flatnonzero(vor._ring_mask(np.array([0]), 2) & ~vor._ring_mask(np.array([0]), 1))
+    for where in ("near", "far"):
+        bad = SphereVoronoi(pts)
+        if where == "near":
+            t = int(bad.cell_vertices[bad.cell_ptr[0]])
+            target = int(ring2[0])
+        else:
+            far = int(np.argmax(np.linalg.norm(bad.points - bad.points[0], axis=1)))
+            t = int(bad.cell_vertices[bad.cell_ptr[far]])
+            corner = set(bad.triangles[t].tolist())
+            s = int(bad.triangle_neighbors[t, 0])
+            target = next(p for p in bad.triangles[s].tolist() if p not in corner)
+        V = bad._unit_vertices.copy()
+        V[t] = 0.2 * V[t] + 0.8 * bad.points[target]
+        V[t] /= np.linalg.norm(V[t])
+        bad._unit_vertices = V
+        with pytest.raises(DegenerateInputError, match="would be wrong"):
+            bad._verify_delaunay()
+        monkeypatch.setattr(voronoi_module, "empty_circle_violations",
+                            lambda *a: real_local(*a) * 0)  # flags the short edges, counts 0
+        if where == "near":
+            with pytest.raises(DegenerateInputError, match="would be wrong"):
+                bad._verify_delaunay()
+        else:
+            bad._verify_delaunay()  # outside the KD-tree's rings: only the local test sees it
+        monkeypatch.setattr(voronoi_module, "empty_circle_violations", real_local)
+
+
+def test_unverified_without_short_edges(monkeypatch):
+    calls = []
+    monkeypatch.setattr(SphereVoronoi, "_verify_delaunay", lambda self: calls.append(1))
+    SphereVoronoi(random_sphere(500, seed=4))
+    assert calls == []

@@ -13,7 +13,7 @@ from ..tessellation.kernels import _sph_tri_area_split, det3, facet_normal
 from .delaunay import _two_product
 
 __all__ = ["orient_triangles", "voronoi_cells", "obtuse_rows", "tangent_rows", "project_rows",
-           "retract_rows"]
+           "retract_rows", "empty_circle_violations"]
 
 
 @njit(cache=True, inline="always")
@@ -300,6 +300,45 @@ def voronoi_cells(T, N, order, P, outward):
         np.empty(n, idx), np.empty((nt, 3), idx))
     return (ok, triangles, centres, cell_ptr, cell_vertices, cell_neighbors,
             cell_edges, edge_cells, edge_vertices, areas, min_edge2)
+
+
+@njit(cache=True)
+def empty_circle_violations(tri, nbr, V, u, extra_slack, short, flagged):  # pragma: no cover
+    """Count the Voronoi vertices nearer to a neighbouring triangle's far corner than to their
+    own generators, beyond the rounding of the vertex.
+
+    ``V[t]`` is the unit circumcentre of triangle ``tri[t]`` (of unit points ``u``), and
+    ``nbr[t, k]`` the triangle across the edge opposite ``tri[t, k]``.  The corner of that
+    triangle not in ``tri[t]`` must be at least as far from ``V[t]`` as ``tri[t]``'s own
+    corners, within ``1e-13 + 8 eps / (shortest side) + extra_slack`` (chord lengths): the
+    empty-circle test of every Delaunay edge from both sides, which holds everywhere exactly
+    when the triangulation is the Delaunay one (Delaunay's lemma).  ``flagged[t]`` (out) is
+    set where triangle ``t`` has a side shorter than ``short``.
+    """
+    eps = np.finfo(np.float64).eps
+    bad = 0
+    for t in range(tri.shape[0]):
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        v0, v1, v2 = V[t, 0], V[t, 1], V[t, 2]
+        own = np.sqrt((v0 - u[a, 0]) ** 2 + (v1 - u[a, 1]) ** 2 + (v2 - u[a, 2]) ** 2)
+        side = np.inf
+        for i, j in ((a, b), (b, c), (c, a)):
+            d = np.sqrt((u[i, 0] - u[j, 0]) ** 2 + (u[i, 1] - u[j, 1]) ** 2
+                        + (u[i, 2] - u[j, 2]) ** 2)
+            side = min(side, d)
+        flagged[t] = side < short
+        slack = 1e-13 + 8.0 * eps / max(side, 1e-300) + extra_slack
+        for k in range(3):
+            s = nbr[t, k]
+            for m in range(3):
+                p = tri[s, m]
+                if p != a and p != b and p != c:
+                    d = np.sqrt((v0 - u[p, 0]) ** 2 + (v1 - u[p, 1]) ** 2
+                                + (v2 - u[p, 2]) ** 2)
+                    if own - d > slack:
+                        bad += 1
+                    break
+    return bad
 
 
 @njit(cache=True, inline="always")

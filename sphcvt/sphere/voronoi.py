@@ -25,7 +25,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from .._validate import as_flag, as_points, sphere_radius
 from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tolerances import tol
-from ._kernels import orient_triangles, voronoi_cells
+from ._kernels import empty_circle_violations, orient_triangles, voronoi_cells
 from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
@@ -249,6 +249,10 @@ _NO_NORMALS = np.empty((0, 3))
 #: (or that come from qhull's joggled fallback) have their empty-circle property verified.
 VERIFY_FACTOR = 100.0
 
+#: Rings of cells around a short edge's ends whose Voronoi vertices are checked against every
+#: generator; the candidates are the cells within twice as many rings.
+VERIFY_RINGS = 2
+
 
 def _hull(pts: np.ndarray, options: str | None) -> ConvexHull:
     try:
@@ -341,24 +345,59 @@ class SphereVoronoi:
         Generators closer than ``VERIFY_FACTOR * tol.hull_resolution`` (relative) rise less
         than d²/2 above their neighbours' plane, near the rounding of the points themselves,
         and qhull's joggled fallback is the hull of moved points: a Voronoi vertex could then
-        have a generator closer than its own three and cells would overlap.  Every Voronoi
-        vertex is tested (a KD-tree query); a violation beyond the rounding of the
-        circumcentre (~eps / shortest side) is refused, naming the closest pair, instead of
-        returning a wrong diagram.
+        have a generator closer than its own three and cells would overlap.  Two tests, each
+        refusing a violation beyond the rounding of the circumcentre (~eps / shortest side),
+        naming the closest pair, instead of returning a wrong diagram:
+
+        * every Voronoi vertex against the far corners of its triangle's three neighbours
+          (compiled; this local test everywhere is the global one by Delaunay's lemma);
+        * against every generator (a KD-tree query) the Voronoi vertices of the cells within
+          :data:`VERIFY_RINGS` rings of a short edge's ends, where rounding could leave the
+          diagram wrong without a local violation above the slack — every vertex after
+          qhull's joggle.
         """
         u = self.points / self.radius
-        tri, V = np.asarray(self.triangles, dtype=np.int64), self._unit_vertices
-        own = np.linalg.norm(V - u[tri[:, 0]], axis=1)
-        side = np.minimum.reduce([np.linalg.norm(u[tri[:, a]] - u[tri[:, b]], axis=1)
+        tri, V = self.triangles, self._unit_vertices
+        extra = 1e-9 if self._joggled else 0.0  # qhull's joggle moves points by up to ~1e-10
+        short = np.zeros(len(tri), dtype=np.bool_)
+        bad = int(empty_circle_violations(tri, self._triangle_nbr, V, u, extra,
+                                          VERIFY_FACTOR * tol.hull_resolution, short))
+        if self._joggled:
+            rows, cand = slice(None), None
+        else:
+            ends = tri[short].ravel()  # the short edges' ends (and their triangles' third corners)
+            near_cells = self._ring_mask(ends, VERIFY_RINGS)
+            rows = np.unique(self.cell_vertices[self._csr_positions(np.flatnonzero(near_cells))])
+            cand = np.flatnonzero(self._ring_mask(ends, 2 * VERIFY_RINGS))
+        T = np.asarray(tri[rows], dtype=np.int64)
+        Vr = V[rows]
+        own = np.linalg.norm(Vr - u[T[:, 0]], axis=1)
+        side = np.minimum.reduce([np.linalg.norm(u[T[:, a]] - u[T[:, b]], axis=1)
                                   for a, b in ((0, 1), (1, 2), (2, 0))])
         # a circumcentre moves by ~ (radial rounding of the corners, ~eps) / (shortest side)
-        slack = 1e-13 + 8 * np.finfo(float).eps / np.maximum(side, 1e-300)
-        if self._joggled:
-            slack = slack + 1e-9  # qhull's joggle moves points by up to ~1e-10
-        near, _ = cKDTree(u).query(V, k=1)
-        bad = own - near > slack
-        if bad.any():
-            self._refuse_close(f"; {int(bad.sum())} Voronoi vertices would be wrong")
+        slack = 1e-13 + 8 * np.finfo(float).eps / np.maximum(side, 1e-300) + extra
+        near, _ = cKDTree(u if cand is None else u[cand]).query(Vr, k=1)
+        bad += int((own - near > slack).sum())
+        if bad:
+            self._refuse_close(f"; {bad} Voronoi vertices would be wrong")
+
+    def _csr_positions(self, cells: np.ndarray) -> np.ndarray:
+        """CSR positions (into ``cell_vertices`` / ``cell_neighbors``) of ``cells``' rows."""
+        starts = self.cell_ptr[cells]
+        sizes = self.cell_ptr[cells + 1] - starts
+        first = np.cumsum(sizes) - sizes
+        return np.repeat(starts - first, sizes) + np.arange(int(sizes.sum()))
+
+    def _ring_mask(self, cells: np.ndarray, rings: int) -> np.ndarray:
+        """(n,) bool: ``cells`` and every cell within ``rings`` Delaunay edges of them."""
+        mask = np.zeros(self.n_cells, dtype=bool)
+        mask[cells] = True
+        front = np.unique(cells)
+        for _ in range(rings):
+            nb = self.cell_neighbors[self._csr_positions(front)]
+            front = np.unique(nb[~mask[nb]])
+            mask[front] = True
+        return mask
 
     def _refuse_close(self, why: str = "") -> None:
         edge_len = self._edge_lengths_unit()
