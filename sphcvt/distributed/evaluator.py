@@ -114,7 +114,7 @@ class DistributedEvaluator:
             return got
 
         return Evaluation(pts, energy, grad, mom, areas, surface=self.surface, kites=kites,
-                          noise=noise, flips=flips)
+                          noise=noise, flips=flips, density=self.density)
 
     def _fallback(self, pts: np.ndarray, session) -> Evaluation:
         self._counts["distributed_core"] += 1

@@ -389,11 +389,18 @@ def tangent_rows(z, v, radius, out, lo, hi):  # pragma: no cover - compiled
 @njit(cache=True, inline="always")
 def _radial_scale(w0, w1, w2, radius):  # pragma: no cover - compiled
     """``R / |w|``, the factor of the radial projection ``R w / |w|`` onto the sphere of
-    radius R; NaN for ``w = 0`` (also where ``|w|^2`` underflows to 0)."""
+    radius R; NaN for ``w = 0``.  ``|w|^2`` is formed from ``w / max|w_k|`` where it would
+    underflow or overflow (the moments of a density of 1e-200 or 1e200), NaN where even
+    that factor is out of range."""
     n2 = _dot3(w0, w1, w2, w0, w1, w2)
-    if n2 == 0.0:
+    if 1e-290 < n2 < 1e290:
+        return radius / np.sqrt(n2)
+    m = max(abs(w0), abs(w1), abs(w2))
+    if m == 0.0 or not np.isfinite(m):
         return np.nan
-    return radius / np.sqrt(n2)
+    a0, a1, a2 = w0 / m, w1 / m, w2 / m
+    s = (radius / m) / np.sqrt(_dot3(a0, a1, a2, a0, a1, a2))
+    return s if np.isfinite(s) and s > 0.0 else np.nan
 
 
 @njit(cache=True, nogil=True)

@@ -87,7 +87,7 @@ def evaluate_diagram(vor: SphereVoronoi, density, *, surface=None, rule=None, va
     noise = noise or _default_noise(density, vor.radius)
     return Evaluation(z, energy, grad, mom, areas, surface=surface,
                       edges=np.asarray(vor.edge_cells), kite_mass=kite,
-                      noise=noise(mass, energy), diagram=vor)
+                      noise=noise(mass, energy), diagram=vor, density=density)
 
 
 def evaluate(points, density=None, *, radius: float = 1.0, degree: int | None = None,

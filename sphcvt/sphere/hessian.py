@@ -25,8 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validate import positive_int
-from ..density import as_density
-from ..tessellation.hessian import assemble_blocks, euclidean_blocks, moments_from_nodes
+from ..tessellation.hessian import (assemble_blocks, euclidean_blocks, hessian_density,
+                                    moments_from_nodes)
 
 __all__ = ["energy_hessian", "voronoi_edge_arcs"]
 
@@ -69,10 +69,10 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     Parameters
     ----------
     evaluation : Evaluation or FastEvaluation
-        An evaluation of the generators (``sphcvt.evaluate`` or the optimizers' evaluator),
-        with the same ``density``.
+        An evaluation of the generators (``sphcvt.evaluate`` or the optimizers' evaluator).
     density : None, float, str, callable or Density, optional
-        ρ (``None``: ρ = 1).
+        ρ (``None``: the density the evaluation was made with, ρ = 1 where it does not record
+        one).  A density that differs from the recorded one at the generators is refused.
     nodes : int
         Gauss-Legendre points per Voronoi edge for the line integrals.
 
@@ -83,7 +83,7 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
         shape (n, 3)) and annihilates normal components.  Units: density × length^2.
     """
     nodes = positive_int(nodes, name="nodes")
-    rho = as_density(density)
+    rho = hessian_density(evaluation, density)
     mom = evaluation.moments
     R = float(mom.radius)
     z = np.asarray(evaluation.points, dtype=float) / R

@@ -596,4 +596,4 @@ class Evaluator:
         energy = exact_sum(E)  # correctly rounded: the same total in any order (issue 16)
         return Evaluation(pts, energy, grad, mom, areas, surface=self.surface, edges=edges,
                           kite_mass=kite, kites=kites, noise=self._noise(mass, energy),
-                          state=triang, flips=flips)
+                          state=triang, flips=flips, density=self.density)

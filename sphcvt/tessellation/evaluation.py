@@ -196,13 +196,16 @@ class Evaluation(ResidualMeasures):
         next evaluation's repair).
     flips : int
         Sphere: edge flips of the repair (-1: a fresh hull; -2: the diagram path).
+    density : Density, optional
+        The density ρ the moments were integrated with (None: not recorded), for what is
+        computed from the evaluation later (:func:`sphcvt.energy_hessian`).
     """
 
     def __init__(self, points, energy, gradient, moments, areas, *, surface, edges=None,
                  kite_mass=None, kites: Callable | None = None, boundary_mass=None,
                  noise: float = 0.0,
                  diagram=None, tessellate: Callable | None = None, state=None,
-                 flips: int = -2) -> None:
+                 flips: int = -2, density=None) -> None:
         self.points = points
         self.energy = float(energy)
         self.gradient = gradient
@@ -218,6 +221,7 @@ class Evaluation(ResidualMeasures):
         self._tessellate = tessellate
         self.state = state
         self.flips = int(flips)
+        self.density = density
         self._residuals = None
 
     def _load_kites(self) -> None:
@@ -289,7 +293,8 @@ class Evaluation(ResidualMeasures):
         return Evaluation(self.points[index], self.energy, self.gradient[index],
                           self.moments.reordered(index), self.areas[index],
                           surface=self.surface, edges=edges, kite_mass=kite,
-                          boundary_mass=boundary, noise=self.energy_noise, flips=self.flips)
+                          boundary_mass=boundary, noise=self.energy_noise, flips=self.flips,
+                          density=self.density)
 
     def __repr__(self) -> str:
         return (f"Evaluation(n={len(self.points)}, energy={self.energy:.6g}, "

@@ -29,7 +29,30 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["energy_hessian", "euclidean_blocks", "assemble_blocks", "segment_moments",
-           "gauss_legendre"]
+           "gauss_legendre", "hessian_density"]
+
+
+def hessian_density(evaluation, density):
+    """The density of a Hessian at ``evaluation``: ``density``, or the evaluation's own
+    (``Evaluation.density``) when None (ρ = 1 where it records none); both given must agree
+    at the generators (an :class:`~sphcvt.errors.InputError` otherwise)."""
+    from ..density import as_density
+    from ..errors import InputError
+
+    own = getattr(evaluation, "density", None)
+    if density is None:
+        return as_density(own)
+    rho = as_density(density)
+    if own is not None and rho is not own:
+        z = np.asarray(evaluation.points, dtype=float)
+        a, b = np.asarray(rho(z), dtype=float), np.asarray(own(z), dtype=float)
+        if not np.allclose(a, b, rtol=1e-12, atol=0.0):
+            k = int(np.argmax(np.abs(a - b)))
+            raise InputError(
+                f"density differs from the one the evaluation was made with (at generator "
+                f"{k}: {a[k]:.6g} against {b[k]:.6g}); evaluate with this density, or leave "
+                "density out to use the evaluation's")
+    return rho
 
 
 def energy_hessian(evaluation, density=None, **options) -> sp.csr_matrix:
@@ -39,9 +62,9 @@ def energy_hessian(evaluation, density=None, **options) -> sp.csr_matrix:
     ----------
     evaluation : Evaluation
         An evaluation of the generators (the optimizers' evaluator or
-        ``surface.evaluate(points, density)``), with the same ``density``.
+        ``surface.evaluate(points, density)``).
     density : None, float, str, callable or Density, optional
-        ρ (``None``: ρ = 1).
+        ρ (``None``: the evaluation's own, :func:`hessian_density`).
     **options :
         Passed to the surface's Hessian (e.g. ``nodes``: quadrature points per face).
 

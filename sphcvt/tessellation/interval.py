@@ -33,7 +33,7 @@ from .._validate import positive_int
 from ..density import as_density, check_not_all_zero
 from .engine import DensityValues
 from .evaluation import CellMoments, Evaluation, energy_noise
-from .hessian import assemble_blocks, euclidean_blocks
+from .hessian import assemble_blocks, euclidean_blocks, hessian_density
 
 __all__ = ["IntervalVoronoi", "IntervalEvaluator", "interval_energy_hessian",
            "segment_rule", "interval_moments"]
@@ -219,7 +219,7 @@ class IntervalEvaluator:
             return e, kite, boundary
 
         return Evaluation(pts, energy, grad, mom, length, surface=surface, kites=kites,
-                          noise=energy_noise(energy), diagram=vor)
+                          noise=energy_noise(energy), diagram=vor, density=self.density)
 
     __call__ = evaluate
 
@@ -248,7 +248,7 @@ def interval_energy_hessian(evaluation, density=None):
     evaluation : Evaluation
         An evaluation on an :class:`~sphcvt.surfaces.interval.Interval` with ``density``.
     density : optional
-        ρ (``None``: ρ = 1).
+        ρ (``None``: the evaluation's own, :func:`~sphcvt.tessellation.hessian.hessian_density`).
 
     Returns
     -------
@@ -256,7 +256,7 @@ def interval_energy_hessian(evaluation, density=None):
         Tridiagonal in the generators' left-to-right order (in the given order: a permuted
         tridiagonal matrix).
     """
-    rho = as_density(density)
+    rho = hessian_density(evaluation, density)
     vor = evaluation.diagram
     e = vor.edge_cells
     d = vor.breakpoints

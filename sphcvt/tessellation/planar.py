@@ -357,7 +357,8 @@ class PolygonEvaluator:
             return PolygonVoronoi(surface, pts, _arrays=(cell_ptr, verts, label))
 
         return Evaluation(pts, energy, grad, mom, areas, surface=surface, kites=kites,
-                          noise=energy_noise(energy), tessellate=tessellate)
+                          noise=energy_noise(energy), tessellate=tessellate,
+                          density=self.density)
 
     __call__ = evaluate
 

@@ -15,8 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validate import positive_int
-from ..density import as_density
-from .hessian import assemble_blocks, euclidean_blocks, segment_moments
+
+from .hessian import assemble_blocks, euclidean_blocks, hessian_density, segment_moments
 
 __all__ = ["polygon_energy_hessian", "polygon_voronoi_edges"]
 
@@ -43,7 +43,7 @@ def polygon_energy_hessian(evaluation, density=None, *, nodes: int = 8) -> sp.cs
     evaluation : Evaluation
         An evaluation on a :class:`~sphcvt.surfaces.Polygon` with the same ``density``.
     density : None, float, str, callable or Density, optional
-        ρ (``None``: ρ = 1).
+        ρ (``None``: the evaluation's own, :func:`~sphcvt.tessellation.hessian.hessian_density`).
     nodes : int
         Gauss-Legendre points per Voronoi edge for a non-constant density (8: exact for
         ρ of degree 13 along the edge; with 4 the Hessian of a Monte Carlo start under
@@ -56,7 +56,7 @@ def polygon_energy_hessian(evaluation, density=None, *, nodes: int = 8) -> sp.cs
         length^2.
     """
     nodes = positive_int(nodes, name="nodes")
-    rho = as_density(density)
+    rho = hessian_density(evaluation, density)
     cells, a, b = polygon_voronoi_edges(evaluation.diagram)
     T0, T1, T2, origin = segment_moments(a, b, rho, nodes=nodes)
     i, j = cells[:, 0], cells[:, 1]

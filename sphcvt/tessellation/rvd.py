@@ -908,7 +908,7 @@ class RVDEvaluator:
 
         noise = energy_noise(energy) + (self._quadrature_noise if self.mapped else 0.0)
         return Evaluation(pts, energy, grad, mom, areas, surface=surface, kites=kites,
-                          noise=noise, tessellate=tessellate)
+                          noise=noise, tessellate=tessellate, density=self.density)
 
     __call__ = evaluate
 
