@@ -8,7 +8,9 @@ the quantity compared -- before use.  Change them on the shared object, e.g.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import numbers
+from dataclasses import dataclass, fields
 
 __all__ = ["Tolerances", "tol"]
 
@@ -58,6 +60,23 @@ class Tolerances:
     cover: float = 1e-8
     hull_resolution: float = 3e-8
 
+    def __setattr__(self, name: str, value) -> None:
+        """Only the tolerances above, each a real number in [0, 1) (relative): a misspelt
+        name or a string would otherwise be kept silently and never used, or fail deep
+        inside a computation."""
+        if name not in _FIELDS and name != "on_sphere":
+            raise AttributeError(f"sphcvt.tol has no tolerance {name!r}; the tolerances are "
+                                 f"{', '.join(sorted(_FIELDS))}")
+        if name in _FIELDS:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise TypeError(f"sphcvt.tol.{name} must be a real number, got "
+                                f"{type(value).__name__}")
+            value = float(value)
+            if not (math.isfinite(value) and 0.0 <= value < 1.0):
+                raise ValueError(f"sphcvt.tol.{name} must be in [0, 1) (a relative "
+                                 f"tolerance), got {value!r}")
+        object.__setattr__(self, name, value)
+
     @property
     def on_sphere(self) -> float:
         """Alias of :attr:`on_surface` (the sphere's name for it)."""
@@ -67,5 +86,7 @@ class Tolerances:
     def on_sphere(self, value: float) -> None:
         self.on_surface = value
 
+
+_FIELDS = frozenset(f.name for f in fields(Tolerances))
 
 tol = Tolerances()

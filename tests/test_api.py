@@ -14,6 +14,12 @@ def test_all_names_resolve():
         assert getattr(sphcvt, name) is not None, name
 
 
+def test_every_lazy_name_is_exported():
+    # the names sphcvt imports on first use are its public API (stop 36's audit: eleven of them,
+    # the Section 5 tools and gcvt / power_diagram among them, were missing from __all__)
+    assert set(sphcvt._LAZY) <= set(sphcvt.__all__)
+
+
 def test_import_is_light():
     code = ("import sys, sphcvt; heavy = [m for m in ('numba', 'pyvista', 'matplotlib', 'netCDF4', "
             "'xarray', 'uxarray', 'colour', 'vtk', 'dask', 'distributed') if m in sys.modules]; "

@@ -88,8 +88,10 @@ def test_too_many_tasks_refused_before_any_file(tmp_path):
     from sphcvt.grids.partition import check_partition_counts
 
     m = small_mesh(2)
-    with pytest.raises(InputError, match="--partitions 5000"):
+    with pytest.raises(InputError, match="counts 5000"):
         write_partitions(m, tmp_path, [4, 5000])
+    with pytest.raises(InputError, match="--partitions 5000"):  # the CLI names its flag
+        write_partitions(m, tmp_path, [4, 5000], name="--partitions")
     assert list(tmp_path.iterdir()) == []
     check_partition_counts([m.n_cells], m.n_cells)
     with pytest.raises(InputError, match="about"):

@@ -104,7 +104,7 @@ def start_points(case: dict, surf, rho):
     if start["kind"] == "two_grid_1d":            # Hateley et al. §4.1
         coarse = run("lloyd", surf.grid(int(start["coarse"])), rho, surface=surf,
                      degree=case.get("degree"),
-                     stop=StopRule(start["coarse_tol"], criterion="grad_scaled",
+                     stop=StopRule(tol=start["coarse_tol"], criterion="grad_scaled",
                                    max_evals=100000))
         z = coarse.points
         while len(z) < int(start["n"]):

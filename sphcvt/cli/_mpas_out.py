@@ -97,7 +97,7 @@ def write_mpas_outputs(mesh, args: argparse.Namespace, *, counts=None, default_n
               "sphere_radius": out_mesh.radius, "checks_ok": bool(report.get("all_ok", True))}
     if counts:
         result["partitions"] = write_partitions(out_mesh, folder, counts, graph_name=name,
-                                                progress=progress)
+                                                progress=progress, name="--partitions")
         result["graph"] = result["partitions"]["graph"]
     elif getattr(args, "graph_info", False):
         result["graph"] = write_graph_info(out_mesh, os.path.join(folder, name))

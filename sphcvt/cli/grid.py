@@ -301,7 +301,7 @@ def _export(args: argparse.Namespace, grid, width, counts) -> tuple[dict, dict]:
                 folder = os.path.dirname(os.path.abspath(out))
                 mpas_out["partitions"] = write_partitions(
                     cell_graph_mesh(grid.diagram), folder, counts,
-                    graph_name=graph_name(out, args.target))
+                    graph_name=graph_name(out, args.target), name="--partitions")
                 mpas_out["graph"] = mpas_out["partitions"]["graph"]
                 warn_partitions("grid", mpas_out)
             invariants = {"all_ok": mpas_out["checks_ok"], "mpas_outputs": mpas_out}

@@ -54,7 +54,7 @@ import numpy as np
 from .._vectors import unit_rows
 from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
-from .invariants import describe_failure, trisk_cells, trisk_tolerance
+from .invariants import describe_failure, relative_tolerance, trisk_cells, trisk_tolerance
 from .mpas import MPASMesh, read_mpas
 
 __all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report", "latlon_problems",
@@ -421,9 +421,14 @@ def check_mesh(mesh_or_path, *, rtol: float | None = None) -> dict:
     """
     float32_vars = False
     path = None
+    if rtol is not None:
+        rtol = relative_tolerance(rtol, name="rtol")
     if isinstance(mesh_or_path, MPASMesh):
         mesh = mesh_or_path
     else:
+        if not isinstance(mesh_or_path, (str, os.PathLike)):
+            raise TypeError("mesh_or_path must be an MPASMesh or a file path, got "
+                            f"{type(mesh_or_path).__name__}")
         path = os.fspath(mesh_or_path)
         mesh = read_mpas(path)
         float32_vars = _has_float32(path)

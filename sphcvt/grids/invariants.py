@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import SphcvtError
+from .._validate import as_flag, positive_float, positive_int
+from ..errors import InputError, SphcvtError
 
 __all__ = ["MeshInvariantError", "check_invariants", "check_before_write", "circulation",
            "reconstruct_tangential", "InvariantChecks", "index_errors", "trisk_tolerance",
@@ -383,6 +384,22 @@ def _mesh_groups(mesh, rows: int):
             yield Piece(group, "", a, b, {k: f[k][a:b] for k in names})
 
 
+def require_mesh(mesh, name: str = "mesh") -> None:
+    """A ``TypeError`` naming ``name`` unless ``mesh`` is a mesh (an
+    :class:`~sphcvt.grids.mpas.MPASMesh` or anything with its ``fields``)."""
+    if not hasattr(mesh, "fields"):
+        raise TypeError(f"{name} must be an MPASMesh (sphcvt.grids.build_mesh or read_mpas), "
+                        f"got {type(mesh).__name__}")
+
+
+def relative_tolerance(value, *, name: str) -> float:
+    """``value`` as a relative tolerance: a real number in (0, 1), or raise naming ``name``."""
+    value = positive_float(value, name=name)
+    if not value < 1.0:
+        raise InputError(f"{name} must be below 1 (a relative tolerance), got {value}")
+    return value
+
+
 def check_invariants(mesh, *, rtol: float = 1e-9, raise_on_failure: bool = False,
                      rows: int = ROWS) -> dict:
     """Check the mesh invariants listed in the module docstring.
@@ -404,6 +421,10 @@ def check_invariants(mesh, *, rtol: float = 1e-9, raise_on_failure: bool = False
     dict
         ``name -> {"value", "tol", "ok"}`` plus ``"all_ok"``.
     """
+    require_mesh(mesh)
+    rtol = relative_tolerance(rtol, name="rtol")
+    rows = positive_int(rows, name="rows")
+    raise_on_failure = as_flag(raise_on_failure, name="raise_on_failure")
     with np.errstate(divide="ignore", invalid="ignore"):
         rep = _check_invariants(mesh, rtol=rtol, rows=rows)
     if raise_on_failure and not rep["all_ok"]:

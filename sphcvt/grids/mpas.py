@@ -45,6 +45,7 @@ import numpy as np
 from .. import __version__
 from ..sphere.voronoi import SphereVoronoi
 from .._io import atomic_path
+from .._validate import as_flag
 from ..errors import InputError
 from .mpas_fields import CHUNK, DiagramFields, east_north, index_dtype
 from .netcdf_guard import check_netcdf_sizes
@@ -340,6 +341,10 @@ def build_mesh(diagram: SphereVoronoi, *, density=None, width=None, quality: boo
         Indices int32 (int64 beyond ``2**31 - 1`` elements).  To write a large mesh without
         holding it, use :func:`export_mpas`.
     """
+    ellipsoid = as_flag(ellipsoid, name="ellipsoid")
+    if density is not None and width is not None:
+        raise InputError("density and width were both given: give one (the width is used "
+                         "only for its density (h_min / h)^4 here)")
     src = DiagramFields(diagram, density=density, width=width, quality=quality, chunk=chunk)
     keep = _Collector(src.dims)
     for piece in src.pieces():
@@ -444,6 +449,20 @@ def cdf2_fits(dims: dict[str, int], names=None) -> bool:
         return False
     sizes = _var_bytes(dims, names)
     return not (sizes and max(sizes.values()) >= _CDF2_MAX_VAR_BYTES)
+
+
+#: the netCDF4 format names the writers take (besides ``"auto"``)
+NETCDF_FORMATS = ("NETCDF3_CLASSIC", "NETCDF3_64BIT_OFFSET", "NETCDF3_64BIT_DATA", "NETCDF4",
+                  "NETCDF4_CLASSIC")
+
+
+def netcdf_format(format, *, auto: bool = True) -> str:
+    """``format`` checked against :data:`NETCDF_FORMATS` (and ``"auto"`` where ``auto``), or
+    an :class:`~sphcvt.errors.InputError` naming it."""
+    allowed = (("auto",) if auto else ()) + NETCDF_FORMATS
+    if not isinstance(format, str) or format not in allowed:
+        raise InputError(f"format must be one of {allowed}, got {format!r}")
+    return format
 
 
 def choose_format(dims: dict[str, int], names=None) -> str:
@@ -593,6 +612,7 @@ def write_mpas(mesh: MPASMesh, path: str | os.PathLike, *, check: bool = True,
         raise TypeError(f"mesh must be an MPASMesh, got {type(mesh).__name__}")
     from .invariants import check_before_write
 
+    format = netcdf_format(format)
     report = check_before_write(mesh, check)
     dims = _dims(mesh)
     if format == "auto":
@@ -955,6 +975,7 @@ def export_mpas(diagram: SphereVoronoi, path: str | os.PathLike, *, density=None
         raise InputError(f"target must be one of {TARGETS}, got {target!r}")
     if not isinstance(diagram, SphereVoronoi):
         raise TypeError(f"diagram must be a SphereVoronoi, got {type(diagram).__name__}")
+    format = netcdf_format(format)
     if isinstance(keep, str):
         if keep != "all":
             raise InputError(f"keep must be 'all' or variable names, got {keep!r}")

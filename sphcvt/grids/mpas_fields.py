@@ -31,6 +31,7 @@ from typing import Iterator
 
 import numpy as np
 
+from .._validate import as_flag, positive_int
 from ..density import as_density
 from ..errors import DegenerateInputError
 from ..sphere.voronoi import SphereVoronoi, great_circle_angle, spherical_triangle_area
@@ -137,8 +138,8 @@ class DiagramFields:
         self.sizes = diagram.cell_sizes
         self.max_edges = int(self.sizes.max())
         self.itype = index_dtype(self.n_cells, self.n_edges, self.n_vertices)
-        self.quality = bool(quality)
-        self.chunk = max(int(chunk), 1)
+        self.quality = as_flag(quality, name="quality")
+        self.chunk = positive_int(chunk, name="chunk")
         if density is None and width is not None:
             density = width.density()
         self.density = density

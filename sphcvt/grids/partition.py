@@ -12,6 +12,7 @@ seed), so the files are what ``gpmetis`` would give and the same on every run.
 
 from __future__ import annotations
 
+import numbers
 import os
 
 import numpy as np
@@ -61,25 +62,34 @@ def write_graph_info(mesh: MPASMesh, path: str | os.PathLike) -> str:
     return os.fspath(path)
 
 
-def parse_partitions(text) -> list[int]:
-    """Parse ``"2,4,16"`` (or a list) into sorted distinct task counts >= 2."""
+def parse_partitions(text, *, name: str = "--partitions") -> list[int]:
+    """Parse ``"2,4,16"`` (or a list) into sorted distinct task counts >= 2; errors name
+    ``name`` (the CLI flag, or the library argument)."""
     if isinstance(text, str):
         items = [t.strip() for t in text.split(",") if t.strip()]
         try:
             values = [int(t) for t in items]
         except ValueError:
-            raise InputError(f"--partitions needs comma-separated integers, got {text!r}") from None
+            raise InputError(f"{name} needs comma-separated integers, got {text!r}") from None
     else:
-        values = [int(v) for v in text]
+        try:
+            items = list(text)
+        except TypeError:
+            raise TypeError(f"{name} must be task counts (a list of integers or '2,4,16'), "
+                            f"got {type(text).__name__}") from None
+        if any(isinstance(v, bool) or not isinstance(v, numbers.Integral) for v in items):
+            raise TypeError(f"{name} must be integers, got {items!r}")
+        values = [int(v) for v in items]
     if not values:
-        raise InputError("--partitions needs at least one task count")
+        raise InputError(f"{name} needs at least one task count")
     bad = [v for v in values if v < 2]
     if bad:
-        raise InputError(f"--partitions counts must be >= 2, got {bad}")
+        raise InputError(f"{name}: task counts must be >= 2, got {bad}")
     return sorted(set(values))
 
 
-def check_partition_counts(counts, n_cells: int, *, about: bool = False) -> None:
+def check_partition_counts(counts, n_cells: int, *, about: bool = False,
+                           name: str = "--partitions") -> None:
     """Refuse task counts above the mesh's number of cells (each MPI task owns cells).
 
     Parameters
@@ -91,15 +101,18 @@ def check_partition_counts(counts, n_cells: int, *, about: bool = False) -> None
         count up to 25 % above it passes, to be checked against the mesh itself later: the
         estimate of a coarse grid's count is 10 % off).
 
+    name : str
+        What the errors call the counts (the CLI flag, or the library argument).
+
     Raises
     ------
     InputError
-        Naming ``--partitions`` and the counts that are too large.
+        Naming ``name`` and the counts that are too large.
     """
     limit = int(n_cells * 1.25) + 1 if about else int(n_cells)
     big = [int(n) for n in counts if int(n) > limit]
     if big:
-        raise InputError(f"--partitions {','.join(map(str, big))}: more MPI tasks than the "
+        raise InputError(f"{name} {','.join(map(str, big))}: more MPI tasks than the "
                          f"mesh's {'about ' if about else ''}{int(n_cells):,} cells (each task "
                          "must own cells)")
 
@@ -192,8 +205,9 @@ def partition_report(mesh: MPASMesh, parts: np.ndarray, nparts: int | None = Non
 
 def write_partitions(mesh: MPASMesh, folder: str | os.PathLike, counts, *,
                      graph_name: str = "graph.info", seed: int = 0,
-                     progress=None) -> dict:
-    """Write ``graph.info`` and ``graph.info.part.<N>`` for each ``N`` in ``counts``.
+                     progress=None, name: str = "counts") -> dict:
+    """Write ``graph.info`` and ``graph.info.part.<N>`` for each ``N`` in ``counts``
+    (refused counts are named ``name`` in the error: the CLI gives its flag).
 
     Returns
     -------
@@ -203,8 +217,8 @@ def write_partitions(mesh: MPASMesh, folder: str | os.PathLike, counts, *,
         ``nCells``); ``"stale"``: other ``<graph_name>.part.<K>`` files in the folder whose
         line count is not this mesh's ``nCells`` (:func:`stale_part_files`).
     """
-    counts = parse_partitions(counts)
-    check_partition_counts(counts, mesh.n_cells)  # before any file is written
+    counts = parse_partitions(counts, name=name)
+    check_partition_counts(counts, mesh.n_cells, name=name)  # before any file is written
     folder = os.fspath(folder)
     graph = write_graph_info(mesh, os.path.join(folder, graph_name))
     out = {"graph": graph, "parts": {}}

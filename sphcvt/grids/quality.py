@@ -340,8 +340,12 @@ def quality_report(mesh, *, width=None, density=None, diagram: SphereVoronoi | N
     residuals : bool, optional
         Compute r_max / r_rms (one energy evaluation).
     """
+    from .._validate import as_flag
+    from .invariants import require_mesh
     from .mpas_fields import Piece
 
+    require_mesh(mesh)
+    residuals = as_flag(residuals, name="residuals")
     f = mesh.fields
     n, ne, nv = mesh.n_cells, mesh.n_edges, mesh.n_vertices
     h = width.at_points(mesh.cell_xyz) if width is not None else None

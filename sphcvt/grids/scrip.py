@@ -77,6 +77,9 @@ def write_scrip(mesh, path: str | os.PathLike, *, check: bool = True,
     from .invariants import check_before_write
 
     require_lonlat_fields(mesh, "SCRIP", SCRIP_FIELDS)
+    from .mpas import netcdf_format
+
+    format = netcdf_format(format, auto=False)
     report = check_before_write(mesh, check)
     a = scrip_arrays(mesh)
     meta = {

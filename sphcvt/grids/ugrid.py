@@ -46,6 +46,9 @@ def write_ugrid(mesh, path: str | os.PathLike, *, check: bool = True,
     from .scrip import require_lonlat_fields
 
     require_lonlat_fields(mesh, "UGRID", UGRID_FIELDS)
+    from .mpas import netcdf_format
+
+    format = netcdf_format(format, auto=False)
     report = check_before_write(mesh, check)
     f = mesh.fields
     with atomic_path(path, suffix=".nc") as tmp:

@@ -29,6 +29,7 @@ import numbers
 
 import numpy as np
 
+from .._validate import real_array
 from ..errors import InputError
 
 __all__ = [
@@ -84,10 +85,7 @@ def _coefficients(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _as_t(t, name: str = "t") -> np.ndarray:
-    try:
-        arr = np.asarray(t, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a real array, got {type(t).__name__}") from exc
+    arr = real_array(t, name=name).astype(np.float64, copy=False)
     if not np.isfinite(arr).all():
         raise InputError(f"{name} contains NaN or inf")
     return arr
@@ -270,8 +268,9 @@ def jacobi_kernel(t, degree: int, *, out: np.ndarray | None = None,
         res = np.empty(flat.size)
     else:
         if not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != np.float64 \
-                or not out.flags.c_contiguous:
-            raise InputError(f"out must be a C-contiguous float64 array of shape {shape}")
+                or not out.flags.c_contiguous or not out.flags.writeable:
+            raise InputError(f"out must be a writeable C-contiguous float64 array of shape "
+                             f"{shape}")
         res = out.reshape(-1)
     scale = (n + 1) / _FOUR_PI
     if _use_numba(flat.size, backend):

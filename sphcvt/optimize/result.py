@@ -114,9 +114,10 @@ class CCVTResult:
         return d
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class StopRule:
-    """When an optimizer stops.
+    """When an optimizer stops (keyword arguments only; immutable, so that a rule checked once
+    stays valid through a run: ``dataclasses.replace(rule, tol=...)`` gives another).
 
     Parameters
     ----------
@@ -144,7 +145,7 @@ class StopRule:
         if self.criterion not in CRITERIA:
             raise InputError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         if isinstance(self.tol, bool) or not isinstance(self.tol, numbers.Real):
-            raise InputError(f"tol must be a number, got {self.tol!r}")
+            raise TypeError(f"tol must be a number, got {self.tol!r}")
         if not np.isfinite(self.tol) or self.tol < 0:
             raise InputError(f"tol must be a finite number >= 0, got {self.tol}")
         for name in ("max_evals", "max_iter"):
@@ -152,7 +153,7 @@ class StopRule:
             if value is None and name == "max_iter":
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise InputError(f"{name} must be an integer, got {value!r}")
+                raise TypeError(f"{name} must be an integer, got {value!r}")
         if int(self.max_evals) < 1:
             raise InputError(f"max_evals must be >= 1, got {self.max_evals}")
         if self.max_iter is not None and int(self.max_iter) < 0:

@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from .._validate import real_array
 from ..errors import InputError
 from ..interp.gram import COND_WARN, Interpolator
 from ..interp.kernel import _degree
@@ -90,7 +91,7 @@ class Quadrature:
             from ..interp.gram import unit_points
 
             self.points = unit_points(points, check_duplicates=False)
-            w = np.asarray(weights, dtype=float)
+            w = real_array(weights, name="weights").astype(float)
             if w.shape != (len(self.points),):
                 raise InputError(f"weights must have shape ({len(self.points)},), got {w.shape}")
             if not np.isfinite(w).all():
@@ -161,7 +162,10 @@ class Quadrature:
         -------
         float or (q,) ndarray
         """
-        v = np.asarray(values, dtype=float)
+        if callable(values):
+            raise TypeError("values must be the node values, got a callable: call the rule "
+                            "itself (quadrature(f)) to integrate a function")
+        v = real_array(values, name="values").astype(float)
         if v.shape[:1] != (self.k,) or v.ndim > 2:
             raise InputError(f"values must have shape ({self.k},) or ({self.k}, q), got {v.shape}")
         out = self.weights @ v
@@ -171,7 +175,11 @@ class Quadrature:
         """Integrate a callable ``f(points (k, 3)) -> (k,) or (k, q)`` over the unit sphere."""
         if not callable(f):
             raise TypeError(f"f must be callable, got {type(f).__name__}")
-        return self.integrate(f(self.points))
+        try:
+            values = real_array(f(self.points), name="f(points)")
+        except TypeError as exc:
+            raise TypeError(f"{exc} (f must return real values at the nodes)") from None
+        return self.integrate(values)
 
     def summary(self) -> dict:
         """k, degree, w_sum, w_min, w_max (scaled by k/(4π)), positive."""
