@@ -130,3 +130,24 @@ def test_points_within_the_tolerance_of_the_unit_sphere_on_both_sides(tmp_path, 
     assert main(["voronoi", str(path), "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["radius"] == 1.0 and "projected onto it" in captured.err
+
+
+def test_surface_sphere_in_any_case_is_the_sphere(tmp_path, capsys):
+    # audit (stop 36): 'Sphere' had taken the restricted-Voronoi path and refused --radius
+    p = tmp_path / "pts.npy"
+    np.save(p, random_sphere(50, seed=3) * 2)
+    assert main(["voronoi", str(p), "--surface", "Sphere", "--radius", "2", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["n_cells"] == 50 and np.isclose(s["area_total"], 16 * np.pi)
+
+
+def test_restricted_diagram_checks_the_size_first(tmp_path, capsys, monkeypatch):
+    import sphcvt.cli._budget as budget
+
+    p = tmp_path / "pts.npy"
+    x = np.random.default_rng(0).uniform(-0.5, 0.5, (40, 2))
+    np.save(p, np.column_stack([x[:, 0], x[:, 1], -x[:, 0] ** 2]))
+    monkeypatch.setattr(budget, "available_memory", lambda: (1.0, "available"))
+    assert main(["voronoi", str(p), "--surface", "developable"]) == 2
+    err = capsys.readouterr().err
+    assert "POINTS" in err and "--force" in err

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         from .._validate import sphere_radius
 
         sphere_radius(args.radius, name="--radius")
-    if getattr(args, "surface", "sphere") != "sphere":
+    if str(getattr(args, "surface", "sphere")).strip().lower() != "sphere":
         return _run_restricted(args)
     pts, _ = load_points(args.points)
     check_budget(voronoi_estimate(len(pts), flag=f"POINTS {args.points}"), cmd="voronoi",
@@ -78,8 +78,11 @@ def _run_restricted(args: argparse.Namespace) -> int:
     if args.radius is not None:
         raise InputError("--radius applies to the sphere only")
     pts, _ = load_points(args.points)
+    from ._budget import check_budget, voronoi_estimate
     from ._common import surface_points
 
+    check_budget(voronoi_estimate(len(pts), flag=f"POINTS {args.points}"), cmd="voronoi",
+                 force=args.force)
     pts = surface_points(surface, pts, normalize=args.normalize, name="POINTS")
     t0 = time.perf_counter()
     summary = surface.tessellate(pts).summary()
