@@ -27,7 +27,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from sphcvt._io import atomic_write_json, json_default  # noqa: E402
+from sphcvt._io import atomic_path, atomic_write_json, json_default  # noqa: E402
 from sphcvt.density import FunctionDensity  # noqa: E402
 from sphcvt.errors import ConvergenceWarning  # noqa: E402
 from sphcvt.geodesic.algorithms import gcvt, power_diagram  # noqa: E402
@@ -54,6 +54,14 @@ def gauss(cx, cy, area):
     """The paper's multivariate normal ρ = exp(-|x - c|²/2) / (2π |Ω|)."""
     return FunctionDensity(lambda p: np.exp(-((p[:, 0] - cx) ** 2 + (p[:, 1] - cy) ** 2) / 2)
                            / (2 * np.pi * area), name=f"gauss({cx},{cy})")
+
+
+def save_png(fig, path) -> None:
+    """``fig`` as a PNG at ``path``, written atomically (a killed run leaves the old picture,
+    not half a new one), and closed."""
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
 
 
 def draw_cells(ax, domain, res, title):
@@ -127,8 +135,7 @@ def test1(q):
     ax[3].set_ylabel("K-means functional (3)")
     ax[3].legend()
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test1.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_test1.png")
     return {"dx": dx, "nodes": d.mesh.n_nodes, "runs": rows}
 
 
@@ -147,8 +154,7 @@ def test2(q):
             draw_cells(ax[i, j], d, r, f"Test 2 {name}, dx={dx}: {r.iterations} it. "
                        f"(eps=1e-6: {r6.iterations})")
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test2.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_test2.png")
     out["paper"] = "eps = 1e-6: n = 11 (uniform); Gaussian stops at n = 13"
     return out
 
@@ -181,12 +187,16 @@ def test3(q):
     ax[1].loglog(dx, e[0] * (dx / dx[0]), "k--", label="slope 1")
     ax[1].set_xlabel("dx (edge length)")
     ax[1].set_ylabel("max_k |mu_k - mu_k exact|")
-    ax[1].set_title(f"fitted order {order:.2f} (paper: order dx)", fontsize=9)
+    # the paper's order is in its Δx, a triangle area (~ dx²): order 1 in Δx would be
+    # order 2 in the edge length dx plotted here; we fit in dx and say so
+    ax[1].set_title(f"fitted order {order:.2f} in the edge length dx (the paper's Δx is a "
+                    f"triangle area)", fontsize=8)
     ax[1].legend()
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test3.png", dpi=90)
-    plt.close(fig)
-    return {"rows": rows, "fitted_order": order}
+    save_png(fig, OUT / "camilli_festa_test3.png")
+    return {"rows": rows, "fitted_order": order,
+            "order_note": "fitted in the edge length dx; the paper's Delta x is a triangle "
+                          "area (~ dx^2), so its 'order Delta x' is not this number"}
 
 
 def test4(q):
@@ -202,8 +212,7 @@ def test4(q):
         draw_surface(ax, d, r, f"Test 4 {name}, dx={dx}: {r.iterations} it.")
         draw_cells(fig.add_subplot(2, 3, i + 4), d, r, f"{name}: parameter domain")
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test4.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_test4.png")
     return out
 
 
@@ -220,8 +229,7 @@ def test5(q):
     out["square_K30_gauss"] = summary(r, dx=dx)
     draw_cells(ax[1], sq, r, f"Test 5 s=1, [-1,1]^2, Gaussian, K=30: {r.iterations} it.")
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test5.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_test5.png")
     return out
 
 
@@ -245,8 +253,7 @@ def test6(q):
         draw_cells(ax[i], d, r, f"Test 6 K={len(caps)}, dx={dx}: {r.iterations} it., "
                    f"max mass error {100 * rel.max():.2f} %")
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_test6.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_test6.png")
     return out
 
 
@@ -319,8 +326,7 @@ def sphere(q):
     ax.set_title(f"256 points, icosphere level {level} ({d.mesh.n_nodes} nodes)", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(OUT / "camilli_festa_sphere.png", dpi=90)
-    plt.close(fig)
+    save_png(fig, OUT / "camilli_festa_sphere.png")
     return out
 
 
@@ -328,15 +334,26 @@ TESTS = {"test1": test1, "test2": test2, "test3": test3, "test4": test4, "test5"
          "test6": test6, "developable": developable, "sphere": sphere}
 
 
+def _subset(text: str) -> list[str]:
+    """``--only``: known test names, else argparse's usage error (exit 2) naming the choices."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in names if t not in TESTS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown test(s) {', '.join(bad) or repr(text)}; "
+                                         f"choose from {', '.join(TESTS)}")
+    return names
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarse meshes")
-    ap.add_argument("--only", default=",".join(TESTS), help="comma-separated subset")
+    ap.add_argument("--only", default=",".join(TESTS), type=_subset, metavar="T1,T2,...",
+                    help=f"comma-separated subset of {', '.join(TESTS)}")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     path = OUT / "camilli_festa.json"
     results = json.loads(path.read_text()) if path.exists() else {}
-    for name in args.only.split(","):
+    for name in args.only:
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)

@@ -51,7 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a .py path); default euclid, or the surface's induced metric")
     p.add_argument("--K", type=int, required=True, help="number of generators")
     p.add_argument("--capacities", default=None, metavar="C1,C2,...",
-                   help="cell masses (power diagram); must sum to the domain's mass")
+                   help="cell masses (power diagram): masses summing to the domain's mass "
+                   "(the integral of the density over the mesh), or shares of it summing to 1, "
+                   "within 0.1 %%; rescaled to the mesh's mass exactly")
     p.add_argument("--init", default=None, metavar="X1,Y1;X2,Y2;...",
                    help="starting generators (default: K points drawn by the density, --seed)")
     p.add_argument("--density", default="const",
@@ -78,7 +80,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="continue from --checkpoint (same problem; the result equals that of "
                    "an uninterrupted run)")
     p.add_argument("--out", metavar="OUT.npz", default=None,
-                   help="write generators, labels, distances, mesh and trajectory here")
+                   help="write generators, labels, values (the distance to the node's "
+                   "generator; with --capacities the weighted min_k d_k - w_k, so values + "
+                   "weights[labels] is the distance), masses, weights, mesh and trajectory "
+                   "here")
     p.add_argument("--report", metavar="REPORT.json", default=None, help="write the report")
     add_force_argument(p)
     add_progress_arguments(p)
@@ -286,13 +291,17 @@ def run(args: argparse.Namespace) -> int:
         or (metric is not None and metric.name != "euclid")))
     budget = None
     if not args.domain.startswith("mesh:"):
-        from ..geodesic.meshing import estimate_nodes
+        from ..geodesic.meshing import HOLE_AREA, check_dx, estimate_nodes
 
-        areas = {"disk": math.pi, "lshape": 3.0, "hole": 2.66, "square": 1.0,
+        areas = {"disk": math.pi, "lshape": 3.0, "hole": HOLE_AREA, "square": 1.0,
                  "cylinder": 4 * math.pi, "torus": 4 * math.pi ** 2, "paraboloid": 4.0,
                  "developable": 2.0}
         # a surface's mesh lives on its parameter domain (the torus: [-pi, pi]^2 whatever
         # R and r), so --dx is a parameter spacing there
+        try:   # the mesher's own limit (MAX_NODES, --force or not), before the budget's
+            check_dx(args.dx, areas[name])
+        except InputError as exc:
+            raise InputError(f"--dx: {exc}") from None
         budget = check_budget(estimate(estimate_nodes(areas[name], args.dx),
                                        flag=f"--dx {args.dx:g}", max_iter=args.max_iter,
                                        geodesic=geodesic), cmd="gcvt", force=args.force)

@@ -393,17 +393,23 @@ def cell_objective(tri, loc, star_ptr, star_tri, star_j, kinds, svals, gm, src_n
 
 
 @nb.njit(cache=True, nogil=True)
-def _rings(tri, star_ptr, star_tri, t0, rings):
+def _rings(tri, star_ptr, star_tri, t0, rings, mark):
     """The vertices of triangle ``t0`` and ``rings`` rings of neighbours around them, in
     breadth-first order, each with the node it was reached from and the triangle holding both
-    (-1 for the vertices of ``t0``)."""
+    (-1 for the vertices of ``t0``).  ``mark`` (N,) int8 must come in zero; it marks the nodes
+    found (one look-up a candidate, so the search is linear in the nodes it visits) and is
+    zero again on return."""
     cap = 64
     nodes = np.empty(cap, dtype=np.int64)
     parent = np.empty(cap, dtype=np.int64)
     via = np.empty(cap, dtype=np.int64)
     n = 0
     for j in range(3):
-        nodes[n] = tri[t0, j]
+        v = tri[t0, j]
+        if mark[v]:
+            continue
+        mark[v] = 1
+        nodes[n] = v
         parent[n] = -1
         via[n] = -1
         n += 1
@@ -416,12 +422,7 @@ def _rings(tri, star_ptr, star_tri, t0, rings):
                 t = star_tri[q]
                 for k in range(3):
                     w = tri[t, k]
-                    seen = False
-                    for r in range(n):
-                        if nodes[r] == w:
-                            seen = True
-                            break
-                    if seen:
+                    if mark[w]:
                         continue
                     if n == cap:
                         cap *= 2
@@ -432,12 +433,115 @@ def _rings(tri, star_ptr, star_tri, t0, rings):
                         b[:n] = parent[:n]
                         c[:n] = via[:n]
                         nodes, parent, via = a, b, c
+                    mark[w] = 1
                     nodes[n] = w
                     parent[n] = r0
                     via[n] = t
                     n += 1
         lo = hi
+    for r in range(n):
+        mark[nodes[r]] = 0
     return nodes[:n], parent[:n], via[:n]
+
+
+#: barycentric slack of :func:`_segment_in_mesh` (a segment grazing a vertex or running along
+#: an edge stays inside)
+_SEG_EPS = 1e-9
+#: triangles a segment may cross before :func:`_segment_in_mesh` gives up (and reports it
+#: outside: the node is then left to the march)
+_SEG_STEPS = 512
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _seg_interval(loc, t, px, py, vx, vy):
+    """The parameters s in [0, 1] for which P + s v lies in triangle ``t`` (its local frame),
+    with a slack of ``_SEG_EPS`` in barycentric coordinates: (lo, hi), empty when lo > hi."""
+    x0 = loc[t, 0, 0]
+    y0 = loc[t, 0, 1]
+    e1x = loc[t, 1, 0] - x0
+    e1y = loc[t, 1, 1] - y0
+    e2x = loc[t, 2, 0] - x0
+    e2y = loc[t, 2, 1] - y0
+    det = e1x * e2y - e1y * e2x
+    dx = px - x0
+    dy = py - y0
+    b1 = (dx * e2y - dy * e2x) / det
+    b2 = (e1x * dy - e1y * dx) / det
+    d1 = (vx * e2y - vy * e2x) / det
+    d2 = (e1x * vy - e1y * vx) / det
+    lo = 0.0
+    hi = 1.0
+    for j in range(3):
+        if j == 0:
+            b = 1.0 - b1 - b2
+            d = -d1 - d2
+        elif j == 1:
+            b = b1
+            d = d1
+        else:
+            b = b2
+            d = d2
+        if d > 0.0:
+            s = (-_SEG_EPS - b) / d
+            if s > lo:
+                lo = s
+        elif d < 0.0:
+            s = (b + _SEG_EPS) / (-d)
+            if s < hi:
+                hi = s
+        elif b < -_SEG_EPS:
+            return 2.0, -1.0
+    return lo, hi
+
+
+@nb.njit(cache=True, nogil=True)
+def _segment_in_mesh(tri, loc, star_ptr, star_tri, t0, yx, yy, vx, vy):
+    """Whether the straight segment Y + s v, s in [0, 1], lies in the mesh (Y in triangle
+    ``t0``; Y and v in ``t0``'s local frame).  A walk through the triangles the segment
+    crosses: from the current triangle to the triangle sharing a vertex with it that holds the
+    segment furthest on (vertex neighbours too, so that a segment through a vertex goes on);
+    the segment leaves the mesh where no such triangle continues it.  The frames of
+    neighbouring triangles differ by a translation (a period across a seam), found from the
+    shared vertex."""
+    t = t0
+    ox = 0.0
+    oy = 0.0
+    lo, hi = _seg_interval(loc, t, yx, yy, vx, vy)
+    if lo > 1e-12:   # Y not in t0 (cannot happen for a located point): no claim
+        return False
+    for _ in range(_SEG_STEPS):
+        if hi >= 1.0 - 1e-12:
+            return True
+        best_t = -1
+        best_hi = hi + 1e-12
+        bx = 0.0
+        by = 0.0
+        for j in range(3):
+            a = tri[t, j]
+            for q in range(star_ptr[a], star_ptr[a + 1]):
+                t2 = star_tri[q]
+                if t2 == t:
+                    continue
+                j2 = 0
+                if tri[t2, 1] == a:
+                    j2 = 1
+                elif tri[t2, 2] == a:
+                    j2 = 2
+                ox2 = ox + loc[t2, j2, 0] - loc[t, j, 0]
+                oy2 = oy + loc[t2, j2, 1] - loc[t, j, 1]
+                lo2, hi2 = _seg_interval(loc, t2, yx + ox2, yy + oy2, vx, vy)
+                if lo2 <= hi + 1e-12 and hi2 > best_hi:
+                    best_t = t2
+                    best_hi = hi2
+                    bx = ox2
+                    by = oy2
+        if best_t < 0:
+            return False
+        t = best_t
+        hi = best_hi
+        ox = bx
+        oy = by
+    return False
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -450,18 +554,28 @@ def _pos(tri, t, v):
 
 
 @_jit
-def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2, rings):
+def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b2, rings, mark,
+                   bdist):
     """Initial values of the distance from Y = Σ b_j X_j (in triangle ``t0``) at the vertices of
-    ``t0`` and ``rings`` rings of neighbours around them: the gauge of X_w - Y (metric at the
+    ``t0`` and at the nodes of ``rings`` rings of neighbours around them that Y sees (the
+    straight segment Y-X_w lies in the mesh, :func:`_segment_in_mesh`; a node behind a
+    re-entrant corner or a hole is left to the march): the gauge of X_w - Y (metric at the
     midpoint of Y and X_w), and its derivative with respect to Y.  The vectors X_w - Y are
     accumulated through triangle-local frames (so they are right across periodic seams).  Exact
     values near the source remove the largest error of fast marching (the wavefront is most
-    curved there) and make the discrete distance a smoother function of Y."""
+    curved there) and make the discrete distance a smoother function of Y.
+
+    A per-node metric enters as the mean of its value at X_w and its linear interpolant at Y
+    (g_Y = Σ b_j g(X_j)); the derivative includes that of g_Y with respect to Y (the
+    barycentric coordinates' gradients), so it is the exact gradient of these values.
+    ``mark`` is :func:`_rings`' work array; ``bdist`` (N,) lower bounds of the nodes' distances
+    to the mesh's boundary (:attr:`TriMesh.boundary_distance`): a node closer to Y than Y is to
+    the boundary is seen without the walk."""
     per_node = gm.shape[1] > 1
     C = len(kinds)
     yx = b0 * loc[t0, 0, 0] + b1 * loc[t0, 1, 0] + b2 * loc[t0, 2, 0]
     yy = b0 * loc[t0, 0, 1] + b1 * loc[t0, 1, 1] + b2 * loc[t0, 2, 1]
-    nodes, parent, via = _rings(tri, star_ptr, star_tri, t0, rings)
+    nodes, parent, via = _rings(tri, star_ptr, star_tri, t0, rings, mark)
     n = len(nodes)
     vx = np.empty(n)
     vy = np.empty(n)
@@ -475,17 +589,52 @@ def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b
             kv = _pos(tri, t, nodes[parent[r]])
             vx[r] = loc[t, kw, 0] - loc[t, kv, 0] + vx[parent[r]]
             vy[r] = loc[t, kw, 1] - loc[t, kv, 1] + vy[parent[r]]
+    keep = np.ones(n, dtype=np.bool_)
+    clear = -INF   # Y's distance to the boundary is at least this
+    for r in range(3):
+        c_ = bdist[nodes[r]] - math.sqrt(vx[r] * vx[r] + vy[r] * vy[r])
+        if c_ > clear:
+            clear = c_
+    clear2 = clear * clear * (1.0 - 1e-12) if clear > 0.0 else 0.0
+    for r in range(3, n):   # the vertices of t0 (the first three) see Y
+        if vx[r] * vx[r] + vy[r] * vy[r] < clear2:
+            continue
+        keep[r] = _segment_in_mesh(tri, loc, star_ptr, star_tri, t0, yx, yy, vx[r], vy[r])
     # a per-node metric is taken at the midpoint of the segment Y-X_w (the mean of its values
     # at Y and X_w: O(r^3) accurate instead of O(r^2) for the metric frozen at one end)
     gy_ = np.zeros((C, 3))
+    dgx = np.zeros((C, 3))   # d g_Y / d Y_x, d g_Y / d Y_y
+    dgy = np.zeros((C, 3))
     if per_node:
+        e1x = loc[t0, 1, 0] - loc[t0, 0, 0]
+        e1y = loc[t0, 1, 1] - loc[t0, 0, 1]
+        e2x = loc[t0, 2, 0] - loc[t0, 0, 0]
+        e2y = loc[t0, 2, 1] - loc[t0, 0, 1]
+        det = e1x * e2y - e1y * e2x
+        # Y = X_0 + b1 e1 + b2 e2: grad b1 = (e2y, -e2x) / det, grad b2 = (-e1y, e1x) / det
+        db1x = e2y / det
+        db1y = -e2x / det
+        db2x = -e1y / det
+        db2y = e1x / det
         for c in range(C):
             for d in range(3):
-                gy_[c, d] = (b0 * gm[c, tri[t0, 0], d] + b1 * gm[c, tri[t0, 1], d]
-                             + b2 * gm[c, tri[t0, 2], d])
-    vals = np.empty(n)
-    grads = np.empty((n, 2))
+                q0 = gm[c, tri[t0, 0], d]
+                q1 = gm[c, tri[t0, 1], d]
+                q2 = gm[c, tri[t0, 2], d]
+                gy_[c, d] = b0 * q0 + b1 * q1 + b2 * q2
+                dgx[c, d] = (q1 - q0) * db1x + (q2 - q0) * db2x
+                dgy[c, d] = (q1 - q0) * db1y + (q2 - q0) * db2y
+    nk = 0
     for r in range(n):
+        if keep[r]:
+            nk += 1
+    out_nodes = np.empty(nk, dtype=np.int64)
+    vals = np.empty(nk)
+    grads = np.empty((nk, 2))
+    i = 0
+    for r in range(n):
+        if not keep[r]:
+            continue
         w = nodes[r]
         best = INF
         bgx = 0.0
@@ -505,10 +654,19 @@ def source_init_2d(tri, loc, star_ptr, star_tri, kinds, svals, gm, t0, b0, b1, b
                 gx, gy = _gauge_grad(kinds[c], svals[c], g0, g1, g2, vx[r], vy[r])
                 bgx = -gx
                 bgy = -gy
-        vals[r] = best
-        grads[r, 0] = bgx
-        grads[r, 1] = bgy
-    return nodes.copy(), vals, grads
+                if per_node and kinds[c] == 0 and val > 0.0:
+                    # d sqrt(v' g v) / d g = (vx², 2 vx vy, vy²) / (2 val), g = (g_w + g_Y) / 2
+                    cx = vx[r] * vx[r] / (4.0 * val)
+                    cxy = vx[r] * vy[r] / (2.0 * val)
+                    cy = vy[r] * vy[r] / (4.0 * val)
+                    bgx += cx * dgx[c, 0] + cxy * dgx[c, 1] + cy * dgx[c, 2]
+                    bgy += cx * dgy[c, 0] + cxy * dgy[c, 1] + cy * dgy[c, 2]
+        out_nodes[i] = w
+        vals[i] = best
+        grads[i, 0] = bgx
+        grads[i, 1] = bgy
+        i += 1
+    return out_nodes, vals, grads
 
 
 @nb.njit(cache=True, nogil=True)
@@ -775,10 +933,11 @@ def locate_candidates(loc, cand, y, period):
 
 
 @_jit
-def source_init_3d(tri, pts, star_ptr, star_tri, t0, yx, yy, yz, rings):
+def source_init_3d(tri, pts, star_ptr, star_tri, t0, yx, yy, yz, rings, mark):
     """Euclidean (chord) distances from a point Y of triangle ``t0`` of a 3-d surface mesh to
-    the vertices of ``t0`` and ``rings`` rings around them, with d/dY."""
-    nodes, _, _ = _rings(tri, star_ptr, star_tri, t0, rings)
+    the vertices of ``t0`` and ``rings`` rings around them, with d/dY (``mark``: the work
+    array of :func:`_rings`)."""
+    nodes, _, _ = _rings(tri, star_ptr, star_tri, t0, rings, mark)
     n = len(nodes)
     vals = np.empty(n)
     grads = np.zeros((n, 3))

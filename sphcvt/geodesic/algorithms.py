@@ -1,10 +1,14 @@
 """Algorithms 2, 3 and 4 of Camilli & Festa (2023).
 
 * :func:`gcvt` -- geodesic centroidal Voronoi tessellation: (i) one multi-source solve labels
-  every node (the paper solves K eikonal equations and takes the minimum; one march gives the
-  same minimum and labels in O(n log n)), (ii) new centroids, by the weighted mean (Algorithm 2,
-  ``centroid="mean"``) or by the geodesic descent step (Algorithm 3, ``centroid="geodesic"``);
-  stop when max_k |μ_k^(n+1) - μ_k^(n)| < tol (default Δx / 10 as in Test 1).
+  every node (the paper solves K eikonal equations and takes the minimum; one march from all
+  generators solves for that minimum directly, in O(n log n) whatever K.  It is not the
+  minimum of K separate discrete solves node for node: a two-point update combines only nodes
+  of one label, so next to the cell boundaries the values differ by O(h) and some nodes
+  there change label -- measured 0.1-0.5 % of the nodes (Euclidean) and 0.4-1.7 % (Chebyshev)
+  at dx = 0.01-0.04, values within 0.002-0.02), (ii) new centroids, by the weighted mean
+  (Algorithm 2, ``centroid="mean"``) or by the geodesic descent step (Algorithm 3,
+  ``centroid="geodesic"``); stop when max_k |μ_k^(n+1) - μ_k^(n)| < tol (default Δx / 10 as in Test 1).
 * :func:`power_diagram` -- Algorithm 4: cells from u = min_k (d(μ_k, ·) - w_k), weights by
   Newton's ascent on the concave Lagrangian (gradient c_k - π(S_k)), centroids as above; stop
   when the centroids and the weights move less than tol.
@@ -18,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_generator, positive_int
+from .._validate import as_generator, positive_float, positive_int
 from ..errors import ConvergenceWarning, DegenerateInputError, InputError
 from .cells import Partition, partition
-from .centroids import geodesic_centroids, mean_centroids
+from .centroids import check_power, geodesic_centroids, mean_centroids
 from .domains import Domain
 from .eikonal import EikonalSolution, EikonalSolver
 from .hamiltonians import Euclidean, Hamiltonian, as_hamiltonian
@@ -37,7 +41,9 @@ class GCVTResult:
     Attributes
     ----------
     generators : (K, dim) float
-        Final generators (= centroids at convergence), parameter coordinates on surfaces.
+        Final generators (= centroids at convergence), parameter coordinates on surfaces;
+        points of the domain (a mean centroid in a hole is moved to the closest point of the
+        mesh), the sources the final solve used (``solution.sources``).
     embedded : (K, 3) float or None
         The generators on the embedded surface.
     masses : (K,) float
@@ -45,7 +51,8 @@ class GCVTResult:
     weights : (K,) float or None
         Power-diagram weights (None for Voronoi).
     energy : float
-        The K-means functional Σ_k ∫_{S_k} ρ d(x, μ_k)² of the final cells.
+        The K-means functional Σ_k ∫_{S_k} ρ d(x, μ_k)² of the final cells (for a power
+        diagram, of the cells of the returned weights, with d = u + w_k).
     iterations : int
     converged : bool
     movement : float
@@ -147,9 +154,14 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
         if m.dim == 2:
             return m.wrap(np.einsum("kj,kjd->kd", b, m.loc[t]))
         return m.locate(np.einsum("kj,kjd->kd", b, m.points[m.triangles[t]]))[2]
+    if np.ndim(init) == 0:   # a count of another type (2.0, True, "3"): not K, not points
+        raise InputError(f"init must be a number of generators K (an int) or the starting "
+                         f"points, an array of shape (K, {m.dim}); got {init!r} "
+                         f"({type(init).__name__})")
     y = np.asarray(init, dtype=float)
     if y.ndim != 2 or y.shape[1] != m.dim or len(y) < 1:
-        raise InputError(f"init must have shape (K, {m.dim}), got {y.shape}")
+        raise InputError(f"init must be an array of shape (K, {m.dim}) of points (K >= 1), "
+                         f"got shape {y.shape}")
     if not np.isfinite(y).all():
         raise InputError("init contains NaN or inf")
     inside = domain.contains(y)
@@ -160,7 +172,9 @@ def initial_generators(domain: Domain, init, *, density=None, rng=0) -> np.ndarr
     if len(y) > 1:
         from scipy.spatial import cKDTree
 
-        pairs = cKDTree(m.wrap(y) if m.dim == 2 else y).query_pairs(1e-12 * max(1.0, m.h_mean))
+        tree = (cKDTree(m._box_coordinates(y), boxsize=m.period) if m.periodic else
+                cKDTree(y))   # coincident across a periodic seam too
+        pairs = tree.query_pairs(1e-12 * max(1.0, m.h_mean))
         if pairs:
             i, j = sorted(pairs)[0]
             raise DegenerateInputError(f"init points {i} and {j} coincide ({y[i].tolist()})")
@@ -180,12 +194,17 @@ def _setup(domain, metric):
     return EikonalSolver(domain.mesh, h), h
 
 
-def _centroid_kind(centroid: str, domain: Domain, h: Hamiltonian) -> str:
+def _centroid_kind(centroid: str, domain: Domain, h: Hamiltonian, power: float = 2.0) -> str:
+    """The centroid step: ``auto`` is the mean for the Euclidean metric on a planar domain and
+    the CVT exponent 2 (the mean minimises Σ ρ |x - y|², no other power), else geodesic."""
     if centroid not in ("auto", "mean", "geodesic"):
         raise InputError(f"centroid must be 'auto', 'mean' or 'geodesic', got {centroid!r}")
+    if centroid == "mean" and power != 2.0:
+        raise InputError(f"centroid='mean' is the centroid of the power 2 (the CVT); power="
+                         f"{power:g} needs centroid='geodesic' (or 'auto')")
     if centroid == "auto":
         planar = domain.mesh.dim == 2 and domain.metric is None
-        return "mean" if planar and isinstance(h, Euclidean) else "geodesic"
+        return "mean" if planar and isinstance(h, Euclidean) and power == 2.0 else "geodesic"
     return centroid
 
 
@@ -202,12 +221,27 @@ def _signature(domain, solver, y0, init, rng, density, kind, power, tol,
     drawn = isinstance(init, numbers.Integral) and not isinstance(init, bool)
     return {"domain": domain.name, "nodes": m.n_nodes, "triangles": m.n_triangles,
             "mesh_sum": float(m.points.sum()), "K": len(y0), "metric": solver.hamiltonian.name,
-            "density": getattr(density, "name", repr(density)), "centroid": kind,
+            "density": _density_identity(density), "centroid": kind,
             "power": power, "tol": tol,
             "capacities": None if capacities is None else [float(c) for c in capacities],
             "seed": seed_of(rng) if drawn else None,
             "start_sha1": hashlib.sha1(np.ascontiguousarray(y0, dtype=np.float64).tobytes()
                                        ).hexdigest()[:16]}
+
+
+def _density_identity(density) -> str | None:
+    """A name for ``density`` that is the same in every process: its ``name`` (a library
+    density, a :class:`~sphcvt.density.FunctionDensity`), the string itself, or else the
+    module and qualified name of the callable (or of its type) -- never a repr that holds a
+    memory address, which made every resume with a plain function refused."""
+    if density is None or isinstance(density, str):
+        return density
+    name = getattr(density, "name", None)
+    if isinstance(name, str):
+        return name
+    mod = getattr(density, "__module__", None) or type(density).__module__
+    qual = getattr(density, "__qualname__", None) or type(density).__qualname__
+    return f"{mod}.{qual}"
 
 
 def _movement(mesh, a, b) -> float:
@@ -299,9 +333,10 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
     centroid : {"auto", "mean", "geodesic"}
         ``auto``: the mean for the Euclidean metric on a planar domain, else geodesic.
     power : float
-        Exponent p of the centroid cost d^p (2: CVT).
+        Exponent p of the centroid cost d^p, in [1, 16] (2: CVT; 1: the median-type cost of
+        the paper's (5)); other than 2 it needs the geodesic centroid (``auto`` picks it).
     tol : float, optional
-        Stop when no generator moves more than ``tol`` (default ``mesh.dx / 10``).
+        Stop when no generator moves more than ``tol`` (default ``mesh.dx / 10``; > 0).
     max_iter : int
     progress : optional
         An object with ``update(n)`` (e.g. a tqdm bar), advanced once per iteration.
@@ -312,14 +347,13 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
         on Ctrl-C; ``resume=True`` continues from it (same problem, checked).
     """
     t0 = time.perf_counter()
+    power = check_power(power)
     solver, h = _setup(domain, metric)
-    kind = _centroid_kind(centroid, domain, h)
+    kind = _centroid_kind(centroid, domain, h, power)
     max_iter = positive_int(max_iter, name="max_iter", minimum=0) if max_iter else 0
+    tol = _check_tol(tol, domain)
     y = initial_generators(domain, init, density=density, rng=rng)
     K = len(y)
-    tol = domain.mesh.dx / 10 if tol is None else float(tol)
-    if not tol > 0:
-        raise InputError(f"tol must be > 0, got {tol}")
     rho = domain.node_density(density)
 
     def step(y, w):
@@ -357,17 +391,30 @@ def gcvt(domain: Domain, init, *, metric=None, density=None, centroid: str = "au
                       domain.mesh.n_nodes, marches, time.perf_counter() - t0, msg)
 
 
+def _check_tol(tol, domain: Domain) -> float:
+    """The stopping tolerance on the generators' movement: default ``mesh.dx / 10``, else a
+    finite number > 0 (naming ``tol``)."""
+    return domain.mesh.dx / 10 if tol is None else positive_float(tol, name="tol")
+
+
 def check_capacities(capacities, K: int, mass: float, *, rtol: float = 1e-3) -> np.ndarray:
-    """Capacities as a (K,) array of positive numbers summing to the domain's mass."""
+    """Capacities as a (K,) array of positive numbers summing to the domain's mass.
+
+    ``capacities`` are either the cells' masses, summing to ``mass`` (∫ ρ dA over the mesh)
+    within ``rtol`` relative, or the cells' shares of it, summing to 1 within ``rtol``; either
+    way they are rescaled to sum to ``mass`` exactly.  Any other sum is refused (a list that
+    is neither is more likely a typo than a choice)."""
     c = np.asarray(capacities, dtype=float)
     if c.ndim != 1 or len(c) != K:
         raise InputError(f"capacities must be {K} numbers (one per generator), got shape {c.shape}")
     if not np.isfinite(c).all() or (c <= 0).any():
         raise InputError("capacities must be finite and > 0")
-    if abs(c.sum() - mass) > rtol * mass:
-        raise InputError(f"capacities sum to {c.sum():.6g}, but the domain's mass is "
-                         f"{mass:.6g} (they must agree within {rtol:g} relative)")
-    return c * (mass / c.sum())
+    total = float(c.sum())
+    if abs(total - mass) > rtol * mass and abs(total - 1.0) > rtol:
+        raise InputError(f"capacities sum to {total:.6g}, but the domain's mass is "
+                         f"{mass:.6g}: give masses summing to it or shares summing to 1 "
+                         f"(within {rtol:g} relative)")
+    return c * (mass / total)
 
 
 def _dual(part: Partition, w, c) -> float:
@@ -382,9 +429,15 @@ def _solve_weights(solver, y, w, c, rho, *, mass_tol, max_newton=8):
 
     A weight difference w_k - w_j larger than d(y_j, y_k) empties cell j, so a step changes no
     weight by more than half the smallest generator distance; the outer iteration, which
-    spreads the generators, carries on from where this stops."""
+    spreads the generators, carries on from where this stops.
+
+    The weights are kept at mean 0 (the diagram does not change when every weight moves by
+    the same amount): recentred before the first solve and after a revival of empty cells,
+    and the Newton steps have mean 0, so the returned solve and partition are those of the
+    returned weights (u + w_label = the distance to the cell's generator)."""
     K = len(y)
     marches = 0
+    w = np.asarray(w, float) - float(np.mean(w))
     m = solver.mesh
     if K > 1:
         dy = y[:, None, :] - y[None, :, :]
@@ -407,6 +460,7 @@ def _solve_weights(solver, y, w, c, rho, *, mass_tol, max_newton=8):
             uk = _value_at(solver, sol, y[empty])
             w = w.copy()
             w[empty] = -uk + solver.mesh.h_mean
+            w -= w.mean()
             sol = solver.solve(y, offsets=w)
             part = partition(solver, sol, rho, K)
             marches += 1
@@ -453,16 +507,24 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
     Parameters
     ----------
     capacities : (K,) float
-        c_k > 0 with Σ c_k = ∫ ρ dA (the domain's mass).
+        c_k > 0 with Σ c_k = ∫ ρ dA (the domain's mass), or shares of it with Σ c_k = 1
+        (:func:`check_capacities`).
     weights : (K,) float, optional
-        Starting weights (default 0).
+        Starting weights (default 0; only their differences matter: they are recentred to
+        mean 0, and so are the returned weights).
     mass_tol : float
-        Relative accuracy max_k |π(S_k) - c_k| / c_k of the weight solve.
+        Relative accuracy max_k |π(S_k) - c_k| / c_k of the weight solve (> 0).
+    power : float
+        As :func:`gcvt` (geodesic centroids only).
     Other parameters as :func:`gcvt`.
     """
     t0 = time.perf_counter()
+    power = check_power(power)
     solver, h = _setup(domain, metric)
-    kind = _centroid_kind(centroid, domain, h)
+    kind = _centroid_kind(centroid, domain, h, power)
+    tol = _check_tol(tol, domain)
+    mass_tol = positive_float(mass_tol, name="mass_tol")
+    max_iter = positive_int(max_iter, name="max_iter", minimum=0) if max_iter else 0
     y = initial_generators(domain, init, density=density, rng=rng)
     K = len(y)
     rho = domain.node_density(density)
@@ -470,8 +532,6 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
     w = np.zeros(K) if weights is None else np.asarray(weights, float).copy()
     if w.shape != (K,) or not np.isfinite(w).all():
         raise InputError(f"weights must be {K} finite numbers")
-    tol = domain.mesh.dx / 10 if tol is None else float(tol)
-    max_iter = positive_int(max_iter, name="max_iter", minimum=0) if max_iter else 0
 
     def step(y, w):
         w_new, sol, part, marches, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol)
@@ -496,8 +556,7 @@ def power_diagram(domain: Domain, init, capacities, *, metric=None, density=None
                                     state["movement"])
     w, sol, part, mm, err = _solve_weights(solver, y, w, c, rho, mass_tol=mass_tol,
                                            max_newton=40)
-    marches += mm
-    w = w - w.mean()
+    marches += mm   # w has mean 0 and part, sol are its diagram (_solve_weights)
     msg = "converged" if converged else f"stopped after max_iter={max_iter} iterations"
     if not converged and max_iter:
         import warnings

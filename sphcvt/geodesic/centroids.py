@@ -12,18 +12,49 @@ F_k, iterated until the step is shorter than ``tol`` (the paper's |α_k| < ε_c)
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
+from ..errors import InputError
 from .cells import Partition
 from .eikonal import EikonalSolver
 from .hamiltonians import Riemannian
 
-__all__ = ["mean_centroids", "geodesic_centroid", "geodesic_centroids"]
+__all__ = ["mean_centroids", "geodesic_centroid", "geodesic_centroids", "check_power",
+           "MAX_POWER"]
+
+#: the largest exponent p of the centroid cost d^p.  p = 2 is the CVT (the K-means functional
+#: (3)), p = 1 the median-type cost of (5).  The descent (its first step scaled by the Hessian
+#: of M d^p) is checked up to p = 10; as p grows the cost tends to the minimax centre's, a few
+#: farthest nodes carry all of F and d^p leaves double precision (1e6 overflowed at once)
+MAX_POWER = 16.0
+
+
+def check_power(power) -> float:
+    """``power`` as the exponent of the centroid cost: a real number in [1, MAX_POWER]
+    (below 1, d^p is concave in d and the centroid step is no descent; NaN, inf, strings are
+    refused), or raise naming ``power``."""
+    if isinstance(power, bool) or not isinstance(power, numbers.Real):
+        raise TypeError(f"power must be a real number in [1, {MAX_POWER:g}], got "
+                        f"{type(power).__name__} {power!r}")
+    p = float(power)
+    if not (1.0 <= p <= MAX_POWER):
+        raise InputError(f"power must lie in [1, {MAX_POWER:g}] (the exponent p of the "
+                         f"centroid cost d^p: 2 for the CVT, 1 for the median), got {p}")
+    return p
 
 
 def mean_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarray) -> np.ndarray:
-    """Σ_v w_vk X_v / Σ_v w_vk per cell (nearest periodic images relative to the generator;
-    on 3-d meshes projected back onto the mesh).  Empty cells keep their generator."""
+    """Σ_v w_vk X_v / Σ_v w_vk per cell (nearest periodic images relative to the generator),
+    moved to the closest point of the mesh when it falls outside (in a hole, beyond a
+    re-entrant corner; on 3-d meshes always projected onto the mesh).  Empty cells keep their
+    generator.
+
+    The closest point is the constrained centroid: Σ_v w_vk |X_v - Y|² = M_k |Y - c_k|² + const
+    is least over the domain at the point of the domain closest to the mean c_k, so the
+    returned generators are the points the next solve uses (not means in a hole, snapped to
+    the mesh by the solver while the cells belong to the snapped points)."""
     m = solver.mesh
     out = np.array(generators, dtype=float, copy=True)
     nodes, labs, w = part.entries()
@@ -36,9 +67,7 @@ def mean_centroids(solver: EikonalSolver, part: Partition, generators: np.ndarra
     for j in range(m.dim):
         S = np.bincount(labs, w * d[:, j], minlength=part.K)[:part.K]
         out[full, j] += S[full] / M[full]
-    if m.dim == 2:
-        return m.wrap(out)
-    _, _, p, _ = m.locate(out)
+    _, _, p, _ = m.locate(out)   # wrapped when inside, else the closest point of the mesh
     return p
 
 
@@ -58,6 +87,7 @@ def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndar
 
     Returns (Y, F(Y), evaluations).
     """
+    power = check_power(power)
     m = solver.mesh
     M = float(weights.sum())
     y = np.asarray(start, float)
@@ -66,7 +96,10 @@ def geodesic_centroid(solver: EikonalSolver, nodes: np.ndarray, weights: np.ndar
     if not np.isfinite(F) or M <= 0:
         return y, F, evals
     if m.dim == 2:
-        scale = 1.0 / (2.0 * M) if power == 2.0 else F / (M * M)  # 1 / Hessian of M |Y - c|^p
+        # 1 / the Hessian of M |Y - c|^p at the p-mean distance d = (F / M)^(1/p):
+        # 1 / (2 M) for p = 2, d / M = F / M² for p = 1 (tangential), d^(2-p) / (p (p-1) M)
+        scale = 1.0 / (2.0 * M) if power == 2.0 else (
+            (F / M) ** ((2.0 - power) / power) / (max(power * (power - 1.0), power) * M))
         Hinv = _inverse_metric(solver, y) * scale
     else:
         Hinv = np.eye(3) / (2.0 * M)
@@ -121,6 +154,7 @@ def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.nd
     import os
     from concurrent.futures import ThreadPoolExecutor
 
+    power = check_power(power)
     out = np.array(generators, dtype=float, copy=True)
     means = mean_centroids(solver, part, generators)
     cells = part.cells()
@@ -128,6 +162,8 @@ def geodesic_centroids(solver: EikonalSolver, part: Partition, generators: np.nd
     nthreads = min(4, os.cpu_count() or 1) if threads is None else max(1, int(threads))
     nthreads = min(nthreads, max(1, len(todo)))
     solver.mesh._point_locator()   # build the shared point locator before the threads use it
+    if solver.mesh.dim == 2:
+        solver.mesh.boundary_distance   # and the boundary distances of the source values
 
     def work(s: EikonalSolver, ks) -> int:
         evals = 0

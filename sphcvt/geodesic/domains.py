@@ -125,7 +125,7 @@ def named_domain(name: str, dx: float, **params) -> Domain:
         return Domain(meshing.lshape_mesh(dx), name=name, exact_area=3.0)
     if name == "hole":
         return Domain(meshing.hole_domain_mesh(dx), name=name,
-                      exact_area=2 + np.pi / 4 - np.pi * 0.04)
+                      exact_area=meshing.HOLE_AREA)
     if name == "square":
         return Domain(meshing.rectangle_mesh(dx), name=name, exact_area=1.0)
     makers = {"cylinder": manifolds.cylinder, "torus": manifolds.torus,

@@ -13,13 +13,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_points
+from .._validate import as_points, positive_int
 from ..errors import InputError
 from . import _fmm
 from .hamiltonians import Hamiltonian, as_hamiltonian, lower
 from .mesh import TriMesh
 
-__all__ = ["EikonalSolver", "EikonalSolution", "distance"]
+__all__ = ["EikonalSolver", "EikonalSolution", "distance", "MAX_RINGS"]
+
+#: the most rings of exactly initialised nodes around a source (beyond, the metric frozen at
+#: the segment's midpoint is no longer more accurate than the march, and each source's
+#: initialisation -- a walk per node to check that the source sees it -- grows as rings³)
+MAX_RINGS = 10
 
 
 @dataclass
@@ -57,7 +62,10 @@ class EikonalSolver:
         Default Euclidean.  On 3-d surface meshes only the Euclidean (isotropic) one applies.
     rings : int
         Rings of nodes around a source's triangle that start with the exact local distance
-        ‖X - Y‖ (metric frozen at the node; on 3-d meshes the chord), default 3.
+        ‖X - Y‖ (metric at the midpoint of the segment; on 3-d meshes the chord), default 3,
+        at most :data:`MAX_RINGS`.  On 2-d meshes only the nodes the source sees start so
+        (their straight segment to the source lies in the mesh): a node behind a re-entrant
+        corner or a hole gets its distance from the march, around the obstacle.
     """
 
     def __init__(self, mesh: TriMesh, hamiltonian: Hamiltonian | str | None = None, *,
@@ -66,9 +74,9 @@ class EikonalSolver:
             raise TypeError(f"mesh must be a TriMesh, got {type(mesh).__name__}")
         self.mesh = mesh
         self.hamiltonian = as_hamiltonian(hamiltonian)
-        self.rings = int(rings)
-        if self.rings < 0:
-            raise InputError(f"rings must be >= 0, got {rings}")
+        self.rings = positive_int(rings, name="rings", minimum=0)
+        if self.rings > MAX_RINGS:
+            raise InputError(f"rings must be <= {MAX_RINGS}, got {rings}")
         if mesh.dim == 3 and not self.hamiltonian.isotropic:
             raise InputError(f"metric {self.hamiltonian.name!r} needs a 2-d (parameter) mesh; "
                              "3-d surface meshes take the Euclidean metric only")
@@ -99,6 +107,7 @@ class EikonalSolver:
         self._touched = np.empty(n, it)
         self._abar = np.zeros(n)
         self._need = np.zeros(n)
+        self._mark = np.zeros(n, np.int8)
 
     # -- geometry of a source point ---------------------------------------------------------
     def source_values(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -110,10 +119,11 @@ class EikonalSolver:
         if m.dim == 2:
             nodes, vals, grads = _fmm.source_init_2d(
                 m.triangles, m.loc, m.star_ptr, m.star_tri, self.kinds, self.svals, self.gm,
-                t, b[0], b[1], b[2], self.rings)
+                t, b[0], b[1], b[2], self.rings, self._mark, m.boundary_distance)
         else:
             nodes, vals, grads = _fmm.source_init_3d(
-                m.triangles, m.points, m.star_ptr, m.star_tri, t, p[0], p[1], p[2], self.rings)
+                m.triangles, m.points, m.star_ptr, m.star_tri, t, p[0], p[1], p[2], self.rings,
+                self._mark)
         self._last_triangle = t
         return nodes, vals, np.ascontiguousarray(grads), p, inside
 

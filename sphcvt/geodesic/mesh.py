@@ -107,6 +107,7 @@ class TriMesh:
         self.star_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self._tree = None
         self._march = None
+        self._bdist = None
 
     @property
     def march_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -122,6 +123,42 @@ class TriMesh:
                            np.ascontiguousarray(self.star_ptr, dtype=it),
                            np.ascontiguousarray(st, dtype=it), star_j)
         return self._march
+
+    @property
+    def boundary_distance(self) -> np.ndarray:
+        """A lower bound (n,) of each node's distance to the mesh's boundary (edges of one
+        triangle), in the coordinates of ``points`` (parameters, nearest periodic image):
+        the distance to the nearest boundary node less half the longest boundary edge,
+        at least 0; ``inf`` everywhere for a mesh without boundary (the torus).  The eikonal
+        solver's source initialisation skips its visibility walk for nodes closer to the
+        source than this (a disk that does not reach the boundary lies in the mesh).
+        Built once per mesh."""
+        if self._bdist is None:
+            t = self.triangles
+            e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+            key = e[:, 0] * self.n_nodes + e[:, 1]
+            uk, cnt = np.unique(key, return_counts=True)
+            bk = uk[cnt == 1]
+            if len(bk) == 0:
+                self._bdist = np.full(self.n_nodes, np.inf)
+            else:
+                from scipy.spatial import cKDTree
+
+                a, b = bk // self.n_nodes, bk % self.n_nodes
+                if self.dim == 2:
+                    half = 0.5 * np.linalg.norm(self.min_image(self.points[a] - self.points[b]),
+                                                axis=1).max()
+                else:
+                    half = 0.5 * np.linalg.norm(self.points[a] - self.points[b], axis=1).max()
+                nodes = np.unique(np.concatenate([a, b]))
+                if self.periodic:
+                    tree = cKDTree(self._box_coordinates(self.points[nodes]),
+                                   boxsize=self.period)
+                    d, _ = tree.query(self._box_coordinates(self.points))
+                else:
+                    d, _ = cKDTree(self.points[nodes]).query(self.points)
+                self._bdist = np.ascontiguousarray(np.maximum(d - half, 0.0))
+        return self._bdist
 
     # -- sizes --------------------------------------------------------------------------------
     @property
@@ -162,18 +199,35 @@ class TriMesh:
 
     # -- point location -----------------------------------------------------------------------
     def _point_locator(self):
-        """A KD-tree of the (wrapped) triangle centroids of a planar mesh; for a surface mesh
-        the exact closest-point BVH (:class:`sphcvt.tessellation.bvh.TriangleBVH`)."""
+        """A KD-tree of the triangle centroids of a planar mesh -- on a periodic mesh the
+        wrapped centroids in a periodic tree (``boxsize``: a point by a seam finds the
+        triangles across it); for a surface mesh the exact closest-point BVH
+        (:class:`sphcvt.tessellation.bvh.TriangleBVH`)."""
         if self._tree is None:
             if self.dim == 2:
                 from scipy.spatial import cKDTree
 
-                self._tree = cKDTree(self.wrap(self.loc.mean(axis=1)))
+                c = self.loc.mean(axis=1)
+                if self.periodic:
+                    self._tree = cKDTree(self._box_coordinates(c), boxsize=self.period)
+                else:
+                    self._tree = cKDTree(c)
             else:
                 from ..tessellation.bvh import TriangleBVH
 
                 self._tree = TriangleBVH(self.points, self.triangles)
         return self._tree
+
+    def _box_coordinates(self, y: np.ndarray) -> np.ndarray:
+        """Points relative to ``origin``, in [0, period) along the periodic directions (the
+        box of the periodic KD-tree; a value that rounds up to the period is put at 0)."""
+        z = self.wrap(y) - self.origin
+        for d in range(2):
+            L = self.period[d]
+            if L > 0:
+                col = z[..., d]
+                col[(col >= L) | (col < 0)] = 0.0
+        return z
 
     def locate(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The triangle holding each point, or the closest point of the mesh.
@@ -212,12 +266,13 @@ class TriMesh:
         from . import _fmm
 
         k = min(12, self.n_triangles)
-        _, cand = tree.query(y, k=k)
+        q = self._box_coordinates(y) if self.periodic else y
+        _, cand = tree.query(q, k=k)
         cand = np.ascontiguousarray(cand.reshape(m, k), dtype=np.int64)
         for i in range(m):
             for kk in (k, 64):
                 if kk != k:
-                    _, c = tree.query(y[i], k=min(kk, self.n_triangles))
+                    _, c = tree.query(q[i], k=min(kk, self.n_triangles))
                     c = np.ascontiguousarray(np.atleast_1d(c), dtype=np.int64)
                 else:
                     c = cand[i]

@@ -12,6 +12,8 @@ construction; the sphere is a subdivided icosahedron.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._validate import positive_float
@@ -20,25 +22,42 @@ from .mesh import TriMesh
 
 __all__ = ["polygon_mesh", "disk_mesh", "lshape_mesh", "hole_domain_mesh", "rectangle_mesh",
            "periodic_rectangle_mesh", "icosphere_mesh", "load_mesh", "estimate_nodes",
-           "MAX_NODES", "LSHAPE", "hole_domain_boundary"]
+           "MAX_NODES", "LSHAPE", "hole_domain_boundary", "HOLE_AREA", "NODES_SATURATE",
+           "check_dx"]
 
 #: refuse meshes beyond this many nodes (memory: about 0.5 kB a node with all buffers)
 MAX_NODES = 20_000_000
+
+#: the area of Test 2's domain with a hole (:func:`hole_domain_boundary`)
+HOLE_AREA = 2 + np.pi / 4 - 0.04 * np.pi
 
 #: the L-shape [0,1]^2 ∪ [-1,0]x[-1,1] of Test 3 (counter-clockwise)
 LSHAPE = np.array([[-1.0, -1.0], [0.0, -1.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
+#: :func:`estimate_nodes` saturates here (a dx so small that the count overflows a float)
+NODES_SATURATE = 10 ** 18
+
+
 def estimate_nodes(area: float, dx: float) -> int:
-    """Nodes of a mesh of equilateral triangles of side ``dx`` covering ``area``."""
-    return int(area / (np.sqrt(3) / 2 * dx * dx)) + 1
+    """Nodes of a mesh of equilateral triangles of side ``dx`` covering ``area``, at most
+    :data:`NODES_SATURATE` (so that a tiny ``dx`` -- 1e-155, whose square underflows -- gives
+    a huge count, not an OverflowError or a division by zero)."""
+    n = float(area) / (math.sqrt(3) / 2) / float(dx) / float(dx) if dx > 0 else math.inf
+    if not n < NODES_SATURATE:   # inf and NaN included
+        return NODES_SATURATE
+    return int(n) + 1
 
 
-def _check_dx(dx, area: float) -> float:
+def check_dx(dx, area: float) -> float:
+    """``dx`` as a target edge length: a finite number > 0 whose mesh of ``area`` has at
+    most :data:`MAX_NODES` nodes (checked before anything the size of the mesh is built),
+    or raise InputError naming dx."""
     dx = positive_float(dx, name="dx")
     n = estimate_nodes(area, dx)
     if n > MAX_NODES:
-        raise InputError(f"dx = {dx:g} would make about {n:,} nodes (limit {MAX_NODES:,}); "
+        many = f"about {n:,}" if n < NODES_SATURATE else f"more than {NODES_SATURATE:.0e}"
+        raise InputError(f"dx = {dx:g} would make {many} nodes (limit {MAX_NODES:,}); "
                          "use a larger dx")
     return dx
 
@@ -84,7 +103,7 @@ def polygon_mesh(outer, dx: float, *, holes=(), hole_points=None, resample: bool
     area = abs(_polygon_area(outer)) - sum(abs(_polygon_area(np.asarray(h, float))) for h in holes)
     if not area > 0:
         raise InputError("the domain has no area")
-    dx = _check_dx(dx, area)
+    dx = check_dx(dx, area)
     rings = [outer] + [np.asarray(h, dtype=float) for h in holes]
     verts, segs = [], []
     off = 0
@@ -130,7 +149,8 @@ def spatial_order(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray
 def disk_mesh(dx: float, *, radius: float = 1.0, center=(0.0, 0.0)) -> TriMesh:
     """The disk B(center, radius) (Test 1, Test 5)."""
     radius = positive_float(radius, name="radius")
-    n = max(8, int(np.ceil(2 * np.pi * radius / positive_float(dx, name="dx"))))
+    dx = check_dx(dx, np.pi * radius * radius)   # before the boundary's O(radius / dx) points
+    n = max(8, int(np.ceil(2 * np.pi * radius / dx)))
     th = 2 * np.pi * np.arange(n) / n
     ring = np.asarray(center, float) + radius * np.stack([np.cos(th), np.sin(th)], axis=1)
     return polygon_mesh(ring, dx, resample=False)
@@ -144,6 +164,7 @@ def lshape_mesh(dx: float) -> TriMesh:
 def hole_domain_boundary(dx: float) -> tuple[np.ndarray, np.ndarray]:
     """Outer boundary and hole of Test 2: [0,1]² ∪ [-1,0]² ∪ (B(0,1) ∩ [-1,0]×[0,1]) minus
     B((-0.4, 0.4), 0.2) (area 2 + π/4 - 0.04 π ≈ 2.66)."""
+    dx = check_dx(dx, HOLE_AREA)   # before the boundary's O(1 / dx) points
     n_arc = max(4, int(np.ceil((np.pi / 2) / dx)))
     th = np.pi / 2 + (np.pi / 2) * np.arange(n_arc + 1) / n_arc  # (0,1) -> (-1,0)
     arc = np.stack([np.cos(th), np.sin(th)], axis=1)
@@ -158,7 +179,7 @@ def hole_domain_boundary(dx: float) -> tuple[np.ndarray, np.ndarray]:
 
 def hole_domain_mesh(dx: float) -> TriMesh:
     """The domain with a hole of Test 2."""
-    outer, hole = hole_domain_boundary(positive_float(dx, name="dx"))
+    outer, hole = hole_domain_boundary(dx)
     return polygon_mesh(outer, dx, holes=[hole], hole_points=[[-0.4, 0.4]], resample=False)
 
 
@@ -182,7 +203,7 @@ def periodic_rectangle_mesh(dx: float, *, bounds, periodic=(True, False)) -> Tri
     if not px:
         raise InputError("periodic_rectangle_mesh needs periodic x (use rectangle_mesh otherwise)")
     Lx, Ly = x1 - x0, y1 - y0
-    dx = _check_dx(dx, Lx * Ly)
+    dx = check_dx(dx, Lx * Ly)
     nx = max(3, int(round(Lx / dx)))
     ny = max(2, int(round(Ly / (np.sqrt(3) / 2 * dx))))
     if py and ny % 2:
