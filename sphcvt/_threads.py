@@ -55,9 +55,14 @@ def _cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _check(n, name: str) -> int:
+def _check(n, name: str, *, text: bool = False) -> int:
+    """``n`` as a thread count from 1 to :data:`MAX_THREADS`, naming ``name``; a string
+    (``"2"``) only where ``text`` (the environment variable)."""
     from .errors import InputError
 
+    if isinstance(n, str) and not text:
+        raise InputError(f"{name} must be a whole number from 1 to {MAX_THREADS}, got the "
+                         f"string {n!r} (pass the number)")
     try:
         value = int(n)
         ok = value == n if not isinstance(n, str) else str(value) == n.strip()
@@ -84,7 +89,7 @@ def get_num_threads() -> int:
         return _setting
     env = os.environ.get(ENV, "").strip()
     if env:
-        return _check(env, ENV)
+        return _check(env, ENV, text=True)
     return min(_cores(), MAX_DEFAULT)
 
 
@@ -120,12 +125,18 @@ def set_num_threads(n: int | None) -> int | None:
     Parameters
     ----------
     n : int or None
-        Threads, >= 1.
+        Threads, from 1 to :data:`MAX_THREADS`.
 
     Returns
     -------
     int or None
         The previous setting (``None`` if there was none).
+
+    Raises
+    ------
+    InputError
+        A count that is not a whole number from 1 to :data:`MAX_THREADS`, a string (``"2"``)
+        or a bool included.
     """
     global _setting
     value = None if n is None else _check(n, "n")

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import numbers
+import os
 
 import numpy as np
 
 from .errors import InputError
 
 __all__ = ["as_points", "real_array", "positive_float", "positive_int", "sphere_radius",
-           "surface_length", "as_generator", "RADIUS_RANGE"]
+           "surface_length", "as_generator", "RADIUS_RANGE", "check_memory", "available_memory",
+           "memory_limit", "format_bytes", "parse_bytes"]
 
 
 def real_array(values, *, name: str) -> np.ndarray:
@@ -126,3 +128,158 @@ def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
         f"{name} must be a numpy.random.Generator, an integer seed or None, "
         f"got {type(rng).__name__}"
     )
+
+
+#: allocations up to this size are never checked (reading the memory counters costs more
+#: than they do, and every machine has that much)
+ALWAYS_FITS = 1 << 26
+
+#: what :func:`available_memory` assumes where the operating system says nothing
+#: (no ``/proc/meminfo`` and no ``sysconf`` page counts)
+FALLBACK_MEMORY = 1 << 40
+
+
+def _read_text(path: str) -> str | None:
+    try:
+        with open(path, encoding="ascii") as fh:
+            return fh.read().strip()
+    except (OSError, ValueError):
+        return None
+
+
+def parse_bytes(text: str, *, name: str = "SPHCVT_MEMORY_LIMIT") -> float:
+    """``"8G"``, ``"500M"``, ``"2.5e9"`` as bytes (binary prefixes), or an error naming
+    ``name``."""
+    import re
+
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", text)
+    if not m:
+        raise InputError(f"{name} must be a number of bytes such as 8G or 500M, got {text!r}")
+    scale = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}[m.group(2).lower()]
+    return float(m.group(1)) * scale
+
+
+def _meminfo_available() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes (None where there is none)."""
+    import re
+
+    m = re.search(r"^MemAvailable:\s+(\d+)\s*kB", _read_text("/proc/meminfo") or "", re.M)
+    return int(m.group(1)) * 1024 if m else None
+
+
+def _cgroup_headroom() -> int | None:
+    """The bytes left under this container's memory limit (cgroup v2 ``memory.max`` less
+    ``memory.current``, or v1 ``memory.limit_in_bytes`` less ``memory.usage_in_bytes``);
+    None without a limit."""
+    for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                          "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        cap, used = _read_text(limit), _read_text(usage)
+        if cap is None or not cap.isdigit():
+            continue   # "max": no limit at this level
+        if int(cap) >= 1 << 60:   # v1 writes "no limit" as a huge number
+            return None
+        return max(0, int(cap) - (int(used) if used and used.isdigit() else 0))
+    return None
+
+
+def _address_space_headroom() -> int | None:
+    """The bytes left under this process's address-space limit (``RLIMIT_AS`` less the
+    ``VmSize`` already mapped); None without a limit."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (ImportError, OSError, ValueError, AttributeError):
+        return None
+    if soft == resource.RLIM_INFINITY or soft < 0:
+        return None
+    used = 0
+    status = _read_text("/proc/self/status") or ""
+    for line in status.splitlines():
+        if line.startswith("VmSize:"):
+            try:
+                used = int(line.split()[1]) * 1024
+            except (ValueError, IndexError):
+                pass
+            break
+    return max(0, int(soft) - used)
+
+
+def memory_limit() -> tuple[float, str]:
+    """The bytes this process may still allocate and where the number comes from: the one
+    probe of the package (the library's size guard :func:`check_memory` and the command
+    line's estimates both ask it).
+
+    ``SPHCVT_MEMORY_LIMIT`` if set (e.g. ``8G``); else the least of the kernel's
+    ``MemAvailable`` (``/proc/meminfo``), the room left under a container's memory limit
+    (cgroup v2 or v1) and under an address-space limit (``ulimit -v``); else the free or
+    installed pages of ``sysconf``; else :data:`FALLBACK_MEMORY`.
+    """
+    env = os.environ.get("SPHCVT_MEMORY_LIMIT")
+    if env:
+        return parse_bytes(env), "SPHCVT_MEMORY_LIMIT"
+    found: list[tuple[float, str]] = []
+    for room, source in ((_meminfo_available(), "available"),
+                         (_cgroup_headroom(), "left under the container's limit"),
+                         (_address_space_headroom(), "left under the address-space limit")):
+        if room is not None:
+            found.append((float(room), source))
+    if found:
+        return min(found)
+    for pages, source in (("SC_AVPHYS_PAGES", "free"), ("SC_PHYS_PAGES", "installed")):
+        try:
+            avail = float(os.sysconf(pages) * os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, ValueError, OSError):
+            continue
+        if avail > 0:
+            return avail, source
+    return float(FALLBACK_MEMORY), "assumed"
+
+
+def available_memory() -> int:
+    """The bytes this process can still allocate (:func:`memory_limit`'s number)."""
+    return int(memory_limit()[0])
+
+
+def format_bytes(nbytes) -> str:
+    """``1.5e9`` -> ``"1.5 GB"`` (decimal units; any size: a count of 4^40 points too)."""
+    try:
+        n = float(nbytes)
+    except OverflowError:
+        return f"more than 10^{len(str(int(nbytes))) - 1} bytes"
+    for unit, size in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6),
+                       ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.2g} {unit}" if n / size < 10 else f"{n / size:.0f} {unit}"
+    return f"{n:.0f} B"
+
+
+def check_memory(nbytes, *, name: str, what: str) -> None:
+    """Refuse, before anything is allocated, work that needs about ``nbytes`` bytes when
+    that is more than the memory this process can get (:func:`available_memory`).
+
+    The one size guard of the package: each entry point estimates what it will allocate (at
+    least the arrays it returns) and calls this before any long work.
+
+    Parameters
+    ----------
+    nbytes : int or float
+        The estimate (any size: an exact int of 4^40 points is fine).
+    name : str
+        The argument that asks for it (named in the message).
+    what : str
+        What would be made, e.g. ``"10,000,000,000,000 points (an (n, 3) float64 array)"``.
+
+    Raises
+    ------
+    InputError
+        ``"n: 10,000,000,000,000 points ... would need about 218 TiB of memory, more than
+        the 22.6 GiB available"``.
+    """
+    if nbytes <= ALWAYS_FITS:
+        return
+    avail = available_memory()
+    if nbytes > avail:
+        raise InputError(f"{name}: {what} would need about {format_bytes(nbytes)} of memory, "
+                         f"more than the {format_bytes(avail)} available")

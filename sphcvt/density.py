@@ -24,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-from ._validate import as_points
+from ._validate import as_points, positive_float, real_array, sphere_radius
 from .errors import DensityError, InputError, ZeroDensityError
 
 __all__ = [
@@ -41,23 +41,118 @@ __all__ = [
 ]
 
 
-def xyz_to_lonlat(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: how far beyond +-90 degrees :func:`lonlat_to_xyz` takes a latitude (stored angles'
+#: rounding: a float32 pi/2 is 90.0000025 degrees); farther is an error, not a wrap-around
+LAT_SLACK_DEG = 1e-3
+
+
+def xyz_to_lonlat(x) -> tuple[np.ndarray, np.ndarray]:
     """Longitude and latitude (degrees) of points ``x`` of shape ``(m, 3)`` (any radius).
 
-    Longitude is in [-180, 180], latitude in [-90, 90].
+    Parameters
+    ----------
+    x : (m, 3) array_like of float
+        Cartesian points (finite).
+
+    Returns
+    -------
+    lon, lat : (m,) ndarray of float64
+        Longitude in [-180, 180], latitude in [-90, 90].
+
+    Raises
+    ------
+    TypeError
+        If ``x`` is not a real numeric array.
+    InputError
+        If ``x`` is not ``(m, 3)`` or contains NaN or inf.
     """
-    x = np.asarray(x, dtype=float)
+    return _xyz_to_lonlat(as_points(x, name="x", dim=3, min_count=0))
+
+
+def _xyz_to_lonlat(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`xyz_to_lonlat` of points already validated ``(m, 3)`` float64."""
     lon = np.degrees(np.arctan2(x[:, 1], x[:, 0]))
     lat = np.degrees(np.arctan2(x[:, 2], np.hypot(x[:, 0], x[:, 1])))
     return lon, lat
 
 
 def lonlat_to_xyz(lon, lat, *, radius: float = 1.0) -> np.ndarray:
-    """Cartesian ``(m, 3)`` points of longitudes/latitudes in degrees on a sphere of ``radius``."""
+    """Cartesian points of longitudes/latitudes in degrees on a sphere of ``radius``.
+
+    Parameters
+    ----------
+    lon, lat : array_like of float
+        Degrees (not radians: convert with ``numpy.degrees``), finite; the same shape, or
+        shapes that broadcast together (one latitude for many longitudes).  Latitudes lie in
+        [-90, 90] (up to :data:`LAT_SLACK_DEG` beyond, a stored angle's rounding).
+    radius : float, optional
+        Sphere radius (a finite number > 0).
+
+    Returns
+    -------
+    (..., 3) ndarray of float64
+        The broadcast shape of ``lon`` and ``lat``, then x, y, z.
+
+    Raises
+    ------
+    TypeError
+        A non-numeric or complex ``lon``/``lat``, a ``radius`` that is not a number.
+    InputError
+        NaN or inf, a latitude beyond +-90 degrees, shapes that do not broadcast, a radius
+        that is not a finite number > 0.
+    """
+    radius = sphere_radius(radius)
+    lon = real_array(lon, name="lon").astype(float, copy=False)
+    lat = real_array(lat, name="lat").astype(float, copy=False)
+    try:
+        lon, lat = np.broadcast_arrays(lon, lat)
+    except ValueError:
+        raise InputError(f"lon and lat must have the same shape (or shapes that broadcast "
+                         f"together), got {lon.shape} and {lat.shape}") from None
+    for arr, name in ((lon, "lon"), (lat, "lat")):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            raise InputError(f"{name} contains NaN or inf ({int(bad.sum())} of {arr.size} "
+                             f"values, the first at index {np.argwhere(bad)[0].tolist()})")
+    if lat.size and float(np.max(np.abs(lat))) > 90.0 + LAT_SLACK_DEG:
+        worst = float(lat.flat[np.argmax(np.abs(lat))])
+        raise InputError(f"lat must lie within [-90, 90] degrees, got {worst:g}")
+    return _lonlat_to_xyz(lon, lat, radius)
+
+
+def _lonlat_to_xyz(lon, lat, radius: float = 1.0) -> np.ndarray:
+    """:func:`lonlat_to_xyz` unchecked (degrees of equal shapes; the package's own callers
+    whose angles are valid by construction)."""
     lon = np.radians(np.asarray(lon, dtype=float))
     lat = np.radians(np.asarray(lat, dtype=float))
     c = np.cos(lat)
     return radius * np.stack([c * np.cos(lon), c * np.sin(lon), np.sin(lat)], axis=-1)
+
+
+def _lonlat_of(x: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Longitudes and latitudes of a density's validated points ``x``: a density given on
+    the sphere's longitudes and latitudes refuses the planar ``(m, 2)`` points that
+    :meth:`Density.__call__` admits."""
+    if x.shape[1] != 3:
+        raise InputError(f"density {name!r} is given on longitudes and latitudes: x must be "
+                         f"points on a sphere, shape (m, 3), got {x.shape}")
+    return _xyz_to_lonlat(x)
+
+
+def _call_user(func, args: tuple, what: str):
+    """``func(*args)``; an exception in the user's function becomes a
+    :class:`~sphcvt.errors.DensityError` naming ``what`` (the original is chained).  The one
+    wrapper of user density and width functions."""
+    try:
+        return func(*args)
+    except (InputError, MemoryError):
+        raise
+    except Exception as exc:
+        from .errors import caused_by_interrupt
+
+        if caused_by_interrupt(exc):   # a Ctrl-C inside compiled code: not the density's
+            raise
+        raise DensityError(f"{what} raised {type(exc).__name__}: {exc}") from exc
 
 
 class Density:
@@ -144,7 +239,15 @@ class FunctionDensity(Density):
     name : str, optional
         Name in reports.
     maximum : float, optional
-        An upper bound of ``func`` on the surface, if known (used by rejection sampling).
+        An upper bound of ``func`` on the surface, if known (used by rejection sampling): a
+        finite number > 0.
+
+    Raises
+    ------
+    TypeError
+        If ``func`` is not callable or ``maximum`` is not a number.
+    InputError
+        If ``maximum`` is not a finite number > 0.
     """
 
     def __init__(self, func: Callable[[np.ndarray], np.ndarray], *, name: str | None = None,
@@ -153,23 +256,12 @@ class FunctionDensity(Density):
             raise TypeError(f"density must be callable, got {type(func).__name__}")
         self.func = func
         self.name = name or getattr(func, "__name__", "function")
-        self.maximum = maximum
+        self.maximum = None if maximum is None else positive_float(maximum, name="maximum")
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
         """``func(x)``; an exception in the user's function becomes a
         :class:`~sphcvt.errors.DensityError` naming the density (the original is chained)."""
-        try:
-            values = self.func(x)
-        except (InputError, MemoryError):
-            raise
-        except Exception as exc:
-            from .errors import caused_by_interrupt
-
-            if caused_by_interrupt(exc):   # a Ctrl-C inside compiled code: not the density's
-                raise
-            raise DensityError(f"density {self.name!r} raised {type(exc).__name__}: "
-                               f"{exc}") from exc
-        return _real(values, self.name)
+        return _real(_call_user(self.func, (x,), f"density {self.name!r}"), self.name)
 
 
 def _unit_z(x: np.ndarray) -> np.ndarray:
@@ -287,7 +379,8 @@ class LonLatGridDensity(Density):
     """
 
     def __init__(self, lon, lat, values, *, name: str = "lonlat-grid") -> None:
-        self.lon, self.lat, self.values = _check_grid(lon, lat, values, what="values")
+        self.lon, self.lat, self.values = _check_grid(lon, lat, values, what="values",
+                                                      grid="the lon/lat density grid")
         if (self.values < 0).any():
             raise DensityError("values of a lon/lat density must be >= 0")
         if not (self.values > 0).any():
@@ -296,13 +389,13 @@ class LonLatGridDensity(Density):
         self.maximum = float(self.values.max())
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
-        lon, lat = xyz_to_lonlat(x)
+        lon, lat = _lonlat_of(x, self.name)
         return interp_lonlat(self.lon, self.lat, self.values, lon, lat)
 
 
-def _check_grid(lon, lat, values, *, what: str):
-    from ._validate import real_array
-
+def _check_grid(lon, lat, values, *, what: str, grid: str):
+    """The checks of a lon/lat tensor grid (degrees) of ``values`` (named ``what``), its
+    coverage of the whole sphere included (:func:`require_whole_sphere`, naming ``grid``)."""
     lon = real_array(lon, name="lon").astype(float)
     lat = real_array(lat, name="lat").astype(float)
     vals = real_array(values, name=what).astype(float)
@@ -319,6 +412,7 @@ def _check_grid(lon, lat, values, *, what: str):
                          f"got {vals.shape}")
     if not np.isfinite(vals).all():
         raise InputError(f"{what} contain NaN or inf")
+    require_whole_sphere(lon, lat, what=grid)
     return lon, lat, vals
 
 
@@ -381,10 +475,21 @@ class CellWidthDensity(Density):
         Cell width in km, either a callable ``width(lon_deg, lat_deg) -> km`` (vectorised) or a
         constant.  Use :meth:`from_grid` for a lon/lat tensor grid.
     h_min : float, optional
-        The reference (smallest) width in km; by default the minimum of the width field seen so
-        far is used, estimated on a 0.5-degree grid at construction.
+        The reference (smallest) width in km; by default the minimum of the width field,
+        estimated on a 0.5-degree grid at construction.  A given one must not exceed the
+        widths on a 2-degree grid (checked): ρ's declared ``maximum`` 1 would be wrong.
     name : str, optional
         Name in reports.
+
+    Raises
+    ------
+    TypeError
+        A width that is neither callable nor a number, or a width function returning values
+        that are not real numbers.
+    InputError
+        A width or ``h_min`` that is not > 0, or ``h_min`` above the smallest width.
+    DensityError
+        A width function that raises (the original chained).
     """
 
     def __init__(self, width, *, h_min: float | None = None, name: str = "cell-width") -> None:
@@ -399,18 +504,38 @@ class CellWidthDensity(Density):
         else:
             raise TypeError(f"width must be a callable or a number (km), got {type(width).__name__}")
         self.name = name
-        if h_min is None:
+        given = h_min is not None
+        if not given:
             glon, glat = np.meshgrid(np.arange(-180, 180, 0.5), np.arange(-90, 90.01, 0.5))
             h_min = float(np.min(self.width_km(glon.ravel(), glat.ravel())))
+        elif isinstance(h_min, bool) or not isinstance(h_min, numbers.Real):
+            raise TypeError(f"h_min must be a number (km), got {type(h_min).__name__}")
         if not np.isfinite(h_min) or h_min <= 0:
             raise InputError(f"h_min must be > 0 km, got {h_min}")
         self.h_min = float(h_min)
+        if given:
+            self._check_h_min()
         self.maximum = 1.0
+
+    def _check_h_min(self) -> None:
+        """Refuse an ``h_min`` above the width somewhere on a 2-degree grid (a subset of the
+        0.25-degree grid that :class:`sphcvt.grids.CellWidth` estimates its ``h_min`` on):
+        ρ = (h_min / h)^4 would exceed the declared maximum 1 there."""
+        glon, glat = np.meshgrid(np.arange(-180.0, 180.0, 2.0), np.arange(-90.0, 90.01, 2.0))
+        glon, glat = glon.ravel(), glat.ravel()
+        h = self.width_km(glon, glat)
+        k = int(np.argmin(h))
+        if self.h_min > float(h[k]) * (1.0 + 1e-9):
+            raise InputError(f"h_min ({self.h_min:g} km) must not exceed the smallest cell "
+                             f"width, {float(h[k]):g} km at lon {glon[k]:g}, lat {glat[k]:g}: "
+                             f"the density (h_min / h)^4 would exceed its declared maximum 1; "
+                             f"leave h_min out to have it estimated")
 
     @classmethod
     def from_grid(cls, lon, lat, width_km, **kwargs) -> "CellWidthDensity":
         """Cell width in km on a lon/lat tensor grid (``width_km`` of shape (nlat, nlon))."""
-        glon, glat, gw = _check_grid(lon, lat, width_km, what="width_km")
+        glon, glat, gw = _check_grid(lon, lat, width_km, what="width_km",
+                                     grid="the cell-width grid")
         if (gw <= 0).any():
             raise InputError("width_km must be > 0 everywhere")
         kwargs.setdefault("h_min", float(gw.min()))
@@ -419,8 +544,12 @@ class CellWidthDensity(Density):
         return out
 
     def width_km(self, lon, lat) -> np.ndarray:
-        """Target cell width (km) at longitudes/latitudes in degrees; validated > 0."""
-        h = np.asarray(self.width(np.asarray(lon, float), np.asarray(lat, float)), dtype=float)
+        """Target cell width (km) at longitudes/latitudes in degrees; validated real, finite
+        and > 0 (a width function that raises: a DensityError naming it)."""
+        func = getattr(self.width, "__name__", "width")
+        what = f"width function {func!r} of density {self.name!r}"
+        h = _call_user(self.width, (np.asarray(lon, float), np.asarray(lat, float)), what)
+        h = real_array(h, name=f"the values of {what}").astype(float, copy=False)
         if h.shape != np.shape(lon):
             raise InputError(f"width function must return shape {np.shape(lon)}, got {h.shape}")
         if not np.isfinite(h).all() or (h <= 0).any():
@@ -428,7 +557,7 @@ class CellWidthDensity(Density):
         return h
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
-        lon, lat = xyz_to_lonlat(x)
+        lon, lat = _lonlat_of(x, self.name)
         return (self.h_min / self.width_km(lon, lat)) ** 4
 
 

@@ -57,7 +57,7 @@ import itertools
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validate import positive_int, sphere_radius
+from ._validate import as_flag, check_memory, positive_int, sphere_radius
 from .errors import InputError
 from .sphere.pointsets import fibonacci
 from .sphere.voronoi import (SphereVoronoi, diagram_of, great_circle_angle, on_sphere,
@@ -124,9 +124,15 @@ def mesh_norm_sampled(points, *, samples=DEFAULT_SAMPLES, radius: float = 1.0,
     (3,) ndarray, only with ``return_point``
     """
     radius = sphere_radius(radius)
+    return_point = as_flag(return_point, name="return_point")
+    counted = isinstance(samples, (int, np.integer)) and not isinstance(samples, bool)
+    if counted:
+        samples = positive_int(samples, name="samples")
+        # the samples, their nearest point's index and distance, and their angles
+        check_memory(48 * samples, name="samples", what=f"{samples:,} Fibonacci sample points")
     unit = _unit(points, radius, "points", 1)
-    if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
-        y = fibonacci(positive_int(samples, name="samples"))
+    if counted:
+        y = fibonacci(samples)
     else:
         from ._validate import as_points
 
@@ -166,6 +172,7 @@ def mesh_norm(points, *, radius: float = 1.0, diagram: SphereVoronoi | None = No
     (3,) ndarray, only with ``return_point``
     """
     radius = sphere_radius(radius)
+    return_point = as_flag(return_point, name="return_point")
     if diagram is None:
         given = _unit(points, radius, "points", 1)
         unit = _distinct(given)

@@ -36,7 +36,7 @@ import numbers
 
 import numpy as np
 
-from ._validate import as_generator, positive_float, positive_int
+from ._validate import as_generator, check_memory, positive_float, positive_int
 from .density import Density, as_density
 from .errors import DensityError, InputError
 
@@ -114,6 +114,9 @@ class DensitySampler:
         if self.safety <= 1.0:
             raise InputError(f"safety must be > 1, got {self.safety}")
         probe = positive_int(probe, name="probe", minimum=16)
+        # the probe points and the density's values there
+        check_memory(8 * (self.surface.dim + 1) * probe, name="probe",
+                     what=f"{probe:,} probe points")
         self.proposals = 0
         self.accepted = 0
         self.restarts = 0
@@ -187,6 +190,8 @@ class DensitySampler:
         """
         n = positive_int(n, name="n", minimum=0)
         rng = as_generator(rng)
+        check_memory(8 * self.surface.dim * n, name="n",
+                     what=f"{n:,} sample points (an (n, {self.surface.dim}) float64 array)")
         out = np.empty((n, self.surface.dim))
         if n == 0:
             return out

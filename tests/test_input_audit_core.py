@@ -132,3 +132,15 @@ def test_scrip_and_ugrid_formats(mesh, tmp_path):
     with pytest.raises(InputError, match="format must be one of"):
         write_ugrid(mesh, tmp_path / "u.nc", format="NETCDF5")
     assert not any(tmp_path.iterdir())
+
+
+def test_interpolator_fit_refuses_complex_and_callables():
+    from sphcvt.interp import Interpolator
+
+    it = Interpolator(sphcvt.fibonacci(16), 3)
+    with pytest.raises(TypeError, match="values must be real"):
+        it.fit(1j * np.ones(16))
+    with pytest.raises(TypeError, match="got a callable"):
+        it.fit(lambda x: x[:, 0])
+    x = it.points
+    assert it.fit(x[:, 2])(np.array([[0.0, 0.0, 1.0]]))[0] == pytest.approx(1.0, abs=1e-10)

@@ -152,13 +152,16 @@ def test_sphere_tangent_and_retract_are_the_formulas_bitwise(threads, monkeypatc
 
 
 def test_sphere_constrained_centroid_keeps_the_fallback_where_there_is_no_direction():
-    # M_i = 0, |M_i|^2 underflowing, a NaN moment or a massless cell: the fallback row
+    # M_i = 0, a NaN moment or a massless cell: the fallback row.  A moment whose |M_i|^2
+    # underflows still has a direction (a density of 1e-170 has such moments; stop 36's audit:
+    # they had fallen back, every residual 0)
     S = Sphere(2.0)
     fm = np.array([[1.0, 2.0, 2.0], [0.0, 0.0, 0.0], [1e-170, 0.0, 0.0], [np.nan, 1.0, 0.0],
-                   [3.0, 0.0, 4.0]])
-    mass = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
-    fb = np.arange(15.0).reshape(5, 3)
+                   [3.0, 0.0, 4.0], [1.0, np.nan, 0.0]])
+    mass = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 1.0])
+    fb = np.arange(18.0).reshape(6, 3)
     c = S.constrained_centroid(fm, mass, fallback=fb)
     np.testing.assert_allclose(c[0], [2 / 3, 4 / 3, 4 / 3], rtol=1e-15)
-    np.testing.assert_array_equal(c[1:], fb[1:])
-    assert np.isnan(S.project(fm[1:4])).all()
+    np.testing.assert_allclose(c[2], [2.0, 0.0, 0.0], rtol=1e-15)
+    np.testing.assert_array_equal(c[[1, 3, 4, 5]], fb[[1, 3, 4, 5]])
+    assert np.isnan(S.project(fm[[1, 3, 5]])).all()

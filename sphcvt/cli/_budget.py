@@ -17,11 +17,11 @@ job is to tell 10^5 cells from 10^9, not 1.0 GB from 1.2 GB.
 from __future__ import annotations
 
 import math
-import os
-import re
 import sys
 from dataclasses import dataclass, field
 
+from .._validate import format_bytes
+from .._validate import memory_limit as available_memory
 from ..errors import InputError
 
 __all__ = ["Estimate", "available_memory", "check_budget", "format_bytes", "format_seconds",
@@ -105,15 +105,6 @@ class Estimate:
                 **self.extra}
 
 
-def format_bytes(n: float) -> str:
-    """``1.5e9`` -> ``"1.5 GB"`` (decimal units)."""
-    n = float(n)
-    for unit, size in (("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
-        if n >= size:
-            return f"{n / size:.2g} {unit}" if n / size < 10 else f"{n / size:.0f} {unit}"
-    return f"{n:.0f} B"
-
-
 def format_seconds(s: float) -> str:
     """A duration in the largest sensible unit: ``"40 s"``, ``"3 min"``, ``"2.5 h"``, ``"4 days"``."""
     s = float(s)
@@ -124,54 +115,6 @@ def format_seconds(s: float) -> str:
             v = s / size
             return f"{v:.2g} {unit}" if v < 10 else f"{v:.0f} {unit}"
     return f"{s:.2g} s" if s < 10 else f"{s:.0f} s"
-
-
-def _parse_bytes(text: str) -> float:
-    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", text)
-    if not m:
-        raise InputError(f"SPHCVT_MEMORY_LIMIT must be a number of bytes such as 8G or 500M, "
-                         f"got {text!r}")
-    scale = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}[m.group(2).lower()]
-    return float(m.group(1)) * scale
-
-
-def _read(path: str) -> str | None:
-    try:
-        with open(path) as fh:
-            return fh.read().strip()
-    except OSError:
-        return None
-
-
-def available_memory() -> tuple[float, str]:
-    """Memory this process may still use (bytes) and where the number comes from.
-
-    ``SPHCVT_MEMORY_LIMIT`` if set; else the least of the kernel's ``MemAvailable`` and the
-    room left under a cgroup (container) limit; else the physical memory.
-    """
-    env = os.environ.get("SPHCVT_MEMORY_LIMIT")
-    if env:
-        return _parse_bytes(env), "SPHCVT_MEMORY_LIMIT"
-    found: list[tuple[float, str]] = []
-    meminfo = _read("/proc/meminfo")
-    if meminfo:
-        m = re.search(r"^MemAvailable:\s+(\d+)\s*kB", meminfo, re.M)
-        if m:
-            found.append((int(m.group(1)) * 1024.0, "available"))
-    for limit_path, usage_path in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                                   ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                                    "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
-        limit, usage = _read(limit_path), _read(usage_path)
-        if limit and limit.isdigit() and int(limit) < 2**60:
-            used = int(usage) if usage and usage.isdigit() else 0
-            found.append((max(int(limit) - used, 0), "left under the container's limit"))
-            break
-    if found:
-        return min(found)
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")), "installed"
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - exotic platforms
-        return math.inf, "unknown"
 
 
 def check_budget(est: Estimate, *, cmd: str, force: bool = False, quiet: bool = False) -> dict:

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..density import lonlat_to_xyz
+from ..density import _lonlat_to_xyz
 from ..errors import InputError
 
 __all__ = ["CellPolygons", "read_cell_polygons", "grid_file_format", "MERGE_RADIUS",
@@ -165,7 +165,7 @@ def _lonlat_xyz(lon: np.ndarray, lat: np.ndarray, f_lon: float, f_lat: float) ->
     la = np.asarray(lat, dtype=float) * f_lat
     slack = 8.0 * _eps(lat) * (np.pi / 2)
     beyond = np.abs(la) > np.pi / 2 + slack
-    xyz = lonlat_to_xyz(np.degrees(np.asarray(lon, dtype=float) * f_lon),
+    xyz = _lonlat_to_xyz(np.degrees(np.asarray(lon, dtype=float) * f_lon),
                         np.degrees(np.clip(la, -np.pi / 2, np.pi / 2)))
     xyz[beyond] = np.nan
     return xyz

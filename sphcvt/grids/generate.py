@@ -32,10 +32,11 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import as_generator, positive_int, sphere_radius
+from .._validate import as_flag, as_generator, check_memory, positive_int, sphere_radius
 from .._vectors import unit_rows
 from ..errors import InputError
 from ..optimize import METHODS, StopRule, get_method
+from ..optimize._run import check_generator_count
 from ..sphere.pointsets import fibonacci, geodesic_icosahedral, icosahedral
 from ..sphere.voronoi import SphereVoronoi, validate_sphere_points
 from .resolution import MPAS_EARTH_RADIUS, CellWidth, estimate_cell_count
@@ -187,6 +188,9 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     if kind not in ("auto", "icosahedral", "geodesic", "fibonacci", "density"):
         raise InputError(f"kind must be 'auto', 'icosahedral', 'geodesic', 'fibonacci' or "
                          f"'density', got {kind!r}")
+    exact = as_flag(exact, name="exact")
+    # the start itself (the icosahedral and geodesic counts are within 15 % of n)
+    check_memory(48 * n, name="n", what=f"a start of {n:,} points (two (n, 3) float64 arrays)")
     level = max(0, int(round(np.log((max(n, 12) - 2) / 10.0) / np.log(4.0))))
     n_ico = 10 * 4**level + 2
     nu = _frequency_near(n)
@@ -217,7 +221,7 @@ def starting_points(width: CellWidth, n: int, *, radius: float = MPAS_EARTH_RADI
     slack = 1.25 + 5.0 / np.sqrt(n)
     pieces, keys = [], []
     for lo in range(0, m, _START_CHUNK):  # in pieces
-        cand = fibonacci(m, radius=radius, start=lo, stop=lo + _START_CHUNK)
+        cand = fibonacci(m, radius=radius, start=lo, stop=min(lo + _START_CHUNK, m))
         key = rng.random(len(cand)) / (width.h_min / width.at_points(cand)) ** 2
         sel = key < slack
         pieces.append(cand[sel])
@@ -511,11 +515,21 @@ def generate_grid(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
 
         if not isinstance(surface, Sphere) or surface.radius != radius:
             raise InputError(f"surface must be a Sphere of radius {radius:g}, got {surface!r}")
+    resume = as_flag(resume, name="resume")
+    relax = as_flag(relax, name="relax")
+    settle = as_flag(settle, name="settle")
     if resume and checkpoint is None:
         raise InputError("resume=True needs a checkpoint path")
     t0 = time.perf_counter()
+    if n_cells is not None:
+        n_cells = positive_int(n_cells, name="n_cells", minimum=4)
+        check_generator_count(n_cells, name="n_cells")
     estimate = estimate_cell_count(width, radius=radius)
-    n = estimate if n_cells is None else positive_int(n_cells, name="n_cells", minimum=4)
+    if n_cells is None:
+        check_generator_count(estimate, name="width",
+                              what=f"the {estimate:,} cells of {width.name} (its "
+                                   "estimate_cell_count; give n_cells or a coarser width)")
+    n = estimate if n_cells is None else n_cells
 
     name, func = pick_method("auto" if method in ("multilevel", "auto") else method)
     kind = start if isinstance(start, str) else "given"

@@ -25,7 +25,7 @@ import hashlib
 import numpy as np
 
 from .. import __version__
-from .._validate import as_generator, positive_float, positive_int
+from .._validate import as_flag, as_generator, check_memory, positive_float, positive_int
 from ..errors import InputError
 from .mpas import MESH_SPEC, MPASMesh
 from .quality import is_obtuse
@@ -34,6 +34,16 @@ from .trisk import trisk_weights
 __all__ = ["planar_hex_mesh", "periodic_planar_mesh", "planar_scvt", "hex_generators"]
 
 _SQ3 = np.sqrt(3.0)
+
+#: the least memory a planar mesh takes per cell (bytes): the triangulation of the 3 x 3 tiled
+#: copies and the MPAS fields (measured peak: 8.6 kB a cell for a 300 x 300 hex mesh; this
+#: bound refuses only what cannot fit)
+CELL_BYTES = 2048
+
+
+def _check_cells(n: int, *, name: str) -> None:
+    """Refuse a planar mesh of ``n`` cells that cannot fit in memory, naming ``name``."""
+    check_memory(CELL_BYTES * n, name=name, what=f"a planar mesh of {n:,} cells")
 
 
 def hex_generators(nx: int, ny: int, dc: float) -> np.ndarray:
@@ -99,6 +109,7 @@ def periodic_planar_mesh(points, lx: float, ly: float, *, density=None,
     P = np.asarray(points, dtype=float)
     if P.ndim != 2 or P.shape[1] != 2 or len(P) < 3 or not np.isfinite(P).all():
         raise InputError(f"points must be a finite (n >= 3, 2) array, got shape {P.shape}")
+    _check_cells(len(P), name="points")
     L = np.array([lx, ly])
     # cell centres on the closed rectangle are stored as given (MPAS-Tools' hex meshes put the
     # last staggered column at x = lx); the triangulation uses them wrapped into [0, l)
@@ -293,8 +304,11 @@ def planar_hex_mesh(nx: int, ny: int, dc: float, *, periodic_x: bool = True,
     if ny % 2:
         raise InputError(f"ny must be even (the hex rows stagger), got {ny}")
     dc = positive_float(dc, name="dc")
+    periodic_x = as_flag(periodic_x, name="periodic_x")
+    periodic_y = as_flag(periodic_y, name="periodic_y")
     NX = nx if periodic_x else nx + 2
     NY = ny if periodic_y else ny + 2
+    _check_cells(NX * NY, name="nx and ny")
     P = hex_generators(NX, NY, dc)
     lx, ly = NX * dc, NY * dc * _SQ3 / 2.0
     mesh = periodic_planar_mesh(P, lx, ly, history=f"sphcvt planar hex mesh nx={nx} ny={ny} "
@@ -377,6 +391,7 @@ def planar_scvt(n: int, lx: float, ly: float, *, density=None, iterations: int =
         Iterations, final largest move (relative to the mean width).
     """
     n = positive_int(n, name="n", minimum=16)
+    _check_cells(n, name="n")
     lx = positive_float(lx, name="lx")
     ly = positive_float(ly, name="ly")
     iterations = positive_int(iterations, name="iterations", minimum=0)

@@ -30,9 +30,9 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
-from ..density import (CellWidthDensity, interp_lonlat, lonlat_to_xyz, require_whole_sphere,
-                       xyz_to_lonlat)
+from .._validate import check_memory, positive_float, positive_int, real_array
+from ..density import (CellWidthDensity, _lonlat_to_xyz, interp_lonlat, lonlat_to_xyz,
+                       require_whole_sphere, xyz_to_lonlat)
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci
 
@@ -124,7 +124,8 @@ class CellWidth:
         lat = np.asarray(lat, dtype=float)
         if lon.shape != lat.shape:
             raise InputError(f"lon and lat must have the same shape, got {lon.shape} and {lat.shape}")
-        h = np.asarray(self.func(lon, lat), dtype=float)
+        h = real_array(self.func(lon, lat), name=f"the values of width function {self.name!r}"
+                       ).astype(float, copy=False)
         if h.shape == () and lon.shape != ():
             h = np.full(lon.shape, float(h))
         if h.shape != lon.shape:
@@ -222,8 +223,9 @@ def _profile(s: np.ndarray, fine: float, coarse: float, w: float) -> np.ndarray:
 
 
 def _great_circle_km(lon1, lat1, lon2, lat2, radius_km: float) -> np.ndarray:
-    a = lonlat_to_xyz(np.ravel(lon1), np.ravel(lat1))
-    b = lonlat_to_xyz(np.ravel(lon2), np.ravel(lat2))
+    # the unchecked conversion: a density's hot path, its angles made by the package
+    a = _lonlat_to_xyz(np.ravel(lon1), np.ravel(lat1))
+    b = _lonlat_to_xyz(np.ravel(lon2), np.ravel(lat2))
     if a.shape != b.shape:
         a, b = np.broadcast_arrays(a, b)
     cr = np.cross(a, b)
@@ -387,8 +389,10 @@ def from_lonlat_grid(lon, lat, width_km, *, name: str = "lonlat-width") -> CellW
                              "differ from the first column")
         lon = lon[:-1]
         w = w[:, :-1]
-    dens = CellWidthDensity.from_grid(lon, lat, w)  # validates the grid (reuses the core checks)
+    # the coverage with the file's own range in the message (CellWidthDensity.from_grid makes
+    # the same check of the grid without its periodic column), then the core checks
     require_whole_sphere(given_lon, lat, what="the cell-width grid")
+    dens = CellWidthDensity.from_grid(lon, lat, w)
     glon, glat, gw = dens.grid
     spec = {"kind": "lonlat-grid", "nlon": int(len(glon)), "nlat": int(len(glat)),
             "checksum": float(np.round(gw.sum(), 6))}
@@ -495,6 +499,8 @@ def estimate_cell_count(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         n_fine = total / float(hexagon_area(width.h_min))
         samples = int(min(4_000_000, max(200_000, 0.02 * n_fine)))
     samples = positive_int(samples, name="samples", minimum=100)
+    check_memory(24 * samples, name="samples",
+                 what=f"{samples:,} quadrature points (an (n, 3) float64 array)")
     acc = 0.0
     chunk = 1 << 18
     pts = fibonacci(samples)

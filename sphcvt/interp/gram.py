@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.spatial import cKDTree
 
-from .._validate import as_points
+from .._validate import check_memory, real_array
 from ..errors import DegenerateInputError, IllConditionedWarning, InputError
 from ..tolerances import tol
 from ._threads import blas_threads
@@ -95,6 +95,8 @@ def kernel_matrix(nodes, targets, degree: int, *, backend: str = "auto") -> np.n
     # G_n(x . y) means nothing off the unit sphere; repeated rows are fine here
     x = unit_points(nodes, name="nodes", check_duplicates=False)
     y = unit_points(targets, name="targets", check_duplicates=False)
+    check_memory(8 * len(x) * len(y), name="nodes and targets",
+                 what=f"the ({len(x):,}, {len(y):,}) kernel matrix")
     t = x @ y.T
     np.clip(t, -1.0, 1.0, out=t)
     return jacobi_kernel(t, n, out=t, backend=backend)
@@ -119,6 +121,9 @@ def gram_matrix(points, degree: int, *, backend: str = "auto") -> np.ndarray:
     """
     n = _degree(degree)
     x = unit_points(points)
+    k = len(x)
+    # the matrix, its symmetrised sum and the half of that returned
+    check_memory(24 * k * k, name="points", what=f"the ({k:,}, {k:,}) Gram matrix of {k:,} nodes")
     t = x @ x.T
     np.clip(t, -1.0, 1.0, out=t)
     np.fill_diagonal(t, 1.0)
@@ -399,7 +404,10 @@ class Interpolator:
         values : (k,) or (k, q) array_like of float
             Data at the nodes.
         """
-        v = np.asarray(values, dtype=float)
+        if callable(values):
+            raise TypeError("values must be the data at the nodes, got a callable: fit "
+                            "f(interpolator.points)")
+        v = real_array(values, name="values").astype(float)
         if v.shape[:1] != (self.k,) or v.ndim > 2:
             raise InputError(f"values must have shape ({self.k},) or ({self.k}, q), got {v.shape}")
         if not np.isfinite(v).all():

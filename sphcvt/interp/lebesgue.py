@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._validate import as_flag, positive_int
+from .._validate import as_flag, check_memory, positive_int
 from .._vectors import unit_rows
 from ..sphere.pointsets import fibonacci
 from ._threads import blas_threads
@@ -44,7 +44,10 @@ DEFAULT_SAMPLES = 40_000
 def sample_points(samples) -> np.ndarray:
     """The sample set for maxima over the sphere: ``int`` M -> Fibonacci spiral, or (M, 3) points."""
     if isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
-        return fibonacci(positive_int(samples, name="samples"))
+        samples = positive_int(samples, name="samples")
+        # the samples, their copy beside the nodes, λ there and the k-d tree of the search
+        check_memory(72 * samples, name="samples", what=f"{samples:,} Fibonacci sample points")
+        return fibonacci(samples)
     if isinstance(samples, (bool, float, np.floating, str)) or np.ndim(samples) < 2:
         raise TypeError(f"samples must be an int (a number of Fibonacci points) or an (M, 3) "
                         f"array of points, got {samples!r}"[:200])
@@ -213,12 +216,12 @@ def lebesgue_constant(points, degree: int, *, samples=DEFAULT_SAMPLES, refine: b
     n_starts = positive_int(n_starts, name="n_starts")
     max_iter = positive_int(max_iter, name="max_iter")
     refine = as_flag(refine, name="refine")
+    sample = sample_points(samples)   # before the factorisation: a bad count fails at once
     ip = (Interpolator.reused(interpolator, points, n)
           or Interpolator(points, n, cond_warn=cond_warn))
     with blas_threads(ip.k):
         # the nodes too, where the Lebesgue function is 1: fewer nodes than the dimension (a
         # minimum-norm interpolant) can have it below 1 everywhere else (16 nodes at degree 40)
-        sample = sample_points(samples)
         y = np.vstack([sample, ip.points])
         lam = ip.lebesgue_function(y, chunk=_chunk_size(ip.k))
         i_best = int(np.argmax(lam))

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import as_generator, positive_int
+from .._validate import as_generator, check_memory, positive_int
 from ..density import as_density
 from ..errors import InputError, Interrupted, caused_by_interrupt
 from ..surfaces import Sphere, resolve_surface
@@ -37,7 +37,13 @@ from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, Checkpointer, check_checkpo
                          recorder_state, restore_recorder)
 from .result import CCVTResult, StopRule
 
-__all__ = ["Run", "Ordering", "start_points", "check_common", "signature"]
+__all__ = ["Run", "Ordering", "start_points", "check_common", "signature",
+           "check_generator_count", "GENERATOR_BYTES"]
+
+#: the least memory an optimizer run takes per generator (bytes): its tessellation,
+#: evaluation and update arrays (measured peaks: 1.5 kB for Lloyd, 1.9 kB for P-L-BFGS at
+#: 200,000 generators on the sphere; this bound refuses only what cannot fit)
+GENERATOR_BYTES = 512
 
 
 def json_copy(obj):
@@ -70,11 +76,21 @@ def check_common(stop: StopRule | None, degree, progress, callback: Callable | N
     return stop, degree
 
 
+def check_generator_count(n: int, *, name: str, what: str | None = None) -> None:
+    """Refuse an optimizer run of ``n`` generators that cannot fit in memory
+    (:data:`GENERATOR_BYTES` each; :func:`sphcvt._validate.check_memory`), naming ``name``."""
+    check_memory(GENERATOR_BYTES * int(n), name=name,
+                 what=what or f"optimising {int(n):,} generators")
+
+
 def start_points(points, density, surface, rng: np.random.Generator) -> np.ndarray:
     """The starting generators: a Monte Carlo set of ``points`` generators drawn by the
-    density (an int, as in the papers) or the given points, validated on the surface."""
+    density (an int, as in the papers) or the given points, validated on the surface.
+    A count that cannot be optimised in the memory available is refused before drawing
+    (:func:`check_generator_count`)."""
     if isinstance(points, numbers.Integral) and not isinstance(points, bool):
         n = positive_int(points, name="n", minimum=surface.min_points)
+        check_generator_count(n, name="points")
         return surface.sample(n, density, rng)
     if np.ndim(points) == 0:   # 100.0, True, "100": a count that is not an integer
         raise TypeError(f"points must be a generator count (an integer) or an (n, d) array, "

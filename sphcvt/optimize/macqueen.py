@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from .._validate import positive_float, positive_int, sphere_radius
+from .._validate import check_memory, positive_float, positive_int, sphere_radius
 from ..errors import InputError
 from ._run import Run
 from ._sampled import check_loop_options, check_sampling, sampled_loop
@@ -162,7 +162,7 @@ def macqueen(points, density=None, *, surface=None, radius: float = 1.0,
         ``info`` has ``samples`` (total), ``samples_per_iteration``, ``acceptance_rate``,
         ``bound``, ``sampling`` and ``move_history``.
     """
-    from ..surfaces import Polygon, Sphere
+    from ..surfaces import Polygon, Sphere, resolve_surface
 
     eval_every, move_tol = check_loop_options(eval_every, move_tol)
     jmax = np.inf if max_count is None else positive_float(max_count, name="max_count")
@@ -171,6 +171,10 @@ def macqueen(points, density=None, *, surface=None, radius: float = 1.0,
     if samples_per_iteration is not None:
         samples_per_iteration = positive_int(samples_per_iteration, name="samples_per_iteration")
     sampling = check_sampling(sampling, surface, radius)
+    if samples_per_iteration is not None:   # (the default, n, is the start's own size)
+        dim = resolve_surface(surface, radius).dim
+        check_memory(8 * dim * samples_per_iteration, name="samples_per_iteration",
+                     what=f"{samples_per_iteration:,} samples per iteration")
     run = Run("macqueen", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
               degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
               checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,

@@ -29,11 +29,12 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import as_generator, positive_float, positive_int
+from .._validate import (as_generator, available_memory, format_bytes, positive_float,
+                         positive_int)
 from ..density import as_density
 from ..errors import DuplicatePointsError, InputError
 from ..surfaces import Sphere, resolve_surface
-from ._run import check_common, start_points
+from ._run import GENERATOR_BYTES, check_common, check_generator_count, start_points
 from .checkpoint import (DEFAULT_CHECKPOINT_SECONDS, CheckpointTarget, check_checkpoint_args,
                          check_seed, load_checkpoint, restoring, seed_of)
 from .result import CCVTResult, StopRule
@@ -55,6 +56,78 @@ def _refined(n: int, levels: int, surface) -> int:
     for _ in range(levels):
         n = surface.refined_count(n)
     return n
+
+
+def _sizes(n0: int, levels: int, surface, *, limit: int) -> list[int]:
+    """The generator counts of a cascade from ``n0``: ``[n0, refined, ...]`` for up to
+    ``levels`` refinements, cut after the first count above ``limit`` (a cascade ``levels=10**6``
+    deep is not counted out)."""
+    sizes = [int(n0)]
+    while len(sizes) <= levels and sizes[-1] <= limit:
+        sizes.append(int(surface.refined_count(sizes[-1])))
+    return sizes
+
+
+#: the deepest cascade whose depth is searched for a message's advice (4^64 generators are
+#: beyond any memory)
+_DEPTH_SEARCH = 64
+
+
+def _check_depth(levels: int, surface, *, target: int | None = None,
+                 given: int | None = None) -> None:
+    """The one depth check of a cascade, made before any level runs; an
+    :class:`InputError` naming ``levels`` says the deepest that would do.
+
+    From a final count ``target`` alone (an int ``points``): the level before the finest must
+    hold fewer than ``target`` generators (the cascade keeps it whole).  From ``given``
+    starting points and ``target`` (``n``): ``target`` must lie between the level before the
+    finest and twice the finest refinement.  From ``given`` points alone: every level,
+    ``levels`` refinements of them, must fit in memory (:func:`check_generator_count`'s
+    bytes a generator).  The counts are followed only as far as they matter, so a
+    ``levels=10**6`` is refused at once.
+    """
+    if given is None:
+        def last_coarse(k: int) -> tuple[int, bool]:   # the level before the finest
+            sizes = _sizes(coarse_count(target, k, surface=surface), k - 1, surface,
+                           limit=target)
+            return sizes[-1], len(sizes) == k   # (count, exact: not cut off)
+
+        before, whole = last_coarse(levels)
+        if before >= target:
+            start = coarse_count(target, levels, surface=surface)
+            deepest = max((k for k in range(min(levels, _DEPTH_SEARCH))
+                           if k == 0 or last_coarse(k)[0] < target), default=0)
+            raise InputError(f"levels={levels} is too deep for n={target}: the coarsest level "
+                             f"has at least {start} generators, and {levels - 1} refinement(s) "
+                             f"of it already make {'' if whole else 'more than '}{before}; "
+                             f"use levels <= {deepest}")
+        return
+    if target is not None:
+        check_generator_count(target, name="n")
+        if levels == 0 and given != target:
+            raise InputError(f"n={target} needs at least one refinement of the {given} points "
+                             "given (levels=0)")
+        # adjust_count keeps the last coarse level and drops or adds new points: more than
+        # that level, and at most twice the refinement (beyond, most would be random samples)
+        sizes = _sizes(given, levels, surface, limit=2 * target)
+        whole = len(sizes) == levels + 1
+        before, refined = sizes[-2:] if len(sizes) > 1 else (given, given)
+        if levels and not (whole and before < target <= 2 * refined):
+            made = (f"they make {refined}, and n must lie in ({before}, {2 * refined}]"
+                    if whole else f"{len(sizes) - 1} of them already make {refined}, more "
+                    f"than twice n")
+            raise InputError(f"n={target} cannot come from {levels} refinement(s) of the "
+                             f"{given} points given: {made}; change levels or the start")
+        return
+    check_generator_count(given, name="points")   # the coarsest level
+    limit = available_memory() // GENERATOR_BYTES
+    sizes = _sizes(given, levels, surface, limit=limit)
+    if sizes[-1] > limit:
+        raise InputError(f"levels={levels} is too deep for the {given:,} points given: "
+                         f"{len(sizes) - 1} refinement(s) of them make {sizes[-1]:,} generators, "
+                         f"more than the {format_bytes(available_memory())} of memory "
+                         f"available can optimise (at least {GENERATOR_BYTES} bytes each); use "
+                         f"levels <= {len(sizes) - 2}")
 
 
 def coarse_count(n: int, levels: int, *, surface=None) -> int:
@@ -249,7 +322,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
                stop: StopRule | None = None, rng=0, degree: int | None = None, progress=None,
                callback: Callable | None = None, checkpoint=None, checkpoint_every: int = 10,
                checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS,
-               resume: bool = False, levels: int | None = None, optimizer: str = "plbfgs",
+               resume: bool = False, levels: int | None = None, optimizer: str | None = None,
                coarse_optimizer: str | None = None, coarse_tol: float | None = None,
                refine_method: str = "delaunay", optimizer_options: dict | None = None,
                coarse_budget: float = 0.5, coarse_max_evals: int = 2000,
@@ -279,9 +352,9 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         ``points``, :func:`auto_levels` (the deepest cascade from a coarse level of at least
         12 generators for constant density, 2000 otherwise, that ends within 1 % of n); with
         an array, 2.
-    optimizer : str
+    optimizer : str, optional
         Optimizer of every level (a name of :data:`sphcvt.optimize.METHODS`, not
-        ``"multilevel"`` or ``"auto"``).
+        ``"multilevel"`` or ``"auto"``); default ``"plbfgs"``.
     coarse_optimizer : str, optional
         Optimizer of the coarse levels (default ``optimizer``).
     coarse_tol : float, optional
@@ -300,7 +373,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         cannot reach ``coarse_tol`` -- e.g. a few dozen cells under a steep density -- should
         not use the budget of the fine one).
     method : str, optional
-        Alias of ``optimizer``.
+        Alias of ``optimizer`` (give one of the two).
     n : int, optional
         With an array ``points``: the final generator count, reached exactly as for an int
         ``points`` (the refined set is adjusted to it before the finest level); e.g. a grid
@@ -330,8 +403,13 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         coarse_tol = float(coarse_tol)
         if not np.isfinite(coarse_tol) or coarse_tol < 0:
             raise InputError(f"coarse_tol must be a finite number >= 0, got {coarse_tol}")
+    if method is not None and optimizer is not None:
+        raise InputError(f"give the optimizer as method or as optimizer, not both (got "
+                         f"method={method!r} and optimizer={optimizer!r})")
     if method is not None:
         optimizer = method
+    if optimizer is None:
+        optimizer = "plbfgs"
     coarse_budget = positive_float(coarse_budget, name="coarse_budget")
     if coarse_budget > 1:
         raise InputError(f"coarse_budget must be in (0, 1], got {coarse_budget}")
@@ -362,6 +440,7 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
         raise InputError("give the final count as points or as n, not both")
     if count:
         target = positive_int(points, name="n", minimum=surface.min_points)
+        check_generator_count(target, name="points")   # the finest level's
     else:
         target = None if n is None else positive_int(n, name="n", minimum=surface.min_points)
     exact = target is not None  # the finest level has exactly `target` generators
@@ -374,30 +453,10 @@ def multilevel(points, density=None, *, surface=None, radius: float = 1.0,
     if count and levels:
         # the cascade keeps its last coarse level whole: that level must hold fewer than n
         # (a deep cascade from the smallest coarse level would otherwise grow far past n)
-        def last_coarse(k: int) -> int:   # the level before the finest, for k levels
-            return _refined(coarse_count(target, k, surface=surface), k - 1, surface)
-
-        before = last_coarse(levels)
-        if before >= target:
-            deepest = max((k for k in range(levels) if k == 0 or last_coarse(k) < target),
-                          default=0)
-            raise InputError(f"levels={levels} is too deep for n={target}: the coarsest level "
-                             f"has at least {start} generators, and {levels - 1} refinement(s) "
-                             f"of it already make {before}; use levels <= {deepest}")
+        _check_depth(levels, surface, target=target)
     z = start_points(start, rho, surface, rng)
-    if exact and not count:
-        if levels == 0 and len(z) != target:
-            raise InputError(f"n={target} needs at least one refinement of the {len(z)} points "
-                             "given (levels=0)")
-        before = refined = len(z)
-        for _ in range(levels):
-            before, refined = refined, surface.refined_count(refined)
-        # adjust_count keeps the last coarse level and drops or adds new points: more than
-        # that level, and at most twice the refinement (beyond, most would be random samples)
-        if levels and not before < target <= 2 * refined:
-            raise InputError(f"n={target} cannot come from {levels} refinement(s) of the "
-                             f"{len(z)} points given: they make {refined}, and n must lie in "
-                             f"({before}, {2 * refined}]; change levels or the start")
+    if not count:   # the levels of the points given: n reachable, and every level fits
+        _check_depth(levels, surface, target=target, given=len(z))
     coarse_method = coarse_method or method
     summaries: list[dict] = []
     first_level = 0

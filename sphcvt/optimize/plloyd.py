@@ -25,9 +25,9 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._validate import positive_int
+from .._validate import check_memory, positive_int
 from ..errors import InputError
-from ._run import Run
+from ._run import Run, check_generator_count
 from ._sampled import check_loop_options, check_sampling, sampled_loop
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
 from .result import CCVTResult, StopRule
@@ -140,6 +140,19 @@ def probabilistic_lloyd(points, density=None, *, surface=None, radius: float = 1
     n_start = int(points) if isinstance(points, numbers.Integral) else len(points)
     noise = 0.4 / np.sqrt((SAMPLES_PER_CELL * n_start if q is None else q) / max(n_start, 1))
     sampling = check_sampling(sampling, surface, radius)
+    from ..surfaces import resolve_surface
+
+    if isinstance(points, numbers.Integral) and not isinstance(points, bool):
+        check_generator_count(n_start, name="points")   # before its default q is weighed
+    # every iteration's samples and the index of their nearest generator
+    per_sample = 8 * (resolve_surface(surface, radius).dim + 1)
+    if q is not None:
+        check_memory(per_sample * q, name="q", what=f"q = {q:,} samples per iteration")
+    elif n_start > 0:
+        check_memory(per_sample * SAMPLES_PER_CELL * n_start, name="points",
+                     what=f"the default q = {SAMPLES_PER_CELL} n = "
+                          f"{SAMPLES_PER_CELL * n_start:,} samples per iteration (pass a "
+                          "smaller q)")
     run = Run("plloyd", points, density, surface=surface, radius=radius, stop=stop, rng=rng,
               degree=degree, progress=progress, callback=callback, checkpoint=checkpoint,
               checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds,

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_generator, positive_int, sphere_radius
+from .._validate import as_generator, check_memory, positive_int, sphere_radius
 from .._vectors import unit_rows
+from ..errors import InputError
 
 __all__ = ["uniform_random", "fibonacci", "icosahedral", "icosahedral_level", "icosahedron",
            "geodesic_icosahedral",
@@ -27,6 +28,8 @@ def uniform_random(n: int, rng, *, radius: float = 1.0) -> np.ndarray:
     n = positive_int(n, name="n")
     rng = as_generator(rng)
     radius = sphere_radius(radius)
+    # the Gaussians and the scaled copy returned
+    check_memory(48 * n, name="n", what=f"{n:,} random points (two (n, 3) float64 arrays)")
     x = rng.standard_normal((n, 3))
     x /= np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
     return radius * x
@@ -36,12 +39,40 @@ def fibonacci(n: int, *, radius: float = 1.0, start: int = 0, stop: int | None =
               ) -> np.ndarray:
     """The Fibonacci (golden-angle) spiral of ``n`` points, ``(n, 3)``, equal-area in z.
 
-    ``start``/``stop`` give rows ``start:stop`` of the same spiral only (to build a large one
-    in pieces)."""
+    Parameters
+    ----------
+    n : int
+        Points of the whole spiral (>= 1).
+    radius : float, optional
+        Sphere radius.
+    start, stop : int, optional
+        Rows ``start:stop`` of the same spiral only (to build a large one in pieces), with
+        ``0 <= start <= stop <= n``; ``stop`` defaults to ``n``.
+
+    Returns
+    -------
+    (stop - start, 3) ndarray of float64
+
+    Raises
+    ------
+    TypeError
+        A count that is not an integer.
+    InputError
+        ``start``/``stop`` outside ``0 <= start <= stop <= n``, or more rows than fit in
+        memory.
+    """
     n = positive_int(n, name="n")
     radius = sphere_radius(radius)
-    stop = n if stop is None else min(int(stop), n)
-    i = np.arange(int(start), stop, dtype=float)
+    start = positive_int(start, name="start", minimum=0)
+    stop = n if stop is None else positive_int(stop, name="stop", minimum=0)
+    if not start <= stop <= n:
+        raise InputError(f"start and stop must satisfy 0 <= start <= stop <= n = {n}, got "
+                         f"start={start}, stop={stop}")
+    rows = stop - start
+    # the result and the row index, z, phi, s and the cosines/sines it is made from
+    check_memory(72 * rows, name="n" if rows == n else "start and stop",
+                 what=f"{rows:,} Fibonacci points ((n, 3) float64 and its temporaries)")
+    i = np.arange(start, stop, dtype=float)
     z = 1.0 - (2.0 * i + 1.0) / n
     phi = i * np.pi * (3.0 - np.sqrt(5.0))
     s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
@@ -76,6 +107,9 @@ def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
     """The icosahedron bisected ``level`` times: unit vertices ``(10 4^level + 2, 3)`` (those
     of :func:`icosahedral`, in its order) and counter-clockwise faces ``(20 4^level, 3)``."""
     level = positive_int(level, name="level", minimum=0)
+    n = 10 * 4**level + 2
+    # at least the vertices (n, 3) float64 and faces (2 (n - 2), 3) int64 returned
+    check_memory(72 * n, name="level", what=f"level {level}'s {n:,} vertices and their faces")
     v, f = icosahedron()
     for _ in range(level):
         v, f = _bisect(v, f)
@@ -94,6 +128,9 @@ def geodesic_icosahedral(frequency: int, *, radius: float = 1.0) -> np.ndarray:
     """
     nu = positive_int(frequency, name="frequency")
     radius = sphere_radius(radius)
+    n = 10 * nu * nu + 2
+    # the pieces and their concatenation, (n, 3) float64 each
+    check_memory(48 * n, name="frequency", what=f"frequency {nu}'s {n:,} points")
     v, f = icosahedron()
     pieces = [v]
     if nu > 1:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import positive_float
+from .._validate import check_memory, positive_float
 from ..errors import InputError
 from ._embedded import AnalyticSurface, grid_triangles
 
@@ -70,6 +70,11 @@ class DevelopableSurface(AnalyticSurface):
         if self.resolution > 0.5:
             raise InputError(f"resolution must be <= 0.5 (mesh edge / radius of curvature), "
                              f"got {self.resolution}")
+        nx, ny = self._grid_size()
+        # the nodes (x, y, z) and triangles (3 int64 corners, two a grid cell) of mesh_arrays
+        check_memory(24 * (nx + 1) * (ny + 1) + 48 * nx * ny, name="resolution",
+                     what=f"a triangulation of {nx:,} x {ny:,} grid cells (resolution "
+                          f"{self.resolution:g})")
         self.name = "developable"
         self._mesh = None
 
@@ -160,10 +165,8 @@ class DevelopableSurface(AnalyticSurface):
         and in y (even counts, so that x = 0 and y = 0 are grid lines and densities with a
         kink there are integrated at full order), each cell split in two along alternating
         diagonals."""
-        h = self.resolution * 0.5
         S = self.area  # arclength across = area (the patch is 1 wide)
-        nx = 2 * max(2, int(np.ceil(S / h / 2)))  # even: x = 0 and y = 0 are grid lines
-        ny = 2 * max(2, int(np.ceil(1.0 / h / 2)))
+        nx, ny = self._grid_size()
         s = np.linspace(-0.5 * S, 0.5 * S, nx + 1)
         xs = self._invert_arclength(s)
         xs[0], xs[-1] = -_HALF, _HALF
@@ -171,6 +174,14 @@ class DevelopableSurface(AnalyticSurface):
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         V = np.stack([X.ravel(), Y.ravel(), -X.ravel() ** 2], axis=1)
         return V, grid_triangles(nx, ny, wrap=False)
+
+    def _grid_size(self) -> tuple[int, int]:
+        """``(nx, ny)``: the cells of :meth:`mesh_arrays`' grid across the rulings and in y
+        (even, so that x = 0 and y = 0 are grid lines)."""
+        h = self.resolution * 0.5
+        nx = 2 * max(2, int(np.ceil(self.area / h / 2)))  # the arclength across is the area
+        ny = 2 * max(2, int(np.ceil(1.0 / h / 2)))
+        return nx, ny
 
     def map_nodes(self, x: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closest points ``y`` of the patch to points ``x`` ``(m, 3)`` or ``(m, q, 3)`` of

@@ -20,6 +20,15 @@ __all__ = ["Polygon"]
 MAX_VERTICES = 10_000
 
 
+def _check_vertex_count(k: int) -> None:
+    """Refuse a polygon of more than :data:`MAX_VERTICES` corners (the one cap, checked by
+    the constructor and, before allocating its corners, by :meth:`Polygon.regular`)."""
+    if k > MAX_VERTICES:
+        raise InputError(f"a polygon of {k:,} vertices is more than the "
+                         f"{MAX_VERTICES:,} allowed: every point is tested against each side "
+                         "(a convex polygon that fine is a disk to the tessellation)")
+
+
 class Polygon(Surface):
     """A convex polygon in the plane; points are ``(n, 2)``.
 
@@ -45,10 +54,7 @@ class Polygon(Surface):
         v = as_points(vertices, name="vertices", dim=2)
         if len(v) < 3:
             raise InputError(f"a polygon needs at least 3 vertices, got {len(v)}")
-        if len(v) > MAX_VERTICES:
-            raise InputError(f"a polygon of {len(v):,} vertices is more than the "
-                             f"{MAX_VERTICES:,} allowed: every point is tested against each side "
-                             "(a convex polygon that fine is a disk to the tessellation)")
+        _check_vertex_count(len(v))
         scale = float(np.max(np.abs(v - v.mean(axis=0)))) or 1.0
         from .._validate import RADIUS_RANGE, surface_length
 
@@ -120,6 +126,7 @@ class Polygon(Surface):
         if isinstance(k, bool) or not isinstance(k, numbers.Integral):
             raise TypeError(f"k must be an integer, got {type(k).__name__}")
         k = positive_int(k, name="k", minimum=3)
+        _check_vertex_count(k)
         r = positive_float(circumradius, name="circumradius")
         t = 2.0 * np.pi * np.arange(k) / k
         return cls(np.stack([r * np.cos(t), r * np.sin(t)], axis=1))
