@@ -61,6 +61,18 @@ class EmbeddedSurface(Surface):
     def distance(self, x: np.ndarray) -> np.ndarray:
         """(m,) float: the distance of each point of ``x`` (m, 3) from the surface."""
 
+    @property
+    def local_origin(self) -> np.ndarray:
+        """(3,) float: the point the evaluator's coordinates are taken about (zero here; near
+        its centre for a triangle mesh far from 0): it clips and integrates on
+        :meth:`centred`, the surface moved by ``-local_origin``."""
+        return np.zeros(3)
+
+    def centred(self) -> "EmbeddedSurface":
+        """This surface moved by ``-local_origin`` (itself where that is zero): what the
+        evaluator computes on, with the generators moved the same way once."""
+        return self
+
     # ------------------------------------------------------------------ points
     def validate_points(self, points, *, name: str = "points", normalize: bool = False,
                         check_duplicates: bool = True, min_count: int | None = None
@@ -109,12 +121,10 @@ class EmbeddedSurface(Surface):
             raise InputError(f"{name}: row {i} = {pts[i].tolist()} has no unique closest point "
                              f"on {self.noun}")
         if check_duplicates and len(out) > 1:
-            from scipy.spatial import cKDTree
+            from ..tessellation.rvd import close_pairs
 
-            pairs = cKDTree(out).query_pairs(tol.duplicate * L, output_type="ndarray")
+            pairs = close_pairs(out, tol.duplicate * L)
             if len(pairs):
-                pairs = np.sort(pairs, axis=1)
-                pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
                 raise duplicate_pairs_error(name, pairs.tolist(),
                                             f"{tol.duplicate} * length_scale")
         return out
@@ -133,7 +143,9 @@ class EmbeddedSurface(Surface):
         return RVDEvaluator(self, density, degree=degree, **options)
 
     def evaluate(self, points, density=None, *, degree: int | None = None):
-        """One evaluation of ``points`` (validated) -- a convenience for a single call."""
+        """One evaluation of ``points`` (validated) -- a convenience for a single call.
+        Duplicate generators are refused by the evaluator
+        (:class:`~sphcvt.errors.DuplicatePointsError`)."""
         pts = self.validate_points(points, check_duplicates=False)
         return self.evaluator(density, degree=degree).evaluate(pts)
 

@@ -796,6 +796,25 @@ _FALLBACKS = {
 }
 
 
+def _refuse_special(p: str) -> None:
+    """Refuse a path that is not a regular file once its links are followed: a folder, or a
+    FIFO, socket or device, which the readers would wait on for ever (a FIFO) or read
+    without end (``/dev/zero``)."""
+    import stat
+
+    mode = os.stat(p).st_mode   # follows symbolic links
+    if stat.S_ISREG(mode):
+        return
+    if stat.S_ISDIR(mode):
+        raise InputError(f"mesh file {p!r} is a folder, not a mesh file")
+    kind = ("a named pipe (FIFO)" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode)
+            else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a file")
+    real = os.path.realpath(p)
+    via = f" (a link to {real!r})" if real != os.path.abspath(p) else ""
+    raise InputError(f"mesh file {p!r}{via} is {kind}, not a regular file: refused (a "
+                     "reader would wait on it, or read it, without end)")
+
+
 def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     """The vertices and polygon faces of a surface-mesh file.
 
@@ -815,7 +834,8 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     ------
     FileNotFoundError
     InputError
-        No reader could read it (each reader's reason is in the message).
+        No reader could read it (each reader's reason is in the message), or it is not a
+        regular file once symbolic links are followed (a folder, a FIFO, a device).
     """
     try:
         import meshio  # noqa: F401
@@ -825,9 +845,8 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     if not os.path.exists(p):
         raise FileNotFoundError(f"mesh file {p!r} does not exist")
     ext = os.path.splitext(p)[1].lower()
-    if os.path.isdir(p):
-        raise InputError(f"mesh file {p!r} is a folder, not a mesh file")
-    if os.path.isfile(p) and os.path.getsize(p) == 0:
+    _refuse_special(p)
+    if os.path.getsize(p) == 0:
         raise InputError(f"mesh file {p!r} is empty: it has no vertices")
     if ext == ".ply" and _ply_header(p) is None:
         # meshio reads a PLY header line by line until "end_header": without one it never
@@ -896,7 +915,8 @@ def read_triangles(path, *, merge_duplicates: bool = True) -> tuple[np.ndarray, 
     STL stores every triangle's corners separately -- within the precision of the file's
     numbers: ``sphcvt.tol.duplicate`` of the mesh's size, or four float32 steps of its
     largest coordinate for single-precision coordinates (STL always; PLY, VTK or OBJ where
-    the file stores float32).
+    the file stores float32), and never more than a fifth of the shortest edge at a vertex
+    (float32 steps at 1e6 are 0.06: a mesh with 0.4 edges had welded into nothing).
 
     Parameters
     ----------
@@ -913,7 +933,8 @@ def read_triangles(path, *, merge_duplicates: bool = True) -> tuple[np.ndarray, 
     ------
     FileNotFoundError
     InputError
-        Unreadable, no vertices, no triangles, or faces referring to missing vertices.
+        Unreadable, not a regular file, no vertices, no triangles (also none left once the
+        corners at one place are merged), or faces referring to missing vertices.
     """
     from .mesh import merge_vertices
 
@@ -938,5 +959,10 @@ def read_triangles(path, *, merge_duplicates: bool = True) -> tuple[np.ndarray, 
         kinds = ", ".join(sorted(set(kinds))) or "none"
         raise InputError(f"mesh file {p!r} has no triangles (cell types: {kinds})")
     if merge_duplicates:
+        n_tri = len(T)
         pts, T = merge_vertices(pts, T, ulps=4 if single else 0)
+        if not len(T):
+            raise InputError(f"mesh file {p!r}: each of its {n_tri} triangles has two corners "
+                             "at the same place (to the precision of its coordinates, once "
+                             "the corners of each vertex are merged): no triangle is left")
     return pts, T

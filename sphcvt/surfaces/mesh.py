@@ -185,6 +185,24 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
 FEATURE_BARYCENTRIC = 1e-9
 
 
+def local_origin(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The point a mesh with the bounding box ``[lo, hi]`` is held about: the box's centre
+    rounded to a multiple of the power of two ``2^k >= max(hi - lo)``.
+
+    The difference of a coordinate and this origin is then exact (both are multiples of the
+    coordinate's last digit), so moving points to the mesh's own coordinates and back costs
+    one rounding, on the way back only; and a mesh that reaches the origin, or nearly, gets
+    the origin 0 -- its numbers are those of the mesh as given.
+
+    Returns
+    -------
+    (3,) float64
+    """
+    size = float(np.max(hi - lo))
+    step = 2.0 ** np.ceil(np.log2(size)) if size > 0 else 1.0
+    return np.round(0.5 * (lo + hi) / step) * step + 0.0   # + 0.0: no -0.0
+
+
 class TriangleMesh(EmbeddedSurface):
     """A triangulated 2-manifold in R^3, closed or with boundary.
 
@@ -199,7 +217,11 @@ class TriangleMesh(EmbeddedSurface):
 
     Notes
     -----
-    Validated by :func:`validate_mesh`.  The cells are the restricted Voronoi diagram
+    Validated by :func:`validate_mesh`.  Everything is computed in the mesh's own coordinates,
+    about :attr:`local_origin` (near the centre of its bounding box, :func:`local_origin`):
+    points are moved there and back at each method's boundary, so that a mesh far from the
+    origin (georeferenced coordinates) keeps the digits of its own size.  The cells are the
+    restricted Voronoi diagram
     (:mod:`sphcvt.tessellation.rvd`): every triangle clipped by the 3-D Voronoi cells of the
     generators, exact polygon integrals (closed forms for a constant density, triangle rules
     otherwise).  ``project`` is the closest point of the mesh (a bounding-volume hierarchy
@@ -222,12 +244,17 @@ class TriangleMesh(EmbeddedSurface):
         lo, hi = V.min(axis=0), V.max(axis=0)
         self._box = (lo, hi)
         self._scale = 0.5 * float(np.linalg.norm(hi - lo))
+        self._origin = local_origin(lo, hi)
+        self._origin.setflags(write=False)
+        self._local = V - self._origin if self._origin.any() else V   # exact differences
+        self._local.setflags(write=False)
         self.name = name or f"mesh({len(T)})"
         self._mesh = None
         self._bvh = None
         self._cdf = None
         self._creased = None
         self._located: dict = {}
+        self._centred = None
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -243,8 +270,9 @@ class TriangleMesh(EmbeddedSurface):
         merge_duplicates : bool
             Merge vertices at the same place first -- STL stores every triangle's corners
             separately -- within ``sphcvt.tol.duplicate`` of the mesh's size, or four float32
-            steps of its largest coordinate for single-precision files
-            (:func:`sphcvt.surfaces._mesh_io.read_triangles`).
+            steps of its largest coordinate for single-precision files, and within a fifth of
+            the shortest edge at each vertex (:func:`merge_vertices`,
+            :func:`sphcvt.surfaces._mesh_io.read_triangles`).
         name : str, optional
             Name in reports (default: the file name).
 
@@ -283,7 +311,15 @@ class TriangleMesh(EmbeddedSurface):
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
         return self._box[0].copy(), self._box[1].copy()
 
+    @property
+    def local_origin(self) -> np.ndarray:
+        """(3,) float: the point the mesh's own coordinates are taken about
+        (:func:`local_origin`; zero for a mesh that reaches the origin)."""
+        return self._origin
+
     def rvd_mesh(self):
+        """The triangulation (:class:`~sphcvt.tessellation.rvd.MeshData`); the diagram is
+        clipped on that of :meth:`centred`, in the mesh's own coordinates."""
         if self._mesh is None:
             from ..tessellation.rvd import MeshData
 
@@ -291,17 +327,48 @@ class TriangleMesh(EmbeddedSurface):
         return self._mesh
 
     def _tree(self):
+        """The BVH over the triangles, in the mesh's own coordinates (queries take points
+        minus :attr:`local_origin`)."""
         if self._bvh is None:
             from ..tessellation.bvh import TriangleBVH
 
-            self._bvh = TriangleBVH(self.vertices, self.triangles)
+            self._bvh = TriangleBVH(self._local, self.triangles)
         return self._bvh
+
+    def _inward(self, x) -> np.ndarray:
+        """Points ``x`` (m, 3) in the mesh's own coordinates (exact differences)."""
+        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
+        return x - self._origin if self._origin.any() else x
+
+    def _outward(self, x: np.ndarray) -> np.ndarray:
+        """Points ``x`` (m, 3) of the mesh's own coordinates in the caller's (one rounding)."""
+        return x + self._origin if self._origin.any() else x
+
+    def centred(self) -> "TriangleMesh":
+        """This mesh in its own coordinates: the same triangles, vertices minus
+        :attr:`local_origin`, sharing the triangulation and the BVH (itself where the origin
+        is 0).  The evaluator computes on it, the generators moved once."""
+        if not self._origin.any():
+            return self
+        if self._centred is None:
+            import copy
+
+            twin = copy.copy(self)
+            twin.vertices = twin._local = self._local
+            twin._origin = np.zeros(3)
+            twin._box = (self._box[0] - self._origin, self._box[1] - self._origin)
+            twin._mesh, twin._bvh = self.rvd_mesh().moved(self._local), self._tree()
+            twin._located = {}
+            twin._centred = twin
+            self._centred = twin
+        return self._centred
 
     def closest(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest points ``(m, 3)`` of the mesh to ``x``, their triangles ``(m,)`` and
-        distances ``(m,)``."""
-        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
-        return self._tree().query(x)
+        distances ``(m,)``: of triangles equally close (a point on an edge) the one of the
+        lowest index (:class:`~sphcvt.tessellation.bvh.TriangleBVH`)."""
+        p, tri, dist = self._tree().query(self._inward(x))
+        return self._outward(p), tri, dist
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """The closest points of the mesh ``(m, 3)`` (non-finite rows give NaN)."""
@@ -331,7 +398,7 @@ class TriangleMesh(EmbeddedSurface):
                                                                               "ascii")
         hit = self._located.get(key)
         if hit is None:
-            _, tri, _, bary = self._tree().query(pts, barycentric=True)
+            _, tri, _, bary = self._tree().query(self._inward(pts), barycentric=True)
             hit = (tri, bary)
             if len(self._located) >= 4:
                 self._located.pop(next(iter(self._located)))
@@ -393,9 +460,10 @@ class TriangleMesh(EmbeddedSurface):
         feat = np.flatnonzero((count > 0) & (mass > 0))
         if len(feat) == 0:
             return g
-        pc = moments.constrained_centroid[feat]  # projected once, shared with the residuals
+        # projected once, shared with the residuals; in the mesh's own coordinates
+        pc = self._inward(moments.constrained_centroid[feat])
         tol = 1e-10 * self._scale
-        V = self.vertices
+        V = self._local
         edge = count[feat] == 1
         if edge.any():
             f = feat[edge]
@@ -423,14 +491,20 @@ class TriangleMesh(EmbeddedSurface):
         The closest-point map is piecewise linear in ``α``: where the closest point lies
         inside a triangle its velocity is ``d`` projected to that triangle's plane, on an
         edge (a point beyond a convex crease, which the map folds onto it) ``d`` projected
-        to the edge's line, at a vertex zero -- the feature the BVH's region test reports
-        (exact zero barycentric coordinates).  The line search's ``φ'(α)`` is then the true
-        derivative of the energy along the retracted path, also where it folds onto a crease.
+        to the edge's line, at a vertex zero -- the feature the BVH's closest-point test
+        reports (exact zero barycentric coordinates).  The line search's ``φ'(α)`` is then
+        the true derivative of the energy along the retracted path, also where it folds onto
+        a crease.
+
+        The map can fold two points onto one (both beyond a convex corner go to the corner);
+        it is left exact, and the evaluator refuses the coincident generators
+        (:class:`~sphcvt.errors.DuplicatePointsError`), which the line searches take for a
+        step too long: no optimizer accepts them.
         """
         z = np.asarray(points, dtype=float).reshape(-1, 3)
         d = np.asarray(direction, dtype=float).reshape(-1, 3)
         with np.errstate(over="ignore", invalid="ignore"):
-            x = z + alpha * d
+            x = self._inward(z) + alpha * d
         ok = np.isfinite(x).all(axis=1)
         if not ok.all():  # a step too long for floating point: NaN rows, as project() gives
             new, vel = np.full(x.shape, np.nan), np.zeros_like(x)
@@ -438,6 +512,7 @@ class TriangleMesh(EmbeddedSurface):
                 new[ok], vel[ok] = self.retract(z[ok], d[ok], alpha)
             return new, vel
         new, tri, _, bary = self._tree().query(x, barycentric=True)
+        new = self._outward(new)
         zero = bary == 0.0
         count = zero.sum(axis=1)
         nrm = self.rvd_mesh().normals[tri]
@@ -447,8 +522,8 @@ class TriangleMesh(EmbeddedSurface):
             T = self.triangles[tri[edge]]
             j = np.argmax(zero[edge], axis=1)        # the vertex off the edge
             r = np.arange(len(edge))
-            vel[edge] = along_edges(d[edge], self.vertices[T[r, (j + 1) % 3]],
-                                    self.vertices[T[r, (j + 2) % 3]])
+            vel[edge] = along_edges(d[edge], self._local[T[r, (j + 1) % 3]],
+                                    self._local[T[r, (j + 2) % 3]])
         vel[count >= 2] = 0.0
         return new, vel
 
@@ -468,9 +543,9 @@ class TriangleMesh(EmbeddedSurface):
                        len(self._cdf) - 1)
         r1 = np.sqrt(rng.random(m))
         r2 = rng.random(m)
-        V, T = self.vertices, self.triangles
-        return ((1 - r1)[:, None] * V[T[t, 0]] + (r1 * (1 - r2))[:, None] * V[T[t, 1]]
-                + (r1 * r2)[:, None] * V[T[t, 2]])
+        V, T = self._local, self.triangles
+        return self._outward((1 - r1)[:, None] * V[T[t, 0]] + (r1 * (1 - r2))[:, None]
+                             * V[T[t, 1]] + (r1 * r2)[:, None] * V[T[t, 2]])
 
     # ------------------------------------------------------------------ bookkeeping
     def signature(self) -> dict:
@@ -488,11 +563,20 @@ class TriangleMesh(EmbeddedSurface):
 
 def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | None = None,
                    ulps: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Merge vertices closer than ``rel`` (default ``sphcvt.tol.duplicate``) times the mesh's
-    size -- the diagonal of the box around the vertices the triangles use -- or, with
-    ``ulps > 0``, than that many float32 steps of the largest coordinate (coordinates stored
-    in single precision: an STL file's corners of one vertex may differ in their last bits);
-    triangles with a repeated vertex (as the file gives them, or after the merge) are dropped.
+    """Merge the corners that stand for one vertex: closer than the weld radius -- ``rel``
+    (default ``sphcvt.tol.duplicate``) times the mesh's size (the diagonal of the box around
+    the vertices the triangles use) or, with ``ulps > 0``, that many float32 steps of the
+    largest coordinate (coordinates stored in single precision: an STL file's corners of one
+    vertex may differ in their last bits) -- *and* than a fifth of the shortest edge of every
+    triangle they belong to.  Triangles with a repeated vertex (as the file gives them, or
+    after the merge) are dropped.
+
+    Welds chain (corners a few float32 steps apart, pair by pair, are one vertex), but a
+    corner stays merged only within twice its radius of its group's first corner: no chain
+    reaches farther, and no triangle with an edge of positive length can lose it (its
+    corners are at least five radii apart).  Float32 coordinates far from the origin have
+    steps of a few tenths of a unit at 1e6: four of them had welded a mesh with edges of
+    0.4 into nothing.
 
     Parameters
     ----------
@@ -529,10 +613,28 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
     if not len(pairs):
         return P, T
     n = len(P)
+    # each corner's radius: r, or a fifth of the shortest edge (of positive length) of its
+    # triangles, where that is smaller
+    a, b = T.ravel(), np.roll(T, -1, axis=1).ravel()
+    length = np.linalg.norm(P[a] - P[b], axis=1)
+    pos = length > 0
+    edge = np.full(n, np.inf)
+    np.minimum.at(edge, a[pos], length[pos])
+    np.minimum.at(edge, b[pos], length[pos])
+    radius = np.minimum(r, 0.2 * edge)
+    d = np.linalg.norm(P[pairs[:, 0]] - P[pairs[:, 1]], axis=1)
+    pairs = pairs[d <= np.minimum(radius[pairs[:, 0]], radius[pairs[:, 1]])]
+    if not len(pairs):
+        return P, T
     g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(g, directed=False)
     first = np.full(label.max() + 1, n, dtype=np.int64)
     np.minimum.at(first, label, np.arange(n))
-    T = first[label[T]]
+    to = first[label]
+    # no chain carries a corner farther than twice its radius from its group's first corner
+    far = idx[np.linalg.norm(used - P[to[idx]], axis=1)
+              > 2.0 * np.minimum(radius[idx], radius[to[idx]])]
+    to[far] = far
+    T = to[T]
     keep = (T[:, 0] != T[:, 1]) & (T[:, 1] != T[:, 2]) & (T[:, 2] != T[:, 0])
     return P, T[keep]

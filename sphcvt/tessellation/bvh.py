@@ -5,8 +5,10 @@
 ranges of that order (leaves of at most :data:`LEAF` triangles), a "linear BVH": linear build
 time, boxes of spatially coherent triangle groups.  A query descends the tree nearest box
 first and prunes every box farther than the best triangle found so far, so it returns the
-exact closest point (Ericson, *Real-Time Collision Detection*, §5.1.5, for the point-triangle
-distance) in about logarithmic time, whatever the triangle sizes.
+exact closest point (:func:`closest_point_on_triangle`: a projection to the triangle's plane,
+accurate on slivers too) in about logarithmic time, whatever the triangle sizes.  Of
+triangles equally close to rounding the lowest-numbered one is returned (a point on a crease
+gets the same tangent plane wherever the mesh is placed and however it is turned).
 """
 
 from __future__ import annotations
@@ -16,53 +18,108 @@ from numba import njit
 
 from .ordering import _morton_keys
 
-__all__ = ["TriangleBVH", "closest_point_triangle", "LEAF"]
+__all__ = ["TriangleBVH", "closest_point_triangle", "closest_point_on_triangle", "LEAF",
+           "TIE_ULPS"]
 
 #: most triangles in a leaf
 LEAF = 4
 
 
 @njit(cache=True, inline="always")
+def _closest_on_segment(ax, ay, az, bx, by, bz, px, py, pz):  # pragma: no cover - compiled
+    """The closest point of the segment ``ab`` to ``p``: its parameter ``t`` in [0, 1]
+    (exactly 0 or 1 at the ends) and the point, taken from the nearer end (an end itself when
+    ``t`` is clamped), and its squared distance from ``p``."""
+    ex, ey, ez = bx - ax, by - ay, bz - az
+    ee = ex * ex + ey * ey + ez * ez
+    t = 0.0
+    if ee > 0.0:
+        t = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / ee
+        t = min(1.0, max(0.0, t))
+    if t == 0.0:
+        qx, qy, qz = ax, ay, az
+    elif t == 1.0:
+        qx, qy, qz = bx, by, bz
+    elif t <= 0.5:
+        qx, qy, qz = ax + t * ex, ay + t * ey, az + t * ez
+    else:
+        s = 1.0 - t
+        qx, qy, qz = bx - s * ex, by - s * ey, bz - s * ez
+    d = (qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2
+    return t, qx, qy, qz, d
+
+
+@njit(cache=True, inline="always")
+def closest_point_on_triangle(ax, ay, az, bx, by, bz, cx, cy, cz, px, py, pz
+                              ):  # pragma: no cover - compiled
+    """Closest point of the triangle ``abc`` to ``p``: its barycentric coordinates
+    ``(u, v, w)`` and the point ``(qx, qy, qz)``.
+
+    ``p`` is projected to the triangle's plane, whose normal is the cross product of the two
+    edges at the corner opposite the longest edge (their angle is the largest: the normal's
+    rounding is ``ε / sin`` of it, the best of the three).  Where the projection ``q`` lies in
+    the triangle (its three signed-area coordinates ``>= 0``) it is the closest point, returned
+    as it is (not rebuilt from the coordinates, whose rounding grows with the aspect ratio);
+    else the closest point lies on the boundary, the nearest of the three edges' closest
+    points (a vertex where one clamps), with exact zeros for the vertices off that edge (an
+    edge: one zero, a vertex: two).  Every rounding is ``ε`` times the triangle's lengths over
+    the sine of its largest angle; Ericson's Voronoi-region test (*Real-Time Collision
+    Detection* §5.1.5), used before, forms differences of products of dot products whose
+    rounding is that ratio squared (2e-8 of the size on triangles of aspect 5000, where
+    projections of points on the mesh moved them)."""
+    lab = (bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2
+    lbc = (cx - bx) ** 2 + (cy - by) ** 2 + (cz - bz) ** 2
+    lca = (ax - cx) ** 2 + (ay - cy) ** 2 + (az - cz) ** 2
+    if lbc >= lab and lbc >= lca:      # the corner a faces the longest edge
+        ox, oy, oz, ux, uy, uz, wx, wy, wz = ax, ay, az, bx, by, bz, cx, cy, cz
+    elif lca >= lab:                   # b
+        ox, oy, oz, ux, uy, uz, wx, wy, wz = bx, by, bz, cx, cy, cz, ax, ay, az
+    else:                              # c
+        ox, oy, oz, ux, uy, uz, wx, wy, wz = cx, cy, cz, ax, ay, az, bx, by, bz
+    e1x, e1y, e1z = ux - ox, uy - oy, uz - oz
+    e2x, e2y, e2z = wx - ox, wy - oy, wz - oz
+    nx = e1y * e2z - e1z * e2y
+    ny = e1z * e2x - e1x * e2z
+    nz = e1x * e2y - e1y * e2x
+    nn = nx * nx + ny * ny + nz * nz
+    if nn > 0.0:
+        s = ((px - ox) * nx + (py - oy) * ny + (pz - oz) * nz) / nn
+        qx, qy, qz = px - s * nx, py - s * ny, pz - s * nz
+        # signed areas (times 2 |n|) of the sub-triangles opposite each corner
+        bqx, bqy, bqz = bx - qx, by - qy, bz - qz
+        cqx, cqy, cqz = cx - qx, cy - qy, cz - qz
+        aqx, aqy, aqz = ax - qx, ay - qy, az - qz
+        u = ((bqy * cqz - bqz * cqy) * nx + (bqz * cqx - bqx * cqz) * ny
+             + (bqx * cqy - bqy * cqx) * nz)
+        v = ((cqy * aqz - cqz * aqy) * nx + (cqz * aqx - cqx * aqz) * ny
+             + (cqx * aqy - cqy * aqx) * nz)
+        w = ((aqy * bqz - aqz * bqy) * nx + (aqz * bqx - aqx * bqz) * ny
+             + (aqx * bqy - aqy * bqx) * nz)
+        if u >= 0.0 and v >= 0.0 and w >= 0.0:
+            tot = u + v + w
+            return u / tot, v / tot, w / tot, qx, qy, qz
+    # on the boundary: the nearest of the three edges (the first of equally near ones)
+    t, qx, qy, qz, d = _closest_on_segment(ax, ay, az, bx, by, bz, px, py, pz)
+    u, v, w = 1.0 - t, t, 0.0
+    t2, rx, ry, rz, d2 = _closest_on_segment(bx, by, bz, cx, cy, cz, px, py, pz)
+    if d2 < d:
+        u, v, w, qx, qy, qz, d = 0.0, 1.0 - t2, t2, rx, ry, rz, d2
+    t3, rx, ry, rz, d3 = _closest_on_segment(cx, cy, cz, ax, ay, az, px, py, pz)
+    if d3 < d:
+        u, v, w, qx, qy, qz = t3, 0.0, 1.0 - t3, rx, ry, rz
+    return u, v, w, qx, qy, qz
+
+
+@njit(cache=True, inline="always")
 def closest_point_triangle(ax, ay, az, bx, by, bz, cx, cy, cz, px, py, pz
                            ):  # pragma: no cover - compiled
-    """Closest point of the triangle ``abc`` to ``p`` (Ericson's Voronoi-region test,
-    *Real-Time Collision Detection* §5.1.5): its barycentric coordinates ``(u, v, w)``, the
-    point being ``u a + v b + w c``, exact zeros for the vertices off the closest feature.
-    The one implementation of this test (the BVH's queries, the geodesic meshes' point
-    location)."""
-    abx, aby, abz = bx - ax, by - ay, bz - az
-    acx, acy, acz = cx - ax, cy - ay, cz - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return 1.0, 0.0, 0.0
-    bpx, bpy, bpz = px - bx, py - by, pz - bz
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return 0.0, 1.0, 0.0
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
-        return 1.0 - v, v, 0.0
-    cpx, cpy, cpz = px - cx, py - cy, pz - cz
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return 0.0, 0.0, 1.0
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
-        return 1.0 - w, 0.0, w
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return 0.0, 1.0 - w, w
-    den = 1.0 / (va + vb + vc)
-    v = vb * den
-    w = vc * den
-    return 1.0 - v - w, v, w
+    """The barycentric coordinates ``(u, v, w)`` of :func:`closest_point_on_triangle`'s
+    closest point (the point being ``u a + v b + w c``), exact zeros for the vertices off the
+    closest feature.  The one implementation of this test (the BVH's queries, the geodesic
+    meshes' point location)."""
+    u, v, w, _, _, _ = closest_point_on_triangle(ax, ay, az, bx, by, bz, cx, cy, cz, px, py,
+                                                 pz)
+    return u, v, w
 
 
 @njit(cache=True)
@@ -135,21 +192,32 @@ def _box_dist2(box, node, p0, p1, p2):  # pragma: no cover - compiled
     return d
 
 
+#: distances from a query point to two triangles within this many rounding units of the
+#: coordinates (``ε`` times the largest coordinate of the mesh and of the point) are a tie
+TIE_ULPS = 16.0
+
+
 @njit(cache=True, nogil=True)
-def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - compiled
+def _query(x, V, T, order, lo, hi, left, right, box, tie0):  # pragma: no cover - compiled
     """Closest points (m, 3), their triangles (m,), squared distances (m,) and barycentric
-    coordinates (m, 3)."""
+    coordinates (m, 3).  Of triangles equally close to rounding (distances within ``tie0 +``
+    :data:`TIE_ULPS` ``ε |x|_∞``) the one of the lowest index is taken: the choice (the
+    tangent plane of a point on a crease) then depends on the mesh, not on its place and
+    orientation in space, which order the tree's traversal."""
     m = x.shape[0]
     out = np.empty((m, 3))
     bary = np.empty((m, 3))
     tri = np.empty(m, np.int64)
     dist = np.empty(m)
     stack = np.empty(128, np.int64)
+    eps = TIE_ULPS * np.finfo(np.float64).eps
     for q in range(m):
         p0 = x[q, 0]
         p1 = x[q, 1]
         p2 = x[q, 2]
-        best = np.inf
+        tie = tie0 + eps * max(abs(p0), abs(p1), abs(p2))
+        best = np.inf      # the distance (not squared) of the triangle kept
+        reach2 = np.inf    # (best + tie)^2: boxes farther than this cannot hold a tie
         bt = -1
         b0 = 0.0
         b1 = 0.0
@@ -162,7 +230,7 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
         while top > 0:
             top -= 1
             node = stack[top]
-            if _box_dist2(box, node, p0, p1, p2) >= best:
+            if _box_dist2(box, node, p0, p1, p2) > reach2:
                 continue
             if left[node] < 0:
                 for r in range(lo[node], hi[node]):
@@ -170,14 +238,26 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
                     va = V[T[t, 0]]
                     vb = V[T[t, 1]]
                     vc = V[T[t, 2]]
-                    w0, w1, w2 = closest_point_triangle(va[0], va[1], va[2], vb[0], vb[1],
-                                                        vb[2], vc[0], vc[1], vc[2], p0, p1, p2)
-                    c0 = w0 * va[0] + w1 * vb[0] + w2 * vc[0]
-                    c1 = w0 * va[1] + w1 * vb[1] + w2 * vc[1]
-                    c2 = w0 * va[2] + w1 * vb[2] + w2 * vc[2]
-                    d = (c0 - p0) ** 2 + (c1 - p1) ** 2 + (c2 - p2) ** 2
-                    if d < best:
+                    # the triangle's own box first: most of a leaf's triangles are farther
+                    g = 0.0
+                    for c in range(3):
+                        lo_c = min(va[c], vb[c], vc[c])
+                        hi_c = max(va[c], vb[c], vc[c])
+                        pc = p0 if c == 0 else (p1 if c == 1 else p2)
+                        e = max(lo_c - pc, 0.0, pc - hi_c)
+                        g += e * e
+                    if g > reach2:
+                        continue
+                    w0, w1, w2, c0, c1, c2 = closest_point_on_triangle(
+                        va[0], va[1], va[2], vb[0], vb[1], vb[2], vc[0], vc[1], vc[2],
+                        p0, p1, p2)
+                    d2 = (c0 - p0) ** 2 + (c1 - p1) ** 2 + (c2 - p2) ** 2
+                    if d2 > reach2:
+                        continue
+                    d = np.sqrt(d2)
+                    if d < best - tie or (d <= best + tie and t < bt):
                         best = d
+                        reach2 = (best + tie) ** 2
                         bt = t
                         b0 = c0
                         b1 = c1
@@ -201,7 +281,7 @@ def _query(x, V, T, order, lo, hi, left, right, box):  # pragma: no cover - comp
         out[q, 1] = b1
         out[q, 2] = b2
         tri[q] = bt
-        dist[q] = best
+        dist[q] = best * best
         bary[q, 0] = u0
         bary[q, 1] = u1
         bary[q, 2] = u2
@@ -226,6 +306,9 @@ class TriangleBVH:
         lo, hi = cen.min(axis=0), cen.max(axis=0)
         self.order = np.argsort(_morton_keys(cen, lo, hi), kind="stable").astype(np.int64)
         self._nodes = _build(self.order, self.vertices, self.triangles, LEAF)
+        # the rounding of a distance computed from the vertices' coordinates
+        self._tie = TIE_ULPS * float(np.finfo(np.float64).eps) * float(
+            np.abs(self.vertices).max(initial=0.0))
 
     def query(self, x: np.ndarray, *, barycentric: bool = False) -> tuple[np.ndarray, ...]:
         """Closest points of the mesh to ``x`` ``(m, 3)``.
@@ -242,7 +325,9 @@ class TriangleBVH:
         points : (m, 3) float
             The closest points.
         triangle : (m,) int64
-            The triangle each lies on (one of them where several are equally close).
+            The triangle each lies on: of several equally close to rounding (a point on an
+            edge or a vertex, or beyond a convex crease) the one of the lowest index, a
+            choice that does not depend on the mesh's place or orientation in space.
         distance : (m,) float
             The distances |x - points|.
         barycentric : (m, 3) float
@@ -251,5 +336,6 @@ class TriangleBVH:
             vertex: two).
         """
         x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
-        p, t, d2, b = _query(x, self.vertices, self.triangles, self.order, *self._nodes)
+        p, t, d2, b = _query(x, self.vertices, self.triangles, self.order, *self._nodes,
+                             self._tie)
         return (p, t, np.sqrt(d2), b) if barycentric else (p, t, np.sqrt(d2))

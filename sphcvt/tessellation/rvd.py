@@ -48,15 +48,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+import functools
+from dataclasses import dataclass
+
 from .._validate import positive_int
 from ..density import ConstantDensity, as_density, check_not_all_zero
-from ..errors import DegenerateInputError
+from ..errors import DegenerateInputError, duplicate_pairs_error
+from ..tolerances import tol
 from .engine import DensityValues, _flat_accumulate, _flat_nodes, adjacency_kites, flat_moments
 from .evaluation import CellMoments, Evaluation, energy_noise
 from .kernels import flat_tri_jacobian
 
-__all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi", "RestrictedVoronoi", "RVDEvaluator",
-           "DEFAULT_NEIGHBOURS", "piece_components"]
+__all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi",
+           "RestrictedVoronoi", "RVDEvaluator", "DEFAULT_NEIGHBOURS", "piece_components",
+           "close_pairs", "TranslatedMoments"]
 
 #: neighbours first tried per generator (the list grows where the security radius needs it)
 DEFAULT_NEIGHBOURS = 20
@@ -373,6 +378,16 @@ class MeshData:
     def area(self) -> float:
         return float(self.areas.sum())
 
+    def moved(self, vertices: np.ndarray) -> "MeshData":
+        """The same triangulation with the vertices ``vertices``, which must be these moved
+        by an exact translation (a mesh in its own coordinates): triangles, adjacency,
+        normals and areas are shared -- the translation's differences are exact, so they
+        are the same numbers."""
+        out = object.__new__(MeshData)
+        out.__dict__.update(self.__dict__)
+        out.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        return out
+
 
 def patch_areas(surface, mesh: MeshData, degree: int = 12) -> np.ndarray:
     """(nt,) float: the areas of the patches of an analytic surface that its triangulation's
@@ -454,12 +469,24 @@ class RVDPieces:
         """(np,) float: flat areas of the pieces."""
         return _piece_areas(self.ptr, self.vertices)
 
+    def translated(self, offset: np.ndarray) -> "RVDPieces":
+        """The same pieces with their corners moved by ``offset`` (3,) (this object where the
+        offset is zero): from a mesh's local coordinates to the surface's."""
+        offset = np.asarray(offset, dtype=np.float64).reshape(3)
+        if not offset.any():
+            return self
+        return RVDPieces(self.triangle, self.cell, self.ptr, self.vertices + offset,
+                         self.labels, self.rounds)
+
 
 def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray, old=None
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """CSR lists of each generator's ``k[i]`` nearest other generators, nearest first (rows
-    whose length did not change are copied from ``old = (ptr, idx, k)``)."""
+    whose length did not change are copied from ``old = (ptr, idx, k)``), and the distance of
+    each generator queried to its nearest other generator (``inf`` for the rows copied, and
+    where ``k[i] = 0``)."""
     n = len(z)
+    near = np.full(n, np.inf)
     ptr = np.zeros(n + 1, np.int64)
     ptr[1:] = np.cumsum(k)
     idx = np.empty(int(ptr[-1]), np.int64)
@@ -477,17 +504,30 @@ def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray, old=None
         rows = np.flatnonzero(todo & (k == kk))
         if kk == 0:
             continue
-        _, nb = tree.query(z[rows], k=int(kk) + 1, workers=-1 if len(rows) > 20000 else 1)
+        dd, nb = tree.query(z[rows], k=int(kk) + 1, workers=-1 if len(rows) > 20000 else 1)
         nb = np.asarray(nb, dtype=np.int64).reshape(len(rows), -1)
         is_self = nb == rows[:, None]
         pos = np.where(is_self.any(axis=1), np.argmax(is_self, axis=1), kk)
         keep = np.ones(nb.shape, dtype=bool)
         keep[np.arange(len(rows)), pos] = False
         lists = nb[keep].reshape(len(rows), kk)
+        near[rows] = np.asarray(dd, dtype=float).reshape(len(rows), -1)[keep].reshape(
+            len(rows), kk)[:, 0]
         starts = ptr[rows]
         cols = np.arange(kk)
         idx[(starts[:, None] + cols[None, :]).ravel()] = lists.ravel()
-    return ptr, idx
+    return ptr, idx, near
+
+
+def close_pairs(points: np.ndarray, radius: float, tree=None) -> np.ndarray:
+    """Pairs ``(i, j)``, ``i < j``, of ``points`` at most ``radius`` apart, ``(m, 2)`` int64,
+    sorted (a KD-tree query; ``tree`` one of ``points`` if already built)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points) if tree is None else tree
+    pairs = tree.query_pairs(float(radius), output_type="ndarray").reshape(-1, 2)
+    pairs = np.sort(pairs.astype(np.int64), axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 def _ranks(k: np.ndarray) -> np.ndarray:
@@ -498,7 +538,8 @@ def _ranks(k: np.ndarray) -> np.ndarray:
 
 
 def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, *,
-                       neighbours: int = DEFAULT_NEIGHBOURS, tree=None) -> RVDPieces:
+                       neighbours: int = DEFAULT_NEIGHBOURS, tree=None,
+                       length_scale: float | None = None, name: str = "points") -> RVDPieces:
     """The restricted Voronoi diagram of ``points`` on the mesh ``(vertices, triangles)``.
 
     Parameters
@@ -513,10 +554,23 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
         Neighbours first tried per generator (grown where needed).
     tree : scipy.spatial.cKDTree, optional
         A KD-tree of ``points`` (built if not given).
+    length_scale : float, optional
+        The surface's length scale: generators closer than ``sphcvt.tol.duplicate`` times it
+        are refused.  Coincident generators are refused always: both would take every
+        triangle near them whole (their bisector plane is undefined), so cells overlap.
+    name : str
+        What to call ``points`` in that refusal.
 
     Returns
     -------
     RVDPieces
+
+    Raises
+    ------
+    DuplicatePointsError
+        Generators at most ``sphcvt.tol.duplicate * length_scale`` apart (coincident ones
+        without ``length_scale``), naming the pairs.  Read off the neighbour lists' first
+        query (each generator's nearest other one): no extra search unless there is one.
     """
     from scipy.spatial import cKDTree
 
@@ -528,7 +582,12 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
         raise DegenerateInputError("a restricted Voronoi diagram needs at least one generator")
     tree = cKDTree(z) if tree is None else tree
     k = np.full(n, min(n - 1, positive_int(neighbours, name="neighbours")), dtype=np.int64)
-    nbr_ptr, nbr_idx = _neighbour_lists(tree, z, k)
+    nbr_ptr, nbr_idx, near = _neighbour_lists(tree, z, k)
+    limit = 0.0 if length_scale is None else tol.duplicate * float(length_scale)
+    if (near <= limit).any():
+        raise duplicate_pairs_error(name, close_pairs(z, limit, tree).tolist(),
+                                    "0 (coincident)" if length_scale is None
+                                    else f"{tol.duplicate} * length_scale")
     _, owner = tree.query(V, workers=-1)
     owner = np.asarray(owner, dtype=np.int64)
     tris = np.arange(len(T), dtype=np.int64)
@@ -541,7 +600,7 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
         rounds += 1
         old = (nbr_ptr, nbr_idx, k.copy())
         k[fail_cell] = np.minimum(n - 1, 2 * k[fail_cell] + 8)
-        nbr_ptr, nbr_idx = _neighbour_lists(tree, z, k, old)
+        nbr_ptr, nbr_idx, _ = _neighbour_lists(tree, z, k, old)
         redo = tris[fail_tri]
         s_ptr = np.arange(0, 3 * len(redo) + 1, 3, dtype=np.int64)
         s_idx = owner[T[redo]].ravel()
@@ -670,7 +729,8 @@ class RestrictedVoronoi:
     ----------
     points : (n, 3) float
     pieces : RVDPieces
-        The clipped pieces (flat polygons on the triangulation).
+        The clipped pieces (flat polygons on the triangulation), corners in the surface's
+        coordinates (clipped about its ``local_origin``).
     cell_ptr : (n + 1,) int64
         CSR offsets into ``cell_pieces``: the pieces of cell i are
         ``cell_pieces[cell_ptr[i]:cell_ptr[i+1]]``.
@@ -695,9 +755,14 @@ class RestrictedVoronoi:
             pts = points
         self.points = pts
         mesh = surface.rvd_mesh()
-        self.pieces = _pieces if _pieces is not None else restricted_voronoi(
-            mesh.vertices, mesh.triangles, pts)
-        p = self.pieces
+        origin = surface.local_origin
+        # the pieces in the surface's own coordinates (about its local origin), given or
+        # clipped there
+        if _pieces is None:
+            local = surface.centred().rvd_mesh()
+            _pieces = restricted_voronoi(local.vertices, local.triangles, pts - origin,
+                                         length_scale=surface.length_scale)
+        p = _pieces
         n = len(pts)
         order = np.argsort(p.cell, kind="stable")
         self.cell_pieces = order.astype(np.int64)
@@ -719,6 +784,7 @@ class RestrictedVoronoi:
         self.edge_cells = pairs.astype(np.int64)
         self.cell_index = np.concatenate([pairs[:, 0], pairs[:, 1]]).astype(np.int64)
         self.cell_neighbors = np.concatenate([pairs[:, 1], pairs[:, 0]]).astype(np.int64)
+        self.pieces = p.translated(origin)   # corners in the surface's coordinates
 
     @property
     def n_cells(self) -> int:
@@ -875,33 +941,60 @@ class RVDEvaluator:
 
     # ----------------------------------------------------------------- evaluate
     def evaluate(self, points: np.ndarray, *, base=None) -> Evaluation:
-        """Energy, gradient and moments of ``points`` ((n, 3) on the surface; not validated)."""
-        pts = np.ascontiguousarray(points, dtype=np.float64)
+        """Energy, gradient and moments of ``points`` ((n, 3) on the surface; not validated,
+        except that generators closer than ``sphcvt.tol.duplicate`` times the surface's
+        length scale are refused, :class:`~sphcvt.errors.DuplicatePointsError`: a line
+        search takes that as a step too long).
+
+        Everything is computed about the surface's ``local_origin`` (a triangle mesh far
+        from 0 is held about its own centre, :attr:`sphcvt.TriangleMesh.local_origin`): the
+        generators are moved there once (and
+        projected there, the rounding of their coordinates far from 0 taken off), the
+        clipping, the moments, the gradient and the constrained centroids are formed there
+        (on ``surface.centred()``), and the evaluation reports the moments and diagram in the
+        surface's coordinates (:class:`TranslatedMoments`)."""
         surface = self.surface
-        mesh = surface.rvd_mesh()
-        pieces = restricted_voronoi(mesh.vertices, mesh.triangles, pts,
-                                    neighbours=self.neighbours)
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        origin = surface.local_origin
+        shifted = bool(origin.any())
+        frame = surface.centred() if shifted else surface
+        mesh = frame.rvd_mesh()
+        z = pts
+        if shifted:
+            # generators of a mesh far from 0 are off it by their rounding there (up to half
+            # a last digit of the origin), far more than their rounding about it: their
+            # closest points about the origin (what they stand for) are evaluated.  Off it
+            # by 1e-7 of a 1 mm mesh's size at 1e6 m, they changed its energy by 1e-8
+            # (relative), hiding every step of a converging line search
+            z = pts - origin
+            on = frame.project(z)
+            z = np.where(np.isfinite(on).all(axis=1)[:, None], on, z)
+        pieces = restricted_voronoi(mesh.vertices, mesh.triangles, z,
+                                    neighbours=self.neighbours,
+                                    length_scale=surface.length_scale)
         self.stats["evaluations"] += 1
         self.stats["pieces"] = pieces.n_pieces
         self.stats["extra_rounds"] += pieces.rounds - 1
         fan_cell, fan_piece, fan_tri = _fans(pieces.cell, pieces.ptr, pieces.vertices)
         if self.mapped:
             areas, mass, M, E, tri_mass, tri_area = self._mapped(fan_cell, fan_piece, fan_tri,
-                                                                 pts, pieces, mesh)
+                                                                 z, pieces, mesh)
             check_not_all_zero(mass, self.density.name)
-            B = self._boundary_term(pieces, pts, mesh.normals[pieces.triangle])
+            B = self._boundary_term(pieces, z, mesh.normals[pieces.triangle])
             M = M - 0.5 * B
         else:
-            areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, pts)
+            areas, mass, M, E, tri_mass = self._flat(fan_cell, fan_tri, z)
             tri_area = None
-        mom = CellMoments(mass=mass, first_moment=M, energy=E, points=pts, surface=surface)
-        grad = surface.tangent(pts, mom.ambient_gradient)
-        grad = surface.crease_gradient(mom, grad)  # generators held on a crease (meshes)
+        mom = CellMoments(mass=mass, first_moment=M, energy=E, points=z, surface=frame)
+        grad = frame.tangent(z, mom.ambient_gradient)
+        grad = frame.crease_gradient(mom, grad)  # generators held on a crease (meshes)
+        if shifted:
+            mom = TranslatedMoments.about(mom, origin, pts, surface)
         energy = float(E.sum())
         value = self._const
 
         def kites():
-            return _kites(pieces, pts, mesh.adjacency, fan_piece, tri_mass, tri_area, value)
+            return _kites(pieces, z, mesh.adjacency, fan_piece, tri_mass, tri_area, value)
 
         def tessellate():
             return RestrictedVoronoi(surface, pts, _pieces=pieces, _areas=areas)
@@ -918,6 +1011,46 @@ class RVDEvaluator:
 
     def restore(self, points: np.ndarray, arrays: dict) -> Evaluation:
         return self.evaluate(points)
+
+
+@dataclass
+class TranslatedMoments(CellMoments):
+    """Cell moments integrated about a local origin, reported in the surface's coordinates.
+
+    ``first_moment`` and ``points`` are the surface's (``M_i + m_i o``, ``z_i``); ``local``
+    holds the moments about the origin ``o`` (its ``surface`` the surface moved there), where
+    the differences that lose the digits of ``o`` are formed: the ambient gradient
+    ``2 (m_i z_i - M_i)`` and the constrained centroids (``proj(M_i / m_i)`` there, then
+    ``+ o``).  A mesh of 1 mm at 1e6 m had its gradients 1e-6 off (relative) and converged
+    "to r_rms 9e-7" 1.2e-5 from a CVT.
+    """
+
+    local: CellMoments | None = None
+    origin: np.ndarray | None = None
+
+    @classmethod
+    def about(cls, local: CellMoments, origin: np.ndarray, points: np.ndarray, surface
+              ) -> "TranslatedMoments":
+        """The moments ``local`` (about ``origin``) for ``surface``, whose generators are
+        ``points``."""
+        first = local.first_moment + local.mass[:, None] * origin
+        return cls(mass=local.mass, first_moment=first, energy=local.energy, points=points,
+                   surface=surface, local=local, origin=origin)
+
+    @property
+    def ambient_gradient(self) -> np.ndarray:
+        """(n, 3) float: ``2 (m_i z_i - M_i)``, formed about the origin."""
+        return self.local.ambient_gradient
+
+    @functools.cached_property
+    def constrained_centroid(self) -> np.ndarray:
+        """(n, 3) float: the constrained centroids, projected about the origin."""
+        return self.local.constrained_centroid + self.origin
+
+    def reordered(self, index: np.ndarray) -> "TranslatedMoments":
+        """The same moments with the cells taken in the order ``index``."""
+        return TranslatedMoments.about(self.local.reordered(index), self.origin,
+                                       self.points[index], self.surface)
 
 
 def _kites(pieces: RVDPieces, z, tri_adj, fan_piece, tri_mass, tri_area, value):
