@@ -46,8 +46,44 @@ def _check_cells(n: int, *, name: str) -> None:
     check_memory(CELL_BYTES * n, name=name, what=f"a planar mesh of {n:,} cells")
 
 
+#: the bytes :func:`hex_generators` takes per cell: the (n, 2) result and its row, column and
+#: coordinate temporaries (float64 / int64)
+HEX_GENERATOR_BYTES = 64
+
+
 def hex_generators(nx: int, ny: int, dc: float) -> np.ndarray:
-    """Cell centres ``(nx * ny, 2)`` of MPAS-Tools' planar hex layout (module docstring)."""
+    """Cell centres of MPAS-Tools' planar hex layout (module docstring).
+
+    Parameters
+    ----------
+    nx, ny : int
+        Cells in x and y (>= 1).
+    dc : float
+        Distance between neighbouring cell centres (finite, > 0, and small enough that the
+        farthest centre, about ``dc * max(nx, ny)``, is a finite double).
+
+    Returns
+    -------
+    (nx * ny, 2) ndarray of float
+        Cell ``row * nx + col`` at ``x = dc (col + 1/2)`` on even rows, ``dc (col + 1)`` on odd
+        rows, ``y = dc (row + 1) √3 / 2``.
+
+    Raises
+    ------
+    TypeError
+        ``nx`` or ``ny`` not an integer, ``dc`` not a real number.
+    sphcvt.errors.InputError
+        A count below 1, ``dc`` not finite and positive, coordinates beyond the doubles, or
+        more cells than the memory available holds (before anything is allocated).
+    """
+    nx = positive_int(nx, name="nx")
+    ny = positive_int(ny, name="ny")
+    dc = positive_float(dc, name="dc")
+    if not np.isfinite(dc * (max(nx, ny) + 1)):
+        raise InputError(f"dc = {dc:g} is too large for {nx} x {ny} cells: the farthest centre "
+                         f"(about dc x {max(nx, ny) + 1}) is not a finite double")
+    check_memory(HEX_GENERATOR_BYTES * nx * ny, name="nx and ny",
+                 what=f"{nx:,} x {ny:,} = {nx * ny:,} hex cell centres")
     row, col = np.divmod(np.arange(nx * ny), nx)
     x = np.where(row % 2 == 0, dc * (col + 0.5), dc * (col + 1.0))
     y = dc * (row + 1) * _SQ3 / 2.0

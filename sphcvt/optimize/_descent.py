@@ -156,7 +156,9 @@ class LineSearchRun(Run):
         m = ev.moments.mass
         target = lloyd_step(ev)  # proj(c_i): the projection the residuals were computed from
         apart = np.linalg.norm(ev.points - target, axis=1)
-        along = np.linalg.norm(ev.gradient, axis=1) / (2.0 * np.where(m > 0, m, np.inf))
+        # divided by the mass first: |∇_i F|² overflows for a density times 1e200
+        along = np.linalg.norm(ev.gradient / (2.0 * np.where(m > 0, m, np.inf))[:, None],
+                               axis=1)
         stuck = (r > JUMP_RESIDUAL) & (apart > 10.0 * along) & (m > 0)
         if not stuck.any():
             return False

@@ -13,7 +13,9 @@ minimised over ``S^n`` with the Riemannian L-BFGS method:
   usual ``γ = s^T y / y^T y`` (``h0="scalar"``), ``γ (2D)^{-1}`` with D = diag(m_i), i.e. Lloyd's
   step as the first guess (``h0="mass"``), or, for :func:`plbfgs`, the graph-Laplacian
   preconditioner ``P A_σ^{-1} P`` of Hateley, Wei & Chen (eq. 8), rebuilt every T iterations
-  (P-L-BFGS(M, T));
+  (P-L-BFGS(M, T)); each pair is kept as ``(s, c y)`` with ``c`` a power of two that brings
+  ``y`` to order one (:func:`_pair_scale`), so a density scaled by 1e200 or 1e-200 takes the
+  same steps as the unscaled one (``y^T y`` had overflowed or underflowed);
 * a strong Wolfe line search that stays reliable when energy differences fall below rounding
   noise (:mod:`sphcvt.optimize.linesearch`).
 
@@ -47,6 +49,21 @@ H0_CHOICES = ("scalar", "mass", "laplacian", "hessian")
 FLOAT32_HISTORY_MIN = 100_000
 
 
+def _pair_scale(y: np.ndarray) -> float:
+    """The power of two ``c = 2^-k`` with ``max |c y|`` in ``[1/2, 1)``: each secant pair
+    keeps ``c y`` and ``c`` (1 for a zero or non-finite ``y``).
+
+    The gradient differences ``y`` carry the density's scale: a density times 1e200 makes
+    ``y^T y`` overflow to inf (the pair test then refused every pair) and one times 1e-200
+    makes it underflow to 0, and float32 histories hold neither.  Scaled by a power of two,
+    every product below is exact, so the recursion gives the same numbers, bit for bit, at
+    any density scale where the unscaled one did not over- or underflow."""
+    top = float(np.max(np.abs(y), initial=0.0))
+    if not (np.isfinite(top) and top > 0.0):
+        return 1.0
+    return float(np.ldexp(1.0, -int(np.frexp(top)[1])))
+
+
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,
                   shift: float, solver, cycles: int, repair: bool, **common) -> CCVTResult:
     memory = positive_int(memory, name="memory", minimum=0)
@@ -61,17 +78,27 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
                         laplacian=laplacian, counters=("resets", "first_step_accepted"),
                         **common)
     n, ls, tangent = run.n, run.ls, run.surface.tangent
+    # the secant pairs: s, c y and the power of two c of each (:func:`_pair_scale`)
     S: list[np.ndarray] = []
     Y: list[np.ndarray] = []
+    C: list[float] = []
     if run.resumed is not None:
         arrays = run.resumed[1]
         S = [np.array(a) for a in arrays.get("S", ())]
         Y = [np.array(a) for a in arrays.get("Y", ())]
+        # a checkpoint written before the pairs were scaled holds y itself (c = 1)
+        C = [float(c) for c in np.ravel(arrays.get("Yscale", np.ones(len(Y))))]
     message = ""
+
+    def forget() -> None:
+        S.clear()
+        Y.clear()
+        C.clear()
 
     def apply_h0(q: np.ndarray) -> np.ndarray:
         """H_0 q: the preconditioner, or γ M q with M = (2 diag(m))^{-1} or (2 mean(m))^{-1} I
-        and γ = s^T y / y^T M y of the newest pair (γ = 1 before the first pair)."""
+        and γ = s^T y / y^T M y of the newest pair (γ = 1 before the first pair), formed
+        from the stored ``c y`` as ``c s^T (c y) / (c y)^T M (c y)`` (no overflow)."""
         if laplacian is not None:
             return run.precondition(q)
         m = run.ev.moments.mass
@@ -83,24 +110,24 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
             my = scale * Y[-1]
             ymy = inner(Y[-1], my)
             if ymy > 0:
-                scale = scale * (inner(S[-1], Y[-1]) / ymy)
+                scale = scale * (C[-1] * (inner(S[-1], Y[-1]) / ymy))
         return scale * q
 
     with run.guard():
         while run.running():
             if run.take_restart():  # moved outside a line search: the pairs no longer apply
-                S.clear()
-                Y.clear()
+                forget()
             ev = run.ev
             g = ev.gradient
-            # two-loop recursion
+            # two-loop recursion on the stored pairs (s, y' = c y): with ρ' = 1 / y'^T s,
+            # a = ρ s^T q = c ρ' s^T q and q - a y = q - (ρ' s^T q) y'; b = ρ y^T r = ρ' y'^T r
             q = -g
             alphas = []
-            for s, y in zip(reversed(S), reversed(Y)):
+            for s, y, c in zip(reversed(S), reversed(Y), reversed(C)):
                 rho_i = 1.0 / inner(y, s)
                 a = rho_i * inner(s, q)
                 q = q - a * y
-                alphas.append((a, rho_i))
+                alphas.append((a * c, rho_i))
             r = apply_h0(q)
             for (s, y), (a, rho_i) in zip(zip(S, Y), reversed(alphas)):
                 b = rho_i * inner(y, r)
@@ -109,21 +136,18 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
             del q, r
             dphi0 = inner(g, d)
             if not dphi0 < 0 and S:
-                S.clear()
-                Y.clear()
+                forget()
                 ls["resets"] += 1
                 d = tangent(ev.points, apply_h0(-g))
                 dphi0 = inner(g, d)
             res = run.search(d, dphi0)
             if not res.ok:
                 if S and run.budget_left():
-                    S.clear()
-                    Y.clear()
+                    forget()
                     ls["resets"] += 1
                     continue
                 if run.recover():
-                    S.clear()
-                    Y.clear()
+                    forget()
                     continue
                 message = run.failure_message()
                 break
@@ -132,16 +156,19 @@ def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_ev
             new = res.evaluation
             s = tangent(new.points, new.points - ev.points)
             y = new.gradient - tangent(new.points, g)
+            c = _pair_scale(y)
+            y = c * y   # the pair's test and the recursion are homogeneous in y
             sy = inner(s, y)
             if memory > 0 and sy > 1e-12 * np.sqrt(inner(s, s) * inner(y, y)):
                 if n >= FLOAT32_HISTORY_MIN:
                     s, y = s.astype(np.float32), y.astype(np.float32)
                 S.append(s)
                 Y.append(y)
+                C.append(c)
                 if len(S) > memory:
-                    del S[0], Y[0]
+                    del S[0], Y[0], C[0]
             run.accept(new)
-            run.commit({}, {"S": S, "Y": Y})
+            run.commit({}, {"S": S, "Y": Y, "Yscale": np.array(C, dtype=np.float64)})
             # the previous iterate's evaluation is not held through the next preconditioner
             # build (about 90 MB at 4.7e5 cells)
             ev = new = res = g = d = s = y = None

@@ -179,12 +179,18 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
             if np.isfinite(hi_d) and hi_d >= 0 and hi_d > lo_d:
                 new = lo_a - lo_d * width / (hi_d - lo_d)  # secant on the derivative
             elif np.isfinite(hi_f) and hi_f - lo_f > noise:
-                # energy went up with φ' < 0 at hi: minimiser of the cubic through both ends
-                d1 = lo_d + hi_d - 3.0 * (hi_f - lo_f) / width
-                disc = d1 * d1 - lo_d * hi_d
+                # energy went up with φ' < 0 at hi: minimiser of the cubic through both ends,
+                # the slopes divided by a power of two of their size first (the step is a
+                # ratio of them: a density times 1e±200 must not over- or underflow d1²)
+                slope = 3.0 * (hi_f - lo_f) / width
+                unit = np.ldexp(1.0, -int(np.frexp(max(abs(lo_d), abs(hi_d), abs(slope))
+                                                   )[1]))
+                ld, hd = lo_d * unit, hi_d * unit
+                d1 = ld + hd - slope * unit
+                disc = d1 * d1 - ld * hd
                 if disc >= 0:
                     d2 = np.sqrt(disc)
-                    new = hi_a - width * (hi_d + d2 - d1) / (hi_d - lo_d + 2.0 * d2)
+                    new = hi_a - width * (hd + d2 - d1) / (hd - ld + 2.0 * d2)
             if new is None or not np.isfinite(new) or not (
                     lo_a + 0.1 * width <= new <= hi_a - 0.1 * width):
                 new = lo_a + 0.5 * width

@@ -52,9 +52,14 @@ AUTO_COARSE_MIN = {"constant": 12, "variable": 2000}
 AUTO_COUNT_RTOL = 0.01
 
 
-def _refined(n: int, levels: int, surface) -> int:
+def _refined(n: int, levels: int, surface, *, limit: int | None = None) -> int:
+    """``levels`` refinements of ``n`` generators, or the first count of the cascade above
+    ``limit`` (the counts grow about 4x a level: a ``levels=10**9`` is not counted out, nor
+    its 4^levels generators formed)."""
     for _ in range(levels):
         n = surface.refined_count(n)
+        if limit is not None and n > limit:
+            break
     return n
 
 
@@ -141,16 +146,24 @@ def coarse_count(n: int, levels: int, *, surface=None) -> int:
     levels = positive_int(levels, name="levels", minimum=0)
     if surface is None or isinstance(surface, Sphere):
         n = max(n, 4)
+        # 4^levels > 2 (n - 2) rounds the quotient to 0: said without forming 4^levels (a
+        # levels=10**9 had built a number of 2e9 bits, 52 s and 0.9 GB, before any refusal)
+        if 2 * levels > (2 * n).bit_length():
+            return 12
         return max(12, int(round((n - 2) / 4**levels)) + 2)
+    # cascades followed only until they pass 3 n: beyond, the count is farther from n than
+    # any count below n (the comparisons below come out as for the full cascades)
+    limit = 3 * n
     lo, hi = surface.min_points, max(surface.min_points, n)
     while lo < hi:  # the smallest n0 whose cascade reaches n
         mid = (lo + hi) // 2
-        if _refined(mid, levels, surface) >= n:
+        if _refined(mid, levels, surface, limit=limit) >= n:
             hi = mid
         else:
             lo = mid + 1
     below = max(surface.min_points, lo - 1)
-    if abs(_refined(below, levels, surface) - n) < abs(_refined(lo, levels, surface) - n):
+    if (abs(_refined(below, levels, surface, limit=limit) - n)
+            < abs(_refined(lo, levels, surface, limit=limit) - n)):
         return below
     return lo
 

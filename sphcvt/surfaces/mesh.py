@@ -255,6 +255,24 @@ class TriangleMesh(EmbeddedSurface):
         self._creased = None
         self._located: dict = {}
         self._centred = None
+        self._check_embedded()
+
+    def _check_embedded(self) -> None:
+        """Refuse a mesh that crosses itself: triangles that share no vertex yet meet, or
+        come within ``sphcvt.tol.duplicate`` of its size (closest points and the restricted
+        diagram are then ambiguous where the sheets meet).  One walk of the BVH per triangle,
+        about a second for 6.6e5 triangles; the tree is the one :meth:`project` uses."""
+        pairs = self._tree().self_intersections(eps=tol.duplicate * 2.0 * self._scale,
+                                               limit=5)
+        if len(pairs):
+            i, j = (int(k) for k in pairs[0])
+            more = (f"{len(pairs)} such pairs found, the search stopped there" if len(pairs) == 5
+                    else f"{len(pairs)} such pair{'s' if len(pairs) > 1 else ''}")
+            raise InputError(
+                f"{self.name} crosses itself: triangles {i} = {self.triangles[i].tolist()} and "
+                f"{j} = {self.triangles[j].tolist()} share no vertex but intersect ({more}); "
+                "closest points and Voronoi cells are ambiguous there: repair the mesh "
+                "(remove the self-intersections)")
 
     # ------------------------------------------------------------------ constructors
     @classmethod

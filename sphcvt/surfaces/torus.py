@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import positive_float
+from .._validate import check_memory, positive_float
 from ..errors import InputError
 from ._embedded import AnalyticSurface, grid_triangles
 
@@ -20,6 +20,11 @@ DEFAULT_RESOLUTION = 0.14
 #: radius nears R, needs a fine one: Torus(1, 0.99) would need 40 million)
 MAX_TRIANGLES = 5_000_000
 
+#: the least memory a triangle of the torus's triangulation takes once the diagram's mesh is
+#: built (vertices, triangles, adjacency, normals, areas; measured peak: 435 bytes a triangle
+#: for 662,336 triangles at resolution 0.02)
+TRIANGLE_BYTES = 400
+
 
 class Torus(AnalyticSurface):
     """The torus ``(sqrt(x^2 + y^2) - R)^2 + z^2 = r^2`` (axis z, centred at the origin).
@@ -33,6 +38,14 @@ class Torus(AnalyticSurface):
     resolution : float, optional
         Edge length of the triangulation the diagram is clipped on, relative to the smallest
         radius of curvature ``min(r, R - r)`` (default :data:`DEFAULT_RESOLUTION`).
+
+    Raises
+    ------
+    sphcvt.errors.InputError
+        At construction, before anything is allocated: a triangulation of more than
+        :data:`MAX_TRIANGLES` triangles (about ``8 π² r R / h²`` for edges ``h``), or one
+        that needs more memory than is available (:data:`TRIANGLE_BYTES` a triangle,
+        :func:`sphcvt._validate.check_memory`).
 
     Notes
     -----
@@ -70,14 +83,23 @@ class Torus(AnalyticSurface):
         if self.resolution > 0.5:
             raise InputError(f"resolution must be <= 0.5 (mesh edge / radius of curvature), "
                              f"got {self.resolution}")
-        nu, nv = self._grid()
-        if 2 * nu * nv > MAX_TRIANGLES:   # refused before anything is allocated
+        # refused before anything is allocated; the count is first estimated from the
+        # radii's ratios to the edge, 8 π² r R / h², whose length h = resolution x
+        # min(r, R - r) can underflow to 0 (a ZeroDivisionError had come out of _grid)
+        curvature = min(self.r, self.R - self.r)
+        estimate = (8.0 * np.pi**2 * (self.r / curvature / self.resolution)
+                    * (self.R / curvature / self.resolution))   # inf past the doubles
+        triangles = None if not estimate <= 1e15 else 2 * int(np.prod(self._grid()))
+        if triangles is None or triangles > MAX_TRIANGLES:
+            count = (f"{triangles:,}" if triangles is not None else f"about {estimate:.3g}"
+                     if np.isfinite(estimate) else "more than 1e308")
             raise InputError(
                 f"the torus R = {self.R:g}, r = {self.r:g} at resolution {self.resolution:g} "
-                f"needs {2 * nu * nv:,} triangles (edges of {self.resolution:g} x min(r, R - r)"
-                f" = {self.resolution * min(self.r, self.R - self.r):.3g}), more than "
-                f"{MAX_TRIANGLES:,}: ask for a tube neither thin against R nor close to it, or "
-                "a coarser resolution")
+                f"needs {count} triangles (edges of {self.resolution:g} x min(r, R - r) = "
+                f"{self.resolution * curvature:.3g}), more than {MAX_TRIANGLES:,}: ask for a "
+                "tube neither thin against R nor close to it, or a coarser resolution")
+        check_memory(TRIANGLE_BYTES * int(triangles), name="resolution",
+                     what=f"the torus's triangulation of {int(triangles):,} triangles")
         self.name = ("torus" if (self.R, self.r) == (1.0, 0.3)
                      else f"torus({self.R:g},{self.r:g})")
         self._mesh = None

@@ -19,7 +19,7 @@ from numba import njit
 from .ordering import _morton_keys
 
 __all__ = ["TriangleBVH", "closest_point_triangle", "closest_point_on_triangle", "LEAF",
-           "TIE_ULPS"]
+           "TIE_ULPS", "triangles_intersect"]
 
 #: most triangles in a leaf
 LEAF = 4
@@ -288,6 +288,204 @@ def _query(x, V, T, order, lo, hi, left, right, box, tie0):  # pragma: no cover 
     return out, tri, dist, bary
 
 
+@njit(cache=True, inline="always")
+def _unit_normal(ax, ay, az, bx, by, bz, cx, cy, cz):  # pragma: no cover - compiled
+    """The unit normal of the triangle ``abc`` (zeros for a degenerate one)."""
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = cx - ax, cy - ay, cz - az
+    nx = uy * vz - uz * vy
+    ny = uz * vx - ux * vz
+    nz = ux * vy - uy * vx
+    nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn > 0.0:
+        return nx / nn, ny / nn, nz / nn
+    return 0.0, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _side(d, eps):  # pragma: no cover - compiled
+    """-1, 0 or 1: a signed distance below ``eps`` in size counts as on the plane."""
+    if d > eps:
+        return 1
+    if d < -eps:
+        return -1
+    return 0
+
+
+@njit(cache=True)
+def _interval(p, d, s):  # pragma: no cover - compiled
+    """Where a triangle crosses the other's plane, along the planes' common line: its
+    vertices' positions ``p`` (3,) along the line, signed distances ``d`` (3,) and sides
+    ``s`` (3,) (not all of one side, not all 0); returns ``(lo, hi)`` (Möller 1997)."""
+    # the vertex alone on its side (or the one off the plane): k; the others m1, m2
+    if s[0] * s[1] > 0:
+        k, m1, m2 = 2, 0, 1
+    elif s[0] * s[2] > 0:
+        k, m1, m2 = 1, 0, 2
+    elif s[1] * s[2] > 0 or s[0] != 0:
+        k, m1, m2 = 0, 1, 2
+    elif s[1] != 0:
+        k, m1, m2 = 1, 0, 2
+    else:
+        k, m1, m2 = 2, 0, 1
+    t1 = p[m1] if s[m1] == 0 else p[k] + (p[m1] - p[k]) * d[k] / (d[k] - d[m1])
+    t2 = p[m2] if s[m2] == 0 else p[k] + (p[m2] - p[k]) * d[k] / (d[k] - d[m2])
+    if s[k] == 0:   # k on the plane too (two vertices on it): the edge between them
+        t1 = p[k]
+    return min(t1, t2), max(t1, t2)
+
+
+@njit(cache=True)
+def _coplanar_overlap(A, B, n, eps):  # pragma: no cover - compiled
+    """Whether the coplanar triangles ``A`` and ``B`` (3, 3) with the unit normal ``n``
+    overlap or come within ``eps``: no edge normal in the plane separates them (the
+    separating axis test, exact for two convex polygons)."""
+    for T in range(2):
+        P = A if T == 0 else B
+        for e in range(3):
+            ex = P[(e + 1) % 3, 0] - P[e, 0]
+            ey = P[(e + 1) % 3, 1] - P[e, 1]
+            ez = P[(e + 1) % 3, 2] - P[e, 2]
+            # the in-plane normal of the edge, n x e, unit
+            ax = n[1] * ez - n[2] * ey
+            ay = n[2] * ex - n[0] * ez
+            az = n[0] * ey - n[1] * ex
+            aa = np.sqrt(ax * ax + ay * ay + az * az)
+            if aa == 0.0:
+                continue
+            ax, ay, az = ax / aa, ay / aa, az / aa
+            lo_a, hi_a, lo_b, hi_b = np.inf, -np.inf, np.inf, -np.inf
+            for k in range(3):
+                qa = ax * A[k, 0] + ay * A[k, 1] + az * A[k, 2]
+                qb = ax * B[k, 0] + ay * B[k, 1] + az * B[k, 2]
+                lo_a, hi_a = min(lo_a, qa), max(hi_a, qa)
+                lo_b, hi_b = min(lo_b, qb), max(hi_b, qb)
+            if lo_a > hi_b + eps or lo_b > hi_a + eps:
+                return False
+    return True
+
+
+@njit(cache=True)
+def triangles_intersect(A, B, eps):  # pragma: no cover - compiled
+    """Whether the triangles ``A`` and ``B`` (3, 3) (corners as rows, non-degenerate)
+    intersect or come within ``eps`` of each other, coplanar ones included (they then
+    overlap): Möller's interval test (*A fast triangle-triangle intersection test*, 1997),
+    each plane's signed distances within ``eps`` counted as 0, and the separating axis test
+    in the plane for coplanar pairs.  Meant for triangles that share no vertex."""
+    work = np.empty((6, 3))
+    sides = np.empty((2, 3), np.int64)
+    return _intersect(A, B, eps, work, sides)
+
+
+@njit(cache=True)
+def _intersect(A, B, eps, work, sides):  # pragma: no cover - compiled
+    """:func:`triangles_intersect` with its scratch arrays given (``work`` (6, 3) float,
+    ``sides`` (2, 3) int: no allocation in the search's inner loop)."""
+    na, nb, da, db, pa, pb = work[0], work[1], work[2], work[3], work[4], work[5]
+    sa, sb = sides[0], sides[1]
+    na[0], na[1], na[2] = _unit_normal(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2],
+                                       A[2, 0], A[2, 1], A[2, 2])
+    nb[0], nb[1], nb[2] = _unit_normal(B[0, 0], B[0, 1], B[0, 2], B[1, 0], B[1, 1], B[1, 2],
+                                       B[2, 0], B[2, 1], B[2, 2])
+    for k in range(3):
+        db[k] = (na[0] * (B[k, 0] - A[0, 0]) + na[1] * (B[k, 1] - A[0, 1])
+                 + na[2] * (B[k, 2] - A[0, 2]))
+        sb[k] = _side(db[k], eps)
+    if (sb[0] > 0 and sb[1] > 0 and sb[2] > 0) or (sb[0] < 0 and sb[1] < 0 and sb[2] < 0):
+        return False
+    for k in range(3):
+        da[k] = (nb[0] * (A[k, 0] - B[0, 0]) + nb[1] * (A[k, 1] - B[0, 1])
+                 + nb[2] * (A[k, 2] - B[0, 2]))
+        sa[k] = _side(da[k], eps)
+    if (sa[0] > 0 and sa[1] > 0 and sa[2] > 0) or (sa[0] < 0 and sa[1] < 0 and sa[2] < 0):
+        return False
+    # the planes' common line
+    lx = na[1] * nb[2] - na[2] * nb[1]
+    ly = na[2] * nb[0] - na[0] * nb[2]
+    lz = na[0] * nb[1] - na[1] * nb[0]
+    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
+    if (sb[0] == 0 and sb[1] == 0 and sb[2] == 0) or (sa[0] == 0 and sa[1] == 0
+                                                      and sa[2] == 0) or ll < 1e-12:
+        return _coplanar_overlap(A, B, na, eps)
+    lx, ly, lz = lx / ll, ly / ll, lz / ll
+    for k in range(3):
+        pa[k] = lx * A[k, 0] + ly * A[k, 1] + lz * A[k, 2]
+        pb[k] = lx * B[k, 0] + ly * B[k, 1] + lz * B[k, 2]
+    lo_a, hi_a = _interval(pa, da, sa)
+    lo_b, hi_b = _interval(pb, db, sb)
+    return not (lo_a > hi_b + eps or lo_b > hi_a + eps)
+
+
+@njit(cache=True)
+def _self_intersections(V, T, order, lo, hi, left, right, box, eps, limit
+                        ):  # pragma: no cover - compiled
+    """Pairs ``(i, j)``, ``i < j``, of triangles that share no vertex and intersect
+    (:func:`triangles_intersect`), in order of ``i``: at most ``limit`` (the search stops
+    there).  Each triangle's box, grown by ``eps``, descends the tree; only the triangles of
+    the leaves it meets whose own boxes it meets are tested."""
+    nt = T.shape[0]
+    out = np.empty((limit, 2), np.int64)
+    found = 0
+    stack = np.empty(128, np.int64)
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    work = np.empty((6, 3))
+    sides = np.empty((2, 3), np.int64)
+    blo = np.empty(3)
+    bhi = np.empty(3)
+    for i in range(nt):
+        for k in range(3):
+            for c in range(3):
+                A[k, c] = V[T[i, k], c]
+        for c in range(3):
+            blo[c] = min(A[0, c], A[1, c], A[2, c]) - eps
+            bhi[c] = max(A[0, c], A[1, c], A[2, c]) + eps
+        top = 1
+        stack[0] = 0
+        while top > 0:
+            top -= 1
+            node = stack[top]
+            if (box[node, 0, 0] > bhi[0] or box[node, 1, 0] < blo[0]
+                    or box[node, 0, 1] > bhi[1] or box[node, 1, 1] < blo[1]
+                    or box[node, 0, 2] > bhi[2] or box[node, 1, 2] < blo[2]):
+                continue
+            if left[node] >= 0:
+                stack[top] = left[node]
+                stack[top + 1] = right[node]
+                top += 2
+                continue
+            for r in range(lo[node], hi[node]):
+                j = order[r]
+                if j <= i:
+                    continue
+                shared = False
+                for a in range(3):
+                    for b in range(3):
+                        if T[i, a] == T[j, b]:
+                            shared = True
+                if shared:
+                    continue
+                apart = False
+                for c in range(3):
+                    x0 = V[T[j, 0], c]
+                    x1 = V[T[j, 1], c]
+                    x2 = V[T[j, 2], c]
+                    if min(x0, x1, x2) > bhi[c] or max(x0, x1, x2) < blo[c]:
+                        apart = True
+                if apart:
+                    continue
+                for k in range(3):
+                    for c in range(3):
+                        B[k, c] = V[T[j, k], c]
+                if _intersect(A, B, eps, work, sides):
+                    out[found, 0] = i
+                    out[found, 1] = j
+                    found += 1
+                    if found == limit:
+                        return out
+    return out[:found].copy()
+
+
 class TriangleBVH:
     """Exact closest-point queries on a triangle mesh.
 
@@ -339,3 +537,38 @@ class TriangleBVH:
         p, t, d2, b = _query(x, self.vertices, self.triangles, self.order, *self._nodes,
                              self._tie)
         return (p, t, np.sqrt(d2), b) if barycentric else (p, t, np.sqrt(d2))
+
+    def self_intersections(self, *, eps: float, limit: int = 5) -> np.ndarray:
+        """Pairs of triangles that share no vertex yet intersect or come within ``eps`` of
+        each other (coplanar overlaps included).
+
+        Parameters
+        ----------
+        eps : float
+            Distances up to this count as contact (the coordinates' units; >= 0).
+        limit : int
+            The search stops after this many pairs.
+
+        Returns
+        -------
+        (k, 2) int64
+            ``(i, j)`` with ``i < j``, in order of ``i``; empty for an embedded mesh.
+
+        Notes
+        -----
+        Triangles sharing a vertex or an edge are neighbours and are not tested (a fold
+        of two triangles across their common edge is the mesh check's,
+        :func:`sphcvt.surfaces.mesh.validate_mesh`).  Each triangle's box walks the tree;
+        about a dozen neighbours' boxes meet it on a fine mesh, so the cost is about one
+        closest-point query per triangle.
+        """
+        from .._validate import positive_int
+
+        limit = positive_int(limit, name="limit")
+        eps = float(eps)
+        if not (np.isfinite(eps) and eps >= 0):
+            from ..errors import InputError
+
+            raise InputError(f"eps must be a finite number >= 0, got {eps}")
+        return _self_intersections(self.vertices, self.triangles, self.order, *self._nodes,
+                                   eps, limit)
