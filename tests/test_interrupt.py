@@ -134,7 +134,10 @@ def test_error_an_interrupt_caused_is_an_interruption(monkeypatch, capsys):
 
     def interrupted_import(args):
         try:
-            os.kill(os.getpid(), signal.SIGINT)
+            # raise_signal: to this thread, its handler run before it returns (os.kill let
+            # the kernel hand it to another thread of a busy worker, numba's or BLAS's, and
+            # the handler ran only after main() had looked: CI, stop 36)
+            signal.raise_signal(signal.SIGINT)
             time.sleep(1)
         except KeyboardInterrupt:
             pass
