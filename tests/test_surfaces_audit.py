@@ -249,9 +249,9 @@ def test_a_mesh_far_from_the_origin_evaluates_as_the_centred_mesh():
     np.testing.assert_allclose(eg.residuals, eu.residuals, rtol=0, atol=1e-8)
 
 
-def test_plbfgs_on_a_millimetre_mesh_far_from_the_origin_converges_truthfully():
-    # a 1 mm icosphere at ~1e6 m: P-L-BFGS reported converged at r_rms 9.1e-7 where the
-    # centred mesh measured 1.2e-5 (the residuals and the gradient were rounding)
+def _run_on_a_far_millimetre_mesh(method: str):
+    """``method`` from 20 samples of a 1 mm icosphere placed at ~1e6 m: the result, and the
+    r_rms of its points measured on the centred mesh."""
     import warnings
 
     from sphcvt.optimize import StopRule, run
@@ -263,9 +263,15 @@ def test_plbfgs_on_a_millimetre_mesh_far_from_the_origin_converges_truthfully():
     z = Mc.sample(20, rng=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ro = run("plbfgs", z + o, surface=Mo, stop=StopRule(tol=1e-6, max_evals=300))
+        ro = run(method, z + o, surface=Mo, stop=StopRule(tol=1e-6, max_evals=300))
+    return ro, Mc.evaluator(None).evaluate(Mc.project(ro.points - o)).r_rms
+
+
+def test_plbfgs_on_a_millimetre_mesh_far_from_the_origin_converges_truthfully():
+    # a 1 mm icosphere at ~1e6 m: P-L-BFGS reported converged at r_rms 9.1e-7 where the
+    # centred mesh measured 1.2e-5 (the residuals and the gradient were rounding)
+    ro, true = _run_on_a_far_millimetre_mesh("plbfgs")
     assert ro.converged and ro.r_rms <= 1e-6
-    true = Mc.evaluator(None).evaluate(Mc.project(ro.points - o)).r_rms
     assert true <= 1.2e-6 and true == pytest.approx(ro.r_rms, rel=0.1)
 
 
@@ -274,19 +280,7 @@ def test_lloyd_on_a_far_mesh_keeps_its_residuals_honest():
     # was closer to its centroid than the centroid's projection, and the tie test of the
     # constrained centroid made its residual 0 (Lloyd "converged" at r_rms 0.0, 5e-5 from
     # a CVT)
-    import warnings
-
-    from sphcvt.optimize import StopRule, run
-
-    V, F = icosphere(2)
-    V = V * 1e-3
-    o = np.array([1e6, -7e5, 3e5])
-    Mc, Mo = TriangleMesh(V, F), TriangleMesh(V + o, F)
-    z = Mc.sample(20, rng=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ro = run("lloyd", z + o, surface=Mo, stop=StopRule(tol=1e-6, max_evals=300))
-    true = Mc.evaluator(None).evaluate(Mc.project(ro.points - o)).r_rms
+    ro, true = _run_on_a_far_millimetre_mesh("lloyd")
     assert ro.r_rms > 0 and true == pytest.approx(ro.r_rms, rel=0.1)
 
 
