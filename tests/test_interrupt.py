@@ -144,7 +144,15 @@ def test_error_an_interrupt_caused_is_an_interruption(monkeypatch, capsys):
         raise ImportError('PyCapsule_Import could not import module "datetime"')
 
     monkeypatch.setattr(check_cli, "run", interrupted_import)
-    assert main(["check", "whatever.nc"]) == 130
+    # Python's own handler, unblocked, as in a fresh command: main() records interrupts only
+    # under the default handler, and an xdist worker that has run other files may hold
+    # another one (CI, stop 36: the ImportError came out of main() twice)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        assert main(["check", "whatever.nc"]) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
     err = capsys.readouterr().err
     assert "sphcvt check: interrupted" in err and "Traceback" not in err
 
