@@ -298,7 +298,7 @@ def _density_argument(spec: str, surface):
 def _mesh_file(surface) -> str | None:
     """The file of ``--surface mesh:FILE`` (None for the other surfaces)."""
     if isinstance(surface, str) and surface.strip().lower().startswith("mesh:"):
-        return surface.strip()[5:]
+        return os.path.expanduser(surface.strip()[5:])   # the shell leaves mesh:~/x
     return None
 
 

@@ -72,8 +72,10 @@ def run(args: argparse.Namespace) -> int:
     if est is not None:
         check_budget(est, cmd="cull", force=args.force, quiet=args.quiet)
     mesh = read_mpas(args.grid, extra=("cullCell",), carry=True)  # static fields kept
+    from ..grids.check import without_padding
     from ..grids.subset import require_subset_fields
 
+    mesh = without_padding(mesh)   # older MPAS padding (nCells + 1): as sphcvt check reads it
     require_subset_fields(mesh, name=f"GRID {args.grid!r}")
     try:
         cull = cull_mask(mesh, m, mask_var=args.mask_var, invert=args.invert)

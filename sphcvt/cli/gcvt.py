@@ -15,6 +15,7 @@ import argparse
 import importlib
 import importlib.util
 import math
+import os
 import time
 from pathlib import Path
 
@@ -201,7 +202,7 @@ def _domain(text: str, dx: float):
 
     if text.startswith("mesh:"):
         try:
-            return Domain(load_mesh(text[5:]), name=text)
+            return Domain(load_mesh(os.path.expanduser(text[5:])), name=text)
         except (InputError, FileNotFoundError) as exc:
             raise InputError(f"--domain: {exc}") from None
     name, params = parse_domain(text)
@@ -267,7 +268,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--resume needs --checkpoint FILE")
     from ._common import check_outputs
 
-    mesh_file = args.domain[5:] if args.domain.startswith("mesh:") else None
+    # ~ expanded: the shell leaves it after 'mesh:'
+    mesh_file = (os.path.expanduser(args.domain[5:]) if args.domain.startswith("mesh:")
+                 else None)
     check_outputs((args.out, "--out", {"formats": {".npz": "npz"}}),
                   (args.report, "--report", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {"formats": {".npz": "npz"}}),

@@ -192,8 +192,10 @@ def run(args: argparse.Namespace) -> int:
             check_budget(est, cmd="region", force=args.force, quiet=args.quiet)
         t = time.perf_counter()
         glob = read_mpas(args.grid, carry=True)  # a static file's fields are kept
+        from ..grids.check import without_padding
         from ..grids.subset import require_subset_fields
 
+        glob = without_padding(glob)   # older MPAS padding (nCells + 1), as check reads it
         require_subset_fields(glob, name=f"GRID {args.grid!r}")
         timings["read"] = time.perf_counter() - t
         t = time.perf_counter()

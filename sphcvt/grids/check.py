@@ -286,27 +286,29 @@ class _Report:
         self.add(name, ok, "error", detail, value, tol)
 
 
-# =================================================================================== canonical
-def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
-    """A copy of ``mesh`` in the mesh-spec conventions, and the conventions found.
+#: the variables an MPAS model reads from its mesh (the MPAS mesh specification 1.0, its
+#: required fields; MPAS-Tools' converter writes them all): :func:`check_mesh` warns of those
+#: missing
+MODEL_FIELDS = ("latCell", "lonCell", "xCell", "yCell", "zCell", "indexToCellID",
+                "latEdge", "lonEdge", "xEdge", "yEdge", "zEdge", "indexToEdgeID",
+                "latVertex", "lonVertex", "xVertex", "yVertex", "zVertex", "indexToVertexID",
+                "nEdgesOnCell", "nEdgesOnEdge", "cellsOnCell", "cellsOnEdge", "cellsOnVertex",
+                "edgesOnCell", "edgesOnEdge", "edgesOnVertex", "verticesOnCell",
+                "verticesOnEdge", "areaCell", "areaTriangle", "dcEdge", "dvEdge", "angleEdge",
+                "kiteAreasOnVertex", "weightsOnEdge", "meshDensity")
 
-    * padding beyond ``nEdgesOnCell`` (and ``nEdgesOnEdge``) becomes ``-1`` whatever it was
-      (NCAR's older grids repeat indices of the cell);
-    * ``verticesOnCell`` is rotated by one where it lists the clockwise start of each edge
-      (NCAR) rather than its counter-clockwise end (the specification, MPAS-Tools, sphcvt).
 
-    Returns
-    -------
-    mesh : MPASMesh
-    conventions : dict
-        ``"padding"``: ``"zero"``, ``"repeat"`` (indices of the cell itself) or ``"other"``; ``"verticesOnCell"``:
-        ``"ccw-end"``, ``"cw-start"`` or ``"inconsistent"``.
-    """
-    # a shallow copy: only the arrays rewritten below are new (large meshes stay affordable)
-    m = MPASMesh(radius=mesh.radius, fields=dict(mesh.fields), attrs=dict(mesh.attrs))
+def _cleared_padding(mesh: MPASMesh) -> tuple[MPASMesh, set]:
+    """A shallow copy of ``mesh`` with the padding beyond ``nEdgesOnCell`` and
+    ``nEdgesOnEdge`` set to ``-1`` (weights 0), and the padding styles found (``"zero"``,
+    ``"repeat"``, ``"other"``; see :func:`canonical_mesh`)."""
+    import dataclasses
+
+    # a shallow copy: only the arrays rewritten below are new (large meshes stay affordable);
+    # what else it holds (read_from, the carried variables) kept
+    m = dataclasses.replace(mesh, fields=dict(mesh.fields), attrs=dict(mesh.attrs))
     f = m.fields
     used = _used(f)
-    conv = {}
     styles = set()
     for name in ("edgesOnCell", "verticesOnCell", "cellsOnCell"):
         a = f[name]
@@ -327,6 +329,42 @@ def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
         f["edgesOnEdge"] = np.where(used2, f["edgesOnEdge"], -1)
         if "weightsOnEdge" in f:
             f["weightsOnEdge"] = np.where(used2, f["weightsOnEdge"], 0.0)
+    return m, styles
+
+
+def without_padding(mesh: MPASMesh) -> MPASMesh:
+    """``mesh`` with whatever its padding held beyond ``nEdgesOnCell`` / ``nEdgesOnEdge``
+    (0, the cell's own indices, MPAS's older ``nCells + 1``) read as padding (``-1``): how
+    :func:`check_mesh` reads it, and what :func:`sphcvt.grids.subset.subset_mesh` cuts.
+
+    Returns
+    -------
+    MPASMesh
+        A shallow copy: only the index arrays rewritten are new.
+    """
+    return _cleared_padding(mesh)[0]
+
+
+# =================================================================================== canonical
+def canonical_mesh(mesh: MPASMesh) -> tuple[MPASMesh, dict]:
+    """A copy of ``mesh`` in the mesh-spec conventions, and the conventions found.
+
+    * padding beyond ``nEdgesOnCell`` (and ``nEdgesOnEdge``) becomes ``-1`` whatever it was
+      (NCAR's older grids repeat indices of the cell);
+    * ``verticesOnCell`` is rotated by one where it lists the clockwise start of each edge
+      (NCAR) rather than its counter-clockwise end (the specification, MPAS-Tools, sphcvt).
+
+    Returns
+    -------
+    mesh : MPASMesh
+    conventions : dict
+        ``"padding"``: ``"zero"``, ``"repeat"`` (indices of the cell itself) or ``"other"``; ``"verticesOnCell"``:
+        ``"ccw-end"``, ``"cw-start"`` or ``"inconsistent"``.
+    """
+    m, styles = _cleared_padding(mesh)
+    f = m.fields
+    used = _used(f)
+    conv = {}
     conv["padding"] = ("zero" if styles == {"zero"} else
                        "repeat" if "other" not in styles else "other")
 
@@ -458,6 +496,12 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                if a not in attrs]
     R.add("attributes", not missing, "warning",
           f"missing global attributes {missing}" if missing else "")
+    absent = [v for v in MODEL_FIELDS if v not in raw.fields]
+    R.add("model_fields", not absent, "warning",
+          f"missing {absent}, which MPAS models read (the mesh specification's variables): "
+          "not a model-ready mesh" + ("; sphcvt cull and region need nEdgesOnEdge and "
+                                      "edgesOnEdge" if {"nEdgesOnEdge", "edgesOnEdge"} &
+                                      set(absent) else "") if absent else "")
     if raw.on_sphere and "sphere_radius" in attrs and raw.radius:
         rel, norm = radius_mismatch(raw)
         gross = not rel < RADIUS_ERROR

@@ -267,6 +267,9 @@ def subset_mesh(mesh: MPASMesh, keep, *, history: str | None = None,
         ``"cells"``, ``"edges"``, ``"vertices"``: the old index of each new element; ``"flipped"``:
         old indices of the edges turned round.
     """
+    from .check import without_padding
+
+    mesh = without_padding(mesh)   # padding as check_mesh reads it, whatever it held
     f = mesh.fields
     require_subset_fields(mesh, coordinates=False)
     keep = np.asarray(keep)

@@ -8,6 +8,8 @@ surface.
 
 from __future__ import annotations
 
+import os
+
 from .base import Surface
 from .developable import DevelopableSurface
 from .interval import Interval
@@ -138,7 +140,8 @@ def _parse_surface(spec: str, *, radius: float | None, name: str) -> Surface:
     if kind == "developable" and not rest:
         return DevelopableSurface()
     if kind == "mesh":
-        path = spec.strip().partition(":")[2]
+        # ~ expanded: the shell does not expand it after 'mesh:'
+        path = os.path.expanduser(spec.strip().partition(":")[2])
         if not path:
             raise InputError(f"{name} {spec!r}: mesh needs a file, mesh:FILE")
         try:

@@ -779,6 +779,16 @@ def _ply_header_ok(p: str) -> bool:
             and any(ln[:2] == ["element", "face"] for ln in lines))
 
 
+def _lz4_xml(p: str) -> bool:
+    """Whether a VTK XML file's header names LZ4 compression (which meshio does not read)."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return b'compressor="vtkLZ4DataCompressor"' in head
+
+
 #: extension -> the readers tried, in turn, after meshio refused a file: (is this reader for
 #: it?, given meshio's and the previous readers' reasons; its name; the reader).  The plain
 #: Python readers are strict and cannot crash, so they take any file meshio refuses; VTK's
@@ -788,7 +798,13 @@ _FALLBACKS = {
     # know, structured grids), not what it found truncated (VTK would fill it with zeros)
     ".vtk": [(lambda why, p: True, "the legacy VTK reader", read_vtk_legacy),
              (lambda why, p: "truncated" not in why[-1], "VTK (pyvista)", _pyvista)],
-    ".vtp": [(lambda why, p: "deduce file format" in why[0], "VTK (pyvista)", _pyvista)],
+    # VTK's XML files: what meshio cannot take (LZ4 compression, ParaView's save option;
+    # multiblock files), not what it found damaged
+    ".vtp": [(lambda why, p: "deduce file format" in why[0] or _lz4_xml(p), "VTK (pyvista)",
+              _pyvista)],
+    ".vtu": [(lambda why, p: "deduce file format" in why[0] or _lz4_xml(p), "VTK (pyvista)",
+              _pyvista)],
+    ".vtm": [(lambda why, p: True, "VTK (pyvista)", _pyvista)],
     ".obj": [(lambda why, p: True, "the OBJ reader", read_obj)],
     ".off": [(lambda why, p: True, "the OFF reader", read_off)],
     ".stl": [(lambda why, p: True, "the STL reader", read_stl)],
@@ -891,9 +907,32 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
             why.append(str(exc))
             continue
         if ext == ".ply":
+            got = _ply_rejoin(p, got)
             _check_ply_counts(p, len(got[0]), got[3])
         return got[:3]
     raise InputError(f"mesh file {p!r} could not be read ({'; '.join(reasons)})")
+
+
+def _ply_rejoin(p: str, got: tuple) -> tuple:
+    """VTK's PLY reader splits a vertex wherever the faces around it give it different
+    per-face texture coordinates (MeshLab's ``property list uchar float texcoord``), keeping
+    the file's vertices first and appending the copies: the copies are joined back to the
+    file's vertex at the same place (exact coordinates) when every one of them has one, so
+    that the header's count holds again.  Anything else is returned as it is."""
+    counts = {ln[1]: int(ln[2]) for ln in (_ply_header(p) or [])
+              if len(ln) >= 3 and ln[0] == "element" and ln[2].isdigit()}
+    pts, blocks = got[0], got[1]
+    nv = counts.get("vertex")
+    if nv is None or not 0 < nv < len(pts) or counts.get("face") != got[3]:
+        return got
+    P = np.ascontiguousarray(pts)
+    keys = P.view(np.dtype((np.void, P.dtype.itemsize * P.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    target = first[inverse.ravel()]   # each point's first point at the same place
+    if not (target[nv:] < nv).all():
+        return got
+    blocks = [np.where(b >= nv, target[b], b) for b in blocks]
+    return (P[:nv], blocks, *got[2:])
 
 
 def _check_ply_counts(p: str, n_pts: int, n_faces: int) -> None:

@@ -278,7 +278,7 @@ class TriangleMesh(EmbeddedSurface):
     @classmethod
     def read(cls, path, *, merge_duplicates: bool = True, name: str | None = None
              ) -> "TriangleMesh":
-        """Read a surface mesh (OBJ, PLY, STL, VTK/VTP/VTU, OFF, ...): meshio, then plain OBJ
+        """Read a surface mesh (OBJ, PLY, STL, VTK/VTP/VTU/VTM, OFF, ...): meshio, then plain OBJ
         and OFF readers or VTK's readers for files meshio refuses (:mod:`._mesh_io`).
 
         Parameters
