@@ -213,10 +213,14 @@ def _distinct(unit: np.ndarray) -> np.ndarray:
     ``tol.duplicate``) to an earlier kept one is dropped, which moves the mesh norm by at most
     that."""
     limit = max(tol.duplicate, tol.hull_resolution)
-    pairs = cKDTree(unit).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
+    from ._pairs import close_pairs, exact_copies
+
+    first = exact_copies(unit)
+    if first is not None:   # exact copies are the same point: the first kept, once
+        unit = unit[first == np.arange(len(unit))]
+    pairs = close_pairs(unit, limit)
     if not len(pairs):
         return unit
-    pairs = np.sort(pairs, axis=1)
     pairs = pairs[np.lexsort((pairs[:, 0], pairs[:, 1]))]
     keep = np.ones(len(unit), dtype=bool)
     for i, j in pairs.tolist():   # in order of j: keep[i] is final when j is reached

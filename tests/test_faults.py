@@ -111,6 +111,13 @@ def test_disk_full_names_the_file_and_keeps_the_previous_one(what, tmp_path):
                 "--quiet", "--no-progress"]
         if what == "netcdf4":
             args += ["--netcdf-format", "netcdf4"]
+    if what == "checkpoint":
+        # a checkpoint of an earlier run (--checkpoint refuses to write over other files)
+        from sphcvt.optimize.checkpoint import save_checkpoint
+
+        save_checkpoint(target, {"method": "lbfgs", "note": "earlier run"},
+                        {"points": np.zeros((4, 3))})
+        prev = target.read_bytes()
     target.write_bytes(prev)
     proc = _sphcvt(args, tmp_path, preexec_fn=_limited(20_000))
     line = _one_line(proc, args[0], target.name)

@@ -556,6 +556,29 @@ def check_outputs(*items, inputs=()) -> None:
     refuse_overwriting_inputs([(p, f) for p, f, _ in items], inputs)
 
 
+#: what ``--checkpoint`` accepts: the optimizers' checkpoints are ``.npz`` files
+CHECKPOINT_FORMATS = {".npz": "npz"}
+
+
+def refuse_foreign_checkpoint(path, flag: str = "--checkpoint") -> None:
+    """Refuse a checkpoint path where a file that is not a sphcvt checkpoint exists (a
+    checkpoint is written over it, or resumed from it: a user's points or mesh file named
+    there would be destroyed)."""
+    if path is None or not os.path.isfile(path):
+        return
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            ours = "__meta__.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile, ValueError):
+        ours = False
+    if not ours:
+        raise InputError(f"{flag} {str(path)!r} exists and is not a sphcvt checkpoint: "
+                         f"writing one there would destroy it; give {flag} another name "
+                         "(or remove the file)")
+
+
 def refuse_overwriting_inputs(outputs, inputs) -> None:
     """Refuse an output ``(path, flag)`` that names an existing input file ``(path, flag)``
     (the same file by any path: links and ``./`` included)."""

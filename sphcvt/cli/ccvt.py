@@ -28,10 +28,11 @@ import time
 from ..errors import InputError
 from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
                     dask_surface)
-from ._common import (POINT_FORMATS, LazyChoices, add_force_argument, add_parser,
-                      add_progress_arguments, atomic_write_json, check_float, check_int,
-                      check_outputs, lazy_help, load_points, not_converged, print_json,
-                      progress_bar, save_points, sphere_points)
+from ._common import (CHECKPOINT_FORMATS, POINT_FORMATS, LazyChoices, add_force_argument,
+                      add_parser, add_progress_arguments, atomic_write_json, check_float,
+                      check_int, check_outputs, lazy_help, load_points, not_converged,
+                      print_json, progress_bar, refuse_foreign_checkpoint, save_points,
+                      sphere_points)
 
 __all__ = ["register", "add_arguments", "method_options", "check_options", "run",
            "MAX_DEGREE"]
@@ -306,9 +307,10 @@ def run(args: argparse.Namespace) -> int:
     check_arguments(args)  # cheap checks first: a typo costs no imports
     check_outputs((args.out, "--out", {"formats": POINT_FORMATS}),
                   (args.report, "--report", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {}),
+                  (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(getattr(args, "init", None), "--init"),
                           (_mesh_file(getattr(args, "surface", None)), "--surface mesh:")])
+    refuse_foreign_checkpoint(args.checkpoint)
     options = method_options(args)
 
     import numpy as np

@@ -266,15 +266,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
     if args.resume and args.checkpoint is None:
         raise InputError("--resume needs --checkpoint FILE")
-    from ._common import check_outputs
+    from ._common import CHECKPOINT_FORMATS, check_outputs, refuse_foreign_checkpoint
 
     # ~ expanded: the shell leaves it after 'mesh:'
     mesh_file = (os.path.expanduser(args.domain[5:]) if args.domain.startswith("mesh:")
                  else None)
     check_outputs((args.out, "--out", {"formats": {".npz": "npz"}}),
                   (args.report, "--report", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {"formats": {".npz": "npz"}}),
+                  (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(mesh_file, "--domain mesh:")])
+    refuse_foreign_checkpoint(args.checkpoint)
     if mesh_file is not None and not Path(mesh_file).exists():
         raise InputError(f"--domain mesh:{mesh_file}: no such file")
     if args.resume and not Path(args.checkpoint).exists():

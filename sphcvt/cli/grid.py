@@ -28,8 +28,9 @@ import time
 from pathlib import Path
 
 from ..errors import DegenerateInputError, InputError
-from ._common import (add_force_argument, add_parser, add_progress_arguments, check_float,
-                      check_int, check_outputs, not_converged, print_json, progress_bar,
+from ._common import (CHECKPOINT_FORMATS, add_force_argument, add_parser,
+                      add_progress_arguments, check_float, check_int, check_outputs,
+                      not_converged, print_json, progress_bar, refuse_foreign_checkpoint,
                       report_quality)
 from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
                     dask_surface)
@@ -250,8 +251,9 @@ def check_arguments(args: argparse.Namespace) -> None:
     netcdf_format_from_extension(args)
     check_outputs((args.out, "--out", {"formats": NETCDF_SUFFIXES}),
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
-                  (args.checkpoint, "--checkpoint", {}),
+                  (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(getattr(args, "cell_width", None), "--cell-width")])
+    refuse_foreign_checkpoint(args.checkpoint)
     check_dask_arguments(args)
 
 

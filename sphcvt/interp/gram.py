@@ -22,7 +22,6 @@ import warnings
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.spatial import cKDTree
 
 from .._validate import check_memory, real_array
 from ..errors import DegenerateInputError, IllConditionedWarning, InputError
@@ -68,9 +67,11 @@ def unit_points(points, *, name: str = "points", normalize: bool = False,
                     stacklevel=4)
     pts = pts / np.sqrt(np.einsum("ij,ij->i", pts, pts))[:, None]  # unit to rounding
     if check_duplicates and len(pts) > 1:
-        pairs = cKDTree(pts).query_pairs(tol.duplicate, output_type="ndarray")
+        from .._pairs import close_pairs
+
+        pairs = close_pairs(pts, tol.duplicate)   # copies paired with their first only
         if len(pairs):
-            a, b = np.sort(pairs, axis=1)[0].tolist()
+            a, b = pairs[0].tolist()
             raise DegenerateInputError(
                 f"{name} contains {len(pairs)} duplicate pairs (e.g. rows {a} and {b}); the Gram "
                 "matrix would be singular")

@@ -239,11 +239,10 @@ def default_coarse_tol(tol: float, *, constant: bool = True) -> float:
 def _drop_duplicate_midpoints(z: np.ndarray, kept: int, surface) -> np.ndarray:
     """``z`` without the new points (index >= ``kept``) closer than ``tol.duplicate`` (relative
     to the surface's length scale) to another point."""
-    from scipy.spatial import cKDTree
-
+    from .._pairs import close_pairs
     from ..tolerances import tol
 
-    pairs = cKDTree(z).query_pairs(tol.duplicate * surface.length_scale, output_type="ndarray")
+    pairs = close_pairs(z, tol.duplicate * surface.length_scale)
     drop = np.unique(pairs.max(axis=1)) if len(pairs) else np.zeros(0, np.int64)
     return np.delete(z, drop[drop >= kept], axis=0)
 

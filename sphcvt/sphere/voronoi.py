@@ -179,16 +179,20 @@ def find_duplicates(points: np.ndarray, *, radius: float = 1.0) -> np.ndarray:
     (m, 2) ndarray of int64
         Sorted rows, sorted lexicographically.
     """
-    pairs = cKDTree(points).query_pairs(tol.duplicate * radius, output_type="ndarray")
-    pairs = np.sort(pairs.reshape(-1, 2).astype(np.int64), axis=1)
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    from .._pairs import close_pairs
+
+    # copies of one point each paired with its first copy only (close_pairs: 20,000 copies
+    # of a row had listed 2e8 pairs, 10 GB)
+    return close_pairs(points, tol.duplicate * radius)
 
 
 def _raise_close_pairs(pts: np.ndarray, radius: float, name: str) -> None:
     """Refuse duplicates (closer than ``tol.duplicate``) and pairs closer than
     ``tol.hull_resolution`` (relative), which no spherical diagram of sphcvt resolves."""
     limit = max(tol.duplicate, tol.hull_resolution)
-    pairs = cKDTree(pts / radius).query_pairs(limit, output_type="ndarray").reshape(-1, 2)
+    from .._pairs import close_pairs
+
+    pairs = close_pairs(pts / radius, limit)
     if not len(pairs):
         return
     _raise_duplicates(find_duplicates(pts, radius=radius), name)

@@ -119,11 +119,11 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         raise DegenerateInputError(f"{name} triangle {bad} = {T[bad].tolist()} has zero area "
                                    f"(its corners are collinear; {int(flat.sum())} such "
                                    "triangles)")
-    from scipy.spatial import cKDTree
+    from .._pairs import close_pairs
 
-    pairs = cKDTree(V).query_pairs(tol.duplicate * scale, output_type="ndarray")
+    pairs = close_pairs(V, tol.duplicate * scale)
     if len(pairs):
-        a, b = sorted(pairs[0].tolist())
+        a, b = pairs[0].tolist()
         raise DegenerateInputError(
             f"{name} vertices {a} and {b} are the same point {V[a].tolist()} ({len(pairs)} "
             "such pairs); merge them (TriangleMesh.read does so by default)")
@@ -612,7 +612,6 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
     P = np.asarray(points, dtype=float)
     T = np.asarray(triangles, dtype=np.int64)
@@ -627,7 +626,9 @@ def merge_vertices(points: np.ndarray, triangles: np.ndarray, *, rel: float | No
     r = (tol.duplicate if rel is None else rel) * scale
     if ulps > 0:
         r = max(r, float(ulps) * float(np.finfo(np.float32).eps) * float(np.abs(used).max()))
-    pairs = idx[cKDTree(used).query_pairs(r, output_type="ndarray")]
+    from .._pairs import close_pairs
+
+    pairs = idx[close_pairs(used, r)]   # STL's copies joined to their first copy only
     if not len(pairs):
         return P, T
     n = len(P)

@@ -1,0 +1,85 @@
+"""The bad-input fuzz audit (stop 36): a checkpoint path that names a user's file, points
+repeated thousands of times (the pair search had listed every pair of copies: 2e8 pairs,
+10 GB), the Lebesgue constant of too few points, flags the planar hex grid would ignore."""
+
+import time
+
+import numpy as np
+import pytest
+
+import sphcvt
+from sphcvt._pairs import close_pairs, exact_copies
+from sphcvt.cli import main
+from sphcvt.errors import InputError
+
+
+# --------------------------------------------------------------------------- close pairs
+def test_close_pairs_against_the_full_search():
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(0)
+    P = rng.random((400, 3))
+    P[50] = P[10] + 1e-3                      # near, distinct
+    ref = np.sort(cKDTree(P).query_pairs(0.02, output_type="ndarray"), axis=1)
+    ref = ref[np.lexsort((ref[:, 1], ref[:, 0]))]
+    np.testing.assert_array_equal(close_pairs(P, 0.02), ref)
+    assert exact_copies(P) is None
+    # copies: each joined to its first copy, the distinct places' pairs as before
+    Q = np.r_[P, P[[10, 10, 10, 7]]]
+    first = exact_copies(Q)
+    np.testing.assert_array_equal(first[400:], [10, 10, 10, 7])
+    got = {tuple(r) for r in close_pairs(Q, 0.02).tolist()}
+    assert {(10, 400), (10, 401), (10, 402), (7, 403)} <= got
+    assert (400, 401) not in got
+    assert {tuple(r) for r in ref.tolist()} <= got
+    # -0.0 and 0.0 are one place
+    assert exact_copies(np.array([[0.0, 1.0], [-0.0, 1.0]])).tolist() == [0, 0]
+
+
+def test_many_copies_of_one_point_are_refused_quickly():
+    P = sphcvt.fibonacci(50_000)
+    P[:20_000] = P[0]
+    t = time.perf_counter()
+    with pytest.raises(sphcvt.errors.DuplicatePointsError, match="19999 duplicate"):
+        sphcvt.SphereVoronoi(P)
+    from sphcvt.interp import gram_matrix
+
+    with pytest.raises(sphcvt.errors.DegenerateInputError, match="duplicate"):
+        gram_matrix(np.tile(sphcvt.fibonacci(100), (2000, 1)), 3)
+    assert time.perf_counter() - t < 30.0   # had been minutes and 10 GB
+    # the mesh norm drops the copies
+    h = sphcvt.mesh_norm(np.tile(sphcvt.fibonacci(100), (2000, 1)))
+    assert h == pytest.approx(sphcvt.mesh_norm(sphcvt.fibonacci(100)), rel=1e-12)
+
+
+# --------------------------------------------------------------------------- checkpoints
+@pytest.mark.parametrize("cmd", [["ccvt", "-n", "60"], ["grid", "--resolution", "1500km"]])
+def test_checkpoint_never_overwrites_a_users_file(tmp_path, cmd):
+    user = tmp_path / "points.npz"
+    np.savez(user, a=np.arange(3))
+    before = user.read_bytes()
+    out = tmp_path / ("o.npy" if cmd[0] == "ccvt" else "o.nc")
+    assert main([*cmd, "--checkpoint", str(user), "--out", str(out), "--quiet"]) == 2
+    assert user.read_bytes() == before and not out.exists()
+    other = tmp_path / "mesh.nc"
+    other.write_bytes(b"CDF\x01 not really")
+    assert main([*cmd, "--checkpoint", str(other), "--out", str(out), "--quiet"]) == 2
+    assert other.read_bytes() == b"CDF\x01 not really"
+    # a sphcvt checkpoint there is written over, or resumed
+    ck = tmp_path / "ck.npz"
+    args = [*cmd, "--checkpoint", str(ck), "--checkpoint-every", "1", "--out", str(out),
+            "--quiet"]
+    assert main(args) == 0 and ck.exists()
+    assert main(args) == 0
+    assert main([*args, "--resume"]) == 0
+
+
+def test_checkpoint_messages_name_the_flag(tmp_path, capsys):
+    user = tmp_path / "u.npz"
+    np.savez(user, a=1)
+    main(["ccvt", "-n", "60", "--checkpoint", str(user), "--out", str(tmp_path / "o.npy")])
+    err = capsys.readouterr().err
+    assert "--checkpoint" in err and "not a sphcvt checkpoint" in err
+    main(["ccvt", "-n", "60", "--checkpoint", str(tmp_path / "c.npy"),
+          "--out", str(tmp_path / "o.npy")])
+    assert ".npz" in capsys.readouterr().err
