@@ -83,3 +83,15 @@ def test_checkpoint_messages_name_the_flag(tmp_path, capsys):
     main(["ccvt", "-n", "60", "--checkpoint", str(tmp_path / "c.npy"),
           "--out", str(tmp_path / "o.npy")])
     assert ".npz" in capsys.readouterr().err
+
+
+def test_planar_hex_refuses_the_flags_it_would_ignore(tmp_path, capsys):
+    out = tmp_path / "ph.nc"
+    for extra in (["-n", "500"], ["--ellipsoid"], ["--coast-refine", "50,100"],
+                  ["--method", "lloyd"], ["--radius", "6371000"],
+                  ["--checkpoint", str(tmp_path / "c.npz")]):
+        assert main(["grid", "--planar-hex", "10,10,1000", *extra, "--out", str(out),
+                     "--quiet"]) == 2, extra
+        assert "do not apply to --planar-hex" in capsys.readouterr().err.replace("does", "do")
+        assert not out.exists()
+    assert main(["grid", "--planar-hex", "10,10,1000", "--out", str(out), "--quiet"]) == 0

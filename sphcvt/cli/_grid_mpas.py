@@ -69,6 +69,23 @@ def check_grid_mpas_arguments(args: argparse.Namespace):
                          "--planar-hex MPAS files)")
     if args.periodic is not None and args.planar_hex is None:
         raise ValueError("--periodic applies to --planar-hex only")
+    if args.planar_hex is not None:
+        # the regular hexagons are written as they are: no sphere, no optimizer, no coast
+        given = [flag for flag, on in (
+            ("--radius", getattr(args, "radius", None) is not None),
+            ("-n/--cells", getattr(args, "cells", None) is not None),
+            ("--method", getattr(args, "method", "auto") != "auto"),
+            ("--transition-km", getattr(args, "transition_km", None) is not None),
+            ("--checkpoint", getattr(args, "checkpoint", None) is not None),
+            ("--resume", bool(getattr(args, "resume", False))),
+            ("--ellipsoid", bool(getattr(args, "ellipsoid", False))),
+            ("--coast-refine", args.coast_refine is not None),
+            ("--seeds", getattr(args, "seeds", None) is not None),
+            ("--dask", getattr(args, "dask", None) is not None)) if on]
+        if given:
+            raise ValueError(f"{', '.join(given)} do{'es' if len(given) == 1 else ''} not "
+                             "apply to --planar-hex (its regular hexagons are written as they "
+                             "are: no sphere, no optimizer)")
     _periodic(args.periodic)
     return check_mpas_output_arguments(args)
 
