@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_rows"]
+__all__ = ["unit_rows", "row_norms"]
 
 
 def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -23,3 +23,32 @@ def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     return np.divide(x, np.linalg.norm(x, axis=-1, keepdims=True), out=out)
+
+
+def row_norms(x) -> np.ndarray:
+    """``|x|`` along the last axis, without overflow or underflow.
+
+    Rows whose sum of squares would leave the doubles (norms beyond ~1e145 or below ~1e-145:
+    points scaled by 1e200 had read as the origin) are divided by their largest coordinate
+    first.
+
+    Parameters
+    ----------
+    x : (..., d) float
+
+    Returns
+    -------
+    (...) float64
+        0 for a zero row.
+    """
+    x = np.asarray(x, dtype=float)
+    n2 = np.einsum("...i,...i->...", x, x)
+    out = np.sqrt(n2)
+    far = ~((n2 > 1e-290) & (n2 < 1e290))
+    if far.any():
+        xf = x[far]
+        m = np.abs(xf).max(axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = xf / m[..., None]
+            out[far] = np.where(m > 0, m * np.sqrt(np.einsum("...i,...i->...", u, u)), 0.0)
+    return out

@@ -95,3 +95,23 @@ def test_planar_hex_refuses_the_flags_it_would_ignore(tmp_path, capsys):
         assert "do not apply to --planar-hex" in capsys.readouterr().err.replace("does", "do")
         assert not out.exists()
     assert main(["grid", "--planar-hex", "10,10,1000", "--out", str(out), "--quiet"]) == 0
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200, 1e300, 1e-300])
+def test_points_far_from_unit_size_are_no_origin(tmp_path, scale, capsys):
+    # |x|^2 had overflowed (or underflowed): 'points at the origin' for every row
+    from sphcvt._vectors import row_norms
+
+    P = sphcvt.fibonacci(60)
+    np.testing.assert_allclose(row_norms(P * scale) / scale, 1.0, rtol=1e-15)
+    ref = sphcvt.SphereVoronoi(P)
+    v = sphcvt.SphereVoronoi(P * scale, normalize=True)
+    np.testing.assert_allclose(v.areas, ref.areas, rtol=1e-12)
+    np.save(tmp_path / "p.npy", P * scale)
+    assert main(["voronoi", str(tmp_path / "p.npy"), "--normalize"]) == 0
+    capsys.readouterr()
+    # the origin itself is still refused, naming the row
+    Z = P * scale
+    Z[3] = 0.0
+    with pytest.raises(InputError, match=r"rows \[3\]"):
+        sphcvt.SphereVoronoi(Z, normalize=True)

@@ -444,9 +444,11 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     if bad.any():
         rows = np.flatnonzero(bad)
         raise InputError(f"{flag} has NaN or inf in {_rows(rows)}")
-    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    from .._vectors import row_norms
+
+    norms = row_norms(pts)   # points at 1e200 or 1e-200 are no origin
     scale = float(norms.max()) if len(norms) else 1.0
-    zero = norms <= tol.zero * max(scale, 1e-300)
+    zero = (norms == 0) | (norms <= tol.zero * scale)
     if zero.any():
         raise InputError(f"{flag} has points at the origin (0, 0, 0) in {_rows(np.flatnonzero(zero))}"
                          "; a point of a sphere cannot be zero")
@@ -455,7 +457,7 @@ def sphere_points(points, *, cmd: str, flag: str = "POINTS", radius: float | Non
     if not (math.isfinite(radius) and radius > 0):
         raise InputError(f"--radius must be a finite number > 0, got {radius:g}")
     if normalize:
-        return pts * (radius / norms)[:, None], radius
+        return radius * (pts / norms[:, None]), radius
     rel = np.abs(norms - radius) / radius
     worst = float(rel.max())
     if worst <= tol.on_sphere:

@@ -53,15 +53,18 @@ def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str
     radius = sphere_radius(radius)
     normalize = as_flag(normalize, name="normalize")
     pts = as_points(points, name=name, min_count=min_count)
-    norms = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    from .._vectors import row_norms
+
+    norms = row_norms(pts)   # points at 1e200 or 1e-200 are no origin
     if normalize:
-        zero = norms <= tol.zero * max(float(norms.max()), 1.0)
+        # near the origin relative to the set's size (a set scaled by 1e-200 is no origin)
+        zero = (norms == 0) | (norms <= tol.zero * float(norms.max()))
         if zero.any():
             raise InputError(
                 f"{name} rows {np.flatnonzero(zero)[:5].tolist()} are (near) the origin and "
                 "cannot be projected to the sphere"
             )
-        return pts * (radius / norms)[:, None]
+        return radius * (pts / norms[:, None])
     err = np.abs(norms - radius)
     off = err > tol.on_surface_project * radius
     where = "the unit sphere" if radius == 1.0 else f"the sphere of radius {radius}"
