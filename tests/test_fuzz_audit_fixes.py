@@ -115,3 +115,29 @@ def test_points_far_from_unit_size_are_no_origin(tmp_path, scale, capsys):
     Z[3] = 0.0
     with pytest.raises(InputError, match=r"rows \[3\]"):
         sphcvt.SphereVoronoi(Z, normalize=True)
+
+
+def test_grid_flags_that_were_silently_replaced_or_unchecked(tmp_path, capsys):
+    out = str(tmp_path / "g.nc")
+    assert main(["grid", "--resolution", "1500km", "--radius", "6371229", "--target",
+                 "atmosphere", "--out", out, "--quiet"]) == 2
+    assert "--radius" in capsys.readouterr().err
+    assert main(["grid", "--refine", "40,-400,1500,300,1200", "--out", out, "--quiet"]) == 2
+    assert "LON must lie in [-360, 360]" in capsys.readouterr().err
+    from sphcvt.grids.regions import Circle
+
+    with pytest.raises(InputError, match="longitude"):
+        Circle(40.0, 1000.0, 1500.0)
+
+
+def test_library_arguments_that_were_accepted_silently():
+    import sphcvt.grids as G
+    from sphcvt.grids.resolution import estimate_cell_count, quasi_uniform
+
+    with pytest.raises(InputError, match="tol"):
+        G.planar_scvt(20, 1.0, 1.0, tol=-1.0)
+    with pytest.raises(InputError, match="shorter side"):
+        G.planar_scvt(20, 1.0, 1e-300)
+    for bad in (0, -5):
+        with pytest.raises(InputError, match="samples"):
+            estimate_cell_count(quasi_uniform(120.0), samples=bad)

@@ -182,6 +182,8 @@ def width_from_args(args: argparse.Namespace, radius: float):
         raise InputError(f"--refine needs finite numbers, got {args.refine!r}")
     if not -90.0 <= lat <= 90.0:
         raise InputError(f"--refine: LAT must lie in [-90, 90] degrees, got {lat:g}")
+    if not -360.0 <= lon <= 360.0:   # east or west, in either convention: beyond is a typo
+        raise InputError(f"--refine: LON must lie in [-360, 360] degrees, got {lon:g}")
     for name, value in (("RADIUS_KM", r), ("FINE_KM", fine), ("COARSE_KM", coarse)):
         if value <= 0:
             raise InputError(f"--refine: {name} must be > 0, got {value:g}")
@@ -232,6 +234,11 @@ def check_arguments(args: argparse.Namespace) -> None:
                          "the unit sphere, where areas and lengths on the WGS84 ellipsoid (m) "
                          "do not belong; leave out one of the two (--target ocean keeps "
                          "metres)")
+    if getattr(args, "target", None) == "atmosphere" and args.radius is not None:
+        # the unit-sphere rescale would replace it in silence (fuzz audit, stop 36)
+        raise InputError(f"--radius {args.radius:g} with --target atmosphere: MPAS-Atmosphere's "
+                         "grid is on the unit sphere (sphere_radius 1); leave out one of the "
+                         "two (--target ocean keeps --radius)")
     if args.transition_km is not None and args.refine is None:
         raise InputError("--transition-km applies to --refine only")
     check_float(args.transition_km, "--transition-km", positive=True)

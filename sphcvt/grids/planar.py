@@ -431,6 +431,16 @@ def planar_scvt(n: int, lx: float, ly: float, *, density=None, iterations: int =
     lx = positive_float(lx, name="lx")
     ly = positive_float(ly, name="ly")
     iterations = positive_int(iterations, name="iterations", minimum=0)
+    tol = float(tol)
+    if not (np.isfinite(tol) and tol >= 0):
+        raise InputError(f"tol must be a finite number >= 0, got {tol}")
+    width = float(np.sqrt(lx) * np.sqrt(ly / n))   # the mean cell width
+    if min(lx, ly) < width:
+        # a side shorter than a cell: cells would neighbour their own periodic images (a
+        # 1 x 1e-300 box had reached qhull's 'initial simplex is flat')
+        raise InputError(f"lx = {lx:g} and ly = {ly:g} with n = {n}: the shorter side is less "
+                         f"than the mean cell width {width:.3g}; ask for more cells or a "
+                         "squarer rectangle")
     rng = as_generator(rng)
     L = np.array([lx, ly])
     if density is not None and not callable(density):

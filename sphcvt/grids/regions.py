@@ -51,6 +51,8 @@ def _check_latlon(lat, lon, what: str) -> tuple[float, float]:
         raise InputError(f"{what}: latitude and longitude must be numbers, got {lat!r}, {lon!r}") from None
     if not (np.isfinite(lat) and np.isfinite(lon)) or not -90.0 <= lat <= 90.0:
         raise InputError(f"{what}: latitude must lie in [-90, 90] degrees, got {lat}")
+    if not -360.0 <= lon <= 360.0:   # either convention, east or west: beyond is a typo
+        raise InputError(f"{what}: longitude must lie in [-360, 360] degrees, got {lon}")
     return lat, lon
 
 

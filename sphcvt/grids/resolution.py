@@ -200,6 +200,8 @@ def _check_lat(value, name: str) -> float:
 def _check_lon(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value):
         raise InputError(f"{name} must be a finite number of degrees, got {value!r}")
+    if not -360.0 <= float(value) <= 360.0:   # either convention, east or west
+        raise InputError(f"{name} must lie in [-360, 360] degrees, got {value}")
     return float(value)
 
 
@@ -493,6 +495,8 @@ def estimate_cell_count(width: CellWidth, *, radius: float = MPAS_EARTH_RADIUS,
         raise TypeError(f"width must be a CellWidth, got {type(width).__name__}")
     rkm = positive_float(radius, name="radius") / 1000.0
     total = 4.0 * np.pi * rkm * rkm
+    if samples is not None:   # checked for a constant width too, which needs none
+        samples = positive_int(samples, name="samples", minimum=100)
     if width.constant:
         return max(4, int(round(total / float(hexagon_area(width.h_min)))))
     if samples is None:
