@@ -266,8 +266,15 @@ class FunctionDensity(Density):
 
 def _unit_z(x: np.ndarray) -> np.ndarray:
     """``z / |x|`` (the sphere densities' variable, any radius); 0 at the origin, which other
-    surfaces can contain (the developable patch does; found by the long property profile)."""
-    norm = np.sqrt(np.einsum("ij,ij->i", x, x))
+    surfaces can contain (the developable patch does; found by the long property profile).
+    Planar points (m, 2) have no z: refused (an IndexError had come out)."""
+    if x.shape[1] != 3:
+        raise InputError("the sphere's densities exp6z2 and exp3pole are functions of z / |x| "
+                         f"and need points in 3-D, shape (m, 3), got {x.shape}: on a planar "
+                         "surface use exp20x2, exp5y or a function of x and y")
+    from ._vectors import row_norms
+
+    norm = row_norms(x)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(norm > 0, x[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
 

@@ -141,3 +141,15 @@ def test_library_arguments_that_were_accepted_silently():
     for bad in (0, -5):
         with pytest.raises(InputError, match="samples"):
             estimate_cell_count(quasi_uniform(120.0), samples=bad)
+
+
+def test_messages_name_the_argument_at_fault(tmp_path, capsys):
+    # a sphere density on a planar surface: had been "raised IndexError"
+    assert main(["ccvt", "-n", "10", "--surface", "square", "--density", "exp6z2",
+                 "--out", str(tmp_path / "o.npy")]) == 2
+    err = capsys.readouterr().err
+    assert "--density" in err and "3-D" in err and "IndexError" not in err
+    # a degenerate torus domain: had blamed --dx alone
+    assert main(["gcvt", "--domain", "torus:1e-300,1e-301", "--K", "4", "--quiet",
+                 "--out", str(tmp_path / "g.npz")]) == 2
+    assert "--domain torus:1e-300,1e-301" in capsys.readouterr().err

@@ -208,8 +208,8 @@ def _domain(text: str, dx: float):
     name, params = parse_domain(text)
     try:
         return named_domain(name, dx, **params)
-    except InputError as exc:
-        raise InputError(f"--dx: {exc}") from None
+    except InputError as exc:   # the domain's sizes or the spacing: both named
+        raise InputError(f"--domain {text} with --dx {dx:g}: {exc}") from None
 
 
 def parse_domain(text: str) -> tuple[str, dict]:
