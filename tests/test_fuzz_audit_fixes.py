@@ -153,3 +153,23 @@ def test_messages_name_the_argument_at_fault(tmp_path, capsys):
     assert main(["gcvt", "--domain", "torus:1e-300,1e-301", "--K", "4", "--quiet",
                  "--out", str(tmp_path / "g.npz")]) == 2
     assert "--domain torus:1e-300,1e-301" in capsys.readouterr().err
+
+
+def test_an_hdf5_file_is_probed_once_per_command(monkeypatch, tmp_path):
+    # the size estimate and the reader had each waited the full limit (41.6 s for 20 s)
+    import shutil
+    from pathlib import Path
+
+    from sphcvt.grids import netcdf_guard
+
+    calls = []
+
+    def slow(path, seconds):
+        calls.append(path)
+        raise InputError(f"the NetCDF-4/HDF5 library did not finish opening it in {seconds:g} s")
+
+    monkeypatch.setattr(netcdf_guard, "_probe_child", slow)
+    f = tmp_path / "h.nc"
+    shutil.copy(Path(__file__).parent / "data" / "hdf5_open_hang.nc", f)
+    assert main(["check", str(f)]) == 2
+    assert len(calls) == 1

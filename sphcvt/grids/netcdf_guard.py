@@ -63,9 +63,6 @@ def probe_open(path: str | os.PathLike, *, what: str = "NetCDF file",
     InputError
         Naming ``what`` and the path.
     """
-    import subprocess
-    import sys
-
     path = os.fspath(path)
     if not _is_hdf5(path):
         # a classic file's header is parsed here first (by the public format): the netCDF C
@@ -77,17 +74,47 @@ def probe_open(path: str | os.PathLike, *, what: str = "NetCDF file",
             raise InputError(f"{what} {path!r}: {str(exc).split(' has ', 1)[-1]}") from None
         return
     seconds = HDF5_OPEN_SECONDS if seconds is None else float(seconds)
+    try:
+        st = os.stat(path)
+        key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None
+    if key in _PROBED:   # a command probes a file once (its size estimate, then its reader)
+        if _PROBED[key] is not None:
+            raise InputError(f"{what} {path!r}: {_PROBED[key]}")
+        return
+    try:
+        _probe_child(path, seconds)
+    except InputError as exc:
+        if key is not None:
+            _PROBED[key] = str(exc)
+        raise InputError(f"{what} {path!r}: {exc}") from None
+    if key is not None:
+        _PROBED[key] = None
+
+
+#: the HDF5 files probed in this process: (real path, size, mtime) -> None (opened) or the
+#: reason it was refused
+_PROBED: dict = {}
+
+
+def _probe_child(path: str, seconds: float) -> None:
+    """Open ``path`` in a child process; InputError (without the file's name) when the child
+    does not finish in ``seconds`` or dies."""
+    import subprocess
+    import sys
+
     code = "import sys, netCDF4\ntry:\n    netCDF4.Dataset(sys.argv[1], 'r').close()\n" \
            "except Exception:\n    pass\n"
     try:
         child = subprocess.run([sys.executable, "-c", code, path], capture_output=True,
                                timeout=seconds)
     except subprocess.TimeoutExpired:
-        raise InputError(f"{what} {path!r}: the NetCDF-4/HDF5 library did not finish opening it "
-                         f"in {seconds:g} s (a corrupt HDF5 header?)") from None
+        raise InputError(f"the NetCDF-4/HDF5 library did not finish opening it in {seconds:g} s "
+                         "(a corrupt HDF5 header?)") from None
     if child.returncode < 0:
-        raise InputError(f"{what} {path!r}: the NetCDF-4/HDF5 library crashed opening it "
-                         f"(signal {-child.returncode}; a corrupt HDF5 file?)")
+        raise InputError(f"the NetCDF-4/HDF5 library crashed opening it (signal "
+                         f"{-child.returncode}; a corrupt HDF5 file?)")
 
 #: bytes per value of each classic nc_type (1 byte .. 11 uint64)
 _TYPE_SIZE = {1: 1, 2: 1, 3: 2, 4: 4, 5: 4, 6: 8, 7: 1, 8: 2, 9: 4, 10: 8, 11: 8}
