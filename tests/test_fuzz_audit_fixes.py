@@ -173,3 +173,13 @@ def test_an_hdf5_file_is_probed_once_per_command(monkeypatch, tmp_path):
     shutil.copy(Path(__file__).parent / "data" / "hdf5_open_hang.nc", f)
     assert main(["check", str(f)]) == 2
     assert len(calls) == 1
+
+
+def test_copies_of_one_point_are_named_as_copies():
+    # ten copies of one point had been 'all points lie on one circle'
+    P = np.tile(sphcvt.fibonacci(5)[0], (10, 1))
+    with pytest.raises(sphcvt.errors.DuplicatePointsError, match="9 duplicate"):
+        sphcvt.SphereVoronoi(P)
+    with pytest.raises(sphcvt.errors.DegenerateInputError, match="one great circle"):
+        t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        sphcvt.SphereVoronoi(np.c_[np.cos(t), np.sin(t), np.zeros(12)])

@@ -137,6 +137,9 @@ def validate_sphere_points(
         _raise_close_pairs(pts, radius, name)
     normal = one_circle_normal(pts, radius=radius)
     if normal is not None:
+        # copies of a few points lie on one circle too: the copies are the clearer diagnosis
+        # (ten copies of one point had been "all points lie on one circle")
+        _raise_duplicates(find_duplicates(pts, radius=radius), name)
         offset = abs(float(pts.mean(axis=0) @ normal))
         kind = "one great circle" if offset <= tol.on_surface_project * radius else "one circle (a plane)"
         spread = float(np.std((pts - pts.mean(axis=0)) @ normal)) / radius
