@@ -183,3 +183,10 @@ def test_copies_of_one_point_are_named_as_copies():
     with pytest.raises(sphcvt.errors.DegenerateInputError, match="one great circle"):
         t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
         sphcvt.SphereVoronoi(np.c_[np.cos(t), np.sin(t), np.zeros(12)])
+
+
+def test_an_option_of_the_wrong_type_names_the_flag(tmp_path, capsys):
+    assert main(["ccvt", "-n", "100", "--method", "plloyd", "-O", "q=nan",
+                 "--out", str(tmp_path / "o.npy")]) == 2
+    err = capsys.readouterr().err
+    assert "-O q must be an integer" in err and "'nan'" in err

@@ -372,12 +372,12 @@ def run(args: argparse.Namespace) -> int:
                 result = func(points, density, surface=surface, stop=stop,
                               rng=args.seed, degree=args.degree,
                               progress=bar, callback=None, **options)
-            except InputError as exc:   # an -O value the method refused: name the flag
-                if str(exc).startswith("rng: "):   # resumed with another seed
-                    raise InputError("--seed: " + str(exc)[5:]) from None
+            except (InputError, TypeError) as exc:   # an -O value the method refused: the flag
+                if isinstance(exc, InputError) and str(exc).startswith("rng: "):
+                    raise InputError("--seed: " + str(exc)[5:]) from None   # another seed
                 word = str(exc).split(" ", 1)[0]
                 if word in options and word not in ("checkpoint", "resume"):
-                    raise InputError(f"-O {exc}") from None
+                    raise InputError(f"-O {exc} ({word}={options[word]!r})") from None
                 raise
             dask_info = dask_report(surface if client is not None else None)
     finally:
