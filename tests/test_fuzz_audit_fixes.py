@@ -190,3 +190,14 @@ def test_an_option_of_the_wrong_type_names_the_flag(tmp_path, capsys):
                  "--out", str(tmp_path / "o.npy")]) == 2
     err = capsys.readouterr().err
     assert "-O q must be an integer" in err and "'nan'" in err
+
+
+def test_cull_mask_var_needs_a_netcdf_mask(tmp_path, capsys):
+    from _grids_helpers import small_mesh
+    from sphcvt.grids import write_mpas
+
+    src = tmp_path / "m.nc"
+    write_mpas(small_mesh(2), src)
+    assert main(["cull", str(src), "--mask", "land", "--mask-var", "foo",
+                 "--out", str(tmp_path / "c.nc")]) == 2
+    assert "--mask-var applies to a NetCDF --mask" in capsys.readouterr().err

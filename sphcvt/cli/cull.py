@@ -59,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     require_mesh_file(args.grid, "GRID")   # a folder: as sphcvt check says it
     m = args.mask
+    if args.mask_var is not None and not m.lower().endswith((".nc", ".nc4", ".cdf")):
+        raise ValueError(f"--mask-var applies to a NetCDF --mask FILE.nc, not to --mask {m}")
     if m not in ("land", "ocean", "cullCell"):
         if not m.lower().endswith((".nc", ".nc4", ".cdf", ".geojson", ".json")):
             raise ValueError(f"--mask must be land, ocean, cullCell, a .nc or a .geojson file, "
