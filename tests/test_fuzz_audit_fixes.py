@@ -201,3 +201,10 @@ def test_cull_mask_var_needs_a_netcdf_mask(tmp_path, capsys):
     assert main(["cull", str(src), "--mask", "land", "--mask-var", "foo",
                  "--out", str(tmp_path / "c.nc")]) == 2
     assert "--mask-var applies to a NetCDF --mask" in capsys.readouterr().err
+
+
+def test_a_two_column_points_table_gets_the_lonlat_hint(tmp_path, capsys):
+    f = tmp_path / "ll.csv"
+    f.write_text("lon,lat\n10,20\n30,40\n-50,10\n100,-30\n170,80\n")
+    assert main(["voronoi", str(f)]) == 2
+    assert "lonlat_to_xyz" in capsys.readouterr().err

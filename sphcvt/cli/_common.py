@@ -302,7 +302,11 @@ def load_points(path: str | os.PathLike, *, columns: tuple[int, ...] = (3, 4),
         raise InputError(f"{label} must hold real numbers, got dtype {arr.dtype}")
     cols = " or ".join(f"(n, {c})" for c in sorted(set(columns)))
     if arr.ndim != 2 or arr.shape[1] not in columns:
-        raise InputError(f"{label} must hold an {cols} array, got shape {arr.shape}")
+        hint = ""
+        if arr.ndim == 2 and arr.shape[1] == 2 and 3 in columns:
+            hint = ("; two columns read like longitudes and latitudes: give Cartesian x y z "
+                    "(sphcvt.lonlat_to_xyz(lon, lat), degrees)")
+        raise InputError(f"{label} must hold an {cols} array, got shape {arr.shape}{hint}")
     if arr.shape[0] == 0:
         raise InputError(f"{label} holds no points (0 rows)")
     weights = arr[:, 3].astype(float) if arr.shape[1] == 4 else None
