@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_rows", "row_norms"]
+__all__ = ["unit_rows", "row_norms", "power_of_two_scale"]
 
 
 def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -52,3 +52,17 @@ def row_norms(x) -> np.ndarray:
             u = xf / m[..., None]
             out[far] = np.where(m > 0, m * np.sqrt(np.einsum("...i,...i->...", u, u)), 0.0)
     return out
+
+
+def power_of_two_scale(top: float) -> float:
+    """The power of two ``c = 2^-k`` with ``c * top`` in ``[1/2, 1)``; 1 for ``top`` zero or
+    not finite.
+
+    Multiplying by ``c`` is exact, so quantities brought to order one this way (a density's
+    scale of 1e+-200 in gradient differences or line-search slopes) give the same ratios,
+    bit for bit, as the unscaled ones wherever those did not over- or underflow.
+    """
+    top = abs(float(top))
+    if not (np.isfinite(top) and top > 0.0):
+        return 1.0
+    return float(np.ldexp(1.0, -int(np.frexp(top)[1])))

@@ -9,7 +9,6 @@ result would otherwise depend on the machine.
 """
 
 import numbers
-import time
 
 import numpy as np
 import pytest
@@ -37,15 +36,21 @@ def small_memory(monkeypatch):
 
 def _refused(func, *names, error=InputError, memory=False):
     """``func()`` raises ``error`` whose message names every one of ``names``; returns it."""
-    t0 = time.perf_counter()
-    with pytest.raises(error) as info:
-        func()
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(error) as info:
+            func()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
     msg = str(info.value)
     for name in names:
         assert name in msg, (name, msg)
     if memory:
         assert "memory" in msg and "available" in msg, msg
-        assert time.perf_counter() - t0 < 5.0, "refused only after long work"
+        assert peak < 64 << 20, f"refused only after allocating {peak / 2**20:.0f} MiB"
     return info.value
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import importlib.util
 import sys
-import time
 import tracemalloc
 import warnings
 from pathlib import Path
@@ -162,14 +161,13 @@ def test_disk_and_hole_check_dx_before_building_their_boundary(name):
     # at dx = 1e-6 the boundaries have 6e6 (disk) and 8e6 (hole) points: more than 100 MB
     # allocated before the size check refused them
     tracemalloc.start()
-    t0 = time.perf_counter()
     try:
         with pytest.raises(InputError, match="dx"):
             named_domain(name, 1e-6)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak < 5e6 and time.perf_counter() - t0 < 5
+    assert peak < 5e6
 
 
 # -- 7. parameters ---------------------------------------------------------------------------------

@@ -3,8 +3,6 @@ the planar hex layout's arguments, tori too fine for the memory or the doubles, 
 quasi-Newton / conjugate-gradient runs with densities scaled by 1e+-200 (their inner products
 had over- or underflowed)."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -61,7 +59,7 @@ def test_a_folded_open_sheet_crossing_itself_is_refused():
     V[7] = [0.5, 0.2, -0.5]   # the last quad's near corners, away from the first quad's
     V[16] = [0.5, 0.8, 0.5]
     F = [t for k in range(8) for t in ((k, k + 1, k + 10), (k, k + 10, k + 9))]
-    with pytest.raises(InputError, match="crosses itself"):
+    with pytest.raises(InputError, match="crosses itself|folds back on itself"):
         TriangleMesh(V, np.array(F))
 
 
@@ -83,10 +81,16 @@ def test_embedded_meshes_pass_and_the_check_is_bounded():
 def test_absurd_levels_are_answered_without_forming_four_to_the_levels():
     from sphcvt.optimize.multilevel import coarse_count
 
-    t = time.perf_counter()
-    assert coarse_count(1000, 10**9) == 12
-    assert coarse_count(10**6, 10**7) == 12
-    assert time.perf_counter() - t < 5.0   # was 52 s and 0.9 GB for 10**9
+    import tracemalloc
+
+    tracemalloc.start()   # 4^(10^9) alone is a 250 MB integer (0.9 GB and 52 s had been taken)
+    try:
+        assert coarse_count(1000, 10**9) == 12
+        assert coarse_count(10**6, 10**7) == 12
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1e6
     # ordinary depths unchanged: (n - 2) / 4^levels + 2
     assert coarse_count(40962, 3) == 642
     assert coarse_count(40962, 0) == 40962
@@ -96,10 +100,18 @@ def test_surface_cascades_with_absurd_levels_stop_early():
     from sphcvt.optimize.multilevel import coarse_count
 
     sq = sphcvt.surfaces.Polygon.regular(4)
-    t = time.perf_counter()
+    calls = []
+    refined_count = sq.refined_count
+
+    def counted(n):
+        calls.append(n)
+        return refined_count(n)
+
+    sq.refined_count = counted   # each cascade stops once past 3 n, not after 10^6 levels
     n0 = coarse_count(5000, 10**6, surface=sq)
     assert n0 == sq.min_points
-    assert time.perf_counter() - t < 5.0
+    assert 0 < len(calls) < 2000
+    del sq.refined_count
     # a depth that fits: the coarse count's cascade comes near the request
     from sphcvt.optimize.multilevel import _refined
 
@@ -158,3 +170,17 @@ def test_line_search_methods_do_not_depend_on_the_density_scale(method, scale):
     assert ref.converged and res.converged
     assert res.evaluations == ref.evaluations
     np.testing.assert_allclose(res.points, ref.points, rtol=0, atol=1e-7)
+
+
+def test_two_triangles_folded_onto_each_other_are_refused():
+    # neighbours are not tested for crossing: a flat fold across their edge had been accepted
+    # (area 0.75 of a doubled-back sheet)
+    V = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, 0.5, 1e-9]])
+    F = np.array([[0, 1, 2], [1, 0, 3]])
+    with pytest.raises(InputError, match=r"folds back on itself: triangles 0 and 1"):
+        TriangleMesh(V, F)
+    V[3] = [0.5, -1.0, 0.0]      # the same two unfolded: a flat sheet
+    assert TriangleMesh(V, F).area == pytest.approx(1.0)
+    assert V.flags.writeable     # the caller's array stays theirs
+    V[3] = [0.5, 0.9, 0.05]      # a sharp but open crease (about 3 degrees) is a surface
+    TriangleMesh(V, F)

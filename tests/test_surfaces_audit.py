@@ -12,7 +12,6 @@ import sys
 import numpy as np
 import pytest
 
-import sphcvt
 from sphcvt import Torus, TriangleMesh
 from sphcvt.errors import DuplicatePointsError, InputError
 
@@ -289,8 +288,7 @@ def test_meshes_near_the_origin_keep_their_numbers():
     for V, F in (icosphere(2), cube(2)):
         M = TriangleMesh(V, F)
         assert not M.local_origin.any() and M.centred() is M
-        assert M.rvd_mesh().vertices is M.vertices or np.array_equal(M.rvd_mesh().vertices,
-                                                                     M.vertices)
+        assert M._local is M.vertices   # the mesh's own coordinates are the given ones
 
 
 # --------------------------------------------------------------------------- 4. slivers

@@ -572,14 +572,9 @@ def refuse_foreign_checkpoint(path, flag: str = "--checkpoint") -> None:
     there would be destroyed)."""
     if path is None or not os.path.isfile(path):
         return
-    import zipfile
+    from ..optimize.checkpoint import is_checkpoint
 
-    try:
-        with zipfile.ZipFile(path) as z:
-            ours = "__meta__.npy" in z.namelist()
-    except (OSError, zipfile.BadZipFile, ValueError):
-        ours = False
-    if not ours:
+    if not is_checkpoint(path):
         raise InputError(f"{flag} {str(path)!r} exists and is not a sphcvt checkpoint: "
                          f"writing one there would destroy it; give {flag} another name "
                          "(or remove the file)")

@@ -30,7 +30,8 @@ from .._validate import as_flag, positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["Checkpointer", "CheckpointTarget", "save_checkpoint", "load_checkpoint",
-           "check_checkpoint_args", "restoring", "CHECKPOINT_VERSION", "DEFAULT_CHECKPOINT_SECONDS"]
+           "is_checkpoint", "check_checkpoint_args", "restoring", "CHECKPOINT_VERSION",
+           "DEFAULT_CHECKPOINT_SECONDS"]
 
 CHECKPOINT_VERSION = 2
 
@@ -58,6 +59,18 @@ def save_checkpoint(path: str | os.PathLike, meta: dict, arrays: dict[str, np.nd
         with open(tmp, "wb") as fh:
             np.savez(fh, __meta__=np.frombuffer(header.encode(), dtype=np.uint8),
                      **{k: np.asarray(v) for k, v in arrays.items()})
+
+
+def is_checkpoint(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a file written by :func:`save_checkpoint` (a zip holding its
+    ``__meta__`` header; the arrays are not read)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "__meta__.npy" in z.namelist()
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return False
 
 
 def load_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:

@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 
 from .._validate import positive_int
+from .._vectors import power_of_two_scale
 from ..errors import InputError
 from ._descent import LineSearchRun
 from .checkpoint import DEFAULT_CHECKPOINT_SECONDS
@@ -50,18 +51,13 @@ FLOAT32_HISTORY_MIN = 100_000
 
 
 def _pair_scale(y: np.ndarray) -> float:
-    """The power of two ``c = 2^-k`` with ``max |c y|`` in ``[1/2, 1)``: each secant pair
-    keeps ``c y`` and ``c`` (1 for a zero or non-finite ``y``).
+    """The power of two ``c`` that brings ``max |c y|`` into ``[1/2, 1)``: each secant pair
+    keeps ``c y`` and ``c`` (:func:`sphcvt._vectors.power_of_two_scale`).
 
     The gradient differences ``y`` carry the density's scale: a density times 1e200 makes
     ``y^T y`` overflow to inf (the pair test then refused every pair) and one times 1e-200
-    makes it underflow to 0, and float32 histories hold neither.  Scaled by a power of two,
-    every product below is exact, so the recursion gives the same numbers, bit for bit, at
-    any density scale where the unscaled one did not over- or underflow."""
-    top = float(np.max(np.abs(y), initial=0.0))
-    if not (np.isfinite(top) and top > 0.0):
-        return 1.0
-    return float(np.ldexp(1.0, -int(np.frexp(top)[1])))
+    makes it underflow to 0, and float32 histories hold neither."""
+    return power_of_two_scale(np.max(np.abs(y), initial=0.0))
 
 
 def _quasi_newton(name: str, points, density, *, memory: int, h0: str, update_every: int,

@@ -26,6 +26,7 @@ from typing import Callable
 
 import numpy as np
 
+from .._vectors import power_of_two_scale
 from ..errors import DegenerateInputError
 
 __all__ = ["retract", "transport", "LineSearchResult", "strong_wolfe", "inner"]
@@ -183,8 +184,7 @@ def strong_wolfe(evaluate: Callable, points: np.ndarray, direction: np.ndarray, 
                 # the slopes divided by a power of two of their size first (the step is a
                 # ratio of them: a density times 1e±200 must not over- or underflow d1²)
                 slope = 3.0 * (hi_f - lo_f) / width
-                unit = np.ldexp(1.0, -int(np.frexp(max(abs(lo_d), abs(hi_d), abs(slope))
-                                                   )[1]))
+                unit = power_of_two_scale(max(abs(lo_d), abs(hi_d), abs(slope)))
                 ld, hd = lo_d * unit, hi_d * unit
                 d1 = ld + hd - slope * unit
                 disc = d1 * d1 - ld * hd

@@ -55,9 +55,13 @@ AUTO_COUNT_RTOL = 0.01
 def _refined(n: int, levels: int, surface, *, limit: int | None = None) -> int:
     """``levels`` refinements of ``n`` generators, or the first count of the cascade above
     ``limit`` (the counts grow about 4x a level: a ``levels=10**9`` is not counted out, nor
-    its 4^levels generators formed)."""
+    its 4^levels generators formed).  A count the refinement keeps (one generator of a
+    polygon stays one) stays for every later level: the cascade ends there too."""
     for _ in range(levels):
-        n = surface.refined_count(n)
+        m = surface.refined_count(n)
+        if m == n:
+            break
+        n = m
         if limit is not None and n > limit:
             break
     return n

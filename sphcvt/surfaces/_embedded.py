@@ -121,7 +121,7 @@ class EmbeddedSurface(Surface):
             raise InputError(f"{name}: row {i} = {pts[i].tolist()} has no unique closest point "
                              f"on {self.noun}")
         if check_duplicates and len(out) > 1:
-            from ..tessellation.rvd import close_pairs
+            from .._pairs import close_pairs   # copies paired with their first only
 
             pairs = close_pairs(out, tol.duplicate * L)
             if len(pairs):

@@ -913,14 +913,19 @@ def read_polygons(path) -> tuple[np.ndarray, list[np.ndarray], list[str]]:
     raise InputError(f"mesh file {p!r} could not be read ({'; '.join(reasons)})")
 
 
+def _ply_counts(p: str) -> dict:
+    """The element counts of a PLY header (``{"vertex": nv, "face": nf, ...}``)."""
+    return {ln[1]: int(ln[2]) for ln in (_ply_header(p) or [])
+            if len(ln) >= 3 and ln[0] == "element" and ln[2].isdigit()}
+
+
 def _ply_rejoin(p: str, got: tuple) -> tuple:
     """VTK's PLY reader splits a vertex wherever the faces around it give it different
     per-face texture coordinates (MeshLab's ``property list uchar float texcoord``), keeping
     the file's vertices first and appending the copies: the copies are joined back to the
     file's vertex at the same place (exact coordinates) when every one of them has one, so
     that the header's count holds again.  Anything else is returned as it is."""
-    counts = {ln[1]: int(ln[2]) for ln in (_ply_header(p) or [])
-              if len(ln) >= 3 and ln[0] == "element" and ln[2].isdigit()}
+    counts = _ply_counts(p)
     pts, blocks = got[0], got[1]
     nv = counts.get("vertex")
     if nv is None or not 0 < nv < len(pts) or counts.get("face") != got[3]:
@@ -938,8 +943,7 @@ def _ply_rejoin(p: str, got: tuple) -> tuple:
 def _check_ply_counts(p: str, n_pts: int, n_faces: int) -> None:
     """meshio's and VTK's PLY readers return what they could read of a truncated binary file:
     the vertices and faces read must be the header's counts."""
-    counts = {ln[1]: int(ln[2]) for ln in (_ply_header(p) or [])
-              if len(ln) >= 3 and ln[0] == "element" and ln[2].isdigit()}
+    counts = _ply_counts(p)
     if counts.get("vertex", n_pts) != n_pts or counts.get("face", n_faces) != n_faces:
         raise InputError(f"mesh file {p!r} could not be read (truncated or damaged: its PLY "
                          f"header announces {counts.get('vertex')} vertices and "

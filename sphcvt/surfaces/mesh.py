@@ -46,13 +46,19 @@ def _drop_unused_nonfinite(vertices, triangles):
     return V[keep], remap[T.astype(np.int64)]
 
 
+#: 1 - cos of the dihedral opening below which two triangles across an edge count as folded
+#: onto each other (an opening below ~1.4e-5 rad)
+FOLD_COSINE = 1e-10
+
+
 def validate_mesh(vertices, triangles, *, name: str = "mesh"):
     """Check a triangle mesh and return ``(vertices, triangles, info)``.
 
     Refused, with a message naming the problem and where it is: non-finite or badly shaped
     vertices, triangle indices out of range, triangles with a repeated vertex or zero area,
     two vertices at the same place, edges shared by more than two triangles, and vertices
-    where two fans of triangles touch (the mesh is then not a 2-manifold).  Vertices that no
+    where two fans of triangles touch (the mesh is then not a 2-manifold), and two triangles
+    folded flat onto each other across their edge.  Vertices that no
     triangle uses are dropped.  The orientation of the triangles does not matter.
 
     Returns
@@ -169,6 +175,25 @@ def validate_mesh(vertices, triangles, *, name: str = "mesh"):
         raise InputError(f"{name} is not a 2-manifold: {int(fans[v])} separate fans of "
                          f"triangles meet at vertex {v} = {V[v].tolist()} "
                          f"({int((fans > 1).sum())} such vertices)")
+    # two triangles folded flat onto each other across their edge (the surface doubles
+    # back; the self-crossing test skips neighbours): their far corners leave the edge in
+    # the same direction, whatever the triangles' orientation
+    ea, eb = V[T[t1, k1]], V[T[t1, (k1 + 1) % 3]]
+    e = eb - ea
+    e = e / np.linalg.norm(e, axis=1)[:, None]
+    u1 = V[T[t1, (k1 + 2) % 3]] - ea
+    u2 = V[T[t2, (k2 + 2) % 3]] - ea
+    u1 -= np.einsum("ij,ij->i", u1, e)[:, None] * e
+    u2 -= np.einsum("ij,ij->i", u2, e)[:, None] * e
+    cos = np.einsum("ij,ij->i", u1, u2) / (np.linalg.norm(u1, axis=1)
+                                          * np.linalg.norm(u2, axis=1))
+    folded = cos > 1.0 - FOLD_COSINE
+    if folded.any():
+        g = int(np.flatnonzero(folded)[0])
+        raise InputError(f"{name} folds back on itself: triangles {int(t1[g])} and "
+                         f"{int(t2[g])} lie on each other across their edge "
+                         f"({int(T[t1[g], k1[g]])}, {int(T[t1[g], (k1[g] + 1) % 3])}) "
+                         f"({int(folded.sum())} such edges); repair the mesh")
     boundary = np.stack([lo[order[starts[counts == 1]]], hi[order[starts[counts == 1]]]],
                         axis=1).astype(np.int64)
     tg = coo_matrix((np.ones(len(t1)), (t1, t2)), shape=(len(T), len(T)))
@@ -235,12 +260,15 @@ class TriangleMesh(EmbeddedSurface):
 
     def __init__(self, vertices, triangles, *, name: str | None = None) -> None:
         V, T, info = validate_mesh(vertices, triangles)
-        self.vertices = V
-        self.triangles = T
+        # held read-only: copies where they are the caller's own arrays (a user's vertex
+        # array had been made read-only by building a mesh on it)
+        self.vertices = V.copy() if np.may_share_memory(V, vertices) else V
+        self.triangles = T.copy() if np.may_share_memory(T, triangles) else T
         self.vertices.setflags(write=False)
         self.triangles.setflags(write=False)
         self.info = info
         self._boundary = info["boundary_edges"] if len(info["boundary_edges"]) else None
+        V = self.vertices
         lo, hi = V.min(axis=0), V.max(axis=0)
         self._box = (lo, hi)
         self._scale = 0.5 * float(np.linalg.norm(hi - lo))

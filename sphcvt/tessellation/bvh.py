@@ -556,9 +556,10 @@ class TriangleBVH:
 
         Notes
         -----
-        Triangles sharing a vertex or an edge are neighbours and are not tested (a fold
-        of two triangles across their common edge is the mesh check's,
-        :func:`sphcvt.surfaces.mesh.validate_mesh`).  Each triangle's box walks the tree;
+        Triangles sharing a vertex or an edge are neighbours and are not tested (two
+        triangles folded flat across their common edge are refused by
+        :func:`sphcvt.surfaces.mesh.validate_mesh`; a neighbour crossing at a shared vertex
+        alone is not found).  Each triangle's box walks the tree;
         about a dozen neighbours' boxes meet it on a fine mesh, so the cost is about one
         closest-point query per triangle.
         """

@@ -61,7 +61,7 @@ from .kernels import flat_tri_jacobian
 
 __all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi",
            "RestrictedVoronoi", "RVDEvaluator", "DEFAULT_NEIGHBOURS", "piece_components",
-           "close_pairs", "TranslatedMoments"]
+           "TranslatedMoments"]
 
 #: neighbours first tried per generator (the list grows where the security radius needs it)
 DEFAULT_NEIGHBOURS = 20
@@ -519,17 +519,6 @@ def _neighbour_lists(tree, z: np.ndarray, k: np.ndarray, old=None
     return ptr, idx, near
 
 
-def close_pairs(points: np.ndarray, radius: float, tree=None) -> np.ndarray:
-    """Pairs ``(i, j)``, ``i < j``, of ``points`` at most ``radius`` apart, ``(m, 2)`` int64,
-    sorted (a KD-tree query; ``tree`` one of ``points`` if already built)."""
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(points) if tree is None else tree
-    pairs = tree.query_pairs(float(radius), output_type="ndarray").reshape(-1, 2)
-    pairs = np.sort(pairs.astype(np.int64), axis=1)
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-
-
 def _ranks(k: np.ndarray) -> np.ndarray:
     """0, 1, ..., k[0]-1, 0, 1, ..., k[1]-1, ..."""
     total = int(k.sum())
@@ -585,7 +574,9 @@ def restricted_voronoi(vertices: np.ndarray, triangles: np.ndarray, points: np.n
     nbr_ptr, nbr_idx, near = _neighbour_lists(tree, z, k)
     limit = 0.0 if length_scale is None else tol.duplicate * float(length_scale)
     if (near <= limit).any():
-        raise duplicate_pairs_error(name, close_pairs(z, limit, tree).tolist(),
+        from .._pairs import close_pairs   # copies paired with their first only
+
+        raise duplicate_pairs_error(name, close_pairs(z, limit).tolist(),
                                     "0 (coincident)" if length_scale is None
                                     else f"{tol.duplicate} * length_scale")
     _, owner = tree.query(V, workers=-1)
