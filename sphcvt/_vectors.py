@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_rows", "row_norms", "power_of_two_scale"]
+__all__ = ["unit_rows", "row_norms", "power_of_two_scale", "reject_normal"]
 
 
 def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -23,6 +23,25 @@ def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     return np.divide(x, np.linalg.norm(x, axis=-1, keepdims=True), out=out)
+
+
+def reject_normal(vectors, normals: np.ndarray) -> np.ndarray:
+    """``v - (v·n) n`` row-wise: the vectors' parts in the planes of the unit normals.
+
+    Parameters
+    ----------
+    vectors : (m, d) float
+        Vectors (any shape the normals have).
+    normals : (m, d) float
+        Unit normals.
+
+    Returns
+    -------
+    (m, d) float64
+        A new array.
+    """
+    v = np.asarray(vectors, dtype=float)
+    return v - np.einsum("ij,ij->i", v, normals)[:, None] * normals
 
 
 def row_norms(x) -> np.ndarray:

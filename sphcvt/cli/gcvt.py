@@ -295,18 +295,17 @@ def run(args: argparse.Namespace) -> int:
         or (metric is not None and metric.name != "euclid")))
     budget = None
     if not args.domain.startswith("mesh:"):
-        from ..geodesic.meshing import HOLE_AREA, check_dx, estimate_nodes
+        from ..geodesic.domains import parameter_area
+        from ..geodesic.meshing import check_dx, estimate_nodes
 
-        areas = {"disk": math.pi, "lshape": 3.0, "hole": HOLE_AREA, "square": 1.0,
-                 "cylinder": 4 * math.pi, "torus": 4 * math.pi ** 2, "paraboloid": 4.0,
-                 "developable": 2.0}
         # a surface's mesh lives on its parameter domain (the torus: [-pi, pi]^2 whatever
         # R and r), so --dx is a parameter spacing there
+        area = parameter_area(name)
         try:   # the mesher's own limit (MAX_NODES, --force or not), before the budget's
-            check_dx(args.dx, areas[name])
+            check_dx(args.dx, area)
         except InputError as exc:
             raise InputError(f"--dx: {exc}") from None
-        budget = check_budget(estimate(estimate_nodes(areas[name], args.dx),
+        budget = check_budget(estimate(estimate_nodes(area, args.dx),
                                        flag=f"--dx {args.dx:g}", max_iter=args.max_iter,
                                        geodesic=geodesic), cmd="gcvt", force=args.force)
     domain = _domain(args.domain, args.dx)

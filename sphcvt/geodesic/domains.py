@@ -11,7 +11,7 @@ from ..errors import InputError
 from .hamiltonians import Hamiltonian, Riemannian
 from .mesh import TriMesh
 
-__all__ = ["Domain", "named_domain", "DOMAIN_NAMES", "surface_domain"]
+__all__ = ["Domain", "named_domain", "DOMAIN_NAMES", "surface_domain", "parameter_area"]
 
 DOMAIN_NAMES = ("disk", "lshape", "hole", "square", "cylinder", "torus", "paraboloid",
                 "developable")
@@ -107,6 +107,48 @@ def surface_domain(surface, dx: float) -> Domain:
                   area_element=surface.area_element, embed=surface.embed, name=surface.name)
 
 
+def _flat_areas() -> dict[str, float]:
+    """The flat named domains' exact areas."""
+    from .meshing import HOLE_AREA
+
+    return {"disk": float(np.pi), "lshape": 3.0, "hole": float(HOLE_AREA), "square": 1.0}
+
+
+def _surface_makers() -> dict:
+    from . import manifolds
+
+    return {"cylinder": manifolds.cylinder, "torus": manifolds.torus,
+            "paraboloid": manifolds.hyperbolic_paraboloid, "developable": manifolds.developable}
+
+
+def parameter_area(name: str, **params) -> float:
+    """The area of the region a named domain's mesh covers, before any mesh is made.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`DOMAIN_NAMES`.
+    **params
+        The surface's parameters (``torus``: ``R``, ``r``).
+
+    Returns
+    -------
+    float
+        The flat domains' exact area; for a surface, the area of its parameter rectangle (a
+        surface's mesh lives there: the torus's is [-π, π]² whatever ``R`` and ``r``), in the
+        parameters' units squared.
+    """
+    flat = _flat_areas()
+    if name in flat:
+        return flat[name]
+    makers = _surface_makers()
+    if name not in makers:
+        raise InputError(f"unknown domain {name!r}; choose from {', '.join(DOMAIN_NAMES)} or "
+                         "mesh:FILE")
+    x0, x1, y0, y1 = makers[name](**params).bounds
+    return float((x1 - x0) * (y1 - y0))
+
+
 def named_domain(name: str, dx: float, **params) -> Domain:
     """The paper's domains: ``disk`` (Test 1), ``hole`` (Test 2), ``lshape`` (Test 3),
     ``square`` ([0, 1]², Test 6), and the surfaces ``cylinder``, ``torus``, ``paraboloid``
@@ -114,23 +156,16 @@ def named_domain(name: str, dx: float, **params) -> Domain:
 
     ``params`` go to the surface's maker: ``torus`` takes ``R`` and ``r`` (default 1 and 0.5,
     the paper's; ``R > r > 0``)."""
-    from . import manifolds, meshing
+    from . import meshing
 
     dx = positive_float(dx, name="dx")
     if params and name != "torus":
         raise InputError(f"domain {name!r} takes no parameters, got {sorted(params)}")
-    if name == "disk":
-        return Domain(meshing.disk_mesh(dx), name=name, exact_area=np.pi)
-    if name == "lshape":
-        return Domain(meshing.lshape_mesh(dx), name=name, exact_area=3.0)
-    if name == "hole":
-        return Domain(meshing.hole_domain_mesh(dx), name=name,
-                      exact_area=meshing.HOLE_AREA)
-    if name == "square":
-        return Domain(meshing.rectangle_mesh(dx), name=name, exact_area=1.0)
-    makers = {"cylinder": manifolds.cylinder, "torus": manifolds.torus,
-              "paraboloid": manifolds.hyperbolic_paraboloid,
-              "developable": manifolds.developable}
+    flat = {"disk": meshing.disk_mesh, "lshape": meshing.lshape_mesh,
+            "hole": meshing.hole_domain_mesh, "square": meshing.rectangle_mesh}
+    if name in flat:
+        return Domain(flat[name](dx), name=name, exact_area=_flat_areas()[name])
+    makers = _surface_makers()
     if name in makers:
         return surface_domain(makers[name](**params), dx)
     raise InputError(f"unknown domain {name!r}; choose from {', '.join(DOMAIN_NAMES)} or "

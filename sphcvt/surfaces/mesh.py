@@ -8,6 +8,7 @@ import os
 import numpy as np
 
 from .._validate import as_points
+from .._vectors import reject_normal
 from ..errors import DegenerateInputError, InputError
 from ..tolerances import tol
 from ._embedded import EmbeddedSurface
@@ -575,9 +576,7 @@ class TriangleMesh(EmbeddedSurface):
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the normal of the triangle under each point."""
-        nrm = self.normals_at(points)
-        v = np.asarray(vectors, dtype=float)
-        return v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+        return reject_normal(vectors, self.normals_at(points))
 
     # ------------------------------------------------------------------ sampling
     def uniform(self, m: int, rng: np.random.Generator) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import check_memory, positive_float
+from .._vectors import reject_normal
 from ..errors import InputError
 from ._embedded import AnalyticSurface, grid_triangles
 
@@ -170,9 +171,7 @@ class Torus(AnalyticSurface):
 
     def tangent(self, points: np.ndarray, vectors: np.ndarray) -> np.ndarray:
         """``v - (v·n) n`` with n the torus's normal at each point."""
-        n = self.normal(points)
-        v = np.asarray(vectors, dtype=float)
-        return v - np.einsum("ij,ij->i", v, n)[:, None] * n
+        return reject_normal(vectors, self.normal(points))
 
     def retract(self, points: np.ndarray, direction: np.ndarray, alpha: float
                 ) -> tuple[np.ndarray, np.ndarray]:
