@@ -179,6 +179,31 @@ class Density:
         values = np.asarray(self.evaluate(x))
         return _check_values(values, len(x), self.name)
 
+    def constant_value(self, point) -> float:
+        """The one value of a constant density (:attr:`is_constant`), the closed-form
+        moments' factor.
+
+        Parameters
+        ----------
+        point : (d,) or (1, d) float
+            A point of the surface (its coordinates, d = 1, 2 or 3), where the value is taken
+            and checked as :meth:`__call__` checks values (finite, >= 0).
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        ValueError
+            The density is not constant.
+        DensityError
+            Its value is not a finite number >= 0.
+        """
+        if not self.is_constant:
+            raise ValueError(f"density {self.name!r} is not constant")
+        return float(self(np.asarray(point, dtype=float).reshape(1, -1))[0])
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
 

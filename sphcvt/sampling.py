@@ -123,7 +123,7 @@ class DensitySampler:
 
         probe_points = self.surface.probe_points(probe)
         if self.density.is_constant:
-            self.bound = float(self.density(probe_points[:1])[0])
+            self.bound = self.density.constant_value(probe_points[:1])
             self.bound_source = "constant"
             self._rate = 1.0
             return

@@ -107,7 +107,7 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     x = np.where(live[:, None, None], x, a[:, None, :])
     wts = 0.5 * theta[:, None] * w[None, :]                             # (ne, q)
     if rho.is_constant:  # one value (at any point)
-        wts = wts * float(np.asarray(rho.evaluate(R * a[:1]))[0])
+        wts = wts * rho.constant_value(R * a[:1])
     else:
         from ..tessellation.engine import DensityValues   # validated, scalars broadcast
 

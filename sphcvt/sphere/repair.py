@@ -448,7 +448,7 @@ class Evaluator:
         self.stats = {"evaluations": 0, "repairs": 0, "hulls": 0, "core": 0, "flips": 0,
                       "failed_repairs": 0}
         if self.density.is_constant:
-            self._value = float(self.density(np.array([[0.0, 0.0, self.radius]]))[0])
+            self._value = self.density.constant_value([0.0, 0.0, self.radius])
 
     # ----------------------------------------------------------------- triangulations
     def _hull(self, u: np.ndarray) -> Triangulation | None:

@@ -497,7 +497,7 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     R = radius
     ne = len(e4)
     if density.is_constant:
-        value = float(density.evaluate(np.array([[0.0, 0.0, R]]))[0])
+        value = density.constant_value([0.0, 0.0, R])
         kite = np.empty(ne)
         area, fm = sphere_constant_moments(u, v, e4, kite)
         mass = value * R * R * area
@@ -664,7 +664,7 @@ def flat_moments(cell: np.ndarray, tri: np.ndarray, z: np.ndarray, *, density, r
     cell = np.ascontiguousarray(cell, dtype=np.int64)
     tri = np.ascontiguousarray(tri, dtype=np.float64)
     if density.is_constant:
-        value = float(density.evaluate(z[:1])[0])
+        value = density.constant_value(z[:1])
         area, fm, en, tri_mass = _flat_constant(cell, cell, tri, z, n, value)
         return area, value * area, fm, en, tri_mass
     bary, w = rule

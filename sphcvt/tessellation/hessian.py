@@ -123,7 +123,7 @@ def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):
     length = np.sqrt(np.einsum("ij,ij->i", b - a, b - a))
     wts = length[:, None] * w[None, :]                                    # (ne, q)
     if density.is_constant:
-        wts = wts * float(np.asarray(density.evaluate(a[:1]))[0]) if len(a) else wts
+        wts = wts * density.constant_value(a[:1]) if len(a) else wts
     else:
         from .engine import DensityValues
 

@@ -72,7 +72,7 @@ def interval_moments(left: np.ndarray, right: np.ndarray, z: np.ndarray, *, dens
     """
     length = right - left
     if density.is_constant:
-        rho = float(density.evaluate(np.zeros((1, 1)) + left[:1, None])[0]) if len(left) else 1.0
+        rho = density.constant_value(left[:1]) if len(left) else 1.0
         mass = rho * length
         M = 0.5 * rho * (right * right - left * left)
         E = rho * ((right - z) ** 3 - (left - z) ** 3) / 3.0
@@ -236,7 +236,7 @@ def _density_at(density, values, x: np.ndarray) -> np.ndarray:
     if len(x) == 0:
         return np.zeros(0)
     if density.is_constant:
-        return np.full(len(x), float(density.evaluate(x[:1, None])[0]))
+        return np.full(len(x), density.constant_value(x[:1]))
     return values(np.ascontiguousarray(x[:, None]))
 
 

@@ -857,7 +857,7 @@ class RVDEvaluator:
         self._rule = (np.ascontiguousarray(bary), np.ascontiguousarray(w))
         self._values = DensityValues(self.density)
         self.neighbours = positive_int(neighbours, name="neighbours")
-        self._const = (float(self.density.evaluate(np.zeros((1, 3)))[0])
+        self._const = (self.density.constant_value(surface.probe_points(1)[:1])
                        if self.density.is_constant else None)
         self.stats = {"evaluations": 0, "pieces": 0, "extra_rounds": 0}
 
