@@ -21,6 +21,8 @@ import numpy as np
 
 from .._validate import positive_float
 from ..errors import InputError
+from ..surfaces.developable import parabola_arclength as unroll_parabola
+from ..surfaces.developable import parabola_x_at_arclength as roll_parabola
 
 __all__ = ["ParametricSurface", "cylinder", "torus", "hyperbolic_paraboloid", "developable",
            "unroll_parabola", "roll_parabola"]
@@ -112,25 +114,6 @@ def hyperbolic_paraboloid(*, bounds=(-1.0, 1.0, -1.0, 1.0)) -> ParametricSurface
 
     return ParametricSurface("paraboloid", tuple(float(b) for b in bounds), (False, False),
                              metric, embed)
-
-
-def unroll_parabola(x) -> np.ndarray:
-    """Arc length s(x) = ∫_0^x sqrt(1 + 4t²) dt of z = -x² (closed form)."""
-    x = np.asarray(x, float)
-    q = np.sqrt(1 + 4 * x * x)
-    return 0.5 * x * q + 0.25 * np.arcsinh(2 * x)
-
-
-def roll_parabola(s) -> np.ndarray:
-    """The inverse of :func:`unroll_parabola` (Newton's method, to rounding)."""
-    s = np.asarray(s, float)
-    x = np.array(s, dtype=float, copy=True)
-    for _ in range(60):
-        step = (unroll_parabola(x) - s) / np.sqrt(1 + 4 * x * x)
-        x = x - step
-        if np.all(np.abs(step) <= 1e-15 * (1 + np.abs(x))):
-            break
-    return x
 
 
 def developable(*, bounds=(-1.0, 1.0, 0.0, 1.0)) -> ParametricSurface:

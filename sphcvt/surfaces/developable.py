@@ -9,7 +9,8 @@ from .._vectors import reject_normal
 from ..errors import InputError
 from ._embedded import AnalyticSurface, grid_triangles
 
-__all__ = ["DevelopableSurface", "DEFAULT_RESOLUTION", "solve_projection_cubic"]
+__all__ = ["DevelopableSurface", "DEFAULT_RESOLUTION", "solve_projection_cubic", "parabola_arclength",
+           "parabola_x_at_arclength"]
 
 #: mesh edge length of the default triangulation, relative to the smallest radius of
 #: curvature (1/2, at x = 0)
@@ -36,9 +37,42 @@ def solve_projection_cubic(x, z) -> np.ndarray:
     return parabola_roots(x, z)
 
 
-def _arclength(x):
-    """``∫_0^x sqrt(1 + 4 t^2) dt``."""
+def parabola_arclength(x) -> np.ndarray:
+    """The arc length of ``z = -x^2`` from 0: ``s(x) = ∫_0^x sqrt(1 + 4 t^2) dt`` (closed
+    form; the map ``(x, y) -> (s(x), y)`` unrolls the surface isometrically).
+
+    Parameters
+    ----------
+    x : float or (m,) float
+
+    Returns
+    -------
+    float64 array of x's shape
+    """
+    x = np.asarray(x, dtype=float)
     return 0.5 * x * np.sqrt(1.0 + 4.0 * x * x) + 0.25 * np.arcsinh(2.0 * x)
+
+
+def parabola_x_at_arclength(s) -> np.ndarray:
+    """The inverse of :func:`parabola_arclength`: x with ``s(x) = s``, by Newton's method from
+    ``s / sqrt(1 + 4 s^2 / 1.3)`` until the steps are rounding (at most 60).
+
+    Parameters
+    ----------
+    s : float or (m,) float
+
+    Returns
+    -------
+    float64 array of s's shape
+    """
+    s = np.asarray(s, dtype=float)
+    x = s / np.sqrt(1.0 + 4.0 * s * s / 1.3)
+    for _ in range(60):
+        step = (parabola_arclength(x) - s) / np.sqrt(1.0 + 4.0 * x * x)
+        x = x - step
+        if np.all(np.abs(step) <= 1e-15 * (1.0 + np.abs(x))):
+            break
+    return x
 
 
 class DevelopableSurface(AnalyticSurface):
@@ -83,7 +117,7 @@ class DevelopableSurface(AnalyticSurface):
     @property
     def area(self) -> float:
         """``sqrt(2)/2 + asinh(1)/2``."""
-        return float(2.0 * _arclength(_HALF))
+        return float(2.0 * parabola_arclength(_HALF))
 
     @property
     def length_scale(self) -> float:
@@ -167,7 +201,7 @@ class DevelopableSurface(AnalyticSurface):
         S = self.area  # arclength across = area (the patch is 1 wide)
         nx, ny = self._grid_size()
         s = np.linspace(-0.5 * S, 0.5 * S, nx + 1)
-        xs = self._invert_arclength(s)
+        xs = parabola_x_at_arclength(s)
         xs[0], xs[-1] = -_HALF, _HALF
         ys = np.linspace(-_HALF, _HALF, ny + 1)
         X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -196,15 +230,6 @@ class DevelopableSurface(AnalyticSurface):
         return patch_map(x, nrm)
 
     # ------------------------------------------------------------------ sampling
-    @staticmethod
-    def _invert_arclength(s):
-        """x with ``∫_0^x sqrt(1 + 4 t^2) dt = s`` (Newton from a good start)."""
-        s = np.asarray(s, dtype=float)
-        x = s / np.sqrt(1.0 + 4.0 * s * s / 1.3)
-        for _ in range(8):
-            x = x - (_arclength(x) - s) / np.sqrt(1.0 + 4.0 * x * x)
-        return x
-
     def uniform(self, m: int, rng: np.random.Generator, *, method: str = "uniform"
                 ) -> np.ndarray:
         """``m`` points uniform by area (``"uniform"``), or the paper's Procedure 2, steps
@@ -216,7 +241,7 @@ class DevelopableSurface(AnalyticSurface):
             X, Y = X[keep], Y[keep]
         elif method == "uniform":
             S = self.area
-            X = self._invert_arclength(S * (rng.random(m) - 0.5))
+            X = parabola_x_at_arclength(S * (rng.random(m) - 0.5))
             Y = rng.random(m) - 0.5
         else:
             raise InputError(f"method must be one of {self.sampling_methods}, got {method!r}")

@@ -1,0 +1,62 @@
+"""Formulas that had two implementations now have one: the copies are the same objects, and the
+one left is checked against independent mathematics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sphcvt._vectors import reject_normal
+from sphcvt.geodesic import manifolds
+from sphcvt.geodesic.domains import DOMAIN_NAMES, named_domain, parameter_area
+from sphcvt.surfaces import developable
+
+
+def test_parabola_arclength_has_one_home():
+    assert manifolds.unroll_parabola is developable.parabola_arclength
+    assert manifolds.roll_parabola is developable.parabola_x_at_arclength
+
+
+def test_parabola_arclength_against_quadrature():
+    from scipy.integrate import quad
+
+    for x in (-2.0, -0.3, 0.0, 0.5, 7.0):
+        ref = quad(lambda t: math.sqrt(1.0 + 4.0 * t * t), 0.0, x, epsabs=0, epsrel=1e-13)[0]
+        assert float(developable.parabola_arclength(x)) == pytest.approx(ref, rel=1e-13, abs=1e-15)
+
+
+def test_parabola_inverse_to_rounding():
+    s = np.concatenate([np.linspace(-50.0, 50.0, 2001), [0.0, 1e-300, -1e-12]])
+    x = developable.parabola_x_at_arclength(s)
+    np.testing.assert_allclose(developable.parabola_arclength(x), s, rtol=1e-15, atol=1e-300)
+    assert developable.parabola_x_at_arclength(2.0).shape == ()
+
+
+@pytest.mark.parametrize("name", ["disk", "lshape", "hole", "square"])
+def test_flat_domain_areas_are_the_meshes(name):
+    dom = named_domain(name, 0.05)
+    assert dom.exact_area == parameter_area(name)
+    # the mesh's own area, to its boundary's O(dx^2) (the disk's polygon is inscribed)
+    assert dom.mesh.areas.sum() == pytest.approx(parameter_area(name), rel=2e-3)
+
+
+@pytest.mark.parametrize("name", ["cylinder", "torus", "paraboloid", "developable"])
+def test_surface_parameter_areas_are_the_meshes(name):
+    dom = named_domain(name, 0.1)
+    assert dom.mesh.areas.sum() == pytest.approx(parameter_area(name), rel=1e-12)
+
+
+def test_parameter_area_names():
+    assert set(DOMAIN_NAMES) <= {n for n in DOMAIN_NAMES if parameter_area(n) > 0}
+    with pytest.raises(ValueError, match="unknown domain"):
+        parameter_area("klein")
+
+
+def test_reject_normal():
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(50, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    v = rng.normal(size=(50, 3))
+    t = reject_normal(v, n)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", t, n), 0.0, atol=1e-15)
+    np.testing.assert_allclose(t + np.einsum("ij,ij->i", v, n)[:, None] * n, v, atol=1e-15)
