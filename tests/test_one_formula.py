@@ -60,3 +60,40 @@ def test_reject_normal():
     t = reject_normal(v, n)
     np.testing.assert_allclose(np.einsum("ij,ij->i", t, n), 0.0, atol=1e-15)
     np.testing.assert_allclose(t + np.einsum("ij,ij->i", v, n)[:, None] * n, v, atol=1e-15)
+
+
+def test_great_circle_angle_tiny_and_wide():
+    """atan2(|a x (b - a)|, a · b): relative accuracy at 1e-10 rad, where |a x b| cancels to
+    a relative error ~eps / angle (5e-7 measured with it here); the chord form
+    2 asin(|b - a| / 2) is the reference (accurate for small angles to ~(eps / angle)^2: the
+    rounding of b along a enters it in quadrature, 1e-12 here)."""
+    from sphcvt.sphere.voronoi import chord_angle, great_circle_angle
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(200, 3))
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    t = rng.normal(size=(200, 3))
+    t -= np.einsum("ij,ij->i", t, a)[:, None] * a
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    for ang in (1e-10, 1e-5, 1.0, 3.0):
+        b = np.cos(ang) * a + np.sin(ang) * t
+        b /= np.linalg.norm(b, axis=1)[:, None]
+        got = great_circle_angle(a, b)
+        if ang < 1e-3:
+            ref = chord_angle(np.linalg.norm(b - a, axis=1))
+            np.testing.assert_allclose(got, ref, rtol=1e-10)
+        np.testing.assert_allclose(got, ang, rtol=1e-9)
+    # broadcasting one point against many
+    assert great_circle_angle(a, a[:1]).shape == (200,)
+    assert great_circle_angle(a[:1], -a[:1])[0] == pytest.approx(np.pi, rel=1e-15)
+    assert chord_angle(2.0) == pytest.approx(np.pi) and chord_angle(2.0 + 1e-12) == chord_angle(2.0)
+
+
+def test_one_earth_radius():
+    from sphcvt.grids import land, regions, resolution
+
+    assert resolution.EARTH_RADIUS_KM == resolution.MPAS_EARTH_RADIUS / 1000.0
+    assert regions.EARTH_KM == resolution.EARTH_RADIUS_KM
+    import inspect
+    default = inspect.signature(land.distance_to_coast_km).parameters["earth_radius_km"].default
+    assert default == resolution.EARTH_RADIUS_KM

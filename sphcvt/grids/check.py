@@ -975,7 +975,7 @@ def _stats(x) -> dict:
 
 
 def _finish(R: _Report, mesh, conv, precision, tol, evidence, quality=None) -> dict:
-    from .resolution import MPAS_EARTH_RADIUS
+    from .resolution import EARTH_RADIUS_KM
 
     errors = [k for k, v in R.checks.items() if not v["ok"] and v["severity"] == "error"]
     warnings = [k for k, v in R.checks.items() if not v["ok"] and v["severity"] == "warning"]
@@ -997,7 +997,7 @@ def _finish(R: _Report, mesh, conv, precision, tol, evidence, quality=None) -> d
         rep["quality"] = quality
         if len(spacing):
             unit_sphere = mesh.on_unit_sphere
-            scale = MPAS_EARTH_RADIUS / 1000.0 if unit_sphere else 1e-3
+            scale = EARTH_RADIUS_KM if unit_sphere else 1e-3
             rep["resolution"] = {
                 "gridSpacing_km": _stats(spacing * scale),
                 "note": ("unit-sphere mesh: lengths scaled to MPAS's Earth radius "

@@ -16,6 +16,8 @@ import os
 import numpy as np
 
 from ..density import lonlat_to_xyz, xyz_to_lonlat
+from ..sphere.voronoi import chord_angle
+from .resolution import EARTH_RADIUS_KM
 
 __all__ = ["land_mask", "is_land", "coastlines", "coast_points", "distance_to_coast_km",
            "MASK_STEP_DEG", "DATA_DIR"]
@@ -73,13 +75,13 @@ def _coast_tree():
     return cKDTree(coast_points())
 
 
-def distance_to_coast_km(lon, lat, *, earth_radius_km: float = 6371.229) -> np.ndarray:
+def distance_to_coast_km(lon, lat, *, earth_radius_km: float = EARTH_RADIUS_KM) -> np.ndarray:
     """Great-circle distance (km) from points (degrees) to the nearest coastal mask cell."""
     lon = np.asarray(lon, dtype=float)
     lat = np.asarray(lat, dtype=float)
     xyz = lonlat_to_xyz(lon.ravel(), lat.ravel())
     chord, _ = _coast_tree().query(xyz)
-    return (2.0 * earth_radius_km * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0))).reshape(lon.shape)
+    return (earth_radius_km * chord_angle(chord)).reshape(lon.shape)
 
 
 def _lonlat(xyz):

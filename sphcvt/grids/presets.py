@@ -166,6 +166,7 @@ def region_width(region, fine_km: float, coarse_km: float, *,
     from scipy.spatial import cKDTree
 
     from ..density import lonlat_to_xyz
+    from ..sphere.voronoi import chord_angle
     from .regions import EARTH_KM, Circle
 
     fine = positive_float(fine_km, name="fine_km")
@@ -183,7 +184,7 @@ def region_width(region, fine_km: float, coarse_km: float, *,
     def func(lon, lat):
         xyz = lonlat_to_xyz(lon, lat)
         chord, _ = tree.query(xyz)
-        d = 2.0 * EARTH_KM * np.arcsin(np.clip(chord / 2.0, 0, 1))
+        d = EARTH_KM * chord_angle(chord)
         s = np.where(region.contains(xyz), -d, d)
         return _profile(s, fine, coarse, w)
 

@@ -35,13 +35,14 @@ import numpy as np
 from .._vectors import unit_rows
 from ..density import lonlat_to_xyz, xyz_to_lonlat
 from ..errors import InputError
-from .resolution import MPAS_EARTH_RADIUS
+from ..sphere.voronoi import great_circle_angle
+from .resolution import EARTH_RADIUS_KM
 
 __all__ = ["Region", "Circle", "Ellipse", "LatitudeBand", "SphericalPolygon", "LonLatPolygons",
            "read_region", "read_pts", "read_geojson", "select_cells", "EARTH_KM"]
 
 #: MPAS's Earth radius in km: region sizes in km are angles on this sphere
-EARTH_KM = MPAS_EARTH_RADIUS / 1000.0
+EARTH_KM = EARTH_RADIUS_KM
 
 
 def _check_latlon(lat, lon, what: str) -> tuple[float, float]:
@@ -140,7 +141,7 @@ class Ellipse(Region):
     def _polar(self, xyz):
         xyz = np.asarray(xyz)
         e, nrt = _east_north(self.centre)
-        d = np.arccos(np.clip(xyz @ self.centre, -1.0, 1.0))
+        d = great_circle_angle(np.atleast_2d(xyz), self.centre).reshape(np.shape(xyz)[:-1])
         az = np.arctan2(xyz @ e, xyz @ nrt)  # clockwise from north
         return d, az
 
@@ -234,7 +235,7 @@ class SphericalPolygon(Region):
             a, b = v[0], v[1]
             mid = unit_rows(a + b)
             left = unit_rows(np.cross(a, b))
-            step = 1e-6 * np.arccos(np.clip(a @ b, -1, 1))
+            step = 1e-6 * float(great_circle_angle(a[None], b[None])[0])
             self.reference = unit_rows(mid + step * left)
         else:
             lat, lon = _check_latlon(inside[0], inside[1], "polygon inside point")
@@ -286,7 +287,7 @@ class SphericalPolygon(Region):
         a, b = self.vertices, np.roll(self.vertices, -1, axis=0)
         out = []
         for p, q in zip(a, b):
-            ang = np.arccos(np.clip(p @ q, -1, 1))
+            ang = float(great_circle_angle(p[None], q[None])[0])
             m = max(2, int(np.ceil(ang / spacing)) + 1)
             t = np.linspace(0, 1, m)[:, None]
             out.append(_slerp(p, q, ang, t))

@@ -35,6 +35,7 @@ from ..density import (CellWidthDensity, _lonlat_to_xyz, interp_lonlat, lonlat_t
                        require_whole_sphere, xyz_to_lonlat)
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci
+from ..sphere.voronoi import great_circle_angle
 
 __all__ = [
     "MPAS_EARTH_RADIUS",
@@ -53,6 +54,8 @@ __all__ = [
 
 #: Earth radius used by MPAS (m)
 MPAS_EARTH_RADIUS = 6371229.0
+#: the same in km
+EARTH_RADIUS_KM = MPAS_EARTH_RADIUS / 1000.0
 
 _HEX = np.sqrt(3.0) / 2.0
 
@@ -228,11 +231,7 @@ def _great_circle_km(lon1, lat1, lon2, lat2, radius_km: float) -> np.ndarray:
     # the unchecked conversion: a density's hot path, its angles made by the package
     a = _lonlat_to_xyz(np.ravel(lon1), np.ravel(lat1))
     b = _lonlat_to_xyz(np.ravel(lon2), np.ravel(lat2))
-    if a.shape != b.shape:
-        a, b = np.broadcast_arrays(a, b)
-    cr = np.cross(a, b)
-    ang = np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
-    return (radius_km * ang).reshape(np.shape(lon1))
+    return (radius_km * great_circle_angle(a, b)).reshape(np.shape(lon1))
 
 
 def refined_circle(lat: float, lon: float, radius_km: float, fine_km: float, coarse_km: float,

@@ -30,7 +30,7 @@ from .delaunay import DelaunayRefused, triangulate_unit
 
 __all__ = ["SphereVoronoi", "validate_sphere_points", "on_sphere", "find_duplicates",
            "one_circle_normal", "diagram_of",
-           "spherical_triangle_area"]
+           "spherical_triangle_area", "great_circle_angle", "chord_angle"]
 
 
 def on_sphere(points, *, radius: float = 1.0, normalize: bool = False, name: str = "points",
@@ -604,7 +604,36 @@ def diagram_of(diagram, points, radius: float, *, name: str = "diagram") -> "Sph
 
 
 def great_circle_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Great-circle angle (radians) between rows of unit vectors ``(m, 3)`` (accurate for tiny
-    and large angles: atan2 of |a x b| and a . b)."""
-    cr = np.cross(a, b)
+    """Great-circle angle between rows of unit vectors.
+
+    Parameters
+    ----------
+    a, b : (m, 3) float
+        Unit vectors (broadcast against each other).
+
+    Returns
+    -------
+    (m,) float64
+        Radians in [0, π]: ``atan2(|a x (b - a)|, a · b)``, accurate for tiny angles (the cross
+        product of the difference keeps its relative accuracy where ``a x b`` cancels) and
+        for angles near π.
+    """
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    cr = np.cross(a, b - a)
     return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", a, b))
+
+
+def chord_angle(chord) -> np.ndarray:
+    """The great-circle angle subtended by a chord of the unit sphere.
+
+    Parameters
+    ----------
+    chord : float or array of float
+        Chord lengths (a KD-tree's distances between unit vectors), clipped to [0, 2].
+
+    Returns
+    -------
+    float64 array of chord's shape
+        Radians, ``2 asin(c / 2)``.
+    """
+    return 2.0 * np.arcsin(np.clip(np.asarray(chord, dtype=float) / 2.0, 0.0, 1.0))
