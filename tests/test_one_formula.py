@@ -82,7 +82,7 @@ def test_great_circle_angle_tiny_and_wide():
         if ang < 1e-3:
             ref = chord_angle(np.linalg.norm(b - a, axis=1))
             np.testing.assert_allclose(got, ref, rtol=1e-10)
-        np.testing.assert_allclose(got, ang, rtol=1e-9)
+        np.testing.assert_allclose(got, ang, rtol=1e-12, atol=2e-15)   # b is rounded
     # broadcasting one point against many
     assert great_circle_angle(a, a[:1]).shape == (200,)
     assert great_circle_angle(a[:1], -a[:1])[0] == pytest.approx(np.pi, rel=1e-15)
