@@ -179,25 +179,28 @@ def test_time_history_counts_from_the_start_of_the_cascade():
 
 
 def test_symmetric_coarse_levels_drop_coinciding_midpoints_and_say_so():
-    # Found by the long property profile (issue 17): from four points near one circle the
-    # cascade's second level is a symmetric (co-circular) set whose refinement gives midpoints
-    # that coincide; the next level used to refuse its start as "duplicates" of the user's
-    # points.  Now they are dropped and each level says how short of 4n - 6 its start was.
+    # Found by the long property profile (issue 17): a symmetric coarse level whose refinement
+    # gives midpoints that coincide; the next level used to refuse its start as "duplicates"
+    # of the user's points.  Now they are dropped and each level says how short of 4n - 6 its
+    # start was.  (The profile's case, four points near one circle, reached such a level only
+    # through the large fans' quadrature error, fixed since: tests/test_large_fans.py.)  Here
+    # the start is symmetric by construction: b and d are a and c turned by 180 degrees about
+    # the z axis, so the edges ab and cd of the tetrahedron have one midpoint, the south pole;
+    # exp6z2 is symmetric about the axis, so the first level's iteration keeps it so.
     import warnings
 
     from sphcvt.errors import ConvergenceWarning
     from sphcvt.optimize import StopRule, run
 
-    from _reliability import make_sphere_case
-
-    pts = make_sphere_case("n4", 0, size=4).points  # the profile's case (lift 0.0066)
+    pts = np.array([[0.6, 0.3, -0.5], [-0.6, -0.3, -0.5], [0.3, -0.6, -0.2], [-0.3, 0.6, -0.2]])
+    pts /= np.linalg.norm(pts, axis=1)[:, None]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        res = run("multilevel", pts, "exp6z2", stop=StopRule(tol=0.0, max_iter=2, max_evals=8),
+        res = run("multilevel", pts, "exp6z2", stop=StopRule(tol=0.0, max_iter=1, max_evals=8),
                   rng=1, degree=4, levels=2)
     short = [lev["short_of_refinement"] for lev in res.info["levels"]]
-    assert short[:2] == [0, 0] and short[2] > 0  # the last level's start lost midpoints
-    assert len(res.points) == 4 * 10 - 6 - short[2]
+    assert short[0] == 0 and short[1] == 1 and short[2] > 0
+    assert len(res.points) == 4 * (4 * 4 - 6 - 1) - 6 - short[2]
     assert np.allclose(np.linalg.norm(res.points, axis=1), 1.0)
     from scipy.spatial import cKDTree
 

@@ -58,6 +58,15 @@ class Recorder:
             return True
         return value <= self.stop.tol
 
+    def revise(self, evaluation) -> bool:
+        """Replace the last record's energy and criterion by those of ``evaluation`` (the same
+        iterate evaluated more exactly; no callback, no progress step); return True when the
+        tolerance is met."""
+        value = self.stop.value(evaluation)
+        self.energy[-1] = float(evaluation.energy)
+        self.residual[-1] = value
+        return value <= self.stop.tol
+
     def rate(self, window: int = 10) -> float | None:
         """The observed convergence rate: the geometric mean factor by which the criterion
         shrank per iteration over the last ``window`` records (None before two records)."""

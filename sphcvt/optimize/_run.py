@@ -232,6 +232,7 @@ class Run:
                             callback=self.order.callback(callback))
         self.resumed = None
         self.degree_probes = 0
+        self.exact_check: dict | None = None
         self._committed = None
         self._saved_iterations = None  # the iteration count of the last checkpoint written
         self.iterations = self.evaluations = 0
@@ -301,9 +302,26 @@ class Run:
         self.evaluations += 1
         return True
 
+    def _confirm_exact(self) -> None:
+        """At the tolerance while interpolating a smooth density (``smooth > 0``): evaluate the
+        iterate with ρ at every node (one evaluation) and take that evaluator from here on; the
+        run stops only if this evaluation meets the tolerance too (an interpolated density had
+        reported "converged" with the exact criterion 2 % above the tolerance)."""
+        self._evaluator_options["smooth"] = 0.0
+        self.evaluator = self._make_evaluator(self.degree)
+        self.ev = self.evaluator.evaluate(self.ev.points, base=self.ev)
+        self.evaluations += 1
+        self.converged = self.rec.revise(self.ev)
+        self.exact_check = {"iteration": self.iterations, "passed": self.converged}
+
     # ----------------------------------------------------------------- the loop
     def running(self) -> bool:
-        """Whether to take another iteration (not converged, budget left, not stopped)."""
+        """Whether to take another iteration (not converged, budget left, not stopped).  A run
+        that interpolates a smooth density confirms its convergence with ρ at every node
+        (:meth:`_confirm_exact`)."""
+        if (self.converged and not self.rec.stopped_by_callback
+                and self._evaluator_options.get("smooth", 0.0) > 0):
+            self._confirm_exact()
         return not (self.converged or self.rec.out_of_budget(iterations=self.iterations,
                                                              evaluations=self.evaluations))
 
@@ -396,6 +414,8 @@ class Run:
                 "checkpoints": self.ck.saves, "checkpoint_seconds": self.ck.seconds}
         if self.auto_degree:
             full["degree_probe_evaluations"] = self.degree_probes
+        if self.exact_check is not None:
+            full["exact_check"] = dict(self.exact_check)
         res = self.rec.result(self.ev, iterations=self.iterations, evaluations=self.evaluations,
                               converged=converged, message=message, info=full)
         return self.order.finish(res)

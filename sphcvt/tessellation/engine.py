@@ -48,6 +48,15 @@ _QCHUNK = 1 << 16  # Delaunay edges (two fan triangles each) or pieces per quadr
 #: constant-density closed forms (with ``smooth > 0``)
 FLAT = 1e-12
 
+#: the largest side (radians) of a fan integrated by one radially mapped rule: larger fans
+#: (cells of a few generators, or of sets crowded into part of the sphere) are split by
+#: normalised midpoints into 4^k pieces below it.  One mapped rule's error grows fast with the
+#: size (constant ρ, degree 4: 5e-6 relative at 0.5 rad, 4e-3 at 1.5, 6e-2 at 2.0; degree 12
+#: at 2.0: 1e-4): five generators near a great circle had summed their masses to 2.7x ∫ρ
+BIG_FAN = 0.5
+#: the most midpoint splittings of one fan (4^3 pieces: sides of π / 8 at most)
+_MAX_SPLIT = 3
+
 #: the fewest cells of a part of a diagram's moments (each part scans every edge; below
 #: twice this, one thread)
 PARALLEL_MIN_CELLS = 10000
@@ -216,6 +225,62 @@ def _sphere_fan_nodes(u, v, e4, fans, bary, w):  # pragma: no cover - compiled
     return nodes, wts
 
 
+@njit(cache=True, nogil=True)
+def _sphere_fan_nodes_split(u, v, e4, fans, bary, w, k):  # pragma: no cover - compiled
+    """:func:`_sphere_fan_nodes` of fans split ``k`` times by normalised midpoints: nodes
+    ``(m, 4^k q, 3)`` and weights ``(m, 4^k q)``, the pieces tiling each fan exactly (their
+    new sides are great-circle arcs shared by two pieces)."""
+    m = fans.shape[0]
+    q = w.shape[0]
+    pieces = 1 << (2 * k)
+    nodes = np.empty((m, pieces * q, 3))
+    wts = np.empty((m, pieces * q))
+    cur = np.empty((pieces, 3, 3))
+    nxt = np.empty((pieces, 3, 3))
+    mid = np.empty((3, 3))
+    for r in range(m):
+        e = fans[r] // 2
+        p, ia, ib = _fan_corners(fans[r] % 2, e4[e, 0], e4[e, 1], e4[e, 2], e4[e, 3])
+        for j in range(3):
+            cur[0, 0, j] = u[p, j]
+            cur[0, 1, j] = v[ia, j]
+            cur[0, 2, j] = v[ib, j]
+        cnt = 1
+        for _ in range(k):
+            for t in range(cnt):
+                for s in range(3):  # mid[s]: the midpoint of the side from corner s to s + 1
+                    nn = 0.0
+                    for j in range(3):
+                        x = cur[t, s, j] + cur[t, (s + 1) % 3, j]
+                        mid[s, j] = x
+                        nn += x * x
+                    nn = np.sqrt(nn)
+                    for j in range(3):
+                        mid[s, j] /= nn
+                for j in range(3):
+                    a_, b_, c_ = cur[t, 0, j], cur[t, 1, j], cur[t, 2, j]
+                    ab, bc, ca = mid[0, j], mid[1, j], mid[2, j]
+                    nxt[4 * t, 0, j], nxt[4 * t, 1, j], nxt[4 * t, 2, j] = a_, ab, ca
+                    nxt[4 * t + 1, 0, j], nxt[4 * t + 1, 1, j], nxt[4 * t + 1, 2, j] = ab, b_, bc
+                    nxt[4 * t + 2, 0, j], nxt[4 * t + 2, 1, j], nxt[4 * t + 2, 2, j] = ca, bc, c_
+                    nxt[4 * t + 3, 0, j], nxt[4 * t + 3, 1, j], nxt[4 * t + 3, 2, j] = ab, bc, ca
+            cnt *= 4
+            cur, nxt = nxt, cur
+        for t in range(cnt):
+            z0, z1, z2 = cur[t, 0, 0], cur[t, 0, 1], cur[t, 0, 2]
+            a0, a1, a2 = cur[t, 1, 0], cur[t, 1, 1], cur[t, 1, 2]
+            b0, b1, b2 = cur[t, 2, 0], cur[t, 2, 1], cur[t, 2, 2]
+            det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
+            for i in range(q):
+                x0, x1, x2, wt = sph_rule_node(bary[i, 0], bary[i, 1], bary[i, 2], w[i], det,
+                                               z0, z1, z2, a0, a1, a2, b0, b1, b2)
+                nodes[r, t * q + i, 0] = x0
+                nodes[r, t * q + i, 1] = x1
+                nodes[r, t * q + i, 2] = x2
+                wts[r, t * q + i] = wt
+    return nodes, wts
+
+
 @njit(cache=True, inline="always")
 def _add_fan(acc, err, p, a, s, s0, s1, s2, se):  # pragma: no cover - compiled
     """Add a fan's area ``a``, mass ``s``, first moment and energy to row ``p`` of the
@@ -264,6 +329,21 @@ def _sphere_fan_accumulate(u, e4, fans, nodes, vals, acc, err, kite,
             kite_b[e] += s
 
 
+@njit(cache=True, inline="always")
+def _fan_split(z0, z1, z2, a0, a1, a2, b0, b1, b2, cos_big):  # pragma: no cover - compiled
+    """How many midpoint splittings the fan (z, a, b) of unit vectors needs (0: none) for
+    its sides to stay below ``arccos(cos_big)``."""
+    c = min(z0 * a0 + z1 * a1 + z2 * a2, z0 * b0 + z1 * b1 + z2 * b2)
+    c = min(c, a0 * b0 + a1 * b1 + a2 * b2)
+    if c >= cos_big:
+        return 0
+    top = np.arccos(max(c, -1.0))
+    k = 1
+    while k < _MAX_SPLIT and top > BIG_FAN * (1 << k):
+        k += 1
+    return k
+
+
 @njit(cache=True, nogil=True)
 def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, err,
                             kite, kite_b, owner, part):  # pragma: no cover - compiled
@@ -275,7 +355,9 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     * any other fan over whose three corners ρ varies by at most ``smooth`` is integrated with
       ρ interpolated linearly from its corners;
     * the remaining fans' ids are returned, to be integrated with ρ at the rule's nodes (fan f:
-      side ``f % 2`` of edge ``f // 2``).
+      side ``f % 2`` of edge ``f // 2``), with the midpoint splittings each needs
+      (:func:`_fan_split`): a fan with a side above :data:`BIG_FAN` is always among them,
+      and its cell is never flat (ρ at a large cell's corners says little of its inside).
 
     Every fan's area is added on the way.  The sums ``acc``/``err`` are those of
     :func:`_add_fan`; each edge's arc moment is :func:`edge_arc_moment` (the same from either
@@ -290,9 +372,11 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
     ne = e4.shape[0]
     q = w.shape[0]
     is_flat = np.zeros(n, np.bool_)
+    cos_big = np.cos(BIG_FAN)
     if flat >= 0.0:  # (a negative ``flat``: no cell is flat, and ρ's range is not needed)
         lo = rho_z.copy()
         hi = rho_z.copy()
+        big = np.zeros(n, np.bool_)
         for e in range(ne):
             for c in range(2, 4):
                 p = e4[e, c]
@@ -304,9 +388,14 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
                         lo[p] = r
                     if r > hi[p]:
                         hi[p] = r
+                if not big[p]:
+                    t, t2 = e4[e, 0], e4[e, 1]
+                    big[p] = _fan_split(u[p, 0], u[p, 1], u[p, 2], v[t, 0], v[t, 1], v[t, 2],
+                                        v[t2, 0], v[t2, 1], v[t2, 2], cos_big) > 0
         for p in range(n):
-            is_flat[p] = hi[p] - lo[p] <= flat * hi[p]
+            is_flat[p] = hi[p] - lo[p] <= flat * hi[p] and not big[p]
     rough = np.empty(2 * ne, np.int64)
+    split = np.empty(2 * ne, np.int64)
     nr = 0
     c0 = c1 = c2 = 0.0  # the edge's arc moment as its cell p1's share, for both sides
     arc_of = -1  # the edge whose arc moment c0, c1, c2 hold
@@ -338,14 +427,16 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
         rc = rho_v[ib]
         top = max(ra, max(rb, rc))
         bot = min(ra, min(rb, rc))
-        if top - bot > smooth * top:
-            rough[nr] = f
-            nr += 1
-            _add_fan(acc, err, p, a_f, 0.0, 0.0, 0.0, 0.0, 0.0)
-            continue
         z0, z1, z2 = u[p, 0], u[p, 1], u[p, 2]
         a0, a1, a2 = v[ia, 0], v[ia, 1], v[ia, 2]
         b0, b1, b2 = v[ib, 0], v[ib, 1], v[ib, 2]
+        k = _fan_split(z0, z1, z2, a0, a1, a2, b0, b1, b2, cos_big)
+        if k > 0 or top - bot > smooth * top:
+            rough[nr] = f
+            split[nr] = k
+            nr += 1
+            _add_fan(acc, err, p, a_f, 0.0, 0.0, 0.0, 0.0, 0.0)
+            continue
         det = det3(z0, z1, z2, a0 - z0, a1 - z1, a2 - z2, b0 - z0, b1 - z1, b2 - z2)
         s = 0.0
         s0 = 0.0
@@ -378,7 +469,7 @@ def _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, smooth, flat, acc, 
                                           + u[p, 2] * acc[p, 4])
             acc[p, 5] = ep if ep > 0.0 else 0.0
             err[p, 5] = 0.0
-    return rough[:nr].copy()
+    return rough[:nr].copy(), split[:nr].copy()
 
 
 @njit(cache=True)
@@ -527,13 +618,21 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
     counted = [0] * parts
     owner = owners(n, parts)
 
-    def integrate_rough(rough: np.ndarray, step: int) -> None:
-        for lo in range(0, len(rough), step):
-            fans = rough[lo:lo + step]
-            nodes, wts = _sphere_fan_nodes(u, v, e4, fans, bary, w)
-            m_, q = wts.shape
-            rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
-            _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite, kite_b)
+    def integrate_rough(found, step: int) -> None:
+        # the fans a rule covers whole, then those split k = 1, 2, ... times (each cell's in
+        # edge order within each group: the same order for any split into parts)
+        rough, split = found
+        groups = [(0, rough)] if not split.any() else [
+            (k, rough[split == k]) for k in range(_MAX_SPLIT + 1) if (split == k).any()]
+        for k, group in groups:
+            chunk = max(1, step >> (2 * k))
+            for lo in range(0, len(group), chunk):
+                fans = group[lo:lo + chunk]
+                nodes, wts = (_sphere_fan_nodes(u, v, e4, fans, bary, w) if k == 0 else
+                              _sphere_fan_nodes_split(u, v, e4, fans, bary, w, k))
+                m_, q = wts.shape
+                rho = vals(nodes.reshape(-1, 3) * R).reshape(m_, q)
+                _sphere_fan_accumulate(u, e4, fans, nodes, rho * wts, acc, err, kite, kite_b)
 
     def part_job(k: int, parts: int):
         # each part integrates its own cells in edge order, so any number of parts gives the
@@ -542,7 +641,7 @@ def sphere_moments(points: np.ndarray, u: np.ndarray, v: np.ndarray, e4: np.ndar
         # error state and thread-bound resources are not the workers')
         rough = _sphere_density_moments(u, v, e4, rho_z, rho_v, bary, w, tier_smooth,
                                         tier_flat, acc, err, kite, kite_b, owner, k)
-        counted[k] = len(rough)
+        counted[k] = len(rough[0])
         if not vals.threadsafe:
             return rough
         integrate_rough(rough, max(1, 2 * _QCHUNK // parts))
