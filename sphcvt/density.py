@@ -625,6 +625,14 @@ def as_density(density) -> Density:
 
 
 def check_not_all_zero(values: np.ndarray, name: str) -> None:
-    """Raise if a density is zero on every sample (a CVT is then undefined)."""
+    """Raise if a density is zero on every sample (a CVT is then undefined), or so small
+    everywhere that its values are subnormal doubles (below 2.2e-308: they keep fewer than 52
+    bits, and centroids formed from them are rounding -- a density of 1e-310 had "converged" at
+    its start with every residual 0)."""
     if not (values > 0).any():
         raise ZeroDensityError(f"density {name!r} is zero at every sample point")
+    top = float(values.max())
+    if top < np.finfo(np.float64).tiny:
+        raise DensityError(f"density {name!r} is subnormal wherever it was integrated (largest "
+                           f"cell mass {top:.3g} < 2.2e-308): its values have lost their precision; "
+                           "multiply it by a constant (the CVT does not change)")

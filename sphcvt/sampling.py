@@ -141,10 +141,17 @@ class DensitySampler:
                     f"density {self.density.name!r} is zero at all {probe} probe points; pass "
                     "bound= (an upper bound of the density) to sample it"
                 )
-            self.bound = self.safety * top
+            self.bound = self._raised(top)
             self.bound_source = "estimated"
         self._check_bound(probe_values)
-        self._rate = max(float(probe_values.mean()) / self.bound, 1e-6)
+        # the mean of the ratios: the values' own mean overflows near the largest double
+        rate = float(np.mean(probe_values / self.bound))
+        self._rate = rate if rate > 1e-6 else 1e-6   # (builtin max would pass a NaN through)
+
+    def _raised(self, top: float) -> float:
+        """``safety × top``, at most the largest double (itself an upper bound of any finite
+        value: densities near 1.5e308 had made the bound inf and the sampler fail)."""
+        return float(min(self.safety * top, np.finfo(np.float64).max))
 
     # ------------------------------------------------------------------ helpers
     def _check_bound(self, values: np.ndarray) -> bool:
@@ -153,7 +160,7 @@ class DensitySampler:
         if top <= self.bound:
             return False
         if self.bound_source == "estimated":
-            self.bound = self.safety * top
+            self.bound = self._raised(top)
             return True
         what = ("the bound= argument" if self.bound_source == "given"
                 else "its declared maximum (density.maximum)")

@@ -82,6 +82,9 @@ def run(args: argparse.Namespace) -> int:
     if args.family is not None:
         if args.degree is None:
             raise InputError("--family needs --degree")
+        if args.degree < 1:
+            raise InputError(f"--degree must be >= 1 with --family (its sets have (N+1)^2 >= 4 "
+                             f"points), got {args.degree}")
         check_budget(analyze_estimate((args.degree + 1) ** 2, args.degree,
                                       samples=args.samples, flag=f"--degree {args.degree}"),
                      cmd="analyze", force=args.force)

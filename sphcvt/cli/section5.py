@@ -79,16 +79,17 @@ def run(args: argparse.Namespace) -> int:
     check_int(args.seed, "--seed", minimum=0)
     check_output(args.out, "--out", folder=True)
     check_dask_arguments(args)
+    from ..optimize import METHODS
+
+    if args.method != "auto" and args.method not in METHODS:   # before the estimate's line
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got "
+                         f"{args.method!r}")
     check_budget(section5_estimate(args.nmin, args.nmax, fams, samples=args.samples,
                                    flag=f"--nmax {args.nmax}"),
                  cmd="section5", force=args.force, quiet=args.quiet)
 
     from ..interp.analysis import paper_claims, section5_sweep, write_section5
-    from ..optimize import METHODS
 
-    if args.method != "auto" and args.method not in METHODS:
-        raise InputError(f"--method must be auto or one of {', '.join(METHODS)}, got "
-                         f"{args.method!r}")
     out = Path(args.out)
     n_rows = (args.nmax - args.nmin + 1) * len([f for f in fams if f != "icosahedral"])
     t0 = time.perf_counter()

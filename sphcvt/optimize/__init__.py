@@ -47,9 +47,15 @@ def get_method(name: str):
     return getattr(importlib.import_module(f"{__name__}.{mod}"), func)
 
 
-def run(method: str, points, density=None, **kwargs) -> CCVTResult:
+def run(method: str, points, density=None, /, **kwargs) -> CCVTResult:
     """Run the optimizer ``method`` (a key of :data:`METHODS`) on ``points`` (a count or a
-    starting set); keyword arguments go to the optimizer (``surface=``, ``stop=``, ...)."""
+    starting set); keyword arguments go to the optimizer (``surface=``, ``stop=``, and
+    ``method=`` too: the multilevel cascade's inner optimizer).  ``density`` may be given by
+    keyword as well."""
+    if "density" in kwargs:
+        if density is not None:
+            raise TypeError("run() got the density twice (positionally and as density=)")
+        density = kwargs.pop("density")
     return get_method(method)(points, density, **kwargs)
 
 
@@ -68,7 +74,8 @@ def auto(points, density=None, **kwargs) -> CCVTResult:
     name = "multilevel" if count else "plbfgs"
     func = get_method(name)
     if count:
-        kwargs.setdefault("optimizer", "plbfgs")
+        if "method" not in kwargs:   # multilevel's alias of optimizer=
+            kwargs.setdefault("optimizer", "plbfgs")
         # options of the inner optimizer (e.g. memory=) travel in optimizer_options
         own = inspect.signature(func).parameters
         inner = {k: kwargs.pop(k) for k in list(kwargs) if k not in own}
