@@ -97,3 +97,23 @@ def test_one_earth_radius():
     import inspect
     default = inspect.signature(land.distance_to_coast_km).parameters["earth_radius_km"].default
     assert default == resolution.EARTH_RADIUS_KM
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e8, 1e12])
+def test_polygon_area_and_centroid_far_from_the_origin(offset):
+    """One shoelace about the first corner (surfaces.polygon): the centroid had been formed
+    about the origin (at 1e8 an L-shape's centroid was off by ~1e-8 of its size)."""
+    from sphcvt import Polygon
+    from sphcvt.surfaces.polygon import polygon_area, polygon_centroid
+
+    L = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+    # the L's centroid: squares (0.5,0.5), (1.5,0.5), (0.5,1.5) of area 1 each
+    ref = np.array([5.0 / 6.0, 5.0 / 6.0])
+    P = L + offset
+    assert polygon_area(P) == pytest.approx(3.0, rel=1e-15)
+    np.testing.assert_allclose(polygon_centroid(P) - offset, ref, rtol=0,
+                               atol=1e-15 * max(1.0, offset))
+    Q = np.array([[0, 0], [3, 0], [2, 2], [0, 1]], dtype=float) + offset   # Polygon: convex
+    assert Polygon(Q).area == polygon_area(Q) == pytest.approx(4.0, rel=1e-15)
+    np.testing.assert_array_equal(Polygon(Q).centroid, polygon_centroid(Q))
+    assert polygon_area(P[::-1]) == pytest.approx(-3.0, rel=1e-15)

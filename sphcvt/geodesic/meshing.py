@@ -18,6 +18,7 @@ import numpy as np
 
 from .._validate import positive_float
 from ..errors import InputError
+from ..surfaces.polygon import polygon_area
 from .mesh import TriMesh
 
 __all__ = ["polygon_mesh", "disk_mesh", "lshape_mesh", "hole_domain_mesh", "rectangle_mesh",
@@ -76,11 +77,6 @@ def _resample(poly: np.ndarray, dx: float, closed: bool = True) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _polygon_area(p: np.ndarray) -> float:
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
 def polygon_mesh(outer, dx: float, *, holes=(), hole_points=None, resample: bool = True) -> TriMesh:
     """Mesh a polygon with polygonal holes.
 
@@ -100,7 +96,7 @@ def polygon_mesh(outer, dx: float, *, holes=(), hole_points=None, resample: bool
     import triangle
 
     outer = np.asarray(outer, dtype=float)
-    area = abs(_polygon_area(outer)) - sum(abs(_polygon_area(np.asarray(h, float))) for h in holes)
+    area = abs(polygon_area(outer)) - sum(abs(polygon_area(np.asarray(h, float))) for h in holes)
     if not area > 0:
         raise InputError("the domain has no area")
     dx = check_dx(dx, area)

@@ -12,7 +12,50 @@ from ..tolerances import tol
 from ._features import along_edges
 from .base import Surface
 
-__all__ = ["Polygon"]
+__all__ = ["Polygon", "polygon_area", "polygon_centroid"]
+
+
+def _shoelace(vertices) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices about the first one, and the cross products of consecutive ones there."""
+    v = np.asarray(vertices, dtype=float)
+    v = v - v[0]   # about a corner: no digits lost far from the origin
+    w = np.roll(v, -1, axis=0)
+    return v, v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]
+
+
+def polygon_area(vertices) -> float:
+    """The signed area of a simple polygon (shoelace formula about its first vertex).
+
+    Parameters
+    ----------
+    vertices : (k, 2) float
+        Corners in order, not repeated at the end.
+
+    Returns
+    -------
+    float
+        Positive for counter-clockwise corners, in the coordinates' units squared.
+    """
+    return 0.5 * float(np.sum(_shoelace(vertices)[1]))
+
+
+def polygon_centroid(vertices) -> np.ndarray:
+    """The centroid of a simple polygon (its area's first moment over its area).
+
+    Parameters
+    ----------
+    vertices : (k, 2) float
+        Corners in order, not repeated at the end, enclosing a non-zero area.
+
+    Returns
+    -------
+    (2,) float
+    """
+    v, c = _shoelace(vertices)
+    w = np.roll(v, -1, axis=0)
+    inner = np.array([np.sum((v[:, 0] + w[:, 0]) * c),
+                      np.sum((v[:, 1] + w[:, 1]) * c)]) / (3.0 * np.sum(c))
+    return inner + np.asarray(vertices, dtype=float)[0]
 
 
 #: the most vertices a :class:`Polygon` may have (its sides are tested against every point:
@@ -75,7 +118,7 @@ class Polygon(Surface):
             i, j = sorted(map(int, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))][0]))
             raise InputError(f"vertices {i} and {j} of the polygon are the same point "
                              f"{v[i].tolist()}")
-        area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+        area2 = 2.0 * polygon_area(v)
         if abs(area2) <= tol.zero * scale * scale:
             raise InputError("the polygon's vertices enclose no area")
         if area2 < 0:
@@ -134,17 +177,13 @@ class Polygon(Surface):
     # ------------------------------------------------------------------ geometry
     @property
     def area(self) -> float:
-        v = self.vertices - self.vertices[0]  # about a corner: no digits lost far from 0
-        return 0.5 * float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+        """float: the polygon's area (:func:`polygon_area`)."""
+        return polygon_area(self.vertices)
 
     @property
     def centroid(self) -> np.ndarray:
-        """(2,) float: the polygon's centroid."""
-        v = self.vertices
-        w = np.roll(v, -1, axis=0)
-        c = v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]
-        return np.array([np.sum((v[:, 0] + w[:, 0]) * c),
-                         np.sum((v[:, 1] + w[:, 1]) * c)]) / (3.0 * np.sum(c))
+        """(2,) float: the polygon's centroid (:func:`polygon_centroid`)."""
+        return polygon_centroid(self.vertices)
 
     @property
     def length_scale(self) -> float:
