@@ -117,3 +117,25 @@ def test_polygon_area_and_centroid_far_from_the_origin(offset):
     assert Polygon(Q).area == polygon_area(Q) == pytest.approx(4.0, rel=1e-15)
     np.testing.assert_array_equal(Polygon(Q).centroid, polygon_centroid(Q))
     assert polygon_area(P[::-1]) == pytest.approx(-3.0, rel=1e-15)
+
+
+def test_planar_side_angles_against_coordinates():
+    """The planar MPAS meshes' triangle angles from side lengths (half-angle formula), against
+    atan2 of the corners' coordinates, slivers included."""
+    from sphcvt.grids.planar import _side_angles
+
+    rng = np.random.default_rng(5)
+    P = rng.normal(size=(500, 3, 2))
+    P[:10, 2] = 0.5 * (P[:10, 0] + P[:10, 1]) + 1e-9 * rng.normal(size=(10, 2))   # slivers
+    side = lambda i, j: np.linalg.norm(P[:, i] - P[:, j], axis=1)   # noqa: E731
+
+    def corner(i, j, k):   # the angle at corner i
+        u, v = P[:, j] - P[:, i], P[:, k] - P[:, i]
+        return np.abs(np.arctan2(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+                                 np.einsum("ij,ij->i", u, v)))
+
+    got = _side_angles(side(1, 2), side(2, 0), side(0, 1))
+    ref = np.stack([corner(0, 1, 2), corner(1, 2, 0), corner(2, 0, 1)], axis=1)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7)   # the slivers' sides are rounded
+    np.testing.assert_allclose(got[10:], ref[10:], rtol=0, atol=1e-11)   # sides rounded too
+    np.testing.assert_allclose(got.sum(axis=1), np.pi, rtol=0, atol=1e-7)

@@ -27,8 +27,9 @@ import numpy as np
 from .. import __version__
 from .._validate import as_flag, as_generator, check_memory, positive_float, positive_int
 from ..errors import InputError
+from ..tessellation.triangle_rules import triangle_rule
 from .mpas import MESH_SPEC, MPASMesh
-from .quality import is_obtuse
+from .quality import cell_quality, is_obtuse
 from .trisk import trisk_weights
 
 __all__ = ["planar_hex_mesh", "periodic_planar_mesh", "planar_scvt", "hex_generators"]
@@ -299,22 +300,24 @@ def periodic_planar_mesh(points, lx: float, ly: float, *, density=None,
     return MPASMesh(radius=0.0, fields=f, attrs=attrs)
 
 
+def _side_angles(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The angles ``(m, 3)`` opposite the sides ``a``, ``b``, ``c`` of planar triangles, by the
+    half-angle formula ``tan(A / 2) = sqrt((s - b)(s - c) / (s (s - a)))`` (accurate near 0
+    and π, where the law of cosines' arccos loses half the digits)."""
+    s = 0.5 * (a + b + c)
+
+    def one(x, y, z):
+        return 2.0 * np.arctan2(np.sqrt(np.maximum((s - y) * (s - z), 0.0)),
+                                np.sqrt(np.maximum(s * (s - x), 0.0)))
+
+    return np.stack([one(a, b, c), one(b, c, a), one(c, a, b)], axis=1)
+
+
 def _planar_quality(f) -> dict:
-    eoc = f["edgesOnCell"]
-    used = np.arange(eoc.shape[1])[None, :] < f["nEdgesOnCell"][:, None]
-    safe = np.where(used, eoc, 0)
-    dv = f["dvEdge"][safe]
-    dvmax = np.where(used, dv, -np.inf).max(axis=1)
-    dvmin = np.where(used, dv, np.inf).min(axis=1)
-    spacing = np.where(used, f["dcEdge"][safe], 0.0).sum(axis=1) / f["nEdgesOnCell"]
+    cell_q, spacing = cell_quality(f["nEdgesOnCell"], f["edgesOnCell"], f["dvEdge"], f["dcEdge"])
     dct = f["dcEdge"][f["edgesOnVertex"]]
-    a, b, c = dct[:, 0], dct[:, 1], dct[:, 2]
-
-    def ang(x, y, z):  # angle opposite x
-        return np.arccos(np.clip((y * y + z * z - x * x) / (2 * y * z), -1.0, 1.0))
-
-    angles = np.stack([ang(a, b, c), ang(b, c, a), ang(c, a, b)], axis=1)
-    return {"cellQuality": dvmin / dvmax, "gridSpacing": spacing,
+    angles = _side_angles(dct[:, 0], dct[:, 1], dct[:, 2])
+    return {"cellQuality": cell_q, "gridSpacing": spacing,
             "triangleQuality": dct.min(axis=1) / dct.max(axis=1),
             "triangleAngleQuality": angles.min(axis=1) / angles.max(axis=1),
             "obtuseTriangle": is_obtuse(angles.max(axis=1)).astype(np.int64)}
@@ -370,14 +373,6 @@ def planar_hex_mesh(nx: int, ny: int, dc: float, *, periodic_x: bool = True,
 
 
 # ------------------------------------------------------------------------------------ SCVT
-#: 6-point degree-4 triangle rule (Dunavant): barycentric points and weights
-_A, _B = 0.445948490915965, 0.091576213509771
-_WA, _WB = 0.223381589678011, 0.109951743655322
-_RULE = np.array([[_A, _A, 1 - 2 * _A], [_A, 1 - 2 * _A, _A], [1 - 2 * _A, _A, _A],
-                  [_B, _B, 1 - 2 * _B], [_B, 1 - 2 * _B, _B], [1 - 2 * _B, _B, _B]])
-_W = np.array([_WA] * 3 + [_WB] * 3)
-
-
 def _centroids(mesh: MPASMesh, density, L) -> np.ndarray:
     """Density-weighted centroids of the cells (fans of (centre, v_j, v_j+1)), ``(n, 2)``."""
     f = mesh.fields
@@ -401,7 +396,8 @@ def _centroids(mesh: MPASMesh, density, L) -> np.ndarray:
     area = 0.5 * _cross2(a - c, b - c)
     mass = np.zeros(n)
     mom = np.zeros((n, 2))
-    for bary, w in zip(_RULE, _W):
+    rule, weights = triangle_rule(4)   # Dunavant's 6 points; weights summing to 1/2
+    for bary, w in zip(rule, 2.0 * weights):
         q = bary[0] * c + bary[1] * a + bary[2] * b
         rho = np.ones(len(q)) if density is None else np.asarray(
             density(np.mod(q[:, 0], L[0]), np.mod(q[:, 1], L[1])), dtype=float)
