@@ -139,3 +139,16 @@ def test_planar_side_angles_against_coordinates():
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7)   # the slivers' sides are rounded
     np.testing.assert_allclose(got[10:], ref[10:], rtol=0, atol=1e-11)   # sides rounded too
     np.testing.assert_allclose(got.sum(axis=1), np.pi, rtol=0, atol=1e-7)
+
+
+def test_one_gauss_legendre_rule():
+    """triangle_rules.gauss_legendre is the one 1-D rule (the RVD's boundary rule and the
+    Hessians' arcs): exact to degree 2q - 1 on [0, 1]."""
+    from sphcvt.tessellation import hessian, rvd, triangle_rules
+
+    assert hessian.gauss_legendre is triangle_rules.gauss_legendre
+    np.testing.assert_array_equal(rvd._GAUSS3[0], triangle_rules.gauss_legendre(3)[0])
+    for q in (1, 3, 8):
+        s, w = triangle_rules.gauss_legendre(q)
+        for k in range(2 * q):
+            assert np.dot(w, s ** k) == pytest.approx(1.0 / (k + 1), rel=1e-14)

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._validate import positive_int
+from ..tessellation.triangle_rules import gauss_legendre
 from ..tessellation.hessian import (assemble_blocks, euclidean_blocks, hessian_density,
                                     moments_from_nodes)
 
@@ -92,20 +93,20 @@ def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix
     i, j = cells[:, 0], cells[:, 1]
 
     # Gauss-Legendre on each arc a -> b (slerp parametrisation by arc length)
-    t, w = np.polynomial.legendre.leggauss(nodes)
+    s, w = gauss_legendre(nodes)
     cross = np.cross(a, b)
     sin_t = np.linalg.norm(cross, axis=1)
     theta = np.arctan2(sin_t, np.einsum("ij,ij->i", a, b))
     live = sin_t > 1e-15
     theta = np.where(live, theta, 0.0)
     sin_safe = np.where(live, sin_t, 1.0)
-    phi = 0.5 * theta[:, None] * (1.0 + t[None, :])                     # (ne, q)
+    phi = theta[:, None] * s[None, :]                                   # (ne, q)
     x = (np.sin(theta[:, None] - phi)[..., None] * a[:, None, :]
          + np.sin(phi)[..., None] * b[:, None, :]) / sin_safe[:, None, None]
     # a zero-length edge (co-circular generators) has weight 0; its nodes would be the zero
     # vector, where a density is undefined (0 * NaN = NaN): put them at the edge's point
     x = np.where(live[:, None, None], x, a[:, None, :])
-    wts = 0.5 * theta[:, None] * w[None, :]                             # (ne, q)
+    wts = theta[:, None] * w[None, :]                                   # (ne, q)
     if rho.is_constant:  # one value (at any point)
         wts = wts * rho.constant_value(R * a[:1])
     else:

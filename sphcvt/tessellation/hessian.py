@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .triangle_rules import gauss_legendre  # noqa: F401 (re-exported)
+
 __all__ = ["energy_hessian", "euclidean_blocks", "assemble_blocks", "segment_moments",
            "gauss_legendre", "hessian_density"]
 
@@ -86,12 +88,6 @@ def energy_hessian(evaluation, density=None, **options) -> sp.csr_matrix:
         raise TypeError("evaluation must be an Evaluation (surface.evaluate(points, density) "
                         f"or an optimizer's), got {type(evaluation).__name__}")
     return surface.energy_hessian(evaluation, density, **options)
-
-
-def gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Legendre points on [0, 1] and their weights (summing to 1)."""
-    t, w = np.polynomial.legendre.leggauss(int(nodes))
-    return 0.5 * (t + 1.0), 0.5 * w
 
 
 def segment_moments(a: np.ndarray, b: np.ndarray, density, *, nodes: int):

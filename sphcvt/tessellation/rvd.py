@@ -58,6 +58,7 @@ from ..tolerances import tol
 from .engine import DensityValues, _flat_accumulate, _flat_nodes, adjacency_kites, flat_moments
 from .evaluation import CellMoments, Evaluation, energy_noise
 from .kernels import flat_tri_jacobian
+from .triangle_rules import gauss_legendre
 
 __all__ = ["MeshData", "triangle_adjacency", "patch_areas", "RVDPieces", "restricted_voronoi",
            "RestrictedVoronoi", "RVDEvaluator", "DEFAULT_NEIGHBOURS", "piece_components",
@@ -295,8 +296,7 @@ def _edge_rows(pptr, plab, ptri, tri_adj, kind):  # pragma: no cover - compiled
 
 
 #: 3-point Gauss-Legendre rule on [0, 1]: nodes and weights
-_GAUSS3 = (0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)]),
-           np.array([5.0, 8.0, 5.0]) / 18.0)
+_GAUSS3 = gauss_legendre(3)
 
 
 @njit(cache=True)

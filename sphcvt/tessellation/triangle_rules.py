@@ -18,7 +18,22 @@ from scipy.special import roots_jacobi, roots_legendre
 
 from .._validate import positive_int
 
-__all__ = ["triangle_rule", "spherical_triangle_rule", "DEFAULT_DEGREE", "MAX_DEGREE"]
+__all__ = ["triangle_rule", "spherical_triangle_rule", "gauss_legendre", "DEFAULT_DEGREE",
+           "MAX_DEGREE"]
+
+
+def gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The Gauss-Legendre rule of ``nodes`` points on [0, 1] (exact to degree 2 nodes - 1).
+
+    Returns
+    -------
+    s : (nodes,) float
+        Points in (0, 1), increasing.
+    w : (nodes,) float
+        Weights, summing to 1.
+    """
+    t, w = roots_legendre(positive_int(nodes, name="nodes"))
+    return 0.5 * (np.asarray(t) + 1.0), 0.5 * np.asarray(w)
 
 #: quadrature degree of the moments for a non-constant density when none is asked for
 DEFAULT_DEGREE = 4
