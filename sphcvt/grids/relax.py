@@ -110,21 +110,11 @@ def _spots(points: np.ndarray, evaluation) -> tuple[np.ndarray, np.ndarray, int,
     """(triangles, seed cells, obtuse triangles, short Voronoi edges) of an evaluation (or a
     SphereVoronoi): the seeds are the corners of obtuse triangles and the two cells of each
     Voronoi edge below SHORT_EDGE times its Delaunay edge."""
-    from ..tessellation.engine import triangle_edges
-    from ..tessellation.kernels import circumcentres
-    from ..tolerances import tol
+    from ..sphere.moments import voronoi_edges
 
     u = np.ascontiguousarray(unit_rows(points))
     tri = _triangles_of(evaluation)
-    tr = getattr(evaluation, "triangulation", None)
-    if tr is not None:
-        v, _ = circumcentres(u, tr.triangles, tol.zero)
-        e4 = triangle_edges(tr.triangles, tr.neighbors)
-        ev_, cells = e4[:, :2], e4[:, 2:4]
-    else:
-        vor = evaluation if hasattr(evaluation, "edge_cells") else evaluation.diagram
-        v = vor.unit_vertices
-        ev_, cells = vor.edge_vertices, vor.edge_cells
+    cells, ev_, v = voronoi_edges(evaluation)
     obtuse = obtuse_triangles(u, tri)
     short = np.empty(len(cells), dtype=bool)
     for a in range(0, len(cells), CHUNK):

@@ -47,21 +47,10 @@ def voronoi_edge_arcs(evaluation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     a, b : (ne, 3) ndarray of float
         Unit vectors of the arc's end points (the Voronoi vertices).
     """
-    tr = getattr(evaluation, "triangulation", None)
-    if tr is not None:
-        from ..tessellation.engine import triangle_edges
-        from ..tessellation.kernels import circumcentres
-        from ..tolerances import tol
+    from .moments import voronoi_edges
 
-        R = evaluation.moments.radius
-        u = np.ascontiguousarray(evaluation.points / R)
-        v, _ = circumcentres(u, tr.triangles, tol.zero)
-        e4 = triangle_edges(tr.triangles, tr.neighbors)
-        return np.ascontiguousarray(e4[:, 2:4]), v[e4[:, 1]], v[e4[:, 0]]
-    vor = evaluation.diagram
-    v = vor.unit_vertices
-    return (np.asarray(vor.edge_cells, dtype=np.int64), v[vor.edge_vertices[:, 0]],
-            v[vor.edge_vertices[:, 1]])
+    cells, ends, v = voronoi_edges(evaluation)
+    return cells, v[ends[:, 0]], v[ends[:, 1]]
 
 
 def energy_hessian(evaluation, density=None, *, nodes: int = 4) -> sp.csr_matrix:

@@ -27,7 +27,41 @@ from ..tessellation.evaluation import CellMoments
 from ..tessellation.triangle_rules import DEFAULT_DEGREE, triangle_rule
 from .voronoi import SphereVoronoi
 
-__all__ = ["CellMoments", "cell_moments", "DEFAULT_DEGREE", "edge_layout", "diagram_moments"]
+__all__ = ["CellMoments", "cell_moments", "DEFAULT_DEGREE", "edge_layout", "diagram_moments",
+           "voronoi_edges"]
+
+
+def voronoi_edges(evaluation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Voronoi edges of an evaluation on the sphere, from its triangulation where it kept
+    one (the repair path's), else from its diagram.
+
+    Parameters
+    ----------
+    evaluation : Evaluation, FastEvaluation or SphereVoronoi
+
+    Returns
+    -------
+    cells : (ne, 2) int64
+        The two cells of each edge.
+    ends : (ne, 2) int64
+        Its end points, rows of ``v`` (a diagram's ``edge_vertices`` order).
+    v : (nt, 3) float
+        The Voronoi vertices as unit vectors.
+    """
+    tr = getattr(evaluation, "triangulation", None)
+    if tr is not None:
+        from ..tessellation.engine import triangle_edges
+        from ..tessellation.kernels import circumcentres
+        from ..tolerances import tol
+
+        R = evaluation.moments.radius
+        u = np.ascontiguousarray(evaluation.points / R)
+        v, _ = circumcentres(u, tr.triangles, tol.zero)
+        e4 = triangle_edges(tr.triangles, tr.neighbors)
+        return (np.ascontiguousarray(e4[:, 2:4]), np.ascontiguousarray(e4[:, 1::-1]), v)
+    vor = evaluation if hasattr(evaluation, "edge_cells") else evaluation.diagram
+    return (np.asarray(vor.edge_cells, dtype=np.int64),
+            np.asarray(vor.edge_vertices, dtype=np.int64), vor.unit_vertices)
 
 
 def edge_layout(vor: SphereVoronoi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

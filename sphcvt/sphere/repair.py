@@ -373,17 +373,10 @@ def voronoi_edge_midpoints(evaluation, surface) -> np.ndarray:
     (the midpoint of the Delaunay edge where a Voronoi edge has zero length)."""
     z = evaluation.points
     R = surface.radius
-    tr = evaluation.triangulation
-    if tr is not None:
-        u = np.ascontiguousarray(z / R)
-        v, _ = circumcentres(u, tr.triangles, tol.zero)
-        e4 = triangle_edges(tr.triangles, tr.neighbors)
-        a, b, cells = v[e4[:, 0]], v[e4[:, 1]], e4[:, 2:4]
-    else:
-        vor = evaluation.diagram
-        v = vor.unit_vertices
-        a, b, cells = v[vor.edge_vertices[:, 0]], v[vor.edge_vertices[:, 1]], vor.edge_cells
-    mid = a + b
+    from .moments import voronoi_edges
+
+    cells, ends, v = voronoi_edges(evaluation)
+    mid = v[ends[:, 0]] + v[ends[:, 1]]
     degenerate = np.einsum("ij,ij->i", mid, mid) < tol.zero
     mid[degenerate] = (z[cells[degenerate, 0]] + z[cells[degenerate, 1]]) / R
     return surface.project(mid)
