@@ -139,3 +139,14 @@ def graph_name(out, target=None, *, named: bool = False) -> str:
             base = base[: -len(suffix)]
             break
     return f"{base}.graph.info"
+
+
+def warn_not_carried(cmd: str, mesh) -> None:
+    """Name the file's variables on cells, edges or vertices that a cut does not keep."""
+    gone = getattr(mesh, "not_carried", ())
+    if gone:
+        from ._common import warn
+
+        warn(cmd, f"{len(gone)} variable(s) of the input on cells, edges or vertices are not "
+             f"kept (per-slot values or indices a cut would have to renumber): "
+             f"{', '.join(gone[:8])}{', ...' if len(gone) > 8 else ''}")

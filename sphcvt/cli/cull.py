@@ -18,7 +18,8 @@ import argparse
 import time
 
 from ._common import add_force_argument, add_parser, print_json
-from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
+from ._mpas_out import (add_mpas_output_arguments, check_mpas_output_arguments, warn_not_carried,
+                        write_mpas_outputs)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -74,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if est is not None:
         check_budget(est, cmd="cull", force=args.force, quiet=args.quiet)
     mesh = read_mpas(args.grid, extra=("cullCell",), carry=True)  # static fields kept
+    warn_not_carried("cull", mesh)
     from ..grids.check import without_padding
     from ..grids.subset import require_subset_fields
 

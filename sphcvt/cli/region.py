@@ -24,7 +24,8 @@ import time
 from ._common import (EXIT_INPUT, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
                       add_force_argument, add_parser, add_progress_arguments, print_json,
                       progress_bar, warn)
-from ._mpas_out import add_mpas_output_arguments, check_mpas_output_arguments, write_mpas_outputs
+from ._mpas_out import (add_mpas_output_arguments, check_mpas_output_arguments, warn_not_carried,
+                        write_mpas_outputs)
 
 
 REGION_STATUS = f"""exit status:
@@ -192,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
             check_budget(est, cmd="region", force=args.force, quiet=args.quiet)
         t = time.perf_counter()
         glob = read_mpas(args.grid, carry=True)  # a static file's fields are kept
+        warn_not_carried("region", glob)
         from ..grids.check import without_padding
         from ..grids.subset import require_subset_fields
 

@@ -56,6 +56,8 @@ from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle, spherical_triangle_area
 from .invariants import describe_failure, relative_tolerance, trisk_cells, trisk_tolerance
 from .mpas import MPASMesh, read_mpas
+from .trisk import trisk_cells as trisk_csr
+from .trisk import trisk_rows
 
 __all__ = ["check_mesh", "canonical_mesh", "mesh_precision", "format_report", "latlon_problems",
            "radius_mismatch", "require_mesh_file", "RADIUS_ERROR", "RADIUS_WARNING"]
@@ -332,6 +334,15 @@ def _cleared_padding(mesh: MPASMesh) -> tuple[MPASMesh, set]:
     return m, styles
 
 
+def _stale_edges_on_edge(f) -> bool:
+    """Whether ``edgesOnEdge`` holds indices beyond ``nEdgesOnEdge`` (0-based: not -1)."""
+    if "edgesOnEdge" not in f or "nEdgesOnEdge" not in f:
+        return False
+    eoe = f["edgesOnEdge"]
+    used2 = np.arange(eoe.shape[1])[None, :] < np.asarray(f["nEdgesOnEdge"])[:, None]
+    return bool((eoe[~used2] != -1).any())
+
+
 def without_padding(mesh: MPASMesh) -> MPASMesh:
     """``mesh`` with whatever its padding held beyond ``nEdgesOnCell`` / ``nEdgesOnEdge``
     (0, the cell's own indices, MPAS's older ``nCells + 1``) read as padding (``-1``): how
@@ -541,6 +552,7 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
     if not R.checks["dimensions"]["ok"]:
         return _finish(R, raw, {}, "unknown", np.nan, {})
 
+    stale_eoe = _stale_edges_on_edge(raw.fields)
     mesh, conv = canonical_mesh(raw)
     f = mesh.fields
     R.add("boundary_edges", conv["boundary_edges"] == "kept-first", "warning",
@@ -550,7 +562,10 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
     R.add("padding", conv["padding"] == "zero", "warning",
           {"zero": "", "repeat": "padding beyond nEdgesOnCell repeats indices of the cell "
            "(NCAR's older grids); the specification pads with 0",
-           "other": "padding beyond nEdgesOnCell holds other values"}[conv["padding"]])
+           "other": "padding beyond nEdgesOnCell holds other values"}[conv["padding"]]
+          if not (conv["padding"] == "other" and stale_eoe) else
+          "padding beyond nEdgesOnEdge (edgesOnEdge) holds other values: entries a model "
+          "reads only up to nEdgesOnEdge")
     used = _used(f)
 
     # ------------------------------------------------------------------ index ranges
@@ -695,6 +710,8 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
                                                  _coordinate_floor(mesh, V))[1], tol,
              "max relative difference of dvEdge from the vertex distance (beyond the "
              "coordinates' rounding)")
+    if mesh.on_sphere and mesh.radius and all(k in f for k in ("xEdge", "yEdge", "zEdge")):
+        _edge_points(R, mesh, X, XE, coe, interior, dc, tol)
     rel = np.abs(f["areaCell"] - np.abs(cell_area)) / np.maximum(np.abs(cell_area), 1e-300)
     off = rel > tol
     obtuse_cells = _cells_at_obtuse(mesh, X, cov, has)
@@ -743,6 +760,21 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
         cells = trisk_cells(f["areaCell"], sphere) if "areaCell" in f else n
         R.metric("trisk_antisymmetry", _antisymmetry(f), trisk_tolerance(tol, cells),
                  "max |W(e,e') + W(e',e)| / max |W| with W = weightsOnEdge dcEdge / dvEdge")
+    need = ("nEdgesOnEdge", "weightsOnEdge", "kiteAreasOnVertex", "areaCell", "dcEdge",
+            "dvEdge", "cellsOnVertex", "verticesOnCell")
+    sound = all(c["ok"] or c["severity"] != "error" for c in R.checks.values())
+    if eoe is not None and sound and all(k in f for k in need) and interior.any():
+        stencils, worst = _trisk_vs_formula(f)
+        R.add("trisk_stencils", stencils == 0, "error",
+              f"{stencils} edges with two cells whose TRiSK stencil (edgesOnEdge up to "
+              "nEdgesOnEdge) is not the other edges of their two cells" if stencils else "",
+              stencils)
+        sphere = 4.0 * np.pi * mesh.radius**2 if mesh.on_sphere and mesh.radius else None
+        cells = trisk_cells(f["areaCell"], sphere)
+        R.metric("trisk_weights_formula", worst, max(trisk_tolerance(tol, cells), 1e-8),
+                 "max |weightsOnEdge - the TRiSK formula (Thuburn et al. 2009: "
+                 "(±)(1/2 - Σ kite / areaCell) dvEdge / dcEdge, from the file's kites)| / "
+                 "max |weight|: the antisymmetry alone passes weights negated, scaled or 0")
     if eoe is not None and "nEdgesOnEdge" in f:
         nbad = _foreign_boundary_stencils(f)
         R.add("boundary_stencils", nbad == 0, "warning",
@@ -860,6 +892,81 @@ def _cells_at_obtuse(mesh, X, cov, has) -> np.ndarray:
         ob = ang.max(axis=1) > np.pi / 2 - 1e-9
         out[cov[full][ob].ravel()] = True
     return out
+
+
+def _edge_points(R: _Report, mesh, X, XE, coe, interior, dc, tol: float) -> None:
+    """Edge points on the sphere (an error beyond :data:`RADIUS_ERROR`), and at the midpoint of
+    their two cell centres (where the Delaunay arc crosses its Voronoi edge's great circle:
+    MPAS-Tools', NCAR's and sphcvt's meshes, to rounding; a warning beyond ``tol`` of dcEdge,
+    or 1e-6 of it)."""
+    norm = np.linalg.norm(XE, axis=1)
+    rel = float(np.max(np.abs(norm / mesh.radius - 1.0))) if len(norm) else 0.0
+    R.add("edge_points_on_sphere", rel <= RADIUS_WARNING,
+          "error" if not rel < RADIUS_ERROR else "warning",
+          "" if rel <= RADIUS_WARNING else f"xEdge/yEdge/zEdge lie up to {rel:.3g} (relative) "
+          f"off the sphere of the file's radius {mesh.radius:.10g}", rel)
+    if not interior.any():
+        return
+    mid = X[coe[interior, 0]] + X[coe[interior, 1]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = great_circle_angle(unit_rows(mid), unit_rows(XE[interior])) * mesh.radius
+        rel_e = off / np.where(dc[interior] > 0, dc[interior], np.inf)
+    worst = float(np.max(np.where(np.isfinite(rel_e), rel_e, np.inf)))
+    limit = max(float(tol), 1e-6)
+    nbad = int((~(rel_e <= limit)).sum())
+    R.add("edge_points_position", nbad == 0, "warning",
+          f"{nbad} edge points away from the midpoint of their two cell centres (up to "
+          f"{worst:.3g} of dcEdge; MPAS takes fEdge and its reconstructions from them)"
+          if nbad else "", worst)
+
+
+#: interior edges whose TRiSK stencil is compared with the formula at a time (~100 MB)
+_TRISK_ROWS = 1 << 17
+
+
+def _trisk_vs_formula(f, *, rows: int = _TRISK_ROWS) -> tuple[int, float]:
+    """``(stencils, worst)``: the edges with two cells whose stencil (``edgesOnEdge`` up to
+    ``nEdgesOnEdge``) is not, as a set, the formula's -- the other edges of their two cells --
+    and over the others ``max |w_file - w_formula| / max |w_formula|``, matched by the
+    stencil's edge (so any order within a row passes).  The formula is
+    :func:`sphcvt.grids.trisk.trisk_rows` on the file's own (canonical) kites and areas."""
+    coe = f["cellsOnEdge"]
+    inter = np.flatnonzero((coe >= 0).all(axis=1))
+    t = trisk_csr(f)
+    eoe, woe, neoe = f["edgesOnEdge"], f["weightsOnEdge"], f["nEdgesOnEdge"]
+    width = max(eoe.shape[1], 2 * t.max_edges)
+    big = np.iinfo(np.int64).max
+    stencils, worst, top = 0, 0.0, 0.0
+    for lo in range(0, len(inter), rows):
+        e = inter[lo:lo + rows]
+        ee, we, ne_ = trisk_rows(t, e, width=width)
+        got_n = np.asarray(neoe[e], dtype=np.int64)
+        slots = np.arange(width)[None, :]
+        ge = np.full((len(e), width), -1, dtype=np.int64)
+        gw = np.zeros((len(e), width))
+        ge[:, :eoe.shape[1]] = eoe[e]
+        gw[:, :eoe.shape[1]] = woe[e]
+        used = slots < got_n[:, None]
+        ge = np.where(used, ge, big)
+        gw = np.where(used, gw, 0.0)
+        fe = np.where(slots < ne_[:, None], ee, big)
+        fw = we
+        # rows in the formula's order (sphcvt's, MPAS-Tools', NCAR's) compare as they are;
+        # the others are sorted by edge first
+        other = np.flatnonzero(~(ge == fe).all(axis=1))
+        if len(other):
+            o1, o2 = np.argsort(ge[other], axis=1), np.argsort(fe[other], axis=1)
+            ge[other] = np.take_along_axis(ge[other], o1, 1)
+            gw[other] = np.take_along_axis(gw[other], o1, 1)
+            fe[other] = np.take_along_axis(fe[other], o2, 1)
+            fw = fw.copy()
+            fw[other] = np.take_along_axis(fw[other], o2, 1)
+        same = (ge == fe).all(axis=1) & (got_n == ne_)
+        stencils += int((~same).sum())
+        top = max(top, float(np.max(np.abs(we))) if we.size else 0.0)
+        if same.any():
+            worst = max(worst, float(np.max(np.abs(gw[same] - fw[same]))))
+    return stencils, (worst / top if top > 0 else 0.0)
 
 
 def _foreign_boundary_stencils(f) -> int:

@@ -208,6 +208,9 @@ class MPASMesh:
     attrs: dict = field(default_factory=dict)
     read_from: str | None = None
     carried: dict = field(default_factory=dict)
+    #: the variables ``read_mpas(..., carry=True)`` did not carry, as ``name(dim, ...)``
+    #: (per-slot values or indices a cut would have to renumber, strings, empty variables)
+    not_carried: tuple = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.fields[name]
@@ -1242,6 +1245,7 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) ->
             except (OSError, RuntimeError, IndexError, ValueError) as exc:
                 raise InputError(f"{path!r}: variable {name} cannot be read ({exc})") from None
     carried = {}
+    skipped = []
     if carry:
         others = [n for n in ds.variables if n not in FIELDS and n not in fields]
         check_netcdf_sizes(ds, path, others)
@@ -1251,7 +1255,10 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) ->
             if (sum(d in MESH_DIMS for d in dims) > 1 or any(d in _SLOT_DIMS for d in dims)
                     or var.dtype == str or any(len(ds.dimensions[d]) == 0 and d != "Time"
                                                for d in dims)):
-                continue  # indices to renumber, a variable-length string, or no entries
+                # indices to renumber, a variable-length string, or no entries
+                if any(d in MESH_DIMS for d in dims):   # a mesh variable the cut loses
+                    skipped.append(f"{name}({', '.join(dims)})")
+                continue
             try:
                 var.set_auto_chartostring(False)   # characters as stored (xtime's StrLen)
                 data = np.asarray(var[:])
@@ -1270,4 +1277,4 @@ def _read_dataset(ds, path: str, extra: tuple[str, ...], carry: bool = False) ->
         xyz = np.stack([fields["xCell"], fields["yCell"], fields["zCell"]], axis=1)
         radius = float(np.mean(np.linalg.norm(xyz, axis=1)))
     return MPASMesh(radius=radius, fields=fields, attrs=attrs, read_from=os.fspath(path),
-                    carried=carried)
+                    carried=carried, not_carried=tuple(skipped))
