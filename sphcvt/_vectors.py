@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_rows", "row_norms", "power_of_two_scale", "reject_normal"]
+__all__ = ["unit_rows", "row_norms", "power_of_two_scale", "reject_normal", "tangent_frame"]
 
 
 def unit_rows(x: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -42,6 +42,27 @@ def reject_normal(vectors, normals: np.ndarray) -> np.ndarray:
     """
     v = np.asarray(vectors, dtype=float)
     return v - np.einsum("ij,ij->i", v, normals)[:, None] * normals
+
+
+def tangent_frame(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal tangent vectors ``(e1, e2)`` of unit normals, with ``(e1, e2, n)``
+    right-handed: ``e1 = n x h / |n x h|`` for the helper axis ``h = x`` (``y`` where
+    ``|n_x| >= 0.9``), ``e2 = n x e1``.
+
+    Parameters
+    ----------
+    normals : (m, 3) float
+        Unit normals; a zero row gives zero tangents (not NaN).
+
+    Returns
+    -------
+    e1, e2 : (m, 3) float64
+    """
+    n = np.asarray(normals, dtype=float)
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(n, helper)
+    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+    return e1, np.cross(n, e1)
 
 
 def row_norms(x) -> np.ndarray:

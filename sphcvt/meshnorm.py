@@ -57,6 +57,7 @@ import itertools
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._vectors import tangent_frame
 from ._validate import as_flag, check_memory, positive_int, sphere_radius
 from .errors import InputError
 from .sphere.pointsets import fibonacci
@@ -258,9 +259,8 @@ def _one_circle_candidates(unit: np.ndarray, normal: np.ndarray | None) -> np.nd
         cc = cc[norm > 0] / norm[norm > 0][:, None]
         return np.concatenate([n[None, :], -n[None, :], cc, -cc, -unit,
                                _long_arc_midpoints(unit, pairs)])
-    e0 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e0 /= np.linalg.norm(e0)
-    ang = np.arctan2(unit @ np.cross(n, e0), unit @ e0)
+    e0, e1 = tangent_frame(n[None, :])
+    ang = np.arctan2(unit @ e1[0], unit @ e0[0])
     order = np.argsort(ang, kind="stable")
     pairs = np.stack([order, np.roll(order, -1)], axis=1)
     return np.concatenate([n[None, :], -n[None, :], -unit, _long_arc_midpoints(unit, pairs)])

@@ -152,3 +152,20 @@ def test_one_gauss_legendre_rule():
         s, w = triangle_rules.gauss_legendre(q)
         for k in range(2 * q):
             assert np.dot(w, s ** k) == pytest.approx(1.0 / (k + 1), rel=1e-14)
+
+
+def test_tangent_frame():
+    from sphcvt._vectors import tangent_frame
+
+    rng = np.random.default_rng(8)
+    n = rng.normal(size=(300, 3))
+    n[:3] = np.eye(3)   # the helper switch at |n_x| >= 0.9
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    e1, e2 = tangent_frame(n)
+    for a, b in ((e1, e2), (e1, n), (e2, n)):
+        np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(e1, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(e2, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(np.cross(e1, e2), n, atol=1e-15)   # right-handed
+    z1, z2 = tangent_frame(np.zeros((1, 3)))
+    assert np.all(z1 == 0) and np.all(z2 == 0)

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._validate import as_flag, check_memory, positive_int
-from .._vectors import unit_rows
+from .._vectors import tangent_frame, unit_rows
 from ..sphere.pointsets import fibonacci
 from ._threads import blas_threads
 from .gram import COND_WARN, Interpolator, _chunk_size, unit_points
@@ -136,9 +136,7 @@ def _refine(ip: Interpolator, x0: np.ndarray, lam0: np.ndarray, *, step0: float,
         lam_a, grad, hess = ip.lebesgue_gradient(xa, order=2)
         lam[ia] = np.maximum(lam[ia], lam_a)
         # Newton direction in the tangent plane (solve with the 2x2 restriction of the Hessian).
-        e1 = np.cross(xa, np.where(np.abs(xa[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-        e1 /= np.linalg.norm(e1, axis=1)[:, None]
-        e2 = np.cross(xa, e1)
+        e1, e2 = tangent_frame(xa)
         basis = np.stack([e1, e2], axis=2)  # (m, 3, 2)
         g2 = np.einsum("mai,ma->mi", basis, grad)
         h2 = np.einsum("mai,mab,mbj->mij", basis, hess, basis)

@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import minimize
 
+from .._vectors import reject_normal
 from .._validate import as_generator, positive_int
 from ..errors import InputError
 from ..sphere.pointsets import fibonacci, icosahedral, icosahedral_level, uniform_random
@@ -88,7 +89,7 @@ def _normalize_rows(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _pullback(x: np.ndarray, r: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Gradient w.r.t. y of f(y / |y|) given the gradient g w.r.t. x = y / |y|."""
-    return (g - np.einsum("ij,ij->i", g, x)[:, None] * x) / r[:, None]
+    return reject_normal(g, x) / r[:, None]
 
 
 @dataclass

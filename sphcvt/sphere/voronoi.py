@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from .._vectors import reject_normal
 from .._validate import as_flag, as_points, sphere_radius
 from ..errors import DegenerateInputError, InputError, duplicate_pairs_error
 from ..tolerances import tol
@@ -245,8 +246,7 @@ def triangle_angles(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     products)."""
 
     def angle(p, q, r):
-        tq = q - np.einsum("ij,ij->i", p, q)[:, None] * p
-        tr = r - np.einsum("ij,ij->i", p, r)[:, None] * p
+        tq, tr = reject_normal(q, p), reject_normal(r, p)
         cr = np.cross(tq, tr)
         return np.arctan2(np.sqrt(np.einsum("ij,ij->i", cr, cr)), np.einsum("ij,ij->i", tq, tr))
 

@@ -22,6 +22,7 @@ import warnings
 
 import numpy as np
 
+from .._vectors import tangent_frame
 from ..errors import InputError, MeshFileWarning
 
 __all__ = ["read_polygons", "read_triangles", "read_off", "read_obj", "read_stl",
@@ -88,10 +89,7 @@ def _plane_coords(P: np.ndarray) -> np.ndarray:
     n = np.cross(P - c, np.roll(P, -1, axis=1) - c).sum(axis=1)
     nn = np.linalg.norm(n, axis=1, keepdims=True)
     nu = np.divide(n, nn, out=np.zeros_like(n), where=nn > 0)
-    helper = np.where(np.abs(nu[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = np.cross(nu, helper)
-    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
-    e2 = np.cross(nu, e1)
+    e1, e2 = tangent_frame(nu)
     Q = P - c
     return np.stack([np.einsum("mkc,mc->mk", Q, e1), np.einsum("mkc,mc->mk", Q, e2)], axis=-1)
 

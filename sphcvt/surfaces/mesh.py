@@ -563,7 +563,7 @@ class TriangleMesh(EmbeddedSurface):
         zero = bary == 0.0
         count = zero.sum(axis=1)
         nrm = self.rvd_mesh().normals[tri]
-        vel = d - np.einsum("ij,ij->i", d, nrm)[:, None] * nrm
+        vel = reject_normal(d, nrm)
         edge = np.flatnonzero(count == 1)
         if len(edge):
             T = self.triangles[tri[edge]]
