@@ -846,11 +846,11 @@ def _angle_edge(mesh, angle, n, k) -> tuple[float, int]:
     and how many differ by more than :data:`ANGLE_EDGE_TOL`; edges within 1e-9 of a pole,
     where east is undefined, and of zero length are skipped."""
     if mesh.on_sphere:
-        east = np.stack([-k[:, 1], k[:, 0], np.zeros(len(k))], axis=1)
-        size = np.linalg.norm(east, axis=1)
-        north = np.cross(k, east)
+        from .mpas_fields import east_north
+
+        east, north = east_north(k)
         ang = np.arctan2(np.einsum("ij,ij->i", n, north), np.einsum("ij,ij->i", n, east))
-        ok = size > 1e-9
+        ok = np.hypot(k[:, 0], k[:, 1]) > 1e-9
     else:
         ang = np.arctan2(n[:, 1], n[:, 0])
         ok = np.ones(len(n), dtype=bool)

@@ -36,6 +36,7 @@ from .._vectors import unit_rows
 from ..density import lonlat_to_xyz, xyz_to_lonlat
 from ..errors import InputError
 from ..sphere.voronoi import great_circle_angle
+from .mpas_fields import east_north
 from .resolution import EARTH_RADIUS_KM
 
 __all__ = ["Region", "Circle", "Ellipse", "LatitudeBand", "SphericalPolygon", "LonLatPolygons",
@@ -107,12 +108,10 @@ class Circle(Region):
 
 
 def _east_north(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    z = np.array([0.0, 0.0, 1.0])
-    e = np.cross(z, c)
-    if np.linalg.norm(e) < 1e-12:  # at a pole: any east
-        e = np.array([0.0, 1.0, 0.0])
-    e /= np.linalg.norm(e)
-    return e, np.cross(c, e)
+    """Local east and north (3,) at the unit vector ``c`` (:func:`~.mpas_fields.east_north`;
+    at a pole the limit along the meridian lon = 0)."""
+    e, n = east_north(np.asarray(c, dtype=float)[None, :])
+    return e[0], n[0]
 
 
 class Ellipse(Region):
