@@ -36,8 +36,10 @@ EDGE_MIN_PIXELS = 6.0
 
 def cell_spacing_rad(n_cells: int) -> float:
     """Distance (radians) between neighbouring centres of ``n_cells`` equal hexagons on the
-    unit sphere: ``4π / n = (√3 / 2) d²``."""
-    return float(np.sqrt(8.0 * np.pi / (np.sqrt(3.0) * max(int(n_cells), 1))))
+    unit sphere: ``4π / n = (√3 / 2) d²`` (:func:`sphcvt.grids.resolution.hexagon_area`)."""
+    from ..grids.resolution import hexagon_area
+
+    return float(np.sqrt(4.0 * np.pi / max(int(n_cells), 1) / hexagon_area(1.0)))
 
 
 def _finest_spacing_rad(mesh) -> float:

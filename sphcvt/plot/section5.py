@@ -16,12 +16,12 @@ written atomically.
 from __future__ import annotations
 
 import io
-import math
 from pathlib import Path
 
 import numpy as np
 
 from .._io import atomic_write_bytes
+from ..meshnorm import HEXAGONAL_CONSTANT
 
 __all__ = ["figure_5_1", "figure_5_2", "figure_5_3", "figure_5_3_figure", "plot_section5",
            "mark_off_scale", "STYLE", "FIG_5_3_YLIM"]
@@ -161,8 +161,8 @@ def figure_5_1(rows, path, *, dpi: int = 130) -> Path:
     if len(n0):
         ax2.plot(n0, hs0, "o--", color="C0", alpha=0.5, mfc="none", ms=4,
                  label=f"CCVT, {_samples_label(rows)}")
-    ax2.axhline(math.sqrt(8 * math.sqrt(3) * math.pi / 9), color="grey", lw=1,
-                label="hexagonal limit 2.199")
+    ax2.axhline(HEXAGONAL_CONSTANT, color="grey", lw=1,
+                label=f"hexagonal limit {HEXAGONAL_CONSTANT:.3f}")
     ax2.set_ylim(1.8, 3.4)
     mark_off_scale(ax2, right, 1.8, 3.4)
     ax2.set_xlabel("degree n")
