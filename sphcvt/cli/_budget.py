@@ -42,7 +42,12 @@ BASE_BYTES = 250e6
 # tight-tolerance variable widths inside the estimate
 CCVT_BYTES_PER_POINT = 2.5e3
 GRID_BYTES_PER_CELL = 2.5e3
-PICTURE_BYTES_PER_CELL = 6.5e3
+#: the demo's pictures (VTK, pyvista and matplotlib loaded, then per cell): measured peak RSS
+#: 2026-12-25, sphcvt demo 240 km / 120 km: 657 / 880 MB against 253 / 322 MB with
+#: --no-pictures, i.e. ~355 MB plus ~5 kB a cell (the per-cell figure alone had estimated
+#: 618 MB for the 880 MB run)
+PICTURE_BASE_BYTES = 360e6
+PICTURE_BYTES_PER_CELL = 5.5e3
 VORONOI_BYTES_PER_POINT = 1.0e3
 
 # wall time per generator and evaluation (s): 0.4 us (flip repair, multilevel) to 12 us (a
@@ -160,7 +165,7 @@ def grid_estimate(n: int, *, max_evals: int, flag: str, pictures: bool = False,
                   hint: str = "") -> Estimate:
     """``sphcvt grid`` / ``sphcvt demo``: ``n`` cells, at most ``max_evals`` evaluations."""
     per_cell = GRID_BYTES_PER_CELL + (PICTURE_BYTES_PER_CELL if pictures else 0.0)
-    mem = BASE_BYTES + n * per_cell
+    mem = BASE_BYTES + (PICTURE_BASE_BYTES if pictures else 0.0) + n * per_cell
     pic = PICTURE_SECONDS if pictures else (0.0, 0.0)
     secs = (1.0 + n * (min(max_evals, 20) * EVAL_SECONDS[0] + MESH_SECONDS[0] + pic[0]),
             5.0 + n * (max_evals * EVAL_SECONDS[1] + MESH_SECONDS[1] + pic[1]))
