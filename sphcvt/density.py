@@ -7,8 +7,10 @@ on the surface.  :func:`as_density` turns numbers, names, callables and grids in
 shape) so that a bad density fails loudly instead of giving a wrong CVT.
 
 Built-ins (the densities of Du, Gunzburger & Ju 2003, Table 4.1): ``"const"`` (ρ = 1),
-``"exp6z2"`` (ρ = exp(-6 z^2)), ``"exp3pole"`` (ρ = exp(-3 (1 - z)^2)).  On a sphere of radius R
-the built-ins are evaluated at ``x / |x|`` so that they mean the same on every radius.
+``"exp6z2"`` (ρ = exp(-6 z^2)), ``"exp3pole"`` (ρ = exp(-3 (1 - z)^2)).  They are functions of
+the direction ``x / |x|`` (its z is ``z / |x|``) on every surface, so that they mean the same on a
+sphere of any radius; on another surface that is not the point's own z (at (1, 0, 0.3)
+exp6z2 is 0.609, not exp(-6 · 0.09) = 0.583).
 Figures 4.2 and 4.3 add ``"exp20x2"`` (ρ = exp(-20 x^2), the developable surface) and
 ``"exp5y"`` (ρ = exp(-5 |y|), the torus), evaluated at the points as they are.
 

@@ -111,7 +111,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--density", default="const", metavar="NAME",
                    choices=_DensityChoices(_densities),
                    help="density rho: const (1), exp6z2 (exp(-6 z^2)), exp3pole "
-                   "(exp(-3 (1 - z)^2)), exp20x2 (exp(-20 x^2)), exp5y (exp(-5 |y|)), or user "
+                   "(exp(-3 (1 - z)^2)) -- z of the direction x/|x| on any surface --, "
+                   "exp20x2 (exp(-20 x^2)), exp5y (exp(-5 |y|)), or user "
                    "code as module:function or file.py:function (never evaluated as text)")
     p.add_argument("--method", default="auto", metavar="METHOD",
                    choices=LazyChoices(_methods),

@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from .._threads import parts_here, run_parts, run_ranges
-from .._validate import positive_float, positive_int, sphere_radius
+from .._validate import positive_float, positive_int
 from ..errors import InputError
 
 __all__ = ["graph_laplacian", "LaplacianPreconditioner", "HessianPreconditioner", "SOLVERS",
@@ -565,7 +565,9 @@ class LaplacianPreconditioner:
         import time
 
         t0 = time.perf_counter()
-        radius = sphere_radius(radius)
+        # a length scale (the sphere's radius, another surface's length_scale): any finite
+        # positive size, as the surfaces accept (a torus of R = 1e30 had been refused here)
+        radius = positive_float(radius, name="radius")
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
         self.cycles = positive_int(cycles, name="cycles")
@@ -582,7 +584,7 @@ class LaplacianPreconditioner:
         # smoothest modes, by 1 - O(1/n) per iteration on an interval)
         definite = boundary_mass is not None and _every_component_touches(
             edges, n, np.asarray(boundary_mass) > 0)
-        self.sigma = 0.0 if definite else shift * areas_mean / radius**2
+        self.sigma = 0.0 if definite else shift * (areas_mean / radius) / radius
         d = A.diagonal()
         if mass is not None and not (d > 0).all():
             zero = d <= 0
@@ -770,7 +772,9 @@ class HessianPreconditioner:
         from ..surfaces import Sphere
 
         t0 = time.perf_counter()
-        radius = sphere_radius(radius)
+        # a length scale (the sphere's radius, another surface's length_scale): any finite
+        # positive size, as the surfaces accept (a torus of R = 1e30 had been refused here)
+        radius = positive_float(radius, name="radius")
         shift = positive_float(shift, name="shift")
         areas_mean = positive_float(areas_mean, name="areas_mean")
         self.surface = Sphere() if surface is None else surface
@@ -790,7 +794,7 @@ class HessianPreconditioner:
         if normal is not None:
             K = K + _block_diag((2.0 * m_shift)[:, None, None] * normal)
         D = np.repeat(2.0 * m_shift, dim)
-        tau0 = shift * areas_mean / radius**2
+        tau0 = shift * (areas_mean / radius) / radius
         exact_first, start, tries = self.surface.has_boundary, None, 12
         if previous_tau is not None:
             if previous_tau / 10.0 > tau0:

@@ -272,10 +272,15 @@ class TriangleMesh(EmbeddedSurface):
         V = self.vertices
         lo, hi = V.min(axis=0), V.max(axis=0)
         self._box = (lo, hi)
-        self._scale = 0.5 * float(np.linalg.norm(hi - lo))
         self._origin = local_origin(lo, hi)
         self._origin.setflags(write=False)
         self._local = V - self._origin if self._origin.any() else V   # exact differences
+        # the farthest vertex from the vertices' mean: unchanged by rotations (a bounding
+        # box's diagonal is not, and the preconditioner's shift and the tolerances scale
+        # with it: P-L-BFGS on a turned mesh had ended in another minimum)
+        c = self._local.mean(axis=0)
+        self._scale = float(np.sqrt(np.max(np.einsum("ij,ij->i", self._local - c,
+                                                     self._local - c))))
         self._local.setflags(write=False)
         self.name = name or f"mesh({len(T)})"
         self._mesh = None
@@ -342,7 +347,8 @@ class TriangleMesh(EmbeddedSurface):
 
     @property
     def length_scale(self) -> float:
-        """Half the diagonal of the bounding box."""
+        """The largest distance of a vertex from the vertices' mean (invariant under rotations
+        and translations of the mesh)."""
         return self._scale
 
     @property

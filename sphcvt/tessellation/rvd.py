@@ -856,6 +856,9 @@ class RVDEvaluator:
         bary, w = triangle_rule(self.degree)
         self._rule = (np.ascontiguousarray(bary), np.ascontiguousarray(w))
         self._values = DensityValues(self.density)
+        #: the frame's origin in the surface's coordinates while an evaluation runs (ρ is
+        #: evaluated at nodes + origin: the density is the user's, in their coordinates)
+        self._origin = None
         self.neighbours = positive_int(neighbours, name="neighbours")
         self._const = (self.density.constant_value(surface.probe_points(1)[:1])
                        if self.density.is_constant else None)
@@ -864,7 +867,7 @@ class RVDEvaluator:
     # ----------------------------------------------------------------- moments
     def _flat(self, fan_cell, fan_tri, z):
         return flat_moments(fan_cell, fan_tri, z, density=self.density, rule=self._rule,
-                            values=self._values)
+                            values=self._rho)
 
     def _mapped(self, fan_cell, fan_piece, fan_tri, z, pieces, mesh):
         """Moments with the nodes mapped to the exact surface.  The node weights of every
@@ -911,8 +914,11 @@ class RVDEvaluator:
                 tri_mass, tri_area)
 
     def _rho(self, y):
+        """ρ at nodes ``y`` of the evaluation's frame (about the surface's local origin)."""
         if self.density.is_constant:
             return np.full(len(y), self._const)
+        if self._origin is not None:
+            return self._values(y + self._origin)
         return self._values(y)
 
     def _boundary_term(self, pieces, z, normals):
@@ -960,6 +966,7 @@ class RVDEvaluator:
             z = pts - origin
             on = frame.project(z)
             z = np.where(np.isfinite(on).all(axis=1)[:, None], on, z)
+        self._origin = origin if shifted else None
         pieces = restricted_voronoi(mesh.vertices, mesh.triangles, z,
                                     neighbours=self.neighbours,
                                     length_scale=surface.length_scale)
