@@ -85,3 +85,23 @@ def test_sphere_densities_are_functions_of_the_direction():
     d = sphcvt.density.as_density("exp6z2")
     x = np.array([[1.0, 0.0, 0.3]])
     assert d(x)[0] == pytest.approx(np.exp(-6 * 0.3 ** 2 / 1.09), rel=1e-14)
+
+
+def test_a_density_failing_during_the_run_names_the_flag(tmp_path, monkeypatch, capsys):
+    from sphcvt.cli import main
+
+    (tmp_path / "latedens_78.py").write_text(
+        "import numpy as np\n"
+        "calls = {'n': 0}\n"
+        "def latefail(x):\n"
+        "    calls['n'] += 1\n"
+        "    if calls['n'] > 3:\n"
+        "        raise ValueError('late')\n"
+        "    return np.ones(len(x))\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code = main(["ccvt", "-n", "50", "--density", "latedens_78:latefail",
+                 "--out", str(tmp_path / "o.npy")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--density latedens_78:latefail" in err and "late" in err
+    assert not (tmp_path / "o.npy").exists()

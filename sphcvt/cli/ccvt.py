@@ -25,7 +25,7 @@ import numbers
 import os
 import time
 
-from ..errors import InputError
+from ..errors import DensityError, InputError
 from ._dask import (add_dask_arguments, check_dask_arguments, dask_client, dask_report,
                     dask_surface)
 from ._common import (CHECKPOINT_FORMATS, POINT_FORMATS, LazyChoices, add_force_argument,
@@ -374,6 +374,9 @@ def run(args: argparse.Namespace) -> int:
                               rng=args.seed, degree=args.degree,
                               progress=bar, callback=None, **options)
             except (InputError, TypeError) as exc:   # an -O value the method refused: the flag
+                if isinstance(exc, DensityError) and not str(exc).startswith("--density"):
+                    # the density failed during the run (after the probe points): the flag
+                    raise type(exc)(f"--density {args.density}: {exc}") from None
                 if isinstance(exc, InputError) and str(exc).startswith("rng: "):
                     raise InputError("--seed: " + str(exc)[5:]) from None   # another seed
                 word = str(exc).split(" ", 1)[0]
