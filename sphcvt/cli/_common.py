@@ -528,6 +528,10 @@ def check_output(path, flag: str, *, formats: dict | None = None, folder: bool =
             raise InputError(f"{flag} {str(p)!r} has {got}; use one of {known}")
         if p.is_dir():
             raise InputError(f"{flag} {str(p)!r} is a folder; give a file name")
+        if p.is_file() and (not os.access(p, os.W_OK) or not p.stat().st_mode & 0o222):
+            # the atomic rename would replace it whatever its permissions (root included)
+            raise InputError(f"{flag} {str(p)!r} cannot be written: it exists and is "
+                             "write-protected; make it writable or give another name")
         target = p.parent
     probe = target
     while not probe.exists():
@@ -566,10 +570,12 @@ def check_outputs(*items, inputs=()) -> None:
 CHECKPOINT_FORMATS = {".npz": "npz"}
 
 
-def refuse_foreign_checkpoint(path, flag: str = "--checkpoint") -> None:
+def refuse_foreign_checkpoint(path, flag: str = "--checkpoint", *, resume: bool | None = None,
+                              cmd: str | None = None) -> None:
     """Refuse a checkpoint path where a file that is not a sphcvt checkpoint exists (a
     checkpoint is written over it, or resumed from it: a user's points or mesh file named
-    there would be destroyed)."""
+    there would be destroyed); with ``cmd`` and ``resume`` false, warn that an earlier run's
+    checkpoint there is about to be replaced (the run starts over)."""
     if path is None or not os.path.isfile(path):
         return
     from ..optimize.checkpoint import is_checkpoint
@@ -578,6 +584,9 @@ def refuse_foreign_checkpoint(path, flag: str = "--checkpoint") -> None:
         raise InputError(f"{flag} {str(path)!r} exists and is not a sphcvt checkpoint: "
                          f"writing one there would destroy it; give {flag} another name "
                          "(or remove the file)")
+    if cmd is not None and resume is False:
+        warn(cmd, f"{flag} {str(path)!r} holds an earlier run's checkpoint: this run starts "
+             "over and replaces it (stop now and add --resume to continue that run)")
 
 
 def refuse_overwriting_inputs(outputs, inputs) -> None:

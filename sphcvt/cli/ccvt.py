@@ -311,7 +311,7 @@ def run(args: argparse.Namespace) -> int:
                   (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(getattr(args, "init", None), "--init"),
                           (_mesh_file(getattr(args, "surface", None)), "--surface mesh:")])
-    refuse_foreign_checkpoint(args.checkpoint)
+    refuse_foreign_checkpoint(args.checkpoint, resume=bool(args.resume), cmd="ccvt")
     options = method_options(args)
 
     import numpy as np

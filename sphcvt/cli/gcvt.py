@@ -275,7 +275,7 @@ def run(args: argparse.Namespace) -> int:
                   (args.report, "--report", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(mesh_file, "--domain mesh:")])
-    refuse_foreign_checkpoint(args.checkpoint)
+    refuse_foreign_checkpoint(args.checkpoint, resume=bool(args.resume), cmd="gcvt")
     if mesh_file is not None and not Path(mesh_file).exists():
         raise InputError(f"--domain mesh:{mesh_file}: no such file")
     if args.resume and not Path(args.checkpoint).exists():

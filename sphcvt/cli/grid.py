@@ -260,7 +260,7 @@ def check_arguments(args: argparse.Namespace) -> None:
                   (args.quality, "--quality", {"formats": {".json": "json"}}),
                   (args.checkpoint, "--checkpoint", {"formats": CHECKPOINT_FORMATS}),
                   inputs=[(getattr(args, "cell_width", None), "--cell-width")])
-    refuse_foreign_checkpoint(args.checkpoint)
+    refuse_foreign_checkpoint(args.checkpoint, resume=bool(args.resume), cmd="grid")
     check_dask_arguments(args)
 
 

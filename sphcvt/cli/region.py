@@ -152,6 +152,15 @@ def run(args: argparse.Namespace) -> int:
         require_mesh_file(args.grid, "GRID")   # a folder: as sphcvt check says it
     counts = check_mpas_output_arguments(args, inputs=[(args.grid, "GRID")])
     region = region_from_args(args)
+    if args.out is None:
+        # the default name, MPAS-Limited-Area's <name>.grid.nc, checked against the inputs now
+        # (a GRID called so had been overwritten by its own cut)
+        from ._common import refuse_overwriting_inputs
+
+        # a region's name may hold path separators or other characters files cannot have
+        safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", str(region.name)).strip("._") or "region"
+        args.out = f"{safe}.grid.nc"
+        refuse_overwriting_inputs([(args.out, "--out (default)")], [(args.grid, "GRID")])
     timings = {}
     if args.scvt is not None:
         from ..optimize import StopRule
@@ -212,10 +221,6 @@ def run(args: argparse.Namespace) -> int:
         del glob  # the input mesh is not needed any more (large meshes)
     info.pop("maps", None)
     t = time.perf_counter()
-    if args.out is None:
-        # a region's name may hold path separators or other characters files cannot have
-        safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", str(region.name)).strip("._") or "region"
-        args.out = f"{safe}.grid.nc"
     # MPAS-Limited-Area names the graph file after the region: <name>.graph.info
     written = write_mpas_outputs(mesh, args, counts=counts, named_graph=True)
     timings["write"] = time.perf_counter() - t

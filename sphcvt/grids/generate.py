@@ -428,8 +428,13 @@ def _sidecar_differences(stored: dict, *, sig: str, method: str, options: dict,
         out.append(f"options {stored.get('options', {})}, not {options}")
     if seed is not None and stored.get("seed") is not None and stored["seed"] != seed:
         out.append(f"seed {stored['seed']}, not {seed}")
-    if n_cells is not None and stored.get("n_cells") is not None and stored["n_cells"] != n_cells:
-        out.append(f"cells {stored['n_cells']}, not {n_cells}")
+    if n_cells is not None:
+        # a first run without -n stored its resolution-driven count as n (its n_cells None):
+        # an -n that differs from it had been ignored on resume
+        before = stored.get("n_cells")
+        before = stored.get("n") if before is None else before
+        if before is not None and int(before) != int(n_cells):
+            out.append(f"cells {before}, not {n_cells} (-n)")
     return out
 
 
