@@ -61,3 +61,21 @@ def test_rerun_without_resume_warns_before_replacing_a_checkpoint(tmp_path, caps
     assert "holds an earlier run's checkpoint" in capsys.readouterr().err
     main(args + ["--resume"])
     assert "earlier run" not in capsys.readouterr().err
+
+
+def test_checkpoint_with_a_broken_order_is_refused_on_resume(tmp_path):
+    """perm[:] = 0 had run the whole optimisation, then an IndexError came out of finish()."""
+    from sphcvt.errors import InputError
+    from sphcvt.optimize import StopRule, run
+    from sphcvt.optimize.checkpoint import load_checkpoint, save_checkpoint
+
+    ck = tmp_path / "ck.npz"
+    run("lloyd", 300, "exp6z2", rng=1, degree=4, stop=StopRule(tol=1e-9, max_evals=6),
+        checkpoint=ck, checkpoint_every=1)
+    meta, arrays = load_checkpoint(ck)
+    arrays = dict(arrays)
+    arrays["perm"] = np.zeros_like(arrays["perm"])
+    save_checkpoint(ck, meta, arrays)
+    with pytest.raises(InputError, match="permutation"):
+        run("lloyd", 300, "exp6z2", rng=1, degree=4, stop=StopRule(tol=1e-9, max_evals=12),
+            checkpoint=ck, resume=True)

@@ -240,12 +240,17 @@ class Run:
             state, arrays = self.ck.load()
             check_seed(self.ck.path, state.get("seed"), self.seed)
             with restoring(self.ck.path):
-                self.order = Ordering(arrays["perm"])
                 z = np.array(arrays["points"], dtype=float)
-                if z.shape != (n, self.surface.dim) or np.shape(arrays["perm"]) != (n,):
+                perm = np.asarray(arrays["perm"])
+                if z.shape != (n, self.surface.dim) or perm.shape != (n,):
                     raise InputError(f"checkpoint file {str(self.ck.path)!r} is incomplete or "
                                      f"corrupt: points of shape {z.shape}, expected "
                                      f"({n}, {self.surface.dim})")
+                if (perm.dtype.kind not in "iu"
+                        or not np.array_equal(np.sort(perm), np.arange(n))):
+                    raise InputError(f"checkpoint file {str(self.ck.path)!r} is corrupt: its "
+                                     f"generator order (perm) is not a permutation of 0..{n - 1}")
+                self.order = Ordering(perm)
                 self.rec.callback = self.order.callback(callback)
                 self.degree = state.get("degree_used")
                 self.evaluator = self._make_evaluator(self.degree)
