@@ -76,15 +76,34 @@ def test_split_kernel_tiles_the_fan():
 
 
 def test_ordinary_meshes_take_no_split():
-    """Cells of 200+ generators have no fan above BIG_FAN: their moments are unchanged."""
-    vor = sphcvt.SphereVoronoi(sphcvt.uniform_random(400, rng=3))
-    u = vor.points / vor.radius
+    """Cells of 400 generators have no fan above BIG_FAN: their moments are the one mapped rule
+    per fan (the public spherical_triangle_rule, summed here independently of the engine)."""
     from sphcvt.sphere.moments import edge_layout
+    from sphcvt.tessellation.triangle_rules import spherical_triangle_rule
 
-    _, v, e4 = edge_layout(vor)
-    dots = np.minimum(np.einsum("ij,ij->i", v[e4[:, 0]], v[e4[:, 1]]),
-                      np.einsum("ij,ij->i", u[e4[:, 2]], v[e4[:, 0]]))
-    assert dots.min() > math.cos(engine.BIG_FAN)
+    vor = sphcvt.SphereVoronoi(sphcvt.uniform_random(400, rng=3))
+    u, v, e4 = edge_layout(vor)
+    t, t2, p1, p2 = e4.T
+    z = np.concatenate([u[p1], u[p2]])
+    a = np.concatenate([v[t2], v[t]])
+    b = np.concatenate([v[t], v[t2]])
+    cells = np.concatenate([p1, p2])
+    nodes, w = spherical_triangle_rule(z, a, b, 6)
+    rho = np.exp(-6 * nodes[..., 2] ** 2)
+    ref = np.bincount(cells, weights=(w * rho).sum(axis=1), minlength=len(u))
+    got = sphcvt.cell_moments(vor, "exp6z2", degree=6).mass
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    # and the five near-equatorial generators' fans are large: the one rule is far off there
+    vor5 = sphcvt.SphereVoronoi(_equator_five())
+    u, v, e4 = edge_layout(vor5)
+    t, t2, p1, p2 = e4.T
+    nodes, w = spherical_triangle_rule(np.concatenate([u[p1], u[p2]]),
+                                       np.concatenate([v[t2], v[t]]),
+                                       np.concatenate([v[t], v[t2]]), 6)
+    one_rule = float((w * np.exp(-6 * nodes[..., 2] ** 2)).sum())
+    assert abs(one_rule / EXACT - 1) > 1e-2
+    assert sphcvt.cell_moments(vor5, "exp6z2", degree=6).mass.sum() == pytest.approx(EXACT,
+                                                                                   rel=1e-6)
 
 
 def test_optimizer_energy_is_the_diagrams():

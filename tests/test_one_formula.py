@@ -47,7 +47,8 @@ def test_surface_parameter_areas_are_the_meshes(name):
 
 
 def test_parameter_area_names():
-    assert set(DOMAIN_NAMES) <= {n for n in DOMAIN_NAMES if parameter_area(n) > 0}
+    assert all(parameter_area(n) > 0 for n in DOMAIN_NAMES)
+    assert parameter_area("torus", R=2.0, r=0.5) == pytest.approx(4 * math.pi ** 2)
     with pytest.raises(ValueError, match="unknown domain"):
         parameter_area("klein")
 

@@ -300,7 +300,7 @@ def run(args: argparse.Namespace) -> int:
 
         # a surface's mesh lives on its parameter domain (the torus: [-pi, pi]^2 whatever
         # R and r), so --dx is a parameter spacing there
-        area = parameter_area(name)
+        area = parameter_area(name, **params)
         try:   # the mesher's own limit (MAX_NODES, --force or not), before the budget's
             check_dx(args.dx, area)
         except InputError as exc:

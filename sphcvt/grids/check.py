@@ -559,13 +559,13 @@ def _check(mesh: MPASMesh, *, rtol, float32_vars) -> dict:
           "" if conv["boundary_edges"] == "kept-first" else "boundary edges with "
           "cellsOnEdge(1) = 0 (MPAS-Limited-Area's cut); MPAS-Tools' culler puts the kept cell "
           "first")
+    other = ("padding beyond nEdgesOnEdge (edgesOnEdge) holds other values: entries a model "
+             "reads only up to nEdgesOnEdge" if stale_eoe else
+             "padding beyond nEdgesOnCell holds other values")
     R.add("padding", conv["padding"] == "zero", "warning",
           {"zero": "", "repeat": "padding beyond nEdgesOnCell repeats indices of the cell "
            "(NCAR's older grids); the specification pads with 0",
-           "other": "padding beyond nEdgesOnCell holds other values"}[conv["padding"]]
-          if not (conv["padding"] == "other" and stale_eoe) else
-          "padding beyond nEdgesOnEdge (edgesOnEdge) holds other values: entries a model "
-          "reads only up to nEdgesOnEdge")
+           "other": other}[conv["padding"]])
     used = _used(f)
 
     # ------------------------------------------------------------------ index ranges
